@@ -1,0 +1,1 @@
+"""Mid-level tier: grasps, placements, motion primitives and the regrasp graph."""

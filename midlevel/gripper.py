@@ -1,0 +1,213 @@
+"""Parallel-jaw gripper models as plain data.
+
+Frame convention (the TCP frame, shared by every gripper in this project):
+
+* origin: the tool centre point, midway between the two finger pads;
+* ``+z`` (:data:`APPROACH_AXIS`): the approach direction, pointing from the palm towards
+  the object;
+* ``±y`` (:data:`JAW_AXIS`): the closing direction; the finger with ``finger_sign=+1`` sits at
+  ``y = +width/2`` and moves along ``+y`` when the jaws open.
+
+A :class:`Gripper` is a list of :class:`GripperPart` meshes whose pose in the TCP frame is a
+function of the jaw width. Adding a gripper is a few lines: see :func:`robotiq_2f85`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lowlevel.errors import InputError
+from lowlevel.transform import make_transform
+
+__all__ = [
+    "APPROACH_AXIS",
+    "JAW_AXIS",
+    "GripperPart",
+    "Gripper",
+    "box_part",
+    "robotiq_2f85",
+    "get_gripper",
+    "GRIPPERS",
+]
+
+APPROACH_AXIS = np.array([0.0, 0.0, 1.0])
+JAW_AXIS = np.array([0.0, 1.0, 0.0])
+
+
+def _box_mesh(extents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    hx, hy, hz = np.asarray(extents, dtype=np.float64) / 2.0
+    v = np.array(
+        [[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+        dtype=np.float64,
+    )
+    f = np.array(
+        [
+            [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+            [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+        ],
+        dtype=np.int64,
+    )  # fmt: skip
+    return v, f
+
+
+@dataclass(frozen=True, eq=False)
+class GripperPart:
+    """A rigid piece of a gripper.
+
+    Attributes:
+        name: part name (``"palm"``, ``"finger_left"``...).
+        vertices: ``(n, 3)`` float, metres, in the part's own frame.
+        faces: ``(m, 3)`` int, outward-oriented triangles.
+        T_tcp_part_closed: ``(4, 4)`` float, the part's pose in the TCP frame at zero width.
+        finger_sign: ``0`` for parts that do not move, ``+1``/``-1`` for the finger that
+            translates by ``±width/2`` along :data:`JAW_AXIS`.
+        is_box: ``True`` when the part is an axis-aligned box (``extents`` is then set), which
+            lets collision code use analytic tests.
+        extents: ``(3,)`` float full side lengths for boxes, else ``None``.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    T_tcp_part_closed: np.ndarray
+    finger_sign: int = 0
+    is_box: bool = False
+    extents: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for attr in ("vertices", "faces", "T_tcp_part_closed"):
+            arr = np.array(getattr(self, attr))
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+        if self.finger_sign not in (-1, 0, 1):
+            raise InputError(f"finger_sign must be -1, 0 or +1, got {self.finger_sign}")
+
+
+def box_part(name: str, extents, center, finger_sign: int = 0) -> GripperPart:
+    """A box part with full side lengths ``extents`` (3,) centred at ``center`` (3,) in the TCP
+    frame at zero width."""
+    ext = np.asarray(extents, dtype=np.float64)
+    v, f = _box_mesh(ext)
+    return GripperPart(
+        name=name,
+        vertices=v,
+        faces=f,
+        T_tcp_part_closed=make_transform(None, center),
+        finger_sign=finger_sign,
+        is_box=True,
+        extents=ext,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Gripper:
+    """A parallel-jaw gripper: geometry as a function of jaw width.
+
+    Attributes:
+        name: catalogue name (``"robotiq85"``, ``"panda"``).
+        max_width: the stroke, metres (fully open jaw distance).
+        parts: the rigid parts; their poses come from :meth:`part_poses`.
+        finger_length: length of the finger pads along the approach axis, metres; a contact
+            must lie within ``[-finger_length/2, +finger_length/2]`` of the TCP along ``z``
+            to be covered by the pads.
+        pad_width: width of the finger pads along ``x``, metres.
+        T_mount_tcp: ``(4, 4)`` float, the TCP's pose in the robot flange frame it mounts on.
+        min_width: smallest jaw opening, metres.
+    """
+
+    name: str
+    max_width: float
+    parts: tuple[GripperPart, ...]
+    finger_length: float
+    pad_width: float
+    T_mount_tcp: np.ndarray = field(default_factory=lambda: np.eye(4))
+    min_width: float = 0.0
+
+    def check_width(self, width: float) -> None:
+        if not (self.min_width - 1e-9 <= width <= self.max_width + 1e-9):
+            raise InputError(
+                f"jaw width {width:.4f} m outside the {self.name} stroke "
+                f"[{self.min_width:.4f}, {self.max_width:.4f}] m"
+            )
+
+    def part_poses(self, width: float | np.ndarray) -> np.ndarray:
+        """Part poses in the TCP frame.
+
+        Args:
+            width: jaw width(s), metres, scalar or ``(n,)``.
+
+        Returns:
+            ``(k, 4, 4)`` float for a scalar width, ``(n, k, 4, 4)`` for ``(n,)`` widths,
+            with ``k = len(self.parts)``.
+        """
+        w = np.asarray(width, dtype=np.float64)
+        base = np.stack([p.T_tcp_part_closed for p in self.parts])  # (k, 4, 4)
+        signs = np.array([p.finger_sign for p in self.parts], dtype=np.float64)  # (k,)
+        out = np.broadcast_to(base, (*w.shape, *base.shape)).copy()
+        out[..., :, 1, 3] += (w[..., None] / 2.0) * signs
+        return out
+
+    def mesh(self, width: float):
+        """The whole gripper at ``width`` as one ``trimesh.Trimesh`` in the TCP frame."""
+        import trimesh
+
+        poses = self.part_poses(width)
+        meshes = []
+        for part, T in zip(self.parts, poses, strict=True):
+            m = trimesh.Trimesh(part.vertices, part.faces, process=False)
+            m.apply_transform(T)
+            meshes.append(m)
+        return trimesh.util.concatenate(meshes)
+
+
+def robotiq_2f85() -> Gripper:
+    """A parametric Robotiq 2F-85: 85 mm stroke, 22 mm wide pads, boxes for palm and fingers.
+
+    Dimensions (metres) follow the vendor drawing closely enough for collision checking:
+    fingers 22 x 10 x 45 mm reaching 10 mm past the TCP, a 50 x 150 x 40 mm knuckle block
+    behind them and a 75 x 75 x 60 mm body down to the flange.
+    """
+    finger = np.array([0.022, 0.010, 0.045])
+    finger_tip_z = 0.010
+    finger_z = finger_tip_z - finger[2] / 2  # centre of the finger along z
+    knuckle = np.array([0.050, 0.150, 0.040])
+    knuckle_z = finger_tip_z - finger[2] - knuckle[2] / 2
+    body = np.array([0.075, 0.075, 0.060])
+    body_z = knuckle_z - knuckle[2] / 2 - body[2] / 2
+    flange_z = body_z - body[2] / 2
+    parts = (
+        box_part("body", body, [0, 0, body_z]),
+        box_part("knuckle", knuckle, [0, 0, knuckle_z]),
+        box_part("finger_left", finger, [0, finger[1] / 2, finger_z], finger_sign=+1),
+        box_part("finger_right", finger, [0, -finger[1] / 2, finger_z], finger_sign=-1),
+    )
+    return Gripper(
+        name="robotiq85",
+        max_width=0.085,
+        parts=parts,
+        finger_length=0.020,
+        pad_width=finger[0],
+        T_mount_tcp=make_transform(None, [0.0, 0.0, -flange_z]),
+    )
+
+
+def _panda_hand() -> Gripper:
+    from midlevel.panda_hand import panda_hand
+
+    return panda_hand()
+
+
+GRIPPERS = {"robotiq85": robotiq_2f85, "panda": _panda_hand}
+
+
+def get_gripper(name: str) -> Gripper:
+    """A gripper from the catalogue by name (``"robotiq85"`` or ``"panda"``)."""
+    try:
+        factory = GRIPPERS[name]
+    except KeyError:
+        raise InputError(
+            f"unknown gripper {name!r}; known grippers: {', '.join(sorted(GRIPPERS))}"
+        ) from None
+    return factory()

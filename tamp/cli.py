@@ -1,0 +1,72 @@
+"""The ``tamp`` command line: one entry point, one module per subcommand.
+
+Each module in :mod:`tamp.commands` exposes ``register(subparsers)`` which adds its parser
+and sets ``func`` to a ``run(args) -> int`` function. Every :class:`ReorientError` becomes a
+one-line message naming the tier that failed, and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+from lowlevel.errors import ReorientError
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: Subcommand modules under :mod:`tamp.commands`, imported lazily in this order.
+COMMANDS = (
+    "objects",
+    "grasps",
+    "placements",
+    "reorient",
+    "validate",
+    "solve",
+    "bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tamp",
+        description="Task and motion planning for object reorientation.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"tamp.commands.{name}")
+        except ModuleNotFoundError as exc:  # a subcommand not built yet
+            if exc.name == f"tamp.commands.{name}":
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI with ``argv`` (defaults to ``sys.argv[1:]``); returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s: %(message)s",
+    )
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 1
+    try:
+        return int(args.func(args) or 0)
+    except ReorientError as exc:
+        print(f"error ({exc.tier}): {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,236 @@
+"""The two-layer regrasp graph and its search (paper IV-C-3, Alg. 1).
+
+Nodes of the **first layer** are object poses: the start pose, the goal pose and every
+stable placement at every regrasp position on the table. Two nodes are joined when they
+share at least one grasp that is collision-free and IK-feasible (with its motion
+primitives) at both. The **second layer** holds the detail: one node per (pose, grasp) and
+one edge per shared grasp.
+
+Cost (documented contract)
+--------------------------
+An edge of the first layer is one *transfer*: pick the object up at ``u`` and put it down
+at ``v`` without letting go. Its weight is::
+
+    w(u, v) = REGRASP_COST + min_g || q_retract(u, g) - q_retract(v, g) ||_2
+
+over the grasps ``g`` shared by ``u`` and ``v`` (joint-space distance in radians between the
+two retraction configurations, the motion the low level will plan while holding the
+object). ``REGRASP_COST`` (100 rad) exceeds any sum of joint distances a plan can have, so
+Dijkstra returns a path with the fewest transfers (regrasps = transfers - 1) and, among
+those, the smallest transfer motion. The grasps along the chosen path are then selected
+exactly, by dynamic programming over the second layer, to minimise the whole arm motion:
+home -> first pre-grasp, every transfer, every switch between the release pre-grasp and the
+next pre-grasp at an intermediate placement, and the last pre-grasp -> home.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+
+__all__ = [
+    "REGRASP_COST",
+    "NodeGrasps",
+    "GraphPath",
+    "RegraspGraph",
+    "build_regrasp_graph",
+]
+
+REGRASP_COST = 100.0
+
+
+@dataclass(frozen=True, eq=False)
+class NodeGrasps:
+    """The grasps usable at one object pose, with their key configurations.
+
+    Attributes:
+        name: node name (``"start"``, ``"goal"``, ``"p3@r1"``...).
+        role: ``"start"``, ``"goal"`` or ``"regrasp"``.
+        T_world_object: ``(4, 4)`` float, the object pose, metres.
+        backward: ``(3,)`` float unit vector, retraction direction at this pose.
+        grasp_ids: ``(k,)`` int, indices into the object's grasp set, ascending.
+        q_pregrasp, q_grasp, q_retract: ``(k, n)`` float, joint configurations (radians).
+        T_world_tcp: ``(k, 4, 4)`` float, TCP poses at the grasp key pose.
+        removed: how many grasps each check removed, in check order (e.g.
+            ``{"collision:table": 40, "ik": 12, "robot-collision": 3, "primitive": 5}``).
+        placement_index: index of the stable placement for regrasp nodes, else ``-1``.
+        position_index: index of the regrasp position for regrasp nodes, else ``-1``.
+    """
+
+    name: str
+    role: str
+    T_world_object: np.ndarray
+    backward: np.ndarray
+    grasp_ids: np.ndarray
+    q_pregrasp: np.ndarray
+    q_grasp: np.ndarray
+    q_retract: np.ndarray
+    T_world_tcp: np.ndarray
+    removed: dict[str, int] = field(default_factory=dict)
+    placement_index: int = -1
+    position_index: int = -1
+
+    def __post_init__(self) -> None:
+        for attr in (
+            "T_world_object",
+            "backward",
+            "grasp_ids",
+            "q_pregrasp",
+            "q_grasp",
+            "q_retract",
+            "T_world_tcp",
+        ):
+            arr = np.array(getattr(self, attr))
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+
+    def __len__(self) -> int:
+        return len(self.grasp_ids)
+
+    def row(self, grasp_id: int) -> int:
+        """Row of ``grasp_id`` in the per-grasp arrays."""
+        i = int(np.searchsorted(self.grasp_ids, grasp_id))
+        if i >= len(self.grasp_ids) or self.grasp_ids[i] != grasp_id:
+            raise KeyError(f"grasp {grasp_id} is not feasible at node {self.name}")
+        return i
+
+
+@dataclass(frozen=True)
+class GraphPath:
+    """Result of the search: first-layer nodes and one grasp per transfer.
+
+    Attributes:
+        nodes: names of the first-layer nodes from start to goal.
+        grasp_ids: the grasp used for each transfer ``nodes[i] -> nodes[i+1]``.
+        cost: total cost (``REGRASP_COST`` per transfer plus joint motion, radians).
+        motion: total joint-space motion of the key configurations, radians.
+    """
+
+    nodes: tuple[str, ...]
+    grasp_ids: tuple[int, ...]
+    cost: float
+    motion: float
+
+    @property
+    def regrasps(self) -> int:
+        return max(len(self.nodes) - 2, 0)
+
+
+def _shared(a: NodeGrasps, b: NodeGrasps) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    common, ia, ib = np.intersect1d(
+        a.grasp_ids, b.grasp_ids, assume_unique=True, return_indices=True
+    )
+    return common, ia, ib
+
+
+class RegraspGraph:
+    """The two layers over a list of :class:`NodeGrasps` (exactly one ``start`` and one ``goal``).
+
+    Attributes:
+        first: ``networkx.Graph`` of object poses; edge attributes ``weight``, ``shared``
+            (number of shared grasps) and ``best_grasp``.
+        second: ``networkx.Graph`` whose nodes are ``(pose name, grasp id)``; one edge per
+            shared grasp between two poses, with attribute ``weight`` (transfer motion).
+    """
+
+    def __init__(self, nodes: Sequence[NodeGrasps]) -> None:
+        self.nodes: dict[str, NodeGrasps] = {n.name: n for n in nodes}
+        roles = [n.role for n in nodes]
+        if roles.count("start") != 1 or roles.count("goal") != 1:
+            raise ValueError("a regrasp graph needs exactly one start and one goal node")
+        self.start = next(n.name for n in nodes if n.role == "start")
+        self.goal = next(n.name for n in nodes if n.role == "goal")
+        self.first = nx.Graph()
+        self.second = nx.Graph()
+        names = list(self.nodes)
+        for name in names:
+            node = self.nodes[name]
+            self.first.add_node(name, role=node.role, grasps=len(node))
+            self.second.add_nodes_from(((name, int(g)) for g in node.grasp_ids), pose=name)
+        for i, u in enumerate(names):
+            for v in names[i + 1 :]:
+                self._connect(u, v)
+
+    def _connect(self, u: str, v: str) -> None:
+        a, b = self.nodes[u], self.nodes[v]
+        common, ia, ib = _shared(a, b)
+        if len(common) == 0:
+            return
+        d = np.linalg.norm(a.q_retract[ia] - b.q_retract[ib], axis=1)
+        best = int(np.argmin(d))
+        self.first.add_edge(
+            u,
+            v,
+            weight=REGRASP_COST + float(d[best]),
+            shared=len(common),
+            best_grasp=int(common[best]),
+        )
+        self.second.add_edges_from(
+            ((u, int(g)), (v, int(g)), {"weight": float(w)}) for g, w in zip(common, d, strict=True)
+        )
+
+    # --- search -------------------------------------------------------------------------------
+    def search(self, q_home: np.ndarray) -> GraphPath | None:
+        """Dijkstra on the first layer, then the exact grasp choice along the path.
+
+        Args:
+            q_home: ``(n,)`` float, the robot's home configuration (both ends of the plan).
+
+        Returns:
+            The path, or ``None`` when the start and goal are not connected.
+        """
+        try:
+            nodes = nx.dijkstra_path(self.first, self.start, self.goal, weight="weight")
+        except nx.NetworkXNoPath:
+            return None
+        return self._choose_grasps(tuple(nodes), np.asarray(q_home, dtype=np.float64))
+
+    def _choose_grasps(self, nodes: tuple[str, ...], q_home: np.ndarray) -> GraphPath:
+        """Viterbi over the transfers of ``nodes``: one shared grasp per transfer."""
+        # Transfer i goes nodes[i] -> nodes[i+1] with a grasp in shared(i).
+        options = []  # per transfer: (grasp ids, rows in u, rows in v, transfer cost)
+        for u, v in zip(nodes[:-1], nodes[1:], strict=True):
+            a, b = self.nodes[u], self.nodes[v]
+            common, ia, ib = _shared(a, b)
+            cost = np.linalg.norm(a.q_retract[ia] - b.q_retract[ib], axis=1)
+            cost += np.linalg.norm(a.q_pregrasp[ia] - a.q_grasp[ia], axis=1)
+            cost += np.linalg.norm(a.q_grasp[ia] - a.q_retract[ia], axis=1)
+            cost += np.linalg.norm(b.q_retract[ib] - b.q_grasp[ib], axis=1)
+            cost += np.linalg.norm(b.q_grasp[ib] - b.q_pregrasp[ib], axis=1)
+            options.append((common, ia, ib, cost))
+        first = self.nodes[nodes[0]]
+        common, ia, _, cost = options[0]
+        total = cost + np.linalg.norm(first.q_pregrasp[ia] - q_home, axis=1)
+        back: list[np.ndarray] = []
+        for k in range(1, len(options)):
+            prev_common, _, prev_ib, _ = options[k - 1]
+            common, ia, _, cost = options[k]
+            w = self.nodes[nodes[k]]
+            # switching at the intermediate placement: release pre-grasp -> next pre-grasp
+            switch = np.linalg.norm(
+                w.q_pregrasp[prev_ib][:, None, :] - w.q_pregrasp[ia][None, :, :], axis=2
+            )
+            cand = total[:, None] + switch  # (prev, next)
+            arg = np.argmin(cand, axis=0)
+            back.append(arg)
+            total = cand[arg, np.arange(cand.shape[1])] + cost
+        last = self.nodes[nodes[-1]]
+        _, _, ib, _ = options[-1]
+        total = total + np.linalg.norm(last.q_pregrasp[ib] - q_home, axis=1)
+        j = int(np.argmin(total))
+        motion = float(total[j])
+        chosen = [j]
+        for arg in reversed(back):
+            chosen.append(int(arg[chosen[-1]]))
+        chosen.reverse()
+        grasp_ids = tuple(int(options[k][0][c]) for k, c in enumerate(chosen))
+        transfers = len(nodes) - 1
+        return GraphPath(nodes, grasp_ids, cost=REGRASP_COST * transfers + motion, motion=motion)
+
+
+def build_regrasp_graph(nodes: Sequence[NodeGrasps]) -> RegraspGraph:
+    """Build both layers of the regrasp graph over ``nodes``."""
+    return RegraspGraph(nodes)

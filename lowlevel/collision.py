@@ -26,6 +26,10 @@ __all__ = [
     "halfspace_geometry",
     "fcl_transform",
     "collide_pair",
+    "collide_poses",
+    "geometry_support",
+    "geometry_local_aabb",
+    "halfspace_parameters",
 ]
 
 
@@ -176,3 +180,103 @@ class CollisionScene:
             if fcl.collide(probe, b.obj, request, fcl.CollisionResult()) > 0:
                 return True
         return False
+
+
+# --- geometry extents (appended helpers) ----------------------------------------------------
+def geometry_support(geometry, directions: np.ndarray) -> np.ndarray:
+    """Support function ``h(d) = max_{x in geometry} d·x`` in the geometry's own frame.
+
+    Args:
+        geometry: an fcl geometry (``Box``, ``Sphere``, ``Halfspace``, ``BVHModel``, ...).
+        directions: ``(m, 3)`` float unit directions.
+
+    Returns:
+        ``(m,)`` float, metres; ``+inf`` where the geometry is unbounded along a direction.
+        Boxes, spheres and half-spaces are analytic; other geometries (meshes) are measured
+        with fcl queries (a distance estimate verified by exact collision tests, a few per
+        direction): an upper bound, typically within 1e-9 m.
+    """
+    d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
+    if isinstance(geometry, fcl.Box):
+        return np.abs(d) @ (np.asarray(geometry.side, dtype=np.float64) / 2.0)
+    if isinstance(geometry, fcl.Sphere):
+        return np.full(len(d), float(geometry.radius))
+    if isinstance(geometry, fcl.Halfspace):  # {x : n·x <= off}: bounded only along +n
+        n = np.asarray(geometry.n, dtype=np.float64)
+        out = np.full(len(d), np.inf)
+        along = np.abs(d @ n - 1.0) < 1e-12
+        out[along] = float(geometry.d)
+        return out
+    return np.array([_support_by_probe(geometry, di) for di in d])
+
+
+def _support_by_probe(geometry, direction: np.ndarray, tol: float = 1e-9) -> float:
+    """``max d·x`` over a bounded fcl geometry: an estimate from one fcl distance query to a
+    probe box beyond the geometry, then *verified* with exact fcl collision tests against the
+    half-space ``{x : d·x >= s}`` (``s`` is raised until nothing reaches it), so the result
+    is an upper bound, typically within ``tol`` metres."""
+    d = np.asarray(direction, dtype=np.float64)
+    body = fcl.CollisionObject(geometry, fcl.Transform())
+    geometry.computeLocalAABB()
+    c = float(d @ np.asarray(geometry.aabb_center, dtype=np.float64))
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, d)
+    x /= np.linalg.norm(x)
+    R = np.stack([x, np.cross(d, x), d], axis=1)
+    center = np.asarray(geometry.aabb_center, dtype=np.float64)
+    gap = 1.0
+    estimate = c + gap
+    while gap < 1e6:
+        side = 100.0 * gap
+        box = fcl.CollisionObject(
+            fcl.Box(side, side, side), fcl.Transform(R, center + d * (gap + side / 2.0))
+        )
+        dist = fcl.distance(body, box, fcl.DistanceRequest(), fcl.DistanceResult())
+        if dist > 0:
+            estimate = c + gap - dist
+            break
+        gap *= 10.0
+    else:
+        return float("inf")
+
+    def reaches(s: float) -> bool:  # does the geometry reach the half-space d·x >= s?
+        probe = fcl.CollisionObject(fcl.Halfspace(-d, -s), fcl.Transform())
+        return fcl.collide(body, probe, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+
+    pad = tol
+    while reaches(estimate + pad):
+        pad *= 10.0
+        if pad > 1e6:
+            return float("inf")
+    return estimate + pad
+
+
+def geometry_local_aabb(geometry) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounds ``(lo (3,), hi (3,))`` of an fcl geometry in its own frame, metres
+    (``±inf`` where unbounded). See :func:`geometry_support`."""
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    h = geometry_support(geometry, axes)
+    return -h[3:], h[:3]
+
+
+def halfspace_parameters(geometry) -> tuple[np.ndarray, float] | None:
+    """``(normal (3,), offset)`` of an fcl half-space ``{x : normal·x <= offset}`` (in its own
+    frame), or ``None`` when ``geometry`` is not a half-space."""
+    if isinstance(geometry, fcl.Halfspace):
+        return np.asarray(geometry.n, dtype=np.float64).copy(), float(geometry.d)
+    return None
+
+
+def collide_poses(geom_a, T_world_a: np.ndarray, geom_b, T_world_b: np.ndarray) -> np.ndarray:
+    """Narrow-phase tests of ``geom_a`` at each of the poses ``T_world_a`` ``(m, 4, 4)`` against
+    ``geom_b`` at ``T_world_b`` ``(4, 4)``; returns ``(m,)`` bool. Meant for the few candidates
+    a broad phase leaves: one fcl call per pose, fcl objects reused."""
+    T_a = np.asarray(T_world_a, dtype=np.float64).reshape(-1, 4, 4)
+    probe = fcl.CollisionObject(geom_a, fcl.Transform())
+    other = fcl.CollisionObject(geom_b, fcl_transform(T_world_b))
+    request = fcl.CollisionRequest()
+    out = np.zeros(len(T_a), dtype=bool)
+    for i, T in enumerate(T_a):
+        probe.setTransform(fcl.Transform(np.ascontiguousarray(T[:3, :3]), T[:3, 3].copy()))
+        out[i] = fcl.collide(probe, other, request, fcl.CollisionResult()) > 0
+    return out

@@ -1,15 +1,30 @@
-"""Grasps of a parallel gripper on an object (paper IV-A).
+"""Grasps of a parallel gripper on an object, and the antipodal grasp planner (paper IV-A).
 
-Types only for now; the planner is added below them.
+:class:`Grasp` and :class:`GraspSet` hold grasps in the object frame; :func:`plan_grasps`
+computes them from an :class:`~midlevel.objects.ObjectModel` and a
+:class:`~midlevel.gripper.Gripper`: force-closure finger-contact pairs on opposite faces, several
+hand rotations about each grasp axis, and no hand-object collision.
 """
 
 from __future__ import annotations
 
+import logging
+import math
+import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["Grasp", "GraspSet"]
+from lowlevel.errors import InputError
+
+if TYPE_CHECKING:
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+
+_log = logging.getLogger(__name__)
+
+__all__ = ["Grasp", "GraspSet", "GraspParams", "plan_grasps"]
 
 
 def _frozen(arr, dtype=np.float64) -> np.ndarray:
@@ -105,3 +120,403 @@ class GraspSet:
 
     def to_json(self) -> list[dict]:
         return [g.to_json() for g in self]
+
+
+# --------------------------------------------------------------------------------------------
+# planner
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GraspParams:
+    """Parameters of :func:`plan_grasps` (metres, radians).
+
+    Attributes:
+        mu: Coulomb friction coefficient at the finger contacts (> 0); the friction cone
+            half-angle is ``arctan(mu)``.
+        sample_spacing: mean distance between surface samples, metres; the planner draws
+            ``ceil(area / sample_spacing**2)`` samples (capped by ``max_samples``).
+        max_samples: upper bound on the number of surface samples.
+        n_rotations: hand rotations about each grasp axis, evenly spaced over ``2 pi``.
+        dedup_position_tol: two grasps whose TCPs are closer than this (metres) ...
+        dedup_angle_tol: ... and whose orientations differ by less than this geodesic angle
+            (radians) are duplicates; the better one is kept.
+        finger_clearance: extra jaw opening (metres, total over both fingers) used for the
+            hand-object collision test, so that pads touching the contacted faces do not count
+            as collisions; grasps need ``width + finger_clearance <= max_width``.
+        min_width: smallest accepted grasp width, metres (also at least the gripper's
+            ``min_width``); thinner features are not grasped.
+        com_weight: weight in ``[0, 1]`` of the centre-of-mass term in the quality score.
+        seed: seed of the surface sampling; the same seed gives the same grasps.
+    """
+
+    mu: float = 0.3
+    sample_spacing: float = 0.004
+    max_samples: int = 1000
+    n_rotations: int = 8
+    dedup_position_tol: float = 0.003
+    dedup_angle_tol: float = 0.2
+    finger_clearance: float = 0.002
+    min_width: float = 0.002
+    com_weight: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        def check(name: str, ok: bool, what: str) -> None:
+            if not ok:
+                raise InputError(f"grasp parameter {name}={getattr(self, name)!r}: {what}")
+
+        finite = {k: isinstance(getattr(self, k), int | float) and math.isfinite(getattr(self, k))
+                  for k in ("mu", "sample_spacing", "dedup_position_tol", "dedup_angle_tol",
+                            "finger_clearance", "min_width", "com_weight")}  # fmt: skip
+        for k, ok in finite.items():
+            check(k, ok, "must be a finite number")
+        check("mu", self.mu > 0, "friction coefficient must be > 0")
+        check("sample_spacing", self.sample_spacing > 0, "must be > 0 metres")
+        check("max_samples", int(self.max_samples) >= 1, "must be >= 1")
+        check("n_rotations", int(self.n_rotations) >= 1, "must be >= 1")
+        check("dedup_position_tol", self.dedup_position_tol >= 0, "must be >= 0 metres")
+        check("dedup_angle_tol", self.dedup_angle_tol >= 0, "must be >= 0 radians")
+        check("finger_clearance", self.finger_clearance >= 0, "must be >= 0 metres")
+        check("min_width", self.min_width >= 0, "must be >= 0 metres")
+        check("com_weight", 0 <= self.com_weight <= 1, "must lie in [0, 1]")
+
+    @property
+    def friction_angle(self) -> float:
+        """Friction cone half-angle ``arctan(mu)``, radians."""
+        return math.atan(self.mu)
+
+
+def sample_surface(
+    vertices: np.ndarray, faces: np.ndarray, count: int, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Area-weighted uniform random points on a triangle mesh.
+
+    Args:
+        vertices: ``(n, 3)`` float; faces: ``(m, 3)`` int.
+        count: number of points.
+        seed: seed of the ``numpy`` generator.
+
+    Returns:
+        points ``(count, 3)`` float and the index ``(count,)`` int of the face of each.
+    """
+    tri = vertices[faces]
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(faces), size=count, p=areas / areas.sum())
+    r1, r2 = rng.random((2, count))
+    s1 = np.sqrt(r1)
+    a, b, c = (1.0 - s1), s1 * (1.0 - r2), s1 * r2
+    t = tri[face]
+    points = a[:, None] * t[:, 0] + b[:, None] * t[:, 1] + c[:, None] * t[:, 2]
+    return points, face
+
+
+def first_ray_hits(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    triangles: np.ndarray,
+    t_min: float = 0.0,
+    chunk_pairs: int = 1 << 20,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest ray-triangle hits (Moller-Trumbore, vectorised over rays x triangles).
+
+    Args:
+        origins: ``(n, 3)`` float ray origins; directions: ``(n, 3)`` float unit directions.
+        triangles: ``(m, 3, 3)`` float triangle corners.
+        t_min: hits closer than this distance (metres) are ignored.
+        chunk_pairs: rays are processed in chunks of about this many ray-triangle pairs.
+
+    Returns:
+        distance ``(n,)`` float (``inf`` for a miss) and face index ``(n,)`` int (``-1``).
+    """
+    origins = np.asarray(origins, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    v0 = triangles[:, 0]
+    e1 = triangles[:, 1] - v0
+    e2 = triangles[:, 2] - v0
+    n, m = len(origins), len(triangles)
+    t_out = np.full(n, np.inf)
+    f_out = np.full(n, -1, dtype=np.int64)
+    step = max(1, chunk_pairs // max(m, 1))
+    tol = 1e-9
+    for lo in range(0, n, step):
+        o = origins[lo : lo + step, None, :]
+        d = directions[lo : lo + step, None, :]
+        pvec = np.cross(d, e2)  # (r, m, 3)
+        det = np.einsum("mk,rmk->rm", e1, pvec)
+        ok = np.abs(det) > 1e-18
+        inv = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+        tvec = o - v0
+        u = np.einsum("rmk,rmk->rm", tvec, pvec) * inv
+        qvec = np.cross(tvec, e1)
+        v = np.einsum("rk,rmk->rm", d[:, 0], qvec) * inv
+        t = np.einsum("mk,rmk->rm", e2, qvec) * inv
+        ok &= (u >= -tol) & (v >= -tol) & (u + v <= 1.0 + tol) & (t > t_min)
+        t = np.where(ok, t, np.inf)
+        best = np.argmin(t, axis=1)
+        tb = t[np.arange(len(t)), best]
+        t_out[lo : lo + step] = tb
+        f_out[lo : lo + step] = np.where(np.isfinite(tb), best, -1)
+    return t_out, f_out
+
+
+def _approach_frames(y: np.ndarray, n_rotations: int) -> np.ndarray:
+    """Rotations ``(n, r, 3, 3)`` whose y column is ``y`` (n, 3) and whose z columns turn
+    about it in ``r`` even steps, starting from the projection of ``-z`` (a top-down approach
+    in the object frame), or of ``+x`` when ``y`` is within 8 degrees of vertical."""
+    vertical = np.abs(y[:, 2]) > 0.99
+    ref = np.where(vertical[:, None], np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0]))
+    z0 = ref - np.sum(ref * y, axis=1, keepdims=True) * y
+    z0 /= np.linalg.norm(z0, axis=1, keepdims=True)
+    w0 = np.cross(y, z0)
+    theta = 2.0 * np.pi * np.arange(n_rotations) / n_rotations
+    z = np.cos(theta)[None, :, None] * z0[:, None] + np.sin(theta)[None, :, None] * w0[:, None]
+    yy = np.broadcast_to(y[:, None], z.shape)
+    x = np.cross(yy, z)
+    return np.stack([x, yy, z], axis=-1)
+
+
+def _dedup(
+    centres: np.ndarray, R: np.ndarray, order: np.ndarray, pos_tol: float, ang_tol: float
+) -> np.ndarray:
+    """Greedy non-maximum suppression of near-duplicate grasps.
+
+    Args:
+        centres: ``(p, 3)`` TCP positions of the contact pairs.
+        R: ``(p, r, 3, 3)`` orientations of each pair's ``r`` rotations.
+        order: ``(p * r,)`` flat candidate indices, best first.
+
+    Returns:
+        kept flat candidate indices ``(k,)``, in ``order``.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.spatial import cKDTree
+
+    p, r = R.shape[:2]
+    total = p * r
+    if total == 0:
+        return order[:0]
+    pairs = cKDTree(centres).query_pairs(pos_tol, output_type="ndarray") if pos_tol > 0 else None
+    pairs = np.zeros((0, 2), dtype=np.int64) if pairs is None else pairs.astype(np.int64)
+    pairs = np.concatenate([pairs, np.repeat(np.arange(p)[:, None], 2, axis=1)])  # self pairs
+    # rotation angle of every (rotation of i, rotation of j) combination
+    cos_thr = 1.0 + 2.0 * math.cos(ang_tol)
+    rows, cols = [], []
+    chunk = max(1, (1 << 20) // (r * r))
+    for lo in range(0, len(pairs), chunk):
+        pi, pj = pairs[lo : lo + chunk, 0], pairs[lo : lo + chunk, 1]
+        tr = np.einsum("aikl,ajkl->aij", R[pi], R[pj])  # trace(Ri^T Rj)
+        hit = tr >= cos_thr - 1e-12
+        a, ki, kj = np.nonzero(hit)
+        ci, cj = pi[a] * r + ki, pj[a] * r + kj
+        keep = ci != cj
+        rows.append(ci[keep])
+        cols.append(cj[keep])
+    rows_a = np.concatenate(rows)
+    cols_a = np.concatenate(cols)
+    adj = coo_matrix(
+        (np.ones(2 * len(rows_a), dtype=bool), (np.r_[rows_a, cols_a], np.r_[cols_a, rows_a])),
+        shape=(total, total),
+    ).tocsr()
+    suppressed = np.zeros(total, dtype=bool)
+    has_dup = np.diff(adj.indptr) > 0
+    kept = []
+    indptr, indices = adj.indptr, adj.indices
+    for c in order.tolist():
+        if suppressed[c]:
+            continue
+        kept.append(c)
+        if has_dup[c]:
+            suppressed[indices[indptr[c] : indptr[c + 1]]] = True
+    return np.asarray(kept, dtype=np.int64)
+
+
+def _hand_collides(
+    T_object_tcp: np.ndarray,
+    widths: np.ndarray,
+    obj_vertices: np.ndarray,
+    obj_faces: np.ndarray,
+    gripper: Gripper,
+    chunk: int = 4096,
+) -> np.ndarray:
+    """Whether the hand at each TCP pose ``(n, 4, 4)`` and jaw width ``(n,)`` touches the object.
+
+    Batched screening first: the object's bounding box in each TCP frame (one matrix product
+    over all poses) is compared with each part's bounding box in the TCP frame; a part whose
+    box does not overlap is free. Only overlapping part poses go through fcl's narrow phase
+    (boxes as solid primitives, other parts as BVH meshes), stopping at the first colliding
+    part of a pose.
+    """
+    import fcl
+
+    from lowlevel.collision import mesh_geometry
+
+    n = len(widths)
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    k = len(gripper.parts)
+    # object bounding box in every TCP frame: (n, 3) lo / hi
+    obj_lo = np.empty((n, 3))
+    obj_hi = np.empty((n, 3))
+    for a in range(0, n, chunk):
+        R = T_object_tcp[a : a + chunk, :3, :3]
+        t = T_object_tcp[a : a + chunk, :3, 3]
+        m = len(R)
+        local = (obj_vertices @ R.transpose(1, 0, 2).reshape(3, 3 * m)).reshape(-1, m, 3)
+        shift = np.einsum("nj,nji->ni", t, R)
+        obj_lo[a : a + m] = local.min(axis=0) - shift
+        obj_hi[a : a + m] = local.max(axis=0) - shift
+    # part bounding boxes in the TCP frame at zero width; the fingers then move along y
+    part_lo = np.empty((k, 3))
+    part_hi = np.empty((k, 3))
+    signs = np.array([p.finger_sign for p in gripper.parts], dtype=np.float64)
+    for i, part in enumerate(gripper.parts):
+        T = part.T_tcp_part_closed
+        v = part.vertices @ T[:3, :3].T + T[:3, 3]
+        part_lo[i], part_hi[i] = v.min(axis=0), v.max(axis=0)
+    shift_y = np.zeros((n, k, 3))
+    shift_y[..., 1] = (widths[:, None] / 2.0) * signs
+    lo = part_lo + shift_y
+    hi = part_hi + shift_y
+    overlap = np.all((lo <= obj_hi[:, None]) & (hi >= obj_lo[:, None]), axis=-1)  # (n, k)
+
+    todo = np.nonzero(overlap.any(axis=1))[0]
+    T_parts = T_object_tcp[todo, None] @ gripper.part_poses(widths[todo])  # (t, k, 4, 4)
+    obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces), fcl.Transform())
+    request = fcl.CollisionRequest()
+    probes = [
+        fcl.CollisionObject(
+            fcl.Box(*p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces),
+            fcl.Transform(),
+        )
+        for p in gripper.parts
+    ]
+    # test first the parts that collided most so far (only the speed depends on the order)
+    hits = np.zeros(k, dtype=np.int64)
+    part_order = list(range(k))
+    calls = 0
+    for row, i in enumerate(todo.tolist()):
+        if row % 128 == 0:
+            part_order = np.argsort(-hits, kind="stable").tolist()
+        for j in part_order:
+            if not overlap[i, j]:
+                continue
+            calls += 1
+            probe = probes[j]
+            T = T_parts[row, j]
+            probe.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+            if fcl.collide(probe, obj, request, fcl.CollisionResult()) > 0:
+                out[i] = True
+                hits[j] += 1
+                break
+    _log.debug("hand collision: %d poses, %d screened free, %d fcl calls", n, n - len(todo), calls)
+    return out
+
+
+def plan_grasps(
+    obj: ObjectModel, gripper: Gripper, params: GraspParams | None = None
+) -> GraspSet:
+    """Force-closure, collision-free parallel-jaw grasps of ``obj`` (paper IV-A).
+
+    Steps, all batched over arrays:
+
+    1. draw ``ceil(area / sample_spacing**2)`` (at most ``max_samples``) surface points with the
+       seeded generator, area-weighted;
+    2. cast a ray from each point ``p`` along its inward normal ``-n_p``; the first exit ``q``
+       is the opposite contact, the jaw width is ``|p - q|``;
+    3. keep pairs in two-contact force closure: the contact line lies inside the friction cone
+       at both contacts (angle between the inward normal and the line ``<= arctan(mu)``), and
+       ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``;
+    4. put the TCP at the midpoint, the jaw axis ``y`` along ``p - q`` (so ``p`` touches the
+       ``+y`` finger, both contacts sit at the centre of the pads, ``y = ±width/2``), and turn
+       the approach ``z`` about ``y`` in ``n_rotations`` even steps;
+    5. drop near-duplicates (greedy, best quality first; ``dedup_position_tol`` and
+       ``dedup_angle_tol``), then drop grasps whose hand, at ``width + finger_clearance``,
+       collides with the object (fcl).
+
+    Quality (in ``[0, 1]``): ``(1 - com_weight) * margin + com_weight * centring`` where
+    ``margin = 1 - max_angle / arctan(mu)`` is the friction-cone margin of the worse contact
+    and ``centring = 1 - min(1, d / r)`` with ``d`` the distance from the centre of mass to
+    the grasp axis (the lever arm of gravity about it) and ``r`` half the bounding-box
+    diagonal.
+
+    Grasps are sorted by quality (descending), then lexicographically by ``T_object_tcp``; the
+    result is deterministic for a given ``params.seed``. An object with no valid grasp gives
+    an empty :class:`GraspSet`.
+    """
+    params = GraspParams() if params is None else params
+    t_start = time.perf_counter()
+    V = np.asarray(obj.vertices, dtype=np.float64)
+    F = np.asarray(obj.faces, dtype=np.int64)
+    tri = V[F]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = float(0.5 * np.linalg.norm(cross, axis=1).sum())
+    face_normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
+    count = int(min(params.max_samples, max(1, math.ceil(area / params.sample_spacing**2))))
+
+    # 1-2: samples and opposite contacts
+    P, fp = sample_surface(V, F, count, params.seed)
+    Np = face_normals[fp]
+    w_lo = max(params.min_width, gripper.min_width)
+    t_hit, fq = first_ray_hits(P, -Np, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9)
+    hit = fq >= 0
+    P, Np, fq, width = P[hit], Np[hit], fq[hit], t_hit[hit]
+    Q = P - width[:, None] * Np
+    Nq = face_normals[fq]
+
+    # 3: force closure and stroke
+    line = (Q - P) / width[:, None]  # from p towards q
+    ang_p = np.arccos(np.clip(np.sum(-Np * line, axis=1), -1.0, 1.0))
+    ang_q = np.arccos(np.clip(np.sum(-Nq * -line, axis=1), -1.0, 1.0))
+    ang = np.maximum(ang_p, ang_q)
+    fc = ang <= params.friction_angle
+    stroke = (width >= w_lo) & (width + params.finger_clearance <= gripper.max_width + 1e-12)
+    ok = fc & stroke
+    P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
+    n_pairs = len(width)
+
+    # 4: frames and quality
+    y = (P - Q) / width[:, None]
+    centre = 0.5 * (P + Q)
+    R = _approach_frames(y, params.n_rotations)  # (p, r, 3, 3)
+    margin = 1.0 - ang / params.friction_angle
+    rel = obj.center_of_mass - centre
+    lever = np.linalg.norm(rel - np.sum(rel * y, axis=1, keepdims=True) * y, axis=1)
+    radius = 0.5 * float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    centring = 1.0 - np.minimum(1.0, lever / radius)
+    quality = np.clip((1 - params.com_weight) * margin + params.com_weight * centring, 0.0, 1.0)
+
+    # 5: dedup (best first) then collision
+    r = params.n_rotations
+    q_flat = np.repeat(quality, r)
+    order = np.lexsort((np.arange(n_pairs * r), -q_flat))
+    kept = _dedup(centre, R, order, params.dedup_position_tol, params.dedup_angle_tol)
+    pair = kept // r
+    T = np.zeros((len(kept), 4, 4))
+    T[:, :3, :3] = R.reshape(-1, 3, 3)[kept]
+    T[:, :3, 3] = centre[pair]
+    T[:, 3, 3] = 1.0
+    collides = _hand_collides(T, width[pair] + params.finger_clearance, V, F, gripper)
+    sel = np.nonzero(~collides)[0]
+    pair, T = pair[sel], T[sel]
+
+    # deterministic order: quality desc, then the pose entries
+    keys = [T[:, i, j] for i in (2, 1, 0) for j in (3, 2, 1, 0)][::-1]
+    final = np.lexsort((*keys[::-1], -quality[pair]))
+    pair, T = pair[final], T[final]
+    out = GraspSet(
+        T_object_tcp=T,
+        widths=width[pair],
+        contacts=np.stack([P[pair], Q[pair]], axis=1),
+        normals=np.stack([Np[pair], Nq[pair]], axis=1),
+        quality=quality[pair],
+        gripper=gripper.name,
+        mu=params.mu,
+    )
+    _log.debug(
+        "plan_grasps %s/%s: %d samples, %d hits, %d force-closure pairs, %d candidates, "
+        "%d after dedup, %d collision-free, %.3f s",
+        obj.name, gripper.name, count, int(hit.sum()), n_pairs, n_pairs * r, len(kept),
+        len(out), time.perf_counter() - t_start,
+    )  # fmt: skip
+    return out

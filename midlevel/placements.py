@@ -1,15 +1,42 @@
 """Stable placements of an object on a table and the grasps accessible in each (paper IV-B).
 
-Types only for now; the planner is added below them.
+The planner works in two steps:
+
+1. :func:`stable_placements` merges the convex hull's coplanar triangles into facets and keeps
+   each facet on which the object can stand (its centre of mass projects inside the facet with
+   some margin);
+2. :func:`associate_grasps` poses every grasp of a :class:`~midlevel.grasps.GraspSet` in every
+   placement and keeps those whose hand touches neither the table nor the obstacles of a
+   :class:`~lowlevel.collision.CollisionScene`, in batched numpy with an fcl narrow phase only
+   on the few candidates a broad phase cannot clear.
+
+:func:`plan_placements` chains them; :func:`placement_at` moves a placement on the table.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-__all__ = ["Placement"]
+from lowlevel.errors import InputError, MidLevelError
+from lowlevel.transform import make_transform, rotation_about_axis
+
+__all__ = [
+    "Placement",
+    "PlacementParams",
+    "AssociationReport",
+    "stable_placements",
+    "associate_grasps",
+    "associate_grasps_report",
+    "plan_placements",
+    "placement_at",
+    "TABLE",
+]
+
+#: The reason name under which the table plane ``z = 0`` is reported.
+TABLE = "table"
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,3 +78,494 @@ class Placement:
             "drop_probability": float(self.drop_probability),
             "grasps": list(self.grasp_ids),
         }
+
+
+# --- parameters ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlacementParams:
+    """Parameters of the placement planner (every field enters the cache key).
+
+    Attributes:
+        min_margin: metres; a facet is a stable support when the centre of mass projects
+            inside it at least this far from its nearest edge (default 2 mm).
+        coplanar_tol: radians; convex-hull triangles whose outward normals lie within this
+            angle of a facet's seed triangle (the largest unassigned one) join that facet
+            (default 0.01 rad, about 0.6 degrees, which absorbs mesh noise).
+        table: reject grasps whose hand reaches below the table plane ``z = 0``.
+        open_width_check: also test the hand fully open (``gripper.max_width``): a grasp is
+            kept only when the hand is collision-free at its jaw width *and* fully open, the
+            way it approaches and leaves.
+        table_tolerance: metres; a hand point is below the table when ``z < -table_tolerance``
+            (so fingertips exactly on the table surface are accepted).
+    """
+
+    min_margin: float = 0.002
+    coplanar_tol: float = 0.01
+    table: bool = True
+    open_width_check: bool = True
+    table_tolerance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if not (self.min_margin >= 0.0 and np.isfinite(self.min_margin)):
+            raise InputError(f"PlacementParams.min_margin must be >= 0 m, got {self.min_margin}")
+        if not (0.0 <= self.coplanar_tol < np.pi / 2):
+            raise InputError(
+                f"PlacementParams.coplanar_tol must be in [0, pi/2) rad, got {self.coplanar_tol}"
+            )
+        if not (self.table_tolerance >= 0.0):
+            raise InputError(
+                f"PlacementParams.table_tolerance must be >= 0 m, got {self.table_tolerance}"
+            )
+
+
+# --- stable placements -----------------------------------------------------------------------
+def _convex_polygon_2d(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull ``(k, 2)`` of ``(m, 2)`` points (monotone chain)."""
+    pts = np.unique(np.round(points, 12), axis=0)  # lexicographic order, duplicates removed
+    if len(pts) < 3:
+        return pts
+
+    def half(seq: np.ndarray) -> list[np.ndarray]:
+        chain: list[np.ndarray] = []
+        for p in seq:
+            while len(chain) >= 2:
+                a, b = chain[-2], chain[-1]
+                if (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) > 1e-18:
+                    break
+                chain.pop()
+            chain.append(p)
+        return chain
+
+    lower = half(pts)
+    upper = half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
+    """Signed distance (positive inside) from ``point`` (2,) to the boundary of the convex CCW
+    ``polygon`` (k, 2): the smallest distance to an edge's supporting line."""
+    if len(polygon) < 3:
+        return -np.inf
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    lengths = np.linalg.norm(edges, axis=1)
+    ok = lengths > 1e-15
+    inward = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
+    return float(np.min(np.sum((point - polygon[ok]) * inward, axis=1)))
+
+
+def _solid_angle(polygon_3d: np.ndarray, apex: np.ndarray) -> float:
+    """Solid angle (steradians) of a planar convex polygon ``(k, 3)`` seen from ``apex`` (3,),
+    by a triangle fan and the Van Oosterom-Strackee formula."""
+    if len(polygon_3d) < 3:
+        return 0.0
+    a = polygon_3d[0] - apex
+    b = polygon_3d[1:-1] - apex
+    c = polygon_3d[2:] - apex
+    la, lb, lc = np.linalg.norm(a), np.linalg.norm(b, axis=1), np.linalg.norm(c, axis=1)
+    num = np.abs(np.einsum("j,ij->i", a, np.cross(b, c)))
+    den = la * lb * lc + (b @ a) * lc + (c @ a) * lb + np.sum(b * c, axis=1) * la
+    return float(np.sum(2.0 * np.arctan2(num, den)))
+
+
+def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def _resting_pose(n: np.ndarray, offset: float, com: np.ndarray) -> np.ndarray:
+    """``T_world_object`` (4, 4) with the object's support plane ``n·x = offset`` on ``z = 0``,
+    ``n`` pointing down, the centre of mass above the origin and the yaw fixed so that the
+    object's x axis (its y axis when x is within ~25 degrees of ``n``) points along world +x
+    once projected on the table."""
+    axis = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x_w = axis - (axis @ n) * n
+    x_w /= np.linalg.norm(x_w)
+    z_w = -n
+    y_w = np.cross(z_w, x_w)
+    R = np.stack([x_w, y_w, z_w])  # rows: world axes in object coordinates
+    t = -R @ com
+    t[2] = offset  # lowest point of the object: -max(n·v) + offset = 0
+    return make_transform(R, t)
+
+
+def _object_mesh(obj):
+    mesh = getattr(obj, "mesh", None)
+    if mesh is None or len(getattr(mesh, "faces", ())) == 0:
+        raise InputError(
+            f"object {getattr(obj, 'name', obj)!r} has no mesh to compute placements from"
+        )
+    return mesh
+
+
+def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
+    """The stable resting poses of ``obj`` on a horizontal table (paper IV-B).
+
+    The convex hull's triangles are merged into facets: triangles are taken largest first and
+    each unassigned one seeds a facet that collects every unassigned triangle whose normal is
+    within ``params.coplanar_tol`` of the seed's (on a convex hull, equal normals mean the same
+    face, so no adjacency test is needed). A facet's plane has the area-weighted mean normal
+    ``n`` and touches the hull (offset ``max n·v`` over the hull vertices), so in the placement
+    no vertex is below ``z = 0``. Its support polygon is the 2-D convex hull of its triangles'
+    vertices projected on that plane. The facet is stable when the centre of mass projects
+    inside the polygon with ``margin >= params.min_margin``.
+
+    ``drop_probability`` is a quasi-static estimate: the solid angle the facet polygon subtends
+    at the centre of mass (the share of drop directions whose ray from the centre of mass
+    exits through that facet), normalised over the stable facets so that they sum to 1.
+
+    Each placement has the support facet on ``z = 0``, the centre of mass straight above the
+    world origin and the yaw fixed so that the object's x axis, projected on the table, points
+    along world +x (its y axis when x is within about 25 degrees of the facet normal).
+    Placements are sorted by drop probability, then margin (both descending), then by the
+    facet normal, with values rounded so that the order is reproducible.
+
+    Args:
+        obj: an :class:`~midlevel.objects.ObjectModel` (``mesh``, ``center_of_mass``).
+        params: planner parameters, defaults to :class:`PlacementParams()`.
+
+    Returns:
+        The stable placements with empty ``grasp_ids``.
+
+    Raises:
+        InputError: the object has no usable mesh (e.g. flat, so it has no convex hull).
+        MidLevelError: no facet of the hull is stable.
+    """
+    params = PlacementParams() if params is None else params
+    mesh = _object_mesh(obj)
+    try:
+        hull = mesh.convex_hull
+        normals = np.asarray(hull.face_normals, dtype=np.float64)
+        areas = np.asarray(hull.area_faces, dtype=np.float64)
+        vertices = np.asarray(hull.vertices, dtype=np.float64)
+        faces = np.asarray(hull.faces, dtype=np.int64)
+    except Exception as exc:  # qhull refuses flat or degenerate input
+        raise InputError(
+            f"object {getattr(obj, 'name', '?')!r}: cannot compute its convex hull ({exc})"
+        ) from None
+    if len(faces) < 4:
+        raise InputError(f"object {getattr(obj, 'name', '?')!r}: degenerate convex hull")
+    com = np.asarray(obj.center_of_mass, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(com)):
+        raise InputError(f"object {getattr(obj, 'name', '?')!r}: its centre of mass is not finite")
+
+    labels = np.full(len(faces), -1, dtype=np.int64)
+    cos_tol = np.cos(params.coplanar_tol)
+    n_facets = 0
+    for seed in np.argsort(-areas, kind="stable"):
+        if labels[seed] >= 0:
+            continue
+        members = (labels < 0) & (normals @ normals[seed] >= cos_tol)
+        labels[members] = n_facets
+        n_facets += 1
+
+    candidates = []
+    for k in range(n_facets):
+        members = labels == k
+        n = areas[members] @ normals[members]
+        norm = np.linalg.norm(n)
+        if norm < 1e-15:
+            continue
+        n /= norm
+        offset = float(np.max(vertices @ n))
+        u, v = _plane_basis(n)
+        pts = vertices[np.unique(faces[members])]
+        polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))
+        margin = _polygon_margin(polygon, np.array([com @ u, com @ v]))
+        if margin < params.min_margin:
+            continue
+        polygon_3d = polygon[:, :1] * u + polygon[:, 1:] * v + offset * n
+        candidates.append((n, offset, margin, _solid_angle(polygon_3d, com)))
+    if not candidates:
+        raise MidLevelError(
+            f"object {getattr(obj, 'name', '?')!r}: no stable placement (no convex-hull facet "
+            f"holds the centre of mass with margin >= {params.min_margin:g} m)"
+        )
+    total = sum(c[3] for c in candidates)
+    placements = [
+        Placement(
+            T_world_object=_resting_pose(n, offset, com),
+            margin=margin,
+            grasp_ids=(),
+            drop_probability=omega / total if total > 0 else 1.0 / len(candidates),
+            facet_normal=n,
+        )
+        for n, offset, margin, omega in candidates
+    ]
+    placements.sort(
+        key=lambda p: (
+            -round(p.drop_probability, 9),
+            -round(p.margin, 9),
+            tuple(np.round(p.facet_normal, 6)),
+        )
+    )
+    return placements
+
+
+# --- grasp association -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class AssociationReport:
+    """Why grasps were removed from one placement.
+
+    Attributes:
+        n_grasps: grasps tested.
+        grasp_ids: the accessible grasps (ascending indices into the grasp set).
+        removed_by: reason -> number of grasps whose hand collides with it, where a reason is
+            :data:`TABLE` or an obstacle body name; a grasp blocked by several reasons counts
+            under each. Reasons that removed nothing are absent.
+        removed_open_only: reason -> how many of those collide only with the jaws fully open.
+    """
+
+    n_grasps: int
+    grasp_ids: tuple[int, ...]
+    removed_by: dict[str, int] = field(default_factory=dict)
+    removed_open_only: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def n_accessible(self) -> int:
+        return len(self.grasp_ids)
+
+    def summary(self) -> str:
+        """One line, e.g. ``"12/96 grasps accessible; removed by block1: 84, table: 30"``."""
+        head = f"{self.n_accessible}/{self.n_grasps} grasps accessible"
+        if not self.removed_by:
+            return head
+        parts = [f"{k}: {v}" for k, v in sorted(self.removed_by.items(), key=lambda kv: -kv[1])]
+        return f"{head}; removed by " + ", ".join(parts)
+
+
+def _hull_vertices(vertices: np.ndarray) -> np.ndarray:
+    """The convex-hull vertices of a point set (all points when qhull refuses, e.g. flat)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    v = np.asarray(vertices, dtype=np.float64)
+    try:
+        return v[ConvexHull(v).vertices]
+    except (QhullError, ValueError):
+        return v
+
+
+def _local_box(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre ``(3,)`` and half extents ``(3,)`` of the axis-aligned bounds of ``vertices``."""
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    return (lo + hi) / 2.0, (hi - lo) / 2.0
+
+
+def associate_grasps_report(
+    placements: Sequence[Placement],
+    grasps,
+    gripper,
+    obstacles=None,
+    table: bool = True,
+    check_open: bool = True,
+    table_tolerance: float = 1e-6,
+) -> tuple[list[Placement], list[AssociationReport]]:
+    """:func:`associate_grasps` plus, per placement, an :class:`AssociationReport` saying which
+    reason (the table or which obstacle) removed how many grasps.
+
+    Method, all batched over placements x grasps with numpy:
+
+    * every gripper part is posed in the world, ``T_world_part = T_world_object @ T_object_tcp
+      @ T_tcp_part(width)``, at the grasp's jaw width and, when ``check_open``, fully open
+      (only the fingers move, so the fixed parts are tested once);
+    * the table (and any half-space body of ``obstacles``) is tested exactly by the lowest
+      point of each part along the plane normal: the minimum of a linear function over a mesh
+      is reached at a vertex of its convex hull, so the hull vertices give the exact answer
+      for convex and non-convex parts alike;
+    * other obstacle bodies get a broad phase first: the part's local bounding box, expressed
+      in the body's frame, is bounded by an axis-aligned box (centre ``R c + t``, half extents
+      ``|R| h``) compared with the body's own (conservative); fcl's narrow phase (box primitives for box
+      parts, BVH meshes otherwise) then runs only on the survivors.
+
+    Attribution: the table is tested first and the grasps it removes are not tested against
+    mesh or box obstacles; every obstacle is then tested on all the remaining grasps, so a
+    grasp blocked by two obstacles counts under both in :attr:`AssociationReport.removed_by`
+    (half-space bodies, being cheap, are tested on every grasp).
+
+    Args:
+        placements: placements (``T_world_object``), e.g. from :func:`stable_placements`.
+        grasps: the object's :class:`~midlevel.grasps.GraspSet`.
+        gripper: the :class:`~midlevel.gripper.Gripper` the grasps were planned for.
+        obstacles: a :class:`~lowlevel.collision.CollisionScene` of obstacle bodies in the world,
+            or ``None``. The object itself must not be one of them.
+        table: test against the table plane ``z = 0`` (reported as :data:`TABLE`).
+        check_open: also test the hand at ``gripper.max_width``.
+        table_tolerance: metres; below the table means ``z < -table_tolerance``.
+
+    Returns:
+        ``(placements with grasp_ids filled, reports)``, both in the input order.
+    """
+    from lowlevel.collision import (
+        box_geometry,
+        collide_poses,
+        geometry_local_aabb,
+        halfspace_parameters,
+        mesh_geometry,
+    )
+    from lowlevel.transform import invert
+
+    placements = list(placements)
+    if not placements:
+        return [], []
+    if getattr(grasps, "gripper", gripper.name) != gripper.name:
+        raise InputError(
+            f"grasps were planned for gripper {grasps.gripper!r}, not {gripper.name!r}"
+        )
+    n = len(grasps)
+    P = len(placements)
+    T_wo = np.stack([p.T_world_object for p in placements])  # (P, 4, 4)
+    T_wt = np.matmul(T_wo[:, None], grasps.T_object_tcp[None])  # (P, n, 4, 4)
+
+    parts = gripper.parts
+    closed = gripper.part_poses(np.asarray(grasps.widths)) if n else np.zeros((0, len(parts), 4, 4))
+    configs: list[tuple[int, np.ndarray, bool]] = []  # (part index, (P, n, 4, 4), open?)
+    for j in range(len(parts)):
+        configs.append((j, np.matmul(T_wt, closed[None, :, j]), False))
+    if check_open:
+        opened = gripper.part_poses(float(gripper.max_width))
+        for j, part in enumerate(parts):
+            if part.finger_sign != 0:
+                configs.append((j, np.matmul(T_wt, opened[j]), True))
+
+    hull_v = [_hull_vertices(p.vertices) for p in parts]
+    boxes = [_local_box(np.asarray(p.vertices, dtype=np.float64)) for p in parts]
+    hits: dict[tuple[str, bool], np.ndarray] = {}
+
+    def mark(reason: str, is_open: bool, mask: np.ndarray) -> None:
+        key = (reason, is_open)
+        hits[key] = hits.get(key, np.zeros((P, n), dtype=bool)) | mask
+
+    def below(T: np.ndarray, V: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+        """(P, n) bool: some part vertex x has normal·x <= offset (world frame)."""
+        a = np.matmul(normal, T[..., :3, :3])  # (P, n, 3): the normal in the part frame
+        h = np.matmul(a, V.T).min(axis=-1) + T[..., :3, 3] @ normal
+        return h <= offset
+
+    if table:
+        up = np.array([0.0, 0.0, 1.0])
+        for j, T, is_open in configs:
+            mark(TABLE, is_open, below(T, hull_v[j], up, -float(table_tolerance) - 1e-300))
+
+    if obstacles is not None and n:
+        part_geoms = [
+            box_geometry(p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces)
+            for p in parts
+        ]
+        # grasps the table removes are not tested against obstacle meshes (the costly part)
+        skip = np.zeros((P, n), dtype=bool)
+        for (reason, _), mask in hits.items():
+            if reason == TABLE:
+                skip |= mask
+        for name in obstacles.names:
+            body = obstacles.body(name)
+            T_wb = np.asarray(body.T_world_body, dtype=np.float64)
+            hs = halfspace_parameters(body.geometry)
+            if hs is not None:
+                n_w = T_wb[:3, :3] @ hs[0]
+                d_w = hs[1] + n_w @ T_wb[:3, 3]
+                for j, T, is_open in configs:
+                    mark(name, is_open, below(T, hull_v[j], n_w, d_w))
+                continue
+            lo, hi = geometry_local_aabb(body.geometry)
+            pad = 1e-7 + 1e-9 * float(np.max(np.abs(np.concatenate([lo, hi]))))
+            T_bw = invert(T_wb)
+            for j, T, is_open in configs:
+                # the part's local box in the body frame: centre and half extents |R| h
+                R_bp = np.matmul(T_bw[:3, :3], T[..., :3, :3])  # (P, n, 3, 3)
+                center = np.matmul(R_bp, boxes[j][0]) + (T[..., :3, 3] @ T_bw[:3, :3].T)
+                center += T_bw[:3, 3]
+                half = np.matmul(np.abs(R_bp), boxes[j][1])
+                cand = np.all(center + half >= lo - pad, axis=-1)
+                cand &= np.all(center - half <= hi + pad, axis=-1)
+                cand &= ~skip
+                for key in ((name, False), (name, True)):
+                    if key in hits:  # already blocked by this body: nothing to learn
+                        cand &= ~hits[key]
+                idx = np.nonzero(cand)
+                if len(idx[0]) == 0:
+                    continue
+                found = collide_poses(part_geoms[j], T[idx], body.geometry, T_wb)
+                mask = np.zeros((P, n), dtype=bool)
+                mask[idx[0][found], idx[1][found]] = True
+                mark(name, is_open, mask)
+
+    removed = np.zeros((P, n), dtype=bool)
+    for mask in hits.values():
+        removed |= mask
+    reasons = sorted({r for r, _ in hits})
+    out, reports = [], []
+    for p, placement in enumerate(placements):
+        ids = tuple(int(i) for i in np.flatnonzero(~removed[p]))
+        by, open_only = {}, {}
+        for r in reasons:
+            c = hits.get((r, False), np.zeros((P, n), dtype=bool))[p]
+            o = hits.get((r, True), np.zeros((P, n), dtype=bool))[p]
+            if (c | o).any():
+                by[r] = int((c | o).sum())
+            if (o & ~c).any():
+                open_only[r] = int((o & ~c).sum())
+        out.append(replace(placement, grasp_ids=ids))
+        reports.append(AssociationReport(n, ids, by, open_only))
+    return out, reports
+
+
+def associate_grasps(
+    placements: Sequence[Placement],
+    grasps,
+    gripper,
+    obstacles=None,
+    table: bool = True,
+    check_open: bool = True,
+    table_tolerance: float = 1e-6,
+) -> list[Placement]:
+    """The same placements with ``grasp_ids`` set to the grasps whose hand touches neither the
+    table (``z < -table_tolerance``) nor any obstacle body, at the grasp's jaw width and, when
+    ``check_open``, fully open. See :func:`associate_grasps_report` for the method and for the
+    reasons grasps were removed."""
+    return associate_grasps_report(
+        placements, grasps, gripper, obstacles, table, check_open, table_tolerance
+    )[0]
+
+
+def plan_placements(
+    obj, grasps, gripper, obstacles=None, params: PlacementParams | None = None
+) -> list[Placement]:
+    """:func:`stable_placements` followed by :func:`associate_grasps` (paper IV-B)."""
+    params = PlacementParams() if params is None else params
+    return associate_grasps(
+        stable_placements(obj, params),
+        grasps,
+        gripper,
+        obstacles,
+        table=params.table,
+        check_open=params.open_width_check,
+        table_tolerance=params.table_tolerance,
+    )
+
+
+def placement_at(
+    placement: Placement,
+    xy: Sequence[float],
+    yaw: float,
+    center_of_mass: Sequence[float] | None = None,
+) -> np.ndarray:
+    """``T_world_object`` (4, 4) of ``placement`` moved on the table: rotated by ``yaw``
+    (radians) about the vertical axis through the centre of mass, then translated so that the
+    centre of mass is above ``xy`` (2,) metres. The height is unchanged.
+
+    ``center_of_mass`` (3,) is the object-frame centre of mass; when omitted the placement is
+    assumed to have it above the world origin, as every :func:`stable_placements` result does.
+    """
+    target = np.asarray(xy, dtype=np.float64).reshape(-1)
+    if target.shape != (2,) or not np.all(np.isfinite(target)) or not np.isfinite(yaw):
+        raise InputError(f"placement_at needs a finite (2,) position and yaw, got {xy}, {yaw}")
+    T = np.asarray(placement.T_world_object, dtype=np.float64)
+    pivot = np.zeros(2)
+    if center_of_mass is not None:
+        com = np.asarray(center_of_mass, dtype=np.float64).reshape(3)
+        pivot = (T[:3, :3] @ com + T[:3, 3])[:2]
+    R = make_transform(rotation_about_axis((0.0, 0.0, 1.0), float(yaw)))
+    to_origin = make_transform(None, [-pivot[0], -pivot[1], 0.0])
+    to_target = make_transform(None, [target[0], target[1], 0.0])
+    return to_target @ R @ to_origin @ T

@@ -1,0 +1,81 @@
+;; Assembly: put three interlocking blocks together into one structure.
+;;
+;; One action, (assemble ?p), takes part ?p from its start pose to its assembled pose; the
+;; mid-level tier does the grasping and regrasping inside it. Which part may go in when is
+;; STRUCTURAL and is written in the problem as (after ?p ?q): part ?p rests on (or slides into)
+;; part ?q, so ?q must be assembled first. Parts already assembled are obstacles for the later
+;; ones, so the geometric check may add more precedences (learned facts, see below).
+;;
+;; Requirements: plain STRIPS with typing (no negative preconditions, no quantifiers), so that
+;; Fast Downward and pyperplan both read and solve it. The structural precedences use the same
+;; counting encoding as the learned ones: (waiting ?p ?n) counts the unmet ones.
+;;
+;; Domain predicates
+;;   (assembled ?p)     part ?p is at its assembled pose
+;;
+;; Learning interface (identical in every domain of this repository; the attachment loop in
+;; tamp/attachment.py relies on these names):
+;;   (at-start ?x)      ?x has not been moved yet (it is at its start pose)
+;;   (placed ?x)        ?x is at its goal pose; a "geometric" action is one that adds
+;;                      (placed ?p) for its first parameter ?p; nothing ever deletes it
+;;   (after ?x ?y)      ?x may only be placed once ?y is placed
+;;   (waiting ?x ?n)    ?x still has ?n unmet conditions (after-facts or open nogoods);
+;;                      a geometric action needs (waiting ?p c0)
+;;   (next ?n ?m)       static counter successor: ?m = ?n + 1 (c0 is a domain constant,
+;;                      c1, c2, ... are problem objects)
+;;   (nogood-for ?g ?o) learned nogood ?g: placing ?o fails once ALL blockers of ?g are placed
+;;   (nogood-blocker ?g ?b)  ?b is one of the blockers of ?g
+;;   (nogood-open ?g)   ?g is not yet resolved
+;;   (deferred ?g ?b)   ?g was resolved by making blocker ?b wait until ?g's object is placed
+;;   (satisfy ?x ?y ...) bookkeeping: ?y is placed, so the condition (after ?x ?y) is met
+;;   (defer ?g ?o ?b ...) bookkeeping: resolve nogood ?g of ?o by keeping its blocker ?b at
+;;                      its start until ?o is placed ((deferred ?g ?b), ?b's count +1)
+;;   (release ?g ?o ?b ...) bookkeeping: ?o is placed, so the deferred ?b may go (count -1)
+;;
+;; Learned knowledge is written into the PROBLEM only (this domain never changes):
+;;   * one blocker b (placing o failed because b was already placed):  (after b o)
+;;     and b's waiting count +1 -- exact, because placements are never undone;
+;;   * several blockers B (failed once all of B were placed): a fresh nogood object g with
+;;     (nogood-for g o), (nogood-blocker g b) for b in B, (nogood-open g), o's waiting count +1;
+;;     the planner must (defer g o b) for some b in B that is still at its start -- exact;
+;;   * no blocker (infeasible in every context): a nogood with no blocker, which can never be
+;;     resolved, so o can never be placed and a goal that needs o becomes unsolvable.
+(define (domain assembly)
+  (:requirements :strips :typing)
+  (:types part count nogood)
+  (:constants c0 - count)
+  (:predicates
+    (assembled ?p - part)
+    (at-start ?x - part)
+    (placed ?x - part)
+    (after ?x - part ?y - part)
+    (waiting ?x - part ?n - count)
+    (next ?n - count ?m - count)
+    (nogood-for ?g - nogood ?o - part)
+    (nogood-blocker ?g - nogood ?b - part)
+    (nogood-open ?g - nogood)
+    (deferred ?g - nogood ?b - part))
+
+  (:action assemble
+    :parameters (?p - part)
+    :precondition (and (at-start ?p) (waiting ?p c0))
+    :effect (and (not (at-start ?p)) (assembled ?p) (placed ?p)))
+
+  (:action satisfy
+    :parameters (?x - part ?y - part ?n - count ?m - count)
+    :precondition (and (after ?x ?y) (placed ?y) (waiting ?x ?m) (next ?n ?m))
+    :effect (and (not (after ?x ?y)) (not (waiting ?x ?m)) (waiting ?x ?n)))
+
+  (:action defer
+    :parameters (?g - nogood ?o - part ?b - part ?n - count ?m - count ?k - count ?l - count)
+    :precondition (and (nogood-for ?g ?o) (nogood-blocker ?g ?b) (nogood-open ?g)
+                       (at-start ?b) (waiting ?o ?m) (next ?n ?m) (waiting ?b ?k) (next ?k ?l))
+    :effect (and (not (nogood-open ?g)) (deferred ?g ?b)
+                 (not (waiting ?o ?m)) (waiting ?o ?n)
+                 (not (waiting ?b ?k)) (waiting ?b ?l)))
+
+  (:action release
+    :parameters (?g - nogood ?o - part ?b - part ?n - count ?m - count)
+    :precondition (and (deferred ?g ?b) (nogood-for ?g ?o) (placed ?o) (waiting ?b ?m) (next ?n ?m))
+    :effect (and (not (deferred ?g ?b)) (not (waiting ?b ?m)) (waiting ?b ?n)))
+)

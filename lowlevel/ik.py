@@ -1,0 +1,503 @@
+"""Batched inverse kinematics in numpy: many targets at once, seeded restarts, joint limits.
+
+Algorithm
+---------
+For every target pose ``T* = (R*, p*)`` the solver minimises the pose error
+
+    e(q) = [ p* - p(q) ;  log(R* R(q)^T) ]        (metres ; radians, world-aligned axes)
+
+i.e. the logarithm on SE(3) taken as the product R^3 x SO(3) (translation difference and the
+exact SO(3) logarithm of the rotation error, robust up to and at pi). The geometric Jacobian
+``J`` (world-aligned, at the TCP) is exact for this error to first order. Each iteration is a
+Levenberg-Marquardt step with the error-dependent damping of Sugihara (2011),
+
+    dq = (J^T J + (mu |e|^2 + lambda) I)^-1 J^T e,
+
+which behaves like gradient descent far from the target and like Gauss-Newton near it. The
+step is scaled so that no joint moves more than ``max_step`` rad, then the configuration is
+projected into ``[q_lower + margin, q_upper - margin]``, so every iterate (and every returned
+solution) is strictly within the joint limits.
+
+Everything is vectorised over the targets: forward kinematics and the Jacobian come from
+:meth:`lowlevel.robot.Robot.fk_frames` (numpy, built from pinocchio's joint placements), the
+linear systems from one batched ``numpy.linalg.solve``. Converged targets leave the active set
+each iteration, so the cost follows the number of unsolved targets.
+
+Restarts: restart 0 starts from the reference configuration ``q_ref``; restarts 1.. start
+from uniform random configurations within the limits (``numpy.random.default_rng(seed)``,
+drawn for every target whether it needs them or not, so a target's result depends only on
+its own data, the seed and the batch size). Restarts run in rounds of 1, 2, 4, ... parallel
+seeds for the targets still unsolved; within a round, and across rounds, the successful
+solution closest to ``q_ref`` (Euclidean joint distance) wins. With ``exhaustive=False``
+(default) a target stops after the first round that solves it -- the q_ref-seeded solution,
+when it exists, is usually the nearest. With ``exhaustive=True`` all ``n_restarts`` seeds run
+in one round for every target. Revolute joints whose range
+exceeds 2 pi are shifted by multiples of 2 pi towards ``q_ref`` when that stays in limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.errors import InputError
+from lowlevel.robot import Robot
+
+__all__ = [
+    "IKParams",
+    "IKResult",
+    "solve_ik",
+    "solve_ik_path",
+    "pose_error",
+    "so3_log",
+    "so3_exp",
+    "interpolate_poses",
+]
+
+
+@dataclass(frozen=True)
+class IKParams:
+    """Parameters of :func:`solve_ik`.
+
+    Attributes:
+        pos_tol: position tolerance, metres.
+        rot_tol: rotation tolerance, radians.
+        max_iters: iterations per restart.
+        damping: constant part ``lambda`` of the LM damping.
+        error_damping: weight of the squared error in the LM damping.
+        n_restarts: restarts per target (the first from ``q_ref``).
+        seed: seed of the random restarts.
+        max_step: largest joint change per iteration, rad (or m).
+        limit_margin: solutions are kept this far inside the joint limits.
+        exhaustive: run every restart and keep the success closest to ``q_ref``.
+        stall_iters: a restart whose error has not improved by 1 % over this many iterations
+            is abandoned (0 disables).
+    """
+
+    pos_tol: float = 1e-4
+    rot_tol: float = 1e-3
+    max_iters: int = 25
+    damping: float = 1e-6
+    error_damping: float = 0.01
+    n_restarts: int = 12
+    seed: int = 0
+    max_step: float = 1.0
+    limit_margin: float = 1e-6
+    exhaustive: bool = False
+    stall_iters: int = 8
+
+    def __post_init__(self) -> None:
+        if self.pos_tol <= 0 or self.rot_tol <= 0:
+            raise InputError("IKParams: pos_tol and rot_tol must be positive")
+        if self.max_iters < 1 or self.n_restarts < 1:
+            raise InputError("IKParams: max_iters and n_restarts must be >= 1")
+        if self.damping < 0 or self.error_damping < 0 or self.max_step <= 0 or self.limit_margin < 0:
+            raise InputError("IKParams: damping >= 0, max_step > 0, limit_margin >= 0 required")
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Result of :func:`solve_ik` for ``n`` targets.
+
+    Attributes:
+        q: ``(n, n_arm)`` float, the solutions (the best attempt where ``success`` is False).
+        success: ``(n,)`` bool, within ``pos_tol`` and ``rot_tol``.
+        pos_err: ``(n,)`` float, metres.
+        rot_err: ``(n,)`` float, radians.
+    """
+
+    q: np.ndarray
+    success: np.ndarray
+    pos_err: np.ndarray
+    rot_err: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("q", "success", "pos_err", "rot_err"):
+            a = np.array(getattr(self, name))
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    def __len__(self) -> int:
+        return len(self.success)
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.success)) if len(self.success) else 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# SO(3) helpers
+# --------------------------------------------------------------------------------------------
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` of rotations ``(..., 3, 3)`` (angle in [0, pi])."""
+    R = np.asarray(R, dtype=np.float64)
+    w = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = np.linalg.norm(w, axis=-1)
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    theta = np.arctan2(s, c)
+    small = s < 1e-9
+    factor = np.where(small, 1.0 + theta * theta / 6.0, theta / np.where(small, 1.0, s))
+    out = w * factor[..., None]
+    near_pi = c < -0.99
+    if np.any(near_pi):
+        Rn = R[near_pi]
+        B = 0.5 * (Rn + np.eye(3))  # = a a^T at theta = pi; good axis estimate near pi
+        k = np.argmax(np.diagonal(B, axis1=-2, axis2=-1), axis=-1)
+        col = np.take_along_axis(B, k[:, None, None].repeat(3, axis=1), axis=2)[..., 0]
+        axis = col / np.linalg.norm(col, axis=-1, keepdims=True)
+        wn = w[near_pi]
+        sign = np.where(np.sum(axis * wn, axis=-1) < 0, -1.0, 1.0)
+        # refine: the axis direction from B, the exact angle from atan2
+        out[near_pi] = axis * (sign * theta[near_pi])[:, None]
+    return out
+
+
+def so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rotations ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (Rodrigues)."""
+    w = np.asarray(w, dtype=np.float64)
+    theta = np.linalg.norm(w, axis=-1)
+    small = theta < 1e-9
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / (safe * safe))
+    K = np.zeros((*w.shape[:-1], 3, 3))
+    K[..., 0, 1] = -w[..., 2]
+    K[..., 0, 2] = w[..., 1]
+    K[..., 1, 0] = w[..., 2]
+    K[..., 1, 2] = -w[..., 0]
+    K[..., 2, 0] = -w[..., 1]
+    K[..., 2, 1] = w[..., 0]
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def pose_error(T_target: np.ndarray, T_actual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position error (m) and rotation angle error (rad) between ``(..., 4, 4)`` poses."""
+    T_target = np.asarray(T_target, dtype=np.float64)
+    T_actual = np.asarray(T_actual, dtype=np.float64)
+    dp = np.linalg.norm(T_target[..., :3, 3] - T_actual[..., :3, 3], axis=-1)
+    Rerr = T_target[..., :3, :3] @ np.swapaxes(T_actual[..., :3, :3], -1, -2)
+    return dp, np.linalg.norm(so3_log(Rerr), axis=-1)
+
+
+def interpolate_poses(T_a: np.ndarray, T_b: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Poses ``(m, k, 4, 4)`` along straight segments: linear position, geodesic rotation.
+
+    Args:
+        T_a, T_b: ``(m, 4, 4)`` float segment ends.
+        s: ``(k,)`` float fractions in [0, 1].
+    """
+    s = np.asarray(s, dtype=np.float64)
+    Ra, Rb = T_a[:, :3, :3], T_b[:, :3, :3]
+    w = so3_log(np.swapaxes(Ra, -1, -2) @ Rb)  # (m, 3) in the frame of a
+    out = np.zeros((len(T_a), len(s), 4, 4))
+    out[..., :3, :3] = Ra[:, None] @ so3_exp(w[:, None, :] * s[None, :, None])
+    out[..., :3, 3] = (1 - s)[None, :, None] * T_a[:, None, :3, 3] + s[
+        None, :, None
+    ] * T_b[:, None, :3, 3]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the solver
+# --------------------------------------------------------------------------------------------
+def _check_targets(T: np.ndarray) -> tuple[np.ndarray, bool]:
+    T = np.asarray(T, dtype=np.float64)
+    single = T.shape == (4, 4)
+    if single:
+        T = T[None]
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise InputError(f"IK targets must be (4, 4) or (n, 4, 4), got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise InputError("IK targets contain NaN or inf")
+    R = T[:, :3, :3]
+    if not np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-6):
+        raise InputError("IK targets must be rigid transforms (orthonormal rotation blocks)")
+    return T, single
+
+
+def _reference(robot: Robot, q_ref, n: int) -> np.ndarray:
+    if q_ref is None:
+        return np.repeat(robot.q_home[None], n, axis=0)
+    q = np.asarray(q_ref, dtype=np.float64)
+    if q.shape == (robot.n_arm,):
+        q = np.repeat(q[None], n, axis=0)
+    if q.shape != (n, robot.n_arm):
+        raise InputError(f"q_ref must be ({robot.n_arm},) or ({n}, {robot.n_arm}), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise InputError("q_ref contains NaN or inf")
+    return q
+
+
+def _wrap_toward(robot: Robot, Q: np.ndarray, Q_ref: np.ndarray, lo, hi) -> np.ndarray:
+    """Shift revolute joints by multiples of 2 pi towards ``Q_ref`` where limits allow."""
+    span = robot.q_upper - robot.q_lower
+    wide = span > 2 * math.pi
+    if not np.any(wide):
+        return Q
+    k = np.round((Q_ref - Q) / (2 * math.pi))
+    shifted = Q + 2 * math.pi * k
+    use = wide[None, :] & (shifted >= lo) & (shifted <= hi)
+    return np.where(use, shifted, Q)
+
+
+def _iterate(robot, Q, R_t, p_t, lo, hi, params):
+    """Run LM from seeds ``Q`` (m, n_arm) towards targets; returns (Q, pos_err, rot_err)."""
+    m, d = Q.shape
+    Q = Q.copy()
+    out_q = Q.copy()
+    out_pe = np.full(m, np.inf)
+    out_re = np.full(m, np.inf)
+    active = np.arange(m)
+    best = np.full(m, np.inf)
+    best_it = np.zeros(m, dtype=np.int64)
+    eye = np.eye(d)
+    wrap = robot._arm_wraps
+    any_wrap = bool(np.any(wrap))
+    for it in range(params.max_iters + 1):
+        Qa = Q[active]
+        R, p, axes, origins = robot.fk_frames(Qa)
+        e_p = p_t[active] - p
+        e_r = so3_log(R_t[active] @ np.swapaxes(R, 1, 2))
+        pe = np.sqrt(np.einsum("ij,ij->i", e_p, e_p))
+        re = np.sqrt(np.einsum("ij,ij->i", e_r, e_r))
+        out_q[active] = Qa
+        out_pe[active] = pe
+        out_re[active] = re
+        done = (pe < params.pos_tol) & (re < params.rot_tol)
+        if it == params.max_iters:
+            break
+        err2 = pe * pe + re * re
+        if params.stall_iters > 0:
+            b = best[active]
+            improved = err2 < 0.98 * b
+            best[active] = np.where(improved, err2, b)
+            bi = np.where(improved, it, best_it[active])
+            best_it[active] = bi
+            done |= (it - bi) > params.stall_iters
+        keep = ~done
+        active = active[keep]
+        if len(active) == 0:
+            break
+        if not keep.all():
+            Qa, e_p, e_r, p, axes, origins, err2 = (
+                Qa[keep],
+                e_p[keep],
+                e_r[keep],
+                p[keep],
+                axes[keep],
+                origins[keep],
+                err2[keep],
+            )
+        J = _jacobian(robot, p, axes, origins)  # (k, 6, d)
+        e = np.concatenate([e_p, e_r], axis=1)[:, :, None]
+        Jt = np.swapaxes(J, 1, 2)
+        lam = (params.error_damping * err2 + params.damping)[:, None, None] * eye
+        dq = np.linalg.solve(Jt @ J + lam, Jt @ e)[:, :, 0]
+        # joints pinned at a limit and pushed outwards leave the Jacobian (active set)
+        at_lo = Qa <= lo + 1e-12
+        at_hi = Qa >= hi - 1e-12
+        blocked = (at_lo & (dq < 0)) | (at_hi & (dq > 0))
+        if any_wrap:
+            blocked &= ~wrap
+        rows = np.flatnonzero(blocked.any(axis=1))
+        if len(rows):
+            Jm = J[rows] * (~blocked[rows])[:, None, :]
+            Jmt = np.swapaxes(Jm, 1, 2)
+            dq[rows] = np.linalg.solve(Jmt @ Jm + lam[rows], Jmt @ e[rows])[:, :, 0]
+        big = np.max(np.abs(dq), axis=1)
+        scale = np.minimum(1.0, params.max_step / np.maximum(big, 1e-300))
+        Qn = Qa + dq * scale[:, None]
+        if any_wrap:  # joints spanning a full turn are continuous: wrap instead of clamping
+            Qn = np.where(wrap, (Qn - lo) % (2 * math.pi) + lo, Qn)
+        Q[active] = np.clip(Qn, lo, hi)
+    return out_q, out_pe, out_re
+
+
+def _jacobian(robot: Robot, p_tcp, axes, origins) -> np.ndarray:
+    """``(k, 6, d)`` world-aligned geometric Jacobian at the TCP from joint axes / origins."""
+    k, d = axes.shape[:2]
+    J = np.empty((k, 6, d))
+    r = p_tcp[:, None, :] - origins
+    ax, ay, az = axes[..., 0], axes[..., 1], axes[..., 2]
+    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+    if robot._arm_all_revolute:
+        J[:, 0] = ay * rz - az * ry
+        J[:, 1] = az * rx - ax * rz
+        J[:, 2] = ax * ry - ay * rx
+        J[:, 3] = ax
+        J[:, 4] = ay
+        J[:, 5] = az
+        return J
+    rev = robot._arm_revolute[None, :]
+    J[:, 0] = np.where(rev, ay * rz - az * ry, ax)
+    J[:, 1] = np.where(rev, az * rx - ax * rz, ay)
+    J[:, 2] = np.where(rev, ax * ry - ay * rx, az)
+    J[:, 3] = np.where(rev, ax, 0.0)
+    J[:, 4] = np.where(rev, ay, 0.0)
+    J[:, 5] = np.where(rev, az, 0.0)
+    return J
+
+
+def _rounds(params: IKParams) -> list[tuple[int, int]]:
+    """Restart schedule ``[(first restart index, restarts in the round), ...]``.
+
+    Exhaustive: one round with every restart. Otherwise 1, 2, 4, ... restarts per round for the
+    targets still unsolved (parallel restarts keep the arrays long and the rounds few).
+    """
+    if params.exhaustive:
+        return [(0, params.n_restarts)]
+    out, first, k = [], 0, 1
+    while first < params.n_restarts:
+        k = min(k, params.n_restarts - first)
+        out.append((first, k))
+        first += k
+        k *= 2
+    return out
+
+
+def solve_ik(
+    robot: Robot,
+    T_world_tcp: np.ndarray,
+    q_ref: np.ndarray | None = None,
+    params: IKParams | None = None,
+) -> IKResult:
+    """Solve IK for a batch of TCP poses.
+
+    Args:
+        robot: the robot.
+        T_world_tcp: ``(n, 4, 4)`` (or ``(4, 4)``) float target TCP poses in the world.
+        q_ref: ``(n_arm,)`` or ``(n, n_arm)`` reference configuration(s): the first restart's
+            seed and the distance reference (default ``robot.q_home``).
+        params: solver parameters (default :class:`IKParams()`).
+
+    Returns:
+        :class:`IKResult` with ``n`` rows (``n = 1`` for a single ``(4, 4)`` target). Failure
+        is reported through ``success``, never raised.
+    """
+    params = params or IKParams()
+    T, _ = _check_targets(T_world_tcp)
+    n, d = len(T), robot.n_arm
+    Q_ref = _reference(robot, q_ref, n)
+    margin = np.minimum(params.limit_margin, 0.25 * (robot.q_upper - robot.q_lower))
+    lo, hi = robot.q_lower + margin, robot.q_upper - margin
+    R_t, p_t = T[:, :3, :3], T[:, :3, 3]
+    rng = np.random.default_rng(params.seed)
+
+    best_q = np.clip(Q_ref, lo, hi)
+    best_pe = np.full(n, np.inf)
+    best_re = np.full(n, np.inf)
+    success = np.zeros(n, dtype=bool)
+    best_dist = np.full(n, np.inf)
+    for r, (first, k) in enumerate(_rounds(params)):
+        todo = np.arange(n) if params.exhaustive else np.flatnonzero(~success)
+        if len(todo) == 0:
+            break
+        # (k, len(todo), d) seeds: restart 0 from q_ref, the others uniform within limits
+        n_rand = k - (1 if first == 0 else 0)
+        rand = rng.uniform(lo, hi, size=(n_rand, n, d))[:, todo]
+        parts = [np.clip(Q_ref[todo], lo, hi)[None]] if first == 0 else []
+        seeds = np.concatenate(parts + [rand], axis=0).reshape(-1, d)
+        rows = np.tile(todo, k)
+        q, pe, re = _iterate(robot, seeds, R_t[rows], p_t[rows], lo, hi, params)
+        q = _wrap_toward(robot, q, Q_ref[rows], lo, hi)
+        ok = (pe < params.pos_tol) & (re < params.rot_tol)
+        dist = np.linalg.norm(q - Q_ref[rows], axis=1)
+        # best candidate per target: successes first, then closest to q_ref / smallest error
+        score = np.where(ok, dist, np.inf)
+        fallback = pe + re
+        order = np.lexsort((fallback, score, rows))
+        first_of = np.ones(len(order), dtype=bool)
+        first_of[1:] = rows[order][1:] != rows[order][:-1]
+        pick = order[first_of]  # one candidate per target of `todo`, in ascending row order
+        t_idx = rows[pick]
+        ok_p, dist_p = ok[pick], dist[pick]
+        better = np.where(
+            ok_p,
+            ~success[t_idx] | (dist_p < best_dist[t_idx]),
+            ~success[t_idx] & (fallback[pick] < best_pe[t_idx] + best_re[t_idx]),
+        )
+        idx = t_idx[better]
+        sel = pick[better]
+        best_q[idx] = q[sel]
+        best_pe[idx] = pe[sel]
+        best_re[idx] = re[sel]
+        best_dist[idx] = np.where(ok[sel], dist[sel], np.inf)
+        success[idx] |= ok[sel]
+    return IKResult(q=best_q, success=success, pos_err=best_pe, rot_err=best_re)
+
+
+def solve_ik_path(
+    robot: Robot,
+    T_start: np.ndarray,
+    T_goal: np.ndarray,
+    n_steps: int,
+    q_start: np.ndarray,
+    max_joint_step: float = 0.2,
+    params: IKParams | None = None,
+) -> tuple[np.ndarray, np.ndarray | bool]:
+    """Track IK along straight Cartesian segments (linear position, geodesic rotation).
+
+    Step ``k`` solves IK at ``interpolate(T_start, T_goal, k / (n_steps - 1))`` seeded from
+    step ``k - 1`` (step 0 from ``q_start``) with a single restart. A segment is ok when every
+    step converges and no joint moves more than ``max_joint_step`` between consecutive steps
+    (including ``q_start`` to step 0): a larger step is a configuration jump (a branch switch
+    near a singularity or a joint limit).
+
+    Args:
+        T_start, T_goal: ``(4, 4)`` or ``(m, 4, 4)`` float world TCP poses.
+        n_steps: number of waypoints (>= 2), both ends included.
+        q_start: ``(n_arm,)`` or ``(m, n_arm)`` configurations at ``T_start``.
+        max_joint_step: jump threshold, rad (or m) per step.
+        params: IK parameters (``n_restarts`` and ``exhaustive`` are ignored).
+
+    Returns:
+        ``(Q, ok)``: ``(m, n_steps, n_arm)`` float and ``(m,)`` bool; ``(n_steps, n_arm)`` and
+        a bool for single-segment input.
+    """
+    if n_steps < 2:
+        raise InputError(f"solve_ik_path needs n_steps >= 2, got {n_steps}")
+    if max_joint_step <= 0:
+        raise InputError("max_joint_step must be positive")
+    Ta, single = _check_targets(T_start)
+    Tb, _ = _check_targets(T_goal)
+    if Tb.shape != Ta.shape:
+        raise InputError(f"T_start and T_goal shapes differ: {Ta.shape} vs {Tb.shape}")
+    m = len(Ta)
+    q0 = _reference(robot, q_start, m)
+    base = params or IKParams()
+    step_params = IKParams(
+        pos_tol=base.pos_tol,
+        rot_tol=base.rot_tol,
+        max_iters=base.max_iters,
+        damping=base.damping,
+        error_damping=base.error_damping,
+        n_restarts=1,
+        seed=base.seed,
+        max_step=min(base.max_step, max_joint_step),
+        limit_margin=base.limit_margin,
+        exhaustive=False,
+        stall_iters=base.stall_iters,
+    )
+    margin = np.minimum(step_params.limit_margin, 0.25 * (robot.q_upper - robot.q_lower))
+    lo, hi = robot.q_lower + margin, robot.q_upper - margin
+    poses = interpolate_poses(Ta, Tb, np.linspace(0.0, 1.0, n_steps))
+    out = np.empty((m, n_steps, robot.n_arm))
+    ok = robot.within_limits(q0, tol=1e-9).copy()
+    prev = np.clip(q0, lo, hi)
+    for k in range(n_steps):
+        Tk = poses[:, k]
+        q, pe, re = _iterate(robot, prev, Tk[:, :3, :3], Tk[:, :3, 3], lo, hi, step_params)
+        conv = (pe < step_params.pos_tol) & (re < step_params.rot_tol)
+        jump = np.max(np.abs(q - prev), axis=1) > max_joint_step
+        ok &= conv & ~jump
+        out[:, k] = q
+        prev = q
+    if single:
+        return out[0], bool(ok[0])
+    return out, ok

@@ -1,0 +1,905 @@
+"""A serial robot arm loaded from a URDF with pinocchio, with batched numpy kinematics.
+
+The :class:`Robot` wraps a pinocchio model of the whole URDF tree and splits its joints in two:
+
+* the **arm joints** (``arm_joint_names``): the planning configuration ``q`` of shape
+  ``(n_arm,)``; by default every movable joint on the chain from the root to the TCP frame;
+* the **jaw joints**: every other prismatic joint (the Panda's two finger joints). They are
+  driven by one jaw width ``w`` (metres): each jaw joint is set to ``w / 2`` clipped to its
+  limits, so that the finger pads sit ``w`` apart. Other non-arm joints stay at their neutral
+  value.
+
+A tool mounted on a flange frame (e.g. a parallel gripper on the UR5's ``tool0``) is given as
+generic geometry, a :class:`Tool`; the low-level tier does not know it is a gripper. Its TCP is
+added as an operational frame.
+
+Kinematics used in the hot paths (IK, collision) are computed in numpy over batches of
+configurations by :class:`TreeKinematics`, which is built once from pinocchio's joint
+placements and axes. Every joint frame is re-expressed so that it moves about (or along) its
+local ``z`` axis, which turns each joint into two cheap column mixes. Pinocchio is the
+reference for these kinematics in the tests.
+
+Frames: ``T_world_base`` is the pose of the URDF root frame (the robot base) in the world. It
+defaults to the identity; the scene is expected to place the robot (e.g. on a table top).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lowlevel.errors import InputError
+
+__all__ = [
+    "Robot",
+    "Tool",
+    "ToolPart",
+    "TreeKinematics",
+    "example_robot_data_dir",
+    "parse_srdf",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# data files
+# --------------------------------------------------------------------------------------------
+def example_robot_data_dir() -> Path:
+    """The installed ``example-robot-data`` share folder (holding ``robots/``).
+
+    Located from the installed distribution's metadata, with the pinocchio package location as
+    a fallback (both ship inside the same ``cmeel.prefix``).
+    """
+    candidates: list[Path] = []
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+        candidates.append(Path(dist.locate_file("cmeel.prefix/share/example-robot-data")))
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    try:
+        import pinocchio
+
+        prefix = Path(pinocchio.__file__).resolve().parents[4]  # .../cmeel.prefix
+        candidates.append(prefix / "share" / "example-robot-data")
+    except (ImportError, IndexError):
+        pass
+    for path in candidates:
+        if (path / "robots").is_dir():
+            return path.resolve()
+    raise InputError("the example-robot-data package is not installed (pip install example-robot-data)")
+
+
+def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, dict[str, float]]]:
+    """Disabled collision pairs and named joint states of an SRDF file.
+
+    Returns ``(disabled, states)``: ``disabled`` is a set of ``frozenset({link_a, link_b})``;
+    ``states`` maps a group_state name to ``{joint name: value}``.
+    """
+    path = Path(srdf_path)
+    if not path.is_file():
+        raise InputError(f"SRDF file not found: {path}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise InputError(f"SRDF file {path} is not valid XML: {exc}") from None
+    disabled = {
+        frozenset((e.get("link1", ""), e.get("link2", "")))
+        for e in root.iter("disable_collisions")
+    }
+    states: dict[str, dict[str, float]] = {}
+    for gs in root.iter("group_state"):
+        states[gs.get("name", "")] = {
+            j.get("name", ""): float(j.get("value", "0")) for j in gs.iter("joint")
+        }
+    return disabled, states
+
+
+# --------------------------------------------------------------------------------------------
+# tool geometry
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ToolPart:
+    """One rigid part of a tool: a triangle mesh posed in the flange frame.
+
+    Attributes:
+        name: unique part name (reported in collisions).
+        vertices: ``(n, 3)`` float, metres, in the part frame.
+        faces: ``(m, 3)`` int.
+        T_flange_part: ``(4, 4)`` float, the part frame in the flange frame.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    T_flange_part: np.ndarray
+
+    def __post_init__(self) -> None:
+        v = np.array(self.vertices, dtype=np.float64)
+        f = np.array(self.faces, dtype=np.int64)
+        T = np.array(self.T_flange_part, dtype=np.float64)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4:
+            raise InputError(f"tool part {self.name!r}: vertices must be (n>=4, 3), got {v.shape}")
+        if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+            raise InputError(f"tool part {self.name!r}: faces must be (m, 3), got {f.shape}")
+        if T.shape != (4, 4):
+            raise InputError(f"tool part {self.name!r}: T_flange_part must be 4x4")
+        for a in (v, f, T):
+            a.setflags(write=False)
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f)
+        object.__setattr__(self, "T_flange_part", T)
+
+
+@dataclass(frozen=True)
+class Tool:
+    """A rigid tool on a flange frame: collision parts plus the TCP pose.
+
+    Attributes:
+        parts: the collision parts.
+        T_flange_tcp: ``(4, 4)`` float, the TCP in the flange frame.
+        flange_frame: name of the URDF frame the tool is mounted on.
+    """
+
+    parts: tuple[ToolPart, ...]
+    T_flange_tcp: np.ndarray
+    flange_frame: str = "tool0"
+
+    def __post_init__(self) -> None:
+        parts = tuple(p if isinstance(p, ToolPart) else ToolPart(*p) for p in self.parts)
+        T = np.array(self.T_flange_tcp, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise InputError("tool T_flange_tcp must be a 4x4 matrix")
+        T.setflags(write=False)
+        names = [p.name for p in parts]
+        if len(set(names)) != len(names):
+            raise InputError(f"tool part names must be unique, got {names}")
+        object.__setattr__(self, "parts", parts)
+        object.__setattr__(self, "T_flange_tcp", T)
+
+
+# --------------------------------------------------------------------------------------------
+# numpy kinematics
+# --------------------------------------------------------------------------------------------
+def _z_aligning_rotation(axis: np.ndarray) -> np.ndarray:
+    """A rotation ``A`` with ``A @ e_z = axis`` (unit); the identity when axis is +z."""
+    a = axis / np.linalg.norm(axis)
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ a)
+    if c > 1.0 - 1e-12:
+        return np.eye(3)
+    if c < -1.0 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    v = np.cross(z, a)
+    s = np.linalg.norm(v)
+    k = v / s
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + s * K + (1 - c) * K @ K
+
+
+def _se3_to_matrix(M) -> np.ndarray:
+    return np.array(M.homogeneous, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class _Joint:
+    index: int  # pinocchio joint index
+    parent: int  # position of the parent in TreeKinematics.joints, -1 for the root
+    R_parent: np.ndarray  # (3, 3) rotation of the z-aligned joint frame in the parent's
+    t_parent: np.ndarray  # (3,)
+    revolute: bool
+
+
+class TreeKinematics:
+    """Batched numpy forward kinematics of a pinocchio model (1-dof joints only).
+
+    Joint frames are re-expressed so that every joint moves about / along its local ``z``
+    axis: frame ``F_j = oMi_j @ A_j`` with ``A_j e_z = axis_j``. ``frame_offset(j, M)`` gives
+    the constant transform turning ``F_j`` back into a pose ``oMi_j @ M``.
+
+    Args:
+        model: a pinocchio Model.
+        joint_ids: the pinocchio joint indices to evaluate, parents before children (the
+            root-to-TCP chain for IK, every joint for collision).
+    """
+
+    def __init__(self, model, joint_ids: Sequence[int]) -> None:
+        import pinocchio as pin
+
+        self.joint_ids = tuple(int(j) for j in joint_ids)
+        pos = {j: k for k, j in enumerate(self.joint_ids)}
+        self._align: dict[int, np.ndarray] = {0: np.eye(3)}
+        joints: list[_Joint] = []
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        for j in self.joint_ids:
+            jm = model.joints[j]
+            if jm.nq != 1 or jm.nv != 1:
+                raise InputError(
+                    f"joint {model.names[j]!r} ({jm.shortname()}) is not a 1-dof joint; "
+                    "only revolute and prismatic joints are supported"
+                )
+            S = np.array(data.joints[j].S, dtype=np.float64).reshape(6)
+            revolute = bool(np.linalg.norm(S[3:]) > 0.5)
+            axis = S[3:] if revolute else S[:3]
+            A = _z_aligning_rotation(axis)
+            self._align[j] = A
+            parent = int(model.parents[j])
+            if parent != 0 and parent not in pos:
+                raise InputError(f"joint {model.names[j]!r}: its parent joint is not evaluated")
+            M = _se3_to_matrix(model.jointPlacements[j])
+            A_p = self._align[parent]
+            joints.append(
+                _Joint(
+                    index=j,
+                    parent=pos.get(parent, -1),
+                    R_parent=A_p.T @ M[:3, :3] @ A,
+                    t_parent=A_p.T @ M[:3, 3],
+                    revolute=revolute,
+                )
+            )
+        self.joints = tuple(joints)
+        self._pos = pos
+
+    def position(self, joint_id: int) -> int:
+        """Position of pinocchio joint ``joint_id`` in the evaluated joint list (-1: universe)."""
+        return -1 if joint_id == 0 else self._pos[joint_id]
+
+    def frame_offset(self, joint_id: int, M_joint_x: np.ndarray) -> np.ndarray:
+        """``(4, 4)``: the transform from frame ``F_joint`` to ``oMi_joint @ M_joint_x``."""
+        A = self._align[int(joint_id)]
+        out = np.eye(4)
+        out[:3, :3] = A.T @ M_joint_x[:3, :3]
+        out[:3, 3] = A.T @ M_joint_x[:3, 3]
+        return out
+
+    def forward_columns(
+        self, V: np.ndarray, R_base: np.ndarray, t_base: np.ndarray
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Joint frames ``F_j`` for a batch, in column layout (the fast path).
+
+        Args:
+            V: ``(n, k)`` float, one value per evaluated joint (same order as ``joint_ids``).
+            R_base, t_base: ``(3, 3)`` and ``(3,)``, the world pose of the model's root.
+
+        Returns:
+            ``(C, t)``: per joint, ``C[m]`` is ``(3, n, 3)`` with ``C[m][i]`` the world
+            direction of the frame's axis ``i`` (the columns of the rotation), and ``t[m]``
+            ``(n, 3)`` its world origin.
+        """
+        n = V.shape[0]
+        c = np.cos(V)
+        s = np.sin(V)
+        Cs: list[np.ndarray] = []
+        ts: list[np.ndarray] = []
+        for m, jt in enumerate(self.joints):
+            if jt.parent < 0:
+                Rp = R_base @ jt.R_parent
+                C = np.empty((3, n, 3))
+                C[:] = Rp.T[:, None, :]
+                t = np.empty((n, 3))
+                t[:] = R_base @ jt.t_parent + t_base
+            else:
+                Cp = Cs[jt.parent].reshape(3, -1)
+                C = (jt.R_parent.T @ Cp).reshape(3, n, 3)
+                t = (jt.t_parent @ Cp).reshape(n, 3) + ts[jt.parent]
+            if jt.revolute:
+                cm = c[:, m, None]
+                sm = s[:, m, None]
+                x = C[0]
+                y = C[1]
+                x_new = cm * x + sm * y
+                C[1] = cm * y - sm * x
+                C[0] = x_new
+            else:
+                t = t + C[2] * V[:, m, None]
+            Cs.append(C)
+            ts.append(t)
+        return Cs, ts
+
+    def forward(
+        self, V: np.ndarray, R_base: np.ndarray, t_base: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint frames ``F_j`` for a batch: ``R (n, k, 3, 3)`` and ``t (n, k, 3)``.
+
+        Args as :meth:`forward_columns`.
+        """
+        Cs, ts = self.forward_columns(V, R_base, t_base)
+        R = np.stack(Cs, axis=1).transpose(2, 1, 3, 0)  # (n, k, 3 comps, 3 cols)
+        return np.ascontiguousarray(R), np.stack(ts, axis=1)
+
+
+# --------------------------------------------------------------------------------------------
+# the robot
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _CollisionGeom:
+    """One collision geometry of the robot, in the z-aligned frame of its joint."""
+
+    link: str
+    joint_id: int
+    T_joint_geom: np.ndarray  # (4, 4) offset from F_joint (see TreeKinematics.frame_offset)
+    kind: str  # "mesh", "box", "sphere", "cylinder", "capsule"
+    params: tuple = field(default=())  # box half sides / radius, half length
+    vertices: np.ndarray | None = None  # convex-hull vertices for meshes (geometry frame)
+    faces: np.ndarray | None = None
+
+
+class Robot:
+    """A robot arm from a URDF: joint limits, home configuration, FK, link poses.
+
+    Build with :meth:`from_urdf` or :func:`lowlevel.robots.load_robot`.
+
+    Attributes:
+        name: robot name.
+        urdf_path, srdf_path: the description files (``srdf_path`` may be ``None``).
+        tcp_frame: name of the TCP frame.
+        arm_joint_names: the planning joints, in configuration order.
+        jaw_joint_names: prismatic joints driven by the jaw width.
+        q_lower, q_upper: ``(n_arm,)`` float joint limits (rad or m) from the URDF.
+        velocity_limits: ``(n_arm,)`` float (rad/s or m/s) from the URDF.
+        q_home: ``(n_arm,)`` float home configuration.
+        width_limits: ``(min, max)`` jaw width in metres (``(0, 0)`` without jaw joints).
+        tool: the mounted :class:`Tool` or ``None``.
+        touch_links: link / tool part names an attached (held) body may touch.
+        disabled_pairs: link pairs never checked for self-collision (SRDF, adjacency).
+        model: the pinocchio model (whole tree, with the TCP frame).
+    """
+
+    def __init__(
+        self,
+        *,
+        name: str,
+        model,
+        urdf_path: Path,
+        srdf_path: Path | None,
+        tcp_frame: str,
+        arm_joint_ids: Sequence[int],
+        q_home: np.ndarray,
+        T_world_base: np.ndarray,
+        tool: Tool | None,
+        collision_geoms: Sequence[_CollisionGeom],
+        disabled_pairs: set[frozenset[str]],
+        touch_links: Sequence[str],
+        link_parents: dict[str, str | None],
+        static_links: Sequence[str],
+    ) -> None:
+        import pinocchio as pin
+
+        self.name = name
+        self.model = model
+        self.urdf_path = Path(urdf_path)
+        self.srdf_path = None if srdf_path is None else Path(srdf_path)
+        self.tcp_frame = tcp_frame
+        self._tcp_frame_id = model.getFrameId(tcp_frame)
+        self._arm_ids = tuple(int(j) for j in arm_joint_ids)
+        self.arm_joint_names = tuple(model.names[j] for j in self._arm_ids)
+        self._arm_idx_q = np.array([model.joints[j].idx_q for j in self._arm_ids], dtype=np.int64)
+        self.q_lower = np.array(model.lowerPositionLimit[self._arm_idx_q], dtype=np.float64)
+        self.q_upper = np.array(model.upperPositionLimit[self._arm_idx_q], dtype=np.float64)
+        self.velocity_limits = np.array(model.velocityLimit[self._arm_idx_q], dtype=np.float64)
+        self.q_home = np.array(q_home, dtype=np.float64)
+        self.tool = tool
+        self.collision_geoms = tuple(collision_geoms)
+        self.disabled_pairs = frozenset(disabled_pairs)
+        self.touch_links = tuple(touch_links)
+        self.link_parents = dict(link_parents)
+        self.static_links = tuple(static_links)
+        for a in (self.q_lower, self.q_upper, self.velocity_limits, self.q_home):
+            a.setflags(write=False)
+
+        # jaw joints: movable, prismatic, not in the arm
+        self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
+        jaw: list[int] = []
+        for j in range(1, model.njoints):
+            if j in self._arm_ids:
+                continue
+            S = np.array(model.joints[j].createData().S, dtype=np.float64).reshape(-1)
+            if model.joints[j].nq == 1 and S.size == 6 and np.linalg.norm(S[:3]) > 0.5:
+                jaw.append(j)
+        self._jaw_ids = tuple(jaw)
+        self.jaw_joint_names = tuple(model.names[j] for j in jaw)
+        if jaw:
+            iq = [model.joints[j].idx_q for j in jaw]
+            lo = float(np.max(model.lowerPositionLimit[iq]))
+            hi = float(np.min(model.upperPositionLimit[iq]))
+            self.width_limits = (2.0 * lo, 2.0 * hi)
+        else:
+            self.width_limits = (0.0, 0.0)
+
+        # numpy kinematics: the TCP chain (IK) and the whole tree (collision)
+        chain: list[int] = []
+        j = int(model.frames[self._tcp_frame_id].parentJoint)
+        while j != 0:
+            chain.append(j)
+            j = int(model.parents[j])
+        chain.reverse()
+        missing = [model.names[a] for a in self._arm_ids if a not in chain]
+        if missing:
+            raise InputError(
+                f"arm joints {missing} are not on the chain from the root to TCP frame {tcp_frame!r}"
+            )
+        self._chain_ids = tuple(chain)
+        self.chain = TreeKinematics(model, chain)
+        self.tree = TreeKinematics(model, range(1, model.njoints))
+        frame = model.frames[self._tcp_frame_id]
+        self._tcp_offset = self.chain.frame_offset(frame.parentJoint, _se3_to_matrix(frame.placement))
+        # per chain joint: arm column (or -1 = fixed at neutral)
+        self._chain_arm_col = np.array(
+            [self._arm_ids.index(j) if j in self._arm_ids else -1 for j in chain], dtype=np.int64
+        )
+        self._arm_chain_pos = tuple(self.chain.position(j) for j in self._arm_ids)
+        self._arm_revolute = np.array(
+            [self.chain.joints[self.chain.position(j)].revolute for j in self._arm_ids]
+        )
+        self._arm_all_revolute = bool(np.all(self._arm_revolute))
+        # revolute joints spanning a full turn behave as continuous joints in IK
+        self._arm_wraps = self._arm_revolute & (self.q_upper - self.q_lower >= 2 * np.pi - 1e-6)
+        self._chain_fixed = np.array(
+            [self._q_neutral[model.joints[j].idx_q] for j in chain], dtype=np.float64
+        )
+        self._T_world_base = np.eye(4)
+        self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
+
+    # --- construction -----------------------------------------------------------------------
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf_path: str | Path,
+        tcp_frame: str,
+        arm_joints: Sequence[str] | None = None,
+        srdf_path: str | Path | None = None,
+        T_world_base: np.ndarray | None = None,
+        tool: Tool | None = None,
+        package_dirs: Sequence[str | Path] | None = None,
+        *,
+        name: str | None = None,
+        q_home: Sequence[float] | None = None,
+        touch_links: Sequence[str] | None = None,
+    ) -> Robot:
+        """Load a robot from a URDF file.
+
+        Args:
+            urdf_path: the URDF file; ``package://`` mesh paths are resolved from
+                ``package_dirs`` (default: the example-robot-data share folder's parent).
+            tcp_frame: name of an existing URDF frame, or (with ``tool``) of the TCP frame to
+                add at ``flange @ tool.T_flange_tcp``.
+            arm_joints: planning joint names (default: the movable joints on the root-to-TCP
+                chain).
+            srdf_path: optional SRDF: ``disable_collisions`` pairs and a ``group_state`` named
+                ``home``, ``default`` or ``ready`` for ``q_home``.
+            T_world_base: ``(4, 4)`` base pose in the world (default identity).
+            tool: optional tool mounted on ``tool.flange_frame``.
+            q_home: home configuration (default: SRDF state, else the middle of the limits
+                clipped to the neutral configuration).
+            touch_links: links an attached body may touch (default: the jaw-driven links, the
+                tool parts, and the link carrying the TCP frame when it hangs below the last
+                arm joint through a fixed joint, like the Panda hand).
+        """
+        import pinocchio as pin
+
+        urdf_path = Path(urdf_path)
+        if not urdf_path.is_file():
+            raise InputError(f"URDF file not found: {urdf_path}")
+        if package_dirs is None:
+            package_dirs = [example_robot_data_dir().parent]
+        pkg = [str(p) for p in package_dirs]
+        try:
+            model = pin.buildModelFromUrdf(str(urdf_path))
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(f"cannot parse URDF {urdf_path}: {str(exc).splitlines()[0]}") from None
+        try:
+            geom_model = pin.buildGeomFromUrdf(model, str(urdf_path), pin.COLLISION, package_dirs=pkg)
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(
+                f"cannot load collision geometry of {urdf_path}: {str(exc).splitlines()[0]}"
+            ) from None
+
+        tool_parent_joint = None
+        M_joint_flange = None
+        if tool is not None:
+            if not model.existFrame(tool.flange_frame):
+                raise InputError(f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}")
+            fid = model.getFrameId(tool.flange_frame)
+            fr = model.frames[fid]
+            tool_parent_joint = int(fr.parentJoint)
+            M_joint_flange = _se3_to_matrix(fr.placement)
+            if not model.existFrame(tcp_frame):
+                M_tcp = M_joint_flange @ np.asarray(tool.T_flange_tcp)
+                model.addFrame(
+                    pin.Frame(
+                        tcp_frame,
+                        tool_parent_joint,
+                        fid,
+                        pin.SE3(M_tcp[:3, :3].copy(), M_tcp[:3, 3].copy()),
+                        pin.FrameType.OP_FRAME,
+                    )
+                )
+        if not model.existFrame(tcp_frame):
+            frames = sorted({f.name for f in model.frames if f.type == pin.FrameType.BODY})
+            raise InputError(
+                f"TCP frame {tcp_frame!r} not found in {urdf_path.name} (links: {', '.join(frames)})"
+            )
+        tcp_id = model.getFrameId(tcp_frame)
+
+        # arm joints
+        chain: list[int] = []
+        j = int(model.frames[tcp_id].parentJoint)
+        while j != 0:
+            chain.append(j)
+            j = int(model.parents[j])
+        chain.reverse()
+        if arm_joints is None:
+            arm_ids = [j for j in chain if model.joints[j].nv > 0]
+        else:
+            arm_ids = []
+            for jn in arm_joints:
+                if not model.existJointName(jn):
+                    raise InputError(f"arm joint {jn!r} not found in {urdf_path.name}")
+                arm_ids.append(int(model.getJointId(jn)))
+        if not arm_ids:
+            raise InputError(f"no movable joint between the root and TCP frame {tcp_frame!r}")
+
+        # SRDF
+        disabled: set[frozenset[str]] = set()
+        states: dict[str, dict[str, float]] = {}
+        if srdf_path is not None:
+            disabled, states = parse_srdf(srdf_path)
+        names = [model.names[j] for j in arm_ids]
+        idx_q = [model.joints[j].idx_q for j in arm_ids]
+        lo = np.array(model.lowerPositionLimit[idx_q])
+        hi = np.array(model.upperPositionLimit[idx_q])
+        if q_home is None:
+            state = next((states[k] for k in ("home", "default", "ready") if k in states), None)
+            if state is not None and all(n in state for n in names):
+                q_home = [state[n] for n in names]
+            else:
+                q_home = np.clip(np.array(pin.neutral(model))[idx_q], lo, hi)
+        q_home = np.array(q_home, dtype=np.float64)
+        if q_home.shape != (len(arm_ids),):
+            raise InputError(f"q_home must have {len(arm_ids)} values, got shape {q_home.shape}")
+        if np.any(q_home < lo - 1e-9) or np.any(q_home > hi + 1e-9):
+            raise InputError(f"q_home {q_home.tolist()} is outside the joint limits")
+
+        geoms, link_parents, static = _collision_geoms(
+            model, geom_model, tool, tool_parent_joint, M_joint_flange
+        )
+        # rigidly connected links and parent/child links are never checked against each other
+        link_joint = {g.link: g.joint_id for g in geoms}
+        links = sorted(link_joint)
+        for a in links:
+            p = link_parents.get(a)
+            if p is not None:
+                disabled.add(frozenset((a, p)))
+            for b in links:
+                if a < b and link_joint[a] == link_joint[b]:
+                    disabled.add(frozenset((a, b)))
+
+        if touch_links is None:
+            touch = _default_touch_links(model, geoms, arm_ids, tcp_id, tool)
+        else:
+            unknown = [t for t in touch_links if t not in link_joint]
+            if unknown:
+                raise InputError(f"touch_links {unknown} have no collision geometry")
+            touch = tuple(touch_links)
+        return cls(
+            name=name or model.name,
+            model=model,
+            urdf_path=urdf_path,
+            srdf_path=None if srdf_path is None else Path(srdf_path),
+            tcp_frame=tcp_frame,
+            arm_joint_ids=arm_ids,
+            q_home=q_home,
+            T_world_base=T_world_base,
+            tool=tool,
+            collision_geoms=geoms,
+            disabled_pairs=disabled,
+            touch_links=touch,
+            link_parents=link_parents,
+            static_links=static,
+        )
+
+    # --- properties -------------------------------------------------------------------------
+    @property
+    def n_arm(self) -> int:
+        return len(self._arm_ids)
+
+    @property
+    def T_world_base(self) -> np.ndarray:
+        """``(4, 4)`` float, read-only: the base (URDF root) pose in the world."""
+        return self._T_world_base
+
+    @T_world_base.setter
+    def T_world_base(self, T: np.ndarray) -> None:
+        T = np.array(T, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise InputError(f"T_world_base must be a 4x4 matrix, got shape {T.shape}")
+        R = T[:3, :3]
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise InputError("T_world_base must be a rigid transform")
+        T.setflags(write=False)
+        self._T_world_base = T
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Names of the links (and tool parts) with collision geometry, in model order."""
+        return tuple(dict.fromkeys(g.link for g in self.collision_geoms))
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, n_arm={self.n_arm}, tcp_frame={self.tcp_frame!r})"
+
+    # --- configurations ---------------------------------------------------------------------
+    def check_q(self, q: np.ndarray, batch: bool = False) -> np.ndarray:
+        """``q`` as a float array ``(n_arm,)`` (or ``(n, n_arm)`` with ``batch``); InputError if not."""
+        q = np.asarray(q, dtype=np.float64)
+        if batch:
+            if q.ndim == 1:
+                q = q[None, :]
+            if q.ndim != 2 or q.shape[1] != self.n_arm:
+                raise InputError(f"configurations must be (n, {self.n_arm}), got shape {q.shape}")
+        elif q.shape != (self.n_arm,):
+            raise InputError(f"a configuration must have shape ({self.n_arm},), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise InputError("configuration contains NaN or inf")
+        return q
+
+    def within_limits(self, q: np.ndarray, tol: float = 0.0) -> bool | np.ndarray:
+        """Whether ``q`` ``(n_arm,)`` (-> bool) or ``(n, n_arm)`` (-> ``(n,)`` bool) is within limits."""
+        q = np.asarray(q, dtype=np.float64)
+        ok = np.all((q >= self.q_lower - tol) & (q <= self.q_upper + tol), axis=-1)
+        return bool(ok) if q.ndim == 1 else ok
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """``q`` clipped into the joint limits (same shape)."""
+        return np.clip(q, self.q_lower, self.q_upper)
+
+    def jaw_values(self, width: float | np.ndarray) -> np.ndarray:
+        """``(n, n_jaw)`` jaw joint values for widths ``(n,)`` (each joint at width / 2, clipped)."""
+        w = np.atleast_1d(np.asarray(width, dtype=np.float64))
+        if not self._jaw_ids:
+            return np.zeros((len(w), 0))
+        half = np.clip(w / 2.0, self.width_limits[0] / 2.0, self.width_limits[1] / 2.0)
+        return np.repeat(half[:, None], len(self._jaw_ids), axis=1)
+
+    def full_configuration(self, q: np.ndarray, width: float = 0.0) -> np.ndarray:
+        """The pinocchio configuration ``(model.nq,)`` for arm ``q`` and jaw ``width``."""
+        q = self.check_q(q)
+        full = self._q_neutral.copy()
+        full[self._arm_idx_q] = q
+        if self._jaw_ids:
+            full[[self.model.joints[j].idx_q for j in self._jaw_ids]] = self.jaw_values(width)[0]
+        return full
+
+    def tree_values(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
+        """``(n, njoints - 1)`` values of every joint (input of ``self.tree.forward``)."""
+        Q = np.asarray(Q, dtype=np.float64)
+        n = len(Q)
+        vals = np.repeat(
+            self._q_neutral[[self.model.joints[j].idx_q for j in self.tree.joint_ids]][None], n, 0
+        )
+        for col, j in enumerate(self._arm_ids):
+            vals[:, self.tree.position(j)] = Q[:, col]
+        if self._jaw_ids:
+            w = np.broadcast_to(np.asarray(widths, dtype=np.float64), (n,))
+            jv = self.jaw_values(w)
+            for k, j in enumerate(self._jaw_ids):
+                vals[:, self.tree.position(j)] = jv[:, k]
+        return vals
+
+    # --- kinematics -------------------------------------------------------------------------
+    def _chain_values(self, Q: np.ndarray) -> np.ndarray:
+        vals = np.repeat(self._chain_fixed[None], len(Q), axis=0)
+        cols = self._chain_arm_col
+        mask = cols >= 0
+        vals[:, mask] = Q[:, cols[mask]]
+        return vals
+
+    def fk_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Batched chain kinematics used by IK.
+
+        Args:
+            Q: ``(n, n_arm)`` float.
+
+        Returns:
+            ``(R_tcp (n, 3, 3), p_tcp (n, 3), axes (n, n_arm, 3), origins (n, n_arm, 3))``: the
+            world TCP pose and each arm joint's world axis and origin (for the Jacobian).
+        """
+        T = self._T_world_base
+        Cs, ts = self.chain.forward_columns(self._chain_values(Q), T[:3, :3], T[:3, 3])
+        C_last = Cs[-1].reshape(3, -1)
+        off = self._tcp_offset
+        R_tcp = (off[:3, :3].T @ C_last).reshape(3, -1, 3).transpose(1, 2, 0)
+        p_tcp = (off[:3, 3] @ C_last).reshape(-1, 3) + ts[-1]
+        axes = np.stack([Cs[k][2] for k in self._arm_chain_pos], axis=1)
+        origins = np.stack([ts[k] for k in self._arm_chain_pos], axis=1)
+        return R_tcp, p_tcp, axes, origins
+
+    def fk_batch(self, Q: np.ndarray) -> np.ndarray:
+        """``(n, 4, 4)`` float world TCP poses for configurations ``Q`` ``(n, n_arm)``."""
+        Q = self.check_q(Q, batch=True)
+        R, p, _, _ = self.fk_frames(Q)
+        out = np.zeros((len(Q), 4, 4))
+        out[:, :3, :3] = R
+        out[:, :3, 3] = p
+        out[:, 3, 3] = 1.0
+        return out
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """``(4, 4)`` float world TCP pose for configuration ``q`` ``(n_arm,)``."""
+        return self.fk_batch(self.check_q(q)[None])[0]
+
+    def jacobian_batch(self, Q: np.ndarray) -> np.ndarray:
+        """``(n, 6, n_arm)`` geometric TCP Jacobian (rows v, w; world-aligned axes at the TCP)."""
+        Q = self.check_q(Q, batch=True)
+        _, p, axes, origins = self.fk_frames(Q)
+        return _geometric_jacobian(self, p, axes, origins)
+
+    def geom_poses(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
+        """``(n, g, 4, 4)`` world poses of every collision geometry (``collision_geoms`` order)."""
+        Q = self.check_q(Q, batch=True)
+        T = self._T_world_base
+        R, t = self.tree.forward(self.tree_values(Q, widths), T[:3, :3], T[:3, 3])
+        out = np.zeros((len(Q), len(self.collision_geoms), 4, 4))
+        for k, g in enumerate(self.collision_geoms):
+            pos = self.tree.position(g.joint_id)
+            if pos < 0:
+                out[:, k] = T @ g.T_joint_geom
+                continue
+            out[:, k, :3, :3] = R[:, pos] @ g.T_joint_geom[:3, :3]
+            out[:, k, :3, 3] = R[:, pos] @ g.T_joint_geom[:3, 3] + t[:, pos]
+            out[:, k, 3, 3] = 1.0
+        return out
+
+    def link_poses(self, q: np.ndarray, width: float = 0.0) -> dict[str, np.ndarray]:
+        """World pose ``(4, 4)`` of the first collision geometry of every link / tool part.
+
+        For URDF links the pose is the link frame itself; for tool parts the part frame.
+        """
+        import pinocchio as pin
+
+        q_full = self.full_configuration(q, width)
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, q_full)
+        pin.updateFramePlacements(self.model, data)
+        out: dict[str, np.ndarray] = {}
+        for f_id, f in enumerate(self.model.frames):
+            if f.type == pin.FrameType.BODY and f.name in self.link_names:
+                out[f.name] = self._T_world_base @ _se3_to_matrix(data.oMf[f_id])
+        if self.tool is not None:
+            fid = self.model.getFrameId(self.tool.flange_frame)
+            T_flange = self._T_world_base @ _se3_to_matrix(data.oMf[fid])
+            for part in self.tool.parts:
+                out[part.name] = T_flange @ part.T_flange_part
+        return out
+
+
+def _geometric_jacobian(robot: Robot, p_tcp, axes, origins) -> np.ndarray:
+    n = len(p_tcp)
+    J = np.zeros((n, 6, robot.n_arm))
+    for col, j in enumerate(robot._arm_ids):
+        pos = robot.chain.position(j)
+        a = axes[:, col]
+        if robot.chain.joints[pos].revolute:
+            J[:, :3, col] = np.cross(a, p_tcp - origins[:, col])
+            J[:, 3:, col] = a
+        else:
+            J[:, :3, col] = a
+    return J
+
+
+# --------------------------------------------------------------------------------------------
+# collision geometry from the URDF
+# --------------------------------------------------------------------------------------------
+def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
+    """Collision geometries, geometric parent link of every link, static links."""
+    import coal
+    import pinocchio as pin
+    import trimesh
+
+    tree_align = TreeKinematics(model, range(1, model.njoints))
+    geoms: list[_CollisionGeom] = []
+    for go in geom_model.geometryObjects:
+        link = model.frames[go.parentFrame].name
+        j = int(go.parentJoint)
+        M = _se3_to_matrix(go.placement)
+        shape = go.geometry
+        scale = np.array(go.meshScale, dtype=np.float64)
+        if isinstance(shape, coal.Box):
+            kind, params = "box", tuple(np.array(shape.halfSide, dtype=np.float64))
+        elif isinstance(shape, coal.Sphere):
+            kind, params = "sphere", (float(shape.radius),)
+        elif isinstance(shape, coal.Capsule):
+            kind, params = "capsule", (float(shape.radius), float(shape.halfLength))
+        elif isinstance(shape, coal.Cylinder):
+            kind, params = "cylinder", (float(shape.radius), float(shape.halfLength))
+        elif go.meshPath and Path(go.meshPath).is_file():
+            kind, params = "mesh", ()
+        else:
+            raise InputError(
+                f"collision geometry {go.name!r} of link {link!r}: unsupported shape "
+                f"{type(shape).__name__}"
+            )
+        verts = faces = None
+        if kind == "mesh":
+            try:
+                mesh = trimesh.load(go.meshPath, force="mesh")
+            except Exception as exc:  # trimesh raises many types on broken files
+                raise InputError(f"cannot load collision mesh {go.meshPath}: {exc}") from None
+            hull = trimesh.Trimesh(mesh.vertices * scale, mesh.faces).convex_hull
+            verts = np.array(hull.vertices, dtype=np.float64)
+            faces = np.array(hull.faces, dtype=np.int64)
+        geoms.append(
+            _CollisionGeom(link, j, tree_align.frame_offset(j, M), kind, params, verts, faces)
+        )
+    if tool is not None:
+        for part in tool.parts:
+            hull = trimesh.Trimesh(part.vertices, part.faces).convex_hull
+            M = M_joint_flange @ part.T_flange_part
+            geoms.append(
+                _CollisionGeom(
+                    part.name,
+                    tool_joint,
+                    tree_align.frame_offset(tool_joint, M),
+                    "mesh",
+                    (),
+                    np.array(hull.vertices, dtype=np.float64),
+                    np.array(hull.faces, dtype=np.int64),
+                )
+            )
+
+    has_geom = {g.link for g in geoms}
+
+    def parent_link(fid: int) -> str | None:
+        f = model.frames[model.frames[fid].parentFrame]
+        k = model.frames[fid].parentFrame
+        while True:
+            if f.type == pin.FrameType.BODY and f.name in has_geom:
+                return f.name
+            if k == 0 or f.parentFrame == k:
+                return None
+            k = f.parentFrame
+            f = model.frames[k]
+
+    parents: dict[str, str | None] = {}
+    for fid, f in enumerate(model.frames):
+        if f.type == pin.FrameType.BODY and f.name in has_geom:
+            parents[f.name] = parent_link(fid)
+    if tool is not None:
+        flange_parent = None
+        fid = model.getFrameId(tool.flange_frame)
+        f = model.frames[fid]
+        flange_parent = f.name if f.name in has_geom else parent_link(fid)
+        for part in tool.parts:
+            parents[part.name] = flange_parent
+    static = tuple(sorted({g.link for g in geoms if g.joint_id == 0}))
+    return geoms, parents, static
+
+
+def _default_touch_links(model, geoms, arm_ids, tcp_id, tool) -> tuple[str, ...]:
+    import pinocchio as pin
+
+    arm = set(arm_ids)
+    touch: list[str] = []
+    for g in geoms:
+        j = g.joint_id
+        if j != 0 and j not in arm and g.link not in touch:
+            touch.append(g.link)  # moved by a non-arm (jaw) joint
+    if tool is not None:
+        touch += [p.name for p in tool.parts if p.name not in touch]
+    has_geom = {g.link for g in geoms}
+    # the link carrying the TCP frame, when a fixed joint separates it from the arm joint
+    fid = tcp_id
+    while fid != 0:
+        f = model.frames[fid]
+        if f.type == pin.FrameType.JOINT:
+            break
+        if f.type == pin.FrameType.BODY and f.name in has_geom:
+            parent = model.frames[f.parentFrame]
+            if parent.type == pin.FrameType.FIXED_JOINT and f.name not in touch:
+                touch.append(f.name)
+            break
+        fid = f.parentFrame
+    return tuple(touch)

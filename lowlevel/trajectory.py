@@ -1,0 +1,214 @@
+"""Joint-space paths and trajectories: length, densification, time stamps.
+
+A *path* is a ``(k, n)`` float array of joint vectors (radians for revolute joints, metres for
+prismatic ones) joined by straight joint-space segments. A :class:`Trajectory` adds, per
+waypoint, the gripper opening, whether an object is held, and optionally time stamps.
+
+Everything here is a pure function over arrays; nothing depends on a robot model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.errors import InputError
+
+__all__ = [
+    "Trajectory",
+    "densify",
+    "path_length",
+    "segment_lengths",
+    "time_parameterize",
+]
+
+
+def _as_path(waypoints: np.ndarray, name: str = "waypoints") -> np.ndarray:
+    """``waypoints`` as a ``(k, n)`` float64 array with ``k >= 1`` and finite entries."""
+    q = np.asarray(waypoints, dtype=np.float64)
+    if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] < 1:
+        raise InputError(f"{name} must be a non-empty (k, n) array, got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise InputError(f"{name} contains non-finite values")
+    return q
+
+
+def segment_lengths(waypoints: np.ndarray) -> np.ndarray:
+    """Joint-space Euclidean length of each segment: ``(k - 1,)`` float for ``(k, n)`` input."""
+    q = _as_path(waypoints)
+    return np.linalg.norm(np.diff(q, axis=0), axis=1)
+
+
+def path_length(waypoints: np.ndarray) -> float:
+    """Joint-space Euclidean length of a ``(k, n)`` path (sum of its segment lengths)."""
+    return float(segment_lengths(waypoints).sum())
+
+
+def densify(waypoints: np.ndarray, resolution: float) -> np.ndarray:
+    """Subdivide every segment so that consecutive points are at most ``resolution`` apart.
+
+    Args:
+        waypoints: ``(k, n)`` float joint vectors.
+        resolution: maximum joint-space Euclidean distance between consecutive output points
+            (> 0).
+
+    Returns:
+        ``(m, n)`` float64, ``m >= k``. Every input waypoint appears in the output, in order
+        (so both endpoints are kept exactly); segment ``i`` of length ``d_i`` is split into
+        ``max(1, ceil(d_i / resolution))`` equal parts. Repeated input waypoints stay repeated.
+    """
+    q = _as_path(waypoints)
+    res = float(resolution)
+    if not np.isfinite(res) or res <= 0.0:
+        raise InputError(f"densify resolution must be a positive number, got {resolution!r}")
+    if len(q) == 1:
+        return q.copy()
+    delta = np.diff(q, axis=0)  # (k-1, n)
+    d = np.linalg.norm(delta, axis=1)
+    parts = np.maximum(1, np.ceil(d / res)).astype(np.int64)  # (k-1,)
+    seg = np.repeat(np.arange(len(parts)), parts)  # segment index of each output point
+    first = np.cumsum(parts) - parts  # output index where each segment starts
+    j = np.arange(len(seg)) - first[seg]  # step index within the segment
+    frac = j / parts[seg]
+    out = np.empty((len(seg) + 1, q.shape[1]))
+    out[:-1] = q[seg] + frac[:, None] * delta[seg]
+    out[-1] = q[-1]
+    return out
+
+
+def _check_limits(limits: np.ndarray | None, n: int, name: str) -> np.ndarray | None:
+    if limits is None:
+        return None
+    arr = np.broadcast_to(np.asarray(limits, dtype=np.float64), (n,)).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise InputError(f"{name} must be positive and finite per joint, got {arr.tolist()}")
+    return arr
+
+
+def time_parameterize(
+    waypoints: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray | None = None,
+) -> np.ndarray:
+    """Time stamps for a joint path under per-joint velocity (and acceleration) limits.
+
+    Each segment ``q_i -> q_{i+1}`` (joint displacement ``D = |q_{i+1} - q_i|``, ``(n,)``) is
+    executed along the straight joint-space line by one *synchronised* profile ``s(t)`` in
+    ``[0, 1]`` shared by all joints, so joint ``j`` moves ``D_j s(t)``. The profile's limits are
+    ``V = min_j v_max_j / D_j`` and ``A = min_j a_max_j / D_j`` (joints with ``D_j = 0`` do not
+    constrain), so every joint respects its own limits.
+
+    - ``a_max is None``: constant velocity, segment duration ``T = 1 / V = max_j D_j / v_max_j``.
+      Velocity jumps at the waypoints.
+    - ``a_max`` given: rest-to-rest time-optimal profile for unit distance, stopping at every
+      waypoint: triangular ``T = 2 / sqrt(A)`` if ``V**2 >= A``, else trapezoidal
+      ``T = 1 / V + V / A``.
+
+    In both cases, linear interpolation between the returned stamps also respects ``v_max``
+    (its velocity is the segment's average one, never above the profile's peak).
+
+    Args:
+        waypoints: ``(k, n)`` float joint vectors.
+        v_max: ``(n,)`` (or scalar) positive velocity limits, units per second.
+        a_max: ``(n,)`` (or scalar) positive acceleration limits, units per second squared, or
+            ``None``.
+
+    Returns:
+        ``(k,)`` float64 times in seconds, ``times[0] == 0``, non-decreasing (zero-length
+        segments take zero time).
+    """
+    q = _as_path(waypoints)
+    n = q.shape[1]
+    v = _check_limits(v_max, n, "v_max")
+    a = _check_limits(a_max, n, "a_max")
+    D = np.abs(np.diff(q, axis=0))  # (k-1, n)
+    # Inverse profile limits 1/V and 1/A per segment (0 for a zero-length segment).
+    inv_V = np.max(D / v, axis=1, initial=0.0)
+    if a is None:
+        T = inv_V
+    else:
+        inv_A = np.max(D / a, axis=1, initial=0.0)
+        # Triangular when the peak speed sqrt(A) stays below V, i.e. inv_A >= inv_V**2.
+        triangular = inv_A >= inv_V**2
+        T = np.where(triangular, 2.0 * np.sqrt(inv_A), 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            trap = inv_V + np.where(inv_V > 0.0, inv_A / inv_V, 0.0)
+        T = np.where(triangular, T, trap)
+    return np.concatenate([[0.0], np.cumsum(T)])
+
+
+def _frozen(a: np.ndarray, dtype) -> np.ndarray:
+    arr = np.array(a, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A robot trajectory: joint waypoints with gripper state and optional time stamps.
+
+    Attributes:
+        waypoints: ``(k, n)`` float joint vectors (radians / metres).
+        gripper_width: ``(k,)`` float gripper opening at each waypoint (metres).
+        holding: ``(k,)`` bool, whether an object is attached to the gripper at each waypoint.
+        times: ``(k,)`` float non-decreasing seconds from the start, or ``None`` (untimed).
+    """
+
+    waypoints: np.ndarray
+    gripper_width: np.ndarray
+    holding: np.ndarray
+    times: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        q = _frozen(_as_path(self.waypoints), np.float64)
+        k = len(q)
+        width = _frozen(np.broadcast_to(np.asarray(self.gripper_width, float), (k,)), np.float64)
+        holding = np.asarray(self.holding)
+        if holding.dtype != np.bool_:
+            raise InputError(f"Trajectory holding must be a bool array, got dtype {holding.dtype}")
+        holding = _frozen(np.broadcast_to(holding, (k,)), np.bool_)
+        if not np.all(np.isfinite(width)) or np.any(width < 0.0):
+            raise InputError("Trajectory gripper_width must be finite and >= 0")
+        object.__setattr__(self, "waypoints", q)
+        object.__setattr__(self, "gripper_width", width)
+        object.__setattr__(self, "holding", holding)
+        if self.times is not None:
+            t = np.asarray(self.times, dtype=np.float64)
+            if t.shape != (k,):
+                raise InputError(f"Trajectory times must have shape ({k},), got {t.shape}")
+            if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
+                raise InputError("Trajectory times must be finite and non-decreasing")
+            object.__setattr__(self, "times", _frozen(t, np.float64))
+
+    @classmethod
+    def from_path(
+        cls,
+        waypoints: np.ndarray,
+        gripper_width: float,
+        holding: bool,
+        times: np.ndarray | None = None,
+    ) -> Trajectory:
+        """A trajectory with a constant gripper opening and holding flag along ``waypoints``."""
+        k = len(np.asarray(waypoints))
+        return cls(waypoints, np.full(k, float(gripper_width)), np.full(k, bool(holding)), times)
+
+    def __len__(self) -> int:
+        return len(self.waypoints)
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.waypoints.shape[1])
+
+    @property
+    def duration(self) -> float | None:
+        """Seconds from the first to the last waypoint, or ``None`` when untimed."""
+        return None if self.times is None else float(self.times[-1] - self.times[0])
+
+    def to_json(self) -> dict:
+        return {
+            "waypoints": self.waypoints.tolist(),
+            "gripper_width": self.gripper_width.tolist(),
+            "holding": self.holding.tolist(),
+            "times": None if self.times is None else self.times.tolist(),
+        }

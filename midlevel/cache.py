@@ -1,0 +1,492 @@
+"""A persistent result cache for grasp and placement planning (embedded SQLite).
+
+Planning grasps for an object is the slow step of the mid-level tier and its result depends
+only on its inputs, so results are stored under a key that hashes every input:
+
+``sha256(kind, schema version, object digest, gripper name + geometry digest, every field of
+the parameter dataclass, ...)``; placements also hash the grasp set and the obstacle bodies
+(geometry and poses).
+
+Values are dictionaries of numpy arrays serialised with :func:`numpy.savez` (no pickles) and
+stored with a sha256 checksum. The database lives at
+``platformdirs.user_cache_dir("reorient-tamp")/cache.sqlite``, or in the directory named by the
+``REORIENT_CACHE_DIR`` environment variable, or wherever the caller says. A database that is
+not one (garbage bytes), a row whose checksum fails or a schema-version mismatch is reported
+with a one-line :class:`CacheWarning` and the cache is rebuilt; the cache never makes planning
+fail. Several processes may share one database (WAL journal, lock timeouts).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import sqlite3
+import time
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "ENV_VAR",
+    "CacheWarning",
+    "ResultCache",
+    "default_cache_path",
+    "make_key",
+    "gripper_digest",
+    "grasps_digest",
+    "obstacles_digest",
+    "cached_plan_grasps",
+    "cached_plan_placements",
+]
+
+#: Bumped whenever the layout of stored values changes; older databases are rebuilt.
+SCHEMA_VERSION = 1
+#: Environment variable naming the cache directory.
+ENV_VAR = "REORIENT_CACHE_DIR"
+_FILENAME = "cache.sqlite"
+_APP = "reorient-tamp"
+
+
+class CacheWarning(UserWarning):
+    """The cache had to be rebuilt or bypassed (planning went on without it)."""
+
+
+def _warn(message: str) -> None:
+    warnings.warn(" ".join(message.split()), CacheWarning, stacklevel=3)
+
+
+def default_cache_path(cache_dir: str | os.PathLike | None = None) -> Path:
+    """The database file: ``cache_dir/cache.sqlite`` if given, else ``$REORIENT_CACHE_DIR/
+    cache.sqlite``, else ``platformdirs.user_cache_dir("reorient-tamp")/cache.sqlite``."""
+    if cache_dir is not None:
+        return Path(cache_dir).expanduser() / _FILENAME
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env).expanduser() / _FILENAME
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir(_APP)) / _FILENAME
+
+
+# --- keys ------------------------------------------------------------------------------------
+def _jsonable(value):
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return {"dtype": str(value.dtype), "shape": list(value.shape), "data": value.tolist()}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return repr(value)
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)
+
+
+def make_key(kind: str, **parts) -> str:
+    """sha256 hex key of ``kind``, :data:`SCHEMA_VERSION` and the keyword ``parts`` (strings,
+    numbers, arrays, dataclasses, mappings and sequences of them)."""
+    payload = {"kind": kind, "schema": SCHEMA_VERSION, "parts": _jsonable(parts)}
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _hash_arrays(h, *arrays) -> None:
+    for a in arrays:
+        arr = np.ascontiguousarray(a)
+        h.update(f"{arr.dtype.str}{arr.shape}".encode())
+        h.update(arr.tobytes())
+
+
+def gripper_digest(gripper) -> str:
+    """sha256 hex digest of a :class:`~midlevel.gripper.Gripper`'s name and geometry (stroke,
+    pads, mount and every part's mesh, pose and finger sign)."""
+    h = hashlib.sha256()
+    h.update(
+        json.dumps(
+            [
+                gripper.name,
+                float(gripper.max_width),
+                float(gripper.min_width),
+                float(gripper.finger_length),
+                float(gripper.pad_width),
+            ]
+        ).encode()
+    )
+    _hash_arrays(h, np.asarray(gripper.T_mount_tcp, dtype=np.float64))
+    for part in gripper.parts:
+        h.update(f"{part.name}|{int(part.finger_sign)}|{bool(part.is_box)}".encode())
+        _hash_arrays(
+            h,
+            np.asarray(part.vertices, dtype=np.float64),
+            np.asarray(part.faces, dtype=np.int64),
+            np.asarray(part.T_tcp_part_closed, dtype=np.float64),
+        )
+    return h.hexdigest()
+
+
+def grasps_digest(grasps) -> str:
+    """sha256 hex digest of a :class:`~midlevel.grasps.GraspSet` (all arrays, gripper, mu)."""
+    h = hashlib.sha256()
+    h.update(f"{grasps.gripper}|{float(grasps.mu)!r}".encode())
+    _hash_arrays(
+        h, grasps.T_object_tcp, grasps.widths, grasps.contacts, grasps.normals, grasps.quality
+    )
+    return h.hexdigest()
+
+
+#: Directions in which mesh obstacles are fingerprinted (6 axes and 8 diagonals).
+_FINGERPRINT_DIRECTIONS = np.vstack(
+    [
+        np.eye(3),
+        -np.eye(3),
+        np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / np.sqrt(3.0),
+    ]
+)
+
+
+def obstacles_digest(obstacles) -> str:
+    """sha256 hex digest of a :class:`~lowlevel.collision.CollisionScene`: for every body (by
+    name) its name, geometry type, world pose and shape.
+
+    Boxes, spheres and half-spaces are hashed by their parameters. fcl meshes do not expose
+    their triangles, so a mesh body is fingerprinted by its support function in 14 directions
+    (its extent along the axes and diagonals, to 1e-8 m): changing a mesh's size or outline
+    changes the key, an edit that leaves all 14 extents unchanged (a hole drilled inside the
+    outline) does not.
+    """
+    if obstacles is None or len(obstacles) == 0:
+        return "none"
+    from lowlevel.collision import geometry_support, halfspace_parameters
+
+    h = hashlib.sha256()
+    for name in obstacles.names:
+        body = obstacles.body(name)
+        geom = body.geometry
+        h.update(f"{name}|{type(geom).__name__}".encode())
+        _hash_arrays(h, np.round(np.asarray(body.T_world_body, dtype=np.float64), 12))
+        hs = halfspace_parameters(geom)
+        if hs is not None:
+            _hash_arrays(h, np.round(hs[0], 12), np.round(np.array([hs[1]]), 12))
+        elif hasattr(geom, "side"):
+            _hash_arrays(h, np.round(np.asarray(geom.side, dtype=np.float64), 12))
+        elif hasattr(geom, "radius") and not hasattr(geom, "lz"):
+            _hash_arrays(h, np.round(np.array([float(geom.radius)]), 12))
+        else:
+            _hash_arrays(h, np.round(geometry_support(geom, _FINGERPRINT_DIRECTIONS), 8))
+    return h.hexdigest()
+
+
+# --- storage ---------------------------------------------------------------------------------
+def _pack(arrays: Mapping[str, np.ndarray]) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    return buf.getvalue()
+
+
+def _unpack(payload: bytes) -> dict[str, np.ndarray]:
+    with np.load(io.BytesIO(payload), allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+class ResultCache:
+    """Named numpy-array bundles in an SQLite file, keyed by :func:`make_key` strings.
+
+    Args:
+        path: a directory (the database is ``cache.sqlite`` inside it) or a file path ending
+            in ``.sqlite`` / ``.db``; ``None`` uses :func:`default_cache_path`.
+        timeout: seconds to wait for another process's lock.
+
+    >>> cache = ResultCache("/tmp/reorient-cache")
+    >>> cache.put("k", {"x": np.arange(3)})
+    >>> cache.get("k")["x"]
+    array([0, 1, 2])
+    """
+
+    def __init__(self, path: str | os.PathLike | None = None, timeout: float = 30.0) -> None:
+        if path is None:
+            self.path = default_cache_path()
+        else:
+            p = Path(path).expanduser()
+            self.path = p if p.suffix in (".sqlite", ".db") else p / _FILENAME
+        self.timeout = float(timeout)
+
+    # --- connection and schema -------------------------------------------------------------
+    def _connect(self) -> sqlite3.Connection:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        con = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None)
+        try:
+            con.execute("PRAGMA journal_mode=WAL")
+            con.execute(f"PRAGMA busy_timeout={int(self.timeout * 1000)}")
+            con.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+            row = con.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
+            if row is not None and row[0] != str(SCHEMA_VERSION):
+                _warn(
+                    f"result cache {self.path}: schema version {row[0]} != {SCHEMA_VERSION}, "
+                    "rebuilding it"
+                )
+                con.execute("DROP TABLE IF EXISTS results")
+            con.execute(
+                "CREATE TABLE IF NOT EXISTS results (key TEXT PRIMARY KEY, kind TEXT, "
+                "payload BLOB NOT NULL, checksum TEXT NOT NULL, created REAL)"
+            )
+            con.execute(
+                "INSERT OR REPLACE INTO meta (key, value) VALUES ('schema', ?)",
+                (str(SCHEMA_VERSION),),
+            )
+        except BaseException:
+            con.close()
+            raise
+        return con
+
+    def _remove_files(self) -> None:
+        for suffix in ("", "-wal", "-shm", "-journal"):
+            try:
+                Path(str(self.path) + suffix).unlink()
+            except FileNotFoundError:
+                pass
+
+    def _open(self) -> sqlite3.Connection | None:
+        """A connection, rebuilding a corrupt database once; ``None`` (after a warning) when
+        the cache cannot be used at all."""
+        try:
+            return self._connect()
+        except sqlite3.DatabaseError as exc:
+            if isinstance(exc, sqlite3.OperationalError) and "locked" in str(exc):
+                _warn(f"result cache {self.path} is locked ({exc}); running without it")
+                return None
+            _warn(f"result cache {self.path} is corrupt ({exc}); rebuilding it")
+        except OSError as exc:
+            _warn(f"result cache {self.path} unusable ({exc}); running without it")
+            return None
+        try:
+            self._remove_files()
+            return self._connect()
+        except (sqlite3.Error, OSError) as exc:
+            _warn(f"result cache {self.path} could not be rebuilt ({exc}); running without it")
+            return None
+
+    # --- API -------------------------------------------------------------------------------
+    def get(self, key: str) -> dict[str, np.ndarray] | None:
+        """The arrays stored under ``key``, or ``None`` (miss, or a bad row, which is deleted
+        after a warning)."""
+        con = self._open()
+        if con is None:
+            return None
+        try:
+            row = con.execute(
+                "SELECT payload, checksum FROM results WHERE key = ?", (key,)
+            ).fetchone()
+            if row is None:
+                return None
+            payload, checksum = bytes(row[0]), row[1]
+            if hashlib.sha256(payload).hexdigest() != checksum:
+                _warn(f"result cache {self.path}: entry {key[:12]} fails its checksum; dropped")
+                con.execute("DELETE FROM results WHERE key = ?", (key,))
+                return None
+            try:
+                return _unpack(payload)
+            except Exception as exc:  # a payload that is not an npz archive
+                _warn(f"result cache {self.path}: entry {key[:12]} unreadable ({exc}); dropped")
+                con.execute("DELETE FROM results WHERE key = ?", (key,))
+                return None
+        except sqlite3.DatabaseError as exc:
+            _warn(f"result cache {self.path}: read failed ({exc}); rebuilding it")
+            con.close()
+            con = None
+            self._rebuild()
+            return None
+        finally:
+            if con is not None:
+                con.close()
+
+    def put(self, key: str, arrays: Mapping[str, np.ndarray], kind: str = "") -> None:
+        """Store ``arrays`` under ``key`` (replacing any previous value); failures only warn."""
+        payload = _pack(arrays)
+        checksum = hashlib.sha256(payload).hexdigest()
+        con = self._open()
+        if con is None:
+            return
+        try:
+            con.execute(
+                "INSERT OR REPLACE INTO results (key, kind, payload, checksum, created) "
+                "VALUES (?, ?, ?, ?, ?)",
+                (key, kind, sqlite3.Binary(payload), checksum, time.time()),
+            )
+        except sqlite3.DatabaseError as exc:
+            _warn(f"result cache {self.path}: write failed ({exc}); result not cached")
+        finally:
+            con.close()
+
+    def clear(self) -> None:
+        """Delete every stored result."""
+        con = self._open()
+        if con is None:
+            return
+        try:
+            con.execute("DELETE FROM results")
+        finally:
+            con.close()
+
+    def __len__(self) -> int:
+        con = self._open()
+        if con is None:
+            return 0
+        try:
+            return int(con.execute("SELECT COUNT(*) FROM results").fetchone()[0])
+        finally:
+            con.close()
+
+    def _rebuild(self) -> None:
+        try:
+            self._remove_files()
+            self._connect().close()
+        except (sqlite3.Error, OSError) as exc:
+            _warn(f"result cache {self.path} could not be rebuilt ({exc})")
+
+
+# --- cached planners -------------------------------------------------------------------------
+def _grasps_from_arrays(a: Mapping[str, np.ndarray]):
+    from midlevel.grasps import GraspSet
+
+    return GraspSet(
+        T_object_tcp=a["T_object_tcp"],
+        widths=a["widths"],
+        contacts=a["contacts"],
+        normals=a["normals"],
+        quality=a["quality"],
+        gripper=str(a["gripper"]),
+        mu=float(a["mu"]),
+    )
+
+
+def _grasps_to_arrays(grasps) -> dict[str, np.ndarray]:
+    return {
+        "T_object_tcp": grasps.T_object_tcp,
+        "widths": grasps.widths,
+        "contacts": grasps.contacts,
+        "normals": grasps.normals,
+        "quality": grasps.quality,
+        "gripper": np.array(grasps.gripper),
+        "mu": np.array(grasps.mu),
+    }
+
+
+def _placements_to_arrays(placements) -> dict[str, np.ndarray]:
+    ids = [np.asarray(p.grasp_ids, dtype=np.int64) for p in placements]
+    normals = [np.full(3, np.nan) if p.facet_normal is None else p.facet_normal for p in placements]
+    return {
+        "T_world_object": np.stack([p.T_world_object for p in placements]).reshape(-1, 4, 4),
+        "margin": np.array([p.margin for p in placements], dtype=np.float64),
+        "drop_probability": np.array([p.drop_probability for p in placements], dtype=np.float64),
+        "facet_normal": np.array(normals, dtype=np.float64).reshape(-1, 3),
+        "grasp_ids": np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64),
+        "offsets": np.cumsum([0] + [len(i) for i in ids]).astype(np.int64),
+    }
+
+
+def _placements_from_arrays(a: Mapping[str, np.ndarray]):
+    from midlevel.placements import Placement
+
+    out = []
+    offsets = a["offsets"]
+    for i in range(len(a["margin"])):
+        n = a["facet_normal"][i]
+        out.append(
+            Placement(
+                T_world_object=a["T_world_object"][i],
+                margin=float(a["margin"][i]),
+                grasp_ids=tuple(a["grasp_ids"][offsets[i] : offsets[i + 1]].tolist()),
+                drop_probability=float(a["drop_probability"][i]),
+                facet_normal=None if np.any(np.isnan(n)) else n,
+            )
+        )
+    return out
+
+
+def _cached(cache, key, decode, label):
+    """Decoded cached value or ``None``; a stored value that does not decode is dropped."""
+    arrays = cache.get(key)
+    if arrays is None:
+        return None
+    try:
+        return decode(arrays)
+    except Exception as exc:
+        _warn(f"result cache {cache.path}: {label} entry {key[:12]} invalid ({exc}); recomputing")
+        return None
+
+
+def cached_plan_grasps(
+    obj,
+    gripper,
+    params=None,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+):
+    """:func:`midlevel.grasps.plan_grasps` through the cache.
+
+    Returns:
+        ``(GraspSet, hit)`` where ``hit`` says whether the result came from the cache.
+    """
+    from midlevel.grasps import GraspParams, plan_grasps
+
+    params = GraspParams() if params is None else params
+    if not use_cache:
+        return plan_grasps(obj, gripper, params), False
+    cache = ResultCache(cache_dir)
+    key = make_key(
+        "grasps", object=obj.digest, gripper=[gripper.name, gripper_digest(gripper)], params=params
+    )
+    grasps = _cached(cache, key, _grasps_from_arrays, "grasps")
+    if grasps is not None:
+        return grasps, True
+    grasps = plan_grasps(obj, gripper, params)
+    cache.put(key, _grasps_to_arrays(grasps), kind="grasps")
+    return grasps, False
+
+
+def cached_plan_placements(
+    obj,
+    grasps,
+    gripper,
+    obstacles=None,
+    params=None,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+):
+    """:func:`midlevel.placements.plan_placements` through the cache (the key also covers the
+    grasp set and the obstacle bodies, see :func:`obstacles_digest`).
+
+    Returns:
+        ``(placements, hit)``.
+    """
+    from midlevel.placements import PlacementParams, plan_placements
+
+    params = PlacementParams() if params is None else params
+    if not use_cache:
+        return plan_placements(obj, grasps, gripper, obstacles, params), False
+    cache = ResultCache(cache_dir)
+    key = make_key(
+        "placements",
+        object=obj.digest,
+        gripper=[gripper.name, gripper_digest(gripper)],
+        grasps=grasps_digest(grasps),
+        obstacles=obstacles_digest(obstacles),
+        params=params,
+    )
+    placements = _cached(cache, key, _placements_from_arrays, "placements")
+    if placements is not None:
+        return placements, True
+    placements = plan_placements(obj, grasps, gripper, obstacles, params)
+    cache.put(key, _placements_to_arrays(placements), kind="placements")
+    return placements, False

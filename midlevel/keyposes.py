@@ -1,0 +1,67 @@
+"""Key poses: the output of the regrasp sequence solver (paper Alg. 1, Fig. 10)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["KEYPOSE_KINDS", "KeyPose"]
+
+#: Kinds of key poses, in the order a pick-and-place visits them:
+#: ``home`` (robot at rest), ``pregrasp`` (open hand ω back along the approach),
+#: ``grasp`` (hand closed on the object where it rests), ``lift`` (object retracted ω along
+#: ``backward`` after picking it up), ``lower`` (object held ω along ``backward`` above the
+#: place pose), ``place`` (object put down, hand still closed), ``release`` (open hand ω back
+#: along the approach after letting go).
+KEYPOSE_KINDS = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release")
+
+
+@dataclass(frozen=True, eq=False)
+class KeyPose:
+    """One key pose of a plan.
+
+    The object moves with the hand on the way from key pose ``k`` to ``k + 1`` exactly when
+    both are ``holding``; otherwise it stays where it is.
+
+    Attributes:
+        kind: one of :data:`KEYPOSE_KINDS`.
+        q: ``(n,)`` float, all arm joints, radians.
+        gripper_width: jaw width, metres.
+        T_world_object: ``(4, 4)`` float, the object pose in the world at this key pose.
+        T_world_tcp: ``(4, 4)`` float, the TCP pose in the world (forward kinematics of ``q``).
+        holding: whether the hand holds the object.
+        node: the regrasp-graph node (object pose) this key pose belongs to.
+        grasp_id: the grasp in use (index into the object's grasp set), ``-1`` for ``home``.
+    """
+
+    kind: str
+    q: np.ndarray
+    gripper_width: float
+    T_world_object: np.ndarray
+    T_world_tcp: np.ndarray
+    holding: bool
+    node: str = ""
+    grasp_id: int = -1
+
+    def __post_init__(self) -> None:
+        if self.kind not in KEYPOSE_KINDS:
+            raise ValueError(f"unknown key pose kind {self.kind!r}")
+        for attr in ("q", "T_world_object", "T_world_tcp"):
+            arr = np.array(getattr(self, attr), dtype=np.float64)
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+        object.__setattr__(self, "gripper_width", float(self.gripper_width))
+        object.__setattr__(self, "holding", bool(self.holding))
+
+    def to_json(self) -> dict:
+        return {
+            "kind": self.kind,
+            "q": [float(v) for v in self.q],
+            "gripper_width": self.gripper_width,
+            "object_pose": self.T_world_object.tolist(),
+            "tcp_pose": self.T_world_tcp.tolist(),
+            "holding": self.holding,
+            "node": self.node,
+            "grasp": self.grasp_id,
+        }

@@ -1,0 +1,436 @@
+"""Object models: a small procedural catalogue and loading of user meshes.
+
+Every catalogue object is built procedurally (extruded polygons and boolean unions with
+``manifold3d``), so the same call always gives the same mesh, bit for bit.
+
+Object frame of the catalogue objects: the origin is the centre of the bottom face of the
+axis-aligned bounding box (``x``, ``y`` centred, ``z = 0`` at the lowest point), ``+z`` up.
+A mesh loaded from a file keeps the frame of the file.
+
+Catalogue (sizes in metres):
+
+* ``puzzle_l``, ``puzzle_t``, ``puzzle_z``: L, T and Z tetrominoes of 20 mm cubes, each
+  60 x 40 x 20 mm, lying flat; :func:`packing_box` holds the three side by side and
+  :func:`packing_slots` gives where each one goes.
+* ``interlock_base``, ``interlock_middle``, ``interlock_top``: three 60 x 40 mm blocks that
+  stack with tongue-and-slot joints (1 mm lateral clearance, 0.5 mm vertical clearance under
+  each tongue); :func:`assembly_layout` and :func:`assembly_directions` describe the
+  assembled state.
+* ``capacitor``: an electrolytic-capacitor-like cylinder (16 mm diameter, 23 mm tall) with
+  a narrower rubber seal at the bottom and a chamfered top.
+* ``wrench``: a 6 mm thick flat spanner, 160 mm long, open jaw at ``+x`` and a hex ring at ``-x``.
+* ``drill``: a toy drill standing on its battery: battery block, handle, motor body along ``x``,
+  chuck and bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from lowlevel.errors import InputError
+from lowlevel.transform import make_transform, rotation_about_axis
+
+__all__ = [
+    "ObjectModel",
+    "load_object",
+    "catalogue",
+    "packing_box",
+    "packing_slots",
+    "assembly_layout",
+    "assembly_directions",
+    "ASSEMBLY_ORDER",
+    "MESH_SUFFIXES",
+]
+
+#: File suffixes :func:`load_object` accepts.
+MESH_SUFFIXES = (".stl", ".obj", ".ply")
+
+#: Order in which the interlocking blocks are assembled (bottom to top).
+ASSEMBLY_ORDER = ("interlock_base", "interlock_middle", "interlock_top")
+
+_CUBE = 0.020  # puzzle cube side, metres
+_LARGE_EXTENT = 2.0  # metres; larger meshes are probably in millimetres
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """A rigid object: a watertight triangle mesh in its own frame.
+
+    Attributes:
+        name: catalogue name, or the file stem for a loaded file.
+        mesh: watertight ``trimesh.Trimesh``, metres, object frame, outward winding. Treat it
+            as read-only.
+        source: ``"catalogue:<name>"`` or the absolute path of the file it was loaded from.
+    """
+
+    name: str
+    mesh: trimesh.Trimesh
+    source: str
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """``(n, 3)`` float64 vertices, metres (read-only view)."""
+        v = np.asarray(self.mesh.vertices, dtype=np.float64).view()
+        v.setflags(write=False)
+        return v
+
+    @property
+    def faces(self) -> np.ndarray:
+        """``(m, 3)`` int64 triangle indices (read-only view)."""
+        f = np.asarray(self.mesh.faces, dtype=np.int64).view()
+        f.setflags(write=False)
+        return f
+
+    @cached_property
+    def center_of_mass(self) -> np.ndarray:
+        """``(3,)`` float centre of mass of the solid (uniform density), object frame, metres."""
+        com = np.array(self.mesh.center_mass, dtype=np.float64)
+        com.setflags(write=False)
+        return com
+
+    @cached_property
+    def digest(self) -> str:
+        """sha256 hex digest of the float64 vertex bytes followed by the int64 face bytes."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.mesh.vertices, dtype=np.float64).tobytes())
+        h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
+        return h.hexdigest()
+
+    @property
+    def extents(self) -> np.ndarray:
+        """``(3,)`` float side lengths of the axis-aligned bounding box, metres."""
+        return np.asarray(self.mesh.extents, dtype=np.float64)
+
+    @property
+    def volume(self) -> float:
+        """Volume of the solid, cubic metres."""
+        return float(self.mesh.volume)
+
+
+# --------------------------------------------------------------------------------------------
+# procedural construction helpers
+# --------------------------------------------------------------------------------------------
+def _manifold():
+    import manifold3d
+
+    return manifold3d
+
+
+def _to_trimesh(solid) -> trimesh.Trimesh:
+    mesh = solid.to_mesh64()
+    v = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
+    f = np.asarray(mesh.tri_verts, dtype=np.int64)
+    return trimesh.Trimesh(v, f, process=True)
+
+
+def _box(lo, hi):
+    """A solid box spanning the corners ``lo`` and ``hi`` (3,)."""
+    m3 = _manifold()
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    return m3.Manifold.cube(tuple(hi - lo)).translate(tuple(lo))
+
+
+def _cylinder_x(x0: float, x1: float, radius: float, yz, segments: int):
+    """A cylinder along ``+x`` from ``x0`` to ``x1`` centred on ``(y, z) = yz``."""
+    m3 = _manifold()
+    cyl = m3.Manifold.cylinder(x1 - x0, radius, circular_segments=segments)
+    return cyl.rotate((0.0, 90.0, 0.0)).translate((x0, yz[0], yz[1]))
+
+
+def _cylinder_z(z0: float, z1: float, r0: float, xy=(0.0, 0.0), segments: int = 32, r1=None):
+    m3 = _manifold()
+    cyl = m3.Manifold.cylinder(z1 - z0, r0, -1.0 if r1 is None else r1, circular_segments=segments)
+    return cyl.translate((xy[0], xy[1], z0))
+
+
+def _union(solids):
+    m3 = _manifold()
+    return m3.Manifold.batch_boolean(list(solids), m3.OpType.Add)
+
+
+def _base_centred(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    lo, hi = mesh.bounds
+    offset = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+    mesh.apply_translation(offset)
+    return mesh
+
+
+def _polycube(cells) -> trimesh.Trimesh:
+    """A flat polycube: the union of cubes of side :data:`_CUBE` at cells ``(i, j)``."""
+    cubes = [_box((i * _CUBE, j * _CUBE, 0.0), ((i + 1) * _CUBE, (j + 1) * _CUBE, _CUBE)) for i, j in cells]
+    return _to_trimesh(_union(cubes))
+
+
+def _puzzle_l() -> trimesh.Trimesh:
+    return _polycube([(0, 0), (1, 0), (2, 0), (0, 1)])
+
+
+def _puzzle_t() -> trimesh.Trimesh:
+    return _polycube([(0, 0), (1, 0), (2, 0), (1, 1)])
+
+
+def _puzzle_z() -> trimesh.Trimesh:
+    return _polycube([(0, 0), (1, 0), (1, 1), (2, 1)])
+
+
+# interlocking blocks (assembly frame: base bottom centre at the origin, z up)
+_BLOCK_X, _BLOCK_Y = 0.060, 0.040
+_TONGUE = 0.020  # tongue width, metres
+_SLOT = 0.021  # slot width: 1 mm lateral clearance
+_SLOT_DEPTH = 0.010
+_TONGUE_DEPTH = 0.0095  # 0.5 mm clearance between tongue tip and slot bottom
+_BASE_H = 0.020
+_MIDDLE_H = 0.020
+_TOP_H = 0.015
+
+
+def _interlock_solids() -> dict[str, object]:
+    """The three blocks in the assembly frame, as manifold solids."""
+    hx, hy = _BLOCK_X / 2, _BLOCK_Y / 2
+    z0, z1 = 0.0, _BASE_H
+    z2 = z1 + _MIDDLE_H
+    z3 = z2 + _TOP_H
+    big = 1.0  # longer than any block, for through cuts
+    base = _box((-hx, -hy, z0), (hx, hy, z1)) - _box(
+        (-big, -_SLOT / 2, z1 - _SLOT_DEPTH), (big, _SLOT / 2, z1 + 1e-3)
+    )
+    middle = _union(
+        [
+            _box((-hx, -hy, z1), (hx, hy, z2)),
+            _box((-hx, -_TONGUE / 2, z1 - _TONGUE_DEPTH), (hx, _TONGUE / 2, z1 + 1e-3)),
+        ]
+    ) - _box((-_SLOT / 2, -big, z2 - _SLOT_DEPTH), (_SLOT / 2, big, z2 + 1e-3))
+    top = _union(
+        [
+            _box((-hx, -hy, z2), (hx, hy, z3)),
+            _box((-_TONGUE / 2, -hy, z2 - _TONGUE_DEPTH), (_TONGUE / 2, hy, z2 + 1e-3)),
+        ]
+    )
+    return {"interlock_base": base, "interlock_middle": middle, "interlock_top": top}
+
+
+def _interlock_offsets() -> dict[str, np.ndarray]:
+    """Assembly-frame position of each block's object-frame origin (its bounding-box base)."""
+    return {
+        "interlock_base": np.array([0.0, 0.0, 0.0]),
+        "interlock_middle": np.array([0.0, 0.0, _BASE_H - _TONGUE_DEPTH]),
+        "interlock_top": np.array([0.0, 0.0, _BASE_H + _MIDDLE_H - _TONGUE_DEPTH]),
+    }
+
+
+def _interlock(name: str) -> Callable[[], trimesh.Trimesh]:
+    def build() -> trimesh.Trimesh:
+        mesh = _to_trimesh(_interlock_solids()[name])
+        mesh.apply_translation(-_interlock_offsets()[name])
+        return mesh
+
+    return build
+
+
+def assembly_layout() -> dict[str, np.ndarray]:
+    """Pose ``T_assembly_block`` ``(4, 4)`` float of each interlocking block when assembled.
+
+    The assembly frame has its origin at the centre of the base block's bottom face, ``+z`` up.
+    Assembled blocks touch (the middle block's underside rests on the base's top face, the top
+    block's underside on the middle's top face) and do not interpenetrate: every tongue has
+    0.5 mm lateral clearance on each side and 0.5 mm under its tip.
+    """
+    return {name: make_transform(None, t) for name, t in _interlock_offsets().items()}
+
+
+def assembly_directions() -> dict[str, np.ndarray]:
+    """Unit insertion direction ``(3,)`` float of each block, in the assembly frame.
+
+    Every block goes in straight down (``-z``): the base onto the table, the middle block's
+    tongue into the base's slot (along ``x``), the top block's tongue into the middle block's
+    slot (along ``y``).
+    """
+    down = np.array([0.0, 0.0, -1.0])
+    return {name: down.copy() for name in ASSEMBLY_ORDER}
+
+
+def _capacitor() -> trimesh.Trimesh:
+    seal = _cylinder_z(0.0, 0.0015, 0.0070, segments=32)
+    body = _cylinder_z(0.0015, 0.0215, 0.0080, segments=32)
+    top = _cylinder_z(0.0215, 0.0230, 0.0080, segments=32, r1=0.0065)
+    return _to_trimesh(_union([seal, body, top]))
+
+
+def _wrench() -> trimesh.Trimesh:
+    m3 = _manifold()
+    t = 0.006  # thickness
+    handle = _box((-0.062, -0.008, 0.0), (0.052, 0.008, t))
+    jaw_head = _cylinder_z(0.0, t, 0.017, xy=(0.065, 0.0), segments=32)
+    jaw_gap = _box((0.062, -0.0065, -0.001), (0.1, 0.0065, t + 0.001))
+    ring = _cylinder_z(0.0, t, 0.013, xy=(-0.065, 0.0), segments=32)
+    hex_hole = m3.Manifold.cylinder(t + 0.002, 0.0075, circular_segments=6).translate(
+        (-0.065, 0.0, -0.001)
+    )
+    solid = _union([handle, jaw_head, ring]) - jaw_gap - hex_hole
+    return _to_trimesh(solid)
+
+
+def _drill() -> trimesh.Trimesh:
+    battery = _box((-0.050, -0.022, 0.0), (0.010, 0.022, 0.025))
+    handle = _box((-0.035, -0.0125, 0.020), (-0.005, 0.0125, 0.105))
+    body = _cylinder_x(-0.060, 0.050, 0.022, (0.0, 0.120), segments=32)
+    chuck = _cylinder_x(0.045, 0.070, 0.012, (0.0, 0.120), segments=24)
+    bit = _cylinder_x(0.065, 0.115, 0.003, (0.0, 0.120), segments=12)
+    return _to_trimesh(_union([battery, handle, body, chuck, bit]))
+
+
+#: name -> (builder, one-line description)
+_CATALOGUE: dict[str, tuple[Callable[[], trimesh.Trimesh], str]] = {
+    "puzzle_l": (_puzzle_l, "L tetromino of 20 mm cubes, 60 x 40 x 20 mm (packing puzzle)"),
+    "puzzle_t": (_puzzle_t, "T tetromino of 20 mm cubes, 60 x 40 x 20 mm (packing puzzle)"),
+    "puzzle_z": (_puzzle_z, "Z tetromino of 20 mm cubes, 60 x 40 x 20 mm (packing puzzle)"),
+    "interlock_base": (
+        _interlock("interlock_base"),
+        "assembly base, 60 x 40 x 20 mm, 21 mm slot along x on top",
+    ),
+    "interlock_middle": (
+        _interlock("interlock_middle"),
+        "assembly middle, tongue along x below, 21 mm slot along y on top",
+    ),
+    "interlock_top": (
+        _interlock("interlock_top"),
+        "assembly top, 60 x 40 x 15 mm with a tongue along y below",
+    ),
+    "capacitor": (_capacitor, "electrolytic-capacitor-like cylinder, 16 mm diameter, 23 mm tall"),
+    "wrench": (_wrench, "flat open-end/ring spanner, 160 mm long, 6 mm thick"),
+    "drill": (_drill, "toy drill standing on its battery: handle, motor body, chuck and bit"),
+}
+
+
+def catalogue() -> dict[str, str]:
+    """Catalogue object names mapped to a one-line description."""
+    return {name: desc for name, (_, desc) in _CATALOGUE.items()}
+
+
+# packing fixture
+_WALL = 0.005
+_BOX_INNER = np.array([0.070, 0.140, 0.030])  # inner x, y, wall height above the floor
+
+
+def packing_box() -> ObjectModel:
+    """An open-top container (5 mm walls and floor) holding the three puzzle blocks.
+
+    Inner space 70 x 140 mm, walls 30 mm above the 5 mm floor; frame origin at the centre of
+    its bottom face. A fixture, not a graspable catalogue object.
+    """
+    outer = _BOX_INNER + np.array([2 * _WALL, 2 * _WALL, _WALL])
+    shell = _box((-outer[0] / 2, -outer[1] / 2, 0.0), (outer[0] / 2, outer[1] / 2, outer[2]))
+    cavity = _box(
+        (-_BOX_INNER[0] / 2, -_BOX_INNER[1] / 2, _WALL),
+        (_BOX_INNER[0] / 2, _BOX_INNER[1] / 2, outer[2] + 0.01),
+    )
+    mesh = _to_trimesh(shell - cavity)
+    return ObjectModel("packing_box", mesh, "catalogue:packing_box")
+
+
+def packing_slots() -> dict[str, np.ndarray]:
+    """Pose ``T_box_block`` ``(4, 4)`` float of each puzzle block packed in :func:`packing_box`.
+
+    The blocks lie flat on the floor, side by side along the box's ``y`` axis, with 5 mm gaps
+    between them and to the walls.
+    """
+    pitch = _BLOCK_Y + 0.005
+    ys = {"puzzle_l": -pitch, "puzzle_t": 0.0, "puzzle_z": pitch}
+    return {name: make_transform(None, [0.0, y, _WALL]) for name, y in ys.items()}
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+# --------------------------------------------------------------------------------------------
+def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if len(v) == 0 or len(mesh.faces) == 0:
+        raise InputError(f"{what}: the mesh has no triangles")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{what}: the mesh has NaN or infinite vertex coordinates")
+    mesh.merge_vertices()
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) == 0:
+        raise InputError(f"{what}: every triangle of the mesh is degenerate")
+    if not mesh.is_watertight:
+        raise InputError(
+            f"{what}: the mesh is not watertight (open edges or holes); close it before use"
+        )
+    volume = float(mesh.volume)
+    if volume < 0:  # consistently inward winding: flip it
+        mesh.invert()
+        volume = -volume
+    scale = float(np.max(mesh.extents))
+    if not volume > 1e-9 * scale**3:
+        raise InputError(f"{what}: the mesh encloses zero volume ({volume:.3g} m^3)")
+    if scale > _LARGE_EXTENT:
+        warnings.warn(
+            f"{what}: bounding box is {scale:.1f} m across; if the file is in millimetres "
+            "use --scale 0.001 (scale=0.001)",
+            stacklevel=3,
+        )
+    return mesh
+
+
+def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
+    """An object from the catalogue (by name) or from an STL/OBJ/PLY file.
+
+    Args:
+        spec: a catalogue name (see :func:`catalogue`) or a path to a mesh file.
+        scale: uniform scale applied to the mesh (e.g. ``0.001`` for a file in millimetres).
+
+    Raises:
+        InputError: unknown name, missing/unreadable file, or a mesh that is not watertight,
+            has zero volume or non-finite vertices.
+    """
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        raise InputError(f"scale must be a number, got {scale!r}") from None
+    if not np.isfinite(scale) or scale <= 0:
+        raise InputError(f"scale must be a positive finite number, got {scale}")
+    text = os.fspath(spec)
+    if text in _CATALOGUE:
+        mesh = _base_centred(_CATALOGUE[text][0]())
+        if scale != 1.0:
+            mesh.apply_scale(scale)
+        return ObjectModel(text, mesh, f"catalogue:{text}")
+    path = Path(text).expanduser()
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        if path.exists():
+            raise InputError(
+                f"{text}: unsupported mesh format {path.suffix or '(none)'!r}; "
+                f"use one of {', '.join(MESH_SUFFIXES)}"
+            )
+        raise InputError(
+            f"unknown object {text!r}; known objects: {', '.join(_CATALOGUE)} "
+            f"(or give a path to an {'/'.join(s[1:] for s in MESH_SUFFIXES)} file)"
+        )
+    if not path.is_file():
+        raise InputError(f"object file not found: {text}")
+    try:
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for broken files
+        raise InputError(f"{text}: cannot read the mesh ({type(exc).__name__}: {exc})") from None
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise InputError(f"{text}: the file holds no triangle mesh")
+    mesh = trimesh.Trimesh(
+        np.asarray(loaded.vertices, dtype=np.float64),
+        np.asarray(loaded.faces, dtype=np.int64),
+        process=False,
+    )
+    if scale != 1.0 and np.all(np.isfinite(mesh.vertices)):
+        mesh.apply_scale(scale)
+    _validate(mesh, text)
+    return ObjectModel(path.stem, mesh, str(path.resolve()))

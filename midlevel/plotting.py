@@ -1,0 +1,225 @@
+"""Pictures of grasps and placements (the paper's Fig. 4 and Fig. 5), as PNG files.
+
+matplotlib is imported lazily with the headless Agg backend, so importing this module is
+cheap and works without a display.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from lowlevel.transform import transform_points
+
+__all__ = ["plot_grasps", "plot_placements"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _pick(n: int, max_items: int | None) -> np.ndarray:
+    """Evenly spread indices (deterministic) when there are more than ``max_items``."""
+    if max_items is None or n <= max_items:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, max_items).round().astype(np.int64))
+
+
+def _draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, color, alpha: float) -> None:
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    coll = Poly3DCollection(
+        vertices[faces], facecolor=color, edgecolor=(0.2, 0.2, 0.2, 0.15), linewidths=0.2
+    )
+    coll.set_alpha(alpha)
+    ax.add_collection3d(coll)
+
+
+def _draw_grasps(ax, contacts: np.ndarray, T_tcp: np.ndarray | None, axis_len: float) -> None:
+    """Segments ``(n, 2, 3)`` between the contacts, and xyz axes at the TCPs ``(n, 4, 4)``."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    if len(contacts) == 0:
+        return
+    ax.add_collection3d(Line3DCollection(contacts, colors="tab:orange", linewidths=0.8))
+    if T_tcp is None:
+        return
+    origin = T_tcp[:, :3, 3]
+    for k, color in enumerate(("red", "green", "blue")):
+        tips = origin + axis_len * T_tcp[:, :3, k]
+        ax.add_collection3d(
+            Line3DCollection(np.stack([origin, tips], axis=1), colors=color, linewidths=0.6)
+        )
+
+
+def _equal_axes(ax, points: np.ndarray) -> None:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    center, r = (lo + hi) / 2.0, max(float(np.max(hi - lo)) / 2.0, 1e-3)
+    ax.set_xlim(center[0] - r, center[0] + r)
+    ax.set_ylim(center[1] - r, center[1] + r)
+    ax.set_zlim(center[2] - r, center[2] + r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x [m]", fontsize=6)
+    ax.set_ylabel("y [m]", fontsize=6)
+    ax.set_zlabel("z [m]", fontsize=6)
+    ax.tick_params(labelsize=5)
+
+
+def _save(fig, path: str | os.PathLike) -> Path:
+    out = Path(path).expanduser()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, format="png")
+    return out
+
+
+_BOX_FACES = np.array(
+    [
+        [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+    ]
+)  # fmt: skip
+
+
+def _box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
+def _obstacle_meshes(obstacles) -> list[tuple[np.ndarray, np.ndarray]]:
+    """World-frame ``(vertices, faces)`` pairs to draw for the ``obstacles`` argument."""
+    if obstacles is None:
+        return []
+    if hasattr(obstacles, "names") and hasattr(obstacles, "body"):  # a CollisionScene
+        from lowlevel.collision import geometry_local_aabb, halfspace_parameters
+
+        out = []
+        for name in obstacles.names:
+            body = obstacles.body(name)
+            if halfspace_parameters(body.geometry) is not None:
+                continue
+            lo, hi = geometry_local_aabb(body.geometry)
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+                continue
+            verts = transform_points(np.asarray(body.T_world_body), _box_vertices(lo, hi))
+            out.append((verts, _BOX_FACES))
+        return out
+    out = []
+    for item in obstacles:
+        if isinstance(item, tuple | list):
+            out.append((np.asarray(item[0], float), np.asarray(item[1], np.int64)))
+        else:
+            out.append((np.asarray(item.vertices, float), np.asarray(item.faces, np.int64)))
+    return out
+
+
+def plot_grasps(obj, grasps, gripper, path: str | os.PathLike, max_grasps: int = 200) -> Path:
+    """Draw ``obj`` with its grasps (paper Fig. 4): each grasp is the segment between its two
+    contacts plus a small xyz frame (red, green, blue) at the TCP.
+
+    Args:
+        obj: an :class:`~midlevel.objects.ObjectModel`.
+        grasps: its :class:`~midlevel.grasps.GraspSet` (object frame).
+        gripper: the gripper (only used to scale the TCP frames to its finger length), or
+            ``None``.
+        path: PNG file to write; parent directories are created.
+        max_grasps: at most this many grasps are drawn, spread evenly over the set.
+
+    Returns:
+        The path written.
+    """
+    plt = _pyplot()
+    V = np.asarray(obj.mesh.vertices, dtype=np.float64)
+    F = np.asarray(obj.mesh.faces, dtype=np.int64)
+    size = float(np.max(np.ptp(V, axis=0)))
+    axis_len = 0.1 * size if gripper is None else max(0.5 * gripper.finger_length, 0.05 * size)
+    idx = _pick(len(grasps), max_grasps)
+    fig = plt.figure(figsize=(5, 5))
+    try:
+        ax = fig.add_subplot(projection="3d")
+        _draw_mesh(ax, V, F, (0.55, 0.7, 0.9), 0.35)
+        _draw_grasps(ax, grasps.contacts[idx], grasps.T_object_tcp[idx], axis_len)
+        ax.set_title(f"{getattr(obj, 'name', 'object')}: {len(grasps)} grasps", fontsize=8)
+        _equal_axes(ax, V)
+        return _save(fig, path)
+    finally:
+        plt.close(fig)
+
+
+def plot_placements(
+    obj,
+    placements: Sequence,
+    grasps,
+    path: str | os.PathLike,
+    obstacles=None,
+    max_grasps: int = 150,
+) -> Path:
+    """Draw the placements side by side (paper Fig. 5), each with its accessible grasps as
+    contact segments, the table as a light square and obstacles in grey.
+
+    Args:
+        obj: the object.
+        placements: :class:`~midlevel.placements.Placement` list (world frame).
+        grasps: the :class:`~midlevel.grasps.GraspSet` the ``grasp_ids`` index.
+        path: PNG file to write; parent directories are created.
+        obstacles: world-frame obstacles: a :class:`~lowlevel.collision.CollisionScene` (boxes
+            are drawn as boxes, meshes as their bounding boxes since fcl keeps no triangles,
+            half-spaces are skipped), or a sequence of ``(vertices (n, 3), faces (m, 3))``
+            pairs or of objects with ``vertices``/``faces`` (trimesh meshes).
+        max_grasps: at most this many grasps per placement are drawn.
+
+    Returns:
+        The path written.
+    """
+    plt = _pyplot()
+    V = np.asarray(obj.mesh.vertices, dtype=np.float64)
+    F = np.asarray(obj.mesh.faces, dtype=np.int64)
+    meshes = _obstacle_meshes(obstacles)
+    n = max(len(placements), 1)
+    cols = min(n, 3)
+    rows = (n + cols - 1) // cols
+    fig = plt.figure(figsize=(3.2 * cols, 3.2 * rows))
+    try:
+        for i, placement in enumerate(placements):
+            ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
+            T = np.asarray(placement.T_world_object, dtype=np.float64)
+            Vw = transform_points(T, V)
+            pts = [Vw]
+            for mv, mf in meshes:
+                _draw_mesh(ax, mv, mf, (0.5, 0.5, 0.5), 0.6)
+                pts.append(mv)
+            allp = np.vstack(pts)
+            lo, hi = allp.min(axis=0), allp.max(axis=0)
+            pad = 0.2 * float(np.max(hi - lo))
+            table = np.array(
+                [
+                    [lo[0] - pad, lo[1] - pad, 0.0],
+                    [hi[0] + pad, lo[1] - pad, 0.0],
+                    [hi[0] + pad, hi[1] + pad, 0.0],
+                    [lo[0] - pad, hi[1] + pad, 0.0],
+                ]
+            )
+            _draw_mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), (0.85, 0.8, 0.7), 0.3)
+            _draw_mesh(ax, Vw, F, (0.55, 0.7, 0.9), 0.45)
+            ids = np.asarray(placement.grasp_ids, dtype=np.int64)
+            ids = ids[_pick(len(ids), max_grasps)]
+            if len(ids):
+                c = grasps.contacts[ids].reshape(-1, 3)
+                _draw_grasps(ax, transform_points(T, c).reshape(-1, 2, 3), None, 0.0)
+            ax.set_title(
+                f"#{i}: {len(placement.grasp_ids)} grasps, p={placement.drop_probability:.2f}",
+                fontsize=7,
+            )
+            _equal_axes(ax, np.vstack([allp, table]))
+        fig.suptitle(f"{getattr(obj, 'name', 'object')}: {len(placements)} placements", fontsize=9)
+        return _save(fig, path)
+    finally:
+        plt.close(fig)

@@ -1,0 +1,523 @@
+"""The regrasp sequence solver (paper IV-C): kinematics, motion primitives, graph, Alg. 1.
+
+:class:`RegraspSolver` holds what does not depend on the start pose — the grasps, the stable
+placements, the feasible grasps (with IK solutions and primitive checks) at every regrasp
+spot, and at each goal — and reuses it across queries (the paper's offline part). A query
+(:meth:`RegraspSolver.reorient`) then costs the start pose's own checks and the search (the
+paper's online part).
+
+Checks applied to every grasp at an object pose, cheapest first (each one's removals are
+counted in :attr:`~midlevel.regrasp_graph.NodeGrasps.removed`):
+
+1. ``collision:<body>`` — the hand, at the grasp width and fully open, collides with a scene
+   body (batched, :func:`midlevel.placements.associate_grasps_report`);
+2. ``ik`` — no IK solution at the grasp pose within the joint limits;
+3. ``primitive`` — the straight TCP segment grasp -> pre-grasp (ω back along the approach
+   axis) or grasp -> retraction (ω along ``backward``) cannot be tracked by IK without a
+   configuration jump (checked at ``primitive_steps`` points);
+4. ``robot-collision`` — the robot collides (links, self-collision, held object) at the
+   pre-grasp (hand open), the grasp (hand closing, just off the object) or the retraction
+   (object held) key pose.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.errors import InputError, MidLevelError
+from lowlevel.ik import IKParams, solve_ik, solve_ik_path
+from lowlevel.transform import invert, make_transform
+from midlevel.keyposes import KeyPose
+from midlevel.placements import Placement, associate_grasps_report, placement_at
+from midlevel.regrasp_graph import GraphPath, NodeGrasps, RegraspGraph
+
+__all__ = [
+    "RegraspParams",
+    "RegraspSpot",
+    "RegraspPlan",
+    "Infeasible",
+    "RegraspSolver",
+    "UP",
+]
+
+UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class RegraspParams:
+    """Parameters of the regrasp sequence solver.
+
+    Attributes:
+        omega: length of the four motion primitives, metres (paper's ω).
+        primitive_steps: points (ends included) at which IK continuity is checked along each
+            primitive segment.
+        max_joint_step: largest joint change between two of those points, radians; more is a
+            configuration jump.
+        closing_clearance: jaw opening beyond the contact width used for the collision check
+            at the grasp key pose (the fingers are about to close), metres.
+        ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
+    """
+
+    omega: float = 0.05
+    primitive_steps: int = 5
+    max_joint_step: float = 0.25
+    closing_clearance: float = 0.002
+    ik: IKParams | None = None
+
+    def __post_init__(self) -> None:
+        if not self.omega > 0:
+            raise InputError(f"omega must be > 0 m, got {self.omega}")
+        if self.primitive_steps < 2:
+            raise InputError("primitive_steps must be >= 2")
+
+
+@dataclass(frozen=True)
+class RegraspSpot:
+    """A table position ``xy`` (m) and ``yaw`` (rad) where intermediate placements may be made."""
+
+    xy: tuple[float, float]
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class Infeasible:
+    """Why no regrasp plan exists; a semantic attachment upstream learns from it.
+
+    Attributes:
+        stage: ``"start"`` (no grasp survives at the start pose), ``"goal"`` (none at the
+            goal) or ``"graph"`` (grasps exist at both, but no sequence of placements joins
+            them).
+        reason: one readable line.
+        removed: check -> number of grasps it removed at the failing pose (see module doc).
+        blockers: obstacle names without which grasps would have survived (e.g. objects
+            already placed); empty when the failure does not depend on them.
+    """
+
+    stage: str
+    reason: str
+    removed: dict[str, int] = field(default_factory=dict)
+    blockers: tuple[str, ...] = ()
+
+    ok = False
+
+    def __str__(self) -> str:
+        return self.reason
+
+    def to_json(self) -> dict:
+        return {
+            "stage": self.stage,
+            "reason": self.reason,
+            "removed": dict(self.removed),
+            "blockers": list(self.blockers),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class RegraspPlan:
+    """A regrasp plan: the key poses of Alg. 1 from home to home.
+
+    Attributes:
+        object_name: the object reoriented.
+        keyposes: the key poses in execution order.
+        path: the first-layer path and the grasp of every transfer.
+        grasps_in_object: ``(t, 4, 4)`` float, ``T_object_tcp`` of each transfer's grasp.
+        grasp_widths: ``(t,)`` float, jaw width of each transfer's grasp, metres.
+        timings: seconds spent per stage (``ik_init``, ``ik_regrasp``, ``ik_goal``, ``search``).
+        graph: the regrasp graph that was searched (for pictures).
+    """
+
+    object_name: str
+    keyposes: tuple[KeyPose, ...]
+    path: GraphPath
+    grasps_in_object: np.ndarray
+    grasp_widths: np.ndarray
+    timings: dict[str, float]
+    graph: RegraspGraph | None = None
+
+    ok = True
+
+    @property
+    def regrasps(self) -> int:
+        return self.path.regrasps
+
+    def to_json(self) -> dict:
+        return {
+            "object": self.object_name,
+            "regrasps": self.regrasps,
+            "path": list(self.path.nodes),
+            "grasp_ids": list(self.path.grasp_ids),
+            "grasps": [
+                {"grasp": T.tolist(), "width": float(w)}
+                for T, w in zip(self.grasps_in_object, self.grasp_widths, strict=True)
+            ],
+            "keyposes": [k.to_json() for k in self.keyposes],
+            "timings": dict(self.timings),
+        }
+
+
+def _scene_key(scene: CollisionScene) -> tuple:
+    return tuple(
+        (n, scene.body(n).T_world_body.tobytes(), id(scene.body(n).geometry)) for n in scene.names
+    )
+
+
+class RegraspSolver:
+    """Regrasp planning for one object, one gripper and one robot in a static world.
+
+    Args:
+        obj: the :class:`~midlevel.objects.ObjectModel`.
+        gripper: the :class:`~midlevel.gripper.Gripper` the grasps were planned for (the robot's
+            hand).
+        robot: the :class:`~lowlevel.robot.Robot`.
+        grasps: the object's :class:`~midlevel.grasps.GraspSet`.
+        placements: stable placements (from :func:`midlevel.placements.stable_placements`
+            or :func:`~midlevel.placements.plan_placements`), centre of mass above the origin.
+        scene: the static world: the table (a half-space body named ``"table"``) and the
+            obstacles. Never contains the object itself.
+        spots: regrasp spots on the table.
+        params: solver parameters.
+    """
+
+    def __init__(
+        self,
+        obj,
+        gripper,
+        robot,
+        grasps,
+        placements: Sequence[Placement],
+        scene: CollisionScene,
+        spots: Sequence[RegraspSpot] = (),
+        params: RegraspParams | None = None,
+    ) -> None:
+        if len(grasps) == 0:
+            raise MidLevelError(f"{obj.name}: the grasp planner found no grasp")
+        self.obj = obj
+        self.gripper = gripper
+        self.robot = robot
+        self.grasps = grasps
+        self.placements = list(placements)
+        self.scene = scene
+        self.spots = tuple(spots)
+        self.params = params or RegraspParams()
+        self._object_geometry = mesh_geometry(obj.vertices, obj.faces)
+        self._T_tcp_object = invert(grasps.T_object_tcp)  # (n, 4, 4)
+        self._node_cache: dict[tuple, NodeGrasps] = {}
+        self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
+
+    # --- evaluation of one object pose ----------------------------------------------------------
+    def evaluate_pose(
+        self,
+        name: str,
+        role: str,
+        T_world_object: np.ndarray,
+        backward: np.ndarray = UP,
+        scene: CollisionScene | None = None,
+        candidates: np.ndarray | None = None,
+        placement_index: int = -1,
+        position_index: int = -1,
+    ) -> NodeGrasps:
+        """The grasps usable at ``T_world_object`` ``(4, 4)`` with their key configurations.
+
+        ``candidates`` restricts the grasps tested (e.g. the placement's table-accessible
+        ones); ``scene`` defaults to the solver's static world.
+        """
+        scene = self.scene if scene is None else scene
+        p = self.params
+        T_wo = np.asarray(T_world_object, dtype=np.float64)
+        backward = np.asarray(backward, dtype=np.float64)
+        backward = backward / np.linalg.norm(backward)
+        removed: dict[str, int] = {}
+
+        # 1. the hand against the table and the obstacles
+        grasps = self.grasps
+        if candidates is not None:
+            ids0 = np.asarray(candidates, dtype=np.int64)
+        else:
+            ids0 = np.arange(len(grasps))
+        sub = grasps.subset(ids0)
+        _, (report,) = associate_grasps_report(
+            [Placement(T_wo, 0.0, ())], sub, self.gripper, obstacles=scene, table=False
+        )
+        for reason, count in report.removed_by.items():
+            removed[f"collision:{reason}"] = count
+        ids = ids0[np.asarray(report.grasp_ids, dtype=np.int64)]
+
+        # 2. IK at the grasp pose
+        T_wt = np.matmul(T_wo, grasps.T_object_tcp[ids])
+        ik = solve_ik(self.robot, T_wt, q_ref=self.robot.q_home, params=p.ik)
+        removed["ik"] = int((~ik.success).sum())
+        keep = ik.success
+        ids, T_wt, q_grasp = ids[keep], T_wt[keep], ik.q[keep]
+
+        # 3. the primitives: grasp -> pre-grasp and grasp -> retraction, tracked by IK
+        T_pre = T_wt.copy()
+        T_pre[:, :3, 3] -= p.omega * T_wt[:, :3, 2]
+        T_ret = T_wt.copy()
+        T_ret[:, :3, 3] += p.omega * backward
+        if len(ids):
+            Qp, ok_p = solve_ik_path(
+                self.robot, T_wt, T_pre, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
+            )
+            Qr, ok_r = solve_ik_path(
+                self.robot, T_wt, T_ret, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
+            )
+            keep = np.asarray(ok_p) & np.asarray(ok_r)
+        else:
+            Qp = Qr = np.zeros((0, p.primitive_steps, self.robot.n_arm))
+            keep = np.zeros(0, dtype=bool)
+        removed["primitive"] = int((~keep).sum())
+        ids, T_wt, q_grasp = ids[keep], T_wt[keep], q_grasp[keep]
+        q_pre, q_ret = Qp[keep, -1], Qr[keep, -1]
+
+        # 4. the robot at the three key poses
+        keep = self._robot_free(T_wo, ids, q_pre, q_grasp, q_ret, scene)
+        removed["robot-collision"] = int((~keep).sum())
+        return NodeGrasps(
+            name=name,
+            role=role,
+            T_world_object=T_wo,
+            backward=backward,
+            grasp_ids=ids[keep],
+            q_pregrasp=q_pre[keep],
+            q_grasp=q_grasp[keep],
+            q_retract=q_ret[keep],
+            T_world_tcp=T_wt[keep],
+            removed=removed,
+            placement_index=placement_index,
+            position_index=position_index,
+        )
+
+    def _robot_free(self, T_wo, ids, q_pre, q_grasp, q_ret, scene) -> np.ndarray:
+        """(k,) bool: robot collision-free at pre-grasp, grasp and retraction."""
+        from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+
+        k = len(ids)
+        if k == 0:
+            return np.zeros(0, dtype=bool)
+        widths = np.asarray(self.grasps.widths[ids], dtype=np.float64)
+        open_w = np.full(k, float(self.robot.width_limits[1] or self.gripper.max_width))
+        with_object = scene.copy()
+        with_object.add("__object__", self._object_geometry, T_wo)
+        checker_obj = RobotCollisionChecker(self.robot, with_object)
+        ok = checker_obj.is_valid_batch(q_pre, open_w)
+        closing = np.minimum(widths + self.params.closing_clearance, open_w)
+        ok &= checker_obj.is_valid_batch(q_grasp, closing)
+        checker = RobotCollisionChecker(self.robot, scene)
+        for i in np.flatnonzero(ok):
+            held = AttachedBody(
+                self._object_geometry, self._T_tcp_object[ids[i]], name=self.obj.name
+            )
+            ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
+        return ok
+
+    # --- nodes --------------------------------------------------------------------------------
+    def regrasp_nodes(self, scene: CollisionScene | None = None) -> list[NodeGrasps]:
+        """Every stable placement at every regrasp spot (computed once per scene, cached)."""
+        scene = self.scene if scene is None else scene
+        key = _scene_key(scene)
+        if key not in self._regrasp_cache:
+            com = self.obj.center_of_mass
+            nodes = []
+            for j, spot in enumerate(self.spots):
+                for i, pl in enumerate(self.placements):
+                    T = placement_at(pl, spot.xy, spot.yaw, com)
+                    cand = np.asarray(pl.grasp_ids, dtype=np.int64) if pl.grasp_ids else None
+                    nodes.append(
+                        self.evaluate_pose(f"p{i}@s{j}", "regrasp", T, UP, scene, cand, i, j)
+                    )
+            self._regrasp_cache[key] = nodes
+        return self._regrasp_cache[key]
+
+    def goal_node(
+        self, T_world_goal, backward=UP, scene: CollisionScene | None = None
+    ) -> NodeGrasps:
+        """The goal pose's node (cached per goal pose, direction and scene)."""
+        scene = self.scene if scene is None else scene
+        T = np.asarray(T_world_goal, dtype=np.float64)
+        b = np.asarray(backward, dtype=np.float64)
+        key = ("goal", T.tobytes(), b.tobytes(), _scene_key(scene))
+        if key not in self._node_cache:
+            self._node_cache[key] = self.evaluate_pose("goal", "goal", T, b, scene)
+        return self._node_cache[key]
+
+    # --- queries ------------------------------------------------------------------------------
+    def reorient(
+        self,
+        T_world_start: np.ndarray,
+        T_world_goal: np.ndarray,
+        backward: Sequence[float] = (0.0, 0.0, 1.0),
+        obstacles: CollisionScene | None = None,
+        movable: Sequence[str] = (),
+    ) -> RegraspPlan | Infeasible:
+        """Plan the key poses that take the object from ``T_world_start`` to ``T_world_goal``.
+
+        Args:
+            T_world_start: ``(4, 4)`` float, the object's current pose, resting on the table.
+            T_world_goal: ``(4, 4)`` float, the required pose (table, box, assembly...).
+            backward: ``(3,)`` retraction direction at the goal (the assembly direction; up
+                for packing).
+            obstacles: extra bodies for this query (e.g. objects already placed), added to the
+                static world.
+            movable: names among ``obstacles`` that a higher-level planner could avoid (objects
+                it placed); when the goal fails because of them they are reported as
+                :attr:`Infeasible.blockers`.
+
+        Returns:
+            a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks.
+        """
+        scene = self._merge(obstacles)
+        T_s = self._check_pose(T_world_start, "start", scene)
+        T_g = self._check_pose(T_world_goal, "goal", scene)
+        timings: dict[str, float] = {}
+
+        t0 = time.perf_counter()
+        regrasp = self.regrasp_nodes(scene)
+        timings["ik_regrasp"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        goal = self.goal_node(T_g, backward, scene)
+        timings["ik_goal"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        start = self.evaluate_pose("start", "start", T_s, UP, scene)
+        timings["ik_init"] = time.perf_counter() - t0
+
+        if len(goal) == 0:
+            blockers = self._blockers(goal, movable, T_g, backward, obstacles)
+            return Infeasible(
+                "goal", self._why(goal, "the goal pose"), dict(goal.removed), blockers
+            )
+        if len(start) == 0:
+            return Infeasible("start", self._why(start, "the start pose"), dict(start.removed))
+        t0 = time.perf_counter()
+        graph = RegraspGraph([start, goal, *[n for n in regrasp if len(n)]])
+        path = graph.search(self.robot.q_home)
+        if path is None:
+            timings["search"] = time.perf_counter() - t0
+            return Infeasible(
+                "graph",
+                f"{self.obj.name}: {len(start)} grasps survive at the start and {len(goal)} at "
+                f"the goal, but no sequence of the {len(regrasp)} regrasp placements connects them",
+            )
+        plan = self._expand(graph, path)
+        timings["search"] = time.perf_counter() - t0
+        return RegraspPlan(
+            object_name=self.obj.name,
+            keyposes=plan,
+            path=path,
+            grasps_in_object=self.grasps.T_object_tcp[list(path.grasp_ids)],
+            grasp_widths=self.grasps.widths[list(path.grasp_ids)],
+            timings=timings,
+            graph=graph,
+        )
+
+    def place(
+        self,
+        T_world_start: np.ndarray,
+        position: Sequence[float],
+        rotation: np.ndarray,
+        backward: Sequence[float] = (0.0, 0.0, 1.0),
+        obstacles: CollisionScene | None = None,
+        movable: Sequence[str] = (),
+    ) -> RegraspPlan | Infeasible:
+        """Place the object at ``position`` (3,) m with ``rotation`` (3, 3): the paper's
+        interface function for a high-level planner."""
+        T_goal = make_transform(np.asarray(rotation, dtype=np.float64), position)
+        return self.reorient(T_world_start, T_goal, backward, obstacles, movable)
+
+    # --- helpers ------------------------------------------------------------------------------
+    def _merge(self, obstacles: CollisionScene | None) -> CollisionScene:
+        if obstacles is None or len(obstacles) == 0:
+            return self.scene
+        scene = self.scene.copy()
+        for name in obstacles.names:
+            b = obstacles.body(name)
+            scene.add(name, b.geometry, b.T_world_body)
+        return scene
+
+    def _check_pose(self, T, label: str, scene: CollisionScene) -> np.ndarray:
+        from lowlevel.transform import is_rigid
+
+        T = np.asarray(T, dtype=np.float64)
+        if T.shape != (4, 4) or not bool(is_rigid(T, atol=1e-5)):
+            raise InputError(f"{self.obj.name}: the {label} pose is not a rigid 4x4 transform")
+        # lift by a millimetre so that resting contact is not a collision
+        lifted = T.copy()
+        lifted[2, 3] += 1e-3
+        hits = scene.colliding(self._object_geometry, lifted)
+        if hits:
+            raise InputError(f"{self.obj.name}: the {label} pose collides with {', '.join(hits)}")
+        z_min = float((self.obj.vertices @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+        if z_min < -1e-4:
+            raise InputError(
+                f"{self.obj.name}: the {label} pose goes {-z_min * 1000:.1f} mm below the table"
+            )
+        if label == "start" and z_min > 1e-3:
+            raise InputError(
+                f"{self.obj.name}: the start pose floats {z_min * 1000:.1f} mm above the table "
+                "(a start pose must rest on it)"
+            )
+        return T
+
+    def _why(self, node: NodeGrasps, where: str) -> str:
+        parts = [f"{k} ({v} grasps)" for k, v in node.removed.items() if v]
+        detail = ", ".join(parts) if parts else "no grasp to test"
+        return f"{self.obj.name}: no grasp at {where} survives: {detail}"
+
+    def _blockers(self, goal, movable, T_g, backward, obstacles) -> tuple[str, ...]:
+        if not movable or obstacles is None:
+            return ()
+        names = [n for n in movable if n in obstacles]
+        if not names:
+            return ()
+        rest = obstacles.copy(exclude=names)
+        free = self.evaluate_pose("goal", "goal", T_g, backward, self._merge(rest))
+        if len(free) == 0:
+            return ()  # infeasible even without them
+        hit = [n for n in names if goal.removed.get(f"collision:{n}", 0) > 0]
+        return tuple(hit or names)
+
+    def _expand(self, graph: RegraspGraph, path: GraphPath) -> tuple[KeyPose, ...]:
+        """Alg. 1, part 2: every transfer u -> v becomes pregrasp, grasp, lift at u and lower,
+        place, release at v; the robot's home configuration starts and ends the plan."""
+        robot = self.robot
+        open_w = float(robot.width_limits[1] or self.gripper.max_width)
+        first = graph.nodes[path.nodes[0]]
+        q_home = np.asarray(robot.q_home, dtype=np.float64)
+        keys = [
+            KeyPose("home", q_home, open_w, first.T_world_object, robot.fk(q_home), False, "home")
+        ]
+        for u, v, g in zip(path.nodes[:-1], path.nodes[1:], path.grasp_ids, strict=True):
+            a, b = graph.nodes[u], graph.nodes[v]
+            ia, ib = a.row(g), b.row(g)
+            w = float(self.grasps.widths[g])
+            T_to = self._T_tcp_object[g]
+            for node, i, kinds in (
+                (a, ia, ("pregrasp", "grasp", "lift")),
+                (b, ib, ("release", "place", "lower")),
+            ):
+                qs = {
+                    "pregrasp": node.q_pregrasp[i],
+                    "grasp": node.q_grasp[i],
+                    "lift": node.q_retract[i],
+                }
+                qs["release"], qs["place"], qs["lower"] = qs["pregrasp"], qs["grasp"], qs["lift"]
+                seq = kinds if node is a else kinds[::-1]
+                for kind in seq:
+                    q = qs[kind]
+                    T_wt = robot.fk(q)
+                    held = kind in ("grasp", "lift", "lower", "place")
+                    if kind in ("lift", "lower"):
+                        T_wo = T_wt @ T_to
+                    else:
+                        T_wo = node.T_world_object
+                    width = w if held else open_w
+                    keys.append(KeyPose(kind, q, width, T_wo, T_wt, held, node.name, int(g)))
+        last = graph.nodes[path.nodes[-1]]
+        keys.append(
+            KeyPose("home", q_home, open_w, last.T_world_object, robot.fk(q_home), False, "home")
+        )
+        return tuple(keys)

@@ -1,0 +1,334 @@
+"""Semantic attachments: check a task plan geometrically, learn from failures, replan.
+
+unified-planning's engines do not evaluate simulated effects, so the geometric checks run in a
+loop of our own:
+
+1. plan symbolically (:func:`tamp.pddl.plan_symbolic`);
+2. replay the plan; before each geometric action (one that adds ``(placed ?p)``) ask the
+   :class:`GeometricOracle` whether it is feasible given the objects already at their goals;
+3. on the first :class:`Infeasible`, turn its ``blockers`` into a :class:`tamp.pddl.Nogood`
+   ("this action fails once all blockers are placed"), write every nogood learned so far into
+   a copy of the problem (:func:`tamp.pddl.add_nogoods` documents the encoding) and go to 1;
+4. stop when every action of a plan is accepted ("solved"), or when the planner finds no plan
+   or ``max_rounds`` is reached ("unsolvable", with a report of what was learned).
+
+Oracle answers are cached within one solve: the same ground action with the same *set* of
+already-placed objects is never checked twice.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
+
+from lowlevel.errors import InputError, SymbolicError
+from tamp.pddl import (
+    GroundAction,
+    Nogood,
+    add_nogoods,
+    check_learning_interface,
+    geometric_action_names,
+    load_problem,
+    nogood_pddl,
+    plan_symbolic,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from unified_planning.model import Problem
+
+__all__ = [
+    "AttachmentResult",
+    "Feasible",
+    "GeometricOracle",
+    "GeometricState",
+    "Infeasible",
+    "LearnedFact",
+    "solve_problem_with_attachments",
+    "solve_with_attachments",
+]
+
+
+@dataclass(frozen=True)
+class GeometricState:
+    """Objects already at their goal poses, in the order they were placed."""
+
+    placed: tuple[str, ...] = ()
+
+    @property
+    def placed_set(self) -> frozenset[str]:
+        return frozenset(self.placed)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.placed
+
+
+@dataclass(frozen=True)
+class Feasible:
+    """The action is geometrically feasible; ``payload`` is the oracle's result (e.g. a plan)."""
+
+    payload: Any = None
+
+
+@dataclass(frozen=True)
+class Infeasible:
+    """The action is geometrically infeasible.
+
+    Attributes:
+        reason: one-line explanation.
+        blockers: already-placed objects whose presence removed every grasp; empty when the
+            action is infeasible regardless of other objects.
+        stage: where the check failed, e.g. ``"start"``, ``"goal"``, ``"graph"``.
+    """
+
+    reason: str
+    blockers: tuple[str, ...] = ()
+    stage: str = ""
+
+
+@runtime_checkable
+class GeometricOracle(Protocol):
+    """Checks one geometric action in a geometric state."""
+
+    def check(self, action: GroundAction, state: GeometricState) -> Feasible | Infeasible: ...
+
+
+@dataclass(frozen=True)
+class LearnedFact:
+    """One piece of learned knowledge: readable ``text``, its ``pddl`` facts, the ``round``."""
+
+    text: str
+    pddl: str
+    nogood: Nogood
+    round: int
+
+
+@dataclass(frozen=True)
+class AttachmentResult:
+    """Outcome of :func:`solve_with_attachments`.
+
+    Attributes:
+        status: ``"solved"`` (every geometric action accepted) or ``"unsolvable"``.
+        plan: the geometric actions of the accepted plan, in order (empty when unsolvable).
+        results: the oracle's :class:`Feasible` answer for each action of ``plan``.
+        learned: what was learned, in order.
+        rounds: symbolic planning calls made.
+        symbolic_time_s: total time in the task planner, seconds.
+        oracle_time_s: total time in the oracle, seconds.
+        oracle_calls: oracle calls made (cache hits excluded).
+        symbolic_plan: the accepted plan with its bookkeeping actions (empty when unsolvable).
+        stop_reason: ``"accepted"``, ``"no-plan"`` or ``"max-rounds"``.
+        report: a human-readable summary (a proof-of-failure when unsolvable).
+    """
+
+    status: Literal["solved", "unsolvable"]
+    plan: tuple[GroundAction, ...]
+    results: tuple[Feasible, ...]
+    learned: tuple[LearnedFact, ...]
+    rounds: int
+    symbolic_time_s: float
+    oracle_time_s: float
+    oracle_calls: int
+    symbolic_plan: tuple[GroundAction, ...] = field(default=())
+    stop_reason: str = ""
+    report: str = ""
+
+    @property
+    def payloads(self) -> tuple[Any, ...]:
+        """The oracle payload of each action of ``plan``."""
+        return tuple(r.payload for r in self.results)
+
+    @property
+    def learned_text(self) -> tuple[str, ...]:
+        return tuple(f.text for f in self.learned)
+
+    @property
+    def learned_pddl(self) -> tuple[str, ...]:
+        return tuple(f.pddl for f in self.learned)
+
+
+def solve_with_attachments(
+    domain_path: str | Path,
+    problem_path: str | Path,
+    oracle: GeometricOracle,
+    max_rounds: int = 20,
+    engine: str = "fast-downward",
+    fallback: str | None = "pyperplan",
+    timeout: float | None = 60.0,
+    on_event: Callable[[str], None] | None = None,
+) -> AttachmentResult:
+    """Plan, check every geometric action with ``oracle``, learn from failures, replan.
+
+    Args:
+        domain_path, problem_path: PDDL files (see :func:`tamp.pddl.load_problem`).
+        oracle: the geometric check of each action.
+        max_rounds: at most this many symbolic planning calls (>= 1).
+        engine, fallback, timeout: task planner choice (see :func:`tamp.pddl.plan_symbolic`).
+        on_event: called with one line of progress text at each step, or None.
+
+    Raises:
+        InputError: a file is missing, ``max_rounds`` < 1, or an engine is not installed.
+        SymbolicError: a PDDL error, a domain without the learning interface, a planner
+            failure, or an oracle answer that breaks the protocol.
+    """
+    problem = load_problem(domain_path, problem_path)
+    return solve_problem_with_attachments(
+        problem,
+        oracle,
+        max_rounds=max_rounds,
+        engine=engine,
+        fallback=fallback,
+        timeout=timeout,
+        on_event=on_event,
+    )
+
+
+def solve_problem_with_attachments(
+    problem: Problem,
+    oracle: GeometricOracle,
+    max_rounds: int = 20,
+    engine: str = "fast-downward",
+    fallback: str | None = "pyperplan",
+    timeout: float | None = 60.0,
+    on_event: Callable[[str], None] | None = None,
+) -> AttachmentResult:
+    """:func:`solve_with_attachments` on an already loaded unified-planning ``problem``."""
+    if int(max_rounds) != max_rounds or max_rounds < 1:
+        raise InputError(f"max_rounds must be a positive integer, got {max_rounds!r}")
+    if not callable(getattr(oracle, "check", None)):
+        raise InputError(f"oracle {oracle!r} has no check(action, state) method")
+    check_learning_interface(problem)
+    emit = on_event if on_event is not None else (lambda _msg: None)
+    geometric = geometric_action_names(problem)
+    nogoods: list[Nogood] = []
+    learned: list[LearnedFact] = []
+    cache: dict[tuple[GroundAction, frozenset[str]], Feasible | Infeasible] = {}
+    symbolic_time = oracle_time = 0.0
+    calls = 0
+
+    def finish(status, stop_reason, rounds, plan=(), results=(), symbolic_plan=(), used=""):
+        report = _report(problem.name, status, stop_reason, rounds, plan, learned, used)
+        emit(report.splitlines()[0])
+        return AttachmentResult(
+            status=status,
+            plan=tuple(plan),
+            results=tuple(results),
+            learned=tuple(learned),
+            rounds=rounds,
+            symbolic_time_s=symbolic_time,
+            oracle_time_s=oracle_time,
+            oracle_calls=calls,
+            symbolic_plan=tuple(symbolic_plan),
+            stop_reason=stop_reason,
+            report=report,
+        )
+
+    for rnd in range(1, int(max_rounds) + 1):
+        current = add_nogoods(problem, nogoods) if nogoods else problem
+        emit(f"round {rnd}: task planning ({len(nogoods)} learned facts)")
+        sym = plan_symbolic(current, engine=engine, fallback=fallback, timeout=timeout)
+        symbolic_time += sym.time_s
+        if sym.actions is None:
+            kind = "proved" if sym.proven_unsolvable else "found"
+            emit(f"round {rnd}: {sym.engine} {kind} no plan ({sym.time_s:.2f} s)")
+            return finish("unsolvable", "no-plan", rnd, used=f"{sym.engine}:{sym.status}")
+        geo_plan = [a for a in sym.actions if a.name in geometric]
+        emit(
+            f"round {rnd}: {sym.engine} plan in {sym.time_s:.2f} s: "
+            + " ".join(str(a) for a in geo_plan)
+        )
+        placed: list[str] = []
+        results: list[Feasible] = []
+        failure: Nogood | None = None
+        for action in geo_plan:
+            key = (action, frozenset(placed))
+            answer = cache.get(key)
+            if answer is None:
+                state = GeometricState(tuple(placed))
+                start = time.perf_counter()
+                answer = oracle.check(action, state)
+                elapsed = time.perf_counter() - start
+                oracle_time += elapsed
+                calls += 1
+                if not isinstance(answer, Feasible | Infeasible):
+                    raise SymbolicError(
+                        f"oracle returned {type(answer).__name__} for {action}; "
+                        "expected Feasible or Infeasible"
+                    )
+                cache[key] = answer
+                tag = f"({elapsed:.2f} s)"
+            else:
+                tag = "(cached)"
+            where = ", ".join(placed) if placed else "nothing"
+            if isinstance(answer, Feasible):
+                emit(f"  check {action} with {where} placed: feasible {tag}")
+                results.append(answer)
+                placed.append(action.args[0])
+                continue
+            emit(f"  check {action} with {where} placed: infeasible {tag}: {answer.reason}")
+            stray = sorted(set(answer.blockers) - set(placed))
+            if stray:
+                raise SymbolicError(
+                    f"oracle named blockers {stray} for {action}, but only "
+                    f"{placed or 'nothing'} is placed"
+                )
+            failure = Nogood(action, tuple(answer.blockers), answer.reason, answer.stage)
+            break
+        if failure is None:
+            return finish(
+                "solved",
+                "accepted",
+                rnd,
+                geo_plan,
+                results,
+                sym.actions,
+                used=f"{sym.engine}:{sym.status}",
+            )
+        if any(n.obj == failure.obj and n.blockers == failure.blockers for n in nogoods):
+            raise SymbolicError(
+                f"task planner repeated a choice already ruled out: {failure.describe()}"
+            )
+        nogoods.append(failure)
+        fact = LearnedFact(failure.describe(), nogood_pddl(failure, len(nogoods)), failure, rnd)
+        learned.append(fact)
+        emit(f"  learned: {fact.text} -> {fact.pddl}")
+    return finish("unsolvable", "max-rounds", int(max_rounds))
+
+
+def _report(
+    name: str,
+    status: str,
+    stop_reason: str,
+    rounds: int,
+    plan: tuple[GroundAction, ...] | list[GroundAction],
+    learned: list[LearnedFact],
+    used: str,
+) -> str:
+    lines = []
+    if status == "solved":
+        lines.append(
+            f"problem {name}: solved in {rounds} round(s); every action is geometrically feasible"
+        )
+        lines.append("plan: " + (" ".join(str(a) for a in plan) if plan else "(empty)"))
+    elif stop_reason == "no-plan":
+        engine, _, code = used.partition(":")
+        how = "proved that no plan exists" if code == "UNSOLVABLE_PROVEN" else "found no plan"
+        lines.append(
+            f"problem {name}: unsolvable -- after {rounds} round(s) the task planner "
+            f"({engine}) {how} that respects what the geometric checks showed"
+        )
+    else:
+        lines.append(
+            f"problem {name}: unsolvable within max_rounds={rounds}: every plan so far "
+            "failed a geometric check"
+        )
+    if learned:
+        lines.append(f"learned ({len(learned)}):")
+        for i, fact in enumerate(learned, start=1):
+            lines.append(f"  {i}. round {fact.round}: {fact.text}")
+            lines.append(f"     pddl: {fact.pddl}")
+    else:
+        lines.append("learned: nothing")
+    return "\n".join(lines)

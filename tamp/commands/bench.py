@@ -1,0 +1,42 @@
+"""``tamp bench <name>``: run one of the benchmarks in :mod:`tamp.bench`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from tamp.bench import BENCHMARKS
+
+__all__ = ["register", "available"]
+
+
+def available() -> dict[str, object]:
+    """Benchmark name -> its module, for the modules of :data:`BENCHMARKS` that exist."""
+    out = {}
+    for name in BENCHMARKS:
+        try:
+            out[name] = importlib.import_module(f"tamp.bench.{name}")
+        except ModuleNotFoundError as exc:  # a benchmark not built yet
+            if exc.name == f"tamp.bench.{name}":
+                continue
+            raise
+    return out
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("bench", help="run a benchmark and print its figures")
+    sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
+    for name, module in available().items():
+        doc = (module.__doc__ or name).strip().splitlines()[0]
+        bp = sub.add_parser(name, help=doc, description=doc)
+        module.add_arguments(bp)
+        bp.set_defaults(func=module.run)
+    p.set_defaults(func=_no_benchmark(p))
+
+
+def _no_benchmark(parser: argparse.ArgumentParser):
+    def run(args: argparse.Namespace) -> int:
+        parser.print_help()
+        return 1
+
+    return run

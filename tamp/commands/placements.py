@@ -1,0 +1,146 @@
+"""``tamp placements OBJECT``: stable placements of an object and the grasps accessible in each.
+
+Grasps are planned (or read from the result cache) first, then associated with every stable
+placement against the table ``z = 0`` and any ``--obstacle`` meshes. By default each placement
+has the object's centre of mass above the world origin, so an obstacle at ``MESH@0.1,0,0``
+stands 10 cm along +x of the object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+from lowlevel.errors import InputError
+
+__all__ = ["register", "run", "parse_obstacle"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "placements",
+        help="stable placements of an object and their accessible grasps",
+        description=__doc__.splitlines()[0].strip("`"),
+    )
+    p.add_argument("object", metavar="OBJECT", help="catalogue name or STL/OBJ/PLY file")
+    p.add_argument("--gripper", default="robotiq85", help="robotiq85 (default) or panda")
+    p.add_argument("--mu", type=float, default=0.3, help="friction coefficient (default 0.3)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the grasp planner")
+    p.add_argument("--scale", type=float, default=1.0, help="uniform scale of OBJECT")
+    p.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        metavar="MESH@x,y,z",
+        help="an obstacle mesh (catalogue name or file) with its origin at world x,y,z "
+        "metres; repeatable",
+    )
+    p.add_argument("--json", metavar="FILE", help="write grasps and placements as JSON")
+    p.add_argument("--png", metavar="FILE", help="draw the placements and their grasps")
+    p.add_argument("--cache-dir", metavar="DIR", help="result cache directory")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
+    p.set_defaults(func=run)
+
+
+def parse_obstacle(spec: str) -> tuple[str, tuple[float, float, float]]:
+    """``"MESH@x,y,z"`` -> ``(MESH, (x, y, z))``; :class:`InputError` on bad syntax."""
+    example = "e.g. --obstacle puzzle_l@0.1,0,0"
+    mesh, sep, position = spec.rpartition("@")
+    if not sep or not mesh:
+        raise InputError(f"--obstacle {spec!r}: expected MESH@x,y,z ({example})")
+    fields = position.split(",")
+    try:
+        xyz = tuple(float(f) for f in fields)
+    except ValueError:
+        xyz = ()
+    if len(xyz) != 3 or not all(math.isfinite(v) for v in xyz):
+        raise InputError(
+            f"--obstacle {spec!r}: the position must be three finite numbers x,y,z in metres "
+            f"({example})"
+        )
+    return mesh, xyz  # type: ignore[return-value]
+
+
+def _build_obstacles(specs: list[str]):
+    """A collision scene of the obstacles and their world meshes (for drawing)."""
+    from lowlevel.collision import CollisionScene
+    from lowlevel.transform import make_transform, transform_points
+    from midlevel.objects import load_object
+
+    parsed = [parse_obstacle(s) for s in specs]  # check every spec before loading any mesh
+    if not parsed:
+        return None, [], []
+    scene = CollisionScene()
+    drawn, described = [], []
+    for mesh_spec, xyz in parsed:
+        model = load_object(mesh_spec)
+        name, k = model.name, 2
+        while name in scene:
+            name, k = f"{model.name}_{k}", k + 1
+        T = make_transform(None, xyz)
+        scene.add_mesh(name, model.vertices, model.faces, T)
+        drawn.append((transform_points(T, model.vertices), model.faces))
+        described.append({"name": name, "mesh": mesh_spec, "position": list(xyz)})
+    return scene, drawn, described
+
+
+def run(args: argparse.Namespace) -> int:
+    from midlevel.cache import cached_plan_grasps, cached_plan_placements
+    from midlevel.grasps import GraspParams
+    from midlevel.gripper import get_gripper
+    from midlevel.objects import load_object
+
+    if not math.isfinite(args.mu) or args.mu < 0:
+        raise InputError(f"--mu must be a finite number >= 0, got {args.mu}")
+    scene, drawn, described = _build_obstacles(list(args.obstacle))
+    obj = load_object(args.object, scale=args.scale)
+    gripper = get_gripper(args.gripper)
+    use_cache = not args.no_cache
+
+    t0 = time.perf_counter()
+    grasps, grasps_hit = cached_plan_grasps(
+        obj, gripper, GraspParams(mu=args.mu, seed=args.seed), args.cache_dir, use_cache
+    )
+    t1 = time.perf_counter()
+    placements, placements_hit = cached_plan_placements(
+        obj, grasps, gripper, scene, None, args.cache_dir, use_cache
+    )
+    t2 = time.perf_counter()
+
+    def status(hit: bool) -> str:
+        return "cache off" if not use_cache else ("cache hit" if hit else "cache miss")
+
+    print(f"object {obj.name}, gripper {gripper.name}, mu {args.mu:g}")
+    print(f"grasps: {len(grasps)} ({t1 - t0:.3f} s, {status(grasps_hit)})")
+    print(
+        f"placements: {len(placements)} ({t2 - t1:.3f} s, {status(placements_hit)})"
+        + (f", obstacles: {', '.join(scene.names)}" if scene is not None else "")
+    )
+    for i, p in enumerate(placements):
+        print(
+            f"  #{i:<2d} grasps {len(p.grasp_ids):5d}   margin {1000 * p.margin:6.1f} mm   "
+            f"drop probability {p.drop_probability:.3f}"
+        )
+    if args.json:
+        doc = {
+            "object": obj.name,
+            "gripper": gripper.name,
+            "mu": float(args.mu),
+            "seed": int(args.seed),
+            "scale": float(args.scale),
+            "obstacles": described,
+            "grasps": grasps.to_json(),
+            "placements": [p.to_json() for p in placements],
+        }
+        out = Path(args.json).expanduser()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc))
+        print(f"wrote {out}")
+    if args.png:
+        from midlevel.plotting import plot_placements
+
+        print(f"wrote {plot_placements(obj, placements, grasps, args.png, obstacles=drawn)}")
+    return 0

@@ -1,0 +1,71 @@
+"""``tamp reorient SCENE --object NAME``: the mid-level regrasp planner on one object."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from lowlevel.errors import MidLevelError
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "reorient",
+        help="plan the key poses that reorient one object of a scene from its start to its goal",
+        description="Regrasp planning (grasps, placements, IK, the two-layer graph, Alg. 1) "
+        "for one object of a scene file.",
+    )
+    p.add_argument("scene", help="scene TOML file")
+    p.add_argument("--object", required=True, help="name of the object in the scene")
+    p.add_argument("--json", metavar="FILE", help="write the plan as JSON")
+    p.add_argument("--png", metavar="FILE", help="draw the two-layer regrasp graph")
+    p.add_argument("--cache-dir", metavar="DIR", help="result cache folder")
+    p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
+    p.add_argument(
+        "--motion", action=argparse.BooleanOptionalAction, default=False,
+        help="also plan the joint-space motions between key poses (low-level tier)",
+    )  # fmt: skip
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tamp.plan_io import action_json, world_json, write_plan
+    from tamp.scene import load_scene
+    from tamp.world import build_world
+
+    t0 = time.perf_counter()
+    scene = load_scene(args.scene)
+    spec = scene.object(args.object)
+    if spec.T_world_goal is None:
+        raise MidLevelError(f"object {args.object!r} has no goal pose in {args.scene}")
+    world = build_world(scene, cache_dir=args.cache_dir, use_cache=not args.no_cache)
+    solver = world.solver(args.object)
+    result = solver.reorient(spec.T_world_start, spec.T_world_goal, spec.backward)
+    if not result.ok:
+        raise MidLevelError(f"reorient {args.object}: {result.reason}")
+    data = world_json(world)
+    action = action_json(f"reorient {args.object}", args.object, result)
+    if args.motion:
+        from tamp.motion import plan_action_motion
+
+        action["trajectories"] = plan_action_motion(world, args.object, result)
+    data["actions"] = [action]
+    data.update(object=args.object, regrasps=result.regrasps, keyposes=action["keyposes"])
+    elapsed = time.perf_counter() - t0
+    print(
+        f"{args.object}: {result.regrasps} regrasp(s), {len(result.keyposes)} key poses, "
+        f"path {' -> '.join(result.path.nodes)} ({elapsed:.2f} s)"
+    )
+    if args.json:
+        write_plan(args.json, data)
+        print(f"wrote {args.json}")
+    if args.png:
+        from midlevel.graph_plot import plot_regrasp_graph
+
+        plot_regrasp_graph(result.graph, result.path, args.png, title=f"{args.object}")
+        print(f"wrote {args.png}")
+    sys.stdout.flush()
+    return 0

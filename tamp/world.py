@@ -1,0 +1,153 @@
+"""Turn a parsed :class:`~tamp.scene.Scene` into the planners' runtime objects.
+
+A :class:`World` owns the robot, the gripper, the collision scene (table + obstacles), the
+object models and, per object, a :class:`~midlevel.regrasp.RegraspSolver` whose grasps and
+placements come through the persistent result cache.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.errors import InputError
+from midlevel.grasps import GraspParams
+from midlevel.gripper import Gripper, get_gripper
+from midlevel.objects import ObjectModel, load_object
+from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
+from tamp.scene import Scene
+
+__all__ = ["World", "build_world", "gripper_tool"]
+
+
+def gripper_tool(gripper: Gripper):
+    """A :class:`lowlevel.robot.Tool` from a gripper's non-finger parts (the fingers are the
+    grasp planner's business), mounted with the gripper's ``T_mount_tcp``."""
+    from lowlevel.robot import Tool, ToolPart
+
+    T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
+    parts = tuple(
+        ToolPart(p.name, p.vertices, p.faces, T_mount_tcp @ p.T_tcp_part_closed)
+        for p in gripper.parts
+        if p.finger_sign == 0
+    )
+    return Tool(parts, T_mount_tcp)
+
+
+@dataclass
+class World:
+    """Runtime objects of a scene.
+
+    Attributes:
+        scene: the parsed scene file.
+        robot: the :class:`~lowlevel.robot.Robot` at its base pose.
+        gripper: the hand model used for grasp planning.
+        collision: the static world: the table half-space ``"table"`` and the obstacles.
+        objects: object name -> :class:`~midlevel.objects.ObjectModel`.
+        obstacle_models: obstacle name -> its mesh model (for pictures and validation).
+    """
+
+    scene: Scene
+    robot: object
+    gripper: Gripper
+    collision: CollisionScene
+    objects: dict[str, ObjectModel]
+    obstacle_models: dict[str, ObjectModel]
+    cache_dir: str | os.PathLike | None = None
+    use_cache: bool = True
+    cache_hits: dict[str, bool] = field(default_factory=dict)
+    timings: dict[str, dict[str, float]] = field(default_factory=dict)
+    _solvers: dict[str, RegraspSolver] = field(default_factory=dict)
+
+    def solver(self, name: str) -> RegraspSolver:
+        """The regrasp solver of object ``name`` (grasps and placements planned or cached)."""
+        if name not in self._solvers:
+            import time
+
+            from midlevel.cache import cached_plan_grasps, cached_plan_placements
+
+            obj = self.objects[name]
+            p = self.scene.planner
+            t0 = time.perf_counter()
+            grasps, hit_g = cached_plan_grasps(
+                obj, self.gripper, GraspParams(mu=p.mu, seed=p.seed), self.cache_dir, self.use_cache
+            )
+            t1 = time.perf_counter()
+            placements, hit_p = cached_plan_placements(
+                obj, grasps, self.gripper, None, None, self.cache_dir, self.use_cache
+            )
+            t2 = time.perf_counter()
+            self.cache_hits[name] = hit_g and hit_p
+            self.timings[name] = {"grasps_s": t1 - t0, "placements_s": t2 - t1}
+            spots = [RegraspSpot(tuple(s.xy), s.yaw) for s in self.scene.regrasp]
+            self._solvers[name] = RegraspSolver(
+                obj,
+                self.gripper,
+                self.robot,
+                grasps,
+                placements,
+                self.collision,
+                spots,
+                RegraspParams(omega=p.omega),
+            )
+        return self._solvers[name]
+
+    def object_scene(self, T_world: dict[str, np.ndarray]) -> CollisionScene:
+        """A scene of objects (name -> pose ``(4, 4)``), e.g. those already placed."""
+        out = CollisionScene()
+        for name, T in T_world.items():
+            obj = self.objects[name]
+            out.add(name, mesh_geometry(obj.vertices, obj.faces), T)
+        return out
+
+
+def build_world(
+    scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
+) -> World:
+    """Load the robot, gripper, obstacles and objects named by ``scene``."""
+    from lowlevel.robot import Robot
+    from lowlevel.robots import ROBOT_NAMES, load_robot
+
+    spec = scene.robot
+    gripper = get_gripper(spec.gripper)
+    if spec.urdf is not None:
+        if not spec.tcp_frame:
+            raise InputError("[robot]: a custom urdf needs tcp_frame")
+        robot = Robot.from_urdf(spec.urdf, spec.tcp_frame, T_world_base=spec.T_world_base)
+    elif spec.name == "panda":
+        robot = load_robot("panda", T_world_base=spec.T_world_base)
+    elif spec.name in ROBOT_NAMES:
+        robot = load_robot(spec.name, T_world_base=spec.T_world_base, tool=gripper_tool(gripper))
+    else:
+        raise InputError(f"[robot]: unknown robot {spec.name!r}; known: {', '.join(ROBOT_NAMES)}")
+    if spec.home is not None:
+        home = np.asarray(spec.home, dtype=np.float64)
+        if home.shape != (robot.n_arm,):
+            raise InputError(f"[robot].home needs {robot.n_arm} joint values, got {home.shape[0]}")
+        if not robot.within_limits(home):
+            raise InputError("[robot].home is outside the joint limits")
+        robot.q_home = home
+
+    collision = CollisionScene()
+    collision.add_halfspace("table")
+    obstacle_models: dict[str, ObjectModel] = {}
+    for o in scene.obstacles:
+        model = _load_fixture(o.mesh)
+        obstacle_models[o.name] = model
+        collision.add(o.name, mesh_geometry(model.vertices, model.faces), o.T_world_obstacle)
+    objects = {name: load_object(o.mesh) for name, o in scene.objects.items()}
+    for name, obj in objects.items():
+        objects[name] = ObjectModel(name=name, mesh=obj.mesh, source=obj.source)
+    return World(scene, robot, gripper, collision, objects, obstacle_models, cache_dir, use_cache)
+
+
+def _load_fixture(spec: str) -> ObjectModel:
+    """Obstacle meshes: the catalogue, the packing box fixture, or a file."""
+    if spec == "packing_box":
+        from midlevel.objects import packing_box
+
+        return packing_box()
+    return load_object(spec)

@@ -19,7 +19,7 @@ projected into ``[q_lower + margin, q_upper - margin]``, so every iterate (and e
 solution) is strictly within the joint limits.
 
 Everything is vectorised over the targets: forward kinematics and the Jacobian come from
-:meth:`lowlevel.robot.Robot.fk_frames` (numpy, built from pinocchio's joint placements), the
+:meth:`lowlevel.robot.Robot.fk_soa` (numpy, built from pinocchio's joint placements), the
 linear systems from one batched ``numpy.linalg.solve``. Converged targets leave the active set
 each iteration, so the cost follows the number of unsolved targets.
 
@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.robot import Robot
+from lowlevel.robot import Robot, jacobian_soa
 
 __all__ = [
     "IKParams",
@@ -246,102 +246,128 @@ def _wrap_toward(robot: Robot, Q: np.ndarray, Q_ref: np.ndarray, lo, hi) -> np.n
     return np.where(use, shifted, Q)
 
 
+def _so3_log_soa(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(3, n)`` of rotations ``(3, 3, n)`` (batch axis last)."""
+    w = 0.5 * np.stack([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    theta = np.arctan2(s, c)
+    small = s < 1e-9
+    factor = np.where(small, 1.0 + theta * theta / 6.0, theta / np.where(small, 1.0, s))
+    out = w * factor
+    near_pi = c < -0.99
+    if np.any(near_pi):
+        out[:, near_pi] = so3_log(R[:, :, near_pi].transpose(2, 0, 1)).T
+    return out
+
+
+def _solve_spd(A: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Solve ``A x = g`` for symmetric positive definite ``A`` ``(d, d, n)``, ``g`` ``(d, n)``.
+
+    A Cholesky factorisation written over the batch axis (faster than ``numpy.linalg.solve``
+    on many tiny systems).
+    """
+    d = A.shape[0]
+    L = np.zeros_like(A)
+    for j in range(d):
+        if j:
+            piv = A[j, j] - np.einsum("kn,kn->n", L[j, :j], L[j, :j])
+        else:
+            piv = A[j, j]
+        L[j, j] = np.sqrt(piv)
+        if j + 1 < d:
+            inv = 1.0 / L[j, j]
+            if j:
+                L[j + 1 :, j] = (A[j + 1 :, j] - np.einsum("ikn,kn->in", L[j + 1 :, :j], L[j, :j])) * inv
+            else:
+                L[j + 1 :, j] = A[j + 1 :, j] * inv
+    y = np.empty_like(g)
+    for i in range(d):
+        acc = g[i] - np.einsum("kn,kn->n", L[i, :i], y[:i]) if i else g[i]
+        y[i] = acc / L[i, i]
+    x = np.empty_like(g)
+    for i in reversed(range(d)):
+        acc = y[i] - np.einsum("kn,kn->n", L[i + 1 :, i], x[i + 1 :]) if i < d - 1 else y[i]
+        x[i] = acc / L[i, i]
+    return x
+
+
+def _lm_step(J: np.ndarray, e: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """``(d, n)`` step ``(J^T J + lam I)^-1 J^T e`` for ``J (6, d, n)``, ``e (6, n)``."""
+    d = J.shape[1]
+    A = np.einsum("rin,rjn->ijn", J, J)
+    A[np.arange(d), np.arange(d)] += lam
+    g = np.einsum("rin,rn->in", J, e)
+    return _solve_spd(A, g)
+
+
 def _iterate(robot, Q, R_t, p_t, lo, hi, params):
-    """Run LM from seeds ``Q`` (m, n_arm) towards targets; returns (Q, pos_err, rot_err)."""
+    """Run LM from seeds ``Q`` (m, n_arm) towards targets; returns (Q, pos_err, rot_err).
+
+    Internally every array keeps the batch axis last (``(.., m)``) for vectorised speed.
+    """
     m, d = Q.shape
-    Q = Q.copy()
-    out_q = Q.copy()
+    Qt = np.ascontiguousarray(Q.T)  # (d, m)
+    Rt = np.ascontiguousarray(np.asarray(R_t).transpose(1, 2, 0))  # (3, 3, m) target rows
+    pt = np.ascontiguousarray(np.asarray(p_t).T)  # (3, m)
+    lo_c, hi_c = lo[:, None], hi[:, None]
+    out_q = Qt.copy()
     out_pe = np.full(m, np.inf)
     out_re = np.full(m, np.inf)
-    active = np.arange(m)
+    idx = np.arange(m)  # original rows of the active columns
     best = np.full(m, np.inf)
     best_it = np.zeros(m, dtype=np.int64)
-    eye = np.eye(d)
-    wrap = robot._arm_wraps
+    wrap = robot._arm_wraps[:, None]
     any_wrap = bool(np.any(wrap))
+    revolute = robot._arm_revolute
     for it in range(params.max_iters + 1):
-        Qa = Q[active]
-        R, p, axes, origins = robot.fk_frames(Qa)
-        e_p = p_t[active] - p
-        e_r = so3_log(R_t[active] @ np.swapaxes(R, 1, 2))
-        pe = np.sqrt(np.einsum("ij,ij->i", e_p, e_p))
-        re = np.sqrt(np.einsum("ij,ij->i", e_r, e_r))
-        out_q[active] = Qa
-        out_pe[active] = pe
-        out_re[active] = re
+        C, p, axes, origins = robot.fk_soa(Qt)
+        e_p = pt - p
+        # R_err = R_target @ R^T, with R's columns in C: R_err[a, b] = sum_k Rt[a, k] C[k, b]
+        R_err = np.einsum("akn,kbn->abn", Rt, C)
+        e_r = _so3_log_soa(R_err)
+        pe = np.sqrt(np.einsum("in,in->n", e_p, e_p))
+        re = np.sqrt(np.einsum("in,in->n", e_r, e_r))
+        out_q[:, idx] = Qt
+        out_pe[idx] = pe
+        out_re[idx] = re
         done = (pe < params.pos_tol) & (re < params.rot_tol)
         if it == params.max_iters:
             break
         err2 = pe * pe + re * re
         if params.stall_iters > 0:
-            b = best[active]
-            improved = err2 < 0.98 * b
-            best[active] = np.where(improved, err2, b)
-            bi = np.where(improved, it, best_it[active])
-            best_it[active] = bi
-            done |= (it - bi) > params.stall_iters
-        keep = ~done
-        active = active[keep]
-        if len(active) == 0:
-            break
-        if not keep.all():
-            Qa, e_p, e_r, p, axes, origins, err2 = (
-                Qa[keep],
-                e_p[keep],
-                e_r[keep],
-                p[keep],
-                axes[keep],
-                origins[keep],
-                err2[keep],
-            )
-        J = _jacobian(robot, p, axes, origins)  # (k, 6, d)
-        e = np.concatenate([e_p, e_r], axis=1)[:, :, None]
-        Jt = np.swapaxes(J, 1, 2)
-        lam = (params.error_damping * err2 + params.damping)[:, None, None] * eye
-        dq = np.linalg.solve(Jt @ J + lam, Jt @ e)[:, :, 0]
+            improved = err2 < 0.98 * best
+            best = np.where(improved, err2, best)
+            best_it = np.where(improved, it, best_it)
+            done |= (it - best_it) > params.stall_iters
+        if done.any():
+            keep = ~done
+            if not keep.any():
+                break
+            idx = idx[keep]
+            Qt, Rt, pt = Qt[:, keep], Rt[:, :, keep], pt[:, keep]
+            best, best_it, err2 = best[keep], best_it[keep], err2[keep]
+            e_p, e_r, p = e_p[:, keep], e_r[:, keep], p[:, keep]
+            axes, origins = axes[:, :, keep], origins[:, :, keep]
+        J = jacobian_soa(revolute, p, axes, origins)  # (6, d, k)
+        e = np.concatenate([e_p, e_r], axis=0)  # (6, k)
+        lam = params.error_damping * err2 + params.damping
+        dq = _lm_step(J, e, lam)
         # joints pinned at a limit and pushed outwards leave the Jacobian (active set)
-        at_lo = Qa <= lo + 1e-12
-        at_hi = Qa >= hi - 1e-12
-        blocked = (at_lo & (dq < 0)) | (at_hi & (dq > 0))
+        blocked = ((Qt <= lo_c + 1e-12) & (dq < 0)) | ((Qt >= hi_c - 1e-12) & (dq > 0))
         if any_wrap:
             blocked &= ~wrap
-        rows = np.flatnonzero(blocked.any(axis=1))
-        if len(rows):
-            Jm = J[rows] * (~blocked[rows])[:, None, :]
-            Jmt = np.swapaxes(Jm, 1, 2)
-            dq[rows] = np.linalg.solve(Jmt @ Jm + lam[rows], Jmt @ e[rows])[:, :, 0]
-        big = np.max(np.abs(dq), axis=1)
+        cols = np.flatnonzero(blocked.any(axis=0))
+        if len(cols):
+            Jm = J[:, :, cols] * ~blocked[None, :, cols]
+            dq[:, cols] = _lm_step(Jm, e[:, cols], lam[cols])
+        big = np.max(np.abs(dq), axis=0)
         scale = np.minimum(1.0, params.max_step / np.maximum(big, 1e-300))
-        Qn = Qa + dq * scale[:, None]
+        Qt = Qt + dq * scale
         if any_wrap:  # joints spanning a full turn are continuous: wrap instead of clamping
-            Qn = np.where(wrap, (Qn - lo) % (2 * math.pi) + lo, Qn)
-        Q[active] = np.clip(Qn, lo, hi)
-    return out_q, out_pe, out_re
-
-
-def _jacobian(robot: Robot, p_tcp, axes, origins) -> np.ndarray:
-    """``(k, 6, d)`` world-aligned geometric Jacobian at the TCP from joint axes / origins."""
-    k, d = axes.shape[:2]
-    J = np.empty((k, 6, d))
-    r = p_tcp[:, None, :] - origins
-    ax, ay, az = axes[..., 0], axes[..., 1], axes[..., 2]
-    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
-    if robot._arm_all_revolute:
-        J[:, 0] = ay * rz - az * ry
-        J[:, 1] = az * rx - ax * rz
-        J[:, 2] = ax * ry - ay * rx
-        J[:, 3] = ax
-        J[:, 4] = ay
-        J[:, 5] = az
-        return J
-    rev = robot._arm_revolute[None, :]
-    J[:, 0] = np.where(rev, ay * rz - az * ry, ax)
-    J[:, 1] = np.where(rev, az * rx - ax * rz, ay)
-    J[:, 2] = np.where(rev, ax * ry - ay * rx, az)
-    J[:, 3] = np.where(rev, ax, 0.0)
-    J[:, 4] = np.where(rev, ay, 0.0)
-    J[:, 5] = np.where(rev, az, 0.0)
-    return J
+            Qt = np.where(wrap, (Qt - lo_c) % (2 * math.pi) + lo_c, Qt)
+        Qt = np.clip(Qt, lo_c, hi_c)
+    return out_q.T, out_pe, out_re
 
 
 def _rounds(params: IKParams) -> list[tuple[int, int]]:

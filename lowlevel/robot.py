@@ -40,6 +40,7 @@ __all__ = [
     "Tool",
     "ToolPart",
     "TreeKinematics",
+    "jacobian_soa",
     "example_robot_data_dir",
     "parse_srdf",
 ]
@@ -256,60 +257,60 @@ class TreeKinematics:
         out[:3, 3] = A.T @ M_joint_x[:3, 3]
         return out
 
-    def forward_columns(
+    def forward_soa(
         self, V: np.ndarray, R_base: np.ndarray, t_base: np.ndarray
-    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Joint frames ``F_j`` for a batch, in column layout (the fast path).
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint frames ``F_j`` for a batch, batch axis last (the fast path).
 
         Args:
-            V: ``(n, k)`` float, one value per evaluated joint (same order as ``joint_ids``).
+            V: ``(k, n)`` float, one row per evaluated joint (``joint_ids`` order).
             R_base, t_base: ``(3, 3)`` and ``(3,)``, the world pose of the model's root.
 
         Returns:
-            ``(C, t)``: per joint, ``C[m]`` is ``(3, n, 3)`` with ``C[m][i]`` the world
-            direction of the frame's axis ``i`` (the columns of the rotation), and ``t[m]``
-            ``(n, 3)`` its world origin.
+            ``(C, t)``: ``C`` is ``(k, 3, 3, n)`` with ``C[m, i, :, b]`` the world direction of
+            axis ``i`` of frame ``m`` (the rotation's column ``i``) for batch item ``b``;
+            ``t`` is ``(k, 3, n)``, the frame origins.
         """
-        n = V.shape[0]
+        k, n = V.shape
         c = np.cos(V)
         s = np.sin(V)
-        Cs: list[np.ndarray] = []
-        ts: list[np.ndarray] = []
+        C = np.empty((k, 3, 3, n))
+        t = np.empty((k, 3, n))
         for m, jt in enumerate(self.joints):
+            Cm = C[m]
             if jt.parent < 0:
                 Rp = R_base @ jt.R_parent
-                C = np.empty((3, n, 3))
-                C[:] = Rp.T[:, None, :]
-                t = np.empty((n, 3))
-                t[:] = R_base @ jt.t_parent + t_base
+                Cm[:] = Rp.T[:, :, None]
+                t[m] = (R_base @ jt.t_parent + t_base)[:, None]
             else:
-                Cp = Cs[jt.parent].reshape(3, -1)
-                C = (jt.R_parent.T @ Cp).reshape(3, n, 3)
-                t = (jt.t_parent @ Cp).reshape(n, 3) + ts[jt.parent]
+                Cp = C[jt.parent].reshape(3, -1)
+                np.matmul(jt.R_parent.T, Cp, out=Cm.reshape(3, -1))
+                np.add(jt.t_parent @ Cp, t[jt.parent].reshape(-1), out=t[m].reshape(-1))
             if jt.revolute:
-                cm = c[:, m, None]
-                sm = s[:, m, None]
-                x = C[0]
-                y = C[1]
-                x_new = cm * x + sm * y
-                C[1] = cm * y - sm * x
-                C[0] = x_new
+                cm = c[m]
+                sm = s[m]
+                x = Cm[0] * cm + Cm[1] * sm
+                Cm[1] *= cm
+                Cm[1] -= Cm[0] * sm
+                Cm[0] = x
             else:
-                t = t + C[2] * V[:, m, None]
-            Cs.append(C)
-            ts.append(t)
-        return Cs, ts
+                t[m] += Cm[2] * V[m]
+        return C, t
 
     def forward(
         self, V: np.ndarray, R_base: np.ndarray, t_base: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Joint frames ``F_j`` for a batch: ``R (n, k, 3, 3)`` and ``t (n, k, 3)``.
+        """Joint frames ``F_j`` for a batch.
 
-        Args as :meth:`forward_columns`.
+        Args:
+            V: ``(n, k)`` float, one value per evaluated joint (``joint_ids`` order).
+            R_base, t_base: ``(3, 3)`` and ``(3,)``, the world pose of the model's root.
+
+        Returns:
+            ``R (n, k, 3, 3)`` and ``t (n, k, 3)``, world poses of the z-aligned joint frames.
         """
-        Cs, ts = self.forward_columns(V, R_base, t_base)
-        R = np.stack(Cs, axis=1).transpose(2, 1, 3, 0)  # (n, k, 3 comps, 3 cols)
-        return np.ascontiguousarray(R), np.stack(ts, axis=1)
+        C, t = self.forward_soa(np.ascontiguousarray(np.asarray(V, dtype=np.float64).T), R_base, t_base)
+        return np.ascontiguousarray(C.transpose(3, 0, 2, 1)), np.ascontiguousarray(t.transpose(2, 0, 1))
 
 
 # --------------------------------------------------------------------------------------------
@@ -432,6 +433,7 @@ class Robot:
             [self._arm_ids.index(j) if j in self._arm_ids else -1 for j in chain], dtype=np.int64
         )
         self._arm_chain_pos = tuple(self.chain.position(j) for j in self._arm_ids)
+        self._chain_is_arm = self._arm_chain_pos == tuple(range(len(chain)))
         self._arm_revolute = np.array(
             [self.chain.joints[self.chain.position(j)].revolute for j in self._arm_ids]
         )
@@ -441,6 +443,8 @@ class Robot:
         self._chain_fixed = np.array(
             [self._q_neutral[model.joints[j].idx_q] for j in chain], dtype=np.float64
         )
+        self._chain_arm_rows = np.flatnonzero(self._chain_arm_col >= 0)
+        self._chain_arm_cols = self._chain_arm_col[self._chain_arm_rows]
         self._T_world_base = np.eye(4)
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
@@ -690,40 +694,38 @@ class Robot:
         return vals
 
     # --- kinematics -------------------------------------------------------------------------
-    def _chain_values(self, Q: np.ndarray) -> np.ndarray:
-        vals = np.repeat(self._chain_fixed[None], len(Q), axis=0)
-        cols = self._chain_arm_col
-        mask = cols >= 0
-        vals[:, mask] = Q[:, cols[mask]]
-        return vals
-
-    def fk_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Batched chain kinematics used by IK.
+    def fk_soa(self, Qt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Batched chain kinematics with the batch axis last (used by IK).
 
         Args:
-            Q: ``(n, n_arm)`` float.
+            Qt: ``(n_arm, n)`` float, configurations as columns.
 
         Returns:
-            ``(R_tcp (n, 3, 3), p_tcp (n, 3), axes (n, n_arm, 3), origins (n, n_arm, 3))``: the
-            world TCP pose and each arm joint's world axis and origin (for the Jacobian).
+            ``(C_tcp (3, 3, n), p_tcp (3, n), axes (n_arm, 3, n), origins (n_arm, 3, n))``:
+            the TCP rotation columns (``C_tcp[i]`` = world direction of TCP axis ``i``), the
+            TCP position, and each arm joint's world axis and origin.
         """
+        n = Qt.shape[1]
+        V = np.repeat(self._chain_fixed[:, None], n, axis=1)
+        V[self._chain_arm_rows] = Qt[self._chain_arm_cols]
         T = self._T_world_base
-        Cs, ts = self.chain.forward_columns(self._chain_values(Q), T[:3, :3], T[:3, 3])
-        C_last = Cs[-1].reshape(3, -1)
+        C, t = self.chain.forward_soa(V, T[:3, :3], T[:3, 3])
+        C_last = C[-1].reshape(3, -1)
         off = self._tcp_offset
-        R_tcp = (off[:3, :3].T @ C_last).reshape(3, -1, 3).transpose(1, 2, 0)
-        p_tcp = (off[:3, 3] @ C_last).reshape(-1, 3) + ts[-1]
-        axes = np.stack([Cs[k][2] for k in self._arm_chain_pos], axis=1)
-        origins = np.stack([ts[k] for k in self._arm_chain_pos], axis=1)
-        return R_tcp, p_tcp, axes, origins
+        C_tcp = (off[:3, :3].T @ C_last).reshape(3, 3, n)
+        p_tcp = (off[:3, 3] @ C_last).reshape(3, n) + t[-1]
+        pos = self._arm_chain_pos
+        if self._chain_is_arm:
+            return C_tcp, p_tcp, C[:, 2], t
+        return C_tcp, p_tcp, C[list(pos), 2], t[list(pos)]
 
     def fk_batch(self, Q: np.ndarray) -> np.ndarray:
         """``(n, 4, 4)`` float world TCP poses for configurations ``Q`` ``(n, n_arm)``."""
         Q = self.check_q(Q, batch=True)
-        R, p, _, _ = self.fk_frames(Q)
+        C, p, _, _ = self.fk_soa(np.ascontiguousarray(Q.T))
         out = np.zeros((len(Q), 4, 4))
-        out[:, :3, :3] = R
-        out[:, :3, 3] = p
+        out[:, :3, :3] = C.transpose(2, 1, 0)
+        out[:, :3, 3] = p.T
         out[:, 3, 3] = 1.0
         return out
 
@@ -734,8 +736,8 @@ class Robot:
     def jacobian_batch(self, Q: np.ndarray) -> np.ndarray:
         """``(n, 6, n_arm)`` geometric TCP Jacobian (rows v, w; world-aligned axes at the TCP)."""
         Q = self.check_q(Q, batch=True)
-        _, p, axes, origins = self.fk_frames(Q)
-        return _geometric_jacobian(self, p, axes, origins)
+        _, p, axes, origins = self.fk_soa(np.ascontiguousarray(Q.T))
+        return np.ascontiguousarray(jacobian_soa(self._arm_revolute, p, axes, origins).transpose(2, 0, 1))
 
     def geom_poses(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
         """``(n, g, 4, 4)`` world poses of every collision geometry (``collision_geoms`` order)."""
@@ -776,17 +778,28 @@ class Robot:
         return out
 
 
-def _geometric_jacobian(robot: Robot, p_tcp, axes, origins) -> np.ndarray:
-    n = len(p_tcp)
-    J = np.zeros((n, 6, robot.n_arm))
-    for col, j in enumerate(robot._arm_ids):
-        pos = robot.chain.position(j)
-        a = axes[:, col]
-        if robot.chain.joints[pos].revolute:
-            J[:, :3, col] = np.cross(a, p_tcp - origins[:, col])
-            J[:, 3:, col] = a
-        else:
-            J[:, :3, col] = a
+def jacobian_soa(
+    revolute: np.ndarray, p_tcp: np.ndarray, axes: np.ndarray, origins: np.ndarray
+) -> np.ndarray:
+    """``(6, d, n)`` world-aligned geometric Jacobian at the TCP, batch axis last.
+
+    Args:
+        revolute: ``(d,)`` bool, revolute (else prismatic) joints.
+        p_tcp: ``(3, n)`` TCP positions; axes, origins: ``(d, 3, n)`` joint axes and origins.
+    """
+    d, _, n = axes.shape
+    J = np.empty((6, d, n))
+    r = p_tcp[None] - origins
+    ax, ay, az = axes[:, 0], axes[:, 1], axes[:, 2]
+    rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
+    np.subtract(ay * rz, az * ry, out=J[0])
+    np.subtract(az * rx, ax * rz, out=J[1])
+    np.subtract(ax * ry, ay * rx, out=J[2])
+    J[3:] = axes.transpose(1, 0, 2)
+    if not np.all(revolute):
+        pr = ~np.asarray(revolute)
+        J[:3, pr] = axes[pr].transpose(1, 0, 2)
+        J[3:, pr] = 0.0
     return J
 
 

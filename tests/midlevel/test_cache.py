@@ -88,11 +88,15 @@ def test_grasps_hit_on_second_call_and_miss_when_inputs_change(tmp_path, countin
     assert hit and counting["grasps"] == 1
     same_grasps(first, second)
     # a parameter change, a mesh change and a seed change each miss
-    _, hit = cached_plan_grasps(box(), gripper, GraspParams(mu=0.5, n_rotations=2, max_samples=300), tmp_path)
+    _, hit = cached_plan_grasps(
+        box(), gripper, GraspParams(mu=0.5, n_rotations=2, max_samples=300), tmp_path
+    )
     assert not hit
     _, hit = cached_plan_grasps(box((0.05, 0.04, 0.031)), gripper, PARAMS, tmp_path)
     assert not hit
-    _, hit = cached_plan_grasps(box(), gripper, GraspParams(n_rotations=2, max_samples=300, seed=1), tmp_path)
+    _, hit = cached_plan_grasps(
+        box(), gripper, GraspParams(n_rotations=2, max_samples=300, seed=1), tmp_path
+    )
     assert not hit and counting["grasps"] == 4
     # use_cache=False neither reads nor writes
     _, hit = cached_plan_grasps(box(), gripper, PARAMS, tmp_path / "off", use_cache=False)

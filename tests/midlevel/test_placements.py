@@ -58,7 +58,9 @@ def box_grasps(extents, gripper, n_angles=8, offsets=(-0.3, 0.0, 0.3), depths=(-
                     C.append([p + jaw * ext[i] / 2, p - jaw * ext[i] / 2])
                     N.append([jaw, -jaw])
     n = len(W)
-    return GraspSet(np.array(T), np.array(W), np.array(C), np.array(N), np.ones(n), gripper.name, 0.3)
+    return GraspSet(
+        np.array(T), np.array(W), np.array(C), np.array(N), np.ones(n), gripper.name, 0.3
+    )
 
 
 def random_polytope(seed=3, n=40) -> ObjectModel:
@@ -250,7 +252,9 @@ def test_obstacle_removed_grasps_are_exactly_the_colliding_ones(gripper, box_cas
         ref = {k: ref[k] | ref_open[k] for k in ref}
     for name in scene.names:  # each obstacle alone: the removed set is exactly its collisions
         alone = scene.copy(exclude=[n for n in scene.names if n != name])
-        out = associate_grasps(placements, grasps, gripper, alone, table=False, check_open=check_open)
+        out = associate_grasps(
+            placements, grasps, gripper, alone, table=False, check_open=check_open
+        )
         blocked = ~accessible_mask(out, len(grasps))
         assert 0 < blocked.sum() < blocked.size, name
         np.testing.assert_array_equal(blocked, ref[name], err_msg=name)
@@ -382,3 +386,22 @@ def test_placement_at_moves_the_com_and_turns_about_it():
     np.testing.assert_allclose(invert(T2) @ T2, np.eye(4), atol=1e-12)
     with pytest.raises(InputError, match="placement_at"):
         placement_at(p, [0.1, 0.2, 0.3], 0.0)
+
+
+def test_geometry_bounds_used_by_the_broad_phase_are_tight_upper_bounds():
+    from lowlevel.collision import geometry_local_aabb, geometry_support
+
+    mesh = trimesh.creation.icosphere(2, 0.05)
+    mesh.apply_translation([0.3, -0.2, 0.1])
+    geom = mesh_geometry(mesh.vertices, mesh.faces)
+    lo, hi = geometry_local_aabb(geom)
+    assert np.all(lo <= mesh.bounds[0]) and np.all(hi >= mesh.bounds[1])
+    np.testing.assert_allclose([lo, hi], mesh.bounds, atol=1e-8)
+    d = np.random.default_rng(0).normal(size=(6, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    h = geometry_support(geom, d)
+    exact = (mesh.vertices @ d.T).max(axis=0)
+    assert np.all(h >= exact) and np.all(h - exact < 1e-8)
+    np.testing.assert_allclose(
+        geometry_support(box_geometry([0.2, 0.4, 0.6]), d), np.abs(d) @ [0.1, 0.2, 0.3]
+    )

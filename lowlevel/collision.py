@@ -83,6 +83,8 @@ class Body:
     geometry: object
     T_world_body: np.ndarray
     obj: fcl.CollisionObject = field(repr=False)
+    #: ``(vertices (n, 3), faces (m, 3))`` in the body frame for mesh bodies, else ``None``.
+    mesh: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
 
 
 class CollisionScene:
@@ -99,11 +101,24 @@ class CollisionScene:
         self._bodies: dict[str, Body] = {}
 
     # --- editing -----------------------------------------------------------------------------
-    def add(self, name: str, geometry, T_world_body: np.ndarray | None = None) -> None:
-        """Add (or replace) a body built from an fcl geometry."""
+    def add(
+        self,
+        name: str,
+        geometry,
+        T_world_body: np.ndarray | None = None,
+        mesh: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """Add (or replace) a body built from an fcl geometry (``mesh``: its triangles, kept
+        for pictures and fingerprints when the geometry is a BVH)."""
         T = np.eye(4) if T_world_body is None else np.array(T_world_body, dtype=np.float64)
         obj = fcl.CollisionObject(geometry, fcl_transform(T))
-        self._bodies[name] = Body(name, geometry, T, obj)
+        if mesh is not None:
+            v = np.array(mesh[0], dtype=np.float64)
+            f = np.array(mesh[1], dtype=np.int64)
+            v.setflags(write=False)
+            f.setflags(write=False)
+            mesh = (v, f)
+        self._bodies[name] = Body(name, geometry, T, obj, mesh)
 
     def add_mesh(
         self,
@@ -112,7 +127,7 @@ class CollisionScene:
         faces: np.ndarray,
         T_world_body: np.ndarray | None = None,
     ) -> None:
-        self.add(name, mesh_geometry(vertices, faces), T_world_body)
+        self.add(name, mesh_geometry(vertices, faces), T_world_body, mesh=(vertices, faces))
 
     def add_box(
         self, name: str, extents: Sequence[float], T_world_body: np.ndarray | None = None
@@ -138,7 +153,7 @@ class CollisionScene:
         out = CollisionScene()
         for b in self._bodies.values():
             if b.name not in skip:
-                out.add(b.name, b.geometry, b.T_world_body)
+                out.add(b.name, b.geometry, b.T_world_body, b.mesh)
         return out
 
     @property

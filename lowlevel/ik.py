@@ -264,37 +264,35 @@ def _so3_log_soa(R: np.ndarray) -> np.ndarray:
 def _solve_spd(A: np.ndarray, g: np.ndarray) -> np.ndarray:
     """Solve ``A x = g`` for symmetric positive definite ``A`` ``(d, d, n)``, ``g`` ``(d, n)``.
 
-    A Cholesky factorisation written over the batch axis (faster than ``numpy.linalg.solve``
-    on many tiny systems).
+    A right-looking Cholesky factorisation written over the batch axis (much faster than
+    ``numpy.linalg.solve`` on many tiny systems). ``A`` is overwritten.
     """
     d = A.shape[0]
-    L = np.zeros_like(A)
     for j in range(d):
-        if j:
-            piv = A[j, j] - np.einsum("kn,kn->n", L[j, :j], L[j, :j])
-        else:
-            piv = A[j, j]
-        L[j, j] = np.sqrt(piv)
+        A[j, j] = np.sqrt(A[j, j])
         if j + 1 < d:
-            inv = 1.0 / L[j, j]
-            if j:
-                L[j + 1 :, j] = (A[j + 1 :, j] - np.einsum("ikn,kn->in", L[j + 1 :, :j], L[j, :j])) * inv
-            else:
-                L[j + 1 :, j] = A[j + 1 :, j] * inv
+            col = A[j + 1 :, j]
+            col /= A[j, j]
+            A[j + 1 :, j + 1 :] -= col[:, None] * col[None, :]
     y = np.empty_like(g)
     for i in range(d):
-        acc = g[i] - np.einsum("kn,kn->n", L[i, :i], y[:i]) if i else g[i]
-        y[i] = acc / L[i, i]
+        acc = g[i] - np.einsum("kn,kn->n", A[i, :i], y[:i]) if i else g[i]
+        y[i] = acc / A[i, i]
     x = np.empty_like(g)
     for i in reversed(range(d)):
-        acc = y[i] - np.einsum("kn,kn->n", L[i + 1 :, i], x[i + 1 :]) if i < d - 1 else y[i]
-        x[i] = acc / L[i, i]
+        acc = y[i] - np.einsum("kn,kn->n", A[i + 1 :, i], x[i + 1 :]) if i < d - 1 else y[i]
+        x[i] = acc / A[i, i]
     return x
 
 
-def _lm_step(J: np.ndarray, e: np.ndarray, lam: np.ndarray) -> np.ndarray:
-    """``(d, n)`` step ``(J^T J + lam I)^-1 J^T e`` for ``J (6, d, n)``, ``e (6, n)``."""
+def _lm_step(J: np.ndarray, e: np.ndarray, lam: np.ndarray, free=None) -> np.ndarray:
+    """``(d, n)`` step ``(J^T J + lam I)^-1 J^T e`` for ``J (6, d, n)``, ``e (6, n)``.
+
+    ``free`` ``(d, n)`` bool removes the joints where it is False (their step is 0).
+    """
     d = J.shape[1]
+    if free is not None:
+        J = J * free[None]
     A = np.einsum("rin,rjn->ijn", J, J)
     A[np.arange(d), np.arange(d)] += lam
     g = np.einsum("rin,rn->in", J, e)
@@ -352,15 +350,13 @@ def _iterate(robot, Q, R_t, p_t, lo, hi, params):
         J = jacobian_soa(revolute, p, axes, origins)  # (6, d, k)
         e = np.concatenate([e_p, e_r], axis=0)  # (6, k)
         lam = params.error_damping * err2 + params.damping
-        dq = _lm_step(J, e, lam)
-        # joints pinned at a limit and pushed outwards leave the Jacobian (active set)
-        blocked = ((Qt <= lo_c + 1e-12) & (dq < 0)) | ((Qt >= hi_c - 1e-12) & (dq > 0))
+        # joints pinned at a limit whose error gradient J^T e points outwards leave the
+        # Jacobian (an active set of joint limits)
+        grad = np.einsum("rin,rn->in", J, e)
+        blocked = ((Qt <= lo_c + 1e-12) & (grad < 0)) | ((Qt >= hi_c - 1e-12) & (grad > 0))
         if any_wrap:
             blocked &= ~wrap
-        cols = np.flatnonzero(blocked.any(axis=0))
-        if len(cols):
-            Jm = J[:, :, cols] * ~blocked[None, :, cols]
-            dq[:, cols] = _lm_step(Jm, e[:, cols], lam[cols])
+        dq = _lm_step(J, e, lam, None if not blocked.any() else ~blocked)
         big = np.max(np.abs(dq), axis=0)
         scale = np.minimum(1.0, params.max_step / np.maximum(big, 1e-300))
         Qt = Qt + dq * scale
@@ -368,6 +364,9 @@ def _iterate(robot, Q, R_t, p_t, lo, hi, params):
             Qt = np.where(wrap, (Qt - lo_c) % (2 * math.pi) + lo_c, Qt)
         Qt = np.clip(Qt, lo_c, hi_c)
     return out_q.T, out_pe, out_re
+
+
+_SCHEDULE = (1, 2, 4, 8)
 
 
 def _rounds(params: IKParams) -> list[tuple[int, int]]:
@@ -378,12 +377,17 @@ def _rounds(params: IKParams) -> list[tuple[int, int]]:
     """
     if params.exhaustive:
         return [(0, params.n_restarts)]
-    out, first, k = [], 0, 1
-    while first < params.n_restarts:
+    out, first = [], 0
+    for k in _SCHEDULE:
+        if first >= params.n_restarts:
+            break
         k = min(k, params.n_restarts - first)
         out.append((first, k))
         first += k
-        k *= 2
+    while first < params.n_restarts:
+        k = min(_SCHEDULE[-1], params.n_restarts - first)
+        out.append((first, k))
+        first += k
     return out
 
 

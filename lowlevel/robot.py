@@ -276,6 +276,7 @@ class TreeKinematics:
         s = np.sin(V)
         C = np.empty((k, 3, 3, n))
         t = np.empty((k, 3, n))
+        tmp = np.empty((2, 3, n))
         for m, jt in enumerate(self.joints):
             Cm = C[m]
             if jt.parent < 0:
@@ -289,9 +290,13 @@ class TreeKinematics:
             if jt.revolute:
                 cm = c[m]
                 sm = s[m]
-                x = Cm[0] * cm + Cm[1] * sm
+                x, y = tmp[0], tmp[1]
+                np.multiply(Cm[0], cm, out=x)
+                np.multiply(Cm[1], sm, out=y)
+                x += y  # new x axis: c x + s y
+                np.multiply(Cm[0], sm, out=y)
                 Cm[1] *= cm
-                Cm[1] -= Cm[0] * sm
+                Cm[1] -= y  # new y axis: c y - s x
                 Cm[0] = x
             else:
                 t[m] += Cm[2] * V[m]

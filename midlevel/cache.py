@@ -159,8 +159,9 @@ def obstacles_digest(obstacles) -> str:
     """sha256 hex digest of a :class:`~lowlevel.collision.CollisionScene`: for every body (by
     name) its name, geometry type, world pose and shape.
 
-    Boxes, spheres and half-spaces are hashed by their parameters. fcl meshes do not expose
-    their triangles, so a mesh body is fingerprinted by its support function in 14 directions
+    Boxes, spheres and half-spaces are hashed by their parameters, mesh bodies added with their
+    triangles (:meth:`~lowlevel.collision.CollisionScene.add_mesh`) by those. A bare fcl mesh
+    does not expose its triangles, so it is fingerprinted by its support function in 14 directions
     (its extent along the axes and diagonals, to 1e-8 m): changing a mesh's size or outline
     changes the key, an edit that leaves all 14 extents unchanged (a hole drilled inside the
     outline) does not.
@@ -176,7 +177,13 @@ def obstacles_digest(obstacles) -> str:
         h.update(f"{name}|{type(geom).__name__}".encode())
         _hash_arrays(h, np.round(np.asarray(body.T_world_body, dtype=np.float64), 12))
         hs = halfspace_parameters(geom)
-        if hs is not None:
+        if getattr(body, "mesh", None) is not None:
+            _hash_arrays(
+                h,
+                np.asarray(body.mesh[0], dtype=np.float64),
+                np.asarray(body.mesh[1], dtype=np.int64),
+            )
+        elif hs is not None:
             _hash_arrays(h, np.round(hs[0], 12), np.round(np.array([hs[1]]), 12))
         elif hasattr(geom, "side"):
             _hash_arrays(h, np.round(np.asarray(geom.side, dtype=np.float64), 12))

@@ -60,6 +60,8 @@ class RegraspParams:
             configuration jump.
         closing_clearance: jaw opening beyond the contact width used for the collision check
             at the grasp key pose (the fingers are about to close), metres.
+        max_grasps: the regrasp graph uses at most this many grasps, the best by quality (the
+            grasp planner returns many near-equivalent grasps; ``None`` uses all).
         ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
     """
 
@@ -67,6 +69,7 @@ class RegraspParams:
     primitive_steps: int = 5
     max_joint_step: float = 0.25
     closing_clearance: float = 0.002
+    max_grasps: int | None = 300
     ik: IKParams | None = None
 
     def __post_init__(self) -> None:
@@ -206,6 +209,9 @@ class RegraspSolver:
         self.params = params or RegraspParams()
         self._object_geometry = mesh_geometry(obj.vertices, obj.faces)
         self._T_tcp_object = invert(grasps.T_object_tcp)  # (n, 4, 4)
+        order = np.lexsort((np.arange(len(grasps)), -np.asarray(grasps.quality)))
+        limit = self.params.max_grasps
+        self.candidate_ids = np.sort(order if limit is None else order[:limit])
         self._node_cache: dict[tuple, NodeGrasps] = {}
         self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
 
@@ -235,10 +241,9 @@ class RegraspSolver:
 
         # 1. the hand against the table and the obstacles
         grasps = self.grasps
+        ids0 = self.candidate_ids
         if candidates is not None:
-            ids0 = np.asarray(candidates, dtype=np.int64)
-        else:
-            ids0 = np.arange(len(grasps))
+            ids0 = np.intersect1d(ids0, np.asarray(candidates, dtype=np.int64))
         sub = grasps.subset(ids0)
         _, (report,) = associate_grasps_report(
             [Placement(T_wo, 0.0, ())], sub, self.gripper, obstacles=scene, table=False

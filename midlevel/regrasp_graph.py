@@ -133,7 +133,8 @@ class RegraspGraph:
         first: ``networkx.Graph`` of object poses; edge attributes ``weight``, ``shared``
             (number of shared grasps) and ``best_grasp``.
         second: ``networkx.Graph`` whose nodes are ``(pose name, grasp id)``; one edge per
-            shared grasp between two poses, with attribute ``weight`` (transfer motion).
+            shared grasp between two poses, with attribute ``weight`` (transfer motion);
+            built on first access.
     """
 
     def __init__(self, nodes: Sequence[NodeGrasps]) -> None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams
 from midlevel.gripper import Gripper, get_gripper
@@ -100,7 +100,7 @@ class World:
         out = CollisionScene()
         for name, T in T_world.items():
             obj = self.objects[name]
-            out.add(name, mesh_geometry(obj.vertices, obj.faces), T)
+            out.add_mesh(name, obj.vertices, obj.faces, T)
         return out
 
 
@@ -137,7 +137,7 @@ def build_world(
     for o in scene.obstacles:
         model = _load_fixture(o.mesh)
         obstacle_models[o.name] = model
-        collision.add(o.name, mesh_geometry(model.vertices, model.faces), o.T_world_obstacle)
+        collision.add_mesh(o.name, model.vertices, model.faces, o.T_world_obstacle)
     objects = {name: load_object(o.mesh) for name, o in scene.objects.items()}
     for name, obj in objects.items():
         objects[name] = ObjectModel(name=name, mesh=obj.mesh, source=obj.source)

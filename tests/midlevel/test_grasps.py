@@ -1,0 +1,264 @@
+"""Grasp planner: every returned grasp is checked against geometry computed here, not by the
+planner (point-triangle distances, friction cones, an fcl test of the whole hand mesh)."""
+
+from __future__ import annotations
+
+import math
+
+import fcl
+import numpy as np
+import pytest
+import trimesh
+
+from lowlevel.errors import InputError
+from midlevel.grasps import GraspParams, GraspSet, plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import ObjectModel, load_object
+
+
+# --------------------------------------------------------------------------------------------
+# independent checks
+# --------------------------------------------------------------------------------------------
+def _point_triangle_distances(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
+    """``(n, m)`` distances from every point to every triangle."""
+    tri = mesh.triangles
+    n, m = len(points), len(tri)
+    closest = trimesh.triangles.closest_point(
+        np.repeat(tri[None], n, axis=0).reshape(-1, 3, 3), np.repeat(points, m, axis=0)
+    )
+    return np.linalg.norm(closest - np.repeat(points, m, axis=0), axis=1).reshape(n, m)
+
+
+def _fcl_mesh(vertices, faces):
+    model = fcl.BVHModel()
+    model.beginModel(len(vertices), len(faces))
+    model.addSubModel(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int32))
+    model.endModel()
+    return model
+
+
+def _hand_hits(obj: ObjectModel, gripper, grasps: GraspSet, extra_width: float) -> np.ndarray:
+    """Whether any hand part (as a mesh) at ``width + extra_width`` touches the object."""
+    obj_co = fcl.CollisionObject(_fcl_mesh(obj.mesh.vertices, obj.mesh.faces), fcl.Transform())
+    parts = [fcl.CollisionObject(_fcl_mesh(p.vertices, p.faces)) for p in gripper.parts]
+    widths = np.clip(grasps.widths + extra_width, 0.0, gripper.max_width)
+    T_obj_part = grasps.T_object_tcp[:, None] @ gripper.part_poses(widths)
+    hits = np.zeros(len(grasps), dtype=bool)
+    for i in range(len(grasps)):
+        for co, T in zip(parts, T_obj_part[i], strict=True):
+            co.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+            if fcl.collide(co, obj_co, fcl.CollisionRequest(), fcl.CollisionResult()) > 0:
+                hits[i] = True
+                break
+    return hits
+
+
+def assert_valid_grasps(obj: ObjectModel, gripper, grasps: GraspSet, mu: float) -> None:
+    n = len(grasps)
+    assert n > 0
+    T = grasps.T_object_tcp
+    R = T[:, :3, :3]
+    # rigid frames
+    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(R), 1.0, atol=1e-9)
+    assert np.allclose(T[:, 3], [0, 0, 0, 1])
+    c = grasps.contacts
+    nrm = grasps.normals
+    w = grasps.widths
+    # width = contact distance, inside the stroke
+    assert np.allclose(np.linalg.norm(c[:, 0] - c[:, 1], axis=1), w, atol=1e-9)
+    assert np.all(w >= gripper.min_width - 1e-12)
+    assert np.all(w <= gripper.max_width + 1e-12)
+    # contacts on the TCP y axis, symmetric: c0 at y=+w/2 (the +y finger), c1 at y=-w/2
+    local = np.einsum("nji,nkj->nki", R, c - T[:, None, :3, 3])
+    expected = np.zeros_like(local)
+    expected[:, 0, 1] = w / 2
+    expected[:, 1, 1] = -w / 2
+    assert np.allclose(local, expected, atol=1e-9)
+    # contacts on the surface, and each normal is the normal of a triangle it lies on
+    pts = c.reshape(-1, 3)
+    dist = _point_triangle_distances(pts, obj.mesh)
+    assert np.all(dist.min(axis=1) < 1e-7)
+    on = dist < 1e-7
+    face_n = obj.mesh.face_normals
+    match = np.abs(np.einsum("pk,mk->pm", nrm.reshape(-1, 3), face_n) - 1.0) < 1e-6
+    assert np.all(np.any(on & match, axis=1))
+    # friction cones: angle(inward normal, line towards the other contact) <= atan(mu)
+    line = (c[:, 1] - c[:, 0]) / w[:, None]
+    cos0 = np.sum(-nrm[:, 0] * line, axis=1)
+    cos1 = np.sum(-nrm[:, 1] * -line, axis=1)
+    limit = math.cos(math.atan(mu)) - 1e-9
+    assert np.all(cos0 >= limit) and np.all(cos1 >= limit)
+    # quality in [0, 1], sorted best first
+    assert np.all((grasps.quality >= 0) & (grasps.quality <= 1))
+    assert np.all(np.diff(grasps.quality) <= 1e-15)
+    # the hand, slightly open, does not touch the object
+    clearance = GraspParams().finger_clearance
+    assert not _hand_hits(obj, gripper, grasps, clearance).any()
+
+
+@pytest.fixture(scope="module")
+def robotiq():
+    return get_gripper("robotiq85")
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return get_gripper("panda")
+
+
+@pytest.mark.parametrize("name", ["puzzle_l", "interlock_middle", "capacitor", "wrench"])
+def test_every_grasp_is_antipodal_and_collision_free(name, robotiq):
+    obj = load_object(name)
+    grasps = plan_grasps(obj, robotiq)
+    assert grasps.gripper == "robotiq85" and grasps.mu == pytest.approx(0.3)
+    assert_valid_grasps(obj, robotiq, grasps, 0.3)
+
+
+@pytest.mark.parametrize("name", ["puzzle_z", "drill"])
+def test_panda_grasps_are_valid(name, panda):
+    obj = load_object(name)
+    grasps = plan_grasps(obj, panda)
+    assert grasps.gripper == "panda"
+    assert_valid_grasps(obj, panda, grasps, 0.3)
+
+
+def test_the_collision_check_of_the_test_can_fail(robotiq):
+    """Closing the fingers 4 mm past the contacts must register as collisions."""
+    obj = load_object("puzzle_t")
+    grasps = plan_grasps(obj, robotiq)
+    assert _hand_hits(obj, robotiq, grasps, -0.004).all()
+
+
+@pytest.mark.parametrize("name", ["puzzle_l", "puzzle_t", "puzzle_z"])
+def test_puzzle_blocks_get_several_hundred_grasps(name, robotiq, panda):
+    obj = load_object(name)
+    assert len(plan_grasps(obj, robotiq)) >= 300
+    assert len(plan_grasps(obj, panda)) >= 300
+
+
+def test_collisions_are_rejected(robotiq):
+    """An L block: grasps whose hand would sit inside the notch are dropped, and some pairs
+    lose every rotation while others keep all of them."""
+    obj = load_object("puzzle_l")
+    params = GraspParams(dedup_position_tol=0.0)
+    grasps = plan_grasps(obj, robotiq, params)
+    n_pairs_rot = len(np.unique(np.round(grasps.contacts.reshape(len(grasps), -1), 9), axis=0))
+    assert len(grasps) < n_pairs_rot * params.n_rotations
+
+
+def test_deterministic_for_a_seed(robotiq):
+    obj = load_object("puzzle_z")
+    a = plan_grasps(obj, robotiq, GraspParams(seed=3))
+    b = plan_grasps(load_object("puzzle_z"), robotiq, GraspParams(seed=3))
+    assert len(a) == len(b)
+    for attr in ("T_object_tcp", "widths", "contacts", "normals", "quality"):
+        assert np.array_equal(getattr(a, attr), getattr(b, attr))
+
+
+def test_other_seed_differs_and_is_valid(robotiq):
+    obj = load_object("puzzle_z")
+    a = plan_grasps(obj, robotiq, GraspParams(seed=0))
+    b = plan_grasps(obj, robotiq, GraspParams(seed=1))
+    assert not (len(a) == len(b) and np.array_equal(a.contacts, b.contacts))
+    assert_valid_grasps(obj, robotiq, b, 0.3)
+
+
+def test_no_near_duplicates(robotiq):
+    obj = load_object("puzzle_l")
+    params = GraspParams()
+    g = plan_grasps(obj, robotiq, params)
+    p = g.T_object_tcp[:, :3, 3]
+    R = g.T_object_tcp[:, :3, :3]
+    close = np.linalg.norm(p[:, None] - p[None], axis=-1) < params.dedup_position_tol
+    tr = np.einsum("aji,bji->ab", R, R)
+    ang = np.arccos(np.clip((tr - 1) / 2, -1, 1))
+    dup = close & (ang < params.dedup_angle_tol)
+    np.fill_diagonal(dup, False)
+    assert not dup.any()
+    # without dedup there are more grasps
+    assert len(plan_grasps(obj, robotiq, GraspParams(dedup_position_tol=0.0))) > len(g)
+
+
+def _write(mesh: trimesh.Trimesh, path) -> ObjectModel:
+    mesh.export(path)
+    return load_object(path)
+
+
+def test_cube_grasps_only_on_its_three_face_pairs(tmp_path, robotiq):
+    side = 0.03
+    cube = _write(trimesh.creation.box([side] * 3), tmp_path / "cube.stl")
+    g = plan_grasps(cube, robotiq)
+    assert_valid_grasps(cube, robotiq, g, 0.3)
+    y = g.T_object_tcp[:, :3, 1]
+    axis = np.argmax(np.abs(y), axis=1)
+    assert np.allclose(np.abs(y[np.arange(len(y)), axis]), 1.0, atol=1e-6)
+    assert set(axis.tolist()) == {0, 1, 2}
+    assert np.allclose(g.widths, side, atol=1e-6)
+    # every contact on one of the two faces of its pair
+    for i in range(3):
+        sel = axis == i
+        assert np.allclose(np.abs(g.contacts[sel][:, :, i]), side / 2, atol=1e-6)
+
+
+def _wedge() -> trimesh.Trimesh:
+    """A prism whose two sides lean 9.5 degrees inwards: 19 degrees between their normals."""
+    b, t, h, d = 0.040, 0.030, 0.030, 0.030
+    section = np.array([[-b / 2, 0], [b / 2, 0], [t / 2, h], [-t / 2, h]])
+    v = np.array([[x, y, z] for y in (-d / 2, d / 2) for x, z in section])
+    hull = trimesh.Trimesh(v).convex_hull
+    return hull
+
+
+def test_smaller_mu_gives_fewer_grasps(tmp_path, robotiq):
+    obj = _write(_wedge(), tmp_path / "wedge.stl")
+    counts = []
+    for mu in (0.05, 0.2, 0.3, 0.4, 0.8):
+        g = plan_grasps(obj, robotiq, GraspParams(mu=mu))
+        assert_valid_grasps(obj, robotiq, g, mu)
+        counts.append(len(g))
+        slanted = np.abs(g.normals[:, :, 0]) > 0.1  # contacts on the leaning sides
+        lean = math.degrees(2 * math.atan(0.005 / 0.030))
+        assert slanted.any() == (math.degrees(math.atan(mu)) >= lean)
+    assert counts == sorted(counts)
+    assert counts[0] < counts[-1]
+
+
+def test_quality_prefers_grasps_near_the_centre_of_mass(robotiq):
+    obj = load_object("interlock_top")
+    g = plan_grasps(obj, robotiq)
+    c = g.T_object_tcp[:, :3, 3]
+    y = g.T_object_tcp[:, :3, 1]
+    rel = obj.center_of_mass - c
+    lever = np.linalg.norm(rel - np.sum(rel * y, axis=1, keepdims=True) * y, axis=1)
+    assert np.corrcoef(lever, g.quality)[0, 1] < -0.9
+
+
+def test_object_too_wide_gives_no_grasp(tmp_path, robotiq):
+    big = _write(trimesh.creation.box([0.2, 0.2, 0.2]), tmp_path / "big.stl")
+    assert len(plan_grasps(big, robotiq)) == 0
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"mu": 0.0},
+        {"mu": -0.1},
+        {"mu": float("nan")},
+        {"sample_spacing": 0.0},
+        {"n_rotations": 0},
+        {"dedup_angle_tol": -1.0},
+        {"com_weight": 2.0},
+    ],
+)
+def test_bad_parameters(kwargs):
+    with pytest.raises(InputError, match=next(iter(kwargs))):
+        GraspParams(**kwargs)
+
+
+def test_grasp_set_json_round_trip(robotiq):
+    g = plan_grasps(load_object("capacitor"), robotiq)
+    doc = g.to_json()
+    assert len(doc) == len(g)
+    assert np.allclose(np.array(doc[0]["pose_in_object"]), g.T_object_tcp[0])
+    assert np.allclose(np.array(doc[-1]["contacts"]), g.contacts[-1])

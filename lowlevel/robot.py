@@ -332,6 +332,7 @@ class _CollisionGeom:
     params: tuple = field(default=())  # box half sides / radius, half length
     vertices: np.ndarray | None = None  # convex-hull vertices for meshes (geometry frame)
     faces: np.ndarray | None = None
+    M_joint_geom: np.ndarray | None = None  # (4, 4) offset from pinocchio's joint frame
 
 
 class Robot:
@@ -450,6 +451,15 @@ class Robot:
         )
         self._chain_arm_rows = np.flatnonzero(self._chain_arm_col >= 0)
         self._chain_arm_cols = self._chain_arm_col[self._chain_arm_rows]
+        self._tcp_joint = int(frame.parentJoint)
+        self._tcp_tree_offset = self.tree.frame_offset(frame.parentJoint, _se3_to_matrix(frame.placement))
+        # pinocchio path of geom_and_tcp_poses
+        self._pin_data = model.createData()
+        self._geom_joint_ids = tuple(sorted({g.joint_id for g in self.collision_geoms}))
+        self._geom_joint_pos = np.array(
+            [self._geom_joint_ids.index(g.joint_id) for g in self.collision_geoms], dtype=np.int64
+        )
+        self._geom_M = np.array([g.M_joint_geom for g in self.collision_geoms]).reshape(-1, 4, 4)
         self._T_world_base = np.eye(4)
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
@@ -746,10 +756,36 @@ class Robot:
 
     def geom_poses(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
         """``(n, g, 4, 4)`` world poses of every collision geometry (``collision_geoms`` order)."""
+        return self.geom_and_tcp_poses(Q, widths)[0]
+
+    def geom_and_tcp_poses(
+        self, Q: np.ndarray, widths: float | np.ndarray = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """World poses of every collision geometry ``(n, g, 4, 4)`` and of the TCP ``(n, 4, 4)``.
+
+        Small batches (``n <= 4``) use pinocchio's C++ kinematics, larger ones the numpy tree.
+        """
         Q = self.check_q(Q, batch=True)
+        n = len(Q)
+        w = np.broadcast_to(np.asarray(widths, dtype=np.float64), (n,))
         T = self._T_world_base
-        R, t = self.tree.forward(self.tree_values(Q, widths), T[:3, :3], T[:3, 3])
-        out = np.zeros((len(Q), len(self.collision_geoms), 4, 4))
+        if n <= 4:
+            import pinocchio as pin
+
+            data = self._pin_data
+            joints = self._geom_joint_ids
+            G = np.empty((n, len(self.collision_geoms), 4, 4))
+            T_tcp = np.empty((n, 4, 4))
+            for i in range(n):
+                pin.forwardKinematics(self.model, data, self.full_configuration(Q[i], float(w[i])))
+                oMi = np.stack([data.oMi[int(j)].homogeneous for j in joints])
+                G[i] = T @ oMi[self._geom_joint_pos] @ self._geom_M
+                tcp = pin.updateFramePlacement(self.model, data, self._tcp_frame_id)
+                T_tcp[i] = T @ tcp.homogeneous
+            return G, T_tcp
+        R, t = self.tree.forward(self.tree_values(Q, w), T[:3, :3], T[:3, 3])
+        out = np.empty((n, len(self.collision_geoms), 4, 4))
+        out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
         for k, g in enumerate(self.collision_geoms):
             pos = self.tree.position(g.joint_id)
             if pos < 0:
@@ -757,8 +793,12 @@ class Robot:
                 continue
             out[:, k, :3, :3] = R[:, pos] @ g.T_joint_geom[:3, :3]
             out[:, k, :3, 3] = R[:, pos] @ g.T_joint_geom[:3, 3] + t[:, pos]
-            out[:, k, 3, 3] = 1.0
-        return out
+        T_tcp = np.empty((n, 4, 4))
+        T_tcp[:, 3] = (0.0, 0.0, 0.0, 1.0)
+        pos = self.tree.position(self._tcp_joint)
+        T_tcp[:, :3, :3] = R[:, pos] @ self._tcp_tree_offset[:3, :3]
+        T_tcp[:, :3, 3] = R[:, pos] @ self._tcp_tree_offset[:3, 3] + t[:, pos]
+        return out, T_tcp
 
     def link_poses(self, q: np.ndarray, width: float = 0.0) -> dict[str, np.ndarray]:
         """World pose ``(4, 4)`` of the first collision geometry of every link / tool part.
@@ -850,7 +890,7 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
             verts = np.array(hull.vertices, dtype=np.float64)
             faces = np.array(hull.faces, dtype=np.int64)
         geoms.append(
-            _CollisionGeom(link, j, tree_align.frame_offset(j, M), kind, params, verts, faces)
+            _CollisionGeom(link, j, tree_align.frame_offset(j, M), kind, params, verts, faces, M)
         )
     if tool is not None:
         for part in tool.parts:
@@ -865,6 +905,7 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
                     (),
                     np.array(hull.vertices, dtype=np.float64),
                     np.array(hull.faces, dtype=np.int64),
+                    M,
                 )
             )
 

@@ -164,11 +164,15 @@ class GraspParams:
             if not ok:
                 raise InputError(f"grasp parameter {name}={getattr(self, name)!r}: {what}")
 
-        finite = {k: isinstance(getattr(self, k), int | float) and math.isfinite(getattr(self, k))
-                  for k in ("mu", "sample_spacing", "dedup_position_tol", "dedup_angle_tol",
-                            "finger_clearance", "min_width", "com_weight")}  # fmt: skip
-        for k, ok in finite.items():
-            check(k, ok, "must be a finite number")
+        for name in ("mu", "sample_spacing", "dedup_position_tol", "dedup_angle_tol",
+                     "finger_clearance", "min_width", "com_weight"):  # fmt: skip
+            try:
+                ok = math.isfinite(float(getattr(self, name)))
+            except (TypeError, ValueError):
+                ok = False
+            check(name, ok, "must be a finite number")
+        for name in ("max_samples", "n_rotations", "seed"):
+            check(name, isinstance(getattr(self, name), int | np.integer), "must be an integer")
         check("mu", self.mu > 0, "friction coefficient must be > 0")
         check("sample_spacing", self.sample_spacing > 0, "must be > 0 metres")
         check("max_samples", int(self.max_samples) >= 1, "must be >= 1")
@@ -344,7 +348,8 @@ def _hand_collides(
     over all poses) is compared with each part's bounding box in the TCP frame; a part whose
     box does not overlap is free. Only overlapping part poses go through fcl's narrow phase
     (boxes as solid primitives, other parts as BVH meshes), stopping at the first colliding
-    part of a pose.
+    part of a pose. fcl's mesh-mesh test reports crossing surfaces, not a part wholly inside
+    the object; that cannot happen to a grasp, whose fingers sit outside the contacted faces.
     """
     import fcl
 
@@ -413,9 +418,7 @@ def _hand_collides(
     return out
 
 
-def plan_grasps(
-    obj: ObjectModel, gripper: Gripper, params: GraspParams | None = None
-) -> GraspSet:
+def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None = None) -> GraspSet:
     """Force-closure, collision-free parallel-jaw grasps of ``obj`` (paper IV-A).
 
     Steps, all batched over arrays:
@@ -500,9 +503,9 @@ def plan_grasps(
     sel = np.nonzero(~collides)[0]
     pair, T = pair[sel], T[sel]
 
-    # deterministic order: quality desc, then the pose entries
-    keys = [T[:, i, j] for i in (2, 1, 0) for j in (3, 2, 1, 0)][::-1]
-    final = np.lexsort((*keys[::-1], -quality[pair]))
+    # deterministic order: quality descending, then the pose entries row by row
+    flat = T[:, :3, :].reshape(len(T), 12)
+    final = np.lexsort((*flat.T[::-1], -quality[pair]))
     pair, T = pair[final], T[final]
     out = GraspSet(
         T_object_tcp=T,

@@ -37,7 +37,7 @@ import numpy as np
 import trimesh
 
 from lowlevel.errors import InputError
-from lowlevel.transform import make_transform, rotation_about_axis
+from lowlevel.transform import make_transform
 
 __all__ = [
     "ObjectModel",
@@ -167,7 +167,10 @@ def _base_centred(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 def _polycube(cells) -> trimesh.Trimesh:
     """A flat polycube: the union of cubes of side :data:`_CUBE` at cells ``(i, j)``."""
-    cubes = [_box((i * _CUBE, j * _CUBE, 0.0), ((i + 1) * _CUBE, (j + 1) * _CUBE, _CUBE)) for i, j in cells]
+    cubes = [
+        _box((i * _CUBE, j * _CUBE, 0.0), ((i + 1) * _CUBE, (j + 1) * _CUBE, _CUBE))
+        for i, j in cells
+    ]
     return _to_trimesh(_union(cubes))
 
 
@@ -367,7 +370,8 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
         raise InputError(
             f"{what}: the mesh is not watertight (open edges or holes); close it before use"
         )
-    volume = float(mesh.volume)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        volume = float(mesh.volume)
     if volume < 0:  # consistently inward winding: flip it
         mesh.invert()
         volume = -volume

@@ -91,7 +91,8 @@ def panda_hand() -> Gripper:
       by ``pi`` about ``z``): ``finger.stl`` at ``z = 0.0584 - 0.1034`` whose inner faces lie
       at ``y = ±width/2``; the fingertips reach 8.8 mm past the TCP.
 
-    ``max_width`` is 0.08 m, ``finger_length`` the 18.5 mm pad length, ``pad_width`` 17.5 mm,
+    ``max_width`` is 0.08 m, ``finger_length`` 17.6 mm (the rubber pad, 18.5 mm long, clipped to
+    the 8.8 mm the mesh reaches past the TCP, kept symmetric about it), ``pad_width`` 17.5 mm,
     and ``T_mount_tcp`` the TCP pose in ``panda_link8``.
     """
     root = panda_description_dir() / "meshes" / "collision"
@@ -109,7 +110,7 @@ def panda_hand() -> Gripper:
         name="panda",
         max_width=PANDA_MAX_WIDTH,
         parts=parts,
-        finger_length=0.0185,
+        finger_length=0.0176,
         pad_width=0.0175,
         T_mount_tcp=T_flange_hand @ T_hand_tcp,
         min_width=0.0,

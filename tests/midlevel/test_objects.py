@@ -141,7 +141,9 @@ def test_assembly_blocks_touch_but_do_not_interpenetrate():
         for side in ([4e-4, 0, 0], [-4e-4, 0, 0], [0, 4e-4, 0], [0, -4e-4, 0]):
             assert not any(_touch(at(1e-5 * up + np.array(side)), o) for o in below)
         # a 1.5 mm sideways shift across the joint jams the tongue into the slot wall
-        across = np.array([0, 1.5e-3, 0]) if name == "interlock_middle" else np.array([1.5e-3, 0, 0])
+        across = (
+            np.array([0, 1.5e-3, 0]) if name == "interlock_middle" else np.array([1.5e-3, 0, 0])
+        )
         assert any(_touch(at(1e-5 * up + across), o) for o in below)
 
 

@@ -146,13 +146,14 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     near_pi = c < -0.99
     if np.any(near_pi):
         Rn = R[near_pi]
-        B = 0.5 * (Rn + np.eye(3))  # = a a^T at theta = pi; good axis estimate near pi
+        cn = c[near_pi][:, None, None]
+        # symmetric part: (R + R^T) / 2 = cos(t) I + (1 - cos(t)) a a^T, exact for the axis
+        B = (0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - cn * np.eye(3)) / (1.0 - cn)
         k = np.argmax(np.diagonal(B, axis1=-2, axis2=-1), axis=-1)
         col = np.take_along_axis(B, k[:, None, None].repeat(3, axis=1), axis=2)[..., 0]
         axis = col / np.linalg.norm(col, axis=-1, keepdims=True)
         wn = w[near_pi]
         sign = np.where(np.sum(axis * wn, axis=-1) < 0, -1.0, 1.0)
-        # refine: the axis direction from B, the exact angle from atan2
         out[near_pi] = axis * (sign * theta[near_pi])[:, None]
     return out
 

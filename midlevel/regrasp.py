@@ -60,8 +60,9 @@ class RegraspParams:
             configuration jump.
         closing_clearance: jaw opening beyond the contact width used for the collision check
             at the grasp key pose (the fingers are about to close), metres.
-        max_grasps: the regrasp graph uses at most this many grasps, the best by quality (the
-            grasp planner returns many near-equivalent grasps; ``None`` uses all).
+        max_grasps: the regrasp graph uses at most this many grasps, chosen by
+            :func:`select_diverse` (the grasp planner returns many near-equivalent grasps;
+            ``None`` uses all).
         ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
     """
 
@@ -163,6 +164,37 @@ class RegraspPlan:
         }
 
 
+def select_diverse(grasps, limit: int | None, pos_tol: float = 0.008, angle_tol: float = 0.5):
+    """Up to ``limit`` grasp indices (ascending), best quality first, spread out.
+
+    Greedy in quality order: a grasp is skipped while an already chosen one lies within
+    ``pos_tol`` metres (TCP position) and ``angle_tol`` radians (approach axis); skipped
+    grasps fill the remaining places afterwards, again by quality.
+    """
+    n = len(grasps)
+    order = np.lexsort((np.arange(n), -np.asarray(grasps.quality)))
+    if limit is None or n <= limit:
+        return np.arange(n)
+    p = grasps.T_object_tcp[:, :3, 3]
+    z = grasps.T_object_tcp[:, :3, 2]
+    cos_tol = np.cos(angle_tol)
+    chosen: list[int] = []
+    near = np.zeros(n, dtype=bool)
+    for i in order:
+        if near[i]:
+            continue
+        chosen.append(int(i))
+        if len(chosen) == limit:
+            break
+        close = np.linalg.norm(p - p[i], axis=1) < pos_tol
+        close &= z @ z[i] > cos_tol
+        near |= close
+    if len(chosen) < limit:
+        taken = set(chosen)
+        chosen += [int(i) for i in order if int(i) not in taken][: limit - len(chosen)]
+    return np.sort(np.asarray(chosen, dtype=np.int64))
+
+
 def _scene_key(scene: CollisionScene) -> tuple:
     return tuple(
         (n, scene.body(n).T_world_body.tobytes(), id(scene.body(n).geometry)) for n in scene.names
@@ -209,9 +241,7 @@ class RegraspSolver:
         self.params = params or RegraspParams()
         self._object_geometry = mesh_geometry(obj.vertices, obj.faces)
         self._T_tcp_object = invert(grasps.T_object_tcp)  # (n, 4, 4)
-        order = np.lexsort((np.arange(len(grasps)), -np.asarray(grasps.quality)))
-        limit = self.params.max_grasps
-        self.candidate_ids = np.sort(order if limit is None else order[:limit])
+        self.candidate_ids = select_diverse(grasps, self.params.max_grasps)
         self._node_cache: dict[tuple, NodeGrasps] = {}
         self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
 
@@ -314,9 +344,7 @@ class RegraspSolver:
         ok &= checker_obj.is_valid_batch(q_grasp, closing)
         checker = RobotCollisionChecker(self.robot, scene)
         for i in np.flatnonzero(ok):
-            held = AttachedBody(
-                self._object_geometry, self._T_tcp_object[ids[i]], name=self.obj.name
-            )
+            held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
             ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
         return ok
 

@@ -214,7 +214,7 @@ class RobotCollisionChecker:
     def _attached_info(self, attached: AttachedBody):
         key = id(attached)
         info = self._attached_cache.get(key)
-        if info is not None and info[0] is attached:
+        if info is not None and info[0] is attached and info[7] == self._scene_key:
             return info
         lo, hi = geometry_local_aabb(attached.geometry)
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):

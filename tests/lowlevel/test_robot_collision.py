@@ -1,0 +1,180 @@
+import numpy as np
+import pytest
+import trimesh
+
+from lowlevel.collision import CollisionScene, box_geometry, collide_pair, mesh_geometry
+from lowlevel.errors import InputError
+from lowlevel.robot import Tool, ToolPart
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.robots import load_robot
+from lowlevel.transform import make_transform
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return load_robot("panda")
+
+
+def obstacle_scene():
+    scene = CollisionScene()
+    scene.add_halfspace("table")
+    box = trimesh.creation.box([0.1, 0.3, 0.3])
+    scene.add_mesh("wall", box.vertices, box.faces, make_transform(None, [0.55, 0.35, 0.15]))
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.1)
+    scene.add_mesh("ball", ball.vertices, ball.faces, make_transform(None, [0.5, -0.35, 0.3]))
+    scene.add_box("post", [0.08, 0.08, 0.5], make_transform(None, [-0.3, 0.45, 0.25]))
+    return scene
+
+
+def brute_force_pairs(robot, checker, scene, q, width, attached=None):
+    """Every pair the checker is meant to test, each with a direct fcl call (no broad phase)."""
+    G = robot.geom_poses(q[None], width)[0]
+    geoms = checker._geoms
+    links = [g.link for g in robot.collision_geoms]
+    static = set(robot.static_links)
+    hits = set()
+    for name in scene.names:
+        body = scene.body(name)
+        for k, lk in enumerate(links):
+            if lk not in static and collide_pair(geoms[k], G[k], body.geometry, body.T_world_body):
+                hits.add((lk, name))
+    for a in range(len(links)):
+        for b in range(a + 1, len(links)):
+            la, lb = links[a], links[b]
+            if la == lb or frozenset((la, lb)) in robot.disabled_pairs:
+                continue
+            if collide_pair(geoms[a], G[a], geoms[b], G[b]):
+                hits.add(tuple(sorted((la, lb))))
+    if attached is not None:
+        T_obj = robot.fk(q) @ attached.T_tcp_object
+        touch = set(robot.touch_links if attached.touch_links is None else attached.touch_links)
+        for name in scene.names:
+            body = scene.body(name)
+            if name not in attached.allowed and collide_pair(
+                attached.geometry, T_obj, body.geometry, body.T_world_body
+            ):
+                hits.add((attached.name, name))
+        for k, lk in enumerate(links):
+            if lk not in touch and collide_pair(attached.geometry, T_obj, geoms[k], G[k]):
+                hits.add((attached.name, lk))
+    return tuple(sorted(hits))
+
+
+def test_home_is_free_and_table_contact_is_named(panda):
+    scene = obstacle_scene()
+    checker = RobotCollisionChecker(panda, scene)
+    report = checker.check(panda.q_home, 0.04)
+    assert not report.in_collision and report.pairs == ()
+    assert checker.is_valid(panda.q_home, 0.04)
+    q = panda.q_home.copy()
+    q[1], q[3] = 1.6, -0.3  # shoulder forward, elbow stretched: the hand dives into the table
+    assert panda.fk(q)[2, 3] < 0.0
+    report = checker.check(q, 0.04)
+    assert report.in_collision
+    assert ("panda_hand", "table") in report.pairs
+    assert not checker.is_valid(q, 0.04)
+
+
+def test_broad_phase_agrees_with_brute_force(panda):
+    scene = obstacle_scene()
+    checker = RobotCollisionChecker(panda, scene)
+    held = AttachedBody("held", box_geometry([0.06, 0.06, 0.06]), make_transform(None, [0, 0, 0.03]))
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(panda.q_lower, panda.q_upper, size=(60, 7))
+    widths = rng.uniform(0.0, 0.08, size=60)
+    batch = checker.is_valid_batch(Q, widths, held)
+    kinds = set()
+    for q, w, ok in zip(Q, widths, batch):
+        expected = brute_force_pairs(panda, checker, scene, q, w, held)
+        report = checker.check(q, w, held)
+        assert report.pairs == expected
+        assert ok == (not expected) == checker.is_valid(q, w, held)
+        kinds |= {b for _, b in expected}
+    assert not batch.all() and batch.any()
+    assert "table" in kinds
+
+
+def test_self_collision_and_srdf_disabled_pairs(panda):
+    scene = CollisionScene()
+    checker = RobotCollisionChecker(panda, scene)
+    rng = np.random.default_rng(1)
+    Q = rng.uniform(panda.q_lower, panda.q_upper, size=(400, 7))
+    reports = [checker.check(q, 0.04) for q in Q]
+    self_hits = [(q, r) for q, r in zip(Q, reports) if r.in_collision]
+    assert self_hits, "no folded configuration found among the samples"
+    for q, r in self_hits[:5]:
+        assert r.pairs == brute_force_pairs(panda, checker, scene, q, 0.04)
+    reported = {frozenset(p) for _, r in self_hits for p in r.pairs}
+    assert not reported & panda.disabled_pairs
+    # adjacent links overlap geometrically at the home pose, yet are never reported
+    G = panda.geom_poses(panda.q_home[None], 0.04)[0]
+    links = [g.link for g in panda.collision_geoms]
+    a, b = links.index("panda_link5"), links.index("panda_link6")
+    assert frozenset(("panda_link5", "panda_link6")) in panda.disabled_pairs
+    assert collide_pair(checker._geoms[a], G[a], checker._geoms[b], G[b])
+    assert not checker.check(panda.q_home, 0.04).in_collision
+
+
+def test_held_object_collisions(panda):
+    scene = CollisionScene()
+    scene.add_halfspace("table")
+    checker = RobotCollisionChecker(panda, scene)
+    T_tcp = panda.fk(panda.q_home)
+    held = AttachedBody("held", box_geometry([0.06, 0.06, 0.06]), np.eye(4))
+    # the box is wider than the jaw (4 cm): it overlaps the fingers, which are allowed
+    assert not checker.check(panda.q_home, 0.04, held).in_collision
+    strict = AttachedBody("held", held.geometry, np.eye(4), touch_links=())
+    pairs = checker.check(panda.q_home, 0.04, strict).pairs
+    assert ("held", "panda_leftfinger") in pairs and ("held", "panda_rightfinger") in pairs
+    # an obstacle where the held box is: reported as (held, obstacle), the robot is free
+    scene.add_box("obstacle", [0.05, 0.05, 0.05], make_transform(None, T_tcp[:3, 3] + [0, 0, 0.04]))
+    report = checker.check(panda.q_home, 0.04, held)
+    assert report.pairs == (("held", "obstacle"),)
+    assert checker.check(panda.q_home, 0.04).pairs == ()
+    allowed = AttachedBody("held", held.geometry, np.eye(4), allowed=("obstacle",))
+    assert checker.is_valid(panda.q_home, 0.04, allowed)
+    # moving the obstacle away is picked up by the checker
+    scene.set_pose("obstacle", make_transform(None, [2.0, 0.0, 0.5]))
+    assert checker.is_valid(panda.q_home, 0.04, held)
+    with pytest.raises(InputError):
+        checker.check(panda.q_home, 0.04, AttachedBody("x", held.geometry, np.eye(4), touch_links=("nope",)))
+
+
+def test_allowed_pairs_and_table_box(panda):
+    scene = CollisionScene()
+    scene.add_box("table", [2.0, 2.0, 0.1], make_transform(None, [0.0, 0.0, -0.05]))
+    q = panda.q_home.copy()
+    q[1], q[3] = 1.6, -0.3
+    checker = RobotCollisionChecker(panda, scene)
+    assert ("panda_hand", "table") in checker.check(q, 0.04).pairs
+    lenient = RobotCollisionChecker(panda, scene, allowed=[("panda_hand", "table")])
+    assert ("panda_hand", "table") not in lenient.check(q, 0.04).pairs
+
+
+def test_ur5_tool_parts_collide():
+    palm = trimesh.creation.box([0.04, 0.12, 0.05])
+    finger = trimesh.creation.box([0.02, 0.01, 0.06])
+    tool = Tool(
+        (
+            ToolPart("palm", palm.vertices, palm.faces, make_transform(None, [0, 0, 0.025])),
+            ToolPart("finger_l", finger.vertices, finger.faces, make_transform(None, [0, 0.045, 0.08])),
+            ToolPart("finger_r", finger.vertices, finger.faces, make_transform(None, [0, -0.045, 0.08])),
+        ),
+        make_transform(None, [0, 0, 0.1]),
+    )
+    ur5 = load_robot("ur5", T_world_base=make_transform(None, [0, 0, 0.02]), tool=tool)
+    scene = CollisionScene()
+    scene.add_halfspace("table")
+    checker = RobotCollisionChecker(ur5, scene)
+    assert checker.check(ur5.q_home).pairs == ()
+    tcp_z = ur5.fk(ur5.q_home)[2, 3]
+    scene.add_box("block", [0.3, 0.3, 0.1], make_transform(None, ur5.fk(ur5.q_home)[:3, 3] - [0, 0, 0.03]))
+    pairs = checker.check(ur5.q_home).pairs
+    assert ("finger_l", "block") in pairs and ("finger_r", "block") in pairs
+    assert tcp_z > 0.1
+    # a held object between the tool's fingers is allowed to touch them
+    held = AttachedBody("held", mesh_geometry(finger.vertices * 5, finger.faces), np.eye(4))
+    scene.remove("block")
+    assert checker.check(ur5.q_home, attached=held).pairs == ()
+    with pytest.raises(InputError):
+        checker.is_valid_batch(np.zeros((2, 5)))

@@ -1,0 +1,182 @@
+"""The regrasp sequence solver on the default Panda: key poses, cases, reasons, determinism."""
+
+import numpy as np
+import pytest
+
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.robots import load_robot
+from lowlevel.transform import invert, make_transform
+from midlevel.grasps import plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import load_object
+from midlevel.placements import placement_at, plan_placements
+from midlevel.regrasp import Infeasible, RegraspPlan, RegraspSolver, RegraspSpot
+
+SPOTS = (RegraspSpot((0.45, -0.25), 0.0), RegraspSpot((0.45, 0.25), 0.5))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    obj = load_object("puzzle_l")
+    gripper = get_gripper("panda")
+    robot = load_robot("panda")
+    grasps = plan_grasps(obj, gripper)
+    placements = plan_placements(obj, grasps, gripper)
+    scene = CollisionScene()
+    scene.add_halfspace("table")
+    solver = RegraspSolver(obj, gripper, robot, grasps, placements, scene, SPOTS)
+    return obj, robot, grasps, placements, scene, solver
+
+
+def pose(setup, i, xy, yaw):
+    obj, _, _, placements, _, _ = setup
+    return placement_at(placements[i], xy, yaw, obj.center_of_mass)
+
+
+def check_plan(setup, plan: RegraspPlan, T_start, T_goal, scene=None):
+    """Independent checks of every key pose of a plan."""
+    obj, robot, grasps, _, base_scene, _ = setup
+    scene = base_scene if scene is None else scene
+    geom = mesh_geometry(obj.vertices, obj.faces)
+    free = RobotCollisionChecker(robot, scene)
+    kinds = [k.kind for k in plan.keyposes]
+    assert kinds[0] == "home" and kinds[-1] == "home"
+    assert len(kinds) == 2 + 6 * (plan.regrasps + 1)
+    np.testing.assert_allclose(plan.keyposes[0].T_world_object, T_start, atol=1e-9)
+    np.testing.assert_allclose(plan.keyposes[-1].T_world_object, T_goal, atol=1e-9)
+    transfer = -1
+    for k, key in enumerate(plan.keyposes):
+        assert robot.within_limits(key.q)
+        # IK-valid: the TCP pose is the forward kinematics of q
+        np.testing.assert_allclose(robot.fk(key.q), key.T_world_tcp, atol=1e-9)
+        if key.kind == "pregrasp":
+            transfer += 1
+        if key.kind == "home":
+            assert free.is_valid(key.q, key.gripper_width)
+            continue
+        T_object_tcp = grasps.T_object_tcp[key.grasp_id]
+        np.testing.assert_allclose(plan.grasps_in_object[transfer], T_object_tcp)
+        expected_tcp = key.T_world_object @ T_object_tcp
+        # the hand is where the grasp says, relative to the object (1e-4 m / 1e-3 rad IK tolerance)
+        offset = {"pregrasp": -0.05, "release": -0.05}.get(key.kind, 0.0)
+        expected_tcp = expected_tcp @ make_transform(None, [0, 0, offset])
+        assert np.linalg.norm(key.T_world_tcp[:3, 3] - expected_tcp[:3, 3]) < 2e-4, (k, key.kind)
+        R_err = key.T_world_tcp[:3, :3].T @ expected_tcp[:3, :3]
+        assert np.arccos(np.clip((np.trace(R_err) - 1) / 2, -1, 1)) < 2e-3
+        if key.holding:
+            assert key.gripper_width == pytest.approx(grasps.widths[key.grasp_id])
+        if key.kind in ("lift", "lower"):
+            # held object: rigid with the TCP, collision-free, nothing else touching
+            held = AttachedBody("object", geom, invert(T_object_tcp))
+            assert free.is_valid(key.q, key.gripper_width, attached=held), (k, key.kind)
+            assert key.T_world_object[2, 3] > 0.04 - 1e-9 or key.node == "goal"
+        else:
+            with_object = scene.copy()
+            with_object.add("object", geom, key.T_world_object)
+            width = key.gripper_width + (0.002 if key.holding else 0.0)
+            assert RobotCollisionChecker(robot, with_object).is_valid(key.q, width), (k, key.kind)
+    # consecutive key poses: the object moves only while held
+    for a, b in zip(plan.keyposes[:-1], plan.keyposes[1:], strict=True):
+        if not (a.holding and b.holding):
+            np.testing.assert_allclose(a.T_world_object, b.T_world_object, atol=1e-9)
+
+
+def test_zero_regrasps_when_start_and_goal_share_grasps(setup):
+    solver = setup[-1]
+    T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (0.4, 0.2), -0.4)
+    plan = solver.reorient(T_start, T_goal)
+    assert isinstance(plan, RegraspPlan)
+    assert plan.regrasps == 0
+    assert plan.path.nodes == ("start", "goal")
+    check_plan(setup, plan, T_start, T_goal)
+
+
+def test_regrasp_needed_when_start_and_goal_share_no_grasp(setup):
+    solver = setup[-1]
+    T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 1, (0.4, 0.2), 0.0)
+    start = solver.evaluate_pose("start", "start", T_start)
+    goal = solver.evaluate_pose("goal", "goal", T_goal)
+    assert len(start) and len(goal)
+    assert len(np.intersect1d(start.grasp_ids, goal.grasp_ids)) == 0
+    plan = solver.reorient(T_start, T_goal)
+    assert isinstance(plan, RegraspPlan)
+    assert plan.regrasps >= 1
+    assert all(n.startswith("p") for n in plan.path.nodes[1:-1])
+    check_plan(setup, plan, T_start, T_goal)
+
+
+def test_unreachable_goal_is_infeasible_because_of_ik(setup):
+    solver = setup[-1]
+    T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (1.6, 0.0), 0.0)
+    result = solver.reorient(T_start, T_goal)
+    assert isinstance(result, Infeasible)
+    assert result.stage == "goal"
+    assert result.removed["ik"] > 0
+    assert "ik" in result.reason and "puzzle_l" in result.reason
+    assert result.blockers == ()
+
+
+def test_goal_enclosed_by_a_placed_object_names_the_blocker(setup):
+    obj, _, _, _, _, solver = setup
+    T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (0.4, 0.2), 0.0)
+    # a ring of walls 3 cm high, 2 mm away from the object: no finger fits
+    lo, hi = obj.mesh.bounds
+    c = T_goal[:3, 3]
+    walls = CollisionScene()
+    import trimesh
+
+    ring = trimesh.creation.box([0.2, 0.2, 0.03]).difference(
+        trimesh.creation.box([hi[0] - lo[0] + 0.004, hi[1] - lo[1] + 0.004, 0.05])
+    )
+    walls.add_mesh(
+        "neighbour", ring.vertices, ring.faces, make_transform(None, [c[0], c[1], 0.015])
+    )
+    result = solver.reorient(T_start, T_goal, obstacles=walls, movable=["neighbour"])
+    assert isinstance(result, Infeasible)
+    assert result.stage == "goal"
+    assert result.removed["collision:neighbour"] > 0
+    assert result.blockers == ("neighbour",)
+
+
+def test_goal_in_collision_is_an_input_error(setup):
+    from lowlevel.errors import InputError
+
+    solver = setup[-1]
+    T_start = pose(setup, 0, (0.5, 0.0), 0.3)
+    T_goal = pose(setup, 0, (0.4, 0.2), 0.0) @ make_transform(None, [0, 0, -0.01])
+    with pytest.raises(InputError, match="goal pose"):
+        solver.reorient(T_start, T_goal)
+
+
+def test_same_inputs_give_the_same_plan(setup):
+    obj, robot, grasps, placements, scene, _ = setup
+    T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 1, (0.4, 0.2), 0.0)
+    plans = []
+    for _ in range(2):
+        solver = RegraspSolver(obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS)
+        plans.append(solver.reorient(T_start, T_goal))
+    a, b = plans
+    assert a.path == b.path
+    for ka, kb in zip(a.keyposes, b.keyposes, strict=True):
+        np.testing.assert_array_equal(ka.q, kb.q)
+
+
+def test_new_start_pose_reuses_the_offline_part(setup):
+    solver = setup[-1]
+    T_goal = pose(setup, 1, (0.4, 0.2), 0.0)
+    solver.reorient(pose(setup, 0, (0.5, 0.0), 0.3), T_goal)
+    calls = []
+    original = solver.evaluate_pose
+
+    def counting(name, role, *args, **kwargs):
+        calls.append(role)
+        return original(name, role, *args, **kwargs)
+
+    solver.evaluate_pose = counting
+    try:
+        plan = solver.reorient(pose(setup, 2, (0.55, -0.1), -0.5), T_goal)
+    finally:
+        del solver.evaluate_pose
+    assert calls == ["start"]  # regrasp spots and goal came from the cache
+    assert isinstance(plan, RegraspPlan)

@@ -93,7 +93,12 @@ class IKParams:
             raise InputError("IKParams: pos_tol and rot_tol must be positive")
         if self.max_iters < 1 or self.n_restarts < 1:
             raise InputError("IKParams: max_iters and n_restarts must be >= 1")
-        if self.damping < 0 or self.error_damping < 0 or self.max_step <= 0 or self.limit_margin < 0:
+        if (
+            self.damping < 0
+            or self.error_damping < 0
+            or self.max_step <= 0
+            or self.limit_margin < 0
+        ):
             raise InputError("IKParams: damping >= 0, max_step > 0, limit_margin >= 0 required")
 
 
@@ -197,9 +202,9 @@ def interpolate_poses(T_a: np.ndarray, T_b: np.ndarray, s: np.ndarray) -> np.nda
     w = so3_log(np.swapaxes(Ra, -1, -2) @ Rb)  # (m, 3) in the frame of a
     out = np.zeros((len(T_a), len(s), 4, 4))
     out[..., :3, :3] = Ra[:, None] @ so3_exp(w[:, None, :] * s[None, :, None])
-    out[..., :3, 3] = (1 - s)[None, :, None] * T_a[:, None, :3, 3] + s[
-        None, :, None
-    ] * T_b[:, None, :3, 3]
+    out[..., :3, 3] = (1 - s)[None, :, None] * T_a[:, None, :3, 3] + s[None, :, None] * T_b[
+        :, None, :3, 3
+    ]
     out[..., 3, 3] = 1.0
     return out
 
@@ -425,7 +430,7 @@ def solve_ik(
     best_re = np.full(n, np.inf)
     success = np.zeros(n, dtype=bool)
     best_dist = np.full(n, np.inf)
-    for r, (first, k) in enumerate(_rounds(params)):
+    for first, k in _rounds(params):
         todo = np.arange(n) if params.exhaustive else np.flatnonzero(~success)
         if len(todo) == 0:
             break

@@ -71,7 +71,9 @@ def example_robot_data_dir() -> Path:
     for path in candidates:
         if (path / "robots").is_dir():
             return path.resolve()
-    raise InputError("the example-robot-data package is not installed (pip install example-robot-data)")
+    raise InputError(
+        "the example-robot-data package is not installed (pip install example-robot-data)"
+    )
 
 
 def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, dict[str, float]]]:
@@ -88,8 +90,7 @@ def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, di
     except ET.ParseError as exc:
         raise InputError(f"SRDF file {path} is not valid XML: {exc}") from None
     disabled = {
-        frozenset((e.get("link1", ""), e.get("link2", "")))
-        for e in root.iter("disable_collisions")
+        frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")
     }
     states: dict[str, dict[str, float]] = {}
     for gs in root.iter("group_state"):
@@ -314,8 +315,12 @@ class TreeKinematics:
         Returns:
             ``R (n, k, 3, 3)`` and ``t (n, k, 3)``, world poses of the z-aligned joint frames.
         """
-        C, t = self.forward_soa(np.ascontiguousarray(np.asarray(V, dtype=np.float64).T), R_base, t_base)
-        return np.ascontiguousarray(C.transpose(3, 0, 2, 1)), np.ascontiguousarray(t.transpose(2, 0, 1))
+        C, t = self.forward_soa(
+            np.ascontiguousarray(np.asarray(V, dtype=np.float64).T), R_base, t_base
+        )
+        return np.ascontiguousarray(C.transpose(3, 0, 2, 1)), np.ascontiguousarray(
+            t.transpose(2, 0, 1)
+        )
 
 
 # --------------------------------------------------------------------------------------------
@@ -433,7 +438,9 @@ class Robot:
         self.chain = TreeKinematics(model, chain)
         self.tree = TreeKinematics(model, range(1, model.njoints))
         frame = model.frames[self._tcp_frame_id]
-        self._tcp_offset = self.chain.frame_offset(frame.parentJoint, _se3_to_matrix(frame.placement))
+        self._tcp_offset = self.chain.frame_offset(
+            frame.parentJoint, _se3_to_matrix(frame.placement)
+        )
         # per chain joint: arm column (or -1 = fixed at neutral)
         self._chain_arm_col = np.array(
             [self._arm_ids.index(j) if j in self._arm_ids else -1 for j in chain], dtype=np.int64
@@ -452,7 +459,9 @@ class Robot:
         self._chain_arm_rows = np.flatnonzero(self._chain_arm_col >= 0)
         self._chain_arm_cols = self._chain_arm_col[self._chain_arm_rows]
         self._tcp_joint = int(frame.parentJoint)
-        self._tcp_tree_offset = self.tree.frame_offset(frame.parentJoint, _se3_to_matrix(frame.placement))
+        self._tcp_tree_offset = self.tree.frame_offset(
+            frame.parentJoint, _se3_to_matrix(frame.placement)
+        )
         # pinocchio path of geom_and_tcp_poses
         self._pin_data = model.createData()
         self._geom_joint_ids = tuple(sorted({g.joint_id for g in self.collision_geoms}))
@@ -511,7 +520,9 @@ class Robot:
         except (RuntimeError, ValueError) as exc:
             raise InputError(f"cannot parse URDF {urdf_path}: {str(exc).splitlines()[0]}") from None
         try:
-            geom_model = pin.buildGeomFromUrdf(model, str(urdf_path), pin.COLLISION, package_dirs=pkg)
+            geom_model = pin.buildGeomFromUrdf(
+                model, str(urdf_path), pin.COLLISION, package_dirs=pkg
+            )
         except (RuntimeError, ValueError) as exc:
             raise InputError(
                 f"cannot load collision geometry of {urdf_path}: {str(exc).splitlines()[0]}"
@@ -521,7 +532,9 @@ class Robot:
         M_joint_flange = None
         if tool is not None:
             if not model.existFrame(tool.flange_frame):
-                raise InputError(f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}")
+                raise InputError(
+                    f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}"
+                )
             fid = model.getFrameId(tool.flange_frame)
             fr = model.frames[fid]
             tool_parent_joint = int(fr.parentJoint)
@@ -752,7 +765,9 @@ class Robot:
         """``(n, 6, n_arm)`` geometric TCP Jacobian (rows v, w; world-aligned axes at the TCP)."""
         Q = self.check_q(Q, batch=True)
         _, p, axes, origins = self.fk_soa(np.ascontiguousarray(Q.T))
-        return np.ascontiguousarray(jacobian_soa(self._arm_revolute, p, axes, origins).transpose(2, 0, 1))
+        return np.ascontiguousarray(
+            jacobian_soa(self._arm_revolute, p, axes, origins).transpose(2, 0, 1)
+        )
 
     def geom_poses(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
         """``(n, g, 4, 4)`` world poses of every collision geometry (``collision_geoms`` order)."""

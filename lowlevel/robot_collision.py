@@ -219,10 +219,14 @@ class RobotCollisionChecker:
         lo, hi = geometry_local_aabb(attached.geometry)
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise InputError(f"attached body {attached.name!r} must be bounded")
-        touch = set(self.robot.touch_links if attached.touch_links is None else attached.touch_links)
+        touch = set(
+            self.robot.touch_links if attached.touch_links is None else attached.touch_links
+        )
         unknown = touch - set(self._links)
         if unknown:
-            raise InputError(f"attached body {attached.name!r}: unknown touch_links {sorted(unknown)}")
+            raise InputError(
+                f"attached body {attached.name!r}: unknown touch_links {sorted(unknown)}"
+            )
         link_ok = np.array([lk not in touch for lk in self._links])
         allowed = set(attached.allowed)
         box_ok = np.array([nm not in allowed for nm in self._box_names], dtype=bool)
@@ -329,7 +333,7 @@ class RobotCollisionChecker:
         stamp = np.full(len(objs), -1, dtype=np.int64)
         att_stamp = -1
         skip_conf = -1
-        for c, i, k in zip(conf.tolist(), idx.tolist(), kind.tolist()):
+        for c, i, k in zip(conf.tolist(), idx.tolist(), kind.tolist(), strict=True):
             if c == skip_conf:
                 continue
             if k == 0 or k == 1 or k == 5:
@@ -419,4 +423,3 @@ class RobotCollisionChecker:
         """Sorted robot links involved in any collision at ``q`` (convenience)."""
         rep = self.check(q, width)
         return sorted({a for a, _ in rep.pairs} | {b for _, b in rep.pairs if b in self._links})
-

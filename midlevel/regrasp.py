@@ -16,8 +16,8 @@ counted in :attr:`~midlevel.regrasp_graph.NodeGrasps.removed`):
    axis) or grasp -> retraction (ω along ``backward``) cannot be tracked by IK without a
    configuration jump (checked at ``primitive_steps`` points);
 4. ``robot-collision`` — the robot collides (links, self-collision, held object) at the
-   pre-grasp (hand open), the grasp (hand closing, just off the object) or the retraction
-   (object held) key pose.
+   pre-grasp and the grasp with the jaws at the approach width (the grasp width plus
+   ``approach_margin``, at most fully open) or the retraction (object held) key pose.
 """
 
 from __future__ import annotations
@@ -58,8 +58,8 @@ class RegraspParams:
             primitive segment.
         max_joint_step: largest joint change between two of those points, radians; more is a
             configuration jump.
-        closing_clearance: jaw opening beyond the contact width used for the collision check
-            at the grasp key pose (the fingers are about to close), metres.
+        approach_margin: the hand approaches and leaves the object with its jaws this much
+            wider than the grasp width (at most fully open), metres.
         max_grasps: the regrasp graph uses at most this many grasps, chosen by
             :func:`select_diverse` (the grasp planner returns many near-equivalent grasps;
             ``None`` uses all).
@@ -69,7 +69,7 @@ class RegraspParams:
     omega: float = 0.05
     primitive_steps: int = 5
     max_joint_step: float = 0.25
-    closing_clearance: float = 0.002
+    approach_margin: float = 0.02
     max_grasps: int | None = 300
     ik: IKParams | None = None
 
@@ -335,18 +335,24 @@ class RegraspSolver:
         if k == 0:
             return np.zeros(0, dtype=bool)
         widths = np.asarray(self.grasps.widths[ids], dtype=np.float64)
-        open_w = np.full(k, float(self.robot.width_limits[1] or self.gripper.max_width))
+        approach_w = self.approach_width(widths)
         with_object = scene.copy()
         with_object.add("__object__", self._object_geometry, T_wo)
         checker_obj = RobotCollisionChecker(self.robot, with_object)
-        ok = checker_obj.is_valid_batch(q_pre, open_w)
-        closing = np.minimum(widths + self.params.closing_clearance, open_w)
-        ok &= checker_obj.is_valid_batch(q_grasp, closing)
+        ok = checker_obj.is_valid_batch(q_pre, approach_w)
+        ok &= checker_obj.is_valid_batch(q_grasp, approach_w)
         checker = RobotCollisionChecker(self.robot, scene)
         for i in np.flatnonzero(ok):
             held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
             ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
         return ok
+
+    def approach_width(self, widths):
+        """Jaw width (m) while approaching or leaving a grasp of width ``widths`` (m)."""
+        open_w = float(self.robot.width_limits[1] or self.gripper.max_width)
+        return np.minimum(
+            np.asarray(widths, dtype=np.float64) + self.params.approach_margin, open_w
+        )
 
     # --- nodes --------------------------------------------------------------------------------
     def regrasp_nodes(self, scene: CollisionScene | None = None) -> list[NodeGrasps]:
@@ -547,7 +553,7 @@ class RegraspSolver:
                         T_wo = T_wt @ T_to
                     else:
                         T_wo = node.T_world_object
-                    width = w if held else open_w
+                    width = w if held else float(self.approach_width(w))
                     keys.append(KeyPose(kind, q, width, T_wo, T_wt, held, node.name, int(g)))
         last = graph.nodes[path.nodes[-1]]
         keys.append(

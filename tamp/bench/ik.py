@@ -72,8 +72,14 @@ def bench_scene():
     scene.add_halfspace("table")
     meshes = {
         "box_obstacle": (trimesh.creation.box([0.1, 0.3, 0.3]), [0.55, 0.35, 0.15]),
-        "sphere_obstacle": (trimesh.creation.icosphere(subdivisions=2, radius=0.1), [0.5, -0.35, 0.3]),
-        "cylinder_obstacle": (trimesh.creation.cylinder(radius=0.06, height=0.5), [-0.3, 0.45, 0.25]),
+        "sphere_obstacle": (
+            trimesh.creation.icosphere(subdivisions=2, radius=0.1),
+            [0.5, -0.35, 0.3],
+        ),
+        "cylinder_obstacle": (
+            trimesh.creation.cylinder(radius=0.06, height=0.5),
+            [-0.3, 0.45, 0.25],
+        ),
     }
     for name, (mesh, xyz) in meshes.items():
         scene.add_mesh(name, mesh.vertices, mesh.faces, make_transform(None, xyz))
@@ -88,7 +94,9 @@ def bench_collision(robot, n: int, seed: int, coal: bool = True) -> dict:
 
     scene, meshes = bench_scene()
     checker = RobotCollisionChecker(robot, scene)
-    held = AttachedBody("held_box", box_geometry([0.06, 0.06, 0.06]), make_transform(None, [0, 0, 0.03]))
+    held = AttachedBody(
+        "held_box", box_geometry([0.06, 0.06, 0.06]), make_transform(None, [0, 0, 0.03])
+    )
     width = 0.06 if robot.width_limits[1] >= 0.06 else robot.width_limits[1]
     rng = np.random.default_rng(seed + 1)
     Q = rng.uniform(robot.q_lower, robot.q_upper, size=(n, robot.n_arm))
@@ -148,14 +156,20 @@ def _coal_checks(robot, checker, meshes, held, width, Q):
             shape = coal.Cylinder(g.params[0], 2 * g.params[1])
         else:
             shape = coal.Capsule(g.params[0], 2 * g.params[1])
-        ids.append(gm.addGeometryObject(pin.GeometryObject(f"g{k}", g.joint_id, se3(g.M_joint_geom), shape)))
+        ids.append(
+            gm.addGeometryObject(
+                pin.GeometryObject(f"g{k}", g.joint_id, se3(g.M_joint_geom), shape)
+            )
+        )
     base = robot.T_world_base
     T_inv = np.linalg.inv(base)
     scene_ids = {}
     # the world half-space z <= 0 expressed in the base (model root) frame
     n_w = np.array([0.0, 0.0, 1.0])
     hs = coal.Halfspace(base[:3, :3].T @ n_w, float(-n_w @ base[:3, 3]))
-    scene_ids["table"] = gm.addGeometryObject(pin.GeometryObject("table", 0, pin.SE3.Identity(), hs))
+    scene_ids["table"] = gm.addGeometryObject(
+        pin.GeometryObject("table", 0, pin.SE3.Identity(), hs)
+    )
     for name, (mesh, xyz) in meshes.items():
         T = np.eye(4)
         T[:3, 3] = xyz
@@ -175,7 +189,7 @@ def _coal_checks(robot, checker, meshes, held, width, Q):
                 gm.addCollisionPair(pin.CollisionPair(ids[k], sid))
         if links[k] not in robot.touch_links:
             gm.addCollisionPair(pin.CollisionPair(ids[k], held_id))
-    for a, b in zip(checker._self_a.tolist(), checker._self_b.tolist()):
+    for a, b in zip(checker._self_a.tolist(), checker._self_b.tolist(), strict=True):
         gm.addCollisionPair(pin.CollisionPair(ids[a], ids[b]))
     for sid in scene_ids.values():
         gm.addCollisionPair(pin.CollisionPair(held_id, sid))

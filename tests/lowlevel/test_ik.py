@@ -112,10 +112,10 @@ def test_exhaustive_returns_closest_success(panda):
     assert both.mean() > 0.95
     d_greedy = np.linalg.norm(greedy.q - q_ref, axis=1)
     d_full = np.linalg.norm(full.q - q_ref, axis=1)
+    # the greedy rounds draw the same random seeds as the single exhaustive round, so the
+    # exhaustive minimum over all of them can only be closer
     assert np.all(d_full[both] <= d_greedy[both] + 1e-9)
     assert np.any(d_full[both] < d_greedy[both] - 1e-3)  # more restarts found closer branches
-    # exhaustive with the same seed keeps the minimum over all its restarts: a single-round
-    # schedule that contains the greedy schedule's seeds cannot do worse
 
 
 def test_per_target_reference_configurations(panda):
@@ -161,13 +161,15 @@ def test_so3_log_exp_against_pinocchio():
     rng = np.random.default_rng(0)
     axes = rng.normal(size=(50, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    angles = np.concatenate([rng.uniform(0, np.pi, 44), [0.0, 1e-10, np.pi - 1e-7, np.pi, 3.0, 1e-5]])
+    angles = np.concatenate(
+        [rng.uniform(0, np.pi, 44), [0.0, 1e-10, np.pi - 1e-7, np.pi, 3.0, 1e-5]]
+    )
     w = axes * angles[:, None]
     R = so3_exp(w)
-    for wi, Ri in zip(w, R):
+    for wi, Ri in zip(w, R, strict=True):
         np.testing.assert_allclose(Ri, pin.exp3(wi), atol=1e-12)
     logs = so3_log(R)
-    for li, Ri in zip(logs, R):
+    for li, Ri in zip(logs, R, strict=True):
         np.testing.assert_allclose(so3_exp(li), Ri, atol=1e-9)
         np.testing.assert_allclose(np.linalg.norm(li), np.linalg.norm(pin.log3(Ri)), atol=1e-7)
 

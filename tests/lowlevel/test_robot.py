@@ -22,8 +22,18 @@ def box_gripper(width=0.08):
     finger = trimesh.creation.box([0.02, 0.01, 0.06])
     parts = [
         ToolPart("palm", palm.vertices, palm.faces, make_transform(None, [0, 0, 0.025])),
-        ToolPart("finger_l", finger.vertices, finger.faces, make_transform(None, [0, width / 2 + 0.005, 0.08])),
-        ToolPart("finger_r", finger.vertices, finger.faces, make_transform(None, [0, -width / 2 - 0.005, 0.08])),
+        ToolPart(
+            "finger_l",
+            finger.vertices,
+            finger.faces,
+            make_transform(None, [0, width / 2 + 0.005, 0.08]),
+        ),
+        ToolPart(
+            "finger_r",
+            finger.vertices,
+            finger.faces,
+            make_transform(None, [0, -width / 2 - 0.005, 0.08]),
+        ),
     ]
     return Tool(tuple(parts), make_transform(None, [0, 0, 0.1]), flange_frame="tool0")
 
@@ -74,7 +84,7 @@ def test_numpy_fk_and_jacobian_match_pinocchio(panda):
     J = panda.jacobian_batch(Q)
     data = panda.model.createData()
     fid = panda.model.getFrameId(panda.tcp_frame)
-    for q, Ti, Ji in zip(Q, T, J):
+    for q, Ti, Ji in zip(Q, T, J, strict=True):
         qf = panda.full_configuration(q, 0.03)
         np.testing.assert_allclose(Ti, pin_tcp(panda, q, 0.03), atol=1e-9)
         Jp = pin.computeFrameJacobian(panda.model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
@@ -98,7 +108,10 @@ def test_base_pose_moves_everything():
 
 def test_geometry_poses_match_pinocchio_geometry_model(panda):
     gm = pin.buildGeomFromUrdf(
-        panda.model, str(panda.urdf_path), pin.COLLISION, package_dirs=[str(example_robot_data_dir().parent)]
+        panda.model,
+        str(panda.urdf_path),
+        pin.COLLISION,
+        package_dirs=[str(example_robot_data_dir().parent)],
     )
     gd = pin.GeometryData(gm)
     data = panda.model.createData()
@@ -106,7 +119,7 @@ def test_geometry_poses_match_pinocchio_geometry_model(panda):
     Q = rng.uniform(panda.q_lower, panda.q_upper, size=(6, 7))
     widths = rng.uniform(0.0, 0.08, size=6)
     G_numpy = panda.geom_poses(Q, widths)  # n > 4: numpy tree
-    for i, (q, w) in enumerate(zip(Q, widths)):
+    for i, (q, w) in enumerate(zip(Q, widths, strict=True)):
         G_pin = panda.geom_poses(q[None], w)[0]  # n <= 4: pinocchio path
         pin.updateGeometryPlacements(panda.model, data, gm, gd, panda.full_configuration(q, w))
         for k in range(len(gm.geometryObjects)):
@@ -144,7 +157,7 @@ def test_ur5_loads_and_fk_matches_pinocchio():
     rng = np.random.default_rng(7)
     Q = rng.uniform(ur5.q_lower, ur5.q_upper, size=(20, 6))
     T = ur5.fk_batch(Q)
-    for q, Ti in zip(Q, T):
+    for q, Ti in zip(Q, T, strict=True):
         np.testing.assert_allclose(Ti, pin_tcp(ur5, q), atol=1e-9)
 
 
@@ -158,7 +171,9 @@ def test_ur5_with_tool_adds_tcp_and_parts():
     assert {"palm", "finger_l", "finger_r"} <= set(ur5.link_names)
     assert set(ur5.touch_links) == {"palm", "finger_l", "finger_r"}
     poses = ur5.link_poses(q)
-    np.testing.assert_allclose(poses["finger_l"], plain.fk(q) @ tool.parts[1].T_flange_part, atol=1e-12)
+    np.testing.assert_allclose(
+        poses["finger_l"], plain.fk(q) @ tool.parts[1].T_flange_part, atol=1e-12
+    )
 
 
 def test_from_urdf_generic_and_errors(tmp_path):

@@ -78,13 +78,15 @@ def test_home_is_free_and_table_contact_is_named(panda):
 def test_broad_phase_agrees_with_brute_force(panda):
     scene = obstacle_scene()
     checker = RobotCollisionChecker(panda, scene)
-    held = AttachedBody("held", box_geometry([0.06, 0.06, 0.06]), make_transform(None, [0, 0, 0.03]))
+    held = AttachedBody(
+        "held", box_geometry([0.06, 0.06, 0.06]), make_transform(None, [0, 0, 0.03])
+    )
     rng = np.random.default_rng(0)
     Q = rng.uniform(panda.q_lower, panda.q_upper, size=(60, 7))
     widths = rng.uniform(0.0, 0.08, size=60)
     batch = checker.is_valid_batch(Q, widths, held)
     kinds = set()
-    for q, w, ok in zip(Q, widths, batch):
+    for q, w, ok in zip(Q, widths, batch, strict=True):
         expected = brute_force_pairs(panda, checker, scene, q, w, held)
         report = checker.check(q, w, held)
         assert report.pairs == expected
@@ -100,7 +102,7 @@ def test_self_collision_and_srdf_disabled_pairs(panda):
     rng = np.random.default_rng(1)
     Q = rng.uniform(panda.q_lower, panda.q_upper, size=(400, 7))
     reports = [checker.check(q, 0.04) for q in Q]
-    self_hits = [(q, r) for q, r in zip(Q, reports) if r.in_collision]
+    self_hits = [(q, r) for q, r in zip(Q, reports, strict=True) if r.in_collision]
     assert self_hits, "no folded configuration found among the samples"
     for q, r in self_hits[:5]:
         assert r.pairs == brute_force_pairs(panda, checker, scene, q, 0.04)
@@ -126,8 +128,8 @@ def test_held_object_collisions(panda):
     strict = AttachedBody("held", held.geometry, np.eye(4), touch_links=())
     pairs = checker.check(panda.q_home, 0.04, strict).pairs
     assert ("held", "panda_leftfinger") in pairs and ("held", "panda_rightfinger") in pairs
-    # an obstacle where the held box is: reported as (held, obstacle), the robot is free
-    scene.add_box("obstacle", [0.05, 0.05, 0.05], make_transform(None, T_tcp[:3, 3] + [0, 0, 0.04]))
+    # an obstacle just below the held box (the hand points down): only (held, obstacle)
+    scene.add_box("obstacle", [0.05, 0.05, 0.05], make_transform(None, T_tcp[:3, 3] - [0, 0, 0.05]))
     report = checker.check(panda.q_home, 0.04, held)
     assert report.pairs == (("held", "obstacle"),)
     assert checker.check(panda.q_home, 0.04).pairs == ()
@@ -137,7 +139,9 @@ def test_held_object_collisions(panda):
     scene.set_pose("obstacle", make_transform(None, [2.0, 0.0, 0.5]))
     assert checker.is_valid(panda.q_home, 0.04, held)
     with pytest.raises(InputError):
-        checker.check(panda.q_home, 0.04, AttachedBody("x", held.geometry, np.eye(4), touch_links=("nope",)))
+        checker.check(
+            panda.q_home, 0.04, AttachedBody("x", held.geometry, np.eye(4), touch_links=("nope",))
+        )
 
 
 def test_allowed_pairs_and_table_box(panda):
@@ -157,8 +161,12 @@ def test_ur5_tool_parts_collide():
     tool = Tool(
         (
             ToolPart("palm", palm.vertices, palm.faces, make_transform(None, [0, 0, 0.025])),
-            ToolPart("finger_l", finger.vertices, finger.faces, make_transform(None, [0, 0.045, 0.08])),
-            ToolPart("finger_r", finger.vertices, finger.faces, make_transform(None, [0, -0.045, 0.08])),
+            ToolPart(
+                "finger_l", finger.vertices, finger.faces, make_transform(None, [0, 0.045, 0.08])
+            ),
+            ToolPart(
+                "finger_r", finger.vertices, finger.faces, make_transform(None, [0, -0.045, 0.08])
+            ),
         ),
         make_transform(None, [0, 0, 0.1]),
     )
@@ -168,13 +176,21 @@ def test_ur5_tool_parts_collide():
     checker = RobotCollisionChecker(ur5, scene)
     assert checker.check(ur5.q_home).pairs == ()
     tcp_z = ur5.fk(ur5.q_home)[2, 3]
-    scene.add_box("block", [0.3, 0.3, 0.1], make_transform(None, ur5.fk(ur5.q_home)[:3, 3] - [0, 0, 0.03]))
+    scene.add_box(
+        "block", [0.3, 0.3, 0.1], make_transform(None, ur5.fk(ur5.q_home)[:3, 3] - [0, 0, 0.03])
+    )
     pairs = checker.check(ur5.q_home).pairs
     assert ("finger_l", "block") in pairs and ("finger_r", "block") in pairs
     assert tcp_z > 0.1
     # a held object between the tool's fingers is allowed to touch them
-    held = AttachedBody("held", mesh_geometry(finger.vertices * 5, finger.faces), np.eye(4))
+    block = trimesh.creation.box([0.03, 0.1, 0.04])
+    held = AttachedBody("held", mesh_geometry(block.vertices, block.faces), np.eye(4))
     scene.remove("block")
     assert checker.check(ur5.q_home, attached=held).pairs == ()
+    strict = AttachedBody("held", held.geometry, np.eye(4), touch_links=("palm",))
+    assert checker.check(ur5.q_home, attached=strict).pairs == (
+        ("held", "finger_l"),
+        ("held", "finger_r"),
+    )
     with pytest.raises(InputError):
         checker.is_valid_batch(np.zeros((2, 5)))

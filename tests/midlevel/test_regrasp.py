@@ -74,7 +74,9 @@ def check_plan(setup, plan: RegraspPlan, T_start, T_goal, scene=None):
         else:
             with_object = scene.copy()
             with_object.add("object", geom, key.T_world_object)
-            width = key.gripper_width + (0.002 if key.holding else 0.0)
+            width = min(grasps.widths[key.grasp_id] + 0.02, robot.width_limits[1])
+            if not key.holding:
+                assert key.gripper_width == pytest.approx(width)
             assert RobotCollisionChecker(robot, with_object).is_valid(key.q, width), (k, key.kind)
     # consecutive key poses: the object moves only while held
     for a, b in zip(plan.keyposes[:-1], plan.keyposes[1:], strict=True):

@@ -1,0 +1,282 @@
+"""Low-level motion for a regrasp plan: OMPL between key poses, straight Cartesian primitives.
+
+For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPlan`:
+
+* **Cartesian segments** — the four primitives (pregrasp -> grasp, grasp -> lift,
+  lower -> place, place -> release): the TCP moves along the straight line between the two
+  key poses; IK is tracked every ``cartesian_step`` metres
+  (:func:`lowlevel.ik.solve_ik_path`), the joint path must be continuous and end at the next
+  key pose's configuration, and every waypoint is collision-checked. The object may touch the
+  bodies it rests on only while the TCP is within ``contact_distance`` of the grasp/place key
+  pose; nothing else may touch.
+* **Free segments** — everything else (home -> pregrasp, lift -> lower while holding the
+  object, release -> next pregrasp, release -> home): OMPL RRTConnect in joint space
+  (:func:`lowlevel.motion.plan_joint_motion`; the straight joint line is tried first), with a
+  validity checker covering joint limits, the robot's links against the table, the obstacles
+  and the other objects, self-collision, and the held object (attached at its grasp) or the
+  resting object (as an obstacle).
+
+The result is the action's ``"trajectory"`` dict of the plan file (see
+:mod:`tamp.plan_io`), time-parameterised with the URDF's joint velocity limits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.errors import LowLevelError
+from lowlevel.ik import solve_ik_path
+from lowlevel.motion import JointPath, MotionParams, plan_joint_motion
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.trajectory import time_parameterize
+from lowlevel.transform import invert
+
+__all__ = ["MotionSettings", "CARTESIAN_PAIRS", "plan_action_motion", "plan_keypose_motion"]
+
+#: Consecutive key-pose kinds joined by a straight Cartesian move of the TCP.
+CARTESIAN_PAIRS = frozenset(
+    {("pregrasp", "grasp"), ("grasp", "lift"), ("lower", "place"), ("place", "release")}
+)
+
+
+@dataclass(frozen=True)
+class MotionSettings:
+    """Parameters of the low-level tier.
+
+    Attributes:
+        resolution: joint-space distance (rad) between two validity checks along a free
+            motion.
+        time_limit: OMPL budget per free segment, seconds.
+        seed: seed of the sampling planner (with the segment index added per segment).
+        cartesian_step: TCP distance between IK waypoints along a primitive, metres.
+        max_joint_step: largest joint change between two Cartesian waypoints, radians.
+        contact_distance: the object may touch its support while the TCP is within this
+            distance of the grasp/place key pose, metres.
+    """
+
+    resolution: float = 0.02
+    time_limit: float = 2.0
+    seed: int = 0
+    cartesian_step: float = 0.005
+    max_joint_step: float = 0.1
+    contact_distance: float = 0.002
+
+
+def _support_bodies(scene: CollisionScene, geometry, T_world_object: np.ndarray) -> tuple[str, ...]:
+    """Scene bodies the object touches where it rests (probed 0.5 mm lower)."""
+    probe = np.array(T_world_object, dtype=np.float64)
+    probe[2, 3] -= 5e-4
+    return tuple(scene.colliding(geometry, probe))
+
+
+def plan_keypose_motion(
+    robot,
+    scene: CollisionScene,
+    object_vertices: np.ndarray,
+    object_faces: np.ndarray,
+    keyposes,
+    grasps_in_object: np.ndarray,
+    settings: MotionSettings | None = None,
+    label: str = "action",
+) -> dict:
+    """Trajectory through ``keyposes`` (a sequence of :class:`~midlevel.keyposes.KeyPose`).
+
+    Args:
+        robot: the :class:`~lowlevel.robot.Robot`.
+        scene: the world without the moved object (table, obstacles, other objects).
+        object_vertices, object_faces: the moved object's mesh, ``(n, 3)`` float and
+            ``(m, 3)`` int, object frame.
+        keyposes: the plan's key poses, home to home.
+        grasps_in_object: ``(t, 4, 4)`` float, ``T_object_tcp`` of each transfer.
+        settings: low-level parameters.
+        label: prefix of segment names in errors.
+
+    Returns:
+        the ``"trajectory"`` dict of the plan file.
+
+    Raises:
+        LowLevelError: a segment has no valid motion (the message names it and why).
+    """
+    s = settings or MotionSettings()
+    geometry = mesh_geometry(object_vertices, object_faces)
+    free_checker = RobotCollisionChecker(robot, scene)
+    Q: list[np.ndarray] = []
+    W: list[float] = []
+    H: list[bool] = []
+    X: list[int] = []
+    K: list[int] = []
+    segments: list[dict] = []
+
+    def push(q, w, held, transfer, key):
+        Q.append(np.asarray(q, dtype=np.float64))
+        W.append(float(w))
+        H.append(bool(held))
+        X.append(int(transfer))
+        K.append(int(key))
+
+    transfer = -1
+    push(keyposes[0].q, keyposes[0].gripper_width, False, -1, 0)
+    for k in range(len(keyposes) - 1):
+        a, b = keyposes[k], keyposes[k + 1]
+        if a.kind == "pregrasp":
+            transfer += 1
+        held = a.holding and b.holding
+        name = f"{label} {k}->{k + 1} ({a.kind} -> {b.kind})"
+        start_index = len(Q) - 1
+        t0 = time.perf_counter()
+        if (a.kind, b.kind) in CARTESIAN_PAIRS:
+            path, widths = _cartesian(
+                robot, scene, geometry, a, b, grasps_in_object[transfer], s, name
+            )
+            kind = "cartesian"
+        else:
+            path, widths = _free(
+                robot,
+                scene,
+                free_checker,
+                geometry,
+                a,
+                b,
+                grasps_in_object,
+                transfer,
+                held,
+                s,
+                k,
+                name,
+            )
+            kind = "free"
+        for i in range(1, len(path)):
+            last = i == len(path) - 1
+            holding = b.holding if last else held
+            push(path[i], widths[i], holding, transfer if holding else -1, k + 1 if last else -1)
+        segments.append(
+            {
+                "from": k,
+                "to": k + 1,
+                "kind": kind,
+                "start": start_index,
+                "end": len(Q) - 1,
+                "planning_time_s": time.perf_counter() - t0,
+            }
+        )
+    q_arr = np.array(Q)
+    times = time_parameterize(q_arr, robot.velocity_limits)
+    return {
+        "q": q_arr.tolist(),
+        "gripper_width": W,
+        "holding": H,
+        "transfer": X,
+        "keypose": K,
+        "times": [float(t) for t in times],
+        "segments": segments,
+    }
+
+
+def _cartesian(robot, scene, geometry, a, b, T_object_tcp, s: MotionSettings, name: str):
+    """Straight TCP line from key pose ``a`` to ``b``: IK-tracked, continuous, checked."""
+    T_a, T_b = robot.fk(a.q), robot.fk(b.q)
+    dist = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
+    n = max(2, int(np.ceil(dist / s.cartesian_step)) + 1)
+    Q, ok = solve_ik_path(robot, T_a, T_b, n, a.q, max_joint_step=s.max_joint_step)
+    if not ok or np.max(np.abs(Q[-1] - b.q)) > 0.05:
+        raise LowLevelError(f"{name}: the straight Cartesian move has a configuration jump")
+    Q = np.array(Q)
+    Q[0], Q[-1] = a.q, b.q
+    held = a.holding and b.holding
+    width = b.gripper_width if held else max(a.gripper_width, b.gripper_width)
+    widths = np.full(n, width)
+    widths[0], widths[-1] = a.gripper_width, b.gripper_width
+    # the object's resting pose: where the grasp/place key pose has it
+    rest = a if a.kind in ("grasp", "place") else b
+    T_tcp_object = invert(T_object_tcp)
+    support = _support_bodies(scene, geometry, rest.T_world_object)
+    T_rest_tcp = robot.fk(rest.q)
+    if held:
+        near = AttachedBody("object", geometry, T_tcp_object, allowed=support)
+        away = AttachedBody("object", geometry, T_tcp_object)
+        checker = RobotCollisionChecker(robot, scene)
+        for i in range(1, n - 1):
+            d = np.linalg.norm(robot.fk(Q[i])[:3, 3] - T_rest_tcp[:3, 3])
+            body = near if d <= s.contact_distance else away
+            if not checker.is_valid(Q[i], widths[i], attached=body):
+                rep = checker.check(Q[i], widths[i], attached=body)
+                raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
+    else:
+        with_object = scene.copy()
+        with_object.add("object", geometry, a.T_world_object)
+        checker = RobotCollisionChecker(robot, with_object)
+        ok = checker.is_valid_batch(Q[1:-1], widths[1:-1])
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0]) + 1
+            rep = checker.check(Q[i], widths[i])
+            raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
+    return Q, widths
+
+
+def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer, held, s, k, name):
+    """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first)."""
+    if held:
+        body = AttachedBody("object", geometry, invert(grasps_in_object[transfer]))
+        width = a.gripper_width
+        checker = free_checker
+
+        def is_valid(q):
+            return checker.is_valid(q, width, attached=body)
+    else:
+        width = max(a.gripper_width, b.gripper_width)
+        with_object = scene.copy()
+        with_object.add("object", geometry, a.T_world_object)
+        checker = RobotCollisionChecker(robot, with_object)
+
+        def is_valid(q):
+            return checker.is_valid(q, width)
+
+    params = MotionParams(time_limit=s.time_limit, seed=s.seed + k, resolution=s.resolution)
+    result = plan_joint_motion(is_valid, a.q, b.q, robot.q_lower, robot.q_upper, params, label=name)
+    if not isinstance(result, JointPath):
+        raise LowLevelError(f"{name}: no collision-free motion ({result.reason})")
+    path = np.array(result.waypoints)
+    widths = np.full(len(path), width)
+    widths[0], widths[-1] = a.gripper_width, b.gripper_width
+    return path, widths
+
+
+def _pairs(report) -> str:
+    return ", ".join(f"{x} vs {y}" for x, y in report.pairs) or "unknown bodies"
+
+
+def plan_action_motion(
+    world,
+    object_name: str,
+    plan,
+    obstacles: CollisionScene | None = None,
+    seed: int = 0,
+    settings: MotionSettings | None = None,
+) -> dict:
+    """:func:`plan_keypose_motion` for one object of a :class:`~tamp.world.World`.
+
+    ``obstacles`` holds the other objects at their current poses (added to the world's
+    static scene).
+    """
+    scene = world.collision
+    if obstacles is not None and len(obstacles):
+        scene = scene.copy()
+        for name in obstacles.names:
+            body = obstacles.body(name)
+            scene.add(name, body.geometry, body.T_world_body, body.mesh)
+    settings = settings or MotionSettings(seed=seed)
+    obj = world.objects[object_name]
+    return plan_keypose_motion(
+        world.robot,
+        scene,
+        obj.vertices,
+        obj.faces,
+        plan.keyposes,
+        plan.grasps_in_object,
+        settings,
+        label=object_name,
+    )

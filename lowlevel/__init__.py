@@ -1,24 +1,78 @@
 """Low-level tier: poses, the collision scene, the robot model and kinematics, motion planning.
 
-This package knows nothing of grasps, placements or PDDL.
+This package knows nothing of grasps, placements or PDDL. Names are imported lazily, so
+``import lowlevel`` stays cheap (pinocchio and OMPL load on first use).
 """
 
-from lowlevel.collision import CollisionScene
-from lowlevel.errors import (
-    InputError,
-    LowLevelError,
-    MidLevelError,
-    ReorientError,
-    SymbolicError,
-)
-from lowlevel.transform import Pose
+from importlib import import_module
 
 __all__ = [
-    "CollisionScene",
+    # errors
+    "ReorientError",
     "InputError",
     "LowLevelError",
     "MidLevelError",
-    "Pose",
-    "ReorientError",
     "SymbolicError",
+    # geometry
+    "Pose",
+    "CollisionScene",
+    # robot
+    "Robot",
+    "Tool",
+    "ToolPart",
+    "load_robot",
+    "RobotCollisionChecker",
+    "AttachedBody",
+    # kinematics
+    "IKParams",
+    "IKResult",
+    "solve_ik",
+    "solve_ik_path",
+    # motion
+    "MotionParams",
+    "JointPath",
+    "MotionFailure",
+    "MotionQuery",
+    "plan_joint_motion",
+    "plan_motions_parallel",
+    "Trajectory",
+    "time_parameterize",
 ]
+
+_WHERE = {
+    "ReorientError": "errors",
+    "InputError": "errors",
+    "LowLevelError": "errors",
+    "MidLevelError": "errors",
+    "SymbolicError": "errors",
+    "Pose": "transform",
+    "CollisionScene": "collision",
+    "Robot": "robot",
+    "Tool": "robot",
+    "ToolPart": "robot",
+    "load_robot": "robots",
+    "RobotCollisionChecker": "robot_collision",
+    "AttachedBody": "robot_collision",
+    "IKParams": "ik",
+    "IKResult": "ik",
+    "solve_ik": "ik",
+    "solve_ik_path": "ik",
+    "MotionParams": "motion",
+    "JointPath": "motion",
+    "MotionFailure": "motion",
+    "MotionQuery": "motion",
+    "plan_joint_motion": "motion",
+    "plan_motions_parallel": "motion",
+    "Trajectory": "trajectory",
+    "time_parameterize": "trajectory",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(import_module(f"lowlevel.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'lowlevel' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -1,1 +1,68 @@
-"""Mid-level tier: grasps, placements, motion primitives and the regrasp graph."""
+"""Mid-level tier: grasps, placements, motion primitives and the regrasp graph (paper IV).
+
+Names are imported lazily, so ``import midlevel`` stays cheap.
+"""
+
+from importlib import import_module
+
+__all__ = [
+    "ObjectModel",
+    "load_object",
+    "catalogue",
+    "Gripper",
+    "GripperPart",
+    "get_gripper",
+    "Grasp",
+    "GraspSet",
+    "GraspParams",
+    "plan_grasps",
+    "Placement",
+    "PlacementParams",
+    "stable_placements",
+    "associate_grasps",
+    "plan_placements",
+    "placement_at",
+    "KeyPose",
+    "RegraspGraph",
+    "RegraspParams",
+    "RegraspSpot",
+    "RegraspPlan",
+    "RegraspSolver",
+    "Infeasible",
+]
+
+_WHERE = {
+    "ObjectModel": "objects",
+    "load_object": "objects",
+    "catalogue": "objects",
+    "Gripper": "gripper",
+    "GripperPart": "gripper",
+    "get_gripper": "gripper",
+    "Grasp": "grasps",
+    "GraspSet": "grasps",
+    "GraspParams": "grasps",
+    "plan_grasps": "grasps",
+    "Placement": "placements",
+    "PlacementParams": "placements",
+    "stable_placements": "placements",
+    "associate_grasps": "placements",
+    "plan_placements": "placements",
+    "placement_at": "placements",
+    "KeyPose": "keyposes",
+    "RegraspGraph": "regrasp_graph",
+    "RegraspParams": "regrasp",
+    "RegraspSpot": "regrasp",
+    "RegraspPlan": "regrasp",
+    "RegraspSolver": "regrasp",
+    "Infeasible": "regrasp",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(import_module(f"midlevel.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'midlevel' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -569,7 +569,6 @@ class _ObjectInfo:
     T_start: np.ndarray
     T_goal: np.ndarray | None
     geometry: object = None
-    mesh: object = None
 
 
 class _Scene:
@@ -617,7 +616,6 @@ class _Scene:
                 _pose(_get(o, "start_pose", f"object {name}"), f"object {name}.start_pose"),
                 None if goal is None else _pose(goal, f"object {name}.goal_pose"),
                 _bvh(mesh.vertices, mesh.faces),
-                mesh.mesh,
             )
         n_robot = gm.ngeoms
         self.n_robot = n_robot
@@ -786,22 +784,46 @@ class _Scene:
 # --------------------------------------------------------------------------------------------
 # grasp width and stability
 # --------------------------------------------------------------------------------------------
-def _pad_section(mesh, T_object_tcp: np.ndarray, pad_width: float, pad_length: float):
-    """``(y_min, y_max)`` of the object's part inside the pad prism of the TCP frame, or None."""
-    import trimesh
+def _pad_section(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    T_object_tcp: np.ndarray,
+    pad_width: float,
+    pad_length: float,
+    n: int = 9,
+) -> tuple[float, float] | None:
+    """``(y_min, y_max)`` in the TCP frame of the object's surface between the finger pads.
 
-    m = mesh.copy()
-    m.apply_transform(invert(T_object_tcp))  # into the TCP frame
+    Rays along the jaw axis ``y`` through an ``n x n`` grid of the pad rectangle
+    (``|x| <= pad_width / 2``, ``|z| <= pad_length / 2``, edges included) are intersected
+    with the object's triangles; ``None`` when no ray meets the object.
+    """
+    T = invert(T_object_tcp)
+    P = np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+    tri = P[np.asarray(faces)]  # (m, 3, 3)
     hx, hz = pad_width / 2.0, pad_length / 2.0
-    normals = np.array([[-1, 0, 0], [1, 0, 0], [0, 0, -1], [0, 0, 1]], dtype=np.float64)
-    origins = np.array([[hx, 0, 0], [-hx, 0, 0], [0, 0, hz], [0, 0, -hz]], dtype=np.float64)
-    try:
-        s = trimesh.intersections.slice_mesh_plane(m, normals, origins, cap=False)
-    except (ValueError, IndexError):
+    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    near = (lo[:, 0] <= hx) & (hi[:, 0] >= -hx) & (lo[:, 2] <= hz) & (hi[:, 2] >= -hz)
+    tri = tri[near]
+    if len(tri) == 0:
         return None
-    if s is None or len(s.faces) == 0:
+    a = tri[:, 0]
+    e1 = tri[:, 1] - a
+    e2 = tri[:, 2] - a
+    den = e1[:, 0] * e2[:, 2] - e2[:, 0] * e1[:, 2]
+    ok = np.abs(den) > 1e-14  # triangles seen edge-on along y cannot be hit by a y ray
+    a, e1, e2, den = a[ok], e1[ok], e2[ok], den[ok]
+    gx, gz = np.meshgrid(np.linspace(-hx, hx, n), np.linspace(-hz, hz, n))
+    dx = gx.reshape(-1, 1) - a[None, :, 0]  # (g, m)
+    dz = gz.reshape(-1, 1) - a[None, :, 2]
+    u = (dx * e2[None, :, 2] - e2[None, :, 0] * dz) / den
+    v = (e1[None, :, 0] * dz - dx * e1[None, :, 2]) / den
+    eps = 1e-9
+    hit = (u >= -eps) & (v >= -eps) & (u + v <= 1.0 + eps)
+    if not np.any(hit):
         return None
-    y = np.asarray(s.vertices)[np.unique(np.asarray(s.faces))][:, 1]
+    y = a[None, :, 1] + u * e1[None, :, 1] + v * e2[None, :, 1]
+    y = y[hit]
     return float(y.min()), float(y.max())
 
 
@@ -1204,7 +1226,8 @@ class _Replayer:
                   f"the hand closes {1000 * e_p:.1f} mm / {e_r:.3f} rad away from grasp {t} on {obj}")  # fmt: skip
         g = sc.robot.gripper
         w = float(wp.W[i])
-        sect = _pad_section(sc.objects[obj].mesh, T_object_tcp, g.pad_width, g.finger_length)
+        o = sc.objects[obj]
+        sect = _pad_section(o.vertices, o.faces, T_object_tcp, g.pad_width, g.finger_length)
         if sect is None:
             c.add(seg, i, "grasp-width", f"no part of {obj} lies between the finger pads")
             return

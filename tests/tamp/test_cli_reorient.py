@@ -5,7 +5,8 @@ import numpy as np
 
 from tamp.cli import main
 
-SCENE = Path(__file__).resolve().parents[2] / "examples" / "scenes" / "puzzle_flip.toml"
+SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
+SCENE = SCENES / "puzzle_flip.toml"
 
 
 def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
@@ -44,3 +45,16 @@ def test_reorient_bad_input_is_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "not found" in err
     assert main(["reorient", str(SCENE), "--object", "nothing"]) == 2
     assert "no object 'nothing'" in capsys.readouterr().err
+
+
+def test_second_robot_configuration_ur5_with_robotiq(tmp_path):
+    out = tmp_path / "plan.json"
+    scene = SCENES / "puzzle_flip_ur5.toml"
+    assert (
+        main(["reorient", str(scene), "--object", "puzzle_l", "--json", str(out), "--no-cache"])
+        == 0
+    )
+    data = json.loads(out.read_text())
+    assert data["robot"]["name"] == "ur5" and data["robot"]["gripper"] == "robotiq85"
+    assert len(data["keyposes"][0]["q"]) == 6
+    assert data["regrasps"] >= 1

@@ -1,0 +1,54 @@
+"""``tamp validate PLAN.json``: replay a plan independently of the planners and check it.
+
+Prints ``valid: N states checked`` and returns 0, or prints every violation (one per line:
+action, segment, index, kind, detail) and returns 1. A missing or non-plan file is an input
+error (exit status 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from lowlevel.errors import InputError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "validate",
+        help="check a plan file by replaying it (collisions, limits, grasps, goals)",
+        description="Replay a plan JSON densely with an independent robot and world model and "
+        "list every violation: joint limits, self and world collisions, held-object "
+        "collisions, teleporting objects, grasp widths, unstable releases, missed goals.",
+    )
+    parser.add_argument("plan", metavar="PLAN.json", help="plan file written by reorient / solve")
+    parser.add_argument(
+        "--resolution",
+        type=float,
+        default=0.005,
+        help="largest joint step between checked states, radians (default 0.005)",
+    )
+    parser.add_argument("--json", metavar="REPORT", help="also write the report as JSON")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tamp.plan_io import read_plan
+    from tamp.validate import validate_plan
+
+    if not args.resolution > 0:
+        raise InputError(f"--resolution must be a positive number of radians, got {args.resolution}")
+    plan = read_plan(args.plan)
+    report = validate_plan(plan, resolution=args.resolution)
+    print(report.summary())
+    if args.json:
+        path = Path(args.json)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(report.to_json(), indent=1))
+        except OSError as exc:
+            raise InputError(f"cannot write the report {path}: {exc.strerror}") from None
+    return 0 if report.ok else 1

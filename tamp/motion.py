@@ -11,13 +11,24 @@ For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPl
   pose; nothing else may touch.
 * **Free segments** — everything else (home -> pregrasp, lift -> lower while holding the
   object, release -> next pregrasp, release -> home): OMPL RRTConnect in joint space
-  (:func:`lowlevel.motion.plan_joint_motion`; the straight joint line is tried first), with a
-  validity checker covering joint limits, the robot's links against the table, the obstacles
-  and the other objects, self-collision, and the held object (attached at its grasp) or the
-  resting object (as an obstacle).
+  (:func:`lowlevel.motion.plan_joint_motion`), with a validity checker covering joint limits,
+  the robot's links against the table, the obstacles and the other objects, self-collision,
+  and the held object (attached at its grasp) or the resting object (as an obstacle). The
+  straight joint line is tried first, its states (every ``resolution``) checked in one
+  batched collision query; only when it collides does the sampling planner run.
 
 The result is the action's ``"trajectory"`` dict of the plan file (see
-:mod:`tamp.plan_io`), time-parameterised with the URDF's joint velocity limits.
+:mod:`tamp.plan_io`), time-parameterised with the URDF's joint velocity limits. Each entry of
+its ``"segments"`` list holds ``from``, ``to`` (key pose indices), ``kind``
+(``"cartesian"`` or ``"free"``), ``start``, ``end`` (waypoint indices) and
+``planning_time_s``; free segments add the planner's ``method`` (``"straight"``,
+``"rrtconnect"``, ``"rrtconnect+simplify"``), ``n_validity_checks``,
+``length_before_simplify`` and ``length_after_simplify`` (joint-space path lengths, rad).
+
+Determinism: the sampling planner is seeded per segment (``seed`` plus the segment index) and
+the path simplifier gets the planning budget again, so that it converges (rather than being
+cut short by the wall clock) on all but overloaded machines; the same inputs and seed then
+give the same trajectory.
 """
 
 from __future__ import annotations
@@ -32,7 +43,7 @@ from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik_path
 from lowlevel.motion import JointPath, MotionParams, plan_joint_motion
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-from lowlevel.trajectory import time_parameterize
+from lowlevel.trajectory import densify, time_parameterize
 from lowlevel.transform import invert
 
 __all__ = ["MotionSettings", "CARTESIAN_PAIRS", "plan_action_motion", "plan_keypose_motion"]
@@ -50,7 +61,8 @@ class MotionSettings:
     Attributes:
         resolution: joint-space distance (rad) between two validity checks along a free
             motion.
-        time_limit: OMPL budget per free segment, seconds.
+        time_limit: OMPL budget per free segment, seconds (for planning; the path
+            simplifier gets the same budget again).
         seed: seed of the sampling planner (with the segment index added per segment).
         cartesian_step: TCP distance between IK waypoints along a primitive, metres.
         max_joint_step: largest joint change between two Cartesian waypoints, radians.
@@ -132,9 +144,9 @@ def plan_keypose_motion(
             path, widths = _cartesian(
                 robot, scene, geometry, a, b, grasps_in_object[transfer], s, name
             )
-            kind = "cartesian"
+            kind, stats = "cartesian", {}
         else:
-            path, widths = _free(
+            path, widths, stats = _free(
                 robot,
                 scene,
                 free_checker,
@@ -161,6 +173,7 @@ def plan_keypose_motion(
                 "start": start_index,
                 "end": len(Q) - 1,
                 "planning_time_s": time.perf_counter() - t0,
+                **stats,
             }
         )
     q_arr = np.array(Q)
@@ -218,31 +231,70 @@ def _cartesian(robot, scene, geometry, a, b, T_object_tcp, s: MotionSettings, na
 
 
 def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer, held, s, k, name):
-    """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first)."""
+    """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first).
+
+    Returns the ``(k, n)`` waypoints, their ``(k,)`` jaw widths and the segment's statistics.
+    """
     if held:
         body = AttachedBody("object", geometry, invert(grasps_in_object[transfer]))
         width = a.gripper_width
         checker = free_checker
-
-        def is_valid(q):
-            return checker.is_valid(q, width, attached=body)
     else:
+        body = None
         width = max(a.gripper_width, b.gripper_width)
         with_object = scene.copy()
         with_object.add("object", geometry, a.T_world_object)
         checker = RobotCollisionChecker(robot, with_object)
 
-        def is_valid(q):
-            return checker.is_valid(q, width)
+    def is_valid(q):
+        return checker.is_valid(q, width, attached=body)
 
-    params = MotionParams(time_limit=s.time_limit, seed=s.seed + k, resolution=s.resolution)
-    result = plan_joint_motion(is_valid, a.q, b.q, robot.q_lower, robot.q_upper, params, label=name)
+    t0 = time.perf_counter()
+    result = _straight(robot, checker, a.q, b.q, width, body, s.resolution, name, t0)
+    if result is None:
+        params = MotionParams(
+            time_limit=s.time_limit,
+            seed=s.seed + k,
+            resolution=s.resolution,
+            simplify_time=s.time_limit,
+        )
+        result = plan_joint_motion(
+            is_valid, a.q, b.q, robot.q_lower, robot.q_upper, params, label=name
+        )
     if not isinstance(result, JointPath):
         raise LowLevelError(f"{name}: no collision-free motion ({result.reason})")
     path = np.array(result.waypoints)
     widths = np.full(len(path), width)
     widths[0], widths[-1] = a.gripper_width, b.gripper_width
-    return path, widths
+    stats = {
+        "method": result.method,
+        "n_validity_checks": int(result.n_validity_checks),
+        "length_before_simplify": float(result.length_before_simplify),
+        "length_after_simplify": float(result.length_after_simplify),
+    }
+    return path, widths, stats
+
+
+def _straight(robot, checker, q_a, q_b, width, body, resolution, name, t0) -> JointPath | None:
+    """The straight joint-space segment ``q_a -> q_b`` if every state on it, checked every
+    ``resolution`` (ends included), is within the limits and collision-free: one
+    ``is_valid_batch`` call. ``None`` otherwise (the planner then takes over and reports
+    invalid ends). Gives the same path as the planner's own straight-line shortcut."""
+    line = densify(np.stack([q_a, q_b]), resolution)
+    if not np.all(robot.within_limits(line)):
+        return None
+    if not checker.is_valid_batch(line, width, attached=body).all():
+        return None
+    length = float(np.linalg.norm(np.asarray(q_b) - np.asarray(q_a)))
+    return JointPath(
+        line[[0, -1]],
+        time.perf_counter() - t0,
+        length,
+        length,
+        len(line),
+        method="straight",
+        label=name,
+    )
 
 
 def _pairs(report) -> str:

@@ -88,7 +88,9 @@ VIOLATION_KINDS = (
     "goal",
 )
 
-CONTACT_WINDOW = 2e-3  #: m, TCP distance to a grasp / place key pose within which contact is allowed
+CONTACT_WINDOW = (
+    2e-3  #: m, TCP distance to a grasp / place key pose within which contact is allowed
+)
 RESTING_DEPTH = 5e-4  #: m, resting objects are tested lifted by this much
 SUPPORT_TOL = 1e-3  #: m, support detection and lowest-point tolerance
 WIDTH_MATCH_TOL = 3e-3  #: m, object extent between the pads vs the jaw width
@@ -226,7 +228,9 @@ def _array(x: object, what: str, shape: tuple, dtype=np.float64) -> np.ndarray:
         a = np.array(x, dtype=dtype)
     except (TypeError, ValueError):
         raise _FormatError(f"{what}: not a numeric array") from None
-    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
+    if a.ndim != len(shape) or any(
+        s is not None and s != n for s, n in zip(shape, a.shape, strict=True)
+    ):
         raise _FormatError(f"{what}: expected shape {shape}, got {a.shape}")
     if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
         raise _FormatError(f"{what}: contains NaN or inf")
@@ -487,11 +491,13 @@ class ReplayRobot:
         return len(self.joint_names)
 
     def full_configurations(self, Q: np.ndarray, widths: np.ndarray) -> np.ndarray:
-        """``(s, nq)`` pinocchio configurations for arm ``Q`` ``(s, n)`` and jaw ``widths`` ``(s,)``."""
+        """``(s, nq)`` pinocchio configurations: arm ``Q`` ``(s, n)``, jaw ``widths`` ``(s,)``."""
         out = np.repeat(self._q_neutral[None], len(Q), axis=0)
         out[:, self._arm_idx] = Q
         if len(self._jaw_idx):
-            half = np.clip(np.asarray(widths) / 2.0, self.width_limits[0] / 2, self.width_limits[1] / 2)
+            half = np.clip(
+                np.asarray(widths) / 2.0, self.width_limits[0] / 2, self.width_limits[1] / 2
+            )
             out[:, self._jaw_idx] = half[:, None]
         return out
 
@@ -547,8 +553,6 @@ class _Body:
     name: str
     geometry: object  # coal geometry
     T_world: np.ndarray  # (4, 4) geometry frame in the world
-    vertices: np.ndarray | None = None  # object frame, for meshes
-    faces: np.ndarray | None = None
 
 
 def _load_mesh(spec: str, what: str):
@@ -599,9 +603,7 @@ class _Scene:
             name = str(_get(o, "name", f"world.obstacles[{k}]"))
             mesh = _load_mesh(str(_get(o, "mesh", f"obstacle {name}")), f"obstacle {name}")
             T = _pose(_get(o, "pose", f"obstacle {name}"), f"obstacle {name}.pose")
-            self.env.append(
-                _Body(name, _bvh(mesh.vertices, mesh.faces), T, mesh.vertices, mesh.faces)
-            )
+            self.env.append(_Body(name, _bvh(mesh.vertices, mesh.faces), T))
         if not isinstance(objects, dict):
             raise _FormatError("objects: expected a mapping of object names")
         self.objects: dict[str, _ObjectInfo] = {}
@@ -641,7 +643,8 @@ class _Scene:
             self.hand_ids[name] = gm.addGeometryObject(go)
             self.names.append(name)
         n_self = len(gm.collisionPairs)
-        # pair groups (index into gm.collisionPairs): "kind", owner object, hand flag, body
+        # per pair (index into gm.collisionPairs): violation kind, the object whose @rest or
+        # @hand geometry is in it, its role, and the other geometry
         kinds = ["self-collision"] * n_self
         pair_obj: list[str | None] = [None] * n_self  # object whose @rest / @hand geom is in it
         pair_role: list[str] = ["self"] * n_self
@@ -676,12 +679,10 @@ class _Scene:
         self.gd = gm.createData()
         self.pairs = [(int(cp.first), int(cp.second)) for cp in gm.collisionPairs]
         self.pair_kind = kinds
-        self.pair_obj = pair_obj
         self.pair_role = np.array(pair_role)
         self.pair_other = np.array(pair_other)
         self.n_pairs = len(kinds)
-        po = np.array([p if p is not None else "" for p in pair_obj])
-        self._po = po
+        self._po = np.array([p if p is not None else "" for p in pair_obj])
         self._hand_other = np.array(
             [o >= 0 and o < n_robot and bool(robot.geom_hand[o]) for o in self.pair_other]
         )
@@ -692,7 +693,9 @@ class _Scene:
         self._req = coal.CollisionRequest()
 
     # --- pair activation ----------------------------------------------------------------------
-    def mask(self, held: str | None, window_obj: str | None, supports: frozenset[int]) -> np.ndarray:
+    def mask(
+        self, held: str | None, window_obj: str | None, supports: frozenset[int]
+    ) -> np.ndarray:
         key = (held, window_obj, supports)
         m = self._mask_cache.get(key)
         if m is not None:
@@ -734,12 +737,12 @@ class _Scene:
         )
 
     # --- queries ------------------------------------------------------------------------------
-    def tcp_pose(self, q_full: np.ndarray, data=None) -> np.ndarray:
+    def tcp_pose(self, q_full: np.ndarray) -> np.ndarray:
+        """``(4, 4)`` world TCP pose of pinocchio configuration ``q_full`` (spare data)."""
         import pinocchio as pin
 
-        data = self.aux if data is None else data
-        pin.forwardKinematics(self.model, data, q_full)
-        M = pin.updateFramePlacement(self.model, data, self.robot.tcp_frame_id)
+        pin.forwardKinematics(self.model, self.aux, q_full)
+        M = pin.updateFramePlacement(self.model, self.aux, self.robot.tcp_frame_id)
         return self.T_world_base @ np.asarray(M.homogeneous)
 
     def collide_object(self, name: str, T_world: np.ndarray, body_geom, T_body: np.ndarray) -> bool:
@@ -827,8 +830,12 @@ def _pad_section(
     return float(y.min()), float(y.max())
 
 
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def _point_in_hull(points: np.ndarray, p: np.ndarray, tol: float = 1e-6) -> tuple[bool, float]:
-    """Whether 2-D point ``p`` lies in the convex hull of ``points`` ``(m, 2)``; and the hull area."""
+    """Whether 2-D point ``p`` lies in the convex hull of ``points`` ``(m, 2)``; the hull area."""
     pts = np.unique(np.round(points, 9), axis=0)
     if len(pts) < 3:
         return False, 0.0
@@ -837,7 +844,7 @@ def _point_in_hull(points: np.ndarray, p: np.ndarray, tol: float = 1e-6) -> tupl
     def half(seq):
         h: list[np.ndarray] = []
         for q in seq:
-            while len(h) >= 2 and np.cross(h[-1] - h[-2], q - h[-2]) <= 1e-15:
+            while len(h) >= 2 and _cross2(h[-1] - h[-2], q - h[-2]) <= 1e-15:
                 h.pop()
             h.append(q)
         return h
@@ -847,7 +854,9 @@ def _point_in_hull(points: np.ndarray, p: np.ndarray, tol: float = 1e-6) -> tupl
     if len(hull) < 3:
         return False, 0.0
     e = np.roll(hull, -1, axis=0) - hull
-    area = 0.5 * float(np.sum(hull[:, 0] * np.roll(hull[:, 1], -1) - np.roll(hull[:, 0], -1) * hull[:, 1]))
+    area = 0.5 * float(
+        np.sum(hull[:, 0] * np.roll(hull[:, 1], -1) - np.roll(hull[:, 0], -1) * hull[:, 1])
+    )
     cross = e[:, 0] * (p[1] - hull[:, 1]) - e[:, 1] * (p[0] - hull[:, 0])
     lengths = np.linalg.norm(e, axis=1)
     return bool(np.all(cross / np.maximum(lengths, 1e-15) >= -tol)), area
@@ -881,18 +890,14 @@ class _Collector:
         self.runs.setdefault((segment, kind, key), []).append((state, waypoint, t))
 
     def flush(self) -> None:
+        """One violation per (segment, kind, bodies): where it starts, how many states."""
         for (segment, kind, key), hits in self.runs.items():
-            start = 0
-            for k in range(1, len(hits) + 1):
-                if k == len(hits) or hits[k][0] != hits[k - 1][0] + 1:
-                    run = hits[start:k]
-                    s0, w0, t0 = run[0]
-                    w1 = run[-1][1]
-                    where = f"at waypoint {w0}" if t0 == 0.0 else f"{t0:.2f} of the way from waypoint {w0}"
-                    n = len(run)
-                    extra = f"; {n} states, waypoints {w0}..{w1 + (1 if run[-1][2] > 0 else 0)}" if n > 1 else ""
-                    self.add(segment, w0, kind, f"{key} ({where}{extra})")
-                    start = k
+            _, w0, t0 = hits[0]
+            _, w1, t1 = hits[-1]
+            where = f"at waypoint {w0}" if t0 == 0.0 else f"{t0:.2f} of the way from waypoint {w0}"
+            if len(hits) > 1:
+                where += f"; {len(hits)} states up to waypoint {w1 + (t1 > 0.0)}"
+            self.add(segment, w0, kind, f"{key} ({where})")
         self.runs.clear()
 
 
@@ -926,7 +931,10 @@ def _parse_grasps(action: dict) -> list[tuple[np.ndarray, float]]:
     if not isinstance(gs, list):
         raise _FormatError("grasps: expected a list")
     return [
-        (_pose(_get(g, "grasp", f"grasps[{t}]"), f"grasps[{t}].grasp"), float(_get(g, "width", f"grasps[{t}]")))
+        (
+            _pose(_get(g, "grasp", f"grasps[{t}]"), f"grasps[{t}].grasp"),
+            float(_get(g, "width", f"grasps[{t}]")),
+        )
         for t, g in enumerate(gs)
     ]
 
@@ -1024,6 +1032,11 @@ def _densify(wp: _Waypoints, resolution: float) -> tuple[np.ndarray, ...]:
     return Q, W, interval, t, holding
 
 
+def _keypose_configuration(robot: ReplayRobot, kp: _KeyPose) -> np.ndarray:
+    """The pinocchio configuration ``(nq,)`` of a key pose (arm and jaw)."""
+    return robot.full_configurations(kp.q[None], np.array([kp.width]))[0]
+
+
 class _Replayer:
     def __init__(self, scene: _Scene, resolution: float, pos_tol: float, rot_tol: float) -> None:
         self.scene = scene
@@ -1036,7 +1049,9 @@ class _Replayer:
     def check_keyposes(self, c: _Collector, keys, grasps, obj: str) -> None:
         sc = self.scene
         robot = sc.robot
-        Qf = robot.full_configurations(np.array([k.q for k in keys]), np.array([k.width for k in keys]))
+        Qf = robot.full_configurations(
+            np.array([k.q for k in keys]), np.array([k.width for k in keys])
+        )
         runs = _transfer_runs([k.holding for k in keys])
         n_transfers = int(runs.max()) + 1 if np.any(runs >= 0) else 0
         if n_transfers != len(grasps):
@@ -1046,34 +1061,42 @@ class _Replayer:
         e_p, e_r = _pose_error(keys[0].T_object, sc.T_rest[obj])
         if e_p > self.pos_tol or e_r > self.rot_tol:
             c.add(
-                "start", 0, "start",
+                "start",
+                0,
+                "start",
                 f"{obj}: first key pose has the object {1000 * e_p:.1f} mm / {e_r:.3f} rad from "
                 "its current pose",
-            )  # fmt: skip
+            )
         for k, kp in enumerate(keys):
             seg = f"keypose {k} ({kp.kind})"
             T_fk = sc.tcp_pose(Qf[k])
             e_p, e_r = _pose_error(T_fk, kp.T_tcp)
             if e_p > self.pos_tol or e_r > self.rot_tol:
                 c.add(
-                    seg, k, "keypose",
+                    seg,
+                    k,
+                    "keypose",
                     f"tcp_pose is {1000 * e_p:.1f} mm / {e_r:.3f} rad from FK(q)",
-                )  # fmt: skip
+                )
             if kp.holding:
                 T_ot, w = grasps[runs[k]]
                 e_p, e_r = _pose_error(kp.T_tcp @ invert(T_ot), kp.T_object)
                 if e_p > self.pos_tol or e_r > self.rot_tol:
                     c.add(
-                        seg, k, "keypose",
+                        seg,
+                        k,
+                        "keypose",
                         f"object_pose is {1000 * e_p:.1f} mm / {e_r:.3f} rad from tcp_pose @ "
                         f"grasp {runs[k]}",
-                    )  # fmt: skip
+                    )
                 if abs(kp.width - w) > WIDTH_CONSTANT_TOL:
                     c.add(
-                        seg, k, "grasp-width",
+                        seg,
+                        k,
+                        "grasp-width",
                         f"gripper_width {1000 * kp.width:.1f} mm differs from grasp {runs[k]}'s "
                         f"width {1000 * w:.1f} mm",
-                    )  # fmt: skip
+                    )
         for k in range(len(keys) - 1):
             a, b = keys[k], keys[k + 1]
             seg = f"{k}->{k + 1} keyposes"
@@ -1084,24 +1107,38 @@ class _Replayer:
                 e_p, e_r = _pose_error(a.T_object, b.T_object)
                 what = "jumps while not held"
             if e_p > self.pos_tol or e_r > self.rot_tol:
-                c.add(seg, k + 1, "object-teleport", f"{obj} {what}: {1000 * e_p:.1f} mm / {e_r:.3f} rad")
+                c.add(
+                    seg,
+                    k + 1,
+                    "object-teleport",
+                    f"{obj} {what}: {1000 * e_p:.1f} mm / {e_r:.3f} rad",
+                )
 
     def check_waypoints(self, c: _Collector, wp: _Waypoints, keys, grasps) -> None:
         robot = self.scene.robot
         for k, i in enumerate(wp.kp_waypoint):
             dq = float(np.max(np.abs(wp.Q[i] - keys[k].q)))
             if dq > Q_MATCH_TOL:
-                c.add(f"keypose {k} ({keys[k].kind})", int(i), "keypose",
-                      f"trajectory waypoint {i} is {dq:.2e} rad from the key pose's q")  # fmt: skip
+                c.add(
+                    f"keypose {k} ({keys[k].kind})",
+                    int(i),
+                    "keypose",
+                    f"trajectory waypoint {i} is {dq:.2e} rad from the key pose's q",
+                )
             if bool(wp.H[i]) != keys[k].holding:
-                c.add(f"keypose {k} ({keys[k].kind})", int(i), "keypose",
-                      f"trajectory waypoint {i} holding={bool(wp.H[i])} but the key pose says "
-                      f"{keys[k].holding}")  # fmt: skip
+                c.add(
+                    f"keypose {k} ({keys[k].kind})",
+                    int(i),
+                    "keypose",
+                    f"trajectory waypoint {i} holding={bool(wp.H[i])} but the key pose says "
+                    f"{keys[k].holding}",
+                )
         runs = _transfer_runs(wp.H)
         bad = np.flatnonzero(wp.H & (wp.transfer != runs))
         if len(bad):
             raise _FormatError(
-                f"trajectory.transfer: waypoint {int(bad[0])} holds transfer {int(wp.transfer[bad[0]])}, "
+                f"trajectory.transfer: waypoint {int(bad[0])} holds transfer "
+                f"{int(wp.transfer[bad[0]])}, "
                 f"expected {int(runs[bad[0]])} (one transfer per holding run)"
             )
         if np.any(runs >= len(grasps)):
@@ -1110,21 +1147,39 @@ class _Replayer:
         lo, hi = robot.q_lower - 1e-9, robot.q_upper + 1e-9
         for i, j in zip(*np.nonzero((wp.Q < lo) | (wp.Q > hi)), strict=True):
             seg = wp.labels[min(i, len(wp.labels) - 1)]
-            c.hit(seg, "joint-limit",
-                  f"{robot.joint_names[j]} = {wp.Q[i, j]:.4f} outside [{robot.q_lower[j]:.4f}, "
-                  f"{robot.q_upper[j]:.4f}]", int(i), int(i), 0.0)  # fmt: skip
+            c.hit(
+                seg,
+                "joint-limit",
+                f"{robot.joint_names[j]} = {wp.Q[i, j]:.4f} outside [{robot.q_lower[j]:.4f}, "
+                f"{robot.q_upper[j]:.4f}]",
+                int(i),
+                int(i),
+                0.0,
+            )
         wlo, whi = robot.width_limits
         for i in np.flatnonzero((wp.W < wlo - 1e-6) | (wp.W > whi + 1e-6)):
             seg = wp.labels[min(i, len(wp.labels) - 1)]
-            c.hit(seg, "joint-limit",
-                  f"jaw width {1000 * wp.W[i]:.1f} mm outside [{1000 * wlo:.1f}, {1000 * whi:.1f}] mm",
-                  int(i), int(i), 0.0)  # fmt: skip
+            c.hit(
+                seg,
+                "joint-limit",
+                f"jaw width {1000 * wp.W[i]:.1f} mm outside "
+                f"[{1000 * wlo:.1f}, {1000 * whi:.1f}] mm",
+                int(i),
+                int(i),
+                0.0,
+            )
         for i in np.flatnonzero(wp.H):
             w = grasps[runs[i]][1]
             if abs(wp.W[i] - w) > WIDTH_CONSTANT_TOL:
-                c.hit(wp.labels[min(i, len(wp.labels) - 1)], "grasp-width",
-                      f"jaw width {1000 * wp.W[i]:.1f} mm while holding with grasp width "
-                      f"{1000 * w:.1f} mm", int(i), int(i), 0.0)  # fmt: skip
+                c.hit(
+                    wp.labels[min(i, len(wp.labels) - 1)],
+                    "grasp-width",
+                    f"jaw width {1000 * wp.W[i]:.1f} mm while holding with grasp width "
+                    f"{1000 * w:.1f} mm",
+                    int(i),
+                    int(i),
+                    0.0,
+                )
 
     # --- dense replay -------------------------------------------------------------------------
     def replay(self, c: _Collector, wp: _Waypoints, keys, grasps, obj: str) -> None:
@@ -1145,7 +1200,7 @@ class _Replayer:
         for k, kp in enumerate(keys):
             if kp.kind not in ("grasp", "place"):
                 continue
-            kp_tcp[k] = sc.tcp_pose(robot.full_configurations(kp.q[None], np.array([kp.width]))[0])[:3, 3]
+            kp_tcp[k] = sc.tcp_pose(_keypose_configuration(robot, kp))[:3, 3]
             lo = int(kp_w[k - 1]) if k > 0 else 0
             hi = int(kp_w[k + 1]) if k + 1 < len(keys) else len(wp.Q) - 1
             for i in range(lo, max(hi, lo + 1)):
@@ -1188,10 +1243,11 @@ class _Replayer:
             sup: frozenset[int] = frozenset()
             if hold and window_kp is not None:
                 if window_kp not in supports:
-                    q_k = robot.full_configurations(keys[window_kp].q[None], np.array([keys[window_kp].width]))[0]
+                    q_k = _keypose_configuration(robot, keys[window_kp])
                     T_o = sc.tcp_pose(q_k) @ T_tcp_object
                     supports[window_kp] = frozenset(
-                        sc.geom_index_of_body(b) for b in sc.resting_contacts(obj, T_o, -SUPPORT_TOL)
+                        sc.geom_index_of_body(b)
+                        for b in sc.resting_contacts(obj, T_o, -SUPPORT_TOL)
                     )
                 sup = supports[window_kp]
             m = sc.mask(obj if hold else None, obj if window_kp is not None else None, sup)
@@ -1218,12 +1274,18 @@ class _Replayer:
         t = int(runs[i])
         T_ot_plan, w_plan = grasps[t]
         kp = int(wp.keypose[i])
-        seg = f"keypose {kp} ({keys[kp].kind})" if kp >= 0 else wp.labels[min(i, len(wp.labels) - 1)]
+        seg = (
+            f"keypose {kp} ({keys[kp].kind})" if kp >= 0 else wp.labels[min(i, len(wp.labels) - 1)]
+        )
         T_object_tcp = invert(T_tcp_object)
         e_p, e_r = _pose_error(T_object_tcp, T_ot_plan)
         if e_p > self.pos_tol or e_r > self.rot_tol:
-            c.add(seg, i, "keypose",
-                  f"the hand closes {1000 * e_p:.1f} mm / {e_r:.3f} rad away from grasp {t} on {obj}")  # fmt: skip
+            c.add(
+                seg,
+                i,
+                "keypose",
+                f"the hand closes {1000 * e_p:.1f} mm / {e_r:.3f} rad away from grasp {t} on {obj}",
+            )
         g = sc.robot.gripper
         w = float(wp.W[i])
         o = sc.objects[obj]
@@ -1235,13 +1297,22 @@ class _Replayer:
         extent = y1 - y0
         pen = max(y1 - w / 2.0, -w / 2.0 - y0)
         if pen > FINGER_PENETRATION_TOL:
-            c.add(seg, i, "grasp-width",
-                  f"fingers penetrate {obj} by {1000 * pen:.1f} mm (object spans {1000 * extent:.1f} mm "
-                  f"between the pads, jaw width {1000 * w:.1f} mm)")  # fmt: skip
+            c.add(
+                seg,
+                i,
+                "grasp-width",
+                f"fingers penetrate {obj} by {1000 * pen:.1f} mm "
+                f"(object spans {1000 * extent:.1f} mm "
+                f"between the pads, jaw width {1000 * w:.1f} mm)",
+            )
         elif extent < w - WIDTH_MATCH_TOL:
-            c.add(seg, i, "grasp-width",
-                  f"{obj} spans {1000 * extent:.1f} mm between the pads but the jaw width is "
-                  f"{1000 * w:.1f} mm (the pads do not touch it)")  # fmt: skip
+            c.add(
+                seg,
+                i,
+                "grasp-width",
+                f"{obj} spans {1000 * extent:.1f} mm between the pads but the jaw width is "
+                f"{1000 * w:.1f} mm (the pads do not touch it)",
+            )
         elif min(y0 + w / 2.0, w / 2.0 - y1) > WIDTH_MATCH_TOL:
             c.add(seg, i, "grasp-width", f"{obj} touches neither pad (jaw width {1000 * w:.1f} mm)")
 
@@ -1251,8 +1322,12 @@ class _Replayer:
         kp = int(wp.keypose[i]) if i >= 0 else -1
         where = f"keypose {kp} ({keys[kp].kind})" if kp >= 0 else seg
         for b in sc.resting_contacts(obj, T, RESTING_DEPTH):
-            c.add(where, i, "object-collision",
-                  f"{obj} vs {b} (released, sinks more than {1000 * RESTING_DEPTH:.1f} mm)")  # fmt: skip
+            c.add(
+                where,
+                i,
+                "object-collision",
+                f"{obj} vs {b} (released, sinks more than {1000 * RESTING_DEPTH:.1f} mm)",
+            )
         o = sc.objects[obj]
         if o.T_goal is not None:
             e_p, e_r = _pose_error(T, o.T_goal)
@@ -1274,7 +1349,10 @@ def _instability(sc: _Scene, obj: str, T: np.ndarray) -> str:
         below = sc.resting_contacts(obj, T, -SUPPORT_TOL)
         if not below:
             h = zmin - (sc.table_z if sc.table_z is not None else 0.0)
-            return f"released with its lowest point {1000 * h:.1f} mm above the table and nothing under it"
+            return (
+                f"released with its lowest point {1000 * h:.1f} mm above the table "
+                "and nothing under it"
+            )
     low = V[V[:, 2] <= zmin + SUPPORT_TOL, :2]
     inside, area = _point_in_hull(low, com[:2])
     if area <= 1e-8:
@@ -1330,7 +1408,9 @@ def validate_plan(
         T_world_base = _pose(_get(spec, "base_pose", "robot"), "robot.base_pose")
         if robot is None or not robot.matches(spec):
             robot = ReplayRobot(spec)
-        scene = _Scene(robot, T_world_base, _get(plan, "world", "plan"), _get(plan, "objects", "plan"))
+        scene = _Scene(
+            robot, T_world_base, _get(plan, "world", "plan"), _get(plan, "objects", "plan")
+        )
         actions = _get(plan, "actions", "plan")
         if not isinstance(actions, list):
             raise _FormatError("actions: expected a list")
@@ -1343,14 +1423,20 @@ def validate_plan(
         for b in scene.resting_contacts(name, scene.T_rest[name], RESTING_DEPTH):
             if b in scene.objects and b < name:
                 continue  # each pair once
-            start.add("start", 0, "object-collision",
-                      f"{name} vs {b} (at the start, sinks more than {1000 * RESTING_DEPTH:.1f} mm)")  # fmt: skip
+            start.add(
+                "start",
+                0,
+                "object-collision",
+                f"{name} vs {b} (at the start, sinks more than {1000 * RESTING_DEPTH:.1f} mm)",
+            )
     violations += start.out
     coarse: list[int] = []
+    unknown: set[str] = set()  # objects whose pose is unknown after an unreadable action
     q_prev = None
     for a, action in enumerate(actions):
         name = str(action.get("name", f"action {a}")) if isinstance(action, dict) else f"action {a}"
         c = _Collector(a, name)
+        obj = None
         try:
             obj = str(_get(action, "object", "action"))
             if obj not in scene.objects:
@@ -1359,6 +1445,8 @@ def validate_plan(
             grasps = _parse_grasps(action)
             replayer.check_keyposes(c, keys, grasps, obj)
             traj = action.get("trajectory")
+            if traj is None and isinstance(action.get("trajectories"), dict):
+                traj = action["trajectories"]  # the key older writers used
             if traj is None:
                 coarse.append(a)
                 wp = _coarse(keys)
@@ -1367,23 +1455,36 @@ def validate_plan(
             if q_prev is not None:
                 dq = float(np.max(np.abs(wp.Q[0] - q_prev)))
                 if dq > Q_MATCH_TOL:
-                    c.add("start", 0, "start",
-                          f"the robot starts {dq:.3g} rad away from where the previous action ended")  # fmt: skip
+                    c.add(
+                        "start",
+                        0,
+                        "start",
+                        f"the robot starts {dq:.3g} rad away from where the previous action ended",
+                    )
             q_prev = wp.Q[-1]
             replayer.check_waypoints(c, wp, keys, grasps)
             replayer.replay(c, wp, keys, grasps, obj)
         except _FormatError as exc:
             c.add("plan", 0, "format", str(exc))
+            unknown.add(obj if obj is not None else "")
+            if obj is None or obj not in scene.objects:
+                unknown.update(scene.objects)
         c.flush()
         violations += c.out
 
     for name, o in scene.objects.items():
-        if o.T_goal is None:
+        if o.T_goal is None or name in unknown:
             continue
         e_p, e_r = _pose_error(scene.T_rest[name], o.T_goal)
         if e_p > pos_tol or e_r > rot_tol:
             violations.append(
-                Violation(-1, "plan", "end", len(actions), "goal",
-                          f"{name} ends {1000 * e_p:.1f} mm / {e_r:.3f} rad from its goal pose")  # fmt: skip
+                Violation(
+                    -1,
+                    "plan",
+                    "end",
+                    len(actions),
+                    "goal",
+                    f"{name} ends {1000 * e_p:.1f} mm / {e_r:.3f} rad from its goal pose",
+                )
             )
     return report(replayer.n_states, not coarse, coarse)

@@ -3,4 +3,4 @@
 
 #: Benchmark modules under :mod:`tamp.bench`, in the order ``tamp bench --help`` lists them;
 #: a module that does not exist (yet) is skipped.
-BENCHMARKS = ("midlevel", "ik", "tasks")
+BENCHMARKS = ("midlevel", "ik", "tasks", "motion", "regrasp")

@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.motion:
         from tamp.motion import plan_action_motion
 
-        action["trajectories"] = plan_action_motion(world, args.object, result)
+        action["trajectory"] = plan_action_motion(world, args.object, result)
     data["actions"] = [action]
     data.update(object=args.object, regrasps=result.regrasps, keyposes=action["keyposes"])
     elapsed = time.perf_counter() - t0

@@ -40,7 +40,9 @@ def run(args: argparse.Namespace) -> int:
     from tamp.validate import validate_plan
 
     if not args.resolution > 0:
-        raise InputError(f"--resolution must be a positive number of radians, got {args.resolution}")
+        raise InputError(
+            f"--resolution must be a positive number of radians, got {args.resolution}"
+        )
     plan = read_plan(args.plan)
     report = validate_plan(plan, resolution=args.resolution)
     print(report.summary())

@@ -1,0 +1,141 @@
+"""``tamp solve FOLDER``: task planning, regrasp planning, motion planning and validation.
+
+``FOLDER`` holds ``domain.pddl``, ``problem.pddl`` and ``scene.toml``; ``--domain``,
+``--problem`` and ``--scene`` name the three files instead. The plan goes to
+``OUT/plan.json`` (default ``./out/<task>``). Progress lines go to stderr (``--quiet`` silences
+them); ``--json`` prints a machine-readable summary on stdout.
+
+Exit status: 0 solved and valid, 1 unsolvable (the report is printed) or an invalid plan
+(the validator's violations are printed), 2 an error (``error (<tier>): ...``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from lowlevel.errors import InputError
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "solve",
+        help="solve a task: PDDL task planning, regrasp planning, motion planning, validation",
+        description="Solve a task folder (domain.pddl, problem.pddl, scene.toml) with the three "
+        "tiers; learn from geometric failures and replan; write and validate the plan.",
+    )
+    p.add_argument("folder", nargs="?", help="task folder with domain.pddl, problem.pddl, scene.toml")
+    p.add_argument("--domain", metavar="D", help="PDDL domain file (instead of FOLDER)")
+    p.add_argument("--problem", metavar="P", help="PDDL problem file (instead of FOLDER)")
+    p.add_argument("--scene", metavar="S", help="scene TOML file (instead of FOLDER)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default ./out/<task>)")
+    p.add_argument(
+        "--png", action="store_true",
+        help="draw each action's key poses and regrasp graph into the output folder",
+    )  # fmt: skip
+    p.add_argument("--no-motion", action="store_true", help="skip motion planning (key poses only)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="motion planner seed")
+    p.add_argument("--cache-dir", metavar="DIR", help="result cache folder")
+    p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
+    p.add_argument(
+        "--max-rounds", type=int, default=20, metavar="N", help="task-planning rounds at most"
+    )
+    p.set_defaults(func=run)
+
+
+def _task(args: argparse.Namespace):
+    explicit = [args.domain, args.problem, args.scene]
+    if args.folder and any(explicit):
+        raise InputError("give either FOLDER or --domain, --problem and --scene, not both")
+    if args.folder:
+        return args.folder
+    if all(explicit):
+        return tuple(explicit)
+    if any(explicit):
+        missing = [n for n, v in zip(("--domain", "--problem", "--scene"), explicit) if not v]
+        raise InputError(f"with explicit files, also give {', '.join(missing)}")
+    raise InputError("give a task FOLDER, or --domain, --problem and --scene")
+
+
+def run(args: argparse.Namespace) -> int:
+    from tamp.solve import resolve_task, solve_task
+
+    t0 = time.perf_counter()
+    files = resolve_task(_task(args))
+    out = Path(args.out) if args.out else Path.cwd() / "out" / files.name
+
+    def progress(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    result = solve_task(
+        files,
+        motion=not args.no_motion,
+        seed=args.seed,
+        cache_dir=args.cache_dir,
+        use_cache=not args.no_cache,
+        on_event=progress,
+        out_dir=out,
+        max_rounds=args.max_rounds,
+    )
+    pictures: list[str] = []
+    if args.png and result.status == "solved":
+        from tamp.pictures import action_strip
+
+        from midlevel.graph_plot import plot_regrasp_graph
+
+        for i, a in enumerate(result.actions):
+            stem = f"{i + 1:02d}_{a.object_name}"
+            strip = action_strip(
+                result.world, result.actions, i, out / f"{stem}_keyposes.png", title=str(a.action)
+            )
+            graph = plot_regrasp_graph(
+                a.plan.graph, a.plan.path, out / f"{stem}_graph.png", title=str(a.action)
+            )
+            pictures += [str(strip), str(graph)]
+            progress(f"pictures: {strip.name}, {graph.name}")
+
+    if args.json:
+        summary = result.summary()
+        summary["pictures"] = pictures
+        print(json.dumps(summary, indent=1))
+    if result.status != "solved":
+        if not args.json:
+            print(result.report)
+        return 1
+    valid = result.validation is None or result.validation.ok
+    if not args.json:
+        print(_text_summary(result))
+        if result.validation is not None and not valid:
+            print(result.validation.summary())
+    sys.stdout.flush()
+    return 0 if valid else 1
+
+
+def _text_summary(result) -> str:
+    t = result.timings
+    lines = [
+        f"{result.task}: solved in {result.rounds} round(s), "
+        f"{len(result.learned)} learned fact(s), total {t['total_s']:.1f} s "
+        f"(symbolic {t['symbolic_s']:.1f} s, mid-level {t['midlevel_s']:.1f} s, "
+        f"motion {t['motion_s']:.1f} s, validation {t['validation_s']:.1f} s)"
+    ]
+    for a in result.actions:
+        lines.append(
+            f"  {a.action}: {a.regrasps} regrasp(s), {len(a.plan.keyposes)} key poses, "
+            f"path {' -> '.join(a.plan.path.nodes)}"
+        )
+    for f in result.learned:
+        lines.append(f"  learned (round {f.round}): {f.pddl}")
+    if result.validation is not None:
+        lines.append(f"validation: {result.validation.summary().splitlines()[0]}")
+    if result.plan_path is not None:
+        lines.append(f"wrote {result.plan_path}")
+    return "\n".join(lines)

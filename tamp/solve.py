@@ -1,0 +1,407 @@
+"""The three tiers end to end: task planning, regrasp planning, motion planning, validation.
+
+:func:`solve_task` runs, for a task (a PDDL domain, a PDDL problem and the scene file that
+gives the problem's objects their meshes, start and goal poses):
+
+1. the attachment loop (:func:`tamp.attachment.solve_problem_with_attachments`): the task
+   planner proposes an order, :class:`tamp.oracle.MidLevelOracle` checks every geometric
+   action with the regrasp solver (objects already placed are obstacles), failures become
+   learned facts and the task planner replans;
+2. the low level: for every accepted action in order, joint trajectories through its key
+   poses (:func:`tamp.motion.plan_action_motion`), with every other object where it is at
+   that moment (placed objects at their goals, the others at their starts) as obstacles;
+3. the plan file (:mod:`tamp.plan_io` layout plus ``symbolic_plan``, ``learned``, ``rounds``
+   and ``timings``), written to ``out_dir/plan.json`` when asked;
+4. the independent validator (:func:`tamp.validate.validate_plan`) on that plan.
+
+A task folder holds ``domain.pddl``, ``problem.pddl`` and ``scene.toml``; the PDDL object
+names of the moved objects are the scene's object names.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from lowlevel.errors import InputError, LowLevelError
+from tamp.attachment import LearnedFact
+from tamp.pddl import GroundAction
+
+__all__ = [
+    "TaskFiles",
+    "ActionResult",
+    "TaskResult",
+    "resolve_task",
+    "solve_task",
+    "TASK_FILES",
+]
+
+#: File names of a task folder.
+TASK_FILES = ("domain.pddl", "problem.pddl", "scene.toml")
+
+Event = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class TaskFiles:
+    """The three files of a task and its name (the folder name, or the problem file stem)."""
+
+    name: str
+    domain: Path
+    problem: Path
+    scene: Path
+
+
+def resolve_task(
+    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
+) -> TaskFiles:
+    """A :class:`TaskFiles` from a task folder, a ``(domain, problem, scene)`` triple or itself.
+
+    Raises:
+        InputError: the folder or a file does not exist.
+    """
+    if isinstance(task, TaskFiles):
+        files = task
+    elif isinstance(task, str | os.PathLike):
+        folder = Path(task)
+        if not folder.is_dir():
+            raise InputError(
+                f"task folder not found: {folder} (give a folder with {', '.join(TASK_FILES)}, "
+                "or --domain, --problem and --scene)"
+            )
+        missing = [f for f in TASK_FILES if not (folder / f).is_file()]
+        if missing:
+            raise InputError(f"task folder {folder} lacks {', '.join(missing)}")
+        name = folder.resolve().name
+        files = TaskFiles(name, *(folder / f for f in TASK_FILES))
+    else:
+        parts = list(task)
+        if len(parts) != 3:
+            raise InputError("a task is a folder or three paths: domain, problem, scene")
+        d, p, s = (Path(x) for x in parts)
+        files = TaskFiles(p.parent.resolve().name if p.stem == "problem" else p.stem, d, p, s)
+    for label, path in (("domain", files.domain), ("problem", files.problem)):
+        if not Path(path).is_file():
+            raise InputError(f"PDDL {label} file not found: {path}")
+    if not Path(files.scene).is_file():
+        raise InputError(f"scene file not found: {files.scene}")
+    return files
+
+
+@dataclass(frozen=True)
+class ActionResult:
+    """One accepted geometric action.
+
+    Attributes:
+        action: the ground action, e.g. ``(pack puzzle_t slot_2)``.
+        object_name: the object it moves (its first argument).
+        plan: the :class:`~midlevel.regrasp.RegraspPlan` (key poses, regrasps).
+        trajectory: the action's ``"trajectory"`` dict (see :mod:`tamp.plan_io`), or None
+            when motion planning was skipped.
+        midlevel_s: seconds of the mid-level query that produced ``plan``.
+        motion_s: seconds of motion planning for this action.
+    """
+
+    action: GroundAction
+    object_name: str
+    plan: object
+    trajectory: dict | None
+    midlevel_s: float = 0.0
+    motion_s: float = 0.0
+
+    @property
+    def regrasps(self) -> int:
+        return int(self.plan.regrasps)
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """Outcome of :func:`solve_task`.
+
+    Attributes:
+        task: the task's name.
+        status: ``"solved"`` (every action planned down to motions) or ``"unsolvable"``
+            (the attachment loop proved that no order of the actions is geometrically
+            feasible, or ran out of rounds; see ``report``).
+        symbolic_plan: the accepted task plan, bookkeeping actions included.
+        actions: the geometric actions with their regrasp plans and trajectories, in order.
+        learned: the facts learned from geometric failures.
+        rounds: task-planning calls made.
+        timings: seconds per tier: ``symbolic_s``, ``midlevel_s`` (every query, rejected ones
+            included), ``midlevel`` (the same split into ``grasps_s``, ``placements_s``,
+            ``ik_init_s``, ``ik_regrasp_s``, ``ik_goal_s``, ``search_s``), ``motion_s``,
+            ``validation_s``, ``total_s``.
+        per_object: object -> seconds per mid-level stage (summed over its queries) plus
+            ``motion_s``.
+        plan_json: the plan file's content (None when unsolvable).
+        validation: the validator's :class:`~tamp.validate.ValidationReport` (None when
+            unsolvable).
+        report: readable summary of the attachment loop (a proof of failure when unsolvable).
+        plan_path: where the plan was written, or None.
+        files: the task's files.
+        world: the :class:`~tamp.world.World` used (for pictures).
+    """
+
+    task: str
+    status: Literal["solved", "unsolvable"]
+    symbolic_plan: tuple[GroundAction, ...]
+    actions: tuple[ActionResult, ...]
+    learned: tuple[LearnedFact, ...]
+    rounds: int
+    timings: dict
+    per_object: dict[str, dict[str, float]]
+    plan_json: dict | None
+    validation: object | None
+    report: str
+    plan_path: Path | None = None
+    files: TaskFiles | None = None
+    world: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def ok(self) -> bool:
+        """Solved and, when validated, valid."""
+        return self.status == "solved" and (
+            self.validation is None or bool(getattr(self.validation, "ok", False))
+        )
+
+    @property
+    def order(self) -> tuple[str, ...]:
+        """The moved objects in the order of the accepted plan."""
+        return tuple(a.object_name for a in self.actions)
+
+    def summary(self) -> dict:
+        """A JSON-ready summary (what ``tamp solve --json`` prints)."""
+        return {
+            "task": self.task,
+            "status": self.status,
+            "valid": None if self.validation is None else bool(self.validation.ok),
+            "rounds": self.rounds,
+            "plan": [str(a.action) for a in self.actions],
+            "symbolic_plan": [str(a) for a in self.symbolic_plan],
+            "regrasps": {a.object_name: a.regrasps for a in self.actions},
+            "learned": [_fact_json(f) for f in self.learned],
+            "timings": self.timings,
+            "per_object": self.per_object,
+            "plan_file": None if self.plan_path is None else str(self.plan_path),
+            "validation": None if self.validation is None else self.validation.summary(),
+            "report": self.report,
+        }
+
+
+def _fact_json(fact: LearnedFact) -> dict:
+    return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
+
+
+def _import_motion():
+    try:
+        from tamp.motion import plan_action_motion
+    except ModuleNotFoundError as exc:  # the low-level integration is not installed
+        if exc.name == "tamp.motion":
+            raise InputError(
+                "motion planning is not available (module tamp.motion is missing); "
+                "solve with motion=False (tamp solve --no-motion)"
+            ) from None
+        raise
+    return plan_action_motion
+
+
+def _import_validator():
+    try:
+        from tamp.validate import validate_plan
+    except ModuleNotFoundError as exc:
+        if exc.name == "tamp.validate":
+            return None
+        raise
+    return validate_plan
+
+
+def solve_task(
+    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
+    motion: bool = True,
+    seed: int = 0,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+    on_event: Event | None = None,
+    out_dir: str | os.PathLike | None = None,
+    max_rounds: int = 20,
+    engine: str = "fast-downward",
+) -> TaskResult:
+    """Solve a task with all three tiers, write and validate its plan.
+
+    Args:
+        task: a task folder (``domain.pddl``, ``problem.pddl``, ``scene.toml``), a
+            ``(domain, problem, scene)`` triple of paths or a :class:`TaskFiles`.
+        motion: plan the joint trajectories (low level); without it the plan holds key poses
+            only and the validator replays them as straight joint-space segments.
+        seed: seed of the motion planner.
+        cache_dir, use_cache: the grasp/placement result cache (see :mod:`midlevel.cache`).
+        on_event: called with one progress line per step (tier, action, counts), or None.
+        out_dir: write ``plan.json`` there (created if needed), or None.
+        max_rounds: at most this many task-planning calls.
+        engine: the task planner (a unified-planning engine name).
+
+    Returns:
+        a :class:`TaskResult`; ``status`` is ``"unsolvable"`` when no order of the actions
+        is geometrically feasible (``report`` says what was learned).
+
+    Raises:
+        InputError: missing files, bad scene, PDDL objects missing from the scene.
+        SymbolicError: a PDDL error (naming the file and line), a planner failure.
+        MidLevelError: the mid-level failed on an action (e.g. no grasp at all).
+        LowLevelError: no motion for a segment of an accepted action (named in the message).
+    """
+    from tamp.attachment import solve_problem_with_attachments
+    from tamp.oracle import MIDLEVEL_STAGES, MidLevelOracle
+    from tamp.pddl import geometric_objects, load_problem
+    from tamp.scene import load_scene
+    from tamp.world import build_world
+
+    emit = on_event if on_event is not None else (lambda _msg: None)
+    t_start = time.perf_counter()
+    files = resolve_task(task)
+    plan_motion = _import_motion() if motion else None
+    problem = load_problem(files.domain, files.problem)
+    scene = load_scene(files.scene)
+    moved = geometric_objects(problem)
+    missing = [o for o in moved if o not in scene.objects]
+    if missing:
+        raise InputError(
+            f"{files.scene}: no [objects.<name>] entry for the PDDL objects {', '.join(missing)} "
+            f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
+        )
+    world = build_world(scene, cache_dir=cache_dir, use_cache=use_cache)
+    oracle = MidLevelOracle(world, on_event=emit)
+    att = solve_problem_with_attachments(
+        problem,
+        oracle,
+        max_rounds=max_rounds,
+        engine=engine,
+        on_event=lambda msg: emit(f"symbolic: {msg.strip()}"),
+    )
+    per_object = {name: dict(row) for name, row in oracle.object_timings().items()}
+    midlevel_split = {
+        k: float(sum(row.get(k, 0.0) for row in per_object.values())) for k in MIDLEVEL_STAGES
+    }
+    timings = {
+        "symbolic_s": float(att.symbolic_time_s),
+        "midlevel_s": oracle.total_seconds(),
+        "midlevel": midlevel_split,
+        "motion_s": 0.0,
+        "validation_s": 0.0,
+        "total_s": 0.0,
+    }
+    if att.status != "solved":
+        timings["total_s"] = time.perf_counter() - t_start
+        return TaskResult(
+            task=files.name,
+            status="unsolvable",
+            symbolic_plan=(),
+            actions=(),
+            learned=att.learned,
+            rounds=att.rounds,
+            timings=timings,
+            per_object=per_object,
+            plan_json=None,
+            validation=None,
+            report=att.report,
+            files=files,
+            world=world,
+        )
+
+    # --- low level: motions in plan order, every other object where it is ----------------------
+    current = {name: o.T_world_start for name, o in scene.objects.items()}
+    actions: list[ActionResult] = []
+    for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
+        name = ground.args[0]
+        plan = feasible.payload
+        query = oracle.query(ground, tuple(a.args[0] for a in att.plan[:i]))
+        trajectory = None
+        t0 = time.perf_counter()
+        if plan_motion is not None:
+            others = world.object_scene({n: T for n, T in current.items() if n != name})
+            try:
+                trajectory = plan_motion(world, name, plan, obstacles=others, seed=seed)
+            except LowLevelError as exc:
+                raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
+            n_seg = len(trajectory.get("segments", ()))
+            n_q = len(trajectory.get("q", ()))
+            emit(
+                f"motion: {ground} ... {n_seg} segments, {n_q} waypoints "
+                f"({time.perf_counter() - t0:.1f} s)"
+            )
+        elapsed = time.perf_counter() - t0
+        timings["motion_s"] += elapsed
+        per_object.setdefault(name, {k: 0.0 for k in MIDLEVEL_STAGES})["motion_s"] = elapsed
+        actions.append(ActionResult(ground, name, plan, trajectory, query.seconds, elapsed))
+        current[name] = scene.object(name).T_world_goal
+
+    data = plan_json(world, actions, att, timings)
+    plan_path = None
+    if out_dir is not None:
+        from tamp.plan_io import read_plan, write_plan
+
+        plan_path = write_plan(Path(out_dir) / "plan.json", data)
+        emit(f"plan: wrote {plan_path}")
+        replay = read_plan(plan_path)
+    else:
+        replay = json.loads(json.dumps(data))
+
+    # --- validation of the plan as written -------------------------------------------------------
+    validation = None
+    validate = _import_validator()
+    t0 = time.perf_counter()
+    if validate is not None:
+        validation = validate(replay)
+        emit(f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)")
+    else:
+        emit("validation: skipped (module tamp.validate is missing)")
+    timings["validation_s"] = time.perf_counter() - t0
+    timings["total_s"] = time.perf_counter() - t_start
+    data["timings"] = timings
+    if plan_path is not None:
+        from tamp.plan_io import write_plan
+
+        write_plan(plan_path, data)  # the same plan, with the final timings
+    return TaskResult(
+        task=files.name,
+        status="solved",
+        symbolic_plan=att.symbolic_plan,
+        actions=tuple(actions),
+        learned=att.learned,
+        rounds=att.rounds,
+        timings=timings,
+        per_object=per_object,
+        plan_json=data,
+        validation=validation,
+        report=att.report,
+        plan_path=plan_path,
+        files=files,
+        world=world,
+    )
+
+
+def plan_json(world, actions: Sequence[ActionResult], att, timings: dict) -> dict:
+    """The plan file of a solved task (layout of :mod:`tamp.plan_io` plus the task's record)."""
+    from tamp.plan_io import action_json, world_json
+
+    data = world_json(world)
+    entries = []
+    for a in actions:
+        entry = action_json(str(a.action), a.object_name, a.plan)
+        if a.trajectory is not None:
+            entry["trajectory"] = a.trajectory
+        entries.append(entry)
+    data["actions"] = entries
+    if len(entries) == 1:
+        only = entries[0]
+        data.update(object=only["object"], regrasps=only["regrasps"], keyposes=only["keyposes"])
+    data["symbolic_plan"] = [str(g) for g in att.symbolic_plan]
+    data["learned"] = [_fact_json(f) for f in att.learned]
+    data["rounds"] = att.rounds
+    data["timings"] = timings
+    return data

@@ -1,0 +1,348 @@
+"""Low-level motion of regrasp plans (tamp.motion) on the default Panda.
+
+Every property is checked independently of the planner: collisions with a fresh
+:class:`RobotCollisionChecker` at a finer joint interpolation than the planner's, TCP lines
+with forward kinematics, the object's motion re-derived from the waypoints alone, and the
+whole plan with the independent validator :func:`tamp.validate.validate_plan`.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.errors import LowLevelError
+from lowlevel.ik import solve_ik
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.robots import load_robot
+from lowlevel.trajectory import densify
+from lowlevel.transform import invert, make_transform, rotation_angle
+from midlevel.keyposes import KeyPose
+from tamp.motion import CARTESIAN_PAIRS, MotionSettings, plan_keypose_motion
+
+SCENE = Path(__file__).resolve().parents[2] / "examples" / "scenes" / "puzzle_flip.toml"
+FINE = 0.005  # rad: independent checks interpolate 4x finer than the planner's 0.02
+OPEN = 0.08  # m, the Panda's jaws fully open
+CUBE = trimesh.creation.box([0.03, 0.03, 0.03])
+#: the moved object rests out of the way (behind-left of the robot) in the synthetic queries
+T_CUBE = make_transform(None, [-0.45, 0.45, 0.015])
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("panda")
+
+
+def table() -> CollisionScene:
+    scene = CollisionScene()
+    scene.add_halfspace("table")
+    return scene
+
+
+def keypose(robot, kind: str, q, T_world_object=T_CUBE, width: float = OPEN) -> KeyPose:
+    q = np.asarray(q, dtype=np.float64)
+    return KeyPose(kind, q, width, T_world_object, robot.fk(q), False)
+
+
+def plan_pair(robot, scene, q_a, q_b, settings=None, label="query"):
+    """plan_keypose_motion for the free pair home -> pregrasp, the cube resting at T_CUBE."""
+    keys = [keypose(robot, "home", q_a), keypose(robot, "pregrasp", q_b)]
+    return plan_keypose_motion(
+        robot, scene, CUBE.vertices, CUBE.faces, keys, np.eye(4)[None], settings, label=label
+    )
+
+
+def with_cube(scene: CollisionScene) -> CollisionScene:
+    out = scene.copy()
+    out.add("cube", mesh_geometry(CUBE.vertices, CUBE.faces), T_CUBE)
+    return out
+
+
+def assert_dense_valid(robot, checker, Q, width, attached=None):
+    """Every state of ``Q`` interpolated at FINE is within limits and collision-free."""
+    D = densify(np.asarray(Q), FINE)
+    assert np.all(robot.within_limits(D)), "a waypoint leaves the joint limits"
+    ok = checker.is_valid_batch(D, width, attached)
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        pairs = checker.check(D[i], width, attached).pairs
+        pytest.fail(f"interpolated state {i} of {len(D)} collides: {pairs}")
+    return D
+
+
+def assert_free_trajectory(robot, scene, traj, q_a, q_b):
+    Q = np.array(traj["q"])
+    np.testing.assert_array_equal(Q[0], q_a)
+    np.testing.assert_array_equal(Q[-1], q_b)
+    assert traj["keypose"][0] == 0 and traj["keypose"][-1] == 1
+    assert [s["kind"] for s in traj["segments"]] == ["free"]
+    D = assert_dense_valid(robot, RobotCollisionChecker(robot, with_cube(scene)), Q, OPEN)
+    # densify keeps every waypoint and never steps more than the resolution
+    assert np.max(np.linalg.norm(np.diff(densify(Q, 0.02), axis=0), axis=1)) <= 0.02 + 1e-12
+    return D
+
+
+# --------------------------------------------------------------------------------------------
+# free motions
+
+
+def test_free_motion_between_two_key_configurations(robot):
+    scene = table()
+    T = make_transform(np.diag([1.0, -1.0, -1.0]), [0.4, -0.3, 0.15])  # TCP pointing down
+    ik = solve_ik(robot, T, q_ref=robot.q_home)
+    assert ik.success[0]
+    q_a, q_b = np.asarray(robot.q_home, dtype=np.float64), ik.q[0]
+    traj = plan_pair(robot, scene, q_a, q_b)
+    assert_free_trajectory(robot, scene, traj, q_a, q_b)
+    times = np.array(traj["times"])
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+    # the time stamps respect the URDF velocity limits
+    dq = np.abs(np.diff(np.array(traj["q"]), axis=0))
+    assert np.all(dq <= np.diff(times)[:, None] * robot.velocity_limits * (1 + 1e-9))
+
+
+def blocked_query(robot):
+    """Two collision-free configurations whose straight joint line crosses a box obstacle."""
+    q_a = np.array(robot.q_home, dtype=np.float64)
+    q_b = q_a.copy()
+    q_a[0], q_b[0] = -0.9, 0.9  # swing the arm about the base through the front
+    scene = table()
+    box = trimesh.creation.box([0.12, 0.12, 0.3])
+    scene.add_mesh("pillar", box.vertices, box.faces, make_transform(None, [0.32, 0.0, 0.5]))
+    return scene, q_a, q_b
+
+
+@pytest.fixture(scope="module")
+def around_obstacle(robot):
+    scene, q_a, q_b = blocked_query(robot)
+    return scene, q_a, q_b, plan_pair(robot, scene, q_a, q_b, MotionSettings(seed=3))
+
+
+def test_motion_around_an_obstacle_that_blocks_the_straight_line(robot, around_obstacle):
+    scene, q_a, q_b, traj = around_obstacle
+    checker = RobotCollisionChecker(robot, with_cube(scene))
+    assert checker.is_valid(q_a, OPEN) and checker.is_valid(q_b, OPEN)
+    line = densify(np.stack([q_a, q_b]), FINE)
+    blocked = ~checker.is_valid_batch(line, OPEN)
+    assert blocked.any()
+    hits = {pair for q in line[blocked] for pair in checker.check(q, OPEN).pairs}
+    assert any("pillar" in pair for pair in hits)
+    D = assert_free_trajectory(robot, scene, traj, q_a, q_b)
+    assert len(traj["q"]) > 2  # not the straight line
+    assert len(D) > len(line)  # a detour is longer than the blocked straight line
+
+
+def test_same_seed_gives_identical_trajectories(robot, around_obstacle):
+    scene, q_a, q_b, first = around_obstacle
+    again = plan_pair(robot, scene, q_a, q_b, MotionSettings(seed=3))
+    for key in ("q", "gripper_width", "holding", "transfer", "keypose", "times"):
+        assert again[key] == first[key], key
+    other = plan_pair(robot, scene, q_a, q_b, MotionSettings(seed=4))
+    assert_free_trajectory(robot, scene, other, q_a, q_b)
+
+
+def bottle(robot, q, width=OPEN):
+    """A closed box around the hand at ``q`` (3 mm clearance) whose only opening is a prism
+    just wider than link 7: the hand fits through it in no orientation."""
+    G = robot.geom_poses(np.asarray(q)[None], width)[0]
+
+    def bounds(links):
+        pts = []
+        for g, T in zip(robot.collision_geoms, G, strict=True):
+            if g.link not in links:
+                continue
+            if g.kind == "mesh":
+                v = g.vertices
+            else:  # boxes: their 8 corners
+                h = np.asarray(g.params)
+                v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * h
+            pts.append(v @ T[:3, :3].T + T[:3, 3])
+        pts = np.concatenate(pts)
+        return pts.min(axis=0), pts.max(axis=0)
+
+    hand_lo, hand_hi = bounds(set(robot.touch_links))
+    link_lo, link_hi = bounds({"panda_link7"})
+    c = 3e-3
+    cavity_lo, cavity_hi = hand_lo - c, hand_hi + c
+    outer_lo, outer_hi = cavity_lo - 0.01, cavity_hi + 0.01
+    hole_lo = np.array([link_lo[0] - c, link_lo[1] - c, link_lo[2] - c])
+    hole_hi = np.array([link_hi[0] + c, link_hi[1] + c, outer_hi[2] + 0.05])
+
+    def box(lo, hi):
+        return trimesh.creation.box(hi - lo, make_transform(None, (lo + hi) / 2))
+
+    shell = box(outer_lo, outer_hi).difference(box(cavity_lo, cavity_hi))
+    shell = shell.difference(box(hole_lo, hole_hi))
+    # the hand is wider than the opening along y: it cannot leave upwards
+    assert hand_hi[1] - hand_lo[1] > np.linalg.norm((hole_hi - hole_lo)[:2])
+    return shell
+
+
+def test_enclosed_goal_fails_within_the_budget_naming_the_segment(robot):
+    q_b = np.array(robot.q_home, dtype=np.float64)
+    q_a = q_b.copy()
+    q_a[0] = 1.2
+    scene = table()
+    shell = bottle(robot, q_b)
+    scene.add_mesh("bottle", shell.vertices, shell.faces)
+    checker = RobotCollisionChecker(robot, with_cube(scene))
+    assert checker.is_valid(q_a, OPEN) and checker.is_valid(q_b, OPEN)
+    assert not checker.is_valid_batch(densify(np.stack([q_a, q_b]), FINE), OPEN).all()
+    t0 = time.perf_counter()
+    with pytest.raises(LowLevelError, match=r"trapped 0->1 \(home -> pregrasp\): no collision"):
+        plan_pair(robot, scene, q_a, q_b, MotionSettings(time_limit=0.5), label="trapped")
+    assert time.perf_counter() - t0 < 20.0  # does not hang (not a speed target)
+
+
+# --------------------------------------------------------------------------------------------
+# a full regrasp plan from the shipped scene
+
+
+@pytest.fixture(scope="module")
+def flip(robot):
+    from tamp.motion import plan_action_motion
+    from tamp.scene import load_scene
+    from tamp.world import build_world
+
+    scene = load_scene(SCENE)
+    world = build_world(scene, use_cache=False)
+    spec = scene.object("puzzle_l")
+    plan = world.solver("puzzle_l").reorient(spec.T_world_start, spec.T_world_goal, spec.backward)
+    assert plan.ok and plan.regrasps >= 1
+    traj = plan_action_motion(world, "puzzle_l", plan)
+    return world, spec, plan, traj
+
+
+def test_plan_waypoints_hit_every_key_pose(flip):
+    _, _, plan, traj = flip
+    Q = np.array(traj["q"])
+    K = np.array(traj["keypose"])
+    n = len(plan.keyposes)
+    at = np.flatnonzero(K >= 0)
+    np.testing.assert_array_equal(K[at], np.arange(n))  # each key pose once, in order
+    assert at[0] == 0 and at[-1] == len(Q) - 1
+    for k, i in enumerate(at):
+        np.testing.assert_array_equal(Q[i], plan.keyposes[k].q)
+        assert traj["holding"][i] == plan.keyposes[k].holding
+        assert traj["gripper_width"][i] == pytest.approx(plan.keyposes[k].gripper_width)
+    segs = traj["segments"]
+    assert [(s["from"], s["to"]) for s in segs] == [(k, k + 1) for k in range(n - 1)]
+    assert [s["start"] for s in segs] == at[:-1].tolist()
+    assert [s["end"] for s in segs] == at[1:].tolist()
+    kinds = [(plan.keyposes[k].kind, plan.keyposes[k + 1].kind) for k in range(n - 1)]
+    assert [s["kind"] for s in segs] == [
+        "cartesian" if pair in CARTESIAN_PAIRS else "free" for pair in kinds
+    ]
+    assert all(s["planning_time_s"] > 0 for s in segs)
+
+
+def test_cartesian_segments_keep_the_tcp_on_the_key_pose_line(robot, flip):
+    _, _, plan, traj = flip
+    Q = np.array(traj["q"])
+    checked = 0
+    for s in traj["segments"]:
+        if s["kind"] != "cartesian":
+            continue
+        a, b = plan.keyposes[s["from"]], plan.keyposes[s["to"]]
+        p_a, p_b = robot.fk(a.q)[:3, 3], robot.fk(b.q)[:3, 3]
+        assert np.linalg.norm(p_b - p_a) > 0.04  # a primitive of length omega = 5 cm
+        T = robot.fk_batch(densify(Q[s["start"] : s["end"] + 1], FINE))
+        u = (p_b - p_a) / np.linalg.norm(p_b - p_a)
+        rel = T[:, :3, 3] - p_a
+        along = rel @ u
+        off_line = np.linalg.norm(rel - along[:, None] * u, axis=1)
+        assert off_line.max() < 1e-3, (s["from"], off_line.max())
+        assert along.min() > -1e-3 and along.max() < np.linalg.norm(p_b - p_a) + 1e-3
+        # the hand keeps its orientation along a primitive
+        R_a = robot.fk(a.q)[:3, :3]
+        angles = rotation_angle(R_a, T[:, :3, :3])
+        assert np.max(angles) < 1e-2
+        checked += 1
+    assert checked == 4 * (plan.regrasps + 1)
+
+
+def test_held_object_moves_only_while_holding(robot, flip):
+    world, spec, plan, traj = flip
+    Q = np.array(traj["q"])
+    H = np.array(traj["holding"])
+    X = np.array(traj["transfer"])
+    T_tcp = robot.fk_batch(Q)
+    grasps = np.asarray(plan.grasps_in_object)
+    # the object's pose re-derived from the waypoints alone: it rides with the hand
+    # (FK @ inverse grasp) while held and stays where it was released otherwise
+    T_obj = np.array(spec.T_world_start)
+    poses = []
+    for i in range(len(Q)):
+        if H[i]:
+            held = T_tcp[i] @ invert(grasps[X[i]])
+            if i > 0 and not H[i - 1]:  # picked up where it rests: no jump
+                assert np.linalg.norm(held[:3, 3] - T_obj[:3, 3]) < 1e-3
+                assert rotation_angle(T_obj[:3, :3], held[:3, :3]) < 1e-2
+            T_obj = held
+        else:
+            assert X[i] == -1
+        poses.append(T_obj)
+    poses = np.array(poses)
+    np.testing.assert_allclose(poses[-1][:3, 3], spec.T_world_goal[:3, 3], atol=1e-3)
+    assert rotation_angle(spec.T_world_goal[:3, :3], poses[-1][:3, :3]) < 1e-2
+    # the key poses say the same
+    K = np.array(traj["keypose"])
+    for i in np.flatnonzero(K >= 0):
+        np.testing.assert_allclose(poses[i], plan.keyposes[K[i]].T_world_object, atol=1e-3)
+    # between two waypoints the object moves only if the hand holds it at both (closing and
+    # opening the hand may shift it by the key poses' IK tolerance, well below a millimetre)
+    moved = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1) > 1e-3
+    assert np.all(H[:-1][moved] & H[1:][moved])
+    assert moved.any()
+    assert np.array_equal(np.unique(X[H]), np.arange(plan.regrasps + 1))
+
+
+def test_free_segments_of_the_plan_are_collision_free(robot, flip):
+    world, _, plan, traj = flip
+    from lowlevel.collision import mesh_geometry as geometry
+
+    obj = world.objects["puzzle_l"]
+    g = geometry(obj.vertices, obj.faces)
+    Q = np.array(traj["q"])
+    W = np.array(traj["gripper_width"])
+    free = RobotCollisionChecker(robot, world.collision)
+    n_free = 0
+    for s in traj["segments"]:
+        if s["kind"] != "free":
+            continue
+        a, b = plan.keyposes[s["from"]], plan.keyposes[s["to"]]
+        seg = Q[s["start"] : s["end"] + 1]
+        np.testing.assert_array_equal(seg[0], a.q)
+        np.testing.assert_array_equal(seg[-1], b.q)
+        width = float(W[s["start"] : s["end"] + 1].max())
+        if a.holding and b.holding:
+            grasp = plan.grasps_in_object[traj["transfer"][s["start"]]]
+            held = AttachedBody("puzzle_l", g, invert(grasp))
+            assert_dense_valid(robot, free, seg, width, held)
+        else:
+            resting = world.collision.copy()
+            resting.add("puzzle_l", g, a.T_world_object)
+            assert_dense_valid(robot, RobotCollisionChecker(robot, resting), seg, width)
+        n_free += 1
+    # home -> pregrasp, lift -> lower per transfer, release -> pregrasp between, release -> home
+    assert n_free == 2 * (plan.regrasps + 1) + 1
+
+
+def test_plan_with_motion_passes_the_validator(flip):
+    from tamp.plan_io import action_json, world_json
+    from tamp.validate import validate_plan
+
+    world, _, plan, traj = flip
+    data = world_json(world)
+    action = action_json("reorient puzzle_l", "puzzle_l", plan)
+    action["trajectory"] = traj
+    data["actions"] = [action]
+    report = validate_plan(data)
+    assert report.ok, report.summary()
+    assert report.motion_checked
+    assert report.n_states_checked > len(traj["q"])

@@ -1,0 +1,451 @@
+"""The independent plan validator: a hand-built valid Panda pick-and-place and corrupted copies.
+
+The plans are built here from scratch: a damped least-squares IK written on pinocchio gives the
+configurations, straight Cartesian lines (5 mm steps) join pregrasp, grasp and lift, and
+straight joint-space segments join the rest.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from lowlevel.robot import example_robot_data_dir
+from lowlevel.transform import invert, make_transform, rotation_about_axis
+from tamp.cli import main
+from tamp.validate import ValidationReport, load_plan_robot, validate_plan
+
+URDF = example_robot_data_dir() / "robots" / "panda_description" / "urdf" / "panda.urdf"
+HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])  # panda.srdf "default"
+OPEN, WIDTH = 0.08, 0.02  # jaw widths (m): open, and the 20 mm bar of puzzle_l
+KINDS = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release", "home")
+HOLDING = (False, False, True, True, True, True, False, False)
+T_START = make_transform(None, [0.5, 0.0, 0.0])
+T_GOAL = make_transform(rotation_about_axis([0, 0, 1], math.pi / 2), [0.45, 0.2, 0.0])
+
+
+class Kinematics:
+    """The test's own Panda kinematics and IK (pinocchio, damped least squares)."""
+
+    def __init__(self) -> None:
+        self.model = pin.buildModelFromUrdf(str(URDF))
+        self.data = self.model.createData()
+        self.tcp = self.model.getFrameId("panda_hand_tcp")
+        self.lo = self.model.lowerPositionLimit[:7]
+        self.hi = self.model.upperPositionLimit[:7]
+
+    def full(self, q: np.ndarray) -> np.ndarray:
+        x = np.zeros(self.model.nq)
+        x[:7] = q
+        x[7:] = OPEN / 2
+        return x
+
+    def frame(self, q: np.ndarray, name: str = "panda_hand_tcp") -> np.ndarray:
+        pin.framesForwardKinematics(self.model, self.data, self.full(q))
+        return np.array(self.data.oMf[self.model.getFrameId(name)].homogeneous)
+
+    def ik(self, T: np.ndarray, q0: np.ndarray) -> np.ndarray:
+        target = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+        q = self.full(q0)
+        for _ in range(500):
+            pin.forwardKinematics(self.model, self.data, q)
+            err = pin.log6(pin.updateFramePlacement(self.model, self.data, self.tcp).actInv(target))
+            e = err.vector
+            if np.linalg.norm(e) < 1e-10:
+                break
+            J = pin.computeFrameJacobian(self.model, self.data, q, self.tcp, pin.LOCAL)[:, :7]
+            q[:7] = np.clip(
+                q[:7] + J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), e), self.lo, self.hi
+            )
+        assert np.linalg.norm(e) < 1e-8, f"IK did not converge: {e}"
+        return q[:7].copy()
+
+
+def build_plan(
+    kin: Kinematics, T_place: np.ndarray = T_GOAL, T_goal: np.ndarray | None = T_GOAL
+) -> dict:
+    """Pick puzzle_l at T_START with a top-down grasp across its 20 mm bar, put it at T_place."""
+    R_down = kin.frame(HOME)[:3, :3]  # TCP z pointing down, jaw axis along world y
+    T_object_tcp = make_transform(R_down, [0.01, -0.01, 0.012])
+    up = make_transform(None, [0.0, 0.0, 0.05])
+    T_grasp, T_put = T_START @ T_object_tcp, T_place @ T_object_tcp
+
+    def line(Ta, Tb, q0, step=0.005):
+        n = max(1, math.ceil(np.linalg.norm(Tb[:3, 3] - Ta[:3, 3]) / step))
+        out = []
+        for k in range(1, n + 1):
+            T = Ta.copy()
+            T[:3, 3] = Ta[:3, 3] + k / n * (Tb[:3, 3] - Ta[:3, 3])
+            q0 = kin.ik(T, q0)
+            out.append(q0)
+        return out
+
+    q_pre = kin.ik(up @ T_grasp, HOME)
+    approach = line(up @ T_grasp, T_grasp, q_pre)
+    retreat = line(T_grasp, up @ T_grasp, approach[-1])
+    q_lower = kin.ik(up @ T_put, retreat[-1])
+    down = line(up @ T_put, T_put, q_lower)
+    release = line(T_put, up @ T_put, down[-1])
+    pieces = [
+        ("free", [q_pre]), ("cartesian", approach), ("cartesian", retreat), ("free", [q_lower]),
+        ("cartesian", down), ("cartesian", release), ("free", [HOME]),
+    ]  # fmt: skip
+    Q, kp_of, segments = [HOME], [0], []
+    for s, (kind, qs) in enumerate(pieces):
+        start = len(Q) - 1
+        Q += qs
+        kp_of += [-1] * (len(qs) - 1) + [s + 1]
+        segments.append({"from": s, "to": s + 1, "kind": kind, "start": start, "end": len(Q) - 1})
+    holding = []
+    for i, k in enumerate(kp_of):
+        if k >= 0:
+            holding.append(HOLDING[k])
+        else:
+            seg = next(sg for sg in segments if sg["start"] < i < sg["end"])
+            holding.append(HOLDING[seg["from"]] and HOLDING[seg["to"]])
+    T_tcp_object = invert(T_object_tcp)
+    keyposes = []
+    for k, kind in enumerate(KINDS):
+        q = Q[kp_of.index(k)]
+        T_tcp = kin.frame(q)
+        if kind in ("lift", "lower"):
+            T_obj = T_tcp @ T_tcp_object
+        else:
+            T_obj = T_START if k <= 2 else T_place
+        keyposes.append({
+            "kind": kind, "q": [float(v) for v in q],
+            "gripper_width": WIDTH if HOLDING[k] else OPEN,
+            "object_pose": T_obj.tolist(), "tcp_pose": T_tcp.tolist(), "holding": HOLDING[k],
+            "node": "start" if k <= 2 else "goal", "grasp": 0 if 0 < k < 7 else -1,
+        })  # fmt: skip
+    trajectory = {
+        "q": np.array(Q).tolist(),
+        "gripper_width": [WIDTH if h else OPEN for h in holding],
+        "holding": holding,
+        "transfer": [0 if h else -1 for h in holding],
+        "keypose": kp_of,
+        "times": None,
+        "segments": segments,
+    }
+    return {
+        "format": "reorient-plan/1",
+        "robot": {
+            "name": "panda",
+            "urdf": str(URDF),
+            "tcp_frame": "panda_hand_tcp",
+            "base_pose": np.eye(4).tolist(),
+            "joint_names": [f"panda_joint{i}" for i in range(1, 8)],
+            "home": HOME.tolist(),
+            "gripper": "panda",
+            "config": "panda",
+        },  # fmt: skip
+        "world": {"table_z": 0.0, "obstacles": []},
+        "objects": {
+            "puzzle_l": {
+                "mesh": "puzzle_l",
+                "start_pose": T_START.tolist(),
+                "goal_pose": None if T_goal is None else T_goal.tolist(),
+            }
+        },
+        "actions": [
+            {
+                "name": "move puzzle_l",
+                "object": "puzzle_l",
+                "regrasps": 0,
+                "path": ["start", "goal"],
+                "grasps": [{"grasp": T_object_tcp.tolist(), "width": WIDTH}],
+                "keyposes": keyposes,
+                "trajectory": trajectory,
+            }
+        ],  # fmt: skip
+    }
+
+
+@pytest.fixture(scope="module")
+def kin() -> Kinematics:
+    return Kinematics()
+
+
+@pytest.fixture(scope="module")
+def plan(kin) -> dict:
+    return build_plan(kin)
+
+
+@pytest.fixture(scope="module")
+def robot(plan):
+    return load_plan_robot(plan["robot"])
+
+
+def check(plan: dict, robot) -> ValidationReport:
+    return validate_plan(plan, robot=robot)
+
+
+def insert_waypoint(plan: dict, segment: int, q: np.ndarray) -> dict:
+    """A copy of ``plan`` with ``q`` inserted before the last waypoint of trajectory segment
+    ``segment`` (which must not hold the object)."""
+    p = copy.deepcopy(plan)
+    t = p["actions"][0]["trajectory"]
+    i = t["segments"][segment]["end"]
+    assert not t["holding"][i - 1] or not t["holding"][i]
+    t["q"].insert(i, [float(v) for v in q])
+    t["gripper_width"].insert(i, OPEN)
+    t["holding"].insert(i, False)
+    t["transfer"].insert(i, -1)
+    t["keypose"].insert(i, -1)
+    for sg in t["segments"]:
+        sg["start"] += sg["start"] >= i
+        sg["end"] += sg["end"] >= i
+    return p
+
+
+def set_grasp_width(plan: dict, width: float) -> dict:
+    p = copy.deepcopy(plan)
+    a = p["actions"][0]
+    a["grasps"][0]["width"] = width
+    for kp in a["keyposes"]:
+        if kp["holding"]:
+            kp["gripper_width"] = width
+    t = a["trajectory"]
+    t["gripper_width"] = [
+        width if h else w for h, w in zip(t["holding"], t["gripper_width"], strict=True)
+    ]
+    return p
+
+
+# --------------------------------------------------------------------------------------------
+# the valid plan
+# --------------------------------------------------------------------------------------------
+def test_valid_pick_and_place_is_accepted(plan, robot):
+    report = check(plan, robot)
+    assert report.ok, report.summary()
+    assert report.violations == ()
+    assert report.motion_checked
+    # every joint step between checked states is at most the resolution
+    Q = np.array(plan["actions"][0]["trajectory"]["q"])
+    steps = np.maximum(1, np.ceil(np.abs(np.diff(Q, axis=0)).max(axis=1) / 0.005))
+    assert report.n_states_checked >= int(steps.sum()) + 1
+    assert report.summary() == f"valid: {report.n_states_checked} states checked"
+
+
+def test_key_poses_alone_are_a_coarse_path(plan, robot):
+    p = copy.deepcopy(plan)
+    del p["actions"][0]["trajectory"]
+    report = check(p, robot)
+    assert report.ok, report.summary()
+    assert not report.motion_checked
+    assert report.coarse_actions == (0,)
+    assert "motion_checked=False" in report.summary()
+
+
+def test_validator_builds_its_own_robot_when_none_is_given(plan):
+    assert validate_plan(plan).ok
+
+
+# --------------------------------------------------------------------------------------------
+# corrupted plans
+# --------------------------------------------------------------------------------------------
+def test_waypoint_into_the_table_is_a_collision(plan, robot, kin):
+    q = HOME.copy()
+    q[1], q[3] = 1.2, -1.5  # lean forward and reach down: the hand goes below the table top
+    assert kin.frame(q, "panda_hand")[2, 3] < 0.0
+    report = check(insert_waypoint(plan, 6, q), robot)
+    hits = [v for v in report.violations if v.kind == "collision"]
+    assert hits and all(v.segment == "6->7 free" for v in hits)
+    assert any(v.detail.startswith("panda_hand vs table") for v in hits)
+
+
+def test_object_jumping_between_non_holding_key_poses(plan, robot):
+    p = copy.deepcopy(plan)
+    kp = p["actions"][0]["keyposes"][1]  # pregrasp
+    kp["object_pose"][0][3] += 0.05
+    report = check(p, robot)
+    teleports = [v for v in report.violations if v.kind == "object-teleport"]
+    assert {v.segment for v in teleports} == {"0->1 keyposes", "1->2 keyposes"}
+    assert "50.0 mm" in teleports[0].detail
+
+
+def test_final_object_pose_changed_is_a_teleport(plan, robot):
+    p = copy.deepcopy(plan)
+    p["actions"][0]["keyposes"][-1]["object_pose"][1][3] += 0.03
+    report = check(p, robot)
+    assert [v.segment for v in report.violations if v.kind == "object-teleport"] == [
+        "6->7 keyposes"
+    ]
+
+
+def test_joint_beyond_its_limit(plan, robot):
+    p = copy.deepcopy(plan)
+    t = p["actions"][0]["trajectory"]
+    i = t["segments"][2]["start"] + 3  # inside the cartesian retreat
+    t["q"][i][3] = robot.q_upper[3] + 0.2  # panda_joint4 past its upper limit
+    report = check(p, robot)
+    limits = [v for v in report.violations if v.kind == "joint-limit"]
+    assert len(limits) == 1
+    assert limits[0].index == i and "panda_joint4" in limits[0].detail
+
+
+def test_final_pose_off_the_goal(plan, robot):
+    p = copy.deepcopy(plan)
+    p["objects"]["puzzle_l"]["goal_pose"][0][3] += 0.02
+    report = check(p, robot)
+    assert report.kinds() == {"goal"}
+    assert "20.0 mm" in report.violations[0].detail
+
+
+def test_self_collision(plan, robot, kin):
+    q = HOME.copy()
+    q[3], q[5] = -2.916, 0.852  # fold the hand back onto the robot's column
+    tcp = kin.frame(q)[:3, 3]
+    assert np.hypot(tcp[0], tcp[1]) < 0.05 and 0.2 < tcp[2] < 0.5  # the fingertips in the column
+    report = check(insert_waypoint(plan, 6, q), robot)
+    selfs = [v for v in report.violations if v.kind == "self-collision"]
+    assert selfs and all(v.segment == "6->7 free" for v in selfs)
+    assert any("finger" in v.detail for v in selfs)
+    assert "collision" not in report.kinds()  # nothing reaches the table
+
+
+def test_held_object_through_an_obstacle_box(plan, robot, kin, tmp_path):
+    import trimesh
+
+    box = tmp_path / "box.stl"
+    trimesh.creation.box(extents=[0.015, 0.015, 0.015]).export(box)
+    a = plan["actions"][0]
+    q_lift = np.array(a["keyposes"][3]["q"])
+    q_lower = np.array(a["keyposes"][4]["q"])
+    T_object_tcp = np.array(a["grasps"][0]["grasp"])
+    # where the held object is halfway along the lift -> lower segment; the box overlaps its
+    # far end (object x < -0.01), away from the fingers at x = 0.01
+    T_obj = kin.frame((q_lift + q_lower) / 2) @ invert(T_object_tcp)
+    p = copy.deepcopy(plan)
+    pose = T_obj @ make_transform(None, [-0.02, 0.01, 0.01])
+    p["world"]["obstacles"] = [{"name": "box", "mesh": str(box), "pose": pose.tolist()}]
+    report = check(p, robot)
+    hits = [v for v in report.violations if v.kind == "object-collision"]
+    assert hits and all(v.segment == "3->4 free" for v in hits)
+    assert hits[0].detail.startswith("puzzle_l vs box")
+    assert "collision" not in report.kinds()  # the robot itself stays clear of the box
+
+
+@pytest.mark.parametrize(("width", "words"), [(0.03, "do not touch"), (0.015, "penetrate")])
+def test_wrong_grasp_width(plan, robot, width, words):
+    report = check(set_grasp_width(plan, width), robot)
+    assert report.kinds() == {"grasp-width"}
+    assert words in report.violations[0].detail
+    assert report.violations[0].segment == "keypose 2 (grasp)"
+
+
+def test_width_inconsistent_with_the_grasp(plan, robot):
+    p = copy.deepcopy(plan)
+    p["actions"][0]["keyposes"][3]["gripper_width"] = 0.03  # lift key pose
+    report = check(p, robot)
+    assert [v.segment for v in report.violations] == ["keypose 3 (lift)"]
+    assert report.kinds() == {"grasp-width"}
+
+
+def test_object_released_in_the_air_is_unstable(kin, robot):
+    T_air = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
+    report = check(build_plan(kin, T_place=T_air, T_goal=None), robot)
+    assert report.kinds() == {"unstable-release"}
+    assert "30.0 mm above the table" in report.violations[0].detail
+    # the same place pose is fine when it is the declared goal (a fixture holds it there)
+    assert check(build_plan(kin, T_place=T_air, T_goal=T_air), robot).ok
+
+
+def test_object_placed_into_the_table(kin, robot):
+    T_sunk = make_transform(T_GOAL[:3, :3], [0.45, 0.2, -0.0015])  # fingertips still clear
+    report = check(build_plan(kin, T_place=T_sunk, T_goal=T_sunk), robot)
+    assert report.kinds() == {"object-collision"}
+    assert report.violations[0].detail.startswith("puzzle_l vs table (released")
+
+
+def test_start_pose_mismatch(plan, robot):
+    p = copy.deepcopy(plan)
+    p["actions"][0]["keyposes"][0]["object_pose"][0][3] += 0.01
+    p["actions"][0]["keyposes"][1]["object_pose"][0][3] += 0.01
+    p["actions"][0]["keyposes"][2]["object_pose"][0][3] += 0.01
+    report = check(p, robot)
+    assert "start" in report.kinds()
+
+
+def test_tcp_pose_off_fk_is_a_keypose_violation(plan, robot):
+    p = copy.deepcopy(plan)
+    p["actions"][0]["keyposes"][4]["tcp_pose"][2][3] += 0.004  # lower key pose
+    report = check(p, robot)
+    kp = [v for v in report.violations if v.kind == "keypose"]
+    assert [v.segment for v in kp] == ["keypose 4 (lower)", "keypose 4 (lower)"]
+    assert "from FK(q)" in kp[0].detail
+
+
+def test_missing_field_is_a_format_violation(plan, robot):
+    p = copy.deepcopy(plan)
+    del p["actions"][0]["keyposes"][2]["q"]
+    report = check(p, robot)
+    assert report.kinds() == {"format"}
+    assert "keypose 2: missing field 'q'" in report.violations[0].detail
+    assert check({"format": "reorient-plan/1"}, robot).kinds() == {"format"}
+
+
+def test_ur5_model_matches_the_planners_kinematics():
+    from lowlevel.robots import load_robot
+    from midlevel.gripper import get_gripper
+    from tamp.world import gripper_tool
+
+    spec = {
+        "name": "ur5", "urdf": "", "tcp_frame": "tool_tcp", "base_pose": np.eye(4).tolist(),
+        "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                        "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
+        "gripper": "robotiq85", "config": "ur5",
+    }  # fmt: skip
+    model = load_plan_robot(spec)
+    planner_robot = load_robot("ur5", tool=gripper_tool(get_gripper("robotiq85")))
+    q = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.4])
+    data = model.model.createData()
+    pin.framesForwardKinematics(
+        model.model, data, model.full_configurations(q[None], np.zeros(1))[0]
+    )
+    T = np.array(data.oMf[model.tcp_frame_id].homogeneous)
+    np.testing.assert_allclose(T, planner_robot.fk(q), atol=1e-9)
+    hand = {n for n, h in zip(model.geom_links, model.geom_hand, strict=True) if h}
+    assert hand == {"body", "knuckle"}  # the tool parts, not the wrist
+
+
+# --------------------------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------------------------
+def test_cli_valid_plan(plan, tmp_path, capsys):
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan))
+    out_json = tmp_path / "report.json"
+    assert main(["validate", str(path), "--json", str(out_json)]) == 0
+    assert capsys.readouterr().out.startswith("valid: ")
+    data = json.loads(out_json.read_text())
+    assert data["ok"] is True and data["violations"] == [] and data["n_states_checked"] > 0
+
+
+def test_cli_corrupted_plan(plan, tmp_path, capsys):
+    p = copy.deepcopy(plan)
+    p["objects"]["puzzle_l"]["goal_pose"][0][3] += 0.02
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(p))
+    assert main(["validate", str(path), "--resolution", "0.01"]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith("invalid: 1 violation(s)")
+    assert "plan | end | 1 | goal | puzzle_l ends 20.0 mm" in out
+
+
+def test_cli_missing_file(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "nope.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error (input): plan file not found") and "\n" not in err
+
+
+def test_cli_not_a_plan(tmp_path, capsys):
+    path = tmp_path / "x.json"
+    path.write_text(json.dumps({"hello": 1}))
+    assert main(["validate", str(path)]) == 2
+    assert "not a plan file" in capsys.readouterr().err

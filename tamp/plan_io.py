@@ -12,7 +12,8 @@ Layout (poses row-major 4x4, metres, radians)::
          "path": [...], "grasps": [{"grasp": 4x4, "width": m}],
          "keyposes": [{"kind", "q", "gripper_width", "object_pose", "tcp_pose", "holding",
                        "node", "grasp"}],
-         "trajectories": [...]}          # added by the low level when motion is planned
+         "trajectory": {"q", "gripper_width", "holding", "transfer", "keypose", "times",
+                        "segments"}}      # added by the low level when motion is planned
       ]
     }
 

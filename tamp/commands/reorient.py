@@ -25,8 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache-dir", metavar="DIR", help="result cache folder")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
     p.add_argument(
-        "--motion", action=argparse.BooleanOptionalAction, default=False,
-        help="also plan the joint-space motions between key poses (low-level tier)",
+        "--motion", action=argparse.BooleanOptionalAction, default=True,
+        help="plan the trajectories between key poses (low-level tier; default on) and "
+        "validate the result",
     )  # fmt: skip
     p.set_defaults(func=run)
 
@@ -59,6 +60,18 @@ def run(args: argparse.Namespace) -> int:
         f"{args.object}: {result.regrasps} regrasp(s), {len(result.keyposes)} key poses, "
         f"path {' -> '.join(result.path.nodes)} ({elapsed:.2f} s)"
     )
+    if args.motion:
+        from lowlevel.errors import LowLevelError
+        from tamp.validate import validate_plan
+
+        report = validate_plan(data)
+        n_way = len(action["trajectory"]["q"])
+        print(f"trajectory: {n_way} waypoints; validation: {report.summary().splitlines()[0]}")
+        if not report.ok:
+            raise LowLevelError(
+                f"reorient {args.object}: the planned motion fails validation: "
+                f"{report.violations[0].line()}"
+            )
     if args.json:
         write_plan(args.json, data)
         print(f"wrote {args.json}")

@@ -94,6 +94,7 @@ def cluttered_scene():
 
 def _segment_rows(traj: dict, source: str, label: str, held_flags) -> list[dict]:
     rows = []
+    Q = np.asarray(traj["q"])
     for s in traj["segments"]:
         if s["kind"] != "free":
             continue
@@ -107,6 +108,7 @@ def _segment_rows(traj: dict, source: str, label: str, held_flags) -> list[dict]
                 "planning_time_s": s["planning_time_s"],
                 "length_before_simplify": s["length_before_simplify"],
                 "length_after_simplify": s["length_after_simplify"],
+                "straight_length": float(np.linalg.norm(Q[s["end"]] - Q[s["start"]])),
                 "n_validity_checks": s["n_validity_checks"],
             }
         )

@@ -3,8 +3,8 @@
 For each object of the paper's three tasks (default: the puzzle pieces, the interlocking
 assembly and the drill), on the default Panda with its hand, the table and two regrasp
 spots, a start and a goal placement are chosen that share no feasible grasp (so the plan
-needs at least one regrasp) where such a pair exists, else the first pair with feasible grasps
-at both. The goal is a stable placement on the table (turned over, in general), not the
+needs at least one regrasp) and that the solver can join, where such a pair exists (see
+:func:`make_task`). The goal is a stable placement on the table (turned over, in general), not the
 task's assembly or packing pose.
 
 Timed with :meth:`~midlevel.regrasp.RegraspSolver.reorient`, whose stage timings give the
@@ -128,8 +128,13 @@ def make_task(
     max_grasps: int | None = 300,
     cache_dir=None,
     use_cache: bool = True,
+    max_tries: int = 20,
 ) -> RegraspTask:
     """Plan (or read) the grasps and placements of ``name`` and choose its start and goal.
+
+    Start placements at :data:`START_XY` and goal placements at :data:`GOAL_XY` are paired;
+    the first pair without a common feasible grasp that a scratch solver can solve (at most
+    ``max_tries`` tried) is chosen, else the first pair with feasible grasps at both.
 
     Raises:
         MidLevelError: no pair of placements with feasible grasps at both.
@@ -170,8 +175,14 @@ def make_task(
     ]
     if not pairs:
         raise MidLevelError(f"{name}: no pair of placements has feasible grasps at both")
-    # the first pair (in placement order) that shares no grasp, else the first feasible one
-    shared, i, j = min(pairs, key=lambda p: (p[0] > 0, p[1], p[2]))
+    # pairs that share no grasp first (in placement order); the first one the scratch solver
+    # solves is taken (else the first pair, whose failure the benchmark then reports)
+    pairs.sort(key=lambda p: (p[0] > 0, p[1], p[2]))
+    shared, i, j = pairs[0]
+    for p in pairs[:max_tries]:
+        if scratch.reorient(starts[p[1]][0], goals[p[2]][0]).ok:
+            shared, i, j = p
+            break
     T_s, T_g = starts[i][0], goals[j][0]
     return RegraspTask(
         obj, gripper, robot, grasps, placements, scene, spots, params, i, j, T_s, T_g, shared

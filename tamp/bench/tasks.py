@@ -115,10 +115,10 @@ def _fmt(v) -> str:
 def packing_task(n: int, folder: str | Path) -> Path:
     """Write a packing task with ``n`` (1..9) puzzle blocks into ``folder``; returns the folder.
 
-    The blocks stand in packing boxes (three to a box, 45 mm apart) at (0.48, 0.16),
-    (0.61, 0.16) and (0.48, 0.33); they start lying flat on the table in rows in front of
-    the robot, every third one upside down. The two regrasp spots, (0.3, 0.05) and
-    (0.7, -0.2), are clear of the boxes and of the start poses.
+    The blocks stand in packing boxes (three to a box, 45 mm apart) at (0.42, 0.15),
+    (0.6, 0.15) and (0.36, 0.33); they start lying flat on the table in rows in front of
+    the robot, every third one upside down. The two regrasp spots, (0.26, 0.06) and
+    (0.72, -0.04), are clear of the boxes and of the start poses.
     """
     from lowlevel.errors import InputError
     from lowlevel.transform import rpy_to_matrix
@@ -130,8 +130,8 @@ def packing_task(n: int, folder: str | Path) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(DOMAINS_DIR / "packing" / "domain.pddl", folder / "domain.pddl")
-    boxes = [(0.48, 0.16), (0.61, 0.16), (0.48, 0.33)][: -(-n // 3)]
-    grid = [(x, y) for y in (-0.12, -0.23, -0.34) for x in (0.34, 0.45, 0.56)]
+    boxes = [(0.42, 0.15), (0.6, 0.15), (0.36, 0.33)][: -(-n // 3)]
+    grid = [(x, y) for y in (-0.2, -0.32, -0.09) for x in (0.32, 0.42, 0.52, 0.62)]
 
     def rest(mesh, rpy, xy, z0):
         R = rpy_to_matrix(*rpy)
@@ -148,7 +148,7 @@ def packing_task(n: int, folder: str | Path) -> Path:
     for j, (bx, by) in enumerate(boxes):
         lines += ["[[obstacles]]", f'name = "box{j + 1}"', 'mesh = "packing_box"']
         lines += [f"pose = {{ xyz = [{bx}, {by}, 0.0] }}", ""]
-    for xy in ((0.3, 0.05), (0.7, -0.2)):
+    for xy in ((0.26, 0.06), (0.72, -0.04)):
         lines += ["[[regrasp]]", f"xy = [{xy[0]}, {xy[1]}]", ""]
     for i in range(n):
         mesh = _MESHES[i % 3]

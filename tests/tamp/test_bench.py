@@ -1,0 +1,103 @@
+"""Smoke tests of ``tamp bench motion`` and ``tamp bench regrasp`` at tiny sizes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tamp.cli import main
+
+SCENE = Path(__file__).resolve().parents[2] / "examples" / "scenes" / "puzzle_flip.toml"
+REGRASP_KEYS = {
+    "object",
+    "ik_init_s",
+    "ik_regrasp_s",
+    "ik_goal_s",
+    "search_s",
+    "total_s",
+    "regrasps",
+    "cache",
+}
+
+
+@pytest.fixture(autouse=True)
+def private_cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+def test_bench_lists_motion_and_regrasp():
+    from tamp.commands.bench import available
+
+    assert {"motion", "regrasp"} <= set(available())
+
+
+def test_bench_motion_rows(tmp_path, capsys):
+    out = tmp_path / "motion.json"
+    argv = ["bench", "motion", "--queries", "2", "--checks", "60", "--scene", str(SCENE)]
+    assert main([*argv, "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "median_s" in printed and "checks/s" in printed
+    rows = json.loads(out.read_text())
+    segs = [r for r in rows if r["kind"] == "segment"]
+    summary = {r["source"]: r for r in rows if r["kind"] == "summary"}
+    checks = [r for r in rows if r["kind"] == "checks"]
+    assert not [r for r in rows if r["kind"] == "error"]
+    sources = [r["source"] for r in segs]
+    # a one-regrasp plan has five free segments; the two random queries one each
+    assert sources.count("plan") == 5 and sources.count("random") == 2
+    for r in segs:
+        assert r["planning_time_s"] > 0
+        assert r["n_validity_checks"] > 0
+        assert r["method"] in ("straight", "rrtconnect", "rrtconnect+simplify")
+        # no path is shorter than the straight joint-space segment; simplifying shortens
+        assert r["length_after_simplify"] >= r["straight_length"] - 1e-9
+        assert r["length_after_simplify"] <= r["length_before_simplify"] + 1e-9
+        if r["method"] == "straight":
+            assert r["length_after_simplify"] == pytest.approx(r["straight_length"])
+    for source, group in (("plan", 5), ("random", 2), ("all", 7)):
+        s = summary[source]
+        assert s["segments"] == group and s["failures"] == 0
+        times = [r["planning_time_s"] for r in segs if source in ("all", r["source"])]
+        assert s["median_s"] == pytest.approx(float(np.median(times)))
+        assert 0 < s["median_s"] <= s["p95_s"] <= s["max_s"] == pytest.approx(max(times))
+    assert {(r["scene"], r["mode"]) for r in checks} == {
+        ("cluttered", "single"),
+        ("cluttered", "batch"),
+        ("puzzle_flip", "single"),
+        ("puzzle_flip", "batch"),
+    }
+    for r in checks:
+        assert r["checks_per_s"] > 0 and 0.0 <= r["valid_fraction"] <= 1.0
+        assert r["n_checks"] == 60
+
+
+def test_bench_regrasp_rows(tmp_path, capsys):
+    out = tmp_path / "regrasp.json"
+    assert main(["bench", "regrasp", "--objects", "puzzle_l", "--json", str(out)]) == 0
+    assert "ik_regrasp" in capsys.readouterr().out
+    rows = json.loads(out.read_text())
+    assert [r["cache"] for r in rows] == ["cold", "warm"]
+    cold, warm = rows
+    for r in rows:
+        assert REGRASP_KEYS <= set(r)
+        assert r["object"] == "puzzle_l"
+        stages = [r[k] for k in ("ik_init_s", "ik_regrasp_s", "ik_goal_s", "search_s")]
+        assert all(t >= 0 for t in stages)
+        assert r["total_s"] >= sum(stages)  # the query's wall time covers its stages
+    assert cold["shared_grasps"] == 0 and cold["regrasps"] >= 1  # a regrasp is needed
+    assert warm["regrasps"] >= 0
+    assert min(cold["ik_init_s"], cold["ik_regrasp_s"], cold["ik_goal_s"]) > 0
+    # warm: the regrasp spots and the goal come from the solver's cache
+    assert warm["ik_regrasp_s"] < 0.1 * cold["ik_regrasp_s"]
+    assert warm["ik_goal_s"] < 0.1 * cold["ik_goal_s"]
+    assert warm["ik_init_s"] > 0
+
+
+def test_bench_rejects_bad_sizes(capsys):
+    assert main(["bench", "motion", "--queries", "-1", "--scene"]) == 2
+    assert "--queries" in capsys.readouterr().err
+    assert main(["bench", "regrasp", "--objects", "no_such_object"]) == 2
+    assert "no_such_object" in capsys.readouterr().err

@@ -1,0 +1,230 @@
+"""End-to-end: the shipped tasks solved by the three tiers, with motion and the validator."""
+
+import json
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from lowlevel.errors import InputError, SymbolicError
+from tamp.cli import main
+from tamp.solve import TaskFiles, resolve_task, solve_task
+
+DOMAINS = Path(__file__).resolve().parents[2] / "domains"
+SOLVED = ("packing", "packing_order", "assembly", "tool")
+
+
+def _goals_from_toml(folder: Path) -> dict[str, np.ndarray]:
+    """Goal poses read straight from the scene file (rpy via scipy: R = Rz Ry Rx)."""
+    data = tomllib.loads((folder / "scene.toml").read_text())
+    out = {}
+    for name, o in data["objects"].items():
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_euler("xyz", o["goal"].get("rpy", [0, 0, 0])).as_matrix()
+        T[:3, 3] = o["goal"]["xyz"]
+        out[name] = T
+    return out
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory, cache_dir):
+    out = {}
+    for task in SOLVED:
+        events = []
+        result = solve_task(
+            DOMAINS / task,
+            motion=True,
+            cache_dir=cache_dir,
+            on_event=events.append,
+            out_dir=tmp_path_factory.mktemp(task),
+        )
+        out[task] = (result, events)
+    return out
+
+
+@pytest.mark.parametrize("task", SOLVED)
+def test_task_solves_with_motion_and_validates(solved, task):
+    result, events = solved[task]
+    assert result.status == "solved" and result.ok
+    report = result.validation
+    assert report is not None and report.ok, report.summary()
+    assert report.motion_checked and report.n_states_checked > 0
+    data = json.loads(result.plan_path.read_text())
+    assert [a["name"] for a in data["actions"]] == [str(a.action) for a in result.actions]
+    for action in data["actions"]:
+        traj = action["trajectory"]
+        assert len(traj["q"]) == len(traj["times"]) == len(traj["holding"]) > len(action["keyposes"])
+        assert np.all(np.diff(traj["times"]) >= 0)
+    assert data["rounds"] == result.rounds and data["symbolic_plan"]
+    for tier in ("symbolic_s", "midlevel_s", "motion_s", "validation_s"):
+        assert result.timings[tier] > 0
+    assert any(e.startswith("mid-level: ") for e in events)
+    assert any(e.startswith("motion: ") for e in events)
+    assert any(e.startswith("validation: valid") for e in events)
+
+
+@pytest.mark.parametrize("task", SOLVED)
+def test_final_object_poses_are_the_goals(solved, task):
+    result, _ = solved[task]
+    goals = _goals_from_toml(DOMAINS / task)
+    robot = result.world.robot
+    data = result.plan_json
+    assert sorted(a["object"] for a in data["actions"]) == sorted(goals)
+    for action in data["actions"]:
+        keys = action["keyposes"]
+        place = [k for k in keys if k["kind"] == "place"][-1]
+        transfers = [i for i, k in enumerate(keys) if k["kind"] == "pregrasp"]
+        T_object_tcp = np.array(action["grasps"][len(transfers) - 1]["grasp"])
+        # where the hand holds the object when it lets go: forward kinematics of the key pose
+        T_world_object = robot.fk(np.array(place["q"])) @ np.linalg.inv(T_object_tcp)
+        goal = goals[action["object"]]
+        np.testing.assert_allclose(T_world_object[:3, 3], goal[:3, 3], atol=2e-3)
+        angle = np.arccos(np.clip((np.trace(goal[:3, :3].T @ T_world_object[:3, :3]) - 1) / 2, -1, 1))
+        assert angle < 1e-2
+        # the trajectory ends at home with the object released
+        traj = action["trajectory"]
+        np.testing.assert_allclose(traj["q"][-1], keys[-1]["q"], atol=1e-9)
+        assert not traj["holding"][-1]
+
+
+def test_packing_needs_a_regrasp(solved):
+    result, _ = solved["packing"]
+    regrasps = {a.object_name: a.regrasps for a in result.actions}
+    assert regrasps["item_2"] >= 1
+    a = next(a for a in result.actions if a.object_name == "item_2")
+    assert len(a.plan.keyposes) == 2 + 6 * (a.regrasps + 1)
+    assert result.rounds == 1 and not result.learned
+
+
+def test_order_matters_problem_learns_the_blocking_fact(solved):
+    result, events = solved["packing_order"]
+    facts = [f.pddl for f in result.learned]
+    assert "(after puzzle_z puzzle_t)" in facts
+    fact = next(f for f in result.learned if f.pddl == "(after puzzle_z puzzle_t)")
+    assert fact.nogood.obj == "puzzle_t" and fact.nogood.blockers == ("puzzle_z",)
+    assert fact.nogood.stage == "goal"
+    assert result.rounds == len(result.learned) + 1
+    order = list(result.order)
+    assert sorted(order) == ["puzzle_l", "puzzle_t", "puzzle_z"]
+    assert order.index("puzzle_t") < order.index("puzzle_z")
+    assert any("infeasible at the goal; blocked by puzzle_z" in e for e in events)
+    assert result.plan_json["learned"][0]["pddl"] == "(after puzzle_z puzzle_t)"
+
+
+def test_assembly_follows_the_structure(solved):
+    result, _ = solved["assembly"]
+    assert result.order == ("block_base", "block_middle", "block_top")
+    assert not result.learned
+
+
+def test_unsolvable_problem_ends_with_a_report(cache_dir):
+    events = []
+    result = solve_task(
+        DOMAINS / "packing_unsolvable", motion=True, cache_dir=cache_dir, on_event=events.append
+    )
+    assert result.status == "unsolvable" and not result.ok
+    assert result.rounds <= 3 and result.plan_json is None and not result.actions
+    (fact,) = result.learned
+    assert fact.nogood.obj == "item_3" and fact.nogood.blockers == ()
+    assert fact.nogood.stage == "goal"
+    assert "unsolvable" in result.report and "item_3" in result.report
+    assert "in every context" in result.report
+
+
+def test_resolve_task_forms(tmp_path):
+    files = resolve_task(DOMAINS / "tool")
+    assert files.name == "tool" and files.scene.name == "scene.toml"
+    triple = resolve_task((files.domain, files.problem, files.scene))
+    assert triple.name == "tool" and triple.scene == files.scene
+    assert resolve_task(files) is files
+    with pytest.raises(InputError, match="task folder not found"):
+        resolve_task(tmp_path / "nothing")
+    with pytest.raises(InputError, match="lacks scene.toml"):
+        (tmp_path / "t").mkdir()
+        shutil.copy(files.domain, tmp_path / "t" / "domain.pddl")
+        shutil.copy(files.problem, tmp_path / "t" / "problem.pddl")
+        resolve_task(tmp_path / "t")
+
+
+def test_pddl_objects_missing_from_the_scene(tmp_path):
+    folder = tmp_path / "task"
+    shutil.copytree(DOMAINS / "tool", folder)
+    text = (folder / "scene.toml").read_text().replace("[objects.drill]", "[objects.hammer]")
+    (folder / "scene.toml").write_text(text.replace("start = {", 'mesh = "drill"\nstart = {', 1))
+    with pytest.raises(InputError, match="drill"):
+        solve_task(TaskFiles("t", folder / "domain.pddl", folder / "problem.pddl",
+                             folder / "scene.toml"), motion=False)  # fmt: skip
+
+
+# --- the command line -------------------------------------------------------------------------
+def test_cli_solve_json_summary(tmp_path, capsys, cache_dir):
+    out = tmp_path / "out"
+    code = main(["solve", str(DOMAINS / "tool"), "--out", str(out), "--no-motion", "--quiet",
+                 "--json", "--cache-dir", str(cache_dir), "--png"])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0
+    assert captured.err == ""
+    summary = json.loads(captured.out)
+    assert summary["status"] == "solved" and summary["plan"] == ["(move-to-work drill)"]
+    assert summary["valid"] is True and Path(summary["plan_file"]).is_file()
+    plan = json.loads((out / "plan.json").read_text())
+    assert "trajectory" not in plan["actions"][0]
+    assert len(summary["pictures"]) == 2
+    for png in summary["pictures"]:
+        data = Path(png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_cli_solve_progress_and_text(tmp_path, capsys, cache_dir):
+    code = main(["solve", "--domain", str(DOMAINS / "tool" / "domain.pddl"),
+                 "--problem", str(DOMAINS / "tool" / "problem.pddl"),
+                 "--scene", str(DOMAINS / "tool" / "scene.toml"),
+                 "--out", str(tmp_path), "--no-motion", "--cache-dir", str(cache_dir)])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0
+    assert "mid-level: (move-to-work drill)" in captured.err
+    assert "key poses" in captured.err and "symbolic: round 1" in captured.err
+    assert "tool: solved in 1 round(s)" in captured.out
+    assert (tmp_path / "plan.json").is_file()
+
+
+def test_cli_unsolvable_exit_status(tmp_path, capsys, cache_dir):
+    code = main(["solve", str(DOMAINS / "packing_unsolvable"), "--out", str(tmp_path),
+                 "--quiet", "--cache-dir", str(cache_dir)])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "unsolvable" in captured.out and "item_3" in captured.out
+    assert not (tmp_path / "plan.json").exists()
+
+
+def test_cli_pddl_syntax_error_names_file_and_line(tmp_path, capsys):
+    folder = tmp_path / "broken"
+    shutil.copytree(DOMAINS / "tool", folder)
+    lines = (folder / "problem.pddl").read_text().splitlines()
+    n = next(i for i, line in enumerate(lines) if "(:init" in line)
+    lines[n] = lines[n].replace("(:init", "(:init (at-start drill")  # an unclosed parenthesis
+    (folder / "problem.pddl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(SymbolicError, match="problem.pddl"):
+        solve_task(folder, motion=False)
+    code = main(["solve", str(folder), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("error (symbolic): PDDL error in problem.pddl line ")
+    assert err.count("\n") == 1
+
+
+def test_cli_bad_arguments(tmp_path, capsys):
+    assert main(["solve", str(tmp_path / "none")]) == 2
+    assert "error (input): task folder not found" in capsys.readouterr().err
+    assert main(["solve", str(DOMAINS / "tool"), "--scene", "x.toml"]) == 2
+    assert "not both" in capsys.readouterr().err
+    assert main(["solve", "--domain", str(DOMAINS / "tool" / "domain.pddl")]) == 2
+    assert "--problem, --scene" in capsys.readouterr().err

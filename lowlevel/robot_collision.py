@@ -163,6 +163,8 @@ class RobotCollisionChecker:
         self._self_b = np.array(pb, dtype=np.int64)
         self._scene_key: tuple | None = None
         self._attached_cache: dict[int, tuple] = {}
+        # local bounds per attached geometry (several AttachedBody may share one geometry)
+        self._geometry_bounds: dict[int, tuple] = {}
 
     # --- scene snapshot ---------------------------------------------------------------------
     def _sync_scene(self) -> None:
@@ -216,7 +218,13 @@ class RobotCollisionChecker:
         info = self._attached_cache.get(key)
         if info is not None and info[0] is attached and info[7] == self._scene_key:
             return info
-        lo, hi = geometry_local_aabb(attached.geometry)
+        bounds = self._geometry_bounds.get(id(attached.geometry))
+        if bounds is None or bounds[0] is not attached.geometry:
+            if len(self._geometry_bounds) > 64:
+                self._geometry_bounds.clear()
+            bounds = (attached.geometry, *geometry_local_aabb(attached.geometry))
+            self._geometry_bounds[id(attached.geometry)] = bounds
+        lo, hi = bounds[1], bounds[2]
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise InputError(f"attached body {attached.name!r} must be bounded")
         touch = set(

@@ -357,7 +357,9 @@ def solve_task(
     t0 = time.perf_counter()
     if validate is not None:
         validation = validate(replay)
-        emit(f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)")
+        emit(
+            f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)"
+        )
     else:
         emit("validation: skipped (module tamp.validate is missing)")
     timings["validation_s"] = time.perf_counter() - t0

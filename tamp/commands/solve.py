@@ -29,7 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Solve a task folder (domain.pddl, problem.pddl, scene.toml) with the three "
         "tiers; learn from geometric failures and replan; write and validate the plan.",
     )
-    p.add_argument("folder", nargs="?", help="task folder with domain.pddl, problem.pddl, scene.toml")
+    p.add_argument(
+        "folder", nargs="?", help="task folder with domain.pddl, problem.pddl, scene.toml"
+    )
     p.add_argument("--domain", metavar="D", help="PDDL domain file (instead of FOLDER)")
     p.add_argument("--problem", metavar="P", help="PDDL problem file (instead of FOLDER)")
     p.add_argument("--scene", metavar="S", help="scene TOML file (instead of FOLDER)")

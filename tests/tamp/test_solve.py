@@ -61,7 +61,9 @@ def test_task_solves_with_motion_and_validates(solved, task):
     assert [a["name"] for a in data["actions"]] == [str(a.action) for a in result.actions]
     for action in data["actions"]:
         traj = action["trajectory"]
-        assert len(traj["q"]) == len(traj["times"]) == len(traj["holding"]) > len(action["keyposes"])
+        assert (
+            len(traj["q"]) == len(traj["times"]) == len(traj["holding"]) > len(action["keyposes"])
+        )
         assert np.all(np.diff(traj["times"]) >= 0)
     assert data["rounds"] == result.rounds and data["symbolic_plan"]
     for tier in ("symbolic_s", "midlevel_s", "motion_s", "validation_s"):
@@ -87,7 +89,9 @@ def test_final_object_poses_are_the_goals(solved, task):
         T_world_object = robot.fk(np.array(place["q"])) @ np.linalg.inv(T_object_tcp)
         goal = goals[action["object"]]
         np.testing.assert_allclose(T_world_object[:3, 3], goal[:3, 3], atol=2e-3)
-        angle = np.arccos(np.clip((np.trace(goal[:3, :3].T @ T_world_object[:3, :3]) - 1) / 2, -1, 1))
+        angle = np.arccos(
+            np.clip((np.trace(goal[:3, :3].T @ T_world_object[:3, :3]) - 1) / 2, -1, 1)
+        )
         assert angle < 1e-2
         # the trajectory ends at home with the object released
         traj = action["trajectory"]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -195,6 +196,55 @@ def select_diverse(grasps, limit: int | None, pos_tol: float = 0.008, angle_tol:
     return np.sort(np.asarray(chosen, dtype=np.int64))
 
 
+_NODE_ARRAYS = (
+    "T_world_object",
+    "backward",
+    "grasp_ids",
+    "q_pregrasp",
+    "q_grasp",
+    "q_retract",
+    "T_world_tcp",
+)
+
+
+def _nodes_to_arrays(nodes: Sequence[NodeGrasps]) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {"count": np.array([len(nodes)])}
+    for i, n in enumerate(nodes):
+        for attr in _NODE_ARRAYS:
+            out[f"{i}/{attr}"] = np.asarray(getattr(n, attr))
+        out[f"{i}/meta"] = np.array([n.name, n.role])
+        out[f"{i}/index"] = np.array([n.placement_index, n.position_index])
+        out[f"{i}/removed_keys"] = np.array(list(n.removed), dtype=str)
+        out[f"{i}/removed_values"] = np.array(list(n.removed.values()), dtype=np.int64)
+    return out
+
+
+def _nodes_from_arrays(arrays) -> list[NodeGrasps]:
+    nodes = []
+    for i in range(int(arrays["count"][0])):
+        name, role = (str(v) for v in arrays[f"{i}/meta"])
+        pi, si = (int(v) for v in arrays[f"{i}/index"])
+        removed = dict(
+            zip(
+                (str(k) for k in arrays[f"{i}/removed_keys"]),
+                (int(v) for v in arrays[f"{i}/removed_values"]),
+                strict=True,
+            )
+        )
+        fields = {attr: arrays[f"{i}/{attr}"] for attr in _NODE_ARRAYS}
+        nodes.append(
+            NodeGrasps(
+                name=name,
+                role=role,
+                removed=removed,
+                placement_index=pi,
+                position_index=si,
+                **fields,
+            )
+        )
+    return nodes
+
+
 def _scene_key(scene: CollisionScene) -> tuple:
     return tuple(
         (n, scene.body(n).T_world_body.tobytes(), id(scene.body(n).geometry)) for n in scene.names
@@ -216,6 +266,8 @@ class RegraspSolver:
             obstacles. Never contains the object itself.
         spots: regrasp spots on the table.
         params: solver parameters.
+        cache: a :class:`~midlevel.cache.ResultCache` that keeps the offline part (the nodes at
+            the regrasp spots and at goals) across processes, or ``None``.
     """
 
     def __init__(
@@ -228,6 +280,7 @@ class RegraspSolver:
         scene: CollisionScene,
         spots: Sequence[RegraspSpot] = (),
         params: RegraspParams | None = None,
+        cache=None,
     ) -> None:
         if len(grasps) == 0:
             raise MidLevelError(f"{obj.name}: the grasp planner found no grasp")
@@ -242,6 +295,8 @@ class RegraspSolver:
         self._object_geometry = mesh_geometry(obj.vertices, obj.faces)
         self._T_tcp_object = invert(grasps.T_object_tcp)  # (n, 4, 4)
         self.candidate_ids = select_diverse(grasps, self.params.max_grasps)
+        self.cache = cache
+        self._digest: str | None = None
         self._node_cache: dict[tuple, NodeGrasps] = {}
         self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
 
@@ -360,16 +415,20 @@ class RegraspSolver:
         scene = self.scene if scene is None else scene
         key = _scene_key(scene)
         if key not in self._regrasp_cache:
-            com = self.obj.center_of_mass
-            nodes = []
-            for j, spot in enumerate(self.spots):
-                for i, pl in enumerate(self.placements):
-                    T = placement_at(pl, spot.xy, spot.yaw, com)
-                    cand = np.asarray(pl.grasp_ids, dtype=np.int64) if pl.grasp_ids else None
-                    nodes.append(
-                        self.evaluate_pose(f"p{i}@s{j}", "regrasp", T, UP, scene, cand, i, j)
-                    )
-            self._regrasp_cache[key] = nodes
+            spots = [(s.xy[0], s.xy[1], s.yaw) for s in self.spots]
+            stored = self._load("regrasp-nodes", scene, spots=spots)
+            if stored is None:
+                com = self.obj.center_of_mass
+                stored = []
+                for j, spot in enumerate(self.spots):
+                    for i, pl in enumerate(self.placements):
+                        T = placement_at(pl, spot.xy, spot.yaw, com)
+                        cand = np.asarray(pl.grasp_ids, dtype=np.int64) if pl.grasp_ids else None
+                        stored.append(
+                            self.evaluate_pose(f"p{i}@s{j}", "regrasp", T, UP, scene, cand, i, j)
+                        )
+                self._store("regrasp-nodes", scene, stored, spots=spots)
+            self._regrasp_cache[key] = stored
         return self._regrasp_cache[key]
 
     def goal_node(
@@ -381,8 +440,58 @@ class RegraspSolver:
         b = np.asarray(backward, dtype=np.float64)
         key = ("goal", T.tobytes(), b.tobytes(), _scene_key(scene))
         if key not in self._node_cache:
-            self._node_cache[key] = self.evaluate_pose("goal", "goal", T, b, scene)
+            parts = {"pose": T, "backward": b}
+            stored = self._load("goal-node", scene, **parts)
+            if stored is None:
+                stored = [self.evaluate_pose("goal", "goal", T, b, scene)]
+                self._store("goal-node", scene, stored, **parts)
+            self._node_cache[key] = stored[0]
         return self._node_cache[key]
+
+    # --- persistent cache of the offline part ---------------------------------------------------
+    def _key(self, kind: str, scene: CollisionScene, **parts) -> str:
+        from midlevel.cache import grasps_digest, gripper_digest, make_key, obstacles_digest
+
+        if self._digest is None:
+            import hashlib
+
+            r = self.robot
+            h = hashlib.sha256()
+            h.update(Path(r.urdf_path).read_bytes())
+            h.update(r.tcp_frame.encode())
+            for arr in (r.T_world_base, r.q_home, r.q_lower, r.q_upper):
+                h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+            for part in getattr(r.tool, "parts", ()) if r.tool is not None else ():
+                h.update(np.ascontiguousarray(part.vertices, dtype=np.float64).tobytes())
+                h.update(np.ascontiguousarray(part.T_flange_part, dtype=np.float64).tobytes())
+            self._digest = make_key(
+                "regrasp-solver",
+                object=self.obj.digest,
+                gripper=gripper_digest(self.gripper),
+                grasps=grasps_digest(self.grasps),
+                robot=h.hexdigest(),
+                placements=[
+                    (p.T_world_object.tolist(), list(p.grasp_ids)) for p in self.placements
+                ],
+                params=repr(self.params),
+                candidates=self.candidate_ids.tolist(),
+            )
+        return make_key(kind, solver=self._digest, scene=obstacles_digest(scene), **parts)
+
+    def _load(self, kind: str, scene: CollisionScene, **parts) -> list[NodeGrasps] | None:
+        if self.cache is None:
+            return None
+        arrays = self.cache.get(self._key(kind, scene, **parts))
+        if arrays is None:
+            return None
+        try:
+            return _nodes_from_arrays(arrays)
+        except (KeyError, ValueError, IndexError):
+            return None
+
+    def _store(self, kind: str, scene: CollisionScene, nodes, **parts) -> None:
+        if self.cache is not None:
+            self.cache.put(self._key(kind, scene, **parts), _nodes_to_arrays(nodes), kind=kind)
 
     # --- queries ------------------------------------------------------------------------------
     def reorient(

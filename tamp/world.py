@@ -67,7 +67,7 @@ class World:
         if name not in self._solvers:
             import time
 
-            from midlevel.cache import cached_plan_grasps, cached_plan_placements
+            from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
 
             obj = self.objects[name]
             p = self.scene.planner
@@ -92,6 +92,7 @@ class World:
                 self.collision,
                 spots,
                 RegraspParams(omega=p.omega),
+                cache=ResultCache(self.cache_dir) if self.use_cache else None,
             )
         return self._solvers[name]
 

@@ -182,3 +182,36 @@ def test_new_start_pose_reuses_the_offline_part(setup):
         del solver.evaluate_pose
     assert calls == ["start"]  # regrasp spots and goal came from the cache
     assert isinstance(plan, RegraspPlan)
+
+
+def test_offline_part_persists_in_the_result_cache(setup, tmp_path):
+    from midlevel.cache import ResultCache
+
+    obj, robot, grasps, placements, scene, _ = setup
+    T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 1, (0.4, 0.2), 0.0)
+    cache = ResultCache(tmp_path)
+    first = RegraspSolver(
+        obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS, cache=cache
+    )
+    plan_a = first.reorient(T_start, T_goal)
+    second = RegraspSolver(
+        obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS, cache=cache
+    )
+    roles = []
+    original = second.evaluate_pose
+
+    def counting(name, role, *args, **kwargs):
+        roles.append(role)
+        return original(name, role, *args, **kwargs)
+
+    second.evaluate_pose = counting
+    plan_b = second.reorient(T_start, T_goal)
+    assert roles == ["start"]  # regrasp spots and the goal came from the database
+    assert plan_a.path == plan_b.path
+    for ka, kb in zip(plan_a.keyposes, plan_b.keyposes, strict=True):
+        np.testing.assert_array_equal(ka.q, kb.q)
+    # another spot list is another key: recomputed
+    third = RegraspSolver(
+        obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS[:1], cache=cache
+    )
+    assert [n.name for n in third.regrasp_nodes()] == [f"p{i}@s0" for i in range(len(placements))]

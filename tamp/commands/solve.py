@@ -61,7 +61,9 @@ def _task(args: argparse.Namespace):
     if all(explicit):
         return tuple(explicit)
     if any(explicit):
-        missing = [n for n, v in zip(("--domain", "--problem", "--scene"), explicit) if not v]
+        missing = [
+            n for n, v in zip(("--domain", "--problem", "--scene"), explicit, strict=True) if not v
+        ]
         raise InputError(f"with explicit files, also give {', '.join(missing)}")
     raise InputError("give a task FOLDER, or --domain, --problem and --scene")
 
@@ -89,9 +91,8 @@ def run(args: argparse.Namespace) -> int:
     )
     pictures: list[str] = []
     if args.png and result.status == "solved":
-        from tamp.pictures import action_strip
-
         from midlevel.graph_plot import plot_regrasp_graph
+        from tamp.pictures import action_strip
 
         for i, a in enumerate(result.actions):
             stem = f"{i + 1:02d}_{a.object_name}"

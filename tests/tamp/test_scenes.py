@@ -53,7 +53,7 @@ def test_starts_rest_stably_and_apart(worlds, task):
         r = np.linalg.norm(spec.T_world_start[:2, 3])
         assert 0.25 < r < 0.75, f"{name} starts {r:.2f} m from the robot base"
         geoms[name] = (mesh_geometry(world.objects[name].vertices, world.objects[name].faces), V)
-    for (a, (ga, Va)), (b, (gb, Vb)) in itertools.combinations(geoms.items(), 2):
+    for (a, (_, Va)), (b, (_, Vb)) in itertools.combinations(geoms.items(), 2):
         gap = np.linalg.norm(Va.mean(0)[:2] - Vb.mean(0)[:2])
         assert gap > 0.1, f"{a} and {b} start {gap:.2f} m apart"
     for name, spec in world.scene.objects.items():

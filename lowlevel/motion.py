@@ -3,7 +3,11 @@
 This is the low-level motion component of the planner: the mid level hands over pairs of
 adjacent key poses (joint vectors) and this module finds a free motion between them with
 OMPL's RRTConnect. It is generic over the robot: a query is a validity callable
-``is_valid(q) -> bool`` on ``(n,)`` float joint vectors plus per-joint bounds.
+``is_valid(q) -> bool`` on ``(n,)`` float joint vectors plus per-joint bounds, and optionally
+a batched one ``is_valid_batch(Q) -> (k,) bool`` on ``(k, n)`` float stacks (far cheaper per
+state when the checker vectorises, as :class:`lowlevel.robot_collision.RobotCollisionChecker`
+does). The batched callable is only ever asked whether *all* of its states are valid, so it
+may stop at the first invalid state and leave the later entries ``False``.
 
 Pipeline of :func:`plan_joint_motion`:
 
@@ -13,23 +17,30 @@ Pipeline of :func:`plan_joint_motion`:
    ``resolution`` (coarse-to-fine order, so collisions are found early), it is returned as a
    two-waypoint path without building any OMPL object. Adjacent key poses are usually close
    and in free space, so this keeps the common case fast;
-3. otherwise RRTConnect through ``ompl.geometric.SimpleSetup``, with OMPL's discrete motion
-   validator checking every ``resolution`` along each edge;
-4. optionally OMPL's path simplifier (shortcutting, vertex reduction, B-spline smoothing);
-5. the simplified path is re-checked densely at ``resolution`` with ``is_valid`` (independently
-   of OMPL's motion validator); if that fails, the unsimplified path is used (after the same
-   recheck).
+3. otherwise RRTConnect through ``ompl.geometric.SimpleSetup``. Its edges are checked by a
+   motion validator of this module (every ``resolution``, the same states OMPL's discrete
+   validator checks): a few evenly spread states first, then the rest, each stage one
+   ``is_valid_batch`` call (or ``is_valid`` state by state, coarse to fine, without one), so
+   colliding edges fail fast and free ones cost one vectorised query;
+4. optionally the path is simplified (:func:`shortcut_path`, deterministic): greedy vertex
+   reduction, then ``MotionParams.shortcut_attempts`` seeded random shortcuts between points
+   on the path, then vertex reduction again; every new straight piece is checked as in 3;
+5. the simplified path is re-checked densely at ``resolution`` (the states of
+   :func:`lowlevel.trajectory.densify`, independently of the checks of steps 3-4); if that
+   fails, the unsimplified path is used (after the same recheck).
 
-Timing: every ``is_valid`` call of steps 2-3 answers ``False`` once ``time_limit`` has elapsed
+Timing: every validity query of steps 2-3 answers ``False`` once ``time_limit`` has elapsed
 since the call started and the planner's termination condition fires at the same moment, so a
-query ends at most one ``is_valid`` call after its budget ("no solution" is then a
-:class:`MotionFailure`, not an exception). Step 4 has its own budget ``simplify_time``; the
-recheck of step 5 costs ``path_length / resolution`` validity calls and is not cut short.
+query ends at most one validity call after its budget ("no solution" is then a
+:class:`MotionFailure`, not an exception). Step 4 has its own budget ``simplify_time`` (when it
+runs out the path simplified so far is kept); the recheck of step 5 costs
+``path_length / resolution`` state checks and is not cut short.
 
 Determinism: OMPL's global seed is set from ``MotionParams.seed`` right before the planner is
-built, so the same query with the same seed gives the same waypoints, provided planning and
-simplification finish inside their budgets (a budget that runs out cuts the search at a
-wall-clock-dependent point).
+built and the shortcuts draw from a numpy generator seeded with it too, so the same query with
+the same seed gives the same waypoints, provided planning and simplification finish inside
+their budgets (a budget that runs out cuts the search at a wall-clock-dependent point). The
+simplifier's effort is a fixed number of attempts, not a time budget.
 
 Parallelism: OMPL's ``solve`` holds the GIL, so :func:`plan_motions_parallel` uses worker
 processes; validity callables are then built in the workers from picklable factories
@@ -55,20 +66,30 @@ from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import densify, path_length
 
 __all__ = [
+    "BatchValidityFn",
     "JointPath",
     "MotionFailure",
     "MotionParams",
     "MotionQuery",
+    "ValidityFn",
     "path_is_valid",
     "plan_joint_motion",
     "plan_motions_parallel",
+    "shortcut_path",
 ]
 
+#: Validity of one ``(n,)`` float joint vector.
 ValidityFn = Callable[[np.ndarray], bool]
+#: Validity flags ``(k,)`` bool of a ``(k, n)`` float stack of joint vectors.
+BatchValidityFn = Callable[[np.ndarray], np.ndarray]
 
 #: Endpoints this far outside the joint bounds (radians / metres) are clipped onto them;
 #: further out is an input error.
 BOUNDS_TOLERANCE = 1e-9
+
+#: States of a straight piece checked in the first batched stage (evenly spread, the piece's
+#: end included); the remaining states follow in a second call only if these are valid.
+COARSE_STATES = 4
 
 
 @dataclass(frozen=True)
@@ -78,7 +99,8 @@ class MotionParams:
     Attributes:
         time_limit: wall-clock budget in seconds for the straight-line check and the planner
             together (> 0).
-        seed: non-negative integer seeding OMPL's random number generator.
+        seed: non-negative integer seeding OMPL's random number generator and the
+            simplifier's shortcuts.
         resolution: the largest joint-space step (Euclidean norm over all joints, radians for
             revolute joints; hence also a bound on every single joint's step) between two
             consecutive validity checks along a motion (> 0). Between two checked points a
@@ -86,10 +108,12 @@ class MotionParams:
             (paths simplified taut around obstacles often do), and obstacles thinner than
             ``resolution`` may be crossed; pad the collision geometry by the workspace motion
             that ``resolution / 2`` of joint motion can cause to make validity continuous.
-        simplify: run OMPL's path simplifier on the planner's path.
-        simplify_time: wall-clock budget in seconds for the simplifier (>= 0).
+        simplify: simplify the planner's path (:func:`shortcut_path`).
+        simplify_time: wall-clock budget in seconds for the simplifier (>= 0; 0 skips it). It
+            only caps the work: the effort itself is fixed by ``shortcut_attempts``.
         range: RRTConnect's maximum extension length in joint space, or ``None`` for OMPL's
             default (a fifth of the bounds' diagonal).
+        shortcut_attempts: random shortcuts the simplifier tries (>= 0).
     """
 
     time_limit: float = 1.0
@@ -98,6 +122,7 @@ class MotionParams:
     simplify: bool = True
     simplify_time: float = 0.5
     range: float | None = None
+    shortcut_attempts: int = 40
 
     def __post_init__(self) -> None:
         for name in ("time_limit", "resolution"):
@@ -113,6 +138,9 @@ class MotionParams:
             raise InputError(f"MotionParams.seed must be >= 0, got {self.seed}")
         if self.range is not None and (not math.isfinite(self.range) or self.range <= 0):
             raise InputError(f"MotionParams.range must be positive or None, got {self.range!r}")
+        sa = self.shortcut_attempts
+        if isinstance(sa, bool) or not isinstance(sa, int | np.integer) or sa < 0:
+            raise InputError(f"MotionParams.shortcut_attempts must be an integer >= 0, got {sa!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,6 +238,9 @@ class MotionQuery:
         lower, upper: ``(n,)`` float joint bounds.
         params: planner settings (``None``: defaults).
         label: segment label reported in the result.
+        batch_checker_factory: optional picklable zero-argument callable returning the
+            batched validity function ``is_valid_batch(Q: (k, n) float) -> (k,) bool`` (the
+            same validity as ``checker_factory``'s, see :func:`plan_joint_motion`).
     """
 
     checker_factory: Callable[[], ValidityFn]
@@ -219,6 +250,7 @@ class MotionQuery:
     upper: np.ndarray
     params: MotionParams | None = None
     label: str = "segment"
+    batch_checker_factory: Callable[[], BatchValidityFn] | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -264,20 +296,58 @@ def _bounds(lower, upper, label: str) -> tuple[np.ndarray, np.ndarray]:
 # the counted, deadline-aware validity wrapper
 
 
-class _Checker:
-    """Wraps ``is_valid``: counts calls, enforces bounds and a deadline, captures exceptions."""
+def _bit_reversed(k: np.ndarray, bits: int) -> np.ndarray:
+    out = np.zeros_like(k)
+    for b in range(bits):
+        out |= ((k >> b) & 1) << (bits - 1 - b)
+    return out
 
-    def __init__(self, is_valid: ValidityFn, lower: np.ndarray, upper: np.ndarray, label: str):
+
+def _coarse_to_fine(m: int) -> np.ndarray:
+    """Indices ``1 .. m - 1`` ordered coarse to fine: every prefix is spread evenly over
+    ``[0, m]`` (the dyadic fractions 1/2, 1/4, 3/4, 1/8, ... of ``m``, rounded, repeats
+    dropped). ``(m - 1,)`` int64."""
+    if m <= 1:
+        return np.zeros(0, dtype=np.int64)
+    bits = max(1, math.ceil(math.log2(m)))
+    grid = 1 << bits  # >= m: the rounded grid hits every index
+    k = _bit_reversed(np.arange(1, grid, dtype=np.int64), bits)
+    idx = (2 * k * m + grid) // (2 * grid)  # round(k * m / grid), halves up
+    idx = idx[(idx > 0) & (idx < m)]
+    _, first = np.unique(idx, return_index=True)
+    return idx[np.sort(first)]
+
+
+class _Checker:
+    """Wraps ``is_valid`` (and ``is_valid_batch``): counts checked states, enforces a deadline,
+    turns exceptions into :class:`LowLevelError` naming the segment, checks straight pieces.
+
+    Inside OMPL's callbacks nothing may raise into C++: the first error is kept in ``error``
+    (re-raised by :meth:`raise_if_failed`) and every later query answers ``False``.
+    """
+
+    def __init__(
+        self,
+        is_valid: ValidityFn,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        label: str,
+        is_valid_batch: BatchValidityFn | None = None,
+        resolution: float = 0.02,
+    ):
         self.is_valid = is_valid
+        self.is_valid_batch = is_valid_batch
         self.lower = lower
         self.upper = upper
         self.n = len(lower)
         self.label = label
+        self.resolution = float(resolution)
         self.calls = 0
         self.deadline = math.inf
-        self.error: BaseException | None = None
-        self.error_q: np.ndarray | None = None
+        self.error: LowLevelError | None = None
+        self._orders: dict[int, np.ndarray] = {}
 
+    # --- single states and stacks ---------------------------------------------------------
     def __call__(self, q: np.ndarray) -> bool:
         """Validity of ``q`` (no deadline); exceptions of ``is_valid`` become LowLevelError."""
         self.calls += 1
@@ -294,67 +364,269 @@ class _Checker:
             return False
         return self(q)
 
+    def all_valid(self, Q: np.ndarray) -> bool:
+        """Whether every row of ``Q`` ``(k, n)`` is valid (rows in checking order; no deadline).
+
+        One ``is_valid_batch`` call when there is one, else ``is_valid`` row by row up to the
+        first invalid row.
+        """
+        if len(Q) == 0:
+            return True
+        if self.is_valid_batch is None:
+            return all(self(q) for q in Q)
+        self.calls += len(Q)
+        try:
+            ok = np.asarray(self.is_valid_batch(Q))
+        except Exception as exc:
+            raise LowLevelError(
+                f"{self.label}: is_valid_batch raised {type(exc).__name__}: {exc} for "
+                f"{len(Q)} states from q={Q[0].tolist()}"
+            ) from exc
+        if ok.shape != (len(Q),):
+            raise LowLevelError(
+                f"{self.label}: is_valid_batch must return ({len(Q)},) flags for a "
+                f"({len(Q)}, {self.n}) stack, got shape {ok.shape}"
+            )
+        return bool(ok.all())
+
+    # --- straight pieces --------------------------------------------------------------------
+    def _order(self, m: int) -> np.ndarray:
+        order = self._orders.get(m)
+        if order is None:
+            order = self._orders[m] = _coarse_to_fine(m)
+        return order
+
+    def segment_valid(
+        self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
+    ) -> bool:
+        """Whether the straight piece ``qa -> qb`` is valid every ``resolution``.
+
+        The states are ``qa + (qb - qa) * j / m`` with ``m = max(1, ceil(|qb - qa| /
+        resolution))`` (those of :func:`lowlevel.trajectory.densify`): ``j = 1 .. m - 1``,
+        plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
+        to fine; with a batched checker in two calls (:data:`COARSE_STATES` evenly spread
+        states, then the rest). ``False`` once the deadline has passed.
+        """
+        if self.stopped():
+            return False
+        delta = qb - qa
+        m = max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
+        parts = [self._order(m)]
+        if start:
+            parts.insert(0, np.zeros(1, dtype=np.int64))
+        if end:
+            parts.insert(0, np.full(1, m, dtype=np.int64))
+        j = np.concatenate(parts) if len(parts) > 1 else parts[0]
+        if len(j) == 0:
+            return True
+        states = qa + (j / m)[:, None] * delta
+        if self.is_valid_batch is None:
+            return all(self.timed(q) for q in states)
+        k = COARSE_STATES
+        if len(states) <= k:
+            return self.all_valid(states)
+        return self.all_valid(states[:k]) and not self.stopped() and self.all_valid(states[k:])
+
+    # --- OMPL -------------------------------------------------------------------------------
     def ompl_callback(self, space) -> Callable[[object], bool]:
         """The OMPL state-validity callback for states of ``space``.
 
-        It never raises into C++: the first exception of ``is_valid`` is kept (and re-raised
-        by :meth:`raise_if_failed`) and every later call answers ``False``. Bounds are checked
-        with OMPL's own ``satisfiesBounds`` (a C++ call, far cheaper than numpy on 7 values).
+        Bounds are checked with OMPL's own ``satisfiesBounds`` (a C++ call, far cheaper than
+        numpy on 7 values).
         """
         n = self.n
         clock = time.perf_counter
         satisfies_bounds = space.satisfiesBounds
-        is_valid = self.is_valid
 
         def callback(state) -> bool:
             if self.error is not None or clock() >= self.deadline:
                 return False
             if not satisfies_bounds(state):
                 return False
-            q = np.array(state[0:n])
-            self.calls += 1
             try:
-                return bool(is_valid(q))
-            except Exception as exc:
-                self.error, self.error_q = exc, q
+                return self(np.array(state[0:n]))
+            except LowLevelError as exc:
+                self.error = exc
                 return False
 
         return callback
+
+    def ompl_motion_validator(self, space, si):
+        """An ``ompl.base.MotionValidator`` checking edges with :meth:`segment_valid`."""
+        from ompl import base as ob
+
+        n = self.n
+        satisfies_bounds = space.satisfiesBounds
+        checker = self
+
+        class _Validator(ob.MotionValidator):
+            def checkMotion(self, s1, s2) -> bool:  # noqa: N802 - OMPL's name
+                if checker.error is not None or not satisfies_bounds(s2):
+                    return False
+                try:
+                    return checker.segment_valid(np.array(s1[0:n]), np.array(s2[0:n]))
+                except LowLevelError as exc:
+                    checker.error = exc
+                    return False
+
+        return _Validator(si)
 
     def stopped(self) -> bool:
         return self.error is not None or time.perf_counter() >= self.deadline
 
     def raise_if_failed(self) -> None:
         if self.error is not None:
-            exc = self.error
-            raise LowLevelError(
-                f"{self.label}: is_valid raised {type(exc).__name__}: {exc} "
-                f"at q={self.error_q.tolist()}"
-            ) from exc
+            raise self.error
 
 
-def _coarse_to_fine(m: int) -> np.ndarray:
-    """Indices ``1 .. m - 1`` ordered so that coarse subdivisions come first (bisection order)."""
-    idx = np.arange(1, m)
-    lowbit = idx & -idx  # largest power of two dividing idx
-    return idx[np.argsort(-lowbit, kind="stable")]
-
-
-def _line_valid(check: Callable[[np.ndarray], bool], qa, qb, resolution: float) -> bool:
-    """Whether the interior of segment ``qa -> qb`` is valid every ``resolution``."""
-    pts = densify(np.stack([qa, qb]), resolution)
-    return all(check(pts[i]) for i in _coarse_to_fine(len(pts) - 1))
-
-
-def path_is_valid(is_valid: ValidityFn, waypoints: np.ndarray, resolution: float) -> bool:
+def path_is_valid(
+    is_valid: ValidityFn,
+    waypoints: np.ndarray,
+    resolution: float,
+    is_valid_batch: BatchValidityFn | None = None,
+) -> bool:
     """Whether every point of ``densify(waypoints, resolution)`` satisfies ``is_valid``.
 
     Args:
         is_valid: validity of one ``(n,)`` float joint vector.
         waypoints: ``(k, n)`` float path.
         resolution: maximum joint-space distance between two checked points (> 0).
+        is_valid_batch: optional batched validity ``(m, n) -> (m,) bool`` (the same validity);
+            when given, all points are checked in one call.
     """
-    return all(bool(is_valid(q)) for q in densify(waypoints, resolution))
+    states = densify(waypoints, resolution)
+    if is_valid_batch is None:
+        return all(bool(is_valid(q)) for q in states)
+    return bool(np.asarray(is_valid_batch(states)).all())
+
+
+def _recheck(check: _Checker, waypoints: np.ndarray) -> bool:
+    """The dense recheck of step 5 (every state of ``densify``), counted, errors named."""
+    return check.all_valid(densify(waypoints, check.resolution))
+
+
+# --------------------------------------------------------------------------------------------
+# simplification
+
+
+def _reduce_vertices(check: _Checker, path: np.ndarray, skip: tuple[int, int] | None) -> np.ndarray:
+    """Greedy vertex reduction: from each kept vertex jump to the farthest later vertex the
+    straight piece to which is valid. ``skip``: a vertex pair known to be blocked."""
+    k = len(path)
+    keep = [0]
+    i = 0
+    while i < k - 1:
+        j = k - 1
+        while j > i + 1:
+            if (i, j) != skip and check.segment_valid(path[i], path[j], end=False):
+                break
+            j -= 1
+        keep.append(j)
+        i = j
+    return path[keep]
+
+
+def _on_path(path: np.ndarray, cum: np.ndarray, s: float, snap: float, after: bool):
+    """The point at arc length ``s``: ``(point, is_vertex, index)``. A point within ``snap``
+    of a vertex is that vertex (``index`` its index); otherwise ``index`` is the vertex before
+    the point (``after=False``) or after it (``after=True``)."""
+    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2))
+    if s - cum[i] <= snap:
+        return path[i], True, i
+    if cum[i + 1] - s <= snap:
+        return path[i + 1], True, i + 1
+    t = (s - cum[i]) / (cum[i + 1] - cum[i])
+    return path[i] + t * (path[i + 1] - path[i]), False, i + 1 if after else i
+
+
+def _random_shortcuts(
+    check: _Checker, path: np.ndarray, attempts: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Shortcuts between two random points on the path (OMPL's partial shortcutting),
+    kept when the straight piece between them is valid and shorter."""
+    snap = check.resolution
+    for _ in range(attempts):
+        if len(path) < 3 or check.stopped():
+            break
+        cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
+        s0, s1 = np.sort(rng.uniform(0.0, cum[-1], 2))
+        p0, vertex0, i0 = _on_path(path, cum, s0, snap, after=False)
+        p1, vertex1, i1 = _on_path(path, cum, s1, snap, after=True)
+        if i1 - i0 < (2 if vertex0 and vertex1 else 1):
+            continue  # no vertex strictly between the two points: nothing to cut
+        along = float(
+            np.linalg.norm(path[i0] - p0) + (cum[i1] - cum[i0]) + np.linalg.norm(p1 - path[i1])
+        )
+        if float(np.linalg.norm(p1 - p0)) >= along - 1e-9:
+            continue
+        if not check.segment_valid(p0, p1, start=not vertex0, end=not vertex1):
+            continue
+        head = path[: i0 + 1] if vertex0 else np.vstack([path[: i0 + 1], p0])
+        tail = path[i1:] if vertex1 else np.vstack([p1, path[i1:]])
+        path = np.vstack([head, tail])
+    return path
+
+
+def _shortcut(
+    check: _Checker, path: np.ndarray, attempts: int, seed: int, ends_blocked: bool
+) -> np.ndarray:
+    skip = (0, len(path) - 1) if ends_blocked else None
+    path = _reduce_vertices(check, path, skip)
+    path = _random_shortcuts(check, path, attempts, np.random.default_rng(seed))
+    skip = (0, len(path) - 1) if ends_blocked else None
+    return _reduce_vertices(check, path, skip)
+
+
+def shortcut_path(
+    is_valid: ValidityFn,
+    waypoints: np.ndarray,
+    resolution: float,
+    attempts: int = 40,
+    seed: int = 0,
+    is_valid_batch: BatchValidityFn | None = None,
+    label: str = "path",
+) -> np.ndarray:
+    """Shorten a valid path by straight shortcuts, deterministically for a seed.
+
+    Greedy vertex reduction (from each kept vertex, the farthest later vertex reachable by a
+    valid straight piece), then ``attempts`` shortcuts between two random points on the path
+    (a ``numpy`` generator seeded with ``seed``), kept when valid and shorter, then vertex
+    reduction again. Every new straight piece is checked every ``resolution`` (see
+    :func:`plan_joint_motion`); the endpoints never move.
+
+    Args:
+        is_valid: validity of one ``(n,)`` float joint vector.
+        waypoints: ``(k, n)`` float, a path valid every ``resolution``.
+        resolution: joint-space distance between checked states (> 0).
+        attempts: random shortcuts to try (>= 0).
+        seed: seed of the shortcuts (>= 0).
+        is_valid_batch: optional batched validity ``(m, n) -> (m,) bool``.
+        label: name used in errors.
+
+    Returns:
+        ``(m, n)`` float64, ``2 <= m <= k`` + twice the accepted shortcuts; its length is at
+        most the input's.
+
+    Raises:
+        InputError: malformed waypoints or settings.
+        LowLevelError: a validity callable raised.
+    """
+    path = np.array(waypoints, dtype=np.float64)
+    if path.ndim != 2 or len(path) < 2 or path.shape[1] == 0:
+        raise InputError(f"{label}: waypoints must have shape (k >= 2, n), got {path.shape}")
+    if not np.all(np.isfinite(path)):
+        raise InputError(f"{label}: waypoints contain non-finite values")
+    if not isinstance(resolution, int | float) or not math.isfinite(resolution) or resolution <= 0:
+        raise InputError(f"{label}: resolution must be a positive number, got {resolution!r}")
+    if isinstance(attempts, bool) or not isinstance(attempts, int | np.integer) or attempts < 0:
+        raise InputError(f"{label}: attempts must be an integer >= 0, got {attempts!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise InputError(f"{label}: seed must be an integer >= 0, got {seed!r}")
+    n = path.shape[1]
+    check = _Checker(
+        is_valid, np.full(n, -np.inf), np.full(n, np.inf), label, is_valid_batch, resolution
+    )
+    return _shortcut(check, path, int(attempts), int(seed), ends_blocked=False)
 
 
 # --------------------------------------------------------------------------------------------
@@ -364,6 +636,13 @@ def path_is_valid(is_valid: ValidityFn, waypoints: np.ndarray, resolution: float
 def _ompl_seed(seed: int) -> int:
     """OMPL needs a seed in ``[1, 2**32)``; map ``seed >= 0`` onto it injectively for 2**32 - 1."""
     return int(seed) % (2**32 - 1) + 1
+
+
+def _endpoints_fixed(path: np.ndarray, q_start: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
+    """``path`` with its first and last rows set exactly to the query's endpoints."""
+    path = path.copy()
+    path[0], path[-1] = q_start, q_goal
+    return path
 
 
 def _rrtconnect(
@@ -381,8 +660,8 @@ def _rrtconnect(
     previous_level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_NONE)
     try:
-        # Seeding re-seeds OMPL's seed generator; every RNG created below (samplers, planner,
-        # simplifier) draws its seed from it, so construction order fixes the random streams.
+        # Seeding re-seeds OMPL's seed generator; every RNG created below (samplers, planner)
+        # draws its seed from it, so construction order fixes the random streams.
         ou.RNG.setSeed(_ompl_seed(params.seed))
         space = ob.RealVectorStateSpace(n)
         bounds = ob.RealVectorBounds(n)
@@ -394,8 +673,8 @@ def _rrtconnect(
         ss.setStateValidityChecker(check.ompl_callback(space))
         si = ss.getSpaceInformation()
         extent = space.getMaximumExtent()
-        # OMPL's discrete motion validator checks every fraction * extent along an edge.
         si.setStateValidityCheckingResolution(min(1.0, params.resolution / max(extent, 1e-12)))
+        si.setMotionValidator(check.ompl_motion_validator(space, si))
         start, goal = space.allocState(), space.allocState()
         start[0:n] = q_start.tolist()
         goal[0:n] = q_goal.tolist()
@@ -409,26 +688,17 @@ def _rrtconnect(
         status_name = str(status.getStatus().name)
         if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION:
             return None, None, status_name
-
-        path = og.PathGeometric(ss.getSolutionPath())
+        path = ss.getSolutionPath()
         raw = np.array([s[0:n] for s in path.getStates()], dtype=np.float64)
-        if not params.simplify or params.simplify_time <= 0.0:
-            return raw, None, status_name
-        check.deadline = time.perf_counter() + params.simplify_time
-        simplifier = ss.getPathSimplifier()
-        simplifier.simplify(path, ob.PlannerTerminationCondition(check.stopped))
-        check.raise_if_failed()
-        simplified = np.array([s[0:n] for s in path.getStates()], dtype=np.float64)
-        return raw, simplified, status_name
     finally:
         ou.setLogLevel(previous_level)
-
-
-def _endpoints_fixed(path: np.ndarray, q_start: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
-    """``path`` with its first and last rows set exactly to the query's endpoints."""
-    path = path.copy()
-    path[0], path[-1] = q_start, q_goal
-    return path
+    raw = _endpoints_fixed(raw, q_start, q_goal)
+    if not params.simplify or params.simplify_time <= 0.0:
+        return raw, None, status_name
+    check.deadline = time.perf_counter() + params.simplify_time
+    # the straight start -> goal piece was found blocked (or out of time) before planning
+    simplified = _shortcut(check, raw, params.shortcut_attempts, params.seed, ends_blocked=True)
+    return raw, simplified, status_name
 
 
 def plan_joint_motion(
@@ -439,6 +709,7 @@ def plan_joint_motion(
     upper: np.ndarray,
     params: MotionParams | None = None,
     label: str = "segment",
+    is_valid_batch: BatchValidityFn | None = None,
 ) -> JointPath | MotionFailure:
     """Plan a valid joint-space motion from ``q_start`` to ``q_goal``.
 
@@ -450,6 +721,11 @@ def plan_joint_motion(
         lower, upper: ``(n,)`` float joint bounds, ``lower <= upper``.
         params: settings (``None``: :class:`MotionParams` defaults).
         label: name of the segment, repeated in errors and results.
+        is_valid_batch: optional ``is_valid_batch(Q) -> (k,) bool`` for a ``(k, n)`` float
+            stack, the same validity as ``is_valid``; when given, straight pieces (edges,
+            shortcuts, the straight-line shortcut) and the dense recheck are checked with it.
+            Only ``all()`` of its answer is used, so it may stop at the first invalid state.
+            The result is the same as without it.
 
     Returns:
         A :class:`JointPath` or, if no motion was found within ``params.time_limit``, a
@@ -457,9 +733,10 @@ def plan_joint_motion(
 
     Raises:
         InputError: malformed vectors or bounds, or an endpoint outside the bounds.
-        LowLevelError: ``is_valid`` rejects ``q_start`` or ``q_goal``, or raises.
+        LowLevelError: ``is_valid`` rejects ``q_start`` or ``q_goal``, or a validity callable
+            raises or answers in the wrong shape.
     """
-    result = _plan(is_valid, q_start, q_goal, lower, upper, params, label, use_planner=True)
+    result = _plan(is_valid, q_start, q_goal, lower, upper, params, label, True, is_valid_batch)
     return cast(JointPath | MotionFailure, result)  # never None when the planner may run
 
 
@@ -472,6 +749,7 @@ def _plan(
     params: MotionParams | None,
     label: str,
     use_planner: bool,
+    is_valid_batch: BatchValidityFn | None = None,
 ) -> JointPath | MotionFailure | None:
     """:func:`plan_joint_motion`; with ``use_planner=False``, ``None`` where RRTConnect would run."""
     t0 = time.perf_counter()
@@ -479,10 +757,12 @@ def _plan(
     if not isinstance(params, MotionParams):
         raise InputError(f"{label}: params must be a MotionParams, got {type(params).__name__}")
     label = str(label)
+    if is_valid_batch is not None and not callable(is_valid_batch):
+        raise InputError(f"{label}: is_valid_batch must be callable or None")
     lower, upper = _bounds(lower, upper, label)
     q_start = _endpoint(q_start, "q_start", label, lower, upper)
     q_goal = _endpoint(q_goal, "q_goal", label, lower, upper)
-    check = _Checker(is_valid, lower, upper, label)
+    check = _Checker(is_valid, lower, upper, label, is_valid_batch, params.resolution)
 
     for name, q in (("q_start", q_start), ("q_goal", q_goal)):
         if not check(q):
@@ -491,7 +771,7 @@ def _plan(
             )
 
     check.deadline = t0 + params.time_limit
-    if _line_valid(check.timed, q_start, q_goal, params.resolution):
+    if check.segment_valid(q_start, q_goal, end=False):
         length = path_length(np.stack([q_start, q_goal]))
         return JointPath(
             np.stack([q_start, q_goal]),
@@ -522,7 +802,7 @@ def _plan(
 
     if simplified is not None:
         simplified = _endpoints_fixed(simplified, q_start, q_goal)
-        if path_is_valid(check, simplified, params.resolution):
+        if _recheck(check, simplified):
             return JointPath(
                 simplified,
                 time.perf_counter() - t0,
@@ -532,7 +812,7 @@ def _plan(
                 method="rrtconnect+simplify",
                 label=label,
             )
-    if not path_is_valid(check, raw, params.resolution):
+    if not _recheck(check, raw):
         return failure("the planner's path failed the dense validity recheck")
     return JointPath(
         raw,
@@ -549,9 +829,15 @@ def _plan(
 # several segments in parallel
 
 
-def _run_query(query: MotionQuery, is_valid: ValidityFn | None = None) -> JointPath | MotionFailure:
+def _run_query(
+    query: MotionQuery,
+    is_valid: ValidityFn | None = None,
+    is_valid_batch: BatchValidityFn | None = None,
+) -> JointPath | MotionFailure:
     if is_valid is None:
         is_valid = query.checker_factory()
+        if query.batch_checker_factory is not None:
+            is_valid_batch = query.batch_checker_factory()
     return plan_joint_motion(
         is_valid,
         query.q_start,
@@ -560,10 +846,13 @@ def _run_query(query: MotionQuery, is_valid: ValidityFn | None = None) -> JointP
         query.upper,
         params=query.params,
         label=query.label,
+        is_valid_batch=is_valid_batch,
     )
 
 
-def _straight_only(query: MotionQuery, is_valid: ValidityFn) -> JointPath | None:
+def _straight_only(
+    query: MotionQuery, is_valid: ValidityFn, is_valid_batch: BatchValidityFn | None
+) -> JointPath | None:
     """The query's result if the straight-line shortcut solves it (same result as planning)."""
     return _plan(
         is_valid,
@@ -573,7 +862,8 @@ def _straight_only(query: MotionQuery, is_valid: ValidityFn) -> JointPath | None
         query.upper,
         query.params,
         query.label,
-        use_planner=False,
+        False,
+        is_valid_batch,
     )
 
 
@@ -593,13 +883,18 @@ def _mp_context():
 class _FactoryCache:
     """Validity functions built in this process, one per factory object (per call only)."""
 
-    built: dict[int, tuple[object, ValidityFn]] = field(default_factory=dict)
+    built: dict[int, tuple[object, Callable]] = field(default_factory=dict)
 
-    def get(self, factory: Callable[[], ValidityFn]) -> ValidityFn:
+    def get(self, factory: Callable[[], Callable] | None) -> Callable | None:
+        if factory is None:
+            return None
         key = id(factory)
         if key not in self.built:
             self.built[key] = (factory, factory())  # keep the factory alive: ids stay unique
         return self.built[key][1]
+
+    def callables(self, query: MotionQuery) -> tuple[ValidityFn, BatchValidityFn | None]:
+        return self.get(query.checker_factory), self.get(query.batch_checker_factory)
 
 
 def plan_motions_parallel(
@@ -609,10 +904,10 @@ def plan_motions_parallel(
     """Plan several independent segments, in worker processes when that pays off.
 
     Each query is first tried with the straight-line shortcut in this process (its validity
-    function built once per distinct factory object); the queries that need RRTConnect go to
+    functions built once per distinct factory object); the queries that need RRTConnect go to
     a process pool (``forkserver``, else ``spawn``) when there are at least two of them and at
     least two workers, and run here otherwise. A pool costs about 0.2 s to start plus one
-    ``checker_factory()`` call per query in the workers.
+    ``checker_factory()`` (and ``batch_checker_factory()``) call per query in the workers.
 
     Worker processes import the factories' modules afresh, so the calling script must guard
     its entry point with ``if __name__ == "__main__":`` as usual for multiprocessing.
@@ -645,7 +940,7 @@ def plan_motions_parallel(
     results: list[JointPath | MotionFailure | None] = [None] * len(queries)
     pending: list[int] = []
     for i, q in enumerate(queries):
-        straight = _straight_only(q, cache.get(q.checker_factory))
+        straight = _straight_only(q, *cache.callables(q))
         if straight is not None:
             results[i] = straight
         else:
@@ -654,7 +949,7 @@ def plan_motions_parallel(
     workers = min(workers, len(pending))
     if workers < 2:
         for i in pending:
-            results[i] = _run_query(queries[i], cache.get(queries[i].checker_factory))
+            results[i] = _run_query(queries[i], *cache.callables(queries[i]))
         return results  # type: ignore[return-value]
 
     for i in pending:
@@ -663,7 +958,7 @@ def plan_motions_parallel(
         except Exception as exc:
             raise InputError(
                 f"{queries[i].label}: the query cannot be sent to a worker process (its "
-                f"checker_factory must be a module-level function or a partial of one): {exc}"
+                f"checker factories must be module-level functions or partials of them): {exc}"
             ) from None
     with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
         futures = {i: pool.submit(_run_query, queries[i]) for i in pending}

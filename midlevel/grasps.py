@@ -24,7 +24,8 @@ if TYPE_CHECKING:
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["Grasp", "GraspSet", "GraspParams", "plan_grasps"]
+__all__ = [
+    "points_inside","Grasp", "GraspSet", "GraspParams", "plan_grasps"]
 
 
 def _frozen(arr, dtype=np.float64) -> np.ndarray:
@@ -334,6 +335,33 @@ def _dedup(
     return np.asarray(kept, dtype=np.int64)
 
 
+def points_inside(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+    """``(p,)`` bool: which ``points`` ``(p, 3)`` lie inside the closed mesh ``(vertices, faces)``.
+
+    Generalised winding number: the sum over triangles of the signed solid angle they subtend
+    at the point (Van Oosterom and Strackee's formula) is ``4π`` inside and ``0`` outside a
+    closed, outward-oriented mesh; batched over points x triangles in chunks.
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]  # (f, 3, 3)
+    out = np.zeros(len(P), dtype=bool)
+    step = max(1, chunk // max(len(tri), 1))
+    for s in range(0, len(P), step):
+        d = tri[None] - P[s : s + step, None, None, :]  # (p, f, 3, 3)
+        a, b, c = d[:, :, 0], d[:, :, 1], d[:, :, 2]
+        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
+        num = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+        den = (
+            la * lb * lc
+            + np.einsum("pfi,pfi->pf", a, b) * lc
+            + np.einsum("pfi,pfi->pf", a, c) * lb
+            + np.einsum("pfi,pfi->pf", b, c) * la
+        )
+        winding = 2.0 * np.arctan2(num, den).sum(axis=1)
+        out[s : s + step] = np.abs(winding) > 2.0 * np.pi
+    return out
+
+
 def _hand_collides(
     T_object_tcp: np.ndarray,
     widths: np.ndarray,
@@ -349,7 +377,10 @@ def _hand_collides(
     box does not overlap is free. Only overlapping part poses go through fcl's narrow phase
     (boxes as solid primitives, other parts as BVH meshes), stopping at the first colliding
     part of a pose. fcl's mesh-mesh test reports crossing surfaces, not a part wholly inside
-    the object; that cannot happen to a grasp, whose fingers sit outside the contacted faces.
+    the object (a finger closing on an inner face of a concave object, e.g. under a handle), so
+    the poses fcl clears are also tested for containment: a convex part that crosses no surface
+    is wholly inside exactly when its centre is, so the centres of the parts (convex boxes or
+    hulls) go through one batched point-in-mesh test.
     """
     import fcl
 
@@ -414,6 +445,18 @@ def _hand_collides(
                 out[i] = True
                 hits[j] += 1
                 break
+    # containment: parts wholly inside the object (no surface crossing for fcl to see)
+    free = todo[~out[todo]]
+    if len(free):
+        rows = np.searchsorted(todo, free)
+        centres = np.array([p.vertices.mean(axis=0) for p in gripper.parts])  # (k, 3) part frames
+        cand = overlap[free]  # (f, k): only parts whose box overlaps the object's
+        T = T_parts[rows]  # (f, k, 4, 4)
+        pts = np.einsum("fkij,kj->fki", T[..., :3, :3], centres) + T[..., :3, 3]
+        fi, kj = np.nonzero(cand)
+        if len(fi):
+            inside = points_inside(pts[fi, kj], obj_vertices, obj_faces)
+            out[free[fi[inside]]] = True
     _log.debug("hand collision: %d poses, %d screened free, %d fcl calls", n, n - len(todo), calls)
     return out
 

@@ -37,7 +37,9 @@ Contact rules
 * Grasp width: at the start of every transfer the object's section between the finger pads
   (the part of the object inside ``|x| <= pad_width / 2``, ``|z| <= finger_length / 2`` of the
   TCP frame) must span the jaw width along ``y`` within :data:`WIDTH_MATCH_TOL` (3 mm), and
-  reach past neither pad by more than :data:`FINGER_PENETRATION_TOL` (1 mm); the width must
+  no point of the fingers' own geometry, shrunk by :data:`FINGER_PENETRATION_TOL` (1 mm), may
+  lie inside the object (crossing parity along lines of the jaw axis; material beyond a
+  finger, as in a concave object, is allowed when the finger sits in a gap); the width must
   match the plan's grasp width and stay constant while holding (0.5 mm).
 * Released objects (unless at their goal pose) must rest stably: either on the table (lowest
   point within :data:`SUPPORT_TOL` of ``table_z``) or on another body (one lies within
@@ -787,6 +789,36 @@ class _Scene:
 # --------------------------------------------------------------------------------------------
 # grasp width and stability
 # --------------------------------------------------------------------------------------------
+def _jaw_lines(
+    vertices: np.ndarray, faces: np.ndarray, T_object_tcp: np.ndarray, xz: np.ndarray
+) -> list[np.ndarray]:
+    """Sorted ``y`` of the crossings of the object's surface with the lines along the TCP jaw
+    axis through the points ``xz`` ``(g, 2)`` (TCP frame); one array per line."""
+    T = invert(T_object_tcp)
+    P = np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+    tri = P[np.asarray(faces)]  # (m, 3, 3)
+    xz = np.asarray(xz, dtype=np.float64).reshape(-1, 2) + np.array([1.234e-7, 2.345e-7])
+    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    near = (lo[:, 0] <= xz[:, 0].max()) & (hi[:, 0] >= xz[:, 0].min())
+    near &= (lo[:, 2] <= xz[:, 1].max()) & (hi[:, 2] >= xz[:, 1].min())
+    tri = tri[near]
+    if len(tri) == 0:
+        return [np.zeros(0) for _ in range(len(xz))]
+    a = tri[:, 0]
+    e1 = tri[:, 1] - a
+    e2 = tri[:, 2] - a
+    den = e1[:, 0] * e2[:, 2] - e2[:, 0] * e1[:, 2]
+    ok = np.abs(den) > 1e-14  # triangles seen edge-on along y cannot be hit by a y line
+    a, e1, e2, den = a[ok], e1[ok], e2[ok], den[ok]
+    dx = xz[:, :1] - a[None, :, 0]  # (g, m)
+    dz = xz[:, 1:] - a[None, :, 2]
+    u = (dx * e2[None, :, 2] - e2[None, :, 0] * dz) / den
+    v = (e1[None, :, 0] * dz - dx * e1[None, :, 2]) / den
+    hit = (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0)
+    y = a[None, :, 1] + u * e1[None, :, 1] + v * e2[None, :, 1]
+    return [np.sort(y[r][hit[r]]) for r in range(len(xz))]
+
+
 def _pad_section(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -794,40 +826,42 @@ def _pad_section(
     pad_width: float,
     pad_length: float,
     n: int = 9,
-) -> tuple[float, float] | None:
-    """``(y_min, y_max)`` in the TCP frame of the object's surface between the finger pads.
-
-    Rays along the jaw axis ``y`` through an ``n x n`` grid of the pad rectangle
-    (``|x| <= pad_width / 2``, ``|z| <= pad_length / 2``, edges included) are intersected
-    with the object's triangles; ``None`` when no ray meets the object.
-    """
-    T = invert(T_object_tcp)
-    P = np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
-    tri = P[np.asarray(faces)]  # (m, 3, 3)
+) -> list[np.ndarray] | None:
+    """Crossings of the object's surface with lines along the jaw axis through an ``n x n``
+    grid of the pad rectangle (``|x| <= pad_width / 2``, ``|z| <= pad_length / 2``), one sorted
+    array per line that meets the object; ``None`` when none does."""
     hx, hz = pad_width / 2.0, pad_length / 2.0
-    lo, hi = tri.min(axis=1), tri.max(axis=1)
-    near = (lo[:, 0] <= hx) & (hi[:, 0] >= -hx) & (lo[:, 2] <= hz) & (hi[:, 2] >= -hz)
-    tri = tri[near]
-    if len(tri) == 0:
-        return None
-    a = tri[:, 0]
-    e1 = tri[:, 1] - a
-    e2 = tri[:, 2] - a
-    den = e1[:, 0] * e2[:, 2] - e2[:, 0] * e1[:, 2]
-    ok = np.abs(den) > 1e-14  # triangles seen edge-on along y cannot be hit by a y ray
-    a, e1, e2, den = a[ok], e1[ok], e2[ok], den[ok]
-    gx, gz = np.meshgrid(np.linspace(-hx, hx, n), np.linspace(-hz, hz, n))
-    dx = gx.reshape(-1, 1) - a[None, :, 0]  # (g, m)
-    dz = gz.reshape(-1, 1) - a[None, :, 2]
-    u = (dx * e2[None, :, 2] - e2[None, :, 0] * dz) / den
-    v = (e1[None, :, 0] * dz - dx * e1[None, :, 2]) / den
-    eps = 1e-9
-    hit = (u >= -eps) & (v >= -eps) & (u + v <= 1.0 + eps)
-    if not np.any(hit):
-        return None
-    y = a[None, :, 1] + u * e1[None, :, 1] + v * e2[None, :, 1]
-    y = y[hit]
-    return float(y.min()), float(y.max())
+    gx, gz = np.meshgrid(np.linspace(-hx, hx, n) * 0.999, np.linspace(-hz, hz, n) * 0.999)
+    lines = _jaw_lines(vertices, faces, T_object_tcp, np.stack([gx.ravel(), gz.ravel()], 1))
+    lines = [ys for ys in lines if len(ys)]
+    return lines or None
+
+
+def _finger_penetration(vertices, faces, T_object_tcp, gripper, width: float, tol: float) -> float:
+    """How deep (m) the fingers, at ``width``, reach into the object: sample points of each
+    finger (its vertices and face centres, pulled ``tol`` towards the finger's centre) that lie
+    inside the object (crossing parity along the jaw axis), as their depth below the surface."""
+    deepest = 0.0
+    poses = gripper.part_poses(width)
+    for part, T in zip(gripper.parts, poses, strict=True):
+        if part.finger_sign == 0:
+            continue
+        V = np.asarray(part.vertices, dtype=np.float64)
+        pts = np.vstack([V, V[np.asarray(part.faces)].mean(axis=1)])
+        c = V.mean(axis=0)
+        d = c - pts
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        pts = pts + np.where(norm > tol, d / np.maximum(norm, 1e-12) * tol, d)
+        pts = pts @ T[:3, :3].T + T[:3, 3]  # TCP frame
+        for p, ys in zip(
+            pts, _jaw_lines(vertices, faces, T_object_tcp, pts[:, [0, 2]]), strict=True
+        ):
+            above = ys[ys > p[1]]
+            if len(above) % 2 == 1:
+                below = ys[ys < p[1]]
+                depth = min(above.min() - p[1], p[1] - below.max() if len(below) else np.inf)
+                deepest = max(deepest, float(depth) + tol)
+    return deepest
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> float:
@@ -1289,23 +1323,29 @@ class _Replayer:
         g = sc.robot.gripper
         w = float(wp.W[i])
         o = sc.objects[obj]
-        sect = _pad_section(o.vertices, o.faces, T_object_tcp, g.pad_width, g.finger_length)
-        if sect is None:
+        lines = _pad_section(o.vertices, o.faces, T_object_tcp, g.pad_width, g.finger_length)
+        if lines is None:
             c.add(seg, i, "grasp-width", f"no part of {obj} lies between the finger pads")
             return
-        y0, y1 = sect
-        extent = y1 - y0
-        pen = max(y1 - w / 2.0, -w / 2.0 - y0)
-        if pen > FINGER_PENETRATION_TOL:
+        # penetration: points of the real finger geometry inside the object
+        tol = FINGER_PENETRATION_TOL
+        pen = _finger_penetration(o.vertices, o.faces, T_object_tcp, g, w, tol)
+        if pen > 0.0:
             c.add(
                 seg,
                 i,
                 "grasp-width",
-                f"fingers penetrate {obj} by {1000 * pen:.1f} mm "
-                f"(object spans {1000 * extent:.1f} mm "
-                f"between the pads, jaw width {1000 * w:.1f} mm)",
+                f"fingers penetrate {obj} by {1000 * pen:.1f} mm (jaw width {1000 * w:.1f} mm)",
             )
-        elif extent < w - WIDTH_MATCH_TOL:
+            return
+        # contact: the surface between the pads reaches both pads
+        between = np.concatenate([ys[np.abs(ys) <= w / 2.0 + tol] for ys in lines])
+        if len(between) == 0:
+            c.add(seg, i, "grasp-width", f"no part of {obj} lies between the finger pads")
+            return
+        y0, y1 = float(between.min()), float(between.max())
+        extent = y1 - y0
+        if extent < w - WIDTH_MATCH_TOL:
             c.add(
                 seg,
                 i,

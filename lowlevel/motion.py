@@ -451,32 +451,44 @@ class _Checker:
 
         return callback
 
-    def ompl_motion_validator(self, space, si):
+    def ompl_motion_validator(self, si):
         """An ``ompl.base.MotionValidator`` checking edges with :meth:`segment_valid`."""
         from ompl import base as ob
 
         n = self.n
-        satisfies_bounds = space.satisfiesBounds
-        checker = self
+        edge_valid = self.edge_valid
 
         class _Validator(ob.MotionValidator):
             def checkMotion(self, s1, s2) -> bool:  # noqa: N802 - OMPL's name
-                if checker.error is not None or not satisfies_bounds(s2):
-                    return False
-                try:
-                    return checker.segment_valid(np.array(s1[0:n]), np.array(s2[0:n]))
-                except LowLevelError as exc:
-                    checker.error = exc
-                    return False
+                qa, qb = s1[0:n], s2[0:n]
+                # keep no OMPL object in this frame: a kept error's traceback would hold it
+                del self, s1, s2
+                return edge_valid(qa, qb)
 
         return _Validator(si)
+
+    def edge_valid(self, qa: list[float], qb: list[float]) -> bool:
+        """The motion validator's answer for the edge ``qa -> qb``; never raises."""
+        if self.error is not None:
+            return False
+        a, b = np.array(qa), np.array(qb)
+        if np.any(b < self.lower) or np.any(b > self.upper):
+            return False
+        try:
+            return self.segment_valid(a, b)
+        except LowLevelError as exc:
+            self.error = exc
+            return False
 
     def stopped(self) -> bool:
         return self.error is not None or time.perf_counter() >= self.deadline
 
     def raise_if_failed(self) -> None:
         if self.error is not None:
-            raise self.error
+            # forget it first: raised from here its traceback holds the OMPL objects, which
+            # hold the callbacks, which hold this checker (a cycle through C++ never freed)
+            exc, self.error = self.error, None
+            raise exc
 
 
 def path_is_valid(
@@ -674,7 +686,7 @@ def _rrtconnect(
         si = ss.getSpaceInformation()
         extent = space.getMaximumExtent()
         si.setStateValidityCheckingResolution(min(1.0, params.resolution / max(extent, 1e-12)))
-        si.setMotionValidator(check.ompl_motion_validator(space, si))
+        si.setMotionValidator(check.ompl_motion_validator(si))
         start, goal = space.allocState(), space.allocState()
         start[0:n] = q_start.tolist()
         goal[0:n] = q_goal.tolist()

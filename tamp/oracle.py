@@ -9,8 +9,8 @@ pose: the objects of ``state.placed`` stand at their goal poses and are obstacle
 a :class:`midlevel.regrasp.Infeasible` becomes :class:`tamp.attachment.Infeasible` with the same
 reason, stage and blockers.
 
-Objects that have not been moved yet are not obstacles here (their start poses are where a
-vision system saw them; the low-level motion planner avoids them).
+Objects that have not been moved yet are obstacles at their start poses (where a vision system
+saw them), but never blamed: the symbolic state says nothing about moving them out of the way.
 """
 
 from __future__ import annotations
@@ -111,7 +111,15 @@ class MidLevelOracle:
         base = dict(world.timings.get(name, {}))
         first = not any(c.action.args[0] == name for c in self._cache.values())
         goals = {p: world.scene.object(p).T_world_goal for p in placed}
-        obstacles = world.object_scene(goals) if goals else None
+        # the other objects are obstacles too: placed ones at their goals (a failure may blame
+        # them), the others where they still stand (the symbolic state cannot move them)
+        waiting = {
+            o: world.scene.object(o).T_world_start
+            for o in world.objects
+            if o != name and o not in goals
+        }
+        everything = {**goals, **waiting}
+        obstacles = world.object_scene(everything) if everything else None
         result = self._goal_overlap(name, spec.T_world_goal, goals)
         if result is None:
             try:

@@ -197,29 +197,6 @@ def _fact_json(fact: LearnedFact) -> dict:
     return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
 
 
-def _import_motion():
-    try:
-        from tamp.motion import plan_action_motion
-    except ModuleNotFoundError as exc:  # the low-level integration is not installed
-        if exc.name == "tamp.motion":
-            raise InputError(
-                "motion planning is not available (module tamp.motion is missing); "
-                "solve with motion=False (tamp solve --no-motion)"
-            ) from None
-        raise
-    return plan_action_motion
-
-
-def _import_validator():
-    try:
-        from tamp.validate import validate_plan
-    except ModuleNotFoundError as exc:
-        if exc.name == "tamp.validate":
-            return None
-        raise
-    return validate_plan
-
-
 def solve_task(
     task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
     motion: bool = True,
@@ -264,7 +241,9 @@ def solve_task(
     emit = on_event if on_event is not None else (lambda _msg: None)
     t_start = time.perf_counter()
     files = resolve_task(task)
-    plan_motion = _import_motion() if motion else None
+    from tamp.motion import plan_action_motion
+
+    plan_motion = plan_action_motion if motion else None
     problem = load_problem(files.domain, files.problem)
     scene = load_scene(files.scene)
     moved = geometric_objects(problem)
@@ -352,16 +331,11 @@ def solve_task(
         replay = json.loads(json.dumps(data))
 
     # --- validation of the plan as written -------------------------------------------------------
-    validation = None
-    validate = _import_validator()
+    from tamp.validate import validate_plan
+
     t0 = time.perf_counter()
-    if validate is not None:
-        validation = validate(replay)
-        emit(
-            f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)"
-        )
-    else:
-        emit("validation: skipped (module tamp.validate is missing)")
+    validation = validate_plan(replay)
+    emit(f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)")
     timings["validation_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     data["timings"] = timings

@@ -1,10 +1,11 @@
 ;; Packing three interlocking puzzle blocks into a tight box: the order matters.
 ;;
 ;; puzzle_l (an L-shaped block), puzzle_t (a T) and puzzle_z (a Z) fill the box together, each
-;; in its own slot. The slots interlock: the upper arm of puzzle_z, once it sits in slot_3,
-;; overhangs slot_2 and surrounds puzzle_t's goal pose there, so the gripper fingers can no
-;; longer reach down beside puzzle_t -- every grasp of puzzle_t at its goal collides with
-;; puzzle_z. puzzle_t must therefore go into the box BEFORE puzzle_z. Nothing in this file says
+;; in its own slot (geometry in scene.toml). puzzle_t lies flat in the middle slot and can only
+;; be grasped by fingers reaching down beside it; puzzle_z, standing on end in the next slot
+;; 15 mm away, leaves no room for a finger once it is there -- every grasp of puzzle_t at its
+;; goal then collides with puzzle_z. puzzle_t must therefore go into the box BEFORE puzzle_z.
+;; Nothing in this file says
 ;; so: when the planner first proposes puzzle_z before puzzle_t, the geometric check of
 ;; (pack puzzle_t slot_2) fails with puzzle_z as the blocker, the attachment loop learns
 ;; (after puzzle_z puzzle_t) ("puzzle_z only after puzzle_t") and replans.

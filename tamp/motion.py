@@ -15,7 +15,9 @@ For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPl
   the robot's links against the table, the obstacles and the other objects, self-collision,
   and the held object (attached at its grasp) or the resting object (as an obstacle). The
   straight joint line is tried first, its states (every ``resolution``) checked in one
-  batched collision query; only when it collides does the sampling planner run.
+  batched collision query; only when it collides does the sampling planner run, with the
+  batched checker (:meth:`~lowlevel.robot_collision.RobotCollisionChecker.is_valid_batch`,
+  stopping at the first colliding state) for its edges, shortcuts and dense recheck.
 
 The result is the action's ``"trajectory"`` dict of the plan file (see
 :mod:`tamp.plan_io`), time-parameterised with the URDF's joint velocity limits. Each entry of
@@ -25,10 +27,10 @@ its ``"segments"`` list holds ``from``, ``to`` (key pose indices), ``kind``
 ``"rrtconnect"``, ``"rrtconnect+simplify"``), ``n_validity_checks``,
 ``length_before_simplify`` and ``length_after_simplify`` (joint-space path lengths, rad).
 
-Determinism: the sampling planner is seeded per segment (``seed`` plus the segment index) and
-the path simplifier gets the planning budget again, so that it converges (rather than being
-cut short by the wall clock) on all but overloaded machines; the same inputs and seed then
-give the same trajectory.
+Determinism: the sampling planner and the path simplifier's shortcuts are seeded per segment
+(``seed`` plus the segment index); the simplifier's effort is a fixed number of attempts and
+its budget (the planning budget again) only a cap that a loaded machine does not reach, so the
+same inputs and seed give the same trajectory.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ import numpy as np
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik_path
-from lowlevel.motion import JointPath, MotionParams, plan_joint_motion
+from lowlevel.motion import JointPath, MotionParams, coarse_to_fine, plan_joint_motion
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.trajectory import densify, time_parameterize
 from lowlevel.transform import invert
@@ -249,6 +251,9 @@ def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer
     def is_valid(q):
         return checker.is_valid(q, width, attached=body)
 
+    def is_valid_batch(Q):  # only all() is used: stop at the first colliding state
+        return checker.is_valid_batch(Q, width, attached=body, stop_at_first=True)
+
     t0 = time.perf_counter()
     result = _straight(robot, checker, a.q, b.q, width, body, s.resolution, name, t0)
     if result is None:
@@ -259,7 +264,14 @@ def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer
             simplify_time=s.time_limit,
         )
         result = plan_joint_motion(
-            is_valid, a.q, b.q, robot.q_lower, robot.q_upper, params, label=name
+            is_valid,
+            a.q,
+            b.q,
+            robot.q_lower,
+            robot.q_upper,
+            params,
+            label=name,
+            is_valid_batch=is_valid_batch,
         )
     if not isinstance(result, JointPath):
         raise LowLevelError(f"{name}: no collision-free motion ({result.reason})")
@@ -278,12 +290,15 @@ def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer
 def _straight(robot, checker, q_a, q_b, width, body, resolution, name, t0) -> JointPath | None:
     """The straight joint-space segment ``q_a -> q_b`` if every state on it, checked every
     ``resolution`` (ends included), is within the limits and collision-free: one
-    ``is_valid_batch`` call. ``None`` otherwise (the planner then takes over and reports
-    invalid ends). Gives the same path as the planner's own straight-line shortcut."""
+    ``is_valid_batch`` call over the states in coarse-to-fine order, stopping at the first
+    collision. ``None`` otherwise (the planner then takes over and reports invalid ends).
+    Gives the same path as the planner's own straight-line shortcut."""
     line = densify(np.stack([q_a, q_b]), resolution)
     if not np.all(robot.within_limits(line)):
         return None
-    if not checker.is_valid_batch(line, width, attached=body).all():
+    m = len(line) - 1
+    order = np.concatenate(([0, m], coarse_to_fine(m)))
+    if not checker.is_valid_batch(line[order], width, attached=body, stop_at_first=True).all():
         return None
     length = float(np.linalg.norm(np.asarray(q_b) - np.asarray(q_a)))
     return JointPath(

@@ -50,6 +50,7 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform, rpy_to_matrix
+from midlevel.regrasp import RegraspSpot
 
 __all__ = [
     "PoseSpec",
@@ -127,14 +128,6 @@ class ObjectSpec:
     T_world_start: np.ndarray
     T_world_goal: np.ndarray | None
     backward: np.ndarray
-
-
-@dataclass(frozen=True)
-class RegraspSpot:
-    """A table position ``(x, y)`` (m) and yaw (rad) where intermediate placements may be made."""
-
-    xy: tuple[float, float]
-    yaw: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams
 from midlevel.gripper import Gripper, get_gripper
 from midlevel.objects import ObjectModel, load_object
-from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
+from midlevel.regrasp import RegraspParams, RegraspSolver
 from tamp.scene import Scene
 
 __all__ = ["World", "build_world", "gripper_tool"]
@@ -82,7 +82,7 @@ class World:
             t2 = time.perf_counter()
             self.cache_hits[name] = hit_g and hit_p
             self.timings[name] = {"grasps_s": t1 - t0, "placements_s": t2 - t1}
-            spots = [RegraspSpot(tuple(s.xy), s.yaw) for s in self.scene.regrasp]
+            spots = list(self.scene.regrasp)
             self._solvers[name] = RegraspSolver(
                 obj,
                 self.gripper,

@@ -4,3 +4,17 @@
 #: Benchmark modules under :mod:`tamp.bench`, in the order ``tamp bench --help`` lists them;
 #: a module that does not exist (yet) is skipped.
 BENCHMARKS = ("midlevel", "ik", "tasks", "motion", "regrasp")
+
+
+def write_rows(path, rows) -> None:
+    """Write benchmark ``rows`` (a list of dicts) as JSON to ``path`` (parents created) and
+    say so on stdout; nothing when ``path`` is ``None``."""
+    if not path:
+        return
+    import json
+    from pathlib import Path
+
+    out = Path(path).expanduser()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=1))
+    print(f"wrote {out}")

@@ -8,9 +8,9 @@ grasp planner and by the placement planner with grasp association (table only), 
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
+
+from tamp.bench import write_rows
 
 __all__ = ["add_arguments", "run", "bench_object"]
 
@@ -81,9 +81,5 @@ def run(args: argparse.Namespace) -> int:
     if timed:
         total = [r["grasps_s"] + r["placements_s"] for r in timed]
         print(f"total per object: mean {sum(total) / len(total):.3f} s, max {max(total):.3f} s")
-    if args.json:
-        out = Path(args.json).expanduser()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(rows, indent=1))
-        print(f"wrote {out}")
+    write_rows(args.json, rows)
     return 0 if len(timed) == len(rows) else 1

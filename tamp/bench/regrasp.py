@@ -25,12 +25,12 @@ and are not timed.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
+
+from tamp.bench import write_rows
 
 __all__ = [
     "PAPER_OBJECTS",
@@ -287,9 +287,5 @@ def run(args: argparse.Namespace) -> int:
     if warm:
         n_ok = sum(r["total_s"] < TARGET_WARM_S for r in warm)
         print(f"warm: {n_ok}/{len(warm)} objects under the {TARGET_WARM_S * 1000:g} ms target")
-    if args.json:
-        out = Path(args.json).expanduser()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(rows, indent=1))
-        print(f"wrote {out}")
+    write_rows(args.json, rows)
     return 0 if all("error" not in r for r in rows) else 1

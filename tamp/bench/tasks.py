@@ -16,12 +16,13 @@ stages, summed over every query of that object, rejected ones included), ``motio
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from tamp.bench import write_rows
 
 __all__ = ["add_arguments", "run", "bench_task", "packing_task", "TABLE_KEYS"]
 
@@ -220,9 +221,5 @@ def run(args: argparse.Namespace) -> int:
         if per_task:
             text = ", ".join(f"{k} {v:.1f} s" for k, v in per_task.items())
             print(f"{cache}: per task (mid-level + motion + symbolic): {text}")
-    if args.json:
-        out = Path(args.json).expanduser()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(rows, indent=1))
-        print(f"wrote {out}")
+    write_rows(args.json, rows)
     return 0 if all("error" not in r for r in rows) else 1

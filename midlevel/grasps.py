@@ -342,8 +342,13 @@ def points_inside(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, c
     at the point (Van Oosterom and Strackee's formula) is ``4π`` inside and ``0`` outside a
     closed, outward-oriented mesh; batched over points x triangles in chunks.
     """
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]  # (f, 3, 3)
+    P_all = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    V = np.asarray(vertices, dtype=np.float64)
+    tri = V[np.asarray(faces, dtype=np.int64)]  # (f, 3, 3)
+    result = np.zeros(len(P_all), dtype=bool)
+    # only points inside the mesh's bounding box can be inside the mesh
+    in_box = np.all((P_all >= V.min(axis=0)) & (P_all <= V.max(axis=0)), axis=1)
+    P = P_all[in_box]
     out = np.zeros(len(P), dtype=bool)
     step = max(1, chunk // max(len(tri), 1))
     for s in range(0, len(P), step):
@@ -359,7 +364,8 @@ def points_inside(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, c
         )
         winding = 2.0 * np.arctan2(num, den).sum(axis=1)
         out[s : s + step] = np.abs(winding) > 2.0 * np.pi
-    return out
+    result[in_box] = out
+    return result
 
 
 def _hand_collides(

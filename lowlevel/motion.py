@@ -49,6 +49,7 @@ processes; validity callables are then built in the workers from picklable facto
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing
 import os
@@ -72,6 +73,7 @@ __all__ = [
     "MotionParams",
     "MotionQuery",
     "ValidityFn",
+    "coarse_to_fine",
     "path_is_valid",
     "plan_joint_motion",
     "plan_motions_parallel",
@@ -87,9 +89,11 @@ BatchValidityFn = Callable[[np.ndarray], np.ndarray]
 #: further out is an input error.
 BOUNDS_TOLERANCE = 1e-9
 
-#: States of a straight piece checked in the first batched stage (evenly spread, the piece's
-#: end included); the remaining states follow in a second call only if these are valid.
-COARSE_STATES = 4
+#: With a batched checker, the states of a straight piece (the end first, then coarse to
+#: fine) are checked in stages: the first ``STAGES[0]`` states in one call, then up to
+#: ``STAGES[1]`` states in all, and so on, the rest in a last call; each stage only if the
+#: previous ones were valid, so a colliding piece usually costs only its first stages.
+STAGES = (4, 24)
 
 
 @dataclass(frozen=True)
@@ -122,7 +126,7 @@ class MotionParams:
     simplify: bool = True
     simplify_time: float = 0.5
     range: float | None = None
-    shortcut_attempts: int = 40
+    shortcut_attempts: int = 15
 
     def __post_init__(self) -> None:
         for name in ("time_limit", "resolution"):
@@ -303,19 +307,28 @@ def _bit_reversed(k: np.ndarray, bits: int) -> np.ndarray:
     return out
 
 
-def _coarse_to_fine(m: int) -> np.ndarray:
+@functools.lru_cache(maxsize=1024)
+def coarse_to_fine(m: int) -> np.ndarray:
     """Indices ``1 .. m - 1`` ordered coarse to fine: every prefix is spread evenly over
     ``[0, m]`` (the dyadic fractions 1/2, 1/4, 3/4, 1/8, ... of ``m``, rounded, repeats
-    dropped). ``(m - 1,)`` int64."""
+    dropped). ``(m - 1,)`` int64, read-only (the result is cached).
+
+    Checking the states of a straight piece in this order finds a collision after few checks.
+    """
+    m = int(m)
     if m <= 1:
-        return np.zeros(0, dtype=np.int64)
+        out = np.zeros(0, dtype=np.int64)
+        out.setflags(write=False)
+        return out
     bits = max(1, math.ceil(math.log2(m)))
     grid = 1 << bits  # >= m: the rounded grid hits every index
     k = _bit_reversed(np.arange(1, grid, dtype=np.int64), bits)
     idx = (2 * k * m + grid) // (2 * grid)  # round(k * m / grid), halves up
     idx = idx[(idx > 0) & (idx < m)]
     _, first = np.unique(idx, return_index=True)
-    return idx[np.sort(first)]
+    out = idx[np.sort(first)]
+    out.setflags(write=False)
+    return out
 
 
 class _Checker:
@@ -345,7 +358,6 @@ class _Checker:
         self.calls = 0
         self.deadline = math.inf
         self.error: LowLevelError | None = None
-        self._orders: dict[int, np.ndarray] = {}
 
     # --- single states and stacks ---------------------------------------------------------
     def __call__(self, q: np.ndarray) -> bool:
@@ -390,12 +402,6 @@ class _Checker:
         return bool(ok.all())
 
     # --- straight pieces --------------------------------------------------------------------
-    def _order(self, m: int) -> np.ndarray:
-        order = self._orders.get(m)
-        if order is None:
-            order = self._orders[m] = _coarse_to_fine(m)
-        return order
-
     def segment_valid(
         self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
     ) -> bool:
@@ -404,14 +410,14 @@ class _Checker:
         The states are ``qa + (qb - qa) * j / m`` with ``m = max(1, ceil(|qb - qa| /
         resolution))`` (those of :func:`lowlevel.trajectory.densify`): ``j = 1 .. m - 1``,
         plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
-        to fine; with a batched checker in two calls (:data:`COARSE_STATES` evenly spread
-        states, then the rest). ``False`` once the deadline has passed.
+        to fine; with a batched checker in stages (:data:`STAGES`). ``False`` once the deadline
+        has passed.
         """
         if self.stopped():
             return False
         delta = qb - qa
         m = max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
-        parts = [self._order(m)]
+        parts = [coarse_to_fine(m)]
         if start:
             parts.insert(0, np.zeros(1, dtype=np.int64))
         if end:
@@ -422,10 +428,18 @@ class _Checker:
         states = qa + (j / m)[:, None] * delta
         if self.is_valid_batch is None:
             return all(self.timed(q) for q in states)
-        k = COARSE_STATES
-        if len(states) <= k:
-            return self.all_valid(states)
-        return self.all_valid(states[:k]) and not self.stopped() and self.all_valid(states[k:])
+        done = 0
+        for end_ in (*STAGES, len(states)):
+            if end_ <= done:
+                continue
+            if done and self.stopped():
+                return False
+            if not self.all_valid(states[done:end_]):
+                return False
+            done = end_
+            if done >= len(states):
+                break
+        return True
 
     # --- OMPL -------------------------------------------------------------------------------
     def ompl_callback(self, space) -> Callable[[object], bool]:
@@ -593,7 +607,7 @@ def shortcut_path(
     is_valid: ValidityFn,
     waypoints: np.ndarray,
     resolution: float,
-    attempts: int = 40,
+    attempts: int = 15,
     seed: int = 0,
     is_valid_batch: BatchValidityFn | None = None,
     label: str = "path",

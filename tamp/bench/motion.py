@@ -15,8 +15,10 @@ Per source: the median and 95th percentile of the planning time per segment, the
 in joint space before and after simplification, and how many segments needed the sampling
 planner. The collision checker (robot + held cube vs the cluttered scene, and the robot vs
 each shipped scene) is timed with single :meth:`~lowlevel.robot_collision.
-RobotCollisionChecker.is_valid` calls (the path OMPL's callback takes) and with
-:meth:`~lowlevel.robot_collision.RobotCollisionChecker.is_valid_batch`.
+RobotCollisionChecker.is_valid` calls (OMPL's state-validity callback), with
+:meth:`~lowlevel.robot_collision.RobotCollisionChecker.is_valid_batch` on all configurations
+at once, and as the planner's motion validator uses it (``edges``: the states of straight
+pieces, ``EDGE_STATES`` per call, stopping at the first collision).
 
 Targets: median planning time below 50 ms per free segment of the paper's tasks, at least
 20,000 collision checks per second.
@@ -46,6 +48,7 @@ TARGET_MEDIAN_S = 0.05
 TARGET_CHECKS_PER_S = 20_000.0
 CUBE_SIZE = 0.03  # m, the resting / held cube of the random queries
 OPEN = 0.08  # m, the Panda's jaws fully open
+EDGE_STATES = 24  # states per batched call in the "edges" collision figure
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -225,6 +228,16 @@ def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list
     single = _rate(lambda: [checker.is_valid(q, width, body) for q in Q[:m]], m)
     batch = _rate(lambda: checker.is_valid_batch(Q, width, body), n)
     valid = float(np.mean(checker.is_valid_batch(Q, width, body)))
+    # what the planner's edge checks do: the states of straight pieces between random
+    # configurations every 0.02 rad, EDGE_STATES at a time, with stop_at_first
+    E = _edge_states(Q, n)
+    edges = _rate(
+        lambda: [
+            checker.is_valid_batch(E[i : i + EDGE_STATES], width, body, stop_at_first=True)
+            for i in range(0, len(E), EDGE_STATES)
+        ],
+        len(E),
+    )
     return [
         {
             "kind": "checks",
@@ -235,8 +248,32 @@ def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list
             "n_checks": count,
             "valid_fraction": valid,
         }
-        for mode, rate, count in (("single", single, m), ("batch", batch, n))
+        for mode, rate, count in (
+            ("single", single, m),
+            ("batch", batch, n),
+            ("edges", edges, len(E)),
+        )
     ]
+
+
+def _edge_states(Q: np.ndarray, n: int) -> np.ndarray:
+    """About ``n`` states on straight pieces from each row of ``Q`` towards the next, 0.02 rad
+    apart, each piece's states in a row (at most 4 * EDGE_STATES per piece)."""
+    from lowlevel.trajectory import densify
+
+    out, total = [], 0
+    for a, b in zip(Q[:-1], Q[1:], strict=True):
+        piece = densify(
+            np.stack(
+                [a, a + (b - a) * min(1.0, 0.08 * EDGE_STATES / max(np.linalg.norm(b - a), 1e-9))]
+            ),
+            0.02,
+        )[1:]
+        out.append(piece)
+        total += len(piece)
+        if total >= n:
+            break
+    return np.concatenate(out)[:n]
 
 
 def summarize(rows: list[dict]) -> list[dict]:
@@ -330,7 +367,7 @@ def run(args: argparse.Namespace) -> int:
             f"\nplan segments: median {med * 1000:.1f} ms {verdict} the "
             f"{TARGET_MEDIAN_S * 1000:g} ms target"
         )
-    for mode in ("single", "batch"):
+    for mode in ("single", "batch", "edges"):
         worst = min(r["checks_per_s"] for r in checks if r["mode"] == mode)
         verdict = "meets" if worst >= TARGET_CHECKS_PER_S else "misses"
         print(

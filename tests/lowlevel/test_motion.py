@@ -11,8 +11,10 @@ from lowlevel.motion import (
     MotionFailure,
     MotionParams,
     MotionQuery,
+    coarse_to_fine,
     plan_joint_motion,
     plan_motions_parallel,
+    shortcut_path,
 )
 
 RES = 0.02  # the planner resolution used throughout (the MotionParams default)
@@ -286,3 +288,158 @@ def test_a_simplified_path_failing_the_dense_recheck_falls_back_to_the_raw_path(
     monkeypatch.setattr(motion, "_rrtconnect", lambda *args: (bad_raw, None, "EXACT"))
     res = plan_joint_motion(world, qs, qg, [-2, -2], [2, 2], label="broken")
     assert isinstance(res, MotionFailure) and "dense validity recheck" in res.reason
+
+
+# --------------------------------------------------------------------------------------------
+# batched validity, the simplifier
+
+
+class BatchBoxWorld(BoxWorld):
+    """BoxWorld with a vectorised ``batch`` method that records the stacks it is given."""
+
+    def __init__(self, boxes, stop_at_first=False):
+        super().__init__(boxes)
+        self.stop_at_first = stop_at_first
+        self.stacks = []
+
+    def batch(self, Q):
+        Q = np.asarray(Q)
+        self.stacks.append(Q.shape)
+        inside = np.all((Q[:, None] > self.boxes[:, 0]) & (Q[:, None] < self.boxes[:, 1]), axis=2)
+        ok = ~inside.any(axis=1)
+        if self.stop_at_first and not ok.all():
+            ok[int(np.flatnonzero(~ok)[0]) :] = False
+        return ok
+
+
+@pytest.mark.parametrize("stop_at_first", [False, True])
+def test_a_batched_checker_gives_the_same_motion(stop_at_first):
+    n = 7
+    boxes = wall_boxes(n)
+    qs, qg = endpoints(n)
+    for seed in (1, 4):
+        params = MotionParams(seed=seed)
+        single = plan_joint_motion(BoxWorld(boxes), qs, qg, *BOUNDS7, params)
+        world = BatchBoxWorld(boxes, stop_at_first)
+        batched = plan_joint_motion(world, qs, qg, *BOUNDS7, params, is_valid_batch=world.batch)
+        assert isinstance(single, JointPath) and isinstance(batched, JointPath)
+        assert batched.method == single.method == "rrtconnect+simplify"
+        np.testing.assert_array_equal(batched.waypoints, single.waypoints)
+        assert batched.length_before_simplify == single.length_before_simplify
+        # the batched run checked whole stacks of states (edges, shortcuts, the recheck) ...
+        assert len(world.stacks) > 0 and max(k for k, _ in world.stacks) > 10
+        assert all(m == n for _, m in world.stacks)
+        # ... at least the dense recheck of the result, in one call
+        assert (len(dense(batched.waypoints, RES)), n) in world.stacks
+        assert all(world(q) for q in dense(batched.waypoints, RES))
+
+
+def test_the_straight_line_is_one_batched_stage_sequence():
+    world = BatchBoxWorld(wall_boxes(7))
+    qs = np.array([-1.0, 1.5, 0.3, -0.2, 0.0, 0.5, 1.0])
+    qg = np.array([1.0, 1.6, -0.3, 0.2, 0.4, -0.5, 0.0])
+    res = plan_joint_motion(world, qs, qg, *BOUNDS7, is_valid_batch=world.batch)
+    assert isinstance(res, JointPath) and res.method == "straight"
+    m = math.ceil(np.linalg.norm(qg - qs) / RES)
+    # interior states only (the endpoints are checked with is_valid), in stages
+    assert sum(k for k, _ in world.stacks) == m - 1
+    assert res.n_validity_checks == 2 + m - 1
+    assert len(world.stacks) <= len(motion_module().STAGES) + 1
+
+
+def motion_module():
+    import lowlevel.motion as motion
+
+    return motion
+
+
+def test_batched_checker_errors_name_the_segment():
+    qs, qg = endpoints(2)
+    world = make_wall_world(2)
+
+    def wrong_shape(Q):
+        return np.ones((len(Q), 1), dtype=bool)
+
+    def broken(Q):
+        raise ValueError("batch model missing")
+
+    with pytest.raises(LowLevelError, match=r"seg: is_valid_batch must return \(\d+,\) flags"):
+        plan_joint_motion(world, qs, qg, [-2, -2], [2, 2], label="seg", is_valid_batch=wrong_shape)
+    with pytest.raises(LowLevelError, match=r"seg: is_valid_batch raised ValueError: batch model"):
+        plan_joint_motion(world, qs, qg, [-2, -2], [2, 2], label="seg", is_valid_batch=broken)
+    with pytest.raises(InputError, match=r"is_valid_batch must be callable"):
+        plan_joint_motion(world, qs, qg, [-2, -2], [2, 2], is_valid_batch=3)
+
+
+def test_the_simplifier_budget_is_only_a_cap():
+    """A fixed number of shortcut attempts: a larger simplify_time changes nothing."""
+    n = 7
+    world = make_wall_world(n)
+    qs, qg = endpoints(n)
+    a = plan_joint_motion(world, qs, qg, *BOUNDS7, MotionParams(seed=2, simplify_time=0.5))
+    b = plan_joint_motion(world, qs, qg, *BOUNDS7, MotionParams(seed=2, simplify_time=50.0))
+    np.testing.assert_array_equal(a.waypoints, b.waypoints)
+    assert a.n_validity_checks == b.n_validity_checks
+    raw = plan_joint_motion(world, qs, qg, *BOUNDS7, MotionParams(seed=2, simplify=False))
+    assert raw.length_after_simplify == a.length_before_simplify
+    assert a.length_after_simplify < a.length_before_simplify
+
+
+def test_shortcut_path_shortens_a_detour_and_stays_valid():
+    world = make_wall_world(2)
+    # a zigzag detour around the wall's end (q1 >= 1 at q0 = 0), every piece valid
+    detour = np.array(
+        [[-1.0, 0.0], [-1.2, 0.8], [-0.6, 1.6], [-0.2, 1.1], [0.3, 1.9], [0.9, 1.2], [1.0, 0.0]]
+    )
+    assert all(world(q) for q in dense(detour, RES))
+    length = np.sum(np.linalg.norm(np.diff(detour, axis=0), axis=1))
+    out = shortcut_path(world, detour, RES, attempts=30, seed=0)
+    again = shortcut_path(world, detour, RES, attempts=30, seed=0, is_valid_batch=batch_of(world))
+    np.testing.assert_array_equal(out, again)  # same seed, same path, batched or not
+    np.testing.assert_array_equal(out[0], detour[0])
+    np.testing.assert_array_equal(out[-1], detour[-1])
+    assert all(world(q) for q in dense(out, RES))
+    short = np.sum(np.linalg.norm(np.diff(out, axis=0), axis=1))
+    assert short < 0.85 * length
+    # no shorter than going over the wall's end: |(-1,0)->(0,1)| + |(0,1)->(1,0)|
+    assert short >= 2 * np.sqrt(2) - RES
+    # vertex reduction alone: in free space a polyline collapses to its two ends
+    free = np.array([[-1.0, -1.0], [-0.5, -1.5], [-0.3, -1.2], [-0.2, -1.9]])
+    np.testing.assert_array_equal(shortcut_path(world, free, RES, attempts=0), free[[0, -1]])
+    with pytest.raises(InputError, match=r"path: waypoints must have shape"):
+        shortcut_path(world, detour[:1], RES)
+    with pytest.raises(InputError, match=r"attempts must be an integer"):
+        shortcut_path(world, detour, RES, attempts=-1)
+
+
+def batch_of(world):
+    return lambda Q: np.array([world(q) for q in Q])
+
+
+def test_coarse_to_fine_visits_every_interior_index_spread_out():
+    for m in range(1, 130):
+        order = coarse_to_fine(m)
+        assert sorted(order.tolist()) == list(range(1, m))
+        if m >= 8:  # the first three states split the piece into quarters (rounded)
+            cuts = np.sort(np.concatenate(([0, m], order[:3])))
+            assert np.max(np.diff(cuts)) <= math.ceil(m / 4) + 1
+
+
+def test_parallel_planning_passes_the_batch_factory():
+    n = 7
+    qs, qg = endpoints(n)
+    factory = functools.partial(make_wall_world, n)
+    batch_factory = functools.partial(batch_world, n)
+    queries = [
+        MotionQuery(factory, qs, qg, *BOUNDS7, MotionParams(seed=s), f"b{s}", batch_factory)
+        for s in (1, 2)
+    ]
+    parallel = plan_motions_parallel(queries, n_workers=2)
+    world = make_wall_world(n)
+    for q, p in zip(queries, parallel, strict=True):
+        s = plan_joint_motion(world, q.q_start, q.q_goal, q.lower, q.upper, q.params, q.label)
+        np.testing.assert_array_equal(p.waypoints, s.waypoints)
+
+
+def batch_world(n):
+    return BatchBoxWorld(wall_boxes(n)).batch

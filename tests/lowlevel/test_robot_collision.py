@@ -194,3 +194,48 @@ def test_ur5_tool_parts_collide():
     )
     with pytest.raises(InputError):
         checker.is_valid_batch(np.zeros((2, 5)))
+
+
+def test_every_batch_size_and_a_moved_base_agree_with_brute_force():
+    """Small batches (pinocchio kinematics), large ones (numpy tree, oriented-box pruning),
+    a base away from the origin, a tilted half-space: all give the brute-force verdicts."""
+    robot = load_robot("panda", T_world_base=make_transform(None, [0.1, -0.05, 0.02]))
+    scene = obstacle_scene()
+    scene.add_halfspace("slope", normal=(0.3, 0.0, 1.0), offset=-0.35)
+    checker = RobotCollisionChecker(robot, scene)
+    held = AttachedBody(
+        "held", box_geometry([0.05, 0.08, 0.04]), make_transform(None, [0.0, 0.01, 0.03])
+    )
+    rng = np.random.default_rng(7)
+    Q = rng.uniform(robot.q_lower, robot.q_upper, size=(90, 7))
+    Q[:30] = robot.q_home + rng.normal(0.0, 0.4, size=(30, 7))  # mostly free, near home
+    Q = np.clip(Q, robot.q_lower, robot.q_upper)
+    width = 0.05
+    expected = np.array([not brute_force_pairs(robot, checker, scene, q, width, held) for q in Q])
+    assert expected.any() and not expected.all()
+    for size in (1, 3, 7, 90):
+        got = np.concatenate(
+            [checker.is_valid_batch(Q[i : i + size], width, held) for i in range(0, len(Q), size)]
+        )
+        np.testing.assert_array_equal(got, expected, err_msg=f"batches of {size}")
+    for q, ok in zip(Q[:20], expected[:20], strict=True):
+        assert checker.is_valid(q, width, held) == ok
+        assert checker.check(q, width, held).pairs == brute_force_pairs(
+            robot, checker, scene, q, width, held
+        )
+
+
+def test_stop_at_first_reports_the_rows_before_the_first_collision():
+    robot = load_robot("panda")
+    scene = obstacle_scene()
+    checker = RobotCollisionChecker(robot, scene)
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(robot.q_lower, robot.q_upper, size=(40, 7))
+    full = checker.is_valid_batch(Q, 0.04)
+    first = int(np.flatnonzero(~full)[0])
+    assert 0 < first < len(Q) - 1  # the seed gives a valid prefix and a collision inside
+    quick = checker.is_valid_batch(Q, 0.04, stop_at_first=True)
+    np.testing.assert_array_equal(quick[:first], full[:first])
+    assert not quick[first:].any()
+    free = Q[full]
+    assert checker.is_valid_batch(free, 0.04, stop_at_first=True).all()

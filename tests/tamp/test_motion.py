@@ -346,3 +346,24 @@ def test_plan_with_motion_passes_the_validator(flip):
     assert report.ok, report.summary()
     assert report.motion_checked
     assert report.n_states_checked > len(traj["q"])
+
+
+def test_batched_free_motion_matches_single_state_planning(robot, around_obstacle):
+    """The free segment (planned with the batched collision checker) is the motion that
+    plan_joint_motion finds with single-state checks only, for the same seed."""
+    from lowlevel.motion import MotionParams, plan_joint_motion
+
+    scene, q_a, q_b, traj = around_obstacle
+    s = MotionSettings(seed=3)
+    checker = RobotCollisionChecker(robot, with_cube(scene))
+    params = MotionParams(
+        time_limit=s.time_limit, seed=s.seed, resolution=s.resolution, simplify_time=s.time_limit
+    )
+    single = plan_joint_motion(
+        lambda q: checker.is_valid(q, OPEN), q_a, q_b, robot.q_lower, robot.q_upper, params
+    )
+    assert single.method == traj["segments"][0]["method"] == "rrtconnect+simplify"
+    np.testing.assert_array_equal(np.array(traj["q"]), single.waypoints)
+    assert traj["segments"][0]["length_after_simplify"] == pytest.approx(
+        single.length_after_simplify
+    )

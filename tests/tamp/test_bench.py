@@ -66,8 +66,10 @@ def test_bench_motion_rows(tmp_path, capsys):
     assert {(r["scene"], r["mode"]) for r in checks} == {
         ("cluttered", "single"),
         ("cluttered", "batch"),
+        ("cluttered", "edges"),
         ("puzzle_flip", "single"),
         ("puzzle_flip", "batch"),
+        ("puzzle_flip", "edges"),
     }
     for r in checks:
         assert r["checks_per_s"] > 0 and 0.0 <= r["valid_fraction"] <= 1.0

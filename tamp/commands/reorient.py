@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     solver = world.solver(args.object)
     result = solver.reorient(spec.T_world_start, spec.T_world_goal, spec.backward)
     if not result.ok:
-        raise MidLevelError(f"reorient {args.object}: {result.reason}")
+        raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
     data = world_json(world)
     action = action_json(f"reorient {args.object}", args.object, result)
     if args.motion:

@@ -254,12 +254,19 @@ def assembly_layout() -> dict[str, np.ndarray]:
 def assembly_directions() -> dict[str, np.ndarray]:
     """Unit insertion direction ``(3,)`` float of each block, in the assembly frame.
 
-    Every block goes in straight down (``-z``): the base onto the table, the middle block's
-    tongue into the base's slot (along ``x``), the top block's tongue into the middle block's
-    slot (along ``y``).
+    The base goes straight down onto the table (``-z``). The slots are cut through the whole
+    block (the base's along ``x``, the middle block's along ``y``) and open at the top, so a
+    tongue can enter its slot obliquely: the middle block slides in along ``x`` while going
+    down (``(1, 0, -1) / sqrt(2)``), the top block along ``-y`` while going down
+    (``(0, -1, -1) / sqrt(2)``). Each block touches the ones below only at the end of its
+    motion.
     """
-    down = np.array([0.0, 0.0, -1.0])
-    return {name: down.copy() for name in ASSEMBLY_ORDER}
+    r = 1.0 / np.sqrt(2.0)
+    return {
+        "interlock_base": np.array([0.0, 0.0, -1.0]),
+        "interlock_middle": np.array([r, 0.0, -r]),
+        "interlock_top": np.array([0.0, -r, -r]),
+    }
 
 
 def _capacitor() -> trimesh.Trimesh:

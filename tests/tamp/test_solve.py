@@ -129,6 +129,25 @@ def test_assembly_follows_the_structure(solved):
     assert not result.learned
 
 
+def test_assembly_blocks_go_in_along_their_assembly_directions(solved):
+    from midlevel.objects import assembly_directions
+
+    result, _ = solved["assembly"]
+    directions = assembly_directions()
+    meshes = {"block_base": "interlock_base", "block_middle": "interlock_middle",
+              "block_top": "interlock_top"}  # fmt: skip
+    oblique = 0
+    for action in result.plan_json["actions"]:
+        keys = action["keyposes"]
+        lower, place = keys[-4], keys[-3]
+        assert (lower["kind"], place["kind"]) == ("lower", "place")
+        motion = np.array(place["object_pose"])[:3, 3] - np.array(lower["object_pose"])[:3, 3]
+        d = directions[meshes[action["object"]]]
+        np.testing.assert_allclose(motion / np.linalg.norm(motion), d, atol=1e-3)
+        oblique += abs(d[2]) < 0.99
+    assert oblique == 2  # the middle and top blocks slide in obliquely
+
+
 def test_unsolvable_problem_ends_with_a_report(cache_dir):
     events = []
     result = solve_task(

@@ -26,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--checks", type=int, default=5000, help="collision checks to time (default 5000)"
     )
     parser.add_argument("--no-coal", action="store_true", help="skip the coal comparison")
+    parser.add_argument(
+        "--no-objects",
+        action="store_true",
+        help="skip the per-object regrasp-solver times (IK/CD at init, regrasp spots, goal, "
+        "graph search; the same rows as `tamp bench regrasp`)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
 
 
@@ -214,6 +220,15 @@ def run(args: argparse.Namespace) -> int:
     out.update(bench_collision(robot, args.checks, args.seed, coal=not args.no_coal))
     for key, value in out.items():
         print(f"{key}: {value}")
+    if not args.no_objects and args.robot == "panda":
+        from tamp.bench.regrasp import PAPER_OBJECTS, bench_object, make_task, print_table
+
+        print("\nregrasp solver per object (the paper's Table I columns), seconds:")
+        rows = []
+        for name in PAPER_OBJECTS:
+            rows.extend(bench_object(make_task(name, robot, 300, None, False)))
+        print_table(rows)
+        out["objects"] = rows
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -103,3 +103,15 @@ def test_bench_rejects_bad_sizes(capsys):
     assert "--queries" in capsys.readouterr().err
     assert main(["bench", "regrasp", "--objects", "no_such_object"]) == 2
     assert "no_such_object" in capsys.readouterr().err
+
+
+def test_bench_ik_figures(tmp_path, capsys):
+    out = tmp_path / "ik.json"
+    argv = ["bench", "ik", "--n", "300", "--checks", "100", "--no-coal", "--no-objects"]
+    assert main([*argv, "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["n_targets"] == 300
+    assert data["solves_per_s"] > 0 and data["checks_per_s"] > 0
+    assert 0.99 <= data["success_rate"] <= 1.0  # targets are FK of valid configurations
+    assert data["max_pos_err_m"] <= 1e-4 + 1e-12 and data["within_limits"] is True
+    assert "solves_per_s" in capsys.readouterr().out

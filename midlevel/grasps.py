@@ -24,8 +24,7 @@ if TYPE_CHECKING:
 
 _log = logging.getLogger(__name__)
 
-__all__ = [
-    "points_inside","Grasp", "GraspSet", "GraspParams", "plan_grasps"]
+__all__ = ["points_inside", "Grasp", "GraspSet", "GraspParams", "plan_grasps"]
 
 
 def _frozen(arr, dtype=np.float64) -> np.ndarray:
@@ -335,7 +334,9 @@ def _dedup(
     return np.asarray(kept, dtype=np.int64)
 
 
-def points_inside(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+def points_inside(
+    points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, chunk: int = 2_000_000
+) -> np.ndarray:
     """``(p,)`` bool: which ``points`` ``(p, 3)`` lie inside the closed mesh ``(vertices, faces)``.
 
     Generalised winding number: the sum over triangles of the signed solid angle they subtend

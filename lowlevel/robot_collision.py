@@ -410,7 +410,8 @@ class RobotCollisionChecker:
         self._self_b = np.array(pb, dtype=np.int64)
         self._scene_key: tuple | None = None
         self._layouts: dict[int, _Layout] = {}
-        # local bounds per attached geometry (several AttachedBody may share one geometry)
+        # local bounds per fcl geometry (scene bodies and attached bodies; a body that moves,
+        # or several AttachedBody sharing one geometry, reuse them)
         self._geometry_bounds: dict[int, tuple] = {}
         self._request = fcl.CollisionRequest()
 
@@ -435,7 +436,7 @@ class RobotCollisionChecker:
                 hs_n.append(n_w)
                 hs_d.append(d_local + n_w @ T[:3, 3])
                 continue
-            lo, hi = geometry_local_aabb(b.geometry)
+            lo, hi = self._local_bounds(b.geometry)
             if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
                 lo_w, hi_w = np.full(3, -np.inf), np.full(3, np.inf)
                 cw, hw = np.zeros(3), np.full(3, np.inf)
@@ -509,14 +510,18 @@ class RobotCollisionChecker:
         self._layouts[key] = layout
         return layout
 
-    def _attached_layout(self, attached: AttachedBody) -> _Layout:
-        bounds = self._geometry_bounds.get(id(attached.geometry))
-        if bounds is None or bounds[0] is not attached.geometry:
+    def _local_bounds(self, geometry) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` of ``geometry`` in its own frame, computed once per geometry."""
+        bounds = self._geometry_bounds.get(id(geometry))
+        if bounds is None or bounds[0] is not geometry:
             if len(self._geometry_bounds) > 64:
                 self._geometry_bounds.clear()
-            bounds = (attached.geometry, *geometry_local_aabb(attached.geometry))
-            self._geometry_bounds[id(attached.geometry)] = bounds
-        lo, hi = bounds[1], bounds[2]
+            bounds = (geometry, *geometry_local_aabb(geometry))
+            self._geometry_bounds[id(geometry)] = bounds
+        return bounds[1], bounds[2]
+
+    def _attached_layout(self, attached: AttachedBody) -> _Layout:
+        lo, hi = self._local_bounds(attached.geometry)
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             raise InputError(f"attached body {attached.name!r} must be bounded")
         touch = set(

@@ -35,7 +35,7 @@ from lowlevel.ik import IKParams, solve_ik, solve_ik_path
 from lowlevel.transform import invert, make_transform
 from midlevel.keyposes import KeyPose
 from midlevel.placements import Placement, associate_grasps_report, placement_at
-from midlevel.regrasp_graph import GraphPath, NodeGrasps, RegraspGraph
+from midlevel.regrasp_graph import NODE_ARRAY_FIELDS, GraphPath, NodeGrasps, RegraspGraph
 
 __all__ = [
     "RegraspParams",
@@ -196,21 +196,10 @@ def select_diverse(grasps, limit: int | None, pos_tol: float = 0.008, angle_tol:
     return np.sort(np.asarray(chosen, dtype=np.int64))
 
 
-_NODE_ARRAYS = (
-    "T_world_object",
-    "backward",
-    "grasp_ids",
-    "q_pregrasp",
-    "q_grasp",
-    "q_retract",
-    "T_world_tcp",
-)
-
-
 def _nodes_to_arrays(nodes: Sequence[NodeGrasps]) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {"count": np.array([len(nodes)])}
     for i, n in enumerate(nodes):
-        for attr in _NODE_ARRAYS:
+        for attr in NODE_ARRAY_FIELDS:
             out[f"{i}/{attr}"] = np.asarray(getattr(n, attr))
         out[f"{i}/meta"] = np.array([n.name, n.role])
         out[f"{i}/index"] = np.array([n.placement_index, n.position_index])
@@ -231,7 +220,7 @@ def _nodes_from_arrays(arrays) -> list[NodeGrasps]:
                 strict=True,
             )
         )
-        fields = {attr: arrays[f"{i}/{attr}"] for attr in _NODE_ARRAYS}
+        fields = {attr: arrays[f"{i}/{attr}"] for attr in NODE_ARRAY_FIELDS}
         nodes.append(
             NodeGrasps(
                 name=name,
@@ -298,6 +287,7 @@ class RegraspSolver:
         self.cache = cache
         self._digest: str | None = None
         self._node_cache: dict[tuple, NodeGrasps] = {}
+        self._checkers: dict[tuple, tuple] = {}
         self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
 
     # --- evaluation of one object pose ----------------------------------------------------------
@@ -391,12 +381,22 @@ class RegraspSolver:
             return np.zeros(0, dtype=bool)
         widths = np.asarray(self.grasps.widths[ids], dtype=np.float64)
         approach_w = self.approach_width(widths)
-        with_object = scene.copy()
-        with_object.add("__object__", self._object_geometry, T_wo)
-        checker_obj = RobotCollisionChecker(self.robot, with_object)
+        # one pair of checkers per scene: the world, and the world with the object resting
+        key = _scene_key(scene)
+        if key not in self._checkers:
+            if len(self._checkers) > 16:
+                self._checkers.clear()
+            with_object = scene.copy()
+            with_object.add("__object__", self._object_geometry, T_wo)
+            self._checkers[key] = (
+                with_object,
+                RobotCollisionChecker(self.robot, with_object),
+                RobotCollisionChecker(self.robot, scene),
+            )
+        with_object, checker_obj, checker = self._checkers[key]
+        with_object.set_pose("__object__", T_wo)
         ok = checker_obj.is_valid_batch(q_pre, approach_w)
-        ok &= checker_obj.is_valid_batch(q_grasp, approach_w)
-        checker = RobotCollisionChecker(self.robot, scene)
+        ok[ok] = checker_obj.is_valid_batch(q_grasp[ok], approach_w[ok])
         for i in np.flatnonzero(ok):
             held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
             ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)

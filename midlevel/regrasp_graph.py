@@ -33,6 +33,7 @@ import numpy as np
 
 __all__ = [
     "REGRASP_COST",
+    "NODE_ARRAY_FIELDS",
     "NodeGrasps",
     "GraphPath",
     "RegraspGraph",
@@ -40,6 +41,17 @@ __all__ = [
 ]
 
 REGRASP_COST = 100.0
+
+#: The array fields of :class:`NodeGrasps` (stored read-only; serialised by the cache).
+NODE_ARRAY_FIELDS = (
+    "T_world_object",
+    "backward",
+    "grasp_ids",
+    "q_pregrasp",
+    "q_grasp",
+    "q_retract",
+    "T_world_tcp",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,15 +86,7 @@ class NodeGrasps:
     position_index: int = -1
 
     def __post_init__(self) -> None:
-        for attr in (
-            "T_world_object",
-            "backward",
-            "grasp_ids",
-            "q_pregrasp",
-            "q_grasp",
-            "q_retract",
-            "T_world_tcp",
-        ):
+        for attr in NODE_ARRAY_FIELDS:
             arr = np.array(getattr(self, attr))
             arr.setflags(write=False)
             object.__setattr__(self, attr, arr)

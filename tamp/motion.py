@@ -117,7 +117,7 @@ def plan_keypose_motion(
     """
     s = settings or MotionSettings()
     geometry = mesh_geometry(object_vertices, object_faces)
-    free_checker = RobotCollisionChecker(robot, scene)
+    checkers = _Checkers(robot, scene, geometry, keyposes[0].T_world_object)
     Q: list[np.ndarray] = []
     W: list[float] = []
     H: list[bool] = []
@@ -144,14 +144,13 @@ def plan_keypose_motion(
         t0 = time.perf_counter()
         if (a.kind, b.kind) in CARTESIAN_PAIRS:
             path, widths = _cartesian(
-                robot, scene, geometry, a, b, grasps_in_object[transfer], s, name
+                robot, checkers, geometry, a, b, grasps_in_object[transfer], s, name
             )
             kind, stats = "cartesian", {}
         else:
             path, widths, stats = _free(
                 robot,
-                scene,
-                free_checker,
+                checkers,
                 geometry,
                 a,
                 b,
@@ -191,7 +190,26 @@ def plan_keypose_motion(
     }
 
 
-def _cartesian(robot, scene, geometry, a, b, T_object_tcp, s: MotionSettings, name: str):
+class _Checkers:
+    """The collision checkers of one action, built once: the world alone (the robot holding
+    the object, or not near it) and the world with the object resting where it is."""
+
+    def __init__(self, robot, scene: CollisionScene, geometry, T_world_object: np.ndarray):
+        self.scene = scene
+        self.free = RobotCollisionChecker(robot, scene)
+        self._with_object = scene.copy()
+        self._with_object.add("object", geometry, T_world_object)
+        self._resting = RobotCollisionChecker(robot, self._with_object)
+
+    def resting(self, T_world_object: np.ndarray) -> RobotCollisionChecker:
+        """The checker of the world with the object at ``T_world_object`` ``(4, 4)``."""
+        self._with_object.set_pose("object", T_world_object)
+        return self._resting
+
+
+def _cartesian(
+    robot, checkers: _Checkers, geometry, a, b, T_object_tcp, s: MotionSettings, name: str
+):
     """Straight TCP line from key pose ``a`` to ``b``: IK-tracked, continuous, checked."""
     T_a, T_b = robot.fk(a.q), robot.fk(b.q)
     dist = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
@@ -205,34 +223,36 @@ def _cartesian(robot, scene, geometry, a, b, T_object_tcp, s: MotionSettings, na
     width = b.gripper_width if held else max(a.gripper_width, b.gripper_width)
     widths = np.full(n, width)
     widths[0], widths[-1] = a.gripper_width, b.gripper_width
-    # the object's resting pose: where the grasp/place key pose has it
-    rest = a if a.kind in ("grasp", "place") else b
-    T_tcp_object = invert(T_object_tcp)
-    support = _support_bodies(scene, geometry, rest.T_world_object)
-    T_rest_tcp = robot.fk(rest.q)
+    inner = np.arange(1, n - 1)
     if held:
-        near = AttachedBody("object", geometry, T_tcp_object, allowed=support)
-        away = AttachedBody("object", geometry, T_tcp_object)
-        checker = RobotCollisionChecker(robot, scene)
-        for i in range(1, n - 1):
-            d = np.linalg.norm(robot.fk(Q[i])[:3, 3] - T_rest_tcp[:3, 3])
-            body = near if d <= s.contact_distance else away
-            if not checker.is_valid(Q[i], widths[i], attached=body):
-                rep = checker.check(Q[i], widths[i], attached=body)
-                raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
+        # the object may touch what it rests on only near the grasp/place key pose
+        rest = a if a.kind in ("grasp", "place") else b
+        support = _support_bodies(checkers.scene, geometry, rest.T_world_object)
+        T_tcp_object = invert(T_object_tcp)
+        d = np.linalg.norm(robot.fk_batch(Q[inner])[:, :3, 3] - robot.fk(rest.q)[:3, 3], axis=1)
+        near = d <= s.contact_distance
+        checker = checkers.free
+        groups = (
+            (inner[near], AttachedBody("object", geometry, T_tcp_object, allowed=support)),
+            (inner[~near], AttachedBody("object", geometry, T_tcp_object)),
+        )
     else:
-        with_object = scene.copy()
-        with_object.add("object", geometry, a.T_world_object)
-        checker = RobotCollisionChecker(robot, with_object)
-        ok = checker.is_valid_batch(Q[1:-1], widths[1:-1])
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0]) + 1
-            rep = checker.check(Q[i], widths[i])
-            raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
+        checker = checkers.resting(a.T_world_object)
+        groups = ((inner, None),)
+    bad = []
+    for idx, body in groups:
+        if len(idx):
+            ok = checker.is_valid_batch(Q[idx], widths[idx], attached=body)
+            if not ok.all():
+                bad.append((int(idx[np.flatnonzero(~ok)[0]]), body))
+    if bad:
+        i, body = min(bad, key=lambda item: item[0])
+        rep = checker.check(Q[i], widths[i], attached=body)
+        raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
     return Q, widths
 
 
-def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer, held, s, k, name):
+def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer, held, s, k, name):
     """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first).
 
     Returns the ``(k, n)`` waypoints, their ``(k,)`` jaw widths and the segment's statistics.
@@ -240,13 +260,11 @@ def _free(robot, scene, free_checker, geometry, a, b, grasps_in_object, transfer
     if held:
         body = AttachedBody("object", geometry, invert(grasps_in_object[transfer]))
         width = a.gripper_width
-        checker = free_checker
+        checker = checkers.free
     else:
         body = None
         width = max(a.gripper_width, b.gripper_width)
-        with_object = scene.copy()
-        with_object.add("object", geometry, a.T_world_object)
-        checker = RobotCollisionChecker(robot, with_object)
+        checker = checkers.resting(a.T_world_object)
 
     def is_valid(q):
         return checker.is_valid(q, width, attached=body)

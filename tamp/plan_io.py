@@ -63,9 +63,7 @@ def world_json(world) -> dict:
             "obstacles": [
                 {
                     "name": o.name,
-                    "mesh": mesh_spec(world.obstacle_models[o.name].source)
-                    if o.mesh != "packing_box"
-                    else "packing_box",
+                    "mesh": mesh_spec(world.obstacle_models[o.name].source),
                     "pose": np.asarray(o.T_world_obstacle).tolist(),
                 }
                 for o in scene.obstacles

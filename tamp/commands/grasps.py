@@ -11,7 +11,6 @@ JSON layout::
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import logging
 import time
@@ -54,53 +53,22 @@ def grasps_json(object_name: str, grasps) -> dict:
     }
 
 
-def _planner():
-    """``midlevel.cache.cached_plan_grasps`` when that module exists, else ``None``."""
-    try:
-        module = importlib.import_module("midlevel.cache")
-    except ModuleNotFoundError as exc:
-        if exc.name == "midlevel.cache":
-            return None
-        raise
-    return getattr(module, "cached_plan_grasps", None)
-
-
-def _plotter():
-    try:
-        module = importlib.import_module("midlevel.plotting")
-    except ModuleNotFoundError as exc:
-        if exc.name in ("midlevel.plotting", "matplotlib"):
-            return None
-        raise
-    return getattr(module, "plot_grasps", None)
-
-
 def run(args: argparse.Namespace) -> int:
-    from midlevel.grasps import GraspParams, plan_grasps
+    from midlevel.cache import cached_plan_grasps
+    from midlevel.grasps import GraspParams
     from midlevel.gripper import get_gripper
     from midlevel.objects import load_object
 
     if not args.mu > 0:
         raise InputError(f"--mu must be > 0, got {args.mu}")
-    plot = None
-    if args.png:
-        plot = _plotter()
-        if plot is None:
-            raise MidLevelError("pictures not available (midlevel.plotting.plot_grasps missing)")
     gripper = get_gripper(args.gripper)
     obj = load_object(args.object, scale=args.scale)
     params = GraspParams(mu=args.mu, seed=args.seed)
-    cached = _planner()
     t0 = time.perf_counter()
-    hit = False
-    if cached is not None:
-        cache_dir = Path(args.cache_dir) if args.cache_dir else None
-        result = cached(obj, gripper, params, cache_dir=cache_dir, use_cache=not args.no_cache)
-        grasps, hit = result if isinstance(result, tuple) else (result, False)
-    else:
-        if args.cache_dir:
-            _log.warning("grasp cache not available; --cache-dir ignored")
-        grasps = plan_grasps(obj, gripper, params)
+    cache_dir = Path(args.cache_dir) if args.cache_dir else None
+    grasps, hit = cached_plan_grasps(
+        obj, gripper, params, cache_dir=cache_dir, use_cache=not args.no_cache
+    )
     seconds = time.perf_counter() - t0
     if len(grasps) == 0:
         raise MidLevelError(
@@ -121,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise InputError(f"cannot write {path}: {exc.strerror}") from None
         print(f"wrote {path}")
-    if plot is not None:
-        plot(obj, grasps, gripper, args.png)
+    if args.png:
+        from midlevel.plotting import plot_grasps
+
+        plot_grasps(obj, grasps, gripper, args.png)
         print(f"wrote {args.png}")
     return 0

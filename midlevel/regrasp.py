@@ -99,8 +99,10 @@ class Infeasible:
             them).
         reason: one readable line.
         removed: check -> number of grasps it removed at the failing pose (see module doc).
-        blockers: obstacle names without which grasps would have survived (e.g. objects
-            already placed); empty when the failure does not depend on them.
+        blockers: the query's ``movable`` obstacles whose presence removed candidates at the
+            failing poses (every pose searched, for ``"graph"``); empty when none did. The
+            failure may persist without them: a caller that learns from it (the attachment
+            loop) re-checks without them.
     """
 
     stage: str
@@ -232,6 +234,20 @@ def _nodes_from_arrays(arrays) -> list[NodeGrasps]:
             )
         )
     return nodes
+
+
+def _blockers(nodes: Sequence[NodeGrasps], movable: Sequence[str]) -> tuple[str, ...]:
+    """The ``movable`` obstacles whose presence removed candidates at ``nodes``.
+
+    A hand collision names its body (``collision:<name>``); a robot collision does not, so when
+    one removed candidates every movable obstacle is named (it may have been any of them).
+    """
+    if not movable:
+        return ()
+    if any(n.removed.get("robot-collision", 0) > 0 for n in nodes):
+        return tuple(sorted(movable))
+    hit = {m for n in nodes for m in movable if n.removed.get(f"collision:{m}", 0) > 0}
+    return tuple(sorted(hit))
 
 
 def _scene_key(scene: CollisionScene) -> tuple:
@@ -511,9 +527,9 @@ class RegraspSolver:
                 for packing).
             obstacles: extra bodies for this query (e.g. objects already placed), added to the
                 static world.
-            movable: names among ``obstacles`` that a higher-level planner could avoid (objects
-                it placed); when the goal fails because of them they are reported as
-                :attr:`Infeasible.blockers`.
+            movable: names among ``obstacles`` that a higher-level planner could move or avoid
+                (objects it placed, objects still at their starts); those that removed
+                candidates are reported as :attr:`Infeasible.blockers`.
 
         Returns:
             a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks.
@@ -533,22 +549,36 @@ class RegraspSolver:
         start = self.evaluate_pose("start", "start", T_s, UP, scene)
         timings["ik_init"] = time.perf_counter() - t0
 
+        present = [n for n in movable if obstacles is not None and n in obstacles]
         if len(goal) == 0:
-            blockers = self._blockers(goal, movable, T_g, backward, obstacles)
             return Infeasible(
-                "goal", self._why(goal, "the goal pose"), dict(goal.removed), blockers
+                "goal",
+                self._why(goal, "the goal pose"),
+                dict(goal.removed),
+                _blockers([goal], present),
             )
         if len(start) == 0:
-            return Infeasible("start", self._why(start, "the start pose"), dict(start.removed))
+            return Infeasible(
+                "start",
+                self._why(start, "the start pose"),
+                dict(start.removed),
+                _blockers([start], present),
+            )
         t0 = time.perf_counter()
         graph = RegraspGraph([start, goal, *[n for n in regrasp if len(n)]])
         path = graph.search(self.robot.q_home)
         if path is None:
             timings["search"] = time.perf_counter() - t0
+            removed: dict[str, int] = {}
+            for node in (start, goal, *regrasp):
+                for k, v in node.removed.items():
+                    removed[k] = removed.get(k, 0) + v
             return Infeasible(
                 "graph",
                 f"{self.obj.name}: {len(start)} grasps survive at the start and {len(goal)} at "
                 f"the goal, but no sequence of the {len(regrasp)} regrasp placements connects them",
+                removed,
+                _blockers([start, goal, *regrasp], present),
             )
         plan = self._expand(graph, path)
         timings["search"] = time.perf_counter() - t0
@@ -614,19 +644,6 @@ class RegraspSolver:
         parts = [f"{k} ({v} grasps)" for k, v in node.removed.items() if v]
         detail = ", ".join(parts) if parts else "no grasp to test"
         return f"{self.obj.name}: no grasp at {where} survives: {detail}"
-
-    def _blockers(self, goal, movable, T_g, backward, obstacles) -> tuple[str, ...]:
-        if not movable or obstacles is None:
-            return ()
-        names = [n for n in movable if n in obstacles]
-        if not names:
-            return ()
-        rest = obstacles.copy(exclude=names)
-        free = self.evaluate_pose("goal", "goal", T_g, backward, self._merge(rest))
-        if len(free) == 0:
-            return ()  # infeasible even without them
-        hit = [n for n in names if goal.removed.get(f"collision:{n}", 0) > 0]
-        return tuple(hit or names)
 
     def _expand(self, graph: RegraspGraph, path: GraphPath) -> tuple[KeyPose, ...]:
         """Alg. 1, part 2: every transfer u -> v becomes pregrasp, grasp, lift at u and lower,

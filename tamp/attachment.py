@@ -5,15 +5,27 @@ loop of our own:
 
 1. plan symbolically (:func:`tamp.pddl.plan_symbolic`);
 2. replay the plan; before each geometric action (one that adds ``(placed ?p)``) ask the
-   :class:`GeometricOracle` whether it is feasible given the objects already at their goals;
-3. on the first :class:`Infeasible`, turn its ``blockers`` into a :class:`tamp.pddl.Nogood`
-   ("this action fails once all blockers are placed"), write every nogood learned so far into
-   a copy of the problem (:func:`tamp.pddl.add_nogoods` documents the encoding) and go to 1;
-4. stop when every action of a plan is accepted ("solved"), or when the planner finds no plan
-   or ``max_rounds`` is reached ("unsolvable", with a report of what was learned).
+   :class:`GeometricOracle` whether it is feasible given where the other movable objects are:
+   the ones already placed at their goals, the others still at their starts;
+3. on the first :class:`Infeasible`, *prove* which objects the failure depends on (see below),
+   turn them into a :class:`tamp.pddl.Nogood` ("this action fails while these objects are
+   placed and those are still at their starts"), write every nogood learned so far into a copy
+   of the problem (:func:`tamp.pddl.add_nogoods` documents the encoding) and go to 1;
+4. stop when every action of a plan is accepted (``"solved"``), when the planner proves that no
+   plan respects what was learned (``"unsolvable"``), or when ``max_rounds`` is reached
+   (``"undecided"``: not a proof).
 
-Oracle answers are cached within one solve: the same ground action with the same *set* of
-already-placed objects is never checked twice.
+Soundness. The oracle's ``blockers`` are a hint: the objects whose presence removed
+candidates. The loop only learns what it has checked, assuming that the oracle is *monotone*
+(another object present never makes an action feasible that was infeasible without it, which
+holds for collision-based checks). The failure is re-checked with only the hinted objects
+present; if it persists they are the nogood's objects, otherwise the loop starts from every
+object present and drops, one at a time, each object without which the failure persists. A
+nogood with no objects ("infeasible in every context") is therefore learned only when the
+action fails with no other movable object present at all.
+
+Oracle answers are cached within one solve: the same ground action with the same *sets* of
+placed and waiting objects is never checked twice.
 """
 
 from __future__ import annotations
@@ -31,6 +43,7 @@ from tamp.pddl import (
     add_nogoods,
     check_learning_interface,
     geometric_action_names,
+    geometric_objects,
     load_problem,
     nogood_pddl,
     plan_symbolic,
@@ -53,13 +66,40 @@ __all__ = [
 
 @dataclass(frozen=True)
 class GeometricState:
-    """Objects already at their goal poses, in the order they were placed."""
+    """Where the other movable objects are during one check.
+
+    Attributes:
+        placed: objects at their goal poses, in the order they were placed.
+        waiting: objects still at their start poses (obstacles where they stand), sorted.
+            A movable object in neither is absent: the attachment loop leaves objects out only
+            to prove which objects a failure depends on.
+    """
 
     placed: tuple[str, ...] = ()
+    waiting: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        both = sorted(set(self.placed) & set(self.waiting))
+        if both:
+            raise SymbolicError(f"geometric state: {both} both placed and waiting")
+        object.__setattr__(self, "placed", tuple(self.placed))
+        object.__setattr__(self, "waiting", tuple(sorted(self.waiting)))
 
     @property
     def placed_set(self) -> frozenset[str]:
         return frozenset(self.placed)
+
+    @property
+    def present(self) -> frozenset[str]:
+        """Every movable object in the world for this check (placed or waiting)."""
+        return frozenset(self.placed) | frozenset(self.waiting)
+
+    def only(self, names) -> GeometricState:
+        """The same state with only ``names`` present (placement order kept)."""
+        keep = set(names)
+        return GeometricState(
+            tuple(p for p in self.placed if p in keep), tuple(w for w in self.waiting if w in keep)
+        )
 
     def __contains__(self, name: object) -> bool:
         return name in self.placed
@@ -78,8 +118,9 @@ class Infeasible:
 
     Attributes:
         reason: one-line explanation.
-        blockers: already-placed objects whose presence removed every grasp; empty when the
-            action is infeasible regardless of other objects.
+        blockers: objects of the state (placed or waiting) whose presence removed candidates;
+            empty when the oracle found the failure independent of them. A hint: the loop
+            checks it before learning from it (see the module docstring).
         stage: where the check failed, e.g. ``"start"``, ``"goal"``, ``"graph"``.
     """
 
@@ -110,20 +151,22 @@ class AttachmentResult:
     """Outcome of :func:`solve_with_attachments`.
 
     Attributes:
-        status: ``"solved"`` (every geometric action accepted) or ``"unsolvable"``.
+        status: ``"solved"`` (every geometric action accepted), ``"unsolvable"`` (the task
+            planner found no plan that respects the proven nogoods) or ``"undecided"``
+            (``max_rounds`` reached; not a proof).
         plan: the geometric actions of the accepted plan, in order (empty when unsolvable).
         results: the oracle's :class:`Feasible` answer for each action of ``plan``.
         learned: what was learned, in order.
         rounds: symbolic planning calls made.
         symbolic_time_s: total time in the task planner, seconds.
         oracle_time_s: total time in the oracle, seconds.
-        oracle_calls: oracle calls made (cache hits excluded).
+        oracle_calls: oracle calls made (cache hits excluded), proofs included.
         symbolic_plan: the accepted plan with its bookkeeping actions (empty when unsolvable).
         stop_reason: ``"accepted"``, ``"no-plan"`` or ``"max-rounds"``.
         report: a human-readable summary (a proof-of-failure when unsolvable).
     """
 
-    status: Literal["solved", "unsolvable"]
+    status: Literal["solved", "unsolvable", "undecided"]
     plan: tuple[GroundAction, ...]
     results: tuple[Feasible, ...]
     learned: tuple[LearnedFact, ...]
@@ -202,9 +245,10 @@ def solve_problem_with_attachments(
     check_learning_interface(problem)
     emit = on_event if on_event is not None else (lambda _msg: None)
     geometric = geometric_action_names(problem)
+    movable = geometric_objects(problem)
     nogoods: list[Nogood] = []
     learned: list[LearnedFact] = []
-    cache: dict[tuple[GroundAction, frozenset[str]], Feasible | Infeasible] = {}
+    cache: dict[tuple, Feasible | Infeasible] = {}
     symbolic_time = oracle_time = 0.0
     calls = 0
 
@@ -225,6 +269,58 @@ def solve_problem_with_attachments(
             report=report,
         )
 
+    def ask(action: GroundAction, state: GeometricState) -> tuple[Feasible | Infeasible, str]:
+        nonlocal oracle_time, calls
+        key = (action, frozenset(state.placed), frozenset(state.waiting))
+        answer = cache.get(key)
+        if answer is not None:
+            return answer, "(cached)"
+        start = time.perf_counter()
+        answer = oracle.check(action, state)
+        elapsed = time.perf_counter() - start
+        oracle_time += elapsed
+        calls += 1
+        if not isinstance(answer, Feasible | Infeasible):
+            raise SymbolicError(
+                f"oracle returned {type(answer).__name__} for {action}; "
+                "expected Feasible or Infeasible"
+            )
+        if isinstance(answer, Infeasible):
+            stray = sorted(set(answer.blockers) - state.present)
+            if stray:
+                raise SymbolicError(
+                    f"oracle named blockers {stray} for {action}, but only "
+                    f"{sorted(state.present) or 'nothing'} is present"
+                )
+        cache[key] = answer
+        return answer, f"({elapsed:.2f} s)"
+
+    def prove(action: GroundAction, state: GeometricState, answer: Infeasible) -> Nogood:
+        """The nogood of a failure, checked with only its objects present (module docstring)."""
+        present = state.present
+        core, why = present, answer
+        hint = frozenset(answer.blockers)
+        if hint != present:
+            sub = state.only(hint)
+            again, tag = ask(action, sub)
+            emit(f"  prove {action} with {_where(sub)}: {_verdict(again)} {tag}")
+            if isinstance(again, Infeasible):
+                core, why = hint, again
+        if core != hint or len(core) > 1:
+            for name in sorted(core):
+                sub = state.only(core - {name})
+                again, tag = ask(action, sub)
+                emit(f"  prove {action} without {name}: {_verdict(again)} {tag}")
+                if isinstance(again, Infeasible):
+                    core, why = core - {name}, again
+        return Nogood(
+            action,
+            tuple(sorted(core & state.placed_set)),
+            why.reason,
+            why.stage,
+            unmoved=tuple(sorted(core - state.placed_set)),
+        )
+
     for rnd in range(1, int(max_rounds) + 1):
         current = add_nogoods(problem, nogoods) if nogoods else problem
         emit(f"round {rnd}: task planning ({len(nogoods)} learned facts)")
@@ -243,38 +339,18 @@ def solve_problem_with_attachments(
         results: list[Feasible] = []
         failure: Nogood | None = None
         for action in geo_plan:
-            key = (action, frozenset(placed))
-            answer = cache.get(key)
-            if answer is None:
-                state = GeometricState(tuple(placed))
-                start = time.perf_counter()
-                answer = oracle.check(action, state)
-                elapsed = time.perf_counter() - start
-                oracle_time += elapsed
-                calls += 1
-                if not isinstance(answer, Feasible | Infeasible):
-                    raise SymbolicError(
-                        f"oracle returned {type(answer).__name__} for {action}; "
-                        "expected Feasible or Infeasible"
-                    )
-                cache[key] = answer
-                tag = f"({elapsed:.2f} s)"
-            else:
-                tag = "(cached)"
+            moved = action.args[0] if action.args else ""
+            waiting = [o for o in movable if o != moved and o not in placed]
+            state = GeometricState(tuple(placed), tuple(waiting))
+            answer, tag = ask(action, state)
             where = ", ".join(placed) if placed else "nothing"
             if isinstance(answer, Feasible):
                 emit(f"  check {action} with {where} placed: feasible {tag}")
                 results.append(answer)
-                placed.append(action.args[0])
+                placed.append(moved)
                 continue
             emit(f"  check {action} with {where} placed: infeasible {tag}: {answer.reason}")
-            stray = sorted(set(answer.blockers) - set(placed))
-            if stray:
-                raise SymbolicError(
-                    f"oracle named blockers {stray} for {action}, but only "
-                    f"{placed or 'nothing'} is placed"
-                )
-            failure = Nogood(action, tuple(answer.blockers), answer.reason, answer.stage)
+            failure = prove(action, state, answer)
             break
         if failure is None:
             return finish(
@@ -286,7 +362,10 @@ def solve_problem_with_attachments(
                 sym.actions,
                 used=f"{sym.engine}:{sym.status}",
             )
-        if any(n.obj == failure.obj and n.blockers == failure.blockers for n in nogoods):
+        if any(
+            n.obj == failure.obj and n.blockers == failure.blockers and n.unmoved == failure.unmoved
+            for n in nogoods
+        ):
             raise SymbolicError(
                 f"task planner repeated a choice already ruled out: {failure.describe()}"
             )
@@ -294,7 +373,20 @@ def solve_problem_with_attachments(
         fact = LearnedFact(failure.describe(), nogood_pddl(failure, len(nogoods)), failure, rnd)
         learned.append(fact)
         emit(f"  learned: {fact.text} -> {fact.pddl}")
-    return finish("unsolvable", "max-rounds", int(max_rounds))
+    return finish("undecided", "max-rounds", int(max_rounds))
+
+
+def _where(state: GeometricState) -> str:
+    parts = []
+    if state.placed:
+        parts.append(f"{', '.join(state.placed)} placed")
+    if state.waiting:
+        parts.append(f"{', '.join(state.waiting)} at the start")
+    return "only " + " and ".join(parts) if parts else "no other movable object"
+
+
+def _verdict(answer: Feasible | Infeasible) -> str:
+    return "feasible" if isinstance(answer, Feasible) else "still infeasible"
 
 
 def _report(
@@ -321,8 +413,8 @@ def _report(
         )
     else:
         lines.append(
-            f"problem {name}: unsolvable within max_rounds={rounds}: every plan so far "
-            "failed a geometric check"
+            f"problem {name}: undecided -- max_rounds={rounds} reached and every plan so far "
+            "failed a geometric check (not a proof that no plan exists)"
         )
     if learned:
         lines.append(f"learned ({len(learned)}):")

@@ -2,21 +2,21 @@
 
 :class:`MidLevelOracle` answers :meth:`check(action, state) <MidLevelOracle.check>` for a
 ground action that takes its first argument (the moved object) from its start pose to its goal
-pose: the objects of ``state.placed`` stand at their goal poses and are obstacles (and the
-``movable`` ones a failure may blame), and the object's
+pose. The objects of ``state.placed`` stand at their goal poses, those of ``state.waiting`` at
+their start poses (where a vision system saw them); both are obstacles, and both may be blamed
+for a failure: a placed object that removed candidates ("place it later") and an object not yet
+moved that is in the way ("move it first"). The object's
 :class:`~midlevel.regrasp.RegraspSolver` plans the regrasp sequence. A
 :class:`~midlevel.regrasp.RegraspPlan` becomes :class:`tamp.attachment.Feasible` (its payload),
 a :class:`midlevel.regrasp.Infeasible` becomes :class:`tamp.attachment.Infeasible` with the same
-reason, stage and blockers.
-
-Objects that have not been moved yet are obstacles at their start poses (where a vision system
-saw them), but never blamed: the symbolic state says nothing about moving them out of the way.
+reason, stage and blockers. A goal or start pose that overlaps a movable object is infeasible
+with that object as the blocker; overlap with a static obstacle is an input error.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +39,7 @@ class OracleCall:
     Attributes:
         action: the ground action checked.
         placed: the objects at their goals (obstacles), in placement order.
+        waiting: the objects at their starts (obstacles), sorted.
         result: the :class:`~midlevel.regrasp.RegraspPlan` or :class:`~midlevel.regrasp.Infeasible`.
         seconds: wall time of the query (grasp/placement planning included when it ran).
         timings: seconds per stage, keys of :data:`MIDLEVEL_STAGES` (the stages a failed query
@@ -50,6 +51,7 @@ class OracleCall:
     result: object
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
+    waiting: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -63,29 +65,52 @@ class MidLevelOracle:
         world: the runtime world of the task's scene file.
         on_event: called with one progress line per query (e.g.
             ``"mid-level: (pack puzzle_l slot_1) ... 1 regrasp, 14 key poses (0.4 s)"``), or None.
+        movable: the objects the task planner moves (the PDDL's movable objects); the other
+            objects of the scene always stand at their starts and are never blamed. ``None``:
+            every object of the scene.
 
-    Answers are cached: the same object with the same *set* of placed objects is planned once.
+    Answers are cached: the same object with the same *sets* of placed and waiting objects is
+    planned once.
     """
 
-    def __init__(self, world, on_event: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        world,
+        on_event: Callable[[str], None] | None = None,
+        movable: Sequence[str] | None = None,
+    ) -> None:
         self.world = world
         self.on_event = on_event
+        self.movable = tuple(sorted(world.objects if movable is None else movable))
         self.calls: list[OracleCall] = []
-        self._cache: dict[tuple[str, frozenset[str]], OracleCall] = {}
+        self._cache: dict[tuple[str, frozenset[str], frozenset[str]], OracleCall] = {}
         self._geometry: dict[str, object] = {}
 
     # --- protocol -----------------------------------------------------------------------------
     def check(self, action: GroundAction, state: GeometricState) -> Feasible | Infeasible:
-        """Plan ``action`` (its first argument moves to its goal) with ``state.placed`` placed."""
-        call = self.query(action, tuple(state.placed))
+        """Plan ``action`` (its first argument moves to its goal) in ``state``."""
+        call = self.query(action, tuple(state.placed), tuple(state.waiting))
         result = call.result
         if result.ok:
             return Feasible(result)
         return Infeasible(result.reason, tuple(result.blockers), result.stage)
 
     # --- queries ------------------------------------------------------------------------------
-    def query(self, action: GroundAction, placed: tuple[str, ...]) -> OracleCall:
-        """The cached or freshly computed :class:`OracleCall` for ``action`` after ``placed``."""
+    def query(
+        self,
+        action: GroundAction,
+        placed: tuple[str, ...],
+        waiting: tuple[str, ...] | None = None,
+    ) -> OracleCall:
+        """The cached or freshly computed :class:`OracleCall` for ``action``.
+
+        Args:
+            action: the ground action; its first argument is the moved object.
+            placed: objects at their goal poses, in placement order.
+            waiting: movable objects at their start poses; ``None`` means every other movable
+                object (the world as it stands after ``placed``). Movable objects in neither
+                are left out of the world.
+        """
         if not action.args:
             raise InputError(f"geometric action {action} has no argument naming the moved object")
         name = action.args[0]
@@ -99,10 +124,17 @@ class MidLevelOracle:
         spec = world.scene.object(name)
         if spec.T_world_goal is None:
             raise InputError(f"{action}: object {name!r} has no goal pose in the scene file")
-        unknown = [p for p in placed if p not in world.objects]
+        if waiting is None:
+            waiting = tuple(o for o in self.movable if o != name and o not in placed)
+        waiting = tuple(sorted(waiting))
+        unknown = [p for p in (*placed, *waiting) if p not in self.movable]
         if unknown:
-            raise InputError(f"{action}: placed objects {unknown} are not in the scene file")
-        key = (name, frozenset(placed))
+            raise InputError(f"{action}: objects {unknown} are not movable objects of the scene")
+        if name in placed or name in waiting or set(placed) & set(waiting):
+            raise InputError(
+                f"{action}: an object cannot be in two places (state {placed}, {waiting})"
+            )
+        key = (name, frozenset(placed), frozenset(waiting))
         if key in self._cache:
             return self._cache[key]
 
@@ -110,21 +142,29 @@ class MidLevelOracle:
         solver = world.solver(name)  # grasps and placements (planned or cached) on first use
         base = dict(world.timings.get(name, {}))
         first = not any(c.action.args[0] == name for c in self._cache.values())
+        # the other objects are obstacles: placed ones at their goals, the others where they
+        # still stand; a failure may blame either kind
         goals = {p: world.scene.object(p).T_world_goal for p in placed}
-        # the other objects are obstacles too: placed ones at their goals (a failure may blame
-        # them), the others where they still stand (the symbolic state cannot move them)
-        waiting = {
+        starts = {o: world.scene.object(o).T_world_start for o in waiting}
+        everything = {**goals, **starts}
+        fixed = {  # scene objects the task planner never moves
             o: world.scene.object(o).T_world_start
             for o in world.objects
-            if o != name and o not in goals
+            if o != name and o not in self.movable
         }
-        everything = {**goals, **waiting}
-        obstacles = world.object_scene(everything) if everything else None
-        result = self._goal_overlap(name, spec.T_world_goal, goals)
+        present = {**everything, **fixed}
+        obstacles = world.object_scene(present) if present else None
+        result = self._overlap(name, "goal", spec.T_world_goal, everything)
+        if result is None:
+            result = self._overlap(name, "start", spec.T_world_start, everything)
         if result is None:
             try:
                 result = solver.reorient(
-                    spec.T_world_start, spec.T_world_goal, spec.backward, obstacles, list(placed)
+                    spec.T_world_start,
+                    spec.T_world_goal,
+                    spec.backward,
+                    obstacles,
+                    list(everything),
                 )
             except MidLevelError as exc:
                 raise MidLevelError(f"{action}: {exc}") from exc
@@ -136,30 +176,32 @@ class MidLevelOracle:
         if result.ok:
             for k, v in result.timings.items():
                 timings[f"{k}_s"] = float(v)
-        call = OracleCall(action, tuple(placed), result, seconds, timings)
+        call = OracleCall(action, tuple(placed), result, seconds, timings, waiting)
         self._cache[key] = call
         self.calls.append(call)
         if self.on_event is not None:
             self.on_event(_describe(call))
         return call
 
-    def _goal_overlap(self, name: str, T_goal: np.ndarray, goals: dict[str, np.ndarray]):
-        """An Infeasible when the goal pose overlaps a placed object (lifted by 1 mm), else None."""
-        if not goals:
+    def _overlap(self, name: str, label: str, T: np.ndarray, others: dict[str, np.ndarray]):
+        """An Infeasible when the ``label`` pose ``T`` overlaps one of ``others`` (name -> pose)
+        lifted by 1 mm (resting contact is not overlap), else None."""
+        if not others:
             return None
         from midlevel.regrasp import Infeasible as MidInfeasible
 
         obj = self.world.objects[name]
         if name not in self._geometry:
             self._geometry[name] = mesh_geometry(obj.vertices, obj.faces)
-        lifted = np.array(T_goal, dtype=np.float64)
+        lifted = np.array(T, dtype=np.float64)
         lifted[2, 3] += 1e-3
-        hits = self.world.object_scene(goals).colliding(self._geometry[name], lifted)
+        hits = sorted(self.world.object_scene(others).colliding(self._geometry[name], lifted))
         if not hits:
             return None
         return MidInfeasible(
-            "goal",
-            f"{name}: the goal pose overlaps {', '.join(hits)} (already placed)",
+            label,
+            f"{name}: the {label} pose overlaps {', '.join(hits)} where "
+            + ("they stand" if len(hits) > 1 else "it stands"),
             {f"collision:{h}": 1 for h in hits},
             tuple(hits),
         )
@@ -182,7 +224,8 @@ class MidLevelOracle:
 def _describe(call: OracleCall) -> str:
     r = call.result
     where = ", ".join(call.placed) if call.placed else "nothing"
-    head = f"mid-level: {call.action} with {where} placed ..."
+    still = ", ".join(call.waiting) if call.waiting else "nothing"
+    head = f"mid-level: {call.action} with {where} placed, {still} at the start ..."
     if r.ok:
         n = r.regrasps
         return (

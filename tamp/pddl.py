@@ -10,22 +10,28 @@ contains the same *learning interface* (documented at the top of every domain fi
 * ``(after ?x ?y)`` -- ``?x`` may only be placed once ``?y`` is; ``(waiting ?x ?n)`` counts the
   unmet conditions of ``?x`` on the chain ``(next c0 c1) (next c1 c2) ...``; a geometric action
   needs ``(waiting ?p c0)``.
-* ``(nogood-for ?g ?o)``, ``(nogood-blocker ?g ?b)``, ``(nogood-open ?g)``,
-  ``(deferred ?g ?b)`` -- a learned nogood and how it was resolved.
+* ``(nogood-for ?g ?o)``, ``(nogood-blocker ?g ?b)``, ``(nogood-unmoved ?g ?u)``,
+  ``(nogood-open ?g)``, ``(deferred ?g ?b)`` -- a learned nogood and how it was resolved.
 
-A :class:`Nogood` says "the geometric action ``a(o, ...)`` is infeasible once every object of
-``blockers`` is placed". :func:`add_nogoods` writes nogoods into a *copy* of a problem (the domain
-never changes):
+A :class:`Nogood` says "the geometric action ``a(o, ...)`` is infeasible while every object of
+``blockers`` is placed and every object of ``unmoved`` is still at its start" (whatever the other
+objects do: the attachment loop proves it with only those objects present). :func:`add_nogoods`
+writes nogoods into a *copy* of a problem (the domain never changes):
 
-* one blocker ``b``: ``(after b o)`` -- ``b`` may only be placed after ``o``. Exact, because
-  nothing is ever un-placed: "``o`` not after ``b``" is "``b`` not before ``o``".
-* several blockers ``B``: a fresh object ``learned_nogood_<i> - nogood`` with ``(nogood-for g
-  o)``, ``(nogood-blocker g b)`` for every ``b`` in ``B`` and ``(nogood-open g)``; ``o`` waits
-  on it, and the planner resolves it with ``(defer g o b ...)`` for some ``b`` of ``B`` that is
-  still at its start, which makes ``b`` wait (``(deferred g b)``) until ``(release g o b ...)``
-  after ``o`` is placed. Exact: ``o`` is placed while at least one blocker is not.
-* no blocker (infeasible in every context): the same nogood object without blockers; it can
-  never be resolved, so ``o`` can never be placed.
+* one placed blocker ``b``: ``(after b o)`` -- ``b`` may only be placed after ``o``. Exact,
+  because nothing is ever un-placed: "``o`` not after ``b``" is "``b`` not before ``o``".
+* one unmoved blocker ``u``: ``(after o u)`` -- ``o`` may only be placed once ``u`` is (moved
+  out of the way). Exact for the same reason.
+* several blockers: a fresh object ``learned_nogood_<i> - nogood`` with ``(nogood-for g o)``,
+  ``(nogood-blocker g b)`` for every placed blocker, ``(nogood-unmoved g u)`` for every
+  unmoved one and ``(nogood-open g)``; ``o`` waits on it, and the planner resolves it either
+  with ``(defer g o b ...)`` for a placed blocker ``b`` that is still at its start, which makes
+  ``b`` wait (``(deferred g b)``) until ``(release g o b ...)`` after ``o`` is placed, or with
+  ``(unblock g o u ...)`` once an unmoved blocker ``u`` is placed. Exact: ``o`` is placed while
+  at least one blocker is not placed or at least one unmoved blocker has moved.
+* no blocker at all (infeasible with no other movable object present, hence in every
+  context): the same nogood object without blockers; it can never be resolved, so ``o`` can
+  never be placed.
 
 The ``(waiting ?x ?n)`` counts are recomputed and the counter chain is extended as needed.
 Learned knowledge is keyed on the moved object (the first parameter). In these domains every
@@ -75,6 +81,7 @@ INTERFACE_PREDICATES = {
     "next": 2,
     "nogood-for": 2,
     "nogood-blocker": 2,
+    "nogood-unmoved": 2,
     "nogood-open": 1,
     "deferred": 2,
 }
@@ -94,12 +101,14 @@ class GroundAction(NamedTuple):
 
 @dataclass(frozen=True)
 class Nogood:
-    """Learned knowledge: ``action`` is infeasible once all ``blockers`` are placed.
+    """Learned knowledge: ``action`` is infeasible while all ``blockers`` are placed and all
+    ``unmoved`` objects are still at their starts.
 
     Attributes:
         action: the rejected geometric action; its first argument is the moved object.
-        blockers: objects whose presence made it infeasible (sorted, unique); empty means
-            infeasible in every context.
+        blockers: objects whose presence at their goals made it infeasible (sorted, unique).
+        unmoved: objects whose presence at their start poses made it infeasible (sorted,
+            unique). Both empty means infeasible in every context.
         reason: the mid-level's explanation, for reports.
         stage: where the mid-level failed (e.g. ``"start"``, ``"goal"``, ``"graph"``).
     """
@@ -108,28 +117,52 @@ class Nogood:
     blockers: tuple[str, ...] = ()
     reason: str = ""
     stage: str = ""
+    unmoved: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.action.args:
             raise SymbolicError(f"nogood for {self.action}: the action has no moved object")
         blockers = tuple(sorted(set(self.blockers)))
-        if self.obj in blockers:
+        unmoved = tuple(sorted(set(self.unmoved)))
+        if self.obj in blockers or self.obj in unmoved:
             raise SymbolicError(f"nogood for {self.action}: {self.obj} cannot block itself")
+        both = sorted(set(blockers) & set(unmoved))
+        if both:
+            raise SymbolicError(
+                f"nogood for {self.action}: {', '.join(both)} cannot be placed and unmoved at once"
+            )
         object.__setattr__(self, "blockers", blockers)
+        object.__setattr__(self, "unmoved", unmoved)
 
     @property
     def obj(self) -> str:
         """The moved object (first argument of the action)."""
         return self.action.args[0]
 
+    @property
+    def unconditional(self) -> bool:
+        """Infeasible in every context (no blocker of either kind)."""
+        return not self.blockers and not self.unmoved
+
     def describe(self) -> str:
         """One readable line, e.g. ``(pack a s1) is infeasible once b is placed [goal: ...]``."""
-        if not self.blockers:
+        parts = []
+        if len(self.blockers) == 1:
+            parts.append(f"{self.blockers[0]} is placed")
+        elif self.blockers:
+            parts.append(f"all of {', '.join(self.blockers)} are placed")
+        if len(self.unmoved) == 1:
+            parts.append(f"{self.unmoved[0]} is still at its start")
+        elif self.unmoved:
+            parts.append(f"all of {', '.join(self.unmoved)} are still at their starts")
+        if not parts:
             text = f"{self.action} is infeasible in every context"
-        elif len(self.blockers) == 1:
-            text = f"{self.action} is infeasible once {self.blockers[0]} is placed"
+        elif not self.blockers and len(self.unmoved) == 1:
+            text = f"{self.action} is infeasible while {parts[0]} (move {self.unmoved[0]} first)"
+        elif not self.unmoved:
+            text = f"{self.action} is infeasible once {parts[0]}"
         else:
-            text = f"{self.action} is infeasible once all of {', '.join(self.blockers)} are placed"
+            text = f"{self.action} is infeasible while {' and '.join(parts)}"
         detail = ": ".join(s for s in (self.stage, self.reason) if s)
         return f"{text} [{detail}]" if detail else text
 
@@ -204,17 +237,41 @@ def _syntax_error(path: Path, text: str, exc: Exception) -> SymbolicError:
     return SymbolicError(f"PDDL error in {where}: {message} ({path})")
 
 
+_DOMAIN_NAME_RE = re.compile(r"\(\s*define\s*\(\s*domain\s+([^\s()]+)", re.IGNORECASE)
+_PROBLEM_DOMAIN_RE = re.compile(r"\(\s*:domain\s+([^\s()]+)", re.IGNORECASE)
+
+
+def _uncommented(text: str) -> str:
+    return re.sub(r";[^\n]*", "", text)
+
+
+def _check_domain_name(domain_path: Path, domain_text: str, problem_path: Path, text: str) -> None:
+    """SymbolicError when the problem's ``(:domain ...)`` is not the domain file's name."""
+    d = _DOMAIN_NAME_RE.search(_uncommented(domain_text))
+    p = _PROBLEM_DOMAIN_RE.search(_uncommented(text))
+    if d is None or p is None:
+        return  # the reader reports the missing header with its line
+    if d.group(1).lower() != p.group(1).lower():
+        line = text.count("\n", 0, _PROBLEM_DOMAIN_RE.search(text).start()) + 1
+        raise SymbolicError(
+            f"PDDL error in {problem_path.name} line {line}: the problem is for domain "
+            f"{p.group(1)!r} but {domain_path.name} defines domain {d.group(1)!r} ({problem_path})"
+        )
+
+
 def load_problem(domain_path: str | Path, problem_path: str | Path) -> Problem:
     """Parse a PDDL domain and problem into a unified-planning ``Problem``.
 
     Raises:
         InputError: a file is missing or unreadable.
-        SymbolicError: a syntax or semantic error; the message names the file and the line.
+        SymbolicError: a syntax or semantic error, or a problem whose ``(:domain ...)`` names
+            another domain; the message names the file and the line.
     """
     from unified_planning.io import PDDLReader
 
     domain_path, domain_text = _read(domain_path, "domain")
     problem_path, problem_text = _read(problem_path, "problem")
+    _check_domain_name(domain_path, domain_text, problem_path, problem_text)
     try:
         problem = PDDLReader().parse_problem_string(domain_text, problem_text)
     except Exception as exc:  # pyparsing, SyntaxError, UP exceptions, KeyError ...
@@ -386,6 +443,52 @@ def check_learning_interface(problem: Problem) -> None:
         raise SymbolicError(
             f"domain of problem {problem.name} lacks the learning interface: {', '.join(missing)}"
         )
+    _check_initial_state(problem)
+
+
+def _check_initial_state(problem: Problem) -> None:
+    """SymbolicError naming the first fact of the learning interface missing from ``:init``.
+
+    Every movable object (of the type of ``(placed ?x)``) needs exactly one ``(waiting ?x ?n)``
+    fact with ``?n`` on the ``(next ...)`` chain from ``c0``, and ``(at-start ?x)`` unless it is
+    already ``(placed ?x)``.
+    """
+    placed_type = problem.fluent("placed").signature[0].type
+    movable = sorted(o.name for o in problem.objects(placed_type))
+    chain = set(_counter_chain(problem))
+    waiting: dict[str, list[str]] = {}
+    true_unary: dict[str, set[str]] = {"at-start": set(), "placed": set()}
+    for fluent_exp, value in problem.explicit_initial_values.items():
+        if not value.is_true():
+            continue
+        name = fluent_exp.fluent().name
+        if name == "waiting":
+            x, n = (arg.object().name for arg in fluent_exp.args)
+            waiting.setdefault(x, []).append(n)
+        elif name in true_unary:
+            true_unary[name].add(fluent_exp.args[0].object().name)
+    where = f"problem {problem.name}"
+    for x in movable:
+        counts = waiting.get(x, [])
+        if not counts:
+            raise SymbolicError(
+                f"{where} lacks the fact (waiting {x} {_ZERO_COUNT}) in :init: every movable "
+                f"object needs one (waiting ?x ?n) fact, (waiting ?x {_ZERO_COUNT}) when nothing "
+                "must come before it (learning interface, see the domain file)"
+            )
+        if len(counts) > 1:
+            facts = " ".join(f"(waiting {x} {n})" for n in counts)
+            raise SymbolicError(f"{where}: {x} has several waiting facts in :init: {facts}")
+        if counts[0] not in chain:
+            raise SymbolicError(
+                f"{where}: (waiting {x} {counts[0]}): {counts[0]} is not on the "
+                f"(next {_ZERO_COUNT} c1) (next c1 c2) ... chain of :init"
+            )
+        if x not in true_unary["at-start"] and x not in true_unary["placed"]:
+            raise SymbolicError(
+                f"{where} lacks the fact (at-start {x}) in :init: a movable object is either "
+                "(at-start ?x) or already (placed ?x) (learning interface, see the domain file)"
+            )
 
 
 def nogood_pddl(nogood: Nogood, index: int) -> str:
@@ -393,11 +496,14 @@ def nogood_pddl(nogood: Nogood, index: int) -> str:
 
     The matching ``(waiting ...)`` count changes are made by :func:`add_nogoods`.
     """
-    if len(nogood.blockers) == 1:
+    if len(nogood.blockers) == 1 and not nogood.unmoved:
         return f"(after {nogood.blockers[0]} {nogood.obj})"
+    if len(nogood.unmoved) == 1 and not nogood.blockers:
+        return f"(after {nogood.obj} {nogood.unmoved[0]})"
     g = f"{_NOGOOD_PREFIX}{index}"
     facts = [f"(nogood-for {g} {nogood.obj})"]
     facts += [f"(nogood-blocker {g} {b})" for b in nogood.blockers]
+    facts += [f"(nogood-unmoved {g} {u})" for u in nogood.unmoved]
     facts.append(f"(nogood-open {g})")
     return " ".join(facts)
 
@@ -431,7 +537,7 @@ def add_nogoods(problem: Problem, nogoods: Iterable[Nogood]) -> Problem:
     placed_type = new.fluent("placed").signature[0].type
     movable = {o.name for o in new.objects(placed_type)}
     for ng in nogoods:
-        unknown = [x for x in (ng.obj, *ng.blockers) if x not in movable]
+        unknown = [x for x in (ng.obj, *ng.blockers, *ng.unmoved) if x not in movable]
         if unknown:
             raise SymbolicError(
                 f"nogood {ng.describe()}: {', '.join(unknown)} not movable objects of {problem.name}"
@@ -455,12 +561,17 @@ def add_nogoods(problem: Problem, nogoods: Iterable[Nogood]) -> Problem:
     deferrable = dict.fromkeys(movable, 0)  # how much `defer` may still add, per object
     nogood_type = new.user_type("nogood")
     for i, ng in enumerate(nogoods, start=1):
-        if len(ng.blockers) == 1:
-            (b,) = ng.blockers
-            after = fl["after"](new.object(b), new.object(ng.obj))
+        single = None  # (x, y): "(after x y)", x waits for y
+        if len(ng.blockers) == 1 and not ng.unmoved:
+            single = (ng.blockers[0], ng.obj)
+        elif len(ng.unmoved) == 1 and not ng.blockers:
+            single = (ng.obj, ng.unmoved[0])
+        if single is not None:
+            x, y = single
+            after = fl["after"](new.object(x), new.object(y))
             if not new.initial_value(after).is_true():  # else already enforced
                 new.set_initial_value(after, True)
-                target[b] += 1
+                target[x] += 1
             continue
         name = f"{_NOGOOD_PREFIX}{i}"
         if new.has_object(name):
@@ -471,6 +582,8 @@ def add_nogoods(problem: Problem, nogoods: Iterable[Nogood]) -> Problem:
         for b in ng.blockers:
             new.set_initial_value(fl["nogood-blocker"](g, new.object(b)), True)
             deferrable[b] += 1
+        for u in ng.unmoved:
+            new.set_initial_value(fl["nogood-unmoved"](g, new.object(u)), True)
         target[ng.obj] += 1
     # extend the counter chain to the largest count a plan can reach
     needed = max(target[x] + deferrable[x] for x in movable) + 1

@@ -125,9 +125,9 @@ class TaskResult:
 
     Attributes:
         task: the task's name.
-        status: ``"solved"`` (every action planned down to motions) or ``"unsolvable"``
+        status: ``"solved"`` (every action planned down to motions), ``"unsolvable"``
             (the attachment loop proved that no order of the actions is geometrically
-            feasible, or ran out of rounds; see ``report``).
+            feasible; see ``report``) or ``"undecided"`` (it ran out of rounds: not a proof).
         symbolic_plan: the accepted task plan, bookkeeping actions included.
         actions: the geometric actions with their regrasp plans and trajectories, in order.
         learned: the facts learned from geometric failures.
@@ -148,7 +148,7 @@ class TaskResult:
     """
 
     task: str
-    status: Literal["solved", "unsolvable"]
+    status: Literal["solved", "unsolvable", "undecided"]
     symbolic_plan: tuple[GroundAction, ...]
     actions: tuple[ActionResult, ...]
     learned: tuple[LearnedFact, ...]
@@ -254,7 +254,7 @@ def solve_task(
             f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
         )
     world = build_world(scene, cache_dir=cache_dir, use_cache=use_cache)
-    oracle = MidLevelOracle(world, on_event=emit)
+    oracle = MidLevelOracle(world, on_event=emit, movable=moved)
     att = solve_problem_with_attachments(
         problem,
         oracle,
@@ -278,7 +278,7 @@ def solve_task(
         timings["total_s"] = time.perf_counter() - t_start
         return TaskResult(
             task=files.name,
-            status="unsolvable",
+            status=att.status,
             symbolic_plan=(),
             actions=(),
             learned=att.learned,

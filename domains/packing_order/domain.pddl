@@ -24,23 +24,31 @@
 ;;                      a geometric action needs (waiting ?p c0)
 ;;   (next ?n ?m)       static counter successor: ?m = ?n + 1 (c0 is a domain constant,
 ;;                      c1, c2, ... are problem objects)
-;;   (nogood-for ?g ?o) learned nogood ?g: placing ?o fails once ALL blockers of ?g are placed
-;;   (nogood-blocker ?g ?b)  ?b is one of the blockers of ?g
+;;   (nogood-for ?g ?o) learned nogood ?g: placing ?o fails while ALL blockers of ?g are
+;;                      placed and ALL unmoved blockers of ?g are still at their starts
+;;   (nogood-blocker ?g ?b)  ?b is one of the (placed) blockers of ?g
+;;   (nogood-unmoved ?g ?u)  ?u is one of the unmoved blockers of ?g (in the way at its start)
 ;;   (nogood-open ?g)   ?g is not yet resolved
 ;;   (deferred ?g ?b)   ?g was resolved by making blocker ?b wait until ?g's object is placed
 ;;   (satisfy ?x ?y ...) bookkeeping: ?y is placed, so the condition (after ?x ?y) is met
 ;;   (defer ?g ?o ?b ...) bookkeeping: resolve nogood ?g of ?o by keeping its blocker ?b at
 ;;                      its start until ?o is placed ((deferred ?g ?b), ?b's count +1)
 ;;   (release ?g ?o ?b ...) bookkeeping: ?o is placed, so the deferred ?b may go (count -1)
+;;   (unblock ?g ?o ?u ...) bookkeeping: resolve nogood ?g of ?o because its unmoved blocker
+;;                      ?u has been placed, out of the way (?o's count -1)
 ;;
-;; Learned knowledge is written into the PROBLEM only (this domain never changes):
-;;   * one blocker b (placing o failed because b was already placed):  (after b o)
-;;     and b's waiting count +1 -- exact, because placements are never undone;
-;;   * several blockers B (failed once all of B were placed): a fresh nogood object g with
-;;     (nogood-for g o), (nogood-blocker g b) for b in B, (nogood-open g), o's waiting count +1;
-;;     the planner must (defer g o b) for some b in B that is still at its start -- exact;
-;;   * no blocker (infeasible in every context): a nogood with no blocker, which can never be
-;;     resolved, so o can never be placed and a goal that needs o becomes unsolvable.
+;; Learned knowledge is written into the PROBLEM only (this domain never changes). A failure
+;; names the objects it depends on: blockers that were placed, and unmoved blockers that were
+;; still at their starts; the attachment loop proves it with only those objects present.
+;;   * one placed blocker b:  (after b o) and b's waiting count +1 -- exact, because
+;;     placements are never undone;
+;;   * one unmoved blocker u: (after o u) and o's waiting count +1 -- move u out of the way first;
+;;   * several: a fresh nogood object g with (nogood-for g o), (nogood-blocker g b) for the
+;;     placed blockers, (nogood-unmoved g u) for the unmoved ones, (nogood-open g), o's waiting
+;;     count +1; the planner must (defer g o b) for a placed blocker b still at its start, or
+;;     (unblock g o u) once an unmoved blocker u is placed -- exact;
+;;   * no blocker (infeasible even with no other movable object present): a nogood that can
+;;     never be resolved, so o can never be placed and a goal that needs o becomes unsolvable.
 (define (domain packing)
   (:requirements :strips :typing)
   (:types item slot count nogood)
@@ -57,7 +65,8 @@
     (nogood-for ?g - nogood ?o - item)
     (nogood-blocker ?g - nogood ?b - item)
     (nogood-open ?g - nogood)
-    (deferred ?g - nogood ?b - item))
+    (deferred ?g - nogood ?b - item)
+    (nogood-unmoved ?g - nogood ?u - item))
 
   (:action pack
     :parameters (?o - item ?s - slot)
@@ -81,4 +90,10 @@
     :parameters (?g - nogood ?o - item ?b - item ?n - count ?m - count)
     :precondition (and (deferred ?g ?b) (nogood-for ?g ?o) (placed ?o) (waiting ?b ?m) (next ?n ?m))
     :effect (and (not (deferred ?g ?b)) (not (waiting ?b ?m)) (waiting ?b ?n)))
+
+  (:action unblock
+    :parameters (?g - nogood ?o - item ?u - item ?n - count ?m - count)
+    :precondition (and (nogood-for ?g ?o) (nogood-unmoved ?g ?u) (nogood-open ?g)
+                       (placed ?u) (waiting ?o ?m) (next ?n ?m))
+    :effect (and (not (nogood-open ?g)) (not (waiting ?o ?m)) (waiting ?o ?n)))
 )

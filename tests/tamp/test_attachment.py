@@ -30,14 +30,16 @@ class RuleOracle:
     """Rejects moving ``obj`` whenever every object of ``blockers`` is already placed.
 
     ``rules`` is a list of ``(obj, blockers)``; an empty ``blockers`` rejects in every context.
-    Records every call as ``(action, placed tuple)``.
+    Records every call as ``(action, placed tuple)`` and its whole state in ``states``.
     """
 
     rules: list[tuple[str, tuple[str, ...]]]
     calls: list[tuple[GroundAction, tuple[str, ...]]] = field(default_factory=list)
+    states: list[tuple[GroundAction, GeometricState]] = field(default_factory=list)
 
     def check(self, action: GroundAction, state: GeometricState) -> Feasible | Infeasible:
         self.calls.append((action, state.placed))
+        self.states.append((action, state))
         for obj, blockers in self.rules:
             if action.args[0] == obj and set(blockers) <= state.placed_set:
                 return Infeasible(f"no collision-free grasp of {obj} at the goal", blockers, "goal")
@@ -182,9 +184,13 @@ def test_oracle_results_are_cached(tmp_path):
     result = solve_with_attachments(domain, relaxed, oracle, on_event=events.append)
     assert result.status == "solved" and result.rounds == 2
     assert [a.args[0] for a in result.plan] == [first[0], first[2], first[1]]
-    keys = [(act, frozenset(placed)) for act, placed in oracle.calls]
+    keys = [(act, s.placed_set, s.present) for act, s in oracle.states]
     assert len(keys) == len(set(keys))  # never the same question twice
-    assert result.oracle_calls == len(oracle.calls) == 5
+    # five checks along the two plans, and one proof: the failure persists with only the
+    # blamed part present
+    assert result.oracle_calls == len(oracle.calls) == 6
+    proof = oracle.states[3]
+    assert proof[0].args[0] == first[2] and proof[1].present == {first[1]}
     # round 2 asked again about block_base with nothing placed: answered from the cache
     cached = [e for e in events if "(cached)" in e]
     assert len(cached) == 1 and "(assemble block_base)" in cached[0]
@@ -194,7 +200,7 @@ def test_max_rounds_stops_the_loop():
     first = _first_order("packing_order")
     oracle = RuleOracle([(first[-1], (first[0],))])
     result = solve_with_attachments(*domain_files("packing_order"), oracle, max_rounds=1)
-    assert result.status == "unsolvable"
+    assert result.status == "undecided"  # running out of rounds proves nothing
     assert result.stop_reason == "max-rounds"
     assert result.rounds == 1
     assert "max_rounds=1" in result.report
@@ -225,11 +231,16 @@ def test_structural_precedence_is_respected_without_learning():
     result = solve_with_attachments(*domain_files("assembly"), oracle, engine="pyperplan")
     assert result.status == "solved" and result.rounds == 1 and not result.learned
     assert [a.args[0] for a in result.plan] == ["block_base", "block_middle", "block_top"]
-    # the oracle saw the parts placed before each one
+    # the oracle saw the parts placed before each one, and the others at their starts
     assert [placed for _, placed in oracle.calls] == [
         (),
         ("block_base",),
         ("block_base", "block_middle"),
+    ]
+    assert [s.waiting for _, s in oracle.states] == [
+        ("block_middle", "block_top"),
+        ("block_top",),
+        (),
     ]
 
 

@@ -16,10 +16,12 @@ from tamp.attachment import (
 )
 from tamp.pddl import (
     GroundAction,
+    Nogood,
     add_nogoods,
     domain_files,
     geometric_action_names,
     load_problem,
+    nogood_pddl,
     solve_symbolic,
     validate_plan,
 )
@@ -254,3 +256,141 @@ def test_missing_and_broken_files(tmp_path):
     )
     with pytest.raises(SymbolicError, match="broken.pddl"):
         solve_with_attachments(domain, broken, RuleOracle([]))
+
+
+# --- soundness: random problems against brute force ---------------------------------------------
+
+
+def _packing_problem(names: list[str]) -> str:
+    """A packing problem moving ``names``, each into its own slot, in any order."""
+    init = " ".join(
+        f"(at-start {n}) (goal-slot {n} s_{n}) (slot-free s_{n}) (waiting {n} c0)" for n in names
+    )
+    return (
+        f"(define (problem random-order) (:domain packing)"
+        f" (:objects {' '.join(names)} - item {' '.join(f's_{n}' for n in names)} - slot)"
+        f" (:init {init}) (:goal (and {' '.join(f'(packed {n} s_{n})' for n in names)})))"
+    )
+
+
+@dataclass
+class MonotoneOracle:
+    """Moving ``o`` fails while, for one of its rules ``(P, W)``, every object of ``P`` is placed
+    and every object of ``W`` is still at its start (absent objects satisfy neither: more objects
+    present only ever remove options, as with collisions).
+
+    ``hint`` chooses what the answer blames: ``"exact"`` the rule's objects, ``"none"`` nobody
+    (like a mid-level stage that names no blocker), ``"all"`` everything present.
+    """
+
+    rules: dict[str, list[tuple[tuple[str, ...], tuple[str, ...]]]]
+    hint: str
+
+    def check(self, action: GroundAction, state: GeometricState) -> Feasible | Infeasible:
+        for placed, waiting in self.rules.get(action.args[0], ()):
+            if set(placed) <= state.placed_set and set(waiting) <= set(state.waiting):
+                blamed = {
+                    "exact": (*placed, *waiting),
+                    "none": (),
+                    "all": tuple(sorted(state.present)),
+                }[self.hint]
+                return Infeasible("blocked", blamed, "start")
+        return Feasible()
+
+
+def _feasible_order(names, rules) -> tuple[str, ...] | None:
+    """Brute force: the first order in which every object can be moved, or None."""
+    import itertools
+
+    for order in itertools.permutations(names):
+        if all(
+            not any(
+                set(p) <= set(order[:i]) and set(w) <= set(order[i + 1 :])
+                for p, w in rules.get(obj, ())
+            )
+            for i, obj in enumerate(order)
+        ):
+            return order
+    return None
+
+
+@pytest.mark.parametrize("engine,count", [("pyperplan", 60), ("fast-downward", 8)])
+def test_unsolvable_only_when_brute_force_agrees(tmp_path, engine, count):
+    import random
+
+    rng = random.Random(20261215)
+    domain, _ = domain_files("packing")
+    outcomes = {"solved": 0, "unsolvable": 0}
+    for k in range(count):
+        names = [f"o{i}" for i in range(rng.choice([2, 3, 4]))]
+        rules: dict = {}
+        for obj in names:
+            for _ in range(rng.choice([0, 0, 1, 1, 2])):
+                others = [x for x in names if x != obj]
+                blamed = rng.sample(others, rng.randint(0, min(2, len(others))))
+                cut = rng.randint(0, len(blamed))
+                rules.setdefault(obj, []).append((tuple(blamed[:cut]), tuple(blamed[cut:])))
+        problem = tmp_path / f"p{k}.pddl"
+        problem.write_text(_packing_problem(names))
+        oracle = MonotoneOracle(rules, rng.choice(["exact", "none", "all"]))
+        result = solve_with_attachments(
+            domain, problem, oracle, engine=engine, fallback=None, max_rounds=60
+        )
+        expected = _feasible_order(names, rules)
+        assert result.status == ("solved" if expected else "unsolvable"), (rules, result.report)
+        outcomes[result.status] += 1
+        if result.status == "solved":
+            order = [a.args[0] for a in result.plan]
+            assert sorted(order) == names
+            for i, obj in enumerate(order):
+                assert not any(
+                    set(p) <= set(order[:i]) and set(w) <= set(order[i + 1 :])
+                    for p, w in rules.get(obj, ())
+                ), (order, rules)
+        # every learned nogood is true of the rules: its objects really make the action fail
+        for fact in result.learned:
+            ng = fact.nogood
+            state = GeometricState(ng.blockers, ng.unmoved)
+            assert isinstance(oracle.check(ng.action, state), Infeasible), fact.text
+    assert outcomes["solved"] and outcomes["unsolvable"]  # the seed exercises both outcomes
+
+
+def test_unmoved_blocker_is_learned_as_move_it_first():
+    # the planner's first item fails while its last one still stands at its start
+    first = _first_order("packing")
+    a, b = first[0], first[-1]
+    oracle = MonotoneOracle({a: [((), (b,))]}, "exact")
+    result = solve_with_attachments(*domain_files("packing"), oracle)
+    assert result.status == "solved" and result.rounds == 2
+    order = [act.args[0] for act in result.plan]
+    assert order.index(b) < order.index(a)
+    (fact,) = result.learned
+    assert fact.nogood.unmoved == (b,) and fact.nogood.blockers == ()
+    assert fact.pddl == f"(after {a} {b})"
+    assert f"move {b} first" in fact.text
+
+
+@pytest.mark.parametrize("engine", ["fast-downward", "pyperplan"])
+def test_mixed_nogood_encoding_is_exact(engine):
+    """item_3 fails while item_1 is placed and item_2 still at its start."""
+    problem = load_problem(*domain_files("packing"))
+    geo = geometric_action_names(problem)
+    pack = {f"item_{i}": GroundAction("pack", (f"item_{i}", f"slot_{i}")) for i in (1, 2, 3)}
+    mixed = Nogood(pack["item_3"], ("item_1",), unmoved=("item_2",))
+    # item_1 first: it is in the way of both others
+    first = [Nogood(pack[o], (), unmoved=("item_1",)) for o in ("item_2", "item_3")]
+    assert nogood_pddl(first[0], 1) == "(after item_2 item_1)"
+    assert "(nogood-unmoved learned_nogood_3 item_2)" in nogood_pddl(mixed, 3)
+    # of 1-2-3 and 1-3-2 only 1-2-3 keeps the mixed nogood
+    plan = solve_symbolic(add_nogoods(problem, [*first, mixed]), engine=engine, fallback=None)
+    assert [a.args[0] for a in plan if a.name in geo] == ["item_1", "item_2", "item_3"]
+    assert any(a.name == "unblock" for a in plan)  # resolved because item_2 moved
+    # item_3 also before item_2: every order left breaks the mixed nogood
+    last = Nogood(pack["item_2"], (), unmoved=("item_3",))
+    assert solve_symbolic(add_nogoods(problem, [*first, mixed, last]), engine=engine) is None
+    # without item_1 first the mixed nogood can also be resolved by keeping item_1 back
+    plan = solve_symbolic(add_nogoods(problem, [mixed, last]), engine=engine, fallback=None)
+    order = [a.args[0] for a in plan if a.name in geo]
+    i = order.index("item_3")
+    assert order.index("item_3") < order.index("item_2")
+    assert "item_1" not in order[:i]

@@ -207,10 +207,12 @@ def _pack(problem, item: str) -> GroundAction:
 
 
 def _allowed(order, nogoods) -> bool:
-    """Brute force: ``order`` places each nogood's object while a blocker is still missing."""
+    """Brute force: ``order`` places each nogood's object while a placed blocker is still
+    missing or an unmoved blocker has already moved."""
     for ng in nogoods:
-        before = set(order[: order.index(ng.obj)])
-        if set(ng.blockers) <= before:
+        i = order.index(ng.obj)
+        before, after = set(order[:i]), set(order[i + 1 :])
+        if set(ng.blockers) <= before and set(ng.unmoved) <= after:
             return False
     return True
 
@@ -227,6 +229,59 @@ def test_nogood_pddl_forms():
     )
     with pytest.raises(SymbolicError, match="block itself"):
         Nogood(act, ("a",))
+    assert nogood_pddl(Nogood(act, (), unmoved=("b",)), 4) == "(after a b)"
+    assert nogood_pddl(Nogood(act, ("b",), unmoved=("c",)), 5) == (
+        "(nogood-for learned_nogood_5 a) (nogood-blocker learned_nogood_5 b) "
+        "(nogood-unmoved learned_nogood_5 c) (nogood-open learned_nogood_5)"
+    )
+    with pytest.raises(SymbolicError, match="placed and unmoved"):
+        Nogood(act, ("b",), unmoved=("b",))
+    assert "move b first" in Nogood(act, (), unmoved=("b",)).describe()
+
+
+def _with_problem_text(tmp_path, name: str, old: str, new: str):
+    domain, problem = domain_files(name)
+    text = problem.read_text()
+    assert old in text
+    path = tmp_path / "problem.pddl"
+    path.write_text(text.replace(old, new))
+    return domain, path
+
+
+def test_problem_for_another_domain_is_an_error(tmp_path):
+    domain, path = _with_problem_text(tmp_path, "packing", "(:domain packing)", "(:domain tool)")
+    with pytest.raises(
+        SymbolicError,
+        match=r"problem.pddl line \d+: .*domain 'tool' but domain.pddl defines domain 'packing'",
+    ):
+        load_problem(domain, path)
+
+
+@pytest.mark.parametrize(
+    "old,new,fact",
+    [
+        ("(waiting item_2 c0)", "", "(waiting item_2 c0)"),
+        ("(at-start item_1) ", "", "(at-start item_1)"),
+        ("(waiting item_3 c0)", "(waiting item_3 c7)", "c7 is not on the"),
+        ("(waiting item_3 c0)", "(waiting item_3 c0) (waiting item_3 c7)", "several waiting"),
+    ],
+)
+def test_problem_missing_a_learning_fact_is_rejected(tmp_path, old, new, fact):
+    from tamp.attachment import Feasible, solve_with_attachments
+
+    class Accept:
+        def check(self, action, state):
+            return Feasible()
+
+    domain, path = _with_problem_text(tmp_path, "packing", old, new)
+    text = path.read_text().replace("- slot)", "- slot c7 - count)")  # an off-chain count
+    path.write_text(text)
+    problem = load_problem(domain, path)
+    with pytest.raises(SymbolicError, match=re.escape(fact)):
+        check_learning_interface(problem)
+    # the attachment loop refuses it before planning instead of calling it unsolvable
+    with pytest.raises(SymbolicError, match=re.escape(fact)):
+        solve_with_attachments(domain, path, Accept())
 
 
 def test_add_nogoods_leaves_the_original_unchanged():
@@ -256,8 +311,9 @@ def test_encoding_matches_brute_force(engine):
         for _ in range(rng.randint(1, 4)):
             obj = rng.choice(items)
             others = [x for x in items if x != obj]
-            blockers = tuple(rng.sample(others, rng.randint(0 if rng.random() < 0.1 else 1, 2)))
-            nogoods.append(Nogood(_pack(problem, obj), blockers))
+            blamed = rng.sample(others, rng.randint(0 if rng.random() < 0.1 else 1, 2))
+            cut = rng.randint(0, len(blamed))  # placed blockers, then unmoved ones
+            nogoods.append(Nogood(_pack(problem, obj), blamed[:cut], unmoved=blamed[cut:]))
         allowed = [o for o in itertools.permutations(items) if _allowed(list(o), nogoods)]
         learned = add_nogoods(problem, nogoods)
         plan = solve_symbolic(learned, engine=engine, fallback=None)

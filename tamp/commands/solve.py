@@ -5,8 +5,9 @@
 ``OUT/plan.json`` (default ``./out/<task>``). Progress lines go to stderr (``--quiet`` silences
 them); ``--json`` prints a machine-readable summary on stdout.
 
-Exit status: 0 solved and valid, 1 unsolvable (the report is printed) or an invalid plan
-(the validator's violations are printed), 2 an error (``error (<tier>): ...``).
+Exit status: 0 solved and valid, 1 unsolvable (proven; the report is printed), undecided
+(``--max-rounds`` reached; the report says so) or an invalid plan (the validator's violations
+are printed), 2 an error (``error (<tier>): ...``).
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     name = "box"
     mesh = "packing_box"
     pose = { xyz = [0.5, 0.25, 0.0] }
+    # scale = 0.001              # uniform mesh scale (a mesh file in millimetres)
 
     [[regrasp]]                  # table spots where intermediate placements may be made
     xy = [0.45, -0.25]
@@ -33,6 +34,14 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     start = { xyz = [0.5, -0.1, 0.0], rpy = [0, 0, 0.3] }
     goal = { xyz = [0.5, 0.25, 0.005] }
     backward = [0, 0, 1]         # retraction direction at the goal (assembly direction)
+    # scale = 1.0                # uniform mesh scale (0.001 for a file in millimetres)
+
+An optional top-level ``format = "reorient-scene/1"`` names the format version (absent: the
+current one). The format is defined once, as typed models, in :mod:`tamp.formats`
+(``tamp schema scene`` prints its JSON Schema): an unknown key anywhere, a wrong type or shape,
+or a pose that is not a rigid transform is one :class:`~lowlevel.errors.InputError` naming the
+file and the key path (``scene.toml: objects.a.backwards: unknown key (did you mean
+'backward'?)``).
 
 The start pose must rest on the table (as a vision system would report it); the goal pose may
 be anywhere (inside a box, an assembly pose).
@@ -42,15 +51,14 @@ from __future__ import annotations
 
 import os
 import tomllib
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.transform import make_transform, rpy_to_matrix
 from midlevel.regrasp import RegraspSpot
+from tamp.formats import PoseTable, SceneFile, format_validation_error, is_mesh_file, parse_scene
 
 __all__ = [
     "PoseSpec",
@@ -61,34 +69,24 @@ __all__ = [
     "PlannerSpec",
     "Scene",
     "load_scene",
+    "scene_from_dict",
     "parse_pose",
 ]
 
 
 def parse_pose(value: object, where: str) -> np.ndarray:
-    """A ``(4, 4)`` float pose from a scene-file table (``xyz``/``rpy`` or ``matrix``)."""
-    if not isinstance(value, Mapping):
-        raise InputError(f"{where}: a pose must be a table like {{ xyz = [x, y, z] }}")
-    unknown = set(value) - {"xyz", "rpy", "matrix"}
-    if unknown:
-        raise InputError(f"{where}: unknown pose keys {sorted(unknown)} (use xyz, rpy or matrix)")
-    try:
-        if "matrix" in value:
-            T = np.array(value["matrix"], dtype=np.float64)
-            if T.shape != (4, 4):
-                raise InputError(f"{where}: matrix must be 4x4")
-            from lowlevel.transform import is_rigid
+    """A ``(4, 4)`` float pose from a scene-file table (``xyz``/``rpy`` or ``matrix``).
 
-            if not bool(is_rigid(T, atol=1e-5)):
-                raise InputError(f"{where}: matrix is not a rigid transform")
-            return T
-        xyz = np.array(value.get("xyz", [0.0, 0.0, 0.0]), dtype=np.float64)
-        rpy = np.array(value.get("rpy", [0.0, 0.0, 0.0]), dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{where}: pose values must be numbers ({exc})") from None
-    if xyz.shape != (3,) or rpy.shape != (3,) or not np.all(np.isfinite(np.r_[xyz, rpy])):
-        raise InputError(f"{where}: xyz and rpy must be three finite numbers each")
-    return make_transform(rpy_to_matrix(*rpy), xyz)
+    Raises:
+        InputError: ``where: key: problem`` for an unknown key, a wrong shape or a matrix that
+            is not a rigid transform.
+    """
+    from pydantic import ValidationError
+
+    try:
+        return PoseTable.model_validate(value).transform()
+    except ValidationError as exc:
+        raise InputError(format_validation_error(exc, where)) from None
 
 
 @dataclass(frozen=True)
@@ -112,27 +110,32 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class ObstacleSpec:
-    """A static mesh in the world: ``mesh`` is a catalogue name or a resolved file path."""
+    """A static mesh in the world: ``mesh`` is a catalogue name or a resolved file path,
+    ``scale`` the uniform scale applied to it (e.g. ``0.001`` for a file in millimetres)."""
 
     name: str
     mesh: str
     T_world_obstacle: np.ndarray
+    scale: float = 1.0
 
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """An object to reorient: its mesh, start pose, goal pose and goal retraction direction."""
+    """An object to reorient: its mesh (and uniform ``scale``), start pose, goal pose and
+    goal retraction direction (unit vector)."""
 
     name: str
     mesh: str
     T_world_start: np.ndarray
     T_world_goal: np.ndarray | None
     backward: np.ndarray
+    scale: float = 1.0
 
 
 @dataclass(frozen=True)
 class PlannerSpec:
-    """Mid-level parameters of a scene."""
+    """Mid-level parameters of a scene: friction coefficient ``mu``, primitive length
+    ``omega`` (m), ``seed``."""
 
     mu: float = 0.3
     omega: float = 0.05
@@ -158,107 +161,71 @@ class Scene:
             raise InputError(f"scene has no object {name!r} (objects: {known})") from None
 
 
-def _resolve_mesh(value: object, base: Path, where: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise InputError(f"{where}: mesh must be a catalogue name or a file path")
-    if any(value.lower().endswith(ext) for ext in (".stl", ".obj", ".ply", ".off", ".glb")):
-        p = Path(value)
+def _resolve_mesh(value: str, base: Path) -> str:
+    if is_mesh_file(value):
+        p = Path(value).expanduser()
         return str(p if p.is_absolute() else (base / p).resolve())
     return value
 
 
-def _vec3(value: object, where: str) -> np.ndarray:
-    try:
-        v = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: expected three numbers") from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-9:
-        raise InputError(f"{where}: expected a non-zero vector of three numbers")
-    return v / np.linalg.norm(v)
-
-
-def scene_from_dict(data: Mapping, path: Path | None = None) -> Scene:
-    """Build a :class:`Scene` from parsed TOML ``data`` (paths relative to ``path``'s folder)."""
+def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
+    """A :class:`Scene` from a validated :class:`~tamp.formats.SceneFile` (paths relative to
+    ``path``'s folder)."""
     base = path.parent if path is not None else Path.cwd()
     label = str(path) if path is not None else "scene"
-    known = {"robot", "planner", "obstacles", "regrasp", "objects", "table"}
-    unknown = set(data) - known
-    if unknown:
-        raise InputError(f"{label}: unknown sections {sorted(unknown)}")
-
-    r = dict(data.get("robot", {}))
+    r = model.robot
     robot = RobotSpec(
-        name=str(r.get("name", "panda")),
-        urdf=str((base / r["urdf"]).resolve()) if "urdf" in r else None,
-        tcp_frame=r.get("tcp_frame"),
-        gripper=str(
-            r.get("gripper", "panda" if r.get("name", "panda") == "panda" else "robotiq85")
-        ),
-        T_world_base=parse_pose(r["base"], f"{label} [robot].base") if "base" in r else np.eye(4),
-        home=tuple(float(v) for v in r["home"]) if "home" in r else None,
+        name=r.name,
+        urdf=str((base / r.urdf).resolve()) if r.urdf is not None else None,
+        tcp_frame=r.tcp_frame,
+        gripper=r.gripper or ("panda" if r.name == "panda" else "robotiq85"),
+        T_world_base=r.base.transform() if r.base is not None else np.eye(4),
+        home=tuple(r.home) if r.home is not None else None,
     )
-    p = dict(data.get("planner", {}))
-    try:
-        planner = PlannerSpec(
-            mu=float(p.get("mu", 0.3)),
-            omega=float(p.get("omega", 0.05)),
-            seed=int(p.get("seed", 0)),
+    p = model.planner
+    planner = PlannerSpec(mu=p.mu, omega=p.omega, seed=p.seed)
+    obstacles = tuple(
+        ObstacleSpec(
+            name=o.name or f"obstacle{i + 1}",
+            mesh=_resolve_mesh(o.mesh, base),
+            T_world_obstacle=o.pose.transform(),
+            scale=o.scale,
         )
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{label} [planner]: {exc}") from None
-    if planner.mu <= 0:
-        raise InputError(f"{label} [planner]: mu must be > 0, got {planner.mu}")
-    if planner.omega <= 0:
-        raise InputError(f"{label} [planner]: omega must be > 0, got {planner.omega}")
-
-    obstacles = []
-    for i, o in enumerate(data.get("obstacles", [])):
-        where = f"{label} [[obstacles]] #{i + 1}"
-        if "mesh" not in o:
-            raise InputError(f"{where}: missing mesh")
-        obstacles.append(
-            ObstacleSpec(
-                name=str(o.get("name", f"obstacle{i + 1}")),
-                mesh=_resolve_mesh(o["mesh"], base, where),
-                T_world_obstacle=parse_pose(o.get("pose", {}), f"{where}.pose"),
-            )
-        )
+        for i, o in enumerate(model.obstacles)
+    )
     names = [o.name for o in obstacles]
     if len(set(names)) != len(names):
-        raise InputError(f"{label}: obstacle names must be unique, got {names}")
-
-    spots = []
-    for i, s in enumerate(data.get("regrasp", [])):
-        where = f"{label} [[regrasp]] #{i + 1}"
-        try:
-            xy = tuple(float(v) for v in s["xy"])
-            yaw = float(s.get("yaw", 0.0))
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"{where}: needs xy = [x, y] and an optional yaw") from None
-        if len(xy) != 2:
-            raise InputError(f"{where}: xy must have two numbers")
-        spots.append(RegraspSpot(xy=xy, yaw=yaw))  # type: ignore[arg-type]
-
+        raise InputError(f"{label}: obstacles: names must be unique, got {names}")
+    spots = tuple(RegraspSpot(xy=(s.xy[0], s.xy[1]), yaw=s.yaw) for s in model.regrasp)
     objects: dict[str, ObjectSpec] = {}
-    for name, o in dict(data.get("objects", {})).items():
-        where = f"{label} [objects.{name}]"
-        if "start" not in o:
-            raise InputError(f"{where}: missing start pose")
+    for name, o in model.objects.items():
+        backward = np.array(o.backward, dtype=np.float64)
         objects[name] = ObjectSpec(
             name=name,
-            mesh=_resolve_mesh(o.get("mesh", name), base, where),
-            T_world_start=parse_pose(o["start"], f"{where}.start"),
-            T_world_goal=parse_pose(o["goal"], f"{where}.goal") if "goal" in o else None,
-            backward=_vec3(o.get("backward", [0.0, 0.0, 1.0]), f"{where}.backward"),
+            mesh=_resolve_mesh(o.mesh or name, base),
+            T_world_start=o.start.transform(),
+            T_world_goal=o.goal.transform() if o.goal is not None else None,
+            backward=backward / np.linalg.norm(backward),
+            scale=o.scale,
         )
     return Scene(
         path=path,
         robot=robot,
         planner=planner,
-        obstacles=tuple(obstacles),
-        regrasp=tuple(spots),
+        obstacles=obstacles,
+        regrasp=spots,
         objects=objects,
     )
+
+
+def scene_from_dict(data: object, path: Path | None = None) -> Scene:
+    """Build a :class:`Scene` from parsed TOML ``data`` (paths relative to ``path``'s folder).
+
+    Raises:
+        InputError: the first problem, naming the file and the key path.
+    """
+    label = path.name if path is not None else "scene"
+    return scene_from_model(parse_scene(data, label), path)
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -272,4 +239,4 @@ def load_scene(path: str | os.PathLike) -> Scene:
         raise InputError(f"{p}: not a text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{p}: TOML syntax error: {exc}") from None
-    return scene_from_dict(data, p.resolve())
+    return scene_from_model(parse_scene(data, str(p)), p.resolve())

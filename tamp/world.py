@@ -136,19 +136,25 @@ def build_world(
     collision.add_halfspace("table")
     obstacle_models: dict[str, ObjectModel] = {}
     for o in scene.obstacles:
-        model = _load_fixture(o.mesh)
+        model = _load_fixture(o.mesh, o.scale)
         obstacle_models[o.name] = model
         collision.add_mesh(o.name, model.vertices, model.faces, o.T_world_obstacle)
-    objects = {name: load_object(o.mesh) for name, o in scene.objects.items()}
+    objects = {name: load_object(o.mesh, scale=o.scale) for name, o in scene.objects.items()}
     for name, obj in objects.items():
         objects[name] = ObjectModel(name=name, mesh=obj.mesh, source=obj.source)
     return World(scene, robot, gripper, collision, objects, obstacle_models, cache_dir, use_cache)
 
 
-def _load_fixture(spec: str) -> ObjectModel:
-    """Obstacle meshes: the catalogue, the packing box fixture, or a file."""
+def _load_fixture(spec: str, scale: float = 1.0) -> ObjectModel:
+    """Obstacle meshes: the catalogue, the packing box fixture, or a file, scaled uniformly by
+    ``scale``."""
     if spec == "packing_box":
         from midlevel.objects import packing_box
 
-        return packing_box()
-    return load_object(spec)
+        box = packing_box()
+        if scale == 1.0:
+            return box
+        mesh = box.mesh.copy()
+        mesh.apply_scale(scale)
+        return ObjectModel(box.name, mesh, box.source)
+    return load_object(spec, scale=scale)

@@ -49,10 +49,10 @@ def test_scene_file_is_parsed_with_paths_relative_to_it(tmp_path):
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("[objects.a]\nstart = { xyz = [0, 0] }\n", "three finite numbers"),
-        ("[objects.a]\nmesh = 'x'\n", "missing start"),
-        ("[planner]\nmu = -1\n", "mu must be > 0"),
-        ("[robots]\n", "unknown sections"),
+        ("[objects.a]\nstart = { xyz = [0, 0] }\n", "objects.a.start.xyz: expected exactly 3"),
+        ("[objects.a]\nmesh = 'x'\n", "objects.a.start: missing required key"),
+        ("[planner]\nmu = -1\n", "planner.mu: must be > 0"),
+        ("[robots]\n", r"robots: unknown key \(did you mean 'robot'\?\)"),
         ("[objects.a\n", "TOML syntax error"),
         (
             "[objects.a]\nstart = { matrix = [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]] }\n",
@@ -80,5 +80,143 @@ def test_missing_scene_and_unknown_object(tmp_path):
 def test_pose_tables():
     T = parse_pose({"xyz": [1, 2, 3], "rpy": [0.1, 0.2, 0.3]}, "x")
     np.testing.assert_allclose(T[:3, :3], rpy_to_matrix(0.1, 0.2, 0.3))
-    with pytest.raises(InputError, match="unknown pose keys"):
+    with pytest.raises(InputError, match="x: position: unknown key"):
         parse_pose({"position": [0, 0, 0]}, "x")
+
+
+def _error(tmp_path, text: str) -> str:
+    path = tmp_path / "scene.toml"
+    path.write_text(text)
+    with pytest.raises(InputError) as info:
+        load_scene(path)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(str(path) + ": ")
+    return message.removeprefix(str(path) + ": ")
+
+
+OBJECT = "[objects.item_1]\nstart = { xyz = [0.5, 0, 0] }\n"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[planner]\nmuu = 0.3\n", "planner.muu: unknown key (did you mean 'mu'?)"),
+        ('[robot]\ngripperr = "panda"\n', "robot.gripperr: unknown key (did you mean 'gripper'?)"),
+        (
+            OBJECT + "backwards = [0, 0, 1]\n",
+            "objects.item_1.backwards: unknown key (did you mean 'backward'?)",
+        ),
+        (
+            "[objects.a]\nstart = { xyz = [0, 0, 0], rpyy = [0, 0, 1] }\n",
+            "objects.a.start.rpyy: unknown key (did you mean 'rpy'?)",
+        ),
+        (
+            '[[obstacles]]\nmesh = "packing_box"\nposee = { xyz = [0, 0, 0] }\n',
+            "obstacles[0].posee: unknown key (did you mean 'pose'?)",
+        ),
+        (
+            "[[regrasp]]\nxy = [0.4, 0.2]\nyaww = 1\n",
+            "regrasp[0].yaww: unknown key (did you mean 'yaw'?)",
+        ),
+        (
+            "[robot]\nbase = { xyzz = [0, 0, 0] }\n",
+            "robot.base.xyzz: unknown key (did you mean 'xyz'?)",
+        ),
+        ("[table]\nz = 0\n", "table: unknown key (valid keys: format,"),
+        ('[robot]\nhome = "ready"\n', "robot.home: expected an array, got 'ready'"),
+        ("[objects]\nx = 5\n", "objects.x: expected a table, got 5"),
+        (
+            '[obstacles]\nname = "box"\nmesh = "packing_box"\n',
+            "obstacles: expected an array of tables: write [[obstacles]] for each entry, not "
+            "[obstacles]",
+        ),
+        ("[planner]\nomega = inf\n", "planner.omega: expected a finite number, got inf"),
+        ("[planner]\nmu = inf\n", "planner.mu: expected a finite number, got inf"),
+        ("[planner]\nmu = nan\n", "planner.mu: expected a finite number, got nan"),
+        ('[planner]\nmu = "0.3"\n', "planner.mu: expected a number, got '0.3'"),
+        ("[planner]\nseed = 0.5\n", "planner.seed: expected an integer, got 0.5"),
+        (OBJECT + "scale = 0\n", "objects.item_1.scale: must be > 0, got 0"),
+        (OBJECT + "backward = [0, 0, 0]\n", "objects.item_1.backward: expected a non-zero"),
+        (
+            "[objects.a]\nstart = { matrix = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]] }\n",
+            "objects.a.start.matrix: expected exactly 4 values, got 3",
+        ),
+        (
+            "[objects.a]\nstart = { matrix = [[nan, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], "
+            "[0, 0, 0, 1]] }\n",
+            "objects.a.start.matrix[0][0]: expected a finite number, got nan",
+        ),
+        (
+            "[objects.a]\nstart = { matrix = [[1, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], "
+            "[0, 0, 0, 1]] }\n",
+            "objects.a.start.matrix: not a rigid transform: rotation part has scale or skew",
+        ),
+        (
+            "[objects.a]\nstart = { matrix = [[-1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], "
+            "[0, 0, 0, 1]] }\n",
+            "objects.a.start.matrix: not a rigid transform: rotation part is a reflection",
+        ),
+        (
+            "[objects.a]\nstart = { matrix = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], "
+            "[0, 0, 1, 1]] }\n",
+            "objects.a.start.matrix: not a rigid transform: last row must be [0, 0, 0, 1]",
+        ),
+        (
+            'format = "reorient-scene/9"\n',
+            "unknown scene format 'reorient-scene/9' (this version reads 'reorient-scene/1')",
+        ),
+    ],
+)
+def test_bad_keys_types_and_poses_name_the_key_path(tmp_path, text, message):
+    assert _error(tmp_path, text).startswith(message)
+
+
+def test_skewed_pose_reports_the_real_problem_once(tmp_path):
+    text = "[objects.a]\nstart = { matrix = [[1, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]] }\n"
+    message = _error(tmp_path, text)
+    assert message.count("rigid") == 1 and "must be numbers" not in message
+
+
+def test_cli_prints_one_input_error_line_for_a_misspelled_key(tmp_path, capsys):
+    from tamp.cli import main
+
+    path = tmp_path / "scene.toml"
+    path.write_text(OBJECT + 'mesh = "puzzle_l"\nbackwards = [0, 0, 1]\n')
+    assert main(["reorient", str(path), "--object", "item_1", "--no-motion"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"error (input): {path}: objects.item_1.backwards: unknown key (did you mean 'backward'?)\n"
+    )
+
+
+def test_format_key_and_scale_are_read(tmp_path):
+    path = tmp_path / "scene.toml"
+    path.write_text(
+        'format = "reorient-scene/1"\n[[obstacles]]\nmesh = "packing_box"\nscale = 0.5\n'
+        + OBJECT
+        + "scale = 0.001\n"
+    )
+    scene = load_scene(path)
+    assert scene.obstacles[0].scale == 0.5 and scene.object("item_1").scale == 0.001
+
+
+def test_millimetre_mesh_with_scale_loads_in_metres(tmp_path):
+    import trimesh
+
+    from tamp.world import build_world
+
+    box = trimesh.creation.box((40.0, 20.0, 30.0))  # millimetres
+    box.apply_translation((0, 0, 15.0))
+    box.export(tmp_path / "part_mm.stl")
+    fixture = trimesh.creation.box((100.0, 100.0, 10.0))
+    fixture.export(tmp_path / "plate_mm.stl")
+    path = tmp_path / "scene.toml"
+    path.write_text(
+        '[[obstacles]]\nname = "plate"\nmesh = "plate_mm.stl"\nscale = 0.001\n'
+        "pose = { xyz = [0.5, 0.3, 0.005] }\n"
+        '[objects.part]\nmesh = "part_mm.stl"\nscale = 0.001\n'
+        "start = { xyz = [0.5, 0, 0] }\n"
+    )
+    world = build_world(load_scene(path), use_cache=False)
+    np.testing.assert_allclose(world.objects["part"].extents, [0.04, 0.02, 0.03], atol=1e-9)
+    np.testing.assert_allclose(world.obstacle_models["plate"].extents, [0.1, 0.1, 0.01], atol=1e-9)

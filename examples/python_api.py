@@ -55,7 +55,7 @@ def main() -> int:
     trajectory = plan_keypose_motion(
         robot, world, obj.vertices, obj.faces, plan.keyposes, plan.grasps_in_object
     )
-    print(f"trajectory: {len(trajectory['q'])} waypoints, {trajectory['times'][-1]:.1f} s")
+    print(f"trajectory: {len(trajectory)} waypoints, {trajectory.times[-1]:.1f} s")
     return 0
 
 

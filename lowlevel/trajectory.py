@@ -10,6 +10,7 @@ Everything here is a pure function over arrays; nothing depends on a robot model
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -17,6 +18,9 @@ from lowlevel.errors import InputError
 
 __all__ = [
     "Trajectory",
+    "SegmentKind",
+    "MotionSegment",
+    "ActionTrajectory",
     "densify",
     "path_length",
     "segment_lengths",
@@ -211,4 +215,128 @@ class Trajectory:
             "gripper_width": self.gripper_width.tolist(),
             "holding": self.holding.tolist(),
             "times": None if self.times is None else self.times.tolist(),
+        }
+
+
+class SegmentKind(StrEnum):
+    """How a trajectory segment between two key poses moves: a straight Cartesian line of the
+    TCP (``"cartesian"``, the pick and place primitives) or a joint-space motion (``"free"``)."""
+
+    CARTESIAN = "cartesian"
+    FREE = "free"
+
+
+@dataclass(frozen=True)
+class MotionSegment:
+    """The waypoints of an :class:`ActionTrajectory` between two consecutive key poses.
+
+    Attributes:
+        from_keypose, to_keypose: key pose indices (``to_keypose == from_keypose + 1``).
+        kind: the motion primitive.
+        start, end: waypoint indices of the two key poses (``start < end``).
+        planning_time_s: seconds spent planning it.
+        method: free segments: ``"straight"``, ``"rrtconnect"`` or ``"rrtconnect+simplify"``.
+        n_validity_checks: free segments: states the planner checked.
+        length_before_simplify, length_after_simplify: free segments: joint-space path
+            lengths, radians.
+    """
+
+    from_keypose: int
+    to_keypose: int
+    kind: SegmentKind
+    start: int
+    end: int
+    planning_time_s: float = 0.0
+    method: str | None = None
+    n_validity_checks: int | None = None
+    length_before_simplify: float | None = None
+    length_after_simplify: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", SegmentKind(self.kind))
+        if not 0 <= self.start <= self.end:
+            raise InputError(f"MotionSegment waypoints {self.start}..{self.end} are not ordered")
+
+    def to_json(self) -> dict:
+        out = {
+            "from": self.from_keypose,
+            "to": self.to_keypose,
+            "kind": str(self.kind),
+            "start": self.start,
+            "end": self.end,
+            "planning_time_s": float(self.planning_time_s),
+        }
+        for key in ("method", "n_validity_checks"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        for key in ("length_before_simplify", "length_after_simplify"):
+            if getattr(self, key) is not None:
+                out[key] = float(getattr(self, key))
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class ActionTrajectory:
+    """The trajectory of one pick-and-place action through its key poses.
+
+    Attributes:
+        trajectory: the waypoints, jaw widths (m), holding flags and time stamps (s).
+        transfer: ``(k,)`` int, index of the transfer (grasp) held at each waypoint, ``-1``
+            when not holding.
+        keypose: ``(k,)`` int, index of the key pose a waypoint is, ``-1`` between key poses.
+        segments: one :class:`MotionSegment` per pair of consecutive key poses.
+    """
+
+    trajectory: Trajectory
+    transfer: np.ndarray
+    keypose: np.ndarray
+    segments: tuple[MotionSegment, ...]
+
+    def __post_init__(self) -> None:
+        k = len(self.trajectory)
+        for attr in ("transfer", "keypose"):
+            arr = np.array(getattr(self, attr), dtype=np.int64)
+            if arr.shape != (k,):
+                raise InputError(f"ActionTrajectory {attr} must have shape ({k},), got {arr.shape}")
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+        object.__setattr__(self, "segments", tuple(self.segments))
+        for s in self.segments:
+            if s.end >= k:
+                raise InputError(f"MotionSegment ends at waypoint {s.end} of {k}")
+
+    def __len__(self) -> int:
+        return len(self.trajectory)
+
+    @property
+    def q(self) -> np.ndarray:
+        """``(k, n)`` float joint waypoints, radians."""
+        return self.trajectory.waypoints
+
+    @property
+    def gripper_width(self) -> np.ndarray:
+        """``(k,)`` float jaw widths, metres."""
+        return self.trajectory.gripper_width
+
+    @property
+    def holding(self) -> np.ndarray:
+        """``(k,)`` bool holding flags."""
+        return self.trajectory.holding
+
+    @property
+    def times(self) -> np.ndarray | None:
+        """``(k,)`` float seconds, or None."""
+        return self.trajectory.times
+
+    def to_json(self) -> dict:
+        """The ``"trajectory"`` entry of a plan file (see :mod:`tamp.formats`)."""
+        t = self.trajectory
+        return {
+            "q": t.waypoints.tolist(),
+            "gripper_width": t.gripper_width.tolist(),
+            "holding": t.holding.tolist(),
+            "transfer": self.transfer.tolist(),
+            "keypose": self.keypose.tolist(),
+            "times": None if t.times is None else t.times.tolist(),
+            "segments": [s.to_json() for s in self.segments],
         }

@@ -3,10 +3,24 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
-__all__ = ["KEYPOSE_KINDS", "KeyPose"]
+__all__ = ["KEYPOSE_KINDS", "KeyPoseKind", "KeyPose"]
+
+
+class KeyPoseKind(StrEnum):
+    """The kind of a key pose (see :data:`KEYPOSE_KINDS`); compares equal to its string."""
+
+    HOME = "home"
+    PREGRASP = "pregrasp"
+    GRASP = "grasp"
+    LIFT = "lift"
+    LOWER = "lower"
+    PLACE = "place"
+    RELEASE = "release"
+
 
 #: Kinds of key poses, in the order a pick-and-place visits them:
 #: ``home`` (robot at rest), ``pregrasp`` (open hand ω back along the approach),
@@ -14,7 +28,7 @@ __all__ = ["KEYPOSE_KINDS", "KeyPose"]
 #: ``backward`` after picking it up), ``lower`` (object held ω along ``backward`` above the
 #: place pose), ``place`` (object put down, hand still closed), ``release`` (open hand ω back
 #: along the approach after letting go).
-KEYPOSE_KINDS = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release")
+KEYPOSE_KINDS = tuple(k.value for k in KeyPoseKind)
 
 
 @dataclass(frozen=True, eq=False)
@@ -25,7 +39,7 @@ class KeyPose:
     both are ``holding``; otherwise it stays where it is.
 
     Attributes:
-        kind: one of :data:`KEYPOSE_KINDS`.
+        kind: a :class:`KeyPoseKind` (a plain string of :data:`KEYPOSE_KINDS` is converted).
         q: ``(n,)`` float, all arm joints, radians.
         gripper_width: jaw width, metres.
         T_world_object: ``(4, 4)`` float, the object pose in the world at this key pose.
@@ -35,7 +49,7 @@ class KeyPose:
         grasp_id: the grasp in use (index into the object's grasp set), ``-1`` for ``home``.
     """
 
-    kind: str
+    kind: KeyPoseKind
     q: np.ndarray
     gripper_width: float
     T_world_object: np.ndarray
@@ -47,6 +61,7 @@ class KeyPose:
     def __post_init__(self) -> None:
         if self.kind not in KEYPOSE_KINDS:
             raise ValueError(f"unknown key pose kind {self.kind!r}")
+        object.__setattr__(self, "kind", KeyPoseKind(self.kind))
         for attr in ("q", "T_world_object", "T_world_tcp"):
             arr = np.array(getattr(self, attr), dtype=np.float64)
             arr.setflags(write=False)
@@ -56,7 +71,7 @@ class KeyPose:
 
     def to_json(self) -> dict:
         return {
-            "kind": self.kind,
+            "kind": self.kind.value,
             "q": [float(v) for v in self.q],
             "gripper_width": self.gripper_width,
             "object_pose": self.T_world_object.tolist(),

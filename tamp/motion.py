@@ -19,11 +19,11 @@ For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPl
   batched checker (:meth:`~lowlevel.robot_collision.RobotCollisionChecker.is_valid_batch`,
   stopping at the first colliding state) for its edges, shortcuts and dense recheck.
 
-The result is the action's ``"trajectory"`` dict of the plan file (see
-:mod:`tamp.plan_io`), time-parameterised with the URDF's joint velocity limits. Each entry of
-its ``"segments"`` list holds ``from``, ``to`` (key pose indices), ``kind``
-(``"cartesian"`` or ``"free"``), ``start``, ``end`` (waypoint indices) and
-``planning_time_s``; free segments add the planner's ``method`` (``"straight"``,
+The result is a :class:`~lowlevel.trajectory.ActionTrajectory` (written as the action's
+``"trajectory"`` of the plan file, see :mod:`tamp.formats`), time-parameterised with the
+URDF's joint velocity limits. Each of its :class:`~lowlevel.trajectory.MotionSegment` s holds
+the key pose indices, the primitive (:class:`~lowlevel.trajectory.SegmentKind`), the waypoint
+indices and the planning time; free segments add the planner's ``method`` (``"straight"``,
 ``"rrtconnect"``, ``"rrtconnect+simplify"``), ``n_validity_checks``,
 ``length_before_simplify`` and ``length_after_simplify`` (joint-space path lengths, rad).
 
@@ -45,14 +45,27 @@ from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik_path
 from lowlevel.motion import JointPath, MotionParams, coarse_to_fine, plan_joint_motion
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-from lowlevel.trajectory import densify, time_parameterize
+from lowlevel.trajectory import (
+    ActionTrajectory,
+    MotionSegment,
+    SegmentKind,
+    Trajectory,
+    densify,
+    time_parameterize,
+)
 from lowlevel.transform import invert
+from midlevel.keyposes import KeyPoseKind
 
 __all__ = ["MotionSettings", "CARTESIAN_PAIRS", "plan_action_motion", "plan_keypose_motion"]
 
 #: Consecutive key-pose kinds joined by a straight Cartesian move of the TCP.
 CARTESIAN_PAIRS = frozenset(
-    {("pregrasp", "grasp"), ("grasp", "lift"), ("lower", "place"), ("place", "release")}
+    {
+        (KeyPoseKind.PREGRASP, KeyPoseKind.GRASP),
+        (KeyPoseKind.GRASP, KeyPoseKind.LIFT),
+        (KeyPoseKind.LOWER, KeyPoseKind.PLACE),
+        (KeyPoseKind.PLACE, KeyPoseKind.RELEASE),
+    }
 )
 
 
@@ -96,7 +109,7 @@ def plan_keypose_motion(
     grasps_in_object: np.ndarray,
     settings: MotionSettings | None = None,
     label: str = "action",
-) -> dict:
+) -> ActionTrajectory:
     """Trajectory through ``keyposes`` (a sequence of :class:`~midlevel.keyposes.KeyPose`).
 
     Args:
@@ -110,7 +123,7 @@ def plan_keypose_motion(
         label: prefix of segment names in errors.
 
     Returns:
-        the ``"trajectory"`` dict of the plan file.
+        the :class:`~lowlevel.trajectory.ActionTrajectory` through every key pose.
 
     Raises:
         LowLevelError: a segment has no valid motion (the message names it and why).
@@ -123,7 +136,7 @@ def plan_keypose_motion(
     H: list[bool] = []
     X: list[int] = []
     K: list[int] = []
-    segments: list[dict] = []
+    segments: list[MotionSegment] = []
 
     def push(q, w, held, transfer, key):
         Q.append(np.asarray(q, dtype=np.float64))
@@ -136,7 +149,7 @@ def plan_keypose_motion(
     push(keyposes[0].q, keyposes[0].gripper_width, False, -1, 0)
     for k in range(len(keyposes) - 1):
         a, b = keyposes[k], keyposes[k + 1]
-        if a.kind == "pregrasp":
+        if a.kind == KeyPoseKind.PREGRASP:
             transfer += 1
         held = a.holding and b.holding
         name = f"{label} {k}->{k + 1} ({a.kind} -> {b.kind})"
@@ -146,7 +159,7 @@ def plan_keypose_motion(
             path, widths = _cartesian(
                 robot, checkers, geometry, a, b, grasps_in_object[transfer], s, name
             )
-            kind, stats = "cartesian", {}
+            kind, stats = SegmentKind.CARTESIAN, {}
         else:
             path, widths, stats = _free(
                 robot,
@@ -161,33 +174,24 @@ def plan_keypose_motion(
                 k,
                 name,
             )
-            kind = "free"
+            kind = SegmentKind.FREE
         for i in range(1, len(path)):
             last = i == len(path) - 1
             holding = b.holding if last else held
             push(path[i], widths[i], holding, transfer if holding else -1, k + 1 if last else -1)
         segments.append(
-            {
-                "from": k,
-                "to": k + 1,
-                "kind": kind,
-                "start": start_index,
-                "end": len(Q) - 1,
-                "planning_time_s": time.perf_counter() - t0,
-                **stats,
-            }
+            MotionSegment(
+                k, k + 1, kind, start_index, len(Q) - 1, time.perf_counter() - t0, **stats
+            )
         )
     q_arr = np.array(Q)
     times = time_parameterize(q_arr, robot.velocity_limits)
-    return {
-        "q": q_arr.tolist(),
-        "gripper_width": W,
-        "holding": H,
-        "transfer": X,
-        "keypose": K,
-        "times": [float(t) for t in times],
-        "segments": segments,
-    }
+    return ActionTrajectory(
+        Trajectory(q_arr, np.array(W), np.array(H, dtype=bool), times),
+        np.array(X, dtype=np.int64),
+        np.array(K, dtype=np.int64),
+        tuple(segments),
+    )
 
 
 class _Checkers:
@@ -341,7 +345,7 @@ def plan_action_motion(
     obstacles: CollisionScene | None = None,
     seed: int = 0,
     settings: MotionSettings | None = None,
-) -> dict:
+) -> ActionTrajectory:
     """:func:`plan_keypose_motion` for one object of a :class:`~tamp.world.World`.
 
     ``obstacles`` holds the other objects at their current poses (added to the world's

@@ -1,21 +1,33 @@
 """Plan files: what a plan JSON holds so that it can be replayed without the scene file.
 
-Layout (poses row-major 4x4, metres, radians)::
+The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/2"``) is defined once, as
+typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
+(poses row-major 4x4, metres, radians)::
 
     {
-      "format": "reorient-plan/1",
-      "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "gripper"},
-      "world": {"table_z": 0.0, "obstacles": [{"name", "mesh", "pose"}]},
-      "objects": {"<name>": {"mesh", "start_pose", "goal_pose"}},
+      "format": "reorient-plan/2",
+      "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "gripper",
+                "config"},
+      "world": {"table_z": 0.0, "obstacles": [{"name", "mesh", "pose", "scale"}]},
+      "objects": {"<name>": {"mesh", "start_pose", "goal_pose", "scale"}},
       "actions": [
         {"name": "<action>", "object": "<name>", "regrasps": int,
-         "path": [...], "grasps": [{"grasp": 4x4, "width": m}],
+         "path": [...], "grasp_ids": [...], "grasps": [{"grasp": 4x4, "width": m}],
          "keyposes": [{"kind", "q", "gripper_width", "object_pose", "tcp_pose", "holding",
                        "node", "grasp"}],
          "trajectory": {"q", "gripper_width", "holding", "transfer", "keypose", "times",
-                        "segments"}}      # added by the low level when motion is planned
+                        "segments"},      # added by the low level when motion is planned
+         "timings": {...}}
       ]
     }
+
+References are portable: ``robot.urdf`` is a package URL into example-robot-data
+(``package://example-robot-data/robots/panda_description/urdf/panda.urdf``) or a path
+relative to the plan file, and every ``mesh`` is a catalogue name or a path relative to the
+plan file (:func:`write_plan` turns absolute paths into relative ones).
+
+Objects moved by an action must end at their ``goal_pose``; the others stay at their
+``start_pose`` (obstacles for the robot), whatever their ``goal_pose``.
 
 ``tamp reorient`` writes one action; ``tamp solve`` one per symbolic action. For the
 convenience of single-object readers the top level of a one-action plan also repeats
@@ -24,6 +36,7 @@ convenience of single-object readers the top level of a one-action plan also rep
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 from pathlib import Path
@@ -31,32 +44,50 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
+from lowlevel.trajectory import ActionTrajectory
+from tamp.formats import (
+    PLAN_FORMAT,
+    check_plan_version,
+    is_mesh_file,
+    parse_plan,
+    portable_reference,
+)
 
-__all__ = ["PLAN_FORMAT", "world_json", "action_json", "write_plan", "read_plan", "mesh_spec"]
-
-PLAN_FORMAT = "reorient-plan/1"
+__all__ = [
+    "PLAN_FORMAT",
+    "world_json",
+    "action_json",
+    "write_plan",
+    "read_plan",
+    "mesh_spec",
+    "portable_plan",
+]
 
 
 def mesh_spec(source: str) -> str:
-    """The mesh reference stored in a plan: a catalogue name or an absolute file path."""
-    return source.removeprefix("catalogue:")
+    """The mesh reference of a plan for a model ``source``: a catalogue name, a package URL
+    or (for a file elsewhere) its absolute path, made relative by :func:`write_plan`."""
+    if source.startswith("catalogue:"):
+        return source.removeprefix("catalogue:")
+    return portable_reference(source, None)
 
 
 def world_json(world) -> dict:
     """Robot, table, obstacles and objects of a :class:`~tamp.world.World`."""
     robot = world.robot
     scene = world.scene
+    config = scene.robot.name if scene.robot.urdf is None else None
     return {
         "format": PLAN_FORMAT,
         "robot": {
             "name": robot.name,
-            "urdf": str(robot.urdf_path),
+            "urdf": portable_reference(robot.urdf_path, None),
             "tcp_frame": robot.tcp_frame,
             "base_pose": np.asarray(robot.T_world_base).tolist(),
             "joint_names": list(robot.arm_joint_names),
             "home": [float(v) for v in robot.q_home],
             "gripper": world.gripper.name,
-            "config": scene.robot.name if scene.robot.urdf is None else None,
+            "config": config,
         },
         "world": {
             "table_z": 0.0,
@@ -65,6 +96,7 @@ def world_json(world) -> dict:
                     "name": o.name,
                     "mesh": mesh_spec(world.obstacle_models[o.name].source),
                     "pose": np.asarray(o.T_world_obstacle).tolist(),
+                    "scale": float(o.scale),
                 }
                 for o in scene.obstacles
             ],
@@ -76,27 +108,81 @@ def world_json(world) -> dict:
                 "goal_pose": None
                 if o.T_world_goal is None
                 else np.asarray(o.T_world_goal).tolist(),
+                "scale": float(o.scale),
             }
             for name, o in scene.objects.items()
         },
     }
 
 
-def action_json(name: str, object_name: str, plan) -> dict:
-    """One action of a plan from a :class:`~midlevel.regrasp.RegraspPlan`."""
+def action_json(
+    name: str, object_name: str, plan, trajectory: ActionTrajectory | None = None
+) -> dict:
+    """One action of a plan from a :class:`~midlevel.regrasp.RegraspPlan` and, when motion
+    was planned, its :class:`~lowlevel.trajectory.ActionTrajectory`."""
     body = plan.to_json()
     body.pop("object", None)
-    return {"name": name, "object": object_name, **body}
+    out = {"name": name, "object": object_name, **body}
+    if trajectory is not None:
+        out["trajectory"] = trajectory.to_json()
+    return out
+
+
+def portable_plan(data: dict, plan_dir: str | os.PathLike) -> dict:
+    """A copy of ``data`` whose absolute file references (a custom URDF, mesh files) are
+    package URLs or paths relative to ``plan_dir``."""
+    out = copy.copy(data)
+
+    def rel(ref):
+        if isinstance(ref, str) and Path(ref).is_absolute():
+            return portable_reference(ref, plan_dir)
+        return ref
+
+    if isinstance(data.get("robot"), dict):
+        out["robot"] = {**data["robot"], "urdf": rel(data["robot"].get("urdf"))}
+    world = data.get("world")
+    if isinstance(world, dict) and isinstance(world.get("obstacles"), list):
+        out["world"] = {
+            **world,
+            "obstacles": [
+                {**o, "mesh": rel(o["mesh"])} if is_mesh_file(str(o.get("mesh", ""))) else o
+                for o in world["obstacles"]
+            ],
+        }
+    if isinstance(data.get("objects"), dict):
+        out["objects"] = {
+            n: {**o, "mesh": rel(o["mesh"])} if is_mesh_file(str(o.get("mesh", ""))) else o
+            for n, o in data["objects"].items()
+        }
+    return out
 
 
 def write_plan(path: str | os.PathLike, data: dict) -> Path:
+    """Check ``data`` against the plan format and write it to ``path`` (file references made
+    relative to its folder).
+
+    Raises:
+        InputError: the plan does not match the format (names the key path), or the file
+            cannot be written.
+    """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(data, indent=1))
+    parse_plan(data, "plan to write")
+    out = portable_plan(data, p.parent.resolve() if p.parent.exists() else p.parent.absolute())
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(json.dumps(out, indent=1))
+    except OSError as exc:
+        raise InputError(f"cannot write the plan {p}: {exc.strerror}") from None
     return p
 
 
 def read_plan(path: str | os.PathLike) -> dict:
+    """The JSON content of a plan file of the current version (checked in full by
+    :func:`tamp.validate.validate_plan`; file references are relative to the file's folder).
+
+    Raises:
+        InputError: missing file, not JSON, not a plan, or a plan of another version.
+    """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"plan file not found: {p}")
@@ -104,6 +190,5 @@ def read_plan(path: str | os.PathLike) -> dict:
         data = json.loads(p.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{p}: not a JSON plan ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
-        raise InputError(f"{p}: not a plan file (expected format {PLAN_FORMAT!r})")
+    check_plan_version(data, str(p))
     return data

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Literal
 
 from lowlevel.errors import InputError, LowLevelError
+from lowlevel.trajectory import ActionTrajectory
 from tamp.attachment import LearnedFact
 from tamp.pddl import GroundAction
 
@@ -101,7 +102,7 @@ class ActionResult:
         action: the ground action, e.g. ``(pack puzzle_t slot_2)``.
         object_name: the object it moves (its first argument).
         plan: the :class:`~midlevel.regrasp.RegraspPlan` (key poses, regrasps).
-        trajectory: the action's ``"trajectory"`` dict (see :mod:`tamp.plan_io`), or None
+        trajectory: the action's :class:`~lowlevel.trajectory.ActionTrajectory`, or None
             when motion planning was skipped.
         midlevel_s: seconds of the mid-level query that produced ``plan``.
         motion_s: seconds of motion planning for this action.
@@ -110,7 +111,7 @@ class ActionResult:
     action: GroundAction
     object_name: str
     plan: object
-    trajectory: dict | None
+    trajectory: ActionTrajectory | None
     midlevel_s: float = 0.0
     motion_s: float = 0.0
 
@@ -307,8 +308,8 @@ def solve_task(
                 trajectory = plan_motion(world, name, plan, obstacles=others, seed=seed)
             except LowLevelError as exc:
                 raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
-            n_seg = len(trajectory.get("segments", ()))
-            n_q = len(trajectory.get("q", ()))
+            n_seg = len(trajectory.segments)
+            n_q = len(trajectory)
             emit(
                 f"motion: {ground} ... {n_seg} segments, {n_q} waypoints "
                 f"({time.perf_counter() - t0:.1f} s)"
@@ -327,14 +328,16 @@ def solve_task(
         plan_path = write_plan(Path(out_dir) / "plan.json", data)
         emit(f"plan: wrote {plan_path}")
         replay = read_plan(plan_path)
+        base_dir = plan_path.parent
     else:
         replay = json.loads(json.dumps(data))
+        base_dir = None
 
     # --- validation of the plan as written -------------------------------------------------------
     from tamp.validate import validate_plan
 
     t0 = time.perf_counter()
-    validation = validate_plan(replay)
+    validation = validate_plan(replay, base_dir=base_dir)
     emit(f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)")
     timings["validation_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
@@ -368,10 +371,7 @@ def plan_json(world, actions: Sequence[ActionResult], att, timings: dict) -> dic
     data = world_json(world)
     entries = []
     for a in actions:
-        entry = action_json(str(a.action), a.object_name, a.plan)
-        if a.trajectory is not None:
-            entry["trajectory"] = a.trajectory
-        entries.append(entry)
+        entries.append(action_json(str(a.action), a.object_name, a.plan, a.trajectory))
     data["actions"] = entries
     if len(entries) == 1:
         only = entries[0]

@@ -15,6 +15,11 @@ are ``holding``; its pose in the hand is fixed when the hand closes (the pose wh
 seen from the TCP); when the hand opens it stays where it was put. Objects not involved rest
 where they are and are obstacles for the robot and for the held object.
 
+The plan is read through the typed models of :mod:`tamp.formats` (an unreadable plan or
+action is a ``format`` violation naming the key path). Every object moved by an action must
+end at its goal pose; an object that no action moves stays at its start pose (its goal, if
+any, is not required: ``tamp reorient`` moves one object of a scene among the others).
+
 Contact rules
 -------------
 * Robot links must not touch anything (zero-margin coal queries: touching is a collision):
@@ -59,7 +64,20 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.transform import invert, is_rigid, rotation_angle
+from lowlevel.transform import invert, rotation_angle
+from tamp.formats import (
+    PlanAction,
+    PlanObject,
+    PlanRobot,
+    PlanTrajectory,
+    PlanWorld,
+    check_plan_version,
+    format_validation_error,
+    is_mesh_file,
+    parse_plan_action,
+    parse_plan_header,
+    resolve_reference,
+)
 
 __all__ = [
     "VIOLATION_KINDS",
@@ -73,6 +91,7 @@ __all__ = [
     "SUPPORT_TOL",
     "WIDTH_MATCH_TOL",
     "FINGER_PENETRATION_TOL",
+    "MAX_REPLAY_STATES",
 ]
 
 #: Violation kinds, in the order reports list them.
@@ -100,6 +119,9 @@ FINGER_PENETRATION_TOL = 1e-3  #: m, how far the object may reach past a pad
 WIDTH_CONSTANT_TOL = 5e-4  #: m, jaw width vs the grasp width while holding
 JAW_RESOLUTION = 2e-3  #: m, largest jaw width change between two checked states
 Q_MATCH_TOL = 1e-6  #: rad, trajectory waypoint vs its key pose, action end vs next start
+#: Most robot states one action may be replayed with (each is a forward kinematics and a
+#: collision query, ~200 bytes): a finer ``resolution`` is an input error.
+MAX_REPLAY_STATES = 2_000_000
 _TABLE_SIZE = (20.0, 20.0, 1.0)  # m, the table slab under z = table_z
 _SHIPPED = ("panda", "ur5")
 _PANDA_TCP_OFFSET = 0.1034  # m along panda_hand z, for descriptions without panda_hand_tcp
@@ -207,36 +229,37 @@ class _FormatError(Exception):
 # --------------------------------------------------------------------------------------------
 # plan field parsing
 # --------------------------------------------------------------------------------------------
-def _get(d: object, key: str, what: str):
-    if not isinstance(d, dict) or key not in d:
-        raise _FormatError(f"{what}: missing field {key!r}")
-    return d[key]
+def _pose(x: object) -> np.ndarray:
+    """A ``(4, 4)`` float pose from a validated (rigid) plan matrix."""
+    return np.array(x, dtype=np.float64)
 
 
-def _pose(x: object, what: str) -> np.ndarray:
+def _robot_block(spec: PlanRobot | dict) -> PlanRobot:
+    if isinstance(spec, PlanRobot):
+        return spec
+    from pydantic import ValidationError
+
     try:
-        T = np.array(x, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise _FormatError(f"{what}: not a 4x4 matrix") from None
-    if T.shape != (4, 4):
-        raise _FormatError(f"{what}: expected a 4x4 matrix, got shape {T.shape}")
-    if not bool(is_rigid(T, atol=1e-5)):
-        raise _FormatError(f"{what}: not a rigid transform")
-    return T
+        return PlanRobot.model_validate(spec)
+    except ValidationError as exc:
+        raise _FormatError(format_validation_error(exc, "plan", "json", ("robot",))) from None
 
 
-def _array(x: object, what: str, shape: tuple, dtype=np.float64) -> np.ndarray:
-    try:
-        a = np.array(x, dtype=dtype)
-    except (TypeError, ValueError):
-        raise _FormatError(f"{what}: not a numeric array") from None
-    if a.ndim != len(shape) or any(
-        s is not None and s != n for s, n in zip(shape, a.shape, strict=True)
-    ):
-        raise _FormatError(f"{what}: expected shape {shape}, got {a.shape}")
-    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
-        raise _FormatError(f"{what}: contains NaN or inf")
-    return a
+def _shipped_urdf(config: str | None):
+    """URDF and SRDF of a shipped configuration (``None`` for a custom URDF)."""
+    from lowlevel.robot import example_robot_data_dir
+
+    erd = example_robot_data_dir() / "robots"
+    if config == "panda":
+        d = erd / "panda_description"
+        return d / "urdf" / "panda.urdf", d / "srdf" / "panda.srdf"
+    if config == "ur5":
+        d = erd / "ur_description"
+        return (
+            d / "urdf" / "ur5_joint_limited_robot.urdf",
+            d / "srdf" / "ur5_joint_limited_robot.srdf",
+        )
+    return None
 
 
 def _pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
@@ -296,16 +319,17 @@ class ReplayRobot:
         gripper: the :class:`~midlevel.gripper.Gripper` named by the plan (pad dimensions).
     """
 
-    def __init__(self, spec: dict) -> None:
+    def __init__(self, spec: PlanRobot | dict, base_dir: str | Path | None = None) -> None:
         import pinocchio as pin
 
         from lowlevel.robot import example_robot_data_dir
         from midlevel.gripper import get_gripper
 
-        config = spec.get("config")
-        gripper_name = str(_get(spec, "gripper", "robot"))
-        names = [str(n) for n in _get(spec, "joint_names", "robot")]
-        tcp_frame = str(_get(spec, "tcp_frame", "robot"))
+        spec = _robot_block(spec)
+        config = spec.config
+        gripper_name = spec.gripper
+        names = list(spec.joint_names)
+        tcp_frame = spec.tcp_frame
         try:
             self.gripper = get_gripper(gripper_name)
         except InputError as exc:
@@ -313,19 +337,14 @@ class ReplayRobot:
         erd = example_robot_data_dir()
         srdf = None
         tool = None
-        if config == "panda":
-            d = erd / "robots" / "panda_description"
-            urdf = d / "urdf" / "panda.urdf"
-            srdf = d / "srdf" / "panda.srdf"
-        elif config == "ur5":
-            from tamp.world import gripper_tool
+        if config in _SHIPPED:
+            urdf, srdf = _shipped_urdf(config)
+            if config == "ur5":
+                from tamp.world import gripper_tool
 
-            d = erd / "robots" / "ur_description"
-            urdf = d / "urdf" / "ur5_joint_limited_robot.urdf"
-            srdf = d / "srdf" / "ur5_joint_limited_robot.srdf"
-            tool = gripper_tool(self.gripper)
+                tool = gripper_tool(self.gripper)
         elif config is None:
-            urdf = Path(str(_get(spec, "urdf", "robot")))
+            urdf = _urdf_path(spec, base_dir)
             if not urdf.is_file():
                 raise _FormatError(f"robot.urdf: file not found: {urdf}")
         else:
@@ -503,46 +522,42 @@ class ReplayRobot:
             out[:, self._jaw_idx] = half[:, None]
         return out
 
-    def matches(self, spec: dict) -> bool:
+    def matches(self, spec: PlanRobot | dict, base_dir: str | Path | None = None) -> bool:
         """Whether this model was built for the plan robot block ``spec``."""
         try:
-            return self.spec_key == _spec_key(spec)
-        except _FormatError:
+            return self.spec_key == _spec_key(_robot_block(spec), base_dir)
+        except (_FormatError, InputError):
             return False
 
 
-def _spec_key(spec: dict) -> tuple:
-    from lowlevel.robot import example_robot_data_dir
-
-    config = spec.get("config")
-    erd = example_robot_data_dir() / "robots"
-    urdf = {
-        "panda": erd / "panda_description" / "urdf" / "panda.urdf",
-        "ur5": erd / "ur_description" / "urdf" / "ur5_joint_limited_robot.urdf",
-    }.get(config)
-    if urdf is None:
-        urdf = Path(str(_get(spec, "urdf", "robot")))
-    return (
-        config,
-        str(urdf),
-        str(_get(spec, "tcp_frame", "robot")),
-        tuple(str(n) for n in _get(spec, "joint_names", "robot")),
-        str(_get(spec, "gripper", "robot")),
-    )
+def _urdf_path(spec: PlanRobot, base_dir: str | Path | None) -> Path:
+    if not spec.urdf:
+        raise _FormatError("robot.urdf: a robot without a shipped config needs a urdf")
+    try:
+        return resolve_reference(spec.urdf, base_dir)
+    except InputError as exc:
+        raise _FormatError(f"robot.urdf: {exc}") from None
 
 
-def load_plan_robot(spec: dict) -> ReplayRobot:
+def _spec_key(spec: PlanRobot, base_dir: str | Path | None = None) -> tuple:
+    shipped = _shipped_urdf(spec.config)
+    urdf = shipped[0] if shipped is not None else _urdf_path(spec, base_dir)
+    return (spec.config, str(urdf), spec.tcp_frame, tuple(spec.joint_names), spec.gripper)
+
+
+def load_plan_robot(spec: PlanRobot | dict, base_dir: str | Path | None = None) -> ReplayRobot:
     """The validator's robot model for a plan's ``"robot"`` block.
 
     ``config`` ``"panda"`` / ``"ur5"`` use the example-robot-data descriptions (the UR5 with
     the tool built by :func:`tamp.world.gripper_tool` from the plan's gripper on ``tool0``);
-    ``config`` ``null`` loads ``urdf`` (no SRDF: only rigid and parent/child pairs are skipped).
+    ``config`` ``null`` loads ``urdf`` (a package URL, or a path relative to ``base_dir``, the
+    plan's folder; no SRDF: only rigid and parent/child pairs are skipped).
 
     Raises:
         InputError: a missing or unusable field (unknown configuration, URDF or frame).
     """
     try:
-        return ReplayRobot(spec)
+        return ReplayRobot(spec, base_dir)
     except _FormatError as exc:
         raise InputError(str(exc)) from None
 
@@ -557,11 +572,20 @@ class _Body:
     T_world: np.ndarray  # (4, 4) geometry frame in the world
 
 
-def _load_mesh(spec: str, what: str):
+def _load_mesh(ref: str, scale: float, what: str, base_dir: str | Path | None):
+    """The mesh a plan names: a catalogue name, the packing box fixture, or a file (package
+    URL or path relative to ``base_dir``), scaled uniformly by ``scale``."""
     from midlevel.objects import load_object, packing_box
 
     try:
-        return packing_box() if spec == "packing_box" else load_object(spec)
+        if ref == "packing_box":
+            box = packing_box()
+            if scale != 1.0:
+                box.mesh.apply_scale(scale)
+            return box
+        if is_mesh_file(ref):
+            ref = str(resolve_reference(ref, base_dir))
+        return load_object(ref, scale=scale)
     except InputError as exc:
         raise _FormatError(f"{what}: {exc}") from None
 
@@ -580,7 +604,14 @@ class _ObjectInfo:
 class _Scene:
     """Robot + world in one pinocchio GeometryModel, with pair groups for the contact rules."""
 
-    def __init__(self, robot: ReplayRobot, T_world_base: np.ndarray, world: dict, objects: dict):
+    def __init__(
+        self,
+        robot: ReplayRobot,
+        T_world_base: np.ndarray,
+        world: PlanWorld,
+        objects: dict[str, PlanObject],
+        base_dir: str | Path | None = None,
+    ):
         import coal
         import pinocchio as pin
 
@@ -591,34 +622,27 @@ class _Scene:
         self.data = robot.model.createData()
         self.aux = robot.model.createData()
         gm = robot.geom_model.copy()
-        self.table_z = world.get("table_z", 0.0)
+        self.table_z = world.table_z
         self.env: list[_Body] = []
         if self.table_z is not None:
             self.table_z = float(self.table_z)
             T = np.eye(4)
             T[:3, 3] = [T_world_base[0, 3], T_world_base[1, 3], self.table_z - _TABLE_SIZE[2] / 2]
             self.env.append(_Body("table", coal.Box(*_TABLE_SIZE), T))
-        obstacles = world.get("obstacles", []) or []
-        if not isinstance(obstacles, list):
-            raise _FormatError("world.obstacles: expected a list")
-        for k, o in enumerate(obstacles):
-            name = str(_get(o, "name", f"world.obstacles[{k}]"))
-            mesh = _load_mesh(str(_get(o, "mesh", f"obstacle {name}")), f"obstacle {name}")
-            T = _pose(_get(o, "pose", f"obstacle {name}"), f"obstacle {name}.pose")
-            self.env.append(_Body(name, _bvh(mesh.vertices, mesh.faces), T))
-        if not isinstance(objects, dict):
-            raise _FormatError("objects: expected a mapping of object names")
+        for k, o in enumerate(world.obstacles):
+            what = f"world.obstacles[{k}] ({o.name})"
+            mesh = _load_mesh(o.mesh, o.scale, what, base_dir)
+            self.env.append(_Body(o.name, _bvh(mesh.vertices, mesh.faces), _pose(o.pose)))
         self.objects: dict[str, _ObjectInfo] = {}
         for name, o in objects.items():
-            mesh = _load_mesh(str(_get(o, "mesh", f"object {name}")), f"object {name}")
-            goal = o.get("goal_pose") if isinstance(o, dict) else None
+            mesh = _load_mesh(o.mesh, o.scale, f"objects.{name}", base_dir)
             self.objects[name] = _ObjectInfo(
                 name,
                 np.asarray(mesh.vertices, dtype=np.float64),
                 np.asarray(mesh.faces, dtype=np.int64),
                 np.asarray(mesh.center_of_mass, dtype=np.float64),
-                _pose(_get(o, "start_pose", f"object {name}"), f"object {name}.start_pose"),
-                None if goal is None else _pose(goal, f"object {name}.goal_pose"),
+                _pose(o.start_pose),
+                None if o.goal_pose is None else _pose(o.goal_pose),
                 _bvh(mesh.vertices, mesh.faces),
             )
         n_robot = gm.ngeoms
@@ -935,42 +959,29 @@ class _Collector:
         self.runs.clear()
 
 
-def _parse_keyposes(action: dict, n_arm: int) -> list[_KeyPose]:
-    from midlevel.keyposes import KEYPOSE_KINDS
-
-    kps = _get(action, "keyposes", "action")
-    if not isinstance(kps, list) or len(kps) < 2:
-        raise _FormatError("keyposes: expected a list of at least two key poses")
+def _parse_keyposes(action: PlanAction, n_arm: int, where: str = "") -> list[_KeyPose]:
     out = []
-    for k, kp in enumerate(kps):
-        what = f"keypose {k}"
-        kind = str(_get(kp, "kind", what))
-        if kind not in KEYPOSE_KINDS:
-            raise _FormatError(f"{what}: unknown kind {kind!r}")
+    for k, kp in enumerate(action.keyposes):
+        if len(kp.q) != n_arm:
+            raise _FormatError(
+                f"{where}keyposes[{k}].q: expected {n_arm} joint values (the robot's arm), "
+                f"got {len(kp.q)}"
+            )
         out.append(
             _KeyPose(
-                kind,
-                _array(_get(kp, "q", what), f"{what}.q", (n_arm,)),
-                float(_get(kp, "gripper_width", what)),
-                _pose(_get(kp, "object_pose", what), f"{what}.object_pose"),
-                _pose(_get(kp, "tcp_pose", what), f"{what}.tcp_pose"),
-                bool(_get(kp, "holding", what)),
+                kp.kind,
+                np.array(kp.q, dtype=np.float64),
+                kp.gripper_width,
+                _pose(kp.object_pose),
+                _pose(kp.tcp_pose),
+                kp.holding,
             )
         )
     return out
 
 
-def _parse_grasps(action: dict) -> list[tuple[np.ndarray, float]]:
-    gs = _get(action, "grasps", "action")
-    if not isinstance(gs, list):
-        raise _FormatError("grasps: expected a list")
-    return [
-        (
-            _pose(_get(g, "grasp", f"grasps[{t}]"), f"grasps[{t}].grasp"),
-            float(_get(g, "width", f"grasps[{t}]")),
-        )
-        for t, g in enumerate(gs)
-    ]
+def _parse_grasps(action: PlanAction) -> list[tuple[np.ndarray, float]]:
+    return [(_pose(g.grasp), g.width) for g in action.grasps]
 
 
 @dataclass
@@ -1012,32 +1023,36 @@ def _coarse(keys: list[_KeyPose]) -> _Waypoints:
     )
 
 
-def _trajectory(traj: dict, keys: list[_KeyPose], n_arm: int) -> _Waypoints:
-    Q = _array(_get(traj, "q", "trajectory"), "trajectory.q", (None, n_arm))
+def _trajectory(
+    traj: PlanTrajectory, keys: list[_KeyPose], n_arm: int, where: str = ""
+) -> _Waypoints:
+    Q = np.array(traj.q, dtype=np.float64)
     K = len(Q)
-    if K < 2:
-        raise _FormatError("trajectory.q: needs at least two waypoints")
-    W = _array(_get(traj, "gripper_width", "trajectory"), "trajectory.gripper_width", (K,))
-    H = _array(_get(traj, "holding", "trajectory"), "trajectory.holding", (K,), dtype=bool)
-    T = _array(_get(traj, "transfer", "trajectory"), "trajectory.transfer", (K,), dtype=np.int64)
-    P = _array(_get(traj, "keypose", "trajectory"), "trajectory.keypose", (K,), dtype=np.int64)
+    if Q.shape[1] != n_arm:
+        raise _FormatError(
+            f"{where}trajectory.q: expected {n_arm} joint values per waypoint (the robot's "
+            f"arm), got {Q.shape[1]}"
+        )
+    W = np.array(traj.gripper_width, dtype=np.float64)
+    H = np.array(traj.holding, dtype=bool)
+    T = np.array(traj.transfer, dtype=np.int64)
+    P = np.array(traj.keypose, dtype=np.int64)
     labels = [f"waypoint {i}->{i + 1}" for i in range(K - 1)]
-    segs = _get(traj, "segments", "trajectory")
-    if not isinstance(segs, list):
-        raise _FormatError("trajectory.segments: expected a list")
-    for k, s in enumerate(segs):
-        what = f"trajectory.segments[{k}]"
-        a, b = int(_get(s, "start", what)), int(_get(s, "end", what))
+    for k, s in enumerate(traj.segments):
+        what = f"{where}trajectory.segments[{k}]"
+        a, b = s.start, s.end
         if not 0 <= a <= b < K:
             raise _FormatError(f"{what}: waypoints {a}..{b} outside 0..{K - 1}")
-        label = f"{int(_get(s, 'from', what))}->{int(_get(s, 'to', what))} {_get(s, 'kind', what)}"
+        label = f"{s.from_}->{s.to} {s.kind}"
         for i in range(a, b):
             labels[i] = label
     kp_w = np.full(len(keys), -1, dtype=np.int64)
     for i, k in enumerate(P):
         if k >= 0:
             if k >= len(keys):
-                raise _FormatError(f"trajectory.keypose[{i}] = {k}: only {len(keys)} key poses")
+                raise _FormatError(
+                    f"{where}trajectory.keypose[{i}] = {k}: only {len(keys)} key poses"
+                )
             if kp_w[k] < 0:
                 kp_w[k] = i
     missing = np.flatnonzero(kp_w < 0)
@@ -1046,13 +1061,31 @@ def _trajectory(traj: dict, keys: list[_KeyPose], n_arm: int) -> _Waypoints:
     return _Waypoints(Q, W, H, T, P, labels, kp_w)
 
 
-def _densify(wp: _Waypoints, resolution: float) -> tuple[np.ndarray, ...]:
-    """Dense states: ``(Q (s, n), W (s,), interval (s,), t (s,), holding (s,))``."""
+def _replay_steps(wp: _Waypoints, resolution: float) -> np.ndarray:
+    """``(K - 1,)`` float: the number of replay steps of every waypoint interval."""
     dq = np.max(np.abs(np.diff(wp.Q, axis=0)), axis=1)
     dw = np.abs(np.diff(wp.W))
-    n = np.maximum(1, np.maximum(np.ceil(dq / resolution), np.ceil(dw / JAW_RESOLUTION))).astype(
-        np.int64
-    )
+    return np.maximum(1.0, np.maximum(np.ceil(dq / resolution), np.ceil(dw / JAW_RESOLUTION)))
+
+
+def check_replay_size(wp: _Waypoints, resolution: float, what: str = "the plan") -> int:
+    """The number of states replaying ``wp`` at ``resolution`` (rad) takes.
+
+    Raises:
+        InputError: more than :data:`MAX_REPLAY_STATES`.
+    """
+    n = int(_replay_steps(wp, resolution).sum()) + 1
+    if n > MAX_REPLAY_STATES:
+        raise InputError(
+            f"resolution {resolution:g} rad gives {n:,} replay states for {what}, above the "
+            f"maximum of {MAX_REPLAY_STATES:,}; use a coarser resolution"
+        )
+    return n
+
+
+def _densify(wp: _Waypoints, resolution: float) -> tuple[np.ndarray, ...]:
+    """Dense states: ``(Q (s, n), W (s,), interval (s,), t (s,), holding (s,))``."""
+    n = _replay_steps(wp, resolution).astype(np.int64)
     interval = np.repeat(np.arange(len(n)), n)
     start = np.repeat(np.cumsum(n) - n, n)
     t = (np.arange(len(interval)) - start) / n[interval]
@@ -1412,21 +1445,34 @@ def validate_plan(
     rot_tol: float = 1e-2,
     *,
     robot: ReplayRobot | None = None,
+    base_dir: str | Path | None = None,
 ) -> ValidationReport:
     """Replay a plan independently of the planners and list everything wrong with it.
 
     Args:
-        plan: a plan as read from JSON (see :mod:`tamp.plan_io`).
-        resolution: largest joint step, radians, between two collision-checked states.
+        plan: a plan as read from JSON (see :mod:`tamp.plan_io` and :mod:`tamp.formats`).
+        resolution: largest joint step, radians, between two collision-checked states
+            (positive, finite; an action needing more than :data:`MAX_REPLAY_STATES` states
+            at this resolution is an input error).
         pos_tol, rot_tol: pose tolerances (m, rad) for key poses, grasps, starts and goals.
         robot: a prebuilt :class:`ReplayRobot` for this plan's robot (rebuilt when it does not
             match the plan's robot block).
+        base_dir: the folder file references of the plan are relative to (the plan file's
+            folder; default: the current folder).
 
     Returns:
         The :class:`ValidationReport`; see the module docstring for the contact rules.
+
+    Raises:
+        InputError: a resolution that is not a positive finite number, or one that gives more
+            than :data:`MAX_REPLAY_STATES` states.
     """
-    if not resolution > 0 or not math.isfinite(resolution):
-        raise InputError(f"resolution must be a positive number of radians, got {resolution}")
+    if not isinstance(resolution, int | float) or not (
+        math.isfinite(resolution) and resolution > 0
+    ):
+        raise InputError(
+            f"resolution must be a positive finite number of radians, got {resolution}"
+        )
     t0 = time.perf_counter()
     violations: list[Violation] = []
 
@@ -1444,16 +1490,17 @@ def validate_plan(
     if not isinstance(plan, dict):
         return fail("the plan is not a JSON object")
     try:
-        spec = _get(plan, "robot", "plan")
-        T_world_base = _pose(_get(spec, "base_pose", "robot"), "robot.base_pose")
-        if robot is None or not robot.matches(spec):
-            robot = ReplayRobot(spec)
-        scene = _Scene(
-            robot, T_world_base, _get(plan, "world", "plan"), _get(plan, "objects", "plan")
-        )
-        actions = _get(plan, "actions", "plan")
-        if not isinstance(actions, list):
-            raise _FormatError("actions: expected a list")
+        check_plan_version(plan)
+        header = parse_plan_header(plan)
+    except InputError as exc:
+        return fail(str(exc).removeprefix("plan: "))
+    try:
+        spec = header.robot
+        T_world_base = _pose(spec.base_pose)
+        if robot is None or not robot.matches(spec, base_dir):
+            robot = ReplayRobot(spec, base_dir)
+        scene = _Scene(robot, T_world_base, header.world, header.objects, base_dir)
+        actions = header.actions
     except _FormatError as exc:
         return fail(str(exc))
 
@@ -1472,26 +1519,35 @@ def validate_plan(
     violations += start.out
     coarse: list[int] = []
     unknown: set[str] = set()  # objects whose pose is unknown after an unreadable action
+    moved: set[str] = set()  # objects an action moves (they must reach their goals)
     q_prev = None
-    for a, action in enumerate(actions):
-        name = str(action.get("name", f"action {a}")) if isinstance(action, dict) else f"action {a}"
+    for a, raw in enumerate(actions):
+        name = str(raw.get("name", f"action {a}")) if isinstance(raw, dict) else f"action {a}"
         c = _Collector(a, name)
-        obj = None
+        obj = raw.get("object") if isinstance(raw, dict) else None
+        obj = obj if isinstance(obj, str) else None
+        where = f"actions[{a}]."
         try:
-            obj = str(_get(action, "object", "action"))
+            try:
+                action = parse_plan_action(raw, a)
+            except InputError as exc:
+                raise _FormatError(str(exc).removeprefix("plan: ")) from None
+            obj = action.object
             if obj not in scene.objects:
-                raise _FormatError(f"object {obj!r} is not among the plan's objects")
-            keys = _parse_keyposes(action, robot.n_arm)
+                raise _FormatError(
+                    f"{where}object: {obj!r} is not among the plan's objects "
+                    f"({', '.join(scene.objects) or 'none'})"
+                )
+            moved.add(obj)
+            keys = _parse_keyposes(action, robot.n_arm, where)
             grasps = _parse_grasps(action)
             replayer.check_keyposes(c, keys, grasps, obj)
-            traj = action.get("trajectory")
-            if traj is None and isinstance(action.get("trajectories"), dict):
-                traj = action["trajectories"]  # the key older writers used
-            if traj is None:
+            if action.trajectory is None:
                 coarse.append(a)
                 wp = _coarse(keys)
             else:
-                wp = _trajectory(traj, keys, robot.n_arm)
+                wp = _trajectory(action.trajectory, keys, robot.n_arm, where)
+            check_replay_size(wp, resolution, f"action {a} ({name})")
             if q_prev is not None:
                 dq = float(np.max(np.abs(wp.Q[0] - q_prev)))
                 if dq > Q_MATCH_TOL:
@@ -1513,7 +1569,8 @@ def validate_plan(
         violations += c.out
 
     for name, o in scene.objects.items():
-        if o.T_goal is None or name in unknown:
+        # objects no action moves stay at their starts: only moved objects need their goals
+        if o.T_goal is None or name in unknown or name not in moved:
             continue
         e_p, e_r = _pose_error(scene.T_rest[name], o.T_goal)
         if e_p > pos_tol or e_r > rot_tol:

@@ -95,24 +95,27 @@ def cluttered_scene():
     return scene
 
 
-def _segment_rows(traj: dict, source: str, label: str, held_flags) -> list[dict]:
+def _segment_rows(traj, source: str, label: str, held_flags) -> list[dict]:
+    """Rows of the free segments of an :class:`~lowlevel.trajectory.ActionTrajectory`."""
+    from lowlevel.trajectory import SegmentKind
+
     rows = []
-    Q = np.asarray(traj["q"])
-    for s in traj["segments"]:
-        if s["kind"] != "free":
+    Q = np.asarray(traj.q)
+    for s in traj.segments:
+        if s.kind != SegmentKind.FREE:
             continue
         rows.append(
             {
                 "kind": "segment",
                 "source": source,
-                "label": f"{label} {s['from']}->{s['to']}",
-                "held": bool(held_flags[s["start"]] and held_flags[s["end"]]),
-                "method": s["method"],
-                "planning_time_s": s["planning_time_s"],
-                "length_before_simplify": s["length_before_simplify"],
-                "length_after_simplify": s["length_after_simplify"],
-                "straight_length": float(np.linalg.norm(Q[s["end"]] - Q[s["start"]])),
-                "n_validity_checks": s["n_validity_checks"],
+                "label": f"{label} {s.from_keypose}->{s.to_keypose}",
+                "held": bool(held_flags[s.start] and held_flags[s.end]),
+                "method": s.method,
+                "planning_time_s": s.planning_time_s,
+                "length_before_simplify": s.length_before_simplify,
+                "length_after_simplify": s.length_after_simplify,
+                "straight_length": float(np.linalg.norm(Q[s.end] - Q[s.start])),
+                "n_validity_checks": s.n_validity_checks,
             }
         )
     return rows
@@ -140,7 +143,7 @@ def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
                 )
                 continue
             traj = plan_action_motion(world, name, plan, settings=settings)
-            rows += _segment_rows(traj, "plan", label, traj["holding"])
+            rows += _segment_rows(traj, "plan", label, traj.holding)
     return rows, worlds
 
 
@@ -199,7 +202,7 @@ def random_segments(robot, n: int, seed: int, settings) -> list[dict]:
         except LowLevelError as exc:
             rows.append({"kind": "error", "source": "random", "label": label, "error": str(exc)})
             continue
-        rows += _segment_rows(traj, "random", label, [held] * len(traj["q"]))
+        rows += _segment_rows(traj, "random", label, [held] * len(traj))
     return rows
 
 

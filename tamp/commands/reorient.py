@@ -48,11 +48,12 @@ def run(args: argparse.Namespace) -> int:
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
     data = world_json(world)
-    action = action_json(f"reorient {args.object}", args.object, result)
+    trajectory = None
     if args.motion:
         from tamp.motion import plan_action_motion
 
-        action["trajectory"] = plan_action_motion(world, args.object, result)
+        trajectory = plan_action_motion(world, args.object, result)
+    action = action_json(f"reorient {args.object}", args.object, result, trajectory)
     data["actions"] = [action]
     data.update(object=args.object, regrasps=result.regrasps, keyposes=action["keyposes"])
     elapsed = time.perf_counter() - t0
@@ -65,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         from tamp.validate import validate_plan
 
         report = validate_plan(data)
-        n_way = len(action["trajectory"]["q"])
+        n_way = len(trajectory)
         print(f"trajectory: {n_way} waypoints; validation: {report.summary().splitlines()[0]}")
         if not report.ok:
             raise LowLevelError(

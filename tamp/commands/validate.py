@@ -2,7 +2,8 @@
 
 Prints ``valid: N states checked`` and returns 0, or prints every violation (one per line:
 action, segment, index, kind, detail) and returns 1. A missing or non-plan file is an input
-error (exit status 2).
+error (exit status 2), and so is a ``--resolution`` that is not a positive finite number or
+that would replay an action with more than :data:`tamp.validate.MAX_REPLAY_STATES` states.
 """
 
 from __future__ import annotations
@@ -29,22 +30,32 @@ def register(subparsers) -> None:
         "--resolution",
         type=float,
         default=0.005,
-        help="largest joint step between checked states, radians (default 0.005)",
+        help="largest joint step between checked states, radians (default 0.005; at most "
+        "2,000,000 states per action)",
     )
     parser.add_argument("--json", metavar="REPORT", help="also write the report as JSON")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
+
     from tamp.plan_io import read_plan
     from tamp.validate import validate_plan
 
-    if not args.resolution > 0:
+    if not (math.isfinite(args.resolution) and args.resolution > 0):
         raise InputError(
-            f"--resolution must be a positive number of radians, got {args.resolution}"
+            f"--resolution must be a positive finite number of radians, got {args.resolution}"
         )
     plan = read_plan(args.plan)
-    report = validate_plan(plan, resolution=args.resolution)
+    try:
+        report = validate_plan(
+            plan, resolution=args.resolution, base_dir=Path(args.plan).resolve().parent
+        )
+    except InputError as exc:
+        if str(exc).startswith("resolution "):
+            raise InputError(f"--{exc}") from None
+        raise
     print(report.summary())
     if args.json:
         path = Path(args.json)

@@ -4,6 +4,7 @@ from pathlib import Path
 import numpy as np
 
 from tamp.cli import main
+from tamp.formats import parse_plan, resolve_reference
 
 SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
 SCENE = SCENES / "puzzle_flip.toml"
@@ -21,7 +22,12 @@ def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
     assert [k["kind"] for k in keys[:4]] == ["home", "pregrasp", "grasp", "lift"]
     assert len(keys) == 2 + 6 * (data["regrasps"] + 1)
     robot = data["robot"]
-    assert robot["tcp_frame"] == "panda_hand_tcp" and Path(robot["urdf"]).is_file()
+    assert robot["tcp_frame"] == "panda_hand_tcp"
+    assert robot["urdf"] == "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
+    assert resolve_reference(robot["urdf"], tmp_path).is_file()
+    assert data["format"] == "reorient-plan/2"
+    parse_plan(data)  # the written plan matches its published format
+    assert main(["validate", str(out)]) == 0
     assert len(robot["joint_names"]) == len(keys[0]["q"]) == 7
     assert data["objects"]["puzzle_l"]["mesh"] == "puzzle_l"
     action = data["actions"][0]

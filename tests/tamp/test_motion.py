@@ -8,6 +8,7 @@ whole plan with the independent validator :func:`tamp.validate.validate_plan`.
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -20,9 +21,10 @@ from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.robots import load_robot
-from lowlevel.trajectory import densify
+from lowlevel.trajectory import ActionTrajectory, SegmentKind, densify
 from lowlevel.transform import invert, make_transform, rotation_angle
 from midlevel.keyposes import KeyPose
+from tamp.formats import parse_plan
 from tamp.motion import CARTESIAN_PAIRS, MotionSettings, plan_keypose_motion
 
 SCENE = Path(__file__).resolve().parents[2] / "examples" / "scenes" / "puzzle_flip.toml"
@@ -50,11 +52,14 @@ def keypose(robot, kind: str, q, T_world_object=T_CUBE, width: float = OPEN) -> 
 
 
 def plan_pair(robot, scene, q_a, q_b, settings=None, label="query"):
-    """plan_keypose_motion for the free pair home -> pregrasp, the cube resting at T_CUBE."""
+    """plan_keypose_motion for the free pair home -> pregrasp, the cube resting at T_CUBE,
+    as the plan file's ``"trajectory"`` entry."""
     keys = [keypose(robot, "home", q_a), keypose(robot, "pregrasp", q_b)]
-    return plan_keypose_motion(
+    traj = plan_keypose_motion(
         robot, scene, CUBE.vertices, CUBE.faces, keys, np.eye(4)[None], settings, label=label
     )
+    assert isinstance(traj, ActionTrajectory)
+    return traj.to_json()
 
 
 def with_cube(scene: CollisionScene) -> CollisionScene:
@@ -215,7 +220,23 @@ def flip(robot):
     plan = world.solver("puzzle_l").reorient(spec.T_world_start, spec.T_world_goal, spec.backward)
     assert plan.ok and plan.regrasps >= 1
     traj = plan_action_motion(world, "puzzle_l", plan)
-    return world, spec, plan, traj
+    assert isinstance(traj, ActionTrajectory)
+    return world, spec, plan, traj.to_json()
+
+
+def test_action_trajectory_is_typed_with_enum_kinds(flip):
+    from midlevel.keyposes import KeyPoseKind
+    from tamp.motion import plan_action_motion
+
+    world, _, plan, written = flip
+    assert all(isinstance(k.kind, KeyPoseKind) for k in plan.keyposes)
+    traj = plan_action_motion(world, "puzzle_l", plan)
+    assert len(traj) == len(written["q"]) and traj.q.shape[1] == 7
+    kinds = [s.kind for s in traj.segments]
+    assert all(isinstance(k, SegmentKind) for k in kinds) and SegmentKind.CARTESIAN in kinds
+    assert [s["kind"] for s in written["segments"]] == [str(k) for k in kinds]
+    assert [s.from_keypose for s in traj.segments] == list(range(len(plan.keyposes) - 1))
+    assert json.loads(json.dumps(traj.to_json())) == written
 
 
 def test_plan_waypoints_hit_every_key_pose(flip):
@@ -342,6 +363,7 @@ def test_plan_with_motion_passes_the_validator(flip):
     action = action_json("reorient puzzle_l", "puzzle_l", plan)
     action["trajectory"] = traj
     data["actions"] = [action]
+    parse_plan(data)  # the plan as written matches the format
     report = validate_plan(data)
     assert report.ok, report.summary()
     assert report.motion_checked

@@ -133,10 +133,10 @@ def build_plan(
         "segments": segments,
     }
     return {
-        "format": "reorient-plan/1",
+        "format": "reorient-plan/2",
         "robot": {
             "name": "panda",
-            "urdf": str(URDF),
+            "urdf": "package://example-robot-data/robots/panda_description/urdf/panda.urdf",
             "tcp_frame": "panda_hand_tcp",
             "base_pose": np.eye(4).tolist(),
             "joint_names": [f"panda_joint{i}" for i in range(1, 8)],
@@ -386,8 +386,10 @@ def test_missing_field_is_a_format_violation(plan, robot):
     del p["actions"][0]["keyposes"][2]["q"]
     report = check(p, robot)
     assert report.kinds() == {"format"}
-    assert "keypose 2: missing field 'q'" in report.violations[0].detail
-    assert check({"format": "reorient-plan/1"}, robot).kinds() == {"format"}
+    assert report.violations[0].detail == "actions[0].keyposes[2].q: missing required key"
+    old = check({"format": "reorient-plan/1"}, robot)
+    assert old.kinds() == {"format"}
+    assert "plan format 'reorient-plan/1' is no longer read" in old.violations[0].detail
 
 
 def test_ur5_model_matches_the_planners_kinematics():
@@ -449,3 +451,170 @@ def test_cli_not_a_plan(tmp_path, capsys):
     path.write_text(json.dumps({"hello": 1}))
     assert main(["validate", str(path)]) == 2
     assert "not a plan file" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------------------------
+# format, versions, references, resolution bound, goals of unmoved objects
+# --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("resolution", [0.0, -1.0, math.nan, math.inf])
+def test_resolution_must_be_positive_and_finite(plan, robot, resolution):
+    from lowlevel.errors import InputError
+
+    with pytest.raises(InputError, match="resolution must be a positive finite number"):
+        validate_plan(plan, resolution=resolution, robot=robot)
+
+
+def test_tiny_resolution_is_bounded_before_allocating(plan, robot):
+    from lowlevel.errors import InputError
+    from tamp.validate import MAX_REPLAY_STATES
+
+    with pytest.raises(InputError) as info:
+        validate_plan(plan, resolution=1e-9, robot=robot)
+    message = str(info.value)
+    assert message.startswith("resolution 1e-09 rad gives ")
+    n = int(message.split(" gives ")[1].split(" ")[0].replace(",", ""))
+    assert n > MAX_REPLAY_STATES and f"maximum of {MAX_REPLAY_STATES:,}" in message
+
+
+def test_cli_tiny_or_bad_resolution_is_one_input_error(plan, tmp_path, capsys):
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(plan))
+    assert main(["validate", str(path), "--resolution", "1e-9"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error (input): --resolution 1e-09 rad gives ") and err.count("\n") == 1
+    assert "above the maximum of 2,000,000" in err
+    assert main(["validate", str(path), "--resolution", "inf"]) == 2
+    assert "positive finite" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "version, words",
+    [
+        ("reorient-plan/1", "plan format 'reorient-plan/1' is no longer read (this version reads "
+         "'reorient-plan/2')"),
+        ("reorient-plan/9", "not a plan file of a known version: format 'reorient-plan/9'"),
+    ],
+)  # fmt: skip
+def test_cli_other_plan_versions_are_input_errors(plan, tmp_path, capsys, version, words):
+    p = copy.deepcopy(plan)
+    p["format"] = version
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(p))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error (input): {path}: {words}") and err.count("\n") == 1
+
+
+def _corrupt(plan, edit):
+    p = copy.deepcopy(plan)
+    edit(p)
+    return p
+
+
+@pytest.mark.parametrize(
+    "edit, detail",
+    [
+        (
+            lambda p: p["actions"][0]["keyposes"][1].update(knd="grasp"),
+            "actions[0].keyposes[1].knd: unknown key (did you mean 'kind'?)",
+        ),
+        (
+            lambda p: p["actions"][0]["trajectory"]["segments"][0].update(kind="jump"),
+            "actions[0].trajectory.segments[0].kind: expected one of 'cartesian' or 'free', got "
+            "'jump'",
+        ),
+        (
+            lambda p: p["actions"][0]["grasps"][0]["grasp"][0].__setitem__(0, float("nan")),
+            "actions[0].grasps[0].grasp[0][0]: expected a finite number, got nan",
+        ),
+        (
+            lambda p: p["actions"][0]["keyposes"][0]["q"].pop(),
+            "actions[0].keyposes[0].q: expected 7 joint values (the robot's arm), got 6",
+        ),
+        (
+            lambda p: p["actions"][0]["trajectory"]["holding"].pop(),
+            "actions[0].trajectory: holding: expected",
+        ),
+    ],
+)
+def test_malformed_actions_are_format_violations_naming_the_path(plan, robot, edit, detail):
+    report = check(_corrupt(plan, edit), robot)
+    assert report.kinds() == {"format"}, report.summary()
+    assert report.violations[0].detail.startswith(detail), report.violations[0].detail
+
+
+@pytest.mark.parametrize(
+    "edit, detail",
+    [
+        (
+            lambda p: p["objects"]["puzzle_l"].update(start=p["objects"]["puzzle_l"]["start_pose"]),
+            "objects.puzzle_l.start: unknown key (did you mean 'start_pose'?)",
+        ),
+        (
+            lambda p: p["objects"]["puzzle_l"]["start_pose"][0].__setitem__(1, 0.5),
+            "objects.puzzle_l.start_pose: not a rigid transform: rotation part has scale or skew",
+        ),
+        (
+            lambda p: p["robot"].update(home="ready"),
+            "robot.home: expected an array, got 'ready'",
+        ),
+        (lambda p: p["world"].update(obstacles={}), "world.obstacles: expected an array"),
+    ],
+)
+def test_malformed_plan_header_is_one_format_violation(plan, robot, edit, detail):
+    report = check(_corrupt(plan, edit), robot)
+    assert report.kinds() == {"format"} and len(report.violations) == 1
+    assert report.violations[0].detail.startswith(detail), report.violations[0].detail
+
+
+def test_objects_no_action_moves_stay_at_their_starts_without_reaching_goals(plan, robot):
+    T_other = make_transform(None, [0.0, -0.6, 0.0])
+    p = copy.deepcopy(plan)
+    p["objects"]["puzzle_t"] = {
+        "mesh": "puzzle_t",
+        "start_pose": T_other.tolist(),
+        "goal_pose": make_transform(None, [0.6, -0.3, 0.0]).tolist(),
+    }
+    report = check(p, robot)
+    assert report.ok, report.summary()
+    # the moved object still has to reach its goal
+    p["objects"]["puzzle_l"]["goal_pose"][0][3] += 0.02
+    report = check(p, robot)
+    assert [(v.kind, v.detail.split(" ")[0]) for v in report.violations] == [("goal", "puzzle_l")]
+
+
+def test_mesh_files_are_resolved_relative_to_the_plan(plan, tmp_path, capsys):
+    from midlevel.objects import load_object
+
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    load_object("puzzle_l").mesh.export(folder / "l.stl")
+    p = copy.deepcopy(plan)
+    p["objects"]["puzzle_l"]["mesh"] = "meshes/l.stl"
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(p))
+    assert main(["validate", str(path), "--resolution", "0.02"]) == 0, capsys.readouterr()
+    p["objects"]["puzzle_l"]["mesh"] = "missing/l.stl"
+    path.write_text(json.dumps(p))
+    assert main(["validate", str(path), "--resolution", "0.02"]) == 1
+    assert "objects.puzzle_l: object file not found" in capsys.readouterr().out
+
+
+def test_write_plan_stores_file_references_relative_to_the_plan(plan, tmp_path):
+    from tamp.plan_io import read_plan, write_plan
+
+    mesh = tmp_path / "meshes" / "l.stl"
+    p = copy.deepcopy(plan)
+    p["objects"]["puzzle_l"]["mesh"] = str(mesh)
+    out = write_plan(tmp_path / "out" / "plan.json", p)
+    data = read_plan(out)
+    assert data["objects"]["puzzle_l"]["mesh"] == "../meshes/l.stl"
+    assert data["robot"]["urdf"].startswith("package://example-robot-data/")
+    assert p["objects"]["puzzle_l"]["mesh"] == str(mesh)  # the caller's plan is unchanged
+    bad = _corrupt(plan, lambda q: q["actions"][0].update(trajectorie={}))
+    from lowlevel.errors import InputError
+
+    with pytest.raises(
+        InputError, match=r"actions\[0\].trajectorie: unknown key \(did you mean 'trajectory'\?\)"
+    ):
+        write_plan(tmp_path / "bad.json", bad)

@@ -26,6 +26,7 @@ COMMANDS = (
     "validate",
     "solve",
     "bench",
+    "schema",
 )
 
 

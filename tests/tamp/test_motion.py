@@ -236,7 +236,10 @@ def test_action_trajectory_is_typed_with_enum_kinds(flip):
     assert all(isinstance(k, SegmentKind) for k in kinds) and SegmentKind.CARTESIAN in kinds
     assert [s["kind"] for s in written["segments"]] == [str(k) for k in kinds]
     assert [s.from_keypose for s in traj.segments] == list(range(len(plan.keyposes) - 1))
-    assert json.loads(json.dumps(traj.to_json())) == written
+    again, first = json.loads(json.dumps(traj.to_json())), json.loads(json.dumps(written))
+    for seg in again["segments"] + first["segments"]:
+        assert seg.pop("planning_time_s") >= 0.0
+    assert again == first  # deterministic, and JSON keeps the kinds as plain strings
 
 
 def test_plan_waypoints_hit_every_key_pose(flip):

@@ -121,3 +121,24 @@ def test_trajectory_is_frozen_and_serialises():
         Trajectory(path, 0.0, np.zeros(4, bool), times[::-1])
     with pytest.raises(InputError, match="bool"):
         Trajectory(path, 0.0, np.zeros(4), times)
+
+
+def test_action_trajectory_checks_its_shapes_and_writes_plain_strings():
+    from lowlevel.trajectory import ActionTrajectory, MotionSegment, SegmentKind
+
+    base = Trajectory(np.zeros((3, 2)), np.full(3, 0.08), np.zeros(3, dtype=bool), [0, 1, 2])
+    seg = MotionSegment(0, 1, "free", 0, 2, 0.1, method="straight")
+    assert seg.kind is SegmentKind.FREE
+    traj = ActionTrajectory(base, [-1, -1, -1], [0, -1, 1], [seg])
+    assert len(traj) == 3 and traj.q.shape == (3, 2) and not traj.keypose.flags.writeable
+    data = json.loads(json.dumps(traj.to_json()))
+    assert data["segments"] == [
+        {"from": 0, "to": 1, "kind": "free", "start": 0, "end": 2, "planning_time_s": 0.1,
+         "method": "straight"}
+    ]  # fmt: skip
+    with pytest.raises(InputError, match=r"keypose must have shape \(3,\)"):
+        ActionTrajectory(base, [-1, -1, -1], [0, 1], [seg])
+    with pytest.raises(InputError, match="ends at waypoint 5 of 3"):
+        ActionTrajectory(base, [-1, -1, -1], [0, -1, 1], [MotionSegment(0, 1, "free", 0, 5)])
+    with pytest.raises(ValueError):
+        MotionSegment(0, 1, "teleport", 0, 1)

@@ -3,9 +3,10 @@
 Planning grasps for an object is the slow step of the mid-level tier and its result depends
 only on its inputs, so results are stored under a key that hashes every input:
 
-``sha256(kind, schema version, object digest, gripper name + geometry digest, every field of
-the parameter dataclass, ...)``; placements also hash the grasp set and the obstacle bodies
-(geometry and poses).
+``sha256(kind, schema version, algorithm version, object digest, gripper name + geometry
+digest, every field of the parameter dataclass, ...)``; placements also hash the grasp set and
+the obstacle bodies (geometry and poses). The algorithm version (:data:`ALGORITHM_VERSIONS`) is
+added by :func:`make_key` itself, so a result computed by older code is never served.
 
 Values are dictionaries of numpy arrays serialised with :func:`numpy.savez` (no pickles) and
 stored with a sha256 checksum. The database lives at
@@ -13,7 +14,9 @@ stored with a sha256 checksum. The database lives at
 ``REORIENT_CACHE_DIR`` environment variable, or wherever the caller says. A database that is
 not one (garbage bytes), a row whose checksum fails or a schema-version mismatch is reported
 with a one-line :class:`CacheWarning` and the cache is rebuilt; the cache never makes planning
-fail. Several processes may share one database (WAL journal, lock timeouts).
+fail. A cache that cannot be written (a read-only folder or database file) is read but neither
+rebuilt nor deleted; writing is skipped with one warning. Several processes may share one
+database (WAL journal, lock timeouts).
 """
 
 from __future__ import annotations
@@ -26,13 +29,17 @@ import os
 import sqlite3
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
 __all__ = [
     "SCHEMA_VERSION",
+    "ALGORITHM_VERSIONS",
+    "algorithm_version",
+    "cache_writable",
     "ENV_VAR",
     "CacheWarning",
     "ResultCache",
@@ -47,6 +54,34 @@ __all__ = [
 
 #: Bumped whenever the layout of stored values changes; older databases are rebuilt.
 SCHEMA_VERSION = 1
+
+#: Version of the algorithm behind each kind of cached result; :func:`make_key` puts it into
+#: every key, so entries written by another version are never served (they simply miss).
+#: Bump a number in the same commit as any change that alters what that code returns for the
+#: same inputs:
+#:
+#: * ``"grasps"``: :func:`midlevel.grasps.plan_grasps` (sampling, friction-cone test, hand
+#:   rotations, hand collision, de-duplication) and the gripper models it uses;
+#: * ``"placements"``: :func:`midlevel.placements.plan_placements` (stable facets, margins,
+#:   drop probabilities, grasp association against the table and obstacles);
+#: * ``"regrasp-nodes"``: the offline part of :class:`midlevel.regrasp.RegraspSolver` (the
+#:   grasps that survive hand collision, IK, the straight primitives and robot collision at
+#:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
+#:   calls.
+ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
+    {"grasps": 1, "placements": 1, "regrasp-nodes": 1}
+)
+#: Cache kinds (the first argument of :func:`make_key`) -> entry of :data:`ALGORITHM_VERSIONS`.
+_KIND_ALGORITHM: Mapping[str, str] = MappingProxyType(
+    {
+        "grasps": "grasps",
+        "placements": "placements",
+        "regrasp-solver": "regrasp-nodes",
+        "regrasp-nodes": "regrasp-nodes",
+        "goal-node": "regrasp-nodes",
+        "start-node": "regrasp-nodes",
+    }
+)
 #: Environment variable naming the cache directory.
 ENV_VAR = "REORIENT_CACHE_DIR"
 _FILENAME = "cache.sqlite"
@@ -59,6 +94,19 @@ class CacheWarning(UserWarning):
 
 def _warn(message: str) -> None:
     warnings.warn(" ".join(message.split()), CacheWarning, stacklevel=3)
+
+
+def cache_writable(path: Path) -> bool:
+    """Whether the database file ``path`` can be written by this process: the file (if it
+    exists) and its folder (the WAL journal lives next to it), or else the nearest existing
+    folder above it, allow writing."""
+    path = Path(path)
+    if path.exists():
+        return os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
+    for folder in path.parents:
+        if folder.exists():
+            return folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)
+    return False
 
 
 def default_cache_path(cache_dir: str | os.PathLike | None = None) -> Path:
@@ -93,10 +141,27 @@ def _jsonable(value):
     return repr(value)
 
 
+def algorithm_version(kind: str, versions: Mapping[str, int] | None = None) -> object:
+    """The algorithm version that goes into the keys of ``kind``: its entry of ``versions``
+    (default :data:`ALGORITHM_VERSIONS`), or for a kind not listed in ``_KIND_ALGORITHM`` the
+    whole table (so that bumping any version invalidates it too)."""
+    table = ALGORITHM_VERSIONS if versions is None else versions
+    family = _KIND_ALGORITHM.get(kind)
+    if family is None:
+        return dict(sorted(table.items()))
+    return {family: int(table[family])}
+
+
 def make_key(kind: str, **parts) -> str:
-    """sha256 hex key of ``kind``, :data:`SCHEMA_VERSION` and the keyword ``parts`` (strings,
-    numbers, arrays, dataclasses, mappings and sequences of them)."""
-    payload = {"kind": kind, "schema": SCHEMA_VERSION, "parts": _jsonable(parts)}
+    """sha256 hex key of ``kind``, :data:`SCHEMA_VERSION`, the algorithm version of ``kind``
+    (:func:`algorithm_version`) and the keyword ``parts`` (strings, numbers, arrays,
+    dataclasses, mappings and sequences of them)."""
+    payload = {
+        "kind": kind,
+        "schema": SCHEMA_VERSION,
+        "algorithm": algorithm_version(kind),
+        "parts": _jsonable(parts),
+    }
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -213,6 +278,10 @@ class ResultCache:
         path: a directory (the database is ``cache.sqlite`` inside it) or a file path ending
             in ``.sqlite`` / ``.db``; ``None`` uses :func:`default_cache_path`.
         timeout: seconds to wait for another process's lock.
+        writable: ``writable(database_path) -> bool`` says whether the cache may be written
+            (``None``: :func:`cache_writable`). A cache that may not be written is opened
+            read-only (``mode=ro``): it is read, never rebuilt or deleted, and :meth:`put`
+            skips writing with one :class:`CacheWarning` per instance.
 
     >>> cache = ResultCache("/tmp/reorient-cache")
     >>> cache.put("k", {"x": np.arange(3)})
@@ -220,13 +289,26 @@ class ResultCache:
     array([0, 1, 2])
     """
 
-    def __init__(self, path: str | os.PathLike | None = None, timeout: float = 30.0) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike | None = None,
+        timeout: float = 30.0,
+        writable: Callable[[Path], bool] | None = None,
+    ) -> None:
         if path is None:
             self.path = default_cache_path()
         else:
             p = Path(path).expanduser()
             self.path = p if p.suffix in (".sqlite", ".db") else p / _FILENAME
         self.timeout = float(timeout)
+        self._writable = writable
+        self._warned_read_only = False
+
+    @property
+    def read_only(self) -> bool:
+        """Whether the cache cannot be written now (read-only folder or database file)."""
+        writable = cache_writable if self._writable is None else self._writable
+        return not writable(self.path)
 
     # --- connection and schema -------------------------------------------------------------
     def _connect(self) -> sqlite3.Connection:
@@ -256,6 +338,38 @@ class ResultCache:
             raise
         return con
 
+    def _connect_read_only(self) -> sqlite3.Connection | None:
+        """A read-only connection, or ``None`` (after a warning for anything but a missing
+        file) when there is nothing usable to read; never changes the files."""
+        if not self.path.is_file():
+            return None
+        uri = self.path.resolve().as_uri()
+        # a WAL database whose -shm file is gone cannot be opened plainly read-only in a
+        # folder that is not writable; "immutable" reads it without the shared memory file
+        error: sqlite3.Error | None = None
+        for query in ("mode=ro", "mode=ro&immutable=1"):
+            con = sqlite3.connect(f"{uri}?{query}", uri=True, timeout=self.timeout)
+            try:
+                row = con.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
+                has_results = con.execute(
+                    "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'results'"
+                ).fetchone()
+            except sqlite3.Error as exc:
+                con.close()
+                error = exc
+                continue
+            if row is None or row[0] != str(SCHEMA_VERSION) or has_results is None:
+                con.close()
+                found = "no schema" if row is None else f"schema version {row[0]}"
+                _warn(
+                    f"result cache {self.path} is read-only and holds {found} (expected "
+                    f"{SCHEMA_VERSION}); not used"
+                )
+                return None
+            return con
+        _warn(f"result cache {self.path} is read-only and unreadable ({error}); not used")
+        return None
+
     def _remove_files(self) -> None:
         for suffix in ("", "-wal", "-shm", "-journal"):
             try:
@@ -263,33 +377,47 @@ class ResultCache:
             except FileNotFoundError:
                 pass
 
-    def _open(self) -> sqlite3.Connection | None:
-        """A connection, rebuilding a corrupt database once; ``None`` (after a warning) when
-        the cache cannot be used at all."""
+    def _open(self) -> tuple[sqlite3.Connection, bool] | None:
+        """A connection and whether it may write, rebuilding a corrupt writable database once;
+        ``None`` (after a warning) when the cache cannot be used at all."""
+        if self.read_only:
+            con = self._connect_read_only()
+            return None if con is None else (con, False)
         try:
-            return self._connect()
+            return self._connect(), True
         except sqlite3.DatabaseError as exc:
             if isinstance(exc, sqlite3.OperationalError) and "locked" in str(exc):
                 _warn(f"result cache {self.path} is locked ({exc}); running without it")
                 return None
+            if "readonly" in str(exc) or "read-only" in str(exc):  # e.g. a read-only mount
+                con = self._connect_read_only()
+                return None if con is None else (con, False)
             _warn(f"result cache {self.path} is corrupt ({exc}); rebuilding it")
         except OSError as exc:
             _warn(f"result cache {self.path} unusable ({exc}); running without it")
             return None
         try:
             self._remove_files()
-            return self._connect()
+            return self._connect(), True
         except (sqlite3.Error, OSError) as exc:
             _warn(f"result cache {self.path} could not be rebuilt ({exc}); running without it")
             return None
 
+    def _warn_read_only(self) -> None:
+        if not self._warned_read_only:
+            self._warned_read_only = True
+            _warn(
+                f"result cache {self.path} is read-only; it is read but new results are not written"
+            )
+
     # --- API -------------------------------------------------------------------------------
     def get(self, key: str) -> dict[str, np.ndarray] | None:
         """The arrays stored under ``key``, or ``None`` (miss, or a bad row, which is deleted
-        after a warning)."""
-        con = self._open()
-        if con is None:
+        after a warning unless the cache is read-only)."""
+        opened = self._open()
+        if opened is None:
             return None
+        con, can_write = opened
         try:
             row = con.execute(
                 "SELECT payload, checksum FROM results WHERE key = ?", (key,)
@@ -298,19 +426,30 @@ class ResultCache:
                 return None
             payload, checksum = bytes(row[0]), row[1]
             if hashlib.sha256(payload).hexdigest() != checksum:
-                _warn(f"result cache {self.path}: entry {key[:12]} fails its checksum; dropped")
-                con.execute("DELETE FROM results WHERE key = ?", (key,))
+                _warn(
+                    f"result cache {self.path}: entry {key[:12]} fails its checksum; "
+                    + ("dropped" if can_write else "ignored")
+                )
+                if can_write:
+                    con.execute("DELETE FROM results WHERE key = ?", (key,))
                 return None
             try:
                 return _unpack(payload)
             except Exception as exc:  # a payload that is not an npz archive
-                _warn(f"result cache {self.path}: entry {key[:12]} unreadable ({exc}); dropped")
-                con.execute("DELETE FROM results WHERE key = ?", (key,))
+                _warn(
+                    f"result cache {self.path}: entry {key[:12]} unreadable ({exc}); "
+                    + ("dropped" if can_write else "ignored")
+                )
+                if can_write:
+                    con.execute("DELETE FROM results WHERE key = ?", (key,))
                 return None
         except sqlite3.DatabaseError as exc:
-            _warn(f"result cache {self.path}: read failed ({exc}); rebuilding it")
             con.close()
             con = None
+            if not can_write:
+                _warn(f"result cache {self.path}: read failed ({exc}); not used (read-only)")
+                return None
+            _warn(f"result cache {self.path}: read failed ({exc}); rebuilding it")
             self._rebuild()
             return None
         finally:
@@ -318,37 +457,53 @@ class ResultCache:
                 con.close()
 
     def put(self, key: str, arrays: Mapping[str, np.ndarray], kind: str = "") -> None:
-        """Store ``arrays`` under ``key`` (replacing any previous value); failures only warn."""
+        """Store ``arrays`` under ``key`` (replacing any previous value); failures only warn,
+        and a read-only cache is left as it is (one warning)."""
+        if self.read_only:
+            self._warn_read_only()
+            return
         payload = _pack(arrays)
         checksum = hashlib.sha256(payload).hexdigest()
-        con = self._open()
-        if con is None:
+        opened = self._open()
+        if opened is None:
             return
+        con, can_write = opened
         try:
+            if not can_write:
+                self._warn_read_only()
+                return
             con.execute(
                 "INSERT OR REPLACE INTO results (key, kind, payload, checksum, created) "
                 "VALUES (?, ?, ?, ?, ?)",
                 (key, kind, sqlite3.Binary(payload), checksum, time.time()),
             )
         except sqlite3.DatabaseError as exc:
-            _warn(f"result cache {self.path}: write failed ({exc}); result not cached")
+            if "readonly" in str(exc) or "read-only" in str(exc):
+                self._warn_read_only()
+            else:
+                _warn(f"result cache {self.path}: write failed ({exc}); result not cached")
         finally:
             con.close()
 
     def clear(self) -> None:
-        """Delete every stored result."""
-        con = self._open()
-        if con is None:
+        """Delete every stored result (a read-only cache is left as it is, with a warning)."""
+        opened = self._open()
+        if opened is None:
             return
+        con, can_write = opened
         try:
-            con.execute("DELETE FROM results")
+            if can_write:
+                con.execute("DELETE FROM results")
+            else:
+                _warn(f"result cache {self.path} is read-only; not cleared")
         finally:
             con.close()
 
     def __len__(self) -> int:
-        con = self._open()
-        if con is None:
+        opened = self._open()
+        if opened is None:
             return 0
+        con, _ = opened
         try:
             return int(con.execute("SELECT COUNT(*) FROM results").fetchone()[0])
         finally:

@@ -2,7 +2,8 @@
 
 Each module in :mod:`tamp.commands` exposes ``register(subparsers)`` which adds its parser
 and sets ``func`` to a ``run(args) -> int`` function. Every :class:`ReorientError` becomes a
-one-line message naming the tier that failed, and exit status 2.
+one-line message naming the tier that failed, and exit status 2. Warnings (e.g. a read-only
+result cache) are printed once each as one line ``warning: ...`` on stderr.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import argparse
 import importlib
 import logging
 import sys
+import warnings
 from collections.abc import Sequence
 
 from lowlevel.errors import ReorientError
@@ -47,6 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """:func:`warnings.showwarning` for the CLI: ``warning: <message>`` on one line, without
+    Python's ``file:line`` echo."""
+    text = " ".join(str(message).split())
+    print(f"warning: {text}", file=sys.stderr if file is None else file, flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI with ``argv`` (defaults to ``sys.argv[1:]``); returns the exit status."""
     parser = build_parser()
@@ -59,7 +68,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 1
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            # the same message from several places (e.g. one cache per planner) is shown once
+            warnings.filterwarnings("once", category=UserWarning)
+            warnings.showwarning = _show_warning
+            return int(args.func(args) or 0)
     except ReorientError as exc:
         print(f"error ({exc.tier}): {exc}", file=sys.stderr)
         return 2

@@ -1,10 +1,13 @@
 import multiprocessing
 import sqlite3
+from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
 import trimesh
 
+import midlevel.cache
 import midlevel.grasps
 import midlevel.placements
 from lowlevel.collision import CollisionScene
@@ -16,6 +19,7 @@ from midlevel.cache import (
     cached_plan_grasps,
     cached_plan_placements,
     default_cache_path,
+    make_key,
     obstacles_digest,
 )
 from midlevel.grasps import GraspParams
@@ -205,3 +209,150 @@ def test_concurrent_processes_share_one_database(tmp_path):
     for worker in (1, 2):
         for i in range(15):
             assert int(cache.get(f"{worker}-{i}")["v"][0]) == worker * 100 + i
+
+
+# --- algorithm versions ----------------------------------------------------------------------
+def test_entry_of_another_algorithm_version_is_not_served(tmp_path, counting, monkeypatch):
+    gripper = robotiq_2f85()
+    obj = box()
+    grasps, _ = cached_plan_grasps(obj, gripper, PARAMS, tmp_path)
+    cached_plan_placements(obj, grasps, gripper, cache_dir=tmp_path)
+    assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]
+    assert counting == {"grasps": 1, "placements": 1}
+
+    bumped = dict(midlevel.cache.ALGORITHM_VERSIONS, grasps=2)
+    monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
+    again, hit = cached_plan_grasps(obj, gripper, PARAMS, tmp_path)
+    assert not hit and counting["grasps"] == 2  # the version-1 entry is not served
+    same_grasps(grasps, again)
+    assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]  # stored under version 2
+    # the placement planner's version did not change: its entry is still served
+    assert cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
+    bumped["placements"] = 2
+    monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
+    assert not cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
+    assert counting == {"grasps": 2, "placements": 2}
+
+
+@pytest.mark.parametrize("kind", ["regrasp-solver", "regrasp-nodes", "goal-node"])
+def test_regrasp_keys_follow_the_regrasp_version_only(kind, monkeypatch):
+    base = dict(midlevel.cache.ALGORITHM_VERSIONS)
+    key = make_key(kind, solver="s", spots=[(0.4, 0.2)])
+    for name, same in (("grasps", True), ("placements", True), ("regrasp-nodes", False)):
+        bumped = MappingProxyType({**base, name: base[name] + 1})
+        monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", bumped)
+        assert (make_key(kind, solver="s", spots=[(0.4, 0.2)]) == key) is same, name
+    # a kind that is not listed carries every version
+    monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(base))
+    other = make_key("something-new", x=1)
+    monkeypatch.setattr(
+        midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType({**base, "grasps": 9})
+    )
+    assert make_key("something-new", x=1) != other
+
+
+# --- read-only caches ------------------------------------------------------------------------
+def _files(folder):
+    """The database file's bytes (SQLite may add its -wal/-shm side files even when reading)."""
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("*.sqlite"))}
+
+
+def _filled(folder):
+    cache = ResultCache(folder)
+    cache.put("k", {"a": np.arange(4)})
+    del cache
+    for suffix in ("-wal", "-shm"):  # as after the last writer closed it
+        assert not (folder / f"cache.sqlite{suffix}").exists()
+    return _files(folder)
+
+
+def test_read_only_cache_is_read_and_not_written(tmp_path):
+    before = _filled(tmp_path)
+    cache = ResultCache(tmp_path, writable=lambda path: False)
+    assert cache.read_only
+    np.testing.assert_array_equal(cache.get("k")["a"], np.arange(4))
+    assert len(cache) == 1
+    with pytest.warns(CacheWarning, match="read-only") as record:
+        cache.put("new", {"b": np.zeros(2)})
+        cache.put("newer", {"b": np.zeros(2)})
+    assert len(record) == 1 and "\n" not in str(record[0].message)
+    assert cache.get("new") is None
+    assert _files(tmp_path) == before  # nothing written, nothing deleted
+    assert ResultCache(tmp_path).get("new") is None
+
+
+def test_read_only_cache_is_not_deleted_when_unreadable_or_stale(tmp_path):
+    db = tmp_path / "cache.sqlite"
+    db.write_bytes(b"not a database" * 100)
+    cache = ResultCache(tmp_path, writable=lambda path: False)
+    with pytest.warns(CacheWarning, match="read-only and unreadable"):
+        assert cache.get("k") is None
+    assert db.read_bytes() == b"not a database" * 100
+    db.unlink()
+    _filled(tmp_path)
+    con = sqlite3.connect(db)
+    with con:
+        con.execute("UPDATE meta SET value = '0' WHERE key = 'schema'")
+    con.close()
+    before = _files(tmp_path)
+    with pytest.warns(CacheWarning, match="schema version 0"):
+        assert ResultCache(tmp_path, writable=lambda path: False).get("k") is None
+    assert _files(tmp_path) == before
+
+
+def test_read_only_cache_keeps_a_row_that_fails_its_checksum(tmp_path):
+    _filled(tmp_path)
+    with sqlite3.connect(tmp_path / "cache.sqlite") as con:
+        con.execute("UPDATE results SET checksum = 'bad'")
+    cache = ResultCache(tmp_path, writable=lambda path: False)
+    with pytest.warns(CacheWarning, match="ignored"):
+        assert cache.get("k") is None
+    assert len(ResultCache(tmp_path)) == 1
+
+
+def _permissions_enforced(folder) -> bool:
+    """Whether this process is refused writing in a read-only folder (root is not)."""
+    probe = folder / "probe"
+    probe.mkdir()
+    probe.chmod(0o555)
+    try:
+        (probe / "x").write_bytes(b"")
+    except PermissionError:
+        return True
+    else:
+        return False
+    finally:
+        probe.chmod(0o755)
+        (probe / "x").unlink(missing_ok=True)
+        probe.rmdir()
+
+
+@pytest.mark.parametrize("what", ["folder", "file"])
+def test_cache_in_a_read_only_folder_or_file_is_read(tmp_path, what):
+    if not _permissions_enforced(tmp_path):
+        pytest.skip("this user ignores file permissions (root); see the injected-check tests")
+    folder = tmp_path / "c"
+    folder.mkdir()
+    before = _filled(folder)
+    target = folder if what == "folder" else folder / "cache.sqlite"
+    target.chmod(0o555 if what == "folder" else 0o444)
+    try:
+        cache = ResultCache(folder)
+        assert cache.read_only
+        np.testing.assert_array_equal(cache.get("k")["a"], np.arange(4))
+        with pytest.warns(CacheWarning, match="read-only") as record:
+            cache.put("new", {"b": np.zeros(2)})
+            cache.put("newer", {"b": np.zeros(2)})
+        assert len(record) == 1
+        assert cache.get("new") is None and _files(folder) == before
+    finally:
+        target.chmod(0o755 if what == "folder" else 0o644)
+
+
+def test_cache_location_defaults_to_a_test_folder():
+    """The session fixture of tests/conftest.py keeps the tests out of the user's cache."""
+    import os
+
+    assert os.environ[ENV_VAR]
+    assert default_cache_path().parent == Path(os.environ[ENV_VAR])
+    assert Path(os.environ[ENV_VAR]).name.startswith("reorient-cache")

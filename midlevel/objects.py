@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -41,6 +40,7 @@ from lowlevel.transform import make_transform
 
 __all__ = [
     "ObjectModel",
+    "MeshScaleError",
     "load_object",
     "catalogue",
     "packing_box",
@@ -59,6 +59,29 @@ ASSEMBLY_ORDER = ("interlock_base", "interlock_middle", "interlock_top")
 
 _CUBE = 0.020  # puzzle cube side, metres
 _LARGE_EXTENT = 2.0  # metres; larger meshes are probably in millimetres
+_FORMAT_NAMES = {".stl": "STL", ".obj": "OBJ", ".ply": "PLY"}
+
+
+class MeshScaleError(InputError):
+    """A mesh larger than :data:`_LARGE_EXTENT` metres across, most likely a file in
+    millimetres. The message ends with a hint that callers replace with the way to rescale
+    that applies to them (:meth:`with_hint`: a command-line option, a scene-file key...).
+
+    Attributes:
+        what: the file (or name) of the mesh.
+        extent: its largest bounding-box side, metres.
+    """
+
+    def __init__(self, what: str, extent: float, hint: str = "load it with scale=0.001") -> None:
+        self.what, self.extent, self.hint = what, float(extent), hint
+        super().__init__(
+            f"{what}: the mesh is {extent:.1f} m across (more than {_LARGE_EXTENT:g} m); if the "
+            f"file is in millimetres, {hint}"
+        )
+
+    def with_hint(self, hint: str) -> MeshScaleError:
+        """The same error with ``hint`` (e.g. ``"use --scale 0.001"``) as its last words."""
+        return MeshScaleError(self.what, self.extent, hint)
 
 
 @dataclass(frozen=True, eq=False)
@@ -362,6 +385,13 @@ def packing_slots() -> dict[str, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 # loading
 # --------------------------------------------------------------------------------------------
+def _is_flat(vertices: np.ndarray) -> bool:
+    """Whether the points ``(n, 3)`` lie in one plane (or on a line), relative to their size."""
+    centred = vertices - vertices.mean(axis=0)
+    sv = np.linalg.svd(centred, compute_uv=False)
+    return bool(len(sv) < 3 or sv[0] == 0.0 or sv[2] <= 1e-9 * sv[0])
+
+
 def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if len(v) == 0 or len(mesh.faces) == 0:
@@ -373,6 +403,12 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         raise InputError(f"{what}: every triangle of the mesh is degenerate")
+    # flat before watertight: a sheet is not a solid whether or not its edges are closed
+    if _is_flat(np.asarray(mesh.vertices, dtype=np.float64)):
+        raise InputError(
+            f"{what}: the mesh has no volume (all its vertices lie in one plane); an object "
+            "must be a closed solid"
+        )
     if not mesh.is_watertight:
         raise InputError(
             f"{what}: the mesh is not watertight (open edges or holes); close it before use"
@@ -384,13 +420,9 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
         volume = -volume
     scale = float(np.max(mesh.extents))
     if not volume > 1e-9 * scale**3:
-        raise InputError(f"{what}: the mesh encloses zero volume ({volume:.3g} m^3)")
+        raise InputError(f"{what}: the mesh has no volume (it encloses {volume:.3g} m^3)")
     if scale > _LARGE_EXTENT:
-        warnings.warn(
-            f"{what}: bounding box is {scale:.1f} m across; if the file is in millimetres "
-            "use --scale 0.001 (scale=0.001)",
-            stacklevel=3,
-        )
+        raise MeshScaleError(what, scale)
     return mesh
 
 
@@ -402,8 +434,10 @@ def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
         scale: uniform scale applied to the mesh (e.g. ``0.001`` for a file in millimetres).
 
     Raises:
-        InputError: unknown name, missing/unreadable file, or a mesh that is not watertight,
-            has zero volume or non-finite vertices.
+        InputError: unknown name, missing/unreadable file, or a mesh that is flat, not
+            watertight, has zero volume or non-finite vertices.
+        MeshScaleError: (an :class:`InputError`) the mesh is more than 2 m across, most likely
+            a file in millimetres.
     """
     try:
         scale = float(scale)
@@ -430,12 +464,18 @@ def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
         )
     if not path.is_file():
         raise InputError(f"object file not found: {text}")
+    fmt = _FORMAT_NAMES[path.suffix.lower()]
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for broken files
-        raise InputError(f"{text}: cannot read the mesh ({type(exc).__name__}: {exc})") from None
+        # binary garbage sends trimesh's text decoder after an optional package
+        # (charset_normalizer): that is a broken file too, not a missing dependency
+        detail = "" if isinstance(exc, ImportError) else f" ({type(exc).__name__}: {exc})"
+        raise InputError(f"cannot read mesh file {text}: not a valid {fmt} file{detail}") from None
     if not isinstance(loaded, trimesh.Trimesh):
-        raise InputError(f"{text}: the file holds no triangle mesh")
+        raise InputError(f"cannot read mesh file {text}: not a valid {fmt} file (no triangle mesh)")
+    if len(loaded.faces) == 0:
+        raise InputError(f"cannot read mesh file {text}: not a valid {fmt} file (no triangles)")
     mesh = trimesh.Trimesh(
         np.asarray(loaded.vertices, dtype=np.float64),
         np.asarray(loaded.faces, dtype=np.int64),

@@ -32,6 +32,7 @@ __all__ = [
     "associate_grasps_report",
     "plan_placements",
     "placement_at",
+    "resting_margin",
     "TABLE",
 ]
 
@@ -569,3 +570,30 @@ def placement_at(
     to_origin = make_transform(None, [-pivot[0], -pivot[1], 0.0])
     to_target = make_transform(None, [target[0], target[1], 0.0])
     return to_target @ R @ to_origin @ T
+
+
+def resting_margin(
+    vertices: np.ndarray, T_world_object: np.ndarray, center_of_mass: Sequence[float],
+    contact_tol: float = 1e-3,
+) -> tuple[float, int]:  # fmt: skip
+    """How stably an object stands on the table in the pose ``T_world_object`` (4, 4).
+
+    The support polygon is the 2-D convex hull of the object's ``vertices`` (n, 3) (object
+    frame, metres) that are within ``contact_tol`` metres of its lowest point; the margin is
+    the signed distance from the vertical projection of ``center_of_mass`` (3,) (object frame)
+    to that polygon's boundary, positive inside (as :attr:`Placement.margin`).
+
+    Returns:
+        ``(margin, n_contacts)``: the margin in metres (``-inf`` when the contacts span no
+        area: the object stands on a point or balances on an edge) and the number of distinct
+        contact points.
+    """
+    T = np.asarray(T_world_object, dtype=np.float64)
+    world = np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+    contacts = world[world[:, 2] <= world[:, 2].min() + contact_tol, :2]
+    com = T[:3, :3] @ np.asarray(center_of_mass, dtype=np.float64).reshape(3) + T[:3, 3]
+    polygon = _convex_polygon_2d(contacts)
+    n_contacts = len(np.unique(np.round(contacts, 9), axis=0))
+    if len(polygon) < 3:
+        return -np.inf, n_contacts
+    return _polygon_margin(polygon, com[:2]), n_contacts

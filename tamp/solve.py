@@ -227,16 +227,17 @@ def solve_task(
         is geometrically feasible (``report`` says what was learned).
 
     Raises:
-        InputError: missing files, bad scene, PDDL objects missing from the scene.
+        InputError: missing files, bad scene, PDDL objects missing from the scene, an unstable
+            or overlapping start (:func:`tamp.checks.check_start_state`).
         SymbolicError: a PDDL error (naming the file and line), a planner failure.
         MidLevelError: the mid-level failed on an action (e.g. no grasp at all).
         LowLevelError: no motion for a segment of an accepted action (named in the message).
     """
     from tamp.attachment import solve_problem_with_attachments
+    from tamp.checks import build_checked_world
     from tamp.oracle import MIDLEVEL_STAGES, MidLevelOracle
     from tamp.pddl import geometric_objects, load_problem
     from tamp.scene import load_scene
-    from tamp.world import build_world
 
     emit = on_event if on_event is not None else (lambda _msg: None)
     t_start = time.perf_counter()
@@ -253,7 +254,7 @@ def solve_task(
             f"{files.scene}: no [objects.<name>] entry for the PDDL objects {', '.join(missing)} "
             f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
         )
-    world = build_world(scene, cache_dir=cache_dir, use_cache=use_cache)
+    world = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
     oracle = MidLevelOracle(world, on_event=emit)
     att = solve_problem_with_attachments(
         problem,

@@ -6,6 +6,7 @@ import argparse
 import importlib
 
 from tamp.bench import BENCHMARKS
+from tamp.commands.common import check_output_file
 
 __all__ = ["register", "available"]
 
@@ -30,8 +31,18 @@ def register(subparsers) -> None:
         doc = (module.__doc__ or name).strip().splitlines()[0]
         bp = sub.add_parser(name, help=doc, description=doc)
         module.add_arguments(bp)
-        bp.set_defaults(func=module.run)
+        bp.set_defaults(func=_checked(module.run))
     p.set_defaults(func=_no_benchmark(p))
+
+
+def _checked(run):
+    """``run`` after checking that its ``--json`` file (if any) can be written."""
+
+    def checked(args: argparse.Namespace) -> int:
+        check_output_file("--json", getattr(args, "json", None))
+        return run(args)
+
+    return checked
 
 
 def _no_benchmark(parser: argparse.ArgumentParser):

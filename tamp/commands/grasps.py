@@ -16,9 +16,14 @@ import logging
 import time
 from pathlib import Path
 
-from lowlevel.errors import InputError, MidLevelError
+from lowlevel.errors import InputError
+from tamp.commands.common import CLI_SCALE_HINT, check_output_file, no_grasp_error
 
-__all__ = ["register", "run", "grasps_json"]
+__all__ = ["register", "run", "grasps_json", "DEFAULT_GRIPPER"]
+
+#: The gripper of ``tamp grasps`` / ``tamp placements`` when none is given: the hand of the
+#: default robot (the Franka Panda), the gripper a scene file gets by default.
+DEFAULT_GRIPPER = "panda"
 
 _log = logging.getLogger(__name__)
 
@@ -31,7 +36,10 @@ def register(subparsers) -> None:
     )
     parser.add_argument("object", metavar="OBJECT", help="catalogue name or STL/OBJ/PLY file")
     parser.add_argument(
-        "--gripper", default="robotiq85", help="robotiq85 or panda (default: robotiq85)"
+        "--gripper",
+        default=DEFAULT_GRIPPER,
+        help=f"panda or robotiq85 (default: {DEFAULT_GRIPPER}, the hand of the default robot, "
+        "as in scene files)",
     )
     parser.add_argument("--mu", type=float, default=0.3, help="friction coefficient (> 0)")
     parser.add_argument("--seed", type=int, default=0, help="surface sampling seed")
@@ -57,12 +65,17 @@ def run(args: argparse.Namespace) -> int:
     from midlevel.cache import cached_plan_grasps
     from midlevel.grasps import GraspParams
     from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
+    from midlevel.objects import MeshScaleError, load_object
 
     if not args.mu > 0:
         raise InputError(f"--mu must be > 0, got {args.mu}")
+    json_path = check_output_file("--json", args.json)
+    png_path = check_output_file("--png", args.png)
     gripper = get_gripper(args.gripper)
-    obj = load_object(args.object, scale=args.scale)
+    try:
+        obj = load_object(args.object, scale=args.scale)
+    except MeshScaleError as exc:
+        raise exc.with_hint(CLI_SCALE_HINT) from None
     params = GraspParams(mu=args.mu, seed=args.seed)
     t0 = time.perf_counter()
     cache_dir = Path(args.cache_dir) if args.cache_dir else None
@@ -71,27 +84,24 @@ def run(args: argparse.Namespace) -> int:
     )
     seconds = time.perf_counter() - t0
     if len(grasps) == 0:
-        raise MidLevelError(
-            f"no force-closure, collision-free grasp of {obj.name} with the {gripper.name} "
-            f"(stroke {gripper.max_width * 1000:.0f} mm, mu {args.mu}); "
-            "try another gripper, a larger --mu or check --scale"
-        )
+        raise no_grasp_error(obj, gripper, args.mu)
     q = grasps.quality
     print(
         f"{obj.name}: {len(grasps)} grasps with {gripper.name} (mu {args.mu}, seed {args.seed}) "
         f"in {seconds:.3f} s{' (cached)' if hit else ''}; width {grasps.widths.min() * 1000:.1f}-"
         f"{grasps.widths.max() * 1000:.1f} mm, quality {q.min():.2f}-{q.max():.2f}"
     )
-    if args.json:
-        path = Path(args.json)
+    if json_path is not None:
+        path = json_path
         try:
+            path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps(grasps_json(obj.name, grasps)))
         except OSError as exc:
             raise InputError(f"cannot write {path}: {exc.strerror}") from None
         print(f"wrote {path}")
-    if args.png:
+    if png_path is not None:
         from midlevel.plotting import plot_grasps
 
-        plot_grasps(obj, grasps, gripper, args.png)
+        plot_grasps(obj, grasps, gripper, png_path)
         print(f"wrote {args.png}")
     return 0

@@ -11,12 +11,21 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
-from pathlib import Path
+
+import numpy as np
 
 from lowlevel.errors import InputError
+from tamp.commands.common import (
+    CLI_SCALE_HINT,
+    OBSTACLE_SCALE_HINT,
+    check_output_file,
+    no_grasp_error,
+)
+from tamp.commands.grasps import DEFAULT_GRIPPER
 
-__all__ = ["register", "run", "parse_obstacle"]
+__all__ = ["register", "run", "parse_obstacle", "obstacle_intersections"]
 
 
 def register(subparsers) -> None:
@@ -26,10 +35,17 @@ def register(subparsers) -> None:
         description=__doc__.splitlines()[0].strip("`"),
     )
     p.add_argument("object", metavar="OBJECT", help="catalogue name or STL/OBJ/PLY file")
-    p.add_argument("--gripper", default="robotiq85", help="robotiq85 (default) or panda")
+    p.add_argument(
+        "--gripper",
+        default=DEFAULT_GRIPPER,
+        help=f"panda or robotiq85 (default: {DEFAULT_GRIPPER}, the hand of the default robot, "
+        "as in scene files)",
+    )
     p.add_argument("--mu", type=float, default=0.3, help="friction coefficient (default 0.3)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the grasp planner")
-    p.add_argument("--scale", type=float, default=1.0, help="uniform scale of OBJECT")
+    p.add_argument(
+        "--scale", type=float, default=1.0, help="uniform scale of OBJECT (0.001 for mm)"
+    )
     p.add_argument(
         "--obstacle",
         action="append",
@@ -68,7 +84,7 @@ def _build_obstacles(specs: list[str]):
     """A collision scene of the obstacles and their world meshes (for drawing)."""
     from lowlevel.collision import CollisionScene
     from lowlevel.transform import make_transform, transform_points
-    from midlevel.objects import load_object
+    from midlevel.objects import MeshScaleError, load_object
 
     parsed = [parse_obstacle(s) for s in specs]  # check every spec before loading any mesh
     if not parsed:
@@ -76,35 +92,87 @@ def _build_obstacles(specs: list[str]):
     scene = CollisionScene()
     drawn, described = [], []
     for mesh_spec, xyz in parsed:
-        model = load_object(mesh_spec)
+        try:
+            model = load_object(mesh_spec)
+        except MeshScaleError as exc:
+            raise exc.with_hint(OBSTACLE_SCALE_HINT) from None
         name, k = model.name, 2
         while name in scene:
             name, k = f"{model.name}_{k}", k + 1
         T = make_transform(None, xyz)
         scene.add_mesh(name, model.vertices, model.faces, T)
         drawn.append((transform_points(T, model.vertices), model.faces))
-        described.append({"name": name, "mesh": mesh_spec, "position": list(xyz)})
+        described.append(
+            {"name": name, "mesh": mesh_spec, "position": list(xyz), "spec": specs[len(described)]}
+        )
     return scene, drawn, described
+
+
+def obstacle_intersections(obj, placements, obstacles) -> dict[str, list[int]]:
+    """Obstacle name -> indices of the ``placements`` (poses of ``obj``) in which the object
+    intersects that obstacle of the collision scene ``obstacles`` (lifted by 0.1 mm, so that
+    both standing on the table is no contact)."""
+    from lowlevel.collision import mesh_geometry
+
+    geometry = mesh_geometry(obj.vertices, obj.faces)
+    hits: dict[str, list[int]] = {}
+    for i, p in enumerate(placements):
+        T = np.array(p.T_world_object, dtype=np.float64)
+        T[2, 3] += 1e-4
+        for name in obstacles.colliding(geometry, T):
+            hits.setdefault(name, []).append(i)
+    return hits
+
+
+def _check_intersections(obj, stable, scene, described) -> dict[str, list[int]]:
+    """Error when an obstacle intersects the object in every placement; otherwise one warning
+    line per obstacle that intersects it in some. Returns :func:`obstacle_intersections`."""
+    hits = obstacle_intersections(obj, stable, scene)
+    spec = {d["name"]: d["spec"] for d in described}
+    for name, ids in hits.items():
+        if len(ids) == len(stable):
+            raise InputError(
+                f"--obstacle {spec[name]}: the obstacle intersects the object {obj.name} in "
+                f"every one of its {len(stable)} placements (the object's centre of mass is "
+                "above the origin); move the obstacle away"
+            )
+    for name, ids in hits.items():
+        print(
+            f"warning: --obstacle {spec[name]}: the obstacle intersects the object {obj.name} "
+            f"in placements {', '.join(f'#{i}' for i in ids)} (of {len(stable)})",
+            file=sys.stderr,
+        )
+    return hits
 
 
 def run(args: argparse.Namespace) -> int:
     from midlevel.cache import cached_plan_grasps, cached_plan_placements
     from midlevel.grasps import GraspParams
     from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
+    from midlevel.objects import MeshScaleError, load_object
+    from midlevel.placements import stable_placements
 
     if not math.isfinite(args.mu) or args.mu < 0:
         raise InputError(f"--mu must be a finite number >= 0, got {args.mu}")
+    json_path = check_output_file("--json", args.json)
+    png_path = check_output_file("--png", args.png)
     scene, drawn, described = _build_obstacles(list(args.obstacle))
-    obj = load_object(args.object, scale=args.scale)
+    try:
+        obj = load_object(args.object, scale=args.scale)
+    except MeshScaleError as exc:
+        raise exc.with_hint(CLI_SCALE_HINT) from None
     gripper = get_gripper(args.gripper)
     use_cache = not args.no_cache
+    # before the (slow) grasps: the same poses as plan_placements's, in the same order
+    hits = _check_intersections(obj, stable_placements(obj), scene, described) if scene else {}
 
     t0 = time.perf_counter()
     grasps, grasps_hit = cached_plan_grasps(
         obj, gripper, GraspParams(mu=args.mu, seed=args.seed), args.cache_dir, use_cache
     )
     t1 = time.perf_counter()
+    if len(grasps) == 0:
+        raise no_grasp_error(obj, gripper, args.mu)
     placements, placements_hit = cached_plan_placements(
         obj, grasps, gripper, scene, None, args.cache_dir, use_cache
     )
@@ -120,27 +188,29 @@ def run(args: argparse.Namespace) -> int:
         + (f", obstacles: {', '.join(scene.names)}" if scene is not None else "")
     )
     for i, p in enumerate(placements):
+        blocked = [name for name, ids in hits.items() if i in ids]
         print(
             f"  #{i:<2d} grasps {len(p.grasp_ids):5d}   margin {1000 * p.margin:6.1f} mm   "
             f"drop probability {p.drop_probability:.3f}"
+            + (f"   intersects {', '.join(blocked)}" if blocked else "")
         )
-    if args.json:
+    if json_path is not None:
         doc = {
             "object": obj.name,
             "gripper": gripper.name,
             "mu": float(args.mu),
             "seed": int(args.seed),
             "scale": float(args.scale),
-            "obstacles": described,
+            "obstacles": [{k: v for k, v in d.items() if k != "spec"} for d in described],
             "grasps": grasps.to_json(),
             "placements": [p.to_json() for p in placements],
         }
-        out = Path(args.json).expanduser()
+        out = json_path
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(doc))
         print(f"wrote {out}")
-    if args.png:
+    if png_path is not None:
         from midlevel.plotting import plot_placements
 
-        print(f"wrote {plot_placements(obj, placements, grasps, args.png, obstacles=drawn)}")
+        print(f"wrote {plot_placements(obj, placements, grasps, png_path, obstacles=drawn)}")
     return 0

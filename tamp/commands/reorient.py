@@ -1,4 +1,8 @@
-"""``tamp reorient SCENE --object NAME``: the mid-level regrasp planner on one object."""
+"""``tamp reorient SCENE --object NAME``: the mid-level regrasp planner on one object.
+
+The scene's other objects stay where they start and are obstacles for the regrasp planner
+and the motion planner; only the named object is moved to its goal.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ import sys
 import time
 
 from lowlevel.errors import MidLevelError
+from tamp.commands.common import check_output_file
 
 __all__ = ["register", "run"]
 
@@ -33,18 +38,23 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tamp.checks import build_checked_world
     from tamp.plan_io import action_json, world_json, write_plan
     from tamp.scene import load_scene
-    from tamp.world import build_world
 
     t0 = time.perf_counter()
+    check_output_file("--json", args.json)
+    check_output_file("--png", args.png)
     scene = load_scene(args.scene)
     spec = scene.object(args.object)
     if spec.T_world_goal is None:
         raise MidLevelError(f"object {args.object!r} has no goal pose in {args.scene}")
-    world = build_world(scene, cache_dir=args.cache_dir, use_cache=not args.no_cache)
+    world = build_checked_world(scene, cache_dir=args.cache_dir, use_cache=not args.no_cache)
+    # the other objects stand at their starts: obstacles for the regrasp and motion planners
+    others = {n: o.T_world_start for n, o in scene.objects.items() if n != args.object}
+    obstacles = world.object_scene(others) if others else None
     solver = world.solver(args.object)
-    result = solver.reorient(spec.T_world_start, spec.T_world_goal, spec.backward)
+    result = solver.reorient(spec.T_world_start, spec.T_world_goal, spec.backward, obstacles)
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
     data = world_json(world)
@@ -52,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     if args.motion:
         from tamp.motion import plan_action_motion
 
-        action["trajectory"] = plan_action_motion(world, args.object, result)
+        action["trajectory"] = plan_action_motion(world, args.object, result, obstacles=obstacles)
     data["actions"] = [action]
     data.update(object=args.object, regrasps=result.regrasps, keyposes=action["keyposes"])
     elapsed = time.perf_counter() - t0

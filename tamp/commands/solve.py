@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from lowlevel.errors import InputError
+from tamp.commands.common import check_output_folder
 
 __all__ = ["register", "run"]
 
@@ -74,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     files = resolve_task(_task(args))
     out = Path(args.out) if args.out else Path.cwd() / "out" / files.name
+    check_output_folder("--out", out)  # the default ./out/<task> too
 
     def progress(msg: str) -> None:
         if not args.quiet:

@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from lowlevel.errors import InputError
+from tamp.commands.common import check_output_file
 
 __all__ = ["register", "run"]
 
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--resolution must be a positive number of radians, got {args.resolution}"
         )
+    check_output_file("--json", args.json)
     plan = read_plan(args.plan)
     report = validate_plan(plan, resolution=args.resolution)
     print(report.summary())

@@ -14,6 +14,7 @@ import trimesh
 
 from lowlevel.errors import InputError
 from midlevel.objects import (
+    MeshScaleError,
     ASSEMBLY_ORDER,
     ObjectModel,
     assembly_directions,
@@ -254,7 +255,25 @@ def test_zero_volume(tmp_path):
     v = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0]], dtype=float)
     path = tmp_path / "sheet.stl"
     trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 1]], process=False).export(path)
-    assert "zero volume" in _error(path)
+    assert "has no volume" in _error(path)
+
+
+def test_flat_open_mesh_has_no_volume_rather_than_holes(tmp_path):
+    """A flat sheet (here one open square) is reported as having no volume, not as leaky."""
+    v = np.array([[0, 0, 0], [0.05, 0, 0], [0.05, 0.05, 0], [0, 0.05, 0]], dtype=float)
+    path = tmp_path / "square.obj"
+    trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False).export(path)
+    msg = _error(path)
+    assert "has no volume" in msg and "one plane" in msg and "watertight" not in msg
+
+
+@pytest.mark.parametrize("suffix", [".stl", ".obj", ".ply"])
+def test_garbage_bytes_are_not_a_valid_mesh_file(tmp_path, suffix):
+    path = tmp_path / f"garbage{suffix}"
+    path.write_bytes(bytes(np.random.default_rng(3).integers(0, 256, 3000, dtype=np.uint8)))
+    msg = _error(path)
+    assert msg.startswith(f"cannot read mesh file {path}: not a valid {suffix[1:].upper()} file")
+    assert "charset_normalizer" not in msg and "module" not in msg
 
 
 def test_nan_vertices(tmp_path):
@@ -268,11 +287,16 @@ def test_bad_scale(scale):
     assert "scale" in _error("puzzle_l", scale=scale)
 
 
-def test_huge_mesh_warns_about_millimetres(tmp_path):
+def test_huge_mesh_is_an_error_with_a_scale_hint(tmp_path):
     path = tmp_path / "mm.stl"
     trimesh.creation.box([300.0, 20.0, 20.0]).export(path)
-    with pytest.warns(UserWarning, match="--scale 0.001"):
+    with pytest.raises(MeshScaleError) as info:
         load_object(path)
+    msg = str(info.value)
+    assert "300.0 m across" in msg and msg.endswith("load it with scale=0.001")
+    assert "--scale" not in msg
+    hinted = info.value.with_hint("use --scale 0.001")
+    assert isinstance(hinted, InputError) and str(hinted).endswith("use --scale 0.001")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        load_object(path, scale=0.001)
+        assert load_object(path, scale=0.001).extents.max() == pytest.approx(0.3)

@@ -14,8 +14,8 @@ import trimesh
 
 from lowlevel.errors import InputError
 from midlevel.objects import (
-    MeshScaleError,
     ASSEMBLY_ORDER,
+    MeshScaleError,
     ObjectModel,
     assembly_directions,
     assembly_layout,

@@ -18,7 +18,7 @@ def test_grasps_json(tmp_path, capsys):
     stdout = capsys.readouterr().out
     doc = json.loads(out.read_text())
     assert set(doc) == {"object", "gripper", "mu", "grasps"}
-    assert doc["object"] == "puzzle_l" and doc["gripper"] == "robotiq85" and doc["mu"] == 0.3
+    assert doc["object"] == "puzzle_l" and doc["gripper"] == "panda" and doc["mu"] == 0.3
     assert f"{len(doc['grasps'])} grasps" in stdout
     assert len(doc["grasps"]) >= 300
     for g in doc["grasps"]:

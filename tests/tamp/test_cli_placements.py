@@ -26,7 +26,7 @@ def test_placements_json_has_the_documented_layout(tmp_path, capsys, cache_dir):
     assert "cache miss" in stdout and "placements: 6" in stdout
     doc = json.loads(out.read_text())
     assert {"object", "gripper", "mu", "grasps", "placements"} <= set(doc)
-    assert (doc["object"], doc["gripper"], doc["mu"]) == ("puzzle_l", "robotiq85", 0.3)
+    assert (doc["object"], doc["gripper"], doc["mu"]) == ("puzzle_l", "panda", 0.3)
     assert len(doc["grasps"]) > 0 and len(doc["placements"]) == 6
     for g in doc["grasps"][:20]:
         assert np.shape(g["pose_in_object"]) == (4, 4)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from itertools import combinations
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,10 @@ from lowlevel.collision import collide_pair, mesh_geometry
 from lowlevel.errors import InputError
 from midlevel.objects import MeshScaleError
 from midlevel.placements import PlacementParams, resting_margin
+
+if TYPE_CHECKING:
+    from tamp.scene import Scene
+    from tamp.world import World
 
 __all__ = ["build_checked_world", "check_start_state", "start_problems", "SCENE_SCALE_HINT"]
 
@@ -38,7 +43,9 @@ _RESTING_TOL = 1e-3
 _LIFT = 1e-3
 
 
-def build_checked_world(scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True):
+def build_checked_world(
+    scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
+) -> World:
     """:func:`tamp.world.build_world` followed by :func:`check_start_state`.
 
     Raises:
@@ -57,7 +64,7 @@ def build_checked_world(scene, cache_dir: str | os.PathLike | None = None, use_c
     return world
 
 
-def start_problems(world, min_margin: float | None = None) -> list[str]:
+def start_problems(world: World, min_margin: float | None = None) -> list[str]:
     """What is wrong with the start poses of ``world``'s objects, one sentence each (empty
     when nothing is): unstable starts first, then overlaps between objects, then overlaps with
     obstacles.
@@ -116,7 +123,7 @@ def start_problems(world, min_margin: float | None = None) -> list[str]:
     return problems
 
 
-def check_start_state(world, min_margin: float | None = None) -> None:
+def check_start_state(world: World, min_margin: float | None = None) -> None:
     """Raise :class:`InputError` naming every problem of :func:`start_problems` (one line)."""
     problems = start_problems(world, min_margin)
     if problems:

@@ -14,6 +14,7 @@ import logging
 import sys
 import warnings
 from collections.abc import Sequence
+from typing import TextIO
 
 from lowlevel.errors import ReorientError
 
@@ -49,7 +50,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
     """:func:`warnings.showwarning` for the CLI: ``warning: <message>`` on one line, without
     Python's ``file:line`` echo."""
     text = " ".join(str(message).split())

@@ -7,8 +7,13 @@ import errno
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from lowlevel.errors import InputError, MidLevelError
+
+if TYPE_CHECKING:
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
 
 #: errno values meaning "not allowed to write here".
 _READ_ONLY = (errno.EPERM, errno.EACCES, errno.EROFS)
@@ -93,7 +98,7 @@ def check_output_folder(option: str, path: str | os.PathLike) -> Path:
     return p
 
 
-def no_grasp_error(obj, gripper, mu: float) -> MidLevelError:
+def no_grasp_error(obj: ObjectModel, gripper: Gripper, mu: float) -> MidLevelError:
     """The error of ``tamp grasps`` and ``tamp placements`` for an object without any
     force-closure, collision-free grasp with ``gripper``."""
     return MidLevelError(

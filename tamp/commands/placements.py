@@ -13,6 +13,7 @@ import json
 import math
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +25,13 @@ from tamp.commands.common import (
     no_grasp_error,
 )
 from tamp.commands.grasps import DEFAULT_GRIPPER
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from lowlevel.collision import CollisionScene
+    from midlevel.objects import ObjectModel
+    from midlevel.placements import Placement
 
 __all__ = ["register", "run", "parse_obstacle", "obstacle_intersections"]
 
@@ -102,13 +110,13 @@ def _build_obstacles(specs: list[str]):
         T = make_transform(None, xyz)
         scene.add_mesh(name, model.vertices, model.faces, T)
         drawn.append((transform_points(T, model.vertices), model.faces))
-        described.append(
-            {"name": name, "mesh": mesh_spec, "position": list(xyz), "spec": specs[len(described)]}
-        )
+        described.append({"name": name, "mesh": mesh_spec, "position": list(xyz)})
     return scene, drawn, described
 
 
-def obstacle_intersections(obj, placements, obstacles) -> dict[str, list[int]]:
+def obstacle_intersections(
+    obj: ObjectModel, placements: Sequence[Placement], obstacles: CollisionScene
+) -> dict[str, list[int]]:
     """Obstacle name -> indices of the ``placements`` (poses of ``obj``) in which the object
     intersects that obstacle of the collision scene ``obstacles`` (lifted by 0.1 mm, so that
     both standing on the table is no contact)."""
@@ -124,11 +132,17 @@ def obstacle_intersections(obj, placements, obstacles) -> dict[str, list[int]]:
     return hits
 
 
-def _check_intersections(obj, stable, scene, described) -> dict[str, list[int]]:
+def _check_intersections(
+    obj: ObjectModel,
+    stable: Sequence[Placement],
+    scene: CollisionScene,
+    specs: Sequence[str],
+) -> dict[str, list[int]]:
     """Error when an obstacle intersects the object in every placement; otherwise one warning
-    line per obstacle that intersects it in some. Returns :func:`obstacle_intersections`."""
+    line per obstacle that intersects it in some. ``specs`` are the ``--obstacle`` values, in
+    the order of the scene's bodies. Returns :func:`obstacle_intersections`."""
     hits = obstacle_intersections(obj, stable, scene)
-    spec = {d["name"]: d["spec"] for d in described}
+    spec = dict(zip(scene.names, specs, strict=True))
     for name, ids in hits.items():
         if len(ids) == len(stable):
             raise InputError(
@@ -164,7 +178,11 @@ def run(args: argparse.Namespace) -> int:
     gripper = get_gripper(args.gripper)
     use_cache = not args.no_cache
     # before the (slow) grasps: the same poses as plan_placements's, in the same order
-    hits = _check_intersections(obj, stable_placements(obj), scene, described) if scene else {}
+    hits = (
+        _check_intersections(obj, stable_placements(obj), scene, list(args.obstacle))
+        if scene is not None
+        else {}
+    )
 
     t0 = time.perf_counter()
     grasps, grasps_hit = cached_plan_grasps(
@@ -201,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
             "mu": float(args.mu),
             "seed": int(args.seed),
             "scale": float(args.scale),
-            "obstacles": [{k: v for k, v in d.items() if k != "spec"} for d in described],
+            "obstacles": described,
             "grasps": grasps.to_json(),
             "placements": [p.to_json() for p in placements],
         }

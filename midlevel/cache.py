@@ -303,6 +303,7 @@ class ResultCache:
         self.timeout = float(timeout)
         self._writable = writable
         self._warned_read_only = False
+        self._unusable = False  # a read-only database found stale or unreadable (warned once)
 
     @property
     def read_only(self) -> bool:
@@ -339,9 +340,9 @@ class ResultCache:
         return con
 
     def _connect_read_only(self) -> sqlite3.Connection | None:
-        """A read-only connection, or ``None`` (after a warning for anything but a missing
-        file) when there is nothing usable to read; never changes the files."""
-        if not self.path.is_file():
+        """A read-only connection, or ``None`` (after one warning per instance for anything
+        but a missing file) when there is nothing usable to read; never changes the files."""
+        if self._unusable or not self.path.is_file():
             return None
         uri = self.path.resolve().as_uri()
         # a WAL database whose -shm file is gone cannot be opened plainly read-only in a
@@ -361,12 +362,14 @@ class ResultCache:
             if row is None or row[0] != str(SCHEMA_VERSION) or has_results is None:
                 con.close()
                 found = "no schema" if row is None else f"schema version {row[0]}"
+                self._unusable = True
                 _warn(
                     f"result cache {self.path} is read-only and holds {found} (expected "
                     f"{SCHEMA_VERSION}); not used"
                 )
                 return None
             return con
+        self._unusable = True
         _warn(f"result cache {self.path} is read-only and unreadable ({error}); not used")
         return None
 
@@ -404,8 +407,18 @@ class ResultCache:
             return None
 
     def _warn_read_only(self) -> None:
-        if not self._warned_read_only:
-            self._warned_read_only = True
+        """One warning per instance that results are not written (read-only, or the folder
+        cannot be created because a regular file stands in its way)."""
+        if self._warned_read_only:
+            return
+        self._warned_read_only = True
+        blocker = next((p for p in self.path.parents if p.exists()), None)
+        if blocker is not None and not blocker.is_dir():
+            _warn(
+                f"result cache {self.path} cannot be created ({blocker} is a file, not a "
+                "folder); results are not cached"
+            )
+        else:
             _warn(
                 f"result cache {self.path} is read-only; it is read but new results are not written"
             )

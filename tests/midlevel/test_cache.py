@@ -16,6 +16,7 @@ from midlevel.cache import (
     ENV_VAR,
     CacheWarning,
     ResultCache,
+    cache_writable,
     cached_plan_grasps,
     cached_plan_placements,
     default_cache_path,
@@ -285,8 +286,10 @@ def test_read_only_cache_is_not_deleted_when_unreadable_or_stale(tmp_path):
     db = tmp_path / "cache.sqlite"
     db.write_bytes(b"not a database" * 100)
     cache = ResultCache(tmp_path, writable=lambda path: False)
-    with pytest.warns(CacheWarning, match="read-only and unreadable"):
+    with pytest.warns(CacheWarning, match="read-only and unreadable") as record:
         assert cache.get("k") is None
+        assert cache.get("k") is None and len(cache) == 0
+    assert len(record) == 1
     assert db.read_bytes() == b"not a database" * 100
     db.unlink()
     _filled(tmp_path)
@@ -356,3 +359,13 @@ def test_cache_location_defaults_to_a_test_folder():
     assert os.environ[ENV_VAR]
     assert default_cache_path().parent == Path(os.environ[ENV_VAR])
     assert Path(os.environ[ENV_VAR]).name.startswith("reorient-cache")
+
+
+def test_cache_writable_follows_the_nearest_existing_folder(tmp_path):
+    assert cache_writable(tmp_path / "new" / "deeper" / "cache.sqlite")
+    regular = tmp_path / "notes.txt"
+    regular.write_text("x")
+    assert not cache_writable(regular / "cache.sqlite")
+    # a cache under a regular file is unusable: planning goes on without it, with a warning
+    with pytest.warns(CacheWarning, match="notes.txt is a file, not a folder"):
+        ResultCache(regular).put("k", {"a": np.zeros(1)})

@@ -336,3 +336,10 @@ def test_corrupt_cache_warning_is_one_line_without_source_location(tmp_path, cap
     lines = err.splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"warning: result cache {cache}")
     assert "corrupt" in lines[0] and ".py:" not in lines[0] and "CacheWarning" not in lines[0]
+
+
+def test_start_overlapping_an_obstacle_is_rejected(tmp_path, capsys, no_planning):
+    text = FLIP.replace("pose = { xyz = [0.62, 0.0, 0.0] }", "pose = { xyz = [0.52, 0.0, 0.0] }")
+    scene = scene_file(tmp_path, text)
+    line = one_error(*run(capsys, "reorient", scene, "--object", "puzzle_l", "--no-cache")[::2])
+    assert line == "error (input): object puzzle_l: the start pose overlaps the obstacle block"

@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 from lowlevel.errors import InputError
+from tamp.commands.common import check_output_file
 
 __all__ = ["register", "run"]
 
@@ -47,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--resolution must be a positive finite number of radians, got {args.resolution}"
         )
+    check_output_file("--json", args.json)
     plan = read_plan(args.plan)
     try:
         report = validate_plan(

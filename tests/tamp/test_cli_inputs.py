@@ -305,11 +305,16 @@ def test_reorient_treats_the_other_objects_as_obstacles(tmp_path, capsys):
     assert code == 0 and "regrasp" in out
 
 
-def test_reorient_one_object_of_a_packing_scene(capsys):
+def test_reorient_one_object_of_a_packing_scene(tmp_path, capsys):
+    """Only item_1 must reach its goal; the other items stay at their starts as obstacles of
+    the regrasp and motion planners, and the replay of the written plan agrees."""
     scene = ROOT / "domains" / "packing" / "scene.toml"
-    code, out, err = run(capsys, "reorient", scene, "--object", "item_1", "--no-motion")
+    plan = tmp_path / "plan.json"
+    code, out, err = run(capsys, "reorient", scene, "--object", "item_1", "--json", plan)
     assert code == 0, err
-    assert out.startswith("item_1: ")
+    assert out.startswith("item_1: ") and "validation: valid" in out
+    code, out, err = run(capsys, "validate", plan)
+    assert code == 0 and out.startswith("valid"), out + err
 
 
 # --- warnings --------------------------------------------------------------------------------

@@ -1,9 +1,13 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from lowlevel.errors import InputError
 from lowlevel.transform import rpy_to_matrix
 from tamp.scene import load_scene, parse_pose
+
+ROOT = Path(__file__).resolve().parents[2]
 
 EXAMPLE = """
 [robot]
@@ -220,3 +224,47 @@ def test_millimetre_mesh_with_scale_loads_in_metres(tmp_path):
     world = build_world(load_scene(path), use_cache=False)
     np.testing.assert_allclose(world.objects["part"].extents, [0.04, 0.02, 0.03], atol=1e-9)
     np.testing.assert_allclose(world.obstacle_models["plate"].extents, [0.1, 0.1, 0.01], atol=1e-9)
+
+
+def _key_paths(node, prefix=""):
+    """Every key of a parsed TOML tree as ``(path, parent, key)``; paths as the errors spell
+    them (``objects.item_1.start.xyz``, ``obstacles[0].pose``)."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            path = f"{prefix}.{key}" if prefix else key
+            yield path, node, key
+            yield from _key_paths(value, path)
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from _key_paths(value, f"{prefix}[{i}]")
+
+
+SHIPPED_SCENES = sorted(
+    [*(ROOT / "domains").glob("*/scene.toml"), *(ROOT / "examples" / "scenes").glob("*.toml")]
+)
+
+
+@pytest.mark.parametrize("path", SHIPPED_SCENES, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_any_misspelled_key_anywhere_is_rejected_with_its_path(path):
+    import copy
+    import tomllib
+
+    from tamp.scene import scene_from_dict
+
+    data = tomllib.loads(path.read_text())
+    scene_from_dict(data, path)  # the scene itself is fine
+    paths = [(p, key) for p, _, key in _key_paths(data)]
+    assert len(paths) > 10
+    for i, (key_path, key) in enumerate(paths):
+        if key_path.startswith("objects.") and key_path.count(".") == 1:
+            continue  # object names are the user's own
+        bad = copy.deepcopy(data)
+        _, parent, _ = list(_key_paths(bad))[i]
+        parent[key + "s"] = parent.pop(key)
+        misspelled = key_path[: len(key_path) - len(key)] + key + "s"
+        with pytest.raises(InputError) as info:
+            scene_from_dict(bad, path)
+        message = str(info.value)
+        assert "\n" not in message
+        assert f"{misspelled}: unknown key" in message, message
+        assert f"did you mean '{key}'" in message, message

@@ -13,7 +13,7 @@ and plan reading (:func:`tamp.plan_io.read_plan`, :func:`tamp.validate.validate_
 through these models; ``tamp schema scene|plan`` prints their JSON Schemas.
 
 Versions: a scene file may say ``format = "reorient-scene/1"`` (:data:`SCENE_FORMAT`; absent
-means the current version); a plan file must say ``"format": "reorient-plan/2"``
+means the current version); a plan file must say ``"format": "reorient-plan/3"``
 (:data:`PLAN_FORMAT`). Any other version is an error naming the versions.
 
 References in plans (robot URDFs, mesh files) are portable (:func:`portable_reference`,
@@ -66,6 +66,9 @@ __all__ = [
     "RegraspEntry",
     "ObjectEntry",
     "SceneFile",
+    "PlanMesh",
+    "PlanGripperPart",
+    "PlanGripper",
     "PlanRobot",
     "PlanObstacle",
     "PlanWorld",
@@ -96,9 +99,9 @@ __all__ = [
 #: The scene file version this code reads (``format = ...`` in a scene; optional).
 SCENE_FORMAT = "reorient-scene/1"
 #: The plan file version this code writes and reads.
-PLAN_FORMAT = "reorient-plan/2"
+PLAN_FORMAT = "reorient-plan/3"
 #: Plan versions that existed; only :data:`PLAN_FORMAT` is read.
-PLAN_FORMATS_KNOWN = ("reorient-plan/1", PLAN_FORMAT)
+PLAN_FORMATS_KNOWN = ("reorient-plan/1", "reorient-plan/2", PLAN_FORMAT)
 #: Key-pose kinds (the values of :class:`midlevel.keyposes.KeyPoseKind`).
 KEYPOSE_KIND_NAMES = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release")
 #: Trajectory segment (motion primitive) kinds (the values of
@@ -338,6 +341,76 @@ class SceneFile(_Strict):
 # --------------------------------------------------------------------------------------------
 # plan files
 # --------------------------------------------------------------------------------------------
+class PlanMesh(_Strict):
+    """A triangle mesh written into the plan, so that checkers rebuild the geometry from the
+    file alone: ``vertices`` ``(n, 3)`` metres in the body's own frame (scale applied),
+    ``faces`` ``(m, 3)`` vertex indices, outward winding."""
+
+    vertices: Annotated[list[Vec3], Field(min_length=4)]
+    faces: Annotated[
+        list[Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3, max_length=3)]],
+        Field(min_length=4),
+    ]
+
+    @model_validator(mode="after")
+    def _indices(self):
+        n = len(self.vertices)
+        for i, face in enumerate(self.faces):
+            if max(face) >= n:
+                raise PydanticCustomError(
+                    "index",
+                    "faces[{i}] refers to vertex {v}, but there are {n} vertices",
+                    {"i": i, "v": max(face), "n": n},
+                )
+        return self
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(vertices (n, 3) float, faces (m, 3) int)``."""
+        return np.asarray(self.vertices, dtype=np.float64), np.asarray(self.faces, dtype=np.int64)
+
+
+class PlanGripperPart(_Strict):
+    """One rigid part of the gripper. Its pose in the TCP frame at jaw width ``w`` (m) is
+    ``T_tcp_part_closed`` translated by ``finger_sign * w / 2`` along the gripper's
+    ``jaw_axis`` (``finger_sign`` 0: the part does not move)."""
+
+    name: Name
+    finger_sign: Literal[-1, 0, 1] = 0
+    T_tcp_part_closed: Pose4
+    geometry: PlanMesh
+
+
+class PlanGripper(_Strict):
+    """``robot.gripper``: the parallel-jaw gripper as the planners modelled it.
+
+    ``in_urdf``: the hand is part of the robot's URDF (the Panda's; its fingers are the jaw
+    joints); otherwise it is mounted on ``flange_frame`` at ``T_flange_tcp`` and ``parts`` are
+    its whole collision geometry. ``parts`` always describe the finger pads that touch the
+    object.
+    """
+
+    name: Name
+    in_urdf: bool
+    min_width: NonNegative = Field(description="smallest jaw opening, metres")
+    max_width: Positive = Field(description="stroke: the fully open jaw distance, metres")
+    jaw_axis: Vec3 = Field(description="closing direction in the TCP frame (unit)")
+    finger_length: Positive = Field(description="pad length along the approach axis, metres")
+    pad_width: Positive = Field(description="pad width across the approach axis, metres")
+    flange_frame: Name | None = Field(None, description="URDF frame the gripper is mounted on")
+    T_flange_tcp: Pose4 | None = Field(None, description="the TCP in the flange frame")
+    parts: Annotated[list[PlanGripperPart], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _mount(self):
+        if not self.in_urdf and (self.flange_frame is None or self.T_flange_tcp is None):
+            raise PydanticCustomError(
+                "mount", "a gripper not in the URDF needs flange_frame and T_flange_tcp", {}
+            )
+        if self.min_width > self.max_width:
+            raise PydanticCustomError("widths", "min_width is larger than max_width", {})
+        return self
+
+
 class PlanRobot(_Strict):
     """``robot``: which robot, where; ``urdf`` is a package URL or a path relative to the plan."""
 
@@ -347,7 +420,7 @@ class PlanRobot(_Strict):
     base_pose: Pose4
     joint_names: Annotated[list[Name], Field(min_length=1)]
     home: list[Number] | None = None
-    gripper: Name
+    gripper: PlanGripper
     config: Name | None = Field(None, description="shipped configuration, or null for urdf")
 
 
@@ -356,10 +429,12 @@ class PlanObstacle(_Strict):
     mesh: Name = Field(description="catalogue name, package URL or path relative to the plan")
     pose: Pose4
     scale: Positive = 1.0
+    geometry: PlanMesh = Field(description="the mesh as planned, in the obstacle frame")
 
 
 class PlanWorld(_Strict):
     table_z: Number | None = Field(0.0, description="table height, metres; null: no table")
+    friction: Positive = Field(description="friction coefficient the plan assumes (scene mu)")
     obstacles: list[PlanObstacle] = []
 
 
@@ -371,6 +446,7 @@ class PlanObject(_Strict):
     start_pose: Pose4
     goal_pose: Pose4 | None = None
     scale: Positive = 1.0
+    geometry: PlanMesh = Field(description="the mesh as planned, in the object frame")
 
 
 class PlanGrasp(_Strict):
@@ -462,9 +538,9 @@ class PlanLearnedFact(_Strict):
 class PlanHeader(_Strict):
     """Everything of a plan file but its actions (read once per plan by the validator)."""
 
-    format: Literal["reorient-plan/2"]
+    format: Literal["reorient-plan/3"]
     robot: PlanRobot
-    world: PlanWorld = PlanWorld()
+    world: PlanWorld
     objects: dict[Name, PlanObject]
     actions: list[Any]
     object: Name | None = Field(None, description="one-action plans: the action's object")

@@ -1,15 +1,19 @@
 """Plan files: what a plan JSON holds so that it can be replayed without the scene file.
 
-The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/2"``) is defined once, as
+The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/3"``) is defined once, as
 typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
 (poses row-major 4x4, metres, radians)::
 
     {
-      "format": "reorient-plan/2",
-      "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "gripper",
-                "config"},
-      "world": {"table_z": 0.0, "obstacles": [{"name", "mesh", "pose", "scale"}]},
-      "objects": {"<name>": {"mesh", "start_pose", "goal_pose", "scale"}},
+      "format": "reorient-plan/3",
+      "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "config",
+                "gripper": {"name", "in_urdf", "min_width", "max_width", "jaw_axis",
+                            "finger_length", "pad_width", "flange_frame", "T_flange_tcp",
+                            "parts": [{"name", "finger_sign", "T_tcp_part_closed",
+                                       "geometry"}]}},
+      "world": {"table_z": 0.0, "friction": mu,
+                "obstacles": [{"name", "mesh", "pose", "scale", "geometry"}]},
+      "objects": {"<name>": {"mesh", "start_pose", "goal_pose", "scale", "geometry"}},
       "actions": [
         {"name": "<action>", "object": "<name>", "regrasps": int,
          "path": [...], "grasp_ids": [...], "grasps": [{"grasp": 4x4, "width": m}],
@@ -25,6 +29,11 @@ References are portable: ``robot.urdf`` is a package URL into example-robot-data
 (``package://example-robot-data/robots/panda_description/urdf/panda.urdf``) or a path
 relative to the plan file, and every ``mesh`` is a catalogue name or a path relative to the
 plan file (:func:`write_plan` turns absolute paths into relative ones).
+
+Every body's geometry is written into the plan (``geometry``: ``vertices`` in metres in the
+body's frame, ``faces``), and so is the gripper (its parts and how the fingers move with the
+jaw width), so that a checker rebuilds robot, gripper and objects from the file alone, with
+code of its own. ``world.friction`` is the friction coefficient the plan assumes.
 
 Objects moved by an action must end at their ``goal_pose``; the others stay at their
 ``start_pose`` (obstacles for the robot), whatever their ``goal_pose``.
@@ -56,6 +65,8 @@ from tamp.formats import (
 __all__ = [
     "PLAN_FORMAT",
     "world_json",
+    "gripper_json",
+    "mesh_json",
     "action_json",
     "write_plan",
     "read_plan",
@@ -72,8 +83,45 @@ def mesh_spec(source: str) -> str:
     return portable_reference(source, None)
 
 
+def mesh_json(vertices: np.ndarray, faces: np.ndarray) -> dict:
+    """A plan ``geometry`` entry from ``vertices`` ``(n, 3)`` (m) and ``faces`` ``(m, 3)``."""
+    return {
+        "vertices": np.asarray(vertices, dtype=np.float64).tolist(),
+        "faces": np.asarray(faces, dtype=np.int64).tolist(),
+    }
+
+
+def gripper_json(gripper, robot) -> dict:
+    """The plan's ``robot.gripper``: a :class:`~midlevel.gripper.Gripper` as mounted on
+    ``robot`` (in its URDF when the robot has no separate tool)."""
+    from midlevel.gripper import JAW_AXIS
+
+    tool = getattr(robot, "tool", None)
+    return {
+        "name": gripper.name,
+        "in_urdf": tool is None,
+        "min_width": float(gripper.min_width),
+        "max_width": float(gripper.max_width),
+        "jaw_axis": [float(v) for v in JAW_AXIS],
+        "finger_length": float(gripper.finger_length),
+        "pad_width": float(gripper.pad_width),
+        "flange_frame": None if tool is None else tool.flange_frame,
+        "T_flange_tcp": None if tool is None else np.asarray(tool.T_flange_tcp).tolist(),
+        "parts": [
+            {
+                "name": part.name,
+                "finger_sign": int(part.finger_sign),
+                "T_tcp_part_closed": np.asarray(part.T_tcp_part_closed).tolist(),
+                "geometry": mesh_json(part.vertices, part.faces),
+            }
+            for part in gripper.parts
+        ],
+    }
+
+
 def world_json(world) -> dict:
-    """Robot, table, obstacles and objects of a :class:`~tamp.world.World`."""
+    """Robot, gripper, table, obstacles and objects of a :class:`~tamp.world.World`, each
+    body with its geometry."""
     robot = world.robot
     scene = world.scene
     config = scene.robot.name if scene.robot.urdf is None else None
@@ -86,17 +134,21 @@ def world_json(world) -> dict:
             "base_pose": np.asarray(robot.T_world_base).tolist(),
             "joint_names": list(robot.arm_joint_names),
             "home": [float(v) for v in robot.q_home],
-            "gripper": world.gripper.name,
+            "gripper": gripper_json(world.gripper, robot),
             "config": config,
         },
         "world": {
             "table_z": 0.0,
+            "friction": float(scene.planner.mu),
             "obstacles": [
                 {
                     "name": o.name,
                     "mesh": mesh_spec(world.obstacle_models[o.name].source),
                     "pose": np.asarray(o.T_world_obstacle).tolist(),
                     "scale": float(o.scale),
+                    "geometry": mesh_json(
+                        world.obstacle_models[o.name].vertices, world.obstacle_models[o.name].faces
+                    ),
                 }
                 for o in scene.obstacles
             ],
@@ -109,6 +161,7 @@ def world_json(world) -> dict:
                 if o.T_world_goal is None
                 else np.asarray(o.T_world_goal).tolist(),
                 "scale": float(o.scale),
+                "geometry": mesh_json(world.objects[name].vertices, world.objects[name].faces),
             }
             for name, o in scene.objects.items()
         },

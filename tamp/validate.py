@@ -327,7 +327,7 @@ class ReplayRobot:
 
         spec = _robot_block(spec)
         config = spec.config
-        gripper_name = spec.gripper
+        gripper_name = spec.gripper.name
         names = list(spec.joint_names)
         tcp_frame = spec.tcp_frame
         try:
@@ -542,7 +542,7 @@ def _urdf_path(spec: PlanRobot, base_dir: str | Path | None) -> Path:
 def _spec_key(spec: PlanRobot, base_dir: str | Path | None = None) -> tuple:
     shipped = _shipped_urdf(spec.config)
     urdf = shipped[0] if shipped is not None else _urdf_path(spec, base_dir)
-    return (spec.config, str(urdf), spec.tcp_frame, tuple(spec.joint_names), spec.gripper)
+    return (spec.config, str(urdf), spec.tcp_frame, tuple(spec.joint_names), spec.gripper.name)
 
 
 def load_plan_robot(spec: PlanRobot | dict, base_dir: str | Path | None = None) -> ReplayRobot:

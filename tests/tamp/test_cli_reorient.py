@@ -25,7 +25,7 @@ def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
     assert robot["tcp_frame"] == "panda_hand_tcp"
     assert robot["urdf"] == "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
     assert resolve_reference(robot["urdf"], tmp_path).is_file()
-    assert data["format"] == "reorient-plan/2"
+    assert data["format"] == "reorient-plan/3"
     parse_plan(data)  # the written plan matches its published format
     assert main(["validate", str(out)]) == 0
     assert len(robot["joint_names"]) == len(keys[0]["q"]) == 7
@@ -61,6 +61,7 @@ def test_second_robot_configuration_ur5_with_robotiq(tmp_path):
         == 0
     )
     data = json.loads(out.read_text())
-    assert data["robot"]["name"] == "ur5" and data["robot"]["gripper"] == "robotiq85"
+    assert data["robot"]["name"] == "ur5" and data["robot"]["gripper"]["name"] == "robotiq85"
+    assert not data["robot"]["gripper"]["in_urdf"] and data["robot"]["gripper"]["flange_frame"]
     assert len(data["keyposes"][0]["q"]) == 6
     assert data["regrasps"] >= 1

@@ -166,3 +166,37 @@ def test_package_references_round_trip(tmp_path):
 
     with pytest.raises(InputError, match="unknown package 'other'"):
         resolve_reference("package://other/x.urdf", None)
+
+
+def test_plan_carries_every_body_and_the_gripper(tmp_path):
+    """A reorient plan holds the geometry of every object and obstacle, the friction and the
+    gripper, so that checkers need nothing but the file."""
+    import json
+
+    import trimesh
+
+    from tamp.cli import main
+
+    scene = ROOT / "domains" / "packing" / "scene.toml"
+    out = tmp_path / "plan.json"
+    assert (
+        main(["reorient", str(scene), "--object", "item_1", "--no-motion", "--json", str(out)]) == 0
+    )
+    data = json.loads(out.read_text())
+    assert data["world"]["friction"] == 0.3
+    for name, expected_volume in (("item_1", 4 * 0.02**3), ("item_2", 4 * 0.02**3)):
+        g = data["objects"][name]["geometry"]
+        mesh = trimesh.Trimesh(g["vertices"], g["faces"], process=False)
+        assert mesh.is_watertight
+        assert abs(mesh.volume - expected_volume) < 1e-9  # four 20 mm cubes
+    (box,) = data["world"]["obstacles"]
+    assert len(box["geometry"]["faces"]) >= 12
+    gripper = data["robot"]["gripper"]
+    assert gripper["name"] == "panda" and gripper["in_urdf"] is True
+    assert gripper["max_width"] == pytest.approx(0.08)
+    assert sorted(p["finger_sign"] for p in gripper["parts"] if p["finger_sign"]) == [-1, 1]
+    # a plan without a body's geometry is not a plan of this version
+    del data["objects"]["item_2"]["geometry"]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    assert main(["validate", str(bad)]) == 1

@@ -18,7 +18,26 @@ import pytest
 from lowlevel.robot import example_robot_data_dir
 from lowlevel.transform import invert, make_transform, rotation_about_axis
 from tamp.cli import main
+from tamp.formats import PLAN_FORMAT
 from tamp.validate import ValidationReport, load_plan_robot, validate_plan
+
+
+def _geometry(name: str) -> dict:
+    """A plan ``geometry`` entry of a catalogue object (the plan carries its mesh)."""
+    from midlevel.objects import load_object
+    from tamp.plan_io import mesh_json
+
+    obj = load_object(name)
+    return mesh_json(obj.vertices, obj.faces)
+
+
+def _panda_gripper() -> dict:
+    """The plan's description of the Panda hand (in the URDF)."""
+    from midlevel.gripper import get_gripper
+    from tamp.plan_io import gripper_json
+
+    return gripper_json(get_gripper("panda"), robot=None)
+
 
 URDF = example_robot_data_dir() / "robots" / "panda_description" / "urdf" / "panda.urdf"
 HOME = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])  # panda.srdf "default"
@@ -133,7 +152,7 @@ def build_plan(
         "segments": segments,
     }
     return {
-        "format": "reorient-plan/2",
+        "format": PLAN_FORMAT,
         "robot": {
             "name": "panda",
             "urdf": "package://example-robot-data/robots/panda_description/urdf/panda.urdf",
@@ -141,15 +160,16 @@ def build_plan(
             "base_pose": np.eye(4).tolist(),
             "joint_names": [f"panda_joint{i}" for i in range(1, 8)],
             "home": HOME.tolist(),
-            "gripper": "panda",
+            "gripper": _panda_gripper(),
             "config": "panda",
         },  # fmt: skip
-        "world": {"table_z": 0.0, "obstacles": []},
+        "world": {"table_z": 0.0, "friction": 0.3, "obstacles": []},
         "objects": {
             "puzzle_l": {
                 "mesh": "puzzle_l",
                 "start_pose": T_START.tolist(),
                 "goal_pose": None if T_goal is None else T_goal.tolist(),
+                "geometry": _geometry("puzzle_l"),
             }
         },
         "actions": [
@@ -313,7 +333,8 @@ def test_held_object_through_an_obstacle_box(plan, robot, kin, tmp_path):
     import trimesh
 
     box = tmp_path / "box.stl"
-    trimesh.creation.box(extents=[0.015, 0.015, 0.015]).export(box)
+    cube = trimesh.creation.box(extents=[0.015, 0.015, 0.015])
+    cube.export(box)
     a = plan["actions"][0]
     q_lift = np.array(a["keyposes"][3]["q"])
     q_lower = np.array(a["keyposes"][4]["q"])
@@ -323,7 +344,14 @@ def test_held_object_through_an_obstacle_box(plan, robot, kin, tmp_path):
     T_obj = kin.frame((q_lift + q_lower) / 2) @ invert(T_object_tcp)
     p = copy.deepcopy(plan)
     pose = T_obj @ make_transform(None, [-0.02, 0.01, 0.01])
-    p["world"]["obstacles"] = [{"name": "box", "mesh": str(box), "pose": pose.tolist()}]
+    p["world"]["obstacles"] = [
+        {
+            "name": "box",
+            "mesh": str(box),
+            "pose": pose.tolist(),
+            "geometry": {"vertices": cube.vertices.tolist(), "faces": cube.faces.tolist()},
+        }
+    ]
     report = check(p, robot)
     hits = [v for v in report.violations if v.kind == "object-collision"]
     assert hits and all(v.segment == "3->4 free" for v in hits)
@@ -395,16 +423,17 @@ def test_missing_field_is_a_format_violation(plan, robot):
 def test_ur5_model_matches_the_planners_kinematics():
     from lowlevel.robots import load_robot
     from midlevel.gripper import get_gripper
+    from tamp.plan_io import gripper_json
     from tamp.world import gripper_tool
 
+    planner_robot = load_robot("ur5", tool=gripper_tool(get_gripper("robotiq85")))
     spec = {
         "name": "ur5", "urdf": "", "tcp_frame": "tool_tcp", "base_pose": np.eye(4).tolist(),
         "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                         "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
-        "gripper": "robotiq85", "config": "ur5",
+        "gripper": gripper_json(get_gripper("robotiq85"), planner_robot), "config": "ur5",
     }  # fmt: skip
     model = load_plan_robot(spec)
-    planner_robot = load_robot("ur5", tool=gripper_tool(get_gripper("robotiq85")))
     q = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.4])
     data = model.model.createData()
     pin.framesForwardKinematics(
@@ -491,7 +520,7 @@ def test_cli_tiny_or_bad_resolution_is_one_input_error(plan, tmp_path, capsys):
     "version, words",
     [
         ("reorient-plan/1", "plan format 'reorient-plan/1' is no longer read (this version reads "
-         "'reorient-plan/2')"),
+         "'reorient-plan/3')"),
         ("reorient-plan/9", "not a plan file of a known version: format 'reorient-plan/9'"),
     ],
 )  # fmt: skip
@@ -574,6 +603,7 @@ def test_objects_no_action_moves_stay_at_their_starts_without_reaching_goals(pla
         "mesh": "puzzle_t",
         "start_pose": T_other.tolist(),
         "goal_pose": make_transform(None, [0.6, -0.3, 0.0]).tolist(),
+        "geometry": _geometry("puzzle_t"),
     }
     report = check(p, robot)
     assert report.ok, report.summary()

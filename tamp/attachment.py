@@ -164,6 +164,8 @@ class AttachmentResult:
         symbolic_plan: the accepted plan with its bookkeeping actions (empty when unsolvable).
         stop_reason: ``"accepted"``, ``"no-plan"`` or ``"max-rounds"``.
         report: a human-readable summary (a proof-of-failure when unsolvable).
+        problem: the problem with every learned nogood written in (what ``symbolic_plan``
+            solves), or None when nothing was planned.
     """
 
     status: Literal["solved", "unsolvable", "undecided"]
@@ -177,6 +179,7 @@ class AttachmentResult:
     symbolic_plan: tuple[GroundAction, ...] = field(default=())
     stop_reason: str = ""
     report: str = ""
+    problem: Problem | None = field(default=None, repr=False, compare=False)
 
     @property
     def payloads(self) -> tuple[Any, ...]:
@@ -252,6 +255,8 @@ def solve_problem_with_attachments(
     symbolic_time = oracle_time = 0.0
     calls = 0
 
+    current = problem
+
     def finish(status, stop_reason, rounds, plan=(), results=(), symbolic_plan=(), used=""):
         report = _report(problem.name, status, stop_reason, rounds, plan, learned, used)
         emit(report.splitlines()[0])
@@ -267,6 +272,7 @@ def solve_problem_with_attachments(
             symbolic_plan=tuple(symbolic_plan),
             stop_reason=stop_reason,
             report=report,
+            problem=current,
         )
 
     def ask(action: GroundAction, state: GeometricState) -> tuple[Feasible | Infeasible, str]:

@@ -79,6 +79,7 @@ __all__ = [
     "PlanTrajectory",
     "PlanAction",
     "PlanLearnedFact",
+    "PlanPddl",
     "PlanHeader",
     "PlanFile",
     "parse_scene",
@@ -535,6 +536,14 @@ class PlanLearnedFact(_Strict):
     round: int
 
 
+class PlanPddl(_Strict):
+    """``pddl``: the task as solved, so that any PDDL tool replays ``symbolic_plan``: the
+    domain and the problem with every learned object and fact written in."""
+
+    domain: Annotated[str, Field(min_length=1)]
+    problem: Annotated[str, Field(min_length=1)]
+
+
 class PlanHeader(_Strict):
     """Everything of a plan file but its actions (read once per plan by the validator)."""
 
@@ -547,6 +556,7 @@ class PlanHeader(_Strict):
     regrasps: int | None = None
     keyposes: list[Any] | None = None
     symbolic_plan: list[str] | None = None
+    pddl: PlanPddl | None = None
     learned: list[PlanLearnedFact] | None = None
     rounds: int | None = None
     timings: dict[str, Number | dict[str, Number]] | None = None

@@ -65,6 +65,7 @@ __all__ = [
     "load_problem",
     "nogood_pddl",
     "plan_symbolic",
+    "problem_pddl",
     "solve_symbolic",
     "validate_plan",
 ]
@@ -396,6 +397,15 @@ def validate_plan(problem: Problem, actions: Sequence[GroundAction]) -> bool:
 
 # --------------------------------------------------------------------------------------------
 # learning interface
+
+
+def problem_pddl(problem: Problem) -> tuple[str, str]:
+    """``(domain, problem)`` PDDL texts of ``problem`` as it stands (learned objects and facts
+    included), written by unified-planning so that any PDDL tool can replay a plan of it."""
+    from unified_planning.io import PDDLWriter
+
+    writer = PDDLWriter(problem)
+    return writer.get_domain(), writer.get_problem()
 
 
 def geometric_action_names(problem: Problem) -> frozenset[str]:

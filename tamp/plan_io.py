@@ -38,7 +38,10 @@ code of its own. ``world.friction`` is the friction coefficient the plan assumes
 Objects moved by an action must end at their ``goal_pose``; the others stay at their
 ``start_pose`` (obstacles for the robot), whatever their ``goal_pose``.
 
-``tamp reorient`` writes one action; ``tamp solve`` one per symbolic action. For the
+``tamp reorient`` writes one action; ``tamp solve`` one per symbolic action, plus
+``symbolic_plan`` (every action of the accepted task plan, bookkeeping included), ``pddl``
+(``domain`` and ``problem`` texts of the task as solved, learned objects and facts included,
+so that any PDDL tool can replay ``symbolic_plan``), ``learned``, ``rounds`` and ``timings``. For the
 convenience of single-object readers the top level of a one-action plan also repeats
 ``keyposes``, ``regrasps`` and ``object``.
 """

@@ -378,6 +378,11 @@ def plan_json(world, actions: Sequence[ActionResult], att, timings: dict) -> dic
         only = entries[0]
         data.update(object=only["object"], regrasps=only["regrasps"], keyposes=only["keyposes"])
     data["symbolic_plan"] = [str(g) for g in att.symbolic_plan]
+    if att.problem is not None:  # the problem as solved: learned objects and facts included
+        from tamp.pddl import problem_pddl
+
+        domain, problem = problem_pddl(att.problem)
+        data["pddl"] = {"domain": domain, "problem": problem}
     data["learned"] = [_fact_json(f) for f in att.learned]
     data["rounds"] = att.rounds
     data["timings"] = timings

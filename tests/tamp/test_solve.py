@@ -251,3 +251,28 @@ def test_cli_bad_arguments(tmp_path, capsys):
     assert "not both" in capsys.readouterr().err
     assert main(["solve", "--domain", str(DOMAINS / "tool" / "domain.pddl")]) == 2
     assert "--problem, --scene" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("task", SOLVED)
+def test_symbolic_plan_replays_with_a_second_pddl_parser(solved, task, tmp_path):
+    """The plan file holds the task as solved (learned objects and facts included): pyperplan's
+    own parser and grounding replay ``symbolic_plan`` from the file alone to the goal."""
+    from pyperplan.grounding import ground
+    from pyperplan.pddl.parser import Parser
+
+    result, _ = solved[task]
+    data = json.loads(result.plan_path.read_text())
+    (tmp_path / "domain.pddl").write_text(data["pddl"]["domain"])
+    (tmp_path / "problem.pddl").write_text(data["pddl"]["problem"])
+    parser = Parser(str(tmp_path / "domain.pddl"), str(tmp_path / "problem.pddl"))
+    grounded = ground(parser.parse_problem(parser.parse_domain()))
+    operators = {op.name: op for op in grounded.operators}
+    state = grounded.initial_state
+    for step in data["symbolic_plan"]:
+        op = operators.get(step)
+        assert op is not None, f"{step} is not an action of the written problem"
+        assert op.applicable(state), f"{step} is not applicable when the plan reaches it"
+        state = op.apply(state)
+    assert grounded.goal_reached(state)
+    if task == "packing_order":  # learned a precedence, replayable only with its counter facts
+        assert data["learned"] and "c1" in data["pddl"]["problem"]

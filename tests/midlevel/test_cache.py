@@ -27,6 +27,7 @@ from midlevel.grasps import GraspParams
 from midlevel.gripper import robotiq_2f85
 from midlevel.objects import ObjectModel
 from midlevel.placements import PlacementParams
+from tests.permissions import permissions_enforced
 
 PARAMS = GraspParams(n_rotations=2, max_samples=300)
 
@@ -313,27 +314,12 @@ def test_read_only_cache_keeps_a_row_that_fails_its_checksum(tmp_path):
     assert len(ResultCache(tmp_path)) == 1
 
 
-def _permissions_enforced(folder) -> bool:
-    """Whether this process is refused writing in a read-only folder (root is not)."""
-    probe = folder / "probe"
-    probe.mkdir()
-    probe.chmod(0o555)
-    try:
-        (probe / "x").write_bytes(b"")
-    except PermissionError:
-        return True
-    else:
-        return False
-    finally:
-        probe.chmod(0o755)
-        (probe / "x").unlink(missing_ok=True)
-        probe.rmdir()
-
-
+@pytest.mark.skipif(
+    not permissions_enforced(),
+    reason="this user ignores file permissions (root); the injected-check tests cover the same paths",
+)
 @pytest.mark.parametrize("what", ["folder", "file"])
 def test_cache_in_a_read_only_folder_or_file_is_read(tmp_path, what):
-    if not _permissions_enforced(tmp_path):
-        pytest.skip("this user ignores file permissions (root); see the injected-check tests")
     folder = tmp_path / "c"
     folder.mkdir()
     before = _filled(folder)

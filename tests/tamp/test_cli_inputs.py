@@ -18,6 +18,7 @@ from midlevel.placements import resting_margin
 from tamp.cli import main
 from tamp.commands.grasps import DEFAULT_GRIPPER
 from tamp.scene import load_scene
+from tests.permissions import permissions_enforced
 
 ROOT = Path(__file__).resolve().parents[2]
 FLIP = (ROOT / "examples" / "scenes" / "puzzle_flip.toml").read_text()
@@ -97,28 +98,14 @@ def test_output_that_is_a_folder_is_rejected(tmp_path, capsys, no_planning):
     )
 
 
-def _permissions_enforced(folder: Path) -> bool:
-    probe = folder / "probe"
-    probe.mkdir()
-    probe.chmod(0o555)
-    try:
-        (probe / "x").write_bytes(b"")
-    except PermissionError:
-        return True
-    else:
-        return False
-    finally:
-        probe.chmod(0o755)
-        (probe / "x").unlink(missing_ok=True)
-        probe.rmdir()
-
-
+@pytest.mark.skipif(
+    not permissions_enforced(),
+    reason="this user ignores file permissions (root): it can write there; the injected-check tests cover the same paths",
+)
 @pytest.mark.parametrize("case", range(9))
 def test_output_in_a_read_only_folder_is_rejected_before_planning(
     case, tmp_path, capsys, no_planning
 ):
-    if not _permissions_enforced(tmp_path):
-        pytest.skip("this user ignores file permissions (root): it can write there")
     locked = tmp_path / "locked"
     locked.mkdir()
     argv, option = _output_commands(tmp_path, locked / "out.json")[case]

@@ -1,0 +1,315 @@
+"""What a simulated plan achieved, per action, against thresholds documented here.
+
+For each action (see :func:`evaluate`):
+
+* **held**, per transfer (a run of waypoints with the same ``transfer`` index, from the grasp
+  key pose to the place key pose): at the lift key pose (the first key pose after the grasp)
+  the object's pose in the TCP frame is within :data:`HELD_MAX_MM` / :data:`HELD_MAX_DEG` of
+  the planned one (``inv(tcp_pose) @ object_pose`` of the grasp key pose). An object the hand
+  did not pick up stays behind and is off by the lift height.
+* **slip**: the largest change of the object's pose in the TCP frame from the lift key pose to
+  the place key pose (every waypoint between); at most :data:`SLIP_MAX_MM` / :data:`SLIP_MAX_DEG`.
+* **release**: the object's pose at the release key pose (jaws open, hand retreated) against
+  the planned ``object_pose`` of that key pose; at most :data:`RELEASE_MAX_MM` /
+  :data:`RELEASE_MAX_DEG`. Regrasp spots count too.
+* **final**: the object's pose at the end of the action, after
+  :data:`~tamp.simulate.control.SETTLE_S`, against its ``goal_pose`` (the last key pose's
+  object pose when the plan gives no goal); at most :data:`FINAL_MAX_MM` / :data:`FINAL_MAX_DEG`.
+* **drift**: every other object's pose change from the start to the end of the action (pushed,
+  slid or tipped); at most :data:`DRIFT_MAX_MM` / :data:`DRIFT_MAX_DEG`.
+
+A pose error is a pair: the distance between the origins (mm) and the angle of the relative
+rotation (degrees).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tamp.formats import PlanAction, PlanFile
+from tamp.simulate.control import ActionRun
+
+__all__ = [
+    "HELD_MAX_MM",
+    "HELD_MAX_DEG",
+    "SLIP_MAX_MM",
+    "SLIP_MAX_DEG",
+    "RELEASE_MAX_MM",
+    "RELEASE_MAX_DEG",
+    "FINAL_MAX_MM",
+    "FINAL_MAX_DEG",
+    "DRIFT_MAX_MM",
+    "DRIFT_MAX_DEG",
+    "PoseError",
+    "TransferResult",
+    "ActionResult",
+    "SimulationReport",
+    "pose_error",
+    "evaluate",
+]
+
+#: Object pose in the hand at the lift key pose vs the planned grasp: mm, degrees.
+HELD_MAX_MM, HELD_MAX_DEG = 10.0, 10.0
+#: Change of the object pose in the hand during a transfer: mm, degrees.
+SLIP_MAX_MM, SLIP_MAX_DEG = 3.0, 3.0
+#: Object pose at the release key pose vs planned: mm, degrees.
+RELEASE_MAX_MM, RELEASE_MAX_DEG = 5.0, 5.0
+#: Settled object pose at the end of its action vs its goal: mm, degrees.
+FINAL_MAX_MM, FINAL_MAX_DEG = 5.0, 5.0
+#: Pose change of any other object during an action: mm, degrees.
+DRIFT_MAX_MM, DRIFT_MAX_DEG = 5.0, 5.0
+
+
+@dataclass(frozen=True)
+class PoseError:
+    """The difference of two poses: ``mm`` between the origins, ``deg`` of the relative
+    rotation."""
+
+    mm: float
+    deg: float
+
+    def exceeds(self, mm: float, deg: float) -> bool:
+        return self.mm > mm or self.deg > deg
+
+    def __str__(self) -> str:
+        return f"{self.mm:.1f} mm / {self.deg:.1f} deg"
+
+
+def pose_error(A: np.ndarray, B: np.ndarray) -> PoseError:
+    """The :class:`PoseError` between the ``(4, 4)`` poses ``A`` and ``B``."""
+    A = np.asarray(A, dtype=np.float64)
+    B = np.asarray(B, dtype=np.float64)
+    d = float(np.linalg.norm(A[:3, 3] - B[:3, 3])) * 1000.0
+    c = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1.0) / 2.0
+    return PoseError(d, float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))))
+
+
+def _worst(errors: list[PoseError]) -> PoseError:
+    if not errors:
+        return PoseError(0.0, 0.0)
+    return PoseError(max(e.mm for e in errors), max(e.deg for e in errors))
+
+
+@dataclass(frozen=True)
+class TransferResult:
+    """One grasp-to-place transfer of an action (``index`` counts from 0).
+
+    ``grasp``: pose in the hand at the lift key pose vs planned; ``held``: within
+    :data:`HELD_MAX_MM` / :data:`HELD_MAX_DEG`; ``slip``: largest change in the hand until the
+    place key pose; ``release``: pose at the release key pose vs planned.
+    """
+
+    index: int
+    grasp: PoseError
+    held: bool
+    slip: PoseError
+    release: PoseError | None
+
+
+@dataclass(frozen=True)
+class ActionResult:
+    """The outcome of one action: its transfers, the final pose error of its object, the
+    largest drift of any other object (``drift_object`` names it) and the failure lines."""
+
+    index: int
+    name: str
+    object: str
+    transfers: tuple[TransferResult, ...]
+    final: PoseError
+    drift: PoseError
+    drift_object: str | None
+    duration_s: float
+    failures: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    @property
+    def slip(self) -> PoseError:
+        """The largest slip over the transfers."""
+        return _worst([t.slip for t in self.transfers])
+
+    @property
+    def release(self) -> PoseError:
+        """The largest release error over the transfers."""
+        return _worst([t.release for t in self.transfers if t.release is not None])
+
+    def to_json(self) -> dict:
+        return {
+            "index": self.index,
+            "name": self.name,
+            "object": self.object,
+            "ok": self.ok,
+            "transfers": [
+                {
+                    "index": t.index,
+                    "held": t.held,
+                    "grasp_mm": t.grasp.mm,
+                    "grasp_deg": t.grasp.deg,
+                    "slip_mm": t.slip.mm,
+                    "slip_deg": t.slip.deg,
+                    "release_mm": None if t.release is None else t.release.mm,
+                    "release_deg": None if t.release is None else t.release.deg,
+                }
+                for t in self.transfers
+            ],
+            "final_mm": self.final.mm,
+            "final_deg": self.final.deg,
+            "drift_mm": self.drift.mm,
+            "drift_deg": self.drift.deg,
+            "drift_object": self.drift_object,
+            "duration_s": self.duration_s,
+            "failures": list(self.failures),
+        }
+
+
+@dataclass(frozen=True)
+class SimulationReport:
+    """Every action's result, the plan's duration (s, the sum of the trajectories) and the
+    wall-clock seconds the simulation took (model building included)."""
+
+    actions: tuple[ActionResult, ...]
+    plan_duration_s: float
+    wall_s: float
+    decomposition: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return all(a.ok for a in self.actions)
+
+    @property
+    def failures(self) -> list[str]:
+        return [f for a in self.actions for f in a.failures]
+
+    def summary(self) -> str:
+        """One line per action, then one per failure (or ``simulation: all N actions
+        succeeded``)."""
+        lines = []
+        for a in self.actions:
+            held = all(t.held for t in a.transfers)
+            drift = f"{a.drift} ({a.drift_object})" if a.drift_object else str(a.drift)
+            lines.append(
+                f"action {a.index + 1} {a.name}: {a.object} "
+                f"{'held' if held else 'NOT HELD'}, slip {a.slip}, release {a.release}, "
+                f"final {a.final}, drift of others {drift}"
+            )
+        bad = self.failures
+        if bad:
+            lines += [f"FAIL {f}" for f in bad]
+        else:
+            lines.append(
+                f"simulation: all {len(self.actions)} action(s) succeeded "
+                f"({self.plan_duration_s:.1f} s of plan in {self.wall_s:.1f} s)"
+            )
+        return "\n".join(lines)
+
+    def to_json(self) -> dict:
+        return {
+            "ok": self.ok,
+            "plan_duration_s": self.plan_duration_s,
+            "wall_s": self.wall_s,
+            "decomposition": dict(self.decomposition),
+            "actions": [a.to_json() for a in self.actions],
+        }
+
+
+def _relative(T_tcp: np.ndarray, T_obj: np.ndarray) -> np.ndarray:
+    return np.linalg.solve(T_tcp, T_obj)
+
+
+def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> ActionResult:
+    traj = action.trajectory
+    assert traj is not None
+    name = action.object
+    where = f"action {run.index + 1} {action.name}: {name}"
+    kinds = [k.kind for k in action.keyposes]
+    wp_kp = list(traj.keypose)
+    transfer = np.asarray(traj.transfer, dtype=int)
+    failures: list[str] = []
+    transfers: list[TransferResult] = []
+    ids = sorted({int(c) for c in transfer if c >= 0})
+    for c in ids:
+        wps = np.flatnonzero(transfer == c)
+        first, last = int(wps[0]), int(wps[-1])
+        kp_g = action.keyposes[wp_kp[first]] if wp_kp[first] >= 0 else None
+        if kp_g is None:  # the transfer does not start at a key pose: use the state there
+            planned = _relative(run.waypoints[first].tcp, run.waypoints[first].objects[name])
+        else:
+            planned = _relative(np.asarray(kp_g.tcp_pose), np.asarray(kp_g.object_pose))
+        later = [i for i in wps[1:] if wp_kp[i] >= 0]
+        lift = int(later[0]) if later else last
+        at_lift = _relative(run.waypoints[lift].tcp, run.waypoints[lift].objects[name])
+        grasp = pose_error(at_lift, planned)
+        held = not grasp.exceeds(HELD_MAX_MM, HELD_MAX_DEG)
+        slip = _worst(
+            [
+                pose_error(_relative(run.waypoints[i].tcp, run.waypoints[i].objects[name]), at_lift)
+                for i in wps
+                if i >= lift
+            ]
+        )
+        # the release key pose: the first key pose after the transfer, preferring 'release'
+        after = [i for i in range(last + 1, len(wp_kp)) if wp_kp[i] >= 0]
+        rel_wp = next((i for i in after if kinds[wp_kp[i]] == "release"), None)
+        if rel_wp is None and after:
+            rel_wp = after[0]
+        release = None
+        if rel_wp is not None:
+            planned_obj = np.asarray(action.keyposes[wp_kp[rel_wp]].object_pose)
+            release = pose_error(run.waypoints[rel_wp].objects[name], planned_obj)
+        n = c + 1
+        if not held:
+            failures.append(
+                f"{where}: not held in transfer {n}: the object is {grasp} off the planned "
+                f"grasp at the lift key pose (limit {HELD_MAX_MM:g} mm / {HELD_MAX_DEG:g} deg)"
+            )
+        elif slip.exceeds(SLIP_MAX_MM, SLIP_MAX_DEG):
+            failures.append(
+                f"{where}: slip in the hand {slip} in transfer {n} "
+                f"(limit {SLIP_MAX_MM:g} mm / {SLIP_MAX_DEG:g} deg)"
+            )
+        if held and release is not None and release.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
+            failures.append(
+                f"{where}: at release {n} the object is {release} off the planned pose "
+                f"(limit {RELEASE_MAX_MM:g} mm / {RELEASE_MAX_DEG:g} deg)"
+            )
+        transfers.append(TransferResult(c, grasp, held, slip, release))
+    goal = plan.objects[name].goal_pose
+    goal_T = np.asarray(goal if goal is not None else action.keyposes[-1].object_pose)
+    final = pose_error(run.end.objects[name], goal_T)
+    if final.exceeds(FINAL_MAX_MM, FINAL_MAX_DEG):
+        failures.append(
+            f"{where}: final pose {final} off the goal after settling "
+            f"(limit {FINAL_MAX_MM:g} mm / {FINAL_MAX_DEG:g} deg)"
+        )
+    drift, drift_object = PoseError(0.0, 0.0), None
+    for other, T_end in run.end.objects.items():
+        if other == name:
+            continue
+        e = pose_error(T_end, run.start.objects[other])
+        if e.exceeds(DRIFT_MAX_MM, DRIFT_MAX_DEG):
+            failures.append(
+                f"action {run.index + 1} {action.name}: {other} (not moved by the action) "
+                f"drifted {e} (limit {DRIFT_MAX_MM:g} mm / {DRIFT_MAX_DEG:g} deg)"
+            )
+        if drift_object is None or (e.mm, e.deg) > (drift.mm, drift.deg):
+            drift, drift_object = e, other
+    return ActionResult(
+        index=run.index,
+        name=action.name,
+        object=name,
+        transfers=tuple(transfers),
+        final=final,
+        drift=drift,
+        drift_object=drift_object,
+        duration_s=run.duration,
+        failures=tuple(failures),
+    )
+
+
+def evaluate(plan: PlanFile, runs: list[ActionRun]) -> list[ActionResult]:
+    """The :class:`ActionResult` of every action of ``plan`` from its simulated samples."""
+    return [_evaluate_action(plan, plan.actions[r.index], r) for r in runs]

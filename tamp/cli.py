@@ -27,6 +27,7 @@ COMMANDS = (
     "placements",
     "reorient",
     "validate",
+    "simulate",
     "solve",
     "bench",
     "schema",

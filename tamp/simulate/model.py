@@ -13,7 +13,8 @@
   UR5's Robotiq-85): built here from the plan's ``parts`` on ``flange_frame`` at
   ``T_flange_tcp``; parts with ``finger_sign`` ±1 ride on slide joints along
   ``finger_sign * jaw_axis``. Each finger has a position servo whose force is limited to
-  :data:`FINGER_FORCE_N`.
+  :data:`FINGER_FORCE_N`; the fingers are coupled to move together (the Panda's mimic joint,
+  the Robotiq's linkage), so a held object stays centred between them.
 * **Objects**: free bodies, a uniform solid of density :data:`DENSITY` (kg/m³, ABS plastic)
   over the plan's mesh, collision parts from :func:`tamp.simulate.geometry.decompose`,
   at their ``start_pose``.
@@ -39,6 +40,7 @@ from tamp.simulate.geometry import decompose, mass_properties
 
 __all__ = [
     "TIMESTEP",
+    "NOSLIP_ITERATIONS",
     "DENSITY",
     "ARM_KP",
     "ARM_KV",
@@ -58,6 +60,9 @@ __all__ = [
 
 #: Simulation step, seconds.
 TIMESTEP = 0.002
+#: Iterations of MuJoCo's no-slip solver: soft friction lets a held object creep in the hand
+#: under a sustained load (millimetres per transfer); the no-slip pass removes that artefact.
+NOSLIP_ITERATIONS = 10
 #: Density of every object, kg/m³ (solid ABS plastic).
 DENSITY = 1050.0
 #: Arm joint position gain, N·m/rad.
@@ -244,7 +249,7 @@ def build_model(
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
-    spec.option.noslip_iterations = 0
+    spec.option.noslip_iterations = NOSLIP_ITERATIONS
     spec.compiler.degree = False
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
@@ -355,6 +360,13 @@ def build_model(
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-FINGER_FORCE_N, FINGER_FORCE_N]
 
+    for name in fingers[1:]:  # the jaws move together (mimic joint, or a linkage)
+        eq = spec.add_equality()
+        eq.name = f"couple/{name}"
+        eq.type = mujoco.mjtEq.mjEQ_JOINT
+        eq.name1, eq.name2 = name, fingers[0]
+        eq.data[:5] = [0.0, 1.0, 0.0, 0.0, 0.0]
+        eq.solref = list(SOLREF)
     decomposition: dict[str, str] = {}
     if plan.world.table_z is not None:
         table = spec.worldbody.add_geom()

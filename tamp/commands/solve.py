@@ -7,7 +7,8 @@ them); ``--json`` prints a machine-readable summary on stdout.
 
 Exit status: 0 solved and valid, 1 unsolvable (proven; the report is printed), undecided
 (``--max-rounds`` reached; the report says so) or an invalid plan (the validator's violations
-are printed), 2 an error (``error (<tier>): ...``).
+are printed) or, with ``--simulate``, a plan that fails in the physics engine (its failures are
+printed), 2 an error (``error (<tier>): ...``).
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="draw each action's key poses and regrasp graph into the output folder",
     )  # fmt: skip
     p.add_argument("--no-motion", action="store_true", help="skip motion planning (key poses only)")
+    p.add_argument(
+        "--simulate", action="store_true",
+        help="also execute the written plan in the physics engine (tamp simulate)",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="motion planner seed")
@@ -73,6 +78,8 @@ def _task(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from tamp.solve import resolve_task, solve_task
 
+    if args.simulate and args.no_motion:
+        raise InputError("--simulate needs motion planning: drop --no-motion")
     t0 = time.perf_counter()
     files = resolve_task(_task(args))
     out = Path(args.out) if args.out else Path.cwd() / "out" / files.name
@@ -122,7 +129,23 @@ def run(args: argparse.Namespace) -> int:
         if result.validation is not None and not valid:
             print(result.validation.summary())
     sys.stdout.flush()
-    return 0 if valid else 1
+    simulated = True
+    if args.simulate and result.plan_path is not None:
+        from tamp.commands.simulate import simulate_and_print
+        from tamp.simulate import load_plan_file
+
+        progress("simulation: executing the plan in MuJoCo")
+        plan, folder = load_plan_file(result.plan_path)
+        if args.json:  # keep stdout machine-readable: the report goes to a file
+            from tamp.simulate import simulate_plan
+
+            report = simulate_plan(plan, base_dir=folder)
+            (out / "simulation.json").write_text(json.dumps(report.to_json(), indent=1))
+            progress(f"simulation: {'ok' if report.ok else 'FAILED'} (out/simulation.json)")
+        else:
+            report = simulate_and_print(plan, folder)
+        simulated = report.ok
+    return 0 if valid and simulated else 1
 
 
 def _text_summary(result) -> str:

@@ -177,7 +177,8 @@ def _sample(sim: SimModel, data) -> Sample:
     return Sample(
         time=float(data.time),
         tcp=_pose(data, sim.tcp_body),
-        objects={n: _object_pose(data, a) for n, a in sim.object_qpos.items()},
+        # body poses of the same kinematics pass as the TCP (qpos is one step ahead)
+        objects={n: _pose(data, b) for n, b in sim.object_bodies.items()},
     )
 
 

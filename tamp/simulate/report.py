@@ -4,11 +4,11 @@ For each action (see :func:`evaluate`):
 
 * **held**, per transfer (a run of waypoints with the same ``transfer`` index, from the grasp
   key pose to the place key pose): at the lift key pose (the first key pose after the grasp)
-  the object's pose in the TCP frame is within :data:`HELD_MAX_MM` / :data:`HELD_MAX_DEG` of
-  the planned one (``inv(tcp_pose) @ object_pose`` of the grasp key pose). An object the hand
+  the grasp (the TCP pose in the object frame: the grasp centre on the object and the hand's
+  orientation) is within :data:`HELD_MAX_MM` / :data:`HELD_MAX_DEG` of
+  the planned one (``inv(object_pose) @ tcp_pose`` of the grasp key pose). An object the hand
   did not pick up stays behind and is off by the lift height.
-* **slip**: the largest change of the object's pose in the TCP frame from the lift key pose to
-  the place key pose (every waypoint between); at most :data:`SLIP_MAX_MM` / :data:`SLIP_MAX_DEG`.
+* **slip**: the largest change of that grasp from the lift key pose to the place key pose (every waypoint between); at most :data:`SLIP_MAX_MM` / :data:`SLIP_MAX_DEG`.
 * **release**: the object's pose at the release key pose (jaws open, hand retreated) against
   the planned ``object_pose`` of that key pose; at most :data:`RELEASE_MAX_MM` /
   :data:`RELEASE_MAX_DEG`. Regrasp spots count too.
@@ -217,7 +217,10 @@ class SimulationReport:
 
 
 def _relative(T_tcp: np.ndarray, T_obj: np.ndarray) -> np.ndarray:
-    return np.linalg.solve(T_tcp, T_obj)
+    """The TCP in the object frame: its origin is the grasp centre on the object, so a change
+    measures how far the fingers moved on the object (not how far the object's origin, which
+    may lie far from the fingers, swung)."""
+    return np.linalg.solve(T_obj, T_tcp)
 
 
 def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> ActionResult:

@@ -201,3 +201,32 @@ def test_shipped_task_passes(task, reason, tmp_path, request):
     for a in report.actions:
         assert np.isfinite(a.final.mm)
     assert report.ok, report.summary()
+
+
+def test_bench_simulate_rows(flip_plan, tmp_path, capsys):
+    from tamp.bench.simulate import TABLE_KEYS
+    from tamp.commands.bench import available
+
+    assert "simulate" in available()
+    out = tmp_path / "rows.json"
+    argv = ["bench", "simulate", "--tasks", "--plans", str(flip_plan), "--json", str(out)]
+    assert main(argv) == 0
+    rows = json.loads(out.read_text())
+    assert len(rows) == 1 and set(rows[0]) == set(TABLE_KEYS)
+    assert rows[0]["plan_s"] > 0 and rows[0]["wall_s"] > 0
+    assert rows[0]["ratio"] == pytest.approx(rows[0]["wall_s"] / rows[0]["plan_s"], rel=1e-2)
+    captured = capsys.readouterr()
+    assert "simulating" in captured.err and "ratio" in captured.out
+
+
+def test_solve_simulate(tmp_path, capsys):
+    code = main(
+        ["solve", str(ROOT / "domains" / "assembly"), "--out", str(tmp_path), "--quiet",
+         "--simulate"]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert any(line.startswith("action 3 (assemble block_top): block_top") for line in lines)
+    fails = [line for line in lines if line.startswith("FAIL ")]
+    assert code == (1 if fails else 0)
+    assert main(["solve", str(ROOT / "domains" / "assembly"), "--no-motion", "--simulate"]) == 2

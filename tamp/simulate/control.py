@@ -2,9 +2,9 @@
 
 Each action's trajectory is followed in time: at every simulation step the arm's reference is
 the waypoints interpolated in time (``trajectory.times``, seconds from the action's start) by a
-shape-preserving cubic per joint (:func:`pchip_reference`): it passes through every waypoint
-at its planned time, like the straight joint line between them, but with a continuous
-velocity. The plans' times change the joint velocities abruptly from one piece to the next
+smooth progress along the planned joint-space polyline (:func:`path_reference`): the path is
+exactly the straight joint lines the planners checked, every waypoint is reached at its
+planned time, and the velocity is continuous (the arm comes to rest at every corner). The plans' times change the joint velocities abruptly from one piece to the next
 (no acceleration limit); followed literally, such a step flings a held object out of the
 hand within one simulation step, which no robot controller would command. The arm joints are position-controlled
 with unlimited stiffness: at every step their positions and velocities are set to the
@@ -22,7 +22,9 @@ objects settle on their supports; after each action it holds its last one for
 :data:`SETTLE_S`, so that a released object comes to rest before it is measured.
 
 The state is sampled (TCP pose, every object's pose) at every waypoint time, at the start of
-each action and at its end (after settling).
+each action and at its end (after settling). The arm is not deflected by contacts, so a robot
+that drives into the table or an obstacle penetrates it: the deepest penetration of any robot
+geom (gripper included) into the table or an obstacle is recorded per action.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ __all__ = [
     "Sample",
     "ActionRun",
     "check_trajectories",
-    "pchip_reference",
+    "CORNER_DEG",
+    "path_reference",
     "run_plan",
 ]
 
@@ -50,6 +53,9 @@ __all__ = [
 PREROLL_S = 0.3
 #: Seconds the robot holds still after each action (released objects settle).
 SETTLE_S = 0.5
+#: A waypoint where the joint-space direction turns by more than this (degrees) is a corner:
+#: the reference comes to rest there (at the waypoint's planned time).
+CORNER_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -72,6 +78,8 @@ class ActionRun:
     waypoints: tuple[Sample, ...]
     end: Sample
     duration: float
+    robot_penetration_mm: float = 0.0
+    robot_contact: str = ""
 
 
 def check_trajectories(plan: PlanFile, n_arm: int) -> None:
@@ -102,55 +110,57 @@ def check_trajectories(plan: PlanFile, n_arm: int) -> None:
             )
 
 
-def pchip_reference(times: np.ndarray, Q: np.ndarray):
+def path_reference(times: np.ndarray, Q: np.ndarray):
     """The arm reference through the waypoints ``Q`` ``(n, n_arm)`` (rad) at ``times``
-    ``(n,)`` (s): a shape-preserving piecewise cubic (PCHIP, Fritsch-Carlson) per joint.
+    ``(n,)`` (s): exactly the planned polyline in joint space, timed by a smooth progress.
 
-    It passes through every waypoint at its time, never overshoots a joint's neighbouring
-    waypoint values, has zero velocity where a joint stops or turns and at both ends, and a
-    continuous velocity everywhere, so the hand never jumps in speed. Returns
+    The progress ``s(t)`` (waypoint index, fractional between waypoints) is a piecewise cubic
+    Hermite with ``s(times[i]) = i``: every waypoint is reached at its planned time and the
+    path between waypoints is the straight joint line the planners checked. Its rate is zero
+    at both ends and at every corner of the polyline (the joint-space direction turns by more
+    than :data:`CORNER_DEG`, or a piece has no length), and otherwise the shape-preserving
+    (PCHIP) mean of the neighbouring rates, so the hand never jumps in speed. Returns
     ``f(t) -> (q (n_arm,), qd (n_arm,))``; outside ``[times[0], times[-1]]`` the end values.
     """
     t = np.asarray(times, dtype=np.float64)
     Q = np.asarray(Q, dtype=np.float64)
+    n = len(t)
     h = np.diff(t)
-    good = h > 1e-9
-    delta = np.zeros((len(h), Q.shape[1]))
-    delta[good] = np.diff(Q, axis=0)[good] / h[good, None]
-    m = np.zeros_like(Q)
-    for k in range(1, len(t) - 1):
-        d0, d1 = delta[k - 1], delta[k]
+    steps = np.diff(Q, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    rate = np.where(h > 1e-9, 1.0 / np.where(h > 1e-9, h, 1.0), 0.0)  # waypoints per second
+    m = np.zeros(n)
+    cos_corner = np.cos(np.radians(CORNER_DEG))
+    for k in range(1, n - 1):
+        if h[k - 1] <= 1e-9 or h[k] <= 1e-9 or lengths[k - 1] < 1e-12 or lengths[k] < 1e-12:
+            continue
+        c = float(steps[k - 1] @ steps[k]) / (lengths[k - 1] * lengths[k])
+        if c < cos_corner:
+            continue
         w1, w2 = 2 * h[k] + h[k - 1], h[k] + 2 * h[k - 1]
-        same = (d0 * d1) > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            hm = (w1 + w2) / (w1 / d0 + w2 / d1)
-        m[k] = np.where(same & good[k - 1] & good[k], hm, 0.0)
+        m[k] = (w1 + w2) / (w1 / rate[k - 1] + w2 / rate[k])
 
     def f(x: float) -> tuple[np.ndarray, np.ndarray]:
         if x <= t[0]:
             return Q[0].copy(), np.zeros(Q.shape[1])
         if x >= t[-1]:
             return Q[-1].copy(), np.zeros(Q.shape[1])
-        i = int(np.searchsorted(t, x, side="right")) - 1
+        i = min(int(np.searchsorted(t, x, side="right")) - 1, n - 2)
         hi = h[i]
         if hi <= 1e-9:
             return Q[i + 1].copy(), np.zeros(Q.shape[1])
-        s = (x - t[i]) / hi
-        h00, h10, h01, h11 = (
-            2 * s**3 - 3 * s**2 + 1,
-            s**3 - 2 * s**2 + s,
-            -2 * s**3 + 3 * s**2,
-            s**3 - s**2,
+        u = (x - t[i]) / hi
+        # progress within piece i: Hermite from 0 to 1 with end slopes m[i], m[i+1] (1/s)
+        frac = (
+            (-2 * u**3 + 3 * u**2)
+            + (u**3 - 2 * u**2 + u) * hi * m[i]
+            + (u**3 - u**2) * hi * m[i + 1]
         )
-        q = h00 * Q[i] + h10 * hi * m[i] + h01 * Q[i + 1] + h11 * hi * m[i + 1]
-        d00, d10, d01, d11 = (
-            6 * s**2 - 6 * s,
-            3 * s**2 - 4 * s + 1,
-            -6 * s**2 + 6 * s,
-            3 * s**2 - 2 * s,
+        dfrac = (
+            (-6 * u**2 + 6 * u) / hi + (3 * u**2 - 4 * u + 1) * m[i] + (3 * u**2 - 2 * u) * m[i + 1]
         )
-        qd = (d00 * Q[i] + d01 * Q[i + 1]) / hi + d10 * m[i] + d11 * m[i + 1]
-        return q, qd
+        frac = min(max(frac, 0.0), 1.0)
+        return Q[i] + frac * steps[i], steps[i] * dfrac
 
     return f
 
@@ -259,9 +269,10 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
     widths = np.asarray(traj.gripper_width, dtype=np.float64)
     holding = np.asarray(traj.holding, dtype=bool)
     targets = np.where(holding, lo, np.clip(widths / 2, lo, hi))
-    reference = pchip_reference(times, Q)
+    reference = path_reference(times, Q)
     start = _sample(sim, data)
     samples: list[Sample] = []
+    worst: list = [0.0, ""]
     n = len(times)
     duration = float(times[-1])
     n_steps = int(np.ceil(duration / dt)) + int(round(SETTLE_S / dt))
@@ -277,6 +288,18 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
         i = min(max(i, 0), n - 1)
         q_ref, qd_ref = reference(t)
         step(q_ref, qd_ref, float(targets[i]))
+        ncon = data.ncon
+        if ncon:
+            g1, g2 = data.contact.geom1[:ncon], data.contact.geom2[:ncon]
+            hit = (sim.robot_geom[g1] & sim.world_geom[g2]) | (
+                sim.robot_geom[g2] & sim.world_geom[g1]
+            )
+            if hit.any():
+                dist = np.where(hit, data.contact.dist[:ncon], np.inf)
+                c = int(np.argmin(dist))
+                if -dist[c] * 1000.0 > worst[0]:
+                    worst[0] = float(-dist[c] * 1000.0)
+                    worst[1] = _contact_names(sim, int(g1[c]), int(g2[c]))
         if on_step is not None:
             on_step(data, index, t + dt)
     while len(samples) < n:  # waypoints at the very end
@@ -287,4 +310,17 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
         waypoints=tuple(samples),
         end=_sample(sim, data),
         duration=duration,
+        robot_penetration_mm=worst[0],
+        robot_contact=worst[1],
     )
+
+
+def _contact_names(sim: SimModel, g1: int, g2: int) -> str:
+    model = sim.model
+
+    def name(g: int) -> str:
+        body = model.body(int(model.geom_bodyid[g])).name
+        return "table" if body == "world" else body.removeprefix("obstacle/")
+
+    a, b = (g1, g2) if sim.robot_geom[g1] else (g2, g1)
+    return f"{name(a)} vs {name(b)}"

@@ -122,6 +122,8 @@ class SimModel:
         object_mass: name -> kg.
         decomposition: body name -> method used (``convex``, ``boxes``, ``coacd``).
         min_width, max_width: the gripper's jaw range, metres.
+        robot_geom, world_geom: ``(ngeom,)`` bool, which geoms belong to the robot (gripper
+            included), and to the table and the obstacles.
     """
 
     model: Any
@@ -140,6 +142,8 @@ class SimModel:
     decomposition: dict[str, str]
     min_width: float
     max_width: float
+    robot_geom: np.ndarray
+    world_geom: np.ndarray
 
 
 def _quat(R: np.ndarray) -> list[float]:
@@ -426,6 +430,15 @@ def build_model(
     def aid(name: str) -> int:
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
 
+    body_names = [model.body(b).name for b in range(model.nbody)]
+    geom_body = [body_names[int(b)] for b in model.geom_bodyid]
+    world_geom = np.array(
+        [b == "world" or b.startswith("obstacle/") for b in geom_body], dtype=bool
+    )
+    robot_geom = np.array(
+        [not (w or b.startswith("object/")) for w, b in zip(world_geom, geom_body, strict=True)],
+        dtype=bool,
+    )
     arm_j = [jid(n) for n in robot.joint_names]
     fin_j = [jid(n) for n in fingers]
     objects = {
@@ -448,6 +461,8 @@ def build_model(
         decomposition=decomposition,
         min_width=float(grip.min_width),
         max_width=float(grip.max_width),
+        robot_geom=robot_geom,
+        world_geom=world_geom,
     )
 
 

@@ -15,6 +15,9 @@ For each action (see :func:`evaluate`):
 * **final**: the object's pose at the end of the action, after
   :data:`~tamp.simulate.control.SETTLE_S`, against its ``goal_pose`` (the last key pose's
   object pose when the plan gives no goal); at most :data:`FINAL_MAX_MM` / :data:`FINAL_MAX_DEG`.
+* **robot contact**: the deepest penetration of any robot or gripper geom into the table or an
+  obstacle during the action (the arm is not deflected by contacts); at most
+  :data:`ROBOT_PENETRATION_MAX_MM`.
 * **drift**: every other object's pose change from the start to the end of the action (pushed,
   slid or tipped); at most :data:`DRIFT_MAX_MM` / :data:`DRIFT_MAX_DEG`.
 
@@ -42,6 +45,7 @@ __all__ = [
     "FINAL_MAX_DEG",
     "DRIFT_MAX_MM",
     "DRIFT_MAX_DEG",
+    "ROBOT_PENETRATION_MAX_MM",
     "PoseError",
     "TransferResult",
     "ActionResult",
@@ -60,6 +64,8 @@ RELEASE_MAX_MM, RELEASE_MAX_DEG = 5.0, 5.0
 FINAL_MAX_MM, FINAL_MAX_DEG = 5.0, 5.0
 #: Pose change of any other object during an action: mm, degrees.
 DRIFT_MAX_MM, DRIFT_MAX_DEG = 5.0, 5.0
+#: Deepest penetration of the robot (gripper included) into the table or an obstacle, mm.
+ROBOT_PENETRATION_MAX_MM = 2.0
 
 
 @dataclass(frozen=True)
@@ -122,6 +128,8 @@ class ActionResult:
     drift_object: str | None
     duration_s: float
     failures: tuple[str, ...] = ()
+    robot_penetration_mm: float = 0.0
+    robot_contact: str = ""
 
     @property
     def ok(self) -> bool:
@@ -162,6 +170,8 @@ class ActionResult:
             "drift_deg": self.drift.deg,
             "drift_object": self.drift_object,
             "duration_s": self.duration_s,
+            "robot_penetration_mm": self.robot_penetration_mm,
+            "robot_contact": self.robot_contact,
             "failures": list(self.failures),
         }
 
@@ -194,7 +204,8 @@ class SimulationReport:
             lines.append(
                 f"action {a.index + 1} {a.name}: {a.object} "
                 f"{'held' if held else 'NOT HELD'}, slip {a.slip}, release {a.release}, "
-                f"final {a.final}, drift of others {drift}"
+                f"final {a.final}, drift of others {drift}, "
+                f"robot into world {a.robot_penetration_mm:.1f} mm"
             )
         bad = self.failures
         if bad:
@@ -288,6 +299,11 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
             f"{where}: final pose {final} off the goal after settling "
             f"(limit {FINAL_MAX_MM:g} mm / {FINAL_MAX_DEG:g} deg)"
         )
+    if run.robot_penetration_mm > ROBOT_PENETRATION_MAX_MM:
+        failures.append(
+            f"action {run.index + 1} {action.name}: the robot drives {run.robot_penetration_mm:.1f}"
+            f" mm into the {run.robot_contact} (limit {ROBOT_PENETRATION_MAX_MM:g} mm)"
+        )
     drift, drift_object = PoseError(0.0, 0.0), None
     for other, T_end in run.end.objects.items():
         if other == name:
@@ -310,6 +326,8 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
         drift_object=drift_object,
         duration_s=run.duration,
         failures=tuple(failures),
+        robot_penetration_mm=run.robot_penetration_mm,
+        robot_contact=run.robot_contact,
     )
 
 

@@ -17,7 +17,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from tamp.cli import main
@@ -132,15 +131,6 @@ def test_release_above_the_table_fails(flip_plan):
     assert report.actions[0].final.mm > FINAL_MAX_MM
 
 
-def test_unstable_goal_fails(flip_plan, tmp_path):
-    """An object standing on a table-less goal (table removed): the released object falls."""
-    data = _plan(flip_plan)
-    data["world"]["table_z"] = None
-    report = _simulate(data, flip_plan.parent)
-    assert not report.ok
-    assert report.actions[0].final.mm > FINAL_MAX_MM
-
-
 def test_deterministic(flip_plan):
     data = _plan(flip_plan)
     a = _simulate(data, flip_plan.parent).to_json()
@@ -162,45 +152,119 @@ def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     assert main(["simulate", str(flip_plan), "--video", str(tmp_path / "x.mp4")]) == 2
 
 
-@pytest.mark.xfail(strict=True, reason=ITEM6)
-def test_puzzle_flip_panda_passes(flip_plan):
-    report = _simulate(_plan(flip_plan), flip_plan.parent)
-    assert report.ok, report.summary()
+ITEM1 = "the UR5's Robotiq fingers are not collision-checked (they hit the table), issue 9 item 1"
+ITEM3 = "puzzle_z's goal tips over (centre of mass over the support edge), issue 9 item 3"
+ITEM4 = "the drill is released 11.7 cm above the table, issue 9 item 4"
+#: Which known defect each shipped plan shows once the jaws have time to move (None: none).
+DEFECTS = {
+    "puzzle_flip": None,
+    "puzzle_flip_ur5": ITEM1,
+    "packing": ITEM3,
+    "packing_order": ITEM3,
+    "assembly": None,
+    "tool": ITEM4,
+}
+#: Time scale of the "feasible speed" variants: today's time-parameterisation has no
+#: acceleration limit (the joint velocity reverses at the end of a Cartesian lift within one
+#: 5 mm step), so at the plan's own speed held objects slip 2-8 mm in the hand.
+SLOW = 4.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the UR5's Robotiq fingers are not collision-checked, issue 9 item 1; and " + ITEM6,
-)
-def test_puzzle_flip_ur5_passes(tmp_path):
-    out = tmp_path / "plan.json"
-    scene = ROOT / "examples" / "scenes" / "puzzle_flip_ur5.toml"
-    assert main(["reorient", str(scene), "--object", "puzzle_l", "--json", str(out)]) == 0
-    report = _simulate(_plan(out), tmp_path)
-    assert report.ok, report.summary()
+@pytest.fixture(scope="session")
+def shipped(tmp_path_factory):
+    """name -> plan file of every shipped task and example scene (solved once, motion on)."""
+    made: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name not in made:
+            folder = tmp_path_factory.mktemp(name)
+            if name.startswith("puzzle_flip"):
+                scene = ROOT / "examples" / "scenes" / f"{name}.toml"
+                out = folder / "plan.json"
+                argv = ["reorient", str(scene), "--object", "puzzle_l", "--json", str(out)]
+            else:
+                argv = ["solve", str(ROOT / "domains" / name), "--out", str(folder), "--quiet"]
+            assert main(argv) == 0
+            made[name] = folder / "plan.json"
+        return made[name]
+
+    return get
 
 
-def _solved(task: str, folder: Path) -> Path:
-    assert main(["solve", str(ROOT / "domains" / task), "--out", str(folder), "--quiet"]) == 0
-    return folder / "plan.json"
+def with_jaw_segments(data: dict, dwell: float = 0.3, scale: float = 1.0) -> dict:
+    """``data`` with what issue 9 item 6 asks of the time-parameterisation: the arm holds
+    still for ``dwell`` seconds while the jaws close at each grasp and open at each release;
+    every time multiplied by ``scale``."""
+    out = copy.deepcopy(data)
+    keys = ("q", "gripper_width", "holding", "transfer", "keypose", "times")
+    for a in out["actions"]:
+        t = a["trajectory"]
+        rows = [
+            dict(zip(keys, vals, strict=True)) for vals in zip(*(t[k] for k in keys), strict=True)
+        ]
+        new, shift = [], 0.0
+        for i, r in enumerate(rows):
+            r = dict(r, times=r["times"] * scale + shift)
+            if i > 0 and rows[i - 1]["holding"] and not r["holding"]:  # open at the place pose
+                prev = new[-1]
+                for dt in (1e-3, dwell):
+                    new.append(
+                        dict(prev, gripper_width=r["gripper_width"], holding=False,
+                             transfer=-1, keypose=-1, times=prev["times"] + dt)
+                    )  # fmt: skip
+                shift += dwell
+                r["times"] += dwell
+            new.append(r)
+            if i > 0 and r["holding"] and not rows[i - 1]["holding"]:  # close, arm still
+                new.append(dict(r, keypose=-1, times=r["times"] + dwell))
+                shift += dwell
+        for k in keys:
+            t[k] = [r[k] for r in new]
+    return out
 
 
-@pytest.mark.parametrize(
-    "task, reason",
-    [
-        ("packing", "item_3 (puzzle_z) goal tips over, issue 9 item 3; and " + ITEM6),
-        ("packing_order", "puzzle_z's goal tips over, issue 9 item 3; and " + ITEM6),
-        ("assembly", ITEM6),
-        ("tool", "the drill is released 11.7 cm above the table, issue 9 item 4; and " + ITEM6),
-    ],
-)
-def test_shipped_task_passes(task, reason, tmp_path, request):
+@pytest.mark.parametrize("name", sorted(DEFECTS))
+def test_shipped_plan_as_written(name, shipped, request):
+    """Today's plans as written: the jaws move within one Cartesian step (item 6)."""
+    reason = ITEM6 if DEFECTS[name] is None else f"{ITEM6}; and {DEFECTS[name]}"
     request.node.add_marker(pytest.mark.xfail(strict=True, reason=reason))
-    plan = _solved(task, tmp_path)
-    report = _simulate(_plan(plan), tmp_path)
-    for a in report.actions:
-        assert np.isfinite(a.final.mm)
+    plan = shipped(name)
+    report = _simulate(_plan(plan), plan.parent)
     assert report.ok, report.summary()
+
+
+@pytest.mark.parametrize("name", sorted(DEFECTS))
+def test_shipped_plan_with_jaw_segments(name, shipped, request):
+    """With the jaw segments of item 6 and at a feasible speed, what remains are the known
+    geometric defects; the plans without one succeed."""
+    if DEFECTS[name] is not None:
+        request.node.add_marker(pytest.mark.xfail(strict=True, reason=DEFECTS[name]))
+    plan = shipped(name)
+    report = _simulate(with_jaw_segments(_plan(plan), scale=SLOW), plan.parent)
+    assert all(t.held for a in report.actions for t in a.transfers), report.summary()
+    assert report.ok, report.summary()
+
+
+def test_jaw_segments_show_the_tipping_goal(shipped):
+    """A goal that is not stable: the shipped packing goal of puzzle_z (item_3) stands with its
+    centre of mass over the support edge (issue 9 item 3); held and placed as planned, it
+    tips, and the report names it with the numbers. (Once the scene is fixed, this test
+    needs another unstable goal.)"""
+    plan = shipped("packing")
+    report = _simulate(with_jaw_segments(_plan(plan), scale=SLOW), plan.parent)
+    (a,) = [a for a in report.actions if a.object == "item_3"]
+    assert all(t.held for t in a.transfers)
+    assert a.slip.mm < 3.0 and a.final.deg > 10.0
+    assert any("item_3: final pose" in f for f in a.failures)
+
+
+def test_ur5_fingers_hit_the_table(shipped):
+    """The UR5's fingers drive into the table (item 1): the report names the contact."""
+    plan = shipped("puzzle_flip_ur5")
+    report = _simulate(with_jaw_segments(_plan(plan), scale=SLOW), plan.parent)
+    a = report.actions[0]
+    assert a.robot_penetration_mm > 2.0 and "finger" in a.robot_contact
+    assert any("into the" in f and "finger" in f for f in a.failures)
 
 
 def test_bench_simulate_rows(flip_plan, tmp_path, capsys):

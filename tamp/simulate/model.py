@@ -5,9 +5,10 @@
   ``.dae``) and resolves ``package://`` collision meshes (STL) to files. Fixed joints are kept
   as bodies (``fusestatic`` off), so the TCP and flange frames exist. The URDF root is placed
   at ``robot.base_pose``. Arm joints (``robot.joint_names``) get a position servo (stiffness
-  :data:`ARM_KP`) and a velocity servo (:data:`ARM_KV`) each, i.e. a PD controller on the
-  tracking error, with armature :data:`ARM_ARMATURE`; gravity is compensated on every robot
-  body (as a robot's controller does).
+  :data:`ARM_KP`) and a velocity servo (:data:`ARM_KV`) each, with armature
+  :data:`ARM_ARMATURE`; the controller (:mod:`tamp.simulate.control`) also sets their
+  positions and velocities to the reference at every step, so the servos only hold the arm
+  during a step. Gravity is compensated on every robot body (as a robot's controller does).
 * **Gripper**: ``robot.gripper``. In the URDF (the Panda hand): every prismatic joint that is
   not an arm joint is a finger, its displacement half the jaw width. Not in the URDF (the
   UR5's Robotiq-85): built here from the plan's ``parts`` on ``flange_frame`` at

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             _progress(f"[simulate] {name}: {rows[-1]['wall_s']:.2f} s, ratio {rows[-1]['ratio']}")
     for p in args.plans:
         _progress(f"[simulate] simulating {p} ...")
-        rows.append(bench_plan(p))
+        rows.append(bench_plan(p, label=Path(p).name))
     head = f"{'plan':<24} {'actions':>7} {'plan_s':>8} {'wall_s':>8} {'ratio':>7}  ok"
     print(head)
     print("-" * len(head))

@@ -278,7 +278,7 @@ def test_bench_simulate_rows(flip_plan, tmp_path, capsys):
     rows = json.loads(out.read_text())
     assert len(rows) == 1 and set(rows[0]) == set(TABLE_KEYS)
     assert rows[0]["plan_s"] > 0 and rows[0]["wall_s"] > 0
-    assert rows[0]["ratio"] == pytest.approx(rows[0]["wall_s"] / rows[0]["plan_s"], rel=1e-2)
+    assert rows[0]["ratio"] == pytest.approx(rows[0]["wall_s"] / rows[0]["plan_s"], abs=1e-3)
     captured = capsys.readouterr()
     assert "simulating" in captured.err and "ratio" in captured.out
 

@@ -1,0 +1,326 @@
+"""Executing a plan's trajectories in the physics engine.
+
+Each action's trajectory is followed in time: at every simulation step the arm's reference is
+the waypoints interpolated in time (``trajectory.times``, seconds from the action's start) by a
+smooth progress along the planned joint-space polyline (:func:`path_reference`): the path is
+exactly the straight joint lines the planners checked, every waypoint is reached at its
+planned time, and the velocity is continuous (the arm comes to rest at every corner). The plans' times change the joint velocities abruptly from one piece to the next
+(no acceleration limit); followed literally, such a step flings a held object out of the
+hand within one simulation step, which no robot controller would command. The arm joints are position-controlled
+with unlimited stiffness: at every step their positions and velocities are set to the
+reference (and the joint servos hold them there during the step), so contact forces do not
+deflect the arm and the plan's timing is executed as written, however abrupt. A finite-gain
+servo would lag the plans' velocity steps by centimetres and test the controller instead of
+the plan. The jaw command at time ``t`` is that
+of the last waypoint at or before ``t`` (the gripper acts once the arm has reached a waypoint):
+the planned ``gripper_width``, or, while the plan is holding, the gripper's ``min_width`` so
+that the fingers squeeze with their force limit. The finger commands move at most at the
+finger speed limit (the URDF's, else :data:`~tamp.simulate.model.FINGER_SPEED`).
+
+Before the first action the robot holds its first configuration for :data:`PREROLL_S` while the
+objects settle on their supports; after each action it holds its last one for
+:data:`SETTLE_S`, so that a released object comes to rest before it is measured.
+
+The state is sampled (TCP pose, every object's pose) at every waypoint time, at the start of
+each action and at its end (after settling). The arm is not deflected by contacts, so a robot
+that drives into the table or an obstacle penetrates it: the deepest penetration of any robot
+geom (gripper included) into the table or an obstacle is recorded per action.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.errors import InputError
+from tamp.formats import PlanAction, PlanFile
+from tamp.simulate.model import SimModel, import_mujoco
+
+__all__ = [
+    "PREROLL_S",
+    "SETTLE_S",
+    "Sample",
+    "ActionRun",
+    "check_trajectories",
+    "CORNER_DEG",
+    "path_reference",
+    "run_plan",
+]
+
+#: Seconds the robot holds still before the first action (objects settle).
+PREROLL_S = 0.3
+#: Seconds the robot holds still after each action (released objects settle).
+SETTLE_S = 0.5
+#: A waypoint where the joint-space direction turns by more than this (degrees) is a corner:
+#: the reference comes to rest there (at the waypoint's planned time).
+CORNER_DEG = 10.0
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The simulated state at ``time`` (s since the simulation began): ``tcp`` ``(4, 4)`` and
+    ``objects`` (name -> ``(4, 4)``) world poses."""
+
+    time: float
+    tcp: np.ndarray
+    objects: dict[str, np.ndarray]
+
+
+@dataclass(frozen=True)
+class ActionRun:
+    """The samples of one action: at its start, at each waypoint (``waypoints[i]`` at
+    ``times[i]``) and at its end after :data:`SETTLE_S`; ``duration`` is the plan's (s)."""
+
+    index: int
+    start: Sample
+    waypoints: tuple[Sample, ...]
+    end: Sample
+    duration: float
+    robot_penetration_mm: float = 0.0
+    robot_contact: str = ""
+
+
+def check_trajectories(plan: PlanFile, n_arm: int) -> None:
+    """Raise :class:`InputError` unless every action has a timed trajectory the simulator can
+    follow (times finite, starting at 0 or later and not decreasing, ``n_arm`` joints)."""
+    if not plan.actions:
+        raise InputError("actions: the plan has no actions")
+    for i, a in enumerate(plan.actions):
+        where = f"actions[{i}] ({a.name})"
+        t = a.trajectory
+        if t is None:
+            raise InputError(
+                f"{where}: no trajectory (planned with --no-motion?); the simulator needs "
+                "timed trajectories"
+            )
+        if t.times is None:
+            raise InputError(
+                f"{where}.trajectory.times: the plan has no times; the simulator needs a "
+                "time-parameterised trajectory"
+            )
+        times = np.asarray(t.times, dtype=np.float64)
+        if times[0] < 0 or np.any(np.diff(times) < 0):
+            raise InputError(f"{where}.trajectory.times: times must start at >= 0 and not decrease")
+        if len(t.q[0]) != n_arm:
+            raise InputError(
+                f"{where}.trajectory.q: {len(t.q[0])} joints per waypoint, the robot has "
+                f"{n_arm} (robot.joint_names)"
+            )
+
+
+def path_reference(times: np.ndarray, Q: np.ndarray):
+    """The arm reference through the waypoints ``Q`` ``(n, n_arm)`` (rad) at ``times``
+    ``(n,)`` (s): exactly the planned polyline in joint space, timed by a smooth progress.
+
+    The progress ``s(t)`` (waypoint index, fractional between waypoints) is a piecewise cubic
+    Hermite with ``s(times[i]) = i``: every waypoint is reached at its planned time and the
+    path between waypoints is the straight joint line the planners checked. Its rate is zero
+    at both ends and at every corner of the polyline (the joint-space direction turns by more
+    than :data:`CORNER_DEG`, or a piece has no length), and otherwise the shape-preserving
+    (PCHIP) mean of the neighbouring rates, so the hand never jumps in speed. Returns
+    ``f(t) -> (q (n_arm,), qd (n_arm,))``; outside ``[times[0], times[-1]]`` the end values.
+    """
+    t = np.asarray(times, dtype=np.float64)
+    Q = np.asarray(Q, dtype=np.float64)
+    n = len(t)
+    h = np.diff(t)
+    steps = np.diff(Q, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    rate = np.where(h > 1e-9, 1.0 / np.where(h > 1e-9, h, 1.0), 0.0)  # waypoints per second
+    m = np.zeros(n)
+    cos_corner = np.cos(np.radians(CORNER_DEG))
+    for k in range(1, n - 1):
+        if h[k - 1] <= 1e-9 or h[k] <= 1e-9 or lengths[k - 1] < 1e-12 or lengths[k] < 1e-12:
+            continue
+        c = float(steps[k - 1] @ steps[k]) / (lengths[k - 1] * lengths[k])
+        if c < cos_corner:
+            continue
+        w1, w2 = 2 * h[k] + h[k - 1], h[k] + 2 * h[k - 1]
+        m[k] = (w1 + w2) / (w1 / rate[k - 1] + w2 / rate[k])
+
+    def f(x: float) -> tuple[np.ndarray, np.ndarray]:
+        if x <= t[0]:
+            return Q[0].copy(), np.zeros(Q.shape[1])
+        if x >= t[-1]:
+            return Q[-1].copy(), np.zeros(Q.shape[1])
+        i = min(int(np.searchsorted(t, x, side="right")) - 1, n - 2)
+        hi = h[i]
+        if hi <= 1e-9:
+            return Q[i + 1].copy(), np.zeros(Q.shape[1])
+        u = (x - t[i]) / hi
+        # progress within piece i: Hermite from 0 to 1 with end slopes m[i], m[i+1] (1/s)
+        frac = (
+            (-2 * u**3 + 3 * u**2)
+            + (u**3 - 2 * u**2 + u) * hi * m[i]
+            + (u**3 - u**2) * hi * m[i + 1]
+        )
+        dfrac = (
+            (-6 * u**2 + 6 * u) / hi + (3 * u**2 - 4 * u + 1) * m[i] + (3 * u**2 - 2 * u) * m[i + 1]
+        )
+        frac = min(max(frac, 0.0), 1.0)
+        return Q[i] + frac * steps[i], steps[i] * dfrac
+
+    return f
+
+
+def _pose(data, body: int) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = data.xmat[body].reshape(3, 3)
+    T[:3, 3] = data.xpos[body]
+    return T
+
+
+def _object_pose(data, qadr: int) -> np.ndarray:
+    mujoco = import_mujoco()
+    q = data.qpos[qadr : qadr + 7]
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q[3:7].copy())
+    T = np.eye(4)
+    T[:3, :3] = R.reshape(3, 3)
+    T[:3, 3] = q[:3]
+    return T
+
+
+def _sample(sim: SimModel, data) -> Sample:
+    return Sample(
+        time=float(data.time),
+        tcp=_pose(data, sim.tcp_body),
+        # body poses of the same kinematics pass as the TCP (qpos is one step ahead)
+        objects={n: _pose(data, b) for n, b in sim.object_bodies.items()},
+    )
+
+
+def _place_objects(sim: SimModel, data, plan: PlanFile) -> None:
+    mujoco = import_mujoco()
+    for name, obj in plan.objects.items():
+        T = np.asarray(obj.start_pose, dtype=np.float64)
+        a = sim.object_qpos[name]
+        data.qpos[a : a + 3] = T[:3, 3]
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3]).ravel())
+        data.qpos[a + 3 : a + 7] = q
+
+
+def run_plan(
+    sim: SimModel,
+    plan: PlanFile,
+    on_step: Callable[[object, int, float], None] | None = None,
+) -> list[ActionRun]:
+    """Simulate every action of ``plan`` in order and return their samples.
+
+    Args:
+        sim: the model of ``plan`` (:func:`tamp.simulate.model.build_model`).
+        plan: the plan.
+        on_step: called after every step with ``(data, action index, action time s)``
+            (recording; the action index is -1 during the pre-roll).
+
+    Raises:
+        InputError: an action without a timed trajectory (:func:`check_trajectories`).
+    """
+    mujoco = import_mujoco()
+    check_trajectories(plan, len(sim.arm_qpos))
+    model = sim.model
+    data = mujoco.MjData(model)
+    dt = float(model.opt.timestep)
+    first = plan.actions[0].trajectory
+    assert first is not None
+    q0 = np.asarray(first.q[0], dtype=np.float64)
+    w0 = float(first.gripper_width[0])
+    data.qpos[sim.arm_qpos] = q0
+    data.qpos[sim.finger_qpos] = w0 / 2
+    _place_objects(sim, data, plan)
+    mujoco.mj_forward(model, data)
+    finger_cmd = w0 / 2
+    lo, hi = sim.min_width / 2, sim.max_width / 2
+    step_cmd = sim.finger_speed * dt
+
+    def step(q_ref: np.ndarray, qd_ref: np.ndarray, finger_target: float) -> None:
+        nonlocal finger_cmd
+        finger_cmd += float(np.clip(finger_target - finger_cmd, -step_cmd, step_cmd))
+        # the arm follows its reference exactly (a position controller of unlimited
+        # stiffness); the servos hold it there during the step
+        data.qpos[sim.arm_qpos] = q_ref
+        data.qvel[sim.arm_dof] = qd_ref
+        data.ctrl[sim.arm_pos_act] = q_ref
+        data.ctrl[sim.arm_vel_act] = qd_ref
+        data.ctrl[sim.finger_act] = finger_cmd
+        mujoco.mj_step(model, data)
+
+    zeros = np.zeros_like(q0)
+    for k in range(int(round(PREROLL_S / dt))):
+        step(q0, zeros, w0 / 2)
+        if on_step is not None:
+            on_step(data, -1, k * dt)
+
+    runs: list[ActionRun] = []
+    for index, action in enumerate(plan.actions):
+        runs.append(_run_action(sim, data, action, index, step, dt, lo, hi, on_step))
+    return runs
+
+
+def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step) -> ActionRun:
+    traj = action.trajectory
+    assert traj is not None and traj.times is not None
+    times = np.asarray(traj.times, dtype=np.float64)
+    times = times - times[0]
+    Q = np.asarray(traj.q, dtype=np.float64)
+    widths = np.asarray(traj.gripper_width, dtype=np.float64)
+    holding = np.asarray(traj.holding, dtype=bool)
+    targets = np.where(holding, lo, np.clip(widths / 2, lo, hi))
+    reference = path_reference(times, Q)
+    start = _sample(sim, data)
+    samples: list[Sample] = []
+    worst: list = [0.0, ""]
+    n = len(times)
+    duration = float(times[-1])
+    n_steps = int(np.ceil(duration / dt)) + int(round(SETTLE_S / dt))
+    next_wp = 0
+    for k in range(n_steps + 1):
+        t = k * dt
+        while next_wp < n and times[next_wp] <= t + 1e-12:
+            samples.append(_sample(sim, data))
+            next_wp += 1
+        if k == n_steps:
+            break
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        i = min(max(i, 0), n - 1)
+        q_ref, qd_ref = reference(t)
+        step(q_ref, qd_ref, float(targets[i]))
+        ncon = data.ncon
+        if ncon:
+            g1, g2 = data.contact.geom1[:ncon], data.contact.geom2[:ncon]
+            hit = (sim.robot_geom[g1] & sim.world_geom[g2]) | (
+                sim.robot_geom[g2] & sim.world_geom[g1]
+            )
+            if hit.any():
+                dist = np.where(hit, data.contact.dist[:ncon], np.inf)
+                c = int(np.argmin(dist))
+                if -dist[c] * 1000.0 > worst[0]:
+                    worst[0] = float(-dist[c] * 1000.0)
+                    worst[1] = _contact_names(sim, int(g1[c]), int(g2[c]))
+        if on_step is not None:
+            on_step(data, index, t + dt)
+    while len(samples) < n:  # waypoints at the very end
+        samples.append(_sample(sim, data))
+    return ActionRun(
+        index=index,
+        start=start,
+        waypoints=tuple(samples),
+        end=_sample(sim, data),
+        duration=duration,
+        robot_penetration_mm=worst[0],
+        robot_contact=worst[1],
+    )
+
+
+def _contact_names(sim: SimModel, g1: int, g2: int) -> str:
+    model = sim.model
+
+    def name(g: int) -> str:
+        body = model.body(int(model.geom_bodyid[g])).name
+        return "table" if body == "world" else body.removeprefix("obstacle/")
+
+    a, b = (g1, g2) if sim.robot_geom[g1] else (g2, g1)
+    return f"{name(a)} vs {name(b)}"

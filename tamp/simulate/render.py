@@ -6,6 +6,7 @@ chooses another backend). A machine without a working backend gets one clear err
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +70,7 @@ class Recorder:
             except Exception as exc:  # no OpenGL backend on this machine
                 raise InputError(
                     f"rendering is unavailable: MuJoCo found no working OpenGL backend "
-                    f"(MUJOCO_GL={__import__('os').environ.get('MUJOCO_GL')}): "
+                    f"(MUJOCO_GL={os.environ.get('MUJOCO_GL')}): "
                     f"{str(exc).splitlines()[0]}"
                 ) from None
         cam = mujoco.MjvCamera()

@@ -399,6 +399,21 @@ class PlanGripper(_Strict):
     flange_frame: Name | None = Field(None, description="URDF frame the gripper is mounted on")
     T_flange_tcp: Pose4 | None = Field(None, description="the TCP in the flange frame")
     parts: Annotated[list[PlanGripperPart], Field(min_length=1)]
+    max_width_speed: Positive | None = Field(
+        None,
+        description="fastest jaw width change, m/s (optional; for a gripper in the URDF the "
+        "jaw joints' velocity limit is used)",
+    )
+
+    @field_validator("jaw_axis")
+    @classmethod
+    def _unit(cls, v):
+        norm = float(np.linalg.norm(v))
+        if abs(norm - 1.0) > 1e-6:
+            raise PydanticCustomError(
+                "unit_vector", "expected a unit vector, got length {n}", {"n": f"{norm:.6g}"}
+            )
+        return v
 
     @model_validator(mode="after")
     def _mount(self):

@@ -380,8 +380,10 @@ def test_object_released_in_the_air_is_unstable(kin, robot):
     report = check(build_plan(kin, T_place=T_air, T_goal=None), robot)
     assert report.kinds() == {"unstable-release"}
     assert "30.0 mm above the table" in report.violations[0].detail
-    # the same place pose is fine when it is the declared goal (a fixture holds it there)
-    assert check(build_plan(kin, T_place=T_air, T_goal=T_air), robot).ok
+    # the same place pose is no better when it is the declared goal: goals are releases too
+    report = check(build_plan(kin, T_place=T_air, T_goal=T_air), robot)
+    assert report.kinds() == {"unstable-release"}
+    assert report.violations[0].segment == "keypose 5 (place)"
 
 
 def test_object_placed_into_the_table(kin, robot):
@@ -428,7 +430,9 @@ def test_ur5_model_matches_the_planners_kinematics():
 
     planner_robot = load_robot("ur5", tool=gripper_tool(get_gripper("robotiq85")))
     spec = {
-        "name": "ur5", "urdf": "", "tcp_frame": "tool_tcp", "base_pose": np.eye(4).tolist(),
+        "name": "ur5",
+        "urdf": "package://example-robot-data/robots/ur_description/urdf/ur5_joint_limited_robot.urdf",
+        "tcp_frame": "tool_tcp", "base_pose": np.eye(4).tolist(),
         "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                         "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
         "gripper": gripper_json(get_gripper("robotiq85"), planner_robot), "config": "ur5",
@@ -442,7 +446,7 @@ def test_ur5_model_matches_the_planners_kinematics():
     T = np.array(data.oMf[model.tcp_frame_id].homogeneous)
     np.testing.assert_allclose(T, planner_robot.fk(q), atol=1e-9)
     hand = {n for n, h in zip(model.geom_links, model.geom_hand, strict=True) if h}
-    assert hand == {"body", "knuckle"}  # the tool parts, not the wrist
+    assert hand == {"body", "knuckle", "finger_left", "finger_right"}  # every part, no wrist
 
 
 # --------------------------------------------------------------------------------------------
@@ -613,21 +617,17 @@ def test_objects_no_action_moves_stay_at_their_starts_without_reaching_goals(pla
     assert [(v.kind, v.detail.split(" ")[0]) for v in report.violations] == [("goal", "puzzle_l")]
 
 
-def test_mesh_files_are_resolved_relative_to_the_plan(plan, tmp_path, capsys):
-    from midlevel.objects import load_object
-
-    folder = tmp_path / "meshes"
-    folder.mkdir()
-    load_object("puzzle_l").mesh.export(folder / "l.stl")
+def test_the_geometry_in_the_file_is_replayed_not_the_mesh_reference(plan, robot, tmp_path, capsys):
     p = copy.deepcopy(plan)
-    p["objects"]["puzzle_l"]["mesh"] = "meshes/l.stl"
+    p["objects"]["puzzle_l"]["mesh"] = "missing/l.stl"  # a reference the validator never reads
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(p))
     assert main(["validate", str(path), "--resolution", "0.02"]) == 0, capsys.readouterr()
-    p["objects"]["puzzle_l"]["mesh"] = "missing/l.stl"
-    path.write_text(json.dumps(p))
-    assert main(["validate", str(path), "--resolution", "0.02"]) == 1
-    assert "objects.puzzle_l: object file not found" in capsys.readouterr().out
+    # the same plan with the object 10 % larger in the file: the jaw width no longer fits it
+    geometry = p["objects"]["puzzle_l"]["geometry"]
+    geometry["vertices"] = (np.array(geometry["vertices"]) * 1.1).tolist()
+    report = check(p, robot)
+    assert "grasp-width" in report.kinds() and "penetrate" in report.violations[0].detail
 
 
 def test_write_plan_stores_file_references_relative_to_the_plan(plan, tmp_path):

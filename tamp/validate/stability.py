@@ -1,0 +1,124 @@
+"""Static stability of a released object on what supports it.
+
+At every release the object, at its released pose, must rest on the table (``world.table_z``),
+the obstacles or the other objects (at their current poses) so that it stays there:
+
+* contacts: the object's vertices within :data:`~tamp.validate.tolerances.CONTACT_TOL` of a
+  supporting surface below them (the table plane, or an upward-facing triangle of an obstacle
+  or another object, met by the vertical line through the vertex), and the supports' vertices
+  within that tolerance of a downward-facing triangle of the object above them (an object that
+  spans a support's edge);
+* the object's centre of mass (uniform density, from its mesh), projected vertically, must lie
+  inside the convex hull of the contacts' projections by at least
+  :data:`~tamp.validate.tolerances.STABILITY_MARGIN` (2 mm).
+
+This is the quasi-static criterion for supports that are flat (or nearly so); contacts on
+walls (an object leaning sideways) are not counted as support, which errs on the safe side.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tamp.validate.geometry import convex_hull_2d, hull_margin, polygon_area, transform_points
+from tamp.validate.scene import ReplayScene
+from tamp.validate.tolerances import CONTACT_TOL, STABILITY_MARGIN
+
+__all__ = ["points_on_surfaces", "release_problem"]
+
+_MIN_AREA = 1e-8  # m², a support polygon smaller than 0.1 x 0.1 mm is an edge or a point
+_CHUNK = 2_000_000  # point x triangle pairs per batch
+
+
+def _segment_distance(px, py, ax, ay, bx, by):
+    """Planar distance of points ``(n, 1)`` to segments ``(1, m)``."""
+    ex, ey = bx - ax, by - ay
+    t = np.clip(((px - ax) * ex + (py - ay) * ey) / np.maximum(ex * ex + ey * ey, 1e-30), 0, 1)
+    return np.hypot(px - ax - t * ex, py - ay - t * ey)
+
+
+def points_on_surfaces(P: np.ndarray, tri: np.ndarray, facing: int, tol: float) -> np.ndarray:
+    """``(n,)`` bool: which points ``P`` ``(n, 3)`` lie within ``tol`` (m) of one of the
+    triangles ``tri`` ``(m, 3, 3)`` that face up (``facing=+1``) or down (``-1``): within
+    ``tol`` of the triangle seen from above, and within ``tol`` of its plane vertically."""
+    P = np.asarray(P, dtype=np.float64)
+    out = np.zeros(len(P), dtype=bool)
+    if len(P) == 0 or len(tri) == 0:
+        return out
+    a = tri[:, 0]
+    e1, e2 = tri[:, 1] - a, tri[:, 2] - a
+    nrm = np.cross(e1, e2)
+    keep = nrm[:, 2] * facing > 1e-9 * np.linalg.norm(nrm, axis=1)
+    lo, hi = tri.min(axis=1) - tol, tri.max(axis=1) + tol
+    keep &= np.all(lo <= P.max(axis=0), axis=1) & np.all(hi >= P.min(axis=0), axis=1)
+    if not keep.any():
+        return out
+    tri, a, e1, e2 = tri[keep], a[keep], e1[keep], e2[keep]
+    lo, hi = lo[keep], hi[keep]
+    den = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+    idx = np.flatnonzero(np.all(P >= lo.min(axis=0), axis=1) & np.all(P <= hi.max(axis=0), axis=1))
+    step = max(1, _CHUNK // len(a))
+    for s in range(0, len(idx), step):
+        rows = idx[s : s + step]
+        p = P[rows]
+        px, py = p[:, None, 0], p[:, None, 1]
+        dx, dy = px - a[None, :, 0], py - a[None, :, 1]
+        u = (dx * e2[None, :, 1] - e2[None, :, 0] * dy) / den
+        v = (e1[None, :, 0] * dy - dx * e1[None, :, 1]) / den
+        inside = (u >= 0.0) & (v >= 0.0) & (u + v <= 1.0)
+        edge = np.minimum.reduce(
+            [
+                _segment_distance(
+                    px, py, *tri[None, :, k, :2].transpose(2, 0, 1),
+                    *tri[None, :, (k + 1) % 3, :2].transpose(2, 0, 1),
+                )
+                for k in range(3)
+            ]
+        )  # fmt: skip
+        near = inside | (edge <= tol)
+        h = a[None, :, 2] + u * e1[None, :, 2] + v * e2[None, :, 2]  # the plane under the point
+        out[rows] = np.any(near & (np.abs(p[:, None, 2] - h) <= tol), axis=1)
+    return out
+
+
+def release_problem(scene: ReplayScene, name: str, T: np.ndarray) -> str:
+    """Why object ``name`` released at ``T`` (world, ``(4, 4)``) does not rest stably ('' when
+    it does); see the module docstring."""
+    o = scene.objects[name]
+    V = transform_points(T, o.vertices)
+    com = T[:3, :3] @ o.com + T[:3, 3]
+    pts: list[np.ndarray] = []
+    supports: list[str] = []
+    if scene.table_z is not None:
+        on = V[:, 2] <= scene.table_z + CONTACT_TOL
+        if on.any():
+            pts.append(V[on, :2])
+            supports.append("table")
+    tri_obj = V[o.faces]
+    for body, tri in scene.support_meshes(name):
+        mine = V[points_on_surfaces(V, tri, +1, CONTACT_TOL)]
+        W = np.unique(tri.reshape(-1, 3), axis=0)
+        theirs = W[points_on_surfaces(W, tri_obj, -1, CONTACT_TOL)]
+        if len(mine) or len(theirs):
+            pts += [mine[:, :2], theirs[:, :2]]
+            supports.append(body)
+    if not supports:
+        if scene.table_z is None:
+            return "released with nothing under it"
+        h = float(V[:, 2].min()) - scene.table_z
+        return (
+            f"released with its lowest point {1000 * h:.1f} mm above the table and nothing under it"
+        )
+    on = ", ".join(supports)
+    hull = convex_hull_2d(np.vstack(pts))
+    if len(hull) < 3 or polygon_area(hull) < _MIN_AREA:
+        return f"rests on an edge or a point of {on} (its contacts span no area)"
+    margin = hull_margin(hull, com[:2])
+    if margin >= STABILITY_MARGIN:
+        return ""
+    need = f"at least {1000 * STABILITY_MARGIN:.1f} mm inside"
+    if margin < 0.0:
+        where = f"{1000 * -margin:.1f} mm outside"
+    else:
+        where = f"only {1000 * margin:.1f} mm inside"
+    return f"centre of mass {where} its support polygon on {on} (must be {need})"

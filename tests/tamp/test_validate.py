@@ -648,3 +648,192 @@ def test_write_plan_stores_file_references_relative_to_the_plan(plan, tmp_path):
         InputError, match=r"actions\[0\].trajectorie: unknown key \(did you mean 'trajectory'\?\)"
     ):
         write_plan(tmp_path / "bad.json", bad)
+
+
+# --------------------------------------------------------------------------------------------
+# what is not executable: non-finite values, times, speeds, order, inconsistent structure
+# --------------------------------------------------------------------------------------------
+def timed(plan: dict, kin: Kinematics, fraction: float = 0.5) -> dict:
+    """A copy of ``plan`` whose times run every interval at ``fraction`` of the limits read
+    here from the URDF: joint velocity limits, and twice the finger joints' limit for the jaw
+    width (both fingers move)."""
+    p = copy.deepcopy(plan)
+    t = p["actions"][0]["trajectory"]
+    Q, W = np.array(t["q"]), np.array(t["gripper_width"])
+    v_arm = kin.model.velocityLimit[:7]
+    v_width = (
+        2.0
+        * kin.model.velocityLimit[
+            kin.model.joints[kin.model.getJointId("panda_finger_joint1")].idx_v
+        ]
+    )
+    dt = (
+        np.maximum(np.max(np.abs(np.diff(Q, axis=0)) / v_arm, axis=1), np.abs(np.diff(W)) / v_width)
+        / fraction
+    )
+    t["times"] = np.concatenate([[0.0], np.cumsum(np.maximum(dt, 1e-3))]).tolist()
+    return p
+
+
+def test_timed_plan_within_the_limits_is_accepted(plan, robot, kin):
+    report = check(timed(plan, kin), robot)
+    assert report.ok, report.summary()
+
+
+def test_times_that_do_not_increase(plan, robot, kin):
+    p = timed(plan, kin)
+    t = p["actions"][0]["trajectory"]
+    t["times"] = t["times"][::-1]  # in reverse
+    report = check(p, robot)
+    assert report.kinds() == {"times"}
+    assert len(report.violations) == 1
+    assert report.violations[0].detail.startswith("times do not increase: waypoint 0 at ")
+    t["times"] = timed(plan, kin)["actions"][0]["trajectory"]["times"]
+    t["times"][5] = t["times"][4]  # one repeated time stamp
+    report = check(p, robot)
+    assert [(v.kind, v.index) for v in report.violations] == [("times", 4)]
+
+
+def test_arm_joint_faster_than_its_urdf_limit(plan, robot, kin):
+    p = timed(plan, kin)
+    t = p["actions"][0]["trajectory"]
+    Q, T = np.array(t["q"]), np.array(t["times"])
+    i = 30  # an interval of the cartesian lowering; squeeze it to a quarter of its time
+    T[i + 1 :] -= 0.75 * (T[i + 1] - T[i])
+    t["times"] = T.tolist()
+    speed = np.abs(Q[i + 1] - Q[i]) / (T[i + 1] - T[i])
+    limit = kin.model.velocityLimit[:7]
+    fast = np.flatnonzero(speed > limit)  # computed here from the URDF
+    assert len(fast) >= 1
+    report = check(p, robot)
+    assert report.kinds() == {"arm-speed"}
+    assert {(v.index, v.detail) for v in report.violations} == {
+        (
+            i,
+            f"panda_joint{j + 1} moves at {speed[j]:.3f} rad/s between waypoints {i} and "
+            f"{i + 1}, above its URDF limit of {limit[j]:.3f} rad/s",
+        )
+        for j in fast
+    }
+
+
+def test_fingers_faster_than_the_urdf_jaw_limit(plan, robot, kin):
+    p = timed(plan, kin)
+    t = p["actions"][0]["trajectory"]
+    W, T = np.array(t["gripper_width"]), np.array(t["times"])
+    i = int(np.flatnonzero(np.diff(W))[0])  # the hand closes on the object
+    T[i + 1 :] -= 0.9 * (T[i + 1] - T[i])  # ten times faster: 2.5 x the 0.4 m/s limit
+    t["times"] = T.tolist()
+    report = check(p, robot)
+    assert report.kinds() == {"finger-speed"}
+    speed = abs(W[i + 1] - W[i]) / (T[i + 1] - T[i])
+    assert speed > 0.4
+    assert report.violations[0].detail.startswith(
+        f"the jaw width changes at {speed:.3f} m/s between waypoints {i} and {i + 1}"
+    )
+    assert "above the limit of 0.400 m/s (2 x panda_finger_joint1" in report.violations[0].detail
+
+
+def test_huge_width_in_the_json_text_is_rejected(plan, tmp_path, capsys):
+    text = json.dumps(plan).replace('"gripper_width": 0.02', '"gripper_width": 1e400', 1)
+    assert "1e400" in text
+    path = tmp_path / "plan.json"
+    path.write_text(text)
+    assert main(["validate", str(path)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "invalid: 1 violation(s), 0 states checked"
+    assert out[1].endswith("format | actions[0].keyposes[2].gripper_width: expected a finite number, got inf")  # fmt: skip
+
+
+def test_times_of_the_wrong_length(plan, robot):
+    p = copy.deepcopy(plan)
+    p["actions"][0]["trajectory"]["times"] = [0.0, 1.0, 2.0, 3.0, 4.0]
+    report = check(p, robot)
+    n = len(p["actions"][0]["trajectory"]["q"])
+    assert [v.kind for v in report.violations] == ["format"]
+    assert report.violations[0].detail == (
+        f"actions[0].trajectory: times: expected {n} values (one per waypoint), got 5"
+    )
+
+
+def _segments(plan: dict) -> list[dict]:
+    return plan["actions"][0]["trajectory"]["segments"]
+
+
+@pytest.mark.parametrize(
+    "edit, detail",
+    [
+        (
+            lambda p: _segments(p)[2].update(start=_segments(p)[2]["start"] + 1),
+            lambda p: (
+                f"actions[0].trajectory.segments[2]: starts at waypoint "
+                f"{_segments(p)[2]['start'] + 1}, but the previous segment ends at "
+                f"{_segments(p)[1]['end']}"
+            ),
+        ),
+        (
+            lambda p: _segments(p)[2].update({"from": 3, "to": 4}),
+            lambda p: (
+                f"actions[0].trajectory.segments[2]: joins key poses 3->4, but its "
+                f"waypoints {_segments(p)[2]['start']} and {_segments(p)[2]['end']} carry key "
+                "poses 2 and 3"
+            ),
+        ),
+        (
+            lambda p: _segments(p).pop(),
+            lambda p: (
+                f"actions[0].trajectory.segments: end at waypoint "
+                f"{_segments(p)[-2]['end']}, the trajectory at {_segments(p)[-1]['end']}"
+            ),
+        ),
+        (
+            lambda p: p["robot"]["gripper"].update(jaw_axis=[0.0, 2.0, 0.0]),
+            lambda p: "robot.gripper.jaw_axis: expected a unit vector, got length 2",
+        ),
+    ],
+)
+def test_inconsistent_structure_is_a_format_violation(plan, robot, edit, detail):
+    report = check(_corrupt(plan, edit), robot)
+    assert [v.kind for v in report.violations] == ["format"], report.summary()
+    assert report.violations[0].detail == detail(plan)
+
+
+def _renamed(plan: dict, name: str) -> dict:
+    p = copy.deepcopy(plan)
+    p["actions"][0]["name"] = name
+    return p
+
+
+def test_symbolic_plan_in_the_order_of_the_actions(plan, robot):
+    p = _renamed(plan, "(move puzzle_l)")
+    p["symbolic_plan"] = ["(satisfy puzzle_l puzzle_t c0 c1)", "(move puzzle_l)"]
+    assert check(p, robot).ok  # bookkeeping steps are not actions
+    p["symbolic_plan"] = ["(move puzzle_t)"]
+    report = check(p, robot)
+    assert report.kinds() == {"order"}
+    assert report.violations[0].detail == (
+        "geometric step 1 of symbolic_plan is (move puzzle_t) but action 0 of the plan is "
+        "(move puzzle_l)"
+    )
+    p["symbolic_plan"] = ["(move puzzle_l)", "(move puzzle_t)"]
+    assert check(p, robot).violations[0].detail == (
+        "symbolic_plan has 2 geometric step(s) but the plan has 1 action(s)"
+    )
+
+
+def test_symbolic_plan_in_another_order_than_the_trajectories(plan, robot):
+    """Two actions (the second puts puzzle_l back where it started) listed the other way
+    round in symbolic_plan."""
+    there = _renamed(build_plan(Kinematics()), "(move puzzle_l there)")
+    back = build_plan(Kinematics(), T_place=T_START)  # the same motion, ending at the start
+    p = copy.deepcopy(there)
+    a = copy.deepcopy(back["actions"][0])
+    a["name"] = "(move puzzle_l back)"
+    p["actions"].append(a)
+    p["symbolic_plan"] = ["(move puzzle_l back)", "(move puzzle_l there)"]
+    report = check(p, robot)
+    order = [v for v in report.violations if v.kind == "order"]
+    assert [v.detail for v in order] == [
+        "geometric step 1 of symbolic_plan is (move puzzle_l back) but action 0 of the plan is "
+        "(move puzzle_l there)"
+    ]

@@ -6,8 +6,9 @@ the obstacles or the other objects (at their current poses) so that it stays the
 * contacts: the object's vertices within :data:`~tamp.validate.tolerances.CONTACT_TOL` of a
   supporting surface below them (the table plane, or an upward-facing triangle of an obstacle
   or another object, met by the vertical line through the vertex), and the supports' vertices
-  within that tolerance of a downward-facing triangle of the object above them (an object that
-  spans a support's edge);
+  within that tolerance of a downward-facing triangle of the object above them, and the points
+  where, seen from above, an edge of the object's underside crosses an edge of a support's top
+  within that tolerance in height (an object that spans a support's edge);
 * the object's centre of mass (uniform density, from its mesh), projected vertically, must lie
   inside the convex hull of the contacts' projections by at least
   :data:`~tamp.validate.tolerances.STABILITY_MARGIN` (2 mm).
@@ -24,7 +25,7 @@ from tamp.validate.geometry import convex_hull_2d, hull_margin, polygon_area, tr
 from tamp.validate.scene import ReplayScene
 from tamp.validate.tolerances import CONTACT_TOL, STABILITY_MARGIN
 
-__all__ = ["points_on_surfaces", "release_problem"]
+__all__ = ["points_on_surfaces", "edge_crossings", "release_problem"]
 
 _MIN_AREA = 1e-8  # m², a support polygon smaller than 0.1 x 0.1 mm is an edge or a point
 _CHUNK = 2_000_000  # point x triangle pairs per batch
@@ -81,6 +82,45 @@ def points_on_surfaces(P: np.ndarray, tri: np.ndarray, facing: int, tol: float) 
     return out
 
 
+def _facing_edges(tri: np.ndarray, facing: int) -> np.ndarray:
+    """``(e, 2, 3)`` the edges of the triangles that face up (``+1``) or down (``-1``)."""
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    t = tri[nrm[:, 2] * facing > 1e-9 * np.linalg.norm(nrm, axis=1)]
+    return np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+
+
+def edge_crossings(support: np.ndarray, obj: np.ndarray, tol: float) -> np.ndarray:
+    """``(k, 2)`` where, seen from above, an edge of an upward-facing triangle of ``support``
+    ``(m, 3, 3)`` crosses an edge of a downward-facing triangle of ``obj`` ``(n, 3, 3)`` with
+    both edges within ``tol`` (m) of each other in height there (the corners of a contact
+    patch that are vertices of neither body)."""
+    A, B = _facing_edges(support, +1), _facing_edges(obj, -1)
+    if len(A) == 0 or len(B) == 0:
+        return np.zeros((0, 2))
+    lo, hi = B.min(axis=(0, 1)) - tol, B.max(axis=(0, 1)) + tol
+    A = A[np.all(A.max(axis=1) >= lo, axis=1) & np.all(A.min(axis=1) <= hi, axis=1)]
+    if len(A) == 0:
+        return np.zeros((0, 2))
+    out = []
+    step = max(1, _CHUNK // len(B))
+    for s in range(0, len(A), step):
+        a = A[s : s + step]
+        p, r = a[:, None, 0], (a[:, 1] - a[:, 0])[:, None]  # (na, 1, 3)
+        q, d = B[None, :, 0], (B[:, 1] - B[:, 0])[None]  # (1, nb, 3)
+        den = r[..., 0] * d[..., 1] - r[..., 1] * d[..., 0]
+        w = q - p
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / den
+            u = (w[..., 0] * r[..., 1] - w[..., 1] * r[..., 0]) / den
+        ok = (np.abs(den) > 1e-15) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        za = p[..., 2] + t * r[..., 2]
+        zb = q[..., 2] + u * d[..., 2]
+        ok &= np.abs(za - zb) <= tol
+        ia, ib = np.nonzero(ok)
+        out.append(p[ia, 0, :2] + t[ia, ib, None] * r[ia, 0, :2])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
 def release_problem(scene: ReplayScene, name: str, T: np.ndarray) -> str:
     """Why object ``name`` released at ``T`` (world, ``(4, 4)``) does not rest stably ('' when
     it does); see the module docstring."""
@@ -99,8 +139,9 @@ def release_problem(scene: ReplayScene, name: str, T: np.ndarray) -> str:
         mine = V[points_on_surfaces(V, tri, +1, CONTACT_TOL)]
         W = np.unique(tri.reshape(-1, 3), axis=0)
         theirs = W[points_on_surfaces(W, tri_obj, -1, CONTACT_TOL)]
-        if len(mine) or len(theirs):
-            pts += [mine[:, :2], theirs[:, :2]]
+        cross = edge_crossings(tri, tri_obj, CONTACT_TOL)
+        if len(mine) or len(theirs) or len(cross):
+            pts += [mine[:, :2], theirs[:, :2], cross]
             supports.append(body)
     if not supports:
         if scene.table_z is None:

@@ -837,3 +837,186 @@ def test_symbolic_plan_in_another_order_than_the_trajectories(plan, robot):
         "geometric step 1 of symbolic_plan is (move puzzle_l back) but action 0 of the plan is "
         "(move puzzle_l there)"
     ]
+
+
+# --------------------------------------------------------------------------------------------
+# a gripper mounted on the flange: every part as the file describes it
+# --------------------------------------------------------------------------------------------
+UR5_URDF = "package://example-robot-data/robots/ur_description/urdf/ur5_joint_limited_robot.urdf"
+UR5_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+              "wrist_2_joint", "wrist_3_joint"]  # fmt: skip
+UR5_HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+
+
+def _robotiq_block() -> dict:
+    """The plan's description of the catalogue Robotiq-85 mounted on the UR5's tool0."""
+    from types import SimpleNamespace
+
+    from midlevel.gripper import get_gripper
+    from tamp.plan_io import gripper_json
+
+    g = get_gripper("robotiq85")
+    tool = SimpleNamespace(flange_frame="tool0", T_flange_tcp=np.asarray(g.T_mount_tcp))
+    return gripper_json(g, SimpleNamespace(tool=tool))
+
+
+def _ur5_tcp_plan(tcp_heights: tuple[float, float]) -> tuple[dict, np.ndarray]:
+    """A one-action UR5 plan: the hand, pointing down with its jaws 50 mm open, descends to
+    the TCP heights given (m) above x = 0.45, y = 0.1; and the test's own FK of tool0 (4, 4)
+    at the end."""
+    from tamp.formats import resolve_reference
+
+    gripper = _robotiq_block()
+    model = pin.buildModelFromUrdf(str(resolve_reference(UR5_URDF, None)))
+    data = model.createData()
+    tool0 = model.getFrameId("tool0")
+    T_flange_tcp = np.array(gripper["T_flange_tcp"])
+    down = np.diag([1.0, -1.0, -1.0])
+
+    def ik(p, q):
+        T = make_transform(down, p) @ np.linalg.inv(T_flange_tcp)  # the tool0 target
+        target = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+        for _ in range(500):
+            pin.forwardKinematics(model, data, q)
+            e = pin.log6(pin.updateFramePlacement(model, data, tool0).actInv(target)).vector
+            if np.linalg.norm(e) < 1e-11:
+                break
+            J = pin.computeFrameJacobian(model, data, q, tool0, pin.LOCAL)
+            q = q + J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), e)
+        assert np.linalg.norm(e) < 1e-9
+        return q
+
+    qs = []
+    q = UR5_HOME.copy()
+    for h in tcp_heights:
+        q = ik([0.45, 0.1, h], q)
+        qs.append(q)
+    tcps = []
+    for q in qs:
+        pin.framesForwardKinematics(model, data, q)
+        tcps.append(np.array(data.oMf[tool0].homogeneous) @ T_flange_tcp)
+    T_obj = make_transform(None, [0.0, -0.5, 0.0])
+    keyposes = [
+        {"kind": "home", "q": q.tolist(), "gripper_width": 0.05, "object_pose": T_obj.tolist(),
+         "tcp_pose": T.tolist(), "holding": False}
+        for q, T in zip(qs, tcps, strict=True)
+    ]  # fmt: skip
+    plan = {
+        "format": PLAN_FORMAT,
+        "robot": {"name": "ur5", "urdf": UR5_URDF, "tcp_frame": "tool_tcp",
+                  "base_pose": np.eye(4).tolist(), "joint_names": UR5_JOINTS,
+                  "gripper": gripper, "config": None},
+        "world": {"table_z": 0.0, "friction": 0.3, "obstacles": []},
+        "objects": {"puzzle_l": {"mesh": "puzzle_l", "start_pose": T_obj.tolist(),
+                                 "geometry": _geometry("puzzle_l")}},
+        "actions": [{
+            "name": "descend", "object": "puzzle_l", "regrasps": 0, "grasps": [],
+            "keyposes": keyposes,
+            "trajectory": {"q": [q.tolist() for q in qs], "gripper_width": [0.05, 0.05],
+                           "holding": [False, False], "transfer": [-1, -1], "keypose": [0, 1],
+                           "times": None,
+                           "segments": [{"from": 0, "to": 1, "kind": "free", "start": 0,
+                                         "end": 1}]},
+        }],
+    }  # fmt: skip
+    return plan, tcps[-1]
+
+
+def test_gripper_parts_of_the_file_are_replayed_not_the_catalogues():
+    """The file's finger_left is 10 mm longer than the catalogue's: the hand that stops with
+    the catalogue fingertips 5 mm above the table drives the file's finger 5 mm into it."""
+    plan, T_tcp = _ur5_tcp_plan((0.08, 0.015))
+    # the catalogue fingers' lowest point, computed here from the parts at 50 mm
+    parts = plan["robot"]["gripper"]["parts"]
+    lowest = {}
+    for part in parts:
+        T = np.array(part["T_tcp_part_closed"])
+        T[1, 3] += part["finger_sign"] * 0.05 / 2
+        V = np.array(part["geometry"]["vertices"]) @ (T_tcp @ T)[:3, :3].T + (T_tcp @ T)[:3, 3]
+        lowest[part["name"]] = V[:, 2].min()
+    assert min(lowest, key=lowest.get) in ("finger_left", "finger_right")
+    np.testing.assert_allclose(lowest["finger_left"], 0.005, atol=1e-6)
+    report = validate_plan(plan)
+    assert report.ok, report.summary()
+
+    longer = copy.deepcopy(plan)
+    finger = next(p for p in longer["robot"]["gripper"]["parts"] if p["name"] == "finger_left")
+    V = np.array(finger["geometry"]["vertices"])
+    V[V[:, 2] > 0, 2] += 0.010  # the tip end (+z of the part, the approach direction)
+    finger["geometry"]["vertices"] = V.tolist()
+    report = validate_plan(longer)
+    assert report.kinds() == {"collision"}, report.summary()
+    assert [v.detail.split(" (")[0] for v in report.violations] == ["finger_left vs table"]
+
+
+# --------------------------------------------------------------------------------------------
+# every release statically stable, goals included
+# --------------------------------------------------------------------------------------------
+def _resting(R: np.ndarray, xy, z0: float = 0.0) -> np.ndarray:
+    """puzzle_l turned by ``R`` with its lowest point at height ``z0`` (m) above ``xy``."""
+    V = np.array(_geometry("puzzle_l")["vertices"])
+    return make_transform(R, [xy[0], xy[1], z0 - float((V @ R.T)[:, 2].min())])
+
+
+def test_release_on_an_edge_is_unstable(kin, robot):
+    tilt = rotation_about_axis([1, 0, 0], math.radians(-30.0))  # across the jaw axis
+    T_edge = _resting(tilt @ T_GOAL[:3, :3], (0.45, 0.2))
+    V = np.array(_geometry("puzzle_l")["vertices"]) @ T_edge[:3, :3].T + T_edge[:3, 3]
+    low = V[V[:, 2] < 5e-4, :2]
+    assert len(low) >= 2  # the contacts lie on one line:
+    assert np.linalg.svd(low - low.mean(axis=0), compute_uv=False)[-1] < 1e-9
+    report = check(build_plan(kin, T_place=T_edge, T_goal=T_edge), robot)
+    assert report.kinds() == {"unstable-release"}, report.summary()
+    assert report.violations[0].detail == (
+        "puzzle_l: rests on an edge or a point of table (its contacts span no area)"
+    )
+
+
+def _plinth(T_world: np.ndarray, extents=(0.1, 0.1, 0.03)) -> dict:
+    """A box object (no action moves it) at ``T_world`` (its centre)."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=extents)
+    return {
+        "mesh": "plinth",
+        "start_pose": T_world.tolist(),
+        "geometry": {"vertices": box.vertices.tolist(), "faces": box.faces.tolist()},
+    }
+
+
+def _com_x_of_puzzle_l() -> float:
+    """The x of puzzle_l's centre of mass (trimesh's, uniform density), object frame, m."""
+    import trimesh
+
+    g = _geometry("puzzle_l")
+    mesh = trimesh.Trimesh(np.array(g["vertices"]), np.array(g["faces"]), process=False)
+    return float(mesh.center_mass[0])
+
+
+@pytest.mark.parametrize(
+    "edge, problem",
+    [
+        (None, ""),  # the plinth under the whole object
+        (-0.003, ""),  # its edge 3 mm from the centre of mass, on the near side
+        (-0.001, "only 1.0 mm inside"),
+        (0.005, "5.0 mm outside"),
+    ],
+)
+def test_release_on_another_object(kin, robot, edge, problem):
+    """puzzle_l put on a 100 mm wide, 30 mm high plinth (an object no action moves) whose
+    edge runs under the object at ``edge`` (m, object x) from the centre of mass: the support
+    polygon is the part of the object's underside over the plinth, bounded by that edge."""
+    T_top = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
+    p = build_plan(kin, T_place=T_top, T_goal=T_top)
+    centre = 0.0 if edge is None else _com_x_of_puzzle_l() + edge + 0.05
+    p["objects"]["plinth"] = _plinth(T_top @ make_transform(None, [centre, 0.0, -0.015]))
+    report = check(p, robot)
+    if not problem:
+        assert report.ok, report.summary()
+        return
+    assert report.kinds() == {"unstable-release"}, report.summary()
+    assert report.violations[0].segment == "keypose 5 (place)"
+    assert report.violations[0].detail == (
+        f"puzzle_l: centre of mass {problem} its support polygon on plinth (must be at least "
+        "2.0 mm inside)"
+    )

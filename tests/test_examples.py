@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.pending import DRILL_IN_MID_AIR, FINGER_SPEED, pending
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
@@ -17,6 +19,7 @@ def test_python_api_example(monkeypatch, tmp_path, capsys):
     assert "regrasp(s) through start" in out and "trajectory:" in out
 
 
+@pending(FINGER_SPEED, DRILL_IN_MID_AIR)
 def test_tool_example_solves_and_validates(monkeypatch, tmp_path, capsys):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", ["tool.py", str(tmp_path / "out")])

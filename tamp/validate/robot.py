@@ -266,7 +266,8 @@ class ReplayRobot:
             jaw_v = np.array([model.joints[j].idx_v for j in jaw], dtype=np.int64)
             v = float(np.min(model.velocityLimit[jaw_v]))
             names = ", ".join(model.names[j] for j in jaw)
-            self.width_speed_limit, self.width_speed_source = 2.0 * v, f"2 x {names} limit"
+            self.width_speed_limit = 2.0 * v
+            self.width_speed_source = f"2 x the URDF limit of {names}"
         else:
             self.width_limits = (g.min_width, g.max_width)
             if g.max_width_speed is not None:

@@ -731,7 +731,10 @@ def test_fingers_faster_than_the_urdf_jaw_limit(plan, robot, kin):
     assert report.violations[0].detail.startswith(
         f"the jaw width changes at {speed:.3f} m/s between waypoints {i} and {i + 1}"
     )
-    assert "above the limit of 0.400 m/s (2 x panda_finger_joint1" in report.violations[0].detail
+    assert (
+        "above the limit of 0.400 m/s (2 x the URDF limit of panda_finger_joint1"
+        in report.violations[0].detail
+    )
 
 
 def test_huge_width_in_the_json_text_is_rejected(plan, tmp_path, capsys):

@@ -22,9 +22,12 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "validate",
         help="check a plan file by replaying it (collisions, limits, grasps, goals)",
-        description="Replay a plan JSON densely with an independent robot and world model and "
-        "list every violation: joint limits, self and world collisions, held-object "
-        "collisions, teleporting objects, grasp widths, unstable releases, missed goals.",
+        description="Replay a plan JSON densely with a robot, gripper and world rebuilt from "
+        "the file alone and list every violation: times that do not increase, joint limits, "
+        "arm and finger speeds above the URDF limits, self and world collisions (every gripper "
+        "part), held-object collisions, teleporting objects, grasp widths, releases (goals "
+        "included) that are not statically stable, missed goals, a symbolic order that "
+        "differs from the actions'.",
     )
     parser.add_argument("plan", metavar="PLAN.json", help="plan file written by reorient / solve")
     parser.add_argument(

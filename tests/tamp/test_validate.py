@@ -1023,3 +1023,43 @@ def test_release_on_another_object(kin, robot, edge, problem):
         f"puzzle_l: centre of mass {problem} its support polygon on plinth (must be at least "
         "2.0 mm inside)"
     )
+
+
+@pytest.mark.parametrize("stated", [None, 0.2])
+def test_finger_speed_of_a_gripper_not_in_the_urdf(stated):
+    """Opening from 50 to 80 mm in 0.2 s is 0.15 m/s of width: above the default limit
+    (0.1 m/s), within a limit of 0.2 m/s that the file states."""
+    from tamp.validate import DEFAULT_WIDTH_SPEED
+
+    plan, _ = _ur5_tcp_plan((0.08, 0.06))
+    a = plan["actions"][0]
+    a["trajectory"].update(gripper_width=[0.05, 0.08], times=[0.0, 0.2])
+    a["keyposes"][1]["gripper_width"] = 0.08
+    if stated is not None:
+        plan["robot"]["gripper"]["max_width_speed"] = stated
+    report = validate_plan(plan)
+    if stated is not None:
+        assert report.ok, report.summary()
+        return
+    assert DEFAULT_WIDTH_SPEED == 0.1
+    assert report.kinds() == {"finger-speed"}, report.summary()
+    assert report.violations[0].detail == (
+        "the jaw width changes at 0.150 m/s between waypoints 0 and 1 (50.0 -> 80.0 mm in "
+        "200.0 ms), above the limit of 0.100 m/s (the default for a gripper not in the URDF)"
+    )
+
+
+@pytest.mark.parametrize("name", ["puzzle_l", "puzzle_t", "puzzle_z", "drill", "interlock_middle"])
+def test_centre_of_mass_matches_trimesh(name):
+    import trimesh
+
+    from tamp.validate.geometry import center_of_mass
+
+    g = _geometry(name)
+    V, F = np.array(g["vertices"]), np.array(g["faces"])
+    mesh = trimesh.Trimesh(V, F, process=False)
+    com, volume = center_of_mass(V, F)
+    np.testing.assert_allclose(com, mesh.center_mass, atol=1e-9)
+    np.testing.assert_allclose(volume, mesh.volume, rtol=1e-9)
+    com_flipped, _ = center_of_mass(V, F[:, ::-1])  # inward winding: the same solid
+    np.testing.assert_allclose(com_flipped, com, atol=1e-12)

@@ -9,6 +9,7 @@ typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schem
       "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "config",
                 "gripper": {"name", "in_urdf", "min_width", "max_width", "jaw_axis",
                             "finger_length", "pad_width", "flange_frame", "T_flange_tcp",
+                            "max_width_speed" (optional, m/s of jaw width),
                             "parts": [{"name", "finger_sign", "T_tcp_part_closed",
                                        "geometry"}]}},
       "world": {"table_z": 0.0, "friction": mu,

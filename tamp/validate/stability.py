@@ -109,10 +109,11 @@ def edge_crossings(support: np.ndarray, obj: np.ndarray, tol: float) -> np.ndarr
         q, d = B[None, :, 0], (B[:, 1] - B[:, 0])[None]  # (1, nb, 3)
         den = r[..., 0] * d[..., 1] - r[..., 1] * d[..., 0]
         w = q - p
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / den
-            u = (w[..., 0] * r[..., 1] - w[..., 1] * r[..., 0]) / den
-        ok = (np.abs(den) > 1e-15) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+        par = np.abs(den) <= 1e-15  # parallel edges: no single crossing
+        den = np.where(par, 1.0, den)
+        t = (w[..., 0] * d[..., 1] - w[..., 1] * d[..., 0]) / den
+        u = (w[..., 0] * r[..., 1] - w[..., 1] * r[..., 0]) / den
+        ok = ~par & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
         za = p[..., 2] + t * r[..., 2]
         zb = q[..., 2] + u * d[..., 2]
         ok &= np.abs(za - zb) <= tol

@@ -1063,3 +1063,26 @@ def test_centre_of_mass_matches_trimesh(name):
     np.testing.assert_allclose(volume, mesh.volume, rtol=1e-9)
     com_flipped, _ = center_of_mass(V, F[:, ::-1])  # inward winding: the same solid
     np.testing.assert_allclose(com_flipped, com, atol=1e-12)
+
+
+@pytest.mark.parametrize(("offset", "problem"), [(0.0, ""), (0.004, "only 1.0 mm inside")])
+def test_release_on_a_pillar_under_the_object(kin, robot, offset, problem):
+    """puzzle_l put on a 10 x 10 mm pillar that touches its underside away from every vertex of
+    the object: the pillar's top corners are the contacts. Centred under the centre of mass
+    (trimesh's) the margin is 5 mm; moved 4 mm along x it is 1 mm."""
+    import trimesh
+
+    g = _geometry("puzzle_l")
+    com = trimesh.Trimesh(np.array(g["vertices"]), np.array(g["faces"]), process=False).center_mass
+    T_top = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
+    p = build_plan(kin, T_place=T_top, T_goal=T_top)
+    at = make_transform(None, [com[0] + offset, com[1], -0.015])
+    p["objects"]["pillar"] = _plinth(T_top @ at, extents=(0.01, 0.01, 0.03))
+    report = check(p, robot)
+    if not problem:
+        assert report.ok, report.summary()
+        return
+    assert [v.detail for v in report.violations] == [
+        f"puzzle_l: centre of mass {problem} its support polygon on pillar (must be at least "
+        "2.0 mm inside)"
+    ]

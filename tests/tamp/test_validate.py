@@ -380,8 +380,10 @@ def test_object_released_in_the_air_is_unstable(kin, robot):
     report = check(build_plan(kin, T_place=T_air, T_goal=None), robot)
     assert report.kinds() == {"unstable-release"}
     assert "30.0 mm above the table" in report.violations[0].detail
-    # the same place pose is fine when it is the declared goal (a fixture holds it there)
-    assert check(build_plan(kin, T_place=T_air, T_goal=T_air), robot).ok
+    # the same place pose is no better when it is the declared goal: goals are releases too
+    report = check(build_plan(kin, T_place=T_air, T_goal=T_air), robot)
+    assert report.kinds() == {"unstable-release"}
+    assert report.violations[0].segment == "keypose 5 (place)"
 
 
 def test_object_placed_into_the_table(kin, robot):
@@ -428,7 +430,9 @@ def test_ur5_model_matches_the_planners_kinematics():
 
     planner_robot = load_robot("ur5", tool=gripper_tool(get_gripper("robotiq85")))
     spec = {
-        "name": "ur5", "urdf": "", "tcp_frame": "tool_tcp", "base_pose": np.eye(4).tolist(),
+        "name": "ur5",
+        "urdf": "package://example-robot-data/robots/ur_description/urdf/ur5_joint_limited_robot.urdf",
+        "tcp_frame": "tool_tcp", "base_pose": np.eye(4).tolist(),
         "joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                         "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"],
         "gripper": gripper_json(get_gripper("robotiq85"), planner_robot), "config": "ur5",
@@ -442,7 +446,7 @@ def test_ur5_model_matches_the_planners_kinematics():
     T = np.array(data.oMf[model.tcp_frame_id].homogeneous)
     np.testing.assert_allclose(T, planner_robot.fk(q), atol=1e-9)
     hand = {n for n, h in zip(model.geom_links, model.geom_hand, strict=True) if h}
-    assert hand == {"body", "knuckle"}  # the tool parts, not the wrist
+    assert hand == {"body", "knuckle", "finger_left", "finger_right"}  # every part, no wrist
 
 
 # --------------------------------------------------------------------------------------------
@@ -613,21 +617,17 @@ def test_objects_no_action_moves_stay_at_their_starts_without_reaching_goals(pla
     assert [(v.kind, v.detail.split(" ")[0]) for v in report.violations] == [("goal", "puzzle_l")]
 
 
-def test_mesh_files_are_resolved_relative_to_the_plan(plan, tmp_path, capsys):
-    from midlevel.objects import load_object
-
-    folder = tmp_path / "meshes"
-    folder.mkdir()
-    load_object("puzzle_l").mesh.export(folder / "l.stl")
+def test_the_geometry_in_the_file_is_replayed_not_the_mesh_reference(plan, robot, tmp_path, capsys):
     p = copy.deepcopy(plan)
-    p["objects"]["puzzle_l"]["mesh"] = "meshes/l.stl"
+    p["objects"]["puzzle_l"]["mesh"] = "missing/l.stl"  # a reference the validator never reads
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(p))
     assert main(["validate", str(path), "--resolution", "0.02"]) == 0, capsys.readouterr()
-    p["objects"]["puzzle_l"]["mesh"] = "missing/l.stl"
-    path.write_text(json.dumps(p))
-    assert main(["validate", str(path), "--resolution", "0.02"]) == 1
-    assert "objects.puzzle_l: object file not found" in capsys.readouterr().out
+    # the same plan with the object 10 % larger in the file: the jaw width no longer fits it
+    geometry = p["objects"]["puzzle_l"]["geometry"]
+    geometry["vertices"] = (np.array(geometry["vertices"]) * 1.1).tolist()
+    report = check(p, robot)
+    assert "grasp-width" in report.kinds() and "penetrate" in report.violations[0].detail
 
 
 def test_write_plan_stores_file_references_relative_to_the_plan(plan, tmp_path):
@@ -648,3 +648,441 @@ def test_write_plan_stores_file_references_relative_to_the_plan(plan, tmp_path):
         InputError, match=r"actions\[0\].trajectorie: unknown key \(did you mean 'trajectory'\?\)"
     ):
         write_plan(tmp_path / "bad.json", bad)
+
+
+# --------------------------------------------------------------------------------------------
+# what is not executable: non-finite values, times, speeds, order, inconsistent structure
+# --------------------------------------------------------------------------------------------
+def timed(plan: dict, kin: Kinematics, fraction: float = 0.5) -> dict:
+    """A copy of ``plan`` whose times run every interval at ``fraction`` of the limits read
+    here from the URDF: joint velocity limits, and twice the finger joints' limit for the jaw
+    width (both fingers move)."""
+    p = copy.deepcopy(plan)
+    t = p["actions"][0]["trajectory"]
+    Q, W = np.array(t["q"]), np.array(t["gripper_width"])
+    v_arm = kin.model.velocityLimit[:7]
+    v_width = (
+        2.0
+        * kin.model.velocityLimit[
+            kin.model.joints[kin.model.getJointId("panda_finger_joint1")].idx_v
+        ]
+    )
+    dt = (
+        np.maximum(np.max(np.abs(np.diff(Q, axis=0)) / v_arm, axis=1), np.abs(np.diff(W)) / v_width)
+        / fraction
+    )
+    t["times"] = np.concatenate([[0.0], np.cumsum(np.maximum(dt, 1e-3))]).tolist()
+    return p
+
+
+def test_timed_plan_within_the_limits_is_accepted(plan, robot, kin):
+    report = check(timed(plan, kin), robot)
+    assert report.ok, report.summary()
+
+
+def test_times_that_do_not_increase(plan, robot, kin):
+    p = timed(plan, kin)
+    t = p["actions"][0]["trajectory"]
+    t["times"] = t["times"][::-1]  # in reverse
+    report = check(p, robot)
+    assert report.kinds() == {"times"}
+    assert len(report.violations) == 1
+    assert report.violations[0].detail.startswith("times do not increase: waypoint 0 at ")
+    t["times"] = timed(plan, kin)["actions"][0]["trajectory"]["times"]
+    t["times"][5] = t["times"][4]  # one repeated time stamp
+    report = check(p, robot)
+    assert [(v.kind, v.index) for v in report.violations] == [("times", 4)]
+
+
+def test_arm_joint_faster_than_its_urdf_limit(plan, robot, kin):
+    p = timed(plan, kin)
+    t = p["actions"][0]["trajectory"]
+    Q, T = np.array(t["q"]), np.array(t["times"])
+    i = 30  # an interval of the cartesian lowering; squeeze it to a quarter of its time
+    T[i + 1 :] -= 0.75 * (T[i + 1] - T[i])
+    t["times"] = T.tolist()
+    speed = np.abs(Q[i + 1] - Q[i]) / (T[i + 1] - T[i])
+    limit = kin.model.velocityLimit[:7]
+    fast = np.flatnonzero(speed > limit)  # computed here from the URDF
+    assert len(fast) >= 1
+    report = check(p, robot)
+    assert report.kinds() == {"arm-speed"}
+    assert {(v.index, v.detail) for v in report.violations} == {
+        (
+            i,
+            f"panda_joint{j + 1} moves at {speed[j]:.3f} rad/s between waypoints {i} and "
+            f"{i + 1}, above its URDF limit of {limit[j]:.3f} rad/s",
+        )
+        for j in fast
+    }
+
+
+def test_fingers_faster_than_the_urdf_jaw_limit(plan, robot, kin):
+    p = timed(plan, kin)
+    t = p["actions"][0]["trajectory"]
+    W, T = np.array(t["gripper_width"]), np.array(t["times"])
+    i = int(np.flatnonzero(np.diff(W))[0])  # the hand closes on the object
+    T[i + 1 :] -= 0.9 * (T[i + 1] - T[i])  # ten times faster: 2.5 x the 0.4 m/s limit
+    t["times"] = T.tolist()
+    report = check(p, robot)
+    assert report.kinds() == {"finger-speed"}
+    speed = abs(W[i + 1] - W[i]) / (T[i + 1] - T[i])
+    assert speed > 0.4
+    assert report.violations[0].detail.startswith(
+        f"the jaw width changes at {speed:.3f} m/s between waypoints {i} and {i + 1}"
+    )
+    assert (
+        "above the limit of 0.400 m/s (2 x the URDF limit of panda_finger_joint1"
+        in report.violations[0].detail
+    )
+
+
+def test_huge_width_in_the_json_text_is_rejected(plan, tmp_path, capsys):
+    text = json.dumps(plan).replace('"gripper_width": 0.02', '"gripper_width": 1e400', 1)
+    assert "1e400" in text
+    path = tmp_path / "plan.json"
+    path.write_text(text)
+    assert main(["validate", str(path)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "invalid: 1 violation(s), 0 states checked"
+    assert out[1].endswith("format | actions[0].keyposes[2].gripper_width: expected a finite number, got inf")  # fmt: skip
+
+
+def test_times_of_the_wrong_length(plan, robot):
+    p = copy.deepcopy(plan)
+    p["actions"][0]["trajectory"]["times"] = [0.0, 1.0, 2.0, 3.0, 4.0]
+    report = check(p, robot)
+    n = len(p["actions"][0]["trajectory"]["q"])
+    assert [v.kind for v in report.violations] == ["format"]
+    assert report.violations[0].detail == (
+        f"actions[0].trajectory: times: expected {n} values (one per waypoint), got 5"
+    )
+
+
+def _segments(plan: dict) -> list[dict]:
+    return plan["actions"][0]["trajectory"]["segments"]
+
+
+@pytest.mark.parametrize(
+    "edit, detail",
+    [
+        (
+            lambda p: _segments(p)[2].update(start=_segments(p)[2]["start"] + 1),
+            lambda p: (
+                f"actions[0].trajectory.segments[2]: starts at waypoint "
+                f"{_segments(p)[2]['start'] + 1}, but the previous segment ends at "
+                f"{_segments(p)[1]['end']}"
+            ),
+        ),
+        (
+            lambda p: _segments(p)[2].update({"from": 3, "to": 4}),
+            lambda p: (
+                f"actions[0].trajectory.segments[2]: joins key poses 3->4, but its "
+                f"waypoints {_segments(p)[2]['start']} and {_segments(p)[2]['end']} carry key "
+                "poses 2 and 3"
+            ),
+        ),
+        (
+            lambda p: _segments(p).pop(),
+            lambda p: (
+                f"actions[0].trajectory.segments: end at waypoint "
+                f"{_segments(p)[-2]['end']}, the trajectory at {_segments(p)[-1]['end']}"
+            ),
+        ),
+        (
+            lambda p: p["robot"]["gripper"].update(jaw_axis=[0.0, 2.0, 0.0]),
+            lambda p: "robot.gripper.jaw_axis: expected a unit vector, got length 2",
+        ),
+    ],
+)
+def test_inconsistent_structure_is_a_format_violation(plan, robot, edit, detail):
+    report = check(_corrupt(plan, edit), robot)
+    assert [v.kind for v in report.violations] == ["format"], report.summary()
+    assert report.violations[0].detail == detail(plan)
+
+
+def _renamed(plan: dict, name: str) -> dict:
+    p = copy.deepcopy(plan)
+    p["actions"][0]["name"] = name
+    return p
+
+
+def test_symbolic_plan_in_the_order_of_the_actions(plan, robot):
+    p = _renamed(plan, "(move puzzle_l)")
+    p["symbolic_plan"] = ["(satisfy puzzle_l puzzle_t c0 c1)", "(move puzzle_l)"]
+    assert check(p, robot).ok  # bookkeeping steps are not actions
+    p["symbolic_plan"] = ["(move puzzle_t)"]
+    report = check(p, robot)
+    assert report.kinds() == {"order"}
+    assert report.violations[0].detail == (
+        "geometric step 1 of symbolic_plan is (move puzzle_t) but action 0 of the plan is "
+        "(move puzzle_l)"
+    )
+    p["symbolic_plan"] = ["(move puzzle_l)", "(move puzzle_t)"]
+    assert check(p, robot).violations[0].detail == (
+        "symbolic_plan has 2 geometric step(s) but the plan has 1 action(s)"
+    )
+
+
+def test_symbolic_plan_in_another_order_than_the_trajectories(plan, robot):
+    """Two actions (the second puts puzzle_l back where it started) listed the other way
+    round in symbolic_plan."""
+    there = _renamed(build_plan(Kinematics()), "(move puzzle_l there)")
+    back = build_plan(Kinematics(), T_place=T_START)  # the same motion, ending at the start
+    p = copy.deepcopy(there)
+    a = copy.deepcopy(back["actions"][0])
+    a["name"] = "(move puzzle_l back)"
+    p["actions"].append(a)
+    p["symbolic_plan"] = ["(move puzzle_l back)", "(move puzzle_l there)"]
+    report = check(p, robot)
+    order = [v for v in report.violations if v.kind == "order"]
+    assert [v.detail for v in order] == [
+        "geometric step 1 of symbolic_plan is (move puzzle_l back) but action 0 of the plan is "
+        "(move puzzle_l there)"
+    ]
+
+
+# --------------------------------------------------------------------------------------------
+# a gripper mounted on the flange: every part as the file describes it
+# --------------------------------------------------------------------------------------------
+UR5_URDF = "package://example-robot-data/robots/ur_description/urdf/ur5_joint_limited_robot.urdf"
+UR5_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+              "wrist_2_joint", "wrist_3_joint"]  # fmt: skip
+UR5_HOME = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+
+
+def _robotiq_block() -> dict:
+    """The plan's description of the catalogue Robotiq-85 mounted on the UR5's tool0."""
+    from types import SimpleNamespace
+
+    from midlevel.gripper import get_gripper
+    from tamp.plan_io import gripper_json
+
+    g = get_gripper("robotiq85")
+    tool = SimpleNamespace(flange_frame="tool0", T_flange_tcp=np.asarray(g.T_mount_tcp))
+    return gripper_json(g, SimpleNamespace(tool=tool))
+
+
+def _ur5_tcp_plan(tcp_heights: tuple[float, float]) -> tuple[dict, np.ndarray]:
+    """A one-action UR5 plan: the hand, pointing down with its jaws 50 mm open, descends to
+    the TCP heights given (m) above x = 0.45, y = 0.1; and the test's own FK of tool0 (4, 4)
+    at the end."""
+    from tamp.formats import resolve_reference
+
+    gripper = _robotiq_block()
+    model = pin.buildModelFromUrdf(str(resolve_reference(UR5_URDF, None)))
+    data = model.createData()
+    tool0 = model.getFrameId("tool0")
+    T_flange_tcp = np.array(gripper["T_flange_tcp"])
+    down = np.diag([1.0, -1.0, -1.0])
+
+    def ik(p, q):
+        T = make_transform(down, p) @ np.linalg.inv(T_flange_tcp)  # the tool0 target
+        target = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+        for _ in range(500):
+            pin.forwardKinematics(model, data, q)
+            e = pin.log6(pin.updateFramePlacement(model, data, tool0).actInv(target)).vector
+            if np.linalg.norm(e) < 1e-11:
+                break
+            J = pin.computeFrameJacobian(model, data, q, tool0, pin.LOCAL)
+            q = q + J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), e)
+        assert np.linalg.norm(e) < 1e-9
+        return q
+
+    qs = []
+    q = UR5_HOME.copy()
+    for h in tcp_heights:
+        q = ik([0.45, 0.1, h], q)
+        qs.append(q)
+    tcps = []
+    for q in qs:
+        pin.framesForwardKinematics(model, data, q)
+        tcps.append(np.array(data.oMf[tool0].homogeneous) @ T_flange_tcp)
+    T_obj = make_transform(None, [0.0, -0.5, 0.0])
+    keyposes = [
+        {"kind": "home", "q": q.tolist(), "gripper_width": 0.05, "object_pose": T_obj.tolist(),
+         "tcp_pose": T.tolist(), "holding": False}
+        for q, T in zip(qs, tcps, strict=True)
+    ]  # fmt: skip
+    plan = {
+        "format": PLAN_FORMAT,
+        "robot": {"name": "ur5", "urdf": UR5_URDF, "tcp_frame": "tool_tcp",
+                  "base_pose": np.eye(4).tolist(), "joint_names": UR5_JOINTS,
+                  "gripper": gripper, "config": None},
+        "world": {"table_z": 0.0, "friction": 0.3, "obstacles": []},
+        "objects": {"puzzle_l": {"mesh": "puzzle_l", "start_pose": T_obj.tolist(),
+                                 "geometry": _geometry("puzzle_l")}},
+        "actions": [{
+            "name": "descend", "object": "puzzle_l", "regrasps": 0, "grasps": [],
+            "keyposes": keyposes,
+            "trajectory": {"q": [q.tolist() for q in qs], "gripper_width": [0.05, 0.05],
+                           "holding": [False, False], "transfer": [-1, -1], "keypose": [0, 1],
+                           "times": None,
+                           "segments": [{"from": 0, "to": 1, "kind": "free", "start": 0,
+                                         "end": 1}]},
+        }],
+    }  # fmt: skip
+    return plan, tcps[-1]
+
+
+def test_gripper_parts_of_the_file_are_replayed_not_the_catalogues():
+    """The file's finger_left is 10 mm longer than the catalogue's: the hand that stops with
+    the catalogue fingertips 5 mm above the table drives the file's finger 5 mm into it."""
+    plan, T_tcp = _ur5_tcp_plan((0.08, 0.015))
+    # the catalogue fingers' lowest point, computed here from the parts at 50 mm
+    parts = plan["robot"]["gripper"]["parts"]
+    lowest = {}
+    for part in parts:
+        T = np.array(part["T_tcp_part_closed"])
+        T[1, 3] += part["finger_sign"] * 0.05 / 2
+        V = np.array(part["geometry"]["vertices"]) @ (T_tcp @ T)[:3, :3].T + (T_tcp @ T)[:3, 3]
+        lowest[part["name"]] = V[:, 2].min()
+    assert min(lowest, key=lowest.get) in ("finger_left", "finger_right")
+    np.testing.assert_allclose(lowest["finger_left"], 0.005, atol=1e-6)
+    report = validate_plan(plan)
+    assert report.ok, report.summary()
+
+    longer = copy.deepcopy(plan)
+    finger = next(p for p in longer["robot"]["gripper"]["parts"] if p["name"] == "finger_left")
+    V = np.array(finger["geometry"]["vertices"])
+    V[V[:, 2] > 0, 2] += 0.010  # the tip end (+z of the part, the approach direction)
+    finger["geometry"]["vertices"] = V.tolist()
+    report = validate_plan(longer)
+    assert report.kinds() == {"collision"}, report.summary()
+    assert [v.detail.split(" (")[0] for v in report.violations] == ["finger_left vs table"]
+
+
+# --------------------------------------------------------------------------------------------
+# every release statically stable, goals included
+# --------------------------------------------------------------------------------------------
+def _resting(R: np.ndarray, xy, z0: float = 0.0) -> np.ndarray:
+    """puzzle_l turned by ``R`` with its lowest point at height ``z0`` (m) above ``xy``."""
+    V = np.array(_geometry("puzzle_l")["vertices"])
+    return make_transform(R, [xy[0], xy[1], z0 - float((V @ R.T)[:, 2].min())])
+
+
+def test_release_on_an_edge_is_unstable(kin, robot):
+    tilt = rotation_about_axis([1, 0, 0], math.radians(-30.0))  # across the jaw axis
+    T_edge = _resting(tilt @ T_GOAL[:3, :3], (0.45, 0.2))
+    V = np.array(_geometry("puzzle_l")["vertices"]) @ T_edge[:3, :3].T + T_edge[:3, 3]
+    low = V[V[:, 2] < 5e-4, :2]
+    assert len(low) >= 2  # the contacts lie on one line:
+    assert np.linalg.svd(low - low.mean(axis=0), compute_uv=False)[-1] < 1e-9
+    report = check(build_plan(kin, T_place=T_edge, T_goal=T_edge), robot)
+    assert report.kinds() == {"unstable-release"}, report.summary()
+    assert report.violations[0].detail == (
+        "puzzle_l: rests on an edge or a point of table (its contacts span no area)"
+    )
+
+
+def _plinth(T_world: np.ndarray, extents=(0.1, 0.1, 0.03)) -> dict:
+    """A box object (no action moves it) at ``T_world`` (its centre)."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=extents)
+    return {
+        "mesh": "plinth",
+        "start_pose": T_world.tolist(),
+        "geometry": {"vertices": box.vertices.tolist(), "faces": box.faces.tolist()},
+    }
+
+
+def _com_x_of_puzzle_l() -> float:
+    """The x of puzzle_l's centre of mass (trimesh's, uniform density), object frame, m."""
+    import trimesh
+
+    g = _geometry("puzzle_l")
+    mesh = trimesh.Trimesh(np.array(g["vertices"]), np.array(g["faces"]), process=False)
+    return float(mesh.center_mass[0])
+
+
+@pytest.mark.parametrize(
+    "edge, problem",
+    [
+        (None, ""),  # the plinth under the whole object
+        (-0.003, ""),  # its edge 3 mm from the centre of mass, on the near side
+        (-0.001, "only 1.0 mm inside"),
+        (0.005, "5.0 mm outside"),
+    ],
+)
+def test_release_on_another_object(kin, robot, edge, problem):
+    """puzzle_l put on a 100 mm wide, 30 mm high plinth (an object no action moves) whose
+    edge runs under the object at ``edge`` (m, object x) from the centre of mass: the support
+    polygon is the part of the object's underside over the plinth, bounded by that edge."""
+    T_top = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
+    p = build_plan(kin, T_place=T_top, T_goal=T_top)
+    centre = 0.0 if edge is None else _com_x_of_puzzle_l() + edge + 0.05
+    p["objects"]["plinth"] = _plinth(T_top @ make_transform(None, [centre, 0.0, -0.015]))
+    report = check(p, robot)
+    if not problem:
+        assert report.ok, report.summary()
+        return
+    assert report.kinds() == {"unstable-release"}, report.summary()
+    assert report.violations[0].segment == "keypose 5 (place)"
+    assert report.violations[0].detail == (
+        f"puzzle_l: centre of mass {problem} its support polygon on plinth (must be at least "
+        "2.0 mm inside)"
+    )
+
+
+@pytest.mark.parametrize("stated", [None, 0.2])
+def test_finger_speed_of_a_gripper_not_in_the_urdf(stated):
+    """Opening from 50 to 80 mm in 0.2 s is 0.15 m/s of width: above the default limit
+    (0.1 m/s), within a limit of 0.2 m/s that the file states."""
+    from tamp.validate import DEFAULT_WIDTH_SPEED
+
+    plan, _ = _ur5_tcp_plan((0.08, 0.06))
+    a = plan["actions"][0]
+    a["trajectory"].update(gripper_width=[0.05, 0.08], times=[0.0, 0.2])
+    a["keyposes"][1]["gripper_width"] = 0.08
+    if stated is not None:
+        plan["robot"]["gripper"]["max_width_speed"] = stated
+    report = validate_plan(plan)
+    if stated is not None:
+        assert report.ok, report.summary()
+        return
+    assert DEFAULT_WIDTH_SPEED == 0.1
+    assert report.kinds() == {"finger-speed"}, report.summary()
+    assert report.violations[0].detail == (
+        "the jaw width changes at 0.150 m/s between waypoints 0 and 1 (50.0 -> 80.0 mm in "
+        "200.0 ms), above the limit of 0.100 m/s (the default for a gripper not in the URDF)"
+    )
+
+
+@pytest.mark.parametrize("name", ["puzzle_l", "puzzle_t", "puzzle_z", "drill", "interlock_middle"])
+def test_centre_of_mass_matches_trimesh(name):
+    import trimesh
+
+    from tamp.validate.geometry import center_of_mass
+
+    g = _geometry(name)
+    V, F = np.array(g["vertices"]), np.array(g["faces"])
+    mesh = trimesh.Trimesh(V, F, process=False)
+    com, volume = center_of_mass(V, F)
+    np.testing.assert_allclose(com, mesh.center_mass, atol=1e-9)
+    np.testing.assert_allclose(volume, mesh.volume, rtol=1e-9)
+    com_flipped, _ = center_of_mass(V, F[:, ::-1])  # inward winding: the same solid
+    np.testing.assert_allclose(com_flipped, com, atol=1e-12)
+
+
+@pytest.mark.parametrize(("offset", "problem"), [(0.0, ""), (0.004, "only 1.0 mm inside")])
+def test_release_on_a_pillar_under_the_object(kin, robot, offset, problem):
+    """puzzle_l put on a 10 x 10 mm pillar that touches its underside away from every vertex of
+    the object: the pillar's top corners are the contacts. Centred under the centre of mass
+    (trimesh's) the margin is 5 mm; moved 4 mm along x it is 1 mm."""
+    import trimesh
+
+    g = _geometry("puzzle_l")
+    com = trimesh.Trimesh(np.array(g["vertices"]), np.array(g["faces"]), process=False).center_mass
+    T_top = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
+    p = build_plan(kin, T_place=T_top, T_goal=T_top)
+    at = make_transform(None, [com[0] + offset, com[1], -0.015])
+    p["objects"]["pillar"] = _plinth(T_top @ at, extents=(0.01, 0.01, 0.03))
+    report = check(p, robot)
+    if not problem:
+        assert report.ok, report.summary()
+        return
+    assert [v.detail for v in report.violations] == [
+        f"puzzle_l: centre of mass {problem} its support polygon on pillar (must be at least "
+        "2.0 mm inside)"
+    ]

@@ -11,7 +11,10 @@ The :class:`Robot` wraps a pinocchio model of the whole URDF tree and splits its
 
 A tool mounted on a flange frame (e.g. a parallel gripper on the UR5's ``tool0``) is given as
 generic geometry, a :class:`Tool`; the low-level tier does not know it is a gripper. Its TCP is
-added as an operational frame.
+added as an operational frame. A tool part may slide with the jaw width (``ToolPart.jaw_sign``
+``±1``: translated by ``jaw_sign * width / 2`` along ``Tool.jaw_axis``, a flange-frame
+direction), so that a tool gripper's fingers are posed, and collision-checked, at the width
+passed with each configuration, like the URDF jaw joints of the Panda.
 
 Kinematics used in the hot paths (IK, collision) are computed in numpy over batches of
 configurations by :class:`TreeKinematics`, which is built once from pinocchio's joint
@@ -111,15 +114,20 @@ class ToolPart:
         name: unique part name (reported in collisions).
         vertices: ``(n, 3)`` float, metres, in the part frame.
         faces: ``(m, 3)`` int.
-        T_flange_part: ``(4, 4)`` float, the part frame in the flange frame.
+        T_flange_part: ``(4, 4)`` float, the part frame in the flange frame at jaw width 0.
+        jaw_sign: ``0`` for a part rigid with the flange; ``+1`` / ``-1`` for a part that
+            translates by ``jaw_sign * width / 2`` (metres) along the tool's ``jaw_axis``.
     """
 
     name: str
     vertices: np.ndarray
     faces: np.ndarray
     T_flange_part: np.ndarray
+    jaw_sign: int = 0
 
     def __post_init__(self) -> None:
+        if self.jaw_sign not in (-1, 0, 1):
+            raise InputError(f"tool part {self.name!r}: jaw_sign must be -1, 0 or +1")
         v = np.array(self.vertices, dtype=np.float64)
         f = np.array(self.faces, dtype=np.int64)
         T = np.array(self.T_flange_part, dtype=np.float64)
@@ -144,11 +152,17 @@ class Tool:
         parts: the collision parts.
         T_flange_tcp: ``(4, 4)`` float, the TCP in the flange frame.
         flange_frame: name of the URDF frame the tool is mounted on.
+        jaw_axis: ``(3,)`` unit direction in the flange frame along which parts with
+            ``jaw_sign != 0`` slide; default: the TCP's ``y`` axis (the project's jaw axis).
+        width_limits: ``(min, max)`` jaw width, metres, when the tool has sliding parts and
+            the URDF has no jaw joints; widths are clipped to it.
     """
 
     parts: tuple[ToolPart, ...]
     T_flange_tcp: np.ndarray
     flange_frame: str = "tool0"
+    jaw_axis: np.ndarray | None = None
+    width_limits: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         parts = tuple(p if isinstance(p, ToolPart) else ToolPart(*p) for p in self.parts)
@@ -156,6 +170,16 @@ class Tool:
         if T.shape != (4, 4):
             raise InputError("tool T_flange_tcp must be a 4x4 matrix")
         T.setflags(write=False)
+        axis = T[:3, 1] if self.jaw_axis is None else np.array(self.jaw_axis, dtype=np.float64)
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+            raise InputError("tool jaw_axis must be a non-zero 3-vector")
+        axis = axis / np.linalg.norm(axis)
+        axis.setflags(write=False)
+        lo, hi = (float(x) for x in self.width_limits)
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo <= hi):
+            raise InputError(f"tool width_limits must be 0 <= min <= max, got {(lo, hi)}")
+        object.__setattr__(self, "jaw_axis", axis)
+        object.__setattr__(self, "width_limits", (lo, hi))
         names = [p.name for p in parts]
         if len(set(names)) != len(names):
             raise InputError(f"tool part names must be unique, got {names}")
@@ -338,6 +362,10 @@ class _CollisionGeom:
     vertices: np.ndarray | None = None  # convex-hull vertices for meshes (geometry frame)
     faces: np.ndarray | None = None
     M_joint_geom: np.ndarray | None = None  # (4, 4) offset from pinocchio's joint frame
+    # tool parts sliding with the jaw: the translation per metre of half width, in F_joint
+    # (tree convention) and in pinocchio's joint frame; zero for rigid geometries
+    jaw_dir_tree: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    jaw_dir_pin: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class Robot:
@@ -419,8 +447,13 @@ class Robot:
             lo = float(np.max(model.lowerPositionLimit[iq]))
             hi = float(np.min(model.upperPositionLimit[iq]))
             self.width_limits = (2.0 * lo, 2.0 * hi)
+        elif tool is not None and any(p.jaw_sign for p in tool.parts):
+            self.width_limits = tuple(tool.width_limits)
         else:
             self.width_limits = (0.0, 0.0)
+        self._jaw_dir_tree = np.array([g.jaw_dir_tree for g in self.collision_geoms]).reshape(-1, 3)
+        self._jaw_dir_pin = np.array([g.jaw_dir_pin for g in self.collision_geoms]).reshape(-1, 3)
+        self._has_sliding = bool(np.any(self._jaw_dir_tree))
 
         # numpy kinematics: the TCP chain (IK) and the whole tree (collision)
         chain: list[int] = []
@@ -688,6 +721,12 @@ class Robot:
         """``q`` clipped into the joint limits (same shape)."""
         return np.clip(q, self.q_lower, self.q_upper)
 
+    def half_width(self, width: float | np.ndarray) -> np.ndarray:
+        """Half the jaw width clipped to ``width_limits / 2`` (metres), same shape as ``width``:
+        the value of each jaw joint, and the slide of each sliding tool part."""
+        w = np.asarray(width, dtype=np.float64)
+        return np.clip(w / 2.0, self.width_limits[0] / 2.0, self.width_limits[1] / 2.0)
+
     def jaw_values(self, width: float | np.ndarray) -> np.ndarray:
         """``(n, n_jaw)`` jaw joint values for widths ``(n,)`` (each joint at width / 2, clipped)."""
         w = np.atleast_1d(np.asarray(width, dtype=np.float64))
@@ -794,7 +833,12 @@ class Robot:
             for i in range(n):
                 pin.forwardKinematics(self.model, data, self.full_configuration(Q[i], float(w[i])))
                 oMi = np.stack([data.oMi[int(j)].homogeneous for j in joints])
-                G[i] = T @ oMi[self._geom_joint_pos] @ self._geom_M
+                Mj = oMi[self._geom_joint_pos]
+                G[i] = T @ Mj @ self._geom_M
+                if self._has_sliding:
+                    half = self.half_width(w[i])
+                    shift = np.einsum("gij,gj->gi", Mj[:, :3, :3], self._jaw_dir_pin) * half
+                    G[i, :, :3, 3] += shift @ T[:3, :3].T
                 tcp = pin.updateFramePlacement(self.model, data, self._tcp_frame_id)
                 T_tcp[i] = T @ tcp.homogeneous
             return G, T_tcp
@@ -808,6 +852,8 @@ class Robot:
                 continue
             out[:, k, :3, :3] = R[:, pos] @ g.T_joint_geom[:3, :3]
             out[:, k, :3, 3] = R[:, pos] @ g.T_joint_geom[:3, 3] + t[:, pos]
+            if self._has_sliding and np.any(g.jaw_dir_tree):
+                out[:, k, :3, 3] += (R[:, pos] @ g.jaw_dir_tree) * self.half_width(w)[:, None]
         T_tcp = np.empty((n, 4, 4))
         T_tcp[:, 3] = (0.0, 0.0, 0.0, 1.0)
         pos = self.tree.position(self._tcp_joint)
@@ -833,8 +879,13 @@ class Robot:
         if self.tool is not None:
             fid = self.model.getFrameId(self.tool.flange_frame)
             T_flange = self._T_world_base @ _se3_to_matrix(data.oMf[fid])
+            half = float(self.half_width(width))
             for part in self.tool.parts:
-                out[part.name] = T_flange @ part.T_flange_part
+                T_part = T_flange @ part.T_flange_part
+                if part.jaw_sign:
+                    T_part = T_part.copy()
+                    T_part[:3, 3] += T_flange[:3, :3] @ (part.jaw_sign * half * self.tool.jaw_axis)
+                out[part.name] = T_part
         return out
 
 
@@ -911,6 +962,7 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
         for part in tool.parts:
             hull = trimesh.Trimesh(part.vertices, part.faces).convex_hull
             M = M_joint_flange @ part.T_flange_part
+            d_pin = part.jaw_sign * (M_joint_flange[:3, :3] @ tool.jaw_axis)
             geoms.append(
                 _CollisionGeom(
                     part.name,
@@ -921,6 +973,8 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
                     np.array(hull.vertices, dtype=np.float64),
                     np.array(hull.faces, dtype=np.int64),
                     M,
+                    tree_align.frame_offset(tool_joint, np.eye(4))[:3, :3] @ d_pin,
+                    d_pin,
                 )
             )
 

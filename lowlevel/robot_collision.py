@@ -5,6 +5,9 @@ parser): primitive shapes stay primitives, every mesh is replaced by its **conve
 (faster and slightly conservative; the Panda's and UR5's collision meshes are near-convex
 link shells), tool parts are convex hulls too. Narrow-phase tests are python-fcl calls.
 
+Tool parts with a ``jaw_sign`` (a tool gripper's fingers) slide with the jaw width passed with
+each configuration, as the URDF jaw joints do.
+
 Checked pairs:
 
 * robot geometry vs scene bodies (links fixed to the world, e.g. the base standing on the
@@ -167,13 +170,22 @@ class _Offsets:
     c_jg: np.ndarray  # (g, 3) geometry box centre in its joint frame
     tcp_slot: int
     T_joint_tcp: np.ndarray  # (4, 4) TCP in its joint frame
+    d_jg: np.ndarray  # (g, 3) slide of each geometry per metre of half jaw width (joint frame)
+
+    @property
+    def sliding(self) -> bool:
+        """Whether any geometry slides with the jaw width (a tool gripper's fingers)."""
+        return bool(np.any(self.d_jg))
 
     @classmethod
-    def build(cls, slot, T_jg: np.ndarray, c_local: np.ndarray, tcp_slot: int, T_joint_tcp):
+    def build(cls, slot, T_jg: np.ndarray, c_local: np.ndarray, tcp_slot: int, T_joint_tcp, d_jg):
         R_jg = np.ascontiguousarray(T_jg[:, :3, :3])
         t_jg = np.ascontiguousarray(T_jg[:, :3, 3])
         c_jg = np.einsum("gij,gj->gi", R_jg, c_local) + t_jg
-        return cls(np.asarray(slot, dtype=np.int64), R_jg, t_jg, c_jg, int(tcp_slot), T_joint_tcp)
+        d = np.asarray(d_jg, dtype=np.float64).reshape(-1, 3)
+        return cls(
+            np.asarray(slot, dtype=np.int64), R_jg, t_jg, c_jg, int(tcp_slot), T_joint_tcp, d
+        )
 
     def with_body(self, T_tcp_body: np.ndarray, c_local: np.ndarray) -> _Offsets:
         """These offsets plus one geometry fixed to the TCP (box centre ``c_local``)."""
@@ -186,6 +198,7 @@ class _Offsets:
             np.concatenate([self.c_jg, (R @ c_local + t)[None]]),
             self.tcp_slot,
             self.T_joint_tcp,
+            np.concatenate([self.d_jg, np.zeros((1, 3))]),
         )
 
 
@@ -242,6 +255,7 @@ class _TreePoses:
             c_local,
             slot(tcp_joint),
             tree.frame_offset(tcp_joint, M_tcp),
+            [g.jaw_dir_tree for g in geoms],
         )
         # pinocchio frames: slot = joint id (0: the universe, i.e. the robot base)
         pin_offsets = _Offsets.build(
@@ -250,6 +264,7 @@ class _TreePoses:
             c_local,
             tcp_joint,
             M_tcp,
+            [g.jaw_dir_pin for g in geoms],
         )
         self.offsets = {"tree": tree_offsets, "pinocchio": pin_offsets}
 
@@ -318,14 +333,18 @@ class _TreePoses:
                 t[:, m] += R[:, m, :, 2] * V[:, m, None]
         return R, t, "tree"
 
-    @staticmethod
-    def geoms(R: np.ndarray, t: np.ndarray, off: _Offsets):
-        """Geometry rotations ``(n, g, 3, 3)``, origins ``(n, g, 3)``, box centres ``(n, g, 3)``."""
+    def geoms(self, R: np.ndarray, t: np.ndarray, off: _Offsets, widths: np.ndarray):
+        """Geometry rotations ``(n, g, 3, 3)``, origins ``(n, g, 3)``, box centres ``(n, g, 3)``
+        (parts sliding with the jaw moved by half of ``widths`` ``(n,)``, clipped)."""
         Rj = R[:, off.slot]
         tj = t[:, off.slot]
         Rg = np.matmul(Rj, off.R_jg)
         tg = np.einsum("ngij,gj->ngi", Rj, off.t_jg) + tj
         cg = np.einsum("ngij,gj->ngi", Rj, off.c_jg) + tj
+        if off.sliding:
+            shift = np.einsum("ngij,gj->ngi", Rj, off.d_jg) * self.jaw_half(widths)[:, None, None]
+            tg += shift
+            cg += shift
         return Rg, tg, cg
 
 
@@ -558,7 +577,7 @@ class RobotCollisionChecker:
     def _poses(self, Q: np.ndarray, widths: np.ndarray, attached: AttachedBody | None) -> _Poses:
         layout = self._layout(attached)
         Rf, tf, convention = self._kin.frames(Q, widths)
-        R, t, cw = self._kin.geoms(Rf, tf, layout.offsets[convention])
+        R, t, cw = self._kin.geoms(Rf, tf, layout.offsets[convention], widths)
         hw = np.einsum("ngij,gj->ngi", np.abs(R), layout.h_local)
         return _Poses(len(Q), R, t, cw, hw, layout)
 

@@ -20,12 +20,14 @@ from midlevel.objects import ObjectModel, load_object
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from tamp.scene import Scene
 
-__all__ = ["World", "build_world", "gripper_tool"]
+__all__ = ["World", "build_world", "gripper_tool", "hand_tool"]
 
 
 def gripper_tool(gripper: Gripper):
-    """A :class:`lowlevel.robot.Tool` from a gripper's non-finger parts (the fingers are the
-    grasp planner's business), mounted with the gripper's ``T_mount_tcp``."""
+    """A :class:`lowlevel.robot.Tool` from a gripper's rigid (non-finger) parts only, mounted
+    with the gripper's ``T_mount_tcp``. Kept for the plan validator's replay robot until it
+    builds the gripper from the plan file; the planner's robot uses :func:`hand_tool`, which
+    has the fingers too."""
     from lowlevel.robot import Tool, ToolPart
 
     T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
@@ -35,6 +37,28 @@ def gripper_tool(gripper: Gripper):
         if p.finger_sign == 0
     )
     return Tool(parts, T_mount_tcp)
+
+
+def hand_tool(gripper: Gripper):
+    """A :class:`lowlevel.robot.Tool` holding every part of ``gripper``, mounted with the
+    gripper's ``T_mount_tcp``: the rigid parts, and the fingers as parts sliding by
+    ``finger_sign * width / 2`` along the gripper's jaw axis (:data:`midlevel.gripper.JAW_AXIS`
+    in the TCP frame), so that the robot's collision model poses them at the jaw width of
+    each configuration; widths are clipped to the gripper's stroke."""
+    from lowlevel.robot import Tool, ToolPart
+    from midlevel.gripper import JAW_AXIS
+
+    T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
+    parts = tuple(
+        ToolPart(p.name, p.vertices, p.faces, T_mount_tcp @ p.T_tcp_part_closed, p.finger_sign)
+        for p in gripper.parts
+    )
+    return Tool(
+        parts,
+        T_mount_tcp,
+        jaw_axis=T_mount_tcp[:3, :3] @ JAW_AXIS,
+        width_limits=(float(gripper.min_width), float(gripper.max_width)),
+    )
 
 
 @dataclass
@@ -121,7 +145,7 @@ def build_world(
     elif spec.name == "panda":
         robot = load_robot("panda", T_world_base=spec.T_world_base)
     elif spec.name in ROBOT_NAMES:
-        robot = load_robot(spec.name, T_world_base=spec.T_world_base, tool=gripper_tool(gripper))
+        robot = load_robot(spec.name, T_world_base=spec.T_world_base, tool=hand_tool(gripper))
     else:
         raise InputError(f"[robot]: unknown robot {spec.name!r}; known: {', '.join(ROBOT_NAMES)}")
     if spec.home is not None:

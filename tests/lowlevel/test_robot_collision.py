@@ -239,3 +239,84 @@ def test_stop_at_first_reports_the_rows_before_the_first_collision():
     assert not quick[first:].any()
     free = Q[full]
     assert checker.is_valid_batch(free, 0.04, stop_at_first=True).all()
+
+
+def _sliding_tool() -> Tool:
+    """A palm and two 10 mm thick fingers that slide along the flange's y axis with the width
+    (each finger's inner face at y = ±width/2), stroke 0..0.08 m."""
+    palm = trimesh.creation.box([0.04, 0.12, 0.05])
+    finger = trimesh.creation.box([0.02, 0.01, 0.06])
+    return Tool(
+        (
+            ToolPart("palm", palm.vertices, palm.faces, make_transform(None, [0, 0, 0.025])),
+            ToolPart(
+                "finger_l", finger.vertices, finger.faces, make_transform(None, [0, 0.005, 0.08]), 1
+            ),
+            ToolPart(
+                "finger_r",
+                finger.vertices,
+                finger.faces,
+                make_transform(None, [0, -0.005, 0.08]),
+                -1,
+            ),
+        ),
+        make_transform(None, [0, 0, 0.1]),
+        width_limits=(0.0, 0.08),
+    )
+
+
+@pytest.mark.parametrize("n", [1, 9])  # pinocchio path and numpy tree path
+def test_sliding_tool_fingers_sit_at_the_width_and_collide_there(n):
+    tool = _sliding_tool()
+    ur5 = load_robot("ur5", T_world_base=make_transform(None, [0, 0, 0.02]), tool=tool)
+    assert ur5.width_limits == (0.0, 0.08)
+    q = ur5.q_home
+    T_flange = ur5.fk(q) @ np.linalg.inv(tool.T_flange_tcp)
+    for w in (0.0, 0.03, 0.08, 0.2):  # 0.2 is clipped to the 0.08 stroke
+        half = min(w, 0.08) / 2
+        poses = ur5.link_poses(q, w)
+        for name, sign in (("finger_l", 1), ("finger_r", -1)):
+            expected = T_flange @ make_transform(None, [0, sign * (0.005 + half), 0.08])
+            np.testing.assert_allclose(poses[name], expected, atol=1e-12)
+        G = ur5.geom_poses(np.repeat(q[None], n, 0), w)
+        k = [g.link for g in ur5.collision_geoms].index("finger_l")
+        expected = T_flange @ make_transform(None, [0, 0.005 + half, 0.08])
+        np.testing.assert_allclose(
+            G[:, k, :3, 3], np.repeat(expected[None, :3, 3], n, 0), atol=1e-9
+        )
+    # a thin post (4 mm, 30 cm long along the flange's x) on the jaw line 43 mm from the TCP:
+    # free with the jaws closed or at 50 mm (left finger 5..15 / 30..40 mm from the axis), hit
+    # at 80 mm (40..50 mm) and at a width beyond the stroke (clipped to 80 mm)
+    scene = CollisionScene()
+    scene.add_halfspace("table")
+    post_xyz = T_flange @ np.array([0.0, 0.043, 0.08, 1.0])
+    along = np.abs(T_flange[:3, 0] * 0.3) + np.abs(T_flange[:3, 1] * 0.004)
+    scene.add_box(
+        "post", along + np.abs(T_flange[:3, 2] * 0.004), make_transform(None, post_xyz[:3])
+    )
+    checker = RobotCollisionChecker(ur5, scene)
+    Q = np.repeat(q[None], n, 0)
+    for w, hits in ((0.0, False), (0.05, False), (0.08, True), (0.3, True)):
+        ok = checker.is_valid_batch(Q, w)
+        assert ok.tolist() == [not hits] * n, w
+        pairs = checker.check(q, w).pairs
+        assert (("finger_l", "post") in pairs) == hits
+    # independent check with trimesh/fcl: the finger box posed by hand at 80 mm
+    import fcl
+
+    box = fcl.CollisionObject(fcl.Box(0.02, 0.01, 0.06))
+    T = T_flange @ make_transform(None, [0, 0.045, 0.08])
+    box.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+    post = fcl.CollisionObject(fcl.Box(*(along + np.abs(T_flange[:3, 2] * 0.004))))
+    post.setTransform(fcl.Transform(np.eye(3), post_xyz[:3]))
+    assert fcl.collide(box, post, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+
+
+def test_tool_part_rejects_bad_jaw_sign_and_axis():
+    v = trimesh.creation.box([0.01, 0.01, 0.01])
+    with pytest.raises(InputError, match="jaw_sign"):
+        ToolPart("f", v.vertices, v.faces, np.eye(4), 2)
+    with pytest.raises(InputError, match="jaw_axis"):
+        Tool((), np.eye(4), jaw_axis=[0, 0, 0])
+    with pytest.raises(InputError, match="width_limits"):
+        Tool((), np.eye(4), width_limits=(0.05, 0.01))

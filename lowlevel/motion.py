@@ -29,6 +29,13 @@ Pipeline of :func:`plan_joint_motion`:
    :func:`lowlevel.trajectory.densify`, independently of the checks of steps 3-4); if that
    fails, the unsimplified path is used (after the same recheck).
 
+Swept-distance bound: with ``MotionParams.sweep_radii`` (per-joint bounds of the distance
+from each joint's axis to anything it moves, :meth:`lowlevel.robot.Robot.sweep_radii`), every
+straight piece of steps 2-5 is also split so that ``sum_j sweep_radii[j] * |dq_j|`` stays
+below ``MotionParams.workspace_step`` (default :data:`WORKSPACE_STEP`, 5 mm) between checked
+states: no point of the robot or of a held body then moves further than that between two
+checks, so nothing thicker than it tunnels through a thin obstacle near full reach.
+
 Timing: every validity query of steps 2-3 answers ``False`` once ``time_limit`` has elapsed
 since the call started and the planner's termination condition fires at the same moment, so a
 query ends at most one validity call after its budget ("no solution" is then a
@@ -64,7 +71,7 @@ from typing import cast
 import numpy as np
 
 from lowlevel.errors import InputError, LowLevelError
-from lowlevel.trajectory import densify, path_length
+from lowlevel.trajectory import densify, path_length, step_counts
 
 __all__ = [
     "BatchValidityFn",
@@ -73,6 +80,7 @@ __all__ = [
     "MotionParams",
     "MotionQuery",
     "ValidityFn",
+    "WORKSPACE_STEP",
     "coarse_to_fine",
     "path_is_valid",
     "plan_joint_motion",
@@ -88,6 +96,15 @@ BatchValidityFn = Callable[[np.ndarray], np.ndarray]
 #: Endpoints this far outside the joint bounds (radians / metres) are clipped onto them;
 #: further out is an input error.
 BOUNDS_TOLERANCE = 1e-9
+
+#: Default bound (metres) on the distance any point of the robot (and of a held body) moves
+#: between two checked states of a motion, when :attr:`MotionParams.sweep_radii` is given. A
+#: body can pass through another between two checks only if it moves more than their two
+#: thicknesses together; the thinnest finger handled (the Robotiq-85's) is 10 mm thick, so
+#: 5 mm leaves a factor of two, and a motion cuts an obstacle's corner by at most half of it.
+#: (The unweighted 0.02 rad joint step moved a Panda fingertip up to about 2 cm near full
+#: reach.) 2 mm costs about twice the checks of 5 mm (see ``tamp bench motion``).
+WORKSPACE_STEP = 0.005
 
 #: With a batched checker, the states of a straight piece (the end first, then coarse to
 #: fine) are checked in stages: the first ``STAGES[0]`` states in one call, then up to
@@ -118,6 +135,12 @@ class MotionParams:
         range: RRTConnect's maximum extension length in joint space, or ``None`` for OMPL's
             default (a fifth of the bounds' diagonal).
         shortcut_attempts: random shortcuts the simplifier tries (>= 0).
+        sweep_radii: optional ``(n,)`` per-joint bounds (metres per radian) of the distance
+            from each joint's axis to anything it moves (:meth:`lowlevel.robot.Robot.
+            sweep_radii`); with them every straight piece is also split so that
+            ``sum_j sweep_radii[j] * |dq_j| <= workspace_step`` between checked states, which
+            bounds the workspace distance any point travels between two checks.
+        workspace_step: metres (> 0), see ``sweep_radii`` (default :data:`WORKSPACE_STEP`).
     """
 
     time_limit: float = 1.0
@@ -127,8 +150,18 @@ class MotionParams:
     simplify_time: float = 0.5
     range: float | None = None
     shortcut_attempts: int = 15
+    sweep_radii: tuple[float, ...] | None = None
+    workspace_step: float = WORKSPACE_STEP
 
     def __post_init__(self) -> None:
+        ws = self.workspace_step
+        if not isinstance(ws, int | float) or not math.isfinite(ws) or ws <= 0:
+            raise InputError(f"MotionParams.workspace_step must be a positive length, got {ws!r}")
+        if self.sweep_radii is not None:
+            r = np.asarray(self.sweep_radii, dtype=np.float64)
+            if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
+                raise InputError("MotionParams.sweep_radii must be finite values >= 0 per joint")
+            object.__setattr__(self, "sweep_radii", tuple(float(x) for x in r))
         for name in ("time_limit", "resolution"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
@@ -347,6 +380,8 @@ class _Checker:
         label: str,
         is_valid_batch: BatchValidityFn | None = None,
         resolution: float = 0.02,
+        radii: Sequence[float] | None = None,
+        workspace_step: float = WORKSPACE_STEP,
     ):
         self.is_valid = is_valid
         self.is_valid_batch = is_valid_batch
@@ -355,6 +390,12 @@ class _Checker:
         self.n = len(lower)
         self.label = label
         self.resolution = float(resolution)
+        self.radii = None if radii is None else np.asarray(radii, dtype=np.float64)
+        if self.radii is not None and self.radii.shape != (self.n,):
+            raise InputError(
+                f"{label}: sweep_radii must have {self.n} values, got {self.radii.shape[0]}"
+            )
+        self.workspace_step = float(workspace_step)
         self.calls = 0
         self.deadline = math.inf
         self.error: LowLevelError | None = None
@@ -405,10 +446,12 @@ class _Checker:
     def segment_valid(
         self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
     ) -> bool:
-        """Whether the straight piece ``qa -> qb`` is valid every ``resolution``.
+        """Whether the straight piece ``qa -> qb`` is valid every ``resolution`` (and every
+        ``workspace_step`` of swept distance with ``radii``).
 
-        The states are ``qa + (qb - qa) * j / m`` with ``m = max(1, ceil(|qb - qa| /
-        resolution))`` (those of :func:`lowlevel.trajectory.densify`): ``j = 1 .. m - 1``,
+        The states are ``qa + (qb - qa) * j / m`` with ``m`` from
+        :func:`lowlevel.trajectory.step_counts` (those of :func:`lowlevel.trajectory.densify`,
+        ``max(1, ceil(|qb - qa| / resolution))`` without radii): ``j = 1 .. m - 1``,
         plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
         to fine; with a batched checker in stages (:data:`STAGES`). ``False`` once the deadline
         has passed.
@@ -416,7 +459,7 @@ class _Checker:
         if self.stopped():
             return False
         delta = qb - qa
-        m = max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
+        m = self.steps(delta)
         parts = [coarse_to_fine(m)]
         if start:
             parts.insert(0, np.zeros(1, dtype=np.int64))
@@ -440,6 +483,18 @@ class _Checker:
             if done >= len(states):
                 break
         return True
+
+    def steps(self, delta: np.ndarray) -> int:
+        """Parts the straight piece of joint displacement ``delta`` ``(n,)`` is split into."""
+        if self.radii is None:
+            return max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
+        return int(step_counts(delta[None], self.resolution, self.radii, self.workspace_step)[0])
+
+    def densify(self, waypoints: np.ndarray) -> np.ndarray:
+        """The states of ``waypoints`` checked by this checker (:func:`densify`)."""
+        if self.radii is None:
+            return densify(waypoints, self.resolution)
+        return densify(waypoints, self.resolution, self.radii, self.workspace_step)
 
     # --- OMPL -------------------------------------------------------------------------------
     def ompl_callback(self, space) -> Callable[[object], bool]:
@@ -528,7 +583,7 @@ def path_is_valid(
 
 def _recheck(check: _Checker, waypoints: np.ndarray) -> bool:
     """The dense recheck of step 5 (every state of ``densify``), counted, errors named."""
-    return check.all_valid(densify(waypoints, check.resolution))
+    return check.all_valid(check.densify(waypoints))
 
 
 # --------------------------------------------------------------------------------------------
@@ -611,6 +666,8 @@ def shortcut_path(
     seed: int = 0,
     is_valid_batch: BatchValidityFn | None = None,
     label: str = "path",
+    sweep_radii: Sequence[float] | None = None,
+    workspace_step: float = WORKSPACE_STEP,
 ) -> np.ndarray:
     """Shorten a valid path by straight shortcuts, deterministically for a seed.
 
@@ -628,6 +685,8 @@ def shortcut_path(
         seed: seed of the shortcuts (>= 0).
         is_valid_batch: optional batched validity ``(m, n) -> (m,) bool``.
         label: name used in errors.
+        sweep_radii, workspace_step: optional swept-distance bound of the checked pieces (see
+            :class:`MotionParams`).
 
     Returns:
         ``(m, n)`` float64, ``2 <= m <= k`` + twice the accepted shortcuts; its length is at
@@ -650,7 +709,14 @@ def shortcut_path(
         raise InputError(f"{label}: seed must be an integer >= 0, got {seed!r}")
     n = path.shape[1]
     check = _Checker(
-        is_valid, np.full(n, -np.inf), np.full(n, np.inf), label, is_valid_batch, resolution
+        is_valid,
+        np.full(n, -np.inf),
+        np.full(n, np.inf),
+        label,
+        is_valid_batch,
+        resolution,
+        sweep_radii,
+        workspace_step,
     )
     return _shortcut(check, path, int(attempts), int(seed), ends_blocked=False)
 
@@ -788,7 +854,16 @@ def _plan(
     lower, upper = _bounds(lower, upper, label)
     q_start = _endpoint(q_start, "q_start", label, lower, upper)
     q_goal = _endpoint(q_goal, "q_goal", label, lower, upper)
-    check = _Checker(is_valid, lower, upper, label, is_valid_batch, params.resolution)
+    check = _Checker(
+        is_valid,
+        lower,
+        upper,
+        label,
+        is_valid_batch,
+        params.resolution,
+        params.sweep_radii,
+        params.workspace_step,
+    )
 
     for name, q in (("q_start", q_start), ("q_goal", q_goal)):
         if not check(q):

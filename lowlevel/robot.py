@@ -696,6 +696,62 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n_arm={self.n_arm}, tcp_frame={self.tcp_frame!r})"
 
+    # --- swept-distance bound ---------------------------------------------------------------
+    def sweep_radii(self, attached_radius: float = 0.0) -> np.ndarray:
+        """``(n_arm,)`` float, metres per radian (per metre for a prismatic arm joint): for
+        each arm joint, an upper bound of the distance from its axis to any point it moves
+        (the collision geometries beyond it, the sliding tool parts at any width, and a body
+        held at the TCP within ``attached_radius`` metres of the TCP origin), valid at every
+        configuration.
+
+        The bound is the chain length: from the joint's origin along the joint placements to
+        the geometry's joint (plus the travel of prismatic joints in between), plus the
+        geometry's largest distance from that joint's origin. So between two configurations
+        joined by a straight joint-space line, no point of the robot or of the held body moves
+        more than ``sum_i radii[i] * |dq_i|`` (each joint's motion moves a point along an arc
+        of radius at most ``radii[i]``): checking the line at states that many metres apart
+        bounds the workspace step between checked states.
+        """
+        r_att = float(attached_radius)
+        if not np.isfinite(r_att) or r_att < 0.0:
+            raise InputError(f"attached_radius must be a finite length >= 0, got {attached_radius}")
+        cache = self.__dict__.setdefault("_sweep_cache", {})
+        if r_att in cache:
+            return cache[r_att]
+        joints = self.tree.joints
+        lo = self.model.lowerPositionLimit
+        hi = self.model.upperPositionLimit
+        step = np.empty(len(joints))  # distance a joint's origin adds going to its parent
+        for m, jt in enumerate(joints):
+            step[m] = float(np.linalg.norm(jt.t_parent))
+            if not jt.revolute:
+                iq = self.model.joints[jt.index].idx_q
+                step[m] += max(abs(float(lo[iq])), abs(float(hi[iq])))
+        reach = np.zeros(len(joints))
+
+        def climb(pos: int, acc: float) -> None:
+            while pos >= 0:
+                reach[pos] = max(reach[pos], acc)
+                acc += step[pos]
+                pos = joints[pos].parent
+
+        half_open = self.width_limits[1] / 2.0
+        for g in self.collision_geoms:
+            pos = self.tree.position(g.joint_id)
+            if pos < 0:
+                continue
+            climb(pos, _geometry_radius(g) + float(np.linalg.norm(g.jaw_dir_tree)) * half_open)
+        climb(
+            self.tree.position(self._tcp_joint),
+            float(np.linalg.norm(self._tcp_tree_offset[:3, 3])) + r_att,
+        )
+        out = np.array([reach[self.tree.position(j)] for j in self._arm_ids])
+        prismatic = ~np.array([joints[self.tree.position(j)].revolute for j in self._arm_ids])
+        out[prismatic] = 1.0
+        out.setflags(write=False)
+        cache[r_att] = out
+        return out
+
     # --- configurations ---------------------------------------------------------------------
     def check_q(self, q: np.ndarray, batch: bool = False) -> np.ndarray:
         """``q`` as a float array ``(n_arm,)`` (or ``(n, n_arm)`` with ``batch``); InputError if not."""
@@ -887,6 +943,23 @@ class Robot:
                     T_part[:3, 3] += T_flange[:3, :3] @ (part.jaw_sign * half * self.tool.jaw_axis)
                 out[part.name] = T_part
         return out
+
+
+def _geometry_radius(g: _CollisionGeom) -> float:
+    """Largest distance (m) from a geometry's joint origin to a point of the geometry."""
+    T = g.T_joint_geom
+    if g.kind == "mesh":
+        return float(np.linalg.norm(g.vertices @ T[:3, :3].T + T[:3, 3], axis=1).max())
+    p = np.asarray(g.params, dtype=np.float64)
+    if g.kind == "box":
+        extent = float(np.linalg.norm(p))
+    elif g.kind == "sphere":
+        extent = float(p[0])
+    elif g.kind == "cylinder":
+        extent = float(np.hypot(p[0], p[1]))
+    else:  # capsule
+        extent = float(p[0] + p[1])
+    return float(np.linalg.norm(T[:3, 3])) + extent
 
 
 def jacobian_soa(

@@ -24,6 +24,7 @@ __all__ = [
     "densify",
     "path_length",
     "segment_lengths",
+    "step_counts",
     "time_parameterize",
 ]
 
@@ -49,18 +50,60 @@ def path_length(waypoints: np.ndarray) -> float:
     return float(segment_lengths(waypoints).sum())
 
 
-def densify(waypoints: np.ndarray, resolution: float) -> np.ndarray:
-    """Subdivide every segment so that consecutive points are at most ``resolution`` apart.
+def step_counts(
+    delta: np.ndarray,
+    resolution: float,
+    radii: np.ndarray | None = None,
+    workspace_step: float | None = None,
+) -> np.ndarray:
+    """``(k,)`` int: equal parts each joint displacement of ``delta`` ``(k, n)`` is split into.
+
+    A displacement ``D`` (row of ``delta``) is split into
+    ``max(1, ceil(|D| / resolution), ceil(sum_j radii_j |D_j| / workspace_step))`` parts: at
+    most ``resolution`` of joint-space (Euclidean) distance per part and, with ``radii``
+    (``(n,)`` metres per radian, e.g. :meth:`lowlevel.robot.Robot.sweep_radii`), at most
+    ``workspace_step`` metres of swept-distance bound per part.
+    """
+    res = float(resolution)
+    if not np.isfinite(res) or res <= 0.0:
+        raise InputError(f"densify resolution must be a positive number, got {resolution!r}")
+    d = np.linalg.norm(delta, axis=-1)
+    parts = np.maximum(1.0, np.ceil(d / res))
+    if radii is not None:
+        r = np.asarray(radii, dtype=np.float64)
+        ws = float(workspace_step) if workspace_step is not None else float("nan")
+        if not np.isfinite(ws) or ws <= 0.0:
+            raise InputError(f"workspace_step must be a positive length, got {workspace_step!r}")
+        if r.shape != (delta.shape[-1],) or not np.all(np.isfinite(r)) or np.any(r < 0.0):
+            raise InputError(
+                f"radii must be ({delta.shape[-1]},) finite values >= 0, got shape {r.shape}"
+            )
+        parts = np.maximum(parts, np.ceil(np.abs(delta) @ r / ws - 1e-9))
+    return parts.astype(np.int64)
+
+
+def densify(
+    waypoints: np.ndarray,
+    resolution: float,
+    radii: np.ndarray | None = None,
+    workspace_step: float | None = None,
+) -> np.ndarray:
+    """Subdivide every segment so that consecutive points are at most ``resolution`` apart
+    (and, with ``radii``, at most ``workspace_step`` apart in the swept-distance bound, see
+    :func:`step_counts`).
 
     Args:
         waypoints: ``(k, n)`` float joint vectors.
         resolution: maximum joint-space Euclidean distance between consecutive output points
             (> 0).
+        radii: optional ``(n,)`` per-joint sweep radii, metres per radian.
+        workspace_step: metres, with ``radii``.
 
     Returns:
         ``(m, n)`` float64, ``m >= k``. Every input waypoint appears in the output, in order
-        (so both endpoints are kept exactly); segment ``i`` of length ``d_i`` is split into
-        ``max(1, ceil(d_i / resolution))`` equal parts. Repeated input waypoints stay repeated.
+        (so both endpoints are kept exactly); segment ``i`` is split into
+        ``step_counts(...)[i]`` equal parts (``max(1, ceil(d_i / resolution))`` without
+        ``radii``). Repeated input waypoints stay repeated.
     """
     q = _as_path(waypoints)
     res = float(resolution)
@@ -69,8 +112,7 @@ def densify(waypoints: np.ndarray, resolution: float) -> np.ndarray:
     if len(q) == 1:
         return q.copy()
     delta = np.diff(q, axis=0)  # (k-1, n)
-    d = np.linalg.norm(delta, axis=1)
-    parts = np.maximum(1, np.ceil(d / res)).astype(np.int64)  # (k-1,)
+    parts = step_counts(delta, res, radii, workspace_step)  # (k-1,)
     seg = np.repeat(np.arange(len(parts)), parts)  # segment index of each output point
     first = np.cumsum(parts) - parts  # output index where each segment starts
     j = np.arange(len(seg)) - first[seg]  # step index within the segment

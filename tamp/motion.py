@@ -43,7 +43,13 @@ import numpy as np
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik_path
-from lowlevel.motion import JointPath, MotionParams, coarse_to_fine, plan_joint_motion
+from lowlevel.motion import (
+    WORKSPACE_STEP,
+    JointPath,
+    MotionParams,
+    coarse_to_fine,
+    plan_joint_motion,
+)
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.trajectory import (
     ActionTrajectory,
@@ -51,6 +57,7 @@ from lowlevel.trajectory import (
     SegmentKind,
     Trajectory,
     densify,
+    step_counts,
     time_parameterize,
 )
 from lowlevel.transform import invert
@@ -83,6 +90,11 @@ class MotionSettings:
         max_joint_step: largest joint change between two Cartesian waypoints, radians.
         contact_distance: the object may touch its support while the TCP is within this
             distance of the grasp/place key pose, metres.
+        workspace_step: metres; every motion (free edges, shortcuts, dense rechecks, the
+            straight joint line, and the joint interpolation between Cartesian waypoints) is
+            checked at states close enough that no point of the robot or of the held object
+            moves more than this between two checks (bounded with
+            :meth:`lowlevel.robot.Robot.sweep_radii`).
     """
 
     resolution: float = 0.02
@@ -91,6 +103,15 @@ class MotionSettings:
     cartesian_step: float = 0.005
     max_joint_step: float = 0.1
     contact_distance: float = 0.002
+    workspace_step: float = WORKSPACE_STEP
+
+
+def _radius_about_tcp(vertices: np.ndarray, T_object_tcp: np.ndarray) -> float:
+    """Largest distance (m) from the TCP origin to a vertex of an object held at
+    ``T_object_tcp`` ``(4, 4)``."""
+    T_tcp_object = invert(T_object_tcp)
+    pts = np.asarray(vertices, dtype=np.float64) @ T_tcp_object[:3, :3].T + T_tcp_object[:3, 3]
+    return float(np.linalg.norm(pts, axis=1).max())
 
 
 def _support_bodies(scene: CollisionScene, geometry, T_world_object: np.ndarray) -> tuple[str, ...]:
@@ -157,7 +178,15 @@ def plan_keypose_motion(
         t0 = time.perf_counter()
         if (a.kind, b.kind) in CARTESIAN_PAIRS:
             path, widths = _cartesian(
-                robot, checkers, geometry, a, b, grasps_in_object[transfer], s, name
+                robot,
+                checkers,
+                geometry,
+                object_vertices,
+                a,
+                b,
+                grasps_in_object[transfer],
+                s,
+                name,
             )
             kind, stats = SegmentKind.CARTESIAN, {}
         else:
@@ -165,6 +194,7 @@ def plan_keypose_motion(
                 robot,
                 checkers,
                 geometry,
+                object_vertices,
                 a,
                 b,
                 grasps_in_object,
@@ -212,7 +242,15 @@ class _Checkers:
 
 
 def _cartesian(
-    robot, checkers: _Checkers, geometry, a, b, T_object_tcp, s: MotionSettings, name: str
+    robot,
+    checkers: _Checkers,
+    geometry,
+    vertices: np.ndarray,
+    a,
+    b,
+    T_object_tcp,
+    s: MotionSettings,
+    name: str,
 ):
     """Straight TCP line from key pose ``a`` to ``b``: IK-tracked, continuous, checked."""
     T_a, T_b = robot.fk(a.q), robot.fk(b.q)
@@ -227,36 +265,60 @@ def _cartesian(
     width = b.gripper_width if held else max(a.gripper_width, b.gripper_width)
     widths = np.full(n, width)
     widths[0], widths[-1] = a.gripper_width, b.gripper_width
-    inner = np.arange(1, n - 1)
+    held_radius = _radius_about_tcp(vertices, T_object_tcp) if held else 0.0
+    radii = robot.sweep_radii(held_radius)
+    # the states checked: the waypoints and, between two, enough joint-interpolated states that
+    # no point moves more than workspace_step between checks (the width of the waypoint after)
+    parts = step_counts(np.diff(Q, axis=0), s.resolution, radii, s.workspace_step)
+    seg = np.repeat(np.arange(n - 1), parts)
+    frac = (np.arange(len(seg)) - (np.cumsum(parts) - parts)[seg]) / parts[seg]
+    dense = Q[seg] + frac[:, None] * (Q[seg + 1] - Q[seg])
+    dense_w = np.where(frac == 0.0, widths[seg], np.maximum(widths[seg], widths[seg + 1]))
+    dense_wp = np.where(frac == 0.0, seg, seg + 1)  # waypoint reported for each state
+    keep = np.arange(len(seg)) > 0  # the first key pose is checked as the previous end
+    dense, dense_w, dense_wp = dense[keep], dense_w[keep], dense_wp[keep]
     if held:
         # the object may touch what it rests on only near the grasp/place key pose
         rest = a if a.kind in ("grasp", "place") else b
         support = _support_bodies(checkers.scene, geometry, rest.T_world_object)
         T_tcp_object = invert(T_object_tcp)
-        d = np.linalg.norm(robot.fk_batch(Q[inner])[:, :3, 3] - robot.fk(rest.q)[:3, 3], axis=1)
+        d = np.linalg.norm(robot.fk_batch(dense)[:, :3, 3] - robot.fk(rest.q)[:3, 3], axis=1)
         near = d <= s.contact_distance
         checker = checkers.free
         groups = (
-            (inner[near], AttachedBody("object", geometry, T_tcp_object, allowed=support)),
-            (inner[~near], AttachedBody("object", geometry, T_tcp_object)),
+            (np.flatnonzero(near), AttachedBody("object", geometry, T_tcp_object, allowed=support)),
+            (np.flatnonzero(~near), AttachedBody("object", geometry, T_tcp_object)),
         )
     else:
         checker = checkers.resting(a.T_world_object)
-        groups = ((inner, None),)
+        groups = ((np.arange(len(dense)), None),)
     bad = []
     for idx, body in groups:
         if len(idx):
-            ok = checker.is_valid_batch(Q[idx], widths[idx], attached=body)
+            ok = checker.is_valid_batch(dense[idx], dense_w[idx], attached=body)
             if not ok.all():
                 bad.append((int(idx[np.flatnonzero(~ok)[0]]), body))
     if bad:
         i, body = min(bad, key=lambda item: item[0])
-        rep = checker.check(Q[i], widths[i], attached=body)
-        raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
+        rep = checker.check(dense[i], dense_w[i], attached=body)
+        raise LowLevelError(f"{name}: collision at waypoint {int(dense_wp[i])}: {_pairs(rep)}")
     return Q, widths
 
 
-def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer, held, s, k, name):
+def _free(
+    robot,
+    checkers: _Checkers,
+    geometry,
+    vertices,
+    a,
+    b,
+    grasps_in_object,
+    transfer,
+    held,
+    s,
+    k,
+    name,
+):
     """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first).
 
     Returns the ``(k, n)`` waypoints, their ``(k,)`` jaw widths and the segment's statistics.
@@ -265,10 +327,12 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
         body = AttachedBody("object", geometry, invert(grasps_in_object[transfer]))
         width = a.gripper_width
         checker = checkers.free
+        radii = robot.sweep_radii(_radius_about_tcp(vertices, grasps_in_object[transfer]))
     else:
         body = None
         width = max(a.gripper_width, b.gripper_width)
         checker = checkers.resting(a.T_world_object)
+        radii = robot.sweep_radii()
 
     def is_valid(q):
         return checker.is_valid(q, width, attached=body)
@@ -277,13 +341,15 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
         return checker.is_valid_batch(Q, width, attached=body, stop_at_first=True)
 
     t0 = time.perf_counter()
-    result = _straight(robot, checker, a.q, b.q, width, body, s.resolution, name, t0)
+    result = _straight(robot, checker, a.q, b.q, width, body, s, radii, name, t0)
     if result is None:
         params = MotionParams(
             time_limit=s.time_limit,
             seed=s.seed + k,
             resolution=s.resolution,
             simplify_time=s.time_limit,
+            sweep_radii=tuple(radii),
+            workspace_step=s.workspace_step,
         )
         result = plan_joint_motion(
             is_valid,
@@ -309,13 +375,14 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
     return path, widths, stats
 
 
-def _straight(robot, checker, q_a, q_b, width, body, resolution, name, t0) -> JointPath | None:
+def _straight(robot, checker, q_a, q_b, width, body, s, radii, name, t0) -> JointPath | None:
     """The straight joint-space segment ``q_a -> q_b`` if every state on it, checked every
-    ``resolution`` (ends included), is within the limits and collision-free: one
+    ``s.resolution`` and every ``s.workspace_step`` of swept distance (``radii``, ends
+    included), is within the limits and collision-free: one
     ``is_valid_batch`` call over the states in coarse-to-fine order, stopping at the first
     collision. ``None`` otherwise (the planner then takes over and reports invalid ends).
     Gives the same path as the planner's own straight-line shortcut."""
-    line = densify(np.stack([q_a, q_b]), resolution)
+    line = densify(np.stack([q_a, q_b]), s.resolution, radii, s.workspace_step)
     if not np.all(robot.within_limits(line)):
         return None
     m = len(line) - 1

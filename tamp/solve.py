@@ -45,6 +45,11 @@ __all__ = [
 #: File names of a task folder.
 TASK_FILES = ("domain.pddl", "problem.pddl", "scene.toml")
 
+#: An action whose trajectory fails validation is planned again with another motion seed
+#: (``seed + 1000 * attempt``) at most this many times; then the task fails with a
+#: LowLevelError naming the action and the violation, and no plan is returned or left written.
+MOTION_RETRIES = 2
+
 Event = Callable[[str], None]
 
 
@@ -232,7 +237,9 @@ def solve_task(
             or overlapping start (:func:`tamp.checks.check_start_state`).
         SymbolicError: a PDDL error (naming the file and line), a planner failure.
         MidLevelError: the mid-level failed on an action (e.g. no grasp at all).
-        LowLevelError: no motion for a segment of an accepted action (named in the message).
+        LowLevelError: no motion for a segment of an accepted action, or no trajectory of an
+            action that passes validation after :data:`MOTION_RETRIES` more seeds (named in
+            the message, with the violation).
     """
     from tamp.attachment import solve_problem_with_attachments
     from tamp.checks import build_checked_world
@@ -296,6 +303,7 @@ def solve_task(
 
     # --- low level: motions in plan order, every other object where it is ----------------------
     current = {name: o.T_world_start for name, o in scene.objects.items()}
+    start_poses = dict(current)
     actions: list[ActionResult] = []
     for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
         name = ground.args[0]
@@ -321,26 +329,68 @@ def solve_task(
         actions.append(ActionResult(ground, name, plan, trajectory, query.seconds, elapsed))
         current[name] = scene.object(name).T_world_goal
 
-    data = plan_json(world, actions, att, timings)
-    plan_path = None
-    if out_dir is not None:
-        from tamp.plan_io import read_plan, write_plan
-
-        plan_path = write_plan(Path(out_dir) / "plan.json", data)
-        emit(f"plan: wrote {plan_path}")
-        replay = read_plan(plan_path)
-        base_dir = plan_path.parent
-    else:
-        replay = json.loads(json.dumps(data))
-        base_dir = None
-
-    # --- validation of the plan as written -------------------------------------------------------
+    # --- validation of the plan as written; an invalid action's motion is planned again ------
     from tamp.validate import validate_plan
 
-    t0 = time.perf_counter()
-    validation = validate_plan(replay, base_dir=base_dir)
-    emit(f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)")
-    timings["validation_s"] = time.perf_counter() - t0
+    plan_path = None
+    t_validation = 0.0
+    retries = {i: 0 for i in range(len(actions))}
+    while True:
+        data = plan_json(world, actions, att, timings)
+        if out_dir is not None:
+            from tamp.plan_io import read_plan, write_plan
+
+            plan_path = write_plan(Path(out_dir) / "plan.json", data)
+            emit(f"plan: wrote {plan_path}")
+            replay = read_plan(plan_path)
+            base_dir = plan_path.parent
+        else:
+            replay = json.loads(json.dumps(data))
+            base_dir = None
+        t0 = time.perf_counter()
+        validation = validate_plan(replay, base_dir=base_dir)
+        t_validation += time.perf_counter() - t0
+        emit(
+            f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)"
+        )
+        if validation.ok or plan_motion is None:
+            break
+        bad = sorted({v.action for v in validation.violations if v.action >= 0})
+        first = next(iter(validation.violations), None)
+        worst = next((i for i in bad if retries[i] >= MOTION_RETRIES), None)
+        if not bad or worst is not None:
+            i = bad[0] if worst is None else worst
+            v = next((v for v in validation.violations if v.action == i), first)
+            if plan_path is not None:
+                plan_path.unlink(missing_ok=True)  # never leave an invalid plan behind
+            tries = retries.get(i, 0) + 1
+            raise LowLevelError(
+                f"motion planning for {actions[i].action if bad else 'the plan'} gives no valid "
+                f"trajectory ({tries} seed{'s' if tries > 1 else ''} tried): "
+                f"{v.line() if v is not None else validation.summary().splitlines()[0]}"
+            )
+        for i in bad:  # plan the failing actions again with the next seed
+            retries[i] += 1
+            a = actions[i]
+            placed = {n: T for n, T in start_poses.items()}
+            for prev in actions[:i]:
+                placed[prev.object_name] = scene.object(prev.object_name).T_world_goal
+            others = world.object_scene({n: T for n, T in placed.items() if n != a.object_name})
+            v = next(v for v in validation.violations if v.action == i)
+            emit(f"motion: {a.action} fails validation ({v.segment}: {v.detail}); planning again")
+            t0 = time.perf_counter()
+            try:
+                trajectory = plan_motion(
+                    world, a.object_name, a.plan, obstacles=others, seed=seed + 1000 * retries[i]
+                )
+            except LowLevelError as exc:
+                raise LowLevelError(f"motion planning for {a.action} failed: {exc}") from exc
+            elapsed = time.perf_counter() - t0
+            timings["motion_s"] += elapsed
+            actions[i] = ActionResult(
+                a.action, a.object_name, a.plan, trajectory, a.midlevel_s, a.motion_s + elapsed
+            )
+    timings["validation_s"] = t_validation
     timings["total_s"] = time.perf_counter() - t_start
     data["timings"] = timings
     if plan_path is not None:

@@ -9,12 +9,22 @@ granted:
   project inside the support polygon (its vertices within 1 mm of the table) with at least
   :attr:`~midlevel.placements.PlacementParams.min_margin` to spare, so an object balanced on
   an edge or a corner is refused;
-* two objects that overlap at their start poses, or an object that overlaps an obstacle.
+* two objects that overlap at their start poses, or an object that overlaps an obstacle;
+* a goal pose that is not statically stable on what supports it (:func:`check_goal_stability`):
+  the table, an obstacle (the box floor) or another object at its goal pose. The contacts are
+  the object's vertices within :data:`GOAL_CONTACT_TOL` of the table or of an upward-facing
+  face (normal within 45 degrees of ``+z``) of a supporting body, and the supporting body's
+  vertices within that distance under a downward face of the object; the support polygon is
+  their convex hull projected on the horizontal plane (where two faces' edges cross, the
+  crossing is found to 0.5 mm by points along the object's edges), and the centre of mass must project at least
+  :attr:`~midlevel.placements.PlacementParams.min_margin` (2 mm) inside it. A goal marked as
+  held (``hold`` goal kind, when the scene format has one) is not released and is skipped.
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from itertools import combinations
 from typing import TYPE_CHECKING
 
@@ -29,7 +39,17 @@ if TYPE_CHECKING:
     from tamp.scene import Scene
     from tamp.world import World
 
-__all__ = ["build_checked_world", "check_start_state", "start_problems", "SCENE_SCALE_HINT"]
+__all__ = [
+    "GOAL_CONTACT_TOL",
+    "GoalSupport",
+    "SCENE_SCALE_HINT",
+    "build_checked_world",
+    "check_goal_stability",
+    "check_start_state",
+    "goal_problems",
+    "goal_support",
+    "start_problems",
+]
 
 #: How a scene file rescales a mesh in millimetres (the hint of a :class:`MeshScaleError`).
 SCENE_SCALE_HINT = "set scale = 0.001 in the scene entry"
@@ -38,6 +58,14 @@ SCENE_SCALE_HINT = "set scale = 0.001 in the scene entry"
 _CONTACT_TOL = 1e-3
 #: A start pose lower than this above the table rests on it (higher: the solver reports it).
 _RESTING_TOL = 1e-3
+#: A vertex of an object at its goal this close (metres) to the table or to an upward face of
+#: another body is a contact with it.
+GOAL_CONTACT_TOL = 1e-3
+#: Spacing (metres) of the points tested along the edges of an object's downward faces.
+_EDGE_STEP = 5e-4
+#: A supporting face's normal must be within this angle (cos) of +z.
+_UPWARD_COS = np.cos(np.radians(45.0))
+
 #: Objects are lifted this much (metres) before the overlap tests, so that resting contact
 #: with the table or a touching neighbour's bottom edge is not an overlap.
 _LIFT = 1e-3
@@ -61,6 +89,7 @@ def build_checked_world(
     except MeshScaleError as exc:
         raise exc.with_hint(SCENE_SCALE_HINT) from None
     check_start_state(world)
+    check_goal_stability(scene, world)
     return world
 
 
@@ -126,5 +155,200 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
 def check_start_state(world: World, min_margin: float | None = None) -> None:
     """Raise :class:`InputError` naming every problem of :func:`start_problems` (one line)."""
     problems = start_problems(world, min_margin)
+    if problems:
+        raise InputError("; ".join(problems))
+
+
+@dataclass(frozen=True)
+class GoalSupport:
+    """How an object rests at its goal pose.
+
+    Attributes:
+        name: the object.
+        margin: metres from the centre of mass's vertical projection to the boundary of the
+            support polygon, positive inside (``-inf`` when the contacts span no area).
+        n_contacts: distinct contact points.
+        supports: names of the bodies touched (``"table"``, obstacles, other objects).
+        height: metres from the table to the object's lowest point at the goal.
+    """
+
+    name: str
+    margin: float
+    n_contacts: int
+    supports: tuple[str, ...]
+    height: float
+
+
+def _goal_held(spec) -> bool:
+    """Whether an object's goal keeps it in the hand (a ``hold`` goal, when the format has it)."""
+    kind = getattr(spec, "goal_kind", None) or getattr(spec, "kind", None)
+    return bool(getattr(spec, "hold", False)) or kind == "hold"
+
+
+def goal_support(
+    name: str, scene: Scene, world: World, contact_tol: float = GOAL_CONTACT_TOL
+) -> GoalSupport:
+    """The support of object ``name`` at its goal pose: contacts with the table (``z = 0``),
+    the obstacles and the other objects at their goal poses (objects without a goal at their
+    start poses), see the module docstring.
+
+    Raises:
+        InputError: the object is unknown or has no goal pose.
+    """
+    from midlevel.placements import _convex_polygon_2d, _polygon_margin
+
+    specs = scene.objects
+    if name not in specs:
+        raise InputError(f"no object {name!r} in the scene")
+    T = specs[name].T_world_goal
+    if T is None:
+        raise InputError(f"object {name}: no goal pose")
+    T = np.asarray(T, dtype=np.float64)
+    obj = world.objects[name]
+    V = np.asarray(obj.vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+    com = T[:3, :3] @ np.asarray(obj.center_of_mass, dtype=np.float64) + T[:3, 3]
+    touching = np.zeros(len(V), dtype=bool)
+    supports: list[str] = []
+    on_table = np.abs(V[:, 2]) <= contact_tol
+    if on_table.any():
+        touching |= on_table
+        supports.append("table")
+    bodies: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = []
+    for o in scene.obstacles:
+        m = world.obstacle_models[o.name]
+        bodies.append((o.name, m.vertices, m.faces, np.asarray(o.T_world_obstacle)))
+    for other, spec in specs.items():
+        if other == name:
+            continue
+        T_o = spec.T_world_goal if spec.T_world_goal is not None else spec.T_world_start
+        m = world.objects[other]
+        bodies.append((other, m.vertices, m.faces, np.asarray(T_o, dtype=np.float64)))
+    lo, hi = V.min(axis=0) - contact_tol, V.max(axis=0) + contact_tol
+    obj_faces = np.asarray(obj.faces, dtype=np.int64)
+    extra: list[np.ndarray] = []
+    # the points tested against the supporters' upward faces: the vertices, and points every
+    # _EDGE_STEP along the edges of the object's downward faces (where a face's edge crosses a
+    # supporter's edge, the corner of the contact patch lies on it)
+    P = np.vstack([V, _edge_points(V, obj_faces, _EDGE_STEP)])
+    touching = np.concatenate([touching, np.abs(P[len(V) :, 2]) <= contact_tol])
+    for body, verts, faces, T_b in bodies:
+        Vb = np.asarray(verts, dtype=np.float64) @ T_b[:3, :3].T + T_b[:3, 3]
+        if np.any(Vb.max(axis=0) < lo) or np.any(Vb.min(axis=0) > hi):
+            continue
+        hit = _resting_on(P, Vb, np.asarray(faces, dtype=np.int64), contact_tol, +1)
+        # and the supporter's vertices under the object's downward faces (a small face
+        # overhanging a supporter's edge rests on that edge's corners)
+        under = _resting_on(Vb, V, obj_faces, contact_tol, -1)
+        if hit.any() or under.any():
+            touching |= hit
+            extra.append(Vb[under])
+            supports.append(body)
+    contacts = np.vstack([P[touching], *extra])[:, :2]
+    n_contacts = len(np.unique(np.round(contacts, 9), axis=0)) if len(contacts) else 0
+    polygon = _convex_polygon_2d(contacts) if len(contacts) >= 3 else np.zeros((0, 2))
+    margin = -np.inf if len(polygon) < 3 else float(_polygon_margin(polygon, com[:2]))
+    return GoalSupport(name, margin, n_contacts, tuple(supports), float(V[:, 2].min()))
+
+
+def _edge_points(V: np.ndarray, faces: np.ndarray, step: float) -> np.ndarray:
+    """``(k, 3)`` points every ``step`` metres (ends excluded) along the edges of the faces of
+    the mesh ``V`` / ``faces`` that face downwards (within 45 degrees of ``-z``)."""
+    A, B, C = V[faces[:, 0]], V[faces[:, 1]], V[faces[:, 2]]
+    n = np.cross(B - A, C - A)
+    norm = np.linalg.norm(n, axis=1)
+    down = (norm > 1e-12) & (n[:, 2] <= -_UPWARD_COS * np.maximum(norm, 1e-12))
+    faces = faces[down]
+    if not len(faces):
+        return np.zeros((0, 3))
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    a, b = V[edges[:, 0]], V[edges[:, 1]]
+    parts = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step)).astype(np.int64)
+    seg = np.repeat(np.arange(len(edges)), parts - 1)
+    j = np.arange(len(seg)) - np.repeat(np.cumsum(parts - 1) - (parts - 1), parts - 1) + 1
+    t = (j / parts[seg])[:, None]
+    return a[seg] + t * (b[seg] - a[seg])
+
+
+def _resting_on(
+    points: np.ndarray, verts: np.ndarray, faces: np.ndarray, tol: float, facing: int
+) -> np.ndarray:
+    """``(n,)`` bool: which ``points`` ``(n, 3)`` (world, m) touch a triangle of the mesh
+    ``verts`` ``(v, 3)`` / ``faces`` ``(f, 3)`` facing up (``facing=+1``: the points rest on it)
+    or down (``-1``: it rests on the points) within 45 degrees: the point's vertical projection
+    lies in the triangle (within ``tol``) and the point is within ``tol`` of its plane."""
+    A, B, C = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
+    normal = np.cross(B - A, C - A)
+    norm = np.linalg.norm(normal, axis=1)
+    keep = norm > 1e-12
+    normal = normal[keep] / norm[keep, None]
+    up = facing * normal[:, 2] >= _UPWARD_COS
+    A, B, C, normal = A[keep][up], B[keep][up], C[keep][up], normal[up]
+    if not len(A):
+        return np.zeros(len(points), dtype=bool)
+    P = points[:, None, :]  # (n, 1, 3)
+    # height of the plane under each point: n . (x - A) = 0 solved for z
+    z_plane = (
+        A[None, :, 2]
+        - (
+            normal[None, :, 0] * (P[..., 0] - A[None, :, 0])
+            + normal[None, :, 1] * (P[..., 1] - A[None, :, 1])
+        )
+        / normal[None, :, 2]
+    )
+    close = np.abs(P[..., 2] - z_plane) <= tol
+    # 2-D barycentric coordinates of the projection, edges pushed out by tol
+    e0, e1 = (B - A)[:, :2], (C - A)[:, :2]
+    d = P[..., :2] - A[None, :, :2]
+    den = e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0]
+    u = (d[..., 0] * e1[None, :, 1] - d[..., 1] * e1[None, :, 0]) / den
+    v = (e0[None, :, 0] * d[..., 1] - e0[None, :, 1] * d[..., 0]) / den
+    eps = 1e-9  # on the triangle's edges counts as inside; beyond them does not
+    inside = (u >= -eps) & (v >= -eps) & (u + v <= 1.0 + eps)
+    return np.any(close & inside, axis=1)
+
+
+def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -> list[str]:
+    """What is wrong with the goal poses of ``scene``'s objects, one sentence each (empty
+    when every released goal is statically stable with ``min_margin`` metres to spare, default
+    :attr:`PlacementParams.min_margin`). Objects without a goal and held goals are skipped."""
+    need_m = PlacementParams().min_margin if min_margin is None else float(min_margin)
+    need = f"{need_m * 1000:.1f} mm"
+    problems: list[str] = []
+    for name, spec in scene.objects.items():
+        if spec.T_world_goal is None or _goal_held(spec):
+            continue
+        sup = goal_support(name, scene, world)
+        on = ", ".join(sup.supports)
+        if not sup.supports:
+            problems.append(
+                f"object {name}: the goal pose is not supported: its lowest point is "
+                f"{sup.height * 1000:.1f} mm above the table and touches nothing, so released "
+                f"there it falls (the centre of mass needs a support polygon to stay {need} "
+                f"inside)"
+            )
+        elif not np.isfinite(sup.margin):
+            where = "a point" if sup.n_contacts < 2 else "an edge"
+            problems.append(
+                f"object {name}: the goal pose is not stable: it rests on {where} "
+                f"({sup.n_contacts} contact point{'s' if sup.n_contacts != 1 else ''} on {on}), "
+                f"so its centre of mass has no support polygon to stay {need} inside"
+            )
+        elif sup.margin < need_m:
+            where = (
+                f"{-sup.margin * 1000:.1f} mm outside"
+                if sup.margin < 0
+                else f"only {sup.margin * 1000:.1f} mm inside"
+            )
+            problems.append(
+                f"object {name}: the goal pose is not stable: its centre of mass is {where} "
+                f"the support polygon on {on} (at least {need} inside needed)"
+            )
+    return problems
+
+
+def check_goal_stability(scene: Scene, world: World, min_margin: float | None = None) -> None:
+    """Raise :class:`InputError` naming every problem of :func:`goal_problems` (one line)."""
+    problems = goal_problems(scene, world, min_margin)
     if problems:
         raise InputError("; ".join(problems))

@@ -241,6 +241,35 @@ class _Checkers:
         return self._resting
 
 
+def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarray | None:
+    """``(m, n_arm)`` joint path of the straight TCP line ``T_a -> T_b`` from ``q_a`` to ``q_b``
+    (``m`` is ``n`` or ``n + 1``), or ``None`` when IK tracking jumps.
+
+    Tracked from ``q_a`` first, then from ``q_b`` backwards (the mid-level tracks the primitives
+    from the grasp or place pose outwards). A redundant arm may drift in its null space along
+    the line and reach the far key pose's TCP at a configuration a little away from the key
+    configuration: when no joint differs by more than ``max_step`` (rad) the key configuration
+    is appended as one more waypoint (a null-space step with the TCP in place), as long as a
+    tracked end within 0.05 rad is not available.
+    """
+    best = None
+    for forward in (True, False):
+        q0, q1 = (q_a, q_b) if forward else (q_b, q_a)
+        Q, ok = solve_ik_path(robot, *((T_a, T_b) if forward else (T_b, T_a)), n, q0, max_step)
+        if not ok:
+            continue
+        Q = np.array(Q)
+        Q[0] = q0
+        gap = float(np.max(np.abs(Q[-1] - q1)))
+        if gap <= 0.05:
+            Q[-1] = q1
+            return Q if forward else Q[::-1].copy()
+        if gap <= max_step and best is None:
+            Q = np.vstack([Q, q1[None]])
+            best = Q if forward else Q[::-1].copy()
+    return best
+
+
 def _cartesian(
     robot,
     checkers: _Checkers,
@@ -256,11 +285,10 @@ def _cartesian(
     T_a, T_b = robot.fk(a.q), robot.fk(b.q)
     dist = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
     n = max(2, int(np.ceil(dist / s.cartesian_step)) + 1)
-    Q, ok = solve_ik_path(robot, T_a, T_b, n, a.q, max_joint_step=s.max_joint_step)
-    if not ok or np.max(np.abs(Q[-1] - b.q)) > 0.05:
+    Q = _track_line(robot, a.q, b.q, T_a, T_b, n, s.max_joint_step)
+    if Q is None:
         raise LowLevelError(f"{name}: the straight Cartesian move has a configuration jump")
-    Q = np.array(Q)
-    Q[0], Q[-1] = a.q, b.q
+    n = len(Q)
     held = a.holding and b.holding
     width = b.gripper_width if held else max(a.gripper_width, b.gripper_width)
     widths = np.full(n, width)

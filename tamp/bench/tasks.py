@@ -47,6 +47,9 @@ _STAGES = ("grasps_s", "placements_s", "ik_init_s", "ik_regrasp_s", "ik_goal_s",
 _DEFAULT_TASKS = ("packing", "assembly", "tool")
 _MESHES = ("puzzle_l", "puzzle_t", "puzzle_z")
 _STANDING = (np.pi / 2, np.pi / 2, 0.0)  # on an end face, the 40 mm side along the box's x
+#: puzzle_z on its long side, 60 mm across the box (on an end face its centre of mass lies
+#: over the face's edge: not a stable goal)
+_Z_STANDING = (-np.pi / 2, 0.0, np.pi)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -154,12 +157,13 @@ def packing_task(n: int, folder: str | Path) -> Path:
     for i in range(n):
         mesh = _MESHES[i % 3]
         bx, by = boxes[i // 3]
-        goal = rest(mesh, _STANDING, (bx, by + 0.045 * (i % 3 - 1)), 0.005)
+        rpy = _Z_STANDING if mesh == "puzzle_z" else _STANDING
+        goal = rest(mesh, rpy, (bx, by + 0.045 * (i % 3 - 1)), 0.005)
         start_rpy = (np.pi if i % 3 == 2 else 0.0, 0.0, 0.25 * (i % 4) - 0.3)
         start = rest(mesh, start_rpy, grid[i], 0.0)
         lines += [f"[objects.item_{i + 1}]", f'mesh = "{mesh}"']
         lines += [f"start = {{ xyz = {_fmt(start)}, rpy = {_fmt(start_rpy)} }}"]
-        lines += [f"goal = {{ xyz = {_fmt(goal)}, rpy = {_fmt(_STANDING)} }}"]
+        lines += [f"goal = {{ xyz = {_fmt(goal)}, rpy = {_fmt(rpy)} }}"]
         lines += ["backward = [0, 0, 1]", ""]
     (folder / "scene.toml").write_text("\n".join(lines))
 

@@ -282,7 +282,7 @@ def test_overlapping_starts_are_rejected_by_solve(tmp_path, capsys):
     task = tmp_path / "task"
     shutil.copytree(ROOT / "domains" / "packing_order", task)
     text = (task / "scene.toml").read_text()
-    z_start = "start = { xyz = [0.42, -0.3, 0.0], rpy = [0.0, 0.0, 0.2] }"
+    z_start = "start = { xyz = [0.42, -0.3, 0.02], rpy = [3.141592653589793, 0.0, 0.2] }"
     assert z_start in text
     l_start = "start = { xyz = [0.42, -0.112212, 0.0], rpy = [0.0, 0.0, 0.4] }"
     (task / "scene.toml").write_text(text.replace(z_start, l_start))

@@ -14,7 +14,22 @@ from tamp.cli import main
 from tamp.solve import TaskFiles, resolve_task, solve_task
 
 DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-SOLVED = ("packing", "packing_order", "assembly", "tool")
+SOLVED = ("packing", "packing_order", "assembly")
+#: The tool task's drill goal is released in mid-air (30 mm above the nut) until the scene
+#: format has a held goal kind: an unsupported goal, rejected before planning.
+DRILL_GOAL = "goal = { xyz = [0.43, 0.203, 0.1175], rpy = [0.0, 1.5707963267948966, 0.0] }"
+
+
+@pytest.fixture
+def drill_on_table(tmp_path):
+    """The tool task with the drill's goal on the table (a stable release), in a copy."""
+    folder = tmp_path / "tool"
+    shutil.copytree(DOMAINS / "tool", folder)
+    text = (folder / "scene.toml").read_text()
+    assert text.count(DRILL_GOAL) == 1
+    table_goal = "goal = { xyz = [0.45, -0.02, 0.0], rpy = [0.0, 0.0, 1.2] }"
+    (folder / "scene.toml").write_text(text.replace(DRILL_GOAL, table_goal))
+    return folder
 
 
 def _goals_from_toml(folder: Path) -> dict[str, np.ndarray]:
@@ -162,6 +177,21 @@ def test_unsolvable_problem_ends_with_a_report(cache_dir):
     assert "in every context" in result.report
 
 
+def test_the_drill_released_in_mid_air_is_rejected_before_planning(cache_dir, monkeypatch):
+    import tamp.attachment as attachment
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("planning started")
+
+    monkeypatch.setattr(attachment, "solve_problem_with_attachments", refuse)
+    with pytest.raises(InputError) as err:
+        solve_task(DOMAINS / "tool", cache_dir=cache_dir)
+    assert str(err.value).startswith(
+        "object drill: the goal pose is not supported: its lowest point is 30.0 mm above the "
+        "table and touches nothing"
+    )
+
+
 def test_resolve_task_forms(tmp_path):
     files = resolve_task(DOMAINS / "tool")
     assert files.name == "tool" and files.scene.name == "scene.toml"
@@ -188,9 +218,9 @@ def test_pddl_objects_missing_from_the_scene(tmp_path):
 
 
 # --- the command line -------------------------------------------------------------------------
-def test_cli_solve_json_summary(tmp_path, capsys, cache_dir):
+def test_cli_solve_json_summary(tmp_path, capsys, cache_dir, drill_on_table):
     out = tmp_path / "out"
-    code = main(["solve", str(DOMAINS / "tool"), "--out", str(out), "--no-motion", "--quiet",
+    code = main(["solve", str(drill_on_table), "--out", str(out), "--no-motion", "--quiet",
                  "--json", "--cache-dir", str(cache_dir), "--png"])  # fmt: skip
     captured = capsys.readouterr()
     assert code == 0
@@ -206,10 +236,10 @@ def test_cli_solve_json_summary(tmp_path, capsys, cache_dir):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
 
-def test_cli_solve_progress_and_text(tmp_path, capsys, cache_dir):
+def test_cli_solve_progress_and_text(tmp_path, capsys, cache_dir, drill_on_table):
     code = main(["solve", "--domain", str(DOMAINS / "tool" / "domain.pddl"),
                  "--problem", str(DOMAINS / "tool" / "problem.pddl"),
-                 "--scene", str(DOMAINS / "tool" / "scene.toml"),
+                 "--scene", str(drill_on_table / "scene.toml"),
                  "--out", str(tmp_path), "--no-motion", "--cache-dir", str(cache_dir)])  # fmt: skip
     captured = capsys.readouterr()
     assert code == 0

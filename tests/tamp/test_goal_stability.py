@@ -1,0 +1,137 @@
+"""Goal poses are checked for static stability before any planning (tamp.checks)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from lowlevel.errors import InputError
+from tamp.checks import build_checked_world, goal_problems, goal_support
+from tamp.scene import load_scene
+from tamp.world import build_world
+
+ROOT = Path(__file__).resolve().parents[2]
+OLD_Z_GOAL = (
+    "goal = { xyz = [0.5, 0.205, 0.035], rpy = [1.5707963267948966, 1.5707963267948966, 0.0] }"
+)
+NEW_Z_GOAL = (
+    "goal = { xyz = [0.5, 0.2, 0.025], rpy = [-1.5707963267948966, 0.0, 3.141592653589793] }"
+)
+
+
+def _scene_with(tmp_path: Path, task: str, old: str, new: str) -> Path:
+    text = (ROOT / "domains" / task / "scene.toml").read_text()
+    assert text.count(old) == 1
+    path = tmp_path / "scene.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize("task,name", [("packing", "item_3"), ("packing_order", "puzzle_z")])
+def test_the_old_puzzle_z_goal_on_its_end_face_is_rejected_naming_object_and_margin(
+    tmp_path, task, name
+):
+    scene = load_scene(_scene_with(tmp_path, task, NEW_Z_GOAL, OLD_Z_GOAL))
+    with pytest.raises(InputError) as err:
+        build_checked_world(scene, cache_dir=tmp_path / "cache")
+    assert str(err.value) == (
+        f"object {name}: the goal pose is not stable: its centre of mass is only 0.0 mm inside "
+        "the support polygon on box (at least 2.0 mm inside needed)"
+    )
+    assert "\n" not in str(err.value)
+    # independently: at the old goal the Z stands on a 20 x 20 mm end face whose edge passes
+    # right under its centre of mass
+    world = build_world(scene, cache_dir=tmp_path / "cache")
+    obj = world.objects[name]
+    T = scene.objects[name].T_world_goal
+    V = obj.vertices @ T[:3, :3].T + T[:3, 3]
+    low = V[V[:, 2] <= V[:, 2].min() + 1e-6]
+    com = T[:3, :3] @ obj.center_of_mass + T[:3, 3]
+    lo, hi = low[:, :2].min(axis=0), low[:, :2].max(axis=0)
+    assert np.allclose(hi - lo, 0.02)
+    assert min(np.min(com[:2] - lo), np.min(hi - com[:2])) == pytest.approx(0.0, abs=1e-9)
+
+
+SHIPPED = sorted((ROOT / "domains").glob("*/scene.toml")) + sorted(
+    (ROOT / "examples" / "scenes").glob("*.toml")
+)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_every_shipped_goal_is_stable_except_the_drill_held_in_the_air(path, tmp_path):
+    scene = load_scene(path)
+    world = build_world(scene, cache_dir=tmp_path / "cache")
+    problems = goal_problems(scene, world)
+    if path.parent.name == "tool":
+        # the drill's working pose is 30 mm above the work piece's nut: the scene format has
+        # no held ("hold") goal kind yet, so it is reported like any other release in mid-air
+        assert problems == [
+            "object drill: the goal pose is not supported: its lowest point is 30.0 mm above "
+            "the table and touches nothing, so released there it falls (the centre of mass "
+            "needs a support polygon to stay 2.0 mm inside)"
+        ]
+        return
+    assert problems == []
+    for name, spec in scene.objects.items():
+        if spec.T_world_goal is not None:
+            assert goal_support(name, scene, world).margin >= 0.002
+
+
+def test_a_goal_resting_on_another_objects_goal_is_judged_by_its_contacts(tmp_path):
+    # a 20 mm cube on a 40 mm cube (both at their goals); the small cube's centre of mass is
+    # 10 mm - |dx| inside the top face it touches, whatever the big cube's own footprint
+    big = trimesh.creation.box([0.04, 0.04, 0.04])
+    big.apply_translation([0, 0, 0.02])
+    small = trimesh.creation.box([0.02, 0.02, 0.02])
+    small.apply_translation([0, 0, 0.01])
+    big.export(tmp_path / "big.stl")
+    small.export(tmp_path / "small.stl")
+
+    def scene(dx: float) -> Path:
+        text = f"""
+[[regrasp]]
+xy = [0.45, -0.25]
+
+[objects.base]
+mesh = "big.stl"
+start = {{ xyz = [0.4, -0.2, 0.0] }}
+goal = {{ xyz = [0.5, 0.1, 0.0] }}
+
+[objects.top]
+mesh = "small.stl"
+start = {{ xyz = [0.5, -0.2, 0.0] }}
+goal = {{ xyz = [{0.5 + dx}, 0.1, 0.04] }}
+"""
+        path = tmp_path / f"scene_{dx}.toml"
+        path.write_text(text)
+        return path
+
+    for dx in (0.0, 0.005, 0.015, 0.019, 0.022):
+        # by hand: the patch is the small cube's bottom face cut at the big cube's edge
+        # (x <= 20 mm); the centre of mass is at x = dx, the patch spans y = +-10 mm
+        x_lo, x_hi = dx - 0.01, min(dx + 0.01, 0.02)
+        expected = min(dx - x_lo, x_hi - dx, 0.01)
+        sc = load_scene(scene(dx))
+        world = build_world(sc, cache_dir=tmp_path / "cache")
+        sup = goal_support("top", sc, world)
+        assert sup.supports == ("base",)
+        # found to the 0.5 mm spacing of the points along the edges, never larger
+        assert expected - 5e-4 - 1e-9 <= sup.margin <= expected + 1e-9, dx
+        problems = goal_problems(sc, world)
+        if expected >= 0.002:
+            assert problems == []
+            continue
+        (line,) = problems
+        inside = f"only {sup.margin * 1000:.1f} mm inside"
+        outside = f"{-sup.margin * 1000:.1f} mm outside"
+        assert line == (
+            "object top: the goal pose is not stable: its centre of mass is "
+            f"{inside if expected > 0 else outside} the support polygon on base (at least "
+            "2.0 mm inside needed)"
+        )
+    # the base cube itself rests on the table
+    base = goal_support("base", sc, world)
+    assert base.supports == ("table",) and base.margin == pytest.approx(0.02, abs=1e-9)

@@ -39,6 +39,7 @@ import numpy as np
 from lowlevel.errors import InputError
 
 __all__ = [
+    "DEFAULT_FINGER_SPEED",
     "Robot",
     "Tool",
     "ToolPart",
@@ -106,6 +107,12 @@ def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, di
 # --------------------------------------------------------------------------------------------
 # tool geometry
 # --------------------------------------------------------------------------------------------
+#: Default finger speed of a tool gripper, m/s per finger (the jaw width changes twice as
+#: fast): the Robotiq 2F-85 closes its 85 mm stroke at 20 to 150 mm/s, i.e. at most 75 mm/s
+#: per finger. URDF jaw joints (the Panda's: 0.2 m/s) carry their own limit.
+DEFAULT_FINGER_SPEED = 0.075
+
+
 @dataclass(frozen=True)
 class ToolPart:
     """One rigid part of a tool: a triangle mesh posed in the flange frame.
@@ -156,6 +163,8 @@ class Tool:
             ``jaw_sign != 0`` slide; default: the TCP's ``y`` axis (the project's jaw axis).
         width_limits: ``(min, max)`` jaw width, metres, when the tool has sliding parts and
             the URDF has no jaw joints; widths are clipped to it.
+        finger_speed: m/s, the largest speed of one sliding part (a finger) along the jaw
+            axis, i.e. half the jaw width's rate; default :data:`DEFAULT_FINGER_SPEED`.
     """
 
     parts: tuple[ToolPart, ...]
@@ -163,6 +172,7 @@ class Tool:
     flange_frame: str = "tool0"
     jaw_axis: np.ndarray | None = None
     width_limits: tuple[float, float] = (0.0, 0.0)
+    finger_speed: float = DEFAULT_FINGER_SPEED
 
     def __post_init__(self) -> None:
         parts = tuple(p if isinstance(p, ToolPart) else ToolPart(*p) for p in self.parts)
@@ -180,6 +190,10 @@ class Tool:
             raise InputError(f"tool width_limits must be 0 <= min <= max, got {(lo, hi)}")
         object.__setattr__(self, "jaw_axis", axis)
         object.__setattr__(self, "width_limits", (lo, hi))
+        fs = float(self.finger_speed)
+        if not np.isfinite(fs) or fs <= 0.0:
+            raise InputError(f"tool finger_speed must be a positive speed, got {self.finger_speed}")
+        object.__setattr__(self, "finger_speed", fs)
         names = [p.name for p in parts]
         if len(set(names)) != len(names):
             raise InputError(f"tool part names must be unique, got {names}")
@@ -384,6 +398,9 @@ class Robot:
         q_home: ``(n_arm,)`` float home configuration.
         width_limits: ``(min, max)`` jaw width in metres (``(0, 0)`` without jaw joints).
         tool: the mounted :class:`Tool` or ``None``.
+        finger_speed: m/s, the speed limit of one finger (half the jaw width's rate): the
+            smallest URDF velocity limit of the jaw joints, else the tool's ``finger_speed``
+            when it has sliding parts, else ``None`` (no moving jaw).
         touch_links: link / tool part names an attached (held) body may touch.
         disabled_pairs: link pairs never checked for self-collision (SRDF, adjacency).
         model: the pinocchio model (whole tree, with the TCP frame).
@@ -451,6 +468,16 @@ class Robot:
             self.width_limits = tuple(tool.width_limits)
         else:
             self.width_limits = (0.0, 0.0)
+        if jaw:
+            iv = [model.joints[j].idx_v for j in jaw]
+            limit = float(np.min(model.velocityLimit[iv]))
+            self.finger_speed: float | None = (
+                limit if np.isfinite(limit) and limit > 0.0 else DEFAULT_FINGER_SPEED
+            )
+        elif tool is not None and any(p.jaw_sign for p in tool.parts):
+            self.finger_speed = float(tool.finger_speed)
+        else:
+            self.finger_speed = None
         self._jaw_dir_tree = np.array([g.jaw_dir_tree for g in self.collision_geoms]).reshape(-1, 3)
         self._jaw_dir_pin = np.array([g.jaw_dir_pin for g in self.collision_geoms]).reshape(-1, 3)
         self._has_sliding = bool(np.any(self._jaw_dir_tree))

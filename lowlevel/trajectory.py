@@ -136,6 +136,8 @@ def time_parameterize(
     waypoints: np.ndarray,
     v_max: np.ndarray,
     a_max: np.ndarray | None = None,
+    widths: np.ndarray | None = None,
+    width_speed: float | None = None,
 ) -> np.ndarray:
     """Time stamps for a joint path under per-joint velocity (and acceleration) limits.
 
@@ -154,17 +156,36 @@ def time_parameterize(
     In both cases, linear interpolation between the returned stamps also respects ``v_max``
     (its velocity is the segment's average one, never above the profile's peak).
 
+    With ``widths`` (the jaw width at each waypoint, metres) and ``width_speed`` (the largest
+    rate of change of the width, m/s: twice a finger's speed limit for two symmetric fingers),
+    the width is one more synchronised coordinate: no segment is shorter than
+    ``|w_{i+1} - w_i| / width_speed`` (nor, with ``a_max``, than its rest-to-rest time under
+    the acceleration ``width_speed`` per second).
+
     Args:
         waypoints: ``(k, n)`` float joint vectors.
         v_max: ``(n,)`` (or scalar) positive velocity limits, units per second.
         a_max: ``(n,)`` (or scalar) positive acceleration limits, units per second squared, or
             ``None``.
+        widths: ``(k,)`` float jaw widths, metres, or ``None``.
+        width_speed: positive jaw width rate limit, m/s (with ``widths``).
 
     Returns:
         ``(k,)`` float64 times in seconds, ``times[0] == 0``, non-decreasing (zero-length
         segments take zero time).
     """
     q = _as_path(waypoints)
+    if widths is not None:
+        w = np.asarray(widths, dtype=np.float64)
+        if w.shape != (len(q),) or not np.all(np.isfinite(w)):
+            raise InputError(f"widths must be ({len(q)},) finite values, got shape {w.shape}")
+        ws = float(width_speed) if width_speed is not None else float("nan")
+        if not np.isfinite(ws) or ws <= 0.0:
+            raise InputError(f"width_speed must be a positive speed, got {width_speed!r}")
+        q = np.hstack([q, w[:, None]])
+        v_max = np.append(np.broadcast_to(np.asarray(v_max, float), (q.shape[1] - 1,)), ws)
+        if a_max is not None:
+            a_max = np.append(np.broadcast_to(np.asarray(a_max, float), (q.shape[1] - 1,)), ws)
     n = q.shape[1]
     v = _check_limits(v_max, n, "v_max")
     a = _check_limits(a_max, n, "a_max")

@@ -205,6 +205,7 @@ def plan_keypose_motion(
                 name,
             )
             kind = SegmentKind.FREE
+        path, widths = _jaws_apart(path, widths, a.gripper_width, b.gripper_width)
         for i in range(1, len(path)):
             last = i == len(path) - 1
             holding = b.holding if last else held
@@ -215,13 +216,35 @@ def plan_keypose_motion(
             )
         )
     q_arr = np.array(Q)
-    times = time_parameterize(q_arr, robot.velocity_limits)
+    w_arr = np.array(W)
+    if robot.finger_speed is not None:
+        times = time_parameterize(
+            q_arr, robot.velocity_limits, widths=w_arr, width_speed=2.0 * robot.finger_speed
+        )
+    else:
+        times = time_parameterize(q_arr, robot.velocity_limits)
     return ActionTrajectory(
-        Trajectory(q_arr, np.array(W), np.array(H, dtype=bool), times),
+        Trajectory(q_arr, w_arr, np.array(H, dtype=bool), times),
         np.array(X, dtype=np.int64),
         np.array(K, dtype=np.int64),
         tuple(segments),
     )
+
+
+def _jaws_apart(path: np.ndarray, widths: np.ndarray, w_a: float, w_b: float):
+    """The segment's waypoints ``(k, n)`` and widths ``(k,)`` with the jaw motion split off as
+    a step of its own with the arm still: closing (``w_b < w_a``, at a grasp) happens at the
+    segment's end, after the arm has arrived with the jaws at ``w_a``; opening (``w_b > w_a``,
+    at a release) at its start, before the arm moves with the jaws at ``w_b``. The motion
+    between is planned and checked at ``max(w_a, w_b)``."""
+    if abs(w_b - w_a) <= 1e-12:
+        return path, widths
+    widths = np.array(widths, dtype=np.float64)
+    if w_b < w_a:
+        widths[-1] = w_a
+        return np.vstack([path, path[-1:]]), np.append(widths, w_b)
+    widths[0] = w_b
+    return np.vstack([path[:1], path]), np.concatenate([[w_a], widths])
 
 
 class _Checkers:
@@ -305,6 +328,10 @@ def _cartesian(
     dense_wp = np.where(frac == 0.0, seg, seg + 1)  # waypoint reported for each state
     keep = np.arange(len(seg)) > 0  # the first key pose is checked as the previous end
     dense, dense_w, dense_wp = dense[keep], dense_w[keep], dense_wp[keep]
+    if not held:  # both ends with the jaws at the motion's width (they open / close there)
+        dense = np.vstack([Q[:1], dense, Q[-1:]])
+        dense_w = np.concatenate([[width], dense_w, [width]])
+        dense_wp = np.concatenate([[0], dense_wp, [n - 1]])
     if held:
         # the object may touch what it rests on only near the grasp/place key pose
         rest = a if a.kind in ("grasp", "place") else b

@@ -142,3 +142,22 @@ def test_action_trajectory_checks_its_shapes_and_writes_plain_strings():
         ActionTrajectory(base, [-1, -1, -1], [0, -1, 1], [MotionSegment(0, 1, "free", 0, 5)])
     with pytest.raises(ValueError):
         MotionSegment(0, 1, "teleport", 0, 1)
+
+
+def test_time_parameterize_with_the_jaw_width_as_a_coordinate():
+    from lowlevel.trajectory import time_parameterize
+
+    q = np.array([[0.0, 0.0], [0.0, 0.0], [0.5, 0.0], [0.5, 0.0]])
+    w = np.array([0.08, 0.02, 0.02, 0.08])
+    v = np.array([1.0, 1.0])
+    t = time_parameterize(q, v, widths=w, width_speed=0.4)
+    np.testing.assert_allclose(np.diff(t), [0.06 / 0.4, 0.5, 0.06 / 0.4])
+    # without the widths the jaw steps take no time
+    np.testing.assert_allclose(np.diff(time_parameterize(q, v)), [0.0, 0.5, 0.0])
+    # rest to rest with an acceleration limit equal to the speed limit: T = 2 sqrt(d / a)
+    ta = time_parameterize(q, v, a_max=v, widths=w, width_speed=0.4)
+    assert np.diff(ta)[0] == pytest.approx(2 * np.sqrt(0.06 / 0.4))
+    with pytest.raises(InputError, match="width_speed"):
+        time_parameterize(q, v, widths=w)
+    with pytest.raises(InputError, match="widths"):
+        time_parameterize(q, v, widths=w[:2], width_speed=0.4)

@@ -392,3 +392,62 @@ def test_batched_free_motion_matches_single_state_planning(robot, around_obstacl
     assert traj["segments"][0]["length_after_simplify"] == pytest.approx(
         single.length_after_simplify
     )
+
+
+# --------------------------------------------------------------------------------------------
+# the jaws: their own segments, at most the URDF finger speed
+
+
+def _urdf_finger_limit(robot) -> float:
+    """The smallest velocity limit (m/s) of the URDF's prismatic finger joints, read from the
+    XML itself."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(robot.urdf_path).getroot()
+    limits = [
+        float(j.find("limit").get("velocity"))
+        for j in root.iter("joint")
+        if j.get("type") == "prismatic" and "finger" in j.get("name", "")
+    ]
+    assert limits
+    return min(limits)
+
+
+def test_finger_speeds_stay_within_the_urdf_limit(robot, flip):
+    _, _, plan, written = flip
+    q = np.array(written["q"])
+    w = np.array(written["gripper_width"])
+    t = np.array(written["times"])
+    limit = _urdf_finger_limit(robot)
+    assert limit == pytest.approx(0.2)
+    dt, dw = np.diff(t), np.abs(np.diff(w))
+    moving = dw > 1e-12
+    assert moving.any() and np.all(dt[moving] > 0)
+    finger_speed = dw[moving] / 2.0 / dt[moving]  # each finger moves half the width change
+    assert finger_speed.max() <= limit * (1 + 1e-9)
+    assert finger_speed.max() >= 0.5 * limit  # the limit is what times the jaw steps
+    # the arm joints stay within theirs too
+    arm = np.abs(np.diff(q, axis=0))[dt > 0] / dt[dt > 0, None]
+    assert np.all(arm <= np.asarray(robot.velocity_limits) * (1 + 1e-9))
+
+
+def test_closing_and_opening_keep_the_arm_still(flip):
+    _, _, plan, written = flip
+    q = np.array(written["q"])
+    w = np.array(written["gripper_width"])
+    key = np.array(written["keypose"])
+    dq = np.abs(np.diff(q, axis=0)).max(axis=1)
+    dw = np.abs(np.diff(w))
+    jaws = np.flatnonzero(dw > 1e-12)
+    assert len(jaws) >= 4  # close and open at every transfer, and more on the way
+    assert np.all(dq[jaws] == 0.0)  # the arm is still while the jaws move ...
+    assert np.all(dw[dq > 0.0] <= 1e-12)  # ... and the jaws while the arm moves
+    # the hand closes on arriving at each grasp key pose and opens before leaving the release
+    kinds = [k.kind for k in plan.keyposes]
+    for k, kind in enumerate(kinds):
+        i = int(np.flatnonzero(key == k)[0])
+        if kind == "grasp":
+            assert dw[i - 1] > 0 and dq[i - 1] == 0.0 and w[i] < w[i - 1]
+        if kind == "release":
+            j = int(np.flatnonzero(key == k - 1)[0])  # the place key pose
+            assert dw[j] > 0 and dq[j] == 0.0 and w[j + 1] > w[j]

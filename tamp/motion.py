@@ -19,9 +19,19 @@ For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPl
   batched checker (:meth:`~lowlevel.robot_collision.RobotCollisionChecker.is_valid_batch`,
   stopping at the first colliding state) for its edges, shortcuts and dense recheck.
 
+Swept distance: every check above is made at states close enough that no point of the robot
+or of the held object moves more than ``MotionSettings.workspace_step`` (5 mm) between two of
+them (:meth:`lowlevel.robot.Robot.sweep_radii`, with the held object's reach from the TCP);
+between Cartesian waypoints the joint interpolation is checked the same way.
+
+The jaws: when the width changes between two key poses, the change is a waypoint of its own
+with the arm still (closing after the arm has arrived at the grasp, opening before it leaves
+the place pose); the motion between is planned and checked at the larger width, and the time
+stamps respect the finger speed limit (:attr:`lowlevel.robot.Robot.finger_speed`).
+
 The result is a :class:`~lowlevel.trajectory.ActionTrajectory` (written as the action's
 ``"trajectory"`` of the plan file, see :mod:`tamp.formats`), time-parameterised with the
-URDF's joint velocity limits. Each of its :class:`~lowlevel.trajectory.MotionSegment` s holds
+URDF's joint velocity limits and the jaw width's rate limit. Each of its :class:`~lowlevel.trajectory.MotionSegment` s holds
 the key pose indices, the primitive (:class:`~lowlevel.trajectory.SegmentKind`), the waypoint
 indices and the planning time; free segments add the planner's ``method`` (``"straight"``,
 ``"rrtconnect"``, ``"rrtconnect+simplify"``), ``n_validity_checks``,

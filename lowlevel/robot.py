@@ -529,6 +529,7 @@ class Robot:
             [self._geom_joint_ids.index(g.joint_id) for g in self.collision_geoms], dtype=np.int64
         )
         self._geom_M = np.array([g.M_joint_geom for g in self.collision_geoms]).reshape(-1, 4, 4)
+        self._sweep_cache: dict[float, np.ndarray] = {}  # attached radius -> sweep_radii
         self._T_world_base = np.eye(4)
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
@@ -742,7 +743,7 @@ class Robot:
         r_att = float(attached_radius)
         if not np.isfinite(r_att) or r_att < 0.0:
             raise InputError(f"attached_radius must be a finite length >= 0, got {attached_radius}")
-        cache = self.__dict__.setdefault("_sweep_cache", {})
+        cache = self._sweep_cache
         if r_att in cache:
             return cache[r_att]
         joints = self.tree.joints
@@ -776,6 +777,8 @@ class Robot:
         prismatic = ~np.array([joints[self.tree.position(j)].revolute for j in self._arm_ids])
         out[prismatic] = 1.0
         out.setflags(write=False)
+        if len(cache) > 256:
+            cache.clear()
         cache[r_att] = out
         return out
 

@@ -33,9 +33,10 @@ The result is a :class:`~lowlevel.trajectory.ActionTrajectory` (written as the a
 ``"trajectory"`` of the plan file, see :mod:`tamp.formats`), time-parameterised with the
 URDF's joint velocity limits and the jaw width's rate limit. Each of its
 :class:`~lowlevel.trajectory.MotionSegment` s holds the key pose indices, the primitive
-(:class:`~lowlevel.trajectory.SegmentKind`), the waypoint indices and the planning time; free segments add the planner's ``method`` (``"straight"``,
-``"rrtconnect"``, ``"rrtconnect+simplify"``), ``n_validity_checks``,
-``length_before_simplify`` and ``length_after_simplify`` (joint-space path lengths, rad).
+(:class:`~lowlevel.trajectory.SegmentKind`), the waypoint indices and the planning time;
+free segments add the planner's ``method`` (``"straight"``, ``"rrtconnect"``,
+``"rrtconnect+simplify"``), ``n_validity_checks``, ``length_before_simplify`` and
+``length_after_simplify`` (joint-space path lengths, rad).
 
 Determinism: the sampling planner and the path simplifier's shortcuts are seeded per segment
 (``seed`` plus the segment index); the simplifier's effort is a fixed number of attempts and

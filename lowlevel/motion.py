@@ -34,7 +34,10 @@ from each joint's axis to anything it moves, :meth:`lowlevel.robot.Robot.sweep_r
 straight piece of steps 2-5 is also split so that ``sum_j sweep_radii[j] * |dq_j|`` stays
 below ``MotionParams.workspace_step`` (default :data:`WORKSPACE_STEP`, 5 mm) between checked
 states: no point of the robot or of a held body then moves further than that between two
-checks, so nothing thicker than it tunnels through a thin obstacle near full reach.
+checks, so nothing thicker than it tunnels through a thin obstacle near full reach. With a
+``sweep_bounds`` callable (configuration-dependent bounds, :meth:`lowlevel.robot.Robot.
+sweep_bounds`, about 30 % tighter), the straight-line shortcut and the dense recheck, whose
+states are all checked when the motion is free, are split by it instead.
 
 Timing: every validity query of steps 2-3 answers ``False`` once ``time_limit`` has elapsed
 since the call started and the planner's termination condition fires at the same moment, so a
@@ -75,6 +78,7 @@ from lowlevel.trajectory import densify, path_length, step_counts
 
 __all__ = [
     "BatchValidityFn",
+    "SweepBoundsFn",
     "JointPath",
     "MotionFailure",
     "MotionParams",
@@ -92,6 +96,9 @@ __all__ = [
 ValidityFn = Callable[[np.ndarray], bool]
 #: Validity flags ``(k,)`` bool of a ``(k, n)`` float stack of joint vectors.
 BatchValidityFn = Callable[[np.ndarray], np.ndarray]
+#: Per straight piece of a ``(k, n)`` path, a bound ``(k - 1,)`` (metres) on how far a point
+#: moves along it.
+SweepBoundsFn = Callable[[np.ndarray], np.ndarray]
 
 #: Endpoints this far outside the joint bounds (radians / metres) are clipped onto them;
 #: further out is an input error.
@@ -382,7 +389,9 @@ class _Checker:
         resolution: float = 0.02,
         radii: Sequence[float] | None = None,
         workspace_step: float = WORKSPACE_STEP,
+        sweep_bounds: SweepBoundsFn | None = None,
     ):
+        self.sweep_bounds = sweep_bounds
         self.is_valid = is_valid
         self.is_valid_batch = is_valid_batch
         self.lower = lower
@@ -444,7 +453,12 @@ class _Checker:
 
     # --- straight pieces --------------------------------------------------------------------
     def segment_valid(
-        self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
+        self,
+        qa: np.ndarray,
+        qb: np.ndarray,
+        start: bool = False,
+        end: bool = True,
+        tight: bool = False,
     ) -> bool:
         """Whether the straight piece ``qa -> qb`` is valid every ``resolution`` (and every
         ``workspace_step`` of swept distance with ``radii``).
@@ -454,12 +468,13 @@ class _Checker:
         ``max(1, ceil(|qb - qa| / resolution))`` without radii): ``j = 1 .. m - 1``,
         plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
         to fine; with a batched checker in stages (:data:`STAGES`). ``False`` once the deadline
-        has passed.
+        has passed. With ``tight`` (the straight-line shortcut, whose states are usually all
+        checked) and a ``sweep_bounds`` callable, the piece is split by its bound instead.
         """
         if self.stopped():
             return False
         delta = qb - qa
-        m = self.steps(delta)
+        m = self.tight_steps(np.stack([qa, qb]))[0] if tight else self.steps(delta)
         parts = [coarse_to_fine(m)]
         if start:
             parts.insert(0, np.zeros(1, dtype=np.int64))
@@ -490,11 +505,41 @@ class _Checker:
             return max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
         return int(step_counts(delta[None], self.resolution, self.radii, self.workspace_step)[0])
 
+    def tight_steps(self, path: np.ndarray) -> np.ndarray:
+        """``(k - 1,)`` int: parts each piece of ``path`` ``(k, n)`` is split into for a full
+        check: by ``sweep_bounds`` when given (at most ``workspace_step`` of bound per part,
+        and at most ``resolution`` of joint-space distance), else as :meth:`steps`."""
+        delta = np.diff(path, axis=0)
+        if self.sweep_bounds is None:
+            return step_counts(delta, self.resolution, self.radii, self.workspace_step)
+        try:
+            bounds = np.asarray(self.sweep_bounds(path), dtype=np.float64)
+        except Exception as exc:
+            raise LowLevelError(
+                f"{self.label}: sweep_bounds raised {type(exc).__name__}: {exc}"
+            ) from exc
+        if bounds.shape != (len(delta),) or not np.all(np.isfinite(bounds)):
+            raise LowLevelError(
+                f"{self.label}: sweep_bounds must return ({len(delta)},) finite bounds, "
+                f"got shape {bounds.shape}"
+            )
+        parts = np.ceil(bounds / self.workspace_step - 1e-9)
+        return np.maximum(step_counts(delta, self.resolution), parts).astype(np.int64)
+
     def densify(self, waypoints: np.ndarray) -> np.ndarray:
-        """The states of ``waypoints`` checked by this checker (:func:`densify`)."""
-        if self.radii is None:
-            return densify(waypoints, self.resolution)
-        return densify(waypoints, self.resolution, self.radii, self.workspace_step)
+        """The states of ``waypoints`` checked by the dense recheck: every piece split into
+        :meth:`tight_steps` equal parts (those of :func:`lowlevel.trajectory.densify` without
+        radii and bounds)."""
+        q = np.asarray(waypoints, dtype=np.float64)
+        if len(q) < 2:
+            return q.copy()
+        parts = self.tight_steps(q)
+        seg = np.repeat(np.arange(len(parts)), parts)
+        frac = (np.arange(len(seg)) - (np.cumsum(parts) - parts)[seg]) / parts[seg]
+        out = np.empty((len(seg) + 1, q.shape[1]))
+        out[:-1] = q[seg] + frac[:, None] * (q[seg + 1] - q[seg])
+        out[-1] = q[-1]
+        return out
 
     # --- OMPL -------------------------------------------------------------------------------
     def ompl_callback(self, space) -> Callable[[object], bool]:
@@ -802,6 +847,7 @@ def plan_joint_motion(
     params: MotionParams | None = None,
     label: str = "segment",
     is_valid_batch: BatchValidityFn | None = None,
+    sweep_bounds: SweepBoundsFn | None = None,
 ) -> JointPath | MotionFailure:
     """Plan a valid joint-space motion from ``q_start`` to ``q_goal``.
 
@@ -818,6 +864,12 @@ def plan_joint_motion(
             shortcuts, the straight-line shortcut) and the dense recheck are checked with it.
             Only ``all()`` of its answer is used, so it may stop at the first invalid state.
             The result is the same as without it.
+        sweep_bounds: optional ``sweep_bounds(P) -> (k - 1,)`` for a ``(k, n)`` path: per
+            straight piece, a bound (metres) on the distance a point moves along it, tighter
+            than ``params.sweep_radii`` (e.g. :meth:`lowlevel.robot.Robot.sweep_bounds`); the
+            straight-line shortcut and the dense recheck are split by it, at most
+            ``params.workspace_step`` of bound per part (planner edges and shortcuts, whose
+            checks mostly stop early, keep the cheaper ``sweep_radii`` count).
 
     Returns:
         A :class:`JointPath` or, if no motion was found within ``params.time_limit``, a
@@ -828,7 +880,9 @@ def plan_joint_motion(
         LowLevelError: ``is_valid`` rejects ``q_start`` or ``q_goal``, or a validity callable
             raises or answers in the wrong shape.
     """
-    result = _plan(is_valid, q_start, q_goal, lower, upper, params, label, True, is_valid_batch)
+    result = _plan(
+        is_valid, q_start, q_goal, lower, upper, params, label, True, is_valid_batch, sweep_bounds
+    )
     return cast(JointPath | MotionFailure, result)  # never None when the planner may run
 
 
@@ -842,6 +896,7 @@ def _plan(
     label: str,
     use_planner: bool,
     is_valid_batch: BatchValidityFn | None = None,
+    sweep_bounds: SweepBoundsFn | None = None,
 ) -> JointPath | MotionFailure | None:
     """:func:`plan_joint_motion`; with ``use_planner=False``, ``None`` where RRTConnect would run."""
     t0 = time.perf_counter()
@@ -863,6 +918,7 @@ def _plan(
         params.resolution,
         params.sweep_radii,
         params.workspace_step,
+        sweep_bounds,
     )
 
     for name, q in (("q_start", q_start), ("q_goal", q_goal)):
@@ -872,7 +928,7 @@ def _plan(
             )
 
     check.deadline = t0 + params.time_limit
-    if check.segment_valid(q_start, q_goal, end=False):
+    if check.segment_valid(q_start, q_goal, end=False, tight=True):
         length = path_length(np.stack([q_start, q_goal]))
         return JointPath(
             np.stack([q_start, q_goal]),

@@ -782,6 +782,113 @@ class Robot:
         cache[r_att] = out
         return out
 
+    #: Joint-space length (rad) of the sub-pieces :meth:`sweep_bounds` evaluates radii at.
+    SWEEP_SUBPIECE = 0.25
+
+    def _axis_geometry(self):
+        """Per collision geometry: bounding-sphere centre in its frame ``(g, 3)`` and radius
+        ``(g,)`` (plus the travel of a jaw joint or a sliding part), and which arm joints move
+        it ``(n_arm, g)``; which arm joints move each other ``(n_arm, n_arm)``."""
+        cached = self.__dict__.get("_axis_geometry_cache")
+        if cached is not None:
+            return cached
+        joints = self.tree.joints
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        arm_pos = [self.tree.position(j) for j in self._arm_ids]
+
+        def ancestors(pos: int) -> set[int]:
+            out = set()
+            while pos >= 0:
+                out.add(pos)
+                pos = joints[pos].parent
+            return out
+
+        centres, radii, beyond = [], [], []
+        travel = self.width_limits[1] / 2.0 - self.width_limits[0] / 2.0
+        for g in self.collision_geoms:
+            pos = self.tree.position(g.joint_id)
+            if g.kind == "mesh":
+                c = (g.vertices.min(axis=0) + g.vertices.max(axis=0)) / 2.0
+                rad = float(np.linalg.norm(g.vertices - c, axis=1).max())
+            else:
+                c = np.zeros(3)
+                rad = _geometry_radius(g) - float(np.linalg.norm(g.T_joint_geom[:3, 3]))
+            if pos >= 0 and not joints[pos].revolute and g.joint_id not in self._arm_ids:
+                iq = self.model.joints[g.joint_id].idx_q
+                rad += float(hi[iq] - lo[iq])  # a jaw joint: posed at its lower limit below
+            if np.any(g.jaw_dir_tree):
+                rad += travel
+            centres.append(c)
+            radii.append(rad)
+            anc = ancestors(pos) if pos >= 0 else set()
+            beyond.append([p in anc for p in arm_pos])
+        arm_anc = [ancestors(p) for p in arm_pos]
+        D = np.array([[arm_pos[i] in arm_anc[j] and i != j for j in range(len(arm_pos))]
+                      for i in range(len(arm_pos))])  # fmt: skip
+        cached = (
+            np.array(centres).reshape(-1, 3),
+            np.array(radii),
+            np.array(beyond, dtype=bool).reshape(-1, len(arm_pos)).T,
+            D,
+        )
+        self.__dict__["_axis_geometry_cache"] = cached
+        return cached
+
+    def axis_radii(self, Q: np.ndarray, attached_radius: float = 0.0) -> np.ndarray:
+        """``(k, n_arm)`` float, metres: at each configuration of ``Q`` ``(k, n_arm)``, an upper
+        bound of the distance from each arm joint's axis to anything it moves (bounding spheres
+        of the collision geometries, at any jaw width, and a body within ``attached_radius`` of
+        the TCP), never above :meth:`sweep_radii`."""
+        Q = self.check_q(Q, batch=True)
+        centres, radii, beyond, _ = self._axis_geometry()
+        G, T_tcp = self.geom_and_tcp_poses(Q, self.width_limits[0])
+        _, _, axes, origins = self.fk_soa(np.ascontiguousarray(Q.T))
+        a = axes.transpose(2, 0, 1)  # (k, n_arm, 3)
+        o = origins.transpose(2, 0, 1)
+        cw = np.einsum("kgij,gj->kgi", G[..., :3, :3], centres) + G[..., :3, 3]  # (k, g, 3)
+        d = cw[:, None] - o[:, :, None]  # (k, n_arm, g, 3)
+        perp = d - np.einsum("kagi,kai->kag", d, a)[..., None] * a[:, :, None]
+        dist = np.where(beyond[None], np.linalg.norm(perp, axis=-1) + radii, 0.0)
+        out = dist.max(axis=2, initial=0.0)
+        dt = T_tcp[:, None, :3, 3] - o
+        perp_t = dt - np.einsum("kai,kai->ka", dt, a)[..., None] * a
+        out = np.maximum(out, np.linalg.norm(perp_t, axis=-1) + float(attached_radius))
+        return np.minimum(out, self.sweep_radii(attached_radius))
+
+    def sweep_bounds(self, waypoints: np.ndarray, attached_radius: float = 0.0) -> np.ndarray:
+        """``(k - 1,)`` float, metres: for each straight joint-space piece of ``waypoints``
+        ``(k, n_arm)``, an upper bound ``B`` such that when the piece is split into ``m`` equal
+        parts no point of the robot (or of a body held within ``attached_radius`` of the TCP)
+        moves more than ``B / m`` within a part. Tighter than ``sweep_radii @ |dq|``: each piece
+        is cut into sub-pieces of at most :attr:`SWEEP_SUBPIECE` rad, where a joint's radius is
+        at most the mean of its :meth:`axis_radii` at the sub-piece's ends plus half of what the
+        joints beyond it move ``sum_j sweep_radii_j |dq_j|`` (the axis distance of a point only
+        changes by the motion of the joints beyond)."""
+        P = self.check_q(waypoints, batch=True)
+        if len(P) < 2:
+            return np.zeros(0)
+        _, _, _, D = self._axis_geometry()
+        rbar = self.sweep_radii(attached_radius)
+        delta = np.diff(P, axis=0)
+        n_sub = np.maximum(1, np.ceil(np.linalg.norm(delta, axis=1) / self.SWEEP_SUBPIECE))
+        n_sub = n_sub.astype(np.int64)
+        piece = np.repeat(np.arange(len(delta)), n_sub + 1)
+        first = np.cumsum(n_sub + 1) - (n_sub + 1)
+        frac = (np.arange(len(piece)) - first[piece]) / n_sub[piece]
+        pts = P[piece] + frac[:, None] * delta[piece]
+        R = self.axis_radii(pts, attached_radius)
+        ends = np.ones(len(piece), dtype=bool)
+        ends[first + n_sub] = False  # sub-piece starts: every point but each piece's last
+        s0 = np.flatnonzero(ends)
+        sub_piece = piece[s0]
+        dsub = np.abs(delta[sub_piece]) / n_sub[sub_piece, None]  # (s, n_arm)
+        S = (dsub * rbar) @ D.T.astype(np.float64)  # motion of the joints beyond each joint
+        rho = np.minimum(rbar, 0.5 * (R[s0] + R[s0 + 1] + S))
+        per = np.einsum("sj,sj->s", rho, np.abs(delta[sub_piece]))
+        out = np.zeros(len(delta))
+        np.maximum.at(out, sub_piece, per)
+        return out
+
     # --- configurations ---------------------------------------------------------------------
     def check_q(self, q: np.ndarray, batch: bool = False) -> np.ndarray:
         """``q`` as a float array ``(n_arm,)`` (or ``(n, n_arm)`` with ``batch``); InputError if not."""

@@ -67,7 +67,6 @@ from lowlevel.trajectory import (
     MotionSegment,
     SegmentKind,
     Trajectory,
-    densify,
     step_counts,
     time_parameterize,
 )
@@ -328,10 +327,12 @@ def _cartesian(
     widths = np.full(n, width)
     widths[0], widths[-1] = a.gripper_width, b.gripper_width
     held_radius = _radius_about_tcp(vertices, T_object_tcp) if held else 0.0
-    radii = robot.sweep_radii(held_radius)
     # the states checked: the waypoints and, between two, enough joint-interpolated states that
     # no point moves more than workspace_step between checks (the width of the waypoint after)
-    parts = step_counts(np.diff(Q, axis=0), s.resolution, radii, s.workspace_step)
+    parts = np.maximum(
+        step_counts(np.diff(Q, axis=0), s.resolution),
+        np.ceil(robot.sweep_bounds(Q, held_radius) / s.workspace_step - 1e-9).astype(np.int64),
+    )
     seg = np.repeat(np.arange(n - 1), parts)
     frac = (np.arange(len(seg)) - (np.cumsum(parts) - parts)[seg]) / parts[seg]
     dense = Q[seg] + frac[:, None] * (Q[seg + 1] - Q[seg])
@@ -393,12 +394,16 @@ def _free(
         body = AttachedBody("object", geometry, invert(grasps_in_object[transfer]))
         width = a.gripper_width
         checker = checkers.free
-        radii = robot.sweep_radii(_radius_about_tcp(vertices, grasps_in_object[transfer]))
+        r_held = _radius_about_tcp(vertices, grasps_in_object[transfer])
     else:
         body = None
         width = max(a.gripper_width, b.gripper_width)
         checker = checkers.resting(a.T_world_object)
-        radii = robot.sweep_radii()
+        r_held = 0.0
+    radii = robot.sweep_radii(r_held)
+
+    def sweep_bounds(P):
+        return robot.sweep_bounds(P, r_held)
 
     def is_valid(q):
         return checker.is_valid(q, width, attached=body)
@@ -407,7 +412,7 @@ def _free(
         return checker.is_valid_batch(Q, width, attached=body, stop_at_first=True)
 
     t0 = time.perf_counter()
-    result = _straight(robot, checker, a.q, b.q, width, body, s, radii, name, t0)
+    result = _straight(robot, checker, a.q, b.q, width, body, s, r_held, name, t0)
     if result is None:
         params = MotionParams(
             time_limit=s.time_limit,
@@ -426,6 +431,7 @@ def _free(
             params,
             label=name,
             is_valid_batch=is_valid_batch,
+            sweep_bounds=sweep_bounds,
         )
     if not isinstance(result, JointPath):
         raise LowLevelError(f"{name}: no collision-free motion ({result.reason})")
@@ -441,14 +447,21 @@ def _free(
     return path, widths, stats
 
 
-def _straight(robot, checker, q_a, q_b, width, body, s, radii, name, t0) -> JointPath | None:
+def _straight(robot, checker, q_a, q_b, width, body, s, r_held, name, t0) -> JointPath | None:
     """The straight joint-space segment ``q_a -> q_b`` if every state on it, checked every
-    ``s.resolution`` and every ``s.workspace_step`` of swept distance (``radii``, ends
-    included), is within the limits and collision-free: one
+    ``s.resolution`` and every ``s.workspace_step`` of swept distance
+    (:meth:`~lowlevel.robot.Robot.sweep_bounds` with a held body reaching ``r_held`` from the
+    TCP; ends included), is within the limits and collision-free: one
     ``is_valid_batch`` call over the states in coarse-to-fine order, stopping at the first
     collision. ``None`` otherwise (the planner then takes over and reports invalid ends).
     Gives the same path as the planner's own straight-line shortcut."""
-    line = densify(np.stack([q_a, q_b]), s.resolution, radii, s.workspace_step)
+    ends = np.stack([q_a, q_b])
+    m = max(
+        int(step_counts(np.diff(ends, axis=0), s.resolution)[0]),
+        int(np.ceil(robot.sweep_bounds(ends, r_held)[0] / s.workspace_step - 1e-9)),
+    )
+    line = q_a + (np.arange(m + 1) / m)[:, None] * (q_b - q_a)
+    line[-1] = q_b
     if not np.all(robot.within_limits(line)):
         return None
     m = len(line) - 1

@@ -127,3 +127,31 @@ def test_a_thin_plate_the_old_resolution_tunnelled_through_is_caught(panda):
     assert not (isinstance(new, JointPath) and new.method == "straight")
     if isinstance(new, JointPath):  # the planner went around: nothing crosses the plate
         assert checker.is_valid_batch(densify(new.waypoints, 1e-4), 0.0, attached=body).all()
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_configuration_dependent_bounds_hold_and_are_tighter(name):
+    robot = load_robot(name)
+    r_held = 0.12
+    rng = np.random.default_rng(5)
+    offsets = rng.normal(size=(64, 3))
+    offsets *= r_held / np.linalg.norm(offsets, axis=1, keepdims=True)
+    worst, ratios = 0.0, []
+    for _ in range(12):
+        qa = rng.uniform(robot.q_lower, robot.q_upper)
+        d = rng.normal(size=robot.n_arm)
+        qb = np.clip(
+            qa + d * rng.uniform(0.05, 2.0) / np.linalg.norm(d), robot.q_lower, robot.q_upper
+        )
+        (bound,) = robot.sweep_bounds(np.stack([qa, qb]), r_held)
+        constant = float(robot.sweep_radii(r_held) @ np.abs(qb - qa))
+        assert 0.0 < bound <= constant + 1e-12
+        ratios.append(bound / constant)
+        m = max(1, int(np.ceil(bound / WORKSPACE_STEP)))
+        states = qa + np.linspace(0.0, 1.0, m + 1)[:, None] * (qb - qa)
+        P = _points(robot, states, robot.width_limits[1], offsets)
+        worst = max(worst, float(np.linalg.norm(np.diff(P, axis=0), axis=-1).max()) * m / bound)
+    assert worst <= 1.0  # no point moved further than bound / m within a part
+    assert np.mean(ratios) < 0.85  # and the bound is clearly tighter than the constant one
+    radii = robot.axis_radii(np.stack([qa, qb]), r_held)
+    assert radii.shape == (2, robot.n_arm) and np.all(radii <= robot.sweep_radii(r_held) + 1e-12)

@@ -36,8 +36,7 @@ below ``MotionParams.workspace_step`` (default :data:`WORKSPACE_STEP`, 5 mm) bet
 states: no point of the robot or of a held body then moves further than that between two
 checks, so nothing thicker than it tunnels through a thin obstacle near full reach. With a
 ``sweep_bounds`` callable (configuration-dependent bounds, :meth:`lowlevel.robot.Robot.
-sweep_bounds`, about 30 % tighter), the straight-line shortcut and the dense recheck, whose
-states are all checked when the motion is free, are split by it instead.
+sweep_bounds`, about 30 % tighter), every piece is split by it instead.
 
 Timing: every validity query of steps 2-3 answers ``False`` once ``time_limit`` has elapsed
 since the call started and the planner's termination condition fires at the same moment, so a
@@ -453,12 +452,7 @@ class _Checker:
 
     # --- straight pieces --------------------------------------------------------------------
     def segment_valid(
-        self,
-        qa: np.ndarray,
-        qb: np.ndarray,
-        start: bool = False,
-        end: bool = True,
-        tight: bool = False,
+        self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
     ) -> bool:
         """Whether the straight piece ``qa -> qb`` is valid every ``resolution`` (and every
         ``workspace_step`` of swept distance with ``radii``).
@@ -468,13 +462,16 @@ class _Checker:
         ``max(1, ceil(|qb - qa| / resolution))`` without radii): ``j = 1 .. m - 1``,
         plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
         to fine; with a batched checker in stages (:data:`STAGES`). ``False`` once the deadline
-        has passed. With ``tight`` (the straight-line shortcut, whose states are usually all
-        checked) and a ``sweep_bounds`` callable, the piece is split by its bound instead.
+        has passed. With a ``sweep_bounds`` callable, the piece is split by its bound
+        (:meth:`tight_steps`).
         """
         if self.stopped():
             return False
         delta = qb - qa
-        m = self.tight_steps(np.stack([qa, qb]))[0] if tight else self.steps(delta)
+        if self.sweep_bounds is None:
+            m = self.steps(delta)
+        else:
+            m = int(self.tight_steps(np.stack([qa, qb]))[0])
         parts = [coarse_to_fine(m)]
         if start:
             parts.insert(0, np.zeros(1, dtype=np.int64))
@@ -866,10 +863,9 @@ def plan_joint_motion(
             The result is the same as without it.
         sweep_bounds: optional ``sweep_bounds(P) -> (k - 1,)`` for a ``(k, n)`` path: per
             straight piece, a bound (metres) on the distance a point moves along it, tighter
-            than ``params.sweep_radii`` (e.g. :meth:`lowlevel.robot.Robot.sweep_bounds`); the
-            straight-line shortcut and the dense recheck are split by it, at most
-            ``params.workspace_step`` of bound per part (planner edges and shortcuts, whose
-            checks mostly stop early, keep the cheaper ``sweep_radii`` count).
+            than ``params.sweep_radii`` (e.g. :meth:`lowlevel.robot.Robot.sweep_bounds`);
+            every straight piece (straight line, edges, shortcuts, dense recheck) is then split
+            by it, at most ``params.workspace_step`` of bound per part.
 
     Returns:
         A :class:`JointPath` or, if no motion was found within ``params.time_limit``, a
@@ -928,7 +924,7 @@ def _plan(
             )
 
     check.deadline = t0 + params.time_limit
-    if check.segment_valid(q_start, q_goal, end=False, tight=True):
+    if check.segment_valid(q_start, q_goal, end=False):
         length = path_length(np.stack([q_start, q_goal]))
         return JointPath(
             np.stack([q_start, q_goal]),

@@ -29,6 +29,15 @@ Pipeline of :func:`plan_joint_motion`:
    :func:`lowlevel.trajectory.densify`, independently of the checks of steps 3-4); if that
    fails, the unsimplified path is used (after the same recheck).
 
+Swept-distance bound: with ``MotionParams.sweep_radii`` (per-joint bounds of the distance
+from each joint's axis to anything it moves, :meth:`lowlevel.robot.Robot.sweep_radii`), every
+straight piece of steps 2-5 is also split so that ``sum_j sweep_radii[j] * |dq_j|`` stays
+below ``MotionParams.workspace_step`` (default :data:`WORKSPACE_STEP`, 5 mm) between checked
+states: no point of the robot or of a held body then moves further than that between two
+checks, so nothing thicker than it tunnels through a thin obstacle near full reach. With a
+``sweep_bounds`` callable (configuration-dependent bounds, :meth:`lowlevel.robot.Robot.
+sweep_bounds`, about 30 % tighter), every piece is split by it instead.
+
 Timing: every validity query of steps 2-3 answers ``False`` once ``time_limit`` has elapsed
 since the call started and the planner's termination condition fires at the same moment, so a
 query ends at most one validity call after its budget ("no solution" is then a
@@ -64,15 +73,17 @@ from typing import cast
 import numpy as np
 
 from lowlevel.errors import InputError, LowLevelError
-from lowlevel.trajectory import densify, path_length
+from lowlevel.trajectory import densify, path_length, step_counts
 
 __all__ = [
     "BatchValidityFn",
+    "SweepBoundsFn",
     "JointPath",
     "MotionFailure",
     "MotionParams",
     "MotionQuery",
     "ValidityFn",
+    "WORKSPACE_STEP",
     "coarse_to_fine",
     "path_is_valid",
     "plan_joint_motion",
@@ -84,10 +95,22 @@ __all__ = [
 ValidityFn = Callable[[np.ndarray], bool]
 #: Validity flags ``(k,)`` bool of a ``(k, n)`` float stack of joint vectors.
 BatchValidityFn = Callable[[np.ndarray], np.ndarray]
+#: Per straight piece of a ``(k, n)`` path, a bound ``(k - 1,)`` (metres) on how far a point
+#: moves along it.
+SweepBoundsFn = Callable[[np.ndarray], np.ndarray]
 
 #: Endpoints this far outside the joint bounds (radians / metres) are clipped onto them;
 #: further out is an input error.
 BOUNDS_TOLERANCE = 1e-9
+
+#: Default bound (metres) on the distance any point of the robot (and of a held body) moves
+#: between two checked states of a motion, when :attr:`MotionParams.sweep_radii` is given. A
+#: body can pass through another between two checks only if it moves more than their two
+#: thicknesses together; the thinnest finger handled (the Robotiq-85's) is 10 mm thick, so
+#: 5 mm leaves a factor of two, and a motion cuts an obstacle's corner by at most half of it.
+#: (The unweighted 0.02 rad joint step moved a Panda fingertip up to about 2 cm near full
+#: reach.) 2 mm costs about twice the checks of 5 mm (see ``tamp bench motion``).
+WORKSPACE_STEP = 0.005
 
 #: With a batched checker, the states of a straight piece (the end first, then coarse to
 #: fine) are checked in stages: the first ``STAGES[0]`` states in one call, then up to
@@ -118,6 +141,12 @@ class MotionParams:
         range: RRTConnect's maximum extension length in joint space, or ``None`` for OMPL's
             default (a fifth of the bounds' diagonal).
         shortcut_attempts: random shortcuts the simplifier tries (>= 0).
+        sweep_radii: optional ``(n,)`` per-joint bounds (metres per radian) of the distance
+            from each joint's axis to anything it moves (:meth:`lowlevel.robot.Robot.
+            sweep_radii`); with them every straight piece is also split so that
+            ``sum_j sweep_radii[j] * |dq_j| <= workspace_step`` between checked states, which
+            bounds the workspace distance any point travels between two checks.
+        workspace_step: metres (> 0), see ``sweep_radii`` (default :data:`WORKSPACE_STEP`).
     """
 
     time_limit: float = 1.0
@@ -127,8 +156,18 @@ class MotionParams:
     simplify_time: float = 0.5
     range: float | None = None
     shortcut_attempts: int = 15
+    sweep_radii: tuple[float, ...] | None = None
+    workspace_step: float = WORKSPACE_STEP
 
     def __post_init__(self) -> None:
+        ws = self.workspace_step
+        if not isinstance(ws, int | float) or not math.isfinite(ws) or ws <= 0:
+            raise InputError(f"MotionParams.workspace_step must be a positive length, got {ws!r}")
+        if self.sweep_radii is not None:
+            r = np.asarray(self.sweep_radii, dtype=np.float64)
+            if r.ndim != 1 or not np.all(np.isfinite(r)) or np.any(r < 0):
+                raise InputError("MotionParams.sweep_radii must be finite values >= 0 per joint")
+            object.__setattr__(self, "sweep_radii", tuple(float(x) for x in r))
         for name in ("time_limit", "resolution"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
@@ -347,7 +386,11 @@ class _Checker:
         label: str,
         is_valid_batch: BatchValidityFn | None = None,
         resolution: float = 0.02,
+        radii: Sequence[float] | None = None,
+        workspace_step: float = WORKSPACE_STEP,
+        sweep_bounds: SweepBoundsFn | None = None,
     ):
+        self.sweep_bounds = sweep_bounds
         self.is_valid = is_valid
         self.is_valid_batch = is_valid_batch
         self.lower = lower
@@ -355,6 +398,12 @@ class _Checker:
         self.n = len(lower)
         self.label = label
         self.resolution = float(resolution)
+        self.radii = None if radii is None else np.asarray(radii, dtype=np.float64)
+        if self.radii is not None and self.radii.shape != (self.n,):
+            raise InputError(
+                f"{label}: sweep_radii must have {self.n} values, got {self.radii.shape[0]}"
+            )
+        self.workspace_step = float(workspace_step)
         self.calls = 0
         self.deadline = math.inf
         self.error: LowLevelError | None = None
@@ -405,18 +454,24 @@ class _Checker:
     def segment_valid(
         self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
     ) -> bool:
-        """Whether the straight piece ``qa -> qb`` is valid every ``resolution``.
+        """Whether the straight piece ``qa -> qb`` is valid every ``resolution`` (and every
+        ``workspace_step`` of swept distance with ``radii``).
 
-        The states are ``qa + (qb - qa) * j / m`` with ``m = max(1, ceil(|qb - qa| /
-        resolution))`` (those of :func:`lowlevel.trajectory.densify`): ``j = 1 .. m - 1``,
+        The states are ``qa + (qb - qa) * j / m`` with ``m`` from
+        :func:`lowlevel.trajectory.step_counts` (those of :func:`lowlevel.trajectory.densify`,
+        ``max(1, ceil(|qb - qa| / resolution))`` without radii): ``j = 1 .. m - 1``,
         plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
         to fine; with a batched checker in stages (:data:`STAGES`). ``False`` once the deadline
-        has passed.
+        has passed. With a ``sweep_bounds`` callable, the piece is split by its bound
+        (:meth:`tight_steps`).
         """
         if self.stopped():
             return False
         delta = qb - qa
-        m = max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
+        if self.sweep_bounds is None:
+            m = self.steps(delta)
+        else:
+            m = int(self.tight_steps(np.stack([qa, qb]))[0])
         parts = [coarse_to_fine(m)]
         if start:
             parts.insert(0, np.zeros(1, dtype=np.int64))
@@ -440,6 +495,48 @@ class _Checker:
             if done >= len(states):
                 break
         return True
+
+    def steps(self, delta: np.ndarray) -> int:
+        """Parts the straight piece of joint displacement ``delta`` ``(n,)`` is split into."""
+        if self.radii is None:
+            return max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
+        return int(step_counts(delta[None], self.resolution, self.radii, self.workspace_step)[0])
+
+    def tight_steps(self, path: np.ndarray) -> np.ndarray:
+        """``(k - 1,)`` int: parts each piece of ``path`` ``(k, n)`` is split into for a full
+        check: by ``sweep_bounds`` when given (at most ``workspace_step`` of bound per part,
+        and at most ``resolution`` of joint-space distance), else as :meth:`steps`."""
+        delta = np.diff(path, axis=0)
+        if self.sweep_bounds is None:
+            return step_counts(delta, self.resolution, self.radii, self.workspace_step)
+        try:
+            bounds = np.asarray(self.sweep_bounds(path), dtype=np.float64)
+        except Exception as exc:
+            raise LowLevelError(
+                f"{self.label}: sweep_bounds raised {type(exc).__name__}: {exc}"
+            ) from exc
+        if bounds.shape != (len(delta),) or not np.all(np.isfinite(bounds)):
+            raise LowLevelError(
+                f"{self.label}: sweep_bounds must return ({len(delta)},) finite bounds, "
+                f"got shape {bounds.shape}"
+            )
+        parts = np.ceil(bounds / self.workspace_step - 1e-9)
+        return np.maximum(step_counts(delta, self.resolution), parts).astype(np.int64)
+
+    def densify(self, waypoints: np.ndarray) -> np.ndarray:
+        """The states of ``waypoints`` checked by the dense recheck: every piece split into
+        :meth:`tight_steps` equal parts (those of :func:`lowlevel.trajectory.densify` without
+        radii and bounds)."""
+        q = np.asarray(waypoints, dtype=np.float64)
+        if len(q) < 2:
+            return q.copy()
+        parts = self.tight_steps(q)
+        seg = np.repeat(np.arange(len(parts)), parts)
+        frac = (np.arange(len(seg)) - (np.cumsum(parts) - parts)[seg]) / parts[seg]
+        out = np.empty((len(seg) + 1, q.shape[1]))
+        out[:-1] = q[seg] + frac[:, None] * (q[seg + 1] - q[seg])
+        out[-1] = q[-1]
+        return out
 
     # --- OMPL -------------------------------------------------------------------------------
     def ompl_callback(self, space) -> Callable[[object], bool]:
@@ -528,7 +625,7 @@ def path_is_valid(
 
 def _recheck(check: _Checker, waypoints: np.ndarray) -> bool:
     """The dense recheck of step 5 (every state of ``densify``), counted, errors named."""
-    return check.all_valid(densify(waypoints, check.resolution))
+    return check.all_valid(check.densify(waypoints))
 
 
 # --------------------------------------------------------------------------------------------
@@ -611,6 +708,8 @@ def shortcut_path(
     seed: int = 0,
     is_valid_batch: BatchValidityFn | None = None,
     label: str = "path",
+    sweep_radii: Sequence[float] | None = None,
+    workspace_step: float = WORKSPACE_STEP,
 ) -> np.ndarray:
     """Shorten a valid path by straight shortcuts, deterministically for a seed.
 
@@ -628,6 +727,8 @@ def shortcut_path(
         seed: seed of the shortcuts (>= 0).
         is_valid_batch: optional batched validity ``(m, n) -> (m,) bool``.
         label: name used in errors.
+        sweep_radii, workspace_step: optional swept-distance bound of the checked pieces (see
+            :class:`MotionParams`).
 
     Returns:
         ``(m, n)`` float64, ``2 <= m <= k`` + twice the accepted shortcuts; its length is at
@@ -650,7 +751,14 @@ def shortcut_path(
         raise InputError(f"{label}: seed must be an integer >= 0, got {seed!r}")
     n = path.shape[1]
     check = _Checker(
-        is_valid, np.full(n, -np.inf), np.full(n, np.inf), label, is_valid_batch, resolution
+        is_valid,
+        np.full(n, -np.inf),
+        np.full(n, np.inf),
+        label,
+        is_valid_batch,
+        resolution,
+        sweep_radii,
+        workspace_step,
     )
     return _shortcut(check, path, int(attempts), int(seed), ends_blocked=False)
 
@@ -736,6 +844,7 @@ def plan_joint_motion(
     params: MotionParams | None = None,
     label: str = "segment",
     is_valid_batch: BatchValidityFn | None = None,
+    sweep_bounds: SweepBoundsFn | None = None,
 ) -> JointPath | MotionFailure:
     """Plan a valid joint-space motion from ``q_start`` to ``q_goal``.
 
@@ -752,6 +861,11 @@ def plan_joint_motion(
             shortcuts, the straight-line shortcut) and the dense recheck are checked with it.
             Only ``all()`` of its answer is used, so it may stop at the first invalid state.
             The result is the same as without it.
+        sweep_bounds: optional ``sweep_bounds(P) -> (k - 1,)`` for a ``(k, n)`` path: per
+            straight piece, a bound (metres) on the distance a point moves along it, tighter
+            than ``params.sweep_radii`` (e.g. :meth:`lowlevel.robot.Robot.sweep_bounds`);
+            every straight piece (straight line, edges, shortcuts, dense recheck) is then split
+            by it, at most ``params.workspace_step`` of bound per part.
 
     Returns:
         A :class:`JointPath` or, if no motion was found within ``params.time_limit``, a
@@ -762,7 +876,9 @@ def plan_joint_motion(
         LowLevelError: ``is_valid`` rejects ``q_start`` or ``q_goal``, or a validity callable
             raises or answers in the wrong shape.
     """
-    result = _plan(is_valid, q_start, q_goal, lower, upper, params, label, True, is_valid_batch)
+    result = _plan(
+        is_valid, q_start, q_goal, lower, upper, params, label, True, is_valid_batch, sweep_bounds
+    )
     return cast(JointPath | MotionFailure, result)  # never None when the planner may run
 
 
@@ -776,6 +892,7 @@ def _plan(
     label: str,
     use_planner: bool,
     is_valid_batch: BatchValidityFn | None = None,
+    sweep_bounds: SweepBoundsFn | None = None,
 ) -> JointPath | MotionFailure | None:
     """:func:`plan_joint_motion`; with ``use_planner=False``, ``None`` where RRTConnect would run."""
     t0 = time.perf_counter()
@@ -788,7 +905,17 @@ def _plan(
     lower, upper = _bounds(lower, upper, label)
     q_start = _endpoint(q_start, "q_start", label, lower, upper)
     q_goal = _endpoint(q_goal, "q_goal", label, lower, upper)
-    check = _Checker(is_valid, lower, upper, label, is_valid_batch, params.resolution)
+    check = _Checker(
+        is_valid,
+        lower,
+        upper,
+        label,
+        is_valid_batch,
+        params.resolution,
+        params.sweep_radii,
+        params.workspace_step,
+        sweep_bounds,
+    )
 
     for name, q in (("q_start", q_start), ("q_goal", q_goal)):
         if not check(q):

@@ -11,7 +11,10 @@ The :class:`Robot` wraps a pinocchio model of the whole URDF tree and splits its
 
 A tool mounted on a flange frame (e.g. a parallel gripper on the UR5's ``tool0``) is given as
 generic geometry, a :class:`Tool`; the low-level tier does not know it is a gripper. Its TCP is
-added as an operational frame.
+added as an operational frame. A tool part may slide with the jaw width (``ToolPart.jaw_sign``
+``±1``: translated by ``jaw_sign * width / 2`` along ``Tool.jaw_axis``, a flange-frame
+direction), so that a tool gripper's fingers are posed, and collision-checked, at the width
+passed with each configuration, like the URDF jaw joints of the Panda.
 
 Kinematics used in the hot paths (IK, collision) are computed in numpy over batches of
 configurations by :class:`TreeKinematics`, which is built once from pinocchio's joint
@@ -36,6 +39,7 @@ import numpy as np
 from lowlevel.errors import InputError
 
 __all__ = [
+    "DEFAULT_FINGER_SPEED",
     "Robot",
     "Tool",
     "ToolPart",
@@ -103,6 +107,12 @@ def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, di
 # --------------------------------------------------------------------------------------------
 # tool geometry
 # --------------------------------------------------------------------------------------------
+#: Default finger speed of a tool gripper, m/s per finger (the jaw width changes twice as
+#: fast): the Robotiq 2F-85 closes its 85 mm stroke at 20 to 150 mm/s, i.e. at most 75 mm/s
+#: per finger. URDF jaw joints (the Panda's: 0.2 m/s) carry their own limit.
+DEFAULT_FINGER_SPEED = 0.075
+
+
 @dataclass(frozen=True)
 class ToolPart:
     """One rigid part of a tool: a triangle mesh posed in the flange frame.
@@ -111,15 +121,20 @@ class ToolPart:
         name: unique part name (reported in collisions).
         vertices: ``(n, 3)`` float, metres, in the part frame.
         faces: ``(m, 3)`` int.
-        T_flange_part: ``(4, 4)`` float, the part frame in the flange frame.
+        T_flange_part: ``(4, 4)`` float, the part frame in the flange frame at jaw width 0.
+        jaw_sign: ``0`` for a part rigid with the flange; ``+1`` / ``-1`` for a part that
+            translates by ``jaw_sign * width / 2`` (metres) along the tool's ``jaw_axis``.
     """
 
     name: str
     vertices: np.ndarray
     faces: np.ndarray
     T_flange_part: np.ndarray
+    jaw_sign: int = 0
 
     def __post_init__(self) -> None:
+        if self.jaw_sign not in (-1, 0, 1):
+            raise InputError(f"tool part {self.name!r}: jaw_sign must be -1, 0 or +1")
         v = np.array(self.vertices, dtype=np.float64)
         f = np.array(self.faces, dtype=np.int64)
         T = np.array(self.T_flange_part, dtype=np.float64)
@@ -144,11 +159,20 @@ class Tool:
         parts: the collision parts.
         T_flange_tcp: ``(4, 4)`` float, the TCP in the flange frame.
         flange_frame: name of the URDF frame the tool is mounted on.
+        jaw_axis: ``(3,)`` unit direction in the flange frame along which parts with
+            ``jaw_sign != 0`` slide; default: the TCP's ``y`` axis (the project's jaw axis).
+        width_limits: ``(min, max)`` jaw width, metres, when the tool has sliding parts and
+            the URDF has no jaw joints; widths are clipped to it.
+        finger_speed: m/s, the largest speed of one sliding part (a finger) along the jaw
+            axis, i.e. half the jaw width's rate; default :data:`DEFAULT_FINGER_SPEED`.
     """
 
     parts: tuple[ToolPart, ...]
     T_flange_tcp: np.ndarray
     flange_frame: str = "tool0"
+    jaw_axis: np.ndarray | None = None
+    width_limits: tuple[float, float] = (0.0, 0.0)
+    finger_speed: float = DEFAULT_FINGER_SPEED
 
     def __post_init__(self) -> None:
         parts = tuple(p if isinstance(p, ToolPart) else ToolPart(*p) for p in self.parts)
@@ -156,6 +180,20 @@ class Tool:
         if T.shape != (4, 4):
             raise InputError("tool T_flange_tcp must be a 4x4 matrix")
         T.setflags(write=False)
+        axis = T[:3, 1] if self.jaw_axis is None else np.array(self.jaw_axis, dtype=np.float64)
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+            raise InputError("tool jaw_axis must be a non-zero 3-vector")
+        axis = axis / np.linalg.norm(axis)
+        axis.setflags(write=False)
+        lo, hi = (float(x) for x in self.width_limits)
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo <= hi):
+            raise InputError(f"tool width_limits must be 0 <= min <= max, got {(lo, hi)}")
+        object.__setattr__(self, "jaw_axis", axis)
+        object.__setattr__(self, "width_limits", (lo, hi))
+        fs = float(self.finger_speed)
+        if not np.isfinite(fs) or fs <= 0.0:
+            raise InputError(f"tool finger_speed must be a positive speed, got {self.finger_speed}")
+        object.__setattr__(self, "finger_speed", fs)
         names = [p.name for p in parts]
         if len(set(names)) != len(names):
             raise InputError(f"tool part names must be unique, got {names}")
@@ -338,6 +376,10 @@ class _CollisionGeom:
     vertices: np.ndarray | None = None  # convex-hull vertices for meshes (geometry frame)
     faces: np.ndarray | None = None
     M_joint_geom: np.ndarray | None = None  # (4, 4) offset from pinocchio's joint frame
+    # tool parts sliding with the jaw: the translation per metre of half width, in F_joint
+    # (tree convention) and in pinocchio's joint frame; zero for rigid geometries
+    jaw_dir_tree: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    jaw_dir_pin: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class Robot:
@@ -356,6 +398,9 @@ class Robot:
         q_home: ``(n_arm,)`` float home configuration.
         width_limits: ``(min, max)`` jaw width in metres (``(0, 0)`` without jaw joints).
         tool: the mounted :class:`Tool` or ``None``.
+        finger_speed: m/s, the speed limit of one finger (half the jaw width's rate): the
+            smallest URDF velocity limit of the jaw joints, else the tool's ``finger_speed``
+            when it has sliding parts, else ``None`` (no moving jaw).
         touch_links: link / tool part names an attached (held) body may touch.
         disabled_pairs: link pairs never checked for self-collision (SRDF, adjacency).
         model: the pinocchio model (whole tree, with the TCP frame).
@@ -419,8 +464,23 @@ class Robot:
             lo = float(np.max(model.lowerPositionLimit[iq]))
             hi = float(np.min(model.upperPositionLimit[iq]))
             self.width_limits = (2.0 * lo, 2.0 * hi)
+        elif tool is not None and any(p.jaw_sign for p in tool.parts):
+            self.width_limits = tuple(tool.width_limits)
         else:
             self.width_limits = (0.0, 0.0)
+        if jaw:
+            iv = [model.joints[j].idx_v for j in jaw]
+            limit = float(np.min(model.velocityLimit[iv]))
+            self.finger_speed: float | None = (
+                limit if np.isfinite(limit) and limit > 0.0 else DEFAULT_FINGER_SPEED
+            )
+        elif tool is not None and any(p.jaw_sign for p in tool.parts):
+            self.finger_speed = float(tool.finger_speed)
+        else:
+            self.finger_speed = None
+        self._jaw_dir_tree = np.array([g.jaw_dir_tree for g in self.collision_geoms]).reshape(-1, 3)
+        self._jaw_dir_pin = np.array([g.jaw_dir_pin for g in self.collision_geoms]).reshape(-1, 3)
+        self._has_sliding = bool(np.any(self._jaw_dir_tree))
 
         # numpy kinematics: the TCP chain (IK) and the whole tree (collision)
         chain: list[int] = []
@@ -469,6 +529,7 @@ class Robot:
             [self._geom_joint_ids.index(g.joint_id) for g in self.collision_geoms], dtype=np.int64
         )
         self._geom_M = np.array([g.M_joint_geom for g in self.collision_geoms]).reshape(-1, 4, 4)
+        self._sweep_cache: dict[float, np.ndarray] = {}  # attached radius -> sweep_radii
         self._T_world_base = np.eye(4)
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
@@ -663,6 +724,171 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, n_arm={self.n_arm}, tcp_frame={self.tcp_frame!r})"
 
+    # --- swept-distance bound ---------------------------------------------------------------
+    def sweep_radii(self, attached_radius: float = 0.0) -> np.ndarray:
+        """``(n_arm,)`` float, metres per radian (per metre for a prismatic arm joint): for
+        each arm joint, an upper bound of the distance from its axis to any point it moves
+        (the collision geometries beyond it, the sliding tool parts at any width, and a body
+        held at the TCP within ``attached_radius`` metres of the TCP origin), valid at every
+        configuration.
+
+        The bound is the chain length: from the joint's origin along the joint placements to
+        the geometry's joint (plus the travel of prismatic joints in between), plus the
+        geometry's largest distance from that joint's origin. So between two configurations
+        joined by a straight joint-space line, no point of the robot or of the held body moves
+        more than ``sum_i radii[i] * |dq_i|`` (each joint's motion moves a point along an arc
+        of radius at most ``radii[i]``): checking the line at states that many metres apart
+        bounds the workspace step between checked states.
+        """
+        r_att = float(attached_radius)
+        if not np.isfinite(r_att) or r_att < 0.0:
+            raise InputError(f"attached_radius must be a finite length >= 0, got {attached_radius}")
+        cache = self._sweep_cache
+        if r_att in cache:
+            return cache[r_att]
+        joints = self.tree.joints
+        lo = self.model.lowerPositionLimit
+        hi = self.model.upperPositionLimit
+        step = np.empty(len(joints))  # distance a joint's origin adds going to its parent
+        for m, jt in enumerate(joints):
+            step[m] = float(np.linalg.norm(jt.t_parent))
+            if not jt.revolute:
+                iq = self.model.joints[jt.index].idx_q
+                step[m] += max(abs(float(lo[iq])), abs(float(hi[iq])))
+        reach = np.zeros(len(joints))
+
+        def climb(pos: int, acc: float) -> None:
+            while pos >= 0:
+                reach[pos] = max(reach[pos], acc)
+                acc += step[pos]
+                pos = joints[pos].parent
+
+        half_open = self.width_limits[1] / 2.0
+        for g in self.collision_geoms:
+            pos = self.tree.position(g.joint_id)
+            if pos < 0:
+                continue
+            climb(pos, _geometry_radius(g) + float(np.linalg.norm(g.jaw_dir_tree)) * half_open)
+        climb(
+            self.tree.position(self._tcp_joint),
+            float(np.linalg.norm(self._tcp_tree_offset[:3, 3])) + r_att,
+        )
+        out = np.array([reach[self.tree.position(j)] for j in self._arm_ids])
+        prismatic = ~np.array([joints[self.tree.position(j)].revolute for j in self._arm_ids])
+        out[prismatic] = 1.0
+        out.setflags(write=False)
+        if len(cache) > 256:
+            cache.clear()
+        cache[r_att] = out
+        return out
+
+    #: Joint-space length (rad) of the sub-pieces :meth:`sweep_bounds` evaluates radii at.
+    SWEEP_SUBPIECE = 0.25
+
+    def _axis_geometry(self):
+        """Per collision geometry: bounding-sphere centre in its frame ``(g, 3)`` and radius
+        ``(g,)`` (plus the travel of a jaw joint or a sliding part), and which arm joints move
+        it ``(n_arm, g)``; which arm joints move each other ``(n_arm, n_arm)``."""
+        cached = self.__dict__.get("_axis_geometry_cache")
+        if cached is not None:
+            return cached
+        joints = self.tree.joints
+        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
+        arm_pos = [self.tree.position(j) for j in self._arm_ids]
+
+        def ancestors(pos: int) -> set[int]:
+            out = set()
+            while pos >= 0:
+                out.add(pos)
+                pos = joints[pos].parent
+            return out
+
+        centres, radii, beyond = [], [], []
+        travel = self.width_limits[1] / 2.0 - self.width_limits[0] / 2.0
+        for g in self.collision_geoms:
+            pos = self.tree.position(g.joint_id)
+            if g.kind == "mesh":
+                c = (g.vertices.min(axis=0) + g.vertices.max(axis=0)) / 2.0
+                rad = float(np.linalg.norm(g.vertices - c, axis=1).max())
+            else:
+                c = np.zeros(3)
+                rad = _geometry_radius(g) - float(np.linalg.norm(g.T_joint_geom[:3, 3]))
+            if pos >= 0 and not joints[pos].revolute and g.joint_id not in self._arm_ids:
+                iq = self.model.joints[g.joint_id].idx_q
+                rad += float(hi[iq] - lo[iq])  # a jaw joint: posed at its lower limit below
+            if np.any(g.jaw_dir_tree):
+                rad += travel
+            centres.append(c)
+            radii.append(rad)
+            anc = ancestors(pos) if pos >= 0 else set()
+            beyond.append([p in anc for p in arm_pos])
+        arm_anc = [ancestors(p) for p in arm_pos]
+        D = np.array([[arm_pos[i] in arm_anc[j] and i != j for j in range(len(arm_pos))]
+                      for i in range(len(arm_pos))])  # fmt: skip
+        cached = (
+            np.array(centres).reshape(-1, 3),
+            np.array(radii),
+            np.array(beyond, dtype=bool).reshape(-1, len(arm_pos)).T,
+            D,
+        )
+        self.__dict__["_axis_geometry_cache"] = cached
+        return cached
+
+    def axis_radii(self, Q: np.ndarray, attached_radius: float = 0.0) -> np.ndarray:
+        """``(k, n_arm)`` float, metres: at each configuration of ``Q`` ``(k, n_arm)``, an upper
+        bound of the distance from each arm joint's axis to anything it moves (bounding spheres
+        of the collision geometries, at any jaw width, and a body within ``attached_radius`` of
+        the TCP), never above :meth:`sweep_radii`."""
+        Q = self.check_q(Q, batch=True)
+        centres, radii, beyond, _ = self._axis_geometry()
+        G, T_tcp = self.geom_and_tcp_poses(Q, self.width_limits[0])
+        _, _, axes, origins = self.fk_soa(np.ascontiguousarray(Q.T))
+        a = axes.transpose(2, 0, 1)  # (k, n_arm, 3)
+        o = origins.transpose(2, 0, 1)
+        cw = np.einsum("kgij,gj->kgi", G[..., :3, :3], centres) + G[..., :3, 3]  # (k, g, 3)
+        d = cw[:, None] - o[:, :, None]  # (k, n_arm, g, 3)
+        perp = d - np.einsum("kagi,kai->kag", d, a)[..., None] * a[:, :, None]
+        dist = np.where(beyond[None], np.linalg.norm(perp, axis=-1) + radii, 0.0)
+        out = dist.max(axis=2, initial=0.0)
+        dt = T_tcp[:, None, :3, 3] - o
+        perp_t = dt - np.einsum("kai,kai->ka", dt, a)[..., None] * a
+        out = np.maximum(out, np.linalg.norm(perp_t, axis=-1) + float(attached_radius))
+        return np.minimum(out, self.sweep_radii(attached_radius))
+
+    def sweep_bounds(self, waypoints: np.ndarray, attached_radius: float = 0.0) -> np.ndarray:
+        """``(k - 1,)`` float, metres: for each straight joint-space piece of ``waypoints``
+        ``(k, n_arm)``, an upper bound ``B`` such that when the piece is split into ``m`` equal
+        parts no point of the robot (or of a body held within ``attached_radius`` of the TCP)
+        moves more than ``B / m`` within a part. Tighter than ``sweep_radii @ |dq|``: each piece
+        is cut into sub-pieces of at most :attr:`SWEEP_SUBPIECE` rad, where a joint's radius is
+        at most the mean of its :meth:`axis_radii` at the sub-piece's ends plus half of what the
+        joints beyond it move ``sum_j sweep_radii_j |dq_j|`` (the axis distance of a point only
+        changes by the motion of the joints beyond)."""
+        P = self.check_q(waypoints, batch=True)
+        if len(P) < 2:
+            return np.zeros(0)
+        _, _, _, D = self._axis_geometry()
+        rbar = self.sweep_radii(attached_radius)
+        delta = np.diff(P, axis=0)
+        n_sub = np.maximum(1, np.ceil(np.linalg.norm(delta, axis=1) / self.SWEEP_SUBPIECE))
+        n_sub = n_sub.astype(np.int64)
+        piece = np.repeat(np.arange(len(delta)), n_sub + 1)
+        first = np.cumsum(n_sub + 1) - (n_sub + 1)
+        frac = (np.arange(len(piece)) - first[piece]) / n_sub[piece]
+        pts = P[piece] + frac[:, None] * delta[piece]
+        R = self.axis_radii(pts, attached_radius)
+        ends = np.ones(len(piece), dtype=bool)
+        ends[first + n_sub] = False  # sub-piece starts: every point but each piece's last
+        s0 = np.flatnonzero(ends)
+        sub_piece = piece[s0]
+        dsub = np.abs(delta[sub_piece]) / n_sub[sub_piece, None]  # (s, n_arm)
+        S = (dsub * rbar) @ D.T.astype(np.float64)  # motion of the joints beyond each joint
+        rho = np.minimum(rbar, 0.5 * (R[s0] + R[s0 + 1] + S))
+        per = np.einsum("sj,sj->s", rho, np.abs(delta[sub_piece]))
+        out = np.zeros(len(delta))
+        np.maximum.at(out, sub_piece, per)
+        return out
+
     # --- configurations ---------------------------------------------------------------------
     def check_q(self, q: np.ndarray, batch: bool = False) -> np.ndarray:
         """``q`` as a float array ``(n_arm,)`` (or ``(n, n_arm)`` with ``batch``); InputError if not."""
@@ -687,6 +913,12 @@ class Robot:
     def clip(self, q: np.ndarray) -> np.ndarray:
         """``q`` clipped into the joint limits (same shape)."""
         return np.clip(q, self.q_lower, self.q_upper)
+
+    def half_width(self, width: float | np.ndarray) -> np.ndarray:
+        """Half the jaw width clipped to ``width_limits / 2`` (metres), same shape as ``width``:
+        the value of each jaw joint, and the slide of each sliding tool part."""
+        w = np.asarray(width, dtype=np.float64)
+        return np.clip(w / 2.0, self.width_limits[0] / 2.0, self.width_limits[1] / 2.0)
 
     def jaw_values(self, width: float | np.ndarray) -> np.ndarray:
         """``(n, n_jaw)`` jaw joint values for widths ``(n,)`` (each joint at width / 2, clipped)."""
@@ -794,7 +1026,12 @@ class Robot:
             for i in range(n):
                 pin.forwardKinematics(self.model, data, self.full_configuration(Q[i], float(w[i])))
                 oMi = np.stack([data.oMi[int(j)].homogeneous for j in joints])
-                G[i] = T @ oMi[self._geom_joint_pos] @ self._geom_M
+                Mj = oMi[self._geom_joint_pos]
+                G[i] = T @ Mj @ self._geom_M
+                if self._has_sliding:
+                    half = self.half_width(w[i])
+                    shift = np.einsum("gij,gj->gi", Mj[:, :3, :3], self._jaw_dir_pin) * half
+                    G[i, :, :3, 3] += shift @ T[:3, :3].T
                 tcp = pin.updateFramePlacement(self.model, data, self._tcp_frame_id)
                 T_tcp[i] = T @ tcp.homogeneous
             return G, T_tcp
@@ -808,6 +1045,8 @@ class Robot:
                 continue
             out[:, k, :3, :3] = R[:, pos] @ g.T_joint_geom[:3, :3]
             out[:, k, :3, 3] = R[:, pos] @ g.T_joint_geom[:3, 3] + t[:, pos]
+            if self._has_sliding and np.any(g.jaw_dir_tree):
+                out[:, k, :3, 3] += (R[:, pos] @ g.jaw_dir_tree) * self.half_width(w)[:, None]
         T_tcp = np.empty((n, 4, 4))
         T_tcp[:, 3] = (0.0, 0.0, 0.0, 1.0)
         pos = self.tree.position(self._tcp_joint)
@@ -833,9 +1072,31 @@ class Robot:
         if self.tool is not None:
             fid = self.model.getFrameId(self.tool.flange_frame)
             T_flange = self._T_world_base @ _se3_to_matrix(data.oMf[fid])
+            half = float(self.half_width(width))
             for part in self.tool.parts:
-                out[part.name] = T_flange @ part.T_flange_part
+                T_part = T_flange @ part.T_flange_part
+                if part.jaw_sign:
+                    T_part = T_part.copy()
+                    T_part[:3, 3] += T_flange[:3, :3] @ (part.jaw_sign * half * self.tool.jaw_axis)
+                out[part.name] = T_part
         return out
+
+
+def _geometry_radius(g: _CollisionGeom) -> float:
+    """Largest distance (m) from a geometry's joint origin to a point of the geometry."""
+    T = g.T_joint_geom
+    if g.kind == "mesh":
+        return float(np.linalg.norm(g.vertices @ T[:3, :3].T + T[:3, 3], axis=1).max())
+    p = np.asarray(g.params, dtype=np.float64)
+    if g.kind == "box":
+        extent = float(np.linalg.norm(p))
+    elif g.kind == "sphere":
+        extent = float(p[0])
+    elif g.kind == "cylinder":
+        extent = float(np.hypot(p[0], p[1]))
+    else:  # capsule
+        extent = float(p[0] + p[1])
+    return float(np.linalg.norm(T[:3, 3])) + extent
 
 
 def jacobian_soa(
@@ -911,6 +1172,7 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
         for part in tool.parts:
             hull = trimesh.Trimesh(part.vertices, part.faces).convex_hull
             M = M_joint_flange @ part.T_flange_part
+            d_pin = part.jaw_sign * (M_joint_flange[:3, :3] @ tool.jaw_axis)
             geoms.append(
                 _CollisionGeom(
                     part.name,
@@ -921,6 +1183,8 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
                     np.array(hull.vertices, dtype=np.float64),
                     np.array(hull.faces, dtype=np.int64),
                     M,
+                    tree_align.frame_offset(tool_joint, np.eye(4))[:3, :3] @ d_pin,
+                    d_pin,
                 )
             )
 

@@ -19,13 +19,24 @@ For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPl
   batched checker (:meth:`~lowlevel.robot_collision.RobotCollisionChecker.is_valid_batch`,
   stopping at the first colliding state) for its edges, shortcuts and dense recheck.
 
+Swept distance: every check above is made at states close enough that no point of the robot
+or of the held object moves more than ``MotionSettings.workspace_step`` (5 mm) between two of
+them (:meth:`lowlevel.robot.Robot.sweep_radii`, with the held object's reach from the TCP);
+between Cartesian waypoints the joint interpolation is checked the same way.
+
+The jaws: when the width changes between two key poses, the change is a waypoint of its own
+with the arm still (closing after the arm has arrived at the grasp, opening before it leaves
+the place pose); the motion between is planned and checked at the larger width, and the time
+stamps respect the finger speed limit (:attr:`lowlevel.robot.Robot.finger_speed`).
+
 The result is a :class:`~lowlevel.trajectory.ActionTrajectory` (written as the action's
 ``"trajectory"`` of the plan file, see :mod:`tamp.formats`), time-parameterised with the
-URDF's joint velocity limits. Each of its :class:`~lowlevel.trajectory.MotionSegment` s holds
-the key pose indices, the primitive (:class:`~lowlevel.trajectory.SegmentKind`), the waypoint
-indices and the planning time; free segments add the planner's ``method`` (``"straight"``,
-``"rrtconnect"``, ``"rrtconnect+simplify"``), ``n_validity_checks``,
-``length_before_simplify`` and ``length_after_simplify`` (joint-space path lengths, rad).
+URDF's joint velocity limits and the jaw width's rate limit. Each of its
+:class:`~lowlevel.trajectory.MotionSegment` s holds the key pose indices, the primitive
+(:class:`~lowlevel.trajectory.SegmentKind`), the waypoint indices and the planning time;
+free segments add the planner's ``method`` (``"straight"``, ``"rrtconnect"``,
+``"rrtconnect+simplify"``), ``n_validity_checks``, ``length_before_simplify`` and
+``length_after_simplify`` (joint-space path lengths, rad).
 
 Determinism: the sampling planner and the path simplifier's shortcuts are seeded per segment
 (``seed`` plus the segment index); the simplifier's effort is a fixed number of attempts and
@@ -43,14 +54,20 @@ import numpy as np
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik_path
-from lowlevel.motion import JointPath, MotionParams, coarse_to_fine, plan_joint_motion
+from lowlevel.motion import (
+    WORKSPACE_STEP,
+    JointPath,
+    MotionParams,
+    coarse_to_fine,
+    plan_joint_motion,
+)
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.trajectory import (
     ActionTrajectory,
     MotionSegment,
     SegmentKind,
     Trajectory,
-    densify,
+    step_counts,
     time_parameterize,
 )
 from lowlevel.transform import invert
@@ -83,6 +100,11 @@ class MotionSettings:
         max_joint_step: largest joint change between two Cartesian waypoints, radians.
         contact_distance: the object may touch its support while the TCP is within this
             distance of the grasp/place key pose, metres.
+        workspace_step: metres; every motion (free edges, shortcuts, dense rechecks, the
+            straight joint line, and the joint interpolation between Cartesian waypoints) is
+            checked at states close enough that no point of the robot or of the held object
+            moves more than this between two checks (bounded with
+            :meth:`lowlevel.robot.Robot.sweep_radii`).
     """
 
     resolution: float = 0.02
@@ -91,6 +113,15 @@ class MotionSettings:
     cartesian_step: float = 0.005
     max_joint_step: float = 0.1
     contact_distance: float = 0.002
+    workspace_step: float = WORKSPACE_STEP
+
+
+def _radius_about_tcp(vertices: np.ndarray, T_object_tcp: np.ndarray) -> float:
+    """Largest distance (m) from the TCP origin to a vertex of an object held at
+    ``T_object_tcp`` ``(4, 4)``."""
+    T_tcp_object = invert(T_object_tcp)
+    pts = np.asarray(vertices, dtype=np.float64) @ T_tcp_object[:3, :3].T + T_tcp_object[:3, 3]
+    return float(np.linalg.norm(pts, axis=1).max())
 
 
 def _support_bodies(scene: CollisionScene, geometry, T_world_object: np.ndarray) -> tuple[str, ...]:
@@ -157,7 +188,15 @@ def plan_keypose_motion(
         t0 = time.perf_counter()
         if (a.kind, b.kind) in CARTESIAN_PAIRS:
             path, widths = _cartesian(
-                robot, checkers, geometry, a, b, grasps_in_object[transfer], s, name
+                robot,
+                checkers,
+                geometry,
+                object_vertices,
+                a,
+                b,
+                grasps_in_object[transfer],
+                s,
+                name,
             )
             kind, stats = SegmentKind.CARTESIAN, {}
         else:
@@ -165,6 +204,7 @@ def plan_keypose_motion(
                 robot,
                 checkers,
                 geometry,
+                object_vertices,
                 a,
                 b,
                 grasps_in_object,
@@ -175,6 +215,7 @@ def plan_keypose_motion(
                 name,
             )
             kind = SegmentKind.FREE
+        path, widths = _jaws_apart(path, widths, a.gripper_width, b.gripper_width)
         for i in range(1, len(path)):
             last = i == len(path) - 1
             holding = b.holding if last else held
@@ -185,13 +226,35 @@ def plan_keypose_motion(
             )
         )
     q_arr = np.array(Q)
-    times = time_parameterize(q_arr, robot.velocity_limits)
+    w_arr = np.array(W)
+    if robot.finger_speed is not None:
+        times = time_parameterize(
+            q_arr, robot.velocity_limits, widths=w_arr, width_speed=2.0 * robot.finger_speed
+        )
+    else:
+        times = time_parameterize(q_arr, robot.velocity_limits)
     return ActionTrajectory(
-        Trajectory(q_arr, np.array(W), np.array(H, dtype=bool), times),
+        Trajectory(q_arr, w_arr, np.array(H, dtype=bool), times),
         np.array(X, dtype=np.int64),
         np.array(K, dtype=np.int64),
         tuple(segments),
     )
+
+
+def _jaws_apart(path: np.ndarray, widths: np.ndarray, w_a: float, w_b: float):
+    """The segment's waypoints ``(k, n)`` and widths ``(k,)`` with the jaw motion split off as
+    a step of its own with the arm still: closing (``w_b < w_a``, at a grasp) happens at the
+    segment's end, after the arm has arrived with the jaws at ``w_a``; opening (``w_b > w_a``,
+    at a release) at its start, before the arm moves with the jaws at ``w_b``. The motion
+    between is planned and checked at ``max(w_a, w_b)``."""
+    if abs(w_b - w_a) <= 1e-12:
+        return path, widths
+    widths = np.array(widths, dtype=np.float64)
+    if w_b < w_a:
+        widths[-1] = w_a
+        return np.vstack([path, path[-1:]]), np.append(widths, w_b)
+    widths[0] = w_b
+    return np.vstack([path[:1], path]), np.concatenate([[w_a], widths])
 
 
 class _Checkers:
@@ -211,52 +274,118 @@ class _Checkers:
         return self._resting
 
 
+def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarray | None:
+    """``(m, n_arm)`` joint path of the straight TCP line ``T_a -> T_b`` from ``q_a`` to ``q_b``
+    (``m`` is ``n`` or ``n + 1``), or ``None`` when IK tracking jumps.
+
+    Tracked from ``q_a`` first, then from ``q_b`` backwards (the mid-level tracks the primitives
+    from the grasp or place pose outwards). A redundant arm may drift in its null space along
+    the line and reach the far key pose's TCP at a configuration a little away from the key
+    configuration: when no joint differs by more than ``max_step`` (rad) the key configuration
+    is appended as one more waypoint (a null-space step with the TCP in place), as long as a
+    tracked end within 0.05 rad is not available.
+    """
+    best = None
+    for forward in (True, False):
+        q0, q1 = (q_a, q_b) if forward else (q_b, q_a)
+        Q, ok = solve_ik_path(robot, *((T_a, T_b) if forward else (T_b, T_a)), n, q0, max_step)
+        if not ok:
+            continue
+        Q = np.array(Q)
+        Q[0] = q0
+        gap = float(np.max(np.abs(Q[-1] - q1)))
+        if gap <= 0.05:
+            Q[-1] = q1
+            return Q if forward else Q[::-1].copy()
+        if gap <= max_step and best is None:
+            Q = np.vstack([Q, q1[None]])
+            best = Q if forward else Q[::-1].copy()
+    return best
+
+
 def _cartesian(
-    robot, checkers: _Checkers, geometry, a, b, T_object_tcp, s: MotionSettings, name: str
+    robot,
+    checkers: _Checkers,
+    geometry,
+    vertices: np.ndarray,
+    a,
+    b,
+    T_object_tcp,
+    s: MotionSettings,
+    name: str,
 ):
     """Straight TCP line from key pose ``a`` to ``b``: IK-tracked, continuous, checked."""
     T_a, T_b = robot.fk(a.q), robot.fk(b.q)
     dist = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
     n = max(2, int(np.ceil(dist / s.cartesian_step)) + 1)
-    Q, ok = solve_ik_path(robot, T_a, T_b, n, a.q, max_joint_step=s.max_joint_step)
-    if not ok or np.max(np.abs(Q[-1] - b.q)) > 0.05:
+    Q = _track_line(robot, a.q, b.q, T_a, T_b, n, s.max_joint_step)
+    if Q is None:
         raise LowLevelError(f"{name}: the straight Cartesian move has a configuration jump")
-    Q = np.array(Q)
-    Q[0], Q[-1] = a.q, b.q
+    n = len(Q)
     held = a.holding and b.holding
     width = b.gripper_width if held else max(a.gripper_width, b.gripper_width)
     widths = np.full(n, width)
     widths[0], widths[-1] = a.gripper_width, b.gripper_width
-    inner = np.arange(1, n - 1)
+    held_radius = _radius_about_tcp(vertices, T_object_tcp) if held else 0.0
+    # the states checked: the waypoints and, between two, enough joint-interpolated states that
+    # no point moves more than workspace_step between checks (the width of the waypoint after)
+    parts = np.maximum(
+        step_counts(np.diff(Q, axis=0), s.resolution),
+        np.ceil(robot.sweep_bounds(Q, held_radius) / s.workspace_step - 1e-9).astype(np.int64),
+    )
+    seg = np.repeat(np.arange(n - 1), parts)
+    frac = (np.arange(len(seg)) - (np.cumsum(parts) - parts)[seg]) / parts[seg]
+    dense = Q[seg] + frac[:, None] * (Q[seg + 1] - Q[seg])
+    dense_w = np.where(frac == 0.0, widths[seg], np.maximum(widths[seg], widths[seg + 1]))
+    dense_wp = np.where(frac == 0.0, seg, seg + 1)  # waypoint reported for each state
+    keep = np.arange(len(seg)) > 0  # the first key pose is checked as the previous end
+    dense, dense_w, dense_wp = dense[keep], dense_w[keep], dense_wp[keep]
+    if not held:  # both ends with the jaws at the motion's width (they open / close there)
+        dense = np.vstack([Q[:1], dense, Q[-1:]])
+        dense_w = np.concatenate([[width], dense_w, [width]])
+        dense_wp = np.concatenate([[0], dense_wp, [n - 1]])
     if held:
         # the object may touch what it rests on only near the grasp/place key pose
         rest = a if a.kind in ("grasp", "place") else b
         support = _support_bodies(checkers.scene, geometry, rest.T_world_object)
         T_tcp_object = invert(T_object_tcp)
-        d = np.linalg.norm(robot.fk_batch(Q[inner])[:, :3, 3] - robot.fk(rest.q)[:3, 3], axis=1)
+        d = np.linalg.norm(robot.fk_batch(dense)[:, :3, 3] - robot.fk(rest.q)[:3, 3], axis=1)
         near = d <= s.contact_distance
         checker = checkers.free
         groups = (
-            (inner[near], AttachedBody("object", geometry, T_tcp_object, allowed=support)),
-            (inner[~near], AttachedBody("object", geometry, T_tcp_object)),
+            (np.flatnonzero(near), AttachedBody("object", geometry, T_tcp_object, allowed=support)),
+            (np.flatnonzero(~near), AttachedBody("object", geometry, T_tcp_object)),
         )
     else:
         checker = checkers.resting(a.T_world_object)
-        groups = ((inner, None),)
+        groups = ((np.arange(len(dense)), None),)
     bad = []
     for idx, body in groups:
         if len(idx):
-            ok = checker.is_valid_batch(Q[idx], widths[idx], attached=body)
+            ok = checker.is_valid_batch(dense[idx], dense_w[idx], attached=body)
             if not ok.all():
                 bad.append((int(idx[np.flatnonzero(~ok)[0]]), body))
     if bad:
         i, body = min(bad, key=lambda item: item[0])
-        rep = checker.check(Q[i], widths[i], attached=body)
-        raise LowLevelError(f"{name}: collision at waypoint {i}: {_pairs(rep)}")
+        rep = checker.check(dense[i], dense_w[i], attached=body)
+        raise LowLevelError(f"{name}: collision at waypoint {int(dense_wp[i])}: {_pairs(rep)}")
     return Q, widths
 
 
-def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer, held, s, k, name):
+def _free(
+    robot,
+    checkers: _Checkers,
+    geometry,
+    vertices,
+    a,
+    b,
+    grasps_in_object,
+    transfer,
+    held,
+    s,
+    k,
+    name,
+):
     """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first).
 
     Returns the ``(k, n)`` waypoints, their ``(k,)`` jaw widths and the segment's statistics.
@@ -265,10 +394,16 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
         body = AttachedBody("object", geometry, invert(grasps_in_object[transfer]))
         width = a.gripper_width
         checker = checkers.free
+        r_held = _radius_about_tcp(vertices, grasps_in_object[transfer])
     else:
         body = None
         width = max(a.gripper_width, b.gripper_width)
         checker = checkers.resting(a.T_world_object)
+        r_held = 0.0
+    radii = robot.sweep_radii(r_held)
+
+    def sweep_bounds(P):
+        return robot.sweep_bounds(P, r_held)
 
     def is_valid(q):
         return checker.is_valid(q, width, attached=body)
@@ -277,13 +412,15 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
         return checker.is_valid_batch(Q, width, attached=body, stop_at_first=True)
 
     t0 = time.perf_counter()
-    result = _straight(robot, checker, a.q, b.q, width, body, s.resolution, name, t0)
+    result = _straight(robot, checker, a.q, b.q, width, body, s, r_held, name, t0)
     if result is None:
         params = MotionParams(
             time_limit=s.time_limit,
             seed=s.seed + k,
             resolution=s.resolution,
             simplify_time=s.time_limit,
+            sweep_radii=tuple(radii),
+            workspace_step=s.workspace_step,
         )
         result = plan_joint_motion(
             is_valid,
@@ -294,6 +431,7 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
             params,
             label=name,
             is_valid_batch=is_valid_batch,
+            sweep_bounds=sweep_bounds,
         )
     if not isinstance(result, JointPath):
         raise LowLevelError(f"{name}: no collision-free motion ({result.reason})")
@@ -309,13 +447,21 @@ def _free(robot, checkers: _Checkers, geometry, a, b, grasps_in_object, transfer
     return path, widths, stats
 
 
-def _straight(robot, checker, q_a, q_b, width, body, resolution, name, t0) -> JointPath | None:
+def _straight(robot, checker, q_a, q_b, width, body, s, r_held, name, t0) -> JointPath | None:
     """The straight joint-space segment ``q_a -> q_b`` if every state on it, checked every
-    ``resolution`` (ends included), is within the limits and collision-free: one
+    ``s.resolution`` and every ``s.workspace_step`` of swept distance
+    (:meth:`~lowlevel.robot.Robot.sweep_bounds` with a held body reaching ``r_held`` from the
+    TCP; ends included), is within the limits and collision-free: one
     ``is_valid_batch`` call over the states in coarse-to-fine order, stopping at the first
     collision. ``None`` otherwise (the planner then takes over and reports invalid ends).
     Gives the same path as the planner's own straight-line shortcut."""
-    line = densify(np.stack([q_a, q_b]), resolution)
+    ends = np.stack([q_a, q_b])
+    m = max(
+        int(step_counts(np.diff(ends, axis=0), s.resolution)[0]),
+        int(np.ceil(robot.sweep_bounds(ends, r_held)[0] / s.workspace_step - 1e-9)),
+    )
+    line = q_a + (np.arange(m + 1) / m)[:, None] * (q_b - q_a)
+    line[-1] = q_b
     if not np.all(robot.within_limits(line)):
         return None
     m = len(line) - 1

@@ -26,6 +26,7 @@ __all__ = [
     "segment_lengths",
     "step_counts",
     "time_parameterize",
+    "time_parameterize_runs",
 ]
 
 
@@ -203,6 +204,98 @@ def time_parameterize(
             trap = inv_V + np.where(inv_V > 0.0, inv_A / inv_V, 0.0)
         T = np.where(triangular, T, trap)
     return np.concatenate([[0.0], np.cumsum(T)])
+
+
+def _progress_times(u: np.ndarray, alpha: float) -> np.ndarray:
+    """Times (s) at which a rest-to-rest trapezoidal profile of progress (speed at most 1,
+    acceleration ``alpha`` 1/s) reaches the non-decreasing cumulative progress values ``u``
+    (``u[0] == 0``, seconds of unit-speed motion)."""
+    total = float(u[-1])
+    if total <= 0.0:
+        return np.zeros_like(u)
+    ramp = 1.0 / alpha  # seconds to reach unit speed
+    if total >= ramp:  # trapezoid: accelerate, cruise, decelerate
+        u_ramp = 0.5 * alpha * ramp**2
+        t_cruise_end = ramp + (total - 2.0 * u_ramp)
+        out = np.empty_like(u)
+        up = u <= u_ramp
+        down = u >= total - u_ramp
+        mid = ~up & ~down
+        out[up] = np.sqrt(2.0 * u[up] / alpha)
+        out[mid] = ramp + (u[mid] - u_ramp)
+        out[down] = t_cruise_end + ramp - np.sqrt(np.maximum(2.0 * (total - u[down]) / alpha, 0))
+        return out
+    half = 0.5 * total  # triangle: accelerate to the middle, decelerate
+    t_half = np.sqrt(2.0 * half / alpha)
+    out = np.where(
+        u <= half,
+        np.sqrt(2.0 * u / alpha),
+        2.0 * t_half - np.sqrt(np.maximum(2.0 * (total - u) / alpha, 0.0)),
+    )
+    return out
+
+
+def time_parameterize_runs(
+    waypoints: np.ndarray,
+    v_max: np.ndarray,
+    a_max: np.ndarray,
+    rests: np.ndarray,
+    widths: np.ndarray | None = None,
+    width_speed: float | None = None,
+    dwell: np.ndarray | None = None,
+) -> np.ndarray:
+    """Time stamps for a path that comes to rest at the waypoints ``rests`` and moves
+    smoothly in between.
+
+    Between two consecutive rests (a *run*) every interval first gets its velocity-limited
+    duration (:func:`time_parameterize` without ``a_max``: ``max_j D_j / v_max_j``, the jaw
+    width included), which is the run's progress at unit speed. The run is then executed by
+    one rest-to-rest trapezoidal profile of that progress, with progress acceleration
+    ``alpha = min_j a_max_j / v_max_j``: on each straight interval joint ``j`` moves at most
+    at ``v_max_j`` and accelerates at most at ``a_max_j``, and the path starts and stops at
+    the rests without a velocity jump. Along a run, direction changes at waypoints are not
+    limited (dense Cartesian waypoints bend little; free motions are shortcut polylines).
+
+    Args:
+        waypoints: ``(k, n)`` float joint vectors.
+        v_max: ``(n,)`` (or scalar) positive velocity limits, units per second.
+        a_max: ``(n,)`` (or scalar) positive acceleration limits, units per second squared.
+        rests: indices of the waypoints where the motion stops (the first and last are
+            added).
+        widths, width_speed: the jaw width at each waypoint (m) and its rate limit (m/s),
+            as in :func:`time_parameterize`.
+        dwell: ``(k - 1,)`` float, the shortest duration of each interval (s), e.g. the time
+            the fingers need to settle on the object after the jaws close; ``None``: none.
+            An interval with a dwell should be a run of its own (rests at both ends).
+
+    Returns:
+        ``(k,)`` float64 times in seconds, ``times[0] == 0``, non-decreasing.
+    """
+    q = _as_path(waypoints)
+    k = len(q)
+    base = time_parameterize(q, v_max, None, widths, width_speed)
+    T = np.diff(base)
+    if dwell is not None:
+        d = np.asarray(dwell, dtype=np.float64)
+        if d.shape != (k - 1,) or not np.all(np.isfinite(d)) or np.any(d < 0.0):
+            raise InputError(f"dwell must be ({k - 1},) non-negative seconds, got {d.shape}")
+        T = np.maximum(T, d)
+    n = q.shape[1]
+    v = _check_limits(v_max, n, "v_max")
+    a = _check_limits(a_max, n, "a_max")
+    alpha = float(np.min(a / v))
+    r = np.unique(np.concatenate([[0, k - 1], np.asarray(rests, dtype=np.int64)]))
+    if r[0] < 0 or r[-1] > k - 1:
+        raise InputError(f"rests must be waypoint indices in [0, {k - 1}]")
+    times = np.zeros(k)
+    for s, e in zip(r[:-1], r[1:], strict=True):
+        u = np.concatenate([[0.0], np.cumsum(T[s:e])])
+        if dwell is not None and e - s == 1 and T[s] > base[e] - base[s]:
+            local = u  # a dwell: nothing moves faster than its own limit
+        else:
+            local = _progress_times(u, alpha)
+        times[s : e + 1] = times[s] + local
+    return times
 
 
 def _frozen(a: np.ndarray, dtype) -> np.ndarray:

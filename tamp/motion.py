@@ -68,7 +68,7 @@ from lowlevel.trajectory import (
     SegmentKind,
     Trajectory,
     step_counts,
-    time_parameterize,
+    time_parameterize_runs,
 )
 from lowlevel.transform import invert
 from midlevel.keyposes import KeyPoseKind
@@ -105,6 +105,12 @@ class MotionSettings:
             checked at states close enough that no point of the robot or of the held object
             moves more than this between two checks (bounded with
             :meth:`lowlevel.robot.Robot.sweep_radii`).
+        max_acceleration: rad/s^2 (m/s^2 for prismatic joints), every arm joint's
+            acceleration limit in the time-parameterisation (URDFs state none): the arm starts
+            and stops smoothly at every key pose and around every jaw motion.
+        grip_settle: seconds the arm stays still after the jaws close on the object (before
+            the lift) and after they open (before the retreat), so that the fingers have
+            settled.
     """
 
     resolution: float = 0.02
@@ -114,6 +120,8 @@ class MotionSettings:
     max_joint_step: float = 0.1
     contact_distance: float = 0.002
     workspace_step: float = WORKSPACE_STEP
+    max_acceleration: float = 2.5
+    grip_settle: float = 0.2
 
 
 def _radius_about_tcp(vertices: np.ndarray, T_object_tcp: np.ndarray) -> float:
@@ -216,6 +224,9 @@ def plan_keypose_motion(
             )
             kind = SegmentKind.FREE
         path, widths = _jaws_apart(path, widths, a.gripper_width, b.gripper_width)
+        if k > 0 and a.holding and not keyposes[k - 1].holding:
+            # the jaws have just closed at key pose a: the arm waits for the fingers to settle
+            path, widths = np.vstack([path[:1], path]), np.concatenate([widths[:1], widths])
         for i in range(1, len(path)):
             last = i == len(path) - 1
             holding = b.holding if last else held
@@ -227,12 +238,7 @@ def plan_keypose_motion(
         )
     q_arr = np.array(Q)
     w_arr = np.array(W)
-    if robot.finger_speed is not None:
-        times = time_parameterize(
-            q_arr, robot.velocity_limits, widths=w_arr, width_speed=2.0 * robot.finger_speed
-        )
-    else:
-        times = time_parameterize(q_arr, robot.velocity_limits)
+    times = _timing(robot, q_arr, w_arr, np.array(K), s)
     return ActionTrajectory(
         Trajectory(q_arr, w_arr, np.array(H, dtype=bool), times),
         np.array(X, dtype=np.int64),
@@ -245,16 +251,41 @@ def _jaws_apart(path: np.ndarray, widths: np.ndarray, w_a: float, w_b: float):
     """The segment's waypoints ``(k, n)`` and widths ``(k,)`` with the jaw motion split off as
     a step of its own with the arm still: closing (``w_b < w_a``, at a grasp) happens at the
     segment's end, after the arm has arrived with the jaws at ``w_a``; opening (``w_b > w_a``,
-    at a release) at its start, before the arm moves with the jaws at ``w_b``. The motion
-    between is planned and checked at ``max(w_a, w_b)``."""
+    at a release) at its start, before the arm moves with the jaws at ``w_b``, followed by a
+    repeated waypoint (the fingers settle: :func:`_timing` gives it ``grip_settle``). The
+    motion between is planned and checked at ``max(w_a, w_b)``."""
     if abs(w_b - w_a) <= 1e-12:
         return path, widths
     widths = np.array(widths, dtype=np.float64)
     if w_b < w_a:
         widths[-1] = w_a
         return np.vstack([path, path[-1:]]), np.append(widths, w_b)
-    widths[0] = w_b
-    return np.vstack([path[:1], path]), np.concatenate([[w_a], widths])
+    widths[0] = w_b  # open, then wait for the fingers to settle before moving away
+    return np.vstack([path[:1], path[:1], path]), np.concatenate([[w_a, w_b], widths])
+
+
+def _timing(
+    robot, Q: np.ndarray, W: np.ndarray, keypose: np.ndarray, s: MotionSettings
+) -> np.ndarray:
+    """Time stamps ``(k,)`` (s) of waypoints ``Q`` ``(k, n)`` with jaw widths ``W`` ``(k,)``:
+    velocity limits from the URDF, ``s.max_acceleration``, the finger speed limit; the arm
+    rests at every key pose and around every jaw motion; an interval where nothing moves (a
+    repeated waypoint) lasts ``s.grip_settle``."""
+    arm_still = np.all(np.abs(np.diff(Q, axis=0)) <= 1e-12, axis=1)
+    jaw_still = np.abs(np.diff(W)) <= 1e-12
+    still = np.flatnonzero(arm_still)
+    rests = np.concatenate([np.flatnonzero(keypose >= 0), still, still + 1])
+    dwell = np.where(arm_still & jaw_still, float(s.grip_settle), 0.0)
+    width_speed = None if robot.finger_speed is None else 2.0 * robot.finger_speed
+    return time_parameterize_runs(
+        Q,
+        robot.velocity_limits,
+        np.full(Q.shape[1], float(s.max_acceleration)),
+        rests,
+        widths=W if width_speed is not None else None,
+        width_speed=width_speed,
+        dwell=dwell,
+    )
 
 
 class _Checkers:

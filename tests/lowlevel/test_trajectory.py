@@ -161,3 +161,34 @@ def test_time_parameterize_with_the_jaw_width_as_a_coordinate():
         time_parameterize(q, v, widths=w)
     with pytest.raises(InputError, match="widths"):
         time_parameterize(q, v, widths=w[:2], width_speed=0.4)
+
+
+def test_runs_start_and_stop_smoothly_within_the_limits():
+    """time_parameterize_runs: joint speeds (by finite differences of a fine resampling) stay
+    within v_max and accelerations within a_max; the path is at rest at every rest; a
+    repeated waypoint lasts its dwell."""
+    from lowlevel.trajectory import time_parameterize_runs
+
+    rng = np.random.default_rng(3)
+    steps = rng.normal(scale=0.05, size=(40, 3)).cumsum(axis=0)
+    line = np.linspace([0.0, 0.0, 0.0], [0.6, -0.4, 0.2], 30)
+    Q = np.vstack([line, line[-1:], line[-1] + steps * 0.1])  # a repeated waypoint at 30
+    v_max, a_max = np.array([1.0, 2.0, 1.5]), np.array([3.0, 3.0, 3.0])
+    dwell = np.zeros(len(Q) - 1)
+    dwell[29] = 0.25
+    t = time_parameterize_runs(Q, v_max, a_max, rests=[29, 30], dwell=dwell)
+    assert t[0] == 0.0 and np.all(np.diff(t) >= 0.0)
+    assert t[30] - t[29] == pytest.approx(0.25)
+    # the first run (a straight line): per-interval speeds, and their changes between
+    # neighbouring intervals over the time between the intervals' midpoints
+    dt = np.diff(t[:30])
+    v = np.diff(Q[:30], axis=0) / dt[:, None]
+    assert np.all(np.abs(v) <= v_max * (1 + 1e-9))
+    acc = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    assert np.all(np.abs(acc) <= a_max * (1 + 1e-6))
+    # it starts and ends at rest: the first and last intervals are the slowest
+    speed = np.linalg.norm(v, axis=1)
+    assert speed[0] < 0.5 * speed.max() and speed[-1] < 0.5 * speed.max()
+    # the constant-velocity timing of the same path is shorter: the ramps cost time
+    base = time_parameterize(Q[:30], v_max)
+    assert t[29] > base[-1]

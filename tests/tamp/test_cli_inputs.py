@@ -18,7 +18,6 @@ from midlevel.placements import resting_margin
 from tamp.cli import main
 from tamp.commands.grasps import DEFAULT_GRIPPER
 from tamp.scene import load_scene
-from tests.pending import FINGER_SPEED, pending
 from tests.permissions import permissions_enforced
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -293,7 +292,6 @@ def test_reorient_treats_the_other_objects_as_obstacles(tmp_path, capsys):
     assert code == 0 and "regrasp" in out
 
 
-@pending(FINGER_SPEED)
 def test_reorient_one_object_of_a_packing_scene(tmp_path, capsys):
     """Only item_1 must reach its goal; the other items stay at their starts as obstacles of
     the regrasp and motion planners, and the replay of the written plan agrees."""

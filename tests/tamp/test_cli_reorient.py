@@ -5,13 +5,11 @@ import numpy as np
 
 from tamp.cli import main
 from tamp.formats import parse_plan, resolve_reference
-from tests.pending import FINGER_SPEED, UR5_FINGERS, pending
 
 SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
 SCENE = SCENES / "puzzle_flip.toml"
 
 
-@pending(FINGER_SPEED)
 def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
     out = tmp_path / "plan.json"
     png = tmp_path / "graph.png"
@@ -55,7 +53,6 @@ def test_reorient_bad_input_is_one_line(tmp_path, capsys):
     assert "no object 'nothing'" in capsys.readouterr().err
 
 
-@pending(FINGER_SPEED, UR5_FINGERS)
 def test_second_robot_configuration_ur5_with_robotiq(tmp_path):
     out = tmp_path / "plan.json"
     scene = SCENES / "puzzle_flip_ur5.toml"

@@ -26,7 +26,6 @@ from lowlevel.transform import invert, make_transform, rotation_angle
 from midlevel.keyposes import KeyPose
 from tamp.formats import parse_plan
 from tamp.motion import CARTESIAN_PAIRS, MotionSettings, plan_keypose_motion
-from tests.pending import FINGER_SPEED, pending
 
 SCENE = Path(__file__).resolve().parents[2] / "examples" / "scenes" / "puzzle_flip.toml"
 FINE = 0.005  # rad: independent checks interpolate 4x finer than the planner's 0.02
@@ -358,7 +357,6 @@ def test_free_segments_of_the_plan_are_collision_free(robot, flip):
     assert n_free == 2 * (plan.regrasps + 1) + 1
 
 
-@pending(FINGER_SPEED)
 def test_plan_with_motion_passes_the_validator(flip):
     from tamp.plan_io import action_json, world_json
     from tamp.validate import validate_plan

@@ -1,11 +1,11 @@
 """The physics simulator (`tamp simulate`): independence, bad input, shipped plans, plans
 that must fail.
 
-Shipped plans are made once per session (motion planned) and simulated in MuJoCo. Today's
-plans close and open the jaws within one 5 mm Cartesian step while the arm keeps moving
-(issue 9 item 6); the simulator follows the plan's times, so the hand lifts before the
-fingers reach the object and the grasps do not hold. Those tests are strict xfails naming the
-defect, so they turn into failures once it is fixed.
+Shipped plans are made once per session (motion planned) and simulated in MuJoCo; each must
+pass (the one known exception is a strict xfail naming its defect, so it turns into a failure
+once fixed). Plans that must fail are shipped plans with the world changed under them: the
+table lowered (the grasp closes in the air, the release happens above the table), raised (the
+fingers drive into it) or with a pit under the goal (the object tips).
 """
 
 from __future__ import annotations
@@ -30,10 +30,6 @@ from tamp.simulate import (
 ROOT = Path(__file__).resolve().parents[2]
 FORBIDDEN = ("midlevel", "tamp.world", "tamp.motion", "tamp.oracle", "tamp.scene",
              "tamp.plan_io", "tamp.validate")  # fmt: skip
-ITEM6 = (
-    "the jaws close and open within one Cartesian step while the arm keeps moving, so the "
-    "grasp does not hold in physics, issue 9 item 6"
-)
 
 
 def _imports(path: Path) -> set[str]:
@@ -152,22 +148,20 @@ def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     assert main(["simulate", str(flip_plan), "--video", str(tmp_path / "x.mp4")]) == 2
 
 
-ITEM1 = "the UR5's Robotiq fingers are not collision-checked (they hit the table), issue 9 item 1"
-ITEM3 = "puzzle_z's goal tips over (centre of mass over the support edge), issue 9 item 3"
-ITEM4 = "the drill is released 11.7 cm above the table, issue 9 item 4"
-#: Which known defect each shipped plan shows once the jaws have time to move (None: none).
+UR5_SLIP = (
+    "the UR5's Robotiq grasp slips 6 mm / 3.6 deg in the hand during the second transfer "
+    "(limit 3 mm / 3 deg), issue 9 item 6"
+)
+#: Which known defect each shipped plan shows in physics (None: none). The tool task is not
+#: here: its drill goal (released in mid-air) is rejected before planning until the scene
+#: format has a held goal kind (issue 9 item 4).
 DEFECTS = {
     "puzzle_flip": None,
-    "puzzle_flip_ur5": ITEM1,
-    "packing": ITEM3,
-    "packing_order": ITEM3,
+    "puzzle_flip_ur5": UR5_SLIP,
+    "packing": None,
+    "packing_order": None,
     "assembly": None,
-    "tool": ITEM4,
 }
-#: Time scale of the "feasible speed" variants: today's time-parameterisation has no
-#: acceleration limit (the joint velocity reverses at the end of a Cartesian lift within one
-#: 5 mm step), so at the plan's own speed held objects slip 2-8 mm in the hand.
-SLOW = 4.0
 
 
 @pytest.fixture(scope="session")
@@ -191,77 +185,62 @@ def shipped(tmp_path_factory):
     return get
 
 
-def with_jaw_segments(data: dict, dwell: float = 0.3, scale: float = 1.0) -> dict:
-    """``data`` with what issue 9 item 6 asks of the time-parameterisation: the arm holds
-    still for ``dwell`` seconds while the jaws close at each grasp and open at each release;
-    every time multiplied by ``scale``."""
-    out = copy.deepcopy(data)
-    keys = ("q", "gripper_width", "holding", "transfer", "keypose", "times")
-    for a in out["actions"]:
-        t = a["trajectory"]
-        rows = [
-            dict(zip(keys, vals, strict=True)) for vals in zip(*(t[k] for k in keys), strict=True)
-        ]
-        new, shift = [], 0.0
-        for i, r in enumerate(rows):
-            r = dict(r, times=r["times"] * scale + shift)
-            if i > 0 and rows[i - 1]["holding"] and not r["holding"]:  # open at the place pose
-                prev = new[-1]
-                for dt in (1e-3, dwell):
-                    new.append(
-                        dict(prev, gripper_width=r["gripper_width"], holding=False,
-                             transfer=-1, keypose=-1, times=prev["times"] + dt)
-                    )  # fmt: skip
-                shift += dwell
-                r["times"] += dwell
-            new.append(r)
-            if i > 0 and r["holding"] and not rows[i - 1]["holding"]:  # close, arm still
-                new.append(dict(r, keypose=-1, times=r["times"] + dwell))
-                shift += dwell
-        for k in keys:
-            t[k] = [r[k] for r in new]
-    return out
-
-
 @pytest.mark.parametrize("name", sorted(DEFECTS))
-def test_shipped_plan_as_written(name, shipped, request):
-    """Today's plans as written: the jaws move within one Cartesian step (item 6)."""
-    reason = ITEM6 if DEFECTS[name] is None else f"{ITEM6}; and {DEFECTS[name]}"
-    request.node.add_marker(pytest.mark.xfail(strict=True, reason=reason))
-    plan = shipped(name)
-    report = _simulate(_plan(plan), plan.parent)
-    assert report.ok, report.summary()
-
-
-@pytest.mark.parametrize("name", sorted(DEFECTS))
-def test_shipped_plan_with_jaw_segments(name, shipped, request):
-    """With the jaw segments of item 6 and at a feasible speed, what remains are the known
-    geometric defects; the plans without one succeed."""
+def test_shipped_plan_holds_up_in_physics(name, shipped, request):
+    """Every shipped plan as written: grasps hold, nothing slips, tips, slides or is pushed."""
     if DEFECTS[name] is not None:
         request.node.add_marker(pytest.mark.xfail(strict=True, reason=DEFECTS[name]))
     plan = shipped(name)
-    report = _simulate(with_jaw_segments(_plan(plan), scale=SLOW), plan.parent)
+    report = _simulate(_plan(plan), plan.parent)
     assert all(t.held for a in report.actions for t in a.transfers), report.summary()
     assert report.ok, report.summary()
 
 
-def test_jaw_segments_show_the_tipping_goal(shipped):
-    """A goal that is not stable: the shipped packing goal of puzzle_z (item_3) stands with its
-    centre of mass over the support edge (issue 9 item 3); held and placed as planned, it
-    tips, and the report names it with the numbers. (Once the scene is fixed, this test
-    needs another unstable goal.)"""
-    plan = shipped("packing")
-    report = _simulate(with_jaw_segments(_plan(plan), scale=SLOW), plan.parent)
-    (a,) = [a for a in report.actions if a.object == "item_3"]
-    assert all(t.held for t in a.transfers)
-    assert a.slip.mm < 3.0 and a.final.deg > 10.0
-    assert any("item_3: final pose" in f for f in a.failures)
+def _box_mesh(lower, upper, minus=None) -> dict:
+    """A plan ``geometry`` entry: the box ``lower``..``upper`` (m), less the box ``minus``."""
+    import trimesh
+
+    mesh = trimesh.creation.box(bounds=[lower, upper])
+    if minus is not None:
+        mesh = mesh.difference(trimesh.creation.box(bounds=minus))
+    return {"vertices": mesh.vertices.tolist(), "faces": mesh.faces.tolist()}
 
 
-def test_ur5_fingers_hit_the_table(shipped):
-    """The UR5's fingers drive into the table (item 1): the report names the contact."""
-    plan = shipped("puzzle_flip_ur5")
-    report = _simulate(with_jaw_segments(_plan(plan), scale=SLOW), plan.parent)
+def test_goal_over_a_pit_tips_and_is_reported(flip_plan):
+    """An unstable goal: the table of the puzzle_flip plan gets a pit under the part of the
+    goal that holds the centre of mass (support only 3 mm beyond it on one side); the block is
+    held and placed as planned, tips at the release, and the report says by how much."""
+    import numpy as np
+    import trimesh
+
+    data = _plan(flip_plan)
+    obj = data["objects"]["puzzle_l"]
+    mesh = trimesh.Trimesh(obj["geometry"]["vertices"], obj["geometry"]["faces"])
+    com = (np.array(obj["goal_pose"]) @ np.r_[mesh.center_mass, 1.0])[:3]
+    slab = ([0.2, -0.8, -0.05], [1.2, 0.8, 0.0])
+    pit = ([com[0] - 0.1, com[1] - 0.09, -0.02], [com[0] + 0.003, com[1] + 0.09, 0.01])
+    data["world"]["table_z"] = None
+    data["world"]["obstacles"].append(
+        {"name": "table_with_pit", "mesh": "table_with_pit", "pose": np.eye(4).tolist(),
+         "geometry": _box_mesh(*slab, minus=pit)}
+    )  # fmt: skip
+    report = _simulate(data, flip_plan.parent)
+    (a,) = report.actions
+    assert all(t.held for t in a.transfers) and a.slip.mm < 3.0
+    assert a.final.deg > 10.0 and not report.ok
+    assert any("puzzle_l: final pose" in f for f in a.failures)
+
+
+def test_fingers_driven_into_the_table_are_reported(shipped):
+    """The table 6 mm higher than the UR5 plan assumed (objects raised with it): the fingers
+    drive into it at the grasp, and the report names the contact and the depth."""
+    data = _plan(shipped("puzzle_flip_ur5"))
+    data["world"]["table_z"] = 0.006
+    for obj in data["objects"].values():
+        for key in ("start_pose", "goal_pose"):
+            if obj[key] is not None:
+                obj[key][2][3] += 0.006
+    report = _simulate(data, shipped("puzzle_flip_ur5").parent)
     a = report.actions[0]
     assert a.robot_penetration_mm > 2.0 and "finger" in a.robot_contact
     assert any("into the" in f and "finger" in f for f in a.failures)

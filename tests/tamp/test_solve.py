@@ -12,7 +12,6 @@ from scipy.spatial.transform import Rotation
 from lowlevel.errors import InputError, SymbolicError
 from tamp.cli import main
 from tamp.solve import TaskFiles, resolve_task, solve_task
-from tests.pending import DRILL_IN_MID_AIR, FINGER_SPEED, KIND, PUZZLE_Z_GOAL, pending
 
 DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 SOLVED = ("packing", "packing_order", "assembly")
@@ -66,23 +65,12 @@ def solved(tmp_path_factory, cache_dir):
     return out
 
 
-#: What the validator still finds in each shipped plan (see tests/pending.py).
-PENDING = {
-    "packing": (FINGER_SPEED, PUZZLE_Z_GOAL),
-    "packing_order": (FINGER_SPEED, PUZZLE_Z_GOAL),
-    "assembly": (FINGER_SPEED,),
-    "tool": (FINGER_SPEED, DRILL_IN_MID_AIR),
-}
-
-
 @pytest.mark.parametrize("task", SOLVED)
 def test_task_solves_with_motion_and_validates(solved, task):
     result, events = solved[task]
-    assert result.status == "solved"
+    assert result.status == "solved" and result.ok
     report = result.validation
-    assert report is not None, report.summary()
-    # nothing but the defects other parts of issue 9 fix (test_shipped_plan_is_valid)
-    assert report.kinds() <= {KIND[d] for d in PENDING[task]}, report.summary()
+    assert report is not None and report.ok, report.summary()
     assert report.motion_checked and report.n_states_checked > 0
     data = json.loads(result.plan_path.read_text())
     assert [a["name"] for a in data["actions"]] == [str(a.action) for a in result.actions]
@@ -97,15 +85,6 @@ def test_task_solves_with_motion_and_validates(solved, task):
         assert result.timings[tier] > 0
     assert any(e.startswith("mid-level: ") for e in events)
     assert any(e.startswith("motion: ") for e in events)
-    assert any(e.startswith("validation: ") for e in events)
-
-
-@pytest.mark.parametrize(
-    "task", [pytest.param(task, marks=pending(*PENDING[task])) for task in SOLVED]
-)
-def test_shipped_plan_is_valid(solved, task):
-    result, events = solved[task]
-    assert result.ok and result.validation.ok, result.validation.summary()
     assert any(e.startswith("validation: valid") for e in events)
 
 

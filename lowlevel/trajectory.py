@@ -268,6 +268,9 @@ def time_parameterize_runs(
             the fingers need to settle on the object after the jaws close; ``None``: none.
             An interval with a dwell should be a run of its own (rests at both ends).
 
+    A run in which the arm does not move (the jaws only, or nothing) takes each interval at its
+    own limit (the jaw speed, the dwell), without a progress profile.
+
     Returns:
         ``(k,)`` float64 times in seconds, ``times[0] == 0``, non-decreasing.
     """
@@ -290,8 +293,8 @@ def time_parameterize_runs(
     times = np.zeros(k)
     for s, e in zip(r[:-1], r[1:], strict=True):
         u = np.concatenate([[0.0], np.cumsum(T[s:e])])
-        if dwell is not None and e - s == 1 and T[s] > base[e] - base[s]:
-            local = u  # a dwell: nothing moves faster than its own limit
+        if not np.any(np.diff(q[s : e + 1], axis=0)):
+            local = u  # the arm is still (jaw motion, dwell): each interval at its own limit
         else:
             local = _progress_times(u, alpha)
         times[s : e + 1] = times[s] + local

@@ -113,7 +113,9 @@ def gripper_json(gripper, robot) -> dict:
         "T_flange_tcp": None if tool is None else np.asarray(tool.T_flange_tcp).tolist(),
         # the jaw width's speed limit of a tool gripper (both fingers move); a hand in the URDF
         # has its jaw joints' velocity limits there
-        "max_width_speed": None if tool is None else 2.0 * float(tool.finger_speed),
+        "max_width_speed": (
+            None if getattr(tool, "finger_speed", None) is None else 2.0 * float(tool.finger_speed)
+        ),
         "parts": [
             {
                 "name": part.name,

@@ -4,7 +4,8 @@ Every task of ``domains/`` named on the command line (default: packing, packing_
 assembly, tool) is solved with motion planning (into a temporary folder, with the result
 cache) and its plan simulated with :func:`tamp.simulate.simulate_plan` (model building
 included; the first simulation of a plan with a concave, non-box mesh includes CoACD).
-``--plans`` simulates given plan files instead. One row per plan with the keys ``plan``,
+A task that cannot be solved is reported on the progress stream and left out. ``--plans``
+simulates given plan files instead. One row per plan with the keys ``plan``,
 ``actions``, ``plan_s`` (the plan's duration), ``wall_s`` (the simulation's wall-clock time),
 ``ratio`` (``wall_s / plan_s``: below 1 is faster than real time) and ``ok`` (every action
 succeeded).
@@ -61,6 +62,7 @@ def _progress(msg: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lowlevel.errors import ReorientError
     from tamp.solve import resolve_task, solve_task
 
     rows: list[dict] = []
@@ -68,7 +70,11 @@ def run(args: argparse.Namespace) -> int:
         for name in args.tasks:
             _progress(f"[simulate] solving {name} ...")
             out = Path(tmp) / name
-            result = solve_task(resolve_task(str(_DOMAINS / name)), motion=True, out_dir=out)
+            try:
+                result = solve_task(resolve_task(str(_DOMAINS / name)), motion=True, out_dir=out)
+            except ReorientError as exc:  # e.g. a goal the planners cannot take yet
+                _progress(f"[simulate] {name}: not solved, no plan to simulate: {exc}")
+                continue
             if result.plan_path is None:
                 _progress(f"[simulate] {name}: {result.status}, no plan to simulate")
                 continue

@@ -20,23 +20,7 @@ from midlevel.objects import ObjectModel, load_object
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from tamp.scene import Scene
 
-__all__ = ["World", "build_world", "gripper_tool", "hand_tool"]
-
-
-def gripper_tool(gripper: Gripper):
-    """A :class:`lowlevel.robot.Tool` from a gripper's rigid (non-finger) parts only, mounted
-    with the gripper's ``T_mount_tcp``. Kept for the plan validator's replay robot until it
-    builds the gripper from the plan file; the planner's robot uses :func:`hand_tool`, which
-    has the fingers too."""
-    from lowlevel.robot import Tool, ToolPart
-
-    T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
-    parts = tuple(
-        ToolPart(p.name, p.vertices, p.faces, T_mount_tcp @ p.T_tcp_part_closed)
-        for p in gripper.parts
-        if p.finger_sign == 0
-    )
-    return Tool(parts, T_mount_tcp)
+__all__ = ["World", "build_world", "hand_tool"]
 
 
 def hand_tool(gripper: Gripper):

@@ -426,9 +426,9 @@ def test_ur5_model_matches_the_planners_kinematics():
     from lowlevel.robots import load_robot
     from midlevel.gripper import get_gripper
     from tamp.plan_io import gripper_json
-    from tamp.world import gripper_tool
+    from tamp.world import hand_tool
 
-    planner_robot = load_robot("ur5", tool=gripper_tool(get_gripper("robotiq85")))
+    planner_robot = load_robot("ur5", tool=hand_tool(get_gripper("robotiq85")))
     spec = {
         "name": "ur5",
         "urdf": "package://example-robot-data/robots/ur_description/urdf/ur5_joint_limited_robot.urdf",

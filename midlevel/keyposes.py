@@ -20,6 +20,7 @@ class KeyPoseKind(StrEnum):
     LOWER = "lower"
     PLACE = "place"
     RELEASE = "release"
+    HOLD = "hold"
 
 
 #: Kinds of key poses, in the order a pick-and-place visits them:
@@ -27,7 +28,9 @@ class KeyPoseKind(StrEnum):
 #: ``grasp`` (hand closed on the object where it rests), ``lift`` (object retracted ω along
 #: ``backward`` after picking it up), ``lower`` (object held ω along ``backward`` above the
 #: place pose), ``place`` (object put down, hand still closed), ``release`` (open hand ω back
-#: along the approach after letting go).
+#: along the approach after letting go), ``hold`` (the object kept in the hand at a held goal,
+#: e.g. a tool at its working pose: the last key pose of such a plan, with no release and no
+#: return home).
 KEYPOSE_KINDS = tuple(k.value for k in KeyPoseKind)
 
 

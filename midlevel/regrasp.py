@@ -317,11 +317,14 @@ class RegraspSolver:
         candidates: np.ndarray | None = None,
         placement_index: int = -1,
         position_index: int = -1,
+        release: bool = True,
     ) -> NodeGrasps:
         """The grasps usable at ``T_world_object`` ``(4, 4)`` with their key configurations.
 
         ``candidates`` restricts the grasps tested (e.g. the placement's table-accessible
-        ones); ``scene`` defaults to the solver's static world.
+        ones); ``scene`` defaults to the solver's static world. Without ``release`` (a held
+        goal: the hand never lets go there) the pre-grasp primitive is not needed: it is not
+        checked, and ``q_pregrasp`` repeats ``q_grasp``.
         """
         scene = self.scene if scene is None else scene
         p = self.params
@@ -356,12 +359,15 @@ class RegraspSolver:
         T_ret = T_wt.copy()
         T_ret[:, :3, 3] += p.omega * backward
         if len(ids):
-            Qp, ok_p = solve_ik_path(
-                self.robot, T_wt, T_pre, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
-            )
             Qr, ok_r = solve_ik_path(
                 self.robot, T_wt, T_ret, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
             )
+            if release:
+                Qp, ok_p = solve_ik_path(
+                    self.robot, T_wt, T_pre, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
+                )
+            else:
+                Qp, ok_p = np.repeat(q_grasp[:, None, :], p.primitive_steps, axis=1), True
             keep = np.asarray(ok_p) & np.asarray(ok_r)
         else:
             Qp = Qr = np.zeros((0, p.primitive_steps, self.robot.n_arm))
@@ -371,7 +377,7 @@ class RegraspSolver:
         q_pre, q_ret = Qp[keep, -1], Qr[keep, -1]
 
         # 4. the robot at the three key poses
-        keep = self._robot_free(T_wo, ids, q_pre, q_grasp, q_ret, scene)
+        keep = self._robot_free(T_wo, ids, q_pre, q_grasp, q_ret, scene, release)
         removed["robot-collision"] = int((~keep).sum())
         return NodeGrasps(
             name=name,
@@ -388,8 +394,9 @@ class RegraspSolver:
             position_index=position_index,
         )
 
-    def _robot_free(self, T_wo, ids, q_pre, q_grasp, q_ret, scene) -> np.ndarray:
-        """(k,) bool: robot collision-free at pre-grasp, grasp and retraction."""
+    def _robot_free(self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True) -> np.ndarray:
+        """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), grasp
+        and retraction."""
         from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 
         k = len(ids)
@@ -411,7 +418,7 @@ class RegraspSolver:
             )
         with_object, checker_obj, checker = self._checkers[key]
         with_object.set_pose("__object__", T_wo)
-        ok = checker_obj.is_valid_batch(q_pre, approach_w)
+        ok = checker_obj.is_valid_batch(q_pre, approach_w) if release else np.ones(k, bool)
         ok[ok] = checker_obj.is_valid_batch(q_grasp[ok], approach_w[ok])
         for i in np.flatnonzero(ok):
             held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
@@ -448,18 +455,19 @@ class RegraspSolver:
         return self._regrasp_cache[key]
 
     def goal_node(
-        self, T_world_goal, backward=UP, scene: CollisionScene | None = None
+        self, T_world_goal, backward=UP, scene: CollisionScene | None = None, hold: bool = False
     ) -> NodeGrasps:
-        """The goal pose's node (cached per goal pose, direction and scene)."""
+        """The goal pose's node (cached per goal pose, direction, kind and scene); a ``hold``
+        goal keeps the object in the hand (no release there)."""
         scene = self.scene if scene is None else scene
         T = np.asarray(T_world_goal, dtype=np.float64)
         b = np.asarray(backward, dtype=np.float64)
-        key = ("goal", T.tobytes(), b.tobytes(), _scene_key(scene))
+        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), _scene_key(scene))
         if key not in self._node_cache:
-            parts = {"pose": T, "backward": b}
+            parts = {"pose": T, "backward": b, **({"hold": True} if hold else {})}
             stored = self._load("goal-node", scene, **parts)
             if stored is None:
-                stored = [self.evaluate_pose("goal", "goal", T, b, scene)]
+                stored = [self.evaluate_pose("goal", "goal", T, b, scene, release=not hold)]
                 self._store("goal-node", scene, stored, **parts)
             self._node_cache[key] = stored[0]
         return self._node_cache[key]
@@ -517,6 +525,7 @@ class RegraspSolver:
         backward: Sequence[float] = (0.0, 0.0, 1.0),
         obstacles: CollisionScene | None = None,
         movable: Sequence[str] = (),
+        hold: bool = False,
     ) -> RegraspPlan | Infeasible:
         """Plan the key poses that take the object from ``T_world_start`` to ``T_world_goal``.
 
@@ -530,6 +539,9 @@ class RegraspSolver:
             movable: names among ``obstacles`` that a higher-level planner could move or avoid
                 (objects it placed, objects still at their starts); those that removed
                 candidates are reported as :attr:`Infeasible.blockers`.
+            hold: the goal keeps the object in the hand (a tool at its working pose): the
+                plan ends at a ``hold`` key pose after lowering it into the goal, with no
+                release and no return home.
 
         Returns:
             a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks.
@@ -543,7 +555,7 @@ class RegraspSolver:
         regrasp = self.regrasp_nodes(scene)
         timings["ik_regrasp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        goal = self.goal_node(T_g, backward, scene)
+        goal = self.goal_node(T_g, backward, scene, hold)
         timings["ik_goal"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         start = self.evaluate_pose("start", "start", T_s, UP, scene)
@@ -580,7 +592,7 @@ class RegraspSolver:
                 removed,
                 _blockers([start, goal, *regrasp], present),
             )
-        plan = self._expand(graph, path)
+        plan = self._expand(graph, path, hold)
         timings["search"] = time.perf_counter() - t0
         return RegraspPlan(
             object_name=self.obj.name,
@@ -600,11 +612,12 @@ class RegraspSolver:
         backward: Sequence[float] = (0.0, 0.0, 1.0),
         obstacles: CollisionScene | None = None,
         movable: Sequence[str] = (),
+        hold: bool = False,
     ) -> RegraspPlan | Infeasible:
         """Place the object at ``position`` (3,) m with ``rotation`` (3, 3): the paper's
         interface function for a high-level planner."""
         T_goal = make_transform(np.asarray(rotation, dtype=np.float64), position)
-        return self.reorient(T_world_start, T_goal, backward, obstacles, movable)
+        return self.reorient(T_world_start, T_goal, backward, obstacles, movable, hold)
 
     # --- helpers ------------------------------------------------------------------------------
     def _merge(self, obstacles: CollisionScene | None) -> CollisionScene:
@@ -645,9 +658,12 @@ class RegraspSolver:
         detail = ", ".join(parts) if parts else "no grasp to test"
         return f"{self.obj.name}: no grasp at {where} survives: {detail}"
 
-    def _expand(self, graph: RegraspGraph, path: GraphPath) -> tuple[KeyPose, ...]:
+    def _expand(
+        self, graph: RegraspGraph, path: GraphPath, hold: bool = False
+    ) -> tuple[KeyPose, ...]:
         """Alg. 1, part 2: every transfer u -> v becomes pregrasp, grasp, lift at u and lower,
-        place, release at v; the robot's home configuration starts and ends the plan."""
+        place, release at v; the robot's home configuration starts and ends the plan. With
+        ``hold`` the last transfer ends lower, hold at the goal, and the plan ends there."""
         robot = self.robot
         open_w = float(robot.width_limits[1] or self.gripper.max_width)
         first = graph.nodes[path.nodes[0]]
@@ -655,14 +671,17 @@ class RegraspSolver:
         keys = [
             KeyPose("home", q_home, open_w, first.T_world_object, robot.fk(q_home), False, "home")
         ]
+        last_v = path.nodes[-1]
         for u, v, g in zip(path.nodes[:-1], path.nodes[1:], path.grasp_ids, strict=True):
+            held_goal = hold and v == last_v
             a, b = graph.nodes[u], graph.nodes[v]
             ia, ib = a.row(g), b.row(g)
             w = float(self.grasps.widths[g])
             T_to = self._T_tcp_object[g]
+            at_b = ("hold", "lower") if held_goal else ("release", "place", "lower")
             for node, i, kinds in (
                 (a, ia, ("pregrasp", "grasp", "lift")),
-                (b, ib, ("release", "place", "lower")),
+                (b, ib, at_b),
             ):
                 qs = {
                     "pregrasp": node.q_pregrasp[i],
@@ -670,19 +689,23 @@ class RegraspSolver:
                     "lift": node.q_retract[i],
                 }
                 qs["release"], qs["place"], qs["lower"] = qs["pregrasp"], qs["grasp"], qs["lift"]
+                qs["hold"] = qs["grasp"]
                 seq = kinds if node is a else kinds[::-1]
                 for kind in seq:
                     q = qs[kind]
                     T_wt = robot.fk(q)
-                    held = kind in ("grasp", "lift", "lower", "place")
+                    held = kind in ("grasp", "lift", "lower", "place", "hold")
                     if kind in ("lift", "lower"):
                         T_wo = T_wt @ T_to
                     else:
                         T_wo = node.T_world_object
                     width = w if held else float(self.approach_width(w))
                     keys.append(KeyPose(kind, q, width, T_wo, T_wt, held, node.name, int(g)))
-        last = graph.nodes[path.nodes[-1]]
-        keys.append(
-            KeyPose("home", q_home, open_w, last.T_world_object, robot.fk(q_home), False, "home")
-        )
+        if not hold:
+            last = graph.nodes[path.nodes[-1]]
+            keys.append(
+                KeyPose(
+                    "home", q_home, open_w, last.T_world_object, robot.fk(q_home), False, "home"
+                )
+            )
         return tuple(keys)

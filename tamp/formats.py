@@ -104,7 +104,7 @@ PLAN_FORMAT = "reorient-plan/3"
 #: Plan versions that existed; only :data:`PLAN_FORMAT` is read.
 PLAN_FORMATS_KNOWN = ("reorient-plan/1", "reorient-plan/2", PLAN_FORMAT)
 #: Key-pose kinds (the values of :class:`midlevel.keyposes.KeyPoseKind`).
-KEYPOSE_KIND_NAMES = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release")
+KEYPOSE_KIND_NAMES = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold")
 #: Trajectory segment (motion primitive) kinds (the values of
 #: :class:`lowlevel.trajectory.SegmentKind`).
 SEGMENT_KIND_NAMES = ("cartesian", "free")
@@ -147,7 +147,7 @@ Matrix4 = Annotated[
     _exactly(4),
 ]
 Name = Annotated[str, Field(min_length=1)]
-KeyPoseKindName = Literal["home", "pregrasp", "grasp", "lift", "lower", "place", "release"]
+KeyPoseKindName = Literal["home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold"]
 SegmentKindName = Literal["cartesian", "free"]
 
 
@@ -301,6 +301,11 @@ class ObjectEntry(_Strict):
         [0.0, 0.0, 1.0], description="retraction direction at the goal (non-zero)"
     )
     scale: Positive = Field(1.0, description="uniform mesh scale (0.001 for millimetres)")
+    goal_kind: Literal["place", "hold"] = Field(
+        "place",
+        description="place: released at the goal (must rest stably); hold: kept in the hand "
+        "at the goal (a tool at its working pose): the plan ends there, no release, no retreat",
+    )
 
     @field_validator("backward")
     @classmethod
@@ -463,6 +468,9 @@ class PlanObject(_Strict):
     goal_pose: Pose4 | None = None
     scale: Positive = 1.0
     geometry: PlanMesh = Field(description="the mesh as planned, in the object frame")
+    goal_kind: Literal["place", "hold"] = Field(
+        "place", description="place: released at the goal; hold: kept in the hand there"
+    )
 
 
 class PlanGrasp(_Strict):

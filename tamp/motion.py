@@ -82,6 +82,7 @@ CARTESIAN_PAIRS = frozenset(
         (KeyPoseKind.GRASP, KeyPoseKind.LIFT),
         (KeyPoseKind.LOWER, KeyPoseKind.PLACE),
         (KeyPoseKind.PLACE, KeyPoseKind.RELEASE),
+        (KeyPoseKind.LOWER, KeyPoseKind.HOLD),
     }
 )
 

@@ -165,6 +165,7 @@ class MidLevelOracle:
                     spec.backward,
                     obstacles,
                     list(everything),
+                    hold=spec.hold,
                 )
             except MidLevelError as exc:
                 raise MidLevelError(f"{action}: {exc}") from exc

@@ -171,6 +171,7 @@ def world_json(world) -> dict:
                 else np.asarray(o.T_world_goal).tolist(),
                 "scale": float(o.scale),
                 "geometry": mesh_json(world.objects[name].vertices, world.objects[name].faces),
+                "goal_kind": o.goal_kind,
             }
             for name, o in scene.objects.items()
         },

@@ -35,6 +35,8 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     goal = { xyz = [0.5, 0.25, 0.005] }
     backward = [0, 0, 1]         # retraction direction at the goal (assembly direction)
     # scale = 1.0                # uniform mesh scale (0.001 for a file in millimetres)
+    # goal_kind = "place"        # "place": released, must rest stably; "hold": kept in the
+                                 # hand at the goal (a tool at work): no release, no retreat
 
 An optional top-level ``format = "reorient-scene/1"`` names the format version (absent: the
 current one). The format is defined once, as typed models, in :mod:`tamp.formats`
@@ -43,8 +45,9 @@ or a pose that is not a rigid transform is one :class:`~lowlevel.errors.InputErr
 file and the key path (``scene.toml: objects.a.backwards: unknown key (did you mean
 'backward'?)``).
 
-The start pose must rest on the table (as a vision system would report it); the goal pose may
-be anywhere (inside a box, an assembly pose).
+The start pose must rest on the table (as a vision system would report it); a ``place`` goal
+may be anywhere it rests stably (inside a box, an assembly pose); a ``hold`` goal anywhere the
+hand can hold the object.
 """
 
 from __future__ import annotations
@@ -121,8 +124,9 @@ class ObstacleSpec:
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """An object to reorient: its mesh (and uniform ``scale``), start pose, goal pose and
-    goal retraction direction (unit vector)."""
+    """An object to reorient: its mesh (and uniform ``scale``), start pose, goal pose, goal
+    retraction direction (unit vector) and ``goal_kind`` (``"place"``: released at the goal;
+    ``"hold"``: kept in the hand there, the plan ends holding it)."""
 
     name: str
     mesh: str
@@ -130,6 +134,12 @@ class ObjectSpec:
     T_world_goal: np.ndarray | None
     backward: np.ndarray
     scale: float = 1.0
+    goal_kind: str = "place"
+
+    @property
+    def hold(self) -> bool:
+        """Whether the goal keeps the object in the hand."""
+        return self.goal_kind == "hold"
 
 
 @dataclass(frozen=True)
@@ -207,6 +217,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
             T_world_goal=o.goal.transform() if o.goal is not None else None,
             backward=backward / np.linalg.norm(backward),
             scale=o.scale,
+            goal_kind=o.goal_kind,
         )
     return Scene(
         path=path,

@@ -301,6 +301,15 @@ def solve_task(
             world=world,
         )
 
+    held = [i for i, a in enumerate(att.plan) if scene.object(a.args[0]).hold]
+    if held and held != [len(att.plan) - 1]:
+        names = ", ".join(att.plan[i].args[0] for i in held)
+        raise InputError(
+            f"{files.scene}: {names} has a held goal (goal_kind = \"hold\") but the task plan "
+            f"{' '.join(str(a) for a in att.plan)} does not end with it: a held goal keeps the "
+            "hand busy, so a task may hold one object only, as its last action"
+        )
+
     # --- low level: motions in plan order, every other object where it is ----------------------
     current = {name: o.T_world_start for name, o in scene.objects.items()}
     start_poses = dict(current)

@@ -17,13 +17,11 @@ def test_python_api_example(monkeypatch, tmp_path, capsys):
     assert "regrasp(s) through start" in out and "trajectory:" in out
 
 
-def test_tool_example_reports_the_drill_released_in_mid_air(monkeypatch, tmp_path, capsys):
-    # the drill's working pose is a release 30 mm above the nut until the scene format has a
-    # held goal kind: the example stops before planning with one input error naming it
+def test_tool_example_solves_and_validates(monkeypatch, tmp_path, capsys):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", ["tool.py", str(tmp_path / "out")])
-    from lowlevel.errors import InputError
-
-    with pytest.raises(InputError, match="object drill: the goal pose is not supported"):
+    with pytest.raises(SystemExit) as info:
         runpy.run_path(str(EXAMPLES / "tool.py"), run_name="__main__")
-    assert not (tmp_path / "out" / "plan.json").exists()
+    assert info.value.code == 0
+    assert (tmp_path / "out" / "plan.json").is_file()
+    assert "validation: valid" in capsys.readouterr().out

@@ -54,7 +54,9 @@ def run(args: argparse.Namespace) -> int:
     others = {n: o.T_world_start for n, o in scene.objects.items() if n != args.object}
     obstacles = world.object_scene(others) if others else None
     solver = world.solver(args.object)
-    result = solver.reorient(spec.T_world_start, spec.T_world_goal, spec.backward, obstacles)
+    result = solver.reorient(
+        spec.T_world_start, spec.T_world_goal, spec.backward, obstacles, hold=spec.hold
+    )
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
     data = world_json(world)

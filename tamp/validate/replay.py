@@ -269,9 +269,10 @@ class Replayer:
                     continue
                 seen.add(key)
                 c.hit(seg, kinds[k], key, s, i, t)
-        if was_holding:
+        if was_holding:  # the trajectory ends holding the object
             sc.set_rest(obj, T_world_object)
-            self._check_release(c, keys, wp, obj, last_hold_wp, wp.labels[-1])
+            if not sc.objects[obj].hold:  # a held goal is never released
+                self._check_release(c, keys, wp, obj, last_hold_wp, wp.labels[-1])
 
     def _check_grasp(self, c, wp, keys, grasps, obj, i, runs, T_tcp_object) -> None:
         """Where the hand closes vs the plan's grasp, and the pads on the object."""

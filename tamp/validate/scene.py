@@ -34,7 +34,8 @@ class Body:
 
 @dataclass(frozen=True, eq=False)
 class ObjectInfo:
-    """An object of the plan: mesh (body frame, metres), centre of mass, start and goal."""
+    """An object of the plan: mesh (body frame, metres), centre of mass, start and goal, and
+    whether the goal keeps it in the hand (``hold``: the plan ends holding it there)."""
 
     name: str
     vertices: np.ndarray
@@ -43,6 +44,7 @@ class ObjectInfo:
     T_start: np.ndarray
     T_goal: np.ndarray | None
     geometry: object
+    hold: bool = False
 
 
 class ReplayScene:
@@ -96,6 +98,7 @@ class ReplayScene:
                 np.array(o.start_pose, dtype=np.float64),
                 None if o.goal_pose is None else np.array(o.goal_pose, dtype=np.float64),
                 bvh(v, f),
+                o.goal_kind == "hold",
             )
         n_robot = gm.ngeoms
         self.n_robot = n_robot

@@ -215,3 +215,28 @@ def test_offline_part_persists_in_the_result_cache(setup, tmp_path):
         obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS[:1], cache=cache
     )
     assert [n.name for n in third.regrasp_nodes()] == [f"p{i}@s0" for i in range(len(placements))]
+
+
+def test_held_goal_in_mid_air_ends_holding_the_object(setup):
+    """A held goal 10 cm above the table: the plan lowers the object into it and ends there,
+    closed on the last transfer's grasp, with no release and no return home; the hand's pose
+    (forward kinematics) holds the object exactly at the goal."""
+    obj, robot, grasps, _, _, solver = setup
+    T_start = pose(setup, 0, (0.5, 0.0), 0.3)
+    T_goal = pose(setup, 0, (0.4, 0.2), -0.4)
+    T_goal[2, 3] += 0.10
+    plan = solver.reorient(T_start, T_goal, hold=True)
+    assert isinstance(plan, RegraspPlan), plan
+    kinds = [k.kind for k in plan.keyposes]
+    assert kinds[0] == "home" and kinds[-2:] == ["lower", "hold"]
+    assert kinds.count("release") == plan.regrasps and kinds.count("home") == 1
+    last = plan.keyposes[-1]
+    g = plan.path.grasp_ids[-1]
+    assert last.holding and last.gripper_width == pytest.approx(grasps.widths[g])
+    T_object = robot.fk(last.q) @ invert(grasps.T_object_tcp[g])
+    np.testing.assert_allclose(T_object, T_goal, atol=1e-4)
+    np.testing.assert_allclose(last.T_world_object, T_goal, atol=1e-9)
+    # the same pose released in mid-air is planned as a place (the mid-level does not judge
+    # stability; the scene check does): it ends with release and home
+    placed = solver.reorient(T_start, T_goal)
+    assert [k.kind for k in placed.keyposes][-2:] == ["release", "home"]

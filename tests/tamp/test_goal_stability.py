@@ -61,22 +61,13 @@ SHIPPED = sorted((ROOT / "domains").glob("*/scene.toml")) + sorted(
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: f"{p.parent.name}/{p.name}")
-def test_every_shipped_goal_is_stable_except_the_drill_held_in_the_air(path, tmp_path):
+def test_every_shipped_goal_is_stable_or_held(path, tmp_path):
     scene = load_scene(path)
     world = build_world(scene, cache_dir=tmp_path / "cache")
     problems = goal_problems(scene, world)
-    if path.parent.name == "tool":
-        # the drill's working pose is 30 mm above the work piece's nut: the scene format has
-        # no held ("hold") goal kind yet, so it is reported like any other release in mid-air
-        assert problems == [
-            "object drill: the goal pose is not supported: its lowest point is 30.0 mm above "
-            "the table and touches nothing, so released there it falls (the centre of mass "
-            "needs a support polygon to stay 2.0 mm inside)"
-        ]
-        return
     assert problems == []
     for name, spec in scene.objects.items():
-        if spec.T_world_goal is not None:
+        if spec.T_world_goal is not None and not spec.hold:
             assert goal_support(name, scene, world).margin >= 0.002
 
 

@@ -14,10 +14,13 @@ from tamp.cli import main
 from tamp.solve import TaskFiles, resolve_task, solve_task
 
 DOMAINS = Path(__file__).resolve().parents[2] / "domains"
-SOLVED = ("packing", "packing_order", "assembly")
-#: The tool task's drill goal is released in mid-air (30 mm above the nut) until the scene
-#: format has a held goal kind: an unsupported goal, rejected before planning.
-DRILL_GOAL = "goal = { xyz = [0.43, 0.203, 0.1175], rpy = [0.0, 1.5707963267948966, 0.0] }"
+SOLVED = ("packing", "packing_order", "assembly", "tool")
+#: The tool task's drill goal: held at the working pose, 30 mm above the nut.
+DRILL_GOAL = (
+    "goal = { xyz = [0.43, 0.203, 0.1175], rpy = [0.0, 1.5707963267948966, 0.0] }\n"
+    "backward = [0, 0, 1]\n"
+    'goal_kind = "hold"'
+)
 
 
 @pytest.fixture
@@ -27,7 +30,7 @@ def drill_on_table(tmp_path):
     shutil.copytree(DOMAINS / "tool", folder)
     text = (folder / "scene.toml").read_text()
     assert text.count(DRILL_GOAL) == 1
-    table_goal = "goal = { xyz = [0.45, -0.02, 0.0], rpy = [0.0, 0.0, 1.2] }"
+    table_goal = "goal = { xyz = [0.45, -0.02, 0.0], rpy = [0.0, 0.0, 1.2] }\nbackward = [0, 0, 1]"
     (folder / "scene.toml").write_text(text.replace(DRILL_GOAL, table_goal))
     return folder
 
@@ -97,7 +100,8 @@ def test_final_object_poses_are_the_goals(solved, task):
     assert sorted(a["object"] for a in data["actions"]) == sorted(goals)
     for action in data["actions"]:
         keys = action["keyposes"]
-        place = [k for k in keys if k["kind"] == "place"][-1]
+        held = data["objects"][action["object"]]["goal_kind"] == "hold"
+        place = [k for k in keys if k["kind"] == ("hold" if held else "place")][-1]
         transfers = [i for i, k in enumerate(keys) if k["kind"] == "pregrasp"]
         T_object_tcp = np.array(action["grasps"][len(transfers) - 1]["grasp"])
         # where the hand holds the object when it lets go: forward kinematics of the key pose
@@ -108,10 +112,11 @@ def test_final_object_poses_are_the_goals(solved, task):
             np.clip((np.trace(goal[:3, :3].T @ T_world_object[:3, :3]) - 1) / 2, -1, 1)
         )
         assert angle < 1e-2
-        # the trajectory ends at home with the object released
+        # the trajectory ends at home with the object released, or holding it at a held goal
         traj = action["trajectory"]
         np.testing.assert_allclose(traj["q"][-1], keys[-1]["q"], atol=1e-9)
-        assert not traj["holding"][-1]
+        assert traj["holding"][-1] == held
+        assert keys[-1]["kind"] == ("hold" if held else "home")
 
 
 def test_packing_needs_a_regrasp(solved):
@@ -177,15 +182,22 @@ def test_unsolvable_problem_ends_with_a_report(cache_dir):
     assert "in every context" in result.report
 
 
-def test_the_drill_released_in_mid_air_is_rejected_before_planning(cache_dir, monkeypatch):
-    import tamp.attachment as attachment
-
-    def refuse(*args, **kwargs):
-        raise AssertionError("planning started")
-
-    monkeypatch.setattr(attachment, "solve_problem_with_attachments", refuse)
+def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
+    """A held goal: the plan lowers the drill into its working pose (30 mm above the nut,
+    nothing under it) and ends there holding it, closed on its grasp; the same pose as a
+    release (goal_kind place) is refused before planning."""
+    result, _ = solved["tool"]
+    (action,) = result.plan_json["actions"]
+    kinds = [k["kind"] for k in action["keyposes"]]
+    assert kinds[-2:] == ["lower", "hold"] and "release" not in kinds[kinds.index("lift") :]
+    last = action["keyposes"][-1]
+    assert last["holding"] and last["gripper_width"] == pytest.approx(action["grasps"][-1]["width"])
+    folder = tmp_path / "tool"
+    shutil.copytree(DOMAINS / "tool", folder)
+    text = (folder / "scene.toml").read_text()
+    (folder / "scene.toml").write_text(text.replace('goal_kind = "hold"', 'goal_kind = "place"'))
     with pytest.raises(InputError) as err:
-        solve_task(DOMAINS / "tool", cache_dir=cache_dir)
+        solve_task(folder, cache_dir=cache_dir)
     assert str(err.value).startswith(
         "object drill: the goal pose is not supported: its lowest point is 30.0 mm above the "
         "table and touches nothing"

@@ -305,7 +305,7 @@ def solve_task(
     if held and held != [len(att.plan) - 1]:
         names = ", ".join(att.plan[i].args[0] for i in held)
         raise InputError(
-            f"{files.scene}: {names} has a held goal (goal_kind = \"hold\") but the task plan "
+            f'{files.scene}: {names} has a held goal (goal_kind = "hold") but the task plan '
             f"{' '.join(str(a) for a in att.plan)} does not end with it: a held goal keeps the "
             "hand busy, so a task may hold one object only, as its last action"
         )

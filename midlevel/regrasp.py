@@ -455,19 +455,33 @@ class RegraspSolver:
         return self._regrasp_cache[key]
 
     def goal_node(
-        self, T_world_goal, backward=UP, scene: CollisionScene | None = None, hold: bool = False
+        self,
+        T_world_goal,
+        backward=UP,
+        scene: CollisionScene | None = None,
+        hold: bool = False,
+        region=None,
     ) -> NodeGrasps:
-        """The goal pose's node (cached per goal pose, direction, kind and scene); a ``hold``
-        goal keeps the object in the hand (no release there)."""
+        """The goal pose's node (cached per goal pose, direction, kind, region and scene); a
+        ``hold`` goal keeps the object in the hand (no release there); a ``region``
+        (:class:`~midlevel.regions.GraspRegion`) admits only the grasps inside it."""
         scene = self.scene if scene is None else scene
         T = np.asarray(T_world_goal, dtype=np.float64)
         b = np.asarray(backward, dtype=np.float64)
-        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), _scene_key(scene))
+        rkey = None if region is None else region.key()
+        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), rkey, _scene_key(scene))
         if key not in self._node_cache:
-            parts = {"pose": T, "backward": b, **({"hold": True} if hold else {})}
+            parts = {"pose": T, "backward": b}
+            if hold:
+                parts["hold"] = True
+            if rkey is not None:
+                parts["region"] = rkey
             stored = self._load("goal-node", scene, **parts)
             if stored is None:
-                stored = [self.evaluate_pose("goal", "goal", T, b, scene, release=not hold)]
+                cand = None
+                if region is not None:
+                    cand = np.flatnonzero(region.contains(self.grasps.T_object_tcp))
+                stored = [self.evaluate_pose("goal", "goal", T, b, scene, cand, release=not hold)]
                 self._store("goal-node", scene, stored, **parts)
             self._node_cache[key] = stored[0]
         return self._node_cache[key]
@@ -526,6 +540,7 @@ class RegraspSolver:
         obstacles: CollisionScene | None = None,
         movable: Sequence[str] = (),
         hold: bool = False,
+        goal_region=None,
     ) -> RegraspPlan | Infeasible:
         """Plan the key poses that take the object from ``T_world_start`` to ``T_world_goal``.
 
@@ -542,6 +557,8 @@ class RegraspSolver:
             hold: the goal keeps the object in the hand (a tool at its working pose): the
                 plan ends at a ``hold`` key pose after lowering it into the goal, with no
                 release and no return home.
+            goal_region: a :class:`~midlevel.regions.GraspRegion`: the grasp that reaches the
+                goal must lie in it (a functional grasp of a tool), or None.
 
         Returns:
             a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks.
@@ -555,7 +572,7 @@ class RegraspSolver:
         regrasp = self.regrasp_nodes(scene)
         timings["ik_regrasp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        goal = self.goal_node(T_g, backward, scene, hold)
+        goal = self.goal_node(T_g, backward, scene, hold, goal_region)
         timings["ik_goal"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         start = self.evaluate_pose("start", "start", T_s, UP, scene)

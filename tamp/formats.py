@@ -64,6 +64,7 @@ __all__ = [
     "PlannerSection",
     "ObstacleEntry",
     "RegraspEntry",
+    "GraspRegionEntry",
     "ObjectEntry",
     "SceneFile",
     "PlanMesh",
@@ -291,6 +292,20 @@ class RegraspEntry(_Strict):
     yaw: Number = Field(0.0, description="radians")
 
 
+class GraspRegionEntry(_Strict):
+    """``grasp_region``: a box in the object frame; the grasp that reaches the goal must have
+    its TCP point (between the finger pads) inside it (a functional grasp, e.g. a handle)."""
+
+    lower: Vec3 = Field(description="lowest corner, metres, object frame")
+    upper: Vec3 = Field(description="highest corner, metres, object frame")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if any(lo >= hi for lo, hi in zip(self.lower, self.upper, strict=True)):
+            raise PydanticCustomError("box", "lower must be below upper on every axis", {})
+        return self
+
+
 class ObjectEntry(_Strict):
     """``[objects.NAME]``: an object to reorient."""
 
@@ -305,6 +320,11 @@ class ObjectEntry(_Strict):
         "place",
         description="place: released at the goal (must rest stably); hold: kept in the hand "
         "at the goal (a tool at its working pose): the plan ends there, no release, no retreat",
+    )
+    grasp_region: GraspRegionEntry | None = Field(
+        None,
+        description="where the hand must hold the object at its goal; default: the "
+        "catalogue's functional region for a held goal (the drill's handle), else anywhere",
     )
 
     @field_validator("backward")

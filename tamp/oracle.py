@@ -166,6 +166,7 @@ class MidLevelOracle:
                     obstacles,
                     list(everything),
                     hold=spec.hold,
+                    goal_region=world.goal_region(name),
                 )
             except MidLevelError as exc:
                 raise MidLevelError(f"{action}: {exc}") from exc

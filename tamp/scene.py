@@ -37,6 +37,9 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     # scale = 1.0                # uniform mesh scale (0.001 for a file in millimetres)
     # goal_kind = "place"        # "place": released, must rest stably; "hold": kept in the
                                  # hand at the goal (a tool at work): no release, no retreat
+    # grasp_region = { lower = [x, y, z], upper = [x, y, z] }   # object frame, m: where the
+                                 # goal's grasp must hold it (default for a held goal: the
+                                 # catalogue's functional region, e.g. the drill's handle)
 
 An optional top-level ``format = "reorient-scene/1"`` names the format version (absent: the
 current one). The format is defined once, as typed models, in :mod:`tamp.formats`
@@ -125,8 +128,10 @@ class ObstacleSpec:
 @dataclass(frozen=True)
 class ObjectSpec:
     """An object to reorient: its mesh (and uniform ``scale``), start pose, goal pose, goal
-    retraction direction (unit vector) and ``goal_kind`` (``"place"``: released at the goal;
-    ``"hold"``: kept in the hand there, the plan ends holding it)."""
+    retraction direction (unit vector), ``goal_kind`` (``"place"``: released at the goal;
+    ``"hold"``: kept in the hand there, the plan ends holding it) and ``grasp_region``
+    (``(lower, upper)`` corners in the object frame, metres, of the box the goal's grasp must
+    lie in, or None)."""
 
     name: str
     mesh: str
@@ -135,6 +140,7 @@ class ObjectSpec:
     backward: np.ndarray
     scale: float = 1.0
     goal_kind: str = "place"
+    grasp_region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     @property
     def hold(self) -> bool:
@@ -218,6 +224,9 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
             backward=backward / np.linalg.norm(backward),
             scale=o.scale,
             goal_kind=o.goal_kind,
+            grasp_region=None
+            if o.grasp_region is None
+            else (tuple(o.grasp_region.lower), tuple(o.grasp_region.upper)),
         )
     return Scene(
         path=path,

@@ -104,6 +104,20 @@ class World:
             )
         return self._solvers[name]
 
+    def goal_region(self, name: str):
+        """The :class:`~midlevel.regions.GraspRegion` the grasp at object ``name``'s goal must
+        lie in: the scene's ``grasp_region``, else for a held goal the catalogue's functional
+        region of its mesh (the drill's handle), else None (any grasp)."""
+        from midlevel.regions import GraspRegion, catalogue_grasp_region
+
+        spec = self.scene.object(name)
+        if spec.grasp_region is not None:
+            return GraspRegion(*spec.grasp_region)
+        source = self.objects[name].source
+        if spec.hold and source.startswith("catalogue:"):
+            return catalogue_grasp_region(source.removeprefix("catalogue:"))
+        return None
+
     def object_scene(self, T_world: dict[str, np.ndarray]) -> CollisionScene:
         """A scene of objects (name -> pose ``(4, 4)``), e.g. those already placed."""
         out = CollisionScene()

@@ -55,7 +55,12 @@ def run(args: argparse.Namespace) -> int:
     obstacles = world.object_scene(others) if others else None
     solver = world.solver(args.object)
     result = solver.reorient(
-        spec.T_world_start, spec.T_world_goal, spec.backward, obstacles, hold=spec.hold
+        spec.T_world_start,
+        spec.T_world_goal,
+        spec.backward,
+        obstacles,
+        hold=spec.hold,
+        goal_region=world.goal_region(args.object),
     )
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")

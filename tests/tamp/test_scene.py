@@ -268,3 +268,22 @@ def test_any_misspelled_key_anywhere_is_rejected_with_its_path(path):
         assert "\n" not in message
         assert f"{misspelled}: unknown key" in message, message
         assert f"did you mean '{key}'" in message, message
+
+
+def test_goal_kind_and_grasp_region_are_read(tmp_path):
+    text = (
+        '[objects.d]\nmesh = "drill"\nstart = { xyz = [0.45, -0.15, 0.0] }\n'
+        'goal = { xyz = [0.43, 0.2, 0.12] }\ngoal_kind = "hold"\n'
+        "grasp_region = { lower = [-0.07, -0.02, 0.03], upper = [-0.03, 0.02, 0.1] }\n"
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    spec = load_scene(path).object("d")
+    assert spec.hold and spec.goal_kind == "hold"
+    assert spec.grasp_region == ((-0.07, -0.02, 0.03), (-0.03, 0.02, 0.1))
+    path.write_text(text.replace('"hold"', '"carry"'))
+    with pytest.raises(InputError, match="objects.d.goal_kind"):
+        load_scene(path)
+    path.write_text(text.replace("upper = [-0.03", "upper = [-0.08"))
+    with pytest.raises(InputError, match="objects.d.grasp_region: lower must be below upper"):
+        load_scene(path)

@@ -152,10 +152,6 @@ UR5_SLIP = (
     "the UR5's Robotiq grasp slips 6 mm / 3.6 deg in the hand during the second transfer "
     "(limit 3 mm / 3 deg), issue 9 item 6"
 )
-DRILL_SLIP = (
-    "the drill, held at its working pose by a grasp on its body (there are no functional "
-    "handle grasps yet), slips 3.3 mm in the hand (limit 3 mm), issue 9 item 5"
-)
 #: Which known defect each shipped plan shows in physics (None: none).
 DEFECTS = {
     "puzzle_flip": None,
@@ -163,7 +159,7 @@ DEFECTS = {
     "packing": None,
     "packing_order": None,
     "assembly": None,
-    "tool": DRILL_SLIP,
+    "tool": None,
 }
 
 

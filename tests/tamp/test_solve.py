@@ -192,6 +192,22 @@ def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
     assert kinds[-2:] == ["lower", "hold"] and "release" not in kinds[kinds.index("lift") :]
     last = action["keyposes"][-1]
     assert last["holding"] and last["gripper_width"] == pytest.approx(action["grasps"][-1]["width"])
+    # held by its handle: the goal's grasp lies in the catalogue's functional region, which
+    # really restricts (the goal pose admits grasps outside it too)
+    from midlevel.regions import catalogue_grasp_region
+
+    region = catalogue_grasp_region("drill")
+    T_object_tcp = np.array(action["grasps"][-1]["grasp"])
+    assert region.contains(T_object_tcp[None])[0]
+    world = result.world
+    spec = world.scene.object("drill")
+    solver = world.solver("drill")
+    anywhere = solver.goal_node(spec.T_world_goal, spec.backward, hold=True)
+    handle = solver.goal_node(spec.T_world_goal, spec.backward, hold=True, region=region)
+    grasps = solver.grasps.T_object_tcp
+    assert 0 < len(handle) < len(anywhere)
+    assert region.contains(grasps[handle.grasp_ids]).all()
+    assert not region.contains(grasps[anywhere.grasp_ids]).all()
     folder = tmp_path / "tool"
     shutil.copytree(DOMAINS / "tool", folder)
     text = (folder / "scene.toml").read_text()

@@ -152,6 +152,10 @@ UR5_SLIP = (
     "the UR5's Robotiq grasp slips 6 mm / 3.6 deg in the hand during the second transfer "
     "(limit 3 mm / 3 deg), issue 9 item 6"
 )
+DRILL_SLIP = (
+    "the drill, taken again by its handle at the regrasp spot, slips 3.2 mm in the hand on "
+    "its way to the working pose (limit 3 mm), issue 9 item 5"
+)
 #: Which known defect each shipped plan shows in physics (None: none).
 DEFECTS = {
     "puzzle_flip": None,
@@ -159,7 +163,7 @@ DEFECTS = {
     "packing": None,
     "packing_order": None,
     "assembly": None,
-    "tool": None,
+    "tool": DRILL_SLIP,
 }
 
 

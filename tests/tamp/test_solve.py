@@ -23,13 +23,21 @@ DRILL_GOAL = (
 )
 
 
+DRILL_START = "start = { xyz = [0.476191, -0.234667, 0.0771], rpy = [0.0, -1.469107, -1.270796] }"
+
+
 @pytest.fixture
 def drill_on_table(tmp_path):
-    """The tool task with the drill's goal on the table (a stable release), in a copy."""
+    """A quick variant of the tool task, in a copy: the drill starts standing on its battery
+    and its goal is on the table (a stable release, no regrasp), so that the CLI tests can
+    plan it without motion and still validate the straight joint-space replay."""
     folder = tmp_path / "tool"
     shutil.copytree(DOMAINS / "tool", folder)
     text = (folder / "scene.toml").read_text()
-    assert text.count(DRILL_GOAL) == 1
+    assert text.count(DRILL_GOAL) == 1 and text.count(DRILL_START) == 1
+    text = text.replace(
+        DRILL_START, "start = { xyz = [0.452807, -0.140924, 0.0], rpy = [0.0, 0.0, 0.3] }"
+    )
     table_goal = "goal = { xyz = [0.45, -0.02, 0.0], rpy = [0.0, 0.0, 1.2] }\nbackward = [0, 0, 1]"
     (folder / "scene.toml").write_text(text.replace(DRILL_GOAL, table_goal))
     return folder
@@ -189,7 +197,10 @@ def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
     result, _ = solved["tool"]
     (action,) = result.plan_json["actions"]
     kinds = [k["kind"] for k in action["keyposes"]]
-    assert kinds[-2:] == ["lower", "hold"] and "release" not in kinds[kinds.index("lift") :]
+    last_transfer = kinds[len(kinds) - 1 - kinds[::-1].index("pregrasp") :]
+    assert kinds[-2:] == ["lower", "hold"] and "release" not in last_transfer
+    # the handle grasp the working pose needs is not reachable from the start: a regrasp
+    assert action["regrasps"] >= 1 and kinds.count("release") == action["regrasps"]
     last = action["keyposes"][-1]
     assert last["holding"] and last["gripper_width"] == pytest.approx(action["grasps"][-1]["width"])
     # held by its handle: the goal's grasp lies in the catalogue's functional region, which

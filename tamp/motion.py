@@ -121,7 +121,7 @@ class MotionSettings:
     max_joint_step: float = 0.1
     contact_distance: float = 0.002
     workspace_step: float = WORKSPACE_STEP
-    max_acceleration: float = 2.5
+    max_acceleration: float = 1.2
     grip_settle: float = 0.2
 
 

@@ -148,18 +148,14 @@ def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     assert main(["simulate", str(flip_plan), "--video", str(tmp_path / "x.mp4")]) == 2
 
 
-UR5_SLIP = (
-    "the UR5's Robotiq grasp slips 6 mm / 3.6 deg in the hand during the second transfer "
-    "(limit 3 mm / 3 deg), issue 9 item 6"
-)
 DRILL_SLIP = (
-    "the drill, taken again by its handle at the regrasp spot, slips 3.2 mm in the hand on "
-    "its way to the working pose (limit 3 mm), issue 9 item 5"
+    "the drill creeps in the hand under its weight: 3.7 mm in the first transfer and 4.6 mm "
+    "on its way to the working pose after the regrasp (limit 3 mm), issue 9 item 5"
 )
 #: Which known defect each shipped plan shows in physics (None: none).
 DEFECTS = {
     "puzzle_flip": None,
-    "puzzle_flip_ur5": UR5_SLIP,
+    "puzzle_flip_ur5": None,
     "packing": None,
     "packing_order": None,
     "assembly": None,

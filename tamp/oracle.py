@@ -154,9 +154,9 @@ class MidLevelOracle:
         }
         present = {**everything, **fixed}
         obstacles = world.object_scene(present) if present else None
-        result = self._overlap(name, "goal", spec.T_world_goal, everything)
+        result = self._overlap(name, "goal", spec.T_world_goal, obstacles, everything)
         if result is None:
-            result = self._overlap(name, "start", spec.T_world_start, everything)
+            result = self._overlap(name, "start", spec.T_world_start, obstacles, everything)
         if result is None:
             try:
                 result = solver.reorient(
@@ -185,10 +185,10 @@ class MidLevelOracle:
             self.on_event(_describe(call))
         return call
 
-    def _overlap(self, name: str, label: str, T: np.ndarray, others: dict[str, np.ndarray]):
-        """An Infeasible when the ``label`` pose ``T`` overlaps one of ``others`` (name -> pose)
-        lifted by 1 mm (resting contact is not overlap), else None."""
-        if not others:
+    def _overlap(self, name: str, label: str, T: np.ndarray, obstacles, movable) -> object:
+        """An Infeasible when the ``label`` pose ``T`` lifted by 1 mm (resting contact is not
+        overlap) overlaps a ``movable`` body of the query's ``obstacles`` scene, else None."""
+        if not movable:
             return None
         from midlevel.regrasp import Infeasible as MidInfeasible
 
@@ -197,7 +197,7 @@ class MidLevelOracle:
             self._geometry[name] = mesh_geometry(obj.vertices, obj.faces)
         lifted = np.array(T, dtype=np.float64)
         lifted[2, 3] += 1e-3
-        hits = sorted(self.world.object_scene(others).colliding(self._geometry[name], lifted))
+        hits = sorted(h for h in obstacles.colliding(self._geometry[name], lifted) if h in movable)
         if not hits:
             return None
         return MidInfeasible(

@@ -378,21 +378,26 @@ class Trajectory:
 
 
 class SegmentKind(StrEnum):
-    """How a trajectory segment between two key poses moves: a straight Cartesian line of the
-    TCP (``"cartesian"``, the pick and place primitives) or a joint-space motion (``"free"``)."""
+    """How a trajectory segment moves: a straight Cartesian line of the TCP (``"cartesian"``,
+    the pick and place primitives) or a joint-space motion (``"free"``) between two key
+    poses, or only the jaws, with the arm still at one key pose (``"gripper"``)."""
 
     CARTESIAN = "cartesian"
     FREE = "free"
+    GRIPPER = "gripper"
 
 
 @dataclass(frozen=True)
 class MotionSegment:
-    """The waypoints of an :class:`ActionTrajectory` between two consecutive key poses.
+    """The waypoints of an :class:`ActionTrajectory` between two consecutive key poses, or of
+    a jaw motion at one key pose.
 
     Attributes:
-        from_keypose, to_keypose: key pose indices (``to_keypose == from_keypose + 1``).
+        from_keypose, to_keypose: key pose indices (``to_keypose == from_keypose + 1``; a
+            ``gripper`` segment: both the key pose where the jaws move).
         kind: the motion primitive.
-        start, end: waypoint indices of the two key poses (``start < end``).
+        start, end: first and last waypoint indices (``start < end``); segments tile the
+            trajectory, each starting where the previous one ends.
         planning_time_s: seconds spent planning it.
         method: free segments: ``"straight"``, ``"rrtconnect"`` or ``"rrtconnect+simplify"``.
         n_validity_checks: free segments: states the planner checked.

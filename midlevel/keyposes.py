@@ -21,6 +21,7 @@ class KeyPoseKind(StrEnum):
     PLACE = "place"
     RELEASE = "release"
     HOLD = "hold"
+    USE = "use"
 
 
 #: Kinds of key poses, in the order a pick-and-place visits them:
@@ -30,7 +31,8 @@ class KeyPoseKind(StrEnum):
 #: place pose), ``place`` (object put down, hand still closed), ``release`` (open hand ω back
 #: along the approach after letting go), ``hold`` (the object kept in the hand at a held goal,
 #: e.g. a tool at its working pose: the last key pose of such a plan, with no release and no
-#: return home).
+#: return home), ``use`` (a held goal's use motion: the object moved straight by a given
+#: displacement, after which the plan returns to ``hold``).
 KEYPOSE_KINDS = tuple(k.value for k in KeyPoseKind)
 
 

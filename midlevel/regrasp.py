@@ -207,6 +207,8 @@ def _nodes_to_arrays(nodes: Sequence[NodeGrasps]) -> dict[str, np.ndarray]:
         out[f"{i}/index"] = np.array([n.placement_index, n.position_index])
         out[f"{i}/removed_keys"] = np.array(list(n.removed), dtype=str)
         out[f"{i}/removed_values"] = np.array(list(n.removed.values()), dtype=np.int64)
+        if n.q_use is not None:
+            out[f"{i}/q_use"] = np.asarray(n.q_use)
     return out
 
 
@@ -230,6 +232,7 @@ def _nodes_from_arrays(arrays) -> list[NodeGrasps]:
                 removed=removed,
                 placement_index=pi,
                 position_index=si,
+                q_use=arrays[f"{i}/q_use"] if f"{i}/q_use" in arrays else None,
                 **fields,
             )
         )
@@ -273,6 +276,8 @@ class RegraspSolver:
         params: solver parameters.
         cache: a :class:`~midlevel.cache.ResultCache` that keeps the offline part (the nodes at
             the regrasp spots and at goals) across processes, or ``None``.
+        region: a :class:`~midlevel.regions.GraspRegion` that every grasp of every plan must
+            lie in (a tool that may only ever be held by its handle), or ``None``.
     """
 
     def __init__(
@@ -286,6 +291,7 @@ class RegraspSolver:
         spots: Sequence[RegraspSpot] = (),
         params: RegraspParams | None = None,
         cache=None,
+        region=None,
     ) -> None:
         if len(grasps) == 0:
             raise MidLevelError(f"{obj.name}: the grasp planner found no grasp")
@@ -299,7 +305,18 @@ class RegraspSolver:
         self.params = params or RegraspParams()
         self._object_geometry = mesh_geometry(obj.vertices, obj.faces)
         self._T_tcp_object = invert(grasps.T_object_tcp)  # (n, 4, 4)
-        self.candidate_ids = select_diverse(grasps, self.params.max_grasps)
+        if region is None:
+            self.candidate_ids = select_diverse(grasps, self.params.max_grasps)
+        else:
+            inside = np.flatnonzero(region.admits(grasps))
+            if len(inside) == 0:
+                raise MidLevelError(
+                    f"{obj.name}: none of its {len(grasps)} grasps lies in its grasp region "
+                    f"{region.lower.tolist()}..{region.upper.tolist()} (object frame, m)"
+                )
+            self.candidate_ids = inside[
+                select_diverse(grasps.subset(inside), self.params.max_grasps)
+            ]
         self.cache = cache
         self._digest: str | None = None
         self._node_cache: dict[tuple, NodeGrasps] = {}
@@ -318,13 +335,18 @@ class RegraspSolver:
         placement_index: int = -1,
         position_index: int = -1,
         release: bool = True,
+        use: np.ndarray | None = None,
     ) -> NodeGrasps:
         """The grasps usable at ``T_world_object`` ``(4, 4)`` with their key configurations.
 
         ``candidates`` restricts the grasps tested (e.g. the placement's table-accessible
         ones); ``scene`` defaults to the solver's static world. Without ``release`` (a held
         goal: the hand never lets go there) the pre-grasp primitive is not needed: it is not
-        checked, and ``q_pregrasp`` repeats ``q_grasp``.
+        checked, and ``q_pregrasp`` repeats ``q_grasp``. ``use`` ``(3,)`` (metres, world
+        frame; only without ``release``) is a use motion at a held goal: the held object moves
+        straight by it and back (a drill advancing along its bit); the straight move must be
+        trackable by IK and the robot holding the object collision-free at its end
+        (``q_use``), else the grasp is removed (``"use"``).
         """
         scene = self.scene if scene is None else scene
         p = self.params
@@ -376,8 +398,26 @@ class RegraspSolver:
         ids, T_wt, q_grasp = ids[keep], T_wt[keep], q_grasp[keep]
         q_pre, q_ret = Qp[keep, -1], Qr[keep, -1]
 
-        # 4. the robot at the three key poses
-        keep = self._robot_free(T_wo, ids, q_pre, q_grasp, q_ret, scene, release)
+        # 3b. the use motion at a held goal
+        q_use = None
+        if use is not None:
+            if release:
+                raise MidLevelError("a use motion needs a held goal (release=False)")
+            T_use = T_wt.copy()
+            T_use[:, :3, 3] += np.asarray(use, dtype=np.float64)
+            if len(ids):
+                Qu, ok_u = solve_ik_path(
+                    self.robot, T_wt, T_use, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
+                )
+                keep = np.asarray(ok_u)
+            else:
+                Qu, keep = np.zeros((0, p.primitive_steps, self.robot.n_arm)), np.zeros(0, bool)
+            removed["use"] = int((~keep).sum())
+            ids, T_wt, q_grasp = ids[keep], T_wt[keep], q_grasp[keep]
+            q_pre, q_ret, q_use = q_pre[keep], q_ret[keep], Qu[keep, -1]
+
+        # 4. the robot at the key poses
+        keep = self._robot_free(T_wo, ids, q_pre, q_grasp, q_ret, scene, release, q_use)
         removed["robot-collision"] = int((~keep).sum())
         return NodeGrasps(
             name=name,
@@ -392,11 +432,14 @@ class RegraspSolver:
             removed=removed,
             placement_index=placement_index,
             position_index=position_index,
+            q_use=None if q_use is None else q_use[keep],
         )
 
-    def _robot_free(self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True) -> np.ndarray:
-        """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), grasp
-        and retraction."""
+    def _robot_free(
+        self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True, q_use=None
+    ) -> np.ndarray:
+        """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), grasp,
+        retraction and the end of the use motion (``q_use``, holding the object)."""
         from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 
         k = len(ids)
@@ -423,6 +466,8 @@ class RegraspSolver:
         for i in np.flatnonzero(ok):
             held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
             ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
+            if ok[i] and q_use is not None:
+                ok[i] = checker.is_valid(q_use[i], float(widths[i]), attached=held)
         return ok
 
     def approach_width(self, widths):
@@ -461,27 +506,34 @@ class RegraspSolver:
         scene: CollisionScene | None = None,
         hold: bool = False,
         region=None,
+        use: np.ndarray | None = None,
     ) -> NodeGrasps:
-        """The goal pose's node (cached per goal pose, direction, kind, region and scene); a
-        ``hold`` goal keeps the object in the hand (no release there); a ``region``
-        (:class:`~midlevel.regions.GraspRegion`) admits only the grasps inside it."""
+        """The goal pose's node (cached per goal pose, direction, kind, region, use motion
+        and scene); a ``hold`` goal keeps the object in the hand (no release there); a
+        ``region`` (:class:`~midlevel.regions.GraspRegion`) admits only the grasps inside it;
+        ``use`` ``(3,)`` (m, world frame) is the held goal's use motion."""
         scene = self.scene if scene is None else scene
         T = np.asarray(T_world_goal, dtype=np.float64)
         b = np.asarray(backward, dtype=np.float64)
         rkey = None if region is None else region.key()
-        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), rkey, _scene_key(scene))
+        ukey = None if use is None else tuple(np.asarray(use, dtype=np.float64).tolist())
+        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), rkey, ukey, _scene_key(scene))
         if key not in self._node_cache:
             parts = {"pose": T, "backward": b}
             if hold:
                 parts["hold"] = True
             if rkey is not None:
                 parts["region"] = rkey
+            if ukey is not None:
+                parts["use"] = ukey
             stored = self._load("goal-node", scene, **parts)
             if stored is None:
                 cand = None
                 if region is not None:
-                    cand = np.flatnonzero(region.contains(self.grasps.T_object_tcp))
-                stored = [self.evaluate_pose("goal", "goal", T, b, scene, cand, release=not hold)]
+                    cand = np.flatnonzero(region.admits(self.grasps))
+                stored = [
+                    self.evaluate_pose("goal", "goal", T, b, scene, cand, release=not hold, use=use)
+                ]
                 self._store("goal-node", scene, stored, **parts)
             self._node_cache[key] = stored[0]
         return self._node_cache[key]
@@ -541,6 +593,7 @@ class RegraspSolver:
         movable: Sequence[str] = (),
         hold: bool = False,
         goal_region=None,
+        use_in_object: Sequence[float] | None = None,
     ) -> RegraspPlan | Infeasible:
         """Plan the key poses that take the object from ``T_world_start`` to ``T_world_goal``.
 
@@ -559,6 +612,9 @@ class RegraspSolver:
                 release and no return home.
             goal_region: a :class:`~midlevel.regions.GraspRegion`: the grasp that reaches the
                 goal must lie in it (a functional grasp of a tool), or None.
+            use_in_object: ``(3,)`` metres, object frame, with ``hold``: a use motion at the
+                goal, the held object moved straight by this displacement and back (a drill
+                advancing along its bit); the plan then ends hold, use, hold.
 
         Returns:
             a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks.
@@ -572,7 +628,12 @@ class RegraspSolver:
         regrasp = self.regrasp_nodes(scene)
         timings["ik_regrasp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        goal = self.goal_node(T_g, backward, scene, hold, goal_region)
+        use = None
+        if use_in_object is not None:
+            if not hold:
+                raise InputError(f"{self.obj.name}: a use motion needs a held goal")
+            use = T_g[:3, :3] @ np.asarray(use_in_object, dtype=np.float64)
+        goal = self.goal_node(T_g, backward, scene, hold, goal_region, use)
         timings["ik_goal"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         start = self.evaluate_pose("start", "start", T_s, UP, scene)
@@ -609,7 +670,7 @@ class RegraspSolver:
                 removed,
                 _blockers([start, goal, *regrasp], present),
             )
-        plan = self._expand(graph, path, hold)
+        plan = self._expand(graph, path, hold, use is not None)
         timings["search"] = time.perf_counter() - t0
         return RegraspPlan(
             object_name=self.obj.name,
@@ -676,11 +737,12 @@ class RegraspSolver:
         return f"{self.obj.name}: no grasp at {where} survives: {detail}"
 
     def _expand(
-        self, graph: RegraspGraph, path: GraphPath, hold: bool = False
+        self, graph: RegraspGraph, path: GraphPath, hold: bool = False, use: bool = False
     ) -> tuple[KeyPose, ...]:
         """Alg. 1, part 2: every transfer u -> v becomes pregrasp, grasp, lift at u and lower,
         place, release at v; the robot's home configuration starts and ends the plan. With
-        ``hold`` the last transfer ends lower, hold at the goal, and the plan ends there."""
+        ``hold`` the last transfer ends lower, hold at the goal, and the plan ends there (with
+        ``use``: lower, hold, use, hold)."""
         robot = self.robot
         open_w = float(robot.width_limits[1] or self.gripper.max_width)
         first = graph.nodes[path.nodes[0]]
@@ -718,6 +780,11 @@ class RegraspSolver:
                         T_wo = node.T_world_object
                     width = w if held else float(self.approach_width(w))
                     keys.append(KeyPose(kind, q, width, T_wo, T_wt, held, node.name, int(g)))
+                if held_goal and use and node is b:
+                    q_use = np.asarray(b.q_use[ib], dtype=np.float64)
+                    T_wt = robot.fk(q_use)
+                    keys.append(KeyPose("use", q_use, w, T_wt @ T_to, T_wt, True, b.name, int(g)))
+                    keys.append(keys[-2])
         if not hold:
             last = graph.nodes[path.nodes[-1]]
             keys.append(

@@ -70,6 +70,8 @@ class NodeGrasps:
             ``{"collision:table": 40, "ik": 12, "robot-collision": 3, "primitive": 5}``).
         placement_index: index of the stable placement for regrasp nodes, else ``-1``.
         position_index: index of the regrasp position for regrasp nodes, else ``-1``.
+        q_use: ``(k, n)`` float, at a held goal with a use motion: the configuration at the
+            end of the use motion (radians); else None.
     """
 
     name: str
@@ -84,9 +86,12 @@ class NodeGrasps:
     removed: dict[str, int] = field(default_factory=dict)
     placement_index: int = -1
     position_index: int = -1
+    q_use: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for attr in NODE_ARRAY_FIELDS:
+        for attr in NODE_ARRAY_FIELDS + ("q_use",):
+            if getattr(self, attr) is None:
+                continue
             arr = np.array(getattr(self, attr))
             arr.setflags(write=False)
             object.__setattr__(self, attr, arr)

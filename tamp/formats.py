@@ -13,7 +13,7 @@ and plan reading (:func:`tamp.plan_io.read_plan`, :func:`tamp.validate.validate_
 through these models; ``tamp schema scene|plan`` prints their JSON Schemas.
 
 Versions: a scene file may say ``format = "reorient-scene/1"`` (:data:`SCENE_FORMAT`; absent
-means the current version); a plan file must say ``"format": "reorient-plan/3"``
+means the current version); a plan file must say ``"format": "reorient-plan/4"``
 (:data:`PLAN_FORMAT`). Any other version is an error naming the versions.
 
 References in plans (robot URDFs, mesh files) are portable (:func:`portable_reference`,
@@ -101,14 +101,16 @@ __all__ = [
 #: The scene file version this code reads (``format = ...`` in a scene; optional).
 SCENE_FORMAT = "reorient-scene/1"
 #: The plan file version this code writes and reads.
-PLAN_FORMAT = "reorient-plan/3"
+PLAN_FORMAT = "reorient-plan/4"
 #: Plan versions that existed; only :data:`PLAN_FORMAT` is read.
-PLAN_FORMATS_KNOWN = ("reorient-plan/1", "reorient-plan/2", PLAN_FORMAT)
+PLAN_FORMATS_KNOWN = ("reorient-plan/1", "reorient-plan/2", "reorient-plan/3", PLAN_FORMAT)
 #: Key-pose kinds (the values of :class:`midlevel.keyposes.KeyPoseKind`).
-KEYPOSE_KIND_NAMES = ("home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold")
+KEYPOSE_KIND_NAMES = (
+    "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use"
+)  # fmt: skip
 #: Trajectory segment (motion primitive) kinds (the values of
 #: :class:`lowlevel.trajectory.SegmentKind`).
-SEGMENT_KIND_NAMES = ("cartesian", "free")
+SEGMENT_KIND_NAMES = ("cartesian", "free", "gripper")
 #: File suffixes that make a mesh reference a file (anything else is a catalogue name).
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb")
 #: Largest deviation of ``R^T R`` from the identity, and of the last row from ``[0, 0, 0, 1]``,
@@ -148,8 +150,10 @@ Matrix4 = Annotated[
     _exactly(4),
 ]
 Name = Annotated[str, Field(min_length=1)]
-KeyPoseKindName = Literal["home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold"]
-SegmentKindName = Literal["cartesian", "free"]
+KeyPoseKindName = Literal[
+    "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use"
+]
+SegmentKindName = Literal["cartesian", "free", "gripper"]
 
 
 def rigid_problem(T: np.ndarray, tol: float = RIGID_TOL) -> str:
@@ -298,11 +302,26 @@ class GraspRegionEntry(_Strict):
 
     lower: Vec3 = Field(description="lowest corner, metres, object frame")
     upper: Vec3 = Field(description="highest corner, metres, object frame")
+    axis: Vec3 | None = Field(
+        None,
+        description="closing direction of the fingers, object frame, either sign (e.g. "
+        "across a handle); default: any",
+    )
+    max_angle_deg: Annotated[float, Field(gt=0.0, le=90.0)] = Field(
+        20.0, description="how far the closing direction may tilt from axis, degrees"
+    )
+    applies: Literal["goal", "everywhere"] = Field(
+        "goal",
+        description="goal: only the grasp that reaches the goal must lie in the box; "
+        "everywhere: every grasp of the plan (regrasps included)",
+    )
 
     @model_validator(mode="after")
     def _ordered(self):
         if any(lo >= hi for lo, hi in zip(self.lower, self.upper, strict=True)):
             raise PydanticCustomError("box", "lower must be below upper on every axis", {})
+        if self.axis is not None and all(abs(v) < 1e-9 for v in self.axis):
+            raise PydanticCustomError("axis", "axis must not be zero", {})
         return self
 
 
@@ -326,6 +345,28 @@ class ObjectEntry(_Strict):
         description="where the hand must hold the object at its goal; default: the "
         "catalogue's functional region for a held goal (the drill's handle), else anywhere",
     )
+    use: Vec3 | None = Field(
+        None,
+        description="with goal_kind = 'hold': a use motion at the goal, the held object moved "
+        "straight by this displacement (metres, object frame) and back (e.g. a drill advancing "
+        "10 mm along its bit)",
+    )
+
+    @model_validator(mode="after")
+    def _use_needs_hold(self):
+        if self.use is not None:
+            if self.goal_kind != "hold":
+                raise PydanticCustomError(
+                    "use", "a use motion needs goal_kind = 'hold' (the tool stays in the hand)", {}
+                )
+            n = math.sqrt(sum(v * v for v in self.use))
+            if not 1e-4 <= n <= 0.1:
+                raise PydanticCustomError(
+                    "use",
+                    "the use motion must move between 0.1 mm and 100 mm, got {n} m",
+                    {"n": f"{n:.3g}"},
+                )
+        return self
 
     @field_validator("backward")
     @classmethod
@@ -590,7 +631,7 @@ class PlanPddl(_Strict):
 class PlanHeader(_Strict):
     """Everything of a plan file but its actions (read once per plan by the validator)."""
 
-    format: Literal["reorient-plan/3"]
+    format: Literal["reorient-plan/4"]
     robot: PlanRobot
     world: PlanWorld
     objects: dict[Name, PlanObject]

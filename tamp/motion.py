@@ -24,10 +24,13 @@ or of the held object moves more than ``MotionSettings.workspace_step`` (5 mm) b
 them (:meth:`lowlevel.robot.Robot.sweep_radii`, with the held object's reach from the TCP);
 between Cartesian waypoints the joint interpolation is checked the same way.
 
-The jaws: when the width changes between two key poses, the change is a waypoint of its own
-with the arm still (closing after the arm has arrived at the grasp, opening before it leaves
-the place pose); the motion between is planned and checked at the larger width, and the time
-stamps respect the finger speed limit (:attr:`lowlevel.robot.Robot.finger_speed`).
+The jaws: when the width changes between two key poses, the change is a segment of its own
+(:attr:`~lowlevel.trajectory.SegmentKind.GRIPPER`, ``from == to``) with the arm still at a
+key pose: closing after the arm has arrived (at a grasp, followed by a repeated waypoint while
+the fingers settle on the object: ``grip_settle``), opening before it leaves (at a place pose,
+followed by the same settling wait). The motion between is planned and checked at the larger
+width, and the time stamps respect the finger speed limit
+(:attr:`lowlevel.robot.Robot.finger_speed`).
 
 The result is a :class:`~lowlevel.trajectory.ActionTrajectory` (written as the action's
 ``"trajectory"`` of the plan file, see :mod:`tamp.formats`), time-parameterised with the
@@ -83,6 +86,8 @@ CARTESIAN_PAIRS = frozenset(
         (KeyPoseKind.LOWER, KeyPoseKind.PLACE),
         (KeyPoseKind.PLACE, KeyPoseKind.RELEASE),
         (KeyPoseKind.LOWER, KeyPoseKind.HOLD),
+        (KeyPoseKind.HOLD, KeyPoseKind.USE),
+        (KeyPoseKind.USE, KeyPoseKind.HOLD),
     }
 )
 
@@ -224,19 +229,35 @@ def plan_keypose_motion(
                 name,
             )
             kind = SegmentKind.FREE
-        path, widths = _jaws_apart(path, widths, a.gripper_width, b.gripper_width)
-        if k > 0 and a.holding and not keyposes[k - 1].holding:
-            # the jaws have just closed at key pose a: the arm waits for the fingers to settle
-            path, widths = np.vstack([path[:1], path]), np.concatenate([widths[:1], widths])
+        w_a, w_b = float(a.gripper_width), float(b.gripper_width)
+        opens, closes = w_b > w_a + 1e-12, w_b < w_a - 1e-12
+        if opens:
+            # the jaws open at key pose a before the arm moves, then the fingers settle
+            g0 = len(Q) - 1
+            push(path[0], w_b, False, -1, -1)
+            push(path[0], w_b, False, -1, -1)
+            segments.append(MotionSegment(k, k, SegmentKind.GRIPPER, g0, len(Q) - 1))
+            start_index = len(Q) - 1
+        # the arm moves with the jaws at the larger width (open before, closing after)
+        w_move = max(w_a, w_b)
         for i in range(1, len(path)):
             last = i == len(path) - 1
-            holding = b.holding if last else held
-            push(path[i], widths[i], holding, transfer if holding else -1, k + 1 if last else -1)
+            arrive = last and not closes
+            holding = b.holding if arrive else held
+            push(path[i], w_move, holding, transfer if holding else -1, k + 1 if arrive else -1)
         segments.append(
             MotionSegment(
                 k, k + 1, kind, start_index, len(Q) - 1, time.perf_counter() - t0, **stats
             )
         )
+        if closes:
+            # the jaws close at key pose b after the arm has arrived; on an object, the
+            # fingers settle before the arm moves on
+            g0 = len(Q) - 1
+            push(path[-1], w_b, b.holding, transfer if b.holding else -1, k + 1)
+            if b.holding and not a.holding:
+                push(path[-1], w_b, True, transfer, -1)
+            segments.append(MotionSegment(k + 1, k + 1, SegmentKind.GRIPPER, g0, len(Q) - 1))
     q_arr = np.array(Q)
     w_arr = np.array(W)
     times = _timing(robot, q_arr, w_arr, np.array(K), s)
@@ -246,23 +267,6 @@ def plan_keypose_motion(
         np.array(K, dtype=np.int64),
         tuple(segments),
     )
-
-
-def _jaws_apart(path: np.ndarray, widths: np.ndarray, w_a: float, w_b: float):
-    """The segment's waypoints ``(k, n)`` and widths ``(k,)`` with the jaw motion split off as
-    a step of its own with the arm still: closing (``w_b < w_a``, at a grasp) happens at the
-    segment's end, after the arm has arrived with the jaws at ``w_a``; opening (``w_b > w_a``,
-    at a release) at its start, before the arm moves with the jaws at ``w_b``, followed by a
-    repeated waypoint (the fingers settle: :func:`_timing` gives it ``grip_settle``). The
-    motion between is planned and checked at ``max(w_a, w_b)``."""
-    if abs(w_b - w_a) <= 1e-12:
-        return path, widths
-    widths = np.array(widths, dtype=np.float64)
-    if w_b < w_a:
-        widths[-1] = w_a
-        return np.vstack([path, path[-1:]]), np.append(widths, w_b)
-    widths[0] = w_b  # open, then wait for the fingers to settle before moving away
-    return np.vstack([path[:1], path[:1], path]), np.concatenate([[w_a, w_b], widths])
 
 
 def _timing(

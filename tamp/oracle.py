@@ -167,6 +167,7 @@ class MidLevelOracle:
                     list(everything),
                     hold=spec.hold,
                     goal_region=world.goal_region(name),
+                    use_in_object=spec.use,
                 )
             except MidLevelError as exc:
                 raise MidLevelError(f"{action}: {exc}") from exc

@@ -1,11 +1,11 @@
 """Plan files: what a plan JSON holds so that it can be replayed without the scene file.
 
-The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/3"``) is defined once, as
+The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/4"``) is defined once, as
 typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
 (poses row-major 4x4, metres, radians)::
 
     {
-      "format": "reorient-plan/3",
+      "format": "reorient-plan/4",
       "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "config",
                 "gripper": {"name", "in_urdf", "min_width", "max_width", "jaw_axis",
                             "finger_length", "pad_width", "flange_frame", "T_flange_tcp",

@@ -39,7 +39,12 @@ scene file. The table is the plane ``z = 0`` of the world frame::
                                  # hand at the goal (a tool at work): no release, no retreat
     # grasp_region = { lower = [x, y, z], upper = [x, y, z] }   # object frame, m: where the
                                  # goal's grasp must hold it (default for a held goal: the
-                                 # catalogue's functional region, e.g. the drill's handle)
+                                 # catalogue's functional region, e.g. the drill's handle);
+                                 # axis = [0, 1, 0] also fixes the fingers' closing direction
+                                 # (within max_angle_deg = 20); applies = "everywhere"
+                                 # restricts every grasp of the plan, not only the goal's
+    # use = [0.01, 0, 0]         # held goal only: a use motion, the object moved straight by
+                                 # this (m, object frame) and back
 
 An optional top-level ``format = "reorient-scene/1"`` names the format version (absent: the
 current one). The format is defined once, as typed models, in :mod:`tamp.formats`
@@ -129,9 +134,11 @@ class ObstacleSpec:
 class ObjectSpec:
     """An object to reorient: its mesh (and uniform ``scale``), start pose, goal pose, goal
     retraction direction (unit vector), ``goal_kind`` (``"place"``: released at the goal;
-    ``"hold"``: kept in the hand there, the plan ends holding it) and ``grasp_region``
-    (``(lower, upper)`` corners in the object frame, metres, of the box the goal's grasp must
-    lie in, or None)."""
+    ``"hold"``: kept in the hand there, the plan ends holding it), ``grasp_region``
+    (``(lower, upper, axis, max_angle)``: the corners in the object frame, metres, of the box
+    the goal's grasp must lie in, the closing direction or None, and its tolerance in radians;
+    or None; with ``grasp_region_everywhere`` every grasp of the plan must), and
+    ``use`` (a held goal's use motion: ``(3,)`` metres, object frame, or None)."""
 
     name: str
     mesh: str
@@ -140,7 +147,9 @@ class ObjectSpec:
     backward: np.ndarray
     scale: float = 1.0
     goal_kind: str = "place"
-    grasp_region: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    grasp_region: tuple | None = None
+    grasp_region_everywhere: bool = False
+    use: tuple[float, float, float] | None = None
 
     @property
     def hold(self) -> bool:
@@ -226,7 +235,15 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
             goal_kind=o.goal_kind,
             grasp_region=None
             if o.grasp_region is None
-            else (tuple(o.grasp_region.lower), tuple(o.grasp_region.upper)),
+            else (
+                tuple(o.grasp_region.lower),
+                tuple(o.grasp_region.upper),
+                None if o.grasp_region.axis is None else tuple(o.grasp_region.axis),
+                float(np.radians(o.grasp_region.max_angle_deg)),
+            ),
+            grasp_region_everywhere=o.grasp_region is not None
+            and o.grasp_region.applies == "everywhere",
+            use=None if o.use is None else tuple(float(v) for v in o.use),
         )
     return Scene(
         path=path,

@@ -91,6 +91,12 @@ class World:
             self.cache_hits[name] = hit_g and hit_p
             self.timings[name] = {"grasps_s": t1 - t0, "placements_s": t2 - t1}
             spots = list(self.scene.regrasp)
+            spec = self.scene.object(name)
+            region = None
+            if spec.grasp_region is not None and spec.grasp_region_everywhere:
+                from midlevel.regions import GraspRegion
+
+                region = GraspRegion(*spec.grasp_region)
             self._solvers[name] = RegraspSolver(
                 obj,
                 self.gripper,
@@ -101,6 +107,7 @@ class World:
                 spots,
                 RegraspParams(omega=p.omega),
                 cache=ResultCache(self.cache_dir) if self.use_cache else None,
+                region=region,
             )
         return self._solvers[name]
 

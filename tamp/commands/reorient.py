@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         obstacles,
         hold=spec.hold,
         goal_region=world.goal_region(args.object),
+        use_in_object=spec.use,
     )
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")

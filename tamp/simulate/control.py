@@ -11,11 +11,14 @@ with unlimited stiffness: at every step their positions and velocities are set t
 reference (and the joint servos hold them there during the step), so contact forces do not
 deflect the arm and the plan's timing is executed as written, however abrupt. A finite-gain
 servo would lag the plans' velocity steps by centimetres and test the controller instead of
-the plan. The jaw command at time ``t`` is that
-of the last waypoint at or before ``t`` (the gripper acts once the arm has reached a waypoint):
-the planned ``gripper_width``, or, while the plan is holding, the gripper's ``min_width`` so
-that the fingers squeeze with their force limit. The finger commands move at most at the
-finger speed limit (the URDF's, else :data:`~tamp.simulate.model.FINGER_SPEED`).
+the plan. The jaw command follows the planned ``gripper_width`` interpolated in time between
+waypoints (the plan's jaw steps are timed like its arm motions), except between two holding
+waypoints, where it is the gripper's ``min_width`` so that the fingers squeeze with their
+force limit. The finger commands move at most at the
+finger speed limit (the URDF's, else the plan's ``max_width_speed``, else
+:data:`~tamp.simulate.model.FINGER_SPEED`), and never lead fingers that an object stops by
+more than the squeeze needs (:data:`SQUEEZE_FACTOR`): a command wound down to the closed
+width would keep the jaws shut for a third of a second after the plan opens them.
 
 Before the first action the robot holds its first configuration for :data:`PREROLL_S` while the
 objects settle on their supports; after each action it holds its last one for
@@ -36,11 +39,12 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from tamp.formats import PlanAction, PlanFile
-from tamp.simulate.model import SimModel, import_mujoco
+from tamp.simulate.model import FINGER_FORCE_N, FINGER_KP, SimModel, import_mujoco
 
 __all__ = [
     "PREROLL_S",
     "SETTLE_S",
+    "SQUEEZE_FACTOR",
     "Sample",
     "ActionRun",
     "check_trajectories",
@@ -49,6 +53,9 @@ __all__ = [
     "run_plan",
 ]
 
+#: How far (times the force limit's servo error) the finger command may lead fingers that an
+#: object stops: enough to squeeze at the force limit, no wind-up beyond.
+SQUEEZE_FACTOR = 2.0
 #: Seconds the robot holds still before the first action (objects settle).
 PREROLL_S = 0.3
 #: Seconds the robot holds still after each action (released objects settle).
@@ -235,9 +242,17 @@ def run_plan(
     finger_cmd = w0 / 2
     lo, hi = sim.min_width / 2, sim.max_width / 2
     step_cmd = sim.finger_speed * dt
+    squeeze = SQUEEZE_FACTOR * FINGER_FORCE_N / FINGER_KP
 
     def step(q_ref: np.ndarray, qd_ref: np.ndarray, finger_target: float) -> None:
         nonlocal finger_cmd
+        # the command never runs ahead of fingers that an object stops: no deeper than what
+        # squeezes with the force limit, and an opening starts where the fingers are (a real
+        # gripper's motor is where its fingers are, not where it was told to go)
+        at = float(data.qpos[sim.finger_qpos].mean())
+        if finger_target > finger_cmd:
+            finger_cmd = max(finger_cmd, at)
+        finger_cmd = max(finger_cmd, at - squeeze)
         finger_cmd += float(np.clip(finger_target - finger_cmd, -step_cmd, step_cmd))
         # the arm follows its reference exactly (a position controller of unlimited
         # stiffness); the servos hold it there during the step
@@ -268,7 +283,9 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
     Q = np.asarray(traj.q, dtype=np.float64)
     widths = np.asarray(traj.gripper_width, dtype=np.float64)
     holding = np.asarray(traj.holding, dtype=bool)
-    targets = np.where(holding, lo, np.clip(widths / 2, lo, hi))
+    halves = np.clip(widths / 2, lo, hi)
+    # squeeze between two holding waypoints; else the planned width, interpolated in time
+    squeezing = np.r_[holding[:-1] & holding[1:], holding[-1]]
     reference = path_reference(times, Q)
     start = _sample(sim, data)
     samples: list[Sample] = []
@@ -287,7 +304,14 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
         i = int(np.searchsorted(times, t, side="right")) - 1
         i = min(max(i, 0), n - 1)
         q_ref, qd_ref = reference(t)
-        step(q_ref, qd_ref, float(targets[i]))
+        if squeezing[i]:
+            target = lo
+        elif i + 1 < n and times[i + 1] > times[i]:
+            u = min((t - times[i]) / (times[i + 1] - times[i]), 1.0)
+            target = float(halves[i] + u * (halves[i + 1] - halves[i]))
+        else:
+            target = float(halves[i])
+        step(q_ref, qd_ref, target)
         ncon = data.ncon
         if ncon:
             g1, g2 = data.contact.geom1[:ncon], data.contact.geom2[:ncon]

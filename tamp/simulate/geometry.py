@@ -13,7 +13,8 @@ plan goes through :func:`decompose`, which picks, in this order:
    union of the boxes is the mesh, up to rounding.
 3. ``coacd``: anything else (the drill): CoACD approximate convex decomposition
    (`coacd` package, concavity threshold :data:`COACD_THRESHOLD`, fixed seed, so the parts
-   are the same on every run), one mesh geom per part.
+   are the same on every run), one geom per part: a box where the part fills its bounding
+   box, else a mesh.
 
 Mass properties come from the mesh itself (:func:`mass_properties`: a solid of uniform
 density, exact for any closed mesh), not from the parts.
@@ -207,4 +208,24 @@ def _coacd(mesh, label: str) -> list[ConvexPart]:
         threshold=COACD_THRESHOLD,
         seed=COACD_SEED,
     )
-    return [_mesh_part(np.asarray(v)) for v, _ in parts]
+    return [_part(np.asarray(v, dtype=np.float64)) for v, _ in parts]
+
+
+def _part(points: np.ndarray) -> ConvexPart:
+    """A convex part of ``points`` ``(n, 3)``: a box when their hull fills their axis-aligned
+    bounding box (MuJoCo collides boxes exactly, with a contact at every corner of a face
+    contact; a box given as a mesh gets approximate contact points and depths, enough to
+    make an object held by such a part creep in the hand), else a mesh."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    size = hi - lo
+    if np.all(size > 0):
+        import trimesh
+
+        hull = trimesh.convex.convex_hull(points)
+        if abs(float(np.prod(size)) - hull.volume) <= CONVEX_REL_TOL * float(np.prod(size)):
+            return ConvexPart(
+                "box",
+                center=tuple(float(v) for v in 0.5 * (lo + hi)),
+                half_size=tuple(float(v) for v in 0.5 * size),
+            )
+    return _mesh_part(points)

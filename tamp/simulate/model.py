@@ -8,7 +8,11 @@
   :data:`ARM_KP`) and a velocity servo (:data:`ARM_KV`) each, with armature
   :data:`ARM_ARMATURE`; the controller (:mod:`tamp.simulate.control`) also sets their
   positions and velocities to the reference at every step, so the servos only hold the arm
-  during a step. Gravity is compensated on every robot body (as a robot's controller does).
+  during a step. The armature is huge on purpose: the arm is position-controlled as if of
+  unlimited stiffness, and a light arm that contact forces (a held object's weight) move
+  within a step, only to be set back at the next, ratchets the held object through the
+  fingers (millimetres per second, whatever the friction); an arm that contacts cannot
+  move within a step is exactly the arm the controller sets. Gravity is compensated on every robot body (as a robot's controller does).
 * **Gripper**: ``robot.gripper``. In the URDF (the Panda hand): every prismatic joint that is
   not an arm joint is a finger, its displacement half the jaw width. Not in the URDF (the
   UR5's Robotiq-85): built here from the plan's ``parts`` on ``flange_frame`` at
@@ -70,8 +74,9 @@ DENSITY = 1050.0
 ARM_KP = 4000.0
 #: Arm joint velocity gain, N·m·s/rad.
 ARM_KV = 200.0
-#: Armature (reflected rotor inertia) of every arm joint, kg·m².
-ARM_ARMATURE = 0.1
+#: Armature of every arm joint, kg·m²: large enough that no contact force moves the arm within
+#: a step (see the module docstring); the controller sets its state at every step anyway.
+ARM_ARMATURE = 1.0e4
 #: Finger position gain, N/m (stiff: a squeezing finger is at its force limit).
 FINGER_KP = 20000.0
 #: Armature of every finger joint, kg (keeps the stiff servo stable at :data:`TIMESTEP`).
@@ -80,7 +85,9 @@ FINGER_ARMATURE = 0.05
 FINGER_DAMPING = 20.0
 #: Largest force of each finger, N (the Franka Hand's continuous grasp force is 70 N).
 FINGER_FORCE_N = 70.0
-#: Finger speed when the URDF gives none (a gripper built from the plan), m/s per finger.
+#: Finger speed of a gripper not in the URDF whose plan states no
+#: ``robot.gripper.max_width_speed``, m/s per finger (a gripper in the URDF: its finger
+#: joints' velocity limit).
 FINGER_SPEED = 0.1
 #: Mass of a finger built from the plan's description, kg.
 FINGER_MASS = 0.05
@@ -353,6 +360,8 @@ def build_model(
             )
         if not fingers:
             raise InputError("robot.gripper.parts: no part moves (finger_sign 0 everywhere)")
+        if grip.max_width_speed is not None:  # the plan states the jaws' speed
+            speed = float(grip.max_width_speed) / 2
     finger_joints = {j.name: j for j in spec.joints}
     for name in fingers:
         finger_joints[name].armature = FINGER_ARMATURE

@@ -12,7 +12,7 @@ import numpy as np
 from lowlevel.errors import InputError
 from tamp.formats import PlanAction, PlanTrajectory
 from tamp.validate.report import PlanFormatError
-from tamp.validate.tolerances import JAW_RESOLUTION, MAX_REPLAY_STATES
+from tamp.validate.tolerances import JAW_RESOLUTION, MAX_REPLAY_STATES, Q_MATCH_TOL
 
 __all__ = [
     "KeyPose",
@@ -142,6 +142,17 @@ def trajectory_waypoints(
             f"{where}trajectory.keypose[{i}] = {P[i]}: only {len(keys)} key poses"
         )
     labels = [f"waypoint {i}->{i + 1}" for i in range(K - 1)]
+    W = np.array(traj.gripper_width, dtype=np.float64)
+    # the waypoints that stand for a key pose: those that carry it, and both ends of a
+    # gripper segment at it (the arm is there while only the jaws move)
+    stands: dict[int, set[int]] = {}
+    for i, k in enumerate(P):
+        if k >= 0:
+            stands.setdefault(i, set()).add(int(k))
+    for s in traj.segments:
+        if s.kind == "gripper" and 0 <= s.start <= s.end < K:
+            for i in (s.start, s.end):
+                stands.setdefault(i, set()).add(s.from_)
     expect = 0
     for k, s in enumerate(traj.segments):
         what = f"{where}trajectory.segments[{k}]"
@@ -152,16 +163,44 @@ def trajectory_waypoints(
             raise PlanFormatError(
                 f"{what}: starts at waypoint {a}, but the previous segment ends at {expect}"
             )
-        if s.to != s.from_ + 1 or s.to >= len(keys):
-            raise PlanFormatError(
-                f"{what}: joins key poses {s.from_}->{s.to}; expected consecutive key poses "
-                f"of the {len(keys)}"
-            )
-        if P[a] != s.from_ or P[b] != s.to:
-            raise PlanFormatError(
-                f"{what}: joins key poses {s.from_}->{s.to}, but its waypoints {a} and {b} "
-                f"carry key poses {P[a]} and {P[b]}"
-            )
+        if s.kind == "gripper":
+            if s.to != s.from_ or s.to >= len(keys):
+                raise PlanFormatError(
+                    f"{what}: a gripper segment stays at one key pose (from == to < "
+                    f"{len(keys)}), got {s.from_}->{s.to}"
+                )
+            if not np.any(P[a : b + 1] == s.from_):
+                raise PlanFormatError(
+                    f"{what}: gripper segment at key pose {s.from_}, but none of its "
+                    f"waypoints {a}..{b} carries it"
+                )
+            moved = float(np.max(np.abs(Q[a : b + 1] - Q[a]))) if b > a else 0.0
+            if moved > Q_MATCH_TOL:
+                raise PlanFormatError(
+                    f"{what}: the arm moves {moved:.3g} rad during a jaw motion (the arm must "
+                    "stand still while the jaws open or close)"
+                )
+        else:
+            if s.to != s.from_ + 1 or s.to >= len(keys):
+                raise PlanFormatError(
+                    f"{what}: joins key poses {s.from_}->{s.to}; expected consecutive key "
+                    f"poses of the {len(keys)}"
+                )
+            if s.from_ not in stands.get(a, ()) or s.to not in stands.get(b, ()):
+
+                def at(i: int) -> str:
+                    return "/".join(str(k) for k in sorted(stands.get(i, ()))) or "none"
+
+                raise PlanFormatError(
+                    f"{what}: joins key poses {s.from_}->{s.to}, but its waypoints {a} and {b} "
+                    f"stand for key poses {at(a)} and {at(b)}"
+                )
+            dw = float(np.max(np.abs(np.diff(W[a : b + 1])))) if b > a else 0.0
+            if dw > 1e-9:
+                raise PlanFormatError(
+                    f"{what}: the jaw width changes by {1000 * dw:.2f} mm during a {s.kind} "
+                    "motion (the jaws move in gripper segments of their own, with the arm still)"
+                )
         expect = b
         for i in range(a, b):
             labels[i] = f"{s.from_}->{s.to} {s.kind}"
@@ -178,7 +217,7 @@ def trajectory_waypoints(
         raise PlanFormatError(f"{where}trajectory: no waypoint for key pose(s) {missing.tolist()}")
     return Waypoints(
         Q,
-        np.array(traj.gripper_width, dtype=np.float64),
+        W,
         np.array(traj.holding, dtype=bool),
         np.array(traj.transfer, dtype=np.int64),
         P,

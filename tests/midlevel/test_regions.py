@@ -44,3 +44,28 @@ def test_the_drill_region_is_its_handle():
     assert inside.any()  # handle vertices
     # the bit and chuck are the drill's far +x end: nothing of them in the region
     assert region.upper[0] < v[:, 0].max() - 0.1
+
+
+def test_admits_checks_the_closing_direction():
+    """With an axis, a grasp lies in the region when its TCP point is in the box and its
+    contact line is within max_angle of the axis, either sign."""
+    from types import SimpleNamespace
+
+    region = GraspRegion((-0.01, -0.01, 0.0), (0.01, 0.02, 0.05), (0.0, 1.0, 0.0), np.radians(20))
+    T = np.stack([make_transform(None, [0.0, 0.0, 0.01])] * 4 + [make_transform(None, [1, 0, 0])])
+    a = np.radians(19.0)
+    contacts = np.array(
+        [
+            [[0, -0.01, 0.01], [0, 0.01, 0.01]],  # along y
+            [[0, 0.01, 0.01], [0, -0.01, 0.01]],  # along -y
+            [[0, -np.cos(a) * 0.01, -np.sin(a) * 0.01], [0, np.cos(a) * 0.01, np.sin(a) * 0.01]],
+            [[-0.01, 0, 0.01], [0.01, 0, 0.01]],  # along x: not admitted
+            [[1, -0.01, 0], [1, 0.01, 0]],  # along y, outside the box
+        ]
+    )
+    grasps = SimpleNamespace(T_object_tcp=T, contacts=contacts)
+    assert region.admits(grasps).tolist() == [True, True, True, False, False]
+    assert GraspRegion(region.lower, region.upper).admits(grasps).tolist() == [True] * 4 + [False]
+    assert region.key() != GraspRegion(region.lower, region.upper).key()
+    with pytest.raises(InputError, match="not all zero"):
+        GraspRegion(region.lower, region.upper, (0.0, 0.0, 0.0))

@@ -115,3 +115,35 @@ def test_bench_ik_figures(tmp_path, capsys):
     assert 0.99 <= data["success_rate"] <= 1.0  # targets are FK of valid configurations
     assert data["max_pos_err_m"] <= 1e-4 + 1e-12 and data["within_limits"] is True
     assert "solves_per_s" in capsys.readouterr().out
+
+
+def test_variant_scene_replaces_each_start():
+    import tomllib
+
+    from tamp.bench.variants import variant_scene
+    from tamp.scene import load_scene, scene_from_dict
+
+    src = Path(__file__).resolve().parents[2] / "domains" / "assembly" / "scene.toml"
+    scene = load_scene(src)
+    moved = {n: np.array(o.T_world_start) for n, o in scene.objects.items()}
+    for k, T in enumerate(moved.values()):
+        T[:2, 3] += 0.01 * (k + 1)
+    text = variant_scene(src.read_text(), moved)
+    again = scene_from_dict(tomllib.loads(text), src.parent / "never_written.toml")
+    for name, T in moved.items():
+        np.testing.assert_allclose(again.object(name).T_world_start, T, atol=1e-8)
+        np.testing.assert_allclose(again.object(name).T_world_goal, scene.object(name).T_world_goal)
+    with pytest.raises(ValueError, match="no start line for ghost"):
+        variant_scene(src.read_text(), {"ghost": np.eye(4)})
+
+
+def test_bench_variants_rows(tmp_path, capsys):
+    """One variant of the tool task: drawn, solved with motion, validated and simulated."""
+    from tamp.bench.variants import TABLE_KEYS
+
+    out = tmp_path / "variants.json"
+    assert main(["bench", "variants", "--tasks", "tool", "--count", "1", "--json", str(out)]) == 0
+    (row,) = json.loads(out.read_text())
+    assert set(row) == set(TABLE_KEYS) and row["task"] == "tool" and row["variant"] == 0
+    assert row["status"] == "solved" and row["valid"] is True and row["physics"] == "ok"
+    assert "1 variants: 1 solved, 1 valid, 1 pass the physics check" in capsys.readouterr().out

@@ -235,7 +235,9 @@ def test_action_trajectory_is_typed_with_enum_kinds(flip):
     kinds = [s.kind for s in traj.segments]
     assert all(isinstance(k, SegmentKind) for k in kinds) and SegmentKind.CARTESIAN in kinds
     assert [s["kind"] for s in written["segments"]] == [str(k) for k in kinds]
-    assert [s.from_keypose for s in traj.segments] == list(range(len(plan.keyposes) - 1))
+    motion = [s for s in traj.segments if s.kind != SegmentKind.GRIPPER]
+    assert [s.from_keypose for s in motion] == list(range(len(plan.keyposes) - 1))
+    assert SegmentKind.GRIPPER in kinds
     again, first = json.loads(json.dumps(traj.to_json())), json.loads(json.dumps(written))
     for seg in again["segments"] + first["segments"]:
         assert seg.pop("planning_time_s") >= 0.0
@@ -255,14 +257,40 @@ def test_plan_waypoints_hit_every_key_pose(flip):
         assert traj["holding"][i] == plan.keyposes[k].holding
         assert traj["gripper_width"][i] == pytest.approx(plan.keyposes[k].gripper_width)
     segs = traj["segments"]
-    assert [(s["from"], s["to"]) for s in segs] == [(k, k + 1) for k in range(n - 1)]
-    assert [s["start"] for s in segs] == at[:-1].tolist()
-    assert [s["end"] for s in segs] == at[1:].tolist()
+    W = np.array(traj["gripper_width"])
+    assert segs[0]["start"] == 0 and segs[-1]["end"] == len(Q) - 1
+    assert all(a["end"] == b["start"] for a, b in zip(segs[:-1], segs[1:], strict=True))
+    # motion segments join consecutive key poses, the jaws still
+    motion = [s for s in segs if s["kind"] != "gripper"]
+    assert [(s["from"], s["to"]) for s in motion] == [(k, k + 1) for k in range(n - 1)]
     kinds = [(plan.keyposes[k].kind, plan.keyposes[k + 1].kind) for k in range(n - 1)]
-    assert [s["kind"] for s in segs] == [
+    assert [s["kind"] for s in motion] == [
         "cartesian" if pair in CARTESIAN_PAIRS else "free" for pair in kinds
     ]
-    assert all(s["planning_time_s"] > 0 for s in segs)
+    assert all(s["planning_time_s"] > 0 for s in motion)
+    for s in motion:
+        assert np.ptp(W[s["start"] : s["end"] + 1]) == 0.0
+    # a gripper segment wherever the width changes between two key poses: the arm still at
+    # the key pose (closing at the grasp, where it ends on the key pose's waypoint; opening
+    # at the place pose, where it starts on it)
+    grip = {s["from"]: s for s in segs if s["kind"] == "gripper"}
+    assert all(s["from"] == s["to"] for s in grip.values())
+    for k in range(n - 1):
+        wa, wb = plan.keyposes[k].gripper_width, plan.keyposes[k + 1].gripper_width
+        if wa == pytest.approx(wb):
+            continue
+        at_k = k if wb > wa else k + 1
+        s = grip[at_k]
+        np.testing.assert_array_equal(
+            Q[s["start"] : s["end"] + 1],
+            Q[s["start"]][None].repeat(s["end"] - s["start"] + 1, axis=0),
+        )
+        np.testing.assert_array_equal(Q[s["start"]], plan.keyposes[at_k].q)
+        assert W[s["start"]] == pytest.approx(wa) and W[s["end"]] == pytest.approx(wb)
+    assert len(grip) == sum(
+        plan.keyposes[k].gripper_width != pytest.approx(plan.keyposes[k + 1].gripper_width)
+        for k in range(n - 1)
+    )
 
 
 def test_cartesian_segments_keep_the_tcp_on_the_key_pose_line(robot, flip):

@@ -280,10 +280,38 @@ def test_goal_kind_and_grasp_region_are_read(tmp_path):
     path.write_text(text)
     spec = load_scene(path).object("d")
     assert spec.hold and spec.goal_kind == "hold"
-    assert spec.grasp_region == ((-0.07, -0.02, 0.03), (-0.03, 0.02, 0.1))
+    lower, upper, axis, max_angle = spec.grasp_region
+    assert (lower, upper, axis) == ((-0.07, -0.02, 0.03), (-0.03, 0.02, 0.1), None)
+    assert max_angle == pytest.approx(np.radians(20.0)) and not spec.grasp_region_everywhere
+    assert spec.use is None
     path.write_text(text.replace('"hold"', '"carry"'))
     with pytest.raises(InputError, match="objects.d.goal_kind"):
         load_scene(path)
     path.write_text(text.replace("upper = [-0.03", "upper = [-0.08"))
     with pytest.raises(InputError, match="objects.d.grasp_region: lower must be below upper"):
         load_scene(path)
+
+
+def test_use_motion_and_region_options_are_read(tmp_path):
+    text = (
+        '[objects.d]\nmesh = "drill"\nstart = { xyz = [0.45, -0.15, 0.0] }\n'
+        'goal = { xyz = [0.43, 0.2, 0.12] }\ngoal_kind = "hold"\nuse = [0.01, 0, 0]\n'
+        "grasp_region = { lower = [-0.07, -0.02, 0.03], upper = [-0.03, 0.02, 0.1], "
+        'axis = [0, 2, 0], max_angle_deg = 10, applies = "everywhere" }\n'
+    )
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    spec = load_scene(path).object("d")
+    assert spec.use == (0.01, 0.0, 0.0) and spec.grasp_region_everywhere
+    assert spec.grasp_region[2] == (0.0, 2.0, 0.0)
+    assert spec.grasp_region[3] == pytest.approx(np.radians(10.0))
+    for old, new, words in [
+        ('goal_kind = "hold"', 'goal_kind = "place"', "objects.d: a use motion needs goal_kind"),
+        ("use = [0.01, 0, 0]", "use = [0.5, 0, 0]", "between 0.1 mm and 100 mm, got 0.5 m"),
+        ("axis = [0, 2, 0]", "axis = [0, 0, 0]", "objects.d.grasp_region: axis must not be zero"),
+        ("max_angle_deg = 10", "max_angle_deg = 95", "objects.d.grasp_region.max_angle_deg"),
+        ('"everywhere"', '"sometimes"', "objects.d.grasp_region.applies"),
+    ]:
+        path.write_text(text.replace(old, new))
+        with pytest.raises(InputError, match=words):
+            load_scene(path)

@@ -2,8 +2,7 @@
 that must fail.
 
 Shipped plans are made once per session (motion planned) and simulated in MuJoCo; each must
-pass (the one known exception is a strict xfail naming its defect, so it turns into a failure
-once fixed). Plans that must fail are shipped plans with the world changed under them: the
+pass. Plans that must fail are shipped plans with the world changed under them: the
 table lowered (the grasp closes in the air, the release happens above the table), raised (the
 fingers drive into it) or with a pit under the goal (the object tips).
 """
@@ -148,19 +147,8 @@ def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     assert main(["simulate", str(flip_plan), "--video", str(tmp_path / "x.mp4")]) == 2
 
 
-DRILL_SLIP = (
-    "the drill creeps in the hand under its weight: 3.7 mm in the first transfer and 4.6 mm "
-    "on its way to the working pose after the regrasp (limit 3 mm), issue 9 item 5"
-)
-#: Which known defect each shipped plan shows in physics (None: none).
-DEFECTS = {
-    "puzzle_flip": None,
-    "puzzle_flip_ur5": None,
-    "packing": None,
-    "packing_order": None,
-    "assembly": None,
-    "tool": DRILL_SLIP,
-}
+#: Every shipped task and example scene.
+SHIPPED = ("puzzle_flip", "puzzle_flip_ur5", "packing", "packing_order", "assembly", "tool")
 
 
 @pytest.fixture(scope="session")
@@ -184,15 +172,85 @@ def shipped(tmp_path_factory):
     return get
 
 
-@pytest.mark.parametrize("name", sorted(DEFECTS))
-def test_shipped_plan_holds_up_in_physics(name, shipped, request):
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_plan_holds_up_in_physics(name, shipped):
     """Every shipped plan as written: grasps hold, nothing slips, tips, slides or is pushed."""
-    if DEFECTS[name] is not None:
-        request.node.add_marker(pytest.mark.xfail(strict=True, reason=DEFECTS[name]))
     plan = shipped(name)
     report = _simulate(_plan(plan), plan.parent)
     assert all(t.held for a in report.actions for t in a.transfers), report.summary()
     assert report.ok, report.summary()
+
+
+def test_held_tool_does_not_creep_while_the_arm_is_still(shipped):
+    """The drill held at its working pose, the arm still for 3 s more: it stays in the hand.
+
+    Its weight acts along the grasp axis and twists it about the approach axis (0.04 N m), far
+    inside what 70 N fingers at mu = 0.3 hold. A light simulated arm that the held object's
+    weight moves within a step, set back by the controller at the next, ratcheted the drill
+    through the fingers at 0.7 mm/s whatever the friction; the hand must hold it to 0.1 mm."""
+    import copy
+
+    import mujoco
+    import numpy as np
+
+    from tamp.simulate.control import _sample, run_plan
+    from tamp.simulate.model import build_model
+
+    plan_path = shipped("tool")
+    plan = parse_plan(_plan(plan_path))
+    sim = build_model(plan, base_dir=plan_path.parent)
+    last: dict = {}
+    run_plan(sim, plan, lambda data, i, t: last.__setitem__("data", data))
+    data = copy.copy(last["data"])
+    q = data.qpos[sim.arm_qpos].copy()
+
+    def tcp_in_object() -> np.ndarray:
+        s = _sample(sim, data)
+        return np.linalg.solve(s.objects["drill"], s.tcp)[:3, 3]
+
+    before = tcp_in_object()
+    for _ in range(int(3.0 / sim.model.opt.timestep)):
+        data.qpos[sim.arm_qpos], data.qvel[sim.arm_dof] = q, 0.0
+        data.ctrl[sim.arm_pos_act], data.ctrl[sim.arm_vel_act] = q, 0.0
+        data.ctrl[sim.finger_act] = 0.0
+        mujoco.mj_step(sim.model, data)
+    assert np.linalg.norm(tcp_in_object() - before) < 1e-4
+
+
+@pytest.mark.parametrize("name", ["puzzle_flip", "puzzle_flip_ur5"])
+def test_jaws_open_when_the_plan_opens_them(name, shipped):
+    """At each release the fingers follow the plan's jaw timing: by the end of the plan's
+    opening step (arm still) they are at least half-way open. A finger command left wound
+    down to the closed width while squeezing kept the Robotiq jaws shut for 0.3 s after
+    the plan opened them, so the retreat dragged the part 2.9 mm off its spot."""
+    import numpy as np
+
+    from tamp.simulate.control import run_plan
+    from tamp.simulate.model import build_model
+
+    plan_path = shipped(name)
+    plan = parse_plan(_plan(plan_path))
+    sim = build_model(plan, base_dir=plan_path.parent)
+    widths: dict[int, list[tuple[float, float]]] = {}
+
+    def record(data, i, t):
+        if i >= 0:
+            widths.setdefault(i, []).append((t, 2 * float(data.qpos[sim.finger_qpos].mean())))
+
+    run_plan(sim, plan, record)
+    checked = 0
+    for i, action in enumerate(plan.actions):
+        traj = action.trajectory
+        times = np.asarray(traj.times) - traj.times[0]
+        hold = np.asarray(traj.holding)
+        w_plan = np.asarray(traj.gripper_width)
+        rec = np.asarray(widths[i])
+        for k in np.flatnonzero(hold[:-1] & ~hold[1:]):  # waypoint k holds, k + 1 is open
+            t_open = times[k + 1] + 0.01
+            w_sim = rec[np.searchsorted(rec[:, 0], t_open), 1]
+            assert w_sim >= 0.5 * (w_plan[k] + w_plan[k + 1]), (k, w_sim, w_plan[k : k + 2])
+            checked += 1
+    assert checked >= 2
 
 
 def _box_mesh(lower, upper, minus=None) -> dict:

@@ -19,11 +19,14 @@ SOLVED = ("packing", "packing_order", "assembly", "tool")
 DRILL_GOAL = (
     "goal = { xyz = [0.43, 0.203, 0.1175], rpy = [0.0, 1.5707963267948966, 0.0] }\n"
     "backward = [0, 0, 1]\n"
-    'goal_kind = "hold"'
+    'goal_kind = "hold"\n'
+    "use = [0.008, 0.0, 0.0]"
 )
 
 
-DRILL_START = "start = { xyz = [0.476191, -0.234667, 0.0771], rpy = [0.0, -1.469107, -1.270796] }"
+DRILL_START = (
+    "start = { xyz = [0.554153, -0.284986, 0.022], rpy = [-1.5707963267948966, 0.0, 0.6] }"
+)
 
 
 @pytest.fixture
@@ -191,37 +194,50 @@ def test_unsolvable_problem_ends_with_a_report(cache_dir):
 
 
 def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
-    """A held goal: the plan lowers the drill into its working pose (30 mm above the nut,
-    nothing under it) and ends there holding it, closed on its grasp; the same pose as a
-    release (goal_kind place) is refused before planning."""
+    """A held goal: the plan lowers the drill into its working pose (nothing under it), ends
+    there holding it, closed on its grasp, after its use motion (the bit 8 mm towards the nut
+    and back); the same pose as a release (goal_kind place) is refused before planning."""
     result, _ = solved["tool"]
     (action,) = result.plan_json["actions"]
     kinds = [k["kind"] for k in action["keyposes"]]
     last_transfer = kinds[len(kinds) - 1 - kinds[::-1].index("pregrasp") :]
-    assert kinds[-2:] == ["lower", "hold"] and "release" not in last_transfer
-    # the handle grasp the working pose needs is not reachable from the start: a regrasp
+    assert kinds[-4:] == ["lower", "hold", "use", "hold"] and "release" not in last_transfer
+    hold, use, back = (np.array(k["object_pose"]) for k in action["keyposes"][-3:])
+    world = result.world
+    spec = world.scene.object("drill")
+    np.testing.assert_allclose(hold, spec.T_world_goal, atol=1e-5)
+    np.testing.assert_allclose(back, spec.T_world_goal, atol=1e-5)
+    moved = use[:3, 3] - hold[:3, 3]  # along the bit (object +x), 8 mm, straight down here
+    np.testing.assert_allclose(moved, spec.T_world_goal[:3, :3] @ np.array(spec.use), atol=1e-4)
+    np.testing.assert_allclose(use[:3, :3], hold[:3, :3], atol=1e-4)
+    # the drill lies on its side: the fingers cannot reach the handle's sides there, so the
+    # plan regrasps on the table, and the geometry says so: no direct transfer exists
     assert action["regrasps"] >= 1 and kinds.count("release") == action["regrasps"]
     last = action["keyposes"][-1]
     assert last["holding"] and last["gripper_width"] == pytest.approx(action["grasps"][-1]["width"])
-    # held by its handle: the goal's grasp lies in the catalogue's functional region, which
-    # really restricts (the goal pose admits grasps outside it too)
-    from midlevel.regions import catalogue_grasp_region
-
-    region = catalogue_grasp_region("drill")
+    solver = world.solver("drill")
+    region = world.goal_region("drill")
+    start = solver.evaluate_pose("start", "start", spec.T_world_start)
+    goal = solver.goal_node(spec.T_world_goal, spec.backward, hold=True, region=region)
+    assert len(start) > 0 and len(goal) > 0
+    assert not np.intersect1d(start.grasp_ids, goal.grasp_ids).size
+    # held by its handle, fingers on its sides: the goal's grasp lies in the catalogue's
+    # functional region, which really restricts (the goal admits grasps outside it too)
     T_object_tcp = np.array(action["grasps"][-1]["grasp"])
     assert region.contains(T_object_tcp[None])[0]
-    world = result.world
-    spec = world.scene.object("drill")
-    solver = world.solver("drill")
+    g = int(action["grasp_ids"][-1])
+    assert region.admits(solver.grasps.subset([g]))[0]
+    c = solver.grasps.contacts[g]
+    closing = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+    assert abs(closing[1]) >= np.cos(np.radians(20.0))  # across the handle (object y)
     anywhere = solver.goal_node(spec.T_world_goal, spec.backward, hold=True)
-    handle = solver.goal_node(spec.T_world_goal, spec.backward, hold=True, region=region)
-    grasps = solver.grasps.T_object_tcp
-    assert 0 < len(handle) < len(anywhere)
-    assert region.contains(grasps[handle.grasp_ids]).all()
-    assert not region.contains(grasps[anywhere.grasp_ids]).all()
+    assert 0 < len(goal) < len(anywhere)
+    assert region.admits(solver.grasps.subset(goal.grasp_ids)).all()
+    assert not region.admits(solver.grasps.subset(anywhere.grasp_ids)).all()
     folder = tmp_path / "tool"
     shutil.copytree(DOMAINS / "tool", folder)
     text = (folder / "scene.toml").read_text()
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("use ="))
     (folder / "scene.toml").write_text(text.replace('goal_kind = "hold"', 'goal_kind = "place"'))
     with pytest.raises(InputError) as err:
         solve_task(folder, cache_dir=cache_dir)
@@ -229,6 +245,49 @@ def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
         "object drill: the goal pose is not supported: its lowest point is 30.0 mm above the "
         "table and touches nothing"
     )
+
+
+def test_grasp_region_everywhere(tmp_path, cache_dir):
+    """``applies = "everywhere"``: every grasp of the plan lies in the region. Lying on its
+    side the drill cannot be taken by the handle's sides at all, which the loop proves
+    (unsolvable); standing on its battery it can, and every grasp of the plan is a handle
+    grasp across the handle."""
+    from midlevel.regrasp import placement_at
+
+    folder = tmp_path / "tool"
+    shutil.copytree(DOMAINS / "tool", folder)
+    region = (
+        "grasp_region = { lower = [-0.066, -0.016, 0.03], upper = [-0.029, 0.016, 0.10], "
+        'axis = [0, 1, 0], applies = "everywhere" }\n'
+    )
+    scene = folder / "scene.toml"
+    scene.write_text(scene.read_text() + region)
+    result = solve_task(folder, motion=False, cache_dir=cache_dir)
+    assert result.status == "unsolvable"
+    assert "start" in result.report and "in every context" in result.report
+    # standing on its battery (the placement whose support is the battery's bottom face)
+    world = result.world
+    solver = world.solver("drill")
+    z_up = [float(p.T_world_object[2, 2]) for p in solver.placements]  # object z up
+    upright = solver.placements[int(np.argmax(z_up))]
+    T = placement_at(upright, (0.45, -0.25), 0.4, solver.obj.center_of_mass)
+    from lowlevel.transform import matrix_to_rpy
+
+    rpy = [float(v) for v in matrix_to_rpy(T[:3, :3])]
+    lines = scene.read_text().splitlines()
+    lines = [
+        f"start = {{ xyz = {[float(v) for v in T[:3, 3]]}, rpy = {rpy} }}"
+        if line.startswith("start =")
+        else line
+        for line in lines
+    ]
+    scene.write_text("\n".join(lines) + "\n")
+    result = solve_task(folder, motion=False, cache_dir=cache_dir)
+    assert result.status == "solved", result.report
+    (action,) = result.plan_json["actions"]
+    ids = [int(g) for g in action["grasp_ids"]]
+    reg = world.goal_region("drill")
+    assert reg is not None and reg.admits(result.world.solver("drill").grasps.subset(ids)).all()
 
 
 def test_resolve_task_forms(tmp_path):

@@ -110,23 +110,29 @@ def build_plan(
     q_lower = kin.ik(up @ T_put, retreat[-1])
     down = line(up @ T_put, T_put, q_lower)
     release = line(T_put, up @ T_put, down[-1])
+    # (kind, from key pose, to key pose, waypoints): the jaws close at the grasp (key pose
+    # 2) and open at the place pose (5) in gripper segments of their own, the arm still
     pieces = [
-        ("free", [q_pre]), ("cartesian", approach), ("cartesian", retreat), ("free", [q_lower]),
-        ("cartesian", down), ("cartesian", release), ("free", [HOME]),
+        ("free", 0, 1, [q_pre]), ("cartesian", 1, 2, approach), ("gripper", 2, 2, [approach[-1]]),
+        ("cartesian", 2, 3, retreat), ("free", 3, 4, [q_lower]), ("cartesian", 4, 5, down),
+        ("gripper", 5, 5, [down[-1]]), ("cartesian", 5, 6, release), ("free", 6, 7, [HOME]),
     ]  # fmt: skip
-    Q, kp_of, segments = [HOME], [0], []
-    for s, (kind, qs) in enumerate(pieces):
+    Q, kp_of, W, holding, segments = [HOME], [0], [OPEN], [False], []
+    for kind, a, b, qs in pieces:
         start = len(Q) - 1
-        Q += qs
-        kp_of += [-1] * (len(qs) - 1) + [s + 1]
-        segments.append({"from": s, "to": s + 1, "kind": kind, "start": start, "end": len(Q) - 1})
-    holding = []
-    for i, k in enumerate(kp_of):
-        if k >= 0:
-            holding.append(HOLDING[k])
-        else:
-            seg = next(sg for sg in segments if sg["start"] < i < sg["end"])
-            holding.append(HOLDING[seg["from"]] and HOLDING[seg["to"]])
+        for i, q in enumerate(qs):
+            last = i == len(qs) - 1
+            if kind == "gripper":  # closing ends at the key pose, opening leaves it
+                key, held = (b, True) if b == 2 else (-1, False)
+            elif last and not (kind == "cartesian" and b == 2):
+                key, held = b, HOLDING[b]
+            else:  # between key poses, or arrived at the grasp with the jaws still open
+                key, held = -1, HOLDING[a] and HOLDING[b]
+            Q.append(q)
+            kp_of.append(key)
+            holding.append(held)
+            W.append(WIDTH if held else OPEN)
+        segments.append({"from": a, "to": b, "kind": kind, "start": start, "end": len(Q) - 1})
     T_tcp_object = invert(T_object_tcp)
     keyposes = []
     for k, kind in enumerate(KINDS):
@@ -144,7 +150,7 @@ def build_plan(
         })  # fmt: skip
     trajectory = {
         "q": np.array(Q).tolist(),
-        "gripper_width": [WIDTH if h else OPEN for h in holding],
+        "gripper_width": W,
         "holding": holding,
         "transfer": [0 if h else -1 for h in holding],
         "keypose": kp_of,
@@ -273,7 +279,7 @@ def test_waypoint_into_the_table_is_a_collision(plan, robot, kin):
     q = HOME.copy()
     q[1], q[3] = 1.2, -1.5  # lean forward and reach down: the hand goes below the table top
     assert kin.frame(q, "panda_hand")[2, 3] < 0.0
-    report = check(insert_waypoint(plan, 6, q), robot)
+    report = check(insert_waypoint(plan, 8, q), robot)
     hits = [v for v in report.violations if v.kind == "collision"]
     assert hits and all(v.segment == "6->7 free" for v in hits)
     assert any(v.detail.startswith("panda_hand vs table") for v in hits)
@@ -301,7 +307,7 @@ def test_final_object_pose_changed_is_a_teleport(plan, robot):
 def test_joint_beyond_its_limit(plan, robot):
     p = copy.deepcopy(plan)
     t = p["actions"][0]["trajectory"]
-    i = t["segments"][2]["start"] + 3  # inside the cartesian retreat
+    i = t["segments"][3]["start"] + 3  # inside the cartesian retreat
     t["q"][i][3] = robot.q_upper[3] + 0.2  # panda_joint4 past its upper limit
     report = check(p, robot)
     limits = [v for v in report.violations if v.kind == "joint-limit"]
@@ -322,7 +328,7 @@ def test_self_collision(plan, robot, kin):
     q[3], q[5] = -2.916, 0.852  # fold the hand back onto the robot's column
     tcp = kin.frame(q)[:3, 3]
     assert np.hypot(tcp[0], tcp[1]) < 0.05 and 0.2 < tcp[2] < 0.5  # the fingertips in the column
-    report = check(insert_waypoint(plan, 6, q), robot)
+    report = check(insert_waypoint(plan, 8, q), robot)
     selfs = [v for v in report.violations if v.kind == "self-collision"]
     assert selfs and all(v.segment == "6->7 free" for v in selfs)
     assert any("finger" in v.detail for v in selfs)
@@ -524,7 +530,7 @@ def test_cli_tiny_or_bad_resolution_is_one_input_error(plan, tmp_path, capsys):
     "version, words",
     [
         ("reorient-plan/1", "plan format 'reorient-plan/1' is no longer read (this version reads "
-         "'reorient-plan/3')"),
+         "'reorient-plan/4')"),
         ("reorient-plan/9", "not a plan file of a known version: format 'reorient-plan/9'"),
     ],
 )  # fmt: skip
@@ -553,8 +559,8 @@ def _corrupt(plan, edit):
         ),
         (
             lambda p: p["actions"][0]["trajectory"]["segments"][0].update(kind="jump"),
-            "actions[0].trajectory.segments[0].kind: expected one of 'cartesian' or 'free', got "
-            "'jump'",
+            "actions[0].trajectory.segments[0].kind: expected one of 'cartesian', 'free' or "
+            "'gripper', got 'jump'",
         ),
         (
             lambda p: p["actions"][0]["grasps"][0]["grasp"][0].__setitem__(0, float("nan")),
@@ -767,19 +773,35 @@ def _segments(plan: dict) -> list[dict]:
     "edit, detail",
     [
         (
-            lambda p: _segments(p)[2].update(start=_segments(p)[2]["start"] + 1),
+            lambda p: _segments(p)[3].update(start=_segments(p)[3]["start"] + 1),
             lambda p: (
-                f"actions[0].trajectory.segments[2]: starts at waypoint "
-                f"{_segments(p)[2]['start'] + 1}, but the previous segment ends at "
-                f"{_segments(p)[1]['end']}"
+                f"actions[0].trajectory.segments[3]: starts at waypoint "
+                f"{_segments(p)[3]['start'] + 1}, but the previous segment ends at "
+                f"{_segments(p)[2]['end']}"
             ),
         ),
         (
-            lambda p: _segments(p)[2].update({"from": 3, "to": 4}),
+            lambda p: _segments(p)[3].update({"from": 3, "to": 4}),
             lambda p: (
-                f"actions[0].trajectory.segments[2]: joins key poses 3->4, but its "
-                f"waypoints {_segments(p)[2]['start']} and {_segments(p)[2]['end']} carry key "
-                "poses 2 and 3"
+                f"actions[0].trajectory.segments[3]: joins key poses 3->4, but its "
+                f"waypoints {_segments(p)[3]['start']} and {_segments(p)[3]['end']} stand for "
+                "key poses 2 and 3"
+            ),
+        ),
+        (
+            lambda p: _segments(p)[2].update({"from": 3, "to": 3}),
+            lambda p: (  # the approach now ends at a waypoint of key pose 3
+                f"actions[0].trajectory.segments[1]: joins key poses 1->2, but its waypoints "
+                f"{_segments(p)[1]['start']} and {_segments(p)[1]['end']} stand for key poses "
+                "1 and 3"
+            ),
+        ),
+        (
+            lambda p: _segments(p)[2].update(kind="cartesian"),
+            lambda p: (  # the approach ends at the jaws' waypoint, which stands for nothing now
+                f"actions[0].trajectory.segments[1]: joins key poses 1->2, but its waypoints "
+                f"{_segments(p)[1]['start']} and {_segments(p)[1]['end']} stand for key poses "
+                "1 and none"
             ),
         ),
         (
@@ -1031,9 +1053,10 @@ def test_finger_speed_of_a_gripper_not_in_the_urdf(stated):
     (0.1 m/s), within a limit of 0.2 m/s that the file states."""
     from tamp.validate import DEFAULT_WIDTH_SPEED
 
-    plan, _ = _ur5_tcp_plan((0.08, 0.06))
+    plan, _ = _ur5_tcp_plan((0.08, 0.08))  # the arm still: a jaw motion of its own
     a = plan["actions"][0]
     a["trajectory"].update(gripper_width=[0.05, 0.08], times=[0.0, 0.2])
+    a["trajectory"]["segments"] = [{"from": 1, "to": 1, "kind": "gripper", "start": 0, "end": 1}]
     a["keyposes"][1]["gripper_width"] = 0.08
     if stated is not None:
         plan["robot"]["gripper"]["max_width_speed"] = stated
@@ -1086,3 +1109,26 @@ def test_release_on_a_pillar_under_the_object(kin, robot, offset, problem):
         f"puzzle_l: centre of mass {problem} its support polygon on pillar (must be at least "
         "2.0 mm inside)"
     ]
+
+
+def test_jaws_move_only_with_the_arm_still(plan, robot):
+    """The jaws move in gripper segments of their own: a jaw motion while the arm moves (the
+    closing folded into the approach), or an arm that moves during a gripper segment, is a
+    format violation naming the segment."""
+    p = copy.deepcopy(plan)
+    t = p["actions"][0]["trajectory"]
+    approach, grip = t["segments"][1], t["segments"][2]
+    assert grip["kind"] == "gripper" and grip["from"] == grip["to"] == 2
+    i = approach["end"]
+    t["gripper_width"][i - 1] = t["gripper_width"][i] - 0.01  # narrower on the way in
+    report = check(p, robot)
+    assert report.kinds() == {"format"}
+    assert "segments[1]: the jaw width changes by 10.00 mm during a cartesian motion" in (
+        report.violations[0].detail
+    )
+    p = copy.deepcopy(plan)
+    t = p["actions"][0]["trajectory"]
+    t["q"][t["segments"][2]["end"]][0] += 0.01
+    report = check(p, robot)
+    assert report.kinds() == {"format"}
+    assert "segments[2]: the arm moves 0.01 rad during a jaw motion" in report.violations[0].detail

@@ -63,7 +63,8 @@ class RegraspParams:
             wider than the grasp width (at most fully open), metres.
         max_grasps: the regrasp graph uses at most this many grasps, chosen by
             :func:`select_diverse` (the grasp planner returns many near-equivalent grasps;
-            ``None`` uses all).
+            ``None`` uses all). A query this subset cannot answer is asked again with every
+            grasp, so that "infeasible" holds for all the planned grasps, not a sample.
         ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
     """
 
@@ -306,17 +307,17 @@ class RegraspSolver:
         self._object_geometry = mesh_geometry(obj.vertices, obj.faces)
         self._T_tcp_object = invert(grasps.T_object_tcp)  # (n, 4, 4)
         if region is None:
-            self.candidate_ids = select_diverse(grasps, self.params.max_grasps)
+            usable = np.arange(len(grasps))
         else:
-            inside = np.flatnonzero(region.admits(grasps))
-            if len(inside) == 0:
+            usable = np.flatnonzero(region.admits(grasps))
+            if len(usable) == 0:
                 raise MidLevelError(
                     f"{obj.name}: none of its {len(grasps)} grasps lies in its grasp region "
                     f"{region.lower.tolist()}..{region.upper.tolist()} (object frame, m)"
                 )
-            self.candidate_ids = inside[
-                select_diverse(grasps.subset(inside), self.params.max_grasps)
-            ]
+        self.usable_ids = usable
+        self.candidate_ids = usable[select_diverse(grasps.subset(usable), self.params.max_grasps)]
+        self._every: RegraspSolver | None = None
         self.cache = cache
         self._digest: str | None = None
         self._node_cache: dict[tuple, NodeGrasps] = {}
@@ -438,8 +439,10 @@ class RegraspSolver:
     def _robot_free(
         self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True, q_use=None
     ) -> np.ndarray:
-        """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), grasp,
-        retraction and the end of the use motion (``q_use``, holding the object)."""
+        """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), at the
+        grasp with the jaws open (against the world and the object) and closed on it (against
+        the world), at the retraction and at the end of the use motion (``q_use``), holding
+        the object."""
         from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 
         k = len(ids)
@@ -463,6 +466,9 @@ class RegraspSolver:
         with_object.set_pose("__object__", T_wo)
         ok = checker_obj.is_valid_batch(q_pre, approach_w) if release else np.ones(k, bool)
         ok[ok] = checker_obj.is_valid_batch(q_grasp[ok], approach_w[ok])
+        # closed on the object: the robot's own fingers (not only the hand model of the grasp
+        # planner) clear everything but the object
+        ok[ok] = checker.is_valid_batch(q_grasp[ok], widths[ok])
         for i in np.flatnonzero(ok):
             held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
             ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
@@ -617,8 +623,42 @@ class RegraspSolver:
                 advancing along its bit); the plan then ends hold, use, hold.
 
         Returns:
-            a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks.
+            a :class:`RegraspPlan`, or an :class:`Infeasible` naming the stage and the checks
+            (with every usable grasp: a query that the diverse subset of
+            ``params.max_grasps`` cannot answer is asked again with all of them).
         """
+        args = (T_world_start, T_world_goal, backward, obstacles, movable, hold, goal_region)
+        result = self._reorient(*args, use_in_object)
+        if not result.ok and len(self.candidate_ids) < len(self.usable_ids):
+            every = self._with_every_grasp()
+            return every._reorient(*args, use_in_object)
+        return result
+
+    def _with_every_grasp(self) -> RegraspSolver:
+        """This solver over every usable grasp instead of the diverse subset (built once;
+        shares the inputs, not the caches of nodes, which depend on the grasps tested)."""
+        if self._every is None:
+            import copy
+
+            every = copy.copy(self)
+            every.candidate_ids = self.usable_ids
+            every._digest = None
+            every._node_cache, every._regrasp_cache, every._checkers = {}, {}, {}
+            every._every = every
+            self._every = every
+        return self._every
+
+    def _reorient(
+        self,
+        T_world_start,
+        T_world_goal,
+        backward,
+        obstacles,
+        movable,
+        hold,
+        goal_region,
+        use_in_object,
+    ) -> RegraspPlan | Infeasible:
         scene = self._merge(obstacles)
         T_s = self._check_pose(T_world_start, "start", scene)
         T_g = self._check_pose(T_world_goal, "goal", scene)

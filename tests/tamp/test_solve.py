@@ -404,3 +404,63 @@ def test_symbolic_plan_replays_with_a_second_pddl_parser(solved, task, tmp_path)
     assert grounded.goal_reached(state)
     if task == "packing_order":  # learned a precedence, replayable only with its counter facts
         assert data["learned"] and "c1" in data["pddl"]["problem"]
+
+
+def _variant(tmp_path: Path, task: str, starts: dict[str, list[list[float]]]) -> Path:
+    """A copy of ``domains/TASK`` whose objects start at ``starts`` (name -> 4x4 rows)."""
+    folder = tmp_path / task
+    shutil.copytree(DOMAINS / task, folder)
+    lines, current = [], None
+    for line in (folder / "scene.toml").read_text().splitlines():
+        if line.startswith("[objects."):
+            current = line.strip()[len("[objects.") : -1]
+        if line.startswith("start =") and current in starts:
+            line = f"start = {{ matrix = {starts[current]} }}"
+        lines.append(line)
+    (folder / "scene.toml").write_text("\n".join(lines) + "\n")
+    return folder
+
+
+def test_fingers_closed_on_a_block_clear_the_block_under_it(tmp_path, cache_dir):
+    """An assembly variant (other start poses, the shipped goals): holding block_middle at its
+    goal, closed at the grasp width, the Panda's finger boxes reach into block_base. The grasp
+    planner's hand model clears it; the mid-level must also check the robot's own fingers at
+    the grasp width, else the validator finds both fingers in block_base at the place pose."""
+    starts = {
+        "block_base": [[-0.948400058, 0.0, 0.317076222, 0.426308793],
+                       [0.317076222, 0.0, 0.948400058, -0.137098259],
+                       [0.0, 1.0, 0.0, 0.02], [0.0, 0.0, 0.0, 1.0]],
+        "block_middle": [[-0.469054411, -0.640297221, 0.60828236, 0.550928161],
+                         [0.88316927, -0.340064182, 0.323060973, -0.056796541],
+                         [0.0, 0.688749462, 0.724999434, 0.006887495], [0.0, 0.0, 0.0, 1.0]],
+        "block_top": [[-0.02207172, -0.99975639, 0.0, 0.40735882],
+                      [0.99975639, -0.02207172, 0.0, -0.304071719],
+                      [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
+    }  # fmt: skip
+    result = solve_task(_variant(tmp_path, "assembly", starts), motion=False, cache_dir=cache_dir)
+    assert result.status == "solved"
+    assert result.validation is not None and result.validation.ok, result.validation.summary()
+
+
+def test_infeasible_holds_for_every_grasp_not_a_sample(tmp_path, cache_dir):
+    """A packing variant: item_3's goal in the box admits one grasp of the 300 the regrasp
+    graph samples, and no sequence of placements reaches it from this start; with every
+    planned grasp one does. "Infeasible" (here: "unsolvable") must hold for all the grasps,
+    so the mid-level asks again with every grasp before it says so."""
+    starts = {
+        "item_1": [[0.0, -0.994612828, -0.103659651, 0.414055476],
+                   [0.0, -0.103659651, 0.994612828, -0.106607878],
+                   [-1.0, 0.0, 0.0, 0.03], [0.0, 0.0, 0.0, 1.0]],
+        "item_2": [[0.783814003, 0.0, -0.620995659, 0.592845069],
+                   [0.620995659, 0.0, 0.783814003, -0.168755424],
+                   [0.0, -1.0, 0.0, 0.02], [0.0, 0.0, 0.0, 1.0]],
+        "item_3": [[-0.284302258, -0.284302258, 0.915611518, 0.336372537],
+                   [0.647435113, 0.647435113, 0.402064109, -0.324960601],
+                   [-0.707106781, 0.707106781, 0.0, 0.021213203], [0.0, 0.0, 0.0, 1.0]],
+    }  # fmt: skip
+    result = solve_task(_variant(tmp_path, "packing", starts), motion=False, cache_dir=cache_dir)
+    assert result.status == "solved", result.report
+    solver = result.world.solver("item_3")
+    assert len(solver.candidate_ids) < len(solver.usable_ids)
+    goal = solver.goal_node(result.world.scene.object("item_3").T_world_goal)
+    assert len(goal) <= 2  # the sample's survivors at the goal: too few to connect

@@ -214,26 +214,126 @@ def sample_surface(
     return points, face
 
 
+#: Rays x triangles (or points x triangles) above which :func:`first_ray_hits` and
+#: :func:`points_inside` go through a bounding-volume hierarchy (manifold3d's ray casting)
+#: instead of the batched all-pairs numpy test; the catalogue objects stay below it.
+BVH_MIN_PAIRS = 1 << 22
+
+#: mesh digest -> (Manifold, face map, digest), or None for a mesh manifold3d refuses
+_BVH_CACHE: dict[str, tuple[object, np.ndarray, str] | None] = {}
+
+
+def _mesh_bvh(vertices: np.ndarray, faces: np.ndarray):
+    """``(manifold, face_map, digest)`` for the closed mesh ``(vertices, faces)``, or ``None``
+    when manifold3d refuses it (not manifold). ``face_map`` ``(m,)`` int maps manifold3d's
+    triangle index to the index in ``faces``. The last few meshes are kept (a mesh is queried by the
+    ray pairing and then by the hand-collision containment test)."""
+    import hashlib
+
+    import manifold3d as m3
+
+    V = np.array(vertices, dtype=np.float64, order="C")  # writable copies for manifold3d
+    F = np.array(faces, dtype=np.int64, order="C")
+    key = hashlib.sha1(V.tobytes() + F.tobytes()).hexdigest()
+    if key in _BVH_CACHE:
+        return _BVH_CACHE[key]
+    solid = m3.Manifold(
+        m3.Mesh64(
+            vert_properties=V,
+            tri_verts=F.astype(np.uint64),
+            face_id=np.arange(len(F), dtype=np.uint32),
+        )
+    )
+    if solid.status() != m3.Error.NoError or solid.num_tri() != len(F):
+        entry = None
+    else:
+        entry = (solid, np.asarray(solid.to_mesh64().face_id, dtype=np.int64), key)
+    while len(_BVH_CACHE) >= 4:
+        _BVH_CACHE.pop(next(iter(_BVH_CACHE)))
+    _BVH_CACHE[key] = entry
+    return entry
+
+
+def _segment_lengths(origins: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``(n,)`` length, metres, of rays from ``origins`` ``(n, 3)`` that reaches past every
+    corner of the box ``[lo, hi]``: a segment that long finds every hit a ray can have."""
+    far = np.maximum(np.abs(origins - lo), np.abs(origins - hi))
+    return 1.001 * np.linalg.norm(far, axis=1) + 1e-9
+
+
+def _bvh_ray_hits(
+    bvh, origins: np.ndarray, directions: np.ndarray, lengths: np.ndarray, t_min: float | None
+) -> list[list[tuple[float, object]]]:
+    """manifold3d's hits ``(distance in metres, RayHit)``, sorted by distance, of each ray
+    ``origin + t * direction``, ``0 <= t <= length``. manifold3d tests every triangle of the
+    segment's bounding box, so each ray goes in pieces of 1/16 of the box diagonal. With
+    ``t_min`` given, a ray stops at its first piece with a hit beyond ``t_min``."""
+    solid = bvh[0]
+    piece = float(np.max(lengths)) / 16.0
+    out: list[list[tuple[float, object]]] = [[] for _ in range(len(origins))]
+    todo = list(range(len(origins)))
+    start = 0.0
+    while todo:
+        nxt = []
+        for i in todo:
+            o, d = origins[i], directions[i]
+            end = min(start + piece, float(lengths[i]))
+            a, b = o + start * d, o + end * d
+            found = False
+            for h in solid.ray_cast(tuple(a.tolist()), tuple(b.tolist())):
+                t = start + h.distance * (end - start)
+                out[i].append((t, h))
+                found = found or (t_min is not None and t > t_min)
+            if not found and end < lengths[i]:
+                nxt.append(i)
+        todo = nxt
+        start += piece
+    return out
+
+
 def first_ray_hits(
     origins: np.ndarray,
     directions: np.ndarray,
     triangles: np.ndarray,
     t_min: float = 0.0,
     chunk_pairs: int = 1 << 20,
+    mesh: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Nearest ray-triangle hits (Moller-Trumbore, vectorised over rays x triangles).
+
+    With more than :data:`BVH_MIN_PAIRS` rays x triangles and the closed mesh ``mesh`` the
+    ``triangles`` come from, the rays go through manifold3d's bounding-volume hierarchy
+    instead (the same hits to rounding; face indices are those of ``mesh``'s faces, the order
+    of ``triangles``).
 
     Args:
         origins: ``(n, 3)`` float ray origins; directions: ``(n, 3)`` float unit directions.
         triangles: ``(m, 3, 3)`` float triangle corners.
         t_min: hits closer than this distance (metres) are ignored.
         chunk_pairs: rays are processed in chunks of about this many ray-triangle pairs.
+        mesh: optional ``(vertices (k, 3) float, faces (m, 3) int)`` with
+            ``vertices[faces] == triangles``.
 
     Returns:
         distance ``(n,)`` float (``inf`` for a miss) and face index ``(n,)`` int (``-1``).
     """
-    origins = np.asarray(origins, dtype=np.float64)
-    directions = np.asarray(directions, dtype=np.float64)
+    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    triangles = np.asarray(triangles, dtype=np.float64)
+    bvh = None
+    if mesh is not None and len(origins) * len(triangles) > BVH_MIN_PAIRS:
+        bvh = _mesh_bvh(*mesh)
+    if bvh is not None:
+        corners = triangles.reshape(-1, 3)
+        lengths = _segment_lengths(origins, corners.min(axis=0), corners.max(axis=0))
+        t_out = np.full(len(origins), np.inf)
+        f_out = np.full(len(origins), -1, dtype=np.int64)
+        for i, hits in enumerate(_bvh_ray_hits(bvh, origins, directions, lengths, t_min)):
+            for t, h in hits:
+                if t > t_min:
+                    t_out[i], f_out[i] = t, bvh[1][h.face_id]
+                    break
+        return t_out, f_out
     v0 = triangles[:, 0]
     e1 = triangles[:, 1] - v0
     e2 = triangles[:, 2] - v0
@@ -341,15 +441,24 @@ def points_inside(
 
     Generalised winding number: the sum over triangles of the signed solid angle they subtend
     at the point (Van Oosterom and Strackee's formula) is ``4π`` inside and ``0`` outside a
-    closed, outward-oriented mesh; batched over points x triangles in chunks.
+    closed, outward-oriented mesh; batched over points x triangles in chunks. Above
+    :data:`BVH_MIN_PAIRS` points x triangles, the winding number is counted along one ray per
+    point instead (:func:`_ray_winding`, through manifold3d's bounding-volume hierarchy).
     """
     P_all = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     V = np.asarray(vertices, dtype=np.float64)
-    tri = V[np.asarray(faces, dtype=np.int64)]  # (f, 3, 3)
+    F = np.asarray(faces, dtype=np.int64)
     result = np.zeros(len(P_all), dtype=bool)
     # only points inside the mesh's bounding box can be inside the mesh
-    in_box = np.all((P_all >= V.min(axis=0)) & (P_all <= V.max(axis=0)), axis=1)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    in_box = np.all((P_all >= lo) & (P_all <= hi), axis=1)
     P = P_all[in_box]
+    if len(P) * len(F) > BVH_MIN_PAIRS:
+        bvh = _mesh_bvh(V, F)
+        if bvh is not None:
+            result[in_box] = _ray_winding(bvh, P, lo, hi) != 0
+            return result
+    tri = V[F]  # (f, 3, 3)
     out = np.zeros(len(P), dtype=bool)
     step = max(1, chunk // max(len(tri), 1))
     for s in range(0, len(P), step):
@@ -369,6 +478,66 @@ def points_inside(
     return result
 
 
+_SCREEN_CACHE: dict[str, tuple[np.ndarray, float]] = {}  # mesh digest -> screening points
+
+
+def _screening_points(
+    vertices: np.ndarray, faces: np.ndarray, n_poses: int
+) -> tuple[np.ndarray, float]:
+    """Points ``(s, 3)`` and a margin (metres) whose bounding box in any frame, widened by the
+    margin, holds the bounding box of the closed mesh ``(vertices, faces)`` in that frame.
+
+    Below :data:`BVH_MIN_PAIRS` poses x vertices (or when manifold3d refuses the mesh) these
+    are the vertices themselves with no margin. Otherwise they are the vertices of the mesh
+    simplified by manifold3d to a tolerance of 1/500 of its bounding-box diagonal (every
+    surface moves by less than the tolerance, so the simplified mesh widened by it holds the
+    original), and the margin is that tolerance.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    if n_poses * len(V) <= BVH_MIN_PAIRS:
+        return V, 0.0
+    bvh = _mesh_bvh(V, faces)
+    if bvh is None:
+        return V, 0.0
+    key = bvh[2]
+    if key not in _SCREEN_CACHE:
+        tol = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))) / 500.0
+        simple = bvh[0].as_original().simplify(tol)  # original faces need not be kept
+        points = np.asarray(simple.to_mesh64().vert_properties, dtype=np.float64)[:, :3]
+        while len(_SCREEN_CACHE) >= 4:
+            _SCREEN_CACHE.pop(next(iter(_SCREEN_CACHE)))
+        _SCREEN_CACHE[key] = (points, tol) if 0 < len(points) < len(V) else (V, 0.0)
+    return _SCREEN_CACHE[key]
+
+
+#: Direction of the winding-number rays of :func:`_ray_winding`: no symmetry axis of a
+#: modelled shape, so that rays seldom run along edges or faces.
+_WINDING_RAY = np.array([0.2983, 0.4476, 0.8431]) / np.linalg.norm([0.2983, 0.4476, 0.8431])
+
+
+def _ray_winding(bvh, points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``(p,)`` int winding number of the closed, outward mesh of ``bvh`` at ``points``
+    ``(p, 3)``: exits minus entries along a ray from each point (``1`` inside, ``0`` outside).
+    Hits at the same place (a ray through an edge or a vertex meets several triangles there)
+    count once, with the sign of their sum, so a ray grazing the surface adds nothing."""
+    d = _WINDING_RAY
+    lengths = _segment_lengths(points, lo, hi)
+    tol = 1e-9 * float(np.max(hi - lo))
+    out = np.zeros(len(points), dtype=np.int64)
+    rays = _bvh_ray_hits(bvh, points, np.broadcast_to(d, points.shape), lengths, None)
+    for i, hits in enumerate(rays):
+        total, group, last = 0, 0.0, None
+        for t, h in hits:
+            sign = float(np.sign(np.dot(h.normal, d)))
+            if last is not None and t - last > tol:
+                total += int(np.sign(group))
+                group = 0.0
+            group += sign
+            last = t
+        out[i] = total + int(np.sign(group))
+    return out
+
+
 def _hand_collides(
     T_object_tcp: np.ndarray,
     widths: np.ndarray,
@@ -376,8 +545,13 @@ def _hand_collides(
     obj_faces: np.ndarray,
     gripper: Gripper,
     chunk: int = 4096,
+    screen: tuple[np.ndarray, float] | None = None,
 ) -> np.ndarray:
     """Whether the hand at each TCP pose ``(n, 4, 4)`` and jaw width ``(n,)`` touches the object.
+
+    ``screen`` (optional): points ``(s, 3)`` and a margin (metres) such that the points'
+    bounding box in any frame, widened by the margin, holds the object's (see
+    :func:`_screening_points`); the screening then uses them instead of every vertex.
 
     Batched screening first: the object's bounding box in each TCP frame (one matrix product
     over all poses) is compared with each part's bounding box in the TCP frame; a part whose
@@ -401,14 +575,15 @@ def _hand_collides(
     # object bounding box in every TCP frame: (n, 3) lo / hi
     obj_lo = np.empty((n, 3))
     obj_hi = np.empty((n, 3))
+    box_points, box_margin = (obj_vertices, 0.0) if screen is None else screen
     for a in range(0, n, chunk):
         R = T_object_tcp[a : a + chunk, :3, :3]
         t = T_object_tcp[a : a + chunk, :3, 3]
         m = len(R)
-        local = (obj_vertices @ R.transpose(1, 0, 2).reshape(3, 3 * m)).reshape(-1, m, 3)
+        local = (box_points @ R.transpose(1, 0, 2).reshape(3, 3 * m)).reshape(-1, m, 3)
         shift = np.einsum("nj,nji->ni", t, R)
-        obj_lo[a : a + m] = local.min(axis=0) - shift
-        obj_hi[a : a + m] = local.max(axis=0) - shift
+        obj_lo[a : a + m] = local.min(axis=0) - shift - box_margin
+        obj_hi[a : a + m] = local.max(axis=0) - shift + box_margin
     # part bounding boxes in the TCP frame at zero width; the fingers then move along y
     part_lo = np.empty((k, 3))
     part_hi = np.empty((k, 3))
@@ -511,7 +686,9 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     P, fp = sample_surface(V, F, count, params.seed)
     Np = face_normals[fp]
     w_lo = max(params.min_width, gripper.min_width)
-    t_hit, fq = first_ray_hits(P, -Np, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9)
+    t_hit, fq = first_ray_hits(
+        P, -Np, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9, mesh=(V, F)
+    )
     hit = fq >= 0
     P, Np, fq, width = P[hit], Np[hit], fq[hit], t_hit[hit]
     Q = P - width[:, None] * Np
@@ -549,7 +726,11 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     T[:, :3, :3] = R.reshape(-1, 3, 3)[kept]
     T[:, :3, 3] = centre[pair]
     T[:, 3, 3] = 1.0
-    collides = _hand_collides(T, width[pair] + params.finger_clearance, V, F, gripper)
+    screen = _screening_points(V, F, len(T))
+    chunk = int(min(4096, max(1, (1 << 21) // len(screen[0]))))  # ~2**21 points per chunk
+    collides = _hand_collides(
+        T, width[pair] + params.finger_clearance, V, F, gripper, chunk, screen=screen
+    )
     sel = np.nonzero(~collides)[0]
     pair, T = pair[sel], T[sel]
 

@@ -200,6 +200,50 @@ def _object_mesh(obj):
     return mesh
 
 
+def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
+    """Facet label ``(m,)`` int of every hull triangle and the number of facets: triangles are
+    taken largest first and each unlabelled one seeds a facet of every unlabelled triangle
+    whose unit normal ``(m, 3)`` lies within ``tol`` radians of its own. The candidates of
+    each seed come from a k-d tree of the normals, queried for a batch of seeds at a time."""
+    from scipy.spatial import cKDTree
+
+    labels = np.full(len(normals), -1, dtype=np.int64)
+    cos_tol = np.cos(tol)
+    radius = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos_tol))) + 1e-9  # chord of the angle tol
+    tree = cKDTree(normals)
+    order = np.argsort(-areas, kind="stable")
+    n_facets, at = 0, 0
+    while at < len(order):
+        window = order[at : at + 1024]
+        pos = at + np.nonzero(labels[window] < 0)[0]
+        if len(pos) == 0:
+            at += len(window)
+            continue
+        # at most ~2 M neighbours per batch (a large flat facet has many equal normals)
+        counts = tree.query_ball_point(normals[order[pos]], radius, return_length=True)
+        pos = pos[: max(1, int(np.searchsorted(np.cumsum(counts), 1 << 21)))]
+        batch = order[pos]
+        lists = tree.query_ball_point(normals[batch], radius)
+        sizes = np.array([len(x) for x in lists], dtype=np.int64)
+        near = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        owner = np.repeat(batch, sizes)
+        keep = np.einsum("ij,ij->i", normals[near], normals[owner]) >= cos_tol
+        sizes = np.add.reduceat(keep, np.cumsum(sizes) - sizes) if len(near) else sizes
+        near = near[keep]
+        offsets = np.cumsum(sizes) - sizes
+        for seed, lo, size in zip(batch.tolist(), offsets.tolist(), sizes.tolist(), strict=True):
+            if labels[seed] >= 0:
+                continue
+            if size == 1 and near[lo] == seed:  # a facet of one triangle
+                labels[seed] = n_facets
+            else:
+                members = near[lo : lo + size]
+                labels[members[labels[members] < 0]] = n_facets
+            n_facets += 1
+        at = int(pos[-1]) + 1
+    return labels, n_facets
+
+
 def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
     """The stable resting poses of ``obj`` on a horizontal table (paper IV-B).
 
@@ -251,19 +295,22 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     if not np.all(np.isfinite(com)):
         raise InputError(f"object {getattr(obj, 'name', '?')!r}: its centre of mass is not finite")
 
-    labels = np.full(len(faces), -1, dtype=np.int64)
-    cos_tol = np.cos(params.coplanar_tol)
-    n_facets = 0
-    for seed in np.argsort(-areas, kind="stable"):
-        if labels[seed] >= 0:
-            continue
-        members = (labels < 0) & (normals @ normals[seed] >= cos_tol)
-        labels[members] = n_facets
-        n_facets += 1
+    labels, n_facets = _facet_labels(normals, areas, params.coplanar_tol)
+    # a facet holds the centre of mass with margin m only if its polygon holds a disk of
+    # radius m, so only if its vertices span at least 2 m: the others are skipped unexamined
+    by_facet = np.argsort(labels, kind="stable")
+    starts = np.searchsorted(labels[by_facet], np.arange(n_facets))
+    corners = vertices[faces[by_facet]]
+    span = np.linalg.norm(
+        np.maximum.reduceat(corners.max(axis=1), starts, axis=0)
+        - np.minimum.reduceat(corners.min(axis=1), starts, axis=0),
+        axis=1,
+    ) if n_facets else np.zeros(0)  # fmt: skip
+    ends = np.append(starts[1:], len(faces))
 
     candidates = []
-    for k in range(n_facets):
-        members = labels == k
+    for k in np.nonzero(span >= 2.0 * params.min_margin * (1.0 - 1e-9))[0]:
+        members = by_facet[starts[k] : ends[k]]
         n = areas[members] @ normals[members]
         norm = np.linalg.norm(n)
         if norm < 1e-15:

@@ -26,7 +26,9 @@ Catalogue (sizes in metres):
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -38,9 +40,12 @@ import trimesh
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform
 
+_log = logging.getLogger(__name__)
+
 __all__ = [
     "ObjectModel",
     "MeshScaleError",
+    "MeshRepairWarning",
     "load_object",
     "catalogue",
     "packing_box",
@@ -59,29 +64,65 @@ ASSEMBLY_ORDER = ("interlock_base", "interlock_middle", "interlock_top")
 
 _CUBE = 0.020  # puzzle cube side, metres
 _LARGE_EXTENT = 2.0  # metres; larger meshes are probably in millimetres
+_SMALL_EXTENT = 0.005  # metres; smaller meshes are probably in metres scaled as millimetres
 _FORMAT_NAMES = {".stl": "STL", ".obj": "OBJ", ".ply": "PLY"}
 
 
 class MeshScaleError(InputError):
-    """A mesh larger than :data:`_LARGE_EXTENT` metres across, most likely a file in
-    millimetres. The message ends with a hint that callers replace with the way to rescale
-    that applies to them (:meth:`with_hint`: a command-line option, a scene-file key...).
+    """A mesh whose size is implausible for a gripper: more than :data:`_LARGE_EXTENT` metres
+    across (most likely a file in millimetres), or less than :data:`_SMALL_EXTENT` metres
+    across (most likely a file in metres shrunk by a millimetre scale). The message ends with
+    a hint that callers replace with the way to rescale that applies to them
+    (:meth:`with_hint`: a command-line option, a scene-file key...); ``{scale}`` in a hint
+    stands for the scale to use.
 
     Attributes:
         what: the file (or name) of the mesh.
-        extent: its largest bounding-box side, metres.
+        extent: its largest bounding-box side, metres (after ``scale``).
+        scale: the scale the mesh was loaded with.
+        too_small: whether the mesh is too small rather than too large.
+        suggested: the scale that would give the mesh a plausible size (a thousandth of
+            ``scale`` for a large mesh, a thousand times it for a small one), or ``None`` for
+            a small mesh loaded unscaled (its unit is unknown).
     """
 
-    def __init__(self, what: str, extent: float, hint: str = "load it with scale=0.001") -> None:
+    def __init__(
+        self, what: str, extent: float, hint: str = "load it with scale={scale}", scale=1.0
+    ) -> None:
         self.what, self.extent, self.hint = what, float(extent), hint
-        super().__init__(
-            f"{what}: the mesh is {extent:.1f} m across (more than {_LARGE_EXTENT:g} m); if the "
-            f"file is in millimetres, {hint}"
-        )
+        self.scale = float(scale)
+        self.too_small = self.extent < _SMALL_EXTENT
+        if not self.too_small:
+            self.suggested: float | None = self.scale * 1e-3
+        else:
+            self.suggested = self.scale * 1e3 if self.scale < 1.0 else None
+        value = "<metres per unit>" if self.suggested is None else f"{self.suggested:g}"
+        text = hint.replace("{scale}", value)
+        if not self.too_small:
+            message = (
+                f"{what}: the mesh is {self.extent:.1f} m across (more than {_LARGE_EXTENT:g} m);"
+                f" if the file is in millimetres, {text}"
+            )
+        else:
+            unit = (
+                f"if the file is in metres (not scaled by {self.scale:g})"
+                if self.suggested is not None
+                else "if the file is not in metres"
+            )
+            message = (
+                f"{what}: the mesh is {self.extent * 1e3:.2g} mm across (less than "
+                f"{_SMALL_EXTENT * 1e3:g} mm), too small for a gripper; {unit}, {text}"
+            )
+        super().__init__(message)
 
     def with_hint(self, hint: str) -> MeshScaleError:
-        """The same error with ``hint`` (e.g. ``"use --scale 0.001"``) as its last words."""
-        return MeshScaleError(self.what, self.extent, hint)
+        """The same error with ``hint`` (e.g. ``"use --scale {scale}"``) as its last words."""
+        return MeshScaleError(self.what, self.extent, hint, self.scale)
+
+
+class MeshRepairWarning(UserWarning):
+    """A loaded mesh was not a closed solid and was made one (holes closed, or replaced by its
+    convex hull); the message says what was done."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,11 +134,15 @@ class ObjectModel:
         mesh: watertight ``trimesh.Trimesh``, metres, object frame, outward winding. Treat it
             as read-only.
         source: ``"catalogue:<name>"`` or the absolute path of the file it was loaded from.
+        repair: what :func:`load_object` did to make the file's mesh a solid, ``""`` when
+            nothing: ``"closed"`` (holes closed), ``"hull"`` (open beyond repair: the convex
+            hull), ``"union"`` (overlapping parts merged), or several joined by ``"+"``.
     """
 
     name: str
     mesh: trimesh.Trimesh
     source: str
+    repair: str = ""
 
     @property
     def vertices(self) -> np.ndarray:
@@ -392,7 +437,124 @@ def _is_flat(vertices: np.ndarray) -> bool:
     return bool(len(sv) < 3 or sv[0] == 0.0 or sv[2] <= 1e-9 * sv[0])
 
 
-def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
+#: A hole is closed when its boundary is nearly planar (every boundary vertex within this
+#: share of the boundary's size of its best-fit plane) ...
+_PLANAR_HOLE = 0.02
+#: ... or small: at most this share of the mesh's bounding-box diagonal across.
+_SMALL_HOLE = 0.1
+
+
+def _boundary_loops(mesh: trimesh.Trimesh) -> list[np.ndarray] | None:
+    """The holes of a consistently wound open mesh: each a loop ``(k,)`` int of vertex
+    indices in the direction of the boundary edges' faces, or ``None`` when the boundary is
+    not a set of simple loops (a vertex on two holes, an edge of three faces)."""
+    from trimesh.grouping import group_rows
+
+    counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)[1]
+    if np.any(counts > 2):
+        return None
+    single = group_rows(mesh.edges_sorted, require_count=1)
+    edges = mesh.edges[single]  # directed as in their faces
+    nxt: dict[int, int] = {}
+    for a, b in edges.tolist():
+        if a in nxt:
+            return None
+        nxt[a] = b
+    loops = []
+    while nxt:
+        start, loop = next(iter(nxt)), []
+        v = start
+        while True:
+            loop.append(v)
+            v = nxt.pop(v, None)
+            if v is None:
+                return None
+            if v == start:
+                break
+        if len(loop) < 3:
+            return None
+        loops.append(np.array(loop, dtype=np.int64))
+    return loops
+
+
+def _close_holes(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, int] | None:
+    """``mesh`` with every hole closed by a fan of triangles around the hole's centroid, and
+    the number of holes; ``None`` when some hole is neither nearly planar nor small (see
+    :data:`_PLANAR_HOLE`, :data:`_SMALL_HOLE`), its fan folds over (the hole is not
+    star-shaped about its centroid) or the result is not a closed solid."""
+    work = mesh.copy()
+    trimesh.repair.fix_winding(work)
+    loops = _boundary_loops(work)
+    if not loops:
+        return None
+    V = np.asarray(work.vertices, dtype=np.float64)
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+    new_v, new_f = [], []
+    for loop in loops:
+        P = V[loop]
+        c = P.mean(axis=0)
+        _, _, vt = np.linalg.svd(P - c)
+        size = float(np.linalg.norm(np.ptp(P, axis=0)))
+        off_plane = float(np.max(np.abs((P - c) @ vt[2])))
+        if off_plane > _PLANAR_HOLE * size and size > _SMALL_HOLE * diag:
+            return None
+        ci = len(V) + len(new_v)
+        new_v.append(c)
+        a, b = loop, np.roll(loop, -1)
+        fan = np.stack([b, a, np.full(len(loop), ci)], axis=1)  # against the boundary's faces
+        corners = np.vstack([V, c])[fan]
+        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        if np.any(normals @ normals.sum(axis=0) <= 0):  # a fold: not star-shaped
+            return None
+        new_f.append(fan)
+    closed = trimesh.Trimesh(
+        np.vstack([V, np.array(new_v)]),
+        np.vstack([np.asarray(work.faces, dtype=np.int64), *new_f]),
+        process=False,
+    )
+    if not (closed.is_watertight and closed.is_winding_consistent):
+        return None
+    return closed, len(loops)
+
+
+def _union_parts(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh | None:
+    """The boolean union (manifold3d) of the closed parts of ``mesh`` when some of their
+    bounding boxes overlap, so that overlapping volume counts once; ``None`` when there is
+    nothing to merge, a part is inside out (a cavity) or manifold3d refuses a part."""
+    if mesh.body_count < 2:
+        return None
+    parts = mesh.split(only_watertight=False)
+    lo = np.array([p.bounds[0] for p in parts])
+    hi = np.array([p.bounds[1] for p in parts])
+    overlap = np.all((lo[:, None] <= hi[None]) & (hi[:, None] >= lo[None]), axis=-1)
+    if not np.any(overlap & ~np.eye(len(parts), dtype=bool)):
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if any(not (p.is_watertight and p.volume > 0) for p in parts):
+            return None
+    m3 = _manifold()
+    solids = []
+    for p in parts:
+        solid = m3.Manifold(
+            m3.Mesh64(
+                vert_properties=np.array(p.vertices, dtype=np.float64),
+                tri_verts=np.array(p.faces, dtype=np.uint64),
+            )
+        )
+        if solid.status() != m3.Error.NoError:
+            _log.debug("%s: manifold3d refuses a part (%s); parts not merged", what, solid.status())
+            return None
+        solids.append(solid)
+    return _to_trimesh(_union(solids))
+
+
+def _validate(mesh: trimesh.Trimesh, what: str) -> tuple[trimesh.Trimesh, str]:
+    """The solid of a loaded mesh and what was done to it (see :attr:`ObjectModel.repair`).
+
+    An open mesh has its holes closed (:func:`_close_holes`) or, beyond that, is replaced by
+    its convex hull, with one :class:`MeshRepairWarning` either way; overlapping closed parts
+    are merged (:func:`_union_parts`).
+    """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if len(v) == 0 or len(mesh.faces) == 0:
         raise InputError(f"{what}: the mesh has no triangles")
@@ -400,6 +562,7 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
         raise InputError(f"{what}: the mesh has NaN or infinite vertex coordinates")
     mesh.merge_vertices()
     mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.update_faces(mesh.unique_faces())
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         raise InputError(f"{what}: every triangle of the mesh is degenerate")
@@ -409,21 +572,51 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh:
             f"{what}: the mesh has no volume (all its vertices lie in one plane); an object "
             "must be a closed solid"
         )
+    done = []
     if not mesh.is_watertight:
-        raise InputError(
-            f"{what}: the mesh is not watertight (open edges or holes); close it before use"
-        )
+        n_open = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
+        closed = _close_holes(mesh)
+        if closed is not None:
+            mesh, n_holes = closed
+            done.append("closed")
+            warnings.warn(
+                f"{what}: the mesh is open ({n_holes} hole{'s' * (n_holes > 1)}, {n_open} open "
+                "edges); closed the holes with flat fans of triangles",
+                MeshRepairWarning,
+                stacklevel=3,
+            )
+        else:
+            try:
+                hull = mesh.convex_hull
+            except Exception as exc:  # qhull refuses degenerate input
+                raise InputError(
+                    f"{what}: the mesh is open ({n_open} open edges) and neither its holes nor "
+                    f"its convex hull can be closed ({type(exc).__name__})"
+                ) from None
+            mesh = trimesh.Trimesh(hull.vertices, hull.faces, process=True)
+            done.append("hull")
+            warnings.warn(
+                f"{what}: the mesh is open ({n_open} open edges) and its holes are too large or "
+                "irregular to close; planning on its convex hull instead (grasps, placements "
+                "and collisions see the hull, not the concave parts of the surface)",
+                MeshRepairWarning,
+                stacklevel=3,
+            )
+    elif not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
     with np.errstate(divide="ignore", invalid="ignore"):
         volume = float(mesh.volume)
     if volume < 0:  # consistently inward winding: flip it
         mesh.invert()
         volume = -volume
+    union = _union_parts(mesh, what)
+    if union is not None:
+        mesh, volume = union, float(union.volume)
+        done.append("union")
     scale = float(np.max(mesh.extents))
     if not volume > 1e-9 * scale**3:
         raise InputError(f"{what}: the mesh has no volume (it encloses {volume:.3g} m^3)")
-    if scale > _LARGE_EXTENT:
-        raise MeshScaleError(what, scale)
-    return mesh
+    return mesh, "+".join(done)
 
 
 def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
@@ -483,5 +676,8 @@ def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
     )
     if scale != 1.0 and np.all(np.isfinite(mesh.vertices)):
         mesh.apply_scale(scale)
-    _validate(mesh, text)
-    return ObjectModel(path.stem, mesh, str(path.resolve()))
+    extent = float(np.max(np.ptp(mesh.vertices, axis=0))) if len(mesh.vertices) else 0.0
+    if extent > _LARGE_EXTENT or 0.0 < extent < _SMALL_EXTENT:  # before any repair work
+        raise MeshScaleError(text, extent, scale=scale)
+    mesh, repair = _validate(mesh, text)
+    return ObjectModel(path.stem, mesh, str(path.resolve()), repair)

@@ -52,7 +52,7 @@ __all__ = [
 ]
 
 #: How a scene file rescales a mesh in millimetres (the hint of a :class:`MeshScaleError`).
-SCENE_SCALE_HINT = "set scale = 0.001 in the scene entry"
+SCENE_SCALE_HINT = "set scale = {scale} in the scene entry"
 
 #: Vertices this close to the lowest one (metres) are in contact with the table.
 _CONTACT_TOL = 1e-3

@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 #: The rescaling hint of a mesh in millimetres given to ``tamp grasps`` / ``tamp placements``.
-CLI_SCALE_HINT = "use --scale 0.001"
+CLI_SCALE_HINT = "use --scale {scale}"
 #: The same for an ``--obstacle`` mesh, which has no scale option.
 OBSTACLE_SCALE_HINT = "rescale the file to metres (--obstacle meshes are not scaled)"
 

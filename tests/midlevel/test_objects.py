@@ -15,6 +15,7 @@ import trimesh
 from lowlevel.errors import InputError
 from midlevel.objects import (
     ASSEMBLY_ORDER,
+    MeshRepairWarning,
     MeshScaleError,
     ObjectModel,
     assembly_directions,
@@ -244,11 +245,14 @@ def test_unsupported_suffix(tmp_path):
     assert "unsupported" in _error(path)
 
 
-def test_open_mesh_is_not_watertight(tmp_path):
+def test_open_mesh_is_closed_with_one_warning(tmp_path):
+    """(An open mesh used to be refused; see tests/midlevel/test_objects_real.py.)"""
     box = trimesh.creation.box([0.02] * 3)
     path = tmp_path / "open.stl"
     trimesh.Trimesh(box.vertices, box.faces[:-1]).export(path)
-    assert "watertight" in _error(path)
+    with pytest.warns(MeshRepairWarning) as record:
+        obj = load_object(path)
+    assert len(record) == 1 and obj.mesh.is_watertight and obj.repair == "closed"
 
 
 def test_zero_volume(tmp_path):

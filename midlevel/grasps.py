@@ -217,7 +217,7 @@ def sample_surface(
 #: Rays x triangles (or points x triangles) above which :func:`first_ray_hits` and
 #: :func:`points_inside` go through a bounding-volume hierarchy (manifold3d's ray casting)
 #: instead of the batched all-pairs numpy test; the catalogue objects stay below it.
-BVH_MIN_PAIRS = 1 << 22
+BVH_MIN_PAIRS = 1 << 20
 
 #: mesh digest -> (Manifold, face map, digest), or None for a mesh manifold3d refuses
 _BVH_CACHE: dict[str, tuple[object, np.ndarray, str] | None] = {}

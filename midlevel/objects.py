@@ -498,14 +498,14 @@ def _close_holes(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, int] | None:
         off_plane = float(np.max(np.abs((P - c) @ vt[2])))
         if off_plane > _PLANAR_HOLE * size and size > _SMALL_HOLE * diag:
             return None
-        ci = len(V) + len(new_v)
-        new_v.append(c)
         a, b = loop, np.roll(loop, -1)
-        fan = np.stack([b, a, np.full(len(loop), ci)], axis=1)  # against the boundary's faces
+        fan = np.stack([b, a, np.full(len(loop), len(V))], axis=1)  # against the boundary
         corners = np.vstack([V, c])[fan]
         normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
         if np.any(normals @ normals.sum(axis=0) <= 0):  # a fold: not star-shaped
             return None
+        fan[:, 2] = len(V) + len(new_v)  # the centroid's index in the closed mesh
+        new_v.append(c)
         new_f.append(fan)
     closed = trimesh.Trimesh(
         np.vstack([V, np.array(new_v)]),

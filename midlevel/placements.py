@@ -203,45 +203,87 @@ def _object_mesh(obj):
 def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
     """Facet label ``(m,)`` int of every hull triangle and the number of facets: triangles are
     taken largest first and each unlabelled one seeds a facet of every unlabelled triangle
-    whose unit normal ``(m, 3)`` lies within ``tol`` radians of its own. The candidates of
-    each seed come from a k-d tree of the normals, queried for a batch of seeds at a time."""
+    whose unit normal ``(m, 3)`` lies within ``tol`` radians of its own; facets are numbered
+    in the order of their seeds.
+
+    Closeness is symmetric, so the greedy grouping never crosses the connected components of
+    the "within ``tol``" graph, and a component whose triangles are all close to each other
+    is one facet seeded by its largest triangle. When the close pairs are few enough to list
+    (a grid bound on their number), they come from a k-d tree of the normals and only the
+    other components go through the greedy loop; otherwise (large flat facets of many equal
+    normals) every triangle does, with the candidates of a batch of seeds queried at a time.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    labels = np.full(len(normals), -1, dtype=np.int64)
+    m = len(normals)
+    labels = np.full(m, -1, dtype=np.int64)
     cos_tol = np.cos(tol)
     radius = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos_tol))) + 1e-9  # chord of the angle tol
     tree = cKDTree(normals)
     order = np.argsort(-areas, kind="stable")
-    n_facets, at = 0, 0
-    while at < len(order):
-        window = order[at : at + 1024]
+    rank = np.empty(m, dtype=np.int64)
+    rank[order] = np.arange(m)
+    seed_rank: list[int] = []  # of each facet, in the provisional numbering
+
+    # close pairs within a grid cell of side radius or its 26 neighbours: at most 27 sum n^2
+    _, per_cell = np.unique(np.floor(normals / radius).astype(np.int64), axis=0, return_counts=True)
+    greedy_all = 27 * int(np.sum(per_cell.astype(np.int64) ** 2)) > (1 << 23)
+    if greedy_all:
+        rest = order
+    else:
+        pairs = tree.query_pairs(radius, output_type="ndarray").astype(np.int64)
+        a, b = pairs[:, 0], pairs[:, 1]
+        close = np.einsum("ij,ij->i", normals[a], normals[b]) >= cos_tol
+        a, b = a[close], b[close]
+        graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(m, m))
+        n_comp, comp = connected_components(graph, directed=False)
+        size = np.bincount(comp, minlength=n_comp)
+        clique = np.bincount(comp[a], minlength=n_comp) == size * (size - 1) // 2
+        # a clique is one facet seeded by its first triangle in the order (a zero normal is
+        # not within tol of itself: the facet of its own it seeds stays empty)
+        first = np.full(n_comp, m, dtype=np.int64)
+        np.minimum.at(first, comp, rank)
+        whole = clique[comp] & (np.einsum("ij,ij->i", normals, normals) >= cos_tol)
+        labels[whole] = (np.cumsum(clique) - 1)[comp[whole]]
+        seed_rank.extend(first[clique].tolist())
+        rest = order[~clique[comp[order]]]
+
+    at = 0
+    while at < len(rest):
+        window = rest[at : at + 1024]
         pos = at + np.nonzero(labels[window] < 0)[0]
         if len(pos) == 0:
             at += len(window)
             continue
         # at most ~2 M neighbours per batch (a large flat facet has many equal normals)
-        counts = tree.query_ball_point(normals[order[pos]], radius, return_length=True)
+        counts = tree.query_ball_point(normals[rest[pos]], radius, return_length=True)
         pos = pos[: max(1, int(np.searchsorted(np.cumsum(counts), 1 << 21)))]
-        batch = order[pos]
+        batch = rest[pos]
         lists = tree.query_ball_point(normals[batch], radius)
         sizes = np.array([len(x) for x in lists], dtype=np.int64)
         near = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
         owner = np.repeat(batch, sizes)
         keep = np.einsum("ij,ij->i", normals[near], normals[owner]) >= cos_tol
-        sizes = np.add.reduceat(keep, np.cumsum(sizes) - sizes) if len(near) else sizes
+        sizes = np.add.reduceat(keep, np.cumsum(sizes) - sizes)
         near = near[keep]
         offsets = np.cumsum(sizes) - sizes
-        for seed, lo, size in zip(batch.tolist(), offsets.tolist(), sizes.tolist(), strict=True):
+        for seed, lo, n in zip(batch.tolist(), offsets.tolist(), sizes.tolist(), strict=True):
             if labels[seed] >= 0:
                 continue
-            if size == 1 and near[lo] == seed:  # a facet of one triangle
-                labels[seed] = n_facets
-            else:
-                members = near[lo : lo + size]
-                labels[members[labels[members] < 0]] = n_facets
-            n_facets += 1
+            members = near[lo : lo + n]
+            labels[members[labels[members] < 0]] = len(seed_rank)
+            seed_rank.append(int(rank[seed]))
         at = int(pos[-1]) + 1
-    return labels, n_facets
+    # renumber every facet by the place of its seed in the order
+    renumber = np.empty(len(seed_rank), dtype=np.int64)
+    renumber[np.argsort(np.asarray(seed_rank, dtype=np.int64), kind="stable")] = np.arange(
+        len(seed_rank)
+    )
+    labelled = labels >= 0
+    labels[labelled] = renumber[labels[labelled]]
+    return labels, len(seed_rank)
 
 
 def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
@@ -300,13 +342,18 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     # radius m, so only if its vertices span at least 2 m: the others are skipped unexamined
     by_facet = np.argsort(labels, kind="stable")
     starts = np.searchsorted(labels[by_facet], np.arange(n_facets))
-    corners = vertices[faces[by_facet]]
-    span = np.linalg.norm(
-        np.maximum.reduceat(corners.max(axis=1), starts, axis=0)
-        - np.minimum.reduceat(corners.min(axis=1), starts, axis=0),
-        axis=1,
-    ) if n_facets else np.zeros(0)  # fmt: skip
     ends = np.append(starts[1:], len(faces))
+    corners = vertices[faces[by_facet]]
+    first = np.minimum(starts, len(faces) - 1)  # an empty facet (zero normal) has no span
+    span = np.where(
+        ends > starts,
+        np.linalg.norm(
+            np.maximum.reduceat(corners.max(axis=1), first, axis=0)
+            - np.minimum.reduceat(corners.min(axis=1), first, axis=0),
+            axis=1,
+        ),
+        -1.0,
+    ) if n_facets else np.zeros(0)  # fmt: skip
 
     candidates = []
     for k in np.nonzero(span >= 2.0 * params.min_margin * (1.0 - 1e-9))[0]:

@@ -3,7 +3,7 @@
 
 #: Benchmark modules under :mod:`tamp.bench`, in the order ``tamp bench --help`` lists them;
 #: a module that does not exist (yet) is skipped.
-BENCHMARKS = ("midlevel", "ik", "tasks", "motion", "regrasp", "simulate", "variants")
+BENCHMARKS = ("midlevel", "ik", "tasks", "motion", "regrasp", "simulate", "variants", "generality")
 
 
 def write_rows(path, rows) -> None:

@@ -1,0 +1,248 @@
+"""Mid-level planners on meshes as users bring them: rough, noisy, concave, open, large.
+
+The benchmark makes its meshes (seeded) and writes them as STL files, so that each goes
+through :func:`midlevel.objects.load_object` the way a user's file does (hole closing, the
+convex-hull substitute, the union of overlapping parts):
+
+* ``rough_box``: a box (1 x 0.6 x 0.4 of the size) subdivided three times, every vertex
+  moved by up to 0.5 % of the size;
+* ``noisy_sphere``: a 5120-face icosphere with 1 % radial noise;
+* ``concave_union``: a cross of two overlapping bars written as one file (the parts are
+  merged on loading);
+* ``open_box``: a box (1 x 0.7 x 0.5) without its top side (closed on loading);
+* ``torn_sphere``: a sphere with a quarter cut away (planned on its convex hull);
+* ``large_sphere``: a sphere of about ``--large-faces`` faces (100 000 by default);
+* ``cylinder``: a 256-sided cylinder (height the size, diameter half of it) tessellated
+  into 16 320 faces.
+
+Each mesh is made at every ``--sizes`` (its largest side, metres; default 3, 6 and 12 cm)
+and planned in a child process of its own (so that the peak memory is that mesh's): grasps
+with the Panda hand and the Robotiq 2F-85, then the stable placements with the Panda grasps
+associated (table only), without the result cache. One row per mesh and size with the keys
+``mesh``, ``size_m``, ``faces`` (after loading), ``repair`` (see
+:attr:`midlevel.objects.ObjectModel.repair`), ``grasps_panda``, ``grasps_robotiq85``,
+``placements``, ``load_s``, ``grasps_s`` (both grippers), ``placements_s``, ``total_s``
+(the three), ``peak_mb`` (the child's peak resident memory, imports included) and ``error``
+(``None``, or the one-line error of a mesh that could not be planned).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+from tamp.bench import write_rows
+
+__all__ = ["add_arguments", "run", "make_mesh", "bench_mesh", "MESHES", "TABLE_KEYS"]
+
+#: The meshes the benchmark makes, in table order.
+MESHES = (
+    "rough_box",
+    "noisy_sphere",
+    "concave_union",
+    "open_box",
+    "torn_sphere",
+    "large_sphere",
+    "cylinder",
+)
+#: Keys of every row, in print order.
+TABLE_KEYS = (
+    "mesh", "size_m", "faces", "repair", "grasps_panda", "grasps_robotiq85", "placements",
+    "load_s", "grasps_s", "placements_s", "total_s", "peak_mb", "error",
+)  # fmt: skip
+_GRIPPERS = ("panda", "robotiq85")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--meshes", nargs="+", metavar="NAME", choices=MESHES, default=list(MESHES),
+        help=f"meshes to make (default: all of {', '.join(MESHES)})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--sizes", nargs="+", type=float, metavar="M", default=[0.03, 0.06, 0.12],
+        help="largest side of each mesh, metres (default: 0.03 0.06 0.12)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--large-faces", type=int, default=100_000, metavar="N",
+        help="faces of large_sphere (default: 100000)",
+    )  # fmt: skip
+    parser.add_argument("--seed", type=int, default=0, help="seed of the mesh noise")
+    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+
+
+def _box_between(lo, hi):
+    import numpy as np
+    import trimesh
+
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    return trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2))
+
+
+def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000):
+    """The ``trimesh.Trimesh`` of benchmark mesh ``name`` (see the module docstring) whose
+    largest side is about ``size`` metres; the noise is drawn with ``seed``."""
+    import manifold3d as m3
+    import numpy as np
+    import trimesh
+
+    rng = np.random.default_rng(seed)
+
+    def from_manifold(solid) -> trimesh.Trimesh:
+        mesh = solid.to_mesh64()
+        return trimesh.Trimesh(
+            np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts), process=True
+        )
+
+    if name == "rough_box":
+        mesh = trimesh.creation.box([size, 0.6 * size, 0.4 * size])
+        for _ in range(3):
+            mesh = mesh.subdivide()
+        mesh.vertices += rng.uniform(-0.005 * size, 0.005 * size, mesh.vertices.shape)
+        return mesh
+    if name == "noisy_sphere":
+        mesh = trimesh.creation.icosphere(subdivisions=4, radius=size / 2)
+        v = np.asarray(mesh.vertices)
+        mesh.vertices = v * (1.0 + 0.01 * rng.standard_normal(len(v)))[:, None]
+        return mesh
+    if name == "concave_union":
+        w, h = 0.3 * size, 0.3 * size
+        bar_x = _box_between([-size / 2, -w / 2, 0.0], [size / 2, w / 2, h])
+        bar_y = _box_between([-w / 2, -size / 2, 0.0], [w / 2, size / 2, h])
+        return trimesh.util.concatenate([bar_x, bar_y])
+    if name == "open_box":
+        box = trimesh.creation.box([size, 0.7 * size, 0.5 * size])
+        keep = box.face_normals[:, 2] < 0.5
+        return trimesh.Trimesh(box.vertices, box.faces[keep], process=False)
+    if name == "torn_sphere":
+        sphere = trimesh.creation.icosphere(subdivisions=4, radius=size / 2)
+        c = sphere.triangles_center
+        keep = ~((c[:, 0] > 0) & (c[:, 2] > 0))
+        mesh = trimesh.Trimesh(sphere.vertices, sphere.faces[keep], process=False)
+        mesh.remove_unreferenced_vertices()
+        return mesh
+    if name == "large_sphere":
+        segments = max(8, int(round(np.sqrt(2.0 * large_faces) / 4.0)) * 4)
+        return from_manifold(m3.Manifold.sphere(size / 2, segments))
+    if name == "cylinder":
+        solid = m3.Manifold.cylinder(size, size / 4, circular_segments=256)
+        return from_manifold(solid.refine(4))
+    raise ValueError(f"unknown benchmark mesh {name!r}")
+
+
+def bench_mesh(path: str | Path, name: str, size: float) -> dict:
+    """Load and plan the mesh file ``path`` in this process; its row (see the module
+    docstring; ``peak_mb`` is this process's peak so far)."""
+    import resource
+    import time
+    import warnings
+
+    from lowlevel.errors import MidLevelError, ReorientError
+    from midlevel.grasps import GraspParams, plan_grasps
+    from midlevel.gripper import get_gripper
+    from midlevel.objects import load_object
+    from midlevel.placements import plan_placements
+
+    row: dict = dict.fromkeys(TABLE_KEYS)
+    row.update(mesh=name, size_m=size)
+    try:
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the repair is reported in the row
+            obj = load_object(path)
+        t1 = time.perf_counter()
+        row.update(faces=len(obj.faces), repair=obj.repair or "-", load_s=round(t1 - t0, 3))
+        grasps = {}
+        for g in _GRIPPERS:
+            grasps[g] = plan_grasps(obj, get_gripper(g), GraspParams())
+            row[f"grasps_{g}"] = len(grasps[g])
+        t2 = time.perf_counter()
+        try:
+            placements = len(plan_placements(obj, grasps["panda"], get_gripper("panda")))
+        except MidLevelError:  # no stable facet (a sphere rolls)
+            placements = 0
+        t3 = time.perf_counter()
+        row.update(
+            placements=placements,
+            grasps_s=round(t2 - t1, 3),
+            placements_s=round(t3 - t2, 3),
+            total_s=round(t3 - t1, 3),
+        )
+    except ReorientError as exc:
+        row["error"] = str(exc)
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
+    row["peak_mb"] = round(
+        peak_kb / (1024.0 * 1024.0) if sys.platform == "darwin" else peak_kb / 1024.0, 1
+    )
+    return row
+
+
+def _child(path: str, name: str, size: float, queue) -> None:
+    queue.put(bench_mesh(path, name, size))
+
+
+def _bench_in_child(path: Path, name: str, size: float) -> dict:
+    """:func:`bench_mesh` in a child process of its own (its peak memory is that mesh's)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(str(path), name, size, queue))
+    proc.start()
+    try:
+        row = queue.get(timeout=3600)
+    finally:
+        proc.join()
+    return row
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _cell(value, width: int, fmt: str = "") -> str:
+    return f"{'-' if value is None else format(value, fmt):>{width}}"
+
+
+def run(args: argparse.Namespace) -> int:
+    from lowlevel.errors import InputError
+
+    if any(not (0 < s < 2.0) for s in args.sizes):
+        raise InputError(f"--sizes must lie between 0 and 2 m, got {args.sizes}")
+    if args.large_faces < 100:
+        raise InputError(f"--large-faces must be at least 100, got {args.large_faces}")
+    # the planners' modules are imported before forking, so children start warm
+    import midlevel.grasps  # noqa: F401
+    import midlevel.placements  # noqa: F401
+
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="bench-generality-") as tmp:
+        for name in args.meshes:
+            for size in args.sizes:
+                path = Path(tmp) / f"{name}_{round(size * 1000)}mm.stl"
+                make_mesh(name, size, args.seed, args.large_faces).export(path)
+                _progress(f"[generality] {name} at {size * 100:g} cm ...")
+                row = _bench_in_child(path, name, size)
+                rows.append(row)
+                _progress(
+                    f"[generality] {name} at {size * 100:g} cm: "
+                    + (row["error"] or f"{row['total_s']:.2f} s, {row['peak_mb']:.0f} MB")
+                )
+    head = (
+        f"{'mesh':<14} {'cm':>4} {'faces':>7} {'repair':>7} {'panda':>6} {'2f85':>6} "
+        f"{'places':>6} {'load_s':>7} {'grasp_s':>7} {'place_s':>7} {'total_s':>7} {'peak_MB':>7}"
+    )
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(
+            f"{r['mesh']:<14} {r['size_m'] * 100:>4g} {_cell(r['faces'], 7)} "
+            f"{_cell(r['repair'], 7)} {_cell(r['grasps_panda'], 6)} "
+            f"{_cell(r['grasps_robotiq85'], 6)} {_cell(r['placements'], 6)} "
+            f"{_cell(r['load_s'], 7, '.3f')} {_cell(r['grasps_s'], 7, '.3f')} "
+            f"{_cell(r['placements_s'], 7, '.3f')} {_cell(r['total_s'], 7, '.3f')} "
+            f"{_cell(r['peak_mb'], 7, '.0f')}" + (f"  error: {r['error']}" if r["error"] else "")
+        )
+    write_rows(args.json, rows)
+    return 0 if all(r["error"] is None for r in rows) else 1

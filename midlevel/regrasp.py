@@ -340,8 +340,10 @@ class RegraspSolver:
     ) -> NodeGrasps:
         """The grasps usable at ``T_world_object`` ``(4, 4)`` with their key configurations.
 
-        ``candidates`` restricts the grasps tested (e.g. the placement's table-accessible
-        ones); ``scene`` defaults to the solver's static world. Without ``release`` (a held
+        The grasps tested are the diverse sample (:attr:`candidate_ids`) at regrasp spots and
+        every usable grasp at the start and the goal (``role``); ``candidates`` restricts them
+        (e.g. the placement's table-accessible ones); ``scene`` defaults to the solver's static
+        world. Without ``release`` (a held
         goal: the hand never lets go there) the pre-grasp primitive is not needed: it is not
         checked, and ``q_pregrasp`` repeats ``q_grasp``. ``use`` ``(3,)`` (metres, world
         frame; only without ``release``) is a use motion at a held goal: the held object moves
@@ -356,9 +358,10 @@ class RegraspSolver:
         backward = backward / np.linalg.norm(backward)
         removed: dict[str, int] = {}
 
-        # 1. the hand against the table and the obstacles
+        # 1. the hand against the table and the obstacles; at the start and the goal every
+        # usable grasp is tested (a grasp that only they admit must not be lost to the sample)
         grasps = self.grasps
-        ids0 = self.candidate_ids
+        ids0 = self.usable_ids if role in ("start", "goal") else self.candidate_ids
         if candidates is not None:
             ids0 = np.intersect1d(ids0, np.asarray(candidates, dtype=np.int64))
         sub = grasps.subset(ids0)

@@ -56,7 +56,7 @@ import numpy as np
 
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import LowLevelError
-from lowlevel.ik import solve_ik_path
+from lowlevel.ik import solve_ik, solve_ik_path
 from lowlevel.motion import (
     WORKSPACE_STEP,
     JointPath,
@@ -311,19 +311,21 @@ class _Checkers:
 
 
 def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarray | None:
-    """``(m, n_arm)`` joint path of the straight TCP line ``T_a -> T_b`` from ``q_a`` to ``q_b``
-    (``m`` is ``n`` or ``n + 1``), or ``None`` when IK tracking jumps.
+    """``(m, n_arm)`` joint path of the straight TCP line ``T_a -> T_b`` from ``q_a`` to ``q_b``,
+    or ``None`` when IK tracking jumps.
 
     Tracked from ``q_a`` first, then from ``q_b`` backwards (the mid-level tracks the primitives
-    from the grasp or place pose outwards). A redundant arm may drift in its null space along
-    the line and reach the far key pose's TCP at a configuration a little away from the key
-    configuration: when no joint differs by more than ``max_step`` (rad) the key configuration
-    is appended as one more waypoint (a null-space step with the TCP in place), as long as a
-    tracked end within 0.05 rad is not available.
+    from the grasp or place pose outwards, in fewer, longer steps). A redundant arm may drift
+    in its null space along the line and reach the far key pose's TCP at a configuration a
+    little away from the key configuration: the path then ends with a self-motion, the TCP
+    held at the far key pose while the joints move to the key configuration in steps of at
+    most ``max_step`` (rad) (:func:`_self_motion`), as long as a tracked end within 0.05 rad
+    is not available.
     """
     best = None
     for forward in (True, False):
         q0, q1 = (q_a, q_b) if forward else (q_b, q_a)
+        T1 = T_b if forward else T_a
         Q, ok = solve_ik_path(robot, *((T_a, T_b) if forward else (T_b, T_a)), n, q0, max_step)
         if not ok:
             continue
@@ -333,10 +335,34 @@ def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarra
         if gap <= 0.05:
             Q[-1] = q1
             return Q if forward else Q[::-1].copy()
-        if gap <= max_step and best is None:
-            Q = np.vstack([Q, q1[None]])
-            best = Q if forward else Q[::-1].copy()
+        if best is None:
+            bridge = _self_motion(robot, Q[-1], q1, T1, max_step)
+            if bridge is not None:
+                Q = np.vstack([Q, bridge])
+                best = Q if forward else Q[::-1].copy()
     return best
+
+
+def _self_motion(robot, q_from, q_to, T_world_tcp, max_step: float) -> np.ndarray | None:
+    """``(k, n_arm)`` configurations from (not including) ``q_from`` to (including) ``q_to``,
+    both at the TCP pose ``T_world_tcp`` ``(4, 4)``, that keep the TCP there: the joint line
+    between them in steps of at most 0.05 rad, each step projected back onto the pose by IK
+    seeded at it; ``None`` when a projection fails or the projected path jumps by more than
+    ``max_step`` (rad) (the two configurations are on different branches)."""
+    gap = float(np.max(np.abs(q_to - q_from)))
+    if gap <= max_step and gap <= 0.05:
+        return np.asarray(q_to, dtype=np.float64)[None].copy()
+    k = int(np.ceil(gap / 0.05))
+    u = np.linspace(0.0, 1.0, k + 1)[1:-1, None]
+    seeds = q_from + u * (q_to - q_from)
+    res = solve_ik(robot, np.repeat(np.asarray(T_world_tcp)[None], len(seeds), axis=0), seeds)
+    if not np.all(res.success):
+        return None
+    Q = np.vstack([res.q, np.asarray(q_to, dtype=np.float64)[None]])
+    steps = np.max(np.abs(np.diff(np.vstack([q_from[None], Q]), axis=0)), axis=1)
+    if np.any(steps > max_step):
+        return None
+    return Q
 
 
 def _cartesian(

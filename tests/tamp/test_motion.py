@@ -479,3 +479,36 @@ def test_closing_and_opening_keep_the_arm_still(flip):
         if kind == "release":
             j = int(np.flatnonzero(key == k - 1)[0])  # the place key pose
             assert dw[j] > 0 and dq[j] == 0.0 and w[j + 1] > w[j]
+
+
+def test_a_straight_move_whose_null_space_drifts_still_ends_at_its_key_configuration(robot):
+    """The Panda moves its TCP 5 cm straight down. IK tracked along the line from the top
+    configuration reaches the bottom pose at the configuration it drifts to, while the bottom
+    key configuration is another one of the same pose, 0.3-0.6 rad away in the arm's null
+    space (the mid-level, which tracks from the bottom outwards in fewer steps, may land
+    there). The move must still end at the key configuration: a self-motion with the TCP held
+    at the pose, in small steps; no "configuration jump"."""
+    from tamp.motion import _track_line
+
+    T_a = make_transform(robot.fk(robot.q_home)[:3, :3], [0.5, 0.1, 0.3])
+    q_a = solve_ik(robot, T_a, robot.q_home).q[0]
+    T_b = T_a.copy()
+    T_b[2, 3] -= 0.05
+    q_b0 = solve_ik(robot, T_b, q_a).q[0]
+    seed = q_b0.copy()
+    seed[0] += 0.4
+    seed[2] -= 0.4
+    q_b = solve_ik(robot, T_b, seed).q[0]
+    np.testing.assert_allclose(robot.fk(q_b), T_b, atol=1e-4)
+    assert 0.3 < np.max(np.abs(q_b - q_b0)) < 0.8
+    Q = _track_line(robot, q_a, q_b, T_a, T_b, 11, 0.25)
+    assert Q is not None
+    np.testing.assert_array_equal(Q[0], q_a)
+    np.testing.assert_array_equal(Q[-1], q_b)
+    assert np.max(np.abs(np.diff(Q, axis=0))) <= 0.25
+    T = robot.fk_batch(Q)
+    p = T[:, :3, 3]
+    # on the segment: x, y fixed, z between the two ends (independent of the planner's line)
+    np.testing.assert_allclose(p[:, :2], np.repeat(T_a[None, :2, 3], len(Q), axis=0), atol=2e-4)
+    assert np.all((p[:, 2] <= T_a[2, 3] + 2e-4) & (p[:, 2] >= T_b[2, 3] - 2e-4))
+    assert np.all(rotation_angle(T[:, :3, :3], T_a[:3, :3]) < 1e-3)

@@ -240,3 +240,30 @@ def test_held_goal_in_mid_air_ends_holding_the_object(setup):
     # stability; the scene check does): it ends with release and home
     placed = solver.reorient(T_start, T_goal)
     assert [k.kind for k in placed.keyposes][-2:] == ["release", "home"]
+
+
+def test_the_grasp_sample_never_hides_a_grasp_of_the_start_or_the_goal(setup):
+    """A solver that samples only 8 of puzzle_l's grasps for its regrasp graph: the start and
+    the goal still test every grasp (a start whose few accessible grasps are all outside the
+    sample is not infeasible), and an infeasible verdict counts every grasp against a check,
+    none against the sample's cap."""
+    from midlevel.regrasp import RegraspParams
+
+    obj, robot, grasps, placements, scene, _ = setup
+    small = RegraspSolver(
+        obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS,
+        RegraspParams(max_grasps=8),
+    )  # fmt: skip
+    assert len(small.candidate_ids) == 8 < len(small.usable_ids) == len(grasps)
+    T_start = pose(setup, 0, (0.5, 0.0), 0.3)
+    start = small.evaluate_pose("start", "start", T_start)
+    outside = np.setdiff1d(start.grasp_ids, small.candidate_ids)
+    assert len(outside) > 0
+    # the start and the goal share grasps that the sample lacks: no regrasp needed
+    T_goal = pose(setup, 0, (0.45, 0.15), -0.4)
+    plan = small.reorient(T_start, T_goal)
+    assert isinstance(plan, RegraspPlan) and plan.regrasps == 0
+    check_plan(setup, plan, T_start, T_goal)
+    far = small.reorient(T_start, pose(setup, 0, (1.6, 0.0), 0.0))
+    assert isinstance(far, Infeasible) and far.stage == "goal"
+    assert sum(far.removed.values()) == len(grasps)

@@ -69,7 +69,7 @@ SCHEMA_VERSION = 1
 #:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
 #:   calls.
 ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
-    {"grasps": 1, "placements": 1, "regrasp-nodes": 4}
+    {"grasps": 1, "placements": 2, "regrasp-nodes": 4}
 )
 #: Cache kinds (the first argument of :func:`make_key`) -> entry of :data:`ALGORITHM_VERSIONS`.
 _KIND_ALGORITHM: Mapping[str, str] = MappingProxyType(
@@ -564,6 +564,8 @@ def _placements_to_arrays(placements) -> dict[str, np.ndarray]:
         "T_world_object": np.stack([p.T_world_object for p in placements]).reshape(-1, 4, 4),
         "margin": np.array([p.margin for p in placements], dtype=np.float64),
         "drop_probability": np.array([p.drop_probability for p in placements], dtype=np.float64),
+        "relative_margin": np.array([p.relative_margin for p in placements], dtype=np.float64),
+        "fragility": np.array([p.fragility for p in placements], dtype=np.float64),
         "facet_normal": np.array(normals, dtype=np.float64).reshape(-1, 3),
         "grasp_ids": np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64),
         "offsets": np.cumsum([0] + [len(i) for i in ids]).astype(np.int64),
@@ -584,6 +586,8 @@ def _placements_from_arrays(a: Mapping[str, np.ndarray]):
                 grasp_ids=tuple(a["grasp_ids"][offsets[i] : offsets[i + 1]].tolist()),
                 drop_probability=float(a["drop_probability"][i]),
                 facet_normal=None if np.any(np.isnan(n)) else n,
+                relative_margin=float(a["relative_margin"][i]),
+                fragility=float(a["fragility"][i]),
             )
         )
     return out

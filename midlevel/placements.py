@@ -2,9 +2,10 @@
 
 The planner works in two steps:
 
-1. :func:`stable_placements` merges the convex hull's coplanar triangles into facets and keeps
-   each facet on which the object can stand (its centre of mass projects inside the facet with
-   some margin);
+1. :func:`stable_placements` merges the convex hull's nearly coplanar triangles into facets
+   and keeps each facet on which the object can stand: its centre of mass projects inside the
+   support polygon (the hull vertices within a small tolerance of the facet's plane) with a
+   margin that scales with the object (:class:`PlacementParams`);
 2. :func:`associate_grasps` poses every grasp of a :class:`~midlevel.grasps.GraspSet` in every
    placement and keeps those whose hand touches neither the table nor the obstacles of a
    :class:`~lowlevel.collision.CollisionScene`, in batched numpy with an fcl narrow phase only
@@ -33,11 +34,30 @@ __all__ = [
     "plan_placements",
     "placement_at",
     "resting_margin",
+    "object_radius",
+    "polygon_inradius",
+    "MIN_MARGIN_FRACTION",
+    "ROBUST_MARGIN_FRACTION",
+    "SUPPORT_TOL_FRACTION",
+    "MAX_SUPPORT_TOL",
     "TABLE",
 ]
 
 #: The reason name under which the table plane ``z = 0`` is reported.
 TABLE = "table"
+
+#: Default :attr:`PlacementParams.min_margin` as a fraction of the object's radius
+#: (:func:`object_radius`): 40 um for a 40 mm radius. A placement is statically stable when
+#: its centre of mass projects inside the support polygon; this floor only absorbs rounding.
+MIN_MARGIN_FRACTION = 1e-3
+#: Default :attr:`PlacementParams.robust_margin` as a fraction of the object's radius: a margin
+#: of 5 % of the radius (1.7 mm for a 40 mm cube) or more makes a placement robust.
+ROBUST_MARGIN_FRACTION = 0.05
+#: Default :attr:`PlacementParams.support_tol` as a fraction of the object's radius ...
+SUPPORT_TOL_FRACTION = 1e-2
+#: ... at most this many metres, below the validator's 0.5 mm contact tolerance, so that
+#: every vertex the planner counts as a contact is one for the release check too.
+MAX_SUPPORT_TOL = 4e-4
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +74,12 @@ class Placement:
         drop_probability: probability that the object, dropped from a random orientation,
             comes to rest in this placement (quasi-static estimate), in ``[0, 1]``.
         facet_normal: ``(3,)`` float, outward normal of the support facet in the object frame.
+        relative_margin: ``margin`` divided by the support polygon's inradius (the largest
+            margin any point of the polygon has), in ``(0, 1]``: 1 when the centre of mass
+            projects on the polygon's most central point, near 0 close to an edge.
+        fragility: ``max(0, 1 - margin / robust_margin)`` in ``[0, 1)``: 0 for a robust
+            placement (``margin >= PlacementParams.robust_margin``), towards 1 as the margin
+            shrinks; the regrasp graph avoids fragile intermediate placements.
     """
 
     T_world_object: np.ndarray
@@ -61,6 +87,8 @@ class Placement:
     grasp_ids: tuple[int, ...]
     drop_probability: float = 0.0
     facet_normal: np.ndarray | None = None
+    relative_margin: float = 1.0
+    fragility: float = 0.0
 
     def __post_init__(self) -> None:
         T = np.array(self.T_world_object, dtype=np.float64)
@@ -76,6 +104,8 @@ class Placement:
         return {
             "pose": self.T_world_object.tolist(),
             "margin": float(self.margin),
+            "relative_margin": float(self.relative_margin),
+            "fragility": float(self.fragility),
             "drop_probability": float(self.drop_probability),
             "grasps": list(self.grasp_ids),
         }
@@ -86,12 +116,26 @@ class Placement:
 class PlacementParams:
     """Parameters of the placement planner (every field enters the cache key).
 
+    Lengths left at ``None`` scale with the object: they are fractions of its radius ``R``
+    (:func:`object_radius`, the largest distance from the centre of mass to a hull vertex),
+    so the same shape at any size gets the same placements.
+
     Attributes:
         min_margin: metres; a facet is a stable support when the centre of mass projects
-            inside it at least this far from its nearest edge (default 2 mm).
+            inside its support polygon at least this far from the nearest edge. ``None``
+            (default): ``MIN_MARGIN_FRACTION * R`` (1e-3 R, 40 um at R = 40 mm), i.e. every
+            statically stable placement is returned, with its margin.
+        robust_margin: metres; a placement with at least this margin is robust
+            (:attr:`Placement.fragility` 0). ``None`` (default): ``ROBUST_MARGIN_FRACTION * R``
+            (0.05 R, 1.7 mm for a 40 mm cube).
         coplanar_tol: radians; convex-hull triangles whose outward normals lie within this
             angle of a facet's seed triangle (the largest unassigned one) join that facet
-            (default 0.01 rad, about 0.6 degrees, which absorbs mesh noise).
+            (default 0.02 rad, about 1.1 degrees: scanned faces split by 0.6-1.2 degrees are
+            one face).
+        support_tol: metres; the support polygon of a facet is the convex hull of every hull
+            vertex within this distance of the facet's plane, so the nearly coplanar facets of
+            a finely tessellated curved surface support together. ``None`` (default):
+            ``min(SUPPORT_TOL_FRACTION * R, MAX_SUPPORT_TOL)`` (0.01 R, at most 0.4 mm).
         table: reject grasps whose hand reaches below the table plane ``z = 0``.
         open_width_check: also test the hand fully open (``gripper.max_width``): a grasp is
             kept only when the hand is collision-free at its jaw width *and* fully open, the
@@ -100,15 +144,23 @@ class PlacementParams:
             (so fingertips exactly on the table surface are accepted).
     """
 
-    min_margin: float = 0.002
-    coplanar_tol: float = 0.01
+    min_margin: float | None = None
+    robust_margin: float | None = None
+    coplanar_tol: float = 0.02
+    support_tol: float | None = None
     table: bool = True
     open_width_check: bool = True
     table_tolerance: float = 1e-6
 
     def __post_init__(self) -> None:
-        if not (self.min_margin >= 0.0 and np.isfinite(self.min_margin)):
-            raise InputError(f"PlacementParams.min_margin must be >= 0 m, got {self.min_margin}")
+        for name in ("min_margin", "robust_margin", "support_tol"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value >= 0.0):
+                raise InputError(f"PlacementParams.{name} must be >= 0 m or None, got {value}")
+        if self.robust_margin is not None and self.robust_margin <= 0.0:
+            raise InputError(
+                f"PlacementParams.robust_margin must be > 0 m, got {self.robust_margin}"
+            )
         if not (0.0 <= self.coplanar_tol < np.pi / 2):
             raise InputError(
                 f"PlacementParams.coplanar_tol must be in [0, pi/2) rad, got {self.coplanar_tol}"
@@ -117,6 +169,35 @@ class PlacementParams:
             raise InputError(
                 f"PlacementParams.table_tolerance must be >= 0 m, got {self.table_tolerance}"
             )
+
+    def min_margin_for(self, radius: float) -> float:
+        """The minimum margin (m) for an object of radius ``radius`` (m, :func:`object_radius`)."""
+        if self.min_margin is not None:
+            return float(self.min_margin)
+        return MIN_MARGIN_FRACTION * float(radius)
+
+    def robust_margin_for(self, radius: float) -> float:
+        """The robust margin (m) for an object of radius ``radius`` (m)."""
+        if self.robust_margin is not None:
+            return float(self.robust_margin)
+        return ROBUST_MARGIN_FRACTION * float(radius)
+
+    def support_tol_for(self, radius: float) -> float:
+        """The support-plane tolerance (m) for an object of radius ``radius`` (m)."""
+        if self.support_tol is not None:
+            return float(self.support_tol)
+        return min(SUPPORT_TOL_FRACTION * float(radius), MAX_SUPPORT_TOL)
+
+
+def object_radius(vertices: np.ndarray, center_of_mass: Sequence[float]) -> float:
+    """The object's size for the scaled defaults of :class:`PlacementParams`: the largest
+    distance (m) from ``center_of_mass`` (3,) to one of ``vertices`` (n, 3), both in the
+    object frame (independent of the frame's orientation)."""
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    c = np.asarray(center_of_mass, dtype=np.float64).reshape(3)
+    if len(v) == 0:
+        raise InputError("object_radius needs at least one vertex")
+    return float(np.sqrt(np.max(np.sum((v - c) ** 2, axis=1))))
 
 
 # --- stable placements -----------------------------------------------------------------------
@@ -152,6 +233,27 @@ def _polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
     ok = lengths > 1e-15
     inward = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
     return float(np.min(np.sum((point - polygon[ok]) * inward, axis=1)))
+
+
+def polygon_inradius(polygon: np.ndarray) -> float:
+    """The inradius (m) of the convex CCW polygon ``(k, 2)``: the largest distance any point
+    inside it has to its boundary (the radius of its largest inscribed circle), by a linear
+    programme over the centre and the radius; 0 for fewer than three vertices."""
+    from scipy.optimize import linprog
+
+    if len(polygon) < 3:
+        return 0.0
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    lengths = np.linalg.norm(edges, axis=1)
+    ok = lengths > 1e-15
+    inward = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
+    # inward_i . (x - p_i) >= r  <=>  -inward_i . x + r <= -inward_i . p_i
+    A = np.hstack([-inward, np.ones((len(inward), 1))])
+    b = -np.sum(inward * polygon[ok], axis=1)
+    res = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=b, bounds=[(None, None)] * 2 + [(0, None)])
+    if res.status != 0:
+        return 0.0
+    return float(res.x[2])
 
 
 def _solid_angle(polygon_3d: np.ndarray, apex: np.ndarray) -> float:
@@ -201,20 +303,27 @@ def _object_mesh(obj):
 
 
 def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
-    """The stable resting poses of ``obj`` on a horizontal table (paper IV-B).
+    """The statically stable resting poses of ``obj`` on a horizontal table (paper IV-B).
 
     The convex hull's triangles are merged into facets: triangles are taken largest first and
     each unassigned one seeds a facet that collects every unassigned triangle whose normal is
     within ``params.coplanar_tol`` of the seed's (on a convex hull, equal normals mean the same
     face, so no adjacency test is needed). A facet's plane has the area-weighted mean normal
     ``n`` and touches the hull (offset ``max n·v`` over the hull vertices), so in the placement
-    no vertex is below ``z = 0``. Its support polygon is the 2-D convex hull of its triangles'
-    vertices projected on that plane. The facet is stable when the centre of mass projects
-    inside the polygon with ``margin >= params.min_margin``.
+    no vertex is below ``z = 0``. Its support polygon is the 2-D convex hull, projected on that
+    plane, of every hull vertex within the support tolerance of it
+    (:meth:`PlacementParams.support_tol_for`): what stands on the table when the facet is put
+    down, including the neighbouring facets of a finely tessellated curved surface. The facet
+    is stable when the centre of mass projects inside the polygon with
+    ``margin >= min_margin`` (:meth:`PlacementParams.min_margin_for`, by default a thousandth
+    of the object's radius, so every statically stable placement is returned); each placement
+    states its margin in metres, relative to the polygon's inradius, and its fragility
+    (relative to :meth:`PlacementParams.robust_margin_for`).
 
-    ``drop_probability`` is a quasi-static estimate: the solid angle the facet polygon subtends
-    at the centre of mass (the share of drop directions whose ray from the centre of mass
-    exits through that facet), normalised over the stable facets so that they sum to 1.
+    ``drop_probability`` is a quasi-static estimate: the solid angle the facet's own polygon
+    (its triangles' vertices) subtends at the centre of mass (the share of drop directions
+    whose ray from the centre of mass exits through that facet), normalised over the stable
+    facets so that they sum to 1.
 
     Each placement has the support facet on ``z = 0``, the centre of mass straight above the
     world origin and the yaw fixed so that the object's x axis, projected on the table, points
@@ -250,6 +359,10 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     com = np.asarray(obj.center_of_mass, dtype=np.float64).reshape(3)
     if not np.all(np.isfinite(com)):
         raise InputError(f"object {getattr(obj, 'name', '?')!r}: its centre of mass is not finite")
+    radius = object_radius(vertices, com)
+    min_margin = params.min_margin_for(radius)
+    robust_margin = params.robust_margin_for(radius)
+    support_tol = params.support_tol_for(radius) + 1e-9 * radius  # rounding of n·v
 
     labels = np.full(len(faces), -1, dtype=np.int64)
     cos_tol = np.cos(params.coplanar_tol)
@@ -269,19 +382,26 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         if norm < 1e-15:
             continue
         n /= norm
-        offset = float(np.max(vertices @ n))
+        heights = vertices @ n
+        offset = float(np.max(heights))
         u, v = _plane_basis(n)
-        pts = vertices[np.unique(faces[members])]
+        com_2d = np.array([com @ u, com @ v])
+        pts = vertices[heights >= offset - support_tol]
         polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))
-        margin = _polygon_margin(polygon, np.array([com @ u, com @ v]))
-        if margin < params.min_margin:
+        margin = _polygon_margin(polygon, com_2d)
+        if not margin >= min_margin:
             continue
-        polygon_3d = polygon[:, :1] * u + polygon[:, 1:] * v + offset * n
-        candidates.append((n, offset, margin, _solid_angle(polygon_3d, com)))
+        own = vertices[np.unique(faces[members])]
+        facet = _convex_polygon_2d(np.stack([own @ u, own @ v], axis=1))
+        facet_3d = facet[:, :1] * u + facet[:, 1:] * v + offset * n
+        inradius = polygon_inradius(polygon)
+        relative = min(margin / inradius, 1.0) if inradius > 0 else 1.0
+        fragility = max(0.0, 1.0 - margin / robust_margin)
+        candidates.append((n, offset, margin, _solid_angle(facet_3d, com), relative, fragility))
     if not candidates:
         raise MidLevelError(
             f"object {getattr(obj, 'name', '?')!r}: no stable placement (no convex-hull facet "
-            f"holds the centre of mass with margin >= {params.min_margin:g} m)"
+            f"holds the centre of mass with margin >= {min_margin:g} m)"
         )
     total = sum(c[3] for c in candidates)
     placements = [
@@ -291,8 +411,10 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
             grasp_ids=(),
             drop_probability=omega / total if total > 0 else 1.0 / len(candidates),
             facet_normal=n,
+            relative_margin=relative,
+            fragility=fragility,
         )
-        for n, offset, margin, omega in candidates
+        for n, offset, margin, omega, relative, fragility in candidates
     ]
     placements.sort(
         key=lambda p: (

@@ -695,7 +695,10 @@ class RegraspSolver:
                 _blockers([start], present),
             )
         t0 = time.perf_counter()
-        graph = RegraspGraph([start, goal, *[n for n in regrasp if len(n)]])
+        graph = RegraspGraph(
+            [start, goal, *[n for n in regrasp if len(n)]],
+            [p.fragility for p in self.placements],
+        )
         path = graph.search(self.robot.q_home)
         if path is None:
             timings["search"] = time.perf_counter() - t0

@@ -9,22 +9,35 @@ one edge per shared grasp.
 Cost (documented contract)
 --------------------------
 An edge of the first layer is one *transfer*: pick the object up at ``u`` and put it down
-at ``v`` without letting go. Its weight is::
+at ``v`` without letting go. Its cost is the triple, compared lexicographically::
 
-    w(u, v) = REGRASP_COST + min_g || q_retract(u, g) - q_retract(v, g) ||_2
+    c(u, v) = (1, (f(u) + f(v)) / 2, min_g || q_retract(u, g) - q_retract(v, g) ||_2)
 
 over the grasps ``g`` shared by ``u`` and ``v`` (joint-space distance in radians between the
 two retraction configurations, the motion the low level will plan while holding the
-object). ``REGRASP_COST`` (100 rad) exceeds any sum of joint distances a plan can have, so
-Dijkstra returns a path with the fewest transfers (regrasps = transfers - 1) and, among
-those, the smallest transfer motion. The grasps along the chosen path are then selected
-exactly, by dynamic programming over the second layer, to minimise the whole arm motion:
-home -> first pre-grasp, every transfer, every switch between the release pre-grasp and the
-next pre-grasp at an intermediate placement, and the last pre-grasp -> home.
+object). ``f`` is a node's fragility: the :attr:`~midlevel.placements.Placement.fragility`
+of a regrasp node's placement (0 when its margin is at least the robust margin, towards 1 as
+the margin shrinks), 0 at the start and the goal, which the plan cannot avoid. Along a path
+the costs add up to ``(transfers, sum of f over the intermediate placements, motion)``, and
+Dijkstra minimises that triple in order:
+
+1. the fewest transfers (regrasps = transfers - 1) first;
+2. among those, the least fragility: a fragile placement is used at an intermediate spot
+   only when no path with as few regrasps avoids it (then the least fragile one), never
+   when a robust one gives a path with the same number of regrasps, whatever the motion;
+3. then the smallest transfer motion.
+
+The grasps along the chosen path are then selected exactly, by dynamic programming over the
+second layer, to minimise the whole arm motion: home -> first pre-grasp, every transfer,
+every switch between the release pre-grasp and the next pre-grasp at an intermediate
+placement, and the last pre-grasp -> home. ``GraphPath.cost`` reports
+``REGRASP_COST * transfers + motion`` (``REGRASP_COST``, 100 rad, is the scalar ``weight``
+of a first-layer edge besides its motion) and ``GraphPath.fragility`` the second term.
 """
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -116,12 +129,15 @@ class GraphPath:
         grasp_ids: the grasp used for each transfer ``nodes[i] -> nodes[i+1]``.
         cost: total cost (``REGRASP_COST`` per transfer plus joint motion, radians).
         motion: total joint-space motion of the key configurations, radians.
+        fragility: sum of the fragilities of the intermediate placements (0 when all are
+            robust), see the cost contract.
     """
 
     nodes: tuple[str, ...]
     grasp_ids: tuple[int, ...]
     cost: float
     motion: float
+    fragility: float = 0.0
 
     @property
     def regrasps(self) -> int:
@@ -138,27 +154,53 @@ def _shared(a: NodeGrasps, b: NodeGrasps) -> tuple[np.ndarray, np.ndarray, np.nd
 class RegraspGraph:
     """The two layers over a list of :class:`NodeGrasps` (exactly one ``start`` and one ``goal``).
 
+    Args:
+        nodes: the first-layer nodes.
+        fragility: per stable placement (indexed by :attr:`NodeGrasps.placement_index`), its
+            :attr:`~midlevel.placements.Placement.fragility` in ``[0, 1]``; ``None``: every
+            placement is robust. Start and goal nodes have fragility 0.
+
     Attributes:
-        first: ``networkx.Graph`` of object poses; edge attributes ``weight``, ``shared``
-            (number of shared grasps) and ``best_grasp``.
+        first: ``networkx.Graph`` of object poses; node attribute ``fragility``; edge
+            attributes ``weight`` (``REGRASP_COST`` + motion), ``motion``, ``fragility``
+            (the mean of the two nodes'), ``shared`` (number of shared grasps) and
+            ``best_grasp``.
         second: ``networkx.Graph`` whose nodes are ``(pose name, grasp id)``; one edge per
             shared grasp between two poses, with attribute ``weight`` (transfer motion);
             built on first access.
     """
 
-    def __init__(self, nodes: Sequence[NodeGrasps]) -> None:
+    def __init__(
+        self, nodes: Sequence[NodeGrasps], fragility: Sequence[float] | None = None
+    ) -> None:
         self.nodes: dict[str, NodeGrasps] = {n.name: n for n in nodes}
         roles = [n.role for n in nodes]
         if roles.count("start") != 1 or roles.count("goal") != 1:
             raise ValueError("a regrasp graph needs exactly one start and one goal node")
         self.start = next(n.name for n in nodes if n.role == "start")
         self.goal = next(n.name for n in nodes if n.role == "goal")
+        frag = None if fragility is None else np.asarray(fragility, dtype=np.float64).reshape(-1)
+        if frag is not None and not np.all((frag >= 0.0) & (frag <= 1.0)):
+            raise ValueError("placement fragilities must lie in [0, 1]")
+        self.fragility: dict[str, float] = {}
+        for n in nodes:
+            f = 0.0
+            if n.role == "regrasp" and frag is not None and n.placement_index >= 0:
+                if n.placement_index >= len(frag):
+                    raise ValueError(
+                        f"node {n.name}: placement {n.placement_index} has no fragility "
+                        f"({len(frag)} given)"
+                    )
+                f = float(frag[n.placement_index])
+            self.fragility[n.name] = f
         self.first = nx.Graph()
         self.second = nx.Graph()
         names = list(self.nodes)
         for name in names:
             node = self.nodes[name]
-            self.first.add_node(name, role=node.role, grasps=len(node))
+            self.first.add_node(
+                name, role=node.role, grasps=len(node), fragility=self.fragility[name]
+            )
             self.second.add_nodes_from(((name, int(g)) for g in node.grasp_ids), pose=name)
         for i, u in enumerate(names):
             for v in names[i + 1 :]:
@@ -175,6 +217,8 @@ class RegraspGraph:
             u,
             v,
             weight=REGRASP_COST + float(d[best]),
+            motion=float(d[best]),
+            fragility=0.5 * (self.fragility[u] + self.fragility[v]),
             shared=len(common),
             best_grasp=int(common[best]),
         )
@@ -184,7 +228,8 @@ class RegraspGraph:
 
     # --- search -------------------------------------------------------------------------------
     def search(self, q_home: np.ndarray) -> GraphPath | None:
-        """Dijkstra on the first layer, then the exact grasp choice along the path.
+        """Dijkstra on the first layer (lexicographic costs, see the cost contract), then the
+        exact grasp choice along the path.
 
         Args:
             q_home: ``(n,)`` float, the robot's home configuration (both ends of the plan).
@@ -192,11 +237,43 @@ class RegraspGraph:
         Returns:
             The path, or ``None`` when the start and goal are not connected.
         """
-        try:
-            nodes = nx.dijkstra_path(self.first, self.start, self.goal, weight="weight")
-        except nx.NetworkXNoPath:
+        nodes = self._first_layer_path()
+        if nodes is None:
             return None
-        return self._choose_grasps(tuple(nodes), np.asarray(q_home, dtype=np.float64))
+        path = self._choose_grasps(nodes, np.asarray(q_home, dtype=np.float64))
+        fragility = float(sum(self.fragility[n] for n in nodes[1:-1]))
+        return GraphPath(path.nodes, path.grasp_ids, path.cost, path.motion, fragility)
+
+    def _first_layer_path(self) -> tuple[str, ...] | None:
+        """Dijkstra from start to goal minimising ``(transfers, fragility, motion)`` in
+        lexicographic order (the sums of non-negative triples are ordered the same way, so
+        the textbook algorithm applies); ties go to the node inserted first."""
+        order = {name: i for i, name in enumerate(self.first.nodes)}
+        best: dict[str, tuple[int, float, float]] = {self.start: (0, 0.0, 0.0)}
+        parent: dict[str, str] = {}
+        heap = [(0, 0.0, 0.0, order[self.start], self.start)]
+        done: set[str] = set()
+        while heap:
+            t, f, m, _, u = heapq.heappop(heap)
+            if u in done:
+                continue
+            done.add(u)
+            if u == self.goal:
+                break
+            for v, e in self.first[u].items():
+                if v in done:
+                    continue
+                cand = (t + 1, f + e["fragility"], m + e["motion"])
+                if v not in best or cand < best[v]:
+                    best[v] = cand
+                    parent[v] = u
+                    heapq.heappush(heap, (*cand, order[v], v))
+        if self.goal not in done:
+            return None
+        path = [self.goal]
+        while path[-1] != self.start:
+            path.append(parent[path[-1]])
+        return tuple(reversed(path))
 
     def _choose_grasps(self, nodes: tuple[str, ...], q_home: np.ndarray) -> GraphPath:
         """Viterbi over the transfers of ``nodes``: one shared grasp per transfer."""
@@ -241,6 +318,9 @@ class RegraspGraph:
         return GraphPath(nodes, grasp_ids, cost=REGRASP_COST * transfers + motion, motion=motion)
 
 
-def build_regrasp_graph(nodes: Sequence[NodeGrasps]) -> RegraspGraph:
-    """Build both layers of the regrasp graph over ``nodes``."""
-    return RegraspGraph(nodes)
+def build_regrasp_graph(
+    nodes: Sequence[NodeGrasps], fragility: Sequence[float] | None = None
+) -> RegraspGraph:
+    """Build both layers of the regrasp graph over ``nodes`` (``fragility`` per placement,
+    see :class:`RegraspGraph`)."""
+    return RegraspGraph(nodes, fragility)

@@ -7,8 +7,10 @@ granted:
 
 * an object whose start pose is not statically stable on the table: its centre of mass must
   project inside the support polygon (its vertices within 1 mm of the table) with at least
-  :attr:`~midlevel.placements.PlacementParams.min_margin` to spare, so an object balanced on
-  an edge or a corner is refused;
+  the placement planner's minimum margin to spare (:meth:`~tamp.world.World.min_margin`: the
+  scene's ``[planner] min_margin``, by default a thousandth of the object's radius, see
+  :class:`~midlevel.placements.PlacementParams`), so an object balanced on an edge or a
+  corner is refused;
 * two objects that overlap at their start poses, or an object that overlaps an obstacle;
 * a goal pose that is not statically stable on what supports it (:func:`check_goal_stability`):
   the table, an obstacle (the box floor) or another object at its goal pose. The contacts are
@@ -16,9 +18,13 @@ granted:
   face (normal within 45 degrees of ``+z``) of a supporting body, and the supporting body's
   vertices within that distance under a downward face of the object; the support polygon is
   their convex hull projected on the horizontal plane (where two faces' edges cross, the
-  crossing is found to 0.5 mm by points along the object's edges), and the centre of mass must project at least
-  :attr:`~midlevel.placements.PlacementParams.min_margin` (2 mm) inside it. A goal marked as
-  held (``hold`` goal kind, when the scene format has one) is not released and is skipped.
+  crossing is found to 0.5 mm by points along the object's edges), and the centre of mass
+  must project at least that same minimum margin inside it. A goal marked as held (``hold``
+  goal kind, when the scene format has one) is not released and is skipped.
+
+The checks and the planner share one rule: a pose the placement planner counts as stable
+passes them, and the plan states each object's minimum margin for the validator's release
+check (``objects.<name>.stability_margin``).
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ import numpy as np
 from lowlevel.collision import collide_pair, mesh_geometry
 from lowlevel.errors import InputError
 from midlevel.objects import MeshScaleError
-from midlevel.placements import PlacementParams, resting_margin
+from midlevel.placements import resting_margin
 
 if TYPE_CHECKING:
     from tamp.scene import Scene
@@ -71,6 +77,12 @@ _UPWARD_COS = np.cos(np.radians(45.0))
 _LIFT = 1e-3
 
 
+def _mm(metres: float) -> str:
+    """A length for a message: ``"2.0 mm"``, ``"0.039 mm"`` below a millimetre."""
+    mm = 1000.0 * float(metres)
+    return f"{mm:.1f} mm" if abs(mm) >= 1.0 else f"{mm:.3f} mm"
+
+
 def build_checked_world(
     scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
 ) -> World:
@@ -102,9 +114,9 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
         world: a :class:`~tamp.world.World` (its scene's objects and their start poses, its
             static collision scene with the table ``"table"`` and the obstacles).
         min_margin: metres the centre of mass must lie inside the support polygon; default
-            :attr:`PlacementParams.min_margin`, the margin of the planner's stable placements.
+            :meth:`World.min_margin` of each object, the margin of the planner's stable
+            placements.
     """
-    margin_needed = PlacementParams().min_margin if min_margin is None else float(min_margin)
     specs = world.scene.objects
     problems: list[str] = []
     geometry = {}
@@ -115,8 +127,9 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
         z_min = float((obj.vertices @ T[:3, :3].T + T[:3, 3])[:, 2].min())
         if abs(z_min) > _RESTING_TOL:
             continue  # below or above the table: the regrasp solver names that
+        margin_needed = world.min_margin(name) if min_margin is None else float(min_margin)
         margin, n_contacts = resting_margin(obj.vertices, T, obj.center_of_mass, _CONTACT_TOL)
-        need = f"{margin_needed * 1000:.1f} mm"
+        need = _mm(margin_needed)
         if not np.isfinite(margin):
             where = "a point" if n_contacts < 2 else "an edge"
             problems.append(
@@ -125,11 +138,7 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
                 f"so its centre of mass has no support polygon to stay {need} inside"
             )
         elif margin < margin_needed:
-            where = (
-                f"{-margin * 1000:.1f} mm outside"
-                if margin < 0
-                else f"only {margin * 1000:.1f} mm inside"
-            )
+            where = f"{_mm(-margin)} outside" if margin < 0 else f"only {_mm(margin)} inside"
             problems.append(
                 f"object {name}: the start pose is not stable: its centre of mass is {where} "
                 f"the support polygon (at least {need} inside needed)"
@@ -311,13 +320,14 @@ def _resting_on(
 def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -> list[str]:
     """What is wrong with the goal poses of ``scene``'s objects, one sentence each (empty
     when every released goal is statically stable with ``min_margin`` metres to spare, default
-    :attr:`PlacementParams.min_margin`). Objects without a goal and held goals are skipped."""
-    need_m = PlacementParams().min_margin if min_margin is None else float(min_margin)
-    need = f"{need_m * 1000:.1f} mm"
+    :meth:`World.min_margin` of each object). Objects without a goal and held goals are
+    skipped."""
     problems: list[str] = []
     for name, spec in scene.objects.items():
         if spec.T_world_goal is None or _goal_held(spec):
             continue
+        need_m = world.min_margin(name) if min_margin is None else float(min_margin)
+        need = _mm(need_m)
         sup = goal_support(name, scene, world)
         on = ", ".join(sup.supports)
         if not sup.supports:
@@ -336,9 +346,9 @@ def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -
             )
         elif sup.margin < need_m:
             where = (
-                f"{-sup.margin * 1000:.1f} mm outside"
+                f"{_mm(-sup.margin)} outside"
                 if sup.margin < 0
-                else f"only {sup.margin * 1000:.1f} mm inside"
+                else f"only {_mm(sup.margin)} inside"
             )
             problems.append(
                 f"object {name}: the goal pose is not stable: its centre of mass is {where} "

@@ -278,6 +278,11 @@ class PlannerSection(_Strict):
     mu: Positive = Field(0.3, description="friction coefficient")
     omega: Positive = Field(0.05, description="length of the motion primitives, metres")
     seed: Annotated[int, Field(ge=0)] = 0
+    min_margin: NonNegative | None = Field(
+        None,
+        description="metres the centre of mass must project inside a placement's support "
+        "polygon; default a thousandth of the object's radius (midlevel.placements)",
+    )
 
 
 class ObstacleEntry(_Strict):
@@ -531,6 +536,11 @@ class PlanObject(_Strict):
     geometry: PlanMesh = Field(description="the mesh as planned, in the object frame")
     goal_kind: Literal["place", "hold"] = Field(
         "place", description="place: released at the goal; hold: kept in the hand there"
+    )
+    stability_margin: NonNegative | None = Field(
+        None,
+        description="metres the centre of mass must project inside the support polygon at "
+        "every release of this object (the planner's minimum margin); absent: 2 mm",
     )
 
 

@@ -18,6 +18,7 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     mu = 0.3                     # friction coefficient
     omega = 0.05                 # length of the motion primitives, m
     seed = 0
+    # min_margin = 0.002         # m, stable placements' margin (default: 1e-3 x object radius)
 
     [[obstacles]]                # any number: static meshes in the world
     name = "box"
@@ -160,11 +161,13 @@ class ObjectSpec:
 @dataclass(frozen=True)
 class PlannerSpec:
     """Mid-level parameters of a scene: friction coefficient ``mu``, primitive length
-    ``omega`` (m), ``seed``."""
+    ``omega`` (m), ``seed`` and the placements' ``min_margin`` (m, ``None``: scaled with
+    each object, see :class:`~midlevel.placements.PlacementParams`)."""
 
     mu: float = 0.3
     omega: float = 0.05
     seed: int = 0
+    min_margin: float | None = None
 
 
 @dataclass(frozen=True)
@@ -208,7 +211,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
         home=tuple(r.home) if r.home is not None else None,
     )
     p = model.planner
-    planner = PlannerSpec(mu=p.mu, omega=p.omega, seed=p.seed)
+    planner = PlannerSpec(mu=p.mu, omega=p.omega, seed=p.seed, min_margin=p.min_margin)
     obstacles = tuple(
         ObstacleSpec(
             name=o.name or f"obstacle{i + 1}",

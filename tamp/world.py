@@ -17,6 +17,7 @@ from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams
 from midlevel.gripper import Gripper, get_gripper
 from midlevel.objects import ObjectModel, load_object
+from midlevel.placements import PlacementParams, object_radius
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from tamp.scene import Scene
 
@@ -70,6 +71,19 @@ class World:
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     _solvers: dict[str, RegraspSolver] = field(default_factory=dict)
 
+    @property
+    def placement_params(self) -> PlacementParams:
+        """The placement planner's parameters of the scene's ``[planner]`` section."""
+        return PlacementParams(min_margin=self.scene.planner.min_margin)
+
+    def min_margin(self, name: str) -> float:
+        """Metres the centre of mass of object ``name`` must project inside its support
+        polygon: the placement planner's minimum, which the start and goal checks require
+        and the plan states for the validator's release check."""
+        obj = self.objects[name]
+        radius = object_radius(obj.vertices, obj.center_of_mass)
+        return self.placement_params.min_margin_for(radius)
+
     def solver(self, name: str) -> RegraspSolver:
         """The regrasp solver of object ``name`` (grasps and placements planned or cached)."""
         if name not in self._solvers:
@@ -85,7 +99,13 @@ class World:
             )
             t1 = time.perf_counter()
             placements, hit_p = cached_plan_placements(
-                obj, grasps, self.gripper, None, None, self.cache_dir, self.use_cache
+                obj,
+                grasps,
+                self.gripper,
+                None,
+                self.placement_params,
+                self.cache_dir,
+                self.use_cache,
             )
             t2 = time.perf_counter()
             self.cache_hits[name] = hit_g and hit_p

@@ -16,7 +16,7 @@ from tamp.formats import PlanObject, PlanWorld
 from tamp.validate.geometry import bvh, center_of_mass, invert, lift, se3
 from tamp.validate.report import PlanFormatError
 from tamp.validate.robot import ReplayRobot
-from tamp.validate.tolerances import TABLE_SIZE
+from tamp.validate.tolerances import STABILITY_MARGIN, TABLE_SIZE
 
 __all__ = ["Body", "ObjectInfo", "ReplayScene"]
 
@@ -34,8 +34,10 @@ class Body:
 
 @dataclass(frozen=True, eq=False)
 class ObjectInfo:
-    """An object of the plan: mesh (body frame, metres), centre of mass, start and goal, and
-    whether the goal keeps it in the hand (``hold``: the plan ends holding it there)."""
+    """An object of the plan: mesh (body frame, metres), centre of mass, start and goal,
+    whether the goal keeps it in the hand (``hold``: the plan ends holding it there) and the
+    margin (m) its releases need (the plan's ``stability_margin``, else
+    :data:`~tamp.validate.tolerances.STABILITY_MARGIN`)."""
 
     name: str
     vertices: np.ndarray
@@ -45,6 +47,7 @@ class ObjectInfo:
     T_goal: np.ndarray | None
     geometry: object
     hold: bool = False
+    stability_margin: float = STABILITY_MARGIN
 
 
 class ReplayScene:
@@ -99,6 +102,7 @@ class ReplayScene:
                 None if o.goal_pose is None else np.array(o.goal_pose, dtype=np.float64),
                 bvh(v, f),
                 o.goal_kind == "hold",
+                STABILITY_MARGIN if o.stability_margin is None else float(o.stability_margin),
             )
         n_robot = gm.ngeoms
         self.n_robot = n_robot

@@ -10,8 +10,15 @@ the obstacles or the other objects (at their current poses) so that it stays the
   where, seen from above, an edge of the object's underside crosses an edge of a support's top
   within that tolerance in height (an object that spans a support's edge);
 * the object's centre of mass (uniform density, from its mesh), projected vertically, must lie
-  inside the convex hull of the contacts' projections by at least
-  :data:`~tamp.validate.tolerances.STABILITY_MARGIN` (2 mm).
+  inside the convex hull of the contacts' projections by at least the margin the plan states
+  for the object (``objects.<name>.stability_margin``, the planner's minimum margin, which
+  scales with the object), or :data:`~tamp.validate.tolerances.STABILITY_MARGIN` (2 mm) when
+  the plan states none.
+
+The planner counts as a placement's support only the hull vertices within 0.4 mm of its plane
+(less than :data:`~tamp.validate.tolerances.CONTACT_TOL`), so at a planned placement the
+contacts found here hold the planner's support polygon and the margin found here is at least
+the planner's.
 
 This is the quasi-static criterion for supports that are flat (or nearly so); contacts on
 walls (an object leaning sideways) are not counted as support, which errs on the safe side.
@@ -23,12 +30,18 @@ import numpy as np
 
 from tamp.validate.geometry import convex_hull_2d, hull_margin, polygon_area, transform_points
 from tamp.validate.scene import ReplayScene
-from tamp.validate.tolerances import CONTACT_TOL, STABILITY_MARGIN
+from tamp.validate.tolerances import CONTACT_TOL
 
 __all__ = ["points_on_surfaces", "edge_crossings", "release_problem"]
 
 _MIN_AREA = 1e-8  # m², a support polygon smaller than 0.1 x 0.1 mm is an edge or a point
 _CHUNK = 2_000_000  # point x triangle pairs per batch
+
+
+def _mm(metres: float) -> str:
+    """A length for a message: ``"2.0 mm"``, ``"0.039 mm"`` below a millimetre."""
+    mm = 1000.0 * float(metres)
+    return f"{mm:.1f} mm" if abs(mm) >= 1.0 else f"{mm:.3f} mm"
 
 
 def _segment_distance(px, py, ax, ay, bx, by):
@@ -156,11 +169,12 @@ def release_problem(scene: ReplayScene, name: str, T: np.ndarray) -> str:
     if len(hull) < 3 or polygon_area(hull) < _MIN_AREA:
         return f"rests on an edge or a point of {on} (its contacts span no area)"
     margin = hull_margin(hull, com[:2])
-    if margin >= STABILITY_MARGIN:
+    required = o.stability_margin
+    if margin >= required:
         return ""
-    need = f"at least {1000 * STABILITY_MARGIN:.1f} mm inside"
+    need = f"at least {_mm(required)} inside"
     if margin < 0.0:
-        where = f"{1000 * -margin:.1f} mm outside"
+        where = f"{_mm(-margin)} outside"
     else:
-        where = f"only {1000 * margin:.1f} mm inside"
+        where = f"only {_mm(margin)} inside"
     return f"centre of mass {where} its support polygon on {on} (must be {need})"

@@ -230,7 +230,7 @@ def test_entry_of_another_algorithm_version_is_not_served(tmp_path, counting, mo
     assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]  # stored under version 2
     # the placement planner's version did not change: its entry is still served
     assert cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
-    bumped["placements"] = 2
+    bumped["placements"] += 1
     monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
     assert not cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
     assert counting == {"grasps": 2, "placements": 2}

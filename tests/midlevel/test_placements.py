@@ -22,6 +22,7 @@ from midlevel.placements import (
     PlacementParams,
     associate_grasps,
     associate_grasps_report,
+    object_radius,
     placement_at,
     plan_placements,
     stable_placements,
@@ -140,11 +141,11 @@ def test_cube_faces_are_equally_likely():
     np.testing.assert_allclose([p.drop_probability for p in placements], 1 / 6, atol=1e-12)
 
 
-def _support_margin(placement, obj):
-    """Independent check: the hull vertices on z = 0 form the support polygon; return the
-    signed distance from the projected centre of mass (0, 0) to its boundary."""
+def _support_margin(placement, obj, tol=0.0):
+    """Independent check: the hull vertices within ``tol`` of z = 0 form the support polygon;
+    return the signed distance from the projected centre of mass (0, 0) to its boundary."""
     hull_v = transform_points(placement.T_world_object, obj.mesh.convex_hull.vertices)
-    on_table = hull_v[np.abs(hull_v[:, 2]) < 1e-9][:, :2]
+    on_table = hull_v[np.abs(hull_v[:, 2]) < tol + 1e-9][:, :2]
     assert len(on_table) >= 3
     eq = ConvexHull(on_table).equations  # n·x + b <= 0 inside, |n| = 1
     return float(-np.max(eq[:, 2]))  # at x = (0, 0)
@@ -156,16 +157,17 @@ def test_com_projects_inside_the_support_facet(name):
     params = PlacementParams()
     placements = stable_placements(obj, params)
     assert placements
+    radius = object_radius(obj.mesh.convex_hull.vertices, obj.center_of_mass)
     for p in placements:
-        margin = _support_margin(p, obj)
-        assert margin >= params.min_margin - 1e-12
+        margin = _support_margin(p, obj, params.support_tol_for(radius))
+        assert margin >= params.min_margin_for(radius) - 1e-12
         assert margin == pytest.approx(p.margin, abs=1e-9)
 
 
 def test_polytope_stable_set_matches_an_independent_count():
     """All hull facets of a random polytope are triangles: count those holding the COM."""
     obj = random_polytope()
-    params = PlacementParams(coplanar_tol=1e-6)
+    params = PlacementParams(coplanar_tol=1e-6, support_tol=0.0, min_margin=0.002)
     hull = obj.mesh.convex_hull
     com = obj.center_of_mass
     expected = 0

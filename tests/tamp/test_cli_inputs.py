@@ -240,7 +240,7 @@ def test_start_balanced_on_an_edge_is_rejected(tmp_path, capsys, no_planning):
     assert line == (
         "error (input): object puzzle_l: the start pose is not stable: it stands on an edge "
         "(4 contact points), not on a face, so its centre of mass has no support polygon to "
-        "stay 2.0 mm inside"
+        "stay 0.039 mm inside"
     )
 
 

@@ -37,9 +37,12 @@ def test_the_old_puzzle_z_goal_on_its_end_face_is_rejected_naming_object_and_mar
     scene = load_scene(_scene_with(tmp_path, task, NEW_Z_GOAL, OLD_Z_GOAL))
     with pytest.raises(InputError) as err:
         build_checked_world(scene, cache_dir=tmp_path / "cache")
+    # the planner's minimum margin: a thousandth of the object's radius (~37 um)
+    need = build_world(scene, cache_dir=tmp_path / "cache").min_margin(name)
+    assert 3e-5 < need < 4e-5
     assert str(err.value) == (
-        f"object {name}: the goal pose is not stable: its centre of mass is only 0.0 mm inside "
-        "the support polygon on box (at least 2.0 mm inside needed)"
+        f"object {name}: the goal pose is not stable: its centre of mass is only 0.000 mm "
+        f"inside the support polygon on box (at least {1000 * need:.3f} mm inside needed)"
     )
     assert "\n" not in str(err.value)
     # independently: at the old goal the Z stands on a 20 x 20 mm end face whose edge passes
@@ -112,17 +115,22 @@ goal = {{ xyz = [{0.5 + dx}, 0.1, 0.04] }}
         # found to the 0.5 mm spacing of the points along the edges, never larger
         assert expected - 5e-4 - 1e-9 <= sup.margin <= expected + 1e-9, dx
         problems = goal_problems(sc, world)
-        if expected >= 0.002:
+        # the planner's minimum margin for the 20 mm cube: a thousandth of its radius
+        need = world.min_margin("top")
+        assert need == pytest.approx(1e-3 * np.sqrt(3) * 0.01)
+        if sup.margin >= need:
             assert problems == []
             continue
+        assert expected < 0  # only the cube overhanging by 2 mm is refused
         (line,) = problems
-        inside = f"only {sup.margin * 1000:.1f} mm inside"
-        outside = f"{-sup.margin * 1000:.1f} mm outside"
         assert line == (
             "object top: the goal pose is not stable: its centre of mass is "
-            f"{inside if expected > 0 else outside} the support polygon on base (at least "
-            "2.0 mm inside needed)"
+            f"{-sup.margin * 1000:.1f} mm outside the support polygon on base (at least "
+            f"{1000 * need:.3f} mm inside needed)"
         )
+        # the same goal under the scene's own minimum of 2 mm is refused from 1 mm inside on
+        strict = goal_problems(sc, world, min_margin=0.002)
+        assert (strict == []) == (expected >= 0.002)
     # the base cube itself rests on the table
     base = goal_support("base", sc, world)
     assert base.supports == ("table",) and base.margin == pytest.approx(0.02, abs=1e-9)

@@ -54,7 +54,7 @@ MIN_MARGIN_FRACTION = 1e-3
 #: of 5 % of the radius (1.7 mm for a 40 mm cube) or more makes a placement robust.
 ROBUST_MARGIN_FRACTION = 0.05
 #: Default :attr:`PlacementParams.support_tol` as a fraction of the object's radius ...
-SUPPORT_TOL_FRACTION = 1e-2
+SUPPORT_TOL_FRACTION = 5e-3
 #: ... at most this many metres, below the validator's 0.5 mm contact tolerance, so that
 #: every vertex the planner counts as a contact is one for the release check too.
 MAX_SUPPORT_TOL = 4e-4
@@ -135,7 +135,8 @@ class PlacementParams:
         support_tol: metres; the support polygon of a facet is the convex hull of every hull
             vertex within this distance of the facet's plane, so the nearly coplanar facets of
             a finely tessellated curved surface support together. ``None`` (default):
-            ``min(SUPPORT_TOL_FRACTION * R, MAX_SUPPORT_TOL)`` (0.01 R, at most 0.4 mm).
+            ``min(SUPPORT_TOL_FRACTION * R, MAX_SUPPORT_TOL)`` (0.005 R, at most 0.4 mm:
+            exact in proportion up to R = 80 mm, objects about 16 cm long).
         table: reject grasps whose hand reaches below the table plane ``z = 0``.
         open_width_check: also test the hand fully open (``gripper.max_width``): a grasp is
             kept only when the hand is collision-free at its jaw width *and* fully open, the

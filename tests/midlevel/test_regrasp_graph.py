@@ -111,3 +111,73 @@ def test_grasp_choice_is_optimal_against_brute_force():
         )
         assert path_motion(graph, path.nodes, path.grasp_ids, q_home) == pytest.approx(best)
         assert path.motion == pytest.approx(best)
+
+
+def _regrasp_node(name, grasp_ids, rng, placement_index, q_retract=None):
+    node = make_node(name, "regrasp", grasp_ids, rng)
+    if q_retract is None:
+        return node
+    return NodeGrasps(
+        name=node.name,
+        role=node.role,
+        T_world_object=node.T_world_object,
+        backward=node.backward,
+        grasp_ids=node.grasp_ids,
+        q_pregrasp=node.q_pregrasp,
+        q_grasp=node.q_grasp,
+        q_retract=np.tile(q_retract, (len(node), 1)),
+        T_world_tcp=node.T_world_tcp,
+        placement_index=placement_index,
+    )
+
+
+def test_a_robust_intermediate_placement_is_preferred_to_a_fragile_one_with_less_motion():
+    """Start and goal share no grasp; two placements each join them in one regrasp. The
+    fragile one (placement 0) is much closer in joint space to the start and goal, so by
+    motion alone it wins (as it does with every placement robust); with its fragility the
+    robust one (placement 1) is chosen, still with one regrasp."""
+    rng = np.random.default_rng(5)
+    start = make_node("start", "start", [1, 2], rng)
+    goal = make_node("goal", "goal", [7, 8], rng)
+    q_near = np.mean([start.q_retract[0], goal.q_retract[0]], axis=0)
+    fragile = _regrasp_node("p0@s0", [1, 7], rng, 0, q_retract=q_near)
+    robust = _regrasp_node("p1@s0", [2, 8], rng, 1, q_retract=q_near + 50.0)
+    nodes = [start, goal, fragile, robust]
+    by_motion = RegraspGraph(nodes).search(np.zeros(7))
+    assert by_motion.nodes == ("start", "p0@s0", "goal") and by_motion.fragility == 0.0
+    graph = RegraspGraph(nodes, fragility=[0.6, 0.0])
+    path = graph.search(np.zeros(7))
+    assert path.nodes == ("start", "p1@s0", "goal")
+    assert path.regrasps == 1 and path.fragility == 0.0
+    assert path.motion > by_motion.motion + 50.0
+
+
+def test_a_fragile_placement_is_used_when_it_is_the_only_way_and_fewest_regrasps_win():
+    """The fragile placement 0 joins start and goal in one regrasp; the robust placements 1
+    and 2 need two. Fewest regrasps come first, so the fragile placement is used (and its
+    fragility is reported); without it, the robust two-regrasp path is found."""
+    rng = np.random.default_rng(6)
+    start = make_node("start", "start", [1, 2], rng)
+    goal = make_node("goal", "goal", [7, 8], rng)
+    fragile = _regrasp_node("p0@s0", [1, 7], rng, 0, q_retract=np.zeros(7))
+    robust_a = _regrasp_node("p1@s0", [2, 5], rng, 1, q_retract=np.zeros(7))
+    robust_b = _regrasp_node("p2@s0", [5, 8], rng, 2, q_retract=np.zeros(7))
+    fragility = [0.9, 0.0, 0.0]
+    path = RegraspGraph([start, goal, fragile, robust_a, robust_b], fragility).search(np.zeros(7))
+    assert path.nodes == ("start", "p0@s0", "goal")
+    assert path.regrasps == 1 and path.fragility == pytest.approx(0.9)
+    path = RegraspGraph([start, goal, robust_a, robust_b], fragility).search(np.zeros(7))
+    assert path.nodes == ("start", "p1@s0", "p2@s0", "goal")
+    assert path.regrasps == 2 and path.fragility == 0.0
+
+
+def test_among_fragile_placements_the_least_fragile_is_used():
+    rng = np.random.default_rng(8)
+    start = make_node("start", "start", [1, 2], rng)
+    goal = make_node("goal", "goal", [7, 8], rng)
+    a = _regrasp_node("p0@s0", [1, 7], rng, 0, q_retract=np.zeros(7))
+    b = _regrasp_node("p1@s0", [2, 8], rng, 1, q_retract=np.full(7, 30.0))
+    path = RegraspGraph([start, goal, a, b], [0.8, 0.3]).search(np.zeros(7))
+    assert path.nodes == ("start", "p1@s0", "goal") and path.fragility == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="fragilit"):
+        RegraspGraph([start, goal, a, b], [0.8, 1.5])

@@ -1132,3 +1132,26 @@ def test_jaws_move_only_with_the_arm_still(plan, robot):
     report = check(p, robot)
     assert report.kinds() == {"format"}
     assert "segments[2]: the arm moves 0.01 rad during a jaw motion" in report.violations[0].detail
+
+
+@pytest.mark.parametrize(("stated", "ok"), [(None, False), (0.0005, True), (0.0015, False)])
+def test_release_check_enforces_the_margin_the_plan_states(kin, robot, stated, ok):
+    """puzzle_l released with its centre of mass 1 mm inside the plinth's edge: refused at the
+    default 2 mm, accepted when the plan states the planner's minimum of 0.5 mm for it, and
+    refused when it states 1.5 mm (the message names the stated margin)."""
+    T_top = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
+    p = build_plan(kin, T_place=T_top, T_goal=T_top)
+    centre = _com_x_of_puzzle_l() - 0.001 + 0.05
+    p["objects"]["plinth"] = _plinth(T_top @ make_transform(None, [centre, 0.0, -0.015]))
+    if stated is not None:
+        p["objects"]["puzzle_l"]["stability_margin"] = stated
+    report = check(p, robot)
+    if ok:
+        assert report.ok, report.summary()
+        return
+    assert report.kinds() == {"unstable-release"}, report.summary()
+    need = 2.0 if stated is None else 1000 * stated
+    assert report.violations[0].detail == (
+        f"puzzle_l: centre of mass only 1.0 mm inside its support polygon on plinth (must be "
+        f"at least {need:.1f} mm inside)"
+    )

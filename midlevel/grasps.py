@@ -600,7 +600,8 @@ def _hand_collides(
 
     todo = np.nonzero(overlap.any(axis=1))[0]
     T_parts = T_object_tcp[todo, None] @ gripper.part_poses(widths[todo])  # (t, k, 4, 4)
-    obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces), fcl.Transform())
+    # the object's BVH only when some pose needs it (building it costs ~4 us per triangle)
+    obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces)) if len(todo) else None
     request = fcl.CollisionRequest()
     probes = [
         fcl.CollisionObject(

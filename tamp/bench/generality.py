@@ -18,12 +18,14 @@ convex-hull substitute, the union of overlapping parts):
 Each mesh is made at every ``--sizes`` (its largest side, metres; default 3, 6 and 12 cm)
 and planned in a child process of its own (so that the peak memory is that mesh's): grasps
 with the Panda hand and the Robotiq 2F-85, then the stable placements with the Panda grasps
-associated (table only), without the result cache. One row per mesh and size with the keys
+associated (table only, :func:`~midlevel.placements.associate_grasps`; not for more than
+:data:`MAX_ASSOCIATED` placements), without the result cache. One row per mesh and size with the keys
 ``mesh``, ``size_m``, ``faces`` (after loading), ``repair`` (see
 :attr:`midlevel.objects.ObjectModel.repair`), ``grasps_panda``, ``grasps_robotiq85``,
 ``placements``, ``load_s``, ``grasps_s`` (both grippers), ``placements_s``, ``total_s``
 (the three), ``peak_mb`` (the child's peak resident memory, imports included) and ``error``
-(``None``, or the one-line error of a mesh that could not be planned).
+(``None``, or the one-line error of a mesh that could not be planned) and ``note``
+(``None``, or why the grasps were not associated).
 """
 
 from __future__ import annotations
@@ -50,9 +52,13 @@ MESHES = (
 #: Keys of every row, in print order.
 TABLE_KEYS = (
     "mesh", "size_m", "faces", "repair", "grasps_panda", "grasps_robotiq85", "placements",
-    "load_s", "grasps_s", "placements_s", "total_s", "peak_mb", "error",
+    "load_s", "grasps_s", "placements_s", "total_s", "peak_mb", "error", "note",
 )  # fmt: skip
 _GRIPPERS = ("panda", "robotiq85")
+#: More stable placements than this (a finely tessellated curved surface rests on thousands
+#: of facets) are counted but not associated with grasps, which would take minutes and
+#: gigabytes; the row's error says so.
+MAX_ASSOCIATED = 500
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -142,7 +148,7 @@ def bench_mesh(path: str | Path, name: str, size: float) -> dict:
     from midlevel.grasps import GraspParams, plan_grasps
     from midlevel.gripper import get_gripper
     from midlevel.objects import load_object
-    from midlevel.placements import plan_placements
+    from midlevel.placements import associate_grasps, stable_placements
 
     row: dict = dict.fromkeys(TABLE_KEYS)
     row.update(mesh=name, size_m=size)
@@ -159,9 +165,14 @@ def bench_mesh(path: str | Path, name: str, size: float) -> dict:
             row[f"grasps_{g}"] = len(grasps[g])
         t2 = time.perf_counter()
         try:
-            placements = len(plan_placements(obj, grasps["panda"], get_gripper("panda")))
-        except MidLevelError:  # no stable facet (a sphere rolls)
-            placements = 0
+            stable = stable_placements(obj)
+        except MidLevelError:  # no stable facet
+            stable = []
+        placements = len(stable)
+        if 0 < placements <= MAX_ASSOCIATED:
+            associate_grasps(stable, grasps["panda"], get_gripper("panda"))
+        elif placements:
+            row["note"] = f"{placements} stable placements: grasps not associated"
         t3 = time.perf_counter()
         row.update(
             placements=placements,
@@ -171,6 +182,7 @@ def bench_mesh(path: str | Path, name: str, size: float) -> dict:
         )
     except ReorientError as exc:
         row["error"] = str(exc)
+        row["repair"] = row["repair"] or "-"
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
     row["peak_mb"] = round(
         peak_kb / (1024.0 * 1024.0) if sys.platform == "darwin" else peak_kb / 1024.0, 1
@@ -242,7 +254,9 @@ def run(args: argparse.Namespace) -> int:
             f"{_cell(r['grasps_robotiq85'], 6)} {_cell(r['placements'], 6)} "
             f"{_cell(r['load_s'], 7, '.3f')} {_cell(r['grasps_s'], 7, '.3f')} "
             f"{_cell(r['placements_s'], 7, '.3f')} {_cell(r['total_s'], 7, '.3f')} "
-            f"{_cell(r['peak_mb'], 7, '.0f')}" + (f"  error: {r['error']}" if r["error"] else "")
+            f"{_cell(r['peak_mb'], 7, '.0f')}"
+            + (f"  error: {r['error']}" if r["error"] else "")
+            + (f"  ({r['note']})" if r["note"] else "")
         )
     write_rows(args.json, rows)
     return 0 if all(r["error"] is None for r in rows) else 1

@@ -137,6 +137,12 @@ class PlacementParams:
             a finely tessellated curved surface support together. ``None`` (default):
             ``min(SUPPORT_TOL_FRACTION * R, MAX_SUPPORT_TOL)`` (0.005 R, at most 0.4 mm:
             exact in proportion up to R = 80 mm, objects about 16 cm long).
+        distinct_angle: radians; two stable placements whose support normals lie within this
+            angle are one resting pose for planning: only the more robust (larger margin) is
+            kept. A finely tessellated curved surface (a cylinder's side, a sphere) has a stable
+            facet every few tenths of a degree; without this it would give thousands of
+            placements that differ by less than the table's own flatness. Default 0.05 rad
+            (about 3 degrees); 0 keeps every facet.
         table: reject grasps whose hand reaches below the table plane ``z = 0``.
         open_width_check: also test the hand fully open (``gripper.max_width``): a grasp is
             kept only when the hand is collision-free at its jaw width *and* fully open, the
@@ -149,6 +155,7 @@ class PlacementParams:
     robust_margin: float | None = None
     coplanar_tol: float = 0.02
     support_tol: float | None = None
+    distinct_angle: float = 0.05
     table: bool = True
     open_width_check: bool = True
     table_tolerance: float = 1e-6
@@ -161,6 +168,11 @@ class PlacementParams:
         if self.robust_margin is not None and self.robust_margin <= 0.0:
             raise InputError(
                 f"PlacementParams.robust_margin must be > 0 m, got {self.robust_margin}"
+            )
+        if not (0.0 <= self.distinct_angle < np.pi / 2):
+            raise InputError(
+                "PlacementParams.distinct_angle must be in [0, pi/2) rad, got "
+                f"{self.distinct_angle}"
             )
         if not (0.0 <= self.coplanar_tol < np.pi / 2):
             raise InputError(
@@ -255,20 +267,6 @@ def polygon_inradius(polygon: np.ndarray) -> float:
     if res.status != 0:
         return 0.0
     return float(res.x[2])
-
-
-def _solid_angle(polygon_3d: np.ndarray, apex: np.ndarray) -> float:
-    """Solid angle (steradians) of a planar convex polygon ``(k, 3)`` seen from ``apex`` (3,),
-    by a triangle fan and the Van Oosterom-Strackee formula."""
-    if len(polygon_3d) < 3:
-        return 0.0
-    a = polygon_3d[0] - apex
-    b = polygon_3d[1:-1] - apex
-    c = polygon_3d[2:] - apex
-    la, lb, lc = np.linalg.norm(a), np.linalg.norm(b, axis=1), np.linalg.norm(c, axis=1)
-    num = np.abs(np.einsum("j,ij->i", a, np.cross(b, c)))
-    den = la * lb * lc + (b @ a) * lc + (c @ a) * lb + np.sum(b * c, axis=1) * la
-    return float(np.sum(2.0 * np.arctan2(num, den)))
 
 
 def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -407,10 +405,13 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     states its margin in metres, relative to the polygon's inradius, and its fragility
     (relative to :meth:`PlacementParams.robust_margin_for`).
 
-    ``drop_probability`` is a quasi-static estimate: the solid angle the facet's own polygon
-    (its triangles' vertices) subtends at the centre of mass (the share of drop directions
-    whose ray from the centre of mass exits through that facet), normalised over the stable
-    facets so that they sum to 1.
+    ``drop_probability`` is a quasi-static estimate: the solid angle the facet's own triangles
+    subtend at the centre of mass (the share of drop directions whose ray from the centre of
+    mass exits through that facet), normalised over the stable facets so that they sum to 1.
+    Facets are taken largest first; one whose normal lies within
+    :attr:`PlacementParams.distinct_angle` of a stable facet already taken is that resting pose
+    (a finely tessellated curved surface): it is not evaluated and its solid angle goes to
+    that placement.
 
     Each placement has the support facet on ``z = 0``, the centre of mass straight above the
     world origin and the yaw fixed so that the object's x axis, projected on the table, points
@@ -457,35 +458,83 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     starts = np.searchsorted(labels[by_facet], np.arange(n_facets))
     ends = np.append(starts[1:], len(faces))
 
-    candidates = []
-    for k in range(n_facets):
-        members = by_facet[starts[k] : ends[k]]
-        n = areas[members] @ normals[members]
-        norm = np.linalg.norm(n)
-        if norm < 1e-15:
+    # facet planes (area-weighted mean normals), areas and solid angles at the centre of mass
+    # (sums over their triangles, Van Oosterom-Strackee per triangle, in one batch)
+    N = np.zeros((n_facets, 3))
+    np.add.at(N, labels, areas[:, None] * normals)
+    lengths = np.linalg.norm(N, axis=1)
+    usable = lengths >= 1e-15
+    N[usable] /= lengths[usable, None]
+    facet_area = np.bincount(labels, weights=areas, minlength=n_facets)
+    omega = np.bincount(labels, weights=_triangle_solid_angles(vertices[faces], com),
+                        minlength=n_facets)  # fmt: skip
+    # facets largest first; with distinct_angle, a facet within it of a stable facet already
+    # kept is that resting pose (its drop probability goes to it) and is not evaluated
+    cos = np.cos(params.distinct_angle) if params.distinct_angle > 0 else np.inf
+    kept_normals = np.zeros((0, 3))
+    candidates: list = []
+    for k in np.lexsort((np.arange(n_facets), -np.round(facet_area, 15))):
+        if not usable[k]:
             continue
-        n /= norm
-        heights = vertices @ n
-        offset = float(np.max(heights))
-        u, v = _plane_basis(n)
-        com_2d = np.array([com @ u, com @ v])
+        if len(kept_normals):
+            dots = kept_normals @ N[k]
+            best = int(np.argmax(dots))
+            if dots[best] >= cos:
+                candidates[best][3] += float(omega[k])
+                continue
+        heights = vertices @ N[k]
+        offset = float(heights.max())
         pts = vertices[heights >= offset - support_tol]
-        polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))
-        margin = _polygon_margin(polygon, com_2d)
-        if not margin >= min_margin:
-            continue
-        own = vertices[np.unique(faces[members])]
-        facet = _convex_polygon_2d(np.stack([own @ u, own @ v], axis=1))
-        facet_3d = facet[:, :1] * u + facet[:, 1:] * v + offset * n
-        inradius = polygon_inradius(polygon)
-        relative = min(margin / inradius, 1.0) if inradius > 0 else 1.0
-        fragility = max(0.0, 1.0 - margin / robust_margin)
-        candidates.append((n, offset, margin, _solid_angle(facet_3d, com), relative, fragility))
+        members = by_facet[starts[k] : ends[k]]
+        if _facet_candidate(
+            k, N[k], offset, pts, vertices, faces, members, com, min_margin, robust_margin,
+            float(omega[k]), candidates,
+        ):  # fmt: skip
+            kept_normals = np.vstack([kept_normals, N[k]])
+    candidates = [tuple(c) for c in candidates]
     if not candidates:
         raise MidLevelError(
             f"object {getattr(obj, 'name', '?')!r}: no stable placement (no convex-hull facet "
             f"holds the centre of mass with margin >= {min_margin:g} m)"
         )
+    return _placements(candidates, com)
+
+
+def _facet_candidate(
+    k, n, offset, pts, vertices, faces, members, com, min_margin, robust_margin, omega, out
+) -> bool:
+    """Append facet ``k``'s ``[normal, offset, margin, solid angle, relative margin,
+    fragility]`` to ``out`` and return True when it is stable (``pts``: the hull vertices of
+    its support, ``omega``: its solid angle at the centre of mass, steradians)."""
+    u, v = _plane_basis(n)
+    com_2d = np.array([com @ u, com @ v])
+    polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))
+    margin = _polygon_margin(polygon, com_2d)
+    if not margin >= min_margin:
+        return False
+    inradius = polygon_inradius(polygon)
+    relative = min(margin / inradius, 1.0) if inradius > 0 else 1.0
+    fragility = max(0.0, 1.0 - margin / robust_margin)
+    out.append([n, offset, margin, omega, relative, fragility])
+    return True
+
+
+def _triangle_solid_angles(tri: np.ndarray, apex: np.ndarray) -> np.ndarray:
+    """``(m,)`` solid angles (steradians) of triangles ``(m, 3, 3)`` seen from ``apex`` (3,)
+    (Van Oosterom-Strackee)."""
+    a, b, c = (tri[:, i] - apex for i in range(3))
+    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+    num = np.abs(np.einsum("ij,ij->i", a, np.cross(b, c)))
+    den = (
+        la * lb * lc
+        + np.einsum("ij,ij->i", a, b) * lc
+        + np.einsum("ij,ij->i", a, c) * lb
+        + np.einsum("ij,ij->i", b, c) * la
+    )
+    return 2.0 * np.arctan2(num, den)
+
+
+def _placements(candidates: list, com: np.ndarray) -> list[Placement]:
     total = sum(c[3] for c in candidates)
     placements = [
         Placement(

@@ -15,6 +15,8 @@ from midlevel.placements import PlacementParams, object_radius, stable_placement
 
 R_CYL = 0.02  # m
 L_CYL = 0.08  # m
+#: every stable facet, none merged with a neighbour (the facet-by-facet arguments below)
+EVERY = PlacementParams(distinct_angle=0.0)
 
 
 def _object(name, mesh):
@@ -45,7 +47,7 @@ def test_cylinder_on_its_side_rests_on_every_side_face(sections):
     wider) the old fixed 2 mm margin kept only the caps."""
     N = sections
     obj = _object(f"cyl{N}", trimesh.creation.cylinder(radius=R_CYL, height=L_CYL, sections=N))
-    placements = stable_placements(obj)
+    placements = stable_placements(obj, EVERY)
     assert len(placements) == N + 2
     t = _tol(obj)
     k = 0
@@ -82,7 +84,7 @@ def test_cone_rests_on_its_base_and_on_every_side_facet():
     N, r, H = 64, 0.02, 0.06
     obj = _object("cone", trimesh.creation.cone(radius=r, height=H, sections=N))
     np.testing.assert_allclose(obj.center_of_mass, [0, 0, H / 4], atol=1e-6)
-    placements = stable_placements(obj)
+    placements = stable_placements(obj, EVERY)
     assert len(placements) == N + 1
     base = [p for p in placements if _down(p)[2] < -0.999]
     assert len(base) == 1
@@ -123,7 +125,7 @@ def test_sphere_with_a_flat_cut_rests_on_the_cut_and_on_its_pole():
     com = obj.center_of_mass
     assert abs(com[0]) < 1e-6 and abs(com[1]) < 1e-6 and com[2] > 1e-3
     d = com[2]
-    placements = stable_placements(obj)
+    placements = stable_placements(obj, EVERY)
     cut = [p for p in placements if _down(p)[2] < -0.9999]
     assert len(cut) == 1
     assert cut[0].margin == pytest.approx(rho * np.cos(np.pi / M), abs=1e-6)
@@ -177,7 +179,7 @@ def test_wedge_rests_on_its_heel_face_and_its_tip_edge():
     assert x_c == pytest.approx(expected_x, abs=1e-9)
     assert 0.028 < x_c < 0.030
     assert _tol(obj) >= 0.1 * mm
-    placements = stable_placements(obj)
+    placements = stable_placements(obj, EVERY)
     bottom = [p for p in placements if _down(p)[2] < -np.cos(0.05)]
     assert len(bottom) == 1
     (p,) = bottom
@@ -203,7 +205,7 @@ def test_the_same_shape_at_3_and_12_cm_gets_the_same_placements(sections):
         for size in (0.03, 0.12):
             m = base.copy()
             m.apply_scale(size / extent)
-            out.append(stable_placements(_object("s", m)))
+            out.append(stable_placements(_object("s", m), EVERY))
         small, large = out
         assert len(small) == len(large) > 0
         for a, b in zip(small, large, strict=True):
@@ -213,3 +215,29 @@ def test_the_same_shape_at_3_and_12_cm_gets_the_same_placements(sections):
             assert b.fragility == pytest.approx(a.fragility, abs=1e-9)
             assert b.drop_probability == pytest.approx(a.drop_probability, abs=1e-9)
             np.testing.assert_allclose(b.T_world_object[:3, :3], a.T_world_object[:3, :3])
+
+
+def test_near_identical_resting_poses_of_a_fine_cylinder_are_one():
+    """The 128-segment cylinder's side faces are 2.8 degrees apart, each one statically stable
+    (above). By default, placements whose support normals lie within ``distinct_angle`` of a
+    more robust one stand for it: the kept side normals are pairwise at least that far
+    apart, every side face is within it of a kept one, the caps stay, and the drop
+    probabilities of the merged faces are kept (they still sum to 1)."""
+    obj = _object("cyl128", trimesh.creation.cylinder(radius=R_CYL, height=L_CYL, sections=128))
+    every = stable_placements(obj, EVERY)
+    merged = stable_placements(obj)
+    angle = PlacementParams().distinct_angle
+    assert 2 < len(merged) < len(every)
+    n_kept = np.array([_down(p) for p in merged])
+    cos = n_kept @ n_kept.T
+    np.fill_diagonal(cos, -1.0)
+    assert cos.max() < np.cos(angle)
+    n_all = np.array([_down(p) for p in every])
+    assert np.all((n_all @ n_kept.T).max(axis=1) >= np.cos(angle) - 1e-12)
+    assert sum(abs(_down(p)[2]) > 0.999 for p in merged) == 2
+    assert sum(p.drop_probability for p in merged) == pytest.approx(1.0)
+    caps = [p for p in merged if abs(_down(p)[2]) > 0.999]
+    caps_every = [p for p in every if abs(_down(p)[2]) > 0.999]
+    assert sum(p.drop_probability for p in caps) == pytest.approx(
+        sum(p.drop_probability for p in caps_every)
+    )

@@ -3,7 +3,14 @@
 :class:`Grasp` and :class:`GraspSet` hold grasps in the object frame; :func:`plan_grasps`
 computes them from an :class:`~midlevel.objects.ObjectModel` and a
 :class:`~midlevel.gripper.Gripper`: force-closure finger-contact pairs on opposite faces, several
-hand rotations about each grasp axis, and no hand-object collision.
+hand rotations about each grasp axis, and no hand-object collision under the pad contact model
+of :mod:`midlevel.gripper` (the object may reach :data:`~midlevel.gripper.PAD_COMPLIANCE` deep
+into the fingers through their pads, and nowhere else into the hand).
+
+A contact is a patch, not a point: its normal is the mean surface normal over the disc the pad
+covers around it (:func:`patch_normals`), so that the friction-cone test and the reported
+normals follow the surface the pad rests on rather than one triangle of a rough, scanned or
+coarsely faceted mesh.
 """
 
 from __future__ import annotations
@@ -17,14 +24,35 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lowlevel.errors import InputError
+from midlevel.gripper import PAD_COMPLIANCE
 
 if TYPE_CHECKING:
-    from midlevel.gripper import Gripper
+    from collections.abc import Sequence
+
+    from midlevel.gripper import Gripper, GripperPart
     from midlevel.objects import ObjectModel
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["points_inside", "Grasp", "GraspSet", "GraspParams", "plan_grasps"]
+__all__ = [
+    "points_inside",
+    "patch_normals",
+    "Grasp",
+    "GraspSet",
+    "GraspParams",
+    "plan_grasps",
+    "PATCH_NORMAL_CONE",
+    "PATCH_SAMPLE_SPACING",
+    "MAX_PATCH_SAMPLES",
+]
+
+#: rad, surface normals more than this from a contact's own triangle normal are not part of
+#: its patch (the other side of an edge, a wall across a slot).
+PATCH_NORMAL_CONE = math.radians(60.0)
+#: m, mean distance between the surface samples that patch normals average over.
+PATCH_SAMPLE_SPACING = 1e-3
+#: Upper bound on the number of those samples.
+MAX_PATCH_SAMPLES = 40_000
 
 
 def _frozen(arr, dtype=np.float64) -> np.ndarray:
@@ -42,7 +70,8 @@ class Grasp:
         width: jaw width at contact, metres.
         contacts: ``(2, 3)`` float, the contact points in the object frame; row 0 touches the
             ``+y`` finger, row 1 the ``-y`` finger.
-        normals: ``(2, 3)`` float, outward unit surface normals at the contacts.
+        normals: ``(2, 3)`` float, outward unit patch normals at the contacts (the mean
+            surface normal under the pad, :func:`patch_normals`).
         quality: score in ``[0, 1]``, higher is better (see the planner's docstring).
     """
 
@@ -77,7 +106,7 @@ class GraspSet:
         T_object_tcp: ``(n, 4, 4)`` float.
         widths: ``(n,)`` float, metres.
         contacts: ``(n, 2, 3)`` float, object frame.
-        normals: ``(n, 2, 3)`` float, outward unit normals.
+        normals: ``(n, 2, 3)`` float, outward unit patch normals.
         quality: ``(n,)`` float in ``[0, 1]``.
         gripper: gripper name.
         mu: friction coefficient used.
@@ -139,9 +168,16 @@ class GraspParams:
         dedup_position_tol: two grasps whose TCPs are closer than this (metres) ...
         dedup_angle_tol: ... and whose orientations differ by less than this geodesic angle
             (radians) are duplicates; the better one is kept.
-        finger_clearance: extra jaw opening (metres, total over both fingers) used for the
-            hand-object collision test, so that pads touching the contacted faces do not count
-            as collisions; grasps need ``width + finger_clearance <= max_width``.
+        finger_clearance: stroke margin, metres: grasps need
+            ``width + finger_clearance <= max_width`` (the jaws open past the object to close
+            on it).
+        pad_compliance: metres, how deep the object may reach into the fingers through their
+            pads at the grasp width (the pad contact model of :mod:`midlevel.gripper`; the plan
+            validator allows :data:`~midlevel.gripper.PAD_COMPLIANCE`, so a larger value gives
+            grasps it rejects).
+        patch_radius: metres, radius of the contact patch whose mean normal is the contact
+            normal; ``None`` takes the disc inscribed in the pad,
+            ``min(pad_width, finger_length) / 2``; ``0`` uses the contact triangle's normal.
         min_width: smallest accepted grasp width, metres (also at least the gripper's
             ``min_width``); thinner features are not grasped.
         com_weight: weight in ``[0, 1]`` of the centre-of-mass term in the quality score.
@@ -155,6 +191,8 @@ class GraspParams:
     dedup_position_tol: float = 0.003
     dedup_angle_tol: float = 0.2
     finger_clearance: float = 0.002
+    pad_compliance: float = PAD_COMPLIANCE
+    patch_radius: float | None = None
     min_width: float = 0.002
     com_weight: float = 0.5
     seed: int = 0
@@ -165,7 +203,8 @@ class GraspParams:
                 raise InputError(f"grasp parameter {name}={getattr(self, name)!r}: {what}")
 
         for name in ("mu", "sample_spacing", "dedup_position_tol", "dedup_angle_tol",
-                     "finger_clearance", "min_width", "com_weight"):  # fmt: skip
+                     "finger_clearance", "pad_compliance", "min_width", "com_weight",
+                     *(("patch_radius",) if self.patch_radius is not None else ())):  # fmt: skip
             try:
                 ok = math.isfinite(float(getattr(self, name)))
             except (TypeError, ValueError):
@@ -180,6 +219,9 @@ class GraspParams:
         check("dedup_position_tol", self.dedup_position_tol >= 0, "must be >= 0 metres")
         check("dedup_angle_tol", self.dedup_angle_tol >= 0, "must be >= 0 radians")
         check("finger_clearance", self.finger_clearance >= 0, "must be >= 0 metres")
+        check("pad_compliance", self.pad_compliance >= 0, "must be >= 0 metres")
+        if self.patch_radius is not None:
+            check("patch_radius", self.patch_radius >= 0, "must be >= 0 metres")
         check("min_width", self.min_width >= 0, "must be >= 0 metres")
         check("com_weight", 0 <= self.com_weight <= 1, "must lie in [0, 1]")
 
@@ -187,6 +229,12 @@ class GraspParams:
     def friction_angle(self) -> float:
         """Friction cone half-angle ``arctan(mu)``, radians."""
         return math.atan(self.mu)
+
+    def patch_radius_for(self, gripper: Gripper) -> float:
+        """The contact patch radius (m) used with ``gripper``."""
+        if self.patch_radius is not None:
+            return float(self.patch_radius)
+        return 0.5 * min(float(gripper.pad_width), float(gripper.finger_length))
 
 
 def sample_surface(
@@ -212,6 +260,67 @@ def sample_surface(
     t = tri[face]
     points = a[:, None] * t[:, 0] + b[:, None] * t[:, 1] + c[:, None] * t[:, 2]
     return points, face
+
+
+def patch_normals(
+    points: np.ndarray,
+    triangle_normals: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    radius: float,
+    seed: int = 0,
+    samples: tuple[np.ndarray, np.ndarray, object] | None = None,
+) -> np.ndarray:
+    """Outward unit normals ``(n, 3)`` of the surface patches of radius ``radius`` (m) around
+    surface ``points`` ``(n, 3)``.
+
+    The surface is sampled area-uniformly (:data:`PATCH_SAMPLE_SPACING` apart on average, at
+    most :data:`MAX_PATCH_SAMPLES` points, seeded by ``seed``); a point's patch normal is the
+    mean of the triangle normals of the samples within ``radius`` of it whose normal lies within
+    :data:`PATCH_NORMAL_CONE` of its own triangle's normal (``triangle_normals`` ``(n, 3)``),
+    then again within that cone of the first mean (two passes, so that a noisy contact triangle
+    does not choose the patch). Samples are area-uniform, so the mean is the area-weighted
+    normal of the patch. A point whose patch holds no sample keeps its triangle normal;
+    ``radius == 0`` gives the triangle normals. ``samples`` reuses
+    :func:`_patch_samples` ``(vertices, faces, seed)``.
+    """
+    own = np.asarray(triangle_normals, dtype=np.float64).reshape(-1, 3)
+    if radius <= 0 or len(own) == 0:
+        return own.copy()
+    from scipy.spatial import cKDTree
+
+    _, Ns, tree = _patch_samples(vertices, faces, seed) if samples is None else samples
+    pairs = cKDTree(np.asarray(points, dtype=np.float64).reshape(-1, 3)).sparse_distance_matrix(
+        tree, radius, output_type="ndarray"
+    )
+    owner = pairs["i"].astype(np.int64)
+    Nn = Ns[pairs["j"]]
+    cos_cone = math.cos(PATCH_NORMAL_CONE)
+    ref = own
+    n = len(own)
+    for _ in range(2):
+        keep = np.einsum("ij,ij->i", Nn, ref[owner]) >= cos_cone
+        o, m = owner[keep], Nn[keep]
+        acc = np.stack([np.bincount(o, weights=m[:, c], minlength=n) for c in range(3)], axis=1)
+        norm = np.linalg.norm(acc, axis=1, keepdims=True)
+        ref = np.where(norm > 1e-12, acc / np.maximum(norm, 1e-300), own)
+    return ref
+
+
+def _patch_samples(vertices: np.ndarray, faces: np.ndarray, seed: int):
+    """The surface samples patch normals average over: points ``(s, 3)``, their triangle
+    normals ``(s, 3)`` and a ``cKDTree`` of the points."""
+    from scipy.spatial import cKDTree
+
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    tri = V[F]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = float(0.5 * np.linalg.norm(cross, axis=1).sum())
+    face_n = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
+    count = int(min(MAX_PATCH_SAMPLES, max(64, math.ceil(area / PATCH_SAMPLE_SPACING**2))))
+    S, fs = sample_surface(V, F, count, seed)
+    return S, face_n[fs], cKDTree(S)
 
 
 def first_ray_hits(
@@ -376,8 +485,13 @@ def _hand_collides(
     obj_faces: np.ndarray,
     gripper: Gripper,
     chunk: int = 4096,
+    parts: Sequence[GripperPart] | None = None,
 ) -> np.ndarray:
     """Whether the hand at each TCP pose ``(n, 4, 4)`` and jaw width ``(n,)`` touches the object.
+
+    ``parts`` are the hand's parts to test (default ``gripper.parts``; the planner passes
+    :meth:`~midlevel.gripper.Gripper.strict_parts`, the hand minus its pad layers); each moves
+    with its ``finger_sign`` like a part of ``gripper``.
 
     Batched screening first: the object's bounding box in each TCP frame (one matrix product
     over all poses) is compared with each part's bounding box in the TCP frame; a part whose
@@ -397,7 +511,8 @@ def _hand_collides(
     out = np.zeros(n, dtype=bool)
     if n == 0:
         return out
-    k = len(gripper.parts)
+    parts = tuple(gripper.parts if parts is None else parts)
+    k = len(parts)
     # object bounding box in every TCP frame: (n, 3) lo / hi
     obj_lo = np.empty((n, 3))
     obj_hi = np.empty((n, 3))
@@ -412,8 +527,9 @@ def _hand_collides(
     # part bounding boxes in the TCP frame at zero width; the fingers then move along y
     part_lo = np.empty((k, 3))
     part_hi = np.empty((k, 3))
-    signs = np.array([p.finger_sign for p in gripper.parts], dtype=np.float64)
-    for i, part in enumerate(gripper.parts):
+    signs = np.array([p.finger_sign for p in parts], dtype=np.float64)
+    base = np.stack([p.T_tcp_part_closed for p in parts])  # (k, 4, 4)
+    for i, part in enumerate(parts):
         T = part.T_tcp_part_closed
         v = part.vertices @ T[:3, :3].T + T[:3, 3]
         part_lo[i], part_hi[i] = v.min(axis=0), v.max(axis=0)
@@ -424,7 +540,9 @@ def _hand_collides(
     overlap = np.all((lo <= obj_hi[:, None]) & (hi >= obj_lo[:, None]), axis=-1)  # (n, k)
 
     todo = np.nonzero(overlap.any(axis=1))[0]
-    T_parts = T_object_tcp[todo, None] @ gripper.part_poses(widths[todo])  # (t, k, 4, 4)
+    poses = np.broadcast_to(base, (len(todo), k, 4, 4)).copy()
+    poses[..., 1, 3] += (widths[todo, None] / 2.0) * signs
+    T_parts = T_object_tcp[todo, None] @ poses  # (t, k, 4, 4)
     obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces), fcl.Transform())
     request = fcl.CollisionRequest()
     probes = [
@@ -432,7 +550,7 @@ def _hand_collides(
             fcl.Box(*p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces),
             fcl.Transform(),
         )
-        for p in gripper.parts
+        for p in parts
     ]
     # test first the parts that collided most so far (only the speed depends on the order)
     hits = np.zeros(k, dtype=np.int64)
@@ -456,7 +574,7 @@ def _hand_collides(
     free = todo[~out[todo]]
     if len(free):
         rows = np.searchsorted(todo, free)
-        centres = np.array([p.vertices.mean(axis=0) for p in gripper.parts])  # (k, 3) part frames
+        centres = np.array([p.vertices.mean(axis=0) for p in parts])  # (k, 3) part frames
         cand = overlap[free]  # (f, k): only parts whose box overlaps the object's
         T = T_parts[rows]  # (f, k, 4, 4)
         pts = np.einsum("fkij,kj->fki", T[..., :3, :3], centres) + T[..., :3, 3]
@@ -475,17 +593,21 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
 
     1. draw ``ceil(area / sample_spacing**2)`` (at most ``max_samples``) surface points with the
        seeded generator, area-weighted;
-    2. cast a ray from each point ``p`` along its inward normal ``-n_p``; the first exit ``q``
-       is the opposite contact, the jaw width is ``|p - q|``;
+    2. take the patch normal ``n_p`` of each point (:func:`patch_normals`, over the disc of
+       ``patch_radius`` the pad covers) and cast a ray along ``-n_p``; the first exit ``q`` is
+       the opposite contact (with its own patch normal ``n_q``), the jaw width is ``|p - q|``;
     3. keep pairs in two-contact force closure: the contact line lies inside the friction cone
-       at both contacts (angle between the inward normal and the line ``<= arctan(mu)``), and
+       about the patch normal at both contacts (angle between the inward patch normal and the
+       line ``<= arctan(mu)``), and
        ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``;
     4. put the TCP at the midpoint, the jaw axis ``y`` along ``p - q`` (so ``p`` touches the
        ``+y`` finger, both contacts sit at the centre of the pads, ``y = ±width/2``), and turn
        the approach ``z`` about ``y`` in ``n_rotations`` even steps;
     5. drop near-duplicates (greedy, best quality first; ``dedup_position_tol`` and
-       ``dedup_angle_tol``), then drop grasps whose hand, at ``width + finger_clearance``,
-       collides with the object (fcl).
+       ``dedup_angle_tol``), then drop grasps whose hand, closed at ``width``, breaks the pad
+       contact model (:mod:`midlevel.gripper`): any of
+       :meth:`~midlevel.gripper.Gripper.strict_parts` (``pad_compliance``) touching the
+       object (fcl, and a containment test).
 
     Quality (in ``[0, 1]``): ``(1 - com_weight) * margin + com_weight * centring`` where
     ``margin = 1 - max_angle / arctan(mu)`` is the friction-cone margin of the worse contact
@@ -507,15 +629,17 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     face_normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
     count = int(min(params.max_samples, max(1, math.ceil(area / params.sample_spacing**2))))
 
-    # 1-2: samples and opposite contacts
+    # 1-2: samples, patch normals and opposite contacts
     P, fp = sample_surface(V, F, count, params.seed)
-    Np = face_normals[fp]
+    radius = params.patch_radius_for(gripper)
+    samples = _patch_samples(V, F, params.seed + 1) if radius > 0 else None
+    Np = patch_normals(P, face_normals[fp], V, F, radius, samples=samples)
     w_lo = max(params.min_width, gripper.min_width)
     t_hit, fq = first_ray_hits(P, -Np, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9)
     hit = fq >= 0
     P, Np, fq, width = P[hit], Np[hit], fq[hit], t_hit[hit]
     Q = P - width[:, None] * Np
-    Nq = face_normals[fq]
+    Nq = patch_normals(Q, face_normals[fq], V, F, radius, samples=samples)
 
     # 3: force closure and stroke
     line = (Q - P) / width[:, None]  # from p towards q
@@ -549,7 +673,8 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     T[:, :3, :3] = R.reshape(-1, 3, 3)[kept]
     T[:, :3, 3] = centre[pair]
     T[:, 3, 3] = 1.0
-    collides = _hand_collides(T, width[pair] + params.finger_clearance, V, F, gripper)
+    strict = gripper.strict_parts(params.pad_compliance)
+    collides = _hand_collides(T, width[pair], V, F, gripper, parts=strict)
     sel = np.nonzero(~collides)[0]
     pair, T = pair[sel], T[sel]
 

@@ -10,6 +10,18 @@ Frame convention (the TCP frame, shared by every gripper in this project):
 
 A :class:`Gripper` is a list of :class:`GripperPart` meshes whose pose in the TCP frame is a
 function of the jaw width. Adding a gripper is a few lines: see :func:`robotiq_2f85`.
+
+Pad contact model (the grasp planner and the plan validator both hold grasps to it):
+
+* the *pad plane* of a finger is the plane ``y = ±width/2`` of the TCP frame at the grasp width
+  (where the planner puts the contacts); *depth* is the distance behind it, into the finger;
+* the *pad layer* of a finger is the part of the finger within :data:`PAD_COMPLIANCE` (1 mm)
+  of depth: the object may reach into it, as far as that depth (a real pad's rubber and the
+  fingers' give take up that much);
+* everything else of the hand (the rest of each finger, and every fixed part: palm, body)
+  must not overlap the object at all.
+
+:meth:`Gripper.strict_parts` gives the hand minus the pad layers as convex pieces.
 """
 
 from __future__ import annotations
@@ -30,10 +42,14 @@ __all__ = [
     "robotiq_2f85",
     "get_gripper",
     "GRIPPERS",
+    "PAD_COMPLIANCE",
 ]
 
 APPROACH_AXIS = np.array([0.0, 0.0, 1.0])
 JAW_AXIS = np.array([0.0, 1.0, 0.0])
+#: m, how deep the object may reach into a finger through its pad (the pad layer of the
+#: module docstring's pad contact model); the plan validator uses the same value.
+PAD_COMPLIANCE = 1e-3
 
 
 def _box_mesh(extents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -50,6 +66,32 @@ def _box_mesh(extents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dtype=np.int64,
     )  # fmt: skip
     return v, f
+
+
+def _clip_convex(points: np.ndarray, n: np.ndarray, c: float, min_extent: float = 1e-6):
+    """Vertices ``(k, 3)`` of the convex hull of ``points`` ``(p, 3)`` cut to ``n . x <= c``
+    (``n`` a unit normal, ``c`` metres), or ``None`` when less than ``min_extent`` (m) of it
+    is left along ``n``."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(points)
+    P = points[hull.vertices]
+    h = P @ n - c
+    if h.min() > -min_extent:
+        return None
+    if h.max() <= 0.0:
+        return P
+    # the hull's edges are the sides of its (triangulated) facets
+    tri = hull.simplices
+    edges = np.unique(
+        np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])), axis=0
+    )
+    a, b = points[edges[:, 0]], points[edges[:, 1]]
+    ha, hb = a @ n - c, b @ n - c
+    cross = (ha < 0) != (hb < 0)
+    t = ha[cross] / (ha[cross] - hb[cross])
+    X = a[cross] + t[:, None] * (b[cross] - a[cross])
+    return np.vstack([P[h <= 0.0], X])
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +190,57 @@ class Gripper:
         out = np.broadcast_to(base, (*w.shape, *base.shape)).copy()
         out[..., :, 1, 3] += (w[..., None] / 2.0) * signs
         return out
+
+    def strict_parts(self, compliance: float = PAD_COMPLIANCE) -> tuple[GripperPart, ...]:
+        """The hand minus the fingers' pad layers (``compliance`` m deep; see the module
+        docstring): the parts that must not touch the object at the grasp width.
+
+        Fixed parts are returned as they are; each finger (taken as convex: a box or a hull)
+        becomes the convex piece of it behind ``depth >= compliance``, named
+        ``<finger>/back``, with the finger's ``finger_sign`` (a box stays a box).
+        ``compliance == 0`` gives :attr:`parts`.
+
+        Raises:
+            InputError: ``compliance`` is negative or not finite, or it is at least as deep as
+                a finger (nothing of the finger would be left).
+        """
+        if not (np.isfinite(compliance) and compliance >= 0):
+            raise InputError(f"pad compliance must be a finite depth >= 0 m, got {compliance}")
+        if compliance == 0:
+            return self.parts
+        out: list[GripperPart] = []
+        for part in self.parts:
+            if part.finger_sign == 0:
+                out.append(part)
+                continue
+            s = float(part.finger_sign)
+            T = np.asarray(part.T_tcp_part_closed, dtype=np.float64)
+            V = np.asarray(part.vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+            # keep s * y >= compliance (the pad plane is y = 0 at zero width)
+            piece = _clip_convex(V, np.array([0.0, -s, 0.0]), -compliance)
+            if piece is None:
+                raise InputError(
+                    f"{self.name} finger {part.name} is thinner than the pad compliance "
+                    f"{1000 * compliance:.1f} mm"
+                )
+            name = f"{part.name}/back"
+            if part.is_box and np.allclose(T[:3, :3], np.eye(3)):
+                lo, hi = piece.min(axis=0), piece.max(axis=0)
+                out.append(box_part(name, hi - lo, (lo + hi) / 2.0, part.finger_sign))
+                continue
+            import trimesh
+
+            hull = trimesh.Trimesh(piece).convex_hull
+            out.append(
+                GripperPart(
+                    name=name,
+                    vertices=np.asarray(hull.vertices, dtype=np.float64),
+                    faces=np.asarray(hull.faces, dtype=np.int64),
+                    T_tcp_part_closed=np.eye(4),
+                    finger_sign=part.finger_sign,
+                )
+            )
+        return tuple(out)
 
     def mesh(self, width: float):
         """The whole gripper at ``width`` as one ``trimesh.Trimesh`` in the TCP frame."""

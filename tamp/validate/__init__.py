@@ -60,9 +60,12 @@ Contact rules
   test passes when lifting either one separates them (one rests on the other).
 * Grasp width: at the start of every transfer the object's section between the finger pads
   (the plan's ``pad_width`` across and ``finger_length`` along the approach axis) must span
-  the jaw width within :data:`WIDTH_MATCH_TOL` (3 mm), and no point of the plan's finger
-  parts, shrunk by :data:`FINGER_PENETRATION_TOL` (1 mm), may lie inside the object; the width
-  must match the plan's grasp width and stay constant while holding (0.5 mm).
+  the jaw width within :data:`WIDTH_MATCH_TOL` (3 mm); the object may reach into a finger
+  only through its pad, at most :data:`PAD_COMPLIANCE` (1 mm) behind the pad plane (the depth
+  along the jaw axis of the object's deepest point inside the finger, computed exactly), and
+  must not overlap the gripper's fixed parts (the pad contact model of
+  :mod:`tamp.validate.grasp`, the grasp planner's too); the width must match the plan's grasp
+  width and stay constant while holding (0.5 mm).
 * Every release, goals included, must be statically stable (:mod:`tamp.validate.stability`):
   the centre of mass projects at least :data:`STABILITY_MARGIN` (2 mm) inside the convex hull
   of the contacts with the table, the obstacles and the other objects.
@@ -77,6 +80,7 @@ from tamp.validate.tolerances import (
     DEFAULT_WIDTH_SPEED,
     FINGER_PENETRATION_TOL,
     MAX_REPLAY_STATES,
+    PAD_COMPLIANCE,
     RESTING_DEPTH,
     STABILITY_MARGIN,
     SUPPORT_TOL,
@@ -100,5 +104,6 @@ __all__ = [
     "SUPPORT_TOL",
     "WIDTH_MATCH_TOL",
     "FINGER_PENETRATION_TOL",
+    "PAD_COMPLIANCE",
     "MAX_REPLAY_STATES",
 ]

@@ -8,6 +8,8 @@ __all__ = [
     "SUPPORT_TOL",
     "WIDTH_MATCH_TOL",
     "FINGER_PENETRATION_TOL",
+    "PAD_COMPLIANCE",
+    "HAND_OVERLAP_TOL",
     "WIDTH_CONSTANT_TOL",
     "JAW_RESOLUTION",
     "Q_MATCH_TOL",
@@ -27,8 +29,16 @@ RESTING_DEPTH = 5e-4
 SUPPORT_TOL = 1e-3
 #: m, object extent between the pads vs the jaw width.
 WIDTH_MATCH_TOL = 3e-3
-#: m, how far the object may reach past a pad.
-FINGER_PENETRATION_TOL = 1e-3
+#: m, how deep the object may reach into a finger through its pad at the start of a transfer:
+#: the depth behind the pad plane (``y = ±width/2`` of the jaw frame), measured along the jaw
+#: axis, of the deepest point of the object inside the finger (the pad contact model of
+#: :mod:`tamp.validate.grasp`; the grasp planner holds its grasps to the same 1 mm).
+PAD_COMPLIANCE = 1e-3
+#: m, former name of :data:`PAD_COMPLIANCE`.
+FINGER_PENETRATION_TOL = PAD_COMPLIANCE
+#: m, the hand's parts other than the pad layers are shrunk by this much on every side before
+#: their overlap with the object is tested at a grasp (touching is not an overlap).
+HAND_OVERLAP_TOL = 1e-6
 #: m, jaw width vs the grasp width while holding.
 WIDTH_CONSTANT_TOL = 5e-4
 #: m, largest jaw width change between two checked states.

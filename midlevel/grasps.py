@@ -48,11 +48,11 @@ __all__ = [
 
 #: rad, surface normals more than this from a contact's own triangle normal are not part of
 #: its patch (the other side of an edge, a wall across a slot).
-PATCH_NORMAL_CONE = math.radians(60.0)
-#: m, mean distance between the surface samples that patch normals average over.
-PATCH_SAMPLE_SPACING = 1e-3
-#: Upper bound on the number of those samples.
-MAX_PATCH_SAMPLES = 40_000
+PATCH_NORMAL_CONE = math.radians(55.0)
+#: m, size of the pieces the surface is cut into for the patch normals' quadrature.
+PATCH_SAMPLE_SPACING = 1.5e-3
+#: About the largest number of those pieces (the spacing grows on large meshes).
+MAX_PATCH_SAMPLES = 30_000
 
 
 def _frozen(arr, dtype=np.float64) -> np.ndarray:
@@ -268,59 +268,80 @@ def patch_normals(
     vertices: np.ndarray,
     faces: np.ndarray,
     radius: float,
-    seed: int = 0,
-    samples: tuple[np.ndarray, np.ndarray, object] | None = None,
+    samples: tuple | None = None,
 ) -> np.ndarray:
     """Outward unit normals ``(n, 3)`` of the surface patches of radius ``radius`` (m) around
     surface ``points`` ``(n, 3)``.
 
-    The surface is sampled area-uniformly (:data:`PATCH_SAMPLE_SPACING` apart on average, at
-    most :data:`MAX_PATCH_SAMPLES` points, seeded by ``seed``); a point's patch normal is the
-    mean of the triangle normals of the samples within ``radius`` of it whose normal lies within
-    :data:`PATCH_NORMAL_CONE` of its own triangle's normal (``triangle_normals`` ``(n, 3)``),
-    then again within that cone of the first mean (two passes, so that a noisy contact triangle
-    does not choose the patch). Samples are area-uniform, so the mean is the area-weighted
-    normal of the patch. A point whose patch holds no sample keeps its triangle normal;
+    A point's patch normal is the area-weighted mean normal of the surface within ``radius`` of
+    it whose normal lies within :data:`PATCH_NORMAL_CONE` of its own triangle's normal
+    (``triangle_normals`` ``(n, 3)``): a quadrature over the mesh cut into pieces about
+    :data:`PATCH_SAMPLE_SPACING` across (:func:`_patch_samples`; deterministic). A point whose patch holds no sample keeps its triangle normal;
     ``radius == 0`` gives the triangle normals. ``samples`` reuses
-    :func:`_patch_samples` ``(vertices, faces, seed)``.
+    :func:`_patch_samples` ``(vertices, faces)``.
     """
     own = np.asarray(triangle_normals, dtype=np.float64).reshape(-1, 3)
     if radius <= 0 or len(own) == 0:
         return own.copy()
     from scipy.spatial import cKDTree
 
-    _, Ns, tree = _patch_samples(vertices, faces, seed) if samples is None else samples
+    _, Ws, Ns, tree = _patch_samples(vertices, faces) if samples is None else samples
     pairs = cKDTree(np.asarray(points, dtype=np.float64).reshape(-1, 3)).sparse_distance_matrix(
         tree, radius, output_type="ndarray"
     )
     owner = pairs["i"].astype(np.int64)
     Nn = Ns[pairs["j"]]
-    cos_cone = math.cos(PATCH_NORMAL_CONE)
-    ref = own
+    keep = np.einsum("ij,ij->i", Nn, own[owner]) >= math.cos(PATCH_NORMAL_CONE)
+    o, m = owner[keep], Nn[keep] * Ws[pairs["j"][keep], None]
     n = len(own)
-    for _ in range(2):
-        keep = np.einsum("ij,ij->i", Nn, ref[owner]) >= cos_cone
-        o, m = owner[keep], Nn[keep]
-        acc = np.stack([np.bincount(o, weights=m[:, c], minlength=n) for c in range(3)], axis=1)
-        norm = np.linalg.norm(acc, axis=1, keepdims=True)
-        ref = np.where(norm > 1e-12, acc / np.maximum(norm, 1e-300), own)
-    return ref
+    acc = np.stack([np.bincount(o, weights=m[:, c], minlength=n) for c in range(3)], axis=1)
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.where(norm > 1e-12, acc / np.maximum(norm, 1e-300), own)
 
 
-def _patch_samples(vertices: np.ndarray, faces: np.ndarray, seed: int):
-    """The surface samples patch normals average over: points ``(s, 3)``, their triangle
-    normals ``(s, 3)`` and a ``cKDTree`` of the points."""
+def _barycentric_grid(k: int) -> np.ndarray:
+    """``(k * k, 3)`` barycentric centroids of the ``k * k`` equal triangles of a triangle cut
+    into a ``k``-step grid."""
+    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    up = (i + j) <= k - 1
+    down = (i + j) <= k - 2
+    a = np.concatenate([(i[up] + 1 / 3) / k, (i[down] + 2 / 3) / k])
+    b = np.concatenate([(j[up] + 1 / 3) / k, (j[down] + 2 / 3) / k])
+    return np.stack([1.0 - a - b, a, b], axis=1)
+
+
+def _patch_samples(vertices: np.ndarray, faces: np.ndarray):
+    """The surface samples patch normals average over: points ``(s, 3)``, the area ``(s,)`` (m²)
+    each stands for, their triangle normals ``(s, 3)`` and a ``cKDTree`` of the points.
+
+    Deterministic: every triangle is cut into ``k * k`` equal triangles with
+    ``k = ceil(longest edge / spacing)``, ``spacing`` :data:`PATCH_SAMPLE_SPACING` (or more, so
+    that at most about :data:`MAX_PATCH_SAMPLES` points are made), and each piece gives its
+    centroid."""
     from scipy.spatial import cKDTree
 
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
     tri = V[F]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = float(0.5 * np.linalg.norm(cross, axis=1).sum())
-    face_n = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
-    count = int(min(MAX_PATCH_SAMPLES, max(64, math.ceil(area / PATCH_SAMPLE_SPACING**2))))
-    S, fs = sample_surface(V, F, count, seed)
-    return S, face_n[fs], cKDTree(S)
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    face_n = cross / np.maximum(2.0 * area[:, None], 1e-300)
+    edge = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    spacing = PATCH_SAMPLE_SPACING
+    while True:
+        k = np.maximum(1, np.ceil(edge / spacing)).astype(np.int64)
+        if int(np.sum(k * k)) <= MAX_PATCH_SAMPLES or spacing > 1.0:
+            break
+        spacing *= 1.25
+    pts, wts, nrm = [], [], []
+    for kk in np.unique(k).tolist():
+        sel = np.nonzero(k == kk)[0]
+        bary = _barycentric_grid(kk)  # (q, 3)
+        pts.append(np.einsum("qc,fcd->fqd", bary, tri[sel]).reshape(-1, 3))
+        wts.append(np.repeat(area[sel] / (kk * kk), len(bary)))
+        nrm.append(np.repeat(face_n[sel], len(bary), axis=0))
+    S = np.concatenate(pts)
+    return S, np.concatenate(wts), np.concatenate(nrm), cKDTree(S)
 
 
 def first_ray_hits(
@@ -632,7 +653,7 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     # 1-2: samples, patch normals and opposite contacts
     P, fp = sample_surface(V, F, count, params.seed)
     radius = params.patch_radius_for(gripper)
-    samples = _patch_samples(V, F, params.seed + 1) if radius > 0 else None
+    samples = _patch_samples(V, F) if radius > 0 else None
     Np = patch_normals(P, face_normals[fp], V, F, radius, samples=samples)
     w_lo = max(params.min_width, gripper.min_width)
     t_hit, fq = first_ray_hits(P, -Np, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9)

@@ -12,7 +12,7 @@ import trimesh
 
 from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams, GraspSet, plan_grasps
-from midlevel.gripper import get_gripper
+from midlevel.gripper import PAD_COMPLIANCE, get_gripper
 from midlevel.objects import ObjectModel, load_object
 
 
@@ -37,23 +37,93 @@ def _fcl_mesh(vertices, faces):
     return model
 
 
-def _hand_hits(obj: ObjectModel, gripper, grasps: GraspSet, extra_width: float) -> np.ndarray:
-    """Whether any hand part (as a mesh) at ``width + extra_width`` touches the object."""
+def _inside_by_parity(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Points inside the closed mesh: an odd number of triangles crossed by a ray in a fixed
+    oblique direction (Moller-Trumbore on every point x triangle)."""
+    d = np.array([0.8, 0.5, 0.33]) / np.linalg.norm([0.8, 0.5, 0.33])
+    tri = mesh.triangles
+    v0, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    p = np.cross(d, e2)
+    det = np.einsum("mi,mi->m", e1, p)
+    tv = points[:, None] - v0[None]
+    u = np.einsum("nmi,mi->nm", tv, p) / det
+    q = np.cross(tv, e1[None])
+    v = np.einsum("nmi,i->nm", q, d) / det
+    t = np.einsum("nmi,mi->nm", q, e2) / det
+    crossed = (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    return crossed.sum(axis=1) % 2 == 1
+
+
+def _strict_pieces(gripper, compliance: float):
+    """The hand minus its pad layers, built here with trimesh: ``(mesh in the TCP frame at
+    zero width, finger_sign)`` per piece; each finger is cut at ``compliance`` behind its pad
+    plane and only the back is kept (fingers are convex)."""
+    out = []
+    for part in gripper.parts:
+        m = trimesh.Trimesh(part.vertices, part.faces, process=False)
+        m.apply_transform(part.T_tcp_part_closed)
+        s = part.finger_sign
+        if s != 0 and compliance > 0:
+            # the fingers are convex: the piece is the hull of the vertices behind the cut and
+            # of the points where segments between any two vertices cross it
+            v = np.asarray(m.vertices)
+            h = s * v[:, 1] - compliance
+            a, b = np.nonzero((h[:, None] < 0) & (h[None, :] > 0))
+            t = h[a] / (h[a] - h[b])
+            cut = v[a] + t[:, None] * (v[b] - v[a])
+            m = trimesh.Trimesh(np.vstack([v[h >= 0], cut])).convex_hull
+        out.append((m, s))
+    return out
+
+
+def _hand_hits(
+    obj: ObjectModel, gripper, grasps: GraspSet, extra_width: float, compliance: float
+) -> np.ndarray:
+    """Whether the hand at ``width + extra_width``, minus the fingers' pad layers
+    ``compliance`` (m) deep, touches the object (fcl on meshes) or lies inside it."""
     obj_co = fcl.CollisionObject(_fcl_mesh(obj.mesh.vertices, obj.mesh.faces), fcl.Transform())
-    parts = [fcl.CollisionObject(_fcl_mesh(p.vertices, p.faces)) for p in gripper.parts]
+    pieces = _strict_pieces(gripper, compliance)
+    cos = [fcl.CollisionObject(_fcl_mesh(m.vertices, m.faces)) for m, _ in pieces]
+    centres = np.array([m.vertices.mean(axis=0) for m, _ in pieces])
+    signs = np.array([s for _, s in pieces], dtype=np.float64)
     widths = np.clip(grasps.widths + extra_width, 0.0, gripper.max_width)
-    T_obj_part = grasps.T_object_tcp[:, None] @ gripper.part_poses(widths)
     hits = np.zeros(len(grasps), dtype=bool)
     for i in range(len(grasps)):
-        for co, T in zip(parts, T_obj_part[i], strict=True):
-            co.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        T = grasps.T_object_tcp[i]
+        for k, co in enumerate(cos):
+            t = T[:3, 3] + T[:3, :3] @ np.array([0.0, signs[k] * widths[i] / 2.0, 0.0])
+            co.setTransform(fcl.Transform(T[:3, :3], t))
             if fcl.collide(co, obj_co, fcl.CollisionRequest(), fcl.CollisionResult()) > 0:
                 hits[i] = True
                 break
+        else:
+            offs = (signs * widths[i] / 2.0)[:, None] * np.array([0.0, 1.0, 0.0])
+            hits[i] = _inside_by_parity(obj.mesh, (centres + offs) @ T[:3, :3].T + T[:3, 3]).any()
     return hits
 
 
-def assert_valid_grasps(obj: ObjectModel, gripper, grasps: GraspSet, mu: float) -> None:
+def reference_patch_normals(mesh: trimesh.Trimesh, points: np.ndarray, radius: float):
+    """The patch normals of the planner's documentation, computed here on the mesh subdivided
+    to 1 mm: the area-weighted mean normal of the faces whose centroid lies within ``radius``
+    of the point and whose normal is within 55 degrees of the contact triangle's normal."""
+    from scipy.spatial import cKDTree
+
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, 1e-3)
+    fine = trimesh.Trimesh(v, f, process=False)
+    normals, area = fine.face_normals, fine.area_faces
+    near = cKDTree(fine.triangles_center).query_ball_point(points, radius)
+    own = mesh.face_normals[np.argmin(_point_triangle_distances(points, mesh), axis=1)]
+    out = np.empty_like(own)
+    for i, idx in enumerate(near):
+        keep = [j for j in idx if normals[j] @ own[i] >= math.cos(math.radians(55))]
+        acc = area[keep] @ normals[keep]
+        out[i] = acc / np.linalg.norm(acc)
+    return out
+
+
+def assert_valid_grasps(
+    obj: ObjectModel, gripper, grasps: GraspSet, mu: float, normal_tol_deg: float = 1.0
+) -> None:
     n = len(grasps)
     assert n > 0
     T = grasps.T_object_tcp
@@ -75,14 +145,16 @@ def assert_valid_grasps(obj: ObjectModel, gripper, grasps: GraspSet, mu: float) 
     expected[:, 0, 1] = w / 2
     expected[:, 1, 1] = -w / 2
     assert np.allclose(local, expected, atol=1e-9)
-    # contacts on the surface, and each normal is the normal of a triangle it lies on
+    # contacts on the surface
     pts = c.reshape(-1, 3)
     dist = _point_triangle_distances(pts, obj.mesh)
     assert np.all(dist.min(axis=1) < 1e-7)
-    on = dist < 1e-7
-    face_n = obj.mesh.face_normals
-    match = np.abs(np.einsum("pk,mk->pm", nrm.reshape(-1, 3), face_n) - 1.0) < 1e-6
-    assert np.all(np.any(on & match, axis=1))
+    # each normal is the patch normal under the pad (the disc inscribed in it), computed here
+    radius = 0.5 * min(gripper.pad_width, gripper.finger_length)
+    sub = np.unique(np.linspace(0, len(pts) - 1, min(len(pts), 300)).astype(int))
+    ref = reference_patch_normals(obj.mesh, pts[sub], radius)
+    dev = np.degrees(np.arccos(np.clip(np.sum(ref * nrm.reshape(-1, 3)[sub], axis=1), -1, 1)))
+    assert dev.max() <= normal_tol_deg, f"patch normals off by up to {dev.max():.2f} deg"
     # friction cones: angle(inward normal, line towards the other contact) <= atan(mu)
     line = (c[:, 1] - c[:, 0]) / w[:, None]
     cos0 = np.sum(-nrm[:, 0] * line, axis=1)
@@ -92,9 +164,9 @@ def assert_valid_grasps(obj: ObjectModel, gripper, grasps: GraspSet, mu: float) 
     # quality in [0, 1], sorted best first
     assert np.all((grasps.quality >= 0) & (grasps.quality <= 1))
     assert np.all(np.diff(grasps.quality) <= 1e-15)
-    # the hand, slightly open, does not touch the object
-    clearance = GraspParams().finger_clearance
-    assert not _hand_hits(obj, gripper, grasps, clearance).any()
+    # the pad contact model: closed at the grasp width, the hand minus the 1 mm pad layers
+    # does not touch the object
+    assert not _hand_hits(obj, gripper, grasps, 0.0, PAD_COMPLIANCE).any()
 
 
 @pytest.fixture(scope="module")
@@ -124,10 +196,13 @@ def test_panda_grasps_are_valid(name, panda):
 
 
 def test_the_collision_check_of_the_test_can_fail(robotiq):
-    """Closing the fingers 4 mm past the contacts must register as collisions."""
+    """Closing the fingers 4 mm past the contacts (2 mm into each side, deeper than the pad
+    layers) must register as collisions, and so must the whole hand without pad layers
+    closed at the grasp width (the pads then touch the contacted faces)."""
     obj = load_object("puzzle_t")
     grasps = plan_grasps(obj, robotiq)
-    assert _hand_hits(obj, robotiq, grasps, -0.004).all()
+    assert _hand_hits(obj, robotiq, grasps, -0.004, PAD_COMPLIANCE).all()
+    assert _hand_hits(obj, robotiq, grasps.subset(range(50)), 0.0, 0.0).all()
 
 
 @pytest.mark.parametrize("name", ["puzzle_l", "puzzle_t", "puzzle_z"])

@@ -44,11 +44,15 @@ __all__ = [
     "PATCH_NORMAL_CONE",
     "PATCH_SAMPLE_SPACING",
     "MAX_PATCH_SAMPLES",
+    "PATCH_DEPTH",
 ]
 
 #: rad, surface normals more than this from a contact's own triangle normal are not part of
 #: its patch (the other side of an edge, a wall across a slot).
 PATCH_NORMAL_CONE = math.radians(55.0)
+#: m, the surface more than this in front of or behind the plane of a contact's triangle is not
+#: part of its patch (the pad does not reach it: a surface curving away, a step).
+PATCH_DEPTH = 2e-3
 #: m, size of the pieces the surface is cut into for the patch normals' quadrature.
 PATCH_SAMPLE_SPACING = 1.5e-3
 #: About the largest number of those pieces (the spacing grows on large meshes).
@@ -275,7 +279,8 @@ def patch_normals(
 
     A point's patch normal is the area-weighted mean normal of the surface within ``radius`` of
     it whose normal lies within :data:`PATCH_NORMAL_CONE` of its own triangle's normal
-    (``triangle_normals`` ``(n, 3)``): a quadrature over the mesh cut into pieces about
+    (``triangle_normals`` ``(n, 3)``) and which lies within :data:`PATCH_DEPTH` of the plane of
+    that triangle through the point (the surface a pad resting there can touch): a quadrature over the mesh cut into pieces about
     :data:`PATCH_SAMPLE_SPACING` across (:func:`_patch_samples`; deterministic). A point whose patch holds no sample keeps its triangle normal;
     ``radius == 0`` gives the triangle normals. ``samples`` reuses
     :func:`_patch_samples` ``(vertices, faces)``.
@@ -292,6 +297,8 @@ def patch_normals(
     owner = pairs["i"].astype(np.int64)
     Nn = Ns[pairs["j"]]
     keep = np.einsum("ij,ij->i", Nn, own[owner]) >= math.cos(PATCH_NORMAL_CONE)
+    rel = tree.data[pairs["j"]] - np.asarray(points, dtype=np.float64).reshape(-1, 3)[owner]
+    keep &= np.abs(np.einsum("ij,ij->i", rel, own[owner])) <= PATCH_DEPTH
     o, m = owner[keep], Nn[keep] * Ws[pairs["j"][keep], None]
     n = len(own)
     acc = np.stack([np.bincount(o, weights=m[:, c], minlength=n) for c in range(3)], axis=1)
@@ -615,8 +622,9 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     1. draw ``ceil(area / sample_spacing**2)`` (at most ``max_samples``) surface points with the
        seeded generator, area-weighted;
     2. take the patch normal ``n_p`` of each point (:func:`patch_normals`, over the disc of
-       ``patch_radius`` the pad covers) and cast a ray along ``-n_p``; the first exit ``q`` is
-       the opposite contact (with its own patch normal ``n_q``), the jaw width is ``|p - q|``;
+       ``patch_radius`` the pad covers) and cast a ray along ``-n_p`` and one along the inward
+       normal of the point's triangle (when it differs); the first exit ``q`` is the opposite
+       contact (with its own patch normal ``n_q``), the jaw width is ``|p - q|``;
     3. keep pairs in two-contact force closure: the contact line lies inside the friction cone
        about the patch normal at both contacts (angle between the inward patch normal and the
        line ``<= arctan(mu)``), and
@@ -655,11 +663,17 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     radius = params.patch_radius_for(gripper)
     samples = _patch_samples(V, F) if radius > 0 else None
     Np = patch_normals(P, face_normals[fp], V, F, radius, samples=samples)
+    # two jaw axes per sample: the triangle's normal (pads flush with a large facet) and the
+    # patch normal (pads on the mean plane of a rough patch); the same axis once when they agree
+    other = np.sum(Np * face_normals[fp], axis=1) < 1.0 - 1e-12
+    P = np.concatenate([P, P[other]])
+    axis = np.concatenate([face_normals[fp], Np[other]])
+    Np = np.concatenate([Np, Np[other]])
     w_lo = max(params.min_width, gripper.min_width)
-    t_hit, fq = first_ray_hits(P, -Np, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9)
+    t_hit, fq = first_ray_hits(P, -axis, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9)
     hit = fq >= 0
-    P, Np, fq, width = P[hit], Np[hit], fq[hit], t_hit[hit]
-    Q = P - width[:, None] * Np
+    P, Np, axis, fq, width = P[hit], Np[hit], axis[hit], fq[hit], t_hit[hit]
+    Q = P - width[:, None] * axis
     Nq = patch_normals(Q, face_normals[fq], V, F, radius, samples=samples)
 
     # 3: force closure and stroke

@@ -222,12 +222,13 @@ def test_entry_of_another_algorithm_version_is_not_served(tmp_path, counting, mo
     assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]
     assert counting == {"grasps": 1, "placements": 1}
 
-    bumped = dict(midlevel.cache.ALGORITHM_VERSIONS, grasps=2)
+    version = midlevel.cache.ALGORITHM_VERSIONS["grasps"]
+    bumped = dict(midlevel.cache.ALGORITHM_VERSIONS, grasps=version + 1)
     monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
     again, hit = cached_plan_grasps(obj, gripper, PARAMS, tmp_path)
-    assert not hit and counting["grasps"] == 2  # the version-1 entry is not served
+    assert not hit and counting["grasps"] == 2  # the entry of the current version is not served
     same_grasps(grasps, again)
-    assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]  # stored under version 2
+    assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]  # stored under the new one
     # the placement planner's version did not change: its entry is still served
     assert cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
     bumped["placements"] = 2

@@ -280,9 +280,10 @@ def patch_normals(
     A point's patch normal is the area-weighted mean normal of the surface within ``radius`` of
     it whose normal lies within :data:`PATCH_NORMAL_CONE` of its own triangle's normal
     (``triangle_normals`` ``(n, 3)``) and which lies within :data:`PATCH_DEPTH` of the plane of
-    that triangle through the point (the surface a pad resting there can touch): a quadrature over the mesh cut into pieces about
-    :data:`PATCH_SAMPLE_SPACING` across (:func:`_patch_samples`; deterministic). A point whose patch holds no sample keeps its triangle normal;
-    ``radius == 0`` gives the triangle normals. ``samples`` reuses
+    that triangle through the point (the surface a pad resting there can touch). The integral
+    is a quadrature over the mesh cut into pieces about :data:`PATCH_SAMPLE_SPACING` across
+    (:func:`_patch_samples`; deterministic). A point whose patch holds no piece keeps its
+    triangle normal; ``radius == 0`` gives the triangle normals. ``samples`` reuses
     :func:`_patch_samples` ``(vertices, faces)``.
     """
     own = np.asarray(triangle_normals, dtype=np.float64).reshape(-1, 3)

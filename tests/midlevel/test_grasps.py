@@ -331,6 +331,9 @@ def test_object_too_wide_gives_no_grasp(tmp_path, robotiq):
         {"n_rotations": 0},
         {"dedup_angle_tol": -1.0},
         {"com_weight": 2.0},
+        {"pad_compliance": -1e-3},
+        {"patch_radius": -0.01},
+        {"patch_radius": float("inf")},
     ],
 )
 def test_bad_parameters(kwargs):

@@ -38,6 +38,7 @@ from midlevel.placements import Placement, associate_grasps_report, placement_at
 from midlevel.regrasp_graph import NODE_ARRAY_FIELDS, GraphPath, NodeGrasps, RegraspGraph
 
 __all__ = [
+    "select_placements",
     "RegraspParams",
     "RegraspSpot",
     "RegraspPlan",
@@ -65,6 +66,11 @@ class RegraspParams:
             :func:`select_diverse` (the grasp planner returns many near-equivalent grasps;
             ``None`` uses all). A query this subset cannot answer is asked again with every
             grasp, so that "infeasible" holds for all the planned grasps, not a sample.
+        max_placements: the regrasp spots use at most this many of the object's stable
+            placements, the most robust first, spread over support directions
+            (:func:`select_placements`; a finely tessellated or noisy surface has hundreds);
+            ``None`` uses all. A query they cannot answer is asked again with every placement
+            (and every grasp).
         ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
     """
 
@@ -73,6 +79,7 @@ class RegraspParams:
     max_joint_step: float = 0.25
     approach_margin: float = 0.02
     max_grasps: int | None = 300
+    max_placements: int | None = 24
     ik: IKParams | None = None
 
     def __post_init__(self) -> None:
@@ -166,6 +173,33 @@ class RegraspPlan:
             "keyposes": [k.to_json() for k in self.keyposes],
             "timings": dict(self.timings),
         }
+
+
+def select_placements(placements, limit: int | None, min_angle: float = 0.35) -> np.ndarray:
+    """Up to ``limit`` placement indices (ascending) for the regrasp spots: most robust first
+    (fragility, then drop probability), skipping one whose support normal lies within
+    ``min_angle`` (rad, 20 degrees) of one already chosen while others remain; the skipped fill
+    the remaining places afterwards, in the same order. ``None``: all."""
+    n = len(placements)
+    if limit is None or n <= limit:
+        return np.arange(n)
+    frag = np.array([float(getattr(p, "fragility", 0.0)) for p in placements])
+    drop = np.array([float(p.drop_probability) for p in placements])
+    order = np.lexsort((np.arange(n), -np.round(drop, 12), np.round(frag, 12)))
+    # the support direction in the object frame: the world's down axis seen from the object
+    normals = np.array([-np.asarray(p.T_world_object)[2, :3] for p in placements])
+    chosen: list[int] = []
+    skipped: list[int] = []
+    cos = np.cos(min_angle)
+    for i in order.tolist():
+        if len(chosen) == limit:
+            break
+        if chosen and float(np.max(normals[chosen] @ normals[i])) >= cos:
+            skipped.append(i)
+            continue
+        chosen.append(i)
+    chosen += skipped[: limit - len(chosen)]
+    return np.sort(np.array(chosen, dtype=np.int64))
 
 
 def select_diverse(grasps, limit: int | None, pos_tol: float = 0.008, angle_tol: float = 0.5):
@@ -317,6 +351,7 @@ class RegraspSolver:
                 )
         self.usable_ids = usable
         self.candidate_ids = usable[select_diverse(grasps.subset(usable), self.params.max_grasps)]
+        self.spot_placements = select_placements(self.placements, self.params.max_placements)
         self._every: RegraspSolver | None = None
         self.cache = cache
         self._digest: str | None = None
@@ -498,7 +533,8 @@ class RegraspSolver:
                 com = self.obj.center_of_mass
                 stored = []
                 for j, spot in enumerate(self.spots):
-                    for i, pl in enumerate(self.placements):
+                    for i in self.spot_placements.tolist():
+                        pl = self.placements[i]
                         T = placement_at(pl, spot.xy, spot.yaw, com)
                         cand = np.asarray(pl.grasp_ids, dtype=np.int64) if pl.grasp_ids else None
                         stored.append(
@@ -574,6 +610,7 @@ class RegraspSolver:
                 ],
                 params=repr(self.params),
                 candidates=self.candidate_ids.tolist(),
+                spot_placements=self.spot_placements.tolist(),
             )
         return make_key(kind, solver=self._digest, scene=obstacles_digest(scene), **parts)
 
@@ -632,19 +669,22 @@ class RegraspSolver:
         """
         args = (T_world_start, T_world_goal, backward, obstacles, movable, hold, goal_region)
         result = self._reorient(*args, use_in_object)
-        if not result.ok and len(self.candidate_ids) < len(self.usable_ids):
+        sampled = len(self.candidate_ids) < len(self.usable_ids)
+        sampled |= len(self.spot_placements) < len(self.placements)
+        if not result.ok and sampled:
             every = self._with_every_grasp()
             return every._reorient(*args, use_in_object)
         return result
 
     def _with_every_grasp(self) -> RegraspSolver:
-        """This solver over every usable grasp instead of the diverse subset (built once;
-        shares the inputs, not the caches of nodes, which depend on the grasps tested)."""
+        """This solver over every usable grasp and every placement instead of the samples
+        (built once; shares the inputs, not the caches of nodes, which depend on them)."""
         if self._every is None:
             import copy
 
             every = copy.copy(self)
             every.candidate_ids = self.usable_ids
+            every.spot_placements = np.arange(len(self.placements))
             every._digest = None
             every._node_cache, every._regrasp_cache, every._checkers = {}, {}, {}
             every._every = every

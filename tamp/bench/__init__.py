@@ -3,7 +3,17 @@
 
 #: Benchmark modules under :mod:`tamp.bench`, in the order ``tamp bench --help`` lists them;
 #: a module that does not exist (yet) is skipped.
-BENCHMARKS = ("midlevel", "ik", "tasks", "motion", "regrasp", "simulate", "variants", "generality")
+BENCHMARKS = (
+    "midlevel",
+    "ik",
+    "tasks",
+    "motion",
+    "regrasp",
+    "simulate",
+    "variants",
+    "flips",
+    "generality",
+)
 
 
 def write_rows(path, rows) -> None:

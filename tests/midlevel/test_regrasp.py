@@ -267,3 +267,32 @@ def test_the_grasp_sample_never_hides_a_grasp_of_the_start_or_the_goal(setup):
     far = small.reorient(T_start, pose(setup, 0, (1.6, 0.0), 0.0))
     assert isinstance(far, Infeasible) and far.stage == "goal"
     assert sum(far.removed.values()) == len(grasps)
+
+
+def test_select_placements_keeps_robust_and_spread_ones():
+    """The 128-sided prism lying on its side: 130 stable placements when none is merged. With
+    12 places the regrasp spots get the two caps (the most robust) and ten side faces spread
+    around the axis, no two within 20 degrees; with 24 (more than 360 / 20 = 18 sides fit)
+    the spread ones come first and the places left are filled, each index once."""
+    import trimesh
+
+    from midlevel.objects import ObjectModel
+    from midlevel.placements import PlacementParams, stable_placements
+    from midlevel.regrasp import select_placements
+
+    mesh = trimesh.creation.cylinder(radius=0.02, height=0.08, sections=128)
+    placements = stable_placements(ObjectModel("c", mesh, "t"), PlacementParams(distinct_angle=0))
+    assert len(placements) == 130
+    down = np.array([-p.T_world_object[2, :3] for p in placements])
+    caps = {i for i in range(130) if abs(down[i][2]) > 0.999}
+    assert len(caps) == 2
+    for limit in (12, 24):
+        chosen = select_placements(placements, limit).tolist()
+        assert len(chosen) == limit == len(set(chosen)) and caps <= set(chosen)
+        sides = [i for i in chosen if i not in caps]
+        d = down[sides]
+        cos = d @ d.T
+        np.fill_diagonal(cos, -1.0)
+        far_apart = np.sum(np.all(cos < np.cos(0.35) + 1e-9, axis=1))
+        assert far_apart >= (len(sides) if limit == 12 else 0)
+    assert select_placements(placements, None).tolist() == list(range(130))

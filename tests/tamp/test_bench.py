@@ -147,3 +147,28 @@ def test_bench_variants_rows(tmp_path, capsys):
     assert set(row) == set(TABLE_KEYS) and row["task"] == "tool" and row["variant"] == 0
     assert row["status"] == "solved" and row["valid"] is True and row["physics"] == "ok"
     assert "1 variants: 1 solved, 1 valid, 1 pass the physics check" in capsys.readouterr().out
+
+
+def test_placement_connected():
+    from tamp.bench.flips import placement_connected
+
+    sets = [np.array([1, 2]), np.array([2, 3]), np.array([4]), np.array([3, 5])]
+    assert placement_connected(sets, 0, 3)  # 0 -[2]- 1 -[3]- 3
+    assert not placement_connected(sets, 0, 2)
+
+
+def test_bench_flips_rows(tmp_path, capsys):
+    """One flip of the rough box: a query connected at the placement level, solved with
+    motion and validated."""
+    from tamp.bench.flips import TABLE_KEYS
+
+    out = tmp_path / "flips.json"
+    argv = ["bench", "flips", "--meshes", "rough_box", "--pairs", "1", "--json", str(out)]
+    assert main(argv) == 0
+    (row,) = json.loads(out.read_text())
+    assert set(row) == set(TABLE_KEYS) and row["mesh"] == "rough_box"
+    assert row["flip"] and row["connected"]
+    assert row["status"] == "solved" and row["valid"] is True and row["regrasps"] >= 1
+    assert "1 connected at the placement level: 1 solved (100 %), 1 of them valid" in (
+        capsys.readouterr().out
+    )

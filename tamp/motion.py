@@ -325,11 +325,13 @@ def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarra
     best = None
     for forward in (True, False):
         q0, q1 = (q_a, q_b) if forward else (q_b, q_a)
-        T1 = T_b if forward else T_a
-        Q, ok = solve_ik_path(robot, *((T_a, T_b) if forward else (T_b, T_a)), n, q0, max_step)
+        T0, T1 = (T_a, T_b) if forward else (T_b, T_a)
+        Q, ok = solve_ik_path(robot, T0, T1, n, q0, _COARSE * max_step)
         if not ok:
             continue
-        Q = np.array(Q)
+        Q = _refine(robot, np.array(Q), T0, T1, max_step)
+        if Q is None:
+            continue
         Q[0] = q0
         gap = float(np.max(np.abs(Q[-1] - q1)))
         if gap <= 0.05:
@@ -341,6 +343,41 @@ def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarra
                 Q = np.vstack([Q, bridge])
                 best = Q if forward else Q[::-1].copy()
     return best
+
+
+#: A tracked step may first be up to this many times ``max_joint_step``; such a step is then
+#: refined (:func:`_refine`) and kept only if it shrinks like a smooth motion.
+_COARSE = 4.0
+
+
+def _refine(robot, Q: np.ndarray, T0, T1, max_step: float) -> np.ndarray | None:
+    """The IK path ``Q`` ``(n, n_arm)`` of the line ``T0 -> T1`` with every step larger than
+    ``max_step`` (rad) tracked again in finer steps between its two line points, or ``None``
+    when a step does not shrink below ``max_step`` (a branch switch, not a fast but smooth
+    stretch near a joint limit or a singularity). The mid-level tracks the same line in
+    fewer, longer steps, so a steep stretch it accepts must not fail here for the
+    discretisation alone."""
+    from lowlevel.ik import interpolate_poses
+
+    n = len(Q)
+    steps = np.max(np.abs(np.diff(Q, axis=0)), axis=1)
+    if np.all(steps <= max_step):
+        return Q
+    s = np.linspace(0.0, 1.0, n)
+    out = [Q[:1]]
+    for i in range(n - 1):
+        if steps[i] <= max_step:
+            out.append(Q[i + 1 : i + 2])
+            continue
+        k = int(np.ceil(2.0 * steps[i] / max_step)) + 1
+        Ta, Tb = interpolate_poses(T0[None], T1[None], np.array([s[i], s[i + 1]]))[0]
+        sub, ok = solve_ik_path(robot, Ta, Tb, k, Q[i], max_step)
+        sub = np.asarray(sub)
+        if not ok or np.max(np.abs(sub[-1] - Q[i + 1])) > max_step:
+            return None
+        out.append(sub[1:-1])
+        out.append(Q[i + 1 : i + 2])
+    return np.vstack(out)
 
 
 def _self_motion(robot, q_from, q_to, T_world_tcp, max_step: float) -> np.ndarray | None:

@@ -18,7 +18,7 @@ import trimesh
 
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import LowLevelError
-from lowlevel.ik import solve_ik
+from lowlevel.ik import solve_ik, solve_ik_path
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.robots import load_robot
 from lowlevel.trajectory import ActionTrajectory, SegmentKind, densify
@@ -512,3 +512,38 @@ def test_a_straight_move_whose_null_space_drifts_still_ends_at_its_key_configura
     np.testing.assert_allclose(p[:, :2], np.repeat(T_a[None, :2, 3], len(Q), axis=0), atol=2e-4)
     assert np.all((p[:, 2] <= T_a[2, 3] + 2e-4) & (p[:, 2] >= T_b[2, 3] - 2e-4))
     assert np.all(rotation_angle(T[:, :3, :3], T_a[:3, :3]) < 1e-3)
+
+
+def test_a_steep_but_smooth_stretch_is_refined_and_a_branch_switch_is_not(robot):
+    """Tracked in three points 25 mm apart, the 5 cm straight move steps more than 0.1 rad at
+    once; the mid-level, which checks the same move in coarse steps, accepts it. Refined, the
+    steps shrink below 0.1 rad with the TCP on the line: the move is kept. A path whose middle
+    point is on another branch of the same pose (0.3 rad away in the null space) does not
+    shrink: it stays a configuration jump."""
+    from tamp.motion import _refine, _track_line
+
+    T_a = make_transform(robot.fk(robot.q_home)[:3, :3], [0.5, 0.1, 0.3])
+    q_a = solve_ik(robot, T_a, robot.q_home).q[0]
+    T_b = T_a.copy()
+    T_b[2, 3] -= 0.05
+    q_b = solve_ik(robot, T_b, q_a).q[0]
+    coarse, ok = solve_ik_path(robot, T_a, T_b, 3, q_a, 1.0)
+    assert ok and np.max(np.abs(np.diff(coarse, axis=0))) > 0.02
+    step = 0.5 * float(np.max(np.abs(np.diff(coarse, axis=0))))  # half the coarse step
+    Q = _track_line(robot, q_a, q_b, T_a, T_b, 3, step)
+    assert Q is not None and len(Q) > 3
+    assert np.max(np.abs(np.diff(Q, axis=0))) <= step + 1e-12
+    p = robot.fk_batch(Q)[:, :3, 3]
+    np.testing.assert_allclose(p[:, :2], np.repeat(T_a[None, :2, 3], len(Q), axis=0), atol=2e-4)
+    # the middle point moved to another configuration of the same pose
+    T_mid = T_a.copy()
+    T_mid[2, 3] -= 0.025
+    seed = coarse[1].copy()
+    seed[0] += 0.4
+    seed[2] -= 0.4
+    other = solve_ik(robot, T_mid, seed).q[0]
+    np.testing.assert_allclose(robot.fk(other)[:3, 3], T_mid[:3, 3], atol=1e-4)
+    assert np.max(np.abs(other - coarse[1])) > 0.3
+    jumpy = np.array(coarse)
+    jumpy[1] = other
+    assert _refine(robot, jumpy, T_a, T_b, 0.1) is None

@@ -69,8 +69,8 @@ class RegraspParams:
         max_placements: the regrasp spots use at most this many of the object's stable
             placements, the most robust first, spread over support directions
             (:func:`select_placements`; a finely tessellated or noisy surface has hundreds);
-            ``None`` uses all. A query they cannot answer is asked again with every placement
-            (and every grasp).
+            ``None`` uses all. Like the spots themselves, they are part of what a verdict of
+            "infeasible" was checked against.
         ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
     """
 
@@ -669,22 +669,19 @@ class RegraspSolver:
         """
         args = (T_world_start, T_world_goal, backward, obstacles, movable, hold, goal_region)
         result = self._reorient(*args, use_in_object)
-        sampled = len(self.candidate_ids) < len(self.usable_ids)
-        sampled |= len(self.spot_placements) < len(self.placements)
-        if not result.ok and sampled:
+        if not result.ok and len(self.candidate_ids) < len(self.usable_ids):
             every = self._with_every_grasp()
             return every._reorient(*args, use_in_object)
         return result
 
     def _with_every_grasp(self) -> RegraspSolver:
-        """This solver over every usable grasp and every placement instead of the samples
-        (built once; shares the inputs, not the caches of nodes, which depend on them)."""
+        """This solver over every usable grasp instead of the diverse sample (built once;
+        shares the inputs, not the caches of nodes, which depend on the grasps tested)."""
         if self._every is None:
             import copy
 
             every = copy.copy(self)
             every.candidate_ids = self.usable_ids
-            every.spot_placements = np.arange(len(self.placements))
             every._digest = None
             every._node_cache, every._regrasp_cache, every._checkers = {}, {}, {}
             every._every = every

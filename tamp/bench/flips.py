@@ -4,7 +4,8 @@ motion and validated.
 For each mesh of :mod:`tamp.bench.generality` named (default: every one but the large
 sphere), made at ``--size`` (its largest side, metres; default 0.07) and written as an STL
 file (so it is loaded the way a user's file is), the object's stable placements are planned
-and ``--pairs`` (start, goal) placement pairs are drawn (seeded), the goal a different
+and ``--pairs`` (start, goal) placement pairs are drawn (seeded; from every ordered pair, or
+from a sample of 2,000 of them for an object with many placements), the goal a different
 placement from the start, preferring pairs whose accessible grasps are disjoint (flips that
 need a regrasp). The scene is written like ``examples/scenes/puzzle_flip.toml``: the default
 Panda, two regrasp spots, no obstacles; the start at (0.5, 0.0), the goal at (0.42, 0.2), both
@@ -43,6 +44,7 @@ TABLE_KEYS = (
 )  # fmt: skip
 _SKIP = ("large_sphere",)
 _START_XY, _GOAL_XY = (0.5, 0.0), (0.42, 0.2)
+_MAX_CANDIDATES = 2000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -147,18 +149,27 @@ def run(args: argparse.Namespace) -> int:
             grasps = plan_grasps(obj, gripper)
             placements = plan_placements(obj, grasps, gripper)
             sets = [np.asarray(p.grasp_ids, dtype=np.int64) for p in placements]
-            pairs = [(i, j) for i in range(len(sets)) for j in range(len(sets)) if i != j]
             rng = np.random.default_rng(args.seed)
-            flips = [p for p in pairs if not np.intersect1d(sets[p[0]], sets[p[1]]).size]
-            rest = [p for p in pairs if p not in flips]
+            # candidate pairs: every ordered pair of a few placements, or a seeded sample of
+            # _MAX_CANDIDATES of them; flips (no shared accessible grasp) first
+            n = len(sets)
+            if n * (n - 1) <= _MAX_CANDIDATES:
+                pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
+            else:
+                drawn = rng.integers(n, size=(2 * _MAX_CANDIDATES, 2))
+                pairs = list(dict.fromkeys((int(i), int(j)) for i, j in drawn if i != j))
+                pairs = pairs[:_MAX_CANDIDATES]
+            is_flip = [not np.intersect1d(sets[i], sets[j]).size for i, j in pairs]
+            flips = [p for p, f in zip(pairs, is_flip, strict=True) if f]
+            rest = [p for p, f in zip(pairs, is_flip, strict=True) if not f]
             order = [flips[k] for k in rng.permutation(len(flips))]
             order += [rest[k] for k in rng.permutation(len(rest))]
             _progress(
                 f"[flips] {name}: {len(grasps)} grasps, {len(placements)} placements, "
-                f"{len(flips)} flip pairs of {len(pairs)}"
+                f"{len(flips)} flip pairs of {len(pairs)} candidates"
             )
             for i, j in order[: args.pairs]:
-                row = {"mesh": name, "start": i, "goal": j, "flip": (i, j) in flips,
+                row = {"mesh": name, "start": i, "goal": j, "flip": (i, j) in set(flips),
                        "connected": placement_connected(sets, i, j)}  # fmt: skip
                 row.update(_query(folder, mesh_path, obj, placements, i, j, rng))
                 rows.append(row)

@@ -219,6 +219,13 @@ def _convex_polygon_2d(points: np.ndarray) -> np.ndarray:
     pts = np.unique(np.round(points, 12), axis=0)  # lexicographic order, duplicates removed
     if len(pts) < 3:
         return pts
+    if len(pts) > 16:  # many points (a tessellated support): qhull, counter-clockwise too
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            return pts[ConvexHull(pts).vertices]
+        except (QhullError, ValueError):  # collinear: the chain below handles it
+            pass
 
     def half(seq: np.ndarray) -> list[np.ndarray]:
         chain: list[np.ndarray] = []
@@ -250,23 +257,49 @@ def _polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
 
 def polygon_inradius(polygon: np.ndarray) -> float:
     """The inradius (m) of the convex CCW polygon ``(k, 2)``: the largest distance any point
-    inside it has to its boundary (the radius of its largest inscribed circle), by a linear
-    programme over the centre and the radius; 0 for fewer than three vertices."""
-    from scipy.optimize import linprog
+    inside it has to its boundary (the radius of its largest inscribed circle); 0 for fewer
+    than three vertices.
 
+    It is a linear programme over the centre and the radius (``inward_i . (x - p_i) >= r`` for
+    every edge ``i``), whose optimum is a vertex where three edge constraints are tight: for up
+    to :data:`_INRADIUS_ENUMERATE` edges every triple is solved at once and the largest
+    feasible radius taken; larger polygons go to scipy's ``linprog``."""
     if len(polygon) < 3:
         return 0.0
     edges = np.roll(polygon, -1, axis=0) - polygon
     lengths = np.linalg.norm(edges, axis=1)
     ok = lengths > 1e-15
     inward = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
-    # inward_i . (x - p_i) >= r  <=>  -inward_i . x + r <= -inward_i . p_i
-    A = np.hstack([-inward, np.ones((len(inward), 1))])
-    b = -np.sum(inward * polygon[ok], axis=1)
-    res = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=b, bounds=[(None, None)] * 2 + [(0, None)])
+    # inward_i . x - r >= inward_i . p_i
+    c = np.sum(inward * polygon[ok], axis=1)
+    k = len(inward)
+    if k < 3:
+        return 0.0
+    if k <= _INRADIUS_ENUMERATE:
+        from itertools import combinations
+
+        tri = np.array(list(combinations(range(k), 3)), dtype=np.int64)  # (t, 3)
+        A = np.concatenate([inward[tri], -np.ones((len(tri), 3, 1))], axis=2)  # (t, 3, 3)
+        det = np.linalg.det(A)
+        good = np.abs(det) > 1e-18
+        if not good.any():
+            return 0.0
+        sol = np.linalg.solve(A[good], c[tri[good]][..., None])[..., 0]  # (g, 3): x, y, r
+        slack = sol[:, :2] @ inward.T - sol[:, 2:3] - c  # (g, k) >= 0 when feasible
+        scale = max(float(np.max(np.abs(polygon))), 1e-12)
+        feasible = np.all(slack >= -1e-9 * scale, axis=1) & (sol[:, 2] >= 0)
+        return float(np.max(sol[feasible, 2])) if feasible.any() else 0.0
+    from scipy.optimize import linprog
+
+    A = np.hstack([-inward, np.ones((k, 1))])
+    res = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=-c, bounds=[(None, None)] * 2 + [(0, None)])
     if res.status != 0:
         return 0.0
     return float(res.x[2])
+
+
+#: Edges up to which :func:`polygon_inradius` enumerates the vertices of its programme.
+_INRADIUS_ENUMERATE = 40
 
 
 def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -407,3 +407,19 @@ def test_geometry_bounds_used_by_the_broad_phase_are_tight_upper_bounds():
     np.testing.assert_allclose(
         geometry_support(box_geometry([0.2, 0.4, 0.6]), d), np.abs(d) @ [0.1, 0.2, 0.3]
     )
+
+
+@pytest.mark.parametrize("sides", [3, 6, 40, 64])
+def test_polygon_inradius_of_regular_polygons(sides, monkeypatch):
+    """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n), whether
+    the vertices of the linear programme are enumerated (up to 40 edges) or it is solved by
+    linprog (more edges, or with the enumeration switched off)."""
+    import midlevel.placements as placements_module
+    from midlevel.placements import polygon_inradius
+
+    a = np.linspace(0.0, 2 * np.pi, sides, endpoint=False) + 0.3
+    poly = 0.03 * np.stack([np.cos(a), np.sin(a)], axis=1) + [0.1, -0.2]
+    expected = 0.03 * np.cos(np.pi / sides)
+    assert polygon_inradius(poly) == pytest.approx(expected, rel=1e-9)
+    monkeypatch.setattr(placements_module, "_INRADIUS_ENUMERATE", 0)
+    assert polygon_inradius(poly) == pytest.approx(expected, rel=1e-7)

@@ -208,8 +208,9 @@ def run(args: argparse.Namespace) -> int:
     for i, p in enumerate(placements):
         blocked = [name for name, ids in hits.items() if i in ids]
         print(
-            f"  #{i:<2d} grasps {len(p.grasp_ids):5d}   margin {1000 * p.margin:6.1f} mm   "
-            f"drop probability {p.drop_probability:.3f}"
+            f"  #{i:<2d} grasps {len(p.grasp_ids):5d}   margin {1000 * p.margin:6.2f} mm "
+            f"({100 * p.relative_margin:3.0f} % of the support's inradius)   "
+            f"fragility {p.fragility:.2f}   drop probability {p.drop_probability:.3f}"
             + (f"   intersects {', '.join(blocked)}" if blocked else "")
         )
     if json_path is not None:

@@ -486,10 +486,6 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     support_tol = params.support_tol_for(radius) + 1e-9 * radius  # rounding of n·v
 
     labels, n_facets = _facet_labels(normals, areas, params.coplanar_tol)
-    # the triangles of each facet, ascending (as a mask over the labels would give them)
-    by_facet = np.argsort(labels, kind="stable")
-    starts = np.searchsorted(labels[by_facet], np.arange(n_facets))
-    ends = np.append(starts[1:], len(faces))
 
     # facet planes (area-weighted mean normals), areas and solid angles at the centre of mass
     # (sums over their triangles, Van Oosterom-Strackee per triangle, in one batch)
@@ -518,11 +514,9 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         heights = vertices @ N[k]
         offset = float(heights.max())
         pts = vertices[heights >= offset - support_tol]
-        members = by_facet[starts[k] : ends[k]]
         if _facet_candidate(
-            k, N[k], offset, pts, vertices, faces, members, com, min_margin, robust_margin,
-            float(omega[k]), candidates,
-        ):  # fmt: skip
+            N[k], offset, pts, com, min_margin, robust_margin, float(omega[k]), candidates
+        ):
             kept_normals = np.vstack([kept_normals, N[k]])
     candidates = [tuple(c) for c in candidates]
     if not candidates:
@@ -533,12 +527,11 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     return _placements(candidates, com)
 
 
-def _facet_candidate(
-    k, n, offset, pts, vertices, faces, members, com, min_margin, robust_margin, omega, out
-) -> bool:
-    """Append facet ``k``'s ``[normal, offset, margin, solid angle, relative margin,
-    fragility]`` to ``out`` and return True when it is stable (``pts``: the hull vertices of
-    its support, ``omega``: its solid angle at the centre of mass, steradians)."""
+def _facet_candidate(n, offset, pts, com, min_margin, robust_margin, omega, out) -> bool:
+    """Append the facet's ``[normal, offset, margin, solid angle, relative margin,
+    fragility]`` to ``out`` and return True when it is stable (``n``: its plane's normal,
+    ``pts``: the hull vertices of its support, ``omega``: its solid angle at the centre of
+    mass, steradians)."""
     u, v = _plane_basis(n)
     com_2d = np.array([com @ u, com @ v])
     polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))

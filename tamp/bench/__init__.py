@@ -16,6 +16,13 @@ BENCHMARKS = (
 )
 
 
+def progress(msg: str) -> None:
+    """One progress line of a running benchmark, on stderr (the figures go to stdout)."""
+    import sys
+
+    print(msg, file=sys.stderr, flush=True)
+
+
 def write_rows(path, rows) -> None:
     """Write benchmark ``rows`` (a list of dicts) as JSON to ``path`` (parents created) and
     say so on stdout; nothing when ``path`` is ``None``."""

@@ -27,13 +27,13 @@ import argparse
 import contextlib
 import io
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from tamp.bench import progress as _progress
 from tamp.bench import write_rows
 
 __all__ = ["add_arguments", "run", "placement_connected", "TABLE_KEYS"]
@@ -91,10 +91,6 @@ def _scene(mesh_path: Path, T_start: np.ndarray, T_goal: np.ndarray) -> str:
         f"start = {_pose_table(T_start)}\ngoal = {_pose_table(T_goal)}\n"
         "backward = [0, 0, 1]\n"
     )
-
-
-def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) -> dict:

@@ -35,6 +35,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from tamp.bench import progress as _progress
 from tamp.bench import write_rows
 
 __all__ = ["add_arguments", "run", "make_mesh", "bench_mesh", "MESHES", "TABLE_KEYS"]
@@ -207,10 +208,6 @@ def _bench_in_child(path: Path, name: str, size: float) -> dict:
     finally:
         proc.join()
     return row
-
-
-def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 def _cell(value, width: int, fmt: str = "") -> str:

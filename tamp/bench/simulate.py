@@ -14,11 +14,11 @@ succeeded).
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+from tamp.bench import progress as _progress
 from tamp.bench import write_rows
 
 __all__ = ["add_arguments", "run", "bench_plan", "TABLE_KEYS"]
@@ -55,10 +55,6 @@ def bench_plan(path: str | Path, label: str | None = None) -> dict:
         "ratio": round(wall / dur, 3) if dur > 0 else None,
         "ok": report.ok,
     }
-
-
-def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -18,13 +18,13 @@ the actions), ``valid`` (the written plan passes the validator), ``physics`` (``
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from tamp.bench import progress as _progress
 from tamp.bench import write_rows
 
 __all__ = ["add_arguments", "run", "variant_scene", "TABLE_KEYS", "MAX_DRAWS"]
@@ -73,10 +73,6 @@ def variant_scene(text: str, starts: dict[str, np.ndarray]) -> str:
     if missing:
         raise ValueError(f"no start line for {', '.join(sorted(missing))}")
     return "\n".join(lines) + "\n"
-
-
-def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
 
 
 def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarray]:

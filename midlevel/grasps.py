@@ -42,7 +42,7 @@ __all__ = [
     "GraspParams",
     "plan_grasps",
     "PATCH_NORMAL_CONE",
-    "PATCH_SAMPLE_SPACING",
+    "PATCH_SAMPLE_FRACTION",
     "MAX_PATCH_SAMPLES",
     "PATCH_DEPTH",
 ]
@@ -53,10 +53,17 @@ PATCH_NORMAL_CONE = math.radians(55.0)
 #: m, the surface more than this in front of or behind the plane of a contact's triangle is not
 #: part of its patch (the pad does not reach it: a surface curving away, a step).
 PATCH_DEPTH = 2e-3
-#: m, size of the pieces the surface is cut into for the patch normals' quadrature.
-PATCH_SAMPLE_SPACING = 1.5e-3
-#: About the largest number of those pieces (the spacing grows on large meshes).
-MAX_PATCH_SAMPLES = 30_000
+#: Size of the pieces the surface is cut into for the patch normals' quadrature, as a fraction
+#: of the patch radius (a patch averages about a hundred of them).
+PATCH_SAMPLE_FRACTION = 1.0 / 3.0
+#: About the largest number of those pieces (they grow on very large objects).
+MAX_PATCH_SAMPLES = 200_000
+#: Side of the cells that pool the triangles smaller than a piece (a finely tessellated mesh),
+#: as a fraction of the piece size.
+_POOL_FRACTION = 0.7
+#: A sample's patch normal gives a second jaw axis (beside its triangle's normal) when the two
+#: differ by more than this angle (1 degree).
+_SECOND_AXIS_COS = math.cos(math.radians(1.0))
 
 
 def _frozen(arr, dtype=np.float64) -> np.ndarray:
@@ -358,17 +365,17 @@ def patch_normals(
     it whose normal lies within :data:`PATCH_NORMAL_CONE` of its own triangle's normal
     (``triangle_normals`` ``(n, 3)``) and which lies within :data:`PATCH_DEPTH` of the plane of
     that triangle through the point (the surface a pad resting there can touch). The integral
-    is a quadrature over the mesh cut into pieces about :data:`PATCH_SAMPLE_SPACING` across
-    (:func:`_patch_samples`; deterministic). A point whose patch holds no piece keeps its
+    is a quadrature over the mesh cut into pieces about ``PATCH_SAMPLE_FRACTION * radius``
+    across (:func:`_patch_samples`; deterministic). A point whose patch holds no piece keeps its
     triangle normal; ``radius == 0`` gives the triangle normals. ``samples`` reuses
-    :func:`_patch_samples` ``(vertices, faces)``.
+    :func:`_patch_samples` ``(vertices, faces, radius)``.
     """
     own = np.asarray(triangle_normals, dtype=np.float64).reshape(-1, 3)
     if radius <= 0 or len(own) == 0:
         return own.copy()
     from scipy.spatial import cKDTree
 
-    _, Ws, Ns, tree = _patch_samples(vertices, faces) if samples is None else samples
+    _, Ws, Ns, tree = _patch_samples(vertices, faces, radius) if samples is None else samples
     pairs = cKDTree(np.asarray(points, dtype=np.float64).reshape(-1, 3)).sparse_distance_matrix(
         tree, radius, output_type="ndarray"
     )
@@ -384,49 +391,78 @@ def patch_normals(
     return np.where(norm > 1e-12, acc / np.maximum(norm, 1e-300), own)
 
 
-def _barycentric_grid(k: int) -> np.ndarray:
-    """``(k * k, 3)`` barycentric centroids of the ``k * k`` equal triangles of a triangle cut
-    into a ``k``-step grid."""
-    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
-    up = (i + j) <= k - 1
-    down = (i + j) <= k - 2
-    a = np.concatenate([(i[up] + 1 / 3) / k, (i[down] + 2 / 3) / k])
-    b = np.concatenate([(j[up] + 1 / 3) / k, (j[down] + 2 / 3) / k])
-    return np.stack([1.0 - a - b, a, b], axis=1)
+def _bisect_pieces(tri: np.ndarray, spacing: float) -> np.ndarray:
+    """Triangles ``(q, 3, 3)`` that tile the triangles ``tri`` ``(m, 3, 3)`` with no edge
+    longer than ``spacing`` (m): each longer one is split at the midpoint of its longest edge
+    until none is (well-shaped pieces, also of slivers)."""
+    done = [tri[:0]]
+    cur = tri
+    while len(cur):
+        edge = np.linalg.norm(cur - np.roll(cur, -1, axis=1), axis=2)  # edge i: corner i -> i+1
+        longest = np.argmax(edge, axis=1)
+        split = edge[np.arange(len(cur)), longest] > spacing
+        done.append(cur[~split])
+        c = cur[split]
+        # corners rotated so that the longest edge runs from corner 0 to corner 1
+        turn = (np.arange(3)[None, :] + longest[split, None]) % 3
+        c = np.take_along_axis(c, turn[:, :, None], axis=1)
+        mid = 0.5 * (c[:, 0] + c[:, 1])
+        cur = np.concatenate(
+            [np.stack([c[:, 0], mid, c[:, 2]], axis=1), np.stack([mid, c[:, 1], c[:, 2]], axis=1)]
+        )
+    return np.concatenate(done)
 
 
-def _patch_samples(vertices: np.ndarray, faces: np.ndarray):
-    """The surface samples patch normals average over: points ``(s, 3)``, the area ``(s,)`` (m²)
-    each stands for, their triangle normals ``(s, 3)`` and a ``cKDTree`` of the points.
+def _patch_samples(vertices: np.ndarray, faces: np.ndarray, radius: float):
+    """The surface samples the patch normals of radius ``radius`` (m) average over: points
+    ``(s, 3)``, the area ``(s,)`` (m²) each stands for, their unit normals ``(s, 3)`` and a
+    ``cKDTree`` of the points.
 
-    Deterministic: every triangle is cut into ``k * k`` equal triangles with
-    ``k = ceil(longest edge / spacing)``, ``spacing`` :data:`PATCH_SAMPLE_SPACING` (or more, so
-    that at most about :data:`MAX_PATCH_SAMPLES` points are made), and each piece gives its
-    centroid."""
+    Deterministic: triangles longer than ``spacing = PATCH_SAMPLE_FRACTION * radius`` (or
+    more, so that at most about :data:`MAX_PATCH_SAMPLES` pieces are made) are cut by
+    longest-edge bisection into pieces no longer than it; the pieces and the shorter triangles
+    are pooled in cubic cells of side ``_POOL_FRACTION * spacing`` by the direction of their
+    normal (cells of 0.25 per component), and a sample is the area-weighted centroid and mean
+    normal of one pool. A finely tessellated mesh, or one of slivers, thus gives about as many
+    samples as a coarse one of the same surface."""
     from scipy.spatial import cKDTree
 
     V = np.asarray(vertices, dtype=np.float64)
-    F = np.asarray(faces, dtype=np.int64)
-    tri = V[F]
+    tri = V[np.asarray(faces, dtype=np.int64)]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    face_n = cross / np.maximum(2.0 * area[:, None], 1e-300)
-    edge = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
-    spacing = PATCH_SAMPLE_SPACING
-    while True:
-        k = np.maximum(1, np.ceil(edge / spacing)).astype(np.int64)
-        if int(np.sum(k * k)) <= MAX_PATCH_SAMPLES or spacing > 1.0:
+    tri_area = 0.5 * np.linalg.norm(cross, axis=1)
+    keep = tri_area > 0
+    tri, cross, tri_area = tri[keep], cross[keep], tri_area[keep]
+    tri_n = cross / (2.0 * tri_area[:, None])
+    edge = np.linalg.norm(tri - np.roll(tri, -1, axis=1), axis=2).max(axis=1)
+    spacing = max(PATCH_SAMPLE_FRACTION * float(radius), 1e-9)
+    # longest-edge bisection makes about 2 (edge / spacing)^2 pieces of a triangle
+    while np.sum(np.maximum(1.0, 2.0 * (edge / spacing) ** 2)) > MAX_PATCH_SAMPLES:
+        if spacing >= 1.0:
             break
         spacing *= 1.25
-    pts, wts, nrm = [], [], []
-    for kk in np.unique(k).tolist():
-        sel = np.nonzero(k == kk)[0]
-        bary = _barycentric_grid(kk)  # (q, 3)
-        pts.append(np.einsum("qc,fcd->fqd", bary, tri[sel]).reshape(-1, 3))
-        wts.append(np.repeat(area[sel] / (kk * kk), len(bary)))
-        nrm.append(np.repeat(face_n[sel], len(bary), axis=0))
-    S = np.concatenate(pts)
-    return S, np.concatenate(wts), np.concatenate(nrm), cKDTree(S)
+    small = edge <= spacing
+    pieces = _bisect_pieces(tri[~small], spacing)
+    p_cross = np.cross(pieces[:, 1] - pieces[:, 0], pieces[:, 2] - pieces[:, 0])
+    p_area = 0.5 * np.linalg.norm(p_cross, axis=1)
+    p_keep = p_area > 0
+    centre = np.concatenate([tri[small].mean(axis=1), pieces[p_keep].mean(axis=1)])
+    area = np.concatenate([tri_area[small], p_area[p_keep]])
+    normal = np.concatenate([tri_n[small], p_cross[p_keep] / (2.0 * p_area[p_keep, None])])
+    cell = np.floor((centre - centre.min(axis=0)) / (_POOL_FRACTION * spacing)).astype(np.int64)
+    ncell = np.minimum(np.floor((normal + 1.0) / 0.25), 7).astype(np.int64)
+    dims = cell.max(axis=0) + 1
+    key = ((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]) * 512
+    key += ncell[:, 0] * 64 + ncell[:, 1] * 8 + ncell[:, 2]
+    _, pool = np.unique(key, return_inverse=True)
+    pool = pool.reshape(-1)
+    n = int(pool.max()) + 1
+    W = np.bincount(pool, weights=area, minlength=n)
+    S = np.stack([np.bincount(pool, weights=area * centre[:, c], minlength=n) for c in range(3)], 1)
+    N = np.stack([np.bincount(pool, weights=area * normal[:, c], minlength=n) for c in range(3)], 1)
+    S /= W[:, None]
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+    return S, W, N, cKDTree(S)
 
 
 def first_ray_hits(
@@ -522,6 +558,11 @@ def _dedup(
 ) -> np.ndarray:
     """Greedy non-maximum suppression of near-duplicate grasps.
 
+    Two candidates are duplicates when their centres are within ``pos_tol`` (m) and their
+    orientations within the geodesic angle ``ang_tol`` (rad); the contact pairs to compare
+    come from a k-d tree over centre and jaw axis, so that many grasps about one point (a
+    sphere's) are not compared all with all.
+
     Args:
         centres: ``(p, 3)`` TCP positions of the contact pairs.
         R: ``(p, r, 3, 3)`` orientations of each pair's ``r`` rotations.
@@ -537,8 +578,18 @@ def _dedup(
     total = p * r
     if total == 0:
         return order[:0]
-    pairs = cKDTree(centres).query_pairs(pos_tol, output_type="ndarray") if pos_tol > 0 else None
-    pairs = np.zeros((0, 2), dtype=np.int64) if pairs is None else pairs.astype(np.int64)
+    pairs = np.zeros((0, 2), dtype=np.int64)
+    if pos_tol > 0:
+        # a rotation by less than ang_tol turns the jaw axis y by less than ang_tol: pairs
+        # within both bounds are close in (centre / pos_tol, y / chord) too (distance < sqrt 2)
+        y = R[:, 0, :, 1]
+        chord = max(2.0 * math.sin(min(ang_tol, math.pi) / 2.0), 1e-12)
+        key = np.concatenate([centres / pos_tol, y / chord], axis=1)
+        pairs = cKDTree(key).query_pairs(math.sqrt(2.0), output_type="ndarray").astype(np.int64)
+        a, b = pairs[:, 0], pairs[:, 1]
+        close = np.sum((centres[a] - centres[b]) ** 2, axis=1) <= pos_tol**2
+        close &= np.sum((y[a] - y[b]) ** 2, axis=1) <= chord**2 * (1.0 + 1e-9)
+        pairs = pairs[close]
     pairs = np.concatenate([pairs, np.repeat(np.arange(p)[:, None], 2, axis=1)])  # self pairs
     # rotation angle of every (rotation of i, rotation of j) combination
     cos_thr = 1.0 + 2.0 * math.cos(ang_tol)
@@ -579,7 +630,8 @@ def points_inside(
 
     Generalised winding number: the sum over triangles of the signed solid angle they subtend
     at the point (Van Oosterom and Strackee's formula) is ``4π`` inside and ``0`` outside a
-    closed, outward-oriented mesh; batched over points x triangles in chunks. Above
+    closed, outward-oriented mesh; batched over points x triangles in chunks, for the points
+    inside the mesh's convex hull (the others are outside). Above
     :data:`BVH_MIN_PAIRS` points x triangles, the winding number is counted along one ray per
     point instead (:func:`_ray_winding`, through manifold3d's bounding-volume hierarchy).
     """
@@ -590,6 +642,17 @@ def points_inside(
     # only points inside the mesh's bounding box can be inside the mesh
     lo, hi = V.min(axis=0), V.max(axis=0)
     in_box = np.all((P_all >= lo) & (P_all <= hi), axis=1)
+    if np.count_nonzero(in_box) > 64:  # ... and only points inside its convex hull
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            eq = ConvexHull(V).equations  # (h, 4): outward unit normal, offset
+        except (QhullError, ValueError):  # flat: the box test alone
+            eq = None
+        if eq is not None:
+            tol = 1e-9 * float(np.max(hi - lo))
+            idx = np.nonzero(in_box)[0]
+            in_box[idx] = np.all(P_all[idx] @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
     P = P_all[in_box]
     if len(P) * len(F) > BVH_MIN_PAIRS:
         bvh = _mesh_bvh(V, F)
@@ -837,11 +900,11 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     # 1-2: samples, patch normals and opposite contacts
     P, fp = sample_surface(V, F, count, params.seed)
     radius = params.patch_radius_for(gripper)
-    samples = _patch_samples(V, F) if radius > 0 else None
+    samples = _patch_samples(V, F, radius) if radius > 0 else None
     Np = patch_normals(P, face_normals[fp], V, F, radius, samples=samples)
     # two jaw axes per sample: the triangle's normal (pads flush with a large facet) and the
-    # patch normal (pads on the mean plane of a rough patch); the same axis once when they agree
-    other = np.sum(Np * face_normals[fp], axis=1) < 1.0 - 1e-12
+    # patch normal (pads on the mean plane of a rough patch); one axis when they are within 1 deg
+    other = np.sum(Np * face_normals[fp], axis=1) < _SECOND_AXIS_COS
     P = np.concatenate([P, P[other]])
     axis = np.concatenate([face_normals[fp], Np[other]])
     Np = np.concatenate([Np, Np[other]])
@@ -849,19 +912,21 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     t_hit, fq = first_ray_hits(
         P, -axis, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9, mesh=(V, F)
     )
+    # 3: stroke and force closure (the friction cone at p first: q's patch only where needed)
     hit = fq >= 0
+    hit[hit] = (t_hit[hit] >= w_lo) & (
+        t_hit[hit] + params.finger_clearance <= gripper.max_width + 1e-12
+    )
     P, Np, axis, fq, width = P[hit], Np[hit], axis[hit], fq[hit], t_hit[hit]
-    Q = P - width[:, None] * axis
-    Nq = patch_normals(Q, face_normals[fq], V, F, radius, samples=samples)
-
-    # 3: force closure and stroke
-    line = (Q - P) / width[:, None]  # from p towards q
+    line = -axis  # from p towards q
     ang_p = np.arccos(np.clip(np.sum(-Np * line, axis=1), -1.0, 1.0))
+    ok = ang_p <= params.friction_angle
+    P, Np, line, fq, width, ang_p = P[ok], Np[ok], line[ok], fq[ok], width[ok], ang_p[ok]
+    Q = P + width[:, None] * line
+    Nq = patch_normals(Q, face_normals[fq], V, F, radius, samples=samples)
     ang_q = np.arccos(np.clip(np.sum(-Nq * -line, axis=1), -1.0, 1.0))
     ang = np.maximum(ang_p, ang_q)
-    fc = ang <= params.friction_angle
-    stroke = (width >= w_lo) & (width + params.finger_clearance <= gripper.max_width + 1e-12)
-    ok = fc & stroke
+    ok = ang <= params.friction_angle
     P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
     n_pairs = len(width)
 

@@ -166,6 +166,8 @@ class Gripper:
     pad_width: float
     T_mount_tcp: np.ndarray = field(default_factory=lambda: np.eye(4))
     min_width: float = 0.0
+    #: compliance -> strict parts (the gripper is immutable, so they are made once)
+    _strict: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def check_width(self, width: float) -> None:
         if not (self.min_width - 1e-9 <= width <= self.max_width + 1e-9):
@@ -208,6 +210,12 @@ class Gripper:
             raise InputError(f"pad compliance must be a finite depth >= 0 m, got {compliance}")
         if compliance == 0:
             return self.parts
+        key = float(compliance)
+        if key not in self._strict:
+            self._strict[key] = self._make_strict_parts(key)
+        return self._strict[key]
+
+    def _make_strict_parts(self, compliance: float) -> tuple[GripperPart, ...]:
         out: list[GripperPart] = []
         for part in self.parts:
             if part.finger_sign == 0:

@@ -537,6 +537,24 @@ def first_ray_hits(
     return t_out, f_out
 
 
+def _on_surface(
+    P: np.ndarray, Q: np.ndarray, width: np.ndarray, surface, depth: float
+) -> np.ndarray:
+    """``(n,)`` bool: whether the contacts ``P``, ``Q`` ``(n, 3)`` of a solid that stands for
+    the open ``surface`` (its convex hull) are backed by that surface: from the midpoint, the
+    first crossing of the surface towards each contact lies at most ``depth`` (m) short of it
+    and not beyond it (so a pad that gives ``depth`` touches the surface there, not a bridge
+    over a hole)."""
+    tri = np.asarray(surface.triangles, dtype=np.float64)
+    centre = 0.5 * (P + Q)
+    y = (P - Q) / width[:, None]
+    t, _ = first_ray_hits(np.concatenate([centre, centre]), np.concatenate([y, -y]), tri)
+    half = np.concatenate([width, width]) / 2.0
+    backed = (t >= half - depth - 1e-9) & (t <= half + 1e-6)  # a miss (inf) is no backing
+    n = len(P)
+    return backed[:n] & backed[n:]
+
+
 def _approach_frames(y: np.ndarray, n_rotations: int) -> np.ndarray:
     """Rotations ``(n, r, 3, 3)`` whose y column is ``y`` (n, 3) and whose z columns turn
     about it in ``r`` even steps, starting from the projection of ``-z`` (a top-down approach
@@ -867,7 +885,10 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     3. keep pairs in two-contact force closure: the contact line lies inside the friction cone
        about the patch normal at both contacts (angle between the inward patch normal and the
        line ``<= arctan(mu)``), and
-       ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``;
+       ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``; for an
+       object planned on the convex hull of an open mesh (:attr:`ObjectModel.surface`), also
+       pairs whose contacts the mesh itself backs (a ray from the midpoint towards each contact
+       first meets it at most ``pad_compliance`` short of the contact);
     4. put the TCP at the midpoint, the jaw axis ``y`` along ``p - q`` (so ``p`` touches the
        ``+y`` finger, both contacts sit at the centre of the pads, ``y = ±width/2``), and turn
        the approach ``z`` about ``y`` in ``n_rotations`` even steps;
@@ -928,6 +949,9 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     ang = np.maximum(ang_p, ang_q)
     ok = ang <= params.friction_angle
     P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
+    if obj.surface is not None:  # a hull substitute: the fingers must meet the surface itself
+        ok = _on_surface(P, Q, width, obj.surface, params.pad_compliance)
+        P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
     n_pairs = len(width)
 
     # 4: frames and quality

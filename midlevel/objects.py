@@ -137,12 +137,16 @@ class ObjectModel:
         repair: what :func:`load_object` did to make the file's mesh a solid, ``""`` when
             nothing: ``"closed"`` (holes closed), ``"hull"`` (open beyond repair: the convex
             hull), ``"union"`` (overlapping parts merged), or several joined by ``"+"``.
+        surface: ``None``, or, when ``mesh`` is a substitute for an open surface (``"hull"``),
+            that surface (``trimesh.Trimesh``, object frame): the grasp planner keeps only
+            grasps whose fingers meet it, not the hull's bridges over its holes.
     """
 
     name: str
     mesh: trimesh.Trimesh
     source: str
     repair: str = ""
+    surface: trimesh.Trimesh | None = None
 
     @property
     def vertices(self) -> np.ndarray:
@@ -167,10 +171,12 @@ class ObjectModel:
 
     @cached_property
     def digest(self) -> str:
-        """sha256 hex digest of the float64 vertex bytes followed by the int64 face bytes."""
+        """sha256 hex digest of the float64 vertex bytes followed by the int64 face bytes (then
+        those of :attr:`surface`, when there is one)."""
         h = hashlib.sha256()
-        h.update(np.ascontiguousarray(self.mesh.vertices, dtype=np.float64).tobytes())
-        h.update(np.ascontiguousarray(self.mesh.faces, dtype=np.int64).tobytes())
+        for m in (self.mesh,) if self.surface is None else (self.mesh, self.surface):
+            h.update(np.ascontiguousarray(m.vertices, dtype=np.float64).tobytes())
+            h.update(np.ascontiguousarray(m.faces, dtype=np.int64).tobytes())
         return h.hexdigest()
 
     @property
@@ -548,8 +554,11 @@ def _union_parts(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh | None:
     return _to_trimesh(_union(solids))
 
 
-def _validate(mesh: trimesh.Trimesh, what: str) -> tuple[trimesh.Trimesh, str]:
-    """The solid of a loaded mesh and what was done to it (see :attr:`ObjectModel.repair`).
+def _validate(
+    mesh: trimesh.Trimesh, what: str
+) -> tuple[trimesh.Trimesh, str, trimesh.Trimesh | None]:
+    """The solid of a loaded mesh, what was done to it (see :attr:`ObjectModel.repair`) and,
+    for a convex-hull substitute, the open surface it stands for (:attr:`ObjectModel.surface`).
 
     An open mesh has its holes closed (:func:`_close_holes`) or, beyond that, is replaced by
     its convex hull, with one :class:`MeshRepairWarning` either way; overlapping closed parts
@@ -573,6 +582,7 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> tuple[trimesh.Trimesh, str]:
             "must be a closed solid"
         )
     done = []
+    surface = None
     if not mesh.is_watertight:
         n_open = len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1))
         closed = _close_holes(mesh)
@@ -593,12 +603,14 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> tuple[trimesh.Trimesh, str]:
                     f"{what}: the mesh is open ({n_open} open edges) and neither its holes nor "
                     f"its convex hull can be closed ({type(exc).__name__})"
                 ) from None
+            surface = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
             mesh = trimesh.Trimesh(hull.vertices, hull.faces, process=True)
             done.append("hull")
             warnings.warn(
                 f"{what}: the mesh is open ({n_open} open edges) and its holes are too large or "
-                "irregular to close; planning on its convex hull instead (grasps, placements "
-                "and collisions see the hull, not the concave parts of the surface)",
+                "irregular to close; planning on its convex hull instead (placements and "
+                "collisions see the hull, not the concave parts of the surface; grasps are "
+                "kept only where the fingers meet the surface itself)",
                 MeshRepairWarning,
                 stacklevel=3,
             )
@@ -616,7 +628,7 @@ def _validate(mesh: trimesh.Trimesh, what: str) -> tuple[trimesh.Trimesh, str]:
     scale = float(np.max(mesh.extents))
     if not volume > 1e-9 * scale**3:
         raise InputError(f"{what}: the mesh has no volume (it encloses {volume:.3g} m^3)")
-    return mesh, "+".join(done)
+    return mesh, "+".join(done), surface
 
 
 def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
@@ -679,5 +691,5 @@ def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
     extent = float(np.max(np.ptp(mesh.vertices, axis=0))) if len(mesh.vertices) else 0.0
     if extent > _LARGE_EXTENT or 0.0 < extent < _SMALL_EXTENT:  # before any repair work
         raise MeshScaleError(text, extent, scale=scale)
-    mesh, repair = _validate(mesh, text)
-    return ObjectModel(path.stem, mesh, str(path.resolve()), repair)
+    mesh, repair, surface = _validate(mesh, text)
+    return ObjectModel(path.stem, mesh, str(path.resolve()), repair, surface)

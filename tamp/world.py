@@ -8,7 +8,7 @@ placements come through the persistent result cache.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -190,7 +190,7 @@ def build_world(
         collision.add_mesh(o.name, model.vertices, model.faces, o.T_world_obstacle)
     objects = {name: load_object(o.mesh, scale=o.scale) for name, o in scene.objects.items()}
     for name, obj in objects.items():
-        objects[name] = ObjectModel(name=name, mesh=obj.mesh, source=obj.source)
+        objects[name] = replace(obj, name=name)
     return World(scene, robot, gripper, collision, objects, obstacle_models, cache_dir, use_cache)
 
 

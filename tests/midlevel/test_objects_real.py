@@ -90,6 +90,54 @@ def test_hole_too_large_to_close_plans_on_the_convex_hull(tmp_path):
     assert obj.volume == pytest.approx(hull.volume, rel=REL)
 
 
+def _point_surface_distances(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
+    """``(p,)`` distance (m) from each point to the nearest of the mesh's triangles: the
+    nearest point of each triangle's plane when it projects inside, else of its edges."""
+    tri = np.asarray(mesh.triangles)[None]  # (1, m, 3, 3)
+    P = np.asarray(points, dtype=float)[:, None]  # (p, 1, 3)
+    a, b, c = tri[..., 0, :], tri[..., 1, :], tri[..., 2, :]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    foot = P - np.sum((P - a) * n, axis=-1, keepdims=True) * n
+    inside = np.ones(foot.shape[:2], dtype=bool)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.sum(np.cross(v - u, foot - u) * n, axis=-1) >= 0
+    best = np.where(inside, np.linalg.norm(P - foot, axis=-1), np.inf)
+    for u, v in ((a, b), (b, c), (c, a)):
+        s = np.clip(np.sum((P - u) * (v - u), axis=-1) / np.sum((v - u) ** 2, axis=-1), 0, 1)
+        best = np.minimum(best, np.linalg.norm(P - (u + s[..., None] * (v - u)), axis=-1))
+    return best.min(axis=1)
+
+
+@pytest.mark.parametrize("gripper_name", ["panda", "robotiq85"])
+def test_grasps_of_a_hull_substitute_touch_the_surface_itself(tmp_path, gripper_name):
+    """The sphere with a quarter cut away, planned on its convex hull: grasps whose fingers
+    would close on the hull's flat bridges over the cut-away quarter (nothing there to hold)
+    are dropped; every contact kept lies on the file's own surface."""
+    import dataclasses
+
+    from midlevel.gripper import get_gripper
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    c = sphere.triangles_center
+    keep = ~((c[:, 0] > 0) & (c[:, 2] > 0))
+    open_mesh = trimesh.Trimesh(sphere.vertices, sphere.faces[keep], process=False)
+    open_mesh.remove_unreferenced_vertices()
+    obj, _ = _load_warned(_export(tmp_path, open_mesh))
+    assert obj.surface is not None and len(obj.surface.faces) == len(open_mesh.faces)
+    gripper = get_gripper(gripper_name)
+    grasps = grasps_module.plan_grasps(obj, gripper)
+    assert len(grasps) >= 20
+    dist = _point_surface_distances(grasps.contacts.reshape(-1, 3), open_mesh)
+    assert dist.max() <= 1e-6
+    # the hull alone has grasps on its bridges: the surface is what removed them
+    hull_only = grasps_module.plan_grasps(dataclasses.replace(obj, surface=None), gripper)
+    off = _point_surface_distances(hull_only.contacts.reshape(-1, 3), open_mesh) > 1e-3
+    assert off.any() and len(hull_only) > len(grasps)
+    # the surface is part of the object's identity (cached results of the hull alone differ)
+    assert obj.digest != dataclasses.replace(obj, surface=None).digest
+
+
 def test_open_mesh_warns_once_on_the_command_line(tmp_path, capsys):
     box = trimesh.creation.box(SIZE)
     path = _export(tmp_path, trimesh.Trimesh(box.vertices, box.faces[:-1], process=False))

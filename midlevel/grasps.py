@@ -537,22 +537,42 @@ def first_ray_hits(
     return t_out, f_out
 
 
-def _on_surface(
-    P: np.ndarray, Q: np.ndarray, width: np.ndarray, surface, depth: float
-) -> np.ndarray:
-    """``(n,)`` bool: whether the contacts ``P``, ``Q`` ``(n, 3)`` of a solid that stands for
-    the open ``surface`` (its convex hull) are backed by that surface: from the midpoint, the
-    first crossing of the surface towards each contact lies at most ``depth`` (m) short of it
-    and not beyond it (so a pad that gives ``depth`` touches the surface there, not a bridge
-    over a hole)."""
+def _point_triangle_distances(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """``(n,)`` distance (m) from each point ``(n, 3)`` to its triangle ``(n, 3, 3)``: to the
+    foot on the triangle's plane when it falls inside, else to the nearest edge."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    foot = points - np.einsum("ij,ij->i", points - a, n)[:, None] * n
+    inside = np.ones(len(points), dtype=bool)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("ij,ij->i", np.cross(v - u, foot - u), n) >= 0
+    best = np.where(inside, np.linalg.norm(points - foot, axis=1), np.inf)
+    for u, v in ((a, b), (b, c), (c, a)):
+        e = v - u
+        s = np.einsum("ij,ij->i", points - u, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-300)
+        closest = u + np.clip(s, 0.0, 1.0)[:, None] * e
+        best = np.minimum(best, np.linalg.norm(points - closest, axis=1))
+    return best
+
+
+def _on_surface(points: np.ndarray, surface, depth: float) -> np.ndarray:
+    """``(n,)`` bool: whether the open ``surface`` (``trimesh.Trimesh``) passes within ``depth``
+    (m) of each contact ``points`` ``(n, 3)`` of the solid that stands for it (its convex
+    hull), so that a pad which gives ``depth`` touches the surface there rather than a hull
+    bridge over a hole. Candidate triangles come from a k-d tree of their centroids (those
+    within ``depth`` plus the largest centroid-to-corner distance); the distances are exact."""
+    from scipy.spatial import cKDTree
+
     tri = np.asarray(surface.triangles, dtype=np.float64)
-    centre = 0.5 * (P + Q)
-    y = (P - Q) / width[:, None]
-    t, _ = first_ray_hits(np.concatenate([centre, centre]), np.concatenate([y, -y]), tri)
-    half = np.concatenate([width, width]) / 2.0
-    backed = (t >= half - depth - 1e-9) & (t <= half + 1e-6)  # a miss (inf) is no backing
-    n = len(P)
-    return backed[:n] & backed[n:]
+    centroid = tri.mean(axis=1)
+    reach = float(np.max(np.linalg.norm(tri - centroid[:, None], axis=2))) + depth
+    near = cKDTree(points).sparse_distance_matrix(cKDTree(centroid), reach, output_type="ndarray")
+    i, j = near["i"].astype(np.int64), near["j"].astype(np.int64)
+    close = _point_triangle_distances(points[i], tri[j]) <= depth + 1e-9
+    out = np.zeros(len(points), dtype=bool)
+    out[i[close]] = True
+    return out
 
 
 def _approach_frames(y: np.ndarray, n_rotations: int) -> np.ndarray:
@@ -886,9 +906,8 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
        about the patch normal at both contacts (angle between the inward patch normal and the
        line ``<= arctan(mu)``), and
        ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``; for an
-       object planned on the convex hull of an open mesh (:attr:`ObjectModel.surface`), also
-       pairs whose contacts the mesh itself backs (a ray from the midpoint towards each contact
-       first meets it at most ``pad_compliance`` short of the contact);
+       object planned on the convex hull of an open mesh (:attr:`ObjectModel.surface`), only
+       pairs whose contacts both lie within ``pad_compliance`` of the mesh itself;
     4. put the TCP at the midpoint, the jaw axis ``y`` along ``p - q`` (so ``p`` touches the
        ``+y`` finger, both contacts sit at the centre of the pads, ``y = ±width/2``), and turn
        the approach ``z`` about ``y`` in ``n_rotations`` even steps;
@@ -950,7 +969,8 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     ok = ang <= params.friction_angle
     P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
     if obj.surface is not None:  # a hull substitute: the fingers must meet the surface itself
-        ok = _on_surface(P, Q, width, obj.surface, params.pad_compliance)
+        on = _on_surface(np.concatenate([P, Q]), obj.surface, params.pad_compliance)
+        ok = on[: len(P)] & on[len(P) :]
         P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
     n_pairs = len(width)
 

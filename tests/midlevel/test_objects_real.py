@@ -113,10 +113,11 @@ def _point_surface_distances(points: np.ndarray, mesh: trimesh.Trimesh) -> np.nd
 def test_grasps_of_a_hull_substitute_touch_the_surface_itself(tmp_path, gripper_name):
     """The sphere with a quarter cut away, planned on its convex hull: grasps whose fingers
     would close on the hull's flat bridges over the cut-away quarter (nothing there to hold)
-    are dropped; every contact kept lies on the file's own surface."""
+    are dropped; every contact kept lies within the pad compliance (1 mm) of the file's own
+    surface."""
     import dataclasses
 
-    from midlevel.gripper import get_gripper
+    from midlevel.gripper import PAD_COMPLIANCE, get_gripper
 
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
     c = sphere.triangles_center
@@ -129,10 +130,10 @@ def test_grasps_of_a_hull_substitute_touch_the_surface_itself(tmp_path, gripper_
     grasps = grasps_module.plan_grasps(obj, gripper)
     assert len(grasps) >= 20
     dist = _point_surface_distances(grasps.contacts.reshape(-1, 3), open_mesh)
-    assert dist.max() <= 1e-6
+    assert dist.max() <= PAD_COMPLIANCE + 1e-9
     # the hull alone has grasps on its bridges: the surface is what removed them
     hull_only = grasps_module.plan_grasps(dataclasses.replace(obj, surface=None), gripper)
-    off = _point_surface_distances(hull_only.contacts.reshape(-1, 3), open_mesh) > 1e-3
+    off = _point_surface_distances(hull_only.contacts.reshape(-1, 3), open_mesh) > PAD_COMPLIANCE
     assert off.any() and len(hull_only) > len(grasps)
     # the surface is part of the object's identity (cached results of the hull alone differ)
     assert obj.digest != dataclasses.replace(obj, surface=None).digest

@@ -391,6 +391,9 @@ class RobotCollisionChecker:
         scene: the static scene (table half-space or box, obstacles).
         padding: metres added to every broad-phase bound (does not change the fcl verdict).
         allowed: extra ``(robot link, scene body)`` pairs never checked.
+        self_collision: also check the robot against itself and an attached body against the
+            robot (``False``: only against ``scene``, e.g. for bodies added to a world whose
+            self-collisions were checked already).
     """
 
     def __init__(
@@ -399,8 +402,10 @@ class RobotCollisionChecker:
         scene: CollisionScene,
         padding: float = 1e-6,
         allowed: Iterable[tuple[str, str]] = (),
+        self_collision: bool = True,
     ) -> None:
         self.robot = robot
+        self._self_collision = bool(self_collision)
         self.scene = scene
         self.padding = float(padding)
         geoms = robot.collision_geoms
@@ -416,7 +421,7 @@ class RobotCollisionChecker:
         self._allowed = {(a, b) for a, b in allowed}
         # self-collision geometry pairs
         pa, pb = [], []
-        for i in range(len(geoms)):
+        for i in range(len(geoms) if self._self_collision else 0):
             for j in range(i + 1, len(geoms)):
                 la, lb = self._links[i], self._links[j]
                 if la == lb or frozenset((la, lb)) in robot.disabled_pairs:
@@ -559,7 +564,10 @@ class RobotCollisionChecker:
             k: off.with_body(attached.T_tcp_object, c_obj) for k, off in self._kin.offsets.items()
         }
         G = len(self._links)
-        others = np.array([g for g in range(G) if self._links[g] not in touch], dtype=np.int64)
+        others = np.array(
+            [g for g in range(G) if self._links[g] not in touch and self._self_collision],
+            dtype=np.int64,
+        )
         return _Layout(
             attached,
             self._scene_key,

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -357,6 +357,7 @@ class RegraspSolver:
         self._digest: str | None = None
         self._node_cache: dict[tuple, NodeGrasps] = {}
         self._checkers: dict[tuple, tuple] = {}
+        self._regrasp_base: list[NodeGrasps] | None = None
         self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
 
     # --- evaluation of one object pose ----------------------------------------------------------
@@ -475,12 +476,14 @@ class RegraspSolver:
         )
 
     def _robot_free(
-        self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True, q_use=None
+        self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True, q_use=None, extra=False
     ) -> np.ndarray:
         """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), at the
         grasp with the jaws open (against the world and the object) and closed on it (against
         the world), at the retraction and at the end of the use motion (``q_use``), holding
-        the object."""
+        the object. With ``extra``, ``scene`` holds only bodies added to a world where these
+        checks passed: the robot is checked against them alone (not against itself or the
+        object)."""
         from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 
         k = len(ids)
@@ -489,19 +492,25 @@ class RegraspSolver:
         widths = np.asarray(self.grasps.widths[ids], dtype=np.float64)
         approach_w = self.approach_width(widths)
         # one pair of checkers per scene: the world, and the world with the object resting
-        key = _scene_key(scene)
+        # (for added bodies alone, one checker without self-collision for both)
+        key = (extra, *_scene_key(scene))
         if key not in self._checkers:
             if len(self._checkers) > 16:
                 self._checkers.clear()
-            with_object = scene.copy()
-            with_object.add("__object__", self._object_geometry, T_wo)
-            self._checkers[key] = (
-                with_object,
-                RobotCollisionChecker(self.robot, with_object),
-                RobotCollisionChecker(self.robot, scene),
-            )
+            if extra:
+                alone = RobotCollisionChecker(self.robot, scene, self_collision=False)
+                self._checkers[key] = (None, alone, alone)
+            else:
+                with_object = scene.copy()
+                with_object.add("__object__", self._object_geometry, T_wo)
+                self._checkers[key] = (
+                    with_object,
+                    RobotCollisionChecker(self.robot, with_object),
+                    RobotCollisionChecker(self.robot, scene),
+                )
         with_object, checker_obj, checker = self._checkers[key]
-        with_object.set_pose("__object__", T_wo)
+        if with_object is not None:
+            with_object.set_pose("__object__", T_wo)
         ok = checker_obj.is_valid_batch(q_pre, approach_w) if release else np.ones(k, bool)
         ok[ok] = checker_obj.is_valid_batch(q_grasp[ok], approach_w[ok])
         # closed on the object: the robot's own fingers (not only the hand model of the grasp
@@ -521,14 +530,58 @@ class RegraspSolver:
             np.asarray(widths, dtype=np.float64) + self.params.approach_margin, open_w
         )
 
-    # --- nodes --------------------------------------------------------------------------------
-    def regrasp_nodes(self, scene: CollisionScene | None = None) -> list[NodeGrasps]:
-        """Every stable placement at every regrasp spot (computed once per scene, cached)."""
-        scene = self.scene if scene is None else scene
-        key = _scene_key(scene)
-        if key not in self._regrasp_cache:
+    # --- nodes ------------------------------------------------------------------------------
+    # Every node is evaluated once in the static world (the solver's scene: table, obstacles)
+    # -- IK, the straight primitives and the collision checks there, kept in memory and in the
+    # persistent cache -- and then restricted, per query, by the bodies added to that world
+    # (objects placed so far): the hand and the robot are checked against them alone. The
+    # checks of a union of bodies are the checks of each, so the result is the same as
+    # evaluating the node in the merged scene, without the IK.
+    def restrict(
+        self, node: NodeGrasps, obstacles: CollisionScene | None, release: bool = True
+    ) -> NodeGrasps:
+        """``node``, evaluated in the static world, without the grasps that the bodies of
+        ``obstacles`` block: the hand at the grasp against them, and the robot at the node's
+        key configurations (``release``: also at the pre-grasp; with a use motion, at its end
+        too). ``removed`` adds their counts (``collision:<body>``, ``robot-collision``)."""
+        if obstacles is None or len(obstacles) == 0 or len(node) == 0:
+            return node
+        removed = dict(node.removed)
+        ids = node.grasp_ids
+        _, (report,) = associate_grasps_report(
+            [Placement(node.T_world_object, 0.0, ())],
+            self.grasps.subset(ids),
+            self.gripper,
+            obstacles=obstacles,
+            table=False,
+        )
+        for reason, count in report.removed_by.items():
+            removed[f"collision:{reason}"] = removed.get(f"collision:{reason}", 0) + count
+        rows = np.asarray(report.grasp_ids, dtype=np.int64)
+        q_use = None if node.q_use is None else node.q_use[rows]
+        free = self._robot_free(
+            node.T_world_object, ids[rows], node.q_pregrasp[rows], node.q_grasp[rows],
+            node.q_retract[rows], obstacles, release, q_use, extra=True,
+        )  # fmt: skip
+        removed["robot-collision"] = removed.get("robot-collision", 0) + int((~free).sum())
+        rows = rows[free]
+        return replace(
+            node,
+            grasp_ids=ids[rows],
+            q_pregrasp=node.q_pregrasp[rows],
+            q_grasp=node.q_grasp[rows],
+            q_retract=node.q_retract[rows],
+            T_world_tcp=node.T_world_tcp[rows],
+            removed=removed,
+            q_use=None if node.q_use is None else node.q_use[rows],
+        )
+
+    def regrasp_nodes(self, obstacles: CollisionScene | None = None) -> list[NodeGrasps]:
+        """Every selected stable placement at every regrasp spot (evaluated once in the static
+        world, cached), restricted by the bodies of ``obstacles``."""
+        if self._regrasp_base is None:
             spots = [(s.xy[0], s.xy[1], s.yaw) for s in self.spots]
-            stored = self._load("regrasp-nodes", scene, spots=spots)
+            stored = self._load("regrasp-nodes", self.scene, spots=spots)
             if stored is None:
                 com = self.obj.center_of_mass
                 stored = []
@@ -538,31 +591,51 @@ class RegraspSolver:
                         T = placement_at(pl, spot.xy, spot.yaw, com)
                         cand = np.asarray(pl.grasp_ids, dtype=np.int64) if pl.grasp_ids else None
                         stored.append(
-                            self.evaluate_pose(f"p{i}@s{j}", "regrasp", T, UP, scene, cand, i, j)
+                            self.evaluate_pose(f"p{i}@s{j}", "regrasp", T, UP, None, cand, i, j)
                         )
-                self._store("regrasp-nodes", scene, stored, spots=spots)
-            self._regrasp_cache[key] = stored
+                self._store("regrasp-nodes", self.scene, stored, spots=spots)
+            self._regrasp_base = stored
+        if obstacles is None or len(obstacles) == 0:
+            return self._regrasp_base
+        key = _scene_key(obstacles)
+        if key not in self._regrasp_cache:
+            if len(self._regrasp_cache) > 16:
+                self._regrasp_cache.clear()
+            self._regrasp_cache[key] = [self.restrict(n, obstacles) for n in self._regrasp_base]
         return self._regrasp_cache[key]
+
+    def start_node(self, T_world_start, obstacles: CollisionScene | None = None) -> NodeGrasps:
+        """The start pose's node (evaluated once per pose in the static world, cached),
+        restricted by the bodies of ``obstacles``."""
+        T = np.asarray(T_world_start, dtype=np.float64)
+        key = ("start", T.tobytes())
+        if key not in self._node_cache:
+            stored = self._load("start-node", self.scene, pose=T)
+            if stored is None:
+                stored = [self.evaluate_pose("start", "start", T, UP)]
+                self._store("start-node", self.scene, stored, pose=T)
+            self._node_cache[key] = stored[0]
+        return self.restrict(self._node_cache[key], obstacles)
 
     def goal_node(
         self,
         T_world_goal,
         backward=UP,
-        scene: CollisionScene | None = None,
+        obstacles: CollisionScene | None = None,
         hold: bool = False,
         region=None,
         use: np.ndarray | None = None,
     ) -> NodeGrasps:
-        """The goal pose's node (cached per goal pose, direction, kind, region, use motion
-        and scene); a ``hold`` goal keeps the object in the hand (no release there); a
-        ``region`` (:class:`~midlevel.regions.GraspRegion`) admits only the grasps inside it;
-        ``use`` ``(3,)`` (m, world frame) is the held goal's use motion."""
-        scene = self.scene if scene is None else scene
+        """The goal pose's node (evaluated once per goal pose, direction, kind, region and use
+        motion in the static world, cached), restricted by the bodies of ``obstacles``; a
+        ``hold`` goal keeps the object in the hand (no release there); a ``region``
+        (:class:`~midlevel.regions.GraspRegion`) admits only the grasps inside it; ``use``
+        ``(3,)`` (m, world frame) is the held goal's use motion."""
         T = np.asarray(T_world_goal, dtype=np.float64)
         b = np.asarray(backward, dtype=np.float64)
         rkey = None if region is None else region.key()
         ukey = None if use is None else tuple(np.asarray(use, dtype=np.float64).tolist())
-        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), rkey, ukey, _scene_key(scene))
+        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), rkey, ukey)
         if key not in self._node_cache:
             parts = {"pose": T, "backward": b}
             if hold:
@@ -571,17 +644,17 @@ class RegraspSolver:
                 parts["region"] = rkey
             if ukey is not None:
                 parts["use"] = ukey
-            stored = self._load("goal-node", scene, **parts)
+            stored = self._load("goal-node", self.scene, **parts)
             if stored is None:
                 cand = None
                 if region is not None:
                     cand = np.flatnonzero(region.admits(self.grasps))
                 stored = [
-                    self.evaluate_pose("goal", "goal", T, b, scene, cand, release=not hold, use=use)
+                    self.evaluate_pose("goal", "goal", T, b, None, cand, release=not hold, use=use)
                 ]
-                self._store("goal-node", scene, stored, **parts)
+                self._store("goal-node", self.scene, stored, **parts)
             self._node_cache[key] = stored[0]
-        return self._node_cache[key]
+        return self.restrict(self._node_cache[key], obstacles, release=not hold)
 
     # --- persistent cache of the offline part ---------------------------------------------------
     def _key(self, kind: str, scene: CollisionScene, **parts) -> str:
@@ -684,6 +757,7 @@ class RegraspSolver:
             every.candidate_ids = self.usable_ids
             every._digest = None
             every._node_cache, every._regrasp_cache, every._checkers = {}, {}, {}
+            every._regrasp_base = None
             every._every = every
             self._every = every
         return self._every
@@ -704,8 +778,9 @@ class RegraspSolver:
         T_g = self._check_pose(T_world_goal, "goal", scene)
         timings: dict[str, float] = {}
 
+        extra = obstacles if obstacles is not None and len(obstacles) else None
         t0 = time.perf_counter()
-        regrasp = self.regrasp_nodes(scene)
+        regrasp = self.regrasp_nodes(extra)
         timings["ik_regrasp"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         use = None
@@ -713,10 +788,10 @@ class RegraspSolver:
             if not hold:
                 raise InputError(f"{self.obj.name}: a use motion needs a held goal")
             use = T_g[:3, :3] @ np.asarray(use_in_object, dtype=np.float64)
-        goal = self.goal_node(T_g, backward, scene, hold, goal_region, use)
+        goal = self.goal_node(T_g, backward, extra, hold, goal_region, use)
         timings["ik_goal"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        start = self.evaluate_pose("start", "start", T_s, UP, scene)
+        start = self.start_node(T_s, extra)
         timings["ik_init"] = time.perf_counter() - t0
 
         present = [n for n in movable if obstacles is not None and n in obstacles]

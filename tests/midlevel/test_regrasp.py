@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import trimesh
 
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
@@ -206,7 +207,7 @@ def test_offline_part_persists_in_the_result_cache(setup, tmp_path):
 
     second.evaluate_pose = counting
     plan_b = second.reorient(T_start, T_goal)
-    assert roles == ["start"]  # regrasp spots and the goal came from the database
+    assert roles == []  # regrasp spots, the goal and the start came from the database
     assert plan_a.path == plan_b.path
     for ka, kb in zip(plan_a.keyposes, plan_b.keyposes, strict=True):
         np.testing.assert_array_equal(ka.q, kb.q)
@@ -215,6 +216,73 @@ def test_offline_part_persists_in_the_result_cache(setup, tmp_path):
         obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS[:1], cache=cache
     )
     assert [n.name for n in third.regrasp_nodes()] == [f"p{i}@s0" for i in range(len(placements))]
+
+
+def _clear(solver, node, rows, scene) -> np.ndarray:
+    """(k,) bool, computed here: whether the grasps at ``rows`` of ``node`` clear ``scene``
+    (the hand at the grasp, and the robot at pre-grasp and grasp with the jaws open, closed at
+    the grasp width and at the retraction holding the object)."""
+    from midlevel.placements import Placement, associate_grasps_report
+
+    ids = node.grasp_ids[rows]
+    _, (report,) = associate_grasps_report(
+        [Placement(node.T_world_object, 0.0, ())], solver.grasps.subset(ids), solver.gripper,
+        obstacles=scene, table=False,
+    )  # fmt: skip
+    ok = np.zeros(len(ids), dtype=bool)
+    ok[np.asarray(report.grasp_ids, dtype=np.int64)] = True
+    checker = RobotCollisionChecker(solver.robot, scene)
+    widths = solver.grasps.widths[ids]
+    open_w = solver.approach_width(widths)
+    ok &= checker.is_valid_batch(node.q_pregrasp[rows], open_w)
+    ok &= checker.is_valid_batch(node.q_grasp[rows], open_w)
+    ok &= checker.is_valid_batch(node.q_grasp[rows], widths)
+    geometry = mesh_geometry(solver.obj.vertices, solver.obj.faces)
+    for i, g in enumerate(ids.tolist()):
+        held = AttachedBody("obj", geometry, invert(solver.grasps.T_object_tcp[g]))
+        ok[i] &= checker.is_valid(node.q_retract[rows[i]], float(widths[i]), attached=held)
+    return ok
+
+
+def test_nodes_restricted_by_added_bodies_reuse_the_ik_and_check_the_bodies(setup, monkeypatch):
+    """A query with bodies added to the static world (objects placed so far) reuses the IK of
+    the static world's nodes and checks only the new bodies: no IK runs, the grasps kept are
+    the static node's rows with their configurations, each clears the merged scene and each
+    grasp dropped collides with an added body (both checked here)."""
+    import midlevel.regrasp as regrasp_module
+
+    obj, robot, grasps, placements, scene, _ = setup
+    solver = RegraspSolver(obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS)
+    T_start = pose(setup, 0, (0.5, 0.0), 0.3)
+    base_nodes = [solver.start_node(T_start), *solver.regrasp_nodes()]
+    # a block beside the start and another beside the first regrasp spot
+    extra = CollisionScene()
+    block = trimesh.creation.box([0.05, 0.05, 0.12])
+    near_spot = (SPOTS[0].xy[0] + 0.07, SPOTS[0].xy[1])
+    for name, xy in (("near_start", (0.5, 0.075)), ("near_spot", near_spot)):
+        T = make_transform(None, [*xy, 0.06])
+        extra.add(name, mesh_geometry(block.vertices, block.faces), T)
+    merged = scene.copy()
+    for name in extra.names:
+        merged.add(name, extra.body(name).geometry, extra.body(name).T_world_body)
+
+    calls = []
+    real = regrasp_module.solve_ik
+    monkeypatch.setattr(
+        regrasp_module, "solve_ik", lambda *a, **k: calls.append(1) or real(*a, **k)
+    )
+    nodes = [solver.start_node(T_start, extra), *solver.regrasp_nodes(extra)]
+    assert calls == []  # the static world's IK was reused
+    dropped_total = 0
+    for node, base in zip(nodes, base_nodes, strict=True):
+        rows = np.searchsorted(base.grasp_ids, node.grasp_ids)
+        np.testing.assert_array_equal(base.grasp_ids[rows], node.grasp_ids)
+        np.testing.assert_array_equal(base.q_grasp[rows], node.q_grasp)
+        assert _clear(solver, base, rows, merged).all()
+        dropped = np.setdiff1d(np.arange(len(base)), rows)
+        assert not _clear(solver, base, dropped, extra).any()
+        dropped_total += len(dropped)
+    assert dropped_total > 0 and len(nodes[0]) < len(base_nodes[0])
 
 
 def test_held_goal_in_mid_air_ends_holding_the_object(setup):

@@ -373,32 +373,25 @@ def _drill() -> trimesh.Trimesh:
     return _to_trimesh(_union([battery, handle, body, chuck, bit]))
 
 
-#: name -> (builder, one-line description)
-_CATALOGUE: dict[str, tuple[Callable[[], trimesh.Trimesh], str]] = {
-    "puzzle_l": (_puzzle_l, "L tetromino of 20 mm cubes, 60 x 40 x 20 mm (packing puzzle)"),
-    "puzzle_t": (_puzzle_t, "T tetromino of 20 mm cubes, 60 x 40 x 20 mm (packing puzzle)"),
-    "puzzle_z": (_puzzle_z, "Z tetromino of 20 mm cubes, 60 x 40 x 20 mm (packing puzzle)"),
-    "interlock_base": (
-        _interlock("interlock_base"),
-        "assembly base, 60 x 40 x 20 mm, 21 mm slot along x on top",
-    ),
-    "interlock_middle": (
-        _interlock("interlock_middle"),
-        "assembly middle, tongue along x below, 21 mm slot along y on top",
-    ),
-    "interlock_top": (
-        _interlock("interlock_top"),
-        "assembly top, 60 x 40 x 15 mm with a tongue along y below",
-    ),
-    "capacitor": (_capacitor, "electrolytic-capacitor-like cylinder, 16 mm diameter, 23 mm tall"),
-    "wrench": (_wrench, "flat open-end/ring spanner, 160 mm long, 6 mm thick"),
-    "drill": (_drill, "toy drill standing on its battery: handle, motor body, chuck and bit"),
+#: name -> builder (the descriptions and sizes are in :data:`midlevel.catalogue.CATALOGUE`)
+_CATALOGUE: dict[str, Callable[[], trimesh.Trimesh]] = {
+    "puzzle_l": _puzzle_l,
+    "puzzle_t": _puzzle_t,
+    "puzzle_z": _puzzle_z,
+    "interlock_base": _interlock("interlock_base"),
+    "interlock_middle": _interlock("interlock_middle"),
+    "interlock_top": _interlock("interlock_top"),
+    "capacitor": _capacitor,
+    "wrench": _wrench,
+    "drill": _drill,
 }
 
 
 def catalogue() -> dict[str, str]:
     """Catalogue object names mapped to a one-line description."""
-    return {name: desc for name, (_, desc) in _CATALOGUE.items()}
+    from midlevel.catalogue import CATALOGUE
+
+    return {name: entry.description for name, entry in CATALOGUE.items()}
 
 
 # packing fixture
@@ -652,7 +645,7 @@ def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
         raise InputError(f"scale must be a positive finite number, got {scale}")
     text = os.fspath(spec)
     if text in _CATALOGUE:
-        mesh = _base_centred(_CATALOGUE[text][0]())
+        mesh = _base_centred(_CATALOGUE[text]())
         if scale != 1.0:
             mesh.apply_scale(scale)
         return ObjectModel(text, mesh, f"catalogue:{text}")

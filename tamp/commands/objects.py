@@ -17,13 +17,12 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from midlevel.objects import catalogue, load_object
+    from midlevel.catalogue import CATALOGUE
 
     rows = []
-    for name, description in catalogue().items():
-        obj = load_object(name)
-        ext = " x ".join(f"{1000 * e:.0f}" for e in obj.extents)
-        rows.append((name, ext, f"{obj.volume * 1e6:.1f}", description))
+    for name, entry in CATALOGUE.items():
+        ext = " x ".join(f"{1000 * e:.0f}" for e in entry.extents)
+        rows.append((name, ext, f"{entry.volume * 1e6:.1f}", entry.description))
     widths = [max(len(r[i]) for r in rows) for i in range(3)]
     print(f"{'name':<{widths[0]}}  {'extents mm':<{widths[1]}}  {'cm^3':>{widths[2]}}  description")
     for name, ext, vol, desc in rows:

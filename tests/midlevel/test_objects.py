@@ -304,3 +304,16 @@ def test_huge_mesh_is_an_error_with_a_scale_hint(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert load_object(path, scale=0.001).extents.max() == pytest.approx(0.3)
+
+
+def test_catalogue_table_gives_the_sizes_of_the_built_objects():
+    """``tamp objects`` lists the table without building meshes: its figures must be those of
+    the meshes (extents to 0.1 mm, volume to four significant digits)."""
+    from midlevel.catalogue import CATALOGUE
+    from midlevel.objects import catalogue
+
+    assert list(CATALOGUE) == list(catalogue())
+    for name, entry in CATALOGUE.items():
+        obj = load_object(name)
+        np.testing.assert_allclose(obj.extents, entry.extents, atol=5e-5, err_msg=name)
+        assert obj.volume == pytest.approx(entry.volume, rel=5e-4), name

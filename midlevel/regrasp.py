@@ -288,6 +288,13 @@ def _blockers(nodes: Sequence[NodeGrasps], movable: Sequence[str]) -> tuple[str,
     return tuple(sorted(hit))
 
 
+def _parts_key(parts: dict) -> tuple:
+    """A hashable form of a node's cache-key parts (arrays by their bytes)."""
+    return tuple(
+        (k, v.tobytes() if isinstance(v, np.ndarray) else repr(v)) for k, v in sorted(parts.items())
+    )
+
+
 def _scene_key(scene: CollisionScene) -> tuple:
     return tuple(
         (n, scene.body(n).T_world_body.tobytes(), id(scene.body(n).geometry)) for n in scene.names
@@ -601,21 +608,49 @@ class RegraspSolver:
         if key not in self._regrasp_cache:
             if len(self._regrasp_cache) > 16:
                 self._regrasp_cache.clear()
-            self._regrasp_cache[key] = [self.restrict(n, obstacles) for n in self._regrasp_base]
+            merged, spots = self._merge(obstacles), [(s.xy[0], s.xy[1], s.yaw) for s in self.spots]
+            nodes = self._load("regrasp-nodes", merged, spots=spots)
+            if nodes is None:
+                nodes = [self.restrict(n, obstacles) for n in self._regrasp_base]
+                self._store("regrasp-nodes", merged, nodes, spots=spots)
+            self._regrasp_cache[key] = nodes
         return self._regrasp_cache[key]
 
     def start_node(self, T_world_start, obstacles: CollisionScene | None = None) -> NodeGrasps:
         """The start pose's node (evaluated once per pose in the static world, cached),
         restricted by the bodies of ``obstacles``."""
         T = np.asarray(T_world_start, dtype=np.float64)
-        key = ("start", T.tobytes())
+        return self._cached_node(
+            "start-node", {"pose": T}, obstacles, True,
+            lambda: self.evaluate_pose("start", "start", T, UP),
+        )  # fmt: skip
+
+    def _cached_node(self, kind: str, parts: dict, obstacles, release: bool, evaluate):
+        """The node of ``kind`` and key ``parts``: evaluated (``evaluate()``) once in the
+        static world, then restricted by ``obstacles``; both kept in memory and in the
+        persistent cache (the restricted node under the merged scene)."""
+        key = (kind, _parts_key(parts))
         if key not in self._node_cache:
-            stored = self._load("start-node", self.scene, pose=T)
+            stored = self._load(kind, self.scene, **parts)
             if stored is None:
-                stored = [self.evaluate_pose("start", "start", T, UP)]
-                self._store("start-node", self.scene, stored, pose=T)
+                stored = [evaluate()]
+                self._store(kind, self.scene, stored, **parts)
             self._node_cache[key] = stored[0]
-        return self.restrict(self._node_cache[key], obstacles)
+        base = self._node_cache[key]
+        if obstacles is None or len(obstacles) == 0:
+            return base
+        rkey = (*key, _scene_key(obstacles))
+        if rkey not in self._node_cache:
+            merged = self._merge(obstacles)
+            stored = self._load(kind, merged, **parts)
+            if stored is None:
+                stored = [self.restrict(base, obstacles, release)]
+                self._store(kind, merged, stored, **parts)
+            if len(self._node_cache) > 256:
+                self._node_cache.clear()
+                self._node_cache[key] = base
+            self._node_cache[rkey] = stored[0]
+        return self._node_cache[rkey]
 
     def goal_node(
         self,
@@ -635,26 +670,18 @@ class RegraspSolver:
         b = np.asarray(backward, dtype=np.float64)
         rkey = None if region is None else region.key()
         ukey = None if use is None else tuple(np.asarray(use, dtype=np.float64).tolist())
-        key = ("goal", T.tobytes(), b.tobytes(), bool(hold), rkey, ukey)
-        if key not in self._node_cache:
-            parts = {"pose": T, "backward": b}
-            if hold:
-                parts["hold"] = True
-            if rkey is not None:
-                parts["region"] = rkey
-            if ukey is not None:
-                parts["use"] = ukey
-            stored = self._load("goal-node", self.scene, **parts)
-            if stored is None:
-                cand = None
-                if region is not None:
-                    cand = np.flatnonzero(region.admits(self.grasps))
-                stored = [
-                    self.evaluate_pose("goal", "goal", T, b, None, cand, release=not hold, use=use)
-                ]
-                self._store("goal-node", self.scene, stored, **parts)
-            self._node_cache[key] = stored[0]
-        return self.restrict(self._node_cache[key], obstacles, release=not hold)
+        parts = {"pose": T, "backward": b}
+        if hold:
+            parts["hold"] = True
+        if rkey is not None:
+            parts["region"] = rkey
+        if ukey is not None:
+            parts["use"] = ukey
+        cand = None if region is None else np.flatnonzero(region.admits(self.grasps))
+        return self._cached_node(
+            "goal-node", parts, obstacles, not hold,
+            lambda: self.evaluate_pose("goal", "goal", T, b, None, cand, release=not hold, use=use),
+        )  # fmt: skip
 
     # --- persistent cache of the offline part ---------------------------------------------------
     def _key(self, kind: str, scene: CollisionScene, **parts) -> str:

@@ -21,7 +21,9 @@ solution) is strictly within the joint limits.
 Everything is vectorised over the targets: forward kinematics and the Jacobian come from
 :meth:`lowlevel.robot.Robot.fk_soa` (numpy, built from pinocchio's joint placements), the
 linear systems from one batched ``numpy.linalg.solve``. Converged targets leave the active set
-each iteration, so the cost follows the number of unsolved targets.
+each iteration, so the cost follows the number of unsolved targets. A few targets (at most
+:data:`SMALL_BATCH`) are solved one at a time with pinocchio's C++ kinematics and the same
+steps, seeds and choice among restarts, which avoids the batch's per-iteration overhead.
 
 Restarts: restart 0 starts from the reference configuration ``q_ref``; restarts 1.. start
 from uniform random configurations within the limits (``numpy.random.default_rng(seed)``,
@@ -54,6 +56,7 @@ __all__ = [
     "so3_log",
     "so3_exp",
     "interpolate_poses",
+    "SMALL_BATCH",
 ]
 
 
@@ -397,6 +400,132 @@ def _rounds(params: IKParams) -> list[tuple[int, int]]:
     return out
 
 
+#: Batches of at most this many targets go through :func:`_solve_small` (one target at a time,
+#: pinocchio's C++ kinematics) instead of the numpy batch, whose per-iteration overhead
+#: dominates below about 40 targets (Panda: 1 target 1,100/s instead of 170/s; the two meet
+#: near 40 targets at ~1,700/s).
+SMALL_BATCH = 32
+
+
+class _PinocchioTCP:
+    """The TCP pose and its geometric Jacobian at one configuration, from pinocchio (C++)."""
+
+    def __init__(self, robot: Robot) -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.model = robot.model
+        self.data = robot._pin_data  # the robot's own scratch data (single-threaded use)
+        self.q_full = np.array(robot._q_neutral, dtype=np.float64)
+        self.idx_q = robot._arm_idx_q
+        self.idx_v = np.array([robot.model.joints[j].idx_v for j in robot._arm_ids])
+        self.frame = robot._tcp_frame_id
+        self.R_base = np.array(robot.T_world_base[:3, :3], dtype=np.float64)
+        self.t_base = np.array(robot.T_world_base[:3, 3], dtype=np.float64)
+        self.reference = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        self.identity_base = bool(np.array_equal(robot.T_world_base, np.eye(4)))
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World TCP rotation ``(3, 3)``, position ``(3,)`` and Jacobian ``(6, n_arm)`` (rows
+        v, w; world-aligned axes at the TCP) at ``q`` ``(n_arm,)``."""
+        self.q_full[self.idx_q] = q
+        J = self._pin.computeFrameJacobian(
+            self.model, self.data, self.q_full, self.frame, self.reference
+        )[:, self.idx_v]
+        M = self.data.oMf[self.frame]
+        if self.identity_base:
+            return M.rotation, M.translation, J
+        R = self.R_base @ M.rotation
+        p = self.R_base @ M.translation + self.t_base
+        J = np.concatenate([self.R_base @ J[:3], self.R_base @ J[3:]])
+        return R, p, J
+
+
+def _iterate_one(kin: _PinocchioTCP, robot: Robot, q, R_t, p_t, lo, hi, params):
+    """:func:`_iterate` for one seed ``q`` ``(n_arm,)`` and one target; returns
+    ``(q, pos_err, rot_err)`` of the last iterate (the same steps, stall rule and joint-limit
+    active set)."""
+    log3 = kin._pin.log3
+    wrap = robot._arm_wraps
+    any_wrap = bool(wrap.any())
+    diag = np.arange(len(q))
+    lo_edge, hi_edge = lo + 1e-12, hi - 1e-12
+    pos_tol, rot_tol, max_step = params.pos_tol, params.rot_tol, params.max_step
+    best, best_it = math.inf, 0
+    e = np.empty(6)
+    for it in range(params.max_iters + 1):
+        R, p, J = kin(q)
+        e[:3] = p_t - p
+        e[3:] = log3(R_t @ R.T)
+        pe = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        re = math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+        if (pe < pos_tol and re < rot_tol) or it == params.max_iters:
+            break
+        err2 = pe * pe + re * re
+        if params.stall_iters > 0:
+            if err2 < 0.98 * best:
+                best, best_it = err2, it
+            if it - best_it > params.stall_iters:
+                break
+        grad = J.T @ e
+        blocked = ((q <= lo_edge) & (grad < 0)) | ((q >= hi_edge) & (grad > 0))
+        if any_wrap:
+            blocked &= ~wrap
+        if blocked.any():
+            J = J * ~blocked
+            grad = J.T @ e
+        A = J.T @ J
+        A[diag, diag] += params.error_damping * err2 + params.damping
+        dq = np.linalg.solve(A, grad)
+        big = float(np.abs(dq).max())
+        q = q + dq * (max_step / big if big > max_step else 1.0)
+        if any_wrap:
+            q = np.where(wrap, (q - lo) % (2 * math.pi) + lo, q)
+        q = np.minimum(np.maximum(q, lo), hi)
+    return q, pe, re
+
+
+def _solve_small(robot, T, Q_ref, lo, hi, params, rng) -> IKResult:
+    """:func:`solve_ik` for a few targets, one at a time with :func:`_iterate_one`: the same
+    seeds (the same random draws as the batch) and the same choice among restarts."""
+    n, d = len(T), robot.n_arm
+    kin = _PinocchioTCP(robot)
+    best_q = np.clip(Q_ref, lo, hi)
+    best_pe = np.full(n, np.inf)
+    best_re = np.full(n, np.inf)
+    success = np.zeros(n, dtype=bool)
+    best_dist = np.full(n, np.inf)
+    for first, k in _rounds(params):
+        todo = np.arange(n) if params.exhaustive else np.flatnonzero(~success)
+        if len(todo) == 0:
+            break
+        n_rand = k - (1 if first == 0 else 0)
+        rand = rng.uniform(lo, hi, size=(n_rand, n, d))
+        for t in todo.tolist():
+            seeds = ([np.clip(Q_ref[t], lo, hi)] if first == 0 else []) + list(rand[:, t])
+            R_t, p_t = T[t, :3, :3], T[t, :3, 3]
+            # the batch's choice: successes closest to q_ref, else the smallest error
+            pick = None
+            for seed in seeds:
+                q, pe, re = _iterate_one(kin, robot, seed, R_t, p_t, lo, hi, params)
+                q = _wrap_toward(robot, q[None], Q_ref[t][None], lo, hi)[0]
+                ok = pe < params.pos_tol and re < params.rot_tol
+                dist = float(np.linalg.norm(q - Q_ref[t])) if ok else math.inf
+                cand = (not ok, dist, pe + re, q, pe, re, ok)
+                if pick is None or cand[:3] < pick[:3]:
+                    pick = cand
+            _, dist, fallback, q, pe, re, ok = pick
+            if ok:
+                better = not success[t] or dist < best_dist[t]
+            else:
+                better = not success[t] and fallback < best_pe[t] + best_re[t]
+            if better:
+                best_q[t], best_pe[t], best_re[t] = q, pe, re
+                best_dist[t] = dist if ok else np.inf
+                success[t] |= ok
+    return IKResult(q=best_q, success=success, pos_err=best_pe, rot_err=best_re)
+
+
 def solve_ik(
     robot: Robot,
     T_world_tcp: np.ndarray,
@@ -424,6 +553,8 @@ def solve_ik(
     lo, hi = robot.q_lower + margin, robot.q_upper - margin
     R_t, p_t = T[:, :3, :3], T[:, :3, 3]
     rng = np.random.default_rng(params.seed)
+    if n <= SMALL_BATCH:
+        return _solve_small(robot, T, Q_ref, lo, hi, params, rng)
 
     best_q = np.clip(Q_ref, lo, hi)
     best_pe = np.full(n, np.inf)

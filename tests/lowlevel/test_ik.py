@@ -4,6 +4,7 @@ import pytest
 
 from lowlevel.errors import InputError
 from lowlevel.ik import (
+    SMALL_BATCH,
     IKParams,
     interpolate_poses,
     pose_error,
@@ -13,7 +14,7 @@ from lowlevel.ik import (
     solve_ik_path,
 )
 from lowlevel.robots import load_robot
-from lowlevel.transform import make_transform, rotation_about_axis
+from lowlevel.transform import make_transform, rotation_about_axis, rpy_to_matrix
 
 
 @pytest.fixture(scope="module")
@@ -205,3 +206,31 @@ def test_ik_path_batched_and_reports_failures(panda):
     assert not ok_tight[0]
     with pytest.raises(InputError):
         solve_ik_path(panda, starts, goals, 1, Q)
+
+
+@pytest.mark.parametrize("n", [1, 3, SMALL_BATCH])
+def test_small_batches_match_the_numpy_batch(panda, monkeypatch, n):
+    """A few targets go one at a time through pinocchio's kinematics; they must get the solver's
+    own answers: the same successes and the same solutions as the numpy batch (the same seeds
+    and steps), on the robot as loaded and on one whose base is moved and turned."""
+    import copy
+
+    import lowlevel.ik as ik_module
+
+    moved = copy.copy(panda)
+    moved.T_world_base = make_transform(rpy_to_matrix(0.1, -0.2, 0.7), [0.3, -0.1, 0.2])
+    for robot in (panda, moved):
+        _, T = random_targets(robot, n, seed=21 + n)
+        if n > 1:  # and one target out of reach
+            T[-1] = robot.T_world_base @ make_transform(None, [3.0, 0.0, 0.5])
+        small = solve_ik(robot, T)
+        monkeypatch.setattr(ik_module, "SMALL_BATCH", 0)
+        batch = solve_ik(robot, T)
+        monkeypatch.setattr(ik_module, "SMALL_BATCH", SMALL_BATCH)
+        np.testing.assert_array_equal(small.success, batch.success)
+        np.testing.assert_allclose(small.q, batch.q, atol=1e-6)
+        assert small.success[: n - 1 if n > 1 else 1].all() and (n == 1 or not small.success[-1])
+        for q, target in zip(small.q[small.success], T[small.success], strict=True):
+            # pinocchio's pose is in the base frame
+            pe, re = pin_pose_error(robot, q, np.linalg.inv(robot.T_world_base) @ target)
+            assert pe < 1e-4 and re < 1e-3

@@ -523,11 +523,51 @@ class RegraspSolver:
         # closed on the object: the robot's own fingers (not only the hand model of the grasp
         # planner) clear everything but the object
         ok[ok] = checker.is_valid_batch(q_grasp[ok], widths[ok])
+        if extra:  # the robot and the held object against the added bodies, each batched
+            for Q in (q_ret, q_use) if q_use is not None else (q_ret,):
+                ok[ok] = checker.is_valid_batch(Q[ok], widths[ok])
+                ok[ok] = self._held_clear(ids[ok], Q[ok], scene)
+            return ok
         for i in np.flatnonzero(ok):
             held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
             ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
             if ok[i] and q_use is not None:
                 ok[i] = checker.is_valid(q_use[i], float(widths[i]), attached=held)
+        return ok
+
+    def _held_clear(self, ids: np.ndarray, Q: np.ndarray, scene: CollisionScene) -> np.ndarray:
+        """``(k,)`` bool: whether the object held by grasps ``ids`` ``(k,)`` with the robot at
+        ``Q`` ``(k, n_arm)`` clears every body of ``scene``: bounding boxes first (the object's
+        box corners in the world against each body's), fcl for the overlapping ones."""
+        from lowlevel.collision import collide_poses, geometry_local_aabb
+
+        ok = np.ones(len(ids), dtype=bool)
+        if len(ids) == 0:
+            return ok
+        T_wo = self.robot.fk_batch(Q) @ self._T_tcp_object[ids]  # (k, 4, 4)
+        V = self.obj.vertices
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])])  # fmt: skip
+        world = corners @ np.swapaxes(T_wo[:, :3, :3], 1, 2) + T_wo[:, None, :3, 3]  # (k, 8, 3)
+        o_lo, o_hi = world.min(axis=1), world.max(axis=1)
+        for name in scene.names:
+            body = scene.body(name)
+            b_lo, b_hi = geometry_local_aabb(body.geometry)
+            if np.all(np.isfinite(b_lo)) and np.all(np.isfinite(b_hi)):
+                box = np.array([[x, y, z] for x in (b_lo[0], b_hi[0]) for y in (b_lo[1], b_hi[1])
+                                for z in (b_lo[2], b_hi[2])])  # fmt: skip
+                T = body.T_world_body
+                bw = box @ T[:3, :3].T + T[:3, 3]
+                near = np.all((o_lo <= bw.max(axis=0)) & (o_hi >= bw.min(axis=0)), axis=1)
+            else:  # unbounded (a half-space): every pose goes to fcl
+                near = np.ones(len(ids), dtype=bool)
+            idx = np.flatnonzero(near & ok)
+            if len(idx):
+                hit = collide_poses(
+                    self._object_geometry, T_wo[idx], body.geometry, body.T_world_body
+                )
+                ok[idx[hit]] = False
         return ok
 
     def approach_width(self, widths):

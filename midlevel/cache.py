@@ -38,6 +38,7 @@ import numpy as np
 __all__ = [
     "SCHEMA_VERSION",
     "ALGORITHM_VERSIONS",
+    "robot_digest",
     "algorithm_version",
     "cache_writable",
     "ENV_VAR",
@@ -218,6 +219,20 @@ _FINGERPRINT_DIRECTIONS = np.vstack(
         np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / np.sqrt(3.0),
     ]
 )
+
+
+def robot_digest(robot) -> str:
+    """sha256 hex digest of a :class:`~lowlevel.robot.Robot`: its URDF file, TCP frame, base
+    pose, home configuration, joint limits and the geometry of a tool mounted on it."""
+    h = hashlib.sha256()
+    h.update(Path(robot.urdf_path).read_bytes())
+    h.update(robot.tcp_frame.encode())
+    for arr in (robot.T_world_base, robot.q_home, robot.q_lower, robot.q_upper):
+        h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+    for part in getattr(robot.tool, "parts", ()) if robot.tool is not None else ():
+        h.update(np.ascontiguousarray(part.vertices, dtype=np.float64).tobytes())
+        h.update(np.ascontiguousarray(part.T_flange_part, dtype=np.float64).tobytes())
+    return h.hexdigest()
 
 
 def obstacles_digest(obstacles) -> str:

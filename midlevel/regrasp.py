@@ -25,7 +25,6 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -725,26 +724,21 @@ class RegraspSolver:
 
     # --- persistent cache of the offline part ---------------------------------------------------
     def _key(self, kind: str, scene: CollisionScene, **parts) -> str:
-        from midlevel.cache import grasps_digest, gripper_digest, make_key, obstacles_digest
+        from midlevel.cache import (
+            grasps_digest,
+            gripper_digest,
+            make_key,
+            obstacles_digest,
+            robot_digest,
+        )
 
         if self._digest is None:
-            import hashlib
-
-            r = self.robot
-            h = hashlib.sha256()
-            h.update(Path(r.urdf_path).read_bytes())
-            h.update(r.tcp_frame.encode())
-            for arr in (r.T_world_base, r.q_home, r.q_lower, r.q_upper):
-                h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
-            for part in getattr(r.tool, "parts", ()) if r.tool is not None else ():
-                h.update(np.ascontiguousarray(part.vertices, dtype=np.float64).tobytes())
-                h.update(np.ascontiguousarray(part.T_flange_part, dtype=np.float64).tobytes())
             self._digest = make_key(
                 "regrasp-solver",
                 object=self.obj.digest,
                 gripper=gripper_digest(self.gripper),
                 grasps=grasps_digest(self.grasps),
-                robot=h.hexdigest(),
+                robot=robot_digest(self.robot),
                 placements=[
                     (p.T_world_object.tolist(), list(p.grasp_ids)) for p in self.placements
                 ],

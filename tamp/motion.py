@@ -583,6 +583,85 @@ def _pairs(report) -> str:
     return ", ".join(f"{x} vs {y}" for x, y in report.pairs) or "unknown bodies"
 
 
+#: Version of what :func:`plan_keypose_motion` returns for the same inputs: part of the key of
+#: every cached trajectory (with the mid-level's algorithm versions, which cover the IK and
+#: collision code of :mod:`lowlevel`). Bump it with any change to the motion tier's results.
+MOTION_VERSION = 1
+
+_SEGMENT_KINDS = tuple(SegmentKind)
+
+
+def _trajectory_arrays(t: ActionTrajectory) -> dict[str, np.ndarray]:
+    """An :class:`~lowlevel.trajectory.ActionTrajectory` as arrays for the result cache."""
+    tr = t.trajectory
+    seg = t.segments
+
+    def opt(v, none):
+        return none if v is None else v
+
+    return {
+        "waypoints": tr.waypoints,
+        "gripper_width": tr.gripper_width,
+        "holding": tr.holding,
+        "times": np.zeros(0) if tr.times is None else tr.times,
+        "has_times": np.array(tr.times is not None),
+        "transfer": t.transfer,
+        "keypose": t.keypose,
+        "seg_int": np.array(
+            [
+                [
+                    s.from_keypose,
+                    s.to_keypose,
+                    _SEGMENT_KINDS.index(s.kind),
+                    s.start,
+                    s.end,
+                    opt(s.n_validity_checks, -1),
+                ]
+                for s in seg
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 6),  # fmt: skip
+        "seg_float": np.array(
+            [
+                [
+                    s.planning_time_s,
+                    opt(s.length_before_simplify, np.nan),
+                    opt(s.length_after_simplify, np.nan),
+                ]
+                for s in seg
+            ],
+            dtype=np.float64,
+        ).reshape(-1, 3),  # fmt: skip
+        "seg_method": np.array([opt(s.method, "") for s in seg], dtype=str),
+    }
+
+
+def _trajectory_from_arrays(a) -> ActionTrajectory:
+    segments = []
+    for row, (pt, lb, la), method in zip(
+        a["seg_int"], a["seg_float"], a["seg_method"], strict=True
+    ):
+        segments.append(
+            MotionSegment(
+                from_keypose=int(row[0]),
+                to_keypose=int(row[1]),
+                kind=_SEGMENT_KINDS[int(row[2])],
+                start=int(row[3]),
+                end=int(row[4]),
+                planning_time_s=float(pt),
+                method=str(method) or None,
+                n_validity_checks=None if row[5] < 0 else int(row[5]),
+                length_before_simplify=None if np.isnan(lb) else float(lb),
+                length_after_simplify=None if np.isnan(la) else float(la),
+            )  # fmt: skip
+        )
+    trajectory = Trajectory(
+        a["waypoints"], a["gripper_width"], a["holding"],
+        a["times"] if bool(a["has_times"]) else None,
+    )  # fmt: skip
+    return ActionTrajectory(trajectory, a["transfer"], a["keypose"], tuple(segments))
+
+
 def plan_action_motion(
     world,
     object_name: str,
@@ -594,7 +673,10 @@ def plan_action_motion(
     """:func:`plan_keypose_motion` for one object of a :class:`~tamp.world.World`.
 
     ``obstacles`` holds the other objects at their current poses (added to the world's
-    static scene).
+    static scene). With the world's result cache, the trajectory is kept under a key of
+    everything it depends on (robot, scene with every body's pose and shape, object mesh, key
+    poses, grasps, settings, :data:`MOTION_VERSION`) and read back when the same motion is
+    asked again (the planner is deterministic for its seed, so the answer is the same).
     """
     scene = world.collision
     if obstacles is not None and len(obstacles):
@@ -604,7 +686,28 @@ def plan_action_motion(
             scene.add(name, body.geometry, body.T_world_body, body.mesh)
     settings = settings or MotionSettings(seed=seed)
     obj = world.objects[object_name]
-    return plan_keypose_motion(
+    cache = key = None
+    if getattr(world, "use_cache", False):
+        from midlevel.cache import ResultCache, make_key, obstacles_digest, robot_digest
+
+        cache = ResultCache(world.cache_dir)
+        key = make_key(
+            "motion",
+            version=MOTION_VERSION,
+            robot=robot_digest(world.robot),
+            scene=obstacles_digest(scene),
+            object=obj.digest,
+            keyposes=list(plan.keyposes),
+            grasps=np.asarray(plan.grasps_in_object, dtype=np.float64),
+            settings=settings,
+        )
+        arrays = cache.get(key)
+        if arrays is not None:
+            try:
+                return _trajectory_from_arrays(arrays)
+            except (KeyError, ValueError, IndexError, TypeError):
+                pass  # an entry of another layout: plan again and replace it
+    trajectory = plan_keypose_motion(
         world.robot,
         scene,
         obj.vertices,
@@ -614,3 +717,6 @@ def plan_action_motion(
         settings,
         label=object_name,
     )
+    if cache is not None:
+        cache.put(key, _trajectory_arrays(trajectory), kind="motion")
+    return trajectory

@@ -2,8 +2,9 @@
 
 Every task of ``domains/`` named on the command line (default: packing, assembly, tool) is
 solved twice with :func:`tamp.solve.solve_task`: ``cold`` (a fresh, empty result cache) and
-``warm`` (the same cache, a new world: grasps and placements come from the cache, the IK and
-collision checks and the search run again). Packing with 5 and 8 objects (generated scenes:
+``warm`` (the same cache, a new world: grasps, placements, the regrasp nodes (IK, primitives,
+collision checks) and the trajectories come from the cache; the symbolic search, the regrasp
+graph search and the plan checks run again). Packing with 5 and 8 objects (generated scenes:
 puzzle blocks standing in two or three packing boxes) shows how the times grow.
 
 One row per task, object and cache state with the keys ``task``, ``object``, ``grasps_s``,

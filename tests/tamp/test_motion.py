@@ -547,3 +547,33 @@ def test_a_steep_but_smooth_stretch_is_refined_and_a_branch_switch_is_not(robot)
     jumpy = np.array(coarse)
     jumpy[1] = other
     assert _refine(robot, jumpy, T_a, T_b, 0.1) is None
+
+
+def test_cached_trajectory_is_the_planned_one_and_keyed_on_the_scene(flip, tmp_path, monkeypatch):
+    """With a result cache, a motion asked again is read back: the same trajectory (every array
+    and segment) without planning; another scene (a body moved) is planned anew."""
+    import dataclasses
+
+    import tamp.motion as motion_module
+
+    world, _, plan, written = flip
+    cached_world = dataclasses.replace(world, cache_dir=tmp_path, use_cache=True)
+    first = motion_module.plan_action_motion(cached_world, "puzzle_l", plan)
+    calls = []
+    real = motion_module.plan_keypose_motion
+    monkeypatch.setattr(
+        motion_module, "plan_keypose_motion", lambda *a, **k: calls.append(1) or real(*a, **k)
+    )
+    again = motion_module.plan_action_motion(cached_world, "puzzle_l", plan)
+    assert calls == []
+    a, b = again.to_json(), first.to_json()
+    assert a == b and a["q"] == written["q"]
+    assert [s.kind for s in again.segments] == [s.kind for s in first.segments]
+    # a body the motion must now clear: another key, planned again
+    box = trimesh.creation.box([0.02, 0.02, 0.02])
+    far = CollisionScene()
+    far.add(
+        "far_box", mesh_geometry(box.vertices, box.faces), make_transform(None, [-0.5, 0.6, 0.01])
+    )
+    motion_module.plan_action_motion(cached_world, "puzzle_l", plan, obstacles=far)
+    assert calls == [1]

@@ -31,6 +31,7 @@ COMMANDS = (
     "solve",
     "bench",
     "schema",
+    "view",
 )
 
 

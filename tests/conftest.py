@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from midlevel.cache import ENV_VAR
+from tests.shipped import plan_shipped
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -17,3 +20,17 @@ def _test_cache_folder(tmp_path_factory):
         mp.setenv(ENV_VAR, str(folder))
         mp.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("xdg-cache")))
         yield folder
+
+
+@pytest.fixture(scope="session")
+def shipped(tmp_path_factory):
+    """name -> plan file of every shipped task and example scene (:data:`tests.shipped.SHIPPED`,
+    solved once per session, motion on)."""
+    made: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name not in made:
+            made[name] = plan_shipped(name, tmp_path_factory.mktemp(name))
+        return made[name]
+
+    return get

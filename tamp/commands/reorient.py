@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--object", required=True, help="name of the object in the scene")
     p.add_argument("--json", metavar="FILE", help="write the plan as JSON")
     p.add_argument("--png", metavar="FILE", help="draw the two-layer regrasp graph")
+    p.add_argument(
+        "--view", action="store_true",
+        help="open the 3-D viewer on the plan (served on localhost until Ctrl-C; tamp view)",
+    )  # fmt: skip
     p.add_argument("--cache-dir", metavar="DIR", help="result cache folder")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
     p.add_argument(
@@ -100,4 +104,17 @@ def run(args: argparse.Namespace) -> int:
         plot_regrasp_graph(result.graph, result.path, args.png, title=f"{args.object}")
         print(f"wrote {args.png}")
     sys.stdout.flush()
+    if args.view:
+        from tamp.commands.view import open_view
+        from tamp.formats import parse_plan
+        from tamp.view.scene import scene_from_plan
+
+        scene = scene_from_plan(
+            parse_plan(data, "plan"),
+            None,
+            title=f"reorient {args.object}",
+            cache_dir=args.cache_dir,
+            use_cache=not args.no_cache,
+        )
+        open_view(scene, None, 0)
     return 0

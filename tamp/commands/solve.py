@@ -43,6 +43,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--png", action="store_true",
         help="draw each action's key poses and regrasp graph into the output folder",
     )  # fmt: skip
+    p.add_argument(
+        "--view", action="store_true",
+        help="open the 3-D viewer on the plan (served on localhost until Ctrl-C; tamp view)",
+    )  # fmt: skip
     p.add_argument("--no-motion", action="store_true", help="skip motion planning (key poses only)")
     p.add_argument(
         "--simulate", action="store_true",
@@ -145,6 +149,14 @@ def run(args: argparse.Namespace) -> int:
         else:
             report = simulate_and_print(plan, folder)
         simulated = report.ok
+    if args.view and result.plan_path is not None:
+        from tamp.commands.view import open_view
+        from tamp.view.scene import scene_from_plan_file
+
+        scene = scene_from_plan_file(
+            result.plan_path, cache_dir=args.cache_dir, use_cache=not args.no_cache
+        )
+        open_view(scene, None, 0, out=sys.stderr if args.json else sys.stdout)
     return 0 if valid and simulated else 1
 
 

@@ -110,8 +110,10 @@ def build_view_scene(args: argparse.Namespace):
     )
 
 
-def open_view(scene, html: str | None, port: int, layers=None, out=sys.stdout) -> int:
-    """Write ``scene``'s page to ``html``, or serve it on ``port`` until Ctrl-C."""
+def open_view(scene, html: str | None, port: int, layers=None, out=None) -> int:
+    """Write ``scene``'s page to ``html``, or serve it on ``port`` until Ctrl-C; messages go
+    to ``out`` (default stdout)."""
+    out = sys.stdout if out is None else out
     from tamp.view.page import page_html, write_html
 
     layers_on = layers

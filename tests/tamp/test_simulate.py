@@ -25,6 +25,7 @@ from tamp.simulate import (
     HELD_MAX_MM,
     simulate_plan,
 )
+from tests.shipped import SHIPPED
 
 ROOT = Path(__file__).resolve().parents[2]
 FORBIDDEN = ("midlevel", "tamp.world", "tamp.motion", "tamp.oracle", "tamp.scene",
@@ -145,31 +146,6 @@ def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     assert len(fails) == len(report["actions"][0]["failures"])
     assert png.stat().st_size > 1000
     assert main(["simulate", str(flip_plan), "--video", str(tmp_path / "x.mp4")]) == 2
-
-
-#: Every shipped task and example scene.
-SHIPPED = ("puzzle_flip", "puzzle_flip_ur5", "packing", "packing_order", "assembly", "tool")
-
-
-@pytest.fixture(scope="session")
-def shipped(tmp_path_factory):
-    """name -> plan file of every shipped task and example scene (solved once, motion on)."""
-    made: dict[str, Path] = {}
-
-    def get(name: str) -> Path:
-        if name not in made:
-            folder = tmp_path_factory.mktemp(name)
-            if name.startswith("puzzle_flip"):
-                scene = ROOT / "examples" / "scenes" / f"{name}.toml"
-                out = folder / "plan.json"
-                argv = ["reorient", str(scene), "--object", "puzzle_l", "--json", str(out)]
-            else:
-                argv = ["solve", str(ROOT / "domains" / name), "--out", str(folder), "--quiet"]
-            assert main(argv) == 0
-            made[name] = folder / "plan.json"
-        return made[name]
-
-    return get
 
 
 @pytest.mark.parametrize("name", SHIPPED)

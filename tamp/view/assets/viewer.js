@@ -5,7 +5,8 @@
  * URL parameters: key=N (show key pose N, 0-based over the whole plan), t=SECONDS,
  * layers=visual,collision,... (the layers shown), ui=0 (no panels), play=1 (start playing).
  * window.viewer exposes the state for scripts: bodies (names), keyposes, setTime(t),
- * gotoKey(i), setLayer(name, on), camera, and ready (true once a frame is drawn).
+ * gotoKey(i), setLayer(name, on), camera, ready (true once a frame is drawn) and frames (how
+ * many were drawn; the page draws only when the time, the layers or the camera change).
  */
 (function () {
   "use strict";
@@ -39,6 +40,10 @@
   const controls = new THREE.OrbitControls(camera, renderer.domElement);
   controls.target.set(cam.target[0], cam.target[1], cam.target[2]);
   controls.update();
+  let dirty = true; // draw only when something changed
+  controls.addEventListener("change", function () {
+    dirty = true;
+  });
   scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8a80, 1.6));
   const sun = new THREE.DirectionalLight(0xffffff, 1.6);
   sun.position.set(2, -1.5, 3);
@@ -173,6 +178,7 @@
     for (const l of lines) l.obj.visible = layerOn[l.spec.layer] && inWindow(l.spec.window, s);
     for (const l of labels) l.visible = layerOn[l.spec.layer] && inWindow(l.spec.window, s);
     updatePanel(s);
+    dirty = true;
   }
 
   // --- panel ---------------------------------------------------------------------------------
@@ -271,6 +277,7 @@
     renderer.setSize(w, h, false);
     camera.aspect = w / Math.max(h, 1);
     camera.updateProjectionMatrix();
+    dirty = true;
   }
   window.addEventListener("resize", resize);
   const v = new THREE.Vector3();
@@ -303,12 +310,16 @@
       update();
     }
     controls.update();
-    renderer.render(scene, camera);
-    placeLabels();
-    frames++;
-    if (frames === 2) {
-      window.viewer.ready = true;
-      document.body.dataset.ready = "1";
+    if (dirty) {
+      dirty = false;
+      renderer.render(scene, camera);
+      placeLabels();
+      frames++;
+      window.viewer.frames = frames;
+      if (frames === 1) {
+        window.viewer.ready = true;
+        document.body.dataset.ready = "1";
+      }
     }
     requestAnimationFrame(frame);
   }

@@ -1,103 +1,258 @@
-"""Pictures of the two-layer regrasp graph (paper Fig. 9), headless (matplotlib Agg)."""
+"""Pictures of the two-layer regrasp graph (paper Figs. 7-8), headless (matplotlib Agg).
+
+First layer (as the paper's Fig. 8(a)): one box per object pose (start, goal, and each
+placement ``p<i>`` on regrasp spot ``s<j>``) with its feasible grasp count; an edge joins two
+poses that share grasps, labelled with how many. The chosen path runs along the middle row
+(start on the left, goal on the right, the placements it visits between them, in order), so
+that it is drawn through exactly the nodes it visits; the other placements stand in one row
+per regrasp spot above and below, and edges that would pass over a node are drawn as arcs.
+
+Second layer: only the grasps of the chosen path: one column per visited pose with its grasp
+count, one line per transfer labelled with the grasp used and how many grasps the two poses
+share, and the regrasps (a change of grasp at a placement) marked.
+"""
 
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_regrasp_graph"]
+__all__ = ["COLORS", "first_layer_layout", "plot_regrasp_graph"]
 
-_COLORS = {"start": "#1f5fd6", "goal": "#d62828", "regrasp": "#f2c14e"}
+#: Colours of the pictures: start, goal, other placements, the chosen path.
+COLORS = {"start": "#1f5fd6", "goal": "#d62828", "regrasp": "#f2c14e", "path": "#2a9d47"}
+_EDGE = "#a0a0a0"
+_SPOT = re.compile(r"@s(\d+)$")
 
 
-def _layout(graph) -> dict[str, np.ndarray]:
-    """First-layer node positions: start left, goal right, regrasp placements on a circle."""
+def _spot(name: str) -> int:
+    m = _SPOT.search(name)
+    return int(m.group(1)) if m else 0
+
+
+def first_layer_layout(graph, path) -> dict[str, np.ndarray]:
+    """Node positions ``(2,)`` of the first layer: the path's nodes on ``y = 0`` from
+    ``x = 0`` (start) to ``x = 1`` (goal) in path order; every other placement in a row of its
+    regrasp spot (spot 0 at ``y = 1``, spot 1 at ``y = -1``, spot 2 at ``y = 2``, ...), spread
+    over ``0.1 <= x <= 0.9`` in placement order."""
     names = list(graph.nodes)
-    regrasp = [n for n in names if graph.nodes[n].role == "regrasp"]
-    pos = {graph.start: np.array([-1.6, 0.0]), graph.goal: np.array([1.6, 0.0])}
-    for i, n in enumerate(regrasp):
-        a = 2 * np.pi * i / max(len(regrasp), 1) + np.pi / 2
-        pos[n] = np.array([np.cos(a), np.sin(a)])
+    on = list(path.nodes) if path is not None else [graph.start, graph.goal]
+    pos: dict[str, np.ndarray] = {}
+    for i, n in enumerate(on):
+        pos[n] = np.array([i / max(len(on) - 1, 1), 0.0])
+    rows: dict[int, list[str]] = {}
+    for n in names:
+        if n not in pos:
+            rows.setdefault(_spot(n), []).append(n)
+    for spot, members in sorted(rows.items()):
+        level = spot // 2 + 1
+        y = level if spot % 2 == 0 else -level
+        members.sort(key=lambda n: int(n[1:].split("@")[0]) if n[1:].split("@")[0].isdigit() else 0)
+        k = len(members)
+        for i, n in enumerate(members):
+            x = 0.5 if k == 1 else 0.1 + 0.8 * i / (k - 1)
+            pos[n] = np.array([x, float(y)])
     return pos
 
 
+def _passes_over(a: np.ndarray, b: np.ndarray, pts: list[np.ndarray], r: float) -> bool:
+    d = b - a
+    L2 = float(d @ d)
+    for p in pts:
+        t = float(np.clip((p - a) @ d / max(L2, 1e-12), 0.0, 1.0))
+        if 0.02 < t < 0.98 and np.linalg.norm(a + t * d - p) < r:
+            return True
+    return False
+
+
 def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> Path:
-    """Draw the first layer (placements joined by shared grasps) and the second layer (one
-    small node per feasible grasp, one segment per shared grasp) side by side; start blue,
-    goal red, intermediate placements yellow, the found path highlighted in green.
+    """Draw the first layer and the path's part of the second layer (see the module
+    docstring) into the PNG ``out`` (parent folders are created).
 
     Args:
         graph: a :class:`~midlevel.regrasp_graph.RegraspGraph`.
-        path: its :class:`~midlevel.regrasp_graph.GraphPath` or ``None``.
-        out: PNG file to write (parent folders are created).
+        path: its :class:`~midlevel.regrasp_graph.GraphPath` or ``None`` (no path found).
+        out: PNG file to write.
+        title: figure title.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import FancyArrowPatch, Patch
 
-    pos = _layout(graph)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 6.2))
-    on_path = set()
+    pos = first_layer_layout(graph, path)
+    ys = [p[1] for p in pos.values()]
+    n_rows = int(max(ys) - min(ys)) + 1
+    fig = plt.figure(figsize=(11, 2.2 + 1.3 * n_rows + 2.6))
+    top = fig.add_axes([0.02, 2.6 / (2.2 + 1.3 * n_rows + 2.6), 0.96, 0.72 - 0.1])
+    bottom = fig.add_axes([0.02, 0.02, 0.96, 2.3 / (2.2 + 1.3 * n_rows + 2.6)])
+    path_pairs = set()
     if path is not None:
-        on_path = {frozenset(e) for e in zip(path.nodes[:-1], path.nodes[1:], strict=True)}
-    # first layer
+        path_pairs = {frozenset(e) for e in zip(path.nodes[:-1], path.nodes[1:], strict=True)}
+
+    # ---- first layer -----------------------------------------------------------------------
+    on_path = set(path.nodes) if path is not None else set()
     for u, v, data in graph.first.edges(data=True):
-        hot = frozenset((u, v)) in on_path
-        ax1.plot(
-            [pos[u][0], pos[v][0]],
-            [pos[u][1], pos[v][1]],
-            color="#2a9d47" if hot else "#bbbbbb",
-            lw=3.0 if hot else 0.6 + 0.02 * min(data["shared"], 60),
-            zorder=2 if hot else 1,
+        hot = frozenset((u, v)) in path_pairs
+        a, b = pos[u], pos[v]
+        others = [pos[n] for n in pos if n not in (u, v)]
+        rad = 0.0 if hot or not _passes_over(a, b, others, 0.08) else 0.3
+        near = u in on_path or v in on_path
+        top.add_patch(
+            FancyArrowPatch(
+                tuple(a),
+                tuple(b),
+                connectionstyle=f"arc3,rad={rad}",
+                arrowstyle="-",
+                color=COLORS["path"] if hot else _EDGE,
+                lw=3.5 if hot else (0.9 if near else 0.6),
+                alpha=1.0 if hot or near else 0.45,
+                zorder=3 if hot else 1,
+                shrinkA=14,
+                shrinkB=14,
+            )
+        )
+        if not (hot or near):
+            continue  # counts of pairs off the path would only clutter the picture
+        # the label: mid-edge on the path, else two thirds of the way from the path's node
+        if hot or not near:
+            t = 0.5
+        else:
+            t = 0.68 if u in on_path else 0.32
+        bend = rad * np.array([(b - a)[1], -(b - a)[0]]) * 2 * t * (1 - t)
+        mid = a + t * (b - a) + bend
+        top.text(
+            *mid,
+            str(data["shared"]),
+            fontsize=9 if hot else 6.5,
+            fontweight="bold" if hot else "normal",
+            color=COLORS["path"] if hot else "#555555",
+            ha="center",
+            va="center",
+            zorder=4,
+            bbox={"boxstyle": "round,pad=0.12", "fc": "white", "ec": "none", "alpha": 0.9},
         )
     for n, data in graph.first.nodes(data=True):
         role = data["role"]
-        ax1.scatter(*pos[n], s=420, marker="s", color=_COLORS[role], edgecolor="k", zorder=3)
-        ax1.annotate(
-            f"{n}\n{data['grasps']}", pos[n], ha="center", va="center", fontsize=6, zorder=4
+        face = COLORS[role]
+        edge = COLORS["path"] if n in on_path else "black"
+        top.scatter(
+            *pos[n],
+            s=900,
+            marker="s",
+            color=face,
+            edgecolor=edge,
+            linewidths=3 if n in on_path else 1,
+            zorder=5,
         )
-    ax1.set_title("first layer: placements (rectangles), shared grasps (edges)")
-    # second layer: grasp nodes on a small ring around their placement
-    gpos = {}
-    for n, node in graph.nodes.items():
-        k = len(node.grasp_ids)
-        ang = 2 * np.pi * np.arange(k) / max(k, 1)
-        ring = 0.22 if node.role == "regrasp" else 0.35
-        for g, a in zip(node.grasp_ids, ang, strict=True):
-            gpos[(n, int(g))] = pos[n] + ring * np.array([np.cos(a), np.sin(a)])
-    path_edges = set()
-    if path is not None:
-        for u, v, g in zip(path.nodes[:-1], path.nodes[1:], path.grasp_ids, strict=True):
-            path_edges.add(frozenset(((u, g), (v, g))))
-    segs = [
-        (gpos[a], gpos[b]) for a, b in graph.second.edges() if frozenset((a, b)) not in path_edges
-    ]
-    if segs:
-        from matplotlib.collections import LineCollection
+        top.annotate(
+            f"{n}\n{data['grasps']}",
+            pos[n],
+            ha="center",
+            va="center",
+            fontsize=7,
+            zorder=6,
+            color="white" if role in ("start", "goal") else "black",
+        )
+    for spot in sorted({_spot(n) for n in pos if "@s" in n}):
+        level = spot // 2 + 1
+        y = level if spot % 2 == 0 else -level
+        if any(abs(p[1] - y) < 1e-9 for p in pos.values()):
+            top.text(-0.07, y, f"spot {spot}", ha="right", va="center", fontsize=8, color="#444")
+    top.text(-0.07, 0, "path", ha="right", va="center", fontsize=8, color=COLORS["path"])
+    top.set_xlim(-0.16, 1.06)
+    top.set_ylim(min(ys) - 0.5, max(ys) + 0.5)
+    top.axis("off")
+    top.set_title(
+        "first layer: object poses (box: name, feasible grasps); an edge joins two poses that "
+        "share grasps (count shown where a pose is on the path)",
+        fontsize=10,
+        pad=24,
+    )
+    top.legend(
+        handles=[
+            Patch(fc=COLORS["start"], ec="k", label="start pose"),
+            Patch(fc=COLORS["goal"], ec="k", label="goal pose"),
+            Patch(fc=COLORS["regrasp"], ec="k", label="placement p<i> on spot s<j>"),
+            Line2D([], [], color=COLORS["path"], lw=3.5, label="chosen path"),
+            Line2D([], [], color=_EDGE, lw=0.8, label="other pairs sharing grasps"),
+        ],
+        loc="lower center",
+        bbox_to_anchor=(0.5, 1.0),
+        ncol=5,
+        fontsize=8,
+        frameon=False,
+    )
 
-        ax2.add_collection(LineCollection(segs, colors="#999999", linewidths=0.15, alpha=0.5))
-    for e in path_edges:
-        a, b = tuple(e)
-        ax2.plot([gpos[a][0], gpos[b][0]], [gpos[a][1], gpos[b][1]], color="#2a9d47", lw=2.5)
-    for n, node in graph.nodes.items():
-        pts = np.array([gpos[(n, int(g))] for g in node.grasp_ids]).reshape(-1, 2)
-        if len(pts):
-            ax2.scatter(
-                pts[:, 0], pts[:, 1], s=6, color=_COLORS[node.role], edgecolor="k", linewidths=0.2
+    # ---- second layer: the path's grasps -------------------------------------------------
+    bottom.axis("off")
+    if path is None:
+        bottom.text(
+            0.5, 0.5, "no path: the start and the goal share no chain of grasps", ha="center"
+        )
+    else:
+        nodes = list(path.nodes)
+        k = len(nodes)
+        xs = np.linspace(0.0, 1.0, k)
+        for i, n in enumerate(nodes):
+            node = graph.nodes[n]
+            role = node.role
+            bottom.add_patch(
+                plt.Rectangle(
+                    (xs[i] - 0.06, -0.9), 0.12, 1.8, fc=COLORS[role], ec="k", alpha=0.25, zorder=1
+                )
             )
-    ax2.set_title("second layer: grasps (circles), one segment per shared grasp")
-    for ax in (ax1, ax2):
-        ax.set_aspect("equal")
-        ax.axis("off")
-        ax.set_xlim(-2.2, 2.2)
-        ax.set_ylim(-1.5, 1.5)
+            bottom.text(
+                xs[i],
+                1.05,
+                f"{n}\n{len(node.grasp_ids)} grasps",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+            )
+        for i, g in enumerate(path.grasp_ids):
+            u, v = nodes[i], nodes[i + 1]
+            shared = graph.first.edges[u, v]["shared"] if graph.first.has_edge(u, v) else 0
+            y = 0.35 if i % 2 == 0 else -0.35
+            bottom.plot([xs[i], xs[i + 1]], [y, y], color=COLORS["path"], lw=3, zorder=3)
+            bottom.scatter([xs[i], xs[i + 1]], [y, y], s=40, color=COLORS["path"], ec="k", zorder=4)
+            bottom.text(
+                (xs[i] + xs[i + 1]) / 2,
+                y + 0.12,
+                f"transfer {i + 1}: grasp {g}\n(one of {shared} shared)",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+            )
+        for i in range(1, k - 1):
+            a, b = path.grasp_ids[i - 1], path.grasp_ids[i]
+            bottom.plot(
+                [xs[i], xs[i]], [0.35, -0.35] if i % 2 else [-0.35, 0.35], "k--", lw=1, zorder=2
+            )
+            bottom.text(
+                xs[i] + 0.065,
+                0.0,
+                f"regrasp\n{a} -> {b}" if a != b else "place and\nregrasp",
+                fontsize=7,
+                va="center",
+            )
+        bottom.set_xlim(-0.1, 1.1)
+        bottom.set_ylim(-1.0, 1.6)
+    bottom.set_title(
+        "second layer, the chosen path only: the grasp of each transfer (of the grasps the "
+        "two poses share)",
+        fontsize=10,
+        y=0.93,
+    )
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=12, y=0.995)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130, bbox_inches="tight")
+    fig.savefig(out, dpi=110)
     plt.close(fig)
     return out

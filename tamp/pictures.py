@@ -1,9 +1,15 @@
-"""Key-pose strips of a solved task (the style of the paper's Fig. 11, 13 and 14), headless.
+"""Key-pose strips of a solved task (the style of the paper's Figs. 9, 11, 13 and 14), headless.
 
-:func:`action_strip` draws one small 3-D panel per key pose of an action: the robot from its
-collision geometry at the key pose's configuration and jaw width, the moved object where it is
-at that key pose, the other objects where they are during the action (those placed earlier at
-their goals, the others at their starts), the obstacles and a patch of the table.
+:func:`action_strip` draws one panel per key pose of an action, zoomed on the hand and the
+object so that the object can be recognised: the robot from its collision geometry at the key
+pose's configuration and jaw width (the whole robot in a small inset), the moved object where
+it is at that key pose, the other objects where they are during the action (those placed
+earlier at their goals, the others at their starts), the obstacles and the table. Each panel
+says what happens (:func:`tamp.captions.keypose_caption`, e.g. "grasp item_2 at grasp 417
+(jaw 40 mm)"), carries a scale bar, and an arrow shows the motion that follows (the approach
+after a pregrasp, the jaw closing at a grasp and opening at a release, up after a lift, down
+to a place), so that neighbouring key poses that look alike differ. A legend names the
+colours.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["action_strip", "robot_meshes"]
+__all__ = ["STRIP_COLORS", "action_strip", "robot_meshes"]
 
 _BOX_FACES = np.array(
     [
@@ -31,7 +37,18 @@ _MOVED = (0.93, 0.55, 0.13)
 _OTHER = (0.35, 0.60, 0.85)
 _OBSTACLE = (0.62, 0.46, 0.34)
 _TABLE = (0.85, 0.85, 0.80)
-_PANELS_PER_ROW = 7
+_ARROW = (0.80, 0.10, 0.45)
+_PANELS_PER_ROW = 5
+#: The colours of the strips (r, g, b in 0..1), as the legend names them.
+STRIP_COLORS = {
+    "moved object": _MOVED,
+    "other objects": _OTHER,
+    "obstacles": _OBSTACLE,
+    "robot": _ROBOT,
+    "hand": _HAND,
+    "table": _TABLE,
+    "next motion": _ARROW,
+}
 
 
 def _primitive(kind: str, params: tuple) -> tuple[np.ndarray, np.ndarray] | None:
@@ -79,7 +96,7 @@ def _mesh(ax, V: np.ndarray, F: np.ndarray, color, alpha: float, edge: float = 0
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     coll = Poly3DCollection(
-        V[F], facecolor=color, edgecolor=(0.1, 0.1, 0.1, edge), linewidths=0.1 if edge else 0.0
+        V[F], facecolor=color, edgecolor=(0.1, 0.1, 0.1, edge), linewidths=0.3 if edge else 0.0
     )
     coll.set_alpha(alpha)
     ax.add_collection3d(coll)
@@ -91,6 +108,46 @@ def _scene_bounds(points: np.ndarray, pad: float = 0.05) -> tuple[np.ndarray, fl
     return (lo + hi) / 2.0, float(np.max(hi - lo)) / 2.0
 
 
+def _touches(V: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    return bool(np.all(V.max(axis=0) >= lo) and np.all(V.min(axis=0) <= hi))
+
+
+def _nice_length(span: float) -> float:
+    """A round scale bar length (m), at most a third of ``span`` (m)."""
+    best = 0.01
+    for L in (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0):
+        if L <= span / 3.0:
+            best = L
+    return best
+
+
+def _arrow(ax, start: np.ndarray, vec: np.ndarray) -> None:
+    ax.quiver(*start, *vec, color=_ARROW, linewidth=2.2, arrow_length_ratio=0.35, normalize=False)
+
+
+def _motion_arrows(ax, kind: str, T_tcp: np.ndarray, width: float, r: float) -> None:
+    """The motion that follows a key pose: approach (pregrasp), jaw closing (grasp), up (lift),
+    down (lower), jaw opening (release)."""
+    from midlevel.gripper import JAW_AXIS
+
+    p = T_tcp[:3, 3]
+    z = T_tcp[:3, 2]
+    jaw = T_tcp[:3, :3] @ JAW_AXIS
+    L = 0.35 * r
+    if kind == "pregrasp":
+        _arrow(ax, p - 1.6 * L * z, L * z)
+    elif kind == "grasp":
+        for s in (1.0, -1.0):
+            _arrow(ax, p + s * (width / 2 + 0.6 * L) * jaw, -s * 0.5 * L * jaw)
+    elif kind == "release":
+        for s in (1.0, -1.0):
+            _arrow(ax, p + s * (width / 2 + 0.1 * L) * jaw, s * 0.5 * L * jaw)
+    elif kind == "lift":
+        _arrow(ax, p + [0.0, 0.0, 0.3 * L], [0.0, 0.0, L])
+    elif kind == "lower":
+        _arrow(ax, p + [0.0, 0.0, 1.3 * L], [0.0, 0.0, -L])
+
+
 def action_strip(
     world,
     actions: Sequence,
@@ -100,7 +157,9 @@ def action_strip(
     elev: float = 28.0,
     azim: float = -150.0,
 ) -> Path:
-    """Draw the key poses of ``actions[index]`` as a strip of small 3-D panels into ``out`` (PNG).
+    """Draw the key poses of ``actions[index]`` as panels into ``out`` (PNG), zoomed on the
+    hand and the object, with the whole robot as an inset, captions, scale bars, motion arrows
+    and a colour legend (see the module docstring).
 
     Args:
         world: the task's :class:`~tamp.world.World`.
@@ -114,10 +173,16 @@ def action_strip(
     Returns:
         the written path.
     """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from tamp.captions import keypose_caption
 
     action = actions[index]
     name = action.object_name
@@ -136,45 +201,114 @@ def action_strip(
         T = np.asarray(o.T_world_obstacle, dtype=float)
         obstacles.append((model.vertices @ T[:3, :3].T + T[:3, 3], np.asarray(model.faces)))
     moved = world.objects[name]
+    obj_radius = float(np.max(np.linalg.norm(moved.vertices - moved.vertices.mean(axis=0), axis=1)))
 
-    # one view for every panel: the objects, obstacles and the hand at every key pose
+    # the inset's view: the objects, obstacles, the robot base and the hand at every key pose
     base = np.asarray(world.robot.T_world_base, dtype=float)[None, :3, 3]
     pts = [base] + [V for V, _ in others.values()] + [V for V, _ in obstacles]
     for k in keys:
         T = np.asarray(k.T_world_object)
         pts.append(moved.vertices @ T[:3, :3].T + T[:3, 3])
         pts.append(np.asarray(k.T_world_tcp)[None, :3, 3])
-    center, r = _scene_bounds(np.concatenate(pts))
-    r = max(r, 0.15)
+    all_pts = np.concatenate(pts)
+    full_center, full_r = _scene_bounds(np.concatenate([all_pts, base + [0, 0, 0.9]]))
 
     n = len(keys)
     cols = min(n, _PANELS_PER_ROW)
     rows = -(-n // cols)
-    fig = plt.figure(figsize=(2.3 * cols, 2.5 * rows + 0.4))
+    pw, ph = 3.1, 3.35
+    fig = plt.figure(figsize=(pw * cols, ph * rows + 0.9))
+    fh = ph * rows + 0.9
     for i, k in enumerate(keys):
-        ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
-        x0, x1 = center[0] - r, center[0] + r
-        y0, y1 = center[1] - r, center[1] + r
-        table = np.array([[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]])
-        _mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), _TABLE, 0.5)
+        kind = str(getattr(k.kind, "value", k.kind))
+        T_obj = np.asarray(k.T_world_object, dtype=float)
+        T_tcp = np.asarray(k.T_world_tcp, dtype=float)
+        V_obj = moved.vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
+        # zoom: the object and the hand
+        c_obj = V_obj.mean(axis=0)
+        gap = float(np.linalg.norm(T_tcp[:3, 3] - c_obj))
+        r = max(0.07, 2.2 * obj_radius, 0.6 * gap + 1.3 * obj_radius)
+        center = (c_obj + T_tcp[:3, 3]) / 2.0 if gap < 0.3 else c_obj
+        lo, hi = center - r, center + r
+        zlo = max(lo[2], -0.02)
+        row, col = divmod(i, cols)
+        left = col * pw / (pw * cols)
+        bottom = 1.0 - (0.55 + (row + 1) * ph) / fh
+        ax = fig.add_axes(
+            [left, bottom, pw / (pw * cols), (ph - 0.75) / fh],
+            projection="3d",
+            computed_zorder=False,
+        )
+        tz = 0.0
+        table = np.array(
+            [[lo[0], lo[1], tz], [hi[0], lo[1], tz], [hi[0], hi[1], tz], [lo[0], hi[1], tz]]
+        )
+        _mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), _TABLE, 0.6)
         for V, F in obstacles:
-            _mesh(ax, V, F, _OBSTACLE, 0.45)
+            if _touches(V, lo, hi):
+                _mesh(ax, V, F, _OBSTACLE, 0.45)
         for V, F in others.values():
-            _mesh(ax, V, F, _OTHER, 0.8)
-        T = np.asarray(k.T_world_object)
-        _mesh(ax, moved.vertices @ T[:3, :3].T + T[:3, 3], np.asarray(moved.faces), _MOVED, 0.95)
+            if _touches(V, lo, hi):
+                _mesh(ax, V, F, _OTHER, 0.85, edge=0.5)
+        _mesh(ax, V_obj, np.asarray(moved.faces), _MOVED, 0.95, edge=0.8)
         for V, F, is_hand in robot_meshes(world.robot, k.q, k.gripper_width):
-            _mesh(ax, V, F, _HAND if is_hand else _ROBOT, 0.55 if is_hand else 0.25)
-        ax.set_xlim(x0, x1)
-        ax.set_ylim(y0, y1)
-        ax.set_zlim(max(center[2] - r, -0.02), max(center[2] - r, -0.02) + 2 * r)
+            if _touches(V, lo, hi):
+                _mesh(ax, V, F, _HAND if is_hand else _ROBOT, 0.35 if is_hand else 0.15)
+        _motion_arrows(ax, kind, T_tcp, float(k.gripper_width), r)
+        # scale bar along x on the table, at the panel's near corner
+        L = _nice_length(2 * r)
+        p0 = np.array([lo[0] + 0.1 * r, lo[1] + 0.1 * r, tz + 0.001])
+        ax.plot([p0[0], p0[0]], [p0[1], p0[1] + L], [p0[2], p0[2]], color="k", lw=2.5)
+        ax.text(p0[0] - 0.12 * r, p0[1] + L / 2, p0[2], f"{100 * L:g} cm", fontsize=7, ha="center")
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(zlo, zlo + 2 * r)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=elev, azim=azim)
         ax.set_axis_off()
-        ax.set_title(f"({i + 1}) {k.kind}\n{k.node}", fontsize=7)
-    if title:
-        fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+        caption = keypose_caption(kind, name, k.node, int(k.grasp_id), float(k.gripper_width))
+        fig.text(
+            left + 0.5 / cols,
+            bottom + (ph - 0.75) / fh + 0.02 / fh,
+            f"({i + 1}) {kind}\n" + "\n".join(textwrap.wrap(caption, 36)),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
+        # the whole robot, small, in the panel's corner
+        inset = fig.add_axes(
+            [left, bottom + 0.7 * (ph - 0.75) / fh, 0.3 / cols, 0.3 * (ph - 0.75) / fh],
+            projection="3d",
+        )
+        inset.set_facecolor((1.0, 1.0, 1.0, 0.0))
+        for V, F, is_hand in robot_meshes(world.robot, k.q, k.gripper_width):
+            _mesh(inset, V, F, _HAND if is_hand else _ROBOT, 0.6)
+        _mesh(inset, V_obj, np.asarray(moved.faces), _MOVED, 1.0)
+        inset.set_xlim(full_center[0] - full_r, full_center[0] + full_r)
+        inset.set_ylim(full_center[1] - full_r, full_center[1] + full_r)
+        inset.set_zlim(0.0, 2 * full_r)
+        inset.set_box_aspect((1, 1, 1))
+        inset.view_init(elev=elev, azim=azim)
+        inset.set_axis_off()
+    handles = [
+        Patch(fc=c, ec="k", label=label)
+        for label, c in STRIP_COLORS.items()
+        if label != "next motion"
+    ] + [Line2D([], [], color=_ARROW, lw=2.2, marker=">", label="the motion that follows")]
+    fig.legend(
+        handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.32 / fh), ncol=7,
+        fontsize=8, frameon=False,
+    )  # fmt: skip
+    fig.text(
+        0.5,
+        1.0 - 0.04 / fh,
+        (title + ": " if title else "")
+        + f"{name}, {n} key poses (panels zoomed on the hand and the object; inset: the whole "
+        "robot)",
+        ha="center",
+        va="top",
+        fontsize=10,
+    )
     path = Path(out).expanduser()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100, format="png")

@@ -250,10 +250,11 @@ def action_strip(
         for V, F in others.values():
             if _touches(V, lo, hi):
                 _mesh(ax, V, F, _OTHER, 0.85, edge=0.5)
-        _mesh(ax, V_obj, np.asarray(moved.faces), _MOVED, 0.95, edge=0.8)
         for V, F, is_hand in robot_meshes(world.robot, k.q, k.gripper_width):
             if _touches(V, lo, hi):
                 _mesh(ax, V, F, _HAND if is_hand else _ROBOT, 0.35 if is_hand else 0.15)
+        # drawn last: the object stays recognisable through the translucent hand
+        _mesh(ax, V_obj, np.asarray(moved.faces), _MOVED, 0.95, edge=0.8)
         _motion_arrows(ax, kind, T_tcp, float(k.gripper_width), r)
         # scale bar along x on the table, at the panel's near corner
         L = _nice_length(2 * r)

@@ -45,3 +45,35 @@ def test_plot_placements_with_obstacles_writes_a_png(tmp_path):
 def _ball():
     m = trimesh.creation.icosphere(1, 0.02)
     return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _colour_count(path, color, tol=14):
+    from PIL import Image
+
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    rgb = np.round(255 * np.asarray(color)).astype(int)
+    return int(np.sum(np.abs(img - rgb).max(axis=2) <= tol))
+
+
+def test_pictures_carry_their_legend_colours_and_captions(tmp_path):
+    """The quality colours of the legend are in both pictures (legend and segments), the
+    object's colour too; the placements picture is one panel per placement, larger."""
+    from PIL import Image
+
+    from midlevel.plotting import OBJECT_COLOR, QUALITY_COLORS
+
+    gripper = robotiq_2f85()
+    obj = box_object()
+    grasps = box_grasps(BOX, gripper)
+    placements = associate_grasps(stable_placements(obj), grasps, gripper)
+    g = plot_grasps(obj, grasps, gripper, tmp_path / "g.png", 50)
+    p = plot_placements(obj, placements, grasps, tmp_path / "p.png")
+    used = {label for lo, label, _ in QUALITY_COLORS if np.any(grasps.quality >= lo)}
+    for path in (g, p):
+        for _, label, color in QUALITY_COLORS:
+            if label in used:
+                assert _colour_count(path, color) >= 20, (path.name, label)
+        assert _colour_count(path, OBJECT_COLOR, tol=30) >= 50
+    w, h = Image.open(p).size
+    cols = min(len(placements), 3)
+    assert w >= 390 * cols and h >= 390 * -(-len(placements) // cols)

@@ -471,7 +471,7 @@ def fit_camera(points: np.ndarray, fov_deg: float = 40.0) -> ViewerCamera:
     radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 0.2)
     direction = np.array([1.0, -0.75, 0.8])
     direction /= np.linalg.norm(direction)
-    dist = radius / np.sin(np.radians(fov_deg) / 2.0) * 0.75
+    dist = radius / np.sin(np.radians(fov_deg) / 2.0) * 0.62
     pos = target + dist * direction
     return ViewerCamera(tuple(float(v) for v in pos), tuple(float(v) for v in target), fov_deg)
 
@@ -743,7 +743,7 @@ def scene_from_plan_file(
     return scene_from_plan(
         plan,
         p.parent,
-        title=title or p.name,
+        title=title or (f"{p.parent.name}/{p.name}" if p.parent.name else p.name),
         fps=fps,
         overlays=overlays,
         cache_dir=cache_dir,

@@ -287,6 +287,21 @@ def _blockers(nodes: Sequence[NodeGrasps], movable: Sequence[str]) -> tuple[str,
     return tuple(sorted(hit))
 
 
+@dataclass(frozen=True, eq=False)
+class _PoseSpec:
+    """One object pose to evaluate (the arguments of :meth:`RegraspSolver.evaluate_pose`)."""
+
+    name: str
+    role: str
+    T_world_object: np.ndarray
+    backward: np.ndarray
+    candidates: np.ndarray | None = None
+    placement_index: int = -1
+    position_index: int = -1
+    release: bool = True
+    use: np.ndarray | None = None
+
+
 def _parts_key(parts: dict) -> tuple:
     """A hashable form of a node's cache-key parts (arrays by their bytes)."""
     return tuple(
@@ -393,93 +408,129 @@ class RegraspSolver:
         trackable by IK and the robot holding the object collision-free at its end
         (``q_use``), else the grasp is removed (``"use"``).
         """
+        spec = _PoseSpec(
+            name, role, np.asarray(T_world_object, dtype=np.float64),
+            np.asarray(backward, dtype=np.float64), candidates, placement_index, position_index,
+            release, use,
+        )  # fmt: skip
+        return self.evaluate_poses([spec], scene)[0]
+
+    def evaluate_poses(
+        self, specs: Sequence[_PoseSpec], scene: CollisionScene | None = None
+    ) -> list[NodeGrasps]:
+        """:meth:`evaluate_pose` for several object poses, with the IK of all of them in one
+        batch (the hand and robot collision checks stay per pose)."""
         scene = self.scene if scene is None else scene
         p = self.params
-        T_wo = np.asarray(T_world_object, dtype=np.float64)
-        backward = np.asarray(backward, dtype=np.float64)
-        backward = backward / np.linalg.norm(backward)
-        removed: dict[str, int] = {}
+        grasps = self.grasps
+        n_arm = self.robot.n_arm
+        steps = p.primitive_steps
 
         # 1. the hand against the table and the obstacles; at the start and the goal every
         # usable grasp is tested (a grasp that only they admit must not be lost to the sample)
-        grasps = self.grasps
-        ids0 = self.usable_ids if role in ("start", "goal") else self.candidate_ids
-        if candidates is not None:
-            ids0 = np.intersect1d(ids0, np.asarray(candidates, dtype=np.int64))
-        sub = grasps.subset(ids0)
-        _, (report,) = associate_grasps_report(
-            [Placement(T_wo, 0.0, ())], sub, self.gripper, obstacles=scene, table=False
+        work = []
+        for sp in specs:
+            backward = sp.backward / np.linalg.norm(sp.backward)
+            removed: dict[str, int] = {}
+            ids0 = self.usable_ids if sp.role in ("start", "goal") else self.candidate_ids
+            if sp.candidates is not None:
+                ids0 = np.intersect1d(ids0, np.asarray(sp.candidates, dtype=np.int64))
+            _, (report,) = associate_grasps_report(
+                [Placement(sp.T_world_object, 0.0, ())], grasps.subset(ids0), self.gripper,
+                obstacles=scene, table=False,
+            )  # fmt: skip
+            for reason, count in report.removed_by.items():
+                removed[f"collision:{reason}"] = count
+            ids = ids0[np.asarray(report.grasp_ids, dtype=np.int64)]
+            work.append([sp, backward, removed, ids])
+
+        # 2. IK at the grasp poses, every pose in one batch
+        counts = [len(w[3]) for w in work]
+        T_wt_all = np.concatenate(
+            [np.matmul(w[0].T_world_object, grasps.T_object_tcp[w[3]]) for w in work]
+        ).reshape(-1, 4, 4)
+        ik = solve_ik(self.robot, T_wt_all, q_ref=self.robot.q_home, params=p.ik)
+        # 3. the primitives: grasp -> pre-grasp (where the hand lets go) and grasp ->
+        # retraction, tracked by IK, in one batch each
+        ok = np.asarray(ik.success)
+        back = np.concatenate(
+            [np.repeat(w[1][None], c, 0) for w, c in zip(work, counts, strict=True)]
         )
-        for reason, count in report.removed_by.items():
-            removed[f"collision:{reason}"] = count
-        ids = ids0[np.asarray(report.grasp_ids, dtype=np.int64)]
-
-        # 2. IK at the grasp pose
-        T_wt = np.matmul(T_wo, grasps.T_object_tcp[ids])
-        ik = solve_ik(self.robot, T_wt, q_ref=self.robot.q_home, params=p.ik)
-        removed["ik"] = int((~ik.success).sum())
-        keep = ik.success
-        ids, T_wt, q_grasp = ids[keep], T_wt[keep], ik.q[keep]
-
-        # 3. the primitives: grasp -> pre-grasp and grasp -> retraction, tracked by IK
-        T_pre = T_wt.copy()
-        T_pre[:, :3, 3] -= p.omega * T_wt[:, :3, 2]
-        T_ret = T_wt.copy()
-        T_ret[:, :3, 3] += p.omega * backward
-        if len(ids):
-            Qr, ok_r = solve_ik_path(
-                self.robot, T_wt, T_ret, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
+        release = np.concatenate(
+            [np.full(c, w[0].release) for w, c in zip(work, counts, strict=True)]
+        )
+        back = back.reshape(-1, 3)
+        T_pre = T_wt_all.copy()
+        T_pre[:, :3, 3] -= p.omega * T_wt_all[:, :3, 2]
+        T_ret = T_wt_all.copy()
+        T_ret[:, :3, 3] += p.omega * back
+        Qr = np.zeros((len(T_wt_all), steps, n_arm))
+        Qp = np.repeat(ik.q[:, None, :], steps, axis=1)
+        ok_r = np.zeros(len(T_wt_all), dtype=bool)
+        ok_p = np.ones(len(T_wt_all), dtype=bool)
+        sel = np.flatnonzero(ok)
+        if len(sel):
+            Qr[sel], ok_r[sel] = solve_ik_path(
+                self.robot, T_wt_all[sel], T_ret[sel], steps, ik.q[sel], p.max_joint_step, p.ik
             )
-            if release:
-                Qp, ok_p = solve_ik_path(
-                    self.robot, T_wt, T_pre, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
-                )
-            else:
-                Qp, ok_p = np.repeat(q_grasp[:, None, :], p.primitive_steps, axis=1), True
-            keep = np.asarray(ok_p) & np.asarray(ok_r)
-        else:
-            Qp = Qr = np.zeros((0, p.primitive_steps, self.robot.n_arm))
-            keep = np.zeros(0, dtype=bool)
-        removed["primitive"] = int((~keep).sum())
-        ids, T_wt, q_grasp = ids[keep], T_wt[keep], q_grasp[keep]
-        q_pre, q_ret = Qp[keep, -1], Qr[keep, -1]
+        sel = np.flatnonzero(ok & release)
+        if len(sel):
+            Qp[sel], ok_p[sel] = solve_ik_path(
+                self.robot, T_wt_all[sel], T_pre[sel], steps, ik.q[sel], p.max_joint_step, p.ik
+            )
 
-        # 3b. the use motion at a held goal
-        q_use = None
-        if use is not None:
-            if release:
-                raise MidLevelError("a use motion needs a held goal (release=False)")
-            T_use = T_wt.copy()
-            T_use[:, :3, 3] += np.asarray(use, dtype=np.float64)
-            if len(ids):
-                Qu, ok_u = solve_ik_path(
-                    self.robot, T_wt, T_use, p.primitive_steps, q_grasp, p.max_joint_step, p.ik
+        out = []
+        start = 0
+        for (sp, backward, removed, ids), c in zip(work, counts, strict=True):
+            rows = slice(start, start + c)
+            start += c
+            s_ok = ok[rows]
+            removed["ik"] = int((~s_ok).sum())
+            ids_k, T_wt, q_grasp = ids[s_ok], T_wt_all[rows][s_ok], ik.q[rows][s_ok]
+            keep = ok_p[rows][s_ok] & ok_r[rows][s_ok]
+            removed["primitive"] = int((~keep).sum())
+            ids_k, T_wt, q_grasp = ids_k[keep], T_wt[keep], q_grasp[keep]
+            q_pre = Qp[rows][s_ok][keep, -1]
+            q_ret = Qr[rows][s_ok][keep, -1]
+            # 3b. the use motion at a held goal
+            q_use = None
+            if sp.use is not None:
+                if sp.release:
+                    raise MidLevelError("a use motion needs a held goal (release=False)")
+                T_use = T_wt.copy()
+                T_use[:, :3, 3] += np.asarray(sp.use, dtype=np.float64)
+                if len(ids_k):
+                    Qu, ok_u = solve_ik_path(
+                        self.robot, T_wt, T_use, steps, q_grasp, p.max_joint_step, p.ik
+                    )
+                    keep = np.asarray(ok_u)
+                else:
+                    Qu, keep = np.zeros((0, steps, n_arm)), np.zeros(0, bool)
+                removed["use"] = int((~keep).sum())
+                ids_k, T_wt, q_grasp = ids_k[keep], T_wt[keep], q_grasp[keep]
+                q_pre, q_ret, q_use = q_pre[keep], q_ret[keep], Qu[keep, -1]
+            # 4. the robot at the key poses
+            T_wo = sp.T_world_object
+            keep = self._robot_free(T_wo, ids_k, q_pre, q_grasp, q_ret, scene, sp.release, q_use)
+            removed["robot-collision"] = int((~keep).sum())
+            out.append(
+                NodeGrasps(
+                    name=sp.name,
+                    role=sp.role,
+                    T_world_object=T_wo,
+                    backward=backward,
+                    grasp_ids=ids_k[keep],
+                    q_pregrasp=q_pre[keep],
+                    q_grasp=q_grasp[keep],
+                    q_retract=q_ret[keep],
+                    T_world_tcp=T_wt[keep],
+                    removed=removed,
+                    placement_index=sp.placement_index,
+                    position_index=sp.position_index,
+                    q_use=None if q_use is None else q_use[keep],
                 )
-                keep = np.asarray(ok_u)
-            else:
-                Qu, keep = np.zeros((0, p.primitive_steps, self.robot.n_arm)), np.zeros(0, bool)
-            removed["use"] = int((~keep).sum())
-            ids, T_wt, q_grasp = ids[keep], T_wt[keep], q_grasp[keep]
-            q_pre, q_ret, q_use = q_pre[keep], q_ret[keep], Qu[keep, -1]
-
-        # 4. the robot at the key poses
-        keep = self._robot_free(T_wo, ids, q_pre, q_grasp, q_ret, scene, release, q_use)
-        removed["robot-collision"] = int((~keep).sum())
-        return NodeGrasps(
-            name=name,
-            role=role,
-            T_world_object=T_wo,
-            backward=backward,
-            grasp_ids=ids[keep],
-            q_pregrasp=q_pre[keep],
-            q_grasp=q_grasp[keep],
-            q_retract=q_ret[keep],
-            T_world_tcp=T_wt[keep],
-            removed=removed,
-            placement_index=placement_index,
-            position_index=position_index,
-            q_use=None if q_use is None else q_use[keep],
-        )
+            )
+        return out
 
     def _robot_free(
         self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True, q_use=None, extra=False
@@ -630,15 +681,14 @@ class RegraspSolver:
             stored = self._load("regrasp-nodes", self.scene, spots=spots)
             if stored is None:
                 com = self.obj.center_of_mass
-                stored = []
+                specs = []
                 for j, spot in enumerate(self.spots):
                     for i in self.spot_placements.tolist():
                         pl = self.placements[i]
                         T = placement_at(pl, spot.xy, spot.yaw, com)
                         cand = np.asarray(pl.grasp_ids, dtype=np.int64) if pl.grasp_ids else None
-                        stored.append(
-                            self.evaluate_pose(f"p{i}@s{j}", "regrasp", T, UP, None, cand, i, j)
-                        )
+                        specs.append(_PoseSpec(f"p{i}@s{j}", "regrasp", T, UP, cand, i, j))
+                stored = self.evaluate_poses(specs) if specs else []
                 self._store("regrasp-nodes", self.scene, stored, spots=spots)
             self._regrasp_base = stored
         if obstacles is None or len(obstacles) == 0:

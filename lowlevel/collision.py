@@ -99,6 +99,13 @@ class CollisionScene:
 
     def __init__(self) -> None:
         self._bodies: dict[str, Body] = {}
+        self._revision = 0
+
+    @property
+    def revision(self) -> int:
+        """A counter increased by every edit (a body added, replaced, removed or moved), so
+        that users holding a snapshot of the scene know when to refresh it."""
+        return self._revision
 
     # --- editing -----------------------------------------------------------------------------
     def add(
@@ -119,6 +126,7 @@ class CollisionScene:
             f.setflags(write=False)
             mesh = (v, f)
         self._bodies[name] = Body(name, geometry, T, obj, mesh)
+        self._revision += 1
 
     def add_mesh(
         self,
@@ -140,12 +148,14 @@ class CollisionScene:
         self.add(name, halfspace_geometry(normal, offset), np.eye(4))
 
     def remove(self, name: str) -> None:
-        self._bodies.pop(name, None)
+        if self._bodies.pop(name, None) is not None:
+            self._revision += 1
 
     def set_pose(self, name: str, T_world_body: np.ndarray) -> None:
         body = self._bodies[name]
         body.T_world_body = np.array(T_world_body, dtype=np.float64)
         body.obj.setTransform(fcl_transform(body.T_world_body))
+        self._revision += 1
 
     def copy(self, exclude: Iterable[str] = ()) -> CollisionScene:
         """A new scene sharing geometry (fcl geometries are immutable) minus ``exclude``."""

@@ -16,11 +16,11 @@ added as an operational frame. A tool part may slide with the jaw width (``ToolP
 direction), so that a tool gripper's fingers are posed, and collision-checked, at the width
 passed with each configuration, like the URDF jaw joints of the Panda.
 
-Kinematics used in the hot paths (IK, collision) are computed in numpy over batches of
-configurations by :class:`TreeKinematics`, which is built once from pinocchio's joint
-placements and axes. Every joint frame is re-expressed so that it moves about (or along) its
-local ``z`` axis, which turns each joint into two cheap column mixes. Pinocchio is the
-reference for these kinematics in the tests.
+Every pose of the robot (the TCP for IK, the collision geometries, link frames for pictures)
+comes from one forward kinematics, :class:`lowlevel.kinematics.TreeKinematics`, built once from
+pinocchio's joint placements and axes: ``Robot.chain`` (the root-to-TCP chain, batch axis last,
+for IK) and ``Robot.tree`` (every joint, batch axis first, for collision and pictures).
+Pinocchio is the reference for these kinematics in the tests.
 
 Frames: ``T_world_base`` is the pose of the URDF root frame (the robot base) in the world. It
 defaults to the identity; the scene is expected to place the robot (e.g. on a table top).
@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
+from lowlevel.kinematics import TreeKinematics, se3_to_matrix
 
 __all__ = [
     "DEFAULT_FINGER_SPEED",
@@ -202,184 +203,22 @@ class Tool:
 
 
 # --------------------------------------------------------------------------------------------
-# numpy kinematics
-# --------------------------------------------------------------------------------------------
-def _z_aligning_rotation(axis: np.ndarray) -> np.ndarray:
-    """A rotation ``A`` with ``A @ e_z = axis`` (unit); the identity when axis is +z."""
-    a = axis / np.linalg.norm(axis)
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(z @ a)
-    if c > 1.0 - 1e-12:
-        return np.eye(3)
-    if c < -1.0 + 1e-12:
-        return np.diag([1.0, -1.0, -1.0])
-    v = np.cross(z, a)
-    s = np.linalg.norm(v)
-    k = v / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + s * K + (1 - c) * K @ K
-
-
-def _se3_to_matrix(M) -> np.ndarray:
-    return np.array(M.homogeneous, dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class _Joint:
-    index: int  # pinocchio joint index
-    parent: int  # position of the parent in TreeKinematics.joints, -1 for the root
-    R_parent: np.ndarray  # (3, 3) rotation of the z-aligned joint frame in the parent's
-    t_parent: np.ndarray  # (3,)
-    revolute: bool
-
-
-class TreeKinematics:
-    """Batched numpy forward kinematics of a pinocchio model (1-dof joints only).
-
-    Joint frames are re-expressed so that every joint moves about / along its local ``z``
-    axis: frame ``F_j = oMi_j @ A_j`` with ``A_j e_z = axis_j``. ``frame_offset(j, M)`` gives
-    the constant transform turning ``F_j`` back into a pose ``oMi_j @ M``.
-
-    Args:
-        model: a pinocchio Model.
-        joint_ids: the pinocchio joint indices to evaluate, parents before children (the
-            root-to-TCP chain for IK, every joint for collision).
-    """
-
-    def __init__(self, model, joint_ids: Sequence[int]) -> None:
-        import pinocchio as pin
-
-        self.joint_ids = tuple(int(j) for j in joint_ids)
-        pos = {j: k for k, j in enumerate(self.joint_ids)}
-        self._align: dict[int, np.ndarray] = {0: np.eye(3)}
-        joints: list[_Joint] = []
-        data = model.createData()
-        pin.forwardKinematics(model, data, pin.neutral(model))
-        for j in self.joint_ids:
-            jm = model.joints[j]
-            if jm.nq != 1 or jm.nv != 1:
-                raise InputError(
-                    f"joint {model.names[j]!r} ({jm.shortname()}) is not a 1-dof joint; "
-                    "only revolute and prismatic joints are supported"
-                )
-            S = np.array(data.joints[j].S, dtype=np.float64).reshape(6)
-            revolute = bool(np.linalg.norm(S[3:]) > 0.5)
-            axis = S[3:] if revolute else S[:3]
-            A = _z_aligning_rotation(axis)
-            self._align[j] = A
-            parent = int(model.parents[j])
-            if parent != 0 and parent not in pos:
-                raise InputError(f"joint {model.names[j]!r}: its parent joint is not evaluated")
-            M = _se3_to_matrix(model.jointPlacements[j])
-            A_p = self._align[parent]
-            joints.append(
-                _Joint(
-                    index=j,
-                    parent=pos.get(parent, -1),
-                    R_parent=A_p.T @ M[:3, :3] @ A,
-                    t_parent=A_p.T @ M[:3, 3],
-                    revolute=revolute,
-                )
-            )
-        self.joints = tuple(joints)
-        self._pos = pos
-
-    def position(self, joint_id: int) -> int:
-        """Position of pinocchio joint ``joint_id`` in the evaluated joint list (-1: universe)."""
-        return -1 if joint_id == 0 else self._pos[joint_id]
-
-    def frame_offset(self, joint_id: int, M_joint_x: np.ndarray) -> np.ndarray:
-        """``(4, 4)``: the transform from frame ``F_joint`` to ``oMi_joint @ M_joint_x``."""
-        A = self._align[int(joint_id)]
-        out = np.eye(4)
-        out[:3, :3] = A.T @ M_joint_x[:3, :3]
-        out[:3, 3] = A.T @ M_joint_x[:3, 3]
-        return out
-
-    def forward_soa(
-        self, V: np.ndarray, R_base: np.ndarray, t_base: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Joint frames ``F_j`` for a batch, batch axis last (the fast path).
-
-        Args:
-            V: ``(k, n)`` float, one row per evaluated joint (``joint_ids`` order).
-            R_base, t_base: ``(3, 3)`` and ``(3,)``, the world pose of the model's root.
-
-        Returns:
-            ``(C, t)``: ``C`` is ``(k, 3, 3, n)`` with ``C[m, i, :, b]`` the world direction of
-            axis ``i`` of frame ``m`` (the rotation's column ``i``) for batch item ``b``;
-            ``t`` is ``(k, 3, n)``, the frame origins.
-        """
-        k, n = V.shape
-        c = np.cos(V)
-        s = np.sin(V)
-        C = np.empty((k, 3, 3, n))
-        t = np.empty((k, 3, n))
-        tmp = np.empty((2, 3, n))
-        for m, jt in enumerate(self.joints):
-            Cm = C[m]
-            if jt.parent < 0:
-                Rp = R_base @ jt.R_parent
-                Cm[:] = Rp.T[:, :, None]
-                t[m] = (R_base @ jt.t_parent + t_base)[:, None]
-            else:
-                Cp = C[jt.parent].reshape(3, -1)
-                np.matmul(jt.R_parent.T, Cp, out=Cm.reshape(3, -1))
-                np.add(jt.t_parent @ Cp, t[jt.parent].reshape(-1), out=t[m].reshape(-1))
-            if jt.revolute:
-                cm = c[m]
-                sm = s[m]
-                x, y = tmp[0], tmp[1]
-                np.multiply(Cm[0], cm, out=x)
-                np.multiply(Cm[1], sm, out=y)
-                x += y  # new x axis: c x + s y
-                np.multiply(Cm[0], sm, out=y)
-                Cm[1] *= cm
-                Cm[1] -= y  # new y axis: c y - s x
-                Cm[0] = x
-            else:
-                t[m] += Cm[2] * V[m]
-        return C, t
-
-    def forward(
-        self, V: np.ndarray, R_base: np.ndarray, t_base: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Joint frames ``F_j`` for a batch.
-
-        Args:
-            V: ``(n, k)`` float, one value per evaluated joint (``joint_ids`` order).
-            R_base, t_base: ``(3, 3)`` and ``(3,)``, the world pose of the model's root.
-
-        Returns:
-            ``R (n, k, 3, 3)`` and ``t (n, k, 3)``, world poses of the z-aligned joint frames.
-        """
-        C, t = self.forward_soa(
-            np.ascontiguousarray(np.asarray(V, dtype=np.float64).T), R_base, t_base
-        )
-        return np.ascontiguousarray(C.transpose(3, 0, 2, 1)), np.ascontiguousarray(
-            t.transpose(2, 0, 1)
-        )
-
-
-# --------------------------------------------------------------------------------------------
 # the robot
 # --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _CollisionGeom:
-    """One collision geometry of the robot, in the z-aligned frame of its joint."""
+    """One collision geometry of the robot, posed in pinocchio's frame of its joint."""
 
     link: str
     joint_id: int
-    T_joint_geom: np.ndarray  # (4, 4) offset from F_joint (see TreeKinematics.frame_offset)
+    M_joint_geom: np.ndarray  # (4, 4) the geometry frame in its joint's frame (oMi)
     kind: str  # "mesh", "box", "sphere", "cylinder", "capsule"
     params: tuple = field(default=())  # box half sides / radius, half length
     vertices: np.ndarray | None = None  # convex-hull vertices for meshes (geometry frame)
     faces: np.ndarray | None = None
-    M_joint_geom: np.ndarray | None = None  # (4, 4) offset from pinocchio's joint frame
-    # tool parts sliding with the jaw: the translation per metre of half width, in F_joint
-    # (tree convention) and in pinocchio's joint frame; zero for rigid geometries
-    jaw_dir_tree: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    jaw_dir_pin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # tool parts sliding with the jaw: the translation per metre of half width, in the joint
+    # frame; zero for rigid geometries
+    jaw_dir: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class Robot:
@@ -478,11 +317,10 @@ class Robot:
             self.finger_speed = float(tool.finger_speed)
         else:
             self.finger_speed = None
-        self._jaw_dir_tree = np.array([g.jaw_dir_tree for g in self.collision_geoms]).reshape(-1, 3)
-        self._jaw_dir_pin = np.array([g.jaw_dir_pin for g in self.collision_geoms]).reshape(-1, 3)
-        self._has_sliding = bool(np.any(self._jaw_dir_tree))
+        self._jaw_dir = np.array([g.jaw_dir for g in self.collision_geoms]).reshape(-1, 3)
+        self._has_sliding = bool(np.any(self._jaw_dir))
 
-        # numpy kinematics: the TCP chain (IK) and the whole tree (collision)
+        # kinematics: the TCP chain (IK, batch axis last) and the whole tree (collision)
         chain: list[int] = []
         j = int(model.frames[self._tcp_frame_id].parentJoint)
         while j != 0:
@@ -496,10 +334,10 @@ class Robot:
             )
         self._chain_ids = tuple(chain)
         self.chain = TreeKinematics(model, chain)
-        self.tree = TreeKinematics(model, range(1, model.njoints))
+        self.tree = TreeKinematics(model)
         frame = model.frames[self._tcp_frame_id]
         self._tcp_offset = self.chain.frame_offset(
-            frame.parentJoint, _se3_to_matrix(frame.placement)
+            frame.parentJoint, se3_to_matrix(frame.placement)
         )
         # per chain joint: arm column (or -1 = fixed at neutral)
         self._chain_arm_col = np.array(
@@ -519,18 +357,24 @@ class Robot:
         self._chain_arm_rows = np.flatnonzero(self._chain_arm_col >= 0)
         self._chain_arm_cols = self._chain_arm_col[self._chain_arm_rows]
         self._tcp_joint = int(frame.parentJoint)
-        self._tcp_tree_offset = self.tree.frame_offset(
-            frame.parentJoint, _se3_to_matrix(frame.placement)
+        self._M_joint_tcp = se3_to_matrix(frame.placement)
+        self._M_joint_tcp.setflags(write=False)
+        # model configurations: arm and jaw joints' idx_q (a slice when contiguous)
+        self._jaw_idx_q = np.array([model.joints[j].idx_q for j in self._jaw_ids], dtype=np.int64)
+        self._arm_q_slice = _as_slice(self._arm_idx_q)
+        # collision geometries then the TCP, as attachments of the tree's frames
+        self._pose_slots = np.array(
+            [self.tree.slot(g.joint_id) for g in self.collision_geoms]
+            + [self.tree.slot(self._tcp_joint)],
+            dtype=np.int64,
         )
-        # pinocchio path of geom_and_tcp_poses
-        self._pin_data = model.createData()
-        self._geom_joint_ids = tuple(sorted({g.joint_id for g in self.collision_geoms}))
-        self._geom_joint_pos = np.array(
-            [self._geom_joint_ids.index(g.joint_id) for g in self.collision_geoms], dtype=np.int64
+        self._pose_offsets = np.array(
+            [g.M_joint_geom for g in self.collision_geoms] + [self._M_joint_tcp]
         )
-        self._geom_M = np.array([g.M_joint_geom for g in self.collision_geoms]).reshape(-1, 4, 4)
+        self._pose_offsets.setflags(write=False)
         self._sweep_cache: dict[float, np.ndarray] = {}  # attached radius -> sweep_radii
         self._T_world_base = np.eye(4)
+        self._T_root: np.ndarray | None = None
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
     # --- construction -----------------------------------------------------------------------
@@ -599,7 +443,7 @@ class Robot:
             fid = model.getFrameId(tool.flange_frame)
             fr = model.frames[fid]
             tool_parent_joint = int(fr.parentJoint)
-            M_joint_flange = _se3_to_matrix(fr.placement)
+            M_joint_flange = se3_to_matrix(fr.placement)
             if not model.existFrame(tcp_frame):
                 M_tcp = M_joint_flange @ np.asarray(tool.T_flange_tcp)
                 model.addFrame(
@@ -715,6 +559,7 @@ class Robot:
             raise InputError("T_world_base must be a rigid transform")
         T.setflags(write=False)
         self._T_world_base = T
+        self._T_root = None if np.array_equal(T, np.eye(4)) else T  # for TreeKinematics.frames
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -768,10 +613,10 @@ class Robot:
             pos = self.tree.position(g.joint_id)
             if pos < 0:
                 continue
-            climb(pos, _geometry_radius(g) + float(np.linalg.norm(g.jaw_dir_tree)) * half_open)
+            climb(pos, _geometry_radius(g) + float(np.linalg.norm(g.jaw_dir)) * half_open)
         climb(
             self.tree.position(self._tcp_joint),
-            float(np.linalg.norm(self._tcp_tree_offset[:3, 3])) + r_att,
+            float(np.linalg.norm(self._M_joint_tcp[:3, 3])) + r_att,
         )
         out = np.array([reach[self.tree.position(j)] for j in self._arm_ids])
         prismatic = ~np.array([joints[self.tree.position(j)].revolute for j in self._arm_ids])
@@ -812,11 +657,11 @@ class Robot:
                 rad = float(np.linalg.norm(g.vertices - c, axis=1).max())
             else:
                 c = np.zeros(3)
-                rad = _geometry_radius(g) - float(np.linalg.norm(g.T_joint_geom[:3, 3]))
+                rad = _geometry_radius(g) - float(np.linalg.norm(g.M_joint_geom[:3, 3]))
             if pos >= 0 and not joints[pos].revolute and g.joint_id not in self._arm_ids:
                 iq = self.model.joints[g.joint_id].idx_q
                 rad += float(hi[iq] - lo[iq])  # a jaw joint: posed at its lower limit below
-            if np.any(g.jaw_dir_tree):
+            if np.any(g.jaw_dir):
                 rad += travel
             centres.append(c)
             radii.append(rad)
@@ -917,8 +762,10 @@ class Robot:
     def half_width(self, width: float | np.ndarray) -> np.ndarray:
         """Half the jaw width clipped to ``width_limits / 2`` (metres), same shape as ``width``:
         the value of each jaw joint, and the slide of each sliding tool part."""
-        w = np.asarray(width, dtype=np.float64)
-        return np.clip(w / 2.0, self.width_limits[0] / 2.0, self.width_limits[1] / 2.0)
+        lo, hi = self.width_limits[0] / 2.0, self.width_limits[1] / 2.0
+        if isinstance(width, float | int):  # a plain number: no array overhead (hot path)
+            return np.float64(min(max(width / 2.0, lo), hi))
+        return np.clip(np.asarray(width, dtype=np.float64) / 2.0, lo, hi)
 
     def jaw_values(self, width: float | np.ndarray) -> np.ndarray:
         """``(n, n_jaw)`` jaw joint values for widths ``(n,)`` (each joint at width / 2, clipped)."""
@@ -930,30 +777,39 @@ class Robot:
 
     def full_configuration(self, q: np.ndarray, width: float = 0.0) -> np.ndarray:
         """The pinocchio configuration ``(model.nq,)`` for arm ``q`` and jaw ``width``."""
-        q = self.check_q(q)
-        full = self._q_neutral.copy()
-        full[self._arm_idx_q] = q
-        if self._jaw_ids:
-            full[[self.model.joints[j].idx_q for j in self._jaw_ids]] = self.jaw_values(width)[0]
+        return self.model_configurations(self.check_q(q)[None], width)[0]
+
+    def model_configurations(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
+        """``(n, model.nq)`` pinocchio configurations for arm configurations ``Q``
+        ``(n, n_arm)`` (not validated) and jaw widths (m, scalar or ``(n,)``): the arm joints
+        at ``Q``, the jaw joints at half the width (clipped), the others at neutral."""
+        Q = np.asarray(Q, dtype=np.float64)
+        full = np.empty((len(Q), len(self._q_neutral)))
+        full[:] = self._q_neutral
+        full[:, self._arm_q_slice] = Q
+        if len(self._jaw_idx_q):
+            half = self.half_width(widths)
+            full[:, self._jaw_idx_q] = half[..., None] if np.ndim(half) else half
         return full
 
-    def tree_values(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
-        """``(n, njoints - 1)`` values of every joint (input of ``self.tree.forward``)."""
-        Q = np.asarray(Q, dtype=np.float64)
-        n = len(Q)
-        vals = np.repeat(
-            self._q_neutral[[self.model.joints[j].idx_q for j in self.tree.joint_ids]][None], n, 0
-        )
-        for col, j in enumerate(self._arm_ids):
-            vals[:, self.tree.position(j)] = Q[:, col]
-        if self._jaw_ids:
-            w = np.broadcast_to(np.asarray(widths, dtype=np.float64), (n,))
-            jv = self.jaw_values(w)
-            for k, j in enumerate(self._jaw_ids):
-                vals[:, self.tree.position(j)] = jv[:, k]
-        return vals
-
     # --- kinematics -------------------------------------------------------------------------
+    @property
+    def tcp_joint_id(self) -> int:
+        """The pinocchio joint the TCP frame is rigid with."""
+        return self._tcp_joint
+
+    @property
+    def M_joint_tcp(self) -> np.ndarray:
+        """``(4, 4)`` float, read-only: the TCP in the frame of joint :attr:`tcp_joint_id`."""
+        return self._M_joint_tcp
+
+    def joint_frames(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
+        """``(n, s, 3, 4)`` world joint frames ``[R | t]`` (:meth:`TreeKinematics.frames` of
+        ``self.tree``; slot 0 the base) for finite configurations ``Q`` ``(n, n_arm)`` and jaw
+        widths (m, scalar or ``(n,)``). ``Q`` is not validated (the collision checker's hot
+        path validates it once)."""
+        return self.tree.frames(self.model_configurations(Q, widths), self._T_root)
+
     def fk_soa(self, Qt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Batched chain kinematics with the batch axis last (used by IK).
 
@@ -1008,83 +864,84 @@ class Robot:
     def geom_and_tcp_poses(
         self, Q: np.ndarray, widths: float | np.ndarray = 0.0
     ) -> tuple[np.ndarray, np.ndarray]:
-        """World poses of every collision geometry ``(n, g, 4, 4)`` and of the TCP ``(n, 4, 4)``.
-
-        Small batches (``n <= 4``) use pinocchio's C++ kinematics, larger ones the numpy tree.
-        """
+        """World poses of every collision geometry ``(n, g, 4, 4)`` and of the TCP ``(n, 4, 4)``
+        for configurations ``Q`` ``(n, n_arm)`` and jaw widths (m, scalar or ``(n,)``)."""
         Q = self.check_q(Q, batch=True)
         n = len(Q)
         w = np.broadcast_to(np.asarray(widths, dtype=np.float64), (n,))
-        T = self._T_world_base
-        if n <= 4:
-            import pinocchio as pin
-
-            data = self._pin_data
-            joints = self._geom_joint_ids
-            G = np.empty((n, len(self.collision_geoms), 4, 4))
-            T_tcp = np.empty((n, 4, 4))
-            for i in range(n):
-                pin.forwardKinematics(self.model, data, self.full_configuration(Q[i], float(w[i])))
-                oMi = np.stack([data.oMi[int(j)].homogeneous for j in joints])
-                Mj = oMi[self._geom_joint_pos]
-                G[i] = T @ Mj @ self._geom_M
-                if self._has_sliding:
-                    half = self.half_width(w[i])
-                    shift = np.einsum("gij,gj->gi", Mj[:, :3, :3], self._jaw_dir_pin) * half
-                    G[i, :, :3, 3] += shift @ T[:3, :3].T
-                tcp = pin.updateFramePlacement(self.model, data, self._tcp_frame_id)
-                T_tcp[i] = T @ tcp.homogeneous
-            return G, T_tcp
-        R, t = self.tree.forward(self.tree_values(Q, w), T[:3, :3], T[:3, 3])
-        out = np.empty((n, len(self.collision_geoms), 4, 4))
+        F = self.joint_frames(Q, w)
+        offsets = self._pose_offsets
+        if self._has_sliding:
+            offsets = np.repeat(offsets[None], n, axis=0)
+            offsets[:, :-1, :3, 3] += self._jaw_dir * self.half_width(w)[:, None, None]
+        P = self.tree.place(F, self._pose_slots, offsets)
+        out = np.empty((n, len(self._pose_slots), 4, 4))
+        out[..., :3, :] = P
         out[..., 3, :] = (0.0, 0.0, 0.0, 1.0)
-        for k, g in enumerate(self.collision_geoms):
-            pos = self.tree.position(g.joint_id)
-            if pos < 0:
-                out[:, k] = T @ g.T_joint_geom
-                continue
-            out[:, k, :3, :3] = R[:, pos] @ g.T_joint_geom[:3, :3]
-            out[:, k, :3, 3] = R[:, pos] @ g.T_joint_geom[:3, 3] + t[:, pos]
-            if self._has_sliding and np.any(g.jaw_dir_tree):
-                out[:, k, :3, 3] += (R[:, pos] @ g.jaw_dir_tree) * self.half_width(w)[:, None]
-        T_tcp = np.empty((n, 4, 4))
-        T_tcp[:, 3] = (0.0, 0.0, 0.0, 1.0)
-        pos = self.tree.position(self._tcp_joint)
-        T_tcp[:, :3, :3] = R[:, pos] @ self._tcp_tree_offset[:3, :3]
-        T_tcp[:, :3, 3] = R[:, pos] @ self._tcp_tree_offset[:3, 3] + t[:, pos]
-        return out, T_tcp
+        return out[:, :-1], out[:, -1]
 
     def link_poses(self, q: np.ndarray, width: float = 0.0) -> dict[str, np.ndarray]:
-        """World pose ``(4, 4)`` of the first collision geometry of every link / tool part.
+        """World pose ``(4, 4)`` of every link / tool part with collision geometry.
 
         For URDF links the pose is the link frame itself; for tool parts the part frame.
         """
+        q = self.check_q(q)
+        names, slots, offsets, jaw_dirs = self._link_attachments()
+        F = self.joint_frames(q[None], width)
+        offsets = offsets.copy()
+        offsets[:, :3, 3] += jaw_dirs * float(self.half_width(width))
+        P = self.tree.place(F, slots, offsets)[0]
+        out: dict[str, np.ndarray] = {}
+        for name, pose in zip(names, P, strict=True):
+            T = np.eye(4)
+            T[:3] = pose
+            out[name] = T
+        return out
+
+    def _link_attachments(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+        """Names, frame slots ``(l,)``, joint-frame poses ``(l, 4, 4)`` (tool parts at jaw
+        width 0) and slides per metre of half jaw width ``(l, 3)`` of the links and tool parts
+        of :meth:`link_poses`."""
+        cached = self.__dict__.get("_link_attachments_cache")
+        if cached is not None:
+            return cached
         import pinocchio as pin
 
-        q_full = self.full_configuration(q, width)
-        data = self.model.createData()
-        pin.forwardKinematics(self.model, data, q_full)
-        pin.updateFramePlacements(self.model, data)
-        out: dict[str, np.ndarray] = {}
-        for f_id, f in enumerate(self.model.frames):
+        names, slots, offsets, dirs = [], [], [], []
+        for f in self.model.frames:
             if f.type == pin.FrameType.BODY and f.name in self.link_names:
-                out[f.name] = self._T_world_base @ _se3_to_matrix(data.oMf[f_id])
+                names.append(f.name)
+                slots.append(self.tree.slot(int(f.parentJoint)))
+                offsets.append(se3_to_matrix(f.placement))
+                dirs.append(np.zeros(3))
         if self.tool is not None:
-            fid = self.model.getFrameId(self.tool.flange_frame)
-            T_flange = self._T_world_base @ _se3_to_matrix(data.oMf[fid])
-            half = float(self.half_width(width))
+            flange = self.model.frames[self.model.getFrameId(self.tool.flange_frame)]
+            M_flange = se3_to_matrix(flange.placement)
             for part in self.tool.parts:
-                T_part = T_flange @ part.T_flange_part
-                if part.jaw_sign:
-                    T_part = T_part.copy()
-                    T_part[:3, 3] += T_flange[:3, :3] @ (part.jaw_sign * half * self.tool.jaw_axis)
-                out[part.name] = T_part
-        return out
+                names.append(part.name)
+                slots.append(self.tree.slot(int(flange.parentJoint)))
+                offsets.append(M_flange @ part.T_flange_part)
+                dirs.append(part.jaw_sign * (M_flange[:3, :3] @ self.tool.jaw_axis))
+        cached = (
+            tuple(names),
+            np.array(slots, dtype=np.int64),
+            np.array(offsets).reshape(-1, 4, 4),
+            np.array(dirs).reshape(-1, 3),
+        )
+        self.__dict__["_link_attachments_cache"] = cached
+        return cached
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` ``(k,)`` int as a slice when it is a run of consecutive indices (cheaper)."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 def _geometry_radius(g: _CollisionGeom) -> float:
     """Largest distance (m) from a geometry's joint origin to a point of the geometry."""
-    T = g.T_joint_geom
+    T = g.M_joint_geom
     if g.kind == "mesh":
         return float(np.linalg.norm(g.vertices @ T[:3, :3].T + T[:3, 3], axis=1).max())
     p = np.asarray(g.params, dtype=np.float64)
@@ -1133,12 +990,11 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
     import pinocchio as pin
     import trimesh
 
-    tree_align = TreeKinematics(model, range(1, model.njoints))
     geoms: list[_CollisionGeom] = []
     for go in geom_model.geometryObjects:
         link = model.frames[go.parentFrame].name
         j = int(go.parentJoint)
-        M = _se3_to_matrix(go.placement)
+        M = se3_to_matrix(go.placement)
         shape = go.geometry
         scale = np.array(go.meshScale, dtype=np.float64)
         if isinstance(shape, coal.Box):
@@ -1165,9 +1021,7 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
             hull = trimesh.Trimesh(mesh.vertices * scale, mesh.faces).convex_hull
             verts = np.array(hull.vertices, dtype=np.float64)
             faces = np.array(hull.faces, dtype=np.int64)
-        geoms.append(
-            _CollisionGeom(link, j, tree_align.frame_offset(j, M), kind, params, verts, faces, M)
-        )
+        geoms.append(_CollisionGeom(link, j, M, kind, params, verts, faces))
     if tool is not None:
         for part in tool.parts:
             hull = trimesh.Trimesh(part.vertices, part.faces).convex_hull
@@ -1177,13 +1031,11 @@ def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
                 _CollisionGeom(
                     part.name,
                     tool_joint,
-                    tree_align.frame_offset(tool_joint, M),
+                    M,
                     "mesh",
                     (),
                     np.array(hull.vertices, dtype=np.float64),
                     np.array(hull.faces, dtype=np.int64),
-                    M,
-                    tree_align.frame_offset(tool_joint, np.eye(4))[:3, :3] @ d_pin,
                     d_pin,
                 )
             )

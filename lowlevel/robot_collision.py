@@ -34,6 +34,7 @@ or moved.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -54,10 +55,6 @@ __all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
 #: Candidate pairs from the axis-aligned test above which the oriented-box test runs (below
 #: it, the test costs more than the fcl calls it saves).
 SAT_MIN_CANDIDATES = 16
-
-# candidate kinds, in the order the narrow phase tries them: geometry (robot or attached) vs
-# half-space, vs bounded scene body, geometry pairs (attached vs robot first, then self pairs)
-_HS, _BOX, _PAIR = range(3)
 
 
 @dataclass(frozen=True)
@@ -160,199 +157,40 @@ def _obb_overlap(c1, R1, h1, c2, R2, h2) -> np.ndarray:
     return ~sep
 
 
-@dataclass(frozen=True)
-class _Offsets:
-    """Constant offsets of the geometries and the TCP from the frames of one kinematics."""
+@dataclass(frozen=True, eq=False)
+class _Layout:
+    """Everything the checker needs about one attached body (or none) in one scene snapshot.
 
-    slot: np.ndarray  # (g,) int: frame slot of each geometry's joint
-    R_jg: np.ndarray  # (g, 3, 3) geometry rotation in its joint frame
-    t_jg: np.ndarray  # (g, 3) geometry origin in its joint frame
-    c_jg: np.ndarray  # (g, 3) geometry box centre in its joint frame
-    tcp_slot: int
-    T_joint_tcp: np.ndarray  # (4, 4) TCP in its joint frame
-    d_jg: np.ndarray  # (g, 3) slide of each geometry per metre of half jaw width (joint frame)
-
-    @property
-    def sliding(self) -> bool:
-        """Whether any geometry slides with the jaw width (a tool gripper's fingers)."""
-        return bool(np.any(self.d_jg))
-
-    @classmethod
-    def build(cls, slot, T_jg: np.ndarray, c_local: np.ndarray, tcp_slot: int, T_joint_tcp, d_jg):
-        R_jg = np.ascontiguousarray(T_jg[:, :3, :3])
-        t_jg = np.ascontiguousarray(T_jg[:, :3, 3])
-        c_jg = np.einsum("gij,gj->gi", R_jg, c_local) + t_jg
-        d = np.asarray(d_jg, dtype=np.float64).reshape(-1, 3)
-        return cls(
-            np.asarray(slot, dtype=np.int64), R_jg, t_jg, c_jg, int(tcp_slot), T_joint_tcp, d
-        )
-
-    def with_body(self, T_tcp_body: np.ndarray, c_local: np.ndarray) -> _Offsets:
-        """These offsets plus one geometry fixed to the TCP (box centre ``c_local``)."""
-        T = self.T_joint_tcp @ T_tcp_body
-        R, t = T[:3, :3], T[:3, 3]
-        return _Offsets(
-            np.append(self.slot, self.tcp_slot),
-            np.concatenate([self.R_jg, R[None]]),
-            np.concatenate([self.t_jg, t[None]]),
-            np.concatenate([self.c_jg, (R @ c_local + t)[None]]),
-            self.tcp_slot,
-            self.T_joint_tcp,
-            np.concatenate([self.d_jg, np.zeros((1, 3))]),
-        )
-
-
-class _TreePoses:
-    """Batched world poses of a robot's collision geometries and TCP (batch first).
-
-    Small batches (``n <= PINOCCHIO_MAX``) use pinocchio's C++ forward kinematics state by
-    state; larger ones evaluate the joint tree of ``robot.tree`` (z-aligned joint frames) in
-    numpy with a fixed number of array operations per joint. Jaw joints follow the jaw width.
+    Indices ``< n_geoms`` are geometries (the robot's, then the attached body's); index
+    ``n_geoms + r`` is row ``r`` of the scene snapshot (its half-spaces, then its other
+    bodies). Candidate pairs ``(pair_a, pair_b)``, ``pair_a`` a geometry and ``pair_b`` a
+    geometry or a scene row, are listed in the order the narrow phase tries them: against
+    half-spaces (the most likely to collide, pairs ``[0, n_hs)``), against the other scene
+    bodies, then geometry pairs (the attached body's, then the robot's self pairs).
     """
 
-    #: Largest batch whose joint frames come from pinocchio (one C++ call per state).
-    PINOCCHIO_MAX = 6
-
-    def __init__(self, robot: Robot, c_local: np.ndarray) -> None:
-        import pinocchio as pin
-
-        model = robot.model
-        tree = robot.tree
-        joints = tree.joints
-        self.robot = robot
-        self.model = model
-        self.data = model.createData()
-        self.n_joints = len(joints)
-        self.parent = [jt.parent for jt in joints]
-        self.revolute = [jt.revolute for jt in joints]
-        self.rev_index = np.flatnonzero(self.revolute)
-        self.rev_slot = {int(m): k for k, m in enumerate(self.rev_index)}
-        self.R_parent = np.array([jt.R_parent for jt in joints]).reshape(-1, 3, 3)
-        self.t_parent = np.array([jt.t_parent for jt in joints]).reshape(-1, 3)
-        self.neutral = np.asarray(pin.neutral(model), dtype=np.float64)
-        self.v_fixed = np.array([self.neutral[model.joints[j].idx_q] for j in tree.joint_ids])
-        arm_ids = [model.getJointId(nm) for nm in robot.arm_joint_names]
-        jaw_ids = [model.getJointId(nm) for nm in robot.jaw_joint_names]
-        self.arm_pos = np.array([tree.position(j) for j in arm_ids], dtype=np.int64)
-        self.jaw_pos = np.array([tree.position(j) for j in jaw_ids], dtype=np.int64)
-        self.arm_iq = np.array([model.joints[j].idx_q for j in arm_ids], dtype=np.int64)
-        self.jaw_iq = np.array([model.joints[j].idx_q for j in jaw_ids], dtype=np.int64)
-        self.forward_kinematics = pin.forwardKinematics
-        self.half_lo, self.half_hi = robot.width_limits[0] / 2.0, robot.width_limits[1] / 2.0
-        geoms = robot.collision_geoms
-        frame = model.frames[model.getFrameId(robot.tcp_frame)]
-        tcp_joint = int(frame.parentJoint)
-        M_tcp = np.array(frame.placement.homogeneous, dtype=np.float64)
-        base = self.n_joints  # numpy slot of the robot base (geometries fixed to the root)
-
-        def slot(joint_id: int) -> int:
-            pos = tree.position(joint_id)
-            return base if pos < 0 else pos
-
-        tree_offsets = _Offsets.build(
-            [slot(g.joint_id) for g in geoms],
-            np.array([g.T_joint_geom for g in geoms]).reshape(-1, 4, 4),
-            c_local,
-            slot(tcp_joint),
-            tree.frame_offset(tcp_joint, M_tcp),
-            [g.jaw_dir_tree for g in geoms],
-        )
-        # pinocchio frames: slot = joint id (0: the universe, i.e. the robot base)
-        pin_offsets = _Offsets.build(
-            [g.joint_id for g in geoms],
-            np.array([g.M_joint_geom for g in geoms]).reshape(-1, 4, 4),
-            c_local,
-            tcp_joint,
-            M_tcp,
-            [g.jaw_dir_pin for g in geoms],
-        )
-        self.offsets = {"tree": tree_offsets, "pinocchio": pin_offsets}
-
-    def jaw_half(self, widths: np.ndarray) -> np.ndarray:
-        """``(n,)`` value of every jaw joint: half the width, clipped to the jaw limits."""
-        return np.clip(widths * 0.5, self.half_lo, self.half_hi)
-
-    def frames(self, Q: np.ndarray, widths: np.ndarray):
-        """Joint frames ``R (n, s, 3, 3)``, ``t (n, s, 3)`` for arm configurations
-        ``Q (n, n_arm)`` and jaw widths ``(n,)``, and the name of the matching offsets
-        (``"pinocchio"`` or ``"tree"``)."""
-        if len(Q) <= self.PINOCCHIO_MAX:
-            return self._frames_pinocchio(Q, widths)
-        return self._frames_tree(Q, widths)
-
-    def _frames_pinocchio(self, Q: np.ndarray, widths: np.ndarray):
-        n = len(Q)
-        full = np.empty((n, len(self.neutral)))
-        full[:] = self.neutral
-        full[:, self.arm_iq] = Q
-        if len(self.jaw_iq):
-            full[:, self.jaw_iq] = self.jaw_half(widths)[:, None]
-        fk, model, data = self.forward_kinematics, self.model, self.data
-        M = np.empty((n, model.njoints, 4, 4))
-        for i in range(n):
-            fk(model, data, full[i])
-            M[i] = [o.homogeneous for o in data.oMi]
-        T = self.robot.T_world_base
-        R = np.matmul(T[:3, :3], M[..., :3, :3])
-        t = M[..., :3, 3] @ T[:3, :3].T + T[:3, 3]
-        return R, t, "pinocchio"
-
-    def _frames_tree(self, Q: np.ndarray, widths: np.ndarray):
-        n = len(Q)
-        J = self.n_joints
-        V = np.empty((n, J))
-        V[:] = self.v_fixed
-        V[:, self.arm_pos] = Q
-        if len(self.jaw_pos):
-            V[:, self.jaw_pos] = self.jaw_half(widths)[:, None]
-        T = self.robot.T_world_base
-        R = np.empty((n, J + 1, 3, 3))
-        t = np.empty((n, J + 1, 3))
-        R[:, J] = T[:3, :3]
-        t[:, J] = T[:3, 3]
-        Vr = V[:, self.rev_index]
-        c, s = np.cos(Vr), np.sin(Vr)
-        Z = np.zeros((n, len(self.rev_index), 3, 3))
-        Z[..., 0, 0] = c
-        Z[..., 0, 1] = -s
-        Z[..., 1, 0] = s
-        Z[..., 1, 1] = c
-        Z[..., 2, 2] = 1.0
-        A = np.matmul(self.R_parent[self.rev_index], Z)  # R_parent @ Rz(v), every revolute joint
-        for m in range(J):
-            p = self.parent[m]
-            if p < 0:
-                p = J
-            Rp = R[:, p]
-            if self.revolute[m]:
-                np.matmul(Rp, A[:, self.rev_slot[m]], out=R[:, m])
-                np.add(Rp @ self.t_parent[m], t[:, p], out=t[:, m])
-            else:  # prismatic along the joint frame's z
-                np.matmul(Rp, self.R_parent[m], out=R[:, m])
-                np.add(Rp @ self.t_parent[m], t[:, p], out=t[:, m])
-                t[:, m] += R[:, m, :, 2] * V[:, m, None]
-        return R, t, "tree"
-
-    def geoms(self, R: np.ndarray, t: np.ndarray, off: _Offsets, widths: np.ndarray):
-        """Geometry rotations ``(n, g, 3, 3)``, origins ``(n, g, 3)``, box centres ``(n, g, 3)``
-        (parts sliding with the jaw moved by half of ``widths`` ``(n,)``, clipped)."""
-        Rj = R[:, off.slot]
-        tj = t[:, off.slot]
-        Rg = np.matmul(Rj, off.R_jg)
-        tg = np.einsum("ngij,gj->ngi", Rj, off.t_jg) + tj
-        cg = np.einsum("ngij,gj->ngi", Rj, off.c_jg) + tj
-        if off.sliding:
-            shift = np.einsum("ngij,gj->ngi", Rj, off.d_jg) * self.jaw_half(widths)[:, None, None]
-            tg += shift
-            cg += shift
-        return Rg, tg, cg
+    attached: AttachedBody | None
+    snapshot: int  # the scene snapshot it was built for
+    slots: np.ndarray  # (g,) int: frame slot of each geometry (TreeKinematics.slot)
+    offsets: np.ndarray  # (g, 4, 5): geometry pose (4 columns) and box centre in its joint frame
+    jaw_dir: np.ndarray | None  # (g, 3) slide per metre of half jaw width; None: none slides
+    h_local: np.ndarray  # (g, 3) padded box half extents
+    n_geoms: int
+    attached_index: int  # geometry index of the attached body, -1 without one
+    names: list  # (g + s,) names for reports
+    objs: list  # (g + s,) fcl collision objects
+    pair_a: np.ndarray  # (p,) int
+    pair_b: np.ndarray  # (p,) int
+    pair_a_list: list  # the same, as Python ints (narrow phase)
+    pair_b_list: list
+    n_hs: int
 
 
 @dataclass(frozen=True)
 class _Poses:
-    """World poses of one batch: geometries (the robot's, then the attached body's)
-    ``R (n, g, 3, 3)``, ``t (n, g, 3)``, their box centres and world-axis half extents
-    ``(n, g, 3)``, and the layout they were computed for."""
+    """World poses of one batch of ``n`` configurations: the geometries' rotations
+    ``R (n, g, 3, 3)``, origins ``t (n, g, 3)``, box centres ``cw`` and world-axis box half
+    extents ``hw (n, g, 3)``, and the layout they were computed for."""
 
     n: int
     R: np.ndarray
@@ -360,24 +198,6 @@ class _Poses:
     cw: np.ndarray
     hw: np.ndarray
     layout: _Layout
-
-
-@dataclass(frozen=True, eq=False)
-class _Layout:
-    """Everything the checker needs about one attached body (or none) in one scene snapshot:
-    the geometries checked (the robot's, then the attached body's), their offsets and local
-    box half extents, which scene bodies each is checked against, and the pairs checked."""
-
-    attached: AttachedBody | None
-    scene_key: tuple
-    offsets: dict  # "tree" / "pinocchio" -> _Offsets
-    h_local: np.ndarray  # (g, 3)
-    names: list  # (g,) geometry names for reports
-    objs: list  # (g,) fcl collision objects
-    hs_check: np.ndarray  # (g, n_halfspaces) bool
-    box_check: np.ndarray  # (g, n_boxes) bool
-    pair_a: np.ndarray  # (p,) int
-    pair_b: np.ndarray  # (p,) int
 
 
 _NONE = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
@@ -413,9 +233,17 @@ class RobotCollisionChecker:
         self._geoms = [_fcl_geometry(g) for g in geoms]  # keep references (fcl)
         self._objs = [fcl.CollisionObject(geo, fcl.Transform()) for geo in self._geoms]
         boxes = [_local_box(g) for g in geoms]
-        self._c_local = np.array([b[0] for b in boxes])  # (g, 3)
-        self._h_local = np.array([b[1] for b in boxes]) + self.padding
-        self._kin = _TreePoses(robot, self._c_local)
+        c_local = np.array([b[0] for b in boxes]).reshape(-1, 3)
+        self._h_local = np.array([b[1] for b in boxes]).reshape(-1, 3) + self.padding
+        # each geometry as an attachment of the robot's joint frames: its pose, then the centre
+        # of its box, in the joint frame
+        self._slots = np.array([robot.tree.slot(g.joint_id) for g in geoms], dtype=np.int64)
+        self._offsets = np.array(
+            [_pose_and_point(g.M_joint_geom, c) for g, c in zip(geoms, c_local, strict=True)]
+        ).reshape(-1, 4, 5)
+        jaw_dir = np.array([g.jaw_dir for g in geoms]).reshape(-1, 3)
+        self._jaw_dir = jaw_dir if np.any(jaw_dir) else None
+        self._tcp_slot = robot.tree.slot(robot.tcp_joint_id)
         static = set(robot.static_links)
         self._moving = np.array([lk not in static for lk in self._links])
         self._allowed = {(a, b) for a, b in allowed}
@@ -433,6 +261,8 @@ class RobotCollisionChecker:
         self._self_a = np.array(pa, dtype=np.int64)
         self._self_b = np.array(pb, dtype=np.int64)
         self._scene_key: tuple | None = None
+        self._scene_seen: tuple | None = None  # (scene, revision) of the last snapshot check
+        self._snapshot = 0
         self._layouts: dict[int, _Layout] = {}
         # local bounds per fcl geometry (scene bodies and attached bodies; a body that moves,
         # or several AttachedBody sharing one geometry, reuse them)
@@ -441,12 +271,20 @@ class RobotCollisionChecker:
 
     # --- scene snapshot ---------------------------------------------------------------------
     def _sync_scene(self) -> None:
-        names = self.scene.names
-        bodies = [self.scene.body(nm) for nm in names]
+        scene = self.scene
+        revision = getattr(scene, "revision", None)
+        seen = self._scene_seen
+        if revision is not None and seen is not None and seen[0] is scene and seen[1] == revision:
+            return
+        names = scene.names
+        bodies = [scene.body(nm) for nm in names]
         key = tuple((b.name, id(b.geometry), b.T_world_body.tobytes()) for b in bodies)
+        # the scene is held, so that its id is not reused while it is remembered
+        self._scene_seen = None if revision is None else (scene, revision)
         if key == self._scene_key:
             return
         self._scene_key = key
+        self._snapshot += 1
         box_names, box_objs, box_lo, box_hi, box_c, box_R, box_h = [], [], [], [], [], [], []
         hs_names, hs_objs, hs_n, hs_d = [], [], [], []
         for b in bodies:
@@ -478,15 +316,14 @@ class RobotCollisionChecker:
             box_R.append(np.array(T[:3, :3]))
             box_h.append(hw)
         self._box_names, self._box_objs = box_names, box_objs
-        self._box_lo = np.array(box_lo).reshape(-1, 3)
-        self._box_hi = np.array(box_hi).reshape(-1, 3)
         self._box_c = np.array(box_c).reshape(-1, 3)
         self._box_R = np.array(box_R).reshape(-1, 3, 3)
         self._box_h = np.array(box_h).reshape(-1, 3)
         self._box_bounded = np.all(np.isfinite(self._box_h), axis=1)
         self._hs_names, self._hs_objs = hs_names, hs_objs
+        nh = len(hs_names)
         self._hs_n = np.array(hs_n).reshape(-1, 3)
-        self._hs_d = np.array(hs_d, dtype=np.float64)
+        self._hs_d_pad = np.array(hs_d, dtype=np.float64) + self.padding
         # (link, scene body) pairs checked: moving geometries, not allowed
         moving = self._moving[:, None]
         self._box_check = moving & ~np.array(
@@ -495,40 +332,32 @@ class RobotCollisionChecker:
         self._hs_check = moving & ~np.array(
             [[(lk, nm) in self._allowed for nm in hs_names] for lk in self._links], dtype=bool
         ).reshape(len(self._links), len(hs_names))
-        self._hs_d_pad = self._hs_d + self.padding
-        # half-spaces with axis-aligned normals (a table): the support of a geometry's oriented
-        # box along the normal is then its world box's extent along that axis
-        axis = np.argmax(np.abs(self._hs_n), axis=1) if len(hs_n) else np.zeros(0, np.int64)
-        aligned = len(hs_n) and np.all(np.abs(self._hs_n[np.arange(len(hs_n)), axis]) == 1.0)
-        self._hs_axis = (axis, self._hs_n[np.arange(len(hs_n)), axis]) if aligned else None
+        # world bounds of the scene rows (half-spaces, then the other bodies): a half-space with
+        # an axis-aligned normal (a table) is the slab beyond its plane, and overlaps a
+        # geometry's oriented box exactly when the box's world bounds reach the plane; other
+        # half-spaces take the exact support of the oriented box (_hs_general)
+        hs_lo, hs_hi = np.full((nh, 3), -np.inf), np.full((nh, 3), np.inf)
+        aligned = True
+        for h in range(nh):
+            axis = int(np.argmax(np.abs(self._hs_n[h])))
+            sign = self._hs_n[h, axis]
+            if abs(sign) != 1.0:
+                aligned = False
+            elif sign > 0:  # x_axis <= d
+                hs_hi[h, axis] = self._hs_d_pad[h]
+            else:  # -x_axis <= d
+                hs_lo[h, axis] = -self._hs_d_pad[h]
+        self._hs_general = not aligned
+        self._scene_lo = np.vstack([hs_lo, np.array(box_lo).reshape(-1, 3)])
+        self._scene_hi = np.vstack([hs_hi, np.array(box_hi).reshape(-1, 3)])
 
     def _layout(self, attached: AttachedBody | None) -> _Layout:
         """The (cached) :class:`_Layout` for ``attached`` in the current scene snapshot."""
         key = id(attached)
         layout = self._layouts.get(key)
-        if (
-            layout is not None
-            and layout.attached is attached
-            and layout.scene_key == self._scene_key
-        ):
+        if layout is not None and layout.attached is attached and layout.snapshot == self._snapshot:
             return layout
-        kin = self._kin
-        links = self._links
-        if attached is None:
-            layout = _Layout(
-                None,
-                self._scene_key,
-                kin.offsets,
-                self._h_local,
-                list(links),
-                list(self._objs),
-                self._hs_check,
-                self._box_check,
-                self._self_a,
-                self._self_b,
-            )
-        else:
-            layout = self._attached_layout(attached)
+        layout = self._build_layout(attached)
         if len(self._layouts) > 64:
             self._layouts.clear()
         self._layouts[key] = layout
@@ -544,167 +373,192 @@ class RobotCollisionChecker:
             self._geometry_bounds[id(geometry)] = bounds
         return bounds[1], bounds[2]
 
-    def _attached_layout(self, attached: AttachedBody) -> _Layout:
-        lo, hi = self._local_bounds(attached.geometry)
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise InputError(f"attached body {attached.name!r} must be bounded")
-        touch = set(
-            self.robot.touch_links if attached.touch_links is None else attached.touch_links
-        )
-        unknown = touch - set(self._links)
-        if unknown:
-            raise InputError(
-                f"attached body {attached.name!r}: unknown touch_links {sorted(unknown)}"
-            )
-        allowed = set(attached.allowed)
-        hs_ok = np.array([nm not in allowed for nm in self._hs_names], dtype=bool)
-        box_ok = np.array([nm not in allowed for nm in self._box_names], dtype=bool)
-        c_obj = (lo + hi) / 2.0
-        offsets = {
-            k: off.with_body(attached.T_tcp_object, c_obj) for k, off in self._kin.offsets.items()
-        }
+    def _build_layout(self, attached: AttachedBody | None) -> _Layout:
         G = len(self._links)
-        others = np.array(
-            [g for g in range(G) if self._links[g] not in touch and self._self_collision],
-            dtype=np.int64,
-        )
+        slots, offsets, jaw_dir = self._slots, self._offsets, self._jaw_dir
+        h_local, names, objs = self._h_local, list(self._links), list(self._objs)
+        hs_check, box_check = self._hs_check, self._box_check
+        pair_a, pair_b = self._self_a, self._self_b
+        attached_index = -1
+        if attached is not None:
+            lo, hi = self._local_bounds(attached.geometry)
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+                raise InputError(f"attached body {attached.name!r} must be bounded")
+            touch = set(
+                self.robot.touch_links if attached.touch_links is None else attached.touch_links
+            )
+            unknown = touch - set(self._links)
+            if unknown:
+                raise InputError(
+                    f"attached body {attached.name!r}: unknown touch_links {sorted(unknown)}"
+                )
+            allowed = set(attached.allowed)
+            hs_ok = np.array([nm not in allowed for nm in self._hs_names], dtype=bool)
+            box_ok = np.array([nm not in allowed for nm in self._box_names], dtype=bool)
+            T_joint_body = self.robot.M_joint_tcp @ attached.T_tcp_object
+            attached_index = G
+            slots = np.append(slots, self._tcp_slot)
+            offsets = np.concatenate(
+                [offsets, _pose_and_point(T_joint_body, (lo + hi) / 2.0)[None]]
+            )
+            if jaw_dir is not None:
+                jaw_dir = np.vstack([jaw_dir, np.zeros((1, 3))])
+            h_local = np.vstack([h_local, (hi - lo) / 2.0 + self.padding])
+            names.append(attached.name)
+            objs.append(fcl.CollisionObject(attached.geometry, fcl.Transform()))
+            hs_check = np.vstack([hs_check, hs_ok[None]])
+            box_check = np.vstack([box_check, box_ok[None]])
+            others = np.array(
+                [g for g in range(G) if self._links[g] not in touch and self._self_collision],
+                dtype=np.int64,
+            )
+            pair_a = np.concatenate([np.full(len(others), G, dtype=np.int64), pair_a])
+            pair_b = np.concatenate([others, pair_b])
+        g = len(names)
+        nh = len(self._hs_names)
+        hs_g, hs_h = np.nonzero(hs_check)
+        box_g, box_b = np.nonzero(box_check)
+        a = np.concatenate([hs_g, box_g, pair_a]).astype(np.int64)
+        b = np.concatenate([g + hs_h, g + nh + box_b, pair_b]).astype(np.int64)
         return _Layout(
-            attached,
-            self._scene_key,
-            offsets,
-            np.vstack([self._h_local, (hi - lo) / 2.0 + self.padding]),
-            [*self._links, attached.name],
-            [*self._objs, fcl.CollisionObject(attached.geometry, fcl.Transform())],
-            np.vstack([self._hs_check, hs_ok[None]]),
-            np.vstack([self._box_check, box_ok[None]]),
-            np.concatenate([np.full(len(others), G, dtype=np.int64), self._self_a]),
-            np.concatenate([others, self._self_b]),
+            attached=attached,
+            snapshot=self._snapshot,
+            slots=slots,
+            offsets=offsets,
+            jaw_dir=jaw_dir,
+            h_local=h_local,
+            n_geoms=g,
+            attached_index=attached_index,
+            names=[*names, *self._hs_names, *self._box_names],
+            objs=[*objs, *self._hs_objs, *self._box_objs],
+            pair_a=a,
+            pair_b=b,
+            pair_a_list=a.tolist(),
+            pair_b_list=b.tolist(),
+            n_hs=len(hs_g),
         )
 
     # --- broad phase ------------------------------------------------------------------------
-    def _poses(self, Q: np.ndarray, widths: np.ndarray, attached: AttachedBody | None) -> _Poses:
-        layout = self._layout(attached)
-        Rf, tf, convention = self._kin.frames(Q, widths)
-        R, t, cw = self._kin.geoms(Rf, tf, layout.offsets[convention], widths)
-        hw = np.einsum("ngij,gj->ngi", np.abs(R), layout.h_local)
-        return _Poses(len(Q), R, t, cw, hw, layout)
-
-    def _candidates(self, kind: int, P: _Poses, m: int) -> tuple[np.ndarray, np.ndarray]:
-        """Pairs of ``kind`` whose bounds overlap, among the first ``m`` configurations:
-        ``(config indices, pair indices)`` (``g * nh + h`` for geometry vs half-space,
-        ``g * nb + b`` for geometry vs box, the layout's pair index for pairs)."""
-        L = P.layout
-        full = m == P.n
-        cw = P.cw if full else P.cw[:m]
-        if kind == _HS:
-            nh = len(self._hs_names)
-            if not nh:
-                return _NONE
-            if self._hs_axis is not None:
-                axis, sign = self._hs_axis
-                hw = P.hw if full else P.hw[:m]
-                support = cw[..., axis] * sign - hw[..., axis]
+    def _poses(self, Q: np.ndarray, widths, attached: AttachedBody | None) -> _Poses:
+        """Geometry poses and bounds for configurations ``Q`` ``(n, n_arm)`` (checked) and jaw
+        widths (a float or ``(n,)``)."""
+        L = self._layout(attached)
+        robot = self.robot
+        F = robot.joint_frames(Q, widths)
+        offsets = L.offsets
+        if L.jaw_dir is not None:  # tool parts sliding with the jaw: move pose and box centre
+            half = robot.half_width(widths)
+            if np.ndim(half):
+                offsets = np.repeat(offsets[None], len(Q), axis=0)
+                offsets[..., :3, 3:] += (L.jaw_dir * half[:, None, None])[..., None]
             else:
-                R = P.R if full else P.R[:m]
-                proj = np.abs(np.einsum("ngij,hi->nghj", R, self._hs_n))  # |n·R_j|
-                support = np.einsum("ngi,hi->ngh", cw, self._hs_n) - np.einsum(
-                    "nghj,gj->ngh", proj, L.h_local
-                )
-            ci, gi, hi = np.nonzero((support <= self._hs_d_pad) & L.hs_check)
-            return ci, gi * nh + hi
-        hw = P.hw if full else P.hw[:m]
-        if kind == _BOX:
-            nb = len(self._box_names)
-            if not nb:
-                return _NONE
-            ov = np.all(
-                ((cw - hw)[:, :, None] <= self._box_hi) & ((cw + hw)[:, :, None] >= self._box_lo),
-                axis=-1,
-            )
-            ci, gi, bi = np.nonzero(ov & L.box_check)
-            return ci, gi * nb + bi
+                offsets = offsets.copy()
+                offsets[:, :3, 3:] += (L.jaw_dir * float(half))[:, :, None]
+        G = robot.tree.place(F, L.slots, offsets)  # (n, g, 3, 5)
+        R = G[..., :3]
+        hw = np.einsum("ngij,gj->ngi", np.abs(R), L.h_local)
+        return _Poses(len(Q), R, G[..., 3], G[..., 4], hw, L)
+
+    def _candidates(self, P: _Poses) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate pairs whose bounds overlap: ``(config indices, pair indices)``, by
+        configuration, then in the layout's pair order."""
+        L = P.layout
         a, b = L.pair_a, L.pair_b
         if not len(a):
             return _NONE
-        ov = np.all(np.abs(cw[:, a] - cw[:, b]) <= hw[:, a] + hw[:, b], axis=-1)
-        return np.nonzero(ov)
+        lo = P.cw - P.hw
+        hi = P.cw + P.hw
+        n_scene = len(self._scene_lo)
+        if n_scene:
+            shape = (P.n, n_scene, 3)
+            LO = np.concatenate([lo, np.broadcast_to(self._scene_lo, shape)], axis=1)
+            HI = np.concatenate([hi, np.broadcast_to(self._scene_hi, shape)], axis=1)
+        else:
+            LO, HI = lo, hi
+        if not (self._hs_general and L.n_hs):
+            ov = np.all((lo[:, a] <= HI[:, b]) & (LO[:, b] <= hi[:, a]), axis=-1)
+            return np.nonzero(ov)
+        k = L.n_hs
+        ga, h = a[:k], b[:k] - L.n_geoms
+        normal = self._hs_n[h]  # (k, 3)
+        proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
+        support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
+            "npj,pj->np", proj, L.h_local[ga]
+        )
+        a, b = a[k:], b[k:]
+        ov = np.all((lo[:, a] <= HI[:, b]) & (LO[:, b] <= hi[:, a]), axis=-1)
+        return np.nonzero(np.concatenate([support <= self._hs_d_pad[h], ov], axis=1))
 
-    def _oriented(self, kind: int, ci: np.ndarray, i: np.ndarray, P: _Poses) -> np.ndarray:
-        """``(k,)`` bool: which candidates (box or pair kind) have overlapping oriented boxes."""
-        h, R, cw = P.layout.h_local, P.R, P.cw
-        if kind == _PAIR:
-            a, b = P.layout.pair_a[i], P.layout.pair_b[i]
-            return _obb_overlap(cw[ci, a], R[ci, a], h[a], cw[ci, b], R[ci, b], h[b])
-        nb = len(self._box_names)
-        g, b = i // nb, i % nb
-        bounded = self._box_bounded[b]
-        keep = ~bounded  # an unbounded scene body has no oriented box
-        if bounded.any():
-            c, g, b = ci[bounded], g[bounded], b[bounded]
-            keep[bounded] = _obb_overlap(
-                cw[c, g], R[c, g], h[g], self._box_c[b], self._box_R[b], self._box_h[b]
+    def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: _Poses) -> np.ndarray:
+        """``(k,)`` bool: which candidates (not against a half-space) have overlapping oriented
+        boxes."""
+        L = P.layout
+        g = L.n_geoms
+        h, R, cw = L.h_local, P.R, P.cw
+        a, b = L.pair_a[pi], L.pair_b[pi]
+        keep = np.ones(len(pi), dtype=bool)
+        pair = b < g
+        if pair.any():
+            c, u, v = ci[pair], a[pair], b[pair]
+            keep[pair] = _obb_overlap(cw[c, u], R[c, u], h[u], cw[c, v], R[c, v], h[v])
+        row = b - g - len(self._hs_names)  # scene box rows
+        box = ~pair
+        box[box] = self._box_bounded[row[box]]  # an unbounded scene body has no oriented box
+        if box.any():
+            c, u, r = ci[box], a[box], row[box]
+            keep[box] = _obb_overlap(
+                cw[c, u], R[c, u], h[u], self._box_c[r], self._box_R[r], self._box_h[r]
             )
         return keep
 
     # --- narrow phase -----------------------------------------------------------------------
     def _collisions(self, P: _Poses, first_only: bool, stop_at_first: bool = False):
-        """Yield ``(config, pair names)`` for colliding pairs, kind by kind (half-spaces first).
+        """Yield ``(config, pair names)`` for colliding pairs, configuration by configuration
+        (in each, half-spaces first).
 
-        ``first_only``: skip the configurations already found colliding. ``stop_at_first``:
-        skip every configuration after the first colliding one found so far, and compute the
-        bounds of the later kinds for the configurations before it only.
+        ``first_only``: skip the rest of a configuration found colliding. ``stop_at_first``:
+        stop at the first colliding configuration.
         """
         L = P.layout
+        ci, pi = self._candidates(P)
+        n_oriented = len(pi) - int(np.count_nonzero(pi < L.n_hs)) if len(pi) else 0
+        if n_oriented >= SAT_MIN_CANDIDATES:
+            test = pi >= L.n_hs
+            keep = np.ones(len(pi), dtype=bool)
+            keep[test] = self._oriented(ci[test], pi[test], P)
+            ci, pi = ci[keep], pi[keep]
         objs, names = L.objs, L.names
-        nb, nh = len(self._box_names), len(self._hs_names)
+        pa, pb = L.pair_a_list, L.pair_b_list
+        g, att = L.n_geoms, L.attached_index
         request = self._request
         collide = fcl.collide
         result = fcl.CollisionResult
         Transform = fcl.Transform
         R, t = P.R, P.t
-        stamp = [-1] * len(objs)
-        hit = np.zeros(P.n, dtype=bool) if first_only else None
-        limit = P.n  # with stop_at_first: configurations >= limit are not checked any more
-        G = len(self._links)
-        for kind in (_HS, _BOX, _PAIR):
-            if limit == 0:
-                return
-            ci, i = self._candidates(kind, P, limit)
-            if len(ci) >= SAT_MIN_CANDIDATES and kind != _HS:
-                keep = self._oriented(kind, ci, i, P)
-                ci, i = ci[keep], i[keep]
-            if kind == _PAIR:
-                a_all, b_all = L.pair_a[i].tolist(), L.pair_b[i].tolist()
-            else:
-                n_other = nh if kind == _HS else nb
-                a_all, b_all = (i // n_other).tolist(), (i % n_other).tolist()
-                scene_objs = self._hs_objs if kind == _HS else self._box_objs
-                scene_names = self._hs_names if kind == _HS else self._box_names
-            for c, a, b in zip(ci.tolist(), a_all, b_all, strict=True):
-                if c >= limit or (first_only and hit[c]):
-                    continue
-                if stamp[a] != c:
-                    objs[a].setTransform(Transform(R[c, a], t[c, a]))
-                    stamp[a] = c
-                if kind == _PAIR:
-                    if stamp[b] != c:
-                        objs[b].setTransform(Transform(R[c, b], t[c, b]))
-                        stamp[b] = c
-                    other = objs[b]
-                    if a == G:  # the attached body first
-                        pair = (names[a], names[b])
-                    else:
-                        la, lb = names[a], names[b]
-                        pair = (la, lb) if la < lb else (lb, la)
+        stamp = [-1] * g
+        done = -1  # with first_only: the last configuration found colliding
+        for c, p in zip(ci.tolist(), pi.tolist(), strict=True):
+            if c == done:
+                continue
+            a = pa[p]
+            b = pb[p]
+            if stamp[a] != c:
+                objs[a].setTransform(Transform(R[c, a], t[c, a]))
+                stamp[a] = c
+            if b < g and stamp[b] != c:
+                objs[b].setTransform(Transform(R[c, b], t[c, b]))
+                stamp[b] = c
+            if collide(objs[a], objs[b], request, result()) > 0:
+                if b >= g or a == att:  # against the scene, or the attached body first
+                    pair = (names[a], names[b])
                 else:
-                    other = scene_objs[b]
-                    pair = (names[a], scene_names[b])
-                if collide(objs[a], other, request, result()) > 0:
-                    yield c, pair
-                    if first_only:
-                        hit[c] = True
-                    if stop_at_first:
-                        limit = c
+                    la, lb = names[a], names[b]
+                    pair = (la, lb) if la < lb else (lb, la)
+                yield c, pair
+                if stop_at_first:
+                    return
+                if first_only:
+                    done = c
 
     # --- public API -------------------------------------------------------------------------
     def _prepare(self, Q, widths, batch: bool):
@@ -719,13 +573,18 @@ class RobotCollisionChecker:
             raise InputError(f"a configuration must have shape ({n_arm},), got {Q.shape}")
         else:
             Q = Q[None]
-        if not np.isfinite(Q).all():
+        if not math.isfinite(float(Q.ravel() @ Q.ravel())) and not np.isfinite(Q).all():
             raise InputError("configuration contains NaN or inf")
-        w = np.asarray(widths, dtype=np.float64)
-        if w.ndim > 1 or (w.ndim == 1 and len(w) != len(Q)):
-            raise InputError(f"widths must be a scalar or ({len(Q)},), got shape {w.shape}")
+        if isinstance(widths, float | int):
+            w = float(widths)
+        else:
+            w = np.asarray(widths, dtype=np.float64)
+            if w.ndim > 1 or (w.ndim == 1 and len(w) != len(Q)):
+                raise InputError(f"widths must be a scalar or ({len(Q)},), got shape {w.shape}")
+            if w.ndim == 0:
+                w = float(w)
         self._sync_scene()
-        return Q, (np.full(len(Q), float(w)) if w.ndim == 0 else w)
+        return Q, w
 
     def check(
         self, q: np.ndarray, width: float = 0.0, attached: AttachedBody | None = None
@@ -741,7 +600,7 @@ class RobotCollisionChecker:
     ) -> bool:
         """Whether ``q`` ``(n_arm,)`` is collision-free (stops at the first contact)."""
         Q, w = self._prepare(q, width, batch=False)
-        return next(self._collisions(self._poses(Q, w, attached), True), None) is None
+        return next(self._collisions(self._poses(Q, w, attached), True, True), None) is None
 
     def is_valid_batch(
         self,
@@ -759,15 +618,21 @@ class RobotCollisionChecker:
         Q, w = self._prepare(Q, widths, batch=True)
         P = self._poses(Q, w, attached)
         ok = np.ones(P.n, dtype=bool)
-        first = P.n
         for c, _ in self._collisions(P, True, stop_at_first):
             ok[c] = False
-            first = min(first, c)
-        if stop_at_first:
-            ok[first:] = False
+            if stop_at_first:
+                ok[c:] = False
         return ok
 
     def colliding_links(self, q: np.ndarray, width: float = 0.0) -> list[str]:
         """Sorted robot links involved in any collision at ``q`` (convenience)."""
         rep = self.check(q, width)
         return sorted({a for a, _ in rep.pairs} | {b for _, b in rep.pairs if b in self._links})
+
+
+def _pose_and_point(M: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """``(4, 5)``: pose ``M`` ``(4, 4)`` followed by ``M @ (point, 1)`` (a point in its frame)."""
+    out = np.empty((4, 5))
+    out[:, :4] = M
+    out[:, 4] = M @ np.append(point, 1.0)
+    return out

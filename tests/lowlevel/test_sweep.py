@@ -77,7 +77,7 @@ def test_a_thin_plate_the_old_resolution_tunnelled_through_is_caught(panda):
     import trimesh
 
     from lowlevel.collision import mesh_geometry
-    from lowlevel.robot import _z_aligning_rotation
+    from lowlevel.kinematics import _z_aligning_rotation
     from lowlevel.robot_collision import AttachedBody
 
     q_a = np.array([0.0, 1.1, 0.0, -0.35, 0.0, 1.6, 0.785])

@@ -360,8 +360,11 @@ class Robot:
         self._M_joint_tcp = se3_to_matrix(frame.placement)
         self._M_joint_tcp.setflags(write=False)
         # model configurations: arm and jaw joints' idx_q (a slice when contiguous)
-        self._jaw_idx_q = np.array([model.joints[j].idx_q for j in self._jaw_ids], dtype=np.int64)
+        jaw_idx_q = np.array([model.joints[j].idx_q for j in self._jaw_ids], dtype=np.int64)
+        self._jaw_q_slice = _as_slice(jaw_idx_q) if len(jaw_idx_q) else None
         self._arm_q_slice = _as_slice(self._arm_idx_q)
+        self._q_neutral_row = self._q_neutral[None].copy()
+        self._q_neutral_row.setflags(write=False)
         # collision geometries then the TCP, as attachments of the tree's frames
         self._pose_slots = np.array(
             [self.tree.slot(g.joint_id) for g in self.collision_geoms]
@@ -784,12 +787,11 @@ class Robot:
         ``(n, n_arm)`` (not validated) and jaw widths (m, scalar or ``(n,)``): the arm joints
         at ``Q``, the jaw joints at half the width (clipped), the others at neutral."""
         Q = np.asarray(Q, dtype=np.float64)
-        full = np.empty((len(Q), len(self._q_neutral)))
-        full[:] = self._q_neutral
+        full = self._q_neutral_row.repeat(len(Q), axis=0)
         full[:, self._arm_q_slice] = Q
-        if len(self._jaw_idx_q):
+        if self._jaw_q_slice is not None:
             half = self.half_width(widths)
-            full[:, self._jaw_idx_q] = half[..., None] if np.ndim(half) else half
+            full[:, self._jaw_q_slice] = half[..., None] if np.ndim(half) else half
         return full
 
     # --- kinematics -------------------------------------------------------------------------

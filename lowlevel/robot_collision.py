@@ -56,6 +56,12 @@ __all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
 #: it, the test costs more than the fcl calls it saves).
 SAT_MIN_CANDIDATES = 16
 
+#: Metres: a robot mesh whose lowest vertex is farther than this from a half-space's plane
+#: (outside or inside) is decided by the exact numpy test of its vertices; closer, by fcl.
+#: (fcl tests a mesh against a half-space triangle by triangle, tens of microseconds for a
+#: link's hull, and its verdict is the same test: some vertex on or beyond the plane.)
+HALFSPACE_TOL = 1e-9
+
 
 @dataclass(frozen=True)
 class AttachedBody:
@@ -172,9 +178,11 @@ class _Layout:
     attached: AttachedBody | None
     snapshot: int  # the scene snapshot it was built for
     slots: np.ndarray  # (g,) int: frame slot of each geometry (TreeKinematics.slot)
-    offsets: np.ndarray  # (g, 4, 5): geometry pose (4 columns) and box centre in its joint frame
+    offsets: np.ndarray  # (g, 4, 6) in its joint frame: geometry pose, box centre, -centre
     jaw_dir: np.ndarray | None  # (g, 3) slide per metre of half jaw width; None: none slides
     h_local: np.ndarray  # (g, 3) padded box half extents
+    h_col: np.ndarray  # (g, 3, 1) the same, as columns
+    hulls: list  # (g,) convex mesh vertices (m, 3) in the geometry frame, None: not a mesh
     n_geoms: int
     attached_index: int  # geometry index of the attached body, -1 without one
     names: list  # (g + s,) names for reports
@@ -189,14 +197,16 @@ class _Layout:
 @dataclass(frozen=True)
 class _Poses:
     """World poses of one batch of ``n`` configurations: the geometries' rotations
-    ``R (n, g, 3, 3)``, origins ``t (n, g, 3)``, box centres ``cw`` and world-axis box half
-    extents ``hw (n, g, 3)``, and the layout they were computed for."""
+    ``R (n, g, 3, 3)``, origins ``t (n, g, 3)``, box centres ``cw (n, g, 3)``, ``C (n, g, 3, 2)``
+    the centres and their opposites, world-axis box half extents ``H (n, g, 3, 1)``, and the
+    layout they were computed for."""
 
     n: int
     R: np.ndarray
     t: np.ndarray
     cw: np.ndarray
-    hw: np.ndarray
+    C: np.ndarray
+    H: np.ndarray
     layout: _Layout
 
 
@@ -240,7 +250,10 @@ class RobotCollisionChecker:
         self._slots = np.array([robot.tree.slot(g.joint_id) for g in geoms], dtype=np.int64)
         self._offsets = np.array(
             [_pose_and_point(g.M_joint_geom, c) for g, c in zip(geoms, c_local, strict=True)]
-        ).reshape(-1, 4, 5)
+        ).reshape(-1, 4, 6)
+        self._hulls = [
+            np.ascontiguousarray(g.vertices) if g.kind == "mesh" else None for g in geoms
+        ]
         jaw_dir = np.array([g.jaw_dir for g in geoms]).reshape(-1, 3)
         self._jaw_dir = jaw_dir if np.any(jaw_dir) else None
         self._tcp_slot = robot.tree.slot(robot.tcp_joint_id)
@@ -323,7 +336,9 @@ class RobotCollisionChecker:
         self._hs_names, self._hs_objs = hs_names, hs_objs
         nh = len(hs_names)
         self._hs_n = np.array(hs_n).reshape(-1, 3)
-        self._hs_d_pad = np.array(hs_d, dtype=np.float64) + self.padding
+        self._hs_d = np.array(hs_d, dtype=np.float64)
+        self._hs_d_pad = self._hs_d + self.padding
+        self._hs_planes = [(n, float(d)) for n, d in zip(self._hs_n, self._hs_d, strict=True)]
         # (link, scene body) pairs checked: moving geometries, not allowed
         moving = self._moving[:, None]
         self._box_check = moving & ~np.array(
@@ -348,8 +363,9 @@ class RobotCollisionChecker:
             else:  # -x_axis <= d
                 hs_lo[h, axis] = -self._hs_d_pad[h]
         self._hs_general = not aligned
-        self._scene_lo = np.vstack([hs_lo, np.array(box_lo).reshape(-1, 3)])
-        self._scene_hi = np.vstack([hs_hi, np.array(box_hi).reshape(-1, 3)])
+        scene_lo = np.vstack([hs_lo, np.array(box_lo).reshape(-1, 3)])
+        scene_hi = np.vstack([hs_hi, np.array(box_hi).reshape(-1, 3)])
+        self._scene_Y = np.stack([scene_hi, -scene_lo], axis=-1)  # (s, 3, 2), see _candidates
 
     def _layout(self, attached: AttachedBody | None) -> _Layout:
         """The (cached) :class:`_Layout` for ``attached`` in the current scene snapshot."""
@@ -377,6 +393,7 @@ class RobotCollisionChecker:
         G = len(self._links)
         slots, offsets, jaw_dir = self._slots, self._offsets, self._jaw_dir
         h_local, names, objs = self._h_local, list(self._links), list(self._objs)
+        hulls = list(self._hulls)
         hs_check, box_check = self._hs_check, self._box_check
         pair_a, pair_b = self._self_a, self._self_b
         attached_index = -1
@@ -404,6 +421,7 @@ class RobotCollisionChecker:
             if jaw_dir is not None:
                 jaw_dir = np.vstack([jaw_dir, np.zeros((1, 3))])
             h_local = np.vstack([h_local, (hi - lo) / 2.0 + self.padding])
+            hulls.append(None)  # an fcl geometry: its vertices are not known here
             names.append(attached.name)
             objs.append(fcl.CollisionObject(attached.geometry, fcl.Transform()))
             hs_check = np.vstack([hs_check, hs_ok[None]])
@@ -427,6 +445,8 @@ class RobotCollisionChecker:
             offsets=offsets,
             jaw_dir=jaw_dir,
             h_local=h_local,
+            h_col=np.ascontiguousarray(h_local[:, :, None]),
+            hulls=hulls,
             n_geoms=g,
             attached_index=attached_index,
             names=[*names, *self._hs_names, *self._box_names],
@@ -450,43 +470,45 @@ class RobotCollisionChecker:
             half = robot.half_width(widths)
             if np.ndim(half):
                 offsets = np.repeat(offsets[None], len(Q), axis=0)
-                offsets[..., :3, 3:] += (L.jaw_dir * half[:, None, None])[..., None]
+                shift = L.jaw_dir * half[:, None, None]  # (n, g, 3)
             else:
                 offsets = offsets.copy()
-                offsets[:, :3, 3:] += (L.jaw_dir * float(half))[:, :, None]
-        G = robot.tree.place(F, L.slots, offsets)  # (n, g, 3, 5)
+                shift = L.jaw_dir * float(half)  # (g, 3)
+            offsets[..., :3, 3] += shift  # the origin
+            offsets[..., :3, 4] += shift  # the box centre
+            offsets[..., :3, 5] -= shift  # its opposite
+        G = robot.tree.place(F, L.slots, offsets)  # (n, g, 3, 6)
         R = G[..., :3]
-        hw = np.einsum("ngij,gj->ngi", np.abs(R), L.h_local)
-        return _Poses(len(Q), R, G[..., 3], G[..., 4], hw, L)
+        H = np.matmul(np.abs(R), L.h_col)
+        return _Poses(len(Q), R, G[..., 3], G[..., 4], G[..., 4:], H, L)
 
     def _candidates(self, P: _Poses) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pairs whose bounds overlap: ``(config indices, pair indices)``, by
-        configuration, then in the layout's pair order."""
+        configuration, then in the layout's pair order.
+
+        Bounds are compared as ``X_a <= Y_b`` on ``(3, 2)`` arrays: ``X = [lo, -hi]``,
+        ``Y = [hi, -lo]`` per axis (``lo_a <= hi_b`` and ``lo_b <= hi_a``), one comparison for
+        all pairs."""
         L = P.layout
         a, b = L.pair_a, L.pair_b
         if not len(a):
             return _NONE
-        lo = P.cw - P.hw
-        hi = P.cw + P.hw
-        n_scene = len(self._scene_lo)
-        if n_scene:
-            shape = (P.n, n_scene, 3)
-            LO = np.concatenate([lo, np.broadcast_to(self._scene_lo, shape)], axis=1)
-            HI = np.concatenate([hi, np.broadcast_to(self._scene_hi, shape)], axis=1)
-        else:
-            LO, HI = lo, hi
+        n, g = P.n, L.n_geoms
+        C, H = P.C, P.H
+        X = C - H
+        Y = np.empty((n, g + len(self._scene_Y), 3, 2))
+        np.add(C, H, out=Y[:, :g])
+        Y[:, g:] = self._scene_Y
         if not (self._hs_general and L.n_hs):
-            ov = np.all((lo[:, a] <= HI[:, b]) & (LO[:, b] <= hi[:, a]), axis=-1)
-            return np.nonzero(ov)
+            return np.nonzero(np.all(X[:, a] <= Y[:, b], axis=(2, 3)))
         k = L.n_hs
-        ga, h = a[:k], b[:k] - L.n_geoms
+        ga, h = a[:k], b[:k] - g
         normal = self._hs_n[h]  # (k, 3)
         proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
         support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
             "npj,pj->np", proj, L.h_local[ga]
         )
-        a, b = a[k:], b[k:]
-        ov = np.all((lo[:, a] <= HI[:, b]) & (LO[:, b] <= hi[:, a]), axis=-1)
+        ov = np.all(X[:, a[k:]] <= Y[:, b[k:]], axis=(2, 3))
         return np.nonzero(np.concatenate([support <= self._hs_d_pad[h], ov], axis=1))
 
     def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: _Poses) -> np.ndarray:
@@ -527,9 +549,10 @@ class RobotCollisionChecker:
             keep = np.ones(len(pi), dtype=bool)
             keep[test] = self._oriented(ci[test], pi[test], P)
             ci, pi = ci[keep], pi[keep]
-        objs, names = L.objs, L.names
+        objs, names, hulls = L.objs, L.names, L.hulls
         pa, pb = L.pair_a_list, L.pair_b_list
-        g, att = L.n_geoms, L.attached_index
+        g, att, n_hs = L.n_geoms, L.attached_index, L.n_hs
+        planes = self._hs_planes
         request = self._request
         collide = fcl.collide
         result = fcl.CollisionResult
@@ -542,23 +565,33 @@ class RobotCollisionChecker:
                 continue
             a = pa[p]
             b = pb[p]
-            if stamp[a] != c:
-                objs[a].setTransform(Transform(R[c, a], t[c, a]))
-                stamp[a] = c
-            if b < g and stamp[b] != c:
-                objs[b].setTransform(Transform(R[c, b], t[c, b]))
-                stamp[b] = c
-            if collide(objs[a], objs[b], request, result()) > 0:
-                if b >= g or a == att:  # against the scene, or the attached body first
-                    pair = (names[a], names[b])
-                else:
-                    la, lb = names[a], names[b]
-                    pair = (la, lb) if la < lb else (lb, la)
-                yield c, pair
-                if stop_at_first:
-                    return
-                if first_only:
-                    done = c
+            V = hulls[a] if p < n_hs else None
+            if V is not None:  # a robot mesh against a half-space: its lowest vertex
+                normal, d = planes[b - g]
+                depth = float((V @ (normal @ R[c, a])).min() + normal @ t[c, a]) - d
+                if depth > HALFSPACE_TOL:
+                    continue
+                if depth >= -HALFSPACE_TOL:
+                    V = None  # on the plane, to rounding: fcl decides
+            if V is None:
+                if stamp[a] != c:
+                    objs[a].setTransform(Transform(R[c, a], t[c, a]))
+                    stamp[a] = c
+                if b < g and stamp[b] != c:
+                    objs[b].setTransform(Transform(R[c, b], t[c, b]))
+                    stamp[b] = c
+                if collide(objs[a], objs[b], request, result()) == 0:
+                    continue
+            if b >= g or a == att:  # against the scene, or the attached body first
+                pair = (names[a], names[b])
+            else:
+                la, lb = names[a], names[b]
+                pair = (la, lb) if la < lb else (lb, la)
+            yield c, pair
+            if stop_at_first:
+                return
+            if first_only:
+                done = c
 
     # --- public API -------------------------------------------------------------------------
     def _prepare(self, Q, widths, batch: bool):
@@ -631,8 +664,10 @@ class RobotCollisionChecker:
 
 
 def _pose_and_point(M: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """``(4, 5)``: pose ``M`` ``(4, 4)`` followed by ``M @ (point, 1)`` (a point in its frame)."""
-    out = np.empty((4, 5))
+    """``(4, 6)``: pose ``M`` ``(4, 4)``, then ``M @ (point, 1)`` (a point in its frame) and
+    its opposite (placed by a joint frame ``F``: ``-(F @ (M @ (point, 1)))``)."""
+    out = np.empty((4, 6))
     out[:, :4] = M
     out[:, 4] = M @ np.append(point, 1.0)
+    out[:, 5] = -out[:, 4]
     return out

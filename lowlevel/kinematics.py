@@ -136,10 +136,7 @@ class TreeKinematics:
         A = np.array([self._align[j] for j in self.joint_ids]).reshape(-1, 3, 3)
         self._turned = np.flatnonzero(np.any(np.abs(A - np.eye(3)) > 0.0, axis=(1, 2)))
         self._A_T = np.ascontiguousarray(A[self._turned].transpose(0, 2, 1))
-        # pinocchio path: the oMi read per configuration, in slot order (root first)
-        self._pin_data = model.createData()
-        self._pin_all = self.joint_ids == tuple(range(1, model.njoints))
-        self._pin_ids = (0, *self.joint_ids)
+        self._pin_data = model.createData()  # scratch space of the pinocchio path
 
     # --- layout -----------------------------------------------------------------------------
     @property
@@ -232,21 +229,17 @@ class TreeKinematics:
 
         fk, model, data = pin.forwardKinematics, self.model, self._pin_data
         oMi = data.oMi
+        ids = self.joint_ids
         n = len(Q_model)
+        # indexing pinocchio's placement vector is faster than iterating over it
         if n == 1:
             fk(model, data, Q_model[0])
-            if self._pin_all:
-                M = np.array([o.homogeneous for o in oMi])[None]
-            else:
-                M = np.array([oMi[j].homogeneous for j in self._pin_ids])[None]
+            M = np.array([_EYE4, *[oMi[j].homogeneous for j in ids]])[None]
         else:
             M = np.empty((n, self.n_slots, 4, 4))
             for i in range(n):
                 fk(model, data, Q_model[i])
-                if self._pin_all:
-                    M[i] = [o.homogeneous for o in oMi]
-                else:
-                    M[i] = [oMi[j].homogeneous for j in self._pin_ids]
+                M[i] = [_EYE4, *[oMi[j].homogeneous for j in ids]]
         if T is not None:
             M = np.matmul(T, M)
         return M[..., :3, :]

@@ -486,30 +486,30 @@ class RobotCollisionChecker:
         """Candidate pairs whose bounds overlap: ``(config indices, pair indices)``, by
         configuration, then in the layout's pair order.
 
-        Bounds are compared as ``X_a <= Y_b`` on ``(3, 2)`` arrays: ``X = [lo, -hi]``,
-        ``Y = [hi, -lo]`` per axis (``lo_a <= hi_b`` and ``lo_b <= hi_a``), one comparison for
-        all pairs."""
+        Bounds are compared as ``X_a <= Y_b`` on ``(3, 2)`` arrays, ``X = [lo, -hi]`` and
+        ``Y = [hi, -lo]`` per axis (``lo_a <= hi_b`` and ``lo_b <= hi_a``): one comparison for
+        all pairs, batch axis last (contiguous runs in large batches)."""
         L = P.layout
         a, b = L.pair_a, L.pair_b
         if not len(a):
             return _NONE
         n, g = P.n, L.n_geoms
-        C, H = P.C, P.H
-        X = C - H
-        Y = np.empty((n, g + len(self._scene_Y), 3, 2))
-        np.add(C, H, out=Y[:, :g])
-        Y[:, g:] = self._scene_Y
-        if not (self._hs_general and L.n_hs):
-            return np.nonzero(np.all(X[:, a] <= Y[:, b], axis=(2, 3)))
-        k = L.n_hs
-        ga, h = a[:k], b[:k] - g
-        normal = self._hs_n[h]  # (k, 3)
-        proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
-        support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
-            "npj,pj->np", proj, L.h_local[ga]
-        )
-        ov = np.all(X[:, a[k:]] <= Y[:, b[k:]], axis=(2, 3))
-        return np.nonzero(np.concatenate([support <= self._hs_d_pad[h], ov], axis=1))
+        XT = np.empty((g, 3, 2, n))
+        np.subtract(P.C.transpose(1, 2, 3, 0), P.H.transpose(1, 2, 3, 0), out=XT)
+        YT = np.empty((g + len(self._scene_Y), 3, 2, n))
+        np.negative(XT[:, :, ::-1], out=YT[:g])  # [hi, -lo] = -[-hi, lo]
+        YT[g:] = self._scene_Y[..., None]
+        ov = (XT[a] <= YT[b]).reshape(len(a), 6, n).all(axis=1)  # (p, n)
+        if self._hs_general and L.n_hs:  # the exact support of the oriented box instead
+            k = L.n_hs
+            ga, h = a[:k], b[:k] - g
+            normal = self._hs_n[h]  # (k, 3)
+            proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
+            support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
+                "npj,pj->np", proj, L.h_local[ga]
+            )
+            ov[:k] = (support <= self._hs_d_pad[h]).T
+        return np.nonzero(ov.T)
 
     def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: _Poses) -> np.ndarray:
         """``(k,)`` bool: which candidates (not against a half-space) have overlapping oriented
@@ -543,8 +543,9 @@ class RobotCollisionChecker:
         """
         L = P.layout
         ci, pi = self._candidates(P)
-        n_oriented = len(pi) - int(np.count_nonzero(pi < L.n_hs)) if len(pi) else 0
-        if n_oriented >= SAT_MIN_CANDIDATES:
+        if len(pi) >= SAT_MIN_CANDIDATES and len(pi) - np.count_nonzero(pi < L.n_hs) >= (
+            SAT_MIN_CANDIDATES
+        ):
             test = pi >= L.n_hs
             keep = np.ones(len(pi), dtype=bool)
             keep[test] = self._oriented(ci[test], pi[test], P)
@@ -556,7 +557,6 @@ class RobotCollisionChecker:
         request = self._request
         collide = fcl.collide
         result = fcl.CollisionResult
-        Transform = fcl.Transform
         R, t = P.R, P.t
         stamp = [-1] * g
         done = -1  # with first_only: the last configuration found colliding
@@ -575,10 +575,14 @@ class RobotCollisionChecker:
                     V = None  # on the plane, to rounding: fcl decides
             if V is None:
                 if stamp[a] != c:
-                    objs[a].setTransform(Transform(R[c, a], t[c, a]))
+                    obj = objs[a]
+                    obj.setRotation(R[c, a])
+                    obj.setTranslation(t[c, a])
                     stamp[a] = c
                 if b < g and stamp[b] != c:
-                    objs[b].setTransform(Transform(R[c, b], t[c, b]))
+                    obj = objs[b]
+                    obj.setRotation(R[c, b])
+                    obj.setTranslation(t[c, b])
                     stamp[b] = c
                 if collide(objs[a], objs[b], request, result()) == 0:
                     continue

@@ -136,7 +136,10 @@ class TreeKinematics:
         A = np.array([self._align[j] for j in self.joint_ids]).reshape(-1, 3, 3)
         self._turned = np.flatnonzero(np.any(np.abs(A - np.eye(3)) > 0.0, axis=(1, 2)))
         self._A_T = np.ascontiguousarray(A[self._turned].transpose(0, 2, 1))
-        self._pin_data = model.createData()  # scratch space of the pinocchio path
+        # the pinocchio path: its scratch data, placements and function (looked up once)
+        self._pin_data = model.createData()
+        self._pin_oMi = self._pin_data.oMi
+        self._pin_fk = pin.forwardKinematics
 
     # --- layout -----------------------------------------------------------------------------
     @property
@@ -225,10 +228,7 @@ class TreeKinematics:
         return self._frames_numpy(Q_model, T_world_root)
 
     def _frames_pinocchio(self, Q_model: np.ndarray, T: np.ndarray | None) -> np.ndarray:
-        import pinocchio as pin
-
-        fk, model, data = pin.forwardKinematics, self.model, self._pin_data
-        oMi = data.oMi
+        fk, model, data, oMi = self._pin_fk, self.model, self._pin_data, self._pin_oMi
         ids = self.joint_ids
         n = len(Q_model)
         # indexing pinocchio's placement vector is faster than iterating over it
@@ -272,4 +272,4 @@ class TreeKinematics:
         Returns:
             ``(n, g, 3, c)``: the columns in the world (for a pose: ``[R | t]``).
         """
-        return np.matmul(F[:, slots], offsets)
+        return np.matmul(F.take(slots, axis=1), offsets)

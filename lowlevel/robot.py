@@ -787,7 +787,7 @@ class Robot:
         ``(n, n_arm)`` (not validated) and jaw widths (m, scalar or ``(n,)``): the arm joints
         at ``Q``, the jaw joints at half the width (clipped), the others at neutral."""
         Q = np.asarray(Q, dtype=np.float64)
-        full = self._q_neutral_row.repeat(len(Q), axis=0)
+        full = self._q_neutral_row.copy() if len(Q) == 1 else self._q_neutral_row.repeat(len(Q), 0)
         full[:, self._arm_q_slice] = Q
         if self._jaw_q_slice is not None:
             half = self.half_width(widths)

@@ -194,7 +194,7 @@ class _Layout:
     n_hs: int
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Poses:
     """World poses of one batch of ``n`` configurations: the geometries' rotations
     ``R (n, g, 3, 3)``, origins ``t (n, g, 3)``, box centres ``cw (n, g, 3)``, ``C (n, g, 3, 2)``
@@ -338,7 +338,12 @@ class RobotCollisionChecker:
         self._hs_n = np.array(hs_n).reshape(-1, 3)
         self._hs_d = np.array(hs_d, dtype=np.float64)
         self._hs_d_pad = self._hs_d + self.padding
-        self._hs_planes = [(n, float(d)) for n, d in zip(self._hs_n, self._hs_d, strict=True)]
+        # per half-space: normal, offset, and (axis, sign) when the normal is +-e_axis, else -1
+        self._hs_planes = []
+        for normal, d in zip(self._hs_n, self._hs_d, strict=True):
+            axis = int(np.argmax(np.abs(normal)))
+            sign = float(normal[axis])
+            self._hs_planes.append((normal, float(d), axis if abs(sign) == 1.0 else -1, sign))
         # (link, scene body) pairs checked: moving geometries, not allowed
         moving = self._moving[:, None]
         self._box_check = moving & ~np.array(
@@ -365,7 +370,8 @@ class RobotCollisionChecker:
         self._hs_general = not aligned
         scene_lo = np.vstack([hs_lo, np.array(box_lo).reshape(-1, 3)])
         scene_hi = np.vstack([hs_hi, np.array(box_hi).reshape(-1, 3)])
-        self._scene_Y = np.stack([scene_hi, -scene_lo], axis=-1)  # (s, 3, 2), see _candidates
+        # (3, 2, s, 1): [hi, -lo] per axis, see _candidates
+        self._scene_Y = np.stack([scene_hi.T, -scene_lo.T], axis=1)[..., None]
 
     def _layout(self, attached: AttachedBody | None) -> _Layout:
         """The (cached) :class:`_Layout` for ``attached`` in the current scene snapshot."""
@@ -486,20 +492,23 @@ class RobotCollisionChecker:
         """Candidate pairs whose bounds overlap: ``(config indices, pair indices)``, by
         configuration, then in the layout's pair order.
 
-        Bounds are compared as ``X_a <= Y_b`` on ``(3, 2)`` arrays, ``X = [lo, -hi]`` and
+        Bounds are compared as ``X_a <= Y_b`` on 6 components, ``X = [lo, -hi]`` and
         ``Y = [hi, -lo]`` per axis (``lo_a <= hi_b`` and ``lo_b <= hi_a``): one comparison for
-        all pairs, batch axis last (contiguous runs in large batches)."""
+        all pairs, laid out ``(6, pairs, batch)`` (numpy reduces the leading axis fastest, and
+        large batches are contiguous runs)."""
         L = P.layout
         a, b = L.pair_a, L.pair_b
         if not len(a):
             return _NONE
         n, g = P.n, L.n_geoms
-        XT = np.empty((g, 3, 2, n))
-        np.subtract(P.C.transpose(1, 2, 3, 0), P.H.transpose(1, 2, 3, 0), out=XT)
-        YT = np.empty((g + len(self._scene_Y), 3, 2, n))
-        np.negative(XT[:, :, ::-1], out=YT[:g])  # [hi, -lo] = -[-hi, lo]
-        YT[g:] = self._scene_Y[..., None]
-        ov = (XT[a] <= YT[b]).reshape(len(a), 6, n).all(axis=1)  # (p, n)
+        X = np.empty((3, 2, g, n))
+        np.subtract(P.C.transpose(2, 3, 1, 0), P.H.transpose(2, 3, 1, 0), out=X)
+        Y = np.empty((3, 2, g + self._scene_Y.shape[2], n))
+        np.negative(X[:, ::-1], out=Y[:, :, :g])  # [hi, -lo] = -[-hi, lo]
+        Y[:, :, g:] = self._scene_Y
+        X = X.reshape(6, g, n)
+        Y = Y.reshape(6, -1, n)
+        ov = (X.take(a, axis=1) <= Y.take(b, axis=1)).all(axis=0)  # (p, n)
         if self._hs_general and L.n_hs:  # the exact support of the oriented box instead
             k = L.n_hs
             ga, h = a[:k], b[:k] - g
@@ -567,8 +576,13 @@ class RobotCollisionChecker:
             b = pb[p]
             V = hulls[a] if p < n_hs else None
             if V is not None:  # a robot mesh against a half-space: its lowest vertex
-                normal, d = planes[b - g]
-                depth = float((V @ (normal @ R[c, a])).min() + normal @ t[c, a]) - d
+                normal, d, axis, sign = planes[b - g]
+                if axis < 0:
+                    depth = float((V @ (normal @ R[c, a])).min() + normal @ t[c, a]) - d
+                else:  # normal = sign * e_axis: heights along the axis, row `axis` of R
+                    x = V @ R[c, a, axis]
+                    low = float(x.min()) if sign > 0.0 else -float(x.max())
+                    depth = low + sign * float(t[c, a, axis]) - d
                 if depth > HALFSPACE_TOL:
                     continue
                 if depth >= -HALFSPACE_TOL:

@@ -178,7 +178,7 @@ class _Layout:
     attached: AttachedBody | None
     snapshot: int  # the scene snapshot it was built for
     slots: np.ndarray  # (g,) int: frame slot of each geometry (TreeKinematics.slot)
-    offsets: np.ndarray  # (g, 4, 6) in its joint frame: geometry pose, box centre, -centre
+    offsets: np.ndarray  # (g, 4, 6) in its joint frame: geometry pose, -box centre, centre
     jaw_dir: np.ndarray | None  # (g, 3) slide per metre of half jaw width; None: none slides
     h_local: np.ndarray  # (g, 3) padded box half extents
     h_col: np.ndarray  # (g, 3, 1) the same, as columns
@@ -189,6 +189,7 @@ class _Layout:
     objs: list  # (g + s,) fcl collision objects
     pair_a: np.ndarray  # (p,) int
     pair_b: np.ndarray  # (p,) int
+    pair_ab: np.ndarray  # (2p,) int: pair_a, then the row of pair_b in _candidates' array
     pair_a_list: list  # the same, as Python ints (narrow phase)
     pair_b_list: list
     n_hs: int
@@ -198,7 +199,7 @@ class _Layout:
 class _Poses:
     """World poses of one batch of ``n`` configurations: the geometries' rotations
     ``R (n, g, 3, 3)``, origins ``t (n, g, 3)``, box centres ``cw (n, g, 3)``, ``C (n, g, 3, 2)``
-    the centres and their opposites, world-axis box half extents ``H (n, g, 3, 1)``, and the
+    the centres' opposites and the centres, world-axis box half extents ``H (n, g, 3, 1)``, and the
     layout they were computed for."""
 
     n: int
@@ -370,8 +371,8 @@ class RobotCollisionChecker:
         self._hs_general = not aligned
         scene_lo = np.vstack([hs_lo, np.array(box_lo).reshape(-1, 3)])
         scene_hi = np.vstack([hs_hi, np.array(box_hi).reshape(-1, 3)])
-        # (3, 2, s, 1): [hi, -lo] per axis, see _candidates
-        self._scene_Y = np.stack([scene_hi.T, -scene_lo.T], axis=1)[..., None]
+        # (3, 2, s, 1): [-lo, hi] per axis, see _candidates
+        self._scene_Y = np.stack([-scene_lo.T, scene_hi.T], axis=1)[..., None]
 
     def _layout(self, attached: AttachedBody | None) -> _Layout:
         """The (cached) :class:`_Layout` for ``attached`` in the current scene snapshot."""
@@ -459,6 +460,7 @@ class RobotCollisionChecker:
             objs=[*objs, *self._hs_objs, *self._box_objs],
             pair_a=a,
             pair_b=b,
+            pair_ab=np.concatenate([a, g + b]),
             pair_a_list=a.tolist(),
             pair_b_list=b.tolist(),
             n_hs=len(hs_g),
@@ -481,44 +483,45 @@ class RobotCollisionChecker:
                 offsets = offsets.copy()
                 shift = L.jaw_dir * float(half)  # (g, 3)
             offsets[..., :3, 3] += shift  # the origin
-            offsets[..., :3, 4] += shift  # the box centre
-            offsets[..., :3, 5] -= shift  # its opposite
+            offsets[..., :3, 4] -= shift  # the box centre's opposite
+            offsets[..., :3, 5] += shift  # the box centre
         G = robot.tree.place(F, L.slots, offsets)  # (n, g, 3, 6)
         R = G[..., :3]
         H = np.matmul(np.abs(R), L.h_col)
-        return _Poses(len(Q), R, G[..., 3], G[..., 4], G[..., 4:], H, L)
+        return _Poses(len(Q), R, G[..., 3], G[..., 5], G[..., 4:], H, L)
 
     def _candidates(self, P: _Poses) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pairs whose bounds overlap: ``(config indices, pair indices)``, by
         configuration, then in the layout's pair order.
 
-        Bounds are compared as ``X_a <= Y_b`` on 6 components, ``X = [lo, -hi]`` and
-        ``Y = [hi, -lo]`` per axis (``lo_a <= hi_b`` and ``lo_b <= hi_a``): one comparison for
-        all pairs, laid out ``(6, pairs, batch)`` (numpy reduces the leading axis fastest, and
-        large batches are contiguous runs)."""
+        Bounds are compared as ``X_a <= Y_b`` on 6 components, ``X = [-hi, lo]`` and
+        ``Y = [-lo, hi]`` per axis (``lo_b <= hi_a`` and ``lo_a <= hi_b``), i.e. ``C -+ H`` with
+        ``C = [-c, c]``: one comparison for all pairs, laid out ``(6, pairs, batch)`` (numpy
+        reduces the leading axis fastest, and large batches are contiguous runs)."""
         L = P.layout
-        a, b = L.pair_a, L.pair_b
+        a = L.pair_a
         if not len(a):
             return _NONE
         n, g = P.n, L.n_geoms
-        X = np.empty((3, 2, g, n))
-        np.subtract(P.C.transpose(2, 3, 1, 0), P.H.transpose(2, 3, 1, 0), out=X)
-        Y = np.empty((3, 2, g + self._scene_Y.shape[2], n))
-        np.negative(X[:, ::-1], out=Y[:, :, :g])  # [hi, -lo] = -[-hi, lo]
-        Y[:, :, g:] = self._scene_Y
-        X = X.reshape(6, g, n)
-        Y = Y.reshape(6, -1, n)
-        ov = (X.take(a, axis=1) <= Y.take(b, axis=1)).all(axis=0)  # (p, n)
+        # one array, gathered once: X of the geometries, then Y of the geometries and the scene
+        W = np.empty((3, 2, 2 * g + self._scene_Y.shape[2], n))
+        C, H = P.C.transpose(2, 3, 1, 0), P.H.transpose(2, 3, 1, 0)
+        np.subtract(C, H, out=W[:, :, :g])
+        np.add(C, H, out=W[:, :, g : 2 * g])
+        W[:, :, 2 * g :] = self._scene_Y
+        Z = W.reshape(6, -1, n).take(L.pair_ab, axis=1)  # (6, 2p, n)
+        p = len(a)
+        ov = (Z[:, :p] <= Z[:, p:]).all(axis=0)  # (p, n)
         if self._hs_general and L.n_hs:  # the exact support of the oriented box instead
             k = L.n_hs
-            ga, h = a[:k], b[:k] - g
+            ga, h = a[:k], L.pair_b[:k] - g
             normal = self._hs_n[h]  # (k, 3)
             proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
             support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
                 "npj,pj->np", proj, L.h_local[ga]
             )
             ov[:k] = (support <= self._hs_d_pad[h]).T
-        return np.nonzero(ov.T)
+        return ov.T.nonzero()
 
     def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: _Poses) -> np.ndarray:
         """``(k,)`` bool: which candidates (not against a half-space) have overlapping oriented
@@ -682,10 +685,10 @@ class RobotCollisionChecker:
 
 
 def _pose_and_point(M: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """``(4, 6)``: pose ``M`` ``(4, 4)``, then ``M @ (point, 1)`` (a point in its frame) and
-    its opposite (placed by a joint frame ``F``: ``-(F @ (M @ (point, 1)))``)."""
+    """``(4, 6)``: pose ``M`` ``(4, 4)``, then the opposite of ``M @ (point, 1)`` (a point in
+    its frame; placed by a joint frame ``F``: ``-(F @ (M @ (point, 1)))``) and the point."""
     out = np.empty((4, 6))
     out[:, :4] = M
-    out[:, 4] = M @ np.append(point, 1.0)
-    out[:, 5] = -out[:, 4]
+    out[:, 5] = M @ np.append(point, 1.0)
+    out[:, 4] = -out[:, 5]
     return out

@@ -38,10 +38,10 @@ _EYE4.setflags(write=False)
 
 #: Largest batch whose joint frames :meth:`TreeKinematics.frames` takes from pinocchio's C++
 #: forward kinematics, one call per configuration; larger batches use the numpy evaluation.
-#: Measured on the Panda (9 joints) and the UR5 (6 joints): pinocchio costs about 11 us per
-#: configuration (mostly reading its joint placements), numpy about 60 to 80 us for any batch
-#: up to a few hundred configurations, so pinocchio is faster below about 6 configurations.
-SMALL_BATCH_MAX = 4
+#: Measured (process time) on the Panda (9 joints) and the UR5 (6 joints): pinocchio costs
+#: 6 to 8 us per configuration (mostly reading its joint placements), numpy 60 to 90 us for
+#: any batch up to a few hundred configurations; they break even at 10 to 12 configurations.
+SMALL_BATCH_MAX = 10
 
 
 def _z_aligning_rotation(axis: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ import pytest
 import trimesh
 
 from lowlevel.errors import InputError
+from lowlevel.kinematics import SMALL_BATCH_MAX
 from lowlevel.robot import Robot, Tool, ToolPart, example_robot_data_dir
 from lowlevel.robots import load_robot
 from lowlevel.transform import make_transform, rpy_to_matrix
@@ -116,15 +117,20 @@ def test_geometry_poses_match_pinocchio_geometry_model(panda):
     gd = pin.GeometryData(gm)
     data = panda.model.createData()
     rng = np.random.default_rng(5)
-    Q = rng.uniform(panda.q_lower, panda.q_upper, size=(6, 7))
-    widths = rng.uniform(0.0, 0.08, size=6)
-    G_numpy = panda.geom_poses(Q, widths)  # n > 4: numpy tree
+    n = SMALL_BATCH_MAX + 1
+    Q = rng.uniform(panda.q_lower, panda.q_upper, size=(n, 7))
+    widths = rng.uniform(0.0, 0.08, size=n)
+    G_numpy, T_numpy = panda.geom_and_tcp_poses(Q, widths)  # above the cut-off: numpy
+    tcp = panda.model.getFrameId(panda.tcp_frame)
     for i, (q, w) in enumerate(zip(Q, widths, strict=True)):
-        G_pin = panda.geom_poses(q[None], w)[0]  # n <= 4: pinocchio path
+        G_pin, T_pin = panda.geom_and_tcp_poses(q[None], w)  # one state: pinocchio
         pin.updateGeometryPlacements(panda.model, data, gm, gd, panda.full_configuration(q, w))
+        pin.updateFramePlacements(panda.model, data)
         for k in range(len(gm.geometryObjects)):
-            np.testing.assert_allclose(G_numpy[i, k], gd.oMg[k].homogeneous, atol=1e-9)
-            np.testing.assert_allclose(G_pin[k], gd.oMg[k].homogeneous, atol=1e-12)
+            np.testing.assert_allclose(G_numpy[i, k], gd.oMg[k].homogeneous, atol=1e-12)
+            np.testing.assert_allclose(G_pin[0, k], gd.oMg[k].homogeneous, atol=1e-12)
+        np.testing.assert_allclose(T_numpy[i], data.oMf[tcp].homogeneous, atol=1e-12)
+        np.testing.assert_allclose(T_pin[0], data.oMf[tcp].homogeneous, atol=1e-12)
 
 
 def test_jaw_width_separates_fingers(panda):

@@ -4,6 +4,7 @@ import trimesh
 
 from lowlevel.collision import CollisionScene, box_geometry, collide_pair, mesh_geometry
 from lowlevel.errors import InputError
+from lowlevel.kinematics import SMALL_BATCH_MAX
 from lowlevel.robot import Tool, ToolPart
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.robots import load_robot
@@ -197,7 +198,7 @@ def test_ur5_tool_parts_collide():
 
 
 def test_every_batch_size_and_a_moved_base_agree_with_brute_force():
-    """Small batches (pinocchio kinematics), large ones (numpy tree, oriented-box pruning),
+    """Small batches (pinocchio kinematics), large ones (numpy kinematics, oriented-box pruning),
     a base away from the origin, a tilted half-space: all give the brute-force verdicts."""
     robot = load_robot("panda", T_world_base=make_transform(None, [0.1, -0.05, 0.02]))
     scene = obstacle_scene()
@@ -213,7 +214,7 @@ def test_every_batch_size_and_a_moved_base_agree_with_brute_force():
     width = 0.05
     expected = np.array([not brute_force_pairs(robot, checker, scene, q, width, held) for q in Q])
     assert expected.any() and not expected.all()
-    for size in (1, 3, 7, 90):
+    for size in (1, 3, SMALL_BATCH_MAX, SMALL_BATCH_MAX + 1, 90):
         got = np.concatenate(
             [checker.is_valid_batch(Q[i : i + size], width, held) for i in range(0, len(Q), size)]
         )
@@ -265,7 +266,7 @@ def _sliding_tool() -> Tool:
     )
 
 
-@pytest.mark.parametrize("n", [1, 9])  # pinocchio path and numpy tree path
+@pytest.mark.parametrize("n", [1, SMALL_BATCH_MAX + 1])  # pinocchio and numpy kinematics
 def test_sliding_tool_fingers_sit_at_the_width_and_collide_there(n):
     tool = _sliding_tool()
     ur5 = load_robot("ur5", T_world_base=make_transform(None, [0, 0, 0.02]), tool=tool)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tamp.bench import progress
+
 __all__ = ["add_arguments", "run", "bench_ik", "bench_collision", "bench_scene"]
 
 
@@ -216,8 +218,17 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--n and --checks must be positive")
     robot = load_robot(args.robot)
     out = {"robot": robot.name, "seed": args.seed}
+    progress(f"[ik] {robot.name}: IK for {args.n} targets (batched, then exhaustive) ...")
     out.update(bench_ik(robot, args.n, args.seed))
+    progress(
+        f"[ik] {out['solves_per_s']:.0f} solves/s; {args.checks} collision checks "
+        f"(batched, then one by one{'' if args.no_coal else ', then coal'}) ..."
+    )
     out.update(bench_collision(robot, args.checks, args.seed, coal=not args.no_coal))
+    progress(
+        f"[ik] {out['checks_per_s']:.0f} checks/s batched, "
+        f"{out['single_checks_per_s']:.0f} checks/s one by one"
+    )
     for key, value in out.items():
         print(f"{key}: {value}")
     if not args.no_objects and args.robot == "panda":
@@ -225,8 +236,11 @@ def run(args: argparse.Namespace) -> int:
 
         print("\nregrasp solver per object (the paper's Table I columns), seconds:")
         rows = []
-        for name in PAPER_OBJECTS:
+        for k, name in enumerate(PAPER_OBJECTS, 1):
+            progress(f"[ik] regrasp solver: {name} ({k}/{len(PAPER_OBJECTS)}) ...")
+            t0 = time.perf_counter()
             rows.extend(bench_object(make_task(name, robot, 300, None, False)))
+            progress(f"[ik] regrasp solver: {name} done ({time.perf_counter() - t0:.1f} s)")
         print_table(rows)
         out["objects"] = rows
     if args.json:

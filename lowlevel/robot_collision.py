@@ -18,18 +18,22 @@ Checked pairs:
   ``AttachedBody.allowed``) and vs the robot links not in its ``touch_links`` (by default the
   robot's ``touch_links``: fingers and hand, or the tool parts).
 
-Speed: the poses of all geometries come from batched numpy kinematics of the robot's joint
-tree (a fixed number of array operations per joint, whatever the batch size); every geometry
-(and the attached body, and every bounded scene body) is bounded by an oriented box. The broad
-phase, in numpy, keeps the pairs whose world-axis-aligned bounds overlap (the exact support of
-the oriented box against half-spaces), then, when many candidates are left, the pairs whose
-oriented boxes overlap (separating-axis test); only those reach fcl, half-space pairs first
-(they are the most likely to collide). ``is_valid``/``is_valid_batch`` stop at the first
-colliding pair of a configuration, and ``is_valid_batch(..., stop_at_first=True)`` at the first
-colliding configuration.
+Speed: the poses of all geometries come from the robot's one forward kinematics
+(:class:`lowlevel.kinematics.TreeKinematics`: pinocchio's C++ for a few configurations, numpy
+for larger batches), as one matrix product of the joint frames with each geometry's offset and
+box centre. Every geometry (and the attached body, and every bounded scene body) is bounded by
+an oriented box. The broad phase, in numpy, keeps the pairs whose world-axis-aligned bounds
+overlap (a half-space with an axis-aligned normal is the slab beyond its plane; a tilted one
+takes the exact support of the oriented box), all pairs in one comparison, then, when many
+candidates are left, the pairs whose oriented boxes overlap (separating-axis test). A robot
+mesh against a half-space is decided by its lowest hull vertex (fcl only when it lies on the
+plane to rounding); the other candidates reach fcl, half-space pairs first (they are the most
+likely to collide). ``is_valid``/``is_valid_batch`` stop at the first colliding pair of a
+configuration, and ``is_valid_batch(..., stop_at_first=True)`` at the first colliding
+configuration; batches are processed :data:`BATCH_CHUNK` configurations at a time.
 
 The checker snapshots the scene's bodies lazily and refreshes when a body is added, removed
-or moved.
+or moved (``CollisionScene.revision``).
 """
 
 from __future__ import annotations
@@ -55,6 +59,11 @@ __all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
 #: Candidate pairs from the axis-aligned test above which the oriented-box test runs (below
 #: it, the test costs more than the fcl calls it saves).
 SAT_MIN_CANDIDATES = 16
+
+#: Configurations whose poses, bounds and candidates are computed together in a batch (the
+#: arrays of a chunk stay small enough to be cached and reused, and a batch stopped at its
+#: first collision does not pose the configurations after it).
+BATCH_CHUNK = 512
 
 #: Metres: a robot mesh whose lowest vertex is farther than this from a half-space's plane
 #: (outside or inside) is decided by the exact numpy test of its vertices; closer, by fcl.
@@ -467,10 +476,9 @@ class RobotCollisionChecker:
         )
 
     # --- broad phase ------------------------------------------------------------------------
-    def _poses(self, Q: np.ndarray, widths, attached: AttachedBody | None) -> _Poses:
-        """Geometry poses and bounds for configurations ``Q`` ``(n, n_arm)`` (checked) and jaw
-        widths (a float or ``(n,)``)."""
-        L = self._layout(attached)
+    def _poses(self, Q: np.ndarray, widths, L: _Layout) -> _Poses:
+        """Geometry poses and bounds of layout ``L`` for configurations ``Q`` ``(n, n_arm)``
+        (checked) and jaw widths (a float or ``(n,)``)."""
         robot = self.robot
         F = robot.joint_frames(Q, widths)
         offsets = L.offsets
@@ -546,13 +554,39 @@ class RobotCollisionChecker:
         return keep
 
     # --- narrow phase -----------------------------------------------------------------------
-    def _collisions(self, P: _Poses, first_only: bool, stop_at_first: bool = False):
-        """Yield ``(config, pair names)`` for colliding pairs, configuration by configuration
-        (in each, half-spaces first).
+    def _collisions(
+        self,
+        Q: np.ndarray,
+        widths,
+        attached: AttachedBody | None,
+        first_only: bool,
+        stop_at_first: bool = False,
+    ):
+        """Yield ``(config, pair names)`` for colliding pairs of configurations ``Q``
+        ``(n, n_arm)`` (checked) at jaw widths (a float or ``(n,)``), configuration by
+        configuration (in each, half-spaces first), :data:`BATCH_CHUNK` configurations at a
+        time.
 
         ``first_only``: skip the rest of a configuration found colliding. ``stop_at_first``:
         stop at the first colliding configuration.
         """
+        L = self._layout(attached)
+        n = len(Q)
+        for s in range(0, n, BATCH_CHUNK):
+            e = min(n, s + BATCH_CHUNK)
+            chunk = (
+                (Q, widths)
+                if e - s == n
+                else (Q[s:e], widths if np.ndim(widths) == 0 else widths[s:e])
+            )
+            P = self._poses(*chunk, L)
+            for c, pair in self._narrow(P, first_only, stop_at_first):
+                yield s + c, pair
+                if stop_at_first:
+                    return
+
+    def _narrow(self, P: _Poses, first_only: bool, stop_at_first: bool):
+        """:meth:`_collisions` of one chunk ``P``."""
         L = P.layout
         ci, pi = self._candidates(P)
         if len(pi) >= SAT_MIN_CANDIDATES and len(pi) - np.count_nonzero(pi < L.n_hs) >= (
@@ -645,8 +679,7 @@ class RobotCollisionChecker:
     ) -> CollisionReport:
         """Every colliding pair at configuration ``q`` ``(n_arm,)`` and jaw ``width`` (m)."""
         Q, w = self._prepare(q, width, batch=False)
-        P = self._poses(Q, w, attached)
-        pairs = sorted({names for _, names in self._collisions(P, False)})
+        pairs = sorted({names for _, names in self._collisions(Q, w, attached, False)})
         return CollisionReport(in_collision=bool(pairs), pairs=tuple(pairs))
 
     def is_valid(
@@ -654,7 +687,7 @@ class RobotCollisionChecker:
     ) -> bool:
         """Whether ``q`` ``(n_arm,)`` is collision-free (stops at the first contact)."""
         Q, w = self._prepare(q, width, batch=False)
-        return next(self._collisions(self._poses(Q, w, attached), True, True), None) is None
+        return next(self._collisions(Q, w, attached, True, True), None) is None
 
     def is_valid_batch(
         self,
@@ -670,9 +703,8 @@ class RobotCollisionChecker:
         are valid, and cheaper (order the rows coarse to fine to find collisions early).
         """
         Q, w = self._prepare(Q, widths, batch=True)
-        P = self._poses(Q, w, attached)
-        ok = np.ones(P.n, dtype=bool)
-        for c, _ in self._collisions(P, True, stop_at_first):
+        ok = np.ones(len(Q), dtype=bool)
+        for c, _ in self._collisions(Q, w, attached, True, stop_at_first):
             ok[c] = False
             if stop_at_first:
                 ok[c:] = False

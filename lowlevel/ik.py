@@ -415,7 +415,7 @@ class _PinocchioTCP:
 
         self._pin = pin
         self.model = robot.model
-        self.data = robot._pin_data  # the robot's own scratch data (single-threaded use)
+        self.data = robot.model.createData()
         self.q_full = np.array(robot._q_neutral, dtype=np.float64)
         self.idx_q = robot._arm_idx_q
         self.idx_v = np.array([robot.model.joints[j].idx_v for j in robot._arm_ids])

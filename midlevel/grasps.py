@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lowlevel.errors import InputError
-from midlevel.gripper import PAD_COMPLIANCE
+from midlevel.gripper import HAND_CLEARANCE, PAD_COMPLIANCE
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -186,6 +186,9 @@ class GraspParams:
             pads at the grasp width (the pad contact model of :mod:`midlevel.gripper`; the plan
             validator allows :data:`~midlevel.gripper.PAD_COMPLIANCE`, so a larger value gives
             grasps it rejects).
+        hand_clearance: metres the fixed parts of the hand (palm, body) keep from the object
+            at a grasp (:data:`~midlevel.gripper.HAND_CLEARANCE`; the arm reaches a grasp
+            within its IK tolerance).
         patch_radius: metres, radius of the contact patch whose mean normal is the contact
             normal; ``None`` takes the disc inscribed in the pad,
             ``min(pad_width, finger_length) / 2``; ``0`` uses the contact triangle's normal.
@@ -203,6 +206,7 @@ class GraspParams:
     dedup_angle_tol: float = 0.2
     finger_clearance: float = 0.002
     pad_compliance: float = PAD_COMPLIANCE
+    hand_clearance: float = HAND_CLEARANCE
     patch_radius: float | None = None
     min_width: float = 0.002
     com_weight: float = 0.5
@@ -214,7 +218,8 @@ class GraspParams:
                 raise InputError(f"grasp parameter {name}={getattr(self, name)!r}: {what}")
 
         for name in ("mu", "sample_spacing", "dedup_position_tol", "dedup_angle_tol",
-                     "finger_clearance", "pad_compliance", "min_width", "com_weight",
+                     "finger_clearance", "pad_compliance", "hand_clearance", "min_width",
+                     "com_weight",
                      *(("patch_radius",) if self.patch_radius is not None else ())):  # fmt: skip
             try:
                 ok = math.isfinite(float(getattr(self, name)))
@@ -231,6 +236,7 @@ class GraspParams:
         check("dedup_angle_tol", self.dedup_angle_tol >= 0, "must be >= 0 radians")
         check("finger_clearance", self.finger_clearance >= 0, "must be >= 0 metres")
         check("pad_compliance", self.pad_compliance >= 0, "must be >= 0 metres")
+        check("hand_clearance", self.hand_clearance >= 0, "must be >= 0 metres")
         if self.patch_radius is not None:
             check("patch_radius", self.patch_radius >= 0, "must be >= 0 metres")
         check("min_width", self.min_width >= 0, "must be >= 0 metres")
@@ -914,8 +920,8 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     5. drop near-duplicates (greedy, best quality first; ``dedup_position_tol`` and
        ``dedup_angle_tol``), then drop grasps whose hand, closed at ``width``, breaks the pad
        contact model (:mod:`midlevel.gripper`): any of
-       :meth:`~midlevel.gripper.Gripper.strict_parts` (``pad_compliance``) touching the
-       object (fcl, and a containment test).
+       :meth:`~midlevel.gripper.Gripper.strict_parts` (``pad_compliance``, the fixed parts
+       grown by ``hand_clearance``) touching the object (fcl, and a containment test).
 
     Quality (in ``[0, 1]``): ``(1 - com_weight) * margin + com_weight * centring`` where
     ``margin = 1 - max_angle / arctan(mu)`` is the friction-cone margin of the worse contact
@@ -995,7 +1001,7 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     T[:, :3, :3] = R.reshape(-1, 3, 3)[kept]
     T[:, :3, 3] = centre[pair]
     T[:, 3, 3] = 1.0
-    strict = gripper.strict_parts(params.pad_compliance)
+    strict = gripper.strict_parts(params.pad_compliance, params.hand_clearance)
     screen = _screening_points(V, F, len(T))
     chunk = int(min(4096, max(1, (1 << 21) // len(screen[0]))))  # ~2**21 points per chunk
     collides = _hand_collides(T, width[pair], V, F, gripper, chunk, parts=strict, screen=screen)

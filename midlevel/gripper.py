@@ -19,7 +19,9 @@ Pad contact model (the grasp planner and the plan validator both hold grasps to 
   of depth: the object may reach into it, as far as that depth (a real pad's rubber and the
   fingers' give take up that much);
 * everything else of the hand (the rest of each finger, and every fixed part: palm, body)
-  must not overlap the object at all.
+  must not overlap the object at all; the grasp planner keeps the fixed parts a further
+  :data:`HAND_CLEARANCE` (0.5 mm) away, so that a grasp reached within the arm's IK tolerance
+  still holds.
 
 :meth:`Gripper.strict_parts` gives the hand minus the pad layers as convex pieces.
 """
@@ -43,6 +45,7 @@ __all__ = [
     "get_gripper",
     "GRIPPERS",
     "PAD_COMPLIANCE",
+    "HAND_CLEARANCE",
 ]
 
 APPROACH_AXIS = np.array([0.0, 0.0, 1.0])
@@ -50,6 +53,37 @@ JAW_AXIS = np.array([0.0, 1.0, 0.0])
 #: m, how deep the object may reach into a finger through its pad (the pad layer of the
 #: module docstring's pad contact model); the plan validator uses the same value.
 PAD_COMPLIANCE = 1e-3
+#: m, the clearance the grasp planner keeps between the object and the fixed parts of the hand
+#: (palm, body) at a grasp: the arm reaches a grasp pose within its IK tolerance (0.1 mm and
+#: 1 mrad, up to about 0.2 mm at the palm), and the plan validator allows no overlap there.
+HAND_CLEARANCE = 0.5e-3
+
+
+def _grown(part: GripperPart, clearance: float) -> GripperPart:
+    """``part`` grown by ``clearance`` (m) on every side (see :meth:`Gripper.strict_parts`)."""
+    if clearance == 0:
+        return part
+    if part.is_box:
+        T = np.asarray(part.T_tcp_part_closed, dtype=np.float64)
+        ext = np.asarray(part.extents, dtype=np.float64) + 2.0 * clearance
+        V, F = _box_mesh(ext)
+        return GripperPart(part.name, V, F, T, part.finger_sign, is_box=True, extents=ext)
+    import trimesh
+
+    # the part's vertices moved by +-clearance along each axis: their hull holds every point
+    # within the clearance of the part (a cube of half-side clearance holds that ball)
+    cube = clearance * np.array(
+        [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64
+    )
+    V = (np.asarray(part.vertices, dtype=np.float64)[:, None] + cube[None]).reshape(-1, 3)
+    hull = trimesh.Trimesh(V).convex_hull
+    return GripperPart(
+        part.name,
+        np.asarray(hull.vertices, dtype=np.float64),
+        np.asarray(hull.faces, dtype=np.int64),
+        part.T_tcp_part_closed,
+        part.finger_sign,
+    )
 
 
 def _box_mesh(extents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -193,32 +227,41 @@ class Gripper:
         out[..., :, 1, 3] += (w[..., None] / 2.0) * signs
         return out
 
-    def strict_parts(self, compliance: float = PAD_COMPLIANCE) -> tuple[GripperPart, ...]:
+    def strict_parts(
+        self, compliance: float = PAD_COMPLIANCE, clearance: float = 0.0
+    ) -> tuple[GripperPart, ...]:
         """The hand minus the fingers' pad layers (``compliance`` m deep; see the module
         docstring): the parts that must not touch the object at the grasp width.
 
-        Fixed parts are returned as they are; each finger (taken as convex: a box or a hull)
-        becomes the convex piece of it behind ``depth >= compliance``, named
-        ``<finger>/back``, with the finger's ``finger_sign`` (a box stays a box).
-        ``compliance == 0`` gives :attr:`parts`.
+        Fixed parts are grown by ``clearance`` (m) on every side (a box's extents by
+        ``2 clearance``, a mesh to the convex hull of its vertices moved by ``±clearance``
+        along each axis, which holds every point within ``clearance`` of it); each finger
+        (taken as convex: a box or a hull) becomes the convex piece of it behind
+        ``depth >= compliance``, named ``<finger>/back``, with the finger's ``finger_sign``
+        (a box stays a box). ``compliance == clearance == 0`` gives :attr:`parts`.
 
         Raises:
-            InputError: ``compliance`` is negative or not finite, or it is at least as deep as
-                a finger (nothing of the finger would be left).
+            InputError: ``compliance`` or ``clearance`` is negative or not finite, or
+                ``compliance`` is at least as deep as a finger (nothing of it would be left).
         """
         if not (np.isfinite(compliance) and compliance >= 0):
             raise InputError(f"pad compliance must be a finite depth >= 0 m, got {compliance}")
-        if compliance == 0:
+        if not (np.isfinite(clearance) and clearance >= 0):
+            raise InputError(f"hand clearance must be a finite distance >= 0 m, got {clearance}")
+        if compliance == 0 and clearance == 0:
             return self.parts
-        key = float(compliance)
+        key = (float(compliance), float(clearance))
         if key not in self._strict:
-            self._strict[key] = self._make_strict_parts(key)
+            self._strict[key] = self._make_strict_parts(*key)
         return self._strict[key]
 
-    def _make_strict_parts(self, compliance: float) -> tuple[GripperPart, ...]:
+    def _make_strict_parts(self, compliance: float, clearance: float) -> tuple[GripperPart, ...]:
         out: list[GripperPart] = []
         for part in self.parts:
             if part.finger_sign == 0:
+                out.append(_grown(part, clearance))
+                continue
+            if compliance == 0:
                 out.append(part)
                 continue
             s = float(part.finger_sign)

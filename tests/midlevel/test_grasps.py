@@ -372,3 +372,36 @@ def test_hand_wholly_inside_the_object_counts_as_collision():
     T[1, :3, 3] = [2.0, 0.0, 0.0]  # far away: free
     hits = _hand_collides(T, np.array([0.04, 0.04]), big.vertices, big.faces, gripper)
     assert hits.tolist() == [True, False]
+
+
+@pytest.mark.parametrize("name", ["interlock_middle", "drill"])
+def test_palm_keeps_its_clearance_from_the_object(name, panda):
+    """The fixed parts of the hand stay HAND_CLEARANCE from the object at every grasp (fcl's
+    distance between the palm as given and the object, computed here), so that a grasp reached
+    within the arm's IK tolerance does not press the palm on the object."""
+    from midlevel.gripper import HAND_CLEARANCE
+
+    obj = load_object(name)
+    grasps = plan_grasps(obj, panda)
+    mesh = fcl.BVHModel()
+    mesh.beginModel(len(obj.vertices), len(obj.faces))
+    mesh.addSubModel(obj.vertices, obj.faces)
+    mesh.endModel()
+    target = fcl.CollisionObject(mesh, fcl.Transform())
+    fixed = [(k, p) for k, p in enumerate(panda.parts) if p.finger_sign == 0]
+    closest = np.inf
+    for T, w in zip(grasps.T_object_tcp, grasps.widths, strict=True):
+        poses = panda.part_poses(float(w))
+        for k, part in fixed:
+            geo = fcl.BVHModel()
+            geo.beginModel(len(part.vertices), len(part.faces))
+            geo.addSubModel(part.vertices, part.faces)
+            geo.endModel()
+            P = T @ poses[k]
+            probe = fcl.CollisionObject(geo, fcl.Transform(P[:3, :3], P[:3, 3]))
+            d = fcl.distance(probe, target, fcl.DistanceRequest(), fcl.DistanceResult())
+            closest = min(closest, d)
+    assert closest >= HAND_CLEARANCE - 1e-6
+    # without the clearance the planner accepts grasps closer than it (the test can fail)
+    loose = plan_grasps(obj, panda, GraspParams(hand_clearance=0.0))
+    assert len(loose) > len(grasps)

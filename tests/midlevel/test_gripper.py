@@ -109,3 +109,45 @@ def test_panda_meshes_come_from_the_installed_package():
 def test_unknown_gripper():
     with pytest.raises(InputError, match="known grippers: panda, robotiq85"):
         get_gripper("barrett")
+
+
+@pytest.mark.parametrize("name", ["panda", "robotiq85"])
+def test_fixed_parts_grown_by_the_clearance_hold_every_point_that_near(name):
+    """strict_parts(clearance=c): each fixed part holds every point within c of the original
+    part (points pushed c out along the original's face normals, checked against the grown
+    part's hull planes), and fits in the original's box grown by c * sqrt(3)."""
+    from scipy.spatial import ConvexHull
+
+    gripper = get_gripper(name)
+    c = 5e-4
+    grown = {p.name: p for p in gripper.strict_parts(1e-3, c)}
+    rng = np.random.default_rng(0)
+    for part in gripper.parts:
+        if part.finger_sign != 0:
+            continue
+        g = grown[part.name]
+        np.testing.assert_array_equal(g.T_tcp_part_closed, part.T_tcp_part_closed)
+        hull = ConvexHull(part.vertices)
+        eq = ConvexHull(g.vertices).equations
+        # points on the original's faces, pushed out by c along each face's normal
+        face = rng.integers(len(hull.simplices), size=500)
+        a, b = rng.random((2, 500))
+        flip = a + b > 1
+        a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
+        tri = part.vertices[hull.simplices[face]]
+        pts = (
+            tri[:, 0] + a[:, None] * (tri[:, 1] - tri[:, 0]) + b[:, None] * (tri[:, 2] - tri[:, 0])
+        )
+        pts += c * hull.equations[face, :3]
+        assert np.all(pts @ eq[:, :3].T + eq[:, 3] <= 1e-12)
+        lo, hi = part.vertices.min(axis=0), part.vertices.max(axis=0)
+        assert np.all(g.vertices >= lo - c * np.sqrt(3) - 1e-12)
+        assert np.all(g.vertices <= hi + c * np.sqrt(3) + 1e-12)
+    # fingers are the pad-clipped backs whatever the clearance
+    fingers = [p for p in gripper.strict_parts(1e-3, c) if p.finger_sign != 0]
+    for f, ref in zip(
+        fingers, [p for p in gripper.strict_parts(1e-3) if p.finger_sign != 0], strict=True
+    ):
+        np.testing.assert_array_equal(f.vertices, ref.vertices)
+    with pytest.raises(InputError, match="hand clearance"):
+        gripper.strict_parts(1e-3, -1e-4)

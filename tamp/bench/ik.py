@@ -56,6 +56,12 @@ def bench_ik(robot, n: int, seed: int) -> dict:
     t1 = time.perf_counter()
     res_ex = solve_ik(robot, T[:m], params=ex)
     dt_ex = time.perf_counter() - t1
+    # one target per call (the first ``m`` targets), success verified by forward kinematics
+    t2 = time.perf_counter()
+    single = np.array([solve_ik(robot, T[i], params=params).q[0] for i in range(m)])
+    dt_single = time.perf_counter() - t2
+    pe1, re1 = pose_error(T[:m], robot.fk_batch(single))
+    ok1 = (pe1 < params.pos_tol) & (re1 < params.rot_tol)
     return {
         "n_targets": n,
         "solves_per_s": round(n / dt, 1),
@@ -66,6 +72,8 @@ def bench_ik(robot, n: int, seed: int) -> dict:
         "within_limits": bool(np.all(robot.within_limits(res.q))),
         "exhaustive_solves_per_s": round(m / dt_ex, 1),
         "exhaustive_success_rate": round(res_ex.success_rate, 5),
+        "single_target_solves_per_s": round(m / dt_single, 1),
+        "single_target_success_rate": round(float(np.mean(ok1)), 5),
     }
 
 
@@ -218,10 +226,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--n and --checks must be positive")
     robot = load_robot(args.robot)
     out = {"robot": robot.name, "seed": args.seed}
-    progress(f"[ik] {robot.name}: IK for {args.n} targets (batched, then exhaustive) ...")
+    progress(
+        f"[ik] {robot.name}: IK for {args.n} targets (batched, then exhaustive, then one "
+        "target per call) ..."
+    )
     out.update(bench_ik(robot, args.n, args.seed))
     progress(
-        f"[ik] {out['solves_per_s']:.0f} solves/s; {args.checks} collision checks "
+        f"[ik] {out['solves_per_s']:.0f} solves/s batched, "
+        f"{out['single_target_solves_per_s']:.0f}/s one target per call; {args.checks} "
+        "collision checks "
         f"(batched, then one by one{'' if args.no_coal else ', then coal'}) ..."
     )
     out.update(bench_collision(robot, args.checks, args.seed, coal=not args.no_coal))

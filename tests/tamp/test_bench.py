@@ -114,6 +114,8 @@ def test_bench_ik_figures(tmp_path, capsys):
     assert data["solves_per_s"] > 0 and data["checks_per_s"] > 0
     assert 0.99 <= data["success_rate"] <= 1.0  # targets are FK of valid configurations
     assert data["max_pos_err_m"] <= 1e-4 + 1e-12 and data["within_limits"] is True
+    # one target per call: verified by forward kinematics in the benchmark
+    assert data["single_target_solves_per_s"] > 0 and data["single_target_success_rate"] >= 0.99
     captured = capsys.readouterr()
     assert "solves_per_s" in captured.out
     # progress while it runs, on stderr: before the IK, before and after the collision checks

@@ -239,8 +239,11 @@ def solve_problem_with_attachments(
     fallback: str | None = "pyperplan",
     timeout: float | None = 60.0,
     on_event: Callable[[str], None] | None = None,
+    result_cache=None,
 ) -> AttachmentResult:
-    """:func:`solve_with_attachments` on an already loaded unified-planning ``problem``."""
+    """:func:`solve_with_attachments` on an already loaded unified-planning ``problem``;
+    ``result_cache`` (a :class:`~midlevel.cache.ResultCache`, or None) keeps the task plans
+    (:func:`tamp.pddl.plan_symbolic`)."""
     if int(max_rounds) != max_rounds or max_rounds < 1:
         raise InputError(f"max_rounds must be a positive integer, got {max_rounds!r}")
     if not callable(getattr(oracle, "check", None)):
@@ -330,7 +333,9 @@ def solve_problem_with_attachments(
     for rnd in range(1, int(max_rounds) + 1):
         current = add_nogoods(problem, nogoods) if nogoods else problem
         emit(f"round {rnd}: task planning ({len(nogoods)} learned facts)")
-        sym = plan_symbolic(current, engine=engine, fallback=fallback, timeout=timeout)
+        sym = plan_symbolic(
+            current, engine=engine, fallback=fallback, timeout=timeout, cache=result_cache
+        )
         symbolic_time += sym.time_s
         if sym.actions is None:
             kind = "proved" if sym.proven_unsolvable else "found"

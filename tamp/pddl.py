@@ -294,27 +294,78 @@ def _to_ground(action_instance) -> GroundAction:
     return GroundAction(action_instance.action.name, args)
 
 
+#: Version of what :func:`plan_symbolic` returns for the same PDDL: part of the key of every
+#: cached task plan. Bump it with any change to the engines' calls or the result's form.
+SYMBOLIC_VERSION = 1
+
+
 def plan_symbolic(
     problem: Problem,
     engine: str = "fast-downward",
     fallback: str | None = "pyperplan",
     timeout: float | None = 60.0,
+    cache=None,
 ) -> SymbolicPlan:
     """Run a task planner on ``problem``; fall back to ``fallback`` if ``engine`` gives no answer.
 
     An answer is a plan or a report that no plan exists. Errors, timeouts and unsupported
-    problems of ``engine`` hand over to ``fallback``.
+    problems of ``engine`` hand over to ``fallback``. With a
+    :class:`~midlevel.cache.ResultCache` ``cache``, answers are kept under a key of the
+    problem's PDDL (as :func:`problem_pddl` writes it, learned facts included), the engines
+    and :data:`SYMBOLIC_VERSION`, and read back (the engines are deterministic); the
+    ``time_s`` of an answer read back is the time it took to read it.
 
     Args:
         problem: a unified-planning problem (e.g. from :func:`load_problem`).
         engine: unified-planning engine name (``"fast-downward"``, ``"pyperplan"``, ...).
         fallback: second engine, or None.
         timeout: seconds per engine call (pyperplan cannot be interrupted and ignores it).
+        cache: a result cache, or None.
 
     Raises:
         InputError: an engine name is not installed.
         SymbolicError: no engine gave an answer.
     """
+    if cache is None:
+        return _plan_symbolic(problem, engine, fallback, timeout)
+    import numpy as np
+
+    from midlevel.cache import make_key
+
+    start = time.perf_counter()
+    key = make_key(
+        "symbolic", version=SYMBOLIC_VERSION, pddl=list(problem_pddl(problem)),
+        engine=engine, fallback=fallback,
+    )  # fmt: skip
+    arrays = cache.get(key)
+    if arrays is not None:
+        try:
+            actions = None
+            if bool(arrays["has_plan"]):
+                actions = tuple(
+                    GroundAction(str(n), tuple(str(a).split()))
+                    for n, a in zip(arrays["names"], arrays["args"], strict=True)
+                )
+            engine_used, status = (str(x) for x in arrays["answer"])
+            return SymbolicPlan(actions, engine_used, status, time.perf_counter() - start)
+        except (KeyError, ValueError):
+            pass  # an entry of another layout: plan again and replace it
+    result = _plan_symbolic(problem, engine, fallback, timeout)
+    acts = result.actions or ()
+    cache.put(
+        key,
+        {
+            "has_plan": np.array(result.actions is not None),
+            "names": np.array([a.name for a in acts], dtype=str),
+            "args": np.array([" ".join(a.args) for a in acts], dtype=str),
+            "answer": np.array([result.engine, result.status], dtype=str),
+        },
+        kind="symbolic",
+    )
+    return result
+
+
+def _plan_symbolic(problem, engine, fallback, timeout) -> SymbolicPlan:
     from unified_planning.engines import PlanGenerationResultStatus as Status
     from unified_planning.shortcuts import OneshotPlanner
 

@@ -264,12 +264,18 @@ def solve_task(
         )
     world = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
     oracle = MidLevelOracle(world, on_event=emit, movable=moved)
+    result_cache = None
+    if use_cache:
+        from midlevel.cache import ResultCache
+
+        result_cache = ResultCache(cache_dir)
     att = solve_problem_with_attachments(
         problem,
         oracle,
         max_rounds=max_rounds,
         engine=engine,
         on_event=lambda msg: emit(f"symbolic: {msg.strip()}"),
+        result_cache=result_cache,
     )
     per_object = {name: dict(row) for name, row in oracle.object_timings().items()}
     midlevel_split = {

@@ -345,3 +345,30 @@ def test_single_order_is_forced_on_assembly_counters():
     plan = solve_symbolic(learned, fallback=None)
     assert plan is not None and validate_plan(learned, plan)
     assert _geometric_order(learned, plan) == ["block_base", "block_middle", "block_top"]
+
+
+def test_task_plans_are_cached_under_their_pddl(tmp_path, monkeypatch):
+    """With a result cache, the same PDDL is planned once: the answer read back is the plan
+    found (every action, the engine and status); a changed problem (a learned fact) is another
+    key and is planned again."""
+    import tamp.pddl as pddl_module
+    from midlevel.cache import ResultCache
+    from tamp.pddl import GroundAction, Nogood, add_nogoods, load_problem, plan_symbolic
+
+    problem = load_problem(*pddl_module.domain_files("packing"))
+    cache = ResultCache(tmp_path)
+    first = plan_symbolic(problem, cache=cache)
+    calls = []
+    real = pddl_module._plan_symbolic
+    monkeypatch.setattr(
+        pddl_module, "_plan_symbolic", lambda *a, **k: calls.append(1) or real(*a, **k)
+    )
+    again = plan_symbolic(problem, cache=cache)
+    assert calls == [] and first.actions and again.actions == first.actions
+    assert (again.engine, again.status) == (first.engine, first.status)
+    geometric = next(a for a in first.actions if a.name.startswith("pack"))
+    learned = add_nogoods(
+        problem, [Nogood(GroundAction(geometric.name, geometric.args), (), "test", "goal")]
+    )
+    other = plan_symbolic(learned, cache=cache)
+    assert calls == [1] and other.actions != first.actions

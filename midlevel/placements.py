@@ -36,6 +36,7 @@ __all__ = [
     "resting_margin",
     "object_radius",
     "polygon_inradius",
+    "polygon_inradii",
     "MIN_MARGIN_FRACTION",
     "ROBUST_MARGIN_FRACTION",
     "SUPPORT_TOL_FRACTION",
@@ -258,48 +259,134 @@ def _polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
 def polygon_inradius(polygon: np.ndarray) -> float:
     """The inradius (m) of the convex CCW polygon ``(k, 2)``: the largest distance any point
     inside it has to its boundary (the radius of its largest inscribed circle); 0 for fewer
-    than three vertices.
+    than three vertices. :func:`polygon_inradii` for one polygon."""
+    polygon = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
+    return float(polygon_inradii(polygon, [len(polygon)])[0])
 
-    It is a linear programme over the centre and the radius (``inward_i . (x - p_i) >= r`` for
-    every edge ``i``), whose optimum is a vertex where three edge constraints are tight: for up
-    to :data:`_INRADIUS_ENUMERATE` edges every triple is solved at once and the largest
-    feasible radius taken; larger polygons go to scipy's ``linprog``."""
-    if len(polygon) < 3:
-        return 0.0
-    edges = np.roll(polygon, -1, axis=0) - polygon
-    lengths = np.linalg.norm(edges, axis=1)
+
+def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
+    """The inradii ``(g,)`` (m) of ``g`` convex CCW polygons: polygon ``i`` is the next
+    ``counts[i]`` rows of ``vertices`` ``(sum(counts), 2)``; 0 for a polygon of fewer than three
+    vertices (edges of length 1e-15 m or less are ignored).
+
+    The inradius is the time at which the polygon, its edges moved inwards at unit speed,
+    shrinks to nothing. While more than three edges are left, the edge that vanishes first
+    (when its two neighbours' moved lines meet on its own) is dropped: it is then redundant
+    for the rest of the shrinking; the three last edges vanish together at the inradius (two
+    of them, parallel, never do). Each edge's vanishing time follows in closed form from the
+    lines of its neighbours, so the polygons of a batch, grouped by edge count and padded,
+    advance together, one edge each per round."""
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+    n_poly = len(counts)
+    out = np.zeros(n_poly)
+    if n_poly == 0 or len(v) == 0:
+        return out
+    owner = np.repeat(np.arange(n_poly), counts)
+    starts = np.cumsum(counts) - counts
+    following = np.arange(1, len(v) + 1)
+    closed = counts > 0
+    following[(starts + counts - 1)[closed]] = starts[closed]
+    # lines relative to each polygon's vertex mean: inward_i . x = c_i
+    mean = np.zeros((n_poly, 2))
+    np.add.at(mean, owner, v)
+    rel = v - (mean / np.maximum(counts, 1)[:, None])[owner]
+    edges = rel[following] - rel
+    lengths = np.sqrt(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1])
     ok = lengths > 1e-15
-    inward = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
-    # inward_i . x - r >= inward_i . p_i
-    c = np.sum(inward * polygon[ok], axis=1)
-    k = len(inward)
-    if k < 3:
-        return 0.0
-    if k <= _INRADIUS_ENUMERATE:
-        from itertools import combinations
-
-        tri = np.array(list(combinations(range(k), 3)), dtype=np.int64)  # (t, 3)
-        A = np.concatenate([inward[tri], -np.ones((len(tri), 3, 1))], axis=2)  # (t, 3, 3)
-        det = np.linalg.det(A)
-        good = np.abs(det) > 1e-18
-        if not good.any():
-            return 0.0
-        sol = np.linalg.solve(A[good], c[tri[good]][..., None])[..., 0]  # (g, 3): x, y, r
-        slack = sol[:, :2] @ inward.T - sol[:, 2:3] - c  # (g, k) >= 0 when feasible
-        scale = max(float(np.max(np.abs(polygon))), 1e-12)
-        feasible = np.all(slack >= -1e-9 * scale, axis=1) & (sol[:, 2] >= 0)
-        return float(np.max(sol[feasible, 2])) if feasible.any() else 0.0
-    from scipy.optimize import linprog
-
-    A = np.hstack([-inward, np.ones((k, 1))])
-    res = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=-c, bounds=[(None, None)] * 2 + [(0, None)])
-    if res.status != 0:
-        return 0.0
-    return float(res.x[2])
+    ax, ay = -edges[ok, 1] / lengths[ok], edges[ok, 0] / lengths[ok]
+    c = ax * rel[ok, 0] + ay * rel[ok, 1]
+    k = np.bincount(owner[ok], minlength=n_poly)
+    first = np.cumsum(k) - k
+    for chunk in _padded_chunks(k, 1 << 18):
+        chunk = chunk[k[chunk] >= 3]
+        if len(chunk):
+            out[chunk] = _shrink_to_nothing(ax, ay, c, first[chunk], k[chunk])
+    return out
 
 
-#: Edges up to which :func:`polygon_inradius` enumerates the vertices of its programme.
-_INRADIUS_ENUMERATE = 40
+def _padded_chunks(counts: np.ndarray, budget: int) -> list[np.ndarray]:
+    """Indices ``(c,)`` of the groups sized ``counts`` ``(g,)``, by size, in chunks whose
+    padded size (groups times the largest count) is at most ``budget`` (one group at least)."""
+    order = np.argsort(counts, kind="stable")
+    sizes = np.maximum(counts[order], 1)
+    chunks, at = [], 0
+    while at < len(order):
+        padded = np.arange(1, len(order) - at + 1) * sizes[at:]
+        end = at + max(1, int(np.searchsorted(padded, budget, side="right")))
+        chunks.append(order[at:end])
+        at = end
+    return chunks
+
+
+def _shrink_to_nothing(
+    ax: np.ndarray, ay: np.ndarray, c: np.ndarray, first: np.ndarray, k: np.ndarray
+) -> np.ndarray:
+    """The inradii ``(g,)`` of ``g`` polygons whose ``k`` ``(g,)`` (ascending, >= 3) edge lines
+    ``inward . x = c`` are rows ``first`` ``(g,)`` onwards of ``ax, ay, c`` ``(e,)``, in CCW
+    order (see :func:`polygon_inradii`).
+
+    The polygons are padded to the largest ``k`` and flattened, so that an edge is the index
+    ``polygon * width + column``; ``prv``/``nxt`` link each edge left to its neighbours. At
+    every stage the inradius lies between the smallest and the largest vanishing time of the
+    edges left (the first edge to vanish does so before the polygon is gone, the last ones
+    at that moment): a polygon whose edges all vanish together (a regular one) is done."""
+    g, width = len(k), int(k[-1])
+    rows = np.repeat(np.arange(g), k)
+    cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
+    src = np.repeat(first, k) + cols
+    edge = rows * width + cols
+    lines = []
+    for values in (ax, ay, c):
+        padded = np.zeros(g * width)
+        padded[edge] = values[src]
+        lines.append(padded)
+    nxt = np.where(cols + 1 < k[rows], edge + 1, edge - cols)
+    prv = np.where(cols > 0, edge - 1, edge + k[rows] - 1)
+    links = np.zeros(g * width, dtype=np.int64), np.zeros(g * width, dtype=np.int64)
+    links[0][edge], links[1][edge] = prv, nxt
+    prv, nxt = links
+    T = np.full(g * width, np.inf)  # vanishing time of each edge left, inf for the padding
+    T[edge] = _vanishing_time(lines, edge, prv[edge], nxt[edge])
+    times = T.reshape(g, width)
+    finite = np.where(np.isfinite(times), times, -np.inf).max(axis=1)
+    done = np.isfinite(finite) & (finite - times.min(axis=1) <= 1e-13 * np.abs(finite))
+    todo = np.flatnonzero(~done & (k > 3))
+    for r in range(width - 3):
+        todo = todo[k[todo] > r + 3]  # polygons with more than three edges left
+        if len(todo) == 0:
+            break
+        i = todo * width + np.argmin(times[todo], axis=1)
+        p, q = prv[i], nxt[i]
+        nxt[p], prv[q] = q, p
+        T[i] = np.inf
+        pq = np.concatenate([p, q])
+        T[pq] = _vanishing_time(lines, pq, prv[pq], nxt[pq])
+    radius = times.min(axis=1)
+    return np.where(np.isfinite(radius) & (radius > 0), radius, 0.0)
+
+
+def _vanishing_time(lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np.ndarray):
+    """``(n,)`` times at which edges ``i`` ``(n,)`` (indices into the three arrays of
+    ``lines``: the lines ``inward . x = c``), between edges ``p`` and ``q``, shrink to a point
+    as every line moves inwards at unit speed; ``inf`` when one never does (a neighbour turns
+    by half a turn or more), ``-inf`` when a neighbour lies on its line."""
+    X, Y, C = lines
+    xi, yi, ci = X[i], Y[i], C[i]
+    xp, yp, cp = X[p], Y[p], C[p]
+    xq, yq, cq = X[q], Y[q], C[q]
+    # with d = (yi, -xi) the direction of edge i: a point of line i is x = c_i inward_i + s d;
+    # it meets the moved line of neighbour j at s_j(t) = (c_j + t - cos_j (c_i + t)) / sin_j
+    sin_q = xq * yi - yq * xi  # inward_q . d = -sin(turn from i to q)
+    sin_p = xp * yi - yp * xi  # inward_p . d = sin(turn from p to i)
+    cos_q = xq * xi + yq * yi
+    cos_p = xp * xi + yp * yi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        length = (cq - cos_q * ci) / sin_q - (cp - cos_p * ci) / sin_p  # at t = 0
+        shrink = (1.0 - cos_p) / sin_p - (1.0 - cos_q) / sin_q  # tan of the half turns
+        t = length / shrink
+    t = np.where((sin_q < 0) & (sin_p > 0) & (shrink > 0), t, np.inf)
+    return np.where(((sin_q >= 0) & (cos_q > 0)) | ((sin_p <= 0) & (cos_p > 0)), -np.inf, t)
 
 
 def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -514,34 +601,34 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         heights = vertices @ N[k]
         offset = float(heights.max())
         pts = vertices[heights >= offset - support_tol]
-        if _facet_candidate(
-            N[k], offset, pts, com, min_margin, robust_margin, float(omega[k]), candidates
-        ):
+        if _facet_candidate(N[k], offset, pts, com, min_margin, float(omega[k]), candidates):
             kept_normals = np.vstack([kept_normals, N[k]])
-    candidates = [tuple(c) for c in candidates]
     if not candidates:
         raise MidLevelError(
             f"object {getattr(obj, 'name', '?')!r}: no stable placement (no convex-hull facet "
             f"holds the centre of mass with margin >= {min_margin:g} m)"
         )
+    polygons = [c[4] for c in candidates]
+    inradii = polygon_inradii(np.concatenate(polygons), [len(p) for p in polygons]).tolist()
+    candidates = [
+        (n, offset, margin, omega, min(margin / r, 1.0) if r > 0 else 1.0,
+         max(0.0, 1.0 - margin / robust_margin))
+        for (n, offset, margin, omega, _), r in zip(candidates, inradii, strict=True)
+    ]  # fmt: skip
     return _placements(candidates, com)
 
 
-def _facet_candidate(n, offset, pts, com, min_margin, robust_margin, omega, out) -> bool:
-    """Append the facet's ``[normal, offset, margin, solid angle, relative margin,
-    fragility]`` to ``out`` and return True when it is stable (``n``: its plane's normal,
-    ``pts``: the hull vertices of its support, ``omega``: its solid angle at the centre of
-    mass, steradians)."""
+def _facet_candidate(n, offset, pts, com, min_margin, omega, out) -> bool:
+    """Append the facet's ``[normal, offset, margin, solid angle, support polygon]`` to
+    ``out`` and return True when it is stable (``n``: its plane's normal, ``pts``: the hull
+    vertices of its support, ``omega``: its solid angle at the centre of mass, steradians)."""
     u, v = _plane_basis(n)
     com_2d = np.array([com @ u, com @ v])
     polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))
     margin = _polygon_margin(polygon, com_2d)
     if not margin >= min_margin:
         return False
-    inradius = polygon_inradius(polygon)
-    relative = min(margin / inradius, 1.0) if inradius > 0 else 1.0
-    fragility = max(0.0, 1.0 - margin / robust_margin)
-    out.append([n, offset, margin, omega, relative, fragility])
+    out.append([n, offset, margin, omega, polygon])
     return True
 
 

@@ -409,17 +409,56 @@ def test_geometry_bounds_used_by_the_broad_phase_are_tight_upper_bounds():
     )
 
 
-@pytest.mark.parametrize("sides", [3, 6, 40, 64])
-def test_polygon_inradius_of_regular_polygons(sides, monkeypatch):
-    """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n), whether
-    the vertices of the linear programme are enumerated (up to 40 edges) or it is solved by
-    linprog (more edges, or with the enumeration switched off)."""
-    import midlevel.placements as placements_module
+@pytest.mark.parametrize("sides", [3, 6, 40, 64, 512])
+def test_polygon_inradius_of_regular_polygons(sides):
+    """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n)."""
     from midlevel.placements import polygon_inradius
 
     a = np.linspace(0.0, 2 * np.pi, sides, endpoint=False) + 0.3
     poly = 0.03 * np.stack([np.cos(a), np.sin(a)], axis=1) + [0.1, -0.2]
-    expected = 0.03 * np.cos(np.pi / sides)
-    assert polygon_inradius(poly) == pytest.approx(expected, rel=1e-9)
-    monkeypatch.setattr(placements_module, "_INRADIUS_ENUMERATE", 0)
-    assert polygon_inradius(poly) == pytest.approx(expected, rel=1e-7)
+    assert polygon_inradius(poly) == pytest.approx(0.03 * np.cos(np.pi / sides), rel=1e-12)
+
+
+def _inradius_by_linprog(poly: np.ndarray) -> float:
+    """The optimum of the inradius linear programme (centre x, radius r: inward_i . (x - p_i)
+    >= r for every edge i), solved by linprog on the polygon scaled to unit size."""
+    from scipy.optimize import linprog
+
+    scale = float(np.max(np.abs(poly - poly.mean(axis=0))))
+    p = (poly - poly.mean(axis=0)) / scale
+    e = np.roll(p, -1, axis=0) - p
+    inward = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1)[:, None]
+    A = np.hstack([-inward, np.ones((len(p), 1))])
+    b = -np.sum(inward * p, axis=1)
+    res = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=b, bounds=[(None, None)] * 2 + [(0, None)])
+    assert res.status == 0
+    return float(res.x[2]) * scale
+
+
+def test_polygon_inradii_are_the_linear_programme_optimum():
+    """On random convex polygons (3 to 80 vertices; round, irregular, a few micrometres wide
+    or as thin as 1:1000, a few centimetres off the origin) the batched inradii are the
+    optimum linprog finds and equal the one-polygon function; degenerate polygons have 0."""
+    from midlevel.placements import polygon_inradii, polygon_inradius
+
+    rng = np.random.default_rng(7)
+    polygons = []
+    for i in range(240):
+        n = int(rng.integers(3, 80))
+        if i % 3 == 0:
+            pts = rng.normal(size=(n, 2))
+        else:
+            a = rng.uniform(0.0, 2 * np.pi, n)
+            aspect = 10.0 ** rng.uniform(-3, 0) if i % 3 == 1 else rng.uniform(0.5, 1.0)
+            pts = np.stack([np.cos(a), aspect * np.sin(a)], axis=1)
+        pts = 10.0 ** rng.uniform(-5, -2) * pts + rng.uniform(-0.05, 0.05, 2)
+        polygons.append(pts[ConvexHull(pts).vertices])
+    radii = polygon_inradii(np.concatenate(polygons), [len(p) for p in polygons])
+    expected = [_inradius_by_linprog(p) for p in polygons]
+    np.testing.assert_allclose(radii, expected, rtol=1e-9)
+    assert list(radii) == [polygon_inradius(p) for p in polygons]
+    square = np.array([[0.0, 0.0], [0.02, 0.0], [0.02, 0.02], [0.0, 0.02]])
+    with_collinear = np.insert(square, 1, [0.01, 0.0], axis=0)  # and a repeated vertex
+    degenerate = [with_collinear, square[:1].repeat(2, axis=0), square[:2], square[[0, 1, 1]]]
+    radii = polygon_inradii(np.concatenate(degenerate + [square]), [5, 2, 2, 3, 4])
+    np.testing.assert_allclose(radii, [0.01, 0.0, 0.0, 0.0, 0.01], rtol=1e-12)

@@ -421,6 +421,45 @@ def _object_mesh(obj):
     return mesh
 
 
+def _convex_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The convex hull of ``points`` ``(n, 3)`` as the triangles ``trimesh.convex.convex_hull``
+    makes of it: ``(vertices (v, 3), faces (m, 3) int64, normals (m, 3), areas (m,))``.
+
+    qhull (``QbB Pp Qt``, retried with ``QJ``) gives the triangles; the vertices are the points
+    they use, in the points' order; triangles whose edge cross product is within trimesh's
+    zero tolerance are dropped; each is wound so that its normal points out of the hull (the
+    side of qhull's facet plane); normals and areas are computed the way trimesh computes
+    them, so they are the same numbers."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        qhull = ConvexHull(points, qhull_options="QbB Pp Qt")
+    except QhullError:
+        qhull = ConvexHull(points, qhull_options="QJ")
+    used = np.zeros(len(points), dtype=bool)
+    used[qhull.simplices] = True
+    faces = (np.cumsum(used) - 1)[qhull.simplices]
+    vertices = points[used]
+    crosses = _edge_crosses(vertices[faces])
+    norms = np.sqrt(np.dot(crosses * crosses, [1.0, 1.0, 1.0]))
+    valid = norms > 100.0 * np.finfo(np.float64).resolution
+    faces, crosses, norms = faces[valid], crosses[valid], norms[valid]
+    backwards = np.einsum("ij,ij->i", crosses, qhull.equations[valid, :3]) < 0.0
+    normals = crosses * (norms**-1.0)[:, None]
+    normals[backwards] *= -1.0
+    faces[backwards] = faces[backwards, ::-1]
+    crosses[backwards] = _edge_crosses(vertices[faces[backwards]])
+    areas = np.sqrt((crosses**2).sum(axis=1)) / 2.0
+    return vertices, faces, normals, areas
+
+
+def _edge_crosses(triangles: np.ndarray) -> np.ndarray:
+    """``(m, 3)`` cross products ``(b - a) x (c - b)`` of triangles ``(m, 3, 3)`` ``(a, b, c)``."""
+    e = triangles[:, 1:] - triangles[:, :2]
+    (x0, y0, z0), (x1, y1, z1) = e[:, 0].T, e[:, 1].T
+    return np.stack([y0 * z1 - z0 * y1, z0 * x1 - x0 * z1, x0 * y1 - y0 * x1], axis=1)
+
+
 def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
     """Facet label ``(m,)`` int of every hull triangle and the number of facets: triangles are
     taken largest first and each unlabelled one seeds a facet of every unlabelled triangle
@@ -553,11 +592,7 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     params = PlacementParams() if params is None else params
     mesh = _object_mesh(obj)
     try:
-        hull = mesh.convex_hull
-        normals = np.asarray(hull.face_normals, dtype=np.float64)
-        areas = np.asarray(hull.area_faces, dtype=np.float64)
-        vertices = np.asarray(hull.vertices, dtype=np.float64)
-        faces = np.asarray(hull.faces, dtype=np.int64)
+        vertices, faces, normals, areas = _convex_hull(np.asarray(mesh.vertices, dtype=np.float64))
     except Exception as exc:  # qhull refuses flat or degenerate input
         raise InputError(
             f"object {getattr(obj, 'name', '?')!r}: cannot compute its convex hull ({exc})"

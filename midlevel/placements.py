@@ -466,84 +466,97 @@ def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[n
     whose unit normal ``(m, 3)`` lies within ``tol`` radians of its own; facets are numbered
     in the order of their seeds.
 
-    Closeness is symmetric, so the greedy grouping never crosses the connected components of
-    the "within ``tol``" graph, and a component whose triangles are all close to each other
-    is one facet seeded by its largest triangle. When the close pairs are few enough to list
-    (a grid bound on their number), they come from a k-d tree of the normals and only the
-    other components go through the greedy loop; otherwise (large flat facets of many equal
-    normals) every triangle does, with the candidates of a batch of seeds queried at a time.
+    The triangles are ranked largest first (ties by index), so that a seed claims only
+    triangles ranked after it (those before are labelled already). When the close pairs are
+    few enough to list (a grid bound on their number), they come from a k-d tree of the
+    normals and the seeds are one pass over the ranks; otherwise (large flat facets of many
+    equal normals) the candidates of a batch of possible seeds are queried at a time.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     m = len(normals)
-    labels = np.full(m, -1, dtype=np.int64)
     cos_tol = np.cos(tol)
     radius = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos_tol))) + 1e-9  # chord of the angle tol
-    tree = cKDTree(normals)
     order = np.argsort(-areas, kind="stable")
-    rank = np.empty(m, dtype=np.int64)
-    rank[order] = np.arange(m)
-    seed_rank: list[int] = []  # of each facet, in the provisional numbering
-
-    # close pairs within a grid cell of side radius or its 26 neighbours: at most 27 sum n^2
-    _, per_cell = np.unique(np.floor(normals / radius).astype(np.int64), axis=0, return_counts=True)
-    greedy_all = 27 * int(np.sum(per_cell.astype(np.int64) ** 2)) > (1 << 23)
-    if greedy_all:
-        rest = order
-    else:
-        pairs = tree.query_pairs(radius, output_type="ndarray").astype(np.int64)
+    ranked = normals[order]
+    tree = cKDTree(ranked, balanced_tree=False)
+    own = np.einsum("ij,ij->i", ranked, ranked) >= cos_tol  # a zero normal seeds no triangle
+    if _close_pair_bound(ranked, radius) <= _LISTED_PAIRS:
+        pairs = tree.query_pairs(radius, output_type="ndarray")  # rank i < rank j
         a, b = pairs[:, 0], pairs[:, 1]
-        close = np.einsum("ij,ij->i", normals[a], normals[b]) >= cos_tol
-        a, b = a[close], b[close]
-        graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(m, m))
-        n_comp, comp = connected_components(graph, directed=False)
-        size = np.bincount(comp, minlength=n_comp)
-        clique = np.bincount(comp[a], minlength=n_comp) == size * (size - 1) // 2
-        # a clique is one facet seeded by its first triangle in the order (a zero normal is
-        # not within tol of itself: the facet of its own it seeds stays empty)
-        first = np.full(n_comp, m, dtype=np.int64)
-        np.minimum.at(first, comp, rank)
-        whole = clique[comp] & (np.einsum("ij,ij->i", normals, normals) >= cos_tol)
-        labels[whole] = (np.cumsum(clique) - 1)[comp[whole]]
-        seed_rank.extend(first[clique].tolist())
-        rest = order[~clique[comp[order]]]
+        close = np.einsum("ij,ij->i", ranked[a], ranked[b]) >= cos_tol
+        key = np.sort(a[close].astype(np.int64) * m + b[close])
+        later = (key % m).tolist()  # the close triangles ranked after each, by rank
+        bounds = np.searchsorted(key // m, np.arange(m + 1)).tolist()
+        label = [-1] * m
+        n_facets = 0
+        for t, is_own in enumerate(own.tolist()):
+            if label[t] >= 0:
+                continue
+            if is_own:
+                label[t] = n_facets
+            for j in later[bounds[t] : bounds[t + 1]]:
+                if label[j] < 0:
+                    label[j] = n_facets
+            n_facets += 1
+        ranked_labels = np.array(label, dtype=np.int64)
+    else:
+        ranked_labels, n_facets = _greedy_facet_labels(tree, ranked, own, radius, cos_tol)
+    labels = np.empty(m, dtype=np.int64)
+    labels[order] = ranked_labels
+    return labels, n_facets
 
+
+#: Close pairs of normals, as bounded by :func:`_close_pair_bound`, up to which they are listed
+#: at once (about 50 bytes each while listed, and the true number is far below the bound).
+_LISTED_PAIRS = 1 << 24
+
+
+def _close_pair_bound(points: np.ndarray, radius: float) -> int:
+    """An upper bound on the number of pairs of ``points`` ``(m, 3)`` within ``radius``:
+    ``27 sum n^2`` over grid cells of side ``radius`` (a close pair lies in one cell or two
+    neighbouring ones). Cells are told apart by a hash, which can only merge them."""
+    cells = np.floor(points / radius).astype(np.int64).astype(np.uint64)
+    key = cells[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    key = (key ^ cells[:, 1]) * np.uint64(0xBF58476D1CE4E5B9)
+    key = (key ^ cells[:, 2]) * np.uint64(0x94D049BB133111EB)
+    _, per_cell = np.unique(key, return_counts=True)
+    return 27 * int(np.sum(per_cell.astype(np.int64) ** 2))
+
+
+def _greedy_facet_labels(tree, ranked: np.ndarray, own: np.ndarray, radius: float,
+                         cos_tol: float) -> tuple[np.ndarray, int]:  # fmt: skip
+    """The labels ``(m,)`` of :func:`_facet_labels` by rank, and the number of facets, for
+    normals ``ranked`` ``(m, 3)`` (in ``tree``) whose close pairs are too many to list: the
+    k-d tree is queried for a batch of unlabelled triangles at a time (at most ~2 M
+    neighbours), and each that is still unlabelled in turn seeds a facet."""
+    m = len(ranked)
+    labels = np.full(m, -1, dtype=np.int64)
+    n_facets = 0
     at = 0
-    while at < len(rest):
-        window = rest[at : at + 1024]
-        pos = at + np.nonzero(labels[window] < 0)[0]
+    while at < m:
+        pos = at + np.flatnonzero(labels[at : at + 1024] < 0)
         if len(pos) == 0:
-            at += len(window)
+            at += 1024
             continue
-        # at most ~2 M neighbours per batch (a large flat facet has many equal normals)
-        counts = tree.query_ball_point(normals[rest[pos]], radius, return_length=True)
+        counts = tree.query_ball_point(ranked[pos], radius, return_length=True)
         pos = pos[: max(1, int(np.searchsorted(np.cumsum(counts), 1 << 21)))]
-        batch = rest[pos]
-        lists = tree.query_ball_point(normals[batch], radius)
+        lists = tree.query_ball_point(ranked[pos], radius)
         sizes = np.array([len(x) for x in lists], dtype=np.int64)
         near = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-        owner = np.repeat(batch, sizes)
-        keep = np.einsum("ij,ij->i", normals[near], normals[owner]) >= cos_tol
+        seed_of = np.repeat(pos, sizes)
+        keep = np.einsum("ij,ij->i", ranked[near], ranked[seed_of]) >= cos_tol
         sizes = np.add.reduceat(keep, np.cumsum(sizes) - sizes)
         near = near[keep]
         offsets = np.cumsum(sizes) - sizes
-        for seed, lo, n in zip(batch.tolist(), offsets.tolist(), sizes.tolist(), strict=True):
+        for seed, lo, n in zip(pos.tolist(), offsets.tolist(), sizes.tolist(), strict=True):
             if labels[seed] >= 0:
                 continue
             members = near[lo : lo + n]
-            labels[members[labels[members] < 0]] = len(seed_rank)
-            seed_rank.append(int(rank[seed]))
+            labels[members[labels[members] < 0]] = n_facets
+            n_facets += 1
         at = int(pos[-1]) + 1
-    # renumber every facet by the place of its seed in the order
-    renumber = np.empty(len(seed_rank), dtype=np.int64)
-    renumber[np.argsort(np.asarray(seed_rank, dtype=np.int64), kind="stable")] = np.arange(
-        len(seed_rank)
-    )
-    labelled = labels >= 0
-    labels[labelled] = renumber[labels[labelled]]
-    return labels, len(seed_rank)
+    return labels, n_facets
 
 
 def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:

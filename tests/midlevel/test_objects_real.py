@@ -249,9 +249,16 @@ def _greedy_facets(normals: np.ndarray, areas: np.ndarray, tol: float) -> np.nda
     return labels
 
 
+@pytest.mark.parametrize("listed", [True, False])
 @pytest.mark.parametrize("name", ["uv_sphere", "noisy_sphere", "fine_box", "cylinder"])
-def test_facet_grouping_matches_the_definition(name):
+def test_facet_grouping_matches_the_definition(name, listed, monkeypatch):
+    """The grouping is the definition's whether the close pairs are listed at once or the
+    candidates of batches of triangles are queried (too many pairs to list)."""
+    import midlevel.placements as placements_module
     from midlevel.placements import _facet_labels
+
+    if not listed:
+        monkeypatch.setattr(placements_module, "_LISTED_PAIRS", 0)
 
     rng = np.random.default_rng(4)
     if name == "uv_sphere":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from itertools import chain
 
 import numpy as np
 
@@ -389,26 +390,21 @@ def _vanishing_time(lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np
     return np.where(((sin_q >= 0) & (cos_q > 0)) | ((sin_p <= 0) & (cos_p > 0)), -np.inf, t)
 
 
-def _plane_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(n, helper)
-    u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
-
-
-def _resting_pose(n: np.ndarray, offset: float, com: np.ndarray) -> np.ndarray:
-    """``T_world_object`` (4, 4) with the object's support plane ``n·x = offset`` on ``z = 0``,
-    ``n`` pointing down, the centre of mass above the origin and the yaw fixed so that the
-    object's x axis (its y axis when x is within ~25 degrees of ``n``) points along world +x
-    once projected on the table."""
-    axis = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x_w = axis - (axis @ n) * n
-    x_w /= np.linalg.norm(x_w)
+def _resting_poses(n: np.ndarray, offsets: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """``T_world_object`` ``(k, 4, 4)`` with the object's support planes ``n . x = offset``
+    (``n`` ``(k, 3)`` unit, ``offsets`` ``(k,)``) on ``z = 0``, ``n`` pointing down, the centre
+    of mass ``(3,)`` above the origin and the yaw fixed so that the object's x axis (its y axis
+    when x is within ~25 degrees of ``n``) points along world +x once projected on the table."""
+    axis = np.zeros_like(n)
+    along_x = np.abs(n[:, 0]) < 0.9
+    axis[along_x, 0] = 1.0
+    axis[~along_x, 1] = 1.0
+    x_w = axis - np.einsum("ij,ij->i", axis, n)[:, None] * n
+    x_w /= np.sqrt(np.einsum("ij,ij->i", x_w, x_w))[:, None]
     z_w = -n
-    y_w = np.cross(z_w, x_w)
-    R = np.stack([x_w, y_w, z_w])  # rows: world axes in object coordinates
+    R = np.stack([x_w, np.cross(z_w, x_w), z_w], axis=1)  # rows: world axes in object coordinates
     t = -R @ com
-    t[2] = offset  # lowest point of the object: -max(n·v) + offset = 0
+    t[:, 2] = offsets  # lowest point of the object: -max(n·v) + offset = 0
     return make_transform(R, t)
 
 
@@ -582,8 +578,8 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     mass exits through that facet), normalised over the stable facets so that they sum to 1.
     Facets are taken largest first; one whose normal lies within
     :attr:`PlacementParams.distinct_angle` of a stable facet already taken is that resting pose
-    (a finely tessellated curved surface): it is not evaluated and its solid angle goes to
-    that placement.
+    (a finely tessellated curved surface), whether it is stable or not: its solid angle goes
+    to that placement (to the one whose normal is closest when there are several).
 
     Each placement has the support facet on ``z = 0``, the centre of mass straight above the
     world origin and the yaw fixed so that the object's x axis, projected on the table, points
@@ -634,50 +630,392 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
                         minlength=n_facets)  # fmt: skip
     # facets largest first; with distinct_angle, a facet within it of a stable facet already
     # kept is that resting pose (its drop probability goes to it) and is not evaluated
+    order = np.lexsort((np.arange(n_facets), -np.round(facet_area, 15)))
+    order = order[usable[order]]
+    facet_normals = N[order]
+    some_triangle = np.empty(n_facets, dtype=np.int64)
+    some_triangle[labels] = np.arange(len(labels))
+    # one hull vertex on each facet plane: its height is a lower bound of the plane's offset
+    lower = np.einsum("ij,ij->i", vertices[faces[some_triangle[order], 0]], facet_normals)
+    support = _SupportPolygons(vertices, com, radius, support_tol)
+    evaluated: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def stable(pos: np.ndarray) -> np.ndarray:
+        offsets, polygons, counts, margins = support(facet_normals[pos], lower[pos])
+        evaluated.append((pos, offsets, polygons, counts, margins))
+        return margins >= min_margin
+
     cos = np.cos(params.distinct_angle) if params.distinct_angle > 0 else np.inf
-    kept_normals = np.zeros((0, 3))
-    candidates: list = []
-    for k in np.lexsort((np.arange(n_facets), -np.round(facet_area, 15))):
-        if not usable[k]:
-            continue
-        if len(kept_normals):
-            dots = kept_normals @ N[k]
-            best = int(np.argmax(dots))
-            if dots[best] >= cos:
-                candidates[best][3] += float(omega[k])
-                continue
-        heights = vertices @ N[k]
-        offset = float(heights.max())
-        pts = vertices[heights >= offset - support_tol]
-        if _facet_candidate(N[k], offset, pts, com, min_margin, float(omega[k]), candidates):
-            kept_normals = np.vstack([kept_normals, N[k]])
-    if not candidates:
+    kept, merged, into = _resting_facets(facet_normals, cos, stable)
+    if not len(kept):
         raise MidLevelError(
             f"object {getattr(obj, 'name', '?')!r}: no stable placement (no convex-hull facet "
             f"holds the centre of mass with margin >= {min_margin:g} m)"
         )
-    polygons = [c[4] for c in candidates]
-    inradii = polygon_inradii(np.concatenate(polygons), [len(p) for p in polygons]).tolist()
-    candidates = [
-        (n, offset, margin, omega, min(margin / r, 1.0) if r > 0 else 1.0,
-         max(0.0, 1.0 - margin / robust_margin))
-        for (n, offset, margin, omega, _), r in zip(candidates, inradii, strict=True)
-    ]  # fmt: skip
-    return _placements(candidates, com)
+    # what was evaluated (each facet once, batches not in order), for the kept facets in order
+    pos, offsets, polygons, counts, margins = (
+        np.concatenate(x) for x in zip(*evaluated, strict=True)
+    )
+    take = np.argsort(pos)[np.searchsorted(np.sort(pos), kept)]
+    first = (np.cumsum(counts) - counts)[take]
+    offsets, margins, counts = offsets[take], margins[take], counts[take]
+    polygons = polygons[
+        np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(counts.sum())
+    ]
+    inradii = polygon_inradii(polygons, counts)
+    solid_angles = omega[order[kept]]
+    np.add.at(solid_angles, into, omega[order[merged]])  # in the order of the facets
+    relative = np.where(
+        inradii > 0, np.minimum(margins / np.where(inradii > 0, inradii, 1.0), 1.0), 1.0
+    )
+    fragility = np.maximum(0.0, 1.0 - margins / robust_margin)
+    return _placements(
+        facet_normals[kept], offsets, margins, solid_angles, relative, fragility, com
+    )
 
 
-def _facet_candidate(n, offset, pts, com, min_margin, omega, out) -> bool:
-    """Append the facet's ``[normal, offset, margin, solid angle, support polygon]`` to
-    ``out`` and return True when it is stable (``n``: its plane's normal, ``pts``: the hull
-    vertices of its support, ``omega``: its solid angle at the centre of mass, steradians)."""
-    u, v = _plane_basis(n)
-    com_2d = np.array([com @ u, com @ v])
-    polygon = _convex_polygon_2d(np.stack([pts @ u, pts @ v], axis=1))
-    margin = _polygon_margin(polygon, com_2d)
-    if not margin >= min_margin:
-        return False
-    out.append([n, offset, margin, omega, polygon])
-    return True
+def _resting_facets(
+    normals: np.ndarray, cos: float, stable
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which facets are resting poses: ``(kept (k,), merged (j,), into (j,))``.
+
+    The facets' unit normals ``(f, 3)`` are in the order they are taken (largest first). In
+    turn, a facet whose normal has a dot product of at least ``cos`` with a kept facet's is
+    merged into the kept facet of the largest dot product (the first kept of equal ones),
+    else it is kept if it is stable. ``stable(positions (b,)) -> (b,) bool`` evaluates
+    facets; it is called on batches of the next facets that would be evaluated if every facet
+    not evaluated yet were stable (those an unstable one would have merged are evaluated in a
+    later batch). Returns the positions of the kept facets and of the merged ones (ascending)
+    and, for each merged facet, the index of its kept facet in ``kept``.
+
+    The facets within the angle of each facet come from a k-d tree of the normals when the
+    pairs are few enough to list; otherwise (a large ``distinct_angle``, so few kept facets)
+    each facet is compared with every kept one.
+    """
+    f = len(normals)
+    state = np.zeros(f, dtype=np.int8)  # 0 not evaluated, 1 stable, 2 unstable
+    batch = 256
+
+    def evaluate(candidates: np.ndarray) -> None:
+        nonlocal batch
+        state[candidates] = np.where(stable(np.asarray(candidates, dtype=np.int64)), 1, 2)
+        batch = min(2 * batch, 4096)
+
+    nothing = np.zeros(0, dtype=np.int64)
+    if not cos <= 1.0:  # no merging: every facet is evaluated
+        for at in range(0, f, 4096):
+            evaluate(np.arange(at, min(at + 4096, f)))
+        return np.flatnonzero(state == 1), nothing, nothing
+    chord = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos))) + 1e-9
+    if _close_pair_bound(normals, chord) > _LISTED_PAIRS:
+        return _resting_facets_by_products(normals, cos, state, evaluate, lambda: batch)
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(normals, balanced_tree=False).query_pairs(chord, output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    x, y, z = normals.T.copy()
+    dots = (x[a] * x[b] + y[a] * y[b]) + z[a] * z[b]
+    near = dots >= cos - _DOT_ROUNDING
+    by_first = np.argsort(a[near], kind="stable")
+    a, b, dots = a[near][by_first], b[near][by_first], dots[near][by_first]
+    sure = dots >= cos + _DOT_ROUNDING
+    later = [b[sure], b[~sure]]  # the facets after each within the angle, and those maybe
+    bounds = [np.searchsorted(a[sure], np.arange(f + 1)).tolist(),
+              np.searchsorted(a[~sure], np.arange(f + 1)).tolist()]  # fmt: skip
+    merged = np.zeros(f, dtype=bool)
+    doubtful = np.zeros(f, dtype=bool)
+    kept_normals = np.empty((f, 3))
+    kept: list[int] = []
+    for i in range(f):
+        if merged[i]:
+            continue
+        if doubtful[i] and np.max(kept_normals[: len(kept)] @ normals[i]) >= cos:
+            merged[i] = True
+            continue
+        if state[i] == 0:
+            # the next facets to evaluate if every facet not evaluated yet were stable
+            ahead, then = [], merged.copy()
+            for j in range(i, f):
+                if then[j] or state[j] == 2:
+                    continue
+                if state[j] == 0:
+                    ahead.append(j)
+                    if len(ahead) == batch:
+                        break
+                then[later[0][bounds[0][j] : bounds[0][j + 1]]] = True
+            evaluate(ahead)
+        if state[i] == 1:
+            kept_normals[len(kept)] = normals[i]
+            kept.append(i)
+            merged[later[0][bounds[0][i] : bounds[0][i + 1]]] = True
+            doubtful[later[1][bounds[1][i] : bounds[1][i + 1]]] = True
+    kept = np.asarray(kept, dtype=np.int64)
+    # each merged facet goes to the kept facet of the largest dot product, the first of equal
+    is_kept = np.zeros(f, dtype=bool)
+    is_kept[kept] = True
+    pick = is_kept[a] & merged[b]
+    a, b, dots = a[pick], b[pick], dots[pick]
+    by_dot = np.lexsort((a, -dots, b))
+    a, b, dots = a[by_dot], b[by_dot], dots[by_dot]
+    first = np.ones(len(b), dtype=bool)
+    first[1:] = b[1:] != b[:-1]
+    top = np.flatnonzero(first)  # ascending merged positions
+    runner_up = np.where(top + 1 < len(b), top + 1, top)
+    tied = (b[runner_up] == b[top]) & (runner_up != top)
+    tied &= dots[top] - dots[runner_up] <= 2.0 * _DOT_ROUNDING
+    into = np.searchsorted(kept, a[top])
+    for j in np.flatnonzero(tied | (dots[top] < cos + _DOT_ROUNDING)).tolist():
+        into[j] = int(
+            np.argmax(kept_normals[: np.searchsorted(kept, b[top[j]])] @ normals[b[top[j]]])
+        )
+    return kept, b[top], into
+
+
+#: A bound on how much a dot product of unit 3-vectors differs between two ways of summing it
+#: (about 18 units in the last place near 1): closer than this to the merging threshold, or to
+#: another kept facet's, a decision is taken on the product with all kept normals, as the
+#: facet-by-facet comparison computes it.
+_DOT_ROUNDING = 4e-15
+
+
+def _resting_facets_by_products(normals, cos, state, evaluate, batch):
+    """:func:`_resting_facets` comparing each facet with every kept one (``state`` ``(f,)``
+    int8: 0 not evaluated, 1 stable, 2 unstable; ``evaluate(positions)`` fills it in;
+    ``batch()``: how many facets to evaluate at a time)."""
+    f = len(normals)
+    kept_normals = np.empty((f, 3))
+    kept, merged, into = [], [], []
+    for i in range(f):
+        n = len(kept)
+        if n:
+            dots = kept_normals[:n] @ normals[i]
+            best = int(np.argmax(dots))
+            if dots[best] >= cos:
+                merged.append(i)
+                into.append(best)
+                continue
+        if state[i] == 0:
+            ahead = i + np.arange(min(4 * batch(), f - i))
+            ahead = ahead[state[ahead] == 0]
+            if n:
+                ahead = ahead[np.max(normals[ahead] @ kept_normals[:n].T, axis=1) < cos]
+            evaluate(ahead[: batch()])
+        if state[i] == 1:
+            kept_normals[n] = normals[i]
+            kept.append(i)
+    return tuple(np.asarray(x, dtype=np.int64) for x in (kept, merged, into))
+
+
+class _SupportPolygons:
+    """The support polygons of facet planes of a convex hull, batched.
+
+    ``__call__(normals (b, 3), lower (b,))``: for planes of outward unit normal ``n`` whose
+    offset ``max n.v`` over the hull vertices is at least ``lower``, returns ``(offsets (b,),
+    polygons (q, 2), counts (b,), margins (b,))``: the offsets, the support polygons (the 2-D
+    convex hulls, in each plane's :func:`_plane_bases` coordinates rounded to 1e-12 m, of the
+    hull vertices within ``tol`` of the plane; polygon ``i`` is the next ``counts[i]`` rows,
+    counter-clockwise) and the signed distances of the centre of mass's projection to their
+    boundaries (``-inf`` for fewer than three vertices).
+
+    The hull vertices near a plane come from a k-d tree: a vertex ``v`` of the support has
+    ``(v - com) . n >= d`` with ``d = lower - tol - com . n`` and ``|v - com| <= R`` (the
+    object radius), so for ``d >= 0`` it lies within ``sqrt(R^2 - d^2)`` of ``com + d n``
+    (``|v - com - d n|^2 = |v - com|^2 - 2 d (v - com) . n + d^2 <= R^2 - d^2``); for ``d < 0``
+    every vertex is a candidate. The plane's own top vertex is one of them.
+    """
+
+    def __init__(self, vertices: np.ndarray, com: np.ndarray, radius: float, tol: float):
+        from scipy.spatial import cKDTree
+
+        self.coordinates = vertices.T.copy()  # (3, v): gathers of single coordinates
+        self.com, self.tol = com, tol
+        self.radius = radius * (1.0 + 1e-9) + 1e-12  # bounds every |v - com|, rounding and all
+        self.tree = cKDTree(vertices, balanced_tree=False)
+
+    def __call__(self, normals: np.ndarray, lower: np.ndarray):
+        b = len(normals)
+        depth = lower - self.tol - normals @ self.com - 1e-9 * self.radius
+        reach = np.where(depth >= 0.0, np.sqrt(np.maximum(self.radius**2 - depth**2, 0.0)), np.inf)
+        centres = self.com + np.maximum(depth, 0.0)[:, None] * normals
+        near = self.tree.query_ball_point(centres, reach * (1.0 + 1e-9), return_sorted=False)
+        sizes = np.fromiter(map(len, near), dtype=np.int64, count=b)
+        near = np.fromiter(chain.from_iterable(near), dtype=np.int64, count=int(sizes.sum()))
+        starts = np.cumsum(sizes) - sizes
+        u, v = _plane_bases(normals)
+        offsets, counts = np.empty(b), np.zeros(b, dtype=np.int64)
+        pieces, owners = [], []
+        for chunk in _padded_chunks(sizes, 1 << 18):
+            # candidates padded with each plane's first one
+            k = sizes[chunk]
+            rows = np.repeat(np.arange(len(chunk)), k)
+            cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
+            index = np.repeat(near[starts[chunk]][:, None], int(k.max()), axis=1)
+            index[rows, cols] = near[np.repeat(starts[chunk], k) + cols]
+            X, Y, Z = (x[index] for x in self.coordinates)
+            n, e1, e2 = normals[chunk, :, None], u[chunk, :, None], v[chunk, :, None]
+            heights = (X * n[:, 0] + Y * n[:, 1]) + Z * n[:, 2]
+            top = heights.argmax(axis=1)[:, None]
+            offsets[chunk] = np.take_along_axis(heights, top, 1)[:, 0]
+            on = heights >= offsets[chunk, None] - self.tol
+            on[:, 1:] &= index[:, 1:] != index[:, :1]  # the padding too is a copy of the top
+            flat = []
+            for e in (e1, e2):  # in-plane coordinates; off the support a copy of the top vertex
+                c = (X * e[:, 0] + Y * e[:, 1]) + Z * e[:, 2]
+                flat.append(np.where(on, c, np.take_along_axis(c, top, 1)))
+            polygons, counts[chunk] = _convex_polygons_2d(*flat)
+            pieces.append(polygons)
+            owners.append(np.repeat(chunk, counts[chunk]))
+        polygons = np.concatenate(pieces)[np.argsort(np.concatenate(owners), kind="stable")]
+        com_2d = np.stack([u @ self.com, v @ self.com], axis=1)
+        return offsets, polygons, counts, _polygon_margins(polygons, counts, com_2d)
+
+
+def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal in-plane axes ``u, v`` ``(b, 3)`` of the planes of unit normals ``n``
+    ``(b, 3)``: ``u = n x e`` normalised, ``e`` the x axis (the y axis when ``|n_x| >= 0.9``),
+    and ``v = n x u``."""
+    helper = np.zeros_like(n)
+    along_x = np.abs(n[:, 0]) < 0.9
+    helper[along_x, 0] = 1.0
+    helper[~along_x, 1] = 1.0
+    u = np.cross(n, helper)
+    u /= np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]
+    return u, np.cross(n, u)
+
+
+def _convex_polygons_2d(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Counter-clockwise convex hulls, as :func:`_convex_polygon_2d` computes them, of the
+    point sets ``X, Y`` ``(r, w)`` (one a row, repetitions allowed) rounded to 1e-12:
+    ``(vertices (q, 2), counts (r,))``, hull ``i`` the next ``counts[i]`` rows (two for points
+    on a line, the points themselves for fewer than three distinct ones).
+
+    The points strictly inside an octagon of extreme points, then inside one turned by 22.5
+    degrees, are dropped first (:func:`_outside_octagons`). The monotone chain is then batched: each set is sorted
+    lexicographically, exact duplicates dropped, and its lower chain (the upper one: the same
+    on the reversed sequence) is what is left of the sequence after dropping, all at once and
+    until none is left, every point between the ends at which it does not turn left (cross
+    product at most 1e-18). A strict vertex of the chain turns left whatever its neighbours in
+    the sequence (they lie above its supporting line), and a sequence that turns left at every
+    point lies below the chords of its own points, hence below no dropped point: what is left
+    is the chain."""
+    r = len(X)
+    X, Y, n = _compact(X, Y, _outside_octagons(X, Y))
+    col = np.arange(X.shape[1])
+    padding = col >= n[:, None]
+    X, Y = np.where(padding, X[:, :1], X), np.where(padding, Y[:, :1], Y)
+    c, s = np.cos(np.pi / 8), np.sin(np.pi / 8)  # and an octagon turned by half its angle
+    X, Y, n = _compact(X, Y, _outside_octagons(c * X - s * Y, s * X + c * Y) & ~padding)
+    X, Y = np.round(X, 12), np.round(Y, 12)
+    col = np.arange(X.shape[1])
+    X[col >= n[:, None]] = np.inf  # the padding sorts last
+    lexicographic = np.lexsort((Y, X), axis=1)
+    X, Y = np.take_along_axis(X, lexicographic, 1), np.take_along_axis(Y, lexicographic, 1)
+    keep = col < n[:, None]
+    keep[:, 1:] &= (X[:, 1:] != X[:, :-1]) | (Y[:, 1:] != Y[:, :-1])
+    X, Y, n = _compact(X, Y, keep)
+    col = np.arange(X.shape[1])
+    padding = col >= n[:, None]
+    X, Y = np.where(padding, X[:, :1], X), np.where(padding, Y[:, :1], Y)
+    # the lower chain has no point above the line from the first point to the last, the
+    # upper one none below it
+    last = (n - 1)[:, None]
+    dx, dy = np.take_along_axis(X, last, 1) - X[:, :1], np.take_along_axis(Y, last, 1) - Y[:, :1]
+    side = dx * (Y - Y[:, :1]) - dy * (X - X[:, :1])
+    XL, YL, n_lower = _compact(X, Y, (col < n[:, None]) & (side <= 1e-18))
+    XU, YU, n_upper = _compact(X, Y, (col < n[:, None]) & (side >= -1e-18))
+    width = max(XL.shape[1], XU.shape[1])
+    col = np.arange(width)
+    backwards = np.minimum(
+        np.where(col < n_upper[:, None], n_upper[:, None] - 1 - col, col), XU.shape[1] - 1
+    )
+    X = np.zeros((2 * r, width))
+    Y = np.zeros((2 * r, width))
+    X[:r, : XL.shape[1]], Y[:r, : XL.shape[1]] = XL, YL
+    X[r:], Y[r:] = np.take_along_axis(XU, backwards, 1), np.take_along_axis(YU, backwards, 1)
+    X, Y, ends = _lower_chains(X, Y, np.concatenate([n_lower, n_upper]))
+    # the lower chain then the upper one, each without its last point
+    lower, upper = ends[:r], ends[r:]
+    few = n < 3
+    lower[few], upper[few] = n[few] + 1, 1
+    take = np.concatenate([col < lower[:, None] - 1, col < upper[:, None] - 1], axis=1)
+    X = np.concatenate([X[:r], X[r:]], axis=1)[take]
+    Y = np.concatenate([Y[:r], Y[r:]], axis=1)[take]
+    return np.stack([X, Y], axis=1), lower + upper - 2
+
+
+def _outside_octagons(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """``(r, w)`` bool: which points of each row of ``X, Y`` ``(r, w)`` may be vertices of
+    the row's convex hull, after rounding to 1e-12. The points extreme in the eight
+    directions of the axes and diagonals span an octagon inside the hull; a point closer to
+    the octagon's vertex mean than the mean is to any of its edges, by more than the rounding
+    may move them, is strictly inside it, so it is not a vertex."""
+    S, D = X + Y, X - Y
+    corners = np.stack([X.argmax(1), S.argmax(1), Y.argmax(1), D.argmin(1), X.argmin(1),
+                        S.argmin(1), Y.argmin(1), D.argmax(1)], axis=1)  # fmt: skip
+    ox, oy = np.take_along_axis(X, corners, 1), np.take_along_axis(Y, corners, 1)
+    cx, cy = ox.mean(axis=1, keepdims=True), oy.mean(axis=1, keepdims=True)
+    ex, ey = np.roll(ox, -1, axis=1) - ox, np.roll(oy, -1, axis=1) - oy
+    length = np.sqrt(ex * ex + ey * ey)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inset = np.where(length > 0, (ex * (cy - oy) - ey * (cx - ox)) / length, np.inf)
+    inset = inset.min(axis=1, keepdims=True) * (1.0 - 1e-9) - 2e-12
+    inset = np.where(np.isfinite(inset) & (inset > 0.0), inset, 0.0)
+    return (X - cx) ** 2 + (Y - cy) ** 2 >= inset * inset
+
+
+def _lower_chains(X: np.ndarray, Y: np.ndarray, n: np.ndarray):
+    """The lower convex chains of lexicographically sorted point sequences, row ``i`` of ``X,
+    Y`` ``(r, w)`` holding ``n[i]`` points: ``(X, Y, counts (r,))``, each chain at the front
+    of its row (see :func:`_convex_polygons_2d`)."""
+    out_X, out_Y, out_n = np.zeros_like(X), np.zeros_like(Y), n.copy()
+    live = np.arange(len(n))
+    while len(live):
+        ax, ay, bx, by, cx, cy = X[:, :-2], Y[:, :-2], X[:, 1:-1], Y[:, 1:-1], X[:, 2:], Y[:, 2:]
+        drop = np.zeros(X.shape, dtype=bool)
+        drop[:, 1:-1] = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) <= 1e-18
+        drop &= (np.arange(X.shape[1]) >= 1) & (np.arange(X.shape[1]) < n[:, None] - 1)
+        changing = drop.any(axis=1)
+        done = live[~changing]
+        out_X[done, : X.shape[1]], out_Y[done, : X.shape[1]] = X[~changing], Y[~changing]
+        out_n[done] = n[~changing]
+        keep = (np.arange(X.shape[1]) < n[:, None]) & ~drop
+        live = live[changing]
+        X, Y, n = _compact(X[changing], Y[changing], keep[changing])
+    return out_X, out_Y, out_n
+
+
+def _compact(X: np.ndarray, Y: np.ndarray, keep: np.ndarray):
+    """The entries of ``X, Y`` ``(r, w)`` where ``keep`` ``(r, w)``, moved to the front of
+    their rows in order, the rows cut to the longest (what follows a row's entries is
+    arbitrary): ``(X, Y, counts (r,))``."""
+    counts = keep.sum(axis=1)
+    front = np.argsort(~keep, axis=1, kind="stable")[:, : int(counts.max(initial=0))]
+    return np.take_along_axis(X, front, 1), np.take_along_axis(Y, front, 1), counts
+
+
+def _polygon_margins(polygons: np.ndarray, counts: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """:func:`_polygon_margin` of ``g`` polygons (polygon ``i`` the next ``counts[i]`` rows of
+    ``polygons`` ``(q, 2)``, counter-clockwise) and points ``(g, 2)``: ``(g,)``."""
+    g = len(counts)
+    margins = np.full(g, -np.inf)
+    owner = np.repeat(np.arange(g), counts)
+    starts = np.cumsum(counts) - counts
+    following = np.arange(1, len(polygons) + 1)
+    closed = counts > 0
+    following[(starts + counts - 1)[closed]] = starts[closed]
+    edges = polygons[following] - polygons
+    lengths = np.sqrt(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1])
+    ok = lengths > 1e-15
+    ix, iy = -edges[ok, 1] / lengths[ok], edges[ok, 0] / lengths[ok]
+    owner = owner[ok]
+    d = points[owner] - polygons[ok]
+    dist = d[:, 0] * ix + d[:, 1] * iy
+    has = np.bincount(owner, minlength=g) > 0
+    if has.any():
+        first = np.searchsorted(owner, np.flatnonzero(has))
+        margins[has] = np.minimum.reduceat(dist, first)
+    margins[counts < 3] = -np.inf
+    return margins
 
 
 def _triangle_solid_angles(tri: np.ndarray, apex: np.ndarray) -> np.ndarray:
@@ -695,28 +1033,28 @@ def _triangle_solid_angles(tri: np.ndarray, apex: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(num, den)
 
 
-def _placements(candidates: list, com: np.ndarray) -> list[Placement]:
-    total = sum(c[3] for c in candidates)
+def _placements(
+    normals, offsets, margins, solid_angles, relative, fragility, com
+) -> list[Placement]:
+    """The placements of the kept facets (``(k, 3)`` normals, ``(k,)`` each of the rest), with
+    drop probabilities from their solid angles, sorted (see :func:`stable_placements`)."""
+    total = sum(solid_angles.tolist())
+    k = len(normals)
+    drop = solid_angles / total if total > 0 else np.full(k, 1.0 / k)
+    poses = _resting_poses(normals, offsets, com)
     placements = [
-        Placement(
-            T_world_object=_resting_pose(n, offset, com),
-            margin=margin,
-            grasp_ids=(),
-            drop_probability=omega / total if total > 0 else 1.0 / len(candidates),
-            facet_normal=n,
-            relative_margin=relative,
-            fragility=fragility,
+        Placement(T_world_object=T, margin=m, grasp_ids=(), drop_probability=p, facet_normal=n,
+                  relative_margin=r, fragility=f)
+        for T, m, p, n, r, f in zip(poses, margins.tolist(), drop.tolist(), normals,
+                                    relative.tolist(), fragility.tolist(), strict=True)
+    ]  # fmt: skip
+    keys = [
+        (-round(p, 9), -round(m, 9), tuple(n))
+        for p, m, n in zip(
+            drop.tolist(), margins.tolist(), np.round(normals, 6).tolist(), strict=True
         )
-        for n, offset, margin, omega, relative, fragility in candidates
     ]
-    placements.sort(
-        key=lambda p: (
-            -round(p.drop_probability, 9),
-            -round(p.margin, 9),
-            tuple(np.round(p.facet_normal, 6)),
-        )
-    )
-    return placements
+    return [placements[i] for i in sorted(range(k), key=keys.__getitem__)]
 
 
 # --- grasp association -----------------------------------------------------------------------

@@ -481,9 +481,9 @@ def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[n
         pairs = tree.query_pairs(radius, output_type="ndarray")  # rank i < rank j
         a, b = pairs[:, 0], pairs[:, 1]
         close = np.einsum("ij,ij->i", ranked[a], ranked[b]) >= cos_tol
-        key = np.sort(a[close].astype(np.int64) * m + b[close])
-        later = (key % m).tolist()  # the close triangles ranked after each, by rank
-        bounds = np.searchsorted(key // m, np.arange(m + 1)).tolist()
+        first, later = np.divmod(np.sort(a[close].astype(np.int64) * m + b[close]), m)
+        bounds = [0, *np.cumsum(np.bincount(first, minlength=m)).tolist()]
+        later = later.tolist()  # the close triangles ranked after each, by rank
         label = [-1] * m
         n_facets = 0
         for t, is_own in enumerate(own.tolist()):
@@ -712,43 +712,47 @@ def _resting_facets(
     from scipy.spatial import cKDTree
 
     pairs = cKDTree(normals, balanced_tree=False).query_pairs(chord, output_type="ndarray")
-    a, b = pairs[:, 0], pairs[:, 1]
+    a, b = np.divmod(np.sort(pairs[:, 0].astype(np.int64) * f + pairs[:, 1]), f)
     x, y, z = normals.T.copy()
     dots = (x[a] * x[b] + y[a] * y[b]) + z[a] * z[b]
     near = dots >= cos - _DOT_ROUNDING
-    by_first = np.argsort(a[near], kind="stable")
-    a, b, dots = a[near][by_first], b[near][by_first], dots[near][by_first]
+    a, b, dots = a[near], b[near], dots[near]
     sure = dots >= cos + _DOT_ROUNDING
-    later = [b[sure], b[~sure]]  # the facets after each within the angle, and those maybe
-    bounds = [np.searchsorted(a[sure], np.arange(f + 1)).tolist(),
-              np.searchsorted(a[~sure], np.arange(f + 1)).tolist()]  # fmt: skip
-    merged = np.zeros(f, dtype=bool)
-    doubtful = np.zeros(f, dtype=bool)
+    # the facets after each within the angle, and those maybe within it (Python lists and
+    # flags: the loop below reads them one at a time)
+    within, maybe = b[sure].tolist(), b[~sure].tolist()
+    within_at = [0, *np.cumsum(np.bincount(a[sure], minlength=f)).tolist()]
+    maybe_at = [0, *np.cumsum(np.bincount(a[~sure], minlength=f)).tolist()]
+    merged, doubtful = bytearray(f), bytearray(f)
     kept_normals = np.empty((f, 3))
     kept: list[int] = []
     for i in range(f):
         if merged[i]:
             continue
         if doubtful[i] and np.max(kept_normals[: len(kept)] @ normals[i]) >= cos:
-            merged[i] = True
+            merged[i] = 1
             continue
         if state[i] == 0:
             # the next facets to evaluate if every facet not evaluated yet were stable
-            ahead, then = [], merged.copy()
+            ahead, then, known = [], bytearray(merged), state.tolist()
             for j in range(i, f):
-                if then[j] or state[j] == 2:
+                if then[j] or known[j] == 2:
                     continue
-                if state[j] == 0:
+                if known[j] == 0:
                     ahead.append(j)
                     if len(ahead) == batch:
                         break
-                then[later[0][bounds[0][j] : bounds[0][j + 1]]] = True
+                for m in within[within_at[j] : within_at[j + 1]]:
+                    then[m] = 1
             evaluate(ahead)
         if state[i] == 1:
             kept_normals[len(kept)] = normals[i]
             kept.append(i)
-            merged[later[0][bounds[0][i] : bounds[0][i + 1]]] = True
-            doubtful[later[1][bounds[1][i] : bounds[1][i + 1]]] = True
+            for m in within[within_at[i] : within_at[i + 1]]:
+                merged[m] = 1
+            for m in maybe[maybe_at[i] : maybe_at[i + 1]]:
+                doubtful[m] = 1
+    merged = np.frombuffer(bytes(merged), dtype=np.uint8).astype(bool)
     kept = np.asarray(kept, dtype=np.int64)
     # each merged facet goes to the kept facet of the largest dot product, the first of equal
     is_kept = np.zeros(f, dtype=bool)
@@ -890,14 +894,11 @@ def _convex_polygons_2d(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.nd
     on a line, the points themselves for fewer than three distinct ones).
 
     The points strictly inside an octagon of extreme points, then inside one turned by 22.5
-    degrees, are dropped first (:func:`_outside_octagons`). The monotone chain is then batched: each set is sorted
-    lexicographically, exact duplicates dropped, and its lower chain (the upper one: the same
-    on the reversed sequence) is what is left of the sequence after dropping, all at once and
-    until none is left, every point between the ends at which it does not turn left (cross
-    product at most 1e-18). A strict vertex of the chain turns left whatever its neighbours in
-    the sequence (they lie above its supporting line), and a sequence that turns left at every
-    point lies below the chords of its own points, hence below no dropped point: what is left
-    is the chain."""
+    degrees, are dropped first (:func:`_outside_octagons`); the rest are rounded, sorted
+    lexicographically and rid of exact duplicates. The lower chain holds no point above the
+    line from the first point to the last, the upper one none below it (within 1e-18 of the
+    cross product): each is the monotone chain (:func:`_lower_chains`) of those points, the
+    upper one of them in reverse order."""
     r = len(X)
     X, Y, n = _compact(X, Y, _outside_octagons(X, Y))
     col = np.arange(X.shape[1])
@@ -966,22 +967,26 @@ def _outside_octagons(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 def _lower_chains(X: np.ndarray, Y: np.ndarray, n: np.ndarray):
     """The lower convex chains of lexicographically sorted point sequences, row ``i`` of ``X,
     Y`` ``(r, w)`` holding ``n[i]`` points: ``(X, Y, counts (r,))``, each chain at the front
-    of its row (see :func:`_convex_polygons_2d`)."""
-    out_X, out_Y, out_n = np.zeros_like(X), np.zeros_like(Y), n.copy()
-    live = np.arange(len(n))
-    while len(live):
-        ax, ay, bx, by, cx, cy = X[:, :-2], Y[:, :-2], X[:, 1:-1], Y[:, 1:-1], X[:, 2:], Y[:, 2:]
-        drop = np.zeros(X.shape, dtype=bool)
-        drop[:, 1:-1] = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) <= 1e-18
-        drop &= (np.arange(X.shape[1]) >= 1) & (np.arange(X.shape[1]) < n[:, None] - 1)
-        changing = drop.any(axis=1)
-        done = live[~changing]
-        out_X[done, : X.shape[1]], out_Y[done, : X.shape[1]] = X[~changing], Y[~changing]
-        out_n[done] = n[~changing]
-        keep = (np.arange(X.shape[1]) < n[:, None]) & ~drop
-        live = live[changing]
-        X, Y, n = _compact(X[changing], Y[changing], keep[changing])
-    return out_X, out_Y, out_n
+    of its row. The monotone chain of :func:`_convex_polygon_2d`, every row in step: each
+    point is pushed on its row's stack after popping the points at which the stack would not
+    turn left (cross product at most 1e-18)."""
+    r, w = X.shape
+    SX, SY = np.zeros((r, w)), np.zeros((r, w))
+    size = np.zeros(r, dtype=np.int64)
+    for j in range(w):
+        rows = np.flatnonzero(n > j)
+        at, px, py = rows, X[rows, j], Y[rows, j]
+        while len(at):  # the rows that popped, again
+            deep = size[at] >= 2
+            at, px, py = at[deep], px[deep], py[deep]
+            b = size[at] - 1
+            ax, ay, bx, by = SX[at, b - 1], SY[at, b - 1], SX[at, b], SY[at, b]
+            pop = (bx - ax) * (py - ay) - (by - ay) * (px - ax) <= 1e-18
+            at, px, py = at[pop], px[pop], py[pop]
+            size[at] -= 1
+        SX[rows, size[rows]], SY[rows, size[rows]] = X[rows, j], Y[rows, j]
+        size[rows] += 1
+    return SX, SY, size
 
 
 def _compact(X: np.ndarray, Y: np.ndarray, keep: np.ndarray):

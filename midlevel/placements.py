@@ -268,7 +268,9 @@ def polygon_inradius(polygon: np.ndarray) -> float:
 def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     """The inradii ``(g,)`` (m) of ``g`` convex CCW polygons: polygon ``i`` is the next
     ``counts[i]`` rows of ``vertices`` ``(sum(counts), 2)``; 0 for a polygon of fewer than three
-    vertices (edges of length 1e-15 m or less are ignored).
+    vertices. Edges of length 1e-15 m or less are ignored, and so is an edge that turns from
+    the previous one by 1e-12 rad or less (it lies on the same line, or rounding made the
+    polygon not quite convex there).
 
     The inradius is the time at which the polygon, its edges moved inwards at unit speed,
     shrinks to nothing. While more than three edges are left, the edge that vanishes first
@@ -297,8 +299,18 @@ def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     ok = lengths > 1e-15
     ax, ay = -edges[ok, 1] / lengths[ok], edges[ok, 0] / lengths[ok]
     c = ax * rel[ok, 0] + ay * rel[ok, 1]
-    k = np.bincount(owner[ok], minlength=n_poly)
-    first = np.cumsum(k) - k
+    owner = owner[ok]
+    while True:  # an edge that does not turn left from the previous one lies on its line
+        k = np.bincount(owner, minlength=n_poly)
+        first = np.cumsum(k) - k
+        previous = np.arange(-1, len(owner) - 1)
+        opens = previous < first[owner]
+        previous[opens] = (first + k - 1)[owner[opens]]
+        px, py = ax[previous], ay[previous]
+        turning = np.arctan2(px * ay - py * ax, px * ax + py * ay) > 1e-12
+        if turning.all():
+            break
+        ax, ay, c, owner = ax[turning], ay[turning], c[turning], owner[turning]
     for chunk in _padded_chunks(k, 1 << 18):
         chunk = chunk[k[chunk] >= 3]
         if len(chunk):
@@ -320,36 +332,55 @@ def _padded_chunks(counts: np.ndarray, budget: int) -> list[np.ndarray]:
     return chunks
 
 
+_ROUNDS_ONLY = 48
+
+
 def _shrink_to_nothing(
     ax: np.ndarray, ay: np.ndarray, c: np.ndarray, first: np.ndarray, k: np.ndarray
 ) -> np.ndarray:
-    """The inradii ``(g,)`` of ``g`` polygons whose ``k`` ``(g,)`` (ascending, >= 3) edge lines
-    ``inward . x = c`` are rows ``first`` ``(g,)`` onwards of ``ax, ay, c`` ``(e,)``, in CCW
-    order (see :func:`polygon_inradii`).
+    """The inradii ``(g,)`` of ``g`` polygons whose ``k`` ``(g,)`` (>= 3) edge lines
+    ``inward . x = c`` (relative to the polygon's vertex mean) are rows ``first`` ``(g,)``
+    onwards of ``ax, ay, c`` ``(e,)``, in CCW order (see :func:`polygon_inradii`).
 
     The polygons are padded to the largest ``k`` and flattened, so that an edge is the index
-    ``polygon * width + column``; ``prv``/``nxt`` link each edge left to its neighbours. At
-    every stage the inradius lies between the smallest and the largest vanishing time of the
-    edges left (the first edge to vanish does so before the polygon is gone, the last ones
-    at that moment): a polygon whose edges all vanish together (a regular one) is done."""
-    g, width = len(k), int(k[-1])
+    ``polygon * width + column``; ``prv``/``nxt`` link each edge left to its neighbours. The
+    distance from the vertex mean to the nearest edge line is a lower bound of the inradius:
+    every edge that vanishes before it (with a margin for rounding) is redundant by then, so
+    while the polygons have more than :data:`_ROUNDS_ONLY` edges all of them are dropped at
+    once, as long as some are. At every stage the inradius lies between the smallest and the
+    largest vanishing time of the edges left (the first edge to vanish does so before the
+    polygon is gone, the last ones at that moment): a polygon whose edges all vanish
+    together (a regular one) is done. The others drop their first edge to vanish, one a
+    round, down to three."""
+    g = len(k)
     rows = np.repeat(np.arange(g), k)
     cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
     src = np.repeat(first, k) + cols
-    edge = rows * width + cols
-    lines = []
-    for values in (ax, ay, c):
-        padded = np.zeros(g * width)
-        padded[edge] = values[src]
-        lines.append(padded)
-    nxt = np.where(cols + 1 < k[rows], edge + 1, edge - cols)
-    prv = np.where(cols > 0, edge - 1, edge + k[rows] - 1)
-    links = np.zeros(g * width, dtype=np.int64), np.zeros(g * width, dtype=np.int64)
-    links[0][edge], links[1][edge] = prv, nxt
-    prv, nxt = links
-    T = np.full(g * width, np.inf)  # vanishing time of each edge left, inf for the padding
-    T[edge] = _vanishing_time(lines, edge, prv[edge], nxt[edge])
-    times = T.reshape(g, width)
+    padded = [np.zeros((g, int(k.max()))) for _ in range(3)]
+    for values, out in zip((ax, ay, c), padded, strict=True):
+        out[rows, cols] = values[src]
+    while True:
+        width = padded[0].shape[1]
+        col = np.arange(width)[None, :]
+        edge = np.arange(g)[:, None] * width + col
+        live = col < k[:, None]
+        nxt = np.where(col + 1 < k[:, None], edge + 1, edge - col).ravel()
+        prv = np.where(col > 0, edge - 1, edge + k[:, None] - 1).ravel()
+        lines = [x.ravel() for x in padded]
+        T = np.full(g * width, np.inf)  # vanishing time of each edge left, inf for padding
+        at = edge[live]
+        T[at] = _vanishing_time(lines, at, prv[at], nxt[at])
+        times = T.reshape(g, width)
+        if width <= _ROUNDS_ONLY:
+            break
+        bound = np.where(live, -padded[2], np.inf).min(axis=1)
+        early = live & (times < (bound * (1.0 - 1e-9))[:, None])
+        early[k - early.sum(axis=1) < 3] = False
+        if not early.any():
+            break
+        front = np.argsort(early | ~live, axis=1, kind="stable")
+        k = k - early.sum(axis=1)
+        padded = [np.take_along_axis(x, front, 1)[:, : int(k.max())] for x in padded]
     finite = np.where(np.isfinite(times), times, -np.inf).max(axis=1)
     done = np.isfinite(finite) & (finite - times.min(axis=1) <= 1e-13 * np.abs(finite))
     todo = np.flatnonzero(~done & (k > 3))
@@ -371,7 +402,7 @@ def _vanishing_time(lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np
     """``(n,)`` times at which edges ``i`` ``(n,)`` (indices into the three arrays of
     ``lines``: the lines ``inward . x = c``), between edges ``p`` and ``q``, shrink to a point
     as every line moves inwards at unit speed; ``inf`` when one never does (a neighbour turns
-    by half a turn or more), ``-inf`` when a neighbour lies on its line."""
+    by half a turn or more)."""
     X, Y, C = lines
     xi, yi, ci = X[i], Y[i], C[i]
     xp, yp, cp = X[p], Y[p], C[p]
@@ -386,8 +417,7 @@ def _vanishing_time(lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np
         length = (cq - cos_q * ci) / sin_q - (cp - cos_p * ci) / sin_p  # at t = 0
         shrink = (1.0 - cos_p) / sin_p - (1.0 - cos_q) / sin_q  # tan of the half turns
         t = length / shrink
-    t = np.where((sin_q < 0) & (sin_p > 0) & (shrink > 0), t, np.inf)
-    return np.where(((sin_q >= 0) & (cos_q > 0)) | ((sin_p <= 0) & (cos_p > 0)), -np.inf, t)
+    return np.where((sin_q < 0) & (sin_p > 0) & (shrink > 0), t, np.inf)
 
 
 def _resting_poses(n: np.ndarray, offsets: np.ndarray, com: np.ndarray) -> np.ndarray:
@@ -620,8 +650,8 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
 
     # facet planes (area-weighted mean normals), areas and solid angles at the centre of mass
     # (sums over their triangles, Van Oosterom-Strackee per triangle, in one batch)
-    N = np.zeros((n_facets, 3))
-    np.add.at(N, labels, areas[:, None] * normals)
+    weighted = areas[:, None] * normals
+    N = np.stack([np.bincount(labels, weighted[:, i], n_facets) for i in range(3)], axis=1)
     lengths = np.linalg.norm(N, axis=1)
     usable = lengths >= 1e-15
     N[usable] /= lengths[usable, None]
@@ -841,37 +871,59 @@ class _SupportPolygons:
         depth = lower - self.tol - normals @ self.com - 1e-9 * self.radius
         reach = np.where(depth >= 0.0, np.sqrt(np.maximum(self.radius**2 - depth**2, 0.0)), np.inf)
         centres = self.com + np.maximum(depth, 0.0)[:, None] * normals
-        near = self.tree.query_ball_point(centres, reach * (1.0 + 1e-9), return_sorted=False)
-        sizes = np.fromiter(map(len, near), dtype=np.int64, count=b)
-        near = np.fromiter(chain.from_iterable(near), dtype=np.int64, count=int(sizes.sum()))
-        starts = np.cumsum(sizes) - sizes
         u, v = _plane_bases(normals)
         offsets, counts = np.empty(b), np.zeros(b, dtype=np.int64)
         pieces, owners = [], []
-        for chunk in _padded_chunks(sizes, 1 << 18):
-            # candidates padded with each plane's first one
-            k = sizes[chunk]
-            rows = np.repeat(np.arange(len(chunk)), k)
-            cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
-            index = np.repeat(near[starts[chunk]][:, None], int(k.max()), axis=1)
-            index[rows, cols] = near[np.repeat(starts[chunk], k) + cols]
-            X, Y, Z = (x[index] for x in self.coordinates)
-            n, e1, e2 = normals[chunk, :, None], u[chunk, :, None], v[chunk, :, None]
-            heights = (X * n[:, 0] + Y * n[:, 1]) + Z * n[:, 2]
-            top = heights.argmax(axis=1)[:, None]
-            offsets[chunk] = np.take_along_axis(heights, top, 1)[:, 0]
-            on = heights >= offsets[chunk, None] - self.tol
-            on[:, 1:] &= index[:, 1:] != index[:, :1]  # the padding too is a copy of the top
-            flat = []
-            for e in (e1, e2):  # in-plane coordinates; off the support a copy of the top vertex
-                c = (X * e[:, 0] + Y * e[:, 1]) + Z * e[:, 2]
-                flat.append(np.where(on, c, np.take_along_axis(c, top, 1)))
-            polygons, counts[chunk] = _convex_polygons_2d(*flat)
-            pieces.append(polygons)
-            owners.append(np.repeat(chunk, counts[chunk]))
+        for group, sizes, near in self._candidates(centres, reach * (1.0 + 1e-9)):
+            starts = np.cumsum(sizes) - sizes
+            for chunk in _padded_chunks(sizes, 1 << 18):
+                # candidates padded with each plane's first one
+                k, planes = sizes[chunk], group[chunk]
+                rows = np.repeat(np.arange(len(chunk)), k)
+                cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
+                index = np.repeat(near[starts[chunk]][:, None], int(k.max()), axis=1)
+                index[rows, cols] = near[np.repeat(starts[chunk], k) + cols]
+                X, Y, Z = (x[index] for x in self.coordinates)
+                n, e1, e2 = normals[planes, :, None], u[planes, :, None], v[planes, :, None]
+                heights = (X * n[:, 0] + Y * n[:, 1]) + Z * n[:, 2]
+                top = heights.argmax(axis=1)[:, None]
+                offsets[planes] = np.take_along_axis(heights, top, 1)[:, 0]
+                on = heights >= offsets[planes, None] - self.tol
+                on[:, 1:] &= index[:, 1:] != index[:, :1]  # the padding too is a copy of the top
+                flat = []
+                for e in (e1, e2):  # in-plane coordinates; off the support the top vertex's
+                    c = (X * e[:, 0] + Y * e[:, 1]) + Z * e[:, 2]
+                    flat.append(np.where(on, c, np.take_along_axis(c, top, 1)))
+                polygons, counts[planes] = _convex_polygons_2d(*flat)
+                pieces.append(polygons)
+                owners.append(np.repeat(planes, counts[planes]))
         polygons = np.concatenate(pieces)[np.argsort(np.concatenate(owners), kind="stable")]
         com_2d = np.stack([u @ self.com, v @ self.com], axis=1)
         return offsets, polygons, counts, _polygon_margins(polygons, counts, com_2d)
+
+    def _candidates(self, centres: np.ndarray, reach: np.ndarray):
+        """The hull vertices within ``reach`` ``(b,)`` of ``centres`` ``(b, 3)``, in groups
+        ``(planes (g,), sizes (g,), vertex indices (sum(sizes),))`` of consecutive planes: the
+        k-d tree is asked about so few planes at a time that its lists hold at most
+        :data:`_CANDIDATES` vertices, and a group ends once it holds that many."""
+        step = max(1, _CANDIDATES // self.coordinates.shape[1])
+        group: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        held = 0
+        for at in range(0, len(centres), step):
+            found = self.tree.query_ball_point(
+                centres[at : at + step], reach[at : at + step], return_sorted=False
+            )
+            sizes = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
+            near = np.fromiter(chain.from_iterable(found), dtype=np.int64, count=int(sizes.sum()))
+            group.append((np.arange(at, at + len(found)), sizes, near))
+            held += len(near)
+            if held >= _CANDIDATES or at + step >= len(centres):
+                yield tuple(np.concatenate(x) for x in zip(*group, strict=True))
+                group, held = [], 0
+
+
+#: Candidate support vertices held at a time (as Python lists from the k-d tree, then arrays).
+_CANDIDATES = 1 << 21
 
 
 def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

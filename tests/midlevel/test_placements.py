@@ -462,3 +462,41 @@ def test_polygon_inradii_are_the_linear_programme_optimum():
     degenerate = [with_collinear, square[:1].repeat(2, axis=0), square[:2], square[[0, 1, 1]]]
     radii = polygon_inradii(np.concatenate(degenerate + [square]), [5, 2, 2, 3, 4])
     np.testing.assert_allclose(radii, [0.01, 0.0, 0.0, 0.0, 0.01], rtol=1e-12)
+
+
+def test_polygon_inradii_of_triangles_and_with_points_on_the_edges():
+    """A triangle's inradius is twice its area over its perimeter, however thin it is; points
+    added on a polygon's edges (within rounding of them, so the polygon is not quite convex
+    there) change nothing."""
+    from midlevel.placements import polygon_inradii
+
+    rng = np.random.default_rng(3)
+    triangles = rng.normal(size=(200, 3, 2)) * 10.0 ** rng.uniform(-4, -1, (200, 1, 1))
+    # every other triangle thin: its third vertex near the middle of the first two
+    triangles[::2, 2] = triangles[::2, 0] + (triangles[::2, 1] - triangles[::2, 0]) * 0.5
+    triangles[::2, 2] += (
+        rng.normal(size=(100, 2)) * 1e-3 * np.abs(triangles[::2, 1] - triangles[::2, 0])
+    )
+    e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    triangles[cross < 0] = triangles[cross < 0][:, ::-1]  # counter-clockwise
+    sides = np.linalg.norm(np.roll(triangles, -1, axis=1) - triangles, axis=2).sum(axis=1)
+    expected = np.abs(cross) / sides
+    np.testing.assert_allclose(
+        polygon_inradii(triangles.reshape(-1, 2), [3] * 200), expected, rtol=1e-10
+    )
+
+    polygons, with_points = [], []
+    for _ in range(100):
+        n = int(rng.integers(3, 60))
+        pts = rng.normal(size=(n, 2)) * 0.01 + rng.uniform(-0.05, 0.05, 2)
+        poly = pts[ConvexHull(pts).vertices]
+        dense = []
+        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+            t = np.sort(rng.uniform(0.05, 0.95, size=int(rng.integers(0, 6))))[:, None]
+            dense += [a[None], a + t * (b - a)]  # within rounding of the edge
+        polygons.append(poly)
+        with_points.append(np.concatenate(dense))
+    plain = polygon_inradii(np.concatenate(polygons), [len(p) for p in polygons])
+    dense = polygon_inradii(np.concatenate(with_points), [len(p) for p in with_points])
+    np.testing.assert_allclose(dense, plain, rtol=1e-10)

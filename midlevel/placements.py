@@ -656,7 +656,7 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     usable = lengths >= 1e-15
     N[usable] /= lengths[usable, None]
     facet_area = np.bincount(labels, weights=areas, minlength=n_facets)
-    omega = np.bincount(labels, weights=_triangle_solid_angles(vertices[faces], com),
+    omega = np.bincount(labels, weights=_triangle_solid_angles(vertices, faces, com),
                         minlength=n_facets)  # fmt: skip
     # facets largest first; with distinct_angle, a facet within it of a stable facet already
     # kept is that resting pose (its drop probability goes to it) and is not evaluated
@@ -1075,10 +1075,10 @@ def _polygon_margins(polygons: np.ndarray, counts: np.ndarray, points: np.ndarra
     return margins
 
 
-def _triangle_solid_angles(tri: np.ndarray, apex: np.ndarray) -> np.ndarray:
-    """``(m,)`` solid angles (steradians) of triangles ``(m, 3, 3)`` seen from ``apex`` (3,)
-    (Van Oosterom-Strackee)."""
-    a, b, c = (tri[:, i] - apex for i in range(3))
+def _triangle_solid_angles(vertices: np.ndarray, faces: np.ndarray, apex: np.ndarray) -> np.ndarray:
+    """``(m,)`` solid angles (steradians) of the triangles ``faces`` ``(m, 3)`` of ``vertices``
+    ``(v, 3)`` seen from ``apex`` (3,) (Van Oosterom-Strackee)."""
+    a, b, c = (vertices[faces[:, i]] - apex for i in range(3))
     la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
     num = np.abs(np.einsum("ij,ij->i", a, np.cross(b, c)))
     den = (

@@ -409,6 +409,29 @@ def test_geometry_bounds_used_by_the_broad_phase_are_tight_upper_bounds():
     )
 
 
+@pytest.mark.parametrize("distinct_angle", [0.0, 0.05, 0.3])
+def test_placements_do_not_depend_on_how_close_pairs_are_found(distinct_angle, monkeypatch):
+    """With too many close pairs of normals to list, the facets are grouped by batched
+    queries of triangles and merged by comparing each with every kept facet: the placements
+    of a finely tessellated bumpy sphere are the same as from the listed pairs."""
+    import midlevel.placements as placements_module
+
+    rng = np.random.default_rng(5)
+    mesh = trimesh.creation.icosphere(4, 0.03)
+    mesh.vertices = mesh.vertices * (1.0 + 0.01 * rng.standard_normal((len(mesh.vertices), 1)))
+    obj = ObjectModel("bumpy", mesh, "test")
+    params = PlacementParams(distinct_angle=distinct_angle)
+    listed = stable_placements(obj, params)
+    monkeypatch.setattr(placements_module, "_LISTED_PAIRS", 0)
+    queried = stable_placements(obj, params)
+    assert len(queried) == len(listed) > 10
+    for a, b in zip(listed, queried, strict=True):
+        np.testing.assert_array_equal(a.facet_normal, b.facet_normal)
+        np.testing.assert_allclose(a.T_world_object, b.T_world_object, atol=1e-12)
+        assert a.margin == b.margin and a.relative_margin == b.relative_margin
+        assert a.drop_probability == pytest.approx(b.drop_probability, abs=1e-15)
+
+
 @pytest.mark.parametrize("sides", [3, 6, 40, 64, 512])
 def test_polygon_inradius_of_regular_polygons(sides):
     """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n)."""

@@ -16,7 +16,7 @@ The planner works in two steps:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import chain
 
@@ -278,7 +278,7 @@ def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     for the rest of the shrinking; the three last edges vanish together at the inradius (two
     of them, parallel, never do). Each edge's vanishing time follows in closed form from the
     lines of its neighbours, so the polygons of a batch, grouped by edge count and padded,
-    advance together, one edge each per round."""
+    advance together (:func:`_shrink_to_nothing`)."""
     v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
     counts = np.asarray(counts, dtype=np.int64).reshape(-1)
     n_poly = len(counts)
@@ -332,6 +332,8 @@ def _padded_chunks(counts: np.ndarray, budget: int) -> list[np.ndarray]:
     return chunks
 
 
+#: Edges up to which :func:`_shrink_to_nothing` only drops one edge a round: the rounds of
+#: small polygons cost less than finding the edges that could all be dropped at once.
 _ROUNDS_ONLY = 48
 
 
@@ -398,7 +400,9 @@ def _shrink_to_nothing(
     return np.where(np.isfinite(radius) & (radius > 0), radius, 0.0)
 
 
-def _vanishing_time(lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np.ndarray):
+def _vanishing_time(
+    lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np.ndarray
+) -> np.ndarray:
     """``(n,)`` times at which edges ``i`` ``(n,)`` (indices into the three arrays of
     ``lines``: the lines ``inward . x = c``), between edges ``p`` and ``q``, shrink to a point
     as every line moves inwards at unit speed; ``inf`` when one never does (a neighbour turns
@@ -659,7 +663,7 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     omega = np.bincount(labels, weights=_triangle_solid_angles(vertices, faces, com),
                         minlength=n_facets)  # fmt: skip
     # facets largest first; with distinct_angle, a facet within it of a stable facet already
-    # kept is that resting pose (its drop probability goes to it) and is not evaluated
+    # kept is that resting pose (its drop probability goes to it), stable or not
     order = np.lexsort((np.arange(n_facets), -np.round(facet_area, 15)))
     order = order[usable[order]]
     facet_normals = N[order]
@@ -705,7 +709,7 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
 
 
 def _resting_facets(
-    normals: np.ndarray, cos: float, stable
+    normals: np.ndarray, cos: float, stable: Callable[[np.ndarray], np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which facets are resting poses: ``(kept (k,), merged (j,), into (j,))``.
 
@@ -812,7 +816,13 @@ def _resting_facets(
 _DOT_ROUNDING = 4e-15
 
 
-def _resting_facets_by_products(normals, cos, state, evaluate, batch):
+def _resting_facets_by_products(
+    normals: np.ndarray,
+    cos: float,
+    state: np.ndarray,
+    evaluate: Callable[[np.ndarray], None],
+    batch: Callable[[], int],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_resting_facets` comparing each facet with every kept one (``state`` ``(f,)``
     int8: 0 not evaluated, 1 stable, 2 unstable; ``evaluate(positions)`` fills it in;
     ``batch()``: how many facets to evaluate at a time)."""
@@ -866,7 +876,9 @@ class _SupportPolygons:
         self.radius = radius * (1.0 + 1e-9) + 1e-12  # bounds every |v - com|, rounding and all
         self.tree = cKDTree(vertices, balanced_tree=False)
 
-    def __call__(self, normals: np.ndarray, lower: np.ndarray):
+    def __call__(
+        self, normals: np.ndarray, lower: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         b = len(normals)
         depth = lower - self.tol - normals @ self.com - 1e-9 * self.radius
         reach = np.where(depth >= 0.0, np.sqrt(np.maximum(self.radius**2 - depth**2, 0.0)), np.inf)
@@ -901,7 +913,9 @@ class _SupportPolygons:
         com_2d = np.stack([u @ self.com, v @ self.com], axis=1)
         return offsets, polygons, counts, _polygon_margins(polygons, counts, com_2d)
 
-    def _candidates(self, centres: np.ndarray, reach: np.ndarray):
+    def _candidates(
+        self, centres: np.ndarray, reach: np.ndarray
+    ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """The hull vertices within ``reach`` ``(b,)`` of ``centres`` ``(b, 3)``, in groups
         ``(planes (g,), sizes (g,), vertex indices (sum(sizes),))`` of consecutive planes: the
         k-d tree is asked about so few planes at a time that its lists hold at most
@@ -1016,7 +1030,9 @@ def _outside_octagons(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     return (X - cx) ** 2 + (Y - cy) ** 2 >= inset * inset
 
 
-def _lower_chains(X: np.ndarray, Y: np.ndarray, n: np.ndarray):
+def _lower_chains(
+    X: np.ndarray, Y: np.ndarray, n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The lower convex chains of lexicographically sorted point sequences, row ``i`` of ``X,
     Y`` ``(r, w)`` holding ``n[i]`` points: ``(X, Y, counts (r,))``, each chain at the front
     of its row. The monotone chain of :func:`_convex_polygon_2d`, every row in step: each
@@ -1041,7 +1057,9 @@ def _lower_chains(X: np.ndarray, Y: np.ndarray, n: np.ndarray):
     return SX, SY, size
 
 
-def _compact(X: np.ndarray, Y: np.ndarray, keep: np.ndarray):
+def _compact(
+    X: np.ndarray, Y: np.ndarray, keep: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The entries of ``X, Y`` ``(r, w)`` where ``keep`` ``(r, w)``, moved to the front of
     their rows in order, the rows cut to the longest (what follows a row's entries is
     arbitrary): ``(X, Y, counts (r,))``."""
@@ -1091,10 +1109,18 @@ def _triangle_solid_angles(vertices: np.ndarray, faces: np.ndarray, apex: np.nda
 
 
 def _placements(
-    normals, offsets, margins, solid_angles, relative, fragility, com
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    margins: np.ndarray,
+    solid_angles: np.ndarray,
+    relative: np.ndarray,
+    fragility: np.ndarray,
+    com: np.ndarray,
 ) -> list[Placement]:
-    """The placements of the kept facets (``(k, 3)`` normals, ``(k,)`` each of the rest), with
-    drop probabilities from their solid angles, sorted (see :func:`stable_placements`)."""
+    """The placements of the kept facets, from their normals ``(k, 3)`` and their plane
+    offsets, margins, solid angles, relative margins and fragilities ``(k,)`` (``com``: the
+    centre of mass ``(3,)``), with drop probabilities from the solid angles, sorted (see
+    :func:`stable_placements`)."""
     total = sum(solid_angles.tolist())
     k = len(normals)
     drop = solid_angles / total if total > 0 else np.full(k, 1.0 / k)

@@ -514,7 +514,12 @@ def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[n
     if _close_pair_bound(ranked, radius) <= _LISTED_PAIRS:
         pairs = tree.query_pairs(radius, output_type="ndarray")  # rank i < rank j
         a, b = pairs[:, 0], pairs[:, 1]
-        close = np.einsum("ij,ij->i", ranked[a], ranked[b]) >= cos_tol
+        x, y, z = ranked.T.copy()
+        dots = (x[a] * x[b] + y[a] * y[b]) + z[a] * z[b]
+        close = dots >= cos_tol
+        # within rounding of the threshold, the products as einsum sums them decide
+        unsure = np.flatnonzero(np.abs(dots - cos_tol) <= _DOT_ROUNDING)
+        close[unsure] = np.einsum("ij,ij->i", ranked[a[unsure]], ranked[b[unsure]]) >= cos_tol
         first, later = np.divmod(np.sort(a[close].astype(np.int64) * m + b[close]), m)
         bounds = [0, *np.cumsum(np.bincount(first, minlength=m)).tolist()]
         later = later.tolist()  # the close triangles ranked after each, by rank
@@ -810,9 +815,10 @@ def _resting_facets(
 
 
 #: A bound on how much a dot product of unit 3-vectors differs between two ways of summing it
-#: (about 18 units in the last place near 1): closer than this to the merging threshold, or to
-#: another kept facet's, a decision is taken on the product with all kept normals, as the
-#: facet-by-facet comparison computes it.
+#: (about 18 units in the last place near 1). The close pairs are found with a cheaper sum;
+#: closer than this to a threshold (or, merging a facet, to another kept facet's dot
+#: product), the decision is taken on the dot product as einsum sums it (facet grouping) or
+#: as the matrix product with all kept normals does (merging).
 _DOT_ROUNDING = 4e-15
 
 

@@ -272,13 +272,16 @@ def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     the previous one by 1e-12 rad or less (it lies on the same line, or rounding made the
     polygon not quite convex there).
 
-    The inradius is the time at which the polygon, its edges moved inwards at unit speed,
-    shrinks to nothing. While more than three edges are left, the edge that vanishes first
-    (when its two neighbours' moved lines meet on its own) is dropped: it is then redundant
-    for the rest of the shrinking; the three last edges vanish together at the inradius (two
-    of them, parallel, never do). Each edge's vanishing time follows in closed form from the
-    lines of its neighbours, so the polygons of a batch, grouped by edge count and padded,
-    advance together (:func:`_shrink_to_nothing`)."""
+    The inradius is the optimum of a linear programme over the centre and the radius
+    (``inward_i . (x - p_i) >= r`` for every edge ``i``), reached where three edge lines are
+    tight. The polygons of a batch, grouped by edge count and padded, are solved together:
+    first by pivoting from three lines to three others (:func:`_pivoted_inradii`, which
+    certifies its answer), then, for the few it does not settle, by shrinking the polygon
+    (:func:`_shrink_padded`): the inradius is the time at which the polygon, its edges moved
+    inwards at unit speed, shrinks to nothing, and the edge that vanishes first (when its
+    two neighbours' moved lines meet on its own) is redundant for the rest of the shrinking,
+    so it is dropped, until three are left that vanish together at the inradius (two of
+    them, parallel, never do)."""
     v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
     counts = np.asarray(counts, dtype=np.int64).reshape(-1)
     n_poly = len(counts)
@@ -291,8 +294,7 @@ def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     closed = counts > 0
     following[(starts + counts - 1)[closed]] = starts[closed]
     # lines relative to each polygon's vertex mean: inward_i . x = c_i
-    mean = np.zeros((n_poly, 2))
-    np.add.at(mean, owner, v)
+    mean = np.stack([np.bincount(owner, v[:, i], n_poly) for i in range(2)], axis=1)
     rel = v - (mean / np.maximum(counts, 1)[:, None])[owner]
     edges = rel[following] - rel
     lengths = np.sqrt(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1])
@@ -307,7 +309,8 @@ def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
         opens = previous < first[owner]
         previous[opens] = (first + k - 1)[owner[opens]]
         px, py = ax[previous], ay[previous]
-        turning = np.arctan2(px * ay - py * ax, px * ax + py * ay) > 1e-12
+        sin, cos = px * ay - py * ax, px * ax + py * ay  # of the turn from the previous edge
+        turning = (sin > 1e-12) | ((sin >= 0.0) & (cos < 0.0))
         if turning.all():
             break
         ax, ay, c, owner = ax[turning], ay[turning], c[turning], owner[turning]
@@ -332,7 +335,7 @@ def _padded_chunks(counts: np.ndarray, budget: int) -> list[np.ndarray]:
     return chunks
 
 
-#: Edges up to which :func:`_shrink_to_nothing` only drops one edge a round: the rounds of
+#: Edges up to which :func:`_shrink_padded` only drops one edge a round: the rounds of
 #: small polygons cost less than finding the edges that could all be dropped at once.
 _ROUNDS_ONLY = 48
 
@@ -342,18 +345,8 @@ def _shrink_to_nothing(
 ) -> np.ndarray:
     """The inradii ``(g,)`` of ``g`` polygons whose ``k`` ``(g,)`` (>= 3) edge lines
     ``inward . x = c`` (relative to the polygon's vertex mean) are rows ``first`` ``(g,)``
-    onwards of ``ax, ay, c`` ``(e,)``, in CCW order (see :func:`polygon_inradii`).
-
-    The polygons are padded to the largest ``k`` and flattened, so that an edge is the index
-    ``polygon * width + column``; ``prv``/``nxt`` link each edge left to its neighbours. The
-    distance from the vertex mean to the nearest edge line is a lower bound of the inradius:
-    every edge that vanishes before it (with a margin for rounding) is redundant by then, so
-    while the polygons have more than :data:`_ROUNDS_ONLY` edges all of them are dropped at
-    once, as long as some are. At every stage the inradius lies between the smallest and the
-    largest vanishing time of the edges left (the first edge to vanish does so before the
-    polygon is gone, the last ones at that moment): a polygon whose edges all vanish
-    together (a regular one) is done. The others drop their first edge to vanish, one a
-    round, down to three."""
+    onwards of ``ax, ay, c`` ``(e,)``, in CCW order: padded to the largest ``k``, pivoted,
+    and shrunk where the pivots do not settle it (see :func:`polygon_inradii`)."""
     g = len(k)
     rows = np.repeat(np.arange(g), k)
     cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
@@ -361,6 +354,109 @@ def _shrink_to_nothing(
     padded = [np.zeros((g, int(k.max()))) for _ in range(3)]
     for values, out in zip((ax, ay, c), padded, strict=True):
         out[rows, cols] = values[src]
+    radius, solved = _pivoted_inradii(*padded, k)
+    if solved.all():
+        return radius
+    rest = np.flatnonzero(~solved)
+    radius[rest] = _shrink_padded([x[rest] for x in padded], k[rest])
+    return radius
+
+
+def _pivoted_inradii(
+    X: np.ndarray, Y: np.ndarray, C: np.ndarray, k: np.ndarray, iterations: int = 32
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inradii ``(g,)`` of the polygons whose edge lines ``inward . x = c`` are the first
+    ``k[i]`` entries of the rows of ``X, Y, C`` ``(g, w)``, where they could be certified, and
+    which ones ``(g,)`` bool.
+
+    A dual simplex on the inradius linear programme: three edge lines whose inward normals
+    positively span the plane bound the inradius by the radius of the circle tangent to all
+    three, and that circle is inscribed when no edge line cuts it (within 1e-12 of its
+    radius): then its radius is the inradius. Otherwise the line that cuts it deepest replaces
+    one of the three: the one whose replacement's tangent circle the dropped line does not
+    cut (the largest such circle), i.e. the optimum of those four lines, a smaller bound. It
+    starts from the edge nearest the vertex mean and those whose normals turn about 120 and
+    240 degrees from it. A polygon is left unsettled when its three lines do not bound the
+    inradius (rounding), when no replacement fits or after ``iterations`` pivots."""
+    g, w = X.shape
+    live = np.arange(w)[None, :] < k[:, None]
+    angle = np.arctan2(Y, X)
+    j = np.argmin(np.where(live, -C, np.inf), axis=1)
+    turn = np.mod(angle - angle[np.arange(g), j][:, None], 2.0 * np.pi)
+    basis = np.stack([j] + [np.argmin(np.where(live, np.abs(turn - a), np.inf), axis=1)
+                            for a in (2.0 * np.pi / 3.0, 4.0 * np.pi / 3.0)], axis=1)  # fmt: skip
+    radius, solved = np.zeros(g), np.zeros(g, dtype=bool)
+    at = np.arange(g)  # the polygons still pivoting, and their lines
+    lines = X, Y, C
+    x, y, r = _tangent_circles(*lines, basis)
+    for _ in range(iterations):
+        na, nb = (np.take_along_axis(Z, basis, 1) for Z in lines[:2])
+        cross = na * np.roll(nb, -1, axis=1) - nb * np.roll(na, -1, axis=1)
+        bounded = np.all(cross >= 0.0, axis=1) | np.all(cross <= 0.0, axis=1)
+        bounded &= np.any(cross != 0.0, axis=1) & np.isfinite(r)  # the three bound it
+        slack = lines[0] * x[:, None] + lines[1] * y[:, None] - r[:, None] - lines[2]
+        slack = np.where(live, slack, np.inf)
+        cut = np.argmin(slack, axis=1)
+        done = bounded & (slack[np.arange(len(at)), cut] >= -1e-12 * np.abs(r))
+        radius[at[done]], solved[at[done]] = r[done], True
+        keep = bounded & ~done
+        if not keep.any():
+            break
+        at, lines, live = at[keep], tuple(Z[keep] for Z in lines), live[keep]
+        basis, cut, bound = basis[keep], cut[keep], r[keep]
+        rows = np.arange(len(at))
+        best = np.full(len(at), -np.inf)
+        x, y, r, old = x[keep], y[keep], r[keep], basis.copy()
+        for out in range(3):  # the cutting line replaces basis[:, out]
+            trial = old.copy()
+            trial[:, out] = cut
+            tx, ty, tr = _tangent_circles(*lines, trial)
+            left = old[:, out]
+            dropped = lines[0][rows, left] * tx + lines[1][rows, left] * ty - tr
+            dropped -= lines[2][rows, left]
+            fits = (dropped >= -1e-12 * np.abs(bound)) & (tr <= bound + 1e-12 * np.abs(bound))
+            better = np.isfinite(tr) & fits & (tr > best)
+            best[better] = tr[better]
+            basis[better] = trial[better]
+            x[better], y[better], r[better] = tx[better], ty[better], tr[better]
+        r = np.where(np.isfinite(best), r, np.nan)  # no way down: left to the rounds
+    return np.where(solved & (radius > 0.0), radius, 0.0), solved
+
+
+def _tangent_circles(
+    X: np.ndarray, Y: np.ndarray, C: np.ndarray, basis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres ``(x, y)`` and radii ``r`` ``(g,)`` of the circles tangent to the three lines
+    ``inward . p = c`` of columns ``basis`` ``(g, 3)`` of each row of ``X, Y, C`` ``(g, w)``
+    (``inward . (x, y) - r = c`` for each, by Cramer's rule); ``nan`` when they are
+    degenerate."""
+    a, b, c = (np.take_along_axis(Z, basis, 1) for Z in (X, Y, C))
+    (a1, a2, a3), (b1, b2, b3), (c1, c2, c3) = a.T, b.T, c.T
+    # the system's matrix rows are (a_i, b_i, -1)
+    det = a1 * (b3 - b2) - b1 * (a3 - a2) - (a2 * b3 - a3 * b2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(np.abs(det) > 1e-15, 1.0 / det, np.nan)
+        x = (c1 * (b3 - b2) - b1 * (c3 - c2) - (c2 * b3 - c3 * b2)) * inv
+        y = (a1 * (c3 - c2) - c1 * (a3 - a2) - (a2 * c3 - a3 * c2)) * inv
+        r = (a1 * (b2 * c3 - b3 * c2) - b1 * (a2 * c3 - a3 * c2) + c1 * (a2 * b3 - a3 * b2)) * inv
+    return x, y, r
+
+
+def _shrink_padded(padded: list[np.ndarray], k: np.ndarray) -> np.ndarray:
+    """The inradii ``(g,)`` of padded polygons, rows of the three arrays ``(g, w)`` of
+    ``padded`` (``ax, ay, c``) whose first ``k`` ``(g,)`` entries are the edge lines, by
+    shrinking them (see :func:`polygon_inradii`).
+
+    The polygons are flattened, so that an edge is the index ``polygon * width + column``;
+    ``prv``/``nxt`` link each edge left to its neighbours. The distance from the vertex mean
+    to the nearest edge line is a lower bound of the inradius: every edge that vanishes
+    before it (with a margin for rounding) is redundant by then, so while the polygons have
+    more than :data:`_ROUNDS_ONLY` edges all of them are dropped at once, as long as some
+    are. At every stage the inradius lies between the smallest and the largest vanishing
+    time of the edges left (the first edge to vanish does so before the polygon is gone,
+    the last ones at that moment): a polygon whose edges all vanish together (a regular
+    one) is done. The others drop their first edge to vanish, one a round, down to three."""
+    g = len(k)
     while True:
         width = padded[0].shape[1]
         col = np.arange(width)[None, :]

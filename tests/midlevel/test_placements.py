@@ -433,7 +433,7 @@ def test_placements_do_not_depend_on_how_close_pairs_are_found(distinct_angle, m
 
 
 @pytest.mark.parametrize("sides", [3, 6, 40, 64, 512])
-def test_polygon_inradius_of_regular_polygons(sides):
+def test_polygon_inradius_of_regular_polygons(sides, inradius_method):
     """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n)."""
     from midlevel.placements import polygon_inradius
 
@@ -458,7 +458,22 @@ def _inradius_by_linprog(poly: np.ndarray) -> float:
     return float(res.x[2]) * scale
 
 
-def test_polygon_inradii_are_the_linear_programme_optimum():
+@pytest.fixture(params=["pivots", "shrinking"])
+def inradius_method(request, monkeypatch):
+    """Inradii by pivoting, the shrinking settling what it leaves (as used), or all by the
+    shrinking (pivoting switched off)."""
+    import midlevel.placements as placements_module
+
+    if request.param == "shrinking":
+        monkeypatch.setattr(
+            placements_module,
+            "_pivoted_inradii",
+            lambda X, Y, C, k: (np.zeros(len(k)), np.zeros(len(k), dtype=bool)),
+        )
+    return request.param
+
+
+def test_polygon_inradii_are_the_linear_programme_optimum(inradius_method):
     """On random convex polygons (3 to 80 vertices; round, irregular, a few micrometres wide
     or as thin as 1:1000, a few centimetres off the origin) the batched inradii are the
     optimum linprog finds and equal the one-polygon function; degenerate polygons have 0."""
@@ -487,7 +502,7 @@ def test_polygon_inradii_are_the_linear_programme_optimum():
     np.testing.assert_allclose(radii, [0.01, 0.0, 0.0, 0.0, 0.01], rtol=1e-12)
 
 
-def test_polygon_inradii_of_triangles_and_with_points_on_the_edges():
+def test_polygon_inradii_of_triangles_and_with_points_on_the_edges(inradius_method):
     """A triangle's inradius is twice its area over its perimeter, however thin it is; points
     added on a polygon's edges (within rounding of them, so the polygon is not quite convex
     there) change nothing."""

@@ -409,17 +409,132 @@ def test_geometry_bounds_used_by_the_broad_phase_are_tight_upper_bounds():
     )
 
 
-@pytest.mark.parametrize("sides", [3, 6, 40, 64])
-def test_polygon_inradius_of_regular_polygons(sides, monkeypatch):
-    """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n), whether
-    the vertices of the linear programme are enumerated (up to 40 edges) or it is solved by
-    linprog (more edges, or with the enumeration switched off)."""
+@pytest.mark.parametrize("distinct_angle", [0.0, 0.05, 0.3])
+def test_placements_do_not_depend_on_how_close_pairs_are_found(distinct_angle, monkeypatch):
+    """With too many close pairs of normals to list, the facets are grouped by batched
+    queries of triangles and merged by comparing each with every kept facet: the placements
+    of a finely tessellated bumpy sphere are the same as from the listed pairs."""
     import midlevel.placements as placements_module
+
+    rng = np.random.default_rng(5)
+    mesh = trimesh.creation.icosphere(4, 0.03)
+    mesh.vertices = mesh.vertices * (1.0 + 0.01 * rng.standard_normal((len(mesh.vertices), 1)))
+    obj = ObjectModel("bumpy", mesh, "test")
+    params = PlacementParams(distinct_angle=distinct_angle)
+    listed = stable_placements(obj, params)
+    monkeypatch.setattr(placements_module, "_LISTED_PAIRS", 0)
+    queried = stable_placements(obj, params)
+    assert len(queried) == len(listed) > 10
+    for a, b in zip(listed, queried, strict=True):
+        np.testing.assert_array_equal(a.facet_normal, b.facet_normal)
+        np.testing.assert_allclose(a.T_world_object, b.T_world_object, atol=1e-12)
+        assert a.margin == b.margin and a.relative_margin == b.relative_margin
+        assert a.drop_probability == pytest.approx(b.drop_probability, abs=1e-15)
+
+
+@pytest.mark.parametrize("sides", [3, 6, 40, 64, 512])
+def test_polygon_inradius_of_regular_polygons(sides, inradius_method):
+    """A regular polygon of circumradius 3 cm has the inradius 3 cm * cos(pi / n)."""
     from midlevel.placements import polygon_inradius
 
     a = np.linspace(0.0, 2 * np.pi, sides, endpoint=False) + 0.3
     poly = 0.03 * np.stack([np.cos(a), np.sin(a)], axis=1) + [0.1, -0.2]
-    expected = 0.03 * np.cos(np.pi / sides)
-    assert polygon_inradius(poly) == pytest.approx(expected, rel=1e-9)
-    monkeypatch.setattr(placements_module, "_INRADIUS_ENUMERATE", 0)
-    assert polygon_inradius(poly) == pytest.approx(expected, rel=1e-7)
+    assert polygon_inradius(poly) == pytest.approx(0.03 * np.cos(np.pi / sides), rel=1e-12)
+
+
+def _inradius_by_linprog(poly: np.ndarray) -> float:
+    """The optimum of the inradius linear programme (centre x, radius r: inward_i . (x - p_i)
+    >= r for every edge i), solved by linprog on the polygon scaled to unit size."""
+    from scipy.optimize import linprog
+
+    scale = float(np.max(np.abs(poly - poly.mean(axis=0))))
+    p = (poly - poly.mean(axis=0)) / scale
+    e = np.roll(p, -1, axis=0) - p
+    inward = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1)[:, None]
+    A = np.hstack([-inward, np.ones((len(p), 1))])
+    b = -np.sum(inward * p, axis=1)
+    res = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=b, bounds=[(None, None)] * 2 + [(0, None)])
+    assert res.status == 0
+    return float(res.x[2]) * scale
+
+
+@pytest.fixture(params=["pivots", "shrinking"])
+def inradius_method(request, monkeypatch):
+    """Inradii by pivoting, the shrinking settling what it leaves (as used), or all by the
+    shrinking (pivoting switched off)."""
+    import midlevel.placements as placements_module
+
+    if request.param == "shrinking":
+        monkeypatch.setattr(
+            placements_module,
+            "_pivoted_inradii",
+            lambda X, Y, C, k: (np.zeros(len(k)), np.zeros(len(k), dtype=bool)),
+        )
+    return request.param
+
+
+def test_polygon_inradii_are_the_linear_programme_optimum(inradius_method):
+    """On random convex polygons (3 to 80 vertices; round, irregular, a few micrometres wide
+    or as thin as 1:1000, a few centimetres off the origin) the batched inradii are the
+    optimum linprog finds and equal the one-polygon function; degenerate polygons have 0."""
+    from midlevel.placements import polygon_inradii, polygon_inradius
+
+    rng = np.random.default_rng(7)
+    polygons = []
+    for i in range(240):
+        n = int(rng.integers(3, 80))
+        if i % 3 == 0:
+            pts = rng.normal(size=(n, 2))
+        else:
+            a = rng.uniform(0.0, 2 * np.pi, n)
+            aspect = 10.0 ** rng.uniform(-3, 0) if i % 3 == 1 else rng.uniform(0.5, 1.0)
+            pts = np.stack([np.cos(a), aspect * np.sin(a)], axis=1)
+        pts = 10.0 ** rng.uniform(-5, -2) * pts + rng.uniform(-0.05, 0.05, 2)
+        polygons.append(pts[ConvexHull(pts).vertices])
+    radii = polygon_inradii(np.concatenate(polygons), [len(p) for p in polygons])
+    expected = [_inradius_by_linprog(p) for p in polygons]
+    np.testing.assert_allclose(radii, expected, rtol=1e-9)
+    assert list(radii) == [polygon_inradius(p) for p in polygons]
+    square = np.array([[0.0, 0.0], [0.02, 0.0], [0.02, 0.02], [0.0, 0.02]])
+    with_collinear = np.insert(square, 1, [0.01, 0.0], axis=0)  # and a repeated vertex
+    degenerate = [with_collinear, square[:1].repeat(2, axis=0), square[:2], square[[0, 1, 1]]]
+    radii = polygon_inradii(np.concatenate(degenerate + [square]), [5, 2, 2, 3, 4])
+    np.testing.assert_allclose(radii, [0.01, 0.0, 0.0, 0.0, 0.01], rtol=1e-12)
+
+
+def test_polygon_inradii_of_triangles_and_with_points_on_the_edges(inradius_method):
+    """A triangle's inradius is twice its area over its perimeter, however thin it is; points
+    added on a polygon's edges (within rounding of them, so the polygon is not quite convex
+    there) change nothing."""
+    from midlevel.placements import polygon_inradii
+
+    rng = np.random.default_rng(3)
+    triangles = rng.normal(size=(200, 3, 2)) * 10.0 ** rng.uniform(-4, -1, (200, 1, 1))
+    # every other triangle thin: its third vertex near the middle of the first two
+    triangles[::2, 2] = triangles[::2, 0] + (triangles[::2, 1] - triangles[::2, 0]) * 0.5
+    triangles[::2, 2] += (
+        rng.normal(size=(100, 2)) * 1e-3 * np.abs(triangles[::2, 1] - triangles[::2, 0])
+    )
+    e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    triangles[cross < 0] = triangles[cross < 0][:, ::-1]  # counter-clockwise
+    sides = np.linalg.norm(np.roll(triangles, -1, axis=1) - triangles, axis=2).sum(axis=1)
+    expected = np.abs(cross) / sides
+    np.testing.assert_allclose(
+        polygon_inradii(triangles.reshape(-1, 2), [3] * 200), expected, rtol=1e-10
+    )
+
+    polygons, with_points = [], []
+    for _ in range(100):
+        n = int(rng.integers(3, 60))
+        pts = rng.normal(size=(n, 2)) * 0.01 + rng.uniform(-0.05, 0.05, 2)
+        poly = pts[ConvexHull(pts).vertices]
+        dense = []
+        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+            t = np.sort(rng.uniform(0.05, 0.95, size=int(rng.integers(0, 6))))[:, None]
+            dense += [a[None], a + t * (b - a)]  # within rounding of the edge
+        polygons.append(poly)
+        with_points.append(np.concatenate(dense))
+    plain = polygon_inradii(np.concatenate(polygons), [len(p) for p in polygons])
+    dense = polygon_inradii(np.concatenate(with_points), [len(p) for p in with_points])
+    np.testing.assert_allclose(dense, plain, rtol=1e-10)

@@ -973,7 +973,7 @@ class RegraspSolver:
         scene = self.scene.copy()
         for name in obstacles.names:
             b = obstacles.body(name)
-            scene.add(name, b.geometry, b.T_world_body)
+            scene.add(name, b.geometry, b.T_world_body, b.mesh)
         return scene
 
     def _check_pose(self, T, label: str, scene: CollisionScene) -> np.ndarray:

@@ -400,7 +400,7 @@ def _rounds(params: IKParams) -> list[tuple[int, int]]:
     return out
 
 
-#: Batches of at most this many targets go through :func:`_solve_small` (one target at a time,
+#: Batches of at most this many targets are iterated one seed at a time (:func:`_iterate_one`,
 #: pinocchio's C++ kinematics) instead of the numpy batch, whose per-iteration overhead
 #: dominates below about 40 targets (Panda: 1 target 1,100/s instead of 170/s; the two meet
 #: near 40 targets at ~1,700/s).
@@ -485,45 +485,16 @@ def _iterate_one(kin: _PinocchioTCP, robot: Robot, q, R_t, p_t, lo, hi, params):
     return q, pe, re
 
 
-def _solve_small(robot, T, Q_ref, lo, hi, params, rng) -> IKResult:
-    """:func:`solve_ik` for a few targets, one at a time with :func:`_iterate_one`: the same
-    seeds (the same random draws as the batch) and the same choice among restarts."""
-    n, d = len(T), robot.n_arm
-    kin = _PinocchioTCP(robot)
-    best_q = np.clip(Q_ref, lo, hi)
-    best_pe = np.full(n, np.inf)
-    best_re = np.full(n, np.inf)
-    success = np.zeros(n, dtype=bool)
-    best_dist = np.full(n, np.inf)
-    for first, k in _rounds(params):
-        todo = np.arange(n) if params.exhaustive else np.flatnonzero(~success)
-        if len(todo) == 0:
-            break
-        n_rand = k - (1 if first == 0 else 0)
-        rand = rng.uniform(lo, hi, size=(n_rand, n, d))
-        for t in todo.tolist():
-            seeds = ([np.clip(Q_ref[t], lo, hi)] if first == 0 else []) + list(rand[:, t])
-            R_t, p_t = T[t, :3, :3], T[t, :3, 3]
-            # the batch's choice: successes closest to q_ref, else the smallest error
-            pick = None
-            for seed in seeds:
-                q, pe, re = _iterate_one(kin, robot, seed, R_t, p_t, lo, hi, params)
-                q = _wrap_toward(robot, q[None], Q_ref[t][None], lo, hi)[0]
-                ok = pe < params.pos_tol and re < params.rot_tol
-                dist = float(np.linalg.norm(q - Q_ref[t])) if ok else math.inf
-                cand = (not ok, dist, pe + re, q, pe, re, ok)
-                if pick is None or cand[:3] < pick[:3]:
-                    pick = cand
-            _, dist, fallback, q, pe, re, ok = pick
-            if ok:
-                better = not success[t] or dist < best_dist[t]
-            else:
-                better = not success[t] and fallback < best_pe[t] + best_re[t]
-            if better:
-                best_q[t], best_pe[t], best_re[t] = q, pe, re
-                best_dist[t] = dist if ok else np.inf
-                success[t] |= ok
-    return IKResult(q=best_q, success=success, pos_err=best_pe, rot_err=best_re)
+def _iterate_each(kin: _PinocchioTCP, robot, Q, R_t, p_t, lo, hi, params):
+    """:func:`_iterate` one seed at a time with :func:`_iterate_one` (for a few seeds)."""
+    out_q = np.empty_like(Q)
+    out_pe = np.empty(len(Q))
+    out_re = np.empty(len(Q))
+    for i in range(len(Q)):
+        out_q[i], out_pe[i], out_re[i] = _iterate_one(
+            kin, robot, Q[i], R_t[i], p_t[i], lo, hi, params
+        )
+    return out_q, out_pe, out_re
 
 
 def solve_ik(
@@ -553,8 +524,12 @@ def solve_ik(
     lo, hi = robot.q_lower + margin, robot.q_upper - margin
     R_t, p_t = T[:, :3, :3], T[:, :3, 3]
     rng = np.random.default_rng(params.seed)
+    iterate = _iterate
     if n <= SMALL_BATCH:
-        return _solve_small(robot, T, Q_ref, lo, hi, params, rng)
+        kin = _PinocchioTCP(robot)
+
+        def iterate(robot, Q, R_t, p_t, lo, hi, params):
+            return _iterate_each(kin, robot, Q, R_t, p_t, lo, hi, params)
 
     best_q = np.clip(Q_ref, lo, hi)
     best_pe = np.full(n, np.inf)
@@ -571,7 +546,7 @@ def solve_ik(
         parts = [np.clip(Q_ref[todo], lo, hi)[None]] if first == 0 else []
         seeds = np.concatenate(parts + [rand], axis=0).reshape(-1, d)
         rows = np.tile(todo, k)
-        q, pe, re = _iterate(robot, seeds, R_t[rows], p_t[rows], lo, hi, params)
+        q, pe, re = iterate(robot, seeds, R_t[rows], p_t[rows], lo, hi, params)
         q = _wrap_toward(robot, q, Q_ref[rows], lo, hi)
         ok = (pe < params.pos_tol) & (re < params.rot_tol)
         dist = np.linalg.norm(q - Q_ref[rows], axis=1)

@@ -380,6 +380,7 @@ class RegraspSolver:
         self._checkers: dict[tuple, tuple] = {}
         self._regrasp_base: list[NodeGrasps] | None = None
         self._regrasp_cache: dict[tuple, list[NodeGrasps]] = {}
+        self._robot_boxes: tuple[np.ndarray, np.ndarray] | None = None
 
     # --- evaluation of one object pose ----------------------------------------------------------
     def evaluate_pose(
@@ -573,17 +574,63 @@ class RegraspSolver:
         # closed on the object: the robot's own fingers (not only the hand model of the grasp
         # planner) clear everything but the object
         ok[ok] = checker.is_valid_batch(q_grasp[ok], widths[ok])
-        if extra:  # the robot and the held object against the added bodies, each batched
-            for Q in (q_ret, q_use) if q_use is not None else (q_ret,):
-                ok[ok] = checker.is_valid_batch(Q[ok], widths[ok])
-                ok[ok] = self._held_clear(ids[ok], Q[ok], scene)
-            return ok
-        for i in np.flatnonzero(ok):
-            held = AttachedBody(self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]])
-            ok[i] = checker.is_valid(q_ret[i], float(widths[i]), attached=held)
-            if ok[i] and q_use is not None:
-                ok[i] = checker.is_valid(q_use[i], float(widths[i]), attached=held)
+        # holding the object: the robot and the held object against the scene, each batched;
+        # in the static world also the held object against the robot's own links, where their
+        # boxes meet one attached-body query per grasp
+        for Q in (q_ret, q_use) if q_use is not None else (q_ret,):
+            ok[ok] = checker.is_valid_batch(Q[ok], widths[ok])
+            ok[ok] = self._held_clear(ids[ok], Q[ok], scene)
+            if extra:
+                continue
+            for i in np.flatnonzero(ok)[self._held_near_robot(ids[ok], Q[ok], widths[ok])]:
+                held = AttachedBody(
+                    self.obj.name, self._object_geometry, self._T_tcp_object[ids[i]]
+                )
+                ok[i] = checker.is_valid(Q[i], float(widths[i]), attached=held)
         return ok
+
+    def _held_near_robot(self, ids: np.ndarray, Q: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        """``(k,)`` bool: whether the box of the object held by grasps ``ids`` with the robot
+        at ``Q`` ``(k, n_arm)`` and jaw ``widths`` ``(k,)`` meets the box of a robot geometry it
+        may not touch (not of :attr:`~lowlevel.robot.Robot.touch_links`); elsewhere the held
+        object clears the robot."""
+        from lowlevel.collision import geometry_local_aabb
+
+        robot = self.robot
+        if len(ids) == 0:
+            return np.zeros(0, dtype=bool)
+        touch = set(robot.touch_links)
+        geoms = [k for k, g in enumerate(robot.collision_geoms) if g.link not in touch]
+        if not geoms:
+            return np.zeros(len(ids), dtype=bool)
+        if self._robot_boxes is None:
+            boxes = []
+            for g in robot.collision_geoms:
+                if g.kind == "mesh":
+                    boxes.append((g.vertices.min(axis=0), g.vertices.max(axis=0)))
+                else:
+                    from lowlevel.robot_collision import _fcl_geometry
+
+                    boxes.append(geometry_local_aabb(_fcl_geometry(g)))
+            self._robot_boxes = (
+                np.array([b[0] for b in boxes], dtype=np.float64),
+                np.array([b[1] for b in boxes], dtype=np.float64),
+            )
+        lo, hi = self._robot_boxes
+        G, T_tcp = robot.geom_and_tcp_poses(Q, widths)  # (k, g, 4, 4), (k, 4, 4)
+        corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(8, 3)
+        near = np.zeros(len(ids), dtype=bool)
+        V = self.obj.vertices
+        o_box = np.where(corners.astype(bool), V.max(axis=0), V.min(axis=0))  # (8, 3)
+        T_wo = T_tcp @ self._T_tcp_object[ids]
+        ow = o_box @ np.swapaxes(T_wo[:, :3, :3], 1, 2) + T_wo[:, None, :3, 3]  # (k, 8, 3)
+        o_lo, o_hi = ow.min(axis=1), ow.max(axis=1)
+        for k in geoms:
+            c = np.where(corners.astype(bool), hi[k], lo[k])  # (8, 3)
+            T = G[:, k]
+            gw = c @ np.swapaxes(T[:, :3, :3], 1, 2) + T[:, None, :3, 3]
+            near |= np.all((o_lo <= gw.max(axis=1)) & (o_hi >= gw.min(axis=1)), axis=1)
+        return near
 
     def _held_clear(self, ids: np.ndarray, Q: np.ndarray, scene: CollisionScene) -> np.ndarray:
         """``(k,)`` bool: whether the object held by grasps ``ids`` ``(k,)`` with the robot at

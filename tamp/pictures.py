@@ -22,15 +22,6 @@ import numpy as np
 
 __all__ = ["STRIP_COLORS", "action_strip", "robot_meshes"]
 
-_BOX_FACES = np.array(
-    [
-        [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
-    ],
-    dtype=np.int64,
-)  # fmt: skip
-_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-
 _ROBOT = (0.62, 0.64, 0.70)
 _HAND = (0.30, 0.32, 0.38)
 _MOVED = (0.93, 0.55, 0.13)
@@ -54,7 +45,9 @@ STRIP_COLORS = {
 def _primitive(kind: str, params: tuple) -> tuple[np.ndarray, np.ndarray] | None:
     """Vertices and faces of a box / sphere / cylinder / capsule collision primitive."""
     if kind == "box":
-        return _CORNERS * np.asarray(params[:3], dtype=float), _BOX_FACES
+        from tamp.view.geometry import box_mesh
+
+        return box_mesh(params[:3])
     import trimesh
 
     if kind == "sphere":

@@ -32,6 +32,9 @@ COMMANDS = (
     "bench",
     "schema",
     "view",
+    "serve",
+    "batch",
+    "precompute",
 )
 
 

@@ -13,6 +13,8 @@ BENCHMARKS = (
     "variants",
     "flips",
     "generality",
+    "serve",
+    "batch",
 )
 
 

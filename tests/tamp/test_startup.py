@@ -12,7 +12,7 @@ import pytest
 
 HEAVY = (
     "trimesh", "unified_planning", "matplotlib", "pinocchio", "scipy", "fcl", "ompl",
-    "mujoco", "manifold3d", "networkx", "coacd",
+    "mujoco", "manifold3d", "networkx", "coacd", "fastapi", "uvicorn", "httpx", "ray",
 )  # fmt: skip
 
 _PROBE = """

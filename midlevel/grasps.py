@@ -672,12 +672,12 @@ def points_inside(
 ) -> np.ndarray:
     """``(p,)`` bool: which ``points`` ``(p, 3)`` lie inside the closed mesh ``(vertices, faces)``.
 
-    Generalised winding number: the sum over triangles of the signed solid angle they subtend
-    at the point (Van Oosterom and Strackee's formula) is ``4π`` inside and ``0`` outside a
-    closed, outward-oriented mesh; batched over points x triangles in chunks, for the points
-    inside the mesh's convex hull (the others are outside). Above
-    :data:`BVH_MIN_PAIRS` points x triangles, the winding number is counted along one ray per
-    point instead (:func:`_ray_winding`, through manifold3d's bounding-volume hierarchy).
+    The winding number of a closed, outward-oriented mesh is ``1`` inside and ``0`` outside. It
+    is counted along a ray ``+z`` from each point inside the mesh's convex hull (the others
+    are outside), batched through a grid of the triangles' shadows (:func:`_z_ray_winding`);
+    for the few points whose ray passes through an edge or a vertex it is the sum of the signed
+    solid angles of the triangles instead (Van Oosterom and Strackee's formula; ``4π`` inside).
+    ``chunk`` bounds the points x triangles of that sum at once.
     """
     P_all = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     V = np.asarray(vertices, dtype=np.float64)
@@ -698,12 +698,107 @@ def points_inside(
             idx = np.nonzero(in_box)[0]
             in_box[idx] = np.all(P_all[idx] @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
     P = P_all[in_box]
-    if len(P) * len(F) > BVH_MIN_PAIRS:
-        bvh = _mesh_bvh(V, F)
-        if bvh is not None:
-            result[in_box] = _ray_winding(bvh, P, lo, hi) != 0
-            return result
     tri = V[F]  # (f, 3, 3)
+    winding, unsure = _z_ray_winding(P, tri)
+    out = winding != 0
+    # the points whose ray meets an edge, a vertex or a triangle edge-on: solid angles
+    idx = np.nonzero(unsure)[0]
+    out[idx] = _solid_angle_inside(P[idx], tri, chunk)
+    result[in_box] = out
+    return result
+
+
+def _z_ray_winding(points: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Winding numbers ``(p,)`` int of the closed, outward triangles ``tri`` ``(f, 3, 3)`` at
+    ``points`` ``(p, 3)``, counted along the ray ``+z`` from each point (exits minus entries:
+    ``1`` inside, ``0`` outside), and ``(p,)`` bool: the points whose count is not sure (the
+    ray passes within a relative 1e-9 of a triangle's edge or vertex, starts on a triangle, or
+    meets a triangle edge-on); their winding number is left at 0.
+
+    The triangles' shadows on the xy plane go into a uniform grid of about ``f`` cells, so each
+    point is tested against the few triangles whose shadow's box holds its cell."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = len(P)
+    winding = np.zeros(n, dtype=np.int64)
+    unsure = np.zeros(n, dtype=bool)
+    if n == 0 or len(tri) == 0:
+        return winding, unsure
+    xy = tri[:, :, :2]
+    lo, hi = xy.min(axis=1), xy.max(axis=1)  # (f, 2) shadow boxes
+    g_lo, g_hi = lo.min(axis=0), hi.max(axis=0)
+    scale = float(np.max(g_hi - g_lo)) or 1.0
+    cells = max(1, int(math.sqrt(len(tri))))
+    size = np.maximum((g_hi - g_lo) / cells, 1e-12 * scale)
+    tol = 1e-9 * scale
+    c_lo = np.clip(np.floor((lo - tol - g_lo) / size).astype(np.int64), 0, cells - 1)
+    c_hi = np.clip(np.floor((hi + tol - g_lo) / size).astype(np.int64), 0, cells - 1)
+    # (triangle, cell) pairs: every cell of each shadow box
+    span = c_hi - c_lo + 1
+    count = span[:, 0] * span[:, 1]
+    t_of = np.repeat(np.arange(len(tri)), count)
+    k = np.arange(len(t_of)) - np.repeat(np.cumsum(count) - count, count)
+    cx = c_lo[t_of, 0] + k % span[t_of, 0]
+    cy = c_lo[t_of, 1] + k // span[t_of, 0]
+    cell = cx * cells + cy
+    order = np.argsort(cell, kind="stable")
+    cell_tris = t_of[order]
+    start = np.searchsorted(cell[order], np.arange(cells * cells + 1))
+    # the points' cells (points outside the grid meet no shadow)
+    inside_grid = np.all((P[:, :2] >= g_lo - tol) & (P[:, :2] <= g_hi + tol), axis=1)
+    pid_all = np.nonzero(inside_grid)[0]
+    pc = np.clip(np.floor((P[pid_all, :2] - g_lo) / size).astype(np.int64), 0, cells - 1)
+    pcell_all = pc[:, 0] * cells + pc[:, 1]
+    per_all = start[pcell_all + 1] - start[pcell_all]
+    # points in pieces of about 2**21 (point, triangle) pairs
+    step = 1 << 21
+    cuts = np.searchsorted(np.cumsum(per_all), np.arange(step, int(per_all.sum()), step))
+    for lo_k, hi_k in zip(np.r_[0, cuts], np.r_[cuts, len(pid_all)], strict=True):
+        pid, pcell, per = pid_all[lo_k:hi_k], pcell_all[lo_k:hi_k], per_all[lo_k:hi_k]
+        i = np.repeat(pid, per)
+        first = np.repeat(start[pcell], per)
+        j = cell_tris[first + np.arange(len(i)) - np.repeat(np.cumsum(per) - per, per)]
+        _count_crossings(P, tri, tol, i, j, winding, unsure)
+    winding[unsure] = 0
+    return winding, unsure
+
+
+def _count_crossings(P, tri, tol, i, j, winding, unsure) -> None:
+    """Add to ``winding`` the crossings of the rays ``+z`` from ``P[i]`` with the triangles
+    ``tri[j]`` (shadows ``xy[j]``, boxes ``lo[j]``, ``hi[j]``), and set ``unsure`` for the points
+    that pass within ``tol`` of a shadow's edge or start within ``tol`` of a triangle (see
+    :func:`_z_ray_winding`)."""
+    # 2-D edge functions of each point against its candidate shadows, and its distance to
+    # the shadows' edges: a point within ``tol`` of one is not sure
+    q = P[i, :2]
+    corners = (tri[j, 0, :2], tri[j, 1, :2], tri[j, 2, :2])
+    e = []
+    doubt = np.zeros(len(i), dtype=bool)
+    for u, v in ((corners[1], corners[2]), (corners[2], corners[0]), (corners[0], corners[1])):
+        d = v - u
+        r = q - u
+        e.append(d[:, 0] * r[:, 1] - d[:, 1] * r[:, 0])
+        s = np.clip(np.sum(r * d, axis=1) / np.maximum(np.sum(d * d, axis=1), 1e-300), 0.0, 1.0)
+        doubt |= np.sum((r - s[:, None] * d) ** 2, axis=1) <= tol * tol
+    e0, e1, e2 = e
+    area = e0 + e1 + e2  # twice the signed shadow area
+    # strictly inside the shadow (a triangle seen edge-on has no inside)
+    hit = ~doubt & (((e0 > 0) & (e1 > 0) & (e2 > 0)) | ((e0 < 0) & (e1 < 0) & (e2 < 0)))
+    # the height of the triangle's plane over the point, from the barycentric weights
+    w = np.stack([e0, e1, e2], axis=1)[hit] / area[hit, None]
+    z = np.einsum("ij,ij->i", w, tri[j[hit], :, 2])
+    dz = z - P[i[hit], 2]
+    above = dz > tol
+    doubt[np.nonzero(hit)[0][np.abs(dz) <= tol]] = True
+    # a triangle whose shadow turns counter-clockwise faces up (+z): the ray leaves there
+    sign = np.where(area[hit] > 0, 1, -1)
+    np.add.at(winding, i[hit][above], sign[above])
+    unsure[i[doubt]] = True
+
+
+def _solid_angle_inside(P: np.ndarray, tri: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+    """``(p,)`` bool: the generalised winding number of the triangles ``tri`` ``(f, 3, 3)`` at
+    ``P`` ``(p, 3)`` is above one half (Van Oosterom and Strackee's solid angles, batched over
+    points x triangles in chunks of about ``chunk`` pairs)."""
     out = np.zeros(len(P), dtype=bool)
     step = max(1, chunk // max(len(tri), 1))
     for s in range(0, len(P), step):
@@ -719,8 +814,7 @@ def points_inside(
         )
         winding = 2.0 * np.arctan2(num, den).sum(axis=1)
         out[s : s + step] = np.abs(winding) > 2.0 * np.pi
-    result[in_box] = out
-    return result
+    return out
 
 
 _SCREEN_CACHE: dict[str, tuple[np.ndarray, float]] = {}  # mesh digest -> screening points
@@ -753,34 +847,6 @@ def _screening_points(
             _SCREEN_CACHE.pop(next(iter(_SCREEN_CACHE)))
         _SCREEN_CACHE[key] = (points, tol) if 0 < len(points) < len(V) else (V, 0.0)
     return _SCREEN_CACHE[key]
-
-
-#: Direction of the winding-number rays of :func:`_ray_winding`: no symmetry axis of a
-#: modelled shape, so that rays seldom run along edges or faces.
-_WINDING_RAY = np.array([0.2983, 0.4476, 0.8431]) / np.linalg.norm([0.2983, 0.4476, 0.8431])
-
-
-def _ray_winding(bvh, points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """``(p,)`` int winding number of the closed, outward mesh of ``bvh`` at ``points``
-    ``(p, 3)``: exits minus entries along a ray from each point (``1`` inside, ``0`` outside).
-    Hits at the same place (a ray through an edge or a vertex meets several triangles there)
-    count once, with the sign of their sum, so a ray grazing the surface adds nothing."""
-    d = _WINDING_RAY
-    lengths = _segment_lengths(points, lo, hi)
-    tol = 1e-9 * float(np.max(hi - lo))
-    out = np.zeros(len(points), dtype=np.int64)
-    rays = _bvh_ray_hits(bvh, points, np.broadcast_to(d, points.shape), lengths, None)
-    for i, hits in enumerate(rays):
-        total, group, last = 0, 0.0, None
-        for t, h in hits:
-            sign = float(np.sign(np.dot(h.normal, d)))
-            if last is not None and t - last > tol:
-                total += int(np.sign(group))
-                group = 0.0
-            group += sign
-            last = t
-        out[i] = total + int(np.sign(group))
-    return out
 
 
 def _hand_collides(

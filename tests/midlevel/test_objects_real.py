@@ -252,16 +252,61 @@ def test_bvh_ray_hits_match_the_all_pairs_test(fine_sphere):
     np.testing.assert_array_equal(f_bvh, f_ref)
 
 
-def test_bvh_points_inside_match_the_sphere(fine_sphere):
+def test_points_inside_match_the_sphere(fine_sphere):
     V, F = np.asarray(fine_sphere.vertices), np.asarray(fine_sphere.faces, dtype=np.int64)
     rng = np.random.default_rng(5)
     pts = rng.uniform(-0.032, 0.032, (600, 3))
     r = np.linalg.norm(pts, axis=1)
     pts = pts[(r < 0.0299 * np.cos(np.radians(2.0))) | (r > 0.0301)]  # clear of the facets
-    pts = np.vstack([pts, [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0299]]])  # on symmetry axes too
-    assert len(pts) * len(F) > grasps_module.BVH_MIN_PAIRS
+    # on symmetry axes too: the rays from these pass through the pole vertex
+    pts = np.vstack([pts, [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0299], [0.0, 0.0, -0.0299]]])
     inside = points_inside(pts, V, F)
     np.testing.assert_array_equal(inside, np.linalg.norm(pts, axis=1) < 0.03)
+
+
+def _concave_mesh() -> trimesh.Trimesh:
+    """A U of three boxes (concave, closed), rotated off the axes."""
+    parts = [
+        trimesh.creation.box(
+            [0.06, 0.02, 0.01], transform=trimesh.transformations.translation_matrix([0, 0, 0])
+        ),
+        trimesh.creation.box(
+            [0.01, 0.02, 0.04],
+            transform=trimesh.transformations.translation_matrix([-0.025, 0, 0.025]),
+        ),
+        trimesh.creation.box(
+            [0.01, 0.02, 0.04],
+            transform=trimesh.transformations.translation_matrix([0.025, 0, 0.025]),
+        ),
+    ]
+    mesh = trimesh.boolean.union(parts, engine="manifold")
+    mesh.apply_transform(trimesh.transformations.euler_matrix(0.3, 0.2, 0.1))
+    return mesh
+
+
+def test_z_ray_winding_agrees_with_solid_angles_and_flags_rays_through_vertices():
+    mesh = _concave_mesh()
+    V, F = np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
+    tri = V[F]
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(V.min(axis=0) - 0.005, V.max(axis=0) + 0.005, (3000, 3))
+    # rays straight through vertices and through edge midpoints (the degenerate cases)
+    below = rng.integers(0, len(V), 100)
+    pts[:100, :2] = V[below, :2]
+    pts[:100, 2] = V[below, 2] - rng.uniform(0.001, 0.03, 100)
+    t, c = rng.integers(0, len(tri), 100), rng.integers(0, 3, 100)
+    mid = 0.5 * (tri[t, c] + tri[t, (c + 1) % 3])
+    pts[100:200, :2] = mid[:, :2]
+    pts[100:200, 2] = mid[:, 2] - 0.01
+    winding, unsure = grasps_module._z_ray_winding(pts, tri)
+    exact = grasps_module._solid_angle_inside(pts, tri)
+    assert unsure[:200].sum() >= 180  # nearly every such ray is flagged ...
+    assert unsure[200:].sum() <= 3  # ... and almost no other
+    assert set(np.unique(winding).tolist()) <= {0, 1}
+    np.testing.assert_array_equal(winding[~unsure] == 1, exact[~unsure])
+    assert 0.05 < exact.mean() < 0.6  # a fair share on both sides
+    # the flagged ones are decided by solid angles: points_inside is exact for all
+    np.testing.assert_array_equal(points_inside(pts, V, F), exact)
 
 
 def test_screening_points_hold_the_mesh_in_every_frame(fine_sphere):

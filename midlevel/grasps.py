@@ -930,20 +930,22 @@ def _hand_collides(
         for p in parts
     ]
     # test first the parts that collided most so far (only the speed depends on the order)
-    hits = np.zeros(k, dtype=np.int64)
+    hits = [0] * k
     part_order = list(range(k))
     calls = 0
-    for row, i in enumerate(todo.tolist()):
+    R_parts = np.ascontiguousarray(T_parts[..., :3, :3])
+    t_parts = np.ascontiguousarray(T_parts[..., :3, 3])
+    transform, collide, result = fcl.Transform, fcl.collide, fcl.CollisionResult
+    for row, (i, near) in enumerate(zip(todo.tolist(), overlap[todo].tolist(), strict=True)):
         if row % 128 == 0:
-            part_order = np.argsort(-hits, kind="stable").tolist()
+            part_order = sorted(range(k), key=lambda j: -hits[j])  # stable
         for j in part_order:
-            if not overlap[i, j]:
+            if not near[j]:
                 continue
             calls += 1
             probe = probes[j]
-            T = T_parts[row, j]
-            probe.setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
-            if fcl.collide(probe, obj, request, fcl.CollisionResult()) > 0:
+            probe.setTransform(transform(R_parts[row, j], t_parts[row, j]))
+            if collide(probe, obj, request, result()) > 0:
                 out[i] = True
                 hits[j] += 1
                 break

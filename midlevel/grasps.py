@@ -654,17 +654,18 @@ def _dedup(
         (np.ones(2 * len(rows_a), dtype=bool), (np.r_[rows_a, cols_a], np.r_[cols_a, rows_a])),
         shape=(total, total),
     ).tocsr()
-    suppressed = np.zeros(total, dtype=bool)
+    # a candidate with no duplicate is kept; the greedy pass runs over the others only
     has_dup = np.diff(adj.indptr) > 0
-    kept = []
-    indptr, indices = adj.indptr, adj.indices
-    for c in order.tolist():
+    keep = ~has_dup
+    suppressed = bytearray(total)
+    indptr, indices = adj.indptr.tolist(), adj.indices
+    for c in order[has_dup[order]].tolist():
         if suppressed[c]:
             continue
-        kept.append(c)
-        if has_dup[c]:
-            suppressed[indices[indptr[c] : indptr[c + 1]]] = True
-    return np.asarray(kept, dtype=np.int64)
+        keep[c] = True
+        for d in indices[indptr[c] : indptr[c + 1]].tolist():
+            suppressed[d] = 1
+    return order[keep[order]]
 
 
 def points_inside(

@@ -1375,16 +1375,36 @@ def associate_grasps_report(
         key = (reason, is_open)
         hits[key] = hits.get(key, np.zeros((P, n), dtype=bool)) | mask
 
-    def below(T: np.ndarray, V: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
-        """(P, n) bool: some part vertex x has normal·x <= offset (world frame)."""
-        a = np.matmul(normal, T[..., :3, :3])  # (P, n, 3): the normal in the part frame
-        h = np.matmul(a, V.T).min(axis=-1) + T[..., :3, 3] @ normal
-        return h <= offset
+    # per part: its hull's bounding box (centre, half extents) and the hull vertices nearest
+    # to the box's corners, which bound the hull's support from both sides
+    bounds = []
+    for V in hull_v:
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        near = np.unique(np.argmin(np.linalg.norm(V[None] - corners[:, None], axis=2), axis=1))
+        bounds.append((0.5 * (lo + hi), 0.5 * (hi - lo), V[near]))
+
+    def below(T: np.ndarray, j: int, normal: np.ndarray, offset: float) -> np.ndarray:
+        """(P, n) bool: some vertex x of part ``j`` at poses ``T`` has normal·x <= offset
+        (world frame). The hull's bounding box (whose support is at most the hull's) and a few
+        of its vertices (at least) decide most poses; all the hull vertices the others."""
+        R = T[..., :3, :3]
+        # (P, n, 3): the normal in the part frame (as sums: stacked 3x3 products are slow)
+        a = R[..., 0, :] * normal[0] + R[..., 1, :] * normal[1] + R[..., 2, :] * normal[2]
+        base = T[..., 0, 3] * normal[0] + T[..., 1, 3] * normal[1] + T[..., 2, 3] * normal[2]
+        c, h, few = bounds[j]
+        box = a @ c - np.abs(a) @ h + base  # the box's lowest point
+        out = np.matmul(a, few.T).min(axis=-1) + base <= offset
+        idx = np.nonzero((box <= offset) & ~out)
+        out[idx] = np.matmul(a[idx], hull_v[j].T).min(axis=-1) + base[idx] <= offset
+        return out
 
     if table:
         up = np.array([0.0, 0.0, 1.0])
         for j, T, is_open in configs:
-            mark(TABLE, is_open, below(T, hull_v[j], up, -float(table_tolerance) - 1e-300))
+            mark(TABLE, is_open, below(T, j, up, -float(table_tolerance) - 1e-300))
 
     if obstacles is not None and n:
         part_geoms = [
@@ -1404,7 +1424,7 @@ def associate_grasps_report(
                 n_w = T_wb[:3, :3] @ hs[0]
                 d_w = hs[1] + n_w @ T_wb[:3, 3]
                 for j, T, is_open in configs:
-                    mark(name, is_open, below(T, hull_v[j], n_w, d_w))
+                    mark(name, is_open, below(T, j, n_w, d_w))
                 continue
             lo, hi = geometry_local_aabb(body.geometry)
             pad = 1e-7 + 1e-9 * float(np.max(np.abs(np.concatenate([lo, hi]))))

@@ -27,6 +27,7 @@ import io
 import json
 import os
 import sqlite3
+import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping
@@ -275,15 +276,43 @@ def obstacles_digest(obstacles) -> str:
 
 
 # --- storage ---------------------------------------------------------------------------------
+#: First bytes of a stored bundle: the magic, then the header's length (4 bytes, little
+#: endian), the header (JSON: name, dtype, shape per array) and the arrays' bytes, in order.
+_MAGIC = b"RTCB1\n"
+
+
 def _pack(arrays: Mapping[str, np.ndarray]) -> bytes:
-    buf = io.BytesIO()
-    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
-    return buf.getvalue()
+    """One stored bundle of ``arrays`` (any dtype but objects): a JSON header and the raw,
+    C-ordered bytes; reading it back is one slice per array (an ``.npz`` archive costs a zip
+    member per array, which dominates bundles of a hundred small arrays)."""
+    items = [(str(k), np.asarray(v)) for k, v in arrays.items()]
+    for name, a in items:
+        if a.dtype.hasobject:
+            raise TypeError(f"cannot store array {name!r} of dtype object")
+    header = json.dumps([[n, a.dtype.str, list(a.shape)] for n, a in items]).encode()
+    return b"".join(
+        [_MAGIC, len(header).to_bytes(4, "little"), header, *(a.tobytes(order="C") for _, a in items)]
+    )
 
 
 def _unpack(payload: bytes) -> dict[str, np.ndarray]:
-    with np.load(io.BytesIO(payload), allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
+    """The arrays of a bundle of :func:`_pack` (writable copies), or of an ``.npz`` archive
+    (the format of earlier versions)."""
+    if not payload.startswith(_MAGIC):
+        with np.load(io.BytesIO(payload), allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    at = len(_MAGIC) + 4
+    end = at + int.from_bytes(payload[len(_MAGIC) : at], "little")
+    out = {}
+    for name, dtype, shape in json.loads(payload[at:end]):
+        dt = np.dtype(dtype)
+        count = int(np.prod(shape, dtype=np.int64))
+        a = np.frombuffer(payload, dtype=dt, count=count, offset=end).reshape(shape).copy()
+        out[name] = a
+        end += count * dt.itemsize
+    if end != len(payload):
+        raise ValueError(f"bundle of {len(payload)} bytes holds {end}")
+    return out
 
 
 class ResultCache:
@@ -319,6 +348,25 @@ class ResultCache:
         self._writable = writable
         self._warned_read_only = False
         self._unusable = False  # a read-only database found stale or unreadable (warned once)
+        self._local = threading.local()  # this thread's open connection (see _open)
+
+    def close(self) -> None:
+        """Close the connection this thread holds open (a later call opens a new one)."""
+        self._drop()
+
+    def __del__(self) -> None:
+        local = self.__dict__.get("_local")
+        if local is not None and getattr(local, "entry", None) is not None:
+            self._drop()
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_local"]  # connections stay with the process and thread that opened them
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._local = threading.local()
 
     @property
     def read_only(self) -> bool:
@@ -345,10 +393,11 @@ class ResultCache:
                 "CREATE TABLE IF NOT EXISTS results (key TEXT PRIMARY KEY, kind TEXT, "
                 "payload BLOB NOT NULL, checksum TEXT NOT NULL, created REAL)"
             )
-            con.execute(
-                "INSERT OR REPLACE INTO meta (key, value) VALUES ('schema', ?)",
-                (str(SCHEMA_VERSION),),
-            )
+            if row is None or row[0] != str(SCHEMA_VERSION):
+                con.execute(
+                    "INSERT OR REPLACE INTO meta (key, value) VALUES ('schema', ?)",
+                    (str(SCHEMA_VERSION),),
+                )
         except BaseException:
             con.close()
             raise
@@ -395,10 +444,49 @@ class ResultCache:
             except FileNotFoundError:
                 pass
 
+    def _file_identity(self) -> tuple[int, int] | None:
+        try:
+            st = os.stat(self.path)
+        except OSError:
+            return None
+        return st.st_dev, st.st_ino
+
     def _open(self) -> tuple[sqlite3.Connection, bool] | None:
         """A connection and whether it may write, rebuilding a corrupt writable database once;
-        ``None`` (after a warning) when the cache cannot be used at all."""
-        if self.read_only:
+        ``None`` (after a warning) when the cache cannot be used at all.
+
+        The connection stays open for the next call from the same process and thread while the
+        database file is the same one (not deleted or replaced) and may still be written as
+        before; :meth:`_drop` closes it."""
+        read_only = self.read_only
+        entry = getattr(self._local, "entry", None)
+        if entry is not None:
+            pid, con, can_write, identity = entry
+            if (
+                pid == os.getpid()
+                and can_write == (not read_only)
+                and identity is not None
+                and identity == self._file_identity()
+            ):
+                return con, can_write
+            self._drop()
+        opened = self._open_new(read_only)
+        if opened is not None:
+            self._local.entry = (os.getpid(), *opened, self._file_identity())
+        return opened
+
+    def _drop(self) -> None:
+        """Close this thread's open connection (a forked child only forgets its parent's)."""
+        entry = getattr(self._local, "entry", None)
+        self._local.entry = None
+        if entry is not None and entry[0] == os.getpid():
+            try:
+                entry[1].close()
+            except sqlite3.Error:
+                pass
+
+    def _open_new(self, read_only: bool) -> tuple[sqlite3.Connection, bool] | None:
+        if read_only:
             con = self._connect_read_only()
             return None if con is None else (con, False)
         try:
@@ -463,7 +551,7 @@ class ResultCache:
                 return None
             try:
                 return _unpack(payload)
-            except Exception as exc:  # a payload that is not an npz archive
+            except Exception as exc:  # a payload that is not a bundle
                 _warn(
                     f"result cache {self.path}: entry {key[:12]} unreadable ({exc}); "
                     + ("dropped" if can_write else "ignored")
@@ -472,17 +560,13 @@ class ResultCache:
                     con.execute("DELETE FROM results WHERE key = ?", (key,))
                 return None
         except sqlite3.DatabaseError as exc:
-            con.close()
-            con = None
+            self._drop()
             if not can_write:
                 _warn(f"result cache {self.path}: read failed ({exc}); not used (read-only)")
                 return None
             _warn(f"result cache {self.path}: read failed ({exc}); rebuilding it")
             self._rebuild()
             return None
-        finally:
-            if con is not None:
-                con.close()
 
     def put(self, key: str, arrays: Mapping[str, np.ndarray], kind: str = "") -> None:
         """Store ``arrays`` under ``key`` (replacing any previous value); failures only warn,
@@ -506,12 +590,11 @@ class ResultCache:
                 (key, kind, sqlite3.Binary(payload), checksum, time.time()),
             )
         except sqlite3.DatabaseError as exc:
+            self._drop()
             if "readonly" in str(exc) or "read-only" in str(exc):
                 self._warn_read_only()
             else:
                 _warn(f"result cache {self.path}: write failed ({exc}); result not cached")
-        finally:
-            con.close()
 
     def clear(self) -> None:
         """Delete every stored result (a read-only cache is left as it is, with a warning)."""
@@ -524,8 +607,9 @@ class ResultCache:
                 con.execute("DELETE FROM results")
             else:
                 _warn(f"result cache {self.path} is read-only; not cleared")
-        finally:
-            con.close()
+        except sqlite3.DatabaseError as exc:
+            self._drop()
+            _warn(f"result cache {self.path}: clearing failed ({exc})")
 
     def __len__(self) -> int:
         opened = self._open()
@@ -534,10 +618,12 @@ class ResultCache:
         con, _ = opened
         try:
             return int(con.execute("SELECT COUNT(*) FROM results").fetchone()[0])
-        finally:
-            con.close()
+        except sqlite3.DatabaseError:
+            self._drop()
+            raise
 
     def _rebuild(self) -> None:
+        self._drop()
         try:
             self._remove_files()
             self._connect().close()

@@ -33,16 +33,26 @@ __all__ = [
 ]
 
 
+class _MeshModel(fcl.BVHModel):
+    """An fcl BVH that keeps the vertices it was built from (``mesh_vertices``, ``(n, 3)``
+    float, read-only), so that its support function is exact and cheap."""
+
+    mesh_vertices: np.ndarray
+
+
 def mesh_geometry(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
     """An fcl BVH (OBBRSS) from ``vertices`` ``(n, 3)`` float (metres) and ``faces`` ``(m, 3)`` int."""
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int32)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
         raise InputError("a collision mesh needs (n, 3) vertices and a non-empty (m, 3) face array")
-    model = fcl.BVHModel()
+    model = _MeshModel()
     model.beginModel(len(v), len(f))
     model.addSubModel(v, f)
     model.endModel()
+    used = v[np.unique(f)]  # the vertices of the faces: the extent of the mesh
+    used.setflags(write=False)
+    model.mesh_vertices = used
     return model
 
 
@@ -217,9 +227,9 @@ def geometry_support(geometry, directions: np.ndarray) -> np.ndarray:
 
     Returns:
         ``(m,)`` float, metres; ``+inf`` where the geometry is unbounded along a direction.
-        Boxes, spheres and half-spaces are analytic; other geometries (meshes) are measured
-        with fcl queries (a distance estimate verified by exact collision tests, a few per
-        direction): an upper bound, typically within 1e-9 m.
+        Boxes, spheres, half-spaces and the meshes of :func:`mesh_geometry` are exact; other
+        geometries are measured with fcl queries (a distance estimate verified by exact
+        collision tests, a few per direction): an upper bound, typically within 1e-9 m.
     """
     d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
     if isinstance(geometry, fcl.Box):
@@ -232,6 +242,9 @@ def geometry_support(geometry, directions: np.ndarray) -> np.ndarray:
         along = np.abs(d @ n - 1.0) < 1e-12
         out[along] = float(geometry.d)
         return out
+    vertices = getattr(geometry, "mesh_vertices", None)
+    if vertices is not None:  # a mesh of mesh_geometry: its vertices, exactly
+        return (vertices @ d.T).max(axis=0)
     return np.array([_support_by_probe(geometry, di) for di in d])
 
 

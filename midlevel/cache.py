@@ -291,7 +291,12 @@ def _pack(arrays: Mapping[str, np.ndarray]) -> bytes:
             raise TypeError(f"cannot store array {name!r} of dtype object")
     header = json.dumps([[n, a.dtype.str, list(a.shape)] for n, a in items]).encode()
     return b"".join(
-        [_MAGIC, len(header).to_bytes(4, "little"), header, *(a.tobytes(order="C") for _, a in items)]
+        [
+            _MAGIC,
+            len(header).to_bytes(4, "little"),
+            header,
+            *(a.tobytes(order="C") for _, a in items),
+        ]
     )
 
 

@@ -202,6 +202,28 @@ class Gripper:
     min_width: float = 0.0
     #: compliance -> strict parts (the gripper is immutable, so they are made once)
     _strict: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    #: fcl geometries of the parts, made on first use (not pickled: fcl objects are not)
+    _geometries: list = field(default_factory=list, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_geometries"] = []
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+    def part_geometries(self) -> tuple:
+        """fcl collision geometries of :attr:`parts`, in order (a box primitive for a box part,
+        a BVH mesh otherwise), made once."""
+        if not self._geometries:
+            from lowlevel.collision import box_geometry, mesh_geometry
+
+            self._geometries.extend(
+                box_geometry(p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces)
+                for p in self.parts
+            )
+        return tuple(self._geometries)
 
     def check_width(self, width: float) -> None:
         if not (self.min_width - 1e-9 <= width <= self.max_width + 1e-9):

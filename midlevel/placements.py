@@ -1336,11 +1336,9 @@ def associate_grasps_report(
         ``(placements with grasp_ids filled, reports)``, both in the input order.
     """
     from lowlevel.collision import (
-        box_geometry,
         collide_poses,
         geometry_local_aabb,
         halfspace_parameters,
-        mesh_geometry,
     )
     from lowlevel.transform import invert
 
@@ -1407,10 +1405,7 @@ def associate_grasps_report(
             mark(TABLE, is_open, below(T, j, up, -float(table_tolerance) - 1e-300))
 
     if obstacles is not None and n:
-        part_geoms = [
-            box_geometry(p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces)
-            for p in parts
-        ]
+        part_geoms = gripper.part_geometries()
         # grasps the table removes are not tested against obstacle meshes (the costly part)
         skip = np.zeros((P, n), dtype=bool)
         for (reason, _), mask in hits.items():

@@ -407,6 +407,15 @@ def test_geometry_bounds_used_by_the_broad_phase_are_tight_upper_bounds():
     np.testing.assert_allclose(
         geometry_support(box_geometry([0.2, 0.4, 0.6]), d), np.abs(d) @ [0.1, 0.2, 0.3]
     )
+    # a mesh built elsewhere (no vertices kept): measured by fcl queries, an upper bound
+    import fcl
+
+    raw = fcl.BVHModel()
+    raw.beginModel(len(mesh.vertices), len(mesh.faces))
+    raw.addSubModel(np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int32))
+    raw.endModel()
+    h_raw = geometry_support(raw, d)
+    assert np.all(h_raw >= exact) and np.all(h_raw - exact < 1e-8)
 
 
 @pytest.mark.parametrize("distinct_angle", [0.0, 0.05, 0.3])

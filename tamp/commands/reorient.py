@@ -10,7 +10,6 @@ import argparse
 import sys
 import time
 
-from lowlevel.errors import MidLevelError
 from tamp.commands.common import check_output_file
 
 __all__ = ["register", "run"]
@@ -42,59 +41,25 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.checks import build_checked_world
-    from tamp.plan_io import action_json, world_json, write_plan
-    from tamp.scene import load_scene
+    from tamp.plan_io import write_plan
+    from tamp.reorient import reorient_object
 
     t0 = time.perf_counter()
     check_output_file("--json", args.json)
     check_output_file("--png", args.png)
-    scene = load_scene(args.scene)
-    spec = scene.object(args.object)
-    if spec.T_world_goal is None:
-        raise MidLevelError(f"object {args.object!r} has no goal pose in {args.scene}")
-    world = build_checked_world(scene, cache_dir=args.cache_dir, use_cache=not args.no_cache)
-    # the other objects stand at their starts: obstacles for the regrasp and motion planners
-    others = {n: o.T_world_start for n, o in scene.objects.items() if n != args.object}
-    obstacles = world.object_scene(others) if others else None
-    solver = world.solver(args.object)
-    result = solver.reorient(
-        spec.T_world_start,
-        spec.T_world_goal,
-        spec.backward,
-        obstacles,
-        hold=spec.hold,
-        goal_region=world.goal_region(args.object),
-        use_in_object=spec.use,
+    outcome = reorient_object(
+        args.scene,
+        args.object,
+        motion=args.motion,
+        cache_dir=args.cache_dir,
+        use_cache=not args.no_cache,
+        t_start=t0,
     )
-    if not result.ok:
-        raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
-    data = world_json(world)
-    trajectory = None
+    data, result = outcome.plan, outcome.result
+    print(outcome.summary_line())
     if args.motion:
-        from tamp.motion import plan_action_motion
-
-        trajectory = plan_action_motion(world, args.object, result, obstacles=obstacles)
-    action = action_json(f"reorient {args.object}", args.object, result, trajectory)
-    data["actions"] = [action]
-    data.update(object=args.object, regrasps=result.regrasps, keyposes=action["keyposes"])
-    elapsed = time.perf_counter() - t0
-    print(
-        f"{args.object}: {result.regrasps} regrasp(s), {len(result.keyposes)} key poses, "
-        f"path {' -> '.join(result.path.nodes)} ({elapsed:.2f} s)"
-    )
-    if args.motion:
-        from lowlevel.errors import LowLevelError
-        from tamp.validate import validate_plan
-
-        report = validate_plan(data)
-        n_way = len(trajectory)
-        print(f"trajectory: {n_way} waypoints; validation: {report.summary().splitlines()[0]}")
-        if not report.ok:
-            raise LowLevelError(
-                f"reorient {args.object}: the planned motion fails validation: "
-                f"{report.violations[0].line()}"
-            )
+        print(outcome.validation_line())
+        outcome.check()
     if args.json:
         write_plan(args.json, data)
         print(f"wrote {args.json}")

@@ -3,7 +3,10 @@
 ``FOLDER`` holds ``domain.pddl``, ``problem.pddl`` and ``scene.toml``; ``--domain``,
 ``--problem`` and ``--scene`` name the three files instead. The plan goes to
 ``OUT/plan.json`` (default ``./out/<task>``). Progress lines go to stderr (``--quiet`` silences
-them); ``--json`` prints a machine-readable summary on stdout.
+them); ``--json`` prints a machine-readable summary on stdout. ``--server URL`` sends the
+task's files inline to a running planning service (``tamp serve``) instead of planning here;
+the output, the written plan and the exit status are the same (``--png`` and ``--view`` need
+the local planners; the cache is the service's).
 
 Exit status: 0 solved and valid, 1 unsolvable (proven; the report is printed), undecided
 (``--max-rounds`` reached; the report says so) or an invalid plan (the validator's violations
@@ -22,7 +25,7 @@ from pathlib import Path
 from lowlevel.errors import InputError
 from tamp.commands.common import check_output_folder
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "text_summary"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -60,6 +63,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-rounds", type=int, default=20, metavar="N", help="task-planning rounds at most"
     )
+    p.add_argument(
+        "--server", metavar="URL",
+        help="solve on a running planning service (tamp serve) instead: the task files are "
+        "sent inline, the plan written to --out",
+    )  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -93,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
+    if args.server:
+        return _run_remote(args, files, out, progress)
     result = solve_task(
         files,
         motion=not args.no_motion,
@@ -129,26 +139,13 @@ def run(args: argparse.Namespace) -> int:
         return 1
     valid = result.validation is None or result.validation.ok
     if not args.json:
-        print(_text_summary(result))
+        print(text_summary(result))
         if result.validation is not None and not valid:
             print(result.validation.summary())
     sys.stdout.flush()
     simulated = True
     if args.simulate and result.plan_path is not None:
-        from tamp.commands.simulate import simulate_and_print
-        from tamp.simulate import load_plan_file
-
-        progress("simulation: executing the plan in MuJoCo")
-        plan, folder = load_plan_file(result.plan_path)
-        if args.json:  # keep stdout machine-readable: the report goes to a file
-            from tamp.simulate import simulate_plan
-
-            report = simulate_plan(plan, base_dir=folder)
-            (out / "simulation.json").write_text(json.dumps(report.to_json(), indent=1))
-            progress(f"simulation: {'ok' if report.ok else 'FAILED'} (out/simulation.json)")
-        else:
-            report = simulate_and_print(plan, folder)
-        simulated = report.ok
+        simulated = _simulate(args, result.plan_path, out, progress)
     if args.view and result.plan_path is not None:
         from tamp.commands.view import open_view
         from tamp.view.scene import scene_from_plan_file
@@ -160,7 +157,73 @@ def run(args: argparse.Namespace) -> int:
     return 0 if valid and simulated else 1
 
 
-def _text_summary(result) -> str:
+def _simulate(args: argparse.Namespace, plan_path: Path, out: Path, progress) -> bool:
+    """``--simulate``: execute the written plan in the physics engine; whether it succeeded."""
+    from tamp.commands.simulate import simulate_and_print
+    from tamp.simulate import load_plan_file
+
+    progress("simulation: executing the plan in MuJoCo")
+    plan, folder = load_plan_file(plan_path)
+    if args.json:  # keep stdout machine-readable: the report goes to a file
+        from tamp.simulate import simulate_plan
+
+        report = simulate_plan(plan, base_dir=folder)
+        (out / "simulation.json").write_text(json.dumps(report.to_json(), indent=1))
+        progress(f"simulation: {'ok' if report.ok else 'FAILED'} (out/simulation.json)")
+    else:
+        report = simulate_and_print(plan, folder)
+    return bool(report.ok)
+
+
+def _run_remote(args: argparse.Namespace, files, out: Path, progress) -> int:
+    """``--server URL``: the same output as a local solve, planned by the service."""
+    from tamp.client import Client
+    from tamp.plan_io import write_plan
+
+    local_only = [o for o, v in (("--png", args.png), ("--view", args.view)) if v]
+    if local_only:
+        raise InputError(f"{' and '.join(local_only)} need the local planners: drop --server")
+    if args.cache_dir or args.no_cache:
+        raise InputError(
+            "with --server the cache is the service's (tamp serve --cache-dir / --no-cache): "
+            "drop --cache-dir and --no-cache"
+        )
+    progress(f"server: solving {files.name} on {args.server}")
+    with Client(args.server) as client:
+        answer = client.solve(
+            (files.domain, files.problem, files.scene),
+            name=files.name,
+            motion=not args.no_motion,
+            seed=args.seed,
+            max_rounds=args.max_rounds,
+        )
+    progress(f"server: {answer.status} ({answer.seconds:.1f} s)")
+    plan_path = None
+    if answer.status == "solved" and answer.plan is not None:
+        plan_path = write_plan(out / "plan.json", answer.plan)
+        progress(f"plan: wrote {plan_path}")
+    summary = dict(answer.summary)
+    summary["plan_file"] = None if plan_path is None else str(plan_path)
+    if args.json:
+        summary["pictures"] = []
+        print(json.dumps(summary, indent=1))
+    if answer.status != "solved":
+        if not args.json:
+            print(answer.text)
+        return 1
+    valid = answer.valid is None or answer.valid
+    if not args.json:
+        print(answer.text if plan_path is None else f"{answer.text}\nwrote {plan_path}")
+        if not valid and summary.get("validation"):
+            print(summary["validation"])
+    sys.stdout.flush()
+    simulated = True
+    if args.simulate and plan_path is not None:
+        simulated = _simulate(args, plan_path, out, progress)
+    return 0 if valid and simulated else 1
+
+
+def text_summary(result) -> str:
     t = result.timings
     lines = [
         f"{result.task}: solved in {result.rounds} round(s), "

@@ -1,0 +1,256 @@
+"""Requests and answers of the planning service (``tamp serve``), as typed models.
+
+Every request and answer carries ``version`` (:data:`API_VERSION`); unknown keys are refused
+(the answer names the key). A request's optional ``time_limit_s`` lowers the service's time
+limit for it (it never raises it), ``queue_timeout_s`` lowers how long it may wait for a free
+worker, and ``job_id`` (letters, digits, ``_ . -``; at most 64) names it for
+``DELETE /jobs/{job_id}``.
+
+A task for ``POST /solve`` is given in exactly one way:
+
+* ``task``: a task folder on the server (``domain.pddl``, ``problem.pddl``, ``scene.toml``);
+* ``paths``: ``{"domain": ..., "problem": ..., "scene": ...}``, three files on the server;
+* ``domain``, ``problem`` and ``scene``: the texts themselves (PDDL, PDDL, TOML). They are
+  written to a fresh folder of their own for the request, named ``name``; mesh files and a
+  URDF in an inline scene must be absolute paths on the server (a relative path is refused:
+  there is no folder to resolve it against).
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
+
+__all__ = [
+    "API_VERSION",
+    "ServiceRequest",
+    "TaskPaths",
+    "SolveRequest",
+    "ReorientRequest",
+    "ValidateRequest",
+    "CrashRequest",
+    "SolveAnswer",
+    "ReorientAnswer",
+    "ValidateAnswer",
+    "WorkerCounts",
+    "HealthAnswer",
+    "CatalogueObject",
+    "ObjectsAnswer",
+    "CancelAnswer",
+]
+
+#: Version of the request and answer formats.
+API_VERSION = 1
+
+JobId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
+TaskName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, data: Any) -> Any:
+        if isinstance(data, Mapping):
+            known = list(cls.model_fields)
+            for key in data:
+                if key not in known:
+                    close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.6)
+                    hint = (
+                        f"did you mean {close[0]!r}?"
+                        if close
+                        else f"valid keys: {', '.join(known)}"
+                    )
+                    raise PydanticCustomError(
+                        "unknown_key", "unknown key ({hint})", {"key": str(key), "hint": hint}
+                    )
+        return data
+
+
+class ServiceRequest(_Model):
+    """Fields every planning request may carry.
+
+    Attributes:
+        version: the request format, :data:`API_VERSION`.
+        time_limit_s: seconds the request may run, at most the service's ``--timeout``.
+        queue_timeout_s: seconds it may wait for a free worker, at most the service's.
+        job_id: a name for cancelling it with ``DELETE /jobs/{job_id}``.
+    """
+
+    version: Literal[1] = API_VERSION
+    time_limit_s: Annotated[float, Field(gt=0)] | None = None
+    queue_timeout_s: Annotated[float, Field(ge=0)] | None = None
+    job_id: JobId | None = None
+
+
+class TaskPaths(_Model):
+    """The three files of a task, as paths on the server."""
+
+    domain: str
+    problem: str
+    scene: str
+
+
+class SolveRequest(ServiceRequest):
+    """``POST /solve``: the options of ``tamp solve`` (motion, seed, max_rounds)."""
+
+    task: str | None = None
+    paths: TaskPaths | None = None
+    domain: str | None = None
+    problem: str | None = None
+    scene: str | None = None
+    name: TaskName = "task"
+    seed: int = 0
+    motion: bool = True
+    max_rounds: Annotated[int, Field(ge=1, le=1000)] = 20
+
+    @model_validator(mode="after")
+    def _one_task(self):
+        inline = [self.domain, self.problem, self.scene]
+        ways = [self.task is not None, self.paths is not None, any(v is not None for v in inline)]
+        if sum(ways) != 1:
+            raise ValueError(
+                "give the task in exactly one way: task (a folder on the server), paths "
+                "(domain, problem, scene files on the server) or domain, problem and scene "
+                "(the texts)"
+            )
+        if ways[2] and not all(v is not None for v in inline):
+            missing = [
+                n for n, v in zip(("domain", "problem", "scene"), inline, strict=True) if v is None
+            ]
+            raise ValueError(f"an inline task also needs {', '.join(missing)}")
+        return self
+
+
+class ReorientRequest(ServiceRequest):
+    """``POST /reorient``: one object of a scene (``scene`` text or ``scene_path`` on the
+    server) from its start to its goal, as ``tamp reorient``."""
+
+    scene: str | None = None
+    scene_path: str | None = None
+    object: Annotated[str, Field(min_length=1)]
+    motion: bool = True
+
+    @model_validator(mode="after")
+    def _one_scene(self):
+        if (self.scene is None) == (self.scene_path is None):
+            raise ValueError("give exactly one of scene (the TOML text) and scene_path")
+        return self
+
+
+class ValidateRequest(ServiceRequest):
+    """``POST /validate``: a plan (the plan file's content), as ``tamp validate``; relative
+    file references resolve against ``base_dir`` (a folder on the server)."""
+
+    plan: dict
+    resolution: Annotated[float, Field(gt=0)] = 0.005
+    base_dir: str | None = None
+
+
+class CrashRequest(ServiceRequest):
+    """``POST /debug/crash`` (only with the test-fault setting): the worker exits at once with
+    ``exit_code``, as a crashing native library would."""
+
+    exit_code: Annotated[int, Field(ge=1, le=255)] = 3
+
+
+class _Answer(_Model):
+    version: Literal[1] = API_VERSION
+
+
+class SolveAnswer(_Answer):
+    """The answer of ``POST /solve``.
+
+    Attributes:
+        job_id: the request's job id.
+        status: ``"solved"``, ``"unsolvable"`` or ``"undecided"``.
+        valid: the validator's verdict (None when not solved).
+        summary: what ``tamp solve --json`` prints (``plan_file`` is None).
+        text: what ``tamp solve`` prints (the report when not solved).
+        plan: the plan file's content (None when not solved).
+        seconds: wall time of the request in the service, queueing included.
+    """
+
+    job_id: str
+    status: Literal["solved", "unsolvable", "undecided"]
+    valid: bool | None
+    summary: dict
+    text: str
+    plan: dict | None
+    seconds: float
+
+
+class ReorientAnswer(_Answer):
+    """The answer of ``POST /reorient``: ``summary`` (object, regrasps, key poses, path,
+    waypoints, valid, validation), ``text`` (the lines ``tamp reorient`` prints) and the
+    plan."""
+
+    job_id: str
+    summary: dict
+    text: str
+    plan: dict
+    seconds: float
+
+
+class ValidateAnswer(_Answer):
+    """The answer of ``POST /validate``: ``valid``, ``summary`` (what ``tamp validate``
+    prints) and ``report`` (``ValidationReport.to_json()``)."""
+
+    job_id: str
+    valid: bool
+    summary: str
+    report: dict
+    seconds: float
+
+
+class WorkerCounts(_Model):
+    """Worker processes: the pool ``size``, those ``alive``, ``busy`` with a request,
+    ``idle`` and ``starting`` (being replaced or warming up); ``restarts``: workers replaced
+    since the start (time limits, cancellations, crashes)."""
+
+    size: int
+    alive: int
+    busy: int
+    idle: int
+    starting: int
+    restarts: int
+
+
+class HealthAnswer(_Answer):
+    """``GET /health``: ``status`` (``"ok"``: at least one worker alive, else ``"starting"``),
+    the package version, workers, requests ``queued`` and the running ``jobs`` (ids)."""
+
+    status: Literal["ok", "starting"]
+    tamp_version: str
+    workers: WorkerCounts
+    queued: int
+    jobs: list[str]
+    time_limit_s: float
+    max_body: int
+
+
+class CatalogueObject(_Model):
+    """A catalogue object: extents in metres, volume in cubic metres."""
+
+    name: str
+    description: str
+    extents: tuple[float, float, float]
+    volume: float
+
+
+class ObjectsAnswer(_Answer):
+    """``GET /objects``: the catalogue, in catalogue order."""
+
+    objects: list[CatalogueObject]
+
+
+class CancelAnswer(_Answer):
+    """``DELETE /jobs/{job_id}``: the job was running or queued and is now stopped."""
+
+    job_id: str
+    cancelled: bool

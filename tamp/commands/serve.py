@@ -4,8 +4,8 @@ Starts ``--workers`` warm worker processes (the tiers, unified-planning and the 
 loaded once each), then answers ``POST /solve``, ``POST /reorient``, ``POST /validate``,
 ``GET /health``, ``GET /objects``, ``GET /jobs`` and ``DELETE /jobs/{id}`` on
 ``http://HOST:PORT`` until Ctrl-C. The URL is printed once every worker is ready.
-``--allow-test-faults`` adds ``POST /debug/crash`` (for the service's own tests; off by
-default, never for a production cell).
+``--allow-test-faults`` adds ``POST /debug/crash`` and ``POST /debug/sleep`` (for the
+service's own tests; off by default, never for a production cell).
 """
 
 from __future__ import annotations
@@ -49,7 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
     p.add_argument(
         "--allow-test-faults", action="store_true",
-        help="enable POST /debug/crash (tests of the service only; off by default)",
+        help="enable POST /debug/crash and /debug/sleep (the service's tests only; off by "
+        "default)",
     )  # fmt: skip
     p.set_defaults(func=run)
 

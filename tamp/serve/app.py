@@ -10,8 +10,9 @@ Endpoints (every body and answer is JSON; see :mod:`tamp.serve.models`):
 * ``GET /health``, ``GET /objects`` (the catalogue), ``GET /jobs`` (queued and running ids),
   ``DELETE /jobs/{job_id}`` (cancel: the job's worker is killed and replaced; the job's own
   request is answered 409).
-* ``POST /debug/crash`` only when the service was started with test faults allowed (off by
-  default; ``tamp serve --allow-test-faults``): the worker running it exits at once.
+* ``POST /debug/crash`` and ``POST /debug/sleep`` only when the service was started with test
+  faults allowed (off by default; ``tamp serve --allow-test-faults``): the worker running it
+  exits at once, or sleeps (for the service's own tests of crashes, queues and cancelling).
 
 Errors are ``{"error": {"tier": ..., "message": ...}}``: 400 malformed JSON, 413 a body larger
 than ``max_body``, 422 a request that does not match its model (unknown key, wrong type) or a
@@ -43,6 +44,7 @@ from tamp.serve.models import (
     ObjectsAnswer,
     ReorientRequest,
     ServiceRequest,
+    SleepRequest,
     SolveRequest,
     ValidateRequest,
 )
@@ -223,6 +225,10 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
         async def crash(request: Request) -> Response:
             return await planning(request, "crash", CrashRequest)
 
+        @app.post("/debug/sleep")
+        async def sleep(request: Request) -> Response:
+            return await planning(request, "sleep", SleepRequest)
+
     @app.get("/health")
     async def health() -> HealthAnswer:
         counts = pool.counts()
@@ -245,7 +251,7 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
                 CatalogueObject(
                     name=name,
                     description=e.description,
-                    extents=tuple(float(x) for x in e.extents),
+                    extents=[float(x) for x in e.extents],
                     volume=float(e.volume),
                 )
                 for name, e in CATALOGUE.items()

@@ -33,6 +33,7 @@ __all__ = [
     "ReorientRequest",
     "ValidateRequest",
     "CrashRequest",
+    "SleepRequest",
     "SolveAnswer",
     "ReorientAnswer",
     "ValidateAnswer",
@@ -159,6 +160,13 @@ class CrashRequest(ServiceRequest):
     exit_code: Annotated[int, Field(ge=1, le=255)] = 3
 
 
+class SleepRequest(ServiceRequest):
+    """``POST /debug/sleep`` (only with the test-fault setting): the worker sleeps
+    ``seconds``, then answers ``{"slept": seconds}``."""
+
+    seconds: Annotated[float, Field(ge=0, le=3600)] = 1.0
+
+
 class _Answer(_Model):
     version: Literal[1] = API_VERSION
 
@@ -239,7 +247,7 @@ class CatalogueObject(_Model):
 
     name: str
     description: str
-    extents: tuple[float, float, float]
+    extents: Annotated[list[float], Field(min_length=3, max_length=3)]
     volume: float
 
 

@@ -28,13 +28,14 @@ from tamp.serve.models import (
     CrashRequest,
     ReorientRequest,
     ServiceRequest,
+    SleepRequest,
     SolveRequest,
     ValidateRequest,
 )
 
 __all__ = ["WorkerSettings", "Job", "JobOutcome", "Ready", "worker_main", "run_job", "warm_up"]
 
-JobKind = Literal["solve", "reorient", "validate", "crash"]
+JobKind = Literal["solve", "reorient", "validate", "crash", "sleep"]
 
 
 @dataclass(frozen=True)
@@ -240,6 +241,10 @@ def run_job(job: Job, settings: WorkerSettings) -> JobOutcome:
                     assert isinstance(job.request, CrashRequest)
                     sys.stderr.flush()
                     os._exit(job.request.exit_code)
+                elif job.kind == "sleep" and settings.allow_test_faults:
+                    assert isinstance(job.request, SleepRequest)
+                    time.sleep(job.request.seconds)
+                    body = _dumps({"slept": job.request.seconds})
                 else:
                     raise InputError(f"unknown job kind {job.kind!r}")
             except ReorientError as exc:

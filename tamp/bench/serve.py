@@ -1,0 +1,216 @@
+"""The planning service's latency and throughput: ``tamp bench serve``.
+
+Starts ``tamp serve`` (``--workers``, default 2, a fresh result cache) on a free localhost port,
+warms it (every task solved once per worker, so that caches and workers are warm), then:
+
+* per task (default: the shipped packing, packing_order, assembly and tool), the warm latency
+  of ``POST /solve`` (the task files sent inline, motion on) measured by the client, wall time
+  of ``--repeats`` sequential requests: median and minimum, and the service's own
+  ``timings`` split of the median request (symbolic, mid-level, motion, validation);
+* the throughput with 1 and with 2 concurrent clients, each sending ``--repeats`` requests
+  round-robin over the tasks: solves per minute over the wall time.
+
+Rows: ``{"kind": "latency", "task", "median_s", "min_s", "repeats", "symbolic_s",
+"midlevel_s", "motion_s", "validation_s", "total_s"}`` and ``{"kind": "throughput",
+"clients", "solves", "wall_s", "per_min"}``. The target is a warm packing request within
+:data:`TARGET_S`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from tamp.bench import progress, write_rows
+
+__all__ = ["add_arguments", "run", "TARGET_S"]
+
+#: Warm ``POST /solve`` latency target for the packing task, seconds.
+TARGET_S = 0.5
+_DEFAULT_TASKS = ("packing", "packing_order", "assembly", "tool")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
+        help="task folders under domains/ (default: packing packing_order assembly tool)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--repeats", type=int, default=5, metavar="N",
+        help="requests per task for the latency, and per client for the throughput (default 5)",
+    )  # fmt: skip
+    parser.add_argument("--workers", type=int, default=2, metavar="N", help="service workers")
+    parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
+    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(workers: int, cache: Path, log: Path) -> tuple[subprocess.Popen, str]:
+    """Start ``tamp serve`` and wait until it answers; returns the process and its URL."""
+    import httpx
+
+    port = _free_port()
+    argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers",
+            str(workers), "--cache-dir", str(cache)]  # fmt: skip
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *sys.path])}
+    with open(log, "wb") as out:
+        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 300
+    while True:
+        if process.poll() is not None:
+            raise RuntimeError(f"tamp serve exited: {log.read_text()[-2000:]}")
+        try:
+            if httpx.get(f"{url}/health", timeout=5).status_code == 200:
+                return process, url
+        except httpx.HTTPError:
+            pass
+        if time.monotonic() > deadline:
+            process.kill()
+            raise RuntimeError("tamp serve did not start within 300 s")
+        time.sleep(0.2)
+
+
+def _timed_solve(client, folder: Path, motion: bool):
+    t0 = time.perf_counter()
+    answer = client.solve(folder, motion=motion)
+    return time.perf_counter() - t0, answer
+
+
+def _throughput(url: str, folders: list[Path], clients: int, repeats: int, motion: bool) -> dict:
+    from tamp.client import Client
+
+    errors: list[str] = []
+
+    def one_client(offset: int) -> None:
+        with Client(url) as client:
+            for i in range(repeats):
+                folder = folders[(offset + i) % len(folders)]
+                try:
+                    client.solve(folder, motion=motion)
+                except Exception as exc:  # reported as a row error, the others go on
+                    errors.append(f"{folder.name}: {exc}")
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=one_client, args=(c,)) for c in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    solves = clients * repeats - len(errors)
+    row = {
+        "kind": "throughput",
+        "clients": clients,
+        "solves": solves,
+        "wall_s": round(wall, 3),
+        "per_min": round(60.0 * solves / wall, 1),
+    }
+    if errors:
+        row["error"] = errors[0]
+    return row
+
+
+def run(args: argparse.Namespace) -> int:
+    from tamp.client import Client
+    from tamp.pddl import DOMAINS_DIR
+
+    if args.repeats < 1:
+        from lowlevel.errors import InputError
+
+        raise InputError(f"--repeats must be at least 1, got {args.repeats}")
+    folders = [DOMAINS_DIR / name for name in args.tasks]
+    motion = not args.no_motion
+    tmp = Path(tempfile.mkdtemp(prefix="tamp-bench-serve-"))
+    rows: list[dict] = []
+    process = None
+    try:
+        progress(f"serve: starting tamp serve with {args.workers} worker(s)")
+        t0 = time.perf_counter()
+        process, url = _start(args.workers, tmp / "cache", tmp / "serve.log")
+        progress(f"serve: {url} ready in {time.perf_counter() - t0:.1f} s")
+        with Client(url) as client:
+            for folder in folders:  # cold: fills the result cache
+                seconds, answer = _timed_solve(client, folder, motion)
+                progress(f"serve: cold {folder.name}: {answer.status} ({seconds:.2f} s)")
+        # warm every worker on every task (two clients at once reach both workers)
+        warm = _throughput(url, folders, args.workers, len(folders), motion)
+        progress(f"serve: warm-up: {warm['solves']} solves ({warm['wall_s']:.1f} s)")
+        with Client(url) as client:
+            for folder in folders:
+                samples = []
+                for _ in range(args.repeats):
+                    samples.append(_timed_solve(client, folder, motion))
+                samples.sort(key=lambda s: s[0])
+                median_s, median_answer = samples[len(samples) // 2]
+                t = median_answer.summary.get("timings", {})
+                row = {
+                    "kind": "latency",
+                    "task": folder.name,
+                    "median_s": round(statistics.median(s for s, _ in samples), 4),
+                    "min_s": round(samples[0][0], 4),
+                    "repeats": args.repeats,
+                }
+                for key in ("symbolic_s", "midlevel_s", "motion_s", "validation_s", "total_s"):
+                    row[key] = round(float(t.get(key, 0.0)), 4)
+                rows.append(row)
+                progress(f"serve: warm {folder.name}: median {row['median_s']:.3f} s")
+        for clients in (1, 2):
+            row = _throughput(url, folders, clients, args.repeats, motion)
+            rows.append(row)
+            progress(f"serve: {clients} client(s): {row['per_min']:.1f} solves/min")
+    finally:
+        if process is not None:
+            process.terminate()
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        shutil.rmtree(tmp, ignore_errors=True)
+    _print(rows)
+    write_rows(args.json, rows)
+    return 0 if all("error" not in r for r in rows) else 1
+
+
+def _print(rows: list[dict]) -> None:
+    head = (
+        f"{'task':<14} {'median':>7} {'min':>7} {'symb':>6} {'midlev':>7} {'motion':>7} "
+        f"{'valid':>6} {'total':>6}"
+    )
+    print("warm POST /solve latency, seconds (client wall time; the service's split)")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        if r["kind"] != "latency":
+            continue
+        print(
+            f"{r['task']:<14} {r['median_s']:>7.3f} {r['min_s']:>7.3f} {r['symbolic_s']:>6.3f} "
+            f"{r['midlevel_s']:>7.3f} {r['motion_s']:>7.3f} {r['validation_s']:>6.3f} "
+            f"{r['total_s']:>6.3f}"
+        )
+    for r in rows:
+        if r["kind"] == "throughput":
+            extra = f" (error: {r['error']})" if "error" in r else ""
+            print(
+                f"throughput, {r['clients']} client(s): {r['per_min']:.1f} solves/min "
+                f"({r['solves']} solves in {r['wall_s']:.1f} s){extra}"
+            )
+    for r in rows:
+        if r["kind"] == "latency" and r["task"] == "packing":
+            verdict = "met" if r["median_s"] <= TARGET_S else "missed"
+            print(f"target: warm packing {r['median_s']:.3f} s <= {TARGET_S} s: {verdict}")

@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, Protocol
 
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import ActionTrajectory
@@ -35,6 +35,7 @@ from tamp.pddl import GroundAction
 
 __all__ = [
     "TaskFiles",
+    "TaskMemory",
     "ActionResult",
     "TaskResult",
     "resolve_task",
@@ -97,6 +98,26 @@ def resolve_task(
     if not Path(files.scene).is_file():
         raise InputError(f"scene file not found: {files.scene}")
     return files
+
+
+class TaskMemory(Protocol):
+    """What a long-running process (the planning service's workers) keeps between tasks, in
+    place of the three loads of :func:`solve_task`; each method must give what the plain
+    function gives for the same inputs (and raise the same errors).
+
+    * ``load_problem(domain, problem)``: :func:`tamp.pddl.load_problem` (the problem is not
+      modified by solving: learned facts go to copies);
+    * ``build_world(scene, cache_dir, use_cache)``: :func:`tamp.checks.build_checked_world`;
+    * ``validate(plan, base_dir)``: :func:`tamp.validate.validate_plan`.
+    """
+
+    def load_problem(self, domain: Path, problem: Path) -> object: ...
+
+    def build_world(
+        self, scene: object, cache_dir: str | os.PathLike | None, use_cache: bool
+    ) -> object: ...
+
+    def validate(self, plan: dict, base_dir: Path | None) -> object: ...
 
 
 @dataclass(frozen=True)
@@ -213,6 +234,8 @@ def solve_task(
     out_dir: str | os.PathLike | None = None,
     max_rounds: int = 20,
     engine: str = "fast-downward",
+    *,
+    memory: TaskMemory | None = None,
 ) -> TaskResult:
     """Solve a task with all three tiers, write and validate its plan.
 
@@ -227,6 +250,8 @@ def solve_task(
         out_dir: write ``plan.json`` there (created if needed), or None.
         max_rounds: at most this many task-planning calls.
         engine: the task planner (a unified-planning engine name).
+        memory: parsed problems, built worlds and validation reports kept from earlier tasks
+            (:class:`TaskMemory`), or None to load, build and validate afresh.
 
     Returns:
         a :class:`TaskResult`; ``status`` is ``"unsolvable"`` when no order of the actions
@@ -253,7 +278,10 @@ def solve_task(
     from tamp.motion import plan_action_motion
 
     plan_motion = plan_action_motion if motion else None
-    problem = load_problem(files.domain, files.problem)
+    if memory is not None:
+        problem = memory.load_problem(files.domain, files.problem)
+    else:
+        problem = load_problem(files.domain, files.problem)
     scene = load_scene(files.scene)
     moved = geometric_objects(problem)
     missing = [o for o in moved if o not in scene.objects]
@@ -262,7 +290,10 @@ def solve_task(
             f"{files.scene}: no [objects.<name>] entry for the PDDL objects {', '.join(missing)} "
             f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
         )
-    world = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
+    if memory is not None:
+        world = memory.build_world(scene, cache_dir, use_cache)
+    else:
+        world = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
     oracle = MidLevelOracle(world, on_event=emit, movable=moved)
     result_cache = None
     if use_cache:
@@ -363,7 +394,10 @@ def solve_task(
             replay = json.loads(json.dumps(data))
             base_dir = None
         t0 = time.perf_counter()
-        validation = validate_plan(replay, base_dir=base_dir)
+        if memory is not None:
+            validation = memory.validate(replay, base_dir)
+        else:
+            validation = validate_plan(replay, base_dir=base_dir)
         t_validation += time.perf_counter() - t0
         emit(
             f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)"

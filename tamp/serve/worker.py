@@ -32,6 +32,7 @@ from tamp.serve.models import (
     SolveRequest,
     ValidateRequest,
 )
+from tamp.serve.warm import WarmState
 
 __all__ = ["WorkerSettings", "Job", "JobOutcome", "Ready", "worker_main", "run_job", "warm_up"]
 
@@ -151,7 +152,7 @@ def _dumps(answer: dict) -> bytes:
     return json.dumps(answer, allow_nan=False).encode("utf-8")
 
 
-def _solve(request: SolveRequest, settings: WorkerSettings, tmp: Path) -> bytes:
+def _solve(request: SolveRequest, settings: WorkerSettings, warm: WarmState, tmp: Path) -> bytes:
     from tamp.commands.solve import text_summary
     from tamp.solve import solve_task
 
@@ -174,6 +175,7 @@ def _solve(request: SolveRequest, settings: WorkerSettings, tmp: Path) -> bytes:
         cache_dir=settings.cache_dir,
         use_cache=settings.use_cache,
         max_rounds=request.max_rounds,
+        memory=warm,
     )
     text = text_summary(result) if result.status == "solved" else result.report
     summary = result.summary()
@@ -211,12 +213,10 @@ def _reorient(request: ReorientRequest, settings: WorkerSettings, tmp: Path) -> 
     return _dumps({"summary": outcome.summary(), "text": "\n".join(lines), "plan": outcome.plan})
 
 
-def _validate(request: ValidateRequest) -> bytes:
-    from tamp.validate import validate_plan
-
+def _validate(request: ValidateRequest, warm: WarmState) -> bytes:
     try:
-        report = validate_plan(
-            request.plan, resolution=request.resolution, base_dir=request.base_dir
+        report = warm.validate(
+            request.plan, base_dir=request.base_dir, resolution=request.resolution
         )
     except InputError as exc:
         if str(exc).startswith("resolution "):
@@ -225,18 +225,19 @@ def _validate(request: ValidateRequest) -> bytes:
     return _dumps({"valid": report.ok, "summary": report.summary(), "report": report.to_json()})
 
 
-def run_job(job: Job, settings: WorkerSettings) -> JobOutcome:
-    """Run ``job`` in this process and return its outcome (never raises for a job's error)."""
+def run_job(job: Job, settings: WorkerSettings, warm: WarmState) -> JobOutcome:
+    """Run ``job`` in this process with its ``warm`` state and return its outcome (never
+    raises for a job's error)."""
     try:
         with tempfile.TemporaryDirectory(prefix="tamp-serve-") as folder:
             tmp = Path(folder)
             try:
                 if job.kind == "solve":
-                    body = _solve(job.request, settings, tmp)
+                    body = _solve(job.request, settings, warm, tmp)
                 elif job.kind == "reorient":
                     body = _reorient(job.request, settings, tmp)
                 elif job.kind == "validate":
-                    body = _validate(job.request)
+                    body = _validate(job.request, warm)
                 elif job.kind == "crash" and settings.allow_test_faults:
                     assert isinstance(job.request, CrashRequest)
                     sys.stderr.flush()
@@ -267,6 +268,7 @@ def worker_main(conn, settings: WorkerSettings) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
     warnings.filterwarnings("once", category=UserWarning)
     warm_s = warm_up()
+    warm = WarmState()
     conn.send(Ready(os.getpid(), warm_s))
     while True:
         try:
@@ -275,4 +277,4 @@ def worker_main(conn, settings: WorkerSettings) -> None:
             return
         if job is None:
             return
-        conn.send(run_job(job, settings))
+        conn.send(run_job(job, settings, warm))

@@ -162,6 +162,16 @@ def test_solve_shipped_task_gives_the_cli_plan(client, shipped, task):
     assert validate_plan(answer.plan).ok  # the independent validator
 
 
+def test_repeated_solves_give_the_cli_plan(client, shipped):
+    """Each worker keeps the problem, the world and the validation of a task it solved: the
+    third request reaches a worker that has seen the task (two workers, taken in turn)."""
+    reference = read_plan(shipped("assembly"))
+    for _ in range(3):
+        answer = client.solve(DOMAINS / "assembly", inline=False)
+        assert answer.valid is True and _same_plan(answer.plan, reference)
+        assert answer.summary["validation"].startswith("valid:")
+
+
 def test_solve_by_folder_on_the_server_and_unsolvable_report(client):
     from tamp.solve import solve_task
 

@@ -29,12 +29,19 @@ from pathlib import Path
 __all__ = ["WarmState", "plan_digest"]
 
 
-def _without_timings(value: object) -> object:
-    if isinstance(value, dict):
-        return {k: _without_timings(v) for k, v in value.items() if k != "timings"}
-    if isinstance(value, list):
-        return [_without_timings(v) for v in value]
-    return value
+def _without_timings(plan: object) -> object:
+    """``plan`` without the ``timings`` of the plan and of its actions (the two places the plan
+    format has them, :class:`tamp.formats.PlanFile` and :class:`tamp.formats.PlanAction`)."""
+    if not isinstance(plan, dict):
+        return plan
+    out = {k: v for k, v in plan.items() if k != "timings"}
+    actions = out.get("actions")
+    if isinstance(actions, list):
+        out["actions"] = [
+            {k: v for k, v in a.items() if k != "timings"} if isinstance(a, dict) else a
+            for a in actions
+        ]
+    return out
 
 
 def plan_digest(plan: dict, *extra: object) -> str:

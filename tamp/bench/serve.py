@@ -1,6 +1,7 @@
 """The planning service's latency and throughput: ``tamp bench serve``.
 
-Starts ``tamp serve`` (``--workers``, default 2, a fresh result cache) on a free localhost port,
+Starts ``tamp serve`` (``--workers``, default 2, a fresh result cache; ``--no-memory``: its
+workers keep nothing between requests but the result cache) on a free localhost port,
 warms it (every task solved once per worker, so that caches and workers are warm), then:
 
 * per task (default: the shipped packing, packing_order, assembly and tool), the warm latency
@@ -10,9 +11,9 @@ warms it (every task solved once per worker, so that caches and workers are warm
 * the throughput with 1 and with 2 concurrent clients, each sending ``--repeats`` requests
   round-robin over the tasks: solves per minute over the wall time.
 
-Rows: ``{"kind": "latency", "task", "median_s", "min_s", "repeats", "symbolic_s",
+Rows: ``{"kind": "latency", "task", "median_s", "min_s", "repeats", "memory", "symbolic_s",
 "midlevel_s", "motion_s", "validation_s", "total_s"}`` and ``{"kind": "throughput",
-"clients", "solves", "wall_s", "per_min"}``. The target is a warm packing request within
+"clients", "solves", "wall_s", "per_min", "memory"}``. The target is a warm packing request within
 :data:`TARGET_S`.
 """
 
@@ -50,6 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--workers", type=int, default=2, metavar="N", help="service workers")
     parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
+    parser.add_argument(
+        "--no-memory", action="store_true",
+        help="start the service with --no-memory (every request parses, builds and validates)",
+    )  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
@@ -59,13 +64,17 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _start(workers: int, cache: Path, log: Path) -> tuple[subprocess.Popen, str]:
+def _start(
+    workers: int, cache: Path, log: Path, memory: bool = True
+) -> tuple[subprocess.Popen, str]:
     """Start ``tamp serve`` and wait until it answers; returns the process and its URL."""
     import httpx
 
     port = _free_port()
     argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers",
             str(workers), "--cache-dir", str(cache)]  # fmt: skip
+    if not memory:
+        argv.append("--no-memory")
     root = str(Path(__file__).resolve().parents[2])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, *sys.path])}
     with open(log, "wb") as out:
@@ -142,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         progress(f"serve: starting tamp serve with {args.workers} worker(s)")
         t0 = time.perf_counter()
-        process, url = _start(args.workers, tmp / "cache", tmp / "serve.log")
+        process, url = _start(
+            args.workers, tmp / "cache", tmp / "serve.log", memory=not args.no_memory
+        )
         progress(f"serve: {url} ready in {time.perf_counter() - t0:.1f} s")
         with Client(url) as client:
             for folder in folders:  # cold: fills the result cache
@@ -165,6 +176,7 @@ def run(args: argparse.Namespace) -> int:
                     "median_s": round(statistics.median(s for s, _ in samples), 4),
                     "min_s": round(samples[0][0], 4),
                     "repeats": args.repeats,
+                    "memory": not args.no_memory,
                 }
                 for key in ("symbolic_s", "midlevel_s", "motion_s", "validation_s", "total_s"):
                     row[key] = round(float(t.get(key, 0.0)), 4)
@@ -172,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
                 progress(f"serve: warm {folder.name}: median {row['median_s']:.3f} s")
         for clients in (1, 2):
             row = _throughput(url, folders, clients, args.repeats, motion)
+            row["memory"] = not args.no_memory
             rows.append(row)
             progress(f"serve: {clients} client(s): {row['per_min']:.1f} solves/min")
     finally:

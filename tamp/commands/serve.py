@@ -48,6 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache-dir", metavar="DIR", help="result cache folder")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
     p.add_argument(
+        "--no-memory", action="store_true",
+        help="workers keep no parsed problems, worlds or validation reports between requests",
+    )  # fmt: skip
+    p.add_argument(
         "--allow-test-faults", action="store_true",
         help="enable POST /debug/crash and /debug/sleep (the service's tests only; off by "
         "default)",
@@ -84,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
         worker=WorkerSettings(
             cache_dir=args.cache_dir,
             use_cache=not args.no_cache,
+            memory=not args.no_memory,
             allow_test_faults=args.allow_test_faults,
         ),
     )

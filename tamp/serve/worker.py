@@ -42,10 +42,13 @@ JobKind = Literal["solve", "reorient", "validate", "crash", "sleep"]
 @dataclass(frozen=True)
 class WorkerSettings:
     """What every worker shares: the result cache (``cache_dir`` None: the default folder;
-    ``use_cache`` False: neither read nor written) and whether test faults are allowed."""
+    ``use_cache`` False: neither read nor written), whether it keeps parsed problems, worlds
+    and validation reports between requests (``memory``, :mod:`tamp.serve.warm`) and whether
+    test faults are allowed."""
 
     cache_dir: str | None = None
     use_cache: bool = True
+    memory: bool = True
     allow_test_faults: bool = False
 
 
@@ -268,7 +271,7 @@ def worker_main(conn, settings: WorkerSettings) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
     warnings.filterwarnings("once", category=UserWarning)
     warm_s = warm_up()
-    warm = WarmState()
+    warm = WarmState() if settings.memory else WarmState(max_worlds=0, max_reports=0)
     conn.send(Ready(os.getpid(), warm_s))
     while True:
         try:

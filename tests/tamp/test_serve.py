@@ -403,3 +403,15 @@ def test_cancel_a_running_job(service, client):
     with pytest.raises(InputError, match="no queued or running job"):
         client.cancel("cancel-me")
     _wait_workers(client)
+
+
+def test_client_going_away_cancels_its_job(service, client):
+    _wait_workers(client)
+    restarts = client.health().workers.restarts
+    with pytest.raises(httpx.ReadTimeout):
+        httpx.post(f"{service}/debug/sleep", json={"seconds": 60, "job_id": "gone"}, timeout=1.0)
+    deadline = time.monotonic() + 30
+    while "gone" in client.health().jobs or client.health().workers.restarts == restarts:
+        assert time.monotonic() < deadline, "the job of a client that went away still runs"
+        time.sleep(0.05)
+    _wait_workers(client)

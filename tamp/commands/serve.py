@@ -28,7 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8000, metavar="N", help="port (default 8000)")
-    p.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes")
+    p.add_argument(
+        "--workers", type=int, default=2, metavar="N", help="worker processes (default 2)"
+    )
     p.add_argument(
         "--timeout", type=float, default=300.0, metavar="S",
         help="seconds a request may run (default 300; a request may ask for less)",

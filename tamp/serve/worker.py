@@ -8,6 +8,10 @@ pipe. It imports the three tiers and unified-planning and loads the default robo
 constructors may not allow it), or the type and message of an unexpected exception (a bug,
 whose traceback goes to the service's stderr). The worker is not told of time limits: the pool
 kills it when one is exceeded, or when the request is cancelled, and starts another.
+
+Between requests a worker keeps parsed problems, built worlds and validation reports
+(:class:`tamp.serve.warm.WarmState`, handed to :func:`tamp.solve.solve_task` as its
+``memory``) unless :attr:`WorkerSettings.memory` is off; the plans are the same either way.
 """
 
 from __future__ import annotations

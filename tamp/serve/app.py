@@ -192,6 +192,8 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
                 return _error(exc.answer)
         finally:
             gone.cancel()
+            if not run.done():  # this handler is cancelled (shutdown): its worker stops too
+                run.cancel()
         if outcome.body is None:
             status = _outcome_status(
                 outcome.tier or SERVICE_TIER, outcome.message or "", outcome.bug

@@ -270,6 +270,15 @@ class WorkerPool:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + wait
         while True:
+            try:  # a free worker now (a queue timeout of 0 must still find it)
+                slot = self._idle.get_nowait()
+            except asyncio.QueueEmpty:
+                pass
+            else:
+                if self._usable(slot):
+                    return slot
+                self._retire(slot)
+                continue
             self._queued += 1
             getter = asyncio.ensure_future(self._idle.get())
             cancelled = asyncio.ensure_future(ticket.cancel.wait())

@@ -380,6 +380,9 @@ def test_full_queue_is_503(service, client):
         t.join()
     assert r.status_code == 503
     assert "no free worker" in _error(r)["message"]
+    _wait_workers(client)
+    r = httpx.post(f"{service}/debug/sleep", json={"seconds": 0, "queue_timeout_s": 0})
+    assert r.status_code == 200 and r.json()["slept"] == 0  # a free worker is taken at once
 
 
 def test_cancel_a_running_job(service, client):

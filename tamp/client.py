@@ -28,6 +28,7 @@ from tamp.serve.errors import ErrorAnswer, ServiceError
 from tamp.serve.models import (
     CancelAnswer,
     HealthAnswer,
+    JobsAnswer,
     ObjectsAnswer,
     ReorientAnswer,
     SolveAnswer,
@@ -211,6 +212,10 @@ class Client:
         ``base_dir``, ``time_limit_s``, ..."""
         body = {"plan": plan, **options}
         return self._parse(ValidateAnswer, self._request("POST", "/validate", body))
+
+    def jobs(self) -> JobsAnswer:
+        """``GET /jobs``: the queued and running requests."""
+        return self._parse(JobsAnswer, self._request("GET", "/jobs"))
 
     def cancel(self, job_id: str) -> CancelAnswer:
         """``DELETE /jobs/{job_id}``: stop a queued or running request."""

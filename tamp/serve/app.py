@@ -41,6 +41,7 @@ from tamp.serve.models import (
     CatalogueObject,
     CrashRequest,
     HealthAnswer,
+    JobsAnswer,
     ObjectsAnswer,
     ReorientRequest,
     ServiceRequest,
@@ -261,8 +262,8 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
         )
 
     @app.get("/jobs")
-    async def jobs() -> dict:
-        return {"version": API_VERSION, "jobs": pool.jobs()}
+    async def jobs() -> JobsAnswer:
+        return JobsAnswer(jobs=pool.jobs())
 
     @app.delete("/jobs/{job_id}")
     async def cancel(job_id: str) -> Response:

@@ -41,6 +41,7 @@ __all__ = [
     "HealthAnswer",
     "CatalogueObject",
     "ObjectsAnswer",
+    "JobsAnswer",
     "CancelAnswer",
 ]
 
@@ -255,6 +256,12 @@ class ObjectsAnswer(_Answer):
     """``GET /objects``: the catalogue, in catalogue order."""
 
     objects: list[CatalogueObject]
+
+
+class JobsAnswer(_Answer):
+    """``GET /jobs``: the ids of the queued and running requests, oldest first."""
+
+    jobs: list[str]
 
 
 class CancelAnswer(_Answer):

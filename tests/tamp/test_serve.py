@@ -397,7 +397,7 @@ def test_cancel_a_running_job(service, client):
     )
     job.start()
     deadline = time.monotonic() + 30
-    while "cancel-me" not in client.health().jobs:
+    while "cancel-me" not in client.jobs().jobs:
         assert time.monotonic() < deadline
         time.sleep(0.02)
     assert client.cancel("cancel-me").cancelled

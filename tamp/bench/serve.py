@@ -1,8 +1,8 @@
 """The planning service's latency and throughput: ``tamp bench serve``.
 
 Starts ``tamp serve`` (``--workers``, default 2, a fresh result cache; ``--no-memory``: its
-workers keep nothing between requests but the result cache) on a free localhost port,
-warms it (every task solved once per worker, so that caches and workers are warm), then:
+workers keep nothing between requests but the result cache) on a free localhost port (or
+uses the service at ``--url``, whose settings are its own), warms it (every task solved once per worker, so that caches and workers are warm), then:
 
 * per task (default: the shipped packing, packing_order, assembly and tool), the warm latency
   of ``POST /solve`` (the task files sent inline, motion on) measured by the client, wall time
@@ -50,6 +50,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="requests per task for the latency, and per client for the throughput (default 5)",
     )  # fmt: skip
     parser.add_argument("--workers", type=int, default=2, metavar="N", help="service workers")
+    parser.add_argument(
+        "--url", metavar="URL",
+        help="measure a service already running there instead of starting one",
+    )  # fmt: skip
     parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
     parser.add_argument(
         "--no-memory", action="store_true",
@@ -149,13 +153,17 @@ def run(args: argparse.Namespace) -> int:
     rows: list[dict] = []
     process = None
     try:
-        progress(f"serve: starting tamp serve with {args.workers} worker(s)")
-        t0 = time.perf_counter()
-        process, url = _start(
-            args.workers, tmp / "cache", tmp / "serve.log", memory=not args.no_memory
-        )
-        progress(f"serve: {url} ready in {time.perf_counter() - t0:.1f} s")
+        if args.url:
+            url = args.url.rstrip("/")
+        else:
+            progress(f"serve: starting tamp serve with {args.workers} worker(s)")
+            t0 = time.perf_counter()
+            process, url = _start(
+                args.workers, tmp / "cache", tmp / "serve.log", memory=not args.no_memory
+            )
+            progress(f"serve: {url} ready in {time.perf_counter() - t0:.1f} s")
         with Client(url) as client:
+            memory = client.health().memory
             for folder in folders:  # cold: fills the result cache
                 seconds, answer = _timed_solve(client, folder, motion)
                 progress(f"serve: cold {folder.name}: {answer.status} ({seconds:.2f} s)")
@@ -176,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
                     "median_s": round(statistics.median(s for s, _ in samples), 4),
                     "min_s": round(samples[0][0], 4),
                     "repeats": args.repeats,
-                    "memory": not args.no_memory,
+                    "memory": memory,
                 }
                 for key in ("symbolic_s", "midlevel_s", "motion_s", "validation_s", "total_s"):
                     row[key] = round(float(t.get(key, 0.0)), 4)
@@ -184,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
                 progress(f"serve: warm {folder.name}: median {row['median_s']:.3f} s")
         for clients in (1, 2):
             row = _throughput(url, folders, clients, args.repeats, motion)
-            row["memory"] = not args.no_memory
+            row["memory"] = memory
             rows.append(row)
             progress(f"serve: {clients} client(s): {row['per_min']:.1f} solves/min")
     finally:

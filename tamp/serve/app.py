@@ -243,6 +243,7 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
             jobs=pool.jobs(),
             time_limit_s=settings.time_limit_s,
             max_body=settings.max_body,
+            memory=settings.worker.memory,
         )
 
     @app.get("/objects")

@@ -232,7 +232,8 @@ class WorkerCounts(_Model):
 
 class HealthAnswer(_Answer):
     """``GET /health``: ``status`` (``"ok"``: at least one worker alive, else ``"starting"``),
-    the package version, workers, requests ``queued`` and the running ``jobs`` (ids)."""
+    the package version, workers, requests ``queued``, the running ``jobs`` (ids), the time
+    limit, the body limit and whether workers keep ``memory`` between requests."""
 
     status: Literal["ok", "starting"]
     tamp_version: str
@@ -241,6 +242,7 @@ class HealthAnswer(_Answer):
     jobs: list[str]
     time_limit_s: float
     max_body: int
+    memory: bool
 
 
 class CatalogueObject(_Model):

@@ -123,7 +123,7 @@ def test_health_reports_warm_workers_and_version(client):
     health = client.health()
     assert health.status == "ok"
     assert health.workers.size == 2 and health.workers.alive >= 1
-    assert health.tamp_version and health.max_body == MAX_BODY
+    assert health.tamp_version and health.max_body == MAX_BODY and health.memory
 
 
 def test_objects_are_the_catalogue(client):
@@ -418,3 +418,27 @@ def test_client_going_away_cancels_its_job(service, client):
         assert time.monotonic() < deadline, "the job of a client that went away still runs"
         time.sleep(0.05)
     _wait_workers(client)
+
+
+# --- the bench and the command ---------------------------------------------------------------
+def test_bench_serve_rows(service, tmp_path, capsys):
+    out = tmp_path / "rows.json"
+    argv = ["bench", "serve", "--url", service, "--tasks", "tool", "--repeats", "1",
+            "--no-motion", "--json", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    rows = json.loads(out.read_text())
+    latency = [r for r in rows if r["kind"] == "latency"]
+    assert [r["task"] for r in latency] == ["tool"] and latency[0]["median_s"] > 0
+    assert [r["clients"] for r in rows if r["kind"] == "throughput"] == [1, 2]
+    assert all(r["solves"] > 0 and "error" not in r for r in rows if r["kind"] == "throughput")
+    assert "warm POST /solve latency" in capsys.readouterr().out
+
+
+def test_serve_on_a_port_in_use_is_an_input_error(capsys):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["serve", "--port", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error (input): cannot listen on 127.0.0.1:{port}")

@@ -77,7 +77,12 @@ class Client:
         import httpx
 
         self.url = url.rstrip("/")
-        self._http = httpx.Client(base_url=self.url, timeout=timeout)
+        try:
+            self._http = httpx.Client(base_url=self.url, timeout=timeout)
+        except httpx.InvalidURL as exc:
+            raise InputError(f"not a service URL: {url!r} ({exc})") from None
+        if self._http.base_url.scheme not in ("http", "https"):
+            raise InputError(f"not a service URL: {url!r} (give e.g. http://127.0.0.1:8000)")
 
     def close(self) -> None:
         """Close the connection."""
@@ -101,7 +106,7 @@ class Client:
             raise ServiceError(
                 f"no answer from the planning service at {self.url} within the client's timeout"
             ) from None
-        except httpx.HTTPError as exc:
+        except (httpx.HTTPError, httpx.InvalidURL) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
             raise ServiceError(
                 f"cannot reach the planning service at {self.url}: {reason}"

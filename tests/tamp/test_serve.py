@@ -329,6 +329,8 @@ def test_unreachable_service_is_a_service_error():
     url = f"http://127.0.0.1:{_free_port()}"
     with Client(url, timeout=5) as c, pytest.raises(ServiceError, match=f"cannot reach .* {url}"):
         c.health()
+    with pytest.raises(InputError, match="not a service URL: 'localhost:8000'"):
+        Client("localhost:8000")
 
 
 # --- limits, cancelling, crashes -------------------------------------------------------------

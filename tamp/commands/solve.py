@@ -182,7 +182,8 @@ def _run_remote(args: argparse.Namespace, files, out: Path, progress) -> int:
 
     local_only = [o for o, v in (("--png", args.png), ("--view", args.view)) if v]
     if local_only:
-        raise InputError(f"{' and '.join(local_only)} need the local planners: drop --server")
+        verb = "needs" if len(local_only) == 1 else "need"
+        raise InputError(f"{' and '.join(local_only)} {verb} the local planners: drop --server")
     if args.cache_dir or args.no_cache:
         raise InputError(
             "with --server the cache is the service's (tamp serve --cache-dir / --no-cache): "

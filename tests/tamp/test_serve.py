@@ -215,6 +215,9 @@ def test_cli_solve_with_server(service, shipped, tmp_path, capsys):
                  "--out", str(out), "--quiet"]) == 0  # fmt: skip
     summary = json.loads(capsys.readouterr().out)
     assert summary["status"] == "solved" and summary["plan_file"] == str(out / "plan.json")
+    argv = ["solve", str(DOMAINS / "packing"), "--server", service, "--out", str(out), "--png"]
+    assert main(argv) == 2
+    assert "--png needs the local planners: drop --server" in capsys.readouterr().err
 
 
 def test_cli_solve_with_unreachable_server(tmp_path, capsys):

@@ -135,3 +135,10 @@ def serve(settings, host: str, port: int) -> None:
     finally:
         sock.close()
     sys.stdout.flush()
+    if not server.started:
+        from tamp.serve.errors import ServiceError
+
+        raise ServiceError(
+            "the planning service did not start: its worker processes could not be started "
+            "(see the messages above)"
+        )

@@ -128,14 +128,15 @@ def serve(settings, host: str, port: int) -> None:
             )
         await serving
 
+    interrupted = False
     try:
         asyncio.run(main())
     except KeyboardInterrupt:
-        pass
+        interrupted = True
     finally:
         sock.close()
     sys.stdout.flush()
-    if not server.started:
+    if not server.started and not interrupted:
         from tamp.serve.errors import ServiceError
 
         raise ServiceError(

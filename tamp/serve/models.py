@@ -116,16 +116,21 @@ class SolveRequest(ServiceRequest):
         inline = [self.domain, self.problem, self.scene]
         ways = [self.task is not None, self.paths is not None, any(v is not None for v in inline)]
         if sum(ways) != 1:
-            raise ValueError(
+            raise PydanticCustomError(
+                "one_task",
                 "give the task in exactly one way: task (a folder on the server), paths "
                 "(domain, problem, scene files on the server) or domain, problem and scene "
-                "(the texts)"
+                "(the texts)",
             )
         if ways[2] and not all(v is not None for v in inline):
             missing = [
                 n for n, v in zip(("domain", "problem", "scene"), inline, strict=True) if v is None
             ]
-            raise ValueError(f"an inline task also needs {', '.join(missing)}")
+            raise PydanticCustomError(
+                "inline_task",
+                "an inline task also needs {missing}",
+                {"missing": ", ".join(missing)},
+            )
         return self
 
 
@@ -141,7 +146,9 @@ class ReorientRequest(ServiceRequest):
     @model_validator(mode="after")
     def _one_scene(self):
         if (self.scene is None) == (self.scene_path is None):
-            raise ValueError("give exactly one of scene (the TOML text) and scene_path")
+            raise PydanticCustomError(
+                "one_scene", "give exactly one of scene (the TOML text) and scene_path"
+            )
         return self
 
 

@@ -269,7 +269,8 @@ def test_unknown_key_and_wrong_type_are_422(service):
     r = httpx.post(f"{service}/solve", json={"version": 2, "task": "domains/packing"})
     assert r.status_code == 422 and "version" in _error(r)["message"]
     r = httpx.post(f"{service}/solve", json={"domain": "(define)"})
-    assert r.status_code == 422 and "problem, scene" in _error(r)["message"]
+    assert r.status_code == 422
+    assert _error(r)["message"] == "request: an inline task also needs problem, scene"
 
 
 def test_oversized_body_is_413(service):

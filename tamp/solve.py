@@ -12,7 +12,9 @@ gives the problem's objects their meshes, start and goal poses):
    that moment (placed objects at their goals, the others at their starts) as obstacles;
 3. the plan file (:mod:`tamp.plan_io` layout plus ``symbolic_plan``, ``learned``, ``rounds``
    and ``timings``), written to ``out_dir/plan.json`` when asked;
-4. the independent validator (:func:`tamp.validate.validate_plan`) on that plan.
+4. the independent validator (:func:`tamp.validate.validate_plan`) on that plan; with the
+   result cache, a plan found valid before by the same validator code keeps its report
+   (:mod:`tamp.verdicts`).
 
 A task folder holds ``domain.pddl``, ``problem.pddl`` and ``scene.toml``; the PDDL object
 names of the moved objects are the scene's object names.
@@ -376,7 +378,7 @@ def solve_task(
         current[name] = scene.object(name).T_world_goal
 
     # --- validation of the plan as written; an invalid action's motion is planned again ------
-    from tamp.validate import validate_plan
+    from tamp.verdicts import validate_cached
 
     plan_path = None
     t_validation = 0.0
@@ -397,10 +399,12 @@ def solve_task(
         if memory is not None:
             validation = memory.validate(replay, base_dir)
         else:
-            validation = validate_plan(replay, base_dir=base_dir)
+            validation = validate_cached(replay, base_dir, result_cache)
         t_validation += time.perf_counter() - t0
+        kept = ", the verdict of the same plan kept in the cache" if validation.cached else ""
         emit(
-            f"validation: {validation.summary().splitlines()[0]} ({time.perf_counter() - t0:.1f} s)"
+            f"validation: {validation.summary().splitlines()[0]} "
+            f"({time.perf_counter() - t0:.1f} s{kept})"
         )
         if validation.ok or plan_motion is None:
             break

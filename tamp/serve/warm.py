@@ -21,41 +21,13 @@ by :func:`tamp.serve.worker.worker_main` and passed down, never global) needs no
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from collections import OrderedDict
 from pathlib import Path
 
-__all__ = ["WarmState", "plan_digest"]
+from tamp.verdicts import file_stamp, validation_key
 
-
-def _without_timings(plan: object) -> object:
-    """``plan`` without the ``timings`` of the plan and of its actions (the two places the plan
-    format has them, :class:`tamp.formats.PlanFile` and :class:`tamp.formats.PlanAction`)."""
-    if not isinstance(plan, dict):
-        return plan
-    out = {k: v for k, v in plan.items() if k != "timings"}
-    actions = out.get("actions")
-    if isinstance(actions, list):
-        out["actions"] = [
-            {k: v for k, v in a.items() if k != "timings"} if isinstance(a, dict) else a
-            for a in actions
-        ]
-    return out
-
-
-def plan_digest(plan: dict, *extra: object) -> str:
-    """SHA-256 of ``plan`` without its ``timings`` entries, and of ``extra``."""
-    text = json.dumps([_without_timings(plan), [str(e) for e in extra]], sort_keys=True)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def _file_stamp(path: str | os.PathLike) -> str:
-    try:
-        st = Path(path).stat()
-    except OSError:
-        return f"{path}:missing"
-    return f"{path}:{st.st_size}:{st.st_mtime_ns}"
+__all__ = ["WarmState"]
 
 
 class WarmState:
@@ -117,7 +89,7 @@ class WarmState:
         refs = [r for r in refs if Path(r).is_absolute()]
         if scene.robot.urdf is not None:
             refs.append(scene.robot.urdf)
-        parts = [hashlib.sha256(data).hexdigest(), *sorted(_file_stamp(r) for r in refs)]
+        parts = [hashlib.sha256(data).hexdigest(), *sorted(file_stamp(r) for r in refs)]
         parts += [str(cache_dir), str(bool(use_cache)), os.environ.get("REORIENT_CACHE_DIR", "")]
         return hashlib.sha256("\n".join(parts).encode("utf-8")).hexdigest()
 
@@ -135,22 +107,11 @@ class WarmState:
 
     # --- validation --------------------------------------------------------------------------
     def validate(self, plan: dict, base_dir: str | os.PathLike | None = None, **options):
-        """:func:`tamp.validate.validate_plan` of ``plan``, remembered per plan content."""
+        """:func:`tamp.validate.validate_plan` of ``plan``, remembered per plan content
+        (:func:`tamp.verdicts.validation_key`)."""
         from tamp.validate import validate_plan
 
-        base = None if base_dir is None else str(Path(base_dir).resolve())
-        robot = plan.get("robot") if isinstance(plan, dict) else None
-        urdf = robot.get("urdf") if isinstance(robot, dict) else None
-        stamp = ""
-        if isinstance(urdf, str):  # the one file the validator reads besides the plan
-            from lowlevel.errors import ReorientError
-            from tamp.formats import resolve_reference
-
-            try:
-                stamp = _file_stamp(resolve_reference(urdf, base_dir))
-            except ReorientError:
-                stamp = urdf
-        key = plan_digest(plan, base, stamp, sorted(options.items()))
+        key = validation_key(plan, base_dir, **options)
         found = self._recall(self._reports, key)
         if found is None:
             found = validate_plan(plan, base_dir=base_dir, **options)

@@ -94,6 +94,8 @@ class ValidationReport:
             coarse joint-space path).
         coarse_actions: indices of the actions replayed from their key poses only.
         elapsed_s: wall time of the validation, seconds.
+        cached: the report of the same plan validated before (:mod:`tamp.verdicts`), not of
+            a replay now.
     """
 
     ok: bool
@@ -102,6 +104,7 @@ class ValidationReport:
     motion_checked: bool
     coarse_actions: tuple[int, ...] = ()
     elapsed_s: float = 0.0
+    cached: bool = False
 
     @property
     def states_per_second(self) -> float:

@@ -32,9 +32,7 @@ __all__ = [
     "MotionParams",
     "JointPath",
     "MotionFailure",
-    "MotionQuery",
     "plan_joint_motion",
-    "plan_motions_parallel",
     "Trajectory",
     "time_parameterize",
 ]
@@ -60,9 +58,7 @@ _WHERE = {
     "MotionParams": "motion",
     "JointPath": "motion",
     "MotionFailure": "motion",
-    "MotionQuery": "motion",
     "plan_joint_motion": "motion",
-    "plan_motions_parallel": "motion",
     "Trajectory": "trajectory",
     "time_parameterize": "trajectory",
 }

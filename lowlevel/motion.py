@@ -51,23 +51,17 @@ the same seed gives the same waypoints, provided planning and simplification fin
 their budgets (a budget that runs out cuts the search at a wall-clock-dependent point). The
 simplifier's effort is a fixed number of attempts, not a time budget.
 
-Parallelism: OMPL's ``solve`` holds the GIL, so :func:`plan_motions_parallel` uses worker
-processes; validity callables are then built in the workers from picklable factories
-(:class:`MotionQuery`).
+Parallelism: OMPL's ``solve`` holds the GIL; many tasks are spread over processes or machines
+one whole task per worker by ``tamp batch`` (:mod:`tamp.batch`), not segment by segment.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-import multiprocessing
-import os
-import pickle
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -81,13 +75,11 @@ __all__ = [
     "JointPath",
     "MotionFailure",
     "MotionParams",
-    "MotionQuery",
     "ValidityFn",
     "WORKSPACE_STEP",
     "coarse_to_fine",
     "path_is_valid",
     "plan_joint_motion",
-    "plan_motions_parallel",
     "shortcut_path",
 ]
 
@@ -266,34 +258,6 @@ class MotionFailure:
             "time_s": self.time_s,
             "n_validity_checks": self.n_validity_checks,
         }
-
-
-@dataclass(frozen=True, eq=False)
-class MotionQuery:
-    """One segment for :func:`plan_motions_parallel`.
-
-    Attributes:
-        checker_factory: picklable zero-argument callable returning the validity function
-            ``is_valid(q: (n,) float) -> bool`` (a module-level function or a
-            ``functools.partial`` of one with picklable arguments); it is called in the worker
-            process that plans the query.
-        q_start, q_goal: ``(n,)`` float joint vectors.
-        lower, upper: ``(n,)`` float joint bounds.
-        params: planner settings (``None``: defaults).
-        label: segment label reported in the result.
-        batch_checker_factory: optional picklable zero-argument callable returning the
-            batched validity function ``is_valid_batch(Q: (k, n) float) -> (k,) bool`` (the
-            same validity as ``checker_factory``'s, see :func:`plan_joint_motion`).
-    """
-
-    checker_factory: Callable[[], ValidityFn]
-    q_start: np.ndarray
-    q_goal: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    params: MotionParams | None = None
-    label: str = "segment"
-    batch_checker_factory: Callable[[], BatchValidityFn] | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -976,150 +940,3 @@ def _plan(
         method="rrtconnect",
         label=label,
     )
-
-
-# --------------------------------------------------------------------------------------------
-# several segments in parallel
-
-
-def _run_query(
-    query: MotionQuery,
-    is_valid: ValidityFn | None = None,
-    is_valid_batch: BatchValidityFn | None = None,
-) -> JointPath | MotionFailure:
-    if is_valid is None:
-        is_valid = query.checker_factory()
-        if query.batch_checker_factory is not None:
-            is_valid_batch = query.batch_checker_factory()
-    return plan_joint_motion(
-        is_valid,
-        query.q_start,
-        query.q_goal,
-        query.lower,
-        query.upper,
-        params=query.params,
-        label=query.label,
-        is_valid_batch=is_valid_batch,
-    )
-
-
-def _straight_only(
-    query: MotionQuery, is_valid: ValidityFn, is_valid_batch: BatchValidityFn | None
-) -> JointPath | None:
-    """The query's result if the straight-line shortcut solves it (same result as planning)."""
-    return _plan(
-        is_valid,
-        query.q_start,
-        query.q_goal,
-        query.lower,
-        query.upper,
-        query.params,
-        query.label,
-        False,
-        is_valid_batch,
-    )
-
-
-def _available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
-def _mp_context():
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-
-
-@dataclass
-class _FactoryCache:
-    """Validity functions built in this process, one per factory object (per call only)."""
-
-    built: dict[int, tuple[object, Callable]] = field(default_factory=dict)
-
-    def get(self, factory: Callable[[], Callable] | None) -> Callable | None:
-        if factory is None:
-            return None
-        key = id(factory)
-        if key not in self.built:
-            self.built[key] = (factory, factory())  # keep the factory alive: ids stay unique
-        return self.built[key][1]
-
-    def callables(self, query: MotionQuery) -> tuple[ValidityFn, BatchValidityFn | None]:
-        return self.get(query.checker_factory), self.get(query.batch_checker_factory)
-
-
-def plan_motions_parallel(
-    queries: Sequence[MotionQuery],
-    n_workers: int | None = None,
-) -> list[JointPath | MotionFailure]:
-    """Plan several independent segments, in worker processes when that pays off.
-
-    Each query is first tried with the straight-line shortcut in this process (its validity
-    functions built once per distinct factory object); the queries that need RRTConnect go to
-    a process pool (``forkserver``, else ``spawn``) when there are at least two of them and at
-    least two workers, and run here otherwise. A pool costs about 0.2 s to start plus one
-    ``checker_factory()`` (and ``batch_checker_factory()``) call per query in the workers.
-
-    Worker processes import the factories' modules afresh, so the calling script must guard
-    its entry point with ``if __name__ == "__main__":`` as usual for multiprocessing.
-
-    Every query is planned exactly as :func:`plan_joint_motion` would plan it with its own
-    seed, so results match a sequential run (up to timings, and provided the budgets are not
-    exhausted).
-
-    Args:
-        queries: the segments.
-        n_workers: maximum number of worker processes (``None``: the available cores).
-
-    Returns:
-        One :class:`JointPath` or :class:`MotionFailure` per query, in query order.
-
-    Raises:
-        InputError / LowLevelError: as :func:`plan_joint_motion`, for the first offending query
-            in order (input errors are found before any worker starts); LowLevelError if a
-            worker process dies.
-    """
-    queries = list(queries)
-    for i, q in enumerate(queries):
-        if not isinstance(q, MotionQuery):
-            raise InputError(f"queries[{i}] must be a MotionQuery, got {type(q).__name__}")
-    if n_workers is not None and (not isinstance(n_workers, int) or n_workers < 1):
-        raise InputError(f"n_workers must be a positive integer or None, got {n_workers!r}")
-    workers = _available_cores() if n_workers is None else n_workers
-
-    cache = _FactoryCache()
-    results: list[JointPath | MotionFailure | None] = [None] * len(queries)
-    pending: list[int] = []
-    for i, q in enumerate(queries):
-        straight = _straight_only(q, *cache.callables(q))
-        if straight is not None:
-            results[i] = straight
-        else:
-            pending.append(i)
-
-    workers = min(workers, len(pending))
-    if workers < 2:
-        for i in pending:
-            results[i] = _run_query(queries[i], *cache.callables(queries[i]))
-        return results  # type: ignore[return-value]
-
-    for i in pending:
-        try:
-            pickle.dumps(queries[i])
-        except Exception as exc:
-            raise InputError(
-                f"{queries[i].label}: the query cannot be sent to a worker process (its "
-                f"checker factories must be module-level functions or partials of them): {exc}"
-            ) from None
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context()) as pool:
-        futures = {i: pool.submit(_run_query, queries[i]) for i in pending}
-        for i in pending:
-            try:
-                results[i] = futures[i].result()
-            except BrokenProcessPool as exc:
-                raise LowLevelError(
-                    f"{queries[i].label}: the worker process planning this segment died ({exc})"
-                ) from None
-    return results  # type: ignore[return-value]

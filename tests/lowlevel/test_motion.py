@@ -1,4 +1,3 @@
-import functools
 import math
 import time
 
@@ -10,10 +9,8 @@ from lowlevel.motion import (
     JointPath,
     MotionFailure,
     MotionParams,
-    MotionQuery,
     coarse_to_fine,
     plan_joint_motion,
-    plan_motions_parallel,
     shortcut_path,
 )
 
@@ -224,54 +221,6 @@ def test_an_exception_in_is_valid_becomes_a_low_level_error():
         plan_joint_motion(_raises_off_the_line, [-1.0, 0.0], [1.0, 0.0], [-2, -2], [2, 2])
 
 
-def test_parallel_planning_matches_sequential():
-    n = 7
-    qs, qg = endpoints(n)
-    factory = functools.partial(make_wall_world, n)
-    queries = [
-        MotionQuery(factory, qs, qg, *BOUNDS7, MotionParams(seed=s), label=f"q{s}")
-        for s in (1, 2, 3)
-    ]
-    free_goal = np.array([1.0, 1.5, 0, 0, 0, 0, 0])
-    queries.insert(1, MotionQuery(factory, [-1.0, 1.5, 0, 0, 0, 0, 0], free_goal, *BOUNDS7))
-    parallel = plan_motions_parallel(queries, n_workers=2)
-    inline = plan_motions_parallel(queries, n_workers=1)
-    world = make_wall_world(n)
-    sequential = [
-        plan_joint_motion(world, q.q_start, q.q_goal, q.lower, q.upper, q.params, q.label)
-        for q in queries
-    ]
-    assert [r.method for r in sequential] == ["rrtconnect+simplify", "straight"] + [
-        "rrtconnect+simplify"
-    ] * 2
-    for p, i, s in zip(parallel, inline, sequential, strict=True):
-        assert p.label == i.label == s.label
-        np.testing.assert_array_equal(p.waypoints, s.waypoints)
-        np.testing.assert_array_equal(i.waypoints, s.waypoints)
-        assert p.n_validity_checks == s.n_validity_checks
-    assert not np.array_equal(parallel[0].waypoints, parallel[2].waypoints)
-
-
-def test_parallel_planning_reports_input_errors_before_starting_workers():
-    factory = functools.partial(make_wall_world, 2)
-    bad = MotionQuery(factory, [0.0, 0.0], [1.0, 0.0], [-2, -2], [2, 2], label="bad")
-    good = MotionQuery(factory, [1.0, 0.0], [1.0, 1.0], [-2, -2], [2, 2], label="good")
-    with pytest.raises(LowLevelError, match="bad: q_start is invalid"):
-        plan_motions_parallel([good, bad])
-
-
-def test_parallel_planning_rejects_a_factory_workers_cannot_receive():
-    qs, qg = endpoints(2)
-    queries = [
-        MotionQuery(lambda: make_wall_world(2), qs, qg, [-2, -2], [2, 2], label=f"lam{i}")
-        for i in range(2)
-    ]
-    with pytest.raises(InputError, match="lam0: the query cannot be sent to a worker"):
-        plan_motions_parallel(queries, n_workers=2)
-    inline = plan_motions_parallel(queries, n_workers=1)  # no pickling needed in this process
-    assert all(isinstance(r, JointPath) for r in inline)
-
-
 def test_a_simplified_path_failing_the_dense_recheck_falls_back_to_the_raw_path(monkeypatch):
     import lowlevel.motion as motion
 
@@ -423,23 +372,3 @@ def test_coarse_to_fine_visits_every_interior_index_spread_out():
         if m >= 8:  # the first three states split the piece into quarters (rounded)
             cuts = np.sort(np.concatenate(([0, m], order[:3])))
             assert np.max(np.diff(cuts)) <= math.ceil(m / 4) + 1
-
-
-def test_parallel_planning_passes_the_batch_factory():
-    n = 7
-    qs, qg = endpoints(n)
-    factory = functools.partial(make_wall_world, n)
-    batch_factory = functools.partial(batch_world, n)
-    queries = [
-        MotionQuery(factory, qs, qg, *BOUNDS7, MotionParams(seed=s), f"b{s}", batch_factory)
-        for s in (1, 2)
-    ]
-    parallel = plan_motions_parallel(queries, n_workers=2)
-    world = make_wall_world(n)
-    for q, p in zip(queries, parallel, strict=True):
-        s = plan_joint_motion(world, q.q_start, q.q_goal, q.lower, q.upper, q.params, q.label)
-        np.testing.assert_array_equal(p.waypoints, s.waypoints)
-
-
-def batch_world(n):
-    return BatchBoxWorld(wall_boxes(n)).batch

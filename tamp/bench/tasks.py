@@ -168,19 +168,10 @@ def packing_task(n: int, folder: str | Path) -> Path:
         lines += ["backward = [0, 0, 1]", ""]
     (folder / "scene.toml").write_text("\n".join(lines))
 
-    items = " ".join(f"item_{i + 1}" for i in range(n))
-    slots = " ".join(f"slot_{i + 1}" for i in range(n))
-    init = [f"(at-start item_{i + 1})" for i in range(n)]
-    init += [f"(goal-slot item_{i + 1} slot_{i + 1})" for i in range(n)]
-    init += [f"(slot-free slot_{i + 1})" for i in range(n)]
-    init += [f"(waiting item_{i + 1} c0)" for i in range(n)]
-    goal = " ".join(f"(packed item_{i + 1} slot_{i + 1})" for i in range(n))
-    (folder / "problem.pddl").write_text(
-        f";; Generated: pack {n} puzzle blocks.\n"
-        f"(define (problem pack-{n}-objects)\n  (:domain packing)\n"
-        f"  (:objects {items} - item {slots} - slot)\n"
-        f"  (:init {' '.join(init)})\n  (:goal (and {goal})))\n"
-    )
+    from tamp.taskgen import packing_problem
+
+    items = [f"item_{i + 1}" for i in range(n)]
+    (folder / "problem.pddl").write_text(packing_problem(items, f"pack-{n}-objects"))
     return folder
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from tamp.bench import progress as _progress
 from tamp.bench import write_rows
+from tamp.taskgen import variant_scene
 
 __all__ = ["add_arguments", "run", "variant_scene", "TABLE_KEYS", "MAX_DRAWS"]
 
@@ -49,30 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
     parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
-
-
-def variant_scene(text: str, starts: dict[str, np.ndarray]) -> str:
-    """The scene TOML ``text`` with the ``start`` line of every object in ``starts`` (name ->
-    ``(4, 4)`` world pose) replaced by a ``{ matrix = ... }`` pose."""
-    lines = text.splitlines()
-    current = None
-    done: set[str] = set()
-    for i, line in enumerate(lines):
-        stripped = line.strip()
-        if stripped.startswith("[objects.") and stripped.endswith("]"):
-            current = stripped[len("[objects.") : -1].strip().strip('"')
-        elif stripped.startswith("["):
-            current = None
-        elif current in starts and current not in done and stripped.startswith("start"):
-            rows = ", ".join(
-                "[" + ", ".join(f"{v:.9f}" for v in row) + "]" for row in starts[current]
-            )
-            lines[i] = f"start = {{ matrix = [{rows}] }}"
-            done.add(current)
-    missing = set(starts) - done
-    if missing:
-        raise ValueError(f"no start line for {', '.join(sorted(missing))}")
-    return "\n".join(lines) + "\n"
 
 
 def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarray]:

@@ -262,7 +262,9 @@ class RayExecutor(Executor):
             try:
                 ray.init(address=address, **kwargs)
             except (ConnectionError, RuntimeError, ValueError) as exc:
-                raise InputError(f"--address {address}: cannot start or reach Ray ({exc})") from None
+                raise InputError(
+                    f"--address {address}: cannot start or reach Ray ({exc})"
+                ) from None
             self._owned = True
         self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._address = address

@@ -281,7 +281,9 @@ def run_batch(
     for item in executor.map(solve_batch_task, jobs):
         task = todo[item.index]
         if item.error is not None:
-            outcome = TaskOutcome(task.id, "failed", None, failure_tier="worker", failure=item.error)
+            outcome = TaskOutcome(
+                task.id, "failed", None, failure_tier="worker", failure=item.error
+            )
         else:
             outcome = item.value
         plan = None

@@ -61,6 +61,7 @@ __all__ = [
     "load_spec",
     "parse_spec",
     "expand_spec",
+    "mesh_list",
 ]
 
 #: The batch spec version this code reads (``version = 1``).
@@ -244,7 +245,14 @@ def load_spec(path: str | os.PathLike) -> BatchSpec:
     return parse_spec(data, p.name)
 
 
-def _mesh_list(spec: BatchSpec, base: Path) -> list[str]:
+def mesh_list(spec: BatchSpec, base: str | os.PathLike) -> list[str]:
+    """The meshes of a ``meshes``/``folder`` spec: catalogue names and absolute file paths
+    (relative ones resolved against ``base``, the spec's folder).
+
+    Raises:
+        InputError: a missing file or folder, a name that is neither.
+    """
+    base = Path(base)
     from midlevel.catalogue import CATALOGUE
     from tamp.formats import MESH_SUFFIXES, is_mesh_file
 
@@ -332,7 +340,7 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
             )
         pool = list(objects.template)
     else:
-        pool = _mesh_list(spec, base)
+        pool = mesh_list(spec, base)
 
     models: dict[str, tuple] = {}  # mesh key -> (model, placements, geometry)
 

@@ -37,7 +37,10 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
         "Ray instance)",
     )  # fmt: skip
     p.add_argument(
-        "--num-cpus", type=int, metavar="N", help="CPUs of a new local Ray instance (--address local)"
+        "--num-cpus",
+        type=int,
+        metavar="N",
+        help="CPUs of a new local Ray instance (--address local)",
     )
     p.add_argument(
         "--retries", type=int, default=2, metavar="N",

@@ -36,6 +36,7 @@ __all__ = [
     "BatchReport",
     "run_batch",
     "read_summary",
+    "prepare_cache",
     "SUMMARY_FILE",
     "STATUSES",
 ]
@@ -140,6 +141,14 @@ def read_summary(out_dir: str | os.PathLike) -> dict[str, dict]:
         if isinstance(rec, dict) and isinstance(rec.get("id"), str):
             records[rec["id"]] = rec
     return records
+
+
+def prepare_cache(cache_dir: str | os.PathLike | None) -> None:
+    """Create the result cache's database (schema, write-ahead log) before the workers start:
+    workers that all find no database at once race to create it (``database is locked``)."""
+    from midlevel.cache import ResultCache
+
+    len(ResultCache(cache_dir))
 
 
 def _repair(path: Path) -> None:
@@ -268,6 +277,8 @@ def run_batch(
         t.write(out / "tasks" / t.id)
         (out / "tasks" / t.id / "plan.json").unlink(missing_ok=True)
     records: dict[str, dict] = {t.id: done[t.id] for t in tasks if t.id in done}
+    if todo and settings.use_cache:
+        prepare_cache(settings.cache_dir)
 
     def tally() -> tuple[int, int]:
         solved = sum(r["status"] == "solved" for r in records.values())

@@ -3,7 +3,8 @@
 :func:`solve_batch_task` is the function the executors send to their workers. It writes the
 task's files into a temporary folder of the worker's machine, runs
 :func:`tamp.solve.solve_task` (motion planning and the validator included) with the shared
-persistent cache, and returns a :class:`TaskOutcome` holding the plan file's text, so the
+persistent cache, in that folder as working directory (the task planner writes its
+intermediate files there), and returns a :class:`TaskOutcome` holding the plan file's text, so the
 driver writes the results wherever it runs. A :class:`~lowlevel.errors.ReorientError` (and any
 other exception of the planners) becomes a ``failed`` outcome naming the tier and the reason:
 one task never stops the batch.
@@ -124,6 +125,10 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"tamp-batch-{task.id}-") as tmp:
         folder = task.write(Path(tmp) / task.name)
+        # Fast Downward writes its translation (output.sas) into the working directory: two
+        # solves in one folder at once read each other's, so each runs in its own
+        cwd = os.getcwd()
+        os.chdir(tmp)
         try:
             result = solve_task(
                 folder,
@@ -154,6 +159,8 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
                 failure=_one_line(f"{type(exc).__name__}: {exc}"),
                 worker=worker,
             )
+        finally:
+            os.chdir(cwd)
         plan_text = None
         if result.plan_path is not None:
             plan_text = Path(result.plan_path).read_text()

@@ -97,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
 
     from lowlevel.errors import InputError
     from tamp.batch.precompute import precompute_jobs, precompute_one
+    from tamp.batch.runner import prepare_cache
     from tamp.pddl import DOMAINS_DIR
 
     if args.spec and args.scene:
@@ -118,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     meshes = _meshes(args, scene_path, spec, spec_dir)
     jobs = precompute_jobs(scene_path, meshes, robots, grippers, cache_dir)
     failed = 0
+    prepare_cache(cache_dir)
     with make_executor(args) as executor:
         if not args.quiet:
             print(f"[precompute] {len(jobs)} jobs on {executor.description}", file=sys.stderr)

@@ -162,16 +162,19 @@ class LocalExecutor(Executor):
         running: dict[Any, int] = {}
         while queue or suspects or running:
             pool = self._get_pool()
-            if suspects:
-                if not running:
-                    i = suspects.popleft()
-                    running[pool.submit(fn, items[i])] = i
-            else:
-                while queue and len(running) < self.workers:
-                    i = queue.popleft()
-                    running[pool.submit(fn, items[i])] = i
-            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
             broken = False
+            try:  # an item leaves its queue once submitted
+                if suspects:
+                    if not running:
+                        future = pool.submit(fn, items[suspects[0]])
+                        running[future] = suspects.popleft()
+                else:
+                    while queue and len(running) < self.workers:
+                        future = pool.submit(fn, items[queue[0]])
+                        running[future] = queue.popleft()
+            except BrokenProcessPool:  # a worker died while the others were being submitted
+                broken = True
+            finished = wait(list(running), return_when=FIRST_COMPLETED)[0] if not broken else ()
             for future in finished:
                 i = running.pop(future)
                 try:
@@ -194,9 +197,11 @@ class LocalExecutor(Executor):
                     lost.append(i)
                     continue
                 yield Done(i, value=value, crashes=crashes.get(i, 0))
-            alone = len(running) == 1
+            alone = len(lost) == 1 and len(running) == 1
             running.clear()
             self._restart()
+            if not lost:
+                continue
             if not alone:  # several ran: which one killed its worker is not known yet
                 suspects.extend(sorted(lost))
                 continue

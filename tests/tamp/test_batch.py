@@ -301,3 +301,19 @@ def _toml(data: dict) -> str:
     from tests.tamp.test_batch_spec import _toml as write
 
     return write(data)
+
+
+def test_bench_batch_rows(tmp_path, capsys):
+    from tamp.bench.batch import TABLE_KEYS
+
+    out = tmp_path / "batch.json"
+    argv = ["bench", "batch", "--tasks", "2", "--executors", "local", "--workers", "1", "2"]
+    assert main([*argv, "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert [(r["executor"], r["workers"]) for r in rows] == [("local", 1), ("local", 2)]
+    for r in rows:
+        assert set(r) == set(TABLE_KEYS) and r["tasks"] == r["solved"] == 2
+        assert abs(r["tasks_per_min"] - 60 * 2 / r["seconds"]) < 0.2  # seconds are rounded
+    assert rows[0]["speedup"] == 1.0
+    captured = capsys.readouterr()
+    assert "tasks/min" in captured.out and "[batch] 2 tasks on local, 2 workers" in captured.err

@@ -107,9 +107,24 @@ def _one_line(text: str) -> str:
 
 
 def warm_up() -> None:
-    """Import the planners once per worker process (the local executor's initializer)."""
-    import tamp.solve  # noqa: F401
-    import tamp.validate  # noqa: F401
+    """Import the planners and their libraries (pinocchio, fcl, OMPL, unified-planning) once
+    per worker process, before its first task (the local executor's initializer)."""
+    import importlib
+
+    for name in (
+        "lowlevel.robot",
+        "lowlevel.robot_collision",
+        "lowlevel.motion",
+        "midlevel.grasps",
+        "midlevel.placements",
+        "midlevel.regrasp",
+        "tamp.pddl",
+        "tamp.attachment",
+        "tamp.motion",
+        "tamp.solve",
+        "tamp.validate",
+    ):
+        importlib.import_module(name)
 
 
 def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:

@@ -252,9 +252,10 @@ def mesh_list(spec: BatchSpec, base: str | os.PathLike) -> list[str]:
     Raises:
         InputError: a missing file or folder, a name that is neither.
     """
-    base = Path(base)
     from midlevel.catalogue import CATALOGUE
     from tamp.formats import MESH_SUFFIXES, is_mesh_file
+
+    base = Path(base)
 
     objects = spec.objects
     if objects.folder is not None:
@@ -309,15 +310,10 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
 
     from lowlevel.collision import mesh_geometry
     from midlevel.objects import load_object
-    from midlevel.placements import PlacementParams, stable_placements
+    from midlevel.placements import PlacementParams, placement_at, stable_placements
     from tamp.pddl import DOMAINS_DIR
     from tamp.scene import load_scene
-    from tamp.taskgen import (
-        edit_scene,
-        object_entry,
-        packing_problem,
-        variant_scene,
-    )
+    from tamp.taskgen import edit_scene, object_entry, packing_problem, variant_scene
     from tamp.world import build_world
 
     base = Path(base_dir)
@@ -384,8 +380,6 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
                 slot = spec.slots[int(s)]
                 yaw = float(rng.uniform(-np.pi, np.pi)) if slot.yaw is None else slot.yaw
                 pl = pls[int(rng.integers(len(pls)))]
-                from midlevel.placements import placement_at
-
                 T_goal = placement_at(pl, tuple(slot.xy), yaw, obj.center_of_mass)
                 extra.append(object_entry(name, mesh, T_start, T_goal, scale=objects.scale))
                 names.append(name)

@@ -12,12 +12,14 @@ keeps the median.
 
 One row per executor and worker count: ``executor``, ``workers``, ``tasks``, ``solved``,
 ``seconds`` (median), ``runs`` (every run's seconds), ``tasks_per_min`` and ``speedup`` (over
-the same executor with its fewest workers).
+the same executor with its fewest workers) and ``load`` (the machine's 1-minute load average
+before each run: other work on the machine shows there).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import tempfile
@@ -29,7 +31,8 @@ __all__ = ["add_arguments", "run", "bench_spec", "TABLE_KEYS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = (
-    "executor", "workers", "tasks", "solved", "seconds", "runs", "tasks_per_min", "speedup"
+    "executor", "workers", "tasks", "solved", "seconds", "runs", "tasks_per_min", "speedup",
+    "load",
 )  # fmt: skip
 
 
@@ -106,8 +109,9 @@ def run(args: argparse.Namespace) -> int:
         for kind in args.executors:
             first = None
             for workers in sorted(set(args.workers)):
-                runs, solved = [], 0
+                runs, loads, solved = [], [], 0
                 for r in range(args.repeat):
+                    loads.append(round(os.getloadavg()[0], 2))
                     run_dir = tmp / f"{kind}-{workers}-{r}"
                     shutil.copytree(base, run_dir / "cache")
                     with _executor(kind, workers) as ex:
@@ -132,17 +136,22 @@ def run(args: argparse.Namespace) -> int:
                         "runs": [round(s, 2) for s in runs],
                         "tasks_per_min": round(rate, 1),
                         "speedup": round(rate / first, 2),
+                        "load": loads,
                     }
                 )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    head = f"{'executor':<8} {'workers':>7} {'tasks':>5} {'solved':>6} {'seconds':>8} {'tasks/min':>9} {'speed-up':>8}"
+    head = (
+        f"{'executor':<8} {'workers':>7} {'tasks':>5} {'solved':>6} {'seconds':>8} "
+        f"{'tasks/min':>9} {'speed-up':>8}  load before each run"
+    )
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
             f"{r['executor']:<8} {r['workers']:>7} {r['tasks']:>5} {r['solved']:>6} "
-            f"{r['seconds']:>8.2f} {r['tasks_per_min']:>9.1f} {r['speedup']:>8.2f}"
+            f"{r['seconds']:>8.2f} {r['tasks_per_min']:>9.1f} {r['speedup']:>8.2f}  "
+            + " ".join(f"{x:.1f}" for x in r["load"])
         )
     write_rows(args.json, rows)
     return 0 if all(r["solved"] == r["tasks"] for r in rows) else 1

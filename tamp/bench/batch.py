@@ -6,9 +6,10 @@ seeded with ``--seed``) are solved by :func:`tamp.batch.runner.run_batch` on eac
 many CPUs as workers) with each worker count (``--workers``, default 1 2). Every run starts
 from the same cache: a copy of one filled by :func:`tamp.batch.precompute.precompute_one`
 (grasps, placements, regrasp nodes of the three meshes), so no run reads another's
-trajectories. The time is the wall-clock time of the run, worker start-up included (for Ray,
-starting the instance itself is not); ``--repeat`` runs each configuration several times and
-keeps the median.
+trajectories. The time is the wall-clock time of :func:`~tamp.batch.runner.run_batch`: the
+local executor starts its worker processes (and their imports) within it, while a new Ray
+instance has started its idle worker processes before (the planners' imports still happen in
+the run); ``--repeat`` runs each configuration several times and keeps the median.
 
 One row per executor and worker count: ``executor``, ``workers``, ``tasks``, ``solved``,
 ``seconds`` (median), ``runs`` (every run's seconds), ``tasks_per_min`` and ``speedup`` (over

@@ -317,3 +317,23 @@ def test_bench_batch_rows(tmp_path, capsys):
     assert rows[0]["speedup"] == 1.0
     captured = capsys.readouterr()
     assert "tasks/min" in captured.out and "[batch] 2 tasks on local, 2 workers" in captured.err
+
+
+def test_catalogue_objects_at_goal_slots_are_solved_and_valid(tmp_path):
+    from tamp.plan_io import read_plan
+    from tamp.validate import validate_plan
+
+    spec = dict(SPEC, draws=2, seed=1, motion_seeds=[0])
+    spec["objects"] = {"meshes": ["puzzle_l", "capacitor"], "per_task": 1}
+    spec["slots"] = [{"xy": [0.45, -0.2], "yaw": 0.5}]
+    two = expand_spec(parse_spec(spec))
+    with LocalExecutor(2) as ex:
+        report = run_batch(
+            two, tmp_path / "out", ex, SolveSettings(str(tmp_path / "c")), progress=None
+        )
+    assert report.counts["solved"] == report.valid == 2
+    for t in two:
+        rec = read_summary(tmp_path / "out")[t.id]
+        plan = read_plan(tmp_path / "out" / rec["plan"])
+        assert validate_plan(plan, base_dir=tmp_path / "out" / "tasks" / t.id).ok
+        assert rec["objects"] == ["obj_1"] and rec["meshes"] == list(t.meshes)

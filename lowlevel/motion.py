@@ -51,8 +51,8 @@ the same seed gives the same waypoints, provided planning and simplification fin
 their budgets (a budget that runs out cuts the search at a wall-clock-dependent point). The
 simplifier's effort is a fixed number of attempts, not a time budget.
 
-Parallelism: OMPL's ``solve`` holds the GIL; many tasks are spread over processes or machines
-one whole task per worker by ``tamp batch`` (:mod:`tamp.batch`), not segment by segment.
+Parallelism: OMPL's ``solve`` holds the GIL, so work is spread over processes: ``tamp batch``
+(:mod:`tamp.batch`) runs whole tasks, one at a time per worker process.
 """
 
 from __future__ import annotations

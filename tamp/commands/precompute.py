@@ -132,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
                 failed += 1
                 print(f"{what}: failed: {error}")
                 continue
-            state = "already cached" if out.warm else "planned"
+            state = "grasps and placements were cached" if out.warm else "planned"
             print(
                 f"{what}: {out.grasps} grasps, {out.placements} placements, "
                 f"{out.regrasp_nodes} regrasp nodes ({state}, {out.seconds:.1f} s)"

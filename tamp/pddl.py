@@ -40,6 +40,8 @@ object has exactly one geometric ground action (one goal pose), so this loses no
 
 from __future__ import annotations
 
+import contextlib
+import os
 import re
 import time
 from collections.abc import Iterable, Sequence
@@ -296,7 +298,7 @@ def _to_ground(action_instance) -> GroundAction:
 
 #: Version of what :func:`plan_symbolic` returns for the same PDDL: part of the key of every
 #: cached task plan. Bump it with any change to the engines' calls or the result's form.
-SYMBOLIC_VERSION = 1
+SYMBOLIC_VERSION = 2
 
 
 def plan_symbolic(
@@ -365,6 +367,25 @@ def plan_symbolic(
     return result
 
 
+@contextlib.contextmanager
+def _private_working_directory():
+    """Run the block in a new temporary folder as the working directory, then go back.
+
+    Fast Downward's driver writes its translation (``output.sas``) into the working directory;
+    two solves started from one folder at once (a batch, a service, two shells) would read each
+    other's and answer wrongly (e.g. "unsolvable"). The working directory is the process's, so
+    this assumes one task planner call at a time per process (as every caller here makes)."""
+    import tempfile
+
+    back = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="tamp-planner-") as folder:
+        os.chdir(folder)
+        try:
+            yield
+        finally:
+            os.chdir(back)
+
+
 def _plan_symbolic(problem, engine, fallback, timeout) -> SymbolicPlan:
     from unified_planning.engines import PlanGenerationResultStatus as Status
     from unified_planning.shortcuts import OneshotPlanner
@@ -387,7 +408,10 @@ def _plan_symbolic(problem, engine, fallback, timeout) -> SymbolicPlan:
             continue
         start = time.perf_counter()
         try:
-            with OneshotPlanner(name=name, problem_kind=problem.kind) as planner:
+            with (
+                _private_working_directory(),
+                OneshotPlanner(name=name, problem_kind=problem.kind) as planner,
+            ):
                 kwargs = {"timeout": timeout} if timeout is not None and name != "pyperplan" else {}
                 result = planner.solve(problem, **kwargs)
         except Exception as exc:  # engine crash, unsupported kind, ...

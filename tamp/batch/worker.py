@@ -140,10 +140,6 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"tamp-batch-{task.id}-") as tmp:
         folder = task.write(Path(tmp) / task.name)
-        # Fast Downward writes its translation (output.sas) into the working directory: two
-        # solves in one folder at once read each other's, so each runs in its own
-        cwd = os.getcwd()
-        os.chdir(tmp)
         try:
             result = solve_task(
                 folder,
@@ -174,8 +170,6 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
                 failure=_one_line(f"{type(exc).__name__}: {exc}"),
                 worker=worker,
             )
-        finally:
-            os.chdir(cwd)
         plan_text = None
         if result.plan_path is not None:
             plan_text = Path(result.plan_path).read_text()

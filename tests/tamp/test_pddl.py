@@ -372,3 +372,24 @@ def test_task_plans_are_cached_under_their_pddl(tmp_path, monkeypatch):
     )
     other = plan_symbolic(learned, cache=cache)
     assert calls == [1] and other.actions != first.actions
+
+
+def test_fast_downward_runs_clear_of_the_working_directory(tmp_path, monkeypatch):
+    """Fast Downward's driver writes and reads ``output.sas`` in its working directory; the
+    planner runs in a folder of its own, so another solve's file there (here: a stale one of
+    another problem) cannot change the answer, and the caller's folder is left as it was."""
+    monkeypatch.chdir(tmp_path)
+    other = plan_symbolic(load_problem(*domain_files("tool")), fallback=None)
+    assert other.actions is not None
+    stale = tmp_path / "output.sas"
+    stale.write_text("begin_version\n3\nend_version\n")  # not a task for the problem below
+    before = sorted(p.name for p in tmp_path.iterdir())
+    problem = load_problem(*domain_files("packing"))
+    result = plan_symbolic(problem, fallback=None)
+    assert result.engine == "fast-downward" and result.actions is not None
+    assert validate_plan(problem, result.actions)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert stale.read_text() == "begin_version\n3\nend_version\n"
+    import os
+
+    assert os.getcwd() == str(tmp_path)

@@ -52,6 +52,7 @@ from pydantic_core import PydanticCustomError
 from lowlevel.errors import InputError
 
 __all__ = [
+    "StrictModel",
     "SCENE_FORMAT",
     "PLAN_FORMAT",
     "PLAN_FORMATS_KNOWN",
@@ -197,7 +198,10 @@ Pose4 = Annotated[Matrix4, AfterValidator(_rigid)]
 # --------------------------------------------------------------------------------------------
 # strict base model: unknown keys named with the nearest valid key
 # --------------------------------------------------------------------------------------------
-class _Strict(BaseModel):
+class StrictModel(BaseModel):
+    """Base of every file format's models: unknown keys are errors naming the nearest valid
+    key, values are not coerced, models are frozen."""
+
     model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=False, frozen=True)
 
     @model_validator(mode="before")
@@ -222,7 +226,7 @@ class _Strict(BaseModel):
 # --------------------------------------------------------------------------------------------
 # scene files
 # --------------------------------------------------------------------------------------------
-class PoseTable(_Strict):
+class PoseTable(StrictModel):
     """A scene pose: ``{ xyz = [x, y, z], rpy = [roll, pitch, yaw] }`` (metres, radians,
     ``R = Rz(yaw) Ry(pitch) Rx(roll)``, both optional) or ``{ matrix = [[...] x 4] }``."""
 
@@ -259,7 +263,7 @@ class PoseTable(_Strict):
         return T
 
 
-class RobotSection(_Strict):
+class RobotSection(StrictModel):
     """``[robot]``: a shipped configuration by ``name``, or any ``urdf`` with its ``tcp_frame``."""
 
     name: Name = Field("panda", description="shipped configuration: 'panda' or 'ur5'")
@@ -272,7 +276,7 @@ class RobotSection(_Strict):
     home: list[Number] | None = Field(None, description="home joint angles, radians")
 
 
-class PlannerSection(_Strict):
+class PlannerSection(StrictModel):
     """``[planner]``: mid-level parameters."""
 
     mu: Positive = Field(0.3, description="friction coefficient")
@@ -285,7 +289,7 @@ class PlannerSection(_Strict):
     )
 
 
-class ObstacleEntry(_Strict):
+class ObstacleEntry(StrictModel):
     """``[[obstacles]]``: a static mesh in the world."""
 
     name: Name | None = None
@@ -294,14 +298,14 @@ class ObstacleEntry(_Strict):
     scale: Positive = Field(1.0, description="uniform mesh scale (0.001 for millimetres)")
 
 
-class RegraspEntry(_Strict):
+class RegraspEntry(StrictModel):
     """``[[regrasp]]``: a table spot where intermediate placements may be made."""
 
     xy: Vec2 = Field(description="position on the table, metres")
     yaw: Number = Field(0.0, description="radians")
 
 
-class GraspRegionEntry(_Strict):
+class GraspRegionEntry(StrictModel):
     """``grasp_region``: a box in the object frame; the grasp that reaches the goal must have
     its TCP point (between the finger pads) inside it (a functional grasp, e.g. a handle)."""
 
@@ -330,7 +334,7 @@ class GraspRegionEntry(_Strict):
         return self
 
 
-class ObjectEntry(_Strict):
+class ObjectEntry(StrictModel):
     """``[objects.NAME]``: an object to reorient."""
 
     mesh: Name | None = Field(None, description="catalogue name or mesh file; default: NAME")
@@ -381,7 +385,7 @@ class ObjectEntry(_Strict):
         return v
 
 
-class SceneFile(_Strict):
+class SceneFile(StrictModel):
     """A scene file (TOML)."""
 
     model_config = ConfigDict(title="reorient-tamp scene file")
@@ -413,7 +417,7 @@ class SceneFile(_Strict):
 # --------------------------------------------------------------------------------------------
 # plan files
 # --------------------------------------------------------------------------------------------
-class PlanMesh(_Strict):
+class PlanMesh(StrictModel):
     """A triangle mesh written into the plan, so that checkers rebuild the geometry from the
     file alone: ``vertices`` ``(n, 3)`` metres in the body's own frame (scale applied),
     ``faces`` ``(m, 3)`` vertex indices, outward winding."""
@@ -441,7 +445,7 @@ class PlanMesh(_Strict):
         return np.asarray(self.vertices, dtype=np.float64), np.asarray(self.faces, dtype=np.int64)
 
 
-class PlanGripperPart(_Strict):
+class PlanGripperPart(StrictModel):
     """One rigid part of the gripper. Its pose in the TCP frame at jaw width ``w`` (m) is
     ``T_tcp_part_closed`` translated by ``finger_sign * w / 2`` along the gripper's
     ``jaw_axis`` (``finger_sign`` 0: the part does not move)."""
@@ -452,7 +456,7 @@ class PlanGripperPart(_Strict):
     geometry: PlanMesh
 
 
-class PlanGripper(_Strict):
+class PlanGripper(StrictModel):
     """``robot.gripper``: the parallel-jaw gripper as the planners modelled it.
 
     ``in_urdf``: the hand is part of the robot's URDF (the Panda's; its fingers are the jaw
@@ -498,7 +502,7 @@ class PlanGripper(_Strict):
         return self
 
 
-class PlanRobot(_Strict):
+class PlanRobot(StrictModel):
     """``robot``: which robot, where; ``urdf`` is a package URL or a path relative to the plan."""
 
     name: Name
@@ -511,7 +515,7 @@ class PlanRobot(_Strict):
     config: Name | None = Field(None, description="shipped configuration, or null for urdf")
 
 
-class PlanObstacle(_Strict):
+class PlanObstacle(StrictModel):
     name: Name
     mesh: Name = Field(description="catalogue name, package URL or path relative to the plan")
     pose: Pose4
@@ -519,13 +523,13 @@ class PlanObstacle(_Strict):
     geometry: PlanMesh = Field(description="the mesh as planned, in the obstacle frame")
 
 
-class PlanWorld(_Strict):
+class PlanWorld(StrictModel):
     table_z: Number | None = Field(0.0, description="table height, metres; null: no table")
     friction: Positive = Field(description="friction coefficient the plan assumes (scene mu)")
     obstacles: list[PlanObstacle] = []
 
 
-class PlanObject(_Strict):
+class PlanObject(StrictModel):
     """An object of the plan. Objects moved by an action must end at ``goal_pose``; the
     others stay at ``start_pose`` (their goal is then not required)."""
 
@@ -544,12 +548,12 @@ class PlanObject(_Strict):
     )
 
 
-class PlanGrasp(_Strict):
+class PlanGrasp(StrictModel):
     grasp: Pose4 = Field(description="T_object_tcp")
     width: NonNegative = Field(description="jaw width, metres")
 
 
-class PlanKeyPose(_Strict):
+class PlanKeyPose(StrictModel):
     kind: KeyPoseKindName
     q: Annotated[list[Number], Field(min_length=1)] = Field(description="arm joints, radians")
     gripper_width: NonNegative = Field(description="metres")
@@ -560,7 +564,7 @@ class PlanKeyPose(_Strict):
     grasp: int = -1
 
 
-class PlanSegment(_Strict):
+class PlanSegment(StrictModel):
     """One trajectory segment between key poses ``from`` and ``to`` (waypoints ``start`` to
     ``end``), with the planner's statistics."""
 
@@ -576,7 +580,7 @@ class PlanSegment(_Strict):
     length_after_simplify: NonNegative | None = None
 
 
-class PlanTrajectory(_Strict):
+class PlanTrajectory(StrictModel):
     """Per waypoint: joints ``q`` (radians), jaw width (m), holding flag, transfer index (-1
     when not holding), key pose index (-1 between key poses), time (s, or null)."""
 
@@ -610,7 +614,7 @@ class PlanTrajectory(_Strict):
         return self
 
 
-class PlanAction(_Strict):
+class PlanAction(StrictModel):
     """One action: the object it moves, its grasps, key poses and (optional) trajectory."""
 
     name: Name
@@ -624,13 +628,13 @@ class PlanAction(_Strict):
     timings: dict[str, Number] | None = None
 
 
-class PlanLearnedFact(_Strict):
+class PlanLearnedFact(StrictModel):
     text: str
     pddl: str
     round: int
 
 
-class PlanPddl(_Strict):
+class PlanPddl(StrictModel):
     """``pddl``: the task as solved, so that any PDDL tool replays ``symbolic_plan``: the
     domain and the problem with every learned object and fact written in."""
 
@@ -638,7 +642,7 @@ class PlanPddl(_Strict):
     problem: Annotated[str, Field(min_length=1)]
 
 
-class PlanHeader(_Strict):
+class PlanHeader(StrictModel):
     """Everything of a plan file but its actions (read once per plan by the validator)."""
 
     format: Literal["reorient-plan/4"]

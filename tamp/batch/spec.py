@@ -51,7 +51,7 @@ from pydantic import Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
 from lowlevel.errors import InputError
-from tamp.formats import Name, Number, Vec2, _Strict, format_validation_error
+from tamp.formats import Name, Number, StrictModel, Vec2, format_validation_error
 
 __all__ = [
     "SPEC_VERSION",
@@ -73,13 +73,13 @@ MAX_DRAWS = 50
 PositiveInt = Annotated[int, Field(gt=0)]
 
 
-class TemplateSection(_Strict):
+class TemplateSection(StrictModel):
     """The template scene."""
 
     scene: Name = Field(description="scene TOML file, relative to the spec file")
 
 
-class ObjectsSection(_Strict):
+class ObjectsSection(StrictModel):
     """Which objects each task moves."""
 
     per_task: PositiveInt = Field(1, description="objects moved in each task")
@@ -110,7 +110,7 @@ class ObjectsSection(_Strict):
         return self
 
 
-class StartSection(_Strict):
+class StartSection(StrictModel):
     """The box of start positions on the table, metres."""
 
     lower: Vec2
@@ -123,7 +123,7 @@ class StartSection(_Strict):
         return self
 
 
-class SlotEntry(_Strict):
+class SlotEntry(StrictModel):
     """A goal slot on the table: the object's centre of mass above ``xy`` (m) at ``yaw``
     (rad; absent: random)."""
 
@@ -131,7 +131,7 @@ class SlotEntry(_Strict):
     yaw: Number | None = None
 
 
-class BatchSpec(_Strict):
+class BatchSpec(StrictModel):
     """A batch spec file (TOML)."""
 
     version: int = Field(description=f"spec format version ({SPEC_VERSION})")

@@ -71,7 +71,7 @@ SCHEMA_VERSION = 1
 #:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
 #:   calls.
 ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
-    {"grasps": 6, "placements": 5, "regrasp-nodes": 9}
+    {"grasps": 7, "placements": 5, "regrasp-nodes": 10}
 )
 #: Cache kinds (the first argument of :func:`make_key`) -> entry of :data:`ALGORITHM_VERSIONS`.
 _KIND_ALGORITHM: Mapping[str, str] = MappingProxyType(

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import fcl
 import numpy as np
@@ -287,6 +287,9 @@ class RobotCollisionChecker:
         self._scene_seen: tuple | None = None  # (scene, revision) of the last snapshot check
         self._snapshot = 0
         self._layouts: dict[int, _Layout] = {}
+        # one layout per kind of attached body (name, geometry, touch links, allowed bodies):
+        # bodies of the same kind differ only in their pose on the TCP
+        self._attached_kinds: dict[tuple, _Layout] = {}
         # local bounds per fcl geometry (scene bodies and attached bodies; a body that moves,
         # or several AttachedBody sharing one geometry, reuse them)
         self._geometry_bounds: dict[int, tuple] = {}
@@ -389,11 +392,37 @@ class RobotCollisionChecker:
         layout = self._layouts.get(key)
         if layout is not None and layout.attached is attached and layout.snapshot == self._snapshot:
             return layout
-        layout = self._build_layout(attached)
+        layout = self._attached_layout(attached) if attached is not None else None
+        if layout is None:
+            layout = self._build_layout(attached)
+            if attached is not None:
+                if len(self._attached_kinds) > 16:
+                    self._attached_kinds.clear()
+                self._attached_kinds[self._attached_kind(attached)] = layout
         if len(self._layouts) > 64:
             self._layouts.clear()
         self._layouts[key] = layout
         return layout
+
+    @staticmethod
+    def _attached_kind(attached: AttachedBody) -> tuple:
+        return (attached.name, id(attached.geometry), attached.touch_links, attached.allowed)
+
+    def _attached_layout(self, attached: AttachedBody) -> _Layout | None:
+        """The layout of a body of the same kind as ``attached`` (see ``_attached_kinds``) in
+        the current snapshot, with ``attached``'s pose on the TCP; None when there is none."""
+        base = self._attached_kinds.get(self._attached_kind(attached))
+        if (
+            base is None
+            or base.snapshot != self._snapshot
+            or base.attached.geometry is not attached.geometry
+        ):
+            return None
+        lo, hi = self._local_bounds(attached.geometry)
+        offsets = base.offsets.copy()
+        T_joint_body = self.robot.M_joint_tcp @ attached.T_tcp_object
+        offsets[base.attached_index] = _pose_and_point(T_joint_body, (lo + hi) / 2.0)
+        return replace(base, attached=attached, offsets=offsets)
 
     def _local_bounds(self, geometry) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)`` of ``geometry`` in its own frame, computed once per geometry."""

@@ -145,6 +145,32 @@ def test_held_object_collisions(panda):
         )
 
 
+def test_held_bodies_of_one_kind_at_many_poses_agree_with_fresh_checkers(panda):
+    """One checker reuses the layout of a held body for bodies of the same kind (name,
+    geometry, allowed links and bodies) at other poses on the TCP: each pose's report equals
+    that of a checker that never saw another pose."""
+    scene = obstacle_scene()
+    reused = RobotCollisionChecker(panda, scene)
+    shape = mesh_geometry(
+        *(lambda m: (m.vertices, m.faces))(trimesh.creation.box([0.05, 0.1, 0.2]))
+    )
+    rng = np.random.default_rng(11)
+    seen = set()
+    for k in range(12):
+        T = make_transform(None, rng.uniform(-0.1, 0.1, 3))
+        T[:3, :3] = np.linalg.qr(rng.normal(size=(3, 3)))[0] * [1, 1, 1]
+        if np.linalg.det(T[:3, :3]) < 0:
+            T[:3, 0] *= -1
+        held = AttachedBody("held", shape, T, touch_links=() if k % 3 == 0 else None)
+        q = rng.uniform(panda.q_lower, panda.q_upper)
+        fresh = RobotCollisionChecker(panda, scene)
+        got = reused.check(q, 0.04, held)
+        assert got == fresh.check(q, 0.04, held)
+        assert reused.is_valid(q, 0.04, held) == (not got.in_collision)
+        seen.add(got.in_collision)
+    assert seen == {True, False}  # both outcomes occur
+
+
 def test_allowed_pairs_and_table_box(panda):
     scene = CollisionScene()
     scene.add_box("table", [2.0, 2.0, 0.1], make_transform(None, [0.0, 0.0, -0.05]))

@@ -25,6 +25,7 @@ import dataclasses
 import hashlib
 import io
 import json
+import math
 import os
 import sqlite3
 import threading
@@ -125,7 +126,22 @@ def default_cache_path(cache_dir: str | os.PathLike | None = None) -> Path:
 
 
 # --- keys ------------------------------------------------------------------------------------
+_PLAIN = (str, int, bool, type(None))
+
+
 def _jsonable(value):
+    kind = type(value)
+    if kind in _PLAIN:
+        return value
+    if kind is float:
+        return value if math.isfinite(value) else repr(value)
+    if kind is list or kind is tuple:
+        kinds = set(map(type, value))
+        if kinds <= {str, int, bool, float, type(None)} and (
+            float not in kinds or all(math.isfinite(v) for v in value if type(v) is float)
+        ):
+            return list(value)  # plain scalars: as the general case below gives them
+        return [_jsonable(v) for v in value]
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, Mapping):

@@ -110,7 +110,8 @@ class TaskMemory(Protocol):
     * ``load_problem(domain, problem)``: :func:`tamp.pddl.load_problem` (the problem is not
       modified by solving: learned facts go to copies);
     * ``build_world(scene, cache_dir, use_cache)``: :func:`tamp.checks.build_checked_world`;
-    * ``validate(plan, base_dir)``: :func:`tamp.validate.validate_plan`.
+    * ``validate(plan, base_dir, cache)``: :func:`tamp.verdicts.validate_cached` (with
+      ``cache`` None: :func:`tamp.validate.validate_plan`).
     """
 
     def load_problem(self, domain: Path, problem: Path) -> object: ...
@@ -119,7 +120,7 @@ class TaskMemory(Protocol):
         self, scene: object, cache_dir: str | os.PathLike | None, use_cache: bool
     ) -> object: ...
 
-    def validate(self, plan: dict, base_dir: Path | None) -> object: ...
+    def validate(self, plan: dict, base_dir: Path | None, cache: object = None) -> object: ...
 
 
 @dataclass(frozen=True)
@@ -397,7 +398,7 @@ def solve_task(
             base_dir = None
         t0 = time.perf_counter()
         if memory is not None:
-            validation = memory.validate(replay, base_dir)
+            validation = memory.validate(replay, base_dir, cache=result_cache)
         else:
             validation = validate_cached(replay, base_dir, result_cache)
         t_validation += time.perf_counter() - t0

@@ -106,14 +106,17 @@ class WarmState:
         return found
 
     # --- validation --------------------------------------------------------------------------
-    def validate(self, plan: dict, base_dir: str | os.PathLike | None = None, **options):
-        """:func:`tamp.validate.validate_plan` of ``plan``, remembered per plan content
+    def validate(
+        self, plan: dict, base_dir: str | os.PathLike | None = None, cache=None, **options
+    ):
+        """:func:`tamp.verdicts.validate_cached` of ``plan`` with the result cache ``cache``
+        (None: :func:`tamp.validate.validate_plan`), remembered per plan content
         (:func:`tamp.verdicts.validation_key`)."""
-        from tamp.validate import validate_plan
+        from tamp.verdicts import validate_cached
 
         key = validation_key(plan, base_dir, **options)
         found = self._recall(self._reports, key)
         if found is None:
-            found = validate_plan(plan, base_dir=base_dir, **options)
+            found = validate_cached(plan, base_dir, cache, **options)
             self._keep(self._reports, key, found, self.max_reports)
         return found

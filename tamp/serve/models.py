@@ -18,12 +18,12 @@ A task for ``POST /solve`` is given in exactly one way:
 
 from __future__ import annotations
 
-import difflib
-from collections.abc import Mapping
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 from pydantic_core import PydanticCustomError
+
+from tamp.formats import StrictModel
 
 __all__ = [
     "API_VERSION",
@@ -52,26 +52,9 @@ JobId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
 TaskName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _known_keys(cls, data: Any) -> Any:
-        if isinstance(data, Mapping):
-            known = list(cls.model_fields)
-            for key in data:
-                if key not in known:
-                    close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.6)
-                    hint = (
-                        f"did you mean {close[0]!r}?"
-                        if close
-                        else f"valid keys: {', '.join(known)}"
-                    )
-                    raise PydanticCustomError(
-                        "unknown_key", "unknown key ({hint})", {"key": str(key), "hint": hint}
-                    )
-        return data
+class _Model(StrictModel):
+    """Base of the request and answer models: the file formats' strict base (unknown keys
+    are errors naming the nearest valid key, no coercion, frozen)."""
 
 
 class ServiceRequest(_Model):

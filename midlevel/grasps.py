@@ -279,9 +279,10 @@ def sample_surface(
     return points, face
 
 
-#: Rays x triangles (or points x triangles) above which :func:`first_ray_hits` and
-#: :func:`points_inside` go through a bounding-volume hierarchy (manifold3d's ray casting)
-#: instead of the batched all-pairs numpy test; the catalogue objects stay below it.
+#: Rays x triangles above which :func:`first_ray_hits` goes through a bounding-volume
+#: hierarchy (manifold3d's ray casting) instead of the batched all-pairs numpy test, and poses
+#: x vertices above which the hand screening uses a simplified mesh
+#: (:func:`_screening_points`); the catalogue objects stay below it.
 BVH_MIN_PAIRS = 1 << 20
 
 #: mesh digest -> (Manifold, face map, digest), or None for a mesh manifold3d refuses

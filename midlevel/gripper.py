@@ -204,14 +204,29 @@ class Gripper:
     _strict: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     #: fcl geometries of the parts, made on first use (not pickled: fcl objects are not)
     _geometries: list = field(default_factory=list, init=False, repr=False, compare=False)
+    #: convex-hull vertices of the parts, made on first use
+    _hulls: list = field(default_factory=list, init=False, repr=False, compare=False)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_geometries"] = []
         return state
 
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
+    def part_hull_vertices(self) -> tuple[np.ndarray, ...]:
+        """``(m_i, 3)`` float per part (metres, in the part's frame): the vertices of its
+        convex hull (all its vertices when qhull refuses them, e.g. a flat part), made once."""
+        if not self._hulls:
+            from scipy.spatial import ConvexHull, QhullError
+
+            for part in self.parts:
+                v = np.asarray(part.vertices, dtype=np.float64)
+                try:
+                    v = v[ConvexHull(v).vertices]
+                except (QhullError, ValueError):
+                    pass
+                v.setflags(write=False)
+                self._hulls.append(v)
+        return tuple(self._hulls)
 
     def part_geometries(self) -> tuple:
         """fcl collision geometries of :attr:`parts`, in order (a box primitive for a box part,

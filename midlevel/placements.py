@@ -1274,17 +1274,6 @@ class AssociationReport:
         return f"{head}; removed by " + ", ".join(parts)
 
 
-def _hull_vertices(vertices: np.ndarray) -> np.ndarray:
-    """The convex-hull vertices of a point set (all points when qhull refuses, e.g. flat)."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    v = np.asarray(vertices, dtype=np.float64)
-    try:
-        return v[ConvexHull(v).vertices]
-    except (QhullError, ValueError):
-        return v
-
-
 def _local_box(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Centre ``(3,)`` and half extents ``(3,)`` of the axis-aligned bounds of ``vertices``."""
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
@@ -1365,24 +1354,21 @@ def associate_grasps_report(
             if part.finger_sign != 0:
                 configs.append((j, np.matmul(T_wt, opened[j]), True))
 
-    hull_v = [_hull_vertices(p.vertices) for p in parts]
-    boxes = [_local_box(np.asarray(p.vertices, dtype=np.float64)) for p in parts]
+    hull_v = gripper.part_hull_vertices()
+    boxes = [_local_box(V) for V in hull_v]  # the hull's box is the part's
     hits: dict[tuple[str, bool], np.ndarray] = {}
 
     def mark(reason: str, is_open: bool, mask: np.ndarray) -> None:
         key = (reason, is_open)
         hits[key] = hits.get(key, np.zeros((P, n), dtype=bool)) | mask
 
-    # per part: its hull's bounding box (centre, half extents) and the hull vertices nearest
-    # to the box's corners, which bound the hull's support from both sides
-    bounds = []
-    for V in hull_v:
-        lo, hi = V.min(axis=0), V.max(axis=0)
-        corners = np.array(
-            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-        )
-        near = np.unique(np.argmin(np.linalg.norm(V[None] - corners[:, None], axis=2), axis=1))
-        bounds.append((0.5 * (lo + hi), 0.5 * (hi - lo), V[near]))
+    # per part: the hull vertices nearest to its box's corners, which with the box bound the
+    # hull's support from both sides
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    few = []
+    for V, (c, h) in zip(hull_v, boxes, strict=True):
+        corners = c + signs * h
+        few.append(V[np.unique(np.argmin(np.linalg.norm(V[None] - corners[:, None], axis=2), 1))])
 
     def below(T: np.ndarray, j: int, normal: np.ndarray, offset: float) -> np.ndarray:
         """(P, n) bool: some vertex x of part ``j`` at poses ``T`` has normal·x <= offset
@@ -1392,9 +1378,9 @@ def associate_grasps_report(
         # (P, n, 3): the normal in the part frame (as sums: stacked 3x3 products are slow)
         a = R[..., 0, :] * normal[0] + R[..., 1, :] * normal[1] + R[..., 2, :] * normal[2]
         base = T[..., 0, 3] * normal[0] + T[..., 1, 3] * normal[1] + T[..., 2, 3] * normal[2]
-        c, h, few = bounds[j]
+        c, h = boxes[j]
         box = a @ c - np.abs(a) @ h + base  # the box's lowest point
-        out = np.matmul(a, few.T).min(axis=-1) + base <= offset
+        out = np.matmul(a, few[j].T).min(axis=-1) + base <= offset
         idx = np.nonzero((box <= offset) & ~out)
         out[idx] = np.matmul(a[idx], hull_v[j].T).min(axis=-1) + base[idx] <= offset
         return out

@@ -188,10 +188,16 @@ def _two_tasks(tasks):
     return [tasks[0], tasks[2]]
 
 
-def test_a_killed_ray_worker_task_is_retried(ray_cluster, tasks, tmp_path):
+@pytest.mark.parametrize("executor", ["ray", "local"])
+def test_a_killed_worker_task_is_retried(executor, tasks, tmp_path, request):
     two = _two_tasks(tasks)
     fault = FaultInjection(str(tmp_path), (two[0].id,), crashes=1)
-    with RayExecutor(max_retries=2) as ex:
+    if executor == "ray":
+        request.getfixturevalue("ray_cluster")
+        ex = RayExecutor(max_retries=2)
+    else:
+        ex = LocalExecutor(2, max_retries=1)
+    with ex:
         report = run_batch(
             two,
             tmp_path / "out",
@@ -225,23 +231,6 @@ def test_a_ray_task_whose_worker_always_dies_is_failed_with_the_reason(
     assert "worker process died on each of 2 attempts" in bad["failure"]
     assert recs[two[1].id]["status"] == "solved"
     assert not (tmp_path / "out" / "tasks" / two[0].id / "plan.json").exists()
-
-
-def test_a_killed_local_worker_task_is_retried(tasks, tmp_path):
-    two = _two_tasks(tasks)
-    fault = FaultInjection(str(tmp_path), (two[0].id,), crashes=1)
-    with LocalExecutor(2, max_retries=1) as ex:
-        report = run_batch(
-            two,
-            tmp_path / "out",
-            ex,
-            SolveSettings(str(tmp_path / "c"), fault=fault),
-            progress=None,
-        )
-    recs = read_summary(tmp_path / "out")
-    assert fault.attempts(two[0].id) == 2
-    assert recs[two[0].id]["status"] == recs[two[1].id]["status"] == "solved"
-    assert report.counts["solved"] == 2
 
 
 def test_a_local_task_whose_worker_always_dies_is_failed_and_spares_the_others(tasks, tmp_path):

@@ -13,7 +13,7 @@ and plan reading (:func:`tamp.plan_io.read_plan`, :func:`tamp.validate.validate_
 through these models; ``tamp schema scene|plan`` prints their JSON Schemas.
 
 Versions: a scene file may say ``format = "reorient-scene/1"`` (:data:`SCENE_FORMAT`; absent
-means the current version); a plan file must say ``"format": "reorient-plan/4"``
+means the current version); a plan file must say ``"format": "reorient-plan/5"``
 (:data:`PLAN_FORMAT`). Any other version is an error naming the versions.
 
 References in plans (robot URDFs, mesh files) are portable (:func:`portable_reference`,
@@ -102,9 +102,15 @@ __all__ = [
 #: The scene file version this code reads (``format = ...`` in a scene; optional).
 SCENE_FORMAT = "reorient-scene/1"
 #: The plan file version this code writes and reads.
-PLAN_FORMAT = "reorient-plan/4"
+PLAN_FORMAT = "reorient-plan/5"
 #: Plan versions that existed; only :data:`PLAN_FORMAT` is read.
-PLAN_FORMATS_KNOWN = ("reorient-plan/1", "reorient-plan/2", "reorient-plan/3", PLAN_FORMAT)
+PLAN_FORMATS_KNOWN = (
+    "reorient-plan/1",
+    "reorient-plan/2",
+    "reorient-plan/3",
+    "reorient-plan/4",
+    PLAN_FORMAT,
+)
 #: Key-pose kinds (the values of :class:`midlevel.keyposes.KeyPoseKind`).
 KEYPOSE_KIND_NAMES = (
     "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use"
@@ -530,12 +536,14 @@ class PlanWorld(StrictModel):
 
 
 class PlanObject(StrictModel):
-    """An object of the plan. Objects moved by an action must end at ``goal_pose``; the
-    others stay at ``start_pose`` (their goal is then not required)."""
+    """An object of the plan. An object with a ``goal_pose`` must end there, whatever the
+    actions (``reorient-plan/5``: an empty action list reaches no goal); one without stays at
+    ``start_pose`` unless an action moves it (an object a plan leaves alone has no goal in
+    it)."""
 
     mesh: Name = Field(description="catalogue name, package URL or path relative to the plan")
     start_pose: Pose4
-    goal_pose: Pose4 | None = None
+    goal_pose: Pose4 | None = Field(None, description="where the plan must leave the object")
     scale: Positive = 1.0
     geometry: PlanMesh = Field(description="the mesh as planned, in the object frame")
     goal_kind: Literal["place", "hold"] = Field(
@@ -645,7 +653,7 @@ class PlanPddl(StrictModel):
 class PlanHeader(StrictModel):
     """Everything of a plan file but its actions (read once per plan by the validator)."""
 
-    format: Literal["reorient-plan/4"]
+    format: Literal["reorient-plan/5"]
     robot: PlanRobot
     world: PlanWorld
     objects: dict[Name, PlanObject]

@@ -1,11 +1,11 @@
 """Plan files: what a plan JSON holds so that it can be replayed without the scene file.
 
-The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/4"``) is defined once, as
+The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/5"``) is defined once, as
 typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
 (poses row-major 4x4, metres, radians)::
 
     {
-      "format": "reorient-plan/4",
+      "format": "reorient-plan/5",
       "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "config",
                 "gripper": {"name", "in_urdf", "min_width", "max_width", "jaw_axis",
                             "finger_length", "pad_width", "flange_frame", "T_flange_tcp",
@@ -52,6 +52,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -128,9 +129,14 @@ def gripper_json(gripper, robot) -> dict:
     }
 
 
-def world_json(world) -> dict:
+def world_json(world, goals: Iterable[str] | None = None) -> dict:
     """Robot, gripper, table, obstacles and objects of a :class:`~tamp.world.World`, each
-    body with its geometry."""
+    body with its geometry.
+
+    ``goals`` names the objects whose goal poses the plan is to reach (default: every object
+    with a goal); the others are written without one, so the validator expects them where
+    they start (a plan that reorients one object of a scene leaves the others alone)."""
+    wanted = None if goals is None else set(goals)
     robot = world.robot
     scene = world.scene
     config = scene.robot.name if scene.robot.urdf is None else None
@@ -167,7 +173,7 @@ def world_json(world) -> dict:
                 "mesh": mesh_spec(world.objects[name].source),
                 "start_pose": np.asarray(o.T_world_start).tolist(),
                 "goal_pose": None
-                if o.T_world_goal is None
+                if o.T_world_goal is None or (wanted is not None and name not in wanted)
                 else np.asarray(o.T_world_goal).tolist(),
                 "scale": float(o.scale),
                 "geometry": mesh_json(world.objects[name].vertices, world.objects[name].faces),

@@ -141,7 +141,7 @@ def reorient_object(
     )
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
-    data = world_json(world)
+    data = world_json(world, goals=[object_name])
     trajectory = None
     if motion:
         from tamp.motion import plan_action_motion

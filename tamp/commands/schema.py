@@ -21,7 +21,7 @@ def register(subparsers) -> None:
         "schema",
         help="print the JSON Schema of scene files or plan files",
         description="Print the JSON Schema (draft 2020-12) of scene files (TOML, "
-        "reorient-scene/1) or plan files (JSON, reorient-plan/4).",
+        "reorient-scene/1) or plan files (JSON, reorient-plan/5).",
     )
     parser.add_argument("format", choices=SCHEMAS, help="which file format")
     parser.set_defaults(func=run)

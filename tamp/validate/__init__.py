@@ -26,9 +26,10 @@ where they are and are obstacles for the robot and for the held object.
 
 The plan is read through the typed models of :mod:`tamp.formats` (an unreadable plan or
 action is a ``format`` violation naming the key path; so are non-finite numbers, wrong counts
-and trajectory segments that do not join consecutive key poses). Every object moved by an
-action must end at its goal pose; an object that no action moves stays at its start pose (its
-goal, if any, is not required: ``tamp reorient`` moves one object of a scene among the others).
+and trajectory segments that do not join consecutive key poses). Every object with a goal pose
+must end at it, whatever the actions (a plan with no actions reaches no goal); an object that
+no action moves stays at its start pose (``tamp reorient`` moves one object of a scene and
+writes a goal for that object only).
 
 Executability
 -------------

@@ -39,9 +39,10 @@ _CHUNK = 2_000_000  # point x triangle pairs per batch
 
 
 def _mm(metres: float) -> str:
-    """A length for a message: ``"2.0 mm"``, ``"0.039 mm"`` below a millimetre."""
+    """A length for a message: ``"2.0 mm"``, ``"0.039 mm"`` below a millimetre. The precision
+    follows the rounded value, so 0.99999 mm and 1.0 mm both read ``"1.0 mm"``."""
     mm = 1000.0 * float(metres)
-    return f"{mm:.1f} mm" if abs(mm) >= 1.0 else f"{mm:.3f} mm"
+    return f"{mm:.1f} mm" if round(abs(mm), 1) >= 1.0 else f"{mm:.3f} mm"
 
 
 def _segment_distance(px, py, ax, ay, bx, by):

@@ -120,7 +120,7 @@ def validate_plan(
     violations += _start_overlaps(scene).out
     coarse: list[int] = []
     unknown: set[str] = set()  # objects whose pose is unknown after an unreadable action
-    moved: set[str] = set()  # objects an action moves (they must reach their goals)
+    moved: set[str] = set()  # objects an action moves (the others stay at their starts)
     names: list[str] = []
     q_prev = None
     for a, raw in enumerate(actions):
@@ -179,8 +179,8 @@ def validate_plan(
             violations.append(Violation(-1, "plan", "symbolic_plan", 0, "order", problem))
 
     for name, o in scene.objects.items():
-        # objects no action moves stay at their starts: only moved objects need their goals
-        if o.T_goal is None or name in unknown or name not in moved:
+        # every object with a goal pose must end there, whatever the actions (none included)
+        if o.T_goal is None or name in unknown:
             continue
         e_p, e_r = pose_error(scene.T_rest[name], o.T_goal)
         if e_p > pos_tol or e_r > rot_tol:
@@ -191,7 +191,8 @@ def validate_plan(
                     "end",
                     len(actions),
                     "goal",
-                    f"{name} ends {1000 * e_p:.1f} mm / {e_r:.3f} rad from its goal pose",
+                    f"{name} ends {1000 * e_p:.1f} mm / {e_r:.3f} rad from its goal pose"
+                    + ("" if name in moved else " (no action moves it: it stays at its start)"),
                 )
             )
     return report(replayer.n_states, not coarse, coarse)

@@ -25,6 +25,7 @@ from midlevel.objects import (
     packing_box,
     packing_slots,
 )
+from tests.text import assert_contains_close
 
 NAMES = list(catalogue())
 
@@ -297,7 +298,8 @@ def test_huge_mesh_is_an_error_with_a_scale_hint(tmp_path):
     with pytest.raises(MeshScaleError) as info:
         load_object(path)
     msg = str(info.value)
-    assert "300.0 m across" in msg and msg.endswith("load it with scale=0.001")
+    assert_contains_close(msg, "300.0 m across")
+    assert msg.endswith("load it with scale=0.001")
     assert "--scale" not in msg
     hinted = info.value.with_hint("use --scale 0.001")
     assert isinstance(hinted, InputError) and str(hinted).endswith("use --scale 0.001")

@@ -22,6 +22,7 @@ from midlevel.placements import stable_placements
 from tamp.checks import SCENE_SCALE_HINT
 from tamp.cli import main
 from tamp.commands.common import CLI_SCALE_HINT
+from tests.text import assert_contains_close, assert_text_close
 
 SIZE = np.array([0.04, 0.03, 0.02])
 #: STL files hold float32 vertices: volumes agree to about 1e-7.
@@ -196,9 +197,10 @@ def test_mesh_shrunk_by_a_millimetre_scale_says_how_to_undo_it(tmp_path):
         load_object(path, scale=0.001)
     err = info.value
     assert err.too_small and err.suggested == pytest.approx(1.0)
-    assert str(err) == (
+    assert_text_close(
+        str(err),
         f"{path}: the mesh is 0.06 mm across (less than 5 mm), too small for a gripper; if the "
-        "file is in metres (not scaled by 0.001), load it with scale=1"
+        "file is in metres (not scaled by 0.001), load it with scale=1",
     )
     assert str(err.with_hint(CLI_SCALE_HINT)).endswith("use --scale 1")
     assert str(err.with_hint(SCENE_SCALE_HINT)).endswith("set scale = 1 in the scene entry")
@@ -220,10 +222,9 @@ def test_large_mesh_hint_follows_the_scale_given(tmp_path):
     with pytest.raises(MeshScaleError) as info:
         load_object(path, scale=0.001)
     assert not info.value.too_small
-    assert str(info.value.with_hint(CLI_SCALE_HINT)).endswith(
-        "the mesh is 60.0 m across (more than 2 m); if the file is in millimetres, "
-        "use --scale 1e-06"
-    )
+    msg = str(info.value.with_hint(CLI_SCALE_HINT))
+    assert msg.endswith("if the file is in millimetres, use --scale 1e-06")
+    assert_contains_close(msg, "the mesh is 60.0 m across (more than 2 m)")
 
 
 def test_command_line_small_mesh_error(tmp_path, capsys):

@@ -77,7 +77,10 @@ def one_by_one(tasks, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ray_cluster():
-    import ray
+    ray = pytest.importorskip(
+        "ray",
+        reason="the distributed extra is not installed (pip install 'reorient-tamp[distributed]')",
+    )
 
     ray.init(
         num_cpus=2,

@@ -19,6 +19,7 @@ from tamp.cli import main
 from tamp.commands.grasps import DEFAULT_GRIPPER
 from tamp.scene import load_scene
 from tests.permissions import permissions_enforced
+from tests.text import assert_contains_close, assert_text_close
 
 ROOT = Path(__file__).resolve().parents[2]
 FLIP = (ROOT / "examples" / "scenes" / "puzzle_flip.toml").read_text()
@@ -153,9 +154,10 @@ def mm_mesh(tmp_path) -> Path:
 @pytest.mark.parametrize("command", ["grasps", "placements"])
 def test_mesh_in_millimetres_hints_at_scale_option(command, mm_mesh, capsys):
     line = one_error(*run(capsys, command, mm_mesh, "--no-cache")[::2])
-    assert line == (
+    assert_text_close(
+        line,
         f"error (input): {mm_mesh}: the mesh is 80.0 m across (more than 2 m); if the file is "
-        "in millimetres, use --scale 0.001"
+        "in millimetres, use --scale 0.001",
     )
     assert run(capsys, command, mm_mesh, "--no-cache", "--scale", "0.001")[0] == 0
 
@@ -172,8 +174,8 @@ def test_scene_mesh_in_millimetres_hints_at_the_scene_entry(tmp_path, mm_mesh, c
     text = FLIP.replace('mesh = "interlock_base"', f'mesh = "{mm_mesh.name}"')
     scene = scene_file(mm_mesh.parent, text)
     line = one_error(*run(capsys, "reorient", scene, "--object", "puzzle_l", "--no-cache")[::2])
-    assert line.endswith("the mesh is 80.0 m across (more than 2 m); if the file is in "
-                         "millimetres, set scale = 0.001 in the scene entry")  # fmt: skip
+    assert line.endswith("millimetres, set scale = 0.001 in the scene entry")
+    assert_contains_close(line, "the mesh is 80.0 m across (more than 2 m); if the file is in ")
     assert "--scale" not in line
 
 
@@ -237,10 +239,11 @@ EDGE_START = "start = { xyz = [0.5, 0.0, 0.014142135623730951], rpy = [0.7853981
 def test_start_balanced_on_an_edge_is_rejected(tmp_path, capsys, no_planning):
     scene = scene_file(tmp_path, FLIP.replace(FLIP_START, EDGE_START))
     line = one_error(*run(capsys, "reorient", scene, "--object", "puzzle_l", "--no-cache")[::2])
-    assert line == (
+    assert_text_close(
+        line,
         "error (input): object puzzle_l: the start pose is not stable: it stands on an edge "
         "(4 contact points), not on a face, so its centre of mass has no support polygon to "
-        "stay 0.039 mm inside"
+        "stay 0.039 mm inside",
     )
 
 

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from lowlevel.errors import InputError, SymbolicError
 from tamp.cli import main
 from tamp.solve import TaskFiles, resolve_task, solve_task
+from tests.text import assert_text_close
 
 DOMAINS = Path(__file__).resolve().parents[2] / "domains"
 SOLVED = ("packing", "packing_order", "assembly", "tool")
@@ -241,9 +242,10 @@ def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
     (folder / "scene.toml").write_text(text.replace('goal_kind = "hold"', 'goal_kind = "place"'))
     with pytest.raises(InputError) as err:
         solve_task(folder, cache_dir=cache_dir)
-    assert str(err.value).startswith(
+    assert_text_close(
+        str(err.value).split(", so")[0],
         "object drill: the goal pose is not supported: its lowest point is 30.0 mm above the "
-        "table and touches nothing"
+        "table and touches nothing",
     )
 
 

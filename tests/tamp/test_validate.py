@@ -20,6 +20,7 @@ from lowlevel.transform import invert, make_transform, rotation_about_axis
 from tamp.cli import main
 from tamp.formats import PLAN_FORMAT
 from tamp.validate import ValidationReport, load_plan_robot, validate_plan
+from tests.text import assert_contains_close, assert_text_close
 
 
 def _geometry(name: str) -> dict:
@@ -292,7 +293,7 @@ def test_object_jumping_between_non_holding_key_poses(plan, robot):
     report = check(p, robot)
     teleports = [v for v in report.violations if v.kind == "object-teleport"]
     assert {v.segment for v in teleports} == {"0->1 keyposes", "1->2 keyposes"}
-    assert "50.0 mm" in teleports[0].detail
+    assert_contains_close(teleports[0].detail, "50.0 mm")
 
 
 def test_final_object_pose_changed_is_a_teleport(plan, robot):
@@ -320,7 +321,35 @@ def test_final_pose_off_the_goal(plan, robot):
     p["objects"]["puzzle_l"]["goal_pose"][0][3] += 0.02
     report = check(p, robot)
     assert report.kinds() == {"goal"}
-    assert "20.0 mm" in report.violations[0].detail
+    assert_contains_close(report.violations[0].detail, "20.0 mm")
+
+
+def test_a_plan_without_actions_reaches_no_goal(plan, robot):
+    """An empty action list leaves every object at its start: each object with a goal pose
+    away from its start is a goal violation, measured against the goal independently."""
+    p = copy.deepcopy(plan)
+    p["actions"] = []
+    report = check(p, robot)
+    assert not report.ok and report.kinds() == {"goal"}, report.summary()
+    (v,) = report.violations
+    o = p["objects"]["puzzle_l"]
+    e_p = np.linalg.norm(np.subtract(o["start_pose"], o["goal_pose"])[:3, 3])
+    assert_contains_close(v.detail, f"puzzle_l ends {1000 * e_p:.1f} mm")
+    assert v.detail.endswith("(no action moves it: it stays at its start)")
+    # an object the plan does not mean to move has no goal in it: nothing to reach
+    p["objects"]["puzzle_l"]["goal_pose"] = None
+    assert check(p, robot).ok
+
+
+def test_cli_fails_a_plan_without_actions(plan, tmp_path, capsys):
+    p = copy.deepcopy(plan)
+    p["actions"] = []
+    path = tmp_path / "empty.json"
+    path.write_text(json.dumps(p))
+    assert main(["validate", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith("invalid: 1 violation(s)")
+    assert "| goal | puzzle_l ends " in out
 
 
 def test_self_collision(plan, robot, kin):
@@ -385,7 +414,7 @@ def test_object_released_in_the_air_is_unstable(kin, robot):
     T_air = make_transform(T_GOAL[:3, :3], [0.45, 0.2, 0.03])
     report = check(build_plan(kin, T_place=T_air, T_goal=None), robot)
     assert report.kinds() == {"unstable-release"}
-    assert "30.0 mm above the table" in report.violations[0].detail
+    assert_contains_close(report.violations[0].detail, "30.0 mm above the table")
     # the same place pose is no better when it is the declared goal: goals are releases too
     report = check(build_plan(kin, T_place=T_air, T_goal=T_air), robot)
     assert report.kinds() == {"unstable-release"}
@@ -476,7 +505,7 @@ def test_cli_corrupted_plan(plan, tmp_path, capsys):
     assert main(["validate", str(path), "--resolution", "0.01"]) == 1
     out = capsys.readouterr().out
     assert out.startswith("invalid: 1 violation(s)")
-    assert "plan | end | 1 | goal | puzzle_l ends 20.0 mm" in out
+    assert_contains_close(out, "plan | end | 1 | goal | puzzle_l ends 20.0 mm")
 
 
 def test_cli_missing_file(tmp_path, capsys):
@@ -530,7 +559,7 @@ def test_cli_tiny_or_bad_resolution_is_one_input_error(plan, tmp_path, capsys):
     "version, words",
     [
         ("reorient-plan/1", "plan format 'reorient-plan/1' is no longer read (this version reads "
-         "'reorient-plan/4')"),
+         "'reorient-plan/5')"),
         ("reorient-plan/9", "not a plan file of a known version: format 'reorient-plan/9'"),
     ],
 )  # fmt: skip
@@ -734,12 +763,14 @@ def test_fingers_faster_than_the_urdf_jaw_limit(plan, robot, kin):
     assert report.kinds() == {"finger-speed"}
     speed = abs(W[i + 1] - W[i]) / (T[i + 1] - T[i])
     assert speed > 0.4
-    assert report.violations[0].detail.startswith(
-        f"the jaw width changes at {speed:.3f} m/s between waypoints {i} and {i + 1}"
+    assert_contains_close(
+        report.violations[0].detail,
+        f"the jaw width changes at {speed:.3f} m/s between waypoints {i} and {i + 1}",
     )
-    assert (
-        "above the limit of 0.400 m/s (2 x the URDF limit of panda_finger_joint1"
-        in report.violations[0].detail
+    assert report.violations[0].detail.startswith("the jaw width changes at ")
+    assert_contains_close(
+        report.violations[0].detail,
+        "above the limit of 0.400 m/s (2 x the URDF limit of panda_finger_joint1",
     )
 
 
@@ -1041,9 +1072,10 @@ def test_release_on_another_object(kin, robot, edge, problem):
         return
     assert report.kinds() == {"unstable-release"}, report.summary()
     assert report.violations[0].segment == "keypose 5 (place)"
-    assert report.violations[0].detail == (
+    assert_text_close(
+        report.violations[0].detail,
         f"puzzle_l: centre of mass {problem} its support polygon on plinth (must be at least "
-        "2.0 mm inside)"
+        "2.0 mm inside)",
     )
 
 
@@ -1066,9 +1098,10 @@ def test_finger_speed_of_a_gripper_not_in_the_urdf(stated):
         return
     assert DEFAULT_WIDTH_SPEED == 0.1
     assert report.kinds() == {"finger-speed"}, report.summary()
-    assert report.violations[0].detail == (
+    assert_text_close(
+        report.violations[0].detail,
         "the jaw width changes at 0.150 m/s between waypoints 0 and 1 (50.0 -> 80.0 mm in "
-        "200.0 ms), above the limit of 0.100 m/s (the default for a gripper not in the URDF)"
+        "200.0 ms), above the limit of 0.100 m/s (the default for a gripper not in the URDF)",
     )
 
 
@@ -1105,10 +1138,12 @@ def test_release_on_a_pillar_under_the_object(kin, robot, offset, problem):
     if not problem:
         assert report.ok, report.summary()
         return
-    assert [v.detail for v in report.violations] == [
+    assert len(report.violations) == 1, report.summary()
+    assert_text_close(
+        report.violations[0].detail,
         f"puzzle_l: centre of mass {problem} its support polygon on pillar (must be at least "
-        "2.0 mm inside)"
-    ]
+        "2.0 mm inside)",
+    )
 
 
 def test_jaws_move_only_with_the_arm_still(plan, robot):
@@ -1123,15 +1158,18 @@ def test_jaws_move_only_with_the_arm_still(plan, robot):
     t["gripper_width"][i - 1] = t["gripper_width"][i] - 0.01  # narrower on the way in
     report = check(p, robot)
     assert report.kinds() == {"format"}
-    assert "segments[1]: the jaw width changes by 10.00 mm during a cartesian motion" in (
-        report.violations[0].detail
+    assert_contains_close(
+        report.violations[0].detail,
+        "segments[1]: the jaw width changes by 10.00 mm during a cartesian motion",
     )
     p = copy.deepcopy(plan)
     t = p["actions"][0]["trajectory"]
     t["q"][t["segments"][2]["end"]][0] += 0.01
     report = check(p, robot)
     assert report.kinds() == {"format"}
-    assert "segments[2]: the arm moves 0.01 rad during a jaw motion" in report.violations[0].detail
+    assert_contains_close(
+        report.violations[0].detail, "segments[2]: the arm moves 0.01 rad during a jaw motion"
+    )
 
 
 @pytest.mark.parametrize(("stated", "ok"), [(None, False), (0.0005, True), (0.0015, False)])
@@ -1151,7 +1189,8 @@ def test_release_check_enforces_the_margin_the_plan_states(kin, robot, stated, o
         return
     assert report.kinds() == {"unstable-release"}, report.summary()
     need = 2.0 if stated is None else 1000 * stated
-    assert report.violations[0].detail == (
+    assert_text_close(
+        report.violations[0].detail,
         f"puzzle_l: centre of mass only 1.0 mm inside its support polygon on plinth (must be "
-        f"at least {need:.1f} mm inside)"
+        f"at least {need:.1f} mm inside)",
     )

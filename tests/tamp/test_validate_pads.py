@@ -14,6 +14,7 @@ from tamp.validate import PAD_COMPLIANCE, load_plan_robot
 from tamp.validate.grasp import finger_penetration, grasp_contact_problem, hand_overlaps
 from tests.midlevel.test_grasps_rough import _ray_hits
 from tests.tamp.test_validate import WIDTH, Kinematics, build_plan, check, set_grasp_width
+from tests.text import assert_contains_close
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +70,9 @@ def test_pads_may_sink_up_to_the_compliance(plan, robot, sink, ok):
         assert problem == ""
         assert report.ok, report.summary()
     else:
-        assert "penetrate puzzle_l by 1.30 mm" in problem
+        assert_contains_close(problem, "penetrate puzzle_l by 1.30 mm")
         assert report.kinds() == {"grasp-width"}
-        assert "1.30 mm" in report.violations[0].detail
+        assert_contains_close(report.violations[0].detail, "1.30 mm")
 
 
 @pytest.mark.parametrize(("push", "parts"), [(0.025, []), (0.032, ["palm"])])

@@ -52,6 +52,7 @@ __all__ = [
     "build_checked_world",
     "check_goal_stability",
     "check_start_state",
+    "goal_overlap",
     "goal_problems",
     "goal_support",
     "start_problems",
@@ -82,6 +83,52 @@ def _mm(metres: float) -> str:
     follows the rounded value, so 0.99999 mm and 1.0 mm both read ``"1.0 mm"``."""
     mm = 1000.0 * float(metres)
     return f"{mm:.1f} mm" if round(abs(mm), 1) >= 1.0 else f"{mm:.3f} mm"
+
+
+def _sink_depth(geom_a, T_a: np.ndarray, geom_b, T_b: np.ndarray, reach: float) -> float | None:
+    """How far (metres) body ``a`` at ``T_a`` reaches into body ``b`` at ``T_b``: the least
+    lift along ``+z`` that separates them (to 0.1 mm; zero when they are apart), or ``None``
+    when ``reach`` metres of lift do not (``a`` is under ``b``)."""
+
+    def apart(dz: float) -> bool:
+        T = np.array(T_a, dtype=np.float64)
+        T[2, 3] += dz
+        return not collide_pair(geom_a, T, geom_b, T_b)
+
+    if apart(0.0):
+        return 0.0
+    if not apart(reach):
+        return None
+    lo, hi = 0.0, reach
+    while hi - lo > 1e-4:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if apart(mid) else (mid, hi)
+    return hi
+
+
+def _inside_words(depths: list[tuple[str, float | None]]) -> str:
+    """``"block: it reaches 12.0 mm into it"`` for one body, ``"block, item_2: it reaches
+    12.0 mm into block, 3.0 mm into item_2"`` for several (the depth is the lift that frees
+    the object; a body it lies under says so)."""
+
+    def one(depth: float | None, body: str | None) -> str:
+        into = "it" if body is None else body
+        if depth is None:
+            return f"lies under {into} (lifting it does not free it)"
+        return f"{_mm(depth)} into {into}"
+
+    names = ", ".join(b for b, _ in depths)
+    if len(depths) == 1:
+        ((_, depth),) = depths
+        text = one(depth, None)
+    else:
+        text = ", ".join(one(d, b) for b, d in depths)
+    return f"{names}: it {'reaches ' if not text.startswith('lies') else ''}{text}"
+
+
+def _vertical_reach(V_a: np.ndarray, V_b: np.ndarray) -> float:
+    """A lift (metres) that puts every point of ``V_a`` above every point of ``V_b``."""
+    return float(V_b[:, 2].max() - V_a[:, 2].min()) + 1e-3
 
 
 def build_checked_world(
@@ -126,8 +173,14 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
         T = np.asarray(specs[name].T_world_start, dtype=np.float64)
         geometry[name] = mesh_geometry(obj.vertices, obj.faces)
         z_min = float((obj.vertices @ T[:3, :3].T + T[:3, 3])[:, 2].min())
-        if abs(z_min) > _RESTING_TOL:
-            continue  # below or above the table: the regrasp solver names that
+        if z_min < -_RESTING_TOL:
+            problems.append(
+                f"object {name}: the start pose is inside the table: its lowest point is "
+                f"{_mm(-z_min)} below the table's top (z = 0)"
+            )
+            continue
+        if z_min > _RESTING_TOL:
+            continue  # above the table: the regrasp solver names that
         margin_needed = world.min_margin(name) if min_margin is None else float(min_margin)
         margin, n_contacts = resting_margin(obj.vertices, T, obj.center_of_mass, _CONTACT_TOL)
         need = _mm(margin_needed)
@@ -155,11 +208,29 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
     for name in specs:
         hits = world.collision.colliding(geometry[name], lifted[name], ignore=("table",))
         if hits:
-            problems.append(
-                f"object {name}: the start pose overlaps the obstacle{'s' if len(hits) > 1 else ''}"
-                f" {', '.join(hits)}"
-            )
+            V = _world_vertices(world.objects[name].vertices, lifted[name])
+            depths: list[tuple[str, float | None]] = []
+            for body in hits:
+                b = world.collision.body(body)
+                reach = _vertical_reach(V, _body_vertices(b))
+                depth = _sink_depth(geometry[name], lifted[name], b.geometry, b.T_world_body, reach)
+                depths.append((body, None if depth is None else depth + _LIFT))
+            problems.append(f"object {name}: the start pose is inside {_inside_words(depths)}")
     return problems
+
+
+def _world_vertices(vertices: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``(n, 3)`` world points of body-frame ``vertices`` at pose ``T`` (4, 4)."""
+    T = np.asarray(T, dtype=np.float64)
+    return np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+
+
+def _body_vertices(body) -> np.ndarray:
+    """World points bounding a :class:`~lowlevel.collision.Body` from above: its mesh's
+    vertices, or a point 1 m up for a body without a mesh."""
+    if body.mesh is None:
+        return np.array([[0.0, 0.0, float(np.asarray(body.T_world_body)[2, 3]) + 1.0]])
+    return _world_vertices(body.mesh[0], body.T_world_body)
 
 
 def check_start_state(world: World, min_margin: float | None = None) -> None:
@@ -325,7 +396,13 @@ def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -
     skipped."""
     problems: list[str] = []
     for name, spec in scene.objects.items():
-        if spec.T_world_goal is None or _goal_held(spec):
+        if spec.T_world_goal is None:
+            continue
+        inside = goal_overlap(name, scene, world)
+        if inside:
+            problems.append(inside)
+            continue
+        if _goal_held(spec):
             continue
         need_m = world.min_margin(name) if min_margin is None else float(min_margin)
         need = _mm(need_m)
@@ -356,6 +433,44 @@ def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -
                 f"the support polygon on {on} (at least {need} inside needed)"
             )
     return problems
+
+
+def goal_overlap(name: str, scene: Scene, world: World) -> str:
+    """What is wrong when object ``name``'s goal pose is inside the table, an obstacle or
+    another object (at its goal, or its start when it has none), with how far it reaches in:
+    one sentence, or ``""``. Resting contact (within :data:`GOAL_CONTACT_TOL`) is no overlap."""
+    spec = scene.object(name)
+    T = np.asarray(spec.T_world_goal, dtype=np.float64)
+    obj = world.objects[name]
+    V = _world_vertices(obj.vertices, T)
+    z_min = float(V[:, 2].min())
+    if z_min < -GOAL_CONTACT_TOL:
+        return (
+            f"object {name}: the goal pose is inside the table: its lowest point is "
+            f"{_mm(-z_min)} below the table's top (z = 0)"
+        )
+    lifted = T.copy()
+    lifted[2, 3] += GOAL_CONTACT_TOL
+    geometry = mesh_geometry(obj.vertices, obj.faces)
+    bodies: list[tuple[str, object, np.ndarray, np.ndarray]] = []
+    for body in world.collision.colliding(geometry, lifted, ignore=("table",)):
+        b = world.collision.body(body)
+        bodies.append((body, b.geometry, b.T_world_body, _body_vertices(b)))
+    for other, o in scene.objects.items():
+        if other == name:
+            continue
+        T_o = np.asarray(o.T_world_goal if o.T_world_goal is not None else o.T_world_start)
+        m = world.objects[other]
+        g = mesh_geometry(m.vertices, m.faces)
+        if collide_pair(geometry, lifted, g, T_o):
+            bodies.append((other, g, T_o, _world_vertices(m.vertices, T_o)))
+    if not bodies:
+        return ""
+    depths: list[tuple[str, float | None]] = []
+    for body, g, T_b, V_b in bodies:
+        depth = _sink_depth(geometry, lifted, g, T_b, _vertical_reach(V, V_b))
+        depths.append((body, None if depth is None else depth + GOAL_CONTACT_TOL))
+    return f"object {name}: the goal pose is inside {_inside_words(depths)}"
 
 
 def check_goal_stability(scene: Scene, world: World, min_margin: float | None = None) -> None:

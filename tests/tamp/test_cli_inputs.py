@@ -289,7 +289,16 @@ def test_reorient_treats_the_other_objects_as_obstacles(tmp_path, capsys):
     scene = scene_file(tmp_path, _two_objects("[0.4, 0.2, 0.0]"))
     argv = ["reorient", scene, "--object", "puzzle_l", "--no-motion"]
     line = one_error(*run(capsys, *argv)[::2])
-    assert line == "error (input): puzzle_l: the goal pose collides with other"
+    # before any planning, with how far the goal reaches into other: the L, upside down on
+    # the table, is freed when lifted over the T's top
+    from midlevel.objects import load_object
+
+    top_mm = 1000 * float(load_object("puzzle_t").vertices[:, 2].max())
+    assert_text_close(
+        line,
+        f"error (input): object puzzle_l: the goal pose is inside other: it reaches "
+        f"{top_mm:.1f} mm into it",
+    )
     code, out, _ = run(capsys, "reorient", scene_file(tmp_path, FLIP, "alone.toml"),
                        "--object", "puzzle_l", "--no-motion")  # fmt: skip
     assert code == 0 and "regrasp" in out
@@ -337,4 +346,13 @@ def test_start_overlapping_an_obstacle_is_rejected(tmp_path, capsys, no_planning
     text = FLIP.replace("pose = { xyz = [0.62, 0.0, 0.0] }", "pose = { xyz = [0.52, 0.0, 0.0] }")
     scene = scene_file(tmp_path, text)
     line = one_error(*run(capsys, "reorient", scene, "--object", "puzzle_l", "--no-cache")[::2])
-    assert line == "error (input): object puzzle_l: the start pose overlaps the obstacle block"
+    # the L stands on the table beside the interlock base, overlapping its side: lifted over
+    # the base's top it is free
+    from midlevel.objects import load_object
+
+    top_mm = 1000 * float(load_object("interlock_base").vertices[:, 2].max())
+    assert_text_close(
+        line,
+        f"error (input): object puzzle_l: the start pose is inside block: it reaches "
+        f"{top_mm:.1f} mm into it",
+    )

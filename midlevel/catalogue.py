@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
-__all__ = ["CatalogueEntry", "CATALOGUE"]
+__all__ = ["CatalogueEntry", "CATALOGUE", "FixtureEntry", "FIXTURES"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,39 @@ CATALOGUE: Mapping[str, CatalogueEntry] = MappingProxyType(
         "drill": CatalogueEntry(
             "toy drill standing on its battery: handle, motor body, chuck and bit",
             (0.175, 0.044, 0.142), 2.981e-4,
+        ),
+    }
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FixtureEntry:
+    """A fixture: an obstacle a scene names by name (``mesh = "packing_box"``), not a
+    graspable object.
+
+    Attributes:
+        description: one line.
+        extents: ``(x, y, z)`` outer side lengths, metres (its frame's origin at the centre of
+            its bottom face).
+        inside: ``(x, y, z)`` inner space of a container, metres: length, width, and the wall
+            height above its floor; ``None`` for a solid fixture.
+        floor: the floor's thickness (the height of the inner space's bottom), metres.
+        volume: volume of the solid, cubic metres.
+    """
+
+    description: str
+    extents: tuple[float, float, float]
+    inside: tuple[float, float, float] | None
+    floor: float
+    volume: float
+
+
+#: Fixture name -> entry.
+FIXTURES: Mapping[str, FixtureEntry] = MappingProxyType(
+    {
+        "packing_box": FixtureEntry(
+            "open-top box for the puzzle blocks, 5 mm walls and floor",
+            (0.08, 0.15, 0.035), (0.07, 0.14, 0.03), 0.005, 1.260e-4,
         ),
     }
 )  # fmt: skip

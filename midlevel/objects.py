@@ -47,6 +47,7 @@ __all__ = [
     "MeshScaleError",
     "MeshRepairWarning",
     "load_object",
+    "load_fixture",
     "catalogue",
     "packing_box",
     "packing_slots",
@@ -622,6 +623,19 @@ def _validate(
     if not volume > 1e-9 * scale**3:
         raise InputError(f"{what}: the mesh has no volume (it encloses {volume:.3g} m^3)")
     return mesh, "+".join(done), surface
+
+
+def load_fixture(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
+    """An obstacle mesh: the :func:`packing_box` fixture by its name ``"packing_box"``, or
+    anything :func:`load_object` loads, scaled uniformly by ``scale``."""
+    if os.fspath(spec) == "packing_box":
+        box = packing_box()
+        if scale == 1.0:
+            return box
+        mesh = box.mesh.copy()
+        mesh.apply_scale(scale)
+        return ObjectModel(box.name, mesh, box.source)
+    return load_object(spec, scale=scale)
 
 
 def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:

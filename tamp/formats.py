@@ -42,7 +42,9 @@ from pydantic import (
     BaseModel,
     BeforeValidator,
     ConfigDict,
+    Discriminator,
     Field,
+    Tag,
     ValidationError,
     field_validator,
     model_validator,
@@ -53,6 +55,7 @@ from lowlevel.errors import InputError
 
 __all__ = [
     "StrictModel",
+    "PlacementGoalTable",
     "SCENE_FORMAT",
     "PLAN_FORMAT",
     "PLAN_FORMATS_KNOWN",
@@ -269,6 +272,39 @@ class PoseTable(StrictModel):
         return T
 
 
+class PlacementGoalTable(StrictModel):
+    """A goal by stable placement: ``{ placement = K, xy = [x, y], yaw = θ, on = NAME }``.
+
+    Placement ``K`` of the object (the index ``tamp placements OBJECT`` lists, with the
+    scene's ``[planner] min_margin``), turned by ``yaw`` about the vertical through its centre
+    of mass, with the centre of mass above ``xy``, resting on the table or, with ``on``,
+    lowered from above onto the named obstacle (the floor of a box, the top of a block)."""
+
+    placement: Annotated[int, Field(ge=0)] = Field(
+        description="index of the placement, as `tamp placements OBJECT` lists them"
+    )
+    xy: Vec2 = Field(description="where the centre of mass goes, metres")
+    yaw: Number = Field(0.0, description="turn about the vertical, radians")
+    on: Name | None = Field(
+        None, description="obstacle the object is lowered onto; default: the table"
+    )
+
+
+#: Tags of the two forms of a goal (dropped from error locations).
+_GOAL_TAGS = ("goal-pose", "goal-placement")
+
+
+def _goal_form(value: Any) -> str:
+    return _GOAL_TAGS[1] if isinstance(value, Mapping) and "placement" in value else _GOAL_TAGS[0]
+
+
+#: A goal: a pose table, or a placement table when it has a ``placement`` key.
+GoalTable = Annotated[
+    Annotated[PoseTable, Tag(_GOAL_TAGS[0])] | Annotated[PlacementGoalTable, Tag(_GOAL_TAGS[1])],
+    Discriminator(_goal_form),
+]
+
+
 class RobotSection(StrictModel):
     """``[robot]``: a shipped configuration by ``name``, or any ``urdf`` with its ``tcp_frame``."""
 
@@ -345,7 +381,11 @@ class ObjectEntry(StrictModel):
 
     mesh: Name | None = Field(None, description="catalogue name or mesh file; default: NAME")
     start: PoseTable
-    goal: PoseTable | None = None
+    goal: GoalTable | None = Field(
+        None,
+        description="a pose ({ xyz, rpy } or { matrix }) or a stable placement "
+        "({ placement = K, xy = [x, y], yaw, on })",
+    )
     backward: Vec3 = Field(
         [0.0, 0.0, 1.0], description="retraction direction at the goal (non-zero)"
     )
@@ -708,7 +748,7 @@ def _show(value: object) -> str:
 def _message(err: Mapping, style: str) -> tuple[list[object], str]:
     """The location and the one-line message of one pydantic error."""
     loc = [p for p in err.get("loc", ()) if not (isinstance(p, str) and p.startswith("function-"))]
-    loc = [p for p in loc if p not in ("list[...]",)]
+    loc = [p for p in loc if p not in ("list[...]", *_GOAL_TAGS)]
     kind = err.get("type", "")
     got = err.get("input")
     ctx = err.get("ctx") or {}

@@ -63,17 +63,25 @@ from __future__ import annotations
 
 import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from lowlevel.errors import InputError
 from midlevel.regrasp import RegraspSpot
-from tamp.formats import PoseTable, SceneFile, format_validation_error, is_mesh_file, parse_scene
+from tamp.formats import (
+    PlacementGoalTable,
+    PoseTable,
+    SceneFile,
+    format_validation_error,
+    is_mesh_file,
+    parse_scene,
+)
 
 __all__ = [
     "PoseSpec",
+    "PlacementGoal",
     "RobotSpec",
     "ObstacleSpec",
     "ObjectSpec",
@@ -132,14 +140,28 @@ class ObstacleSpec:
 
 
 @dataclass(frozen=True)
+class PlacementGoal:
+    """A goal written as a stable placement (``goal = { placement = K, xy, yaw, on }``): the
+    placement's index, where its centre of mass goes (metres), its turn about the vertical
+    (radians) and the obstacle it rests on (``None``: the table). :attr:`ObjectSpec.T_world_goal`
+    holds the pose it gives (:func:`tamp.goals.placement_goal_pose`)."""
+
+    placement: int
+    xy: tuple[float, float]
+    yaw: float = 0.0
+    on: str | None = None
+
+
+@dataclass(frozen=True)
 class ObjectSpec:
     """An object to reorient: its mesh (and uniform ``scale``), start pose, goal pose, goal
     retraction direction (unit vector), ``goal_kind`` (``"place"``: released at the goal;
     ``"hold"``: kept in the hand there, the plan ends holding it), ``grasp_region``
     (``(lower, upper, axis, max_angle)``: the corners in the object frame, metres, of the box
     the goal's grasp must lie in, the closing direction or None, and its tolerance in radians;
-    or None; with ``grasp_region_everywhere`` every grasp of the plan must), and
-    ``use`` (a held goal's use motion: ``(3,)`` metres, object frame, or None)."""
+    or None; with ``grasp_region_everywhere`` every grasp of the plan must),
+    ``use`` (a held goal's use motion: ``(3,)`` metres, object frame, or None) and
+    ``goal_placement`` (the :class:`PlacementGoal` the goal pose was made from, or None)."""
 
     name: str
     mesh: str
@@ -151,6 +173,7 @@ class ObjectSpec:
     grasp_region: tuple | None = None
     grasp_region_everywhere: bool = False
     use: tuple[float, float, float] | None = None
+    goal_placement: PlacementGoal | None = None
 
     @property
     def hold(self) -> bool:
@@ -196,6 +219,47 @@ def _resolve_mesh(value: str, base: Path) -> str:
     return value
 
 
+def _placement_goal(
+    name: str,
+    mesh: str,
+    scale: float,
+    goal: PlacementGoal,
+    obstacles: tuple[ObstacleSpec, ...],
+    planner,
+    label: str,
+) -> np.ndarray:
+    """The pose of a goal by placement (loads the object's mesh and the supporting
+    obstacle's); errors name the file and ``objects.NAME.goal``."""
+    from midlevel.objects import MeshScaleError, load_fixture, load_object
+    from midlevel.placements import PlacementParams
+    from tamp.goals import placement_goal_pose
+
+    where = f"{label}: objects.{name}.goal"
+    support = None
+    if goal.on is not None:
+        named = {o.name: o for o in obstacles}
+        if goal.on not in named:
+            known = ", ".join(named) or "none"
+            raise InputError(
+                f"{where}.on: no obstacle {goal.on!r} in the scene (obstacles: {known})"
+            )
+        o = named[goal.on]
+        try:
+            support = (o.name, load_fixture(o.mesh, o.scale), o.T_world_obstacle)
+        except MeshScaleError:
+            raise InputError(f"{where}.on: the mesh of obstacle {o.name} is mis-scaled") from None
+    try:
+        obj = load_object(mesh, scale=scale)
+    except MeshScaleError as exc:
+        raise exc.with_hint("set scale = {scale} in the scene entry") from None
+    obj = replace(obj, name=name)
+    params = PlacementParams(min_margin=planner.min_margin)
+    try:
+        return placement_goal_pose(obj, goal.placement, goal.xy, goal.yaw, params, support)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
 def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     """A :class:`Scene` from a validated :class:`~tamp.formats.SceneFile` (paths relative to
     ``path``'s folder)."""
@@ -228,11 +292,19 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     objects: dict[str, ObjectSpec] = {}
     for name, o in model.objects.items():
         backward = np.array(o.backward, dtype=np.float64)
+        mesh = _resolve_mesh(o.mesh or name, base)
+        by_placement = None
+        if isinstance(o.goal, PlacementGoalTable):
+            g = o.goal
+            by_placement = PlacementGoal(g.placement, (g.xy[0], g.xy[1]), g.yaw, g.on)
+            T_goal = _placement_goal(name, mesh, o.scale, by_placement, obstacles, p, label)
+        else:
+            T_goal = o.goal.transform() if o.goal is not None else None
         objects[name] = ObjectSpec(
             name=name,
-            mesh=_resolve_mesh(o.mesh or name, base),
+            mesh=mesh,
             T_world_start=o.start.transform(),
-            T_world_goal=o.goal.transform() if o.goal is not None else None,
+            T_world_goal=T_goal,
             backward=backward / np.linalg.norm(backward),
             scale=o.scale,
             goal_kind=o.goal_kind,
@@ -247,6 +319,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
             grasp_region_everywhere=o.grasp_region is not None
             and o.grasp_region.applies == "everywhere",
             use=None if o.use is None else tuple(float(v) for v in o.use),
+            goal_placement=by_placement,
         )
     return Scene(
         path=path,

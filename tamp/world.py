@@ -16,7 +16,7 @@ from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams
 from midlevel.gripper import Gripper, get_gripper
-from midlevel.objects import ObjectModel, load_object
+from midlevel.objects import ObjectModel, load_fixture, load_object
 from midlevel.placements import PlacementParams, object_radius
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from tamp.scene import Scene
@@ -185,25 +185,10 @@ def build_world(
     collision.add_halfspace("table")
     obstacle_models: dict[str, ObjectModel] = {}
     for o in scene.obstacles:
-        model = _load_fixture(o.mesh, o.scale)
+        model = load_fixture(o.mesh, o.scale)
         obstacle_models[o.name] = model
         collision.add_mesh(o.name, model.vertices, model.faces, o.T_world_obstacle)
     objects = {name: load_object(o.mesh, scale=o.scale) for name, o in scene.objects.items()}
     for name, obj in objects.items():
         objects[name] = replace(obj, name=name)
     return World(scene, robot, gripper, collision, objects, obstacle_models, cache_dir, use_cache)
-
-
-def _load_fixture(spec: str, scale: float = 1.0) -> ObjectModel:
-    """Obstacle meshes: the catalogue, the packing box fixture, or a file, scaled uniformly by
-    ``scale``."""
-    if spec == "packing_box":
-        from midlevel.objects import packing_box
-
-        box = packing_box()
-        if scale == 1.0:
-            return box
-        mesh = box.mesh.copy()
-        mesh.apply_scale(scale)
-        return ObjectModel(box.name, mesh, box.source)
-    return load_object(spec, scale=scale)

@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 from tamp.bench import BENCHMARKS
-from tamp.commands.common import check_output_file
+from tamp.commands.common import check_output_file, help_text
 
 __all__ = ["register", "available"]
 
@@ -25,10 +25,15 @@ def available() -> dict[str, object]:
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("bench", help="run a benchmark and print its figures")
+    p = subparsers.add_parser(
+        "bench",
+        help="run a benchmark and print its figures",
+        description="Run a benchmark and print its figures (speed targets live here, not in "
+        "the tests).",
+    )
     sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
     for name, module in available().items():
-        doc = (module.__doc__ or name).strip().splitlines()[0]
+        doc = help_text(module.__doc__, name)
         bp = sub.add_parser(name, help=doc, description=doc)
         module.add_arguments(bp)
         bp.set_defaults(func=_checked(module.run))

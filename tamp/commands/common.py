@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,6 +22,7 @@ _READ_ONLY = (errno.EPERM, errno.EACCES, errno.EROFS)
 __all__ = [
     "check_output_file",
     "check_output_folder",
+    "help_text",
     "no_grasp_error",
     "CLI_SCALE_HINT",
     "OBSTACLE_SCALE_HINT",
@@ -30,6 +32,21 @@ __all__ = [
 CLI_SCALE_HINT = "use --scale {scale}"
 #: The same for an ``--obstacle`` mesh, which has no scale option.
 OBSTACLE_SCALE_HINT = "rescale the file to metres (--obstacle meshes are not scaled)"
+
+
+def help_text(doc: str | None, fallback: str = "") -> str:
+    """The first paragraph of a docstring as a help sentence: lines joined, reStructuredText
+    markup removed (``literal`` -> literal, :func:`~a.b` -> b), a leading "``cmd``: " title
+    dropped."""
+    text = (doc or "").strip().split("\n\n")[0]
+    text = " ".join(line.strip() for line in text.splitlines())
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", lambda m: m.group(1).split(".")[-1], text)
+    text = re.sub(r"^``[^`]+``: ", "", text)
+    text = re.sub(r": ``[^`]+``\.?$", ".", text)
+    text = text.replace("``", "")
+    if text:
+        text = text[0].upper() + text[1:]
+    return text or fallback
 
 
 def _nearest_existing(path: Path) -> Path:

@@ -1,4 +1,4 @@
-"""``tamp objects``: list the catalogue objects with their size and volume."""
+"""``tamp objects``: list the catalogue objects with their size and volume, and the fixtures."""
 
 from __future__ import annotations
 
@@ -10,19 +10,40 @@ __all__ = ["register", "run"]
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "objects",
-        help="list the catalogue objects",
-        description="List the catalogue objects: name, extents (mm), volume (cm^3), description.",
+        help="list the catalogue objects and the fixtures",
+        description="List the catalogue objects (name, extents in mm, volume in cm^3, "
+        "description) and the fixtures a scene can name as obstacles (the packing box, with "
+        "its inside dimensions).",
     )
     parser.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from midlevel.catalogue import CATALOGUE
+def _mm(extents) -> str:
+    return " x ".join(f"{1000 * e:.0f}" for e in extents)
 
-    rows = []
-    for name, entry in CATALOGUE.items():
-        ext = " x ".join(f"{1000 * e:.0f}" for e in entry.extents)
-        rows.append((name, ext, f"{entry.volume * 1e6:.1f}", entry.description))
+
+def run(args: argparse.Namespace) -> int:
+    from midlevel.catalogue import CATALOGUE, FIXTURES
+
+    rows = [
+        (name, _mm(e.extents), f"{e.volume * 1e6:.1f}", e.description)
+        for name, e in CATALOGUE.items()
+    ]
+    rows += [
+        (
+            name,
+            _mm(e.extents),
+            f"{e.volume * 1e6:.1f}",
+            f"fixture: {e.description}"
+            + (
+                f"; inside {_mm(e.inside[:2])} mm, walls {1000 * e.inside[2]:.0f} mm above a "
+                f"{1000 * e.floor:.0f} mm floor"
+                if e.inside is not None
+                else ""
+            ),
+        )
+        for name, e in FIXTURES.items()
+    ]
     widths = [max(len(r[i]) for r in rows) for i in range(3)]
     print(f"{'name':<{widths[0]}}  {'extents mm':<{widths[1]}}  {'cm^3':>{widths[2]}}  description")
     for name, ext, vol, desc in rows:

@@ -4,6 +4,10 @@ Grasps are planned (or read from the result cache) first, then associated with e
 placement against the table ``z = 0`` and any ``--obstacle`` meshes. By default each placement
 has the object's centre of mass above the world origin, so an obstacle at ``MESH@0.1,0,0``
 stands 10 cm along +x of the object.
+
+Each placement is listed with its index, the face it rests on, its orientation as a scene's
+``rpy`` (roll, pitch, yaw in radians, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), its margin and its
+grasps; a scene goal can name it: ``goal = { placement = K, xy = [x, y], yaw = 0 }``.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from tamp.commands.common import (
     CLI_SCALE_HINT,
     OBSTACLE_SCALE_HINT,
     check_output_file,
+    help_text,
     no_grasp_error,
 )
 from tamp.commands.grasps import DEFAULT_GRIPPER
@@ -33,14 +38,39 @@ if TYPE_CHECKING:
     from midlevel.objects import ObjectModel
     from midlevel.placements import Placement
 
-__all__ = ["register", "run", "parse_obstacle", "obstacle_intersections"]
+__all__ = ["register", "run", "parse_obstacle", "obstacle_intersections", "support_face_words"]
+
+#: A support face whose outward normal is within this angle (degrees) of an object axis is
+#: named by that axis.
+_AXIS_DEG = 1.0
+
+
+def support_face_words(normal: Sequence[float] | None) -> str:
+    """The face a placement rests on, in words, from its outward normal ``(3,)`` in the object
+    frame: ``"its -z face"`` along an axis, else ``"a slanted face (normal 0.71, 0.00, -0.71)"``."""
+    if normal is None:
+        return "an unknown face"
+    n = np.asarray(normal, dtype=np.float64)
+    n = n / np.linalg.norm(n)
+    axis = int(np.argmax(np.abs(n)))
+    if abs(n[axis]) >= math.cos(math.radians(_AXIS_DEG)):
+        return f"its {'+' if n[axis] > 0 else '-'}{'xyz'[axis]} face"
+    return "a slanted face (normal " + ", ".join(f"{v:.2f}" for v in n) + ")"
+
+
+def _rpy_text(T: np.ndarray) -> str:
+    """``"[3.1416, 0, 0]"``: a placement's rotation as a scene's rpy (radians)."""
+    from lowlevel.transform import matrix_to_rpy
+
+    rpy = [0.0 if abs(v) < 5e-5 else v for v in matrix_to_rpy(np.asarray(T)[:3, :3])]
+    return "[" + ", ".join(f"{v:.4f}".rstrip("0").rstrip(".") for v in rpy) + "]"
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "placements",
         help="stable placements of an object and their accessible grasps",
-        description=__doc__.splitlines()[0].strip("`"),
+        description=help_text(__doc__),
     )
     p.add_argument("object", metavar="OBJECT", help="catalogue name or STL/OBJ/PLY file")
     p.add_argument(
@@ -160,6 +190,7 @@ def _check_intersections(
 
 
 def run(args: argparse.Namespace) -> int:
+    from lowlevel.transform import matrix_to_rpy
     from midlevel.cache import cached_plan_grasps, cached_plan_placements
     from midlevel.grasps import GraspParams
     from midlevel.gripper import get_gripper
@@ -205,13 +236,21 @@ def run(args: argparse.Namespace) -> int:
         f"placements: {len(placements)} ({t2 - t1:.3f} s, {status(placements_hit)})"
         + (f", obstacles: {', '.join(scene.names)}" if scene is not None else "")
     )
+    faces = [support_face_words(p.facet_normal) for p in placements]
+    width = max((len(f) for f in faces), default=0)
     for i, p in enumerate(placements):
         blocked = [name for name, ids in hits.items() if i in ids]
         print(
-            f"  #{i:<2d} grasps {len(p.grasp_ids):5d}   margin {1000 * p.margin:6.2f} mm "
-            f"({100 * p.relative_margin:3.0f} % of the support's inradius)   "
-            f"fragility {p.fragility:.2f}   drop probability {p.drop_probability:.3f}"
+            f"  #{i:<2d} on {faces[i]:<{width}}   rpy = {_rpy_text(p.T_world_object):<22} "
+            f"margin {1000 * p.margin:6.2f} mm ({100 * p.relative_margin:3.0f} % of the "
+            f"support's inradius)   fragility {p.fragility:.2f}   drop probability "
+            f"{p.drop_probability:.3f}   grasps {len(p.grasp_ids):5d}"
             + (f"   intersects {', '.join(blocked)}" if blocked else "")
+        )
+    if placements:
+        print(
+            "a scene goal names a placement by its index: goal = { placement = K, xy = [x, y], "
+            'yaw = 0 } (with on = "NAME" it rests on that obstacle)'
         )
     if json_path is not None:
         doc = {
@@ -222,7 +261,15 @@ def run(args: argparse.Namespace) -> int:
             "scale": float(args.scale),
             "obstacles": described,
             "grasps": grasps.to_json(),
-            "placements": [p.to_json() for p in placements],
+            "placements": [
+                {
+                    "index": i,
+                    "support_face": faces[i],
+                    "rpy": [float(v) for v in matrix_to_rpy(p.T_world_object[:3, :3])],
+                    **p.to_json(),
+                }
+                for i, p in enumerate(placements)
+            ],
         }
         out = json_path
         out.parent.mkdir(parents=True, exist_ok=True)

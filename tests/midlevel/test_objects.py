@@ -319,3 +319,26 @@ def test_catalogue_table_gives_the_sizes_of_the_built_objects():
         obj = load_object(name)
         np.testing.assert_allclose(obj.extents, entry.extents, atol=5e-5, err_msg=name)
         assert obj.volume == pytest.approx(entry.volume, rel=5e-4), name
+
+
+def test_fixture_table_gives_the_packing_box_as_built():
+    """The packing box's listed size, inside space and floor against the built mesh: an
+    axis-aligned open box whose vertices lie on the planes z = 0, the floor's top and the
+    walls' top, and x, y = the inside's and the outside's half widths."""
+    from midlevel.catalogue import FIXTURES
+    from midlevel.objects import packing_box
+
+    entry = FIXTURES["packing_box"]
+    box = packing_box().mesh
+    np.testing.assert_allclose(box.extents, entry.extents, atol=5e-5)
+    assert box.volume == pytest.approx(entry.volume, rel=5e-4)
+    V = np.round(np.asarray(box.vertices), 9)
+    np.testing.assert_allclose(
+        np.unique(V[:, 2]), [0.0, entry.floor, entry.floor + entry.inside[2]], atol=1e-9
+    )
+    for axis in (0, 1):
+        np.testing.assert_allclose(
+            np.unique(np.abs(V[:, axis])),
+            [entry.inside[axis] / 2, entry.extents[axis] / 2],
+            atol=1e-9,
+        )

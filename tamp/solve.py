@@ -80,8 +80,7 @@ def resolve_task(
         folder = Path(task)
         if not folder.is_dir():
             raise InputError(
-                f"task folder not found: {folder} (give a folder with {', '.join(TASK_FILES)}, "
-                "or --domain, --problem and --scene)"
+                f"task folder not found: {folder} (a task folder holds {', '.join(TASK_FILES)})"
             )
         missing = [f for f in TASK_FILES if not (folder / f).is_file()]
         if missing:

@@ -76,6 +76,11 @@ def _task(args: argparse.Namespace):
     if args.folder and any(explicit):
         raise InputError("give either FOLDER or --domain, --problem and --scene, not both")
     if args.folder:
+        if not Path(args.folder).is_dir():
+            raise InputError(
+                f"task folder not found: {args.folder} (give a folder with domain.pddl, "
+                "problem.pddl and scene.toml, or --domain, --problem and --scene)"
+            )
         return args.folder
     if all(explicit):
         return tuple(explicit)

@@ -356,3 +356,20 @@ def test_start_overlapping_an_obstacle_is_rejected(tmp_path, capsys, no_planning
         f"error (input): object puzzle_l: the start pose is inside block: it reaches "
         f"{top_mm:.1f} mm into it",
     )
+
+
+def test_missing_task_folder_speaks_of_flags_only_on_the_command_line(tmp_path, capsys):
+    """The library's message names the folder's files; the CLI's adds its own flags (the
+    service, which has request fields instead, gets the library's)."""
+    from lowlevel.errors import InputError
+    from tamp.solve import resolve_task
+
+    missing = tmp_path / "nowhere"
+    with pytest.raises(InputError) as err:
+        resolve_task(missing)
+    assert str(err.value) == (
+        f"task folder not found: {missing} (a task folder holds domain.pddl, problem.pddl, "
+        "scene.toml)"
+    )
+    line = one_error(*run(capsys, "solve", missing)[::2])
+    assert line.endswith("or --domain, --problem and --scene)")

@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 
+from lowlevel.transform import rpy_to_matrix
 from tamp.cli import main
 from tamp.commands.placements import parse_obstacle
 
@@ -48,6 +49,19 @@ def test_placements_json_has_the_documented_layout(tmp_path, capsys, cache_dir):
         assert f"{100 * p['relative_margin']:3.0f} % of the support's inradius" in line
         assert f"fragility {p['fragility']:.2f}" in line
         assert f"drop probability {p['drop_probability']:.3f}" in line
+        # and the face it rests on and its orientation, as a scene goal would write them:
+        # the rpy gives the pose's rotation, the face is the one whose outward normal points
+        # down in that pose
+        R = np.asarray(p["pose"])[:3, :3]
+        np.testing.assert_allclose(rpy_to_matrix(*p["rpy"]), R, atol=1e-9)
+        assert f"on {p['support_face']}" in line
+        down = R.T @ [0.0, 0.0, -1.0]
+        axis = int(np.argmax(np.abs(down)))
+        if abs(down[axis]) > 0.9999:
+            assert p["support_face"] == f"its {'+' if down[axis] > 0 else '-'}{'xyz'[axis]} face"
+        else:
+            assert p["support_face"].startswith("a slanted face")
+        assert p["index"] == lines.index(line)
 
 
 def test_an_obstacle_removes_grasps_and_is_drawn(tmp_path, capsys, cache_dir):

@@ -742,14 +742,16 @@ def test_arm_joint_faster_than_its_urdf_limit(plan, robot, kin):
     assert len(fast) >= 1
     report = check(p, robot)
     assert report.kinds() == {"arm-speed"}
-    assert {(v.index, v.detail) for v in report.violations} == {
-        (
-            i,
-            f"panda_joint{j + 1} moves at {speed[j]:.3f} rad/s between waypoints {i} and "
-            f"{i + 1}, above its URDF limit of {limit[j]:.3f} rad/s",
-        )
+    assert {v.index for v in report.violations} == {i}
+    expected = [
+        f"panda_joint{j + 1} moves at {speed[j]:.3f} rad/s between waypoints {i} and "
+        f"{i + 1}, above its URDF limit of {limit[j]:.3f} rad/s"
         for j in fast
-    }
+    ]
+    details = sorted(v.detail for v in report.violations)
+    assert len(details) == len(expected)
+    for detail, want in zip(details, sorted(expected), strict=True):
+        assert_text_close(detail, want)
 
 
 def test_fingers_faster_than_the_urdf_jaw_limit(plan, robot, kin):

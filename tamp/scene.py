@@ -34,6 +34,10 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     mesh = "puzzle_l"            # defaults to the object's name
     start = { xyz = [0.5, -0.1, 0.0], rpy = [0, 0, 0.3] }
     goal = { xyz = [0.5, 0.25, 0.005] }
+    # goal = { placement = 2, xy = [0.5, 0.25], yaw = 0.0, on = "box" }   # or a stable
+                                 # placement (the index `tamp placements puzzle_l` lists)
+                                 # with its centre of mass above xy, turned by yaw, on the
+                                 # table or lowered onto the named obstacle
     backward = [0, 0, 1]         # retraction direction at the goal (assembly direction)
     # scale = 1.0                # uniform mesh scale (0.001 for a file in millimetres)
     # goal_kind = "place"        # "place": released, must rest stably; "hold": kept in the

@@ -449,20 +449,25 @@ def goal_overlap(name: str, scene: Scene, world: World) -> str:
             f"object {name}: the goal pose is inside the table: its lowest point is "
             f"{_mm(-z_min)} below the table's top (z = 0)"
         )
-    lifted = T.copy()
+    # resting contact is no overlap: a body the object rests on is freed by lifting the object
+    # by the contact tolerance, one resting on the object by lowering it
+    lifted, lowered = T.copy(), T.copy()
     lifted[2, 3] += GOAL_CONTACT_TOL
+    lowered[2, 3] -= GOAL_CONTACT_TOL
     geometry = mesh_geometry(obj.vertices, obj.faces)
     bodies: list[tuple[str, object, np.ndarray, np.ndarray]] = []
+    below = set(world.collision.colliding(geometry, lowered, ignore=("table",)))
     for body in world.collision.colliding(geometry, lifted, ignore=("table",)):
-        b = world.collision.body(body)
-        bodies.append((body, b.geometry, b.T_world_body, _body_vertices(b)))
+        if body in below:
+            b = world.collision.body(body)
+            bodies.append((body, b.geometry, b.T_world_body, _body_vertices(b)))
     for other, o in scene.objects.items():
         if other == name:
             continue
         T_o = np.asarray(o.T_world_goal if o.T_world_goal is not None else o.T_world_start)
         m = world.objects[other]
         g = mesh_geometry(m.vertices, m.faces)
-        if collide_pair(geometry, lifted, g, T_o):
+        if collide_pair(geometry, lifted, g, T_o) and collide_pair(geometry, lowered, g, T_o):
             bodies.append((other, g, T_o, _world_vertices(m.vertices, T_o)))
     if not bodies:
         return ""

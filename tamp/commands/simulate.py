@@ -6,7 +6,9 @@ final error, drift of the other objects), then one line per failure.
 
 Exit status: 0 every action succeeded, 1 a failure (the lines say which action, object and
 numbers), 2 bad input (one ``error (input): ...`` line). ``--png FILE`` writes a strip of
-frames at the key poses, ``--video FILE.gif`` an animation; headless either way.
+the key frames (grasp, lift, regrasp placements, release, final; each zoomed on the object
+and the hand and captioned, :mod:`tamp.simulate.render`), ``--video FILE.gif`` an
+animation; headless either way.
 """
 
 from __future__ import annotations
@@ -33,7 +35,12 @@ def register(subparsers) -> None:
     p.add_argument("plan", metavar="PLAN.json", help="plan file written by reorient / solve")
     rec = p.add_mutually_exclusive_group()
     rec.add_argument("--video", metavar="FILE", help="record the run as an animated GIF")
-    rec.add_argument("--png", metavar="FILE", help="a strip of frames at the key poses")
+    rec.add_argument(
+        "--png",
+        metavar="FILE",
+        help="a strip of the key frames (grasp, lift, regrasp placements, release, final), "
+        "each zoomed on the object and the hand and captioned with the action and its time",
+    )
     p.add_argument(
         "--friction", type=float, metavar="MU", help="friction coefficient (default: the plan's)"
     )

@@ -53,6 +53,8 @@ body { display: flex; flex-direction: column; }
 #time { flex: 1; }
 #keys { max-width: 50%; }
 #keyinfo { font-weight: 600; min-height: 1.3em; }
+#notice { color: #a33; }
+#notice:empty { display: none; }
 #toggles label { margin-right: 12px; white-space: nowrap; }
 #scale { position: absolute; left: 10px; bottom: 8px; background: rgba(255,255,255,.8);
   padding: 1px 5px; font-size: 11px; }
@@ -70,7 +72,11 @@ _BODY = """
    <option value="2">2x</option><option value="4">4x</option></select>
   <input id="time" type="range" min="0" value="0"><span id="clock"></span></div>
  <div class="row"><button id="prev">&lt; key pose</button><button id="next">key pose &gt;</button>
-  <select id="keys"></select></div>
+  <select id="keys"></select>
+  <label title="at a key pose, aim the camera at the moved object and the hand">
+   <input type="checkbox" id="follow" checked> frame the object and hand at key poses</label>
+  <button id="whole" title="frame the whole scene">whole scene</button></div>
+ <div class="row" id="notice"></div>
  <div class="row" id="keyinfo"></div>
  <div class="row" id="toggles"></div>
 </div>
@@ -146,6 +152,8 @@ def scene_json(scene: ViewerScene, layers_on: tuple[str, ...] | None = None) -> 
                 "node": k.node,
                 "grasp": k.grasp,
                 "label": k.label,
+                "object": k.object,
+                "view": [round(float(v), 6) for v in k.view],
             }
             for k in scene.keyposes
         ],
@@ -173,6 +181,9 @@ def scene_json(scene: ViewerScene, layers_on: tuple[str, ...] | None = None) -> 
             "position": list(scene.camera.position),
             "target": list(scene.camera.target),
             "fov_deg": scene.camera.fov_deg,
+            "bounds": None
+            if scene.camera.bounds is None
+            else [list(scene.camera.bounds[0]), list(scene.camera.bounds[1])],
         },
         "table_z": scene.table_z,
         "grid_center": [0.0, 0.0] if lo is None else [float(lo[0]), float(lo[1])],

@@ -179,20 +179,29 @@ def test_server_serves_the_page_and_stops():
 # ---------------------------------------------------------------------------------------------
 # in a real browser
 # ---------------------------------------------------------------------------------------------
-def _project(camera: dict, point: np.ndarray, width: int, height: int) -> tuple[float, float]:
-    """Pixel ``(x, y)`` of the world ``point`` for the page's initial camera (z up)."""
-    eye, target = np.array(camera["position"]), np.array(camera["target"])
-    f = target - eye
-    f /= np.linalg.norm(f)
-    r = np.cross(f, [0.0, 0.0, 1.0])
-    r /= np.linalg.norm(r)
-    u = np.cross(r, f)
-    d = point - eye
-    x, y, z = d @ r, d @ u, d @ f
-    tan = np.tan(np.radians(camera["fov_deg"]) / 2.0)
-    ndc_x = x / (z * tan * width / height)
-    ndc_y = y / (z * tan)
-    return (ndc_x + 1) / 2 * width, (1 - ndc_y) / 2 * height
+def _to_canvas(view: dict, points: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` canvas pixels of world ``points`` ``(n, 3)`` through the page's camera, as
+    ``window.viewer.projection()`` reports it (three.js column-major matrices, the canvas
+    size in CSS pixels); every point must lie in front of the camera."""
+    P = np.array(view["projection"], dtype=float).reshape(4, 4).T
+    V = np.array(view["view"], dtype=float).reshape(4, 4).T
+    clip = np.c_[points, np.ones(len(points))] @ (P @ V).T
+    assert np.all(clip[:, 3] > 0), "a point behind the camera"
+    ndc = clip[:, :2] / clip[:, 3:]
+    return np.c_[(ndc[:, 0] + 1) / 2 * view["width"], (1 - ndc[:, 1]) / 2 * view["height"]]
+
+
+def _world_vertices(scene, body: str, sample: int) -> np.ndarray:
+    b = next(x for x in scene.bodies if x.name == body)
+    T = scene.pose(body, sample)
+    V = scene.meshes[b.mesh].vertices
+    return V @ T[:3, :3].T + T[:3, 3]
+
+
+def _inside(xy: np.ndarray, view: dict) -> bool:
+    return bool(
+        np.all(xy >= 0) and np.all(xy[:, 0] <= view["width"]) and np.all(xy[:, 1] <= view["height"])
+    )
 
 
 def _colour_pixels(img: np.ndarray, color, centre, radius: float) -> int:
@@ -258,17 +267,97 @@ def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
     img = np.asarray(Image.open(shot).convert("RGB"))
     assert img.shape[:2] == (VIEWPORT["height"], VIEWPORT["width"])
     assert img.reshape(-1, 3).std(axis=0).max() > 20  # not blank
+    view = page.evaluate("window.viewer.projection()")
+    assert (view["width"], view["height"]) == (VIEWPORT["width"], VIEWPORT["height"])  # ui=0
     T = scene.pose(f"object/{first}", scene.keyposes[i].sample)
-    centre = _project(scene_json(scene)["camera"], T[:3, 3], VIEWPORT["width"], VIEWPORT["height"])
+    centre = _to_canvas(view, T[None, :3, 3])[0]
     color = OBJECT_COLORS[list(plan.objects).index(first) % len(OBJECT_COLORS)]
     assert _colour_pixels(img, color, centre, 40) >= 20, (centre, name)
     page.close()
-    # the same key pose from the URL, and the page served on localhost
+    # the same key pose from the URL (counted from 1), and the page served on localhost
     server = serve_page(html.read_text(), port=0)
     try:
-        page2 = _open(browser, f"{server.url}?ui=0&key={i}")
+        page2 = _open(browser, f"{server.url}?ui=0&key={i + 1}")
         assert abs(page2.evaluate("window.viewer.time()") - scene.keyposes[i].time) < 1e-3
         assert page2.evaluate("window.viewer.bodies") == bodies
         page2.close()
     finally:
         server.stop()
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no chromium executable found")
+@pytest.mark.parametrize("name", ["packing", "puzzle_flip_ur5"])
+def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
+    name, shipped, browser, tmp_path
+):
+    """With the panels shown: the page opens on the whole scene (every vertex of every body
+    shown at time 0 projects inside the canvas); at every key pose the moved object and the
+    hand project inside the canvas, the object large enough to read (but at home, where
+    the hand is far from it), and the object's colour
+    shows inside its projected box (what is drawn is what the matrices say)."""
+    plan_path = shipped(name)
+    html = tmp_path / "view.html"
+    assert main(["view", str(plan_path), "--html", str(html), "--no-overlays"]) == 0
+    scene = scene_from_plan_file(plan_path, overlays=False)
+    page = _open(browser, html.as_uri())
+    view = page.evaluate("window.viewer.projection()")
+    assert 0 < view["height"] < VIEWPORT["height"]  # the panels take their share
+    shown = [b for b in scene.bodies if b.layer in scene.layers_on and b.window is None]
+    assert any(b.kind == "table" for b in shown) and any(b.kind == "robot" for b in shown)
+    for b in shown:
+        xy = _to_canvas(view, _world_vertices(scene, b.name, 0))
+        assert _inside(xy, view), (b.name, xy.min(axis=0), xy.max(axis=0), view)
+    hands = [b.name for b in scene.bodies if b.kind == "hand" and b.layer == "visual"]
+    assert hands
+    objects = list(_plan(plan_path).objects)
+    colours = {o: OBJECT_COLORS[j % len(OBJECT_COLORS)] for j, o in enumerate(objects)}
+    from PIL import Image
+
+    for i, k in enumerate(scene.keyposes):
+        drawn = page.evaluate("window.viewer.frames")
+        page.evaluate(f"window.viewer.gotoKey({i})")
+        page.wait_for_function(f"window.viewer.frames > {drawn}", timeout=30_000)
+        view = page.evaluate("window.viewer.projection()")
+        obj = _to_canvas(view, _world_vertices(scene, f"object/{k.object}", k.sample))
+        assert _inside(obj, view), (i, k.label, obj.min(axis=0), obj.max(axis=0), view)
+        hand = np.concatenate(
+            [_to_canvas(view, _world_vertices(scene, h, k.sample)) for h in hands]
+        )
+        assert _inside(hand, view), (i, k.label, hand.min(axis=0), hand.max(axis=0))
+        span = obj.max(axis=0) - obj.min(axis=0)
+        if k.kind != "home":  # at home the hand is far from the object; elsewhere at it
+            assert span.max() > 0.08 * min(view["width"], view["height"]), (i, k.label, span)
+        if i % 6 == 0:  # a few screenshots: the object's colour inside its box
+            shot = tmp_path / f"key{i}.png"
+            page.locator("#view canvas").screenshot(path=str(shot))
+            img = np.asarray(Image.open(shot).convert("RGB"))
+            scale = img.shape[1] / view["width"]
+            lo, hi = obj.min(axis=0) * scale, obj.max(axis=0) * scale
+            centre, radius = (lo + hi) / 2, float(np.max(hi - lo)) / 2
+            assert _colour_pixels(img, colours[k.object], centre, radius) >= 30, (i, k.label)
+    page.close()
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no chromium executable found")
+def test_url_key_counts_from_one_like_the_label(shipped, browser, tmp_path):
+    """`?key=N` shows the key pose the label calls "key pose N/n"; a key out of range says
+    so on the page and shows the nearest."""
+    plan_path = shipped("packing")
+    html = tmp_path / "view.html"
+    assert main(["view", str(plan_path), "--html", str(html), "--no-overlays"]) == 0
+    scene = scene_from_plan_file(plan_path, overlays=False)
+    n = len(scene.keyposes)
+    for key in (1, 10, n):
+        page = _open(browser, f"{html.as_uri()}?key={key}")
+        info = page.inner_text("#keyinfo")
+        assert f"at key pose {key}/{n} " in info, info
+        assert scene.keyposes[key - 1].label in info
+        assert abs(page.evaluate("window.viewer.time()") - scene.keyposes[key - 1].time) < 1e-3
+        assert page.evaluate("document.getElementById('keys').value") == str(key - 1)
+        assert page.inner_text("#notice") == ""
+        page.close()
+    for key, shown in ((0, 1), (n + 5, n), ("abc", 1)):
+        page = _open(browser, f"{html.as_uri()}?key={key}")
+        assert f"numbered 1 to {n}" in page.inner_text("#notice")
+        assert f"at key pose {shown}/{n} " in page.inner_text("#keyinfo")
+        page.close()

@@ -2,11 +2,22 @@
  * tamp/view/page.py (JSON in <script id="scene-data">) with three.js (the global THREE of
  * three.bundle.min.js). Units: metres, seconds; the world's z axis points up.
  *
- * URL parameters: key=N (show key pose N, 0-based over the whole plan), t=SECONDS,
- * layers=visual,collision,... (the layers shown), ui=0 (no panels), play=1 (start playing).
+ * URL parameters: key=N (show key pose N, counted from 1 over the whole plan, as the label
+ * "key pose N/36" counts), t=SECONDS, layers=visual,collision,... (the layers shown), ui=0
+ * (no panels), play=1 (start playing), follow=0 (key poses keep the camera where it is).
+ *
+ * Camera: the page opens on the whole scene (every body shown and what the plan's motion
+ * spans, data.camera.bounds), seen from data.camera's direction and fitted to the canvas; at
+ * a key pose it frames the object the action moves and the hand (unless "follow" is off),
+ * seen from the key pose's view direction (across the jaw, the arm behind the hand: see
+ * tamp/view/scene.py, key_view_direction). "whole scene" frames everything again, from the
+ * direction the camera has.
+ *
  * window.viewer exposes the state for scripts: bodies (names), keyposes, setTime(t),
- * gotoKey(i), setLayer(name, on), camera, ready (true once a frame is drawn) and frames (how
- * many were drawn; the page draws only when the time, the layers or the camera change).
+ * gotoKey(i) (i counted from 0, the keyposes array's index), setLayer(name, on), camera,
+ * frameScene(), frameKey(i), projection() (the camera's matrices and the canvas size, to
+ * project points as the page does), ready (true once a frame is drawn) and frames (how many
+ * were drawn; the page draws only when the time, the layers or the camera change).
  */
 (function () {
   "use strict";
@@ -120,6 +131,112 @@
     return { spec: l, div: div, p: new THREE.Vector3(l.position[0], l.position[1], l.position[2]) };
   });
 
+  // --- framing -------------------------------------------------------------------------------
+  // free fraction of the canvas's half-width and half-height around what is framed: a little
+  // for the whole scene, more at a key pose (what is around the hand shows too)
+  const SCENE_MARGIN = 0.08;
+  const KEY_MARGIN = 0.25;
+  const MIN_HALF_SCENE = 0.2; // m: the smallest half-extent the whole-scene view frames
+  const MIN_HALF_KEY = 0.12; // m: the smallest half-extent a key pose's view frames
+  const zUp = new THREE.Vector3(0, 0, 1);
+  const boxes = geometries.map(function (g) {
+    g.computeBoundingBox();
+    const lo = g.boundingBox.min;
+    const hi = g.boundingBox.max;
+    const corners = [];
+    for (let c = 0; c < 8; c++)
+      corners.push(new THREE.Vector3(c & 1 ? hi.x : lo.x, c & 2 ? hi.y : lo.y, c & 4 ? hi.z : lo.z));
+    return corners;
+  });
+  const bodyM = new THREE.Matrix4();
+
+  function bodyCorners(b, s, f, out) {
+    // the 8 world corners of body b's mesh box at sample s (+ fraction f)
+    if (b.spec.track < 0) bodyM.copy(b.T);
+    else bodyM.multiplyMatrices(trackMatrix(b.spec.track, s, f, M), b.T);
+    for (const c of boxes[b.spec.mesh]) out.push(c.clone().applyMatrix4(bodyM));
+  }
+
+  function fitView(points, minHalf, margin, view) {
+    // look along view (towards the camera; default: the current direction), aim at the
+    // points' extent and stand back until every point is inside the canvas but for
+    // margin (a pinhole camera: |x| / depth <= tan of the half field of view)
+    if (points.length === 0) return;
+    const dir = view ? new THREE.Vector3(view[0], view[1], view[2]).normalize()
+      : new THREE.Vector3().subVectors(camera.position, controls.target).normalize();
+    const fwd = dir.clone().negate();
+    const right = new THREE.Vector3().crossVectors(fwd, Math.abs(fwd.z) > 0.999 ? new THREE.Vector3(0, 1, 0) : zUp).normalize();
+    const up = new THREE.Vector3().crossVectors(right, fwd);
+    const tanV = Math.tan((camera.fov * Math.PI) / 360) * (1 - margin);
+    const tanH = Math.tan((camera.fov * Math.PI) / 360) * camera.aspect * (1 - margin);
+    const lo = points[0].clone();
+    const hi = points[0].clone();
+    for (const p of points) {
+      lo.min(p);
+      hi.max(p);
+    }
+    const look = new THREE.Vector3().addVectors(lo, hi).multiplyScalar(0.5);
+    const pts = points.slice();
+    const half = new THREE.Vector3().subVectors(hi, lo).multiplyScalar(0.5);
+    const pad = new THREE.Vector3(Math.max(minHalf - half.x, 0), Math.max(minHalf - half.y, 0), Math.max(minHalf - half.z, 0));
+    pts.push(look.clone().sub(pad), look.clone().add(pad));
+    const d = new THREE.Vector3();
+    function distance() {
+      let dist = 0;
+      for (const p of pts) {
+        d.subVectors(p, look);
+        const z = d.dot(fwd);
+        dist = Math.max(dist, Math.abs(d.dot(right)) / tanH - z, Math.abs(d.dot(up)) / tanV - z);
+      }
+      return dist;
+    }
+    for (let it = 0; it < 3; it++) {
+      // centre the picture on the points' extent
+      const dist = distance();
+      let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity, depth = 0;
+      for (const p of pts) {
+        d.subVectors(p, look);
+        const z = d.dot(fwd) + dist;
+        const x = d.dot(right) / (z * tanH);
+        const y = d.dot(up) / (z * tanV);
+        x0 = Math.min(x0, x); x1 = Math.max(x1, x);
+        y0 = Math.min(y0, y); y1 = Math.max(y1, y);
+        depth += z / pts.length;
+      }
+      look.addScaledVector(right, ((x0 + x1) / 2) * tanH * depth);
+      look.addScaledVector(up, ((y0 + y1) / 2) * tanV * depth);
+    }
+    const dist = distance();
+    controls.target.copy(look);
+    camera.position.copy(look).addScaledVector(dir, dist);
+    camera.far = Math.max(50, 4 * dist);
+    camera.updateProjectionMatrix();
+    controls.update();
+    dirty = true;
+  }
+
+  function frameScene() {
+    // everything shown now, and what the plan spans over time
+    const sf = sampleAt(t);
+    const pts = [];
+    for (const b of bodies) if (layerOn[b.spec.layer] && inWindow(b.spec.window, sf[0])) bodyCorners(b, sf[0], sf[1], pts);
+    const bb = data.camera.bounds;
+    if (bb) for (let c = 0; c < 8; c++) pts.push(new THREE.Vector3(bb[c & 1][0], bb[(c >> 1) & 1][1], bb[(c >> 2) & 1][2]));
+    fitView(pts, MIN_HALF_SCENE, SCENE_MARGIN);
+  }
+
+  function frameKey(i) {
+    // the object the key pose's action moves, and the hand (shown or not)
+    const k = data.keyposes[i];
+    const s = k.sample;
+    const pts = [];
+    for (const b of bodies) {
+      const hand = b.spec.kind === "hand" && (b.spec.layer === "visual" || !layerOn.visual);
+      if (hand || b.spec.name === "object/" + k.object) bodyCorners(b, s, 0, pts);
+    }
+    fitView(pts, MIN_HALF_KEY, KEY_MARGIN, k.view);
+  }
+
   // --- time ----------------------------------------------------------------------------------
   let t = 0;
   let playing = params.get("play") === "1";
@@ -187,6 +304,7 @@
   const keyInfo = document.getElementById("keyinfo");
   const keySelect = document.getElementById("keys");
   const playButton = document.getElementById("play");
+  const notice = document.getElementById("notice");
   slider.max = String(tEnd);
   slider.step = "0.001";
   data.keyposes.forEach(function (k, i) {
@@ -240,12 +358,21 @@
     t = Math.min(Math.max(time, 0), tEnd);
     update();
   }
+  const followBox = document.getElementById("follow");
+  followBox.checked = params.get("follow") !== "0";
   function gotoKey(i) {
-    const k = data.keyposes[Math.min(Math.max(i, 0), data.keyposes.length - 1)];
+    if (data.keyposes.length === 0) return;
+    const j = Math.min(Math.max(i, 0), data.keyposes.length - 1);
     playing = false;
     playButton.textContent = "play";
-    setTime(times[k.sample]);
+    setTime(times[data.keyposes[j].sample]);
+    if (followBox.checked) frameKey(j);
   }
+  document.getElementById("whole").addEventListener("click", frameScene);
+  followBox.addEventListener("change", function () {
+    const i = currentKey(sampleAt(t)[0]);
+    if (followBox.checked && i >= 0 && data.keyposes[i].sample === sampleAt(t)[0]) frameKey(i);
+  });
   slider.addEventListener("input", function () {
     setTime(parseFloat(slider.value));
   });
@@ -332,6 +459,18 @@
     ready: false,
     setTime: setTime,
     gotoKey: gotoKey,
+    frameScene: frameScene,
+    frameKey: frameKey,
+    projection: function () {
+      // column-major 4x4 arrays (three.js order) and the canvas's size in CSS pixels
+      camera.updateMatrixWorld();
+      return {
+        projection: Array.from(camera.projectionMatrix.elements),
+        view: Array.from(camera.matrixWorldInverse.elements),
+        width: canvasHost.clientWidth,
+        height: canvasHost.clientHeight,
+      };
+    },
     setLayer: function (name, value) {
       layerOn[name] = !!value;
       const box = document.getElementById("layer-" + name);
@@ -345,9 +484,20 @@
   document.body.dataset.bodies = JSON.stringify(window.viewer.bodies);
 
   resize();
-  if (params.has("key")) gotoKey(parseInt(params.get("key"), 10));
-  else if (params.has("t")) setTime(parseFloat(params.get("t")));
-  else setTime(0);
+  const n = data.keyposes.length;
+  const key = params.has("key") ? Number(params.get("key")) : null;
+  if (key !== null && n > 0) {
+    // counted from 1, as the label "key pose N/n"
+    if (!(Number.isInteger(key) && key >= 1 && key <= n)) {
+      notice.textContent = "?key=" + params.get("key") + ": the key poses are numbered 1 to " + n + "; showing " + (key > n ? n : 1);
+    }
+    setTime(0);
+    frameScene();
+    gotoKey(Number.isFinite(key) ? Math.round(key) - 1 : 0);
+  } else {
+    setTime(params.has("t") ? parseFloat(params.get("t")) : 0);
+    frameScene();
+  }
   if (playing) playButton.textContent = "pause";
   requestAnimationFrame(frame);
 })();

@@ -50,6 +50,7 @@ body { display: flex; flex-direction: column; }
   border: 1px solid #999; padding: 0 4px; font-size: 11px; white-space: nowrap; }
 #panel { padding: 6px 10px; background: #fff; border-top: 1px solid #ddd; }
 #panel .row { display: flex; gap: 8px; align-items: center; margin: 2px 0; }
+#panel button, #panel label { white-space: nowrap; }
 #time { flex: 1; }
 #keys { max-width: 50%; }
 #keyinfo { font-weight: 600; min-height: 1.3em; }
@@ -74,7 +75,7 @@ _BODY = """
  <div class="row"><button id="prev">&lt; key pose</button><button id="next">key pose &gt;</button>
   <select id="keys"></select>
   <label title="at a key pose, aim the camera at the moved object and the hand">
-   <input type="checkbox" id="follow" checked> frame the object and hand at key poses</label>
+   <input type="checkbox" id="follow" checked> frame object and hand</label>
   <button id="whole" title="frame the whole scene">whole scene</button></div>
  <div class="row" id="notice"></div>
  <div class="row" id="keyinfo"></div>

@@ -1,8 +1,9 @@
 """Recording a simulation: a PNG strip of the key frames, or an animated GIF.
 
 The strip shows the moments that matter (:func:`key_frames`): per action its first grasp,
-its first lift, every placement on a regrasp spot, the release at the goal (or the hold and
-use at the goal of a tool), then one final frame once the last action has settled. Each panel
+its first lift, every placement on a regrasp spot, the release at the goal (or, for a tool
+kept in the hand, the first hold and every use at the goal), then one final frame once the
+last action has settled. Each panel
 is :data:`PANEL_SIZE` pixels, seen by a camera aimed at the moved object and the hand (the
 bounding boxes of their geoms fill the picture but for a margin; the final panel frames
 every object; the camera turns away from the front when the arm hides the object), and
@@ -85,7 +86,7 @@ PROBE_SIZE = (160, 120)
 #: half-height on each side.
 FRAME_MARGIN = 0.08
 #: The smallest half-size (m) a panel frames: a small object is not blown up past its context.
-MIN_FRAME_RADIUS_M = 0.06
+MIN_FRAME_HALF_M = 0.06
 
 _REGRASP_NODE = re.compile(r"^p(\d+)@s(\d+)$")
 
@@ -156,22 +157,21 @@ def _pick(action) -> list[tuple[int, str]]:
     """``(key pose index, frame kind)`` of the moments of one action that the strip shows."""
     keys = action.keyposes
     picked: list[tuple[int, str]] = []
-    first_grasp = next((i for i, k in enumerate(keys) if k.kind == "grasp"), None)
-    first_lift = next((i for i, k in enumerate(keys) if k.kind == "lift"), None)
     releases = [i for i, k in enumerate(keys) if k.kind == "release"]
     at_goal = [i for i in releases if keys[i].node == "goal"]
-    last_release = (at_goal or releases or [None])[-1]
+    holds = any(k.kind in ("hold", "use") for k in keys)  # a tool kept in the hand
+    release = (at_goal or ([] if holds else releases) or [None])[-1]
+    seen: set[str] = set()
     for i, k in enumerate(keys):
-        if i == first_grasp:
-            picked.append((i, "grasp"))
-        elif i == first_lift:
-            picked.append((i, "lift"))
+        if k.kind in ("grasp", "lift", "hold") and k.kind in seen:
+            continue
+        if k.kind in ("grasp", "lift", "hold", "use"):
+            seen.add(k.kind)
+            picked.append((i, k.kind))
         elif k.kind == "place" and _REGRASP_NODE.match(k.node):
             picked.append((i, "regrasp"))
-        elif i == last_release:
+        elif i == release:
             picked.append((i, "release"))
-        elif k.kind in ("hold", "use"):
-            picked.append((i, k.kind))
     return picked
 
 
@@ -219,7 +219,7 @@ def key_frames(plan: PlanFile) -> tuple[KeyFrame, ...]:
                 object=obj,
                 time_s=t,
                 caption=(
-                    "final: every object where it came to rest",
+                    "final: the scene once everything has settled",
                     f"after action {ai + 1}, t = {t:.1f} s ({SETTLE_S:.1f} s after its end)",
                 ),
             )
@@ -286,7 +286,7 @@ def fit_camera(
         margin: free fraction of the picture's half-sizes (0..1).
 
     Returns:
-        ``(lookat (3,), distance m)``; the points span at least :data:`MIN_FRAME_RADIUS_M`.
+        ``(lookat (3,), distance m)``; the points span at least :data:`MIN_FRAME_HALF_M`.
     """
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     axes = camera_axes(azimuth_deg, elevation_deg)
@@ -296,7 +296,7 @@ def fit_camera(
     tan = tan * (1.0 - margin)
     lo, hi = P.min(axis=0), P.max(axis=0)
     lookat = (lo + hi) / 2.0
-    pad = np.maximum(MIN_FRAME_RADIUS_M - (hi - lo) / 2.0, 0.0)
+    pad = np.maximum(MIN_FRAME_HALF_M - (hi - lo) / 2.0, 0.0)
     P = np.concatenate([P, [lookat - pad, lookat + pad]])
     for _ in range(3):  # centre the picture on the points' extent, then stand back to fit
         V = (P - lookat) @ axes.T  # (n, 3): right, up, forward

@@ -39,11 +39,12 @@ def _keypose_time(action, k: int) -> float:
     return tr.times[tr.keypose.index(k)] - tr.times[0]
 
 
-@pytest.mark.parametrize("name", ["packing", "puzzle_flip"])
+@pytest.mark.parametrize("name", ["packing", "puzzle_flip", "tool"])
 def test_key_frames_are_the_moments_that_matter(name, shipped):
     """Per action: its first grasp, its first lift, one placement per regrasp (the path's
-    regrasp nodes, in order), its release at the goal; then one final panel after the last
-    action has settled. Captions say what happens, to which object, in which action, when."""
+    regrasp nodes, in order), its release at the goal (a tool kept in the hand: its first
+    hold and every use instead); then one final panel after the last action has settled.
+    Captions say what happens, to which object, in which action, when."""
     plan = _plan(shipped(name))
     frames = key_frames(plan)
     expected = []
@@ -51,10 +52,17 @@ def test_key_frames_are_the_moments_that_matter(name, shipped):
         nodes = a.path[1:-1]  # between start and goal: the regrasp placements
         assert len(nodes) == a.regrasps
         expected += [(ai, "grasp"), (ai, "lift")] + [(ai, "regrasp")] * len(nodes)
-        expected.append((ai, "release"))
+        uses = sum(k.kind == "use" for k in a.keyposes)
+        if any(k.kind == "hold" for k in a.keyposes):
+            expected += [(ai, "hold")] + [(ai, "use")] * uses
+        else:
+            expected.append((ai, "release"))
     expected.append((len(plan.actions) - 1, "final"))
     assert [(f.action, f.kind) for f in frames] == expected
+    if name == "tool":
+        assert any(f.kind == "use" for f in frames)
     verbs = {"grasp": "grasp", "lift": "lift", "regrasp": "place", "release": "release"}
+    verbs |= {"hold": "hold", "use": "use"}
     for f in frames:
         a = plan.actions[f.action]
         assert len(f.caption) == 2 and all(f.caption)

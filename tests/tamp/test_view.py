@@ -292,9 +292,9 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
 ):
     """With the panels shown: the page opens on the whole scene (every vertex of every body
     shown at time 0 projects inside the canvas); at every key pose the moved object and the
-    hand project inside the canvas, the object large enough to read (but at home, where
-    the hand is far from it), and the object's colour
-    shows inside its projected box (what is drawn is what the matrices say)."""
+    hand project inside the canvas, the object large enough to read (but at home, where the
+    hand is far from it), and the object's colour shows inside its projected box (what is
+    drawn is what the matrices say); a resized window frames the key pose again."""
     plan_path = shipped(name)
     html = tmp_path / "view.html"
     assert main(["view", str(plan_path), "--html", str(html), "--no-overlays"]) == 0
@@ -335,6 +335,14 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
             lo, hi = obj.min(axis=0) * scale, obj.max(axis=0) * scale
             centre, radius = (lo + hi) / 2, float(np.max(hi - lo)) / 2
             assert _colour_pixels(img, colours[k.object], centre, radius) >= 30, (i, k.label)
+    # a narrower, taller window: the last key pose is framed again
+    drawn = page.evaluate("window.viewer.frames")
+    page.set_viewport_size({"width": 520, "height": 820})
+    page.wait_for_function(f"window.viewer.frames > {drawn}", timeout=30_000)
+    view = page.evaluate("window.viewer.projection()")
+    assert view["width"] == 520
+    obj = _to_canvas(view, _world_vertices(scene, f"object/{k.object}", k.sample))
+    assert _inside(obj, view), (obj.min(axis=0), obj.max(axis=0), view)
     page.close()
 
 

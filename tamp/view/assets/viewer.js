@@ -55,6 +55,10 @@
   controls.addEventListener("change", function () {
     dirty = true;
   });
+  let refit = null; // the last framing, redone when the canvas changes size (until the user orbits)
+  controls.addEventListener("start", function () {
+    refit = null;
+  });
   scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8a80, 1.6));
   const sun = new THREE.DirectionalLight(0xffffff, 1.6);
   sun.position.set(2, -1.5, 3);
@@ -223,6 +227,7 @@
     const bb = data.camera.bounds;
     if (bb) for (let c = 0; c < 8; c++) pts.push(new THREE.Vector3(bb[c & 1][0], bb[(c >> 1) & 1][1], bb[(c >> 2) & 1][2]));
     fitView(pts, MIN_HALF_SCENE, SCENE_MARGIN);
+    refit = frameScene;
   }
 
   function frameKey(i) {
@@ -235,6 +240,9 @@
       if (hand || b.spec.name === "object/" + k.object) bodyCorners(b, s, 0, pts);
     }
     fitView(pts, MIN_HALF_KEY, KEY_MARGIN, k.view);
+    refit = function () {
+      frameKey(i);
+    };
   }
 
   // --- time ----------------------------------------------------------------------------------
@@ -404,6 +412,7 @@
     renderer.setSize(w, h, false);
     camera.aspect = w / Math.max(h, 1);
     camera.updateProjectionMatrix();
+    if (refit) refit();
     dirty = true;
   }
   window.addEventListener("resize", resize);

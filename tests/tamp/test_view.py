@@ -25,6 +25,12 @@ from tests.shipped import SHIPPED
 
 ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser")) if p), None)
+#: The browser tests need a chromium executable (Debian's package: apt-get install chromium).
+NEEDS_CHROMIUM = pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="no chromium executable found: install Debian's chromium (apt-get install chromium) "
+    "to run the browser tests",
+)
 BROWSER_FLAGS = [
     "--no-sandbox",
     "--disable-gpu",
@@ -220,7 +226,9 @@ def _colour_pixels(img: np.ndarray, color, centre, radius: float) -> int:
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip("playwright.sync_api")
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="playwright is not installed (pip install -e '.[dev]')"
+    )
     with sync_api.sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=BROWSER_FLAGS)
         yield b
@@ -237,7 +245,7 @@ def _open(browser, url: str):
     return page
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no chromium executable found")
+@NEEDS_CHROMIUM
 @pytest.mark.parametrize("name", ["packing", "puzzle_flip_ur5"])
 def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
     """The --html page of a shipped plan: the scene holds the expected bodies; moved to the
@@ -285,7 +293,7 @@ def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
         server.stop()
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no chromium executable found")
+@NEEDS_CHROMIUM
 @pytest.mark.parametrize("name", ["packing", "puzzle_flip_ur5"])
 def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
     name, shipped, browser, tmp_path
@@ -346,7 +354,7 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
     page.close()
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no chromium executable found")
+@NEEDS_CHROMIUM
 def test_url_key_counts_from_one_like_the_label(shipped, browser, tmp_path):
     """`?key=N` shows the key pose the label calls "key pose N/n"; a key out of range says
     so on the page and shows the nearest."""

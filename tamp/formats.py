@@ -29,7 +29,6 @@ the validator reads plans without the planners' models.
 from __future__ import annotations
 
 import difflib
-import importlib.metadata
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -50,6 +49,9 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from lowlevel.errors import InputError
+from tamp.paths import PACKAGE_SCHEME as _PACKAGE
+from tamp.paths import example_robot_data_share
+from tamp.paths import resolve_reference as _resolve
 
 __all__ = [
     "StrictModel",
@@ -118,7 +120,6 @@ MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb")
 #: accepted in a pose matrix (dimensionless).
 RIGID_TOL = 1e-5
 
-_PACKAGE = "package://"
 _ERD = "example-robot-data"
 
 # --------------------------------------------------------------------------------------------
@@ -840,23 +841,6 @@ def plan_schema() -> dict:
 # --------------------------------------------------------------------------------------------
 # portable references
 # --------------------------------------------------------------------------------------------
-def example_robot_data_share() -> Path | None:
-    """The installed example-robot-data share folder (holding ``robots/``), or None."""
-    candidates: list[Path] = []
-    try:
-        dist = importlib.metadata.distribution(_ERD)
-        candidates.append(Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data"))))
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    env = os.environ.get("EXAMPLE_ROBOT_DATA_DIR")
-    if env:
-        candidates.insert(0, Path(env))
-    for c in candidates:
-        if (c / "robots").is_dir():
-            return c.resolve()
-    return None
-
-
 def is_mesh_file(ref: str) -> bool:
     """Whether a mesh reference names a file (by its suffix) rather than a catalogue entry."""
     return ref.lower().endswith(MESH_SUFFIXES)
@@ -878,21 +862,16 @@ def portable_reference(path: str | os.PathLike, base_dir: str | os.PathLike | No
     return Path(os.path.relpath(p, Path(base_dir).resolve())).as_posix()
 
 
-def resolve_reference(ref: str, base_dir: str | os.PathLike | None) -> Path:
-    """The file a plan reference names: a package URL, or a path relative to ``base_dir``.
+def resolve_reference(
+    ref: str, base_dir: str | os.PathLike | None, field: str = "file reference"
+) -> Path:
+    """The file a plan reference names: a package URL, or a path relative to ``base_dir``
+    (:func:`tamp.paths.resolve_reference`, the one resolver of the CLI, the service and plan
+    files: checked against the process's file access, none in the CLI).
 
     Raises:
-        InputError: an unknown package, or example-robot-data not installed.
+        InputError: an unknown package, example-robot-data not installed, a package URL that
+            leaves its package, or (:class:`~tamp.paths.AccessDenied`) a file outside the
+            service's roots.
     """
-    if ref.startswith(_PACKAGE):
-        package, _, rest = ref[len(_PACKAGE) :].partition("/")
-        if package != _ERD:
-            raise InputError(f"{ref}: unknown package {package!r} (known: {_ERD})")
-        share = example_robot_data_share()
-        if share is None:
-            raise InputError(f"{ref}: the {_ERD} package is not installed")
-        return share / rest
-    p = Path(ref).expanduser()
-    if p.is_absolute() or base_dir is None:
-        return p
-    return Path(base_dir) / p
+    return _resolve(ref, base_dir, field=field)

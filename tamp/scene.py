@@ -71,6 +71,7 @@ import numpy as np
 from lowlevel.errors import InputError
 from midlevel.regrasp import RegraspSpot
 from tamp.formats import PoseTable, SceneFile, format_validation_error, is_mesh_file, parse_scene
+from tamp.paths import resolve_reference
 
 __all__ = [
     "PoseSpec",
@@ -189,10 +190,11 @@ class Scene:
             raise InputError(f"scene has no object {name!r} (objects: {known})") from None
 
 
-def _resolve_mesh(value: str, base: Path) -> str:
+def _resolve_mesh(value: str, base: Path, field: str) -> str:
+    """A mesh file reference (a package URL or a path relative to ``base``) as a path, or a
+    catalogue name as it is."""
     if is_mesh_file(value):
-        p = Path(value).expanduser()
-        return str(p if p.is_absolute() else (base / p).resolve())
+        return str(resolve_reference(value, base, field=field))
     return value
 
 
@@ -204,7 +206,9 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     r = model.robot
     robot = RobotSpec(
         name=r.name,
-        urdf=str((base / r.urdf).resolve()) if r.urdf is not None else None,
+        urdf=str(resolve_reference(r.urdf, base, field="robot.urdf"))
+        if r.urdf is not None
+        else None,
         tcp_frame=r.tcp_frame,
         gripper=r.gripper or ("panda" if r.name == "panda" else "robotiq85"),
         T_world_base=r.base.transform() if r.base is not None else np.eye(4),
@@ -215,7 +219,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     obstacles = tuple(
         ObstacleSpec(
             name=o.name or f"obstacle{i + 1}",
-            mesh=_resolve_mesh(o.mesh, base),
+            mesh=_resolve_mesh(o.mesh, base, f"obstacles[{i}].mesh"),
             T_world_obstacle=o.pose.transform(),
             scale=o.scale,
         )
@@ -230,7 +234,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
         backward = np.array(o.backward, dtype=np.float64)
         objects[name] = ObjectSpec(
             name=name,
-            mesh=_resolve_mesh(o.mesh or name, base),
+            mesh=_resolve_mesh(o.mesh or name, base, f"objects.{name}.mesh"),
             T_world_start=o.start.transform(),
             T_world_goal=o.goal.transform() if o.goal is not None else None,
             backward=backward / np.linalg.norm(backward),

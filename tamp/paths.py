@@ -1,0 +1,180 @@
+"""The one resolver of file references: the CLI, the planning service and plan files.
+
+A reference is a package URL into the installed example-robot-data share folder
+(``package://example-robot-data/robots/panda_description/meshes/link0.stl``), an absolute path
+or a path relative to a base folder (the scene's or the plan's folder). :func:`resolve_reference`
+turns one into a normalised path; a package URL that leaves its package
+(``package://example-robot-data/../../etc/passwd``) is refused everywhere.
+
+Where files may be read is a :class:`FileAccess`: the CLI has none (it reads any local file the
+user names); the planning service's workers run under one (:func:`restricted`) that allows only
+the files the service publishes (the catalogue, the shipped robots and domains, the operator's
+``--data-root`` folders, the request's own uploaded files). A path is allowed when, normalised
+and with every symlink followed, it lies inside one of the roots; else :class:`AccessDenied`
+names the field, never the file (and whether the file exists is not looked at first, so the
+answer tells nothing about files outside the roots).
+
+This module depends on :mod:`lowlevel.errors` only: the validator and the physics check
+resolve through it as the planners do.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from lowlevel.errors import InputError
+
+__all__ = [
+    "PACKAGE_SCHEME",
+    "ERD_PACKAGE",
+    "AccessDenied",
+    "FileAccess",
+    "example_robot_data_share",
+    "resolve_package_url",
+    "resolve_reference",
+    "check_access",
+    "restricted",
+    "active_access",
+]
+
+#: The scheme of package URLs.
+PACKAGE_SCHEME = "package://"
+#: The one package a package URL may name.
+ERD_PACKAGE = "example-robot-data"
+
+
+class AccessDenied(InputError):
+    """A file reference outside the files this process may read (the service answers 403)."""
+
+
+def example_robot_data_share() -> Path | None:
+    """The installed example-robot-data share folder (holding ``robots/``), resolved, or None."""
+    candidates: list[Path] = []
+    try:
+        dist = importlib.metadata.distribution(ERD_PACKAGE)
+        candidates.append(Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data"))))
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    env = os.environ.get("EXAMPLE_ROBOT_DATA_DIR")
+    if env:
+        candidates.insert(0, Path(env))
+    for c in candidates:
+        if (c / "robots").is_dir():
+            return c.resolve()
+    return None
+
+
+def _inside(path: Path, root: Path) -> bool:
+    return path == root or path.is_relative_to(root)
+
+
+@dataclass(frozen=True)
+class FileAccess:
+    """Folders whose files may be read (each normalised, symlinks followed).
+
+    Attributes:
+        roots: the allowed folders.
+    """
+
+    roots: tuple[Path, ...]
+
+    @classmethod
+    def of(cls, roots: Sequence[str | os.PathLike]) -> FileAccess:
+        """The access to ``roots`` (resolved now; duplicates dropped, order kept)."""
+        seen: dict[Path, None] = {}
+        for r in roots:
+            seen.setdefault(Path(r).expanduser().resolve(), None)
+        return cls(tuple(seen))
+
+    def with_root(self, root: str | os.PathLike) -> FileAccess:
+        """This access and ``root`` (e.g. a request's own folder)."""
+        return FileAccess.of([*self.roots, root])
+
+    def allows(self, path: str | os.PathLike) -> bool:
+        """Whether ``path``, normalised with its symlinks followed, lies inside a root."""
+        real = Path(path).expanduser().resolve()
+        return any(_inside(real, r) for r in self.roots)
+
+
+_ACTIVE: FileAccess | None = None
+
+
+def active_access() -> FileAccess | None:
+    """The access this process runs under (None: any file, as the CLI)."""
+    return _ACTIVE
+
+
+@contextlib.contextmanager
+def restricted(access: FileAccess | None) -> Iterator[None]:
+    """Run the block with ``access`` as this process's file access (None: unrestricted)."""
+    global _ACTIVE
+    before, _ACTIVE = _ACTIVE, access
+    try:
+        yield
+    finally:
+        _ACTIVE = before
+
+
+def check_access(path: str | os.PathLike, field: str, access: FileAccess | None = None) -> Path:
+    """``path`` normalised, when ``access`` (default: the active one) allows it.
+
+    Raises:
+        AccessDenied: ``path`` lies outside every root; the message names ``field`` only.
+    """
+    access = access if access is not None else _ACTIVE
+    p = Path(path).expanduser()
+    if access is not None and not access.allows(p):
+        raise AccessDenied(
+            f"{field}: not a file this service may read (it reads its catalogue, shipped "
+            "robots and domains, the folders its operator lists with --data-root, and the "
+            "request's own files)"
+        )
+    return p.resolve()
+
+
+def resolve_package_url(url: str, field: str = "package URL") -> Path:
+    """The file a ``package://example-robot-data/...`` URL names, normalised.
+
+    Raises:
+        InputError: another package, example-robot-data not installed, or a URL whose path
+            leaves the package's folder (``..``, an absolute path, a symlink out).
+    """
+    package, _, rest = url[len(PACKAGE_SCHEME) :].partition("/")
+    if package != ERD_PACKAGE:
+        raise InputError(f"{field}: unknown package {package!r} (known: {ERD_PACKAGE})")
+    share = example_robot_data_share()
+    if share is None:
+        raise InputError(f"{field}: the {ERD_PACKAGE} package is not installed")
+    path = (share / rest).resolve()
+    if Path(rest).is_absolute() or not _inside(path, share):
+        raise AccessDenied(f"{field}: the package URL leaves the {ERD_PACKAGE} package")
+    return path
+
+
+def resolve_reference(
+    ref: str,
+    base_dir: str | os.PathLike | None = None,
+    *,
+    field: str = "file reference",
+    access: FileAccess | None = None,
+) -> Path:
+    """The file a reference names: a package URL, an absolute path, or a path relative to
+    ``base_dir`` (the current folder when None), normalised and checked against ``access``
+    (default: the active one; none in the CLI).
+
+    Raises:
+        InputError: a bad package URL.
+        AccessDenied: a file outside the allowed roots (the message names ``field``).
+    """
+    if ref.startswith(PACKAGE_SCHEME):
+        path = resolve_package_url(ref, field)
+    else:
+        path = Path(ref).expanduser()
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+    return check_access(path, field, access)

@@ -14,12 +14,18 @@ raised as the :class:`~lowlevel.errors.ReorientError` subclass of its tier with 
 message (:class:`~tamp.serve.errors.ServiceError` for the tier ``"service"``, with the HTTP
 status); a service that cannot be reached, or an answer that is not the service's, is a
 ``ServiceError`` naming the URL. No ``httpx`` exception leaves this module.
+
+A service started with a token needs it: ``Client(url, token=...)``, or the environment
+variable ``TAMP_SERVE_TOKEN`` (read when ``token`` is not given). With ``inline`` (the
+default), a task's mesh files named by relative paths in its scene are uploaded with it.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import os
+import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -35,9 +41,46 @@ from tamp.serve.models import (
     ValidateAnswer,
 )
 
-__all__ = ["Client", "read_task_texts"]
+__all__ = ["Client", "read_task_texts", "scene_uploads", "TOKEN_ENV"]
 
 _TASK_FILES = ("domain.pddl", "problem.pddl", "scene.toml")
+#: The environment variable a client reads its token from (the service's too).
+TOKEN_ENV = "TAMP_SERVE_TOKEN"
+
+
+def scene_uploads(scene_text: str, folder: str | os.PathLike) -> dict[str, dict[str, str]]:
+    """The ``files`` of an inline request: every mesh file the scene names by a relative path
+    (under ``folder``, the scene's folder), as ``{name: {"format", "data"}}`` (base64).
+
+    Raises:
+        InputError: a named mesh file that cannot be read.
+    """
+    from tamp.formats import is_mesh_file
+
+    try:
+        data = tomllib.loads(scene_text)
+    except tomllib.TOMLDecodeError:
+        return {}  # the service names the syntax error
+    refs = [o.get("mesh") for o in data.get("obstacles") or [] if isinstance(o, dict)]
+    objects = data.get("objects")
+    if isinstance(objects, dict):
+        refs += [o.get("mesh") for o in objects.values() if isinstance(o, dict)]
+    files: dict[str, dict[str, str]] = {}
+    for ref in refs:
+        if not isinstance(ref, str) or not is_mesh_file(ref) or "://" in ref:
+            continue
+        if Path(ref).is_absolute() or ref in files:
+            continue
+        path = Path(folder) / ref
+        try:
+            content = path.read_bytes()
+        except OSError as exc:
+            raise InputError(f"cannot read the mesh {path}: {exc.strerror or exc}") from None
+        files[ref] = {
+            "format": Path(ref).suffix.lower().lstrip("."),
+            "data": base64.b64encode(content).decode("ascii"),
+        }
+    return files
 
 
 def read_task_texts(
@@ -64,6 +107,12 @@ def read_task_texts(
     return name, texts
 
 
+def _scene_folder(task: str | os.PathLike | Sequence[str | os.PathLike]) -> Path:
+    if isinstance(task, str | os.PathLike):
+        return Path(task)
+    return Path(list(task)[2]).parent
+
+
 class Client:
     """A connection to the planning service at ``url``.
 
@@ -71,14 +120,17 @@ class Client:
         url: the service, e.g. ``"http://127.0.0.1:8000"``.
         timeout: seconds to wait for an answer (None: no limit); the service's own time limit
             for a request is ``time_limit_s`` of that request.
+        token: the service's bearer token (default: ``$TAMP_SERVE_TOKEN``, if set).
     """
 
-    def __init__(self, url: str, timeout: float | None = 600.0) -> None:
+    def __init__(self, url: str, timeout: float | None = 600.0, token: str | None = None) -> None:
         import httpx
 
         self.url = url.rstrip("/")
+        token = token if token is not None else os.environ.get(TOKEN_ENV, "").strip()
+        headers = {"authorization": f"Bearer {token}"} if token else {}
         try:
-            self._http = httpx.Client(base_url=self.url, timeout=timeout)
+            self._http = httpx.Client(base_url=self.url, timeout=timeout, headers=headers)
         except httpx.InvalidURL as exc:
             raise InputError(f"not a service URL: {url!r} ({exc})") from None
         if self._http.base_url.scheme not in ("http", "https"):
@@ -178,6 +230,9 @@ class Client:
             if inline:
                 task_name, texts = read_task_texts(task)
                 body.update(texts, name=name or task_name)
+                files = scene_uploads(texts["scene"], _scene_folder(task))
+                if files:
+                    body["files"] = files
             elif isinstance(task, str | os.PathLike):
                 body["task"] = str(Path(task).resolve())
             else:
@@ -208,6 +263,9 @@ class Client:
                 raise InputError(f"scene file not found: {path}") from None
             except (OSError, UnicodeDecodeError) as exc:
                 raise InputError(f"cannot read the scene {path}: {exc}") from None
+            files = scene_uploads(body["scene"], path.parent)
+            if files:
+                body["files"] = files
         else:
             body["scene_path"] = str(path.resolve())
         return self._parse(ReorientAnswer, self._request("POST", "/reorient", body))

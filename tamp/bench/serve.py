@@ -11,9 +11,16 @@ uses the service at ``--url``, whose settings are its own), warms it (every task
 * the throughput with 1 and with 2 concurrent clients, each sending ``--repeats`` requests
   round-robin over the tasks: solves per minute over the wall time.
 
+* with ``--load N``, a bounded load test (:func:`load_test`): N clients at once on 127.0.0.1,
+  each sending ``--repeats`` rounds of a solve (motion off) and cheap requests (health,
+  catalogue, jobs, a refused path, malformed JSON); every answer must carry its documented
+  status; latency p50/p95 of all requests and of the solves, and the error count.
+
 Rows: ``{"kind": "latency", "task", "median_s", "min_s", "repeats", "memory", "symbolic_s",
-"midlevel_s", "motion_s", "validation_s", "total_s"}`` and ``{"kind": "throughput",
-"clients", "solves", "wall_s", "per_min", "memory"}``. The target is a warm packing request within
+"midlevel_s", "motion_s", "validation_s", "total_s"}``, ``{"kind": "throughput",
+"clients", "solves", "wall_s", "per_min", "memory"}`` and ``{"kind": "load", "clients",
+"requests", "wall_s", "p50_s", "p95_s", "solve_p50_s", "solve_p95_s", "statuses",
+"errors"}``. The target is a warm packing request within
 :data:`TARGET_S`.
 """
 
@@ -33,7 +40,7 @@ from pathlib import Path
 
 from tamp.bench import progress, write_rows
 
-__all__ = ["add_arguments", "run", "TARGET_S"]
+__all__ = ["add_arguments", "run", "load_test", "TARGET_S"]
 
 #: Warm ``POST /solve`` latency target for the packing task, seconds.
 TARGET_S = 0.5
@@ -58,6 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-memory", action="store_true",
         help="start the service with --no-memory (every request parses, builds and validates)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--load", type=int, default=0, metavar="N",
+        help="also run the load test with N concurrent clients (default 0: no)",
     )  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
@@ -139,6 +150,112 @@ def _throughput(url: str, folders: list[Path], clients: int, repeats: int, motio
     return row
 
 
+def _percentile(values: list[float], q: float) -> float:
+    """The ``q`` quantile (0..1) of ``values``, nearest rank."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, round(q * (len(ordered) - 1))))]
+
+
+def _load_requests(folder: Path, motion: bool) -> list[tuple[str, str, str, object, set[int]]]:
+    """One round of a load-test client: ``(label, method, path, JSON body, statuses)``."""
+    from tamp.client import read_task_texts
+
+    name, texts = read_task_texts(folder)
+    solve = {**texts, "name": name, "motion": motion}
+    return [
+        ("solve", "POST", "/solve", solve, {200}),
+        ("health", "GET", "/health", None, {200}),
+        ("objects", "GET", "/objects", None, {200}),
+        ("jobs", "GET", "/jobs", None, {200}),
+        ("refused", "POST", "/solve", {"task": "/etc"}, {403}),
+        ("malformed", "POST", "/solve", b'{"task": ', {400}),
+    ]
+
+
+def load_test(
+    url: str,
+    folders: list[Path],
+    clients: int = 8,
+    rounds: int = 2,
+    motion: bool = False,
+    timeout_s: float = 300.0,
+    token: str | None = None,
+) -> dict:
+    """A bounded load test of the service at ``url`` (loopback only): ``clients`` threads
+    at once, each ``rounds`` rounds of :func:`_load_requests` (its task from ``folders`` in
+    turn); every request has ``timeout_s``. A request whose status is not the documented one
+    (or that gets no answer) is an error; a 503 (the queue full, no free worker in time) is
+    documented too and counted apart.
+
+    Returns:
+        the ``"load"`` row (module docstring).
+    """
+    import httpx
+
+    host = httpx.URL(url).host
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        from lowlevel.errors import InputError
+
+        raise InputError(f"the load test runs on loopback only, not {host}")
+    rounds_of = [_load_requests(f, motion) for f in folders]
+    latencies: list[tuple[str, float]] = []
+    statuses: dict[str, int] = {}
+    errors: list[str] = []
+    lock = threading.Lock()
+    headers = {"authorization": f"Bearer {token}"} if token else {}
+
+    def one_client(c: int) -> None:
+        with httpx.Client(base_url=url, timeout=timeout_s, headers=headers) as http:
+            for r in range(rounds):
+                for label, method, path, body, ok in rounds_of[(c + r) % len(rounds_of)]:
+                    content = body if isinstance(body, bytes) else None
+                    t0 = time.perf_counter()
+                    try:
+                        response = http.request(
+                            method,
+                            path,
+                            json=None if content is not None else body,
+                            content=content,
+                            headers={"content-type": "application/json"},
+                        )
+                        status = response.status_code
+                    except httpx.HTTPError as exc:
+                        status, response = 0, None
+                        with lock:
+                            errors.append(f"{label}: {type(exc).__name__}")
+                    seconds = time.perf_counter() - t0
+                    with lock:
+                        latencies.append((label, seconds))
+                        statuses[str(status)] = statuses.get(str(status), 0) + 1
+                        if status and status not in ok and status != 503:
+                            errors.append(f"{label}: HTTP {status}: {response.text[:120]}")
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=one_client, args=(c,)) for c in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    every = [s for _, s in latencies]
+    solves = [s for label, s in latencies if label == "solve"]
+    row = {
+        "kind": "load",
+        "clients": clients,
+        "requests": len(latencies),
+        "wall_s": round(wall, 3),
+        "p50_s": round(_percentile(every, 0.5), 4),
+        "p95_s": round(_percentile(every, 0.95), 4),
+        "solve_p50_s": round(_percentile(solves, 0.5), 4),
+        "solve_p95_s": round(_percentile(solves, 0.95), 4),
+        "statuses": dict(sorted(statuses.items())),
+        "errors": len(errors),
+    }
+    if errors:
+        row["error"] = errors[0]
+    return row
+
+
 def run(args: argparse.Namespace) -> int:
     from tamp.client import Client
     from tamp.pddl import DOMAINS_DIR
@@ -195,6 +312,10 @@ def run(args: argparse.Namespace) -> int:
             row["memory"] = memory
             rows.append(row)
             progress(f"serve: {clients} client(s): {row['per_min']:.1f} solves/min")
+        if args.load > 0:
+            row = load_test(url, folders, clients=args.load, rounds=args.repeats)
+            rows.append(row)
+            progress(f"serve: load, {args.load} clients: {row['errors']} error(s)")
     finally:
         if process is not None:
             process.terminate()
@@ -230,6 +351,15 @@ def _print(rows: list[dict]) -> None:
             print(
                 f"throughput, {r['clients']} client(s): {r['per_min']:.1f} solves/min "
                 f"({r['solves']} solves in {r['wall_s']:.1f} s){extra}"
+            )
+    for r in rows:
+        if r["kind"] == "load":
+            extra = f" (first error: {r['error']})" if "error" in r else ""
+            print(
+                f"load, {r['clients']} clients: {r['requests']} requests in {r['wall_s']:.1f} s, "
+                f"p50 {r['p50_s']:.3f} s, p95 {r['p95_s']:.3f} s (solves p50 "
+                f"{r['solve_p50_s']:.3f} s, p95 {r['solve_p95_s']:.3f} s), statuses "
+                f"{r['statuses']}, {r['errors']} error(s){extra}"
             )
     for r in rows:
         if r["kind"] == "latency" and r["task"] == "packing":

@@ -7,34 +7,44 @@ Endpoints (every body and answer is JSON; see :mod:`tamp.serve.models`):
   ``status`` and ``valid``).
 * ``POST /reorient`` (:class:`~tamp.serve.models.ReorientRequest`): ``tamp reorient``.
 * ``POST /validate`` (:class:`~tamp.serve.models.ValidateRequest`): ``tamp validate``.
-* ``GET /health``, ``GET /objects`` (the catalogue), ``GET /jobs`` (queued and running ids),
-  ``DELETE /jobs/{job_id}`` (cancel: the job's worker is killed and replaced; the job's own
-  request is answered 409).
+* ``GET /health`` (counts, no ids; the one endpoint without a token), ``GET /objects`` (the
+  catalogue), ``GET /jobs`` (the caller's queued and running ids), ``DELETE /jobs/{job_id}``
+  (cancel one of the caller's jobs: its worker is killed and replaced; the job's own request
+  is answered 409).
 * ``POST /debug/crash`` and ``POST /debug/sleep`` only when the service was started with test
   faults allowed (off by default; ``tamp serve --allow-test-faults``): the worker running it
   exits at once, or sleeps (for the service's own tests of crashes, queues and cancelling).
 
-Errors are ``{"error": {"tier": ..., "message": ...}}``: 400 malformed JSON, 413 a body larger
-than ``max_body``, 422 a request that does not match its model (unknown key, wrong type) or a
-task the planners refuse (a tier's error: bad scene, PDDL error, unknown catalogue object, no
-grasp...), 404 a file or folder not found (and unknown endpoints), 409 a cancelled job, 503 no
-free worker in time, 504 the time limit, 500 a crashed worker or a bug. A client that
-disconnects before its answer cancels its job.
+Every request passes :class:`tamp.serve.guard.Guard` (the Host header, the token, JSON only)
+and, before it is queued, :func:`tamp.serve.admit.admit` (published files only, the limits).
+
+Errors are ``{"error": {"tier": ..., "message": ...}}``: 400 malformed JSON, 401 no or a wrong
+token, 403 a path outside the published files, 404 a published file or folder not found (and
+unknown endpoints and other clients' jobs), 408 a body not sent in time, 409 a cancelled
+job, 413 a body, file, upload or PDDL text beyond its limit, 415 a body that is not JSON, 421
+a Host header that does not name the service, 422 a request that does not match its model
+(unknown key, wrong type), beyond a count limit (faces, objects, the floor on
+``time_limit_s``), or a task the planners refuse (a tier's error: bad scene, PDDL error,
+unknown catalogue object, no grasp...), 503 no free worker in time, 504 the time limit, 500 a
+crashed worker or a bug. No message names a server path. A client that disconnects before its
+answer cancels its job.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import secrets
 import time
-import uuid
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from tamp.serve.admit import Published, Refusal, admit
 from tamp.serve.errors import SERVICE_TIER, ErrorAnswer
+from tamp.serve.guard import Guard
 from tamp.serve.models import (
     API_VERSION,
     CancelAnswer,
@@ -44,6 +54,7 @@ from tamp.serve.models import (
     JobsAnswer,
     ObjectsAnswer,
     ReorientRequest,
+    ServiceLimits,
     ServiceRequest,
     SleepRequest,
     SolveRequest,
@@ -115,9 +126,11 @@ def _parse(model: type[BaseModel], body: bytes) -> BaseModel:
         raise _Refused(ErrorAnswer(422, "input", message)) from None
 
 
-def _outcome_status(tier: str, message: str, bug: bool) -> int:
+def _outcome_status(tier: str, message: str, bug: bool, status: int | None = None) -> int:
     if bug:
         return 500
+    if status is not None:
+        return status
     if tier == "input" and "not found" in message:
         return 404
     return 422
@@ -136,6 +149,8 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
     lifespan (so the port opens once every worker is warm)."""
     settings = settings if settings is not None else ServeSettings()
     pool = WorkerPool(settings)
+    published = Published.of(settings.worker.data_roots)
+    limits = settings.worker.limits
 
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI):
@@ -155,6 +170,18 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
     )
     app.state.pool = pool
     app.state.settings = settings
+    app.add_middleware(
+        Guard, tokens=settings.tokens, hosts=settings.allowed_hosts, any_ip=settings.any_ip_host
+    )
+    if settings.cors_origins:
+        from starlette.middleware.cors import CORSMiddleware
+
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "POST", "DELETE"],
+            allow_headers=["authorization", "content-type"],
+        )
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -169,24 +196,39 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
 
     @app.exception_handler(Exception)
     async def _bug(_request: Request, exc: Exception) -> JSONResponse:
-        return _error(
-            ErrorAnswer(500, SERVICE_TIER, f"internal error: {type(exc).__name__}: {exc}")
-        )
+        return _error(ErrorAnswer(500, SERVICE_TIER, f"internal error: {type(exc).__name__}"))
 
     async def planning(request: Request, kind: str, model: type[ServiceRequest]) -> Response:
         t0 = time.perf_counter()
+        owner = request.scope.get("tamp.owner", "")
         try:
-            body = await _read_body(request, settings.max_body)
+            try:
+                async with asyncio.timeout(settings.body_timeout_s):
+                    body = await _read_body(request, settings.max_body)
+            except TimeoutError:
+                raise _Refused(
+                    ErrorAnswer(
+                        408,
+                        "input",
+                        f"request body not received within {settings.body_timeout_s:g} s",
+                    )
+                ) from None
             req = _parse(model, body)
+            try:
+                await asyncio.to_thread(admit, kind, req, published, limits)
+            except Refusal as exc:
+                raise _Refused(ErrorAnswer(exc.status, "input", str(exc))) from None
         except _Refused as exc:
             return _error(exc.answer)
-        job = Job(req.job_id or uuid.uuid4().hex, kind, req)
-        run = asyncio.ensure_future(pool.run(job, req.time_limit_s, req.queue_timeout_s))
+        job = Job(req.job_id or secrets.token_hex(16), kind, req)
+        run = asyncio.ensure_future(
+            pool.run(job, req.time_limit_s, req.queue_timeout_s, owner=owner)
+        )
         gone = asyncio.ensure_future(_watch_disconnect(request))
         try:
             await asyncio.wait({run, gone}, return_when=asyncio.FIRST_COMPLETED)
             if not run.done():  # the client went away: stop its job
-                pool.cancel(job.job_id)
+                pool.cancel(job.job_id, owner)
             try:
                 outcome = await run
             except PoolError as exc:
@@ -197,7 +239,7 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
                 run.cancel()
         if outcome.body is None:
             status = _outcome_status(
-                outcome.tier or SERVICE_TIER, outcome.message or "", outcome.bug
+                outcome.tier or SERVICE_TIER, outcome.message or "", outcome.bug, outcome.status
             )
             message = outcome.message or "unknown error"
             if outcome.bug:
@@ -232,6 +274,16 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
         async def sleep(request: Request) -> Response:
             return await planning(request, "sleep", SleepRequest)
 
+    service_limits = ServiceLimits(
+        max_file_bytes=limits.max_file_bytes,
+        max_upload_bytes=limits.max_upload_bytes,
+        max_pddl_bytes=limits.max_pddl_bytes,
+        max_mesh_faces=limits.max_mesh_faces,
+        max_objects=limits.max_objects,
+        min_time_limit_s=limits.min_time_limit_s,
+        worker_memory_mib=settings.worker.memory_mib,
+    )
+
     @app.get("/health")
     async def health() -> HealthAnswer:
         counts = pool.counts()
@@ -240,10 +292,12 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
             tamp_version=package_version(),
             workers=counts,
             queued=pool.queued,
-            jobs=pool.jobs(),
+            running=pool.running,
             time_limit_s=settings.time_limit_s,
             max_body=settings.max_body,
+            limits=service_limits,
             memory=settings.worker.memory,
+            auth=bool(settings.tokens),
         )
 
     @app.get("/objects")
@@ -263,12 +317,12 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
         )
 
     @app.get("/jobs")
-    async def jobs() -> JobsAnswer:
-        return JobsAnswer(jobs=pool.jobs())
+    async def jobs(request: Request) -> JobsAnswer:
+        return JobsAnswer(jobs=pool.jobs(request.scope.get("tamp.owner", "")))
 
     @app.delete("/jobs/{job_id}")
-    async def cancel(job_id: str) -> Response:
-        if not pool.cancel(job_id):
+    async def cancel(request: Request, job_id: str) -> Response:
+        if not pool.cancel(job_id, request.scope.get("tamp.owner", "")):
             return _error(ErrorAnswer(404, "input", f"no queued or running job {job_id!r}"))
         return JSONResponse(CancelAnswer(job_id=job_id, cancelled=True).model_dump())
 

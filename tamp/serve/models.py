@@ -11,16 +11,21 @@ A task for ``POST /solve`` is given in exactly one way:
 * ``task``: a task folder on the server (``domain.pddl``, ``problem.pddl``, ``scene.toml``);
 * ``paths``: ``{"domain": ..., "problem": ..., "scene": ...}``, three files on the server;
 * ``domain``, ``problem`` and ``scene``: the texts themselves (PDDL, PDDL, TOML). They are
-  written to a fresh folder of their own for the request, named ``name``; mesh files and a
-  URDF in an inline scene must be absolute paths on the server (a relative path is refused:
-  there is no folder to resolve it against).
+  written to a fresh folder of their own for the request, named ``name`` (not ``.`` or
+  ``..``), with the uploaded ``files`` (meshes: ``{"parts/z.stl": {"format": "stl", "data":
+  BASE64}}``) beside them, so that the scene may name them by relative paths; any other
+  file an inline scene names must be published by the service (a ``package://`` URL, or a
+  path in one of its ``--data-root`` folders).
+
+Paths a client names (``task``, ``paths``, ``scene_path``, ``base_dir``, the files of a scene)
+are published files only (:mod:`tamp.serve.admit`): anything else is refused (403).
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import AfterValidator, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from tamp.formats import StrictModel
@@ -29,6 +34,7 @@ __all__ = [
     "API_VERSION",
     "ServiceRequest",
     "TaskPaths",
+    "Upload",
     "SolveRequest",
     "ReorientRequest",
     "ValidateRequest",
@@ -38,6 +44,7 @@ __all__ = [
     "ReorientAnswer",
     "ValidateAnswer",
     "WorkerCounts",
+    "ServiceLimits",
     "HealthAnswer",
     "CatalogueObject",
     "ObjectsAnswer",
@@ -48,8 +55,16 @@ __all__ = [
 #: Version of the request and answer formats.
 API_VERSION = 1
 
-JobId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
-TaskName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
+
+def _not_dots(value: str) -> str:
+    if set(value) <= {"."}:
+        raise PydanticCustomError("dots", "'{value}' is not a name", {"value": value})
+    return value
+
+
+JobId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$"), AfterValidator(_not_dots)]
+TaskName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$"), AfterValidator(_not_dots)]
+MeshFormat = Literal["stl", "obj", "ply", "off", "glb"]
 
 
 class _Model(StrictModel):
@@ -74,11 +89,19 @@ class ServiceRequest(_Model):
 
 
 class TaskPaths(_Model):
-    """The three files of a task, as paths on the server."""
+    """The three files of a task, as published paths on the server."""
 
     domain: str
     problem: str
     scene: str
+
+
+class Upload(_Model):
+    """An uploaded file: its ``format`` (the suffix its name must end in) and its bytes,
+    base64-encoded (``data``)."""
+
+    format: MeshFormat
+    data: str
 
 
 class SolveRequest(ServiceRequest):
@@ -89,6 +112,7 @@ class SolveRequest(ServiceRequest):
     domain: str | None = None
     problem: str | None = None
     scene: str | None = None
+    files: dict[str, Upload] | None = None
     name: TaskName = "task"
     seed: int = 0
     motion: bool = True
@@ -105,6 +129,10 @@ class SolveRequest(ServiceRequest):
                 "(domain, problem, scene files on the server) or domain, problem and scene "
                 "(the texts)",
             )
+        if self.files is not None and not ways[2]:
+            raise PydanticCustomError(
+                "files", "files are uploaded with an inline task (domain, problem, scene) only"
+            )
         if ways[2] and not all(v is not None for v in inline):
             missing = [
                 n for n, v in zip(("domain", "problem", "scene"), inline, strict=True) if v is None
@@ -118,11 +146,12 @@ class SolveRequest(ServiceRequest):
 
 
 class ReorientRequest(ServiceRequest):
-    """``POST /reorient``: one object of a scene (``scene`` text or ``scene_path`` on the
-    server) from its start to its goal, as ``tamp reorient``."""
+    """``POST /reorient``: one object of a scene (``scene`` text, with uploaded ``files``, or
+    a published ``scene_path``) from its start to its goal, as ``tamp reorient``."""
 
     scene: str | None = None
     scene_path: str | None = None
+    files: dict[str, Upload] | None = None
     object: Annotated[str, Field(min_length=1)]
     motion: bool = True
 
@@ -132,12 +161,16 @@ class ReorientRequest(ServiceRequest):
             raise PydanticCustomError(
                 "one_scene", "give exactly one of scene (the TOML text) and scene_path"
             )
+        if self.files is not None and self.scene is None:
+            raise PydanticCustomError(
+                "files", "files are uploaded with an inline scene (scene) only"
+            )
         return self
 
 
 class ValidateRequest(ServiceRequest):
     """``POST /validate``: a plan (the plan file's content), as ``tamp validate``; relative
-    file references resolve against ``base_dir`` (a folder on the server)."""
+    file references resolve against ``base_dir`` (a published folder on the server)."""
 
     plan: dict
     resolution: Annotated[float, Field(gt=0)] = 0.005
@@ -153,9 +186,11 @@ class CrashRequest(ServiceRequest):
 
 class SleepRequest(ServiceRequest):
     """``POST /debug/sleep`` (only with the test-fault setting): the worker sleeps
-    ``seconds``, then answers ``{"slept": seconds}``."""
+    ``seconds``, then answers ``{"slept": seconds}``; with ``native`` it sleeps as native code
+    runs, deaf to its time limit (so the pool must kill it)."""
 
     seconds: Annotated[float, Field(ge=0, le=3600)] = 1.0
+    native: bool = False
 
 
 class _Answer(_Model):
@@ -220,19 +255,38 @@ class WorkerCounts(_Model):
     restarts: int
 
 
+class ServiceLimits(_Model):
+    """The limits of the service (``tamp serve`` options; :class:`tamp.serve.admit.Limits`):
+    bytes of a file, of a request's uploads and of a PDDL text, faces of a mesh, objects and
+    obstacles of a scene, the floor on ``time_limit_s`` and the worker memory cap in MiB
+    (None: no cap)."""
+
+    max_file_bytes: int
+    max_upload_bytes: int
+    max_pddl_bytes: int
+    max_mesh_faces: int
+    max_objects: int
+    min_time_limit_s: float
+    worker_memory_mib: int | None
+
+
 class HealthAnswer(_Answer):
-    """``GET /health``: ``status`` (``"ok"``: at least one worker alive, else ``"starting"``),
-    the package version, workers, requests ``queued``, the running ``jobs`` (ids), the time
-    limit, the body limit and whether workers keep ``memory`` between requests."""
+    """``GET /health`` (the one endpoint without a token): ``status`` (``"ok"``: at least one
+    worker alive, else ``"starting"``), the package version, workers, the numbers of requests
+    ``queued`` and ``running`` (counts, never ids), the time limit, the body limit, the other
+    limits, whether workers keep ``memory`` between requests and whether requests need a
+    token (``auth``)."""
 
     status: Literal["ok", "starting"]
     tamp_version: str
     workers: WorkerCounts
     queued: int
-    jobs: list[str]
+    running: int
     time_limit_s: float
     max_body: int
+    limits: ServiceLimits
     memory: bool
+    auth: bool
 
 
 class CatalogueObject(_Model):
@@ -251,7 +305,8 @@ class ObjectsAnswer(_Answer):
 
 
 class JobsAnswer(_Answer):
-    """``GET /jobs``: the ids of the queued and running requests, oldest first."""
+    """``GET /jobs``: the ids of the caller's queued and running requests, oldest first (with
+    tokens, the requests made with the caller's token)."""
 
     jobs: list[str]
 

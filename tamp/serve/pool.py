@@ -8,8 +8,14 @@ service's event loop; waiting never blocks the loop (pipe readiness is watched w
 
 * A request waits at most its queue timeout for a free worker (503 afterwards); at most
   ``max_queue`` requests wait at once (503 at once beyond that).
-* A request that runs longer than its time limit has its worker killed (504); a cancelled one
-  (:meth:`WorkerPool.cancel`, or its task cancelled, e.g. the client went away) too (409).
+* A request that runs longer than its time limit is stopped by its worker, which goes on
+  (504); a worker that does not answer within ``stop_grace_s`` more seconds (stuck in native
+  code) is killed and replaced. A cancelled request (:meth:`WorkerPool.cancel`, or its task
+  cancelled, e.g. the client went away) has its worker killed (409).
+* Requests belong to an owner (the hash of the client's token, or ``""`` without tokens):
+  :meth:`WorkerPool.jobs` and :meth:`WorkerPool.cancel` see the owner's requests only.
+* Each worker keeps its request folders in a scratch folder of its own, removed with the
+  worker however it ends (and every one at :meth:`WorkerPool.close`).
 * A worker that dies while running a request (a crash in a native library, ``os._exit``)
   gives a 500 answer naming its exit status.
 
@@ -19,10 +25,13 @@ Every killed or dead worker is replaced by a fresh, warmed-up one in the backgro
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import multiprocessing
+import shutil
 import signal
+import tempfile
 from dataclasses import dataclass, field
 
 from tamp.serve.errors import SERVICE_TIER, ErrorAnswer
@@ -54,6 +63,7 @@ class _Slot:
     process: multiprocessing.process.BaseProcess
     conn: object
     pid: int
+    scratch: str
     job_id: str | None = None
 
 
@@ -62,6 +72,7 @@ class _Ticket:
     """A queued or running request."""
 
     job_id: str
+    owner: str = ""
     cancel: asyncio.Event = field(default_factory=asyncio.Event)
     running: bool = False
 
@@ -106,7 +117,8 @@ class WorkerPool:
         self._ctx = multiprocessing.get_context("spawn")
         self._idle: asyncio.Queue[_Slot] | None = None
         self._slots: set[_Slot] = set()
-        self._tickets: dict[str, _Ticket] = {}
+        self._tickets: dict[tuple[str, str], _Ticket] = {}
+        self._scratch_root: str | None = None
         self._background: set[asyncio.Task] = set()
         self._starting = 0
         self._queued = 0
@@ -117,6 +129,7 @@ class WorkerPool:
     async def start(self) -> None:
         """Start every worker and wait until each is warm (or failed to start)."""
         self._idle = asyncio.Queue()
+        self._scratch_root = tempfile.mkdtemp(prefix="tamp-serve-")
         await asyncio.gather(*(self._spawn() for _ in range(self.settings.workers)))
         if not self._slots:
             raise RuntimeError("no worker process could be started (see the log above)")
@@ -137,17 +150,21 @@ class WorkerPool:
                 slot.process.kill()
                 await asyncio.to_thread(slot.process.join, 2.0)
             slot.conn.close()
+            shutil.rmtree(slot.scratch, ignore_errors=True)
         self._slots.clear()
+        if self._scratch_root is not None:
+            shutil.rmtree(self._scratch_root, ignore_errors=True)
 
     async def _spawn(self) -> None:
         """Start one worker and add it to the idle queue once it has warmed up."""
         self._starting += 1
         process = None
+        scratch = tempfile.mkdtemp(prefix="worker-", dir=self._scratch_root)
         try:
             parent, child = self._ctx.Pipe(duplex=True)
             process = self._ctx.Process(
                 target=worker_main,
-                args=(child, self.settings.worker),
+                args=(child, self.settings.worker, scratch),
                 name="tamp-serve-worker",
                 daemon=True,
             )
@@ -162,9 +179,10 @@ class WorkerPool:
                 process.kill()
                 await asyncio.to_thread(process.join, 5.0)
                 parent.close()
+                shutil.rmtree(scratch, ignore_errors=True)
                 log.error("a worker process failed to start (%s)", _exit_text(process.exitcode))
                 return
-            slot = _Slot(process, parent, ready.pid)
+            slot = _Slot(process, parent, ready.pid, scratch)
             if self._closed:
                 parent.send(None)
                 return
@@ -174,6 +192,7 @@ class WorkerPool:
         except asyncio.CancelledError:
             if process is not None and process.is_alive():
                 process.kill()
+            shutil.rmtree(scratch, ignore_errors=True)
             raise
         finally:
             self._starting -= 1
@@ -190,6 +209,7 @@ class WorkerPool:
         async def reap_and_replace() -> None:
             await asyncio.to_thread(slot.process.join, 5.0)
             slot.conn.close()
+            shutil.rmtree(slot.scratch, ignore_errors=True)  # what the worker left behind
             if not self._closed:
                 await self._spawn()
 
@@ -216,14 +236,19 @@ class WorkerPool:
         """Requests waiting for a worker."""
         return self._queued
 
-    def jobs(self) -> list[str]:
-        """Ids of the queued and running requests, oldest first."""
-        return list(self._tickets)
+    @property
+    def running(self) -> int:
+        """Requests running on a worker."""
+        return sum(1 for t in self._tickets.values() if t.running)
 
-    def cancel(self, job_id: str) -> bool:
-        """Cancel the queued or running request ``job_id`` (its worker is killed and
-        replaced); False when there is no such request."""
-        ticket = self._tickets.get(job_id)
+    def jobs(self, owner: str = "") -> list[str]:
+        """Ids of ``owner``'s queued and running requests, oldest first."""
+        return [job_id for o, job_id in self._tickets if o == owner]
+
+    def cancel(self, job_id: str, owner: str = "") -> bool:
+        """Cancel ``owner``'s queued or running request ``job_id`` (its worker is killed and
+        replaced); False when ``owner`` has no such request."""
+        ticket = self._tickets.get((owner, job_id))
         if ticket is None:
             return False
         ticket.cancel.set()
@@ -231,7 +256,11 @@ class WorkerPool:
 
     # --- requests ----------------------------------------------------------------------------
     async def run(
-        self, job: Job, time_limit_s: float | None = None, queue_timeout_s: float | None = None
+        self,
+        job: Job,
+        time_limit_s: float | None = None,
+        queue_timeout_s: float | None = None,
+        owner: str = "",
     ) -> JobOutcome:
         """Run ``job`` on a free worker and return its outcome.
 
@@ -239,6 +268,7 @@ class WorkerPool:
             job: the request.
             time_limit_s: seconds it may run, at most the pool's ``time_limit_s``.
             queue_timeout_s: seconds it may wait for a worker, at most the pool's.
+            owner: whose request it is (see the module docstring).
 
         Raises:
             PoolError: 503 no worker in time or the queue full, 504 time limit exceeded,
@@ -247,7 +277,8 @@ class WorkerPool:
         s = self.settings
         limit = min(time_limit_s or math.inf, s.time_limit_s)
         wait = min(math.inf if queue_timeout_s is None else queue_timeout_s, s.queue_timeout_s)
-        if job.job_id in self._tickets:
+        key = (owner, job.job_id)
+        if key in self._tickets:
             raise PoolError(
                 ErrorAnswer(409, "input", f"job_id {job.job_id!r} is already queued or running")
             )
@@ -257,13 +288,14 @@ class WorkerPool:
                 f"the queue is full: {self._queued} requests wait for {s.workers} worker(s); "
                 "try again later",
             )
-        ticket = _Ticket(job.job_id)
-        self._tickets[job.job_id] = ticket
+        ticket = _Ticket(job.job_id, owner)
+        self._tickets[key] = ticket
+        job = dataclasses.replace(job, time_limit_s=None if math.isinf(limit) else limit)
         try:
             slot = await self._acquire(ticket, wait)
             return await self._run_on(slot, job, ticket, limit)
         finally:
-            del self._tickets[job.job_id]
+            del self._tickets[key]
 
     async def _acquire(self, ticket: _Ticket, wait: float) -> _Slot:
         """A free, live worker within ``wait`` seconds (dead idle ones are replaced)."""
@@ -336,7 +368,7 @@ class WorkerPool:
             try:
                 done, _ = await asyncio.wait(
                     {readable, cancelled},
-                    timeout=None if math.isinf(limit) else limit,
+                    timeout=None if math.isinf(limit) else limit + self.settings.stop_grace_s,
                     return_when=asyncio.FIRST_COMPLETED,
                 )
             finally:
@@ -352,7 +384,13 @@ class WorkerPool:
                         f"the worker process {slot.pid} died while running the request "
                         f"({_exit_text(slot.process.exitcode)}); a new worker replaces it",
                     ) from None
-                healthy = True
+                healthy = not outcome.retire
+                if outcome.timed_out:
+                    raise _service(
+                        504,
+                        f"time limit exceeded: the request ran longer than its limit of "
+                        f"{limit:g} s and was stopped",
+                    )
                 return outcome
             if cancelled in done:
                 raise _service(

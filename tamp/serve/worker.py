@@ -6,8 +6,16 @@ pipe. It imports the three tiers and unified-planning and loads the default robo
 :class:`JobOutcome`: the answer as JSON bytes, or the tier and one-line message of the
 :class:`~lowlevel.errors.ReorientError` that stopped it (exceptions are not pickled: their
 constructors may not allow it), or the type and message of an unexpected exception (a bug,
-whose traceback goes to the service's stderr). The worker is not told of time limits: the pool
-kills it when one is exceeded, or when the request is cancelled, and starts another.
+whose traceback goes to the service's stderr). A job carries its time limit: the worker stops
+it itself when the limit passes (:class:`JobTimeout`, raised from a timer signal) and goes on
+with fresh memory; the pool kills the worker only when it does not answer soon after (stuck in
+native code), or when the request is cancelled, and starts another.
+
+Jobs run under the service's file access (:func:`tamp.paths.restricted`: the published files
+and the request's own folder, in the worker's scratch folder), the address space of a worker is
+capped (:attr:`WorkerSettings.memory_mib`; a request that runs out of it is answered 413 and
+the worker replaced), and error messages and answers name files as the client did
+(:class:`tamp.serve.admit.Portable`).
 
 Between requests a worker keeps parsed problems, built worlds and validation reports
 (:class:`tamp.serve.warm.WarmState`, handed to :func:`tamp.solve.solve_task` as its
@@ -16,18 +24,22 @@ Between requests a worker keeps parsed problems, built worlds and validation rep
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import sys
 import tempfile
 import time
-import tomllib
 import traceback
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from lowlevel.errors import InputError, ReorientError
+from tamp.paths import AccessDenied, restricted
+from tamp.serve.admit import Limits, Portable, Published, Refusal, decode_uploads
 from tamp.serve.models import (
     CrashRequest,
     ReorientRequest,
@@ -47,22 +59,30 @@ JobKind = Literal["solve", "reorient", "validate", "crash", "sleep"]
 class WorkerSettings:
     """What every worker shares: the result cache (``cache_dir`` None: the default folder;
     ``use_cache`` False: neither read nor written), whether it keeps parsed problems, worlds
-    and validation reports between requests (``memory``, :mod:`tamp.serve.warm`) and whether
-    test faults are allowed."""
+    and validation reports between requests (``memory``, :mod:`tamp.serve.warm`), whether
+    test faults are allowed, the operator's ``data_roots`` (the folders besides the shipped
+    files whose files requests may name) and the cap on a worker's address space
+    (``memory_mib``, MiB; None: no cap), and the request limits."""
 
     cache_dir: str | None = None
     use_cache: bool = True
     memory: bool = True
     allow_test_faults: bool = False
+    data_roots: tuple[str, ...] = ()
+    memory_mib: int | None = None
+    limits: Limits = field(default_factory=Limits)
 
 
 @dataclass(frozen=True)
 class Job:
-    """One request for a worker: its id, kind and validated request model."""
+    """One request for a worker: its id, kind, validated request model and the seconds it may
+    run (None: no limit; past it the worker stops the request itself and answers
+    ``timed_out``)."""
 
     job_id: str
     kind: JobKind
     request: ServiceRequest
+    time_limit_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -76,6 +96,10 @@ class JobOutcome:
         tier: the failing tier on an error (``"input"``, ``"symbolic"``, ...).
         message: the one-line error message.
         bug: the error was not a :class:`~lowlevel.errors.ReorientError` (an internal error).
+        status: the HTTP status the error asks for (403 a file outside the published ones,
+            404, 413, 422...), None for the default of its tier.
+        timed_out: the request ran past its time limit and was stopped by the worker.
+        retire: the worker should be replaced (it ran out of memory).
     """
 
     job_id: str
@@ -83,6 +107,9 @@ class JobOutcome:
     tier: str | None = None
     message: str | None = None
     bug: bool = False
+    status: int | None = None
+    timed_out: bool = False
+    retire: bool = False
 
 
 @dataclass(frozen=True)
@@ -119,58 +146,34 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
-def _check_inline_scene(text: str, label: str) -> None:
-    """Refuse an inline scene whose mesh files or URDF are relative paths."""
-    from tamp.formats import is_mesh_file
-
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
-        return  # load_scene names the syntax error
-    refs: list[tuple[str, object]] = []
-    robot = data.get("robot")
-    if isinstance(robot, dict):
-        refs.append(("robot.urdf", robot.get("urdf")))
-    for i, o in enumerate(data.get("obstacles") or []):
-        if isinstance(o, dict):
-            refs.append((f"obstacles[{i}].mesh", o.get("mesh")))
-    objects = data.get("objects")
-    if isinstance(objects, dict):
-        for name, o in objects.items():
-            if isinstance(o, dict):
-                refs.append((f"objects.{name}.mesh", o.get("mesh")))
-    for key, ref in refs:
-        if not isinstance(ref, str):
-            continue
-        is_file = key == "robot.urdf" or is_mesh_file(ref)
-        if (
-            is_file
-            and not ref.startswith("package://")
-            and not Path(ref).expanduser().is_absolute()
-        ):
-            raise InputError(
-                f"{label}: {key}: {ref!r} is a relative path, but an inline scene has no folder "
-                "to resolve it against: give an absolute path on the server, or send the task "
-                "as a folder (task) or as files (paths)"
-            )
-
-
 def _dumps(answer: dict) -> bytes:
     return json.dumps(answer, allow_nan=False).encode("utf-8")
 
 
-def _solve(request: SolveRequest, settings: WorkerSettings, warm: WarmState, tmp: Path) -> bytes:
+def _write_uploads(folder: Path, uploads: dict[str, bytes]) -> None:
+    for name, data in uploads.items():
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+
+
+def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
     from tamp.commands.solve import text_summary
     from tamp.solve import solve_task
 
+    settings = ctx.settings
     if request.task is not None:
-        task: object = request.task
+        task: object = ctx.published.locate(request.task, "request: task")
     elif request.paths is not None:
-        task = (request.paths.domain, request.paths.problem, request.paths.scene)
+        p = request.paths
+        task = tuple(
+            ctx.published.locate(ref, f"request: paths.{key}")
+            for key, ref in (("domain", p.domain), ("problem", p.problem), ("scene", p.scene))
+        )
     else:
-        _check_inline_scene(request.scene or "", f"{request.name}/scene.toml")
         folder = tmp / request.name
         folder.mkdir()
+        _write_uploads(folder, decode_uploads(request.files, ctx.limits))
         (folder / "domain.pddl").write_text(request.domain or "", encoding="utf-8")
         (folder / "problem.pddl").write_text(request.problem or "", encoding="utf-8")
         (folder / "scene.toml").write_text(request.scene or "", encoding="utf-8")
@@ -197,13 +200,14 @@ def _solve(request: SolveRequest, settings: WorkerSettings, warm: WarmState, tmp
     )
 
 
-def _reorient(request: ReorientRequest, settings: WorkerSettings, tmp: Path) -> bytes:
+def _reorient(request: ReorientRequest, ctx: _Context, tmp: Path) -> bytes:
     from tamp.reorient import reorient_object
 
+    settings = ctx.settings
     if request.scene_path is not None:
-        scene: object = request.scene_path
+        scene: object = ctx.published.locate(request.scene_path, "request: scene_path")
     else:
-        _check_inline_scene(request.scene or "", "scene.toml")
+        _write_uploads(tmp, decode_uploads(request.files, ctx.limits))
         scene = tmp / "scene.toml"
         scene.write_text(request.scene or "", encoding="utf-8")
     outcome = reorient_object(
@@ -220,11 +224,12 @@ def _reorient(request: ReorientRequest, settings: WorkerSettings, tmp: Path) -> 
     return _dumps({"summary": outcome.summary(), "text": "\n".join(lines), "plan": outcome.plan})
 
 
-def _validate(request: ValidateRequest, warm: WarmState) -> bytes:
+def _validate(request: ValidateRequest, ctx: _Context, warm: WarmState) -> bytes:
+    base_dir = None
+    if request.base_dir is not None:
+        base_dir = ctx.published.locate(request.base_dir, "request: base_dir")
     try:
-        report = warm.validate(
-            request.plan, base_dir=request.base_dir, resolution=request.resolution
-        )
+        report = warm.validate(request.plan, base_dir=base_dir, resolution=request.resolution)
     except InputError as exc:
         if str(exc).startswith("resolution "):
             raise InputError(f"request: {exc}") from None
@@ -232,50 +237,166 @@ def _validate(request: ValidateRequest, warm: WarmState) -> bytes:
     return _dumps({"valid": report.ok, "summary": report.summary(), "report": report.to_json()})
 
 
-def run_job(job: Job, settings: WorkerSettings, warm: WarmState) -> JobOutcome:
-    """Run ``job`` in this process with its ``warm`` state and return its outcome (never
-    raises for a job's error)."""
+@dataclass(frozen=True)
+class _Context:
+    """What a worker's jobs share: its settings, the published files and the limits."""
+
+    settings: WorkerSettings
+    published: Published
+    limits: Limits
+
+
+class JobTimeout(BaseException):
+    """Raised in a worker's job when its time limit passes (a ``BaseException``, so that the
+    planners' ``except Exception`` clauses let it through)."""
+
+
+def _on_alarm(_signum, _frame) -> None:
+    raise JobTimeout()
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`JobTimeout` in the block after ``seconds`` (None: never)."""
+    import signal
+
+    if seconds is None or not math.isfinite(seconds):
+        yield
+        return
+    previous = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
     try:
-        with tempfile.TemporaryDirectory(prefix="tamp-serve-") as folder:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _native_sleep(seconds: float) -> None:
+    """Sleep with the time-limit signal blocked, as a long call into native code does."""
+    import signal
+
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+    try:
+        time.sleep(seconds)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
+
+
+def _run_kind(job: Job, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
+    settings = ctx.settings
+    if job.kind == "solve":
+        return _solve(job.request, ctx, warm, tmp)
+    if job.kind == "reorient":
+        return _reorient(job.request, ctx, tmp)
+    if job.kind == "validate":
+        return _validate(job.request, ctx, warm)
+    if job.kind == "crash" and settings.allow_test_faults:
+        assert isinstance(job.request, CrashRequest)
+        sys.stderr.flush()
+        os._exit(job.request.exit_code)
+    if job.kind == "sleep" and settings.allow_test_faults:
+        assert isinstance(job.request, SleepRequest)
+        if job.request.native:
+            _native_sleep(job.request.seconds)
+        else:
+            time.sleep(job.request.seconds)
+        return _dumps({"slept": job.request.seconds})
+    raise InputError(f"unknown job kind {job.kind!r}")
+
+
+def _error_status(exc: ReorientError) -> int | None:
+    if isinstance(exc, Refusal):
+        return exc.status
+    if isinstance(exc, AccessDenied):
+        return 403
+    return None
+
+
+def run_job(
+    job: Job, settings: WorkerSettings, warm: WarmState, ctx: _Context | None = None
+) -> JobOutcome:
+    """Run ``job`` in this process with its ``warm`` state and return its outcome (never
+    raises for a job's error). Files are read under the service's file access (the published
+    files and the request's own folder); answers name no server path."""
+    ctx = (
+        ctx
+        if ctx is not None
+        else _Context(settings, Published.of(settings.data_roots), settings.limits)
+    )
+    try:
+        with tempfile.TemporaryDirectory(prefix="job-", dir=_scratch_dir()) as folder:
             tmp = Path(folder)
+            portable = Portable.of(ctx.published, tmp)
             try:
-                if job.kind == "solve":
-                    body = _solve(job.request, settings, warm, tmp)
-                elif job.kind == "reorient":
-                    body = _reorient(job.request, settings, tmp)
-                elif job.kind == "validate":
-                    body = _validate(job.request, warm)
-                elif job.kind == "crash" and settings.allow_test_faults:
-                    assert isinstance(job.request, CrashRequest)
-                    sys.stderr.flush()
-                    os._exit(job.request.exit_code)
-                elif job.kind == "sleep" and settings.allow_test_faults:
-                    assert isinstance(job.request, SleepRequest)
-                    time.sleep(job.request.seconds)
-                    body = _dumps({"slept": job.request.seconds})
-                else:
-                    raise InputError(f"unknown job kind {job.kind!r}")
+                with restricted(ctx.published.access.with_root(tmp)), _time_limit(job.time_limit_s):
+                    body = _run_kind(job, ctx, warm, tmp)
+            except JobTimeout:
+                return JobOutcome(job.job_id, tier="service", timed_out=True, message="timeout")
+            except MemoryError:
+                cap = settings.memory_mib
+                return JobOutcome(
+                    job.job_id,
+                    tier="input",
+                    status=413,
+                    retire=True,
+                    message="the request needs more memory than a worker may use"
+                    + (f" ({cap} MiB)" if cap else ""),
+                )
             except ReorientError as exc:
-                # inline files are named as the request named them, not by the worker's folder
-                message = str(exc).replace(f"{tmp}{os.sep}", "inline:")
-                return JobOutcome(job.job_id, tier=exc.tier, message=message)
+                # files are named as the request named them, never by a server path
+                message = portable.text(str(exc))
+                return JobOutcome(
+                    job.job_id, tier=exc.tier, message=message, status=_error_status(exc)
+                )
+            body = portable.json_bytes(body)
         return JobOutcome(job.job_id, body=body)
     except Exception as exc:  # a bug: reported as such, the worker goes on
         traceback.print_exc(file=sys.stderr)
         message = " ".join(f"{type(exc).__name__}: {exc}".split())
+        message = Portable.of(ctx.published).text(message)
         return JobOutcome(job.job_id, tier="service", message=message, bug=True)
 
 
-def worker_main(conn, settings: WorkerSettings) -> None:
-    """The worker process: warm up, send :class:`Ready`, then answer jobs until the pipe
-    closes or ``None`` arrives."""
+_SCRATCH: str | None = None
+
+
+def _scratch_dir() -> str | None:
+    """The folder of this worker's request folders (the pool removes it with the worker)."""
+    return _SCRATCH
+
+
+def _cap_memory(mib: int | None) -> None:
+    """Cap this process's address space at ``mib`` MiB (None: no cap)."""
+    import resource
+
+    if mib is None:
+        return
+    limit = mib * 1024 * 1024
+    _soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+
+
+def _fresh_warm(settings: WorkerSettings) -> WarmState:
+    return WarmState() if settings.memory else WarmState(max_worlds=0, max_reports=0)
+
+
+def worker_main(conn, settings: WorkerSettings, scratch: str | None = None) -> None:
+    """The worker process: cap its memory, warm up, send :class:`Ready`, then answer jobs
+    until the pipe closes or ``None`` arrives. Request folders go in ``scratch``."""
     import signal
     import warnings
 
+    global _SCRATCH
+    _SCRATCH = scratch
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
     warnings.filterwarnings("once", category=UserWarning)
+    _cap_memory(settings.memory_mib)
     warm_s = warm_up()
-    warm = WarmState() if settings.memory else WarmState(max_worlds=0, max_reports=0)
+    warm = _fresh_warm(settings)
+    ctx = _Context(settings, Published.of(settings.data_roots), settings.limits)
     conn.send(Ready(os.getpid(), warm_s))
     while True:
         try:
@@ -284,4 +405,9 @@ def worker_main(conn, settings: WorkerSettings) -> None:
             return
         if job is None:
             return
-        conn.send(run_job(job, settings, warm))
+        outcome = run_job(job, settings, warm, ctx)
+        if outcome.timed_out:
+            warm = _fresh_warm(settings)  # a request stopped midway may have left it half-filled
+        conn.send(outcome)
+        if outcome.retire:
+            return

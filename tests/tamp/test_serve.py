@@ -124,6 +124,8 @@ def test_health_reports_warm_workers_and_version(client):
     assert health.status == "ok"
     assert health.workers.size == 2 and health.workers.alive >= 1
     assert health.tamp_version and health.max_body == MAX_BODY and health.memory
+    assert health.running == 0 and health.queued == 0 and not health.auth
+    assert "jobs" not in health.model_dump()  # counts, never ids
 
 
 def test_objects_are_the_catalogue(client):
@@ -254,7 +256,9 @@ def test_validate_a_plan_and_a_corrupted_one(client, shipped):
 
 # --- bad input -------------------------------------------------------------------------------
 def test_malformed_json_is_400(service):
-    r = httpx.post(f"{service}/solve", content=b'{"task": ', headers={"content-type": "x"})
+    r = httpx.post(
+        f"{service}/solve", content=b'{"task": ', headers={"content-type": "application/json"}
+    )
     assert r.status_code == 400
     error = _error(r)
     assert error["tier"] == "input" and error["message"].startswith("malformed JSON")
@@ -274,17 +278,22 @@ def test_unknown_key_and_wrong_type_are_422(service):
 
 
 def test_oversized_body_is_413(service):
-    r = httpx.post(f"{service}/validate", content=b" " * (MAX_BODY + 1024))
+    r = httpx.post(
+        f"{service}/validate",
+        content=b" " * (MAX_BODY + 1024),
+        headers={"content-type": "application/json"},
+    )
     assert r.status_code == 413
     error = _error(r)
     assert error["tier"] == "input" and str(MAX_BODY) in error["message"]
 
 
-def test_missing_task_folder_is_404(client, tmp_path):
-    with pytest.raises(InputError, match="task folder not found"):
-        client.solve(tmp_path / "missing", inline=False)
-    r = httpx.post(f"{client.url}/solve", json={"task": str(tmp_path / "missing")})
+def test_missing_task_folder_is_404(client):
+    with pytest.raises(InputError, match=f"task folder '{DOMAINS / 'missing'}' not found"):
+        client.solve(DOMAINS / "missing", inline=False)  # as the client named it
+    r = httpx.post(f"{client.url}/solve", json={"task": "domains/missing"})
     assert r.status_code == 404 and _error(r)["tier"] == "input"
+    assert str(ROOT) not in _error(r)["message"]
 
 
 def test_unknown_catalogue_object_is_an_input_error(service, tmp_path):
@@ -338,16 +347,32 @@ def test_unreachable_service_is_a_service_error():
 
 
 # --- limits, cancelling, crashes -------------------------------------------------------------
-def test_time_limit_exceeded_is_504_and_the_service_goes_on(client):
+def test_time_limit_exceeded_is_504_and_the_worker_goes_on(service, client):
+    """The worker stops a request past its limit itself: no worker is replaced."""
     _wait_workers(client)
-    with pytest.raises(ServiceError, match="time limit exceeded.* 0.05 s") as info:
-        client.solve(DOMAINS / "assembly", time_limit_s=0.05)
-    assert info.value.status == 504
-    assert client.health().status == "ok"
+    restarts = client.health().workers.restarts
+    r = httpx.post(f"{service}/debug/sleep", json={"seconds": 60, "time_limit_s": 1}, timeout=60)
+    assert r.status_code == 504 and "time limit exceeded" in _error(r)["message"]
     answer = client.solve(DOMAINS / "packing", motion=False)
     assert answer.status == "solved" and answer.summary["task"] == "packing"
+    health = client.health()
+    assert health.workers.restarts == restarts and health.workers.alive == 2
+
+
+def test_time_limit_of_a_deaf_worker_kills_it(service, client):
+    """A worker stuck in native code past the limit (and the grace) is killed and replaced."""
     _wait_workers(client)
-    assert client.health().workers.restarts >= 1
+    restarts = client.health().workers.restarts
+    body = {"seconds": 60, "time_limit_s": 1, "native": True}
+    r = httpx.post(f"{service}/debug/sleep", json=body, timeout=60)
+    assert r.status_code == 504 and "replaced" in _error(r)["message"]
+    assert client.health().workers.restarts == restarts + 1
+    _wait_workers(client)
+
+
+def test_time_limit_below_the_floor_is_422(client):
+    with pytest.raises(InputError, match="time_limit_s: 1e-300 s is below the service's floor"):
+        client.solve(DOMAINS / "packing", time_limit_s=1e-300)
 
 
 def test_crashed_worker_is_500_and_the_service_goes_on(service, client):
@@ -420,7 +445,7 @@ def test_client_going_away_cancels_its_job(service, client):
     with pytest.raises(httpx.ReadTimeout):
         httpx.post(f"{service}/debug/sleep", json={"seconds": 60, "job_id": "gone"}, timeout=1.0)
     deadline = time.monotonic() + 30
-    while "gone" in client.health().jobs or client.health().workers.restarts == restarts:
+    while "gone" in client.jobs().jobs or client.health().workers.restarts == restarts:
         assert time.monotonic() < deadline, "the job of a client that went away still runs"
         time.sleep(0.05)
     _wait_workers(client)

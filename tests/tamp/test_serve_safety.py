@@ -350,6 +350,34 @@ def test_no_cors_headers_without_an_allowed_origin(http):
     assert r.status_code == 200 and "access-control-allow-origin" not in r.headers
 
 
+def test_cors_answers_the_given_origins_only():
+    """With --cors-origin, a browser's preflight from that origin is allowed (and no other)."""
+    import asyncio
+
+    from tamp.serve import ServeSettings
+    from tamp.serve.app import create_app
+
+    settings = ServeSettings(cors_origins=("http://cell.example",), tokens=(TOKEN_A,))
+    app = create_app(settings)  # called without its lifespan: no workers are started
+    ask = {"access-control-request-method": "POST",
+           "access-control-request-headers": "authorization,content-type"}  # fmt: skip
+
+    async def calls() -> list[httpx.Response]:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://127.0.0.1") as web:
+            return [
+                await web.options("/solve", headers={"origin": "http://cell.example", **ask}),
+                await web.options("/solve", headers={"origin": "http://evil.example", **ask}),
+                await web.get("/objects"),
+            ]
+
+    allowed, other, unauthenticated = asyncio.run(calls())
+    assert allowed.status_code == 200
+    assert allowed.headers["access-control-allow-origin"] == "http://cell.example"
+    assert other.status_code == 400 and "access-control-allow-origin" not in other.headers
+    assert unauthenticated.status_code == 401  # the token is still needed
+
+
 def test_the_host_header_must_name_the_service(url):
     port = httpx.URL(url).port
     for host in ("evil.example", f"evil.example:{port}", f"rebind.localhost.evil:{port}"):

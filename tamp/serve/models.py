@@ -2,14 +2,16 @@
 
 Every request and answer carries ``version`` (:data:`API_VERSION`); unknown keys are refused
 (the answer names the key). A request's optional ``time_limit_s`` lowers the service's time
-limit for it (it never raises it), ``queue_timeout_s`` lowers how long it may wait for a free
+limit for it (it never raises it, and may not go below the service's floor,
+``--min-time-limit``), ``queue_timeout_s`` lowers how long it may wait for a free
 worker, and ``job_id`` (letters, digits, ``_ . -``; at most 64) names it for
 ``DELETE /jobs/{job_id}``.
 
 A task for ``POST /solve`` is given in exactly one way:
 
-* ``task``: a task folder on the server (``domain.pddl``, ``problem.pddl``, ``scene.toml``);
-* ``paths``: ``{"domain": ..., "problem": ..., "scene": ...}``, three files on the server;
+* ``task``: a published task folder (``domain.pddl``, ``problem.pddl``, ``scene.toml``):
+  ``domains/packing``, or a folder in a ``--data-root``;
+* ``paths``: ``{"domain": ..., "problem": ..., "scene": ...}``, three published files;
 * ``domain``, ``problem`` and ``scene``: the texts themselves (PDDL, PDDL, TOML). They are
   written to a fresh folder of their own for the request, named ``name`` (not ``.`` or
   ``..``), with the uploaded ``files`` (meshes: ``{"parts/z.stl": {"format": "stl", "data":
@@ -179,9 +181,12 @@ class ValidateRequest(ServiceRequest):
 
 class CrashRequest(ServiceRequest):
     """``POST /debug/crash`` (only with the test-fault setting): the worker exits at once with
-    ``exit_code``, as a crashing native library would."""
+    ``exit_code``, as a crashing native library would; with ``allocate_mib`` it first asks for
+    that much memory at once (beyond the worker's cap: the answer is 413 and the worker is
+    replaced)."""
 
     exit_code: Annotated[int, Field(ge=1, le=255)] = 3
+    allocate_mib: Annotated[int, Field(ge=1, le=1 << 20)] | None = None
 
 
 class SleepRequest(ServiceRequest):

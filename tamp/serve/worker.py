@@ -293,6 +293,9 @@ def _run_kind(job: Job, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
         return _validate(job.request, ctx, warm)
     if job.kind == "crash" and settings.allow_test_faults:
         assert isinstance(job.request, CrashRequest)
+        if job.request.allocate_mib is not None:
+            block = bytearray(job.request.allocate_mib * 1024 * 1024)
+            del block
         sys.stderr.flush()
         os._exit(job.request.exit_code)
     if job.kind == "sleep" and settings.allow_test_faults:

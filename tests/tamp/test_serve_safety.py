@@ -516,6 +516,19 @@ def test_the_workers_address_space_is_capped(service):
     assert str(WORKER_MIB * 1024 * 1024) in caps
 
 
+def test_a_request_beyond_the_memory_cap_is_413_and_its_worker_replaced(http, client):
+    _wait_idle(client)
+    restarts = client.health().workers.restarts
+    r = http.post("/debug/crash", json={"allocate_mib": 2 * WORKER_MIB})
+    assert r.status_code == 413
+    assert _error(r) == f"the request needs more memory than a worker may use ({WORKER_MIB} MiB)"
+    deadline = time.monotonic() + START_S
+    while client.health().workers.restarts == restarts:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    _wait_idle(client)
+
+
 def test_a_pddl_text_beyond_the_limit_is_413(http, data_root):
     t = _texts()
     body = _inline(t["scene"])

@@ -282,7 +282,34 @@ def _too_large(field: str, limit: int) -> Refusal:
     return Refusal(f"{field}: larger than the service's file limit of {limit} bytes", 413)
 
 
+def _external_references(data: bytes, suffix: str) -> bool:
+    """Whether a mesh file names other files, which the mesh loader would read: an OBJ's
+    material library (``mtllib``), a GLB's buffers or images by URI (other than ``data:``)."""
+    suffix = suffix.lower()
+    if suffix == ".obj":
+        return b"mtllib" in data
+    if suffix == ".glb" and len(data) >= 20 and data[:4] == b"glTF":
+        (length,) = struct.unpack_from("<I", data, 12)
+        try:
+            gltf = json.loads(data[20 : 20 + length])
+        except ValueError:
+            return False  # the loader names the broken file
+        entries = [*gltf.get("buffers", []), *gltf.get("images", [])]
+        return any(
+            isinstance(e, dict) and not str(e.get("uri", "data:")).startswith("data:")
+            for e in entries
+        )
+    return False
+
+
 def _check_faces(field: str, data: bytes, suffix: str, limits: Limits) -> None:
+    """A mesh's content: no references to other files (422), at most ``max_mesh_faces``."""
+    if _external_references(data, suffix):
+        raise Refusal(
+            f"{field}: the mesh names other files (an OBJ's mtllib, a GLB's buffer or image "
+            "URIs), which the service does not read: send a self-contained mesh",
+            422,
+        )
     faces = count_mesh_faces(data, suffix)
     if faces is not None and faces > limits.max_mesh_faces:
         raise Refusal(

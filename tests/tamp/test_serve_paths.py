@@ -161,6 +161,26 @@ def test_uploads_are_checked_before_they_are_written():
     assert info.value.status == 422
 
 
+def test_meshes_that_name_other_files_are_refused():
+    import json
+    import struct
+
+    limits = Limits()
+    obj = b"mtllib ../../../../etc/passwd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    gltf = json.dumps({"buffers": [{"uri": "../../etc/passwd", "byteLength": 10}]}).encode()
+    gltf += b" " * (-len(gltf) % 4)
+    glb = b"glTF" + struct.pack("<II", 2, 20 + len(gltf)) + struct.pack("<I", len(gltf))
+    glb += b"JSON" + gltf
+    for name, data in (("a.obj", obj), ("a.glb", glb)):
+        upload = Upload(format=name[-3:], data=base64.b64encode(data).decode())
+        with pytest.raises(Refusal, match="the mesh names other files") as info:
+            decode_uploads({name: upload}, limits)
+        assert info.value.status == 422
+    clean = obj.replace(b"mtllib ../../../../etc/passwd\n", b"")
+    upload = Upload(format="obj", data=base64.b64encode(clean).decode())
+    assert decode_uploads({"a.obj": upload}, limits) == {"a.obj": clean}
+
+
 def test_answers_are_made_portable(tmp_path):
     published = Published.of([tmp_path])
     portable = Portable.of(published, tmp_path / "job-1")

@@ -138,6 +138,10 @@ def run(args: argparse.Namespace) -> int:
     if max_body < 1:
         raise InputError(f"--max-body must be at least 1 byte, got {max_body}")
     limits = _limits(args)
+    if args.timeout < limits.min_time_limit_s:
+        raise InputError(
+            f"--timeout {args.timeout:g} is below --min-time-limit {limits.min_time_limit_s:g}"
+        )
     tokens = _tokens(args)
     if not is_loopback(args.host) and not tokens:
         raise InputError(

@@ -397,7 +397,20 @@ def worker_main(conn, settings: WorkerSettings, scratch: str | None = None) -> N
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
     warnings.filterwarnings("once", category=UserWarning)
     _cap_memory(settings.memory_mib)
-    warm_s = warm_up()
+    try:
+        warm_s = warm_up()
+    except (MemoryError, ImportError, OSError) as exc:
+        if settings.memory_mib is None:
+            raise
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+        print(
+            f"tamp serve: a worker cannot warm up within --worker-memory {settings.memory_mib} "
+            "MiB of address space (native libraries map more on machines with many cores): "
+            f"raise it, or give 0 for no cap ({detail})",
+            file=sys.stderr,
+            flush=True,
+        )
+        return
     warm = _fresh_warm(settings)
     ctx = _Context(settings, Published.of(settings.data_roots), settings.limits)
     conn.send(Ready(os.getpid(), warm_s))

@@ -359,17 +359,6 @@ def test_time_limit_exceeded_is_504_and_the_worker_goes_on(service, client):
     assert health.workers.restarts == restarts and health.workers.alive == 2
 
 
-def test_time_limit_of_a_deaf_worker_kills_it(service, client):
-    """A worker stuck in native code past the limit (and the grace) is killed and replaced."""
-    _wait_workers(client)
-    restarts = client.health().workers.restarts
-    body = {"seconds": 60, "time_limit_s": 1, "native": True}
-    r = httpx.post(f"{service}/debug/sleep", json=body, timeout=60)
-    assert r.status_code == 504 and "replaced" in _error(r)["message"]
-    assert client.health().workers.restarts == restarts + 1
-    _wait_workers(client)
-
-
 def test_time_limit_below_the_floor_is_422(client):
     with pytest.raises(InputError, match="time_limit_s: 1e-300 s is below the service's floor"):
         client.solve(DOMAINS / "packing", time_limit_s=1e-300)

@@ -458,16 +458,20 @@ def _request_folders(scratch: Path) -> list[Path]:
 
 def test_killed_workers_leave_no_request_folders(url, http, client, scratch):
     _wait_idle(client)
+    restarts = client.health().workers.restarts
     for _ in range(2):
         r = http.post("/debug/crash", json={"exit_code": 9})
         assert r.status_code == 500
         _wait_idle(client)
+    # a worker deaf to its time limit (in native code) is killed once the grace is over
     r = http.post("/debug/sleep", json={"seconds": 60, "time_limit_s": 1, "native": True})
-    assert r.status_code == 504  # the worker was killed
+    assert r.status_code == 504 and "stopped and replaced" in _error(r)
     _wait_idle(client)
     assert _request_folders(scratch) == []
     workers = sorted(scratch.glob("tamp-serve-*/worker-*"))
-    assert len(workers) == client.health().workers.alive == 1
+    health = client.health()
+    assert len(workers) == health.workers.alive == 1
+    assert health.workers.restarts == restarts + 3
 
 
 def test_half_sent_headers_are_cut_off(url):

@@ -45,6 +45,7 @@ MAX_OBJECTS = 8
 WORKER_MIB = 4096
 HEADER_S = 2.0
 BODY_S = 3.0
+MAX_CONNECTIONS = 16
 START_S = 240.0
 #: A mesh of the shipped robot, named by its package URL.
 LINK0 = "package://example-robot-data/robots/panda_description/meshes/collision/link0.stl"
@@ -105,7 +106,8 @@ def service(_test_cache_folder, tmp_path_factory, data_root, scratch):
             "--max-file-bytes", str(MAX_FILE), "--max-upload-bytes", str(MAX_UPLOAD),
             "--max-pddl-bytes", str(MAX_PDDL), "--max-mesh-faces", str(MAX_FACES),
             "--max-objects", str(MAX_OBJECTS), "--worker-memory", str(WORKER_MIB),
-            "--header-timeout", str(HEADER_S), "--body-timeout", str(BODY_S)]  # fmt: skip
+            "--header-timeout", str(HEADER_S), "--body-timeout", str(BODY_S),
+            "--max-connections", str(MAX_CONNECTIONS)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
     env["TMPDIR"] = str(scratch)
     env.pop("TAMP_SERVE_TOKEN", None)
@@ -497,6 +499,22 @@ def test_a_body_sent_too_slowly_is_408(url):
             answer += chunk
     assert answer.startswith(b"HTTP/1.1 408")
     assert b"request body not received within" in answer
+
+
+def test_connections_beyond_the_cap_are_503(url):
+    port = httpx.URL(url).port
+    idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(MAX_CONNECTIONS)]
+    try:
+        time.sleep(0.2)  # every one accepted
+        r = httpx.get(f"{url}/health", timeout=10)
+        assert r.status_code == 503
+    finally:
+        for s in idle:
+            s.close()
+    deadline = time.monotonic() + 30
+    while httpx.get(f"{url}/health", timeout=10).status_code != 200:
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
 
 
 # --- limits ----------------------------------------------------------------------------------

@@ -82,6 +82,7 @@ from tamp.formats import (
     is_mesh_file,
     parse_scene,
 )
+from tamp.paths import resolve_reference
 
 __all__ = [
     "PoseSpec",
@@ -216,10 +217,11 @@ class Scene:
             raise InputError(f"scene has no object {name!r} (objects: {known})") from None
 
 
-def _resolve_mesh(value: str, base: Path) -> str:
+def _resolve_mesh(value: str, base: Path, field: str) -> str:
+    """A mesh file reference (a package URL or a path relative to ``base``) as a path, or a
+    catalogue name as it is."""
     if is_mesh_file(value):
-        p = Path(value).expanduser()
-        return str(p if p.is_absolute() else (base / p).resolve())
+        return str(resolve_reference(value, base, field=field))
     return value
 
 
@@ -272,7 +274,9 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     r = model.robot
     robot = RobotSpec(
         name=r.name,
-        urdf=str((base / r.urdf).resolve()) if r.urdf is not None else None,
+        urdf=str(resolve_reference(r.urdf, base, field="robot.urdf"))
+        if r.urdf is not None
+        else None,
         tcp_frame=r.tcp_frame,
         gripper=r.gripper or ("panda" if r.name == "panda" else "robotiq85"),
         T_world_base=r.base.transform() if r.base is not None else np.eye(4),
@@ -283,7 +287,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     obstacles = tuple(
         ObstacleSpec(
             name=o.name or f"obstacle{i + 1}",
-            mesh=_resolve_mesh(o.mesh, base),
+            mesh=_resolve_mesh(o.mesh, base, f"obstacles[{i}].mesh"),
             T_world_obstacle=o.pose.transform(),
             scale=o.scale,
         )
@@ -296,7 +300,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     objects: dict[str, ObjectSpec] = {}
     for name, o in model.objects.items():
         backward = np.array(o.backward, dtype=np.float64)
-        mesh = _resolve_mesh(o.mesh or name, base)
+        mesh = _resolve_mesh(o.mesh or name, base, f"objects.{name}.mesh")
         by_placement = None
         if isinstance(o.goal, PlacementGoalTable):
             g = o.goal

@@ -63,8 +63,9 @@ SCHEMA_VERSION = 1
 #: Bump a number in the same commit as any change that alters what that code returns for the
 #: same inputs:
 #:
-#: * ``"grasps"``: :func:`midlevel.grasps.plan_grasps` (sampling, friction-cone test, hand
-#:   rotations, hand collision, de-duplication) and the gripper models it uses;
+#: * ``"grasps"``: :func:`midlevel.grasps.plan_grasps` (sampling, pad seating, friction-cone
+#:   test, robustness under pose noise, hand rotations, hand collision, de-duplication) and the
+#:   gripper models it uses;
 #: * ``"placements"``: :func:`midlevel.placements.plan_placements` (stable facets, margins,
 #:   drop probabilities, grasp association against the table and obstacles);
 #: * ``"regrasp-nodes"``: the offline part of :class:`midlevel.regrasp.RegraspSolver` (the
@@ -72,7 +73,7 @@ SCHEMA_VERSION = 1
 #:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
 #:   calls.
 ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
-    {"grasps": 7, "placements": 5, "regrasp-nodes": 10}
+    {"grasps": 8, "placements": 5, "regrasp-nodes": 10}
 )
 #: Cache kinds (the first argument of :func:`make_key`) -> entry of :data:`ALGORITHM_VERSIONS`.
 _KIND_ALGORITHM: Mapping[str, str] = MappingProxyType(
@@ -223,8 +224,9 @@ def grasps_digest(grasps) -> str:
     h = hashlib.sha256()
     h.update(f"{grasps.gripper}|{float(grasps.mu)!r}".encode())
     _hash_arrays(
-        h, grasps.T_object_tcp, grasps.widths, grasps.contacts, grasps.normals, grasps.quality
-    )
+        h, grasps.T_object_tcp, grasps.widths, grasps.contacts, grasps.normals, grasps.quality,
+        grasps.robustness,
+    )  # fmt: skip
     return h.hexdigest()
 
 
@@ -654,26 +656,18 @@ class ResultCache:
 
 # --- cached planners -------------------------------------------------------------------------
 def _grasps_from_arrays(a: Mapping[str, np.ndarray]):
-    from midlevel.grasps import GraspSet
+    from midlevel.grasps import GRASP_ARRAYS, GraspSet
 
     return GraspSet(
-        T_object_tcp=a["T_object_tcp"],
-        widths=a["widths"],
-        contacts=a["contacts"],
-        normals=a["normals"],
-        quality=a["quality"],
-        gripper=str(a["gripper"]),
-        mu=float(a["mu"]),
+        **{name: a[name] for name in GRASP_ARRAYS}, gripper=str(a["gripper"]), mu=float(a["mu"])
     )
 
 
 def _grasps_to_arrays(grasps) -> dict[str, np.ndarray]:
+    from midlevel.grasps import GRASP_ARRAYS
+
     return {
-        "T_object_tcp": grasps.T_object_tcp,
-        "widths": grasps.widths,
-        "contacts": grasps.contacts,
-        "normals": grasps.normals,
-        "quality": grasps.quality,
+        **{name: getattr(grasps, name) for name in GRASP_ARRAYS},
         "gripper": np.array(grasps.gripper),
         "mu": np.array(grasps.mu),
     }

@@ -25,6 +25,7 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from midlevel.gripper import HAND_CLEARANCE, PAD_COMPLIANCE
+from midlevel.seating import MIN_SPREAD_FRACTION, SeatCloud, Seats, plane_axes, seat_pads
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -39,8 +40,10 @@ __all__ = [
     "patch_normals",
     "Grasp",
     "GraspSet",
+    "GRASP_ARRAYS",
     "GraspParams",
     "plan_grasps",
+    "closure_probability",
     "PATCH_NORMAL_CONE",
     "PATCH_SAMPLE_FRACTION",
     "MAX_PATCH_SAMPLES",
@@ -61,6 +64,11 @@ MAX_PATCH_SAMPLES = 200_000
 #: Side of the cells that pool the triangles smaller than a piece (a finely tessellated mesh),
 #: as a fraction of the piece size.
 _POOL_FRACTION = 0.7
+#: Side of the cells that pool the surface pieces into seat points (each cell's outermost
+#: corner), as a fraction of the pad's footprint radius.
+_SEAT_CELL = 0.4
+#: Meshes of up to this many vertices give all of them to the seat points.
+_SEAT_VERTICES = 20_000
 #: A sample's patch normal gives a second jaw axis (beside its triangle's normal) when the two
 #: differ by more than this angle (1 degree).
 _SECOND_AXIS_COS = math.cos(math.radians(1.0))
@@ -78,12 +86,20 @@ class Grasp:
 
     Attributes:
         T_object_tcp: ``(4, 4)`` float, the gripper TCP pose in the object frame (metres).
-        width: jaw width at contact, metres.
-        contacts: ``(2, 3)`` float, the contact points in the object frame; row 0 touches the
-            ``+y`` finger, row 1 the ``-y`` finger.
-        normals: ``(2, 3)`` float, outward unit patch normals at the contacts (the mean
-            surface normal under the pad, :func:`patch_normals`).
+        width: jaw width at contact, metres: the distance between the two pad planes where
+            the pads come to rest (:mod:`midlevel.seating`).
+        contacts: ``(2, 3)`` float, the contacts in the object frame, where each pad rests:
+            its pad plane on the jaw axis (:mod:`midlevel.seating`); row 0 touches the ``+y``
+            finger, row 1 the ``-y`` finger.
+        normals: ``(2, 3)`` float, outward unit contact normals: the normals of the rest
+            planes.
         quality: score in ``[0, 1]``, higher is better (see the planner's docstring).
+        seat_count: ``(2,)`` int, resting points of each pad.
+        seat_spread: ``(2,)`` float, metres, how far the resting points spread across each
+            pad (:mod:`midlevel.seating`).
+        seat_tilt: ``(2,)`` float, radians, the tilt of each rest plane from the pad.
+        robustness: the probability in ``[0, 1]`` that the grasp still closes under the
+            planner's object pose noise.
     """
 
     T_object_tcp: np.ndarray
@@ -91,6 +107,10 @@ class Grasp:
     contacts: np.ndarray
     normals: np.ndarray
     quality: float
+    seat_count: np.ndarray | None = None
+    seat_spread: np.ndarray | None = None
+    seat_tilt: np.ndarray | None = None
+    robustness: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "T_object_tcp", _frozen(self.T_object_tcp))
@@ -98,6 +118,12 @@ class Grasp:
         object.__setattr__(self, "normals", _frozen(self.normals))
         object.__setattr__(self, "width", float(self.width))
         object.__setattr__(self, "quality", float(self.quality))
+        for name, dtype in (("seat_count", np.int64), ("seat_spread", None), ("seat_tilt", None)):
+            value = getattr(self, name)
+            object.__setattr__(
+                self, name, _frozen(np.zeros(2) if value is None else value, dtype or np.float64)
+            )
+        object.__setattr__(self, "robustness", float(self.robustness))
 
     def to_json(self) -> dict:
         return {
@@ -106,7 +132,25 @@ class Grasp:
             "contacts": self.contacts.tolist(),
             "normals": self.normals.tolist(),
             "quality": self.quality,
+            "seat_points": self.seat_count.tolist(),
+            "seat_spread": self.seat_spread.tolist(),
+            "seat_tilt": self.seat_tilt.tolist(),
+            "robustness": self.robustness,
         }
+
+
+#: The per-grasp arrays of a :class:`GraspSet`, in order, with their per-grasp shapes.
+GRASP_ARRAYS = {
+    "T_object_tcp": (4, 4),
+    "widths": (),
+    "contacts": (2, 3),
+    "normals": (2, 3),
+    "quality": (),
+    "seat_count": (2,),
+    "seat_spread": (2,),
+    "seat_tilt": (2,),
+    "robustness": (),
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,10 +161,15 @@ class GraspSet:
         T_object_tcp: ``(n, 4, 4)`` float.
         widths: ``(n,)`` float, metres.
         contacts: ``(n, 2, 3)`` float, object frame.
-        normals: ``(n, 2, 3)`` float, outward unit patch normals.
+        normals: ``(n, 2, 3)`` float, outward unit contact (rest-plane) normals.
         quality: ``(n,)`` float in ``[0, 1]``.
         gripper: gripper name.
         mu: friction coefficient used.
+        seat_count: ``(n, 2)`` int, resting points per pad (default zeros: not recorded).
+        seat_spread: ``(n, 2)`` float, metres (default zeros).
+        seat_tilt: ``(n, 2)`` float, radians (default zeros).
+        robustness: ``(n,)`` float in ``[0, 1]``, closure probability under pose noise
+            (default ones).
     """
 
     T_object_tcp: np.ndarray
@@ -130,33 +179,35 @@ class GraspSet:
     quality: np.ndarray
     gripper: str
     mu: float
+    seat_count: np.ndarray | None = None
+    seat_spread: np.ndarray | None = None
+    seat_tilt: np.ndarray | None = None
+    robustness: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.widths)
-        object.__setattr__(self, "T_object_tcp", _frozen(self.T_object_tcp).reshape(n, 4, 4))
-        object.__setattr__(self, "widths", _frozen(self.widths).reshape(n))
-        object.__setattr__(self, "contacts", _frozen(self.contacts).reshape(n, 2, 3))
-        object.__setattr__(self, "normals", _frozen(self.normals).reshape(n, 2, 3))
-        object.__setattr__(self, "quality", _frozen(self.quality).reshape(n))
+        defaults = {"seat_count": 0, "seat_spread": 0.0, "seat_tilt": 0.0, "robustness": 1.0}
+        for name, shape in GRASP_ARRAYS.items():
+            value = getattr(self, name)
+            if value is None:
+                value = np.full((n, *shape), defaults[name])
+            dtype = np.int64 if name == "seat_count" else np.float64
+            object.__setattr__(self, name, _frozen(value, dtype).reshape(n, *shape))
         object.__setattr__(self, "mu", float(self.mu))
 
     def __len__(self) -> int:
         return len(self.widths)
 
     def __getitem__(self, i: int) -> Grasp:
-        return Grasp(
-            self.T_object_tcp[i], self.widths[i], self.contacts[i], self.normals[i], self.quality[i]
-        )
+        return Grasp(*(getattr(self, name)[i] for name in GRASP_ARRAYS))
 
     def __iter__(self):
         return (self[i] for i in range(len(self)))
 
     def subset(self, indices) -> GraspSet:
         idx = np.asarray(indices, dtype=np.int64)
-        return GraspSet(
-            self.T_object_tcp[idx], self.widths[idx], self.contacts[idx], self.normals[idx],
-            self.quality[idx], self.gripper, self.mu,
-        )  # fmt: skip
+        arrays = {name: getattr(self, name)[idx] for name in GRASP_ARRAYS}
+        return GraspSet(**arrays, gripper=self.gripper, mu=self.mu)
 
     def to_json(self) -> list[dict]:
         return [g.to_json() for g in self]
@@ -189,13 +240,23 @@ class GraspParams:
         hand_clearance: metres the fixed parts of the hand (palm, body) keep from the object
             at a grasp (:data:`~midlevel.gripper.HAND_CLEARANCE`; the arm reaches a grasp
             within its IK tolerance).
-        patch_radius: metres, radius of the contact patch whose mean normal is the contact
-            normal; ``None`` takes the disc inscribed in the pad,
-            ``min(pad_width, finger_length) / 2``; ``0`` uses the contact triangle's normal.
+        patch_radius: metres (> 0), radius of the pad's footprint, the disc on which it seats
+            (:mod:`midlevel.seating`) and whose mean normal gives a jaw axis; ``None`` takes
+            the disc inscribed in the pad, ``min(pad_width, finger_length) / 2``.
         min_width: smallest accepted grasp width, metres (also at least the gripper's
             ``min_width``); thinner features are not grasped.
         com_weight: weight in ``[0, 1]`` of the centre-of-mass term in the quality score.
-        seed: seed of the surface sampling; the same seed gives the same grasps.
+        seat_weight: weight in ``[0, 1]`` of how well the pads seat (their resting points'
+            spread) in the quality score.
+        robust_samples: object poses drawn about each grasp for its robustness (the
+            probability that it still closes, :func:`closure_probability`); ``0`` skips it
+            (robustness 1).
+        robust_translation: m, RMS length of the object's displacement in those poses.
+        robust_rotation: rad, RMS angle of the object's rotation in those poses.
+        min_robustness: grasps that close in a smaller fraction of those poses are dropped
+            (a grasp on a knife edge: the pads seat only exactly where they were put).
+        seed: seed of the surface sampling and of the pose noise; the same seed gives the
+            same grasps.
     """
 
     mu: float = 0.3
@@ -210,6 +271,11 @@ class GraspParams:
     patch_radius: float | None = None
     min_width: float = 0.002
     com_weight: float = 0.5
+    seat_weight: float = 0.3
+    robust_samples: int = 8
+    robust_translation: float = 0.002
+    robust_rotation: float = math.radians(2.0)
+    min_robustness: float = 0.1
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -219,14 +285,14 @@ class GraspParams:
 
         for name in ("mu", "sample_spacing", "dedup_position_tol", "dedup_angle_tol",
                      "finger_clearance", "pad_compliance", "hand_clearance", "min_width",
-                     "com_weight",
+                     "com_weight", "seat_weight", "robust_translation", "robust_rotation", "min_robustness",
                      *(("patch_radius",) if self.patch_radius is not None else ())):  # fmt: skip
             try:
                 ok = math.isfinite(float(getattr(self, name)))
             except (TypeError, ValueError):
                 ok = False
             check(name, ok, "must be a finite number")
-        for name in ("max_samples", "n_rotations", "seed"):
+        for name in ("max_samples", "n_rotations", "robust_samples", "seed"):
             check(name, isinstance(getattr(self, name), int | np.integer), "must be an integer")
         check("mu", self.mu > 0, "friction coefficient must be > 0")
         check("sample_spacing", self.sample_spacing > 0, "must be > 0 metres")
@@ -238,9 +304,14 @@ class GraspParams:
         check("pad_compliance", self.pad_compliance >= 0, "must be >= 0 metres")
         check("hand_clearance", self.hand_clearance >= 0, "must be >= 0 metres")
         if self.patch_radius is not None:
-            check("patch_radius", self.patch_radius >= 0, "must be >= 0 metres")
+            check("patch_radius", self.patch_radius > 0, "must be > 0 metres")
         check("min_width", self.min_width >= 0, "must be >= 0 metres")
         check("com_weight", 0 <= self.com_weight <= 1, "must lie in [0, 1]")
+        check("seat_weight", 0 <= self.seat_weight <= 1, "must lie in [0, 1]")
+        check("robust_samples", int(self.robust_samples) >= 0, "must be >= 0")
+        check("robust_translation", self.robust_translation >= 0, "must be >= 0 metres")
+        check("robust_rotation", self.robust_rotation >= 0, "must be >= 0 radians")
+        check("min_robustness", 0 <= self.min_robustness <= 1, "must lie in [0, 1]")
 
     @property
     def friction_angle(self) -> float:
@@ -382,7 +453,7 @@ def patch_normals(
         return own.copy()
     from scipy.spatial import cKDTree
 
-    _, Ws, Ns, tree = _patch_samples(vertices, faces, radius) if samples is None else samples
+    _, Ws, Ns, tree, _ = _patch_samples(vertices, faces, radius) if samples is None else samples
     pairs = cKDTree(np.asarray(points, dtype=np.float64).reshape(-1, 3)).sparse_distance_matrix(
         tree, radius, output_type="ndarray"
     )
@@ -422,8 +493,9 @@ def _bisect_pieces(tri: np.ndarray, spacing: float) -> np.ndarray:
 
 def _patch_samples(vertices: np.ndarray, faces: np.ndarray, radius: float):
     """The surface samples the patch normals of radius ``radius`` (m) average over: points
-    ``(s, 3)``, the area ``(s,)`` (m²) each stands for, their unit normals ``(s, 3)`` and a
-    ``cKDTree`` of the points.
+    ``(s, 3)``, the area ``(s,)`` (m²) each stands for, their unit normals ``(s, 3)``, a
+    ``cKDTree`` of the points, and the :class:`~midlevel.seating.SeatCloud` of the same pools
+    (each pool's outermost corner along its normal).
 
     Deterministic: triangles longer than ``spacing = PATCH_SAMPLE_FRACTION * radius`` (or
     more, so that at most about :data:`MAX_PATCH_SAMPLES` pieces are made) are cut by
@@ -469,7 +541,67 @@ def _patch_samples(vertices: np.ndarray, faces: np.ndarray, radius: float):
     N = np.stack([np.bincount(pool, weights=area * normal[:, c], minlength=n) for c in range(3)], 1)
     S /= W[:, None]
     N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
-    return S, W, N, cKDTree(S)
+    return (
+        S,
+        W,
+        N,
+        cKDTree(S),
+        _seat_cloud(
+            np.concatenate([tri[small], pieces[p_keep]]), centre, area, normal, _SEAT_CELL * radius,
+            _seat_vertices(V, np.asarray(faces, dtype=np.int64)[keep], cross, ~small),
+        ),
+    )  # fmt: skip
+
+
+def _seat_vertices(V: np.ndarray, F: np.ndarray, cross: np.ndarray, large: np.ndarray):
+    """Mesh vertices for the seat points, with their area-weighted normals ``(e, 3)``: all of
+    them up to :data:`_SEAT_VERTICES` (the peaks of a scan are its vertices; a pool keeps
+    one), else the corners of the ``large`` triangles (those cut into pieces). ``F`` ``(m, 3)``
+    and ``cross`` ``(m, 3)`` are the triangles of positive area and their edge cross
+    products."""
+    acc = np.zeros((len(V), 3))
+    for c in range(3):
+        np.add.at(acc, F[:, c], cross)
+    used = np.unique(F if len(V) <= _SEAT_VERTICES else F[large])
+    return V[used], acc[used]
+
+
+def _seat_cloud(
+    pieces: np.ndarray,
+    centre: np.ndarray,
+    area: np.ndarray,
+    normal: np.ndarray,
+    cell: float,
+    extra: tuple[np.ndarray, np.ndarray] | None = None,
+) -> SeatCloud:
+    """The :class:`~midlevel.seating.SeatCloud` of the surface pieces ``(q, 3, 3)`` (their
+    centroids ``(q, 3)``, areas ``(q,)`` and unit normals ``(q, 3)``): the pieces are pooled in
+    cubic cells of side ``cell`` (m); each pool gives its area-weighted mean normal, its area
+    and its outermost piece corner along that normal. ``extra``: more points ``(e, 3)`` and
+    their (not necessarily unit) normals, of no area (mesh vertices)."""
+    from scipy.spatial import cKDTree
+
+    key = np.floor((centre - centre.min(axis=0)) / cell).astype(np.int64)
+    dims = key.max(axis=0) + 1
+    _, pool = np.unique(
+        (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2], return_inverse=True
+    )
+    pool = pool.reshape(-1)
+    n = int(pool.max()) + 1
+    W = np.bincount(pool, weights=area, minlength=n)
+    N = np.stack([np.bincount(pool, weights=area * normal[:, c], minlength=n) for c in range(3)], 1)
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+    corners = pieces.reshape(-1, 3)
+    owner = np.repeat(pool, 3)
+    height = np.einsum("ij,ij->i", corners, N[owner])
+    top = np.lexsort((height, owner))
+    last = np.r_[np.nonzero(np.diff(owner[top]))[0], len(top) - 1]
+    peaks = corners[top[last]]
+    if extra is not None and len(extra[0]):
+        en = extra[1] / np.maximum(np.linalg.norm(extra[1], axis=1, keepdims=True), 1e-300)
+        peaks, N = np.concatenate([peaks, extra[0]]), np.concatenate([N, en])
+        W = np.concatenate([W, np.zeros(len(en))])
+    return SeatCloud(peaks, N, W, cell, cKDTree(peaks))
 
 
 def first_ray_hits(
@@ -542,6 +674,133 @@ def first_ray_hits(
         t_out[lo : lo + step] = tb
         f_out[lo : lo + step] = np.where(np.isfinite(tb), best, -1)
     return t_out, f_out
+
+
+def _take(seats: Seats, mask: np.ndarray) -> Seats:
+    """The rows ``mask`` of ``seats``."""
+    return Seats(*(getattr(seats, f)[mask] for f in Seats.__dataclass_fields__))
+
+
+def _refine_axes(
+    P, axis, width, ang, seat_p, seat_q, cloud, radius: float, compliance: float, limit: float
+):
+    """The jaw lines ``P + t axis`` ``(k, 3)`` x2 with their seats (:func:`seat_pads`), widths
+    ``(k,)`` and closure angles ``(k,)``, each turned about its centre to the mean of its two
+    rest planes' normals, and seated again there; kept where both pads rest there and the
+    grasp closes (angle <= ``limit`` rad) and did not, or closes with a smaller angle. Returns
+    ``(P, axis, width, ang, seat_p, seat_q)``; ``P`` is a point of the line (the ``+axis``
+    pad's contact)."""
+    turned = seat_p.normal - seat_q.normal
+    turned /= np.maximum(np.linalg.norm(turned, axis=1, keepdims=True), 1e-300)
+    closes = _rests(seat_p, radius) & _rests(seat_q, radius) & (ang <= limit)
+    moved = np.einsum("ij,ij->i", turned, axis) < math.cos(math.radians(0.25))
+    moved &= (seat_p.count > 0) & (seat_q.count > 0)
+    if not moved.any():
+        return P, axis, width, ang, seat_p, seat_q
+    idx = np.nonzero(moved)[0]
+    t = turned[idx]
+    centre = 0.5 * (seat_p.contact[idx] + seat_q.contact[idx])
+    half = 0.5 * width[idx, None] * t
+    depth = compliance + PATCH_DEPTH
+    a = seat_pads(centre + half, t, cloud, radius, compliance, reach_in=depth, floor=None)
+    b = seat_pads(centre - half, -t, cloud, radius, compliance, reach_in=depth, floor=None)
+    ang2 = _closure_angles(a, b)
+    rests = _rests(a, radius) & _rests(b, radius)
+    better = rests & (ang2 <= limit) & (~closes[idx] | (ang2 < ang[idx]))
+    if not better.any():
+        return P, axis, width, ang, seat_p, seat_q
+    rows = idx[better]
+    P, axis, width, ang = P.copy(), axis.copy(), width.copy(), ang.copy()
+    width[rows] = width[rows] + a.height[better] + b.height[better]
+    axis[rows] = turned[rows]
+    ang[rows] = ang2[better]
+    seats = []
+    for old, new in ((seat_p, a), (seat_q, b)):
+        fields = {}
+        for f in Seats.__dataclass_fields__:
+            arr = getattr(old, f).copy()
+            arr[rows] = getattr(new, f)[better]
+            fields[f] = arr
+        seats.append(Seats(**fields))
+    P[rows] = seats[0].contact[rows]
+    return P, axis, width, ang, seats[0], seats[1]
+
+
+def _rests(seats: Seats, radius: float) -> np.ndarray:
+    """``(k,)`` bool: the pads rest on an area of the surface (at least three resting points
+    spreading :data:`~midlevel.seating.MIN_SPREAD_FRACTION` of the footprint ``radius`` m
+    across, so that their rest plane is defined), not on an edge or a point."""
+    return (seats.count >= 3) & (seats.spread >= MIN_SPREAD_FRACTION * radius)
+
+
+def _closure_angles(a: Seats, b: Seats) -> np.ndarray:
+    """``(k,)`` rad: the larger angle, over the two seated contacts, between the inward
+    contact normal and the line towards the other contact (two-contact force closure holds
+    when it is at most ``arctan(mu)``)."""
+    line = b.contact - a.contact
+    line /= np.maximum(np.linalg.norm(line, axis=1, keepdims=True), 1e-300)
+    ang_a = np.arccos(np.clip(np.einsum("ij,ij->i", -a.normal, line), -1.0, 1.0))
+    ang_b = np.arccos(np.clip(np.einsum("ij,ij->i", -b.normal, -line), -1.0, 1.0))
+    return np.maximum(ang_a, ang_b)
+
+
+def _rotations(rotvec: np.ndarray) -> np.ndarray:
+    """``(n, 3, 3)`` rotation matrices of the rotation vectors ``(n, 3)`` (Rodrigues)."""
+    angle = np.linalg.norm(rotvec, axis=1)
+    k = rotvec / np.maximum(angle, 1e-300)[:, None]
+    K = np.zeros((len(rotvec), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K -= np.swapaxes(K, 1, 2)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def closure_probability(
+    centres: np.ndarray,
+    axes: np.ndarray,
+    widths: np.ndarray,
+    cloud: SeatCloud,
+    radius: float,
+    gripper: Gripper,
+    params: GraspParams,
+) -> np.ndarray:
+    """``(p,)`` in ``[0, 1]``: the fraction of ``params.robust_samples`` seeded object poses,
+    displaced about each grasp, in which its pads still seat and close in force closure.
+
+    Each pose moves the object relative to the hand by a random rotation about the grasp
+    centre (rotation vector Gaussian, RMS angle ``robust_rotation``) and a random translation
+    across the jaw axis (Gaussian, RMS length ``robust_translation``; along the axis the jaws
+    close until both pads touch, so that part moves nothing). In the object frame the jaw line
+    moves instead; both pads are seated again on it (:func:`~midlevel.seating.seat_pads`) and
+    the grasp still closes when both find points to rest on, the new width stays inside the
+    stroke and the seated contacts are in two-contact force closure (``arctan(mu)``). Hand
+    collision is not tested again (the planner keeps the fixed parts ``hand_clearance`` away).
+
+    Args:
+        centres: ``(p, 3)`` TCP positions in the object frame; axes: ``(p, 3)`` unit jaw axes
+            (towards the ``+y`` pad); widths: ``(p,)`` jaw widths, metres.
+    """
+    k = int(params.robust_samples)
+    p = len(centres)
+    if k == 0 or p == 0:
+        return np.ones(p)
+    rng = np.random.default_rng([int(params.seed), 21])
+    rotvec = rng.normal(0.0, params.robust_rotation / math.sqrt(3.0), (k * p, 3))
+    shift = rng.normal(0.0, params.robust_translation / math.sqrt(2.0), (k * p, 2))
+    y0 = np.tile(axes, (k, 1))
+    e1, e2 = plane_axes(y0)
+    y = np.einsum("nij,nj->ni", _rotations(rotvec), y0)
+    c = np.tile(centres, (k, 1)) + shift[:, :1] * e1 + shift[:, 1:] * e2
+    half = 0.5 * np.tile(widths, k)[:, None] * y
+    depth = params.pad_compliance + radius * math.tan(min(4.0 * params.robust_rotation, 1.0))
+    a = seat_pads(c + half, y, cloud, radius, params.pad_compliance, reach_in=depth, floor=None)
+    b = seat_pads(c - half, -y, cloud, radius, params.pad_compliance, reach_in=depth, floor=None)
+    width = np.tile(widths, k) + a.height + b.height
+    w_lo = max(params.min_width, gripper.min_width)
+    ok = _rests(a, radius) & _rests(b, radius) & (width >= w_lo)
+    ok &= width + params.finger_clearance <= gripper.max_width + 1e-12
+    ok &= _closure_angles(a, b) <= params.friction_angle
+    return ok.reshape(k, p).mean(axis=0)
 
 
 def _point_triangle_distances(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -1016,7 +1275,7 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     # 1-2: samples, patch normals and opposite contacts
     P, fp = sample_surface(V, F, count, params.seed)
     radius = params.patch_radius_for(gripper)
-    samples = _patch_samples(V, F, radius) if radius > 0 else None
+    samples = _patch_samples(V, F, radius)
     Np = patch_normals(P, face_normals[fp], V, F, radius, samples=samples)
     # two jaw axes per sample: the triangle's normal (pads flush with a large facet) and the
     # patch normal (pads on the mean plane of a rough patch); one axis when they are within 1 deg
@@ -1028,42 +1287,49 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     t_hit, fq = first_ray_hits(
         P, -axis, tri, t_min=min(1e-6, 0.5 * w_lo) if w_lo > 0 else 1e-9, mesh=(V, F)
     )
-    # 3: stroke and force closure (the friction cone at p first: q's patch only where needed)
+    # 3: seat both pads on the jaw line, then stroke and force closure between the seats
     hit = fq >= 0
     hit[hit] = (t_hit[hit] >= w_lo) & (
         t_hit[hit] + params.finger_clearance <= gripper.max_width + 1e-12
     )
-    P, Np, axis, fq, width = P[hit], Np[hit], axis[hit], fq[hit], t_hit[hit]
-    line = -axis  # from p towards q
-    ang_p = np.arccos(np.clip(np.sum(-Np * line, axis=1), -1.0, 1.0))
-    ok = ang_p <= params.friction_angle
-    P, Np, line, fq, width, ang_p = P[ok], Np[ok], line[ok], fq[ok], width[ok], ang_p[ok]
-    Q = P + width[:, None] * line
-    Nq = patch_normals(Q, face_normals[fq], V, F, radius, samples=samples)
-    ang_q = np.arccos(np.clip(np.sum(-Nq * -line, axis=1), -1.0, 1.0))
-    ang = np.maximum(ang_p, ang_q)
-    ok = ang <= params.friction_angle
-    P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
+    P, axis, width0 = P[hit], axis[hit], t_hit[hit]
+    Q = P - width0[:, None] * axis
+    cloud = samples[4]
+    c = params.pad_compliance
+    seat_p = seat_pads(P, axis, cloud, radius, c)
+    seat_q = seat_pads(Q, -axis, cloud, radius, c)
+    width = width0 + seat_p.height + seat_q.height
+    ang = _closure_angles(seat_p, seat_q)
+    # one refinement: the jaw axis turned to the mean of the two rest planes' normals, the
+    # pads seated again on that line
+    P, axis, width, ang, seat_p, seat_q = _refine_axes(
+        P, axis, width, ang, seat_p, seat_q, cloud, radius, c, params.friction_angle
+    )
+    ok = (ang <= params.friction_angle) & _rests(seat_p, radius) & _rests(seat_q, radius)
+    ok &= (width >= w_lo) & (width + params.finger_clearance <= gripper.max_width + 1e-12)
     if obj.surface is not None:  # a hull substitute: the fingers must meet the surface itself
         on = _on_surface(np.concatenate([P, Q]), obj.surface, params.pad_compliance)
-        ok = on[: len(P)] & on[len(P) :]
-        P, Q, Np, Nq, width, ang = P[ok], Q[ok], Np[ok], Nq[ok], width[ok], ang[ok]
+        ok &= on[: len(P)] & on[len(P) :]
+    axis, width, ang = axis[ok], width[ok], ang[ok]
+    seat = [_take(seat_p, ok), _take(seat_q, ok)]
     n_pairs = len(width)
 
-    # 4: frames and quality
-    y = (P - Q) / width[:, None]
-    centre = 0.5 * (P + Q)
+    # 4: frames (the TCP midway between the pad planes on the jaw line) and quality
+    y = axis
+    centre = 0.5 * (seat[0].contact + seat[1].contact)
     R = _approach_frames(y, params.n_rotations)  # (p, r, 3, 3)
     margin = 1.0 - ang / params.friction_angle
     rel = obj.center_of_mass - centre
     lever = np.linalg.norm(rel - np.sum(rel * y, axis=1, keepdims=True) * y, axis=1)
-    radius = 0.5 * float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
-    centring = 1.0 - np.minimum(1.0, lever / radius)
-    quality = np.clip((1 - params.com_weight) * margin + params.com_weight * centring, 0.0, 1.0)
+    size = 0.5 * float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    centring = 1.0 - np.minimum(1.0, lever / size)
+    seated = np.minimum(1.0, np.minimum(seat[0].spread, seat[1].spread) / (0.5 * radius))
+    nominal = (1 - params.com_weight) * margin + params.com_weight * centring
+    nominal = np.clip(nominal * (1.0 - params.seat_weight * (1.0 - seated)), 0.0, 1.0)
 
     # 5: dedup (best first) then collision
     r = params.n_rotations
-    q_flat = np.repeat(quality, r)
+    q_flat = np.repeat(nominal, r)
     order = np.lexsort((np.arange(n_pairs * r), -q_flat))
     kept = _dedup(centre, R, order, params.dedup_position_tol, params.dedup_angle_tol)
     pair = kept // r
@@ -1078,6 +1344,16 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     sel = np.nonzero(~collides)[0]
     pair, T = pair[sel], T[sel]
 
+    # 6: robustness of the contact pairs kept, and the robust quality
+    robust = np.ones(n_pairs)
+    used = np.unique(pair)
+    robust[used] = closure_probability(
+        centre[used], y[used], width[used], cloud, radius, gripper, params
+    )
+    quality = nominal * robust
+    sel = robust[pair] >= params.min_robustness
+    pair, T = pair[sel], T[sel]
+
     # deterministic order: quality descending, then the pose entries row by row
     flat = T[:, :3, :].reshape(len(T), 12)
     final = np.lexsort((*flat.T[::-1], -quality[pair]))
@@ -1085,11 +1361,15 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     out = GraspSet(
         T_object_tcp=T,
         widths=width[pair],
-        contacts=np.stack([P[pair], Q[pair]], axis=1),
-        normals=np.stack([Np[pair], Nq[pair]], axis=1),
+        contacts=np.stack([seat[0].contact[pair], seat[1].contact[pair]], axis=1),
+        normals=np.stack([seat[0].normal[pair], seat[1].normal[pair]], axis=1),
         quality=quality[pair],
         gripper=gripper.name,
         mu=params.mu,
+        seat_count=np.stack([seat[0].count[pair], seat[1].count[pair]], axis=1),
+        seat_spread=np.stack([seat[0].spread[pair], seat[1].spread[pair]], axis=1),
+        seat_tilt=np.stack([seat[0].tilt[pair], seat[1].tilt[pair]], axis=1),
+        robustness=robust[pair],
     )
     _log.debug(
         "plan_grasps %s/%s: %d samples, %d hits, %d force-closure pairs, %d candidates, "

@@ -1,5 +1,6 @@
 """Grasp planner: every returned grasp is checked against geometry computed here, not by the
-planner (point-triangle distances, friction cones, an fcl test of the whole hand mesh)."""
+planner (the seated contacts of ``test_grasps_seating``, friction cones, an fcl test of the
+whole hand mesh)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams, GraspSet, plan_grasps
 from midlevel.gripper import PAD_COMPLIANCE, get_gripper
 from midlevel.objects import ObjectModel, load_object
+from tests.midlevel.test_grasps_seating import seat_problems
 
 
 # --------------------------------------------------------------------------------------------
@@ -127,9 +129,7 @@ def reference_patch_normals(mesh: trimesh.Trimesh, points: np.ndarray, radius: f
     return out
 
 
-def assert_valid_grasps(
-    obj: ObjectModel, gripper, grasps: GraspSet, mu: float, normal_tol_deg: float = 2.5
-) -> None:
+def assert_valid_grasps(obj: ObjectModel, gripper, grasps: GraspSet, mu: float) -> None:
     n = len(grasps)
     assert n > 0
     T = grasps.T_object_tcp
@@ -151,17 +151,16 @@ def assert_valid_grasps(
     expected[:, 0, 1] = w / 2
     expected[:, 1, 1] = -w / 2
     assert np.allclose(local, expected, atol=1e-9)
-    # contacts on the surface
-    pts = c.reshape(-1, 3)
-    dist = _point_triangle_distances(pts, obj.mesh)
-    assert np.all(dist.min(axis=1) < 1e-7)
-    # each normal is the patch normal under the pad (the disc inscribed in it), computed here
-    # with another quadrature (the two differ where the patch rim cuts the surface)
+    # the pads rest on the surface (the independent check of the seated contacts)
+    sub = np.unique(np.linspace(0, n - 1, min(n, 80)).astype(int))
+    problems = seat_problems(obj.mesh, gripper, grasps.subset(sub), mu)
+    assert problems == [], problems[:5]
+    # the seat records: resting points on both pads, spread and tilt within the pad and cone
     radius = 0.5 * min(gripper.pad_width, gripper.finger_length)
-    sub = np.unique(np.linspace(0, len(pts) - 1, min(len(pts), 300)).astype(int))
-    ref = reference_patch_normals(obj.mesh, pts[sub], radius)
-    dev = np.degrees(np.arccos(np.clip(np.sum(ref * nrm.reshape(-1, 3)[sub], axis=1), -1, 1)))
-    assert dev.max() <= normal_tol_deg, f"patch normals off by up to {dev.max():.2f} deg"
+    assert np.all(grasps.seat_count >= 1)
+    assert np.all((grasps.seat_spread >= 0) & (grasps.seat_spread <= radius))
+    assert np.all(grasps.seat_tilt <= math.atan(mu) + 1e-9)
+    assert np.all((grasps.robustness > 0) & (grasps.robustness <= 1))
     # friction cones: angle(inward normal, line towards the other contact) <= atan(mu)
     line = (c[:, 1] - c[:, 0]) / w[:, None]
     cos0 = np.sum(-nrm[:, 0] * line, axis=1)
@@ -205,11 +204,11 @@ def test_panda_grasps_are_valid(name, panda):
 def test_the_collision_check_of_the_test_can_fail(robotiq):
     """Closing the fingers 4 mm past the contacts (2 mm into each side, deeper than the pad
     layers) must register as collisions, and so must the whole hand without pad layers
-    closed at the grasp width (the pads then touch the contacted faces)."""
+    closed a nanometre inside the grasp width (the pads then touch the contacted faces)."""
     obj = load_object("puzzle_t")
     grasps = plan_grasps(obj, robotiq)
     assert _hand_hits(obj, robotiq, grasps, -0.004, PAD_COMPLIANCE).all()
-    assert _hand_hits(obj, robotiq, grasps.subset(range(50)), 0.0, 0.0).all()
+    assert _hand_hits(obj, robotiq, grasps.subset(range(50)), -1e-9, 0.0).all()
 
 
 @pytest.mark.parametrize("name", ["puzzle_l", "puzzle_t", "puzzle_z"])
@@ -284,8 +283,8 @@ def test_cube_grasps_only_on_its_three_face_pairs(tmp_path, robotiq):
 
 
 def _wedge() -> trimesh.Trimesh:
-    """A prism whose two sides lean 9.5 degrees inwards: 19 degrees between their normals."""
-    b, t, h, d = 0.040, 0.030, 0.030, 0.030
+    """A prism whose two sides lean 3.8 degrees inwards: 7.6 degrees between their normals."""
+    b, t, h, d = 0.040, 0.036, 0.030, 0.030
     section = np.array([[-b / 2, 0], [b / 2, 0], [t / 2, h], [-t / 2, h]])
     v = np.array([[x, y, z] for y in (-d / 2, d / 2) for x, z in section])
     hull = trimesh.Trimesh(v).convex_hull
@@ -299,16 +298,20 @@ def test_smaller_mu_gives_fewer_grasps(tmp_path, robotiq):
         g = plan_grasps(obj, robotiq, GraspParams(mu=mu))
         assert_valid_grasps(obj, robotiq, g, mu)
         counts.append(len(g))
-        slanted = np.abs(g.normals[:, :, 0]) > 0.1  # contacts on the leaning sides
-        lean = math.degrees(2 * math.atan(0.005 / 0.030))
+        slanted = np.abs(g.normals[:, :, 0]) > 0.03  # contacts on the leaning sides
+        # the jaw axis midway between the sides' normals: each pad rests 3.8 deg tilted (its
+        # 1 mm compliance seats it over 15 mm from the rim, past the axis 10 mm in)
+        lean = math.degrees(math.atan(0.002 / 0.030))
         assert slanted.any() == (math.degrees(math.atan(mu)) >= lean)
     assert counts == sorted(counts)
     assert counts[0] < counts[-1]
 
 
 def test_quality_prefers_grasps_near_the_centre_of_mass(robotiq):
+    """Without the seating and robustness terms (all flat faces, and the pose noise off) the
+    quality follows the lever arm of gravity about the grasp axis."""
     obj = load_object("interlock_top")
-    g = plan_grasps(obj, robotiq)
+    g = plan_grasps(obj, robotiq, GraspParams(seat_weight=0.0, robust_samples=0))
     c = g.T_object_tcp[:, :3, 3]
     y = g.T_object_tcp[:, :3, 1]
     rel = obj.center_of_mass - c

@@ -1,7 +1,7 @@
 """Grasps on rough, noisy and coarse concave meshes made here: the planner keeps most of a clean
-box's grasps on its noisy copy, and every grasp on a noisy sphere and a coarse concave toy passes
-checks written here (contacts found by casting the jaw axis on the mesh, patch normals computed
-from the mesh, friction cones about them, the pad contact model)."""
+box's grasps on its noisy copies, and every grasp on a noisy sphere and a coarse concave toy
+passes checks written here (the pads seated on the mesh, friction cones about the rest planes,
+the pad contact model)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from midlevel.grasps import plan_grasps
 from midlevel.gripper import PAD_COMPLIANCE, get_gripper
 from midlevel.objects import ObjectModel
 from tests.midlevel.test_grasps import _hand_hits, assert_valid_grasps, reference_patch_normals
+from tests.midlevel.test_grasps_seating import seat_problems
 
 BOX = (0.05, 0.03, 0.07)  # m
 NOISE = 5e-4  # m, amplitude of the vertex displacement along the normals
@@ -86,28 +87,26 @@ def _ray_hits(mesh: trimesh.Trimesh, origins: np.ndarray, dirs: np.ndarray) -> n
 
 
 def assert_grasps_hold(obj: ObjectModel, gripper, grasps, mu: float = 0.3) -> None:
-    """The checks of this file, on every grasp: the jaw axis cast from the TCP meets the mesh at
-    the two contacts; the patch normals (computed here from the mesh) contain the contact line
-    in their friction cones; the hand minus its pad layers clears the object."""
+    """The checks of this file, on every grasp: the pads seat on the surface with the closing
+    force inside the friction cone of their rest planes (``seat_problems``), and the hand minus
+    its pad layers clears the object."""
     assert len(grasps) > 0
-    T = grasps.T_object_tcp
-    y = T[:, :3, 1]
-    tcp = T[:, :3, 3]
-    half = grasps.widths / 2.0
-    for sign, row in ((1.0, 0), (-1.0, 1)):
-        t = _ray_hits(obj.mesh, tcp, sign * y)
-        np.testing.assert_allclose(t, half, atol=1e-7)
-        np.testing.assert_allclose(
-            tcp + sign * half[:, None] * y, grasps.contacts[:, row], atol=1e-9
-        )
-    radius = 0.5 * min(gripper.pad_width, gripper.finger_length)
-    pts = np.concatenate([tcp + half[:, None] * y, tcp - half[:, None] * y])
-    n = reference_patch_normals(obj.mesh, pts, radius)
-    limit = math.cos(math.atan(mu)) - 1e-9
-    # inward patch normal vs the line towards the other contact (-y at the +y contact)
-    assert np.all(np.sum(-n[: len(T)] * -y, axis=1) >= limit)
-    assert np.all(np.sum(-n[len(T) :] * y, axis=1) >= limit)
+    problems = seat_problems(obj.mesh, gripper, grasps, mu)
+    assert problems == [], problems[:5]
     assert not _hand_hits(obj, gripper, grasps, 0.0, PAD_COMPLIANCE).any()
+
+
+def test_patch_normals_match_a_reference_quadrature():
+    """The mean surface normal under a pad (the planner's second jaw axis) against the
+    reference of ``test_grasps`` on the noisy sphere and the rough box."""
+    from midlevel.grasps import patch_normals, sample_surface
+
+    for mesh in (_noisy(trimesh.creation.icosphere(3, 0.025), NOISE, 1), _rough_box()):
+        points, face = sample_surface(mesh.vertices, mesh.faces, 150, 0)
+        ours = patch_normals(points, mesh.face_normals[face], mesh.vertices, mesh.faces, 0.01)
+        ref = reference_patch_normals(mesh, points, 0.01)
+        dev = np.degrees(np.arccos(np.clip(np.sum(ours * ref, axis=1), -1.0, 1.0)))
+        assert dev.max() <= 2.5, f"patch normals off by up to {dev.max():.2f} deg"
 
 
 @pytest.fixture(scope="module")
@@ -155,8 +154,8 @@ def test_coarse_concave_toy_grasps_hold(gripper_name):
 
 
 def test_the_checks_of_this_file_can_fail():
-    """A grasp turned 30 degrees about its approach axis: the jaw axis no longer meets the
-    contacts."""
+    """A grasp turned 30 degrees about its approach axis: the jaw axis no longer rests on the
+    surface where the pads are."""
     obj = _object("toy", _toy_animal())
     gripper = get_gripper("robotiq85")
     grasps = plan_grasps(obj, gripper).subset([0])

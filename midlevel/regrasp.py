@@ -70,6 +70,10 @@ class RegraspParams:
             (:func:`select_placements`; a finely tessellated or noisy surface has hundreds);
             ``None`` uses all. Like the spots themselves, they are part of what a verdict of
             "infeasible" was checked against.
+        robust_weight: radians of arm motion the regrasp graph adds to a transfer with a
+            grasp of robustness ``r`` (:attr:`~midlevel.grasps.GraspSet.robustness`):
+            ``robust_weight * (1 - r)``; robust grasps are preferred where the plan has a
+            choice (``0``: motion alone decides).
         ik: IK parameters (defaults of :class:`lowlevel.ik.IKParams`).
     """
 
@@ -79,6 +83,7 @@ class RegraspParams:
     approach_margin: float = 0.02
     max_grasps: int | None = 300
     max_placements: int | None = 24
+    robust_weight: float = 2.0
     ik: IKParams | None = None
 
     def __post_init__(self) -> None:
@@ -86,6 +91,8 @@ class RegraspParams:
             raise InputError(f"omega must be > 0 m, got {self.omega}")
         if self.primitive_steps < 2:
             raise InputError("primitive_steps must be >= 2")
+        if not (np.isfinite(self.robust_weight) and self.robust_weight >= 0):
+            raise InputError(f"robust_weight must be >= 0 rad, got {self.robust_weight}")
 
 
 @dataclass(frozen=True)
@@ -971,6 +978,7 @@ class RegraspSolver:
         graph = RegraspGraph(
             [start, goal, *[n for n in regrasp if len(n)]],
             [p.fragility for p in self.placements],
+            self.params.robust_weight * (1.0 - np.asarray(self.grasps.robustness)),
         )
         path = graph.search(self.robot.q_home)
         if path is None:

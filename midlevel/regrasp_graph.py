@@ -30,7 +30,10 @@ Dijkstra minimises that triple in order:
 The grasps along the chosen path are then selected exactly, by dynamic programming over the
 second layer, to minimise the whole arm motion: home -> first pre-grasp, every transfer,
 every switch between the release pre-grasp and the next pre-grasp at an intermediate
-placement, and the last pre-grasp -> home. ``GraphPath.cost`` reports
+placement, and the last pre-grasp -> home; a transfer with grasp ``g`` also costs
+``grasp_cost[g]`` (radians of motion; the solver gives ``weight * (1 - robustness)``, so that
+robust grasps are preferred where the path has a choice; also in the motion term of the first
+layer's edges). ``GraphPath.cost`` reports
 ``REGRASP_COST * transfers + motion`` (``REGRASP_COST``, 100 rad, is the scalar ``weight``
 of a first-layer edge besides its motion) and ``GraphPath.fragility`` the second term.
 """
@@ -159,6 +162,8 @@ class RegraspGraph:
         fragility: per stable placement (indexed by :attr:`NodeGrasps.placement_index`), its
             :attr:`~midlevel.placements.Placement.fragility` in ``[0, 1]``; ``None``: every
             placement is robust. Start and goal nodes have fragility 0.
+        grasp_cost: per grasp id, ``(n,)`` float >= 0, radians added to the motion of a
+            transfer with that grasp; ``None``: none.
 
     Attributes:
         first: ``networkx.Graph`` of object poses; node attribute ``fragility``; edge
@@ -171,9 +176,16 @@ class RegraspGraph:
     """
 
     def __init__(
-        self, nodes: Sequence[NodeGrasps], fragility: Sequence[float] | None = None
+        self,
+        nodes: Sequence[NodeGrasps],
+        fragility: Sequence[float] | None = None,
+        grasp_cost: Sequence[float] | None = None,
     ) -> None:
         self.nodes: dict[str, NodeGrasps] = {n.name: n for n in nodes}
+        cost = None if grasp_cost is None else np.asarray(grasp_cost, dtype=np.float64).ravel()
+        if cost is not None and not np.all(np.isfinite(cost) & (cost >= 0.0)):
+            raise ValueError("grasp costs must be finite and >= 0")
+        self.grasp_cost = cost
         roles = [n.role for n in nodes]
         if roles.count("start") != 1 or roles.count("goal") != 1:
             raise ValueError("a regrasp graph needs exactly one start and one goal node")
@@ -211,7 +223,7 @@ class RegraspGraph:
         common, ia, ib = _shared(a, b)
         if len(common) == 0:
             return
-        d = np.linalg.norm(a.q_retract[ia] - b.q_retract[ib], axis=1)
+        d = np.linalg.norm(a.q_retract[ia] - b.q_retract[ib], axis=1) + self._extra(common)
         best = int(np.argmin(d))
         self.first.add_edge(
             u,
@@ -225,6 +237,10 @@ class RegraspGraph:
         self.second.add_edges_from(
             ((u, int(g)), (v, int(g)), {"weight": float(w)}) for g, w in zip(common, d, strict=True)
         )
+
+    def _extra(self, grasp_ids: np.ndarray) -> np.ndarray | float:
+        """The grasp costs (rad) of ``grasp_ids``, or 0."""
+        return 0.0 if self.grasp_cost is None else self.grasp_cost[grasp_ids]
 
     # --- search -------------------------------------------------------------------------------
     def search(self, q_home: np.ndarray) -> GraphPath | None:
@@ -287,7 +303,7 @@ class RegraspGraph:
             cost += np.linalg.norm(a.q_grasp[ia] - a.q_retract[ia], axis=1)
             cost += np.linalg.norm(b.q_retract[ib] - b.q_grasp[ib], axis=1)
             cost += np.linalg.norm(b.q_grasp[ib] - b.q_pregrasp[ib], axis=1)
-            options.append((common, ia, ib, cost))
+            options.append((common, ia, ib, cost + self._extra(common)))
         first = self.nodes[nodes[0]]
         common, ia, _, cost = options[0]
         total = cost + np.linalg.norm(first.q_pregrasp[ia] - q_home, axis=1)
@@ -319,8 +335,10 @@ class RegraspGraph:
 
 
 def build_regrasp_graph(
-    nodes: Sequence[NodeGrasps], fragility: Sequence[float] | None = None
+    nodes: Sequence[NodeGrasps],
+    fragility: Sequence[float] | None = None,
+    grasp_cost: Sequence[float] | None = None,
 ) -> RegraspGraph:
     """Build both layers of the regrasp graph over ``nodes`` (``fragility`` per placement,
-    see :class:`RegraspGraph`)."""
-    return RegraspGraph(nodes, fragility)
+    ``grasp_cost`` per grasp, see :class:`RegraspGraph`)."""
+    return RegraspGraph(nodes, fragility, grasp_cost)

@@ -282,6 +282,12 @@ class PlannerSection(StrictModel):
     mu: Positive = Field(0.3, description="friction coefficient")
     omega: Positive = Field(0.05, description="length of the motion primitives, metres")
     seed: Annotated[int, Field(ge=0)] = 0
+    robust_grasp_weight: NonNegative = Field(
+        2.0,
+        description="radians of arm motion the regrasp graph adds to a transfer per unit of "
+        "a grasp's non-robustness (1 - its closure probability under pose noise); 0: motion "
+        "alone chooses the grasps",
+    )
     min_margin: NonNegative | None = Field(
         None,
         description="metres the centre of mass must project inside a placement's support "

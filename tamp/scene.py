@@ -19,6 +19,7 @@ scene file. The table is the plane ``z = 0`` of the world frame::
     omega = 0.05                 # length of the motion primitives, m
     seed = 0
     # min_margin = 0.002         # m, stable placements' margin (default: 1e-3 x object radius)
+    # robust_grasp_weight = 2.0  # rad of motion per unit of a grasp's non-robustness
 
     [[obstacles]]                # any number: static meshes in the world
     name = "box"
@@ -161,13 +162,16 @@ class ObjectSpec:
 @dataclass(frozen=True)
 class PlannerSpec:
     """Mid-level parameters of a scene: friction coefficient ``mu``, primitive length
-    ``omega`` (m), ``seed`` and the placements' ``min_margin`` (m, ``None``: scaled with
-    each object, see :class:`~midlevel.placements.PlacementParams`)."""
+    ``omega`` (m), ``seed``, the placements' ``min_margin`` (m, ``None``: scaled with
+    each object, see :class:`~midlevel.placements.PlacementParams`) and the regrasp graph's
+    preference for robust grasps ``robust_grasp_weight`` (rad, see
+    :class:`~midlevel.regrasp.RegraspParams`)."""
 
     mu: float = 0.3
     omega: float = 0.05
     seed: int = 0
     min_margin: float | None = None
+    robust_grasp_weight: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -211,7 +215,13 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
         home=tuple(r.home) if r.home is not None else None,
     )
     p = model.planner
-    planner = PlannerSpec(mu=p.mu, omega=p.omega, seed=p.seed, min_margin=p.min_margin)
+    planner = PlannerSpec(
+        mu=p.mu,
+        omega=p.omega,
+        seed=p.seed,
+        min_margin=p.min_margin,
+        robust_grasp_weight=p.robust_grasp_weight,
+    )
     obstacles = tuple(
         ObstacleSpec(
             name=o.name or f"obstacle{i + 1}",

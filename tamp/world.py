@@ -125,7 +125,7 @@ class World:
                 placements,
                 self.collision,
                 spots,
-                RegraspParams(omega=p.omega),
+                RegraspParams(omega=p.omega, robust_weight=p.robust_grasp_weight),
                 cache=ResultCache(self.cache_dir) if self.use_cache else None,
                 region=region,
             )

@@ -181,3 +181,31 @@ def test_among_fragile_placements_the_least_fragile_is_used():
     assert path.nodes == ("start", "p1@s0", "goal") and path.fragility == pytest.approx(0.3)
     with pytest.raises(ValueError, match="fragilit"):
         RegraspGraph([start, goal, a, b], [0.8, 1.5])
+
+
+def test_grasp_costs_make_the_choice_prefer_robust_grasps():
+    """Start and goal share grasps 0..5; the motion alone picks one of them. Given a grasp
+    cost of ``w * (1 - robustness)``, the choice is the brute-force minimum of motion plus
+    cost: with a large weight the most robust shared grasp, with none the motion's choice."""
+    rng = np.random.default_rng(7)
+    nodes = [
+        make_node("start", "start", range(6), rng),
+        make_node("goal", "goal", range(6), rng),
+    ]
+    q_home = rng.normal(size=7)
+    plain_graph = RegraspGraph(nodes)
+    plain = plain_graph.search(q_home)
+    names = ("start", "goal")
+    robustness = np.full(6, 0.25)
+    robustness[(plain.grasp_ids[0] + 3) % 6] = 1.0  # a robust grasp the motion does not pick
+    for weight in (0.0, 0.5, 100.0):
+        cost = weight * (1.0 - robustness)
+        path = RegraspGraph(nodes, None, cost).search(q_home)
+        best = min(range(6), key=lambda g: path_motion(plain_graph, names, (g,), q_home) + cost[g])
+        assert path.grasp_ids == (best,)
+        if weight == 0.0:
+            assert path.grasp_ids == plain.grasp_ids
+        if weight == 100.0:
+            assert robustness[path.grasp_ids[0]] == 1.0
+    with pytest.raises(ValueError, match="grasp costs"):
+        RegraspGraph(nodes, None, np.full(6, -1.0))

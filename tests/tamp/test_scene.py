@@ -17,6 +17,7 @@ base = { xyz = [0.1, 0.0, 0.0] }
 [planner]
 mu = 0.4
 omega = 0.04
+robust_grasp_weight = 5.0
 
 [[obstacles]]
 name = "wall"
@@ -39,6 +40,7 @@ def test_scene_file_is_parsed_with_paths_relative_to_it(tmp_path):
     path.write_text(EXAMPLE)
     scene = load_scene(path)
     assert scene.planner.mu == 0.4 and scene.planner.omega == 0.04
+    assert scene.planner.robust_grasp_weight == 5.0
     np.testing.assert_allclose(scene.robot.T_world_base[:3, 3], [0.1, 0, 0])
     (wall,) = scene.obstacles
     assert wall.mesh == str(tmp_path / "wall.stl")
@@ -56,6 +58,7 @@ def test_scene_file_is_parsed_with_paths_relative_to_it(tmp_path):
         ("[objects.a]\nstart = { xyz = [0, 0] }\n", "objects.a.start.xyz: expected exactly 3"),
         ("[objects.a]\nmesh = 'x'\n", "objects.a.start: missing required key"),
         ("[planner]\nmu = -1\n", "planner.mu: must be > 0"),
+        ("[planner]\nrobust_grasp_weight = -1\n", "planner.robust_grasp_weight: must be >= 0"),
         ("[robots]\n", r"robots: unknown key \(did you mean 'robot'\?\)"),
         ("[objects.a\n", "TOML syntax error"),
         (

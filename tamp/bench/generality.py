@@ -26,6 +26,11 @@ associated (table only, :func:`~midlevel.placements.associate_grasps`; not for m
 (the three), ``peak_mb`` (the child's peak resident memory, imports included) and ``error``
 (``None``, or the one-line error of a mesh that could not be planned) and ``note``
 (``None``, or why the grasps were not associated).
+
+Then, unless ``--grasp-noise`` is given empty, the grasps on noisy copies of the 50 x 30 x 70
+mm box and of every catalogue object, next to the figures before pads seated, and the seconds
+of grasp planning on the clean catalogue (:mod:`tamp.bench.grasp_noise`; its rows follow in
+``--json`` with their own keys).
 """
 
 from __future__ import annotations
@@ -76,6 +81,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="faces of large_sphere (default: 100000)",
     )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="seed of the mesh noise")
+    parser.add_argument(
+        "--grasp-noise", nargs="*", type=float, metavar="M", default=[0.0005, 0.001],
+        help="grasps on noisy copies (tamp.bench.grasp_noise) at these Gaussian vertex noises, "
+        "metres (default: 0.0005 0.001; none: skip)",
+    )  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
@@ -217,6 +227,8 @@ def _cell(value, width: int, fmt: str = "") -> str:
 def run(args: argparse.Namespace) -> int:
     from lowlevel.errors import InputError
 
+    if any(not (0 <= s < 0.01) for s in args.grasp_noise):
+        raise InputError(f"--grasp-noise must lie between 0 and 0.01 m, got {args.grasp_noise}")
     if any(not (0 < s < 2.0) for s in args.sizes):
         raise InputError(f"--sizes must lie between 0 and 2 m, got {args.sizes}")
     if args.large_faces < 100:
@@ -255,5 +267,12 @@ def run(args: argparse.Namespace) -> int:
             + (f"  error: {r['error']}" if r["error"] else "")
             + (f"  ({r['note']})" if r["note"] else "")
         )
+    if args.grasp_noise:
+        from tamp.bench.grasp_noise import grasp_noise_rows, print_rows
+
+        noise = grasp_noise_rows(args.grasp_noise, args.seed, progress=_progress)
+        print()
+        print_rows(noise)
+        rows = [*rows, *noise]
     write_rows(args.json, rows)
-    return 0 if all(r["error"] is None for r in rows) else 1
+    return 0 if all(r.get("error") is None for r in rows) else 1

@@ -21,7 +21,7 @@ def test_benchmark_meshes_have_the_size_asked(name):
 def test_bench_generality_rows(tmp_path, capsys):
     out = tmp_path / "rows.json"
     argv = ["bench", "generality", "--meshes", "open_box", "concave_union", "large_sphere",
-            "--sizes", "0.05", "--large-faces", "2000", "--json", str(out)]  # fmt: skip
+            "--sizes", "0.05", "--large-faces", "2000", "--grasp-noise", "--json", str(out)]  # fmt: skip
     assert main(argv) == 0
     printed = capsys.readouterr().out
     rows = json.loads(out.read_text())
@@ -40,3 +40,29 @@ def test_bench_generality_rows(tmp_path, capsys):
 def test_bench_generality_rejects_bad_sizes(capsys):
     assert main(["bench", "generality", "--sizes", "3"]) == 2
     assert "--sizes" in capsys.readouterr().err
+
+
+def test_grasp_noise_rows_compare_noisy_copies_with_the_clean_mesh(capsys):
+    """The noisy-copy rows (tamp.bench.grasp_noise) on the capacitor: the noisy copy is the
+    mesh subdivided to 4 mm edges with the noise; its grasps are counted against the clean
+    mesh's, next to the figures before pads seated."""
+    import trimesh
+
+    from tamp.bench.grasp_noise import NOISE_KEYS, grasp_noise_rows, noisy_copy, print_rows
+
+    box = trimesh.creation.box((0.05, 0.03, 0.07))
+    copy = noisy_copy(box, 5e-4, seed=0)
+    assert len(copy.faces) == 6144 and copy.is_watertight
+    moved = np.linalg.norm(copy.vertices[:8] - noisy_copy(box, 0.0).vertices[:8], axis=1)
+    assert 1e-4 < np.median(moved) < 2e-3
+    rows = grasp_noise_rows((5e-4,), objects=["capacitor"], repeats=1)
+    assert [(r["object"], r["gripper"]) for r in rows] == [
+        ("box_50x30x70", "robotiq85"), ("capacitor", "panda"), ("capacitor", "robotiq85"),
+    ]  # fmt: skip
+    for r in rows:
+        assert set(r) == set(NOISE_KEYS)
+        assert r["clean"] > 0 and r["noisy"] > 0
+        assert r["kept"] == pytest.approx(r["noisy"] / r["clean"], abs=1e-3)
+        assert r["before_clean"] > 0
+    print_rows(rows)
+    assert "capacitor" in capsys.readouterr().out

@@ -7,10 +7,11 @@ hand rotations about each grasp axis, and no hand-object collision under the pad
 of :mod:`midlevel.gripper` (the object may reach :data:`~midlevel.gripper.PAD_COMPLIANCE` deep
 into the fingers through their pads, and nowhere else into the hand).
 
-A contact is a patch, not a point: its normal is the mean surface normal over the disc the pad
-covers around it (:func:`patch_normals`), so that the friction-cone test and the reported
-normals follow the surface the pad rests on rather than one triangle of a rough, scanned or
-coarsely faceted mesh.
+A contact is a patch, not a point: a finger pad seats on the points of the surface that stand
+out under it (:mod:`midlevel.seating`), and the friction-cone test and the reported normals
+follow the plane it rests on rather than one triangle of a rough, scanned or coarsely faceted
+mesh. Each grasp also carries its robustness, the probability that it still closes under
+seeded object pose noise (:func:`closure_probability`), which weights its quality.
 """
 
 from __future__ import annotations
@@ -272,7 +273,7 @@ class GraspParams:
     min_width: float = 0.002
     com_weight: float = 0.5
     seat_weight: float = 0.3
-    robust_samples: int = 8
+    robust_samples: int = 4
     robust_translation: float = 0.002
     robust_rotation: float = math.radians(2.0)
     min_robustness: float = 0.1
@@ -791,15 +792,18 @@ def closure_probability(
     e1, e2 = plane_axes(y0)
     y = np.einsum("nij,nj->ni", _rotations(rotvec), y0)
     c = np.tile(centres, (k, 1)) + shift[:, :1] * e1 + shift[:, 1:] * e2
-    half = 0.5 * np.tile(widths, k)[:, None] * y
-    depth = params.pad_compliance + radius * math.tan(min(4.0 * params.robust_rotation, 1.0))
-    a = seat_pads(c + half, y, cloud, radius, params.pad_compliance, reach_in=depth, floor=None)
-    b = seat_pads(c - half, -y, cloud, radius, params.pad_compliance, reach_in=depth, floor=None)
-    width = np.tile(widths, k) + a.height + b.height
+    w0 = np.tile(widths, k)
     w_lo = max(params.min_width, gripper.min_width)
+    phi = params.friction_angle
+    half = 0.5 * w0[:, None] * y
+    depth = params.pad_compliance + radius * math.tan(min(4.0 * params.robust_rotation, 1.0))
+    comp = params.pad_compliance
+    a = seat_pads(c + half, y, cloud, radius, comp, reach_in=depth, floor=None)
+    b = seat_pads(c - half, -y, cloud, radius, comp, reach_in=depth, floor=None)
+    width = w0 + a.height + b.height
     ok = _rests(a, radius) & _rests(b, radius) & (width >= w_lo)
     ok &= width + params.finger_clearance <= gripper.max_width + 1e-12
-    ok &= _closure_angles(a, b) <= params.friction_angle
+    ok &= _closure_angles(a, b) <= phi
     return ok.reshape(k, p).mean(axis=0)
 
 
@@ -1236,27 +1240,38 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     2. take the patch normal ``n_p`` of each point (:func:`patch_normals`, over the disc of
        ``patch_radius`` the pad covers) and cast a ray along ``-n_p`` and one along the inward
        normal of the point's triangle (when it differs); the first exit ``q`` is the opposite
-       contact (with its own patch normal ``n_q``), the jaw width is ``|p - q|``;
-    3. keep pairs in two-contact force closure: the contact line lies inside the friction cone
-       about the patch normal at both contacts (angle between the inward patch normal and the
-       line ``<= arctan(mu)``), and
-       ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``; for an
-       object planned on the convex hull of an open mesh (:attr:`ObjectModel.surface`), only
-       pairs whose contacts both lie within ``pad_compliance`` of the mesh itself;
-    4. put the TCP at the midpoint, the jaw axis ``y`` along ``p - q`` (so ``p`` touches the
-       ``+y`` finger, both contacts sit at the centre of the pads, ``y = ±width/2``), and turn
-       the approach ``z`` about ``y`` in ``n_rotations`` even steps;
-    5. drop near-duplicates (greedy, best quality first; ``dedup_position_tol`` and
+       side;
+    3. seat both pads on the jaw line through ``p`` and ``q`` (:mod:`midlevel.seating`): each
+       pad plane comes to rest at the point standing out furthest under its footprint (the
+       disc of ``patch_radius``), on the resting points within ``pad_compliance`` of it; the
+       contact normal is the rest plane's normal. Once more with the axis turned to the mean
+       of the two rest planes' normals, kept where that closes better. Keep lines whose pads
+       both rest on an area (at least three resting points spreading a tenth of the footprint
+       radius across, not an edge or a point) in two-contact force closure (the jaw axis
+       inside the friction cone of both rest planes, ``<= arctan(mu)``), with
+       ``max(min_width, gripper.min_width) <= width <= max_width - finger_clearance``, the
+       width being the distance between the two pad planes; for an object planned on the
+       convex hull of an open mesh (:attr:`ObjectModel.surface`), only pairs whose ray hits
+       both lie within ``pad_compliance`` of the mesh itself;
+    4. put the TCP midway between the pad planes on the jaw line, the jaw axis ``y`` towards
+       the pad at ``p`` (the contacts sit at the centre of the pads, ``y = ±width/2``), and
+       turn the approach ``z`` about ``y`` in ``n_rotations`` even steps;
+    5. drop near-duplicates (greedy, best nominal quality first; ``dedup_position_tol`` and
        ``dedup_angle_tol``), then drop grasps whose hand, closed at ``width``, breaks the pad
        contact model (:mod:`midlevel.gripper`): any of
        :meth:`~midlevel.gripper.Gripper.strict_parts` (``pad_compliance``, the fixed parts
-       grown by ``hand_clearance``) touching the object (fcl, and a containment test).
+       grown by ``hand_clearance``) touching the object (fcl, and a containment test);
+    6. the robustness of each kept contact pair: the probability that it still closes under
+       ``robust_samples`` seeded object poses (:func:`closure_probability`); grasps below
+       ``min_robustness`` are dropped.
 
-    Quality (in ``[0, 1]``): ``(1 - com_weight) * margin + com_weight * centring`` where
-    ``margin = 1 - max_angle / arctan(mu)`` is the friction-cone margin of the worse contact
-    and ``centring = 1 - min(1, d / r)`` with ``d`` the distance from the centre of mass to
-    the grasp axis (the lever arm of gravity about it) and ``r`` half the bounding-box
-    diagonal.
+    Quality (in ``[0, 1]``), the robust quality: ``robustness * nominal``, with
+    ``nominal = ((1 - com_weight) * margin + com_weight * centring) *
+    (1 - seat_weight * (1 - seat))`` where ``margin = 1 - max_tilt / arctan(mu)`` is the
+    friction-cone margin of the worse rest plane, ``centring = 1 - min(1, d / r)`` with ``d``
+    the distance from the centre of mass to the grasp axis (the lever arm of gravity about
+    it) and ``r`` half the bounding-box diagonal, and ``seat = min(1, spread / (patch_radius /
+    2))`` for the worse pad (1 for a pad resting on a whole flat disc).
 
     Grasps are sorted by quality (descending), then lexicographically by ``T_object_tcp``; the
     result is deterministic for a given ``params.seed``. An object with no valid grasp gives
@@ -1272,7 +1287,7 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     face_normals = cross / np.maximum(np.linalg.norm(cross, axis=1, keepdims=True), 1e-300)
     count = int(min(params.max_samples, max(1, math.ceil(area / params.sample_spacing**2))))
 
-    # 1-2: samples, patch normals and opposite contacts
+    # 1-2: samples, patch normals and opposite sides
     P, fp = sample_surface(V, F, count, params.seed)
     radius = params.patch_radius_for(gripper)
     samples = _patch_samples(V, F, radius)

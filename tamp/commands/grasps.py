@@ -5,7 +5,12 @@ JSON layout::
     {"object": name, "gripper": name, "mu": float,
      "grasps": [{"pose_in_object": 4x4 row-major, "width": m,
                  "contacts": [[x, y, z], [x, y, z]], "normals": [[...], [...]],
-                 "quality": float}, ...]}
+                 "quality": float, "seat_points": [int, int], "seat_spread": [m, m],
+                 "seat_tilt": [rad, rad], "robustness": float}, ...]}
+
+(contacts where the pads rest, normals of their rest planes, resting points per pad, their
+spread and the rest planes' tilt, and the probability that the grasp still closes under
+object pose noise: :mod:`midlevel.seating`, :func:`midlevel.grasps.plan_grasps`.)
 """
 
 from __future__ import annotations

@@ -22,7 +22,9 @@ def test_grasps_json(tmp_path, capsys):
     assert f"{len(doc['grasps'])} grasps" in stdout
     assert len(doc["grasps"]) >= 300
     for g in doc["grasps"]:
-        assert set(g) == {"pose_in_object", "width", "contacts", "normals", "quality"}
+        assert set(g) == {"pose_in_object", "width", "contacts", "normals", "quality",
+                          "seat_points", "seat_spread", "seat_tilt", "robustness"}  # fmt: skip
+        assert min(g["seat_points"]) >= 3 and 0.0 < g["robustness"] <= 1.0
         T = np.array(g["pose_in_object"])
         c = np.array(g["contacts"])
         n = np.array(g["normals"])

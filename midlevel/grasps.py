@@ -548,7 +548,7 @@ def _patch_samples(vertices: np.ndarray, faces: np.ndarray, radius: float):
         N,
         cKDTree(S),
         _seat_cloud(
-            np.concatenate([tri[small], pieces[p_keep]]), centre, area, normal, _SEAT_CELL * radius,
+            np.concatenate([tri[small], pieces[p_keep]]), pool, S, W, N, _SEAT_CELL * radius,
             _seat_vertices(V, np.asarray(faces, dtype=np.int64)[keep], cross, ~small),
         ),
     )  # fmt: skip
@@ -560,49 +560,63 @@ def _seat_vertices(V: np.ndarray, F: np.ndarray, cross: np.ndarray, large: np.nd
     one), else the corners of the ``large`` triangles (those cut into pieces). ``F`` ``(m, 3)``
     and ``cross`` ``(m, 3)`` are the triangles of positive area and their edge cross
     products."""
-    acc = np.zeros((len(V), 3))
-    for c in range(3):
-        np.add.at(acc, F[:, c], cross)
-    used = np.unique(F if len(V) <= _SEAT_VERTICES else F[large])
+    n = len(V)
+    acc = np.stack(
+        [sum(np.bincount(F[:, k], weights=cross[:, c], minlength=n) for k in range(3))
+         for c in range(3)], axis=1,
+    )  # fmt: skip
+    used = np.unique(F if n <= _SEAT_VERTICES else F[large])
     return V[used], acc[used]
 
 
 def _seat_cloud(
     pieces: np.ndarray,
-    centre: np.ndarray,
-    area: np.ndarray,
-    normal: np.ndarray,
+    pool: np.ndarray,
+    S: np.ndarray,
+    W: np.ndarray,
+    N: np.ndarray,
     cell: float,
     extra: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SeatCloud:
-    """The :class:`~midlevel.seating.SeatCloud` of the surface pieces ``(q, 3, 3)`` (their
-    centroids ``(q, 3)``, areas ``(q,)`` and unit normals ``(q, 3)``): the pieces are pooled in
-    cubic cells of side ``cell`` (m); each pool gives its area-weighted mean normal, its area
-    and its outermost piece corner along that normal. ``extra``: more points ``(e, 3)`` and
-    their (not necessarily unit) normals, of no area (mesh vertices)."""
+    """The :class:`~midlevel.seating.SeatCloud` of the surface pieces ``(q, 3, 3)`` pooled by
+    :func:`_patch_samples` (``pool`` ``(q,)``; the pools' centroids ``S``, areas ``W`` and unit
+    normals ``N``): the pools are pooled again in cubic cells of side ``cell`` (m) of their
+    centroids; each cell gives its area-weighted mean normal, its area and its outermost piece
+    corner along that normal. ``extra``: more points ``(e, 3)`` and their (not necessarily
+    unit) normals, of no area (mesh vertices)."""
     from scipy.spatial import cKDTree
 
-    key = np.floor((centre - centre.min(axis=0)) / cell).astype(np.int64)
-    dims = key.max(axis=0) + 1
-    _, pool = np.unique(
-        (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2], return_inverse=True
-    )
-    pool = pool.reshape(-1)
-    n = int(pool.max()) + 1
-    W = np.bincount(pool, weights=area, minlength=n)
-    N = np.stack([np.bincount(pool, weights=area * normal[:, c], minlength=n) for c in range(3)], 1)
-    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
     corners = pieces.reshape(-1, 3)
     owner = np.repeat(pool, 3)
-    height = np.einsum("ij,ij->i", corners, N[owner])
-    top = np.lexsort((height, owner))
-    last = np.r_[np.nonzero(np.diff(owner[top]))[0], len(top) - 1]
-    peaks = corners[top[last]]
+    # each pool's outermost corner along its normal, then each cell's outermost of those
+    peak = corners[_first_max(np.einsum("ij,ij->i", corners, N[owner]), owner, len(S))]
+    key = np.floor((S - S.min(axis=0)) / cell).astype(np.int64)
+    dims = key.max(axis=0) + 1
+    _, seat = np.unique(
+        (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2], return_inverse=True
+    )
+    seat = seat.reshape(-1)
+    n = int(seat.max()) + 1
+    A = np.bincount(seat, weights=W, minlength=n)
+    M = np.stack([np.bincount(seat, weights=W * N[:, c], minlength=n) for c in range(3)], 1)
+    M /= np.maximum(np.linalg.norm(M, axis=1, keepdims=True), 1e-300)
+    points = peak[_first_max(np.einsum("ij,ij->i", peak, M[seat]), seat, n)]
     if extra is not None and len(extra[0]):
         en = extra[1] / np.maximum(np.linalg.norm(extra[1], axis=1, keepdims=True), 1e-300)
-        peaks, N = np.concatenate([peaks, extra[0]]), np.concatenate([N, en])
-        W = np.concatenate([W, np.zeros(len(en))])
-    return SeatCloud(peaks, N, W, cell, cKDTree(peaks))
+        points, M = np.concatenate([points, extra[0]]), np.concatenate([M, en])
+        A = np.concatenate([A, np.zeros(len(en))])
+    return SeatCloud(points, M, A, cell, cKDTree(points))
+
+
+def _first_max(values: np.ndarray, owner: np.ndarray, n: int) -> np.ndarray:
+    """``(n,)`` int: for each owner in ``range(n)`` (every one owning some of ``values``), the
+    first index of its largest value."""
+    top = np.full(n, -np.inf)
+    np.maximum.at(top, owner, values)
+    at = np.nonzero(values >= top[owner])[0]
+    first = np.full(n, len(values), dtype=np.int64)
+    np.minimum.at(first, owner[at], at)
+    return first
 
 
 def first_ray_hits(
@@ -1262,7 +1276,9 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
        :meth:`~midlevel.gripper.Gripper.strict_parts` (``pad_compliance``, the fixed parts
        grown by ``hand_clearance``) touching the object (fcl, and a containment test);
     6. the robustness of each kept contact pair: the probability that it still closes under
-       ``robust_samples`` seeded object poses (:func:`closure_probability`); grasps below
+       ``robust_samples`` seeded object poses (:func:`closure_probability`), evaluated once
+       per cell of ``dedup_position_tol`` of the grasp centres and an eighth per component of
+       the jaw directions (the pairs of a cell, near-duplicate lines, share it); grasps below
        ``min_robustness`` are dropped.
 
     Quality (in ``[0, 1]``), the robust quality: ``robustness * nominal``, with
@@ -1362,9 +1378,16 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     # 6: robustness of the contact pairs kept, and the robust quality
     robust = np.ones(n_pairs)
     used = np.unique(pair)
-    robust[used] = closure_probability(
-        centre[used], y[used], width[used], cloud, radius, gripper, params
-    )
+    if len(used):
+        # once per cell of the grasp centres (dedup_position_tol, or 3 mm) and jaw directions
+        # (an eighth per component): the pairs of a cell share the first one's robustness
+        cell = params.dedup_position_tol if params.dedup_position_tol > 0 else 0.003
+        key = np.concatenate([np.floor(centre[used] / cell), np.round(8.0 * y[used])], axis=1)
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        reps = used[first]
+        robust[used] = closure_probability(
+            centre[reps], y[reps], width[reps], cloud, radius, gripper, params
+        )[inverse.reshape(-1)]
     quality = nominal * robust
     sel = robust[pair] >= params.min_robustness
     pair, T = pair[sel], T[sel]

@@ -6,8 +6,9 @@ coordinate. The rows (:data:`NOISE_KEYS`):
 
 * ``box_50x30x70`` with the Robotiq 2F-85 at every ``sigma``: the clean box's grasps (the
   12-face box), the noisy copy's, the fraction kept;
-* every catalogue object with both grippers at the first ``sigma``: the same, and the seconds
-  of grasp planning on the clean object (the best of ``repeats`` runs).
+* every catalogue object with both grippers at the first ``sigma``: the same, and the CPU
+  seconds of grasp planning on the clean object (the best of ``repeats`` runs; CPU time, so
+  that other work on the machine counts less).
 
 Each row also carries the figures of the planner before pads seated (main at d6ea57b, the
 same meshes and seeds, measured on the same machine): ``before_clean``, ``before_noisy``,
@@ -23,29 +24,30 @@ NOISE_KEYS = (
     "object", "gripper", "sigma_mm", "clean", "noisy", "kept", "clean_s",
     "before_clean", "before_noisy", "before_kept", "before_s",
 )  # fmt: skip
-#: (object, gripper, sigma in mm) -> (clean grasps, noisy grasps, clean seconds) of main at
-#: d6ea57b (seed 0; seconds: the median of 3 runs on a machine shared with other work).
+#: (object, gripper, sigma in mm) -> (clean grasps, noisy grasps, clean CPU seconds) of main at
+#: d6ea57b (seed 0; seconds: the best of 12 runs, 3 in each of 4 rounds alternating with this
+#: planner on the same machine).
 BEFORE: dict[tuple[str, str, float], tuple[int, int, float | None]] = {
     ("box_50x30x70", "robotiq85", 0.5): (2280, 65, None),
     ("box_50x30x70", "robotiq85", 1.0): (2280, 0, None),
-    ("puzzle_l", "panda", 0.5): (1411, 104, 0.053),
-    ("puzzle_l", "robotiq85", 0.5): (1249, 81, 0.036),
-    ("puzzle_t", "panda", 0.5): (1296, 91, 0.051),
-    ("puzzle_t", "robotiq85", 0.5): (1135, 62, 0.036),
-    ("puzzle_z", "panda", 0.5): (1228, 48, 0.051),
-    ("puzzle_z", "robotiq85", 0.5): (1079, 26, 0.040),
-    ("interlock_base", "panda", 0.5): (1106, 47, 0.074),
-    ("interlock_base", "robotiq85", 0.5): (976, 45, 0.058),
-    ("interlock_middle", "panda", 0.5): (1078, 46, 0.078),
-    ("interlock_middle", "robotiq85", 0.5): (971, 39, 0.069),
-    ("interlock_top", "panda", 0.5): (1476, 45, 0.056),
-    ("interlock_top", "robotiq85", 0.5): (1275, 22, 0.045),
-    ("capacitor", "panda", 0.5): (405, 0, 0.028),
-    ("capacitor", "robotiq85", 0.5): (400, 0, 0.017),
-    ("wrench", "panda", 0.5): (1332, 3, 0.080),
-    ("wrench", "robotiq85", 0.5): (1044, 7, 0.060),
-    ("drill", "panda", 0.5): (1637, 21, 0.326),
-    ("drill", "robotiq85", 0.5): (1295, 14, 0.239),
+    ("puzzle_l", "panda", 0.5): (1411, 104, 0.048),
+    ("puzzle_l", "robotiq85", 0.5): (1249, 81, 0.037),
+    ("puzzle_t", "panda", 0.5): (1296, 91, 0.049),
+    ("puzzle_t", "robotiq85", 0.5): (1135, 62, 0.035),
+    ("puzzle_z", "panda", 0.5): (1228, 48, 0.049),
+    ("puzzle_z", "robotiq85", 0.5): (1079, 26, 0.037),
+    ("interlock_base", "panda", 0.5): (1106, 47, 0.056),
+    ("interlock_base", "robotiq85", 0.5): (976, 45, 0.049),
+    ("interlock_middle", "panda", 0.5): (1078, 46, 0.113),
+    ("interlock_middle", "robotiq85", 0.5): (971, 39, 0.127),
+    ("interlock_top", "panda", 0.5): (1476, 45, 0.055),
+    ("interlock_top", "robotiq85", 0.5): (1275, 22, 0.042),
+    ("capacitor", "panda", 0.5): (405, 0, 0.023),
+    ("capacitor", "robotiq85", 0.5): (400, 0, 0.031),
+    ("wrench", "panda", 0.5): (1332, 3, 0.161),
+    ("wrench", "robotiq85", 0.5): (1044, 7, 0.096),
+    ("drill", "panda", 0.5): (1637, 21, 0.478),
+    ("drill", "robotiq85", 0.5): (1295, 14, 0.358),
 }
 _BOX = (0.05, 0.03, 0.07)
 _EDGE = 0.004
@@ -108,9 +110,9 @@ def grasp_noise_rows(
             gripper = get_gripper(g)
             best = float("inf")
             for _ in range(max(1, repeats)):
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 grasps = plan_grasps(obj, gripper)
-                best = min(best, time.perf_counter() - t0)
+                best = min(best, time.process_time() - t0)
             noisy = len(plan_grasps(copy, gripper))
             rows.append(_row(name, g, sigmas[0], len(grasps), noisy, round(best, 3)))
     return rows
@@ -139,4 +141,4 @@ def print_rows(rows: list[dict]) -> None:
     if timed:
         now = sum(r["clean_s"] for r in timed)
         before = sum(r["before_s"] for r in timed)
-        print(f"clean catalogue grasp planning: {now:.2f} s (before: {before:.2f} s)")
+        print(f"clean catalogue grasp planning: {now:.2f} s CPU (before: {before:.2f} s)")

@@ -471,11 +471,11 @@ def _inradius_by_linprog(poly: np.ndarray) -> float:
 def inradius_method(request, monkeypatch):
     """Inradii by pivoting, the shrinking settling what it leaves (as used), or all by the
     shrinking (pivoting switched off)."""
-    import midlevel.placements as placements_module
+    import midlevel.polygons as polygons_module
 
     if request.param == "shrinking":
         monkeypatch.setattr(
-            placements_module,
+            polygons_module,
             "_pivoted_inradii",
             lambda X, Y, C, k: (np.zeros(len(k)), np.zeros(len(k), dtype=bool)),
         )

@@ -66,13 +66,15 @@ SCHEMA_VERSION = 1
 #: * ``"grasps"``: :func:`midlevel.grasps.plan_grasps` (sampling, friction-cone test, hand
 #:   rotations, hand collision, de-duplication) and the gripper models it uses;
 #: * ``"placements"``: :func:`midlevel.placements.plan_placements` (stable facets, margins,
-#:   drop probabilities, grasp association against the table and obstacles);
+#:   drop probabilities, tipping angles, which placements hold, the MuJoCo drop test of
+#:   :mod:`midlevel.droptest` (its :data:`~midlevel.droptest.DROP_VERSION`), grasp association
+#:   against the table and obstacles);
 #: * ``"regrasp-nodes"``: the offline part of :class:`midlevel.regrasp.RegraspSolver` (the
 #:   grasps that survive hand collision, IK, the straight primitives and robot collision at
 #:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
 #:   calls.
 ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
-    {"grasps": 7, "placements": 5, "regrasp-nodes": 10}
+    {"grasps": 7, "placements": 6, "regrasp-nodes": 10}
 )
 #: Cache kinds (the first argument of :func:`make_key`) -> entry of :data:`ALGORITHM_VERSIONS`.
 _KIND_ALGORITHM: Mapping[str, str] = MappingProxyType(
@@ -688,6 +690,12 @@ def _placements_to_arrays(placements) -> dict[str, np.ndarray]:
         "drop_probability": np.array([p.drop_probability for p in placements], dtype=np.float64),
         "relative_margin": np.array([p.relative_margin for p in placements], dtype=np.float64),
         "fragility": np.array([p.fragility for p in placements], dtype=np.float64),
+        "com_height": np.array([p.com_height for p in placements], dtype=np.float64),
+        "tip_angle": np.array([p.tip_angle for p in placements], dtype=np.float64),
+        "holds": np.array([p.holds for p in placements], dtype=bool),
+        "why": np.array([p.why for p in placements], dtype=str),
+        "drop_shift": np.array([p.drop_shift for p in placements], dtype=np.float64),
+        "drop_tilt": np.array([p.drop_tilt for p in placements], dtype=np.float64),
         "facet_normal": np.array(normals, dtype=np.float64).reshape(-1, 3),
         "grasp_ids": np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64),
         "offsets": np.cumsum([0] + [len(i) for i in ids]).astype(np.int64),
@@ -710,6 +718,12 @@ def _placements_from_arrays(a: Mapping[str, np.ndarray]):
                 facet_normal=None if np.any(np.isnan(n)) else n,
                 relative_margin=float(a["relative_margin"][i]),
                 fragility=float(a["fragility"][i]),
+                com_height=float(a["com_height"][i]),
+                tip_angle=float(a["tip_angle"][i]),
+                holds=bool(a["holds"][i]),
+                why=str(a["why"][i]),
+                drop_shift=float(a["drop_shift"][i]),
+                drop_tilt=float(a["drop_tilt"][i]),
             )
         )
     return out

@@ -17,7 +17,7 @@ The planner works in two steps:
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import chain
 
 import numpy as np
@@ -39,6 +39,7 @@ from midlevel.polygons import (
     polygon_inradii,
     polygon_inradius,
 )
+from midlevel.stability import CLUSTER_ANGLE, MIN_TIP_ANGLE, tip_angle, tip_height
 
 __all__ = [
     "Placement",
@@ -94,6 +95,17 @@ class Placement:
         fragility: ``max(0, 1 - margin / robust_margin)`` in ``[0, 1)``: 0 for a robust
             placement (``margin >= PlacementParams.robust_margin``), towards 1 as the margin
             shrinks; the regrasp graph avoids fragile intermediate placements.
+        com_height: metres from the support plane to the centre of mass.
+        tip_angle: radians the pose must turn about the nearest support edge to tip,
+            ``atan2(margin, com_height)`` (:func:`midlevel.stability.tip_angle`).
+        holds: whether the pose holds: its tipping angle is at least
+            :attr:`PlacementParams.min_tip_angle` and, dropped on a plane from it in MuJoCo
+            (:mod:`midlevel.droptest`), it stays put. A placement that does not hold is listed
+            but never used for a release.
+        why: one phrase saying why it holds or not (the tipping angle, margin and height,
+            and the drop test's outcome).
+        drop_shift, drop_tilt: metres and radians the pose moved in the drop test; ``nan``
+            when it was not dropped (its tipping angle already fails, or no drop test).
     """
 
     T_world_object: np.ndarray
@@ -103,6 +115,18 @@ class Placement:
     facet_normal: np.ndarray | None = None
     relative_margin: float = 1.0
     fragility: float = 0.0
+    com_height: float = float("nan")
+    tip_angle: float = float("nan")
+    holds: bool = True
+    why: str = ""
+    drop_shift: float = float("nan")
+    drop_tilt: float = float("nan")
+
+    @property
+    def tip_height(self) -> float:
+        """Metres the centre of mass rises before the pose tips (the energy to tip over the
+        weight, :func:`midlevel.stability.tip_height`)."""
+        return float(tip_height(self.margin, self.com_height))
 
     def __post_init__(self) -> None:
         T = np.array(self.T_world_object, dtype=np.float64)
@@ -121,6 +145,10 @@ class Placement:
             "relative_margin": float(self.relative_margin),
             "fragility": float(self.fragility),
             "drop_probability": float(self.drop_probability),
+            "com_height": float(self.com_height),
+            "tip_angle_deg": float(np.degrees(self.tip_angle)),
+            "holds": bool(self.holds),
+            "why": self.why,
             "grasps": list(self.grasp_ids),
         }
 
@@ -163,6 +191,15 @@ class PlacementParams:
             way it approaches and leaves.
         table_tolerance: metres; a hand point is below the table when ``z < -table_tolerance``
             (so fingertips exactly on the table surface are accepted).
+        min_tip_angle: radians; a placement holds only when its tipping angle
+            (:attr:`Placement.tip_angle`) is at least this (default
+            :data:`~midlevel.stability.MIN_TIP_ANGLE`, 5 degrees).
+        cluster_angle: radians; hull facets whose normals lie within this angle of a larger
+            facet's are one support with it (the facets a rough face's hull forms), its
+            support polygon their merged one (default :data:`~midlevel.stability.CLUSTER_ANGLE`,
+            4 degrees; at most ``coplanar_tol`` turns it off).
+        drop_test: confirm each placement whose tipping angle holds by dropping it on a plane
+            in MuJoCo (:mod:`midlevel.droptest`); off, the tipping angle alone decides.
     """
 
     min_margin: float | None = None
@@ -173,8 +210,15 @@ class PlacementParams:
     table: bool = True
     open_width_check: bool = True
     table_tolerance: float = 1e-6
+    min_tip_angle: float = MIN_TIP_ANGLE
+    cluster_angle: float = CLUSTER_ANGLE
+    drop_test: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("min_tip_angle", "cluster_angle"):
+            value = getattr(self, name)
+            if not (0.0 <= value < np.pi / 2):
+                raise InputError(f"PlacementParams.{name} must be in [0, pi/2) rad, got {value}")
         for name in ("min_margin", "robust_margin", "support_tol"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value >= 0.0):
@@ -471,6 +515,14 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     facet_area = np.bincount(labels, weights=areas, minlength=n_facets)
     omega = np.bincount(labels, weights=_triangle_solid_angles(vertices, faces, com),
                         minlength=n_facets)  # fmt: skip
+    tol = np.full(n_facets, support_tol)
+    if params.cluster_angle > params.coplanar_tol and n_facets > 1:
+        resting = _SupportPolygons(vertices, com, radius, support_tol)
+        labels, N, facet_area, omega, usable, tol = _cluster_facets(
+            vertices, faces, labels, N, facet_area, omega, usable, support_tol,
+            params.cluster_angle, lambda n, low: resting(n, low)[3],
+        )  # fmt: skip
+        n_facets = len(N)
     # facets largest first; with distinct_angle, a facet within it of a stable facet already
     # kept is that resting pose (its drop probability goes to it), stable or not
     order = np.lexsort((np.arange(n_facets), -np.round(facet_area, 15)))
@@ -481,10 +533,11 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     # one hull vertex on each facet plane: its height is a lower bound of the plane's offset
     lower = np.einsum("ij,ij->i", vertices[faces[some_triangle[order], 0]], facet_normals)
     support = _SupportPolygons(vertices, com, radius, support_tol)
+    tol = tol[order]
     evaluated: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
     def stable(pos: np.ndarray) -> np.ndarray:
-        offsets, polygons, counts, margins = support(facet_normals[pos], lower[pos])
+        offsets, polygons, counts, margins = support(facet_normals[pos], lower[pos], tol[pos])
         evaluated.append((pos, offsets, polygons, counts, margins))
         return margins >= min_margin
 
@@ -512,8 +565,109 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         inradii > 0, np.minimum(margins / np.where(inradii > 0, inradii, 1.0), 1.0), 1.0
     )
     fragility = np.maximum(0.0, 1.0 - margins / robust_margin)
-    return _placements(
+    placements = _placements(
         facet_normals[kept], offsets, margins, solid_angles, relative, fragility, com
+    )
+    return _judge(obj, placements, params)
+
+
+def _judge(obj, placements: list[Placement], params: PlacementParams) -> list[Placement]:
+    """``placements`` with :attr:`Placement.holds` and :attr:`Placement.why` set: the
+    tipping angle against ``params.min_tip_angle`` and, for those it passes, the drop test
+    (all poses in one MuJoCo model, :func:`midlevel.droptest.drop_placements`)."""
+    angles = np.array([p.tip_angle for p in placements])
+    passing = np.flatnonzero(angles >= params.min_tip_angle)
+    dropped = None
+    if params.drop_test and len(passing):
+        from midlevel.droptest import drop_placements
+
+        dropped = drop_placements(obj, [placements[i].T_world_object for i in passing])
+    out = []
+    need = np.degrees(params.min_tip_angle)
+    for i, p in enumerate(placements):
+        geometry = (
+            f"tips at {np.degrees(p.tip_angle):.1f}° (margin {1000 * p.margin:.1f} mm, "
+            f"centre of mass {1000 * p.com_height:.1f} mm high)"
+        )
+        if angles[i] < params.min_tip_angle:
+            out.append(replace(p, holds=False, why=f"{geometry} < {need:g}°"))
+            continue
+        if dropped is None:
+            out.append(replace(p, holds=True, why=geometry))
+            continue
+        j = int(np.searchsorted(passing, i))
+        holds = bool(dropped.holds[j])
+        why = f"{geometry}; dropped: {dropped.describe(j)}"
+        out.append(replace(p, holds=holds, why=why, drop_shift=float(dropped.shift[j]),
+                           drop_tilt=float(dropped.tilt[j])))  # fmt: skip
+    return out
+
+
+def _cluster_facets(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    N: np.ndarray,
+    area: np.ndarray,
+    omega: np.ndarray,
+    usable: np.ndarray,
+    support_tol: float,
+    angle: float,
+    own_margins: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> tuple[np.ndarray, ...]:
+    """The hull facets ``(f,)`` (unit normals ``N`` ``(f, 3)``, areas, solid angles, usable
+    flags) grouped into supports: largest first, each facet not yet taken seeds a support of
+    the facets not yet taken whose normals lie within ``angle`` of its own (the hull facets a
+    rough face forms). Returns ``(labels (m,), N, area, omega, usable, tol)`` for the
+    supports: the triangles' support labels, each support's resting normal, summed areas and
+    solid angles, and the support-plane tolerance (m) of its polygon: ``support_tol`` for a
+    single facet, else at least the depth of its facets' vertices below the resting plane
+    (their merged support polygon).
+
+    A support of several facets rests on the facet whose own support polygon holds the
+    centre of mass with the largest margin, ``own_margins(normals (b, 3), lower (b,)) ->
+    (b,)`` (``lower``: the height of a vertex on each plane); the largest facet when none
+    holds it."""
+    f = len(N)
+    ids = np.flatnonzero(usable)
+    sub, n_sub = _facet_labels(N[ids], area[ids], angle)
+    cluster = np.empty(f, dtype=np.int64)
+    cluster[ids] = sub
+    rest = np.flatnonzero(~usable)
+    cluster[rest] = n_sub + np.arange(len(rest))
+    n = n_sub + len(rest)
+    if n == f:
+        return labels, N, area, omega, usable, np.full(f, support_tol)
+    by_size = np.lexsort((np.arange(f), -area))
+    seed = np.empty(n, dtype=np.int64)
+    seed[cluster[by_size[::-1]]] = by_size[::-1]  # the first (largest) member of each
+    members = np.bincount(cluster, minlength=n)
+    shared = np.flatnonzero(usable & (members[cluster] > 1))
+    if len(shared):
+        some = np.empty(f, dtype=np.int64)
+        some[labels] = np.arange(len(labels))
+        low = np.einsum("ij,ij->i", vertices[faces[some[shared], 0]], N[shared])
+        own = own_margins(N[shared], low)
+        # the member of the largest own margin, when it is >= 0
+        best = np.lexsort((-own, cluster[shared]))
+        first = np.r_[True, cluster[shared][best][1:] != cluster[shared][best][:-1]]
+        pick = shared[best[first]]
+        ok = own[best[first]] >= 0.0
+        seed[cluster[pick[ok]]] = pick[ok]
+    tri = cluster[labels]
+    normal = N[seed]
+    heights = np.einsum("mkj,mj->mk", vertices[faces], normal[tri])
+    top, bottom = np.full(n, -np.inf), np.full(n, np.inf)
+    np.maximum.at(top, tri, heights.max(axis=1))
+    np.minimum.at(bottom, tri, heights.min(axis=1))
+    tol = np.where(members > 1, np.maximum(support_tol, top - bottom + support_tol), support_tol)
+    return (
+        tri,
+        normal,
+        np.bincount(cluster, weights=area, minlength=n),
+        np.bincount(cluster, weights=omega, minlength=n),
+        usable[seed],
+        tol,
     )
 
 
@@ -687,10 +841,11 @@ class _SupportPolygons:
         self.tree = cKDTree(vertices, balanced_tree=False)
 
     def __call__(
-        self, normals: np.ndarray, lower: np.ndarray
+        self, normals: np.ndarray, lower: np.ndarray, tol: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         b = len(normals)
-        depth = lower - self.tol - normals @ self.com - 1e-9 * self.radius
+        tol = np.full(b, self.tol) if tol is None else np.asarray(tol, dtype=np.float64)
+        depth = lower - tol - normals @ self.com - 1e-9 * self.radius
         reach = np.where(depth >= 0.0, np.sqrt(np.maximum(self.radius**2 - depth**2, 0.0)), np.inf)
         centres = self.com + np.maximum(depth, 0.0)[:, None] * normals
         u, v = _plane_bases(normals)
@@ -710,7 +865,7 @@ class _SupportPolygons:
                 heights = (X * n[:, 0] + Y * n[:, 1]) + Z * n[:, 2]
                 top = heights.argmax(axis=1)[:, None]
                 offsets[planes] = np.take_along_axis(heights, top, 1)[:, 0]
-                on = heights >= offsets[planes, None] - self.tol
+                on = heights >= (offsets[planes] - tol[planes])[:, None]
                 on[:, 1:] &= index[:, 1:] != index[:, :1]  # the padding too is a copy of the top
                 flat = []
                 for e in (e1, e2):  # in-plane coordinates; off the support the top vertex's
@@ -795,11 +950,14 @@ def _placements(
     k = len(normals)
     drop = solid_angles / total if total > 0 else np.full(k, 1.0 / k)
     poses = _resting_poses(normals, offsets, com)
+    heights = offsets - normals @ com
+    angles = tip_angle(margins, heights)
     placements = [
         Placement(T_world_object=T, margin=m, grasp_ids=(), drop_probability=p, facet_normal=n,
-                  relative_margin=r, fragility=f)
-        for T, m, p, n, r, f in zip(poses, margins.tolist(), drop.tolist(), normals,
-                                    relative.tolist(), fragility.tolist(), strict=True)
+                  relative_margin=r, fragility=f, com_height=h, tip_angle=a)
+        for T, m, p, n, r, f, h, a in zip(poses, margins.tolist(), drop.tolist(), normals,
+                                          relative.tolist(), fragility.tolist(), heights.tolist(),
+                                          angles.tolist(), strict=True)
     ]  # fmt: skip
     keys = [
         (-round(p, 9), -round(m, 9), tuple(n))

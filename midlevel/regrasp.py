@@ -175,10 +175,16 @@ class RegraspPlan:
 
 
 def select_placements(placements, limit: int | None, min_angle: float = 0.35) -> np.ndarray:
-    """Up to ``limit`` placement indices (ascending) for the regrasp spots: most robust first
-    (fragility, then drop probability), skipping one whose support normal lies within
-    ``min_angle`` (rad, 20 degrees) of one already chosen while others remain; the skipped fill
-    the remaining places afterwards, in the same order. ``None``: all."""
+    """Up to ``limit`` placement indices (ascending) for the regrasp spots, among the
+    placements that hold (:attr:`~midlevel.placements.Placement.holds`: one that does not is
+    never a release): most robust first (fragility, then drop probability), skipping one
+    whose support normal lies within ``min_angle`` (rad, 20 degrees) of one already chosen
+    while others remain; the skipped fill the remaining places afterwards, in the same order.
+    ``None``: all that hold."""
+    holding = np.flatnonzero([bool(getattr(p, "holds", True)) for p in placements])
+    if len(holding) < len(placements):
+        chosen = select_placements([placements[i] for i in holding], limit, min_angle)
+        return holding[chosen]
     n = len(placements)
     if limit is None or n <= limit:
         return np.arange(n)

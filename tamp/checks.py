@@ -19,8 +19,13 @@ granted:
   vertices within that distance under a downward face of the object; the support polygon is
   their convex hull projected on the horizontal plane (where two faces' edges cross, the
   crossing is found to 0.5 mm by points along the object's edges), and the centre of mass
-  must project at least that same minimum margin inside it. A goal marked as held (``hold``
-  goal kind, when the scene format has one) is not released and is skipped.
+  must project at least that same minimum margin inside it. A goal must also *hold* the way
+  the placements a plan releases on do: its tipping angle ``atan(margin / height)``, the
+  height of the centre of mass above the highest contact, at least the placement planner's
+  :attr:`~midlevel.placements.PlacementParams.min_tip_angle` (:mod:`midlevel.stability`). A
+  start is not held to that: an object already resting there is taken as it is. A goal
+  marked as held (``hold`` goal kind, when the scene format has one) is not released and is
+  skipped.
 
 The checks and the planner share one rule: a pose the placement planner counts as stable
 passes them, and the plan states each object's minimum margin for the validator's release
@@ -40,6 +45,7 @@ from lowlevel.collision import collide_pair, mesh_geometry
 from lowlevel.errors import InputError
 from midlevel.objects import MeshScaleError
 from midlevel.placements import resting_margin
+from midlevel.stability import required_margin, tip_angle
 
 if TYPE_CHECKING:
     from tamp.scene import Scene
@@ -179,6 +185,8 @@ class GoalSupport:
         n_contacts: distinct contact points.
         supports: names of the bodies touched (``"table"``, obstacles, other objects).
         height: metres from the table to the object's lowest point at the goal.
+        com_height: metres from the highest contact point to the centre of mass (the height
+            the tipping angle is measured with; ``nan`` without contacts).
     """
 
     name: str
@@ -186,6 +194,15 @@ class GoalSupport:
     n_contacts: int
     supports: tuple[str, ...]
     height: float
+    com_height: float = float("nan")
+
+    @property
+    def tip_angle(self) -> float:
+        """Radians the object must turn about the nearest support edge to tip
+        (:func:`midlevel.stability.tip_angle`); ``-inf`` without a support polygon."""
+        if not np.isfinite(self.margin) or not np.isfinite(self.com_height):
+            return -np.inf
+        return float(tip_angle(self.margin, self.com_height))
 
 
 def _goal_held(spec) -> bool:
@@ -252,11 +269,13 @@ def goal_support(
             touching |= hit
             extra.append(Vb[under])
             supports.append(body)
-    contacts = np.vstack([P[touching], *extra])[:, :2]
+    points = np.vstack([P[touching], *extra])
+    contacts = points[:, :2]
     n_contacts = len(np.unique(np.round(contacts, 9), axis=0)) if len(contacts) else 0
     polygon = _convex_polygon_2d(contacts) if len(contacts) >= 3 else np.zeros((0, 2))
     margin = -np.inf if len(polygon) < 3 else float(_polygon_margin(polygon, com[:2]))
-    return GoalSupport(name, margin, n_contacts, tuple(supports), float(V[:, 2].min()))
+    com_height = float(com[2] - points[:, 2].max()) if len(points) else float("nan")
+    return GoalSupport(name, margin, n_contacts, tuple(supports), float(V[:, 2].min()), com_height)
 
 
 def _edge_points(V: np.ndarray, faces: np.ndarray, step: float) -> np.ndarray:
@@ -317,12 +336,18 @@ def _resting_on(
     return np.any(close & inside, axis=1)
 
 
-def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -> list[str]:
+def goal_problems(
+    scene: Scene, world: World, min_margin: float | None = None, min_tip_angle: float | None = None
+) -> list[str]:
     """What is wrong with the goal poses of ``scene``'s objects, one sentence each (empty
-    when every released goal is statically stable with ``min_margin`` metres to spare, default
-    :meth:`World.min_margin` of each object). Objects without a goal and held goals are
-    skipped."""
+    when every released goal holds: statically stable with ``min_margin`` metres to spare,
+    default :meth:`World.min_margin` of each object, and, as the placements a plan releases
+    on, a tipping angle of at least ``min_tip_angle`` radians, default the placement
+    planner's :attr:`~midlevel.placements.PlacementParams.min_tip_angle`). Objects without a
+    goal and held goals are skipped."""
     problems: list[str] = []
+    if min_tip_angle is None:
+        min_tip_angle = world.placement_params.min_tip_angle
     for name, spec in scene.objects.items():
         if spec.T_world_goal is None or _goal_held(spec):
             continue
@@ -354,11 +379,21 @@ def goal_problems(scene: Scene, world: World, min_margin: float | None = None) -
                 f"object {name}: the goal pose is not stable: its centre of mass is {where} "
                 f"the support polygon on {on} (at least {need} inside needed)"
             )
+        elif sup.tip_angle < min_tip_angle:
+            needed = max(need_m, float(required_margin(sup.com_height, min_tip_angle)))
+            problems.append(
+                f"object {name}: the goal pose does not hold: released there it tips at "
+                f"{np.degrees(sup.tip_angle):.1f}° (margin {_mm(sup.margin)} on {on}, centre "
+                f"of mass {_mm(sup.com_height)} above the support); a margin of at least "
+                f"{_mm(needed)} ({np.degrees(min_tip_angle):g}°) is needed"
+            )
     return problems
 
 
-def check_goal_stability(scene: Scene, world: World, min_margin: float | None = None) -> None:
+def check_goal_stability(
+    scene: Scene, world: World, min_margin: float | None = None, min_tip_angle: float | None = None
+) -> None:
     """Raise :class:`InputError` naming every problem of :func:`goal_problems` (one line)."""
-    problems = goal_problems(scene, world, min_margin)
+    problems = goal_problems(scene, world, min_margin, min_tip_angle)
     if problems:
         raise InputError("; ".join(problems))

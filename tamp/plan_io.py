@@ -172,7 +172,7 @@ def world_json(world) -> dict:
                 "scale": float(o.scale),
                 "geometry": mesh_json(world.objects[name].vertices, world.objects[name].faces),
                 "goal_kind": o.goal_kind,
-                "stability_margin": float(world.min_margin(name)),
+                "stability_margin": float(world.release_margin(name)),
             }
             for name, o in scene.objects.items()
         },

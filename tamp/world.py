@@ -84,6 +84,30 @@ class World:
         radius = object_radius(obj.vertices, obj.center_of_mass)
         return self.placement_params.min_margin_for(radius)
 
+    def release_margin(self, name: str) -> float:
+        """Metres the plan states for the releases of object ``name`` (``stability_margin``,
+        the validator's release check): the margin its releases were chosen with. Every
+        placement the regrasp solver releases on, and the goal, holds by the tipping angle
+        (:attr:`~midlevel.placements.PlacementParams.min_tip_angle`), so each has at least
+        ``com_height * tan(min_tip_angle)``: the smallest of those over the placements that
+        hold and the released goal, never below :meth:`min_margin`."""
+        from midlevel.stability import required_margin
+
+        floor = self.min_margin(name)
+        heights = []
+        if name in self._solvers:
+            heights += [p.com_height for p in self._solvers[name].placements if p.holds]
+        spec = self.scene.objects[name]
+        if spec.T_world_goal is not None and spec.goal_kind != "hold":
+            from tamp.checks import goal_support
+
+            heights.append(goal_support(name, self.scene, self).com_height)
+        heights = [h for h in heights if np.isfinite(h)]
+        if not heights:
+            return floor
+        angle = self.placement_params.min_tip_angle
+        return max(floor, float(required_margin(min(heights), angle)))
+
     def solver(self, name: str) -> RegraspSolver:
         """The regrasp solver of object ``name`` (grasps and placements planned or cached)."""
         if name not in self._solvers:

@@ -16,7 +16,8 @@ from midlevel.placements import PlacementParams, object_radius, stable_placement
 R_CYL = 0.02  # m
 L_CYL = 0.08  # m
 #: every stable facet, none merged with a neighbour (the facet-by-facet arguments below)
-EVERY = PlacementParams(distinct_angle=0.0)
+#: Every statically stable facet: no resting poses merged, no facets clustered into one support.
+EVERY = PlacementParams(distinct_angle=0.0, cluster_angle=0.0)
 
 
 def _object(name, mesh):

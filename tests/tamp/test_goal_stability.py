@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -118,8 +119,20 @@ goal = {{ xyz = [{0.5 + dx}, 0.1, 0.04] }}
         # the planner's minimum margin for the 20 mm cube: a thousandth of its radius
         need = world.min_margin("top")
         assert need == pytest.approx(1e-3 * np.sqrt(3) * 0.01)
-        if sup.margin >= need:
+        # and to hold, a tipping angle of 5 degrees: the centre of mass is 10 mm above the top
+        assert sup.com_height == pytest.approx(0.01, abs=1e-9)
+        hold = 0.01 * np.tan(np.radians(5.0))
+        if sup.margin >= max(need, hold):
             assert problems == []
+            continue
+        if sup.margin >= need:  # stable, but a tilt of less than 5 degrees tips it
+            assert expected < hold + 5e-4  # only near the big cube's edge
+            (line,) = problems
+            assert line.startswith(
+                "object top: the goal pose does not hold: released there it tips at "
+            )
+            assert f"a margin of at least {1000 * hold:.3f} mm (5°) is needed" in line
+            assert f"margin {1000 * sup.margin:.3f} mm on base" in line
             continue
         assert expected < 0  # only the cube overhanging by 2 mm is refused
         (line,) = problems
@@ -134,3 +147,54 @@ goal = {{ xyz = [{0.5 + dx}, 0.1, 0.04] }}
     # the base cube itself rests on the table
     base = goal_support("base", sc, world)
     assert base.supports == ("table",) and base.margin == pytest.approx(0.02, abs=1e-9)
+
+
+def test_a_tall_goal_that_tips_within_5_degrees_is_refused_and_its_start_accepted(tmp_path):
+    """A 12 x 12 x 150 mm stick standing on its end: statically stable with 6 mm to spare (far
+    beyond the planner's minimum), but turned by atan(6 / 75) = 4.6 degrees it tips. Released
+    there it would not hold: the goal is refused with the margin it has and the one it needs
+    (75 mm x tan 5 degrees = 6.56 mm); a start standing that way already rests and is taken
+    as it is."""
+    from tamp.checks import start_problems
+
+    stick = trimesh.creation.box([0.012, 0.012, 0.15])
+    stick.apply_translation([0, 0, 0.075])
+    stick.export(tmp_path / "stick.stl")
+    path = tmp_path / "scene.toml"
+    path.write_text(
+        """
+[[regrasp]]
+xy = [0.45, -0.25]
+
+[objects.stick]
+mesh = "stick.stl"
+start = { xyz = [0.45, -0.1, 0.0] }
+goal = { xyz = [0.5, 0.1, 0.0] }
+"""
+    )
+    scene = load_scene(path)
+    world = build_world(scene, cache_dir=tmp_path / "cache")
+    sup = goal_support("stick", scene, world)
+    assert sup.margin == pytest.approx(0.006, abs=1e-6)  # an STL file: float32
+    assert sup.com_height == pytest.approx(0.075, abs=1e-6)
+    assert np.degrees(sup.tip_angle) == pytest.approx(
+        np.degrees(np.arctan(0.006 / 0.075)), abs=1e-3
+    )
+    assert start_problems(world) == []
+    (line,) = goal_problems(scene, world)
+    need = 0.075 * np.tan(np.radians(5.0))
+    m = re.fullmatch(
+        r"object stick: the goal pose does not hold: released there it tips at ([\d.]+)° "
+        r"\(margin ([\d.]+) mm on table, centre of mass ([\d.]+) mm above the support\); a "
+        r"margin of at least ([\d.]+) mm \(5°\) is needed",
+        line,
+    )
+    assert m is not None, line
+    tips, has, high, needs = (float(x) for x in m.groups())
+    assert tips == pytest.approx(np.degrees(np.arctan(0.006 / 0.075)), abs=0.06)
+    assert (has, high) == (pytest.approx(6.0, abs=0.06), pytest.approx(75.0, abs=0.06))
+    assert needs == pytest.approx(1000 * need, abs=0.06)
+    with pytest.raises(InputError, match="does not hold"):
+        build_checked_world(scene, cache_dir=tmp_path / "cache")
+    # a looser criterion (4 degrees) accepts it
+    assert goal_problems(scene, world, min_tip_angle=np.radians(4.0)) == []

@@ -1,0 +1,280 @@
+"""The placement planner's own physics check: each resting pose dropped on a plane in MuJoCo.
+
+A placement is a pose in which the object rests on a horizontal table. Whether it *holds*
+(stays where it was put) is a question of dynamics as much as of statics: released a little
+above the table, an object on a narrow support rocks on landing and, with too little to
+spare, tips over. :func:`drop_test` answers it for many poses at once: every pose is a free
+body of the object's convex hull (on a plane only the hull touches) with the object's own
+mass properties (the solid's centre of mass and inertia, not the hull's), released
+:data:`DROP_HEIGHT` above its listed pose on a plane and simulated for :data:`SETTLE_S`
+seconds. It *holds* when its centre of mass ends within :data:`HOLD_SHIFT` metres of the
+listed pose and its orientation within :data:`HOLD_TILT` radians.
+
+All poses of a call are bodies of one model, placed far apart and colliding only with the
+plane (never with each other), so one compile and one simulation serve them all. Verdicts are
+kept in memory and, when a persistent cache is given (:mod:`midlevel.cache`), by the hull's
+content, the poses and :data:`DROP_VERSION`.
+
+This module builds its own MuJoCo model: the mid-level imports nothing of ``tamp`` (the
+plan simulator, :mod:`tamp.simulate`, builds its own from a plan file).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.errors import InputError, MidLevelError
+
+__all__ = [
+    "DROP_VERSION",
+    "DROP_HEIGHT",
+    "SETTLE_S",
+    "HOLD_SHIFT",
+    "HOLD_TILT",
+    "DROP_FRICTION",
+    "DropResult",
+    "drop_test",
+    "mass_properties",
+]
+
+#: Version of the drop test (model, protocol, thresholds): it enters every cached verdict's
+#: key and the placements' cache version; bump it with any change of what it returns.
+DROP_VERSION = 1
+#: Metres above its listed pose each object is released from (a hand opens a little above the
+#: table, and the contact model's softness needs room).
+DROP_HEIGHT = 1e-3
+#: Simulated seconds after the release.
+SETTLE_S = 1.0
+#: A pose holds when its centre of mass ends within this many metres of the listed pose ...
+HOLD_SHIFT = 5e-3
+#: ... and its orientation within this many radians (5 degrees).
+HOLD_TILT = np.radians(5.0)
+#: Friction coefficient of the object on the plane (the planner's default μ).
+DROP_FRICTION = 0.3
+#: Density of the solid, kg/m³ (ABS plastic; mass cancels out of a drop on a plane, the
+#: inertia's shape does not).
+DENSITY = 1050.0
+#: Simulation step (s) and contact softness: those of the plan simulator.
+TIMESTEP = 0.002
+SOLREF = (0.004, 1.0)
+SOLIMP = (0.95, 0.99, 0.0005, 0.5, 2.0)
+_TORSION = 0.005  # torsional friction length, m
+#: Hull vertices MuJoCo keeps per mesh (its own hull of them); a finely tessellated curved
+#: surface has tens of thousands, of which a few hundred describe its contact with a plane.
+_MAX_HULL_VERTICES = 2000
+
+
+@dataclass(frozen=True)
+class DropResult:
+    """What became of each dropped pose.
+
+    Attributes:
+        shift: ``(k,)`` metres the centre of mass moved from its listed position (the drop
+            height removed: a pose that settles where it was listed has ~0).
+        tilt: ``(k,)`` radians between the listed and the settled orientation.
+        holds: ``(k,)`` bool, ``shift < HOLD_SHIFT`` and ``tilt < HOLD_TILT``.
+    """
+
+    shift: np.ndarray
+    tilt: np.ndarray
+    holds: np.ndarray
+
+    def describe(self, i: int) -> str:
+        """One phrase for pose ``i``: ``"holds (0.1 mm, 0.2°)"`` / ``"tips (31 mm, 88°)"``."""
+        verdict = "holds" if self.holds[i] else "tips"
+        return f"{verdict} ({1000 * self.shift[i]:.1f} mm, {np.degrees(self.tilt[i]):.1f}°)"
+
+
+def mass_properties(mesh) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(mass kg, centre of mass (3,), inertia (3, 3) about it)`` of the closed
+    ``trimesh.Trimesh`` ``mesh`` (object frame) as a uniform solid of :data:`DENSITY`."""
+    props = mesh.mass_properties  # unit density
+    volume = float(props["volume"])
+    if not (volume > 0.0):
+        raise InputError("drop test: the object's mesh encloses no volume")
+    return (
+        DENSITY * volume,
+        np.asarray(props["center_mass"], dtype=np.float64),
+        DENSITY * np.asarray(props["inertia"], dtype=np.float64),
+    )
+
+
+_MEMO: dict[str, DropResult] = {}
+_MEMO_LIMIT = 512
+
+
+def _key(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float) -> str:
+    h = hashlib.sha256(f"drop/{DROP_VERSION}/{friction!r}".encode())
+    for a in (hull, mass[1], mass[2], poses):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    h.update(np.float64(mass[0]).tobytes())
+    return h.hexdigest()
+
+
+def drop_test(
+    hull_vertices: np.ndarray,
+    mass: tuple[float, np.ndarray, np.ndarray],
+    T_world_object: np.ndarray,
+    friction: float = DROP_FRICTION,
+    cache=None,
+) -> DropResult:
+    """Drop the object in each of the poses ``T_world_object`` ``(k, 4, 4)`` (resting on
+    ``z = 0``) on a plane and report how far each moved (see the module docstring).
+
+    Args:
+        hull_vertices: ``(n, 3)`` the vertices of the object's convex hull, object frame (m).
+        mass: ``(mass kg, centre of mass (3,), inertia (3, 3) about it)`` in the object
+            frame, e.g. :func:`mass_properties`.
+        T_world_object: ``(k, 4, 4)`` listed poses.
+        friction: μ of the object on the plane.
+        cache: a :class:`~midlevel.cache.ResultCache` for the verdicts, or ``None``.
+
+    Raises:
+        MidLevelError: MuJoCo refuses the hull (fewer than four affinely independent vertices).
+    """
+    poses = np.asarray(T_world_object, dtype=np.float64).reshape(-1, 4, 4)
+    hull = np.asarray(hull_vertices, dtype=np.float64).reshape(-1, 3)
+    if len(poses) == 0:
+        empty = np.zeros(0)
+        return DropResult(empty, empty, np.zeros(0, dtype=bool))
+    key = _key(hull, mass, poses, float(friction))
+    if key in _MEMO:
+        return _MEMO[key]
+    result = None
+    if cache is not None:
+        stored = cache.get(key)
+        if stored is not None and {"shift", "tilt"} <= set(stored):
+            result = _verdicts(np.asarray(stored["shift"]), np.asarray(stored["tilt"]))
+    if result is None:
+        result = _simulate(hull, mass, poses, float(friction))
+        if cache is not None:
+            cache.put(key, {"shift": result.shift, "tilt": result.tilt}, kind="drop-test")
+    if len(_MEMO) >= _MEMO_LIMIT:
+        _MEMO.pop(next(iter(_MEMO)))
+    _MEMO[key] = result
+    return result
+
+
+def _verdicts(shift: np.ndarray, tilt: np.ndarray) -> DropResult:
+    shift, tilt = np.asarray(shift, dtype=np.float64), np.asarray(tilt, dtype=np.float64)
+    holds = (shift < HOLD_SHIFT) & (tilt < HOLD_TILT)
+    for a in (shift, tilt, holds):
+        a.setflags(write=False)
+    return DropResult(shift, tilt, holds)
+
+
+def _import_mujoco():
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+
+    return mujoco
+
+
+def _quaternion(R: np.ndarray) -> list[float]:
+    mujoco = _import_mujoco()
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
+    return q.tolist()
+
+
+def _hull_for_mujoco(hull: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """At most :data:`_MAX_HULL_VERTICES` of the hull vertices ``(n, 3)``: all of them, or
+    the extreme ones along a seeded spread of directions (and along the axes), which keep
+    the hull's shape where it meets a plane to a fraction of its tessellation."""
+    if len(hull) <= _MAX_HULL_VERTICES:
+        return hull
+    rng = np.random.default_rng(0)
+    d = rng.standard_normal((4 * _MAX_HULL_VERTICES, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    d = np.vstack([np.eye(3), -np.eye(3), d])
+    picks = np.unique(np.argmax((hull - com) @ d.T, axis=0))
+    return hull[picks[:_MAX_HULL_VERTICES]]
+
+
+def _simulate(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float) -> DropResult:
+    mujoco = _import_mujoco()
+    m, com, inertia = mass
+    com = np.asarray(com, dtype=np.float64)
+    radius = float(np.max(np.linalg.norm(hull - com, axis=1)))
+    spec = mujoco.MjSpec()
+    spec.option.timestep = TIMESTEP
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    plane = spec.worldbody.add_geom()
+    plane.type = mujoco.mjtGeom.mjGEOM_PLANE
+    plane.size = [0.0, 0.0, 1.0]
+    plane.contype, plane.conaffinity = 2, 1
+    for g in (plane,):
+        g.friction = [friction, _TORSION, 0.0001]
+        g.condim = 4
+        g.solref, g.solimp = list(SOLREF), list(SOLIMP)
+    mesh = spec.add_mesh()
+    mesh.name = "hull"
+    mesh.uservert = _hull_for_mujoco(hull, com).ravel().tolist()
+    # principal axes of the inertia, for the body's inertial frame
+    values, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    if np.linalg.det(axes) < 0:
+        axes[:, 0] *= -1.0
+    values = np.maximum(values, 1e-12 * max(float(values.max()), 1e-30))
+    spacing = 3.0 * radius + 0.01
+    side = int(np.ceil(np.sqrt(len(poses))))
+    offsets = np.zeros((len(poses), 3))
+    offsets[:, 0] = spacing * (np.arange(len(poses)) % side)
+    offsets[:, 1] = spacing * (np.arange(len(poses)) // side)
+    for i, T in enumerate(poses):
+        body = spec.worldbody.add_body()
+        body.name = f"pose{i}"
+        body.pos = (T[:3, 3] + offsets[i] + [0.0, 0.0, DROP_HEIGHT]).tolist()
+        body.quat = _quaternion(T[:3, :3])
+        body.mass = float(m)
+        body.ipos = com.tolist()
+        body.iquat = _quaternion(axes)
+        body.inertia = values.tolist()
+        body.explicitinertial = True
+        body.add_freejoint()
+        g = body.add_geom()
+        g.type = mujoco.mjtGeom.mjGEOM_MESH
+        g.meshname = "hull"
+        g.contype, g.conaffinity = 1, 2
+        g.friction = [friction, _TORSION, 0.0001]
+        g.condim = 4
+        g.solref, g.solimp = list(SOLREF), list(SOLIMP)
+        g.density = 0.0
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise MidLevelError(f"drop test: MuJoCo cannot build the object's hull ({exc})") from None
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    steps = int(round(SETTLE_S / TIMESTEP))
+    mujoco.mj_step(model, data, nstep=steps)
+    qpos = data.qpos.reshape(-1, 7)
+    position, quat = qpos[:, :3] - offsets, qpos[:, 3:]
+    R = np.zeros((len(poses), 9))
+    for i in range(len(poses)):
+        mujoco.mju_quat2Mat(R[i], quat[i])
+    R = R.reshape(-1, 3, 3)
+    listed_com = poses[:, :3, :3] @ com + poses[:, :3, 3]
+    final_com = R @ com + position
+    shift = np.linalg.norm(final_com - listed_com, axis=1)
+    relative = np.einsum("kji,kjl->kil", poses[:, :3, :3], R)  # R_listed^T R_final
+    cos = np.clip((np.trace(relative, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return _verdicts(shift, np.arccos(cos))
+
+
+def drop_placements(
+    obj, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION, cache=None
+) -> DropResult:
+    """:func:`drop_test` of ``obj`` (an :class:`~midlevel.objects.ObjectModel`) in
+    ``poses`` ``(k, 4, 4)``: its convex hull and its solid's mass properties."""
+    from scipy.spatial import ConvexHull
+
+    V = np.asarray(obj.vertices, dtype=np.float64)
+    hull = V[ConvexHull(V).vertices]
+    return drop_test(hull, mass_properties(obj.mesh), np.asarray(poses), friction, cache)

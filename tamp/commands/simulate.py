@@ -37,6 +37,11 @@ def register(subparsers) -> None:
     p.add_argument(
         "--friction", type=float, metavar="MU", help="friction coefficient (default: the plan's)"
     )
+    p.add_argument(
+        "--release-tilt", type=float, default=0.0, metavar="DEG_PER_S",
+        help="at every release set the object turning at this rate towards the nearest edge "
+        "of its support (a knife-edge test; default 0)",
+    )  # fmt: skip
     p.add_argument("--json", metavar="REPORT", help="also write the report as JSON")
     p.set_defaults(func=run)
 
@@ -44,6 +49,9 @@ def register(subparsers) -> None:
 def _check_args(args: argparse.Namespace) -> None:
     if args.friction is not None and not (math.isfinite(args.friction) and args.friction > 0):
         raise InputError(f"--friction must be a positive finite number, got {args.friction}")
+    tilt = getattr(args, "release_tilt", 0.0)
+    if not (math.isfinite(tilt) and tilt >= 0):
+        raise InputError(f"--release-tilt must be a finite rate >= 0 deg/s, got {tilt}")
     if args.video is not None and not str(args.video).lower().endswith(".gif"):
         raise InputError(f"--video {args.video}: only animated GIF is written (use a .gif name)")
     if args.png is not None and not str(args.png).lower().endswith(".png"):
@@ -53,8 +61,11 @@ def _check_args(args: argparse.Namespace) -> None:
     check_output_file("--json", getattr(args, "json", None))
 
 
-def simulate_and_print(plan, base_dir, friction=None, png=None, video=None, json_path=None):
-    """Simulate ``plan``, print the summary, write the recordings; returns the report."""
+def simulate_and_print(
+    plan, base_dir, friction=None, png=None, video=None, json_path=None, release_tilt_deg=0.0
+):
+    """Simulate ``plan``, print the summary, write the recordings; returns the report
+    (``release_tilt_deg``: deg/s, see :func:`tamp.simulate.simulate_plan`)."""
     from tamp.simulate import simulate_plan
 
     recorder = None
@@ -62,7 +73,10 @@ def simulate_and_print(plan, base_dir, friction=None, png=None, video=None, json
         from tamp.simulate.render import Recorder
 
         recorder = Recorder(plan, "video" if video else "strip")
-    report = simulate_plan(plan, base_dir=base_dir, friction=friction, recorder=recorder)
+    report = simulate_plan(
+        plan, base_dir=base_dir, friction=friction, recorder=recorder,
+        release_tilt=math.radians(release_tilt_deg),
+    )  # fmt: skip
     print(report.summary(), flush=True)
     if recorder is not None:
         print(f"wrote {recorder.save(video or png)}")
@@ -82,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     _check_args(args)
     plan, folder = load_plan_file(args.plan)
     report = simulate_and_print(
-        plan, folder, friction=args.friction, png=args.png, video=args.video, json_path=args.json
-    )
+        plan, folder, friction=args.friction, png=args.png, video=args.video,
+        json_path=args.json, release_tilt_deg=args.release_tilt,
+    )  # fmt: skip
     return 0 if report.ok else 1

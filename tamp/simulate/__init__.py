@@ -101,6 +101,7 @@ def simulate_plan(
     density: float = DENSITY,
     recorder: Callable[[object, object, int, float], None] | None = None,
     on_event: Callable[[str], None] | None = None,
+    release_tilt: float = 0.0,
 ) -> SimulationReport:
     """Execute ``plan`` in MuJoCo and report on every action.
 
@@ -112,6 +113,9 @@ def simulate_plan(
         recorder: called after every step with ``(sim model, data, action index, action time
             s)``, e.g. :class:`tamp.simulate.render.Recorder`.
         on_event: progress lines.
+        release_tilt: rad/s; at every release key pose the released object is set turning
+            at this rate towards the nearest edge of its support (a knife-edge test, see
+            :func:`tamp.simulate.control.run_plan`); 0: none.
 
     Raises:
         InputError: the plan cannot be simulated (no timed trajectory, missing URDF, ...).
@@ -135,7 +139,9 @@ def simulate_plan(
         def on_step(data, index, t):
             recorder(sim, data, index, t)
 
-    runs = run_plan(sim, plan, on_step=on_step)
+    if not (release_tilt >= 0 and release_tilt < float("inf")):
+        raise InputError(f"release tilt must be a finite rate >= 0 rad/s, got {release_tilt}")
+    runs = run_plan(sim, plan, on_step=on_step, release_tilt=release_tilt)
     results = evaluate(plan, runs)
     return SimulationReport(
         actions=tuple(results),

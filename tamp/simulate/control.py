@@ -22,10 +22,15 @@ width would keep the jaws shut for a third of a second after the plan opens them
 
 Before the first action the robot holds its first configuration for :data:`PREROLL_S` while the
 objects settle on their supports; after each action it holds its last one for
-:data:`SETTLE_S`, so that a released object comes to rest before it is measured.
+:data:`SETTLE_S`, and on for up to :data:`SETTLE_MAX_S` while an object still moves, so that a
+released object comes to rest (or has fallen) before it is measured. With a release tilt
+(:func:`run_plan`), each released object is set turning towards the nearest edge of what it
+rests on (its contacts gathered over a few steps after the release key pose): the knife-edge
+test of a release.
 
-The state is sampled (TCP pose, every object's pose) at every waypoint time, at the start of
-each action and at its end (after settling). The arm is not deflected by contacts, so a robot
+The state is sampled (TCP pose, every object's pose, its support from MuJoCo's contacts and
+its speed) at every waypoint time, at the start of each action and at its end (after
+settling). The arm is not deflected by contacts, so a robot
 that drives into the table or an obstacle penetrates it: the deepest penetration of any robot
 geom (gripper included) into the table or an obstacle is recorded per action.
 """
@@ -33,7 +38,7 @@ geom (gripper included) into the table or an obstacle is recorded per action.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -44,8 +49,12 @@ from tamp.simulate.model import FINGER_FORCE_N, FINGER_KP, SimModel, import_mujo
 __all__ = [
     "PREROLL_S",
     "SETTLE_S",
+    "SETTLE_MAX_S",
+    "REST_SPEED",
+    "REST_SPIN",
     "SQUEEZE_FACTOR",
     "Sample",
+    "Support",
     "ActionRun",
     "check_trajectories",
     "CORNER_DEG",
@@ -58,8 +67,18 @@ __all__ = [
 SQUEEZE_FACTOR = 2.0
 #: Seconds the robot holds still before the first action (objects settle).
 PREROLL_S = 0.3
-#: Seconds the robot holds still after each action (released objects settle).
+#: Seconds the robot holds still after each action (released objects settle) ...
 SETTLE_S = 0.5
+#: ... and up to this many more while an object still moves faster than
+#: :data:`REST_SPEED` / :data:`REST_SPIN` (one that topples slowly from a knife edge is
+#: measured where it falls, not on its way).
+SETTLE_MAX_S = 3.0
+#: Steps over which a released object's contacts are gathered before it is tilted.
+_TILT_PROBE_STEPS = 10
+#: An object slower than this (m/s) and turning slower than :data:`REST_SPIN` is at rest.
+REST_SPEED = 2e-3
+#: rad/s (about 1 degree per second).
+REST_SPIN = 0.02
 #: A waypoint where the joint-space direction turns by more than this (degrees) is a corner:
 #: the reference comes to rest there (at the waypoint's planned time).
 CORNER_DEG = 10.0
@@ -68,11 +87,37 @@ CORNER_DEG = 10.0
 @dataclass(frozen=True)
 class Sample:
     """The simulated state at ``time`` (s since the simulation began): ``tcp`` ``(4, 4)`` and
-    ``objects`` (name -> ``(4, 4)``) world poses."""
+    ``objects`` (name -> ``(4, 4)``) world poses; ``support``: name -> :class:`Support` of
+    each object resting on something other than the robot (absent when it touches nothing
+    else); ``speed``: name -> ``(m/s, rad/s)`` of each object's centre of mass and rotation."""
 
     time: float
     tcp: np.ndarray
     objects: dict[str, np.ndarray]
+    support: dict[str, Support] = field(default_factory=dict)
+    speed: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Support:
+    """How an object rests, from its contacts with the table, obstacles and other objects:
+    ``margin`` (m) from its centre of mass's vertical projection to the edge of the contacts'
+    convex hull (positive inside, ``-inf`` when they span no area), ``com_height`` (m) of the
+    centre of mass above the highest contact, ``edge`` ``(2,)`` the outward normal of the
+    nearest hull edge (resting on an edge or a point: the horizontal direction from the centre
+    of mass to it)."""
+
+    margin: float
+    com_height: float
+    edge: np.ndarray
+
+    @property
+    def tip_deg(self) -> float:
+        """Degrees the object must turn about the nearest edge to tip (``-inf`` without a
+        hull)."""
+        if not np.isfinite(self.margin):
+            return -np.inf
+        return float(np.degrees(np.arctan2(self.margin, max(self.com_height, 1e-9))))
 
 
 @dataclass(frozen=True)
@@ -196,7 +241,72 @@ def _sample(sim: SimModel, data) -> Sample:
         tcp=_pose(data, sim.tcp_body),
         # body poses of the same kinematics pass as the TCP (qpos is one step ahead)
         objects={n: _pose(data, b) for n, b in sim.object_bodies.items()},
+        support=_supports(sim, data),
+        speed=_speeds(sim, data),
     )
+
+
+def _speeds(sim: SimModel, data) -> dict[str, tuple[float, float]]:
+    """Name -> ``(m/s, rad/s)`` of every object (its free joint's velocity)."""
+    out = {}
+    for name, body in sim.object_bodies.items():
+        dof = int(sim.model.body_dofadr[body])
+        v = data.qvel[dof : dof + 6]
+        out[name] = (float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:])))
+    return out
+
+
+def _contact_points(sim: SimModel, data, body: int) -> np.ndarray:
+    """``(k, 3)`` world points where object ``body`` touches something but the robot."""
+    ncon = data.ncon
+    if not ncon:
+        return np.zeros((0, 3))
+    g1, g2 = data.contact.geom1[:ncon], data.contact.geom2[:ncon]
+    b1, b2 = sim.model.geom_bodyid[g1], sim.model.geom_bodyid[g2]
+    mine = ((b1 == body) & ~sim.robot_geom[g2] & (b2 != body)) | (
+        (b2 == body) & ~sim.robot_geom[g1] & (b1 != body)
+    )
+    return data.contact.pos[:ncon][mine].copy()
+
+
+def _supports(sim: SimModel, data) -> dict[str, Support]:
+    """Name -> :class:`Support` of every object touching something but the robot."""
+    out = {}
+    for name, body in sim.object_bodies.items():
+        points = _contact_points(sim, data, body)
+        if len(points):
+            out[name] = _support(points, data.xipos[body])
+    return out
+
+
+def _support(points: np.ndarray, com: np.ndarray) -> Support:
+    """:class:`Support` of contact ``points`` ``(k, 3)`` under the centre of mass ``com``."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    height = float(com[2] - points[:, 2].max())
+    xy = np.unique(np.round(points[:, :2], 9), axis=0)
+    if len(xy) >= 3:
+        try:
+            eq = ConvexHull(xy).equations  # inside: n . x + c <= 0, n unit
+        except (QhullError, ValueError):  # collinear
+            eq = None
+        if eq is not None:
+            d = eq[:, :2] @ com[:2] + eq[:, 2]
+            i = int(np.argmax(d))
+            return Support(float(-d[i]), height, eq[i, :2].copy())
+    # an edge or a point: no polygon; the nearest edge is the contacts' line, or the point
+    c = com[:2]
+    if len(xy) >= 2:
+        a, b = xy[0], xy[np.argmax(np.linalg.norm(xy - xy[0], axis=1))]
+        u = (b - a) / np.linalg.norm(b - a)
+        foot = a + u * float((c - a) @ u)
+    else:
+        foot = xy[0]
+    d = foot - c
+    norm = float(np.linalg.norm(d))
+    if norm < 1e-9 and len(xy) >= 2:  # on the line: either side
+        d, norm = np.array([-u[1], u[0]]), 1.0
+    return Support(-np.inf, height, d / norm if norm >= 1e-9 else np.zeros(2))
 
 
 def _place_objects(sim: SimModel, data, plan: PlanFile) -> None:
@@ -214,6 +324,7 @@ def run_plan(
     sim: SimModel,
     plan: PlanFile,
     on_step: Callable[[object, int, float], None] | None = None,
+    release_tilt: float = 0.0,
 ) -> list[ActionRun]:
     """Simulate every action of ``plan`` in order and return their samples.
 
@@ -222,6 +333,10 @@ def run_plan(
         plan: the plan.
         on_step: called after every step with ``(data, action index, action time s)``
             (recording; the action index is -1 during the pre-roll).
+        release_tilt: rad/s; at every release key pose (jaws open, hand retreated) the
+            released object is set turning at this rate towards the nearest edge of what it
+            rests on (a small tilt, as a hand that lets go unevenly gives): a knife-edge
+            release tips, one that holds falls back. 0: no tilt.
 
     Raises:
         InputError: an action without a timed trajectory (:func:`check_trajectories`).
@@ -271,11 +386,33 @@ def run_plan(
 
     runs: list[ActionRun] = []
     for index, action in enumerate(plan.actions):
-        runs.append(_run_action(sim, data, action, index, step, dt, lo, hi, on_step))
+        runs.append(_run_action(sim, data, action, index, step, dt, lo, hi, on_step, release_tilt))
     return runs
 
 
-def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step) -> ActionRun:
+def _moving(sim: SimModel, data) -> bool:
+    """Whether some object moves faster than :data:`REST_SPEED` or :data:`REST_SPIN`."""
+    return any(v > REST_SPEED or w > REST_SPIN for v, w in _speeds(sim, data).values())
+
+
+def _tilt(sim: SimModel, data, name: str, support: Support | None, rate: float) -> None:
+    """Set object ``name`` turning at ``rate`` rad/s about its centre of mass, its top
+    towards the nearest edge of its ``support`` (nothing without one)."""
+    if support is None or not np.any(support.edge) or rate <= 0.0:
+        return
+    body = sim.object_bodies[name]
+    dof = int(sim.model.body_dofadr[body])
+    d = np.array([support.edge[0], support.edge[1], 0.0])
+    omega = rate * np.cross([0.0, 0.0, 1.0], d)  # the top moves along d
+    R = data.xmat[body].reshape(3, 3)
+    arm = data.xipos[body] - data.xpos[body]  # origin to centre of mass
+    data.qvel[dof : dof + 3] = -np.cross(omega, arm)  # the centre of mass stays
+    data.qvel[dof + 3 : dof + 6] = R.T @ omega  # body frame
+
+
+def _run_action(
+    sim, data, action: PlanAction, index, step, dt, lo, hi, on_step, release_tilt=0.0
+) -> ActionRun:
     traj = action.trajectory
     assert traj is not None and traj.times is not None
     times = np.asarray(traj.times, dtype=np.float64)
@@ -294,11 +431,29 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
     duration = float(times[-1])
     n_steps = int(np.ceil(duration / dt)) + int(round(SETTLE_S / dt))
     next_wp = 0
+    kinds = [k.kind for k in action.keyposes]
+    releases = {
+        i for i, kp in enumerate(traj.keypose) if kp >= 0 and kinds[kp] == "release"
+    } if release_tilt > 0 else set()  # fmt: skip
+    target = float(halves[0])
+    body = sim.object_bodies[action.object]
+    probe: list[np.ndarray] = []  # contacts gathered after a release, before the tilt
+    probing = 0
     for k in range(n_steps + 1):
         t = k * dt
         while next_wp < n and times[next_wp] <= t + 1e-12:
             samples.append(_sample(sim, data))
+            if next_wp in releases:
+                probe, probing = [], _TILT_PROBE_STEPS
             next_wp += 1
+        if probing:  # MuJoCo's contacts flicker on an edge: those of a few steps, together
+            probe.append(_contact_points(sim, data, body))
+            probing -= 1
+            if not probing:
+                points = np.concatenate(probe)
+                if len(points):
+                    _tilt(sim, data, action.object, _support(points, data.xipos[body]),
+                          release_tilt)  # fmt: skip
         if k == n_steps:
             break
         i = int(np.searchsorted(times, t, side="right")) - 1
@@ -326,6 +481,16 @@ def _run_action(sim, data, action: PlanAction, index, step, dt, lo, hi, on_step)
                     worst[1] = _contact_names(sim, int(g1[c]), int(g2[c]))
         if on_step is not None:
             on_step(data, index, t + dt)
+    # settled? else on (the arm still) until the objects are at rest, or SETTLE_MAX_S
+    q_end, _ = reference(duration)
+    zeros = np.zeros_like(q_end)
+    extra, t = 0, n_steps * dt
+    while extra * dt < SETTLE_MAX_S and _moving(sim, data):
+        for _ in range(25):
+            step(q_end, zeros, target)
+            extra += 1
+            if on_step is not None:
+                on_step(data, index, t + extra * dt)
     while len(samples) < n:  # waypoints at the very end
         samples.append(_sample(sim, data))
     return ActionRun(

@@ -12,6 +12,17 @@ For each action (see :func:`evaluate`):
 * **release**: the object's pose at the release key pose (jaws open, hand retreated) against
   the planned ``object_pose`` of that key pose; at most :data:`RELEASE_MAX_MM` /
   :data:`RELEASE_MAX_DEG`. Regrasp spots count too.
+* **rest**: a released object must stay put: its largest pose change from the planned
+  release pose at every waypoint until it is grasped again (the next transfer's first
+  waypoint) or, after its last release, until the action has settled; at most
+  :data:`RELEASE_MAX_MM` / :data:`RELEASE_MAX_DEG`. An object that topples slowly from a
+  knife edge is off by little at the release key pose and by far here. The report states the
+  release's support: the margin of the centre of mass inside the convex hull of the
+  object's contacts (table, obstacles, other objects) at the release key pose, and the
+  tipping angle ``atan(margin / height)``.
+* **at rest**: every object has come to rest (:data:`~tamp.simulate.control.REST_SPEED`,
+  :data:`~tamp.simulate.control.REST_SPIN`) within
+  :data:`~tamp.simulate.control.SETTLE_MAX_S` after the action's settling time.
 * **final**: the object's pose at the end of the action, after
   :data:`~tamp.simulate.control.SETTLE_S`, against its ``goal_pose`` (the last key pose's
   object pose when the plan gives no goal); at most :data:`FINAL_MAX_MM` / :data:`FINAL_MAX_DEG`.
@@ -32,7 +43,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tamp.formats import PlanAction, PlanFile
-from tamp.simulate.control import ActionRun
+from tamp.simulate.control import (
+    REST_SPEED,
+    REST_SPIN,
+    SETTLE_MAX_S,
+    SETTLE_S,
+    ActionRun,
+    Support,
+)
 
 __all__ = [
     "HELD_MAX_MM",
@@ -112,6 +130,18 @@ class TransferResult:
     held: bool
     slip: PoseError
     release: PoseError | None
+    rest: PoseError | None = None
+    support: Support | None = None
+
+    @property
+    def release_margin_mm(self) -> float | None:
+        """The release's support margin, mm (``None`` without a release on a support)."""
+        return None if self.support is None else 1000.0 * self.support.margin
+
+    @property
+    def release_tip_deg(self) -> float | None:
+        """The release's tipping angle, degrees (``None`` without a release on a support)."""
+        return None if self.support is None else self.support.tip_deg
 
 
 @dataclass(frozen=True)
@@ -145,6 +175,11 @@ class ActionResult:
         """The largest release error over the transfers."""
         return _worst([t.release for t in self.transfers if t.release is not None])
 
+    @property
+    def rest(self) -> PoseError:
+        """The largest motion of the object after a release, over the transfers."""
+        return _worst([t.rest for t in self.transfers if t.rest is not None])
+
     def to_json(self) -> dict:
         return {
             "index": self.index,
@@ -161,6 +196,10 @@ class ActionResult:
                     "slip_deg": t.slip.deg,
                     "release_mm": None if t.release is None else t.release.mm,
                     "release_deg": None if t.release is None else t.release.deg,
+                    "rest_mm": None if t.rest is None else t.rest.mm,
+                    "rest_deg": None if t.rest is None else t.rest.deg,
+                    "release_margin_mm": _finite(t.release_margin_mm),
+                    "release_tip_deg": _finite(t.release_tip_deg),
                 }
                 for t in self.transfers
             ],
@@ -174,6 +213,19 @@ class ActionResult:
             "robot_contact": self.robot_contact,
             "failures": list(self.failures),
         }
+
+
+def _release_support(a: ActionResult) -> str:
+    """`` (margin 5.0 mm, tips at 26.6 deg; rest 0.3 mm / 0.1 deg)`` of the action's least
+    stable release, or nothing without one."""
+    rel = [t for t in a.transfers if t.support is not None and t.rest is not None]
+    if not rel:
+        return ""
+    t = min(rel, key=lambda t: t.support.margin)
+    margin = "no support polygon" if not np.isfinite(t.support.margin) else (
+        f"margin {1000 * t.support.margin:.1f} mm, tips at {t.support.tip_deg:.1f} deg"
+    )  # fmt: skip
+    return f" ({margin}; rest {a.rest})"
 
 
 @dataclass(frozen=True)
@@ -203,7 +255,8 @@ class SimulationReport:
             drift = f"{a.drift} ({a.drift_object})" if a.drift_object else str(a.drift)
             lines.append(
                 f"action {a.index + 1} {a.name}: {a.object} "
-                f"{'held' if held else 'NOT HELD'}, slip {a.slip}, release {a.release}, "
+                f"{'held' if held else 'NOT HELD'}, slip {a.slip}, release {a.release}"
+                f"{_release_support(a)}, "
                 f"final {a.final}, drift of others {drift}, "
                 f"robot into world {a.robot_penetration_mm:.1f} mm"
             )
@@ -225,6 +278,11 @@ class SimulationReport:
             "decomposition": dict(self.decomposition),
             "actions": [a.to_json() for a in self.actions],
         }
+
+
+def _finite(x: float | None) -> float | None:
+    """``x``, or ``None`` when it is missing or not finite (JSON has no infinity)."""
+    return None if x is None or not np.isfinite(x) else float(x)
 
 
 def _relative(T_tcp: np.ndarray, T_obj: np.ndarray) -> np.ndarray:
@@ -270,10 +328,19 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
         rel_wp = next((i for i in after if kinds[wp_kp[i]] == "release"), None)
         if rel_wp is None and after:
             rel_wp = after[0]
-        release = None
+        release = rest = support = None
+        regrasp: list[int] = []
         if rel_wp is not None:
             planned_obj = np.asarray(action.keyposes[wp_kp[rel_wp]].object_pose)
             release = pose_error(run.waypoints[rel_wp].objects[name], planned_obj)
+            support = run.waypoints[rel_wp].support.get(name)
+            # until the next transfer takes it, else to the settled end of the action
+            regrasp = [int(np.flatnonzero(transfer == d)[0]) for d in ids if d > c]
+            until = regrasp[0] if regrasp else len(run.waypoints)
+            states = [run.waypoints[i].objects[name] for i in range(rel_wp, until)]
+            if not regrasp:
+                states.append(run.end.objects[name])
+            rest = _worst([pose_error(T, planned_obj) for T in states])
         n = c + 1
         if not held:
             failures.append(
@@ -290,7 +357,20 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
                 f"{where}: at release {n} the object is {release} off the planned pose "
                 f"(limit {RELEASE_MAX_MM:g} mm / {RELEASE_MAX_DEG:g} deg)"
             )
-        transfers.append(TransferResult(c, grasp, held, slip, release))
+        elif held and rest is not None and rest.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
+            on = (
+                "no support polygon: it rested on an edge or a point"
+                if support is None or not np.isfinite(support.margin)
+                else f"a support margin of {1000 * support.margin:.1f} mm, tipping angle "
+                f"{support.tip_deg:.1f} deg"
+            )
+            failures.append(
+                f"{where}: after release {n} the object does not stay put: it moves {rest} "
+                f"off the planned pose before it is "
+                f"{'grasped again' if regrasp else 'settled'} (limit {RELEASE_MAX_MM:g} mm / "
+                f"{RELEASE_MAX_DEG:g} deg; released with {on})"
+            )
+        transfers.append(TransferResult(c, grasp, held, slip, release, rest, support))
     goal = plan.objects[name].goal_pose
     goal_T = np.asarray(goal if goal is not None else action.keyposes[-1].object_pose)
     final = pose_error(run.end.objects[name], goal_T)
@@ -304,6 +384,13 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
             f"action {run.index + 1} {action.name}: the robot drives {run.robot_penetration_mm:.1f}"
             f" mm into the {run.robot_contact} (limit {ROBOT_PENETRATION_MAX_MM:g} mm)"
         )
+    for other, (v, w) in run.end.speed.items():
+        if v > REST_SPEED or w > REST_SPIN:
+            failures.append(
+                f"action {run.index + 1} {action.name}: {other} still moves at the end "
+                f"({1000 * v:.0f} mm/s, {np.degrees(w):.0f} deg/s after "
+                f"{SETTLE_S + SETTLE_MAX_S:g} s of settling)"
+            )
     drift, drift_object = PoseError(0.0, 0.0), None
     for other, T_end in run.end.objects.items():
         if other == name:

@@ -306,3 +306,85 @@ def test_solve_simulate(tmp_path, capsys):
     fails = [line for line in lines if line.startswith("FAIL ")]
     assert code == (1 if fails else 0)
     assert main(["solve", str(ROOT / "domains" / "assembly"), "--no-motion", "--simulate"]) == 2
+
+
+def _with_pit_under(data: dict, T_release, inside: float) -> dict:
+    """``data`` with the table replaced by a slab that has a pit under the release pose
+    ``T_release`` of puzzle_l: the slab ends ``inside`` metres (negative: beyond) past the
+    centre of mass in -x, so the block rests on a strip whose edge is that far from it."""
+    import numpy as np
+    import trimesh
+
+    data = copy.deepcopy(data)
+    obj = data["objects"]["puzzle_l"]
+    mesh = trimesh.Trimesh(obj["geometry"]["vertices"], obj["geometry"]["faces"])
+    com = (np.asarray(T_release) @ np.r_[mesh.center_mass, 1.0])[:3]
+    slab = ([0.2, -0.8, -0.05], [1.2, 0.8, 0.0])
+    pit = ([com[0] - 0.1, com[1] - 0.09, -0.02], [com[0] - inside, com[1] + 0.09, 0.01])
+    data["world"]["table_z"] = None
+    data["world"]["obstacles"].append(
+        {"name": "table_with_pit", "mesh": "table_with_pit", "pose": np.eye(4).tolist(),
+         "geometry": _box_mesh(*slab, minus=pit)}
+    )  # fmt: skip
+    return data
+
+
+def _independent_margin(data: dict, T) -> tuple[float, float]:
+    """The margin (m) and tipping angle (deg) of puzzle_l at pose ``T`` on the table, by hand:
+    its vertices within 0.5 mm of the lowest, their 2-D hull (scipy), the centre of mass's
+    distance to its nearest edge, over the centre of mass's height."""
+    import numpy as np
+    import trimesh
+    from scipy.spatial import ConvexHull
+
+    obj = data["objects"]["puzzle_l"]
+    mesh = trimesh.Trimesh(obj["geometry"]["vertices"], obj["geometry"]["faces"])
+    T = np.asarray(T)
+    V = mesh.vertices @ T[:3, :3].T + T[:3, 3]
+    low = V[V[:, 2] <= V[:, 2].min() + 5e-4]
+    com = T[:3, :3] @ mesh.center_mass + T[:3, 3]
+    eq = ConvexHull(low[:, :2]).equations
+    margin = float(-np.max(eq[:, :2] @ com[:2] + eq[:, 2]))
+    return margin, float(np.degrees(np.arctan2(margin, com[2] - V[:, 2].min())))
+
+
+def test_releases_report_their_support_and_a_small_tilt_does_not_tip_them(flip_plan):
+    """Every release of the puzzle_flip plan states its support (from MuJoCo's contacts) as
+    computed by hand from the planned release pose; set turning at 60 deg/s towards the
+    nearest edge just after the hand lets go (a knife edge of 0.5 mm tips so, see below),
+    each falls back and stays put."""
+    import numpy as np
+
+    data = _plan(flip_plan)
+    report = simulate_plan(parse_plan(data), base_dir=flip_plan.parent, release_tilt=np.radians(60))
+    assert report.ok, report.summary()
+    (a,) = report.actions
+    releases = [k for k in data["actions"][0]["keyposes"] if k["kind"] == "release"]
+    assert len(a.transfers) == len(releases) >= 2
+    for t, k in zip(a.transfers, releases, strict=True):
+        margin, tip = _independent_margin(data, k["object_pose"])
+        assert t.release_margin_mm == pytest.approx(1000 * margin, abs=0.6)
+        assert t.release_tip_deg == pytest.approx(tip, abs=1.5)
+        assert t.rest.mm < 5.0 and t.rest.deg < 5.0
+
+
+@pytest.mark.parametrize("release", [0, 1], ids=["regrasp spot", "goal"])
+def test_a_knife_edge_release_topples_and_fails_naming_its_margin(flip_plan, release):
+    """The release at the regrasp spot, or at the goal, over a pit whose edge passes 0.5 mm
+    from the centre of mass (a tipping angle of about 3 degrees), with the small tilt that
+    the plan's own releases survive (60 deg/s, the test above): the block topples and the
+    plan fails there: 'does not stay put', with the support the release had."""
+    import numpy as np
+
+    data = _plan(flip_plan)
+    releases = [k for k in data["actions"][0]["keyposes"] if k["kind"] == "release"]
+    knife = parse_plan(_with_pit_under(data, releases[release]["object_pose"], 5e-4))
+    report = simulate_plan(knife, base_dir=flip_plan.parent, release_tilt=np.radians(60))
+    (a,) = report.actions
+    assert not report.ok
+    t = a.transfers[release]
+    assert t.held and t.rest.deg > 10.0
+    (line,) = [f for f in a.failures if f"after release {release + 1} " in f]
+    assert "does not stay put" in line and "released with " in line
+    if t.release_margin_mm is not None and t.release_margin_mm > -1e9:
+        assert t.release_margin_mm < 1.5 and t.release_tip_deg < 8.0

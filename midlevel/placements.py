@@ -97,7 +97,11 @@ class Placement:
             shrinks; the regrasp graph avoids fragile intermediate placements.
         com_height: metres from the support plane to the centre of mass.
         tip_angle: radians the pose must turn about the nearest support edge to tip,
-            ``atan2(margin, com_height)`` (:func:`midlevel.stability.tip_angle`).
+            ``atan2(m, com_height)`` (:func:`midlevel.stability.tip_angle`), where ``m`` is
+            the margin on the support's own polygon: the vertices of its own hull facets
+            (those of a rough face merged), not the neighbours of a curved surface within
+            the support tolerance, so ``m <= margin`` (a tessellated cylinder's side has a
+            margin but almost no tipping angle: it rolls).
         holds: whether the pose holds: its tipping angle is at least
             :attr:`PlacementParams.min_tip_angle` and, dropped on a plane from it in MuJoCo
             (:mod:`midlevel.droptest`), it stays put. A placement that does not hold is listed
@@ -565,10 +569,116 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         inradii > 0, np.minimum(margins / np.where(inradii > 0, inradii, 1.0), 1.0), 1.0
     )
     fragility = np.maximum(0.0, 1.0 - margins / robust_margin)
+    normals_kept = facet_normals[kept]
+    if params.cluster_angle > params.coplanar_tol and len(kept) > 1:
+        into = _same_face(vertices, faces, labels, order[kept], normals_kept, offsets,
+                          tol[kept], 2.0 * params.cluster_angle, support_tol)  # fmt: skip
+        own = into == np.arange(len(kept))
+        if not own.all():
+            np.add.at(solid_angles, into[~own], solid_angles[~own])
+            normals_kept, offsets, margins, solid_angles, relative, fragility = (
+                x[own] for x in (normals_kept, offsets, margins, solid_angles, relative, fragility)
+            )
+        supports = order[kept][own]
+        # one face's supports are one polygon for the tipping angle
+        relabel = np.arange(n_facets)
+        relabel[order[kept]] = order[kept][into]
+        labels = relabel[labels]
+    else:
+        supports = order[kept]
+    tip_margins = _own_margins(vertices, faces, labels, supports, normals_kept, com)
     placements = _placements(
-        facet_normals[kept], offsets, margins, solid_angles, relative, fragility, com
+        normals_kept, offsets, margins, solid_angles, relative, fragility, com, tip_margins
     )
     return _judge(obj, placements, params)
+
+
+def _own_margins(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+) -> np.ndarray:
+    """``(k,)`` margins (m) of the centre of mass ``com`` in the supports' own polygons: the
+    2-D hulls, on each support's plane (unit ``normals`` ``(k, 3)``), of the vertices of its
+    own hull triangles (those of ``labels == supports[i]``): a rough face's merged facets
+    (the hull facets within the cluster angle of the largest), but not the neighbouring
+    facets of a curved surface within the support tolerance, which would count the
+    surface's curvature as a margin against rolling."""
+    k = len(supports)
+    where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
+    where[supports] = np.arange(k)
+    owner = where[labels]
+    sel = owner >= 0
+    vid = faces[sel].ravel()
+    owners = np.repeat(owner[sel], 3)
+    by = np.argsort(owners, kind="stable")
+    vid, owners = vid[by], owners[by]
+    count = np.bincount(owners, minlength=k)
+    width = int(count.max())
+    cols = np.arange(len(vid)) - np.repeat(np.cumsum(count) - count, count)
+    index = np.repeat(vid[np.cumsum(count) - count][:, None], width, axis=1)
+    index[owners, cols] = vid
+    u, v = _plane_bases(normals)
+    P = vertices[index]  # (k, w, 3)
+    polygons, counts = _convex_polygons_2d(
+        np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
+    )
+    com_2d = np.stack([u @ com, v @ com], axis=1)
+    return _polygon_margins(polygons, counts, com_2d)
+
+
+def _same_face(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    tols: np.ndarray,
+    angle: float,
+    support_tol: float,
+) -> np.ndarray:
+    """For each of ``k`` resting supports (their labels ``supports`` ``(k,)`` among the hull
+    triangles' ``labels``, largest first; unit normals ``(k, 3)``, plane offsets and polygon
+    tolerances ``(k,)``), the index of the earlier support it is one face with, else its own
+    ``(k,)``: the earlier one is a rough face's cluster (its facets' vertices lie deeper
+    than ``support_tol`` below its plane: noise), the two normals lie within ``angle`` and
+    every vertex of the later support's triangles lies within 1.5 times that depth of the
+    earlier one's plane (a rough face whose hull facets scatter by more than the cluster
+    angle; a curved surface's neighbours are deeper, in proportion to the square of their
+    distance)."""
+    from scipy.spatial import cKDTree
+
+    k = len(supports)
+    into = np.arange(k)
+    chord = 2.0 * np.sin(angle / 2.0) + 1e-12
+    pairs = cKDTree(normals).query_pairs(chord, output_type="ndarray")
+    if not len(pairs):
+        return into
+    pairs = np.sort(pairs, axis=1)  # earlier (larger) first
+    where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
+    where[supports] = np.arange(k)
+    owner = where[labels]
+    sel = owner >= 0
+    vid = faces[sel].ravel()
+    by = np.argsort(np.repeat(owner[sel], 3), kind="stable")
+    vid = vid[by]
+    count = np.bincount(np.repeat(owner[sel], 3), minlength=k)
+    start = np.cumsum(count) - count
+    i, j = pairs[:, 0], pairs[:, 1]
+    n = count[j]
+    pi = np.repeat(i, n)
+    at = np.repeat(start[j] - (np.cumsum(n) - n), n) + np.arange(n.sum())
+    depth = offsets[pi] - np.einsum("ij,ij->i", vertices[vid[at]], normals[pi])
+    worst = np.maximum.reduceat(depth, np.cumsum(n) - n) if n.sum() else np.zeros(0)
+    close = (worst <= 1.5 * tols[i]) & (tols[i] > support_tol * (1.0 + 1e-9))
+    for a, b in sorted(zip(j[close].tolist(), i[close].tolist(), strict=True)):
+        if into[a] == a and into[b] == b:  # the first earlier support that is itself one
+            into[a] = b
+    return into
 
 
 def _judge(obj, placements: list[Placement], params: PlacementParams) -> list[Placement]:
@@ -586,11 +696,12 @@ def _judge(obj, placements: list[Placement], params: PlacementParams) -> list[Pl
     need = np.degrees(params.min_tip_angle)
     for i, p in enumerate(placements):
         geometry = (
-            f"tips at {np.degrees(p.tip_angle):.1f}° (margin {1000 * p.margin:.1f} mm, "
-            f"centre of mass {1000 * p.com_height:.1f} mm high)"
+            f"tipping angle {np.degrees(p.tip_angle):.1f}° (margin "
+            f"{1000 * np.tan(p.tip_angle) * p.com_height:.1f} mm, centre of mass "
+            f"{1000 * p.com_height:.1f} mm high)"
         )
         if angles[i] < params.min_tip_angle:
-            out.append(replace(p, holds=False, why=f"{geometry} < {need:g}°"))
+            out.append(replace(p, holds=False, why=f"{geometry} below {need:g}°"))
             continue
         if dropped is None:
             out.append(replace(p, holds=True, why=geometry))
@@ -660,7 +771,7 @@ def _cluster_facets(
     top, bottom = np.full(n, -np.inf), np.full(n, np.inf)
     np.maximum.at(top, tri, heights.max(axis=1))
     np.minimum.at(bottom, tri, heights.min(axis=1))
-    tol = np.where(members > 1, np.maximum(support_tol, top - bottom + support_tol), support_tol)
+    tol = np.where(members > 1, np.maximum(support_tol, top - bottom), support_tol)
     return (
         tri,
         normal,
@@ -941,6 +1052,7 @@ def _placements(
     relative: np.ndarray,
     fragility: np.ndarray,
     com: np.ndarray,
+    tip_margins: np.ndarray | None = None,
 ) -> list[Placement]:
     """The placements of the kept facets, from their normals ``(k, 3)`` and their plane
     offsets, margins, solid angles, relative margins and fragilities ``(k,)`` (``com``: the
@@ -951,7 +1063,9 @@ def _placements(
     drop = solid_angles / total if total > 0 else np.full(k, 1.0 / k)
     poses = _resting_poses(normals, offsets, com)
     heights = offsets - normals @ com
-    angles = tip_angle(margins, heights)
+    angles = tip_angle(
+        margins if tip_margins is None else np.minimum(margins, tip_margins), heights
+    )
     placements = [
         Placement(T_world_object=T, margin=m, grasp_ids=(), drop_probability=p, facet_normal=n,
                   relative_margin=r, fragility=f, com_height=h, tip_angle=a)

@@ -211,6 +211,7 @@ def run(args: argparse.Namespace) -> int:
             f"  #{i:<2d} grasps {len(p.grasp_ids):5d}   margin {1000 * p.margin:6.2f} mm "
             f"({100 * p.relative_margin:3.0f} % of the support's inradius)   "
             f"fragility {p.fragility:.2f}   drop probability {p.drop_probability:.3f}"
+            + f"   {'holds' if p.holds else 'does not hold'}: {p.why}"
             + (f"   intersects {', '.join(blocked)}" if blocked else "")
         )
     if json_path is not None:

@@ -39,6 +39,7 @@ __all__ = [
     "DROP_FRICTION",
     "DropResult",
     "drop_test",
+    "drop_placements",
     "mass_properties",
 ]
 
@@ -108,8 +109,10 @@ _MEMO: dict[str, DropResult] = {}
 _MEMO_LIMIT = 512
 
 
-def _key(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float) -> str:
-    h = hashlib.sha256(f"drop/{DROP_VERSION}/{friction!r}".encode())
+def _key(
+    hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float, height: float, settle: float
+) -> str:
+    h = hashlib.sha256(f"drop/{DROP_VERSION}/{friction!r}/{height!r}/{settle!r}".encode())
     for a in (hull, mass[1], mass[2], poses):
         h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
     h.update(np.float64(mass[0]).tobytes())
@@ -122,6 +125,8 @@ def drop_test(
     T_world_object: np.ndarray,
     friction: float = DROP_FRICTION,
     cache=None,
+    height: float = DROP_HEIGHT,
+    settle_s: float = SETTLE_S,
 ) -> DropResult:
     """Drop the object in each of the poses ``T_world_object`` ``(k, 4, 4)`` (resting on
     ``z = 0``) on a plane and report how far each moved (see the module docstring).
@@ -133,6 +138,8 @@ def drop_test(
         T_world_object: ``(k, 4, 4)`` listed poses.
         friction: μ of the object on the plane.
         cache: a :class:`~midlevel.cache.ResultCache` for the verdicts, or ``None``.
+        height: metres above the listed poses the objects are let go (default
+            :data:`DROP_HEIGHT`); settle_s: seconds simulated (default :data:`SETTLE_S`).
 
     Raises:
         MidLevelError: MuJoCo refuses the hull (fewer than four affinely independent vertices).
@@ -142,7 +149,9 @@ def drop_test(
     if len(poses) == 0:
         empty = np.zeros(0)
         return DropResult(empty, empty, np.zeros(0, dtype=bool))
-    key = _key(hull, mass, poses, float(friction))
+    if not (0.0 <= height < 1.0 and 0.0 < settle_s < 60.0):
+        raise InputError(f"drop test: height {height} m / settle {settle_s} s out of range")
+    key = _key(hull, mass, poses, float(friction), float(height), float(settle_s))
     if key in _MEMO:
         return _MEMO[key]
     result = None
@@ -151,7 +160,7 @@ def drop_test(
         if stored is not None and {"shift", "tilt"} <= set(stored):
             result = _verdicts(np.asarray(stored["shift"]), np.asarray(stored["tilt"]))
     if result is None:
-        result = _simulate(hull, mass, poses, float(friction))
+        result = _simulate(hull, mass, poses, float(friction), float(height), float(settle_s))
         if cache is not None:
             cache.put(key, {"shift": result.shift, "tilt": result.tilt}, kind="drop-test")
     if len(_MEMO) >= _MEMO_LIMIT:
@@ -182,21 +191,10 @@ def _quaternion(R: np.ndarray) -> list[float]:
     return q.tolist()
 
 
-def _hull_for_mujoco(hull: np.ndarray, com: np.ndarray) -> np.ndarray:
-    """At most :data:`_MAX_HULL_VERTICES` of the hull vertices ``(n, 3)``: all of them, or
-    the extreme ones along a seeded spread of directions (and along the axes), which keep
-    the hull's shape where it meets a plane to a fraction of its tessellation."""
-    if len(hull) <= _MAX_HULL_VERTICES:
-        return hull
-    rng = np.random.default_rng(0)
-    d = rng.standard_normal((4 * _MAX_HULL_VERTICES, 3))
-    d /= np.linalg.norm(d, axis=1)[:, None]
-    d = np.vstack([np.eye(3), -np.eye(3), d])
-    picks = np.unique(np.argmax((hull - com) @ d.T, axis=0))
-    return hull[picks[:_MAX_HULL_VERTICES]]
-
-
-def _simulate(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float) -> DropResult:
+def _simulate(
+    hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float, height: float,
+    settle_s: float,
+) -> DropResult:  # fmt: skip
     mujoco = _import_mujoco()
     m, com, inertia = mass
     com = np.asarray(com, dtype=np.float64)
@@ -216,7 +214,8 @@ def _simulate(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float)
         g.solref, g.solimp = list(SOLREF), list(SOLIMP)
     mesh = spec.add_mesh()
     mesh.name = "hull"
-    mesh.uservert = _hull_for_mujoco(hull, com).ravel().tolist()
+    mesh.uservert = hull.ravel().tolist()
+    mesh.maxhullvert = _MAX_HULL_VERTICES  # MuJoCo's own hull of them, at most this many
     # principal axes of the inertia, for the body's inertial frame
     values, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
     if np.linalg.det(axes) < 0:
@@ -230,7 +229,7 @@ def _simulate(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float)
     for i, T in enumerate(poses):
         body = spec.worldbody.add_body()
         body.name = f"pose{i}"
-        body.pos = (T[:3, 3] + offsets[i] + [0.0, 0.0, DROP_HEIGHT]).tolist()
+        body.pos = (T[:3, 3] + offsets[i] + [0.0, 0.0, height]).tolist()
         body.quat = _quaternion(T[:3, :3])
         body.mass = float(m)
         body.ipos = com.tolist()
@@ -252,7 +251,7 @@ def _simulate(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float)
         raise MidLevelError(f"drop test: MuJoCo cannot build the object's hull ({exc})") from None
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    steps = int(round(SETTLE_S / TIMESTEP))
+    steps = int(round(settle_s / TIMESTEP))
     mujoco.mj_step(model, data, nstep=steps)
     qpos = data.qpos.reshape(-1, 7)
     position, quat = qpos[:, :3] - offsets, qpos[:, 3:]
@@ -269,12 +268,15 @@ def _simulate(hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float)
 
 
 def drop_placements(
-    obj, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION, cache=None
-) -> DropResult:
+    obj, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION, cache=None,
+    height: float = DROP_HEIGHT, settle_s: float = SETTLE_S,
+) -> DropResult:  # fmt: skip
     """:func:`drop_test` of ``obj`` (an :class:`~midlevel.objects.ObjectModel`) in
     ``poses`` ``(k, 4, 4)``: its convex hull and its solid's mass properties."""
     from scipy.spatial import ConvexHull
 
     V = np.asarray(obj.vertices, dtype=np.float64)
     hull = V[ConvexHull(V).vertices]
-    return drop_test(hull, mass_properties(obj.mesh), np.asarray(poses), friction, cache)
+    return drop_test(
+        hull, mass_properties(obj.mesh), np.asarray(poses), friction, cache, height, settle_s
+    )

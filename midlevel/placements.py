@@ -521,10 +521,9 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
                         minlength=n_facets)  # fmt: skip
     tol = np.full(n_facets, support_tol)
     if params.cluster_angle > params.coplanar_tol and n_facets > 1:
-        resting = _SupportPolygons(vertices, com, radius, support_tol)
         labels, N, facet_area, omega, usable, tol = _cluster_facets(
             vertices, faces, labels, N, facet_area, omega, usable, support_tol,
-            params.cluster_angle, lambda n, low: resting(n, low)[3],
+            params.cluster_angle, com,
         )  # fmt: skip
         n_facets = len(N)
     # facets largest first; with distinct_angle, a facet within it of a stable facet already
@@ -590,7 +589,7 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     placements = _placements(
         normals_kept, offsets, margins, solid_angles, relative, fragility, com, tip_margins
     )
-    return _judge(obj, placements, params)
+    return _judge(obj, placements, params, vertices)
 
 
 def _own_margins(
@@ -681,17 +680,21 @@ def _same_face(
     return into
 
 
-def _judge(obj, placements: list[Placement], params: PlacementParams) -> list[Placement]:
+def _judge(
+    obj, placements: list[Placement], params: PlacementParams, hull: np.ndarray
+) -> list[Placement]:
     """``placements`` with :attr:`Placement.holds` and :attr:`Placement.why` set: the
     tipping angle against ``params.min_tip_angle`` and, for those it passes, the drop test
-    (all poses in one MuJoCo model, :func:`midlevel.droptest.drop_placements`)."""
+    (all poses in one MuJoCo model of the object's convex hull ``hull`` ``(n, 3)``,
+    :func:`midlevel.droptest.drop_test`)."""
     angles = np.array([p.tip_angle for p in placements])
     passing = np.flatnonzero(angles >= params.min_tip_angle)
     dropped = None
     if params.drop_test and len(passing):
-        from midlevel.droptest import drop_placements
+        from midlevel.droptest import drop_test, mass_properties
 
-        dropped = drop_placements(obj, [placements[i].T_world_object for i in passing])
+        poses = np.stack([placements[i].T_world_object for i in passing])
+        dropped = drop_test(hull, mass_properties(obj.mesh), poses)
     out = []
     need = np.degrees(params.min_tip_angle)
     for i, p in enumerate(placements):
@@ -724,7 +727,7 @@ def _cluster_facets(
     usable: np.ndarray,
     support_tol: float,
     angle: float,
-    own_margins: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    com: np.ndarray,
 ) -> tuple[np.ndarray, ...]:
     """The hull facets ``(f,)`` (unit normals ``N`` ``(f, 3)``, areas, solid angles, usable
     flags) grouped into supports: largest first, each facet not yet taken seeds a support of
@@ -735,10 +738,9 @@ def _cluster_facets(
     single facet, else at least the depth of its facets' vertices below the resting plane
     (their merged support polygon).
 
-    A support of several facets rests on the facet whose own support polygon holds the
-    centre of mass with the largest margin, ``own_margins(normals (b, 3), lower (b,)) ->
-    (b,)`` (``lower``: the height of a vertex on each plane); the largest facet when none
-    holds it."""
+    A support of several facets rests on the facet whose own polygon (its triangles'
+    vertices, :func:`_own_margins`) holds the centre of mass ``com`` ``(3,)`` with the
+    largest margin; on the largest facet when none holds it."""
     f = len(N)
     ids = np.flatnonzero(usable)
     sub, n_sub = _facet_labels(N[ids], area[ids], angle)
@@ -755,10 +757,7 @@ def _cluster_facets(
     members = np.bincount(cluster, minlength=n)
     shared = np.flatnonzero(usable & (members[cluster] > 1))
     if len(shared):
-        some = np.empty(f, dtype=np.int64)
-        some[labels] = np.arange(len(labels))
-        low = np.einsum("ij,ij->i", vertices[faces[some[shared], 0]], N[shared])
-        own = own_margins(N[shared], low)
+        own = _own_margins(vertices, faces, labels, shared, N[shared], com)
         # the member of the largest own margin, when it is >= 0
         best = np.lexsort((-own, cluster[shared]))
         first = np.r_[True, cluster[shared][best][1:] != cluster[shared][best][:-1]]

@@ -11,14 +11,18 @@ need a regrasp). The scene is written like ``examples/scenes/puzzle_flip.toml``:
 Panda, two regrasp spots, no obstacles; the start at (0.5, 0.0), the goal at (0.42, 0.2), both
 on the table. A pair is *connected at the placement level* when the placements' accessible
 grasps (the grasps whose hand clears the table) join the start to the goal through shared
-grasps, ignoring the robot: only those can be solved at all. Each query runs
-``tamp reorient`` (all three tiers and the validator).
+grasps, ignoring the robot: only those can be solved at all. The goal is a placement that
+holds (:attr:`~midlevel.placements.Placement.holds`; the start may be any, as an object
+found resting there is). Each query runs ``tamp reorient`` (all three tiers and the
+validator), then executes the plan in physics (:func:`tamp.simulate.simulate_plan`).
 
 One row per query: ``mesh``, ``start``, ``goal`` (placement indices), ``flip`` (no shared
 accessible grasp), ``connected``, ``status`` (``solved``, ``infeasible``, ``error``),
-``valid``, ``regrasps``, ``seconds``, ``detail`` (the one-line failure). The summary gives
-the share of connected queries solved and of solved queries valid (target: at least 90 % and
-all of them).
+``valid``, ``regrasps``, ``seconds``, ``detail`` (the one-line failure), ``physics``
+(``ok``, ``fails`` or ``None`` when not solved) and ``topples`` (the releases, at a regrasp
+spot or the goal, after which the object did not stay put in the simulation). The summary
+gives the share of connected queries solved and of solved queries valid (target: at least
+90 % and all of them), and the releases that toppled (target: none).
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ __all__ = ["add_arguments", "run", "placement_connected", "TABLE_KEYS"]
 
 TABLE_KEYS = (
     "mesh", "start", "goal", "flip", "connected", "status", "valid", "regrasps", "seconds",
-    "detail",
+    "detail", "physics", "topples",
 )  # fmt: skip
 _SKIP = ("large_sphere",)
 _START_XY, _GOAL_XY = (0.5, 0.0), (0.42, 0.2)
@@ -107,12 +111,14 @@ def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) 
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         code = main(["reorient", str(scene), "--object", "part", "--json", str(out)])
-    row = {"seconds": round(time.perf_counter() - t0, 2), "valid": None, "regrasps": None}
+    row = {"seconds": round(time.perf_counter() - t0, 2), "valid": None, "regrasps": None,
+           "physics": None, "topples": None}  # fmt: skip
     lines = [line for line in err.getvalue().splitlines() if line.startswith("error")]
     if code == 0:
         data = json.loads(out.read_text())
         row.update(status="solved", valid=True, regrasps=data["actions"][0]["regrasps"])
         row["detail"] = ""
+        row.update(_physics(out))
     elif lines and "(mid-level)" in lines[0] and "reorient (" in lines[0]:
         row.update(status="infeasible", detail=lines[0])
     else:
@@ -120,6 +126,21 @@ def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) 
         if out.exists() and "valid" in row["detail"]:
             row["valid"] = False
     return row
+
+
+def _physics(plan_path: Path) -> dict:
+    """``physics`` and ``topples`` of a solved query: the plan executed in MuJoCo."""
+    from tamp.simulate import load_plan_file, simulate_plan
+    from tamp.simulate.report import RELEASE_MAX_DEG, RELEASE_MAX_MM
+
+    plan, folder = load_plan_file(plan_path)
+    report = simulate_plan(plan, base_dir=folder)
+    topples = sum(
+        t.rest is not None and t.rest.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG)
+        for a in report.actions
+        for t in a.transfers
+    )
+    return {"physics": "ok" if report.ok else "fails", "topples": int(topples)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -149,11 +170,14 @@ def run(args: argparse.Namespace) -> int:
             # candidate pairs: every ordered pair of a few placements, or a seeded sample of
             # _MAX_CANDIDATES of them; flips (no shared accessible grasp) first
             n = len(sets)
+            holds = [bool(p.holds) for p in placements]  # a goal must hold
             if n * (n - 1) <= _MAX_CANDIDATES:
-                pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
+                pairs = [(i, j) for i in range(n) for j in range(n) if i != j and holds[j]]
             else:
                 drawn = rng.integers(n, size=(2 * _MAX_CANDIDATES, 2))
-                pairs = list(dict.fromkeys((int(i), int(j)) for i, j in drawn if i != j))
+                pairs = list(
+                    dict.fromkeys((int(i), int(j)) for i, j in drawn if i != j and holds[j])
+                )
                 pairs = pairs[:_MAX_CANDIDATES]
             is_flip = [not np.intersect1d(sets[i], sets[j]).size for i, j in pairs]
             flips = [p for p, f in zip(pairs, is_flip, strict=True) if f]
@@ -173,14 +197,18 @@ def run(args: argparse.Namespace) -> int:
                     f"[flips] {name} {i}->{j}: {row['status']} ({row['seconds']:.1f} s) "
                     f"{row['detail'][:100]}"
                 )
-    head = f"{'mesh':<14} {'pair':>7} {'flip':>4} {'conn':>4} {'status':<10} {'regr':>4}  detail"
+    head = (
+        f"{'mesh':<14} {'pair':>7} {'flip':>4} {'conn':>4} {'status':<10} {'regr':>4} "
+        f"{'physics':>7} {'topple':>6}  detail"
+    )
     print(head)
     print("-" * len(head))
     for r in rows:
         regr = "-" if r["regrasps"] is None else r["regrasps"]
         print(
             f"{r['mesh']:<14} {r['start']:>3}->{r['goal']:<3} {'yes' if r['flip'] else 'no':>4} "
-            f"{'yes' if r['connected'] else 'no':>4} {r['status']:<10} {regr:>4}  "
+            f"{'yes' if r['connected'] else 'no':>4} {r['status']:<10} {regr:>4} "
+            f"{r['physics'] or '-':>7} {'-' if r['topples'] is None else r['topples']:>6}  "
             f"{r['detail'][:80]}"
         )
     connected = [r for r in rows if r["connected"]]
@@ -189,7 +217,9 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{len(rows)} queries ({sum(r['flip'] for r in rows)} flips), {len(connected)} connected "
         f"at the placement level: {len(solved)} solved ({share:.0f} %), "
-        f"{sum(bool(r['valid']) for r in solved)} of them valid"
+        f"{sum(bool(r['valid']) for r in solved)} of them valid; in physics "
+        f"{sum(r['physics'] == 'ok' for r in solved)} pass, "
+        f"{sum(r['topples'] or 0 for r in solved)} releases toppled"
     )
     write_rows(args.json, rows)
     return 0

@@ -22,10 +22,23 @@ associated (table only, :func:`~midlevel.placements.associate_grasps`; not for m
 :data:`MAX_ASSOCIATED` placements), without the result cache. One row per mesh and size with the keys
 ``mesh``, ``size_m``, ``faces`` (after loading), ``repair`` (see
 :attr:`midlevel.objects.ObjectModel.repair`), ``grasps_panda``, ``grasps_robotiq85``,
-``placements``, ``load_s``, ``grasps_s`` (both grippers), ``placements_s``, ``total_s``
+``placements`` (listed: every statically stable resting pose), ``holding`` (those that hold:
+a tipping angle of 5 degrees or more, confirmed by the planner's MuJoCo drop test; the only
+ones offered for a release), ``drop_stay`` and ``holding_tip`` (every listed placement dropped
+again, harder: from 3 mm above its pose for 2 s, :data:`CHECK_HEIGHT`, :data:`CHECK_SETTLE_S`;
+how many of all stay put within 5 mm / 5 degrees, ``None`` beyond :data:`MAX_DROPPED`
+placements, and how many of the holding ones do not: the target is none), ``load_s``, ``grasps_s``
+(both grippers), ``placements_s`` (the planner's drop test included), ``total_s``
 (the three), ``peak_mb`` (the child's peak resident memory, imports included) and ``error``
 (``None``, or the one-line error of a mesh that could not be planned) and ``note``
 (``None``, or why the grasps were not associated).
+
+Then, unless ``--catalogue-noise 0``, one row per catalogue object and a noisy copy of it
+(subdivided to at least 4,000 faces, Gaussian noise of ``--catalogue-noise`` metres on every
+vertex, seeded; default 0.5 mm, a scan's), with the keys ``object``, ``noise_m``, ``clean``
+and ``noisy`` (listed placements), ``clean_holding``, ``noisy_holding`` and ``kept`` (the
+clean holding placements that the noisy copy holds too: one of its holding placements within
+10 degrees of the same support normal).
 """
 
 from __future__ import annotations
@@ -38,7 +51,10 @@ from pathlib import Path
 from tamp.bench import progress as _progress
 from tamp.bench import write_rows
 
-__all__ = ["add_arguments", "run", "make_mesh", "bench_mesh", "MESHES", "TABLE_KEYS"]
+__all__ = [
+    "add_arguments", "run", "make_mesh", "bench_mesh", "noisy_catalogue_rows", "MESHES",
+    "TABLE_KEYS",
+]  # fmt: skip
 
 #: The meshes the benchmark makes, in table order.
 MESHES = (
@@ -53,8 +69,15 @@ MESHES = (
 #: Keys of every row, in print order.
 TABLE_KEYS = (
     "mesh", "size_m", "faces", "repair", "grasps_panda", "grasps_robotiq85", "placements",
-    "load_s", "grasps_s", "placements_s", "total_s", "peak_mb", "error", "note",
+    "holding", "drop_stay", "holding_tip", "load_s", "grasps_s", "placements_s", "total_s",
+    "peak_mb", "error", "note",
 )  # fmt: skip
+#: More listed placements than this are not dropped again (a sphere lists hundreds).
+MAX_DROPPED = 600
+#: The bench's own drop of every listed placement: metres above its pose ...
+CHECK_HEIGHT = 3e-3
+#: ... and seconds simulated (harder than the planner's 1 mm and 1 s).
+CHECK_SETTLE_S = 2.0
 _GRIPPERS = ("panda", "robotiq85")
 #: More stable placements than this (a finely tessellated curved surface rests on thousands
 #: of facets) are counted but not associated with grasps, which would take minutes and
@@ -76,6 +99,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="faces of large_sphere (default: 100000)",
     )  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="seed of the mesh noise")
+    parser.add_argument(
+        "--catalogue-noise", type=float, default=5e-4, metavar="M",
+        help="noise (m) of the catalogue objects' noisy copies (default 0.0005; 0: none)",
+    )  # fmt: skip
     parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
@@ -146,6 +173,7 @@ def bench_mesh(path: str | Path, name: str, size: float) -> dict:
     import warnings
 
     from lowlevel.errors import MidLevelError, ReorientError
+    from midlevel.droptest import drop_placements
     from midlevel.grasps import GraspParams, plan_grasps
     from midlevel.gripper import get_gripper
     from midlevel.objects import load_object
@@ -170,11 +198,26 @@ def bench_mesh(path: str | Path, name: str, size: float) -> dict:
         except MidLevelError:  # no stable facet
             stable = []
         placements = len(stable)
+        row["holding"] = sum(p.holds for p in stable)
         if 0 < placements <= MAX_ASSOCIATED:
             associate_grasps(stable, grasps["panda"], get_gripper("panda"))
         elif placements:
             row["note"] = f"{placements} stable placements: grasps not associated"
         t3 = time.perf_counter()
+        # every listed placement dropped again, harder (beyond MAX_DROPPED, the holding ones)
+        again = stable if placements <= MAX_DROPPED else [p for p in stable if p.holds]
+        if again:
+            check = drop_placements(
+                obj, [p.T_world_object for p in again], height=CHECK_HEIGHT,
+                settle_s=CHECK_SETTLE_S,
+            )  # fmt: skip
+            if placements <= MAX_DROPPED:
+                row["drop_stay"] = int(check.holds.sum())
+            row["holding_tip"] = sum(
+                bool(p.holds and not h) for p, h in zip(again, check.holds, strict=True)
+            )
+        elif placements:
+            row["holding_tip"] = 0
         row.update(
             placements=placements,
             grasps_s=round(t2 - t1, 3),
@@ -219,6 +262,8 @@ def run(args: argparse.Namespace) -> int:
 
     if any(not (0 < s < 2.0) for s in args.sizes):
         raise InputError(f"--sizes must lie between 0 and 2 m, got {args.sizes}")
+    if not (0 <= args.catalogue_noise < 0.01):
+        raise InputError(f"--catalogue-noise must lie in [0, 0.01) m, got {args.catalogue_noise}")
     if args.large_faces < 100:
         raise InputError(f"--large-faces must be at least 100, got {args.large_faces}")
     # the planners' modules are imported before forking, so children start warm
@@ -240,7 +285,8 @@ def run(args: argparse.Namespace) -> int:
                 )
     head = (
         f"{'mesh':<14} {'cm':>4} {'faces':>7} {'repair':>7} {'panda':>6} {'2f85':>6} "
-        f"{'places':>6} {'load_s':>7} {'grasp_s':>7} {'place_s':>7} {'total_s':>7} {'peak_MB':>7}"
+        f"{'places':>6} {'hold':>5} {'stay':>5} {'h-tip':>5} {'load_s':>7} {'grasp_s':>7} "
+        f"{'place_s':>7} {'total_s':>7} {'peak_MB':>7}"
     )
     print(head)
     print("-" * len(head))
@@ -249,11 +295,63 @@ def run(args: argparse.Namespace) -> int:
             f"{r['mesh']:<14} {r['size_m'] * 100:>4g} {_cell(r['faces'], 7)} "
             f"{_cell(r['repair'], 7)} {_cell(r['grasps_panda'], 6)} "
             f"{_cell(r['grasps_robotiq85'], 6)} {_cell(r['placements'], 6)} "
+            f"{_cell(r['holding'], 5)} {_cell(r['drop_stay'], 5)} {_cell(r['holding_tip'], 5)} "
             f"{_cell(r['load_s'], 7, '.3f')} {_cell(r['grasps_s'], 7, '.3f')} "
             f"{_cell(r['placements_s'], 7, '.3f')} {_cell(r['total_s'], 7, '.3f')} "
             f"{_cell(r['peak_mb'], 7, '.0f')}"
             + (f"  error: {r['error']}" if r["error"] else "")
             + (f"  ({r['note']})" if r["note"] else "")
         )
+    if args.catalogue_noise > 0:
+        noisy = noisy_catalogue_rows(args.catalogue_noise, args.seed)
+        print()
+        head = f"{'object (noisy copy)':<20} {'places':>6} {'noisy':>6} {'hold':>5} {'noisy':>6} {'kept':>5}"
+        print(head)
+        print("-" * len(head))
+        for r in noisy:
+            print(
+                f"{r['object']:<20} {r['clean']:>6} {r['noisy']:>6} {r['clean_holding']:>5} "
+                f"{r['noisy_holding']:>6} {r['kept']:>5}"
+            )
+        rows = rows + noisy
     write_rows(args.json, rows)
-    return 0 if all(r["error"] is None for r in rows) else 1
+    return 0 if all(r.get("error") is None for r in rows) else 1
+
+
+#: A noisy copy's placement keeps a clean one when their support normals lie this close (rad).
+KEPT_ANGLE = 0.17453292519943295  # 10 degrees
+
+
+def noisy_catalogue_rows(noise: float, seed: int = 0) -> list[dict]:
+    """The placements of every catalogue object and of a noisy copy of it (see the module
+    docstring), one row each."""
+    import warnings
+
+    import numpy as np
+    import trimesh
+
+    from midlevel.catalogue import CATALOGUE
+    from midlevel.objects import ObjectModel, load_object
+    from midlevel.placements import stable_placements
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for name in CATALOGUE:
+        obj = load_object(name)
+        mesh = obj.mesh.copy()
+        while len(mesh.faces) < 4000:
+            mesh = mesh.subdivide()
+        mesh = trimesh.Trimesh(mesh.vertices + rng.normal(0.0, noise, mesh.vertices.shape),
+                               mesh.faces)  # fmt: skip
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            copy = ObjectModel(name=f"{name}_noisy", mesh=mesh, source=f"noisy:{name}")
+            clean, noisy = stable_placements(obj), stable_placements(copy)
+        hold = [p.facet_normal for p in clean if p.holds]
+        noisy_hold = np.array([p.facet_normal for p in noisy if p.holds]).reshape(-1, 3)
+        kept = sum(bool(np.any(noisy_hold @ n >= np.cos(KEPT_ANGLE))) for n in hold)
+        rows.append(
+            {"object": name, "noise_m": noise, "clean": len(clean), "noisy": len(noisy),
+             "clean_holding": len(hold), "noisy_holding": len(noisy_hold), "kept": kept}
+        )  # fmt: skip
+    return rows

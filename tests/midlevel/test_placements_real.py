@@ -220,13 +220,13 @@ def test_the_same_shape_at_3_and_12_cm_gets_the_same_placements(sections):
 
 def test_near_identical_resting_poses_of_a_fine_cylinder_are_one():
     """The 128-segment cylinder's side faces are 2.8 degrees apart, each one statically stable
-    (above). By default, placements whose support normals lie within ``distinct_angle`` of a
-    more robust one stand for it: the kept side normals are pairwise at least that far
+    (above). Placements whose support normals lie within ``distinct_angle`` of a more robust
+    one stand for it (with no facets clustered into one support beforehand): the kept side normals are pairwise at least that far
     apart, every side face is within it of a kept one, the caps stay, and the drop
     probabilities of the merged faces are kept (they still sum to 1)."""
     obj = _object("cyl128", trimesh.creation.cylinder(radius=R_CYL, height=L_CYL, sections=128))
     every = stable_placements(obj, EVERY)
-    merged = stable_placements(obj)
+    merged = stable_placements(obj, PlacementParams(cluster_angle=0.0))  # no facets clustered
     angle = PlacementParams().distinct_angle
     assert 2 < len(merged) < len(every)
     n_kept = np.array([_down(p) for p in merged])

@@ -164,7 +164,7 @@ def test_placement_connected():
 
 def test_bench_flips_rows(tmp_path, capsys):
     """One flip of the rough box: a query connected at the placement level, solved with
-    motion and validated."""
+    motion, validated, and executed in physics without a release that topples."""
     from tamp.bench.flips import TABLE_KEYS
 
     out = tmp_path / "flips.json"
@@ -174,6 +174,7 @@ def test_bench_flips_rows(tmp_path, capsys):
     assert set(row) == set(TABLE_KEYS) and row["mesh"] == "rough_box"
     assert row["flip"] and row["connected"]
     assert row["status"] == "solved" and row["valid"] is True and row["regrasps"] >= 1
+    assert row["physics"] == "ok" and row["topples"] == 0  # every release stays put
     assert "1 connected at the placement level: 1 solved (100 %), 1 of them valid" in (
         capsys.readouterr().out
     )

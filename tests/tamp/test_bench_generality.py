@@ -21,7 +21,8 @@ def test_benchmark_meshes_have_the_size_asked(name):
 def test_bench_generality_rows(tmp_path, capsys):
     out = tmp_path / "rows.json"
     argv = ["bench", "generality", "--meshes", "open_box", "concave_union", "large_sphere",
-            "--sizes", "0.05", "--large-faces", "2000", "--json", str(out)]  # fmt: skip
+            "--sizes", "0.05", "--large-faces", "2000", "--catalogue-noise", "0",
+            "--json", str(out)]  # fmt: skip
     assert main(argv) == 0
     printed = capsys.readouterr().out
     rows = json.loads(out.read_text())
@@ -35,6 +36,25 @@ def test_bench_generality_rows(tmp_path, capsys):
     assert by_name["open_box"]["repair"] == "closed" and by_name["open_box"]["placements"] >= 6
     assert by_name["concave_union"]["repair"] == "union"
     assert by_name["large_sphere"]["faces"] >= 1800
+    # the boxes hold on every face they rest on, and so they stay when dropped again; the
+    # sphere rests on its facets but holds on none
+    for box in ("open_box", "concave_union"):
+        r = by_name[box]
+        assert r["holding"] == r["placements"] == r["drop_stay"] and r["holding_tip"] == 0
+    sphere = by_name["large_sphere"]
+    assert sphere["placements"] > 0 and sphere["holding"] == 0 and sphere["holding_tip"] == 0
+
+
+def test_bench_generality_noisy_catalogue_keeps_the_placements_that_hold():
+    """Noisy copies (0.5 mm) of the catalogue's blocks hold on the faces the clean blocks
+    hold on: the rows count them by support normal."""
+    from tamp.bench.generality import noisy_catalogue_rows
+
+    rows = {r["object"]: r for r in noisy_catalogue_rows(5e-4, seed=0)}
+    for name in ("puzzle_l", "puzzle_z", "interlock_top", "drill"):
+        r = rows[name]
+        assert r["clean_holding"] >= 5 and r["kept"] == r["clean_holding"], r
+    assert all(r["kept"] <= r["clean_holding"] for r in rows.values())
 
 
 def test_bench_generality_rejects_bad_sizes(capsys):

@@ -785,6 +785,7 @@ def cached_plan_placements(
     Returns:
         ``(placements, hit)``.
     """
+    from midlevel.droptest import DROP_VERSION
     from midlevel.placements import PlacementParams, plan_placements
 
     params = PlacementParams() if params is None else params
@@ -798,6 +799,7 @@ def cached_plan_placements(
         grasps=grasps_digest(grasps),
         obstacles=obstacles_digest(obstacles),
         params=params,
+        drop_test=DROP_VERSION,
     )
     placements = _cached(cache, key, _placements_from_arrays, "placements")
     if placements is not None:

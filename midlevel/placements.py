@@ -96,12 +96,12 @@ class Placement:
             placement (``margin >= PlacementParams.robust_margin``), towards 1 as the margin
             shrinks; the regrasp graph avoids fragile intermediate placements.
         com_height: metres from the support plane to the centre of mass.
-        tip_angle: radians the pose must turn about the nearest support edge to tip,
-            ``atan2(m, com_height)`` (:func:`midlevel.stability.tip_angle`), where ``m`` is
-            the margin on the support's own polygon: the vertices of its own hull facets
-            (those of a rough face merged), not the neighbours of a curved surface within
-            the support tolerance, so ``m <= margin`` (a tessellated cylinder's side has a
-            margin but almost no tipping angle: it rolls).
+        tip_angle: radians the pose must turn about the nearest support edge to tip, from the
+            energy to tip on the support's own hull facets (:func:`_tip_angles`):
+            ``atan2(margin, com_height)`` for a flat support, less where its facets lie
+            deeper than the table (a rough face's merged facets), 0 on a round surface (a
+            sphere rolls; a tessellated cylinder's side has one facet's angle, however many
+            neighbours its margin counts).
         holds: whether the pose holds: its tipping angle is at least
             :attr:`PlacementParams.min_tip_angle` and, dropped on a plane from it in MuJoCo
             (:mod:`midlevel.droptest`), it stays put. A placement that does not hold is listed
@@ -585,27 +585,18 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         labels = relabel[labels]
     else:
         supports = order[kept]
-    tip_margins = _own_margins(vertices, faces, labels, supports, normals_kept, com)
+    tips = _tip_angles(vertices, faces, labels, supports, normals_kept, com)
     placements = _placements(
-        normals_kept, offsets, margins, solid_angles, relative, fragility, com, tip_margins
+        normals_kept, offsets, margins, solid_angles, relative, fragility, com, tips
     )
     return _judge(obj, placements, params, vertices)
 
 
-def _own_margins(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    labels: np.ndarray,
-    supports: np.ndarray,
-    normals: np.ndarray,
-    com: np.ndarray,
+def _support_points(
+    vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, supports: np.ndarray
 ) -> np.ndarray:
-    """``(k,)`` margins (m) of the centre of mass ``com`` in the supports' own polygons: the
-    2-D hulls, on each support's plane (unit ``normals`` ``(k, 3)``), of the vertices of its
-    own hull triangles (those of ``labels == supports[i]``): a rough face's merged facets
-    (the hull facets within the cluster angle of the largest), but not the neighbouring
-    facets of a curved surface within the support tolerance, which would count the
-    surface's curvature as a margin against rolling."""
+    """``(k, w, 3)`` the vertices of each support's own hull triangles (those of ``labels ==
+    supports[i]``), padded with its first one."""
     k = len(supports)
     where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
     where[supports] = np.arange(k)
@@ -620,13 +611,92 @@ def _own_margins(
     cols = np.arange(len(vid)) - np.repeat(np.cumsum(count) - count, count)
     index = np.repeat(vid[np.cumsum(count) - count][:, None], width, axis=1)
     index[owners, cols] = vid
+    return vertices[index]
+
+
+def _own_margins(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+) -> np.ndarray:
+    """``(k,)`` margins (m) of the centre of mass ``com`` in the supports' own polygons: the
+    2-D hulls, on each support's plane (unit ``normals`` ``(k, 3)``), of the vertices of its
+    own hull triangles (those of ``labels == supports[i]``)."""
+    P = _support_points(vertices, faces, labels, supports)
     u, v = _plane_bases(normals)
-    P = vertices[index]  # (k, w, 3)
     polygons, counts = _convex_polygons_2d(
         np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
     )
     com_2d = np.stack([u @ com, v @ com], axis=1)
     return _polygon_margins(polygons, counts, com_2d)
+
+
+def _tip_angles(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+) -> np.ndarray:
+    """``(k,)`` tipping angles (rad) of the supports resting on their planes (unit
+    ``normals`` ``(k, 3)``, the vertices of their own hull triangles, ``labels ==
+    supports[i]``), from the energy to tip: to tip over an edge of the support's polygon the
+    centre of mass must rise from its height ``h`` above the table to its distance ``r``
+    from that edge, the line through the edge's two vertices, which lie as deep below the
+    resting plane as they do (a rough face's merged facets are not all on the table). The
+    angle is ``acos(h / r)`` of the edge of the smallest ``r``, 0 when ``r <= h`` (the object
+    rolls from facet to facet with no energy to spare: a sphere). For a flat support it is
+    ``atan(margin / h)``; a curved surface's neighbouring facets do not count: a tessellated
+    cylinder's side has the tipping angle of one facet."""
+    P = _support_points(vertices, faces, labels, supports)  # (k, w, 3)
+    u, v = _plane_bases(normals)
+    A, B = np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
+    heights = np.einsum("kwj,kj->kw", P, normals)
+    offset = heights.max(axis=1)
+    depth = offset[:, None] - heights  # >= 0: how far above the table each vertex is
+    polygons, counts = _convex_polygons_2d(A, B)
+    k = len(supports)
+    owner = np.repeat(np.arange(k), counts)
+    # each polygon vertex's depth: the shallowest support point at those coordinates
+    keys = np.stack([np.repeat(np.arange(k), P.shape[1]).astype(np.float64),
+                     np.round(A, 12).ravel(), np.round(B, 12).ravel()], axis=1)  # fmt: skip
+    wanted = np.stack([owner.astype(np.float64), polygons[:, 0], polygons[:, 1]], axis=1)
+    table = np.ascontiguousarray(keys).view(np.dtype((np.void, 24))).ravel()
+    probe = np.ascontiguousarray(wanted).view(np.dtype((np.void, 24))).ravel()
+    unique, inverse = np.unique(table, return_inverse=True)
+    shallow = np.full(len(unique), np.inf)
+    np.minimum.at(shallow, inverse.ravel(), depth.ravel())
+    at = np.clip(np.searchsorted(unique, probe), 0, len(unique) - 1)
+    found = unique[at] == probe
+    d = np.where(found, shallow[at], 0.0)
+    # the edges: each polygon vertex to the next of the same polygon
+    starts = np.cumsum(counts) - counts
+    following = np.arange(1, len(polygons) + 1)
+    closed = counts > 0
+    following[(starts + counts - 1)[closed]] = starts[closed]
+    p3 = np.column_stack([polygons, d])
+    q3 = p3[following]
+    c = np.column_stack([u @ com, v @ com, offset - normals @ com])  # (k, 3), height above
+    rel = c[owner] - p3
+    edge = q3 - p3
+    length = np.linalg.norm(edge, axis=1)
+    ok = length > 1e-15
+    along = np.einsum("ij,ij->i", rel, edge) / np.where(ok, length * length, 1.0)
+    r = np.linalg.norm(rel - along[:, None] * edge, axis=1)
+    r = np.where(ok, r, np.inf)
+    nearest = np.full(k, np.inf)
+    np.minimum.at(nearest, owner, r)
+    h = c[:, 2]
+    # the centre of mass's projection outside the polygon: no support to tip from
+    inside = _polygon_margins(polygons, counts, c[:, :2]) >= 0.0
+    angle = np.where(
+        nearest > h, np.arccos(np.clip(h / np.where(nearest > h, nearest, 1.0), -1.0, 1.0)), 0.0
+    )
+    return np.where(inside & (counts >= 3), angle, 0.0)
 
 
 def _same_face(
@@ -1051,7 +1121,7 @@ def _placements(
     relative: np.ndarray,
     fragility: np.ndarray,
     com: np.ndarray,
-    tip_margins: np.ndarray | None = None,
+    tips: np.ndarray | None = None,
 ) -> list[Placement]:
     """The placements of the kept facets, from their normals ``(k, 3)`` and their plane
     offsets, margins, solid angles, relative margins and fragilities ``(k,)`` (``com``: the
@@ -1062,9 +1132,9 @@ def _placements(
     drop = solid_angles / total if total > 0 else np.full(k, 1.0 / k)
     poses = _resting_poses(normals, offsets, com)
     heights = offsets - normals @ com
-    angles = tip_angle(
-        margins if tip_margins is None else np.minimum(margins, tip_margins), heights
-    )
+    angles = tip_angle(margins, heights)
+    if tips is not None:  # the energy to tip, on the supports' own facets (at most the above)
+        angles = np.minimum(angles, tips)
     placements = [
         Placement(T_world_object=T, margin=m, grasp_ids=(), drop_probability=p, facet_normal=n,
                   relative_margin=r, fragility=f, com_height=h, tip_angle=a)

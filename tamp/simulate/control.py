@@ -88,8 +88,9 @@ CORNER_DEG = 10.0
 class Sample:
     """The simulated state at ``time`` (s since the simulation began): ``tcp`` ``(4, 4)`` and
     ``objects`` (name -> ``(4, 4)``) world poses; ``support``: name -> :class:`Support` of
-    each object resting on something other than the robot (absent when it touches nothing
-    else); ``speed``: name -> ``(m/s, rad/s)`` of each object's centre of mass and rotation."""
+    each object resting on something other than the robot (sampled at release key poses
+    only; absent when it touches nothing else); ``speed``: name -> ``(m/s, rad/s)`` of each
+    object's centre of mass and rotation."""
 
     time: float
     tcp: np.ndarray
@@ -235,13 +236,15 @@ def _object_pose(data, qadr: int) -> np.ndarray:
     return T
 
 
-def _sample(sim: SimModel, data) -> Sample:
+def _sample(sim: SimModel, data, support: bool = False) -> Sample:
+    """The state now; the objects' supports only with ``support`` (2-D hulls of the
+    contacts: they cost more than the rest, and the report reads them at releases only)."""
     return Sample(
         time=float(data.time),
         tcp=_pose(data, sim.tcp_body),
         # body poses of the same kinematics pass as the TCP (qpos is one step ahead)
         objects={n: _pose(data, b) for n, b in sim.object_bodies.items()},
-        support=_supports(sim, data),
+        support=_supports(sim, data) if support else {},
         speed=_speeds(sim, data),
     )
 
@@ -432,9 +435,7 @@ def _run_action(
     n_steps = int(np.ceil(duration / dt)) + int(round(SETTLE_S / dt))
     next_wp = 0
     kinds = [k.kind for k in action.keyposes]
-    releases = {
-        i for i, kp in enumerate(traj.keypose) if kp >= 0 and kinds[kp] == "release"
-    } if release_tilt > 0 else set()  # fmt: skip
+    releases = {i for i, kp in enumerate(traj.keypose) if kp >= 0 and kinds[kp] == "release"}
     target = float(halves[0])
     body = sim.object_bodies[action.object]
     probe: list[np.ndarray] = []  # contacts gathered after a release, before the tilt
@@ -442,8 +443,8 @@ def _run_action(
     for k in range(n_steps + 1):
         t = k * dt
         while next_wp < n and times[next_wp] <= t + 1e-12:
-            samples.append(_sample(sim, data))
-            if next_wp in releases:
+            samples.append(_sample(sim, data, support=next_wp in releases))
+            if next_wp in releases and release_tilt > 0:
                 probe, probing = [], _TILT_PROBE_STEPS
             next_wp += 1
         if probing:  # MuJoCo's contacts flicker on an edge: those of a few steps, together

@@ -358,12 +358,15 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
                 f"(limit {RELEASE_MAX_MM:g} mm / {RELEASE_MAX_DEG:g} deg)"
             )
         elif held and rest is not None and rest.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
-            on = (
-                "no support polygon: it rested on an edge or a point"
-                if support is None or not np.isfinite(support.margin)
-                else f"a support margin of {1000 * support.margin:.1f} mm, tipping angle "
-                f"{support.tip_deg:.1f} deg"
-            )
+            if support is None:
+                on = "no contact recorded at the release key pose"
+            elif not np.isfinite(support.margin):
+                on = "no support polygon: it rested on an edge or a point"
+            else:
+                on = (
+                    f"a support margin of {1000 * support.margin:.1f} mm, tipping angle "
+                    f"{support.tip_deg:.1f} deg"
+                )
             failures.append(
                 f"{where}: after release {n} the object does not stay put: it moves {rest} "
                 f"off the planned pose before it is "

@@ -342,6 +342,8 @@ def test_select_placements_keeps_robust_and_spread_ones():
     12 places the regrasp spots get the two caps (the most robust) and ten side faces spread
     around the axis, no two within 20 degrees; with 24 (more than 360 / 20 = 18 sides fit)
     the spread ones come first and the places left are filled, each index once."""
+    import dataclasses
+
     import trimesh
 
     from midlevel.objects import ObjectModel
@@ -349,8 +351,11 @@ def test_select_placements_keeps_robust_and_spread_ones():
     from midlevel.regrasp import select_placements
 
     mesh = trimesh.creation.cylinder(radius=0.02, height=0.08, sections=128)
-    placements = stable_placements(ObjectModel("c", mesh, "t"), PlacementParams(distinct_angle=0))
+    every = PlacementParams(distinct_angle=0, cluster_angle=0, drop_test=False)
+    placements = stable_placements(ObjectModel("c", mesh, "t"), every)
     assert len(placements) == 130
+    # the sides roll (they do not hold): taken as holding here, to test the spread alone
+    placements = [dataclasses.replace(p, holds=True) for p in placements]
     down = np.array([-p.T_world_object[2, :3] for p in placements])
     caps = {i for i in range(130) if abs(down[i][2]) > 0.999}
     assert len(caps) == 2

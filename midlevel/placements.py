@@ -3,15 +3,18 @@
 The planner works in two steps:
 
 1. :func:`stable_placements` merges the convex hull's nearly coplanar triangles into facets
-   and keeps each facet on which the object can stand: its centre of mass projects inside the
-   support polygon (the hull vertices within a small tolerance of the facet's plane) with a
-   margin that scales with the object (:class:`PlacementParams`);
-2. :func:`associate_grasps` poses every grasp of a :class:`~midlevel.grasps.GraspSet` in every
-   placement and keeps those whose hand touches neither the table nor the obstacles of a
-   :class:`~lowlevel.collision.CollisionScene`, in batched numpy with an fcl narrow phase only
-   on the few candidates a broad phase cannot clear.
+   (and, on rough surfaces, the facets within a few degrees of a larger one into one support)
+   and keeps each support on which the object can stand: its centre of mass projects inside
+   the support polygon (the hull vertices within a small tolerance of the plane) with a
+   margin that scales with the object (:class:`PlacementParams`). Each placement states
+   whether it *holds*: its tipping angle (:mod:`midlevel.stability`) and a drop on a plane in
+   MuJoCo (:mod:`midlevel.droptest`); those that do not are listed, never released on;
+2. :func:`associate_grasps` (:mod:`midlevel.placement_grasps`) poses every grasp of a
+   :class:`~midlevel.grasps.GraspSet` in every placement and keeps those whose hand touches
+   neither the table nor the obstacles of a :class:`~lowlevel.collision.CollisionScene`.
 
-:func:`plan_placements` chains them; :func:`placement_at` moves a placement on the table.
+:func:`plan_placements` chains them; :func:`placement_at` moves a placement on the table. The
+2-D support polygons, their margins and inradii are :mod:`midlevel.polygons`.
 """
 
 from __future__ import annotations

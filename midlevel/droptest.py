@@ -12,8 +12,9 @@ listed pose and its orientation within :data:`HOLD_TILT` radians.
 
 All poses of a call are bodies of one model, placed far apart and colliding only with the
 plane (never with each other), so one compile and one simulation serve them all. Verdicts are
-kept in memory and, when a persistent cache is given (:mod:`midlevel.cache`), by the hull's
-content, the poses and :data:`DROP_VERSION`.
+kept in memory by the hull's content, the mass, the poses and :data:`DROP_VERSION`; on disk
+they are part of the cached placements (:func:`midlevel.cache.cached_plan_placements`, whose
+key holds the mesh's digest and :data:`DROP_VERSION`).
 
 This module builds its own MuJoCo model: the mid-level imports nothing of ``tamp`` (the
 plan simulator, :mod:`tamp.simulate`, builds its own from a plan file).
@@ -43,8 +44,8 @@ __all__ = [
     "mass_properties",
 ]
 
-#: Version of the drop test (model, protocol, thresholds): it enters every cached verdict's
-#: key and the placements' cache version; bump it with any change of what it returns.
+#: Version of the drop test (model, protocol, thresholds): it enters the in-memory verdicts'
+#: keys and the cached placements' keys; bump it with any change of what it returns.
 DROP_VERSION = 1
 #: Metres above its listed pose each object is released from (a hand opens a little above the
 #: table, and the contact model's softness needs room).
@@ -124,7 +125,6 @@ def drop_test(
     mass: tuple[float, np.ndarray, np.ndarray],
     T_world_object: np.ndarray,
     friction: float = DROP_FRICTION,
-    cache=None,
     height: float = DROP_HEIGHT,
     settle_s: float = SETTLE_S,
 ) -> DropResult:
@@ -137,7 +137,6 @@ def drop_test(
             frame, e.g. :func:`mass_properties`.
         T_world_object: ``(k, 4, 4)`` listed poses.
         friction: μ of the object on the plane.
-        cache: a :class:`~midlevel.cache.ResultCache` for the verdicts, or ``None``.
         height: metres above the listed poses the objects are let go (default
             :data:`DROP_HEIGHT`); settle_s: seconds simulated (default :data:`SETTLE_S`).
 
@@ -154,15 +153,7 @@ def drop_test(
     key = _key(hull, mass, poses, float(friction), float(height), float(settle_s))
     if key in _MEMO:
         return _MEMO[key]
-    result = None
-    if cache is not None:
-        stored = cache.get(key)
-        if stored is not None and {"shift", "tilt"} <= set(stored):
-            result = _verdicts(np.asarray(stored["shift"]), np.asarray(stored["tilt"]))
-    if result is None:
-        result = _simulate(hull, mass, poses, float(friction), float(height), float(settle_s))
-        if cache is not None:
-            cache.put(key, {"shift": result.shift, "tilt": result.tilt}, kind="drop-test")
+    result = _simulate(hull, mass, poses, float(friction), float(height), float(settle_s))
     if len(_MEMO) >= _MEMO_LIMIT:
         _MEMO.pop(next(iter(_MEMO)))
     _MEMO[key] = result
@@ -268,7 +259,7 @@ def _simulate(
 
 
 def drop_placements(
-    obj, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION, cache=None,
+    obj, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION,
     height: float = DROP_HEIGHT, settle_s: float = SETTLE_S,
 ) -> DropResult:  # fmt: skip
     """:func:`drop_test` of ``obj`` (an :class:`~midlevel.objects.ObjectModel`) in
@@ -277,6 +268,4 @@ def drop_placements(
 
     V = np.asarray(obj.vertices, dtype=np.float64)
     hull = V[ConvexHull(V).vertices]
-    return drop_test(
-        hull, mass_properties(obj.mesh), np.asarray(poses), friction, cache, height, settle_s
-    )
+    return drop_test(hull, mass_properties(obj.mesh), np.asarray(poses), friction, height, settle_s)

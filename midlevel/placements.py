@@ -3,27 +3,46 @@
 The planner works in two steps:
 
 1. :func:`stable_placements` merges the convex hull's nearly coplanar triangles into facets
-   and keeps each facet on which the object can stand: its centre of mass projects inside the
-   support polygon (the hull vertices within a small tolerance of the facet's plane) with a
-   margin that scales with the object (:class:`PlacementParams`);
-2. :func:`associate_grasps` poses every grasp of a :class:`~midlevel.grasps.GraspSet` in every
-   placement and keeps those whose hand touches neither the table nor the obstacles of a
-   :class:`~lowlevel.collision.CollisionScene`, in batched numpy with an fcl narrow phase only
-   on the few candidates a broad phase cannot clear.
+   (and, on rough surfaces, the facets within a few degrees of a larger one into one support)
+   and keeps each support on which the object can stand: its centre of mass projects inside
+   the support polygon (the hull vertices within a small tolerance of the plane) with a
+   margin that scales with the object (:class:`PlacementParams`). Each placement states
+   whether it *holds*: its tipping angle (:mod:`midlevel.stability`) and a drop on a plane in
+   MuJoCo (:mod:`midlevel.droptest`); those that do not are listed, never released on;
+2. :func:`associate_grasps` (:mod:`midlevel.placement_grasps`) poses every grasp of a
+   :class:`~midlevel.grasps.GraspSet` in every placement and keeps those whose hand touches
+   neither the table nor the obstacles of a :class:`~lowlevel.collision.CollisionScene`.
 
-:func:`plan_placements` chains them; :func:`placement_at` moves a placement on the table.
+:func:`plan_placements` chains them; :func:`placement_at` moves a placement on the table. The
+2-D support polygons, their margins and inradii are :mod:`midlevel.polygons`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from itertools import chain
 
 import numpy as np
 
 from lowlevel.errors import InputError, MidLevelError
 from lowlevel.transform import make_transform, rotation_about_axis
+from midlevel.placement_grasps import (
+    TABLE,
+    AssociationReport,
+    associate_grasps,
+    associate_grasps_report,
+)
+from midlevel.polygons import (
+    _convex_polygon_2d,
+    _convex_polygons_2d,
+    _padded_chunks,
+    _polygon_margin,
+    _polygon_margins,
+    polygon_inradii,
+    polygon_inradius,
+)
+from midlevel.stability import CLUSTER_ANGLE, MIN_TIP_ANGLE, tip_angle, tip_height
 
 __all__ = [
     "Placement",
@@ -44,9 +63,6 @@ __all__ = [
     "MAX_SUPPORT_TOL",
     "TABLE",
 ]
-
-#: The reason name under which the table plane ``z = 0`` is reported.
-TABLE = "table"
 
 #: Default :attr:`PlacementParams.min_margin` as a fraction of the object's radius
 #: (:func:`object_radius`): 40 um for a 40 mm radius. A placement is statically stable when
@@ -82,6 +98,21 @@ class Placement:
         fragility: ``max(0, 1 - margin / robust_margin)`` in ``[0, 1)``: 0 for a robust
             placement (``margin >= PlacementParams.robust_margin``), towards 1 as the margin
             shrinks; the regrasp graph avoids fragile intermediate placements.
+        com_height: metres from the support plane to the centre of mass.
+        tip_angle: radians the pose must turn about the nearest support edge to tip, from the
+            energy to tip on the support's own hull facets (:func:`_tip_angles`):
+            ``atan2(margin, com_height)`` for a flat support, less where its facets lie
+            deeper than the table (a rough face's merged facets), 0 on a round surface (a
+            sphere rolls; a tessellated cylinder's side has one facet's angle, however many
+            neighbours its margin counts).
+        holds: whether the pose holds: its tipping angle is at least
+            :attr:`PlacementParams.min_tip_angle` and, dropped on a plane from it in MuJoCo
+            (:mod:`midlevel.droptest`), it stays put. A placement that does not hold is listed
+            but never used for a release.
+        why: one phrase saying why it holds or not (the tipping angle, margin and height,
+            and the drop test's outcome).
+        drop_shift, drop_tilt: metres and radians the pose moved in the drop test; ``nan``
+            when it was not dropped (its tipping angle already fails, or no drop test).
     """
 
     T_world_object: np.ndarray
@@ -91,6 +122,18 @@ class Placement:
     facet_normal: np.ndarray | None = None
     relative_margin: float = 1.0
     fragility: float = 0.0
+    com_height: float = float("nan")
+    tip_angle: float = float("nan")
+    holds: bool = True
+    why: str = ""
+    drop_shift: float = float("nan")
+    drop_tilt: float = float("nan")
+
+    @property
+    def tip_height(self) -> float:
+        """Metres the centre of mass rises before the pose tips (the energy to tip over the
+        weight, :func:`midlevel.stability.tip_height`)."""
+        return float(tip_height(self.margin, self.com_height))
 
     def __post_init__(self) -> None:
         T = np.array(self.T_world_object, dtype=np.float64)
@@ -109,6 +152,10 @@ class Placement:
             "relative_margin": float(self.relative_margin),
             "fragility": float(self.fragility),
             "drop_probability": float(self.drop_probability),
+            "com_height": float(self.com_height),
+            "tip_angle_deg": float(np.degrees(self.tip_angle)),
+            "holds": bool(self.holds),
+            "why": self.why,
             "grasps": list(self.grasp_ids),
         }
 
@@ -151,6 +198,15 @@ class PlacementParams:
             way it approaches and leaves.
         table_tolerance: metres; a hand point is below the table when ``z < -table_tolerance``
             (so fingertips exactly on the table surface are accepted).
+        min_tip_angle: radians; a placement holds only when its tipping angle
+            (:attr:`Placement.tip_angle`) is at least this (default
+            :data:`~midlevel.stability.MIN_TIP_ANGLE`, 5 degrees).
+        cluster_angle: radians; hull facets whose normals lie within this angle of a larger
+            facet's are one support with it (the facets a rough face's hull forms), its
+            support polygon their merged one (default :data:`~midlevel.stability.CLUSTER_ANGLE`,
+            4 degrees; at most ``coplanar_tol`` turns it off).
+        drop_test: confirm each placement whose tipping angle holds by dropping it on a plane
+            in MuJoCo (:mod:`midlevel.droptest`); off, the tipping angle alone decides.
     """
 
     min_margin: float | None = None
@@ -161,8 +217,15 @@ class PlacementParams:
     table: bool = True
     open_width_check: bool = True
     table_tolerance: float = 1e-6
+    min_tip_angle: float = MIN_TIP_ANGLE
+    cluster_angle: float = CLUSTER_ANGLE
+    drop_test: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("min_tip_angle", "cluster_angle"):
+            value = getattr(self, name)
+            if not (0.0 <= value < np.pi / 2):
+                raise InputError(f"PlacementParams.{name} must be in [0, pi/2) rad, got {value}")
         for name in ("min_margin", "robust_margin", "support_tol"):
             value = getattr(self, name)
             if value is not None and not (np.isfinite(value) and value >= 0.0):
@@ -216,310 +279,6 @@ def object_radius(vertices: np.ndarray, center_of_mass: Sequence[float]) -> floa
 
 
 # --- stable placements -----------------------------------------------------------------------
-def _convex_polygon_2d(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull ``(k, 2)`` of ``(m, 2)`` points (monotone chain)."""
-    pts = np.unique(np.round(points, 12), axis=0)  # lexicographic order, duplicates removed
-    if len(pts) < 3:
-        return pts
-    if len(pts) > 16:  # many points (a tessellated support): qhull, counter-clockwise too
-        from scipy.spatial import ConvexHull, QhullError
-
-        try:
-            return pts[ConvexHull(pts).vertices]
-        except (QhullError, ValueError):  # collinear: the chain below handles it
-            pass
-
-    def half(seq: np.ndarray) -> list[np.ndarray]:
-        chain: list[np.ndarray] = []
-        for p in seq:
-            while len(chain) >= 2:
-                a, b = chain[-2], chain[-1]
-                if (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) > 1e-18:
-                    break
-                chain.pop()
-            chain.append(p)
-        return chain
-
-    lower = half(pts)
-    upper = half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def _polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
-    """Signed distance (positive inside) from ``point`` (2,) to the boundary of the convex CCW
-    ``polygon`` (k, 2): the smallest distance to an edge's supporting line."""
-    if len(polygon) < 3:
-        return -np.inf
-    edges = np.roll(polygon, -1, axis=0) - polygon
-    lengths = np.linalg.norm(edges, axis=1)
-    ok = lengths > 1e-15
-    inward = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
-    return float(np.min(np.sum((point - polygon[ok]) * inward, axis=1)))
-
-
-def polygon_inradius(polygon: np.ndarray) -> float:
-    """The inradius (m) of the convex CCW polygon ``(k, 2)``: the largest distance any point
-    inside it has to its boundary (the radius of its largest inscribed circle); 0 for fewer
-    than three vertices. :func:`polygon_inradii` for one polygon."""
-    polygon = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
-    return float(polygon_inradii(polygon, [len(polygon)])[0])
-
-
-def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
-    """The inradii ``(g,)`` (m) of ``g`` convex CCW polygons: polygon ``i`` is the next
-    ``counts[i]`` rows of ``vertices`` ``(sum(counts), 2)``; 0 for a polygon of fewer than three
-    vertices. Edges of length 1e-15 m or less are ignored, and so is an edge that turns from
-    the previous one by 1e-12 rad or less (it lies on the same line, or rounding made the
-    polygon not quite convex there).
-
-    The inradius is the optimum of a linear programme over the centre and the radius
-    (``inward_i . (x - p_i) >= r`` for every edge ``i``), reached where three edge lines are
-    tight. The polygons of a batch, grouped by edge count and padded, are solved together:
-    first by pivoting from three lines to three others (:func:`_pivoted_inradii`, which
-    certifies its answer), then, for the few it does not settle, by shrinking the polygon
-    (:func:`_shrink_padded`): the inradius is the time at which the polygon, its edges moved
-    inwards at unit speed, shrinks to nothing, and the edge that vanishes first (when its
-    two neighbours' moved lines meet on its own) is redundant for the rest of the shrinking,
-    so it is dropped, until three are left that vanish together at the inradius (two of
-    them, parallel, never do)."""
-    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
-    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
-    n_poly = len(counts)
-    out = np.zeros(n_poly)
-    if n_poly == 0 or len(v) == 0:
-        return out
-    owner = np.repeat(np.arange(n_poly), counts)
-    starts = np.cumsum(counts) - counts
-    following = np.arange(1, len(v) + 1)
-    closed = counts > 0
-    following[(starts + counts - 1)[closed]] = starts[closed]
-    # lines relative to each polygon's vertex mean: inward_i . x = c_i
-    mean = np.stack([np.bincount(owner, v[:, i], n_poly) for i in range(2)], axis=1)
-    rel = v - (mean / np.maximum(counts, 1)[:, None])[owner]
-    edges = rel[following] - rel
-    lengths = np.sqrt(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1])
-    ok = lengths > 1e-15
-    ax, ay = -edges[ok, 1] / lengths[ok], edges[ok, 0] / lengths[ok]
-    c = ax * rel[ok, 0] + ay * rel[ok, 1]
-    owner = owner[ok]
-    while True:  # an edge that does not turn left from the previous one lies on its line
-        k = np.bincount(owner, minlength=n_poly)
-        first = np.cumsum(k) - k
-        previous = np.arange(-1, len(owner) - 1)
-        opens = previous < first[owner]
-        previous[opens] = (first + k - 1)[owner[opens]]
-        px, py = ax[previous], ay[previous]
-        sin, cos = px * ay - py * ax, px * ax + py * ay  # of the turn from the previous edge
-        turning = (sin > 1e-12) | ((sin >= 0.0) & (cos < 0.0))
-        if turning.all():
-            break
-        ax, ay, c, owner = ax[turning], ay[turning], c[turning], owner[turning]
-    for chunk in _padded_chunks(k, 1 << 18):
-        chunk = chunk[k[chunk] >= 3]
-        if len(chunk):
-            out[chunk] = _shrink_to_nothing(ax, ay, c, first[chunk], k[chunk])
-    return out
-
-
-def _padded_chunks(counts: np.ndarray, budget: int) -> list[np.ndarray]:
-    """Indices ``(c,)`` of the groups sized ``counts`` ``(g,)``, by size, in chunks whose
-    padded size (groups times the largest count) is at most ``budget`` (one group at least)."""
-    order = np.argsort(counts, kind="stable")
-    sizes = np.maximum(counts[order], 1)
-    chunks, at = [], 0
-    while at < len(order):
-        padded = np.arange(1, len(order) - at + 1) * sizes[at:]
-        end = at + max(1, int(np.searchsorted(padded, budget, side="right")))
-        chunks.append(order[at:end])
-        at = end
-    return chunks
-
-
-#: Edges up to which :func:`_shrink_padded` only drops one edge a round: the rounds of
-#: small polygons cost less than finding the edges that could all be dropped at once.
-_ROUNDS_ONLY = 48
-
-
-def _shrink_to_nothing(
-    ax: np.ndarray, ay: np.ndarray, c: np.ndarray, first: np.ndarray, k: np.ndarray
-) -> np.ndarray:
-    """The inradii ``(g,)`` of ``g`` polygons whose ``k`` ``(g,)`` (>= 3) edge lines
-    ``inward . x = c`` (relative to the polygon's vertex mean) are rows ``first`` ``(g,)``
-    onwards of ``ax, ay, c`` ``(e,)``, in CCW order: padded to the largest ``k``, pivoted,
-    and shrunk where the pivots do not settle it (see :func:`polygon_inradii`)."""
-    g = len(k)
-    rows = np.repeat(np.arange(g), k)
-    cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
-    src = np.repeat(first, k) + cols
-    padded = [np.zeros((g, int(k.max()))) for _ in range(3)]
-    for values, out in zip((ax, ay, c), padded, strict=True):
-        out[rows, cols] = values[src]
-    radius, solved = _pivoted_inradii(*padded, k)
-    if solved.all():
-        return radius
-    rest = np.flatnonzero(~solved)
-    radius[rest] = _shrink_padded([x[rest] for x in padded], k[rest])
-    return radius
-
-
-def _pivoted_inradii(
-    X: np.ndarray, Y: np.ndarray, C: np.ndarray, k: np.ndarray, iterations: int = 32
-) -> tuple[np.ndarray, np.ndarray]:
-    """The inradii ``(g,)`` of the polygons whose edge lines ``inward . x = c`` are the first
-    ``k[i]`` entries of the rows of ``X, Y, C`` ``(g, w)``, where they could be certified, and
-    which ones ``(g,)`` bool.
-
-    A dual simplex on the inradius linear programme: three edge lines whose inward normals
-    positively span the plane bound the inradius by the radius of the circle tangent to all
-    three, and that circle is inscribed when no edge line cuts it (within 1e-12 of its
-    radius): then its radius is the inradius. Otherwise the line that cuts it deepest replaces
-    one of the three: the one whose replacement's tangent circle the dropped line does not
-    cut (the largest such circle), i.e. the optimum of those four lines, a smaller bound. It
-    starts from the edge nearest the vertex mean and those whose normals turn about 120 and
-    240 degrees from it. A polygon is left unsettled when its three lines do not bound the
-    inradius (rounding), when no replacement fits or after ``iterations`` pivots."""
-    g, w = X.shape
-    live = np.arange(w)[None, :] < k[:, None]
-    angle = np.arctan2(Y, X)
-    j = np.argmin(np.where(live, -C, np.inf), axis=1)
-    turn = np.mod(angle - angle[np.arange(g), j][:, None], 2.0 * np.pi)
-    basis = np.stack([j] + [np.argmin(np.where(live, np.abs(turn - a), np.inf), axis=1)
-                            for a in (2.0 * np.pi / 3.0, 4.0 * np.pi / 3.0)], axis=1)  # fmt: skip
-    radius, solved = np.zeros(g), np.zeros(g, dtype=bool)
-    at = np.arange(g)  # the polygons still pivoting, and their lines
-    lines = X, Y, C
-    x, y, r = _tangent_circles(*lines, basis)
-    for _ in range(iterations):
-        na, nb = (np.take_along_axis(Z, basis, 1) for Z in lines[:2])
-        cross = na * np.roll(nb, -1, axis=1) - nb * np.roll(na, -1, axis=1)
-        bounded = np.all(cross >= 0.0, axis=1) | np.all(cross <= 0.0, axis=1)
-        bounded &= np.any(cross != 0.0, axis=1) & np.isfinite(r)  # the three bound it
-        slack = lines[0] * x[:, None] + lines[1] * y[:, None] - r[:, None] - lines[2]
-        slack = np.where(live, slack, np.inf)
-        cut = np.argmin(slack, axis=1)
-        done = bounded & (slack[np.arange(len(at)), cut] >= -1e-12 * np.abs(r))
-        radius[at[done]], solved[at[done]] = r[done], True
-        keep = bounded & ~done
-        if not keep.any():
-            break
-        at, lines, live = at[keep], tuple(Z[keep] for Z in lines), live[keep]
-        basis, cut, bound = basis[keep], cut[keep], r[keep]
-        rows = np.arange(len(at))
-        best = np.full(len(at), -np.inf)
-        x, y, r, old = x[keep], y[keep], r[keep], basis.copy()
-        for out in range(3):  # the cutting line replaces basis[:, out]
-            trial = old.copy()
-            trial[:, out] = cut
-            tx, ty, tr = _tangent_circles(*lines, trial)
-            left = old[:, out]
-            dropped = lines[0][rows, left] * tx + lines[1][rows, left] * ty - tr
-            dropped -= lines[2][rows, left]
-            fits = (dropped >= -1e-12 * np.abs(bound)) & (tr <= bound + 1e-12 * np.abs(bound))
-            better = np.isfinite(tr) & fits & (tr > best)
-            best[better] = tr[better]
-            basis[better] = trial[better]
-            x[better], y[better], r[better] = tx[better], ty[better], tr[better]
-        r = np.where(np.isfinite(best), r, np.nan)  # no way down: left to the rounds
-    return np.where(solved & (radius > 0.0), radius, 0.0), solved
-
-
-def _tangent_circles(
-    X: np.ndarray, Y: np.ndarray, C: np.ndarray, basis: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centres ``(x, y)`` and radii ``r`` ``(g,)`` of the circles tangent to the three lines
-    ``inward . p = c`` of columns ``basis`` ``(g, 3)`` of each row of ``X, Y, C`` ``(g, w)``
-    (``inward . (x, y) - r = c`` for each, by Cramer's rule); ``nan`` when they are
-    degenerate."""
-    a, b, c = (np.take_along_axis(Z, basis, 1) for Z in (X, Y, C))
-    (a1, a2, a3), (b1, b2, b3), (c1, c2, c3) = a.T, b.T, c.T
-    # the system's matrix rows are (a_i, b_i, -1)
-    det = a1 * (b3 - b2) - b1 * (a3 - a2) - (a2 * b3 - a3 * b2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(np.abs(det) > 1e-15, 1.0 / det, np.nan)
-        x = (c1 * (b3 - b2) - b1 * (c3 - c2) - (c2 * b3 - c3 * b2)) * inv
-        y = (a1 * (c3 - c2) - c1 * (a3 - a2) - (a2 * c3 - a3 * c2)) * inv
-        r = (a1 * (b2 * c3 - b3 * c2) - b1 * (a2 * c3 - a3 * c2) + c1 * (a2 * b3 - a3 * b2)) * inv
-    return x, y, r
-
-
-def _shrink_padded(padded: list[np.ndarray], k: np.ndarray) -> np.ndarray:
-    """The inradii ``(g,)`` of padded polygons, rows of the three arrays ``(g, w)`` of
-    ``padded`` (``ax, ay, c``) whose first ``k`` ``(g,)`` entries are the edge lines, by
-    shrinking them (see :func:`polygon_inradii`).
-
-    The polygons are flattened, so that an edge is the index ``polygon * width + column``;
-    ``prv``/``nxt`` link each edge left to its neighbours. The distance from the vertex mean
-    to the nearest edge line is a lower bound of the inradius: every edge that vanishes
-    before it (with a margin for rounding) is redundant by then, so while the polygons have
-    more than :data:`_ROUNDS_ONLY` edges all of them are dropped at once, as long as some
-    are. At every stage the inradius lies between the smallest and the largest vanishing
-    time of the edges left (the first edge to vanish does so before the polygon is gone,
-    the last ones at that moment): a polygon whose edges all vanish together (a regular
-    one) is done. The others drop their first edge to vanish, one a round, down to three."""
-    g = len(k)
-    while True:
-        width = padded[0].shape[1]
-        col = np.arange(width)[None, :]
-        edge = np.arange(g)[:, None] * width + col
-        live = col < k[:, None]
-        nxt = np.where(col + 1 < k[:, None], edge + 1, edge - col).ravel()
-        prv = np.where(col > 0, edge - 1, edge + k[:, None] - 1).ravel()
-        lines = [x.ravel() for x in padded]
-        T = np.full(g * width, np.inf)  # vanishing time of each edge left, inf for padding
-        at = edge[live]
-        T[at] = _vanishing_time(lines, at, prv[at], nxt[at])
-        times = T.reshape(g, width)
-        if width <= _ROUNDS_ONLY:
-            break
-        bound = np.where(live, -padded[2], np.inf).min(axis=1)
-        early = live & (times < (bound * (1.0 - 1e-9))[:, None])
-        early[k - early.sum(axis=1) < 3] = False
-        if not early.any():
-            break
-        front = np.argsort(early | ~live, axis=1, kind="stable")
-        k = k - early.sum(axis=1)
-        padded = [np.take_along_axis(x, front, 1)[:, : int(k.max())] for x in padded]
-    finite = np.where(np.isfinite(times), times, -np.inf).max(axis=1)
-    done = np.isfinite(finite) & (finite - times.min(axis=1) <= 1e-13 * np.abs(finite))
-    todo = np.flatnonzero(~done & (k > 3))
-    for r in range(width - 3):
-        todo = todo[k[todo] > r + 3]  # polygons with more than three edges left
-        if len(todo) == 0:
-            break
-        i = todo * width + np.argmin(times[todo], axis=1)
-        p, q = prv[i], nxt[i]
-        nxt[p], prv[q] = q, p
-        T[i] = np.inf
-        pq = np.concatenate([p, q])
-        T[pq] = _vanishing_time(lines, pq, prv[pq], nxt[pq])
-    radius = times.min(axis=1)
-    return np.where(np.isfinite(radius) & (radius > 0), radius, 0.0)
-
-
-def _vanishing_time(
-    lines: list[np.ndarray], i: np.ndarray, p: np.ndarray, q: np.ndarray
-) -> np.ndarray:
-    """``(n,)`` times at which edges ``i`` ``(n,)`` (indices into the three arrays of
-    ``lines``: the lines ``inward . x = c``), between edges ``p`` and ``q``, shrink to a point
-    as every line moves inwards at unit speed; ``inf`` when one never does (a neighbour turns
-    by half a turn or more)."""
-    X, Y, C = lines
-    xi, yi, ci = X[i], Y[i], C[i]
-    xp, yp, cp = X[p], Y[p], C[p]
-    xq, yq, cq = X[q], Y[q], C[q]
-    # with d = (yi, -xi) the direction of edge i: a point of line i is x = c_i inward_i + s d;
-    # it meets the moved line of neighbour j at s_j(t) = (c_j + t - cos_j (c_i + t)) / sin_j
-    sin_q = xq * yi - yq * xi  # inward_q . d = -sin(turn from i to q)
-    sin_p = xp * yi - yp * xi  # inward_p . d = sin(turn from p to i)
-    cos_q = xq * xi + yq * yi
-    cos_p = xp * xi + yp * yi
-    with np.errstate(divide="ignore", invalid="ignore"):
-        length = (cq - cos_q * ci) / sin_q - (cp - cos_p * ci) / sin_p  # at t = 0
-        shrink = (1.0 - cos_p) / sin_p - (1.0 - cos_q) / sin_q  # tan of the half turns
-        t = length / shrink
-    return np.where((sin_q < 0) & (sin_p > 0) & (shrink > 0), t, np.inf)
-
-
 def _resting_poses(n: np.ndarray, offsets: np.ndarray, com: np.ndarray) -> np.ndarray:
     """``T_world_object`` ``(k, 4, 4)`` with the object's support planes ``n . x = offset``
     (``n`` ``(k, 3)`` unit, ``offsets`` ``(k,)``) on ``z = 0``, ``n`` pointing down, the centre
@@ -763,6 +522,13 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     facet_area = np.bincount(labels, weights=areas, minlength=n_facets)
     omega = np.bincount(labels, weights=_triangle_solid_angles(vertices, faces, com),
                         minlength=n_facets)  # fmt: skip
+    tol = np.full(n_facets, support_tol)
+    if params.cluster_angle > params.coplanar_tol and n_facets > 1:
+        labels, N, facet_area, omega, usable, tol = _cluster_facets(
+            vertices, faces, labels, N, facet_area, omega, usable, support_tol,
+            params.cluster_angle, com,
+        )  # fmt: skip
+        n_facets = len(N)
     # facets largest first; with distinct_angle, a facet within it of a stable facet already
     # kept is that resting pose (its drop probability goes to it), stable or not
     order = np.lexsort((np.arange(n_facets), -np.round(facet_area, 15)))
@@ -773,10 +539,11 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     # one hull vertex on each facet plane: its height is a lower bound of the plane's offset
     lower = np.einsum("ij,ij->i", vertices[faces[some_triangle[order], 0]], facet_normals)
     support = _SupportPolygons(vertices, com, radius, support_tol)
+    tol = tol[order]
     evaluated: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
     def stable(pos: np.ndarray) -> np.ndarray:
-        offsets, polygons, counts, margins = support(facet_normals[pos], lower[pos])
+        offsets, polygons, counts, margins = support(facet_normals[pos], lower[pos], tol[pos])
         evaluated.append((pos, offsets, polygons, counts, margins))
         return margins >= min_margin
 
@@ -804,8 +571,286 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         inradii > 0, np.minimum(margins / np.where(inradii > 0, inradii, 1.0), 1.0), 1.0
     )
     fragility = np.maximum(0.0, 1.0 - margins / robust_margin)
-    return _placements(
-        facet_normals[kept], offsets, margins, solid_angles, relative, fragility, com
+    normals_kept = facet_normals[kept]
+    if params.cluster_angle > params.coplanar_tol and len(kept) > 1:
+        into = _same_face(vertices, faces, labels, order[kept], normals_kept, offsets,
+                          tol[kept], 2.0 * params.cluster_angle, support_tol)  # fmt: skip
+        own = into == np.arange(len(kept))
+        if not own.all():
+            np.add.at(solid_angles, into[~own], solid_angles[~own])
+            normals_kept, offsets, margins, solid_angles, relative, fragility = (
+                x[own] for x in (normals_kept, offsets, margins, solid_angles, relative, fragility)
+            )
+        supports = order[kept][own]
+        # one face's supports are one polygon for the tipping angle
+        relabel = np.arange(n_facets)
+        relabel[order[kept]] = order[kept][into]
+        labels = relabel[labels]
+    else:
+        supports = order[kept]
+    tips = _tip_angles(vertices, faces, labels, supports, normals_kept, com)
+    placements = _placements(
+        normals_kept, offsets, margins, solid_angles, relative, fragility, com, tips
+    )
+    return _judge(obj, placements, params, vertices)
+
+
+def _support_points(
+    vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, supports: np.ndarray
+) -> np.ndarray:
+    """``(k, w, 3)`` the vertices of each support's own hull triangles (those of ``labels ==
+    supports[i]``), padded with its first one."""
+    k = len(supports)
+    where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
+    where[supports] = np.arange(k)
+    owner = where[labels]
+    sel = owner >= 0
+    vid = faces[sel].ravel()
+    owners = np.repeat(owner[sel], 3)
+    by = np.argsort(owners, kind="stable")
+    vid, owners = vid[by], owners[by]
+    count = np.bincount(owners, minlength=k)
+    width = int(count.max())
+    cols = np.arange(len(vid)) - np.repeat(np.cumsum(count) - count, count)
+    index = np.repeat(vid[np.cumsum(count) - count][:, None], width, axis=1)
+    index[owners, cols] = vid
+    return vertices[index]
+
+
+def _own_margins(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+) -> np.ndarray:
+    """``(k,)`` margins (m) of the centre of mass ``com`` in the supports' own polygons: the
+    2-D hulls, on each support's plane (unit ``normals`` ``(k, 3)``), of the vertices of its
+    own hull triangles (those of ``labels == supports[i]``)."""
+    P = _support_points(vertices, faces, labels, supports)
+    u, v = _plane_bases(normals)
+    polygons, counts = _convex_polygons_2d(
+        np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
+    )
+    com_2d = np.stack([u @ com, v @ com], axis=1)
+    return _polygon_margins(polygons, counts, com_2d)
+
+
+def _tip_angles(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    com: np.ndarray,
+) -> np.ndarray:
+    """``(k,)`` tipping angles (rad) of the supports resting on their planes (unit
+    ``normals`` ``(k, 3)``, the vertices of their own hull triangles, ``labels ==
+    supports[i]``), from the energy to tip: to tip over an edge of the support's polygon the
+    centre of mass must rise from its height ``h`` above the table to its distance ``r``
+    from that edge, the line through the edge's two vertices, which lie as deep below the
+    resting plane as they do (a rough face's merged facets are not all on the table). The
+    angle is ``acos(h / r)`` of the edge of the smallest ``r``, 0 when ``r <= h`` (the object
+    rolls from facet to facet with no energy to spare: a sphere). For a flat support it is
+    ``atan(margin / h)``; a curved surface's neighbouring facets do not count: a tessellated
+    cylinder's side has the tipping angle of one facet."""
+    P = _support_points(vertices, faces, labels, supports)  # (k, w, 3)
+    u, v = _plane_bases(normals)
+    A, B = np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
+    heights = np.einsum("kwj,kj->kw", P, normals)
+    offset = heights.max(axis=1)
+    depth = offset[:, None] - heights  # >= 0: how far above the table each vertex is
+    polygons, counts = _convex_polygons_2d(A, B)
+    k = len(supports)
+    owner = np.repeat(np.arange(k), counts)
+    # each polygon vertex's depth: the shallowest support point at those coordinates
+    keys = np.stack([np.repeat(np.arange(k), P.shape[1]).astype(np.float64),
+                     np.round(A, 12).ravel(), np.round(B, 12).ravel()], axis=1)  # fmt: skip
+    wanted = np.stack([owner.astype(np.float64), polygons[:, 0], polygons[:, 1]], axis=1)
+    table = np.ascontiguousarray(keys).view(np.dtype((np.void, 24))).ravel()
+    probe = np.ascontiguousarray(wanted).view(np.dtype((np.void, 24))).ravel()
+    unique, inverse = np.unique(table, return_inverse=True)
+    shallow = np.full(len(unique), np.inf)
+    np.minimum.at(shallow, inverse.ravel(), depth.ravel())
+    at = np.clip(np.searchsorted(unique, probe), 0, len(unique) - 1)
+    found = unique[at] == probe
+    d = np.where(found, shallow[at], 0.0)
+    # the edges: each polygon vertex to the next of the same polygon
+    starts = np.cumsum(counts) - counts
+    following = np.arange(1, len(polygons) + 1)
+    closed = counts > 0
+    following[(starts + counts - 1)[closed]] = starts[closed]
+    p3 = np.column_stack([polygons, d])
+    q3 = p3[following]
+    c = np.column_stack([u @ com, v @ com, offset - normals @ com])  # (k, 3), height above
+    rel = c[owner] - p3
+    edge = q3 - p3
+    length = np.linalg.norm(edge, axis=1)
+    ok = length > 1e-15
+    along = np.einsum("ij,ij->i", rel, edge) / np.where(ok, length * length, 1.0)
+    r = np.linalg.norm(rel - along[:, None] * edge, axis=1)
+    r = np.where(ok, r, np.inf)
+    nearest = np.full(k, np.inf)
+    np.minimum.at(nearest, owner, r)
+    h = c[:, 2]
+    # the centre of mass's projection outside the polygon: no support to tip from
+    inside = _polygon_margins(polygons, counts, c[:, :2]) >= 0.0
+    angle = np.where(
+        nearest > h, np.arccos(np.clip(h / np.where(nearest > h, nearest, 1.0), -1.0, 1.0)), 0.0
+    )
+    return np.where(inside & (counts >= 3), angle, 0.0)
+
+
+def _same_face(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    supports: np.ndarray,
+    normals: np.ndarray,
+    offsets: np.ndarray,
+    tols: np.ndarray,
+    angle: float,
+    support_tol: float,
+) -> np.ndarray:
+    """For each of ``k`` resting supports (their labels ``supports`` ``(k,)`` among the hull
+    triangles' ``labels``, largest first; unit normals ``(k, 3)``, plane offsets and polygon
+    tolerances ``(k,)``), the index of the earlier support it is one face with, else its own
+    ``(k,)``: the earlier one is a rough face's cluster (its facets' vertices lie deeper
+    than ``support_tol`` below its plane: noise), the two normals lie within ``angle`` and
+    every vertex of the later support's triangles lies within 1.5 times that depth of the
+    earlier one's plane (a rough face whose hull facets scatter by more than the cluster
+    angle; a curved surface's neighbours are deeper, in proportion to the square of their
+    distance)."""
+    from scipy.spatial import cKDTree
+
+    k = len(supports)
+    into = np.arange(k)
+    chord = 2.0 * np.sin(angle / 2.0) + 1e-12
+    pairs = cKDTree(normals).query_pairs(chord, output_type="ndarray")
+    if not len(pairs):
+        return into
+    pairs = np.sort(pairs, axis=1)  # earlier (larger) first
+    where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
+    where[supports] = np.arange(k)
+    owner = where[labels]
+    sel = owner >= 0
+    vid = faces[sel].ravel()
+    by = np.argsort(np.repeat(owner[sel], 3), kind="stable")
+    vid = vid[by]
+    count = np.bincount(np.repeat(owner[sel], 3), minlength=k)
+    start = np.cumsum(count) - count
+    i, j = pairs[:, 0], pairs[:, 1]
+    n = count[j]
+    pi = np.repeat(i, n)
+    at = np.repeat(start[j] - (np.cumsum(n) - n), n) + np.arange(n.sum())
+    depth = offsets[pi] - np.einsum("ij,ij->i", vertices[vid[at]], normals[pi])
+    worst = np.maximum.reduceat(depth, np.cumsum(n) - n) if n.sum() else np.zeros(0)
+    close = (worst <= 1.5 * tols[i]) & (tols[i] > support_tol * (1.0 + 1e-9))
+    for a, b in sorted(zip(j[close].tolist(), i[close].tolist(), strict=True)):
+        if into[a] == a and into[b] == b:  # the first earlier support that is itself one
+            into[a] = b
+    return into
+
+
+def _judge(
+    obj, placements: list[Placement], params: PlacementParams, hull: np.ndarray
+) -> list[Placement]:
+    """``placements`` with :attr:`Placement.holds` and :attr:`Placement.why` set: the
+    tipping angle against ``params.min_tip_angle`` and, for those it passes, the drop test
+    (all poses in one MuJoCo model of the object's convex hull ``hull`` ``(n, 3)``,
+    :func:`midlevel.droptest.drop_test`)."""
+    angles = np.array([p.tip_angle for p in placements])
+    passing = np.flatnonzero(angles >= params.min_tip_angle)
+    dropped = None
+    if params.drop_test and len(passing):
+        from midlevel.droptest import drop_test, mass_properties
+
+        poses = np.stack([placements[i].T_world_object for i in passing])
+        dropped = drop_test(hull, mass_properties(obj.mesh), poses)
+    out = []
+    need = np.degrees(params.min_tip_angle)
+    for i, p in enumerate(placements):
+        geometry = (
+            f"tipping angle {np.degrees(p.tip_angle):.1f}° (margin "
+            f"{1000 * np.tan(p.tip_angle) * p.com_height:.1f} mm, centre of mass "
+            f"{1000 * p.com_height:.1f} mm high)"
+        )
+        if angles[i] < params.min_tip_angle:
+            out.append(replace(p, holds=False, why=f"{geometry} below {need:g}°"))
+            continue
+        if dropped is None:
+            out.append(replace(p, holds=True, why=geometry))
+            continue
+        j = int(np.searchsorted(passing, i))
+        holds = bool(dropped.holds[j])
+        why = f"{geometry}; dropped: {dropped.describe(j)}"
+        out.append(replace(p, holds=holds, why=why, drop_shift=float(dropped.shift[j]),
+                           drop_tilt=float(dropped.tilt[j])))  # fmt: skip
+    return out
+
+
+def _cluster_facets(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    N: np.ndarray,
+    area: np.ndarray,
+    omega: np.ndarray,
+    usable: np.ndarray,
+    support_tol: float,
+    angle: float,
+    com: np.ndarray,
+) -> tuple[np.ndarray, ...]:
+    """The hull facets ``(f,)`` (unit normals ``N`` ``(f, 3)``, areas, solid angles, usable
+    flags) grouped into supports: largest first, each facet not yet taken seeds a support of
+    the facets not yet taken whose normals lie within ``angle`` of its own (the hull facets a
+    rough face forms). Returns ``(labels (m,), N, area, omega, usable, tol)`` for the
+    supports: the triangles' support labels, each support's resting normal, summed areas and
+    solid angles, and the support-plane tolerance (m) of its polygon: ``support_tol`` for a
+    single facet, else at least the depth of its facets' vertices below the resting plane
+    (their merged support polygon).
+
+    A support of several facets rests on the facet whose own polygon (its triangles'
+    vertices, :func:`_own_margins`) holds the centre of mass ``com`` ``(3,)`` with the
+    largest margin; on the largest facet when none holds it."""
+    f = len(N)
+    ids = np.flatnonzero(usable)
+    sub, n_sub = _facet_labels(N[ids], area[ids], angle)
+    cluster = np.empty(f, dtype=np.int64)
+    cluster[ids] = sub
+    rest = np.flatnonzero(~usable)
+    cluster[rest] = n_sub + np.arange(len(rest))
+    n = n_sub + len(rest)
+    if n == f:
+        return labels, N, area, omega, usable, np.full(f, support_tol)
+    by_size = np.lexsort((np.arange(f), -area))
+    seed = np.empty(n, dtype=np.int64)
+    seed[cluster[by_size[::-1]]] = by_size[::-1]  # the first (largest) member of each
+    members = np.bincount(cluster, minlength=n)
+    shared = np.flatnonzero(usable & (members[cluster] > 1))
+    if len(shared):
+        own = _own_margins(vertices, faces, labels, shared, N[shared], com)
+        # the member of the largest own margin, when it is >= 0
+        best = np.lexsort((-own, cluster[shared]))
+        first = np.r_[True, cluster[shared][best][1:] != cluster[shared][best][:-1]]
+        pick = shared[best[first]]
+        ok = own[best[first]] >= 0.0
+        seed[cluster[pick[ok]]] = pick[ok]
+    tri = cluster[labels]
+    normal = N[seed]
+    heights = np.einsum("mkj,mj->mk", vertices[faces], normal[tri])
+    top, bottom = np.full(n, -np.inf), np.full(n, np.inf)
+    np.maximum.at(top, tri, heights.max(axis=1))
+    np.minimum.at(bottom, tri, heights.min(axis=1))
+    tol = np.where(members > 1, np.maximum(support_tol, top - bottom), support_tol)
+    return (
+        tri,
+        normal,
+        np.bincount(cluster, weights=area, minlength=n),
+        np.bincount(cluster, weights=omega, minlength=n),
+        usable[seed],
+        tol,
     )
 
 
@@ -979,10 +1024,11 @@ class _SupportPolygons:
         self.tree = cKDTree(vertices, balanced_tree=False)
 
     def __call__(
-        self, normals: np.ndarray, lower: np.ndarray
+        self, normals: np.ndarray, lower: np.ndarray, tol: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         b = len(normals)
-        depth = lower - self.tol - normals @ self.com - 1e-9 * self.radius
+        tol = np.full(b, self.tol) if tol is None else np.asarray(tol, dtype=np.float64)
+        depth = lower - tol - normals @ self.com - 1e-9 * self.radius
         reach = np.where(depth >= 0.0, np.sqrt(np.maximum(self.radius**2 - depth**2, 0.0)), np.inf)
         centres = self.com + np.maximum(depth, 0.0)[:, None] * normals
         u, v = _plane_bases(normals)
@@ -1002,7 +1048,7 @@ class _SupportPolygons:
                 heights = (X * n[:, 0] + Y * n[:, 1]) + Z * n[:, 2]
                 top = heights.argmax(axis=1)[:, None]
                 offsets[planes] = np.take_along_axis(heights, top, 1)[:, 0]
-                on = heights >= offsets[planes, None] - self.tol
+                on = heights >= (offsets[planes] - tol[planes])[:, None]
                 on[:, 1:] &= index[:, 1:] != index[:, :1]  # the padding too is a copy of the top
                 flat = []
                 for e in (e1, e2):  # in-plane coordinates; off the support the top vertex's
@@ -1055,146 +1101,6 @@ def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(n, u)
 
 
-def _convex_polygons_2d(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Counter-clockwise convex hulls, as :func:`_convex_polygon_2d` computes them, of the
-    point sets ``X, Y`` ``(r, w)`` (one a row, repetitions allowed) rounded to 1e-12:
-    ``(vertices (q, 2), counts (r,))``, hull ``i`` the next ``counts[i]`` rows (two for points
-    on a line, the points themselves for fewer than three distinct ones).
-
-    The points strictly inside an octagon of extreme points, then inside one turned by 22.5
-    degrees, are dropped first (:func:`_outside_octagons`); the rest are rounded, sorted
-    lexicographically and rid of exact duplicates. The lower chain holds no point above the
-    line from the first point to the last, the upper one none below it (within 1e-18 of the
-    cross product): each is the monotone chain (:func:`_lower_chains`) of those points, the
-    upper one of them in reverse order."""
-    r = len(X)
-    X, Y, n = _compact(X, Y, _outside_octagons(X, Y))
-    col = np.arange(X.shape[1])
-    padding = col >= n[:, None]
-    X, Y = np.where(padding, X[:, :1], X), np.where(padding, Y[:, :1], Y)
-    c, s = np.cos(np.pi / 8), np.sin(np.pi / 8)  # and an octagon turned by half its angle
-    X, Y, n = _compact(X, Y, _outside_octagons(c * X - s * Y, s * X + c * Y) & ~padding)
-    X, Y = np.round(X, 12), np.round(Y, 12)
-    col = np.arange(X.shape[1])
-    X[col >= n[:, None]] = np.inf  # the padding sorts last
-    lexicographic = np.lexsort((Y, X), axis=1)
-    X, Y = np.take_along_axis(X, lexicographic, 1), np.take_along_axis(Y, lexicographic, 1)
-    keep = col < n[:, None]
-    keep[:, 1:] &= (X[:, 1:] != X[:, :-1]) | (Y[:, 1:] != Y[:, :-1])
-    X, Y, n = _compact(X, Y, keep)
-    col = np.arange(X.shape[1])
-    padding = col >= n[:, None]
-    X, Y = np.where(padding, X[:, :1], X), np.where(padding, Y[:, :1], Y)
-    # the lower chain has no point above the line from the first point to the last, the
-    # upper one none below it
-    last = (n - 1)[:, None]
-    dx, dy = np.take_along_axis(X, last, 1) - X[:, :1], np.take_along_axis(Y, last, 1) - Y[:, :1]
-    side = dx * (Y - Y[:, :1]) - dy * (X - X[:, :1])
-    XL, YL, n_lower = _compact(X, Y, (col < n[:, None]) & (side <= 1e-18))
-    XU, YU, n_upper = _compact(X, Y, (col < n[:, None]) & (side >= -1e-18))
-    width = max(XL.shape[1], XU.shape[1])
-    col = np.arange(width)
-    backwards = np.minimum(
-        np.where(col < n_upper[:, None], n_upper[:, None] - 1 - col, col), XU.shape[1] - 1
-    )
-    X = np.zeros((2 * r, width))
-    Y = np.zeros((2 * r, width))
-    X[:r, : XL.shape[1]], Y[:r, : XL.shape[1]] = XL, YL
-    X[r:], Y[r:] = np.take_along_axis(XU, backwards, 1), np.take_along_axis(YU, backwards, 1)
-    X, Y, ends = _lower_chains(X, Y, np.concatenate([n_lower, n_upper]))
-    # the lower chain then the upper one, each without its last point
-    lower, upper = ends[:r], ends[r:]
-    few = n < 3
-    lower[few], upper[few] = n[few] + 1, 1
-    take = np.concatenate([col < lower[:, None] - 1, col < upper[:, None] - 1], axis=1)
-    X = np.concatenate([X[:r], X[r:]], axis=1)[take]
-    Y = np.concatenate([Y[:r], Y[r:]], axis=1)[take]
-    return np.stack([X, Y], axis=1), lower + upper - 2
-
-
-def _outside_octagons(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """``(r, w)`` bool: which points of each row of ``X, Y`` ``(r, w)`` may be vertices of
-    the row's convex hull, after rounding to 1e-12. The points extreme in the eight
-    directions of the axes and diagonals span an octagon inside the hull; a point closer to
-    the octagon's vertex mean than the mean is to any of its edges, by more than the rounding
-    may move them, is strictly inside it, so it is not a vertex."""
-    S, D = X + Y, X - Y
-    corners = np.stack([X.argmax(1), S.argmax(1), Y.argmax(1), D.argmin(1), X.argmin(1),
-                        S.argmin(1), Y.argmin(1), D.argmax(1)], axis=1)  # fmt: skip
-    ox, oy = np.take_along_axis(X, corners, 1), np.take_along_axis(Y, corners, 1)
-    cx, cy = ox.mean(axis=1, keepdims=True), oy.mean(axis=1, keepdims=True)
-    ex, ey = np.roll(ox, -1, axis=1) - ox, np.roll(oy, -1, axis=1) - oy
-    length = np.sqrt(ex * ex + ey * ey)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inset = np.where(length > 0, (ex * (cy - oy) - ey * (cx - ox)) / length, np.inf)
-    inset = inset.min(axis=1, keepdims=True) * (1.0 - 1e-9) - 2e-12
-    inset = np.where(np.isfinite(inset) & (inset > 0.0), inset, 0.0)
-    return (X - cx) ** 2 + (Y - cy) ** 2 >= inset * inset
-
-
-def _lower_chains(
-    X: np.ndarray, Y: np.ndarray, n: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The lower convex chains of lexicographically sorted point sequences, row ``i`` of ``X,
-    Y`` ``(r, w)`` holding ``n[i]`` points: ``(X, Y, counts (r,))``, each chain at the front
-    of its row. The monotone chain of :func:`_convex_polygon_2d`, every row in step: each
-    point is pushed on its row's stack after popping the points at which the stack would not
-    turn left (cross product at most 1e-18)."""
-    r, w = X.shape
-    SX, SY = np.zeros((r, w)), np.zeros((r, w))
-    size = np.zeros(r, dtype=np.int64)
-    for j in range(w):
-        rows = np.flatnonzero(n > j)
-        at, px, py = rows, X[rows, j], Y[rows, j]
-        while len(at):  # the rows that popped, again
-            deep = size[at] >= 2
-            at, px, py = at[deep], px[deep], py[deep]
-            b = size[at] - 1
-            ax, ay, bx, by = SX[at, b - 1], SY[at, b - 1], SX[at, b], SY[at, b]
-            pop = (bx - ax) * (py - ay) - (by - ay) * (px - ax) <= 1e-18
-            at, px, py = at[pop], px[pop], py[pop]
-            size[at] -= 1
-        SX[rows, size[rows]], SY[rows, size[rows]] = X[rows, j], Y[rows, j]
-        size[rows] += 1
-    return SX, SY, size
-
-
-def _compact(
-    X: np.ndarray, Y: np.ndarray, keep: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The entries of ``X, Y`` ``(r, w)`` where ``keep`` ``(r, w)``, moved to the front of
-    their rows in order, the rows cut to the longest (what follows a row's entries is
-    arbitrary): ``(X, Y, counts (r,))``."""
-    counts = keep.sum(axis=1)
-    front = np.argsort(~keep, axis=1, kind="stable")[:, : int(counts.max(initial=0))]
-    return np.take_along_axis(X, front, 1), np.take_along_axis(Y, front, 1), counts
-
-
-def _polygon_margins(polygons: np.ndarray, counts: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """:func:`_polygon_margin` of ``g`` polygons (polygon ``i`` the next ``counts[i]`` rows of
-    ``polygons`` ``(q, 2)``, counter-clockwise) and points ``(g, 2)``: ``(g,)``."""
-    g = len(counts)
-    margins = np.full(g, -np.inf)
-    owner = np.repeat(np.arange(g), counts)
-    starts = np.cumsum(counts) - counts
-    following = np.arange(1, len(polygons) + 1)
-    closed = counts > 0
-    following[(starts + counts - 1)[closed]] = starts[closed]
-    edges = polygons[following] - polygons
-    lengths = np.sqrt(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1])
-    ok = lengths > 1e-15
-    ix, iy = -edges[ok, 1] / lengths[ok], edges[ok, 0] / lengths[ok]
-    owner = owner[ok]
-    d = points[owner] - polygons[ok]
-    dist = d[:, 0] * ix + d[:, 1] * iy
-    has = np.bincount(owner, minlength=g) > 0
-    if has.any():
-        first = np.searchsorted(owner, np.flatnonzero(has))
-        margins[has] = np.minimum.reduceat(dist, first)
-    margins[counts < 3] = -np.inf
-    return margins
-
-
 def _triangle_solid_angles(vertices: np.ndarray, faces: np.ndarray, apex: np.ndarray) -> np.ndarray:
     """``(m,)`` solid angles (steradians) of the triangles ``faces`` ``(m, 3)`` of ``vertices``
     ``(v, 3)`` seen from ``apex`` (3,) (Van Oosterom-Strackee)."""
@@ -1218,6 +1124,7 @@ def _placements(
     relative: np.ndarray,
     fragility: np.ndarray,
     com: np.ndarray,
+    tips: np.ndarray | None = None,
 ) -> list[Placement]:
     """The placements of the kept facets, from their normals ``(k, 3)`` and their plane
     offsets, margins, solid angles, relative margins and fragilities ``(k,)`` (``com``: the
@@ -1227,11 +1134,16 @@ def _placements(
     k = len(normals)
     drop = solid_angles / total if total > 0 else np.full(k, 1.0 / k)
     poses = _resting_poses(normals, offsets, com)
+    heights = offsets - normals @ com
+    angles = tip_angle(margins, heights)
+    if tips is not None:  # the energy to tip, on the supports' own facets (at most the above)
+        angles = np.minimum(angles, tips)
     placements = [
         Placement(T_world_object=T, margin=m, grasp_ids=(), drop_probability=p, facet_normal=n,
-                  relative_margin=r, fragility=f)
-        for T, m, p, n, r, f in zip(poses, margins.tolist(), drop.tolist(), normals,
-                                    relative.tolist(), fragility.tolist(), strict=True)
+                  relative_margin=r, fragility=f, com_height=h, tip_angle=a)
+        for T, m, p, n, r, f, h, a in zip(poses, margins.tolist(), drop.tolist(), normals,
+                                          relative.tolist(), fragility.tolist(), heights.tolist(),
+                                          angles.tolist(), strict=True)
     ]  # fmt: skip
     keys = [
         (-round(p, 9), -round(m, 9), tuple(n))
@@ -1240,232 +1152,6 @@ def _placements(
         )
     ]
     return [placements[i] for i in sorted(range(k), key=keys.__getitem__)]
-
-
-# --- grasp association -----------------------------------------------------------------------
-@dataclass(frozen=True)
-class AssociationReport:
-    """Why grasps were removed from one placement.
-
-    Attributes:
-        n_grasps: grasps tested.
-        grasp_ids: the accessible grasps (ascending indices into the grasp set).
-        removed_by: reason -> number of grasps whose hand collides with it, where a reason is
-            :data:`TABLE` or an obstacle body name; a grasp blocked by several reasons counts
-            under each. Reasons that removed nothing are absent.
-        removed_open_only: reason -> how many of those collide only with the jaws fully open.
-    """
-
-    n_grasps: int
-    grasp_ids: tuple[int, ...]
-    removed_by: dict[str, int] = field(default_factory=dict)
-    removed_open_only: dict[str, int] = field(default_factory=dict)
-
-    @property
-    def n_accessible(self) -> int:
-        return len(self.grasp_ids)
-
-    def summary(self) -> str:
-        """One line, e.g. ``"12/96 grasps accessible; removed by block1: 84, table: 30"``."""
-        head = f"{self.n_accessible}/{self.n_grasps} grasps accessible"
-        if not self.removed_by:
-            return head
-        parts = [f"{k}: {v}" for k, v in sorted(self.removed_by.items(), key=lambda kv: -kv[1])]
-        return f"{head}; removed by " + ", ".join(parts)
-
-
-def _local_box(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centre ``(3,)`` and half extents ``(3,)`` of the axis-aligned bounds of ``vertices``."""
-    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
-    return (lo + hi) / 2.0, (hi - lo) / 2.0
-
-
-def associate_grasps_report(
-    placements: Sequence[Placement],
-    grasps,
-    gripper,
-    obstacles=None,
-    table: bool = True,
-    check_open: bool = True,
-    table_tolerance: float = 1e-6,
-) -> tuple[list[Placement], list[AssociationReport]]:
-    """:func:`associate_grasps` plus, per placement, an :class:`AssociationReport` saying which
-    reason (the table or which obstacle) removed how many grasps.
-
-    Method, all batched over placements x grasps with numpy:
-
-    * every gripper part is posed in the world, ``T_world_part = T_world_object @ T_object_tcp
-      @ T_tcp_part(width)``, at the grasp's jaw width and, when ``check_open``, fully open
-      (only the fingers move, so the fixed parts are tested once);
-    * the table (and any half-space body of ``obstacles``) is tested exactly by the lowest
-      point of each part along the plane normal: the minimum of a linear function over a mesh
-      is reached at a vertex of its convex hull, so the hull vertices give the exact answer
-      for convex and non-convex parts alike;
-    * other obstacle bodies get a broad phase first: the part's local bounding box, expressed
-      in the body's frame, is bounded by an axis-aligned box (centre ``R c + t``, half extents
-      ``|R| h``) compared with the body's own (conservative); fcl's narrow phase (box primitives for box
-      parts, BVH meshes otherwise) then runs only on the survivors.
-
-    Attribution: the table is tested first and the grasps it removes are not tested against
-    mesh or box obstacles; every obstacle is then tested on all the remaining grasps, so a
-    grasp blocked by two obstacles counts under both in :attr:`AssociationReport.removed_by`
-    (half-space bodies, being cheap, are tested on every grasp).
-
-    Args:
-        placements: placements (``T_world_object``), e.g. from :func:`stable_placements`.
-        grasps: the object's :class:`~midlevel.grasps.GraspSet`.
-        gripper: the :class:`~midlevel.gripper.Gripper` the grasps were planned for.
-        obstacles: a :class:`~lowlevel.collision.CollisionScene` of obstacle bodies in the world,
-            or ``None``. The object itself must not be one of them.
-        table: test against the table plane ``z = 0`` (reported as :data:`TABLE`).
-        check_open: also test the hand at ``gripper.max_width``.
-        table_tolerance: metres; below the table means ``z < -table_tolerance``.
-
-    Returns:
-        ``(placements with grasp_ids filled, reports)``, both in the input order.
-    """
-    from lowlevel.collision import (
-        collide_poses,
-        geometry_local_aabb,
-        halfspace_parameters,
-    )
-    from lowlevel.transform import invert
-
-    placements = list(placements)
-    if not placements:
-        return [], []
-    if getattr(grasps, "gripper", gripper.name) != gripper.name:
-        raise InputError(
-            f"grasps were planned for gripper {grasps.gripper!r}, not {gripper.name!r}"
-        )
-    n = len(grasps)
-    P = len(placements)
-    T_wo = np.stack([p.T_world_object for p in placements])  # (P, 4, 4)
-    T_wt = np.matmul(T_wo[:, None], grasps.T_object_tcp[None])  # (P, n, 4, 4)
-
-    parts = gripper.parts
-    closed = gripper.part_poses(np.asarray(grasps.widths)) if n else np.zeros((0, len(parts), 4, 4))
-    configs: list[tuple[int, np.ndarray, bool]] = []  # (part index, (P, n, 4, 4), open?)
-    for j in range(len(parts)):
-        configs.append((j, np.matmul(T_wt, closed[None, :, j]), False))
-    if check_open:
-        opened = gripper.part_poses(float(gripper.max_width))
-        for j, part in enumerate(parts):
-            if part.finger_sign != 0:
-                configs.append((j, np.matmul(T_wt, opened[j]), True))
-
-    hull_v = gripper.part_hull_vertices()
-    boxes = [_local_box(V) for V in hull_v]  # the hull's box is the part's
-    hits: dict[tuple[str, bool], np.ndarray] = {}
-
-    def mark(reason: str, is_open: bool, mask: np.ndarray) -> None:
-        key = (reason, is_open)
-        hits[key] = hits.get(key, np.zeros((P, n), dtype=bool)) | mask
-
-    # per part: the hull vertices nearest to its box's corners, which with the box bound the
-    # hull's support from both sides
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-    few = []
-    for V, (c, h) in zip(hull_v, boxes, strict=True):
-        corners = c + signs * h
-        few.append(V[np.unique(np.argmin(np.linalg.norm(V[None] - corners[:, None], axis=2), 1))])
-
-    def below(T: np.ndarray, j: int, normal: np.ndarray, offset: float) -> np.ndarray:
-        """(P, n) bool: some vertex x of part ``j`` at poses ``T`` has normal·x <= offset
-        (world frame). The hull's bounding box (whose support is at most the hull's) and a few
-        of its vertices (at least) decide most poses; all the hull vertices the others."""
-        R = T[..., :3, :3]
-        # (P, n, 3): the normal in the part frame (as sums: stacked 3x3 products are slow)
-        a = R[..., 0, :] * normal[0] + R[..., 1, :] * normal[1] + R[..., 2, :] * normal[2]
-        base = T[..., 0, 3] * normal[0] + T[..., 1, 3] * normal[1] + T[..., 2, 3] * normal[2]
-        c, h = boxes[j]
-        box = a @ c - np.abs(a) @ h + base  # the box's lowest point
-        out = np.matmul(a, few[j].T).min(axis=-1) + base <= offset
-        idx = np.nonzero((box <= offset) & ~out)
-        out[idx] = np.matmul(a[idx], hull_v[j].T).min(axis=-1) + base[idx] <= offset
-        return out
-
-    if table:
-        up = np.array([0.0, 0.0, 1.0])
-        for j, T, is_open in configs:
-            mark(TABLE, is_open, below(T, j, up, -float(table_tolerance) - 1e-300))
-
-    if obstacles is not None and n:
-        part_geoms = gripper.part_geometries()
-        # grasps the table removes are not tested against obstacle meshes (the costly part)
-        skip = np.zeros((P, n), dtype=bool)
-        for (reason, _), mask in hits.items():
-            if reason == TABLE:
-                skip |= mask
-        for name in obstacles.names:
-            body = obstacles.body(name)
-            T_wb = np.asarray(body.T_world_body, dtype=np.float64)
-            hs = halfspace_parameters(body.geometry)
-            if hs is not None:
-                n_w = T_wb[:3, :3] @ hs[0]
-                d_w = hs[1] + n_w @ T_wb[:3, 3]
-                for j, T, is_open in configs:
-                    mark(name, is_open, below(T, j, n_w, d_w))
-                continue
-            lo, hi = geometry_local_aabb(body.geometry)
-            pad = 1e-7 + 1e-9 * float(np.max(np.abs(np.concatenate([lo, hi]))))
-            T_bw = invert(T_wb)
-            for j, T, is_open in configs:
-                # the part's local box in the body frame: centre and half extents |R| h
-                R_bp = np.matmul(T_bw[:3, :3], T[..., :3, :3])  # (P, n, 3, 3)
-                center = np.matmul(R_bp, boxes[j][0]) + (T[..., :3, 3] @ T_bw[:3, :3].T)
-                center += T_bw[:3, 3]
-                half = np.matmul(np.abs(R_bp), boxes[j][1])
-                cand = np.all(center + half >= lo - pad, axis=-1)
-                cand &= np.all(center - half <= hi + pad, axis=-1)
-                cand &= ~skip
-                for key in ((name, False), (name, True)):
-                    if key in hits:  # already blocked by this body: nothing to learn
-                        cand &= ~hits[key]
-                idx = np.nonzero(cand)
-                if len(idx[0]) == 0:
-                    continue
-                found = collide_poses(part_geoms[j], T[idx], body.geometry, T_wb)
-                mask = np.zeros((P, n), dtype=bool)
-                mask[idx[0][found], idx[1][found]] = True
-                mark(name, is_open, mask)
-
-    removed = np.zeros((P, n), dtype=bool)
-    for mask in hits.values():
-        removed |= mask
-    reasons = sorted({r for r, _ in hits})
-    out, reports = [], []
-    for p, placement in enumerate(placements):
-        ids = tuple(int(i) for i in np.flatnonzero(~removed[p]))
-        by, open_only = {}, {}
-        for r in reasons:
-            c = hits.get((r, False), np.zeros((P, n), dtype=bool))[p]
-            o = hits.get((r, True), np.zeros((P, n), dtype=bool))[p]
-            if (c | o).any():
-                by[r] = int((c | o).sum())
-            if (o & ~c).any():
-                open_only[r] = int((o & ~c).sum())
-        out.append(replace(placement, grasp_ids=ids))
-        reports.append(AssociationReport(n, ids, by, open_only))
-    return out, reports
-
-
-def associate_grasps(
-    placements: Sequence[Placement],
-    grasps,
-    gripper,
-    obstacles=None,
-    table: bool = True,
-    check_open: bool = True,
-    table_tolerance: float = 1e-6,
-) -> list[Placement]:
-    """The same placements with ``grasp_ids`` set to the grasps whose hand touches neither the
-    table (``z < -table_tolerance``) nor any obstacle body, at the grasp's jaw width and, when
-    ``check_open``, fully open. See :func:`associate_grasps_report` for the method and for the
-    reasons grasps were removed."""
-    return associate_grasps_report(
-        placements, grasps, gripper, obstacles, table, check_open, table_tolerance
-    )[0]
 
 
 def plan_placements(

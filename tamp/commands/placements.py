@@ -245,6 +245,7 @@ def run(args: argparse.Namespace) -> int:
             f"margin {1000 * p.margin:6.2f} mm ({100 * p.relative_margin:3.0f} % of the "
             f"support's inradius)   fragility {p.fragility:.2f}   drop probability "
             f"{p.drop_probability:.3f}   grasps {len(p.grasp_ids):5d}"
+            + f"   {'holds' if p.holds else 'does not hold'}: {p.why}"
             + (f"   intersects {', '.join(blocked)}" if blocked else "")
         )
     if placements:

@@ -237,16 +237,17 @@ def run(args: argparse.Namespace) -> int:
         + (f", obstacles: {', '.join(scene.names)}" if scene is not None else "")
     )
     faces = [support_face_words(p.facet_normal) for p in placements]
-    width = max((len(f) for f in faces), default=0)
     for i, p in enumerate(placements):
         blocked = [name for name, ids in hits.items() if i in ids]
         print(
-            f"  #{i:<2d} on {faces[i]:<{width}}   rpy = {_rpy_text(p.T_world_object):<22} "
-            f"margin {1000 * p.margin:6.2f} mm ({100 * p.relative_margin:3.0f} % of the "
-            f"support's inradius)   fragility {p.fragility:.2f}   drop probability "
-            f"{p.drop_probability:.3f}   grasps {len(p.grasp_ids):5d}"
-            + f"   {'holds' if p.holds else 'does not hold'}: {p.why}"
-            + (f"   intersects {', '.join(blocked)}" if blocked else "")
+            f"  #{i:<2d} on {faces[i]}, rpy = {_rpy_text(p.T_world_object)}; "
+            f"{'holds' if p.holds else 'does not hold'}: {p.why}"
+            + (f"; intersects {', '.join(blocked)}" if blocked else "")
+        )
+        print(
+            f"      margin {1000 * p.margin:.2f} mm ({100 * p.relative_margin:.0f} % of the "
+            f"support's inradius), fragility {p.fragility:.2f}, drop probability "
+            f"{p.drop_probability:.3f}, grasps {len(p.grasp_ids)}"
         )
     if placements:
         print(

@@ -42,11 +42,17 @@ def test_placements_json_has_the_documented_layout(tmp_path, capsys, cache_dir):
     rc, stdout, _ = run(capsys, "placements", "puzzle_l", "--cache-dir", cache_dir, "--seed", "1")
     assert rc == 0 and stdout.count("cache hit") == 2
     # each placement's line states its margin, relative margin, fragility and drop probability
-    lines = [line for line in stdout.splitlines() if line.lstrip().startswith("#")]
+    out_lines = stdout.splitlines()
+    # each placement: its "#K" line (face, rpy, whether it holds) and the line after it
+    lines = [
+        line + " " + out_lines[k + 1]
+        for k, line in enumerate(out_lines)
+        if line.lstrip().startswith("#")
+    ]
     assert len(lines) == 6
     for line, p in zip(lines, doc["placements"], strict=True):
-        assert f"margin {1000 * p['margin']:6.2f} mm" in line
-        assert f"{100 * p['relative_margin']:3.0f} % of the support's inradius" in line
+        assert f"margin {1000 * p['margin']:.2f} mm" in line
+        assert f"{100 * p['relative_margin']:.0f} % of the support's inradius" in line
         assert f"fragility {p['fragility']:.2f}" in line
         assert f"drop probability {p['drop_probability']:.3f}" in line
         # and the face it rests on and its orientation, as a scene goal would write them:

@@ -75,7 +75,7 @@ SCHEMA_VERSION = 1
 #:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
 #:   calls.
 ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
-    {"grasps": 8, "placements": 6, "regrasp-nodes": 11}
+    {"grasps": 9, "placements": 6, "regrasp-nodes": 11}
 )
 #: Cache kinds (the first argument of :func:`make_key`) -> entry of :data:`ALGORITHM_VERSIONS`.
 _KIND_ALGORITHM: Mapping[str, str] = MappingProxyType(

@@ -1338,9 +1338,10 @@ def plan_grasps(obj: ObjectModel, gripper: Gripper, params: GraspParams | None =
     )
     ok = (ang <= params.friction_angle) & _rests(seat_p, radius) & _rests(seat_q, radius)
     ok &= (width >= w_lo) & (width + params.finger_clearance <= gripper.max_width + 1e-12)
-    if obj.surface is not None:  # a hull substitute: the fingers must meet the surface itself
-        on = _on_surface(np.concatenate([P, Q]), obj.surface, params.pad_compliance)
-        ok &= on[: len(P)] & on[len(P) :]
+    if obj.surface is not None:  # a hull substitute: the pads must seat on the surface itself
+        contacts = np.concatenate([seat_p.contact, seat_q.contact])
+        on = _on_surface(contacts, obj.surface, params.pad_compliance)
+        ok &= on[: len(ok)] & on[len(ok) :]
     axis, width, ang = axis[ok], width[ok], ang[ok]
     seat = [_take(seat_p, ok), _take(seat_q, ok)]
     n_pairs = len(width)

@@ -249,7 +249,9 @@ def test_regrasp_keys_follow_the_regrasp_version_only(kind, monkeypatch):
     monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(base))
     other = make_key("something-new", x=1)
     monkeypatch.setattr(
-        midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType({**base, "grasps": 9})
+        midlevel.cache,
+        "ALGORITHM_VERSIONS",
+        MappingProxyType({**base, "grasps": base["grasps"] + 1}),
     )
     assert make_key("something-new", x=1) != other
 

@@ -635,15 +635,25 @@ def test_malformed_plan_header_is_one_format_violation(plan, robot, edit, detail
     assert report.violations[0].detail.startswith(detail), report.violations[0].detail
 
 
-def test_objects_no_action_moves_stay_at_their_starts_without_reaching_goals(plan, robot):
+def test_an_object_no_action_moves_must_still_reach_its_goal(plan, robot):
+    """An object with a goal pose must end there whatever the actions: one that no action
+    moves, 670.8 mm from its goal (computed here), is a goal violation; without a goal it
+    stays at its start, an obstacle, and the plan is valid."""
     T_other = make_transform(None, [0.0, -0.6, 0.0])
+    T_goal = make_transform(None, [0.6, -0.3, 0.0])
     p = copy.deepcopy(plan)
     p["objects"]["puzzle_t"] = {
         "mesh": "puzzle_t",
         "start_pose": T_other.tolist(),
-        "goal_pose": make_transform(None, [0.6, -0.3, 0.0]).tolist(),
+        "goal_pose": T_goal.tolist(),
         "geometry": _geometry("puzzle_t"),
     }
+    report = check(p, robot)
+    (v,) = report.violations
+    assert v.kind == "goal" and v.detail.startswith("puzzle_t ends ")
+    distance = np.linalg.norm(T_goal[:3, 3] - T_other[:3, 3])
+    assert_contains_close(v.detail, f"puzzle_t ends {1000 * distance:.1f} mm / 0.000 rad")
+    p["objects"]["puzzle_t"]["goal_pose"] = None
     report = check(p, robot)
     assert report.ok, report.summary()
     # the moved object still has to reach its goal

@@ -4,7 +4,8 @@ unified-planning's engines do not evaluate simulated effects, so the geometric c
 loop of our own:
 
 1. plan symbolically (:func:`tamp.pddl.plan_symbolic`);
-2. replay the plan; before each geometric action (one that adds ``(placed ?p)``) ask the
+2. replay the plan; before each geometric action (one that adds ``(placed ?p)``: ``?p`` is
+   the moved object, :attr:`GroundAction.obj <tamp.pddl.GroundAction.obj>`) ask the
    :class:`GeometricOracle` whether it is feasible given where the other movable objects are:
    the ones already placed at their goals, the others still at their starts;
 3. on the first :class:`Infeasible`, *prove* which objects the failure depends on (see below),
@@ -42,7 +43,7 @@ from tamp.pddl import (
     Nogood,
     add_nogoods,
     check_learning_interface,
-    geometric_action_names,
+    geometric_actions,
     geometric_objects,
     load_problem,
     nogood_pddl,
@@ -250,7 +251,7 @@ def solve_problem_with_attachments(
         raise InputError(f"oracle {oracle!r} has no check(action, state) method")
     check_learning_interface(problem)
     emit = on_event if on_event is not None else (lambda _msg: None)
-    geometric = geometric_action_names(problem)
+    geometric = geometric_actions(problem)  # name -> index of the moved parameter
     movable = geometric_objects(problem)
     nogoods: list[Nogood] = []
     learned: list[LearnedFact] = []
@@ -341,7 +342,11 @@ def solve_problem_with_attachments(
             kind = "proved" if sym.proven_unsolvable else "found"
             emit(f"round {rnd}: {sym.engine} {kind} no plan ({sym.time_s:.2f} s)")
             return finish("unsolvable", "no-plan", rnd, used=f"{sym.engine}:{sym.status}")
-        geo_plan = [a for a in sym.actions if a.name in geometric]
+        geo_plan = [
+            GroundAction(a.name, a.args, geometric[a.name])
+            for a in sym.actions
+            if a.name in geometric
+        ]
         emit(
             f"round {rnd}: {sym.engine} plan in {sym.time_s:.2f} s: "
             + " ".join(str(a) for a in geo_plan)
@@ -350,7 +355,7 @@ def solve_problem_with_attachments(
         results: list[Feasible] = []
         failure: Nogood | None = None
         for action in geo_plan:
-            moved = action.args[0] if action.args else ""
+            moved = action.obj
             waiting = [o for o in movable if o != moved and o not in placed]
             state = GeometricState(tuple(placed), tuple(waiting))
             answer, tag = ask(action, state)

@@ -1,4 +1,5 @@
-"""The file formats of the project, each defined once: scene TOML files and plan JSON files.
+"""The file formats of the project, each defined once: scene TOML files, plan JSON files and
+the geometry declarations of plain PDDL domains (``geometry.toml``).
 
 Every format is a tree of typed, strict models (pydantic v2): unknown keys are errors that name
 the key path and the nearest valid key, wrong types and shapes name the path and the expected
@@ -73,6 +74,10 @@ __all__ = [
     "GraspRegionEntry",
     "ObjectEntry",
     "SceneFile",
+    "GEOMETRY_FORMAT",
+    "GeometricActionEntry",
+    "GeometryFile",
+    "parse_geometry",
     "PlanMesh",
     "PlanGripperPart",
     "PlanGripper",
@@ -106,6 +111,8 @@ __all__ = [
 
 #: The scene file version this code reads (``format = ...`` in a scene; optional).
 SCENE_FORMAT = "reorient-scene/1"
+#: The geometry declaration version this code reads (``format = ...``; optional).
+GEOMETRY_FORMAT = "reorient-geometry/1"
 #: The plan file version this code writes and reads.
 PLAN_FORMAT = "reorient-plan/5"
 #: Plan versions that existed; only :data:`PLAN_FORMAT` is read.
@@ -456,6 +463,50 @@ class SceneFile(StrictModel):
                 {
                     "text": f"unknown scene format {data['format']!r} "
                     f"(this version reads {SCENE_FORMAT!r})"
+                },
+            )
+        return data
+
+
+# --------------------------------------------------------------------------------------------
+# geometry declarations (geometry.toml beside a plain PDDL domain, read by tamp.compile)
+# --------------------------------------------------------------------------------------------
+class GeometricActionEntry(StrictModel):
+    """``[actions.NAME]``: a geometric action of the domain."""
+
+    object: Name = Field(
+        description="the action's parameter naming the scene object it moves, e.g. '?o'; its "
+        "goal is that object's goal in scene.toml"
+    )
+    kind: Literal["place", "insert", "hold"] = Field(
+        description="place: released at its goal, lowered from above; insert: released at its "
+        "goal, moved in along the object's backward direction (an assembly); hold: kept in the "
+        "hand at its goal (the scene's goal_kind = 'hold')"
+    )
+
+
+class GeometryFile(StrictModel):
+    """A geometry declaration (TOML): which actions of a plain PDDL domain are geometric."""
+
+    model_config = ConfigDict(title="reorient-tamp geometry declaration")
+
+    format: Literal["reorient-geometry/1"] | None = Field(
+        None, description=f"file format version; absent means {GEOMETRY_FORMAT!r}"
+    )
+    actions: dict[Name, GeometricActionEntry] = Field(
+        min_length=1, description="the geometric actions, by their name in the domain"
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _version(cls, data: Any) -> Any:
+        if isinstance(data, Mapping) and "format" in data and data["format"] != GEOMETRY_FORMAT:
+            raise PydanticCustomError(
+                "version",
+                "{text}",
+                {
+                    "text": f"unknown geometry format {data['format']!r} "
+                    f"(this version reads {GEOMETRY_FORMAT!r})"
                 },
             )
         return data
@@ -830,6 +881,15 @@ def parse_scene(data: object, label: str = "scene") -> SceneFile:
         InputError: one line naming the file, the key path and the problem.
     """
     return _validate(SceneFile, data, label, "toml")
+
+
+def parse_geometry(data: object, label: str = "geometry.toml") -> GeometryFile:
+    """Validate parsed TOML ``data`` as a geometry declaration; ``label`` names the file.
+
+    Raises:
+        InputError: one line naming the file, the key path and the problem.
+    """
+    return _validate(GeometryFile, data, label, "toml")
 
 
 def check_plan_version(data: object, label: str = "plan") -> None:

@@ -1,7 +1,8 @@
 """The mid-level tier as the geometric oracle of the attachment loop.
 
 :class:`MidLevelOracle` answers :meth:`check(action, state) <MidLevelOracle.check>` for a
-ground action that takes its first argument (the moved object) from its start pose to its goal
+ground action that takes its moved object (:attr:`~tamp.pddl.GroundAction.obj`, the shipped
+domains' first argument) from its start pose to its goal
 pose. The objects of ``state.placed`` stand at their goal poses, those of ``state.waiting`` at
 their start poses (where a vision system saw them); both are obstacles, and both may be blamed
 for a failure: a placed object that removed candidates ("place it later") and an object not yet
@@ -88,7 +89,7 @@ class MidLevelOracle:
 
     # --- protocol -----------------------------------------------------------------------------
     def check(self, action: GroundAction, state: GeometricState) -> Feasible | Infeasible:
-        """Plan ``action`` (its first argument moves to its goal) in ``state``."""
+        """Plan ``action`` (its moved object goes to its goal) in ``state``."""
         call = self.query(action, tuple(state.placed), tuple(state.waiting))
         result = call.result
         if result.ok:
@@ -105,7 +106,7 @@ class MidLevelOracle:
         """The cached or freshly computed :class:`OracleCall` for ``action``.
 
         Args:
-            action: the ground action; its first argument is the moved object.
+            action: the ground action; :attr:`~tamp.pddl.GroundAction.obj` is the moved object.
             placed: objects at their goal poses, in placement order.
             waiting: movable objects at their start poses; ``None`` means every other movable
                 object (the world as it stands after ``placed``). Movable objects in neither
@@ -113,7 +114,7 @@ class MidLevelOracle:
         """
         if not action.args:
             raise InputError(f"geometric action {action} has no argument naming the moved object")
-        name = action.args[0]
+        name = action.obj
         world = self.world
         if name not in world.objects:
             known = ", ".join(sorted(world.objects)) or "none"
@@ -141,7 +142,7 @@ class MidLevelOracle:
         t0 = time.perf_counter()
         solver = world.solver(name)  # grasps and placements (planned or cached) on first use
         base = dict(world.timings.get(name, {}))
-        first = not any(c.action.args[0] == name for c in self._cache.values())
+        first = not any(c.action.obj == name for c in self._cache.values())
         # the other objects are obstacles: placed ones at their goals, the others where they
         # still stand; a failure may blame either kind
         goals = {p: world.scene.object(p).T_world_goal for p in placed}
@@ -214,7 +215,7 @@ class MidLevelOracle:
         """Object -> seconds per stage (:data:`MIDLEVEL_STAGES`), summed over its queries."""
         out: dict[str, dict[str, float]] = {}
         for call in self.calls:
-            row = out.setdefault(call.action.args[0], {k: 0.0 for k in MIDLEVEL_STAGES})
+            row = out.setdefault(call.action.obj, {k: 0.0 for k in MIDLEVEL_STAGES})
             for k in MIDLEVEL_STAGES:
                 row[k] += call.timings.get(k, 0.0)
         return out

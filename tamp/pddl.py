@@ -5,8 +5,12 @@ with typing, so both Fast Downward and pyperplan read them through unified-plann
 contains the same *learning interface* (documented at the top of every domain file):
 
 * ``(at-start ?x)`` -- ``?x`` has not been moved; ``(placed ?x)`` -- ``?x`` is at its goal pose.
-  A *geometric* action is one that adds ``(placed ?p)`` for its first parameter ``?p``; the
-  other actions (``satisfy``, ``defer``, ``release``) are bookkeeping for the planner only.
+  A *geometric* action is one that adds ``(placed ?p)`` for one of its parameters ``?p`` (the
+  moved object; the shipped domains' first); the other actions (``satisfy``, ``defer``,
+  ``release``, ``unblock``) are bookkeeping for the planner only.
+
+A domain of one's own need not carry the interface: :mod:`tamp.compile` adds it to a plain
+domain from a declaration of its geometric actions (``geometry.toml``).
 * ``(after ?x ?y)`` -- ``?x`` may only be placed once ``?y`` is; ``(waiting ?x ?n)`` counts the
   unmet conditions of ``?x`` on the chain ``(next c0 c1) (next c1 c2) ...``; a geometric action
   needs ``(waiting ?p c0)``.
@@ -34,7 +38,7 @@ writes nogoods into a *copy* of a problem (the domain never changes):
   never be placed.
 
 The ``(waiting ?x ?n)`` counts are recomputed and the counter chain is extended as needed.
-Learned knowledge is keyed on the moved object (the first parameter). In these domains every
+Learned knowledge is keyed on the moved object (the parameter ``?p``). In these domains every
 object has exactly one geometric ground action (one goal pose), so this loses nothing.
 """
 
@@ -63,8 +67,10 @@ __all__ = [
     "check_learning_interface",
     "domain_files",
     "geometric_action_names",
+    "geometric_actions",
     "geometric_objects",
     "load_problem",
+    "parse_problem_texts",
     "nogood_pddl",
     "plan_symbolic",
     "problem_pddl",
@@ -93,13 +99,22 @@ _NOGOOD_PREFIX = "learned_nogood_"
 
 
 class GroundAction(NamedTuple):
-    """One ground action of a plan: ``name`` and its object ``args`` (lower-case PDDL names)."""
+    """One ground action of a plan: ``name`` and its object ``args`` (lower-case PDDL names).
+
+    ``moved`` is the index in ``args`` of the object a geometric action moves (the parameter
+    whose ``(placed ?p)`` it adds, :func:`geometric_actions`); 0 for every other action."""
 
     name: str
     args: tuple[str, ...]
+    moved: int = 0
 
     def __str__(self) -> str:
         return "(" + " ".join((self.name, *self.args)) + ")"
+
+    @property
+    def obj(self) -> str:
+        """The moved object (``args[moved]``), or ``""`` for an action without arguments."""
+        return self.args[self.moved] if self.args else ""
 
 
 @dataclass(frozen=True)
@@ -108,7 +123,8 @@ class Nogood:
     ``unmoved`` objects are still at their starts.
 
     Attributes:
-        action: the rejected geometric action; its first argument is the moved object.
+        action: the rejected geometric action; its :attr:`~GroundAction.obj` is the moved
+            object.
         blockers: objects whose presence at their goals made it infeasible (sorted, unique).
         unmoved: objects whose presence at their start poses made it infeasible (sorted,
             unique). Both empty means infeasible in every context.
@@ -139,8 +155,8 @@ class Nogood:
 
     @property
     def obj(self) -> str:
-        """The moved object (first argument of the action)."""
-        return self.action.args[0]
+        """The moved object (:attr:`GroundAction.obj` of the action)."""
+        return self.action.obj
 
     @property
     def unconditional(self) -> bool:
@@ -270,10 +286,18 @@ def load_problem(domain_path: str | Path, problem_path: str | Path) -> Problem:
         SymbolicError: a syntax or semantic error, or a problem whose ``(:domain ...)`` names
             another domain; the message names the file and the line.
     """
-    from unified_planning.io import PDDLReader
 
     domain_path, domain_text = _read(domain_path, "domain")
     problem_path, problem_text = _read(problem_path, "problem")
+    return parse_problem_texts(domain_path, domain_text, problem_path, problem_text)
+
+
+def parse_problem_texts(
+    domain_path: Path, domain_text: str, problem_path: Path, problem_text: str
+) -> Problem:
+    """:func:`load_problem` on texts already read; the paths name the files in errors."""
+    from unified_planning.io import PDDLReader
+
     _check_domain_name(domain_path, domain_text, problem_path, problem_text)
     try:
         problem = PDDLReader().parse_problem_string(domain_text, problem_text)
@@ -483,13 +507,12 @@ def problem_pddl(problem: Problem) -> tuple[str, str]:
     return writer.get_domain(), writer.get_problem()
 
 
-def geometric_action_names(problem: Problem) -> frozenset[str]:
-    """Actions that add ``(placed ?p)`` for their first parameter ``?p``."""
-    names = set()
+def geometric_actions(problem: Problem) -> dict[str, int]:
+    """Geometric action name -> index of its moved parameter: the actions that add
+    ``(placed ?p)`` for one of their parameters ``?p`` (the first such effect counts)."""
+    found: dict[str, int] = {}
     for action in problem.actions:
-        if not action.parameters:
-            continue
-        first = action.parameters[0]
+        params = list(action.parameters)
         for eff in action.effects:
             fl = eff.fluent
             if (
@@ -497,10 +520,15 @@ def geometric_action_names(problem: Problem) -> frozenset[str]:
                 and fl.fluent().name == "placed"
                 and eff.value.is_true()
                 and fl.arg(0).is_parameter_exp()
-                and fl.arg(0).parameter() == first
+                and fl.arg(0).parameter() in params
             ):
-                names.add(action.name)
-    return frozenset(names)
+                found.setdefault(action.name, params.index(fl.arg(0).parameter()))
+    return found
+
+
+def geometric_action_names(problem: Problem) -> frozenset[str]:
+    """Actions that add ``(placed ?p)`` for one of their parameters ``?p``."""
+    return frozenset(geometric_actions(problem))
 
 
 def geometric_objects(problem: Problem) -> tuple[str, ...]:
@@ -523,10 +551,12 @@ def check_learning_interface(problem: Problem) -> None:
     if not problem.has_object(_ZERO_COUNT):
         missing.append(f"constant {_ZERO_COUNT} - count")
     if not geometric_action_names(problem):
-        missing.append("an action adding (placed ?p) for its first parameter")
+        missing.append("an action adding (placed ?p) for one of its parameters")
     if missing:
         raise SymbolicError(
-            f"domain of problem {problem.name} lacks the learning interface: {', '.join(missing)}"
+            f"domain of problem {problem.name} lacks the learning interface: {', '.join(missing)} "
+            "(a plain domain declares its geometric actions in geometry.toml beside it instead: "
+            "docs/own_task.md)"
         )
     _check_initial_state(problem)
 

@@ -16,8 +16,10 @@ gives the problem's objects their meshes, start and goal poses):
    result cache, a plan found valid before by the same validator code keeps its report
    (:mod:`tamp.verdicts`).
 
-A task folder holds ``domain.pddl``, ``problem.pddl`` and ``scene.toml``; the PDDL object
-names of the moved objects are the scene's object names.
+A task folder holds ``domain.pddl``, ``problem.pddl`` and ``scene.toml``, and for a plain
+domain (one without the learning interface) ``geometry.toml``, the declaration of its
+geometric actions (:mod:`tamp.compile` adds the interface from it); the PDDL object names of
+the moved objects are the scene's object names.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from typing import Literal, Protocol
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import ActionTrajectory
 from tamp.attachment import LearnedFact
+from tamp.compile import GEOMETRY_FILE
 from tamp.pddl import GroundAction
 
 __all__ = [
@@ -43,9 +46,10 @@ __all__ = [
     "resolve_task",
     "solve_task",
     "TASK_FILES",
+    "GEOMETRY_FILE",
 ]
 
-#: File names of a task folder.
+#: File names of a task folder (and, for a plain domain, :data:`GEOMETRY_FILE`).
 TASK_FILES = ("domain.pddl", "problem.pddl", "scene.toml")
 
 #: An action whose trajectory fails validation is planned again with another motion seed
@@ -58,18 +62,22 @@ Event = Callable[[str], None]
 
 @dataclass(frozen=True)
 class TaskFiles:
-    """The three files of a task and its name (the folder name, or the problem file stem)."""
+    """The files of a task and its name (the folder name, or the problem file stem);
+    ``geometry`` is the declaration of a plain domain's geometric actions, or None."""
 
     name: str
     domain: Path
     problem: Path
     scene: Path
+    geometry: Path | None = None
 
 
 def resolve_task(
     task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
 ) -> TaskFiles:
-    """A :class:`TaskFiles` from a task folder, a ``(domain, problem, scene)`` triple or itself.
+    """A :class:`TaskFiles` from a task folder, a ``(domain, problem, scene)`` triple, a
+    ``(domain, problem, scene, geometry)`` quadruple or itself. A folder's or the domain's
+    folder's ``geometry.toml`` is the task's declaration when it exists.
 
     Raises:
         InputError: the folder or a file does not exist.
@@ -86,18 +94,30 @@ def resolve_task(
         if missing:
             raise InputError(f"task folder {folder} lacks {', '.join(missing)}")
         name = folder.resolve().name
-        files = TaskFiles(name, *(folder / f for f in TASK_FILES))
+        geometry = folder / GEOMETRY_FILE
+        files = TaskFiles(
+            name, *(folder / f for f in TASK_FILES), geometry if geometry.is_file() else None
+        )
     else:
-        parts = list(task)
-        if len(parts) != 3:
-            raise InputError("a task is a folder or three paths: domain, problem, scene")
-        d, p, s = (Path(x) for x in parts)
-        files = TaskFiles(p.parent.resolve().name if p.stem == "problem" else p.stem, d, p, s)
+        parts = [Path(x) for x in task]
+        if len(parts) not in (3, 4):
+            raise InputError(
+                "a task is a folder or three paths: domain, problem, scene (and a geometry "
+                "declaration)"
+            )
+        d, p, s = parts[:3]
+        g = parts[3] if len(parts) == 4 else d.parent / GEOMETRY_FILE
+        files = TaskFiles(
+            p.parent.resolve().name if p.stem == "problem" else p.stem,
+            d, p, s, g if len(parts) == 4 or g.is_file() else None,
+        )  # fmt: skip
     for label, path in (("domain", files.domain), ("problem", files.problem)):
         if not Path(path).is_file():
             raise InputError(f"PDDL {label} file not found: {path}")
     if not Path(files.scene).is_file():
         raise InputError(f"scene file not found: {files.scene}")
+    if files.geometry is not None and not Path(files.geometry).is_file():
+        raise InputError(f"geometry declaration not found: {files.geometry}")
     return files
 
 
@@ -128,7 +148,7 @@ class ActionResult:
 
     Attributes:
         action: the ground action, e.g. ``(pack puzzle_t slot_2)``.
-        object_name: the object it moves (its first argument).
+        object_name: the object it moves (:attr:`~tamp.pddl.GroundAction.obj`).
         plan: the :class:`~midlevel.regrasp.RegraspPlan` (key poses, regrasps).
         trajectory: the action's :class:`~lowlevel.trajectory.ActionTrajectory`, or None
             when motion planning was skipped.
@@ -242,8 +262,9 @@ def solve_task(
     """Solve a task with all three tiers, write and validate its plan.
 
     Args:
-        task: a task folder (``domain.pddl``, ``problem.pddl``, ``scene.toml``), a
-            ``(domain, problem, scene)`` triple of paths or a :class:`TaskFiles`.
+        task: a task folder (``domain.pddl``, ``problem.pddl``, ``scene.toml``, optionally
+            ``geometry.toml``), a ``(domain, problem, scene)`` triple of paths (a quadruple
+            with the geometry declaration) or a :class:`TaskFiles` (see :func:`resolve_task`).
         motion: plan the joint trajectories (low level); without it the plan holds key poses
             only and the validator replays them as straight joint-space segments.
         seed: seed of the motion planner.
@@ -260,7 +281,8 @@ def solve_task(
         is geometrically feasible (``report`` says what was learned).
 
     Raises:
-        InputError: missing files, bad scene, PDDL objects missing from the scene, an unstable
+        InputError: missing files, bad scene, a bad geometry declaration (naming its key),
+            PDDL objects missing from the scene, an unstable
             or overlapping start (:func:`tamp.checks.check_start_state`).
         SymbolicError: a PDDL error (naming the file and line), a planner failure.
         MidLevelError: the mid-level failed on an action (e.g. no grasp at all).
@@ -280,11 +302,21 @@ def solve_task(
     from tamp.motion import plan_action_motion
 
     plan_motion = plan_action_motion if motion else None
-    if memory is not None:
+    compiled = None
+    if files.geometry is not None:  # a plain domain: the compiler adds the learning interface
+        from tamp.compile import check_scene, compile_task, load_declaration
+
+        compiled = compile_task(files.domain, files.problem, load_declaration(files.geometry))
+        problem = compiled.problem
+        for note in compiled.notes():
+            emit(f"symbolic: {note}")
+    elif memory is not None:
         problem = memory.load_problem(files.domain, files.problem)
     else:
         problem = load_problem(files.domain, files.problem)
     scene = load_scene(files.scene)
+    if compiled is not None:
+        check_scene(compiled, scene, files.scene)
     moved = geometric_objects(problem)
     missing = [o for o in moved if o not in scene.objects]
     if missing:
@@ -340,9 +372,9 @@ def solve_task(
             world=world,
         )
 
-    held = [i for i, a in enumerate(att.plan) if scene.object(a.args[0]).hold]
+    held = [i for i, a in enumerate(att.plan) if scene.object(a.obj).hold]
     if held and held != [len(att.plan) - 1]:
-        names = ", ".join(att.plan[i].args[0] for i in held)
+        names = ", ".join(att.plan[i].obj for i in held)
         raise InputError(
             f'{files.scene}: {names} has a held goal (goal_kind = "hold") but the task plan '
             f"{' '.join(str(a) for a in att.plan)} does not end with it: a held goal keeps the "
@@ -354,9 +386,9 @@ def solve_task(
     start_poses = dict(current)
     actions: list[ActionResult] = []
     for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
-        name = ground.args[0]
+        name = ground.obj
         plan = feasible.payload
-        query = oracle.query(ground, tuple(a.args[0] for a in att.plan[:i]))
+        query = oracle.query(ground, tuple(a.obj for a in att.plan[:i]))
         trajectory = None
         t0 = time.perf_counter()
         if plan_motion is not None:

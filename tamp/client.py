@@ -86,7 +86,8 @@ def scene_uploads(scene_text: str, folder: str | os.PathLike) -> dict[str, dict[
 def read_task_texts(
     task: str | os.PathLike | Sequence[str | os.PathLike],
 ) -> tuple[str, dict[str, str]]:
-    """The name and the texts (``domain``, ``problem``, ``scene``) of a task folder or of a
+    """The name and the texts (``domain``, ``problem``, ``scene``, and ``geometry`` when the
+    task has a declaration, :func:`tamp.solve.resolve_task`) of a task folder or of a
     ``(domain, problem, scene)`` triple of files, for an inline ``POST /solve``.
 
     Raises:
@@ -96,7 +97,10 @@ def read_task_texts(
 
     files = resolve_task(task)
     texts: dict[str, str] = {}
-    for key, path in (("domain", files.domain), ("problem", files.problem), ("scene", files.scene)):
+    named = [("domain", files.domain), ("problem", files.problem), ("scene", files.scene)]
+    if files.geometry is not None:
+        named.append(("geometry", files.geometry))
+    for key, path in named:
         try:
             texts[key] = Path(path).read_text(encoding="utf-8")
         except UnicodeDecodeError:
@@ -236,8 +240,15 @@ class Client:
             elif isinstance(task, str | os.PathLike):
                 body["task"] = str(Path(task).resolve())
             else:
-                d, p, s = (str(Path(x).resolve()) for x in task)
+                from tamp.solve import resolve_task
+
+                files = resolve_task(task)
+                d, p, s = (
+                    str(Path(x).resolve()) for x in (files.domain, files.problem, files.scene)
+                )
                 body["paths"] = {"domain": d, "problem": p, "scene": s}
+                if files.geometry is not None:
+                    body["paths"]["geometry"] = str(Path(files.geometry).resolve())
         else:
             body.update(domain=domain, problem=problem, scene=scene)
             if name is not None:

@@ -77,7 +77,8 @@ def resolve_task(
 ) -> TaskFiles:
     """A :class:`TaskFiles` from a task folder, a ``(domain, problem, scene)`` triple, a
     ``(domain, problem, scene, geometry)`` quadruple or itself. A folder's or the domain's
-    folder's ``geometry.toml`` is the task's declaration when it exists.
+    folder's ``geometry.toml`` is the task's declaration when it exists; a quadruple's
+    ``geometry`` None says there is none (nothing is looked for beside the domain).
 
     Raises:
         InputError: the folder or a file does not exist.
@@ -99,8 +100,8 @@ def resolve_task(
             name, *(folder / f for f in TASK_FILES), geometry if geometry.is_file() else None
         )
     else:
-        parts = [Path(x) for x in task]
-        if len(parts) not in (3, 4):
+        parts = [None if x is None else Path(x) for x in task]
+        if len(parts) not in (3, 4) or None in parts[:3]:
             raise InputError(
                 "a task is a folder or three paths: domain, problem, scene (and a geometry "
                 "declaration)"

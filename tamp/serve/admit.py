@@ -478,6 +478,7 @@ def _admit_solve(request, published: Published, limits: Limits) -> None:
         uploads = decode_uploads(request.files, limits)
         _check_pddl_text("request: domain", request.domain or "", limits)
         _check_pddl_text("request: problem", request.problem or "", limits)
+        _check_pddl_text("request: geometry", request.geometry or "", limits)
         check_scene(
             request.scene or "",
             f"{request.name}/scene.toml",
@@ -491,11 +492,18 @@ def _admit_solve(request, published: Published, limits: Limits) -> None:
         files = _task_folder(published, request.task, limits)
         names = [f"{request.task}/{p.name}" for p in files]
         fields = ["request: task"] * 3
+        declaration = files[0].parent / "geometry.toml"
+        if declaration.is_file():
+            ref = f"{request.task}/geometry.toml"
+            _read_file(declaration, "request: task", ref, limits, "geometry file")
     else:
         p = request.paths
         names = [p.domain, p.problem, p.scene]
         fields = ["request: paths.domain", "request: paths.problem", "request: paths.scene"]
         files = tuple(published.locate(n, f) for n, f in zip(names, fields, strict=True))
+        if p.geometry is not None:
+            path = published.locate(p.geometry, "request: paths.geometry")
+            _read_file(path, "request: paths.geometry", p.geometry, limits, "geometry file")
     kinds = ("PDDL file", "PDDL file", "scene file")
     contents = [
         _read_file(path, field, name, limits, kind)

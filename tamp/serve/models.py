@@ -11,8 +11,10 @@ A task for ``POST /solve`` is given in exactly one way:
 
 * ``task``: a published task folder (``domain.pddl``, ``problem.pddl``, ``scene.toml``):
   ``domains/packing``, or a folder in a ``--data-root``;
-* ``paths``: ``{"domain": ..., "problem": ..., "scene": ...}``, three published files;
-* ``domain``, ``problem`` and ``scene``: the texts themselves (PDDL, PDDL, TOML). They are
+* ``paths``: ``{"domain": ..., "problem": ..., "scene": ...}``, three published files (and
+  ``"geometry"``, the declaration of a plain domain's geometric actions, when it has one);
+* ``domain``, ``problem`` and ``scene``: the texts themselves (PDDL, PDDL, TOML), and
+  ``geometry`` (TOML) for a plain domain (:mod:`tamp.compile`). They are
   written to a fresh folder of their own for the request, named ``name`` (not ``.`` or
   ``..``), with the uploaded ``files`` (meshes: ``{"parts/z.stl": {"format": "stl", "data":
   BASE64}}``) beside them, so that the scene may name them by relative paths; any other
@@ -91,11 +93,13 @@ class ServiceRequest(_Model):
 
 
 class TaskPaths(_Model):
-    """The three files of a task, as published paths on the server."""
+    """The files of a task, as published paths on the server (``geometry``: a plain
+    domain's declaration of its geometric actions, or None)."""
 
     domain: str
     problem: str
     scene: str
+    geometry: str | None = None
 
 
 class Upload(_Model):
@@ -114,6 +118,7 @@ class SolveRequest(ServiceRequest):
     domain: str | None = None
     problem: str | None = None
     scene: str | None = None
+    geometry: str | None = None
     files: dict[str, Upload] | None = None
     name: TaskName = "task"
     seed: int = 0
@@ -130,6 +135,12 @@ class SolveRequest(ServiceRequest):
                 "give the task in exactly one way: task (a folder on the server), paths "
                 "(domain, problem, scene files on the server) or domain, problem and scene "
                 "(the texts)",
+            )
+        if self.geometry is not None and not ways[2]:
+            raise PydanticCustomError(
+                "geometry",
+                "geometry (the text) comes with an inline task (domain, problem, scene) only; "
+                "a task folder holds its geometry.toml, paths name it as paths.geometry",
             )
         if self.files is not None and not ways[2]:
             raise PydanticCustomError(

@@ -170,6 +170,10 @@ def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> 
             ctx.published.locate(ref, f"request: paths.{key}")
             for key, ref in (("domain", p.domain), ("problem", p.problem), ("scene", p.scene))
         )
+        geometry = None  # only a declaration the request names (nothing looked up beside)
+        if p.geometry is not None:
+            geometry = ctx.published.locate(p.geometry, "request: paths.geometry")
+        task = (*task, geometry)
     else:
         folder = tmp / request.name
         folder.mkdir()
@@ -177,6 +181,8 @@ def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> 
         (folder / "domain.pddl").write_text(request.domain or "", encoding="utf-8")
         (folder / "problem.pddl").write_text(request.problem or "", encoding="utf-8")
         (folder / "scene.toml").write_text(request.scene or "", encoding="utf-8")
+        if request.geometry is not None:
+            (folder / "geometry.toml").write_text(request.geometry, encoding="utf-8")
         task = folder
     result = solve_task(
         task,

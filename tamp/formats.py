@@ -78,6 +78,7 @@ __all__ = [
     "GeometricActionEntry",
     "GeometryFile",
     "parse_geometry",
+    "geometry_schema",
     "PlanMesh",
     "PlanGripperPart",
     "PlanGripper",
@@ -944,6 +945,11 @@ def scene_schema() -> dict:
 def plan_schema() -> dict:
     """The JSON Schema of plan files (:data:`PLAN_FORMAT`)."""
     return _schema(PlanFile, PLAN_FORMAT)
+
+
+def geometry_schema() -> dict:
+    """The JSON Schema of geometry declarations (:data:`GEOMETRY_FORMAT`)."""
+    return _schema(GeometryFile, GEOMETRY_FORMAT)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,8 +1,9 @@
-"""``tamp schema scene|plan``: print the JSON Schema of scene files or of plan files.
+"""``tamp schema scene|plan|geometry``: print the JSON Schema of scene files, of plan files or
+of the geometry declarations of plain domains (``geometry.toml``).
 
-Both schemas come from the typed models of :mod:`tamp.formats` (the ones scene loading, plan
+The schemas come from the typed models of :mod:`tamp.formats` (the ones scene loading, plan
 writing and the validator use), so they cannot drift from what the code reads. Every object
-of both forbids additional properties.
+of each forbids additional properties.
 """
 
 from __future__ import annotations
@@ -13,23 +14,26 @@ import json
 __all__ = ["register", "run", "SCHEMAS"]
 
 #: The formats ``tamp schema`` prints.
-SCHEMAS = ("scene", "plan")
+SCHEMAS = ("scene", "plan", "geometry")
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "schema",
-        help="print the JSON Schema of scene files or plan files",
+        help="print the JSON Schema of scene files, plan files or geometry declarations",
         description="Print the JSON Schema (draft 2020-12) of scene files (TOML, "
-        "reorient-scene/1) or plan files (JSON, reorient-plan/5).",
+        "reorient-scene/1), plan files (JSON, reorient-plan/5) or the geometry declarations "
+        "of plain PDDL domains (geometry.toml, reorient-geometry/1).",
     )
     parser.add_argument("format", choices=SCHEMAS, help="which file format")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.formats import plan_schema, scene_schema
+    from tamp.formats import geometry_schema, plan_schema, scene_schema
 
-    schema = scene_schema() if args.format == "scene" else plan_schema()
+    schema = {"scene": scene_schema, "plan": plan_schema, "geometry": geometry_schema}[
+        args.format
+    ]()
     print(json.dumps(schema, indent=1))
     return 0

@@ -287,3 +287,21 @@ def test_an_object_the_scene_does_not_have(tmp_path):
         "geometry.toml: actions.store.object: ?p may be bolt, which scene.toml does not have "
         "(its objects: block, drill)"
     )
+
+
+# --- the format ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("folder", [PLAIN, WORKBENCH], ids=lambda p: p.name)
+def test_shipped_declarations_match_the_printed_schema(capsys, folder):
+    import tomllib
+
+    from tamp.formats import GEOMETRY_FORMAT
+    from tests.tamp.test_formats import object_schemas, printed_schema, schema_errors
+
+    schema = printed_schema(capsys, "geometry")
+    assert schema["$id"].endswith(GEOMETRY_FORMAT)
+    assert all(o.get("additionalProperties") is False for o in object_schemas(schema))
+    data = tomllib.loads((folder / "geometry.toml").read_text())
+    assert schema_errors(data, schema, schema) == []
+    bad = {**data, "action": {}}
+    assert schema_errors(bad, schema, schema) == ["$: additional property 'action'"]
+    assert load_declaration(folder / "geometry.toml").actions  # and the loader reads it

@@ -92,9 +92,6 @@ class Declaration:
     path: Path
     actions: tuple[GeometricAction, ...]
 
-    def __getitem__(self, action: str) -> GeometricAction:
-        return next(a for a in self.actions if a.action == action)
-
 
 @dataclass(frozen=True)
 class CompiledTask:

@@ -103,3 +103,65 @@ def test_resolve_task_finds_the_declaration(tmp_path):
     assert resolve_task((*triple, other)).geometry == other
     with pytest.raises(InputError, match="geometry declaration not found"):
         resolve_task((*triple, tmp_path / "none.toml"))
+
+
+PAIR_DOMAIN = """(define (domain pair)
+  (:requirements :strips :typing)
+  (:types block)
+  (:predicates (on-fixture ?b - block) (fitted ?b - block ?base - block))
+  (:action set-down
+    :parameters (?b - block)
+    :precondition (and)
+    :effect (on-fixture ?b))
+  (:action fit
+    :parameters (?b - block ?base - block)
+    :precondition (on-fixture ?base)
+    :effect (fitted ?b ?base)))
+"""
+PAIR_PROBLEM = """(define (problem fit-the-middle)
+  (:domain pair)
+  (:objects block_base block_middle - block)
+  (:init)
+  (:goal (and (on-fixture block_base) (fitted block_middle block_base))))
+"""
+PAIR_GEOMETRY = """[actions.set-down]
+object = "?b"
+kind = "insert"
+
+[actions.fit]
+object = "?b"
+kind = "insert"
+"""
+
+
+def test_an_insert_pair_goes_in_along_its_directions(tmp_path):
+    """Two interlocking blocks of the assembly task in a domain of one's own: the base set
+    down, the middle block fitted onto it (kind insert: it slides in obliquely, along the
+    scene's backward direction reversed); solved, validated, in the domain's order."""
+    import numpy as np
+
+    folder = tmp_path / "pair"
+    folder.mkdir()
+    scene = (DOMAINS / "assembly" / "scene.toml").read_text()
+    (folder / "scene.toml").write_text(scene[: scene.index("[objects.block_top]")])
+    for name, text in (("domain.pddl", PAIR_DOMAIN), ("problem.pddl", PAIR_PROBLEM),
+                       ("geometry.toml", PAIR_GEOMETRY)):  # fmt: skip
+        (folder / name).write_text(text)
+    result = solve_task(folder, out_dir=tmp_path / "out")
+    assert result.ok and result.validation.ok
+    assert [str(a.action) for a in result.actions] == [
+        "(set-down block_base)",
+        "(fit block_middle block_base)",
+    ]
+    from tamp.scene import load_scene
+
+    spec = load_scene(folder / "scene.toml")
+    backward = {name: spec.object(name).backward for name in ("block_base", "block_middle")}
+    assert backward["block_middle"][2] < 0.99  # oblique: not lowered from above
+    for action in result.plan_json["actions"]:
+        lower, place = action["keyposes"][-4], action["keyposes"][-3]
+        assert (lower["kind"], place["kind"]) == ("lower", "place")
+        motion = np.array(place["object_pose"])[:3, 3] - np.array(lower["object_pose"])[:3, 3]
+        np.testing.assert_allclose(
+            -motion / np.linalg.norm(motion), backward[action["object"]], atol=1e-3
+        )

@@ -17,6 +17,7 @@ from tamp.pddl import (
     check_learning_interface,
     domain_files,
     geometric_action_names,
+    geometric_actions,
     geometric_objects,
     load_problem,
     nogood_pddl,
@@ -191,8 +192,28 @@ def test_domain_without_learning_interface_is_reported(tmp_path):
     )
     (tmp_path / "p.pddl").write_text("(define (problem b1) (:domain bare) (:init) (:goal (done)))")
     problem = load_problem(tmp_path / "d.pddl", tmp_path / "p.pddl")
-    with pytest.raises(SymbolicError, match="learning interface"):
+    with pytest.raises(SymbolicError, match="learning interface.*declares its geometric actions"):
         check_learning_interface(problem)
+
+
+def test_the_moved_parameter_is_the_one_placed(tmp_path):
+    """A hand-written domain whose geometric action adds (placed ?o) for its second
+    parameter: that parameter is the moved object, and learned facts are about it."""
+    domain, problem = domain_files("packing")
+    text = domain.read_text().replace(
+        ":parameters (?o - item ?s - slot)", ":parameters (?s - slot ?o - item)"
+    )
+    assert text.count("?s - slot ?o - item") == 1
+    (tmp_path / "domain.pddl").write_text(text)
+    swapped = load_problem(tmp_path / "domain.pddl", problem)
+    assert geometric_actions(swapped) == {"pack": 1}
+    assert geometric_actions(load_problem(domain, problem)) == {"pack": 0}
+    action = GroundAction("pack", ("slot_2", "item_2"), 1)
+    ng = Nogood(action, ("item_1",))
+    assert ng.obj == "item_2" and nogood_pddl(ng, 1) == "(after item_1 item_2)"
+    plan = solve_symbolic(add_nogoods(swapped, [ng]), engine="pyperplan", fallback=None)
+    order = [a.args[1] for a in plan if a.name == "pack"]
+    assert order.index("item_2") < order.index("item_1")
 
 
 # -- learned knowledge ----------------------------------------------------------------------

@@ -247,6 +247,14 @@ def _moved_type(plain: Problem, decl: Declaration, index: Mapping[str, int]):
             f"{where}: the geometric actions move objects of the types {', '.join(names)}, "
             f"which have no common supertype: declare one ({' '.join(names)} - movable)"
         )
+    moved = {o.name for t in types for o in plain.objects(t)}
+    unmoved = sorted(o.name for o in plain.objects(common[0]) if o.name not in moved)
+    if unmoved:  # they would be movable objects, obstacles at their starts, in the scene
+        shown = ", ".join(unmoved[:5]) + (", ..." if len(unmoved) > 5 else "")
+        raise InputError(
+            f"{where}: the moved objects' type {common[0].name} also holds {shown}, which no "
+            "geometric action moves: give the moved objects a type of their own"
+        )
     return common[0]
 
 

@@ -227,6 +227,17 @@ def test_moved_types_without_a_common_supertype(tmp_path):
     )
 
 
+def test_the_moved_type_holds_only_moved_objects(tmp_path):
+    domain = WB_DOMAIN.replace("\n          spot)", "\n          spot - thing)")
+    assert domain != WB_DOMAIN
+    with pytest.raises(InputError) as err:
+        compiled(write_task(tmp_path, domain, WB_PROBLEM, WB_GEOMETRY))
+    assert str(err.value) == (
+        "geometry.toml: the moved objects' type thing also holds shelf, which no geometric "
+        "action moves: give the moved objects a type of their own"
+    )
+
+
 def test_not_toml(tmp_path):
     folder = write_task(tmp_path, WB_DOMAIN, WB_PROBLEM, "[actions.store\n")
     with pytest.raises(InputError, match=r"^geometry.toml: not valid TOML: "):

@@ -283,13 +283,15 @@ def compile_task(
 
 
 def _build(plain: Problem, index: Mapping[str, int], T) -> Problem:
-    from unified_planning.model import Object, Problem
-    from unified_planning.shortcuts import BoolType
+    """A new problem: the user's fluents, then the interface's (typed on ``T``); ``c0`` and the
+    user's objects; the user's actions made geometric, then the bookkeeping actions; the
+    initial state between the ``(at-start x)`` and the ``(waiting x c0)`` facts."""
+    from unified_planning.model import Fluent, Object, Problem
 
     env = plain.environment
     C = env.type_manager.UserType("count")
     G = env.type_manager.UserType("nogood")
-    B = BoolType()
+    B = env.type_manager.BoolType()
     fl = {
         "at-start": {"x": T},
         "placed": {"x": T},
@@ -307,8 +309,6 @@ def _build(plain: Problem, index: Mapping[str, int], T) -> Problem:
         new.add_fluent(f, default_initial_value=plain.fluents_defaults.get(f))
     f = {}
     for name, sig in fl.items():
-        from unified_planning.model import Fluent
-
         f[name] = Fluent(name, B, environment=env, **sig)
         new.add_fluent(f[name], default_initial_value=False)
     c0 = Object("c0", C, env)

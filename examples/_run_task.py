@@ -10,7 +10,7 @@ DOMAINS = Path(__file__).resolve().parents[1] / "domains"
 
 def run(task: str, argv: list[str] | None = None) -> int:
     """Solve ``domains/<task>``, print what each tier did, write ``out/<task>/plan.json``."""
-    from tamp.solve import solve_task
+    from tamp.core.solve import solve_task
 
     out = Path(argv[0]) if argv else Path("out") / task
     result = solve_task(DOMAINS / task, out_dir=out, on_event=lambda line: print("  " + line))

@@ -16,7 +16,7 @@ from midlevel import (
     plan_grasps,
     plan_placements,
 )
-from tamp.motion import plan_keypose_motion
+from tamp.core.motion import plan_keypose_motion
 
 
 def main() -> int:

@@ -52,7 +52,7 @@ their budgets (a budget that runs out cuts the search at a wall-clock-dependent 
 simplifier's effort is a fixed number of attempts, not a time budget.
 
 Parallelism: OMPL's ``solve`` holds the GIL, so work is spread over processes: ``tamp batch``
-(:mod:`tamp.batch`) runs whole tasks, one at a time per worker process.
+(:mod:`tamp.tools.batch`) runs whole tasks, one at a time per worker process.
 """
 
 from __future__ import annotations

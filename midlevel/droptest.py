@@ -17,7 +17,7 @@ they are part of the cached placements (:func:`midlevel.cache.cached_plan_placem
 key holds the mesh's digest and :data:`DROP_VERSION`).
 
 This module builds its own MuJoCo model: the mid-level imports nothing of ``tamp`` (the
-plan simulator, :mod:`tamp.simulate`, builds its own from a plan file).
+plan simulator, :mod:`tamp.checks.simulate`, builds its own from a plan file).
 """
 
 from __future__ import annotations

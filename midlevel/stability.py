@@ -12,7 +12,7 @@ A pose *holds* when its tipping angle is at least :data:`MIN_TIP_ANGLE`: a relea
 off by the physics check's own tolerance (5 degrees) still falls back. The placement planner
 (:mod:`midlevel.placements`) lists every statically stable pose and marks those that hold
 by this rule and by a drop in MuJoCo (:mod:`midlevel.droptest`); the start and goal checks
-(``tamp.checks``) use the same rule for goals.
+(``tamp.core.task_checks``) use the same rule for goals.
 
 Scanned and printed surfaces are rough: the convex hull of a noisy face is a cluster of hull
 facets whose normals scatter by a few degrees. The placement planner takes the hull facets

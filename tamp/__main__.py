@@ -1,5 +1,5 @@
 import sys
 
-from tamp.cli import main
+from tamp.tools.cli import main
 
 sys.exit(main())

@@ -14,7 +14,7 @@ SHIPPED = ("puzzle_flip", "puzzle_flip_ur5", "packing", "packing_order", "assemb
 def plan_shipped(name: str, folder: Path) -> Path:
     """Plan the shipped task or example scene ``name`` (motion on) into ``folder``; returns
     the plan file."""
-    from tamp.cli import main
+    from tamp.tools.cli import main
 
     if name.startswith("puzzle_flip"):
         scene = ROOT / "examples" / "scenes" / f"{name}.toml"

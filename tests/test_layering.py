@@ -38,10 +38,16 @@ def test_public_names_resolve(package):
         assert getattr(module, name) is not None, name
 
 
-#: What the independent validator may import of the project: the file formats, the error
-#: type and itself (never the planners' models: midlevel, tamp.world, the motion planners,
-#: the robot registry, the collision scene).
-VALIDATOR_MAY_IMPORT = ("tamp.formats", "lowlevel.errors", "tamp.validate")
+#: Inside ``tamp``: the file formats are a leaf, the independent checks (validator and
+#: simulator) read only the file formats, the core (symbolic tier and the end-to-end pipeline)
+#: never imports a tool, and the tools may import anything below them.
+TAMP_LAYERS = {
+    "tamp.formats": ("tamp.formats", "lowlevel.errors"),
+    "tamp.checks.validate": ("tamp.checks.validate", "tamp.formats", "lowlevel.errors"),
+    "tamp.checks.simulate": ("tamp.checks.simulate", "tamp.formats", "lowlevel.errors"),
+    "tamp.core": ("tamp.core", "tamp.formats", "tamp.checks", "midlevel", "lowlevel"),
+    "tamp.tools": ("tamp", "midlevel", "lowlevel"),
+}
 
 
 def project_imports(path: Path) -> set[str]:
@@ -53,34 +59,69 @@ def project_imports(path: Path) -> set[str]:
             out |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom):
             assert node.level == 0, f"{path.name}: relative import"
-            if node.module == "tamp":  # from tamp import world
+            if node.module == "tamp":  # from tamp import core
                 out |= {f"tamp.{a.name}" for a in node.names}
-            else:
+            else:  # from tamp.core import motion: the module, and the name as a submodule
                 out.add(node.module or "")
+                out |= {f"{node.module}.{a.name}" for a in node.names}
     return {m for m in out if m.split(".")[0] in ("lowlevel", "midlevel", "tamp")}
 
 
-def forbidden_imports(path: Path) -> set[str]:
-    """The project modules ``path`` imports that the validator may not import."""
+def forbidden_imports(path: Path, allowed: tuple[str, ...]) -> set[str]:
+    """The project modules ``path`` imports that are not under one of ``allowed``."""
     return {
         name
         for name in project_imports(path)
-        if not any(name == m or name.startswith(m + ".") for m in VALIDATOR_MAY_IMPORT)
+        if not any(name == m or name.startswith(m + ".") for m in allowed)
     }
 
 
-def test_validator_imports_nothing_of_the_planners():
-    modules = sorted((ROOT / "tamp" / "validate").rglob("*.py"))
-    assert len(modules) >= 5
+def _modules(layer: str) -> list[Path]:
+    folder = ROOT.joinpath(*layer.split("."))
+    return sorted(folder.rglob("*.py"))
+
+
+@pytest.mark.parametrize("layer", sorted(TAMP_LAYERS))
+def test_tamp_layers(layer):
+    modules = _modules(layer)
+    assert len(modules) >= 2, layer
     for path in modules:
-        bad = forbidden_imports(path)
-        assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+        bad = forbidden_imports(path, TAMP_LAYERS[layer])
+        assert not bad, f"{path.relative_to(ROOT)} ({layer}) imports {sorted(bad)}"
 
 
-def test_validator_import_check_catches_a_planner_import(tmp_path):
+def test_tamp_has_no_module_outside_its_layers():
+    loose = sorted(p.name for p in (ROOT / "tamp").glob("*.py"))
+    assert loose == ["__init__.py", "__main__.py"]
+    folders = sorted(p.name for p in (ROOT / "tamp").iterdir() if (p / "__init__.py").exists())
+    assert folders == ["checks", "core", "formats", "tools"]
+    checks = sorted(p.name for p in (ROOT / "tamp" / "checks").iterdir() if p.is_dir())
+    assert [c for c in checks if c != "__pycache__"] == ["simulate", "validate"]
+
+
+def test_the_core_imports_no_tool():
+    for path in _modules("tamp.core"):
+        assert not {m for m in project_imports(path) if m.startswith("tamp.tools")}, path.name
+
+
+def test_import_check_catches_a_forbidden_import(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text(
-        "def f():\n    from midlevel.gripper import get_gripper\n    import tamp.world\n"
-        "    from tamp import motion\n"
+        "def f():\n    from midlevel.gripper import get_gripper\n    import tamp.core.world\n"
+        "    from tamp.core import motion\n    from tamp.tools.view import server\n"
+        "    from tamp.formats import parse_plan\n"
     )
-    assert forbidden_imports(bad) == {"midlevel.gripper", "tamp.world", "tamp.motion"}
+    allowed = TAMP_LAYERS["tamp.checks.validate"]
+    assert forbidden_imports(bad, allowed) == {
+        "midlevel.gripper",
+        "midlevel.gripper.get_gripper",
+        "tamp.core.world",
+        "tamp.core",
+        "tamp.core.motion",
+        "tamp.tools.view",
+        "tamp.tools.view.server",
+    }
+    assert forbidden_imports(bad, TAMP_LAYERS["tamp.core"]) == {
+        "tamp.tools.view",
+        "tamp.tools.view.server",
+    }

@@ -2,8 +2,8 @@
 
 import pytest
 
-from tamp.checks import _mm as checks_mm
-from tamp.validate.stability import _mm as validator_mm
+from tamp.checks.validate.stability import _mm as validator_mm
+from tamp.core.task_checks import _mm as checks_mm
 from tests.text import numbers_in, text_close
 
 

@@ -19,9 +19,9 @@ from midlevel import grasps as grasps_module
 from midlevel.grasps import first_ray_hits, points_inside, sample_surface
 from midlevel.objects import MeshRepairWarning, MeshScaleError, ObjectModel, load_object
 from midlevel.placements import stable_placements
-from tamp.checks import SCENE_SCALE_HINT
-from tamp.cli import main
-from tamp.commands.common import CLI_SCALE_HINT
+from tamp.core.task_checks import SCENE_SCALE_HINT
+from tamp.tools.cli import main
+from tamp.tools.commands.common import CLI_SCALE_HINT
 from tests.text import assert_contains_close, assert_text_close
 
 SIZE = np.array([0.04, 0.03, 0.02])

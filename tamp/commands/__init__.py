@@ -1,1 +1,0 @@
-"""Subcommands of the ``tamp`` CLI, one module each (see :mod:`tamp.cli`)."""

@@ -1,0 +1,159 @@
+"""One object of a scene reoriented from its start to its goal: regrasp planning, motions and
+validation (``tamp reorient`` and the planning service's ``POST /reorient``).
+
+The scene's other objects stay where they start and are obstacles for the regrasp planner
+and the motion planner; only the named object is moved to its goal. The plan has the layout of
+:mod:`tamp.core.plan_io` with one action ``reorient <name>`` plus the top-level ``object``,
+``regrasps`` and ``keyposes`` of a one-action plan.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+from lowlevel.errors import LowLevelError, MidLevelError
+
+__all__ = ["ReorientOutcome", "reorient_object"]
+
+
+@dataclass(frozen=True)
+class ReorientOutcome:
+    """What :func:`reorient_object` planned.
+
+    Attributes:
+        object_name: the object moved.
+        plan: the plan file's content (a JSON-ready dict, absolute file references).
+        result: the mid-level :class:`~midlevel.regrasp.RegraspPlan` (key poses, path, graph).
+        trajectory: the :class:`~lowlevel.trajectory.ActionTrajectory`, or None without motion.
+        validation: the validator's :class:`~tamp.checks.validate.ValidationReport` of ``plan``, or
+            None without motion (key poses alone are not validated here).
+        seconds: seconds of planning (regrasp and motion), validation excluded.
+        world: the :class:`~tamp.core.world.World` used (for pictures and the viewer).
+    """
+
+    object_name: str
+    plan: dict
+    result: object
+    trajectory: object | None
+    validation: object | None
+    seconds: float
+    world: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def regrasps(self) -> int:
+        return int(self.result.regrasps)
+
+    def summary_line(self) -> str:
+        """``<object>: N regrasp(s), K key poses, path a -> b (S s)``."""
+        r = self.result
+        return (
+            f"{self.object_name}: {r.regrasps} regrasp(s), {len(r.keyposes)} key poses, "
+            f"path {' -> '.join(r.path.nodes)} ({self.seconds:.2f} s)"
+        )
+
+    def validation_line(self) -> str | None:
+        """``trajectory: N waypoints; validation: ...``, or None without motion."""
+        if self.validation is None or self.trajectory is None:
+            return None
+        first = self.validation.summary().splitlines()[0]
+        return f"trajectory: {len(self.trajectory)} waypoints; validation: {first}"
+
+    def check(self) -> None:
+        """Raise when the planned motion fails validation.
+
+        Raises:
+            LowLevelError: naming the object and the first violation.
+        """
+        if self.validation is not None and not self.validation.ok:
+            raise LowLevelError(
+                f"reorient {self.object_name}: the planned motion fails validation: "
+                f"{self.validation.violations[0].line()}"
+            )
+
+    def summary(self) -> dict:
+        """A JSON-ready summary: object, regrasps, key poses, path, waypoints, validity."""
+        return {
+            "object": self.object_name,
+            "regrasps": self.regrasps,
+            "keyposes": len(self.result.keyposes),
+            "path": list(self.result.path.nodes),
+            "waypoints": None if self.trajectory is None else len(self.trajectory),
+            "valid": None if self.validation is None else bool(self.validation.ok),
+            "validation": None if self.validation is None else self.validation.summary(),
+            "seconds": self.seconds,
+        }
+
+
+def reorient_object(
+    scene: str | os.PathLike | object,
+    object_name: str,
+    motion: bool = True,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+    t_start: float | None = None,
+) -> ReorientOutcome:
+    """Plan the key poses (and, with ``motion``, the trajectories) that take ``object_name``
+    of ``scene`` from its start to its goal; validate the plan when motion is planned.
+
+    Args:
+        scene: a scene file path or a parsed :class:`~tamp.core.scene.Scene`.
+        object_name: the object to move; the others are obstacles at their starts.
+        motion: plan the joint trajectories and validate the plan.
+        cache_dir, use_cache: the result cache (see :mod:`midlevel.cache`).
+        t_start: :func:`time.perf_counter` origin of ``seconds`` (default: the call).
+
+    Returns:
+        a :class:`ReorientOutcome`; call :meth:`ReorientOutcome.check` to raise on a plan
+        that fails validation.
+
+    Raises:
+        InputError: a missing or bad scene, an unknown object.
+        MidLevelError: the object has no goal, or the regrasp planner found no plan.
+        LowLevelError: no motion for a segment.
+    """
+    from tamp.core.plan_io import action_json, world_json
+    from tamp.core.scene import Scene, load_scene
+    from tamp.core.task_checks import build_checked_world
+
+    t0 = time.perf_counter() if t_start is None else t_start
+    if isinstance(scene, Scene):
+        parsed, shown = scene, str(scene.path) if scene.path is not None else "the scene"
+    else:
+        parsed, shown = load_scene(scene), os.fspath(scene)
+    spec = parsed.object(object_name)
+    if spec.T_world_goal is None:
+        raise MidLevelError(f"object {object_name!r} has no goal pose in {shown}")
+    world = build_checked_world(parsed, cache_dir=cache_dir, use_cache=use_cache)
+    # the other objects stand at their starts: obstacles for the regrasp and motion planners
+    others = {n: o.T_world_start for n, o in parsed.objects.items() if n != object_name}
+    obstacles = world.object_scene(others) if others else None
+    solver = world.solver(object_name)
+    result = solver.reorient(
+        spec.T_world_start,
+        spec.T_world_goal,
+        spec.backward,
+        obstacles,
+        hold=spec.hold,
+        goal_region=world.goal_region(object_name),
+        use_in_object=spec.use,
+    )
+    if not result.ok:
+        raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
+    data = world_json(world, goals=[object_name])
+    trajectory = None
+    if motion:
+        from tamp.core.motion import plan_action_motion
+
+        trajectory = plan_action_motion(world, object_name, result, obstacles=obstacles)
+    action = action_json(f"reorient {object_name}", object_name, result, trajectory)
+    data["actions"] = [action]
+    data.update(object=object_name, regrasps=result.regrasps, keyposes=action["keyposes"])
+    seconds = time.perf_counter() - t0
+    report = None
+    if motion:
+        from tamp.checks.validate import validate_plan
+
+        report = validate_plan(data)
+    return ReorientOutcome(object_name, data, result, trajectory, report, seconds, world)

@@ -1,0 +1,218 @@
+"""Turn a parsed :class:`~tamp.core.scene.Scene` into the planners' runtime objects.
+
+A :class:`World` owns the robot, the gripper, the collision scene (table + obstacles), the
+object models and, per object, a :class:`~midlevel.regrasp.RegraspSolver` whose grasps and
+placements come through the persistent result cache.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from lowlevel.collision import CollisionScene
+from lowlevel.errors import InputError
+from midlevel.grasps import GraspParams
+from midlevel.gripper import Gripper, get_gripper
+from midlevel.objects import ObjectModel, load_fixture, load_object
+from midlevel.placements import PlacementParams, object_radius
+from midlevel.regrasp import RegraspParams, RegraspSolver
+from tamp.core.scene import Scene
+
+__all__ = ["World", "build_world", "hand_tool"]
+
+
+def hand_tool(gripper: Gripper):
+    """A :class:`lowlevel.robot.Tool` holding every part of ``gripper``, mounted with the
+    gripper's ``T_mount_tcp``: the rigid parts, and the fingers as parts sliding by
+    ``finger_sign * width / 2`` along the gripper's jaw axis (:data:`midlevel.gripper.JAW_AXIS`
+    in the TCP frame), so that the robot's collision model poses them at the jaw width of
+    each configuration; widths are clipped to the gripper's stroke."""
+    from lowlevel.robot import Tool, ToolPart
+    from midlevel.gripper import JAW_AXIS
+
+    T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
+    parts = tuple(
+        ToolPart(p.name, p.vertices, p.faces, T_mount_tcp @ p.T_tcp_part_closed, p.finger_sign)
+        for p in gripper.parts
+    )
+    return Tool(
+        parts,
+        T_mount_tcp,
+        jaw_axis=T_mount_tcp[:3, :3] @ JAW_AXIS,
+        width_limits=(float(gripper.min_width), float(gripper.max_width)),
+    )
+
+
+@dataclass
+class World:
+    """Runtime objects of a scene.
+
+    Attributes:
+        scene: the parsed scene file.
+        robot: the :class:`~lowlevel.robot.Robot` at its base pose.
+        gripper: the hand model used for grasp planning.
+        collision: the static world: the table half-space ``"table"`` and the obstacles.
+        objects: object name -> :class:`~midlevel.objects.ObjectModel`.
+        obstacle_models: obstacle name -> its mesh model (for pictures and validation).
+    """
+
+    scene: Scene
+    robot: object
+    gripper: Gripper
+    collision: CollisionScene
+    objects: dict[str, ObjectModel]
+    obstacle_models: dict[str, ObjectModel]
+    cache_dir: str | os.PathLike | None = None
+    use_cache: bool = True
+    cache_hits: dict[str, bool] = field(default_factory=dict)
+    timings: dict[str, dict[str, float]] = field(default_factory=dict)
+    _solvers: dict[str, RegraspSolver] = field(default_factory=dict)
+
+    @property
+    def placement_params(self) -> PlacementParams:
+        """The placement planner's parameters of the scene's ``[planner]`` section."""
+        return PlacementParams(min_margin=self.scene.planner.min_margin)
+
+    def min_margin(self, name: str) -> float:
+        """Metres the centre of mass of object ``name`` must project inside its support
+        polygon: the placement planner's minimum, which the start and goal checks require
+        and the plan states for the validator's release check."""
+        obj = self.objects[name]
+        radius = object_radius(obj.vertices, obj.center_of_mass)
+        return self.placement_params.min_margin_for(radius)
+
+    def release_margin(self, name: str) -> float:
+        """Metres the plan states for the releases of object ``name`` (``stability_margin``,
+        the validator's release check): the margin its releases were chosen with. Every
+        placement the regrasp solver releases on, and the goal, holds by the tipping angle
+        (:attr:`~midlevel.placements.PlacementParams.min_tip_angle`), so each has at least
+        ``com_height * tan(min_tip_angle)``: the smallest of those over the placements that
+        hold and the released goal, never below :meth:`min_margin`."""
+        from midlevel.stability import required_margin
+
+        floor = self.min_margin(name)
+        heights = []
+        if name in self._solvers:
+            heights += [p.com_height for p in self._solvers[name].placements if p.holds]
+        spec = self.scene.objects[name]
+        if spec.T_world_goal is not None and spec.goal_kind != "hold":
+            from tamp.core.task_checks import goal_support
+
+            heights.append(goal_support(name, self.scene, self).com_height)
+        heights = [h for h in heights if np.isfinite(h)]
+        if not heights:
+            return floor
+        angle = self.placement_params.min_tip_angle
+        return max(floor, float(required_margin(min(heights), angle)))
+
+    def solver(self, name: str) -> RegraspSolver:
+        """The regrasp solver of object ``name`` (grasps and placements planned or cached)."""
+        if name not in self._solvers:
+            import time
+
+            from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
+
+            obj = self.objects[name]
+            p = self.scene.planner
+            t0 = time.perf_counter()
+            grasps, hit_g = cached_plan_grasps(
+                obj, self.gripper, GraspParams(mu=p.mu, seed=p.seed), self.cache_dir, self.use_cache
+            )
+            t1 = time.perf_counter()
+            placements, hit_p = cached_plan_placements(
+                obj,
+                grasps,
+                self.gripper,
+                None,
+                self.placement_params,
+                self.cache_dir,
+                self.use_cache,
+            )
+            t2 = time.perf_counter()
+            self.cache_hits[name] = hit_g and hit_p
+            self.timings[name] = {"grasps_s": t1 - t0, "placements_s": t2 - t1}
+            spots = list(self.scene.regrasp)
+            spec = self.scene.object(name)
+            region = None
+            if spec.grasp_region is not None and spec.grasp_region_everywhere:
+                from midlevel.regions import GraspRegion
+
+                region = GraspRegion(*spec.grasp_region)
+            self._solvers[name] = RegraspSolver(
+                obj,
+                self.gripper,
+                self.robot,
+                grasps,
+                placements,
+                self.collision,
+                spots,
+                RegraspParams(omega=p.omega, robust_weight=p.robust_grasp_weight),
+                cache=ResultCache(self.cache_dir) if self.use_cache else None,
+                region=region,
+            )
+        return self._solvers[name]
+
+    def goal_region(self, name: str):
+        """The :class:`~midlevel.regions.GraspRegion` the grasp at object ``name``'s goal must
+        lie in: the scene's ``grasp_region``, else for a held goal the catalogue's functional
+        region of its mesh (the drill's handle), else None (any grasp)."""
+        from midlevel.regions import GraspRegion, catalogue_grasp_region
+
+        spec = self.scene.object(name)
+        if spec.grasp_region is not None:
+            return GraspRegion(*spec.grasp_region)
+        source = self.objects[name].source
+        if spec.hold and source.startswith("catalogue:"):
+            return catalogue_grasp_region(source.removeprefix("catalogue:"))
+        return None
+
+    def object_scene(self, T_world: dict[str, np.ndarray]) -> CollisionScene:
+        """A scene of objects (name -> pose ``(4, 4)``), e.g. those already placed."""
+        out = CollisionScene()
+        for name, T in T_world.items():
+            obj = self.objects[name]
+            out.add_mesh(name, obj.vertices, obj.faces, T)
+        return out
+
+
+def build_world(
+    scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
+) -> World:
+    """Load the robot, gripper, obstacles and objects named by ``scene``."""
+    from lowlevel.robot import Robot
+    from lowlevel.robots import ROBOT_NAMES, load_robot
+
+    spec = scene.robot
+    gripper = get_gripper(spec.gripper)
+    if spec.urdf is not None:
+        if not spec.tcp_frame:
+            raise InputError("[robot]: a custom urdf needs tcp_frame")
+        robot = Robot.from_urdf(spec.urdf, spec.tcp_frame, T_world_base=spec.T_world_base)
+    elif spec.name == "panda":
+        robot = load_robot("panda", T_world_base=spec.T_world_base)
+    elif spec.name in ROBOT_NAMES:
+        robot = load_robot(spec.name, T_world_base=spec.T_world_base, tool=hand_tool(gripper))
+    else:
+        raise InputError(f"[robot]: unknown robot {spec.name!r}; known: {', '.join(ROBOT_NAMES)}")
+    if spec.home is not None:
+        home = np.asarray(spec.home, dtype=np.float64)
+        if home.shape != (robot.n_arm,):
+            raise InputError(f"[robot].home needs {robot.n_arm} joint values, got {home.shape[0]}")
+        if not robot.within_limits(home):
+            raise InputError("[robot].home is outside the joint limits")
+        robot.q_home = home
+
+    collision = CollisionScene()
+    collision.add_halfspace("table")
+    obstacle_models: dict[str, ObjectModel] = {}
+    for o in scene.obstacles:
+        model = load_fixture(o.mesh, o.scale)
+        obstacle_models[o.name] = model
+        collision.add_mesh(o.name, model.vertices, model.faces, o.T_world_obstacle)
+    objects = {name: load_object(o.mesh, scale=o.scale) for name, o in scene.objects.items()}
+    for name, obj in objects.items():
+        objects[name] = replace(obj, name=name)
+    return World(scene, robot, gripper, collision, objects, obstacle_models, cache_dir, use_cache)

@@ -1,0 +1,16 @@
+"""The planning service (``tamp serve``): warm worker processes behind an HTTP/JSON interface.
+
+Modules: :mod:`~tamp.tools.serve.models` (requests and answers), :mod:`~tamp.tools.serve.errors` (the
+error answers and :class:`ServiceError`), :mod:`~tamp.tools.serve.settings`,
+:mod:`~tamp.tools.serve.admit` (the published files, the limits and the checks of a request before
+it is queued; portable answers), :mod:`~tamp.tools.serve.guard` (the Host header, tokens, JSON only,
+the header deadline of connections), :mod:`~tamp.tools.serve.worker` (what runs in a worker
+process), :mod:`~tamp.tools.serve.pool` (the bounded pool of workers) and :mod:`~tamp.tools.serve.app`
+(the FastAPI application; it imports FastAPI, so it is not imported here). The Python client is :class:`tamp.tools.client.Client`.
+"""
+
+from tamp.tools.serve.errors import ServiceError
+from tamp.tools.serve.models import API_VERSION
+from tamp.tools.serve.settings import ServeSettings
+
+__all__ = ["API_VERSION", "ServeSettings", "ServiceError"]

@@ -1,0 +1,435 @@
+"""The worker processes of the planning service: warm once, then run one request at a time.
+
+A worker is started (by :class:`tamp.tools.serve.pool.WorkerPool`, spawn context) with one end of a
+pipe. It imports the three tiers and unified-planning and loads the default robot and gripper
+(:func:`warm_up`), sends :class:`Ready`, then for every :class:`Job` it receives sends back one
+:class:`JobOutcome`: the answer as JSON bytes, or the tier and one-line message of the
+:class:`~lowlevel.errors.ReorientError` that stopped it (exceptions are not pickled: their
+constructors may not allow it), or the type and message of an unexpected exception (a bug,
+whose traceback goes to the service's stderr). A job carries its time limit: the worker stops
+it itself when the limit passes (:class:`JobTimeout`, raised from a timer signal) and goes on
+with fresh memory; the pool kills the worker only when it does not answer soon after (stuck in
+native code), or when the request is cancelled, and starts another.
+
+Jobs run under the service's file access (:func:`tamp.formats.paths.restricted`: the published files
+and the request's own folder, in the worker's scratch folder), the address space of a worker is
+capped (:attr:`WorkerSettings.memory_mib`; a request that runs out of it is answered 413 and
+the worker replaced), and error messages and answers name files as the client did
+(:class:`tamp.tools.serve.admit.Portable`).
+
+Between requests a worker keeps parsed problems, built worlds and validation reports
+(:class:`tamp.tools.serve.warm.WarmState`, handed to :func:`tamp.core.solve.solve_task` as its
+``memory``) unless :attr:`WorkerSettings.memory` is off; the plans are the same either way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from lowlevel.errors import InputError, ReorientError
+from tamp.formats.paths import AccessDenied, restricted
+from tamp.tools.serve.admit import Limits, Portable, Published, Refusal, decode_uploads
+from tamp.tools.serve.models import (
+    CrashRequest,
+    ReorientRequest,
+    ServiceRequest,
+    SleepRequest,
+    SolveRequest,
+    ValidateRequest,
+)
+from tamp.tools.serve.warm import WarmState
+
+__all__ = ["WorkerSettings", "Job", "JobOutcome", "Ready", "worker_main", "run_job", "warm_up"]
+
+JobKind = Literal["solve", "reorient", "validate", "crash", "sleep"]
+
+
+@dataclass(frozen=True)
+class WorkerSettings:
+    """What every worker shares: the result cache (``cache_dir`` None: the default folder;
+    ``use_cache`` False: neither read nor written), whether it keeps parsed problems, worlds
+    and validation reports between requests (``memory``, :mod:`tamp.tools.serve.warm`), whether
+    test faults are allowed, the operator's ``data_roots`` (the folders besides the shipped
+    files whose files requests may name) and the cap on a worker's address space
+    (``memory_mib``, MiB; None: no cap), and the request limits."""
+
+    cache_dir: str | None = None
+    use_cache: bool = True
+    memory: bool = True
+    allow_test_faults: bool = False
+    data_roots: tuple[str, ...] = ()
+    memory_mib: int | None = None
+    limits: Limits = field(default_factory=Limits)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One request for a worker: its id, kind, validated request model and the seconds it may
+    run (None: no limit; past it the worker stops the request itself and answers
+    ``timed_out``)."""
+
+    job_id: str
+    kind: JobKind
+    request: ServiceRequest
+    time_limit_s: float | None = None
+
+
+@dataclass(frozen=True)
+class JobOutcome:
+    """A worker's answer to a :class:`Job`.
+
+    Attributes:
+        job_id: the job answered.
+        body: the answer as UTF-8 JSON (an object without ``version``, ``job_id`` and
+            ``seconds``, which the service adds), or None on an error.
+        tier: the failing tier on an error (``"input"``, ``"symbolic"``, ...).
+        message: the one-line error message.
+        bug: the error was not a :class:`~lowlevel.errors.ReorientError` (an internal error).
+        status: the HTTP status the error asks for (403 a file outside the published ones,
+            404, 413, 422...), None for the default of its tier.
+        timed_out: the request ran past its time limit and was stopped by the worker.
+        retire: the worker should be replaced (it ran out of memory).
+    """
+
+    job_id: str
+    body: bytes | None = None
+    tier: str | None = None
+    message: str | None = None
+    bug: bool = False
+    status: int | None = None
+    timed_out: bool = False
+    retire: bool = False
+
+
+@dataclass(frozen=True)
+class Ready:
+    """Sent once by a warmed-up worker: its process id and warm-up seconds."""
+
+    pid: int
+    warm_s: float
+
+
+def warm_up() -> float:
+    """Import the tiers and unified-planning, load the default robot and gripper and parse a
+    PDDL task once, so that a worker's first request is as fast as its next ones; returns
+    the seconds it took."""
+    t0 = time.perf_counter()
+    import unified_planning.shortcuts  # noqa: F401
+
+    import tamp.checks.validate  # noqa: F401
+    import tamp.core.attachment  # noqa: F401
+    import tamp.core.motion  # noqa: F401
+    import tamp.core.plan_io  # noqa: F401
+    import tamp.core.reorient  # noqa: F401
+    import tamp.core.solve  # noqa: F401
+    import tamp.core.task_checks  # noqa: F401
+    from lowlevel.robots import load_robot
+    from midlevel.gripper import get_gripper
+    from tamp.core.pddl import DOMAINS_DIR, load_problem
+
+    load_robot("panda")
+    get_gripper("panda")
+    packing = DOMAINS_DIR / "packing"
+    if (packing / "problem.pddl").is_file():
+        load_problem(packing / "domain.pddl", packing / "problem.pddl")
+    return time.perf_counter() - t0
+
+
+def _dumps(answer: dict) -> bytes:
+    return json.dumps(answer, allow_nan=False).encode("utf-8")
+
+
+def _write_uploads(folder: Path, uploads: dict[str, bytes]) -> None:
+    for name, data in uploads.items():
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+
+
+def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
+    from tamp.core.solve import solve_task
+    from tamp.tools.commands.solve import text_summary
+
+    settings = ctx.settings
+    if request.task is not None:
+        task: object = ctx.published.locate(request.task, "request: task")
+    elif request.paths is not None:
+        p = request.paths
+        task = tuple(
+            ctx.published.locate(ref, f"request: paths.{key}")
+            for key, ref in (("domain", p.domain), ("problem", p.problem), ("scene", p.scene))
+        )
+        geometry = None  # only a declaration the request names (nothing looked up beside)
+        if p.geometry is not None:
+            geometry = ctx.published.locate(p.geometry, "request: paths.geometry")
+        task = (*task, geometry)
+    else:
+        folder = tmp / request.name
+        folder.mkdir()
+        _write_uploads(folder, decode_uploads(request.files, ctx.limits))
+        (folder / "domain.pddl").write_text(request.domain or "", encoding="utf-8")
+        (folder / "problem.pddl").write_text(request.problem or "", encoding="utf-8")
+        (folder / "scene.toml").write_text(request.scene or "", encoding="utf-8")
+        if request.geometry is not None:
+            (folder / "geometry.toml").write_text(request.geometry, encoding="utf-8")
+        task = folder
+    result = solve_task(
+        task,
+        motion=request.motion,
+        seed=request.seed,
+        cache_dir=settings.cache_dir,
+        use_cache=settings.use_cache,
+        max_rounds=request.max_rounds,
+        memory=warm,
+    )
+    text = text_summary(result) if result.status == "solved" else result.report
+    summary = result.summary()
+    return _dumps(
+        {
+            "status": result.status,
+            "valid": summary["valid"],
+            "summary": summary,
+            "text": text,
+            "plan": result.plan_json,
+        }
+    )
+
+
+def _reorient(request: ReorientRequest, ctx: _Context, tmp: Path) -> bytes:
+    from tamp.core.reorient import reorient_object
+
+    settings = ctx.settings
+    if request.scene_path is not None:
+        scene: object = ctx.published.locate(request.scene_path, "request: scene_path")
+    else:
+        _write_uploads(tmp, decode_uploads(request.files, ctx.limits))
+        scene = tmp / "scene.toml"
+        scene.write_text(request.scene or "", encoding="utf-8")
+    outcome = reorient_object(
+        scene,
+        request.object,
+        motion=request.motion,
+        cache_dir=settings.cache_dir,
+        use_cache=settings.use_cache,
+    )
+    lines = [outcome.summary_line()]
+    if outcome.validation_line() is not None:
+        lines.append(outcome.validation_line())
+    outcome.check()
+    return _dumps({"summary": outcome.summary(), "text": "\n".join(lines), "plan": outcome.plan})
+
+
+def _validate(request: ValidateRequest, ctx: _Context, warm: WarmState) -> bytes:
+    base_dir = None
+    if request.base_dir is not None:
+        base_dir = ctx.published.locate(request.base_dir, "request: base_dir")
+    try:
+        report = warm.validate(request.plan, base_dir=base_dir, resolution=request.resolution)
+    except InputError as exc:
+        if str(exc).startswith("resolution "):
+            raise InputError(f"request: {exc}") from None
+        raise
+    return _dumps({"valid": report.ok, "summary": report.summary(), "report": report.to_json()})
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What a worker's jobs share: its settings, the published files and the limits."""
+
+    settings: WorkerSettings
+    published: Published
+    limits: Limits
+
+
+class JobTimeout(BaseException):
+    """Raised in a worker's job when its time limit passes (a ``BaseException``, so that the
+    planners' ``except Exception`` clauses let it through)."""
+
+
+def _on_alarm(_signum, _frame) -> None:
+    raise JobTimeout()
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`JobTimeout` in the block after ``seconds`` (None: never)."""
+    import signal
+
+    if seconds is None or not math.isfinite(seconds):
+        yield
+        return
+    previous = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _native_sleep(seconds: float) -> None:
+    """Sleep with the time-limit signal blocked, as a long call into native code does."""
+    import signal
+
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+    try:
+        time.sleep(seconds)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
+
+
+def _run_kind(job: Job, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
+    settings = ctx.settings
+    if job.kind == "solve":
+        return _solve(job.request, ctx, warm, tmp)
+    if job.kind == "reorient":
+        return _reorient(job.request, ctx, tmp)
+    if job.kind == "validate":
+        return _validate(job.request, ctx, warm)
+    if job.kind == "crash" and settings.allow_test_faults:
+        assert isinstance(job.request, CrashRequest)
+        if job.request.allocate_mib is not None:
+            block = bytearray(job.request.allocate_mib * 1024 * 1024)
+            del block
+        sys.stderr.flush()
+        os._exit(job.request.exit_code)
+    if job.kind == "sleep" and settings.allow_test_faults:
+        assert isinstance(job.request, SleepRequest)
+        if job.request.native:
+            _native_sleep(job.request.seconds)
+        else:
+            time.sleep(job.request.seconds)
+        return _dumps({"slept": job.request.seconds})
+    raise InputError(f"unknown job kind {job.kind!r}")
+
+
+def _error_status(exc: ReorientError) -> int | None:
+    if isinstance(exc, Refusal):
+        return exc.status
+    if isinstance(exc, AccessDenied):
+        return 403
+    return None
+
+
+def run_job(
+    job: Job, settings: WorkerSettings, warm: WarmState, ctx: _Context | None = None
+) -> JobOutcome:
+    """Run ``job`` in this process with its ``warm`` state and return its outcome (never
+    raises for a job's error). Files are read under the service's file access (the published
+    files and the request's own folder); answers name no server path."""
+    ctx = (
+        ctx
+        if ctx is not None
+        else _Context(settings, Published.of(settings.data_roots), settings.limits)
+    )
+    try:
+        with tempfile.TemporaryDirectory(prefix="job-", dir=_scratch_dir()) as folder:
+            tmp = Path(folder)
+            portable = Portable.of(ctx.published, tmp)
+            try:
+                with restricted(ctx.published.access.with_root(tmp)), _time_limit(job.time_limit_s):
+                    body = _run_kind(job, ctx, warm, tmp)
+            except JobTimeout:
+                return JobOutcome(job.job_id, tier="service", timed_out=True, message="timeout")
+            except MemoryError:
+                cap = settings.memory_mib
+                return JobOutcome(
+                    job.job_id,
+                    tier="input",
+                    status=413,
+                    retire=True,
+                    message="the request needs more memory than a worker may use"
+                    + (f" ({cap} MiB)" if cap else ""),
+                )
+            except ReorientError as exc:
+                # files are named as the request named them, never by a server path
+                message = portable.text(str(exc))
+                return JobOutcome(
+                    job.job_id, tier=exc.tier, message=message, status=_error_status(exc)
+                )
+            body = portable.json_bytes(body)
+        return JobOutcome(job.job_id, body=body)
+    except Exception as exc:  # a bug: reported as such, the worker goes on
+        traceback.print_exc(file=sys.stderr)
+        message = " ".join(f"{type(exc).__name__}: {exc}".split())
+        message = Portable.of(ctx.published).text(message)
+        return JobOutcome(job.job_id, tier="service", message=message, bug=True)
+
+
+_SCRATCH: str | None = None
+
+
+def _scratch_dir() -> str | None:
+    """The folder of this worker's request folders (the pool removes it with the worker)."""
+    return _SCRATCH
+
+
+def _cap_memory(mib: int | None) -> None:
+    """Cap this process's address space at ``mib`` MiB (None: no cap)."""
+    import resource
+
+    if mib is None:
+        return
+    limit = mib * 1024 * 1024
+    _soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+
+
+def _fresh_warm(settings: WorkerSettings) -> WarmState:
+    return WarmState() if settings.memory else WarmState(max_worlds=0, max_reports=0)
+
+
+def worker_main(conn, settings: WorkerSettings, scratch: str | None = None) -> None:
+    """The worker process: cap its memory, warm up, send :class:`Ready`, then answer jobs
+    until the pipe closes or ``None`` arrives. Request folders go in ``scratch``."""
+    import signal
+    import warnings
+
+    global _SCRATCH
+    _SCRATCH = scratch
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
+    warnings.filterwarnings("once", category=UserWarning)
+    _cap_memory(settings.memory_mib)
+    try:
+        warm_s = warm_up()
+    except (MemoryError, ImportError, OSError) as exc:
+        if settings.memory_mib is None:
+            raise
+        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+        print(
+            f"tamp serve: a worker cannot warm up within --worker-memory {settings.memory_mib} "
+            "MiB of address space (native libraries map more on machines with many cores): "
+            f"raise it, or give 0 for no cap ({detail})",
+            file=sys.stderr,
+            flush=True,
+        )
+        return
+    warm = _fresh_warm(settings)
+    ctx = _Context(settings, Published.of(settings.data_roots), settings.limits)
+    conn.send(Ready(os.getpid(), warm_s))
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        outcome = run_job(job, settings, warm, ctx)
+        if outcome.timed_out:
+            warm = _fresh_warm(settings)  # a request stopped midway may have left it half-filled
+        conn.send(outcome)
+        if outcome.retire:
+            return

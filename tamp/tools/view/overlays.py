@@ -1,0 +1,231 @@
+"""The viewer's grasp and placement layers, from the mid-level planners (through the result
+cache): the grasps accessible in each placement an action visits, drawn as gripper glyphs,
+and every stable placement of the object at the regrasp spots the plan uses.
+
+A grasp glyph is a fork in the TCP frame: two finger lines at ``±width / 2`` along the jaw
+axis (``y``), spanning the pads (``z`` in ``[-L/2, L/2]``, ``L`` the finger length), the palm
+bar behind them and a stem along ``-z`` (the approach comes from ``-z``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.errors import ReorientError
+from tamp.tools.captions import parse_node
+
+__all__ = ["MAX_GLYPHS", "glyph_segments", "GraspCatalogue", "load_catalogue", "plan_overlays"]
+
+#: At most this many grasp glyphs per placement (evenly chosen over the catalogue order).
+MAX_GLYPHS = 80
+_GRASP = (0.20, 0.45, 0.85)
+_CHOSEN = (0.05, 0.65, 0.20)
+
+
+def glyph_segments(T_world_tcp: np.ndarray, widths: np.ndarray, finger_length: float) -> np.ndarray:
+    """Line segments ``(n * 5, 2, 3)`` (m, world) of ``n`` grasp glyphs at the TCP poses
+    ``T_world_tcp`` ``(n, 4, 4)`` with jaw ``widths`` ``(n,)`` (m)."""
+    T = np.asarray(T_world_tcp, dtype=np.float64).reshape(-1, 4, 4)
+    w = np.asarray(widths, dtype=np.float64).reshape(-1)
+    h = finger_length / 2.0
+    back = -h - 0.012
+    stem = back - 0.03
+    out = []
+    for Ti, wi in zip(T, w, strict=True):
+        y = wi / 2.0
+        local = np.array(
+            [
+                [[0, y, h], [0, y, back]],
+                [[0, -y, h], [0, -y, back]],
+                [[0, y, back], [0, -y, back]],
+                [[0, 0, back], [0, 0, stem]],
+                [[0, y, 0], [0, -y, 0]],
+            ],
+            dtype=np.float64,
+        )
+        out.append(local @ Ti[:3, :3].T + Ti[:3, 3])
+    return np.concatenate(out) if out else np.zeros((0, 2, 3))
+
+
+@dataclass(frozen=True, eq=False)
+class GraspCatalogue:
+    """An object's grasps and stable placements as the mid-level planner makes them."""
+
+    grasps: object  # midlevel.grasps.GraspSet
+    placements: tuple  # midlevel.placements.Placement, ...
+    finger_length: float
+
+
+def load_catalogue(
+    mesh: str,
+    scale: float,
+    gripper: str,
+    mu: float,
+    min_margin: float | None,
+    base_dir=None,
+    cache_dir=None,
+    use_cache: bool = True,
+) -> GraspCatalogue:
+    """The grasps and placements of an object of a plan (catalogue name or mesh file
+    relative to ``base_dir``), planned or read from the result cache."""
+    from midlevel.cache import cached_plan_grasps, cached_plan_placements
+    from midlevel.grasps import GraspParams
+    from midlevel.gripper import get_gripper
+    from midlevel.objects import load_object
+    from midlevel.placements import PlacementParams
+    from tamp.formats import is_mesh_file, resolve_reference
+
+    ref = str(resolve_reference(mesh, base_dir)) if is_mesh_file(mesh) else mesh
+    obj = load_object(ref, scale=scale)
+    g = get_gripper(gripper)
+    grasps, _ = cached_plan_grasps(obj, g, GraspParams(mu=mu), cache_dir, use_cache)
+    placements, _ = cached_plan_placements(
+        obj, grasps, g, None, PlacementParams(min_margin=min_margin), cache_dir, use_cache
+    )
+    return GraspCatalogue(grasps, tuple(placements), float(g.finger_length))
+
+
+def _spaced(ids: np.ndarray, n: int) -> np.ndarray:
+    if len(ids) <= n:
+        return ids
+    return ids[np.linspace(0, len(ids) - 1, n).round().astype(np.int64)]
+
+
+def _yaw_only(T: np.ndarray, tol: float = 1e-4) -> bool:
+    return abs(T[2, 3]) < tol and abs(T[2, 2] - 1.0) < tol
+
+
+def plan_overlays(plan, obj_tracks, keyposes, actions, base_dir, cache_dir, use_cache):
+    """Grasp lines, placement ghosts and their labels of every action of ``plan``.
+
+    Args:
+        plan: the parsed plan.
+        obj_tracks: object name -> ``(s, 4, 4)`` world poses.
+        keyposes: the scene's :class:`~tamp.tools.view.scene.ViewerKeyPose` list.
+        actions: ``(name, first sample, last sample)`` per action.
+
+    Returns:
+        ``(lines, ghosts, labels)``: :class:`~tamp.tools.view.scene.ViewerLines`, ghost body
+        descriptions ``(object, T_world_object, window, chosen)`` and
+        :class:`~tamp.tools.view.scene.ViewerLabel`.
+    """
+    from tamp.tools.view.scene import ViewerLabel, ViewerLines
+
+    lines, ghosts, labels = [], [], []
+    catalogues: dict[str, GraspCatalogue | None] = {}
+    table_z = plan.world.table_z
+    for ai, a in enumerate(plan.actions):
+        o = plan.objects[a.object]
+        if a.object not in catalogues:
+            try:
+                catalogues[a.object] = load_catalogue(
+                    o.mesh,
+                    o.scale,
+                    plan.robot.gripper.name,
+                    plan.world.friction,
+                    o.stability_margin,
+                    base_dir,
+                    cache_dir,
+                    use_cache,
+                )
+            except ReorientError as exc:
+                warnings.warn(f"no grasp or placement layer for {a.object}: {exc}", stacklevel=2)
+                catalogues[a.object] = None
+        cat = catalogues[a.object]
+        if cat is None:
+            continue
+        G = cat.grasps
+        mine = [k for k in keyposes if k.action == ai]
+        nodes: list[str] = []
+        for k in mine:
+            if k.node not in ("home", "") and k.node not in nodes:
+                nodes.append(k.node)
+        for node in nodes:
+            ks = [k for k in mine if k.node == node]
+            s0, s1 = ks[0].sample, ks[-1].sample
+            if node == "start":
+                s0 = actions[ai][1]
+            if node == "goal":
+                s1 = actions[ai][2]
+            rest = next((k for k in ks if k.kind in ("place", "grasp", "pregrasp")), ks[0])
+            T_obj = obj_tracks[a.object][rest.sample]
+            parsed = parse_node(node)
+            if parsed is not None and parsed[0] < len(cat.placements):
+                ids = np.array(cat.placements[parsed[0]].grasp_ids, dtype=np.int64)
+            else:  # start or goal: the grasps whose glyph stays above the table
+                ids = np.arange(len(G), dtype=np.int64)
+                if table_z is not None and len(ids):
+                    seg = glyph_segments(
+                        T_obj @ G.T_object_tcp[ids], G.widths[ids], cat.finger_length
+                    ).reshape(len(ids), 5, 2, 3)
+                    ids = ids[seg[..., 2].min(axis=(1, 2)) > table_z + 1e-3]
+            chosen = sorted({k.grasp for k in ks if 0 <= k.grasp < len(G)})
+            shown = _spaced(np.setdiff1d(ids, chosen), MAX_GLYPHS)
+            window = (int(s0), int(s1))
+            if len(shown):
+                lines.append(
+                    ViewerLines(
+                        f"grasps {a.object} {node}",
+                        "grasps",
+                        glyph_segments(
+                            T_obj @ G.T_object_tcp[shown], G.widths[shown], cat.finger_length
+                        ),
+                        _GRASP,
+                        window,
+                    )
+                )
+            if chosen:
+                lines.append(
+                    ViewerLines(
+                        f"chosen grasps {a.object} {node}",
+                        "grasps",
+                        glyph_segments(
+                            T_obj @ G.T_object_tcp[chosen], G.widths[chosen], cat.finger_length
+                        ),
+                        _CHOSEN,
+                        window,
+                    )
+                )
+            labels.append(
+                ViewerLabel(
+                    f"{len(ids)} grasps here ({len(shown) + len(chosen)} drawn; planned: "
+                    f"{', '.join(str(c) for c in chosen) or '-'})",
+                    tuple(float(v) for v in T_obj[:3, 3] + [0.0, 0.0, 0.16]),
+                    "grasps",
+                    window,
+                )
+            )
+            # every stable placement at this regrasp spot, side by side
+            if parsed is None or parsed[0] >= len(cat.placements):
+                continue
+            T_spot = T_obj @ np.linalg.inv(cat.placements[parsed[0]].T_world_object)
+            if not _yaw_only(T_spot):
+                continue
+            V = np.array(o.geometry.vertices, dtype=np.float64)
+            step = 1.4 * float(np.max(np.ptp(V, axis=0)))
+            base = np.array(plan.robot.base_pose, dtype=np.float64)[:2, 3]
+            out = T_spot[:2, 3] - base
+            out = out / max(float(np.linalg.norm(out)), 1e-9)
+            side = np.array([-out[1], out[0]])
+            win = (actions[ai][1], actions[ai][2])
+            others = [i for i in range(len(cat.placements)) if i != parsed[0]]
+            for j, i in enumerate([parsed[0], *others]):
+                T = T_spot @ cat.placements[i].T_world_object
+                T = np.array(T)
+                if j:
+                    row, col = divmod(j - 1, 4)
+                    T[:2, 3] += out * step * (1 + row) + side * step * (col - 1.5)
+                p = cat.placements[i]
+                ghosts.append((a.object, T, win, j == 0, f"p{i}"))
+                labels.append(
+                    ViewerLabel(
+                        f"p{i}{' (planned)' if j == 0 else ''} {1000 * p.margin:.0f} mm",
+                        tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.05]),
+                        "placements",
+                        win,
+                    )
+                )
+    return lines, ghosts, labels

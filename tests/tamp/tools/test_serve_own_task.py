@@ -1,0 +1,111 @@
+"""A plain domain with its geometry declaration through the planning service: sent inline, as
+a folder on the server and as published paths, it gives the plan ``tamp solve`` writes."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tamp.checks.validate import validate_plan
+from tamp.core.plan_io import read_plan
+from tamp.tools.client import Client, read_task_texts
+from tests.tamp.core.test_own_task import without_timings
+
+ROOT = Path(__file__).resolve().parents[3]
+WORKBENCH = ROOT / "domains" / "workbench"
+START_S = 240.0
+
+
+@pytest.fixture(scope="module")
+def service(_test_cache_folder, tmp_path_factory):
+    """The URL of a running service (one worker); stopped after the module."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = tmp_path_factory.mktemp("serve") / "serve.log"
+    argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers", "1",
+            "--timeout", "600", "--cache-dir", str(_test_cache_folder)]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
+    with open(log, "wb") as out:
+        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + START_S
+    try:
+        while True:
+            assert process.poll() is None, f"tamp serve exited: {log.read_text()[-2000:]}"
+            try:
+                if httpx.get(f"{url}/health", timeout=5).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() < deadline, f"tamp serve did not start: {log.read_text()}"
+            time.sleep(0.2)
+        yield url
+    finally:
+        process.terminate()
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The plan ``tamp solve domains/workbench`` writes (the session's result cache)."""
+    from tamp.tools.cli import main
+
+    out = tmp_path_factory.mktemp("workbench")
+    assert main(["solve", str(WORKBENCH), "--out", str(out), "--quiet"]) == 0
+    return read_plan(out / "plan.json")
+
+
+def test_the_client_sends_the_declaration():
+    name, texts = read_task_texts(WORKBENCH)
+    assert name == "workbench" and set(texts) == {"domain", "problem", "scene", "geometry"}
+    assert texts["geometry"] == (WORKBENCH / "geometry.toml").read_text()
+    _, texts = read_task_texts(ROOT / "domains" / "packing")
+    assert "geometry" not in texts
+
+
+@pytest.mark.parametrize("how", ["inline", "folder", "paths"])
+def test_a_plain_domain_solves_on_the_service(service, reference, how):
+    task = WORKBENCH
+    if how == "paths":
+        task = (WORKBENCH / "domain.pddl", WORKBENCH / "problem.pddl", WORKBENCH / "scene.toml")
+    with Client(service) as client:
+        answer = client.solve(task, inline=how == "inline")
+    assert answer.status == "solved" and answer.valid is True
+    assert answer.summary["plan"] == ["(store shelf block)", "(use-tool drill)"]
+    assert without_timings(answer.plan) == without_timings(reference)
+    assert validate_plan(answer.plan).ok
+
+
+def test_a_declaration_without_an_inline_task_is_422(service):
+    r = httpx.post(
+        f"{service}/solve", json={"task": "domains/workbench", "geometry": "[actions.x]"}
+    )
+    assert r.status_code == 422
+    assert r.json()["error"]["message"].startswith(
+        "request: geometry (the text) comes with an inline task (domain, problem, scene) only"
+    )
+
+
+def test_a_bad_inline_declaration_is_the_cli_error(service):
+    _, texts = read_task_texts(WORKBENCH)
+    texts["geometry"] = texts["geometry"].replace('object = "?p"', 'object = "?q"')
+    r = httpx.post(f"{service}/solve", json={**texts, "name": "workbench"})
+    assert r.status_code == 422, r.text
+    assert r.json()["error"] == {
+        "tier": "input",
+        "message": "geometry.toml: actions.store.object: action store has no parameter ?q "
+        "(its parameters: ?s, ?p)",
+    }

@@ -250,46 +250,90 @@ def solve_problem_with_attachments(
     if not callable(getattr(oracle, "check", None)):
         raise InputError(f"oracle {oracle!r} has no check(action, state) method")
     check_learning_interface(problem)
-    emit = on_event if on_event is not None else (lambda _msg: None)
-    geometric = geometric_actions(problem)  # name -> index of the moved parameter
-    movable = geometric_objects(problem)
-    nogoods: list[Nogood] = []
-    learned: list[LearnedFact] = []
-    cache: dict[tuple, Feasible | Infeasible] = {}
-    symbolic_time = oracle_time = 0.0
-    calls = 0
+    loop = _Loop(problem, oracle, on_event)
+    for rnd in range(1, int(max_rounds) + 1):
+        loop.current = add_nogoods(problem, loop.nogoods) if loop.nogoods else problem
+        loop.emit(f"round {rnd}: task planning ({len(loop.nogoods)} learned facts)")
+        sym = plan_symbolic(
+            loop.current, engine=engine, fallback=fallback, timeout=timeout, cache=result_cache
+        )
+        loop.symbolic_time += sym.time_s
+        if sym.actions is None:
+            kind = "proved" if sym.proven_unsolvable else "found"
+            loop.emit(f"round {rnd}: {sym.engine} {kind} no plan ({sym.time_s:.2f} s)")
+            return loop.finish("unsolvable", "no-plan", rnd, used=f"{sym.engine}:{sym.status}")
+        geo_plan = [
+            GroundAction(a.name, a.args, loop.geometric[a.name])
+            for a in sym.actions
+            if a.name in loop.geometric
+        ]
+        loop.emit(
+            f"round {rnd}: {sym.engine} plan in {sym.time_s:.2f} s: "
+            + " ".join(str(a) for a in geo_plan)
+        )
+        results, failure = loop.check_plan(geo_plan)
+        if failure is None:
+            used = f"{sym.engine}:{sym.status}"
+            return loop.finish("solved", "accepted", rnd, geo_plan, results, sym.actions, used)
+        loop.learn(failure, rnd)
+    return loop.finish("undecided", "max-rounds", int(max_rounds))
 
-    current = problem
 
-    def finish(status, stop_reason, rounds, plan=(), results=(), symbolic_plan=(), used=""):
-        report = _report(problem.name, status, stop_reason, rounds, plan, learned, used)
-        emit(report.splitlines()[0])
+class _Loop:
+    """The state of one run of the attachment loop: what was learned, the oracle's answers
+    by action and state, and the time spent in each tier."""
+
+    def __init__(
+        self, problem: Problem, oracle: GeometricOracle, on_event: Callable[[str], None] | None
+    ):
+        self.problem = problem
+        self.current = problem
+        self.oracle = oracle
+        self.emit = on_event if on_event is not None else (lambda _msg: None)
+        self.geometric = geometric_actions(problem)  # name -> index of the moved parameter
+        self.movable = geometric_objects(problem)
+        self.nogoods: list[Nogood] = []
+        self.learned: list[LearnedFact] = []
+        self.answers: dict[tuple, Feasible | Infeasible] = {}
+        self.symbolic_time = 0.0
+        self.oracle_time = 0.0
+        self.calls = 0
+
+    def finish(self, status, stop_reason, rounds, plan=(), results=(), symbolic_plan=(), used=""):
+        report = _report(self.problem.name, status, stop_reason, rounds, plan, self.learned, used)
+        self.emit(report.splitlines()[0])
         return AttachmentResult(
             status=status,
             plan=tuple(plan),
             results=tuple(results),
-            learned=tuple(learned),
+            learned=tuple(self.learned),
             rounds=rounds,
-            symbolic_time_s=symbolic_time,
-            oracle_time_s=oracle_time,
-            oracle_calls=calls,
+            symbolic_time_s=self.symbolic_time,
+            oracle_time_s=self.oracle_time,
+            oracle_calls=self.calls,
             symbolic_plan=tuple(symbolic_plan),
             stop_reason=stop_reason,
             report=report,
-            problem=current,
+            problem=self.current,
         )
 
-    def ask(action: GroundAction, state: GeometricState) -> tuple[Feasible | Infeasible, str]:
-        nonlocal oracle_time, calls
+    def ask(self, action: GroundAction, state: GeometricState) -> tuple[Feasible | Infeasible, str]:
+        """The oracle's answer for ``action`` in ``state`` (asked once per action and state)
+        and a tag for the progress line.
+
+        Raises:
+            SymbolicError: the oracle answered something else, or named a blocker that is
+                not present.
+        """
         key = (action, frozenset(state.placed), frozenset(state.waiting))
-        answer = cache.get(key)
+        answer = self.answers.get(key)
         if answer is not None:
             return answer, "(cached)"
         start = time.perf_counter()
-        answer = oracle.check(action, state)
+        answer = self.oracle.check(action, state)
         elapsed = time.perf_counter() - start
-        oracle_time += elapsed
-        calls += 1
+        self.oracle_time += elapsed
+        self.calls += 1
         if not isinstance(answer, Feasible | Infeasible):
             raise SymbolicError(
                 f"oracle returned {type(answer).__name__} for {action}; "
@@ -302,25 +346,45 @@ def solve_problem_with_attachments(
                     f"oracle named blockers {stray} for {action}, but only "
                     f"{sorted(state.present) or 'nothing'} is present"
                 )
-        cache[key] = answer
+        self.answers[key] = answer
         return answer, f"({elapsed:.2f} s)"
 
-    def prove(action: GroundAction, state: GeometricState, answer: Infeasible) -> Nogood:
+    def check_plan(self, geo_plan: list[GroundAction]) -> tuple[list[Feasible], Nogood | None]:
+        """Check the task plan's geometric actions in order; the answers of the feasible
+        prefix and the proven nogood of the first infeasible action (None: all feasible)."""
+        placed: list[str] = []
+        results: list[Feasible] = []
+        for action in geo_plan:
+            moved = action.obj
+            waiting = [o for o in self.movable if o != moved and o not in placed]
+            state = GeometricState(tuple(placed), tuple(waiting))
+            answer, tag = self.ask(action, state)
+            where = ", ".join(placed) if placed else "nothing"
+            if isinstance(answer, Feasible):
+                self.emit(f"  check {action} with {where} placed: feasible {tag}")
+                results.append(answer)
+                placed.append(moved)
+                continue
+            self.emit(f"  check {action} with {where} placed: infeasible {tag}: {answer.reason}")
+            return results, self.prove(action, state, answer)
+        return results, None
+
+    def prove(self, action: GroundAction, state: GeometricState, answer: Infeasible) -> Nogood:
         """The nogood of a failure, checked with only its objects present (module docstring)."""
         present = state.present
         core, why = present, answer
         hint = frozenset(answer.blockers)
         if hint != present:
             sub = state.only(hint)
-            again, tag = ask(action, sub)
-            emit(f"  prove {action} with {_where(sub)}: {_verdict(again)} {tag}")
+            again, tag = self.ask(action, sub)
+            self.emit(f"  prove {action} with {_where(sub)}: {_verdict(again)} {tag}")
             if isinstance(again, Infeasible):
                 core, why = hint, again
         if core != hint or len(core) > 1:
             for name in sorted(core):
                 sub = state.only(core - {name})
-                again, tag = ask(action, sub)
-                emit(f"  prove {action} without {name}: {_verdict(again)} {tag}")
+                again, tag = self.ask(action, sub)
+                self.emit(f"  prove {action} without {name}: {_verdict(again)} {tag}")
                 if isinstance(again, Infeasible):
                     core, why = core - {name}, again
         return Nogood(
@@ -331,65 +395,25 @@ def solve_problem_with_attachments(
             unmoved=tuple(sorted(core - state.placed_set)),
         )
 
-    for rnd in range(1, int(max_rounds) + 1):
-        current = add_nogoods(problem, nogoods) if nogoods else problem
-        emit(f"round {rnd}: task planning ({len(nogoods)} learned facts)")
-        sym = plan_symbolic(
-            current, engine=engine, fallback=fallback, timeout=timeout, cache=result_cache
-        )
-        symbolic_time += sym.time_s
-        if sym.actions is None:
-            kind = "proved" if sym.proven_unsolvable else "found"
-            emit(f"round {rnd}: {sym.engine} {kind} no plan ({sym.time_s:.2f} s)")
-            return finish("unsolvable", "no-plan", rnd, used=f"{sym.engine}:{sym.status}")
-        geo_plan = [
-            GroundAction(a.name, a.args, geometric[a.name])
-            for a in sym.actions
-            if a.name in geometric
-        ]
-        emit(
-            f"round {rnd}: {sym.engine} plan in {sym.time_s:.2f} s: "
-            + " ".join(str(a) for a in geo_plan)
-        )
-        placed: list[str] = []
-        results: list[Feasible] = []
-        failure: Nogood | None = None
-        for action in geo_plan:
-            moved = action.obj
-            waiting = [o for o in movable if o != moved and o not in placed]
-            state = GeometricState(tuple(placed), tuple(waiting))
-            answer, tag = ask(action, state)
-            where = ", ".join(placed) if placed else "nothing"
-            if isinstance(answer, Feasible):
-                emit(f"  check {action} with {where} placed: feasible {tag}")
-                results.append(answer)
-                placed.append(moved)
-                continue
-            emit(f"  check {action} with {where} placed: infeasible {tag}: {answer.reason}")
-            failure = prove(action, state, answer)
-            break
-        if failure is None:
-            return finish(
-                "solved",
-                "accepted",
-                rnd,
-                geo_plan,
-                results,
-                sym.actions,
-                used=f"{sym.engine}:{sym.status}",
-            )
+    def learn(self, failure: Nogood, rnd: int) -> None:
+        """Add ``failure`` to the learned facts.
+
+        Raises:
+            SymbolicError: the task planner repeated a choice already ruled out.
+        """
         if any(
             n.obj == failure.obj and n.blockers == failure.blockers and n.unmoved == failure.unmoved
-            for n in nogoods
+            for n in self.nogoods
         ):
             raise SymbolicError(
                 f"task planner repeated a choice already ruled out: {failure.describe()}"
             )
-        nogoods.append(failure)
-        fact = LearnedFact(failure.describe(), nogood_pddl(failure, len(nogoods)), failure, rnd)
-        learned.append(fact)
-        emit(f"  learned: {fact.text} -> {fact.pddl}")
-    return finish("undecided", "max-rounds", int(max_rounds))
+        self.nogoods.append(failure)
+        fact = LearnedFact(
+            failure.describe(), nogood_pddl(failure, len(self.nogoods)), failure, rnd
+        )
+        self.learned.append(fact)
+        self.emit(f"  learned: {fact.text} -> {fact.pddl}")
 
 
 def _where(state: GeometricState) -> str:

@@ -52,13 +52,14 @@ from __future__ import annotations
 import copy
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from lowlevel.errors import InputError
 from lowlevel.trajectory import ActionTrajectory
+from tamp.core.pddl import problem_pddl
 from tamp.formats import (
     PLAN_FORMAT,
     check_plan_version,
@@ -77,6 +78,8 @@ __all__ = [
     "read_plan",
     "mesh_spec",
     "portable_plan",
+    "solved_plan_json",
+    "learned_fact_json",
 ]
 
 
@@ -261,4 +264,32 @@ def read_plan(path: str | os.PathLike) -> dict:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"{p}: not a JSON plan ({exc})") from None
     check_plan_version(data, str(p))
+    return data
+
+
+def learned_fact_json(fact) -> dict:
+    """A learned fact of the attachment loop as the plan file writes it."""
+    return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
+
+
+def solved_plan_json(world, actions: Sequence, att, timings: dict) -> dict:
+    """The plan file of a solved task: :func:`world_json`, one :func:`action_json` per
+    :class:`~tamp.core.solve.SolvedAction` and the task's record (symbolic plan, PDDL as
+    solved, learned facts, rounds, timings) from the attachment loop's result ``att``."""
+
+    data = world_json(world)
+    entries = []
+    for a in actions:
+        entries.append(action_json(str(a.action), a.object_name, a.plan, a.trajectory))
+    data["actions"] = entries
+    if len(entries) == 1:
+        only = entries[0]
+        data.update(object=only["object"], regrasps=only["regrasps"], keyposes=only["keyposes"])
+    data["symbolic_plan"] = [str(g) for g in att.symbolic_plan]
+    if att.problem is not None:  # the problem as solved: learned objects and facts included
+        domain, problem = problem_pddl(att.problem)
+        data["pddl"] = {"domain": domain, "problem": problem}
+    data["learned"] = [learned_fact_json(f) for f in att.learned]
+    data["rounds"] = att.rounds
+    data["timings"] = timings
     return data

@@ -34,23 +34,25 @@ from typing import Literal, Protocol
 
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import ActionTrajectory
-from tamp.core.attachment import LearnedFact
-from tamp.core.compile import GEOMETRY_FILE
-from tamp.core.pddl import GroundAction
+from midlevel.cache import ResultCache
+from tamp.core.attachment import LearnedFact, solve_problem_with_attachments
+from tamp.core.compile import check_scene, compile_task, load_declaration
+from tamp.core.motion import plan_action_motion
+from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
+from tamp.core.pddl import GroundAction, geometric_objects, load_problem
+from tamp.core.plan_io import learned_fact_json, read_plan, solved_plan_json, write_plan
+from tamp.core.scene import load_scene
+from tamp.core.task import TaskFiles, resolve_task
+from tamp.core.task_checks import build_checked_world
+from tamp.core.verdicts import validate_cached
 
 __all__ = [
-    "TaskFiles",
     "TaskMemory",
-    "ActionResult",
+    "SolvedAction",
     "TaskResult",
-    "resolve_task",
     "solve_task",
-    "TASK_FILES",
-    "GEOMETRY_FILE",
+    "MOTION_RETRIES",
 ]
-
-#: File names of a task folder (and, for a plain domain, :data:`GEOMETRY_FILE`).
-TASK_FILES = ("domain.pddl", "problem.pddl", "scene.toml")
 
 #: An action whose trajectory fails validation is planned again with another motion seed
 #: (``seed + 1000 * attempt``) at most this many times; then the task fails with a
@@ -58,68 +60,6 @@ TASK_FILES = ("domain.pddl", "problem.pddl", "scene.toml")
 MOTION_RETRIES = 2
 
 Event = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class TaskFiles:
-    """The files of a task and its name (the folder name, or the problem file stem);
-    ``geometry`` is the declaration of a plain domain's geometric actions, or None."""
-
-    name: str
-    domain: Path
-    problem: Path
-    scene: Path
-    geometry: Path | None = None
-
-
-def resolve_task(
-    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
-) -> TaskFiles:
-    """A :class:`TaskFiles` from a task folder, a ``(domain, problem, scene)`` triple, a
-    ``(domain, problem, scene, geometry)`` quadruple or itself. A folder's or the domain's
-    folder's ``geometry.toml`` is the task's declaration when it exists; a quadruple's
-    ``geometry`` None says there is none (nothing is looked for beside the domain).
-
-    Raises:
-        InputError: the folder or a file does not exist.
-    """
-    if isinstance(task, TaskFiles):
-        files = task
-    elif isinstance(task, str | os.PathLike):
-        folder = Path(task)
-        if not folder.is_dir():
-            raise InputError(
-                f"task folder not found: {folder} (a task folder holds {', '.join(TASK_FILES)})"
-            )
-        missing = [f for f in TASK_FILES if not (folder / f).is_file()]
-        if missing:
-            raise InputError(f"task folder {folder} lacks {', '.join(missing)}")
-        name = folder.resolve().name
-        geometry = folder / GEOMETRY_FILE
-        files = TaskFiles(
-            name, *(folder / f for f in TASK_FILES), geometry if geometry.is_file() else None
-        )
-    else:
-        parts = [None if x is None else Path(x) for x in task]
-        if len(parts) not in (3, 4) or None in parts[:3]:
-            raise InputError(
-                "a task is a folder or three paths: domain, problem, scene (and a geometry "
-                "declaration)"
-            )
-        d, p, s = parts[:3]
-        g = parts[3] if len(parts) == 4 else d.parent / GEOMETRY_FILE
-        files = TaskFiles(
-            p.parent.resolve().name if p.stem == "problem" else p.stem,
-            d, p, s, g if len(parts) == 4 or g.is_file() else None,
-        )  # fmt: skip
-    for label, path in (("domain", files.domain), ("problem", files.problem)):
-        if not Path(path).is_file():
-            raise InputError(f"PDDL {label} file not found: {path}")
-    if not Path(files.scene).is_file():
-        raise InputError(f"scene file not found: {files.scene}")
-    if files.geometry is not None and not Path(files.geometry).is_file():
-        raise InputError(f"geometry declaration not found: {files.geometry}")
-    return files
 
 
 class TaskMemory(Protocol):
@@ -144,7 +84,7 @@ class TaskMemory(Protocol):
 
 
 @dataclass(frozen=True)
-class ActionResult:
+class SolvedAction:
     """One accepted geometric action.
 
     Attributes:
@@ -200,7 +140,7 @@ class TaskResult:
     task: str
     status: Literal["solved", "unsolvable", "undecided"]
     symbolic_plan: tuple[GroundAction, ...]
-    actions: tuple[ActionResult, ...]
+    actions: tuple[SolvedAction, ...]
     learned: tuple[LearnedFact, ...]
     rounds: int
     timings: dict
@@ -234,17 +174,13 @@ class TaskResult:
             "plan": [str(a.action) for a in self.actions],
             "symbolic_plan": [str(a) for a in self.symbolic_plan],
             "regrasps": {a.object_name: a.regrasps for a in self.actions},
-            "learned": [_fact_json(f) for f in self.learned],
+            "learned": [learned_fact_json(f) for f in self.learned],
             "timings": self.timings,
             "per_object": self.per_object,
             "plan_file": None if self.plan_path is None else str(self.plan_path),
             "validation": None if self.validation is None else self.validation.summary(),
             "report": self.report,
         }
-
-
-def _fact_json(fact: LearnedFact) -> dict:
-    return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
 
 
 def solve_task(
@@ -291,50 +227,13 @@ def solve_task(
             action that passes validation after :data:`MOTION_RETRIES` more seeds (named in
             the message, with the violation).
     """
-    from tamp.core.attachment import solve_problem_with_attachments
-    from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
-    from tamp.core.pddl import geometric_objects, load_problem
-    from tamp.core.scene import load_scene
-    from tamp.core.task_checks import build_checked_world
-
     emit = on_event if on_event is not None else (lambda _msg: None)
     t_start = time.perf_counter()
     files = resolve_task(task)
-    from tamp.core.motion import plan_action_motion
-
     plan_motion = plan_action_motion if motion else None
-    compiled = None
-    if files.geometry is not None:  # a plain domain: the compiler adds the learning interface
-        from tamp.core.compile import check_scene, compile_task, load_declaration
-
-        compiled = compile_task(files.domain, files.problem, load_declaration(files.geometry))
-        problem = compiled.problem
-        for note in compiled.notes():
-            emit(f"symbolic: {note}")
-    elif memory is not None:
-        problem = memory.load_problem(files.domain, files.problem)
-    else:
-        problem = load_problem(files.domain, files.problem)
-    scene = load_scene(files.scene)
-    if compiled is not None:
-        check_scene(compiled, scene, files.scene)
-    moved = geometric_objects(problem)
-    missing = [o for o in moved if o not in scene.objects]
-    if missing:
-        raise InputError(
-            f"{files.scene}: no [objects.<name>] entry for the PDDL objects {', '.join(missing)} "
-            f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
-        )
-    if memory is not None:
-        world = memory.build_world(scene, cache_dir, use_cache)
-    else:
-        world = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
-    oracle = MidLevelOracle(world, on_event=emit, movable=moved)
-    result_cache = None
-    if use_cache:
-        from midlevel.cache import ResultCache
-
-        result_cache = ResultCache(cache_dir)
+    problem, scene, world = _load(files, emit, memory, cache_dir, use_cache)
+    oracle = MidLevelOracle(world, on_event=emit, movable=geometric_objects(problem))
+    result_cache = ResultCache(cache_dir) if use_cache else None
     att = solve_problem_with_attachments(
         problem,
         oracle,
@@ -372,116 +271,16 @@ def solve_task(
             files=files,
             world=world,
         )
-
-    held = [i for i, a in enumerate(att.plan) if scene.object(a.obj).hold]
-    if held and held != [len(att.plan) - 1]:
-        names = ", ".join(att.plan[i].obj for i in held)
-        raise InputError(
-            f'{files.scene}: {names} has a held goal (goal_kind = "hold") but the task plan '
-            f"{' '.join(str(a) for a in att.plan)} does not end with it: a held goal keeps the "
-            "hand busy, so a task may hold one object only, as its last action"
-        )
-
-    # --- low level: motions in plan order, every other object where it is ----------------------
-    current = {name: o.T_world_start for name, o in scene.objects.items()}
-    start_poses = dict(current)
-    actions: list[ActionResult] = []
-    for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
-        name = ground.obj
-        plan = feasible.payload
-        query = oracle.query(ground, tuple(a.obj for a in att.plan[:i]))
-        trajectory = None
-        t0 = time.perf_counter()
-        if plan_motion is not None:
-            others = world.object_scene({n: T for n, T in current.items() if n != name})
-            try:
-                trajectory = plan_motion(world, name, plan, obstacles=others, seed=seed)
-            except LowLevelError as exc:
-                raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
-            n_seg = len(trajectory.segments)
-            n_q = len(trajectory)
-            emit(
-                f"motion: {ground} ... {n_seg} segments, {n_q} waypoints "
-                f"({time.perf_counter() - t0:.1f} s)"
-            )
-        elapsed = time.perf_counter() - t0
-        timings["motion_s"] += elapsed
-        per_object.setdefault(name, {k: 0.0 for k in MIDLEVEL_STAGES})["motion_s"] = elapsed
-        actions.append(ActionResult(ground, name, plan, trajectory, query.seconds, elapsed))
-        current[name] = scene.object(name).T_world_goal
-
-    # --- validation of the plan as written; an invalid action's motion is planned again ------
-    from tamp.core.verdicts import validate_cached
-
-    plan_path = None
-    t_validation = 0.0
-    retries = {i: 0 for i in range(len(actions))}
-    while True:
-        data = plan_json(world, actions, att, timings)
-        if out_dir is not None:
-            from tamp.core.plan_io import read_plan, write_plan
-
-            plan_path = write_plan(Path(out_dir) / "plan.json", data)
-            emit(f"plan: wrote {plan_path}")
-            replay = read_plan(plan_path)
-            base_dir = plan_path.parent
-        else:
-            replay = json.loads(json.dumps(data))
-            base_dir = None
-        t0 = time.perf_counter()
-        if memory is not None:
-            validation = memory.validate(replay, base_dir, cache=result_cache)
-        else:
-            validation = validate_cached(replay, base_dir, result_cache)
-        t_validation += time.perf_counter() - t0
-        kept = ", the verdict of the same plan kept in the cache" if validation.cached else ""
-        emit(
-            f"validation: {validation.summary().splitlines()[0]} "
-            f"({time.perf_counter() - t0:.1f} s{kept})"
-        )
-        if validation.ok or plan_motion is None:
-            break
-        bad = sorted({v.action for v in validation.violations if v.action >= 0})
-        first = next(iter(validation.violations), None)
-        worst = next((i for i in bad if retries[i] >= MOTION_RETRIES), None)
-        if not bad or worst is not None:
-            i = bad[0] if worst is None else worst
-            v = next((v for v in validation.violations if v.action == i), first)
-            if plan_path is not None:
-                plan_path.unlink(missing_ok=True)  # never leave an invalid plan behind
-            tries = retries.get(i, 0) + 1
-            raise LowLevelError(
-                f"motion planning for {actions[i].action if bad else 'the plan'} gives no valid "
-                f"trajectory ({tries} seed{'s' if tries > 1 else ''} tried): "
-                f"{v.line() if v is not None else validation.summary().splitlines()[0]}"
-            )
-        for i in bad:  # plan the failing actions again with the next seed
-            retries[i] += 1
-            a = actions[i]
-            placed = {n: T for n, T in start_poses.items()}
-            for prev in actions[:i]:
-                placed[prev.object_name] = scene.object(prev.object_name).T_world_goal
-            others = world.object_scene({n: T for n, T in placed.items() if n != a.object_name})
-            v = next(v for v in validation.violations if v.action == i)
-            emit(f"motion: {a.action} fails validation ({v.segment}: {v.detail}); planning again")
-            t0 = time.perf_counter()
-            try:
-                trajectory = plan_motion(
-                    world, a.object_name, a.plan, obstacles=others, seed=seed + 1000 * retries[i]
-                )
-            except LowLevelError as exc:
-                raise LowLevelError(f"motion planning for {a.action} failed: {exc}") from exc
-            elapsed = time.perf_counter() - t0
-            timings["motion_s"] += elapsed
-            actions[i] = ActionResult(
-                a.action, a.object_name, a.plan, trajectory, a.midlevel_s, a.motion_s + elapsed
-            )
-    timings["validation_s"] = t_validation
+    _check_held_goal(files, scene, att.plan)
+    motions = _Motions(world, scene, plan_motion, seed, emit, timings)
+    actions = motions.plan_all(att, oracle, per_object)
+    data, validation, plan_path = _write_and_validate(
+        world, actions, att, timings, motions, out_dir, memory, result_cache, emit
+    )
+    timings["validation_s"] = motions.validation_s
     timings["total_s"] = time.perf_counter() - t_start
     data["timings"] = timings
     if plan_path is not None:
-        from tamp.core.plan_io import write_plan
-
         write_plan(plan_path, data)  # the same plan, with the final timings
     return TaskResult(
         task=files.name,
@@ -501,25 +300,176 @@ def solve_task(
     )
 
 
-def plan_json(world, actions: Sequence[ActionResult], att, timings: dict) -> dict:
-    """The plan file of a solved task (layout of :mod:`tamp.core.plan_io` plus the task's record)."""
-    from tamp.core.plan_io import action_json, world_json
+def _load(files: TaskFiles, emit: Event, memory: TaskMemory | None, cache_dir, use_cache: bool):
+    """The task's problem (compiled for a plain domain), scene and checked world.
 
-    data = world_json(world)
-    entries = []
-    for a in actions:
-        entries.append(action_json(str(a.action), a.object_name, a.plan, a.trajectory))
-    data["actions"] = entries
-    if len(entries) == 1:
-        only = entries[0]
-        data.update(object=only["object"], regrasps=only["regrasps"], keyposes=only["keyposes"])
-    data["symbolic_plan"] = [str(g) for g in att.symbolic_plan]
-    if att.problem is not None:  # the problem as solved: learned objects and facts included
-        from tamp.core.pddl import problem_pddl
+    Raises:
+        InputError: a bad scene or declaration, PDDL objects missing from the scene, an
+            unstable or overlapping start.
+    """
+    compiled = None
+    if files.geometry is not None:  # a plain domain: the compiler adds the learning interface
+        compiled = compile_task(files.domain, files.problem, load_declaration(files.geometry))
+        problem = compiled.problem
+        for note in compiled.notes():
+            emit(f"symbolic: {note}")
+    elif memory is not None:
+        problem = memory.load_problem(files.domain, files.problem)
+    else:
+        problem = load_problem(files.domain, files.problem)
+    scene = load_scene(files.scene)
+    if compiled is not None:
+        check_scene(compiled, scene, files.scene)
+    moved = geometric_objects(problem)
+    missing = [o for o in moved if o not in scene.objects]
+    if missing:
+        raise InputError(
+            f"{files.scene}: no [objects.<name>] entry for the PDDL objects {', '.join(missing)} "
+            f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
+        )
+    if memory is not None:
+        world = memory.build_world(scene, cache_dir, use_cache)
+    else:
+        world = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
+    return problem, scene, world
 
-        domain, problem = problem_pddl(att.problem)
-        data["pddl"] = {"domain": domain, "problem": problem}
-    data["learned"] = [_fact_json(f) for f in att.learned]
-    data["rounds"] = att.rounds
-    data["timings"] = timings
-    return data
+
+def _check_held_goal(files: TaskFiles, scene, plan: Sequence[GroundAction]) -> None:
+    """A held goal keeps the hand busy: it must be the task plan's last action.
+
+    Raises:
+        InputError: a held goal before the last action.
+    """
+    held = [i for i, a in enumerate(plan) if scene.object(a.obj).hold]
+    if held and held != [len(plan) - 1]:
+        names = ", ".join(plan[i].obj for i in held)
+        raise InputError(
+            f'{files.scene}: {names} has a held goal (goal_kind = "hold") but the task plan '
+            f"{' '.join(str(a) for a in plan)} does not end with it: a held goal keeps the "
+            "hand busy, so a task may hold one object only, as its last action"
+        )
+
+
+class _Motions:
+    """The low level of a solved task: each accepted action's trajectory, with every other
+    object where it is at that moment (placed objects at their goals, the others at their
+    starts) as obstacles; an action is planned again with another seed when its trajectory
+    fails validation."""
+
+    def __init__(self, world, scene, plan_motion, seed: int, emit: Event, timings: dict):
+        self.world = world
+        self.scene = scene
+        self.plan_motion = plan_motion
+        self.seed = seed
+        self.emit = emit
+        self.timings = timings
+        self.start_poses = {name: o.T_world_start for name, o in scene.objects.items()}
+        self.retries: dict[int, int] = {}
+        self.validation_s = 0.0
+
+    def _others(self, actions: Sequence[SolvedAction], i: int, name: str):
+        """The collision scene of every object but ``name`` before action ``i``."""
+        placed = dict(self.start_poses)
+        for prev in actions[:i]:
+            placed[prev.object_name] = self.scene.object(prev.object_name).T_world_goal
+        return self.world.object_scene({n: T for n, T in placed.items() if n != name})
+
+    def _plan(self, ground, name: str, plan, others, seed: int) -> ActionTrajectory:
+        try:
+            return self.plan_motion(self.world, name, plan, obstacles=others, seed=seed)
+        except LowLevelError as exc:
+            raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
+
+    def plan_all(self, att, oracle, per_object: dict) -> list[SolvedAction]:
+        """Every accepted action in plan order, with its trajectory when motion is planned."""
+        actions: list[SolvedAction] = []
+        for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
+            name = ground.obj
+            plan = feasible.payload
+            query = oracle.query(ground, tuple(a.obj for a in att.plan[:i]))
+            trajectory = None
+            t0 = time.perf_counter()
+            if self.plan_motion is not None:
+                trajectory = self._plan(
+                    ground, name, plan, self._others(actions, i, name), self.seed
+                )
+                self.emit(
+                    f"motion: {ground} ... {len(trajectory.segments)} segments, "
+                    f"{len(trajectory)} waypoints ({time.perf_counter() - t0:.1f} s)"
+                )
+            elapsed = time.perf_counter() - t0
+            self.timings["motion_s"] += elapsed
+            per_object.setdefault(name, {k: 0.0 for k in MIDLEVEL_STAGES})["motion_s"] = elapsed
+            actions.append(SolvedAction(ground, name, plan, trajectory, query.seconds, elapsed))
+            self.retries[i] = 0
+        return actions
+
+    def replan_failing(self, actions: list[SolvedAction], validation, plan_path) -> None:
+        """Plan the actions that fail ``validation`` again with the next seed.
+
+        Raises:
+            LowLevelError: an action failed :data:`MOTION_RETRIES` times already, or the
+                violations name no action (the plan file is removed).
+        """
+        bad = sorted({v.action for v in validation.violations if v.action >= 0})
+        first = next(iter(validation.violations), None)
+        worst = next((i for i in bad if self.retries[i] >= MOTION_RETRIES), None)
+        if not bad or worst is not None:
+            i = bad[0] if worst is None else worst
+            v = next((v for v in validation.violations if v.action == i), first)
+            if plan_path is not None:
+                plan_path.unlink(missing_ok=True)  # never leave an invalid plan behind
+            tries = self.retries.get(i, 0) + 1
+            raise LowLevelError(
+                f"motion planning for {actions[i].action if bad else 'the plan'} gives no valid "
+                f"trajectory ({tries} seed{'s' if tries > 1 else ''} tried): "
+                f"{v.line() if v is not None else validation.summary().splitlines()[0]}"
+            )
+        for i in bad:
+            self.retries[i] += 1
+            a = actions[i]
+            v = next(v for v in validation.violations if v.action == i)
+            self.emit(
+                f"motion: {a.action} fails validation ({v.segment}: {v.detail}); planning again"
+            )
+            t0 = time.perf_counter()
+            others = self._others(actions, i, a.object_name)
+            seed = self.seed + 1000 * self.retries[i]
+            trajectory = self._plan(a.action, a.object_name, a.plan, others, seed)
+            elapsed = time.perf_counter() - t0
+            self.timings["motion_s"] += elapsed
+            actions[i] = SolvedAction(
+                a.action, a.object_name, a.plan, trajectory, a.midlevel_s, a.motion_s + elapsed
+            )
+
+
+def _write_and_validate(
+    world, actions, att, timings, motions: _Motions, out_dir, memory, result_cache, emit: Event
+):
+    """Write the plan (when ``out_dir`` is given), validate it as written and plan an invalid
+    action's motion again until the plan is valid; ``(plan data, report, plan path)``."""
+    plan_path = None
+    while True:
+        data = solved_plan_json(world, actions, att, timings)
+        if out_dir is not None:
+            plan_path = write_plan(Path(out_dir) / "plan.json", data)
+            emit(f"plan: wrote {plan_path}")
+            replay = read_plan(plan_path)
+            base_dir = plan_path.parent
+        else:
+            replay = json.loads(json.dumps(data))
+            base_dir = None
+        t0 = time.perf_counter()
+        if memory is not None:
+            validation = memory.validate(replay, base_dir, cache=result_cache)
+        else:
+            validation = validate_cached(replay, base_dir, result_cache)
+        motions.validation_s += time.perf_counter() - t0
+        kept = ", the verdict of the same plan kept in the cache" if validation.cached else ""
+        emit(
+            f"validation: {validation.summary().splitlines()[0]} "
+            f"({time.perf_counter() - t0:.1f} s{kept})"
+        )
+        if validation.ok or motions.plan_motion is None:
+            return data, validation, plan_path
+        motions.replan_failing(actions, validation, plan_path)

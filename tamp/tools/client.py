@@ -87,13 +87,13 @@ def read_task_texts(
     task: str | os.PathLike | Sequence[str | os.PathLike],
 ) -> tuple[str, dict[str, str]]:
     """The name and the texts (``domain``, ``problem``, ``scene``, and ``geometry`` when the
-    task has a declaration, :func:`tamp.core.solve.resolve_task`) of a task folder or of a
+    task has a declaration, :func:`tamp.core.task.resolve_task`) of a task folder or of a
     ``(domain, problem, scene)`` triple of files, for an inline ``POST /solve``.
 
     Raises:
         InputError: a missing folder or file, a file that is not UTF-8 text.
     """
-    from tamp.core.solve import resolve_task
+    from tamp.core.task import resolve_task
 
     files = resolve_task(task)
     texts: dict[str, str] = {}
@@ -240,7 +240,7 @@ class Client:
             elif isinstance(task, str | os.PathLike):
                 body["task"] = str(Path(task).resolve())
             else:
-                from tamp.core.solve import resolve_task
+                from tamp.core.task import resolve_task
 
                 files = resolve_task(task)
                 d, p, s = (

@@ -156,7 +156,7 @@ def action_strip(
 
     Args:
         world: the task's :class:`~tamp.core.world.World`.
-        actions: the solved task's :class:`~tamp.core.solve.ActionResult` sequence (in plan order; the
+        actions: the solved task's :class:`~tamp.core.solve.SolvedAction` sequence (in plan order; the
             actions before ``index`` have put their objects at their goals).
         index: which action to draw.
         out: PNG file to write (parent folders are created).

@@ -59,7 +59,8 @@ def bench_plan(path: str | Path, label: str | None = None) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from lowlevel.errors import ReorientError
-    from tamp.core.solve import resolve_task, solve_task
+    from tamp.core.solve import solve_task
+    from tamp.core.task import resolve_task
 
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-simulate-") as tmp:

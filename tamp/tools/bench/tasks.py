@@ -89,7 +89,8 @@ def bench_task(task, motion: bool = True, seed: int = 0) -> list[dict]:
     A task that fails gives one row per cache state with ``object`` ``"-"`` and an ``error``.
     """
     from lowlevel.errors import ReorientError
-    from tamp.core.solve import resolve_task, solve_task
+    from tamp.core.solve import solve_task
+    from tamp.core.task import resolve_task
 
     files = resolve_task(task)
     cache_dir = Path(tempfile.mkdtemp(prefix="tamp-bench-cache-"))

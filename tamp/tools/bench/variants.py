@@ -69,7 +69,8 @@ def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarra
 def _solve_variant(task: str, k: int, args, tmp: Path, base_world) -> dict:
     from lowlevel.errors import InputError, ReorientError
     from tamp.checks.simulate import load_plan_file, simulate_plan
-    from tamp.core.solve import resolve_task, solve_task
+    from tamp.core.solve import solve_task
+    from tamp.core.task import resolve_task
 
     src = _DOMAINS / task
     text = (src / "scene.toml").read_text()

@@ -93,7 +93,8 @@ def _task(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.solve import resolve_task, solve_task
+    from tamp.core.solve import solve_task
+    from tamp.core.task import resolve_task
 
     if args.simulate and args.no_motion:
         raise InputError("--simulate needs motion planning: drop --no-motion")

@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from lowlevel.errors import InputError, SymbolicError
-from tamp.core.solve import resolve_task, solve_task
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
 from tamp.tools.cli import main
 from tests.tamp.core.test_compile import plain_copy
 

@@ -10,7 +10,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from lowlevel.errors import InputError, SymbolicError
-from tamp.core.solve import TaskFiles, resolve_task, solve_task
+from tamp.core.solve import solve_task
+from tamp.core.task import TaskFiles, resolve_task
 from tamp.tools.cli import main
 from tests.text import assert_text_close
 

@@ -362,7 +362,7 @@ def test_missing_task_folder_speaks_of_flags_only_on_the_command_line(tmp_path, 
     """The library's message names the folder's files; the CLI's adds its own flags (the
     service, which has request fields instead, gets the library's)."""
     from lowlevel.errors import InputError
-    from tamp.core.solve import resolve_task
+    from tamp.core.task import resolve_task
 
     missing = tmp_path / "nowhere"
     with pytest.raises(InputError) as err:

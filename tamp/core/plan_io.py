@@ -1,4 +1,10 @@
-"""Plan files: what a plan JSON holds so that it can be replayed without the scene file.
+"""Plan files: the one place where plans (and the tiers' objects in them) become JSON, and
+JSON becomes plans again.
+
+A plan is a :class:`~tamp.core.plan.Plan`; :func:`plan_json` writes it as the file's JSON and
+:func:`plan_from_json` reads it back into the same objects (:func:`load_plan` from a file).
+The other functions here write the tiers' objects as their entries of a plan file or of the
+CLI's JSON outputs (key poses, trajectories, grasps, placements).
 
 The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/5"``) is defined once, as
 typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
@@ -52,14 +58,33 @@ from __future__ import annotations
 import copy
 import json
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.trajectory import ActionTrajectory
+from lowlevel.motion import JointPath, MotionFailure
+from lowlevel.trajectory import ActionTrajectory, MotionSegment, Trajectory
+from midlevel.grasps import Grasp, GraspSet
+from midlevel.keyposes import KeyPose
+from midlevel.placements import Placement
+from midlevel.regrasp import Infeasible
 from tamp.core.pddl import problem_pddl
+from tamp.core.plan import (
+    GripperDescription,
+    GripperPart,
+    Mesh,
+    ObjectDescription,
+    ObstacleDescription,
+    Plan,
+    PlanAction,
+    PlanFact,
+    RobotDescription,
+    describe_gripper,
+    describe_world,
+    mesh_reference,
+)
 from tamp.formats import (
     PLAN_FORMAT,
     check_plan_version,
@@ -70,25 +95,51 @@ from tamp.formats import (
 
 __all__ = [
     "PLAN_FORMAT",
+    # plans
+    "plan_json",
+    "plan_from_json",
+    "write_plan",
+    "read_plan",
+    "load_plan",
+    "portable_plan",
+    "solved_plan",
+    # the tiers' objects in a plan
+    "keypose_json",
+    "keypose_from_json",
+    "trajectory_json",
+    "trajectory_from_json",
+    "action_json",
+    "action_from_json",
+    "learned_fact_json",
+    # the CLI's outputs
+    "grasp_json",
+    "grasps_json",
+    "placement_json",
+    "infeasible_json",
+    "joint_path_json",
+    "motion_failure_json",
+    # plans written piecewise (tests and checkers build plans this way)
     "world_json",
     "gripper_json",
     "mesh_json",
-    "action_json",
-    "write_plan",
-    "read_plan",
     "mesh_spec",
-    "portable_plan",
-    "solved_plan_json",
-    "learned_fact_json",
 ]
 
 
+def _rows(T) -> list:
+    return np.asarray(T, dtype=np.float64).tolist()
+
+
+def _or_none(T) -> list | None:
+    return None if T is None else _rows(T)
+
+
+# --------------------------------------------------------------------------------------------
+# bodies
+# --------------------------------------------------------------------------------------------
 def mesh_spec(source: str) -> str:
-    """The mesh reference of a plan for a model ``source``: a catalogue name, a package URL
-    or (for a file elsewhere) its absolute path, made relative by :func:`write_plan`."""
-    if source.startswith("catalogue:"):
-        return source.removeprefix("catalogue:")
-    return portable_reference(source, None)
+    """The mesh reference of a plan for a model ``source`` (:func:`tamp.core.plan.mesh_reference`)."""
+    return mesh_reference(source)
 
 
 def mesh_json(vertices: np.ndarray, faces: np.ndarray) -> dict:
@@ -99,93 +150,243 @@ def mesh_json(vertices: np.ndarray, faces: np.ndarray) -> dict:
     }
 
 
-def gripper_json(gripper, robot) -> dict:
-    """The plan's ``robot.gripper``: a :class:`~midlevel.gripper.Gripper` as mounted on
-    ``robot`` (in its URDF when the robot has no separate tool)."""
-    from midlevel.gripper import JAW_AXIS
+def _mesh(data: Mapping) -> Mesh:
+    return Mesh(data["vertices"], data["faces"])
 
-    tool = getattr(robot, "tool", None)
+
+def _gripper_json(g: GripperDescription) -> dict:
     return {
-        "name": gripper.name,
-        "in_urdf": tool is None,
-        "min_width": float(gripper.min_width),
-        "max_width": float(gripper.max_width),
-        "jaw_axis": [float(v) for v in JAW_AXIS],
-        "finger_length": float(gripper.finger_length),
-        "pad_width": float(gripper.pad_width),
-        "flange_frame": None if tool is None else tool.flange_frame,
-        "T_flange_tcp": None if tool is None else np.asarray(tool.T_flange_tcp).tolist(),
-        # the jaw width's speed limit of a tool gripper (both fingers move); a hand in the URDF
-        # has its jaw joints' velocity limits there
-        "max_width_speed": (
-            None if getattr(tool, "finger_speed", None) is None else 2.0 * float(tool.finger_speed)
-        ),
+        "name": g.name,
+        "in_urdf": g.in_urdf,
+        "min_width": g.min_width,
+        "max_width": g.max_width,
+        "jaw_axis": g.jaw_axis.tolist(),
+        "finger_length": g.finger_length,
+        "pad_width": g.pad_width,
+        "flange_frame": g.flange_frame,
+        "T_flange_tcp": _or_none(g.T_flange_tcp),
+        "max_width_speed": g.max_width_speed,
         "parts": [
             {
                 "name": part.name,
-                "finger_sign": int(part.finger_sign),
-                "T_tcp_part_closed": np.asarray(part.T_tcp_part_closed).tolist(),
-                "geometry": mesh_json(part.vertices, part.faces),
+                "finger_sign": part.finger_sign,
+                "T_tcp_part_closed": _rows(part.T_tcp_part_closed),
+                "geometry": mesh_json(part.geometry.vertices, part.geometry.faces),
             }
-            for part in gripper.parts
+            for part in g.parts
         ],
     }
 
 
-def world_json(world, goals: Iterable[str] | None = None) -> dict:
-    """Robot, gripper, table, obstacles and objects of a :class:`~tamp.core.world.World`, each
-    body with its geometry.
+def _gripper(data: Mapping) -> GripperDescription:
+    return GripperDescription(
+        name=data["name"],
+        in_urdf=data["in_urdf"],
+        min_width=data["min_width"],
+        max_width=data["max_width"],
+        jaw_axis=data["jaw_axis"],
+        finger_length=data["finger_length"],
+        pad_width=data["pad_width"],
+        flange_frame=data.get("flange_frame"),
+        T_flange_tcp=data.get("T_flange_tcp"),
+        max_width_speed=data.get("max_width_speed"),
+        parts=tuple(
+            GripperPart(
+                p["name"], p.get("finger_sign", 0), p["T_tcp_part_closed"], _mesh(p["geometry"])
+            )
+            for p in data["parts"]
+        ),  # fmt: skip
+    )
 
-    ``goals`` names the objects whose goal poses the plan is to reach (default: every object
-    with a goal); the others are written without one, so the validator expects them where
-    they start (a plan that reorients one object of a scene leaves the others alone)."""
-    wanted = None if goals is None else set(goals)
-    robot = world.robot
-    scene = world.scene
-    config = scene.robot.name if scene.robot.urdf is None else None
+
+def gripper_json(gripper, robot) -> dict:
+    """The plan's ``robot.gripper``: a :class:`~midlevel.gripper.Gripper` as mounted on
+    ``robot`` (in its URDF when the robot has no separate tool)."""
+    return _gripper_json(describe_gripper(gripper, robot))
+
+
+def _robot_json(r: RobotDescription) -> dict:
     return {
-        "format": PLAN_FORMAT,
-        "robot": {
-            "name": robot.name,
-            "urdf": portable_reference(robot.urdf_path, None),
-            "tcp_frame": robot.tcp_frame,
-            "base_pose": np.asarray(robot.T_world_base).tolist(),
-            "joint_names": list(robot.arm_joint_names),
-            "home": [float(v) for v in robot.q_home],
-            "gripper": gripper_json(world.gripper, robot),
-            "config": config,
-        },
-        "world": {
-            "table_z": 0.0,
-            "friction": float(scene.planner.mu),
-            "obstacles": [
-                {
-                    "name": o.name,
-                    "mesh": mesh_spec(world.obstacle_models[o.name].source),
-                    "pose": np.asarray(o.T_world_obstacle).tolist(),
-                    "scale": float(o.scale),
-                    "geometry": mesh_json(
-                        world.obstacle_models[o.name].vertices, world.obstacle_models[o.name].faces
-                    ),
-                }
-                for o in scene.obstacles
-            ],
-        },
-        "objects": {
-            name: {
-                "mesh": mesh_spec(world.objects[name].source),
-                "start_pose": np.asarray(o.T_world_start).tolist(),
-                "goal_pose": None
-                if o.T_world_goal is None or (wanted is not None and name not in wanted)
-                else np.asarray(o.T_world_goal).tolist(),
-                "scale": float(o.scale),
-                "geometry": mesh_json(world.objects[name].vertices, world.objects[name].faces),
-                "goal_kind": o.goal_kind,
-                "stability_margin": float(world.release_margin(name)),
-            }
-            for name, o in scene.objects.items()
-        },
+        "name": r.name,
+        "urdf": r.urdf,
+        "tcp_frame": r.tcp_frame,
+        "base_pose": _rows(r.T_world_base),
+        "joint_names": list(r.joint_names),
+        "home": None if r.q_home is None else r.q_home.tolist(),
+        "gripper": _gripper_json(r.gripper),
+        "config": r.config,
     }
+
+
+def _robot(data: Mapping) -> RobotDescription:
+    return RobotDescription(
+        name=data["name"],
+        urdf=data.get("urdf"),
+        tcp_frame=data["tcp_frame"],
+        T_world_base=data["base_pose"],
+        joint_names=data["joint_names"],
+        q_home=data.get("home"),
+        gripper=_gripper(data["gripper"]),
+        config=data.get("config"),
+    )
+
+
+def _obstacle_json(o: ObstacleDescription) -> dict:
+    return {
+        "name": o.name,
+        "mesh": o.mesh,
+        "pose": _rows(o.T_world_obstacle),
+        "scale": o.scale,
+        "geometry": mesh_json(o.geometry.vertices, o.geometry.faces),
+    }
+
+
+def _object_json(o: ObjectDescription) -> dict:
+    return {
+        "mesh": o.mesh,
+        "start_pose": _rows(o.T_world_start),
+        "goal_pose": _or_none(o.T_world_goal),
+        "scale": o.scale,
+        "geometry": mesh_json(o.geometry.vertices, o.geometry.faces),
+        "goal_kind": o.goal_kind,
+        "stability_margin": o.stability_margin,
+    }
+
+
+def _object(data: Mapping) -> ObjectDescription:
+    return ObjectDescription(
+        mesh=data["mesh"],
+        T_world_start=data["start_pose"],
+        T_world_goal=data.get("goal_pose"),
+        scale=data.get("scale", 1.0),
+        geometry=_mesh(data["geometry"]),
+        goal_kind=data.get("goal_kind", "place"),
+        stability_margin=data.get("stability_margin"),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# key poses, trajectories, actions
+# --------------------------------------------------------------------------------------------
+def keypose_json(k: KeyPose) -> dict:
+    """A key pose as its plan entry."""
+    return {
+        "kind": k.kind.value,
+        "q": [float(v) for v in k.q],
+        "gripper_width": k.gripper_width,
+        "object_pose": k.T_world_object.tolist(),
+        "tcp_pose": k.T_world_tcp.tolist(),
+        "holding": k.holding,
+        "node": k.node,
+        "grasp": k.grasp_id,
+    }
+
+
+def keypose_from_json(data: Mapping) -> KeyPose:
+    """The key pose of a plan entry."""
+    return KeyPose(
+        kind=data["kind"],
+        q=data["q"],
+        gripper_width=data["gripper_width"],
+        T_world_object=data["object_pose"],
+        T_world_tcp=data["tcp_pose"],
+        holding=data["holding"],
+        node=data.get("node", ""),
+        grasp_id=data.get("grasp", -1),
+    )
+
+
+def _segment_json(s: MotionSegment) -> dict:
+    out = {
+        "from": s.from_keypose,
+        "to": s.to_keypose,
+        "kind": str(s.kind),
+        "start": s.start,
+        "end": s.end,
+        "planning_time_s": float(s.planning_time_s),
+    }
+    for key in ("method", "n_validity_checks"):
+        if getattr(s, key) is not None:
+            out[key] = getattr(s, key)
+    for key in ("length_before_simplify", "length_after_simplify"):
+        if getattr(s, key) is not None:
+            out[key] = float(getattr(s, key))
+    return out
+
+
+def _segment(data: Mapping) -> MotionSegment:
+    return MotionSegment(
+        from_keypose=data["from"],
+        to_keypose=data["to"],
+        kind=data["kind"],
+        start=data["start"],
+        end=data["end"],
+        planning_time_s=data.get("planning_time_s") or 0.0,
+        method=data.get("method"),
+        n_validity_checks=data.get("n_validity_checks"),
+        length_before_simplify=data.get("length_before_simplify"),
+        length_after_simplify=data.get("length_after_simplify"),
+    )
+
+
+def trajectory_json(trajectory: ActionTrajectory | Trajectory) -> dict:
+    """An :class:`~lowlevel.trajectory.ActionTrajectory` as a plan action's ``trajectory``
+    entry (a bare :class:`~lowlevel.trajectory.Trajectory`: its waypoints, widths, holding
+    flags and times)."""
+    if isinstance(trajectory, Trajectory):
+        return {
+            "waypoints": trajectory.waypoints.tolist(),
+            "gripper_width": trajectory.gripper_width.tolist(),
+            "holding": trajectory.holding.tolist(),
+            "times": None if trajectory.times is None else trajectory.times.tolist(),
+        }
+    t = trajectory.trajectory
+    return {
+        "q": t.waypoints.tolist(),
+        "gripper_width": t.gripper_width.tolist(),
+        "holding": t.holding.tolist(),
+        "transfer": trajectory.transfer.tolist(),
+        "keypose": trajectory.keypose.tolist(),
+        "times": None if t.times is None else t.times.tolist(),
+        "segments": [_segment_json(s) for s in trajectory.segments],
+    }
+
+
+def trajectory_from_json(data: Mapping) -> ActionTrajectory:
+    """The :class:`~lowlevel.trajectory.ActionTrajectory` of a plan action's ``trajectory``."""
+    trajectory = Trajectory(
+        np.asarray(data["q"], dtype=np.float64),
+        np.asarray(data["gripper_width"], dtype=np.float64),
+        np.asarray(data["holding"], dtype=bool),
+        data.get("times"),
+    )
+    return ActionTrajectory(
+        trajectory,
+        data["transfer"],
+        data["keypose"],
+        tuple(_segment(s) for s in data["segments"]),
+    )
+
+
+def _action_json(a: PlanAction) -> dict:
+    out = {
+        "name": a.name,
+        "object": a.object_name,
+        "regrasps": a.regrasps,
+        "path": list(a.path),
+    }
+    if a.grasp_ids is not None:
+        out["grasp_ids"] = list(a.grasp_ids)
+    out["grasps"] = [
+        {"grasp": T.tolist(), "width": float(w)}
+        for T, w in zip(a.grasps_in_object, a.grasp_widths, strict=True)
+    ]
+    out["keyposes"] = [keypose_json(k) for k in a.keyposes]
+    if a.timings is not None:
+        out["timings"] = dict(a.timings)
+    if a.trajectory is not None:
+        out["trajectory"] = trajectory_json(a.trajectory)
+    return out
 
 
 def action_json(
@@ -193,12 +394,120 @@ def action_json(
 ) -> dict:
     """One action of a plan from a :class:`~midlevel.regrasp.RegraspPlan` and, when motion
     was planned, its :class:`~lowlevel.trajectory.ActionTrajectory`."""
-    body = plan.to_json()
-    body.pop("object", None)
-    out = {"name": name, "object": object_name, **body}
-    if trajectory is not None:
-        out["trajectory"] = trajectory.to_json()
-    return out
+    return _action_json(PlanAction.from_regrasp_plan(name, object_name, plan, trajectory))
+
+
+def action_from_json(data: Mapping) -> PlanAction:
+    """The :class:`~tamp.core.plan.PlanAction` of a plan's action entry."""
+    grasps = data["grasps"]
+    trajectory = data.get("trajectory")
+    return PlanAction(
+        name=data["name"],
+        object_name=data["object"],
+        regrasps=data["regrasps"],
+        path=tuple(data.get("path", ())),
+        grasp_ids=data.get("grasp_ids"),
+        grasps_in_object=np.array([g["grasp"] for g in grasps], dtype=np.float64).reshape(-1, 4, 4),
+        grasp_widths=np.array([g["width"] for g in grasps], dtype=np.float64),
+        keyposes=tuple(keypose_from_json(k) for k in data["keyposes"]),
+        trajectory=None if trajectory is None else trajectory_from_json(trajectory),
+        timings=data.get("timings"),
+    )
+
+
+def learned_fact_json(fact) -> dict:
+    """A learned fact (:class:`~tamp.core.plan.PlanFact` or the attachment loop's
+    :class:`~tamp.core.attachment.LearnedFact`) as the plan file writes it."""
+    return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
+
+
+# --------------------------------------------------------------------------------------------
+# plans
+# --------------------------------------------------------------------------------------------
+def plan_json(plan: Plan) -> dict:
+    """The plan file's JSON content of ``plan`` (file references as the plan holds them;
+    :func:`write_plan` makes them relative to the file)."""
+    data: dict = {
+        "format": PLAN_FORMAT,
+        "robot": _robot_json(plan.robot),
+        "world": {
+            "table_z": plan.table_z,
+            "friction": plan.friction,
+            "obstacles": [_obstacle_json(o) for o in plan.obstacles],
+        },
+        "objects": {name: _object_json(o) for name, o in plan.objects.items()},
+        "actions": [_action_json(a) for a in plan.actions],
+    }
+    if len(plan.actions) == 1:  # for single-object readers: the one action's essentials
+        only = data["actions"][0]
+        data.update(object=only["object"], regrasps=only["regrasps"], keyposes=only["keyposes"])
+    if plan.symbolic_plan is not None:
+        data["symbolic_plan"] = list(plan.symbolic_plan)
+    if plan.pddl is not None:
+        data["pddl"] = {"domain": plan.pddl[0], "problem": plan.pddl[1]}
+    if plan.learned is not None:
+        data["learned"] = [learned_fact_json(f) for f in plan.learned]
+    if plan.rounds is not None:
+        data["rounds"] = plan.rounds
+    if plan.timings is not None:
+        data["timings"] = plan.timings
+    return data
+
+
+def plan_from_json(data: Mapping, label: str = "plan") -> Plan:
+    """The :class:`~tamp.core.plan.Plan` of a plan file's JSON content.
+
+    Raises:
+        InputError: the content does not match the plan format (names the key path).
+    """
+    parse_plan(data, label)
+    world = data["world"]
+    pddl = data.get("pddl")
+    learned = data.get("learned")
+    return Plan(
+        robot=_robot(data["robot"]),
+        friction=world["friction"],
+        objects={name: _object(o) for name, o in data["objects"].items()},
+        actions=tuple(action_from_json(a) for a in data["actions"]),
+        table_z=world.get("table_z", 0.0),
+        obstacles=tuple(
+            ObstacleDescription(
+                o["name"], o["mesh"], o["pose"], o.get("scale", 1.0), _mesh(o["geometry"])
+            )
+            for o in world.get("obstacles", ())
+        ),  # fmt: skip
+        symbolic_plan=data.get("symbolic_plan"),
+        pddl=None if pddl is None else (pddl["domain"], pddl["problem"]),
+        learned=None if learned is None else tuple(PlanFact(**f) for f in learned),
+        rounds=data.get("rounds"),
+        timings=data.get("timings"),
+    )
+
+
+def world_json(world, goals: Iterable[str] | None = None) -> dict:
+    """Robot, gripper, table, obstacles and objects of a :class:`~tamp.core.world.World`, each
+    body with its geometry, and no actions (:func:`tamp.core.plan.describe_world`)."""
+    data = plan_json(describe_world(world, goals))
+    del data["actions"]
+    return data
+
+
+def solved_plan(world, actions: Sequence, att, timings: dict) -> Plan:
+    """The plan of a solved task: the world (:func:`~tamp.core.plan.describe_world`), one
+    action per :class:`~tamp.core.solve.SolvedAction` and the task's record (symbolic plan,
+    PDDL as solved, learned facts, rounds, timings) from the attachment loop's result ``att``."""
+    pddl = None if att.problem is None else problem_pddl(att.problem)
+    return describe_world(world).with_actions(
+        (
+            PlanAction.from_regrasp_plan(str(a.action), a.object_name, a.plan, a.trajectory)
+            for a in actions
+        ),
+        symbolic_plan=tuple(str(g) for g in att.symbolic_plan),
+        pddl=pddl,
+        learned=tuple(PlanFact(f.text, f.pddl, f.round) for f in att.learned),
+        rounds=att.rounds,
+        timings=timings,
+    )
 
 
 def portable_plan(data: dict, plan_dir: str | os.PathLike) -> dict:
@@ -230,15 +539,17 @@ def portable_plan(data: dict, plan_dir: str | os.PathLike) -> dict:
     return out
 
 
-def write_plan(path: str | os.PathLike, data: dict) -> Path:
-    """Check ``data`` against the plan format and write it to ``path`` (file references made
-    relative to its folder).
+def write_plan(path: str | os.PathLike, data: Plan | dict) -> Path:
+    """Check ``data`` (a :class:`~tamp.core.plan.Plan` or its JSON content) against the plan
+    format and write it to ``path`` (file references made relative to its folder).
 
     Raises:
         InputError: the plan does not match the format (names the key path), or the file
             cannot be written.
     """
     p = Path(path)
+    if isinstance(data, Plan):
+        data = plan_json(data)
     parse_plan(data, "plan to write")
     out = portable_plan(data, p.parent.resolve() if p.parent.exists() else p.parent.absolute())
     try:
@@ -267,29 +578,84 @@ def read_plan(path: str | os.PathLike) -> dict:
     return data
 
 
-def learned_fact_json(fact) -> dict:
-    """A learned fact of the attachment loop as the plan file writes it."""
-    return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
+def load_plan(path: str | os.PathLike) -> Plan:
+    """The :class:`~tamp.core.plan.Plan` a plan file holds (file references as written:
+    relative to the file's folder).
+
+    Raises:
+        InputError: missing file, not JSON, not a plan, a plan of another version, or
+            content that does not match the format (names the key path).
+    """
+    return plan_from_json(read_plan(path), str(path))
 
 
-def solved_plan_json(world, actions: Sequence, att, timings: dict) -> dict:
-    """The plan file of a solved task: :func:`world_json`, one :func:`action_json` per
-    :class:`~tamp.core.solve.SolvedAction` and the task's record (symbolic plan, PDDL as
-    solved, learned facts, rounds, timings) from the attachment loop's result ``att``."""
+# --------------------------------------------------------------------------------------------
+# the CLI's outputs
+# --------------------------------------------------------------------------------------------
+def grasp_json(g: Grasp) -> dict:
+    """One grasp of a grasp set, as ``tamp grasps --json`` writes it."""
+    return {
+        "pose_in_object": g.T_object_tcp.tolist(),
+        "width": g.width,
+        "contacts": g.contacts.tolist(),
+        "normals": g.normals.tolist(),
+        "quality": g.quality,
+        "seat_points": g.seat_count.tolist(),
+        "seat_spread": g.seat_spread.tolist(),
+        "seat_tilt": g.seat_tilt.tolist(),
+        "robustness": g.robustness,
+    }
 
-    data = world_json(world)
-    entries = []
-    for a in actions:
-        entries.append(action_json(str(a.action), a.object_name, a.plan, a.trajectory))
-    data["actions"] = entries
-    if len(entries) == 1:
-        only = entries[0]
-        data.update(object=only["object"], regrasps=only["regrasps"], keyposes=only["keyposes"])
-    data["symbolic_plan"] = [str(g) for g in att.symbolic_plan]
-    if att.problem is not None:  # the problem as solved: learned objects and facts included
-        domain, problem = problem_pddl(att.problem)
-        data["pddl"] = {"domain": domain, "problem": problem}
-    data["learned"] = [learned_fact_json(f) for f in att.learned]
-    data["rounds"] = att.rounds
-    data["timings"] = timings
-    return data
+
+def grasps_json(grasps: GraspSet) -> list[dict]:
+    """Every grasp of ``grasps`` (:func:`grasp_json`)."""
+    return [grasp_json(g) for g in grasps]
+
+
+def placement_json(p: Placement) -> dict:
+    """One stable placement, as ``tamp placements --json`` writes it."""
+    return {
+        "pose": p.T_world_object.tolist(),
+        "margin": float(p.margin),
+        "relative_margin": float(p.relative_margin),
+        "fragility": float(p.fragility),
+        "drop_probability": float(p.drop_probability),
+        "com_height": float(p.com_height),
+        "tip_angle_deg": float(np.degrees(p.tip_angle)),
+        "holds": bool(p.holds),
+        "why": p.why,
+        "grasps": list(p.grasp_ids),
+    }
+
+
+def infeasible_json(failure: Infeasible) -> dict:
+    """Why the regrasp solver found no plan."""
+    return {
+        "stage": failure.stage,
+        "reason": failure.reason,
+        "removed": dict(failure.removed),
+        "blockers": list(failure.blockers),
+    }
+
+
+def joint_path_json(path: JointPath) -> dict:
+    """A free motion of the low level."""
+    return {
+        "label": path.label,
+        "method": path.method,
+        "waypoints": path.waypoints.tolist(),
+        "planning_time_s": path.planning_time_s,
+        "length_before_simplify": path.length_before_simplify,
+        "length_after_simplify": path.length_after_simplify,
+        "n_validity_checks": path.n_validity_checks,
+    }
+
+
+def motion_failure_json(failure: MotionFailure) -> dict:
+    """No motion was found for a segment."""
+    return {
+        "label": failure.segment,
+        "reason": failure.reason,
+        "time_s": failure.time_s,
+        "n_validity_checks": failure.n_validity_checks,
+    }

@@ -14,6 +14,12 @@ import time
 from dataclasses import dataclass, field
 
 from lowlevel.errors import LowLevelError, MidLevelError
+from tamp.checks.validate import validate_plan
+from tamp.core.motion import plan_action_motion
+from tamp.core.plan import Plan, PlanAction, describe_world
+from tamp.core.plan_io import plan_json
+from tamp.core.scene import Scene, load_scene
+from tamp.core.task_checks import build_checked_world
 
 __all__ = ["ReorientOutcome", "reorient_object"]
 
@@ -24,22 +30,25 @@ class ReorientOutcome:
 
     Attributes:
         object_name: the object moved.
-        plan: the plan file's content (a JSON-ready dict, absolute file references).
+        plan_json: the plan file's content (a JSON-ready dict, absolute file references),
+            :func:`tamp.core.plan_io.plan_json` of ``plan``.
         result: the mid-level :class:`~midlevel.regrasp.RegraspPlan` (key poses, path, graph).
         trajectory: the :class:`~lowlevel.trajectory.ActionTrajectory`, or None without motion.
         validation: the validator's :class:`~tamp.checks.validate.ValidationReport` of ``plan``, or
             None without motion (key poses alone are not validated here).
         seconds: seconds of planning (regrasp and motion), validation excluded.
         world: the :class:`~tamp.core.world.World` used (for pictures and the viewer).
+        plan: the :class:`~tamp.core.plan.Plan`: one action ``reorient <name>``.
     """
 
     object_name: str
-    plan: dict
+    plan_json: dict
     result: object
     trajectory: object | None
     validation: object | None
     seconds: float
     world: object = field(default=None, repr=False, compare=False)
+    plan: Plan | None = field(default=None, repr=False, compare=False)
 
     @property
     def regrasps(self) -> int:
@@ -113,10 +122,6 @@ def reorient_object(
         MidLevelError: the object has no goal, or the regrasp planner found no plan.
         LowLevelError: no motion for a segment.
     """
-    from tamp.core.plan_io import action_json, world_json
-    from tamp.core.scene import Scene, load_scene
-    from tamp.core.task_checks import build_checked_world
-
     t0 = time.perf_counter() if t_start is None else t_start
     if isinstance(scene, Scene):
         parsed, shown = scene, str(scene.path) if scene.path is not None else "the scene"
@@ -141,19 +146,14 @@ def reorient_object(
     )
     if not result.ok:
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
-    data = world_json(world, goals=[object_name])
     trajectory = None
     if motion:
-        from tamp.core.motion import plan_action_motion
-
         trajectory = plan_action_motion(world, object_name, result, obstacles=obstacles)
-    action = action_json(f"reorient {object_name}", object_name, result, trajectory)
-    data["actions"] = [action]
-    data.update(object=object_name, regrasps=result.regrasps, keyposes=action["keyposes"])
+    action = PlanAction.from_regrasp_plan(
+        f"reorient {object_name}", object_name, result, trajectory
+    )
+    plan = describe_world(world, goals=[object_name]).with_actions([action])
+    data = plan_json(plan)
     seconds = time.perf_counter() - t0
-    report = None
-    if motion:
-        from tamp.checks.validate import validate_plan
-
-        report = validate_plan(data)
-    return ReorientOutcome(object_name, data, result, trajectory, report, seconds, world)
+    report = validate_plan(data) if motion else None
+    return ReorientOutcome(object_name, data, result, trajectory, report, seconds, world, plan=plan)

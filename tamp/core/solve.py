@@ -40,7 +40,8 @@ from tamp.core.compile import check_scene, compile_task, load_declaration
 from tamp.core.motion import plan_action_motion
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction, geometric_objects, load_problem
-from tamp.core.plan_io import learned_fact_json, read_plan, solved_plan_json, write_plan
+from tamp.core.plan import Plan
+from tamp.core.plan_io import learned_fact_json, plan_json, read_plan, solved_plan, write_plan
 from tamp.core.scene import load_scene
 from tamp.core.task import TaskFiles, resolve_task
 from tamp.core.task_checks import build_checked_world
@@ -128,7 +129,9 @@ class TaskResult:
             ``validation_s``, ``total_s``.
         per_object: object -> seconds per mid-level stage (summed over its queries) plus
             ``motion_s``.
-        plan_json: the plan file's content (None when unsolvable).
+        plan: the :class:`~tamp.core.plan.Plan` (None when unsolvable).
+        plan_json: the plan file's content, :func:`tamp.core.plan_io.plan_json` of ``plan``
+            (file references absolute; None when unsolvable).
         validation: the validator's :class:`~tamp.checks.validate.ValidationReport` (None when
             unsolvable).
         report: readable summary of the attachment loop (a proof of failure when unsolvable).
@@ -149,6 +152,7 @@ class TaskResult:
     validation: object | None
     report: str
     plan_path: Path | None = None
+    plan: Plan | None = field(default=None, repr=False, compare=False)
     files: TaskFiles | None = None
     world: object = field(default=None, repr=False, compare=False)
 
@@ -274,7 +278,7 @@ def solve_task(
     _check_held_goal(files, scene, att.plan)
     motions = _Motions(world, scene, plan_motion, seed, emit, timings)
     actions = motions.plan_all(att, oracle, per_object)
-    data, validation, plan_path = _write_and_validate(
+    plan, data, validation, plan_path = _write_and_validate(
         world, actions, att, timings, motions, out_dir, memory, result_cache, emit
     )
     timings["validation_s"] = motions.validation_s
@@ -295,6 +299,7 @@ def solve_task(
         validation=validation,
         report=att.report,
         plan_path=plan_path,
+        plan=plan,
         files=files,
         world=world,
     )
@@ -447,10 +452,11 @@ def _write_and_validate(
     world, actions, att, timings, motions: _Motions, out_dir, memory, result_cache, emit: Event
 ):
     """Write the plan (when ``out_dir`` is given), validate it as written and plan an invalid
-    action's motion again until the plan is valid; ``(plan data, report, plan path)``."""
+    action's motion again until the plan is valid; ``(plan, its JSON, report, plan path)``."""
     plan_path = None
     while True:
-        data = solved_plan_json(world, actions, att, timings)
+        plan = solved_plan(world, actions, att, timings)
+        data = plan_json(plan)
         if out_dir is not None:
             plan_path = write_plan(Path(out_dir) / "plan.json", data)
             emit(f"plan: wrote {plan_path}")
@@ -471,5 +477,5 @@ def _write_and_validate(
             f"({time.perf_counter() - t0:.1f} s{kept})"
         )
         if validation.ok or motions.plan_motion is None:
-            return data, validation, plan_path
+            return plan, data, validation, plan_path
         motions.replan_failing(actions, validation, plan_path)

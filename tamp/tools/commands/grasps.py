@@ -58,11 +58,13 @@ def register(subparsers) -> None:
 
 def grasps_json(object_name: str, grasps) -> dict:
     """The documented JSON document for a :class:`~midlevel.grasps.GraspSet`."""
+    from tamp.core.plan_io import grasps_json as grasp_entries
+
     return {
         "object": object_name,
         "gripper": grasps.gripper,
         "mu": grasps.mu,
-        "grasps": grasps.to_json(),
+        "grasps": grasp_entries(grasps),
     }
 
 

@@ -196,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
     from midlevel.gripper import get_gripper
     from midlevel.objects import MeshScaleError, load_object
     from midlevel.placements import stable_placements
+    from tamp.core.plan_io import grasps_json, placement_json
 
     if not math.isfinite(args.mu) or args.mu < 0:
         raise InputError(f"--mu must be a finite number >= 0, got {args.mu}")
@@ -262,13 +263,13 @@ def run(args: argparse.Namespace) -> int:
             "seed": int(args.seed),
             "scale": float(args.scale),
             "obstacles": described,
-            "grasps": grasps.to_json(),
+            "grasps": grasps_json(grasps),
             "placements": [
                 {
                     "index": i,
                     "support_face": faces[i],
                     "rpy": [float(v) for v in matrix_to_rpy(p.T_world_object[:3, :3])],
-                    **p.to_json(),
+                    **placement_json(p),
                 }
                 for i, p in enumerate(placements)
             ],

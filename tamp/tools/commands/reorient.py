@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         use_cache=not args.no_cache,
         t_start=t0,
     )
-    data, result = outcome.plan, outcome.result
+    data, result = outcome.plan_json, outcome.result
     print(outcome.summary_line())
     if args.motion:
         print(outcome.validation_line())

@@ -227,7 +227,9 @@ def _reorient(request: ReorientRequest, ctx: _Context, tmp: Path) -> bytes:
     if outcome.validation_line() is not None:
         lines.append(outcome.validation_line())
     outcome.check()
-    return _dumps({"summary": outcome.summary(), "text": "\n".join(lines), "plan": outcome.plan})
+    return _dumps(
+        {"summary": outcome.summary(), "text": "\n".join(lines), "plan": outcome.plan_json}
+    )
 
 
 def _validate(request: ValidateRequest, ctx: _Context, warm: WarmState) -> bytes:

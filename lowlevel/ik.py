@@ -45,7 +45,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.robot import Robot, jacobian_soa
+from lowlevel.kinematics import jacobian_soa
+from lowlevel.robot import Robot
 
 __all__ = [
     "IKParams",

@@ -31,7 +31,7 @@ import numpy as np
 
 from lowlevel.errors import InputError
 
-__all__ = ["SMALL_BATCH_MAX", "TreeKinematics", "se3_to_matrix"]
+__all__ = ["SMALL_BATCH_MAX", "TreeKinematics", "jacobian_soa", "se3_to_matrix"]
 
 _EYE4 = np.eye(4)
 _EYE4.setflags(write=False)
@@ -273,3 +273,28 @@ class TreeKinematics:
             ``(n, g, 3, c)``: the columns in the world (for a pose: ``[R | t]``).
         """
         return np.matmul(F.take(slots, axis=1), offsets)
+
+
+def jacobian_soa(
+    revolute: np.ndarray, p_tcp: np.ndarray, axes: np.ndarray, origins: np.ndarray
+) -> np.ndarray:
+    """``(6, d, n)`` world-aligned geometric Jacobian at the TCP, batch axis last.
+
+    Args:
+        revolute: ``(d,)`` bool, revolute (else prismatic) joints.
+        p_tcp: ``(3, n)`` TCP positions; axes, origins: ``(d, 3, n)`` joint axes and origins.
+    """
+    d, _, n = axes.shape
+    J = np.empty((6, d, n))
+    r = p_tcp[None] - origins
+    ax, ay, az = axes[:, 0], axes[:, 1], axes[:, 2]
+    rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
+    np.subtract(ay * rz, az * ry, out=J[0])
+    np.subtract(az * rx, ax * rz, out=J[1])
+    np.subtract(ax * ry, ay * rx, out=J[2])
+    J[3:] = axes.transpose(1, 0, 2)
+    if not np.all(revolute):
+        pr = ~np.asarray(revolute)
+        J[:3, pr] = axes[pr].transpose(1, 0, 2)
+        J[3:, pr] = 0.0
+    return J

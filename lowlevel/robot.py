@@ -10,8 +10,8 @@ The :class:`Robot` wraps a pinocchio model of the whole URDF tree and splits its
   value.
 
 A tool mounted on a flange frame (e.g. a parallel gripper on the UR5's ``tool0``) is given as
-generic geometry, a :class:`Tool`; the low-level tier does not know it is a gripper. Its TCP is
-added as an operational frame. A tool part may slide with the jaw width (``ToolPart.jaw_sign``
+generic geometry, a :class:`lowlevel.tool.Tool`; the low-level tier does not know it is a
+gripper. Its TCP is added as an operational frame. A tool part may slide with the jaw width (``ToolPart.jaw_sign``
 ``±1``: translated by ``jaw_sign * width / 2`` along ``Tool.jaw_axis``, a flange-frame
 direction), so that a tool gripper's fingers are posed, and collision-checked, at the width
 passed with each configuration, like the URDF jaw joints of the Panda.
@@ -24,201 +24,28 @@ Pinocchio is the reference for these kinematics in the tests.
 
 Frames: ``T_world_base`` is the pose of the URDF root frame (the robot base) in the world. It
 defaults to the identity; the scene is expected to place the robot (e.g. on a table top).
+
+The class delegates to collaborators: :mod:`lowlevel.robot_loading` (URDF and SRDF loading),
+:mod:`lowlevel.robot_geometry` (collision geometries), :mod:`lowlevel.robot_joints` (jaw joints)
+and :mod:`lowlevel.robot_sweep` (swept-distance bounds).
 """
 
 from __future__ import annotations
 
-import importlib.metadata
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from lowlevel import robot_sweep
 from lowlevel.errors import InputError
-from lowlevel.kinematics import TreeKinematics, se3_to_matrix
+from lowlevel.kinematics import TreeKinematics, jacobian_soa, se3_to_matrix
+from lowlevel.robot_geometry import CollisionGeom
+from lowlevel.robot_joints import as_slice, jaw_finger_speed, jaw_joint_ids, jaw_width_limits
+from lowlevel.robot_loading import tcp_chain, urdf_robot_arguments
+from lowlevel.tool import Tool
 
-__all__ = [
-    "DEFAULT_FINGER_SPEED",
-    "Robot",
-    "Tool",
-    "ToolPart",
-    "TreeKinematics",
-    "jacobian_soa",
-    "example_robot_data_dir",
-    "parse_srdf",
-]
-
-
-# --------------------------------------------------------------------------------------------
-# data files
-# --------------------------------------------------------------------------------------------
-def example_robot_data_dir() -> Path:
-    """The installed ``example-robot-data`` share folder (holding ``robots/``).
-
-    Located from the installed distribution's metadata, with the pinocchio package location as
-    a fallback (both ship inside the same ``cmeel.prefix``).
-    """
-    candidates: list[Path] = []
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-        candidates.append(Path(dist.locate_file("cmeel.prefix/share/example-robot-data")))
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    try:
-        import pinocchio
-
-        prefix = Path(pinocchio.__file__).resolve().parents[4]  # .../cmeel.prefix
-        candidates.append(prefix / "share" / "example-robot-data")
-    except (ImportError, IndexError):
-        pass
-    for path in candidates:
-        if (path / "robots").is_dir():
-            return path.resolve()
-    raise InputError(
-        "the example-robot-data package is not installed (pip install example-robot-data)"
-    )
-
-
-def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, dict[str, float]]]:
-    """Disabled collision pairs and named joint states of an SRDF file.
-
-    Returns ``(disabled, states)``: ``disabled`` is a set of ``frozenset({link_a, link_b})``;
-    ``states`` maps a group_state name to ``{joint name: value}``.
-    """
-    path = Path(srdf_path)
-    if not path.is_file():
-        raise InputError(f"SRDF file not found: {path}")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise InputError(f"SRDF file {path} is not valid XML: {exc}") from None
-    disabled = {
-        frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")
-    }
-    states: dict[str, dict[str, float]] = {}
-    for gs in root.iter("group_state"):
-        states[gs.get("name", "")] = {
-            j.get("name", ""): float(j.get("value", "0")) for j in gs.iter("joint")
-        }
-    return disabled, states
-
-
-# --------------------------------------------------------------------------------------------
-# tool geometry
-# --------------------------------------------------------------------------------------------
-#: Default finger speed of a tool gripper, m/s per finger (the jaw width changes twice as
-#: fast): the Robotiq 2F-85 closes its 85 mm stroke at 20 to 150 mm/s, i.e. at most 75 mm/s
-#: per finger. URDF jaw joints (the Panda's: 0.2 m/s) carry their own limit.
-DEFAULT_FINGER_SPEED = 0.075
-
-
-@dataclass(frozen=True)
-class ToolPart:
-    """One rigid part of a tool: a triangle mesh posed in the flange frame.
-
-    Attributes:
-        name: unique part name (reported in collisions).
-        vertices: ``(n, 3)`` float, metres, in the part frame.
-        faces: ``(m, 3)`` int.
-        T_flange_part: ``(4, 4)`` float, the part frame in the flange frame at jaw width 0.
-        jaw_sign: ``0`` for a part rigid with the flange; ``+1`` / ``-1`` for a part that
-            translates by ``jaw_sign * width / 2`` (metres) along the tool's ``jaw_axis``.
-    """
-
-    name: str
-    vertices: np.ndarray
-    faces: np.ndarray
-    T_flange_part: np.ndarray
-    jaw_sign: int = 0
-
-    def __post_init__(self) -> None:
-        if self.jaw_sign not in (-1, 0, 1):
-            raise InputError(f"tool part {self.name!r}: jaw_sign must be -1, 0 or +1")
-        v = np.array(self.vertices, dtype=np.float64)
-        f = np.array(self.faces, dtype=np.int64)
-        T = np.array(self.T_flange_part, dtype=np.float64)
-        if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4:
-            raise InputError(f"tool part {self.name!r}: vertices must be (n>=4, 3), got {v.shape}")
-        if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-            raise InputError(f"tool part {self.name!r}: faces must be (m, 3), got {f.shape}")
-        if T.shape != (4, 4):
-            raise InputError(f"tool part {self.name!r}: T_flange_part must be 4x4")
-        for a in (v, f, T):
-            a.setflags(write=False)
-        object.__setattr__(self, "vertices", v)
-        object.__setattr__(self, "faces", f)
-        object.__setattr__(self, "T_flange_part", T)
-
-
-@dataclass(frozen=True)
-class Tool:
-    """A rigid tool on a flange frame: collision parts plus the TCP pose.
-
-    Attributes:
-        parts: the collision parts.
-        T_flange_tcp: ``(4, 4)`` float, the TCP in the flange frame.
-        flange_frame: name of the URDF frame the tool is mounted on.
-        jaw_axis: ``(3,)`` unit direction in the flange frame along which parts with
-            ``jaw_sign != 0`` slide; default: the TCP's ``y`` axis (the project's jaw axis).
-        width_limits: ``(min, max)`` jaw width, metres, when the tool has sliding parts and
-            the URDF has no jaw joints; widths are clipped to it.
-        finger_speed: m/s, the largest speed of one sliding part (a finger) along the jaw
-            axis, i.e. half the jaw width's rate; default :data:`DEFAULT_FINGER_SPEED`.
-    """
-
-    parts: tuple[ToolPart, ...]
-    T_flange_tcp: np.ndarray
-    flange_frame: str = "tool0"
-    jaw_axis: np.ndarray | None = None
-    width_limits: tuple[float, float] = (0.0, 0.0)
-    finger_speed: float = DEFAULT_FINGER_SPEED
-
-    def __post_init__(self) -> None:
-        parts = tuple(p if isinstance(p, ToolPart) else ToolPart(*p) for p in self.parts)
-        T = np.array(self.T_flange_tcp, dtype=np.float64)
-        if T.shape != (4, 4):
-            raise InputError("tool T_flange_tcp must be a 4x4 matrix")
-        T.setflags(write=False)
-        axis = T[:3, 1] if self.jaw_axis is None else np.array(self.jaw_axis, dtype=np.float64)
-        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
-            raise InputError("tool jaw_axis must be a non-zero 3-vector")
-        axis = axis / np.linalg.norm(axis)
-        axis.setflags(write=False)
-        lo, hi = (float(x) for x in self.width_limits)
-        if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo <= hi):
-            raise InputError(f"tool width_limits must be 0 <= min <= max, got {(lo, hi)}")
-        object.__setattr__(self, "jaw_axis", axis)
-        object.__setattr__(self, "width_limits", (lo, hi))
-        fs = float(self.finger_speed)
-        if not np.isfinite(fs) or fs <= 0.0:
-            raise InputError(f"tool finger_speed must be a positive speed, got {self.finger_speed}")
-        object.__setattr__(self, "finger_speed", fs)
-        names = [p.name for p in parts]
-        if len(set(names)) != len(names):
-            raise InputError(f"tool part names must be unique, got {names}")
-        object.__setattr__(self, "parts", parts)
-        object.__setattr__(self, "T_flange_tcp", T)
-
-
-# --------------------------------------------------------------------------------------------
-# the robot
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class _CollisionGeom:
-    """One collision geometry of the robot, posed in pinocchio's frame of its joint."""
-
-    link: str
-    joint_id: int
-    M_joint_geom: np.ndarray  # (4, 4) the geometry frame in its joint's frame (oMi)
-    kind: str  # "mesh", "box", "sphere", "cylinder", "capsule"
-    params: tuple = field(default=())  # box half sides / radius, half length
-    vertices: np.ndarray | None = None  # convex-hull vertices for meshes (geometry frame)
-    faces: np.ndarray | None = None
-    # tool parts sliding with the jaw: the translation per metre of half width, in the joint
-    # frame; zero for rigid geometries
-    jaw_dir: np.ndarray = field(default_factory=lambda: np.zeros(3))
+__all__ = ["Robot"]
 
 
 class Robot:
@@ -257,14 +84,12 @@ class Robot:
         q_home: np.ndarray,
         T_world_base: np.ndarray,
         tool: Tool | None,
-        collision_geoms: Sequence[_CollisionGeom],
+        collision_geoms: Sequence[CollisionGeom],
         disabled_pairs: set[frozenset[str]],
         touch_links: Sequence[str],
         link_parents: dict[str, str | None],
         static_links: Sequence[str],
     ) -> None:
-        import pinocchio as pin
-
         self.name = name
         self.model = model
         self.urdf_path = Path(urdf_path)
@@ -287,46 +112,31 @@ class Robot:
         for a in (self.q_lower, self.q_upper, self.velocity_limits, self.q_home):
             a.setflags(write=False)
 
-        # jaw joints: movable, prismatic, not in the arm
+        self._init_jaw(model, tool)
+        self._init_chain(model, tcp_frame)
+        self._init_configuration_maps(model)
+        self._init_pose_attachments()
+        self._sweep_cache: dict[float, np.ndarray] = {}  # attached radius -> sweep_radii
+        self._T_world_base = np.eye(4)
+        self._T_root: np.ndarray | None = None
+        self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
+
+    def _init_jaw(self, model, tool: Tool | None) -> None:
+        """The jaw joints, the jaw width's limits and finger speed, the sliding geometries."""
+        import pinocchio as pin
+
         self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
-        jaw: list[int] = []
-        for j in range(1, model.njoints):
-            if j in self._arm_ids:
-                continue
-            S = np.array(model.joints[j].createData().S, dtype=np.float64).reshape(-1)
-            if model.joints[j].nq == 1 and S.size == 6 and np.linalg.norm(S[:3]) > 0.5:
-                jaw.append(j)
-        self._jaw_ids = tuple(jaw)
-        self.jaw_joint_names = tuple(model.names[j] for j in jaw)
-        if jaw:
-            iq = [model.joints[j].idx_q for j in jaw]
-            lo = float(np.max(model.lowerPositionLimit[iq]))
-            hi = float(np.min(model.upperPositionLimit[iq]))
-            self.width_limits = (2.0 * lo, 2.0 * hi)
-        elif tool is not None and any(p.jaw_sign for p in tool.parts):
-            self.width_limits = tuple(tool.width_limits)
-        else:
-            self.width_limits = (0.0, 0.0)
-        if jaw:
-            iv = [model.joints[j].idx_v for j in jaw]
-            limit = float(np.min(model.velocityLimit[iv]))
-            self.finger_speed: float | None = (
-                limit if np.isfinite(limit) and limit > 0.0 else DEFAULT_FINGER_SPEED
-            )
-        elif tool is not None and any(p.jaw_sign for p in tool.parts):
-            self.finger_speed = float(tool.finger_speed)
-        else:
-            self.finger_speed = None
+        self._jaw_ids = jaw_joint_ids(model, self._arm_ids)
+        self.jaw_joint_names = tuple(model.names[j] for j in self._jaw_ids)
+        self.width_limits = jaw_width_limits(model, self._jaw_ids, tool)
+        self.finger_speed: float | None = jaw_finger_speed(model, self._jaw_ids, tool)
         self._jaw_dir = np.array([g.jaw_dir for g in self.collision_geoms]).reshape(-1, 3)
         self._has_sliding = bool(np.any(self._jaw_dir))
 
-        # kinematics: the TCP chain (IK, batch axis last) and the whole tree (collision)
-        chain: list[int] = []
-        j = int(model.frames[self._tcp_frame_id].parentJoint)
-        while j != 0:
-            chain.append(j)
-            j = int(model.parents[j])
-        chain.reverse()
+    def _init_chain(self, model, tcp_frame: str) -> None:
+        """The kinematics: the TCP chain (IK, batch axis last) and the whole tree (collision),
+        and where the arm joints sit on the chain."""
+        chain = tcp_chain(model, self._tcp_frame_id)
         missing = [model.names[a] for a in self._arm_ids if a not in chain]
         if missing:
             raise InputError(
@@ -359,13 +169,17 @@ class Robot:
         self._tcp_joint = int(frame.parentJoint)
         self._M_joint_tcp = se3_to_matrix(frame.placement)
         self._M_joint_tcp.setflags(write=False)
-        # model configurations: arm and jaw joints' idx_q (a slice when contiguous)
+
+    def _init_configuration_maps(self, model) -> None:
+        """Where the arm and jaw joints sit in pinocchio's configuration vector."""
         jaw_idx_q = np.array([model.joints[j].idx_q for j in self._jaw_ids], dtype=np.int64)
-        self._jaw_q_slice = _as_slice(jaw_idx_q) if len(jaw_idx_q) else None
-        self._arm_q_slice = _as_slice(self._arm_idx_q)
+        self._jaw_q_slice = as_slice(jaw_idx_q) if len(jaw_idx_q) else None
+        self._arm_q_slice = as_slice(self._arm_idx_q)
         self._q_neutral_row = self._q_neutral[None].copy()
         self._q_neutral_row.setflags(write=False)
-        # collision geometries then the TCP, as attachments of the tree's frames
+
+    def _init_pose_attachments(self) -> None:
+        """The collision geometries then the TCP, as attachments of the tree's frames."""
         self._pose_slots = np.array(
             [self.tree.slot(g.joint_id) for g in self.collision_geoms]
             + [self.tree.slot(self._tcp_joint)],
@@ -375,10 +189,6 @@ class Robot:
             [g.M_joint_geom for g in self.collision_geoms] + [self._M_joint_tcp]
         )
         self._pose_offsets.setflags(write=False)
-        self._sweep_cache: dict[float, np.ndarray] = {}  # attached radius -> sweep_radii
-        self._T_world_base = np.eye(4)
-        self._T_root: np.ndarray | None = None
-        self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
     # --- construction -----------------------------------------------------------------------
     @classmethod
@@ -415,131 +225,19 @@ class Robot:
                 tool parts, and the link carrying the TCP frame when it hangs below the last
                 arm joint through a fixed joint, like the Panda hand).
         """
-        import pinocchio as pin
-
-        urdf_path = Path(urdf_path)
-        if not urdf_path.is_file():
-            raise InputError(f"URDF file not found: {urdf_path}")
-        if package_dirs is None:
-            package_dirs = [example_robot_data_dir().parent]
-        pkg = [str(p) for p in package_dirs]
-        try:
-            model = pin.buildModelFromUrdf(str(urdf_path))
-        except (RuntimeError, ValueError) as exc:
-            raise InputError(f"cannot parse URDF {urdf_path}: {str(exc).splitlines()[0]}") from None
-        try:
-            geom_model = pin.buildGeomFromUrdf(
-                model, str(urdf_path), pin.COLLISION, package_dirs=pkg
-            )
-        except (RuntimeError, ValueError) as exc:
-            raise InputError(
-                f"cannot load collision geometry of {urdf_path}: {str(exc).splitlines()[0]}"
-            ) from None
-
-        tool_parent_joint = None
-        M_joint_flange = None
-        if tool is not None:
-            if not model.existFrame(tool.flange_frame):
-                raise InputError(
-                    f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}"
-                )
-            fid = model.getFrameId(tool.flange_frame)
-            fr = model.frames[fid]
-            tool_parent_joint = int(fr.parentJoint)
-            M_joint_flange = se3_to_matrix(fr.placement)
-            if not model.existFrame(tcp_frame):
-                M_tcp = M_joint_flange @ np.asarray(tool.T_flange_tcp)
-                model.addFrame(
-                    pin.Frame(
-                        tcp_frame,
-                        tool_parent_joint,
-                        fid,
-                        pin.SE3(M_tcp[:3, :3].copy(), M_tcp[:3, 3].copy()),
-                        pin.FrameType.OP_FRAME,
-                    )
-                )
-        if not model.existFrame(tcp_frame):
-            frames = sorted({f.name for f in model.frames if f.type == pin.FrameType.BODY})
-            raise InputError(
-                f"TCP frame {tcp_frame!r} not found in {urdf_path.name} (links: {', '.join(frames)})"
-            )
-        tcp_id = model.getFrameId(tcp_frame)
-
-        # arm joints
-        chain: list[int] = []
-        j = int(model.frames[tcp_id].parentJoint)
-        while j != 0:
-            chain.append(j)
-            j = int(model.parents[j])
-        chain.reverse()
-        if arm_joints is None:
-            arm_ids = [j for j in chain if model.joints[j].nv > 0]
-        else:
-            arm_ids = []
-            for jn in arm_joints:
-                if not model.existJointName(jn):
-                    raise InputError(f"arm joint {jn!r} not found in {urdf_path.name}")
-                arm_ids.append(int(model.getJointId(jn)))
-        if not arm_ids:
-            raise InputError(f"no movable joint between the root and TCP frame {tcp_frame!r}")
-
-        # SRDF
-        disabled: set[frozenset[str]] = set()
-        states: dict[str, dict[str, float]] = {}
-        if srdf_path is not None:
-            disabled, states = parse_srdf(srdf_path)
-        names = [model.names[j] for j in arm_ids]
-        idx_q = [model.joints[j].idx_q for j in arm_ids]
-        lo = np.array(model.lowerPositionLimit[idx_q])
-        hi = np.array(model.upperPositionLimit[idx_q])
-        if q_home is None:
-            state = next((states[k] for k in ("home", "default", "ready") if k in states), None)
-            if state is not None and all(n in state for n in names):
-                q_home = [state[n] for n in names]
-            else:
-                q_home = np.clip(np.array(pin.neutral(model))[idx_q], lo, hi)
-        q_home = np.array(q_home, dtype=np.float64)
-        if q_home.shape != (len(arm_ids),):
-            raise InputError(f"q_home must have {len(arm_ids)} values, got shape {q_home.shape}")
-        if np.any(q_home < lo - 1e-9) or np.any(q_home > hi + 1e-9):
-            raise InputError(f"q_home {q_home.tolist()} is outside the joint limits")
-
-        geoms, link_parents, static = _collision_geoms(
-            model, geom_model, tool, tool_parent_joint, M_joint_flange
-        )
-        # rigidly connected links and parent/child links are never checked against each other
-        link_joint = {g.link: g.joint_id for g in geoms}
-        links = sorted(link_joint)
-        for a in links:
-            p = link_parents.get(a)
-            if p is not None:
-                disabled.add(frozenset((a, p)))
-            for b in links:
-                if a < b and link_joint[a] == link_joint[b]:
-                    disabled.add(frozenset((a, b)))
-
-        if touch_links is None:
-            touch = _default_touch_links(model, geoms, arm_ids, tcp_id, tool)
-        else:
-            unknown = [t for t in touch_links if t not in link_joint]
-            if unknown:
-                raise InputError(f"touch_links {unknown} have no collision geometry")
-            touch = tuple(touch_links)
         return cls(
-            name=name or model.name,
-            model=model,
-            urdf_path=urdf_path,
-            srdf_path=None if srdf_path is None else Path(srdf_path),
-            tcp_frame=tcp_frame,
-            arm_joint_ids=arm_ids,
-            q_home=q_home,
-            T_world_base=T_world_base,
-            tool=tool,
-            collision_geoms=geoms,
-            disabled_pairs=disabled,
-            touch_links=touch,
-            link_parents=link_parents,
-            static_links=static,
+            **urdf_robot_arguments(
+                urdf_path,
+                tcp_frame,
+                arm_joints,
+                srdf_path,
+                T_world_base,
+                tool,
+                package_dirs,
+                name=name,
+                q_home=q_home,
+                touch_links=touch_links,
+            )
         )
 
     # --- properties -------------------------------------------------------------------------
@@ -588,120 +286,17 @@ class Robot:
         of radius at most ``radii[i]``): checking the line at states that many metres apart
         bounds the workspace step between checked states.
         """
-        r_att = float(attached_radius)
-        if not np.isfinite(r_att) or r_att < 0.0:
-            raise InputError(f"attached_radius must be a finite length >= 0, got {attached_radius}")
-        cache = self._sweep_cache
-        if r_att in cache:
-            return cache[r_att]
-        joints = self.tree.joints
-        lo = self.model.lowerPositionLimit
-        hi = self.model.upperPositionLimit
-        step = np.empty(len(joints))  # distance a joint's origin adds going to its parent
-        for m, jt in enumerate(joints):
-            step[m] = float(np.linalg.norm(jt.t_parent))
-            if not jt.revolute:
-                iq = self.model.joints[jt.index].idx_q
-                step[m] += max(abs(float(lo[iq])), abs(float(hi[iq])))
-        reach = np.zeros(len(joints))
-
-        def climb(pos: int, acc: float) -> None:
-            while pos >= 0:
-                reach[pos] = max(reach[pos], acc)
-                acc += step[pos]
-                pos = joints[pos].parent
-
-        half_open = self.width_limits[1] / 2.0
-        for g in self.collision_geoms:
-            pos = self.tree.position(g.joint_id)
-            if pos < 0:
-                continue
-            climb(pos, _geometry_radius(g) + float(np.linalg.norm(g.jaw_dir)) * half_open)
-        climb(
-            self.tree.position(self._tcp_joint),
-            float(np.linalg.norm(self._M_joint_tcp[:3, 3])) + r_att,
-        )
-        out = np.array([reach[self.tree.position(j)] for j in self._arm_ids])
-        prismatic = ~np.array([joints[self.tree.position(j)].revolute for j in self._arm_ids])
-        out[prismatic] = 1.0
-        out.setflags(write=False)
-        if len(cache) > 256:
-            cache.clear()
-        cache[r_att] = out
-        return out
+        return robot_sweep.sweep_radii(self, attached_radius)
 
     #: Joint-space length (rad) of the sub-pieces :meth:`sweep_bounds` evaluates radii at.
     SWEEP_SUBPIECE = 0.25
-
-    def _axis_geometry(self):
-        """Per collision geometry: bounding-sphere centre in its frame ``(g, 3)`` and radius
-        ``(g,)`` (plus the travel of a jaw joint or a sliding part), and which arm joints move
-        it ``(n_arm, g)``; which arm joints move each other ``(n_arm, n_arm)``."""
-        cached = self.__dict__.get("_axis_geometry_cache")
-        if cached is not None:
-            return cached
-        joints = self.tree.joints
-        lo, hi = self.model.lowerPositionLimit, self.model.upperPositionLimit
-        arm_pos = [self.tree.position(j) for j in self._arm_ids]
-
-        def ancestors(pos: int) -> set[int]:
-            out = set()
-            while pos >= 0:
-                out.add(pos)
-                pos = joints[pos].parent
-            return out
-
-        centres, radii, beyond = [], [], []
-        travel = self.width_limits[1] / 2.0 - self.width_limits[0] / 2.0
-        for g in self.collision_geoms:
-            pos = self.tree.position(g.joint_id)
-            if g.kind == "mesh":
-                c = (g.vertices.min(axis=0) + g.vertices.max(axis=0)) / 2.0
-                rad = float(np.linalg.norm(g.vertices - c, axis=1).max())
-            else:
-                c = np.zeros(3)
-                rad = _geometry_radius(g) - float(np.linalg.norm(g.M_joint_geom[:3, 3]))
-            if pos >= 0 and not joints[pos].revolute and g.joint_id not in self._arm_ids:
-                iq = self.model.joints[g.joint_id].idx_q
-                rad += float(hi[iq] - lo[iq])  # a jaw joint: posed at its lower limit below
-            if np.any(g.jaw_dir):
-                rad += travel
-            centres.append(c)
-            radii.append(rad)
-            anc = ancestors(pos) if pos >= 0 else set()
-            beyond.append([p in anc for p in arm_pos])
-        arm_anc = [ancestors(p) for p in arm_pos]
-        D = np.array([[arm_pos[i] in arm_anc[j] and i != j for j in range(len(arm_pos))]
-                      for i in range(len(arm_pos))])  # fmt: skip
-        cached = (
-            np.array(centres).reshape(-1, 3),
-            np.array(radii),
-            np.array(beyond, dtype=bool).reshape(-1, len(arm_pos)).T,
-            D,
-        )
-        self.__dict__["_axis_geometry_cache"] = cached
-        return cached
 
     def axis_radii(self, Q: np.ndarray, attached_radius: float = 0.0) -> np.ndarray:
         """``(k, n_arm)`` float, metres: at each configuration of ``Q`` ``(k, n_arm)``, an upper
         bound of the distance from each arm joint's axis to anything it moves (bounding spheres
         of the collision geometries, at any jaw width, and a body within ``attached_radius`` of
         the TCP), never above :meth:`sweep_radii`."""
-        Q = self.check_q(Q, batch=True)
-        centres, radii, beyond, _ = self._axis_geometry()
-        G, T_tcp = self.geom_and_tcp_poses(Q, self.width_limits[0])
-        _, _, axes, origins = self.fk_soa(np.ascontiguousarray(Q.T))
-        a = axes.transpose(2, 0, 1)  # (k, n_arm, 3)
-        o = origins.transpose(2, 0, 1)
-        cw = np.einsum("kgij,gj->kgi", G[..., :3, :3], centres) + G[..., :3, 3]  # (k, g, 3)
-        d = cw[:, None] - o[:, :, None]  # (k, n_arm, g, 3)
-        perp = d - np.einsum("kagi,kai->kag", d, a)[..., None] * a[:, :, None]
-        dist = np.where(beyond[None], np.linalg.norm(perp, axis=-1) + radii, 0.0)
-        out = dist.max(axis=2, initial=0.0)
-        dt = T_tcp[:, None, :3, 3] - o
-        perp_t = dt - np.einsum("kai,kai->ka", dt, a)[..., None] * a
-        out = np.maximum(out, np.linalg.norm(perp_t, axis=-1) + float(attached_radius))
-        return np.minimum(out, self.sweep_radii(attached_radius))
+        return robot_sweep.axis_radii(self, Q, attached_radius)
 
     def sweep_bounds(self, waypoints: np.ndarray, attached_radius: float = 0.0) -> np.ndarray:
         """``(k - 1,)`` float, metres: for each straight joint-space piece of ``waypoints``
@@ -712,30 +307,7 @@ class Robot:
         at most the mean of its :meth:`axis_radii` at the sub-piece's ends plus half of what the
         joints beyond it move ``sum_j sweep_radii_j |dq_j|`` (the axis distance of a point only
         changes by the motion of the joints beyond)."""
-        P = self.check_q(waypoints, batch=True)
-        if len(P) < 2:
-            return np.zeros(0)
-        _, _, _, D = self._axis_geometry()
-        rbar = self.sweep_radii(attached_radius)
-        delta = np.diff(P, axis=0)
-        n_sub = np.maximum(1, np.ceil(np.linalg.norm(delta, axis=1) / self.SWEEP_SUBPIECE))
-        n_sub = n_sub.astype(np.int64)
-        piece = np.repeat(np.arange(len(delta)), n_sub + 1)
-        first = np.cumsum(n_sub + 1) - (n_sub + 1)
-        frac = (np.arange(len(piece)) - first[piece]) / n_sub[piece]
-        pts = P[piece] + frac[:, None] * delta[piece]
-        R = self.axis_radii(pts, attached_radius)
-        ends = np.ones(len(piece), dtype=bool)
-        ends[first + n_sub] = False  # sub-piece starts: every point but each piece's last
-        s0 = np.flatnonzero(ends)
-        sub_piece = piece[s0]
-        dsub = np.abs(delta[sub_piece]) / n_sub[sub_piece, None]  # (s, n_arm)
-        S = (dsub * rbar) @ D.T.astype(np.float64)  # motion of the joints beyond each joint
-        rho = np.minimum(rbar, 0.5 * (R[s0] + R[s0 + 1] + S))
-        per = np.einsum("sj,sj->s", rho, np.abs(delta[sub_piece]))
-        out = np.zeros(len(delta))
-        np.maximum.at(out, sub_piece, per)
-        return out
+        return robot_sweep.sweep_bounds(self, waypoints, attached_radius)
 
     # --- configurations ---------------------------------------------------------------------
     def check_q(self, q: np.ndarray, batch: bool = False) -> np.ndarray:
@@ -932,166 +504,3 @@ class Robot:
         )
         self.__dict__["_link_attachments_cache"] = cached
         return cached
-
-
-def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
-    """``idx`` ``(k,)`` int as a slice when it is a run of consecutive indices (cheaper)."""
-    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
-        return slice(int(idx[0]), int(idx[0]) + len(idx))
-    return idx
-
-
-def _geometry_radius(g: _CollisionGeom) -> float:
-    """Largest distance (m) from a geometry's joint origin to a point of the geometry."""
-    T = g.M_joint_geom
-    if g.kind == "mesh":
-        return float(np.linalg.norm(g.vertices @ T[:3, :3].T + T[:3, 3], axis=1).max())
-    p = np.asarray(g.params, dtype=np.float64)
-    if g.kind == "box":
-        extent = float(np.linalg.norm(p))
-    elif g.kind == "sphere":
-        extent = float(p[0])
-    elif g.kind == "cylinder":
-        extent = float(np.hypot(p[0], p[1]))
-    else:  # capsule
-        extent = float(p[0] + p[1])
-    return float(np.linalg.norm(T[:3, 3])) + extent
-
-
-def jacobian_soa(
-    revolute: np.ndarray, p_tcp: np.ndarray, axes: np.ndarray, origins: np.ndarray
-) -> np.ndarray:
-    """``(6, d, n)`` world-aligned geometric Jacobian at the TCP, batch axis last.
-
-    Args:
-        revolute: ``(d,)`` bool, revolute (else prismatic) joints.
-        p_tcp: ``(3, n)`` TCP positions; axes, origins: ``(d, 3, n)`` joint axes and origins.
-    """
-    d, _, n = axes.shape
-    J = np.empty((6, d, n))
-    r = p_tcp[None] - origins
-    ax, ay, az = axes[:, 0], axes[:, 1], axes[:, 2]
-    rx, ry, rz = r[:, 0], r[:, 1], r[:, 2]
-    np.subtract(ay * rz, az * ry, out=J[0])
-    np.subtract(az * rx, ax * rz, out=J[1])
-    np.subtract(ax * ry, ay * rx, out=J[2])
-    J[3:] = axes.transpose(1, 0, 2)
-    if not np.all(revolute):
-        pr = ~np.asarray(revolute)
-        J[:3, pr] = axes[pr].transpose(1, 0, 2)
-        J[3:, pr] = 0.0
-    return J
-
-
-# --------------------------------------------------------------------------------------------
-# collision geometry from the URDF
-# --------------------------------------------------------------------------------------------
-def _collision_geoms(model, geom_model, tool, tool_joint, M_joint_flange):
-    """Collision geometries, geometric parent link of every link, static links."""
-    import coal
-    import pinocchio as pin
-    import trimesh
-
-    geoms: list[_CollisionGeom] = []
-    for go in geom_model.geometryObjects:
-        link = model.frames[go.parentFrame].name
-        j = int(go.parentJoint)
-        M = se3_to_matrix(go.placement)
-        shape = go.geometry
-        scale = np.array(go.meshScale, dtype=np.float64)
-        if isinstance(shape, coal.Box):
-            kind, params = "box", tuple(np.array(shape.halfSide, dtype=np.float64))
-        elif isinstance(shape, coal.Sphere):
-            kind, params = "sphere", (float(shape.radius),)
-        elif isinstance(shape, coal.Capsule):
-            kind, params = "capsule", (float(shape.radius), float(shape.halfLength))
-        elif isinstance(shape, coal.Cylinder):
-            kind, params = "cylinder", (float(shape.radius), float(shape.halfLength))
-        elif go.meshPath and Path(go.meshPath).is_file():
-            kind, params = "mesh", ()
-        else:
-            raise InputError(
-                f"collision geometry {go.name!r} of link {link!r}: unsupported shape "
-                f"{type(shape).__name__}"
-            )
-        verts = faces = None
-        if kind == "mesh":
-            try:
-                mesh = trimesh.load(go.meshPath, force="mesh")
-            except Exception as exc:  # trimesh raises many types on broken files
-                raise InputError(f"cannot load collision mesh {go.meshPath}: {exc}") from None
-            hull = trimesh.Trimesh(mesh.vertices * scale, mesh.faces).convex_hull
-            verts = np.array(hull.vertices, dtype=np.float64)
-            faces = np.array(hull.faces, dtype=np.int64)
-        geoms.append(_CollisionGeom(link, j, M, kind, params, verts, faces))
-    if tool is not None:
-        for part in tool.parts:
-            hull = trimesh.Trimesh(part.vertices, part.faces).convex_hull
-            M = M_joint_flange @ part.T_flange_part
-            d_pin = part.jaw_sign * (M_joint_flange[:3, :3] @ tool.jaw_axis)
-            geoms.append(
-                _CollisionGeom(
-                    part.name,
-                    tool_joint,
-                    M,
-                    "mesh",
-                    (),
-                    np.array(hull.vertices, dtype=np.float64),
-                    np.array(hull.faces, dtype=np.int64),
-                    d_pin,
-                )
-            )
-
-    has_geom = {g.link for g in geoms}
-
-    def parent_link(fid: int) -> str | None:
-        f = model.frames[model.frames[fid].parentFrame]
-        k = model.frames[fid].parentFrame
-        while True:
-            if f.type == pin.FrameType.BODY and f.name in has_geom:
-                return f.name
-            if k == 0 or f.parentFrame == k:
-                return None
-            k = f.parentFrame
-            f = model.frames[k]
-
-    parents: dict[str, str | None] = {}
-    for fid, f in enumerate(model.frames):
-        if f.type == pin.FrameType.BODY and f.name in has_geom:
-            parents[f.name] = parent_link(fid)
-    if tool is not None:
-        flange_parent = None
-        fid = model.getFrameId(tool.flange_frame)
-        f = model.frames[fid]
-        flange_parent = f.name if f.name in has_geom else parent_link(fid)
-        for part in tool.parts:
-            parents[part.name] = flange_parent
-    static = tuple(sorted({g.link for g in geoms if g.joint_id == 0}))
-    return geoms, parents, static
-
-
-def _default_touch_links(model, geoms, arm_ids, tcp_id, tool) -> tuple[str, ...]:
-    import pinocchio as pin
-
-    arm = set(arm_ids)
-    touch: list[str] = []
-    for g in geoms:
-        j = g.joint_id
-        if j != 0 and j not in arm and g.link not in touch:
-            touch.append(g.link)  # moved by a non-arm (jaw) joint
-    if tool is not None:
-        touch += [p.name for p in tool.parts if p.name not in touch]
-    has_geom = {g.link for g in geoms}
-    # the link carrying the TCP frame, when a fixed joint separates it from the arm joint
-    fid = tcp_id
-    while fid != 0:
-        f = model.frames[fid]
-        if f.type == pin.FrameType.JOINT:
-            break
-        if f.type == pin.FrameType.BODY and f.name in has_geom:
-            parent = model.frames[f.parentFrame]
-            if parent.type == pin.FrameType.FIXED_JOINT and f.name not in touch:
-                touch.append(f.name)
-            break
-        fid = f.parentFrame
-    return tuple(touch)

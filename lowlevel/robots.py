@@ -5,7 +5,7 @@
   ``panda.srdf`` (disabled pairs, ``default`` home state). The jaw width drives the two finger
   joints.
 * ``"ur5"``: Universal Robots UR5 (``ur5_joint_limited_robot.urdf``, joints within ±π) with
-  SRDF ``ur5_joint_limited_robot.srdf``. A tool given as :class:`~lowlevel.robot.Tool` is
+  SRDF ``ur5_joint_limited_robot.srdf``. A tool given as :class:`~lowlevel.tool.Tool` is
   mounted at ``tool0`` and its TCP becomes frame ``tool_tcp``; without a tool the TCP is
   ``tool0``. Home: ``[0, -π/2, π/2, -π/2, -π/2, 0]`` (flange pointing down).
 
@@ -20,7 +20,9 @@ import math
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.robot import Robot, Tool, example_robot_data_dir
+from lowlevel.robot import Robot
+from lowlevel.robot_loading import example_robot_data_dir
+from lowlevel.tool import Tool
 
 __all__ = ["ROBOT_NAMES", "load_robot"]
 

@@ -25,12 +25,12 @@ __all__ = ["World", "build_world", "hand_tool"]
 
 
 def hand_tool(gripper: Gripper):
-    """A :class:`lowlevel.robot.Tool` holding every part of ``gripper``, mounted with the
+    """A :class:`lowlevel.tool.Tool` holding every part of ``gripper``, mounted with the
     gripper's ``T_mount_tcp``: the rigid parts, and the fingers as parts sliding by
     ``finger_sign * width / 2`` along the gripper's jaw axis (:data:`midlevel.gripper.JAW_AXIS`
     in the TCP frame), so that the robot's collision model poses them at the jaw width of
     each configuration; widths are clipped to the gripper's stroke."""
-    from lowlevel.robot import Tool, ToolPart
+    from lowlevel.tool import Tool, ToolPart
     from midlevel.gripper import JAW_AXIS
 
     T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)

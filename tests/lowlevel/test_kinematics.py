@@ -9,9 +9,9 @@ import trimesh
 
 from lowlevel.collision import CollisionScene, box_geometry
 from lowlevel.kinematics import SMALL_BATCH_MAX, TreeKinematics
-from lowlevel.robot import Tool, ToolPart
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.robots import load_robot
+from lowlevel.tool import Tool, ToolPart
 from lowlevel.transform import make_transform, rpy_to_matrix
 
 BASE = make_transform(rpy_to_matrix(0.1, -0.2, 0.7), [0.3, -0.1, 0.05])
@@ -101,7 +101,7 @@ def test_geometry_tcp_and_link_poses_equal_pinocchio(robot, n):
 
 
 def robot_package():
-    from lowlevel.robot import example_robot_data_dir
+    from lowlevel.robot_loading import example_robot_data_dir
 
     return example_robot_data_dir().parent
 

@@ -7,8 +7,10 @@ import trimesh
 
 from lowlevel.errors import InputError
 from lowlevel.kinematics import SMALL_BATCH_MAX
-from lowlevel.robot import Robot, Tool, ToolPart, example_robot_data_dir
+from lowlevel.robot import Robot
+from lowlevel.robot_loading import example_robot_data_dir
 from lowlevel.robots import load_robot
+from lowlevel.tool import Tool, ToolPart
 from lowlevel.transform import make_transform, rpy_to_matrix
 
 

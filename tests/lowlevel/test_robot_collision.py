@@ -5,9 +5,9 @@ import trimesh
 from lowlevel.collision import CollisionScene, box_geometry, collide_pair, mesh_geometry
 from lowlevel.errors import InputError
 from lowlevel.kinematics import SMALL_BATCH_MAX
-from lowlevel.robot import Tool, ToolPart
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.robots import load_robot
+from lowlevel.tool import Tool, ToolPart
 from lowlevel.transform import make_transform
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lowlevel.robot import example_robot_data_dir
+from lowlevel.robot_loading import example_robot_data_dir
 from lowlevel.transform import invert, make_transform, rotation_about_axis
 from tamp.checks.validate import ValidationReport, load_plan_robot, validate_plan
 from tamp.formats import PLAN_FORMAT

@@ -153,7 +153,7 @@ def test_kind_names_are_the_enums_values():
 
 
 def test_package_references_round_trip(tmp_path):
-    from lowlevel.robot import example_robot_data_dir
+    from lowlevel.robot_loading import example_robot_data_dir
 
     urdf = example_robot_data_dir() / "robots" / "ur_description" / "urdf" / "ur5_robot.urdf"
     ref = portable_reference(urdf, tmp_path)

@@ -1,0 +1,321 @@
+"""Loading a robot from its description files: URDF (pinocchio model), SRDF, a mounted tool.
+
+:func:`urdf_robot_arguments` does the work of :meth:`lowlevel.robot.Robot.from_urdf` in named
+steps: build the pinocchio model and collision geometry model from the URDF, mount the tool
+(adding its TCP as an operational frame), pick the arm joints on the root-to-TCP chain, read
+the SRDF (disabled pairs, a home state), choose and check the home configuration, build the
+collision geometries, disable the pairs that can never be checked meaningfully, and choose the
+links a held body may touch. The data folder of the ``example-robot-data`` package is located
+here too.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from lowlevel.errors import InputError
+from lowlevel.kinematics import se3_to_matrix
+from lowlevel.robot_geometry import CollisionGeom, collision_geoms
+from lowlevel.tool import Tool
+
+__all__ = ["example_robot_data_dir", "parse_srdf", "tcp_chain", "urdf_robot_arguments"]
+
+
+# --------------------------------------------------------------------------------------------
+# data files
+# --------------------------------------------------------------------------------------------
+def example_robot_data_dir() -> Path:
+    """The installed ``example-robot-data`` share folder (holding ``robots/``).
+
+    Located from the installed distribution's metadata, with the pinocchio package location as
+    a fallback (both ship inside the same ``cmeel.prefix``).
+    """
+    candidates: list[Path] = []
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+        candidates.append(Path(dist.locate_file("cmeel.prefix/share/example-robot-data")))
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    try:
+        import pinocchio
+
+        prefix = Path(pinocchio.__file__).resolve().parents[4]  # .../cmeel.prefix
+        candidates.append(prefix / "share" / "example-robot-data")
+    except (ImportError, IndexError):
+        pass
+    for path in candidates:
+        if (path / "robots").is_dir():
+            return path.resolve()
+    raise InputError(
+        "the example-robot-data package is not installed (pip install example-robot-data)"
+    )
+
+
+def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, dict[str, float]]]:
+    """Disabled collision pairs and named joint states of an SRDF file.
+
+    Returns ``(disabled, states)``: ``disabled`` is a set of ``frozenset({link_a, link_b})``;
+    ``states`` maps a group_state name to ``{joint name: value}``.
+    """
+    path = Path(srdf_path)
+    if not path.is_file():
+        raise InputError(f"SRDF file not found: {path}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise InputError(f"SRDF file {path} is not valid XML: {exc}") from None
+    disabled = {
+        frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")
+    }
+    states: dict[str, dict[str, float]] = {}
+    for gs in root.iter("group_state"):
+        states[gs.get("name", "")] = {
+            j.get("name", ""): float(j.get("value", "0")) for j in gs.iter("joint")
+        }
+    return disabled, states
+
+
+# --------------------------------------------------------------------------------------------
+# the robot's construction arguments from a URDF
+# --------------------------------------------------------------------------------------------
+def urdf_robot_arguments(
+    urdf_path: str | Path,
+    tcp_frame: str,
+    arm_joints: Sequence[str] | None = None,
+    srdf_path: str | Path | None = None,
+    T_world_base: np.ndarray | None = None,
+    tool: Tool | None = None,
+    package_dirs: Sequence[str | Path] | None = None,
+    *,
+    name: str | None = None,
+    q_home: Sequence[float] | None = None,
+    touch_links: Sequence[str] | None = None,
+) -> dict:
+    """The keyword arguments of :class:`lowlevel.robot.Robot` for a robot loaded from a URDF
+    (the arguments are those of :meth:`lowlevel.robot.Robot.from_urdf`, documented there)."""
+    urdf_path = Path(urdf_path)
+    if not urdf_path.is_file():
+        raise InputError(f"URDF file not found: {urdf_path}")
+    if package_dirs is None:
+        package_dirs = [example_robot_data_dir().parent]
+    model, geom_model = _build_models(urdf_path, package_dirs)
+    tool_parent_joint, M_joint_flange = _mount_tool(model, tool, tcp_frame, urdf_path)
+    tcp_id = _tcp_frame_id(model, tcp_frame, urdf_path)
+    chain = tcp_chain(model, tcp_id)
+    arm_ids = _arm_joint_ids(model, chain, arm_joints, tcp_frame, urdf_path)
+
+    disabled: set[frozenset[str]] = set()
+    states: dict[str, dict[str, float]] = {}
+    if srdf_path is not None:
+        disabled, states = parse_srdf(srdf_path)
+    q_home_arr = _home_configuration(model, arm_ids, states, q_home)
+
+    geoms, link_parents, static = collision_geoms(
+        model, geom_model, tool, tool_parent_joint, M_joint_flange
+    )
+    _disable_never_checked_pairs(disabled, geoms, link_parents)
+    touch = _touch_links(model, geoms, arm_ids, tcp_id, tool, touch_links)
+    return dict(
+        name=name or model.name,
+        model=model,
+        urdf_path=urdf_path,
+        srdf_path=None if srdf_path is None else Path(srdf_path),
+        tcp_frame=tcp_frame,
+        arm_joint_ids=arm_ids,
+        q_home=q_home_arr,
+        T_world_base=T_world_base,
+        tool=tool,
+        collision_geoms=geoms,
+        disabled_pairs=disabled,
+        touch_links=touch,
+        link_parents=link_parents,
+        static_links=static,
+    )
+
+
+def _build_models(urdf_path: Path, package_dirs: Sequence[str | Path]):
+    """The pinocchio model of the URDF and its collision geometry model (``package://`` mesh
+    paths resolved from ``package_dirs``); InputError naming the file when either fails."""
+    import pinocchio as pin
+
+    pkg = [str(p) for p in package_dirs]
+    try:
+        model = pin.buildModelFromUrdf(str(urdf_path))
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(f"cannot parse URDF {urdf_path}: {str(exc).splitlines()[0]}") from None
+    try:
+        geom_model = pin.buildGeomFromUrdf(model, str(urdf_path), pin.COLLISION, package_dirs=pkg)
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(
+            f"cannot load collision geometry of {urdf_path}: {str(exc).splitlines()[0]}"
+        ) from None
+    return model, geom_model
+
+
+def _mount_tool(
+    model, tool: Tool | None, tcp_frame: str, urdf_path: Path
+) -> tuple[int | None, np.ndarray | None]:
+    """Check the tool's flange frame and, when ``tcp_frame`` does not exist yet, add it to
+    ``model`` at ``flange @ tool.T_flange_tcp``. Returns the flange's joint and the flange in
+    that joint's frame ``(4, 4)`` (``(None, None)`` without a tool)."""
+    if tool is None:
+        return None, None
+    import pinocchio as pin
+
+    if not model.existFrame(tool.flange_frame):
+        raise InputError(f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}")
+    fid = model.getFrameId(tool.flange_frame)
+    fr = model.frames[fid]
+    tool_parent_joint = int(fr.parentJoint)
+    M_joint_flange = se3_to_matrix(fr.placement)
+    if not model.existFrame(tcp_frame):
+        M_tcp = M_joint_flange @ np.asarray(tool.T_flange_tcp)
+        model.addFrame(
+            pin.Frame(
+                tcp_frame,
+                tool_parent_joint,
+                fid,
+                pin.SE3(M_tcp[:3, :3].copy(), M_tcp[:3, 3].copy()),
+                pin.FrameType.OP_FRAME,
+            )
+        )
+    return tool_parent_joint, M_joint_flange
+
+
+def _tcp_frame_id(model, tcp_frame: str, urdf_path: Path) -> int:
+    """The frame id of ``tcp_frame``; InputError listing the links when it does not exist."""
+    import pinocchio as pin
+
+    if not model.existFrame(tcp_frame):
+        frames = sorted({f.name for f in model.frames if f.type == pin.FrameType.BODY})
+        raise InputError(
+            f"TCP frame {tcp_frame!r} not found in {urdf_path.name} (links: {', '.join(frames)})"
+        )
+    return model.getFrameId(tcp_frame)
+
+
+def tcp_chain(model, tcp_frame_id: int) -> list[int]:
+    """The pinocchio joints from the root to the joint carrying frame ``tcp_frame_id``."""
+    chain: list[int] = []
+    j = int(model.frames[tcp_frame_id].parentJoint)
+    while j != 0:
+        chain.append(j)
+        j = int(model.parents[j])
+    chain.reverse()
+    return chain
+
+
+def _arm_joint_ids(
+    model, chain: list[int], arm_joints: Sequence[str] | None, tcp_frame: str, urdf_path: Path
+) -> list[int]:
+    """The planning joints: ``arm_joints`` by name, else the movable joints of ``chain``."""
+    if arm_joints is None:
+        arm_ids = [j for j in chain if model.joints[j].nv > 0]
+    else:
+        arm_ids = []
+        for jn in arm_joints:
+            if not model.existJointName(jn):
+                raise InputError(f"arm joint {jn!r} not found in {urdf_path.name}")
+            arm_ids.append(int(model.getJointId(jn)))
+    if not arm_ids:
+        raise InputError(f"no movable joint between the root and TCP frame {tcp_frame!r}")
+    return arm_ids
+
+
+def _home_configuration(
+    model,
+    arm_ids: list[int],
+    states: dict[str, dict[str, float]],
+    q_home: Sequence[float] | None,
+) -> np.ndarray:
+    """``(n_arm,)`` home configuration: ``q_home``, else the SRDF state named ``home``,
+    ``default`` or ``ready``, else the neutral configuration clipped into the limits; checked
+    against the shape and the joint limits."""
+    import pinocchio as pin
+
+    names = [model.names[j] for j in arm_ids]
+    idx_q = [model.joints[j].idx_q for j in arm_ids]
+    lo = np.array(model.lowerPositionLimit[idx_q])
+    hi = np.array(model.upperPositionLimit[idx_q])
+    if q_home is None:
+        state = next((states[k] for k in ("home", "default", "ready") if k in states), None)
+        if state is not None and all(n in state for n in names):
+            q_home = [state[n] for n in names]
+        else:
+            q_home = np.clip(np.array(pin.neutral(model))[idx_q], lo, hi)
+    q = np.array(q_home, dtype=np.float64)
+    if q.shape != (len(arm_ids),):
+        raise InputError(f"q_home must have {len(arm_ids)} values, got shape {q.shape}")
+    if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
+        raise InputError(f"q_home {q.tolist()} is outside the joint limits")
+    return q
+
+
+def _disable_never_checked_pairs(
+    disabled: set[frozenset[str]],
+    geoms: list[CollisionGeom],
+    link_parents: dict[str, str | None],
+) -> None:
+    """Add to ``disabled`` the parent/child link pairs and the rigidly connected link pairs
+    (those are never checked against each other)."""
+    link_joint = {g.link: g.joint_id for g in geoms}
+    links = sorted(link_joint)
+    for a in links:
+        p = link_parents.get(a)
+        if p is not None:
+            disabled.add(frozenset((a, p)))
+        for b in links:
+            if a < b and link_joint[a] == link_joint[b]:
+                disabled.add(frozenset((a, b)))
+
+
+def _touch_links(
+    model,
+    geoms: list[CollisionGeom],
+    arm_ids: list[int],
+    tcp_id: int,
+    tool: Tool | None,
+    touch_links: Sequence[str] | None,
+) -> tuple[str, ...]:
+    """``touch_links`` checked against the links with geometry, or the default ones."""
+    if touch_links is None:
+        return _default_touch_links(model, geoms, arm_ids, tcp_id, tool)
+    known = {g.link for g in geoms}
+    unknown = [t for t in touch_links if t not in known]
+    if unknown:
+        raise InputError(f"touch_links {unknown} have no collision geometry")
+    return tuple(touch_links)
+
+
+def _default_touch_links(model, geoms, arm_ids, tcp_id, tool) -> tuple[str, ...]:
+    """The jaw-driven links, the tool parts, and the link carrying the TCP frame when a fixed
+    joint separates it from the last arm joint (like the Panda hand)."""
+    import pinocchio as pin
+
+    arm = set(arm_ids)
+    touch: list[str] = []
+    for g in geoms:
+        j = g.joint_id
+        if j != 0 and j not in arm and g.link not in touch:
+            touch.append(g.link)  # moved by a non-arm (jaw) joint
+    if tool is not None:
+        touch += [p.name for p in tool.parts if p.name not in touch]
+    has_geom = {g.link for g in geoms}
+    # the link carrying the TCP frame, when a fixed joint separates it from the arm joint
+    fid = tcp_id
+    while fid != 0:
+        f = model.frames[fid]
+        if f.type == pin.FrameType.JOINT:
+            break
+        if f.type == pin.FrameType.BODY and f.name in has_geom:
+            parent = model.frames[f.parentFrame]
+            if parent.type == pin.FrameType.FIXED_JOINT and f.name not in touch:
+                touch.append(f.name)
+            break
+        fid = f.parentFrame
+    return tuple(touch)

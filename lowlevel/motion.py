@@ -17,12 +17,13 @@ Pipeline of :func:`plan_joint_motion`:
    ``resolution`` (coarse-to-fine order, so collisions are found early), it is returned as a
    two-waypoint path without building any OMPL object. Adjacent key poses are usually close
    and in free space, so this keeps the common case fast;
-3. otherwise RRTConnect through ``ompl.geometric.SimpleSetup``. Its edges are checked by a
-   motion validator of this module (every ``resolution``, the same states OMPL's discrete
+3. otherwise RRTConnect through ``ompl.geometric.SimpleSetup`` (:mod:`lowlevel.motion_ompl`).
+   Its edges are checked by the motion validator of :mod:`lowlevel.motion_validity` (every ``resolution``, the same states OMPL's discrete
    validator checks): a few evenly spread states first, then the rest, each stage one
    ``is_valid_batch`` call (or ``is_valid`` state by state, coarse to fine, without one), so
    colliding edges fail fast and free ones cost one vectorised query;
-4. optionally the path is simplified (:func:`shortcut_path`, deterministic): greedy vertex
+4. optionally the path is simplified (:func:`shortcut_path`, :mod:`lowlevel.motion_shortcut`,
+   deterministic): greedy vertex
    reduction, then ``MotionParams.shortcut_attempts`` seeded random shortcuts between points
    on the path, then vertex reduction again; every new straight piece is checked as in 3;
 5. the simplified path is re-checked densely at ``resolution`` (the states of
@@ -57,39 +58,34 @@ Parallelism: OMPL's ``solve`` holds the GIL, so work is spread over processes: `
 
 from __future__ import annotations
 
-import functools
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
 
 from lowlevel.errors import InputError, LowLevelError
-from lowlevel.trajectory import densify, path_length, step_counts
+from lowlevel.motion_ompl import solve_rrtconnect
+from lowlevel.motion_shortcut import shortcut
+from lowlevel.motion_validity import (
+    BatchValidityFn,
+    SegmentChecker,
+    SweepBoundsFn,
+    ValidityFn,
+    recheck,
+)
+from lowlevel.trajectory import path_length
 
 __all__ = [
-    "BatchValidityFn",
-    "SweepBoundsFn",
     "JointPath",
     "MotionFailure",
     "MotionParams",
-    "ValidityFn",
     "WORKSPACE_STEP",
-    "coarse_to_fine",
-    "path_is_valid",
     "plan_joint_motion",
     "shortcut_path",
 ]
-
-#: Validity of one ``(n,)`` float joint vector.
-ValidityFn = Callable[[np.ndarray], bool]
-#: Validity flags ``(k,)`` bool of a ``(k, n)`` float stack of joint vectors.
-BatchValidityFn = Callable[[np.ndarray], np.ndarray]
-#: Per straight piece of a ``(k, n)`` path, a bound ``(k - 1,)`` (metres) on how far a point
-#: moves along it.
-SweepBoundsFn = Callable[[np.ndarray], np.ndarray]
 
 #: Endpoints this far outside the joint bounds (radians / metres) are clipped onto them;
 #: further out is an input error.
@@ -103,12 +99,6 @@ BOUNDS_TOLERANCE = 1e-9
 #: (The unweighted 0.02 rad joint step moved a Panda fingertip up to about 2 cm near full
 #: reach.) 2 mm costs about twice the checks of 5 mm (see ``tamp bench motion``).
 WORKSPACE_STEP = 0.005
-
-#: With a batched checker, the states of a straight piece (the end first, then coarse to
-#: fine) are checked in stages: the first ``STAGES[0]`` states in one call, then up to
-#: ``STAGES[1]`` states in all, and so on, the rest in a last call; each stage only if the
-#: previous ones were valid, so a colliding piece usually costs only its first stages.
-STAGES = (4, 24)
 
 
 @dataclass(frozen=True)
@@ -299,371 +289,6 @@ def _bounds(lower, upper, label: str) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-# --------------------------------------------------------------------------------------------
-# the counted, deadline-aware validity wrapper
-
-
-def _bit_reversed(k: np.ndarray, bits: int) -> np.ndarray:
-    out = np.zeros_like(k)
-    for b in range(bits):
-        out |= ((k >> b) & 1) << (bits - 1 - b)
-    return out
-
-
-@functools.lru_cache(maxsize=1024)
-def coarse_to_fine(m: int) -> np.ndarray:
-    """Indices ``1 .. m - 1`` ordered coarse to fine: every prefix is spread evenly over
-    ``[0, m]`` (the dyadic fractions 1/2, 1/4, 3/4, 1/8, ... of ``m``, rounded, repeats
-    dropped). ``(m - 1,)`` int64, read-only (the result is cached).
-
-    Checking the states of a straight piece in this order finds a collision after few checks.
-    """
-    m = int(m)
-    if m <= 1:
-        out = np.zeros(0, dtype=np.int64)
-        out.setflags(write=False)
-        return out
-    bits = max(1, math.ceil(math.log2(m)))
-    grid = 1 << bits  # >= m: the rounded grid hits every index
-    k = _bit_reversed(np.arange(1, grid, dtype=np.int64), bits)
-    idx = (2 * k * m + grid) // (2 * grid)  # round(k * m / grid), halves up
-    idx = idx[(idx > 0) & (idx < m)]
-    _, first = np.unique(idx, return_index=True)
-    out = idx[np.sort(first)]
-    out.setflags(write=False)
-    return out
-
-
-class _Checker:
-    """Wraps ``is_valid`` (and ``is_valid_batch``): counts checked states, enforces a deadline,
-    turns exceptions into :class:`LowLevelError` naming the segment, checks straight pieces.
-
-    Inside OMPL's callbacks nothing may raise into C++: the first error is kept in ``error``
-    (re-raised by :meth:`raise_if_failed`) and every later query answers ``False``.
-    """
-
-    def __init__(
-        self,
-        is_valid: ValidityFn,
-        lower: np.ndarray,
-        upper: np.ndarray,
-        label: str,
-        is_valid_batch: BatchValidityFn | None = None,
-        resolution: float = 0.02,
-        radii: Sequence[float] | None = None,
-        workspace_step: float = WORKSPACE_STEP,
-        sweep_bounds: SweepBoundsFn | None = None,
-    ):
-        self.sweep_bounds = sweep_bounds
-        self.is_valid = is_valid
-        self.is_valid_batch = is_valid_batch
-        self.lower = lower
-        self.upper = upper
-        self.n = len(lower)
-        self.label = label
-        self.resolution = float(resolution)
-        self.radii = None if radii is None else np.asarray(radii, dtype=np.float64)
-        if self.radii is not None and self.radii.shape != (self.n,):
-            raise InputError(
-                f"{label}: sweep_radii must have {self.n} values, got {self.radii.shape[0]}"
-            )
-        self.workspace_step = float(workspace_step)
-        self.calls = 0
-        self.deadline = math.inf
-        self.error: LowLevelError | None = None
-
-    # --- single states and stacks ---------------------------------------------------------
-    def __call__(self, q: np.ndarray) -> bool:
-        """Validity of ``q`` (no deadline); exceptions of ``is_valid`` become LowLevelError."""
-        self.calls += 1
-        try:
-            return bool(self.is_valid(q))
-        except Exception as exc:  # report which query and configuration broke the callable
-            raise LowLevelError(
-                f"{self.label}: is_valid raised {type(exc).__name__}: {exc} at q={q.tolist()}"
-            ) from exc
-
-    def timed(self, q: np.ndarray) -> bool:
-        """As ``__call__`` but ``False`` once the deadline has passed."""
-        if time.perf_counter() >= self.deadline:
-            return False
-        return self(q)
-
-    def all_valid(self, Q: np.ndarray) -> bool:
-        """Whether every row of ``Q`` ``(k, n)`` is valid (rows in checking order; no deadline).
-
-        One ``is_valid_batch`` call when there is one, else ``is_valid`` row by row up to the
-        first invalid row.
-        """
-        if len(Q) == 0:
-            return True
-        if self.is_valid_batch is None:
-            return all(self(q) for q in Q)
-        self.calls += len(Q)
-        try:
-            ok = np.asarray(self.is_valid_batch(Q))
-        except Exception as exc:
-            raise LowLevelError(
-                f"{self.label}: is_valid_batch raised {type(exc).__name__}: {exc} for "
-                f"{len(Q)} states from q={Q[0].tolist()}"
-            ) from exc
-        if ok.shape != (len(Q),):
-            raise LowLevelError(
-                f"{self.label}: is_valid_batch must return ({len(Q)},) flags for a "
-                f"({len(Q)}, {self.n}) stack, got shape {ok.shape}"
-            )
-        return bool(ok.all())
-
-    # --- straight pieces --------------------------------------------------------------------
-    def segment_valid(
-        self, qa: np.ndarray, qb: np.ndarray, start: bool = False, end: bool = True
-    ) -> bool:
-        """Whether the straight piece ``qa -> qb`` is valid every ``resolution`` (and every
-        ``workspace_step`` of swept distance with ``radii``).
-
-        The states are ``qa + (qb - qa) * j / m`` with ``m`` from
-        :func:`lowlevel.trajectory.step_counts` (those of :func:`lowlevel.trajectory.densify`,
-        ``max(1, ceil(|qb - qa| / resolution))`` without radii): ``j = 1 .. m - 1``,
-        plus ``j = 0`` if ``start`` and ``j = m`` if ``end``. Checked the end first, then coarse
-        to fine; with a batched checker in stages (:data:`STAGES`). ``False`` once the deadline
-        has passed. With a ``sweep_bounds`` callable, the piece is split by its bound
-        (:meth:`tight_steps`).
-        """
-        if self.stopped():
-            return False
-        delta = qb - qa
-        if self.sweep_bounds is None:
-            m = self.steps(delta)
-        else:
-            m = int(self.tight_steps(np.stack([qa, qb]))[0])
-        parts = [coarse_to_fine(m)]
-        if start:
-            parts.insert(0, np.zeros(1, dtype=np.int64))
-        if end:
-            parts.insert(0, np.full(1, m, dtype=np.int64))
-        j = np.concatenate(parts) if len(parts) > 1 else parts[0]
-        if len(j) == 0:
-            return True
-        states = qa + (j / m)[:, None] * delta
-        if self.is_valid_batch is None:
-            return all(self.timed(q) for q in states)
-        done = 0
-        for end_ in (*STAGES, len(states)):
-            if end_ <= done:
-                continue
-            if done and self.stopped():
-                return False
-            if not self.all_valid(states[done:end_]):
-                return False
-            done = end_
-            if done >= len(states):
-                break
-        return True
-
-    def steps(self, delta: np.ndarray) -> int:
-        """Parts the straight piece of joint displacement ``delta`` ``(n,)`` is split into."""
-        if self.radii is None:
-            return max(1, math.ceil(float(np.sqrt(delta @ delta)) / self.resolution))
-        return int(step_counts(delta[None], self.resolution, self.radii, self.workspace_step)[0])
-
-    def tight_steps(self, path: np.ndarray) -> np.ndarray:
-        """``(k - 1,)`` int: parts each piece of ``path`` ``(k, n)`` is split into for a full
-        check: by ``sweep_bounds`` when given (at most ``workspace_step`` of bound per part,
-        and at most ``resolution`` of joint-space distance), else as :meth:`steps`."""
-        delta = np.diff(path, axis=0)
-        if self.sweep_bounds is None:
-            return step_counts(delta, self.resolution, self.radii, self.workspace_step)
-        try:
-            bounds = np.asarray(self.sweep_bounds(path), dtype=np.float64)
-        except Exception as exc:
-            raise LowLevelError(
-                f"{self.label}: sweep_bounds raised {type(exc).__name__}: {exc}"
-            ) from exc
-        if bounds.shape != (len(delta),) or not np.all(np.isfinite(bounds)):
-            raise LowLevelError(
-                f"{self.label}: sweep_bounds must return ({len(delta)},) finite bounds, "
-                f"got shape {bounds.shape}"
-            )
-        parts = np.ceil(bounds / self.workspace_step - 1e-9)
-        return np.maximum(step_counts(delta, self.resolution), parts).astype(np.int64)
-
-    def densify(self, waypoints: np.ndarray) -> np.ndarray:
-        """The states of ``waypoints`` checked by the dense recheck: every piece split into
-        :meth:`tight_steps` equal parts (those of :func:`lowlevel.trajectory.densify` without
-        radii and bounds)."""
-        q = np.asarray(waypoints, dtype=np.float64)
-        if len(q) < 2:
-            return q.copy()
-        parts = self.tight_steps(q)
-        seg = np.repeat(np.arange(len(parts)), parts)
-        frac = (np.arange(len(seg)) - (np.cumsum(parts) - parts)[seg]) / parts[seg]
-        out = np.empty((len(seg) + 1, q.shape[1]))
-        out[:-1] = q[seg] + frac[:, None] * (q[seg + 1] - q[seg])
-        out[-1] = q[-1]
-        return out
-
-    # --- OMPL -------------------------------------------------------------------------------
-    def ompl_callback(self, space) -> Callable[[object], bool]:
-        """The OMPL state-validity callback for states of ``space``.
-
-        Bounds are checked with OMPL's own ``satisfiesBounds`` (a C++ call, far cheaper than
-        numpy on 7 values).
-        """
-        n = self.n
-        clock = time.perf_counter
-        satisfies_bounds = space.satisfiesBounds
-
-        def callback(state) -> bool:
-            if self.error is not None or clock() >= self.deadline:
-                return False
-            if not satisfies_bounds(state):
-                return False
-            try:
-                return self(np.array(state[0:n]))
-            except LowLevelError as exc:
-                self.error = exc
-                return False
-
-        return callback
-
-    def ompl_motion_validator(self, si):
-        """An ``ompl.base.MotionValidator`` checking edges with :meth:`segment_valid`."""
-        from ompl import base as ob
-
-        n = self.n
-        edge_valid = self.edge_valid
-
-        class _Validator(ob.MotionValidator):
-            def checkMotion(self, s1, s2) -> bool:  # noqa: N802 - OMPL's name
-                qa, qb = s1[0:n], s2[0:n]
-                # keep no OMPL object in this frame: a kept error's traceback would hold it
-                del self, s1, s2
-                return edge_valid(qa, qb)
-
-        return _Validator(si)
-
-    def edge_valid(self, qa: list[float], qb: list[float]) -> bool:
-        """The motion validator's answer for the edge ``qa -> qb``; never raises."""
-        if self.error is not None:
-            return False
-        a, b = np.array(qa), np.array(qb)
-        if np.any(b < self.lower) or np.any(b > self.upper):
-            return False
-        try:
-            return self.segment_valid(a, b)
-        except LowLevelError as exc:
-            self.error = exc
-            return False
-
-    def stopped(self) -> bool:
-        return self.error is not None or time.perf_counter() >= self.deadline
-
-    def raise_if_failed(self) -> None:
-        if self.error is not None:
-            # forget it first: raised from here its traceback holds the OMPL objects, which
-            # hold the callbacks, which hold this checker (a cycle through C++ never freed)
-            exc, self.error = self.error, None
-            raise exc
-
-
-def path_is_valid(
-    is_valid: ValidityFn,
-    waypoints: np.ndarray,
-    resolution: float,
-    is_valid_batch: BatchValidityFn | None = None,
-) -> bool:
-    """Whether every point of ``densify(waypoints, resolution)`` satisfies ``is_valid``.
-
-    Args:
-        is_valid: validity of one ``(n,)`` float joint vector.
-        waypoints: ``(k, n)`` float path.
-        resolution: maximum joint-space distance between two checked points (> 0).
-        is_valid_batch: optional batched validity ``(m, n) -> (m,) bool`` (the same validity);
-            when given, all points are checked in one call.
-    """
-    states = densify(waypoints, resolution)
-    if is_valid_batch is None:
-        return all(bool(is_valid(q)) for q in states)
-    return bool(np.asarray(is_valid_batch(states)).all())
-
-
-def _recheck(check: _Checker, waypoints: np.ndarray) -> bool:
-    """The dense recheck of step 5 (every state of ``densify``), counted, errors named."""
-    return check.all_valid(check.densify(waypoints))
-
-
-# --------------------------------------------------------------------------------------------
-# simplification
-
-
-def _reduce_vertices(check: _Checker, path: np.ndarray, skip: tuple[int, int] | None) -> np.ndarray:
-    """Greedy vertex reduction: from each kept vertex jump to the farthest later vertex the
-    straight piece to which is valid. ``skip``: a vertex pair known to be blocked."""
-    k = len(path)
-    keep = [0]
-    i = 0
-    while i < k - 1:
-        j = k - 1
-        while j > i + 1:
-            if (i, j) != skip and check.segment_valid(path[i], path[j], end=False):
-                break
-            j -= 1
-        keep.append(j)
-        i = j
-    return path[keep]
-
-
-def _on_path(path: np.ndarray, cum: np.ndarray, s: float, snap: float, after: bool):
-    """The point at arc length ``s``: ``(point, is_vertex, index)``. A point within ``snap``
-    of a vertex is that vertex (``index`` its index); otherwise ``index`` is the vertex before
-    the point (``after=False``) or after it (``after=True``)."""
-    i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2))
-    if s - cum[i] <= snap:
-        return path[i], True, i
-    if cum[i + 1] - s <= snap:
-        return path[i + 1], True, i + 1
-    t = (s - cum[i]) / (cum[i + 1] - cum[i])
-    return path[i] + t * (path[i + 1] - path[i]), False, i + 1 if after else i
-
-
-def _random_shortcuts(
-    check: _Checker, path: np.ndarray, attempts: int, rng: np.random.Generator
-) -> np.ndarray:
-    """Shortcuts between two random points on the path (OMPL's partial shortcutting),
-    kept when the straight piece between them is valid and shorter."""
-    snap = check.resolution
-    for _ in range(attempts):
-        if len(path) < 3 or check.stopped():
-            break
-        cum = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
-        s0, s1 = np.sort(rng.uniform(0.0, cum[-1], 2))
-        p0, vertex0, i0 = _on_path(path, cum, s0, snap, after=False)
-        p1, vertex1, i1 = _on_path(path, cum, s1, snap, after=True)
-        if i1 - i0 < (2 if vertex0 and vertex1 else 1):
-            continue  # no vertex strictly between the two points: nothing to cut
-        along = float(
-            np.linalg.norm(path[i0] - p0) + (cum[i1] - cum[i0]) + np.linalg.norm(p1 - path[i1])
-        )
-        if float(np.linalg.norm(p1 - p0)) >= along - 1e-9:
-            continue
-        if not check.segment_valid(p0, p1, start=not vertex0, end=not vertex1):
-            continue
-        head = path[: i0 + 1] if vertex0 else np.vstack([path[: i0 + 1], p0])
-        tail = path[i1:] if vertex1 else np.vstack([p1, path[i1:]])
-        path = np.vstack([head, tail])
-    return path
-
-
-def _shortcut(
-    check: _Checker, path: np.ndarray, attempts: int, seed: int, ends_blocked: bool
-) -> np.ndarray:
-    skip = (0, len(path) - 1) if ends_blocked else None
-    path = _reduce_vertices(check, path, skip)
-    path = _random_shortcuts(check, path, attempts, np.random.default_rng(seed))
-    skip = (0, len(path) - 1) if ends_blocked else None
-    return _reduce_vertices(check, path, skip)
-
-
 def shortcut_path(
     is_valid: ValidityFn,
     waypoints: np.ndarray,
@@ -714,7 +339,7 @@ def shortcut_path(
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise InputError(f"{label}: seed must be an integer >= 0, got {seed!r}")
     n = path.shape[1]
-    check = _Checker(
+    check = SegmentChecker(
         is_valid,
         np.full(n, -np.inf),
         np.full(n, np.inf),
@@ -724,16 +349,11 @@ def shortcut_path(
         sweep_radii,
         workspace_step,
     )
-    return _shortcut(check, path, int(attempts), int(seed), ends_blocked=False)
+    return shortcut(check, path, int(attempts), int(seed), ends_blocked=False)
 
 
 # --------------------------------------------------------------------------------------------
 # planning
-
-
-def _ompl_seed(seed: int) -> int:
-    """OMPL needs a seed in ``[1, 2**32)``; map ``seed >= 0`` onto it injectively for 2**32 - 1."""
-    return int(seed) % (2**32 - 1) + 1
 
 
 def _endpoints_fixed(path: np.ndarray, q_start: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
@@ -744,58 +364,21 @@ def _endpoints_fixed(path: np.ndarray, q_start: np.ndarray, q_goal: np.ndarray) 
 
 
 def _rrtconnect(
-    check: _Checker,
+    check: SegmentChecker,
     q_start: np.ndarray,
     q_goal: np.ndarray,
     params: MotionParams,
 ) -> tuple[np.ndarray | None, np.ndarray | None, str]:
     """Run RRTConnect (and the simplifier). Returns (raw path, simplified path or None, status)."""
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
-
-    n = len(q_start)
-    previous_level = ou.getLogLevel()
-    ou.setLogLevel(ou.LOG_NONE)
-    try:
-        # Seeding re-seeds OMPL's seed generator; every RNG created below (samplers, planner)
-        # draws its seed from it, so construction order fixes the random streams.
-        ou.RNG.setSeed(_ompl_seed(params.seed))
-        space = ob.RealVectorStateSpace(n)
-        bounds = ob.RealVectorBounds(n)
-        for j in range(n):
-            bounds.setLow(j, float(check.lower[j]))
-            bounds.setHigh(j, float(check.upper[j]))
-        space.setBounds(bounds)
-        ss = og.SimpleSetup(space)
-        ss.setStateValidityChecker(check.ompl_callback(space))
-        si = ss.getSpaceInformation()
-        extent = space.getMaximumExtent()
-        si.setStateValidityCheckingResolution(min(1.0, params.resolution / max(extent, 1e-12)))
-        si.setMotionValidator(check.ompl_motion_validator(si))
-        start, goal = space.allocState(), space.allocState()
-        start[0:n] = q_start.tolist()
-        goal[0:n] = q_goal.tolist()
-        ss.setStartAndGoalStates(start, goal)
-        planner = og.RRTConnect(si)
-        if params.range is not None:
-            planner.setRange(float(params.range))
-        ss.setPlanner(planner)
-        status = ss.solve(ob.PlannerTerminationCondition(check.stopped))
-        check.raise_if_failed()
-        status_name = str(status.getStatus().name)
-        if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION:
-            return None, None, status_name
-        path = ss.getSolutionPath()
-        raw = np.array([s[0:n] for s in path.getStates()], dtype=np.float64)
-    finally:
-        ou.setLogLevel(previous_level)
+    raw, status_name = solve_rrtconnect(check, q_start, q_goal, params)
+    if raw is None:
+        return None, None, status_name
     raw = _endpoints_fixed(raw, q_start, q_goal)
     if not params.simplify or params.simplify_time <= 0.0:
         return raw, None, status_name
     check.deadline = time.perf_counter() + params.simplify_time
     # the straight start -> goal piece was found blocked (or out of time) before planning
-    simplified = _shortcut(check, raw, params.shortcut_attempts, params.seed, ends_blocked=True)
+    simplified = shortcut(check, raw, params.shortcut_attempts, params.seed, ends_blocked=True)
     return raw, simplified, status_name
 
 
@@ -869,7 +452,7 @@ def _plan(
     lower, upper = _bounds(lower, upper, label)
     q_start = _endpoint(q_start, "q_start", label, lower, upper)
     q_goal = _endpoint(q_goal, "q_goal", label, lower, upper)
-    check = _Checker(
+    check = SegmentChecker(
         is_valid,
         lower,
         upper,
@@ -919,7 +502,7 @@ def _plan(
 
     if simplified is not None:
         simplified = _endpoints_fixed(simplified, q_start, q_goal)
-        if _recheck(check, simplified):
+        if recheck(check, simplified):
             return JointPath(
                 simplified,
                 time.perf_counter() - t0,
@@ -929,7 +512,7 @@ def _plan(
                 method="rrtconnect+simplify",
                 label=label,
             )
-    if not _recheck(check, raw):
+    if not recheck(check, raw):
         return failure("the planner's path failed the dense validity recheck")
     return JointPath(
         raw,

@@ -61,9 +61,9 @@ from lowlevel.motion import (
     WORKSPACE_STEP,
     JointPath,
     MotionParams,
-    coarse_to_fine,
     plan_joint_motion,
 )
+from lowlevel.motion_validity import coarse_to_fine
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.trajectory import (
     ActionTrajectory,

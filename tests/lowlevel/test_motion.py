@@ -9,10 +9,10 @@ from lowlevel.motion import (
     JointPath,
     MotionFailure,
     MotionParams,
-    coarse_to_fine,
     plan_joint_motion,
     shortcut_path,
 )
+from lowlevel.motion_validity import coarse_to_fine
 
 RES = 0.02  # the planner resolution used throughout (the MotionParams default)
 
@@ -297,7 +297,7 @@ def test_the_straight_line_is_one_batched_stage_sequence():
 
 
 def motion_module():
-    import lowlevel.motion as motion
+    import lowlevel.motion_validity as motion
 
     return motion
 

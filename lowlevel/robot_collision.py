@@ -33,7 +33,9 @@ configuration, and ``is_valid_batch(..., stop_at_first=True)`` at the first coll
 configuration; batches are processed :data:`BATCH_CHUNK` configurations at a time.
 
 The checker snapshots the scene's bodies lazily and refreshes when a body is added, removed
-or moved (``CollisionScene.revision``).
+or moved (``CollisionScene.revision``). The tables it builds (the robot's geometries, the scene
+snapshot, the layout per attached body) are those of :mod:`lowlevel.robot_collision_model`;
+this module holds the queries.
 """
 
 from __future__ import annotations
@@ -45,14 +47,19 @@ from dataclasses import dataclass, replace
 import fcl
 import numpy as np
 
-from lowlevel.collision import (
-    CollisionScene,
-    geometry_local_aabb,
-    halfspace_parameters,
-    mesh_geometry,
-)
+from lowlevel.collision import CollisionScene, geometry_local_aabb, mesh_geometry
 from lowlevel.errors import InputError
 from lowlevel.robot import Robot
+from lowlevel.robot_collision_model import (
+    Layout,
+    Poses,
+    RobotTables,
+    SceneRows,
+    build_layout,
+    pose_and_point,
+    robot_tables,
+    scene_rows,
+)
 
 __all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
 
@@ -129,19 +136,6 @@ def _fcl_geometry(g):
     raise InputError(f"unsupported collision geometry kind {g.kind!r}")
 
 
-def _local_box(g) -> tuple[np.ndarray, np.ndarray]:
-    """Centre and half extents ``(3,), (3,)`` of a geometry's bounds in its own frame."""
-    if g.kind == "mesh":
-        lo, hi = g.vertices.min(axis=0), g.vertices.max(axis=0)
-        return (lo + hi) / 2.0, (hi - lo) / 2.0
-    if g.kind == "box":
-        return np.zeros(3), np.asarray(g.params, dtype=np.float64)
-    if g.kind == "sphere":
-        return np.zeros(3), np.full(3, g.params[0])
-    r, h = g.params
-    return np.zeros(3), np.array([r, r, h + (r if g.kind == "capsule" else 0.0)])
-
-
 # the 9 cross-product axes A_i x B_j of the separating-axis test, as index arrays
 _I = np.repeat(np.arange(3), 3)
 _J = np.tile(np.arange(3), 3)
@@ -170,54 +164,6 @@ def _obb_overlap(c1, R1, h1, c2, R2, h2) -> np.ndarray:
     )
     sep |= np.any(lhs > rhs + 1e-9, axis=1)
     return ~sep
-
-
-@dataclass(frozen=True, eq=False)
-class _Layout:
-    """Everything the checker needs about one attached body (or none) in one scene snapshot.
-
-    Indices ``< n_geoms`` are geometries (the robot's, then the attached body's); index
-    ``n_geoms + r`` is row ``r`` of the scene snapshot (its half-spaces, then its other
-    bodies). Candidate pairs ``(pair_a, pair_b)``, ``pair_a`` a geometry and ``pair_b`` a
-    geometry or a scene row, are listed in the order the narrow phase tries them: against
-    half-spaces (the most likely to collide, pairs ``[0, n_hs)``), against the other scene
-    bodies, then geometry pairs (the attached body's, then the robot's self pairs).
-    """
-
-    attached: AttachedBody | None
-    snapshot: int  # the scene snapshot it was built for
-    slots: np.ndarray  # (g,) int: frame slot of each geometry (TreeKinematics.slot)
-    offsets: np.ndarray  # (g, 4, 6) in its joint frame: geometry pose, -box centre, centre
-    jaw_dir: np.ndarray | None  # (g, 3) slide per metre of half jaw width; None: none slides
-    h_local: np.ndarray  # (g, 3) padded box half extents
-    h_col: np.ndarray  # (g, 3, 1) the same, as columns
-    hulls: list  # (g,) convex mesh vertices (m, 3) in the geometry frame, None: not a mesh
-    n_geoms: int
-    attached_index: int  # geometry index of the attached body, -1 without one
-    names: list  # (g + s,) names for reports
-    objs: list  # (g + s,) fcl collision objects
-    pair_a: np.ndarray  # (p,) int
-    pair_b: np.ndarray  # (p,) int
-    pair_ab: np.ndarray  # (2p,) int: pair_a, then the row of pair_b in _candidates' array
-    pair_a_list: list  # the same, as Python ints (narrow phase)
-    pair_b_list: list
-    n_hs: int
-
-
-@dataclass(slots=True)
-class _Poses:
-    """World poses of one batch of ``n`` configurations: the geometries' rotations
-    ``R (n, g, 3, 3)``, origins ``t (n, g, 3)``, box centres ``cw (n, g, 3)``, ``C (n, g, 3, 2)``
-    the centres' opposites and the centres, world-axis box half extents ``H (n, g, 3, 1)``, and the
-    layout they were computed for."""
-
-    n: int
-    R: np.ndarray
-    t: np.ndarray
-    cw: np.ndarray
-    C: np.ndarray
-    H: np.ndarray
-    layout: _Layout
 
 
 _NONE = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
@@ -249,47 +195,20 @@ class RobotCollisionChecker:
         self.scene = scene
         self.padding = float(padding)
         geoms = robot.collision_geoms
-        self._links = [g.link for g in geoms]
         self._geoms = [_fcl_geometry(g) for g in geoms]  # keep references (fcl)
-        self._objs = [fcl.CollisionObject(geo, fcl.Transform()) for geo in self._geoms]
-        boxes = [_local_box(g) for g in geoms]
-        c_local = np.array([b[0] for b in boxes]).reshape(-1, 3)
-        self._h_local = np.array([b[1] for b in boxes]).reshape(-1, 3) + self.padding
-        # each geometry as an attachment of the robot's joint frames: its pose, then the centre
-        # of its box, in the joint frame
-        self._slots = np.array([robot.tree.slot(g.joint_id) for g in geoms], dtype=np.int64)
-        self._offsets = np.array(
-            [_pose_and_point(g.M_joint_geom, c) for g, c in zip(geoms, c_local, strict=True)]
-        ).reshape(-1, 4, 6)
-        self._hulls = [
-            np.ascontiguousarray(g.vertices) if g.kind == "mesh" else None for g in geoms
-        ]
-        jaw_dir = np.array([g.jaw_dir for g in geoms]).reshape(-1, 3)
-        self._jaw_dir = jaw_dir if np.any(jaw_dir) else None
-        self._tcp_slot = robot.tree.slot(robot.tcp_joint_id)
-        static = set(robot.static_links)
-        self._moving = np.array([lk not in static for lk in self._links])
+        objs = [fcl.CollisionObject(geo, fcl.Transform()) for geo in self._geoms]
+        self._tables: RobotTables = robot_tables(robot, objs, self.padding, self._self_collision)
+        self._links = self._tables.links
+        self._self_a, self._self_b = self._tables.self_a, self._tables.self_b
         self._allowed = {(a, b) for a, b in allowed}
-        # self-collision geometry pairs
-        pa, pb = [], []
-        for i in range(len(geoms) if self._self_collision else 0):
-            for j in range(i + 1, len(geoms)):
-                la, lb = self._links[i], self._links[j]
-                if la == lb or frozenset((la, lb)) in robot.disabled_pairs:
-                    continue
-                if la in static and lb in static:
-                    continue
-                pa.append(i)
-                pb.append(j)
-        self._self_a = np.array(pa, dtype=np.int64)
-        self._self_b = np.array(pb, dtype=np.int64)
+        self._rows: SceneRows | None = None  # the scene snapshot (the first query takes it)
         self._scene_key: tuple | None = None
         self._scene_seen: tuple | None = None  # (scene, revision) of the last snapshot check
         self._snapshot = 0
-        self._layouts: dict[int, _Layout] = {}
+        self._layouts: dict[int, Layout] = {}
         # one layout per kind of attached body (name, geometry, touch links, allowed bodies):
         # bodies of the same kind differ only in their pose on the TCP
-        self._attached_kinds: dict[tuple, _Layout] = {}
+        self._attached_kinds: dict[tuple, Layout] = {}
         # local bounds per fcl geometry (scene bodies and attached bodies; a body that moves,
         # or several AttachedBody sharing one geometry, reuse them)
         self._geometry_bounds: dict[int, tuple] = {}
@@ -311,83 +230,10 @@ class RobotCollisionChecker:
             return
         self._scene_key = key
         self._snapshot += 1
-        box_names, box_objs, box_lo, box_hi, box_c, box_R, box_h = [], [], [], [], [], [], []
-        hs_names, hs_objs, hs_n, hs_d = [], [], [], []
-        for b in bodies:
-            hp = halfspace_parameters(b.geometry)
-            T = b.T_world_body
-            if hp is not None:
-                n_local, d_local = hp
-                n_w = T[:3, :3] @ n_local
-                hs_names.append(b.name)
-                hs_objs.append(b.obj)
-                hs_n.append(n_w)
-                hs_d.append(d_local + n_w @ T[:3, 3])
-                continue
-            lo, hi = self._local_bounds(b.geometry)
-            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-                lo_w, hi_w = np.full(3, -np.inf), np.full(3, np.inf)
-                cw, hw = np.zeros(3), np.full(3, np.inf)
-            else:
-                c, h = (lo + hi) / 2.0, (hi - lo) / 2.0 + self.padding
-                cw = T[:3, :3] @ c + T[:3, 3]
-                hw = np.abs(T[:3, :3]) @ h
-                lo_w, hi_w = cw - hw, cw + hw
-                hw = h  # the oriented box: half extents along the body's own axes
-            box_names.append(b.name)
-            box_objs.append(b.obj)
-            box_lo.append(lo_w)
-            box_hi.append(hi_w)
-            box_c.append(cw)
-            box_R.append(np.array(T[:3, :3]))
-            box_h.append(hw)
-        self._box_names, self._box_objs = box_names, box_objs
-        self._box_c = np.array(box_c).reshape(-1, 3)
-        self._box_R = np.array(box_R).reshape(-1, 3, 3)
-        self._box_h = np.array(box_h).reshape(-1, 3)
-        self._box_bounded = np.all(np.isfinite(self._box_h), axis=1)
-        self._hs_names, self._hs_objs = hs_names, hs_objs
-        nh = len(hs_names)
-        self._hs_n = np.array(hs_n).reshape(-1, 3)
-        self._hs_d = np.array(hs_d, dtype=np.float64)
-        self._hs_d_pad = self._hs_d + self.padding
-        # per half-space: normal, offset, and (axis, sign) when the normal is +-e_axis, else -1
-        self._hs_planes = []
-        for normal, d in zip(self._hs_n, self._hs_d, strict=True):
-            axis = int(np.argmax(np.abs(normal)))
-            sign = float(normal[axis])
-            self._hs_planes.append((normal, float(d), axis if abs(sign) == 1.0 else -1, sign))
-        # (link, scene body) pairs checked: moving geometries, not allowed
-        moving = self._moving[:, None]
-        self._box_check = moving & ~np.array(
-            [[(lk, nm) in self._allowed for nm in box_names] for lk in self._links], dtype=bool
-        ).reshape(len(self._links), len(box_names))
-        self._hs_check = moving & ~np.array(
-            [[(lk, nm) in self._allowed for nm in hs_names] for lk in self._links], dtype=bool
-        ).reshape(len(self._links), len(hs_names))
-        # world bounds of the scene rows (half-spaces, then the other bodies): a half-space with
-        # an axis-aligned normal (a table) is the slab beyond its plane, and overlaps a
-        # geometry's oriented box exactly when the box's world bounds reach the plane; other
-        # half-spaces take the exact support of the oriented box (_hs_general)
-        hs_lo, hs_hi = np.full((nh, 3), -np.inf), np.full((nh, 3), np.inf)
-        aligned = True
-        for h in range(nh):
-            axis = int(np.argmax(np.abs(self._hs_n[h])))
-            sign = self._hs_n[h, axis]
-            if abs(sign) != 1.0:
-                aligned = False
-            elif sign > 0:  # x_axis <= d
-                hs_hi[h, axis] = self._hs_d_pad[h]
-            else:  # -x_axis <= d
-                hs_lo[h, axis] = -self._hs_d_pad[h]
-        self._hs_general = not aligned
-        scene_lo = np.vstack([hs_lo, np.array(box_lo).reshape(-1, 3)])
-        scene_hi = np.vstack([hs_hi, np.array(box_hi).reshape(-1, 3)])
-        # (3, 2, s, 1): [-lo, hi] per axis, see _candidates
-        self._scene_Y = np.stack([-scene_lo.T, scene_hi.T], axis=1)[..., None]
+        self._rows = scene_rows(bodies, self._tables, self._allowed, self._local_bounds)
 
-    def _layout(self, attached: AttachedBody | None) -> _Layout:
-        """The (cached) :class:`_Layout` for ``attached`` in the current scene snapshot."""
+    def _layout(self, attached: AttachedBody | None) -> Layout:
+        """The (cached) :class:`Layout` for ``attached`` in the current scene snapshot."""
         key = id(attached)
         layout = self._layouts.get(key)
         if layout is not None and layout.attached is attached and layout.snapshot == self._snapshot:
@@ -408,7 +254,7 @@ class RobotCollisionChecker:
     def _attached_kind(attached: AttachedBody) -> tuple:
         return (attached.name, id(attached.geometry), attached.touch_links, attached.allowed)
 
-    def _attached_layout(self, attached: AttachedBody) -> _Layout | None:
+    def _attached_layout(self, attached: AttachedBody) -> Layout | None:
         """The layout of a body of the same kind as ``attached`` (see ``_attached_kinds``) in
         the current snapshot, with ``attached``'s pose on the TCP; None when there is none."""
         base = self._attached_kinds.get(self._attached_kind(attached))
@@ -421,7 +267,7 @@ class RobotCollisionChecker:
         lo, hi = self._local_bounds(attached.geometry)
         offsets = base.offsets.copy()
         T_joint_body = self.robot.M_joint_tcp @ attached.T_tcp_object
-        offsets[base.attached_index] = _pose_and_point(T_joint_body, (lo + hi) / 2.0)
+        offsets[base.attached_index] = pose_and_point(T_joint_body, (lo + hi) / 2.0)
         return replace(base, attached=attached, offsets=offsets)
 
     def _local_bounds(self, geometry) -> tuple[np.ndarray, np.ndarray]:
@@ -434,78 +280,13 @@ class RobotCollisionChecker:
             self._geometry_bounds[id(geometry)] = bounds
         return bounds[1], bounds[2]
 
-    def _build_layout(self, attached: AttachedBody | None) -> _Layout:
-        G = len(self._links)
-        slots, offsets, jaw_dir = self._slots, self._offsets, self._jaw_dir
-        h_local, names, objs = self._h_local, list(self._links), list(self._objs)
-        hulls = list(self._hulls)
-        hs_check, box_check = self._hs_check, self._box_check
-        pair_a, pair_b = self._self_a, self._self_b
-        attached_index = -1
-        if attached is not None:
-            lo, hi = self._local_bounds(attached.geometry)
-            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-                raise InputError(f"attached body {attached.name!r} must be bounded")
-            touch = set(
-                self.robot.touch_links if attached.touch_links is None else attached.touch_links
-            )
-            unknown = touch - set(self._links)
-            if unknown:
-                raise InputError(
-                    f"attached body {attached.name!r}: unknown touch_links {sorted(unknown)}"
-                )
-            allowed = set(attached.allowed)
-            hs_ok = np.array([nm not in allowed for nm in self._hs_names], dtype=bool)
-            box_ok = np.array([nm not in allowed for nm in self._box_names], dtype=bool)
-            T_joint_body = self.robot.M_joint_tcp @ attached.T_tcp_object
-            attached_index = G
-            slots = np.append(slots, self._tcp_slot)
-            offsets = np.concatenate(
-                [offsets, _pose_and_point(T_joint_body, (lo + hi) / 2.0)[None]]
-            )
-            if jaw_dir is not None:
-                jaw_dir = np.vstack([jaw_dir, np.zeros((1, 3))])
-            h_local = np.vstack([h_local, (hi - lo) / 2.0 + self.padding])
-            hulls.append(None)  # an fcl geometry: its vertices are not known here
-            names.append(attached.name)
-            objs.append(fcl.CollisionObject(attached.geometry, fcl.Transform()))
-            hs_check = np.vstack([hs_check, hs_ok[None]])
-            box_check = np.vstack([box_check, box_ok[None]])
-            others = np.array(
-                [g for g in range(G) if self._links[g] not in touch and self._self_collision],
-                dtype=np.int64,
-            )
-            pair_a = np.concatenate([np.full(len(others), G, dtype=np.int64), pair_a])
-            pair_b = np.concatenate([others, pair_b])
-        g = len(names)
-        nh = len(self._hs_names)
-        hs_g, hs_h = np.nonzero(hs_check)
-        box_g, box_b = np.nonzero(box_check)
-        a = np.concatenate([hs_g, box_g, pair_a]).astype(np.int64)
-        b = np.concatenate([g + hs_h, g + nh + box_b, pair_b]).astype(np.int64)
-        return _Layout(
-            attached=attached,
-            snapshot=self._snapshot,
-            slots=slots,
-            offsets=offsets,
-            jaw_dir=jaw_dir,
-            h_local=h_local,
-            h_col=np.ascontiguousarray(h_local[:, :, None]),
-            hulls=hulls,
-            n_geoms=g,
-            attached_index=attached_index,
-            names=[*names, *self._hs_names, *self._box_names],
-            objs=[*objs, *self._hs_objs, *self._box_objs],
-            pair_a=a,
-            pair_b=b,
-            pair_ab=np.concatenate([a, g + b]),
-            pair_a_list=a.tolist(),
-            pair_b_list=b.tolist(),
-            n_hs=len(hs_g),
+    def _build_layout(self, attached: AttachedBody | None) -> Layout:
+        return build_layout(
+            self.robot, self._tables, self._rows, self._snapshot, attached, self._local_bounds
         )
 
     # --- broad phase ------------------------------------------------------------------------
-    def _poses(self, Q: np.ndarray, widths, L: _Layout) -> _Poses:
+    def _poses(self, Q: np.ndarray, widths, L: Layout) -> Poses:
         """Geometry poses and bounds of layout ``L`` for configurations ``Q`` ``(n, n_arm)``
         (checked) and jaw widths (a float or ``(n,)``)."""
         robot = self.robot
@@ -525,9 +306,9 @@ class RobotCollisionChecker:
         G = robot.tree.place(F, L.slots, offsets)  # (n, g, 3, 6)
         R = G[..., :3]
         H = np.matmul(np.abs(R), L.h_col)
-        return _Poses(len(Q), R, G[..., 3], G[..., 5], G[..., 4:], H, L)
+        return Poses(len(Q), R, G[..., 3], G[..., 5], G[..., 4:], H, L)
 
-    def _candidates(self, P: _Poses) -> tuple[np.ndarray, np.ndarray]:
+    def _candidates(self, P: Poses) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pairs whose bounds overlap: ``(config indices, pair indices)``, by
         configuration, then in the layout's pair order.
 
@@ -541,26 +322,26 @@ class RobotCollisionChecker:
             return _NONE
         n, g = P.n, L.n_geoms
         # one array, gathered once: X of the geometries, then Y of the geometries and the scene
-        W = np.empty((3, 2, 2 * g + self._scene_Y.shape[2], n))
+        W = np.empty((3, 2, 2 * g + self._rows.scene_Y.shape[2], n))
         C, H = P.C.transpose(2, 3, 1, 0), P.H.transpose(2, 3, 1, 0)
         np.subtract(C, H, out=W[:, :, :g])
         np.add(C, H, out=W[:, :, g : 2 * g])
-        W[:, :, 2 * g :] = self._scene_Y
+        W[:, :, 2 * g :] = self._rows.scene_Y
         Z = W.reshape(6, -1, n).take(L.pair_ab, axis=1)  # (6, 2p, n)
         p = len(a)
         ov = (Z[:, :p] <= Z[:, p:]).all(axis=0)  # (p, n)
-        if self._hs_general and L.n_hs:  # the exact support of the oriented box instead
+        if self._rows.hs_general and L.n_hs:  # the exact support of the oriented box instead
             k = L.n_hs
             ga, h = a[:k], L.pair_b[:k] - g
-            normal = self._hs_n[h]  # (k, 3)
+            normal = self._rows.hs_n[h]  # (k, 3)
             proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
             support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
                 "npj,pj->np", proj, L.h_local[ga]
             )
-            ov[:k] = (support <= self._hs_d_pad[h]).T
+            ov[:k] = (support <= self._rows.hs_d_pad[h]).T
         return ov.T.nonzero()
 
-    def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: _Poses) -> np.ndarray:
+    def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: Poses) -> np.ndarray:
         """``(k,)`` bool: which candidates (not against a half-space) have overlapping oriented
         boxes."""
         L = P.layout
@@ -572,13 +353,18 @@ class RobotCollisionChecker:
         if pair.any():
             c, u, v = ci[pair], a[pair], b[pair]
             keep[pair] = _obb_overlap(cw[c, u], R[c, u], h[u], cw[c, v], R[c, v], h[v])
-        row = b - g - len(self._hs_names)  # scene box rows
+        row = b - g - len(self._rows.hs_names)  # scene box rows
         box = ~pair
-        box[box] = self._box_bounded[row[box]]  # an unbounded scene body has no oriented box
+        box[box] = self._rows.box_bounded[row[box]]  # an unbounded scene body has no oriented box
         if box.any():
             c, u, r = ci[box], a[box], row[box]
             keep[box] = _obb_overlap(
-                cw[c, u], R[c, u], h[u], self._box_c[r], self._box_R[r], self._box_h[r]
+                cw[c, u],
+                R[c, u],
+                h[u],
+                self._rows.box_c[r],
+                self._rows.box_R[r],
+                self._rows.box_h[r],
             )
         return keep
 
@@ -614,7 +400,7 @@ class RobotCollisionChecker:
                 if stop_at_first:
                     return
 
-    def _narrow(self, P: _Poses, first_only: bool, stop_at_first: bool):
+    def _narrow(self, P: Poses, first_only: bool, stop_at_first: bool):
         """:meth:`_collisions` of one chunk ``P``."""
         L = P.layout
         ci, pi = self._candidates(P)
@@ -628,7 +414,7 @@ class RobotCollisionChecker:
         objs, names, hulls = L.objs, L.names, L.hulls
         pa, pb = L.pair_a_list, L.pair_b_list
         g, att, n_hs = L.n_geoms, L.attached_index, L.n_hs
-        planes = self._hs_planes
+        planes = self._rows.hs_planes
         request = self._request
         collide = fcl.collide
         result = fcl.CollisionResult
@@ -743,13 +529,3 @@ class RobotCollisionChecker:
         """Sorted robot links involved in any collision at ``q`` (convenience)."""
         rep = self.check(q, width)
         return sorted({a for a, _ in rep.pairs} | {b for _, b in rep.pairs if b in self._links})
-
-
-def _pose_and_point(M: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """``(4, 6)``: pose ``M`` ``(4, 4)``, then the opposite of ``M @ (point, 1)`` (a point in
-    its frame; placed by a joint frame ``F``: ``-(F @ (M @ (point, 1)))``) and the point."""
-    out = np.empty((4, 6))
-    out[:, :4] = M
-    out[:, 5] = M @ np.append(point, 1.0)
-    out[:, 4] = -out[:, 5]
-    return out

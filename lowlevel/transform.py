@@ -6,6 +6,8 @@ Conventions
 * ``T_a_b`` maps coordinates expressed in frame ``b`` to frame ``a``; composition reads
   left to right: ``T_world_tcp = T_world_object @ T_object_tcp``.
 * Roll-pitch-yaw is the extrinsic X-Y-Z convention: ``R = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
+* Rotation vectors (:func:`so3_log`, :func:`so3_exp`): axis times angle, the angle in
+  ``[0, pi]``; pose errors and straight-segment pose interpolation are built on them.
 """
 
 from __future__ import annotations
@@ -30,6 +32,10 @@ __all__ = [
     "make_transform",
     "is_rigid",
     "look_rotation",
+    "so3_log",
+    "so3_exp",
+    "pose_error",
+    "interpolate_poses",
 ]
 
 
@@ -165,6 +171,83 @@ def look_rotation(z_axis: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
     y = y / np.linalg.norm(y, axis=-1, keepdims=True)
     x = np.cross(y, z)
     return np.stack([x, y, z], axis=-1)
+
+
+# --------------------------------------------------------------------------------------------
+# SO(3) logarithm and exponential, pose errors and interpolation
+# --------------------------------------------------------------------------------------------
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` of rotations ``(..., 3, 3)`` (angle in [0, pi])."""
+    R = np.asarray(R, dtype=np.float64)
+    w = 0.5 * np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = np.linalg.norm(w, axis=-1)
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    theta = np.arctan2(s, c)
+    small = s < 1e-9
+    factor = np.where(small, 1.0 + theta * theta / 6.0, theta / np.where(small, 1.0, s))
+    out = w * factor[..., None]
+    near_pi = c < -0.99
+    if np.any(near_pi):
+        Rn = R[near_pi]
+        cn = c[near_pi][:, None, None]
+        # symmetric part: (R + R^T) / 2 = cos(t) I + (1 - cos(t)) a a^T, exact for the axis
+        B = (0.5 * (Rn + np.swapaxes(Rn, -1, -2)) - cn * np.eye(3)) / (1.0 - cn)
+        k = np.argmax(np.diagonal(B, axis1=-2, axis2=-1), axis=-1)
+        col = np.take_along_axis(B, k[:, None, None].repeat(3, axis=1), axis=2)[..., 0]
+        axis = col / np.linalg.norm(col, axis=-1, keepdims=True)
+        wn = w[near_pi]
+        sign = np.where(np.sum(axis * wn, axis=-1) < 0, -1.0, 1.0)
+        out[near_pi] = axis * (sign * theta[near_pi])[:, None]
+    return out
+
+
+def so3_exp(w: np.ndarray) -> np.ndarray:
+    """Rotations ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (Rodrigues)."""
+    w = np.asarray(w, dtype=np.float64)
+    theta = np.linalg.norm(w, axis=-1)
+    small = theta < 1e-9
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(theta) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(theta)) / (safe * safe))
+    K = np.zeros((*w.shape[:-1], 3, 3))
+    K[..., 0, 1] = -w[..., 2]
+    K[..., 0, 2] = w[..., 1]
+    K[..., 1, 0] = w[..., 2]
+    K[..., 1, 2] = -w[..., 0]
+    K[..., 2, 0] = -w[..., 1]
+    K[..., 2, 1] = w[..., 0]
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def pose_error(T_target: np.ndarray, T_actual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position error (m) and rotation angle error (rad) between ``(..., 4, 4)`` poses."""
+    T_target = np.asarray(T_target, dtype=np.float64)
+    T_actual = np.asarray(T_actual, dtype=np.float64)
+    dp = np.linalg.norm(T_target[..., :3, 3] - T_actual[..., :3, 3], axis=-1)
+    Rerr = T_target[..., :3, :3] @ np.swapaxes(T_actual[..., :3, :3], -1, -2)
+    return dp, np.linalg.norm(so3_log(Rerr), axis=-1)
+
+
+def interpolate_poses(T_a: np.ndarray, T_b: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Poses ``(m, k, 4, 4)`` along straight segments: linear position, geodesic rotation.
+
+    Args:
+        T_a, T_b: ``(m, 4, 4)`` float segment ends.
+        s: ``(k,)`` float fractions in [0, 1].
+    """
+    s = np.asarray(s, dtype=np.float64)
+    Ra, Rb = T_a[:, :3, :3], T_b[:, :3, :3]
+    w = so3_log(np.swapaxes(Ra, -1, -2) @ Rb)  # (m, 3) in the frame of a
+    out = np.zeros((len(T_a), len(s), 4, 4))
+    out[..., :3, :3] = Ra[:, None] @ so3_exp(w[:, None, :] * s[None, :, None])
+    out[..., :3, 3] = (1 - s)[None, :, None] * T_a[:, None, :3, 3] + s[None, :, None] * T_b[
+        :, None, :3, 3
+    ]
+    out[..., 3, 3] = 1.0
+    return out
 
 
 @dataclass(frozen=True, eq=False)

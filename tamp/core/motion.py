@@ -357,7 +357,7 @@ def _refine(robot, Q: np.ndarray, T0, T1, max_step: float) -> np.ndarray | None:
     stretch near a joint limit or a singularity). The mid-level tracks the same line in
     fewer, longer steps, so a steep stretch it accepts must not fail here for the
     discretisation alone."""
-    from lowlevel.ik import interpolate_poses
+    from lowlevel.transform import interpolate_poses
 
     n = len(Q)
     steps = np.max(np.abs(np.diff(Q, axis=0)), axis=1)

@@ -6,15 +6,19 @@ from lowlevel.errors import InputError
 from lowlevel.ik import (
     SMALL_BATCH,
     IKParams,
-    interpolate_poses,
-    pose_error,
-    so3_exp,
-    so3_log,
     solve_ik,
     solve_ik_path,
 )
 from lowlevel.robots import load_robot
-from lowlevel.transform import make_transform, rotation_about_axis, rpy_to_matrix
+from lowlevel.transform import (
+    interpolate_poses,
+    make_transform,
+    pose_error,
+    rotation_about_axis,
+    rpy_to_matrix,
+    so3_exp,
+    so3_log,
+)
 
 
 @pytest.fixture(scope="module")

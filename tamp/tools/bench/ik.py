@@ -39,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bench_ik(robot, n: int, seed: int) -> dict:
     """Solve IK for ``n`` reachable targets; returns solves_per_s, success_rate, errors."""
-    from lowlevel.ik import IKParams, pose_error, solve_ik
+    from lowlevel.ik import IKParams, solve_ik
+    from lowlevel.transform import pose_error
 
     rng = np.random.default_rng(seed)
     Q = rng.uniform(robot.q_lower, robot.q_upper, size=(n, robot.n_arm))

@@ -12,9 +12,11 @@ listed pose and its orientation within :data:`HOLD_TILT` radians.
 
 All poses of a call are bodies of one model, placed far apart and colliding only with the
 plane (never with each other), so one compile and one simulation serve them all. Verdicts are
-kept in memory by the hull's content, the mass, the poses and :data:`DROP_VERSION`; on disk
-they are part of the cached placements (:func:`midlevel.cache.cached_plan_placements`, whose
-key holds the mesh's digest and :data:`DROP_VERSION`).
+kept in memory (a :class:`~midlevel.cache.store.MemoryStore`) by the hull's content, the
+mass, the poses and the drop test's version (entry ``"drop-test"`` of the cache layer's table,
+:data:`midlevel.cache.versions.ALGORITHM_VERSIONS`); on disk they are part of the cached
+placements (:func:`midlevel.cache.planners.cached_plan_placements`, whose key holds the mesh's
+digest and that version).
 
 This module builds its own MuJoCo model: the mid-level imports nothing of ``tamp`` (the
 plan simulator, :mod:`tamp.checks.simulate`, builds its own from a plan file).
@@ -30,9 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from lowlevel.errors import InputError, MidLevelError
+from midlevel.cache.store import MemoryStore
+from midlevel.cache.versions import version
 
 __all__ = [
-    "DROP_VERSION",
     "DROP_HEIGHT",
     "SETTLE_S",
     "HOLD_SHIFT",
@@ -44,9 +47,6 @@ __all__ = [
     "mass_properties",
 ]
 
-#: Version of the drop test (model, protocol, thresholds): it enters the in-memory verdicts'
-#: keys and the cached placements' keys; bump it with any change of what it returns.
-DROP_VERSION = 1
 #: Metres above its listed pose each object is released from (a hand opens a little above the
 #: table, and the contact model's softness needs room).
 DROP_HEIGHT = 1e-3
@@ -106,14 +106,15 @@ def mass_properties(mesh) -> tuple[float, np.ndarray, np.ndarray]:
     )
 
 
-_MEMO: dict[str, DropResult] = {}
 _MEMO_LIMIT = 512
+_MEMO = MemoryStore({"drop-test": _MEMO_LIMIT})
 
 
 def _key(
     hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float, height: float, settle: float
 ) -> str:
-    h = hashlib.sha256(f"drop/{DROP_VERSION}/{friction!r}/{height!r}/{settle!r}".encode())
+    drop = version("drop-test")
+    h = hashlib.sha256(f"drop/{drop}/{friction!r}/{height!r}/{settle!r}".encode())
     for a in (hull, mass[1], mass[2], poses):
         h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
     h.update(np.float64(mass[0]).tobytes())
@@ -151,12 +152,11 @@ def drop_test(
     if not (0.0 <= height < 1.0 and 0.0 < settle_s < 60.0):
         raise InputError(f"drop test: height {height} m / settle {settle_s} s out of range")
     key = _key(hull, mass, poses, float(friction), float(height), float(settle_s))
-    if key in _MEMO:
-        return _MEMO[key]
+    found = _MEMO.get(key, "drop-test")
+    if found is not None:
+        return found
     result = _simulate(hull, mass, poses, float(friction), float(height), float(settle_s))
-    if len(_MEMO) >= _MEMO_LIMIT:
-        _MEMO.pop(next(iter(_MEMO)))
-    _MEMO[key] = result
+    _MEMO.put(key, result, "drop-test")
     return result
 
 

@@ -834,28 +834,10 @@ class RegraspSolver:
 
     # --- persistent cache of the offline part ---------------------------------------------------
     def _key(self, kind: str, scene: CollisionScene, **parts) -> str:
-        from midlevel.cache import (
-            grasps_digest,
-            gripper_digest,
-            make_key,
-            obstacles_digest,
-            robot_digest,
-        )
+        from midlevel.cache import make_key, obstacles_digest, regrasp_solver_key
 
         if self._digest is None:
-            self._digest = make_key(
-                "regrasp-solver",
-                object=self.obj.digest,
-                gripper=gripper_digest(self.gripper),
-                grasps=grasps_digest(self.grasps),
-                robot=robot_digest(self.robot),
-                placements=[
-                    (p.T_world_object.tolist(), list(p.grasp_ids)) for p in self.placements
-                ],
-                params=repr(self.params),
-                candidates=self.candidate_ids.tolist(),
-                spot_placements=self.spot_placements.tolist(),
-            )
+            self._digest = regrasp_solver_key(self)
         return make_key(kind, solver=self._digest, scene=obstacles_digest(scene), **parts)
 
     def _load(self, kind: str, scene: CollisionScene, **parts) -> list[NodeGrasps] | None:

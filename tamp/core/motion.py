@@ -583,11 +583,6 @@ def _pairs(report) -> str:
     return ", ".join(f"{x} vs {y}" for x, y in report.pairs) or "unknown bodies"
 
 
-#: Version of what :func:`plan_keypose_motion` returns for the same inputs: part of the key of
-#: every cached trajectory (with the mid-level's algorithm versions, which cover the IK and
-#: collision code of :mod:`lowlevel`). Bump it with any change to the motion tier's results.
-MOTION_VERSION = 1
-
 _SEGMENT_KINDS = tuple(SegmentKind)
 
 
@@ -675,7 +670,8 @@ def plan_action_motion(
     ``obstacles`` holds the other objects at their current poses (added to the world's
     static scene). With the world's result cache, the trajectory is kept under a key of
     everything it depends on (robot, scene with every body's pose and shape, object mesh, key
-    poses, grasps, settings, :data:`MOTION_VERSION`) and read back when the same motion is
+    poses, grasps, settings, the version of kind ``"motion"`` of
+    :data:`midlevel.cache.ALGORITHM_VERSIONS`) and read back when the same motion is
     asked again (the planner is deterministic for its seed, so the answer is the same).
     """
     scene = world.collision
@@ -693,7 +689,6 @@ def plan_action_motion(
         cache = ResultCache(world.cache_dir)
         key = make_key(
             "motion",
-            version=MOTION_VERSION,
             robot=robot_digest(world.robot),
             scene=obstacles_digest(scene),
             object=obj.digest,

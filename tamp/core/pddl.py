@@ -320,11 +320,6 @@ def _to_ground(action_instance) -> GroundAction:
     return GroundAction(action_instance.action.name, args)
 
 
-#: Version of what :func:`plan_symbolic` returns for the same PDDL: part of the key of every
-#: cached task plan. Bump it with any change to the engines' calls or the result's form.
-SYMBOLIC_VERSION = 2
-
-
 def plan_symbolic(
     problem: Problem,
     engine: str = "fast-downward",
@@ -338,8 +333,9 @@ def plan_symbolic(
     problems of ``engine`` hand over to ``fallback``. With a
     :class:`~midlevel.cache.ResultCache` ``cache``, answers are kept under a key of the
     problem's PDDL (as :func:`problem_pddl` writes it, learned facts included), the engines
-    and :data:`SYMBOLIC_VERSION`, and read back (the engines are deterministic); the
-    ``time_s`` of an answer read back is the time it took to read it.
+    and the version of kind ``"symbolic"`` (:data:`midlevel.cache.ALGORITHM_VERSIONS`), and
+    read back (the engines are deterministic); the ``time_s`` of an answer read back is the
+    time it took to read it.
 
     Args:
         problem: a unified-planning problem (e.g. from :func:`load_problem`).
@@ -360,8 +356,7 @@ def plan_symbolic(
 
     start = time.perf_counter()
     key = make_key(
-        "symbolic", version=SYMBOLIC_VERSION, pddl=list(problem_pddl(problem)),
-        engine=engine, fallback=fallback,
+        "symbolic", pddl=list(problem_pddl(problem)), engine=engine, fallback=fallback,
     )  # fmt: skip
     arrays = cache.get(key)
     if arrays is not None:

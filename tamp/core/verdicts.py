@@ -11,11 +11,14 @@ plans in the persistent result cache (:class:`midlevel.cache.ResultCache`, kind
 * the folder its file references resolve against, and the size and modification time of the
   robot description it names (the one file the validator reads besides the plan);
 * the validator's own source (:func:`validator_digest`: every file of :mod:`tamp.checks.validate`),
-  so that any change of the validator's code starts afresh.
+  so that any change of the validator's code starts afresh, and the version of kind
+  ``"validation"`` (:data:`midlevel.cache.ALGORITHM_VERSIONS`, added by
+  :func:`midlevel.cache.make_key`).
 
 An invalid plan is always validated again (its violations are what the caller acts on), and a
 cached report says so (:attr:`~tamp.checks.validate.report.ValidationReport.cached`). The planning
-service's workers keep reports in memory by the same key (:mod:`tamp.tools.serve.warm`).
+service's workers keep reports in memory (a :class:`midlevel.cache.MemoryStore`) by
+:func:`validation_key` (:mod:`tamp.tools.serve.warm`).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-import midlevel.cache
+import midlevel.cache.versions
 import midlevel.grasps
 import midlevel.placements
 from lowlevel.collision import CollisionScene
@@ -222,9 +222,9 @@ def test_entry_of_another_algorithm_version_is_not_served(tmp_path, counting, mo
     assert cached_plan_grasps(obj, gripper, PARAMS, tmp_path)[1]
     assert counting == {"grasps": 1, "placements": 1}
 
-    versions = dict(midlevel.cache.ALGORITHM_VERSIONS)
+    versions = dict(midlevel.cache.versions.ALGORITHM_VERSIONS)
     bumped = dict(versions, grasps=versions["grasps"] + 1)
-    monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
+    monkeypatch.setattr(midlevel.cache.versions, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
     again, hit = cached_plan_grasps(obj, gripper, PARAMS, tmp_path)
     assert not hit and counting["grasps"] == 2  # the entry of the older version is not served
     same_grasps(grasps, again)
@@ -232,24 +232,24 @@ def test_entry_of_another_algorithm_version_is_not_served(tmp_path, counting, mo
     # the placement planner's version did not change: its entry is still served
     assert cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
     bumped["placements"] = versions["placements"] + 1
-    monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
+    monkeypatch.setattr(midlevel.cache.versions, "ALGORITHM_VERSIONS", MappingProxyType(bumped))
     assert not cached_plan_placements(obj, again, gripper, cache_dir=tmp_path)[1]
     assert counting == {"grasps": 2, "placements": 2}
 
 
 @pytest.mark.parametrize("kind", ["regrasp-solver", "regrasp-nodes", "goal-node"])
 def test_regrasp_keys_follow_the_regrasp_version_only(kind, monkeypatch):
-    base = dict(midlevel.cache.ALGORITHM_VERSIONS)
+    base = dict(midlevel.cache.versions.ALGORITHM_VERSIONS)
     key = make_key(kind, solver="s", spots=[(0.4, 0.2)])
     for name, same in (("grasps", True), ("placements", True), ("regrasp-nodes", False)):
         bumped = MappingProxyType({**base, name: base[name] + 1})
-        monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", bumped)
+        monkeypatch.setattr(midlevel.cache.versions, "ALGORITHM_VERSIONS", bumped)
         assert (make_key(kind, solver="s", spots=[(0.4, 0.2)]) == key) is same, name
     # a kind that is not listed carries every version
-    monkeypatch.setattr(midlevel.cache, "ALGORITHM_VERSIONS", MappingProxyType(base))
+    monkeypatch.setattr(midlevel.cache.versions, "ALGORITHM_VERSIONS", MappingProxyType(base))
     other = make_key("something-new", x=1)
     monkeypatch.setattr(
-        midlevel.cache,
+        midlevel.cache.versions,
         "ALGORITHM_VERSIONS",
         MappingProxyType({**base, "grasps": base["grasps"] + 1}),
     )

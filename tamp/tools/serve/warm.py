@@ -1,5 +1,6 @@
 """What a worker process keeps between requests: parsed problems, built worlds and
-validation reports (a :class:`tamp.core.solve.TaskMemory`).
+validation reports (a :class:`tamp.core.solve.TaskMemory`), in a
+:class:`midlevel.cache.MemoryStore` (kinds ``"problem"``, ``"world"`` and ``"validation"``).
 
 A worker runs one request at a time, so :class:`WarmState` (one per worker process, created
 by :func:`tamp.tools.serve.worker.worker_main` and passed down, never global) needs no locks.
@@ -22,9 +23,9 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections import OrderedDict
 from pathlib import Path
 
+from midlevel.cache import MemoryStore
 from tamp.core.verdicts import file_stamp, validation_key
 
 __all__ = ["WarmState"]
@@ -38,25 +39,8 @@ class WarmState:
     def __init__(self, max_worlds: int = 8, max_reports: int = 64) -> None:
         self.max_worlds = max_worlds
         self.max_reports = max_reports
-        self._problems: OrderedDict[str, object] = OrderedDict()
-        self._worlds: OrderedDict[str, object] = OrderedDict()
-        self._reports: OrderedDict[str, object] = OrderedDict()
-
-    @staticmethod
-    def _recall(memo: OrderedDict, key: str | None) -> object | None:
-        if key is None or key not in memo:
-            return None
-        memo.move_to_end(key)
-        return memo[key]
-
-    @staticmethod
-    def _keep(memo: OrderedDict, key: str | None, value: object, limit: int) -> None:
-        if key is None or limit < 1:
-            return
-        memo[key] = value
-        memo.move_to_end(key)
-        while len(memo) > limit:
-            memo.popitem(last=False)
+        limits = {"problem": max_worlds, "world": max_worlds, "validation": max_reports}
+        self._memory = MemoryStore(limits)
 
     # --- problems ----------------------------------------------------------------------------
     def load_problem(self, domain: Path, problem: Path) -> object:
@@ -68,10 +52,10 @@ class WarmState:
             key = hashlib.sha256(b"\0domain\0".join(texts)).hexdigest()
         except OSError:
             key = None  # load_problem names the file
-        found = self._recall(self._problems, key)
+        found = self._memory.get(key, "problem")
         if found is None:
             found = load_problem(domain, problem)
-            self._keep(self._problems, key, found, self.max_worlds)
+            self._memory.put(key, found, "problem")
         return found
 
     # --- worlds ------------------------------------------------------------------------------
@@ -99,10 +83,10 @@ class WarmState:
         from tamp.core.task_checks import build_checked_world
 
         key = self.world_key(scene, cache_dir, use_cache)
-        found = self._recall(self._worlds, key)
+        found = self._memory.get(key, "world")
         if found is None:
             found = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
-            self._keep(self._worlds, key, found, self.max_worlds)
+            self._memory.put(key, found, "world")
         return found
 
     # --- validation --------------------------------------------------------------------------
@@ -115,8 +99,8 @@ class WarmState:
         from tamp.core.verdicts import validate_cached
 
         key = validation_key(plan, base_dir, **options)
-        found = self._recall(self._reports, key)
+        found = self._memory.get(key, "validation")
         if found is None:
             found = validate_cached(plan, base_dir, cache, **options)
-            self._keep(self._reports, key, found, self.max_reports)
+            self._memory.put(key, found, "validation")
         return found

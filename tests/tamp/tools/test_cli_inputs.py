@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-import midlevel.cache
+import midlevel.cache.disk
 import midlevel.grasps
 import tamp.core.solve
 import tamp.tools.bench.midlevel
@@ -320,7 +320,7 @@ def test_reorient_one_object_of_a_packing_scene(tmp_path, capsys):
 def test_read_only_cache_gives_one_warning_line(tmp_path, capsys, monkeypatch):
     cache = tmp_path / "cache"
     assert run(capsys, "placements", "puzzle_l", "--cache-dir", cache)[0] == 0
-    monkeypatch.setattr(midlevel.cache, "cache_writable", lambda path: False)
+    monkeypatch.setattr(midlevel.cache.disk, "cache_writable", lambda path: False)
     code, out, err = run(capsys, "placements", "puzzle_l", "--cache-dir", cache)
     assert code == 0 and out.count("cache hit") == 2 and err == ""  # read, nothing to write
     code, out, err = run(capsys, "placements", "puzzle_l", "--cache-dir", cache, "--seed", "4")

@@ -30,7 +30,8 @@ def same_json(a, b, path="plan") -> list[str]:
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             return [f"{path}: {len(a)} vs {len(b)} entries"]
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in same_json(x, y, f"{path}[{i}]")]
+        pairs = enumerate(zip(a, b, strict=True))
+        return [d for i, (x, y) in pairs for d in same_json(x, y, f"{path}[{i}]")]
     if isinstance(a, bool) or isinstance(b, bool) or a is None or b is None:
         return [] if a is b or a == b else [f"{path}: {a!r} vs {b!r}"]
     if isinstance(a, int | float) and isinstance(b, int | float):

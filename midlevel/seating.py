@@ -22,7 +22,7 @@ sinks into them by up to its compliance (:data:`~midlevel.gripper.PAD_COMPLIANCE
   ridge or a single point.
 
 The surface is represented by the *seat points* of the patch quadrature
-(:func:`midlevel.grasps._patch_samples`): for every pool of surface pieces, its outermost
+(:func:`midlevel.contact_patches._patch_samples`): for every pool of surface pieces, its outermost
 corner along the pool's normal (the peaks of a scan are its vertices), with the pool's mean
 normal and area. :func:`seat_pads` is batched over pads: one k-d tree query, then array
 reductions over the (pad, point) pairs.

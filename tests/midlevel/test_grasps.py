@@ -355,7 +355,7 @@ def test_grasp_set_json_round_trip(robotiq):
 def test_points_inside_matches_an_analytic_box():
     import trimesh
 
-    from midlevel.grasps import points_inside
+    from midlevel.mesh_queries import points_inside
 
     box = trimesh.creation.box([0.2, 0.1, 0.05])
     rng = np.random.default_rng(5)
@@ -367,13 +367,13 @@ def test_points_inside_matches_an_analytic_box():
 def test_hand_wholly_inside_the_object_counts_as_collision():
     import trimesh
 
-    from midlevel.grasps import _hand_collides
+    from midlevel.hand_collision import hand_collides
 
     big = trimesh.creation.box([0.5, 0.5, 0.5])  # swallows the whole hand: no surface crossed
     gripper = get_gripper("robotiq85")
     T = np.tile(np.eye(4), (2, 1, 1))
     T[1, :3, 3] = [2.0, 0.0, 0.0]  # far away: free
-    hits = _hand_collides(T, np.array([0.04, 0.04]), big.vertices, big.faces, gripper)
+    hits = hand_collides(T, np.array([0.04, 0.04]), big.vertices, big.faces, gripper)
     assert hits.tolist() == [True, False]
 
 

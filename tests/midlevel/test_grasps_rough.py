@@ -99,7 +99,7 @@ def assert_grasps_hold(obj: ObjectModel, gripper, grasps, mu: float = 0.3) -> No
 def test_patch_normals_match_a_reference_quadrature():
     """The mean surface normal under a pad (the planner's second jaw axis) against the
     reference of ``test_grasps`` on the noisy sphere and the rough box."""
-    from midlevel.grasps import patch_normals, sample_surface
+    from midlevel.contact_patches import patch_normals, sample_surface
 
     for mesh in (_noisy(trimesh.creation.icosphere(3, 0.025), NOISE, 1), _rough_box()):
         points, face = sample_surface(mesh.vertices, mesh.faces, 150, 0)

@@ -15,8 +15,10 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from lowlevel.errors import InputError
-from midlevel import grasps as grasps_module
-from midlevel.grasps import first_ray_hits, points_inside, sample_surface
+from midlevel import hand_collision, mesh_queries
+from midlevel.contact_patches import sample_surface
+from midlevel.grasps import plan_grasps
+from midlevel.mesh_queries import first_ray_hits, points_inside
 from midlevel.objects import MeshRepairWarning, MeshScaleError, ObjectModel, load_object
 from midlevel.placements import stable_placements
 from tamp.core.task_checks import SCENE_SCALE_HINT
@@ -128,12 +130,12 @@ def test_grasps_of_a_hull_substitute_touch_the_surface_itself(tmp_path, gripper_
     obj, _ = _load_warned(_export(tmp_path, open_mesh))
     assert obj.surface is not None and len(obj.surface.faces) == len(open_mesh.faces)
     gripper = get_gripper(gripper_name)
-    grasps = grasps_module.plan_grasps(obj, gripper)
+    grasps = plan_grasps(obj, gripper)
     assert len(grasps) >= 20
     dist = _point_surface_distances(grasps.contacts.reshape(-1, 3), open_mesh)
     assert dist.max() <= PAD_COMPLIANCE + 1e-9
     # the hull alone has grasps on its bridges: the surface is what removed them
-    hull_only = grasps_module.plan_grasps(dataclasses.replace(obj, surface=None), gripper)
+    hull_only = plan_grasps(dataclasses.replace(obj, surface=None), gripper)
     off = _point_surface_distances(hull_only.contacts.reshape(-1, 3), open_mesh) > PAD_COMPLIANCE
     assert off.any() and len(hull_only) > len(grasps)
     # the surface is part of the object's identity (cached results of the hull alone differ)
@@ -245,7 +247,7 @@ def test_bvh_ray_hits_match_the_all_pairs_test(fine_sphere):
     P, face = sample_surface(V, F, 400, seed=3)
     d = -np.asarray(fine_sphere.face_normals)[face]
     d[::3] = Rotation.random(len(d[::3]), random_state=1).apply([0.0, 0.0, 1.0])  # any way
-    assert len(P) * len(F) > grasps_module.BVH_MIN_PAIRS  # the BVH path is taken
+    assert len(P) * len(F) > mesh_queries.BVH_MIN_PAIRS  # the BVH path is taken
     t_bvh, f_bvh = first_ray_hits(P, d, V[F], t_min=1e-6, mesh=(V, F))
     t_ref, f_ref = first_ray_hits(P, d, V[F], t_min=1e-6)  # all pairs
     assert np.isfinite(t_ref).sum() > 300  # most rays hit (those pointing out miss)
@@ -299,8 +301,8 @@ def test_z_ray_winding_agrees_with_solid_angles_and_flags_rays_through_vertices(
     mid = 0.5 * (tri[t, c] + tri[t, (c + 1) % 3])
     pts[100:200, :2] = mid[:, :2]
     pts[100:200, 2] = mid[:, 2] - 0.01
-    winding, unsure = grasps_module._z_ray_winding(pts, tri)
-    exact = grasps_module._solid_angle_inside(pts, tri)
+    winding, unsure = mesh_queries._z_ray_winding(pts, tri)
+    exact = mesh_queries._solid_angle_inside(pts, tri)
     assert unsure[:200].sum() >= 180  # nearly every such ray is flagged ...
     assert unsure[200:].sum() <= 3  # ... and almost no other
     assert set(np.unique(winding).tolist()) <= {0, 1}
@@ -312,7 +314,7 @@ def test_z_ray_winding_agrees_with_solid_angles_and_flags_rays_through_vertices(
 
 def test_screening_points_hold_the_mesh_in_every_frame(fine_sphere):
     V, F = np.asarray(fine_sphere.vertices), np.asarray(fine_sphere.faces, dtype=np.int64)
-    points, margin = grasps_module._screening_points(V, F, n_poses=1000)
+    points, margin = hand_collision.screening_points(V, F, n_poses=1000)
     assert len(points) < len(V) / 4 and 0 < margin < 1e-3
     for R in Rotation.random(50, random_state=2).as_matrix():
         full, few = V @ R.T, points @ R.T

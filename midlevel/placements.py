@@ -19,14 +19,21 @@ The planner works in two steps:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
-from itertools import chain
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from lowlevel.errors import InputError, MidLevelError
 from lowlevel.transform import make_transform, rotation_about_axis
+from midlevel.facet_grouping import _facet_labels, _resting_facets
+from midlevel.hull_facets import (
+    _cluster_facets,
+    _convex_hull,
+    _same_face,
+    _SupportPolygons,
+    _triangle_solid_angles,
+)
 from midlevel.placement_grasps import (
     TABLE,
     AssociationReport,
@@ -35,14 +42,18 @@ from midlevel.placement_grasps import (
 )
 from midlevel.polygons import (
     _convex_polygon_2d,
-    _convex_polygons_2d,
-    _padded_chunks,
     _polygon_margin,
-    _polygon_margins,
     polygon_inradii,
     polygon_inradius,
 )
-from midlevel.stability import CLUSTER_ANGLE, MIN_TIP_ANGLE, tip_angle, tip_height
+from midlevel.stability import (
+    CLUSTER_ANGLE,
+    MIN_TIP_ANGLE,
+    _judge,
+    _tip_angles,
+    tip_angle,
+    tip_height,
+)
 
 __all__ = [
     "Placement",
@@ -100,7 +111,7 @@ class Placement:
             shrinks; the regrasp graph avoids fragile intermediate placements.
         com_height: metres from the support plane to the centre of mass.
         tip_angle: radians the pose must turn about the nearest support edge to tip, from the
-            energy to tip on the support's own hull facets (:func:`_tip_angles`):
+            energy to tip on the support's own hull facets (:func:`~midlevel.stability._tip_angles`):
             ``atan2(margin, com_height)`` for a flat support, less where its facets lie
             deeper than the table (a rough face's merged facets), 0 on a round surface (a
             sphere rolls; a tessellated cylinder's side has one facet's angle, however many
@@ -306,149 +317,6 @@ def _object_mesh(obj):
     return mesh
 
 
-def _convex_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The convex hull of ``points`` ``(n, 3)`` as the triangles ``trimesh.convex.convex_hull``
-    makes of it: ``(vertices (v, 3), faces (m, 3) int64, normals (m, 3), areas (m,))``.
-
-    qhull (``QbB Pp Qt``, retried with ``QJ``) gives the triangles; the vertices are the points
-    they use, in the points' order; triangles whose edge cross product is within trimesh's
-    zero tolerance are dropped; each is wound so that its normal points out of the hull (the
-    side of qhull's facet plane); normals and areas are computed the way trimesh computes
-    them, so they are the same numbers."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        qhull = ConvexHull(points, qhull_options="QbB Pp Qt")
-    except QhullError:
-        qhull = ConvexHull(points, qhull_options="QJ")
-    used = np.zeros(len(points), dtype=bool)
-    used[qhull.simplices] = True
-    faces = (np.cumsum(used) - 1)[qhull.simplices]
-    vertices = points[used]
-    crosses = _edge_crosses(vertices[faces])
-    norms = np.sqrt(np.dot(crosses * crosses, [1.0, 1.0, 1.0]))
-    valid = norms > 100.0 * np.finfo(np.float64).resolution
-    faces, crosses, norms = faces[valid], crosses[valid], norms[valid]
-    backwards = np.einsum("ij,ij->i", crosses, qhull.equations[valid, :3]) < 0.0
-    normals = crosses * (norms**-1.0)[:, None]
-    normals[backwards] *= -1.0
-    faces[backwards] = faces[backwards, ::-1]
-    crosses[backwards] = _edge_crosses(vertices[faces[backwards]])
-    areas = np.sqrt((crosses**2).sum(axis=1)) / 2.0
-    return vertices, faces, normals, areas
-
-
-def _edge_crosses(triangles: np.ndarray) -> np.ndarray:
-    """``(m, 3)`` cross products ``(b - a) x (c - b)`` of triangles ``(m, 3, 3)`` ``(a, b, c)``."""
-    e = triangles[:, 1:] - triangles[:, :2]
-    (x0, y0, z0), (x1, y1, z1) = e[:, 0].T, e[:, 1].T
-    return np.stack([y0 * z1 - z0 * y1, z0 * x1 - x0 * z1, x0 * y1 - y0 * x1], axis=1)
-
-
-def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
-    """Facet label ``(m,)`` int of every hull triangle and the number of facets: triangles are
-    taken largest first and each unlabelled one seeds a facet of every unlabelled triangle
-    whose unit normal ``(m, 3)`` lies within ``tol`` radians of its own; facets are numbered
-    in the order of their seeds.
-
-    The triangles are ranked largest first (ties by index), so that a seed claims only
-    triangles ranked after it (those before are labelled already). When the close pairs are
-    few enough to list (a grid bound on their number), they come from a k-d tree of the
-    normals and the seeds are one pass over the ranks; otherwise (large flat facets of many
-    equal normals) the candidates of a batch of possible seeds are queried at a time.
-    """
-    from scipy.spatial import cKDTree
-
-    m = len(normals)
-    cos_tol = np.cos(tol)
-    radius = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos_tol))) + 1e-9  # chord of the angle tol
-    order = np.argsort(-areas, kind="stable")
-    ranked = normals[order]
-    tree = cKDTree(ranked, balanced_tree=False)
-    own = np.einsum("ij,ij->i", ranked, ranked) >= cos_tol  # a zero normal seeds no triangle
-    if _close_pair_bound(ranked, radius) <= _LISTED_PAIRS:
-        pairs = tree.query_pairs(radius, output_type="ndarray")  # rank i < rank j
-        a, b = pairs[:, 0], pairs[:, 1]
-        x, y, z = ranked.T.copy()
-        dots = (x[a] * x[b] + y[a] * y[b]) + z[a] * z[b]
-        close = dots >= cos_tol
-        # within rounding of the threshold, the products as einsum sums them decide
-        unsure = np.flatnonzero(np.abs(dots - cos_tol) <= _DOT_ROUNDING)
-        close[unsure] = np.einsum("ij,ij->i", ranked[a[unsure]], ranked[b[unsure]]) >= cos_tol
-        first, later = np.divmod(np.sort(a[close].astype(np.int64) * m + b[close]), m)
-        bounds = [0, *np.cumsum(np.bincount(first, minlength=m)).tolist()]
-        later = later.tolist()  # the close triangles ranked after each, by rank
-        label = [-1] * m
-        n_facets = 0
-        for t, is_own in enumerate(own.tolist()):
-            if label[t] >= 0:
-                continue
-            if is_own:
-                label[t] = n_facets
-            for j in later[bounds[t] : bounds[t + 1]]:
-                if label[j] < 0:
-                    label[j] = n_facets
-            n_facets += 1
-        ranked_labels = np.array(label, dtype=np.int64)
-    else:
-        ranked_labels, n_facets = _greedy_facet_labels(tree, ranked, own, radius, cos_tol)
-    labels = np.empty(m, dtype=np.int64)
-    labels[order] = ranked_labels
-    return labels, n_facets
-
-
-#: Close pairs of normals, as bounded by :func:`_close_pair_bound`, up to which they are listed
-#: at once (about 50 bytes each while listed, and the true number is far below the bound).
-_LISTED_PAIRS = 1 << 24
-
-
-def _close_pair_bound(points: np.ndarray, radius: float) -> int:
-    """An upper bound on the number of pairs of ``points`` ``(m, 3)`` within ``radius``:
-    ``27 sum n^2`` over grid cells of side ``radius`` (a close pair lies in one cell or two
-    neighbouring ones). Cells are told apart by a hash, which can only merge them."""
-    cells = np.floor(points / radius).astype(np.int64).astype(np.uint64)
-    key = cells[:, 0] * np.uint64(0x9E3779B97F4A7C15)
-    key = (key ^ cells[:, 1]) * np.uint64(0xBF58476D1CE4E5B9)
-    key = (key ^ cells[:, 2]) * np.uint64(0x94D049BB133111EB)
-    _, per_cell = np.unique(key, return_counts=True)
-    return 27 * int(np.sum(per_cell.astype(np.int64) ** 2))
-
-
-def _greedy_facet_labels(tree, ranked: np.ndarray, own: np.ndarray, radius: float,
-                         cos_tol: float) -> tuple[np.ndarray, int]:  # fmt: skip
-    """The labels ``(m,)`` of :func:`_facet_labels` by rank, and the number of facets, for
-    normals ``ranked`` ``(m, 3)`` (in ``tree``) whose close pairs are too many to list: the
-    k-d tree is queried for a batch of unlabelled triangles at a time (at most ~2 M
-    neighbours), and each that is still unlabelled in turn seeds a facet."""
-    m = len(ranked)
-    labels = np.full(m, -1, dtype=np.int64)
-    n_facets = 0
-    at = 0
-    while at < m:
-        pos = at + np.flatnonzero(labels[at : at + 1024] < 0)
-        if len(pos) == 0:
-            at += 1024
-            continue
-        counts = tree.query_ball_point(ranked[pos], radius, return_length=True)
-        pos = pos[: max(1, int(np.searchsorted(np.cumsum(counts), 1 << 21)))]
-        lists = tree.query_ball_point(ranked[pos], radius)
-        sizes = np.array([len(x) for x in lists], dtype=np.int64)
-        near = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
-        seed_of = np.repeat(pos, sizes)
-        keep = np.einsum("ij,ij->i", ranked[near], ranked[seed_of]) >= cos_tol
-        sizes = np.add.reduceat(keep, np.cumsum(sizes) - sizes)
-        near = near[keep]
-        offsets = np.cumsum(sizes) - sizes
-        for seed, lo, n in zip(pos.tolist(), offsets.tolist(), sizes.tolist(), strict=True):
-            if labels[seed] >= 0:
-                continue
-            members = near[lo : lo + n]
-            labels[members[labels[members] < 0]] = n_facets
-            n_facets += 1
-        at = int(pos[-1]) + 1
-    return labels, n_facets
-
-
 def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
     """The statically stable resting poses of ``obj`` on a horizontal table (paper IV-B).
 
@@ -493,6 +361,56 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
         MidLevelError: no facet of the hull is stable.
     """
     params = PlacementParams() if params is None else params
+    vertices, faces, normals, areas, com = _object_hull(obj)
+    radius = object_radius(vertices, com)
+    min_margin = params.min_margin_for(radius)
+    robust_margin = params.robust_margin_for(radius)
+    support_tol = params.support_tol_for(radius) + 1e-9 * radius  # rounding of n·v
+
+    labels, N, facet_area, omega, usable, tol = _supports(
+        vertices, faces, normals, areas, com, support_tol, params
+    )
+    n_facets = len(N)
+    # facets largest first; with distinct_angle, a facet within it of a stable facet already
+    # kept is that resting pose (its drop probability goes to it), stable or not
+    order = np.lexsort((np.arange(n_facets), -np.round(facet_area, 15)))
+    order = order[usable[order]]
+    facet_normals = N[order]
+    tol = tol[order]
+    kept, merged, into, offsets, polygons, counts, margins = _resting_supports(
+        obj, vertices, faces, labels, n_facets, order, facet_normals, tol, com, radius,
+        support_tol, min_margin, params,
+    )  # fmt: skip
+    inradii = polygon_inradii(polygons, counts)
+    solid_angles = omega[order[kept]]
+    np.add.at(solid_angles, into, omega[order[merged]])  # in the order of the facets
+    relative = np.where(
+        inradii > 0, np.minimum(margins / np.where(inradii > 0, inradii, 1.0), 1.0), 1.0
+    )
+    fragility = np.maximum(0.0, 1.0 - margins / robust_margin)
+    normals_kept = facet_normals[kept]
+    supports = order[kept]
+    if params.cluster_angle > params.coplanar_tol and len(kept) > 1:
+        columns = (normals_kept, offsets, margins, solid_angles, relative, fragility)
+        supports, labels, columns = _merge_same_faces(
+            vertices, faces, labels, n_facets, supports, tol[kept], columns, support_tol, params
+        )
+        normals_kept, offsets, margins, solid_angles, relative, fragility = columns
+    tips = _tip_angles(vertices, faces, labels, supports, normals_kept, com)
+    placements = _placements(
+        normals_kept, offsets, margins, solid_angles, relative, fragility, com, tips
+    )
+    return _judge(obj, placements, params, vertices)
+
+
+def _object_hull(obj) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The convex hull of ``obj``'s mesh (:func:`~midlevel.hull_facets._convex_hull`:
+    vertices, faces, unit normals, areas) and its centre of mass ``(3,)``.
+
+    Raises:
+        InputError: no mesh, no convex hull (flat or degenerate), or a centre of mass that
+            is not finite.
+    """
     mesh = _object_mesh(obj)
     try:
         vertices, faces, normals, areas = _convex_hull(np.asarray(mesh.vertices, dtype=np.float64))
@@ -505,13 +423,26 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     com = np.asarray(obj.center_of_mass, dtype=np.float64).reshape(3)
     if not np.all(np.isfinite(com)):
         raise InputError(f"object {getattr(obj, 'name', '?')!r}: its centre of mass is not finite")
-    radius = object_radius(vertices, com)
-    min_margin = params.min_margin_for(radius)
-    robust_margin = params.robust_margin_for(radius)
-    support_tol = params.support_tol_for(radius) + 1e-9 * radius  # rounding of n·v
+    return vertices, faces, normals, areas, com
 
+
+def _supports(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    com: np.ndarray,
+    support_tol: float,
+    params: PlacementParams,
+) -> tuple[np.ndarray, ...]:
+    """The supports of the hull ``(vertices, faces)`` (triangle unit ``normals`` and
+    ``areas``): its nearly coplanar triangles merged into facets (``params.coplanar_tol``),
+    then a rough face's facets into one support (``params.cluster_angle``,
+    :func:`~midlevel.hull_facets._cluster_facets`). Returns ``(labels (m,), N (f, 3),
+    area (f,), omega (f,), usable (f,), tol (f,))``: each triangle's support, each support's
+    resting normal, area, solid angle at the centre of mass ``com``, whether its normal is
+    defined, and its support-plane tolerance (m)."""
     labels, n_facets = _facet_labels(normals, areas, params.coplanar_tol)
-
     # facet planes (area-weighted mean normals), areas and solid angles at the centre of mass
     # (sums over their triangles, Van Oosterom-Strackee per triangle, in one batch)
     weighted = areas[:, None] * normals
@@ -528,18 +459,41 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
             vertices, faces, labels, N, facet_area, omega, usable, support_tol,
             params.cluster_angle, com,
         )  # fmt: skip
-        n_facets = len(N)
-    # facets largest first; with distinct_angle, a facet within it of a stable facet already
-    # kept is that resting pose (its drop probability goes to it), stable or not
-    order = np.lexsort((np.arange(n_facets), -np.round(facet_area, 15)))
-    order = order[usable[order]]
-    facet_normals = N[order]
+    return labels, N, facet_area, omega, usable, tol
+
+
+def _resting_supports(
+    obj,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    labels: np.ndarray,
+    n_facets: int,
+    order: np.ndarray,
+    facet_normals: np.ndarray,
+    tol: np.ndarray,
+    com: np.ndarray,
+    radius: float,
+    support_tol: float,
+    min_margin: float,
+    params: PlacementParams,
+) -> tuple[np.ndarray, ...]:
+    """Of the ``n_facets`` supports of the triangles' ``labels``, those of ``order`` (largest first; their unit ``facet_normals`` and polygon
+    tolerances ``tol``, in that order) that are distinct resting poses
+    (:func:`~midlevel.facet_grouping._resting_facets`): stable, with a support polygon
+    holding the centre of mass ``com`` with ``margin >= min_margin``, and not within
+    ``params.distinct_angle`` of one kept before. Returns ``(kept, merged, into, offsets,
+    polygons, counts, margins)``: the positions of the kept and the merged supports, the kept
+    one each merged one goes to, and the kept supports' plane offsets, support polygons
+    (:func:`~midlevel.polygons.polygon_inradii` layout) and margins.
+
+    Raises:
+        MidLevelError: no support is stable.
+    """
     some_triangle = np.empty(n_facets, dtype=np.int64)
     some_triangle[labels] = np.arange(len(labels))
     # one hull vertex on each facet plane: its height is a lower bound of the plane's offset
     lower = np.einsum("ij,ij->i", vertices[faces[some_triangle[order], 0]], facet_normals)
     support = _SupportPolygons(vertices, com, radius, support_tol)
-    tol = tol[order]
     evaluated: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
     def stable(pos: np.ndarray) -> np.ndarray:
@@ -564,556 +518,38 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     polygons = polygons[
         np.repeat(first - (np.cumsum(counts) - counts), counts) + np.arange(counts.sum())
     ]
-    inradii = polygon_inradii(polygons, counts)
-    solid_angles = omega[order[kept]]
-    np.add.at(solid_angles, into, omega[order[merged]])  # in the order of the facets
-    relative = np.where(
-        inradii > 0, np.minimum(margins / np.where(inradii > 0, inradii, 1.0), 1.0), 1.0
-    )
-    fragility = np.maximum(0.0, 1.0 - margins / robust_margin)
-    normals_kept = facet_normals[kept]
-    if params.cluster_angle > params.coplanar_tol and len(kept) > 1:
-        into = _same_face(vertices, faces, labels, order[kept], normals_kept, offsets,
-                          tol[kept], 2.0 * params.cluster_angle, support_tol)  # fmt: skip
-        own = into == np.arange(len(kept))
-        if not own.all():
-            np.add.at(solid_angles, into[~own], solid_angles[~own])
-            normals_kept, offsets, margins, solid_angles, relative, fragility = (
-                x[own] for x in (normals_kept, offsets, margins, solid_angles, relative, fragility)
-            )
-        supports = order[kept][own]
-        # one face's supports are one polygon for the tipping angle
-        relabel = np.arange(n_facets)
-        relabel[order[kept]] = order[kept][into]
-        labels = relabel[labels]
-    else:
-        supports = order[kept]
-    tips = _tip_angles(vertices, faces, labels, supports, normals_kept, com)
-    placements = _placements(
-        normals_kept, offsets, margins, solid_angles, relative, fragility, com, tips
-    )
-    return _judge(obj, placements, params, vertices)
+    return kept, merged, into, offsets, polygons, counts, margins
 
 
-def _support_points(
-    vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray, supports: np.ndarray
-) -> np.ndarray:
-    """``(k, w, 3)`` the vertices of each support's own hull triangles (those of ``labels ==
-    supports[i]``), padded with its first one."""
-    k = len(supports)
-    where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
-    where[supports] = np.arange(k)
-    owner = where[labels]
-    sel = owner >= 0
-    vid = faces[sel].ravel()
-    owners = np.repeat(owner[sel], 3)
-    by = np.argsort(owners, kind="stable")
-    vid, owners = vid[by], owners[by]
-    count = np.bincount(owners, minlength=k)
-    width = int(count.max())
-    cols = np.arange(len(vid)) - np.repeat(np.cumsum(count) - count, count)
-    index = np.repeat(vid[np.cumsum(count) - count][:, None], width, axis=1)
-    index[owners, cols] = vid
-    return vertices[index]
-
-
-def _own_margins(
+def _merge_same_faces(
     vertices: np.ndarray,
     faces: np.ndarray,
     labels: np.ndarray,
+    n_facets: int,
     supports: np.ndarray,
-    normals: np.ndarray,
-    com: np.ndarray,
-) -> np.ndarray:
-    """``(k,)`` margins (m) of the centre of mass ``com`` in the supports' own polygons: the
-    2-D hulls, on each support's plane (unit ``normals`` ``(k, 3)``), of the vertices of its
-    own hull triangles (those of ``labels == supports[i]``)."""
-    P = _support_points(vertices, faces, labels, supports)
-    u, v = _plane_bases(normals)
-    polygons, counts = _convex_polygons_2d(
-        np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
-    )
-    com_2d = np.stack([u @ com, v @ com], axis=1)
-    return _polygon_margins(polygons, counts, com_2d)
-
-
-def _tip_angles(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    labels: np.ndarray,
-    supports: np.ndarray,
-    normals: np.ndarray,
-    com: np.ndarray,
-) -> np.ndarray:
-    """``(k,)`` tipping angles (rad) of the supports resting on their planes (unit
-    ``normals`` ``(k, 3)``, the vertices of their own hull triangles, ``labels ==
-    supports[i]``), from the energy to tip: to tip over an edge of the support's polygon the
-    centre of mass must rise from its height ``h`` above the table to its distance ``r``
-    from that edge, the line through the edge's two vertices, which lie as deep below the
-    resting plane as they do (a rough face's merged facets are not all on the table). The
-    angle is ``acos(h / r)`` of the edge of the smallest ``r``, 0 when ``r <= h`` (the object
-    rolls from facet to facet with no energy to spare: a sphere). For a flat support it is
-    ``atan(margin / h)``; a curved surface's neighbouring facets do not count: a tessellated
-    cylinder's side has the tipping angle of one facet."""
-    P = _support_points(vertices, faces, labels, supports)  # (k, w, 3)
-    u, v = _plane_bases(normals)
-    A, B = np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
-    heights = np.einsum("kwj,kj->kw", P, normals)
-    offset = heights.max(axis=1)
-    depth = offset[:, None] - heights  # >= 0: how far above the table each vertex is
-    polygons, counts = _convex_polygons_2d(A, B)
-    k = len(supports)
-    owner = np.repeat(np.arange(k), counts)
-    # each polygon vertex's depth: the shallowest support point at those coordinates
-    keys = np.stack([np.repeat(np.arange(k), P.shape[1]).astype(np.float64),
-                     np.round(A, 12).ravel(), np.round(B, 12).ravel()], axis=1)  # fmt: skip
-    wanted = np.stack([owner.astype(np.float64), polygons[:, 0], polygons[:, 1]], axis=1)
-    table = np.ascontiguousarray(keys).view(np.dtype((np.void, 24))).ravel()
-    probe = np.ascontiguousarray(wanted).view(np.dtype((np.void, 24))).ravel()
-    unique, inverse = np.unique(table, return_inverse=True)
-    shallow = np.full(len(unique), np.inf)
-    np.minimum.at(shallow, inverse.ravel(), depth.ravel())
-    at = np.clip(np.searchsorted(unique, probe), 0, len(unique) - 1)
-    found = unique[at] == probe
-    d = np.where(found, shallow[at], 0.0)
-    # the edges: each polygon vertex to the next of the same polygon
-    starts = np.cumsum(counts) - counts
-    following = np.arange(1, len(polygons) + 1)
-    closed = counts > 0
-    following[(starts + counts - 1)[closed]] = starts[closed]
-    p3 = np.column_stack([polygons, d])
-    q3 = p3[following]
-    c = np.column_stack([u @ com, v @ com, offset - normals @ com])  # (k, 3), height above
-    rel = c[owner] - p3
-    edge = q3 - p3
-    length = np.linalg.norm(edge, axis=1)
-    ok = length > 1e-15
-    along = np.einsum("ij,ij->i", rel, edge) / np.where(ok, length * length, 1.0)
-    r = np.linalg.norm(rel - along[:, None] * edge, axis=1)
-    r = np.where(ok, r, np.inf)
-    nearest = np.full(k, np.inf)
-    np.minimum.at(nearest, owner, r)
-    h = c[:, 2]
-    # the centre of mass's projection outside the polygon: no support to tip from
-    inside = _polygon_margins(polygons, counts, c[:, :2]) >= 0.0
-    angle = np.where(
-        nearest > h, np.arccos(np.clip(h / np.where(nearest > h, nearest, 1.0), -1.0, 1.0)), 0.0
-    )
-    return np.where(inside & (counts >= 3), angle, 0.0)
-
-
-def _same_face(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    labels: np.ndarray,
-    supports: np.ndarray,
-    normals: np.ndarray,
-    offsets: np.ndarray,
     tols: np.ndarray,
-    angle: float,
+    columns: tuple[np.ndarray, ...],
     support_tol: float,
-) -> np.ndarray:
-    """For each of ``k`` resting supports (their labels ``supports`` ``(k,)`` among the hull
-    triangles' ``labels``, largest first; unit normals ``(k, 3)``, plane offsets and polygon
-    tolerances ``(k,)``), the index of the earlier support it is one face with, else its own
-    ``(k,)``: the earlier one is a rough face's cluster (its facets' vertices lie deeper
-    than ``support_tol`` below its plane: noise), the two normals lie within ``angle`` and
-    every vertex of the later support's triangles lies within 1.5 times that depth of the
-    earlier one's plane (a rough face whose hull facets scatter by more than the cluster
-    angle; a curved surface's neighbours are deeper, in proportion to the square of their
-    distance)."""
-    from scipy.spatial import cKDTree
-
-    k = len(supports)
-    into = np.arange(k)
-    chord = 2.0 * np.sin(angle / 2.0) + 1e-12
-    pairs = cKDTree(normals).query_pairs(chord, output_type="ndarray")
-    if not len(pairs):
-        return into
-    pairs = np.sort(pairs, axis=1)  # earlier (larger) first
-    where = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
-    where[supports] = np.arange(k)
-    owner = where[labels]
-    sel = owner >= 0
-    vid = faces[sel].ravel()
-    by = np.argsort(np.repeat(owner[sel], 3), kind="stable")
-    vid = vid[by]
-    count = np.bincount(np.repeat(owner[sel], 3), minlength=k)
-    start = np.cumsum(count) - count
-    i, j = pairs[:, 0], pairs[:, 1]
-    n = count[j]
-    pi = np.repeat(i, n)
-    at = np.repeat(start[j] - (np.cumsum(n) - n), n) + np.arange(n.sum())
-    depth = offsets[pi] - np.einsum("ij,ij->i", vertices[vid[at]], normals[pi])
-    worst = np.maximum.reduceat(depth, np.cumsum(n) - n) if n.sum() else np.zeros(0)
-    close = (worst <= 1.5 * tols[i]) & (tols[i] > support_tol * (1.0 + 1e-9))
-    for a, b in sorted(zip(j[close].tolist(), i[close].tolist(), strict=True)):
-        if into[a] == a and into[b] == b:  # the first earlier support that is itself one
-            into[a] = b
-    return into
-
-
-def _judge(
-    obj, placements: list[Placement], params: PlacementParams, hull: np.ndarray
-) -> list[Placement]:
-    """``placements`` with :attr:`Placement.holds` and :attr:`Placement.why` set: the
-    tipping angle against ``params.min_tip_angle`` and, for those it passes, the drop test
-    (all poses in one MuJoCo model of the object's convex hull ``hull`` ``(n, 3)``,
-    :func:`midlevel.droptest.drop_test`)."""
-    angles = np.array([p.tip_angle for p in placements])
-    passing = np.flatnonzero(angles >= params.min_tip_angle)
-    dropped = None
-    if params.drop_test and len(passing):
-        from midlevel.droptest import drop_test, mass_properties
-
-        poses = np.stack([placements[i].T_world_object for i in passing])
-        dropped = drop_test(hull, mass_properties(obj.mesh), poses)
-    out = []
-    need = np.degrees(params.min_tip_angle)
-    for i, p in enumerate(placements):
-        geometry = (
-            f"tipping angle {np.degrees(p.tip_angle):.1f}° (margin "
-            f"{1000 * np.tan(p.tip_angle) * p.com_height:.1f} mm, centre of mass "
-            f"{1000 * p.com_height:.1f} mm high)"
-        )
-        if angles[i] < params.min_tip_angle:
-            out.append(replace(p, holds=False, why=f"{geometry} below {need:g}°"))
-            continue
-        if dropped is None:
-            out.append(replace(p, holds=True, why=geometry))
-            continue
-        j = int(np.searchsorted(passing, i))
-        holds = bool(dropped.holds[j])
-        why = f"{geometry}; dropped: {dropped.describe(j)}"
-        out.append(replace(p, holds=holds, why=why, drop_shift=float(dropped.shift[j]),
-                           drop_tilt=float(dropped.tilt[j])))  # fmt: skip
-    return out
-
-
-def _cluster_facets(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    labels: np.ndarray,
-    N: np.ndarray,
-    area: np.ndarray,
-    omega: np.ndarray,
-    usable: np.ndarray,
-    support_tol: float,
-    angle: float,
-    com: np.ndarray,
-) -> tuple[np.ndarray, ...]:
-    """The hull facets ``(f,)`` (unit normals ``N`` ``(f, 3)``, areas, solid angles, usable
-    flags) grouped into supports: largest first, each facet not yet taken seeds a support of
-    the facets not yet taken whose normals lie within ``angle`` of its own (the hull facets a
-    rough face forms). Returns ``(labels (m,), N, area, omega, usable, tol)`` for the
-    supports: the triangles' support labels, each support's resting normal, summed areas and
-    solid angles, and the support-plane tolerance (m) of its polygon: ``support_tol`` for a
-    single facet, else at least the depth of its facets' vertices below the resting plane
-    (their merged support polygon).
-
-    A support of several facets rests on the facet whose own polygon (its triangles'
-    vertices, :func:`_own_margins`) holds the centre of mass ``com`` ``(3,)`` with the
-    largest margin; on the largest facet when none holds it."""
-    f = len(N)
-    ids = np.flatnonzero(usable)
-    sub, n_sub = _facet_labels(N[ids], area[ids], angle)
-    cluster = np.empty(f, dtype=np.int64)
-    cluster[ids] = sub
-    rest = np.flatnonzero(~usable)
-    cluster[rest] = n_sub + np.arange(len(rest))
-    n = n_sub + len(rest)
-    if n == f:
-        return labels, N, area, omega, usable, np.full(f, support_tol)
-    by_size = np.lexsort((np.arange(f), -area))
-    seed = np.empty(n, dtype=np.int64)
-    seed[cluster[by_size[::-1]]] = by_size[::-1]  # the first (largest) member of each
-    members = np.bincount(cluster, minlength=n)
-    shared = np.flatnonzero(usable & (members[cluster] > 1))
-    if len(shared):
-        own = _own_margins(vertices, faces, labels, shared, N[shared], com)
-        # the member of the largest own margin, when it is >= 0
-        best = np.lexsort((-own, cluster[shared]))
-        first = np.r_[True, cluster[shared][best][1:] != cluster[shared][best][:-1]]
-        pick = shared[best[first]]
-        ok = own[best[first]] >= 0.0
-        seed[cluster[pick[ok]]] = pick[ok]
-    tri = cluster[labels]
-    normal = N[seed]
-    heights = np.einsum("mkj,mj->mk", vertices[faces], normal[tri])
-    top, bottom = np.full(n, -np.inf), np.full(n, np.inf)
-    np.maximum.at(top, tri, heights.max(axis=1))
-    np.minimum.at(bottom, tri, heights.min(axis=1))
-    tol = np.where(members > 1, np.maximum(support_tol, top - bottom), support_tol)
-    return (
-        tri,
-        normal,
-        np.bincount(cluster, weights=area, minlength=n),
-        np.bincount(cluster, weights=omega, minlength=n),
-        usable[seed],
-        tol,
-    )
-
-
-def _resting_facets(
-    normals: np.ndarray, cos: float, stable: Callable[[np.ndarray], np.ndarray]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Which facets are resting poses: ``(kept (k,), merged (j,), into (j,))``.
-
-    The facets' unit normals ``(f, 3)`` are in the order they are taken (largest first). In
-    turn, a facet whose normal has a dot product of at least ``cos`` with a kept facet's is
-    merged into the kept facet of the largest dot product (the first kept of equal ones),
-    else it is kept if it is stable. ``stable(positions (b,)) -> (b,) bool`` evaluates
-    facets; it is called on batches of the next facets that would be evaluated if every facet
-    not evaluated yet were stable (those an unstable one would have merged are evaluated in a
-    later batch). Returns the positions of the kept facets and of the merged ones (ascending)
-    and, for each merged facet, the index of its kept facet in ``kept``.
-
-    The facets within the angle of each facet come from a k-d tree of the normals when the
-    pairs are few enough to list; otherwise (a large ``distinct_angle``, so few kept facets)
-    each facet is compared with every kept one.
-    """
-    f = len(normals)
-    state = np.zeros(f, dtype=np.int8)  # 0 not evaluated, 1 stable, 2 unstable
-    batch = 256
-
-    def evaluate(candidates: np.ndarray) -> None:
-        nonlocal batch
-        state[candidates] = np.where(stable(np.asarray(candidates, dtype=np.int64)), 1, 2)
-        batch = min(2 * batch, 4096)
-
-    nothing = np.zeros(0, dtype=np.int64)
-    if not cos <= 1.0:  # no merging: every facet is evaluated
-        for at in range(0, f, 4096):
-            evaluate(np.arange(at, min(at + 4096, f)))
-        return np.flatnonzero(state == 1), nothing, nothing
-    chord = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos))) + 1e-9
-    if _close_pair_bound(normals, chord) > _LISTED_PAIRS:
-        return _resting_facets_by_products(normals, cos, state, evaluate, lambda: batch)
-    from scipy.spatial import cKDTree
-
-    pairs = cKDTree(normals, balanced_tree=False).query_pairs(chord, output_type="ndarray")
-    a, b = np.divmod(np.sort(pairs[:, 0].astype(np.int64) * f + pairs[:, 1]), f)
-    x, y, z = normals.T.copy()
-    dots = (x[a] * x[b] + y[a] * y[b]) + z[a] * z[b]
-    near = dots >= cos - _DOT_ROUNDING
-    a, b, dots = a[near], b[near], dots[near]
-    sure = dots >= cos + _DOT_ROUNDING
-    # the facets after each within the angle, and those maybe within it (Python lists and
-    # flags: the loop below reads them one at a time)
-    within, maybe = b[sure].tolist(), b[~sure].tolist()
-    within_at = [0, *np.cumsum(np.bincount(a[sure], minlength=f)).tolist()]
-    maybe_at = [0, *np.cumsum(np.bincount(a[~sure], minlength=f)).tolist()]
-    merged, doubtful = bytearray(f), bytearray(f)
-    kept_normals = np.empty((f, 3))
-    kept: list[int] = []
-    for i in range(f):
-        if merged[i]:
-            continue
-        if doubtful[i] and np.max(kept_normals[: len(kept)] @ normals[i]) >= cos:
-            merged[i] = 1
-            continue
-        if state[i] == 0:
-            # the next facets to evaluate if every facet not evaluated yet were stable
-            ahead, then, known = [], bytearray(merged), state.tolist()
-            for j in range(i, f):
-                if then[j] or known[j] == 2:
-                    continue
-                if known[j] == 0:
-                    ahead.append(j)
-                    if len(ahead) == batch:
-                        break
-                for m in within[within_at[j] : within_at[j + 1]]:
-                    then[m] = 1
-            evaluate(ahead)
-        if state[i] == 1:
-            kept_normals[len(kept)] = normals[i]
-            kept.append(i)
-            for m in within[within_at[i] : within_at[i + 1]]:
-                merged[m] = 1
-            for m in maybe[maybe_at[i] : maybe_at[i + 1]]:
-                doubtful[m] = 1
-    merged = np.frombuffer(bytes(merged), dtype=np.uint8).astype(bool)
-    kept = np.asarray(kept, dtype=np.int64)
-    # each merged facet goes to the kept facet of the largest dot product, the first of equal
-    is_kept = np.zeros(f, dtype=bool)
-    is_kept[kept] = True
-    pick = is_kept[a] & merged[b]
-    a, b, dots = a[pick], b[pick], dots[pick]
-    by_dot = np.lexsort((a, -dots, b))
-    a, b, dots = a[by_dot], b[by_dot], dots[by_dot]
-    first = np.ones(len(b), dtype=bool)
-    first[1:] = b[1:] != b[:-1]
-    top = np.flatnonzero(first)  # ascending merged positions
-    runner_up = np.where(top + 1 < len(b), top + 1, top)
-    tied = (b[runner_up] == b[top]) & (runner_up != top)
-    tied &= dots[top] - dots[runner_up] <= 2.0 * _DOT_ROUNDING
-    into = np.searchsorted(kept, a[top])
-    for j in np.flatnonzero(tied | (dots[top] < cos + _DOT_ROUNDING)).tolist():
-        into[j] = int(
-            np.argmax(kept_normals[: np.searchsorted(kept, b[top[j]])] @ normals[b[top[j]]])
-        )
-    return kept, b[top], into
-
-
-#: A bound on how much a dot product of unit 3-vectors differs between two ways of summing it
-#: (about 18 units in the last place near 1). The close pairs are found with a cheaper sum;
-#: closer than this to a threshold (or, merging a facet, to another kept facet's dot
-#: product), the decision is taken on the dot product as einsum sums it (facet grouping) or
-#: as the matrix product with all kept normals does (merging).
-_DOT_ROUNDING = 4e-15
-
-
-def _resting_facets_by_products(
-    normals: np.ndarray,
-    cos: float,
-    state: np.ndarray,
-    evaluate: Callable[[np.ndarray], None],
-    batch: Callable[[], int],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_resting_facets` comparing each facet with every kept one (``state`` ``(f,)``
-    int8: 0 not evaluated, 1 stable, 2 unstable; ``evaluate(positions)`` fills it in;
-    ``batch()``: how many facets to evaluate at a time)."""
-    f = len(normals)
-    kept_normals = np.empty((f, 3))
-    kept, merged, into = [], [], []
-    for i in range(f):
-        n = len(kept)
-        if n:
-            dots = kept_normals[:n] @ normals[i]
-            best = int(np.argmax(dots))
-            if dots[best] >= cos:
-                merged.append(i)
-                into.append(best)
-                continue
-        if state[i] == 0:
-            ahead = i + np.arange(min(4 * batch(), f - i))
-            ahead = ahead[state[ahead] == 0]
-            if n:
-                ahead = ahead[np.max(normals[ahead] @ kept_normals[:n].T, axis=1) < cos]
-            evaluate(ahead[: batch()])
-        if state[i] == 1:
-            kept_normals[n] = normals[i]
-            kept.append(i)
-    return tuple(np.asarray(x, dtype=np.int64) for x in (kept, merged, into))
-
-
-class _SupportPolygons:
-    """The support polygons of facet planes of a convex hull, batched.
-
-    ``__call__(normals (b, 3), lower (b,))``: for planes of outward unit normal ``n`` whose
-    offset ``max n.v`` over the hull vertices is at least ``lower``, returns ``(offsets (b,),
-    polygons (q, 2), counts (b,), margins (b,))``: the offsets, the support polygons (the 2-D
-    convex hulls, in each plane's :func:`_plane_bases` coordinates rounded to 1e-12 m, of the
-    hull vertices within ``tol`` of the plane; polygon ``i`` is the next ``counts[i]`` rows,
-    counter-clockwise) and the signed distances of the centre of mass's projection to their
-    boundaries (``-inf`` for fewer than three vertices).
-
-    The hull vertices near a plane come from a k-d tree: a vertex ``v`` of the support has
-    ``(v - com) . n >= d`` with ``d = lower - tol - com . n`` and ``|v - com| <= R`` (the
-    object radius), so for ``d >= 0`` it lies within ``sqrt(R^2 - d^2)`` of ``com + d n``
-    (``|v - com - d n|^2 = |v - com|^2 - 2 d (v - com) . n + d^2 <= R^2 - d^2``); for ``d < 0``
-    every vertex is a candidate. The plane's own top vertex is one of them.
-    """
-
-    def __init__(self, vertices: np.ndarray, com: np.ndarray, radius: float, tol: float):
-        from scipy.spatial import cKDTree
-
-        self.coordinates = vertices.T.copy()  # (3, v): gathers of single coordinates
-        self.com, self.tol = com, tol
-        self.radius = radius * (1.0 + 1e-9) + 1e-12  # bounds every |v - com|, rounding and all
-        self.tree = cKDTree(vertices, balanced_tree=False)
-
-    def __call__(
-        self, normals: np.ndarray, lower: np.ndarray, tol: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        b = len(normals)
-        tol = np.full(b, self.tol) if tol is None else np.asarray(tol, dtype=np.float64)
-        depth = lower - tol - normals @ self.com - 1e-9 * self.radius
-        reach = np.where(depth >= 0.0, np.sqrt(np.maximum(self.radius**2 - depth**2, 0.0)), np.inf)
-        centres = self.com + np.maximum(depth, 0.0)[:, None] * normals
-        u, v = _plane_bases(normals)
-        offsets, counts = np.empty(b), np.zeros(b, dtype=np.int64)
-        pieces, owners = [], []
-        for group, sizes, near in self._candidates(centres, reach * (1.0 + 1e-9)):
-            starts = np.cumsum(sizes) - sizes
-            for chunk in _padded_chunks(sizes, 1 << 18):
-                # candidates padded with each plane's first one
-                k, planes = sizes[chunk], group[chunk]
-                rows = np.repeat(np.arange(len(chunk)), k)
-                cols = np.arange(len(rows)) - np.repeat(np.cumsum(k) - k, k)
-                index = np.repeat(near[starts[chunk]][:, None], int(k.max()), axis=1)
-                index[rows, cols] = near[np.repeat(starts[chunk], k) + cols]
-                X, Y, Z = (x[index] for x in self.coordinates)
-                n, e1, e2 = normals[planes, :, None], u[planes, :, None], v[planes, :, None]
-                heights = (X * n[:, 0] + Y * n[:, 1]) + Z * n[:, 2]
-                top = heights.argmax(axis=1)[:, None]
-                offsets[planes] = np.take_along_axis(heights, top, 1)[:, 0]
-                on = heights >= (offsets[planes] - tol[planes])[:, None]
-                on[:, 1:] &= index[:, 1:] != index[:, :1]  # the padding too is a copy of the top
-                flat = []
-                for e in (e1, e2):  # in-plane coordinates; off the support the top vertex's
-                    c = (X * e[:, 0] + Y * e[:, 1]) + Z * e[:, 2]
-                    flat.append(np.where(on, c, np.take_along_axis(c, top, 1)))
-                polygons, counts[planes] = _convex_polygons_2d(*flat)
-                pieces.append(polygons)
-                owners.append(np.repeat(planes, counts[planes]))
-        polygons = np.concatenate(pieces)[np.argsort(np.concatenate(owners), kind="stable")]
-        com_2d = np.stack([u @ self.com, v @ self.com], axis=1)
-        return offsets, polygons, counts, _polygon_margins(polygons, counts, com_2d)
-
-    def _candidates(
-        self, centres: np.ndarray, reach: np.ndarray
-    ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """The hull vertices within ``reach`` ``(b,)`` of ``centres`` ``(b, 3)``, in groups
-        ``(planes (g,), sizes (g,), vertex indices (sum(sizes),))`` of consecutive planes: the
-        k-d tree is asked about so few planes at a time that its lists hold at most
-        :data:`_CANDIDATES` vertices, and a group ends once it holds that many."""
-        step = max(1, _CANDIDATES // self.coordinates.shape[1])
-        group: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        held = 0
-        for at in range(0, len(centres), step):
-            found = self.tree.query_ball_point(
-                centres[at : at + step], reach[at : at + step], return_sorted=False
-            )
-            sizes = np.fromiter(map(len, found), dtype=np.int64, count=len(found))
-            near = np.fromiter(chain.from_iterable(found), dtype=np.int64, count=int(sizes.sum()))
-            group.append((np.arange(at, at + len(found)), sizes, near))
-            held += len(near)
-            if held >= _CANDIDATES or at + step >= len(centres):
-                yield tuple(np.concatenate(x) for x in zip(*group, strict=True))
-                group, held = [], 0
-
-
-#: Candidate support vertices held at a time (as Python lists from the k-d tree, then arrays).
-_CANDIDATES = 1 << 21
-
-
-def _plane_bases(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal in-plane axes ``u, v`` ``(b, 3)`` of the planes of unit normals ``n``
-    ``(b, 3)``: ``u = n x e`` normalised, ``e`` the x axis (the y axis when ``|n_x| >= 0.9``),
-    and ``v = n x u``."""
-    helper = np.zeros_like(n)
-    along_x = np.abs(n[:, 0]) < 0.9
-    helper[along_x, 0] = 1.0
-    helper[~along_x, 1] = 1.0
-    u = np.cross(n, helper)
-    u /= np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]
-    return u, np.cross(n, u)
-
-
-def _triangle_solid_angles(vertices: np.ndarray, faces: np.ndarray, apex: np.ndarray) -> np.ndarray:
-    """``(m,)`` solid angles (steradians) of the triangles ``faces`` ``(m, 3)`` of ``vertices``
-    ``(v, 3)`` seen from ``apex`` (3,) (Van Oosterom-Strackee)."""
-    a, b, c = (vertices[faces[:, i]] - apex for i in range(3))
-    la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
-    num = np.abs(np.einsum("ij,ij->i", a, np.cross(b, c)))
-    den = (
-        la * lb * lc
-        + np.einsum("ij,ij->i", a, b) * lc
-        + np.einsum("ij,ij->i", a, c) * lb
-        + np.einsum("ij,ij->i", b, c) * la
-    )
-    return 2.0 * np.arctan2(num, den)
+    params: PlacementParams,
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+    """The kept ``supports`` (among ``n_facets``; their polygon tolerances ``tols``) with those that are one rough
+    face with an earlier one (:func:`~midlevel.hull_facets._same_face`) merged into it: its
+    solid angle (``columns[3]``) added to that one's. ``columns`` are the kept supports'
+    ``(normals, offsets, margins, solid_angles, relative, fragility)``. Returns the remaining
+    supports, the triangle ``labels`` with one face's supports relabelled as one (one polygon
+    for the tipping angle) and the remaining rows of ``columns``."""
+    normals_kept, offsets = columns[0], columns[1]
+    into = _same_face(vertices, faces, labels, supports, normals_kept, offsets,
+                      tols, 2.0 * params.cluster_angle, support_tol)  # fmt: skip
+    own = into == np.arange(len(supports))
+    if not own.all():
+        solid_angles = columns[3]
+        np.add.at(solid_angles, into[~own], solid_angles[~own])
+        columns = tuple(x[own] for x in columns)
+    # one face's supports are one polygon for the tipping angle
+    relabel = np.arange(n_facets)
+    relabel[supports] = supports[into]
+    return supports[own], relabel[labels], columns
 
 
 def _placements(

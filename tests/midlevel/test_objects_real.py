@@ -351,11 +351,11 @@ def _greedy_facets(normals: np.ndarray, areas: np.ndarray, tol: float) -> np.nda
 def test_facet_grouping_matches_the_definition(name, listed, monkeypatch):
     """The grouping is the definition's whether the close pairs are listed at once or the
     candidates of batches of triangles are queried (too many pairs to list)."""
-    import midlevel.placements as placements_module
-    from midlevel.placements import _facet_labels
+    import midlevel.facet_grouping as facet_grouping
+    from midlevel.facet_grouping import _facet_labels
 
     if not listed:
-        monkeypatch.setattr(placements_module, "_LISTED_PAIRS", 0)
+        monkeypatch.setattr(facet_grouping, "_LISTED_PAIRS", 0)
 
     rng = np.random.default_rng(4)
     if name == "uv_sphere":

@@ -423,7 +423,7 @@ def test_placements_do_not_depend_on_how_close_pairs_are_found(distinct_angle, m
     """With too many close pairs of normals to list, the facets are grouped by batched
     queries of triangles and merged by comparing each with every kept facet: the placements
     of a finely tessellated bumpy sphere are the same as from the listed pairs."""
-    import midlevel.placements as placements_module
+    import midlevel.facet_grouping as facet_grouping
 
     rng = np.random.default_rng(5)
     mesh = trimesh.creation.icosphere(4, 0.03)
@@ -431,7 +431,7 @@ def test_placements_do_not_depend_on_how_close_pairs_are_found(distinct_angle, m
     obj = ObjectModel("bumpy", mesh, "test")
     params = PlacementParams(distinct_angle=distinct_angle)
     listed = stable_placements(obj, params)
-    monkeypatch.setattr(placements_module, "_LISTED_PAIRS", 0)
+    monkeypatch.setattr(facet_grouping, "_LISTED_PAIRS", 0)
     queried = stable_placements(obj, params)
     assert len(queried) == len(listed) > 10
     for a, b in zip(listed, queried, strict=True):

@@ -47,14 +47,14 @@ _WHERE = {
     "stable_placements": "placements",
     "associate_grasps": "placements",
     "plan_placements": "placements",
-    "placement_at": "placements",
+    "placement_at": "resting_poses",
     "KeyPose": "keyposes",
     "RegraspGraph": "regrasp_graph",
     "RegraspParams": "regrasp",
     "RegraspSpot": "regrasp",
-    "RegraspPlan": "regrasp",
+    "RegraspPlan": "regrasp_search",
     "RegraspSolver": "regrasp",
-    "Infeasible": "regrasp",
+    "Infeasible": "regrasp_search",
 }
 
 

@@ -1,13 +1,24 @@
-"""Key poses: the output of the regrasp sequence solver (paper Alg. 1, Fig. 10)."""
+"""Key poses: the output of the regrasp sequence solver (paper Alg. 1, Fig. 10).
+
+:class:`KeyPose` is one key pose; :func:`expand_path` expands a path through the regrasp
+graph into them (Alg. 1, part 2).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["KEYPOSE_KINDS", "KeyPoseKind", "KeyPose"]
+if TYPE_CHECKING:
+    from lowlevel.robot import Robot
+    from midlevel.gripper import Gripper
+    from midlevel.regrasp_graph import GraphPath, RegraspGraph
+
+__all__ = ["KEYPOSE_KINDS", "KeyPoseKind", "KeyPose", "expand_path"]
 
 
 class KeyPoseKind(StrEnum):
@@ -85,3 +96,70 @@ class KeyPose:
             "node": self.node,
             "grasp": self.grasp_id,
         }
+
+
+def expand_path(
+    graph: RegraspGraph,
+    path: GraphPath,
+    robot: Robot,
+    gripper: Gripper,
+    widths: np.ndarray,
+    T_tcp_object: np.ndarray,
+    approach_width: Callable[[float], float],
+    hold: bool = False,
+    use: bool = False,
+) -> tuple[KeyPose, ...]:
+    """Alg. 1, part 2: the key poses of ``path`` through ``graph``: every transfer u -> v
+    becomes pregrasp, grasp, lift at u and lower, place, release at v; the robot's home
+    configuration starts and ends the plan. With ``hold`` the last transfer ends lower, hold
+    at the goal, and the plan ends there (with ``use``: lower, hold, use, hold).
+
+    ``widths`` ``(n,)`` and ``T_tcp_object`` ``(n, 4, 4)`` are each grasp's jaw width (m) and
+    the object pose in its TCP frame; ``approach_width(width)`` is the jaw width (m) while
+    approaching or leaving a grasp of that width; the open width is the robot's (else the
+    ``gripper``'s) largest."""
+    open_w = float(robot.width_limits[1] or gripper.max_width)
+    first = graph.nodes[path.nodes[0]]
+    q_home = np.asarray(robot.q_home, dtype=np.float64)
+    keys = [KeyPose("home", q_home, open_w, first.T_world_object, robot.fk(q_home), False, "home")]
+    last_v = path.nodes[-1]
+    for u, v, g in zip(path.nodes[:-1], path.nodes[1:], path.grasp_ids, strict=True):
+        held_goal = hold and v == last_v
+        a, b = graph.nodes[u], graph.nodes[v]
+        ia, ib = a.row(g), b.row(g)
+        w = float(widths[g])
+        T_to = T_tcp_object[g]
+        at_b = ("hold", "lower") if held_goal else ("release", "place", "lower")
+        for node, i, kinds in (
+            (a, ia, ("pregrasp", "grasp", "lift")),
+            (b, ib, at_b),
+        ):
+            qs = {
+                "pregrasp": node.q_pregrasp[i],
+                "grasp": node.q_grasp[i],
+                "lift": node.q_retract[i],
+            }
+            qs["release"], qs["place"], qs["lower"] = qs["pregrasp"], qs["grasp"], qs["lift"]
+            qs["hold"] = qs["grasp"]
+            seq = kinds if node is a else kinds[::-1]
+            for kind in seq:
+                q = qs[kind]
+                T_wt = robot.fk(q)
+                held = kind in ("grasp", "lift", "lower", "place", "hold")
+                if kind in ("lift", "lower"):
+                    T_wo = T_wt @ T_to
+                else:
+                    T_wo = node.T_world_object
+                width = w if held else float(approach_width(w))
+                keys.append(KeyPose(kind, q, width, T_wo, T_wt, held, node.name, int(g)))
+            if held_goal and use and node is b:
+                q_use = np.asarray(b.q_use[ib], dtype=np.float64)
+                T_wt = robot.fk(q_use)
+                keys.append(KeyPose("use", q_use, w, T_wt @ T_to, T_wt, True, b.name, int(g)))
+                keys.append(keys[-2])
+    if not hold:
+        last = graph.nodes[path.nodes[-1]]
+        keys.append(
+            KeyPose("home", q_home, open_w, last.T_world_object, robot.fk(q_home), False, "home")
+        )
+    return tuple(keys)

@@ -54,6 +54,8 @@ __all__ = [
     "GraphPath",
     "RegraspGraph",
     "build_regrasp_graph",
+    "nodes_to_arrays",
+    "nodes_from_arrays",
 ]
 
 REGRASP_COST = 100.0
@@ -342,3 +344,47 @@ def build_regrasp_graph(
     """Build both layers of the regrasp graph over ``nodes`` (``fragility`` per placement,
     ``grasp_cost`` per grasp, see :class:`RegraspGraph`)."""
     return RegraspGraph(nodes, fragility, grasp_cost)
+
+
+def nodes_to_arrays(nodes: Sequence[NodeGrasps]) -> dict[str, np.ndarray]:
+    """``nodes`` as a flat dictionary of numpy arrays (for the persistent cache)."""
+    out: dict[str, np.ndarray] = {"count": np.array([len(nodes)])}
+    for i, n in enumerate(nodes):
+        for attr in NODE_ARRAY_FIELDS:
+            out[f"{i}/{attr}"] = np.asarray(getattr(n, attr))
+        out[f"{i}/meta"] = np.array([n.name, n.role])
+        out[f"{i}/index"] = np.array([n.placement_index, n.position_index])
+        out[f"{i}/removed_keys"] = np.array(list(n.removed), dtype=str)
+        out[f"{i}/removed_values"] = np.array(list(n.removed.values()), dtype=np.int64)
+        if n.q_use is not None:
+            out[f"{i}/q_use"] = np.asarray(n.q_use)
+    return out
+
+
+def nodes_from_arrays(arrays) -> list[NodeGrasps]:
+    """The nodes stored by :func:`nodes_to_arrays` (raises ``KeyError``, ``ValueError`` or
+    ``IndexError`` on arrays it did not write)."""
+    nodes = []
+    for i in range(int(arrays["count"][0])):
+        name, role = (str(v) for v in arrays[f"{i}/meta"])
+        pi, si = (int(v) for v in arrays[f"{i}/index"])
+        removed = dict(
+            zip(
+                (str(k) for k in arrays[f"{i}/removed_keys"]),
+                (int(v) for v in arrays[f"{i}/removed_values"]),
+                strict=True,
+            )
+        )
+        fields = {attr: arrays[f"{i}/{attr}"] for attr in NODE_ARRAY_FIELDS}
+        nodes.append(
+            NodeGrasps(
+                name=name,
+                role=role,
+                removed=removed,
+                placement_index=pi,
+                position_index=si,
+                q_use=arrays[f"{i}/q_use"] if f"{i}/q_use" in arrays else None,
+                **fields,
+            )
+        )
+    return nodes

@@ -22,7 +22,8 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from midlevel.objects import ObjectModel
-from midlevel.placements import PlacementParams, placement_at, stable_placements
+from midlevel.placements import PlacementParams, stable_placements
+from midlevel.resting_poses import placement_at
 
 __all__ = ["placement_goal_pose", "surface_heights"]
 

@@ -1,6 +1,6 @@
 """Low-level motion for a regrasp plan: OMPL between key poses, straight Cartesian primitives.
 
-For every pair of consecutive key poses of a :class:`~midlevel.regrasp.RegraspPlan`:
+For every pair of consecutive key poses of a :class:`~midlevel.regrasp_search.RegraspPlan`:
 
 * **Cartesian segments** — the four primitives (pregrasp -> grasp, grasp -> lift,
   lower -> place, place -> release): the TCP moves along the straight line between the two

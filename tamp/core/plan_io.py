@@ -188,7 +188,7 @@ def world_json(world, goals: Iterable[str] | None = None) -> dict:
 def action_json(
     name: str, object_name: str, plan, trajectory: ActionTrajectory | None = None
 ) -> dict:
-    """One action of a plan from a :class:`~midlevel.regrasp.RegraspPlan` and, when motion
+    """One action of a plan from a :class:`~midlevel.regrasp_search.RegraspPlan` and, when motion
     was planned, its :class:`~lowlevel.trajectory.ActionTrajectory`."""
     body = plan.to_json()
     body.pop("object", None)

@@ -25,7 +25,7 @@ class ReorientOutcome:
     Attributes:
         object_name: the object moved.
         plan: the plan file's content (a JSON-ready dict, absolute file references).
-        result: the mid-level :class:`~midlevel.regrasp.RegraspPlan` (key poses, path, graph).
+        result: the mid-level :class:`~midlevel.regrasp_search.RegraspPlan` (key poses, path, graph).
         trajectory: the :class:`~lowlevel.trajectory.ActionTrajectory`, or None without motion.
         validation: the validator's :class:`~tamp.checks.validate.ValidationReport` of ``plan``, or
             None without motion (key poses alone are not validated here).

@@ -150,7 +150,7 @@ class ActionResult:
     Attributes:
         action: the ground action, e.g. ``(pack puzzle_t slot_2)``.
         object_name: the object it moves (:attr:`~tamp.core.pddl.GroundAction.obj`).
-        plan: the :class:`~midlevel.regrasp.RegraspPlan` (key poses, regrasps).
+        plan: the :class:`~midlevel.regrasp_search.RegraspPlan` (key poses, regrasps).
         trajectory: the action's :class:`~lowlevel.trajectory.ActionTrajectory`, or None
             when motion planning was skipped.
         midlevel_s: seconds of the mid-level query that produced ``plan``.

@@ -44,7 +44,7 @@ import numpy as np
 from lowlevel.collision import collide_pair, mesh_geometry
 from lowlevel.errors import InputError
 from midlevel.objects import MeshScaleError
-from midlevel.placements import resting_margin
+from midlevel.resting_poses import resting_margin
 from midlevel.stability import required_margin, tip_angle
 
 if TYPE_CHECKING:
@@ -293,7 +293,7 @@ def goal_support(
     Raises:
         InputError: the object is unknown or has no goal pose.
     """
-    from midlevel.placements import _convex_polygon_2d, _polygon_margin
+    from midlevel.polygons import _convex_polygon_2d, _polygon_margin
 
     specs = scene.objects
     if name not in specs:

@@ -201,7 +201,7 @@ def draw_start(
     """A random resting pose ``(4, 4)``: one of ``placements`` (stable placements of the mesh,
     :func:`midlevel.placements.stable_placements`), its centre of mass above a uniform point of
     the box ``lower``..``upper`` ``(2,)`` (m), at a uniform yaw in ``[-pi, pi)`` (rad)."""
-    from midlevel.placements import placement_at
+    from midlevel.resting_poses import placement_at
 
     pl = placements[int(rng.integers(len(placements)))]
     xy = rng.uniform(np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64))

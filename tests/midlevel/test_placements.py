@@ -23,10 +23,10 @@ from midlevel.placements import (
     associate_grasps,
     associate_grasps_report,
     object_radius,
-    placement_at,
     plan_placements,
     stable_placements,
 )
+from midlevel.resting_poses import placement_at
 
 BOX = (0.05, 0.04, 0.03)
 

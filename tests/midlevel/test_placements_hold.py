@@ -12,7 +12,7 @@ from lowlevel.transform import make_transform, rotation_about_axis
 from midlevel.droptest import HOLD_TILT, drop_test, mass_properties
 from midlevel.objects import ObjectModel, load_object
 from midlevel.placements import Placement, PlacementParams, stable_placements
-from midlevel.regrasp import select_placements
+from midlevel.regrasp_selection import select_placements
 from midlevel.stability import MIN_TIP_ANGLE
 
 BOX = (0.05, 0.03, 0.07)

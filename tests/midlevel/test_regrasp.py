@@ -11,8 +11,10 @@ from lowlevel.transform import invert, make_transform
 from midlevel.grasps import plan_grasps
 from midlevel.gripper import get_gripper
 from midlevel.objects import load_object
-from midlevel.placements import placement_at, plan_placements
-from midlevel.regrasp import Infeasible, RegraspPlan, RegraspSolver, RegraspSpot
+from midlevel.placements import plan_placements
+from midlevel.regrasp import RegraspSolver, RegraspSpot
+from midlevel.regrasp_search import Infeasible, RegraspPlan
+from midlevel.resting_poses import placement_at
 
 SPOTS = (RegraspSpot((0.45, -0.25), 0.0), RegraspSpot((0.45, 0.25), 0.5))
 
@@ -249,7 +251,7 @@ def test_nodes_restricted_by_added_bodies_reuse_the_ik_and_check_the_bodies(setu
     the static world's nodes and checks only the new bodies: no IK runs, the grasps kept are
     the static node's rows with their configurations, each clears the merged scene and each
     grasp dropped collides with an added body (both checked here)."""
-    import midlevel.regrasp as regrasp_module
+    import midlevel.pose_checks as pose_checks
 
     obj, robot, grasps, placements, scene, _ = setup
     solver = RegraspSolver(obj, get_gripper("panda"), robot, grasps, placements, scene, SPOTS)
@@ -267,10 +269,8 @@ def test_nodes_restricted_by_added_bodies_reuse_the_ik_and_check_the_bodies(setu
         merged.add(name, extra.body(name).geometry, extra.body(name).T_world_body)
 
     calls = []
-    real = regrasp_module.solve_ik
-    monkeypatch.setattr(
-        regrasp_module, "solve_ik", lambda *a, **k: calls.append(1) or real(*a, **k)
-    )
+    real = pose_checks.solve_ik
+    monkeypatch.setattr(pose_checks, "solve_ik", lambda *a, **k: calls.append(1) or real(*a, **k))
     nodes = [solver.start_node(T_start, extra), *solver.regrasp_nodes(extra)]
     assert calls == []  # the static world's IK was reused
     dropped_total = 0
@@ -348,7 +348,7 @@ def test_select_placements_keeps_robust_and_spread_ones():
 
     from midlevel.objects import ObjectModel
     from midlevel.placements import PlacementParams, stable_placements
-    from midlevel.regrasp import select_placements
+    from midlevel.regrasp_selection import select_placements
 
     mesh = trimesh.creation.cylinder(radius=0.02, height=0.08, sections=128)
     every = PlacementParams(distinct_angle=0, cluster_angle=0, drop_test=False)

@@ -310,7 +310,8 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
 
     from lowlevel.collision import mesh_geometry
     from midlevel.objects import load_object
-    from midlevel.placements import PlacementParams, placement_at, stable_placements
+    from midlevel.placements import PlacementParams, stable_placements
+    from midlevel.resting_poses import placement_at
     from tamp.core.pddl import DOMAINS_DIR
     from tamp.core.scene import load_scene
     from tamp.core.world import build_world

@@ -98,7 +98,7 @@ def _scene(mesh_path: Path, T_start: np.ndarray, T_goal: np.ndarray) -> str:
 
 
 def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) -> dict:
-    from midlevel.placements import placement_at
+    from midlevel.resting_poses import placement_at
     from tamp.tools.cli import main
 
     com = obj.center_of_mass

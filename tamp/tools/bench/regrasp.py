@@ -116,7 +116,7 @@ class RegraspTask:
         )
 
     def start_pose(self, xy, yaw) -> np.ndarray:
-        from midlevel.placements import placement_at
+        from midlevel.resting_poses import placement_at
 
         pl = self.placements[self.start_placement]
         return placement_at(pl, xy, yaw, self.obj.center_of_mass)
@@ -146,8 +146,8 @@ def make_task(
     from midlevel.grasps import GraspParams
     from midlevel.gripper import get_gripper
     from midlevel.objects import load_object
-    from midlevel.placements import placement_at
     from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
+    from midlevel.resting_poses import placement_at
 
     obj = load_object(name)
     gripper = get_gripper("panda")

@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarray]:
-    from midlevel.regrasp import placement_at
+    from midlevel.resting_poses import placement_at
 
     starts = {}
     for name, spec in world.scene.objects.items():

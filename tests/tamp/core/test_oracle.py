@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from lowlevel.errors import InputError
-from midlevel.regrasp import Infeasible as MidInfeasible
-from midlevel.regrasp import RegraspPlan
+from midlevel.regrasp_search import Infeasible as MidInfeasible
+from midlevel.regrasp_search import RegraspPlan
 from tamp.core.attachment import Feasible, GeometricOracle, GeometricState, Infeasible
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction

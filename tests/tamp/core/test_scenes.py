@@ -10,7 +10,7 @@ from scipy.spatial import ConvexHull, Delaunay
 
 from lowlevel.collision import mesh_geometry
 from midlevel.objects import assembly_directions, assembly_layout, packing_box
-from midlevel.regrasp import Infeasible, RegraspPlan
+from midlevel.regrasp_search import Infeasible, RegraspPlan
 from tamp.core.pddl import geometric_objects, load_problem
 from tamp.core.scene import load_scene
 from tamp.core.world import build_world

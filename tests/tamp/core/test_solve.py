@@ -254,7 +254,7 @@ def test_grasp_region_everywhere(tmp_path, cache_dir):
     side the drill cannot be taken by the handle's sides at all, which the loop proves
     (unsolvable); standing on its battery it can, and every grasp of the plan is a handle
     grasp across the handle."""
-    from midlevel.regrasp import placement_at
+    from midlevel.resting_poses import placement_at
 
     folder = tmp_path / "tool"
     shutil.copytree(DOMAINS / "tool", folder)

@@ -14,7 +14,7 @@ import midlevel.cache
 import midlevel.grasps
 import tamp.core.solve
 import tamp.tools.bench.midlevel
-from midlevel.placements import resting_margin
+from midlevel.resting_poses import resting_margin
 from tamp.core.scene import load_scene
 from tamp.tools.cli import main
 from tamp.tools.commands.grasps import DEFAULT_GRIPPER

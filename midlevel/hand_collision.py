@@ -85,16 +85,41 @@ def hand_collides(
     is wholly inside exactly when its centre is, so the centres of the parts (convex boxes or
     hulls) go through one batched point-in-mesh test.
     """
-    import fcl
-
-    from lowlevel.collision import mesh_geometry
-
     n = len(widths)
     out = np.zeros(n, dtype=bool)
     if n == 0:
         return out
     parts = tuple(gripper.parts if parts is None else parts)
+    overlap = _box_overlaps(T_object_tcp, widths, obj_vertices, parts, chunk, screen)
+    todo = np.nonzero(overlap.any(axis=1))[0]
     k = len(parts)
+    signs = np.array([p.finger_sign for p in parts], dtype=np.float64)
+    base = np.stack([p.T_tcp_part_closed for p in parts])  # (k, 4, 4)
+    poses = np.broadcast_to(base, (len(todo), k, 4, 4)).copy()
+    poses[..., 1, 3] += (widths[todo, None] / 2.0) * signs
+    T_parts = T_object_tcp[todo, None] @ poses  # (t, k, 4, 4)
+    calls = _narrow_phase(out, todo, overlap, T_parts, parts, obj_vertices, obj_faces)
+    # containment: parts wholly inside the object (no surface crossing for fcl to see)
+    free = todo[~out[todo]]
+    if len(free):
+        rows = np.searchsorted(todo, free)
+        _contained(out, free, overlap[free], T_parts[rows], parts, obj_vertices, obj_faces)
+    _log.debug("hand collision: %d poses, %d screened free, %d fcl calls", n, n - len(todo), calls)
+    return out
+
+
+def _box_overlaps(
+    T_object_tcp: np.ndarray,
+    widths: np.ndarray,
+    obj_vertices: np.ndarray,
+    parts: Sequence[GripperPart],
+    chunk: int,
+    screen: tuple[np.ndarray, float] | None,
+) -> np.ndarray:
+    """``(n, k)`` bool: whether the object's bounding box in each TCP frame (from ``screen``,
+    else every vertex; ``chunk`` poses at a time) overlaps the bounding box of each of the
+    ``k`` ``parts`` at that pose's jaw width (see :func:`hand_collides`)."""
+    n, k = len(widths), len(parts)
     # object bounding box in every TCP frame: (n, 3) lo / hi
     obj_lo = np.empty((n, 3))
     obj_hi = np.empty((n, 3))
@@ -111,7 +136,6 @@ def hand_collides(
     part_lo = np.empty((k, 3))
     part_hi = np.empty((k, 3))
     signs = np.array([p.finger_sign for p in parts], dtype=np.float64)
-    base = np.stack([p.T_tcp_part_closed for p in parts])  # (k, 4, 4)
     for i, part in enumerate(parts):
         T = part.T_tcp_part_closed
         v = part.vertices @ T[:3, :3].T + T[:3, 3]
@@ -120,12 +144,27 @@ def hand_collides(
     shift_y[..., 1] = (widths[:, None] / 2.0) * signs
     lo = part_lo + shift_y
     hi = part_hi + shift_y
-    overlap = np.all((lo <= obj_hi[:, None]) & (hi >= obj_lo[:, None]), axis=-1)  # (n, k)
+    return np.all((lo <= obj_hi[:, None]) & (hi >= obj_lo[:, None]), axis=-1)  # (n, k)
 
-    todo = np.nonzero(overlap.any(axis=1))[0]
-    poses = np.broadcast_to(base, (len(todo), k, 4, 4)).copy()
-    poses[..., 1, 3] += (widths[todo, None] / 2.0) * signs
-    T_parts = T_object_tcp[todo, None] @ poses  # (t, k, 4, 4)
+
+def _narrow_phase(
+    out: np.ndarray,
+    todo: np.ndarray,
+    overlap: np.ndarray,
+    T_parts: np.ndarray,
+    parts: Sequence[GripperPart],
+    obj_vertices: np.ndarray,
+    obj_faces: np.ndarray,
+) -> int:
+    """fcl's collision test of the parts whose boxes overlap the object's (``overlap``
+    ``(n, k)``) at the poses ``todo`` ``(t,)`` (their part poses ``T_parts`` ``(t, k, 4, 4)``,
+    object frame), stopping at a pose's first colliding part; sets ``out`` for the poses that
+    collide and returns the number of fcl calls."""
+    import fcl
+
+    from lowlevel.collision import mesh_geometry
+
+    k = len(parts)
     # the object's BVH only when some pose needs it (building it costs ~4 us per triangle)
     obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces)) if len(todo) else None
     request = fcl.CollisionRequest()
@@ -156,17 +195,24 @@ def hand_collides(
                 out[i] = True
                 hits[j] += 1
                 break
-    # containment: parts wholly inside the object (no surface crossing for fcl to see)
-    free = todo[~out[todo]]
-    if len(free):
-        rows = np.searchsorted(todo, free)
-        centres = np.array([p.vertices.mean(axis=0) for p in parts])  # (k, 3) part frames
-        cand = overlap[free]  # (f, k): only parts whose box overlaps the object's
-        T = T_parts[rows]  # (f, k, 4, 4)
-        pts = np.einsum("fkij,kj->fki", T[..., :3, :3], centres) + T[..., :3, 3]
-        fi, kj = np.nonzero(cand)
-        if len(fi):
-            inside = points_inside(pts[fi, kj], obj_vertices, obj_faces)
-            out[free[fi[inside]]] = True
-    _log.debug("hand collision: %d poses, %d screened free, %d fcl calls", n, n - len(todo), calls)
-    return out
+    return calls
+
+
+def _contained(
+    out: np.ndarray,
+    free: np.ndarray,
+    cand: np.ndarray,
+    T: np.ndarray,
+    parts: Sequence[GripperPart],
+    obj_vertices: np.ndarray,
+    obj_faces: np.ndarray,
+) -> None:
+    """Sets ``out`` for the poses ``free`` ``(f,)`` (cleared by fcl) at which a part whose box
+    overlaps the object's (``cand`` ``(f, k)``; part poses ``T`` ``(f, k, 4, 4)``) lies wholly
+    inside the object: its centre is inside (the parts are convex)."""
+    centres = np.array([p.vertices.mean(axis=0) for p in parts])  # (k, 3) part frames
+    pts = np.einsum("fkij,kj->fki", T[..., :3, :3], centres) + T[..., :3, 3]
+    fi, kj = np.nonzero(cand)
+    if len(fi):
+        inside = points_inside(pts[fi, kj], obj_vertices, obj_faces)
+        out[free[fi[inside]]] = True

@@ -104,13 +104,6 @@ def associate_grasps_report(
     Returns:
         ``(placements with grasp_ids filled, reports)``, both in the input order.
     """
-    from lowlevel.collision import (
-        collide_poses,
-        geometry_local_aabb,
-        halfspace_parameters,
-    )
-    from lowlevel.transform import invert
-
     placements = list(placements)
     if not placements:
         return [], []
@@ -122,7 +115,25 @@ def associate_grasps_report(
     P = len(placements)
     T_wo = np.stack([p.T_world_object for p in placements])  # (P, 4, 4)
     T_wt = np.matmul(T_wo[:, None], grasps.T_object_tcp[None])  # (P, n, 4, 4)
+    configs = _part_configurations(T_wt, grasps, gripper, check_open)
+    lowest = _LowestPoints(gripper.part_hull_vertices())
+    hits: dict[tuple[str, bool], np.ndarray] = {}
+    if table:
+        up = np.array([0.0, 0.0, 1.0])
+        for j, T, is_open in configs:
+            _mark(hits, TABLE, is_open, lowest.below(T, j, up, -float(table_tolerance) - 1e-300))
+    if obstacles is not None and n:
+        _obstacle_hits(hits, obstacles, configs, lowest, gripper.part_geometries(), (P, n))
+    return _association_reports(placements, hits, n)
 
+
+def _part_configurations(
+    T_wt: np.ndarray, grasps, gripper, check_open: bool
+) -> list[tuple[int, np.ndarray, bool]]:
+    """Every gripper part posed in the world at the grasps' TCP poses ``T_wt``
+    ``(P, n, 4, 4)``: ``(part index, (P, n, 4, 4) poses, open?)``, at each grasp's jaw width
+    and, with ``check_open``, the fingers fully open (the fixed parts do not move)."""
+    n = len(grasps)
     parts = gripper.parts
     closed = gripper.part_poses(np.asarray(grasps.widths)) if n else np.zeros((0, len(parts), 4, 4))
     configs: list[tuple[int, np.ndarray, bool]] = []  # (part index, (P, n, 4, 4), open?)
@@ -133,24 +144,35 @@ def associate_grasps_report(
         for j, part in enumerate(parts):
             if part.finger_sign != 0:
                 configs.append((j, np.matmul(T_wt, opened[j]), True))
+    return configs
 
-    hull_v = gripper.part_hull_vertices()
-    boxes = [_local_box(V) for V in hull_v]  # the hull's box is the part's
-    hits: dict[tuple[str, bool], np.ndarray] = {}
 
-    def mark(reason: str, is_open: bool, mask: np.ndarray) -> None:
-        key = (reason, is_open)
-        hits[key] = hits.get(key, np.zeros((P, n), dtype=bool)) | mask
+def _mark(hits: dict[tuple[str, bool], np.ndarray], reason: str, is_open: bool,
+          mask: np.ndarray) -> None:  # fmt: skip
+    """Adds the (placement, grasp) pairs ``mask`` to those ``reason`` removes (open or not)."""
+    key = (reason, is_open)
+    hits[key] = hits.get(key, np.zeros(mask.shape, dtype=bool)) | mask
 
-    # per part: the hull vertices nearest to its box's corners, which with the box bound the
-    # hull's support from both sides
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
-    few = []
-    for V, (c, h) in zip(hull_v, boxes, strict=True):
-        corners = c + signs * h
-        few.append(V[np.unique(np.argmin(np.linalg.norm(V[None] - corners[:, None], axis=2), 1))])
 
-    def below(T: np.ndarray, j: int, normal: np.ndarray, offset: float) -> np.ndarray:
+class _LowestPoints:
+    """The lowest points of the gripper parts along a direction, from their convex hulls'
+    vertices ``hull_v`` (one ``(h, 3)`` array per part, part frame)."""
+
+    def __init__(self, hull_v: Sequence[np.ndarray]) -> None:
+        self.hull_v = hull_v
+        self.boxes = [_local_box(V) for V in hull_v]  # the hull's box is the part's
+        # per part: the hull vertices nearest to its box's corners, which with the box bound
+        # the hull's support from both sides
+        signs = np.array(
+            [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float
+        )
+        self.few = []
+        for V, (c, h) in zip(hull_v, self.boxes, strict=True):
+            corners = c + signs * h
+            nearest = np.argmin(np.linalg.norm(V[None] - corners[:, None], axis=2), 1)
+            self.few.append(V[np.unique(nearest)])
+
+    def below(self, T: np.ndarray, j: int, normal: np.ndarray, offset: float) -> np.ndarray:
         """(P, n) bool: some vertex x of part ``j`` at poses ``T`` has normal·x <= offset
         (world frame). The hull's bounding box (whose support is at most the hull's) and a few
         of its vertices (at least) decide most poses; all the hull vertices the others."""
@@ -158,58 +180,78 @@ def associate_grasps_report(
         # (P, n, 3): the normal in the part frame (as sums: stacked 3x3 products are slow)
         a = R[..., 0, :] * normal[0] + R[..., 1, :] * normal[1] + R[..., 2, :] * normal[2]
         base = T[..., 0, 3] * normal[0] + T[..., 1, 3] * normal[1] + T[..., 2, 3] * normal[2]
-        c, h = boxes[j]
+        c, h = self.boxes[j]
         box = a @ c - np.abs(a) @ h + base  # the box's lowest point
-        out = np.matmul(a, few[j].T).min(axis=-1) + base <= offset
+        out = np.matmul(a, self.few[j].T).min(axis=-1) + base <= offset
         idx = np.nonzero((box <= offset) & ~out)
-        out[idx] = np.matmul(a[idx], hull_v[j].T).min(axis=-1) + base[idx] <= offset
+        out[idx] = np.matmul(a[idx], self.hull_v[j].T).min(axis=-1) + base[idx] <= offset
         return out
 
-    if table:
-        up = np.array([0.0, 0.0, 1.0])
-        for j, T, is_open in configs:
-            mark(TABLE, is_open, below(T, j, up, -float(table_tolerance) - 1e-300))
 
-    if obstacles is not None and n:
-        part_geoms = gripper.part_geometries()
-        # grasps the table removes are not tested against obstacle meshes (the costly part)
-        skip = np.zeros((P, n), dtype=bool)
-        for (reason, _), mask in hits.items():
-            if reason == TABLE:
-                skip |= mask
-        for name in obstacles.names:
-            body = obstacles.body(name)
-            T_wb = np.asarray(body.T_world_body, dtype=np.float64)
-            hs = halfspace_parameters(body.geometry)
-            if hs is not None:
-                n_w = T_wb[:3, :3] @ hs[0]
-                d_w = hs[1] + n_w @ T_wb[:3, 3]
-                for j, T, is_open in configs:
-                    mark(name, is_open, below(T, j, n_w, d_w))
-                continue
-            lo, hi = geometry_local_aabb(body.geometry)
-            pad = 1e-7 + 1e-9 * float(np.max(np.abs(np.concatenate([lo, hi]))))
-            T_bw = invert(T_wb)
+def _obstacle_hits(
+    hits: dict[tuple[str, bool], np.ndarray],
+    obstacles,
+    configs: list[tuple[int, np.ndarray, bool]],
+    lowest: _LowestPoints,
+    part_geoms: Sequence,
+    shape: tuple[int, int],
+) -> None:
+    """Adds to ``hits`` the (placement, grasp) pairs each body of ``obstacles`` removes (see
+    :func:`associate_grasps_report`): a half-space by the parts' lowest points, another body by
+    a box test then fcl (not for the pairs the table, or that body, already removes)."""
+    from lowlevel.collision import (
+        collide_poses,
+        geometry_local_aabb,
+        halfspace_parameters,
+    )
+    from lowlevel.transform import invert
+
+    # grasps the table removes are not tested against obstacle meshes (the costly part)
+    skip = np.zeros(shape, dtype=bool)
+    for (reason, _), mask in hits.items():
+        if reason == TABLE:
+            skip |= mask
+    boxes = lowest.boxes
+    for name in obstacles.names:
+        body = obstacles.body(name)
+        T_wb = np.asarray(body.T_world_body, dtype=np.float64)
+        hs = halfspace_parameters(body.geometry)
+        if hs is not None:
+            n_w = T_wb[:3, :3] @ hs[0]
+            d_w = hs[1] + n_w @ T_wb[:3, 3]
             for j, T, is_open in configs:
-                # the part's local box in the body frame: centre and half extents |R| h
-                R_bp = np.matmul(T_bw[:3, :3], T[..., :3, :3])  # (P, n, 3, 3)
-                center = np.matmul(R_bp, boxes[j][0]) + (T[..., :3, 3] @ T_bw[:3, :3].T)
-                center += T_bw[:3, 3]
-                half = np.matmul(np.abs(R_bp), boxes[j][1])
-                cand = np.all(center + half >= lo - pad, axis=-1)
-                cand &= np.all(center - half <= hi + pad, axis=-1)
-                cand &= ~skip
-                for key in ((name, False), (name, True)):
-                    if key in hits:  # already blocked by this body: nothing to learn
-                        cand &= ~hits[key]
-                idx = np.nonzero(cand)
-                if len(idx[0]) == 0:
-                    continue
-                found = collide_poses(part_geoms[j], T[idx], body.geometry, T_wb)
-                mask = np.zeros((P, n), dtype=bool)
-                mask[idx[0][found], idx[1][found]] = True
-                mark(name, is_open, mask)
+                _mark(hits, name, is_open, lowest.below(T, j, n_w, d_w))
+            continue
+        lo, hi = geometry_local_aabb(body.geometry)
+        pad = 1e-7 + 1e-9 * float(np.max(np.abs(np.concatenate([lo, hi]))))
+        T_bw = invert(T_wb)
+        for j, T, is_open in configs:
+            # the part's local box in the body frame: centre and half extents |R| h
+            R_bp = np.matmul(T_bw[:3, :3], T[..., :3, :3])  # (P, n, 3, 3)
+            center = np.matmul(R_bp, boxes[j][0]) + (T[..., :3, 3] @ T_bw[:3, :3].T)
+            center += T_bw[:3, 3]
+            half = np.matmul(np.abs(R_bp), boxes[j][1])
+            cand = np.all(center + half >= lo - pad, axis=-1)
+            cand &= np.all(center - half <= hi + pad, axis=-1)
+            cand &= ~skip
+            for key in ((name, False), (name, True)):
+                if key in hits:  # already blocked by this body: nothing to learn
+                    cand &= ~hits[key]
+            idx = np.nonzero(cand)
+            if len(idx[0]) == 0:
+                continue
+            found = collide_poses(part_geoms[j], T[idx], body.geometry, T_wb)
+            mask = np.zeros(shape, dtype=bool)
+            mask[idx[0][found], idx[1][found]] = True
+            _mark(hits, name, is_open, mask)
 
+
+def _association_reports(
+    placements: list[Placement], hits: dict[tuple[str, bool], np.ndarray], n: int
+) -> tuple[list[Placement], list[AssociationReport]]:
+    """The ``placements`` with the grasps (of ``n``) that no reason of ``hits`` removes, and
+    their :class:`AssociationReport`."""
+    P = len(placements)
     removed = np.zeros((P, n), dtype=bool)
     for mask in hits.values():
         removed |= mask

@@ -82,8 +82,6 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import FancyArrowPatch, Patch
 
     pos = first_layer_layout(graph, path)
     ys = [p[1] for p in pos.values()]
@@ -97,6 +95,26 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
 
     # ---- first layer -----------------------------------------------------------------------
     on_path = set(path.nodes) if path is not None else set()
+    _draw_first_edges(top, graph, pos, path_pairs, on_path)
+    _draw_first_nodes(top, graph, pos, on_path)
+    _label_first_layer(top, pos, ys)
+
+    # ---- second layer: the path's grasps -------------------------------------------------
+    _draw_second_layer(bottom, graph, path)
+    if title:
+        fig.suptitle(title, fontsize=12, y=0.995)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _draw_first_edges(top, graph, pos: dict, path_pairs: set, on_path: set) -> None:
+    """The first layer's edges on the axes ``top`` (the path's bold) and, near the path, the
+    number of grasps each pair shares."""
+    from matplotlib.patches import FancyArrowPatch
+
     for u, v, data in graph.first.edges(data=True):
         hot = frozenset((u, v)) in path_pairs
         a, b = pos[u], pos[v]
@@ -137,6 +155,11 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
             zorder=4,
             bbox={"boxstyle": "round,pad=0.12", "fc": "white", "ec": "none", "alpha": 0.9},
         )
+
+
+def _draw_first_nodes(top, graph, pos: dict, on_path: set) -> None:
+    """The first layer's nodes on the axes ``top``: a box per object pose with its name and
+    number of feasible grasps (framed when on the path)."""
     for n, data in graph.first.nodes(data=True):
         role = data["role"]
         face = COLORS[role]
@@ -159,6 +182,13 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
             zorder=6,
             color="white" if role in ("start", "goal") else "black",
         )
+
+
+def _label_first_layer(top, pos: dict, ys: list[float]) -> None:
+    """The first layer's row labels (spots, path), limits, title and legend on ``top``."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     for spot in sorted({_spot(n) for n in pos if "@s" in n}):
         level = spot // 2 + 1
         y = level if spot % 2 == 0 else -level
@@ -189,7 +219,12 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
         frameon=False,
     )
 
-    # ---- second layer: the path's grasps -------------------------------------------------
+
+def _draw_second_layer(bottom, graph, path) -> None:
+    """The second layer on the axes ``bottom``: the path's poses and the grasp of each
+    transfer between them (or that there is no path)."""
+    import matplotlib.pyplot as plt
+
     bottom.axis("off")
     if path is None:
         bottom.text(
@@ -249,10 +284,3 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
         fontsize=10,
         y=0.93,
     )
-    if title:
-        fig.suptitle(title, fontsize=12, y=0.995)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out

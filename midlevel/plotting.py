@@ -281,32 +281,7 @@ def plot_placements(
                 [c / cols, (foot + (rows - 1 - r) * ph) / fh, 1.0 / cols, (ph - 0.55) / fh],
                 projection="3d",
             )
-            T = np.asarray(placement.T_world_object, dtype=np.float64)
-            Vw = transform_points(T, V)
-            pts = [Vw]
-            for mv, mf in meshes:
-                _draw_mesh(ax, mv, mf, _OBSTACLE, 0.6)
-                pts.append(mv)
-            allp = np.vstack(pts)
-            lo, hi = allp.min(axis=0), allp.max(axis=0)
-            pad = 0.2 * float(np.max(hi - lo))
-            table = np.array(
-                [
-                    [lo[0] - pad, lo[1] - pad, 0.0],
-                    [hi[0] + pad, lo[1] - pad, 0.0],
-                    [hi[0] + pad, hi[1] + pad, 0.0],
-                    [lo[0] - pad, hi[1] + pad, 0.0],
-                ]
-            )
-            _draw_mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), _TABLE, 0.3)
-            _draw_mesh(ax, Vw, F, OBJECT_COLOR, 0.45)
-            ids = np.asarray(placement.grasp_ids, dtype=np.int64)
-            ids = ids[_pick(len(ids), max_grasps)]
-            if len(ids):
-                cts = grasps.contacts[ids].reshape(-1, 3)
-                _draw_grasps(
-                    ax, transform_points(T, cts).reshape(-1, 2, 3), None, 0.0, grasps.quality[ids]
-                )
+            _draw_placement(ax, placement, V, F, meshes, grasps, max_grasps)
             fig.text(
                 (c + 0.5) / cols,
                 (foot + (rows - r) * ph - 0.5) / fh,
@@ -317,7 +292,6 @@ def plot_placements(
                 va="bottom",
                 fontsize=8,
             )
-            _equal_axes(ax, np.vstack([allp, table]))
         fig.suptitle(
             f"{getattr(obj, 'name', 'object')}: {len(placements)} stable placements on the table",
             fontsize=10,
@@ -341,3 +315,35 @@ def plot_placements(
         return _save(fig, path)
     finally:
         plt.close(fig)
+
+
+def _draw_placement(ax, placement, V: np.ndarray, F: np.ndarray, meshes, grasps,
+                    max_grasps: int) -> None:  # fmt: skip
+    """One panel of :func:`plot_placements` on the 3-D axes ``ax``: the object ``(V, F)``
+    (object frame) in ``placement``, the obstacle ``meshes``, the table under them and up to
+    ``max_grasps`` of the placement's accessible grasps as contact segments."""
+    T = np.asarray(placement.T_world_object, dtype=np.float64)
+    Vw = transform_points(T, V)
+    pts = [Vw]
+    for mv, mf in meshes:
+        _draw_mesh(ax, mv, mf, _OBSTACLE, 0.6)
+        pts.append(mv)
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    pad = 0.2 * float(np.max(hi - lo))
+    table = np.array(
+        [
+            [lo[0] - pad, lo[1] - pad, 0.0],
+            [hi[0] + pad, lo[1] - pad, 0.0],
+            [hi[0] + pad, hi[1] + pad, 0.0],
+            [lo[0] - pad, hi[1] + pad, 0.0],
+        ]
+    )
+    _draw_mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), _TABLE, 0.3)
+    _draw_mesh(ax, Vw, F, OBJECT_COLOR, 0.45)
+    ids = np.asarray(placement.grasp_ids, dtype=np.int64)
+    ids = ids[_pick(len(ids), max_grasps)]
+    if len(ids):
+        cts = grasps.contacts[ids].reshape(-1, 3)
+        _draw_grasps(ax, transform_points(T, cts).reshape(-1, 2, 3), None, 0.0, grasps.quality[ids])
+    _equal_axes(ax, np.vstack([allp, table]))

@@ -1,7 +1,7 @@
 """What the object catalogue holds, without building a mesh: names, descriptions and sizes.
 
 Listings (``tamp objects``) read this table instead of building every object, which needs the
-mesh libraries; :mod:`midlevel.objects` builds the objects themselves and a test checks that
+mesh libraries; :mod:`midlevel.catalogue_meshes` builds the objects themselves and a test checks that
 the sizes here are those of the built meshes.
 """
 

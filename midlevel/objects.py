@@ -5,16 +5,18 @@ Every catalogue object is built procedurally (extruded polygons and boolean unio
 
 Object frame of the catalogue objects: the origin is the centre of the bottom face of the
 axis-aligned bounding box (``x``, ``y`` centred, ``z = 0`` at the lowest point), ``+z`` up.
-A mesh loaded from a file keeps the frame of the file.
+A mesh loaded from a file keeps the frame of the file. The catalogue's meshes are built in
+:mod:`midlevel.catalogue_meshes`, the fixtures (the packing box) in :mod:`midlevel.fixtures`.
 
 Catalogue (sizes in metres):
 
 * ``puzzle_l``, ``puzzle_t``, ``puzzle_z``: L, T and Z tetrominoes of 20 mm cubes, each
-  60 x 40 x 20 mm, lying flat; :func:`packing_box` holds the three side by side and
-  :func:`packing_slots` gives where each one goes.
+  60 x 40 x 20 mm, lying flat; :func:`~midlevel.fixtures.packing_box` holds the three side by side and
+  :func:`~midlevel.fixtures.packing_slots` gives where each one goes.
 * ``interlock_base``, ``interlock_middle``, ``interlock_top``: three 60 x 40 mm blocks that
   stack with tongue-and-slot joints (1 mm lateral clearance, 0.5 mm vertical clearance under
-  each tongue); :func:`assembly_layout` and :func:`assembly_directions` describe the
+  each tongue); :func:`~midlevel.catalogue_meshes.assembly_layout` and
+  :func:`~midlevel.catalogue_meshes.assembly_directions` describe the
   assembled state.
 * ``capacitor``: an electrolytic-capacitor-like cylinder (16 mm diameter, 23 mm tall) with
   a narrower rubber seal at the bottom and a chamfered top.
@@ -29,7 +31,6 @@ import hashlib
 import logging
 import os
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -38,7 +39,7 @@ import numpy as np
 import trimesh
 
 from lowlevel.errors import InputError
-from lowlevel.transform import make_transform
+from midlevel.catalogue_meshes import _CATALOGUE, _base_centred, _manifold, _to_trimesh, _union
 
 _log = logging.getLogger(__name__)
 
@@ -47,23 +48,13 @@ __all__ = [
     "MeshScaleError",
     "MeshRepairWarning",
     "load_object",
-    "load_fixture",
     "catalogue",
-    "packing_box",
-    "packing_slots",
-    "assembly_layout",
-    "assembly_directions",
-    "ASSEMBLY_ORDER",
     "MESH_SUFFIXES",
 ]
 
 #: File suffixes :func:`load_object` accepts.
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 
-#: Order in which the interlocking blocks are assembled (bottom to top).
-ASSEMBLY_ORDER = ("interlock_base", "interlock_middle", "interlock_top")
-
-_CUBE = 0.020  # puzzle cube side, metres
 _LARGE_EXTENT = 2.0  # metres; larger meshes are probably in millimetres
 _SMALL_EXTENT = 0.005  # metres; smaller meshes are probably in metres scaled as millimetres
 _FORMAT_NAMES = {".stl": "STL", ".obj": "OBJ", ".ply": "PLY"}
@@ -191,240 +182,11 @@ class ObjectModel:
         return float(self.mesh.volume)
 
 
-# --------------------------------------------------------------------------------------------
-# procedural construction helpers
-# --------------------------------------------------------------------------------------------
-def _manifold():
-    import manifold3d
-
-    return manifold3d
-
-
-def _to_trimesh(solid) -> trimesh.Trimesh:
-    mesh = solid.to_mesh64()
-    v = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
-    f = np.asarray(mesh.tri_verts, dtype=np.int64)
-    return trimesh.Trimesh(v, f, process=True)
-
-
-def _box(lo, hi):
-    """A solid box spanning the corners ``lo`` and ``hi`` (3,)."""
-    m3 = _manifold()
-    lo = np.asarray(lo, dtype=np.float64)
-    hi = np.asarray(hi, dtype=np.float64)
-    return m3.Manifold.cube(tuple(hi - lo)).translate(tuple(lo))
-
-
-def _cylinder_x(x0: float, x1: float, radius: float, yz, segments: int):
-    """A cylinder along ``+x`` from ``x0`` to ``x1`` centred on ``(y, z) = yz``."""
-    m3 = _manifold()
-    cyl = m3.Manifold.cylinder(x1 - x0, radius, circular_segments=segments)
-    return cyl.rotate((0.0, 90.0, 0.0)).translate((x0, yz[0], yz[1]))
-
-
-def _cylinder_z(z0: float, z1: float, r0: float, xy=(0.0, 0.0), segments: int = 32, r1=None):
-    m3 = _manifold()
-    cyl = m3.Manifold.cylinder(z1 - z0, r0, -1.0 if r1 is None else r1, circular_segments=segments)
-    return cyl.translate((xy[0], xy[1], z0))
-
-
-def _union(solids):
-    m3 = _manifold()
-    return m3.Manifold.batch_boolean(list(solids), m3.OpType.Add)
-
-
-def _base_centred(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    lo, hi = mesh.bounds
-    offset = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    mesh.apply_translation(offset)
-    return mesh
-
-
-def _polycube(cells) -> trimesh.Trimesh:
-    """A flat polycube: the union of cubes of side :data:`_CUBE` at cells ``(i, j)``."""
-    cubes = [
-        _box((i * _CUBE, j * _CUBE, 0.0), ((i + 1) * _CUBE, (j + 1) * _CUBE, _CUBE))
-        for i, j in cells
-    ]
-    return _to_trimesh(_union(cubes))
-
-
-def _puzzle_l() -> trimesh.Trimesh:
-    return _polycube([(0, 0), (1, 0), (2, 0), (0, 1)])
-
-
-def _puzzle_t() -> trimesh.Trimesh:
-    return _polycube([(0, 0), (1, 0), (2, 0), (1, 1)])
-
-
-def _puzzle_z() -> trimesh.Trimesh:
-    return _polycube([(0, 0), (1, 0), (1, 1), (2, 1)])
-
-
-# interlocking blocks (assembly frame: base bottom centre at the origin, z up)
-_BLOCK_X, _BLOCK_Y = 0.060, 0.040
-_TONGUE = 0.020  # tongue width, metres
-_SLOT = 0.021  # slot width: 1 mm lateral clearance
-_SLOT_DEPTH = 0.010
-_TONGUE_DEPTH = 0.0095  # 0.5 mm clearance between tongue tip and slot bottom
-_BASE_H = 0.020
-_MIDDLE_H = 0.020
-_TOP_H = 0.015
-
-
-def _interlock_solids() -> dict[str, object]:
-    """The three blocks in the assembly frame, as manifold solids."""
-    hx, hy = _BLOCK_X / 2, _BLOCK_Y / 2
-    z0, z1 = 0.0, _BASE_H
-    z2 = z1 + _MIDDLE_H
-    z3 = z2 + _TOP_H
-    big = 1.0  # longer than any block, for through cuts
-    base = _box((-hx, -hy, z0), (hx, hy, z1)) - _box(
-        (-big, -_SLOT / 2, z1 - _SLOT_DEPTH), (big, _SLOT / 2, z1 + 1e-3)
-    )
-    middle = _union(
-        [
-            _box((-hx, -hy, z1), (hx, hy, z2)),
-            _box((-hx, -_TONGUE / 2, z1 - _TONGUE_DEPTH), (hx, _TONGUE / 2, z1 + 1e-3)),
-        ]
-    ) - _box((-_SLOT / 2, -big, z2 - _SLOT_DEPTH), (_SLOT / 2, big, z2 + 1e-3))
-    top = _union(
-        [
-            _box((-hx, -hy, z2), (hx, hy, z3)),
-            _box((-_TONGUE / 2, -hy, z2 - _TONGUE_DEPTH), (_TONGUE / 2, hy, z2 + 1e-3)),
-        ]
-    )
-    return {"interlock_base": base, "interlock_middle": middle, "interlock_top": top}
-
-
-def _interlock_offsets() -> dict[str, np.ndarray]:
-    """Assembly-frame position of each block's object-frame origin (its bounding-box base)."""
-    return {
-        "interlock_base": np.array([0.0, 0.0, 0.0]),
-        "interlock_middle": np.array([0.0, 0.0, _BASE_H - _TONGUE_DEPTH]),
-        "interlock_top": np.array([0.0, 0.0, _BASE_H + _MIDDLE_H - _TONGUE_DEPTH]),
-    }
-
-
-def _interlock(name: str) -> Callable[[], trimesh.Trimesh]:
-    def build() -> trimesh.Trimesh:
-        mesh = _to_trimesh(_interlock_solids()[name])
-        mesh.apply_translation(-_interlock_offsets()[name])
-        return mesh
-
-    return build
-
-
-def assembly_layout() -> dict[str, np.ndarray]:
-    """Pose ``T_assembly_block`` ``(4, 4)`` float of each interlocking block when assembled.
-
-    The assembly frame has its origin at the centre of the base block's bottom face, ``+z`` up.
-    Assembled blocks touch (the middle block's underside rests on the base's top face, the top
-    block's underside on the middle's top face) and do not interpenetrate: every tongue has
-    0.5 mm lateral clearance on each side and 0.5 mm under its tip.
-    """
-    return {name: make_transform(None, t) for name, t in _interlock_offsets().items()}
-
-
-def assembly_directions() -> dict[str, np.ndarray]:
-    """Unit insertion direction ``(3,)`` float of each block, in the assembly frame.
-
-    The base goes straight down onto the table (``-z``). The slots are cut through the whole
-    block (the base's along ``x``, the middle block's along ``y``) and open at the top, so a
-    tongue can enter its slot obliquely: the middle block slides in along ``x`` while going
-    down (``(1, 0, -1) / sqrt(2)``), the top block along ``-y`` while going down
-    (``(0, -1, -1) / sqrt(2)``). Each block touches the ones below only at the end of its
-    motion.
-    """
-    r = 1.0 / np.sqrt(2.0)
-    return {
-        "interlock_base": np.array([0.0, 0.0, -1.0]),
-        "interlock_middle": np.array([r, 0.0, -r]),
-        "interlock_top": np.array([0.0, -r, -r]),
-    }
-
-
-def _capacitor() -> trimesh.Trimesh:
-    seal = _cylinder_z(0.0, 0.0015, 0.0070, segments=32)
-    body = _cylinder_z(0.0015, 0.0215, 0.0080, segments=32)
-    top = _cylinder_z(0.0215, 0.0230, 0.0080, segments=32, r1=0.0065)
-    return _to_trimesh(_union([seal, body, top]))
-
-
-def _wrench() -> trimesh.Trimesh:
-    m3 = _manifold()
-    t = 0.006  # thickness
-    handle = _box((-0.062, -0.008, 0.0), (0.052, 0.008, t))
-    jaw_head = _cylinder_z(0.0, t, 0.017, xy=(0.065, 0.0), segments=32)
-    jaw_gap = _box((0.062, -0.0065, -0.001), (0.1, 0.0065, t + 0.001))
-    ring = _cylinder_z(0.0, t, 0.013, xy=(-0.065, 0.0), segments=32)
-    hex_hole = m3.Manifold.cylinder(t + 0.002, 0.0075, circular_segments=6).translate(
-        (-0.065, 0.0, -0.001)
-    )
-    solid = _union([handle, jaw_head, ring]) - jaw_gap - hex_hole
-    return _to_trimesh(solid)
-
-
-def _drill() -> trimesh.Trimesh:
-    battery = _box((-0.050, -0.022, 0.0), (0.010, 0.022, 0.025))
-    handle = _box((-0.035, -0.0125, 0.020), (-0.005, 0.0125, 0.105))
-    body = _cylinder_x(-0.060, 0.050, 0.022, (0.0, 0.120), segments=32)
-    chuck = _cylinder_x(0.045, 0.070, 0.012, (0.0, 0.120), segments=24)
-    bit = _cylinder_x(0.065, 0.115, 0.003, (0.0, 0.120), segments=12)
-    return _to_trimesh(_union([battery, handle, body, chuck, bit]))
-
-
-#: name -> builder (the descriptions and sizes are in :data:`midlevel.catalogue.CATALOGUE`)
-_CATALOGUE: dict[str, Callable[[], trimesh.Trimesh]] = {
-    "puzzle_l": _puzzle_l,
-    "puzzle_t": _puzzle_t,
-    "puzzle_z": _puzzle_z,
-    "interlock_base": _interlock("interlock_base"),
-    "interlock_middle": _interlock("interlock_middle"),
-    "interlock_top": _interlock("interlock_top"),
-    "capacitor": _capacitor,
-    "wrench": _wrench,
-    "drill": _drill,
-}
-
-
 def catalogue() -> dict[str, str]:
     """Catalogue object names mapped to a one-line description."""
     from midlevel.catalogue import CATALOGUE
 
     return {name: entry.description for name, entry in CATALOGUE.items()}
-
-
-# packing fixture
-_WALL = 0.005
-_BOX_INNER = np.array([0.070, 0.140, 0.030])  # inner x, y, wall height above the floor
-
-
-def packing_box() -> ObjectModel:
-    """An open-top container (5 mm walls and floor) holding the three puzzle blocks.
-
-    Inner space 70 x 140 mm, walls 30 mm above the 5 mm floor; frame origin at the centre of
-    its bottom face. A fixture, not a graspable catalogue object.
-    """
-    outer = _BOX_INNER + np.array([2 * _WALL, 2 * _WALL, _WALL])
-    shell = _box((-outer[0] / 2, -outer[1] / 2, 0.0), (outer[0] / 2, outer[1] / 2, outer[2]))
-    cavity = _box(
-        (-_BOX_INNER[0] / 2, -_BOX_INNER[1] / 2, _WALL),
-        (_BOX_INNER[0] / 2, _BOX_INNER[1] / 2, outer[2] + 0.01),
-    )
-    mesh = _to_trimesh(shell - cavity)
-    return ObjectModel("packing_box", mesh, "catalogue:packing_box")
-
-
-def packing_slots() -> dict[str, np.ndarray]:
-    """Pose ``T_box_block`` ``(4, 4)`` float of each puzzle block packed in :func:`packing_box`.
-
-    The blocks lie flat on the floor, side by side along the box's ``y`` axis, with 5 mm gaps
-    between them and to the walls.
-    """
-    pitch = _BLOCK_Y + 0.005
-    ys = {"puzzle_l": -pitch, "puzzle_t": 0.0, "puzzle_z": pitch}
-    return {name: make_transform(None, [0.0, y, _WALL]) for name, y in ys.items()}
 
 
 # --------------------------------------------------------------------------------------------
@@ -623,19 +385,6 @@ def _validate(
     if not volume > 1e-9 * scale**3:
         raise InputError(f"{what}: the mesh has no volume (it encloses {volume:.3g} m^3)")
     return mesh, "+".join(done), surface
-
-
-def load_fixture(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:
-    """An obstacle mesh: the :func:`packing_box` fixture by its name ``"packing_box"``, or
-    anything :func:`load_object` loads, scaled uniformly by ``scale``."""
-    if os.fspath(spec) == "packing_box":
-        box = packing_box()
-        if scale == 1.0:
-            return box
-        mesh = box.mesh.copy()
-        mesh.apply_scale(scale)
-        return ObjectModel(box.name, mesh, box.source)
-    return load_object(spec, scale=scale)
 
 
 def load_object(spec: str | os.PathLike, scale: float = 1.0) -> ObjectModel:

@@ -240,7 +240,8 @@ def _placement_goal(
 ) -> np.ndarray:
     """The pose of a goal by placement (loads the object's mesh and the supporting
     obstacle's); errors name the file and ``objects.NAME.goal``."""
-    from midlevel.objects import MeshScaleError, load_fixture, load_object
+    from midlevel.fixtures import load_fixture
+    from midlevel.objects import MeshScaleError, load_object
     from midlevel.placements import PlacementParams
     from tamp.core.goals import placement_goal_pose
 

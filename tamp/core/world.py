@@ -14,9 +14,10 @@ import numpy as np
 
 from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError
+from midlevel.fixtures import load_fixture
 from midlevel.grasps import GraspParams
 from midlevel.gripper import Gripper, get_gripper
-from midlevel.objects import ObjectModel, load_fixture, load_object
+from midlevel.objects import ObjectModel, load_object
 from midlevel.placements import PlacementParams, object_radius
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from tamp.core.scene import Scene

@@ -13,17 +13,14 @@ import pytest
 import trimesh
 
 from lowlevel.errors import InputError
+from midlevel.catalogue_meshes import ASSEMBLY_ORDER, assembly_directions, assembly_layout
+from midlevel.fixtures import packing_box, packing_slots
 from midlevel.objects import (
-    ASSEMBLY_ORDER,
     MeshRepairWarning,
     MeshScaleError,
     ObjectModel,
-    assembly_directions,
-    assembly_layout,
     catalogue,
     load_object,
-    packing_box,
-    packing_slots,
 )
 from tests.text import assert_contains_close
 
@@ -326,7 +323,7 @@ def test_fixture_table_gives_the_packing_box_as_built():
     axis-aligned open box whose vertices lie on the planes z = 0, the floor's top and the
     walls' top, and x, y = the inside's and the outside's half widths."""
     from midlevel.catalogue import FIXTURES
-    from midlevel.objects import packing_box
+    from midlevel.fixtures import packing_box
 
     entry = FIXTURES["packing_box"]
     box = packing_box().mesh

@@ -9,7 +9,8 @@ import pytest
 from scipy.spatial import ConvexHull, Delaunay
 
 from lowlevel.collision import mesh_geometry
-from midlevel.objects import assembly_directions, assembly_layout, packing_box
+from midlevel.catalogue_meshes import assembly_directions, assembly_layout
+from midlevel.fixtures import packing_box
 from midlevel.regrasp_search import Infeasible, RegraspPlan
 from tamp.core.pddl import geometric_objects, load_problem
 from tamp.core.scene import load_scene

@@ -162,7 +162,7 @@ def test_assembly_follows_the_structure(solved):
 
 
 def test_assembly_blocks_go_in_along_their_assembly_directions(solved):
-    from midlevel.objects import assembly_directions
+    from midlevel.catalogue_meshes import assembly_directions
 
     result, _ = solved["assembly"]
     directions = assembly_directions()

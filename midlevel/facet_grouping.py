@@ -6,6 +6,8 @@ within the angle); :func:`_resting_facets` decides which facets are distinct res
 facet within ``distinct_angle`` of a stable facet already kept is that pose). Both list the
 close pairs of normals from a k-d tree when they are few enough (:data:`_LISTED_PAIRS`, bounded
 by :func:`_close_pair_bound`) and fall back to batched queries otherwise.
+
+Everything here is a step of :func:`~midlevel.placements.stable_placements` (no public names).
 """
 
 from __future__ import annotations

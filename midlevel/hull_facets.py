@@ -5,6 +5,8 @@ batches, the support polygon of each facet plane (the hull vertices near it) and
 the centre of mass in it; :func:`_cluster_facets` and :func:`_same_face` merge the hull facets
 a rough face forms into one support; :func:`_triangle_solid_angles` gives the solid angles the
 drop probabilities come from.
+
+Everything here is a step of :func:`~midlevel.placements.stable_placements` (no public names).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -84,6 +84,43 @@ class PoseChecker:
         open_w = float(self.robot.width_limits[1] or self.gripper.max_width)
         return np.minimum(
             np.asarray(widths, dtype=np.float64) + self.params.approach_margin, open_w
+        )
+
+    def restrict(
+        self, node: NodeGrasps, obstacles: CollisionScene | None, release: bool = True
+    ) -> NodeGrasps:
+        """``node``, evaluated in the static world, without the grasps that the bodies of
+        ``obstacles`` block (see :meth:`midlevel.regrasp.RegraspSolver.restrict`)."""
+        if obstacles is None or len(obstacles) == 0 or len(node) == 0:
+            return node
+        removed = dict(node.removed)
+        ids = node.grasp_ids
+        _, (report,) = associate_grasps_report(
+            [Placement(node.T_world_object, 0.0, ())],
+            self.grasps.subset(ids),
+            self.gripper,
+            obstacles=obstacles,
+            table=False,
+        )
+        for reason, count in report.removed_by.items():
+            removed[f"collision:{reason}"] = removed.get(f"collision:{reason}", 0) + count
+        rows = np.asarray(report.grasp_ids, dtype=np.int64)
+        q_use = None if node.q_use is None else node.q_use[rows]
+        free = self.robot_free(
+            node.T_world_object, ids[rows], node.q_pregrasp[rows], node.q_grasp[rows],
+            node.q_retract[rows], obstacles, release, q_use, extra=True,
+        )  # fmt: skip
+        removed["robot-collision"] = removed.get("robot-collision", 0) + int((~free).sum())
+        rows = rows[free]
+        return replace(
+            node,
+            grasp_ids=ids[rows],
+            q_pregrasp=node.q_pregrasp[rows],
+            q_grasp=node.q_grasp[rows],
+            q_retract=node.q_retract[rows],
+            T_world_tcp=node.T_world_tcp[rows],
+            removed=removed,
+            q_use=None if node.q_use is None else node.q_use[rows],
         )
 
     def evaluate_poses(

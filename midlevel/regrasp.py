@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,7 +40,7 @@ from lowlevel.errors import InputError, MidLevelError
 from lowlevel.ik import IKParams
 from lowlevel.transform import make_transform
 from midlevel.keyposes import expand_path
-from midlevel.placements import Placement, associate_grasps_report
+from midlevel.placements import Placement
 from midlevel.pose_checks import PoseChecker, PoseSpec, scene_key
 from midlevel.regrasp_graph import NodeGrasps, nodes_from_arrays, nodes_to_arrays
 from midlevel.regrasp_search import Infeasible, RegraspPlan, search_regrasp
@@ -243,37 +243,7 @@ class RegraspSolver:
         ``obstacles`` block: the hand at the grasp against them, and the robot at the node's
         key configurations (``release``: also at the pre-grasp; with a use motion, at its end
         too). ``removed`` adds their counts (``collision:<body>``, ``robot-collision``)."""
-        if obstacles is None or len(obstacles) == 0 or len(node) == 0:
-            return node
-        removed = dict(node.removed)
-        ids = node.grasp_ids
-        _, (report,) = associate_grasps_report(
-            [Placement(node.T_world_object, 0.0, ())],
-            self.grasps.subset(ids),
-            self.gripper,
-            obstacles=obstacles,
-            table=False,
-        )
-        for reason, count in report.removed_by.items():
-            removed[f"collision:{reason}"] = removed.get(f"collision:{reason}", 0) + count
-        rows = np.asarray(report.grasp_ids, dtype=np.int64)
-        q_use = None if node.q_use is None else node.q_use[rows]
-        free = self._checks.robot_free(
-            node.T_world_object, ids[rows], node.q_pregrasp[rows], node.q_grasp[rows],
-            node.q_retract[rows], obstacles, release, q_use, extra=True,
-        )  # fmt: skip
-        removed["robot-collision"] = removed.get("robot-collision", 0) + int((~free).sum())
-        rows = rows[free]
-        return replace(
-            node,
-            grasp_ids=ids[rows],
-            q_pregrasp=node.q_pregrasp[rows],
-            q_grasp=node.q_grasp[rows],
-            q_retract=node.q_retract[rows],
-            T_world_tcp=node.T_world_tcp[rows],
-            removed=removed,
-            q_use=None if node.q_use is None else node.q_use[rows],
-        )
+        return self._checks.restrict(node, obstacles, release)
 
     def regrasp_nodes(self, obstacles: CollisionScene | None = None) -> list[NodeGrasps]:
         """Every selected stable placement at every regrasp spot (evaluated once in the static

@@ -69,7 +69,7 @@ from lowlevel.trajectory import ActionTrajectory, MotionSegment, Trajectory
 from midlevel.grasps import Grasp, GraspSet
 from midlevel.keyposes import KeyPose
 from midlevel.placements import Placement
-from midlevel.regrasp import Infeasible
+from midlevel.regrasp_search import Infeasible
 from tamp.core.pddl import problem_pddl
 from tamp.core.plan import (
     GripperDescription,
@@ -392,7 +392,7 @@ def _action_json(a: PlanAction) -> dict:
 def action_json(
     name: str, object_name: str, plan, trajectory: ActionTrajectory | None = None
 ) -> dict:
-    """One action of a plan from a :class:`~midlevel.regrasp.RegraspPlan` and, when motion
+    """One action of a plan from a :class:`~midlevel.regrasp_search.RegraspPlan` and, when motion
     was planned, its :class:`~lowlevel.trajectory.ActionTrajectory`."""
     return _action_json(PlanAction.from_regrasp_plan(name, object_name, plan, trajectory))
 

@@ -206,17 +206,6 @@ class JointPath:
     def ok(self) -> bool:
         return True
 
-    def to_json(self) -> dict:
-        return {
-            "label": self.label,
-            "method": self.method,
-            "waypoints": self.waypoints.tolist(),
-            "planning_time_s": self.planning_time_s,
-            "length_before_simplify": self.length_before_simplify,
-            "length_after_simplify": self.length_after_simplify,
-            "n_validity_checks": self.n_validity_checks,
-        }
-
 
 @dataclass(frozen=True)
 class MotionFailure:
@@ -240,14 +229,6 @@ class MotionFailure:
 
     def __str__(self) -> str:
         return f"motion for {self.segment!r} failed after {self.time_s:.3f} s: {self.reason}"
-
-    def to_json(self) -> dict:
-        return {
-            "label": self.segment,
-            "reason": self.reason,
-            "time_s": self.time_s,
-            "n_validity_checks": self.n_validity_checks,
-        }
 
 
 # --------------------------------------------------------------------------------------------

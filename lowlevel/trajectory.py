@@ -368,14 +368,6 @@ class Trajectory:
         """Seconds from the first to the last waypoint, or ``None`` when untimed."""
         return None if self.times is None else float(self.times[-1] - self.times[0])
 
-    def to_json(self) -> dict:
-        return {
-            "waypoints": self.waypoints.tolist(),
-            "gripper_width": self.gripper_width.tolist(),
-            "holding": self.holding.tolist(),
-            "times": None if self.times is None else self.times.tolist(),
-        }
-
 
 class SegmentKind(StrEnum):
     """How a trajectory segment moves: a straight Cartesian line of the TCP (``"cartesian"``,
@@ -420,23 +412,6 @@ class MotionSegment:
         object.__setattr__(self, "kind", SegmentKind(self.kind))
         if not 0 <= self.start <= self.end:
             raise InputError(f"MotionSegment waypoints {self.start}..{self.end} are not ordered")
-
-    def to_json(self) -> dict:
-        out = {
-            "from": self.from_keypose,
-            "to": self.to_keypose,
-            "kind": str(self.kind),
-            "start": self.start,
-            "end": self.end,
-            "planning_time_s": float(self.planning_time_s),
-        }
-        for key in ("method", "n_validity_checks"):
-            if getattr(self, key) is not None:
-                out[key] = getattr(self, key)
-        for key in ("length_before_simplify", "length_after_simplify"):
-            if getattr(self, key) is not None:
-                out[key] = float(getattr(self, key))
-        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -491,16 +466,3 @@ class ActionTrajectory:
     def times(self) -> np.ndarray | None:
         """``(k,)`` float seconds, or None."""
         return self.trajectory.times
-
-    def to_json(self) -> dict:
-        """The ``"trajectory"`` entry of a plan file (see :mod:`tamp.formats`)."""
-        t = self.trajectory
-        return {
-            "q": t.waypoints.tolist(),
-            "gripper_width": t.gripper_width.tolist(),
-            "holding": t.holding.tolist(),
-            "transfer": self.transfer.tolist(),
-            "keypose": self.keypose.tolist(),
-            "times": None if t.times is None else t.times.tolist(),
-            "segments": [s.to_json() for s in self.segments],
-        }

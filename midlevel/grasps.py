@@ -109,19 +109,6 @@ class Grasp:
             )
         object.__setattr__(self, "robustness", float(self.robustness))
 
-    def to_json(self) -> dict:
-        return {
-            "pose_in_object": self.T_object_tcp.tolist(),
-            "width": self.width,
-            "contacts": self.contacts.tolist(),
-            "normals": self.normals.tolist(),
-            "quality": self.quality,
-            "seat_points": self.seat_count.tolist(),
-            "seat_spread": self.seat_spread.tolist(),
-            "seat_tilt": self.seat_tilt.tolist(),
-            "robustness": self.robustness,
-        }
-
 
 #: The per-grasp arrays of a :class:`GraspSet`, in order, with their per-grasp shapes.
 GRASP_ARRAYS = {
@@ -192,9 +179,6 @@ class GraspSet:
         idx = np.asarray(indices, dtype=np.int64)
         arrays = {name: getattr(self, name)[idx] for name in GRASP_ARRAYS}
         return GraspSet(**arrays, gripper=self.gripper, mu=self.mu)
-
-    def to_json(self) -> list[dict]:
-        return [g.to_json() for g in self]
 
 
 # --------------------------------------------------------------------------------------------

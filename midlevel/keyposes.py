@@ -85,18 +85,6 @@ class KeyPose:
         object.__setattr__(self, "gripper_width", float(self.gripper_width))
         object.__setattr__(self, "holding", bool(self.holding))
 
-    def to_json(self) -> dict:
-        return {
-            "kind": self.kind.value,
-            "q": [float(v) for v in self.q],
-            "gripper_width": self.gripper_width,
-            "object_pose": self.T_world_object.tolist(),
-            "tcp_pose": self.T_world_tcp.tolist(),
-            "holding": self.holding,
-            "node": self.node,
-            "grasp": self.grasp_id,
-        }
-
 
 def expand_path(
     graph: RegraspGraph,

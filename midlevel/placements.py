@@ -149,20 +149,6 @@ class Placement:
             n.setflags(write=False)
             object.__setattr__(self, "facet_normal", n)
 
-    def to_json(self) -> dict:
-        return {
-            "pose": self.T_world_object.tolist(),
-            "margin": float(self.margin),
-            "relative_margin": float(self.relative_margin),
-            "fragility": float(self.fragility),
-            "drop_probability": float(self.drop_probability),
-            "com_height": float(self.com_height),
-            "tip_angle_deg": float(np.degrees(self.tip_angle)),
-            "holds": bool(self.holds),
-            "why": self.why,
-            "grasps": list(self.grasp_ids),
-        }
-
 
 # --- parameters ------------------------------------------------------------------------------
 @dataclass(frozen=True)

@@ -46,14 +46,6 @@ class Infeasible:
     def __str__(self) -> str:
         return self.reason
 
-    def to_json(self) -> dict:
-        return {
-            "stage": self.stage,
-            "reason": self.reason,
-            "removed": dict(self.removed),
-            "blockers": list(self.blockers),
-        }
-
 
 @dataclass(frozen=True, eq=False)
 class RegraspPlan:
@@ -82,20 +74,6 @@ class RegraspPlan:
     @property
     def regrasps(self) -> int:
         return self.path.regrasps
-
-    def to_json(self) -> dict:
-        return {
-            "object": self.object_name,
-            "regrasps": self.regrasps,
-            "path": list(self.path.nodes),
-            "grasp_ids": list(self.path.grasp_ids),
-            "grasps": [
-                {"grasp": T.tolist(), "width": float(w)}
-                for T, w in zip(self.grasps_in_object, self.grasp_widths, strict=True)
-            ],
-            "keyposes": [k.to_json() for k in self.keyposes],
-            "timings": dict(self.timings),
-        }
 
 
 def _blockers(nodes: Sequence[NodeGrasps], movable: Sequence[str]) -> tuple[str, ...]:

@@ -6,6 +6,7 @@ import pytest
 
 from lowlevel.errors import InputError
 from lowlevel.trajectory import Trajectory, densify, path_length, time_parameterize
+from tamp.core.plan_io import trajectory_json
 
 
 def random_path(seed, k=6, n=7):
@@ -106,7 +107,7 @@ def test_trajectory_is_frozen_and_serialises():
     assert len(traj) == 4 and traj.n_joints == 3 and traj.duration == pytest.approx(times[-1])
     with pytest.raises(ValueError):
         traj.waypoints[0, 0] = 1.0
-    data = json.loads(json.dumps(traj.to_json()))
+    data = json.loads(json.dumps(trajectory_json(traj)))
     again = Trajectory(
         data["waypoints"], data["gripper_width"], np.array(data["holding"]), data["times"]
     )
@@ -131,7 +132,7 @@ def test_action_trajectory_checks_its_shapes_and_writes_plain_strings():
     assert seg.kind is SegmentKind.FREE
     traj = ActionTrajectory(base, [-1, -1, -1], [0, -1, 1], [seg])
     assert len(traj) == 3 and traj.q.shape == (3, 2) and not traj.keypose.flags.writeable
-    data = json.loads(json.dumps(traj.to_json()))
+    data = json.loads(json.dumps(trajectory_json(traj)))
     assert data["segments"] == [
         {"from": 0, "to": 1, "kind": "free", "start": 0, "end": 2, "planning_time_s": 0.1,
          "method": "straight"}

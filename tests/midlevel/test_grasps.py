@@ -15,6 +15,7 @@ from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams, GraspSet, plan_grasps
 from midlevel.gripper import PAD_COMPLIANCE, get_gripper
 from midlevel.objects import ObjectModel, load_object
+from tamp.core.plan_io import grasps_json
 from tests.midlevel.test_grasps_seating import seat_problems
 
 
@@ -346,7 +347,7 @@ def test_bad_parameters(kwargs):
 
 def test_grasp_set_json_round_trip(robotiq):
     g = plan_grasps(load_object("capacitor"), robotiq)
-    doc = g.to_json()
+    doc = grasps_json(g)
     assert len(doc) == len(g)
     assert np.allclose(np.array(doc[0]["pose_in_object"]), g.T_object_tcp[0])
     assert np.allclose(np.array(doc[-1]["contacts"]), g.contacts[-1])

@@ -25,6 +25,7 @@ from lowlevel.trajectory import ActionTrajectory, SegmentKind, densify
 from lowlevel.transform import invert, make_transform, rotation_angle
 from midlevel.keyposes import KeyPose
 from tamp.core.motion import CARTESIAN_PAIRS, MotionSettings, plan_keypose_motion
+from tamp.core.plan_io import trajectory_json
 from tamp.formats import parse_plan
 
 SCENE = Path(__file__).resolve().parents[3] / "examples" / "scenes" / "puzzle_flip.toml"
@@ -59,7 +60,7 @@ def plan_pair(robot, scene, q_a, q_b, settings=None, label="query"):
         robot, scene, CUBE.vertices, CUBE.faces, keys, np.eye(4)[None], settings, label=label
     )
     assert isinstance(traj, ActionTrajectory)
-    return traj.to_json()
+    return trajectory_json(traj)
 
 
 def with_cube(scene: CollisionScene) -> CollisionScene:
@@ -221,7 +222,7 @@ def flip(robot):
     assert plan.ok and plan.regrasps >= 1
     traj = plan_action_motion(world, "puzzle_l", plan)
     assert isinstance(traj, ActionTrajectory)
-    return world, spec, plan, traj.to_json()
+    return world, spec, plan, trajectory_json(traj)
 
 
 def test_action_trajectory_is_typed_with_enum_kinds(flip):
@@ -238,7 +239,7 @@ def test_action_trajectory_is_typed_with_enum_kinds(flip):
     motion = [s for s in traj.segments if s.kind != SegmentKind.GRIPPER]
     assert [s.from_keypose for s in motion] == list(range(len(plan.keyposes) - 1))
     assert SegmentKind.GRIPPER in kinds
-    again, first = json.loads(json.dumps(traj.to_json())), json.loads(json.dumps(written))
+    again, first = json.loads(json.dumps(trajectory_json(traj))), json.loads(json.dumps(written))
     for seg in again["segments"] + first["segments"]:
         assert seg.pop("planning_time_s") >= 0.0
     assert again == first  # deterministic, and JSON keeps the kinds as plain strings
@@ -566,7 +567,7 @@ def test_cached_trajectory_is_the_planned_one_and_keyed_on_the_scene(flip, tmp_p
     )
     again = motion_module.plan_action_motion(cached_world, "puzzle_l", plan)
     assert calls == []
-    a, b = again.to_json(), first.to_json()
+    a, b = trajectory_json(again), trajectory_json(first)
     assert a == b and a["q"] == written["q"]
     assert [s.kind for s in again.segments] == [s.kind for s in first.segments]
     # a body the motion must now clear: another key, planned again

@@ -79,3 +79,23 @@ def test_reading_a_bad_plan_names_the_key(shipped):
     del data["robot"]["tcp_frame"]
     with pytest.raises(InputError, match=r"robot\.tcp_frame"):
         plan_from_json(data)
+
+
+def test_one_module_turns_plans_into_json():
+    """No tier object writes itself: lowlevel, midlevel and the core define no ``to_json``
+    and no ``*_json`` function outside :mod:`tamp.core.plan_io`."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3]
+    found = []
+    for folder in ("lowlevel", "midlevel", "tamp/core", "tamp/formats"):
+        for path in sorted((root / folder).rglob("*.py")):
+            if path.name == "plan_io.py" and path.parent.name == "core":
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.FunctionDef) and (
+                    node.name == "to_json" or node.name.endswith("_json")
+                ):
+                    found.append(f"{path.relative_to(root)}:{node.name}")
+    assert found == []

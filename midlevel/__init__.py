@@ -28,7 +28,7 @@ __all__ = [
     "RegraspSpot",
     "RegraspPlan",
     "RegraspSolver",
-    "Infeasible",
+    "RegraspFailure",
 ]
 
 _WHERE = {
@@ -54,7 +54,7 @@ _WHERE = {
     "RegraspSpot": "regrasp",
     "RegraspPlan": "regrasp_search",
     "RegraspSolver": "regrasp",
-    "Infeasible": "regrasp_search",
+    "RegraspFailure": "regrasp_search",
 }
 
 

@@ -22,7 +22,7 @@ counted in :attr:`~midlevel.regrasp_graph.NodeGrasps.removed`):
 The solver delegates: the checks to a :class:`~midlevel.pose_checks.PoseChecker`, the choice
 of placements and grasps to :mod:`midlevel.regrasp_selection`, the search of a query's graph
 (and its outcome, :class:`~midlevel.regrasp_search.RegraspPlan` or
-:class:`~midlevel.regrasp_search.Infeasible`) to :mod:`midlevel.regrasp_search` and the
+:class:`~midlevel.regrasp_search.RegraspFailure`) to :mod:`midlevel.regrasp_search` and the
 expansion of the path into key poses to :func:`midlevel.keyposes.expand_path`; it keeps the
 nodes (in memory and in the persistent cache) and the queries.
 """
@@ -43,7 +43,7 @@ from midlevel.keyposes import expand_path
 from midlevel.placements import Placement
 from midlevel.pose_checks import PoseChecker, PoseSpec, scene_key
 from midlevel.regrasp_graph import NodeGrasps, nodes_from_arrays, nodes_to_arrays
-from midlevel.regrasp_search import Infeasible, RegraspPlan, search_regrasp
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan, search_regrasp
 from midlevel.regrasp_selection import select_diverse, select_placements
 from midlevel.resting_poses import placement_at
 
@@ -378,7 +378,7 @@ class RegraspSolver:
         hold: bool = False,
         goal_region=None,
         use_in_object: Sequence[float] | None = None,
-    ) -> RegraspPlan | Infeasible:
+    ) -> RegraspPlan | RegraspFailure:
         """Plan the key poses that take the object from ``T_world_start`` to ``T_world_goal``.
 
         Args:
@@ -391,7 +391,7 @@ class RegraspSolver:
             movable: names among ``obstacles`` that a higher-level planner could move or avoid
                 (objects it placed, objects still at their starts); those that removed
                 candidates are reported as
-                :attr:`~midlevel.regrasp_search.Infeasible.blockers`.
+                :attr:`~midlevel.regrasp_search.RegraspFailure.blockers`.
             hold: the goal keeps the object in the hand (a tool at its working pose): the
                 plan ends at a ``hold`` key pose after lowering it into the goal, with no
                 release and no return home.
@@ -403,7 +403,7 @@ class RegraspSolver:
 
         Returns:
             a :class:`~midlevel.regrasp_search.RegraspPlan`, or an
-            :class:`~midlevel.regrasp_search.Infeasible` naming the stage and the checks
+            :class:`~midlevel.regrasp_search.RegraspFailure` naming the stage and the checks
             (with every usable grasp: a query that the diverse subset of
             ``params.max_grasps`` cannot answer is asked again with all of them).
         """
@@ -440,7 +440,7 @@ class RegraspSolver:
         hold,
         goal_region,
         use_in_object,
-    ) -> RegraspPlan | Infeasible:
+    ) -> RegraspPlan | RegraspFailure:
         scene = self._merge(obstacles)
         T_s = self._check_pose(T_world_start, "start", scene)
         T_g = self._check_pose(T_world_goal, "goal", scene)
@@ -470,7 +470,7 @@ class RegraspSolver:
             self.params.robust_weight * (1.0 - np.asarray(self.grasps.robustness)),
             self.robot.q_home,
         )  # fmt: skip
-        if isinstance(found, Infeasible):
+        if isinstance(found, RegraspFailure):
             return found
         graph, path = found
         plan = expand_path(
@@ -497,7 +497,7 @@ class RegraspSolver:
         obstacles: CollisionScene | None = None,
         movable: Sequence[str] = (),
         hold: bool = False,
-    ) -> RegraspPlan | Infeasible:
+    ) -> RegraspPlan | RegraspFailure:
         """Place the object at ``position`` (3,) m with ``rotation`` (3, 3): the paper's
         interface function for a high-level planner."""
         T_goal = make_transform(np.asarray(rotation, dtype=np.float64), position)

@@ -3,7 +3,7 @@
 :func:`search_regrasp` builds the :class:`~midlevel.regrasp_graph.RegraspGraph` of a query's
 start, goal and regrasp nodes and searches it; the outcome is a :class:`RegraspPlan` (the key
 poses, once the path is expanded, :func:`midlevel.keyposes.expand_path`) or an
-:class:`Infeasible` saying which stage failed, which checks removed the grasps and which movable
+:class:`RegraspFailure` saying which stage failed, which checks removed the grasps and which movable
 obstacles were in the way.
 """
 
@@ -17,11 +17,11 @@ import numpy as np
 from midlevel.keyposes import KeyPose
 from midlevel.regrasp_graph import GraphPath, NodeGrasps, RegraspGraph
 
-__all__ = ["RegraspPlan", "Infeasible", "search_regrasp"]
+__all__ = ["RegraspPlan", "RegraspFailure", "search_regrasp"]
 
 
 @dataclass(frozen=True)
-class Infeasible:
+class RegraspFailure:
     """Why no regrasp plan exists; a semantic attachment upstream learns from it.
 
     Attributes:
@@ -107,7 +107,7 @@ def search_regrasp(
     fragility: Sequence[float],
     transfer_costs: np.ndarray,
     q_home: np.ndarray,
-) -> tuple[RegraspGraph, GraphPath] | Infeasible:
+) -> tuple[RegraspGraph, GraphPath] | RegraspFailure:
     """The regrasp graph of a query for object ``name`` and its cheapest path from ``start``
     to ``goal`` through the ``regrasp`` nodes, or why there is none.
 
@@ -116,24 +116,24 @@ def search_regrasp(
         start, goal: the query's start and goal nodes.
         regrasp: the nodes at the regrasp spots (the empty ones are left out of the graph).
         present: the query's movable obstacles present in its scene (the candidates for
-            :attr:`Infeasible.blockers`).
+            :attr:`RegraspFailure.blockers`).
         fragility: every placement's :attr:`~midlevel.placements.Placement.fragility`.
         transfer_costs: ``(n,)`` radians added to a transfer with each grasp (robustness).
         q_home: the robot's home configuration, where the path starts and ends.
 
     Returns:
-        ``(graph, path)``, or an :class:`Infeasible` of stage ``"goal"`` or ``"start"`` (no
+        ``(graph, path)``, or an :class:`RegraspFailure` of stage ``"goal"`` or ``"start"`` (no
         grasp survives there) or ``"graph"`` (no path joins them).
     """
     if len(goal) == 0:
-        return Infeasible(
+        return RegraspFailure(
             "goal",
             _why(name, goal, "the goal pose"),
             dict(goal.removed),
             _blockers([goal], present),
         )
     if len(start) == 0:
-        return Infeasible(
+        return RegraspFailure(
             "start",
             _why(name, start, "the start pose"),
             dict(start.removed),
@@ -146,7 +146,7 @@ def search_regrasp(
         for node in (start, goal, *regrasp):
             for k, v in node.removed.items():
                 removed[k] = removed.get(k, 0) + v
-        return Infeasible(
+        return RegraspFailure(
             "graph",
             f"{name}: {len(start)} grasps survive at the start and {len(goal)} at "
             f"the goal, but no sequence of the {len(regrasp)} regrasp placements connects them",

@@ -9,7 +9,7 @@ for a failure: a placed object that removed candidates ("place it later") and an
 moved that is in the way ("move it first"). The object's
 :class:`~midlevel.regrasp.RegraspSolver` plans the regrasp sequence. A
 :class:`~midlevel.regrasp_search.RegraspPlan` becomes :class:`tamp.core.attachment.Feasible` (its payload),
-a :class:`midlevel.regrasp_search.Infeasible` becomes :class:`tamp.core.attachment.Infeasible` with the same
+a :class:`midlevel.regrasp_search.RegraspFailure` becomes :class:`tamp.core.attachment.Infeasible` with the same
 reason, stage and blockers. A goal or start pose that overlaps a movable object is infeasible
 with that object as the blocker; overlap with a static obstacle is an input error.
 """
@@ -41,7 +41,7 @@ class OracleCall:
         action: the ground action checked.
         placed: the objects at their goals (obstacles), in placement order.
         waiting: the objects at their starts (obstacles), sorted.
-        result: the :class:`~midlevel.regrasp_search.RegraspPlan` or :class:`~midlevel.regrasp_search.Infeasible`.
+        result: the :class:`~midlevel.regrasp_search.RegraspPlan` or :class:`~midlevel.regrasp_search.RegraspFailure`.
         seconds: wall time of the query (grasp/placement planning included when it ran).
         timings: seconds per stage, keys of :data:`MIDLEVEL_STAGES` (the stages a failed query
             does not report are 0).
@@ -192,7 +192,7 @@ class MidLevelOracle:
         overlap) overlaps a ``movable`` body of the query's ``obstacles`` scene, else None."""
         if not movable:
             return None
-        from midlevel.regrasp_search import Infeasible as MidInfeasible
+        from midlevel.regrasp_search import RegraspFailure
 
         obj = self.world.objects[name]
         if name not in self._geometry:
@@ -202,7 +202,7 @@ class MidLevelOracle:
         hits = sorted(h for h in obstacles.colliding(self._geometry[name], lifted) if h in movable)
         if not hits:
             return None
-        return MidInfeasible(
+        return RegraspFailure(
             label,
             f"{name}: the {label} pose overlaps {', '.join(hits)} where "
             + ("they stand" if len(hits) > 1 else "it stands"),

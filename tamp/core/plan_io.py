@@ -69,7 +69,7 @@ from lowlevel.trajectory import ActionTrajectory, MotionSegment, Trajectory
 from midlevel.grasps import Grasp, GraspSet
 from midlevel.keyposes import KeyPose
 from midlevel.placements import Placement
-from midlevel.regrasp_search import Infeasible
+from midlevel.regrasp_search import RegraspFailure
 from tamp.core.pddl import problem_pddl
 from tamp.core.plan import (
     GripperDescription,
@@ -115,7 +115,7 @@ __all__ = [
     "grasp_json",
     "grasps_json",
     "placement_json",
-    "infeasible_json",
+    "regrasp_failure_json",
     "joint_path_json",
     "motion_failure_json",
     # plans written piecewise (tests and checkers build plans this way)
@@ -628,7 +628,7 @@ def placement_json(p: Placement) -> dict:
     }
 
 
-def infeasible_json(failure: Infeasible) -> dict:
+def regrasp_failure_json(failure: RegraspFailure) -> dict:
     """Why the regrasp solver found no plan."""
     return {
         "stage": failure.stage,

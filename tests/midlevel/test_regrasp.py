@@ -13,7 +13,7 @@ from midlevel.gripper import get_gripper
 from midlevel.objects import load_object
 from midlevel.placements import plan_placements
 from midlevel.regrasp import RegraspSolver, RegraspSpot
-from midlevel.regrasp_search import Infeasible, RegraspPlan
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from midlevel.resting_poses import placement_at
 
 SPOTS = (RegraspSpot((0.45, -0.25), 0.0), RegraspSpot((0.45, 0.25), 0.5))
@@ -115,7 +115,7 @@ def test_unreachable_goal_is_infeasible_because_of_ik(setup):
     solver = setup[-1]
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (1.6, 0.0), 0.0)
     result = solver.reorient(T_start, T_goal)
-    assert isinstance(result, Infeasible)
+    assert isinstance(result, RegraspFailure)
     assert result.stage == "goal"
     assert result.removed["ik"] > 0
     assert "ik" in result.reason and "puzzle_l" in result.reason
@@ -138,7 +138,7 @@ def test_goal_enclosed_by_a_placed_object_names_the_blocker(setup):
         "neighbour", ring.vertices, ring.faces, make_transform(None, [c[0], c[1], 0.015])
     )
     result = solver.reorient(T_start, T_goal, obstacles=walls, movable=["neighbour"])
-    assert isinstance(result, Infeasible)
+    assert isinstance(result, RegraspFailure)
     assert result.stage == "goal"
     assert result.removed["collision:neighbour"] > 0
     assert result.blockers == ("neighbour",)
@@ -333,7 +333,7 @@ def test_the_grasp_sample_never_hides_a_grasp_of_the_start_or_the_goal(setup):
     assert isinstance(plan, RegraspPlan) and plan.regrasps == 0
     check_plan(setup, plan, T_start, T_goal)
     far = small.reorient(T_start, pose(setup, 0, (1.6, 0.0), 0.0))
-    assert isinstance(far, Infeasible) and far.stage == "goal"
+    assert isinstance(far, RegraspFailure) and far.stage == "goal"
     assert sum(far.removed.values()) == len(grasps)
 
 

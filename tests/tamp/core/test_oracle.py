@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from lowlevel.errors import InputError
-from midlevel.regrasp_search import Infeasible as MidInfeasible
-from midlevel.regrasp_search import RegraspPlan
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from tamp.core.attachment import Feasible, GeometricOracle, GeometricState, Infeasible
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction
@@ -48,7 +47,7 @@ def test_feasible_answer_carries_the_regrasp_plan(oracle, world):
 def test_placed_blocker_becomes_an_attachment_infeasible(oracle, world):
     answer = oracle.check(PACK_T, GeometricState(("puzzle_z",)))
     assert isinstance(answer, Infeasible)  # the attachment loop's class, not the mid-level's
-    assert not isinstance(answer, MidInfeasible)
+    assert not isinstance(answer, RegraspFailure)
     assert answer.blockers == ("puzzle_z",) and answer.stage == "goal"
     assert "collision:puzzle_z" in answer.reason
     # the same query straight to the solver agrees
@@ -57,7 +56,7 @@ def test_placed_blocker_becomes_an_attachment_infeasible(oracle, world):
     direct = world.solver("puzzle_t").reorient(
         spec.T_world_start, spec.T_world_goal, spec.backward, obstacles, ["puzzle_z"]
     )
-    assert isinstance(direct, MidInfeasible) and direct.blockers == ("puzzle_z",)
+    assert isinstance(direct, RegraspFailure) and direct.blockers == ("puzzle_z",)
 
 
 def test_answers_are_cached_per_set_of_placed_objects(oracle):

@@ -11,7 +11,7 @@ from scipy.spatial import ConvexHull, Delaunay
 from lowlevel.collision import mesh_geometry
 from midlevel.catalogue_meshes import assembly_directions, assembly_layout
 from midlevel.fixtures import packing_box
-from midlevel.regrasp_search import Infeasible, RegraspPlan
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from tamp.core.pddl import geometric_objects, load_problem
 from tamp.core.scene import load_scene
 from tamp.core.world import build_world
@@ -121,7 +121,7 @@ def test_packing_order_geometry(worlds):
         )
 
     bad = query("puzzle_t", ["puzzle_z"])
-    assert isinstance(bad, Infeasible) and bad.stage == "goal" and bad.blockers == ("puzzle_z",)
+    assert isinstance(bad, RegraspFailure) and bad.stage == "goal" and bad.blockers == ("puzzle_z",)
     assert bad.removed["collision:puzzle_z"] > 0
     placed = []
     for name in ("puzzle_t", "puzzle_l", "puzzle_z"):

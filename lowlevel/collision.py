@@ -78,7 +78,9 @@ def fcl_transform(T: np.ndarray) -> fcl.Transform:
     return fcl.Transform(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
-def collide_pair(geom_a, T_a: np.ndarray, geom_b, T_b: np.ndarray) -> bool:
+def collide_pair(
+    geom_a: fcl.CollisionGeometry, T_a: np.ndarray, geom_b: fcl.CollisionGeometry, T_b: np.ndarray
+) -> bool:
     """Narrow-phase test between two fcl geometries at world poses ``T_a`` and ``T_b``."""
     oa = fcl.CollisionObject(geom_a, fcl_transform(T_a))
     ob = fcl.CollisionObject(geom_b, fcl_transform(T_b))
@@ -121,7 +123,7 @@ class CollisionScene:
     def add(
         self,
         name: str,
-        geometry,
+        geometry: fcl.CollisionGeometry,
         T_world_body: np.ndarray | None = None,
         mesh: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
@@ -191,7 +193,7 @@ class CollisionScene:
 
     # --- queries -----------------------------------------------------------------------------
     def colliding(
-        self, geometry, T_world_geom: np.ndarray, ignore: Iterable[str] = ()
+        self, geometry: fcl.CollisionGeometry, T_world_geom: np.ndarray, ignore: Iterable[str] = ()
     ) -> list[str]:
         """Sorted names of scene bodies that ``geometry`` at ``T_world_geom`` (4, 4) touches."""
         skip = set(ignore)
@@ -204,7 +206,9 @@ class CollisionScene:
                 hits.append(b.name)
         return sorted(hits)
 
-    def in_collision(self, geometry, T_world_geom: np.ndarray, ignore: Iterable[str] = ()) -> bool:
+    def in_collision(
+        self, geometry: fcl.CollisionGeometry, T_world_geom: np.ndarray, ignore: Iterable[str] = ()
+    ) -> bool:
         """Whether ``geometry`` at ``T_world_geom`` touches any scene body."""
         skip = set(ignore)
         probe = fcl.CollisionObject(geometry, fcl_transform(T_world_geom))
@@ -218,7 +222,7 @@ class CollisionScene:
 
 
 # --- geometry extents (appended helpers) ----------------------------------------------------
-def geometry_support(geometry, directions: np.ndarray) -> np.ndarray:
+def geometry_support(geometry: fcl.CollisionGeometry, directions: np.ndarray) -> np.ndarray:
     """Support function ``h(d) = max_{x in geometry} d·x`` in the geometry's own frame.
 
     Args:
@@ -248,7 +252,9 @@ def geometry_support(geometry, directions: np.ndarray) -> np.ndarray:
     return np.array([_support_by_probe(geometry, di) for di in d])
 
 
-def _support_by_probe(geometry, direction: np.ndarray, tol: float = 1e-9) -> float:
+def _support_by_probe(
+    geometry: fcl.CollisionGeometry, direction: np.ndarray, tol: float = 1e-9
+) -> float:
     """``max d·x`` over a bounded fcl geometry: an estimate from one fcl distance query to a
     probe box beyond the geometry, then *verified* with exact fcl collision tests against the
     half-space ``{x : d·x >= s}`` (``s`` is raised until nothing reaches it), so the result
@@ -289,7 +295,7 @@ def _support_by_probe(geometry, direction: np.ndarray, tol: float = 1e-9) -> flo
     return estimate + pad
 
 
-def geometry_local_aabb(geometry) -> tuple[np.ndarray, np.ndarray]:
+def geometry_local_aabb(geometry: fcl.CollisionGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned bounds ``(lo (3,), hi (3,))`` of an fcl geometry in its own frame, metres
     (``±inf`` where unbounded). See :func:`geometry_support`."""
     axes = np.vstack([np.eye(3), -np.eye(3)])
@@ -297,7 +303,7 @@ def geometry_local_aabb(geometry) -> tuple[np.ndarray, np.ndarray]:
     return -h[3:], h[:3]
 
 
-def halfspace_parameters(geometry) -> tuple[np.ndarray, float] | None:
+def halfspace_parameters(geometry: fcl.CollisionGeometry) -> tuple[np.ndarray, float] | None:
     """``(normal (3,), offset)`` of an fcl half-space ``{x : normal·x <= offset}`` (in its own
     frame), or ``None`` when ``geometry`` is not a half-space."""
     if isinstance(geometry, fcl.Halfspace):
@@ -305,7 +311,12 @@ def halfspace_parameters(geometry) -> tuple[np.ndarray, float] | None:
     return None
 
 
-def collide_poses(geom_a, T_world_a: np.ndarray, geom_b, T_world_b: np.ndarray) -> np.ndarray:
+def collide_poses(
+    geom_a: fcl.CollisionGeometry,
+    T_world_a: np.ndarray,
+    geom_b: fcl.CollisionGeometry,
+    T_world_b: np.ndarray,
+) -> np.ndarray:
     """Narrow-phase tests of ``geom_a`` at each of the poses ``T_world_a`` ``(m, 4, 4)`` against
     ``geom_b`` at ``T_world_b`` ``(4, 4)``; returns ``(m,)`` bool. Meant for the few candidates
     a broad phase leaves: one fcl call per pose, fcl objects reused."""

@@ -269,7 +269,7 @@ def solve_ik_path(
     lo, hi = robot.q_lower + margin, robot.q_upper - margin
     poses = interpolate_poses(Ta, Tb, np.linspace(0.0, 1.0, n_steps))
     out = np.empty((m, n_steps, robot.n_arm))
-    ok = robot.within_limits(q0, tol=1e-9).copy()
+    ok = np.array(robot.within_limits(q0, tol=1e-9), dtype=bool)  # (m,): q0 is (m, n_arm)
     prev = np.clip(q0, lo, hi)
     for k in range(n_steps):
         Tk = poses[:, k]

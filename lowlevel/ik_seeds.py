@@ -30,7 +30,7 @@ __all__ = [
 ]
 
 
-def reference_configurations(robot: Robot, q_ref, n: int) -> np.ndarray:
+def reference_configurations(robot: Robot, q_ref: np.ndarray | None, n: int) -> np.ndarray:
     """``(n, n_arm)``: ``q_ref`` (``(n_arm,)`` or ``(n, n_arm)``) per target, default
     ``robot.q_home``; InputError when malformed."""
     if q_ref is None:
@@ -45,7 +45,9 @@ def reference_configurations(robot: Robot, q_ref, n: int) -> np.ndarray:
     return q
 
 
-def wrap_toward(robot: Robot, Q: np.ndarray, Q_ref: np.ndarray, lo, hi) -> np.ndarray:
+def wrap_toward(
+    robot: Robot, Q: np.ndarray, Q_ref: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
     """Shift revolute joints by multiples of 2 pi towards ``Q_ref`` where limits allow."""
     span = robot.q_upper - robot.q_lower
     wide = span > 2 * math.pi

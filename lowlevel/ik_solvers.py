@@ -78,7 +78,15 @@ def _lm_step(J: np.ndarray, e: np.ndarray, lam: np.ndarray, free=None) -> np.nda
     return _solve_spd(A, g)
 
 
-def iterate(robot: Robot, Q, R_t, p_t, lo, hi, params: IKParams):
+def iterate(
+    robot: Robot,
+    Q: np.ndarray,
+    R_t: np.ndarray,
+    p_t: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    params: IKParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run LM from seeds ``Q`` (m, n_arm) towards targets; returns (Q, pos_err, rot_err).
 
     Internally every array keeps the batch axis last (``(.., m)``) for vectorised speed.
@@ -223,7 +231,16 @@ def _iterate_one(kin: PinocchioTCP, robot: Robot, q, R_t, p_t, lo, hi, params: I
     return q, pe, re
 
 
-def iterate_each(kin: PinocchioTCP, robot: Robot, Q, R_t, p_t, lo, hi, params: IKParams):
+def iterate_each(
+    kin: PinocchioTCP,
+    robot: Robot,
+    Q: np.ndarray,
+    R_t: np.ndarray,
+    p_t: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    params: IKParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`iterate` one seed at a time with :func:`_iterate_one` (for a few seeds)."""
     out_q = np.empty_like(Q)
     out_pe = np.empty(len(Q))

@@ -26,10 +26,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import InputError
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = ["SMALL_BATCH_MAX", "TreeKinematics", "jacobian_soa", "se3_to_matrix"]
 
@@ -60,7 +64,7 @@ def _z_aligning_rotation(axis: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + (1 - c) * K @ K
 
 
-def se3_to_matrix(M) -> np.ndarray:
+def se3_to_matrix(M: pin.SE3) -> np.ndarray:
     """``(4, 4)`` float copy of a pinocchio ``SE3``."""
     return np.array(M.homogeneous, dtype=np.float64)
 

@@ -15,11 +15,15 @@ import functools
 import math
 import time
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import densify, step_counts
+
+if TYPE_CHECKING:
+    from ompl import base as ob
 
 __all__ = [
     "BatchValidityFn",
@@ -247,7 +251,7 @@ class SegmentChecker:
         return out
 
     # --- OMPL -------------------------------------------------------------------------------
-    def ompl_callback(self, space) -> Callable[[object], bool]:
+    def ompl_callback(self, space: ob.StateSpace) -> Callable[[object], bool]:
         """The OMPL state-validity callback for states of ``space``.
 
         Bounds are checked with OMPL's own ``satisfiesBounds`` (a C++ call, far cheaper than
@@ -270,7 +274,7 @@ class SegmentChecker:
 
         return callback
 
-    def ompl_motion_validator(self, si):
+    def ompl_motion_validator(self, si: ob.SpaceInformation) -> ob.MotionValidator:
         """An ``ompl.base.MotionValidator`` checking edges with :meth:`segment_valid`."""
         from ompl import base as ob
 

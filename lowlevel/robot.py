@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import overload
 
 import numpy as np
 
@@ -334,7 +335,11 @@ class Robot:
         """``q`` clipped into the joint limits (same shape)."""
         return np.clip(q, self.q_lower, self.q_upper)
 
-    def half_width(self, width: float | np.ndarray) -> np.ndarray:
+    @overload
+    def half_width(self, width: float) -> np.float64: ...
+    @overload
+    def half_width(self, width: np.ndarray) -> np.ndarray: ...
+    def half_width(self, width: float | np.ndarray) -> np.float64 | np.ndarray:
         """Half the jaw width clipped to ``width_limits / 2`` (metres), same shape as ``width``:
         the value of each jaw joint, and the slide of each sliding tool part."""
         lo, hi = self.width_limits[0] / 2.0, self.width_limits[1] / 2.0
@@ -363,7 +368,7 @@ class Robot:
         full[:, self._arm_q_slice] = Q
         if self._jaw_q_slice is not None:
             half = self.half_width(widths)
-            full[:, self._jaw_q_slice] = half[..., None] if np.ndim(half) else half
+            full[:, self._jaw_q_slice] = np.asarray(half)[..., None] if np.ndim(half) else half
         return full
 
     # --- kinematics -------------------------------------------------------------------------

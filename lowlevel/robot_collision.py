@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
+from typing import cast
 
 import fcl
 import numpy as np
@@ -261,6 +262,7 @@ class RobotCollisionChecker:
         if (
             base is None
             or base.snapshot != self._snapshot
+            or base.attached is None
             or base.attached.geometry is not attached.geometry
         ):
             return None
@@ -280,13 +282,24 @@ class RobotCollisionChecker:
             self._geometry_bounds[id(geometry)] = bounds
         return bounds[1], bounds[2]
 
+    def _scene_rows(self) -> SceneRows:
+        """The scene snapshot (taken by :meth:`_sync_scene`, which every query runs first)."""
+        rows = self._rows
+        assert rows is not None, "the scene snapshot is taken before any query"
+        return rows
+
     def _build_layout(self, attached: AttachedBody | None) -> Layout:
         return build_layout(
-            self.robot, self._tables, self._rows, self._snapshot, attached, self._local_bounds
+            self.robot,
+            self._tables,
+            self._scene_rows(),
+            self._snapshot,
+            attached,
+            self._local_bounds,
         )
 
     # --- broad phase ------------------------------------------------------------------------
-    def _poses(self, Q: np.ndarray, widths, L: Layout) -> Poses:
+    def _poses(self, Q: np.ndarray, widths: float | np.ndarray, L: Layout) -> Poses:
         """Geometry poses and bounds of layout ``L`` for configurations ``Q`` ``(n, n_arm)``
         (checked) and jaw widths (a float or ``(n,)``)."""
         robot = self.robot
@@ -296,7 +309,7 @@ class RobotCollisionChecker:
             half = robot.half_width(widths)
             if np.ndim(half):
                 offsets = np.repeat(offsets[None], len(Q), axis=0)
-                shift = L.jaw_dir * half[:, None, None]  # (n, g, 3)
+                shift = L.jaw_dir * np.asarray(half)[:, None, None]  # (n, g, 3)
             else:
                 offsets = offsets.copy()
                 shift = L.jaw_dir * float(half)  # (g, 3)
@@ -321,31 +334,34 @@ class RobotCollisionChecker:
         if not len(a):
             return _NONE
         n, g = P.n, L.n_geoms
+        rows = self._scene_rows()
         # one array, gathered once: X of the geometries, then Y of the geometries and the scene
-        W = np.empty((3, 2, 2 * g + self._rows.scene_Y.shape[2], n))
+        W = np.empty((3, 2, 2 * g + rows.scene_Y.shape[2], n))
         C, H = P.C.transpose(2, 3, 1, 0), P.H.transpose(2, 3, 1, 0)
         np.subtract(C, H, out=W[:, :, :g])
         np.add(C, H, out=W[:, :, g : 2 * g])
-        W[:, :, 2 * g :] = self._rows.scene_Y
+        W[:, :, 2 * g :] = rows.scene_Y
         Z = W.reshape(6, -1, n).take(L.pair_ab, axis=1)  # (6, 2p, n)
         p = len(a)
-        ov = (Z[:, :p] <= Z[:, p:]).all(axis=0)  # (p, n)
-        if self._rows.hs_general and L.n_hs:  # the exact support of the oriented box instead
+        ov = cast(np.ndarray, (Z[:, :p] <= Z[:, p:]).all(axis=0))  # (p, n): an array, not a bool
+        if rows.hs_general and L.n_hs:  # the exact support of the oriented box instead
             k = L.n_hs
             ga, h = a[:k], L.pair_b[:k] - g
-            normal = self._rows.hs_n[h]  # (k, 3)
+            normal = rows.hs_n[h]  # (k, 3)
             proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
             support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
                 "npj,pj->np", proj, L.h_local[ga]
             )
-            ov[:k] = (support <= self._rows.hs_d_pad[h]).T
-        return ov.T.nonzero()
+            ov[:k] = (support <= rows.hs_d_pad[h]).T
+        ci, pi = ov.T.nonzero()
+        return ci, pi
 
     def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: Poses) -> np.ndarray:
         """``(k,)`` bool: which candidates (not against a half-space) have overlapping oriented
         boxes."""
         L = P.layout
         g = L.n_geoms
+        rows = self._scene_rows()
         h, R, cw = L.h_local, P.R, P.cw
         a, b = L.pair_a[pi], L.pair_b[pi]
         keep = np.ones(len(pi), dtype=bool)
@@ -353,18 +369,18 @@ class RobotCollisionChecker:
         if pair.any():
             c, u, v = ci[pair], a[pair], b[pair]
             keep[pair] = _obb_overlap(cw[c, u], R[c, u], h[u], cw[c, v], R[c, v], h[v])
-        row = b - g - len(self._rows.hs_names)  # scene box rows
+        row = b - g - len(rows.hs_names)  # scene box rows
         box = ~pair
-        box[box] = self._rows.box_bounded[row[box]]  # an unbounded scene body has no oriented box
+        box[box] = rows.box_bounded[row[box]]  # an unbounded scene body has no oriented box
         if box.any():
             c, u, r = ci[box], a[box], row[box]
             keep[box] = _obb_overlap(
                 cw[c, u],
                 R[c, u],
                 h[u],
-                self._rows.box_c[r],
-                self._rows.box_R[r],
-                self._rows.box_h[r],
+                rows.box_c[r],
+                rows.box_R[r],
+                rows.box_h[r],
             )
         return keep
 
@@ -414,7 +430,7 @@ class RobotCollisionChecker:
         objs, names, hulls = L.objs, L.names, L.hulls
         pa, pb = L.pair_a_list, L.pair_b_list
         g, att, n_hs = L.n_geoms, L.attached_index, L.n_hs
-        planes = self._rows.hs_planes
+        planes = self._scene_rows().hs_planes
         request = self._request
         collide = fcl.collide
         result = fcl.CollisionResult
@@ -478,6 +494,7 @@ class RobotCollisionChecker:
             Q = Q[None]
         if not math.isfinite(float(Q.ravel() @ Q.ravel())) and not np.isfinite(Q).all():
             raise InputError("configuration contains NaN or inf")
+        w: float | np.ndarray
         if isinstance(widths, float | int):
             w = float(widths)
         else:

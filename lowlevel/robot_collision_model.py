@@ -28,6 +28,7 @@ from lowlevel.errors import InputError
 if TYPE_CHECKING:
     from lowlevel.robot import Robot
     from lowlevel.robot_collision import AttachedBody
+    from lowlevel.robot_geometry import CollisionGeom
 
 __all__ = [
     "Layout",
@@ -45,10 +46,12 @@ __all__ = [
 LocalBoundsFn = Callable[[object], tuple[np.ndarray, np.ndarray]]
 
 
-def local_box(g) -> tuple[np.ndarray, np.ndarray]:
+def local_box(g: CollisionGeom) -> tuple[np.ndarray, np.ndarray]:
     """Centre and half extents ``(3,), (3,)`` of a geometry's bounds in its own frame."""
     if g.kind == "mesh":
-        lo, hi = g.vertices.min(axis=0), g.vertices.max(axis=0)
+        V = g.vertices
+        assert V is not None, "a mesh geometry carries its hull's vertices"
+        lo, hi = V.min(axis=0), V.max(axis=0)
         return (lo + hi) / 2.0, (hi - lo) / 2.0
     if g.kind == "box":
         return np.zeros(3), np.asarray(g.params, dtype=np.float64)

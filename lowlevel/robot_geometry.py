@@ -9,12 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from lowlevel.errors import InputError
 from lowlevel.kinematics import se3_to_matrix
 from lowlevel.tool import Tool
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = ["CollisionGeom", "collision_geoms", "geometry_radius"]
 
@@ -53,7 +57,11 @@ def geometry_radius(g: CollisionGeom) -> float:
 
 
 def collision_geoms(
-    model, geom_model, tool: Tool | None, tool_joint: int | None, M_joint_flange
+    model: pin.Model,
+    geom_model: pin.GeometryModel,
+    tool: Tool | None,
+    tool_joint: int | None,
+    M_joint_flange: np.ndarray | None,
 ) -> tuple[list[CollisionGeom], dict[str, str | None], tuple[str, ...]]:
     """Collision geometries, geometric parent link of every link, static links.
 
@@ -65,13 +73,14 @@ def collision_geoms(
     """
     geoms = [_urdf_geom(model, go) for go in geom_model.geometryObjects]
     if tool is not None:
+        assert tool_joint is not None and M_joint_flange is not None, "a tool has its flange"
         geoms += _tool_geoms(tool, tool_joint, M_joint_flange)
     parents = _link_parents(model, geoms, tool)
     static = tuple(sorted({g.link for g in geoms if g.joint_id == 0}))
     return geoms, parents, static
 
 
-def _urdf_geom(model, go) -> CollisionGeom:
+def _urdf_geom(model: pin.Model, go: pin.GeometryObject) -> CollisionGeom:
     """The :class:`CollisionGeom` of one pinocchio geometry object (a mesh as its convex hull)."""
     import coal
     import trimesh
@@ -99,7 +108,8 @@ def _urdf_geom(model, go) -> CollisionGeom:
     verts = faces = None
     if kind == "mesh":
         try:
-            mesh = trimesh.load(go.meshPath, force="mesh")
+            # a Trimesh with force="mesh" (typed as any geometry)
+            mesh = cast(trimesh.Trimesh, trimesh.load(go.meshPath, force="mesh"))
         except Exception as exc:  # trimesh raises many types on broken files
             raise InputError(f"cannot load collision mesh {go.meshPath}: {exc}") from None
         hull = trimesh.Trimesh(mesh.vertices * scale, mesh.faces).convex_hull
@@ -108,7 +118,7 @@ def _urdf_geom(model, go) -> CollisionGeom:
     return CollisionGeom(link, j, M, kind, params, verts, faces)
 
 
-def _tool_geoms(tool: Tool, tool_joint: int | None, M_joint_flange) -> list[CollisionGeom]:
+def _tool_geoms(tool: Tool, tool_joint: int, M_joint_flange: np.ndarray) -> list[CollisionGeom]:
     """The tool's parts as convex-hull meshes on the flange's joint, with their jaw slides."""
     import trimesh
 

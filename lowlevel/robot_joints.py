@@ -9,15 +9,19 @@ speed. :class:`lowlevel.robot.Robot` uses these when it is built.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, TypeGuard
 
 import numpy as np
 
 from lowlevel.tool import DEFAULT_FINGER_SPEED, Tool
 
+if TYPE_CHECKING:
+    import pinocchio as pin
+
 __all__ = ["as_slice", "jaw_finger_speed", "jaw_joint_ids", "jaw_width_limits"]
 
 
-def jaw_joint_ids(model, arm_ids: Sequence[int]) -> tuple[int, ...]:
+def jaw_joint_ids(model: pin.Model, arm_ids: Sequence[int]) -> tuple[int, ...]:
     """The pinocchio joints driven by the jaw width: 1-dof prismatic joints not in ``arm_ids``."""
     jaw: list[int] = []
     for j in range(1, model.njoints):
@@ -29,11 +33,13 @@ def jaw_joint_ids(model, arm_ids: Sequence[int]) -> tuple[int, ...]:
     return tuple(jaw)
 
 
-def _has_sliding_parts(tool: Tool | None) -> bool:
+def _has_sliding_parts(tool: Tool | None) -> TypeGuard[Tool]:
     return tool is not None and any(p.jaw_sign for p in tool.parts)
 
 
-def jaw_width_limits(model, jaw_ids: Sequence[int], tool: Tool | None) -> tuple[float, float]:
+def jaw_width_limits(
+    model: pin.Model, jaw_ids: Sequence[int], tool: Tool | None
+) -> tuple[float, float]:
     """``(min, max)`` jaw width, metres: twice the jaw joints' common range, else the tool's
     ``width_limits`` when it has sliding parts, else ``(0, 0)``."""
     if jaw_ids:
@@ -42,11 +48,11 @@ def jaw_width_limits(model, jaw_ids: Sequence[int], tool: Tool | None) -> tuple[
         hi = float(np.min(model.upperPositionLimit[iq]))
         return (2.0 * lo, 2.0 * hi)
     if _has_sliding_parts(tool):
-        return tuple(tool.width_limits)
+        return tool.width_limits
     return (0.0, 0.0)
 
 
-def jaw_finger_speed(model, jaw_ids: Sequence[int], tool: Tool | None) -> float | None:
+def jaw_finger_speed(model: pin.Model, jaw_ids: Sequence[int], tool: Tool | None) -> float | None:
     """m/s, the speed limit of one finger: the smallest URDF velocity limit of the jaw joints
     (:data:`lowlevel.tool.DEFAULT_FINGER_SPEED` when it is not a positive number), else the
     tool's ``finger_speed`` when it has sliding parts, else ``None`` (no moving jaw)."""

@@ -15,6 +15,7 @@ import importlib.metadata
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from lowlevel.errors import InputError
 from lowlevel.kinematics import se3_to_matrix
 from lowlevel.robot_geometry import CollisionGeom, collision_geoms
 from lowlevel.tool import Tool
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = ["example_robot_data_dir", "parse_srdf", "tcp_chain", "urdf_robot_arguments"]
 
@@ -38,7 +42,7 @@ def example_robot_data_dir() -> Path:
     candidates: list[Path] = []
     try:
         dist = importlib.metadata.distribution("example-robot-data")
-        candidates.append(Path(dist.locate_file("cmeel.prefix/share/example-robot-data")))
+        candidates.append(Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data"))))
     except importlib.metadata.PackageNotFoundError:
         pass
     try:
@@ -199,7 +203,7 @@ def _tcp_frame_id(model, tcp_frame: str, urdf_path: Path) -> int:
     return model.getFrameId(tcp_frame)
 
 
-def tcp_chain(model, tcp_frame_id: int) -> list[int]:
+def tcp_chain(model: pin.Model, tcp_frame_id: int) -> list[int]:
     """The pinocchio joints from the root to the joint carrying frame ``tcp_frame_id``."""
     chain: list[int] = []
     j = int(model.frames[tcp_frame_id].parentJoint)
@@ -231,7 +235,7 @@ def _home_configuration(
     model,
     arm_ids: list[int],
     states: dict[str, dict[str, float]],
-    q_home: Sequence[float] | None,
+    q_home: Sequence[float] | np.ndarray | None,
 ) -> np.ndarray:
     """``(n_arm,)`` home configuration: ``q_home``, else the SRDF state named ``home``,
     ``default`` or ``ready``, else the neutral configuration clipped into the limits; checked

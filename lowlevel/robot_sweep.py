@@ -79,7 +79,7 @@ def _chain_reach(robot: Robot, r_att: float) -> np.ndarray:
     return reach
 
 
-def axis_geometry(robot: Robot):
+def axis_geometry(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per collision geometry: bounding-sphere centre in its frame ``(g, 3)`` and radius
     ``(g,)`` (plus the travel of a jaw joint or a sliding part), and which arm joints move
     it ``(n_arm, g)``; which arm joints move each other ``(n_arm, n_arm)``. Cached on the
@@ -103,8 +103,10 @@ def axis_geometry(robot: Robot):
     for g in robot.collision_geoms:
         pos = robot.tree.position(g.joint_id)
         if g.kind == "mesh":
-            c = (g.vertices.min(axis=0) + g.vertices.max(axis=0)) / 2.0
-            rad = float(np.linalg.norm(g.vertices - c, axis=1).max())
+            V = g.vertices
+            assert V is not None, "a mesh geometry carries its hull's vertices"
+            c = (V.min(axis=0) + V.max(axis=0)) / 2.0
+            rad = float(np.linalg.norm(V - c, axis=1).max())
         else:
             c = np.zeros(3)
             rad = geometry_radius(g) - float(np.linalg.norm(g.M_joint_geom[:3, 3]))

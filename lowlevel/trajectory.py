@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import overload
 
 import numpy as np
 
@@ -124,7 +125,11 @@ def densify(
     return out
 
 
-def _check_limits(limits: np.ndarray | None, n: int, name: str) -> np.ndarray | None:
+@overload
+def _check_limits(limits: None, n: int, name: str) -> None: ...
+@overload
+def _check_limits(limits: np.ndarray | float, n: int, name: str) -> np.ndarray: ...
+def _check_limits(limits: np.ndarray | float | None, n: int, name: str) -> np.ndarray | None:
     if limits is None:
         return None
     arr = np.broadcast_to(np.asarray(limits, dtype=np.float64), (n,)).copy()

@@ -5,6 +5,25 @@ This package knows nothing of grasps, placements or PDDL. Names are imported laz
 """
 
 from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the lazily imported names, for type checkers
+    from lowlevel.collision import CollisionScene
+    from lowlevel.errors import (
+        InputError,
+        LowLevelError,
+        MidLevelError,
+        ReorientError,
+        SymbolicError,
+    )
+    from lowlevel.ik import IKParams, IKResult, solve_ik, solve_ik_path
+    from lowlevel.motion import JointPath, MotionFailure, MotionParams, plan_joint_motion
+    from lowlevel.robot import Robot
+    from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+    from lowlevel.robots import load_robot
+    from lowlevel.tool import Tool, ToolPart
+    from lowlevel.trajectory import Trajectory, time_parameterize
+    from lowlevel.transform import Pose
 
 __all__ = [
     # errors
@@ -64,11 +83,11 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name in _WHERE:
         return getattr(import_module(f"lowlevel.{_WHERE[name]}"), name)
     raise AttributeError(f"module 'lowlevel' has no attribute {name!r}")
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(__all__)

@@ -94,7 +94,7 @@ class TreeKinematics:
             every joint; the root-to-TCP chain for IK).
     """
 
-    def __init__(self, model, joint_ids: Sequence[int] | None = None) -> None:
+    def __init__(self, model: pin.Model, joint_ids: Sequence[int] | None = None) -> None:
         import pinocchio as pin
 
         if joint_ids is None:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import overload
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
@@ -45,6 +45,9 @@ from lowlevel.robot_geometry import CollisionGeom
 from lowlevel.robot_joints import as_slice, jaw_finger_speed, jaw_joint_ids, jaw_width_limits
 from lowlevel.robot_loading import tcp_chain, urdf_robot_arguments
 from lowlevel.tool import Tool
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = ["Robot"]
 
@@ -77,13 +80,13 @@ class Robot:
         self,
         *,
         name: str,
-        model,
+        model: pin.Model,
         urdf_path: Path,
         srdf_path: Path | None,
         tcp_frame: str,
         arm_joint_ids: Sequence[int],
         q_home: np.ndarray,
-        T_world_base: np.ndarray,
+        T_world_base: np.ndarray | None,
         tool: Tool | None,
         collision_geoms: Sequence[CollisionGeom],
         disabled_pairs: set[frozenset[str]],
@@ -122,7 +125,7 @@ class Robot:
         self._T_root: np.ndarray | None = None
         self.T_world_base = np.eye(4) if T_world_base is None else T_world_base
 
-    def _init_jaw(self, model, tool: Tool | None) -> None:
+    def _init_jaw(self, model: pin.Model, tool: Tool | None) -> None:
         """The jaw joints, the jaw width's limits and finger speed, the sliding geometries."""
         import pinocchio as pin
 
@@ -134,7 +137,7 @@ class Robot:
         self._jaw_dir = np.array([g.jaw_dir for g in self.collision_geoms]).reshape(-1, 3)
         self._has_sliding = bool(np.any(self._jaw_dir))
 
-    def _init_chain(self, model, tcp_frame: str) -> None:
+    def _init_chain(self, model: pin.Model, tcp_frame: str) -> None:
         """The kinematics: the TCP chain (IK, batch axis last) and the whole tree (collision),
         and where the arm joints sit on the chain."""
         chain = tcp_chain(model, self._tcp_frame_id)
@@ -171,7 +174,7 @@ class Robot:
         self._M_joint_tcp = se3_to_matrix(frame.placement)
         self._M_joint_tcp.setflags(write=False)
 
-    def _init_configuration_maps(self, model) -> None:
+    def _init_configuration_maps(self, model: pin.Model) -> None:
         """Where the arm and jaw joints sit in pinocchio's configuration vector."""
         jaw_idx_q = np.array([model.joints[j].idx_q for j in self._jaw_ids], dtype=np.int64)
         self._jaw_q_slice = as_slice(jaw_idx_q) if len(jaw_idx_q) else None

@@ -41,7 +41,7 @@ this module holds the queries.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from typing import cast
 
@@ -61,6 +61,7 @@ from lowlevel.robot_collision_model import (
     robot_tables,
     scene_rows,
 )
+from lowlevel.robot_geometry import CollisionGeom
 
 __all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
 
@@ -123,8 +124,9 @@ class CollisionReport:
     pairs: tuple[tuple[str, str], ...]
 
 
-def _fcl_geometry(g):
+def _fcl_geometry(g: CollisionGeom) -> fcl.CollisionGeometry:
     if g.kind == "mesh":
+        assert g.vertices is not None and g.faces is not None, "a mesh carries its hull"
         return mesh_geometry(g.vertices, g.faces)
     if g.kind == "box":
         return fcl.Box(*(2.0 * np.asarray(g.params)))
@@ -272,7 +274,7 @@ class RobotCollisionChecker:
         offsets[base.attached_index] = pose_and_point(T_joint_body, (lo + hi) / 2.0)
         return replace(base, attached=attached, offsets=offsets)
 
-    def _local_bounds(self, geometry) -> tuple[np.ndarray, np.ndarray]:
+    def _local_bounds(self, geometry: fcl.CollisionGeometry) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)`` of ``geometry`` in its own frame, computed once per geometry."""
         bounds = self._geometry_bounds.get(id(geometry))
         if bounds is None or bounds[0] is not geometry:
@@ -388,11 +390,11 @@ class RobotCollisionChecker:
     def _collisions(
         self,
         Q: np.ndarray,
-        widths,
+        widths: float | np.ndarray,
         attached: AttachedBody | None,
         first_only: bool,
         stop_at_first: bool = False,
-    ):
+    ) -> Iterator[tuple[int, tuple[str, str]]]:
         """Yield ``(config, pair names)`` for colliding pairs of configurations ``Q``
         ``(n, n_arm)`` (checked) at jaw widths (a float or ``(n,)``), configuration by
         configuration (in each, half-spaces first), :data:`BATCH_CHUNK` configurations at a
@@ -408,7 +410,7 @@ class RobotCollisionChecker:
             chunk = (
                 (Q, widths)
                 if e - s == n
-                else (Q[s:e], widths if np.ndim(widths) == 0 else widths[s:e])
+                else (Q[s:e], widths if np.ndim(widths) == 0 else np.asarray(widths)[s:e])
             )
             P = self._poses(*chunk, L)
             for c, pair in self._narrow(P, first_only, stop_at_first):
@@ -416,7 +418,9 @@ class RobotCollisionChecker:
                 if stop_at_first:
                     return
 
-    def _narrow(self, P: Poses, first_only: bool, stop_at_first: bool):
+    def _narrow(
+        self, P: Poses, first_only: bool, stop_at_first: bool
+    ) -> Iterator[tuple[int, tuple[str, str]]]:
         """:meth:`_collisions` of one chunk ``P``."""
         L = P.layout
         ci, pi = self._candidates(P)
@@ -480,7 +484,9 @@ class RobotCollisionChecker:
                 done = c
 
     # --- public API -------------------------------------------------------------------------
-    def _prepare(self, Q, widths, batch: bool):
+    def _prepare(
+        self, Q: np.ndarray, widths: float | np.ndarray, batch: bool
+    ) -> tuple[np.ndarray, float | np.ndarray]:
         Q = np.asarray(Q, dtype=np.float64)
         n_arm = self.robot.n_arm
         if batch:

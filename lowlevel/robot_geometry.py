@@ -142,7 +142,9 @@ def _tool_geoms(tool: Tool, tool_joint: int, M_joint_flange: np.ndarray) -> list
     return geoms
 
 
-def _link_parents(model, geoms: list[CollisionGeom], tool: Tool | None) -> dict[str, str | None]:
+def _link_parents(
+    model: pin.Model, geoms: list[CollisionGeom], tool: Tool | None
+) -> dict[str, str | None]:
     """Per link (and tool part) with geometry, the nearest ancestor link with geometry."""
     import pinocchio as pin
 

@@ -142,7 +142,9 @@ def urdf_robot_arguments(
     )
 
 
-def _build_models(urdf_path: Path, package_dirs: Sequence[str | Path]):
+def _build_models(
+    urdf_path: Path, package_dirs: Sequence[str | Path]
+) -> tuple[pin.Model, pin.GeometryModel]:
     """The pinocchio model of the URDF and its collision geometry model (``package://`` mesh
     paths resolved from ``package_dirs``); InputError naming the file when either fails."""
     import pinocchio as pin
@@ -162,7 +164,7 @@ def _build_models(urdf_path: Path, package_dirs: Sequence[str | Path]):
 
 
 def _mount_tool(
-    model, tool: Tool | None, tcp_frame: str, urdf_path: Path
+    model: pin.Model, tool: Tool | None, tcp_frame: str, urdf_path: Path
 ) -> tuple[int | None, np.ndarray | None]:
     """Check the tool's flange frame and, when ``tcp_frame`` does not exist yet, add it to
     ``model`` at ``flange @ tool.T_flange_tcp``. Returns the flange's joint and the flange in
@@ -191,7 +193,7 @@ def _mount_tool(
     return tool_parent_joint, M_joint_flange
 
 
-def _tcp_frame_id(model, tcp_frame: str, urdf_path: Path) -> int:
+def _tcp_frame_id(model: pin.Model, tcp_frame: str, urdf_path: Path) -> int:
     """The frame id of ``tcp_frame``; InputError listing the links when it does not exist."""
     import pinocchio as pin
 
@@ -215,7 +217,11 @@ def tcp_chain(model: pin.Model, tcp_frame_id: int) -> list[int]:
 
 
 def _arm_joint_ids(
-    model, chain: list[int], arm_joints: Sequence[str] | None, tcp_frame: str, urdf_path: Path
+    model: pin.Model,
+    chain: list[int],
+    arm_joints: Sequence[str] | None,
+    tcp_frame: str,
+    urdf_path: Path,
 ) -> list[int]:
     """The planning joints: ``arm_joints`` by name, else the movable joints of ``chain``."""
     if arm_joints is None:
@@ -232,7 +238,7 @@ def _arm_joint_ids(
 
 
 def _home_configuration(
-    model,
+    model: pin.Model,
     arm_ids: list[int],
     states: dict[str, dict[str, float]],
     q_home: Sequence[float] | np.ndarray | None,
@@ -279,7 +285,7 @@ def _disable_never_checked_pairs(
 
 
 def _touch_links(
-    model,
+    model: pin.Model,
     geoms: list[CollisionGeom],
     arm_ids: list[int],
     tcp_id: int,
@@ -296,7 +302,13 @@ def _touch_links(
     return tuple(touch_links)
 
 
-def _default_touch_links(model, geoms, arm_ids, tcp_id, tool) -> tuple[str, ...]:
+def _default_touch_links(
+    model: pin.Model,
+    geoms: list[CollisionGeom],
+    arm_ids: list[int],
+    tcp_id: int,
+    tool: Tool | None,
+) -> tuple[str, ...]:
     """The jaw-driven links, the tool parts, and the link carrying the TCP frame when a fixed
     joint separates it from the last arm joint (like the Panda hand)."""
     import pinocchio as pin

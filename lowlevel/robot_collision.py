@@ -41,8 +41,9 @@ this module holds the queries.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
+from typing import cast
 
 import fcl
 import numpy as np
@@ -60,6 +61,7 @@ from lowlevel.robot_collision_model import (
     robot_tables,
     scene_rows,
 )
+from lowlevel.robot_geometry import CollisionGeom
 
 __all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
 
@@ -122,8 +124,9 @@ class CollisionReport:
     pairs: tuple[tuple[str, str], ...]
 
 
-def _fcl_geometry(g):
+def _fcl_geometry(g: CollisionGeom) -> fcl.CollisionGeometry:
     if g.kind == "mesh":
+        assert g.vertices is not None and g.faces is not None, "a mesh carries its hull"
         return mesh_geometry(g.vertices, g.faces)
     if g.kind == "box":
         return fcl.Box(*(2.0 * np.asarray(g.params)))
@@ -261,6 +264,7 @@ class RobotCollisionChecker:
         if (
             base is None
             or base.snapshot != self._snapshot
+            or base.attached is None
             or base.attached.geometry is not attached.geometry
         ):
             return None
@@ -270,7 +274,7 @@ class RobotCollisionChecker:
         offsets[base.attached_index] = pose_and_point(T_joint_body, (lo + hi) / 2.0)
         return replace(base, attached=attached, offsets=offsets)
 
-    def _local_bounds(self, geometry) -> tuple[np.ndarray, np.ndarray]:
+    def _local_bounds(self, geometry: fcl.CollisionGeometry) -> tuple[np.ndarray, np.ndarray]:
         """``(lo, hi)`` of ``geometry`` in its own frame, computed once per geometry."""
         bounds = self._geometry_bounds.get(id(geometry))
         if bounds is None or bounds[0] is not geometry:
@@ -280,13 +284,24 @@ class RobotCollisionChecker:
             self._geometry_bounds[id(geometry)] = bounds
         return bounds[1], bounds[2]
 
+    def _scene_rows(self) -> SceneRows:
+        """The scene snapshot (taken by :meth:`_sync_scene`, which every query runs first)."""
+        rows = self._rows
+        assert rows is not None, "the scene snapshot is taken before any query"
+        return rows
+
     def _build_layout(self, attached: AttachedBody | None) -> Layout:
         return build_layout(
-            self.robot, self._tables, self._rows, self._snapshot, attached, self._local_bounds
+            self.robot,
+            self._tables,
+            self._scene_rows(),
+            self._snapshot,
+            attached,
+            self._local_bounds,
         )
 
     # --- broad phase ------------------------------------------------------------------------
-    def _poses(self, Q: np.ndarray, widths, L: Layout) -> Poses:
+    def _poses(self, Q: np.ndarray, widths: float | np.ndarray, L: Layout) -> Poses:
         """Geometry poses and bounds of layout ``L`` for configurations ``Q`` ``(n, n_arm)``
         (checked) and jaw widths (a float or ``(n,)``)."""
         robot = self.robot
@@ -296,7 +311,7 @@ class RobotCollisionChecker:
             half = robot.half_width(widths)
             if np.ndim(half):
                 offsets = np.repeat(offsets[None], len(Q), axis=0)
-                shift = L.jaw_dir * half[:, None, None]  # (n, g, 3)
+                shift = L.jaw_dir * np.asarray(half)[:, None, None]  # (n, g, 3)
             else:
                 offsets = offsets.copy()
                 shift = L.jaw_dir * float(half)  # (g, 3)
@@ -321,31 +336,34 @@ class RobotCollisionChecker:
         if not len(a):
             return _NONE
         n, g = P.n, L.n_geoms
+        rows = self._scene_rows()
         # one array, gathered once: X of the geometries, then Y of the geometries and the scene
-        W = np.empty((3, 2, 2 * g + self._rows.scene_Y.shape[2], n))
+        W = np.empty((3, 2, 2 * g + rows.scene_Y.shape[2], n))
         C, H = P.C.transpose(2, 3, 1, 0), P.H.transpose(2, 3, 1, 0)
         np.subtract(C, H, out=W[:, :, :g])
         np.add(C, H, out=W[:, :, g : 2 * g])
-        W[:, :, 2 * g :] = self._rows.scene_Y
+        W[:, :, 2 * g :] = rows.scene_Y
         Z = W.reshape(6, -1, n).take(L.pair_ab, axis=1)  # (6, 2p, n)
         p = len(a)
-        ov = (Z[:, :p] <= Z[:, p:]).all(axis=0)  # (p, n)
-        if self._rows.hs_general and L.n_hs:  # the exact support of the oriented box instead
+        ov = cast(np.ndarray, (Z[:, :p] <= Z[:, p:]).all(axis=0))  # (p, n): an array, not a bool
+        if rows.hs_general and L.n_hs:  # the exact support of the oriented box instead
             k = L.n_hs
             ga, h = a[:k], L.pair_b[:k] - g
-            normal = self._rows.hs_n[h]  # (k, 3)
+            normal = rows.hs_n[h]  # (k, 3)
             proj = np.abs(np.einsum("npij,pi->npj", P.R[:, ga], normal))  # |n . R_j|
             support = np.einsum("npi,pi->np", P.cw[:, ga], normal) - np.einsum(
                 "npj,pj->np", proj, L.h_local[ga]
             )
-            ov[:k] = (support <= self._rows.hs_d_pad[h]).T
-        return ov.T.nonzero()
+            ov[:k] = (support <= rows.hs_d_pad[h]).T
+        ci, pi = ov.T.nonzero()
+        return ci, pi
 
     def _oriented(self, ci: np.ndarray, pi: np.ndarray, P: Poses) -> np.ndarray:
         """``(k,)`` bool: which candidates (not against a half-space) have overlapping oriented
         boxes."""
         L = P.layout
         g = L.n_geoms
+        rows = self._scene_rows()
         h, R, cw = L.h_local, P.R, P.cw
         a, b = L.pair_a[pi], L.pair_b[pi]
         keep = np.ones(len(pi), dtype=bool)
@@ -353,18 +371,18 @@ class RobotCollisionChecker:
         if pair.any():
             c, u, v = ci[pair], a[pair], b[pair]
             keep[pair] = _obb_overlap(cw[c, u], R[c, u], h[u], cw[c, v], R[c, v], h[v])
-        row = b - g - len(self._rows.hs_names)  # scene box rows
+        row = b - g - len(rows.hs_names)  # scene box rows
         box = ~pair
-        box[box] = self._rows.box_bounded[row[box]]  # an unbounded scene body has no oriented box
+        box[box] = rows.box_bounded[row[box]]  # an unbounded scene body has no oriented box
         if box.any():
             c, u, r = ci[box], a[box], row[box]
             keep[box] = _obb_overlap(
                 cw[c, u],
                 R[c, u],
                 h[u],
-                self._rows.box_c[r],
-                self._rows.box_R[r],
-                self._rows.box_h[r],
+                rows.box_c[r],
+                rows.box_R[r],
+                rows.box_h[r],
             )
         return keep
 
@@ -372,11 +390,11 @@ class RobotCollisionChecker:
     def _collisions(
         self,
         Q: np.ndarray,
-        widths,
+        widths: float | np.ndarray,
         attached: AttachedBody | None,
         first_only: bool,
         stop_at_first: bool = False,
-    ):
+    ) -> Iterator[tuple[int, tuple[str, str]]]:
         """Yield ``(config, pair names)`` for colliding pairs of configurations ``Q``
         ``(n, n_arm)`` (checked) at jaw widths (a float or ``(n,)``), configuration by
         configuration (in each, half-spaces first), :data:`BATCH_CHUNK` configurations at a
@@ -392,7 +410,7 @@ class RobotCollisionChecker:
             chunk = (
                 (Q, widths)
                 if e - s == n
-                else (Q[s:e], widths if np.ndim(widths) == 0 else widths[s:e])
+                else (Q[s:e], widths if np.ndim(widths) == 0 else np.asarray(widths)[s:e])
             )
             P = self._poses(*chunk, L)
             for c, pair in self._narrow(P, first_only, stop_at_first):
@@ -400,7 +418,9 @@ class RobotCollisionChecker:
                 if stop_at_first:
                     return
 
-    def _narrow(self, P: Poses, first_only: bool, stop_at_first: bool):
+    def _narrow(
+        self, P: Poses, first_only: bool, stop_at_first: bool
+    ) -> Iterator[tuple[int, tuple[str, str]]]:
         """:meth:`_collisions` of one chunk ``P``."""
         L = P.layout
         ci, pi = self._candidates(P)
@@ -414,7 +434,7 @@ class RobotCollisionChecker:
         objs, names, hulls = L.objs, L.names, L.hulls
         pa, pb = L.pair_a_list, L.pair_b_list
         g, att, n_hs = L.n_geoms, L.attached_index, L.n_hs
-        planes = self._rows.hs_planes
+        planes = self._scene_rows().hs_planes
         request = self._request
         collide = fcl.collide
         result = fcl.CollisionResult
@@ -464,7 +484,9 @@ class RobotCollisionChecker:
                 done = c
 
     # --- public API -------------------------------------------------------------------------
-    def _prepare(self, Q, widths, batch: bool):
+    def _prepare(
+        self, Q: np.ndarray, widths: float | np.ndarray, batch: bool
+    ) -> tuple[np.ndarray, float | np.ndarray]:
         Q = np.asarray(Q, dtype=np.float64)
         n_arm = self.robot.n_arm
         if batch:
@@ -478,6 +500,7 @@ class RobotCollisionChecker:
             Q = Q[None]
         if not math.isfinite(float(Q.ravel() @ Q.ravel())) and not np.isfinite(Q).all():
             raise InputError("configuration contains NaN or inf")
+        w: float | np.ndarray
         if isinstance(widths, float | int):
             w = float(widths)
         else:

@@ -51,7 +51,8 @@ from pydantic import Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
 from lowlevel.errors import InputError
-from tamp.formats import Name, Number, StrictModel, Vec2, format_validation_error
+from tamp.formats import StrictModel, format_validation_error
+from tamp.formats.common import Name, Number, Vec2
 
 __all__ = [
     "SPEC_VERSION",

@@ -38,17 +38,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 from lowlevel.errors import InputError, SymbolicError
-from tamp.core.pddl import (
-    GroundAction,
+from tamp.core.learning import (
     Nogood,
     add_nogoods,
     check_learning_interface,
     geometric_actions,
     geometric_objects,
-    load_problem,
     nogood_pddl,
-    plan_symbolic,
 )
+from tamp.core.pddl import GroundAction, load_problem
+from tamp.core.symbolic import plan_symbolic
 
 if TYPE_CHECKING:  # pragma: no cover
     from unified_planning.model import Problem

@@ -15,11 +15,11 @@ release the object (``goal_kind = "place"``; ``place`` lowers it from above, so 
 ``backward`` direction is up, ``insert`` moves it in along any ``backward``: an assembly),
 ``hold`` keeps it in the hand (``goal_kind = "hold"``).
 
-:func:`compile_task` loads the plain domain and problem and adds what :mod:`tamp.core.pddl` and
+:func:`compile_task` loads the plain domain and problem and adds what :mod:`tamp.core.learning` and
 :mod:`tamp.core.attachment` need (the interface documented in ``domains/packing/domain.pddl``):
 
 * types ``count`` and ``nogood``, the constant ``c0 - count``, and the interface predicates
-  (:data:`tamp.core.pddl.INTERFACE_PREDICATES`) typed on the moved objects' type (the declared
+  (:data:`tamp.core.learning.INTERFACE_PREDICATES`) typed on the moved objects' type (the declared
   parameters' type, or their nearest common supertype);
 * on each geometric action, preconditions ``(at-start ?o)`` (first) and ``(waiting ?o c0)``
   (last) and effects ``(not (at-start ?o))`` (first) and ``(placed ?o)`` (last);
@@ -45,7 +45,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from lowlevel.errors import InputError
-from tamp.core.pddl import INTERFACE_PREDICATES, _read, parse_problem_texts
+from tamp.core.learning import INTERFACE_PREDICATES
+from tamp.core.pddl import _read, parse_problem_texts
 from tamp.formats import parse_geometry
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -292,8 +292,9 @@ def solve_task(
             the message, with the violation).
     """
     from tamp.core.attachment import solve_problem_with_attachments
+    from tamp.core.learning import geometric_objects
     from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
-    from tamp.core.pddl import geometric_objects, load_problem
+    from tamp.core.pddl import load_problem
     from tamp.core.scene import load_scene
     from tamp.core.task_checks import build_checked_world
 

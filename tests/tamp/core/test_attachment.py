@@ -14,17 +14,9 @@ from tamp.core.attachment import (
     Infeasible,
     solve_with_attachments,
 )
-from tamp.core.pddl import (
-    GroundAction,
-    Nogood,
-    add_nogoods,
-    domain_files,
-    geometric_action_names,
-    load_problem,
-    nogood_pddl,
-    solve_symbolic,
-    validate_plan,
-)
+from tamp.core.learning import Nogood, add_nogoods, geometric_action_names, nogood_pddl
+from tamp.core.pddl import GroundAction, domain_files, load_problem
+from tamp.core.symbolic import solve_symbolic, validate_plan
 
 
 @dataclass

@@ -17,17 +17,15 @@ from tamp.core.attachment import (
     solve_problem_with_attachments,
 )
 from tamp.core.compile import check_scene, compile_task, load_declaration
-from tamp.core.pddl import (
-    GroundAction,
+from tamp.core.learning import (
     add_nogoods,
     check_learning_interface,
     geometric_actions,
     geometric_objects,
-    load_problem,
-    problem_pddl,
-    validate_plan,
 )
+from tamp.core.pddl import GroundAction, load_problem, problem_pddl
 from tamp.core.scene import load_scene
+from tamp.core.symbolic import validate_plan
 from tests.text import assert_text_close
 
 DOMAINS = Path(__file__).resolve().parents[3] / "domains"

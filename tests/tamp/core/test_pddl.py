@@ -9,22 +9,17 @@ import re
 import pytest
 
 from lowlevel.errors import InputError, SymbolicError
-from tamp.core.pddl import (
-    DOMAINS_DIR,
-    GroundAction,
+from tamp.core.learning import (
     Nogood,
     add_nogoods,
     check_learning_interface,
-    domain_files,
     geometric_action_names,
     geometric_actions,
     geometric_objects,
-    load_problem,
     nogood_pddl,
-    plan_symbolic,
-    solve_symbolic,
-    validate_plan,
 )
+from tamp.core.pddl import DOMAINS_DIR, GroundAction, domain_files, load_problem
+from tamp.core.symbolic import plan_symbolic, solve_symbolic, validate_plan
 
 DOMAINS = ("packing", "packing_order", "assembly", "tool")
 ENGINES = ("fast-downward", "pyperplan")
@@ -373,16 +368,19 @@ def test_task_plans_are_cached_under_their_pddl(tmp_path, monkeypatch):
     found (every action, the engine and status); a changed problem (a learned fact) is another
     key and is planned again."""
     import tamp.core.pddl as pddl_module
+    import tamp.core.symbolic as symbolic_module
     from midlevel.cache import ResultCache
-    from tamp.core.pddl import GroundAction, Nogood, add_nogoods, load_problem, plan_symbolic
+    from tamp.core.learning import Nogood, add_nogoods
+    from tamp.core.pddl import GroundAction, load_problem
+    from tamp.core.symbolic import plan_symbolic
 
     problem = load_problem(*pddl_module.domain_files("packing"))
     cache = ResultCache(tmp_path)
     first = plan_symbolic(problem, cache=cache)
     calls = []
-    real = pddl_module._plan_symbolic
+    real = symbolic_module._plan_symbolic
     monkeypatch.setattr(
-        pddl_module, "_plan_symbolic", lambda *a, **k: calls.append(1) or real(*a, **k)
+        symbolic_module, "_plan_symbolic", lambda *a, **k: calls.append(1) or real(*a, **k)
     )
     again = plan_symbolic(problem, cache=cache)
     assert calls == [] and first.actions and again.actions == first.actions

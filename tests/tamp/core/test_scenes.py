@@ -11,7 +11,8 @@ from scipy.spatial import ConvexHull, Delaunay
 from lowlevel.collision import mesh_geometry
 from midlevel.objects import assembly_directions, assembly_layout, packing_box
 from midlevel.regrasp import Infeasible, RegraspPlan
-from tamp.core.pddl import geometric_objects, load_problem
+from tamp.core.learning import geometric_objects
+from tamp.core.pddl import load_problem
 from tamp.core.scene import load_scene
 from tamp.core.world import build_world
 

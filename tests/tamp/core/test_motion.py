@@ -488,7 +488,7 @@ def test_a_straight_move_whose_null_space_drifts_still_ends_at_its_key_configura
     space (the mid-level, which tracks from the bottom outwards in fewer steps, may land
     there). The move must still end at the key configuration: a self-motion with the TCP held
     at the pose, in small steps; no "configuration jump"."""
-    from tamp.core.motion import _track_line
+    from tamp.core.segments import _track_line
 
     T_a = make_transform(robot.fk(robot.q_home)[:3, :3], [0.5, 0.1, 0.3])
     q_a = solve_ik(robot, T_a, robot.q_home).q[0]
@@ -520,7 +520,7 @@ def test_a_steep_but_smooth_stretch_is_refined_and_a_branch_switch_is_not(robot)
     steps shrink below 0.1 rad with the TCP on the line: the move is kept. A path whose middle
     point is on another branch of the same pose (0.3 rad away in the null space) does not
     shrink: it stays a configuration jump."""
-    from tamp.core.motion import _refine, _track_line
+    from tamp.core.segments import _refine, _track_line
 
     T_a = make_transform(robot.fk(robot.q_home)[:3, :3], [0.5, 0.1, 0.3])
     q_a = solve_ik(robot, T_a, robot.q_home).q[0]

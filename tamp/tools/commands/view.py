@@ -59,7 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _layers(text: str | None) -> tuple[str, ...] | None:
-    from tamp.tools.view.scene import LAYERS
+    from tamp.tools.view.model import LAYERS
 
     if text is None:
         return None
@@ -74,7 +74,7 @@ def _layers(text: str | None) -> tuple[str, ...] | None:
 
 
 def build_view_scene(args: argparse.Namespace):
-    """The :class:`~tamp.tools.view.scene.ViewerScene` of the command's target."""
+    """The :class:`~tamp.tools.view.model.ViewerScene` of the command's target."""
     target = args.target
     cache = {"cache_dir": args.cache_dir, "use_cache": not args.no_cache}
     suffix = Path(target).suffix.lower()

@@ -9,17 +9,17 @@ import os
 import numpy as np
 
 from lowlevel.errors import InputError
+from tamp.tools.view.camera import fit_camera
 from tamp.tools.view.geometry import box_mesh, transform_points
-from tamp.tools.view.overlays import glyph_segments
-from tamp.tools.view.scene import (
+from tamp.tools.view.model import (
     OBJECT_COLORS,
     ViewerBody,
     ViewerLabel,
     ViewerLines,
     ViewerMesh,
     ViewerScene,
-    fit_camera,
 )
+from tamp.tools.view.overlays import glyph_segments
 
 __all__ = ["MAX_OBJECT_GLYPHS", "QUALITY_BINS", "scene_from_object"]
 

@@ -104,15 +104,15 @@ def plan_overlays(plan, obj_tracks, keyposes, actions, base_dir, cache_dir, use_
     Args:
         plan: the parsed plan.
         obj_tracks: object name -> ``(s, 4, 4)`` world poses.
-        keyposes: the scene's :class:`~tamp.tools.view.scene.ViewerKeyPose` list.
+        keyposes: the scene's :class:`~tamp.tools.view.model.ViewerKeyPose` list.
         actions: ``(name, first sample, last sample)`` per action.
 
     Returns:
-        ``(lines, ghosts, labels)``: :class:`~tamp.tools.view.scene.ViewerLines`, ghost body
+        ``(lines, ghosts, labels)``: :class:`~tamp.tools.view.model.ViewerLines`, ghost body
         descriptions ``(object, T_world_object, window, chosen)`` and
-        :class:`~tamp.tools.view.scene.ViewerLabel`.
+        :class:`~tamp.tools.view.model.ViewerLabel`.
     """
-    from tamp.tools.view.scene import ViewerLabel, ViewerLines
+    from tamp.tools.view.model import ViewerLabel, ViewerLines
 
     lines, ghosts, labels = [], [], []
     catalogues: dict[str, GraspCatalogue | None] = {}

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
-from tamp.tools.view.scene import LAYERS, ViewerScene
+from tamp.tools.view.model import LAYERS, ViewerScene
 
 __all__ = ["LAYER_TITLES", "scene_json", "page_html", "write_html"]
 

@@ -18,8 +18,9 @@ import pytest
 
 from tamp.formats import parse_plan
 from tamp.tools.cli import main
+from tamp.tools.view.model import OBJECT_COLORS
 from tamp.tools.view.page import page_html, scene_json
-from tamp.tools.view.scene import OBJECT_COLORS, scene_from_plan_file
+from tamp.tools.view.scene import scene_from_plan_file
 from tamp.tools.view.server import serve_page
 from tests.shipped import SHIPPED
 

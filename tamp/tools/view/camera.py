@@ -1,0 +1,67 @@
+"""The viewer's cameras: the default view of a whole scene (:func:`fit_camera`) and the
+direction a key pose's grasp is looked at from (:func:`key_view_direction`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tamp.tools.view.model import ViewerCamera
+
+__all__ = ["KEY_VIEW_ELEVATION_DEG", "DEFAULT_VIEW", "key_view_direction", "fit_camera"]
+
+#: Elevation range (degrees above the horizon) of a key pose's view direction.
+KEY_VIEW_ELEVATION_DEG = (25.0, 70.0)
+#: The default view direction (world, towards the camera): from the front right, above.
+DEFAULT_VIEW = (1.0, -0.75, 0.8)
+
+
+def key_view_direction(
+    T_world_tcp: np.ndarray, jaw_axis: np.ndarray, base_xy: np.ndarray
+) -> tuple[float, float, float]:
+    """The direction (unit, world, from the hand towards the camera) to look at a grasp from:
+    across the jaw (along the normal of the plane of the approach and closing axes, so both
+    fingers and what is between them show), leaning towards the fingertips (the hand behind
+    the object, not in front of it), on the upper side, else the side away from the robot's
+    base (the arm behind the hand); its elevation clamped to :data:`KEY_VIEW_ELEVATION_DEG`.
+
+    Args:
+        T_world_tcp: ``(4, 4)`` the TCP (its z axis the approach axis).
+        jaw_axis: ``(3,)`` the closing direction in the TCP frame.
+        base_xy: ``(2,)`` the robot base's position (m, world).
+    """
+    R = np.asarray(T_world_tcp, dtype=np.float64)[:3, :3]
+    approach = R[:, 2]
+    n = np.cross(approach, R @ np.asarray(jaw_axis, dtype=np.float64))
+    n /= max(float(np.linalg.norm(n)), 1e-12)
+    outward = np.r_[np.asarray(T_world_tcp)[:2, 3] - np.asarray(base_xy, dtype=np.float64), 0.0]
+    outward /= max(float(np.linalg.norm(outward)), 1e-12)
+    default = np.array(DEFAULT_VIEW) / np.linalg.norm(DEFAULT_VIEW)
+    if float(n @ (np.array([0.0, 0.0, 1.0]) + 0.5 * outward + 0.2 * default)) < 0:
+        n = -n  # the side above first (a camera below the table sees nothing), then outward
+    d = n + 0.4 * approach
+    horizontal = np.r_[d[:2], 0.0]
+    if np.linalg.norm(horizontal) < 1e-6:
+        horizontal = np.r_[default[:2], 0.0]
+    horizontal /= np.linalg.norm(horizontal)
+    el = np.degrees(np.arcsin(np.clip(d[2] / np.linalg.norm(d), -1.0, 1.0)))
+    el = np.radians(np.clip(el, *KEY_VIEW_ELEVATION_DEG))
+    v = horizontal * np.cos(el) + np.array([0.0, 0.0, np.sin(el)])
+    return tuple(float(x) for x in v)
+
+
+def fit_camera(points: np.ndarray, fov_deg: float = 40.0) -> ViewerCamera:
+    """A camera from the front right, above, that sees ``points`` ``(n, 3)`` (their bounding
+    sphere fits the vertical field of view; the page refits it to its canvas)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    target = (lo + hi) / 2.0
+    radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 0.2)
+    direction = np.array(DEFAULT_VIEW)
+    direction /= np.linalg.norm(direction)
+    dist = radius / np.sin(np.radians(fov_deg) / 2.0)
+    pos = target + dist * direction
+    return ViewerCamera(
+        tuple(float(v) for v in pos),
+        tuple(float(v) for v in target),
+        fov_deg,
+        (tuple(float(v) for v in lo), tuple(float(v) for v in hi)),
+    )

@@ -66,59 +66,24 @@ def scene_from_object(
     bodies: list[ViewerBody] = []
     lines: list[ViewerLines] = []
     labels: list[ViewerLabel] = []
-    color = OBJECT_COLORS[0]
     step = 1.6 * float(np.max(np.ptp(V, axis=0)))
     poses = (
         [np.array(p.T_world_object) for p in P] if placements else [np.array(P[0].T_world_object)]
     )
-    for i, T in enumerate(poses):
-        T = np.array(T)
-        T[0, 3] += step * (i % 4)
-        T[1, 3] -= step * (i // 4)
+    for i, T in enumerate(_side_by_side(poses, step)):
         bodies.append(
-            ViewerBody(f"object/{obj.name}/p{i}", "object", "world", 0, color, 1.0, -1, T)
+            ViewerBody(
+                f"object/{obj.name}/p{i}", "object", "world", 0, OBJECT_COLORS[0], 1.0, -1, T
+            )
         )
         if placements:
-            p = P[i]
-            labels.append(
-                ViewerLabel(
-                    f"p{i}: drop probability {p.drop_probability:.2f}, margin "
-                    f"{1000 * p.margin:.1f} mm, {len(p.grasp_ids)} grasps",
-                    tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.6 * step]),
-                    "world",
-                )
-            )
+            labels.append(_placement_label(i, P[i], T, step))
         if grasps and i == 0:
-            ids = np.arange(len(G))
-            if len(ids) > MAX_OBJECT_GLYPHS:
-                ids = ids[np.linspace(0, len(ids) - 1, MAX_OBJECT_GLYPHS).round().astype(int)]
-            q = G.quality[ids]
-            for k, (lo, name, c) in enumerate(QUALITY_BINS):
-                hi = QUALITY_BINS[k + 1][0] if k + 1 < len(QUALITY_BINS) else np.inf
-                sel = ids[(q >= lo) & (q < hi)]
-                if len(sel):
-                    lines.append(
-                        ViewerLines(
-                            f"grasps {name}",
-                            "grasps",
-                            glyph_segments(T @ G.T_object_tcp[sel], G.widths[sel], g.finger_length),
-                            c,
-                        )
-                    )
-            labels.append(
-                ViewerLabel(
-                    f"{len(G)} grasps ({len(ids)} drawn), {g.name}, mu {mu:g}",
-                    tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.9 * step]),
-                    "grasps",
-                )
-            )
+            more, label = _grasp_glyphs(G, g, mu, T, step)
+            lines += more
+            labels.append(label)
     pts = np.concatenate([transform_points(b.T_track_body, V) for b in bodies])
-    lo, hi = pts.min(axis=0) - 0.1, pts.max(axis=0) + 0.1
-    Vt, Ft = box_mesh([(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, 0.005])
-    meshes.append(ViewerMesh("table", Vt, Ft))
-    Tt = np.eye(4)
-    Tt[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.005]
-    bodies.append(ViewerBody("table", "table", "world", 1, (0.86, 0.85, 0.80), 1.0, -1, Tt))
+    meshes.append(_table(bodies, pts))
     what = " and ".join(w for w, on in (("grasps", grasps), ("placements", placements)) if on)
     return ViewerScene(
         title=f"{obj.name}: {what} ({g.name})",
@@ -135,3 +100,65 @@ def scene_from_object(
         table_z=0.0,
         layers_on=("world", "grasps", "placements"),
     )
+
+
+def _side_by_side(poses: list[np.ndarray], step: float) -> list[np.ndarray]:
+    """The object ``poses`` moved apart on the table: rows of four, ``step`` (m) apart."""
+    out = []
+    for i, T in enumerate(poses):
+        T = np.array(T)
+        T[0, 3] += step * (i % 4)
+        T[1, 3] -= step * (i // 4)
+        out.append(T)
+    return out
+
+
+def _placement_label(i: int, p, T: np.ndarray, step: float) -> ViewerLabel:
+    """The label above placement ``i`` (``p``, shown at ``T``): drop probability, margin and
+    accessible grasp count."""
+    return ViewerLabel(
+        f"p{i}: drop probability {p.drop_probability:.2f}, margin "
+        f"{1000 * p.margin:.1f} mm, {len(p.grasp_ids)} grasps",
+        tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.6 * step]),
+        "world",
+    )
+
+
+def _grasp_glyphs(
+    G, g, mu: float, T: np.ndarray, step: float
+) -> tuple[list[ViewerLines], ViewerLabel]:
+    """Glyphs of at most :data:`MAX_OBJECT_GLYPHS` grasps of ``G`` (gripper ``g``) on the
+    object at ``T``, one line set per :data:`QUALITY_BINS` class, and their label."""
+    lines = []
+    ids = np.arange(len(G))
+    if len(ids) > MAX_OBJECT_GLYPHS:
+        ids = ids[np.linspace(0, len(ids) - 1, MAX_OBJECT_GLYPHS).round().astype(int)]
+    q = G.quality[ids]
+    for k, (lo, name, c) in enumerate(QUALITY_BINS):
+        hi = QUALITY_BINS[k + 1][0] if k + 1 < len(QUALITY_BINS) else np.inf
+        sel = ids[(q >= lo) & (q < hi)]
+        if len(sel):
+            lines.append(
+                ViewerLines(
+                    f"grasps {name}",
+                    "grasps",
+                    glyph_segments(T @ G.T_object_tcp[sel], G.widths[sel], g.finger_length),
+                    c,
+                )
+            )
+    label = ViewerLabel(
+        f"{len(G)} grasps ({len(ids)} drawn), {g.name}, mu {mu:g}",
+        tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.9 * step]),
+        "grasps",
+    )
+    return lines, label
+
+
+def _table(bodies: list[ViewerBody], pts: np.ndarray) -> ViewerMesh:
+    """Add the table body (mesh 1) under ``pts`` (10 cm beyond them); its mesh."""
+    lo, hi = pts.min(axis=0) - 0.1, pts.max(axis=0) + 0.1
+    Vt, Ft = box_mesh([(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, 0.005])
+    Tt = np.eye(4)
+    Tt[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.005]
+    bodies.append(ViewerBody("table", "table", "world", 1, (0.86, 0.85, 0.80), 1.0, -1, Tt))
+    return ViewerMesh("table", Vt, Ft)

@@ -16,6 +16,7 @@ import numpy as np
 
 from lowlevel.errors import ReorientError
 from tamp.tools.captions import parse_node
+from tamp.tools.view.model import ViewerLabel, ViewerLines
 
 __all__ = ["MAX_GLYPHS", "glyph_segments", "GraspCatalogue", "load_catalogue", "plan_overlays"]
 
@@ -112,38 +113,16 @@ def plan_overlays(plan, obj_tracks, keyposes, actions, base_dir, cache_dir, use_
         descriptions ``(object, T_world_object, window, chosen)`` and
         :class:`~tamp.tools.view.model.ViewerLabel`.
     """
-    from tamp.tools.view.model import ViewerLabel, ViewerLines
-
     lines, ghosts, labels = [], [], []
     catalogues: dict[str, GraspCatalogue | None] = {}
-    table_z = plan.world.table_z
     for ai, a in enumerate(plan.actions):
-        o = plan.objects[a.object]
         if a.object not in catalogues:
-            try:
-                catalogues[a.object] = load_catalogue(
-                    o.mesh,
-                    o.scale,
-                    plan.robot.gripper.name,
-                    plan.world.friction,
-                    o.stability_margin,
-                    base_dir,
-                    cache_dir,
-                    use_cache,
-                )
-            except ReorientError as exc:
-                warnings.warn(f"no grasp or placement layer for {a.object}: {exc}", stacklevel=2)
-                catalogues[a.object] = None
+            catalogues[a.object] = _plan_catalogue(plan, a.object, base_dir, cache_dir, use_cache)
         cat = catalogues[a.object]
         if cat is None:
             continue
-        G = cat.grasps
         mine = [k for k in keyposes if k.action == ai]
-        nodes: list[str] = []
-        for k in mine:
-            if k.node not in ("home", "") and k.node not in nodes:
-                nodes.append(k.node)
-        for node in nodes:
+        for node in _visited_nodes(mine):
             ks = [k for k in mine if k.node == node]
             s0, s1 = ks[0].sample, ks[-1].sample
             if node == "start":
@@ -153,79 +132,137 @@ def plan_overlays(plan, obj_tracks, keyposes, actions, base_dir, cache_dir, use_
             rest = next((k for k in ks if k.kind in ("place", "grasp", "pregrasp")), ks[0])
             T_obj = obj_tracks[a.object][rest.sample]
             parsed = parse_node(node)
-            if parsed is not None and parsed[0] < len(cat.placements):
-                ids = np.array(cat.placements[parsed[0]].grasp_ids, dtype=np.int64)
-            else:  # start or goal: the grasps whose glyph stays above the table
-                ids = np.arange(len(G), dtype=np.int64)
-                if table_z is not None and len(ids):
-                    seg = glyph_segments(
-                        T_obj @ G.T_object_tcp[ids], G.widths[ids], cat.finger_length
-                    ).reshape(len(ids), 5, 2, 3)
-                    ids = ids[seg[..., 2].min(axis=(1, 2)) > table_z + 1e-3]
-            chosen = sorted({k.grasp for k in ks if 0 <= k.grasp < len(G)})
-            shown = _spaced(np.setdiff1d(ids, chosen), MAX_GLYPHS)
-            window = (int(s0), int(s1))
-            if len(shown):
-                lines.append(
-                    ViewerLines(
-                        f"grasps {a.object} {node}",
-                        "grasps",
-                        glyph_segments(
-                            T_obj @ G.T_object_tcp[shown], G.widths[shown], cat.finger_length
-                        ),
-                        _GRASP,
-                        window,
-                    )
-                )
-            if chosen:
-                lines.append(
-                    ViewerLines(
-                        f"chosen grasps {a.object} {node}",
-                        "grasps",
-                        glyph_segments(
-                            T_obj @ G.T_object_tcp[chosen], G.widths[chosen], cat.finger_length
-                        ),
-                        _CHOSEN,
-                        window,
-                    )
-                )
-            labels.append(
-                ViewerLabel(
-                    f"{len(ids)} grasps here ({len(shown) + len(chosen)} drawn; planned: "
-                    f"{', '.join(str(c) for c in chosen) or '-'})",
-                    tuple(float(v) for v in T_obj[:3, 3] + [0.0, 0.0, 0.16]),
-                    "grasps",
-                    window,
-                )
+            more_lines, label = _node_grasps(
+                a.object, node, cat, T_obj, parsed, ks, (int(s0), int(s1)), plan.world.table_z
             )
+            lines += more_lines
+            labels.append(label)
             # every stable placement at this regrasp spot, side by side
             if parsed is None or parsed[0] >= len(cat.placements):
                 continue
-            T_spot = T_obj @ np.linalg.inv(cat.placements[parsed[0]].T_world_object)
-            if not _yaw_only(T_spot):
-                continue
-            V = np.array(o.geometry.vertices, dtype=np.float64)
-            step = 1.4 * float(np.max(np.ptp(V, axis=0)))
-            base = np.array(plan.robot.base_pose, dtype=np.float64)[:2, 3]
-            out = T_spot[:2, 3] - base
-            out = out / max(float(np.linalg.norm(out)), 1e-9)
-            side = np.array([-out[1], out[0]])
-            win = (actions[ai][1], actions[ai][2])
-            others = [i for i in range(len(cat.placements)) if i != parsed[0]]
-            for j, i in enumerate([parsed[0], *others]):
-                T = T_spot @ cat.placements[i].T_world_object
-                T = np.array(T)
-                if j:
-                    row, col = divmod(j - 1, 4)
-                    T[:2, 3] += out * step * (1 + row) + side * step * (col - 1.5)
-                p = cat.placements[i]
-                ghosts.append((a.object, T, win, j == 0, f"p{i}"))
-                labels.append(
-                    ViewerLabel(
-                        f"p{i}{' (planned)' if j == 0 else ''} {1000 * p.margin:.0f} mm",
-                        tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.05]),
-                        "placements",
-                        win,
-                    )
-                )
+            more_ghosts, more_labels = _spot_placements(
+                plan, a.object, cat, T_obj, parsed[0], (actions[ai][1], actions[ai][2])
+            )
+            ghosts += more_ghosts
+            labels += more_labels
     return lines, ghosts, labels
+
+
+def _plan_catalogue(plan, name: str, base_dir, cache_dir, use_cache) -> GraspCatalogue | None:
+    """The grasps and placements of the plan's object ``name`` (:func:`load_catalogue`), or
+    None with a warning when they cannot be made."""
+    o = plan.objects[name]
+    try:
+        return load_catalogue(
+            o.mesh,
+            o.scale,
+            plan.robot.gripper.name,
+            plan.world.friction,
+            o.stability_margin,
+            base_dir,
+            cache_dir,
+            use_cache,
+        )
+    except ReorientError as exc:
+        warnings.warn(f"no grasp or placement layer for {name}: {exc}", stacklevel=3)
+        return None
+
+
+def _visited_nodes(keyposes) -> list[str]:
+    """The regrasp graph nodes the key poses of one action visit, in order, without home."""
+    nodes: list[str] = []
+    for k in keyposes:
+        if k.node not in ("home", "") and k.node not in nodes:
+            nodes.append(k.node)
+    return nodes
+
+
+def _grasps_here(cat: GraspCatalogue, T_obj: np.ndarray, parsed, table_z) -> np.ndarray:
+    """The grasp ids accessible with the object at ``T_obj``: those of the placement of a
+    regrasp node, else (start or goal) the grasps whose glyph stays above the table."""
+    G = cat.grasps
+    if parsed is not None and parsed[0] < len(cat.placements):
+        return np.array(cat.placements[parsed[0]].grasp_ids, dtype=np.int64)
+    ids = np.arange(len(G), dtype=np.int64)
+    if table_z is not None and len(ids):
+        seg = glyph_segments(T_obj @ G.T_object_tcp[ids], G.widths[ids], cat.finger_length).reshape(
+            len(ids), 5, 2, 3
+        )
+        ids = ids[seg[..., 2].min(axis=(1, 2)) > table_z + 1e-3]
+    return ids
+
+
+def _node_grasps(
+    obj: str, node: str, cat: GraspCatalogue, T_obj: np.ndarray, parsed, ks, window, table_z
+) -> tuple[list[ViewerLines], ViewerLabel]:
+    """The glyphs of the grasps accessible at one node of an action (the planned ones, of key
+    poses ``ks``, in their own colour) shown in the sample ``window``, and their label."""
+    G = cat.grasps
+    ids = _grasps_here(cat, T_obj, parsed, table_z)
+    chosen = sorted({k.grasp for k in ks if 0 <= k.grasp < len(G)})
+    shown = _spaced(np.setdiff1d(ids, chosen), MAX_GLYPHS)
+    lines = []
+    if len(shown):
+        lines.append(
+            ViewerLines(
+                f"grasps {obj} {node}",
+                "grasps",
+                glyph_segments(T_obj @ G.T_object_tcp[shown], G.widths[shown], cat.finger_length),
+                _GRASP,
+                window,
+            )
+        )
+    if chosen:
+        lines.append(
+            ViewerLines(
+                f"chosen grasps {obj} {node}",
+                "grasps",
+                glyph_segments(T_obj @ G.T_object_tcp[chosen], G.widths[chosen], cat.finger_length),
+                _CHOSEN,
+                window,
+            )
+        )
+    label = ViewerLabel(
+        f"{len(ids)} grasps here ({len(shown) + len(chosen)} drawn; planned: "
+        f"{', '.join(str(c) for c in chosen) or '-'})",
+        tuple(float(v) for v in T_obj[:3, 3] + [0.0, 0.0, 0.16]),
+        "grasps",
+        window,
+    )
+    return lines, label
+
+
+def _spot_placements(
+    plan, obj: str, cat: GraspCatalogue, T_obj: np.ndarray, placement: int, window
+) -> tuple[list[tuple], list[ViewerLabel]]:
+    """Ghosts and labels of every stable placement of ``obj`` at the regrasp spot where it
+    rests at ``T_obj`` in ``placement``: the planned one there, the others side by side
+    beyond it (away from the robot's base); none unless the spot is a turn about the vertical."""
+    ghosts, labels = [], []
+    T_spot = T_obj @ np.linalg.inv(cat.placements[placement].T_world_object)
+    if not _yaw_only(T_spot):
+        return ghosts, labels
+    V = np.array(plan.objects[obj].geometry.vertices, dtype=np.float64)
+    step = 1.4 * float(np.max(np.ptp(V, axis=0)))
+    base = np.array(plan.robot.base_pose, dtype=np.float64)[:2, 3]
+    out = T_spot[:2, 3] - base
+    out = out / max(float(np.linalg.norm(out)), 1e-9)
+    side = np.array([-out[1], out[0]])
+    others = [i for i in range(len(cat.placements)) if i != placement]
+    for j, i in enumerate([placement, *others]):
+        T = T_spot @ cat.placements[i].T_world_object
+        T = np.array(T)
+        if j:
+            row, col = divmod(j - 1, 4)
+            T[:2, 3] += out * step * (1 + row) + side * step * (col - 1.5)
+        p = cat.placements[i]
+        ghosts.append((obj, T, window, j == 0, f"p{i}"))
+        labels.append(
+            ViewerLabel(
+                f"p{i}{' (planned)' if j == 0 else ''} {1000 * p.margin:.0f} mm",
+                tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.05]),
+                "placements",
+                window,
+            )
+        )
+    return ghosts, labels

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -166,17 +167,55 @@ def action_strip(
     Returns:
         the written path.
     """
-    import textwrap
-
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
 
-    from tamp.tools.captions import keypose_caption
+    action = actions[index]
+    name = action.object_name
+    keys = list(action.plan.keyposes)
+    ctx = _strip_context(world, actions, index)
+    n = len(keys)
+    cols = min(n, _PANELS_PER_ROW)
+    rows = -(-n // cols)
+    pw, ph = 3.1, 3.35
+    fig = plt.figure(figsize=(pw * cols, ph * rows + 0.9))
+    fh = ph * rows + 0.9
+    for i, k in enumerate(keys):
+        row, col = divmod(i, cols)
+        left = col * pw / (pw * cols)
+        bottom = 1.0 - (0.55 + (row + 1) * ph) / fh
+        height = (ph - 0.75) / fh
+        rect = (left, bottom, pw / (pw * cols), height)
+        _key_panel(fig, ctx, i, k, name, rect, cols, fh, elev, azim)
+    _legend_and_title(fig, fh, title, name, n)
+    path = Path(out).expanduser()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100, format="png")
+    plt.close(fig)
+    return path
 
+
+@dataclass(frozen=True, eq=False)
+class _StripContext:
+    """What every panel of an action's strip draws besides its key pose: the robot, the moved
+    object (and its radius about its centroid, m), the other objects where they are during the
+    action and the obstacles (world vertices and faces each), and the inset's view (centre and
+    radius, m)."""
+
+    robot: object
+    moved: object
+    obj_radius: float
+    others: dict[str, tuple[np.ndarray, np.ndarray]]
+    obstacles: list[tuple[np.ndarray, np.ndarray]]
+    full_center: np.ndarray
+    full_r: float
+
+
+def _strip_context(world, actions: Sequence, index: int) -> _StripContext:
+    """The :class:`_StripContext` of ``actions[index]``: the objects of the actions before it
+    at their goals, the others at their starts."""
     action = actions[index]
     name = action.object_name
     keys = list(action.plan.keyposes)
@@ -205,85 +244,104 @@ def action_strip(
         pts.append(np.asarray(k.T_world_tcp)[None, :3, 3])
     all_pts = np.concatenate(pts)
     full_center, full_r = _scene_bounds(np.concatenate([all_pts, base + [0, 0, 0.9]]))
+    return _StripContext(world.robot, moved, obj_radius, others, obstacles, full_center, full_r)
 
-    n = len(keys)
-    cols = min(n, _PANELS_PER_ROW)
-    rows = -(-n // cols)
-    pw, ph = 3.1, 3.35
-    fig = plt.figure(figsize=(pw * cols, ph * rows + 0.9))
-    fh = ph * rows + 0.9
-    for i, k in enumerate(keys):
-        kind = str(getattr(k.kind, "value", k.kind))
-        T_obj = np.asarray(k.T_world_object, dtype=float)
-        T_tcp = np.asarray(k.T_world_tcp, dtype=float)
-        V_obj = moved.vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
-        # zoom: the object and the hand
-        c_obj = V_obj.mean(axis=0)
-        gap = float(np.linalg.norm(T_tcp[:3, 3] - c_obj))
-        r = max(0.07, 2.2 * obj_radius, 0.6 * gap + 1.3 * obj_radius)
-        center = (c_obj + T_tcp[:3, 3]) / 2.0 if gap < 0.3 else c_obj
-        lo, hi = center - r, center + r
-        zlo = max(lo[2], -0.02)
-        row, col = divmod(i, cols)
-        left = col * pw / (pw * cols)
-        bottom = 1.0 - (0.55 + (row + 1) * ph) / fh
-        ax = fig.add_axes(
-            [left, bottom, pw / (pw * cols), (ph - 0.75) / fh],
-            projection="3d",
-            computed_zorder=False,
-        )
-        tz = 0.0
-        table = np.array(
-            [[lo[0], lo[1], tz], [hi[0], lo[1], tz], [hi[0], hi[1], tz], [lo[0], hi[1], tz]]
-        )
-        _mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), _TABLE, 0.6)
-        for V, F in obstacles:
-            if _touches(V, lo, hi):
-                _mesh(ax, V, F, _OBSTACLE, 0.45)
-        for V, F in others.values():
-            if _touches(V, lo, hi):
-                _mesh(ax, V, F, _OTHER, 0.85, edge=0.5)
-        for V, F, is_hand in robot_meshes(world.robot, k.q, k.gripper_width):
-            if _touches(V, lo, hi):
-                _mesh(ax, V, F, _HAND if is_hand else _ROBOT, 0.35 if is_hand else 0.15)
-        # drawn last: the object stays recognisable through the translucent hand
-        _mesh(ax, V_obj, np.asarray(moved.faces), _MOVED, 0.95, edge=0.8)
-        _motion_arrows(ax, kind, T_tcp, float(k.gripper_width), r)
-        # scale bar along x on the table, at the panel's near corner
-        L = _nice_length(2 * r)
-        p0 = np.array([lo[0] + 0.1 * r, lo[1] + 0.1 * r, tz + 0.001])
-        ax.plot([p0[0], p0[0]], [p0[1], p0[1] + L], [p0[2], p0[2]], color="k", lw=2.5)
-        ax.text(p0[0] - 0.12 * r, p0[1] + L / 2, p0[2], f"{100 * L:g} cm", fontsize=7, ha="center")
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_zlim(zlo, zlo + 2 * r)
-        ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=elev, azim=azim)
-        ax.set_axis_off()
-        caption = keypose_caption(kind, name, k.node, int(k.grasp_id), float(k.gripper_width))
-        fig.text(
-            left + 0.5 / cols,
-            bottom + (ph - 0.75) / fh + 0.02 / fh,
-            f"({i + 1}) {kind}\n" + "\n".join(textwrap.wrap(caption, 36)),
-            ha="center",
-            va="bottom",
-            fontsize=8,
-        )
-        # the whole robot, small, in the panel's corner
-        inset = fig.add_axes(
-            [left, bottom + 0.7 * (ph - 0.75) / fh, 0.3 / cols, 0.3 * (ph - 0.75) / fh],
-            projection="3d",
-        )
-        inset.set_facecolor((1.0, 1.0, 1.0, 0.0))
-        for V, F, is_hand in robot_meshes(world.robot, k.q, k.gripper_width):
-            _mesh(inset, V, F, _HAND if is_hand else _ROBOT, 0.6)
-        _mesh(inset, V_obj, np.asarray(moved.faces), _MOVED, 1.0)
-        inset.set_xlim(full_center[0] - full_r, full_center[0] + full_r)
-        inset.set_ylim(full_center[1] - full_r, full_center[1] + full_r)
-        inset.set_zlim(0.0, 2 * full_r)
-        inset.set_box_aspect((1, 1, 1))
-        inset.view_init(elev=elev, azim=azim)
-        inset.set_axis_off()
+
+def _key_panel(
+    fig, ctx: _StripContext, i: int, k, name: str, rect, cols: int, fh: float, elev, azim
+) -> None:
+    """Panel ``i`` of key pose ``k`` in ``rect`` ``(left, bottom, width, height)`` (figure
+    fractions, ``cols`` panels a row; the figure ``fh`` inches high): the zoomed view, its
+    caption and the inset."""
+    import textwrap
+
+    from tamp.tools.captions import keypose_caption
+
+    left, bottom, _, height = rect
+    kind = str(getattr(k.kind, "value", k.kind))
+    T_obj = np.asarray(k.T_world_object, dtype=float)
+    V_obj = ctx.moved.vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
+    _zoomed_view(fig, ctx, k, kind, V_obj, rect, elev, azim)
+    caption = keypose_caption(kind, name, k.node, int(k.grasp_id), float(k.gripper_width))
+    fig.text(
+        left + 0.5 / cols,
+        bottom + height + 0.02 / fh,
+        f"({i + 1}) {kind}\n" + "\n".join(textwrap.wrap(caption, 36)),
+        ha="center",
+        va="bottom",
+        fontsize=8,
+    )
+    _inset_view(fig, ctx, k, V_obj, rect, cols, elev, azim)
+
+
+def _zoomed_view(fig, ctx: _StripContext, k, kind: str, V_obj, rect, elev, azim) -> None:
+    """The panel's main axes: the object and the hand at key pose ``k`` (the moved object at
+    ``V_obj``), what is near them, the motion arrow and a scale bar."""
+    left, bottom, width, height = rect
+    T_tcp = np.asarray(k.T_world_tcp, dtype=float)
+    # zoom: the object and the hand
+    c_obj = V_obj.mean(axis=0)
+    gap = float(np.linalg.norm(T_tcp[:3, 3] - c_obj))
+    r = max(0.07, 2.2 * ctx.obj_radius, 0.6 * gap + 1.3 * ctx.obj_radius)
+    center = (c_obj + T_tcp[:3, 3]) / 2.0 if gap < 0.3 else c_obj
+    lo, hi = center - r, center + r
+    zlo = max(lo[2], -0.02)
+    ax = fig.add_axes([left, bottom, width, height], projection="3d", computed_zorder=False)
+    tz = 0.0
+    table = np.array(
+        [[lo[0], lo[1], tz], [hi[0], lo[1], tz], [hi[0], hi[1], tz], [lo[0], hi[1], tz]]
+    )
+    _mesh(ax, table, np.array([[0, 1, 2], [0, 2, 3]]), _TABLE, 0.6)
+    for V, F in ctx.obstacles:
+        if _touches(V, lo, hi):
+            _mesh(ax, V, F, _OBSTACLE, 0.45)
+    for V, F in ctx.others.values():
+        if _touches(V, lo, hi):
+            _mesh(ax, V, F, _OTHER, 0.85, edge=0.5)
+    for V, F, is_hand in robot_meshes(ctx.robot, k.q, k.gripper_width):
+        if _touches(V, lo, hi):
+            _mesh(ax, V, F, _HAND if is_hand else _ROBOT, 0.35 if is_hand else 0.15)
+    # drawn last: the object stays recognisable through the translucent hand
+    _mesh(ax, V_obj, np.asarray(ctx.moved.faces), _MOVED, 0.95, edge=0.8)
+    _motion_arrows(ax, kind, T_tcp, float(k.gripper_width), r)
+    # scale bar along x on the table, at the panel's near corner
+    L = _nice_length(2 * r)
+    p0 = np.array([lo[0] + 0.1 * r, lo[1] + 0.1 * r, tz + 0.001])
+    ax.plot([p0[0], p0[0]], [p0[1], p0[1] + L], [p0[2], p0[2]], color="k", lw=2.5)
+    ax.text(p0[0] - 0.12 * r, p0[1] + L / 2, p0[2], f"{100 * L:g} cm", fontsize=7, ha="center")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(zlo, zlo + 2 * r)
+    ax.set_box_aspect((1, 1, 1))
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_axis_off()
+
+
+def _inset_view(fig, ctx: _StripContext, k, V_obj, rect, cols: int, elev, azim) -> None:
+    """The whole robot at key pose ``k``, small, in the panel's corner."""
+    left, bottom, _, height = rect
+    inset = fig.add_axes(
+        [left, bottom + 0.7 * height, 0.3 / cols, 0.3 * height],
+        projection="3d",
+    )
+    inset.set_facecolor((1.0, 1.0, 1.0, 0.0))
+    for V, F, is_hand in robot_meshes(ctx.robot, k.q, k.gripper_width):
+        _mesh(inset, V, F, _HAND if is_hand else _ROBOT, 0.6)
+    _mesh(inset, V_obj, np.asarray(ctx.moved.faces), _MOVED, 1.0)
+    c, r = ctx.full_center, ctx.full_r
+    inset.set_xlim(c[0] - r, c[0] + r)
+    inset.set_ylim(c[1] - r, c[1] + r)
+    inset.set_zlim(0.0, 2 * r)
+    inset.set_box_aspect((1, 1, 1))
+    inset.view_init(elev=elev, azim=azim)
+    inset.set_axis_off()
+
+
+def _legend_and_title(fig, fh: float, title: str, name: str, n: int) -> None:
+    """The colour legend and the figure title (the figure ``fh`` inches high)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     handles = [
         Patch(fc=c, ec="k", label=label)
         for label, c in STRIP_COLORS.items()
@@ -303,8 +361,3 @@ def action_strip(
         va="top",
         fontsize=10,
     )
-    path = Path(out).expanduser()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100, format="png")
-    plt.close(fig)
-    return path

@@ -309,15 +309,44 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
     """
     import numpy as np
 
-    from lowlevel.collision import mesh_geometry
-    from midlevel.objects import load_object
-    from midlevel.placements import PlacementParams, placement_at, stable_placements
+    template = _load_template(spec, Path(base_dir))
+    models = _Models(template.params)
+    tasks: list[BatchTask] = []
+    for draw in range(spec.draws):
+        rng = np.random.default_rng([spec.seed, draw])
+        picks = rng.choice(
+            len(template.pool), size=spec.objects.per_task, replace=spec.objects.template is None
+        )
+        if spec.objects.template is not None:
+            drawn = _draw_template_objects(spec, template, models, rng, picks, draw)
+        else:
+            drawn = _draw_mesh_objects(spec, template, models, rng, picks, draw)
+        tasks += _draw_tasks(spec, template, draw, drawn)
+    return tasks
+
+
+@dataclass(frozen=True, eq=False)
+class _Template:
+    """The spec's template scene: its file, text, parsed scene and world, the packing domain,
+    the placement parameters and the pool the objects are drawn from (template object names
+    or mesh references)."""
+
+    path: Path
+    text: str
+    scene: Any
+    world: Any
+    domain: str
+    params: Any
+    pool: list[str]
+
+
+def _load_template(spec: BatchSpec, base: Path) -> _Template:
+    """The :class:`_Template` of ``spec`` (relative paths against ``base``)."""
+    from midlevel.placements import PlacementParams
     from tamp.core.pddl import DOMAINS_DIR
     from tamp.core.scene import load_scene
     from tamp.core.world import build_world
-    from tamp.tools.taskgen import edit_scene, object_entry, packing_problem, variant_scene
 
-    base = Path(base_dir)
     template_path = (base / spec.template.scene).resolve()
     if not template_path.is_file():
         raise InputError(f"template.scene: scene file not found: {template_path}")
@@ -338,84 +367,126 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
         pool = list(objects.template)
     else:
         pool = mesh_list(spec, base)
+    return _Template(template_path, template_text, scene, world, domain, params, pool)
 
-    models: dict[str, tuple] = {}  # mesh key -> (model, placements, geometry)
 
-    def model_of(key: str, mesh: str, scale: float):
-        if key not in models:
+class _Models:
+    """The objects of one expansion, loaded once per mesh key: the model, its stable
+    placements and its collision geometry."""
+
+    def __init__(self, params) -> None:
+        self.params = params
+        self._models: dict[str, tuple] = {}
+
+    def get(self, key: str, mesh: str, scale: float) -> tuple:
+        """``(model, placements, geometry)`` of ``mesh`` at ``scale``, stored under ``key``."""
+        from lowlevel.collision import mesh_geometry
+        from midlevel.objects import load_object
+        from midlevel.placements import stable_placements
+
+        if key not in self._models:
             obj = load_object(mesh, scale=scale)
-            models[key] = (
+            self._models[key] = (
                 obj,
-                stable_placements(obj, params),
+                stable_placements(obj, self.params),
                 mesh_geometry(obj.vertices, obj.faces),
             )
-        return models[key]
+        return self._models[key]
 
+
+@dataclass(frozen=True)
+class _Drawn:
+    """The objects of one draw: names, mesh references, start poses of template objects
+    (moved by :func:`~tamp.tools.taskgen.variant_scene`) and scene entries of new objects."""
+
+    names: list[str]
+    meshes: list[str]
+    starts: dict
+    extra: list[str]
+
+
+def _draw_template_objects(spec: BatchSpec, t: _Template, models: _Models, rng, picks, draw):
+    """The template objects ``picks`` (indices into the pool), in the template's order, each
+    at a fresh start pose."""
+    placed: dict[str, tuple] = {}
+    starts: dict = {}
+    names: list[str] = []
+    meshes: list[str] = []
+    chosen = [t.pool[int(i)] for i in picks]
+    order = [n for n in t.scene.objects if n in chosen]  # the template's order
+    for name in order:
+        o = t.scene.objects[name]
+        obj, pls, geom = models.get(f"{name}", o.mesh, o.scale)
+        starts[name] = _free_start(rng, pls, obj, geom, spec, t.world, placed, draw, name)
+        placed[name] = (geom, starts[name])
+        names.append(name)
+        meshes.append(o.mesh)
+    return _Drawn(names, meshes, starts, [])
+
+
+def _draw_mesh_objects(spec: BatchSpec, t: _Template, models: _Models, rng, picks, draw):
+    """New objects of the meshes ``picks`` (indices into the pool), each at a fresh start
+    pose, with its goal at a random slot in a random stable placement."""
+    import numpy as np
+
+    from midlevel.placements import placement_at
+    from tamp.tools.taskgen import object_entry
+
+    objects = spec.objects
+    placed: dict[str, tuple] = {}
+    names: list[str] = []
+    meshes: list[str] = []
+    extra: list[str] = []
+    slots = rng.permutation(len(spec.slots))[: objects.per_task]
+    for j, (i, s) in enumerate(zip(picks, slots, strict=True)):
+        name = f"obj_{j + 1}"
+        mesh = t.pool[int(i)]
+        obj, pls, geom = models.get(mesh, mesh, objects.scale)
+        T_start = _free_start(rng, pls, obj, geom, spec, t.world, placed, draw, name)
+        placed[name] = (geom, T_start)
+        slot = spec.slots[int(s)]
+        yaw = float(rng.uniform(-np.pi, np.pi)) if slot.yaw is None else slot.yaw
+        pl = pls[int(rng.integers(len(pls)))]
+        T_goal = placement_at(pl, tuple(slot.xy), yaw, obj.center_of_mass)
+        extra.append(object_entry(name, mesh, T_start, T_goal, scale=objects.scale))
+        names.append(name)
+        meshes.append(mesh)
+    return _Drawn(names, meshes, {}, extra)
+
+
+def _draw_tasks(spec: BatchSpec, t: _Template, draw: int, drawn: _Drawn) -> list[BatchTask]:
+    """The tasks of one draw: its scene for every robot and gripper, with every motion seed."""
+    from tamp.tools.taskgen import edit_scene, packing_problem, variant_scene
+
+    names = drawn.names
+    keep = names if spec.objects.template is not None else []
+    problem = packing_problem(names, f"{spec.name}-{draw}")
     tasks: list[BatchTask] = []
-    for draw in range(spec.draws):
-        rng = np.random.default_rng([spec.seed, draw])
-        picks = rng.choice(len(pool), size=objects.per_task, replace=objects.template is None)
-        placed: dict[str, tuple] = {}
-        starts: dict[str, np.ndarray] = {}
-        names: list[str] = []
-        meshes: list[str] = []
-        extra: list[str] = []
-        if objects.template is not None:
-            chosen = [pool[int(i)] for i in picks]
-            order = [n for n in scene.objects if n in chosen]  # the template's order
-            for name in order:
-                o = scene.objects[name]
-                obj, pls, geom = model_of(f"{name}", o.mesh, o.scale)
-                starts[name] = _free_start(rng, pls, obj, geom, spec, world, placed, draw, name)
-                placed[name] = (geom, starts[name])
-                names.append(name)
-                meshes.append(o.mesh)
-        else:
-            slots = rng.permutation(len(spec.slots))[: objects.per_task]
-            for j, (i, s) in enumerate(zip(picks, slots, strict=True)):
-                name = f"obj_{j + 1}"
-                mesh = pool[int(i)]
-                obj, pls, geom = model_of(mesh, mesh, objects.scale)
-                T_start = _free_start(rng, pls, obj, geom, spec, world, placed, draw, name)
-                placed[name] = (geom, T_start)
-                slot = spec.slots[int(s)]
-                yaw = float(rng.uniform(-np.pi, np.pi)) if slot.yaw is None else slot.yaw
-                pl = pls[int(rng.integers(len(pls)))]
-                T_goal = placement_at(pl, tuple(slot.xy), yaw, obj.center_of_mass)
-                extra.append(object_entry(name, mesh, T_start, T_goal, scale=objects.scale))
-                names.append(name)
-                meshes.append(mesh)
-        keep = names if objects.template is not None else []
-        problem = packing_problem(names, f"{spec.name}-{draw}")
-        for robot in spec.robots:
-            for gripper in spec.grippers:
-                text = edit_scene(
-                    template_text, keep=keep, robot=robot, gripper=gripper, extra=extra
-                )
-                if starts:
-                    text = variant_scene(text, starts)
-                header = (
-                    f"# Generated by tamp batch: {spec.name}, draw {draw}, {robot} + {gripper}.\n"
-                )
-                text = header + text
-                for seed in spec.motion_seeds:
-                    tid = _task_id(domain, problem, text, robot, gripper, seed, spec.max_rounds)
-                    tasks.append(
-                        BatchTask(
-                            id=tid,
-                            name=f"{spec.name}-{draw:04d}-{robot}-{gripper}-s{seed}",
-                            draw=draw,
-                            domain_pddl=domain,
-                            problem_pddl=problem,
-                            scene_toml=text,
-                            robot=robot,
-                            gripper=gripper,
-                            seed=seed,
-                            max_rounds=spec.max_rounds,
-                            objects=tuple(names),
-                            meshes=tuple(meshes),
-                        )
+    for robot in spec.robots:
+        for gripper in spec.grippers:
+            text = edit_scene(t.text, keep=keep, robot=robot, gripper=gripper, extra=drawn.extra)
+            if drawn.starts:
+                text = variant_scene(text, drawn.starts)
+            header = f"# Generated by tamp batch: {spec.name}, draw {draw}, {robot} + {gripper}.\n"
+            text = header + text
+            for seed in spec.motion_seeds:
+                tid = _task_id(t.domain, problem, text, robot, gripper, seed, spec.max_rounds)
+                tasks.append(
+                    BatchTask(
+                        id=tid,
+                        name=f"{spec.name}-{draw:04d}-{robot}-{gripper}-s{seed}",
+                        draw=draw,
+                        domain_pddl=t.domain,
+                        problem_pddl=problem,
+                        scene_toml=text,
+                        robot=robot,
+                        gripper=gripper,
+                        seed=seed,
+                        max_rounds=spec.max_rounds,
+                        objects=tuple(names),
+                        meshes=tuple(drawn.meshes),
                     )
+                )
     return tasks
 
 

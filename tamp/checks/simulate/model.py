@@ -248,6 +248,30 @@ def build_model(
     mujoco = import_mujoco()
     mu = float(plan.world.friction if friction is None else friction)
     robot = plan.robot
+    spec, urdf = _robot_spec(mujoco, plan, base_dir, mu)
+    _arm_actuators(mujoco, spec, robot, urdf)
+    if robot.gripper.in_urdf:
+        fingers, speed = _urdf_fingers(mujoco, spec, robot, urdf)
+    else:
+        fingers, speed = _mounted_gripper(mujoco, spec, robot, urdf, mu)
+    _finger_actuators(mujoco, spec, fingers)
+    decomposition = _world_bodies(mujoco, spec, plan, mu)
+    masses = _object_bodies(spec, plan, mu, density, decomposition)
+    light = spec.worldbody.add_light()
+    light.pos = [0.5, 0.0, 2.0]
+    light.dir = [0.0, 0.0, -1.0]
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise InputError(f"plan: MuJoCo cannot compile the model: {exc}") from None
+    return _sim_model(mujoco, model, spec, plan, fingers, speed, masses, decomposition)
+
+
+def _robot_spec(mujoco, plan: PlanFile, base_dir, mu: float):
+    """``(spec, urdf path)``: the MuJoCo spec of the plan's robot URDF with the simulation
+    options, placed at the robot's base pose, its links gravity-compensated and its geoms
+    given the contact parameters (friction ``mu``)."""
+    robot = plan.robot
     if robot.urdf is None:
         raise InputError("robot.urdf: the plan names no URDF; the simulator needs one")
     urdf = resolve_reference(robot.urdf, base_dir)
@@ -277,7 +301,11 @@ def build_model(
         g.friction = [mu, _TORSION, 0.0001]
         g.condim = _CONDIM
         g.solref, g.solimp = list(SOLREF), list(SOLIMP)
+    return spec, urdf
 
+
+def _arm_actuators(mujoco, spec, robot, urdf: Path) -> None:
+    """A position and a velocity actuator on every arm joint (``robot.joint_names``)."""
     joints = {j.name: j for j in spec.joints}
     missing = [n for n in robot.joint_names if n not in joints]
     if missing:
@@ -300,68 +328,83 @@ def build_model(
         vel.trntype = mujoco.mjtTrn.mjTRN_JOINT
         vel.set_to_velocity(kv=ARM_KV)
 
+
+def _urdf_fingers(mujoco, spec, robot, urdf: Path) -> tuple[list[str], float]:
+    """``(finger joints, jaw speed m/s)`` of a gripper in the URDF: its prismatic joints
+    besides the arm's, at the URDF's slowest finger velocity limit."""
+    bodies = {b.name: b for b in spec.bodies}
+    if robot.tcp_frame not in bodies:
+        raise InputError(f"robot.tcp_frame: {robot.tcp_frame!r} is not a link of {urdf.name}")
+    fingers: list[str] = []
+    others = [j for j in spec.joints if j.name not in robot.joint_names]
+    for j in others:
+        if j.type != mujoco.mjtJoint.mjJNT_SLIDE:
+            raise InputError(
+                f"robot: joint {j.name} of {urdf.name} is neither an arm joint "
+                "(robot.joint_names) nor a prismatic finger joint"
+            )
+        fingers.append(j.name)
+    if not fingers:
+        raise InputError(
+            f"robot.gripper.in_urdf: {urdf.name} has no prismatic finger joint besides "
+            "robot.joint_names"
+        )
+    limits = _urdf_velocity_limits(urdf)
+    speeds = [limits[f] for f in fingers if limits.get(f, 0.0) > 0]
+    return fingers, (min(speeds) if speeds else FINGER_SPEED)
+
+
+def _mounted_gripper(mujoco, spec, robot, urdf: Path, mu: float) -> tuple[list[str], float]:
+    """Mount a gripper not in the URDF on its flange: the TCP body and one body per part,
+    each sliding finger on a joint along the jaw axis; ``(finger joints, jaw speed m/s)``."""
     grip = robot.gripper
+    bodies = {b.name: b for b in spec.bodies}
     fingers: list[str] = []
     speed = FINGER_SPEED
-    bodies = {b.name: b for b in spec.bodies}
-    if grip.in_urdf:
-        if robot.tcp_frame not in bodies:
-            raise InputError(f"robot.tcp_frame: {robot.tcp_frame!r} is not a link of {urdf.name}")
-        others = [j for j in spec.joints if j.name not in robot.joint_names]
-        for j in others:
-            if j.type != mujoco.mjtJoint.mjJNT_SLIDE:
-                raise InputError(
-                    f"robot: joint {j.name} of {urdf.name} is neither an arm joint "
-                    "(robot.joint_names) nor a prismatic finger joint"
-                )
+    flange = bodies.get(grip.flange_frame or "")
+    if flange is None:
+        raise InputError(
+            f"robot.gripper.flange_frame: {grip.flange_frame!r} is not a link of {urdf.name}"
+        )
+    tcp = flange.add_body()
+    tcp.name = robot.tcp_frame
+    _set_pose(tcp, np.asarray(grip.T_flange_tcp, dtype=np.float64))
+    tcp.gravcomp = 1.0
+    axis = np.asarray(grip.jaw_axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    for part in grip.parts:
+        v, f = part.geometry.arrays()
+        dec = decompose(v, f, f"robot.gripper.parts.{part.name}")
+        T = np.asarray(part.T_tcp_part_closed, dtype=np.float64)
+        body = tcp.add_body()
+        body.name = f"gripper/{part.name}"
+        _set_pose(body, T)
+        body.gravcomp = 1.0
+        if part.finger_sign != 0:
+            j = body.add_joint()
+            j.name = f"gripper/{part.name}/slide"
+            j.type = mujoco.mjtJoint.mjJNT_SLIDE
+            # the joint axis is in the part frame: finger_sign * jaw_axis (TCP frame)
+            j.axis = (T[:3, :3].T @ (part.finger_sign * axis)).tolist()
+            j.range = [0.0, grip.max_width / 2]
+            j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+            body.explicitinertial = True
+            body.mass = FINGER_MASS
+            body.inertia = [1e-5, 1e-5, 1e-5]
             fingers.append(j.name)
-        if not fingers:
-            raise InputError(
-                f"robot.gripper.in_urdf: {urdf.name} has no prismatic finger joint besides "
-                "robot.joint_names"
-            )
-        limits = _urdf_velocity_limits(urdf)
-        speeds = [limits[f] for f in fingers if limits.get(f, 0.0) > 0]
-        speed = min(speeds) if speeds else FINGER_SPEED
-    else:
-        flange = bodies.get(grip.flange_frame or "")
-        if flange is None:
-            raise InputError(
-                f"robot.gripper.flange_frame: {grip.flange_frame!r} is not a link of {urdf.name}"
-            )
-        tcp = flange.add_body()
-        tcp.name = robot.tcp_frame
-        _set_pose(tcp, np.asarray(grip.T_flange_tcp, dtype=np.float64))
-        tcp.gravcomp = 1.0
-        axis = np.asarray(grip.jaw_axis, dtype=np.float64)
-        axis = axis / np.linalg.norm(axis)
-        for part in grip.parts:
-            v, f = part.geometry.arrays()
-            dec = decompose(v, f, f"robot.gripper.parts.{part.name}")
-            T = np.asarray(part.T_tcp_part_closed, dtype=np.float64)
-            body = tcp.add_body()
-            body.name = f"gripper/{part.name}"
-            _set_pose(body, T)
-            body.gravcomp = 1.0
-            if part.finger_sign != 0:
-                j = body.add_joint()
-                j.name = f"gripper/{part.name}/slide"
-                j.type = mujoco.mjtJoint.mjJNT_SLIDE
-                # the joint axis is in the part frame: finger_sign * jaw_axis (TCP frame)
-                j.axis = (T[:3, :3].T @ (part.finger_sign * axis)).tolist()
-                j.range = [0.0, grip.max_width / 2]
-                j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-                body.explicitinertial = True
-                body.mass = FINGER_MASS
-                body.inertia = [1e-5, 1e-5, 1e-5]
-                fingers.append(j.name)
-            _add_parts(
-                spec, body, dec, f"gripper/{part.name}", mu, (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY)
-            )
-        if not fingers:
-            raise InputError("robot.gripper.parts: no part moves (finger_sign 0 everywhere)")
-        if grip.max_width_speed is not None:  # the plan states the jaws' speed
-            speed = float(grip.max_width_speed) / 2
+        _add_parts(
+            spec, body, dec, f"gripper/{part.name}", mu, (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY)
+        )
+    if not fingers:
+        raise InputError("robot.gripper.parts: no part moves (finger_sign 0 everywhere)")
+    if grip.max_width_speed is not None:  # the plan states the jaws' speed
+        speed = float(grip.max_width_speed) / 2
+    return fingers, speed
+
+
+def _finger_actuators(mujoco, spec, fingers: list[str]) -> None:
+    """A force-limited position actuator on every finger joint, the jaws coupled to move
+    together."""
     finger_joints = {j.name: j for j in spec.joints}
     for name in fingers:
         finger_joints[name].armature = FINGER_ARMATURE
@@ -381,6 +424,11 @@ def build_model(
         eq.name1, eq.name2 = name, fingers[0]
         eq.data[:5] = [0.0, 1.0, 0.0, 0.0, 0.0]
         eq.solref = list(SOLREF)
+
+
+def _world_bodies(mujoco, spec, plan: PlanFile, mu: float) -> dict[str, str]:
+    """The table plane and the obstacles (convex decompositions); obstacle name -> the
+    decomposition method."""
     decomposition: dict[str, str] = {}
     if plan.world.table_z is not None:
         table = spec.worldbody.add_geom()
@@ -405,6 +453,14 @@ def build_model(
         )
         for g in body.geoms:
             g.rgba = [0.55, 0.55, 0.6, 1.0]
+    return decomposition
+
+
+def _object_bodies(
+    spec, plan: PlanFile, mu: float, density: float, decomposition: dict[str, str]
+) -> dict[str, float]:
+    """The objects as free bodies at their start poses, of uniform ``density``; object name
+    -> mass (kg). Each object's decomposition method is added to ``decomposition``."""
     palette = [[0.85, 0.3, 0.25, 1], [0.25, 0.55, 0.85, 1], [0.3, 0.7, 0.35, 1], [0.9, 0.7, 0.2, 1]]
     masses: dict[str, float] = {}
     for k, (name, obj) in enumerate(plan.objects.items()):
@@ -426,13 +482,17 @@ def build_model(
         _add_parts(spec, body, dec, f"object/{name}", mu, (_OBJECT_CONTYPE, _OBJECT_CONAFFINITY))
         for g in body.geoms:
             g.rgba = palette[k % len(palette)]
-    light = spec.worldbody.add_light()
-    light.pos = [0.5, 0.0, 2.0]
-    light.dir = [0.0, 0.0, -1.0]
-    try:
-        model = spec.compile()
-    except ValueError as exc:
-        raise InputError(f"plan: MuJoCo cannot compile the model: {exc}") from None
+    return masses
+
+
+def _sim_model(
+    mujoco, model, spec, plan: PlanFile, fingers: list[str], speed: float, masses, decomposition
+) -> SimModel:
+    """The :class:`SimModel` of the compiled ``model``: the indices of the arm's and the
+    fingers' joints and actuators, the TCP and object bodies, which geoms are the robot's and
+    which the world's."""
+    robot = plan.robot
+    grip = robot.gripper
 
     def jid(name: str) -> int:
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)

@@ -293,87 +293,22 @@ def _relative(T_tcp: np.ndarray, T_obj: np.ndarray) -> np.ndarray:
 
 
 def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> ActionResult:
+    """The :class:`ActionResult` of ``action`` from its simulated samples ``run``: each
+    transfer, the object's final pose against its goal, the robot's penetration, and whether
+    the other objects come to rest where they were."""
     traj = action.trajectory
     assert traj is not None
     name = action.object
     where = f"action {run.index + 1} {action.name}: {name}"
-    kinds = [k.kind for k in action.keyposes]
-    wp_kp = list(traj.keypose)
     transfer = np.asarray(traj.transfer, dtype=int)
     failures: list[str] = []
     transfers: list[TransferResult] = []
     ids = sorted({int(c) for c in transfer if c >= 0})
     for c in ids:
-        wps = np.flatnonzero(transfer == c)
-        first, last = int(wps[0]), int(wps[-1])
-        kp_g = action.keyposes[wp_kp[first]] if wp_kp[first] >= 0 else None
-        if kp_g is None:  # the transfer does not start at a key pose: use the state there
-            planned = _relative(run.waypoints[first].tcp, run.waypoints[first].objects[name])
-        else:
-            planned = _relative(np.asarray(kp_g.tcp_pose), np.asarray(kp_g.object_pose))
-        later = [i for i in wps[1:] if wp_kp[i] >= 0]
-        lift = int(later[0]) if later else last
-        at_lift = _relative(run.waypoints[lift].tcp, run.waypoints[lift].objects[name])
-        grasp = pose_error(at_lift, planned)
-        held = not grasp.exceeds(HELD_MAX_MM, HELD_MAX_DEG)
-        slip = _worst(
-            [
-                pose_error(_relative(run.waypoints[i].tcp, run.waypoints[i].objects[name]), at_lift)
-                for i in wps
-                if i >= lift
-            ]
-        )
-        # the release key pose: the first key pose after the transfer, preferring 'release'
-        after = [i for i in range(last + 1, len(wp_kp)) if wp_kp[i] >= 0]
-        rel_wp = next((i for i in after if kinds[wp_kp[i]] == "release"), None)
-        if rel_wp is None and after:
-            rel_wp = after[0]
-        release = rest = support = None
-        regrasp: list[int] = []
-        if rel_wp is not None:
-            planned_obj = np.asarray(action.keyposes[wp_kp[rel_wp]].object_pose)
-            release = pose_error(run.waypoints[rel_wp].objects[name], planned_obj)
-            support = run.waypoints[rel_wp].support.get(name)
-            # until the next transfer takes it, else to the settled end of the action
-            regrasp = [int(np.flatnonzero(transfer == d)[0]) for d in ids if d > c]
-            until = regrasp[0] if regrasp else len(run.waypoints)
-            states = [run.waypoints[i].objects[name] for i in range(rel_wp, until)]
-            if not regrasp:
-                states.append(run.end.objects[name])
-            rest = _worst([pose_error(T, planned_obj) for T in states])
-        n = c + 1
-        if not held:
-            failures.append(
-                f"{where}: not held in transfer {n}: the object is {grasp} off the planned "
-                f"grasp at the lift key pose (limit {HELD_MAX_MM:g} mm / {HELD_MAX_DEG:g} deg)"
-            )
-        elif slip.exceeds(SLIP_MAX_MM, SLIP_MAX_DEG):
-            failures.append(
-                f"{where}: slip in the hand {slip} in transfer {n} "
-                f"(limit {SLIP_MAX_MM:g} mm / {SLIP_MAX_DEG:g} deg)"
-            )
-        if held and release is not None and release.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
-            failures.append(
-                f"{where}: at release {n} the object is {release} off the planned pose "
-                f"(limit {RELEASE_MAX_MM:g} mm / {RELEASE_MAX_DEG:g} deg)"
-            )
-        elif held and rest is not None and rest.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
-            if support is None:
-                on = "no contact recorded at the release key pose"
-            elif not np.isfinite(support.margin):
-                on = "no support polygon: it rested on an edge or a point"
-            else:
-                on = (
-                    f"a support margin of {1000 * support.margin:.1f} mm, tipping angle "
-                    f"{support.tip_deg:.1f} deg"
-                )
-            failures.append(
-                f"{where}: after release {n} the object does not stay put: it moves {rest} "
-                f"off the planned pose before it is "
-                f"{'grasped again' if regrasp else 'settled'} (limit {RELEASE_MAX_MM:g} mm / "
-                f"{RELEASE_MAX_DEG:g} deg; released with {on})"
-            )
-        transfers.append(TransferResult(c, grasp, held, slip, release, rest, support))
+        result = _evaluate_transfer(action, run, c, ids)
+        regrasped = any(d > c for d in ids)
+        failures += _transfer_failures(where, result, regrasped)
+        transfers.append(result)
     goal = plan.objects[name].goal_pose
     goal_T = np.asarray(goal if goal is not None else action.keyposes[-1].object_pose)
     final = pose_error(run.end.objects[name], goal_T)
@@ -382,30 +317,9 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
             f"{where}: final pose {final} off the goal after settling "
             f"(limit {FINAL_MAX_MM:g} mm / {FINAL_MAX_DEG:g} deg)"
         )
-    if run.robot_penetration_mm > ROBOT_PENETRATION_MAX_MM:
-        failures.append(
-            f"action {run.index + 1} {action.name}: the robot drives {run.robot_penetration_mm:.1f}"
-            f" mm into the {run.robot_contact} (limit {ROBOT_PENETRATION_MAX_MM:g} mm)"
-        )
-    for other, (v, w) in run.end.speed.items():
-        if v > REST_SPEED or w > REST_SPIN:
-            failures.append(
-                f"action {run.index + 1} {action.name}: {other} still moves at the end "
-                f"({1000 * v:.0f} mm/s, {np.degrees(w):.0f} deg/s after "
-                f"{SETTLE_S + SETTLE_MAX_S:g} s of settling)"
-            )
-    drift, drift_object = PoseError(0.0, 0.0), None
-    for other, T_end in run.end.objects.items():
-        if other == name:
-            continue
-        e = pose_error(T_end, run.start.objects[other])
-        if e.exceeds(DRIFT_MAX_MM, DRIFT_MAX_DEG):
-            failures.append(
-                f"action {run.index + 1} {action.name}: {other} (not moved by the action) "
-                f"drifted {e} (limit {DRIFT_MAX_MM:g} mm / {DRIFT_MAX_DEG:g} deg)"
-            )
-        if drift_object is None or (e.mm, e.deg) > (drift.mm, drift.deg):
-            drift, drift_object = e, other
+    failures += _robot_and_rest_failures(action, run)
+    drift, drift_object, drift_failures = _drift(action, run)
+    failures += drift_failures
     return ActionResult(
         index=run.index,
         name=action.name,
@@ -419,6 +333,135 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
         robot_penetration_mm=run.robot_penetration_mm,
         robot_contact=run.robot_contact,
     )
+
+
+def _evaluate_transfer(
+    action: PlanAction, run: ActionRun, c: int, ids: list[int]
+) -> TransferResult:
+    """Transfer ``c`` of ``action`` (``ids``: every transfer of it): the grasp at the lift key
+    pose against the planned one, the slip in the hand after it, and at the release (the first
+    key pose after the transfer, preferring a ``release`` one) the pose against the planned one
+    and how far the object moves until it is grasped again or has settled."""
+    traj = action.trajectory
+    name = action.object
+    kinds = [k.kind for k in action.keyposes]
+    wp_kp = list(traj.keypose)
+    transfer = np.asarray(traj.transfer, dtype=int)
+    wps = np.flatnonzero(transfer == c)
+    first, last = int(wps[0]), int(wps[-1])
+    kp_g = action.keyposes[wp_kp[first]] if wp_kp[first] >= 0 else None
+    if kp_g is None:  # the transfer does not start at a key pose: use the state there
+        planned = _relative(run.waypoints[first].tcp, run.waypoints[first].objects[name])
+    else:
+        planned = _relative(np.asarray(kp_g.tcp_pose), np.asarray(kp_g.object_pose))
+    later = [i for i in wps[1:] if wp_kp[i] >= 0]
+    lift = int(later[0]) if later else last
+    at_lift = _relative(run.waypoints[lift].tcp, run.waypoints[lift].objects[name])
+    grasp = pose_error(at_lift, planned)
+    held = not grasp.exceeds(HELD_MAX_MM, HELD_MAX_DEG)
+    slip = _worst(
+        [
+            pose_error(_relative(run.waypoints[i].tcp, run.waypoints[i].objects[name]), at_lift)
+            for i in wps
+            if i >= lift
+        ]
+    )
+    # the release key pose: the first key pose after the transfer, preferring 'release'
+    after = [i for i in range(last + 1, len(wp_kp)) if wp_kp[i] >= 0]
+    rel_wp = next((i for i in after if kinds[wp_kp[i]] == "release"), None)
+    if rel_wp is None and after:
+        rel_wp = after[0]
+    release = rest = support = None
+    if rel_wp is not None:
+        planned_obj = np.asarray(action.keyposes[wp_kp[rel_wp]].object_pose)
+        release = pose_error(run.waypoints[rel_wp].objects[name], planned_obj)
+        support = run.waypoints[rel_wp].support.get(name)
+        # until the next transfer takes it, else to the settled end of the action
+        regrasp = [int(np.flatnonzero(transfer == d)[0]) for d in ids if d > c]
+        until = regrasp[0] if regrasp else len(run.waypoints)
+        states = [run.waypoints[i].objects[name] for i in range(rel_wp, until)]
+        if not regrasp:
+            states.append(run.end.objects[name])
+        rest = _worst([pose_error(T, planned_obj) for T in states])
+    return TransferResult(c, grasp, held, slip, release, rest, support)
+
+
+def _transfer_failures(where: str, t: TransferResult, regrasped: bool) -> list[str]:
+    """The failure lines of transfer ``t`` (``regrasped``: a later transfer takes the object
+    again after its release)."""
+    failures: list[str] = []
+    n = t.index + 1
+    if not t.held:
+        failures.append(
+            f"{where}: not held in transfer {n}: the object is {t.grasp} off the planned "
+            f"grasp at the lift key pose (limit {HELD_MAX_MM:g} mm / {HELD_MAX_DEG:g} deg)"
+        )
+    elif t.slip.exceeds(SLIP_MAX_MM, SLIP_MAX_DEG):
+        failures.append(
+            f"{where}: slip in the hand {t.slip} in transfer {n} "
+            f"(limit {SLIP_MAX_MM:g} mm / {SLIP_MAX_DEG:g} deg)"
+        )
+    if t.held and t.release is not None and t.release.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
+        failures.append(
+            f"{where}: at release {n} the object is {t.release} off the planned pose "
+            f"(limit {RELEASE_MAX_MM:g} mm / {RELEASE_MAX_DEG:g} deg)"
+        )
+    elif t.held and t.rest is not None and t.rest.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):
+        support = t.support
+        if support is None:
+            on = "no contact recorded at the release key pose"
+        elif not np.isfinite(support.margin):
+            on = "no support polygon: it rested on an edge or a point"
+        else:
+            on = (
+                f"a support margin of {1000 * support.margin:.1f} mm, tipping angle "
+                f"{support.tip_deg:.1f} deg"
+            )
+        failures.append(
+            f"{where}: after release {n} the object does not stay put: it moves {t.rest} "
+            f"off the planned pose before it is "
+            f"{'grasped again' if regrasped else 'settled'} (limit {RELEASE_MAX_MM:g} mm / "
+            f"{RELEASE_MAX_DEG:g} deg; released with {on})"
+        )
+    return failures
+
+
+def _robot_and_rest_failures(action: PlanAction, run: ActionRun) -> list[str]:
+    """Failure lines of the robot driving into the world and of objects still moving at the
+    end of the action."""
+    failures: list[str] = []
+    if run.robot_penetration_mm > ROBOT_PENETRATION_MAX_MM:
+        failures.append(
+            f"action {run.index + 1} {action.name}: the robot drives {run.robot_penetration_mm:.1f}"
+            f" mm into the {run.robot_contact} (limit {ROBOT_PENETRATION_MAX_MM:g} mm)"
+        )
+    for other, (v, w) in run.end.speed.items():
+        if v > REST_SPEED or w > REST_SPIN:
+            failures.append(
+                f"action {run.index + 1} {action.name}: {other} still moves at the end "
+                f"({1000 * v:.0f} mm/s, {np.degrees(w):.0f} deg/s after "
+                f"{SETTLE_S + SETTLE_MAX_S:g} s of settling)"
+            )
+    return failures
+
+
+def _drift(action: PlanAction, run: ActionRun) -> tuple[PoseError, str | None, list[str]]:
+    """The largest drift of an object the action does not move, that object, and a failure
+    line for every such object that drifts beyond :data:`DRIFT_MAX_MM` / :data:`DRIFT_MAX_DEG`."""
+    failures: list[str] = []
+    drift, drift_object = PoseError(0.0, 0.0), None
+    for other, T_end in run.end.objects.items():
+        if other == action.object:
+            continue
+        e = pose_error(T_end, run.start.objects[other])
+        if e.exceeds(DRIFT_MAX_MM, DRIFT_MAX_DEG):
+            failures.append(
+                f"action {run.index + 1} {action.name}: {other} (not moved by the action) "
+                f"drifted {e} (limit {DRIFT_MAX_MM:g} mm / {DRIFT_MAX_DEG:g} deg)"
+            )
+        if drift_object is None or (e.mm, e.deg) > (drift.mm, drift.deg):
+            drift, drift_object = e, other
+    return drift, drift_object, failures
 
 
 def evaluate(plan: PlanFile, runs: list[ActionRun]) -> list[ActionResult]:

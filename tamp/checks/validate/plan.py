@@ -128,7 +128,6 @@ def trajectory_waypoints(
             indices out of range or key poses without a waypoint.
     """
     Q = np.array(traj.q, dtype=np.float64)
-    K = len(Q)
     if Q.shape[1] != n_arm:
         raise PlanFormatError(
             f"{where}trajectory.q: expected {n_arm} joint values per waypoint (the robot's "
@@ -141,73 +140,8 @@ def trajectory_waypoints(
         raise PlanFormatError(
             f"{where}trajectory.keypose[{i}] = {P[i]}: only {len(keys)} key poses"
         )
-    labels = [f"waypoint {i}->{i + 1}" for i in range(K - 1)]
     W = np.array(traj.gripper_width, dtype=np.float64)
-    # the waypoints that stand for a key pose: those that carry it, and both ends of a
-    # gripper segment at it (the arm is there while only the jaws move)
-    stands: dict[int, set[int]] = {}
-    for i, k in enumerate(P):
-        if k >= 0:
-            stands.setdefault(i, set()).add(int(k))
-    for s in traj.segments:
-        if s.kind == "gripper" and 0 <= s.start <= s.end < K:
-            for i in (s.start, s.end):
-                stands.setdefault(i, set()).add(s.from_)
-    expect = 0
-    for k, s in enumerate(traj.segments):
-        what = f"{where}trajectory.segments[{k}]"
-        a, b = s.start, s.end
-        if not 0 <= a <= b < K:
-            raise PlanFormatError(f"{what}: waypoints {a}..{b} outside 0..{K - 1}")
-        if a != expect:
-            raise PlanFormatError(
-                f"{what}: starts at waypoint {a}, but the previous segment ends at {expect}"
-            )
-        if s.kind == "gripper":
-            if s.to != s.from_ or s.to >= len(keys):
-                raise PlanFormatError(
-                    f"{what}: a gripper segment stays at one key pose (from == to < "
-                    f"{len(keys)}), got {s.from_}->{s.to}"
-                )
-            if not np.any(P[a : b + 1] == s.from_):
-                raise PlanFormatError(
-                    f"{what}: gripper segment at key pose {s.from_}, but none of its "
-                    f"waypoints {a}..{b} carries it"
-                )
-            moved = float(np.max(np.abs(Q[a : b + 1] - Q[a]))) if b > a else 0.0
-            if moved > Q_MATCH_TOL:
-                raise PlanFormatError(
-                    f"{what}: the arm moves {moved:.3g} rad during a jaw motion (the arm must "
-                    "stand still while the jaws open or close)"
-                )
-        else:
-            if s.to != s.from_ + 1 or s.to >= len(keys):
-                raise PlanFormatError(
-                    f"{what}: joins key poses {s.from_}->{s.to}; expected consecutive key "
-                    f"poses of the {len(keys)}"
-                )
-            if s.from_ not in stands.get(a, ()) or s.to not in stands.get(b, ()):
-
-                def at(i: int) -> str:
-                    return "/".join(str(k) for k in sorted(stands.get(i, ()))) or "none"
-
-                raise PlanFormatError(
-                    f"{what}: joins key poses {s.from_}->{s.to}, but its waypoints {a} and {b} "
-                    f"stand for key poses {at(a)} and {at(b)}"
-                )
-            dw = float(np.max(np.abs(np.diff(W[a : b + 1])))) if b > a else 0.0
-            if dw > 1e-9:
-                raise PlanFormatError(
-                    f"{what}: the jaw width changes by {1000 * dw:.2f} mm during a {s.kind} "
-                    "motion (the jaws move in gripper segments of their own, with the arm still)"
-                )
-        expect = b
-        for i in range(a, b):
-            labels[i] = f"{s.from_}->{s.to} {s.kind}"
-    if traj.segments and expect != K - 1:
-        raise PlanFormatError(
-            f"{where}trajectory.segments: end at waypoint {expect}, the trajectory at {K - 1}"
-        )
+    labels = _segment_labels(traj, Q, W, P, len(keys), where)
     kp_w = np.full(len(keys), -1, dtype=np.int64)
     for i, k in enumerate(P):
         if k >= 0 and kp_w[k] < 0:
@@ -225,6 +159,103 @@ def trajectory_waypoints(
         kp_w,
         None if traj.times is None else np.array(traj.times, dtype=np.float64),
     )
+
+
+def _standing_waypoints(traj: PlanTrajectory, P: np.ndarray, K: int) -> dict[int, set[int]]:
+    """Waypoint -> the key poses it stands for: those it carries (``P``, per waypoint), and
+    at both ends of a gripper segment its key pose (the arm is there while only the jaws
+    move)."""
+    stands: dict[int, set[int]] = {}
+    for i, k in enumerate(P):
+        if k >= 0:
+            stands.setdefault(i, set()).add(int(k))
+    for s in traj.segments:
+        if s.kind == "gripper" and 0 <= s.start <= s.end < K:
+            for i in (s.start, s.end):
+                stands.setdefault(i, set()).add(s.from_)
+    return stands
+
+
+def _segment_labels(
+    traj: PlanTrajectory, Q: np.ndarray, W: np.ndarray, P: np.ndarray, n_keys: int, where: str
+) -> list[str]:
+    """The label of every waypoint interval (its segment's key poses and kind), once the
+    segments are checked to tile the waypoints in order (:func:`_check_segment`).
+
+    Raises:
+        PlanFormatError: a segment out of place or inconsistent with its waypoints.
+    """
+    K = len(Q)
+    labels = [f"waypoint {i}->{i + 1}" for i in range(K - 1)]
+    stands = _standing_waypoints(traj, P, K)
+    expect = 0
+    for k, s in enumerate(traj.segments):
+        what = f"{where}trajectory.segments[{k}]"
+        a, b = s.start, s.end
+        if not 0 <= a <= b < K:
+            raise PlanFormatError(f"{what}: waypoints {a}..{b} outside 0..{K - 1}")
+        if a != expect:
+            raise PlanFormatError(
+                f"{what}: starts at waypoint {a}, but the previous segment ends at {expect}"
+            )
+        _check_segment(s, what, Q, W, P, n_keys, stands)
+        expect = b
+        for i in range(a, b):
+            labels[i] = f"{s.from_}->{s.to} {s.kind}"
+    if traj.segments and expect != K - 1:
+        raise PlanFormatError(
+            f"{where}trajectory.segments: end at waypoint {expect}, the trajectory at {K - 1}"
+        )
+    return labels
+
+
+def _check_segment(s, what: str, Q, W, P, n_keys: int, stands: dict[int, set[int]]) -> None:
+    """A gripper segment stays at one key pose that one of its waypoints carries, with the
+    arm still; any other joins consecutive key poses at waypoints that stand for them, with
+    the jaw width constant.
+
+    Raises:
+        PlanFormatError: naming the segment (``what``) and the problem.
+    """
+    a, b = s.start, s.end
+    if s.kind == "gripper":
+        if s.to != s.from_ or s.to >= n_keys:
+            raise PlanFormatError(
+                f"{what}: a gripper segment stays at one key pose (from == to < "
+                f"{n_keys}), got {s.from_}->{s.to}"
+            )
+        if not np.any(P[a : b + 1] == s.from_):
+            raise PlanFormatError(
+                f"{what}: gripper segment at key pose {s.from_}, but none of its "
+                f"waypoints {a}..{b} carries it"
+            )
+        moved = float(np.max(np.abs(Q[a : b + 1] - Q[a]))) if b > a else 0.0
+        if moved > Q_MATCH_TOL:
+            raise PlanFormatError(
+                f"{what}: the arm moves {moved:.3g} rad during a jaw motion (the arm must "
+                "stand still while the jaws open or close)"
+            )
+        return
+    if s.to != s.from_ + 1 or s.to >= n_keys:
+        raise PlanFormatError(
+            f"{what}: joins key poses {s.from_}->{s.to}; expected consecutive key "
+            f"poses of the {n_keys}"
+        )
+    if s.from_ not in stands.get(a, ()) or s.to not in stands.get(b, ()):
+
+        def at(i: int) -> str:
+            return "/".join(str(k) for k in sorted(stands.get(i, ()))) or "none"
+
+        raise PlanFormatError(
+            f"{what}: joins key poses {s.from_}->{s.to}, but its waypoints {a} and {b} "
+            f"stand for key poses {at(a)} and {at(b)}"
+        )
+    dw = float(np.max(np.abs(np.diff(W[a : b + 1])))) if b > a else 0.0
+    if dw > 1e-9:
+        raise PlanFormatError(
+            f"{what}: the jaw width changes by {1000 * dw:.2f} mm during a {s.kind} "
+            "motion (the jaws move in gripper segments of their own, with the arm still)"
+        )
 
 
 def _replay_steps(wp: Waypoints, resolution: float) -> np.ndarray:

@@ -191,6 +191,25 @@ class ReplayRobot:
         self.gripper = g = ReplayGripper.from_plan(spec.gripper)
         urdf = _urdf_path(spec, base_dir)
         self.spec_key = _spec_key(spec, base_dir)
+        model, geom = self._load_urdf(urdf)
+        geom_links = [model.frames[go.parentFrame].name for go in geom.geometryObjects]
+        tool_names = self._mount_gripper(model, geom, geom_links, spec.tcp_frame, urdf)
+        self.tcp_frame_id = int(model.getFrameId(spec.tcp_frame))
+        arm_ids = self._arm_joints(model, spec, urdf)
+        jaw = self._jaw_joints(model, arm_ids) if g.in_urdf else []
+        self._jaw_limits(model, jaw)
+        self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
+        self._hand_geometry(model, geom, geom_links, jaw, tool_names)
+        self.n_self_pairs = self._self_collision_pairs(model, geom, geom_links, urdf, tool_names)
+        self.model = model
+        self.geom_model = geom
+
+    @staticmethod
+    def _load_urdf(urdf: Path):
+        """``(model, collision geometry)`` of the URDF file ``urdf`` (pinocchio), its meshes
+        found in the example-robot-data share folder or beside the URDF's package."""
+        import pinocchio as pin
+
         share = example_robot_data_share()
         pkg = [str(p) for p in (share.parent if share else None, urdf.parent.parent) if p]
         pkg.append(str(urdf.parent.parent.parent))
@@ -199,10 +218,15 @@ class ReplayRobot:
             geom = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION, package_dirs=pkg)
         except (RuntimeError, ValueError) as exc:
             raise PlanFormatError(f"robot.urdf {urdf}: {str(exc).splitlines()[0]}") from None
-        geom_links = [model.frames[go.parentFrame].name for go in geom.geometryObjects]
-        tcp_frame = spec.tcp_frame
+        return model, geom
 
-        # the gripper's mount: the TCP frame and, for a gripper not in the URDF, its parts
+    def _mount_gripper(self, model, geom, geom_links: list[str], tcp_frame: str, urdf: Path):
+        """The gripper's mount: the TCP frame on the flange (unless the URDF has it) and, for
+        a gripper not in the URDF, its parts as geometry (their links appended to
+        ``geom_links``, the sliding ones kept as fingers); the parts' names."""
+        import pinocchio as pin
+
+        g = self.gripper
         self._fingers: list[tuple[int, np.ndarray, GripperPart]] = []
         tool_names: set[str] = set()
         if g.flange_frame is not None and not model.existFrame(g.flange_frame):
@@ -238,9 +262,11 @@ class ReplayRobot:
                 f"robot.tcp_frame: frame {tcp_frame!r} not in {urdf.name} (and robot.gripper "
                 "gives no flange_frame and T_flange_tcp to place it)"
             )
-        self.tcp_frame_id = int(model.getFrameId(tcp_frame))
+        return tool_names
 
-        # arm joints and their limits
+    def _arm_joints(self, model, spec: PlanRobot, urdf: Path) -> list[int]:
+        """The arm's joint ids (``spec.joint_names``, 1-dof each), with their indices and
+        position and velocity limits."""
         arm_ids = []
         for n in spec.joint_names:
             if not model.existJointName(n):
@@ -255,9 +281,13 @@ class ReplayRobot:
         self.q_lower = np.array(model.lowerPositionLimit[self._arm_idx], dtype=np.float64)
         self.q_upper = np.array(model.upperPositionLimit[self._arm_idx], dtype=np.float64)
         self.velocity_limits = np.array(model.velocityLimit[arm_v], dtype=np.float64)
+        return arm_ids
 
-        # jaw joints: prismatic joints that are not arm joints (only for a gripper in the URDF)
-        jaw = self._jaw_joints(model, arm_ids) if g.in_urdf else []
+    def _jaw_limits(self, model, jaw: list[int]) -> None:
+        """The jaw width's limits and speed limit: from the URDF's jaw joints ``jaw`` (a
+        gripper in the URDF; prismatic joints that are not arm joints), else from the plan's
+        gripper block (or the default speed)."""
+        g = self.gripper
         self._jaw_idx = np.array([model.joints[j].idx_q for j in jaw], dtype=np.int64)
         if jaw:
             lo = float(np.max(model.lowerPositionLimit[self._jaw_idx]))
@@ -276,9 +306,12 @@ class ReplayRobot:
             else:
                 self.width_speed_limit = DEFAULT_WIDTH_SPEED
                 self.width_speed_source = "the default for a gripper not in the URDF"
-        self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
 
-        # hand geometry: jaw-driven links, gripper parts, bodies fixed to the TCP's link
+    def _hand_geometry(
+        self, model, geom, geom_links: list[str], jaw: list[int], tool_names: set[str]
+    ) -> None:
+        """Which geometries are the hand's (jaw-driven links, gripper parts, bodies fixed to
+        the TCP's link) and which are static (on the universe joint)."""
         hand_bodies = self._tcp_link_bodies(model, self.tcp_frame_id)
         jaw_set = set(jaw)
 
@@ -302,12 +335,21 @@ class ReplayRobot:
         )
         self.geom_static = np.array([int(go.parentJoint) == 0 for go in gos], dtype=bool)
 
-        # self-collision pairs: all, minus SRDF, rigidly connected and parent/child links
+    def _self_collision_pairs(
+        self, model, geom, geom_links: list[str], urdf: Path, tool_names: set[str]
+    ) -> int:
+        """Set the self-collision pairs of ``geom``: all, minus the SRDF's, rigidly connected
+        and parent/child links; their number."""
+        import pinocchio as pin
+
+        gos = geom.geometryObjects
         geom.addAllCollisionPairs()
         srdf = urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"
         if srdf.is_file():
             pin.removeCollisionPairs(model, geom, str(srdf))
-        parent_link = self._parent_links(model, set(geom_links), g.flange_frame, tool_names)
+        parent_link = self._parent_links(
+            model, set(geom_links), self.gripper.flange_frame, tool_names
+        )
         keep = []
         for cp in geom.collisionPairs:
             a, b = gos[cp.first], gos[cp.second]
@@ -320,9 +362,7 @@ class ReplayRobot:
         geom.removeAllCollisionPairs()
         for i, j in keep:
             geom.addCollisionPair(pin.CollisionPair(i, j))
-        self.model = model
-        self.geom_model = geom
-        self.n_self_pairs = len(keep)
+        return len(keep)
 
     @staticmethod
     def _jaw_joints(model, arm_ids: list[int]) -> list[int]:

@@ -50,6 +50,50 @@ class ObjectInfo:
     stability_margin: float = STABILITY_MARGIN
 
 
+def _environment(world: PlanWorld, T_world_base: np.ndarray, table_z: float | None) -> list[Body]:
+    """The static bodies: the table (a box under the robot's base, its top at ``table_z``)
+    and the obstacles."""
+    import coal
+
+    env: list[Body] = []
+    if table_z is not None:
+        T = np.eye(4)
+        T[:3, 3] = [T_world_base[0, 3], T_world_base[1, 3], table_z - TABLE_SIZE[2] / 2]
+        env.append(Body("table", coal.Box(*TABLE_SIZE), T))
+    for o in world.obstacles:
+        v, f = o.geometry.arrays()
+        T = np.array(o.pose, dtype=np.float64)
+        tri = (v @ T[:3, :3].T + T[:3, 3])[f]
+        env.append(Body(o.name, bvh(v, f), T, tri))
+    return env
+
+
+def _object_infos(objects: dict[str, PlanObject]) -> dict[str, ObjectInfo]:
+    """The :class:`ObjectInfo` of every object of the plan.
+
+    Raises:
+        PlanFormatError: an object's mesh encloses no volume.
+    """
+    out: dict[str, ObjectInfo] = {}
+    for name, o in objects.items():
+        v, f = o.geometry.arrays()
+        com, volume = center_of_mass(v, f)
+        if volume <= 0.0:
+            raise PlanFormatError(f"objects.{name}.geometry: the mesh encloses no volume")
+        out[name] = ObjectInfo(
+            name,
+            v,
+            f,
+            com,
+            np.array(o.start_pose, dtype=np.float64),
+            None if o.goal_pose is None else np.array(o.goal_pose, dtype=np.float64),
+            bvh(v, f),
+            o.goal_kind == "hold",
+            STABILITY_MARGIN if o.stability_margin is None else float(o.stability_margin),
+        )
+    return out
+
+
 class ReplayScene:
     """Robot + world in one pinocchio GeometryModel, with pair groups for the contact rules.
 
@@ -66,7 +110,6 @@ class ReplayScene:
         objects: dict[str, PlanObject],
     ):
         import coal
-        import pinocchio as pin
 
         self.robot = robot
         self.T_world_base = T_world_base
@@ -77,39 +120,41 @@ class ReplayScene:
         gm = robot.geom_model.copy()
         self.table_z = None if world.table_z is None else float(world.table_z)
         self.friction = float(world.friction)
-        self.env: list[Body] = []
-        if self.table_z is not None:
-            T = np.eye(4)
-            T[:3, 3] = [T_world_base[0, 3], T_world_base[1, 3], self.table_z - TABLE_SIZE[2] / 2]
-            self.env.append(Body("table", coal.Box(*TABLE_SIZE), T))
-        for o in world.obstacles:
-            v, f = o.geometry.arrays()
-            T = np.array(o.pose, dtype=np.float64)
-            tri = (v @ T[:3, :3].T + T[:3, 3])[f]
-            self.env.append(Body(o.name, bvh(v, f), T, tri))
-        self.objects: dict[str, ObjectInfo] = {}
-        for name, o in objects.items():
-            v, f = o.geometry.arrays()
-            com, volume = center_of_mass(v, f)
-            if volume <= 0.0:
-                raise PlanFormatError(f"objects.{name}.geometry: the mesh encloses no volume")
-            self.objects[name] = ObjectInfo(
-                name,
-                v,
-                f,
-                com,
-                np.array(o.start_pose, dtype=np.float64),
-                None if o.goal_pose is None else np.array(o.goal_pose, dtype=np.float64),
-                bvh(v, f),
-                o.goal_kind == "hold",
-                STABILITY_MARGIN if o.stability_margin is None else float(o.stability_margin),
-            )
+        self.env = _environment(world, T_world_base, self.table_z)
+        self.objects = _object_infos(objects)
         n_robot = gm.ngeoms
         self.n_robot = n_robot
         self.names = list(robot.geom_links)
         tcp = self.model.frames[robot.tcp_frame_id]
         self.tcp_joint = int(tcp.parentJoint)
         self.M_joint_tcp = np.asarray(tcp.placement.homogeneous)
+        self._add_geometries(gm)
+        kinds, pair_obj, pair_role, pair_other = self._add_pairs(gm)
+        self.gm = gm
+        self.gd = gm.createData()
+        self.pairs = [(int(cp.first), int(cp.second)) for cp in gm.collisionPairs]
+        self.pair_kind = kinds
+        self.pair_role = np.array(pair_role)
+        self.pair_other = np.array(pair_other)
+        self.n_pairs = len(kinds)
+        self._po = np.array([p if p is not None else "" for p in pair_obj])
+        self._hand_other = np.array(
+            [o >= 0 and o < n_robot and bool(robot.geom_hand[o]) for o in self.pair_other]
+        )
+        self._active = np.ones(self.n_pairs, dtype=bool)
+        self._mask_cache: dict[tuple, np.ndarray] = {}
+        self._width = None
+        self.T_rest = {name: o.T_start.copy() for name, o in self.objects.items()}
+        self._coal = coal
+        self._req = coal.CollisionRequest()
+
+    def _add_geometries(self, gm) -> None:
+        """Add to the geometry model ``gm`` (the robot's) the environment's bodies, every
+        object at rest (at its start) and every object in the hand (on the TCP frame), with
+        their names."""
+        import pinocchio as pin
+
+        robot = self.robot
         self.env_ids = []
         for b in self.env:
             go = pin.GeometryObject(b.name, 0, 0, se3(self.T_base_world @ b.T_world), b.geometry)
@@ -127,6 +172,15 @@ class ReplayScene:
             )
             self.hand_ids[name] = gm.addGeometryObject(go)
             self.names.append(name)
+
+    def _add_pairs(self, gm) -> tuple[list[str], list[str | None], list[str], list[int]]:
+        """Add to ``gm`` (holding the robot's self-collision pairs) the pairs of the moving
+        robot against the environment, the robot against the objects at rest, and each held
+        object against the environment, the other objects and the robot outside the hand;
+        per pair its kind, object, role and non-object geometry."""
+        import pinocchio as pin
+
+        robot, n_robot = self.robot, self.n_robot
         n_self = len(gm.collisionPairs)
         kinds = ["self-collision"] * n_self
         pair_obj: list[str | None] = [None] * n_self  # object whose @rest / @hand geom is in it
@@ -158,23 +212,7 @@ class ReplayScene:
                     add(hid, r, "object-collision", name, "held-robot", r)
         if len(gm.collisionPairs) != len(kinds):
             raise RuntimeError("collision pair bookkeeping is inconsistent")
-        self.gm = gm
-        self.gd = gm.createData()
-        self.pairs = [(int(cp.first), int(cp.second)) for cp in gm.collisionPairs]
-        self.pair_kind = kinds
-        self.pair_role = np.array(pair_role)
-        self.pair_other = np.array(pair_other)
-        self.n_pairs = len(kinds)
-        self._po = np.array([p if p is not None else "" for p in pair_obj])
-        self._hand_other = np.array(
-            [o >= 0 and o < n_robot and bool(robot.geom_hand[o]) for o in self.pair_other]
-        )
-        self._active = np.ones(self.n_pairs, dtype=bool)
-        self._mask_cache: dict[tuple, np.ndarray] = {}
-        self._width = None
-        self.T_rest = {name: o.T_start.copy() for name, o in self.objects.items()}
-        self._coal = coal
-        self._req = coal.CollisionRequest()
+        return kinds, pair_obj, pair_role, pair_other
 
     # --- pair activation and placements -----------------------------------------------------
     def mask(

@@ -30,7 +30,7 @@ from tamp.checks.validate.robot import ReplayRobot
 from tamp.checks.validate.scene import ReplayScene
 from tamp.checks.validate.timing import check_speeds, check_times, order_problem
 from tamp.checks.validate.tolerances import Q_MATCH_TOL, RESTING_DEPTH
-from tamp.formats import check_plan_version, parse_plan_action, parse_plan_header
+from tamp.formats import PlanAction, check_plan_version, parse_plan_action, parse_plan_header
 
 __all__ = ["validate_plan"]
 
@@ -95,104 +95,149 @@ def validate_plan(
             not vs, vs, n_states, motion, tuple(coarse), time.perf_counter() - t0
         )
 
-    def fail(msg: str) -> ValidationReport:
-        violations.append(Violation(-1, "plan", "plan", 0, "format", msg))
+    try:
+        header, robot, scene = _open_plan(plan, robot, base_dir)
+    except PlanFormatError as exc:
+        violations.append(Violation(-1, "plan", "plan", 0, "format", str(exc)))
         return report(0, False, [])
+    actions = header.actions
+    checks = _ActionChecks(Replayer(scene, resolution, pos_tol, rot_tol), robot, resolution)
+    violations += _start_overlaps(scene).out
+    for a, raw in enumerate(actions):
+        violations += checks.check(a, raw)
+    if header.symbolic_plan is not None:
+        problem = order_problem(header.symbolic_plan, checks.names)
+        if problem:
+            violations.append(Violation(-1, "plan", "symbolic_plan", 0, "order", problem))
+    violations += _goal_violations(scene, checks, len(actions), pos_tol, rot_tol)
+    return report(checks.replayer.n_states, not checks.coarse, checks.coarse)
 
+
+def _open_plan(plan, robot: ReplayRobot | None, base_dir):
+    """``(header, robot, scene)`` of ``plan``: its parsed header (actions unparsed), the
+    replay robot (``robot`` when it matches the plan's) and the replay scene.
+
+    Raises:
+        PlanFormatError: not a plan of the current version, or a header that does not parse.
+    """
     if not isinstance(plan, dict):
-        return fail("the plan is not a JSON object")
+        raise PlanFormatError("the plan is not a JSON object")
     try:
         check_plan_version(plan)
         header = parse_plan_header(plan)
     except InputError as exc:
-        return fail(str(exc).removeprefix("plan: "))
-    try:
-        spec = header.robot
-        T_world_base = np.array(spec.base_pose, dtype=np.float64)
-        if robot is None or not robot.matches(spec, base_dir):
-            robot = ReplayRobot(spec, base_dir)
-        scene = ReplayScene(robot, T_world_base, header.world, header.objects)
-    except PlanFormatError as exc:
-        return fail(str(exc))
-    actions = header.actions
+        raise PlanFormatError(str(exc).removeprefix("plan: ")) from None
+    spec = header.robot
+    T_world_base = np.array(spec.base_pose, dtype=np.float64)
+    if robot is None or not robot.matches(spec, base_dir):
+        robot = ReplayRobot(spec, base_dir)
+    scene = ReplayScene(robot, T_world_base, header.world, header.objects)
+    return header, robot, scene
 
-    replayer = Replayer(scene, resolution, pos_tol, rot_tol)
-    violations += _start_overlaps(scene).out
-    coarse: list[int] = []
-    unknown: set[str] = set()  # objects whose pose is unknown after an unreadable action
-    moved: set[str] = set()  # objects an action moves (the others stay at their starts)
-    names: list[str] = []
-    q_prev = None
-    for a, raw in enumerate(actions):
+
+class _ActionChecks:
+    """The checks of a plan's actions, one after the other, and what they leave: the action
+    names, the actions without a trajectory (``coarse``), the objects an action moves, those
+    whose pose is unknown after an unreadable action, and the configuration the last one
+    ended at."""
+
+    def __init__(self, replayer: Replayer, robot: ReplayRobot, resolution: float) -> None:
+        self.replayer = replayer
+        self.scene = replayer.scene
+        self.robot = robot
+        self.resolution = resolution
+        self.coarse: list[int] = []
+        self.unknown: set[str] = set()  # objects whose pose is unknown after an unreadable action
+        self.moved: set[str] = set()  # objects an action moves (the others stay at their starts)
+        self.names: list[str] = []
+        self.q_prev = None
+
+    def check(self, a: int, raw) -> list[Violation]:
+        """The violations of action ``a`` (``raw``, as read from JSON)."""
         name = str(raw.get("name", f"action {a}")) if isinstance(raw, dict) else f"action {a}"
-        names.append(name)
+        self.names.append(name)
         c = Collector(a, name)
         obj = raw.get("object") if isinstance(raw, dict) else None
         obj = obj if isinstance(obj, str) else None
-        where = f"actions[{a}]."
         try:
             try:
                 action = parse_plan_action(raw, a)
             except InputError as exc:
                 raise PlanFormatError(str(exc).removeprefix("plan: ")) from None
             obj = action.object
-            if obj not in scene.objects:
-                raise PlanFormatError(
-                    f"{where}object: {obj!r} is not among the plan's objects "
-                    f"({', '.join(scene.objects) or 'none'})"
-                )
-            moved.add(obj)
-            keys = parse_keyposes(action, robot.n_arm, where)
-            grasps = parse_grasps(action)
-            replayer.check_keyposes(c, keys, grasps, obj)
-            if action.trajectory is None:
-                coarse.append(a)
-                wp = coarse_waypoints(keys)
-            else:
-                wp = trajectory_waypoints(action.trajectory, keys, robot.n_arm, where)
-            check_replay_size(wp, resolution, f"action {a} ({name})")
-            if q_prev is not None:
-                dq = float(np.max(np.abs(wp.Q[0] - q_prev)))
-                if dq > Q_MATCH_TOL:
-                    c.add(
-                        "start",
-                        0,
-                        "start",
-                        f"the robot starts {dq:.3g} rad away from where the previous action ended",
-                    )
-            q_prev = wp.Q[-1]
-            if check_times(c, wp):
-                check_speeds(c, wp, robot)
-            replayer.check_waypoints(c, wp, keys, grasps)
-            replayer.replay(c, wp, keys, grasps, obj)
+            self._replay(c, a, action, name)
         except PlanFormatError as exc:
             c.add("plan", 0, "format", str(exc))
-            unknown.add(obj if obj is not None else "")
-            if obj is None or obj not in scene.objects:
-                unknown.update(scene.objects)
+            self.unknown.add(obj if obj is not None else "")
+            if obj is None or obj not in self.scene.objects:
+                self.unknown.update(self.scene.objects)
         c.flush()
-        violations += c.out
+        return c.out
 
-    if header.symbolic_plan is not None:
-        problem = order_problem(header.symbolic_plan, names)
-        if problem:
-            violations.append(Violation(-1, "plan", "symbolic_plan", 0, "order", problem))
+    def _replay(self, c: Collector, a: int, action: PlanAction, name: str) -> None:
+        """Check the parsed action ``a``: its object, key poses, waypoints, times, speeds, and
+        its replay.
 
+        Raises:
+            PlanFormatError: a field of the action is missing, malformed or inconsistent.
+        """
+        where = f"actions[{a}]."
+        obj = action.object
+        scene, robot = self.scene, self.robot
+        if obj not in scene.objects:
+            raise PlanFormatError(
+                f"{where}object: {obj!r} is not among the plan's objects "
+                f"({', '.join(scene.objects) or 'none'})"
+            )
+        self.moved.add(obj)
+        keys = parse_keyposes(action, robot.n_arm, where)
+        grasps = parse_grasps(action)
+        self.replayer.check_keyposes(c, keys, grasps, obj)
+        if action.trajectory is None:
+            self.coarse.append(a)
+            wp = coarse_waypoints(keys)
+        else:
+            wp = trajectory_waypoints(action.trajectory, keys, robot.n_arm, where)
+        check_replay_size(wp, self.resolution, f"action {a} ({name})")
+        if self.q_prev is not None:
+            dq = float(np.max(np.abs(wp.Q[0] - self.q_prev)))
+            if dq > Q_MATCH_TOL:
+                c.add(
+                    "start",
+                    0,
+                    "start",
+                    f"the robot starts {dq:.3g} rad away from where the previous action ended",
+                )
+        self.q_prev = wp.Q[-1]
+        if check_times(c, wp):
+            check_speeds(c, wp, robot)
+        self.replayer.check_waypoints(c, wp, keys, grasps)
+        self.replayer.replay(c, wp, keys, grasps, obj)
+
+
+def _goal_violations(
+    scene: ReplayScene, checks: _ActionChecks, n_actions: int, pos_tol: float, rot_tol: float
+) -> list[Violation]:
+    """Every object with a goal pose must end there, whatever the actions (none included)."""
+    out: list[Violation] = []
     for name, o in scene.objects.items():
-        # every object with a goal pose must end there, whatever the actions (none included)
-        if o.T_goal is None or name in unknown:
+        if o.T_goal is None or name in checks.unknown:
             continue
         e_p, e_r = pose_error(scene.T_rest[name], o.T_goal)
         if e_p > pos_tol or e_r > rot_tol:
-            violations.append(
+            out.append(
                 Violation(
                     -1,
                     "plan",
                     "end",
-                    len(actions),
+                    n_actions,
                     "goal",
                     f"{name} ends {1000 * e_p:.1f} mm / {e_r:.3f} rad from its goal pose"
-                    + ("" if name in moved else " (no action moves it: it stays at its start)"),
+                    + (
+                        ""
+                        if name in checks.moved
+                        else " (no action moves it: it stays at its start)"
+                    ),
                 )
             )
-    return report(replayer.n_states, not coarse, coarse)
+    return out

@@ -31,7 +31,7 @@ SCHEMA_VERSION = 1
 #:   grasps that survive hand collision, IK, the straight primitives and robot collision at
 #:   each regrasp or goal node), including the IK and collision code of :mod:`lowlevel` it
 #:   calls;
-#: * ``"symbolic"``: what :func:`tamp.core.pddl.plan_symbolic` returns for the same PDDL (the
+#: * ``"symbolic"``: what :func:`tamp.core.symbolic.plan_symbolic` returns for the same PDDL (the
 #:   engines' calls, the result's form);
 #: * ``"motion"``: what :func:`tamp.core.motion.plan_action_motion` returns for the same inputs,
 #:   including the motion planning, IK and collision code of :mod:`lowlevel` it calls;

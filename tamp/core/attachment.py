@@ -3,15 +3,15 @@
 unified-planning's engines do not evaluate simulated effects, so the geometric checks run in a
 loop of our own:
 
-1. plan symbolically (:func:`tamp.core.pddl.plan_symbolic`);
+1. plan symbolically (:func:`tamp.core.symbolic.plan_symbolic`);
 2. replay the plan; before each geometric action (one that adds ``(placed ?p)``: ``?p`` is
    the moved object, :attr:`GroundAction.obj <tamp.core.pddl.GroundAction.obj>`) ask the
    :class:`GeometricOracle` whether it is feasible given where the other movable objects are:
    the ones already placed at their goals, the others still at their starts;
 3. on the first :class:`Infeasible`, *prove* which objects the failure depends on (see below),
-   turn them into a :class:`tamp.core.pddl.Nogood` ("this action fails while these objects are
+   turn them into a :class:`tamp.core.learning.Nogood` ("this action fails while these objects are
    placed and those are still at their starts"), write every nogood learned so far into a copy
-   of the problem (:func:`tamp.core.pddl.add_nogoods` documents the encoding) and go to 1;
+   of the problem (:func:`tamp.core.learning.add_nogoods` documents the encoding) and go to 1;
 4. stop when every action of a plan is accepted (``"solved"``), when the planner proves that no
    plan respects what was learned (``"unsolvable"``), or when ``max_rounds`` is reached
    (``"undecided"``: not a proof).
@@ -38,17 +38,16 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 from lowlevel.errors import InputError, SymbolicError
-from tamp.core.pddl import (
-    GroundAction,
+from tamp.core.learning import (
     Nogood,
     add_nogoods,
     check_learning_interface,
     geometric_actions,
     geometric_objects,
-    load_problem,
     nogood_pddl,
-    plan_symbolic,
 )
+from tamp.core.pddl import GroundAction, load_problem
+from tamp.core.symbolic import plan_symbolic
 
 if TYPE_CHECKING:  # pragma: no cover
     from unified_planning.model import Problem
@@ -212,7 +211,7 @@ def solve_with_attachments(
         domain_path, problem_path: PDDL files (see :func:`tamp.core.pddl.load_problem`).
         oracle: the geometric check of each action.
         max_rounds: at most this many symbolic planning calls (>= 1).
-        engine, fallback, timeout: task planner choice (see :func:`tamp.core.pddl.plan_symbolic`).
+        engine, fallback, timeout: task planner choice (see :func:`tamp.core.symbolic.plan_symbolic`).
         on_event: called with one line of progress text at each step, or None.
 
     Raises:
@@ -244,7 +243,7 @@ def solve_problem_with_attachments(
 ) -> AttachmentResult:
     """:func:`solve_with_attachments` on an already loaded unified-planning ``problem``;
     ``result_cache`` (a :class:`~midlevel.cache.ResultCache`, or None) keeps the task plans
-    (:func:`tamp.core.pddl.plan_symbolic`)."""
+    (:func:`tamp.core.symbolic.plan_symbolic`)."""
     if int(max_rounds) != max_rounds or max_rounds < 1:
         raise InputError(f"max_rounds must be a positive integer, got {max_rounds!r}")
     if not callable(getattr(oracle, "check", None)):

@@ -37,9 +37,10 @@ from lowlevel.trajectory import ActionTrajectory
 from midlevel.cache import ResultCache
 from tamp.core.attachment import LearnedFact, solve_problem_with_attachments
 from tamp.core.compile import check_scene, compile_task, load_declaration
+from tamp.core.learning import geometric_objects
 from tamp.core.motion import plan_action_motion
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
-from tamp.core.pddl import GroundAction, geometric_objects, load_problem
+from tamp.core.pddl import GroundAction, load_problem
 from tamp.core.plan import Plan
 from tamp.core.plan_io import learned_fact_json, plan_json, read_plan, solved_plan, write_plan
 from tamp.core.scene import load_scene

@@ -12,7 +12,8 @@ from lowlevel.collision import mesh_geometry
 from midlevel.catalogue_meshes import assembly_directions, assembly_layout
 from midlevel.fixtures import packing_box
 from midlevel.regrasp_search import RegraspFailure, RegraspPlan
-from tamp.core.pddl import geometric_objects, load_problem
+from tamp.core.learning import geometric_objects
+from tamp.core.pddl import load_problem
 from tamp.core.scene import load_scene
 from tamp.core.world import build_world
 

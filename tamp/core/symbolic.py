@@ -1,6 +1,6 @@
 """Task planning: a unified-planning engine (Fast Downward, falling back to pyperplan) on a
 PDDL problem (:func:`plan_symbolic`, answers optionally cached under the problem's PDDL), and
-unified-planning's validator on a plan (:func:`validate_plan`)."""
+unified-planning's validator on a plan (:func:`task_plan_is_valid`)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ __all__ = [
     "SymbolicPlan",
     "plan_symbolic",
     "solve_symbolic",
-    "validate_plan",
+    "task_plan_is_valid",
 ]
 
 
@@ -196,7 +196,7 @@ def solve_symbolic(
     return None if result.actions is None else list(result.actions)
 
 
-def validate_plan(problem: Problem, actions: Sequence[GroundAction]) -> bool:
+def task_plan_is_valid(problem: Problem, actions: Sequence[GroundAction]) -> bool:
     """True when ``actions`` is a valid plan of ``problem`` (unified-planning's validator).
 
     Raises:

@@ -16,7 +16,7 @@ from tamp.core.attachment import (
 )
 from tamp.core.learning import Nogood, add_nogoods, geometric_action_names, nogood_pddl
 from tamp.core.pddl import GroundAction, domain_files, load_problem
-from tamp.core.symbolic import solve_symbolic, validate_plan
+from tamp.core.symbolic import solve_symbolic, task_plan_is_valid
 
 
 @dataclass
@@ -88,7 +88,7 @@ def test_order_matters_learns_precedence_and_replans():
     # the full plan is valid for the problem with the learned fact
     problem = load_problem(*domain_files("packing_order"))
     learned = add_nogoods(problem, [f.nogood for f in result.learned])
-    assert validate_plan(learned, result.symbolic_plan)
+    assert task_plan_is_valid(learned, result.symbolic_plan)
     assert any("learned" in e for e in events)
     assert result.symbolic_time_s > 0 and result.oracle_time_s >= 0
 

@@ -25,7 +25,7 @@ from tamp.core.learning import (
 )
 from tamp.core.pddl import GroundAction, load_problem, problem_pddl
 from tamp.core.scene import load_scene
-from tamp.core.symbolic import validate_plan
+from tamp.core.symbolic import task_plan_is_valid
 from tests.text import assert_text_close
 
 DOMAINS = Path(__file__).resolve().parents[3] / "domains"
@@ -110,7 +110,7 @@ def test_learned_facts_go_into_a_compiled_problem():
     assert result.status == "solved" and sorted(order) == ["item_1", "item_2", "item_3"]
     assert order.index(last) < order.index(first)
     assert [f.pddl for f in result.learned] == [f"(after {first} {last})"]
-    assert validate_plan(result.problem, result.symbolic_plan)
+    assert task_plan_is_valid(result.problem, result.symbolic_plan)
     assert {a.name for a in result.symbolic_plan} <= {"pack", "satisfy"}
     assert "satisfy" in {a.name for a in result.symbolic_plan}  # the learned fact was met
     assert {a.name for a in result.plan} == {"pack"}  # the user's plan: their own actions

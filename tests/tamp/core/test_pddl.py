@@ -19,7 +19,7 @@ from tamp.core.learning import (
     nogood_pddl,
 )
 from tamp.core.pddl import DOMAINS_DIR, GroundAction, domain_files, load_problem
-from tamp.core.symbolic import plan_symbolic, solve_symbolic, validate_plan
+from tamp.core.symbolic import plan_symbolic, solve_symbolic, task_plan_is_valid
 
 DOMAINS = ("packing", "packing_order", "assembly", "tool")
 ENGINES = ("fast-downward", "pyperplan")
@@ -55,7 +55,7 @@ def test_domain_solves_with_valid_plan(name, engine):
     result = plan_symbolic(problem, engine=engine, fallback=None)
     assert result.engine == engine
     assert result.actions is not None, result.status
-    assert validate_plan(problem, result.actions)
+    assert task_plan_is_valid(problem, result.actions)
     # every movable object is moved exactly once, and those are the goal's objects
     order = _geometric_order(problem, result.actions)
     assert sorted(order) == list(geometric_objects(problem))
@@ -96,9 +96,9 @@ def test_assembly_follows_the_structure():
 def test_invalid_plan_is_rejected():
     problem = load_problem(*domain_files("assembly"))
     wrong = [GroundAction("assemble", ("block_top",))]
-    assert not validate_plan(problem, wrong)
+    assert not task_plan_is_valid(problem, wrong)
     with pytest.raises(SymbolicError, match="block_nope"):
-        validate_plan(problem, [GroundAction("assemble", ("block_nope",))])
+        task_plan_is_valid(problem, [GroundAction("assemble", ("block_nope",))])
 
 
 # -- loading errors ----------------------------------------------------------------------------
@@ -339,7 +339,7 @@ def test_encoding_matches_brute_force(engine):
             continue
         seen_solvable += 1
         assert plan is not None
-        assert validate_plan(learned, plan)
+        assert task_plan_is_valid(learned, plan)
         assert tuple(_geometric_order(learned, plan)) in allowed
     assert seen_solvable and seen_unsolvable  # the seed exercises both outcomes
 
@@ -359,7 +359,7 @@ def test_single_order_is_forced_on_assembly_counters():
     ng3 = Nogood(GroundAction("assemble", ("block_middle",)), ("block_top",))
     learned = add_nogoods(problem, [ng3])
     plan = solve_symbolic(learned, fallback=None)
-    assert plan is not None and validate_plan(learned, plan)
+    assert plan is not None and task_plan_is_valid(learned, plan)
     assert _geometric_order(learned, plan) == ["block_base", "block_middle", "block_top"]
 
 
@@ -406,7 +406,7 @@ def test_fast_downward_runs_clear_of_the_working_directory(tmp_path, monkeypatch
     problem = load_problem(*domain_files("packing"))
     result = plan_symbolic(problem, fallback=None)
     assert result.engine == "fast-downward" and result.actions is not None
-    assert validate_plan(problem, result.actions)
+    assert task_plan_is_valid(problem, result.actions)
     assert sorted(p.name for p in tmp_path.iterdir()) == before
     assert stale.read_text() == "begin_version\n3\nend_version\n"
     import os

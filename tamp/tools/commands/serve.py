@@ -94,7 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _limit_options(p: argparse.ArgumentParser) -> None:
-    from tamp.tools.serve.admit import Limits
+    from tamp.tools.serve.limits import Limits
 
     d = Limits()
     for option, default, kind, text in (
@@ -121,8 +121,8 @@ def _positive(option: str, value: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.tools.serve.admit import Published
     from tamp.tools.serve.guard import is_loopback
+    from tamp.tools.serve.published import Published
     from tamp.tools.serve.settings import DEFAULT_MAX_BODY, ServeSettings
     from tamp.tools.serve.worker import WorkerSettings
 
@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _limits(args: argparse.Namespace):
-    from tamp.tools.serve.admit import Limits
+    from tamp.tools.serve.limits import Limits
 
     for option, value in (
         ("--max-file-bytes", args.max_file_bytes),

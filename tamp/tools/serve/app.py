@@ -42,9 +42,10 @@ from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from tamp.tools.serve.admit import Published, Refusal, admit
+from tamp.tools.serve.admit import admit
 from tamp.tools.serve.errors import SERVICE_TIER, ErrorAnswer
 from tamp.tools.serve.guard import Guard
+from tamp.tools.serve.limits import Refusal
 from tamp.tools.serve.models import (
     API_VERSION,
     CancelAnswer,
@@ -61,8 +62,9 @@ from tamp.tools.serve.models import (
     ValidateRequest,
 )
 from tamp.tools.serve.pool import PoolError, WorkerPool
+from tamp.tools.serve.published import Published
 from tamp.tools.serve.settings import ServeSettings
-from tamp.tools.serve.worker import Job
+from tamp.tools.serve.worker import Job, JobOutcome
 
 __all__ = ["create_app", "package_version"]
 
@@ -150,7 +152,6 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
     settings = settings if settings is not None else ServeSettings()
     pool = WorkerPool(settings)
     published = Published.of(settings.worker.data_roots)
-    limits = settings.worker.limits
 
     @contextlib.asynccontextmanager
     async def lifespan(_app: FastAPI):
@@ -170,6 +171,15 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
     )
     app.state.pool = pool
     app.state.settings = settings
+    _add_middleware(app, settings)
+    _add_error_handlers(app)
+    _add_planning_routes(app, settings, pool, published)
+    _add_status_routes(app, settings, pool)
+    return app
+
+
+def _add_middleware(app: FastAPI, settings: ServeSettings) -> None:
+    """The guard (Host header, tokens, JSON only) and, when asked for, CORS."""
     app.add_middleware(
         Guard, tokens=settings.tokens, hosts=settings.allowed_hosts, any_ip=settings.any_ip_host
     )
@@ -182,6 +192,10 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
             allow_methods=["GET", "POST", "DELETE"],
             allow_headers=["authorization", "content-type"],
         )
+
+
+def _add_error_handlers(app: FastAPI) -> None:
+    """Unknown endpoints and methods, and bugs, answered in the service's error shape."""
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
@@ -198,26 +212,66 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
     async def _bug(_request: Request, exc: Exception) -> JSONResponse:
         return _error(ErrorAnswer(500, SERVICE_TIER, f"internal error: {type(exc).__name__}"))
 
+
+async def _admitted(
+    request: Request,
+    kind: str,
+    model: type[ServiceRequest],
+    settings: ServeSettings,
+    published: Published,
+) -> ServiceRequest:
+    """The request's body read in time, parsed as ``model`` and admitted.
+
+    Raises:
+        _Refused: 400, 403, 404, 408, 413 or 422.
+    """
+    try:
+        async with asyncio.timeout(settings.body_timeout_s):
+            body = await _read_body(request, settings.max_body)
+    except TimeoutError:
+        raise _Refused(
+            ErrorAnswer(
+                408,
+                "input",
+                f"request body not received within {settings.body_timeout_s:g} s",
+            )
+        ) from None
+    req = _parse(model, body)
+    try:
+        await asyncio.to_thread(admit, kind, req, published, settings.worker.limits)
+    except Refusal as exc:
+        raise _Refused(ErrorAnswer(exc.status, "input", str(exc))) from None
+    return req
+
+
+def _outcome_response(outcome: JobOutcome, job_id: str, t0: float) -> Response:
+    """A worker's outcome as the HTTP answer (an error's status from its tier)."""
+    if outcome.body is None:
+        status = _outcome_status(
+            outcome.tier or SERVICE_TIER, outcome.message or "", outcome.bug, outcome.status
+        )
+        message = outcome.message or "unknown error"
+        if outcome.bug:
+            message = f"internal error in a worker: {message}"
+        return _error(ErrorAnswer(status, outcome.tier or SERVICE_TIER, message))
+    head = (
+        f'{{"version": {API_VERSION}, "job_id": "{job_id}", '
+        f'"seconds": {time.perf_counter() - t0:.6f}, '
+    ).encode()
+    rest = outcome.body[1:]
+    return Response(head + rest, media_type="application/json")
+
+
+def _add_planning_routes(
+    app: FastAPI, settings: ServeSettings, pool: WorkerPool, published: Published
+) -> None:
+    """``POST /solve``, ``/reorient``, ``/validate`` (and ``/debug/*`` with test faults)."""
+
     async def planning(request: Request, kind: str, model: type[ServiceRequest]) -> Response:
         t0 = time.perf_counter()
         owner = request.scope.get("tamp.owner", "")
         try:
-            try:
-                async with asyncio.timeout(settings.body_timeout_s):
-                    body = await _read_body(request, settings.max_body)
-            except TimeoutError:
-                raise _Refused(
-                    ErrorAnswer(
-                        408,
-                        "input",
-                        f"request body not received within {settings.body_timeout_s:g} s",
-                    )
-                ) from None
-            req = _parse(model, body)
-            try:
-                await asyncio.to_thread(admit, kind, req, published, limits)
-            except Refusal as exc:
-                raise _Refused(ErrorAnswer(exc.status, "input", str(exc))) from None
+            req = await _admitted(request, kind, model, settings, published)
         except _Refused as exc:
             return _error(exc.answer)
         job = Job(req.job_id or secrets.token_hex(16), kind, req)
@@ -237,20 +291,7 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
             gone.cancel()
             if not run.done():  # this handler is cancelled (shutdown): its worker stops too
                 run.cancel()
-        if outcome.body is None:
-            status = _outcome_status(
-                outcome.tier or SERVICE_TIER, outcome.message or "", outcome.bug, outcome.status
-            )
-            message = outcome.message or "unknown error"
-            if outcome.bug:
-                message = f"internal error in a worker: {message}"
-            return _error(ErrorAnswer(status, outcome.tier or SERVICE_TIER, message))
-        head = (
-            f'{{"version": {API_VERSION}, "job_id": "{job.job_id}", '
-            f'"seconds": {time.perf_counter() - t0:.6f}, '
-        ).encode()
-        rest = outcome.body[1:]
-        return Response(head + rest, media_type="application/json")
+        return _outcome_response(outcome, job.job_id, t0)
 
     @app.post("/solve")
     async def solve(request: Request) -> Response:
@@ -274,6 +315,10 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
         async def sleep(request: Request) -> Response:
             return await planning(request, "sleep", SleepRequest)
 
+
+def _add_status_routes(app: FastAPI, settings: ServeSettings, pool: WorkerPool) -> None:
+    """``GET /health``, ``GET /objects``, ``GET /jobs`` and ``DELETE /jobs/{job_id}``."""
+    limits = settings.worker.limits
     service_limits = ServiceLimits(
         max_file_bytes=limits.max_file_bytes,
         max_upload_bytes=limits.max_upload_bytes,
@@ -325,5 +370,3 @@ def create_app(settings: ServeSettings | None = None) -> FastAPI:
         if not pool.cancel(job_id, request.scope.get("tamp.owner", "")):
             return _error(ErrorAnswer(404, "input", f"no queued or running job {job_id!r}"))
         return JSONResponse(CancelAnswer(job_id=job_id, cancelled=True).model_dump())
-
-    return app

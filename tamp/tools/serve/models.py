@@ -22,7 +22,7 @@ A task for ``POST /solve`` is given in exactly one way:
   path in one of its ``--data-root`` folders).
 
 Paths a client names (``task``, ``paths``, ``scene_path``, ``base_dir``, the files of a scene)
-are published files only (:mod:`tamp.tools.serve.admit`): anything else is refused (403).
+are published files only (:mod:`tamp.tools.serve.published`): anything else is refused (403).
 """
 
 from __future__ import annotations
@@ -272,7 +272,7 @@ class WorkerCounts(_Model):
 
 
 class ServiceLimits(_Model):
-    """The limits of the service (``tamp serve`` options; :class:`tamp.tools.serve.admit.Limits`):
+    """The limits of the service (``tamp serve`` options; :class:`tamp.tools.serve.limits.Limits`):
     bytes of a file, of a request's uploads and of a PDDL text, faces of a mesh, objects and
     obstacles of a scene, the floor on ``time_limit_s`` and the worker memory cap in MiB
     (None: no cap)."""

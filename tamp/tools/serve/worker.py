@@ -15,7 +15,7 @@ Jobs run under the service's file access (:func:`tamp.formats.paths.restricted`:
 and the request's own folder, in the worker's scratch folder), the address space of a worker is
 capped (:attr:`WorkerSettings.memory_mib`; a request that runs out of it is answered 413 and
 the worker replaced), and error messages and answers name files as the client did
-(:class:`tamp.tools.serve.admit.Portable`).
+(:class:`tamp.tools.serve.portable.Portable`).
 
 Between requests a worker keeps parsed problems, built worlds and validation reports
 (:class:`tamp.tools.serve.warm.WarmState`, handed to :func:`tamp.core.solve.solve_task` as its
@@ -39,7 +39,7 @@ from typing import Literal
 
 from lowlevel.errors import InputError, ReorientError
 from tamp.formats.paths import AccessDenied, restricted
-from tamp.tools.serve.admit import Limits, Portable, Published, Refusal, decode_uploads
+from tamp.tools.serve.limits import Limits, Refusal
 from tamp.tools.serve.models import (
     CrashRequest,
     ReorientRequest,
@@ -48,6 +48,9 @@ from tamp.tools.serve.models import (
     SolveRequest,
     ValidateRequest,
 )
+from tamp.tools.serve.portable import Portable
+from tamp.tools.serve.published import Published
+from tamp.tools.serve.uploads import decode_uploads
 from tamp.tools.serve.warm import WarmState
 
 __all__ = ["WorkerSettings", "Job", "JobOutcome", "Ready", "worker_main", "run_job", "warm_up"]

@@ -1,5 +1,5 @@
 """The one resolver of file references (:mod:`tamp.formats.paths`) as the CLI and the service use it,
-and the service's checks that need no running service (:mod:`tamp.tools.serve.admit`): published
+and the service's checks that need no running service (:mod:`tamp.tools.serve.admit` and the modules it uses): published
 roots, symlinks, package URLs, mesh face counts against trimesh, portable answers."""
 
 from __future__ import annotations
@@ -21,16 +21,11 @@ from tamp.formats.paths import (
     resolve_reference,
     restricted,
 )
-from tamp.tools.serve.admit import (
-    PROJECT_ROOT,
-    Limits,
-    Portable,
-    Published,
-    Refusal,
-    count_mesh_faces,
-    decode_uploads,
-)
+from tamp.tools.serve.limits import Limits, Refusal
 from tamp.tools.serve.models import Upload
+from tamp.tools.serve.portable import Portable
+from tamp.tools.serve.published import PROJECT_ROOT, Published
+from tamp.tools.serve.uploads import count_mesh_faces, decode_uploads
 
 LINK0 = "package://example-robot-data/robots/panda_description/meshes/collision/link0.stl"
 SHARE = example_robot_data_share()

@@ -1,15 +1,15 @@
-"""The worker processes of the planning service: warm once, then run one request at a time.
+"""What a worker process of the planning service does: :class:`ServiceProgram` and :func:`run_job`.
 
-A worker is started (by :class:`tamp.tools.serve.pool.WorkerPool`, spawn context) with one end of a
-pipe. It imports the three tiers and unified-planning and loads the default robot and gripper
-(:func:`warm_up`), sends :class:`Ready`, then for every :class:`Job` it receives sends back one
+A worker runs on the shared runtime (:mod:`tamp.tools.workers`: started by
+:class:`tamp.tools.serve.pool.WorkerPool`, spawn context, warmed up by
+:func:`tamp.tools.workers.warm.warm_up`). For every :class:`Job` it receives it sends back one
 :class:`JobOutcome`: the answer as JSON bytes, or the tier and one-line message of the
 :class:`~lowlevel.errors.ReorientError` that stopped it (exceptions are not pickled: their
 constructors may not allow it), or the type and message of an unexpected exception (a bug,
 whose traceback goes to the service's stderr). A job carries its time limit: the worker stops
-it itself when the limit passes (:class:`JobTimeout`, raised from a timer signal) and goes on
-with fresh memory; the pool kills the worker only when it does not answer soon after (stuck in
-native code), or when the request is cancelled, and starts another.
+it itself when the limit passes (:class:`~tamp.tools.workers.limits.JobTimeout`, raised from a
+timer signal) and goes on with fresh memory; the pool kills the worker only when it does not
+answer soon after (stuck in native code), or when the request is cancelled, and starts another.
 
 Jobs run under the service's file access (:func:`tamp.formats.paths.restricted`: the published files
 and the request's own folder, in the worker's scratch folder), the address space of a worker is
@@ -24,15 +24,13 @@ Between requests a worker keeps parsed problems, built worlds and validation rep
 
 from __future__ import annotations
 
-import contextlib
 import json
-import math
 import os
 import sys
 import tempfile
 import time
 import traceback
-from collections.abc import Iterator
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -52,8 +50,11 @@ from tamp.tools.serve.portable import Portable
 from tamp.tools.serve.published import Published
 from tamp.tools.serve.uploads import decode_uploads
 from tamp.tools.serve.warm import WarmState
+from tamp.tools.workers.limits import JobTimeout, native_sleep, time_limit
+from tamp.tools.workers.scratch import scratch_dir
+from tamp.tools.workers.warm import warm_up
 
-__all__ = ["WorkerSettings", "Job", "JobOutcome", "Ready", "worker_main", "run_job", "warm_up"]
+__all__ = ["WorkerSettings", "Job", "JobOutcome", "ServiceProgram", "run_job"]
 
 JobKind = Literal["solve", "reorient", "validate", "crash", "sleep"]
 
@@ -113,40 +114,6 @@ class JobOutcome:
     status: int | None = None
     timed_out: bool = False
     retire: bool = False
-
-
-@dataclass(frozen=True)
-class Ready:
-    """Sent once by a warmed-up worker: its process id and warm-up seconds."""
-
-    pid: int
-    warm_s: float
-
-
-def warm_up() -> float:
-    """Import the tiers and unified-planning, load the default robot and gripper and parse a
-    PDDL task once, so that a worker's first request is as fast as its next ones; returns
-    the seconds it took."""
-    t0 = time.perf_counter()
-    import unified_planning.shortcuts  # noqa: F401
-
-    import tamp.checks.validate  # noqa: F401
-    import tamp.core.attachment  # noqa: F401
-    import tamp.core.motion  # noqa: F401
-    import tamp.core.plan_io  # noqa: F401
-    import tamp.core.reorient  # noqa: F401
-    import tamp.core.solve  # noqa: F401
-    import tamp.core.task_checks  # noqa: F401
-    from lowlevel.robots import load_robot
-    from midlevel.gripper import get_gripper
-    from tamp.core.pddl import DOMAINS_DIR, load_problem
-
-    load_robot("panda")
-    get_gripper("panda")
-    packing = DOMAINS_DIR / "packing"
-    if (packing / "problem.pddl").is_file():
-        load_problem(packing / "domain.pddl", packing / "problem.pddl")
-    return time.perf_counter() - t0
 
 
 def _dumps(answer: dict) -> bytes:
@@ -255,43 +222,6 @@ class _Context:
     limits: Limits
 
 
-class JobTimeout(BaseException):
-    """Raised in a worker's job when its time limit passes (a ``BaseException``, so that the
-    planners' ``except Exception`` clauses let it through)."""
-
-
-def _on_alarm(_signum, _frame) -> None:
-    raise JobTimeout()
-
-
-@contextlib.contextmanager
-def _time_limit(seconds: float | None) -> Iterator[None]:
-    """Raise :class:`JobTimeout` in the block after ``seconds`` (None: never)."""
-    import signal
-
-    if seconds is None or not math.isfinite(seconds):
-        yield
-        return
-    previous = signal.signal(signal.SIGALRM, _on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
-def _native_sleep(seconds: float) -> None:
-    """Sleep with the time-limit signal blocked, as a long call into native code does."""
-    import signal
-
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-    try:
-        time.sleep(seconds)
-    finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGALRM})
-
-
 def _run_kind(job: Job, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
     settings = ctx.settings
     if job.kind == "solve":
@@ -310,7 +240,7 @@ def _run_kind(job: Job, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
     if job.kind == "sleep" and settings.allow_test_faults:
         assert isinstance(job.request, SleepRequest)
         if job.request.native:
-            _native_sleep(job.request.seconds)
+            native_sleep(job.request.seconds)
         else:
             time.sleep(job.request.seconds)
         return _dumps({"slept": job.request.seconds})
@@ -337,11 +267,11 @@ def run_job(
         else _Context(settings, Published.of(settings.data_roots), settings.limits)
     )
     try:
-        with tempfile.TemporaryDirectory(prefix="job-", dir=_scratch_dir()) as folder:
+        with tempfile.TemporaryDirectory(prefix="job-", dir=scratch_dir()) as folder:
             tmp = Path(folder)
             portable = Portable.of(ctx.published, tmp)
             try:
-                with restricted(ctx.published.access.with_root(tmp)), _time_limit(job.time_limit_s):
+                with restricted(ctx.published.access.with_root(tmp)), time_limit(job.time_limit_s):
                     body = _run_kind(job, ctx, warm, tmp)
             except JobTimeout:
                 return JobOutcome(job.job_id, tier="service", timed_out=True, message="timeout")
@@ -370,69 +300,46 @@ def run_job(
         return JobOutcome(job.job_id, tier="service", message=message, bug=True)
 
 
-_SCRATCH: str | None = None
-
-
-def _scratch_dir() -> str | None:
-    """The folder of this worker's request folders (the pool removes it with the worker)."""
-    return _SCRATCH
-
-
-def _cap_memory(mib: int | None) -> None:
-    """Cap this process's address space at ``mib`` MiB (None: no cap)."""
-    import resource
-
-    if mib is None:
-        return
-    limit = mib * 1024 * 1024
-    _soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-    if hard != resource.RLIM_INFINITY:
-        limit = min(limit, hard)
-    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
-
-
 def _fresh_warm(settings: WorkerSettings) -> WarmState:
     return WarmState() if settings.memory else WarmState(max_worlds=0, max_reports=0)
 
 
-def worker_main(conn, settings: WorkerSettings, scratch: str | None = None) -> None:
-    """The worker process: cap its memory, warm up, send :class:`Ready`, then answer jobs
-    until the pipe closes or ``None`` arrives. Request folders go in ``scratch``."""
-    import signal
-    import warnings
+class ServiceProgram:
+    """What a service worker runs (:class:`tamp.tools.workers.protocol.WorkerProgram`): it
+    warms up, then answers every :class:`Job` with a :class:`JobOutcome` (:func:`run_job`),
+    with fresh memory after a request stopped midway."""
 
-    global _SCRATCH
-    _SCRATCH = scratch
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
-    warnings.filterwarnings("once", category=UserWarning)
-    _cap_memory(settings.memory_mib)
-    try:
-        warm_s = warm_up()
-    except (MemoryError, ImportError, OSError) as exc:
-        if settings.memory_mib is None:
-            raise
-        detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
-        print(
-            f"tamp serve: a worker cannot warm up within --worker-memory {settings.memory_mib} "
-            "MiB of address space (native libraries map more on machines with many cores): "
-            f"raise it, or give 0 for no cap ({detail})",
-            file=sys.stderr,
-            flush=True,
-        )
-        return
-    warm = _fresh_warm(settings)
-    ctx = _Context(settings, Published.of(settings.data_roots), settings.limits)
-    conn.send(Ready(os.getpid(), warm_s))
-    while True:
+    def __init__(self, settings: WorkerSettings) -> None:
+        self.settings = settings
+        self._warm: WarmState | None = None
+        self._ctx: _Context | None = None
+
+    def warm_up(self) -> float | None:
+        """Warm up (:func:`tamp.tools.workers.warm.warm_up`); None (with the reason on stderr)
+        when the worker's memory cap is too small for it."""
+        settings = self.settings
+        warnings.filterwarnings("once", category=UserWarning)
         try:
-            job = conn.recv()
-        except (EOFError, OSError):
-            return
-        if job is None:
-            return
-        outcome = run_job(job, settings, warm, ctx)
-        if outcome.timed_out:
-            warm = _fresh_warm(settings)  # a request stopped midway may have left it half-filled
-        conn.send(outcome)
-        if outcome.retire:
-            return
+            warm_s = warm_up()
+        except (MemoryError, ImportError, OSError) as exc:
+            if settings.memory_mib is None:
+                raise
+            detail = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+            print(
+                f"tamp serve: a worker cannot warm up within --worker-memory {settings.memory_mib} "
+                "MiB of address space (native libraries map more on machines with many cores): "
+                f"raise it, or give 0 for no cap ({detail})",
+                file=sys.stderr,
+                flush=True,
+            )
+            return None
+        self._warm = _fresh_warm(settings)
+        self._ctx = _Context(settings, Published.of(settings.data_roots), settings.limits)
+        return warm_s
+
+    def run(self, job: Job) -> JobOutcome:
+        """The outcome of ``job`` (never raises for the job's own error)."""
+        outcome = run_job(job, self.settings, self._warm, self._ctx)
+        if outcome.timed_out:  # a request stopped midway may have left it half-filled
+            self._warm = _fresh_warm(self.settings)
+        return outcome

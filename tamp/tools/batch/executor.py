@@ -8,10 +8,10 @@ native library) the item it was running is run again, at most ``max_retries`` ti
 its :class:`Done` carries the reason instead of a value. An exception raised by the function is
 not retried (it is the item's result: the function should catch what it expects).
 
-* :class:`LocalExecutor`: :class:`concurrent.futures.ProcessPoolExecutor` (``forkserver``,
-  else ``spawn``) with ``n_workers`` processes. A dead worker breaks the whole pool: the pool
-  is started again and the items that were running are run again one at a time until the
-  one that kills its worker is known (only that one is charged a retry).
+* :class:`LocalExecutor`: ``n_workers`` warm processes of the shared runtime
+  (:class:`tamp.tools.workers.group.WorkerGroup`, spawn context) running
+  :class:`~tamp.tools.workers.call.CallProgram`. A dead worker is replaced by a fresh one and
+  only the item it was running is charged a retry; the others go on.
 * :class:`RayExecutor`: Ray tasks (one CPU each, ``max_retries``), on the cluster at
   ``address`` (``"auto"``, ``"ray://host:10001"``, or ``"local"`` for a new local instance
   with ``num_cpus`` CPUs), or on the Ray instance this process already started. Ray is
@@ -20,7 +20,6 @@ not retried (it is the item's result: the function should catch what it expects)
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 from abc import ABC, abstractmethod
 from collections import deque
@@ -29,6 +28,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from lowlevel.errors import InputError
+from tamp.tools.workers.call import Call, CallProgram, error_text
+from tamp.tools.workers.group import Died, WorkerGroup
 
 __all__ = ["Done", "Executor", "LocalExecutor", "RayExecutor", "available_cores", "RAY_HINT"]
 
@@ -98,16 +99,6 @@ class Executor(ABC):
         self.close()
 
 
-def _context():
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-
-
-def _error_text(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
 class LocalExecutor(Executor):
     """Worker processes on this machine.
 
@@ -122,7 +113,7 @@ class LocalExecutor(Executor):
         self,
         n_workers: int | None = None,
         max_retries: int = 2,
-        initializer: Callable[[], None] | None = None,
+        initializer: Callable[[], object] | None = None,
     ) -> None:
         n = available_cores() if n_workers is None else n_workers
         if not isinstance(n, int) or n < 1:
@@ -132,93 +123,56 @@ class LocalExecutor(Executor):
         self.workers = n
         self.max_retries = max_retries
         self._initializer = initializer
-        self._pool = None
+        self._group: WorkerGroup | None = None
 
     @property
     def description(self) -> str:
         return f"local, {self.workers} worker{'s' if self.workers != 1 else ''}"
 
-    def _get_pool(self):
-        if self._pool is None:
-            from concurrent.futures import ProcessPoolExecutor
-
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=_context(), initializer=self._initializer
+    def _get_group(self) -> WorkerGroup:
+        if self._group is None:
+            self._group = WorkerGroup(
+                CallProgram(self._initializer),
+                self.workers,
+                name="tamp-batch-worker",
+                scratch_prefix="tamp-batch-",
             )
-        return self._pool
-
-    def _restart(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+            self._group.start()
+        return self._group
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Done]:
-        from concurrent.futures import FIRST_COMPLETED, wait
-        from concurrent.futures.process import BrokenProcessPool
-
+        group = self._get_group()
         queue: deque[int] = deque(range(len(items)))
-        suspects: deque[int] = deque()  # were running when a pool broke: run one at a time
         crashes: dict[int, int] = {}
-        running: dict[Any, int] = {}
-        while queue or suspects or running:
-            pool = self._get_pool()
-            broken = False
-            try:  # an item leaves its queue once submitted
-                if suspects:
-                    if not running:
-                        future = pool.submit(fn, items[suspects[0]])
-                        running[future] = suspects.popleft()
-                else:
-                    while queue and len(running) < self.workers:
-                        future = pool.submit(fn, items[queue[0]])
-                        running[future] = queue.popleft()
-            except BrokenProcessPool:  # a worker died while the others were being submitted
-                broken = True
-            finished = wait(list(running), return_when=FIRST_COMPLETED)[0] if not broken else ()
-            for future in finished:
-                i = running.pop(future)
-                try:
-                    value = future.result()
-                except BrokenProcessPool:
-                    broken = True
-                    running[future] = i  # handled below with the others that were running
-                    continue
-                except Exception as exc:  # the function raised: the item's result
-                    yield Done(i, error=_error_text(exc), crashes=crashes.get(i, 0))
-                    continue
-                yield Done(i, value=value, crashes=crashes.get(i, 0))
-            if not broken:
-                continue
-            lost = []
-            for future, i in list(running.items()):
-                try:  # a task may have finished before the pool broke
-                    value = future.result()
-                except Exception:
-                    lost.append(i)
-                    continue
-                yield Done(i, value=value, crashes=crashes.get(i, 0))
-            alone = len(lost) == 1 and len(running) == 1
-            running.clear()
-            self._restart()
-            if not lost:
-                continue
-            if not alone:  # several ran: which one killed its worker is not known yet
-                suspects.extend(sorted(lost))
-                continue
-            (i,) = lost
-            crashes[i] = crashes.get(i, 0) + 1
-            if crashes[i] > self.max_retries:
-                yield Done(
-                    i,
-                    error=f"the worker process died on each of {crashes[i]} attempts "
-                    f"({self.max_retries} retr{'y' if self.max_retries == 1 else 'ies'})",
-                    crashes=crashes[i],
-                )
-            else:
-                suspects.appendleft(i)
+        try:
+            while queue or group.running:
+                while queue and group.free:
+                    i = queue.popleft()
+                    group.submit(Call(fn, items[i]), i)
+                for i, result in group.wait():
+                    if isinstance(result, Died):
+                        crashes[i] = crashes.get(i, 0) + 1
+                        if crashes[i] > self.max_retries:
+                            yield Done(
+                                i,
+                                error=f"the worker process died on each of {crashes[i]} "
+                                f"attempts ({self.max_retries} "
+                                f"retr{'y' if self.max_retries == 1 else 'ies'})",
+                                crashes=crashes[i],
+                            )
+                        else:
+                            queue.appendleft(i)
+                    elif result.error is not None:
+                        yield Done(i, error=result.error, crashes=crashes.get(i, 0))
+                    else:
+                        yield Done(i, value=result.value, crashes=crashes.get(i, 0))
+        finally:
+            group.abandon()  # items still running when the caller stopped early
 
     def close(self) -> None:
-        self._restart()
+        if self._group is not None:
+            self._group.close()
+            self._group = None
 
 
 class RayExecutor(Executor):
@@ -294,7 +248,7 @@ class RayExecutor(Executor):
                     value = ray.get(ref)
                 except RayTaskError as exc:  # the function raised
                     cause = exc.cause if exc.cause is not None else exc
-                    yield Done(i, error=_error_text(cause), crashes=None)
+                    yield Done(i, error=error_text(cause), crashes=None)
                     continue
                 except Exception as exc:  # the worker died on every attempt, or Ray failed
                     yield Done(

@@ -1,7 +1,8 @@
 """What a worker process does with one batch task: solve it with all three tiers, validated.
 
 :func:`solve_batch_task` is the function the executors send to their workers. It writes the
-task's files into a temporary folder of the worker's machine, runs
+task's files into a temporary folder of the worker's machine (in the worker's scratch folder
+under the local executor, removed with the worker however it ends), runs
 :func:`tamp.core.solve.solve_task` (motion planning and the validator included) with the shared
 persistent cache, in that folder as working directory (the task planner writes its
 intermediate files there), and returns a :class:`TaskOutcome` holding the plan file's text, so the
@@ -23,8 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from tamp.tools.batch.spec import BatchTask
+from tamp.tools.workers.scratch import scratch_dir
 
-__all__ = ["FaultInjection", "SolveSettings", "TaskOutcome", "solve_batch_task", "warm_up"]
+__all__ = ["FaultInjection", "SolveSettings", "TaskOutcome", "solve_batch_task"]
 
 #: ``timings`` keys of an outcome, seconds.
 TIMING_KEYS = ("symbolic_s", "midlevel_s", "motion_s", "validation_s", "total_s")
@@ -106,27 +108,6 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
-def warm_up() -> None:
-    """Import the planners and their libraries (pinocchio, fcl, OMPL, unified-planning) once
-    per worker process, before its first task (the local executor's initializer)."""
-    import importlib
-
-    for name in (
-        "lowlevel.robot",
-        "lowlevel.robot_collision",
-        "lowlevel.motion",
-        "midlevel.grasps",
-        "midlevel.placements",
-        "midlevel.regrasp",
-        "tamp.core.pddl",
-        "tamp.core.attachment",
-        "tamp.core.motion",
-        "tamp.core.solve",
-        "tamp.checks.validate",
-    ):
-        importlib.import_module(name)
-
-
 def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
     """Solve ``job = (task, settings)``: all three tiers and the validator (see the module
     docstring); never raises for a failure of the task itself."""
@@ -138,7 +119,7 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
         settings.fault.maybe_crash(task.id)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix=f"tamp-batch-{task.id}-") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"tamp-batch-{task.id}-", dir=scratch_dir()) as tmp:
         folder = task.write(Path(tmp) / task.name)
         try:
             result = solve_task(

@@ -86,7 +86,7 @@ def _filled_cache(folder: Path) -> Path:
 
 def _executor(kind: str, workers: int):
     from tamp.tools.batch.executor import LocalExecutor, RayExecutor
-    from tamp.tools.batch.worker import warm_up
+    from tamp.tools.workers.warm import warm_up
 
     if kind == "local":
         return LocalExecutor(workers, initializer=warm_up)

@@ -57,7 +57,7 @@ def make_executor(args: argparse.Namespace):
         raise InputError("--num-cpus applies to a new local Ray instance: add --address local")
     if args.address is not None:
         return RayExecutor(args.address, num_cpus=args.num_cpus, max_retries=args.retries)
-    from tamp.tools.batch.worker import warm_up
+    from tamp.tools.workers.warm import warm_up
 
     return LocalExecutor(args.local, max_retries=args.retries, initializer=warm_up)
 

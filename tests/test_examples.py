@@ -9,6 +9,7 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
+@pytest.mark.slow
 def test_python_api_example(monkeypatch, tmp_path, capsys):
     monkeypatch.chdir(tmp_path)
     module = runpy.run_path(str(EXAMPLES / "python_api.py"))

@@ -38,6 +38,7 @@ def _points(robot, Q, width, held_offsets):
     return np.concatenate(pts, axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["panda", "ur5"])
 def test_no_point_moves_more_than_the_workspace_step_between_checked_states(name):
     robot = load_robot(name)

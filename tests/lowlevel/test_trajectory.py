@@ -72,6 +72,7 @@ def simulate_min_time(V, A, dt=1e-6):
     return 2.0 * t, v
 
 
+@pytest.mark.slow
 def test_trapezoidal_parameterisation_meets_velocity_and_acceleration_limits():
     path = np.array([[0.0, 0.0, 0.0], [2.0, 0.5, -0.1], [2.0, 0.5, -0.1], [2.05, 0.4, 0.0]])
     v_max = np.array([1.0, 0.8, 2.0])

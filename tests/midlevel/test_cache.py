@@ -202,6 +202,7 @@ def _writer(args):
     return worker
 
 
+@pytest.mark.slow
 def test_concurrent_processes_share_one_database(tmp_path):
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(2) as pool:

@@ -2,6 +2,7 @@
 colours in the image, the second layer without the grasps off the path."""
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from midlevel.graph_plot import COLORS, first_layer_layout, plot_regrasp_graph
@@ -52,6 +53,7 @@ def _has_colour(img: np.ndarray, hex_color: str, tol: int = 12, at_least: int = 
     return int(np.sum(np.abs(img[..., :3].astype(int) - rgb).max(axis=2) <= tol)) >= at_least
 
 
+@pytest.mark.slow
 def test_picture_shows_start_goal_path_colours(tmp_path):
     graph, path = _graph()
     out = plot_regrasp_graph(graph, path, tmp_path / "g" / "graph.png", title="test")

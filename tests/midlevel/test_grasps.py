@@ -185,7 +185,11 @@ def panda():
     return get_gripper("panda")
 
 
-@pytest.mark.parametrize("name", ["puzzle_l", "interlock_middle", "capacitor", "wrench"])
+@pytest.mark.parametrize(
+    "name",
+    ["puzzle_l", pytest.param("interlock_middle", marks=pytest.mark.slow), "capacitor",
+     pytest.param("wrench", marks=pytest.mark.slow)],
+)  # fmt: skip
 def test_every_grasp_is_antipodal_and_collision_free(name, robotiq):
     obj = load_object(name)
     grasps = plan_grasps(obj, robotiq)
@@ -193,7 +197,7 @@ def test_every_grasp_is_antipodal_and_collision_free(name, robotiq):
     assert_valid_grasps(obj, robotiq, grasps, 0.3)
 
 
-@pytest.mark.parametrize("name", ["puzzle_z", "drill"])
+@pytest.mark.parametrize("name", ["puzzle_z", pytest.param("drill", marks=pytest.mark.slow)])
 def test_panda_grasps_are_valid(name, panda):
     obj = load_object(name)
     grasps = plan_grasps(obj, panda)
@@ -291,6 +295,7 @@ def _wedge() -> trimesh.Trimesh:
     return hull
 
 
+@pytest.mark.slow
 def test_smaller_mu_gives_fewer_grasps(tmp_path, robotiq):
     obj = _write(_wedge(), tmp_path / "wedge.stl")
     counts = []
@@ -377,6 +382,7 @@ def test_hand_wholly_inside_the_object_counts_as_collision():
     assert hits.tolist() == [True, False]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["interlock_middle", "drill"])
 def test_palm_keeps_its_clearance_from_the_object(name, panda):
     """The fixed parts of the hand stay HAND_CLEARANCE from the object at every grasp (fcl's

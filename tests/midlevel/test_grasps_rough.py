@@ -96,6 +96,7 @@ def assert_grasps_hold(obj: ObjectModel, gripper, grasps, mu: float = 0.3) -> No
     assert not _hand_hits(obj, gripper, grasps, 0.0, PAD_COMPLIANCE).any()
 
 
+@pytest.mark.slow
 def test_patch_normals_match_a_reference_quadrature():
     """The mean surface normal under a pad (the planner's second jaw axis) against the
     reference of ``test_grasps`` on the noisy sphere and the rough box."""
@@ -119,6 +120,7 @@ def rough_box():
     return _object("rough_box", _rough_box())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper_name", ["robotiq85", "panda"])
 def test_rough_box_keeps_most_of_the_clean_box_grasps(gripper_name, clean_box, rough_box):
     gripper = get_gripper(gripper_name)
@@ -129,6 +131,7 @@ def test_rough_box_keeps_most_of_the_clean_box_grasps(gripper_name, clean_box, r
     assert_valid_grasps(rough_box, gripper, rough, 0.3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper_name", ["robotiq85", "panda"])
 def test_noisy_sphere_grasps_hold(gripper_name):
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.025)
@@ -144,6 +147,7 @@ def test_noisy_sphere_grasps_hold(gripper_name):
     assert off.max() < 0.025 * math.sin(math.atan(0.3)) + 2e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper_name", ["robotiq85", "panda"])
 def test_coarse_concave_toy_grasps_hold(gripper_name):
     obj = _object("toy", _toy_animal())

@@ -125,7 +125,7 @@ def _every_nth(grasps, count: int):
 @pytest.mark.parametrize(
     ("name", "gripper_name"),
     [("puzzle_l", "robotiq85"), ("interlock_middle", "panda"), ("capacitor", "robotiq85"),
-     ("wrench", "panda")],
+     pytest.param("wrench", "panda", marks=pytest.mark.slow)],
 )  # fmt: skip
 def test_catalogue_grasps_pass_the_independent_check(name, gripper_name):
     obj = load_object(name)
@@ -134,6 +134,7 @@ def test_catalogue_grasps_pass_the_independent_check(name, gripper_name):
     assert seat_problems(obj.mesh, gripper, _every_nth(grasps, 60), 0.3) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper_name", ["robotiq85", "panda"])
 def test_noisy_box_grasps_pass_the_independent_check(gripper_name):
     obj = noisy_box(5e-4)
@@ -147,6 +148,7 @@ def test_noisy_box_grasps_pass_the_independent_check(gripper_name):
     assert np.median(grasps.seat_tilt) < math.radians(6.0)
 
 
+@pytest.mark.slow
 def test_the_independent_check_can_fail():
     """Grasps of the noisy box with both pads pushed 1.5 mm into the surface (past the
     compliance), or pulled 1 mm off it, or turned 25 degrees about the approach axis, fail."""

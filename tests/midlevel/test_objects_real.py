@@ -110,6 +110,7 @@ def _point_surface_distances(points: np.ndarray, mesh: trimesh.Trimesh) -> np.nd
     return best.min(axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper_name", ["panda", "robotiq85"])
 def test_grasps_of_a_hull_substitute_touch_the_surface_itself(tmp_path, gripper_name):
     """The sphere with a quarter cut away, planned on its convex hull: grasps whose fingers

@@ -302,6 +302,7 @@ def test_whole_hand_mesh_agrees_with_the_box_obstacle_result(gripper, box_case):
             assert hit == blocked[p, g]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("check_open", [False, True])
 def test_table_removed_grasps_are_exactly_those_below_z0(gripper, box_case, check_open):
     _, placements, grasps = box_case
@@ -319,6 +320,7 @@ def test_table_removed_grasps_are_exactly_those_below_z0(gripper, box_case, chec
     assert all(len(p.grasp_ids) == len(grasps) for p in untested)
 
 
+@pytest.mark.slow
 def test_table_first_attribution(gripper, box_case):
     _, placements, grasps = box_case
     scene = obstacle_scene().copy(exclude=["wall"])

@@ -109,6 +109,7 @@ def test_regrasp_needed_when_start_and_goal_share_no_grasp(setup):
     check_plan(setup, plan, T_start, T_goal)
 
 
+@pytest.mark.slow
 def test_unreachable_goal_is_infeasible_because_of_ik(setup):
     solver = setup[-1]
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (1.6, 0.0), 0.0)
@@ -310,6 +311,7 @@ def test_held_goal_in_mid_air_ends_holding_the_object(setup):
     assert [k.kind for k in placed.keyposes][-2:] == ["release", "home"]
 
 
+@pytest.mark.slow
 def test_the_grasp_sample_never_hides_a_grasp_of_the_start_or_the_goal(setup):
     """A solver that samples only 8 of puzzle_l's grasps for its regrasp graph: the start and
     the goal still test every grasp (a start whose few accessible grasps are all outside the

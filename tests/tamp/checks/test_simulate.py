@@ -98,6 +98,7 @@ def test_plan_without_times_is_an_input_error(flip_plan, tmp_path, capsys):
     assert "--friction" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_grasp_closed_in_the_air_fails(flip_plan):
     """The plan edited so that the grasp closes 3 cm above the object (the object lies 3 cm
     lower than planned: the table is lowered with it): the object stays behind."""
@@ -115,6 +116,7 @@ def test_grasp_closed_in_the_air_fails(flip_plan):
     assert any("not held in transfer 1" in f and "puzzle_l" in f for f in report.failures)
 
 
+@pytest.mark.slow
 def test_release_above_the_table_fails(flip_plan):
     """The goal and the whole trajectory stay; the table is 5 cm lower, so every release is
     5 cm above its support and the object falls."""
@@ -127,6 +129,7 @@ def test_release_above_the_table_fails(flip_plan):
     assert report.actions[0].final.mm > FINAL_MAX_MM
 
 
+@pytest.mark.slow
 def test_deterministic(flip_plan):
     data = _plan(flip_plan)
     a = _simulate(data, flip_plan.parent).to_json()
@@ -135,6 +138,7 @@ def test_deterministic(flip_plan):
     assert a == b
 
 
+@pytest.mark.slow
 def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     png, rep = tmp_path / "strip.png", tmp_path / "report.json"
     code = main(["simulate", str(flip_plan), "--png", str(png), "--json", str(rep)])
@@ -148,6 +152,7 @@ def test_cli_reports_and_records(flip_plan, tmp_path, capsys):
     assert main(["simulate", str(flip_plan), "--video", str(tmp_path / "x.mp4")]) == 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_plan_holds_up_in_physics(name, shipped):
     """Every shipped plan as written: grasps hold, nothing slips, tips, slides or is pushed."""
@@ -157,6 +162,7 @@ def test_shipped_plan_holds_up_in_physics(name, shipped):
     assert report.ok, report.summary()
 
 
+@pytest.mark.slow
 def test_held_tool_does_not_creep_while_the_arm_is_still(shipped):
     """The drill held at its working pose, the arm still for 3 s more: it stays in the hand.
 
@@ -193,6 +199,7 @@ def test_held_tool_does_not_creep_while_the_arm_is_still(shipped):
     assert np.linalg.norm(tcp_in_object() - before) < 1e-4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["puzzle_flip", "puzzle_flip_ur5"])
 def test_jaws_open_when_the_plan_opens_them(name, shipped):
     """At each release the fingers follow the plan's jaw timing: by the end of the plan's
@@ -264,6 +271,7 @@ def test_goal_over_a_pit_tips_and_is_reported(flip_plan):
     assert any("puzzle_l: final pose" in f for f in a.failures)
 
 
+@pytest.mark.slow
 def test_fingers_driven_into_the_table_are_reported(shipped):
     """The table 6 mm higher than the UR5 plan assumed (objects raised with it): the fingers
     drive into it at the grasp, and the report names the contact and the depth."""
@@ -279,6 +287,7 @@ def test_fingers_driven_into_the_table_are_reported(shipped):
     assert any("into the" in f and "finger" in f for f in a.failures)
 
 
+@pytest.mark.slow
 def test_bench_simulate_rows(flip_plan, tmp_path, capsys):
     from tamp.tools.bench.simulate import TABLE_KEYS
     from tamp.tools.commands.bench import available
@@ -295,6 +304,7 @@ def test_bench_simulate_rows(flip_plan, tmp_path, capsys):
     assert "simulating" in captured.err and "ratio" in captured.out
 
 
+@pytest.mark.slow
 def test_solve_simulate(tmp_path, capsys):
     code = main(
         ["solve", str(ROOT / "domains" / "assembly"), "--out", str(tmp_path), "--quiet",
@@ -348,6 +358,7 @@ def _independent_margin(data: dict, T) -> tuple[float, float]:
     return margin, float(np.degrees(np.arctan2(margin, com[2] - V[:, 2].min())))
 
 
+@pytest.mark.slow
 def test_releases_report_their_support_and_a_small_tilt_does_not_tip_them(flip_plan):
     """Every release of the puzzle_flip plan states its support (from MuJoCo's contacts) as
     computed by hand from the planned release pose; set turning at 60 deg/s towards the
@@ -368,6 +379,7 @@ def test_releases_report_their_support_and_a_small_tilt_does_not_tip_them(flip_p
         assert t.rest.mm < 5.0 and t.rest.deg < 5.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("release", [0, 1], ids=["regrasp spot", "goal"])
 def test_a_knife_edge_release_topples_and_fails_naming_its_margin(flip_plan, release):
     """The release at the regrasp spot, or at the goal, over a pit whose edge passes 0.5 mm

@@ -4,6 +4,7 @@ meshes' own volumes."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import trimesh
 
 from tamp.checks.simulate.geometry import decompose, mass_properties
@@ -31,6 +32,7 @@ def test_orthogonal_mesh_is_exact_boxes():
     assert abs(sum(_volume(p) for p in dec.parts) - ell.volume) < 1e-6 * ell.volume
 
 
+@pytest.mark.slow
 def test_convex_decomposition_keeps_box_parts_as_boxes():
     """The catalogue drill (boxes and cylinders, so CoACD splits it): the parts that fill
     their bounding box (the handle, the battery) come back as exact box geoms, which MuJoCo

@@ -69,6 +69,7 @@ def test_rule_oracle_satisfies_the_protocol():
     assert isinstance(RuleOracle([]), GeometricOracle)
 
 
+@pytest.mark.slow
 def test_order_matters_learns_precedence_and_replans():
     first = _first_order("packing_order")
     a, b = first[0], first[-1]  # the planner's own first choice puts a before b
@@ -314,6 +315,7 @@ def _feasible_order(names, rules) -> tuple[str, ...] | None:
     return None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine,count", [("pyperplan", 60), ("fast-downward", 8)])
 def test_unsolvable_only_when_brute_force_agrees(tmp_path, engine, count):
     import random

@@ -22,6 +22,9 @@ from tamp.core.scene import load_scene
 from tamp.core.solve import solve_task
 from tamp.core.world import build_world
 
+# the slow tier: every test builds and solves tasks (seconds each)
+pytestmark = pytest.mark.slow
+
 CUBE = 0.019  # m, side of the test cube
 NOTCH = (0.0, 0.010)  # m, centre of the L's inner corner cell in the L's frame
 #: Table cells far enough apart (>= 0.12 m) that only deliberate neighbours interact.

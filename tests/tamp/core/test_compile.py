@@ -78,6 +78,7 @@ WB_GEOMETRY = (WORKBENCH / "geometry.toml").read_text()
 
 
 # --- the compiled task is the hand-written one --------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("shipped", ["packing", "packing_order", "packing_unsolvable"])
 def test_plain_packing_compiles_to_the_shipped_task(tmp_path, shipped):
     task = compiled(plain_copy(tmp_path, shipped))

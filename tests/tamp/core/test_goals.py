@@ -65,6 +65,7 @@ def test_packing_goals_written_as_placements_in_the_box(tmp_path):
         np.testing.assert_allclose(got.T_world_goal, spec.T_world_goal, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_placement_goal_on_the_table_solves_and_validates(tmp_path, capsys):
     """puzzle_flip with its goal written as "the L upside down at (0.4, 0.2)": the same pose
     as the shipped scene's; reoriented with motion, validated in the run and again from the

@@ -24,6 +24,9 @@ from midlevel.objects import load_object
 from tamp.core.world import hand_tool
 from tamp.tools.cli import main
 
+# the slow tier: the module's UR5 plan, with motion, takes seconds
+pytestmark = pytest.mark.slow
+
 SCENE = Path(__file__).resolve().parents[3] / "examples" / "scenes" / "puzzle_flip_ur5.toml"
 #: Penetration tolerated (m): the finger boxes are shrunk by this much on every side, so that
 #: the contact of the pads with the object at the grasp is not counted.

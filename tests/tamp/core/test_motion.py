@@ -224,6 +224,7 @@ def flip(robot):
     return world, spec, plan, traj.to_json()
 
 
+@pytest.mark.slow
 def test_action_trajectory_is_typed_with_enum_kinds(flip):
     from midlevel.keyposes import KeyPoseKind
     from tamp.core.motion import plan_action_motion
@@ -244,6 +245,7 @@ def test_action_trajectory_is_typed_with_enum_kinds(flip):
     assert again == first  # deterministic, and JSON keeps the kinds as plain strings
 
 
+@pytest.mark.slow
 def test_plan_waypoints_hit_every_key_pose(flip):
     _, _, plan, traj = flip
     Q = np.array(traj["q"])
@@ -293,6 +295,7 @@ def test_plan_waypoints_hit_every_key_pose(flip):
     )
 
 
+@pytest.mark.slow
 def test_cartesian_segments_keep_the_tcp_on_the_key_pose_line(robot, flip):
     _, _, plan, traj = flip
     Q = np.array(traj["q"])
@@ -318,6 +321,7 @@ def test_cartesian_segments_keep_the_tcp_on_the_key_pose_line(robot, flip):
     assert checked == 4 * (plan.regrasps + 1)
 
 
+@pytest.mark.slow
 def test_held_object_moves_only_while_holding(robot, flip):
     world, spec, plan, traj = flip
     Q = np.array(traj["q"])
@@ -354,6 +358,7 @@ def test_held_object_moves_only_while_holding(robot, flip):
     assert np.array_equal(np.unique(X[H]), np.arange(plan.regrasps + 1))
 
 
+@pytest.mark.slow
 def test_free_segments_of_the_plan_are_collision_free(robot, flip):
     world, _, plan, traj = flip
     from lowlevel.collision import mesh_geometry as geometry
@@ -385,6 +390,7 @@ def test_free_segments_of_the_plan_are_collision_free(robot, flip):
     assert n_free == 2 * (plan.regrasps + 1) + 1
 
 
+@pytest.mark.slow
 def test_plan_with_motion_passes_the_validator(flip):
     from tamp.checks.validate import validate_plan
     from tamp.core.plan_io import action_json, world_json
@@ -441,6 +447,7 @@ def _urdf_finger_limit(robot) -> float:
     return min(limits)
 
 
+@pytest.mark.slow
 def test_finger_speeds_stay_within_the_urdf_limit(robot, flip):
     _, _, plan, written = flip
     q = np.array(written["q"])
@@ -459,6 +466,7 @@ def test_finger_speeds_stay_within_the_urdf_limit(robot, flip):
     assert np.all(arm <= np.asarray(robot.velocity_limits) * (1 + 1e-9))
 
 
+@pytest.mark.slow
 def test_closing_and_opening_keep_the_arm_still(flip):
     _, _, plan, written = flip
     q = np.array(written["q"])
@@ -549,6 +557,7 @@ def test_a_steep_but_smooth_stretch_is_refined_and_a_branch_switch_is_not(robot)
     assert _refine(robot, jumpy, T_a, T_b, 0.1) is None
 
 
+@pytest.mark.slow
 def test_cached_trajectory_is_the_planned_one_and_keyed_on_the_scene(flip, tmp_path, monkeypatch):
     """With a result cache, a motion asked again is read back: the same trajectory (every array
     and segment) without planning; another scene (a body moved) is planned anew."""

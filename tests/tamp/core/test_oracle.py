@@ -45,6 +45,7 @@ def test_feasible_answer_carries_the_regrasp_plan(oracle, world):
     assert any("mid-level: (pack puzzle_t slot_2) with nothing placed" in e for e in oracle.events)
 
 
+@pytest.mark.slow
 def test_placed_blocker_becomes_an_attachment_infeasible(oracle, world):
     answer = oracle.check(PACK_T, GeometricState(("puzzle_z",)))
     assert isinstance(answer, Infeasible)  # the attachment loop's class, not the mid-level's
@@ -60,6 +61,7 @@ def test_placed_blocker_becomes_an_attachment_infeasible(oracle, world):
     assert isinstance(direct, MidInfeasible) and direct.blockers == ("puzzle_z",)
 
 
+@pytest.mark.slow
 def test_answers_are_cached_per_set_of_placed_objects(oracle):
     before = len(oracle.calls)
     a = oracle.query(PACK_Z, ("puzzle_t", "puzzle_l"))

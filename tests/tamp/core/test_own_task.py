@@ -40,6 +40,7 @@ def solve_plain(folder: Path, tmp_path: Path) -> dict:
     return json.loads((out / "plan.json").read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shipped_task", ["packing", "packing_order"])
 def test_plain_domain_gives_the_shipped_plan(shipped, tmp_path, shipped_task):
     """The packing domain without its bookkeeping, declared and compiled, gives the plan of
@@ -53,6 +54,7 @@ def test_plain_domain_gives_the_shipped_plan(shipped, tmp_path, shipped_task):
         assert "(after puzzle_z puzzle_t)" in plan["pddl"]["problem"]
 
 
+@pytest.mark.slow
 def test_a_domain_of_ones_own_solves_and_validates(tmp_path):
     """domains/workbench: two moved objects of two types, one released on the table, one held
     at its working pose, the moved object of store its second parameter; no bookkeeping in
@@ -134,6 +136,7 @@ kind = "insert"
 """
 
 
+@pytest.mark.slow
 def test_an_insert_pair_goes_in_along_its_directions(tmp_path):
     """Two interlocking blocks of the assembly task in a domain of one's own: the base set
     down, the middle block fitted onto it (kind insert: it slides in obliquely, along the

@@ -319,6 +319,7 @@ def test_add_nogoods_rejects_unknown_objects():
         add_nogoods(problem, [Nogood(GroundAction("pack", ("item_9", "slot_1")), ("item_1",))])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", ENGINES)
 def test_encoding_matches_brute_force(engine):
     """Random nogood sets: solvable iff some order is allowed, and the plan's order is allowed."""

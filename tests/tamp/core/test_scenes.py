@@ -108,6 +108,7 @@ def test_packing_item_2_shares_no_grasp_between_start_and_goal(worlds):
     assert np.intersect1d(start.grasp_ids, goal.grasp_ids).size == 0
 
 
+@pytest.mark.slow
 def test_packing_order_geometry(worlds):
     world = worlds["packing_order"]
     specs = world.scene.objects

@@ -66,6 +66,8 @@ def cache_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory, cache_dir):
+    """The tasks of :data:`SOLVED`, solved with motion: about 80 s on a loaded 2-core machine,
+    in the setup of the first test that takes it (each is marked slow, and allowed 600 s)."""
     out = {}
     for task in SOLVED:
         events = []
@@ -80,6 +82,8 @@ def solved(tmp_path_factory, cache_dir):
     return out
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("task", SOLVED)
 def test_task_solves_with_motion_and_validates(solved, task):
     result, events = solved[task]
@@ -103,6 +107,8 @@ def test_task_solves_with_motion_and_validates(solved, task):
     assert any(e.startswith("validation: valid") for e in events)
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("task", SOLVED)
 def test_final_object_poses_are_the_goals(solved, task):
     result, _ = solved[task]
@@ -131,6 +137,8 @@ def test_final_object_poses_are_the_goals(solved, task):
         assert keys[-1]["kind"] == ("hold" if held else "home")
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_packing_needs_a_regrasp(solved):
     result, _ = solved["packing"]
     regrasps = {a.object_name: a.regrasps for a in result.actions}
@@ -140,6 +148,8 @@ def test_packing_needs_a_regrasp(solved):
     assert result.rounds == 1 and not result.learned
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_order_matters_problem_learns_the_blocking_fact(solved):
     result, events = solved["packing_order"]
     facts = [f.pddl for f in result.learned]
@@ -155,12 +165,16 @@ def test_order_matters_problem_learns_the_blocking_fact(solved):
     assert result.plan_json["learned"][0]["pddl"] == "(after puzzle_z puzzle_t)"
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_assembly_follows_the_structure(solved):
     result, _ = solved["assembly"]
     assert result.order == ("block_base", "block_middle", "block_top")
     assert not result.learned
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_assembly_blocks_go_in_along_their_assembly_directions(solved):
     from midlevel.objects import assembly_directions
 
@@ -180,6 +194,7 @@ def test_assembly_blocks_go_in_along_their_assembly_directions(solved):
     assert oblique == 2  # the middle and top blocks slide in obliquely
 
 
+@pytest.mark.slow
 def test_unsolvable_problem_ends_with_a_report(cache_dir):
     events = []
     result = solve_task(
@@ -194,6 +209,8 @@ def test_unsolvable_problem_ends_with_a_report(cache_dir):
     assert "in every context" in result.report
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
     """A held goal: the plan lowers the drill into its working pose (nothing under it), ends
     there holding it, closed on its grasp, after its use motion (the bit 8 mm towards the nut
@@ -249,6 +266,7 @@ def test_the_drill_is_held_at_its_working_pose(solved, tmp_path, cache_dir):
     )
 
 
+@pytest.mark.slow
 def test_grasp_region_everywhere(tmp_path, cache_dir):
     """``applies = "everywhere"``: every grasp of the plan lies in the region. Lying on its
     side the drill cannot be taken by the handle's sides at all, which the loop proves
@@ -318,6 +336,7 @@ def test_pddl_objects_missing_from_the_scene(tmp_path):
 
 
 # --- the command line -------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_solve_json_summary(tmp_path, capsys, cache_dir, drill_on_table):
     out = tmp_path / "out"
     code = main(["solve", str(drill_on_table), "--out", str(out), "--no-motion", "--quiet",
@@ -336,6 +355,7 @@ def test_cli_solve_json_summary(tmp_path, capsys, cache_dir, drill_on_table):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
 
+@pytest.mark.slow
 def test_cli_solve_progress_and_text(tmp_path, capsys, cache_dir, drill_on_table):
     code = main(["solve", "--domain", str(DOMAINS / "tool" / "domain.pddl"),
                  "--problem", str(DOMAINS / "tool" / "problem.pddl"),
@@ -358,6 +378,7 @@ def test_cli_unsolvable_exit_status(tmp_path, capsys, cache_dir):
     assert not (tmp_path / "plan.json").exists()
 
 
+@pytest.mark.slow
 def test_cli_pddl_syntax_error_names_file_and_line(tmp_path, capsys):
     folder = tmp_path / "broken"
     shutil.copytree(DOMAINS / "tool", folder)
@@ -383,6 +404,8 @@ def test_cli_bad_arguments(tmp_path, capsys):
     assert "--problem, --scene" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("task", SOLVED)
 def test_symbolic_plan_replays_with_a_second_pddl_parser(solved, task, tmp_path):
     """The plan file holds the task as solved (learned objects and facts included): pyperplan's
@@ -423,6 +446,7 @@ def _variant(tmp_path: Path, task: str, starts: dict[str, list[list[float]]]) ->
     return folder
 
 
+@pytest.mark.slow
 def test_fingers_closed_on_a_block_clear_the_block_under_it(tmp_path, cache_dir):
     """An assembly variant (other start poses, the shipped goals): holding block_middle at its
     goal, closed at the grasp width, the Panda's finger boxes reach into block_base. The grasp
@@ -444,6 +468,7 @@ def test_fingers_closed_on_a_block_clear_the_block_under_it(tmp_path, cache_dir)
     assert result.validation is not None and result.validation.ok, result.validation.summary()
 
 
+@pytest.mark.slow
 def test_infeasible_holds_for_every_grasp_not_a_sample(tmp_path, cache_dir):
     """A packing variant: item_3's goal in the box admits one grasp of the 300 the regrasp
     graph samples, and no sequence of placements reaches it from this start; with every

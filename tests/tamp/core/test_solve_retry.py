@@ -12,6 +12,9 @@ import tamp.checks.validate as validate
 from lowlevel.errors import LowLevelError
 from tamp.core.solve import MOTION_RETRIES, solve_task
 
+# the slow tier: each test solves the packing task with motion
+pytestmark = pytest.mark.slow
+
 PACKING = Path(__file__).resolve().parents[3] / "domains" / "packing"
 
 

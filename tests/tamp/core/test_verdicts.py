@@ -11,6 +11,9 @@ from tamp.checks.validate import validate_plan
 from tamp.core import verdicts
 from tamp.core.plan_io import read_plan
 
+# the slow tier: the tests solve or replay whole plans of the shipped tasks
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture
 def tool_plan(shipped):

@@ -34,6 +34,7 @@ def test_bench_lists_motion_and_regrasp():
     assert {"motion", "regrasp"} <= set(available())
 
 
+@pytest.mark.slow
 def test_bench_motion_rows(tmp_path, capsys):
     out = tmp_path / "motion.json"
     argv = ["bench", "motion", "--queries", "2", "--checks", "60", "--scene", str(SCENE)]
@@ -76,6 +77,7 @@ def test_bench_motion_rows(tmp_path, capsys):
         assert r["n_checks"] == 60
 
 
+@pytest.mark.slow
 def test_bench_regrasp_rows(tmp_path, capsys):
     out = tmp_path / "regrasp.json"
     assert main(["bench", "regrasp", "--objects", "puzzle_l", "--json", str(out)]) == 0
@@ -142,6 +144,7 @@ def test_variant_scene_replaces_each_start():
         variant_scene(src.read_text(), {"ghost": np.eye(4)})
 
 
+@pytest.mark.slow
 def test_bench_variants_rows(tmp_path, capsys):
     """One variant of the tool task: drawn, solved with motion, validated and simulated."""
     from tamp.tools.bench.variants import TABLE_KEYS
@@ -162,6 +165,7 @@ def test_placement_connected():
     assert not placement_connected(sets, 0, 2)
 
 
+@pytest.mark.slow
 def test_bench_flips_rows(tmp_path, capsys):
     """One flip of the rough box: a query connected at the placement level, solved with
     motion, validated, and executed in physics without a release that topples."""

@@ -18,6 +18,7 @@ def test_benchmark_meshes_have_the_size_asked(name):
     assert mesh.is_watertight == (name not in ("open_box", "torn_sphere"))
 
 
+@pytest.mark.slow
 def test_bench_generality_rows(tmp_path, capsys):
     out = tmp_path / "rows.json"
     argv = ["bench", "generality", "--meshes", "open_box", "concave_union", "large_sphere",
@@ -62,6 +63,7 @@ def test_bench_generality_rejects_bad_sizes(capsys):
     assert "--sizes" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_grasp_noise_rows_compare_noisy_copies_with_the_clean_mesh(capsys):
     """The noisy-copy rows (tamp.tools.bench.grasp_noise) on the capacitor: the noisy copy is the
     mesh subdivided to 4 mm edges with the noise; its grasps are counted against the clean

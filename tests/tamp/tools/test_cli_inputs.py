@@ -304,6 +304,7 @@ def test_reorient_treats_the_other_objects_as_obstacles(tmp_path, capsys):
     assert code == 0 and "regrasp" in out
 
 
+@pytest.mark.slow
 def test_reorient_one_object_of_a_packing_scene(tmp_path, capsys):
     """Only item_1 must reach its goal; the other items stay at their starts as obstacles of
     the regrasp and motion planners, and the replay of the written plan agrees."""

@@ -2,6 +2,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tamp.formats import parse_plan, resolve_reference
 from tamp.tools.cli import main
@@ -10,6 +11,7 @@ SCENES = Path(__file__).resolve().parents[3] / "examples" / "scenes"
 SCENE = SCENES / "puzzle_flip.toml"
 
 
+@pytest.mark.slow
 def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
     out = tmp_path / "plan.json"
     png = tmp_path / "graph.png"

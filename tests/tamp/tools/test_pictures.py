@@ -44,6 +44,7 @@ def _count(img: np.ndarray, color, tol: int = 40) -> int:
     return int(np.sum(np.abs(img.astype(int) - rgb).max(axis=2) <= tol))
 
 
+@pytest.mark.slow
 def test_strip_panels_are_large_and_show_the_object(packing, tmp_path):
     out = action_strip(packing.world, packing.actions, 0, tmp_path / "s" / "strip.png", "t")
     img = np.asarray(Image.open(out).convert("RGB"))

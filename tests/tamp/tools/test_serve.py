@@ -119,6 +119,7 @@ def _error(response: httpx.Response) -> dict:
 
 
 # --- status endpoints ------------------------------------------------------------------------
+@pytest.mark.slow
 def test_health_reports_warm_workers_and_version(client):
     health = client.health()
     assert health.status == "ok"
@@ -128,6 +129,7 @@ def test_health_reports_warm_workers_and_version(client):
     assert "jobs" not in health.model_dump()  # counts, never ids
 
 
+@pytest.mark.slow
 def test_objects_are_the_catalogue(client):
     from midlevel.catalogue import CATALOGUE
 
@@ -139,6 +141,7 @@ def test_objects_are_the_catalogue(client):
         assert o.extents == pytest.approx(entry.extents) and o.volume == pytest.approx(entry.volume)
 
 
+@pytest.mark.slow
 def test_unknown_endpoint_is_a_json_error(service):
     r = httpx.get(f"{service}/nothing")
     assert r.status_code == 404 and "no such endpoint" in _error(r)["message"]
@@ -153,6 +156,7 @@ def test_debug_endpoints_are_off_by_default():
 
 
 # --- solving ---------------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("task", TASKS)
 def test_solve_shipped_task_gives_the_cli_plan(client, shipped, task):
     answer = client.solve(DOMAINS / task)  # the texts, sent inline
@@ -164,6 +168,7 @@ def test_solve_shipped_task_gives_the_cli_plan(client, shipped, task):
     assert validate_plan(answer.plan).ok  # the independent validator
 
 
+@pytest.mark.slow
 def test_repeated_solves_give_the_cli_plan(client, shipped):
     """Each worker keeps the problem, the world and the validation of a task it solved: the
     third request reaches a worker that has seen the task (two workers, taken in turn)."""
@@ -174,6 +179,7 @@ def test_repeated_solves_give_the_cli_plan(client, shipped):
         assert answer.summary["validation"].startswith("valid:")
 
 
+@pytest.mark.slow
 def test_solve_by_folder_on_the_server_and_unsolvable_report(client):
     from tamp.core.solve import solve_task
 
@@ -185,6 +191,7 @@ def test_solve_by_folder_on_the_server_and_unsolvable_report(client):
     assert answer.summary["learned"] == local.summary()["learned"]
 
 
+@pytest.mark.slow
 def test_concurrent_solves_equal_sequential_ones(service, client):
     tasks = ("packing", "packing_order")
     sequential = {t: client.solve(DOMAINS / t, motion=False) for t in tasks}
@@ -205,6 +212,7 @@ def test_concurrent_solves_equal_sequential_ones(service, client):
         assert results[t].job_id != sequential[t].job_id
 
 
+@pytest.mark.slow
 def test_cli_solve_with_server(service, shipped, tmp_path, capsys):
     reference = read_plan(shipped("packing"))
     out = tmp_path / "remote"
@@ -231,6 +239,7 @@ def test_cli_solve_with_unreachable_server(tmp_path, capsys):
 
 
 # --- reorient and validate -------------------------------------------------------------------
+@pytest.mark.slow
 def test_reorient_gives_the_cli_plan(client, shipped):
     answer = client.reorient(SCENES / "puzzle_flip.toml", "puzzle_l")
     assert answer.summary["valid"] is True and answer.summary["regrasps"] >= 1
@@ -238,11 +247,13 @@ def test_reorient_gives_the_cli_plan(client, shipped):
     assert _same_plan(answer.plan, read_plan(shipped("puzzle_flip")))
 
 
+@pytest.mark.slow
 def test_reorient_unknown_object_is_an_input_error(client):
     with pytest.raises(InputError, match="no object 'nothing'"):
         client.reorient(SCENES / "puzzle_flip.toml", "nothing")
 
 
+@pytest.mark.slow
 def test_validate_a_plan_and_a_corrupted_one(client, shipped):
     plan = read_plan(shipped("packing"))
     answer = client.validate(plan)
@@ -255,6 +266,7 @@ def test_validate_a_plan_and_a_corrupted_one(client, shipped):
 
 
 # --- bad input -------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_malformed_json_is_400(service):
     r = httpx.post(
         f"{service}/solve", content=b'{"task": ', headers={"content-type": "application/json"}
@@ -264,6 +276,7 @@ def test_malformed_json_is_400(service):
     assert error["tier"] == "input" and error["message"].startswith("malformed JSON")
 
 
+@pytest.mark.slow
 def test_unknown_key_and_wrong_type_are_422(service):
     r = httpx.post(f"{service}/solve", json={"task": "domains/packing", "sede": 1})
     assert r.status_code == 422
@@ -277,6 +290,7 @@ def test_unknown_key_and_wrong_type_are_422(service):
     assert _error(r)["message"] == "request: an inline task also needs problem, scene"
 
 
+@pytest.mark.slow
 def test_oversized_body_is_413(service):
     r = httpx.post(
         f"{service}/validate",
@@ -288,6 +302,7 @@ def test_oversized_body_is_413(service):
     assert error["tier"] == "input" and str(MAX_BODY) in error["message"]
 
 
+@pytest.mark.slow
 def test_missing_task_folder_is_404(client):
     with pytest.raises(InputError, match=f"task folder '{DOMAINS / 'missing'}' not found"):
         client.solve(DOMAINS / "missing", inline=False)  # as the client named it
@@ -296,6 +311,7 @@ def test_missing_task_folder_is_404(client):
     assert str(ROOT) not in _error(r)["message"]
 
 
+@pytest.mark.slow
 def test_unknown_catalogue_object_is_an_input_error(service, tmp_path):
     scene = (DOMAINS / "packing" / "scene.toml").read_text()
     assert scene.count('mesh = "puzzle_z"') == 1
@@ -312,6 +328,7 @@ def test_unknown_catalogue_object_is_an_input_error(service, tmp_path):
     assert "tamp-serve-" not in error["message"]  # the worker's folder is not shown
 
 
+@pytest.mark.slow
 def test_inline_scene_with_a_relative_mesh_file_is_refused(client):
     scene = (DOMAINS / "packing" / "scene.toml").read_text()
     with pytest.raises(InputError, match=r"objects\.item_3\.mesh: 'parts/z\.stl' is a relative"):
@@ -322,6 +339,7 @@ def test_inline_scene_with_a_relative_mesh_file_is_refused(client):
         )
 
 
+@pytest.mark.slow
 def test_pddl_error_is_a_symbolic_error(client):
     with pytest.raises(SymbolicError):
         client.solve(
@@ -347,6 +365,7 @@ def test_unreachable_service_is_a_service_error():
 
 
 # --- limits, cancelling, crashes -------------------------------------------------------------
+@pytest.mark.slow
 def test_time_limit_exceeded_is_504_and_the_worker_goes_on(service, client):
     """The worker stops a request past its limit itself: no worker is replaced."""
     _wait_workers(client)
@@ -359,11 +378,13 @@ def test_time_limit_exceeded_is_504_and_the_worker_goes_on(service, client):
     assert health.workers.restarts == restarts and health.workers.alive == 2
 
 
+@pytest.mark.slow
 def test_time_limit_below_the_floor_is_422(client):
     with pytest.raises(InputError, match="time_limit_s: 1e-300 s is below the service's floor"):
         client.solve(DOMAINS / "packing", time_limit_s=1e-300)
 
 
+@pytest.mark.slow
 def test_crashed_worker_is_500_and_the_service_goes_on(service, client):
     _wait_workers(client)
     restarts = client.health().workers.restarts
@@ -379,6 +400,7 @@ def test_crashed_worker_is_500_and_the_service_goes_on(service, client):
     _wait_workers(client)
 
 
+@pytest.mark.slow
 def test_full_queue_is_503(service, client):
     _wait_workers(client)
     sleepers = [
@@ -405,6 +427,7 @@ def test_full_queue_is_503(service, client):
     assert r.status_code == 200 and r.json()["slept"] == 0  # a free worker is taken at once
 
 
+@pytest.mark.slow
 def test_cancel_a_running_job(service, client):
     _wait_workers(client)
     answers: list[httpx.Response] = []
@@ -428,6 +451,7 @@ def test_cancel_a_running_job(service, client):
     _wait_workers(client)
 
 
+@pytest.mark.slow
 def test_client_going_away_cancels_its_job(service, client):
     _wait_workers(client)
     restarts = client.health().workers.restarts
@@ -441,6 +465,7 @@ def test_client_going_away_cancels_its_job(service, client):
 
 
 # --- the bench and the command ---------------------------------------------------------------
+@pytest.mark.slow
 def test_bench_serve_rows(service, tmp_path, capsys):
     out = tmp_path / "rows.json"
     argv = ["bench", "serve", "--url", service, "--tasks", "tool", "--repeats", "1",

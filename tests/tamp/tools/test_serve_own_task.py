@@ -76,6 +76,7 @@ def test_the_client_sends_the_declaration():
     assert "geometry" not in texts
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", ["inline", "folder", "paths"])
 def test_a_plain_domain_solves_on_the_service(service, reference, how):
     task = WORKBENCH
@@ -89,6 +90,7 @@ def test_a_plain_domain_solves_on_the_service(service, reference, how):
     assert validate_plan(answer.plan).ok
 
 
+@pytest.mark.slow
 def test_a_declaration_without_an_inline_task_is_422(service):
     r = httpx.post(
         f"{service}/solve", json={"task": "domains/workbench", "geometry": "[actions.x]"}
@@ -99,6 +101,7 @@ def test_a_declaration_without_an_inline_task_is_422(service):
     )
 
 
+@pytest.mark.slow
 def test_a_bad_inline_declaration_is_the_cli_error(service):
     _, texts = read_task_texts(WORKBENCH)
     texts["geometry"] = texts["geometry"].replace('object = "?p"', 'object = "?q"')

@@ -223,6 +223,7 @@ PATH_PROBES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("field", sorted(PATH_PROBES))
 def test_a_path_outside_the_published_files_is_403_naming_the_field(http, field):
     endpoint, body = PATH_PROBES[field]
@@ -232,6 +233,7 @@ def test_a_path_outside_the_published_files_is_403_naming_the_field(http, field)
     assert f"{field}: {REFUSED}" in message
 
 
+@pytest.mark.slow
 def test_whether_a_file_exists_outside_the_roots_is_not_told(http):
     answers = [
         http.post("/reorient", json={"scene_path": path, "object": "x"})
@@ -241,6 +243,7 @@ def test_whether_a_file_exists_outside_the_roots_is_not_told(http):
     assert len({r.text for r in answers}) == 1
 
 
+@pytest.mark.slow
 def test_symlinks_are_followed_before_the_check(http, data_root):
     r = http.post("/solve", json={"task": str(data_root / "escape")})  # -> /etc
     assert r.status_code == 403 and REFUSED in _error(r)
@@ -254,6 +257,7 @@ def test_symlinks_are_followed_before_the_check(http, data_root):
     assert _error(missing) == "request: task: task folder 'tasks/nothing' not found"
 
 
+@pytest.mark.slow
 def test_package_url_traversal_is_refused(http):
     scene = _scene_with(_Z, 'mesh = "package://example-robot-data/../../../../etc/passwd.stl"')
     r = http.post("/solve", json=_inline(scene))
@@ -264,6 +268,7 @@ def test_package_url_traversal_is_refused(http):
     assert r.status_code == 403 and "scene_path" in _error(r)
 
 
+@pytest.mark.slow
 def test_a_package_url_mesh_is_read(http):
     """The shipped robot's base link as an obstacle far from the work: the task is solved, and
     the plan's obstacle has that mesh's geometry."""
@@ -284,6 +289,7 @@ def test_a_package_url_mesh_is_read(http):
     assert extent == pytest.approx(mesh.extents, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_uploaded_meshes_replace_server_paths(client, tmp_path):
     """A task whose scene names a mesh file by a relative path: the client uploads it, the
     plan's object has its geometry."""
@@ -304,6 +310,7 @@ def test_uploaded_meshes_replace_server_paths(client, tmp_path):
     assert "tmp" not in json.dumps(answer.summary)  # the request's folder is not shown
 
 
+@pytest.mark.slow
 def test_an_upload_with_a_path_name_is_refused(http):
     data = base64.b64encode(_catalogue_stl("puzzle_z")).decode()
     for name in ("../z.stl", "/tmp/z.stl", "a/./z.stl", "z.txt"):
@@ -314,6 +321,7 @@ def test_an_upload_with_a_path_name_is_refused(http):
         assert "files" in r.json()["error"]["message"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["..", "."])
 def test_task_names_of_dots_are_refused(http, name):
     r = http.post("/solve", json=_inline(_texts()["scene"], name=name))
@@ -321,6 +329,7 @@ def test_task_names_of_dots_are_refused(http, name):
     assert _error(r) == f"request: name: '{name}' is not a name"
 
 
+@pytest.mark.slow
 def test_violations_name_package_urls_not_the_install_folder(http, shipped):
     """A validator's violation about the robot file names it by its package URL (the
     validator itself names the file it read, in the install folder)."""
@@ -335,6 +344,7 @@ def test_violations_name_package_urls_not_the_install_folder(http, shipped):
 
 
 # --- cross-site requests, hosts, tokens ------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "content_type", ["text/plain", "application/x-www-form-urlencoded", "multipart/form-data"]
 )
@@ -344,6 +354,7 @@ def test_a_body_that_is_not_json_is_415(http, content_type):
     assert r.status_code == 415 and "application/json" in _error(r)
 
 
+@pytest.mark.slow
 def test_no_cors_headers_without_an_allowed_origin(http):
     r = http.options("/solve", headers={"origin": "http://evil.example",
                                         "access-control-request-method": "POST"})  # fmt: skip
@@ -380,6 +391,7 @@ def test_cors_answers_the_given_origins_only():
     assert unauthenticated.status_code == 401  # the token is still needed
 
 
+@pytest.mark.slow
 def test_the_host_header_must_name_the_service(url):
     port = httpx.URL(url).port
     for host in ("evil.example", f"evil.example:{port}", f"rebind.localhost.evil:{port}"):
@@ -390,6 +402,7 @@ def test_the_host_header_must_name_the_service(url):
         assert httpx.get(f"{url}/health", headers={"host": host}).status_code == 200
 
 
+@pytest.mark.slow
 def test_every_request_but_health_needs_a_token(url):
     health = httpx.get(f"{url}/health")
     assert health.status_code == 200 and health.json()["auth"] is True
@@ -415,6 +428,7 @@ def test_serving_beyond_loopback_needs_a_token(monkeypatch, capsys):
 
 
 # --- jobs belong to their client -------------------------------------------------------------
+@pytest.mark.slow
 def test_jobs_are_seen_and_cancelled_by_their_owner_only(url, client):
     _wait_idle(client)
     answers: list[httpx.Response] = []
@@ -447,6 +461,7 @@ def test_jobs_are_seen_and_cancelled_by_their_owner_only(url, client):
     _wait_idle(client)
 
 
+@pytest.mark.slow
 def test_job_ids_are_unguessable(http):
     ids = [http.post("/debug/sleep", json={"seconds": 0}).json()["job_id"] for _ in range(2)]
     assert ids[0] != ids[1]
@@ -458,6 +473,7 @@ def _request_folders(scratch: Path) -> list[Path]:
     return sorted(scratch.glob("tamp-serve-*/worker-*/job-*"))
 
 
+@pytest.mark.slow
 def test_killed_workers_leave_no_request_folders(url, http, client, scratch):
     _wait_idle(client)
     restarts = client.health().workers.restarts
@@ -476,6 +492,7 @@ def test_killed_workers_leave_no_request_folders(url, http, client, scratch):
     assert health.workers.restarts == restarts + 3
 
 
+@pytest.mark.slow
 def test_half_sent_headers_are_cut_off(url):
     port = httpx.URL(url).port
     with socket.create_connection(("127.0.0.1", port)) as s:
@@ -484,6 +501,7 @@ def test_half_sent_headers_are_cut_off(url):
         assert s.recv(100) == b""  # closed by the service, not by the timeout here
 
 
+@pytest.mark.slow
 def test_a_body_sent_too_slowly_is_408(url):
     port = httpx.URL(url).port
     head = (f"POST /solve HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {TOKEN_A}\r\n"
@@ -501,6 +519,7 @@ def test_a_body_sent_too_slowly_is_408(url):
     assert b"request body not received within" in answer
 
 
+@pytest.mark.slow
 def test_connections_beyond_the_cap_are_503(url):
     port = httpx.URL(url).port
     idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(MAX_CONNECTIONS)]
@@ -518,6 +537,7 @@ def test_connections_beyond_the_cap_are_503(url):
 
 
 # --- limits ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_limits_are_in_health(client):
     limits = client.health().limits
     assert (limits.max_file_bytes, limits.max_mesh_faces, limits.max_objects) == (
@@ -526,6 +546,7 @@ def test_limits_are_in_health(client):
     assert limits.worker_memory_mib == WORKER_MIB
 
 
+@pytest.mark.slow
 def test_the_workers_address_space_is_capped(service):
     _, process = service
     tasks = Path(f"/proc/{process.pid}/task").iterdir()  # workers start from any thread
@@ -538,6 +559,7 @@ def test_the_workers_address_space_is_capped(service):
     assert str(WORKER_MIB * 1024 * 1024) in caps
 
 
+@pytest.mark.slow
 def test_a_request_beyond_the_memory_cap_is_413_and_its_worker_replaced(http, client):
     _wait_idle(client)
     restarts = client.health().workers.restarts
@@ -551,6 +573,7 @@ def test_a_request_beyond_the_memory_cap_is_413_and_its_worker_replaced(http, cl
     _wait_idle(client)
 
 
+@pytest.mark.slow
 def test_a_pddl_text_beyond_the_limit_is_413(http, data_root):
     t = _texts()
     body = _inline(t["scene"])
@@ -564,6 +587,7 @@ def test_a_pddl_text_beyond_the_limit_is_413(http, data_root):
     assert r.status_code == 413 and "paths.domain" in _error(r)
 
 
+@pytest.mark.slow
 def test_a_file_beyond_the_limit_is_413(http, data_root):
     paths = {"domain": "big.pddl", "problem": str(DOMAINS / "packing" / "problem.pddl"),
              "scene": str(DOMAINS / "packing" / "scene.toml")}  # fmt: skip
@@ -575,6 +599,7 @@ def test_a_file_beyond_the_limit_is_413(http, data_root):
     )
 
 
+@pytest.mark.slow
 def test_a_mesh_of_too_many_faces_is_422(http, data_root):
     scene = _scene_with(_Z, f'mesh = "{data_root / "many.stl"}"')
     r = http.post("/solve", json=_inline(scene))
@@ -587,6 +612,7 @@ def test_a_mesh_of_too_many_faces_is_422(http, data_root):
     assert r.status_code == 422 and f"files.z.stl: a mesh of {MAX_FACES + 1} faces" in _error(r)
 
 
+@pytest.mark.slow
 def test_uploads_beyond_the_limit_are_413(http):
     one = base64.b64encode(b"\0" * (MAX_UPLOAD // 2 + 1)).decode()  # each within the file limit
     files = {"a.stl": {"format": "stl", "data": one}, "b.stl": {"format": "stl", "data": one}}
@@ -594,6 +620,7 @@ def test_uploads_beyond_the_limit_are_413(http):
     assert r.status_code == 413 and "uploads exceed" in _error(r)
 
 
+@pytest.mark.slow
 def test_a_scene_of_too_many_objects_is_422(http):
     extra = "".join(
         f'\n[objects.extra_{i}]\nmesh = "puzzle_l"\nstart = {{ xyz = [0.4, 0.0, 0.1] }}\n'
@@ -603,6 +630,7 @@ def test_a_scene_of_too_many_objects_is_422(http):
     assert r.status_code == 422 and f"more than the service's limit of {MAX_OBJECTS}" in _error(r)
 
 
+@pytest.mark.slow
 def test_a_plan_of_too_many_faces_is_422(http, shipped):
     plan = read_plan(shipped("packing"))
     geometry = plan["objects"]["item_1"]["geometry"]
@@ -611,6 +639,7 @@ def test_a_plan_of_too_many_faces_is_422(http, shipped):
     assert r.status_code == 422 and "plan.objects.item_1.geometry: a mesh of" in _error(r)
 
 
+@pytest.mark.slow
 def test_a_time_limit_below_the_floor_is_422_and_no_worker_is_replaced(http, client):
     _wait_idle(client)
     restarts = client.health().workers.restarts
@@ -620,6 +649,7 @@ def test_a_time_limit_below_the_floor_is_422_and_no_worker_is_replaced(http, cli
 
 
 # --- load ------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_the_service_survives_a_bounded_load(url, client):
     """Six clients at once, two rounds each of a solve and five cheap requests: every answer
     has its documented status (200, 400, 403; 503 counted apart) and the service is well."""

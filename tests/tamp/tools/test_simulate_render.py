@@ -39,6 +39,7 @@ def _keypose_time(action, k: int) -> float:
     return tr.times[tr.keypose.index(k)] - tr.times[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["packing", "puzzle_flip", "tool"])
 def test_key_frames_are_the_moments_that_matter(name, shipped):
     """Per action: its first grasp, its first lift, one placement per regrasp (the path's
@@ -90,6 +91,7 @@ def test_key_frames_are_the_moments_that_matter(name, shipped):
         assert times == sorted(times)
 
 
+@pytest.mark.slow
 def test_layout_of_the_packing_strip(shipped):
     """Large panels, COLUMNS a row, inside the sheet, not overlapping, each with its caption
     lines below its picture."""
@@ -155,6 +157,7 @@ def test_fit_camera_frames_every_point_with_its_margin(seed):
     assert np.all(np.abs(lo + hi) < 0.05), (lo, hi)
 
 
+@pytest.mark.slow
 def test_cli_writes_the_strip_of_the_layout(shipped, tmp_path, capsys):
     """`tamp simulate --png`: one panel per key frame of the plan, the sheet the layout's
     size; the frames were taken at their times (every key frame recorded once)."""
@@ -169,6 +172,7 @@ def test_cli_writes_the_strip_of_the_layout(shipped, tmp_path, capsys):
         assert img.size == strip_layout(frames).size
 
 
+@pytest.mark.slow
 def test_recorder_takes_every_key_frame_at_its_time(shipped):
     from tamp.checks.simulate import simulate_plan
 

@@ -10,6 +10,9 @@ import sys
 
 import pytest
 
+# the slow tier: each test starts a Python that imports the CLI (about 2 s)
+pytestmark = pytest.mark.slow
+
 HEAVY = (
     "trimesh", "unified_planning", "matplotlib", "pinocchio", "scipy", "fcl", "ompl",
     "mujoco", "manifold3d", "networkx", "coacd", "fastapi", "uvicorn", "httpx", "ray",

@@ -87,6 +87,7 @@ def _plan(path: Path):
     return parse_plan(json.loads(path.read_text()), str(path))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_every_shipped_plan_has_its_bodies_and_key_poses(name, shipped):
     """Every shipped plan: robot links, every object, obstacle and the table are bodies; one
@@ -123,6 +124,7 @@ def test_every_shipped_plan_has_its_bodies_and_key_poses(name, shipped):
         assert np.allclose(T, np.array(goal), atol=2e-3)
 
 
+@pytest.mark.slow
 def test_page_is_self_contained_and_deterministic(shipped, tmp_path):
     path = shipped("packing")
     scene = scene_from_plan_file(path)
@@ -146,6 +148,7 @@ def test_page_is_self_contained_and_deterministic(shipped, tmp_path):
     assert "placements at the regrasp spots" in out.read_text()
 
 
+@pytest.mark.slow
 def test_scene_file_and_object_pages(tmp_path):
     out = tmp_path / "scene.html"
     assert main(["view", str(ROOT / "domains" / "packing" / "scene.toml"), "--html", str(out)]) == 0
@@ -245,6 +248,7 @@ def _open(browser, url: str):
     return page
 
 
+@pytest.mark.slow
 @NEEDS_CHROMIUM
 @pytest.mark.parametrize("name", ["packing", "puzzle_flip_ur5"])
 def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
@@ -293,6 +297,7 @@ def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
         server.stop()
 
 
+@pytest.mark.slow
 @NEEDS_CHROMIUM
 @pytest.mark.parametrize("name", ["packing", "puzzle_flip_ur5"])
 def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
@@ -354,6 +359,7 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
     page.close()
 
 
+@pytest.mark.slow
 @NEEDS_CHROMIUM
 def test_url_key_counts_from_one_like_the_label(shipped, browser, tmp_path):
     """`?key=N` shows the key pose the label calls "key pose N/n"; a key out of range says

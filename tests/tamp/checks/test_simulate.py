@@ -43,7 +43,7 @@ def _imports(path: Path) -> set[str]:
 
 
 def test_simulator_imports_no_planner_code():
-    files = sorted((ROOT / "tamp" / "simulate").glob("*.py"))
+    files = sorted((ROOT / "tamp" / "checks" / "simulate").glob("*.py"))
     assert len(files) >= 4
     for path in files:
         for name in _imports(path):

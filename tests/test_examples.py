@@ -18,6 +18,7 @@ def test_python_api_example(monkeypatch, tmp_path, capsys):
     assert "regrasp(s) through start" in out and "trajectory:" in out
 
 
+@pytest.mark.slow
 def test_tool_example_solves_and_validates(monkeypatch, tmp_path, capsys):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", ["tool.py", str(tmp_path / "out")])

@@ -157,6 +157,7 @@ def test_coarse_concave_toy_grasps_hold(gripper_name):
     assert_grasps_hold(obj, gripper, grasps.subset(np.arange(0, len(grasps), 3)))
 
 
+@pytest.mark.slow
 def test_the_checks_of_this_file_can_fail():
     """A grasp turned 30 degrees about its approach axis: the jaw axis no longer rests on the
     surface where the pads are."""

@@ -124,8 +124,8 @@ def _every_nth(grasps, count: int):
 # --------------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("name", "gripper_name"),
-    [("puzzle_l", "robotiq85"), ("interlock_middle", "panda"), ("capacitor", "robotiq85"),
-     pytest.param("wrench", "panda", marks=pytest.mark.slow)],
+    [("puzzle_l", "robotiq85"), pytest.param("interlock_middle", "panda", marks=pytest.mark.slow),
+     ("capacitor", "robotiq85"), pytest.param("wrench", "panda", marks=pytest.mark.slow)],
 )  # fmt: skip
 def test_catalogue_grasps_pass_the_independent_check(name, gripper_name):
     obj = load_object(name)

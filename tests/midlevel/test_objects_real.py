@@ -241,6 +241,7 @@ def fine_sphere() -> trimesh.Trimesh:
     return trimesh.creation.icosphere(subdivisions=5, radius=0.03)  # 20480 faces
 
 
+@pytest.mark.slow
 def test_bvh_ray_hits_match_the_all_pairs_test(fine_sphere):
     V, F = np.asarray(fine_sphere.vertices), np.asarray(fine_sphere.faces, dtype=np.int64)
     P, face = sample_surface(V, F, 400, seed=3)

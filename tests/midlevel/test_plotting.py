@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import trimesh
 
 from lowlevel.collision import CollisionScene
@@ -24,6 +25,7 @@ def test_plot_grasps_writes_a_png_and_its_parent_dirs(tmp_path):
     assert _is_png(out)
 
 
+@pytest.mark.slow
 def test_plot_placements_with_obstacles_writes_a_png(tmp_path):
     gripper = robotiq_2f85()
     obj = box_object()
@@ -55,6 +57,7 @@ def _colour_count(path, color, tol=14):
     return int(np.sum(np.abs(img - rgb).max(axis=2) <= tol))
 
 
+@pytest.mark.slow
 def test_pictures_carry_their_legend_colours_and_captions(tmp_path):
     """The quality colours of the legend are in both pictures (legend and segments), the
     object's colour too; the placements picture is one panel per placement, larger."""

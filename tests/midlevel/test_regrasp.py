@@ -121,6 +121,7 @@ def test_unreachable_goal_is_infeasible_because_of_ik(setup):
     assert result.blockers == ()
 
 
+@pytest.mark.slow
 def test_goal_enclosed_by_a_placed_object_names_the_blocker(setup):
     obj, _, _, _, _, solver = setup
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (0.4, 0.2), 0.0)
@@ -153,6 +154,7 @@ def test_goal_in_collision_is_an_input_error(setup):
         solver.reorient(T_start, T_goal)
 
 
+@pytest.mark.slow
 def test_same_inputs_give_the_same_plan(setup):
     obj, robot, grasps, placements, scene, _ = setup
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 1, (0.4, 0.2), 0.0)
@@ -245,6 +247,7 @@ def _clear(solver, node, rows, scene) -> np.ndarray:
     return ok
 
 
+@pytest.mark.slow
 def test_nodes_restricted_by_added_bodies_reuse_the_ik_and_check_the_bodies(setup, monkeypatch):
     """A query with bodies added to the static world (objects placed so far) reuses the IK of
     the static world's nodes and checks only the new bodies: no IK runs, the grasps kept are

@@ -61,7 +61,8 @@ def test_import_is_lazy():
 
 @pytest.fixture(scope="session")
 def flip_plan(tmp_path_factory) -> Path:
-    """The Panda puzzle_flip scene's plan (reorient, motion planned)."""
+    """The Panda puzzle_flip scene's plan (reorient, motion planned: a second or two without a
+    warm cache, so the tests that take it are marked slow)."""
     out = tmp_path_factory.mktemp("flip") / "plan.json"
     scene = ROOT / "examples" / "scenes" / "puzzle_flip.toml"
     assert main(["reorient", str(scene), "--object", "puzzle_l", "--json", str(out)]) == 0
@@ -86,6 +87,7 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     assert "not JSON" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_plan_without_times_is_an_input_error(flip_plan, tmp_path, capsys):
     data = _plan(flip_plan)
     data["actions"][0]["trajectory"]["times"] = None
@@ -246,6 +248,7 @@ def _box_mesh(lower, upper, minus=None) -> dict:
     return {"vertices": mesh.vertices.tolist(), "faces": mesh.faces.tolist()}
 
 
+@pytest.mark.slow
 def test_goal_over_a_pit_tips_and_is_reported(flip_plan):
     """An unstable goal: the table of the puzzle_flip plan gets a pit under the part of the
     goal that holds the centre of mass (support only 3 mm beyond it on one side); the block is

@@ -102,6 +102,7 @@ def test_order_matters_learns_precedence_and_replans():
     assert result.symbolic_time_s > 0 and result.oracle_time_s >= 0
 
 
+@pytest.mark.slow
 def test_order_matters_story_of_the_problem_file():
     """puzzle_z in the box blocks every grasp of puzzle_t: puzzle_t must go first."""
     rules = [("puzzle_t", ("puzzle_z",))]
@@ -116,7 +117,9 @@ def test_order_matters_story_of_the_problem_file():
     assert result.learned_pddl == expected
 
 
-@pytest.mark.parametrize("engine", ["fast-downward", "pyperplan"])
+@pytest.mark.parametrize(
+    "engine", [pytest.param("fast-downward", marks=pytest.mark.slow), "pyperplan"]
+)
 def test_multi_blocker_nogood(engine):
     first = _first_order("packing", engine)
     last, others = first[-1], tuple(first[:-1])
@@ -150,6 +153,7 @@ def test_infeasible_in_every_context_is_unsolvable_with_report():
     assert "unsolvable" in result.report.splitlines()[0]
 
 
+@pytest.mark.slow
 def test_cyclic_rules_end_unsolvable_in_bounded_rounds():
     # each item is blocked by another one: every order fails somewhere
     rules = [
@@ -167,6 +171,7 @@ def test_cyclic_rules_end_unsolvable_in_bounded_rounds():
         assert fact.text in result.report
 
 
+@pytest.mark.slow
 def test_oracle_results_are_cached(tmp_path):
     # an assembly where block_base goes first and the other two follow in any order
     domain, problem = domain_files("assembly")
@@ -199,6 +204,7 @@ def test_oracle_results_are_cached(tmp_path):
     assert len(cached) == 1 and "(assemble block_base)" in cached[0]
 
 
+@pytest.mark.slow
 def test_max_rounds_stops_the_loop():
     first = _first_order("packing_order")
     oracle = RuleOracle([(first[-1], (first[0],))])
@@ -212,6 +218,7 @@ def test_max_rounds_stops_the_loop():
         solve_with_attachments(*domain_files("packing_order"), oracle, max_rounds=0)
 
 
+@pytest.mark.slow
 def test_protocol_violations_are_symbolic_errors():
     class StrayBlocker:
         def check(self, action, state):
@@ -357,6 +364,7 @@ def test_unsolvable_only_when_brute_force_agrees(tmp_path, engine, count):
     assert outcomes["solved"] and outcomes["unsolvable"]  # the seed exercises both outcomes
 
 
+@pytest.mark.slow
 def test_unmoved_blocker_is_learned_as_move_it_first():
     # the planner's first item fails while its last one still stands at its start
     first = _first_order("packing")
@@ -372,7 +380,9 @@ def test_unmoved_blocker_is_learned_as_move_it_first():
     assert f"move {b} first" in fact.text
 
 
-@pytest.mark.parametrize("engine", ["fast-downward", "pyperplan"])
+@pytest.mark.parametrize(
+    "engine", [pytest.param("fast-downward", marks=pytest.mark.slow), "pyperplan"]
+)
 def test_mixed_nogood_encoding_is_exact(engine):
     """item_3 fails while item_1 is placed and item_2 still at its start."""
     problem = load_problem(*domain_files("packing"))

@@ -70,8 +70,12 @@ def test_answers_are_cached_per_set_of_placed_objects(oracle):
     assert a.ok and a.placed == ("puzzle_t", "puzzle_l")
 
 
+@pytest.mark.slow
 def test_timings_per_object(oracle):
     oracle.check(PACK_T, GeometricState())
+    # a later query of puzzle_t (the blocked one of the test above; the oracle's cache answers
+    # it when that test ran), so that this test does not rest on the tests before it
+    oracle.check(PACK_T, GeometricState(("puzzle_z",)))
     rows = oracle.object_timings()
     assert set(rows["puzzle_t"]) == set(MIDLEVEL_STAGES)
     t = rows["puzzle_t"]

@@ -369,6 +369,7 @@ def test_cli_solve_progress_and_text(tmp_path, capsys, cache_dir, drill_on_table
     assert (tmp_path / "plan.json").is_file()
 
 
+@pytest.mark.slow
 def test_cli_unsolvable_exit_status(tmp_path, capsys, cache_dir):
     code = main(["solve", str(DOMAINS / "packing_unsolvable"), "--out", str(tmp_path),
                  "--quiet", "--cache-dir", str(cache_dir)])  # fmt: skip

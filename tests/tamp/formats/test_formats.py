@@ -168,6 +168,7 @@ def test_package_references_round_trip(tmp_path):
         resolve_reference("package://other/x.urdf", None)
 
 
+@pytest.mark.slow
 def test_plan_carries_every_body_and_the_gripper(tmp_path):
     """A reorient plan holds the geometry of every object and obstacle, the friction and the
     gripper, so that checkers need nothing but the file."""

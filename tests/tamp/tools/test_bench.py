@@ -107,6 +107,7 @@ def test_bench_rejects_bad_sizes(capsys):
     assert "no_such_object" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_ik_figures(tmp_path, capsys):
     out = tmp_path / "ik.json"
     argv = ["bench", "ik", "--n", "300", "--checks", "100", "--no-coal", "--no-objects"]

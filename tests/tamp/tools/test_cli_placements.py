@@ -70,6 +70,7 @@ def test_placements_json_has_the_documented_layout(tmp_path, capsys, cache_dir):
         assert p["index"] == lines.index(line)
 
 
+@pytest.mark.slow
 def test_an_obstacle_removes_grasps_and_is_drawn(tmp_path, capsys, cache_dir):
     free, walled, png = tmp_path / "free.json", tmp_path / "walled.json", tmp_path / "p.png"
     assert run(capsys, "placements", "puzzle_t", "--json", str(free), "--no-cache")[0] == 0

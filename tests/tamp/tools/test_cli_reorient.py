@@ -55,6 +55,7 @@ def test_reorient_bad_input_is_one_line(tmp_path, capsys):
     assert "no object 'nothing'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_second_robot_configuration_ur5_with_robotiq(tmp_path):
     out = tmp_path / "plan.json"
     scene = SCENES / "puzzle_flip_ur5.toml"

@@ -18,8 +18,9 @@ from tamp.tools.batch.spec import expand_spec, parse_spec
 from tamp.tools.batch.worker import FaultInjection, SolveSettings
 from tamp.tools.cli import main
 
-# the slow tier: the module's batches solve tasks on Ray and local workers (about a minute)
-pytestmark = pytest.mark.slow
+# the slow tier: the module's batches solve tasks on Ray and local workers, 40 to 100 s of setup
+# for the first test that takes them on a loaded 2-core machine, hence twice the default limit
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 ROOT = Path(__file__).resolve().parents[3]
 PACKING_SCENE = ROOT / "domains" / "packing" / "scene.toml"

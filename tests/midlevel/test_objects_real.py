@@ -112,6 +112,7 @@ def _point_surface_distances(points: np.ndarray, mesh: trimesh.Trimesh) -> np.nd
     return best.min(axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper_name", ["panda", "robotiq85"])
 def test_grasps_of_a_hull_substitute_touch_the_surface_itself(tmp_path, gripper_name):
     """The sphere with a quarter cut away, planned on its convex hull: grasps whose fingers
@@ -242,6 +243,7 @@ def fine_sphere() -> trimesh.Trimesh:
     return trimesh.creation.icosphere(subdivisions=5, radius=0.03)  # 20480 faces
 
 
+@pytest.mark.slow
 def test_bvh_ray_hits_match_the_all_pairs_test(fine_sphere):
     V, F = np.asarray(fine_sphere.vertices), np.asarray(fine_sphere.faces, dtype=np.int64)
     P, face = sample_surface(V, F, 400, seed=3)

@@ -111,6 +111,7 @@ def test_regrasp_needed_when_start_and_goal_share_no_grasp(setup):
     check_plan(setup, plan, T_start, T_goal)
 
 
+@pytest.mark.slow
 def test_unreachable_goal_is_infeasible_because_of_ik(setup):
     solver = setup[-1]
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (1.6, 0.0), 0.0)
@@ -122,6 +123,7 @@ def test_unreachable_goal_is_infeasible_because_of_ik(setup):
     assert result.blockers == ()
 
 
+@pytest.mark.slow
 def test_goal_enclosed_by_a_placed_object_names_the_blocker(setup):
     obj, _, _, _, _, solver = setup
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 0, (0.4, 0.2), 0.0)
@@ -154,6 +156,7 @@ def test_goal_in_collision_is_an_input_error(setup):
         solver.reorient(T_start, T_goal)
 
 
+@pytest.mark.slow
 def test_same_inputs_give_the_same_plan(setup):
     obj, robot, grasps, placements, scene, _ = setup
     T_start, T_goal = pose(setup, 0, (0.5, 0.0), 0.3), pose(setup, 1, (0.4, 0.2), 0.0)
@@ -246,6 +249,7 @@ def _clear(solver, node, rows, scene) -> np.ndarray:
     return ok
 
 
+@pytest.mark.slow
 def test_nodes_restricted_by_added_bodies_reuse_the_ik_and_check_the_bodies(setup, monkeypatch):
     """A query with bodies added to the static world (objects placed so far) reuses the IK of
     the static world's nodes and checks only the new bodies: no IK runs, the grasps kept are
@@ -310,6 +314,7 @@ def test_held_goal_in_mid_air_ends_holding_the_object(setup):
     assert [k.kind for k in placed.keyposes][-2:] == ["release", "home"]
 
 
+@pytest.mark.slow
 def test_the_grasp_sample_never_hides_a_grasp_of_the_start_or_the_goal(setup):
     """A solver that samples only 8 of puzzle_l's grasps for its regrasp graph: the start and
     the goal still test every grasp (a start whose few accessible grasps are all outside the

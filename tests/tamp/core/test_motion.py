@@ -225,6 +225,7 @@ def flip(robot):
     return world, spec, plan, trajectory_json(traj)
 
 
+@pytest.mark.slow
 def test_action_trajectory_is_typed_with_enum_kinds(flip):
     from midlevel.keyposes import KeyPoseKind
     from tamp.core.motion import plan_action_motion
@@ -245,6 +246,7 @@ def test_action_trajectory_is_typed_with_enum_kinds(flip):
     assert again == first  # deterministic, and JSON keeps the kinds as plain strings
 
 
+@pytest.mark.slow
 def test_plan_waypoints_hit_every_key_pose(flip):
     _, _, plan, traj = flip
     Q = np.array(traj["q"])
@@ -294,6 +296,7 @@ def test_plan_waypoints_hit_every_key_pose(flip):
     )
 
 
+@pytest.mark.slow
 def test_cartesian_segments_keep_the_tcp_on_the_key_pose_line(robot, flip):
     _, _, plan, traj = flip
     Q = np.array(traj["q"])
@@ -319,6 +322,7 @@ def test_cartesian_segments_keep_the_tcp_on_the_key_pose_line(robot, flip):
     assert checked == 4 * (plan.regrasps + 1)
 
 
+@pytest.mark.slow
 def test_held_object_moves_only_while_holding(robot, flip):
     world, spec, plan, traj = flip
     Q = np.array(traj["q"])
@@ -355,6 +359,7 @@ def test_held_object_moves_only_while_holding(robot, flip):
     assert np.array_equal(np.unique(X[H]), np.arange(plan.regrasps + 1))
 
 
+@pytest.mark.slow
 def test_free_segments_of_the_plan_are_collision_free(robot, flip):
     world, _, plan, traj = flip
     from lowlevel.collision import mesh_geometry as geometry
@@ -386,6 +391,7 @@ def test_free_segments_of_the_plan_are_collision_free(robot, flip):
     assert n_free == 2 * (plan.regrasps + 1) + 1
 
 
+@pytest.mark.slow
 def test_plan_with_motion_passes_the_validator(flip):
     from tamp.checks.validate import validate_plan
     from tamp.core.plan_io import action_json, world_json
@@ -442,6 +448,7 @@ def _urdf_finger_limit(robot) -> float:
     return min(limits)
 
 
+@pytest.mark.slow
 def test_finger_speeds_stay_within_the_urdf_limit(robot, flip):
     _, _, plan, written = flip
     q = np.array(written["q"])
@@ -460,6 +467,7 @@ def test_finger_speeds_stay_within_the_urdf_limit(robot, flip):
     assert np.all(arm <= np.asarray(robot.velocity_limits) * (1 + 1e-9))
 
 
+@pytest.mark.slow
 def test_closing_and_opening_keep_the_arm_still(flip):
     _, _, plan, written = flip
     q = np.array(written["q"])
@@ -550,6 +558,7 @@ def test_a_steep_but_smooth_stretch_is_refined_and_a_branch_switch_is_not(robot)
     assert _refine(robot, jumpy, T_a, T_b, 0.1) is None
 
 
+@pytest.mark.slow
 def test_cached_trajectory_is_the_planned_one_and_keyed_on_the_scene(flip, tmp_path, monkeypatch):
     """With a result cache, a motion asked again is read back: the same trajectory (every array
     and segment) without planning; another scene (a body moved) is planned anew."""

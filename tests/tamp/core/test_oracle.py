@@ -44,6 +44,7 @@ def test_feasible_answer_carries_the_regrasp_plan(oracle, world):
     assert any("mid-level: (pack puzzle_t slot_2) with nothing placed" in e for e in oracle.events)
 
 
+@pytest.mark.slow
 def test_placed_blocker_becomes_an_attachment_infeasible(oracle, world):
     answer = oracle.check(PACK_T, GeometricState(("puzzle_z",)))
     assert isinstance(answer, Infeasible)  # the attachment loop's class, not the mid-level's
@@ -59,6 +60,7 @@ def test_placed_blocker_becomes_an_attachment_infeasible(oracle, world):
     assert isinstance(direct, RegraspFailure) and direct.blockers == ("puzzle_z",)
 
 
+@pytest.mark.slow
 def test_answers_are_cached_per_set_of_placed_objects(oracle):
     before = len(oracle.calls)
     a = oracle.query(PACK_Z, ("puzzle_t", "puzzle_l"))
@@ -67,8 +69,12 @@ def test_answers_are_cached_per_set_of_placed_objects(oracle):
     assert a.ok and a.placed == ("puzzle_t", "puzzle_l")
 
 
+@pytest.mark.slow
 def test_timings_per_object(oracle):
     oracle.check(PACK_T, GeometricState())
+    # a later query of puzzle_t (the blocked one of the test above; the oracle's cache answers
+    # it when that test ran), so that this test does not rest on the tests before it
+    oracle.check(PACK_T, GeometricState(("puzzle_z",)))
     rows = oracle.object_timings()
     assert set(rows["puzzle_t"]) == set(MIDLEVEL_STAGES)
     t = rows["puzzle_t"]

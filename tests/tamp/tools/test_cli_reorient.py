@@ -2,6 +2,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tamp.formats import parse_plan, resolve_reference
 from tamp.tools.cli import main
@@ -10,6 +11,7 @@ SCENES = Path(__file__).resolve().parents[3] / "examples" / "scenes"
 SCENE = SCENES / "puzzle_flip.toml"
 
 
+@pytest.mark.slow
 def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
     out = tmp_path / "plan.json"
     png = tmp_path / "graph.png"
@@ -53,6 +55,7 @@ def test_reorient_bad_input_is_one_line(tmp_path, capsys):
     assert "no object 'nothing'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_second_robot_configuration_ur5_with_robotiq(tmp_path):
     out = tmp_path / "plan.json"
     scene = SCENES / "puzzle_flip_ur5.toml"

@@ -39,6 +39,7 @@ def same_json(a, b, path="plan") -> list[str]:
     return [] if a == b else [f"{path}: {a!r} vs {b!r}"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PLANS)
 def test_every_shipped_plan_round_trips(shipped, name):
     path = shipped(name)
@@ -59,6 +60,7 @@ def test_every_shipped_plan_round_trips(shipped, name):
     assert same_json(plan_json(again), data) == []
 
 
+@pytest.mark.slow
 def test_a_written_plan_reads_back_with_relative_references(shipped, tmp_path):
     plan = load_plan(shipped("packing"))
     out = write_plan(tmp_path / "sub" / "plan.json", plan)
@@ -70,6 +72,7 @@ def test_a_written_plan_reads_back_with_relative_references(shipped, tmp_path):
     assert np.allclose(a.trajectory.times, b.trajectory.times)
 
 
+@pytest.mark.slow
 def test_reading_a_bad_plan_names_the_key(shipped):
     data = copy.deepcopy(read_plan(shipped("puzzle_flip")))
     data["actions"][0]["keyposes"][1]["colour"] = "red"

@@ -167,7 +167,9 @@ def assembly_layout() -> dict[str, np.ndarray]:
     block's underside on the middle's top face) and do not interpenetrate: every tongue has
     0.5 mm lateral clearance on each side and 0.5 mm under its tip.
     """
-    return {name: make_transform(None, t) for name, t in _interlock_offsets().items()}
+    # make_transform takes a (3,) array, its annotation names a Sequence
+    offsets = _interlock_offsets().items()
+    return {name: make_transform(None, t) for name, t in offsets}  # type: ignore[arg-type]
 
 
 def assembly_directions() -> dict[str, np.ndarray]:

@@ -191,8 +191,13 @@ def _patch_samples(vertices: np.ndarray, faces: np.ndarray, radius: float):
     pool = pool.reshape(-1)
     n = int(pool.max()) + 1
     W = np.bincount(pool, weights=area, minlength=n)
-    S = np.stack([np.bincount(pool, weights=area * centre[:, c], minlength=n) for c in range(3)], 1)
-    N = np.stack([np.bincount(pool, weights=area * normal[:, c], minlength=n) for c in range(3)], 1)
+    # float sums (numpy's stubs type bincount's result as int, whatever its weights)
+    S: np.ndarray = np.stack(
+        [np.bincount(pool, weights=area * centre[:, c], minlength=n) for c in range(3)], 1
+    )
+    N: np.ndarray = np.stack(
+        [np.bincount(pool, weights=area * normal[:, c], minlength=n) for c in range(3)], 1
+    )
     S /= W[:, None]
     N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
     return (
@@ -251,7 +256,9 @@ def _seat_cloud(
     seat = seat.reshape(-1)
     n = int(seat.max()) + 1
     A = np.bincount(seat, weights=W, minlength=n)
-    M = np.stack([np.bincount(seat, weights=W * N[:, c], minlength=n) for c in range(3)], 1)
+    M: np.ndarray = np.stack(  # float sums (see _patch_samples)
+        [np.bincount(seat, weights=W * N[:, c], minlength=n) for c in range(3)], 1
+    )
     M /= np.maximum(np.linalg.norm(M, axis=1, keepdims=True), 1e-300)
     points = peak[_first_max(np.einsum("ij,ij->i", peak, M[seat]), seat, n)]
     if extra is not None and len(extra[0]):

@@ -28,12 +28,18 @@ import hashlib
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import InputError, MidLevelError
 from midlevel.cache.store import MemoryStore
 from midlevel.cache.versions import version
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from midlevel.objects import ObjectModel
 
 __all__ = [
     "DROP_HEIGHT",
@@ -92,7 +98,7 @@ class DropResult:
         return f"{verdict} ({1000 * self.shift[i]:.1f} mm, {np.degrees(self.tilt[i]):.1f}°)"
 
 
-def mass_properties(mesh) -> tuple[float, np.ndarray, np.ndarray]:
+def mass_properties(mesh: trimesh.Trimesh) -> tuple[float, np.ndarray, np.ndarray]:
     """``(mass kg, centre of mass (3,), inertia (3, 3) about it)`` of the closed
     ``trimesh.Trimesh`` ``mesh`` (object frame) as a uniform solid of :data:`DENSITY`."""
     props = mesh.mass_properties  # unit density
@@ -154,6 +160,7 @@ def drop_test(
     key = _key(hull, mass, poses, float(friction), float(height), float(settle_s))
     found = _MEMO.get(key, "drop-test")
     if found is not None:
+        assert isinstance(found, DropResult)  # _MEMO holds only drop results
         return found
     result = _simulate(hull, mass, poses, float(friction), float(height), float(settle_s))
     _MEMO.put(key, result, "drop-test")
@@ -246,10 +253,10 @@ def _simulate(
     mujoco.mj_step(model, data, nstep=steps)
     qpos = data.qpos.reshape(-1, 7)
     position, quat = qpos[:, :3] - offsets, qpos[:, 3:]
-    R = np.zeros((len(poses), 9))
+    R_rows = np.zeros((len(poses), 9))
     for i in range(len(poses)):
-        mujoco.mju_quat2Mat(R[i], quat[i])
-    R = R.reshape(-1, 3, 3)
+        mujoco.mju_quat2Mat(R_rows[i], quat[i])
+    R = R_rows.reshape(-1, 3, 3)
     listed_com = poses[:, :3, :3] @ com + poses[:, :3, 3]
     final_com = R @ com + position
     shift = np.linalg.norm(final_com - listed_com, axis=1)
@@ -259,7 +266,7 @@ def _simulate(
 
 
 def drop_placements(
-    obj, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION,
+    obj: ObjectModel, poses: Sequence[np.ndarray] | np.ndarray, friction: float = DROP_FRICTION,
     height: float = DROP_HEIGHT, settle_s: float = SETTLE_S,
 ) -> DropResult:  # fmt: skip
     """:func:`drop_test` of ``obj`` (an :class:`~midlevel.objects.ObjectModel`) in

@@ -145,7 +145,7 @@ def _resting_facets(
     state = np.zeros(f, dtype=np.int8)  # 0 not evaluated, 1 stable, 2 unstable
     batch = 256
 
-    def evaluate(candidates: np.ndarray) -> None:
+    def evaluate(candidates: np.ndarray | list[int]) -> None:
         nonlocal batch
         state[candidates] = np.where(stable(np.asarray(candidates, dtype=np.int64)), 1, 2)
         batch = min(2 * batch, 4096)
@@ -201,12 +201,12 @@ def _resting_facets(
                 merged[m] = 1
             for m in maybe[maybe_at[i] : maybe_at[i + 1]]:
                 doubtful[m] = 1
-    merged = np.frombuffer(bytes(merged), dtype=np.uint8).astype(bool)
-    kept = np.asarray(kept, dtype=np.int64)
+    is_merged = np.frombuffer(bytes(merged), dtype=np.uint8).astype(bool)
+    kept_ids = np.asarray(kept, dtype=np.int64)
     # each merged facet goes to the kept facet of the largest dot product, the first of equal
     is_kept = np.zeros(f, dtype=bool)
-    is_kept[kept] = True
-    pick = is_kept[a] & merged[b]
+    is_kept[kept_ids] = True
+    pick = is_kept[a] & is_merged[b]
     a, b, dots = a[pick], b[pick], dots[pick]
     by_dot = np.lexsort((a, -dots, b))
     a, b, dots = a[by_dot], b[by_dot], dots[by_dot]
@@ -216,12 +216,12 @@ def _resting_facets(
     runner_up = np.where(top + 1 < len(b), top + 1, top)
     tied = (b[runner_up] == b[top]) & (runner_up != top)
     tied &= dots[top] - dots[runner_up] <= 2.0 * _DOT_ROUNDING
-    into = np.searchsorted(kept, a[top])
+    into = np.searchsorted(kept_ids, a[top])
     for j in np.flatnonzero(tied | (dots[top] < cos + _DOT_ROUNDING)).tolist():
         into[j] = int(
-            np.argmax(kept_normals[: np.searchsorted(kept, b[top[j]])] @ normals[b[top[j]]])
+            np.argmax(kept_normals[: np.searchsorted(kept_ids, b[top[j]])] @ normals[b[top[j]]])
         )
-    return kept, b[top], into
+    return kept_ids, b[top], into
 
 
 #: A bound on how much a dot product of unit 3-vectors differs between two ways of summing it
@@ -244,7 +244,9 @@ def _resting_facets_by_products(
     ``batch()``: how many facets to evaluate at a time)."""
     f = len(normals)
     kept_normals = np.empty((f, 3))
-    kept, merged, into = [], [], []
+    kept: list[int] = []
+    merged: list[int] = []
+    into: list[int] = []
     for i in range(f):
         n = len(kept)
         if n:
@@ -263,4 +265,8 @@ def _resting_facets_by_products(
         if state[i] == 1:
             kept_normals[n] = normals[i]
             kept.append(i)
-    return tuple(np.asarray(x, dtype=np.int64) for x in (kept, merged, into))
+    return (
+        np.asarray(kept, dtype=np.int64),
+        np.asarray(merged, dtype=np.int64),
+        np.asarray(into, dtype=np.int64),
+    )

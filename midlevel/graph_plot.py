@@ -87,8 +87,8 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
     ys = [p[1] for p in pos.values()]
     n_rows = int(max(ys) - min(ys)) + 1
     fig = plt.figure(figsize=(11, 2.2 + 1.3 * n_rows + 2.6))
-    top = fig.add_axes([0.02, 2.6 / (2.2 + 1.3 * n_rows + 2.6), 0.96, 0.72 - 0.1])
-    bottom = fig.add_axes([0.02, 0.02, 0.96, 2.3 / (2.2 + 1.3 * n_rows + 2.6)])
+    top = fig.add_axes((0.02, 2.6 / (2.2 + 1.3 * n_rows + 2.6), 0.96, 0.72 - 0.1))
+    bottom = fig.add_axes((0.02, 0.02, 0.96, 2.3 / (2.2 + 1.3 * n_rows + 2.6)))
     path_pairs = set()
     if path is not None:
         path_pairs = {frozenset(e) for e in zip(path.nodes[:-1], path.nodes[1:], strict=True)}

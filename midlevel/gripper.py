@@ -28,12 +28,17 @@ Pad contact model (the grasp planner and the plan validator both hold grasps to 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform
+
+if TYPE_CHECKING:
+    import trimesh
 
 __all__ = [
     "APPROACH_AXIS",
@@ -161,7 +166,12 @@ class GripperPart:
             raise InputError(f"finger_sign must be -1, 0 or +1, got {self.finger_sign}")
 
 
-def box_part(name: str, extents, center, finger_sign: int = 0) -> GripperPart:
+def box_part(
+    name: str,
+    extents: np.ndarray | Sequence[float],
+    center: np.ndarray | Sequence[float],
+    finger_sign: int = 0,
+) -> GripperPart:
     """A box part with full side lengths ``extents`` (3,) centred at ``center`` (3,) in the TCP
     frame at zero width."""
     ext = np.asarray(extents, dtype=np.float64)
@@ -170,7 +180,8 @@ def box_part(name: str, extents, center, finger_sign: int = 0) -> GripperPart:
         name=name,
         vertices=v,
         faces=f,
-        T_tcp_part_closed=make_transform(None, center),
+        # make_transform takes a (3,) array too, its annotation names a Sequence
+        T_tcp_part_closed=make_transform(None, center),  # type: ignore[arg-type]
         finger_sign=finger_sign,
         is_box=True,
         extents=ext,
@@ -234,10 +245,13 @@ class Gripper:
         if not self._geometries:
             from lowlevel.collision import box_geometry, mesh_geometry
 
-            self._geometries.extend(
-                box_geometry(p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces)
-                for p in self.parts
-            )
+            for p in self.parts:
+                if p.is_box:
+                    assert p.extents is not None  # a box part has its extents
+                    # (3,) array: box_geometry takes any three numbers, its annotation a Sequence
+                    self._geometries.append(box_geometry(p.extents))  # type: ignore[arg-type]
+                else:
+                    self._geometries.append(mesh_geometry(p.vertices, p.faces))
         return tuple(self._geometries)
 
     def check_width(self, width: float) -> None:
@@ -330,7 +344,7 @@ class Gripper:
             )
         return tuple(out)
 
-    def mesh(self, width: float):
+    def mesh(self, width: float) -> trimesh.Trimesh:
         """The whole gripper at ``width`` as one ``trimesh.Trimesh`` in the TCP frame."""
         import trimesh
 
@@ -340,7 +354,8 @@ class Gripper:
             m = trimesh.Trimesh(part.vertices, part.faces, process=False)
             m.apply_transform(T)
             meshes.append(m)
-        return trimesh.util.concatenate(meshes)
+        # meshes in, one Trimesh out (trimesh types the result as any of its geometries)
+        return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
 
 
 def robotiq_2f85() -> Gripper:

@@ -17,6 +17,8 @@ from midlevel.mesh_queries import BVH_MIN_PAIRS, _mesh_bvh, points_inside
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    import fcl
+
     from midlevel.gripper import Gripper, GripperPart
 
 _log = logging.getLogger(__name__)
@@ -147,6 +149,18 @@ def _box_overlaps(
     return np.all((lo <= obj_hi[:, None]) & (hi >= obj_lo[:, None]), axis=-1)  # (n, k)
 
 
+def _part_geometry(part: GripperPart) -> fcl.CollisionGeometry:
+    """The fcl geometry of ``part``: a box primitive for a box part, else its BVH mesh."""
+    import fcl
+
+    from lowlevel.collision import mesh_geometry
+
+    if part.is_box:
+        assert part.extents is not None  # a box part has its extents
+        return fcl.Box(*part.extents)
+    return mesh_geometry(part.vertices, part.faces)
+
+
 def _narrow_phase(
     out: np.ndarray,
     todo: np.ndarray,
@@ -168,13 +182,7 @@ def _narrow_phase(
     # the object's BVH only when some pose needs it (building it costs ~4 us per triangle)
     obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces)) if len(todo) else None
     request = fcl.CollisionRequest()
-    probes = [
-        fcl.CollisionObject(
-            fcl.Box(*p.extents) if p.is_box else mesh_geometry(p.vertices, p.faces),
-            fcl.Transform(),
-        )
-        for p in parts
-    ]
+    probes = [fcl.CollisionObject(_part_geometry(p), fcl.Transform()) for p in parts]
     # test first the parts that collided most so far (only the speed depends on the order)
     hits = [0] * k
     part_order = list(range(k))

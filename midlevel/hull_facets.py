@@ -301,7 +301,8 @@ class _SupportPolygons:
             group.append((np.arange(at, at + len(found)), sizes, near))
             held += len(near)
             if held >= _CANDIDATES or at + step >= len(centres):
-                yield tuple(np.concatenate(x) for x in zip(*group, strict=True))
+                planes, counts, indices = (np.concatenate(x) for x in zip(*group, strict=True))
+                yield planes, counts, indices
                 group, held = [], 0
 
 

@@ -109,7 +109,11 @@ def expand_path(
     open_w = float(robot.width_limits[1] or gripper.max_width)
     first = graph.nodes[path.nodes[0]]
     q_home = np.asarray(robot.q_home, dtype=np.float64)
-    keys = [KeyPose("home", q_home, open_w, first.T_world_object, robot.fk(q_home), False, "home")]
+    keys = [
+        KeyPose(
+            KeyPoseKind.HOME, q_home, open_w, first.T_world_object, robot.fk(q_home), False, "home"
+        )
+    ]
     last_v = path.nodes[-1]
     for u, v, g in zip(path.nodes[:-1], path.nodes[1:], path.grasp_ids, strict=True):
         held_goal = hold and v == last_v
@@ -139,15 +143,28 @@ def expand_path(
                 else:
                     T_wo = node.T_world_object
                 width = w if held else float(approach_width(w))
-                keys.append(KeyPose(kind, q, width, T_wo, T_wt, held, node.name, int(g)))
+                keys.append(
+                    KeyPose(KeyPoseKind(kind), q, width, T_wo, T_wt, held, node.name, int(g))
+                )
             if held_goal and use and node is b:
+                assert b.q_use is not None  # a held goal with a use motion has its q_use
                 q_use = np.asarray(b.q_use[ib], dtype=np.float64)
                 T_wt = robot.fk(q_use)
-                keys.append(KeyPose("use", q_use, w, T_wt @ T_to, T_wt, True, b.name, int(g)))
+                keys.append(
+                    KeyPose(KeyPoseKind.USE, q_use, w, T_wt @ T_to, T_wt, True, b.name, int(g))
+                )
                 keys.append(keys[-2])
     if not hold:
         last = graph.nodes[path.nodes[-1]]
         keys.append(
-            KeyPose("home", q_home, open_w, last.T_world_object, robot.fk(q_home), False, "home")
+            KeyPose(
+                KeyPoseKind.HOME,
+                q_home,
+                open_w,
+                last.T_world_object,
+                robot.fk(q_home),
+                False,
+                "home",
+            )
         )
     return tuple(keys)

@@ -10,8 +10,12 @@ near an open surface. The grasp planner (:mod:`midlevel.grasps`) and its hand-co
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import manifold3d
 
 __all__ = ["BVH_MIN_PAIRS", "first_ray_hits", "points_inside"]
 
@@ -23,11 +27,13 @@ __all__ = ["BVH_MIN_PAIRS", "first_ray_hits", "points_inside"]
 BVH_MIN_PAIRS = 1 << 20
 
 
+#: ``(Manifold, face map, digest)`` of a closed mesh (see :func:`_mesh_bvh`)
+_MeshBVH = tuple["manifold3d.Manifold", np.ndarray, str]
 #: mesh digest -> (Manifold, face map, digest), or None for a mesh manifold3d refuses
-_BVH_CACHE: dict[str, tuple[object, np.ndarray, str] | None] = {}
+_BVH_CACHE: dict[str, _MeshBVH | None] = {}
 
 
-def _mesh_bvh(vertices: np.ndarray, faces: np.ndarray):
+def _mesh_bvh(vertices: np.ndarray, faces: np.ndarray) -> _MeshBVH | None:
     """``(manifold, face_map, digest)`` for the closed mesh ``(vertices, faces)``, or ``None``
     when manifold3d refuses it (not manifold). ``face_map`` ``(m,)`` int maps manifold3d's
     triangle index to the index in ``faces``. The last few meshes are kept (a mesh is queried by the
@@ -66,15 +72,19 @@ def _segment_lengths(origins: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
 
 
 def _bvh_ray_hits(
-    bvh, origins: np.ndarray, directions: np.ndarray, lengths: np.ndarray, t_min: float | None
-) -> list[list[tuple[float, object]]]:
+    bvh: _MeshBVH,
+    origins: np.ndarray,
+    directions: np.ndarray,
+    lengths: np.ndarray,
+    t_min: float | None,
+) -> list[list[tuple[float, manifold3d.RayHit]]]:
     """manifold3d's hits ``(distance in metres, RayHit)``, sorted by distance, of each ray
     ``origin + t * direction``, ``0 <= t <= length``. manifold3d tests every triangle of the
     segment's bounding box, so each ray goes in pieces of 1/16 of the box diagonal. With
     ``t_min`` given, a ray stops at its first piece with a hit beyond ``t_min``."""
     solid = bvh[0]
     piece = float(np.max(lengths)) / 16.0
-    out: list[list[tuple[float, object]]] = [[] for _ in range(len(origins))]
+    out: list[list[tuple[float, manifold3d.RayHit]]] = [[] for _ in range(len(origins))]
     todo = list(range(len(origins)))
     start = 0.0
     while todo:
@@ -133,9 +143,9 @@ def first_ray_hits(
         t_out = np.full(len(origins), np.inf)
         f_out = np.full(len(origins), -1, dtype=np.int64)
         for i, hits in enumerate(_bvh_ray_hits(bvh, origins, directions, lengths, t_min)):
-            for t, h in hits:
-                if t > t_min:
-                    t_out[i], f_out[i] = t, bvh[1][h.face_id]
+            for distance, h in hits:
+                if distance > t_min:
+                    t_out[i], f_out[i] = distance, bvh[1][h.face_id]
                     break
         return t_out, f_out
     v0 = triangles[:, 0]

@@ -228,9 +228,10 @@ def _boundary_loops(mesh: trimesh.Trimesh) -> list[np.ndarray] | None:
         v = start
         while True:
             loop.append(v)
-            v = nxt.pop(v, None)
-            if v is None:
+            following = nxt.pop(v, None)
+            if following is None:
                 return None
+            v = following
             if v == start:
                 break
         if len(loop) < 3:
@@ -251,7 +252,8 @@ def _close_holes(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, int] | None:
         return None
     V = np.asarray(work.vertices, dtype=np.float64)
     diag = float(np.linalg.norm(np.ptp(V, axis=0)))
-    new_v, new_f = [], []
+    new_v: list[np.ndarray] = []
+    new_f: list[np.ndarray] = []
     for loop in loops:
         P = V[loop]
         c = P.mean(axis=0)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib.metadata
 import sys
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -47,7 +48,7 @@ def panda_description_dir() -> Path:
     candidates: list[Path] = []
     try:
         dist = importlib.metadata.distribution("example-robot-data")
-        candidates.append(Path(dist.locate_file(Path("cmeel.prefix") / _DESCRIPTION)))
+        candidates.append(Path(str(dist.locate_file(Path("cmeel.prefix") / _DESCRIPTION))))
     except importlib.metadata.PackageNotFoundError:
         pass
     for entry in (*sys.path, sys.prefix):
@@ -67,7 +68,8 @@ def _hull_part(path: Path, name: str, T_tcp_part: np.ndarray, finger_sign: int) 
     import trimesh
 
     try:
-        mesh = trimesh.load(path, force="mesh")
+        # force="mesh": one Trimesh (trimesh.load is typed as any of its geometries)
+        mesh = cast(trimesh.Trimesh, trimesh.load(path, force="mesh"))
     except Exception as exc:  # a broken installation
         raise InputError(f"cannot read the Panda mesh {path}: {exc}") from None
     hull = mesh.convex_hull

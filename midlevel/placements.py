@@ -257,7 +257,7 @@ class PlacementParams:
         return min(SUPPORT_TOL_FRACTION * float(radius), MAX_SUPPORT_TOL)
 
 
-def object_radius(vertices: np.ndarray, center_of_mass: Sequence[float]) -> float:
+def object_radius(vertices: np.ndarray, center_of_mass: np.ndarray | Sequence[float]) -> float:
     """The object's size for the scaled defaults of :class:`PlacementParams`: the largest
     distance (m) from ``center_of_mass`` (3,) to one of ``vertices`` (n, 3), both in the
     object frame (independent of the frame's orientation)."""
@@ -352,7 +352,14 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     normals_kept = facet_normals[kept]
     supports = order[kept]
     if params.cluster_angle > params.coplanar_tol and len(kept) > 1:
-        columns = (normals_kept, offsets, margins, solid_angles, relative, fragility)
+        columns: tuple[np.ndarray, ...] = (
+            normals_kept,
+            offsets,
+            margins,
+            solid_angles,
+            relative,
+            fragility,
+        )
         supports, labels, columns = _merge_same_faces(
             vertices, faces, labels, n_facets, supports, tol[kept], columns, support_tol, params
         )

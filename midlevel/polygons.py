@@ -72,7 +72,7 @@ def polygon_inradius(polygon: np.ndarray) -> float:
     return float(polygon_inradii(polygon, [len(polygon)])[0])
 
 
-def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
+def polygon_inradii(vertices: np.ndarray, counts: np.ndarray | Sequence[int]) -> np.ndarray:
     """The inradii ``(g,)`` (m) of ``g`` convex CCW polygons: polygon ``i`` is the next
     ``counts[i]`` rows of ``vertices`` ``(sum(counts), 2)``; 0 for a polygon of fewer than three
     vertices. Edges of length 1e-15 m or less are ignored, and so is an edge that turns from
@@ -90,19 +90,19 @@ def polygon_inradii(vertices: np.ndarray, counts: Sequence[int]) -> np.ndarray:
     so it is dropped, until three are left that vanish together at the inradius (two of
     them, parallel, never do)."""
     v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
-    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
-    n_poly = len(counts)
+    sizes = np.asarray(counts, dtype=np.int64).reshape(-1)
+    n_poly = len(sizes)
     out = np.zeros(n_poly)
     if n_poly == 0 or len(v) == 0:
         return out
-    owner = np.repeat(np.arange(n_poly), counts)
-    starts = np.cumsum(counts) - counts
+    owner = np.repeat(np.arange(n_poly), sizes)
+    starts = np.cumsum(sizes) - sizes
     following = np.arange(1, len(v) + 1)
-    closed = counts > 0
-    following[(starts + counts - 1)[closed]] = starts[closed]
+    closed = sizes > 0
+    following[(starts + sizes - 1)[closed]] = starts[closed]
     # lines relative to each polygon's vertex mean: inward_i . x = c_i
     mean = np.stack([np.bincount(owner, v[:, i], n_poly) for i in range(2)], axis=1)
-    rel = v - (mean / np.maximum(counts, 1)[:, None])[owner]
+    rel = v - (mean / np.maximum(sizes, 1)[:, None])[owner]
     edges = rel[following] - rel
     lengths = np.sqrt(edges[:, 0] * edges[:, 0] + edges[:, 1] * edges[:, 1])
     ok = lengths > 1e-15
@@ -161,7 +161,8 @@ def _shrink_to_nothing(
     padded = [np.zeros((g, int(k.max()))) for _ in range(3)]
     for values, out in zip((ax, ay, c), padded, strict=True):
         out[rows, cols] = values[src]
-    radius, solved = _pivoted_inradii(*padded, k)
+    X, Y, C = padded
+    radius, solved = _pivoted_inradii(X, Y, C, k)
     if solved.all():
         return radius
     rest = np.flatnonzero(~solved)

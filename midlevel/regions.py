@@ -12,10 +12,14 @@ scene may set its own.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import InputError
+
+if TYPE_CHECKING:
+    from midlevel.grasps import GraspSet
 
 __all__ = ["GraspRegion", "catalogue_grasp_region", "CATALOGUE_GRASP_REGIONS"]
 
@@ -60,7 +64,7 @@ class GraspRegion:
         p = np.asarray(T_object_tcp, dtype=np.float64)[:, :3, 3]
         return np.all((p >= self.lower) & (p <= self.upper), axis=1)
 
-    def admits(self, grasps) -> np.ndarray:
+    def admits(self, grasps: GraspSet) -> np.ndarray:
         """``(n,)`` bool: which grasps of the :class:`~midlevel.grasps.GraspSet` lie in the
         region: TCP point in the box and, with an ``axis``, contact line within
         ``max_angle`` of it."""
@@ -89,4 +93,7 @@ CATALOGUE_GRASP_REGIONS = {
 def catalogue_grasp_region(name: str) -> GraspRegion | None:
     """The functional grasp region of catalogue object ``name``, or None."""
     corners = CATALOGUE_GRASP_REGIONS.get(name)
-    return None if corners is None else GraspRegion(*corners)
+    if corners is None:
+        return None
+    lower, upper, axis = (np.array(c, dtype=np.float64) for c in corners)
+    return GraspRegion(lower, upper, axis)

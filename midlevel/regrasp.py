@@ -331,7 +331,7 @@ class RegraspSolver:
         b = np.asarray(backward, dtype=np.float64)
         rkey = None if region is None else region.key()
         ukey = None if use is None else tuple(np.asarray(use, dtype=np.float64).tolist())
-        parts = {"pose": T, "backward": b}
+        parts: dict[str, object] = {"pose": T, "backward": b}
         if hold:
             parts["hold"] = True
         if rkey is not None:

@@ -181,7 +181,7 @@ class RegraspGraph:
         self,
         nodes: Sequence[NodeGrasps],
         fragility: Sequence[float] | None = None,
-        grasp_cost: Sequence[float] | None = None,
+        grasp_cost: np.ndarray | Sequence[float] | None = None,
     ) -> None:
         self.nodes: dict[str, NodeGrasps] = {n.name: n for n in nodes}
         cost = None if grasp_cost is None else np.asarray(grasp_cost, dtype=np.float64).ravel()

@@ -7,12 +7,21 @@ of the grasps (best quality first, spread over TCP positions and approach axes).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from midlevel.grasps import GraspSet
+    from midlevel.placements import Placement
 
 __all__ = ["select_placements", "select_diverse"]
 
 
-def select_placements(placements, limit: int | None, min_angle: float = 0.35) -> np.ndarray:
+def select_placements(
+    placements: Sequence[Placement], limit: int | None, min_angle: float = 0.35
+) -> np.ndarray:
     """Up to ``limit`` placement indices (ascending) for the regrasp spots, among the
     placements that hold (:attr:`~midlevel.placements.Placement.holds`: one that does not is
     never a release): most robust first (fragility, then drop probability), skipping one
@@ -21,8 +30,8 @@ def select_placements(placements, limit: int | None, min_angle: float = 0.35) ->
     ``None``: all that hold."""
     holding = np.flatnonzero([bool(getattr(p, "holds", True)) for p in placements])
     if len(holding) < len(placements):
-        chosen = select_placements([placements[i] for i in holding], limit, min_angle)
-        return holding[chosen]
+        among = select_placements([placements[i] for i in holding.tolist()], limit, min_angle)
+        return holding[among]
     n = len(placements)
     if limit is None or n <= limit:
         return np.arange(n)
@@ -45,7 +54,9 @@ def select_placements(placements, limit: int | None, min_angle: float = 0.35) ->
     return np.sort(np.array(chosen, dtype=np.int64))
 
 
-def select_diverse(grasps, limit: int | None, pos_tol: float = 0.008, angle_tol: float = 0.5):
+def select_diverse(
+    grasps: GraspSet, limit: int | None, pos_tol: float = 0.008, angle_tol: float = 0.5
+) -> np.ndarray:
     """Up to ``limit`` grasp indices (ascending), best quality first, spread out.
 
     Greedy in quality order: a grasp is skipped while an already chosen one lies within

@@ -17,8 +17,12 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from midlevel.regrasp_graph import GraphPath, RegraspGraph
 
 __all__ = ["COLORS", "first_layer_layout", "plot_regrasp_graph"]
 
@@ -33,7 +37,7 @@ def _spot(name: str) -> int:
     return int(m.group(1)) if m else 0
 
 
-def first_layer_layout(graph, path) -> dict[str, np.ndarray]:
+def first_layer_layout(graph: RegraspGraph, path: GraphPath | None) -> dict[str, np.ndarray]:
     """Node positions ``(2,)`` of the first layer: the path's nodes on ``y = 0`` from
     ``x = 0`` (start) to ``x = 1`` (goal) in path order; every other placement in a row of its
     regrasp spot (spot 0 at ``y = 1``, spot 1 at ``y = -1``, spot 2 at ``y = 2``, ...), spread
@@ -68,7 +72,9 @@ def _passes_over(a: np.ndarray, b: np.ndarray, pts: list[np.ndarray], r: float) 
     return False
 
 
-def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> Path:
+def plot_regrasp_graph(
+    graph: RegraspGraph, path: GraphPath | None, out: str | os.PathLike, title: str = ""
+) -> Path:
     """Draw the first layer and the path's part of the second layer (see the module
     docstring) into the PNG ``out`` (parent folders are created).
 

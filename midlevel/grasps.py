@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -175,7 +176,7 @@ class GraspSet:
     def __iter__(self):
         return (self[i] for i in range(len(self)))
 
-    def subset(self, indices) -> GraspSet:
+    def subset(self, indices: np.ndarray | Sequence[int]) -> GraspSet:
         idx = np.asarray(indices, dtype=np.int64)
         arrays = {name: getattr(self, name)[idx] for name in GRASP_ARRAYS}
         return GraspSet(**arrays, gripper=self.gripper, mu=self.mu)

@@ -15,6 +15,9 @@ import numpy as np
 from lowlevel.errors import InputError
 
 if TYPE_CHECKING:
+    from lowlevel.collision import CollisionScene
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
     from midlevel.placements import Placement
 
 __all__ = ["TABLE", "AssociationReport", "associate_grasps", "associate_grasps_report"]
@@ -62,9 +65,9 @@ def _local_box(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def associate_grasps_report(
     placements: Sequence[Placement],
-    grasps,
-    gripper,
-    obstacles=None,
+    grasps: GraspSet,
+    gripper: Gripper,
+    obstacles: CollisionScene | None = None,
     table: bool = True,
     check_open: bool = True,
     table_tolerance: float = 1e-6,
@@ -274,9 +277,9 @@ def _association_reports(
 
 def associate_grasps(
     placements: Sequence[Placement],
-    grasps,
-    gripper,
-    obstacles=None,
+    grasps: GraspSet,
+    gripper: Gripper,
+    obstacles: CollisionScene | None = None,
     table: bool = True,
     check_open: bool = True,
     table_tolerance: float = 1e-6,

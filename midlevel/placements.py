@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,6 +50,14 @@ from midlevel.stability import (
     tip_angle,
     tip_height,
 )
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from lowlevel.collision import CollisionScene
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
 
 __all__ = [
     "Placement",
@@ -269,7 +278,7 @@ def object_radius(vertices: np.ndarray, center_of_mass: np.ndarray | Sequence[fl
 
 
 # --- stable placements -----------------------------------------------------------------------
-def _object_mesh(obj):
+def _object_mesh(obj: ObjectModel) -> trimesh.Trimesh:
     mesh = getattr(obj, "mesh", None)
     if mesh is None or len(getattr(mesh, "faces", ())) == 0:
         raise InputError(
@@ -278,7 +287,7 @@ def _object_mesh(obj):
     return mesh
 
 
-def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
+def stable_placements(obj: ObjectModel, params: PlacementParams | None = None) -> list[Placement]:
     """The statically stable resting poses of ``obj`` on a horizontal table (paper IV-B).
 
     The convex hull's triangles are merged into facets: triangles are taken largest first and
@@ -371,7 +380,9 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     return _judge(obj, placements, params, vertices)
 
 
-def _object_hull(obj) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _object_hull(
+    obj: ObjectModel,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The convex hull of ``obj``'s mesh (:func:`~midlevel.hull_facets._convex_hull`:
     vertices, faces, unit normals, areas) and its centre of mass ``(3,)``.
 
@@ -559,7 +570,11 @@ def _placements(
 
 
 def plan_placements(
-    obj, grasps, gripper, obstacles=None, params: PlacementParams | None = None
+    obj: ObjectModel,
+    grasps: GraspSet,
+    gripper: Gripper,
+    obstacles: CollisionScene | None = None,
+    params: PlacementParams | None = None,
 ) -> list[Placement]:
     """:func:`stable_placements` followed by :func:`associate_grasps` (paper IV-B)."""
     params = PlacementParams() if params is None else params

@@ -16,10 +16,20 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.transform import transform_points
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from lowlevel.collision import CollisionScene
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+    from midlevel.placements import Placement
 
 __all__ = ["QUALITY_COLORS", "OBJECT_COLOR", "plot_grasps", "plot_placements"]
 
@@ -187,7 +197,13 @@ def _legend(fig, items, y: float) -> None:
     )
 
 
-def plot_grasps(obj, grasps, gripper, path: str | os.PathLike, max_grasps: int = 200) -> Path:
+def plot_grasps(
+    obj: ObjectModel,
+    grasps: GraspSet,
+    gripper: Gripper | None,
+    path: str | os.PathLike,
+    max_grasps: int = 200,
+) -> Path:
     """Draw ``obj`` with its grasps (paper Fig. 4): each grasp is the segment between its two
     contacts plus a small xyz frame (red, green, blue) at the TCP.
 
@@ -240,11 +256,13 @@ def plot_grasps(obj, grasps, gripper, path: str | os.PathLike, max_grasps: int =
 
 
 def plot_placements(
-    obj,
-    placements: Sequence,
-    grasps,
+    obj: ObjectModel,
+    placements: Sequence[Placement],
+    grasps: GraspSet,
     path: str | os.PathLike,
-    obstacles=None,
+    obstacles: CollisionScene
+    | Sequence[tuple[np.ndarray, np.ndarray] | trimesh.Trimesh]
+    | None = None,
     max_grasps: int = 150,
 ) -> Path:
     """Draw the placements side by side (paper Fig. 5), each with its accessible grasps as

@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
@@ -20,6 +21,13 @@ from lowlevel.ik import solve_ik, solve_ik_path
 from lowlevel.transform import invert
 from midlevel.placements import Placement, associate_grasps_report
 from midlevel.regrasp_graph import NodeGrasps
+
+if TYPE_CHECKING:
+    from lowlevel.robot import Robot
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+    from midlevel.regrasp import RegraspParams
 
 __all__ = ["PoseSpec", "PoseChecker", "scene_key"]
 
@@ -62,7 +70,14 @@ class PoseChecker:
         params: the :class:`~midlevel.regrasp.RegraspParams`.
     """
 
-    def __init__(self, obj, gripper, robot, grasps, params) -> None:
+    def __init__(
+        self,
+        obj: ObjectModel,
+        gripper: Gripper,
+        robot: Robot,
+        grasps: GraspSet,
+        params: RegraspParams,
+    ) -> None:
         self.obj = obj
         self.gripper = gripper
         self.robot = robot
@@ -79,8 +94,13 @@ class PoseChecker:
         other._checkers = {}
         return other
 
-    def approach_width(self, widths):
-        """Jaw width (m) while approaching or leaving a grasp of width ``widths`` (m)."""
+    @overload
+    def approach_width(self, widths: float) -> float: ...
+    @overload
+    def approach_width(self, widths: np.ndarray) -> np.ndarray: ...
+    def approach_width(self, widths: float | np.ndarray) -> float | np.ndarray:
+        """Jaw width (m) while approaching or leaving a grasp of width ``widths`` (m): a
+        float for a float, ``(n,)`` for ``(n,)`` widths."""
         open_w = float(self.robot.width_limits[1] or self.gripper.max_width)
         return np.minimum(
             np.asarray(widths, dtype=np.float64) + self.params.approach_margin, open_w
@@ -275,7 +295,16 @@ class PoseChecker:
         )
 
     def robot_free(
-        self, T_wo, ids, q_pre, q_grasp, q_ret, scene, release=True, q_use=None, extra=False
+        self,
+        T_wo: np.ndarray,
+        ids: np.ndarray,
+        q_pre: np.ndarray,
+        q_grasp: np.ndarray,
+        q_ret: np.ndarray,
+        scene: CollisionScene,
+        release: bool = True,
+        q_use: np.ndarray | None = None,
+        extra: bool = False,
     ) -> np.ndarray:
         """(k,) bool: robot collision-free at pre-grasp (when the hand lets go there), at the
         grasp with the jaws open (against the world and the object) and closed on it (against
@@ -346,6 +375,7 @@ class PoseChecker:
             boxes = []
             for g in robot.collision_geoms:
                 if g.kind == "mesh":
+                    assert g.vertices is not None  # a mesh geometry has its hull vertices
                     boxes.append((g.vertices.min(axis=0), g.vertices.max(axis=0)))
                 else:
                     from lowlevel.robot_collision import _fcl_geometry

@@ -32,6 +32,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
@@ -46,6 +47,14 @@ from midlevel.regrasp_graph import NodeGrasps, nodes_from_arrays, nodes_to_array
 from midlevel.regrasp_search import RegraspFailure, RegraspPlan, search_regrasp
 from midlevel.regrasp_selection import select_diverse, select_placements
 from midlevel.resting_poses import placement_at
+
+if TYPE_CHECKING:
+    from lowlevel.robot import Robot
+    from midlevel.cache.disk import ResultCache
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+    from midlevel.regions import GraspRegion
 
 __all__ = [
     "RegraspParams",
@@ -141,16 +150,16 @@ class RegraspSolver:
 
     def __init__(
         self,
-        obj,
-        gripper,
-        robot,
-        grasps,
+        obj: ObjectModel,
+        gripper: Gripper,
+        robot: Robot,
+        grasps: GraspSet,
         placements: Sequence[Placement],
         scene: CollisionScene,
         spots: Sequence[RegraspSpot] = (),
         params: RegraspParams | None = None,
-        cache=None,
-        region=None,
+        cache: ResultCache | None = None,
+        region: GraspRegion | None = None,
     ) -> None:
         if len(grasps) == 0:
             raise MidLevelError(f"{obj.name}: the grasp planner found no grasp")
@@ -225,8 +234,13 @@ class RegraspSolver:
         scene = self.scene if scene is None else scene
         return self._checks.evaluate_poses(specs, scene, self.usable_ids, self.candidate_ids)
 
-    def approach_width(self, widths):
-        """Jaw width (m) while approaching or leaving a grasp of width ``widths`` (m)."""
+    @overload
+    def approach_width(self, widths: float) -> float: ...
+    @overload
+    def approach_width(self, widths: np.ndarray) -> np.ndarray: ...
+    def approach_width(self, widths: float | np.ndarray) -> float | np.ndarray:
+        """Jaw width (m) while approaching or leaving a grasp of width ``widths`` (m): a
+        float for a float, ``(n,)`` for ``(n,)`` widths."""
         return self._checks.approach_width(widths)
 
     # --- nodes ------------------------------------------------------------------------------
@@ -277,7 +291,9 @@ class RegraspSolver:
             self._regrasp_cache[key] = nodes
         return self._regrasp_cache[key]
 
-    def start_node(self, T_world_start, obstacles: CollisionScene | None = None) -> NodeGrasps:
+    def start_node(
+        self, T_world_start: np.ndarray, obstacles: CollisionScene | None = None
+    ) -> NodeGrasps:
         """The start pose's node (evaluated once per pose in the static world, cached),
         restricted by the bodies of ``obstacles``."""
         T = np.asarray(T_world_start, dtype=np.float64)
@@ -315,11 +331,11 @@ class RegraspSolver:
 
     def goal_node(
         self,
-        T_world_goal,
-        backward=UP,
+        T_world_goal: np.ndarray,
+        backward: np.ndarray | Sequence[float] = UP,
         obstacles: CollisionScene | None = None,
         hold: bool = False,
-        region=None,
+        region: GraspRegion | None = None,
         use: np.ndarray | None = None,
     ) -> NodeGrasps:
         """The goal pose's node (evaluated once per goal pose, direction, kind, region and use
@@ -376,7 +392,7 @@ class RegraspSolver:
         obstacles: CollisionScene | None = None,
         movable: Sequence[str] = (),
         hold: bool = False,
-        goal_region=None,
+        goal_region: GraspRegion | None = None,
         use_in_object: Sequence[float] | None = None,
     ) -> RegraspPlan | RegraspFailure:
         """Plan the key poses that take the object from ``T_world_start`` to ``T_world_goal``.

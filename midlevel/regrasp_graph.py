@@ -41,7 +41,7 @@ of a first-layer edge besides its motion) and ``GraphPath.fragility`` the second
 from __future__ import annotations
 
 import heapq
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import networkx as nx
@@ -361,7 +361,7 @@ def nodes_to_arrays(nodes: Sequence[NodeGrasps]) -> dict[str, np.ndarray]:
     return out
 
 
-def nodes_from_arrays(arrays) -> list[NodeGrasps]:
+def nodes_from_arrays(arrays: Mapping[str, np.ndarray]) -> list[NodeGrasps]:
     """The nodes stored by :func:`nodes_to_arrays` (raises ``KeyError``, ``ValueError`` or
     ``IndexError`` on arrays it did not write)."""
     nodes = []

@@ -44,7 +44,7 @@ def placement_at(
     placement: Placement,
     xy: Sequence[float],
     yaw: float,
-    center_of_mass: Sequence[float] | None = None,
+    center_of_mass: np.ndarray | Sequence[float] | None = None,
 ) -> np.ndarray:
     """``T_world_object`` (4, 4) of ``placement`` moved on the table: rotated by ``yaw``
     (radians) about the vertical axis through the centre of mass, then translated so that the

@@ -27,7 +27,7 @@ the drop test).
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
@@ -53,14 +53,26 @@ MIN_TIP_ANGLE = float(np.radians(5.0))
 CLUSTER_ANGLE = float(np.radians(4.0))
 
 
-def tip_angle(margin, height):
+@overload
+def tip_angle(margin: float, height: float) -> float: ...
+@overload
+def tip_angle(margin: np.ndarray, height: np.ndarray | float) -> np.ndarray: ...
+@overload
+def tip_angle(margin: float, height: np.ndarray) -> np.ndarray: ...
+def tip_angle(margin: np.ndarray | float, height: np.ndarray | float) -> np.ndarray | float:
     """Radians the pose must turn about the nearest support edge before it tips:
     ``atan2(margin, height)`` of the margin (m, negative outside the polygon) and the centre
     of mass's height above the support (m), elementwise."""
     return np.arctan2(np.asarray(margin, dtype=np.float64), np.asarray(height, dtype=np.float64))
 
 
-def tip_height(margin, height):
+@overload
+def tip_height(margin: float, height: float) -> float: ...
+@overload
+def tip_height(margin: np.ndarray, height: np.ndarray | float) -> np.ndarray: ...
+@overload
+def tip_height(margin: float, height: np.ndarray) -> np.ndarray: ...
+def tip_height(margin: np.ndarray | float, height: np.ndarray | float) -> np.ndarray | float:
     """Metres the centre of mass rises before the pose tips (the energy to tip over the
     weight): ``sqrt(margin^2 + height^2) - height`` for a margin >= 0, else 0, elementwise."""
     m = np.maximum(np.asarray(margin, dtype=np.float64), 0.0)
@@ -68,7 +80,13 @@ def tip_height(margin, height):
     return np.hypot(m, h) - h
 
 
-def required_margin(height, min_angle: float = MIN_TIP_ANGLE):
+@overload
+def required_margin(height: float, min_angle: float = ...) -> float: ...
+@overload
+def required_margin(height: np.ndarray, min_angle: float = ...) -> np.ndarray: ...
+def required_margin(
+    height: np.ndarray | float, min_angle: float = MIN_TIP_ANGLE
+) -> np.ndarray | float:
     """The margin (m) a pose whose centre of mass is ``height`` m above its support needs to
     hold: ``height * tan(min_angle)``, elementwise."""
     return np.asarray(height, dtype=np.float64) * np.tan(float(min_angle))

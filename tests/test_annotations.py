@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 #: The packages whose public functions must be fully annotated (the list grows as each is done).
-PACKAGES = ["lowlevel"]
+PACKAGES = ["lowlevel", "midlevel"]
 
 
 def _missing(func: ast.FunctionDef | ast.AsyncFunctionDef, method: bool) -> list[str]:

@@ -16,10 +16,20 @@ import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from midlevel.cache import versions
+
+if TYPE_CHECKING:
+    from lowlevel.collision import CollisionScene
+    from lowlevel.robot import Robot
+    from midlevel.grasps import GraspParams, GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+    from midlevel.placements import PlacementParams
+    from midlevel.regrasp import RegraspSolver
 
 __all__ = [
     "make_key",
@@ -65,7 +75,7 @@ def _jsonable(value):
     return repr(value)
 
 
-def make_key(kind: str, **parts) -> str:
+def make_key(kind: str, **parts: object) -> str:
     """sha256 hex key of ``kind``, :data:`~midlevel.cache.versions.SCHEMA_VERSION`, the
     algorithm version of ``kind`` (:func:`~midlevel.cache.versions.algorithm_version`) and the
     keyword ``parts`` (strings, numbers, arrays, dataclasses, mappings and sequences of them)."""
@@ -86,7 +96,7 @@ def _hash_arrays(h, *arrays) -> None:
         h.update(arr.tobytes())
 
 
-def gripper_digest(gripper) -> str:
+def gripper_digest(gripper: Gripper) -> str:
     """sha256 hex digest of a :class:`~midlevel.gripper.Gripper`'s name and geometry (stroke,
     pads, mount and every part's mesh, pose and finger sign)."""
     h = hashlib.sha256()
@@ -113,7 +123,7 @@ def gripper_digest(gripper) -> str:
     return h.hexdigest()
 
 
-def grasps_digest(grasps) -> str:
+def grasps_digest(grasps: GraspSet) -> str:
     """sha256 hex digest of a :class:`~midlevel.grasps.GraspSet` (all arrays, gripper, mu)."""
     h = hashlib.sha256()
     h.update(f"{grasps.gripper}|{float(grasps.mu)!r}".encode())
@@ -134,7 +144,7 @@ _FINGERPRINT_DIRECTIONS = np.vstack(
 )
 
 
-def robot_digest(robot) -> str:
+def robot_digest(robot: Robot) -> str:
     """sha256 hex digest of a :class:`~lowlevel.robot.Robot`: its URDF file, TCP frame, base
     pose, home configuration, joint limits and the geometry of a tool mounted on it."""
     h = hashlib.sha256()
@@ -148,7 +158,7 @@ def robot_digest(robot) -> str:
     return h.hexdigest()
 
 
-def obstacles_digest(obstacles) -> str:
+def obstacles_digest(obstacles: CollisionScene | None) -> str:
     """sha256 hex digest of a :class:`~lowlevel.collision.CollisionScene`: for every body (by
     name) its name, geometry type, world pose and shape.
 
@@ -170,11 +180,12 @@ def obstacles_digest(obstacles) -> str:
         h.update(f"{name}|{type(geom).__name__}".encode())
         _hash_arrays(h, np.round(np.asarray(body.T_world_body, dtype=np.float64), 12))
         hs = halfspace_parameters(geom)
-        if getattr(body, "mesh", None) is not None:
+        mesh = getattr(body, "mesh", None)
+        if mesh is not None:
             _hash_arrays(
                 h,
-                np.asarray(body.mesh[0], dtype=np.float64),
-                np.asarray(body.mesh[1], dtype=np.int64),
+                np.asarray(mesh[0], dtype=np.float64),
+                np.asarray(mesh[1], dtype=np.int64),
             )
         elif hs is not None:
             _hash_arrays(h, np.round(hs[0], 12), np.round(np.array([hs[1]]), 12))
@@ -187,7 +198,7 @@ def obstacles_digest(obstacles) -> str:
     return h.hexdigest()
 
 
-def grasps_key(obj, gripper, params) -> str:
+def grasps_key(obj: ObjectModel, gripper: Gripper, params: GraspParams) -> str:
     """The ``"grasps"`` key of :func:`midlevel.grasps.plan_grasps` for ``obj`` (an
     :class:`~midlevel.objects.ObjectModel`), ``gripper`` and ``params``
     (:class:`~midlevel.grasps.GraspParams`)."""
@@ -196,7 +207,13 @@ def grasps_key(obj, gripper, params) -> str:
     )
 
 
-def placements_key(obj, grasps, gripper, obstacles, params) -> str:
+def placements_key(
+    obj: ObjectModel,
+    grasps: GraspSet,
+    gripper: Gripper,
+    obstacles: CollisionScene | None,
+    params: PlacementParams,
+) -> str:
     """The ``"placements"`` key of :func:`midlevel.placements.plan_placements`: the object, the
     gripper, the grasp set, the obstacle bodies (:func:`obstacles_digest`), ``params``
     (:class:`~midlevel.placements.PlacementParams`) and the drop test's version (entry
@@ -212,7 +229,7 @@ def placements_key(obj, grasps, gripper, obstacles, params) -> str:
     )
 
 
-def regrasp_solver_key(solver) -> str:
+def regrasp_solver_key(solver: RegraspSolver) -> str:
     """The ``"regrasp-solver"`` key of a :class:`~midlevel.regrasp.RegraspSolver`: its object,
     gripper, grasps, robot, placements, parameters, candidate grasps and the placements used at
     the regrasp spots (its nodes' keys hold it, with their scene and pose)."""

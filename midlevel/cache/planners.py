@@ -4,17 +4,27 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
 from midlevel.cache.disk import ResultCache, _warn
 from midlevel.cache.keys import grasps_key, placements_key
 
+if TYPE_CHECKING:
+    from lowlevel.collision import CollisionScene
+    from midlevel.grasps import GraspParams, GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+    from midlevel.placements import Placement, PlacementParams
+
+_T = TypeVar("_T")
+
 __all__ = ["cached_plan_grasps", "cached_plan_placements"]
 
 
-def _grasps_from_arrays(a: Mapping[str, np.ndarray]):
+def _grasps_from_arrays(a: Mapping[str, np.ndarray]) -> GraspSet:
     from midlevel.grasps import GRASP_ARRAYS, GraspSet
 
     return GraspSet(
@@ -22,7 +32,7 @@ def _grasps_from_arrays(a: Mapping[str, np.ndarray]):
     )
 
 
-def _grasps_to_arrays(grasps) -> dict[str, np.ndarray]:
+def _grasps_to_arrays(grasps: GraspSet) -> dict[str, np.ndarray]:
     from midlevel.grasps import GRASP_ARRAYS
 
     return {
@@ -32,7 +42,7 @@ def _grasps_to_arrays(grasps) -> dict[str, np.ndarray]:
     }
 
 
-def _placements_to_arrays(placements) -> dict[str, np.ndarray]:
+def _placements_to_arrays(placements: list[Placement]) -> dict[str, np.ndarray]:
     ids = [np.asarray(p.grasp_ids, dtype=np.int64) for p in placements]
     normals = [np.full(3, np.nan) if p.facet_normal is None else p.facet_normal for p in placements]
     return {
@@ -53,7 +63,7 @@ def _placements_to_arrays(placements) -> dict[str, np.ndarray]:
     }
 
 
-def _placements_from_arrays(a: Mapping[str, np.ndarray]):
+def _placements_from_arrays(a: Mapping[str, np.ndarray]) -> list[Placement]:
     from midlevel.placements import Placement
 
     out = []
@@ -80,7 +90,9 @@ def _placements_from_arrays(a: Mapping[str, np.ndarray]):
     return out
 
 
-def _cached(cache, key, decode, label):
+def _cached(
+    cache: ResultCache, key: str, decode: Callable[[Mapping[str, np.ndarray]], _T], label: str
+) -> _T | None:
     """Decoded cached value or ``None``; a stored value that does not decode is dropped."""
     arrays = cache.get(key, label)
     if arrays is None:
@@ -93,12 +105,12 @@ def _cached(cache, key, decode, label):
 
 
 def cached_plan_grasps(
-    obj,
-    gripper,
-    params=None,
+    obj: ObjectModel,
+    gripper: Gripper,
+    params: GraspParams | None = None,
     cache_dir: str | os.PathLike | None = None,
     use_cache: bool = True,
-):
+) -> tuple[GraspSet, bool]:
     """:func:`midlevel.grasps.plan_grasps` through the cache.
 
     Returns:
@@ -120,14 +132,14 @@ def cached_plan_grasps(
 
 
 def cached_plan_placements(
-    obj,
-    grasps,
-    gripper,
-    obstacles=None,
-    params=None,
+    obj: ObjectModel,
+    grasps: GraspSet,
+    gripper: Gripper,
+    obstacles: CollisionScene | None = None,
+    params: PlacementParams | None = None,
     cache_dir: str | os.PathLike | None = None,
     use_cache: bool = True,
-):
+) -> tuple[list[Placement], bool]:
     """:func:`midlevel.placements.plan_placements` through the cache (the key also covers the
     grasp set and the obstacle bodies, see :func:`~midlevel.cache.keys.placements_key`).
 

@@ -17,8 +17,12 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from midlevel.regrasp_graph import GraphPath, RegraspGraph
 
 __all__ = ["COLORS", "first_layer_layout", "plot_regrasp_graph"]
 
@@ -33,7 +37,7 @@ def _spot(name: str) -> int:
     return int(m.group(1)) if m else 0
 
 
-def first_layer_layout(graph, path) -> dict[str, np.ndarray]:
+def first_layer_layout(graph: RegraspGraph, path: GraphPath | None) -> dict[str, np.ndarray]:
     """Node positions ``(2,)`` of the first layer: the path's nodes on ``y = 0`` from
     ``x = 0`` (start) to ``x = 1`` (goal) in path order; every other placement in a row of its
     regrasp spot (spot 0 at ``y = 1``, spot 1 at ``y = -1``, spot 2 at ``y = 2``, ...), spread
@@ -68,7 +72,9 @@ def _passes_over(a: np.ndarray, b: np.ndarray, pts: list[np.ndarray], r: float) 
     return False
 
 
-def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> Path:
+def plot_regrasp_graph(
+    graph: RegraspGraph, path: GraphPath | None, out: str | os.PathLike, title: str = ""
+) -> Path:
     """Draw the first layer and the path's part of the second layer (see the module
     docstring) into the PNG ``out`` (parent folders are created).
 
@@ -87,8 +93,8 @@ def plot_regrasp_graph(graph, path, out: str | os.PathLike, title: str = "") -> 
     ys = [p[1] for p in pos.values()]
     n_rows = int(max(ys) - min(ys)) + 1
     fig = plt.figure(figsize=(11, 2.2 + 1.3 * n_rows + 2.6))
-    top = fig.add_axes([0.02, 2.6 / (2.2 + 1.3 * n_rows + 2.6), 0.96, 0.72 - 0.1])
-    bottom = fig.add_axes([0.02, 0.02, 0.96, 2.3 / (2.2 + 1.3 * n_rows + 2.6)])
+    top = fig.add_axes((0.02, 2.6 / (2.2 + 1.3 * n_rows + 2.6), 0.96, 0.72 - 0.1))
+    bottom = fig.add_axes((0.02, 0.02, 0.96, 2.3 / (2.2 + 1.3 * n_rows + 2.6)))
     path_pairs = set()
     if path is not None:
         path_pairs = {frozenset(e) for e in zip(path.nodes[:-1], path.nodes[1:], strict=True)}

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -49,6 +50,14 @@ from midlevel.stability import (
     tip_angle,
     tip_height,
 )
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from lowlevel.collision import CollisionScene
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
 
 __all__ = [
     "Placement",
@@ -257,7 +266,7 @@ class PlacementParams:
         return min(SUPPORT_TOL_FRACTION * float(radius), MAX_SUPPORT_TOL)
 
 
-def object_radius(vertices: np.ndarray, center_of_mass: Sequence[float]) -> float:
+def object_radius(vertices: np.ndarray, center_of_mass: np.ndarray | Sequence[float]) -> float:
     """The object's size for the scaled defaults of :class:`PlacementParams`: the largest
     distance (m) from ``center_of_mass`` (3,) to one of ``vertices`` (n, 3), both in the
     object frame (independent of the frame's orientation)."""
@@ -269,7 +278,7 @@ def object_radius(vertices: np.ndarray, center_of_mass: Sequence[float]) -> floa
 
 
 # --- stable placements -----------------------------------------------------------------------
-def _object_mesh(obj):
+def _object_mesh(obj: ObjectModel) -> trimesh.Trimesh:
     mesh = getattr(obj, "mesh", None)
     if mesh is None or len(getattr(mesh, "faces", ())) == 0:
         raise InputError(
@@ -278,7 +287,7 @@ def _object_mesh(obj):
     return mesh
 
 
-def stable_placements(obj, params: PlacementParams | None = None) -> list[Placement]:
+def stable_placements(obj: ObjectModel, params: PlacementParams | None = None) -> list[Placement]:
     """The statically stable resting poses of ``obj`` on a horizontal table (paper IV-B).
 
     The convex hull's triangles are merged into facets: triangles are taken largest first and
@@ -352,7 +361,14 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     normals_kept = facet_normals[kept]
     supports = order[kept]
     if params.cluster_angle > params.coplanar_tol and len(kept) > 1:
-        columns = (normals_kept, offsets, margins, solid_angles, relative, fragility)
+        columns: tuple[np.ndarray, ...] = (
+            normals_kept,
+            offsets,
+            margins,
+            solid_angles,
+            relative,
+            fragility,
+        )
         supports, labels, columns = _merge_same_faces(
             vertices, faces, labels, n_facets, supports, tol[kept], columns, support_tol, params
         )
@@ -364,7 +380,9 @@ def stable_placements(obj, params: PlacementParams | None = None) -> list[Placem
     return _judge(obj, placements, params, vertices)
 
 
-def _object_hull(obj) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _object_hull(
+    obj: ObjectModel,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The convex hull of ``obj``'s mesh (:func:`~midlevel.hull_facets._convex_hull`:
     vertices, faces, unit normals, areas) and its centre of mass ``(3,)``.
 
@@ -552,7 +570,11 @@ def _placements(
 
 
 def plan_placements(
-    obj, grasps, gripper, obstacles=None, params: PlacementParams | None = None
+    obj: ObjectModel,
+    grasps: GraspSet,
+    gripper: Gripper,
+    obstacles: CollisionScene | None = None,
+    params: PlacementParams | None = None,
 ) -> list[Placement]:
     """:func:`stable_placements` followed by :func:`associate_grasps` (paper IV-B)."""
     params = PlacementParams() if params is None else params

@@ -56,7 +56,7 @@ def mesh_geometry(vertices: np.ndarray, faces: np.ndarray) -> fcl.BVHModel:
     return model
 
 
-def box_geometry(extents: Sequence[float]) -> fcl.Box:
+def box_geometry(extents: Sequence[float] | np.ndarray) -> fcl.Box:
     """An fcl box centred on its frame's origin with full side lengths ``extents`` (metres)."""
     x, y, z = (float(e) for e in extents)
     if min(x, y, z) <= 0:

@@ -62,7 +62,7 @@ def is_rigid(T: np.ndarray, atol: float = 1e-6) -> np.ndarray:
 
 
 def make_transform(
-    rotation: np.ndarray | None = None, translation: Sequence[float] | None = None
+    rotation: np.ndarray | None = None, translation: Sequence[float] | np.ndarray | None = None
 ) -> np.ndarray:
     """Build ``(..., 4, 4)`` transforms from ``(..., 3, 3)`` rotations and ``(..., 3)`` translations."""
     R = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)

@@ -169,7 +169,7 @@ def assembly_layout() -> dict[str, np.ndarray]:
     """
     # make_transform takes a (3,) array, its annotation names a Sequence
     offsets = _interlock_offsets().items()
-    return {name: make_transform(None, t) for name, t in offsets}  # type: ignore[arg-type]
+    return {name: make_transform(None, t) for name, t in offsets}
 
 
 def assembly_directions() -> dict[str, np.ndarray]:

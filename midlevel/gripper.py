@@ -181,7 +181,7 @@ def box_part(
         vertices=v,
         faces=f,
         # make_transform takes a (3,) array too, its annotation names a Sequence
-        T_tcp_part_closed=make_transform(None, center),  # type: ignore[arg-type]
+        T_tcp_part_closed=make_transform(None, center),
         finger_sign=finger_sign,
         is_box=True,
         extents=ext,
@@ -249,7 +249,7 @@ class Gripper:
                 if p.is_box:
                     assert p.extents is not None  # a box part has its extents
                     # (3,) array: box_geometry takes any three numbers, its annotation a Sequence
-                    self._geometries.append(box_geometry(p.extents))  # type: ignore[arg-type]
+                    self._geometries.append(box_geometry(p.extents))
                 else:
                     self._geometries.append(mesh_geometry(p.vertices, p.faces))
         return tuple(self._geometries)

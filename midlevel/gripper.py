@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
+from lowlevel.collision import box_geometry, mesh_geometry
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform
 
@@ -243,8 +244,6 @@ class Gripper:
         """fcl collision geometries of :attr:`parts`, in order (a box primitive for a box part,
         a BVH mesh otherwise), made once."""
         if not self._geometries:
-            from lowlevel.collision import box_geometry, mesh_geometry
-
             for p in self.parts:
                 if p.is_box:
                     assert p.extents is not None  # a box part has its extents
@@ -390,7 +389,7 @@ def robotiq_2f85() -> Gripper:
 
 
 def _panda_hand() -> Gripper:
-    from midlevel.panda_hand import panda_hand
+    from midlevel.panda_hand import panda_hand  # cycle: the Panda hand is built of Gripper parts
 
     return panda_hand()
 

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.collision import mesh_geometry
 from midlevel.mesh_queries import BVH_MIN_PAIRS, _mesh_bvh, points_inside
 
 if TYPE_CHECKING:
@@ -153,8 +154,6 @@ def _part_geometry(part: GripperPart) -> fcl.CollisionGeometry:
     """The fcl geometry of ``part``: a box primitive for a box part, else its BVH mesh."""
     import fcl
 
-    from lowlevel.collision import mesh_geometry
-
     if part.is_box:
         assert part.extents is not None  # a box part has its extents
         return fcl.Box(*part.extents)
@@ -175,8 +174,6 @@ def _narrow_phase(
     object frame), stopping at a pose's first colliding part; sets ``out`` for the poses that
     collide and returns the number of fcl calls."""
     import fcl
-
-    from lowlevel.collision import mesh_geometry
 
     k = len(parts)
     # the object's BVH only when some pose needs it (building it costs ~4 us per triangle)

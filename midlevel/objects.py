@@ -39,6 +39,7 @@ import numpy as np
 import trimesh
 
 from lowlevel.errors import InputError
+from midlevel.catalogue import CATALOGUE
 from midlevel.catalogue_meshes import _CATALOGUE, _base_centred, _manifold, _to_trimesh, _union
 
 _log = logging.getLogger(__name__)
@@ -184,7 +185,6 @@ class ObjectModel:
 
 def catalogue() -> dict[str, str]:
     """Catalogue object names mapped to a one-line description."""
-    from midlevel.catalogue import CATALOGUE
 
     return {name: entry.description for name, entry in CATALOGUE.items()}
 

@@ -12,7 +12,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.collision import collide_poses, geometry_local_aabb, halfspace_parameters
 from lowlevel.errors import InputError
+from lowlevel.transform import invert
 
 if TYPE_CHECKING:
     from lowlevel.collision import CollisionScene
@@ -202,12 +204,6 @@ def _obstacle_hits(
     """Adds to ``hits`` the (placement, grasp) pairs each body of ``obstacles`` removes (see
     :func:`associate_grasps_report`): a half-space by the parts' lowest points, another body by
     a box test then fcl (not for the pairs the table, or that body, already removes)."""
-    from lowlevel.collision import (
-        collide_poses,
-        geometry_local_aabb,
-        halfspace_parameters,
-    )
-    from lowlevel.transform import invert
 
     # grasps the table removes are not tested against obstacle meshes (the costly part)
     skip = np.zeros(shape, dtype=bool)

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.collision import geometry_local_aabb, halfspace_parameters
 from lowlevel.transform import transform_points
 
 if TYPE_CHECKING:
@@ -155,8 +156,6 @@ def _obstacle_meshes(obstacles) -> list[tuple[np.ndarray, np.ndarray]]:
     if obstacles is None:
         return []
     if hasattr(obstacles, "names") and hasattr(obstacles, "body"):  # a CollisionScene
-        from lowlevel.collision import geometry_local_aabb, halfspace_parameters
-
         out = []
         for name in obstacles.names:
             body = obstacles.body(name)

@@ -15,9 +15,10 @@ from typing import TYPE_CHECKING, overload
 
 import numpy as np
 
-from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.collision import CollisionScene, collide_poses, geometry_local_aabb, mesh_geometry
 from lowlevel.errors import MidLevelError
 from lowlevel.ik import solve_ik, solve_ik_path
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker, _fcl_geometry
 from lowlevel.transform import invert
 from midlevel.placements import Placement, associate_grasps_report
 from midlevel.regrasp_graph import NodeGrasps
@@ -312,7 +313,6 @@ class PoseChecker:
         the object. With ``extra``, ``scene`` holds only bodies added to a world where these
         checks passed: the robot is checked against them alone (not against itself or the
         object)."""
-        from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 
         k = len(ids)
         if k == 0:
@@ -362,7 +362,6 @@ class PoseChecker:
         at ``Q`` ``(k, n_arm)`` and jaw ``widths`` ``(k,)`` meets the box of a robot geometry it
         may not touch (not of :attr:`~lowlevel.robot.Robot.touch_links`); elsewhere the held
         object clears the robot."""
-        from lowlevel.collision import geometry_local_aabb
 
         robot = self.robot
         if len(ids) == 0:
@@ -378,8 +377,6 @@ class PoseChecker:
                     assert g.vertices is not None  # a mesh geometry has its hull vertices
                     boxes.append((g.vertices.min(axis=0), g.vertices.max(axis=0)))
                 else:
-                    from lowlevel.robot_collision import _fcl_geometry
-
                     boxes.append(geometry_local_aabb(_fcl_geometry(g)))
             self._robot_boxes = (
                 np.array([b[0] for b in boxes], dtype=np.float64),
@@ -405,7 +402,6 @@ class PoseChecker:
         """``(k,)`` bool: whether the object held by grasps ``ids`` ``(k,)`` with the robot at
         ``Q`` ``(k, n_arm)`` clears every body of ``scene``: bounding boxes first (the object's
         box corners in the world against each body's), fcl for the overlapping ones."""
-        from lowlevel.collision import collide_poses, geometry_local_aabb
 
         ok = np.ones(len(ids), dtype=bool)
         if len(ids) == 0:

@@ -39,7 +39,8 @@ import numpy as np
 from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError, MidLevelError
 from lowlevel.ik import IKParams
-from lowlevel.transform import make_transform
+from lowlevel.transform import is_rigid, make_transform
+from midlevel.cache import make_key, obstacles_digest, regrasp_solver_key
 from midlevel.keyposes import expand_path
 from midlevel.placements import Placement
 from midlevel.pose_checks import PoseChecker, PoseSpec, scene_key
@@ -362,7 +363,6 @@ class RegraspSolver:
 
     # --- persistent cache of the offline part ---------------------------------------------------
     def _key(self, kind: str, scene: CollisionScene, **parts) -> str:
-        from midlevel.cache import make_key, obstacles_digest, regrasp_solver_key
 
         if self._digest is None:
             self._digest = regrasp_solver_key(self)
@@ -530,7 +530,6 @@ class RegraspSolver:
         return scene
 
     def _check_pose(self, T, label: str, scene: CollisionScene) -> np.ndarray:
-        from lowlevel.transform import is_rigid
 
         T = np.asarray(T, dtype=np.float64)
         if T.shape != (4, 4) or not bool(is_rigid(T, atol=1e-5)):

@@ -169,7 +169,7 @@ def _judge(
     passing = np.flatnonzero(angles >= params.min_tip_angle)
     dropped = None
     if params.drop_test and len(passing):
-        from midlevel.droptest import drop_test, mass_properties
+        from midlevel.droptest import drop_test, mass_properties  # cycle: droptest reads stability
 
         poses = np.stack([placements[i].T_world_object for i in passing])
         dropped = drop_test(hull, mass_properties(obj.mesh), poses)

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.collision import geometry_support, halfspace_parameters
 from midlevel.cache import versions
 
 if TYPE_CHECKING:
@@ -171,7 +172,6 @@ def obstacles_digest(obstacles: CollisionScene | None) -> str:
     """
     if obstacles is None or len(obstacles) == 0:
         return "none"
-    from lowlevel.collision import geometry_support, halfspace_parameters
 
     h = hashlib.sha256()
     for name in obstacles.names:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Mapping, Sequence
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import numpy as np
 from pydantic import (
@@ -240,13 +240,16 @@ def format_validation_error(
     return f"{label}: {where}: {msg}{more}" if where else f"{label}: {msg}{more}"
 
 
+_ModelT = TypeVar("_ModelT", bound=BaseModel)
+
+
 def validate_model(
-    model: type[BaseModel],
+    model: type[_ModelT],
     data: object,
     label: str,
     style: str,
     prefix: Sequence[object] = (),
-) -> Any:
+) -> _ModelT:
     """``model`` validated from ``data``, or one :class:`InputError` line (``style`` ``toml``
     or ``json`` words the message)."""
     try:

@@ -50,9 +50,9 @@ class PoseTable(StrictModel):
     """A scene pose: ``{ xyz = [x, y, z], rpy = [roll, pitch, yaw] }`` (metres, radians,
     ``R = Rz(yaw) Ry(pitch) Rx(roll)``, both optional) or ``{ matrix = [[...] x 4] }``."""
 
-    xyz: Vec3 | None = Field(None, description="position, metres")
-    rpy: Vec3 | None = Field(None, description="roll, pitch, yaw, radians")
-    matrix: Pose4 | None = Field(None, description="row-major 4x4 rigid transform")
+    xyz: Vec3 | None = Field(default=None, description="position, metres")
+    rpy: Vec3 | None = Field(default=None, description="roll, pitch, yaw, radians")
+    matrix: Pose4 | None = Field(default=None, description="row-major 4x4 rigid transform")
 
     @model_validator(mode="after")
     def _one_form(self):
@@ -95,9 +95,9 @@ class PlacementGoalTable(StrictModel):
         description="index of the placement, as `tamp placements OBJECT` lists them"
     )
     xy: Vec2 = Field(description="where the centre of mass goes, metres")
-    yaw: Number = Field(0.0, description="turn about the vertical, radians")
+    yaw: Number = Field(default=0.0, description="turn about the vertical, radians")
     on: Name | None = Field(
-        None, description="obstacle the object is lowered onto; default: the table"
+        default=None, description="obstacle the object is lowered onto; default: the table"
     )
 
 
@@ -115,30 +115,31 @@ GoalTable = Annotated[
 class RobotSection(StrictModel):
     """``[robot]``: a shipped configuration by ``name``, or any ``urdf`` with its ``tcp_frame``."""
 
-    name: Name = Field("panda", description="shipped configuration: 'panda' or 'ur5'")
-    urdf: Name | None = Field(None, description="URDF path relative to the scene file")
+    name: Name = Field(default="panda", description="shipped configuration: 'panda' or 'ur5'")
+    urdf: Name | None = Field(default=None, description="URDF path relative to the scene file")
     tcp_frame: Name | None = None
     gripper: Name | None = Field(
-        None, description="gripper model ('panda', 'robotiq85'); default: the robot's own hand"
+        default=None,
+        description="gripper model ('panda', 'robotiq85'); default: the robot's own hand",
     )
     base: PoseTable | None = None
-    home: list[Number] | None = Field(None, description="home joint angles, radians")
+    home: list[Number] | None = Field(default=None, description="home joint angles, radians")
 
 
 class PlannerSection(StrictModel):
     """``[planner]``: mid-level parameters."""
 
-    mu: Positive = Field(0.3, description="friction coefficient")
-    omega: Positive = Field(0.05, description="length of the motion primitives, metres")
+    mu: Positive = Field(default=0.3, description="friction coefficient")
+    omega: Positive = Field(default=0.05, description="length of the motion primitives, metres")
     seed: Annotated[int, Field(ge=0)] = 0
     robust_grasp_weight: NonNegative = Field(
-        2.0,
+        default=2.0,
         description="radians of arm motion the regrasp graph adds to a transfer per unit of "
         "a grasp's non-robustness (1 - its closure probability under pose noise); 0: motion "
         "alone chooses the grasps",
     )
     min_margin: NonNegative | None = Field(
-        None,
+        default=None,
         description="metres the centre of mass must project inside a placement's support "
         "polygon; default a thousandth of the object's radius (midlevel.placements)",
     )
@@ -150,14 +151,14 @@ class ObstacleEntry(StrictModel):
     name: Name | None = None
     mesh: Name = Field(description="catalogue name or mesh file relative to the scene file")
     pose: PoseTable = PoseTable()
-    scale: Positive = Field(1.0, description="uniform mesh scale (0.001 for millimetres)")
+    scale: Positive = Field(default=1.0, description="uniform mesh scale (0.001 for millimetres)")
 
 
 class RegraspEntry(StrictModel):
     """``[[regrasp]]``: a table spot where intermediate placements may be made."""
 
     xy: Vec2 = Field(description="position on the table, metres")
-    yaw: Number = Field(0.0, description="radians")
+    yaw: Number = Field(default=0.0, description="radians")
 
 
 class GraspRegionEntry(StrictModel):
@@ -167,15 +168,15 @@ class GraspRegionEntry(StrictModel):
     lower: Vec3 = Field(description="lowest corner, metres, object frame")
     upper: Vec3 = Field(description="highest corner, metres, object frame")
     axis: Vec3 | None = Field(
-        None,
+        default=None,
         description="closing direction of the fingers, object frame, either sign (e.g. "
         "across a handle); default: any",
     )
     max_angle_deg: Annotated[float, Field(gt=0.0, le=90.0)] = Field(
-        20.0, description="how far the closing direction may tilt from axis, degrees"
+        default=20.0, description="how far the closing direction may tilt from axis, degrees"
     )
     applies: Literal["goal", "everywhere"] = Field(
-        "goal",
+        default="goal",
         description="goal: only the grasp that reaches the goal must lie in the box; "
         "everywhere: every grasp of the plan (regrasps included)",
     )
@@ -192,29 +193,31 @@ class GraspRegionEntry(StrictModel):
 class ObjectEntry(StrictModel):
     """``[objects.NAME]``: an object to reorient."""
 
-    mesh: Name | None = Field(None, description="catalogue name or mesh file; default: NAME")
+    mesh: Name | None = Field(
+        default=None, description="catalogue name or mesh file; default: NAME"
+    )
     start: PoseTable
     goal: GoalTable | None = Field(
-        None,
+        default=None,
         description="a pose ({ xyz, rpy } or { matrix }) or a stable placement "
         "({ placement = K, xy = [x, y], yaw, on })",
     )
     backward: Vec3 = Field(
-        [0.0, 0.0, 1.0], description="retraction direction at the goal (non-zero)"
+        default=[0.0, 0.0, 1.0], description="retraction direction at the goal (non-zero)"
     )
-    scale: Positive = Field(1.0, description="uniform mesh scale (0.001 for millimetres)")
+    scale: Positive = Field(default=1.0, description="uniform mesh scale (0.001 for millimetres)")
     goal_kind: Literal["place", "hold"] = Field(
-        "place",
+        default="place",
         description="place: released at the goal (must rest stably); hold: kept in the hand "
         "at the goal (a tool at its working pose): the plan ends there, no release, no retreat",
     )
     grasp_region: GraspRegionEntry | None = Field(
-        None,
+        default=None,
         description="where the hand must hold the object at its goal; default: the "
         "catalogue's functional region for a held goal (the drill's handle), else anywhere",
     )
     use: Vec3 | None = Field(
-        None,
+        default=None,
         description="with goal_kind = 'hold': a use motion at the goal, the held object moved "
         "straight by this displacement (metres, object frame) and back (e.g. a drill advancing "
         "10 mm along its bit)",
@@ -250,7 +253,7 @@ class SceneFile(StrictModel):
     model_config = ConfigDict(title="reorient-tamp scene file")
 
     format: Literal["reorient-scene/1"] | None = Field(
-        None, description=f"file format version; absent means {SCENE_FORMAT!r}"
+        default=None, description=f"file format version; absent means {SCENE_FORMAT!r}"
     )
     robot: RobotSection = RobotSection()
     planner: PlannerSection = PlannerSection()

@@ -18,8 +18,14 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from lowlevel.robot import Robot
+    from midlevel.objects import ObjectModel
+    from tamp.core.world import World
 
 __all__ = ["STRIP_COLORS", "action_strip", "robot_meshes"]
 
@@ -62,7 +68,9 @@ def _primitive(kind: str, params: tuple) -> tuple[np.ndarray, np.ndarray] | None
     return np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64)
 
 
-def robot_meshes(robot, q: np.ndarray, width: float) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+def robot_meshes(
+    robot: Robot, q: np.ndarray, width: float
+) -> list[tuple[np.ndarray, np.ndarray, bool]]:
     """The robot's collision geometry at ``q`` ``(n_arm,)`` and jaw ``width`` (m), in the world.
 
     Returns:
@@ -115,7 +123,7 @@ def _nice_length(span: float) -> float:
     return best
 
 
-def _arrow(ax, start: np.ndarray, vec: np.ndarray) -> None:
+def _arrow(ax, start: np.ndarray, vec: np.ndarray | Sequence[float]) -> None:
     ax.quiver(*start, *vec, color=_ARROW, linewidth=2.2, arrow_length_ratio=0.35, normalize=False)
 
 
@@ -143,7 +151,7 @@ def _motion_arrows(ax, kind: str, T_tcp: np.ndarray, width: float, r: float) -> 
 
 
 def action_strip(
-    world,
+    world: World,
     actions: Sequence,
     index: int,
     out: str | os.PathLike,
@@ -204,8 +212,8 @@ class _StripContext:
     action and the obstacles (world vertices and faces each), and the inset's view (centre and
     radius, m)."""
 
-    robot: object
-    moved: object
+    robot: Robot
+    moved: ObjectModel
     obj_radius: float
     others: dict[str, tuple[np.ndarray, np.ndarray]]
     obstacles: list[tuple[np.ndarray, np.ndarray]]
@@ -213,18 +221,23 @@ class _StripContext:
     full_r: float
 
 
-def _strip_context(world, actions: Sequence, index: int) -> _StripContext:
+def _strip_context(world: World, actions: Sequence, index: int) -> _StripContext:
     """The :class:`_StripContext` of ``actions[index]``: the objects of the actions before it
     at their goals, the others at their starts."""
+    from lowlevel.robot import Robot
+
+    robot = world.robot
+    assert isinstance(robot, Robot), "a world's robot is a lowlevel.robot.Robot"
     action = actions[index]
     name = action.object_name
     keys = list(action.plan.keyposes)
     placed = {a.object_name for a in actions[:index]}
-    others = {}
+    others: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for n, spec in world.scene.objects.items():
         if n == name:
             continue
         T = spec.T_world_goal if n in placed else spec.T_world_start
+        assert T is not None, f"{n}, placed by an earlier action, has a goal"
         obj = world.objects[n]
         others[n] = (obj.vertices @ T[:3, :3].T + T[:3, 3], np.asarray(obj.faces))
     obstacles = []
@@ -236,7 +249,7 @@ def _strip_context(world, actions: Sequence, index: int) -> _StripContext:
     obj_radius = float(np.max(np.linalg.norm(moved.vertices - moved.vertices.mean(axis=0), axis=1)))
 
     # the inset's view: the objects, obstacles, the robot base and the hand at every key pose
-    base = np.asarray(world.robot.T_world_base, dtype=float)[None, :3, 3]
+    base = np.asarray(robot.T_world_base, dtype=float)[None, :3, 3]
     pts = [base] + [V for V, _ in others.values()] + [V for V, _ in obstacles]
     for k in keys:
         T = np.asarray(k.T_world_object)
@@ -244,7 +257,7 @@ def _strip_context(world, actions: Sequence, index: int) -> _StripContext:
         pts.append(np.asarray(k.T_world_tcp)[None, :3, 3])
     all_pts = np.concatenate(pts)
     full_center, full_r = _scene_bounds(np.concatenate([all_pts, base + [0, 0, 0.9]]))
-    return _StripContext(world.robot, moved, obj_radius, others, obstacles, full_center, full_r)
+    return _StripContext(robot, moved, obj_radius, others, obstacles, full_center, full_r)
 
 
 def _key_panel(

@@ -163,7 +163,9 @@ def check_trajectories(plan: PlanFile, n_arm: int) -> None:
             )
 
 
-def path_reference(times: np.ndarray, Q: np.ndarray):
+def path_reference(
+    times: np.ndarray, Q: np.ndarray
+) -> Callable[[float], tuple[np.ndarray, np.ndarray]]:
     """The arm reference through the waypoints ``Q`` ``(n, n_arm)`` (rad) at ``times``
     ``(n,)`` (s): exactly the planned polyline in joint space, timed by a smooth progress.
 

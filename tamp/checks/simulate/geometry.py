@@ -22,6 +22,7 @@ density, exact for any closed mesh), not from the parts.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -83,6 +84,12 @@ class MassProperties:
     inertia: tuple[tuple[float, float, float], ...]
 
 
+def _triple(v: Iterable[float]) -> tuple[float, float, float]:
+    """The three numbers of ``v`` (a ``(3,)`` array) as a float triple."""
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
+
+
 def _trimesh(vertices: np.ndarray, faces: np.ndarray, label: str):
     import trimesh
 
@@ -106,8 +113,8 @@ def mass_properties(
     mesh.density = float(density)
     return MassProperties(
         mass=float(mesh.mass),
-        center=tuple(float(v) for v in mesh.center_mass),
-        inertia=tuple(tuple(float(v) for v in row) for row in mesh.moment_inertia),
+        center=_triple(mesh.center_mass),
+        inertia=tuple(_triple(row) for row in mesh.moment_inertia),
     )
 
 
@@ -129,7 +136,7 @@ def decompose(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> D
 
 
 def _mesh_part(points: np.ndarray) -> ConvexPart:
-    return ConvexPart("mesh", vertices=tuple(tuple(float(c) for c in p) for p in points))
+    return ConvexPart("mesh", vertices=tuple(_triple(p) for p in points))
 
 
 def _inside_z_parity(mesh, points: np.ndarray) -> np.ndarray:
@@ -187,8 +194,8 @@ def _boxes(mesh) -> list[ConvexPart]:
         parts.append(
             ConvexPart(
                 "box",
-                center=tuple(float(v) for v in 0.5 * (lo + hi)),
-                half_size=tuple(float(v) for v in 0.5 * (hi - lo)),
+                center=_triple(0.5 * (lo + hi)),
+                half_size=_triple(0.5 * (hi - lo)),
             )
         )
     return parts
@@ -225,7 +232,7 @@ def _part(points: np.ndarray) -> ConvexPart:
         if abs(float(np.prod(size)) - hull.volume) <= CONVEX_REL_TOL * float(np.prod(size)):
             return ConvexPart(
                 "box",
-                center=tuple(float(v) for v in 0.5 * (lo + hi)),
-                half_size=tuple(float(v) for v in 0.5 * size),
+                center=_triple(0.5 * (lo + hi)),
+                half_size=_triple(0.5 * size),
             )
     return _mesh_part(points)

@@ -35,6 +35,7 @@ import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -103,7 +104,7 @@ _TORSION = 0.005  # torsional friction length, m
 _ERD = "package://example-robot-data/"
 
 
-def import_mujoco():
+def import_mujoco() -> ModuleType:
     """The ``mujoco`` module, imported on first use (offscreen rendering through EGL unless
     ``MUJOCO_GL`` says otherwise)."""
     os.environ.setdefault("MUJOCO_GL", "egl")

@@ -21,12 +21,17 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lowlevel.errors import InputError
 from tamp.checks.simulate.control import SETTLE_S
 from tamp.formats import PlanFile
+
+if TYPE_CHECKING:
+    import mujoco
+    from PIL import Image
 
 __all__ = [
     "VIDEO_FPS",
@@ -160,7 +165,8 @@ def _pick(action) -> list[tuple[int, str]]:
     releases = [i for i, k in enumerate(keys) if k.kind == "release"]
     at_goal = [i for i in releases if keys[i].node == "goal"]
     holds = any(k.kind in ("hold", "use") for k in keys)  # a tool kept in the hand
-    release = (at_goal or ([] if holds else releases) or [None])[-1]
+    candidates = at_goal or ([] if holds else releases)
+    release = candidates[-1] if candidates else None
     seen: set[str] = set()
     for i, k in enumerate(keys):
         if k.kind in ("grasp", "lift", "hold") and k.kind in seen:
@@ -309,7 +315,7 @@ def fit_camera(
     return lookat, float(np.max(np.abs(V[:, :2]) / tan - V[:, 2:3]))
 
 
-def geom_corners(model, data, mask: np.ndarray) -> np.ndarray:
+def geom_corners(model: mujoco.MjModel, data: mujoco.MjData, mask: np.ndarray) -> np.ndarray:
     """``(8 k, 3)`` world corners of the bounding boxes of the ``k`` geoms in ``mask``
     ``(ngeom,)`` bool (MuJoCo's ``geom_aabb``, in each geom's frame)."""
     ids = np.flatnonzero(mask)
@@ -341,7 +347,7 @@ class Recorder:
         self.frames: list[np.ndarray] = []
         #: The key frame of each recorded strip frame.
         self.recorded: list[KeyFrame] = []
-        self._renderers: dict[tuple, object] = {}
+        self._renderers: dict[tuple, Any] = {}  # mujoco.Renderer (an untyped module)
         self._wanted = key_frames(plan) if mode == "strip" else ()
         self._next = 0
         self._last_video = -1.0
@@ -466,7 +472,7 @@ def _focus_geoms(sim) -> dict[str, np.ndarray]:
     return out
 
 
-def draw_strip(layout: StripLayout, images: Sequence[np.ndarray]):
+def draw_strip(layout: StripLayout, images: Sequence[np.ndarray]) -> Image.Image:
     """The strip as a PIL image: each picture in its box, its caption below."""
     from PIL import Image, ImageDraw, ImageFont
 

@@ -218,12 +218,12 @@ class ActionResult:
 def _release_support(a: ActionResult) -> str:
     """`` (margin 5.0 mm, tips at 26.6 deg; rest 0.3 mm / 0.1 deg)`` of the action's least
     stable release, or nothing without one."""
-    rel = [t for t in a.transfers if t.support is not None and t.rest is not None]
-    if not rel:
+    supports = [t.support for t in a.transfers if t.support is not None and t.rest is not None]
+    if not supports:
         return ""
-    t = min(rel, key=lambda t: t.support.margin)
-    margin = "no support polygon" if not np.isfinite(t.support.margin) else (
-        f"margin {1000 * t.support.margin:.1f} mm, tips at {t.support.tip_deg:.1f} deg"
+    support = min(supports, key=lambda s: s.margin)
+    margin = "no support polygon" if not np.isfinite(support.margin) else (
+        f"margin {1000 * support.margin:.1f} mm, tips at {support.tip_deg:.1f} deg"
     )  # fmt: skip
     return f" ({margin}; rest {a.rest})"
 
@@ -343,6 +343,7 @@ def _evaluate_transfer(
     key pose after the transfer, preferring a ``release`` one) the pose against the planned one
     and how far the object moves until it is grasped again or has settled."""
     traj = action.trajectory
+    assert traj is not None, "only an action with a trajectory is simulated"
     name = action.object
     kinds = [k.kind for k in action.keyposes]
     wp_kp = list(traj.keypose)

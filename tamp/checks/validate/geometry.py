@@ -3,7 +3,13 @@ planar convex hulls (metres, radians; poses are ``(4, 4)`` float matrices)."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    import coal
+    import pinocchio as pin
 
 __all__ = [
     "invert",
@@ -49,7 +55,7 @@ def transform_points(T: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.asarray(P, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
 
 
-def se3(T: np.ndarray):
+def se3(T: np.ndarray) -> pin.SE3:
     """A pinocchio ``SE3`` of ``T``."""
     import pinocchio as pin
 
@@ -57,7 +63,7 @@ def se3(T: np.ndarray):
     return pin.SE3(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
-def bvh(vertices: np.ndarray, faces: np.ndarray):
+def bvh(vertices: np.ndarray, faces: np.ndarray) -> coal.BVHModelOBBRSS:
     """A coal triangle-mesh (``BVHModelOBBRSS``) of ``vertices`` (m) and ``faces``."""
     import coal
 

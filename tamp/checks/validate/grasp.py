@@ -243,7 +243,9 @@ def finger_penetration(
     for part, C in _parts_in_jaw_frame(gripper, width):
         if part.finger_sign == 0:
             continue
-        d = deepest_point(P, faces, convex_part(C), np.array([0.0, part.finger_sign, 0.0]))
+        hull = convex_part(C)
+        assert hull is not None, "a hull not shrunk is never empty"
+        d = deepest_point(P, faces, hull, np.array([0.0, part.finger_sign, 0.0]))
         deepest = max(deepest, d - width / 2.0)
     return deepest
 

@@ -64,7 +64,7 @@ class Waypoints:
     kp_waypoint: np.ndarray
     times: np.ndarray | None = None
 
-    def label(self, i: int) -> str:
+    def label(self, i: int | np.integer) -> str:
         """The segment label of waypoint ``i`` (its interval, or the last one)."""
         return self.labels[min(int(i), len(self.labels) - 1)]
 
@@ -95,7 +95,7 @@ def parse_grasps(action: PlanAction) -> list[tuple[np.ndarray, float]]:
     return [(np.array(g.grasp, dtype=np.float64), g.width) for g in action.grasps]
 
 
-def transfer_runs(holding: Sequence[bool]) -> np.ndarray:
+def transfer_runs(holding: Sequence[bool] | np.ndarray) -> np.ndarray:
     """Transfer index of every holding entry (consecutive holding runs), -1 elsewhere."""
     h = np.asarray(holding, dtype=bool)
     starts = h & ~np.concatenate([[False], h[:-1]])

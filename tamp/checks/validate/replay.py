@@ -209,8 +209,8 @@ class Replayer:
         runs = transfer_runs(wp.H)
         windows, kp_tcp = self._contact_windows(wp, keys)
         supports: dict[int, frozenset[int]] = {}
-        T_tcp_object = None
-        T_world_object = None
+        T_tcp_object: np.ndarray | None = None
+        T_world_object: np.ndarray | None = None
         was_holding = False
         last_hold_wp = -1
         tcp_id = robot.tcp_frame_id
@@ -233,6 +233,7 @@ class Replayer:
                 sc.set_hand(obj, T_tcp_object)
                 self._check_grasp(c, wp, keys, grasps, obj, wpi, runs, T_tcp_object)
             elif was_holding and not hold:  # the hand lets go
+                assert T_world_object is not None, "set at every state that holds"
                 sc.set_rest(obj, T_world_object)
                 self._check_release(c, keys, wp, obj, last_hold_wp, seg)
             if hold:
@@ -270,6 +271,7 @@ class Replayer:
                 seen.add(key)
                 c.hit(seg, kinds[k], key, s, i, t)
         if was_holding:  # the trajectory ends holding the object
+            assert T_world_object is not None, "set at every state that holds"
             sc.set_rest(obj, T_world_object)
             if not sc.objects[obj].hold:  # a held goal is never released
                 self._check_release(c, keys, wp, obj, last_hold_wp, wp.labels[-1])

@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +37,9 @@ from tamp.formats import (
     format_validation_error,
     resolve_reference,
 )
+
+if TYPE_CHECKING:
+    import pinocchio as pin
 
 __all__ = ["GripperPart", "ReplayGripper", "ReplayRobot", "load_plan_robot", "robot_block"]
 
@@ -449,7 +453,7 @@ class ReplayRobot:
             out[:, self._jaw_idx] = (self.clip_width(widths) / 2.0)[:, None]
         return out
 
-    def finger_placements(self, width: float) -> list[tuple[int, object]]:
+    def finger_placements(self, width: float) -> list[tuple[int, pin.SE3]]:
         """``(geometry index, pinocchio SE3 in the parent joint)`` of every finger of a gripper
         not in the URDF at jaw ``width`` (m); empty for a gripper in the URDF."""
         w = float(self.clip_width(width))

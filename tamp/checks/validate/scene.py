@@ -9,6 +9,7 @@ from :class:`~tamp.checks.validate.robot.ReplayRobot`. Object centres of mass ar
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,9 @@ from tamp.checks.validate.report import PlanFormatError
 from tamp.checks.validate.robot import ReplayRobot
 from tamp.checks.validate.tolerances import STABILITY_MARGIN, TABLE_SIZE
 from tamp.formats import PlanObject, PlanWorld
+
+if TYPE_CHECKING:
+    import coal
 
 __all__ = ["Body", "ObjectInfo", "ReplayScene"]
 
@@ -143,7 +147,7 @@ class ReplayScene:
         )
         self._active = np.ones(self.n_pairs, dtype=bool)
         self._mask_cache: dict[tuple, np.ndarray] = {}
-        self._width = None
+        self._width: float | None = None
         self.T_rest = {name: o.T_start.copy() for name, o in self.objects.items()}
         self._coal = coal
         self._req = coal.CollisionRequest()
@@ -195,9 +199,9 @@ class ReplayScene:
             pair_role.append(role)
             pair_other.append(other)
 
-        for r in moving:
+        for g in moving:
             for e in self.env_ids:
-                add(int(r), e, "collision", None, "robot-env", e)
+                add(int(g), e, "collision", None, "robot-env", e)
         for name, rid in self.rest_ids.items():
             for r in range(n_robot):
                 add(r, rid, "collision", name, "robot-rest", r)
@@ -277,7 +281,9 @@ class ReplayScene:
         M = pin.updateFramePlacement(self.model, self.aux, self.robot.tcp_frame_id)
         return self.T_world_base @ np.asarray(M.homogeneous)
 
-    def collide_object(self, name: str, T_world: np.ndarray, body_geom, T_body: np.ndarray) -> bool:
+    def collide_object(
+        self, name: str, T_world: np.ndarray, body_geom: coal.CollisionGeometry, T_body: np.ndarray
+    ) -> bool:
         coal = self._coal
         o = self.objects[name]
         res = coal.CollisionResult()

@@ -150,9 +150,9 @@ def release_problem(scene: ReplayScene, name: str, T: np.ndarray) -> str:
     pts: list[np.ndarray] = []
     supports: list[str] = []
     if scene.table_z is not None:
-        on = V[:, 2] <= scene.table_z + CONTACT_TOL
-        if on.any():
-            pts.append(V[on, :2])
+        on_table = V[:, 2] <= scene.table_z + CONTACT_TOL
+        if on_table.any():
+            pts.append(V[on_table, :2])
             supports.append("table")
     tri_obj = V[o.faces]
     for body, tri in scene.support_meshes(name):

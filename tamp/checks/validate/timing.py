@@ -67,6 +67,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def check_speeds(c: Collector, wp: Waypoints, robot: ReplayRobot) -> None:
     """``arm-speed`` and ``finger-speed`` violations of a trajectory with increasing times:
     one per joint (or the jaw) and run of consecutive too-fast intervals."""
+    assert wp.times is not None, "the speeds are checked once check_times found the times usable"
     dt = np.diff(wp.times)
     speed = np.abs(np.diff(wp.Q, axis=0)) / dt[:, None]  # (K - 1, n) rad/s
     limit = robot.velocity_limits

@@ -123,13 +123,13 @@ class LocalExecutor(Executor):
         self.workers = n
         self.max_retries = max_retries
         self._initializer = initializer
-        self._group: WorkerGroup | None = None
+        self._group: WorkerGroup[int] | None = None
 
     @property
     def description(self) -> str:
         return f"local, {self.workers} worker{'s' if self.workers != 1 else ''}"
 
-    def _get_group(self) -> WorkerGroup:
+    def _get_group(self) -> WorkerGroup[int]:
         if self._group is None:
             self._group = WorkerGroup(
                 CallProgram(self._initializer),

@@ -116,7 +116,6 @@ def precompute_one(job: PrecomputeJob) -> PrecomputeOutcome:
     from tamp.core.world import build_world
 
     t0 = time.perf_counter()
-    base = {"mesh": job.mesh, "robot": job.robot, "gripper": job.gripper}
     try:
         with tempfile.TemporaryDirectory(prefix="tamp-precompute-") as tmp:
             path = Path(tmp) / "scene.toml"
@@ -127,9 +126,13 @@ def precompute_one(job: PrecomputeJob) -> PrecomputeOutcome:
         nodes = solver.regrasp_nodes()
     except ReorientError as exc:
         error = f"{exc.tier}: {' '.join(str(exc).split())}"
-        return PrecomputeOutcome(**base, seconds=time.perf_counter() - t0, error=error)
+        return PrecomputeOutcome(
+            job.mesh, job.robot, job.gripper, seconds=time.perf_counter() - t0, error=error
+        )
     return PrecomputeOutcome(
-        **base,
+        job.mesh,
+        job.robot,
+        job.gripper,
         grasps=len(solver.grasps),
         placements=len(solver.placements),
         regrasp_nodes=len(nodes),

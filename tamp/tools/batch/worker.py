@@ -104,7 +104,7 @@ class TaskOutcome:
     worker: str = ""
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 
@@ -112,6 +112,7 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
     """Solve ``job = (task, settings)``: all three tiers and the validator (see the module
     docstring); never raises for a failure of the task itself."""
     from lowlevel.errors import ReorientError
+    from tamp.checks.validate.report import ValidationReport
     from tamp.core.solve import solve_task
 
     task, settings = job
@@ -154,16 +155,19 @@ def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
         plan_text = None
         if result.plan_path is not None:
             plan_text = Path(result.plan_path).read_text()
+    validation = result.validation
+    assert validation is None or isinstance(validation, ValidationReport), "a validator report"
     timings = {k: float(result.timings.get(k, 0.0)) for k in TIMING_KEYS}
     failure = None
     if result.status != "solved":
         failure = _one_line(result.report.splitlines()[0]) if result.report else result.status
     elif not result.ok:
-        failure = _one_line(result.validation.summary().splitlines()[0])
+        assert validation is not None, "a solved result is not ok only when found invalid"
+        failure = _one_line(validation.summary().splitlines()[0])
     return TaskOutcome(
         task.id,
         result.status,
-        None if result.validation is None else bool(result.validation.ok),
+        None if validation is None else bool(validation.ok),
         regrasps={a.object_name: a.regrasps for a in result.actions},
         timings=timings,
         rounds=result.rounds,

@@ -23,6 +23,7 @@ from tamp.formats.paths import (
     resolve_package_url,
 )
 from tamp.tools.serve.limits import Limits, Refusal, denied, pddl_too_large, too_large
+from tamp.tools.serve.models import ServiceRequest
 from tamp.tools.serve.published import Published
 from tamp.tools.serve.uploads import check_mesh_content, decode_uploads
 
@@ -123,8 +124,11 @@ def check_scene(
         try:
             if ref.startswith(PACKAGE_SCHEME):
                 path = resolve_package_url(ref, field)
+            elif relative:
+                assert base is not None, "a relative path without a folder is refused above"
+                path = base / ref
             else:
-                path = Path(ref) if not relative else base / ref
+                path = Path(ref)
             path = check_access(path, field, access)
         except AccessDenied as exc:
             raise denied(exc) from None
@@ -158,7 +162,7 @@ def _task_folder(published: Published, ref: str, limits: Limits) -> tuple[Path, 
     return folder / "domain.pddl", folder / "problem.pddl", folder / "scene.toml"
 
 
-def admit(kind: str, request, published: Published, limits: Limits) -> None:
+def admit(kind: str, request: ServiceRequest, published: Published, limits: Limits) -> None:
     """Check a request before it is queued (see the module docstring).
 
     Raises:
@@ -189,7 +193,7 @@ def _admit_solve(request, published: Published, limits: Limits) -> None:
         )
         return
     if request.task is not None:
-        files = _task_folder(published, request.task, limits)
+        files: tuple[Path, ...] = _task_folder(published, request.task, limits)
         names = [f"{request.task}/{p.name}" for p in files]
         fields = ["request: task"] * 3
         declaration = files[0].parent / "geometry.toml"
@@ -244,8 +248,11 @@ def _admit_validate(request, published: Published, limits: Limits) -> None:
         try:
             if urdf.startswith(PACKAGE_SCHEME):
                 path = resolve_package_url(urdf, field)
+            elif Path(urdf).is_absolute():
+                path = Path(urdf)
             else:
-                path = Path(urdf) if Path(urdf).is_absolute() else base / urdf
+                assert base is not None, "a relative path without base_dir is refused above"
+                path = base / urdf
             path = check_access(path, field, published.access)
         except AccessDenied as exc:
             raise denied(exc) from None
@@ -258,7 +265,9 @@ def _admit_validate(request, published: Published, limits: Limits) -> None:
 def _check_plan_geometry(plan: dict, limits: Limits) -> None:
     if not isinstance(plan, dict):
         return
-    world = plan.get("world") if isinstance(plan.get("world"), dict) else {}
+    world = plan.get("world")
+    if not isinstance(world, dict):
+        world = {}
     bodies: list[tuple[str, object]] = []
     objects = plan.get("objects")
     if isinstance(objects, dict):

@@ -36,6 +36,7 @@ import asyncio
 import contextlib
 import secrets
 import time
+from typing import TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
@@ -64,7 +65,7 @@ from tamp.tools.serve.models import (
 from tamp.tools.serve.pool import PoolError, WorkerPool
 from tamp.tools.serve.published import Published
 from tamp.tools.serve.settings import ServeSettings
-from tamp.tools.serve.worker import Job, JobOutcome
+from tamp.tools.serve.worker import Job, JobKind, JobOutcome
 
 __all__ = ["create_app", "package_version"]
 
@@ -113,7 +114,10 @@ async def _read_body(request: Request, max_body: int) -> bytes:
     return b"".join(chunks)
 
 
-def _parse(model: type[BaseModel], body: bytes) -> BaseModel:
+_ModelT = TypeVar("_ModelT", bound=BaseModel)
+
+
+def _parse(model: type[_ModelT], body: bytes) -> _ModelT:
     """``body`` as ``model``: 400 not JSON, 422 not the model."""
     from tamp.formats import format_validation_error
 
@@ -267,7 +271,7 @@ def _add_planning_routes(
 ) -> None:
     """``POST /solve``, ``/reorient``, ``/validate`` (and ``/debug/*`` with test faults)."""
 
-    async def planning(request: Request, kind: str, model: type[ServiceRequest]) -> Response:
+    async def planning(request: Request, kind: JobKind, model: type[ServiceRequest]) -> Response:
         t0 = time.perf_counter()
         owner = request.scope.get("tamp.owner", "")
         try:

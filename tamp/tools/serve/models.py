@@ -27,7 +27,7 @@ are published files only (:mod:`tamp.tools.serve.published`): anything else is r
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Final, Literal
 
 from pydantic import AfterValidator, Field, model_validator
 from pydantic_core import PydanticCustomError
@@ -57,7 +57,7 @@ __all__ = [
 ]
 
 #: Version of the request and answer formats.
-API_VERSION = 1
+API_VERSION: Final = 1
 
 
 def _not_dots(value: str) -> str:

@@ -21,7 +21,7 @@ __all__ = ["Portable"]
 
 def _python_folders() -> list[str]:
     folders = set()
-    with_site = getattr(site, "getsitepackages", lambda: [])()
+    with_site: list[str] = getattr(site, "getsitepackages", lambda: [])()
     for p in [
         *with_site,
         sysconfig.get_paths().get("purelib"),

@@ -24,9 +24,15 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from midlevel.cache import MemoryStore
 from tamp.core.verdicts import file_stamp, validation_key
+
+if TYPE_CHECKING:
+    from tamp.checks.validate.report import ValidationReport
+    from tamp.core.scene import Scene
+    from tamp.core.world import World
 
 __all__ = ["WarmState"]
 
@@ -60,7 +66,7 @@ class WarmState:
 
     # --- worlds ------------------------------------------------------------------------------
     @staticmethod
-    def world_key(scene, cache_dir: str | os.PathLike | None, use_cache: bool) -> str | None:
+    def world_key(scene: Scene, cache_dir: str | os.PathLike | None, use_cache: bool) -> str | None:
         """The key of the world of a :class:`~tamp.core.scene.Scene` read from a file (None for a
         scene without a file)."""
         if scene.path is None:
@@ -77,25 +83,37 @@ class WarmState:
         parts += [str(cache_dir), str(bool(use_cache)), os.environ.get("REORIENT_CACHE_DIR", "")]
         return hashlib.sha256("\n".join(parts).encode("utf-8")).hexdigest()
 
-    def build_world(self, scene, cache_dir: str | os.PathLike | None, use_cache: bool) -> object:
-        """:func:`tamp.core.task_checks.build_checked_world`, remembered per scene (see the module
+    def build_world(
+        self, scene: object, cache_dir: str | os.PathLike | None, use_cache: bool
+    ) -> World:
+        """:func:`tamp.core.task_checks.build_checked_world` of the
+        :class:`~tamp.core.scene.Scene` ``scene``, remembered per scene (see the module
         docstring)."""
+        from tamp.core.scene import Scene
         from tamp.core.task_checks import build_checked_world
+        from tamp.core.world import World
 
+        assert isinstance(scene, Scene), "the pipeline passes the scene it loaded"
         key = self.world_key(scene, cache_dir, use_cache)
         found = self._memory.get(key, "world")
         if found is None:
             found = build_checked_world(scene, cache_dir=cache_dir, use_cache=use_cache)
             self._memory.put(key, found, "world")
+        assert isinstance(found, World), "the memory keeps worlds under the kind 'world'"
         return found
 
     # --- validation --------------------------------------------------------------------------
     def validate(
-        self, plan: dict, base_dir: str | os.PathLike | None = None, cache=None, **options
-    ):
+        self,
+        plan: dict,
+        base_dir: str | os.PathLike | None = None,
+        cache: object = None,
+        **options: Any,
+    ) -> ValidationReport:
         """:func:`tamp.core.verdicts.validate_cached` of ``plan`` with the result cache ``cache``
-        (None: :func:`tamp.checks.validate.validate_plan`), remembered per plan content
-        (:func:`tamp.core.verdicts.validation_key`)."""
+        (a :class:`~midlevel.cache.ResultCache`; None: :func:`tamp.checks.validate.validate_plan`),
+        remembered per plan content (:func:`tamp.core.verdicts.validation_key`)."""
+        from tamp.checks.validate.report import ValidationReport
         from tamp.core.verdicts import validate_cached
 
         key = validation_key(plan, base_dir, **options)
@@ -103,4 +121,5 @@ class WarmState:
         if found is None:
             found = validate_cached(plan, base_dir, cache, **options)
             self._memory.put(key, found, "validation")
+        assert isinstance(found, ValidationReport), "the memory keeps reports as 'validation'"
         return found

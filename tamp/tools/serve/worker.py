@@ -54,8 +54,9 @@ from tamp.tools.workers.limits import JobTimeout, native_sleep, time_limit
 from tamp.tools.workers.scratch import scratch_dir
 from tamp.tools.workers.warm import warm_up
 
-__all__ = ["WorkerSettings", "Job", "JobOutcome", "ServiceProgram", "run_job"]
+__all__ = ["WorkerSettings", "JobKind", "Job", "JobOutcome", "ServiceProgram", "run_job"]
 
+#: What a job does: a planning request, or (test faults only) a crash or a sleep.
 JobKind = Literal["solve", "reorient", "validate", "crash", "sleep"]
 
 
@@ -133,7 +134,7 @@ def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> 
 
     settings = ctx.settings
     if request.task is not None:
-        task: object = ctx.published.locate(request.task, "request: task")
+        task: Path | tuple[Path | None, ...] = ctx.published.locate(request.task, "request: task")
     elif request.paths is not None:
         p = request.paths
         task = tuple(
@@ -155,7 +156,7 @@ def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> 
             (folder / "geometry.toml").write_text(request.geometry, encoding="utf-8")
         task = folder
     result = solve_task(
-        task,
+        task,  # type: ignore[arg-type]  # a quadruple's geometry may be None (resolve_task)
         motion=request.motion,
         seed=request.seed,
         cache_dir=settings.cache_dir,
@@ -194,8 +195,9 @@ def _reorient(request: ReorientRequest, ctx: _Context, tmp: Path) -> bytes:
         use_cache=settings.use_cache,
     )
     lines = [outcome.summary_line()]
-    if outcome.validation_line() is not None:
-        lines.append(outcome.validation_line())
+    validation = outcome.validation_line()
+    if validation is not None:
+        lines.append(validation)
     outcome.check()
     return _dumps(
         {"summary": outcome.summary(), "text": "\n".join(lines), "plan": outcome.plan_json}
@@ -227,10 +229,13 @@ class _Context:
 def _run_kind(job: Job, ctx: _Context, warm: WarmState, tmp: Path) -> bytes:
     settings = ctx.settings
     if job.kind == "solve":
+        assert isinstance(job.request, SolveRequest)
         return _solve(job.request, ctx, warm, tmp)
     if job.kind == "reorient":
+        assert isinstance(job.request, ReorientRequest)
         return _reorient(job.request, ctx, tmp)
     if job.kind == "validate":
+        assert isinstance(job.request, ValidateRequest)
         return _validate(job.request, ctx, warm)
     if job.kind == "crash" and settings.allow_test_faults:
         assert isinstance(job.request, CrashRequest)
@@ -341,6 +346,7 @@ class ServiceProgram:
 
     def run(self, job: Job) -> JobOutcome:
         """The outcome of ``job`` (never raises for the job's own error)."""
+        assert self._warm is not None, "a job runs once the worker has warmed up"
         outcome = run_job(job, self.settings, self._warm, self._ctx)
         if outcome.timed_out:  # a request stopped midway may have left it half-filled
             self._warm = _fresh_warm(self.settings)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tamp.tools.view.model import ViewerCamera
+from tamp.tools.view.model import ViewerCamera, point3
 
 __all__ = ["KEY_VIEW_ELEVATION_DEG", "DEFAULT_VIEW", "key_view_direction", "fit_camera"]
 
@@ -46,7 +46,7 @@ def key_view_direction(
     el = np.degrees(np.arcsin(np.clip(d[2] / np.linalg.norm(d), -1.0, 1.0)))
     el = np.radians(np.clip(el, *KEY_VIEW_ELEVATION_DEG))
     v = horizontal * np.cos(el) + np.array([0.0, 0.0, np.sin(el)])
-    return tuple(float(x) for x in v)
+    return point3(v)
 
 
 def fit_camera(points: np.ndarray, fov_deg: float = 40.0) -> ViewerCamera:
@@ -60,8 +60,8 @@ def fit_camera(points: np.ndarray, fov_deg: float = 40.0) -> ViewerCamera:
     dist = radius / np.sin(np.radians(fov_deg) / 2.0)
     pos = target + dist * direction
     return ViewerCamera(
-        tuple(float(v) for v in pos),
-        tuple(float(v) for v in target),
+        point3(pos),
+        point3(target),
         fov_deg,
-        (tuple(float(v) for v in lo), tuple(float(v) for v in hi)),
+        (point3(lo), point3(hi)),
     )

@@ -3,7 +3,13 @@ deterministic decimation (vertex clustering) that keeps a page of a whole robot 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+import numpy.typing as npt
+
+if TYPE_CHECKING:
+    import coal
 
 __all__ = ["coal_mesh", "cluster_vertices", "box_mesh", "transform_points"]
 
@@ -22,12 +28,14 @@ def transform_points(T: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.asarray(P, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
 
 
-def box_mesh(half_extents) -> tuple[np.ndarray, np.ndarray]:
+def box_mesh(half_extents: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """A box centred on the origin: ``(vertices (8, 3) float, faces (12, 3) int)``, metres."""
     return _CORNERS * np.asarray(half_extents, dtype=float), _BOX_FACES.copy()
 
 
-def coal_mesh(geometry, scale=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray] | None:
+def coal_mesh(
+    geometry: coal.CollisionGeometry, scale: npt.ArrayLike = (1.0, 1.0, 1.0)
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Vertices ``(n, 3)`` (m, geometry frame, ``scale`` applied) and faces ``(m, 3)`` of a
     coal collision geometry (mesh, box, sphere, cylinder, capsule, convex), or None for a
     kind without a surface (e.g. a half-space)."""

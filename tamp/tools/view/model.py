@@ -5,7 +5,9 @@ objects' colours, and :class:`SceneBuilder`, which collects shared meshes and bo
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -21,6 +23,7 @@ __all__ = [
     "ViewerCamera",
     "ViewerScene",
     "SceneBuilder",
+    "point3",
 ]
 
 #: Colours (r, g, b in 0..1) of the objects, in the plan's object order.
@@ -36,6 +39,13 @@ OBJECT_COLORS = (
 LAYERS = ("visual", "collision", "world", "goals", "grasps", "placements", "path")
 #: The layers shown when the page of a plan opens.
 DEFAULT_LAYERS = ("visual", "world", "goals", "path")
+
+
+def point3(v: Iterable[float]) -> tuple[float, float, float]:
+    """The three numbers of ``v`` (a point or a direction, e.g. a ``(3,)`` array) as the plain
+    float triple the viewer's models hold."""
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,7 +210,7 @@ class SceneBuilder:
         """The index of the mesh already stored under ``key``."""
         return self._mesh_ids[key]
 
-    def body(self, **kw) -> None:
+    def body(self, **kw: Any) -> None:
         """Add a :class:`ViewerBody` (``T_track_body`` defaults to the identity)."""
         kw["T_track_body"] = np.asarray(kw.get("T_track_body", np.eye(4)), dtype=np.float64)
         self.bodies.append(ViewerBody(**kw))

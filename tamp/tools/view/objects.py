@@ -5,6 +5,7 @@ margin and its accessible grasp count."""
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,8 +19,12 @@ from tamp.tools.view.model import (
     ViewerLines,
     ViewerMesh,
     ViewerScene,
+    point3,
 )
 from tamp.tools.view.overlays import glyph_segments
+
+if TYPE_CHECKING:
+    from midlevel.objects import ObjectModel
 
 __all__ = ["MAX_OBJECT_GLYPHS", "QUALITY_BINS", "scene_from_object"]
 
@@ -34,7 +39,7 @@ QUALITY_BINS = (
 
 
 def scene_from_object(
-    obj,
+    obj: ObjectModel,
     gripper: str,
     mu: float = 0.3,
     grasps: bool = True,
@@ -119,7 +124,7 @@ def _placement_label(i: int, p, T: np.ndarray, step: float) -> ViewerLabel:
     return ViewerLabel(
         f"p{i}: drop probability {p.drop_probability:.2f}, margin "
         f"{1000 * p.margin:.1f} mm, {len(p.grasp_ids)} grasps",
-        tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.6 * step]),
+        point3(T[:3, 3] + [0.0, 0.0, 0.6 * step]),
         "world",
     )
 
@@ -148,7 +153,7 @@ def _grasp_glyphs(
             )
     label = ViewerLabel(
         f"{len(G)} grasps ({len(ids)} drawn), {g.name}, mu {mu:g}",
-        tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.9 * step]),
+        point3(T[:3, 3] + [0.0, 0.0, 0.9 * step]),
         "grasps",
     )
     return lines, label

@@ -9,21 +9,41 @@ bar behind them and a stem along ``-z`` (the approach comes from ``-z``).
 
 from __future__ import annotations
 
+import os
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import ReorientError
 from tamp.tools.captions import parse_node
-from tamp.tools.view.model import ViewerLabel, ViewerLines
+from tamp.tools.view.model import ViewerKeyPose, ViewerLabel, ViewerLines, point3
 
-__all__ = ["MAX_GLYPHS", "glyph_segments", "GraspCatalogue", "load_catalogue", "plan_overlays"]
+if TYPE_CHECKING:
+    from midlevel.grasps import GraspSet
+    from midlevel.placements import Placement
+    from tamp.formats import PlanFile
+
+__all__ = [
+    "MAX_GLYPHS",
+    "Ghost",
+    "glyph_segments",
+    "GraspCatalogue",
+    "load_catalogue",
+    "plan_overlays",
+]
 
 #: At most this many grasp glyphs per placement (evenly chosen over the catalogue order).
 MAX_GLYPHS = 80
 _GRASP = (0.20, 0.45, 0.85)
 _CHOSEN = (0.05, 0.65, 0.20)
+
+#: A placement ghost: ``(object, T_world_object, window, chosen, tag)``: the object's name, its
+#: ``(4, 4)`` pose, the ``(first, last)`` samples it is shown in, whether it is the planned
+#: placement, and its tag (``p3``: placement 3).
+Ghost = tuple[str, np.ndarray, tuple[int, int], bool, str]
 
 
 def glyph_segments(T_world_tcp: np.ndarray, widths: np.ndarray, finger_length: float) -> np.ndarray:
@@ -55,8 +75,8 @@ def glyph_segments(T_world_tcp: np.ndarray, widths: np.ndarray, finger_length: f
 class GraspCatalogue:
     """An object's grasps and stable placements as the mid-level planner makes them."""
 
-    grasps: object  # midlevel.grasps.GraspSet
-    placements: tuple  # midlevel.placements.Placement, ...
+    grasps: GraspSet
+    placements: tuple[Placement, ...]
     finger_length: float
 
 
@@ -66,8 +86,8 @@ def load_catalogue(
     gripper: str,
     mu: float,
     min_margin: float | None,
-    base_dir=None,
-    cache_dir=None,
+    base_dir: str | os.PathLike | None = None,
+    cache_dir: str | os.PathLike | None = None,
     use_cache: bool = True,
 ) -> GraspCatalogue:
     """The grasps and placements of an object of a plan (catalogue name or mesh file
@@ -99,7 +119,15 @@ def _yaw_only(T: np.ndarray, tol: float = 1e-4) -> bool:
     return abs(T[2, 3]) < tol and abs(T[2, 2] - 1.0) < tol
 
 
-def plan_overlays(plan, obj_tracks, keyposes, actions, base_dir, cache_dir, use_cache):
+def plan_overlays(
+    plan: PlanFile,
+    obj_tracks: dict[str, np.ndarray],
+    keyposes: Sequence[ViewerKeyPose],
+    actions: Sequence[tuple[str, int, int]],
+    base_dir: str | os.PathLike | None,
+    cache_dir: str | os.PathLike | None,
+    use_cache: bool,
+) -> tuple[list[ViewerLines], list[Ghost], list[ViewerLabel]]:
     """Grasp lines, placement ghosts and their labels of every action of ``plan``.
 
     Args:
@@ -110,10 +138,11 @@ def plan_overlays(plan, obj_tracks, keyposes, actions, base_dir, cache_dir, use_
 
     Returns:
         ``(lines, ghosts, labels)``: :class:`~tamp.tools.view.model.ViewerLines`, ghost body
-        descriptions ``(object, T_world_object, window, chosen)`` and
-        :class:`~tamp.tools.view.model.ViewerLabel`.
+        descriptions (:data:`Ghost`) and :class:`~tamp.tools.view.model.ViewerLabel`.
     """
-    lines, ghosts, labels = [], [], []
+    lines: list[ViewerLines] = []
+    ghosts: list[Ghost] = []
+    labels: list[ViewerLabel] = []
     catalogues: dict[str, GraspCatalogue | None] = {}
     for ai, a in enumerate(plan.actions):
         if a.object not in catalogues:
@@ -225,7 +254,7 @@ def _node_grasps(
     label = ViewerLabel(
         f"{len(ids)} grasps here ({len(shown) + len(chosen)} drawn; planned: "
         f"{', '.join(str(c) for c in chosen) or '-'})",
-        tuple(float(v) for v in T_obj[:3, 3] + [0.0, 0.0, 0.16]),
+        point3(T_obj[:3, 3] + [0.0, 0.0, 0.16]),
         "grasps",
         window,
     )
@@ -234,11 +263,12 @@ def _node_grasps(
 
 def _spot_placements(
     plan, obj: str, cat: GraspCatalogue, T_obj: np.ndarray, placement: int, window
-) -> tuple[list[tuple], list[ViewerLabel]]:
+) -> tuple[list[Ghost], list[ViewerLabel]]:
     """Ghosts and labels of every stable placement of ``obj`` at the regrasp spot where it
     rests at ``T_obj`` in ``placement``: the planned one there, the others side by side
     beyond it (away from the robot's base); none unless the spot is a turn about the vertical."""
-    ghosts, labels = [], []
+    ghosts: list[Ghost] = []
+    labels: list[ViewerLabel] = []
     T_spot = T_obj @ np.linalg.inv(cat.placements[placement].T_world_object)
     if not _yaw_only(T_spot):
         return ghosts, labels
@@ -260,7 +290,7 @@ def _spot_placements(
         labels.append(
             ViewerLabel(
                 f"p{i}{' (planned)' if j == 0 else ''} {1000 * p.margin:.0f} mm",
-                tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.05]),
+                point3(T[:3, 3] + [0.0, 0.0, 0.05]),
                 "placements",
                 window,
             )

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,9 +35,13 @@ from tamp.tools.view.model import (
     ViewerLabel,
     ViewerLines,
     ViewerScene,
+    point3,
 )
 from tamp.tools.view.robot import RobotGeometry, robot_bodies
 from tamp.tools.view.timeline import FPS, Timeline, plan_timeline
+
+if TYPE_CHECKING:
+    from tamp.formats import PlanFile
 
 __all__ = ["scene_from_plan", "scene_from_plan_file", "scene_from_scene_file"]
 
@@ -46,7 +51,7 @@ _PATH = (0.10, 0.10, 0.10)
 
 
 def scene_from_plan(
-    plan,
+    plan: PlanFile,
     base_dir: str | os.PathLike | None = None,
     title: str = "",
     fps: float = FPS,
@@ -288,7 +293,7 @@ def _placement_labels(plan, keyposes, obj_tracks, actions) -> list[ViewerLabel]:
             labels.append(
                 ViewerLabel(
                     node_text(kp.node),
-                    tuple(float(v) for v in T[:3, 3] + [0.0, 0.0, 0.08]),
+                    point3(T[:3, 3] + [0.0, 0.0, 0.08]),
                     "placements",
                     actions[kp.action][1:],
                 )

@@ -7,8 +7,12 @@ pose (one joint-space line each, :data:`KEYPOSE_STEP_S` apart)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from tamp.formats import PlanFile
 
 __all__ = ["FPS", "KEYPOSE_STEP_S", "ACTION_PAUSE_S", "Samples", "Timeline", "plan_timeline"]
 
@@ -46,7 +50,7 @@ class Timeline:
     starts: np.ndarray
 
 
-def plan_timeline(plan, fps: float) -> Timeline:
+def plan_timeline(plan: PlanFile, fps: float) -> Timeline:
     """The :class:`Timeline` of the parsed plan ``plan`` at ``fps`` samples per second."""
     blocks: list[Samples] = []
     offsets: list[float] = []

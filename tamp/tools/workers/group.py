@@ -14,13 +14,16 @@ from __future__ import annotations
 from collections.abc import Hashable
 from dataclasses import dataclass
 from multiprocessing.connection import wait as wait_any
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from tamp.tools.workers.process import WorkerProcess
 from tamp.tools.workers.protocol import WorkerProgram, retires
 from tamp.tools.workers.scratch import make_root, make_worker_folder, remove
 
 __all__ = ["Died", "WorkerGroup"]
+
+# The type of the tags that name the jobs of a WorkerGroup.
+_TagT = TypeVar("_TagT", bound=Hashable)
 
 
 @dataclass(frozen=True)
@@ -32,8 +35,9 @@ class Died:
     how: str
 
 
-class WorkerGroup:
-    """Warm workers running ``program`` (see the module docstring).
+class WorkerGroup(Generic[_TagT]):
+    """Warm workers running ``program`` (see the module docstring); jobs are named by tags
+    of one hashable type, the class's type parameter (``WorkerGroup[int]``: job indices).
 
     Args:
         program: what each worker runs.
@@ -59,7 +63,7 @@ class WorkerGroup:
         self._root: str | None = None
         self._starting: list[WorkerProcess] = []
         self._idle: list[WorkerProcess] = []
-        self._busy: dict[WorkerProcess, Hashable] = {}
+        self._busy: dict[WorkerProcess, _TagT] = {}
 
     def start(self) -> None:
         """Start the workers (they warm up in the background)."""
@@ -105,7 +109,7 @@ class WorkerGroup:
                 raise RuntimeError(f"a worker process failed to start ({worker.exit_text})")
             self._idle.append(worker)
 
-    def submit(self, job: Any, tag: Hashable) -> None:
+    def submit(self, job: Any, tag: _TagT) -> None:
         """Send ``job`` to an idle worker (waiting for one to warm up if need be); ``tag``
         names it in :meth:`wait`'s answers.
 
@@ -123,18 +127,18 @@ class WorkerGroup:
         except OSError:
             pass  # the worker is gone: wait() tells
 
-    def wait(self) -> list[tuple[Hashable, Any]]:
+    def wait(self) -> list[tuple[_TagT, Any]]:
         """Block until at least one running job ends; ``(tag, outcome)`` of each that ended
         (:class:`Died` for a worker that died; it is replaced)."""
         if not self._busy:
             return []
         busy = {w.conn: w for w in self._busy}
-        ended = []
+        ended: list[tuple[_TagT, Any]] = []
         for conn in wait_any(list(busy)):
             worker = busy[conn]
             tag = self._busy.pop(worker)
             try:
-                outcome = conn.recv()
+                outcome = worker.conn.recv()
             except (EOFError, OSError):
                 worker.process.join(5.0)
                 ended.append((tag, Died(worker.pid, worker.exit_text)))

@@ -135,7 +135,7 @@ class WarmPool:
                 worker.ask_to_stop()
                 return
             self._workers.add(worker)
-            self._idle.put_nowait(worker)
+            self._idle_queue().put_nowait(worker)
             log.info("worker %d ready (warm-up %.1f s)", ready.pid, ready.warm_s)
         except asyncio.CancelledError:
             if worker is not None and worker.alive:
@@ -203,9 +203,10 @@ class WarmPool:
         """
         loop = asyncio.get_running_loop()
         deadline = loop.time() + wait
+        worker: WorkerProcess | None
         while True:
             try:  # a free worker now (a wait of 0 must still find it)
-                worker = self._idle.get_nowait()
+                worker = self._idle_queue().get_nowait()
             except asyncio.QueueEmpty:
                 pass
             else:
@@ -214,7 +215,7 @@ class WarmPool:
                 self.retire(worker)
                 continue
             self._queued += 1
-            getter = asyncio.ensure_future(self._idle.get())
+            getter = asyncio.ensure_future(self._idle_queue().get())
             cancelled = asyncio.ensure_future(cancel.wait())
             try:
                 await asyncio.wait(
@@ -245,9 +246,14 @@ class WarmPool:
     def release(self, worker: WorkerProcess) -> None:
         """Give an unused ``worker`` back (or replace it when its process is gone)."""
         if self._usable(worker):
-            self._idle.put_nowait(worker)
+            self._idle_queue().put_nowait(worker)
         else:
             self.retire(worker)
+
+    def _idle_queue(self) -> asyncio.Queue[WorkerProcess]:
+        """The queue of idle workers (made by :meth:`start`)."""
+        assert self._idle is not None, "the worker pool is not started"
+        return self._idle
 
     def _usable(self, worker: WorkerProcess) -> bool:
         return worker in self._workers and worker.alive
@@ -305,6 +311,6 @@ class WarmPool:
         finally:
             worker.job_id = None
             if healthy:
-                self._idle.put_nowait(worker)
+                self._idle_queue().put_nowait(worker)
             else:
                 self.retire(worker)

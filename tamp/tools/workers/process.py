@@ -22,7 +22,7 @@ from tamp.tools.workers.scratch import remove
 __all__ = ["WorkerProcess", "exit_text", "readable", "spawn_context"]
 
 
-def spawn_context() -> multiprocessing.context.BaseContext:
+def spawn_context() -> multiprocessing.context.SpawnContext:
     """The ``spawn`` start method's context."""
     return multiprocessing.get_context("spawn")
 

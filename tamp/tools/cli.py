@@ -1,9 +1,16 @@
 """The ``tamp`` command line: one entry point, one module per subcommand.
 
-Each module in :mod:`tamp.tools.commands` exposes ``register(subparsers)`` which adds its parser
-and sets ``func`` to a ``run(args) -> int`` function. Every :class:`ReorientError` becomes a
-one-line message naming the tier that failed, and exit status 2. Warnings (e.g. a read-only
-result cache) are printed once each as one line ``warning: ...`` on stderr.
+Start-up rule: each subcommand is split into its grammar and its action. The grammar module
+:mod:`tamp.tools.commands.<name>` is light (argparse, the help texts, checks of the arguments
+alone): ``register(subparsers)`` adds its parser and sets ``action`` to the dotted path
+``"module:function"`` of a ``run(args) -> int`` function. The action's module (e.g.
+:mod:`tamp.tools.commands.run.solve`) imports what it needs at its top, and :func:`main`
+imports it (:func:`runner`) only when that command runs, so that ``tamp --help``, ``tamp
+objects`` and ``tamp solve --help`` load none of the planners.
+
+Every :class:`ReorientError` becomes a one-line message naming the tier that failed, and exit
+status 2. Warnings (e.g. a read-only result cache) are printed once each as one line
+``warning: ...`` on stderr.
 """
 
 from __future__ import annotations
@@ -13,14 +20,14 @@ import importlib
 import logging
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TextIO
 
 from lowlevel.errors import ReorientError
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["main", "build_parser", "runner", "COMMANDS"]
 
-#: Subcommand modules under :mod:`tamp.tools.commands`, imported lazily in this order.
+#: Subcommand grammar modules under :mod:`tamp.tools.commands`, registered in this order.
 COMMANDS = (
     "objects",
     "grasps",
@@ -56,6 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def runner(action: str) -> Callable[[argparse.Namespace], int]:
+    """The function that the dotted path ``"module:function"`` names, its module imported now
+    (the one place where the CLI imports a command's action, see the module docstring)."""
+    module, _, name = action.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
 def _show_warning(
     message: Warning | str,
     category: type[Warning],
@@ -78,15 +92,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s: %(message)s",
     )
-    if not getattr(args, "func", None):
-        parser.print_help()
+    action = getattr(args, "action", None)
+    if action is None:  # no subcommand (or no benchmark): the help of what was given
+        getattr(args, "show_help", parser.print_help)()
         return 1
     try:
         with warnings.catch_warnings():
             # the same message from several places (e.g. one cache per planner) is shown once
             warnings.filterwarnings("once", category=UserWarning)
             warnings.showwarning = _show_warning
-            return int(args.func(args) or 0)
+            return int(runner(action)(args) or 0)
     except ReorientError as exc:
         print(f"error ({exc.tier}): {exc}", file=sys.stderr)
         return 2

@@ -28,28 +28,13 @@ from pathlib import Path
 
 from tamp.tools.bench import progress, write_rows
 
-__all__ = ["add_arguments", "run", "bench_spec", "TABLE_KEYS"]
+__all__ = ["run", "bench_spec", "TABLE_KEYS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = (
     "executor", "workers", "tasks", "solved", "seconds", "runs", "tasks_per_min", "speedup",
     "load",
 )  # fmt: skip
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--tasks", type=int, default=12, metavar="N", help="tasks (default 12)")
-    parser.add_argument(
-        "--workers", type=int, nargs="+", default=[1, 2], metavar="N",
-        help="worker counts (default 1 2)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--executors", nargs="+", choices=("local", "ray"), default=["local", "ray"],
-        help="executors (default: local ray)",
-    )  # fmt: skip
-    parser.add_argument("--repeat", type=int, default=1, metavar="R", help="runs per setting")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the start poses")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def bench_spec(n: int, seed: int = 0):

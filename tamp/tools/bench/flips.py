@@ -40,29 +40,14 @@ import numpy as np
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 
-__all__ = ["add_arguments", "run", "placement_connected", "TABLE_KEYS"]
+__all__ = ["run", "placement_connected", "TABLE_KEYS"]
 
 TABLE_KEYS = (
     "mesh", "start", "goal", "flip", "connected", "status", "valid", "regrasps", "seconds",
     "detail", "physics", "topples",
 )  # fmt: skip
-_SKIP = ("large_sphere",)
 _START_XY, _GOAL_XY = (0.5, 0.0), (0.42, 0.2)
 _MAX_CANDIDATES = 2000
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tamp.tools.bench.generality import MESHES
-
-    parser.add_argument(
-        "--meshes", nargs="+", metavar="NAME", choices=MESHES,
-        default=[m for m in MESHES if m not in _SKIP],
-        help="meshes of tamp bench generality (default: all but large_sphere)",
-    )  # fmt: skip
-    parser.add_argument("--size", type=float, default=0.07, help="largest side, m (0.07)")
-    parser.add_argument("--pairs", type=int, default=5, help="queries per mesh (default 5)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of meshes and pairs")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def placement_connected(grasp_sets: list[np.ndarray], i: int, j: int) -> bool:

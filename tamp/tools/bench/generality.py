@@ -57,20 +57,10 @@ from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 
 __all__ = [
-    "add_arguments", "run", "make_mesh", "bench_mesh", "noisy_catalogue_rows", "MESHES",
+    "run", "make_mesh", "bench_mesh", "noisy_catalogue_rows",
     "TABLE_KEYS",
 ]  # fmt: skip
 
-#: The meshes the benchmark makes, in table order.
-MESHES = (
-    "rough_box",
-    "noisy_sphere",
-    "concave_union",
-    "open_box",
-    "torn_sphere",
-    "large_sphere",
-    "cylinder",
-)
 #: Keys of every row, in print order.
 TABLE_KEYS = (
     "mesh", "size_m", "faces", "repair", "grasps_panda", "grasps_robotiq85", "placements",
@@ -88,36 +78,6 @@ _GRIPPERS = ("panda", "robotiq85")
 #: of facets) are counted but not associated with grasps, which would take minutes and
 #: gigabytes; the row's error says so.
 MAX_ASSOCIATED = 500
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--meshes", nargs="+", metavar="NAME", choices=MESHES, default=list(MESHES),
-        help=f"meshes to make (default: all of {', '.join(MESHES)})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--sizes", nargs="+", type=float, metavar="M", default=[0.03, 0.06, 0.12],
-        help="largest side of each mesh, metres (default: 0.03 0.06 0.12)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--large-faces", type=int, default=100_000, metavar="N",
-        help="faces of large_sphere (default: 100000)",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0, help="seed of the mesh noise")
-    parser.add_argument(
-        "--grasp-noise",
-        nargs="*",
-        type=float,
-        metavar="M",
-        default=[0.0005, 0.001],
-        help="grasps on noisy copies (tamp.tools.bench.grasp_noise) at these Gaussian vertex noises, "
-        "metres (default: 0.0005 0.001; none: skip)",
-    )
-    parser.add_argument(
-        "--catalogue-noise", type=float, default=5e-4, metavar="M",
-        help="noise (m) of the catalogue objects' noisy copies (default 0.0005; 0: none)",
-    )  # fmt: skip
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def _box_between(lo, hi):

@@ -17,24 +17,7 @@ import numpy as np
 
 from tamp.tools.bench import progress
 
-__all__ = ["add_arguments", "run", "bench_ik", "bench_collision", "bench_scene"]
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--n", type=int, default=5000, help="IK targets (default 5000)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--robot", default="panda", help="panda (default) or ur5")
-    parser.add_argument(
-        "--checks", type=int, default=5000, help="collision checks to time (default 5000)"
-    )
-    parser.add_argument("--no-coal", action="store_true", help="skip the coal comparison")
-    parser.add_argument(
-        "--no-objects",
-        action="store_true",
-        help="skip the per-object regrasp-solver times (IK/CD at init, regrasp spots, goal, "
-        "graph search; the same rows as `tamp bench regrasp`)",
-    )
-    parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+__all__ = ["run", "bench_ik", "bench_collision", "bench_scene"]
 
 
 def bench_ik(robot, n: int, seed: int) -> dict:

@@ -12,15 +12,7 @@ import time
 
 from tamp.tools.bench import write_rows
 
-__all__ = ["add_arguments", "run", "bench_object"]
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--gripper", default="robotiq85", help="robotiq85 (default) or panda")
-    parser.add_argument(
-        "--objects", nargs="+", metavar="NAME", help="catalogue objects (default: all)"
-    )
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+__all__ = ["run", "bench_object"]
 
 
 def bench_object(obj, gripper) -> dict:

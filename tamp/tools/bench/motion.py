@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
-    "add_arguments",
     "run",
     "cluttered_scene",
     "plan_segments",
@@ -49,23 +48,6 @@ TARGET_CHECKS_PER_S = 20_000.0
 CUBE_SIZE = 0.03  # m, the resting / held cube of the random queries
 OPEN = 0.08  # m, the Panda's jaws fully open
 EDGE_STATES = 24  # states per batched call in the "edges" collision figure
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--queries", type=int, default=20, help="random configuration pairs (default 20)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument(
-        "--time-limit", type=float, default=2.0, help="OMPL budget per segment, s (default 2)"
-    )
-    parser.add_argument(
-        "--checks", type=int, default=2000, help="collision checks to time (default 2000)"
-    )
-    parser.add_argument(
-        "--scene", nargs="*", metavar="TOML", help="scene files (default: the shipped scenes)"
-    )
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def shipped_scenes() -> list[Path]:

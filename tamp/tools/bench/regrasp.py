@@ -36,7 +36,6 @@ __all__ = [
     "PAPER_OBJECTS",
     "SPOTS",
     "RegraspTask",
-    "add_arguments",
     "bench_object",
     "make_task",
     "run",
@@ -63,16 +62,6 @@ WARM_STARTS = (((0.55, -0.1), -0.5), ((0.5, 0.05), 1.0), ((0.45, -0.05), -1.2))
 
 TARGET_COLD_S = 2.0
 TARGET_WARM_S = 0.1
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--objects", nargs="+", metavar="NAME", help="catalogue objects (default: the paper's 7)"
-    )
-    parser.add_argument("--max-grasps", type=int, default=300, help="grasp candidates (300)")
-    parser.add_argument("--cache-dir", metavar="DIR", help="result cache folder for grasps")
-    parser.add_argument("--no-cache", action="store_true", help="plan grasps without the cache")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 @dataclass

@@ -40,37 +40,10 @@ from pathlib import Path
 
 from tamp.tools.bench import progress, write_rows
 
-__all__ = ["add_arguments", "run", "load_test", "TARGET_S"]
+__all__ = ["run", "load_test", "TARGET_S"]
 
 #: Warm ``POST /solve`` latency target for the packing task, seconds.
 TARGET_S = 0.5
-_DEFAULT_TASKS = ("packing", "packing_order", "assembly", "tool")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing packing_order assembly tool)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--repeats", type=int, default=5, metavar="N",
-        help="requests per task for the latency, and per client for the throughput (default 5)",
-    )  # fmt: skip
-    parser.add_argument("--workers", type=int, default=2, metavar="N", help="service workers")
-    parser.add_argument(
-        "--url", metavar="URL",
-        help="measure a service already running there instead of starting one",
-    )  # fmt: skip
-    parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
-    parser.add_argument(
-        "--no-memory", action="store_true",
-        help="start the service with --no-memory (every request parses, builds and validates)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--load", type=int, default=0, metavar="N",
-        help="also run the load test with N concurrent clients (default 0: no)",
-    )  # fmt: skip
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def _free_port() -> int:

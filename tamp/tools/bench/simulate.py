@@ -21,21 +21,11 @@ from pathlib import Path
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 
-__all__ = ["add_arguments", "run", "bench_plan", "TABLE_KEYS"]
+__all__ = ["run", "bench_plan", "TABLE_KEYS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = ("plan", "actions", "plan_s", "wall_s", "ratio", "ok")
-_DEFAULT_TASKS = ("packing", "packing_order", "assembly", "tool")
 _DOMAINS = Path(__file__).resolve().parents[3] / "domains"
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing packing_order assembly tool)",
-    )  # fmt: skip
-    parser.add_argument("--plans", nargs="*", metavar="PLAN", default=[], help="plan files")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def bench_plan(path: str | Path, label: str | None = None) -> dict:

@@ -25,7 +25,7 @@ import numpy as np
 
 from tamp.tools.bench import write_rows
 
-__all__ = ["add_arguments", "run", "bench_task", "packing_task", "TABLE_KEYS"]
+__all__ = ["run", "bench_task", "packing_task", "TABLE_KEYS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = (
@@ -45,26 +45,11 @@ TABLE_KEYS = (
     "cache",
 )
 _STAGES = ("grasps_s", "placements_s", "ik_init_s", "ik_regrasp_s", "ik_goal_s", "search_s")
-_DEFAULT_TASKS = ("packing", "assembly", "tool")
 _MESHES = ("puzzle_l", "puzzle_t", "puzzle_z")
 _STANDING = (np.pi / 2, np.pi / 2, 0.0)  # on an end face, the 40 mm side along the box's x
 #: puzzle_z on its long side, 60 mm across the box (on an end face its centre of mass lies
 #: over the face's edge: not a stable goal)
 _Z_STANDING = (-np.pi / 2, 0.0, np.pi)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing assembly tool)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--scaling", nargs="*", type=int, default=[5, 8], metavar="N",
-        help="also packing with N objects (default: 5 8; none to skip)",
-    )  # fmt: skip
-    parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
-    parser.add_argument("--seed", type=int, default=0, help="motion planner seed")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def _rows(result, cache: str) -> list[dict]:

@@ -28,28 +28,13 @@ from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 from tamp.tools.taskgen import variant_scene
 
-__all__ = ["add_arguments", "run", "variant_scene", "TABLE_KEYS", "MAX_DRAWS"]
+__all__ = ["run", "variant_scene", "TABLE_KEYS", "MAX_DRAWS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = ("task", "variant", "status", "regrasps", "valid", "physics", "detail", "solve_s")
 #: Draws of start poses per variant before it is given up.
 MAX_DRAWS = 50
-_DEFAULT_TASKS = ("packing", "assembly", "tool")
 _DOMAINS = Path(__file__).resolve().parents[3] / "domains"
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing assembly tool)",
-    )  # fmt: skip
-    parser.add_argument("--count", type=int, default=6, help="variants per task (default 6)")
-    parser.add_argument(
-        "--radius", type=float, default=0.08, help="start positions within this of the shipped "
-        "start, metres (default 0.08)",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarray]:

@@ -18,9 +18,8 @@ Exit status: 0 every task solved and valid, 1 some task not (``summary.jsonl`` s
 from __future__ import annotations
 
 import argparse
-import sys
 
-__all__ = ["register", "run", "add_executor_arguments", "make_executor"]
+__all__ = ["register", "add_executor_arguments"]
 
 
 def add_executor_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,20 +47,6 @@ def add_executor_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
-def make_executor(args: argparse.Namespace):
-    """The executor the arguments of :func:`add_executor_arguments` name."""
-    from lowlevel.errors import InputError
-    from tamp.tools.batch.executor import LocalExecutor, RayExecutor
-
-    if args.num_cpus is not None and args.address != "local":
-        raise InputError("--num-cpus applies to a new local Ray instance: add --address local")
-    if args.address is not None:
-        return RayExecutor(args.address, num_cpus=args.num_cpus, max_retries=args.retries)
-    from tamp.tools.batch.worker import warm_up
-
-    return LocalExecutor(args.local, max_retries=args.retries, initializer=warm_up)
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "batch",
@@ -77,34 +62,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
     p.add_argument("--list", action="store_true", help="list the tasks (id, name) and stop")
     p.add_argument("--quiet", action="store_true", help="no progress line")
-    p.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from tamp.tools.batch.runner import run_batch
-    from tamp.tools.batch.spec import expand_spec, load_spec
-    from tamp.tools.batch.worker import SolveSettings
-    from tamp.tools.commands.common import check_output_folder
-
-    spec_path = Path(args.spec)
-    spec = load_spec(spec_path)
-    tasks = expand_spec(spec, spec_path.resolve().parent)
-    if args.list:
-        for t in tasks:
-            print(f"{t.id}  {t.name}  {' '.join(t.objects)}")
-        return 0
-    out = check_output_folder("--out", args.out)
-    settings = SolveSettings(
-        cache_dir=None if args.cache_dir is None else str(Path(args.cache_dir).expanduser()),
-        use_cache=not args.no_cache,
-    )
-    with make_executor(args) as executor:
-        if not args.quiet:
-            print(f"[batch] {len(tasks)} tasks on {executor.description}", file=sys.stderr)
-        report = run_batch(
-            tasks, out, executor, settings, progress=None if args.quiet else sys.stderr
-        )
-    print(report.line())
-    return 0 if report.valid == report.total else 1
+    p.set_defaults(action="tamp.tools.commands.run.batch:run")

@@ -1,27 +1,23 @@
-"""``tamp bench <name>``: run one of the benchmarks in :mod:`tamp.tools.bench`."""
+"""``tamp bench <name>``: run one of the benchmarks in :mod:`tamp.tools.bench`.
+
+The parsers come from the benchmarks' grammar (:mod:`tamp.tools.bench.options`, light); the
+benchmark's module is imported only when it runs (:func:`run`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
 
-from tamp.tools.bench import BENCHMARKS
-from tamp.tools.commands.common import check_output_file, help_text
+from tamp.tools.bench.options import BENCHMARKS, Benchmark
+from tamp.tools.commands.common import check_output_file
 
-__all__ = ["register", "available"]
+__all__ = ["register", "run", "available"]
 
 
-def available() -> dict[str, object]:
-    """Benchmark name -> its module, for the modules of :data:`BENCHMARKS` that exist."""
-    out = {}
-    for name in BENCHMARKS:
-        try:
-            out[name] = importlib.import_module(f"tamp.tools.bench.{name}")
-        except ModuleNotFoundError as exc:  # a benchmark not built yet
-            if exc.name == f"tamp.tools.bench.{name}":
-                continue
-            raise
-    return out
+def available() -> dict[str, Benchmark]:
+    """Benchmark name -> its grammar (help sentence and options), in ``--help`` order."""
+    return dict(BENCHMARKS)
 
 
 def register(subparsers) -> None:
@@ -32,27 +28,16 @@ def register(subparsers) -> None:
         "the tests).",
     )
     sub = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
-    for name, module in available().items():
-        doc = help_text(module.__doc__, name)
-        bp = sub.add_parser(name, help=doc, description=doc)
-        module.add_arguments(bp)
-        bp.set_defaults(func=_checked(module.run))
-    p.set_defaults(func=_no_benchmark(p))
+    for name, bench in available().items():
+        bp = sub.add_parser(name, help=bench.help, description=bench.help)
+        bench.add_arguments(bp)
+        bp.set_defaults(action="tamp.tools.commands.bench:run")
+    p.set_defaults(show_help=p.print_help)
 
 
-def _checked(run):
-    """``run`` after checking that its ``--json`` file (if any) can be written."""
-
-    def checked(args: argparse.Namespace) -> int:
-        check_output_file("--json", getattr(args, "json", None))
-        return run(args)
-
-    return checked
-
-
-def _no_benchmark(parser: argparse.ArgumentParser):
-    def run(args: argparse.Namespace) -> int:
-        parser.print_help()
-        return 1
-
-    return run
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark ``args.benchmark`` after checking that its ``--json`` file (if any)
+    can be written; its module (heavy: the planners) is imported only now."""
+    check_output_file("--json", getattr(args, "json", None))
+    module = importlib.import_module(f"tamp.tools.bench.{args.benchmark}")
+    return module.run(args)

@@ -8,10 +8,7 @@ of each forbids additional properties.
 
 from __future__ import annotations
 
-import argparse
-import json
-
-__all__ = ["register", "run", "SCHEMAS"]
+__all__ = ["register", "SCHEMAS"]
 
 #: The formats ``tamp schema`` prints.
 SCHEMAS = ("scene", "plan", "geometry")
@@ -26,14 +23,4 @@ def register(subparsers) -> None:
         "of plain PDDL domains (geometry.toml, reorient-geometry/1).",
     )
     parser.add_argument("format", choices=SCHEMAS, help="which file format")
-    parser.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    from tamp.formats import geometry_schema, plan_schema, scene_schema
-
-    schema = {"scene": scene_schema, "plan": plan_schema, "geometry": geometry_schema}[
-        args.format
-    ]()
-    print(json.dumps(schema, indent=1))
-    return 0
+    parser.set_defaults(action="tamp.tools.commands.run.schema:run")

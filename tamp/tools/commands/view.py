@@ -17,13 +17,8 @@ browser (three.js, everything in one page, nothing fetched from the network).
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-from lowlevel.errors import InputError
-from tamp.tools.commands.common import CLI_SCALE_HINT, check_output_file
-
-__all__ = ["register", "run", "build_view_scene", "open_view"]
+__all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,89 +50,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     p.add_argument("--cache-dir", metavar="DIR", help="result cache folder")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the cache")
-    p.set_defaults(func=run)
-
-
-def _layers(text: str | None) -> tuple[str, ...] | None:
-    from tamp.tools.view.scene import LAYERS
-
-    if text is None:
-        return None
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    bad = [n for n in names if n not in LAYERS or n == "world"]
-    if bad:
-        raise InputError(
-            f"--layers: unknown layer {bad[0]!r} (known: "
-            f"{', '.join(n for n in LAYERS if n != 'world')})"
-        )
-    return names
-
-
-def build_view_scene(args: argparse.Namespace):
-    """The :class:`~tamp.tools.view.scene.ViewerScene` of the command's target."""
-    target = args.target
-    cache = {"cache_dir": args.cache_dir, "use_cache": not args.no_cache}
-    suffix = Path(target).suffix.lower()
-    if args.grasps or args.placements:
-        if suffix in (".json", ".toml"):
-            raise InputError("--grasps and --placements are for an OBJECT, not a plan or scene")
-        from midlevel.objects import MeshScaleError, load_object
-        from tamp.tools.view.objects import scene_from_object
-
-        try:
-            obj = load_object(target, scale=args.scale)
-        except MeshScaleError as exc:
-            raise exc.with_hint(CLI_SCALE_HINT) from None
-        return scene_from_object(
-            obj,
-            args.gripper,
-            mu=args.mu,
-            grasps=args.grasps,
-            placements=args.placements,
-            **cache,
-        )
-    if suffix == ".json":
-        from tamp.tools.view.scene import scene_from_plan_file
-
-        return scene_from_plan_file(target, fps=args.fps, overlays=not args.no_overlays, **cache)
-    if suffix == ".toml":
-        from tamp.tools.view.scene import scene_from_scene_file
-
-        return scene_from_scene_file(target, **cache)
-    raise InputError(
-        f"{target}: give a plan (.json), a scene (.toml), or an object with --grasps and/or "
-        "--placements"
-    )
-
-
-def open_view(scene, html: str | None, port: int, layers=None, out=None) -> int:
-    """Write ``scene``'s page to ``html``, or serve it on ``port`` until Ctrl-C; messages go
-    to ``out`` (default stdout)."""
-    out = sys.stdout if out is None else out
-    from tamp.tools.view.page import page_html, write_html
-
-    layers_on = layers
-    if html is not None:
-        path = write_html(scene, html, layers_on)
-        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)", file=out)
-        return 0
-    from tamp.tools.view.server import serve_page
-
-    server = serve_page(page_html(scene, layers_on), port)
-    print(f"viewer at {server.url} (Ctrl-C to stop)", file=out, flush=True)
-    try:
-        server.wait()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.stop()
-    return 0
-
-
-def run(args: argparse.Namespace) -> int:
-    check_output_file("--html", args.html)
-    if not 0 <= args.port <= 65535:
-        raise InputError(f"--port must be 0..65535, got {args.port}")
-    layers = _layers(args.layers)
-    scene = build_view_scene(args)
-    return open_view(scene, args.html, args.port, layers)
+    p.set_defaults(action="tamp.tools.commands.run.view:run")

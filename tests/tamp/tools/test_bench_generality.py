@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from tamp.tools.bench.generality import MESHES, TABLE_KEYS, make_mesh
+from tamp.tools.bench.generality import TABLE_KEYS, make_mesh
+from tamp.tools.bench.options import MESHES
 from tamp.tools.cli import main
 
 

@@ -26,6 +26,13 @@ import statistics
 import tempfile
 from pathlib import Path
 
+from lowlevel.errors import InputError, MidLevelError
+from tamp.core.pddl import DOMAINS_DIR
+from tamp.tools.batch.executor import LocalExecutor, RayExecutor
+from tamp.tools.batch.precompute import precompute_jobs, precompute_one
+from tamp.tools.batch.runner import run_batch
+from tamp.tools.batch.spec import expand_spec, parse_spec
+from tamp.tools.batch.worker import SolveSettings, warm_up
 from tamp.tools.bench import progress, write_rows
 
 __all__ = ["run", "bench_spec", "TABLE_KEYS"]
@@ -39,9 +46,6 @@ TABLE_KEYS = (
 
 def bench_spec(n: int, seed: int = 0):
     """The benchmark's spec: ``n`` one-object packing tasks."""
-    from tamp.core.pddl import DOMAINS_DIR
-    from tamp.tools.batch.spec import parse_spec
-
     return parse_spec(
         {
             "version": 1,
@@ -56,34 +60,21 @@ def bench_spec(n: int, seed: int = 0):
 
 
 def _filled_cache(folder: Path) -> Path:
-    from tamp.core.pddl import DOMAINS_DIR
-    from tamp.tools.batch.precompute import precompute_jobs, precompute_one
-
     meshes = [("puzzle_l", 1.0), ("puzzle_t", 1.0), ("puzzle_z", 1.0)]
     for job in precompute_jobs(DOMAINS_DIR / "packing" / "scene.toml", meshes, cache_dir=folder):
         out = precompute_one(job)
         if out.error is not None:
-            from lowlevel.errors import MidLevelError
-
             raise MidLevelError(f"bench batch: precompute {job.mesh}: {out.error}")
     return folder
 
 
 def _executor(kind: str, workers: int):
-    from tamp.tools.batch.executor import LocalExecutor, RayExecutor
-    from tamp.tools.batch.worker import warm_up
-
     if kind == "local":
         return LocalExecutor(workers, initializer=warm_up)
     return RayExecutor("local", num_cpus=workers)
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError
-    from tamp.tools.batch.runner import run_batch
-    from tamp.tools.batch.spec import expand_spec
-    from tamp.tools.batch.worker import SolveSettings
-
     if args.tasks < 1 or args.repeat < 1 or any(w < 1 for w in args.workers):
         raise InputError("bench batch: --tasks, --workers and --repeat must be at least 1")
     tasks = expand_spec(bench_spec(args.tasks, args.seed))

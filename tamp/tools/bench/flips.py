@@ -37,8 +37,16 @@ from pathlib import Path
 
 import numpy as np
 
+from midlevel.grasps import plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import load_object
+from midlevel.placements import placement_at, plan_placements
+from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.checks.simulate.report import RELEASE_MAX_DEG, RELEASE_MAX_MM
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
+from tamp.tools.bench.generality import make_mesh
+from tamp.tools.cli import main
 
 __all__ = ["run", "placement_connected", "TABLE_KEYS"]
 
@@ -83,9 +91,6 @@ def _scene(mesh_path: Path, T_start: np.ndarray, T_goal: np.ndarray) -> str:
 
 
 def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) -> dict:
-    from midlevel.placements import placement_at
-    from tamp.tools.cli import main
-
     com = obj.center_of_mass
     T_s = placement_at(placements[i], _START_XY, float(rng.uniform(-np.pi, np.pi)), com)
     T_g = placement_at(placements[j], _GOAL_XY, float(rng.uniform(-np.pi, np.pi)), com)
@@ -115,9 +120,6 @@ def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) 
 
 def _physics(plan_path: Path) -> dict:
     """``physics`` and ``topples`` of a solved query: the plan executed in MuJoCo."""
-    from tamp.checks.simulate import load_plan_file, simulate_plan
-    from tamp.checks.simulate.report import RELEASE_MAX_DEG, RELEASE_MAX_MM
-
     plan, folder = load_plan_file(plan_path)
     report = simulate_plan(plan, base_dir=folder)
     topples = sum(
@@ -130,12 +132,6 @@ def _physics(plan_path: Path) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     import warnings
-
-    from midlevel.grasps import plan_grasps
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.placements import plan_placements
-    from tamp.tools.bench.generality import make_mesh
 
     rows: list[dict] = []
     gripper = get_gripper("panda")

@@ -53,8 +53,16 @@ import sys
 import tempfile
 from pathlib import Path
 
+from lowlevel.errors import InputError, MidLevelError, ReorientError
+from midlevel.catalogue import CATALOGUE
+from midlevel.droptest import drop_placements
+from midlevel.grasps import GraspParams, plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import ObjectModel, load_object
+from midlevel.placements import associate_grasps, stable_placements
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
+from tamp.tools.bench.grasp_noise import grasp_noise_rows, print_rows
 
 __all__ = [
     "run", "make_mesh", "bench_mesh", "noisy_catalogue_rows",
@@ -146,13 +154,6 @@ def bench_mesh(path: str | Path, name: str, size: float) -> dict:
     import time
     import warnings
 
-    from lowlevel.errors import MidLevelError, ReorientError
-    from midlevel.droptest import drop_placements
-    from midlevel.grasps import GraspParams, plan_grasps
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.placements import associate_grasps, stable_placements
-
     row: dict = dict.fromkeys(TABLE_KEYS)
     row.update(mesh=name, size_m=size)
     try:
@@ -232,8 +233,6 @@ def _cell(value, width: int, fmt: str = "") -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError
-
     if any(not (0 <= s < 0.01) for s in args.grasp_noise):
         raise InputError(f"--grasp-noise must lie between 0 and 0.01 m, got {args.grasp_noise}")
     if any(not (0 < s < 2.0) for s in args.sizes):
@@ -242,10 +241,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--catalogue-noise must lie in [0, 0.01) m, got {args.catalogue_noise}")
     if args.large_faces < 100:
         raise InputError(f"--large-faces must be at least 100, got {args.large_faces}")
-    # the planners' modules are imported before forking, so children start warm
-    import midlevel.grasps  # noqa: F401
-    import midlevel.placements  # noqa: F401
-
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-generality-") as tmp:
         for name in args.meshes:
@@ -279,8 +274,6 @@ def run(args: argparse.Namespace) -> int:
             + (f"  ({r['note']})" if r["note"] else "")
         )
     if args.grasp_noise:
-        from tamp.tools.bench.grasp_noise import grasp_noise_rows, print_rows
-
         noise = grasp_noise_rows(args.grasp_noise, args.seed, progress=_progress)
         print()
         print_rows(noise)
@@ -312,10 +305,6 @@ def noisy_catalogue_rows(noise: float, seed: int = 0) -> list[dict]:
 
     import numpy as np
     import trimesh
-
-    from midlevel.catalogue import CATALOGUE
-    from midlevel.objects import ObjectModel, load_object
-    from midlevel.placements import stable_placements
 
     rng = np.random.default_rng(seed)
     rows = []

@@ -17,6 +17,11 @@ same meshes and seeds, measured on the same machine): ``before_clean``, ``before
 
 from __future__ import annotations
 
+from midlevel.catalogue import CATALOGUE
+from midlevel.grasps import plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import ObjectModel, load_object
+
 __all__ = ["NOISE_KEYS", "BEFORE", "noisy_copy", "grasp_noise_rows", "print_rows"]
 
 #: Keys of every row, in print order.
@@ -86,11 +91,6 @@ def grasp_noise_rows(
     import time
 
     import trimesh
-
-    from midlevel.catalogue import CATALOGUE
-    from midlevel.grasps import plan_grasps
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import ObjectModel, load_object
 
     rows = []
     robotiq = get_gripper("robotiq85")

@@ -15,16 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.collision import CollisionScene, box_geometry
+from lowlevel.errors import InputError
+from lowlevel.ik import IKParams, solve_ik
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.robots import load_robot
+from lowlevel.transform import make_transform, pose_error
 from tamp.tools.bench import progress
+from tamp.tools.bench.regrasp import PAPER_OBJECTS, bench_object, make_task, print_table
 
 __all__ = ["run", "bench_ik", "bench_collision", "bench_scene"]
 
 
 def bench_ik(robot, n: int, seed: int) -> dict:
     """Solve IK for ``n`` reachable targets; returns solves_per_s, success_rate, errors."""
-    from lowlevel.ik import IKParams, solve_ik
-    from lowlevel.transform import pose_error
-
     rng = np.random.default_rng(seed)
     Q = rng.uniform(robot.q_lower, robot.q_upper, size=(n, robot.n_arm))
     T = robot.fk_batch(Q)
@@ -65,9 +69,6 @@ def bench_scene():
     """The benchmark scene: table half-space and three obstacle meshes (with their meshes)."""
     import trimesh
 
-    from lowlevel.collision import CollisionScene
-    from lowlevel.transform import make_transform
-
     scene = CollisionScene()
     scene.add_halfspace("table")
     meshes = {
@@ -88,10 +89,6 @@ def bench_scene():
 
 def bench_collision(robot, n: int, seed: int, coal: bool = True) -> dict:
     """Time ``is_valid_batch`` (fcl) and, optionally, pinocchio/coal computeCollisions."""
-    from lowlevel.collision import box_geometry
-    from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-    from lowlevel.transform import make_transform
-
     scene, meshes = bench_scene()
     checker = RobotCollisionChecker(robot, scene)
     held = AttachedBody(
@@ -203,9 +200,6 @@ def _coal_checks(robot, checker, meshes, held, width, Q):
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError
-    from lowlevel.robots import load_robot
-
     if args.n < 1 or args.checks < 1:
         raise InputError("--n and --checks must be positive")
     robot = load_robot(args.robot)
@@ -229,8 +223,6 @@ def run(args: argparse.Namespace) -> int:
     for key, value in out.items():
         print(f"{key}: {value}")
     if not args.no_objects and args.robot == "panda":
-        from tamp.tools.bench.regrasp import PAPER_OBJECTS, bench_object, make_task, print_table
-
         print("\nregrasp solver per object (the paper's Table I columns), seconds:")
         rows = []
         for k, name in enumerate(PAPER_OBJECTS, 1):

@@ -10,6 +10,11 @@ from __future__ import annotations
 import argparse
 import time
 
+from lowlevel.errors import ReorientError
+from midlevel.grasps import GraspParams, plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import ObjectModel, catalogue, load_object
+from midlevel.placements import plan_placements
 from tamp.tools.bench import write_rows
 
 __all__ = ["run", "bench_object"]
@@ -17,9 +22,6 @@ __all__ = ["run", "bench_object"]
 
 def bench_object(obj, gripper) -> dict:
     """One row: object, grasps, placements, grasps_s, placements_s."""
-    from midlevel.grasps import GraspParams, plan_grasps
-    from midlevel.placements import plan_placements
-
     t0 = time.perf_counter()
     grasps = plan_grasps(obj, gripper, GraspParams())
     t1 = time.perf_counter()
@@ -37,17 +39,11 @@ def bench_object(obj, gripper) -> dict:
 def _warm_up(gripper) -> None:
     import trimesh
 
-    from midlevel.objects import ObjectModel
-
     cube = ObjectModel("warm_up", trimesh.creation.box([0.04, 0.04, 0.04]), "bench")
     bench_object(cube, gripper)
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import ReorientError
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import catalogue, load_object
-
     gripper = get_gripper(args.gripper)
     names = list(args.objects or catalogue())
     objects = [load_object(n) for n in names]  # unknown names fail before any timing

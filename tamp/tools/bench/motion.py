@@ -33,6 +33,17 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.errors import InputError, LowLevelError
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.robots import load_robot
+from lowlevel.trajectory import SegmentKind, densify
+from lowlevel.transform import make_transform
+from midlevel.keyposes import KeyPose
+from tamp.core.motion import MotionSettings, plan_action_motion, plan_keypose_motion
+from tamp.core.scene import load_scene
+from tamp.core.world import build_world
+
 __all__ = [
     "run",
     "cluttered_scene",
@@ -60,9 +71,6 @@ def cluttered_scene():
     """The table half-space and four boxes around the robot's front workspace."""
     import trimesh
 
-    from lowlevel.collision import CollisionScene
-    from lowlevel.transform import make_transform
-
     scene = CollisionScene()
     scene.add_halfspace("table")
     boxes = {
@@ -79,8 +87,6 @@ def cluttered_scene():
 
 def _segment_rows(traj, source: str, label: str, held_flags) -> list[dict]:
     """Rows of the free segments of an :class:`~lowlevel.trajectory.ActionTrajectory`."""
-    from lowlevel.trajectory import SegmentKind
-
     rows = []
     Q = np.asarray(traj.q)
     for s in traj.segments:
@@ -105,10 +111,6 @@ def _segment_rows(traj, source: str, label: str, held_flags) -> list[dict]:
 
 def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
     """Free-segment rows of the regrasp plans of ``scene_files``, and the worlds built."""
-    from tamp.core.motion import plan_action_motion
-    from tamp.core.scene import load_scene
-    from tamp.core.world import build_world
-
     rows, worlds = [], []
     for path in scene_files:
         scene = load_scene(path)
@@ -137,13 +139,6 @@ def _cube():
 
 def random_segments(robot, n: int, seed: int, settings) -> list[dict]:
     """``n`` free segments between random collision-free configurations (seeded)."""
-    from lowlevel.collision import mesh_geometry
-    from lowlevel.errors import LowLevelError
-    from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-    from lowlevel.transform import make_transform
-    from midlevel.keyposes import KeyPose
-    from tamp.core.motion import plan_keypose_motion
-
     scene = cluttered_scene()
     cube = _cube()
     geometry = mesh_geometry(cube.vertices, cube.faces)
@@ -196,9 +191,6 @@ def _rate(fn, n: int) -> float:
 
 def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list[dict]:
     """Checks/s of single ``is_valid`` and of ``is_valid_batch`` at random configurations."""
-    from lowlevel.collision import mesh_geometry
-    from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-
     checker = RobotCollisionChecker(robot, scene)
     body = None
     width = OPEN
@@ -244,8 +236,6 @@ def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list
 def _edge_states(Q: np.ndarray, n: int) -> np.ndarray:
     """About ``n`` states on straight pieces from each row of ``Q`` towards the next, 0.02 rad
     apart, each piece's states in a row (at most 4 * EDGE_STATES per piece)."""
-    from lowlevel.trajectory import densify
-
     out, total = [], 0
     for a, b in zip(Q[:-1], Q[1:], strict=True):
         piece = densify(
@@ -321,10 +311,6 @@ def _print(summary: list[dict], checks: list[dict]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError
-    from lowlevel.robots import load_robot
-    from tamp.core.motion import MotionSettings
-
     if args.queries < 0 or args.checks < 1:
         raise InputError("--queries must be >= 0 and --checks positive")
     if not args.time_limit > 0:

@@ -30,6 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lowlevel.collision import CollisionScene
+from lowlevel.errors import InputError, MidLevelError, ReorientError
+from lowlevel.robots import load_robot
+from midlevel.cache import cached_plan_grasps, cached_plan_placements
+from midlevel.grasps import GraspParams
+from midlevel.gripper import get_gripper
+from midlevel.objects import catalogue, load_object
+from midlevel.placements import placement_at
+from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
 from tamp.tools.bench import write_rows
 
 __all__ = [
@@ -91,8 +100,6 @@ class RegraspTask:
 
     def solver(self):
         """A new :class:`~midlevel.regrasp.RegraspSolver` (nothing cached)."""
-        from midlevel.regrasp import RegraspSolver
-
         return RegraspSolver(
             self.obj,
             self.gripper,
@@ -105,8 +112,6 @@ class RegraspTask:
         )
 
     def start_pose(self, xy, yaw) -> np.ndarray:
-        from midlevel.placements import placement_at
-
         pl = self.placements[self.start_placement]
         return placement_at(pl, xy, yaw, self.obj.center_of_mass)
 
@@ -128,16 +133,6 @@ def make_task(
     Raises:
         MidLevelError: no pair of placements with feasible grasps at both.
     """
-    from lowlevel.collision import CollisionScene
-    from lowlevel.errors import MidLevelError
-    from lowlevel.robots import load_robot
-    from midlevel.cache import cached_plan_grasps, cached_plan_placements
-    from midlevel.grasps import GraspParams
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.placements import placement_at
-    from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
-
     obj = load_object(name)
     gripper = get_gripper("panda")
     robot = load_robot("panda") if robot is None else robot
@@ -200,8 +195,6 @@ def _row(task: RegraspTask, cache: str, plan, total_s: float) -> dict:
 
 def bench_object(task: RegraspTask) -> list[dict]:
     """Two rows for ``task``: a cold query (new solver) and a warm one (new start pose)."""
-    from lowlevel.errors import InputError
-
     t0 = time.perf_counter()
     solver = task.solver()
     plan = solver.reorient(task.T_world_start, task.T_world_goal)
@@ -249,10 +242,6 @@ def print_table(rows: list[dict]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError, ReorientError
-    from lowlevel.robots import load_robot
-    from midlevel.objects import catalogue
-
     names = list(args.objects or PAPER_OBJECTS)
     unknown = [n for n in names if n not in catalogue()]
     if unknown:

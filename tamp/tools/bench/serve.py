@@ -38,7 +38,10 @@ import threading
 import time
 from pathlib import Path
 
+from lowlevel.errors import InputError
+from tamp.core.pddl import DOMAINS_DIR
 from tamp.tools.bench import progress, write_rows
+from tamp.tools.client import Client, read_task_texts
 
 __all__ = ["run", "load_test", "TARGET_S"]
 
@@ -90,8 +93,6 @@ def _timed_solve(client, folder: Path, motion: bool):
 
 
 def _throughput(url: str, folders: list[Path], clients: int, repeats: int, motion: bool) -> dict:
-    from tamp.tools.client import Client
-
     errors: list[str] = []
 
     def one_client(offset: int) -> None:
@@ -131,8 +132,6 @@ def _percentile(values: list[float], q: float) -> float:
 
 def _load_requests(folder: Path, motion: bool) -> list[tuple[str, str, str, object, set[int]]]:
     """One round of a load-test client: ``(label, method, path, JSON body, statuses)``."""
-    from tamp.tools.client import read_task_texts
-
     name, texts = read_task_texts(folder)
     solve = {**texts, "name": name, "motion": motion}
     return [
@@ -167,8 +166,6 @@ def load_test(
 
     host = httpx.URL(url).host
     if host not in ("127.0.0.1", "localhost", "::1"):
-        from lowlevel.errors import InputError
-
         raise InputError(f"the load test runs on loopback only, not {host}")
     rounds_of = [_load_requests(f, motion) for f in folders]
     latencies: list[tuple[str, float]] = []
@@ -230,12 +227,7 @@ def load_test(
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.pddl import DOMAINS_DIR
-    from tamp.tools.client import Client
-
     if args.repeats < 1:
-        from lowlevel.errors import InputError
-
         raise InputError(f"--repeats must be at least 1, got {args.repeats}")
     folders = [DOMAINS_DIR / name for name in args.tasks]
     motion = not args.no_motion

@@ -18,6 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from lowlevel.errors import ReorientError
+from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 
@@ -30,8 +34,6 @@ _DOMAINS = Path(__file__).resolve().parents[3] / "domains"
 
 def bench_plan(path: str | Path, label: str | None = None) -> dict:
     """Simulate the plan file ``path`` once; its row (see the module docstring)."""
-    from tamp.checks.simulate import load_plan_file, simulate_plan
-
     plan, folder = load_plan_file(path)
     t0 = time.perf_counter()
     report = simulate_plan(plan, base_dir=folder)
@@ -48,10 +50,6 @@ def bench_plan(path: str | Path, label: str | None = None) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import ReorientError
-    from tamp.core.solve import solve_task
-    from tamp.core.task import resolve_task
-
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-simulate-") as tmp:
         for name in args.tasks:

@@ -23,7 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.errors import InputError, ReorientError
+from lowlevel.transform import rpy_to_matrix
+from midlevel.objects import load_object
+from tamp.core.pddl import DOMAINS_DIR
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
 from tamp.tools.bench import write_rows
+from tamp.tools.taskgen import packing_problem
 
 __all__ = ["run", "bench_task", "packing_task", "TABLE_KEYS"]
 
@@ -73,10 +80,6 @@ def bench_task(task, motion: bool = True, seed: int = 0) -> list[dict]:
 
     A task that fails gives one row per cache state with ``object`` ``"-"`` and an ``error``.
     """
-    from lowlevel.errors import ReorientError
-    from tamp.core.solve import solve_task
-    from tamp.core.task import resolve_task
-
     files = resolve_task(task)
     cache_dir = Path(tempfile.mkdtemp(prefix="tamp-bench-cache-"))
     rows: list[dict] = []
@@ -111,11 +114,6 @@ def packing_task(n: int, folder: str | Path) -> Path:
     the robot, every third one upside down. The two regrasp spots, (0.26, 0.06) and
     (0.72, -0.04), are clear of the boxes and of the start poses.
     """
-    from lowlevel.errors import InputError
-    from lowlevel.transform import rpy_to_matrix
-    from midlevel.objects import load_object
-    from tamp.core.pddl import DOMAINS_DIR
-
     if not 1 <= n <= 9:
         raise InputError(f"packing_task: 1 to 9 objects, got {n}")
     folder = Path(folder)
@@ -154,8 +152,6 @@ def packing_task(n: int, folder: str | Path) -> Path:
         lines += ["backward = [0, 0, 1]", ""]
     (folder / "scene.toml").write_text("\n".join(lines))
 
-    from tamp.tools.taskgen import packing_problem
-
     items = [f"item_{i + 1}" for i in range(n)]
     (folder / "problem.pddl").write_text(packing_problem(items, f"pack-{n}-objects"))
     return folder
@@ -182,8 +178,6 @@ def _print(rows: list[dict]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.pddl import DOMAINS_DIR
-
     rows: list[dict] = []
     tasks: list[object] = [DOMAINS_DIR / name for name in args.tasks]
     tmp = Path(tempfile.mkdtemp(prefix="tamp-bench-tasks-"))

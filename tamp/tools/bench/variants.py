@@ -24,6 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.errors import InputError, ReorientError
+from midlevel.regrasp import placement_at
+from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.core.scene import load_scene
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
+from tamp.core.task_checks import build_checked_world
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 from tamp.tools.taskgen import variant_scene
@@ -38,8 +45,6 @@ _DOMAINS = Path(__file__).resolve().parents[3] / "domains"
 
 
 def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarray]:
-    from midlevel.regrasp import placement_at
-
     starts = {}
     for name, spec in world.scene.objects.items():
         solver = world.solver(name)
@@ -52,11 +57,6 @@ def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarra
 
 
 def _solve_variant(task: str, k: int, args, tmp: Path, base_world) -> dict:
-    from lowlevel.errors import InputError, ReorientError
-    from tamp.checks.simulate import load_plan_file, simulate_plan
-    from tamp.core.solve import solve_task
-    from tamp.core.task import resolve_task
-
     src = _DOMAINS / task
     text = (src / "scene.toml").read_text()
     rng = np.random.default_rng(args.seed + k)
@@ -97,9 +97,6 @@ def _solve_variant(task: str, k: int, args, tmp: Path, base_world) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.scene import load_scene
-    from tamp.core.task_checks import build_checked_world
-
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-variants-") as tmp:
         for task in args.tasks:

@@ -24,6 +24,7 @@ import numpy as np
 
 from lowlevel.collision import mesh_geometry
 from lowlevel.errors import InputError, MidLevelError
+from midlevel.regrasp import Infeasible as MidInfeasible
 from tamp.core.attachment import Feasible, GeometricState, Infeasible
 from tamp.core.pddl import GroundAction
 
@@ -192,7 +193,6 @@ class MidLevelOracle:
         overlap) overlaps a ``movable`` body of the query's ``obstacles`` scene, else None."""
         if not movable:
             return None
-        from midlevel.regrasp import Infeasible as MidInfeasible
 
         obj = self.world.objects[name]
         if name not in self._geometry:

@@ -72,9 +72,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from lowlevel.errors import InputError
+from midlevel.objects import MeshScaleError, load_fixture, load_object
+from midlevel.placements import PlacementParams
 from midlevel.regrasp import RegraspSpot
+from tamp.core.goals import placement_goal_pose
 from tamp.formats import (
     PlacementGoalTable,
     PoseTable,
@@ -107,8 +111,6 @@ def parse_pose(value: object, where: str) -> np.ndarray:
         InputError: ``where: key: problem`` for an unknown key, a wrong shape or a matrix that
             is not a rigid transform.
     """
-    from pydantic import ValidationError
-
     try:
         return PoseTable.model_validate(value).transform()
     except ValidationError as exc:
@@ -240,10 +242,6 @@ def _placement_goal(
 ) -> np.ndarray:
     """The pose of a goal by placement (loads the object's mesh and the supporting
     obstacle's); errors name the file and ``objects.NAME.goal``."""
-    from midlevel.objects import MeshScaleError, load_fixture, load_object
-    from midlevel.placements import PlacementParams
-    from tamp.core.goals import placement_goal_pose
-
     where = f"{label}: objects.{name}.goal"
     support = None
     if goal.on is not None:

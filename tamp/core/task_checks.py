@@ -44,8 +44,9 @@ import numpy as np
 from lowlevel.collision import collide_pair, mesh_geometry
 from lowlevel.errors import InputError
 from midlevel.objects import MeshScaleError
-from midlevel.placements import resting_margin
+from midlevel.placements import _convex_polygon_2d, _polygon_margin, resting_margin
 from midlevel.stability import required_margin, tip_angle
+from tamp.core.world import build_world
 
 if TYPE_CHECKING:
     from tamp.core.scene import Scene
@@ -148,8 +149,6 @@ def build_checked_world(
         InputError: an unstable or overlapping start (see :func:`check_start_state`) or any
             other error of the scene's meshes and robot.
     """
-    from tamp.core.world import build_world
-
     try:
         world = build_world(scene, cache_dir=cache_dir, use_cache=use_cache)
     except MeshScaleError as exc:
@@ -293,8 +292,6 @@ def goal_support(
     Raises:
         InputError: the object is unknown or has no goal pose.
     """
-    from midlevel.placements import _convex_polygon_2d, _polygon_margin
-
     specs = scene.objects
     if name not in specs:
         raise InputError(f"no object {name!r} in the scene")

@@ -8,17 +8,24 @@ placements come through the persistent result cache.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError
+from lowlevel.robot import Robot
+from lowlevel.robots import ROBOT_NAMES, load_robot
+from lowlevel.tool import Tool, ToolPart
+from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
 from midlevel.grasps import GraspParams
-from midlevel.gripper import Gripper, get_gripper
+from midlevel.gripper import JAW_AXIS, Gripper, get_gripper
 from midlevel.objects import ObjectModel, load_fixture, load_object
 from midlevel.placements import PlacementParams, object_radius
+from midlevel.regions import GraspRegion, catalogue_grasp_region
 from midlevel.regrasp import RegraspParams, RegraspSolver
+from midlevel.stability import required_margin
 from tamp.core.scene import Scene
 
 __all__ = ["World", "build_world", "hand_tool"]
@@ -30,9 +37,6 @@ def hand_tool(gripper: Gripper):
     ``finger_sign * width / 2`` along the gripper's jaw axis (:data:`midlevel.gripper.JAW_AXIS`
     in the TCP frame), so that the robot's collision model poses them at the jaw width of
     each configuration; widths are clipped to the gripper's stroke."""
-    from lowlevel.tool import Tool, ToolPart
-    from midlevel.gripper import JAW_AXIS
-
     T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
     parts = tuple(
         ToolPart(p.name, p.vertices, p.faces, T_mount_tcp @ p.T_tcp_part_closed, p.finger_sign)
@@ -91,14 +95,13 @@ class World:
         (:attr:`~midlevel.placements.PlacementParams.min_tip_angle`), so each has at least
         ``com_height * tan(min_tip_angle)``: the smallest of those over the placements that
         hold and the released goal, never below :meth:`min_margin`."""
-        from midlevel.stability import required_margin
-
         floor = self.min_margin(name)
         heights = []
         if name in self._solvers:
             heights += [p.com_height for p in self._solvers[name].placements if p.holds]
         spec = self.scene.objects[name]
         if spec.T_world_goal is not None and spec.goal_kind != "hold":
+            # cycle: tamp.core.task_checks builds its checked world with this module
             from tamp.core.task_checks import goal_support
 
             heights.append(goal_support(name, self.scene, self).com_height)
@@ -111,10 +114,6 @@ class World:
     def solver(self, name: str) -> RegraspSolver:
         """The regrasp solver of object ``name`` (grasps and placements planned or cached)."""
         if name not in self._solvers:
-            import time
-
-            from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
-
             obj = self.objects[name]
             p = self.scene.planner
             t0 = time.perf_counter()
@@ -138,8 +137,6 @@ class World:
             spec = self.scene.object(name)
             region = None
             if spec.grasp_region is not None and spec.grasp_region_everywhere:
-                from midlevel.regions import GraspRegion
-
                 region = GraspRegion(*spec.grasp_region)
             self._solvers[name] = RegraspSolver(
                 obj,
@@ -159,8 +156,6 @@ class World:
         """The :class:`~midlevel.regions.GraspRegion` the grasp at object ``name``'s goal must
         lie in: the scene's ``grasp_region``, else for a held goal the catalogue's functional
         region of its mesh (the drill's handle), else None (any grasp)."""
-        from midlevel.regions import GraspRegion, catalogue_grasp_region
-
         spec = self.scene.object(name)
         if spec.grasp_region is not None:
             return GraspRegion(*spec.grasp_region)
@@ -182,9 +177,6 @@ def build_world(
     scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
 ) -> World:
     """Load the robot, gripper, obstacles and objects named by ``scene``."""
-    from lowlevel.robot import Robot
-    from lowlevel.robots import ROBOT_NAMES, load_robot
-
     spec = scene.robot
     gripper = get_gripper(spec.gripper)
     if spec.urdf is not None:

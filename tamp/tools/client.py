@@ -29,7 +29,11 @@ import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from lowlevel.errors import InputError
+from tamp.core.task import resolve_task
+from tamp.formats import format_validation_error, is_mesh_file
 from tamp.tools.serve.errors import ErrorAnswer, ServiceError
 from tamp.tools.serve.models import (
     CancelAnswer,
@@ -55,8 +59,6 @@ def scene_uploads(scene_text: str, folder: str | os.PathLike) -> dict[str, dict[
     Raises:
         InputError: a named mesh file that cannot be read.
     """
-    from tamp.formats import is_mesh_file
-
     try:
         data = tomllib.loads(scene_text)
     except tomllib.TOMLDecodeError:
@@ -93,8 +95,6 @@ def read_task_texts(
     Raises:
         InputError: a missing folder or file, a file that is not UTF-8 text.
     """
-    from tamp.core.task import resolve_task
-
     files = resolve_task(task)
     texts: dict[str, str] = {}
     named = [("domain", files.domain), ("problem", files.problem), ("scene", files.scene)]
@@ -128,7 +128,7 @@ class Client:
     """
 
     def __init__(self, url: str, timeout: float | None = 600.0, token: str | None = None) -> None:
-        import httpx
+        import httpx  # heavy (~0.1 s): only once a client connects, not for a local tamp solve
 
         self.url = url.rstrip("/")
         token = token if token is not None else os.environ.get(TOKEN_ENV, "").strip()
@@ -152,7 +152,7 @@ class Client:
 
     # --- transport -----------------------------------------------------------------------------
     def _request(self, method: str, path: str, body: dict | None = None) -> bytes:
-        import httpx
+        import httpx  # heavy (~0.1 s): only once a client connects, not for a local tamp solve
 
         try:
             content = None if body is None else json.dumps(body, allow_nan=False).encode()
@@ -184,13 +184,9 @@ class Client:
             )
 
     def _parse(self, model, content: bytes):
-        from pydantic import ValidationError
-
         try:
             return model.model_validate_json(content)
         except ValidationError as exc:
-            from tamp.formats import format_validation_error
-
             raise ServiceError(
                 f"{self.url}: an answer that is not the service's: "
                 f"{format_validation_error(exc, 'answer', style='json')}"
@@ -240,8 +236,6 @@ class Client:
             elif isinstance(task, str | os.PathLike):
                 body["task"] = str(Path(task).resolve())
             else:
-                from tamp.core.task import resolve_task
-
                 files = resolve_task(task)
                 d, p, s = (
                     str(Path(x).resolve()) for x in (files.domain, files.problem, files.scene)

@@ -21,6 +21,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from lowlevel.collision import collide_pair
+from midlevel.placements import placement_at
+
 __all__ = [
     "variant_scene",
     "edit_scene",
@@ -201,8 +204,6 @@ def draw_start(
     """A random resting pose ``(4, 4)``: one of ``placements`` (stable placements of the mesh,
     :func:`midlevel.placements.stable_placements`), its centre of mass above a uniform point of
     the box ``lower``..``upper`` ``(2,)`` (m), at a uniform yaw in ``[-pi, pi)`` (rad)."""
-    from midlevel.placements import placement_at
-
     pl = placements[int(rng.integers(len(placements)))]
     xy = rng.uniform(np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64))
     yaw = float(rng.uniform(-np.pi, np.pi))
@@ -213,8 +214,6 @@ def start_overlaps(collision, geometry, T: np.ndarray, others: Mapping[str, tupl
     """Names of what an object (fcl ``geometry`` at pose ``T``, lifted off the table by
     0.1 mm) touches: bodies of the static ``collision`` scene other than the table, and
     ``others`` (name -> ``(geometry, pose)``)."""
-    from lowlevel.collision import collide_pair
-
     lifted = np.array(T, dtype=np.float64)
     lifted[2, 3] += _LIFT
     hits = list(collision.colliding(geometry, lifted, ignore=("table",)))

@@ -44,6 +44,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from lowlevel.errors import InputError
 from tamp.core.pddl import INTERFACE_PREDICATES, _read, parse_problem_texts
 from tamp.formats import parse_geometry
@@ -286,6 +288,8 @@ def _build(plain: Problem, index: Mapping[str, int], T) -> Problem:
     """A new problem: the user's fluents, then the interface's (typed on ``T``); ``c0`` and the
     user's objects; the user's actions made geometric, then the bookkeeping actions; the
     initial state between the ``(at-start x)`` and the ``(waiting x c0)`` facts."""
+    # heavy: unified-planning, only when a geometry declaration is compiled (tamp.core.task,
+    # which the service client imports, reads this module)
     from unified_planning.model import Fluent, Object, Problem
 
     env = plain.environment
@@ -352,6 +356,8 @@ def _geometric(action, i: int, f: Mapping, c0):
 
 def _bookkeeping(env, T, C, G, f: Mapping) -> list:
     """``satisfy``, ``defer``, ``release`` and ``unblock`` (``domains/packing/domain.pddl``)."""
+    # heavy: unified-planning, only when a geometry declaration is compiled (tamp.core.task,
+    # which the service client imports, reads this module)
     from unified_planning.model import InstantaneousAction
 
     def act(name, **params):
@@ -413,8 +419,6 @@ def check_scene(compiled: CompiledTask, scene, scene_path: str | Path) -> None:
         scene: the task's :class:`~tamp.core.scene.Scene`.
         scene_path: the scene file, for messages.
     """
-    import numpy as np
-
     decl, problem = compiled.declaration, compiled.problem
     where, scene_name = decl.path.name, Path(scene_path).name
     for g in decl.actions:

@@ -29,6 +29,12 @@ import os
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
+
+from lowlevel.errors import ReorientError
+from midlevel.cache import make_key
+from tamp.formats import resolve_reference
+
 __all__ = ["plan_digest", "file_stamp", "validation_key", "validator_digest", "validate_cached"]
 
 
@@ -80,9 +86,6 @@ def validation_key(plan: dict, base_dir: str | os.PathLike | None, **options) ->
     urdf = robot.get("urdf") if isinstance(robot, dict) else None
     stamp = ""
     if isinstance(urdf, str):
-        from lowlevel.errors import ReorientError
-        from tamp.formats import resolve_reference
-
         try:
             stamp = file_stamp(resolve_reference(urdf, base_dir))
         except ReorientError:
@@ -93,15 +96,12 @@ def validation_key(plan: dict, base_dir: str | os.PathLike | None, **options) ->
 def validate_cached(plan: dict, base_dir: str | os.PathLike | None, cache, **options):
     """:func:`tamp.checks.validate.validate_plan` of ``plan``, or the report of the same plan found
     valid before in ``cache`` (a :class:`~midlevel.cache.ResultCache`, or None for none)."""
-    import numpy as np
-
-    from tamp.checks.validate import validate_plan
-    from tamp.checks.validate.report import ValidationReport
+    # heavy: the validator's modules (~0.1 s) stay out of tamp --help, which imports this module
+    # through the service's settings
+    from tamp.checks import validate
 
     key = None
     if cache is not None:
-        from midlevel.cache import make_key
-
         key = make_key(
             "validation",
             plan=validation_key(plan, base_dir, **options),
@@ -110,7 +110,7 @@ def validate_cached(plan: dict, base_dir: str | os.PathLike | None, cache, **opt
         found = cache.get(key)
         if found is not None:
             try:
-                return ValidationReport(
+                return validate.ValidationReport(
                     ok=True,
                     violations=(),
                     n_states_checked=int(found["n_states_checked"]),
@@ -120,7 +120,7 @@ def validate_cached(plan: dict, base_dir: str | os.PathLike | None, cache, **opt
                 )
             except (KeyError, ValueError, TypeError):
                 pass  # an entry of another layout: validate again and replace it
-    report = validate_plan(plan, base_dir=base_dir, **options)
+    report = validate.validate_plan(plan, base_dir=base_dir, **options)
     if key is not None and report.ok:
         cache.put(
             key,

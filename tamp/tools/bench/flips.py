@@ -33,6 +33,7 @@ import io
 import json
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -131,8 +132,6 @@ def _physics(plan_path: Path) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    import warnings
-
     rows: list[dict] = []
     gripper = get_gripper("panda")
     with tempfile.TemporaryDirectory(prefix="bench-flips-") as tmp:

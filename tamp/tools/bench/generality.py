@@ -49,9 +49,17 @@ clean holding placements that the noisy copy holds too: one of its holding place
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import resource
 import sys
 import tempfile
+import time
+import warnings
 from pathlib import Path
+
+import manifold3d as m3
+import numpy as np
+import trimesh
 
 from lowlevel.errors import InputError, MidLevelError, ReorientError
 from midlevel.catalogue import CATALOGUE
@@ -89,9 +97,6 @@ MAX_ASSOCIATED = 500
 
 
 def _box_between(lo, hi):
-    import numpy as np
-    import trimesh
-
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     return trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2))
 
@@ -99,10 +104,6 @@ def _box_between(lo, hi):
 def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000):
     """The ``trimesh.Trimesh`` of benchmark mesh ``name`` (see the module docstring) whose
     largest side is about ``size`` metres; the noise is drawn with ``seed``."""
-    import manifold3d as m3
-    import numpy as np
-    import trimesh
-
     rng = np.random.default_rng(seed)
 
     def from_manifold(solid) -> trimesh.Trimesh:
@@ -150,10 +151,6 @@ def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000)
 def bench_mesh(path: str | Path, name: str, size: float) -> dict:
     """Load and plan the mesh file ``path`` in this process; its row (see the module
     docstring; ``peak_mb`` is this process's peak so far)."""
-    import resource
-    import time
-    import warnings
-
     row: dict = dict.fromkeys(TABLE_KEYS)
     row.update(mesh=name, size_m=size)
     try:
@@ -215,8 +212,6 @@ def _child(path: str, name: str, size: float, queue) -> None:
 
 def _bench_in_child(path: Path, name: str, size: float) -> dict:
     """:func:`bench_mesh` in a child process of its own (its peak memory is that mesh's)."""
-    import multiprocessing as mp
-
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     queue = ctx.Queue()
     proc = ctx.Process(target=_child, args=(str(path), name, size, queue))
@@ -301,11 +296,6 @@ KEPT_ANGLE = 0.17453292519943295  # 10 degrees
 def noisy_catalogue_rows(noise: float, seed: int = 0) -> list[dict]:
     """The placements of every catalogue object and of a noisy copy of it (see the module
     docstring), one row each."""
-    import warnings
-
-    import numpy as np
-    import trimesh
-
     rng = np.random.default_rng(seed)
     rows = []
     for name in CATALOGUE:

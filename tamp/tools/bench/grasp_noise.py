@@ -17,6 +17,11 @@ same meshes and seeds, measured on the same machine): ``before_clean``, ``before
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
+import trimesh
+
 from midlevel.catalogue import CATALOGUE
 from midlevel.grasps import plan_grasps
 from midlevel.gripper import get_gripper
@@ -61,9 +66,6 @@ _EDGE = 0.004
 def noisy_copy(mesh, sigma: float, seed: int = 0, edge: float = _EDGE):
     """``mesh`` (``trimesh.Trimesh``) subdivided to edges of at most ``edge`` m, every vertex
     moved by Gaussian noise of ``sigma`` m per coordinate drawn with ``seed``."""
-    import numpy as np
-    import trimesh
-
     v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, edge)
     rng = np.random.default_rng(seed)
     return trimesh.Trimesh(v + rng.normal(0.0, sigma, v.shape), f)
@@ -88,10 +90,6 @@ def grasp_noise_rows(
     sigmas=(0.0005, 0.001), seed: int = 0, objects=None, repeats: int = 3, progress=None
 ) -> list[dict]:
     """The rows of the module docstring (``objects``: catalogue names, default all)."""
-    import time
-
-    import trimesh
-
     rows = []
     robotiq = get_gripper("robotiq85")
     box = trimesh.creation.box(_BOX)

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from lowlevel.collision import CollisionScene, box_geometry
 from lowlevel.errors import InputError
@@ -67,8 +68,6 @@ def bench_ik(robot, n: int, seed: int) -> dict:
 
 def bench_scene():
     """The benchmark scene: table half-space and three obstacle meshes (with their meshes)."""
-    import trimesh
-
     scene = CollisionScene()
     scene.add_halfspace("table")
     meshes = {
@@ -124,6 +123,7 @@ def bench_collision(robot, n: int, seed: int, coal: bool = True) -> dict:
 
 def _coal_checks(robot, checker, meshes, held, width, Q):
     """Reference: the same pairs in a pinocchio GeometryModel, checked by computeCollisions."""
+    # optional: coal only for this reference figure (--no-coal skips it; missing: None)
     import coal
     import pinocchio as pin
 

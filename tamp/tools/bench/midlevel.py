@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import time
 
+import trimesh
+
 from lowlevel.errors import ReorientError
 from midlevel.grasps import GraspParams, plan_grasps
 from midlevel.gripper import get_gripper
@@ -37,8 +39,6 @@ def bench_object(obj, gripper) -> dict:
 
 
 def _warm_up(gripper) -> None:
-    import trimesh
-
     cube = ObjectModel("warm_up", trimesh.creation.box([0.04, 0.04, 0.04]), "bench")
     bench_object(cube, gripper)
 

@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import InputError, LowLevelError
@@ -69,8 +70,6 @@ def shipped_scenes() -> list[Path]:
 
 def cluttered_scene():
     """The table half-space and four boxes around the robot's front workspace."""
-    import trimesh
-
     scene = CollisionScene()
     scene.add_halfspace("table")
     boxes = {
@@ -132,8 +131,6 @@ def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
 
 
 def _cube():
-    import trimesh
-
     return trimesh.creation.box([CUBE_SIZE] * 3)
 
 

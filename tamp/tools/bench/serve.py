@@ -38,6 +38,8 @@ import threading
 import time
 from pathlib import Path
 
+import httpx
+
 from lowlevel.errors import InputError
 from tamp.core.pddl import DOMAINS_DIR
 from tamp.tools.bench import progress, write_rows
@@ -59,8 +61,6 @@ def _start(
     workers: int, cache: Path, log: Path, memory: bool = True
 ) -> tuple[subprocess.Popen, str]:
     """Start ``tamp serve`` and wait until it answers; returns the process and its URL."""
-    import httpx
-
     port = _free_port()
     argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers",
             str(workers), "--cache-dir", str(cache)]  # fmt: skip
@@ -162,8 +162,6 @@ def load_test(
     Returns:
         the ``"load"`` row (module docstring).
     """
-    import httpx
-
     host = httpx.URL(url).host
     if host not in ("127.0.0.1", "localhost", "::1"):
         raise InputError(f"the load test runs on loopback only, not {host}")

@@ -17,12 +17,15 @@ from the obstacle's vertices up to the object's downward faces.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import InputError
-from midlevel.objects import ObjectModel
 from midlevel.placements import PlacementParams, placement_at, stable_placements
+
+if TYPE_CHECKING:
+    from midlevel.objects import ObjectModel
 
 __all__ = ["placement_goal_pose", "surface_heights"]
 

@@ -75,7 +75,6 @@ import numpy as np
 from pydantic import ValidationError
 
 from lowlevel.errors import InputError
-from midlevel.objects import MeshScaleError, load_fixture, load_object
 from midlevel.placements import PlacementParams
 from midlevel.regrasp import RegraspSpot
 from tamp.core.goals import placement_goal_pose
@@ -242,6 +241,10 @@ def _placement_goal(
 ) -> np.ndarray:
     """The pose of a goal by placement (loads the object's mesh and the supporting
     obstacle's); errors name the file and ``objects.NAME.goal``."""
+    # heavy: the mesh loader (trimesh, scipy, manifold3d), only for a goal by placement; parsing
+    # a scene (tamp batch's main process, the viewer) needs none
+    from midlevel.objects import MeshScaleError, load_fixture, load_object
+
     where = f"{label}: objects.{name}.goal"
     support = None
     if goal.on is not None:

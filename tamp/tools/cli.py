@@ -65,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def runner(action: str) -> Callable[[argparse.Namespace], int]:
     """The function that the dotted path ``"module:function"`` names, its module imported now
-    (the one place where the CLI imports a command's action, see the module docstring)."""
+    (where :func:`main` imports a command's action, see the module docstring; ``tamp bench``
+    imports its benchmark's module the same way, :func:`tamp.tools.commands.bench.run`)."""
     module, _, name = action.partition(":")
     return getattr(importlib.import_module(module), name)
 

@@ -217,11 +217,13 @@ BENCHMARKS: dict[str, Benchmark] = {
         _midlevel,
     ),
     "ik": Benchmark(
-        "Batched IK solves/s and success, and robot collision checks/s (fcl, and coal for reference).",
+        "Batched IK solves/s and success, and robot collision checks/s (fcl, and coal for "
+        "reference).",
         _ik,
     ),
     "tasks": Benchmark(
-        "The paper's Table I: seconds per planner and per object for the packing, assembly and tool tasks.",
+        "The paper's Table I: seconds per planner and per object for the packing, assembly and "
+        "tool tasks.",
         _tasks,
     ),
     "motion": Benchmark(
@@ -241,7 +243,8 @@ BENCHMARKS: dict[str, Benchmark] = {
         _variants,
     ),
     "flips": Benchmark(
-        "Regrasp queries on user-like meshes: placement-to-placement reorientations, planned with motion and validated.",
+        "Regrasp queries on user-like meshes: placement-to-placement reorientations, planned "
+        "with motion and validated.",
         _flips,
     ),
     "generality": Benchmark(

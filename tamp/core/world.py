@@ -26,6 +26,7 @@ from midlevel.placements import PlacementParams, object_radius
 from midlevel.regions import GraspRegion, catalogue_grasp_region
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from midlevel.stability import required_margin
+from tamp.core.goal_support import goal_support
 from tamp.core.scene import Scene
 
 __all__ = ["World", "build_world", "hand_tool"]
@@ -101,9 +102,6 @@ class World:
             heights += [p.com_height for p in self._solvers[name].placements if p.holds]
         spec = self.scene.objects[name]
         if spec.T_world_goal is not None and spec.goal_kind != "hold":
-            # cycle: tamp.core.task_checks builds its checked world with this module
-            from tamp.core.task_checks import goal_support
-
             heights.append(goal_support(name, self.scene, self).com_height)
         heights = [h for h in heights if np.isfinite(h)]
         if not heights:

@@ -10,8 +10,9 @@ import pytest
 import trimesh
 
 from lowlevel.errors import InputError
+from tamp.core.goal_support import goal_support
 from tamp.core.scene import load_scene
-from tamp.core.task_checks import build_checked_world, goal_problems, goal_support
+from tamp.core.task_checks import build_checked_world, goal_problems
 from tamp.core.world import build_world
 
 ROOT = Path(__file__).resolve().parents[3]

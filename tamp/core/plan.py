@@ -242,7 +242,7 @@ class PlanAction:
     def from_regrasp_plan(
         cls, name: str, object_name: str, plan, trajectory: ActionTrajectory | None = None
     ) -> PlanAction:
-        """The action of a mid-level :class:`~midlevel.regrasp.RegraspPlan` and, when
+        """The action of a mid-level :class:`~midlevel.regrasp_search.RegraspPlan` and, when
         motion was planned, its trajectory."""
         return cls(
             name=name,

@@ -72,9 +72,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from lowlevel.errors import InputError
+from midlevel.placements import PlacementParams
 from midlevel.regrasp import RegraspSpot
+from tamp.core.goals import placement_goal_pose
 from tamp.formats import (
     PlacementGoalTable,
     PoseTable,
@@ -107,8 +110,6 @@ def parse_pose(value: object, where: str) -> np.ndarray:
         InputError: ``where: key: problem`` for an unknown key, a wrong shape or a matrix that
             is not a rigid transform.
     """
-    from pydantic import ValidationError
-
     try:
         return PoseTable.model_validate(value).transform()
     except ValidationError as exc:
@@ -240,10 +241,10 @@ def _placement_goal(
 ) -> np.ndarray:
     """The pose of a goal by placement (loads the object's mesh and the supporting
     obstacle's); errors name the file and ``objects.NAME.goal``."""
+    # heavy: the mesh loader (trimesh, scipy, manifold3d), only for a goal by placement; parsing
+    # a scene (tamp batch's main process, the viewer) needs none
     from midlevel.fixtures import load_fixture
     from midlevel.objects import MeshScaleError, load_object
-    from midlevel.placements import PlacementParams
-    from tamp.core.goals import placement_goal_pose
 
     where = f"{label}: objects.{name}.goal"
     support = None

@@ -33,36 +33,31 @@ import io
 import json
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from midlevel.grasps import plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import load_object
+from midlevel.placements import plan_placements
+from midlevel.resting_poses import placement_at
+from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.checks.simulate.report import RELEASE_MAX_DEG, RELEASE_MAX_MM
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
+from tamp.tools.bench.generality import make_mesh
+from tamp.tools.cli import main
 
-__all__ = ["add_arguments", "run", "placement_connected", "TABLE_KEYS"]
+__all__ = ["run", "placement_connected", "TABLE_KEYS"]
 
 TABLE_KEYS = (
     "mesh", "start", "goal", "flip", "connected", "status", "valid", "regrasps", "seconds",
     "detail", "physics", "topples",
 )  # fmt: skip
-_SKIP = ("large_sphere",)
 _START_XY, _GOAL_XY = (0.5, 0.0), (0.42, 0.2)
 _MAX_CANDIDATES = 2000
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from tamp.tools.bench.generality import MESHES
-
-    parser.add_argument(
-        "--meshes", nargs="+", metavar="NAME", choices=MESHES,
-        default=[m for m in MESHES if m not in _SKIP],
-        help="meshes of tamp bench generality (default: all but large_sphere)",
-    )  # fmt: skip
-    parser.add_argument("--size", type=float, default=0.07, help="largest side, m (0.07)")
-    parser.add_argument("--pairs", type=int, default=5, help="queries per mesh (default 5)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of meshes and pairs")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def placement_connected(grasp_sets: list[np.ndarray], i: int, j: int) -> bool:
@@ -98,9 +93,6 @@ def _scene(mesh_path: Path, T_start: np.ndarray, T_goal: np.ndarray) -> str:
 
 
 def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) -> dict:
-    from midlevel.resting_poses import placement_at
-    from tamp.tools.cli import main
-
     com = obj.center_of_mass
     T_s = placement_at(placements[i], _START_XY, float(rng.uniform(-np.pi, np.pi)), com)
     T_g = placement_at(placements[j], _GOAL_XY, float(rng.uniform(-np.pi, np.pi)), com)
@@ -130,9 +122,6 @@ def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) 
 
 def _physics(plan_path: Path) -> dict:
     """``physics`` and ``topples`` of a solved query: the plan executed in MuJoCo."""
-    from tamp.checks.simulate import load_plan_file, simulate_plan
-    from tamp.checks.simulate.report import RELEASE_MAX_DEG, RELEASE_MAX_MM
-
     plan, folder = load_plan_file(plan_path)
     report = simulate_plan(plan, base_dir=folder)
     topples = sum(
@@ -144,14 +133,6 @@ def _physics(plan_path: Path) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    import warnings
-
-    from midlevel.grasps import plan_grasps
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.placements import plan_placements
-    from tamp.tools.bench.generality import make_mesh
-
     rows: list[dict] = []
     gripper = get_gripper("panda")
     with tempfile.TemporaryDirectory(prefix="bench-flips-") as tmp:

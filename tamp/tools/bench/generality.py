@@ -49,28 +49,34 @@ clean holding placements that the noisy copy holds too: one of its holding place
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import resource
 import sys
 import tempfile
+import time
+import warnings
 from pathlib import Path
 
+import manifold3d as m3
+import numpy as np
+import trimesh
+
+from lowlevel.errors import InputError, MidLevelError, ReorientError
+from midlevel.catalogue import CATALOGUE
+from midlevel.droptest import drop_placements
+from midlevel.grasps import GraspParams, plan_grasps
+from midlevel.gripper import get_gripper
+from midlevel.objects import ObjectModel, load_object
+from midlevel.placements import associate_grasps, stable_placements
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
+from tamp.tools.bench.grasp_noise import grasp_noise_rows, print_rows
 
 __all__ = [
-    "add_arguments", "run", "make_mesh", "bench_mesh", "noisy_catalogue_rows", "MESHES",
+    "run", "make_mesh", "bench_mesh", "noisy_catalogue_rows",
     "TABLE_KEYS",
 ]  # fmt: skip
 
-#: The meshes the benchmark makes, in table order.
-MESHES = (
-    "rough_box",
-    "noisy_sphere",
-    "concave_union",
-    "open_box",
-    "torn_sphere",
-    "large_sphere",
-    "cylinder",
-)
 #: Keys of every row, in print order.
 TABLE_KEYS = (
     "mesh", "size_m", "faces", "repair", "grasps_panda", "grasps_robotiq85", "placements",
@@ -90,40 +96,7 @@ _GRIPPERS = ("panda", "robotiq85")
 MAX_ASSOCIATED = 500
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--meshes", nargs="+", metavar="NAME", choices=MESHES, default=list(MESHES),
-        help=f"meshes to make (default: all of {', '.join(MESHES)})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--sizes", nargs="+", type=float, metavar="M", default=[0.03, 0.06, 0.12],
-        help="largest side of each mesh, metres (default: 0.03 0.06 0.12)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--large-faces", type=int, default=100_000, metavar="N",
-        help="faces of large_sphere (default: 100000)",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0, help="seed of the mesh noise")
-    parser.add_argument(
-        "--grasp-noise",
-        nargs="*",
-        type=float,
-        metavar="M",
-        default=[0.0005, 0.001],
-        help="grasps on noisy copies (tamp.tools.bench.grasp_noise) at these Gaussian vertex noises, "
-        "metres (default: 0.0005 0.001; none: skip)",
-    )
-    parser.add_argument(
-        "--catalogue-noise", type=float, default=5e-4, metavar="M",
-        help="noise (m) of the catalogue objects' noisy copies (default 0.0005; 0: none)",
-    )  # fmt: skip
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
-
-
 def _box_between(lo, hi):
-    import numpy as np
-    import trimesh
-
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
     return trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2))
 
@@ -131,10 +104,6 @@ def _box_between(lo, hi):
 def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000):
     """The ``trimesh.Trimesh`` of benchmark mesh ``name`` (see the module docstring) whose
     largest side is about ``size`` metres; the noise is drawn with ``seed``."""
-    import manifold3d as m3
-    import numpy as np
-    import trimesh
-
     rng = np.random.default_rng(seed)
 
     def from_manifold(solid) -> trimesh.Trimesh:
@@ -182,17 +151,6 @@ def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000)
 def bench_mesh(path: str | Path, name: str, size: float) -> dict:
     """Load and plan the mesh file ``path`` in this process; its row (see the module
     docstring; ``peak_mb`` is this process's peak so far)."""
-    import resource
-    import time
-    import warnings
-
-    from lowlevel.errors import MidLevelError, ReorientError
-    from midlevel.droptest import drop_placements
-    from midlevel.grasps import GraspParams, plan_grasps
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.placements import associate_grasps, stable_placements
-
     row: dict = dict.fromkeys(TABLE_KEYS)
     row.update(mesh=name, size_m=size)
     try:
@@ -254,8 +212,6 @@ def _child(path: str, name: str, size: float, queue) -> None:
 
 def _bench_in_child(path: Path, name: str, size: float) -> dict:
     """:func:`bench_mesh` in a child process of its own (its peak memory is that mesh's)."""
-    import multiprocessing as mp
-
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     queue = ctx.Queue()
     proc = ctx.Process(target=_child, args=(str(path), name, size, queue))
@@ -272,8 +228,6 @@ def _cell(value, width: int, fmt: str = "") -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError
-
     if any(not (0 <= s < 0.01) for s in args.grasp_noise):
         raise InputError(f"--grasp-noise must lie between 0 and 0.01 m, got {args.grasp_noise}")
     if any(not (0 < s < 2.0) for s in args.sizes):
@@ -282,10 +236,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--catalogue-noise must lie in [0, 0.01) m, got {args.catalogue_noise}")
     if args.large_faces < 100:
         raise InputError(f"--large-faces must be at least 100, got {args.large_faces}")
-    # the planners' modules are imported before forking, so children start warm
-    import midlevel.grasps  # noqa: F401
-    import midlevel.placements  # noqa: F401
-
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-generality-") as tmp:
         for name in args.meshes:
@@ -319,8 +269,6 @@ def run(args: argparse.Namespace) -> int:
             + (f"  ({r['note']})" if r["note"] else "")
         )
     if args.grasp_noise:
-        from tamp.tools.bench.grasp_noise import grasp_noise_rows, print_rows
-
         noise = grasp_noise_rows(args.grasp_noise, args.seed, progress=_progress)
         print()
         print_rows(noise)
@@ -348,15 +296,6 @@ KEPT_ANGLE = 0.17453292519943295  # 10 degrees
 def noisy_catalogue_rows(noise: float, seed: int = 0) -> list[dict]:
     """The placements of every catalogue object and of a noisy copy of it (see the module
     docstring), one row each."""
-    import warnings
-
-    import numpy as np
-    import trimesh
-
-    from midlevel.catalogue import CATALOGUE
-    from midlevel.objects import ObjectModel, load_object
-    from midlevel.placements import stable_placements
-
     rng = np.random.default_rng(seed)
     rows = []
     for name in CATALOGUE:

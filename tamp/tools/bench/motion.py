@@ -32,9 +32,20 @@ import time
 from pathlib import Path
 
 import numpy as np
+import trimesh
+
+from lowlevel.collision import CollisionScene, mesh_geometry
+from lowlevel.errors import InputError, LowLevelError
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
+from lowlevel.robots import load_robot
+from lowlevel.trajectory import SegmentKind, densify
+from lowlevel.transform import make_transform
+from midlevel.keyposes import KeyPose
+from tamp.core.motion import MotionSettings, plan_action_motion, plan_keypose_motion
+from tamp.core.scene import load_scene
+from tamp.core.world import build_world
 
 __all__ = [
-    "add_arguments",
     "run",
     "cluttered_scene",
     "plan_segments",
@@ -51,23 +62,6 @@ OPEN = 0.08  # m, the Panda's jaws fully open
 EDGE_STATES = 24  # states per batched call in the "edges" collision figure
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--queries", type=int, default=20, help="random configuration pairs (default 20)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument(
-        "--time-limit", type=float, default=2.0, help="OMPL budget per segment, s (default 2)"
-    )
-    parser.add_argument(
-        "--checks", type=int, default=2000, help="collision checks to time (default 2000)"
-    )
-    parser.add_argument(
-        "--scene", nargs="*", metavar="TOML", help="scene files (default: the shipped scenes)"
-    )
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
-
-
 def shipped_scenes() -> list[Path]:
     """The example scene files next to the package (empty when not shipped)."""
     folder = Path(__file__).resolve().parents[3] / "examples" / "scenes"
@@ -76,11 +70,6 @@ def shipped_scenes() -> list[Path]:
 
 def cluttered_scene():
     """The table half-space and four boxes around the robot's front workspace."""
-    import trimesh
-
-    from lowlevel.collision import CollisionScene
-    from lowlevel.transform import make_transform
-
     scene = CollisionScene()
     scene.add_halfspace("table")
     boxes = {
@@ -97,8 +86,6 @@ def cluttered_scene():
 
 def _segment_rows(traj, source: str, label: str, held_flags) -> list[dict]:
     """Rows of the free segments of an :class:`~lowlevel.trajectory.ActionTrajectory`."""
-    from lowlevel.trajectory import SegmentKind
-
     rows = []
     Q = np.asarray(traj.q)
     for s in traj.segments:
@@ -123,10 +110,6 @@ def _segment_rows(traj, source: str, label: str, held_flags) -> list[dict]:
 
 def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
     """Free-segment rows of the regrasp plans of ``scene_files``, and the worlds built."""
-    from tamp.core.motion import plan_action_motion
-    from tamp.core.scene import load_scene
-    from tamp.core.world import build_world
-
     rows, worlds = [], []
     for path in scene_files:
         scene = load_scene(path)
@@ -148,20 +131,11 @@ def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
 
 
 def _cube():
-    import trimesh
-
     return trimesh.creation.box([CUBE_SIZE] * 3)
 
 
 def random_segments(robot, n: int, seed: int, settings) -> list[dict]:
     """``n`` free segments between random collision-free configurations (seeded)."""
-    from lowlevel.collision import mesh_geometry
-    from lowlevel.errors import LowLevelError
-    from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-    from lowlevel.transform import make_transform
-    from midlevel.keyposes import KeyPose
-    from tamp.core.motion import plan_keypose_motion
-
     scene = cluttered_scene()
     cube = _cube()
     geometry = mesh_geometry(cube.vertices, cube.faces)
@@ -214,9 +188,6 @@ def _rate(fn, n: int) -> float:
 
 def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list[dict]:
     """Checks/s of single ``is_valid`` and of ``is_valid_batch`` at random configurations."""
-    from lowlevel.collision import mesh_geometry
-    from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
-
     checker = RobotCollisionChecker(robot, scene)
     body = None
     width = OPEN
@@ -262,8 +233,6 @@ def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list
 def _edge_states(Q: np.ndarray, n: int) -> np.ndarray:
     """About ``n`` states on straight pieces from each row of ``Q`` towards the next, 0.02 rad
     apart, each piece's states in a row (at most 4 * EDGE_STATES per piece)."""
-    from lowlevel.trajectory import densify
-
     out, total = [], 0
     for a, b in zip(Q[:-1], Q[1:], strict=True):
         piece = densify(
@@ -339,10 +308,6 @@ def _print(summary: list[dict], checks: list[dict]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError
-    from lowlevel.robots import load_robot
-    from tamp.core.motion import MotionSettings
-
     if args.queries < 0 or args.checks < 1:
         raise InputError("--queries must be >= 0 and --checks positive")
     if not args.time_limit > 0:

@@ -30,13 +30,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lowlevel.collision import CollisionScene
+from lowlevel.errors import InputError, MidLevelError, ReorientError
+from lowlevel.robots import load_robot
+from midlevel.cache import cached_plan_grasps, cached_plan_placements
+from midlevel.grasps import GraspParams
+from midlevel.gripper import get_gripper
+from midlevel.objects import catalogue, load_object
+from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
+from midlevel.resting_poses import placement_at
 from tamp.tools.bench import write_rows
 
 __all__ = [
     "PAPER_OBJECTS",
     "SPOTS",
     "RegraspTask",
-    "add_arguments",
     "bench_object",
     "make_task",
     "run",
@@ -63,16 +71,6 @@ WARM_STARTS = (((0.55, -0.1), -0.5), ((0.5, 0.05), 1.0), ((0.45, -0.05), -1.2))
 
 TARGET_COLD_S = 2.0
 TARGET_WARM_S = 0.1
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--objects", nargs="+", metavar="NAME", help="catalogue objects (default: the paper's 7)"
-    )
-    parser.add_argument("--max-grasps", type=int, default=300, help="grasp candidates (300)")
-    parser.add_argument("--cache-dir", metavar="DIR", help="result cache folder for grasps")
-    parser.add_argument("--no-cache", action="store_true", help="plan grasps without the cache")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 @dataclass
@@ -102,8 +100,6 @@ class RegraspTask:
 
     def solver(self):
         """A new :class:`~midlevel.regrasp.RegraspSolver` (nothing cached)."""
-        from midlevel.regrasp import RegraspSolver
-
         return RegraspSolver(
             self.obj,
             self.gripper,
@@ -116,8 +112,6 @@ class RegraspTask:
         )
 
     def start_pose(self, xy, yaw) -> np.ndarray:
-        from midlevel.resting_poses import placement_at
-
         pl = self.placements[self.start_placement]
         return placement_at(pl, xy, yaw, self.obj.center_of_mass)
 
@@ -139,16 +133,6 @@ def make_task(
     Raises:
         MidLevelError: no pair of placements with feasible grasps at both.
     """
-    from lowlevel.collision import CollisionScene
-    from lowlevel.errors import MidLevelError
-    from lowlevel.robots import load_robot
-    from midlevel.cache import cached_plan_grasps, cached_plan_placements
-    from midlevel.grasps import GraspParams
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
-    from midlevel.resting_poses import placement_at
-
     obj = load_object(name)
     gripper = get_gripper("panda")
     robot = load_robot("panda") if robot is None else robot
@@ -211,8 +195,6 @@ def _row(task: RegraspTask, cache: str, plan, total_s: float) -> dict:
 
 def bench_object(task: RegraspTask) -> list[dict]:
     """Two rows for ``task``: a cold query (new solver) and a warm one (new start pose)."""
-    from lowlevel.errors import InputError
-
     t0 = time.perf_counter()
     solver = task.solver()
     plan = solver.reorient(task.T_world_start, task.T_world_goal)
@@ -260,10 +242,6 @@ def print_table(rows: list[dict]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import InputError, ReorientError
-    from lowlevel.robots import load_robot
-    from midlevel.objects import catalogue
-
     names = list(args.objects or PAPER_OBJECTS)
     unknown = [n for n in names if n not in catalogue()]
     if unknown:

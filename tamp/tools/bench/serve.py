@@ -38,39 +38,17 @@ import threading
 import time
 from pathlib import Path
 
-from tamp.tools.bench import progress, write_rows
+import httpx
 
-__all__ = ["add_arguments", "run", "load_test", "TARGET_S"]
+from lowlevel.errors import InputError
+from tamp.core.pddl import DOMAINS_DIR
+from tamp.tools.bench import progress, write_rows
+from tamp.tools.client import Client, read_task_texts
+
+__all__ = ["run", "load_test", "TARGET_S"]
 
 #: Warm ``POST /solve`` latency target for the packing task, seconds.
 TARGET_S = 0.5
-_DEFAULT_TASKS = ("packing", "packing_order", "assembly", "tool")
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing packing_order assembly tool)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--repeats", type=int, default=5, metavar="N",
-        help="requests per task for the latency, and per client for the throughput (default 5)",
-    )  # fmt: skip
-    parser.add_argument("--workers", type=int, default=2, metavar="N", help="service workers")
-    parser.add_argument(
-        "--url", metavar="URL",
-        help="measure a service already running there instead of starting one",
-    )  # fmt: skip
-    parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
-    parser.add_argument(
-        "--no-memory", action="store_true",
-        help="start the service with --no-memory (every request parses, builds and validates)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--load", type=int, default=0, metavar="N",
-        help="also run the load test with N concurrent clients (default 0: no)",
-    )  # fmt: skip
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def _free_port() -> int:
@@ -83,8 +61,6 @@ def _start(
     workers: int, cache: Path, log: Path, memory: bool = True
 ) -> tuple[subprocess.Popen, str]:
     """Start ``tamp serve`` and wait until it answers; returns the process and its URL."""
-    import httpx
-
     port = _free_port()
     argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers",
             str(workers), "--cache-dir", str(cache)]  # fmt: skip
@@ -117,8 +93,6 @@ def _timed_solve(client, folder: Path, motion: bool):
 
 
 def _throughput(url: str, folders: list[Path], clients: int, repeats: int, motion: bool) -> dict:
-    from tamp.tools.client import Client
-
     errors: list[str] = []
 
     def one_client(offset: int) -> None:
@@ -158,8 +132,6 @@ def _percentile(values: list[float], q: float) -> float:
 
 def _load_requests(folder: Path, motion: bool) -> list[tuple[str, str, str, object, set[int]]]:
     """One round of a load-test client: ``(label, method, path, JSON body, statuses)``."""
-    from tamp.tools.client import read_task_texts
-
     name, texts = read_task_texts(folder)
     solve = {**texts, "name": name, "motion": motion}
     return [
@@ -190,12 +162,8 @@ def load_test(
     Returns:
         the ``"load"`` row (module docstring).
     """
-    import httpx
-
     host = httpx.URL(url).host
     if host not in ("127.0.0.1", "localhost", "::1"):
-        from lowlevel.errors import InputError
-
         raise InputError(f"the load test runs on loopback only, not {host}")
     rounds_of = [_load_requests(f, motion) for f in folders]
     latencies: list[tuple[str, float]] = []
@@ -257,12 +225,7 @@ def load_test(
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.pddl import DOMAINS_DIR
-    from tamp.tools.client import Client
-
     if args.repeats < 1:
-        from lowlevel.errors import InputError
-
         raise InputError(f"--repeats must be at least 1, got {args.repeats}")
     folders = [DOMAINS_DIR / name for name in args.tasks]
     motion = not args.no_motion

@@ -18,30 +18,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from lowlevel.errors import ReorientError
+from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 
-__all__ = ["add_arguments", "run", "bench_plan", "TABLE_KEYS"]
+__all__ = ["run", "bench_plan", "TABLE_KEYS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = ("plan", "actions", "plan_s", "wall_s", "ratio", "ok")
-_DEFAULT_TASKS = ("packing", "packing_order", "assembly", "tool")
 _DOMAINS = Path(__file__).resolve().parents[3] / "domains"
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing packing_order assembly tool)",
-    )  # fmt: skip
-    parser.add_argument("--plans", nargs="*", metavar="PLAN", default=[], help="plan files")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def bench_plan(path: str | Path, label: str | None = None) -> dict:
     """Simulate the plan file ``path`` once; its row (see the module docstring)."""
-    from tamp.checks.simulate import load_plan_file, simulate_plan
-
     plan, folder = load_plan_file(path)
     t0 = time.perf_counter()
     report = simulate_plan(plan, base_dir=folder)
@@ -58,10 +50,6 @@ def bench_plan(path: str | Path, label: str | None = None) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lowlevel.errors import ReorientError
-    from tamp.core.solve import solve_task
-    from tamp.core.task import resolve_task
-
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-simulate-") as tmp:
         for name in args.tasks:

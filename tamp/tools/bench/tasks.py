@@ -23,9 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.errors import InputError, ReorientError
+from lowlevel.transform import rpy_to_matrix
+from midlevel.objects import load_object
+from tamp.core.pddl import DOMAINS_DIR
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
 from tamp.tools.bench import write_rows
+from tamp.tools.taskgen import packing_problem
 
-__all__ = ["add_arguments", "run", "bench_task", "packing_task", "TABLE_KEYS"]
+__all__ = ["run", "bench_task", "packing_task", "TABLE_KEYS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = (
@@ -45,26 +52,11 @@ TABLE_KEYS = (
     "cache",
 )
 _STAGES = ("grasps_s", "placements_s", "ik_init_s", "ik_regrasp_s", "ik_goal_s", "search_s")
-_DEFAULT_TASKS = ("packing", "assembly", "tool")
 _MESHES = ("puzzle_l", "puzzle_t", "puzzle_z")
 _STANDING = (np.pi / 2, np.pi / 2, 0.0)  # on an end face, the 40 mm side along the box's x
 #: puzzle_z on its long side, 60 mm across the box (on an end face its centre of mass lies
 #: over the face's edge: not a stable goal)
 _Z_STANDING = (-np.pi / 2, 0.0, np.pi)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing assembly tool)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--scaling", nargs="*", type=int, default=[5, 8], metavar="N",
-        help="also packing with N objects (default: 5 8; none to skip)",
-    )  # fmt: skip
-    parser.add_argument("--no-motion", action="store_true", help="skip motion planning")
-    parser.add_argument("--seed", type=int, default=0, help="motion planner seed")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
 
 
 def _rows(result, cache: str) -> list[dict]:
@@ -88,10 +80,6 @@ def bench_task(task, motion: bool = True, seed: int = 0) -> list[dict]:
 
     A task that fails gives one row per cache state with ``object`` ``"-"`` and an ``error``.
     """
-    from lowlevel.errors import ReorientError
-    from tamp.core.solve import solve_task
-    from tamp.core.task import resolve_task
-
     files = resolve_task(task)
     cache_dir = Path(tempfile.mkdtemp(prefix="tamp-bench-cache-"))
     rows: list[dict] = []
@@ -126,11 +114,6 @@ def packing_task(n: int, folder: str | Path) -> Path:
     the robot, every third one upside down. The two regrasp spots, (0.26, 0.06) and
     (0.72, -0.04), are clear of the boxes and of the start poses.
     """
-    from lowlevel.errors import InputError
-    from lowlevel.transform import rpy_to_matrix
-    from midlevel.objects import load_object
-    from tamp.core.pddl import DOMAINS_DIR
-
     if not 1 <= n <= 9:
         raise InputError(f"packing_task: 1 to 9 objects, got {n}")
     folder = Path(folder)
@@ -169,8 +152,6 @@ def packing_task(n: int, folder: str | Path) -> Path:
         lines += ["backward = [0, 0, 1]", ""]
     (folder / "scene.toml").write_text("\n".join(lines))
 
-    from tamp.tools.taskgen import packing_problem
-
     items = [f"item_{i + 1}" for i in range(n)]
     (folder / "problem.pddl").write_text(packing_problem(items, f"pack-{n}-objects"))
     return folder
@@ -197,8 +178,6 @@ def _print(rows: list[dict]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.pddl import DOMAINS_DIR
-
     rows: list[dict] = []
     tasks: list[object] = [DOMAINS_DIR / name for name in args.tasks]
     tmp = Path(tempfile.mkdtemp(prefix="tamp-bench-tasks-"))

@@ -24,37 +24,27 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.errors import InputError, ReorientError
+from midlevel.resting_poses import placement_at
+from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.core.scene import load_scene
+from tamp.core.solve import solve_task
+from tamp.core.task import resolve_task
+from tamp.core.task_checks import build_checked_world
 from tamp.tools.bench import progress as _progress
 from tamp.tools.bench import write_rows
 from tamp.tools.taskgen import variant_scene
 
-__all__ = ["add_arguments", "run", "variant_scene", "TABLE_KEYS", "MAX_DRAWS"]
+__all__ = ["run", "variant_scene", "TABLE_KEYS", "MAX_DRAWS"]
 
 #: Keys of every row, in print order.
 TABLE_KEYS = ("task", "variant", "status", "regrasps", "valid", "physics", "detail", "solve_s")
 #: Draws of start poses per variant before it is given up.
 MAX_DRAWS = 50
-_DEFAULT_TASKS = ("packing", "assembly", "tool")
 _DOMAINS = Path(__file__).resolve().parents[3] / "domains"
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--tasks", nargs="*", metavar="NAME", default=list(_DEFAULT_TASKS),
-        help="task folders under domains/ (default: packing assembly tool)",
-    )  # fmt: skip
-    parser.add_argument("--count", type=int, default=6, help="variants per task (default 6)")
-    parser.add_argument(
-        "--radius", type=float, default=0.08, help="start positions within this of the shipped "
-        "start, metres (default 0.08)",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
-
-
 def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarray]:
-    from midlevel.resting_poses import placement_at
-
     starts = {}
     for name, spec in world.scene.objects.items():
         solver = world.solver(name)
@@ -67,11 +57,6 @@ def _draw(world, rng: np.random.Generator, radius: float) -> dict[str, np.ndarra
 
 
 def _solve_variant(task: str, k: int, args, tmp: Path, base_world) -> dict:
-    from lowlevel.errors import InputError, ReorientError
-    from tamp.checks.simulate import load_plan_file, simulate_plan
-    from tamp.core.solve import solve_task
-    from tamp.core.task import resolve_task
-
     src = _DOMAINS / task
     text = (src / "scene.toml").read_text()
     rng = np.random.default_rng(args.seed + k)
@@ -112,9 +97,6 @@ def _solve_variant(task: str, k: int, args, tmp: Path, base_world) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tamp.core.scene import load_scene
-    from tamp.core.task_checks import build_checked_world
-
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench-variants-") as tmp:
         for task in args.tasks:

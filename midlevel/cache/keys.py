@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lowlevel.collision import geometry_support, halfspace_parameters
 from midlevel.cache import versions
 
 if TYPE_CHECKING:
@@ -172,6 +171,9 @@ def obstacles_digest(obstacles: CollisionScene | None) -> str:
     """
     if obstacles is None or len(obstacles) == 0:
         return "none"
+    # heavy: fcl, only once there is a scene to digest; the cache layer itself is light (the
+    # service's settings import it on the path of tamp --help)
+    from lowlevel.collision import geometry_support, halfspace_parameters
 
     h = hashlib.sha256()
     for name in obstacles.names:

@@ -32,13 +32,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, Protocol
 
+import tamp.core.motion as motion_tier
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import ActionTrajectory
 from midlevel.cache import ResultCache
 from tamp.core.attachment import LearnedFact, solve_problem_with_attachments
 from tamp.core.compile import check_scene, compile_task, load_declaration
 from tamp.core.learning import geometric_objects
-from tamp.core.motion import plan_action_motion
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction, load_problem
 from tamp.core.plan import Plan
@@ -235,7 +235,8 @@ def solve_task(
     emit = on_event if on_event is not None else (lambda _msg: None)
     t_start = time.perf_counter()
     files = resolve_task(task)
-    plan_motion = plan_action_motion if motion else None
+    # looked up when called, so that a caller (or a test) may substitute the motion tier's entry
+    plan_motion = motion_tier.plan_action_motion if motion else None
     problem, scene, world = _load(files, emit, memory, cache_dir, use_cache)
     oracle = MidLevelOracle(world, on_event=emit, movable=geometric_objects(problem))
     result_cache = ResultCache(cache_dir) if use_cache else None

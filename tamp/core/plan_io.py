@@ -3,8 +3,8 @@ JSON becomes plans again.
 
 A plan is a :class:`~tamp.core.plan.Plan`; :func:`plan_json` writes it as the file's JSON and
 :func:`plan_from_json` reads it back into the same objects (:func:`load_plan` from a file).
-The other functions here write the tiers' objects as their entries of a plan file or of the
-CLI's JSON outputs (key poses, trajectories, grasps, placements).
+The other functions here write the tiers' objects as their entries of a plan file (key poses,
+trajectories, actions).
 
 The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/5"``) is defined once, as
 typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
@@ -64,12 +64,8 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.motion import JointPath, MotionFailure
 from lowlevel.trajectory import ActionTrajectory, MotionSegment, Trajectory
-from midlevel.grasps import Grasp, GraspSet
 from midlevel.keyposes import KeyPose
-from midlevel.placements import Placement
-from midlevel.regrasp_search import RegraspFailure
 from tamp.core.pddl import problem_pddl
 from tamp.core.plan import (
     GripperDescription,
@@ -111,13 +107,6 @@ __all__ = [
     "action_json",
     "action_from_json",
     "learned_fact_json",
-    # the CLI's outputs
-    "grasp_json",
-    "grasps_json",
-    "placement_json",
-    "regrasp_failure_json",
-    "joint_path_json",
-    "motion_failure_json",
     # plans written piecewise (tests and checkers build plans this way)
     "world_json",
     "gripper_json",
@@ -587,75 +576,3 @@ def load_plan(path: str | os.PathLike) -> Plan:
             content that does not match the format (names the key path).
     """
     return plan_from_json(read_plan(path), str(path))
-
-
-# --------------------------------------------------------------------------------------------
-# the CLI's outputs
-# --------------------------------------------------------------------------------------------
-def grasp_json(g: Grasp) -> dict:
-    """One grasp of a grasp set, as ``tamp grasps --json`` writes it."""
-    return {
-        "pose_in_object": g.T_object_tcp.tolist(),
-        "width": g.width,
-        "contacts": g.contacts.tolist(),
-        "normals": g.normals.tolist(),
-        "quality": g.quality,
-        "seat_points": g.seat_count.tolist(),
-        "seat_spread": g.seat_spread.tolist(),
-        "seat_tilt": g.seat_tilt.tolist(),
-        "robustness": g.robustness,
-    }
-
-
-def grasps_json(grasps: GraspSet) -> list[dict]:
-    """Every grasp of ``grasps`` (:func:`grasp_json`)."""
-    return [grasp_json(g) for g in grasps]
-
-
-def placement_json(p: Placement) -> dict:
-    """One stable placement, as ``tamp placements --json`` writes it."""
-    return {
-        "pose": p.T_world_object.tolist(),
-        "margin": float(p.margin),
-        "relative_margin": float(p.relative_margin),
-        "fragility": float(p.fragility),
-        "drop_probability": float(p.drop_probability),
-        "com_height": float(p.com_height),
-        "tip_angle_deg": float(np.degrees(p.tip_angle)),
-        "holds": bool(p.holds),
-        "why": p.why,
-        "grasps": list(p.grasp_ids),
-    }
-
-
-def regrasp_failure_json(failure: RegraspFailure) -> dict:
-    """Why the regrasp solver found no plan."""
-    return {
-        "stage": failure.stage,
-        "reason": failure.reason,
-        "removed": dict(failure.removed),
-        "blockers": list(failure.blockers),
-    }
-
-
-def joint_path_json(path: JointPath) -> dict:
-    """A free motion of the low level."""
-    return {
-        "label": path.label,
-        "method": path.method,
-        "waypoints": path.waypoints.tolist(),
-        "planning_time_s": path.planning_time_s,
-        "length_before_simplify": path.length_before_simplify,
-        "length_after_simplify": path.length_after_simplify,
-        "n_validity_checks": path.n_validity_checks,
-    }
-
-
-def motion_failure_json(failure: MotionFailure) -> dict:
-    """No motion was found for a segment."""
-    return {
-        "label": failure.segment,
-        "reason": failure.reason,
-        "time_s": failure.time_s,
-        "n_validity_checks": failure.n_validity_checks,
-    }

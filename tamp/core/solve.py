@@ -249,34 +249,14 @@ def solve_task(
         result_cache=result_cache,
     )
     per_object = {name: dict(row) for name, row in oracle.object_timings().items()}
-    midlevel_split = {
-        k: float(sum(row.get(k, 0.0) for row in per_object.values())) for k in MIDLEVEL_STAGES
-    }
-    timings = {
-        "symbolic_s": float(att.symbolic_time_s),
-        "midlevel_s": oracle.total_seconds(),
-        "midlevel": midlevel_split,
-        "motion_s": 0.0,
-        "validation_s": 0.0,
-        "total_s": 0.0,
-    }
+    timings = _tier_timings(att, oracle, per_object)
+    record = {"task": files.name, "learned": att.learned, "rounds": att.rounds,
+              "timings": timings, "per_object": per_object, "report": att.report,
+              "files": files, "world": world}  # fmt: skip
     if att.status != "solved":
         timings["total_s"] = time.perf_counter() - t_start
-        return TaskResult(
-            task=files.name,
-            status=att.status,
-            symbolic_plan=(),
-            actions=(),
-            learned=att.learned,
-            rounds=att.rounds,
-            timings=timings,
-            per_object=per_object,
-            plan_json=None,
-            validation=None,
-            report=att.report,
-            files=files,
-            world=world,
-        )
+        return TaskResult(status=att.status, symbolic_plan=(), actions=(), plan_json=None,
+                          validation=None, **record)  # fmt: skip
     _check_held_goal(files, scene, att.plan)
     motions = _Motions(world, scene, plan_motion, seed, emit, timings)
     actions = motions.plan_all(att, oracle, per_object)
@@ -289,22 +269,25 @@ def solve_task(
     if plan_path is not None:
         write_plan(plan_path, data)  # the same plan, with the final timings
     return TaskResult(
-        task=files.name,
-        status="solved",
-        symbolic_plan=att.symbolic_plan,
-        actions=tuple(actions),
-        learned=att.learned,
-        rounds=att.rounds,
-        timings=timings,
-        per_object=per_object,
-        plan_json=data,
-        validation=validation,
-        report=att.report,
-        plan_path=plan_path,
-        plan=plan,
-        files=files,
-        world=world,
-    )
+        status="solved", symbolic_plan=att.symbolic_plan, actions=tuple(actions),
+        plan_json=data, validation=validation, plan_path=plan_path, plan=plan, **record,
+    )  # fmt: skip
+
+
+def _tier_timings(att, oracle: MidLevelOracle, per_object: dict) -> dict:
+    """Seconds per tier so far: symbolic, mid-level (and its stages), with motion,
+    validation and the total still to come."""
+    midlevel_split = {
+        k: float(sum(row.get(k, 0.0) for row in per_object.values())) for k in MIDLEVEL_STAGES
+    }
+    return {
+        "symbolic_s": float(att.symbolic_time_s),
+        "midlevel_s": oracle.total_seconds(),
+        "midlevel": midlevel_split,
+        "motion_s": 0.0,
+        "validation_s": 0.0,
+        "total_s": 0.0,
+    }
 
 
 def _load(files: TaskFiles, emit: Event, memory: TaskMemory | None, cache_dir, use_cache: bool):

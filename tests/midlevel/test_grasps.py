@@ -15,7 +15,7 @@ from lowlevel.errors import InputError
 from midlevel.grasps import GraspParams, GraspSet, plan_grasps
 from midlevel.gripper import PAD_COMPLIANCE, get_gripper
 from midlevel.objects import ObjectModel, load_object
-from tamp.core.plan_io import grasps_json
+from tamp.tools.outputs import grasps_json
 from tests.midlevel.test_grasps_seating import seat_problems
 
 

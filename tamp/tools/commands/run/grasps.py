@@ -14,8 +14,8 @@ from midlevel.grasps import GraspParams
 from midlevel.gripper import get_gripper
 from midlevel.objects import MeshScaleError, load_object
 from midlevel.plotting import plot_grasps
-from tamp.core.plan_io import grasps_json as grasp_entries
 from tamp.tools.commands.common import CLI_SCALE_HINT, check_output_file, no_grasp_error
+from tamp.tools.outputs import grasps_json as grasp_entries
 
 __all__ = ["run", "grasps_json"]
 

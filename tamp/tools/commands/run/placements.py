@@ -22,7 +22,6 @@ from midlevel.gripper import get_gripper
 from midlevel.objects import MeshScaleError, ObjectModel, load_object
 from midlevel.placements import Placement, stable_placements
 from midlevel.plotting import plot_placements
-from tamp.core.plan_io import grasps_json, placement_json
 from tamp.tools.commands.common import (
     CLI_SCALE_HINT,
     OBSTACLE_SCALE_HINT,
@@ -30,6 +29,7 @@ from tamp.tools.commands.common import (
     no_grasp_error,
 )
 from tamp.tools.commands.placements import parse_obstacle
+from tamp.tools.outputs import grasps_json, placement_json
 
 __all__ = ["run", "obstacle_intersections", "support_face_words"]
 

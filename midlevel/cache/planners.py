@@ -25,7 +25,7 @@ __all__ = ["cached_plan_grasps", "cached_plan_placements"]
 
 
 def _grasps_from_arrays(a: Mapping[str, np.ndarray]) -> GraspSet:
-    from midlevel.grasps import GRASP_ARRAYS, GraspSet
+    from midlevel.grasps import GRASP_ARRAYS, GraspSet  # cycle: the planners read the cache
 
     return GraspSet(
         **{name: a[name] for name in GRASP_ARRAYS}, gripper=str(a["gripper"]), mu=float(a["mu"])
@@ -33,7 +33,7 @@ def _grasps_from_arrays(a: Mapping[str, np.ndarray]) -> GraspSet:
 
 
 def _grasps_to_arrays(grasps: GraspSet) -> dict[str, np.ndarray]:
-    from midlevel.grasps import GRASP_ARRAYS
+    from midlevel.grasps import GRASP_ARRAYS  # cycle: the planners read the cache
 
     return {
         **{name: getattr(grasps, name) for name in GRASP_ARRAYS},
@@ -64,7 +64,7 @@ def _placements_to_arrays(placements: list[Placement]) -> dict[str, np.ndarray]:
 
 
 def _placements_from_arrays(a: Mapping[str, np.ndarray]) -> list[Placement]:
-    from midlevel.placements import Placement
+    from midlevel.placements import Placement  # cycle: the planners read the cache
 
     out = []
     offsets = a["offsets"]
@@ -116,7 +116,7 @@ def cached_plan_grasps(
     Returns:
         ``(GraspSet, hit)`` where ``hit`` says whether the result came from the cache.
     """
-    from midlevel.grasps import GraspParams, plan_grasps
+    from midlevel.grasps import GraspParams, plan_grasps  # cycle: the planners read the cache
 
     params = GraspParams() if params is None else params
     if not use_cache:
@@ -146,7 +146,10 @@ def cached_plan_placements(
     Returns:
         ``(placements, hit)``.
     """
-    from midlevel.placements import PlacementParams, plan_placements
+    from midlevel.placements import (
+        PlacementParams,
+        plan_placements,
+    )  # cycle: the planners read the cache
 
     params = PlacementParams() if params is None else params
     if not use_cache:

@@ -30,8 +30,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from lowlevel.errors import InputError
-from tamp.checks.simulate.control import PREROLL_S, SETTLE_S
-from tamp.checks.simulate.model import DENSITY, FINGER_FORCE_N, TIMESTEP
+from tamp.checks.simulate.control import PREROLL_S, SETTLE_S, run_plan
+from tamp.checks.simulate.model import DENSITY, FINGER_FORCE_N, TIMESTEP, build_model
 from tamp.checks.simulate.report import (
     DRIFT_MAX_DEG,
     DRIFT_MAX_MM,
@@ -47,6 +47,7 @@ from tamp.checks.simulate.report import (
     PoseError,
     SimulationReport,
     TransferResult,
+    evaluate,
 )
 from tamp.formats import PlanFile, parse_plan
 
@@ -120,10 +121,6 @@ def simulate_plan(
     Raises:
         InputError: the plan cannot be simulated (no timed trajectory, missing URDF, ...).
     """
-    from tamp.checks.simulate.control import run_plan
-    from tamp.checks.simulate.model import build_model
-    from tamp.checks.simulate.report import evaluate
-
     if friction is not None and not (friction > 0 and friction < float("inf")):
         raise InputError(f"friction must be a positive finite number, got {friction}")
     t0 = time.perf_counter()

@@ -27,6 +27,7 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from tamp.checks.simulate.control import SETTLE_S
+from tamp.checks.simulate.model import import_mujoco
 from tamp.formats import PlanFile
 
 if TYPE_CHECKING:
@@ -384,8 +385,6 @@ class Recorder:
         moved object and the hand (every object for the final frame), from the first of
         :data:`CAMERA_DIRECTIONS_DEG` that shows the object about as well as any (pixels of a
         segmentation render, :data:`TURN_GAIN`)."""
-        from tamp.checks.simulate.model import import_mujoco
-
         mujoco = import_mujoco()
         model = sim.model
         if self._geoms is None:
@@ -411,8 +410,6 @@ class Recorder:
 
     def _render(self, sim, data, size: tuple[int, int], camera, segment=False) -> np.ndarray:
         """``(h, w, 3)`` uint8 picture, or with ``segment`` ``(h, w, 2)`` (object id, type)."""
-        from tamp.checks.simulate.model import import_mujoco
-
         mujoco = import_mujoco()
         renderer = self._renderers.get((size, segment))
         if renderer is None:

@@ -15,6 +15,7 @@ colours.
 from __future__ import annotations
 
 import os
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +23,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.robot import Robot
+from midlevel.gripper import JAW_AXIS
+from tamp.tools.captions import keypose_caption
+from tamp.tools.view.geometry import box_mesh
+
 if TYPE_CHECKING:
-    from lowlevel.robot import Robot
     from midlevel.objects import ObjectModel
     from tamp.core.world import World
 
@@ -52,8 +57,6 @@ STRIP_COLORS = {
 def _primitive(kind: str, params: tuple) -> tuple[np.ndarray, np.ndarray] | None:
     """Vertices and faces of a box / sphere / cylinder / capsule collision primitive."""
     if kind == "box":
-        from tamp.tools.view.geometry import box_mesh
-
         return box_mesh(params[:3])
     import trimesh
 
@@ -130,8 +133,6 @@ def _arrow(ax, start: np.ndarray, vec: np.ndarray | Sequence[float]) -> None:
 def _motion_arrows(ax, kind: str, T_tcp: np.ndarray, width: float, r: float) -> None:
     """The motion that follows a key pose: approach (pregrasp), jaw closing (grasp), up (lift),
     down (lower), jaw opening (release)."""
-    from midlevel.gripper import JAW_AXIS
-
     p = T_tcp[:3, 3]
     z = T_tcp[:3, 2]
     jaw = T_tcp[:3, :3] @ JAW_AXIS
@@ -224,8 +225,6 @@ class _StripContext:
 def _strip_context(world: World, actions: Sequence, index: int) -> _StripContext:
     """The :class:`_StripContext` of ``actions[index]``: the objects of the actions before it
     at their goals, the others at their starts."""
-    from lowlevel.robot import Robot
-
     robot = world.robot
     assert isinstance(robot, Robot), "a world's robot is a lowlevel.robot.Robot"
     action = actions[index]
@@ -266,10 +265,6 @@ def _key_panel(
     """Panel ``i`` of key pose ``k`` in ``rect`` ``(left, bottom, width, height)`` (figure
     fractions, ``cols`` panels a row; the figure ``fh`` inches high): the zoomed view, its
     caption and the inset."""
-    import textwrap
-
-    from tamp.tools.captions import keypose_caption
-
     left, bottom, _, height = rect
     kind = str(getattr(k.kind, "value", k.kind))
     T_obj = np.asarray(k.T_world_object, dtype=float)

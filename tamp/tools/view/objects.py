@@ -10,6 +10,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lowlevel.errors import InputError
+from midlevel.cache import cached_plan_grasps, cached_plan_placements
+from midlevel.grasps import GraspParams
+from midlevel.gripper import get_gripper
+from tamp.tools.commands.common import no_grasp_error
 from tamp.tools.view.camera import fit_camera
 from tamp.tools.view.geometry import box_mesh, transform_points
 from tamp.tools.view.model import (
@@ -53,11 +57,6 @@ def scene_from_object(
     Raises:
         InputError: a bad ``mu`` or gripper name; no grasp at all.
     """
-    from midlevel.cache import cached_plan_grasps, cached_plan_placements
-    from midlevel.grasps import GraspParams
-    from midlevel.gripper import get_gripper
-    from tamp.tools.commands.common import no_grasp_error
-
     if not mu > 0:
         raise InputError(f"--mu must be > 0, got {mu}")
     g = get_gripper(gripper)

@@ -13,18 +13,18 @@ import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import ReorientError
+from midlevel.cache import cached_plan_grasps, cached_plan_placements
+from midlevel.grasps import GraspParams, GraspSet
+from midlevel.gripper import get_gripper
+from midlevel.objects import load_object
+from midlevel.placements import Placement, PlacementParams
+from tamp.formats import PlanFile, is_mesh_file, resolve_reference
 from tamp.tools.captions import parse_node
 from tamp.tools.view.model import ViewerKeyPose, ViewerLabel, ViewerLines, point3
-
-if TYPE_CHECKING:
-    from midlevel.grasps import GraspSet
-    from midlevel.placements import Placement
-    from tamp.formats import PlanFile
 
 __all__ = [
     "MAX_GLYPHS",
@@ -92,13 +92,6 @@ def load_catalogue(
 ) -> GraspCatalogue:
     """The grasps and placements of an object of a plan (catalogue name or mesh file
     relative to ``base_dir``), planned or read from the result cache."""
-    from midlevel.cache import cached_plan_grasps, cached_plan_placements
-    from midlevel.grasps import GraspParams
-    from midlevel.gripper import get_gripper
-    from midlevel.objects import load_object
-    from midlevel.placements import PlacementParams
-    from tamp.formats import is_mesh_file, resolve_reference
-
     ref = str(resolve_reference(mesh, base_dir)) if is_mesh_file(mesh) else mesh
     obj = load_object(ref, scale=scale)
     g = get_gripper(gripper)

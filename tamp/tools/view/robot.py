@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tamp.checks.validate.robot import load_plan_robot
+from tamp.formats import example_robot_data_share, resolve_reference
 from tamp.tools.view.geometry import cluster_vertices, coal_mesh
 from tamp.tools.view.model import SceneBuilder
 
@@ -28,9 +30,6 @@ class RobotGeometry:
 
     def __init__(self, spec, base_dir: Path | None) -> None:
         import pinocchio as pin
-
-        from tamp.checks.validate.robot import load_plan_robot
-        from tamp.formats import example_robot_data_share, resolve_reference
 
         self.robot = robot = load_plan_robot(spec, base_dir)
         self.T_world_base = np.array(spec.base_pose, dtype=np.float64)

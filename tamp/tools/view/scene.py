@@ -20,11 +20,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lowlevel.errors import InputError
+from tamp.core.plan_io import read_plan, world_json
+from tamp.core.scene import load_scene
+from tamp.core.world import build_world
+from tamp.formats import PlanFile, parse_plan
 from tamp.tools.captions import keypose_caption, node_text, parse_node
 from tamp.tools.view.camera import fit_camera, key_view_direction
 from tamp.tools.view.geometry import box_mesh, transform_points
@@ -37,11 +40,9 @@ from tamp.tools.view.model import (
     ViewerScene,
     point3,
 )
+from tamp.tools.view.overlays import plan_overlays
 from tamp.tools.view.robot import RobotGeometry, robot_bodies
 from tamp.tools.view.timeline import FPS, Timeline, plan_timeline
-
-if TYPE_CHECKING:
-    from tamp.formats import PlanFile
 
 __all__ = ["scene_from_plan", "scene_from_plan_file", "scene_from_scene_file"]
 
@@ -321,8 +322,6 @@ def _add_overlays(
 ) -> None:  # fmt: skip
     """The grasp and placement layers (:func:`~tamp.tools.view.overlays.plan_overlays`): their
     lines and labels, and the placement ghosts as bodies."""
-    from tamp.tools.view.overlays import plan_overlays
-
     more, ghosts, more_labels = plan_overlays(
         plan, obj_tracks, keyposes, actions, base, cache_dir, use_cache
     )
@@ -356,9 +355,6 @@ def scene_from_plan_file(
     Raises:
         InputError: missing file, not JSON, not a plan, or a plan that does not parse.
     """
-    from tamp.core.plan_io import read_plan
-    from tamp.formats import parse_plan
-
     p = Path(path)
     data = read_plan(p)
     plan = parse_plan(data, str(p))
@@ -384,11 +380,6 @@ def scene_from_scene_file(
     Raises:
         InputError: the scene file does not load (names the file and the problem).
     """
-    from tamp.core.plan_io import world_json
-    from tamp.core.scene import load_scene
-    from tamp.core.world import build_world
-    from tamp.formats import parse_plan
-
     scene = load_scene(path)
     world = build_world(scene, cache_dir=cache_dir, use_cache=use_cache)
     data = world_json(world)

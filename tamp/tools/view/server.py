@@ -11,6 +11,8 @@ import threading
 from dataclasses import dataclass
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
+from lowlevel.errors import InputError
+
 __all__ = ["ViewerServer", "serve_page"]
 
 
@@ -51,8 +53,6 @@ def serve_page(page: str, port: int = 0, host: str = "127.0.0.1") -> ViewerServe
     Raises:
         InputError: the port cannot be opened.
     """
-    from lowlevel.errors import InputError
-
     body = page.encode("utf-8")
 
     class Handler(BaseHTTPRequestHandler):

@@ -20,11 +20,13 @@ not retried (it is the item's result: the function should catch what it expects)
 
 from __future__ import annotations
 
+import logging
 import os
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from lowlevel.errors import InputError
@@ -194,7 +196,7 @@ class RayExecutor(Executor):
         self, address: str | None = None, num_cpus: int | None = None, max_retries: int = 2
     ) -> None:
         try:
-            import ray
+            import ray  # optional: Ray is an extra, needed by this executor only
         except ImportError:
             raise InputError(f"the Ray executor needs Ray: {RAY_HINT}") from None
         if not isinstance(max_retries, int) or max_retries < 0:
@@ -205,8 +207,6 @@ class RayExecutor(Executor):
         self.max_retries = max_retries
         self._owned = False
         if not ray.is_initialized():
-            import logging
-
             kwargs: dict[str, Any] = {
                 "include_dashboard": False,
                 "logging_level": logging.WARNING,
@@ -235,7 +235,7 @@ class RayExecutor(Executor):
 
     def map(self, fn: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Done]:
         ray = self._ray
-        from ray.exceptions import RayTaskError
+        from ray.exceptions import RayTaskError  # optional: Ray is an extra (see __init__)
 
         remote = ray.remote(num_cpus=1, max_retries=self.max_retries, retry_exceptions=False)(fn)
         refs = {remote.remote(item): i for i, item in enumerate(items)}
@@ -268,6 +268,4 @@ class RayExecutor(Executor):
 
 def _root() -> str:
     """The folder holding this package (for a local Ray instance's workers)."""
-    from pathlib import Path
-
     return str(Path(__file__).resolve().parents[3])

@@ -23,6 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from lowlevel.errors import ReorientError
+from tamp.core.scene import load_scene
+from tamp.core.world import build_world
+from tamp.tools.taskgen import edit_scene, object_entry
+
 __all__ = ["PrecomputeJob", "PrecomputeOutcome", "precompute_jobs", "precompute_one"]
 
 
@@ -80,9 +85,6 @@ def precompute_jobs(
 ) -> list[PrecomputeJob]:
     """The jobs of every mesh ``(mesh, scale)`` x gripper x robot in the static world of the
     scene file ``scene_path`` (robots and grippers default to the scene's)."""
-    from tamp.core.scene import load_scene
-    from tamp.tools.taskgen import edit_scene, object_entry
-
     path = Path(scene_path)
     scene = load_scene(path)
     text = path.read_text()
@@ -111,10 +113,6 @@ def precompute_jobs(
 def precompute_one(job: PrecomputeJob) -> PrecomputeOutcome:
     """Plan (or find in the cache) the grasps, placements and regrasp nodes of ``job``; never
     raises for a failure of the planners (the outcome carries it)."""
-    from lowlevel.errors import ReorientError
-    from tamp.core.scene import load_scene
-    from tamp.core.world import build_world
-
     t0 = time.perf_counter()
     try:
         with tempfile.TemporaryDirectory(prefix="tamp-precompute-") as tmp:

@@ -27,6 +27,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TextIO
 
+from lowlevel.errors import InputError
+from midlevel.cache import ResultCache
 from tamp.tools.batch.executor import Executor
 from tamp.tools.batch.spec import BatchTask
 from tamp.tools.batch.worker import SolveSettings, TaskOutcome, solve_batch_task
@@ -146,8 +148,6 @@ def read_summary(out_dir: str | os.PathLike) -> dict[str, dict]:
 def prepare_cache(cache_dir: str | os.PathLike | None) -> None:
     """Create the result cache's database (schema, write-ahead log) before the workers start:
     workers that all find no database at once race to create it (``database is locked``)."""
-    from midlevel.cache import ResultCache
-
     len(ResultCache(cache_dir))
 
 
@@ -261,8 +261,6 @@ def run_batch(
     Returns:
         a :class:`BatchReport` over every task of the batch.
     """
-    from lowlevel.errors import InputError
-
     settings = SolveSettings() if settings is None else settings
     ids = [t.id for t in tasks]
     if len(set(ids)) != len(ids):

@@ -47,12 +47,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 from pydantic import Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
+from lowlevel.collision import mesh_geometry
 from lowlevel.errors import InputError
-from tamp.formats import StrictModel, format_validation_error
+from midlevel.catalogue import CATALOGUE
+from midlevel.objects import load_object
+from midlevel.placements import PlacementParams, stable_placements
+from midlevel.resting_poses import placement_at
+from tamp.core.pddl import DOMAINS_DIR
+from tamp.core.scene import load_scene
+from tamp.core.world import build_world
+from tamp.formats import MESH_SUFFIXES, StrictModel, format_validation_error, is_mesh_file
 from tamp.formats.common import Name, Number, Vec2
+from tamp.tools.taskgen import (
+    draw_start,
+    edit_scene,
+    object_entry,
+    packing_problem,
+    start_overlaps,
+    variant_scene,
+)
 
 __all__ = [
     "SPEC_VERSION",
@@ -253,9 +270,6 @@ def mesh_list(spec: BatchSpec, base: str | os.PathLike) -> list[str]:
     Raises:
         InputError: a missing file or folder, a name that is neither.
     """
-    from midlevel.catalogue import CATALOGUE
-    from tamp.formats import MESH_SUFFIXES, is_mesh_file
-
     base = Path(base)
 
     objects = spec.objects
@@ -307,8 +321,6 @@ def expand_spec(spec: BatchSpec, base_dir: str | os.PathLike = ".") -> list[Batc
         InputError: a missing template or mesh, a template object that does not exist, or a
             draw whose starts keep overlapping (:data:`MAX_DRAWS` tries per object).
     """
-    import numpy as np
-
     template = _load_template(spec, Path(base_dir))
     models = _Models(template.params)
     tasks: list[BatchTask] = []
@@ -342,11 +354,6 @@ class _Template:
 
 def _load_template(spec: BatchSpec, base: Path) -> _Template:
     """The :class:`_Template` of ``spec`` (relative paths against ``base``)."""
-    from midlevel.placements import PlacementParams
-    from tamp.core.pddl import DOMAINS_DIR
-    from tamp.core.scene import load_scene
-    from tamp.core.world import build_world
-
     template_path = (base / spec.template.scene).resolve()
     if not template_path.is_file():
         raise InputError(f"template.scene: scene file not found: {template_path}")
@@ -380,10 +387,6 @@ class _Models:
 
     def get(self, key: str, mesh: str, scale: float) -> tuple:
         """``(model, placements, geometry)`` of ``mesh`` at ``scale``, stored under ``key``."""
-        from lowlevel.collision import mesh_geometry
-        from midlevel.objects import load_object
-        from midlevel.placements import stable_placements
-
         if key not in self._models:
             obj = load_object(mesh, scale=scale)
             self._models[key] = (
@@ -427,11 +430,6 @@ def _draw_template_objects(spec: BatchSpec, t: _Template, models: _Models, rng, 
 def _draw_mesh_objects(spec: BatchSpec, t: _Template, models: _Models, rng, picks, draw):
     """New objects of the meshes ``picks`` (indices into the pool), each at a fresh start
     pose, with its goal at a random slot in a random stable placement."""
-    import numpy as np
-
-    from midlevel.resting_poses import placement_at
-    from tamp.tools.taskgen import object_entry
-
     objects = spec.objects
     placed: dict[str, tuple] = {}
     names: list[str] = []
@@ -456,8 +454,6 @@ def _draw_mesh_objects(spec: BatchSpec, t: _Template, models: _Models, rng, pick
 
 def _draw_tasks(spec: BatchSpec, t: _Template, draw: int, drawn: _Drawn) -> list[BatchTask]:
     """The tasks of one draw: its scene for every robot and gripper, with every motion seed."""
-    from tamp.tools.taskgen import edit_scene, packing_problem, variant_scene
-
     names = drawn.names
     keep = names if spec.objects.template is not None else []
     problem = packing_problem(names, f"{spec.name}-{draw}")
@@ -493,8 +489,6 @@ def _draw_tasks(spec: BatchSpec, t: _Template, draw: int, drawn: _Drawn) -> list
 def _free_start(rng, placements, obj, geom, spec: BatchSpec, world, placed, draw: int, name: str):
     """A start pose of ``obj`` in the spec's start box clear of the obstacles and of the
     objects ``placed`` so far."""
-    from tamp.tools.taskgen import draw_start, start_overlaps
-
     if not placements:
         raise InputError(f"draw {draw}: {name} ({obj.source}) has no stable placement")
     for _ in range(MAX_DRAWS):

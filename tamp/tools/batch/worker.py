@@ -23,6 +23,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lowlevel.errors import ReorientError
+from tamp.checks.validate.report import ValidationReport
+from tamp.core.solve import solve_task
 from tamp.tools.batch.spec import BatchTask
 from tamp.tools.workers.scratch import scratch_dir
 
@@ -111,10 +114,6 @@ def _one_line(text: object) -> str:
 def solve_batch_task(job: tuple[BatchTask, SolveSettings]) -> TaskOutcome:
     """Solve ``job = (task, settings)``: all three tiers and the validator (see the module
     docstring); never raises for a failure of the task itself."""
-    from lowlevel.errors import ReorientError
-    from tamp.checks.validate.report import ValidationReport
-    from tamp.core.solve import solve_task
-
     task, settings = job
     if settings.fault is not None:
         settings.fault.maybe_crash(task.id)

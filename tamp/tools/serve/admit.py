@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 
 from lowlevel.errors import InputError
+from midlevel.catalogue import CATALOGUE
 from tamp.formats import MESH_SUFFIXES, is_mesh_file
 from tamp.formats.paths import (
     PACKAGE_SCHEME,
@@ -98,8 +99,6 @@ def check_scene(
             f"{limits.max_objects}",
             422,
         )
-    from midlevel.catalogue import CATALOGUE
-
     for key, ref in _scene_refs(data):
         field = f"{label}: {key}"
         if key != "robot.urdf" and not is_mesh_file(ref):

@@ -36,13 +36,17 @@ import asyncio
 import contextlib
 import secrets
 import time
+from importlib.metadata import PackageNotFoundError, version
 from typing import TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.middleware.cors import CORSMiddleware
 
+from midlevel.catalogue import CATALOGUE
+from tamp.formats import format_validation_error
 from tamp.tools.serve.admit import admit
 from tamp.tools.serve.errors import SERVICE_TIER, ErrorAnswer
 from tamp.tools.serve.guard import Guard
@@ -81,8 +85,6 @@ class _Refused(Exception):
 
 def package_version() -> str:
     """The installed version of this package (``"unknown"`` when not installed)."""
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version("reorient-tamp")
     except PackageNotFoundError:
@@ -119,8 +121,6 @@ _ModelT = TypeVar("_ModelT", bound=BaseModel)
 
 def _parse(model: type[_ModelT], body: bytes) -> _ModelT:
     """``body`` as ``model``: 400 not JSON, 422 not the model."""
-    from tamp.formats import format_validation_error
-
     try:
         return model.model_validate_json(body)
     except ValidationError as exc:
@@ -188,8 +188,6 @@ def _add_middleware(app: FastAPI, settings: ServeSettings) -> None:
         Guard, tokens=settings.tokens, hosts=settings.allowed_hosts, any_ip=settings.any_ip_host
     )
     if settings.cors_origins:
-        from starlette.middleware.cors import CORSMiddleware
-
         app.add_middleware(
             CORSMiddleware,
             allow_origins=list(settings.cors_origins),
@@ -351,8 +349,6 @@ def _add_status_routes(app: FastAPI, settings: ServeSettings, pool: WorkerPool) 
 
     @app.get("/objects")
     async def objects() -> ObjectsAnswer:
-        from midlevel.catalogue import CATALOGUE
-
         return ObjectsAnswer(
             objects=[
                 CatalogueObject(

@@ -24,15 +24,15 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from midlevel.cache import MemoryStore
-from tamp.core.verdicts import file_stamp, validation_key
-
-if TYPE_CHECKING:
-    from tamp.checks.validate.report import ValidationReport
-    from tamp.core.scene import Scene
-    from tamp.core.world import World
+from tamp.checks.validate.report import ValidationReport
+from tamp.core.pddl import load_problem
+from tamp.core.scene import Scene
+from tamp.core.task_checks import build_checked_world
+from tamp.core.verdicts import file_stamp, validate_cached, validation_key
+from tamp.core.world import World
 
 __all__ = ["WarmState"]
 
@@ -51,8 +51,6 @@ class WarmState:
     # --- problems ----------------------------------------------------------------------------
     def load_problem(self, domain: Path, problem: Path) -> object:
         """:func:`tamp.core.pddl.load_problem`, remembered per domain and problem text."""
-        from tamp.core.pddl import load_problem
-
         try:
             texts = [Path(domain).read_bytes(), Path(problem).read_bytes()]
             key = hashlib.sha256(b"\0domain\0".join(texts)).hexdigest()
@@ -89,10 +87,6 @@ class WarmState:
         """:func:`tamp.core.task_checks.build_checked_world` of the
         :class:`~tamp.core.scene.Scene` ``scene``, remembered per scene (see the module
         docstring)."""
-        from tamp.core.scene import Scene
-        from tamp.core.task_checks import build_checked_world
-        from tamp.core.world import World
-
         assert isinstance(scene, Scene), "the pipeline passes the scene it loaded"
         key = self.world_key(scene, cache_dir, use_cache)
         found = self._memory.get(key, "world")
@@ -113,9 +107,6 @@ class WarmState:
         """:func:`tamp.core.verdicts.validate_cached` of ``plan`` with the result cache ``cache``
         (a :class:`~midlevel.cache.ResultCache`; None: :func:`tamp.checks.validate.validate_plan`),
         remembered per plan content (:func:`tamp.core.verdicts.validation_key`)."""
-        from tamp.checks.validate.report import ValidationReport
-        from tamp.core.verdicts import validate_cached
-
         key = validation_key(plan, base_dir, **options)
         found = self._memory.get(key, "validation")
         if found is None:

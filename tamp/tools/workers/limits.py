@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import resource
 import signal
 import time
 from collections.abc import Iterator
@@ -54,8 +55,6 @@ def native_sleep(seconds: float) -> None:
 
 def cap_memory(mib: int | None) -> None:
     """Cap this process's address space at ``mib`` MiB (None: no cap)."""
-    import resource
-
     if mib is None:
         return
     limit = mib * 1024 * 1024

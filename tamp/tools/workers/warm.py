@@ -9,6 +9,9 @@ from __future__ import annotations
 import importlib
 import time
 
+from lowlevel.robots import load_robot
+from tamp.core.pddl import DOMAINS_DIR, load_problem
+
 __all__ = ["TIER_MODULES", "warm_up"]
 
 #: The modules of the tiers a worker imports before its first job.
@@ -39,9 +42,9 @@ def warm_up() -> float:
     t0 = time.perf_counter()
     for name in TIER_MODULES:
         importlib.import_module(name)
-    from lowlevel.robots import load_robot
+    # heavy: fcl; a worker imports this module to unpickle its program, before it caps its
+    # memory, and the service's parent never warms up
     from midlevel.gripper import get_gripper
-    from tamp.core.pddl import DOMAINS_DIR, load_problem
 
     load_robot("panda")
     get_gripper("panda")

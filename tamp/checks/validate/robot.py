@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from pydantic import ValidationError
 
 from lowlevel.errors import InputError
 from tamp.checks.validate.geometry import bvh, se3
@@ -137,8 +138,6 @@ def robot_block(spec: PlanRobot | dict) -> PlanRobot:
     """The typed ``robot`` block (a dict is validated; errors name ``robot...``)."""
     if isinstance(spec, PlanRobot):
         return spec
-    from pydantic import ValidationError
-
     try:
         return PlanRobot.model_validate(spec)
     except ValidationError as exc:

@@ -6,8 +6,8 @@ error answers and :class:`ServiceError`), :mod:`~tamp.tools.serve.settings`,
 :mod:`~tamp.tools.serve.published` (the published files), :mod:`~tamp.tools.serve.uploads` (uploaded
 meshes), :mod:`~tamp.tools.serve.admit` (the checks of a request before it is queued),
 :mod:`~tamp.tools.serve.portable` (answers that name no server path), :mod:`~tamp.tools.serve.guard` (the Host header, tokens, JSON only,
-the header deadline of connections), :mod:`~tamp.tools.serve.worker` (what a worker
-process does with a request), :mod:`~tamp.tools.serve.pool` (the bounded pool of workers, its job
+the header deadline of connections), :mod:`~tamp.tools.serve.worker` (a worker
+process, its jobs and their outcomes), :mod:`~tamp.tools.serve.jobs` (how a worker runs a job), :mod:`~tamp.tools.serve.pool` (the bounded pool of workers, its job
 ids and owners; the processes themselves run on the shared runtime, :mod:`tamp.tools.workers`) and :mod:`~tamp.tools.serve.app`
 (the FastAPI application; it imports FastAPI, so it is not imported here). The Python client is :class:`tamp.tools.client.Client`.
 """

@@ -3,7 +3,7 @@ validation reports (a :class:`tamp.core.solve.TaskMemory`), in a
 :class:`midlevel.cache.MemoryStore` (kinds ``"problem"``, ``"world"`` and ``"validation"``).
 
 A worker runs one request at a time, so :class:`WarmState` (one per worker process, created
-by :class:`tamp.tools.serve.worker.ServiceProgram` and passed down, never global) needs no locks.
+by :class:`tamp.tools.serve.jobs.JobRunner` and passed down, never global) needs no locks.
 
 * Parsed problems (unified-planning ``Problem``), keyed by the domain and problem texts; the
   attachment loop adds learned facts to copies, never to the parsed problem.

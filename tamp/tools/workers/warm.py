@@ -42,8 +42,8 @@ def warm_up() -> float:
     t0 = time.perf_counter()
     for name in TIER_MODULES:
         importlib.import_module(name)
-    # heavy: fcl; a worker imports this module to unpickle its program, before it caps its
-    # memory, and the service's parent never warms up
+    # heavy: fcl; this module is imported by `tamp --help` (the service's settings) and by a
+    # worker unpickling its program before it caps its memory: the gripper loads here
     from midlevel.gripper import get_gripper
 
     load_robot("panda")

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from lowlevel import CollisionScene, load_robot
 from midlevel import (
-    Infeasible,
+    RegraspFailure,
     RegraspSolver,
     RegraspSpot,
     get_gripper,
@@ -43,7 +43,7 @@ def main() -> int:
     start = placement_at(placements[0], (0.5, 0.0), 0.3, obj.center_of_mass)
     goal = placement_at(placements[1], (0.4, 0.2), 0.0, obj.center_of_mass)
     plan = solver.reorient(start, goal)
-    if isinstance(plan, Infeasible):
+    if isinstance(plan, RegraspFailure):
         print(f"infeasible ({plan.stage}): {plan.reason}")
         return 1
     print(f"{plan.regrasps} regrasp(s) through {' -> '.join(plan.path.nodes)}")

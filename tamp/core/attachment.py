@@ -32,10 +32,10 @@ placed and waiting objects is never checked twice.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 from lowlevel.errors import InputError, SymbolicError
 from tamp.core.learning import (
@@ -51,6 +51,8 @@ from tamp.core.symbolic import plan_symbolic
 
 if TYPE_CHECKING:  # pragma: no cover
     from unified_planning.model import Problem
+
+    from midlevel.cache import ResultCache
 
 __all__ = [
     "AttachmentResult",
@@ -94,7 +96,7 @@ class GeometricState:
         """Every movable object in the world for this check (placed or waiting)."""
         return frozenset(self.placed) | frozenset(self.waiting)
 
-    def only(self, names) -> GeometricState:
+    def only(self, names: Iterable[str]) -> GeometricState:
         """The same state with only ``names`` present (placement order kept)."""
         keep = set(names)
         return GeometricState(
@@ -107,9 +109,10 @@ class GeometricState:
 
 @dataclass(frozen=True)
 class Feasible:
-    """The action is geometrically feasible; ``payload`` is the oracle's result (e.g. a plan)."""
+    """The action is geometrically feasible; ``payload`` is the oracle's result (e.g. a plan:
+    :class:`tamp.core.oracle.MidLevelOracle` gives a :class:`~midlevel.regrasp_search.RegraspPlan`)."""
 
-    payload: Any = None
+    payload: object = None
 
 
 @dataclass(frozen=True)
@@ -182,7 +185,7 @@ class AttachmentResult:
     problem: Problem | None = field(default=None, repr=False, compare=False)
 
     @property
-    def payloads(self) -> tuple[Any, ...]:
+    def payloads(self) -> tuple[object, ...]:
         """The oracle payload of each action of ``plan``."""
         return tuple(r.payload for r in self.results)
 
@@ -239,7 +242,7 @@ def solve_problem_with_attachments(
     fallback: str | None = "pyperplan",
     timeout: float | None = 60.0,
     on_event: Callable[[str], None] | None = None,
-    result_cache=None,
+    result_cache: ResultCache | None = None,
 ) -> AttachmentResult:
     """:func:`solve_with_attachments` on an already loaded unified-planning ``problem``;
     ``result_cache`` (a :class:`~midlevel.cache.ResultCache`, or None) keeps the task plans

@@ -54,6 +54,8 @@ from tamp.formats import parse_geometry
 if TYPE_CHECKING:  # pragma: no cover
     from unified_planning.model import Problem
 
+    from tamp.core.scene import Scene
+
 __all__ = [
     "BOOKKEEPING_ACTIONS",
     "GEOMETRY_FILE",
@@ -411,7 +413,7 @@ def _bookkeeping(env, T, C, G, f: Mapping) -> list:
 # the declaration against the scene
 
 
-def check_scene(compiled: CompiledTask, scene, scene_path: str | Path) -> None:
+def check_scene(compiled: CompiledTask, scene: Scene, scene_path: str | Path) -> None:
     """InputError unless every object a declared action can move is a scene object whose
     ``goal_kind`` (and, for ``place``, ``backward`` direction) agrees with the declared kind.
 

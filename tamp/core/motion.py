@@ -51,7 +51,9 @@ same inputs and seed give the same trajectory.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -64,8 +66,13 @@ from lowlevel.trajectory import (
     Trajectory,
     time_parameterize_runs,
 )
-from midlevel.keyposes import KeyPoseKind
+from midlevel.keyposes import KeyPose, KeyPoseKind
 from tamp.core.segments import ActionCheckers, plan_cartesian_segment, plan_free_segment
+
+if TYPE_CHECKING:  # pragma: no cover
+    from lowlevel.robot import Robot
+    from midlevel.regrasp_search import RegraspPlan
+    from tamp.core.world import World
 
 __all__ = ["MotionSettings", "CARTESIAN_PAIRS", "plan_action_motion", "plan_keypose_motion"]
 
@@ -122,11 +129,11 @@ class MotionSettings:
 
 
 def plan_keypose_motion(
-    robot,
+    robot: Robot,
     scene: CollisionScene,
     object_vertices: np.ndarray,
     object_faces: np.ndarray,
-    keyposes,
+    keyposes: Sequence[KeyPose],
     grasps_in_object: np.ndarray,
     settings: MotionSettings | None = None,
     label: str = "action",
@@ -386,9 +393,9 @@ def _trajectory_from_arrays(a) -> ActionTrajectory:
 
 
 def plan_action_motion(
-    world,
+    world: World,
     object_name: str,
-    plan,
+    plan: RegraspPlan,
     obstacles: CollisionScene | None = None,
     seed: int = 0,
     settings: MotionSettings | None = None,
@@ -440,6 +447,7 @@ def plan_action_motion(
         settings,
         label=object_name,
     )
-    if cache is not None:
+    if cache is not None and key is not None:
         cache.put(key, _trajectory_arrays(trajectory), kind="motion")
+
     return trajectory

@@ -17,16 +17,22 @@ with that object as the blocker; overlap with a static obstacle is an input erro
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lowlevel.collision import mesh_geometry
+from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import InputError, MidLevelError
-from midlevel.regrasp_search import RegraspFailure
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from tamp.core.attachment import Feasible, GeometricState, Infeasible
 from tamp.core.pddl import GroundAction
+
+if TYPE_CHECKING:  # pragma: no cover
+    import fcl
+
+    from tamp.core.world import World
 
 __all__ = ["MidLevelOracle", "OracleCall", "MIDLEVEL_STAGES"]
 
@@ -50,14 +56,14 @@ class OracleCall:
 
     action: GroundAction
     placed: tuple[str, ...]
-    result: object
+    result: RegraspPlan | RegraspFailure
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
     waiting: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
-        return bool(getattr(self.result, "ok", False))
+        return bool(self.result.ok)
 
 
 class MidLevelOracle:
@@ -77,7 +83,7 @@ class MidLevelOracle:
 
     def __init__(
         self,
-        world,
+        world: World,
         on_event: Callable[[str], None] | None = None,
         movable: Sequence[str] | None = None,
     ) -> None:
@@ -86,14 +92,14 @@ class MidLevelOracle:
         self.movable = tuple(sorted(world.objects if movable is None else movable))
         self.calls: list[OracleCall] = []
         self._cache: dict[tuple[str, frozenset[str], frozenset[str]], OracleCall] = {}
-        self._geometry: dict[str, object] = {}
+        self._geometry: dict[str, fcl.BVHModel] = {}
 
     # --- protocol -----------------------------------------------------------------------------
     def check(self, action: GroundAction, state: GeometricState) -> Feasible | Infeasible:
         """Plan ``action`` (its moved object goes to its goal) in ``state``."""
         call = self.query(action, tuple(state.placed), tuple(state.waiting))
         result = call.result
-        if result.ok:
+        if isinstance(result, RegraspPlan):
             return Feasible(result)
         return Infeasible(result.reason, tuple(result.blockers), result.stage)
 
@@ -146,7 +152,14 @@ class MidLevelOracle:
         first = not any(c.action.obj == name for c in self._cache.values())
         # the other objects are obstacles: placed ones at their goals, the others where they
         # still stand; a failure may blame either kind
-        goals = {p: world.scene.object(p).T_world_goal for p in placed}
+        goals: dict[str, np.ndarray] = {}
+        for p in placed:
+            T_goal = world.scene.object(p).T_world_goal
+            if T_goal is None:
+                raise InputError(
+                    f"{action}: placed object {p!r} has no goal pose in the scene file"
+                )
+            goals[p] = T_goal
         starts = {o: world.scene.object(o).T_world_start for o in waiting}
         everything = {**goals, **starts}
         fixed = {  # scene objects the task planner never moves
@@ -156,6 +169,7 @@ class MidLevelOracle:
         }
         present = {**everything, **fixed}
         obstacles = world.object_scene(present) if present else None
+        result: RegraspPlan | RegraspFailure | None
         result = self._overlap(name, "goal", spec.T_world_goal, obstacles, everything)
         if result is None:
             result = self._overlap(name, "start", spec.T_world_start, obstacles, everything)
@@ -164,7 +178,7 @@ class MidLevelOracle:
                 result = solver.reorient(
                     spec.T_world_start,
                     spec.T_world_goal,
-                    spec.backward,
+                    tuple(spec.backward),
                     obstacles,
                     list(everything),
                     hold=spec.hold,
@@ -178,7 +192,7 @@ class MidLevelOracle:
         if first:  # grasp and placement planning are paid once per object
             timings["grasps_s"] = float(base.get("grasps_s", 0.0))
             timings["placements_s"] = float(base.get("placements_s", 0.0))
-        if result.ok:
+        if isinstance(result, RegraspPlan):
             for k, v in result.timings.items():
                 timings[f"{k}_s"] = float(v)
         call = OracleCall(action, tuple(placed), result, seconds, timings, waiting)
@@ -188,7 +202,14 @@ class MidLevelOracle:
             self.on_event(_describe(call))
         return call
 
-    def _overlap(self, name: str, label: str, T: np.ndarray, obstacles, movable) -> object:
+    def _overlap(
+        self,
+        name: str,
+        label: str,
+        T: np.ndarray,
+        obstacles: CollisionScene | None,
+        movable: Mapping[str, np.ndarray],
+    ) -> RegraspFailure | None:
         """An Infeasible when the ``label`` pose ``T`` lifted by 1 mm (resting contact is not
         overlap) overlaps a ``movable`` body of the query's ``obstacles`` scene, else None."""
         if not movable:
@@ -197,6 +218,7 @@ class MidLevelOracle:
         obj = self.world.objects[name]
         if name not in self._geometry:
             self._geometry[name] = mesh_geometry(obj.vertices, obj.faces)
+        assert obstacles is not None, "the movable bodies stand in the query's obstacles"
         lifted = np.array(T, dtype=np.float64)
         lifted[2, 3] += 1e-3
         hits = sorted(h for h in obstacles.colliding(self._geometry[name], lifted) if h in movable)
@@ -230,8 +252,9 @@ def _describe(call: OracleCall) -> str:
     where = ", ".join(call.placed) if call.placed else "nothing"
     still = ", ".join(call.waiting) if call.waiting else "nothing"
     head = f"mid-level: {call.action} with {where} placed, {still} at the start ..."
-    if r.ok:
+    if isinstance(r, RegraspPlan):
         n = r.regrasps
+
         return (
             f"{head} {n} regrasp{'s' if n != 1 else ''}, {len(r.keyposes)} key poses "
             f"({call.seconds:.1f} s)"

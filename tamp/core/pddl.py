@@ -112,11 +112,16 @@ def _uncommented(text: str) -> str:
 def _check_domain_name(domain_path: Path, domain_text: str, problem_path: Path, text: str) -> None:
     """SymbolicError when the problem's ``(:domain ...)`` is not the domain file's name."""
     d = _DOMAIN_NAME_RE.search(_uncommented(domain_text))
-    p = _PROBLEM_DOMAIN_RE.search(_uncommented(text))
+    uncommented = _uncommented(text)
+    p = _PROBLEM_DOMAIN_RE.search(uncommented)
     if d is None or p is None:
         return  # the reader reports the missing header with its line
     if d.group(1).lower() != p.group(1).lower():
-        line = text.count("\n", 0, _PROBLEM_DOMAIN_RE.search(text).start()) + 1
+        raw = _PROBLEM_DOMAIN_RE.search(text)
+        if raw is not None:
+            line = text.count("\n", 0, raw.start()) + 1
+        else:  # a comment inside the header: comments keep their line breaks
+            line = uncommented.count("\n", 0, p.start()) + 1
         raise SymbolicError(
             f"PDDL error in {problem_path.name} line {line}: the problem is for domain "
             f"{p.group(1)!r} but {domain_path.name} defines domain {d.group(1)!r} ({problem_path})"

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, TypedDict, Unpack
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from tamp.formats import portable_reference
 if TYPE_CHECKING:
     from lowlevel.robot import Robot
     from midlevel.gripper import Gripper
+    from midlevel.regrasp_search import RegraspPlan
     from tamp.core.world import World
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "ObjectDescription",
     "PlanAction",
     "PlanFact",
+    "PlanRecord",
     "Plan",
     "mesh_reference",
     "describe_gripper",
@@ -240,7 +242,11 @@ class PlanAction:
 
     @classmethod
     def from_regrasp_plan(
-        cls, name: str, object_name: str, plan, trajectory: ActionTrajectory | None = None
+        cls,
+        name: str,
+        object_name: str,
+        plan: RegraspPlan,
+        trajectory: ActionTrajectory | None = None,
     ) -> PlanAction:
         """The action of a mid-level :class:`~midlevel.regrasp_search.RegraspPlan` and, when
         motion was planned, its trajectory."""
@@ -266,6 +272,16 @@ class PlanFact:
     text: str
     pddl: str
     round: int
+
+
+class PlanRecord(TypedDict, total=False):
+    """The task's record of a :class:`Plan` (its fields of the same names)."""
+
+    symbolic_plan: tuple[str, ...] | None
+    pddl: tuple[str, str] | None
+    learned: tuple[PlanFact, ...] | None
+    rounds: int | None
+    timings: Mapping[str, object] | None
 
 
 @dataclass(frozen=True, eq=False)
@@ -307,7 +323,7 @@ class Plan:
         if self.learned is not None:
             object.__setattr__(self, "learned", tuple(self.learned))
 
-    def with_actions(self, actions: Iterable[PlanAction], **record) -> Plan:
+    def with_actions(self, actions: Iterable[PlanAction], **record: Unpack[PlanRecord]) -> Plan:
         """This plan's world with ``actions`` (and the task's record fields in ``record``)."""
         return replace(self, actions=tuple(actions), **record)
 
@@ -383,16 +399,16 @@ def describe_world(world: World, goals: Iterable[str] | None = None) -> Plan:
             )  # fmt: skip
         )
     objects = {}
-    for name, o in scene.objects.items():
+    for name, spec in scene.objects.items():
         model = world.objects[name]
-        keep_goal = o.T_world_goal is not None and (wanted is None or name in wanted)
+        keep_goal = spec.T_world_goal is not None and (wanted is None or name in wanted)
         objects[name] = ObjectDescription(
             mesh=mesh_reference(model.source),
-            T_world_start=o.T_world_start,
-            T_world_goal=o.T_world_goal if keep_goal else None,
-            scale=o.scale,
+            T_world_start=spec.T_world_start,
+            T_world_goal=spec.T_world_goal if keep_goal else None,
+            scale=spec.scale,
             geometry=Mesh(model.vertices, model.faces),
-            goal_kind=o.goal_kind,
+            goal_kind=spec.goal_kind,
             stability_margin=world.release_margin(name),
         )
     return Plan(

@@ -60,6 +60,7 @@ import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -88,6 +89,14 @@ from tamp.formats import (
     parse_plan,
     portable_reference,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    from lowlevel.robot import Robot
+    from midlevel.gripper import Gripper
+    from midlevel.regrasp_search import RegraspPlan
+    from tamp.core.attachment import AttachmentResult, LearnedFact
+    from tamp.core.solve import SolvedAction
+    from tamp.core.world import World
 
 __all__ = [
     "PLAN_FORMAT",
@@ -188,7 +197,7 @@ def _gripper(data: Mapping) -> GripperDescription:
     )
 
 
-def gripper_json(gripper, robot) -> dict:
+def gripper_json(gripper: Gripper, robot: Robot) -> dict:
     """The plan's ``robot.gripper``: a :class:`~midlevel.gripper.Gripper` as mounted on
     ``robot`` (in its URDF when the robot has no separate tool)."""
     return _gripper_json(describe_gripper(gripper, robot))
@@ -379,7 +388,7 @@ def _action_json(a: PlanAction) -> dict:
 
 
 def action_json(
-    name: str, object_name: str, plan, trajectory: ActionTrajectory | None = None
+    name: str, object_name: str, plan: RegraspPlan, trajectory: ActionTrajectory | None = None
 ) -> dict:
     """One action of a plan from a :class:`~midlevel.regrasp_search.RegraspPlan` and, when motion
     was planned, its :class:`~lowlevel.trajectory.ActionTrajectory`."""
@@ -404,7 +413,7 @@ def action_from_json(data: Mapping) -> PlanAction:
     )
 
 
-def learned_fact_json(fact) -> dict:
+def learned_fact_json(fact: PlanFact | LearnedFact) -> dict:
     """A learned fact (:class:`~tamp.core.plan.PlanFact` or the attachment loop's
     :class:`~tamp.core.attachment.LearnedFact`) as the plan file writes it."""
     return {"text": fact.text, "pddl": fact.pddl, "round": fact.round}
@@ -473,7 +482,7 @@ def plan_from_json(data: Mapping, label: str = "plan") -> Plan:
     )
 
 
-def world_json(world, goals: Iterable[str] | None = None) -> dict:
+def world_json(world: World, goals: Iterable[str] | None = None) -> dict:
     """Robot, gripper, table, obstacles and objects of a :class:`~tamp.core.world.World`, each
     body with its geometry, and no actions (:func:`tamp.core.plan.describe_world`)."""
     data = plan_json(describe_world(world, goals))
@@ -481,7 +490,9 @@ def world_json(world, goals: Iterable[str] | None = None) -> dict:
     return data
 
 
-def solved_plan(world, actions: Sequence, att, timings: dict) -> Plan:
+def solved_plan(
+    world: World, actions: Sequence[SolvedAction], att: AttachmentResult, timings: dict
+) -> Plan:
     """The plan of a solved task: the world (:func:`~tamp.core.plan.describe_world`), one
     action per :class:`~tamp.core.solve.SolvedAction` and the task's record (symbolic plan,
     PDDL as solved, learned facts, rounds, timings) from the attachment loop's result ``att``."""

@@ -14,12 +14,15 @@ import time
 from dataclasses import dataclass, field
 
 from lowlevel.errors import LowLevelError, MidLevelError
-from tamp.checks.validate import validate_plan
+from lowlevel.trajectory import ActionTrajectory
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan
+from tamp.checks.validate import ValidationReport, validate_plan
 from tamp.core.motion import plan_action_motion
 from tamp.core.plan import Plan, PlanAction, describe_world
 from tamp.core.plan_io import plan_json
 from tamp.core.scene import Scene, load_scene
 from tamp.core.task_checks import build_checked_world
+from tamp.core.world import World
 
 __all__ = ["ReorientOutcome", "reorient_object"]
 
@@ -43,11 +46,11 @@ class ReorientOutcome:
 
     object_name: str
     plan_json: dict
-    result: object
-    trajectory: object | None
-    validation: object | None
+    result: RegraspPlan
+    trajectory: ActionTrajectory | None
+    validation: ValidationReport | None
     seconds: float
-    world: object = field(default=None, repr=False, compare=False)
+    world: World | None = field(default=None, repr=False, compare=False)
     plan: Plan | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -96,7 +99,7 @@ class ReorientOutcome:
 
 
 def reorient_object(
-    scene: str | os.PathLike | object,
+    scene: str | os.PathLike | Scene | object,
     object_name: str,
     motion: bool = True,
     cache_dir: str | os.PathLike | None = None,
@@ -125,8 +128,11 @@ def reorient_object(
     t0 = time.perf_counter() if t_start is None else t_start
     if isinstance(scene, Scene):
         parsed, shown = scene, str(scene.path) if scene.path is not None else "the scene"
-    else:
+    elif isinstance(scene, str | os.PathLike):
         parsed, shown = load_scene(scene), os.fspath(scene)
+    else:
+        raise TypeError(f"scene: a scene file path or a Scene, not {type(scene).__name__}")
+
     spec = parsed.object(object_name)
     if spec.T_world_goal is None:
         raise MidLevelError(f"object {object_name!r} has no goal pose in {shown}")
@@ -138,14 +144,15 @@ def reorient_object(
     result = solver.reorient(
         spec.T_world_start,
         spec.T_world_goal,
-        spec.backward,
+        tuple(spec.backward),
         obstacles,
         hold=spec.hold,
         goal_region=world.goal_region(object_name),
         use_in_object=spec.use,
     )
-    if not result.ok:
+    if isinstance(result, RegraspFailure):
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
+
     trajectory = None
     if motion:
         trajectory = plan_action_motion(world, object_name, result, obstacles=obstacles)

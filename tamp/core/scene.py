@@ -70,6 +70,7 @@ import os
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import ValidationError
@@ -176,7 +177,7 @@ class ObjectSpec:
     T_world_goal: np.ndarray | None
     backward: np.ndarray
     scale: float = 1.0
-    goal_kind: str = "place"
+    goal_kind: Literal["place", "hold"] = "place"
     grasp_region: tuple | None = None
     grasp_region_everywhere: bool = False
     use: tuple[float, float, float] | None = None
@@ -314,6 +315,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
         backward = np.array(o.backward, dtype=np.float64)
         mesh = _resolve_mesh(o.mesh or name, base, f"objects.{name}.mesh")
         by_placement = None
+        T_goal: np.ndarray | None
         if isinstance(o.goal, PlacementGoalTable):
             g = o.goal
             by_placement = PlacementGoal(g.placement, (g.xy[0], g.xy[1]), g.yaw, g.on)
@@ -338,7 +340,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
             ),
             grasp_region_everywhere=o.grasp_region is not None
             and o.grasp_region.applies == "everywhere",
-            use=None if o.use is None else tuple(float(v) for v in o.use),
+            use=None if o.use is None else (float(o.use[0]), float(o.use[1]), float(o.use[2])),
             goal_placement=by_placement,
         )
     return Scene(

@@ -15,13 +15,17 @@ import numpy as np
 from lowlevel.collision import CollisionScene
 from lowlevel.errors import LowLevelError
 from lowlevel.ik import solve_ik, solve_ik_path
-from lowlevel.motion import JointPath, MotionParams, plan_joint_motion
+from lowlevel.motion import JointPath, MotionFailure, MotionParams, plan_joint_motion
 from lowlevel.motion_validity import coarse_to_fine
 from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.trajectory import step_counts
 from lowlevel.transform import interpolate_poses, invert
 
 if TYPE_CHECKING:  # pragma: no cover
+    import fcl
+
+    from lowlevel.robot import Robot
+    from midlevel.keyposes import KeyPose
     from tamp.core.motion import MotionSettings
 
 __all__ = ["ActionCheckers", "plan_cartesian_segment", "plan_free_segment"]
@@ -78,9 +82,10 @@ def _track_line(robot, q_a, q_b, T_a, T_b, n: int, max_step: float) -> np.ndarra
         Q, ok = solve_ik_path(robot, T0, T1, n, q0, _COARSE * max_step)
         if not ok:
             continue
-        Q = _refine(robot, np.array(Q), T0, T1, max_step)
-        if Q is None:
+        refined = _refine(robot, np.array(Q), T0, T1, max_step)
+        if refined is None:
             continue
+        Q = refined
         Q[0] = q0
         gap = float(np.max(np.abs(Q[-1] - q1)))
         if gap <= 0.05:
@@ -150,16 +155,16 @@ def _self_motion(robot, q_from, q_to, T_world_tcp, max_step: float) -> np.ndarra
 
 
 def plan_cartesian_segment(
-    robot,
+    robot: Robot,
     checkers: ActionCheckers,
-    geometry,
+    geometry: fcl.CollisionGeometry,
     vertices: np.ndarray,
-    a,
-    b,
-    T_object_tcp,
+    a: KeyPose,
+    b: KeyPose,
+    T_object_tcp: np.ndarray,
     s: MotionSettings,
     name: str,
-):
+) -> tuple[np.ndarray, np.ndarray]:
     """Straight TCP line from key pose ``a`` to ``b``: IK-tracked, continuous, checked."""
     T_a, T_b = robot.fk(a.q), robot.fk(b.q)
     dist = float(np.linalg.norm(T_b[:3, 3] - T_a[:3, 3]))
@@ -198,7 +203,7 @@ def plan_cartesian_segment(
         d = np.linalg.norm(robot.fk_batch(dense)[:, :3, 3] - robot.fk(rest.q)[:3, 3], axis=1)
         near = d <= s.contact_distance
         checker = checkers.free
-        groups = (
+        groups: tuple[tuple[np.ndarray, AttachedBody | None], ...] = (
             (np.flatnonzero(near), AttachedBody("object", geometry, T_tcp_object, allowed=support)),
             (np.flatnonzero(~near), AttachedBody("object", geometry, T_tcp_object)),
         )
@@ -219,19 +224,19 @@ def plan_cartesian_segment(
 
 
 def plan_free_segment(
-    robot,
+    robot: Robot,
     checkers: ActionCheckers,
-    geometry,
-    vertices,
-    a,
-    b,
-    grasps_in_object,
-    transfer,
-    held,
-    s,
-    k,
-    name,
-):
+    geometry: fcl.CollisionGeometry,
+    vertices: np.ndarray,
+    a: KeyPose,
+    b: KeyPose,
+    grasps_in_object: np.ndarray,
+    transfer: int,
+    held: bool,
+    s: MotionSettings,
+    k: int,
+    name: str,
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """Joint-space motion from ``a`` to ``b`` with OMPL (straight line first).
 
     Returns the ``(k, n)`` waypoints, their ``(k,)`` jaw widths and the segment's statistics.
@@ -258,6 +263,7 @@ def plan_free_segment(
         return checker.is_valid_batch(Q, width, attached=body, stop_at_first=True)
 
     t0 = time.perf_counter()
+    result: JointPath | MotionFailure | None
     result = _straight(robot, checker, a.q, b.q, width, body, s, r_held, name, t0)
     if result is None:
         params = MotionParams(

@@ -30,23 +30,31 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol, TypedDict
 
 import tamp.core.motion as motion_tier
+from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import ActionTrajectory
 from midlevel.cache import ResultCache
-from tamp.core.attachment import LearnedFact, solve_problem_with_attachments
+from midlevel.regrasp_search import RegraspPlan
+from tamp.core.attachment import AttachmentResult, LearnedFact, solve_problem_with_attachments
 from tamp.core.compile import check_scene, compile_task, load_declaration
 from tamp.core.learning import geometric_objects
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction, load_problem
 from tamp.core.plan import Plan
 from tamp.core.plan_io import learned_fact_json, plan_json, read_plan, solved_plan, write_plan
-from tamp.core.scene import load_scene
+from tamp.core.scene import Scene, load_scene
 from tamp.core.task import TaskFiles, resolve_task
 from tamp.core.task_checks import build_checked_world
 from tamp.core.verdicts import validate_cached
+from tamp.core.world import World
+
+if TYPE_CHECKING:  # pragma: no cover
+    from unified_planning.model import Problem
+
+    from tamp.checks.validate import ValidationReport
 
 __all__ = [
     "TaskMemory",
@@ -76,13 +84,15 @@ class TaskMemory(Protocol):
       ``cache`` None: :func:`tamp.checks.validate.validate_plan`).
     """
 
-    def load_problem(self, domain: Path, problem: Path) -> object: ...
+    def load_problem(self, domain: Path, problem: Path) -> Problem: ...
 
     def build_world(
-        self, scene: object, cache_dir: str | os.PathLike | None, use_cache: bool
-    ) -> object: ...
+        self, scene: Scene, cache_dir: str | os.PathLike | None, use_cache: bool
+    ) -> World: ...
 
-    def validate(self, plan: dict, base_dir: Path | None, cache: object = None) -> object: ...
+    def validate(
+        self, plan: dict, base_dir: Path | None, cache: ResultCache | None = None
+    ) -> ValidationReport: ...
 
 
 @dataclass(frozen=True)
@@ -101,7 +111,7 @@ class SolvedAction:
 
     action: GroundAction
     object_name: str
-    plan: object
+    plan: RegraspPlan
     trajectory: ActionTrajectory | None
     midlevel_s: float = 0.0
     motion_s: float = 0.0
@@ -150,12 +160,12 @@ class TaskResult:
     timings: dict
     per_object: dict[str, dict[str, float]]
     plan_json: dict | None
-    validation: object | None
+    validation: ValidationReport | None
     report: str
     plan_path: Path | None = None
     plan: Plan | None = field(default=None, repr=False, compare=False)
     files: TaskFiles | None = None
-    world: object = field(default=None, repr=False, compare=False)
+    world: World | None = field(default=None, repr=False, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -189,7 +199,7 @@ class TaskResult:
 
 
 def solve_task(
-    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
+    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike | None],
     motion: bool = True,
     seed: int = 0,
     cache_dir: str | os.PathLike | None = None,
@@ -250,7 +260,7 @@ def solve_task(
     )
     per_object = {name: dict(row) for name, row in oracle.object_timings().items()}
     timings = _tier_timings(att, oracle, per_object)
-    record = {"task": files.name, "learned": att.learned, "rounds": att.rounds,
+    record: _Record = {"task": files.name, "learned": att.learned, "rounds": att.rounds,
               "timings": timings, "per_object": per_object, "report": att.report,
               "files": files, "world": world}  # fmt: skip
     if att.status != "solved":
@@ -274,7 +284,20 @@ def solve_task(
     )  # fmt: skip
 
 
-def _tier_timings(att, oracle: MidLevelOracle, per_object: dict) -> dict:
+class _Record(TypedDict):
+    """The fields of a :class:`TaskResult` known once the attachment loop has run."""
+
+    task: str
+    learned: tuple[LearnedFact, ...]
+    rounds: int
+    timings: dict
+    per_object: dict[str, dict[str, float]]
+    report: str
+    files: TaskFiles
+    world: World
+
+
+def _tier_timings(att: AttachmentResult, oracle: MidLevelOracle, per_object: dict) -> dict:
     """Seconds per tier so far: symbolic, mid-level (and its stages), with motion,
     validation and the total still to come."""
     midlevel_split = {
@@ -290,7 +313,13 @@ def _tier_timings(att, oracle: MidLevelOracle, per_object: dict) -> dict:
     }
 
 
-def _load(files: TaskFiles, emit: Event, memory: TaskMemory | None, cache_dir, use_cache: bool):
+def _load(
+    files: TaskFiles,
+    emit: Event,
+    memory: TaskMemory | None,
+    cache_dir: str | os.PathLike | None,
+    use_cache: bool,
+) -> tuple[Problem, Scene, World]:
     """The task's problem (compiled for a plain domain), scene and checked world.
 
     Raises:
@@ -324,7 +353,7 @@ def _load(files: TaskFiles, emit: Event, memory: TaskMemory | None, cache_dir, u
     return problem, scene, world
 
 
-def _check_held_goal(files: TaskFiles, scene, plan: Sequence[GroundAction]) -> None:
+def _check_held_goal(files: TaskFiles, scene: Scene, plan: Sequence[GroundAction]) -> None:
     """A held goal keeps the hand busy: it must be the task plan's last action.
 
     Raises:
@@ -346,7 +375,15 @@ class _Motions:
     starts) as obstacles; an action is planned again with another seed when its trajectory
     fails validation."""
 
-    def __init__(self, world, scene, plan_motion, seed: int, emit: Event, timings: dict):
+    def __init__(
+        self,
+        world: World,
+        scene: Scene,
+        plan_motion: Callable[..., ActionTrajectory] | None,
+        seed: int,
+        emit: Event,
+        timings: dict,
+    ) -> None:
         self.world = world
         self.scene = scene
         self.plan_motion = plan_motion
@@ -357,25 +394,38 @@ class _Motions:
         self.retries: dict[int, int] = {}
         self.validation_s = 0.0
 
-    def _others(self, actions: Sequence[SolvedAction], i: int, name: str):
+    def _others(self, actions: Sequence[SolvedAction], i: int, name: str) -> CollisionScene:
         """The collision scene of every object but ``name`` before action ``i``."""
         placed = dict(self.start_poses)
         for prev in actions[:i]:
-            placed[prev.object_name] = self.scene.object(prev.object_name).T_world_goal
+            goal = self.scene.object(prev.object_name).T_world_goal
+            assert goal is not None, "the oracle accepts only the actions of objects with goals"
+            placed[prev.object_name] = goal
         return self.world.object_scene({n: T for n, T in placed.items() if n != name})
 
-    def _plan(self, ground, name: str, plan, others, seed: int) -> ActionTrajectory:
+    def _plan(
+        self,
+        ground: GroundAction,
+        name: str,
+        plan: RegraspPlan,
+        others: CollisionScene,
+        seed: int,
+    ) -> ActionTrajectory:
+        assert self.plan_motion is not None, "motions are planned only with a motion tier"
         try:
             return self.plan_motion(self.world, name, plan, obstacles=others, seed=seed)
         except LowLevelError as exc:
             raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
 
-    def plan_all(self, att, oracle, per_object: dict) -> list[SolvedAction]:
+    def plan_all(
+        self, att: AttachmentResult, oracle: MidLevelOracle, per_object: dict[str, dict[str, float]]
+    ) -> list[SolvedAction]:
         """Every accepted action in plan order, with its trajectory when motion is planned."""
         actions: list[SolvedAction] = []
         for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
             name = ground.obj
             plan = feasible.payload
+            assert isinstance(plan, RegraspPlan), "the mid-level oracle accepts with a plan"
             query = oracle.query(ground, tuple(a.obj for a in att.plan[:i]))
             trajectory = None
             t0 = time.perf_counter()
@@ -394,7 +444,12 @@ class _Motions:
             self.retries[i] = 0
         return actions
 
-    def replan_failing(self, actions: list[SolvedAction], validation, plan_path) -> None:
+    def replan_failing(
+        self,
+        actions: list[SolvedAction],
+        validation: ValidationReport,
+        plan_path: Path | None,
+    ) -> None:
         """Plan the actions that fail ``validation`` again with the next seed.
 
         Raises:
@@ -434,8 +489,16 @@ class _Motions:
 
 
 def _write_and_validate(
-    world, actions, att, timings, motions: _Motions, out_dir, memory, result_cache, emit: Event
-):
+    world: World,
+    actions: list[SolvedAction],
+    att: AttachmentResult,
+    timings: dict,
+    motions: _Motions,
+    out_dir: str | os.PathLike | None,
+    memory: TaskMemory | None,
+    result_cache: ResultCache | None,
+    emit: Event,
+) -> tuple[Plan, dict, ValidationReport, Path | None]:
     """Write the plan (when ``out_dir`` is given), validate it as written and plan an invalid
     action's motion again until the plan is valid; ``(plan, its JSON, report, plan path)``."""
     plan_path = None

@@ -17,6 +17,9 @@ from tamp.core.pddl import GroundAction, problem_pddl
 if TYPE_CHECKING:  # pragma: no cover
     from unified_planning.model import Problem
 
+    from midlevel.cache import ResultCache
+
+
 __all__ = [
     "SymbolicPlan",
     "plan_symbolic",
@@ -57,7 +60,7 @@ def plan_symbolic(
     engine: str = "fast-downward",
     fallback: str | None = "pyperplan",
     timeout: float | None = 60.0,
-    cache=None,
+    cache: ResultCache | None = None,
 ) -> SymbolicPlan:
     """Run a task planner on ``problem``; fall back to ``fallback`` if ``engine`` gives no answer.
 

@@ -30,7 +30,7 @@ class TaskFiles:
 
 
 def resolve_task(
-    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike],
+    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike | None],
 ) -> TaskFiles:
     """A :class:`TaskFiles` from a task folder, a ``(domain, problem, scene)`` triple, a
     ``(domain, problem, scene, geometry)`` quadruple or itself. A folder's or the domain's
@@ -53,22 +53,23 @@ def resolve_task(
             raise InputError(f"task folder {folder} lacks {', '.join(missing)}")
         name = folder.resolve().name
         geometry = folder / GEOMETRY_FILE
-        files = TaskFiles(
-            name, *(folder / f for f in TASK_FILES), geometry if geometry.is_file() else None
-        )
+        domain, problem, scene = (folder / f for f in TASK_FILES)
+        files = TaskFiles(name, domain, problem, scene, geometry if geometry.is_file() else None)
     else:
         parts = [None if x is None else Path(x) for x in task]
-        if len(parts) not in (3, 4) or None in parts[:3]:
+        paths = [x for x in parts[:3] if x is not None]
+        if len(parts) not in (3, 4) or len(paths) < 3:
             raise InputError(
                 "a task is a folder or three paths: domain, problem, scene (and a geometry "
                 "declaration)"
             )
-        d, p, s = parts[:3]
-        g = parts[3] if len(parts) == 4 else d.parent / GEOMETRY_FILE
-        files = TaskFiles(
-            p.parent.resolve().name if p.stem == "problem" else p.stem,
-            d, p, s, g if len(parts) == 4 or g.is_file() else None,
-        )  # fmt: skip
+        d, p, s = paths
+        if len(parts) == 4:
+            g = parts[3]
+        else:
+            beside = d.parent / GEOMETRY_FILE
+            g = beside if beside.is_file() else None
+        files = TaskFiles(p.parent.resolve().name if p.stem == "problem" else p.stem, d, p, s, g)
     for label, path in (("domain", files.domain), ("problem", files.problem)):
         if not Path(path).is_file():
             raise InputError(f"PDDL {label} file not found: {path}")

@@ -177,7 +177,8 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
         if z_min > _RESTING_TOL:
             continue  # above the table: the regrasp solver names that
         margin_needed = world.min_margin(name) if min_margin is None else float(min_margin)
-        margin, n_contacts = resting_margin(obj.vertices, T, obj.center_of_mass, _CONTACT_TOL)
+        com = tuple(obj.center_of_mass)
+        margin, n_contacts = resting_margin(obj.vertices, T, com, _CONTACT_TOL)
         need = _mm(margin_needed)
         if not np.isfinite(margin):
             where = "a point" if n_contacts < 2 else "an edge"
@@ -205,11 +206,13 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
         if hits:
             V = _world_vertices(world.objects[name].vertices, lifted[name])
             depths: list[tuple[str, float | None]] = []
-            for body in hits:
-                b = world.collision.body(body)
-                reach = _vertical_reach(V, _body_vertices(b))
-                depth = _sink_depth(geometry[name], lifted[name], b.geometry, b.T_world_body, reach)
-                depths.append((body, None if depth is None else depth + _LIFT))
+            for hit in hits:
+                body = world.collision.body(hit)
+                reach = _vertical_reach(V, _body_vertices(body))
+                G, T_body = body.geometry, body.T_world_body
+                depth = _sink_depth(geometry[name], lifted[name], G, T_body, reach)
+                depths.append((hit, None if depth is None else depth + _LIFT))
+
             problems.append(f"object {name}: the start pose is inside {_inside_words(depths)}")
     return problems
 

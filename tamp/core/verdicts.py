@@ -28,12 +28,16 @@ import json
 import os
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lowlevel.errors import ReorientError
-from midlevel.cache import make_key
+from midlevel.cache import ResultCache, make_key
 from tamp.formats import resolve_reference
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tamp.checks.validate import ValidationReport
 
 __all__ = ["plan_digest", "file_stamp", "validation_key", "validator_digest", "validate_cached"]
 
@@ -78,7 +82,7 @@ def validator_digest() -> str:
     return h.hexdigest()
 
 
-def validation_key(plan: dict, base_dir: str | os.PathLike | None, **options) -> str:
+def validation_key(plan: dict, base_dir: str | os.PathLike | None, **options: Any) -> str:
     """The key of ``plan``'s report (see the module docstring); ``options`` are
     :func:`~tamp.checks.validate.validate_plan`'s keyword arguments."""
     base = None if base_dir is None else str(Path(base_dir).resolve())
@@ -93,12 +97,19 @@ def validation_key(plan: dict, base_dir: str | os.PathLike | None, **options) ->
     return plan_digest(plan, base, stamp, sorted(options.items()))
 
 
-def validate_cached(plan: dict, base_dir: str | os.PathLike | None, cache, **options):
+def validate_cached(
+    plan: dict,
+    base_dir: str | os.PathLike | None,
+    cache: object,
+    **options: Any,
+) -> ValidationReport:
     """:func:`tamp.checks.validate.validate_plan` of ``plan``, or the report of the same plan found
     valid before in ``cache`` (a :class:`~midlevel.cache.ResultCache`, or None for none)."""
     # heavy: the validator's modules (~0.1 s) stay out of tamp --help, which imports this module
     # through the service's settings
     from tamp.checks import validate
+
+    assert cache is None or isinstance(cache, ResultCache), "a ResultCache or None"
 
     key = None
     if cache is not None:
@@ -120,8 +131,10 @@ def validate_cached(plan: dict, base_dir: str | os.PathLike | None, cache, **opt
                 )
             except (KeyError, ValueError, TypeError):
                 pass  # an entry of another layout: validate again and replace it
-    report = validate.validate_plan(plan, base_dir=base_dir, **options)
-    if key is not None and report.ok:
+    folder = None if base_dir is None else Path(base_dir)  # what the validator makes of it
+    report = validate.validate_plan(plan, base_dir=folder, **options)
+
+    if cache is not None and key is not None and report.ok:
         cache.put(
             key,
             {

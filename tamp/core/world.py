@@ -33,7 +33,7 @@ from tamp.core.scene import Scene
 __all__ = ["World", "build_world", "hand_tool"]
 
 
-def hand_tool(gripper: Gripper):
+def hand_tool(gripper: Gripper) -> Tool:
     """A :class:`lowlevel.tool.Tool` holding every part of ``gripper``, mounted with the
     gripper's ``T_mount_tcp``: the rigid parts, and the fingers as parts sliding by
     ``finger_sign * width / 2`` along the gripper's jaw axis (:data:`midlevel.gripper.JAW_AXIS`
@@ -66,7 +66,7 @@ class World:
     """
 
     scene: Scene
-    robot: object
+    robot: Robot
     gripper: Gripper
     collision: CollisionScene
     objects: dict[str, ObjectModel]
@@ -151,7 +151,7 @@ class World:
             )
         return self._solvers[name]
 
-    def goal_region(self, name: str):
+    def goal_region(self, name: str) -> GraspRegion | None:
         """The :class:`~midlevel.regions.GraspRegion` the grasp at object ``name``'s goal must
         lie in: the scene's ``grasp_region``, else for a held goal the catalogue's functional
         region of its mesh (the drill's handle), else None (any grasp)."""

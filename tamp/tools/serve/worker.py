@@ -156,7 +156,7 @@ def _solve(request: SolveRequest, ctx: _Context, warm: WarmState, tmp: Path) -> 
             (folder / "geometry.toml").write_text(request.geometry, encoding="utf-8")
         task = folder
     result = solve_task(
-        task,  # type: ignore[arg-type]  # a quadruple's geometry may be None (resolve_task)
+        task,
         motion=request.motion,
         seed=request.seed,
         cache_dir=settings.cache_dir,

@@ -12,20 +12,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: The packages whose public functions must be fully annotated (the list grows as each is done).
-PACKAGES = ["lowlevel", "midlevel"]
-
-#: Parts of a package done before the whole of it: folders (every module below them) and single
-#: modules, as paths from the repository root (the list grows as each is done).
-PARTS = [
-    "tamp/formats",
-    "tamp/checks",
-    "tamp/tools/serve",
-    "tamp/tools/batch",
-    "tamp/tools/workers",
-    "tamp/tools/view",
-    "tamp/tools/pictures.py",
-]
+#: The packages whose public functions must be fully annotated: every package of the project.
+PACKAGES = ["lowlevel", "midlevel", "tamp"]
 
 
 def _missing(func: ast.FunctionDef | ast.AsyncFunctionDef, method: bool) -> list[str]:
@@ -62,18 +50,4 @@ def unannotated(path: Path) -> list[str]:
 @pytest.mark.parametrize("package", PACKAGES)
 def test_public_functions_are_annotated(package):
     bad = [name for path in sorted((ROOT / package).rglob("*.py")) for name in unannotated(path)]
-    assert not bad, "public functions without full annotations:\n" + "\n".join(bad)
-
-
-def modules_of(part: str) -> list[Path]:
-    """The modules of ``part`` (a path from the repository root): the module itself, or every
-    module below the folder."""
-    path = ROOT / part
-    assert path.exists(), f"{part} is neither a folder nor a module"
-    return [path] if path.suffix == ".py" else sorted(path.rglob("*.py"))
-
-
-@pytest.mark.parametrize("part", PARTS)
-def test_public_functions_of_parts_are_annotated(part):
-    bad = [name for path in modules_of(part) for name in unannotated(path)]
     assert not bad, "public functions without full annotations:\n" + "\n".join(bad)

@@ -449,5 +449,4 @@ def plan_action_motion(
     )
     if cache is not None and key is not None:
         cache.put(key, _trajectory_arrays(trajectory), kind="motion")
-
     return trajectory

@@ -254,7 +254,6 @@ def _describe(call: OracleCall) -> str:
     head = f"mid-level: {call.action} with {where} placed, {still} at the start ..."
     if isinstance(r, RegraspPlan):
         n = r.regrasps
-
         return (
             f"{head} {n} regrasp{'s' if n != 1 else ''}, {len(r.keyposes)} key poses "
             f"({call.seconds:.1f} s)"

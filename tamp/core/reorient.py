@@ -132,7 +132,6 @@ def reorient_object(
         parsed, shown = load_scene(scene), os.fspath(scene)
     else:
         raise TypeError(f"scene: a scene file path or a Scene, not {type(scene).__name__}")
-
     spec = parsed.object(object_name)
     if spec.T_world_goal is None:
         raise MidLevelError(f"object {object_name!r} has no goal pose in {shown}")
@@ -152,7 +151,6 @@ def reorient_object(
     )
     if isinstance(result, RegraspFailure):
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
-
     trajectory = None
     if motion:
         trajectory = plan_action_motion(world, object_name, result, obstacles=obstacles)

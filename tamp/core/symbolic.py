@@ -19,7 +19,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from midlevel.cache import ResultCache
 
-
 __all__ = [
     "SymbolicPlan",
     "plan_symbolic",

@@ -212,7 +212,6 @@ def start_problems(world: World, min_margin: float | None = None) -> list[str]:
                 G, T_body = body.geometry, body.T_world_body
                 depth = _sink_depth(geometry[name], lifted[name], G, T_body, reach)
                 depths.append((hit, None if depth is None else depth + _LIFT))
-
             problems.append(f"object {name}: the start pose is inside {_inside_words(depths)}")
     return problems
 

@@ -110,7 +110,6 @@ def validate_cached(
     from tamp.checks import validate
 
     assert cache is None or isinstance(cache, ResultCache), "a ResultCache or None"
-
     key = None
     if cache is not None:
         key = make_key(
@@ -133,7 +132,6 @@ def validate_cached(
                 pass  # an entry of another layout: validate again and replace it
     folder = None if base_dir is None else Path(base_dir)  # what the validator makes of it
     report = validate.validate_plan(plan, base_dir=folder, **options)
-
     if cache is not None and key is not None and report.ok:
         cache.put(
             key,

@@ -236,13 +236,13 @@ class Client:
             elif isinstance(task, str | os.PathLike):
                 body["task"] = str(Path(task).resolve())
             else:
-                files = resolve_task(task)
+                located = resolve_task(task)
                 d, p, s = (
-                    str(Path(x).resolve()) for x in (files.domain, files.problem, files.scene)
+                    str(Path(x).resolve()) for x in (located.domain, located.problem, located.scene)
                 )
                 body["paths"] = {"domain": d, "problem": p, "scene": s}
-                if files.geometry is not None:
-                    body["paths"]["geometry"] = str(Path(files.geometry).resolve())
+                if located.geometry is not None:
+                    body["paths"]["geometry"] = str(Path(located.geometry).resolve())
         else:
             body.update(domain=domain, problem=problem, scene=scene)
             if name is not None:

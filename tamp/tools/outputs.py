@@ -19,11 +19,17 @@ def grasp_json(g: Grasp) -> dict:
         "contacts": g.contacts.tolist(),
         "normals": g.normals.tolist(),
         "quality": g.quality,
-        "seat_points": g.seat_count.tolist(),
-        "seat_spread": g.seat_spread.tolist(),
-        "seat_tilt": g.seat_tilt.tolist(),
+        "seat_points": _filled(g.seat_count),
+        "seat_spread": _filled(g.seat_spread),
+        "seat_tilt": _filled(g.seat_tilt),
         "robustness": g.robustness,
     }
+
+
+def _filled(seat: np.ndarray | None) -> list:
+    """A seat array of a grasp as a list (a :class:`~midlevel.grasps.Grasp` fills them in)."""
+    assert seat is not None, "a Grasp fills its seat arrays in (zeros when none are given)"
+    return seat.tolist()
 
 
 def grasps_json(grasps: GraspSet) -> list[dict]:

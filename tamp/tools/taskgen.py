@@ -18,11 +18,15 @@ Every random choice takes a :class:`numpy.random.Generator` made from a seed by 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lowlevel.collision import collide_pair
+from lowlevel.collision import CollisionScene, collide_pair
 from midlevel.resting_poses import placement_at
+
+if TYPE_CHECKING:  # pragma: no cover
+    import fcl
 
 __all__ = [
     "variant_scene",
@@ -84,7 +88,12 @@ def variant_scene(text: str, starts: Mapping[str, np.ndarray]) -> str:
                 if table.startswith("objects.")
                 else None
             )
-        elif current in starts and current not in done and stripped.startswith("start"):
+        elif (
+            current is not None
+            and current in starts
+            and current not in done
+            and stripped.startswith("start")
+        ):
             lines[i] = f"start = {matrix_text(starts[current])}"
             done.add(current)
     missing = set(starts) - done
@@ -210,7 +219,12 @@ def draw_start(
     return placement_at(pl, tuple(float(v) for v in xy), yaw, center_of_mass)
 
 
-def start_overlaps(collision, geometry, T: np.ndarray, others: Mapping[str, tuple]) -> list[str]:
+def start_overlaps(
+    collision: CollisionScene,
+    geometry: fcl.CollisionGeometry,
+    T: np.ndarray,
+    others: Mapping[str, tuple],
+) -> list[str]:
     """Names of what an object (fcl ``geometry`` at pose ``T``, lifted off the table by
     0.1 mm) touches: bodies of the static ``collision`` scene other than the table, and
     ``others`` (name -> ``(geometry, pose)``)."""

@@ -4,6 +4,7 @@
 write its rows."""
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -15,7 +16,7 @@ def progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def write_rows(path, rows) -> None:
+def write_rows(path: str | os.PathLike | None, rows: list[dict]) -> None:
     """Write benchmark ``rows`` (a list of dicts) as JSON to ``path`` (parents created) and
     say so on stdout; nothing when ``path`` is ``None``."""
     if not path:

@@ -28,10 +28,10 @@ from pathlib import Path
 
 from lowlevel.errors import InputError, MidLevelError
 from tamp.core.pddl import DOMAINS_DIR
-from tamp.tools.batch.executor import LocalExecutor, RayExecutor
+from tamp.tools.batch.executor import Executor, LocalExecutor, RayExecutor
 from tamp.tools.batch.precompute import precompute_jobs, precompute_one
 from tamp.tools.batch.runner import run_batch
-from tamp.tools.batch.spec import expand_spec, parse_spec
+from tamp.tools.batch.spec import BatchSpec, expand_spec, parse_spec
 from tamp.tools.batch.worker import SolveSettings
 from tamp.tools.bench import progress, write_rows
 from tamp.tools.workers.warm import warm_up
@@ -45,7 +45,7 @@ TABLE_KEYS = (
 )  # fmt: skip
 
 
-def bench_spec(n: int, seed: int = 0):
+def bench_spec(n: int, seed: int = 0) -> BatchSpec:
     """The benchmark's spec: ``n`` one-object packing tasks."""
     return parse_spec(
         {
@@ -69,7 +69,7 @@ def _filled_cache(folder: Path) -> Path:
     return folder
 
 
-def _executor(kind: str, workers: int):
+def _executor(kind: str, workers: int) -> Executor:
     if kind == "local":
         return LocalExecutor(workers, initializer=warm_up)
     return RayExecutor("local", num_cpus=workers)
@@ -125,11 +125,11 @@ def run(args: argparse.Namespace) -> int:
     )
     print(head)
     print("-" * len(head))
-    for r in rows:
+    for row in rows:
         print(
-            f"{r['executor']:<8} {r['workers']:>7} {r['tasks']:>5} {r['solved']:>6} "
-            f"{r['seconds']:>8.2f} {r['tasks_per_min']:>9.1f} {r['speedup']:>8.2f}  "
-            + " ".join(f"{x:.1f}" for x in r["load"])
+            f"{row['executor']:<8} {row['workers']:>7} {row['tasks']:>5} {row['solved']:>6} "
+            f"{row['seconds']:>8.2f} {row['tasks_per_min']:>9.1f} {row['speedup']:>8.2f}  "
+            + " ".join(f"{x:.1f}" for x in row["load"])
         )
     write_rows(args.json, rows)
-    return 0 if all(r["solved"] == r["tasks"] for r in rows) else 1
+    return 0 if all(row["solved"] == row["tasks"] for row in rows) else 1

@@ -35,6 +35,7 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -103,8 +104,8 @@ def _query(folder: Path, mesh_path: Path, obj, placements, i: int, j: int, rng) 
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         code = main(["reorient", str(scene), "--object", "part", "--json", str(out)])
-    row = {"seconds": round(time.perf_counter() - t0, 2), "valid": None, "regrasps": None,
-           "physics": None, "topples": None}  # fmt: skip
+    row: dict[str, Any] = {"seconds": round(time.perf_counter() - t0, 2), "valid": None,
+                           "regrasps": None, "physics": None, "topples": None}  # fmt: skip
     lines = [line for line in err.getvalue().splitlines() if line.startswith("error")]
     if code == 0:
         data = json.loads(out.read_text())

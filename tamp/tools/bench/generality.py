@@ -101,7 +101,7 @@ def _box_between(lo, hi):
     return trimesh.creation.box(hi - lo, trimesh.transformations.translation_matrix((lo + hi) / 2))
 
 
-def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000):
+def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000) -> trimesh.Trimesh:
     """The ``trimesh.Trimesh`` of benchmark mesh ``name`` (see the module docstring) whose
     largest side is about ``size`` metres; the noise is drawn with ``seed``."""
     rng = np.random.default_rng(seed)
@@ -127,7 +127,9 @@ def make_mesh(name: str, size: float, seed: int = 0, large_faces: int = 100_000)
         w, h = 0.3 * size, 0.3 * size
         bar_x = _box_between([-size / 2, -w / 2, 0.0], [size / 2, w / 2, h])
         bar_y = _box_between([-w / 2, -size / 2, 0.0], [w / 2, size / 2, h])
-        return trimesh.util.concatenate([bar_x, bar_y])
+        union = trimesh.util.concatenate([bar_x, bar_y])
+        assert isinstance(union, trimesh.Trimesh), "two meshes concatenate to a mesh"
+        return union
     if name == "open_box":
         box = trimesh.creation.box([size, 0.7 * size, 0.5 * size])
         keep = box.face_normals[:, 2] < 0.5
@@ -212,7 +214,7 @@ def _child(path: str, name: str, size: float, queue) -> None:
 
 def _bench_in_child(path: Path, name: str, size: float) -> dict:
     """:func:`bench_mesh` in a child process of its own (its peak memory is that mesh's)."""
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context("spawn")
     queue = ctx.Queue()
     proc = ctx.Process(target=_child, args=(str(path), name, size, queue))
     proc.start()

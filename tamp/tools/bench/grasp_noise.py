@@ -18,6 +18,7 @@ same meshes and seeds, measured on the same machine): ``before_clean``, ``before
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 import trimesh
@@ -63,7 +64,9 @@ _BOX = (0.05, 0.03, 0.07)
 _EDGE = 0.004
 
 
-def noisy_copy(mesh, sigma: float, seed: int = 0, edge: float = _EDGE):
+def noisy_copy(
+    mesh: trimesh.Trimesh, sigma: float, seed: int = 0, edge: float = _EDGE
+) -> trimesh.Trimesh:
     """``mesh`` (``trimesh.Trimesh``) subdivided to edges of at most ``edge`` m, every vertex
     moved by Gaussian noise of ``sigma`` m per coordinate drawn with ``seed``."""
     v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, edge)
@@ -87,7 +90,11 @@ def _row(name: str, gripper: str, sigma: float, clean: int, noisy: int, seconds)
 
 
 def grasp_noise_rows(
-    sigmas=(0.0005, 0.001), seed: int = 0, objects=None, repeats: int = 3, progress=None
+    sigmas: Sequence[float] = (0.0005, 0.001),
+    seed: int = 0,
+    objects: Iterable[str] | None = None,
+    repeats: int = 3,
+    progress: Callable[[str], None] | None = None,
 ) -> list[dict]:
     """The rows of the module docstring (``objects``: catalogue names, default all)."""
     rows = []
@@ -111,8 +118,8 @@ def grasp_noise_rows(
                 t0 = time.process_time()
                 grasps = plan_grasps(obj, gripper)
                 best = min(best, time.process_time() - t0)
-            noisy = len(plan_grasps(copy, gripper))
-            rows.append(_row(name, g, sigmas[0], len(grasps), noisy, round(best, 3)))
+            n_noisy = len(plan_grasps(copy, gripper))
+            rows.append(_row(name, g, sigmas[0], len(grasps), n_noisy, round(best, 3)))
     return rows
 
 

@@ -12,6 +12,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -25,10 +26,13 @@ from lowlevel.transform import make_transform, pose_error
 from tamp.tools.bench import progress
 from tamp.tools.bench.regrasp import PAPER_OBJECTS, bench_object, make_task, print_table
 
+if TYPE_CHECKING:  # pragma: no cover
+    from lowlevel.robot import Robot
+
 __all__ = ["run", "bench_ik", "bench_collision", "bench_scene"]
 
 
-def bench_ik(robot, n: int, seed: int) -> dict:
+def bench_ik(robot: Robot, n: int, seed: int) -> dict:
     """Solve IK for ``n`` reachable targets; returns solves_per_s, success_rate, errors."""
     rng = np.random.default_rng(seed)
     Q = rng.uniform(robot.q_lower, robot.q_upper, size=(n, robot.n_arm))
@@ -66,7 +70,7 @@ def bench_ik(robot, n: int, seed: int) -> dict:
     }
 
 
-def bench_scene():
+def bench_scene() -> tuple[CollisionScene, dict[str, tuple[trimesh.Trimesh, list[float]]]]:
     """The benchmark scene: table half-space and three obstacle meshes (with their meshes)."""
     scene = CollisionScene()
     scene.add_halfspace("table")
@@ -86,7 +90,7 @@ def bench_scene():
     return scene, meshes
 
 
-def bench_collision(robot, n: int, seed: int, coal: bool = True) -> dict:
+def bench_collision(robot: Robot, n: int, seed: int, coal: bool = True) -> dict:
     """Time ``is_valid_batch`` (fcl) and, optionally, pinocchio/coal computeCollisions."""
     scene, meshes = bench_scene()
     checker = RobotCollisionChecker(robot, scene)
@@ -105,7 +109,7 @@ def bench_collision(robot, n: int, seed: int, coal: bool = True) -> dict:
     for q in Q[:m]:
         checker.is_valid(q, width, held)
     dt_single = time.perf_counter() - t1
-    out = {
+    out: dict[str, float | None] = {
         "checks_per_s": round(n / dt, 1),
         "single_checks_per_s": round(m / dt_single, 1),
         "valid_fraction": round(float(np.mean(ok)), 4),

@@ -14,7 +14,7 @@ import trimesh
 
 from lowlevel.errors import ReorientError
 from midlevel.grasps import GraspParams, plan_grasps
-from midlevel.gripper import get_gripper
+from midlevel.gripper import Gripper, get_gripper
 from midlevel.objects import ObjectModel, catalogue, load_object
 from midlevel.placements import plan_placements
 from tamp.tools.bench import write_rows
@@ -22,7 +22,7 @@ from tamp.tools.bench import write_rows
 __all__ = ["run", "bench_object"]
 
 
-def bench_object(obj, gripper) -> dict:
+def bench_object(obj: ObjectModel, gripper: Gripper) -> dict:
     """One row: object, grasps, placements, grasps_s, placements_s."""
     t0 = time.perf_counter()
     grasps = plan_grasps(obj, gripper, GraspParams())

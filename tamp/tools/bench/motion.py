@@ -28,8 +28,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -40,10 +43,14 @@ from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker
 from lowlevel.robots import load_robot
 from lowlevel.trajectory import SegmentKind, densify
 from lowlevel.transform import make_transform
-from midlevel.keyposes import KeyPose
+from midlevel.keyposes import KeyPose, KeyPoseKind
+from midlevel.regrasp_search import RegraspFailure
 from tamp.core.motion import MotionSettings, plan_action_motion, plan_keypose_motion
 from tamp.core.scene import load_scene
-from tamp.core.world import build_world
+from tamp.core.world import World, build_world
+
+if TYPE_CHECKING:  # pragma: no cover
+    from lowlevel.robot import Robot
 
 __all__ = [
     "run",
@@ -68,7 +75,7 @@ def shipped_scenes() -> list[Path]:
     return sorted(folder.glob("*.toml")) if folder.is_dir() else []
 
 
-def cluttered_scene():
+def cluttered_scene() -> CollisionScene:
     """The table half-space and four boxes around the robot's front workspace."""
     scene = CollisionScene()
     scene.add_halfspace("table")
@@ -108,9 +115,12 @@ def _segment_rows(traj, source: str, label: str, held_flags) -> list[dict]:
     return rows
 
 
-def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
+def plan_segments(
+    scene_files: Sequence[str | os.PathLike], settings: MotionSettings
+) -> tuple[list[dict], list[World]]:
     """Free-segment rows of the regrasp plans of ``scene_files``, and the worlds built."""
-    rows, worlds = [], []
+    rows: list[dict] = []
+    worlds: list[World] = []
     for path in scene_files:
         scene = load_scene(path)
         world = build_world(scene)
@@ -118,9 +128,10 @@ def plan_segments(scene_files, settings) -> tuple[list[dict], list]:
         for name, spec in scene.objects.items():
             if spec.T_world_goal is None:
                 continue
-            plan = world.solver(name).reorient(spec.T_world_start, spec.T_world_goal, spec.backward)
+            solver = world.solver(name)
+            plan = solver.reorient(spec.T_world_start, spec.T_world_goal, tuple(spec.backward))
             label = f"{Path(path).stem}/{name}"
-            if not plan.ok:
+            if isinstance(plan, RegraspFailure):
                 rows.append(
                     {"kind": "error", "source": "plan", "label": label, "error": plan.reason}
                 )
@@ -134,7 +145,7 @@ def _cube():
     return trimesh.creation.box([CUBE_SIZE] * 3)
 
 
-def random_segments(robot, n: int, seed: int, settings) -> list[dict]:
+def random_segments(robot: Robot, n: int, seed: int, settings: MotionSettings) -> list[dict]:
     """``n`` free segments between random collision-free configurations (seeded)."""
     scene = cluttered_scene()
     cube = _cube()
@@ -161,9 +172,9 @@ def random_segments(robot, n: int, seed: int, settings) -> list[dict]:
         pool = pools[held]
         a, b = rng.choice(len(pool), size=2, replace=False)
         if held:
-            kinds, width, T_obj = ("lift", "lower"), CUBE_SIZE, np.eye(4)
+            kinds, width, T_obj = (KeyPoseKind.LIFT, KeyPoseKind.LOWER), CUBE_SIZE, np.eye(4)
         else:
-            kinds, width, T_obj = ("release", "pregrasp"), OPEN, T_rest
+            kinds, width, T_obj = (KeyPoseKind.RELEASE, KeyPoseKind.PREGRASP), OPEN, T_rest
         keys = [
             KeyPose(kinds[0], pool[a], width, T_obj, robot.fk(pool[a]), held),
             KeyPose(kinds[1], pool[b], width, T_obj, robot.fk(pool[b]), held),
@@ -186,7 +197,9 @@ def _rate(fn, n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def bench_checks(robot, scene, name: str, n: int, seed: int, held: bool) -> list[dict]:
+def bench_checks(
+    robot: Robot, scene: CollisionScene, name: str, n: int, seed: int, held: bool
+) -> list[dict]:
     """Checks/s of single ``is_valid`` and of ``is_valid_batch`` at random configurations."""
     checker = RobotCollisionChecker(robot, scene)
     body = None
@@ -237,7 +250,11 @@ def _edge_states(Q: np.ndarray, n: int) -> np.ndarray:
     for a, b in zip(Q[:-1], Q[1:], strict=True):
         piece = densify(
             np.stack(
-                [a, a + (b - a) * min(1.0, 0.08 * EDGE_STATES / max(np.linalg.norm(b - a), 1e-9))]
+                [
+                    a
+                    + (b - a)
+                    * min(1.0, 0.08 * EDGE_STATES / max(float(np.linalg.norm(b - a)), 1e-9))
+                ]
             ),
             0.02,
         )[1:]

@@ -25,8 +25,10 @@ and are not timed.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,8 +40,18 @@ from midlevel.grasps import GraspParams
 from midlevel.gripper import get_gripper
 from midlevel.objects import catalogue, load_object
 from midlevel.regrasp import RegraspParams, RegraspSolver, RegraspSpot
+from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from midlevel.resting_poses import placement_at
 from tamp.tools.bench import write_rows
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Sequence
+
+    from lowlevel.robot import Robot
+    from midlevel.grasps import GraspSet
+    from midlevel.gripper import Gripper
+    from midlevel.objects import ObjectModel
+    from midlevel.placements import Placement
 
 __all__ = [
     "PAPER_OBJECTS",
@@ -84,21 +96,21 @@ class RegraspTask:
         shared_grasps: feasible grasps common to start and goal (0: a regrasp is needed).
     """
 
-    obj: object
-    gripper: object
-    robot: object
-    grasps: object
-    placements: list
-    scene: object
-    spots: tuple
-    params: object
+    obj: ObjectModel
+    gripper: Gripper
+    robot: Robot
+    grasps: GraspSet
+    placements: list[Placement]
+    scene: CollisionScene
+    spots: tuple[RegraspSpot, ...]
+    params: RegraspParams
     start_placement: int
     goal_placement: int
     T_world_start: np.ndarray
     T_world_goal: np.ndarray
     shared_grasps: int
 
-    def solver(self):
+    def solver(self) -> RegraspSolver:
         """A new :class:`~midlevel.regrasp.RegraspSolver` (nothing cached)."""
         return RegraspSolver(
             self.obj,
@@ -111,16 +123,16 @@ class RegraspTask:
             self.params,
         )
 
-    def start_pose(self, xy, yaw) -> np.ndarray:
+    def start_pose(self, xy: Sequence[float], yaw: float) -> np.ndarray:
         pl = self.placements[self.start_placement]
         return placement_at(pl, xy, yaw, self.obj.center_of_mass)
 
 
 def make_task(
     name: str,
-    robot=None,
+    robot: Robot | None = None,
     max_grasps: int | None = 300,
-    cache_dir=None,
+    cache_dir: str | os.PathLike | None = None,
     use_cache: bool = True,
     max_tries: int = 20,
 ) -> RegraspTask:
@@ -173,8 +185,8 @@ def make_task(
     )
 
 
-def _row(task: RegraspTask, cache: str, plan, total_s: float) -> dict:
-    t = getattr(plan, "timings", {})
+def _row(task: RegraspTask, cache: str, plan: RegraspPlan | RegraspFailure, total_s: float) -> dict:
+    t = plan.timings if isinstance(plan, RegraspPlan) else {}
     row = {
         "object": task.obj.name,
         "cache": cache,
@@ -183,12 +195,12 @@ def _row(task: RegraspTask, cache: str, plan, total_s: float) -> dict:
         "ik_goal_s": t.get("ik_goal"),
         "search_s": t.get("search"),
         "total_s": total_s,
-        "regrasps": plan.regrasps if plan.ok else None,
+        "regrasps": plan.regrasps if isinstance(plan, RegraspPlan) else None,
         "start_placement": task.start_placement,
         "goal_placement": task.goal_placement,
         "shared_grasps": task.shared_grasps,
     }
-    if not plan.ok:
+    if isinstance(plan, RegraspFailure):
         row["error"] = plan.reason
     return row
 

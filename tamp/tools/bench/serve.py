@@ -195,7 +195,7 @@ def load_test(
                     with lock:
                         latencies.append((label, seconds))
                         statuses[str(status)] = statuses.get(str(status), 0) + 1
-                        if status and status not in ok and status != 503:
+                        if status and response is not None and status not in ok and status != 503:
                             errors.append(f"{label}: HTTP {status}: {response.text[:120]}")
 
     t0 = time.perf_counter()

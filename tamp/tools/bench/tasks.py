@@ -17,8 +17,10 @@ stages, summed over every query of that object, rejected ones included), ``motio
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +30,7 @@ from lowlevel.transform import rpy_to_matrix
 from midlevel.objects import load_object
 from tamp.core.pddl import DOMAINS_DIR
 from tamp.core.solve import solve_task
-from tamp.core.task import resolve_task
+from tamp.core.task import TaskFiles, resolve_task
 from tamp.tools.bench import write_rows
 from tamp.tools.taskgen import packing_problem
 
@@ -75,7 +77,11 @@ def _rows(result, cache: str) -> list[dict]:
     return rows
 
 
-def bench_task(task, motion: bool = True, seed: int = 0) -> list[dict]:
+def bench_task(
+    task: str | os.PathLike | TaskFiles | Sequence[str | os.PathLike | None],
+    motion: bool = True,
+    seed: int = 0,
+) -> list[dict]:
     """Rows of one task (a folder or a ``(domain, problem, scene)`` triple), cold then warm.
 
     A task that fails gives one row per cache state with ``object`` ``"-"`` and an ``error``.
@@ -179,7 +185,7 @@ def _print(rows: list[dict]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     rows: list[dict] = []
-    tasks: list[object] = [DOMAINS_DIR / name for name in args.tasks]
+    tasks: list[Path] = [DOMAINS_DIR / name for name in args.tasks]
     tmp = Path(tempfile.mkdtemp(prefix="tamp-bench-tasks-"))
     try:
         for n in args.scaling or ():

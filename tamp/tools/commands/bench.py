@@ -20,7 +20,7 @@ def available() -> dict[str, Benchmark]:
     return dict(BENCHMARKS)
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "bench",
         help="run a benchmark and print its figures",

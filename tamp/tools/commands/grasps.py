@@ -15,6 +15,8 @@ object pose noise: :mod:`midlevel.seating`, :func:`midlevel.grasps.plan_grasps`.
 
 from __future__ import annotations
 
+import argparse
+
 __all__ = ["register", "DEFAULT_GRIPPER"]
 
 #: The gripper of ``tamp grasps`` / ``tamp placements`` when none is given: the hand of the
@@ -22,7 +24,7 @@ __all__ = ["register", "DEFAULT_GRIPPER"]
 DEFAULT_GRIPPER = "panda"
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "grasps",
         help="plan the grasps of an object",

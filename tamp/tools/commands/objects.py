@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+
 __all__ = ["register"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "objects",
         help="list the catalogue objects and the fixtures",

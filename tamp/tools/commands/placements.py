@@ -12,6 +12,7 @@ grasps; a scene goal can name it: ``goal = { placement = K, xy = [x, y], yaw = 0
 
 from __future__ import annotations
 
+import argparse
 import math
 
 from lowlevel.errors import InputError
@@ -21,7 +22,7 @@ from tamp.tools.commands.grasps import DEFAULT_GRIPPER
 __all__ = ["register", "parse_obstacle"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "placements",
         help="stable placements of an object and their accessible grasps",
@@ -70,4 +71,4 @@ def parse_obstacle(spec: str) -> tuple[str, tuple[float, float, float]]:
             f"--obstacle {spec!r}: the position must be three finite numbers x,y,z in metres "
             f"({example})"
         )
-    return mesh, xyz  # type: ignore[return-value]
+    return mesh, xyz

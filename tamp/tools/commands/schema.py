@@ -8,13 +8,15 @@ of each forbids additional properties.
 
 from __future__ import annotations
 
+import argparse
+
 __all__ = ["register", "SCHEMAS"]
 
 #: The formats ``tamp schema`` prints.
 SCHEMAS = ("scene", "plan", "geometry")
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "schema",
         help="print the JSON Schema of scene files, plan files or geometry declarations",

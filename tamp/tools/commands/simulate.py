@@ -13,10 +13,12 @@ animation; headless either way.
 
 from __future__ import annotations
 
+import argparse
+
 __all__ = ["register"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "simulate",
         help="execute a plan in a physics engine (MuJoCo): grasps, slip, releases, drift",

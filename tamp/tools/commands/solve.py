@@ -17,6 +17,10 @@ printed), 2 an error (``error (<tier>): ...``).
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tamp.core.solve import TaskResult
 
 __all__ = ["register", "text_summary"]
 
@@ -64,8 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(action="tamp.tools.commands.run.solve:run")
 
 
-def text_summary(result) -> str:
-    """The text ``tamp solve`` prints for a solved task (a :class:`~tamp.core.solve.SolveResult`;
+def text_summary(result: TaskResult) -> str:
+    """The text ``tamp solve`` prints for a solved task (a :class:`~tamp.core.solve.TaskResult`;
     also the planning service's answer text)."""
     t = result.timings
     lines = [

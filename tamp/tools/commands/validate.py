@@ -8,10 +8,12 @@ that would replay an action with more than :data:`tamp.checks.validate.MAX_REPLA
 
 from __future__ import annotations
 
+import argparse
+
 __all__ = ["register"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "validate",
         help="check a plan file by replaying it (collisions, limits, grasps, goals)",

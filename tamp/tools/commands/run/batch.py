@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from lowlevel.errors import InputError
-from tamp.tools.batch.executor import LocalExecutor, RayExecutor
+from tamp.tools.batch.executor import Executor, LocalExecutor, RayExecutor
 from tamp.tools.batch.runner import run_batch
 from tamp.tools.batch.spec import expand_spec, load_spec
 from tamp.tools.batch.worker import SolveSettings
@@ -19,7 +19,7 @@ from tamp.tools.workers.warm import warm_up
 __all__ = ["run", "make_executor"]
 
 
-def make_executor(args: argparse.Namespace):
+def make_executor(args: argparse.Namespace) -> Executor:
     """The executor the arguments of :func:`add_executor_arguments` name."""
     if args.num_cpus is not None and args.address != "local":
         raise InputError("--num-cpus applies to a new local Ray instance: add --address local")

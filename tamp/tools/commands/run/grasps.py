@@ -10,7 +10,7 @@ from pathlib import Path
 
 from lowlevel.errors import InputError
 from midlevel.cache import cached_plan_grasps
-from midlevel.grasps import GraspParams
+from midlevel.grasps import GraspParams, GraspSet
 from midlevel.gripper import get_gripper
 from midlevel.objects import MeshScaleError, load_object
 from midlevel.plotting import plot_grasps
@@ -20,7 +20,7 @@ from tamp.tools.outputs import grasps_json as grasp_entries
 __all__ = ["run", "grasps_json"]
 
 
-def grasps_json(object_name: str, grasps) -> dict:
+def grasps_json(object_name: str, grasps: GraspSet) -> dict:
     """The documented JSON document for a :class:`~midlevel.grasps.GraspSet`."""
     return {
         "object": object_name,

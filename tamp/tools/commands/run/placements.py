@@ -38,7 +38,7 @@ __all__ = ["run", "obstacle_intersections", "support_face_words"]
 _AXIS_DEG = 1.0
 
 
-def support_face_words(normal: Sequence[float] | None) -> str:
+def support_face_words(normal: np.ndarray | Sequence[float] | None) -> str:
     """The face a placement rests on, in words, from its outward normal ``(3,)`` in the object
     frame: ``"its -z face"`` along an axis, else ``"a slanted face (normal 0.71, 0.00, -0.71)"``."""
     if normal is None:

@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
         write_plan(args.json, data)
         print(f"wrote {args.json}")
     if args.png:
+        assert result.graph is not None, "the regrasp solver's plans keep their graph"
         plot_regrasp_graph(result.graph, result.path, args.png, title=f"{args.object}")
         print(f"wrote {args.png}")
     sys.stdout.flush()

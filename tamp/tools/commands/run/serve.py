@@ -131,7 +131,7 @@ def _hosts(host: str, extra: list[str]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(n.lower() for n in names if n))
 
 
-def serve(settings, host: str, port: int) -> None:
+def serve(settings: ServeSettings, host: str, port: int) -> None:
     """Run the service until Ctrl-C; print its URL on stdout once every worker is ready."""
     try:  # bind first: a port in use is an input error, before any worker starts
         sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)

@@ -7,11 +7,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 
 from lowlevel.errors import InputError
-from tamp.checks.simulate import load_plan_file, simulate_plan
+from tamp.checks.simulate import SimulationReport, load_plan_file, simulate_plan
 from tamp.checks.simulate.render import Recorder
+from tamp.formats import PlanFile
 from tamp.tools.commands.common import check_output_file
 
 __all__ = ["run", "simulate_and_print"]
@@ -33,20 +35,25 @@ def _check_args(args: argparse.Namespace) -> None:
 
 
 def simulate_and_print(
-    plan, base_dir, friction=None, png=None, video=None, json_path=None, release_tilt_deg=0.0
-):
+    plan: PlanFile,
+    base_dir: str | os.PathLike | None,
+    friction: float | None = None,
+    png: str | Path | None = None,
+    video: str | Path | None = None,
+    json_path: str | os.PathLike | None = None,
+    release_tilt_deg: float = 0.0,
+) -> SimulationReport:
     """Simulate ``plan``, print the summary, write the recordings; returns the report
     (``release_tilt_deg``: deg/s, see :func:`tamp.checks.simulate.simulate_plan`)."""
-    recorder = None
-    if png or video:
-        recorder = Recorder(plan, "video" if video else "strip")
+    recording = video or png  # the GIF when both are asked for
+    recorder = Recorder(plan, "video" if video else "strip") if recording else None
     report = simulate_plan(
         plan, base_dir=base_dir, friction=friction, recorder=recorder,
         release_tilt=math.radians(release_tilt_deg),
     )  # fmt: skip
     print(report.summary(), flush=True)
-    if recorder is not None:
-        print(f"wrote {recorder.save(video or png)}")
+    if recorder is not None and recording:
+        print(f"wrote {recorder.save(recording)}")
     if json_path:
         path = Path(json_path)
         try:

@@ -74,11 +74,14 @@ def run(args: argparse.Namespace) -> int:
     )
     pictures: list[str] = []
     if args.png and result.status == "solved":
+        world = result.world
+        assert world is not None, "solve_task's results carry their world"
         for i, a in enumerate(result.actions):
             stem = f"{i + 1:02d}_{a.object_name}"
             strip = action_strip(
-                result.world, result.actions, i, out / f"{stem}_keyposes.png", title=str(a.action)
+                world, result.actions, i, out / f"{stem}_keyposes.png", title=str(a.action)
             )
+            assert a.plan.graph is not None, "the regrasp solver's plans keep their graph"
             graph = plot_regrasp_graph(
                 a.plan.graph, a.plan.path, out / f"{stem}_graph.png", title=str(a.action)
             )

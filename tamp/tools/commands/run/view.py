@@ -7,11 +7,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TextIO
 
 from lowlevel.errors import InputError
 from midlevel.objects import MeshScaleError, load_object
 from tamp.tools.commands.common import CLI_SCALE_HINT, check_output_file
-from tamp.tools.view.model import LAYERS
+from tamp.tools.view.model import LAYERS, ViewerScene
 from tamp.tools.view.objects import scene_from_object
 from tamp.tools.view.page import page_html, write_html
 from tamp.tools.view.scene import scene_from_plan_file, scene_from_scene_file
@@ -33,7 +34,7 @@ def _layers(text: str | None) -> tuple[str, ...] | None:
     return names
 
 
-def build_view_scene(args: argparse.Namespace):
+def build_view_scene(args: argparse.Namespace) -> ViewerScene:
     """The :class:`~tamp.tools.view.scene.ViewerScene` of the command's target."""
     target = args.target
     cache = {"cache_dir": args.cache_dir, "use_cache": not args.no_cache}
@@ -63,7 +64,13 @@ def build_view_scene(args: argparse.Namespace):
     )
 
 
-def open_view(scene, html: str | None, port: int, layers=None, out=None) -> int:
+def open_view(
+    scene: ViewerScene,
+    html: str | None,
+    port: int,
+    layers: tuple[str, ...] | None = None,
+    out: TextIO | None = None,
+) -> int:
     """Write ``scene``'s page to ``html``, or serve it on ``port`` until Ctrl-C; messages go
     to ``out`` (default stdout)."""
     out = sys.stdout if out is None else out

@@ -261,8 +261,8 @@ def solve_task(
     per_object = {name: dict(row) for name, row in oracle.object_timings().items()}
     timings = _tier_timings(att, oracle, per_object)
     record: _Record = {"task": files.name, "learned": att.learned, "rounds": att.rounds,
-              "timings": timings, "per_object": per_object, "report": att.report,
-              "files": files, "world": world}  # fmt: skip
+                       "timings": timings, "per_object": per_object, "report": att.report,
+                       "files": files, "world": world}  # fmt: skip
     if att.status != "solved":
         timings["total_s"] = time.perf_counter() - t_start
         return TaskResult(status=att.status, symbolic_plan=(), actions=(), plan_json=None,

@@ -110,7 +110,8 @@ class GeometricState:
 @dataclass(frozen=True)
 class Feasible:
     """The action is geometrically feasible; ``payload`` is the oracle's result (e.g. a plan:
-    :class:`tamp.core.oracle.MidLevelOracle` gives a :class:`~midlevel.regrasp_search.RegraspPlan`)."""
+    :class:`tamp.core.oracle.MidLevelOracle` answers with a
+    :class:`~midlevel.regrasp_search.RegraspPlan`)."""
 
     payload: object = None
 

@@ -248,16 +248,8 @@ def _edge_states(Q: np.ndarray, n: int) -> np.ndarray:
     apart, each piece's states in a row (at most 4 * EDGE_STATES per piece)."""
     out, total = [], 0
     for a, b in zip(Q[:-1], Q[1:], strict=True):
-        piece = densify(
-            np.stack(
-                [
-                    a
-                    + (b - a)
-                    * min(1.0, 0.08 * EDGE_STATES / max(float(np.linalg.norm(b - a)), 1e-9))
-                ]
-            ),
-            0.02,
-        )[1:]
+        reach = min(1.0, 0.08 * EDGE_STATES / max(float(np.linalg.norm(b - a)), 1e-9))
+        piece = densify(np.stack([a, a + (b - a) * reach]), 0.02)[1:]
         out.append(piece)
         total += len(piece)
         if total >= n:

@@ -45,6 +45,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from unified_planning.model import Object
+
 from lowlevel.errors import SymbolicError
 from tamp.core.pddl import GroundAction
 
@@ -284,7 +286,6 @@ def add_nogoods(problem: Problem, nogoods: Iterable[Nogood]) -> Problem:
         SymbolicError: the domain lacks the learning interface, an object is unknown, or an
             object's ``(waiting ...)`` count is missing from the initial state.
     """
-    from unified_planning.model import Object
 
     check_learning_interface(problem)
     nogoods = list(nogoods)

@@ -66,6 +66,7 @@ from lowlevel.trajectory import (
     Trajectory,
     time_parameterize_runs,
 )
+from midlevel.cache import ResultCache, make_key, obstacles_digest, robot_digest
 from midlevel.keyposes import KeyPose, KeyPoseKind
 from tamp.core.segments import ActionCheckers, plan_cartesian_segment, plan_free_segment
 
@@ -419,8 +420,6 @@ def plan_action_motion(
     obj = world.objects[object_name]
     cache = key = None
     if getattr(world, "use_cache", False):
-        from midlevel.cache import ResultCache, make_key, obstacles_digest, robot_digest
-
         cache = ResultCache(world.cache_dir)
         key = make_key(
             "motion",

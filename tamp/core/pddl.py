@@ -146,6 +146,7 @@ def parse_problem_texts(
     domain_path: Path, domain_text: str, problem_path: Path, problem_text: str
 ) -> Problem:
     """:func:`load_problem` on texts already read; the paths name the files in errors."""
+    # heavy: unified-planning (~1 s); tamp --help imports this module for DOMAINS_DIR
     from unified_planning.io import PDDLReader
 
     _check_domain_name(domain_path, domain_text, problem_path, problem_text)
@@ -164,6 +165,7 @@ def parse_problem_texts(
 def problem_pddl(problem: Problem) -> tuple[str, str]:
     """``(domain, problem)`` PDDL texts of ``problem`` as it stands (learned objects and facts
     included), written by unified-planning so that any PDDL tool can replay a plan of it."""
+    # heavy: unified-planning (~1 s); tamp --help imports this module for DOMAINS_DIR
     from unified_planning.io import PDDLWriter
 
     writer = PDDLWriter(problem)

@@ -6,12 +6,20 @@ from __future__ import annotations
 
 import contextlib
 import os
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
+from unified_planning.engines import PlanGenerationResultStatus as Status
+from unified_planning.engines import ValidationResultStatus
+from unified_planning.plans import ActionInstance, SequentialPlan
+from unified_planning.shortcuts import OneshotPlanner, PlanValidator
+
 from lowlevel.errors import InputError, SymbolicError
+from midlevel.cache import make_key
 from tamp.core.pddl import GroundAction, problem_pddl
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -84,9 +92,6 @@ def plan_symbolic(
     """
     if cache is None:
         return _plan_symbolic(problem, engine, fallback, timeout)
-    import numpy as np
-
-    from midlevel.cache import make_key
 
     start = time.perf_counter()
     key = make_key(
@@ -128,7 +133,6 @@ def _private_working_directory():
     two solves started from one folder at once (a batch, a service, two shells) would read each
     other's and answer wrongly (e.g. "unsolvable"). The working directory is the process's, so
     this assumes one task planner call at a time per process (as every caller here makes)."""
-    import tempfile
 
     back = os.getcwd()
     with tempfile.TemporaryDirectory(prefix="tamp-planner-") as folder:
@@ -140,8 +144,6 @@ def _private_working_directory():
 
 
 def _plan_symbolic(problem, engine, fallback, timeout) -> SymbolicPlan:
-    from unified_planning.engines import PlanGenerationResultStatus as Status
-    from unified_planning.shortcuts import OneshotPlanner
 
     env = problem.environment
     env.credits_stream = None
@@ -204,9 +206,6 @@ def task_plan_is_valid(problem: Problem, actions: Sequence[GroundAction]) -> boo
     Raises:
         SymbolicError: an action or object name does not exist in ``problem``.
     """
-    from unified_planning.engines import ValidationResultStatus
-    from unified_planning.plans import ActionInstance, SequentialPlan
-    from unified_planning.shortcuts import PlanValidator
 
     instances = []
     for act in actions:

@@ -34,6 +34,7 @@ import numpy as np
 
 from lowlevel.errors import ReorientError
 from midlevel.cache import ResultCache, make_key
+from tamp.checks import validate
 from tamp.formats import resolve_reference
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -105,10 +106,6 @@ def validate_cached(
 ) -> ValidationReport:
     """:func:`tamp.checks.validate.validate_plan` of ``plan``, or the report of the same plan found
     valid before in ``cache`` (a :class:`~midlevel.cache.ResultCache`, or None for none)."""
-    # heavy: the validator's modules (~0.1 s) stay out of tamp --help, which imports this module
-    # through the service's settings
-    from tamp.checks import validate
-
     assert cache is None or isinstance(cache, ResultCache), "a ResultCache or None"
     key = None
     if cache is not None:

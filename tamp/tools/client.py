@@ -128,7 +128,7 @@ class Client:
     """
 
     def __init__(self, url: str, timeout: float | None = 600.0, token: str | None = None) -> None:
-        import httpx  # heavy (~0.1 s): only once a client connects, not for a local tamp solve
+        import httpx  # heavy: httpx (~0.1 s), only once a client connects, not for a local solve
 
         self.url = url.rstrip("/")
         token = token if token is not None else os.environ.get(TOKEN_ENV, "").strip()
@@ -152,7 +152,7 @@ class Client:
 
     # --- transport -----------------------------------------------------------------------------
     def _request(self, method: str, path: str, body: dict | None = None) -> bytes:
-        import httpx  # heavy (~0.1 s): only once a client connects, not for a local tamp solve
+        import httpx  # heavy: httpx (~0.1 s), only once a client connects, not for a local solve
 
         try:
             content = None if body is None else json.dumps(body, allow_nan=False).encode()

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 import trimesh
 
 from lowlevel.collision import CollisionScene, box_geometry
@@ -129,7 +130,6 @@ def _coal_checks(robot, checker, meshes, held, width, Q):
     """Reference: the same pairs in a pinocchio GeometryModel, checked by computeCollisions."""
     # optional: coal only for this reference figure (--no-coal skips it; missing: None)
     import coal
-    import pinocchio as pin
 
     model = robot.model
     gm = pin.GeometryModel()

@@ -14,6 +14,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from lowlevel.kinematics import jacobian_soa
 from lowlevel.transform import so3_log
@@ -157,8 +158,6 @@ class PinocchioTCP:
     """The TCP pose and its geometric Jacobian at one configuration, from pinocchio (C++)."""
 
     def __init__(self, robot: Robot) -> None:
-        import pinocchio as pin
-
         self._pin = pin
         self.model = robot.model
         self.data = robot.model.createData()

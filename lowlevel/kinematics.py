@@ -95,6 +95,7 @@ class TreeKinematics:
     """
 
     def __init__(self, model: pin.Model, joint_ids: Sequence[int] | None = None) -> None:
+        # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
         import pinocchio as pin
 
         if joint_ids is None:

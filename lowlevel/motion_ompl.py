@@ -11,6 +11,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
 
 from lowlevel.motion_validity import SegmentChecker
 
@@ -38,10 +41,6 @@ def solve_rrtconnect(
     Raises:
         LowLevelError: a validity callable raised inside OMPL's callbacks.
     """
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
-
     n = len(q_start)
     previous_level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_NONE)

@@ -15,15 +15,12 @@ import functools
 import math
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
+from ompl import base as ob
 
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import densify, step_counts
-
-if TYPE_CHECKING:
-    from ompl import base as ob
 
 __all__ = [
     "BatchValidityFn",
@@ -276,8 +273,6 @@ class SegmentChecker:
 
     def ompl_motion_validator(self, si: ob.SpaceInformation) -> ob.MotionValidator:
         """An ``ompl.base.MotionValidator`` checking edges with :meth:`segment_valid`."""
-        from ompl import base as ob
-
         n = self.n
         edge_valid = self.edge_valid
 

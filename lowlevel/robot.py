@@ -127,6 +127,7 @@ class Robot:
 
     def _init_jaw(self, model: pin.Model, tool: Tool | None) -> None:
         """The jaw joints, the jaw width's limits and finger speed, the sliding geometries."""
+        # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
         import pinocchio as pin
 
         self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
@@ -487,6 +488,7 @@ class Robot:
         cached = self.__dict__.get("_link_attachments_cache")
         if cached is not None:
             return cached
+        # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
         import pinocchio as pin
 
         names, slots, offsets, dirs = [], [], [], []

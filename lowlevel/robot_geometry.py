@@ -82,7 +82,10 @@ def collision_geoms(
 
 def _urdf_geom(model: pin.Model, go: pin.GeometryObject) -> CollisionGeom:
     """The :class:`CollisionGeom` of one pinocchio geometry object (a mesh as its convex hull)."""
+    # heavy: coal (tamp --help imports this module, via tamp.tools.workers.warm)
     import coal
+
+    # heavy: trimesh (tamp --help imports this module, via tamp.tools.workers.warm)
     import trimesh
 
     link = model.frames[go.parentFrame].name
@@ -120,6 +123,7 @@ def _urdf_geom(model: pin.Model, go: pin.GeometryObject) -> CollisionGeom:
 
 def _tool_geoms(tool: Tool, tool_joint: int, M_joint_flange: np.ndarray) -> list[CollisionGeom]:
     """The tool's parts as convex-hull meshes on the flange's joint, with their jaw slides."""
+    # heavy: trimesh (tamp --help imports this module, via tamp.tools.workers.warm)
     import trimesh
 
     geoms = []
@@ -146,6 +150,7 @@ def _link_parents(
     model: pin.Model, geoms: list[CollisionGeom], tool: Tool | None
 ) -> dict[str, str | None]:
     """Per link (and tool part) with geometry, the nearest ancestor link with geometry."""
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
     has_geom = {g.link for g in geoms}

@@ -46,6 +46,7 @@ def example_robot_data_dir() -> Path:
     except importlib.metadata.PackageNotFoundError:
         pass
     try:
+        # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
         import pinocchio
 
         prefix = Path(pinocchio.__file__).resolve().parents[4]  # .../cmeel.prefix
@@ -147,6 +148,7 @@ def _build_models(
 ) -> tuple[pin.Model, pin.GeometryModel]:
     """The pinocchio model of the URDF and its collision geometry model (``package://`` mesh
     paths resolved from ``package_dirs``); InputError naming the file when either fails."""
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
     pkg = [str(p) for p in package_dirs]
@@ -171,6 +173,7 @@ def _mount_tool(
     that joint's frame ``(4, 4)`` (``(None, None)`` without a tool)."""
     if tool is None:
         return None, None
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
     if not model.existFrame(tool.flange_frame):
@@ -195,6 +198,7 @@ def _mount_tool(
 
 def _tcp_frame_id(model: pin.Model, tcp_frame: str, urdf_path: Path) -> int:
     """The frame id of ``tcp_frame``; InputError listing the links when it does not exist."""
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
     if not model.existFrame(tcp_frame):
@@ -246,6 +250,7 @@ def _home_configuration(
     """``(n_arm,)`` home configuration: ``q_home``, else the SRDF state named ``home``,
     ``default`` or ``ready``, else the neutral configuration clipped into the limits; checked
     against the shape and the joint limits."""
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
     names = [model.names[j] for j in arm_ids]
@@ -311,6 +316,7 @@ def _default_touch_links(
 ) -> tuple[str, ...]:
     """The jaw-driven links, the tool parts, and the link carrying the TCP frame when a fixed
     joint separates it from the last arm joint (like the Panda hand)."""
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
     arm = set(arm_ids)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import manifold3d as m3
 import numpy as np
 import trimesh
 
@@ -26,12 +27,6 @@ ASSEMBLY_ORDER = ("interlock_base", "interlock_middle", "interlock_top")
 _CUBE = 0.020  # puzzle cube side, metres
 
 
-def _manifold():
-    import manifold3d
-
-    return manifold3d
-
-
 def _to_trimesh(solid) -> trimesh.Trimesh:
     mesh = solid.to_mesh64()
     v = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
@@ -41,7 +36,6 @@ def _to_trimesh(solid) -> trimesh.Trimesh:
 
 def _box(lo, hi):
     """A solid box spanning the corners ``lo`` and ``hi`` (3,)."""
-    m3 = _manifold()
     lo = np.asarray(lo, dtype=np.float64)
     hi = np.asarray(hi, dtype=np.float64)
     return m3.Manifold.cube(tuple(hi - lo)).translate(tuple(lo))
@@ -49,19 +43,16 @@ def _box(lo, hi):
 
 def _cylinder_x(x0: float, x1: float, radius: float, yz, segments: int):
     """A cylinder along ``+x`` from ``x0`` to ``x1`` centred on ``(y, z) = yz``."""
-    m3 = _manifold()
     cyl = m3.Manifold.cylinder(x1 - x0, radius, circular_segments=segments)
     return cyl.rotate((0.0, 90.0, 0.0)).translate((x0, yz[0], yz[1]))
 
 
 def _cylinder_z(z0: float, z1: float, r0: float, xy=(0.0, 0.0), segments: int = 32, r1=None):
-    m3 = _manifold()
     cyl = m3.Manifold.cylinder(z1 - z0, r0, -1.0 if r1 is None else r1, circular_segments=segments)
     return cyl.translate((xy[0], xy[1], z0))
 
 
 def _union(solids):
-    m3 = _manifold()
     return m3.Manifold.batch_boolean(list(solids), m3.OpType.Add)
 
 
@@ -198,7 +189,6 @@ def _capacitor() -> trimesh.Trimesh:
 
 
 def _wrench() -> trimesh.Trimesh:
-    m3 = _manifold()
     t = 0.006  # thickness
     handle = _box((-0.062, -0.008, 0.0), (0.052, 0.008, t))
     jaw_head = _cylinder_z(0.0, t, 0.017, xy=(0.065, 0.0), segments=32)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from midlevel.seating import SeatCloud
 
@@ -105,7 +106,6 @@ def patch_normals(
     own = np.asarray(triangle_normals, dtype=np.float64).reshape(-1, 3)
     if radius <= 0 or len(own) == 0:
         return own.copy()
-    from scipy.spatial import cKDTree
 
     _, Ws, Ns, tree, _ = _patch_samples(vertices, faces, radius) if samples is None else samples
     pairs = cKDTree(np.asarray(points, dtype=np.float64).reshape(-1, 3)).sparse_distance_matrix(
@@ -158,8 +158,6 @@ def _patch_samples(vertices: np.ndarray, faces: np.ndarray, radius: float):
     normal (cells of 0.25 per component), and a sample is the area-weighted centroid and mean
     normal of one pool. A finely tessellated mesh, or one of slivers, thus gives about as many
     samples as a coarse one of the same surface."""
-    from scipy.spatial import cKDTree
-
     V = np.asarray(vertices, dtype=np.float64)
     tri = V[np.asarray(faces, dtype=np.int64)]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -242,8 +240,6 @@ def _seat_cloud(
     centroids; each cell gives its area-weighted mean normal, its area and its outermost piece
     corner along that normal. ``extra``: more points ``(e, 3)`` and their (not necessarily
     unit) normals, of no area (mesh vertices)."""
-    from scipy.spatial import cKDTree
-
     corners = pieces.reshape(-1, 3)
     owner = np.repeat(pool, 3)
     # each pool's outermost corner along its normal, then each cell's outermost of those

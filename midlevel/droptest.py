@@ -31,10 +31,16 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from lowlevel.errors import InputError, MidLevelError
 from midlevel.cache.store import MemoryStore
 from midlevel.cache.versions import version
+
+# mujoco reads MUJOCO_GL as it is imported: offscreen rendering through EGL unless it says
+# otherwise (as the plan simulator sets it, tamp.checks.simulate.model.import_mujoco)
+os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco  # noqa: E402
 
 if TYPE_CHECKING:
     import trimesh
@@ -175,15 +181,7 @@ def _verdicts(shift: np.ndarray, tilt: np.ndarray) -> DropResult:
     return DropResult(shift, tilt, holds)
 
 
-def _import_mujoco():
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    import mujoco
-
-    return mujoco
-
-
 def _quaternion(R: np.ndarray) -> list[float]:
-    mujoco = _import_mujoco()
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
     return q.tolist()
@@ -193,7 +191,6 @@ def _simulate(
     hull: np.ndarray, mass: tuple, poses: np.ndarray, friction: float, height: float,
     settle_s: float,
 ) -> DropResult:  # fmt: skip
-    mujoco = _import_mujoco()
     m, com, inertia = mass
     com = np.asarray(com, dtype=np.float64)
     radius = float(np.max(np.linalg.norm(hull - com, axis=1)))
@@ -271,8 +268,6 @@ def drop_placements(
 ) -> DropResult:  # fmt: skip
     """:func:`drop_test` of ``obj`` (an :class:`~midlevel.objects.ObjectModel`) in
     ``poses`` ``(k, 4, 4)``: its convex hull and its solid's mass properties."""
-    from scipy.spatial import ConvexHull
-
     V = np.asarray(obj.vertices, dtype=np.float64)
     hull = V[ConvexHull(V).vertices]
     return drop_test(hull, mass_properties(obj.mesh), np.asarray(poses), friction, height, settle_s)

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__: list[str] = []
 
@@ -31,8 +32,6 @@ def _facet_labels(normals: np.ndarray, areas: np.ndarray, tol: float) -> tuple[n
     normals and the seeds are one pass over the ranks; otherwise (large flat facets of many
     equal normals) the candidates of a batch of possible seeds are queried at a time.
     """
-    from scipy.spatial import cKDTree
-
     m = len(normals)
     cos_tol = np.cos(tol)
     radius = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos_tol))) + 1e-9  # chord of the angle tol
@@ -158,7 +157,6 @@ def _resting_facets(
     chord = float(np.sqrt(max(0.0, 2.0 - 2.0 * cos))) + 1e-9
     if _close_pair_bound(normals, chord) > _LISTED_PAIRS:
         return _resting_facets_by_products(normals, cos, state, evaluate, lambda: batch)
-    from scipy.spatial import cKDTree
 
     pairs = cKDTree(normals, balanced_tree=False).query_pairs(chord, output_type="ndarray")
     a, b = np.divmod(np.sort(pairs[:, 0].astype(np.int64) * f + pairs[:, 1]), f)

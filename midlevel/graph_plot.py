@@ -19,7 +19,11 @@ import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.patches import FancyArrowPatch, Patch
 
 if TYPE_CHECKING:
     from midlevel.regrasp_graph import GraphPath, RegraspGraph
@@ -84,10 +88,7 @@ def plot_regrasp_graph(
         out: PNG file to write.
         title: figure title.
     """
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     pos = first_layer_layout(graph, path)
     ys = [p[1] for p in pos.values()]
@@ -119,8 +120,6 @@ def plot_regrasp_graph(
 def _draw_first_edges(top, graph, pos: dict, path_pairs: set, on_path: set) -> None:
     """The first layer's edges on the axes ``top`` (the path's bold) and, near the path, the
     number of grasps each pair shares."""
-    from matplotlib.patches import FancyArrowPatch
-
     for u, v, data in graph.first.edges(data=True):
         hot = frozenset((u, v)) in path_pairs
         a, b = pos[u], pos[v]
@@ -192,9 +191,6 @@ def _draw_first_nodes(top, graph, pos: dict, on_path: set) -> None:
 
 def _label_first_layer(top, pos: dict, ys: list[float]) -> None:
     """The first layer's row labels (spots, path), limits, title and legend on ``top``."""
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
     for spot in sorted({_spot(n) for n in pos if "@s" in n}):
         level = spot // 2 + 1
         y = level if spot % 2 == 0 else -level
@@ -229,8 +225,6 @@ def _label_first_layer(top, pos: dict, ys: list[float]) -> None:
 def _draw_second_layer(bottom, graph, path) -> None:
     """The second layer on the axes ``bottom``: the path's poses and the grasp of each
     transfer between them (or that there is no path)."""
-    import matplotlib.pyplot as plt
-
     bottom.axis("off")
     if path is None:
         bottom.text(

@@ -11,6 +11,8 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.spatial import cKDTree
 
 if TYPE_CHECKING:
     from midlevel.grasps import GraspParams
@@ -52,9 +54,6 @@ def dedup_grasps(
     Returns:
         kept flat candidate indices ``(k,)``, in ``order``.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.spatial import cKDTree
-
     p, r = R.shape[:2]
     total = p * r
     if total == 0:

@@ -30,16 +30,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, cast
+from typing import cast
 
 import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull, QhullError
 
 from lowlevel.collision import box_geometry, mesh_geometry
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform
-
-if TYPE_CHECKING:
-    import trimesh
 
 __all__ = [
     "APPROACH_AXIS",
@@ -74,7 +73,6 @@ def _grown(part: GripperPart, clearance: float) -> GripperPart:
         ext = np.asarray(part.extents, dtype=np.float64) + 2.0 * clearance
         V, F = _box_mesh(ext)
         return GripperPart(part.name, V, F, T, part.finger_sign, is_box=True, extents=ext)
-    import trimesh
 
     # the part's vertices moved by +-clearance along each axis: their hull holds every point
     # within the clearance of the part (a cube of half-side clearance holds that ball)
@@ -112,8 +110,6 @@ def _clip_convex(points: np.ndarray, n: np.ndarray, c: float, min_extent: float 
     """Vertices ``(k, 3)`` of the convex hull of ``points`` ``(p, 3)`` cut to ``n . x <= c``
     (``n`` a unit normal, ``c`` metres), or ``None`` when less than ``min_extent`` (m) of it
     is left along ``n``."""
-    from scipy.spatial import ConvexHull
-
     hull = ConvexHull(points)
     P = points[hull.vertices]
     h = P @ n - c
@@ -228,8 +224,6 @@ class Gripper:
         """``(m_i, 3)`` float per part (metres, in the part's frame): the vertices of its
         convex hull (all its vertices when qhull refuses them, e.g. a flat part), made once."""
         if not self._hulls:
-            from scipy.spatial import ConvexHull, QhullError
-
             for part in self.parts:
                 v = np.asarray(part.vertices, dtype=np.float64)
                 try:
@@ -329,7 +323,6 @@ class Gripper:
                 lo, hi = piece.min(axis=0), piece.max(axis=0)
                 out.append(box_part(name, hi - lo, (lo + hi) / 2.0, part.finger_sign))
                 continue
-            import trimesh
 
             hull = trimesh.Trimesh(piece).convex_hull
             out.append(
@@ -345,8 +338,6 @@ class Gripper:
 
     def mesh(self, width: float) -> trimesh.Trimesh:
         """The whole gripper at ``width`` as one ``trimesh.Trimesh`` in the TCP frame."""
-        import trimesh
-
         poses = self.part_poses(width)
         meshes = []
         for part, T in zip(self.parts, poses, strict=True):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING
 
+import fcl
 import numpy as np
 
 from lowlevel.collision import mesh_geometry
@@ -17,8 +18,6 @@ from midlevel.mesh_queries import BVH_MIN_PAIRS, _mesh_bvh, points_inside
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
-
-    import fcl
 
     from midlevel.gripper import Gripper, GripperPart
 
@@ -152,8 +151,6 @@ def _box_overlaps(
 
 def _part_geometry(part: GripperPart) -> fcl.CollisionGeometry:
     """The fcl geometry of ``part``: a box primitive for a box part, else its BVH mesh."""
-    import fcl
-
     if part.is_box:
         assert part.extents is not None  # a box part has its extents
         return fcl.Box(*part.extents)
@@ -173,8 +170,6 @@ def _narrow_phase(
     ``(n, k)``) at the poses ``todo`` ``(t,)`` (their part poses ``T_parts`` ``(t, k, 4, 4)``,
     object frame), stopping at a pose's first colliding part; sets ``out`` for the poses that
     collide and returns the number of fcl calls."""
-    import fcl
-
     k = len(parts)
     # the object's BVH only when some pose needs it (building it costs ~4 us per triangle)
     obj = fcl.CollisionObject(mesh_geometry(obj_vertices, obj_faces)) if len(todo) else None

@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from itertools import chain
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from midlevel.facet_grouping import _facet_labels
 from midlevel.polygons import _convex_polygons_2d, _padded_chunks, _polygon_margins
@@ -31,8 +32,6 @@ def _convex_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     zero tolerance are dropped; each is wound so that its normal points out of the hull (the
     side of qhull's facet plane); normals and areas are computed the way trimesh computes
     them, so they are the same numbers."""
-    from scipy.spatial import ConvexHull, QhullError
-
     try:
         qhull = ConvexHull(points, qhull_options="QbB Pp Qt")
     except QhullError:
@@ -123,8 +122,6 @@ def _same_face(
     earlier one's plane (a rough face whose hull facets scatter by more than the cluster
     angle; a curved surface's neighbours are deeper, in proportion to the square of their
     distance)."""
-    from scipy.spatial import cKDTree
-
     k = len(supports)
     into = np.arange(k)
     chord = 2.0 * np.sin(angle / 2.0) + 1e-12
@@ -237,8 +234,6 @@ class _SupportPolygons:
     """
 
     def __init__(self, vertices: np.ndarray, com: np.ndarray, radius: float, tol: float):
-        from scipy.spatial import cKDTree
-
         self.coordinates = vertices.T.copy()  # (3, v): gathers of single coordinates
         self.com, self.tol = com, tol
         self.radius = radius * (1.0 + 1e-9) + 1e-12  # bounds every |v - com|, rounding and all

@@ -9,13 +9,12 @@ near an open surface. The grasp planner (:mod:`midlevel.grasps`) and its hand-co
 
 from __future__ import annotations
 
+import hashlib
 import math
-from typing import TYPE_CHECKING
 
+import manifold3d as m3
 import numpy as np
-
-if TYPE_CHECKING:
-    import manifold3d
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 __all__ = ["BVH_MIN_PAIRS", "first_ray_hits", "points_inside"]
 
@@ -28,7 +27,7 @@ BVH_MIN_PAIRS = 1 << 20
 
 
 #: ``(Manifold, face map, digest)`` of a closed mesh (see :func:`_mesh_bvh`)
-_MeshBVH = tuple["manifold3d.Manifold", np.ndarray, str]
+_MeshBVH = tuple[m3.Manifold, np.ndarray, str]
 #: mesh digest -> (Manifold, face map, digest), or None for a mesh manifold3d refuses
 _BVH_CACHE: dict[str, _MeshBVH | None] = {}
 
@@ -38,10 +37,6 @@ def _mesh_bvh(vertices: np.ndarray, faces: np.ndarray) -> _MeshBVH | None:
     when manifold3d refuses it (not manifold). ``face_map`` ``(m,)`` int maps manifold3d's
     triangle index to the index in ``faces``. The last few meshes are kept (a mesh is queried by the
     ray pairing and then by the hand-collision containment test)."""
-    import hashlib
-
-    import manifold3d as m3
-
     V = np.array(vertices, dtype=np.float64, order="C")  # writable copies for manifold3d
     F = np.array(faces, dtype=np.int64, order="C")
     key = hashlib.sha1(V.tobytes() + F.tobytes()).hexdigest()
@@ -77,14 +72,14 @@ def _bvh_ray_hits(
     directions: np.ndarray,
     lengths: np.ndarray,
     t_min: float | None,
-) -> list[list[tuple[float, manifold3d.RayHit]]]:
+) -> list[list[tuple[float, m3.RayHit]]]:
     """manifold3d's hits ``(distance in metres, RayHit)``, sorted by distance, of each ray
     ``origin + t * direction``, ``0 <= t <= length``. manifold3d tests every triangle of the
     segment's bounding box, so each ray goes in pieces of 1/16 of the box diagonal. With
     ``t_min`` given, a ray stops at its first piece with a hit beyond ``t_min``."""
     solid = bvh[0]
     piece = float(np.max(lengths)) / 16.0
-    out: list[list[tuple[float, manifold3d.RayHit]]] = [[] for _ in range(len(origins))]
+    out: list[list[tuple[float, m3.RayHit]]] = [[] for _ in range(len(origins))]
     todo = list(range(len(origins)))
     start = 0.0
     while todo:
@@ -202,8 +197,6 @@ def _on_surface(points: np.ndarray, surface, depth: float) -> np.ndarray:
     hull), so that a pad which gives ``depth`` touches the surface there rather than a hull
     bridge over a hole. Candidate triangles come from a k-d tree of their centroids (those
     within ``depth`` plus the largest centroid-to-corner distance); the distances are exact."""
-    from scipy.spatial import cKDTree
-
     tri = np.asarray(surface.triangles, dtype=np.float64)
     centroid = tri.mean(axis=1)
     reach = float(np.max(np.linalg.norm(tri - centroid[:, None], axis=2))) + depth
@@ -235,8 +228,6 @@ def points_inside(
     lo, hi = V.min(axis=0), V.max(axis=0)
     in_box = np.all((P_all >= lo) & (P_all <= hi), axis=1)
     if np.count_nonzero(in_box) > 64:  # ... and only points inside its convex hull
-        from scipy.spatial import ConvexHull, QhullError
-
         try:
             eq = ConvexHull(V).equations  # (h, 4): outward unit normal, offset
         except (QhullError, ValueError):  # flat: the box test alone

@@ -35,12 +35,14 @@ from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
+import manifold3d as m3
 import numpy as np
 import trimesh
+from trimesh.grouping import group_rows
 
 from lowlevel.errors import InputError
 from midlevel.catalogue import CATALOGUE
-from midlevel.catalogue_meshes import _CATALOGUE, _base_centred, _manifold, _to_trimesh, _union
+from midlevel.catalogue_meshes import _CATALOGUE, _base_centred, _to_trimesh, _union
 
 _log = logging.getLogger(__name__)
 
@@ -210,8 +212,6 @@ def _boundary_loops(mesh: trimesh.Trimesh) -> list[np.ndarray] | None:
     """The holes of a consistently wound open mesh: each a loop ``(k,)`` int of vertex
     indices in the direction of the boundary edges' faces, or ``None`` when the boundary is
     not a set of simple loops (a vertex on two holes, an edge of three faces)."""
-    from trimesh.grouping import group_rows
-
     counts = np.unique(mesh.edges_sorted, axis=0, return_counts=True)[1]
     if np.any(counts > 2):
         return None
@@ -296,7 +296,6 @@ def _union_parts(mesh: trimesh.Trimesh, what: str) -> trimesh.Trimesh | None:
     with np.errstate(divide="ignore", invalid="ignore"):
         if any(not (p.is_watertight and p.volume > 0) for p in parts):
             return None
-    m3 = _manifold()
     solids = []
     for p in parts:
         solid = m3.Manifold(

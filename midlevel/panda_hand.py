@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import cast
 
 import numpy as np
+import trimesh
 
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform, rotation_about_axis
@@ -65,8 +66,6 @@ def panda_description_dir() -> Path:
 
 
 def _hull_part(path: Path, name: str, T_tcp_part: np.ndarray, finger_sign: int) -> GripperPart:
-    import trimesh
-
     try:
         # force="mesh": one Trimesh (trimesh.load is typed as any of its geometries)
         mesh = cast(trimesh.Trimesh, trimesh.load(path, force="mesh"))

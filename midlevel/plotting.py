@@ -7,8 +7,8 @@ object, dropped in a random orientation, comes to rest that way), its stability 
 from the centre of mass's projection to the nearest edge of the support polygon) and its
 accessible grasp count.
 
-matplotlib is imported lazily with the headless Agg backend, so importing this module is
-cheap and works without a display.
+The pictures are drawn with matplotlib's headless Agg backend (selected as each picture is
+drawn), so they need no display.
 """
 
 from __future__ import annotations
@@ -18,7 +18,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
 from lowlevel.collision import geometry_local_aabb, halfspace_parameters
 from lowlevel.transform import transform_points
@@ -46,15 +51,6 @@ _TABLE = (0.85, 0.80, 0.70)
 _OBSTACLE = (0.50, 0.50, 0.50)
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _pick(n: int, max_items: int | None) -> np.ndarray:
     """Evenly spread indices (deterministic) when there are more than ``max_items``."""
     if max_items is None or n <= max_items:
@@ -63,8 +59,6 @@ def _pick(n: int, max_items: int | None) -> np.ndarray:
 
 
 def _draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, color, alpha: float) -> None:
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     coll = Poly3DCollection(
         vertices[faces], facecolor=color, edgecolor=(0.2, 0.2, 0.2, 0.15), linewidths=0.2
     )
@@ -88,8 +82,6 @@ def _draw_grasps(
 ) -> None:
     """Segments ``(n, 2, 3)`` between the contacts (coloured by ``quality`` ``(n,)``), and xyz
     axes at the TCPs ``(n, 4, 4)``."""
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
-
     if len(contacts) == 0:
         return
     colors = "tab:orange" if quality is None else _quality_colors(quality)
@@ -177,9 +169,6 @@ def _obstacle_meshes(obstacles) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def _legend(fig, items, y: float) -> None:
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
     handles = [
         Line2D([], [], color=c, lw=2, label=label)
         if kind == "line"
@@ -217,7 +206,7 @@ def plot_grasps(
     Returns:
         The path written.
     """
-    plt = _pyplot()
+    matplotlib.use("Agg", force=True)
     V = np.asarray(obj.mesh.vertices, dtype=np.float64)
     F = np.asarray(obj.mesh.faces, dtype=np.int64)
     size = float(np.max(np.ptp(V, axis=0)))
@@ -225,7 +214,7 @@ def plot_grasps(
     idx = _pick(len(grasps), max_grasps)
     fig = plt.figure(figsize=(6, 6.4))
     try:
-        ax = fig.add_axes([0.0, 0.16, 1.0, 0.76], projection="3d")
+        ax = fig.add_axes((0.0, 0.16, 1.0, 0.76), projection="3d")
         _draw_mesh(ax, V, F, OBJECT_COLOR, 0.35)
         _draw_grasps(
             ax, grasps.contacts[idx], grasps.T_object_tcp[idx], axis_len, grasps.quality[idx]
@@ -281,7 +270,7 @@ def plot_placements(
     Returns:
         The path written.
     """
-    plt = _pyplot()
+    matplotlib.use("Agg", force=True)
     V = np.asarray(obj.mesh.vertices, dtype=np.float64)
     F = np.asarray(obj.mesh.faces, dtype=np.int64)
     meshes = _obstacle_meshes(obstacles)
@@ -295,7 +284,7 @@ def plot_placements(
         for i, placement in enumerate(placements):
             r, c = divmod(i, cols)
             ax = fig.add_axes(
-                [c / cols, (foot + (rows - 1 - r) * ph) / fh, 1.0 / cols, (ph - 0.55) / fh],
+                (c / cols, (foot + (rows - 1 - r) * ph) / fh, 1.0 / cols, (ph - 0.55) / fh),
                 projection="3d",
             )
             _draw_placement(ax, placement, V, F, meshes, grasps, max_grasps)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 __all__ = [
     "convex_polygon_2d",
@@ -29,8 +30,6 @@ def _convex_polygon_2d(points: np.ndarray) -> np.ndarray:
     if len(pts) < 3:
         return pts
     if len(pts) > 16:  # many points (a tessellated support): qhull, counter-clockwise too
-        from scipy.spatial import ConvexHull, QhullError
-
         try:
             return pts[ConvexHull(pts).vertices]
         except (QhullError, ValueError):  # collinear: the chain below handles it

@@ -29,6 +29,7 @@ nodes (in memory and in the persistent cache) and the queries.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -434,8 +435,6 @@ class RegraspSolver:
         """This solver over every usable grasp instead of the diverse sample (built once;
         shares the inputs, not the caches of nodes, which depend on the grasps tested)."""
         if self._every is None:
-            import copy
-
             every = copy.copy(self)
             every.candidate_ids = self.usable_ids
             every._digest = None

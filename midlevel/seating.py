@@ -34,6 +34,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__ = [
     "SEAT_REACH",
@@ -143,8 +144,6 @@ def seat_pads(
         :class:`Seats`; a pad with no seat point in its footprint has ``count == 0`` and rests
         at height ``floor`` (or 0) on the origin, its normal ``outward``.
     """
-    from scipy.spatial import cKDTree
-
     O = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
     u = np.asarray(outward, dtype=np.float64).reshape(-1, 3)
     k = len(O)

@@ -25,6 +25,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
+import platformdirs
 
 from midlevel.cache.versions import SCHEMA_VERSION
 
@@ -65,7 +66,6 @@ def default_cache_path(cache_dir: str | os.PathLike | None = None) -> Path:
     env = os.environ.get(ENV_VAR)
     if env:
         return Path(env).expanduser() / _FILENAME
-    import platformdirs
 
     return Path(platformdirs.user_cache_dir(_APP)) / _FILENAME
 

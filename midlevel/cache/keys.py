@@ -20,10 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.collision import CollisionScene, geometry_support, halfspace_parameters
 from midlevel.cache import versions
 
 if TYPE_CHECKING:
-    from lowlevel.collision import CollisionScene
     from lowlevel.robot import Robot
     from midlevel.grasps import GraspParams, GraspSet
     from midlevel.gripper import Gripper
@@ -171,10 +171,6 @@ def obstacles_digest(obstacles: CollisionScene | None) -> str:
     """
     if obstacles is None or len(obstacles) == 0:
         return "none"
-    # heavy: fcl, only once there is a scene to digest; the cache layer itself is light (the
-    # service's settings import it on the path of tamp --help)
-    from lowlevel.collision import geometry_support, halfspace_parameters
-
     h = hashlib.sha256()
     for name in obstacles.names:
         body = obstacles.body(name)

@@ -146,10 +146,10 @@ def cached_plan_placements(
     Returns:
         ``(placements, hit)``.
     """
-    from midlevel.placements import (
+    from midlevel.placements import (  # cycle: the planners read the cache
         PlacementParams,
         plan_placements,
-    )  # cycle: the planners read the cache
+    )
 
     params = PlacementParams() if params is None else params
     if not use_cache:

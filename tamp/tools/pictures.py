@@ -21,7 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import trimesh
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from lowlevel.robot import Robot
 from midlevel.gripper import JAW_AXIS
@@ -58,7 +64,6 @@ def _primitive(kind: str, params: tuple) -> tuple[np.ndarray, np.ndarray] | None
     """Vertices and faces of a box / sphere / cylinder / capsule collision primitive."""
     if kind == "box":
         return box_mesh(params[:3])
-    import trimesh
 
     if kind == "sphere":
         m = trimesh.creation.icosphere(subdivisions=1, radius=float(params[0]))
@@ -98,8 +103,6 @@ def robot_meshes(
 
 
 def _mesh(ax, V: np.ndarray, F: np.ndarray, color, alpha: float, edge: float = 0.0) -> None:
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     coll = Poly3DCollection(
         V[F], facecolor=color, edgecolor=(0.1, 0.1, 0.1, edge), linewidths=0.3 if edge else 0.0
     )
@@ -176,10 +179,7 @@ def action_strip(
     Returns:
         the written path.
     """
-    import matplotlib
-
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
 
     action = actions[index]
     name = action.object_name
@@ -347,9 +347,6 @@ def _inset_view(fig, ctx: _StripContext, k, V_obj, rect, cols: int, elev, azim) 
 
 def _legend_and_title(fig, fh: float, title: str, name: str, n: int) -> None:
     """The colour legend and the figure title (the figure ``fh`` inches high)."""
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
     handles = [
         Patch(fc=c, ec="k", label=label)
         for label, c in STRIP_COLORS.items()

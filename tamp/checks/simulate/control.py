@@ -41,6 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from lowlevel.errors import InputError
 from tamp.checks.simulate.model import FINGER_FORCE_N, FINGER_KP, SimModel, import_mujoco
@@ -286,8 +287,6 @@ def _supports(sim: SimModel, data) -> dict[str, Support]:
 
 def _support(points: np.ndarray, com: np.ndarray) -> Support:
     """:class:`Support` of contact ``points`` ``(k, 3)`` under the centre of mass ``com``."""
-    from scipy.spatial import ConvexHull, QhullError
-
     height = float(com[2] - points[:, 2].max())
     xy = np.unique(np.round(points[:, :2], 9), axis=0)
     if len(xy) >= 3:

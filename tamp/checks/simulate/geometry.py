@@ -26,7 +26,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
 
+import coacd
 import numpy as np
+import trimesh
 
 from lowlevel.errors import InputError
 
@@ -91,8 +93,6 @@ def _triple(v: Iterable[float]) -> tuple[float, float, float]:
 
 
 def _trimesh(vertices: np.ndarray, faces: np.ndarray, label: str):
-    import trimesh
-
     mesh = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, int), process=False)
     if mesh.volume <= 0:
         raise InputError(
@@ -132,7 +132,7 @@ def decompose(vertices: np.ndarray, faces: np.ndarray, label: str = "mesh") -> D
     normals = mesh.face_normals
     if np.all(np.abs(np.abs(normals).max(axis=1) - 1.0) < _AXIS_TOL):
         return Decomposition("boxes", tuple(_boxes(mesh)))
-    return Decomposition("coacd", tuple(_coacd(mesh, label)))
+    return Decomposition("coacd", tuple(_coacd(mesh)))
 
 
 def _mesh_part(points: np.ndarray) -> ConvexPart:
@@ -201,14 +201,7 @@ def _boxes(mesh) -> list[ConvexPart]:
     return parts
 
 
-def _coacd(mesh, label: str) -> list[ConvexPart]:
-    try:
-        import coacd
-    except ImportError:  # pragma: no cover - coacd is a dependency
-        raise InputError(
-            f"{label}: the mesh is concave and not a union of boxes; its convex decomposition "
-            "needs the coacd package (pip install coacd)"
-        ) from None
+def _coacd(mesh) -> list[ConvexPart]:
     coacd.set_log_level("error")
     parts = coacd.run_coacd(
         coacd.Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)),
@@ -226,8 +219,6 @@ def _part(points: np.ndarray) -> ConvexPart:
     lo, hi = points.min(axis=0), points.max(axis=0)
     size = hi - lo
     if np.all(size > 0):
-        import trimesh
-
         hull = trimesh.convex.convex_hull(points)
         if abs(float(np.prod(size)) - hull.volume) <= CONVEX_REL_TOL * float(np.prod(size)):
             return ConvexPart(

@@ -108,6 +108,7 @@ def import_mujoco() -> ModuleType:
     """The ``mujoco`` module, imported on first use (offscreen rendering through EGL unless
     ``MUJOCO_GL`` says otherwise)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
+    # heavy: mujoco (tamp solve imports tamp.checks.simulate for --simulate; test_simulate.py::test_import_is_lazy)
     import mujoco
 
     return mujoco

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from lowlevel.errors import InputError
 from tamp.checks.simulate.control import SETTLE_S
@@ -32,7 +33,6 @@ from tamp.formats import PlanFile
 
 if TYPE_CHECKING:
     import mujoco
-    from PIL import Image
 
 __all__ = [
     "VIDEO_FPS",
@@ -433,8 +433,6 @@ class Recorder:
 
     def save(self, path: str | Path) -> Path:
         """Write the frames: the strip (:meth:`layout`) as PNG, or an animated GIF."""
-        from PIL import Image
-
         out = Path(path)
         out.parent.mkdir(parents=True, exist_ok=True)
         if not self.frames:
@@ -471,8 +469,6 @@ def _focus_geoms(sim) -> dict[str, np.ndarray]:
 
 def draw_strip(layout: StripLayout, images: Sequence[np.ndarray]) -> Image.Image:
     """The strip as a PIL image: each picture in its box, its caption below."""
-    from PIL import Image, ImageDraw, ImageFont
-
     sheet = Image.new("RGB", layout.size, (255, 255, 255))
     pen = ImageDraw.Draw(sheet)
     bold = ImageFont.load_default(size=17)

@@ -3,13 +3,9 @@ planar convex hulls (metres, radians; poses are ``(4, 4)`` float matrices)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
+import coal
 import numpy as np
-
-if TYPE_CHECKING:
-    import coal
-    import pinocchio as pin
+import pinocchio as pin
 
 __all__ = [
     "invert",
@@ -57,16 +53,12 @@ def transform_points(T: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 def se3(T: np.ndarray) -> pin.SE3:
     """A pinocchio ``SE3`` of ``T``."""
-    import pinocchio as pin
-
     T = np.asarray(T, dtype=np.float64)
     return pin.SE3(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 
 def bvh(vertices: np.ndarray, faces: np.ndarray) -> coal.BVHModelOBBRSS:
     """A coal triangle-mesh (``BVHModelOBBRSS``) of ``vertices`` (m) and ``faces``."""
-    import coal
-
     m = coal.BVHModelOBBRSS()
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int64)

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from tamp.checks.validate.geometry import invert
 from tamp.checks.validate.robot import ReplayGripper
@@ -107,8 +108,6 @@ class ConvexPart:
 
 
 def _hull(points: np.ndarray) -> ConvexPart:
-    from scipy.spatial import ConvexHull
-
     hull = ConvexHull(points)
     keep = np.unique(hull.vertices)
     remap = np.full(len(points), -1, dtype=np.int64)
@@ -128,7 +127,6 @@ def convex_part(points: np.ndarray, shrink: float = 0.0) -> ConvexPart | None:
     part = _hull(points)
     if shrink <= 0.0:
         return part
-    from scipy.spatial import HalfspaceIntersection, QhullError
 
     planes = part.planes.copy()
     planes[:, 3] += shrink

@@ -4,6 +4,7 @@ object, the contact rules of :mod:`tamp.checks.validate` and the checks at every
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from tamp.checks.validate.geometry import invert, pose_error
 from tamp.checks.validate.grasp import grasp_contact_problem
@@ -197,8 +198,6 @@ class Replayer:
         self, c: Collector, wp: Waypoints, keys: list[KeyPose], grasps: Grasps, obj: str
     ) -> None:
         """Check every dense state for collisions; the object follows the hand while held."""
-        import pinocchio as pin
-
         sc = self.scene
         robot = sc.robot
         model, data, gm, gd = sc.model, sc.data, sc.gm, sc.gd

@@ -22,9 +22,9 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 from pydantic import ValidationError
 
 from lowlevel.errors import InputError
@@ -38,9 +38,6 @@ from tamp.formats import (
     format_validation_error,
     resolve_reference,
 )
-
-if TYPE_CHECKING:
-    import pinocchio as pin
 
 __all__ = ["GripperPart", "ReplayGripper", "ReplayRobot", "load_plan_robot", "robot_block"]
 
@@ -188,8 +185,6 @@ class ReplayRobot:
     """
 
     def __init__(self, spec: PlanRobot | dict, base_dir: str | Path | None = None) -> None:
-        import pinocchio as pin
-
         spec = robot_block(spec)
         self.gripper = g = ReplayGripper.from_plan(spec.gripper)
         urdf = _urdf_path(spec, base_dir)
@@ -211,8 +206,6 @@ class ReplayRobot:
     def _load_urdf(urdf: Path):
         """``(model, collision geometry)`` of the URDF file ``urdf`` (pinocchio), its meshes
         found in the example-robot-data share folder or beside the URDF's package."""
-        import pinocchio as pin
-
         share = example_robot_data_share()
         pkg = [str(p) for p in (share.parent if share else None, urdf.parent.parent) if p]
         pkg.append(str(urdf.parent.parent.parent))
@@ -227,8 +220,6 @@ class ReplayRobot:
         """The gripper's mount: the TCP frame on the flange (unless the URDF has it) and, for
         a gripper not in the URDF, its parts as geometry (their links appended to
         ``geom_links``, the sliding ones kept as fingers); the parts' names."""
-        import pinocchio as pin
-
         g = self.gripper
         self._fingers: list[tuple[int, np.ndarray, GripperPart]] = []
         tool_names: set[str] = set()
@@ -343,8 +334,6 @@ class ReplayRobot:
     ) -> int:
         """Set the self-collision pairs of ``geom``: all, minus the SRDF's, rigidly connected
         and parent/child links; their number."""
-        import pinocchio as pin
-
         gos = geom.geometryObjects
         geom.addAllCollisionPairs()
         srdf = urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"
@@ -369,8 +358,6 @@ class ReplayRobot:
 
     @staticmethod
     def _jaw_joints(model, arm_ids: list[int]) -> list[int]:
-        import pinocchio as pin
-
         data = model.createData()
         pin.forwardKinematics(model, data, pin.neutral(model))
         out = []
@@ -385,8 +372,6 @@ class ReplayRobot:
     @staticmethod
     def _tcp_link_bodies(model, tcp_frame_id: int) -> set[str]:
         """The bodies rigidly attached to the TCP's link, up to its joint."""
-        import pinocchio as pin
-
         out = set()
         f = model.frames[tcp_frame_id]
         while True:
@@ -404,7 +389,6 @@ class ReplayRobot:
         model, has_geom: set[str], flange_frame: str | None, tool_names: set[str]
     ) -> dict[str, str]:
         """Nearest ancestor link with geometry of every link (and gripper part) with geometry."""
-        import pinocchio as pin
 
         def up(fid: int) -> str | None:
             k = model.frames[fid].parentFrame

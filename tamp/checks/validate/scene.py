@@ -9,18 +9,16 @@ from :class:`~tamp.checks.validate.robot.ReplayRobot`. Object centres of mass ar
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
+import coal
 import numpy as np
+import pinocchio as pin
 
 from tamp.checks.validate.geometry import bvh, center_of_mass, invert, lift, se3
 from tamp.checks.validate.report import PlanFormatError
 from tamp.checks.validate.robot import ReplayRobot
 from tamp.checks.validate.tolerances import STABILITY_MARGIN, TABLE_SIZE
 from tamp.formats import PlanObject, PlanWorld
-
-if TYPE_CHECKING:
-    import coal
 
 __all__ = ["Body", "ObjectInfo", "ReplayScene"]
 
@@ -57,8 +55,6 @@ class ObjectInfo:
 def _environment(world: PlanWorld, T_world_base: np.ndarray, table_z: float | None) -> list[Body]:
     """The static bodies: the table (a box under the robot's base, its top at ``table_z``)
     and the obstacles."""
-    import coal
-
     env: list[Body] = []
     if table_z is not None:
         T = np.eye(4)
@@ -113,8 +109,6 @@ class ReplayScene:
         world: PlanWorld,
         objects: dict[str, PlanObject],
     ):
-        import coal
-
         self.robot = robot
         self.T_world_base = T_world_base
         self.T_base_world = invert(T_world_base)
@@ -156,8 +150,6 @@ class ReplayScene:
         """Add to the geometry model ``gm`` (the robot's) the environment's bodies, every
         object at rest (at its start) and every object in the hand (on the TCP frame), with
         their names."""
-        import pinocchio as pin
-
         robot = self.robot
         self.env_ids = []
         for b in self.env:
@@ -182,8 +174,6 @@ class ReplayScene:
         robot against the environment, the robot against the objects at rest, and each held
         object against the environment, the other objects and the robot outside the hand;
         per pair its kind, object, role and non-object geometry."""
-        import pinocchio as pin
-
         robot, n_robot = self.robot, self.n_robot
         n_self = len(gm.collisionPairs)
         kinds = ["self-collision"] * n_self
@@ -275,8 +265,6 @@ class ReplayScene:
     # --- queries ------------------------------------------------------------------------------
     def tcp_pose(self, q_full: np.ndarray) -> np.ndarray:
         """``(4, 4)`` world TCP pose of pinocchio configuration ``q_full`` (spare data)."""
-        import pinocchio as pin
-
         pin.forwardKinematics(self.model, self.aux, q_full)
         M = pin.updateFramePlacement(self.model, self.aux, self.robot.tcp_frame_id)
         return self.T_world_base @ np.asarray(M.homogeneous)

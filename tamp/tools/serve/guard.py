@@ -18,10 +18,9 @@ import hmac
 import ipaddress
 import json
 from collections.abc import Iterable
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from uvicorn.protocols.http.h11_impl import H11Protocol
+import h11
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 __all__ = ["Guard", "owner_of", "protocol_class", "LOOPBACK_NAMES", "is_loopback"]
 
@@ -144,8 +143,6 @@ def protocol_class(header_timeout_s: float) -> type[H11Protocol]:
     """uvicorn's h11 protocol whose connections are closed when a request's headers are not
     complete ``header_timeout_s`` seconds after the connection opened or the previous answer
     went out."""
-    import h11
-    from uvicorn.protocols.http.h11_impl import H11Protocol
 
     class HeaderDeadlineProtocol(H11Protocol):
         _deadline = None

@@ -115,8 +115,7 @@ class ServiceProgram:
         warnings.filterwarnings("once", category=UserWarning)
         try:
             warm_s = warm_up()
-            # heavy: the worker imported this module to unpickle its program, before it capped
-            # its memory; the job code (the planners) loads here, under the cap
+            # heavy: the planners, by the job code (a worker imports this module before capping its memory)
             from tamp.tools.serve.jobs import JobRunner
         except (MemoryError, ImportError, OSError) as exc:
             if settings.memory_mib is None:

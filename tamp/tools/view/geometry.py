@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+import trimesh
 
 if TYPE_CHECKING:
     import coal
@@ -52,7 +53,6 @@ def coal_mesh(
         return V * np.asarray(scale, dtype=float), F
     if kind == "Box":
         return box_mesh(np.asarray(geometry.halfSide, dtype=float))
-    import trimesh
 
     if kind == "Sphere":
         m = trimesh.creation.icosphere(subdivisions=2, radius=float(geometry.radius))

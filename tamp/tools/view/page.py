@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from lowlevel.errors import InputError
 from tamp.tools.view.model import LAYERS, ViewerScene
@@ -96,8 +97,6 @@ def _hex(color) -> str:
 def _tracks_array(tracks: np.ndarray) -> np.ndarray:
     """``(k, s, 4, 4)`` poses as ``(k, s, 7)``: position and unit quaternion ``(x, y, z, w)``,
     signs chosen continuous along each track (for interpolation)."""
-    from scipy.spatial.transform import Rotation
-
     k, s = tracks.shape[:2]
     if k == 0:
         return np.zeros((0, s, 7))

@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
 from tamp.checks.validate.robot import load_plan_robot
 from tamp.formats import example_robot_data_share, resolve_reference
@@ -29,8 +30,6 @@ class RobotGeometry:
     finger of a gripper not in the URDF)."""
 
     def __init__(self, spec, base_dir: Path | None) -> None:
-        import pinocchio as pin
-
         self.robot = robot = load_plan_robot(spec, base_dir)
         self.T_world_base = np.array(spec.base_pose, dtype=np.float64)
         model = robot.model
@@ -63,8 +62,6 @@ class RobotGeometry:
         """World poses at ``s`` samples: joint id -> ``(s, 4, 4)``, finger geometry id ->
         ``(s, 4, 4)`` (its parent joint's frame times the finger's placement) and the TCP
         ``(s, 4, 4)``."""
-        import pinocchio as pin
-
         robot, model = self.robot, self.model
         data = model.createData()
         Qf = robot.full_configurations(Q, W)

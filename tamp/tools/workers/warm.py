@@ -42,8 +42,7 @@ def warm_up() -> float:
     t0 = time.perf_counter()
     for name in TIER_MODULES:
         importlib.import_module(name)
-    # heavy: fcl; this module is imported by `tamp --help` (the service's settings) and by a
-    # worker unpickling its program before it caps its memory: the gripper loads here
+    # heavy: fcl (tamp --help imports this module, via the service's settings; a worker before capping its memory)
     from midlevel.gripper import get_gripper
 
     load_robot("panda")

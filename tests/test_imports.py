@@ -22,16 +22,7 @@ PACKAGES = ("lowlevel", "midlevel", "tamp")
 
 #: Paths (relative to the repository root; a folder ends with "/") whose in-function imports
 #: are not checked yet: they are being edited elsewhere and are done next.
-NOT_YET = [
-    "tamp/core/",
-    "tamp/tools/commands/",
-    "tamp/tools/bench/",
-    "tamp/tools/cli.py",
-    "tamp/tools/client.py",
-    "tamp/tools/taskgen.py",
-    "tamp/tools/captions.py",
-    "tamp/tools/outputs.py",
-]
+NOT_YET: list[str] = []
 
 _REASON = re.compile(r"#\s*(heavy|optional|cycle):\s*\S")
 
@@ -49,7 +40,12 @@ def unexplained_imports(source: str) -> list[int]:
             elif isinstance(child, ast.Import | ast.ImportFrom):
                 if in_function:
                     end = child.end_lineno or child.lineno
-                    near = lines[max(child.lineno - 2, 0) : end]
+                    near = lines[child.lineno - 1 : end]
+                    # the reason may stand above a group of imports, on one or more lines
+                    i = child.lineno - 2
+                    while i >= 0 and lines[i].strip().startswith(("#", "from ", "import ")):
+                        near.append(lines[i])
+                        i -= 1
                     if not any(_REASON.search(line) for line in near):
                         found.append(child.lineno)
             else:

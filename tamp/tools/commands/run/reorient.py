@@ -7,7 +7,6 @@ import argparse
 import sys
 import time
 
-from midlevel.graph_plot import plot_regrasp_graph
 from tamp.core.plan_io import write_plan
 from tamp.core.reorient import reorient_object
 from tamp.formats import parse_plan
@@ -39,6 +38,9 @@ def run(args: argparse.Namespace) -> int:
         write_plan(args.json, data)
         print(f"wrote {args.json}")
     if args.png:
+        # heavy: matplotlib (~0.2 s), only for --png; a plain tamp reorient draws nothing
+        from midlevel.graph_plot import plot_regrasp_graph
+
         assert result.graph is not None, "the regrasp solver's plans keep their graph"
         plot_regrasp_graph(result.graph, result.path, args.png, title=f"{args.object}")
         print(f"wrote {args.png}")

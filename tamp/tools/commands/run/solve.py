@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 from lowlevel.errors import InputError
-from midlevel.graph_plot import plot_regrasp_graph
 from tamp.checks.simulate import load_plan_file, simulate_plan
 from tamp.core import solve as pipeline
 from tamp.core.plan_io import write_plan
@@ -21,7 +20,6 @@ from tamp.tools.commands.common import check_output_folder
 from tamp.tools.commands.run.simulate import simulate_and_print
 from tamp.tools.commands.run.view import open_view
 from tamp.tools.commands.solve import text_summary
-from tamp.tools.pictures import action_strip
 from tamp.tools.view.scene import scene_from_plan_file
 
 __all__ = ["run"]
@@ -74,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
     )
     pictures: list[str] = []
     if args.png and result.status == "solved":
+        # heavy: matplotlib (~0.2 s), only for --png; a plain tamp solve draws nothing
+        from midlevel.graph_plot import plot_regrasp_graph
+        from tamp.tools.pictures import action_strip
+
         world = result.world
         assert world is not None, "solve_task's results carry their world"
         for i, a in enumerate(result.actions):

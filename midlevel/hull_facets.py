@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from midlevel.facet_grouping import _facet_labels
-from midlevel.polygons import _convex_polygons_2d, _padded_chunks, _polygon_margins
+from midlevel.polygons import _padded_chunks, convex_polygons_2d, polygon_margins
 
 __all__: list[str] = []
 
@@ -95,11 +95,11 @@ def _own_margins(
     own hull triangles (those of ``labels == supports[i]``)."""
     P = _support_points(vertices, faces, labels, supports)
     u, v = _plane_bases(normals)
-    polygons, counts = _convex_polygons_2d(
+    polygons, counts = convex_polygons_2d(
         np.einsum("kwj,kj->kw", P, u), np.einsum("kwj,kj->kw", P, v)
     )
     com_2d = np.stack([u @ com, v @ com], axis=1)
-    return _polygon_margins(polygons, counts, com_2d)
+    return polygon_margins(polygons, counts, com_2d)
 
 
 def _same_face(
@@ -270,12 +270,12 @@ class _SupportPolygons:
                 for e in (e1, e2):  # in-plane coordinates; off the support the top vertex's
                     c = (X * e[:, 0] + Y * e[:, 1]) + Z * e[:, 2]
                     flat.append(np.where(on, c, np.take_along_axis(c, top, 1)))
-                polygons, counts[planes] = _convex_polygons_2d(*flat)
+                polygons, counts[planes] = convex_polygons_2d(*flat)
                 pieces.append(polygons)
                 owners.append(np.repeat(planes, counts[planes]))
         polygons = np.concatenate(pieces)[np.argsort(np.concatenate(owners), kind="stable")]
         com_2d = np.stack([u @ self.com, v @ self.com], axis=1)
-        return offsets, polygons, counts, _polygon_margins(polygons, counts, com_2d)
+        return offsets, polygons, counts, polygon_margins(polygons, counts, com_2d)
 
     def _candidates(
         self, centres: np.ndarray, reach: np.ndarray

@@ -24,7 +24,7 @@ __all__ = [
 ]
 
 
-def _convex_polygon_2d(points: np.ndarray) -> np.ndarray:
+def convex_polygon_2d(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull ``(k, 2)`` of ``(m, 2)`` points (monotone chain)."""
     pts = np.unique(np.round(points, 12), axis=0)  # lexicographic order, duplicates removed
     if len(pts) < 3:
@@ -51,7 +51,7 @@ def _convex_polygon_2d(points: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1])
 
 
-def _polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
+def polygon_margin(polygon: np.ndarray, point: np.ndarray) -> float:
     """Signed distance (positive inside) from ``point`` (2,) to the boundary of the convex CCW
     ``polygon`` (k, 2): the smallest distance to an edge's supporting line."""
     if len(polygon) < 3:
@@ -327,8 +327,8 @@ def _vanishing_time(
     return np.where((sin_q < 0) & (sin_p > 0) & (shrink > 0), t, np.inf)
 
 
-def _convex_polygons_2d(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Counter-clockwise convex hulls, as :func:`_convex_polygon_2d` computes them, of the
+def convex_polygons_2d(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Counter-clockwise convex hulls, as :func:`convex_polygon_2d` computes them, of the
     point sets ``X, Y`` ``(r, w)`` (one a row, repetitions allowed) rounded to 1e-12:
     ``(vertices (q, 2), counts (r,))``, hull ``i`` the next ``counts[i]`` rows (two for points
     on a line, the points themselves for fewer than three distinct ones).
@@ -409,7 +409,7 @@ def _lower_chains(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The lower convex chains of lexicographically sorted point sequences, row ``i`` of ``X,
     Y`` ``(r, w)`` holding ``n[i]`` points: ``(X, Y, counts (r,))``, each chain at the front
-    of its row. The monotone chain of :func:`_convex_polygon_2d`, every row in step: each
+    of its row. The monotone chain of :func:`convex_polygon_2d`, every row in step: each
     point is pushed on its row's stack after popping the points at which the stack would not
     turn left (cross product at most 1e-18)."""
     r, w = X.shape
@@ -442,8 +442,8 @@ def _compact(
     return np.take_along_axis(X, front, 1), np.take_along_axis(Y, front, 1), counts
 
 
-def _polygon_margins(polygons: np.ndarray, counts: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """:func:`_polygon_margin` of ``g`` polygons (polygon ``i`` the next ``counts[i]`` rows of
+def polygon_margins(polygons: np.ndarray, counts: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """:func:`polygon_margin` of ``g`` polygons (polygon ``i`` the next ``counts[i]`` rows of
     ``polygons`` ``(q, 2)``, counter-clockwise) and points ``(g, 2)``: ``(g,)``."""
     g = len(counts)
     margins = np.full(g, -np.inf)
@@ -468,7 +468,7 @@ def _polygon_margins(polygons: np.ndarray, counts: np.ndarray, points: np.ndarra
 
 
 #: Public names of the helpers the placement planner and the checks share.
-convex_polygon_2d = _convex_polygon_2d
-polygon_margin = _polygon_margin
-polygon_margins = _polygon_margins
-convex_polygons_2d = _convex_polygons_2d
+convex_polygon_2d = convex_polygon_2d
+polygon_margin = polygon_margin
+polygon_margins = polygon_margins
+convex_polygons_2d = convex_polygons_2d

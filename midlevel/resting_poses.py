@@ -14,7 +14,7 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from lowlevel.transform import make_transform, rotation_about_axis
-from midlevel.polygons import _convex_polygon_2d, _polygon_margin
+from midlevel.polygons import convex_polygon_2d, polygon_margin
 
 if TYPE_CHECKING:
     from midlevel.placements import Placement
@@ -88,8 +88,8 @@ def resting_margin(
     world = np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
     contacts = world[world[:, 2] <= world[:, 2].min() + contact_tol, :2]
     com = T[:3, :3] @ np.asarray(center_of_mass, dtype=np.float64).reshape(3) + T[:3, 3]
-    polygon = _convex_polygon_2d(contacts)
+    polygon = convex_polygon_2d(contacts)
     n_contacts = len(np.unique(np.round(contacts, 9), axis=0))
     if len(polygon) < 3:
         return -np.inf, n_contacts
-    return _polygon_margin(polygon, com[:2]), n_contacts
+    return polygon_margin(polygon, com[:2]), n_contacts

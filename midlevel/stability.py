@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, overload
 import numpy as np
 
 from midlevel.hull_facets import _plane_bases, _support_points
-from midlevel.polygons import _convex_polygons_2d, _polygon_margins
+from midlevel.polygons import convex_polygons_2d, polygon_margins
 
 if TYPE_CHECKING:
     from midlevel.placements import Placement, PlacementParams
@@ -116,7 +116,7 @@ def _tip_angles(
     heights = np.einsum("kwj,kj->kw", P, normals)
     offset = heights.max(axis=1)
     depth = offset[:, None] - heights  # >= 0: how far above the table each vertex is
-    polygons, counts = _convex_polygons_2d(A, B)
+    polygons, counts = convex_polygons_2d(A, B)
     k = len(supports)
     owner = np.repeat(np.arange(k), counts)
     # each polygon vertex's depth: the shallowest support point at those coordinates
@@ -150,7 +150,7 @@ def _tip_angles(
     np.minimum.at(nearest, owner, r)
     h = c[:, 2]
     # the centre of mass's projection outside the polygon: no support to tip from
-    inside = _polygon_margins(polygons, counts, c[:, :2]) >= 0.0
+    inside = polygon_margins(polygons, counts, c[:, :2]) >= 0.0
     angle = np.where(
         nearest > h, np.arccos(np.clip(h / np.where(nearest > h, nearest, 1.0), -1.0, 1.0)), 0.0
     )
@@ -169,7 +169,8 @@ def _judge(
     passing = np.flatnonzero(angles >= params.min_tip_angle)
     dropped = None
     if params.drop_test and len(passing):
-        from midlevel.droptest import drop_test, mass_properties  # cycle: droptest reads stability
+        # heavy: mujoco (the drop test), only when placements are drop-tested
+        from midlevel.droptest import drop_test, mass_properties
 
         poses = np.stack([placements[i].T_world_object for i in passing])
         dropped = drop_test(hull, mass_properties(obj.mesh), poses)

@@ -125,3 +125,28 @@ def test_import_check_catches_a_forbidden_import(tmp_path):
         "tamp.tools.view",
         "tamp.tools.view.server",
     }
+
+
+def test_every_module_all_names_exist():
+    """Each module's ``__all__`` lists names the module defines or imports."""
+    import importlib
+
+    missing = []
+    for package in ("lowlevel", "midlevel", "tamp"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            if path.name == "__main__.py":
+                continue
+            tree = ast.parse(path.read_text())
+            listed = None
+            for node in tree.body:
+                if isinstance(node, ast.Assign | ast.AnnAssign):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    if any(isinstance(t, ast.Name) and t.id == "__all__" for t in targets):
+                        listed = ast.literal_eval(node.value) if node.value is not None else None
+            if not listed:
+                continue
+            rel = path.relative_to(ROOT).with_suffix("")
+            parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+            module = importlib.import_module(".".join(parts))
+            missing += [f"{'.'.join(parts)}.{name}" for name in listed if not hasattr(module, name)]
+    assert missing == []

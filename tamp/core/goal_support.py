@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lowlevel.errors import InputError
-from midlevel.polygons import _convex_polygon_2d, _polygon_margin
+from midlevel.polygons import convex_polygon_2d, polygon_margin
 from midlevel.stability import tip_angle
 
 if TYPE_CHECKING:
@@ -126,8 +126,8 @@ def goal_support(
     points = np.vstack([P[touching], *extra])
     contacts = points[:, :2]
     n_contacts = len(np.unique(np.round(contacts, 9), axis=0)) if len(contacts) else 0
-    polygon = _convex_polygon_2d(contacts) if len(contacts) >= 3 else np.zeros((0, 2))
-    margin = -np.inf if len(polygon) < 3 else float(_polygon_margin(polygon, com[:2]))
+    polygon = convex_polygon_2d(contacts) if len(contacts) >= 3 else np.zeros((0, 2))
+    margin = -np.inf if len(polygon) < 3 else float(polygon_margin(polygon, com[:2]))
     com_height = float(com[2] - points[:, 2].max()) if len(points) else float("nan")
     return GoalSupport(name, margin, n_contacts, tuple(supports), float(V[:, 2].min()), com_height)
 

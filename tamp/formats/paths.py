@@ -1,8 +1,11 @@
 """The one resolver of file references: the CLI, the planning service and plan files.
 
-A reference is a package URL into the installed example-robot-data share folder
-(``package://example-robot-data/robots/panda_description/meshes/link0.stl``), an absolute path
-or a path relative to a base folder (the scene's or the plan's folder). :func:`resolve_reference`
+A reference is a package URL (``package://NAME/path``), an absolute path or a path relative to
+a base folder (the scene's or the plan's folder). A package is found as ROS tools find it
+(:func:`find_package`): ``example-robot-data`` is the installed example-robot-data share folder
+(``package://example-robot-data/robots/panda_description/meshes/link0.stl``); any other name is
+a folder of that name holding a ``package.xml`` under a ``ROS_PACKAGE_PATH`` entry (ROS 1), or
+``share/NAME`` under an ``AMENT_PREFIX_PATH`` prefix (ROS 2). :func:`resolve_reference`
 turns one into a normalised path; a package URL that leaves its package
 (``package://example-robot-data/../../etc/passwd``) is refused everywhere.
 
@@ -35,6 +38,7 @@ __all__ = [
     "AccessDenied",
     "FileAccess",
     "example_robot_data_share",
+    "find_package",
     "resolve_package_url",
     "resolve_reference",
     "check_access",
@@ -44,8 +48,10 @@ __all__ = [
 
 #: The scheme of package URLs.
 PACKAGE_SCHEME = "package://"
-#: The one package a package URL may name.
+#: The package of the installed example-robot-data share folder (the shipped robots).
 ERD_PACKAGE = "example-robot-data"
+#: How deep below a ``ROS_PACKAGE_PATH`` entry a package folder is looked for.
+ROS_SEARCH_DEPTH = 3
 
 
 class AccessDenied(InputError):
@@ -137,22 +143,71 @@ def check_access(path: str | os.PathLike, field: str, access: FileAccess | None 
     return p.resolve()
 
 
+def _ros_packages(root: Path, name: str, depth: int) -> Path | None:
+    """The folder ``name`` holding a ``package.xml`` at most ``depth`` levels below ``root``
+    (``root`` itself when it is that package), or None."""
+    if root.name == name and (root / "package.xml").is_file():
+        return root
+    if depth == 0 or not root.is_dir():
+        return None
+    try:
+        children = sorted(c for c in root.iterdir() if c.is_dir() and not c.name.startswith("."))
+    except OSError:
+        return None
+    for child in children:
+        found = _ros_packages(child, name, depth - 1)
+        if found is not None:
+            return found
+    return None
+
+
+def _env_paths(var: str) -> list[str]:
+    return [e for e in os.environ.get(var, "").split(os.pathsep) if e]
+
+
+def find_package(name: str) -> tuple[Path | None, str]:
+    """The folder of package ``name`` (resolved) and, for an error message, what was searched.
+
+    ``example-robot-data``: the installed share folder. Other names: the first folder ``name``
+    with a ``package.xml`` under a ``ROS_PACKAGE_PATH`` entry (searched to
+    :data:`ROS_SEARCH_DEPTH` levels, entries in order), then ``PREFIX/share/name`` for each
+    ``AMENT_PREFIX_PATH`` prefix in order."""
+    if name == ERD_PACKAGE:
+        share = example_robot_data_share()
+        return share, f"the {ERD_PACKAGE} distribution (not installed)"
+    ros, ament = _env_paths("ROS_PACKAGE_PATH"), _env_paths("AMENT_PREFIX_PATH")
+    for entry in ros:
+        found = _ros_packages(Path(entry).expanduser(), name, ROS_SEARCH_DEPTH)
+        if found is not None:
+            return found.resolve(), ""
+    for prefix in ament:
+        folder = Path(prefix).expanduser() / "share" / name
+        if folder.is_dir():
+            return folder.resolve(), ""
+    searched = (
+        f"{ERD_PACKAGE} (the shipped robots); "
+        f"ROS_PACKAGE_PATH: {', '.join(ros) if ros else 'not set'}; "
+        f"AMENT_PREFIX_PATH: {', '.join(f'{p}/share' for p in ament) if ament else 'not set'}"
+    )
+    return None, searched
+
+
 def resolve_package_url(url: str, field: str = "package URL") -> Path:
-    """The file a ``package://example-robot-data/...`` URL names, normalised.
+    """The file a ``package://NAME/path`` URL names, normalised (:func:`find_package`).
 
     Raises:
-        InputError: another package, example-robot-data not installed, or a URL whose path
-            leaves the package's folder (``..``, an absolute path, a symlink out).
+        InputError: a package that is not found (naming what was searched), or a URL whose
+            path leaves the package's folder (``..``, an absolute path, a symlink out).
     """
     package, _, rest = url[len(PACKAGE_SCHEME) :].partition("/")
-    if package != ERD_PACKAGE:
-        raise InputError(f"{field}: unknown package {package!r} (known: {ERD_PACKAGE})")
-    share = example_robot_data_share()
-    if share is None:
-        raise InputError(f"{field}: the {ERD_PACKAGE} package is not installed")
-    path = (share / rest).resolve()
-    if Path(rest).is_absolute() or not _inside(path, share):
-        raise AccessDenied(f"{field}: the package URL leaves the {ERD_PACKAGE} package")
+    folder, searched = find_package(package)
+    if folder is None:
+        if package == ERD_PACKAGE:
+            raise InputError(f"{field}: the {ERD_PACKAGE} package is not installed")
+        raise InputError(f"{field}: unknown package {package!r} (searched {searched})")
+    path = (folder / rest).resolve()
+    if Path(rest).is_absolute() or not _inside(path, folder):
+        raise AccessDenied(f"{field}: the package URL leaves the {package} package")
     return path
 
 

@@ -80,7 +80,6 @@ from tamp.core.plan import (
     RobotDescription,
     describe_gripper,
     describe_world,
-    mesh_reference,
 )
 from tamp.formats import (
     PLAN_FORMAT,
@@ -120,7 +119,6 @@ __all__ = [
     "world_json",
     "gripper_json",
     "mesh_json",
-    "mesh_spec",
 ]
 
 
@@ -135,11 +133,6 @@ def _or_none(T) -> list | None:
 # --------------------------------------------------------------------------------------------
 # bodies
 # --------------------------------------------------------------------------------------------
-def mesh_spec(source: str) -> str:
-    """The mesh reference of a plan for a model ``source`` (:func:`tamp.core.plan.mesh_reference`)."""
-    return mesh_reference(source)
-
-
 def mesh_json(vertices: np.ndarray, faces: np.ndarray) -> dict:
     """A plan ``geometry`` entry from ``vertices`` ``(n, 3)`` (m) and ``faces`` ``(m, 3)``."""
     return {

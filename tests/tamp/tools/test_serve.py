@@ -9,10 +9,7 @@ with the CLI's for the same inputs.
 from __future__ import annotations
 
 import json
-import os
 import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -28,6 +25,7 @@ from tamp.tools.cli import main
 from tamp.tools.client import Client
 from tamp.tools.serve import ServeSettings, ServiceError
 from tamp.tools.serve.errors import ErrorAnswer, error_class
+from tests.tamp.tools.service import START_S, free_port, running_service
 
 ROOT = Path(__file__).resolve().parents[3]
 DOMAINS = ROOT / "domains"
@@ -36,13 +34,6 @@ SCENES = ROOT / "examples" / "scenes"
 TASKS = ("packing", "packing_order", "assembly", "tool")
 MAX_BODY = 4 * 1024 * 1024
 #: Seconds the service may take to start (two workers warming up on a busy machine).
-START_S = 240.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _without_timings(value):
@@ -63,34 +54,11 @@ def _same_plan(a: dict, b: dict) -> bool:
 @pytest.fixture(scope="module")
 def service(_test_cache_folder, tmp_path_factory):
     """The URL of a running service (2 workers, test faults on); stopped after the module."""
-    port = _free_port()
     log = tmp_path_factory.mktemp("serve") / "serve.log"
-    argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers", "2",
-            "--timeout", "600", "--max-body", str(MAX_BODY), "--cache-dir",
-            str(_test_cache_folder), "--allow-test-faults"]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
-    with open(log, "wb") as out:
-        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + START_S
-    try:
-        while True:
-            assert process.poll() is None, f"tamp serve exited: {log.read_text()[-2000:]}"
-            try:
-                if httpx.get(f"{url}/health", timeout=5).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline, f"tamp serve did not start: {log.read_text()}"
-            time.sleep(0.2)
+    options = ["--workers", "2", "--timeout", "600", "--max-body", str(MAX_BODY),
+               "--cache-dir", str(_test_cache_folder), "--allow-test-faults"]  # fmt: skip
+    with running_service(options, log) as (url, _process):
         yield url
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 @pytest.fixture(scope="module")
@@ -231,7 +199,7 @@ def test_cli_solve_with_server(service, shipped, tmp_path, capsys):
 
 
 def test_cli_solve_with_unreachable_server(tmp_path, capsys):
-    url = f"http://127.0.0.1:{_free_port()}"
+    url = f"http://127.0.0.1:{free_port()}"
     argv = ["solve", str(DOMAINS / "packing"), "--server", url, "--out", str(tmp_path / "o")]
     assert main(argv) == 2
     err = capsys.readouterr().err.splitlines()[-1]
@@ -357,7 +325,7 @@ def test_client_raises_the_tier_of_the_answer():
 
 
 def test_unreachable_service_is_a_service_error():
-    url = f"http://127.0.0.1:{_free_port()}"
+    url = f"http://127.0.0.1:{free_port()}"
     with Client(url, timeout=5) as c, pytest.raises(ServiceError, match=f"cannot reach .* {url}"):
         c.health()
     with pytest.raises(InputError, match="not a service URL: 'localhost:8000'"):

@@ -3,10 +3,6 @@ a folder on the server and as published paths, it gives the plan ``tamp solve`` 
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import httpx
@@ -16,46 +12,19 @@ from tamp.checks.validate import validate_plan
 from tamp.core.plan_io import read_plan
 from tamp.tools.client import Client, read_task_texts
 from tests.tamp.core.test_own_task import without_timings
+from tests.tamp.tools.service import running_service
 
 ROOT = Path(__file__).resolve().parents[3]
 WORKBENCH = ROOT / "domains" / "workbench"
-START_S = 240.0
 
 
 @pytest.fixture(scope="module")
 def service(_test_cache_folder, tmp_path_factory):
     """The URL of a running service (one worker); stopped after the module."""
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
     log = tmp_path_factory.mktemp("serve") / "serve.log"
-    argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers", "1",
-            "--timeout", "600", "--cache-dir", str(_test_cache_folder)]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
-    with open(log, "wb") as out:
-        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + START_S
-    try:
-        while True:
-            assert process.poll() is None, f"tamp serve exited: {log.read_text()[-2000:]}"
-            try:
-                if httpx.get(f"{url}/health", timeout=5).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline, f"tamp serve did not start: {log.read_text()}"
-            time.sleep(0.2)
+    options = ["--workers", "1", "--timeout", "600", "--cache-dir", str(_test_cache_folder)]
+    with running_service(options, log) as (url, _process):
         yield url
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 @pytest.fixture(scope="module")

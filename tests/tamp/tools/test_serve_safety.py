@@ -13,11 +13,8 @@ from __future__ import annotations
 
 import base64
 import json
-import os
 import socket
 import struct
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -32,6 +29,7 @@ from tamp.formats.paths import example_robot_data_share
 from tamp.tools.bench.serve import load_test
 from tamp.tools.cli import main
 from tamp.tools.client import Client
+from tests.tamp.tools.service import START_S, free_port, running_service
 
 ROOT = Path(__file__).resolve().parents[3]
 DOMAINS = ROOT / "domains"
@@ -46,17 +44,10 @@ WORKER_MIB = 4096
 HEADER_S = 2.0
 BODY_S = 3.0
 MAX_CONNECTIONS = 16
-START_S = 240.0
 #: A mesh of the shipped robot, named by its package URL.
 LINK0 = "package://example-robot-data/robots/panda_description/meshes/collision/link0.stl"
 #: What a refused path's message says (it never names the file).
 REFUSED = "not a file this service may read"
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _binary_stl(n_faces: int) -> bytes:
@@ -98,42 +89,23 @@ def scratch(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def service(_test_cache_folder, tmp_path_factory, data_root, scratch):
     """``(url, process)`` of the running service; stopped after the module."""
-    port = _free_port()
     log = tmp_path_factory.mktemp("serve-safety") / "serve.log"
-    argv = [sys.executable, "-m", "tamp", "serve", "--port", str(port), "--workers", "1",
-            "--timeout", "600", "--cache-dir", str(_test_cache_folder), "--allow-test-faults",
-            "--token", TOKEN_A, "--token", TOKEN_B, "--data-root", str(data_root),
-            "--max-file-bytes", str(MAX_FILE), "--max-upload-bytes", str(MAX_UPLOAD),
-            "--max-pddl-bytes", str(MAX_PDDL), "--max-mesh-faces", str(MAX_FACES),
-            "--max-objects", str(MAX_OBJECTS), "--worker-memory", str(WORKER_MIB),
-            "--header-timeout", str(HEADER_S), "--body-timeout", str(BODY_S),
-            "--max-connections", str(MAX_CONNECTIONS)]  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
-    env["TMPDIR"] = str(scratch)
-    env.pop("TAMP_SERVE_TOKEN", None)
-    with open(log, "wb") as out:
-        process = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env, cwd="/")
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + START_S
-    try:
-        while True:
-            assert process.poll() is None, f"tamp serve exited: {log.read_text()[-2000:]}"
-            try:
-                r = httpx.get(f"{url}/health", timeout=5)
-                if r.status_code == 200 and r.json()["workers"]["idle"] >= 1:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline, f"tamp serve did not start: {log.read_text()}"
-            time.sleep(0.2)
+    options = ["--workers", "1", "--timeout", "600", "--cache-dir", str(_test_cache_folder),
+               "--allow-test-faults", "--token", TOKEN_A, "--token", TOKEN_B,
+               "--data-root", str(data_root), "--max-file-bytes", str(MAX_FILE),
+               "--max-upload-bytes", str(MAX_UPLOAD), "--max-pddl-bytes", str(MAX_PDDL),
+               "--max-mesh-faces", str(MAX_FACES), "--max-objects", str(MAX_OBJECTS),
+               "--worker-memory", str(WORKER_MIB), "--header-timeout", str(HEADER_S),
+               "--body-timeout", str(BODY_S), "--max-connections", str(MAX_CONNECTIONS)]  # fmt: skip
+    env = {"TMPDIR": str(scratch)}
+
+    def ready(r) -> bool:
+        return r.status_code == 200 and r.json()["workers"]["idle"] >= 1
+
+    with running_service(
+        options, log, env=env, unset=["TAMP_SERVE_TOKEN"], cwd="/", ready=ready
+    ) as (url, process):
         yield url, process
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 @pytest.fixture(scope="module")
@@ -421,9 +393,9 @@ def test_every_request_but_health_needs_a_token(url):
 
 def test_serving_beyond_loopback_needs_a_token(monkeypatch, capsys):
     monkeypatch.delenv("TAMP_SERVE_TOKEN", raising=False)
-    assert main(["serve", "--host", "0.0.0.0", "--port", str(_free_port())]) == 2
+    assert main(["serve", "--host", "0.0.0.0", "--port", str(free_port())]) == 2
     assert "is not loopback: give a token" in capsys.readouterr().err
-    assert main(["serve", "--token", "short", "--port", str(_free_port())]) == 2
+    assert main(["serve", "--token", "short", "--port", str(free_port())]) == 2
     assert "at least 16 characters" in capsys.readouterr().err
 
 

@@ -32,7 +32,7 @@ and :mod:`lowlevel.robot_sweep` (swept-distance bounds).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, overload
 
@@ -514,3 +514,33 @@ class Robot:
         )
         self.__dict__["_link_attachments_cache"] = cached
         return cached
+
+    # --- allowed self-collisions ------------------------------------------------------------
+    def with_disabled_pairs(self, pairs: Iterable[Iterable[str]]) -> Robot:
+        """A copy of this robot whose self-collision checks also skip ``pairs`` (each two link
+        or tool part names with collision geometry, e.g. a computed
+        :class:`lowlevel.collision_matrix.CollisionMatrix`'s ``disabled_pairs``).
+
+        The collision checkers read ``disabled_pairs`` when they are built, so a new robot is
+        returned rather than this one changed: the checkers already built for this robot stay
+        consistent with it, and those built for the copy skip the new pairs. The copy shares
+        the model, kinematics and geometries (none of them depends on the pairs).
+        """
+        known = set(self.link_names)
+        added: set[frozenset[str]] = set()
+        for p in pairs:
+            pair = frozenset(p)
+            unknown = sorted(pair - known)
+            if len(pair) != 2 or unknown:
+                what = f"unknown links {unknown}" if unknown else "not two distinct links"
+                raise InputError(
+                    f"robot {self.name!r} ({self.urdf_path.name}): cannot disable the "
+                    f"collision pair {sorted(pair)}: {what} (links with geometry: "
+                    f"{', '.join(self.link_names)})"
+                )
+            added.add(pair)
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.disabled_pairs = self.disabled_pairs | added
+        other._sweep_cache = {}
+        return other

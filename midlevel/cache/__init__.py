@@ -14,10 +14,12 @@ parts, one module each:
   :class:`MemoryStore` (:mod:`midlevel.cache.store`, in this process), both behind the
   :class:`Store` interface (get and put by key and kind).
 
-:mod:`midlevel.cache.planners` plans grasps and placements through the cache. The mid-level is
+:mod:`midlevel.cache.planners` plans grasps and placements through the cache,
+:mod:`midlevel.cache.collision_matrix` derives a robot's self-collision matrix through it. The mid-level is
 the lowest tier that caches: :mod:`tamp` uses this layer, :mod:`lowlevel` never needs it.
 """
 
+from midlevel.cache.collision_matrix import cached_collision_matrix, collision_matrix_key
 from midlevel.cache.disk import (
     ENV_VAR,
     CacheWarning,
@@ -68,4 +70,6 @@ __all__ = [
     "default_cache_path",
     "cached_plan_grasps",
     "cached_plan_placements",
+    "cached_collision_matrix",
+    "collision_matrix_key",
 ]

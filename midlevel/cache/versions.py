@@ -37,7 +37,10 @@ SCHEMA_VERSION = 1
 #:   including the motion planning, IK and collision code of :mod:`lowlevel` it calls;
 #: * ``"validation"``: the reports of :func:`tamp.core.verdicts.validate_cached` beyond the
 #:   validator's own source (which its keys hold as a digest): the :mod:`lowlevel` code the
-#:   validator calls and the report's stored form.
+#:   validator calls and the report's stored form;
+#: * ``"collision-matrix"``: the allowed self-collision matrix of
+#:   :func:`lowlevel.collision_matrix.compute_collision_matrix` (the classification, the
+#:   configuration sampler, the collision code of :mod:`lowlevel` it calls) and its stored form.
 ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
     {
         "grasps": 9,
@@ -47,6 +50,7 @@ ALGORITHM_VERSIONS: Mapping[str, int] = MappingProxyType(
         "symbolic": 2,
         "motion": 1,
         "validation": 1,
+        "collision-matrix": 1,
     }
 )
 #: Cache kinds (the first argument of ``make_key``) -> their entry of :data:`ALGORITHM_VERSIONS`.
@@ -61,6 +65,7 @@ KIND_VERSIONS: Mapping[str, str] = MappingProxyType(
         "symbolic": "symbolic",
         "motion": "motion",
         "validation": "validation",
+        "collision-matrix": "collision-matrix",
     }
 )
 

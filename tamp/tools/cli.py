@@ -42,6 +42,7 @@ COMMANDS = (
     "serve",
     "batch",
     "precompute",
+    "robot",
 )
 
 

@@ -1,0 +1,151 @@
+"""A robot's home configuration: checking one (:func:`check_home`) and finding one
+(:func:`find_home`) for a robot whose description names none.
+
+A home is valid when it lies within the joint limits and is collision-free: against itself
+(the robot's checked self-collision pairs, so apply a derived collision matrix first, see
+:mod:`lowlevel.collision_matrix`) and against the given scene (e.g. the table half-space), the
+jaw at its open width unless told otherwise.
+
+:func:`find_home`'s rule: the neutral configuration (zeros) clipped into the joint limits when
+it is valid and puts the TCP above the table (world ``z > min_tcp_height``, 0 by default: the
+table top is the world's ``z = 0`` plane in this project's scenes); else, among ``samples``
+configurations drawn uniformly within the limits by ``numpy.random.default_rng(seed)``
+(:func:`lowlevel.collision_matrix.sample_configurations`), the valid one with the TCP above
+the table nearest the middle of the limits (the smallest sum of squared joint offsets from the
+middle, each in units of its joint's range).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lowlevel.collision import CollisionScene
+from lowlevel.collision_matrix import sample_configurations
+from lowlevel.errors import InputError
+from lowlevel.robot import Robot
+from lowlevel.robot_collision import RobotCollisionChecker
+
+__all__ = ["HomeChoice", "check_home", "find_home"]
+
+
+@dataclass(frozen=True)
+class HomeChoice:
+    """The outcome of :func:`find_home`.
+
+    Attributes:
+        q: ``(n_arm,)`` float, the home configuration.
+        how: ``"neutral"`` (the neutral configuration clipped into the limits) or
+            ``"sampled"`` (the best of the sampled configurations).
+        tried: configurations checked (the neutral one, then the samples when it failed).
+        seed: seed of the sampler.
+    """
+
+    q: np.ndarray
+    how: str
+    tried: int
+    seed: int
+
+
+def _where(robot: Robot) -> str:
+    return f"robot {robot.name!r} ({robot.urdf_path.name})"
+
+
+def _width(robot: Robot, width: float | None) -> float:
+    return float(robot.width_limits[1] if width is None else width)
+
+
+def check_home(
+    robot: Robot,
+    q: np.ndarray,
+    scene: CollisionScene | None = None,
+    width: float | None = None,
+) -> None:
+    """Raise :class:`InputError` naming the robot file and the colliding pairs (link names,
+    or link and scene body) when ``q`` ``(n_arm,)`` is outside the joint limits, in
+    self-collision or in collision with ``scene``, the jaw at ``width`` metres (default:
+    open, ``robot.width_limits[1]``)."""
+    try:
+        q = robot.check_q(q)
+    except InputError as exc:
+        raise InputError(f"home configuration of {_where(robot)}: {exc}") from None
+    if not robot.within_limits(q, tol=1e-9):
+        out = [
+            robot.arm_joint_names[i]
+            for i in np.flatnonzero((q < robot.q_lower - 1e-9) | (q > robot.q_upper + 1e-9))
+        ]
+        raise InputError(
+            f"home configuration of {_where(robot)} is outside the limits of {', '.join(out)}"
+        )
+    checker = RobotCollisionChecker(robot, CollisionScene() if scene is None else scene)
+    report = checker.check(q, _width(robot, width))
+    if report.in_collision:
+        pairs = "; ".join(f"{a} with {b}" for a, b in report.pairs)
+        raise InputError(f"home configuration of {_where(robot)} is in collision: {pairs}")
+
+
+def _valid(
+    robot: Robot,
+    checker: RobotCollisionChecker,
+    Q: np.ndarray,
+    width: float,
+    min_tcp_height: float | None,
+) -> np.ndarray:
+    """``(n,)`` bool: collision-free rows of ``Q`` ``(n, n_arm)`` with the TCP above
+    ``min_tcp_height`` (world z, metres; ``None``: no height condition)."""
+    ok = checker.is_valid_batch(Q, width)
+    if min_tcp_height is not None and ok.any():
+        z = robot.fk_batch(Q[ok])[:, 2, 3]
+        ok[np.flatnonzero(ok)] = z > min_tcp_height
+    return ok
+
+
+def find_home(
+    robot: Robot,
+    scene: CollisionScene | None = None,
+    seed: int = 0,
+    samples: int = 2000,
+    *,
+    width: float | None = None,
+    min_tcp_height: float | None = 0.0,
+) -> HomeChoice:
+    """A valid home configuration of ``robot`` by the rule of the module docstring.
+
+    Args:
+        robot: the robot (its checked self-collision pairs apply).
+        scene: bodies the home must not touch (e.g. the table half-space), default none.
+        seed: seed of the sampler.
+        samples: configurations drawn when the neutral one fails, >= 1.
+        width: jaw width (m) of the check, default open.
+        min_tcp_height: metres, the TCP's world z must exceed it (``None``: any height).
+
+    Raises:
+        InputError: naming the robot file and how many configurations were tried, when none
+            is valid.
+    """
+    if int(samples) != samples or samples < 1:
+        raise InputError(f"{_where(robot)}: home samples must be a positive integer")
+    w = _width(robot, width)
+    checker = RobotCollisionChecker(robot, CollisionScene() if scene is None else scene)
+    neutral = robot.clip(np.zeros(robot.n_arm))
+    if _valid(robot, checker, neutral[None], w, min_tcp_height)[0]:
+        return HomeChoice(neutral, "neutral", 1, int(seed))
+    Q = sample_configurations(robot, int(samples), np.random.default_rng(int(seed)))
+    ok = _valid(robot, checker, Q, w, min_tcp_height)
+    tried = 1 + len(Q)
+    if not ok.any():
+        above = "" if min_tcp_height is None else f" with the TCP above z = {min_tcp_height} m"
+        raise InputError(
+            f"no collision-free home configuration{above} of {_where(robot)} found: "
+            f"{tried} configurations tried (the neutral one and {len(Q)} samples, seed {seed})"
+        )
+    lo, hi = Q.min(axis=0), Q.max(axis=0)  # the sampled span (the limits, a turn when wider)
+    mid = (robot.q_lower + robot.q_upper) / 2.0
+    finite = np.isfinite(mid) & (robot.q_upper - robot.q_lower <= 2 * np.pi)
+    mid = np.where(finite, mid, (lo + hi) / 2.0)
+    span = np.where(finite, robot.q_upper - robot.q_lower, hi - lo)
+    span = np.where(span > 0, span, 1.0)
+    cost = (((Q[ok] - mid) / span) ** 2).sum(axis=1)
+    best = Q[ok][int(np.argmin(cost))]
+    return HomeChoice(best, "sampled", tried, int(seed))

@@ -167,11 +167,11 @@ def default_tcp_frame(urdf: str | Path) -> str:
     then the deepest; ties go to the link declared last."""
     root = _parse_urdf(Path(urdf))
     parent: dict[str, tuple[str, str]] = {}  # child link -> (parent link, joint type)
-    for j in root.iter("joint"):
+    for j in root.findall("joint"):
         p, c = j.find("parent"), j.find("child")
         if p is not None and c is not None:
             parent[c.get("link", "")] = (p.get("link", ""), j.get("type", "fixed"))
-    links = [lk.get("name", "") for lk in root.iter("link")]
+    links = [lk.get("name", "") for lk in root.findall("link")]
     parents = {p for p, _ in parent.values()}
     best: tuple[int, int, int, int] | None = None
     name = ""
@@ -202,7 +202,7 @@ def tolerant_urdf(urdf: str | Path) -> Iterator[tuple[Path, list[str]]]:
     urdf = Path(urdf)
     root = _parse_urdf(urdf)
     problems: list[str] = []
-    for link in root.iter("link"):
+    for link in root.findall("link"):
         for col in list(link.findall("collision")):
             mesh = col.find("geometry/mesh")
             if mesh is None:

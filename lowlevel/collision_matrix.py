@@ -25,7 +25,8 @@ joint space the samples missed is disabled too.
 Which pairs collide in a sampled configuration comes from the batched checker
 :class:`lowlevel.robot_collision.RobotCollisionChecker` (numpy poses and broad phase for the
 whole batch, fcl on the candidates); pairs already seen colliding leave the checked set, so
-the expensive pairs are not tested again. The Panda's 10,000 samples take about a second.
+the expensive pairs are not tested again. The Panda's 10,000 samples take about 0.3 s, the
+UR5's 0.2 s (2 cores shared).
 
 :meth:`lowlevel.robot.Robot.with_disabled_pairs` applies the result:
 ``robot.with_disabled_pairs(matrix.disabled_pairs)``.

@@ -47,6 +47,11 @@ class HomeChoice:
     tried: int
     seed: int
 
+    def __post_init__(self) -> None:
+        q = np.array(self.q, dtype=np.float64)
+        q.setflags(write=False)
+        object.__setattr__(self, "q", q)
+
 
 def _where(robot: Robot) -> str:
     return f"robot {robot.name!r} ({robot.urdf_path.name})"

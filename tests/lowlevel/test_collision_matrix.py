@@ -73,8 +73,10 @@ def _urdf_adjacent(urdf, links_with_geometry: set[str]) -> set[tuple[str, str]]:
     root = ET.parse(urdf).getroot()
     parent, fixed = {}, {}
     for j in root.findall("joint"):
-        child = j.find("child").get("link")
-        parent[child] = j.find("parent").get("link")
+        child_el, parent_el = j.find("child"), j.find("parent")
+        assert child_el is not None and parent_el is not None
+        child = child_el.get("link")
+        parent[child] = parent_el.get("link")
         fixed[child] = j.get("type") == "fixed"
     out = set()
 
@@ -124,7 +126,7 @@ def _links_collide(robot: Robot, q: np.ndarray, width: float) -> set[tuple[str, 
     for i, (la, oa) in enumerate(objs):
         for lb, ob in objs[i + 1 :]:
             if la != lb and fcl.collide(oa, ob, fcl.CollisionRequest(), fcl.CollisionResult()):
-                out.add(tuple(sorted((la, lb))))
+                out.add((la, lb) if la < lb else (lb, la))
     return out
 
 

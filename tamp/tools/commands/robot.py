@@ -48,8 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument(
         "--srdf",
         metavar="FILE",
-        help="an SRDF of the robot: its home state is used and its disabled pairs are "
-        "compared with the derived matrix",
+        help="an SRDF of the robot: its home state and disabled pairs apply (reach, home "
+        "check), and its pairs are compared with the derived matrix",
     )
     check.add_argument(
         "--samples",

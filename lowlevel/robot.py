@@ -6,8 +6,14 @@ The :class:`Robot` wraps a pinocchio model of the whole URDF tree and splits its
   ``(n_arm,)``; by default every movable joint on the chain from the root to the TCP frame;
 * the **jaw joints**: every other prismatic joint (the Panda's two finger joints). They are
   driven by one jaw width ``w`` (metres): each jaw joint is set to ``w / 2`` clipped to its
-  limits, so that the finger pads sit ``w`` apart. Other non-arm joints stay at their neutral
-  value.
+  limits, so that the finger pads sit ``w`` apart (a jaw joint mimicking another at
+  ``multiplier * w / 2 + offset``). Other non-arm joints stay at their neutral value.
+
+A URDF **mimic joint** is never an arm joint: its value follows its leader
+(``multiplier * leader + offset``), an arm joint (also on the TCP chain, in FK and the
+Jacobian), a jaw joint, or a joint at neutral. **Continuous joints** are revolute joints
+limited to ``[-2π, 2π]`` (one angle each; :mod:`lowlevel.urdf_source`), listed in
+``continuous_joint_names``.
 
 A tool mounted on a flange frame (e.g. a parallel gripper on the UR5's ``tool0``) is given as
 generic geometry, a :class:`lowlevel.tool.Tool`; the low-level tier does not know it is a
@@ -32,7 +38,7 @@ and :mod:`lowlevel.robot_sweep` (swept-distance bounds).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, overload
 
@@ -42,9 +48,22 @@ from lowlevel import robot_sweep
 from lowlevel.errors import InputError
 from lowlevel.kinematics import TreeKinematics, jacobian_soa, se3_to_matrix
 from lowlevel.robot_geometry import CollisionGeom
-from lowlevel.robot_joints import as_slice, jaw_finger_speed, jaw_joint_ids, jaw_width_limits
-from lowlevel.robot_loading import tcp_chain, urdf_robot_arguments
+from lowlevel.robot_joints import (
+    as_slice,
+    jaw_affine,
+    jaw_finger_speed,
+    jaw_joint_ids,
+    jaw_leader_ids,
+    jaw_width_limits,
+)
+from lowlevel.robot_loading import (
+    DEFAULT_ACCELERATION,
+    frame_id,
+    tcp_chain,
+    urdf_robot_arguments,
+)
 from lowlevel.tool import Tool
+from lowlevel.urdf_source import JointLimits, MimicJoint, PackageResolver
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -64,7 +83,12 @@ class Robot:
         arm_joint_names: the planning joints, in configuration order.
         jaw_joint_names: prismatic joints driven by the jaw width.
         q_lower, q_upper: ``(n_arm,)`` float joint limits (rad or m) from the URDF.
-        velocity_limits: ``(n_arm,)`` float (rad/s or m/s) from the URDF.
+        velocity_limits: ``(n_arm,)`` float (rad/s or m/s) from the URDF (or overrides).
+        acceleration_limits: ``(n_arm,)`` float (rad/s^2 or m/s^2): the overrides, else
+            :data:`lowlevel.robot_loading.DEFAULT_ACCELERATION` (URDFs state none).
+        continuous_joint_names: the URDF's continuous joints (made revolute, ``[-2π, 2π]``).
+        mimic_joints: joint name -> :class:`lowlevel.urdf_source.MimicJoint` (leader,
+            multiplier, offset) for the URDF's mimic joints.
         q_home: ``(n_arm,)`` float home configuration.
         width_limits: ``(min, max)`` jaw width in metres (``(0, 0)`` without jaw joints).
         tool: the mounted :class:`Tool` or ``None``.
@@ -93,19 +117,30 @@ class Robot:
         touch_links: Sequence[str],
         link_parents: dict[str, str | None],
         static_links: Sequence[str],
+        acceleration_limits: np.ndarray | None = None,
+        continuous_joint_names: Sequence[str] = (),
+        mimic_joints: Mapping[str, MimicJoint] | None = None,
     ) -> None:
         self.name = name
         self.model = model
         self.urdf_path = Path(urdf_path)
         self.srdf_path = None if srdf_path is None else Path(srdf_path)
         self.tcp_frame = tcp_frame
-        self._tcp_frame_id = model.getFrameId(tcp_frame)
+        self._tcp_frame_id = frame_id(model, tcp_frame)
         self._arm_ids = tuple(int(j) for j in arm_joint_ids)
         self.arm_joint_names = tuple(model.names[j] for j in self._arm_ids)
         self._arm_idx_q = np.array([model.joints[j].idx_q for j in self._arm_ids], dtype=np.int64)
         self.q_lower = np.array(model.lowerPositionLimit[self._arm_idx_q], dtype=np.float64)
         self.q_upper = np.array(model.upperPositionLimit[self._arm_idx_q], dtype=np.float64)
-        self.velocity_limits = np.array(model.velocityLimit[self._arm_idx_q], dtype=np.float64)
+        arm_idx_v = [model.joints[j].idx_v for j in self._arm_ids]
+        self.velocity_limits = np.array(model.velocityLimit[arm_idx_v], dtype=np.float64)
+        self.acceleration_limits = (
+            np.full(len(self._arm_ids), DEFAULT_ACCELERATION)
+            if acceleration_limits is None
+            else np.array(acceleration_limits, dtype=np.float64).reshape(len(self._arm_ids))
+        )
+        self.continuous_joint_names = tuple(continuous_joint_names)
+        self.mimic_joints: dict[str, MimicJoint] = dict(mimic_joints or {})
         self.q_home = np.array(q_home, dtype=np.float64)
         self.tool = tool
         self.collision_geoms = tuple(collision_geoms)
@@ -113,7 +148,13 @@ class Robot:
         self.touch_links = tuple(touch_links)
         self.link_parents = dict(link_parents)
         self.static_links = tuple(static_links)
-        for a in (self.q_lower, self.q_upper, self.velocity_limits, self.q_home):
+        for a in (
+            self.q_lower,
+            self.q_upper,
+            self.velocity_limits,
+            self.acceleration_limits,
+            self.q_home,
+        ):
             a.setflags(write=False)
 
         self._init_jaw(model, tool)
@@ -130,11 +171,26 @@ class Robot:
         # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
         import pinocchio as pin
 
-        self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
-        self._jaw_ids = jaw_joint_ids(model, self._arm_ids)
+        self._jaw_ids = jaw_joint_ids(model, self._arm_ids, self.mimic_joints)
         self.jaw_joint_names = tuple(model.names[j] for j in self._jaw_ids)
-        self.width_limits = jaw_width_limits(model, self._jaw_ids, tool)
-        self.finger_speed: float | None = jaw_finger_speed(model, self._jaw_ids, tool)
+        leaders = jaw_leader_ids(model, self._jaw_ids, self.mimic_joints)
+        self.width_limits = jaw_width_limits(model, leaders, tool)
+        self.finger_speed: float | None = jaw_finger_speed(model, leaders, tool)
+        self._jaw_affine = jaw_affine(model, self._jaw_ids, self.mimic_joints)
+        # the rest configuration: neutral, with the mimic joints whose leader is neither an
+        # arm nor a jaw joint at multiplier * neutral(leader) + offset
+        q_rest = np.array(pin.neutral(model), dtype=np.float64)
+        self._arm_followers: list[tuple[int, int, float, float]] = []  # (joint, col, m, c)
+        for name, mj in self.mimic_joints.items():
+            j, lead = int(model.getJointId(name)), int(model.getJointId(mj.leader))
+            if j in self._jaw_ids:
+                continue
+            if lead in self._arm_ids:
+                self._arm_followers.append((j, self._arm_ids.index(lead), mj.multiplier, mj.offset))
+            else:
+                iq = model.joints[j].idx_q
+                q_rest[iq] = mj.multiplier * q_rest[model.joints[lead].idx_q] + mj.offset
+        self._q_neutral = q_rest
         self._jaw_dir = np.array([g.jaw_dir for g in self.collision_geoms]).reshape(-1, 3)
         self._has_sliding = bool(np.any(self._jaw_dir))
 
@@ -154,10 +210,19 @@ class Robot:
         self._tcp_offset = self.chain.frame_offset(
             frame.parentJoint, se3_to_matrix(frame.placement)
         )
-        # per chain joint: arm column (or -1 = fixed at neutral)
+        # per chain joint: arm column (or -1 = fixed at its rest value)
         self._chain_arm_col = np.array(
             [self._arm_ids.index(j) if j in self._arm_ids else -1 for j in chain], dtype=np.int64
         )
+        # chain joints following an arm joint: position on the chain, arm column, m, c
+        follow = [
+            (chain.index(j), k, m, c) for j, k, m, c in self._arm_followers if j in self._chain_ids
+        ]
+        self._chain_follow_rows = np.array([f[0] for f in follow], dtype=np.int64)
+        self._chain_follow_cols = np.array([f[1] for f in follow], dtype=np.int64)
+        self._chain_follow_m = np.array([f[2] for f in follow], dtype=np.float64)
+        self._chain_follow_c = np.array([f[3] for f in follow], dtype=np.float64)
+        self.chain_mimic_joint_names = tuple(model.names[chain[f[0]]] for f in follow)
         self._arm_chain_pos = tuple(self.chain.position(j) for j in self._arm_ids)
         self._chain_is_arm = self._arm_chain_pos == tuple(range(len(chain)))
         self._arm_revolute = np.array(
@@ -180,6 +245,12 @@ class Robot:
         jaw_idx_q = np.array([model.joints[j].idx_q for j in self._jaw_ids], dtype=np.int64)
         self._jaw_q_slice = as_slice(jaw_idx_q) if len(jaw_idx_q) else None
         self._arm_q_slice = as_slice(self._arm_idx_q)
+        # mimic joints following an arm joint: configuration index, arm column, m, c
+        af = self._arm_followers
+        self._follow_idx_q = np.array([model.joints[f[0]].idx_q for f in af], dtype=np.int64)
+        self._follow_cols = np.array([f[1] for f in af], dtype=np.int64)
+        self._follow_m = np.array([f[2] for f in af], dtype=np.float64)
+        self._follow_c = np.array([f[3] for f in af], dtype=np.float64)
         self._q_neutral_row = self._q_neutral[None].copy()
         self._q_neutral_row.setflags(write=False)
 
@@ -210,12 +281,15 @@ class Robot:
         name: str | None = None,
         q_home: Sequence[float] | None = None,
         touch_links: Sequence[str] | None = None,
+        joint_limits: Mapping[str, JointLimits] | None = None,
+        resolve_package: PackageResolver | None = None,
     ) -> Robot:
         """Load a robot from a URDF file.
 
         Args:
-            urdf_path: the URDF file; ``package://`` mesh paths are resolved from
-                ``package_dirs`` (default: the example-robot-data share folder's parent).
+            urdf_path: the URDF file (prepared by :func:`lowlevel.urdf_source.prepare_urdf`:
+                continuous joints become revolute within ``[-2π, 2π]``, mimic joints follow
+                their leaders, mesh files are resolved and checked).
             tcp_frame: name of an existing URDF frame, or (with ``tool``) of the TCP frame to
                 add at ``flange @ tool.T_flange_tcp``.
             arm_joints: planning joint names (default: the movable joints on the root-to-TCP
@@ -229,6 +303,14 @@ class Robot:
             touch_links: links an attached body may touch (default: the jaw-driven links, the
                 tool parts, and the link carrying the TCP frame when it hangs below the last
                 arm joint through a fixed joint, like the Panda hand).
+            package_dirs: folders holding packages as ``<dir>/NAME`` for ``package://NAME/``
+                mesh paths (the default resolver; ``example-robot-data`` is also found as the
+                installed package's share folder).
+            joint_limits: joint name -> :class:`lowlevel.urdf_source.JointLimits`, overrides
+                of the URDF's position and velocity limits and of the default acceleration
+                limit; an unknown joint name is an InputError.
+            resolve_package: ``NAME -> root folder`` of a package (replaces the default
+                resolver); raises InputError for an unknown package.
         """
         return cls(
             **urdf_robot_arguments(
@@ -242,6 +324,8 @@ class Robot:
                 name=name,
                 q_home=q_home,
                 touch_links=touch_links,
+                joint_limits=joint_limits,
+                resolve_package=resolve_package,
             )
         )
 
@@ -352,11 +436,14 @@ class Robot:
         return np.clip(np.asarray(width, dtype=np.float64) / 2.0, lo, hi)
 
     def jaw_values(self, width: float | np.ndarray) -> np.ndarray:
-        """``(n, n_jaw)`` jaw joint values for widths ``(n,)`` (each joint at width / 2, clipped)."""
+        """``(n, n_jaw)`` jaw joint values (m) for widths ``(n,)``: each joint at width / 2
+        clipped to the width limits, a mimicking jaw joint at ``multiplier * that + offset``."""
         w = np.atleast_1d(np.asarray(width, dtype=np.float64))
         if not self._jaw_ids:
             return np.zeros((len(w), 0))
         half = np.clip(w / 2.0, self.width_limits[0] / 2.0, self.width_limits[1] / 2.0)
+        if self._jaw_affine is not None:
+            return half[:, None] * self._jaw_affine[0] + self._jaw_affine[1]
         return np.repeat(half[:, None], len(self._jaw_ids), axis=1)
 
     def full_configuration(self, q: np.ndarray, width: float = 0.0) -> np.ndarray:
@@ -366,13 +453,20 @@ class Robot:
     def model_configurations(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
         """``(n, model.nq)`` pinocchio configurations for arm configurations ``Q``
         ``(n, n_arm)`` (not validated) and jaw widths (m, scalar or ``(n,)``): the arm joints
-        at ``Q``, the jaw joints at half the width (clipped), the others at neutral."""
+        at ``Q``, the jaw joints at half the width (clipped; mimicking ones at ``multiplier *
+        half + offset``), mimic joints following their leaders, the others at neutral."""
         Q = np.asarray(Q, dtype=np.float64)
         full = self._q_neutral_row.copy() if len(Q) == 1 else self._q_neutral_row.repeat(len(Q), 0)
         full[:, self._arm_q_slice] = Q
         if self._jaw_q_slice is not None:
             half = self.half_width(widths)
-            full[:, self._jaw_q_slice] = np.asarray(half)[..., None] if np.ndim(half) else half
+            if self._jaw_affine is not None:
+                m, c = self._jaw_affine
+                full[:, self._jaw_q_slice] = np.asarray(half)[..., None] * m + c
+            else:
+                full[:, self._jaw_q_slice] = np.asarray(half)[..., None] if np.ndim(half) else half
+        if len(self._follow_idx_q):
+            full[:, self._follow_idx_q] = Q[:, self._follow_cols] * self._follow_m + self._follow_c
         return full
 
     # --- kinematics -------------------------------------------------------------------------
@@ -405,10 +499,7 @@ class Robot:
             TCP position, and each arm joint's world axis and origin.
         """
         n = Qt.shape[1]
-        V = np.repeat(self._chain_fixed[:, None], n, axis=1)
-        V[self._chain_arm_rows] = Qt[self._chain_arm_cols]
-        T = self._T_world_base
-        C, t = self.chain.forward_soa(V, T[:3, :3], T[:3, 3])
+        C, t = self._chain_frames_soa(Qt)
         C_last = C[-1].reshape(3, -1)
         off = self._tcp_offset
         C_tcp = (off[:3, :3].T @ C_last).reshape(3, 3, n)
@@ -417,6 +508,20 @@ class Robot:
         if self._chain_is_arm:
             return C_tcp, p_tcp, C[:, 2], t
         return C_tcp, p_tcp, C[list(pos), 2], t[list(pos)]
+
+    def _chain_frames_soa(self, Qt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`TreeKinematics.forward_soa` of the TCP chain for arm configurations ``Qt``
+        ``(n_arm, n)``: the arm joints at ``Qt``, mimic joints following theirs, the other
+        chain joints at their rest values."""
+        V = np.repeat(self._chain_fixed[:, None], Qt.shape[1], axis=1)
+        V[self._chain_arm_rows] = Qt[self._chain_arm_cols]
+        if len(self._chain_follow_rows):
+            V[self._chain_follow_rows] = (
+                Qt[self._chain_follow_cols] * self._chain_follow_m[:, None]
+                + self._chain_follow_c[:, None]
+            )
+        T = self._T_world_base
+        return self.chain.forward_soa(V, T[:3, :3], T[:3, 3])
 
     def fk_batch(self, Q: np.ndarray) -> np.ndarray:
         """``(n, 4, 4)`` float world TCP poses for configurations ``Q`` ``(n, n_arm)``."""
@@ -435,10 +540,17 @@ class Robot:
     def jacobian_batch(self, Q: np.ndarray) -> np.ndarray:
         """``(n, 6, n_arm)`` geometric TCP Jacobian (rows v, w; world-aligned axes at the TCP)."""
         Q = self.check_q(Q, batch=True)
-        _, p, axes, origins = self.fk_soa(np.ascontiguousarray(Q.T))
-        return np.ascontiguousarray(
-            jacobian_soa(self._arm_revolute, p, axes, origins).transpose(2, 0, 1)
-        )
+        Qt = np.ascontiguousarray(Q.T)
+        _, p, axes, origins = self.fk_soa(Qt)
+        J = jacobian_soa(self._arm_revolute, p, axes, origins)
+        rows = self._chain_follow_rows
+        if len(rows):  # a mimic joint on the chain adds multiplier * its column to its leader's
+            C, t = self._chain_frames_soa(Qt)
+            rev = np.array([self.chain.joints[r].revolute for r in rows])
+            J_f = jacobian_soa(rev, p, C[rows, 2], t[rows]) * self._chain_follow_m[:, None]
+            for i, col in enumerate(self._chain_follow_cols):
+                J[:, col] += J_f[:, i]
+        return np.ascontiguousarray(J.transpose(2, 0, 1))
 
     def geom_poses(self, Q: np.ndarray, widths: float | np.ndarray = 0.0) -> np.ndarray:
         """``(n, g, 4, 4)`` world poses of every collision geometry (``collision_geoms`` order)."""
@@ -499,7 +611,7 @@ class Robot:
                 offsets.append(se3_to_matrix(f.placement))
                 dirs.append(np.zeros(3))
         if self.tool is not None:
-            flange = self.model.frames[self.model.getFrameId(self.tool.flange_frame)]
+            flange = self.model.frames[frame_id(self.model, self.tool.flange_frame)]
             M_flange = se3_to_matrix(flange.placement)
             for part in self.tool.parts:
                 names.append(part.name)

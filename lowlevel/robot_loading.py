@@ -1,19 +1,20 @@
 """Loading a robot from its description files: URDF (pinocchio model), SRDF, a mounted tool.
 
 :func:`urdf_robot_arguments` does the work of :meth:`lowlevel.robot.Robot.from_urdf` in named
-steps: build the pinocchio model and collision geometry model from the URDF, mount the tool
+steps: prepare the URDF (:func:`lowlevel.urdf_source.prepare_urdf`: continuous joints made
+revolute, mesh files resolved, limits checked and overridden, mimic joints recorded), build the
+pinocchio model and collision geometry model from it, mount the tool
 (adding its TCP as an operational frame), pick the arm joints on the root-to-TCP chain, read
 the SRDF (disabled pairs, a home state), choose and check the home configuration, build the
 collision geometries, disable the pairs that can never be checked meaningfully, and choose the
-links a held body may touch. The data folder of the ``example-robot-data`` package is located
-here too.
+links a held body may touch. :func:`example_robot_data_dir` (the data folder of the
+``example-robot-data`` package) is defined in :mod:`lowlevel.urdf_source` and named here too.
 """
 
 from __future__ import annotations
 
-import importlib.metadata
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,44 +24,38 @@ from lowlevel.errors import InputError
 from lowlevel.kinematics import se3_to_matrix
 from lowlevel.robot_geometry import CollisionGeom, collision_geoms
 from lowlevel.tool import Tool
+from lowlevel.urdf_source import (
+    JointLimits,
+    MimicJoint,
+    PackageResolver,
+    PreparedUrdf,
+    example_robot_data_dir,
+    prepare_urdf,
+)
 
 if TYPE_CHECKING:
     import pinocchio as pin
 
-__all__ = ["example_robot_data_dir", "parse_srdf", "tcp_chain", "urdf_robot_arguments"]
+__all__ = [
+    "DEFAULT_ACCELERATION",
+    "acceleration_limits",
+    "build_models",
+    "example_robot_data_dir",
+    "frame_id",
+    "parse_srdf",
+    "tcp_chain",
+    "urdf_robot_arguments",
+]
+
+#: rad/s^2 (m/s^2 for a prismatic joint): the acceleration limit of an arm joint when none is
+#: given (URDFs state none); the time-parameterisation's default acceleration
+#: (``tamp.core.motion``'s ``max_acceleration``). ``JointLimits.acceleration`` overrides it.
+DEFAULT_ACCELERATION = 1.2
 
 
 # --------------------------------------------------------------------------------------------
 # data files
 # --------------------------------------------------------------------------------------------
-def example_robot_data_dir() -> Path:
-    """The installed ``example-robot-data`` share folder (holding ``robots/``).
-
-    Located from the installed distribution's metadata, with the pinocchio package location as
-    a fallback (both ship inside the same ``cmeel.prefix``).
-    """
-    candidates: list[Path] = []
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-        candidates.append(Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data"))))
-    except importlib.metadata.PackageNotFoundError:
-        pass
-    try:
-        # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
-        import pinocchio
-
-        prefix = Path(pinocchio.__file__).resolve().parents[4]  # .../cmeel.prefix
-        candidates.append(prefix / "share" / "example-robot-data")
-    except (ImportError, IndexError):
-        pass
-    for path in candidates:
-        if (path / "robots").is_dir():
-            return path.resolve()
-    raise InputError(
-        "the example-robot-data package is not installed (pip install example-robot-data)"
-    )
-
-
 def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, dict[str, float]]]:
     """Disabled collision pairs and named joint states of an SRDF file.
 
@@ -100,19 +95,18 @@ def urdf_robot_arguments(
     name: str | None = None,
     q_home: Sequence[float] | None = None,
     touch_links: Sequence[str] | None = None,
+    joint_limits: Mapping[str, JointLimits] | None = None,
+    resolve_package: PackageResolver | None = None,
 ) -> dict:
     """The keyword arguments of :class:`lowlevel.robot.Robot` for a robot loaded from a URDF
     (the arguments are those of :meth:`lowlevel.robot.Robot.from_urdf`, documented there)."""
     urdf_path = Path(urdf_path)
-    if not urdf_path.is_file():
-        raise InputError(f"URDF file not found: {urdf_path}")
-    if package_dirs is None:
-        package_dirs = [example_robot_data_dir().parent]
-    model, geom_model = _build_models(urdf_path, package_dirs)
+    prepared = prepare_urdf(urdf_path, resolve_package, package_dirs, joint_limits)
+    model, geom_model = build_models(prepared)
     tool_parent_joint, M_joint_flange = _mount_tool(model, tool, tcp_frame, urdf_path)
     tcp_id = _tcp_frame_id(model, tcp_frame, urdf_path)
     chain = tcp_chain(model, tcp_id)
-    arm_ids = _arm_joint_ids(model, chain, arm_joints, tcp_frame, urdf_path)
+    arm_ids = _arm_joint_ids(model, chain, arm_joints, tcp_frame, urdf_path, prepared.mimic_joints)
 
     disabled: set[frozenset[str]] = set()
     states: dict[str, dict[str, float]] = {}
@@ -140,24 +134,25 @@ def urdf_robot_arguments(
         touch_links=touch,
         link_parents=link_parents,
         static_links=static,
+        acceleration_limits=acceleration_limits(model, arm_ids, prepared),
+        continuous_joint_names=prepared.continuous_joints,
+        mimic_joints=dict(prepared.mimic_joints),
     )
 
 
-def _build_models(
-    urdf_path: Path, package_dirs: Sequence[str | Path]
-) -> tuple[pin.Model, pin.GeometryModel]:
-    """The pinocchio model of the URDF and its collision geometry model (``package://`` mesh
-    paths resolved from ``package_dirs``); InputError naming the file when either fails."""
+def build_models(prepared: PreparedUrdf) -> tuple[pin.Model, pin.GeometryModel]:
+    """The pinocchio model of a prepared URDF (mimic joints as independent joints) and its
+    collision geometry model; InputError naming the file when either fails."""
     # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
     import pinocchio as pin
 
-    pkg = [str(p) for p in package_dirs]
+    urdf_path = prepared.urdf_path
     try:
-        model = pin.buildModelFromUrdf(str(urdf_path))
+        model = pin.buildModelFromXML(prepared.xml)
     except (RuntimeError, ValueError) as exc:
         raise InputError(f"cannot parse URDF {urdf_path}: {str(exc).splitlines()[0]}") from None
     try:
-        geom_model = pin.buildGeomFromUrdf(model, str(urdf_path), pin.COLLISION, package_dirs=pkg)
+        geom_model = pin.buildGeomFromUrdfString(model, prepared.xml, pin.COLLISION)
     except (RuntimeError, ValueError) as exc:
         raise InputError(
             f"cannot load collision geometry of {urdf_path}: {str(exc).splitlines()[0]}"
@@ -178,7 +173,7 @@ def _mount_tool(
 
     if not model.existFrame(tool.flange_frame):
         raise InputError(f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}")
-    fid = model.getFrameId(tool.flange_frame)
+    fid = frame_id(model, tool.flange_frame)
     fr = model.frames[fid]
     tool_parent_joint = int(fr.parentJoint)
     M_joint_flange = se3_to_matrix(fr.placement)
@@ -196,6 +191,19 @@ def _mount_tool(
     return tool_parent_joint, M_joint_flange
 
 
+def frame_id(model: pin.Model, name: str) -> int:
+    """The id of frame ``name``; when a link and a joint share the name (the z1's
+    ``gripperStator``), the operational frame, else the link's."""
+    ids = [k for k, f in enumerate(model.frames) if f.name == name]
+    if len(ids) <= 1:
+        return int(model.getFrameId(name))
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
+    import pinocchio as pin
+
+    rank = {pin.FrameType.OP_FRAME: 0, pin.FrameType.BODY: 1}
+    return min(ids, key=lambda k: (rank.get(model.frames[k].type, 2), k))
+
+
 def _tcp_frame_id(model: pin.Model, tcp_frame: str, urdf_path: Path) -> int:
     """The frame id of ``tcp_frame``; InputError listing the links when it does not exist."""
     # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
@@ -206,7 +214,7 @@ def _tcp_frame_id(model: pin.Model, tcp_frame: str, urdf_path: Path) -> int:
         raise InputError(
             f"TCP frame {tcp_frame!r} not found in {urdf_path.name} (links: {', '.join(frames)})"
         )
-    return model.getFrameId(tcp_frame)
+    return frame_id(model, tcp_frame)
 
 
 def tcp_chain(model: pin.Model, tcp_frame_id: int) -> list[int]:
@@ -226,19 +234,39 @@ def _arm_joint_ids(
     arm_joints: Sequence[str] | None,
     tcp_frame: str,
     urdf_path: Path,
+    mimic_joints: Mapping[str, MimicJoint],
 ) -> list[int]:
-    """The planning joints: ``arm_joints`` by name, else the movable joints of ``chain``."""
+    """The planning joints: ``arm_joints`` by name, else the movable joints of ``chain`` that
+    do not mimic another joint."""
     if arm_joints is None:
-        arm_ids = [j for j in chain if model.joints[j].nv > 0]
+        arm_ids = [
+            j for j in chain if model.joints[j].nv > 0 and model.names[j] not in mimic_joints
+        ]
     else:
         arm_ids = []
         for jn in arm_joints:
             if not model.existJointName(jn):
                 raise InputError(f"arm joint {jn!r} not found in {urdf_path.name}")
+            if jn in mimic_joints:
+                raise InputError(
+                    f"arm joint {jn!r} of {urdf_path.name} mimics joint "
+                    f"{mimic_joints[jn].leader!r}; it cannot be a planning joint"
+                )
             arm_ids.append(int(model.getJointId(jn)))
     if not arm_ids:
         raise InputError(f"no movable joint between the root and TCP frame {tcp_frame!r}")
     return arm_ids
+
+
+def acceleration_limits(
+    model: pin.Model, arm_ids: Sequence[int], prepared: PreparedUrdf
+) -> np.ndarray:
+    """``(n_arm,)`` float, rad/s^2 (m/s^2): the arm joints' acceleration limits, the
+    overrides of ``prepared`` where given, else :data:`DEFAULT_ACCELERATION`."""
+    over = prepared.acceleration_overrides
+    return np.array(
+        [over.get(model.names[j], DEFAULT_ACCELERATION) for j in arm_ids], dtype=np.float64
+    )
 
 
 def _home_configuration(

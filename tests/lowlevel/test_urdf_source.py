@@ -193,9 +193,7 @@ def test_missing_position_limits_can_be_overridden(tmp_path):
     msg = str(info.value)
     assert str(urdf) in msg and "'j2'" in msg and "position limits" in msg
     assert "overridden" in msg
-    robot = Robot.from_urdf(
-        urdf, "tcp", joint_limits={"j2": JointLimits(lower=-0.5, upper=0.75)}
-    )
+    robot = Robot.from_urdf(urdf, "tcp", joint_limits={"j2": JointLimits(lower=-0.5, upper=0.75)})
     np.testing.assert_array_equal(robot.q_lower, [-1.5, -0.5])
     np.testing.assert_array_equal(robot.q_upper, [1.5, 0.75])
 
@@ -350,8 +348,8 @@ def test_visual_meshes_colours_poses_and_scale(tmp_path):
 
 
 def test_missing_visual_mesh_is_reported_by_visual_meshes(tmp_path):
-    body = link("base", visual=mesh_el("visual", "gone.stl")) + link("l1") + joint(
-        "j1", "base", "l1"
+    body = (
+        link("base", visual=mesh_el("visual", "gone.stl")) + link("l1") + joint("j1", "base", "l1")
     )
     urdf = write_urdf(tmp_path, body)
     prep = prepare_urdf(urdf)  # planning does not need it

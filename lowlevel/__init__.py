@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # the lazily imported names, for type checkers
     from lowlevel.tool import Tool, ToolPart
     from lowlevel.trajectory import Trajectory, time_parameterize
     from lowlevel.transform import Pose
+    from lowlevel.urdf_source import JointLimits, VisualMesh, prepare_urdf, visual_meshes
 
 __all__ = [
     # errors
@@ -40,6 +41,10 @@ __all__ = [
     "Tool",
     "ToolPart",
     "load_robot",
+    "JointLimits",
+    "prepare_urdf",
+    "visual_meshes",
+    "VisualMesh",
     "RobotCollisionChecker",
     "AttachedBody",
     # kinematics
@@ -68,6 +73,10 @@ _WHERE = {
     "Tool": "tool",
     "ToolPart": "tool",
     "load_robot": "robots",
+    "JointLimits": "urdf_source",
+    "prepare_urdf": "urdf_source",
+    "visual_meshes": "urdf_source",
+    "VisualMesh": "urdf_source",
     "RobotCollisionChecker": "robot_collision",
     "AttachedBody": "robot_collision",
     "IKParams": "ik",

@@ -3,8 +3,9 @@
 The **jaw joints** are every movable prismatic joint that is not an arm joint (the Panda's
 two finger joints); one jaw width ``w`` drives them all, each at ``w / 2`` clipped to its
 leader joints' limits, and a jaw joint that mimics another jaw joint at
-``multiplier * (w / 2) + offset``. A prismatic joint mimicking a joint that is not a jaw joint
-is not a jaw joint (it follows its leader). The width limits and the finger speed come from
+``multiplier * (w / 2) + offset`` (any non-arm joint mimicking a jaw joint is driven so). A
+prismatic joint mimicking a joint that is not a jaw joint is not a jaw joint (it follows its
+leader). The width limits and the finger speed come from
 the jaw joints that mimic none. Without jaw joints a tool with sliding parts carries the width
 limits and the finger speed. :class:`lowlevel.robot.Robot` uses these when it is built.
 """

@@ -160,7 +160,10 @@ def _parse_joint(urdf: _Urdf, elem: ET.Element) -> _Joint:
     limits = None
     limit = elem.find("limit")
     if limit is not None and limit.get("lower") is not None and limit.get("upper") is not None:
-        lo, hi = (float(_floats(urdf, limit.get(k), 1, f"{what} limit {k}", "0")[0]) for k in ("lower", "upper"))
+        lo, hi = (
+            float(_floats(urdf, limit.get(k), 1, f"{what} limit {k}", "0")[0])
+            for k in ("lower", "upper")
+        )
         if lo > hi:
             raise InputError(urdf.where(f"{what} has lower limit {lo} above its upper {hi}"))
         limits = (lo, hi)
@@ -365,7 +368,9 @@ def _fingers(urdf: _Urdf, tree: _Tree, finger_joints: Sequence[str] | None) -> l
         names = list(finger_joints)
         for n in names:
             if n not in in_tree:
-                raise InputError(urdf.where(f"finger joint {n!r} is not a joint below {tree.root!r}"))
+                raise InputError(
+                    urdf.where(f"finger joint {n!r} is not a joint below {tree.root!r}")
+                )
             if in_tree[n].type != "prismatic":
                 raise InputError(
                     urdf.where(f"finger joint {n!r} is {in_tree[n].type}, not prismatic")
@@ -461,7 +466,9 @@ def _hint_frame(
         raise InputError(urdf.where("give tcp_frame or T_root_tcp, not both"))
     if tcp_frame is not None:
         if tcp_frame not in tree.T_root_link:
-            raise InputError(urdf.where(f"tcp_frame {tcp_frame!r} is not a link below {tree.root!r}"))
+            raise InputError(
+                urdf.where(f"tcp_frame {tcp_frame!r} is not a link below {tree.root!r}")
+            )
         if tree.moved_by[tcp_frame]:
             raise InputError(
                 urdf.where(f"tcp_frame {tcp_frame!r} moves with joint "
@@ -549,8 +556,8 @@ def load_gripper_urdf(
                 T_link = make_transform(None, f.axis_root * f.offset) @ T_link
                 target = finger_elems[i]
         target.extend((e, T_link @ e.T_link_element) for e in elems)
-    for f, elems in zip(fingers, finger_elems, strict=True):
-        if not elems:
+    for f, placed in zip(fingers, finger_elems, strict=True):
+        if not placed:
             raise InputError(
                 urdf.where(f"the finger moved by joint {f.joint.name!r} has no collision "
                            "geometry (its pad is found on it)")
@@ -563,7 +570,7 @@ def load_gripper_urdf(
             urdf.where(f"finger joints {fingers[0].joint.name!r} and {fingers[1].joint.name!r} "
                        "move both fingers the same way")
         )  # fmt: skip
-    points = [np.vstack([_world(e, T) for e, T in elems]) for elems in finger_elems]
+    points = [np.vstack([_world(e, T) for e, T in placed]) for placed in finger_elems]
     centres = [float(np.mean(P @ y0)) for P in points]
     plus = 0 if centres[0] > centres[1] else 1  # the finger on the +y0 side
     minus = 1 - plus
@@ -592,12 +599,12 @@ def load_gripper_urdf(
     width = _pad_size(urdf, tcp_x, pad_width, "pad_width", "x")
 
     parts: list[GripperPart] = [_part(e, T_tcp_root @ T, 0) for e, T in fixed]
-    for elems, P in zip(finger_elems, points, strict=True):
+    for placed, P in zip(finger_elems, points, strict=True):
         y_tcp = (P - T_root_tcp_frame[:3, 3]) @ R[:, 1]
         sign = 1 if y_tcp.mean() > 0 else -1
         pad = y_tcp.min() if sign > 0 else y_tcp.max()
         shift = make_transform(None, [0.0, -pad, 0.0])  # to jaw width 0
-        parts.extend(_part(e, shift @ T_tcp_root @ T, sign) for e, T in elems)
+        parts.extend(_part(e, shift @ T_tcp_root @ T, sign) for e, T in placed)
     names = [p.name for p in parts]
     if len(set(names)) != len(names):
         raise InputError(urdf.where(f"collision element names repeat: {names}"))
@@ -661,9 +668,7 @@ def _tcp(
     return make_transform(R, origin)
 
 
-def _pad_size(
-    urdf: _Urdf, coords: np.ndarray, given: float | None, what: str, axis: str
-) -> float:
+def _pad_size(urdf: _Urdf, coords: np.ndarray, given: float | None, what: str, axis: str) -> float:
     """``given`` (checked), else twice the TCP's distance to the nearer end of the pads
     along ``coords`` ``(n,)`` (the pad points' coordinates, TCP frame)."""
     if given is not None:

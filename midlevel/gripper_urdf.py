@@ -44,7 +44,13 @@ from lowlevel.errors import InputError
 from lowlevel.transform import invert, is_rigid, make_transform, rpy_to_matrix
 from midlevel.gripper import Gripper, GripperPart, box_part
 
-__all__ = ["PAD_TOLERANCE", "enclosing_package_resolver", "load_gripper_urdf"]
+__all__ = [
+    "PAD_TOLERANCE",
+    "TCP_PLANE_TOLERANCE",
+    "PackageResolver",
+    "enclosing_package_resolver",
+    "load_gripper_urdf",
+]
 
 #: m, how far behind a finger's innermost point (along the closing axis) a vertex of the
 #: finger's collision geometry may lie and still belong to the finger's pad.
@@ -56,6 +62,7 @@ _MAX_APPROACH_COS = 0.1
 #: the smallest |cos| between the two finger joints' axes (parallel or opposite within 1 mrad)
 _MIN_AXIS_COS = float(np.cos(1e-3))
 
+#: ``resolve_package``: a ROS package name -> the package's root folder
 PackageResolver = Callable[[str], Path]
 
 
@@ -202,9 +209,11 @@ def _tree(urdf: _Urdf, root_link: str | None) -> _Tree:
     for joint in urdf.joints.values():
         if joint.child in parent_of:
             raise InputError(
-                urdf.where(f"link {joint.child!r} is the child of two joints "
-                           f"({parent_of[joint.child]!r} and {joint.name!r})")
-            )  # fmt: skip
+                urdf.where(
+                    f"link {joint.child!r} is the child of two joints "
+                    f"({parent_of[joint.child]!r} and {joint.name!r})"
+                )
+            )
         parent_of[joint.child] = joint.name
         children[joint.parent].append(joint)
     if root_link is None:
@@ -321,8 +330,13 @@ def _element(
         except Exception as exc:  # trimesh raises many kinds on a broken file
             raise InputError(urdf.where(f"{what}: cannot read mesh {path}: {exc}")) from None
         raw_scale = (shape.get("scale") or "1 1 1").split()
-        scale = _floats(urdf, " ".join(raw_scale * 3 if len(raw_scale) == 1 else raw_scale), 3,
-                        f"{what} mesh scale", "")  # fmt: skip
+        scale = _floats(
+            urdf,
+            " ".join(raw_scale * 3 if len(raw_scale) == 1 else raw_scale),
+            3,
+            f"{what} mesh scale",
+            "",
+        )
         if np.any(scale == 0):
             raise InputError(urdf.where(f"{what} mesh scale must not be zero, got {scale}"))
         V = np.asarray(mesh.vertices, dtype=np.float64) * scale
@@ -378,9 +392,10 @@ def _fingers(urdf: _Urdf, tree: _Tree, finger_joints: Sequence[str] | None) -> l
         # a named single joint brings the joint mimicking it
         if len(names) == 1:
             names += [
-                j.name for j in tree.joints if j.mimic is not None and j.mimic[0] == names[0]
-                and j.type == "prismatic"
-            ]  # fmt: skip
+                j.name
+                for j in tree.joints
+                if j.mimic is not None and j.mimic[0] == names[0] and j.type == "prismatic"
+            ]
     else:
         names = [j.name for j in tree.joints if j.type == "prismatic"]
     if not names:
@@ -415,14 +430,17 @@ def _fingers(urdf: _Urdf, tree: _Tree, finger_joints: Sequence[str] | None) -> l
         target, mult, off = b.mimic
         if target != a.name:
             raise InputError(
-                urdf.where(f"finger joint {b.name!r} mimics {target!r}, not the finger joint "
-                           f"{a.name!r}")
-            )  # fmt: skip
+                urdf.where(
+                    f"finger joint {b.name!r} mimics {target!r}, not the finger joint {a.name!r}"
+                )
+            )
         if not np.isclose(abs(mult), 1.0, atol=1e-9):
             raise InputError(
-                urdf.where(f"finger joint {b.name!r} mimics {a.name!r} with multiplier {mult}: "
-                           "the fingers of a parallel gripper move alike (multiplier 1 or -1)")
-            )  # fmt: skip
+                urdf.where(
+                    f"finger joint {b.name!r} mimics {a.name!r} with multiplier {mult}: "
+                    "the fingers of a parallel gripper move alike (multiplier 1 or -1)"
+                )
+            )
         b_mult, b_off = float(np.sign(mult)), off
     else:
         b_mult, b_off = 1.0, 0.0
@@ -447,9 +465,11 @@ def _stroke_range(urdf: _Urdf, fingers: list[_Finger]) -> tuple[float, float]:
     for f in fingers if fingers[1].joint.mimic is None else fingers[:1]:
         if f.joint.limits is None:
             raise InputError(
-                urdf.where(f"finger joint {f.joint.name!r} has no <limit lower= upper=>: the "
-                           "stroke comes from the finger joints' limits")
-            )  # fmt: skip
+                urdf.where(
+                    f"finger joint {f.joint.name!r} has no <limit lower= upper=>: the "
+                    "stroke comes from the finger joints' limits"
+                )
+            )
         lo, hi = max(lo, f.joint.limits[0]), min(hi, f.joint.limits[1])
     if lo > hi:
         raise InputError(urdf.where("the two finger joints' limits do not overlap"))
@@ -471,9 +491,11 @@ def _hint_frame(
             )
         if tree.moved_by[tcp_frame]:
             raise InputError(
-                urdf.where(f"tcp_frame {tcp_frame!r} moves with joint "
-                           f"{tree.moved_by[tcp_frame][0]!r}: the TCP must be rigid with the root")
-            )  # fmt: skip
+                urdf.where(
+                    f"tcp_frame {tcp_frame!r} moves with joint "
+                    f"{tree.moved_by[tcp_frame][0]!r}: the TCP must be rigid with the root"
+                )
+            )
         return tree.T_root_link[tcp_frame]
     if T_root_tcp is not None:
         T = np.asarray(T_root_tcp, dtype=np.float64)
@@ -543,9 +565,11 @@ def load_gripper_urdf(
         others = [j for j in moved if j not in finger_names]
         if others:
             raise InputError(
-                urdf.where(f"link {link!r} moves with joint {others[0]!r}, which is not a "
-                           "finger joint: a parallel gripper moves only its two fingers")
-            )  # fmt: skip
+                urdf.where(
+                    f"link {link!r} moves with joint {others[0]!r}, which is not a "
+                    "finger joint: a parallel gripper moves only its two fingers"
+                )
+            )
         if len(moved) > 1:
             raise InputError(urdf.where(f"link {link!r} moves with both finger joints"))
         # pose at the driving joint's value 0 (a mimicking joint then sits at its offset)
@@ -559,17 +583,21 @@ def load_gripper_urdf(
     for f, placed in zip(fingers, finger_elems, strict=True):
         if not placed:
             raise InputError(
-                urdf.where(f"the finger moved by joint {f.joint.name!r} has no collision "
-                           "geometry (its pad is found on it)")
-            )  # fmt: skip
+                urdf.where(
+                    f"the finger moved by joint {f.joint.name!r} has no collision "
+                    "geometry (its pad is found on it)"
+                )
+            )
 
     y0 = fingers[0].axis_root  # the closing axis, root frame
     rates = [f.multiplier * float(np.sign(f.axis_root @ y0)) for f in fingers]  # dy/dq
     if rates[0] == rates[1]:
         raise InputError(
-            urdf.where(f"finger joints {fingers[0].joint.name!r} and {fingers[1].joint.name!r} "
-                       "move both fingers the same way")
-        )  # fmt: skip
+            urdf.where(
+                f"finger joints {fingers[0].joint.name!r} and {fingers[1].joint.name!r} "
+                "move both fingers the same way"
+            )
+        )
     points = [np.vstack([_world(e, T) for e, T in placed]) for placed in finger_elems]
     centres = [float(np.mean(P @ y0)) for P in points]
     plus = 0 if centres[0] > centres[1] else 1  # the finger on the +y0 side
@@ -644,9 +672,11 @@ def _tcp(
     norm = float(np.linalg.norm(z))
     if norm < 1e-9 or abs(float(z @ y0)) / norm > _MAX_APPROACH_COS:
         raise InputError(
-            urdf.where(f"{what} ({np.round(z, 4)}) is (nearly) along the closing axis "
-                       f"{np.round(y0, 4)}: give a tcp_frame whose z is the approach")
-        )  # fmt: skip
+            urdf.where(
+                f"{what} ({np.round(z, 4)}) is (nearly) along the closing axis "
+                f"{np.round(y0, 4)}: give a tcp_frame whose z is the approach"
+            )
+        )
     z = z - (z @ y0) * y0
     z = z / np.linalg.norm(z)
     y = y0 if hint is None or hint[:3, 1] @ y0 >= 0 else -y0
@@ -660,10 +690,12 @@ def _tcp(
         off = float(origin @ y0) - mid
         if abs(off) > TCP_PLANE_TOLERANCE:
             raise InputError(
-                urdf.where(f"the TCP lies {1000 * off:.2f} mm off the plane midway between the "
-                           f"finger pads along the closing axis (at most "
-                           f"{1000 * TCP_PLANE_TOLERANCE:.1f} mm)")
-            )  # fmt: skip
+                urdf.where(
+                    f"the TCP lies {1000 * off:.2f} mm off the plane midway between the "
+                    f"finger pads along the closing axis (at most "
+                    f"{1000 * TCP_PLANE_TOLERANCE:.1f} mm)"
+                )
+            )
         origin -= off * y0
     return make_transform(R, origin)
 
@@ -678,10 +710,12 @@ def _pad_size(urdf: _Urdf, coords: np.ndarray, given: float | None, what: str, a
     size = 2.0 * min(-float(coords.min()), float(coords.max()))
     if size <= 1e-6:
         raise InputError(
-            urdf.where(f"the TCP is not between the finger pads along {axis} (the pads span "
-                       f"{1000 * coords.min():.1f} to {1000 * coords.max():.1f} mm from it): "
-                       f"give {what} or another TCP")
-        )  # fmt: skip
+            urdf.where(
+                f"the TCP is not between the finger pads along {axis} (the pads span "
+                f"{1000 * coords.min():.1f} to {1000 * coords.max():.1f} mm from it): "
+                f"give {what} or another TCP"
+            )
+        )
     return size
 
 

@@ -345,6 +345,39 @@ def test_primitives_and_a_scaled_mesh(tmp_path):
     assert all(p.is_box for p in g.parts if p.finger_sign)
 
 
+def test_a_stated_tcp_turns_about_its_approach_to_the_closing_axis(tmp_path):
+    path = _write(tmp_path, tcp=False)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xz", [0.2, np.pi / 2]).as_matrix()
+    T[:3, 3] = [0.0, 0.0, 0.09]
+    g = load_gripper_urdf(path, T_root_tcp=T)
+    R = g.T_mount_tcp[:3, :3]
+    assert abs(float(R[:, 1] @ [0.0, 1.0, 0.0])) == pytest.approx(1.0, abs=1e-12)
+    # z: the stated approach made orthogonal to the closing axis y
+    z = T[:3, 2] - T[1, 2] * np.array([0.0, 1.0, 0.0])
+    assert np.allclose(R[:, 2], z / np.linalg.norm(z), atol=1e-12)
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.linalg.det(R) > 0
+
+
+@pytest.mark.parametrize("suffix", ["stl", "obj", "dae"])
+def test_mesh_fingers_give_the_box_fingers_gripper(tmp_path, suffix):
+    """Fingers as unit-cube mesh files scaled to the boxes' sizes (STL, OBJ, COLLADA)."""
+    trimesh.creation.box(extents=(1.0, 1.0, 1.0)).export(tmp_path / f"cube.{suffix}")
+    boxes = load_gripper_urdf(_write(tmp_path, gap=0.004))
+    text = _write(tmp_path, gap=0.004).read_text()
+    mesh = f'<mesh filename="cube.{suffix}" scale="0.02 0.01 0.04"/>'
+    (tmp_path / "meshes.urdf").write_text(text.replace('<box size="0.02 0.01 0.04"/>', mesh))
+    meshes = load_gripper_urdf(tmp_path / "meshes.urdf")
+    assert [p.is_box for p in meshes.parts] == [p.name == "body" for p in meshes.parts]
+    assert meshes.max_width == pytest.approx(boxes.max_width, abs=1e-9)
+    assert meshes.min_width == pytest.approx(boxes.min_width, abs=1e-9)
+    assert np.allclose(meshes.T_mount_tcp, boxes.T_mount_tcp, atol=1e-9)
+    assert meshes.finger_length == pytest.approx(boxes.finger_length, abs=1e-9)
+    for width in (0.004, 0.07):
+        a, b = meshes.mesh(width), boxes.mesh(width)
+        assert np.allclose(a.bounds, b.bounds, atol=1e-9)
+
+
 def test_a_hand_inside_an_arm_urdf_loads_from_its_flange_link():
     """The Panda hand, from panda.urdf's sub-tree below panda_link8, against panda_hand.py."""
     data = example_robot_data_dir()
@@ -406,10 +439,24 @@ def test_errors_name_the_file_and_the_part(tmp_path):
     path.write_text(path.read_text().replace('<axis xyz="0 -1 0"/>', '<axis xyz="0 1 0"/>'))
     assert "same way" in _error(path)
 
-    extra = ('<link name="wrist"><collision><geometry><sphere radius="0.01"/></geometry>'
-             '</collision></link><joint name="turn" type="revolute"><parent link="body"/>'
-             '<child link="wrist"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint>')  # fmt: skip
+    extra = (
+        '<link name="wrist"><collision><geometry><sphere radius="0.01"/></geometry>'
+        '</collision></link><joint name="turn" type="revolute"><parent link="body"/>'
+        '<child link="wrist"/><limit lower="0" upper="1" effort="1" velocity="1"/></joint>'
+    )
     assert "'turn'" in _error(_write(tmp_path, extra=extra))
+
+    path = _write(tmp_path, tcp=False)
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.002, 0.09]
+    assert "2.00 mm off the plane midway" in _error(path, T_root_tcp=T)
+    T[:3, :3] = Rotation.from_euler("x", np.pi / 2).as_matrix()  # z along the closing axis
+    T[:3, 3] = [0.0, 0.0, 0.09]
+    assert "closing axis" in _error(path, T_root_tcp=T)
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.2]  # beyond the fingertips
+    assert "not between the finger pads" in _error(path, T_root_tcp=T)
+    assert "tcp_frame 'left' moves with joint 'left_joint'" in _error(path, tcp_frame="left")
     assert "not found" in _error(tmp_path / "missing.urdf")
 
 
@@ -427,8 +474,10 @@ def _strict_boxes(width: float) -> list[tuple[np.ndarray, np.ndarray]]:
         for T, ext in _finger_at(r, f"finger_{side}_joint", width / 2, f"finger_{side}"):
             T = T_tcp_root @ T
             y = T[1, 3] + np.array([-1, 1]) * ext[1] / 2
-            keep = (max(y[0], width / 2 + PAD_COMPLIANCE), y[1]) if sign > 0 else (
-                y[0], min(y[1], -width / 2 - PAD_COMPLIANCE))  # fmt: skip
+            if sign > 0:
+                keep = (max(y[0], width / 2 + PAD_COMPLIANCE), y[1])
+            else:
+                keep = (y[0], min(y[1], -width / 2 - PAD_COMPLIANCE))
             if keep[1] - keep[0] > 1e-9:
                 T = T.copy()
                 T[1, 3] = (keep[0] + keep[1]) / 2

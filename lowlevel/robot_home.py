@@ -6,9 +6,14 @@ A home is valid when it lies within the joint limits and is collision-free: agai
 :mod:`lowlevel.collision_matrix`) and against the given scene (e.g. the table half-space), the
 jaw at its open width unless told otherwise.
 
-:func:`find_home`'s rule: the neutral configuration (zeros) clipped into the joint limits when
-it is valid and puts the TCP above the table (world ``z > min_tcp_height``, 0 by default: the
-table top is the world's ``z = 0`` plane in this project's scenes); else, among ``samples``
+:func:`find_home`'s rule: first a *ready pose*, the posture a tabletop arm waits in: the TCP
+pointing straight down (its ``z`` axis along the world's ``-z``, its ``x`` along the base's
+``x``) :data:`READY_HEIGHT` above the table, :data:`READY_DISTANCES` in front of the base (along
+its ``x`` axis, in that order), reached by IK from :data:`READY_SEEDS` seeded configurations:
+of the valid solutions, the one whose joint frames stand highest above the table on average
+(elbow up); else the neutral configuration (zeros) clipped into the joint limits when it is
+valid and puts the TCP above the table (world ``z > min_tcp_height``, 0 by default: the table
+top is the world's ``z = 0`` plane in this project's scenes); else, among ``samples``
 configurations drawn uniformly within the limits by ``numpy.random.default_rng(seed)``
 (:func:`lowlevel.collision_matrix.sample_configurations`), the valid one with the TCP above
 the table nearest the middle of the limits (the smallest sum of squared joint offsets from the
@@ -27,7 +32,21 @@ from lowlevel.errors import InputError
 from lowlevel.robot import Robot
 from lowlevel.robot_collision import RobotCollisionChecker
 
-__all__ = ["HomeChoice", "check_home", "find_home"]
+__all__ = [
+    "READY_DISTANCES",
+    "READY_HEIGHT",
+    "READY_SEEDS",
+    "HomeChoice",
+    "check_home",
+    "find_home",
+]
+
+#: Metres in front of the base (along its x axis) of a ready pose's TCP, in the order tried.
+READY_DISTANCES = (0.4, 0.3, 0.5, 0.25, 0.6)
+#: Metres above the table (world z) of a ready pose's TCP.
+READY_HEIGHT = 0.3
+#: IK seeds per ready-pose distance (drawn like the samples, from the same seed).
+READY_SEEDS = 64
 
 
 @dataclass(frozen=True)
@@ -36,7 +55,8 @@ class HomeChoice:
 
     Attributes:
         q: ``(n_arm,)`` float, the home configuration.
-        how: ``"neutral"`` (the neutral configuration clipped into the limits) or
+        how: ``"ready pose, TCP down D m in front of the base"`` (a ready pose),
+            ``"neutral"`` (the neutral configuration clipped into the limits) or
             ``"sampled"`` (the best of the sampled configurations).
         tried: configurations checked (the neutral one, then the samples when it failed).
         seed: seed of the sampler.
@@ -106,6 +126,49 @@ def _valid(
     return ok
 
 
+def _ready_pose(
+    robot: Robot,
+    checker: RobotCollisionChecker,
+    width: float,
+    min_tcp_height: float | None,
+    seed: int,
+) -> HomeChoice | None:
+    """The ready pose of the module docstring, or None when no distance has a valid one."""
+    # cycle: lowlevel.ik imports the robot modules this module's importers load first
+    from lowlevel.ik import IKParams, solve_ik
+
+    T_base = robot.T_world_base
+    x = T_base[:3, 0].copy()
+    x[2] = 0.0
+    if np.linalg.norm(x) < 1e-9:
+        return None  # a base tipped onto its side has no "in front"
+    x /= np.linalg.norm(x)
+    z = np.array([0.0, 0.0, -1.0])
+    target = np.eye(4)
+    target[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    rng = np.random.default_rng(seed)
+    seeds = sample_configurations(robot, READY_SEEDS, rng)
+    tried = 0
+    for d in READY_DISTANCES:
+        target[:3, 3] = [T_base[0, 3] + d * x[0], T_base[1, 3] + d * x[1], READY_HEIGHT]
+        targets = np.repeat(target[None], READY_SEEDS, axis=0)
+        result = solve_ik(robot, targets, seeds, IKParams(n_restarts=1, seed=seed))
+        Q = result.q[result.success]
+        tried += READY_SEEDS
+        if len(Q) == 0:
+            continue
+        Q = Q[_valid(robot, checker, Q, width, min_tcp_height)]
+        if len(Q) == 0:
+            continue
+        # the arm's joints highest above the table: elbow up, clear of the work surface
+        height = robot.joint_frames(Q, width)[:, 1:, 2, 3].mean(axis=1)
+        q = Q[int(np.argmax(height))]
+        return HomeChoice(
+            q.copy(), f"ready pose, TCP down {d:g} m in front of the base", tried, seed
+        )
+    return None
+
+
 def find_home(
     robot: Robot,
     scene: CollisionScene | None = None,
@@ -114,6 +177,7 @@ def find_home(
     *,
     width: float | None = None,
     min_tcp_height: float | None = 0.0,
+    ready: bool = True,
 ) -> HomeChoice:
     """A valid home configuration of ``robot`` by the rule of the module docstring.
 
@@ -124,6 +188,7 @@ def find_home(
         samples: configurations drawn when the neutral one fails, >= 1.
         width: jaw width (m) of the check, default open.
         min_tcp_height: metres, the TCP's world z must exceed it (``None``: any height).
+        ready: try the ready poses first (False: the neutral configuration, then samples).
 
     Raises:
         InputError: naming the robot file and how many configurations were tried, when none
@@ -133,17 +198,23 @@ def find_home(
         raise InputError(f"{_where(robot)}: home samples must be a positive integer")
     w = _width(robot, width)
     checker = RobotCollisionChecker(robot, CollisionScene() if scene is None else scene)
+    choice = _ready_pose(robot, checker, w, min_tcp_height, int(seed)) if ready else None
+    if choice is not None:
+        return choice
+    n_ready = len(READY_DISTANCES) if ready else 0
+    tried = n_ready * READY_SEEDS
     neutral = robot.clip(np.zeros(robot.n_arm))
     if _valid(robot, checker, neutral[None], w, min_tcp_height)[0]:
-        return HomeChoice(neutral, "neutral", 1, int(seed))
+        return HomeChoice(neutral, "neutral", tried + 1, int(seed))
     Q = sample_configurations(robot, int(samples), np.random.default_rng(int(seed)))
     ok = _valid(robot, checker, Q, w, min_tcp_height)
-    tried = 1 + len(Q)
+    tried += 1 + len(Q)
     if not ok.any():
         above = "" if min_tcp_height is None else f" with the TCP above z = {min_tcp_height} m"
         raise InputError(
             f"no collision-free home configuration{above} of {_where(robot)} found: "
-            f"{tried} configurations tried (the neutral one and {len(Q)} samples, seed {seed})"
+            f"{tried} configurations tried ({n_ready} ready poses, the neutral one and "
+            f"{len(Q)} samples, seed {seed})"
         )
     lo, hi = Q.min(axis=0), Q.max(axis=0)  # the sampled span (the limits, a turn when wider)
     mid = (robot.q_lower + robot.q_upper) / 2.0

@@ -143,6 +143,10 @@ class RobotDescription:
         q_home: ``(n,)`` float, the home configuration (radians), or None.
         gripper: the gripper as planned.
         config: the shipped configuration's name, or None for a robot given by its URDF.
+        srdf: the SRDF whose disabled pairs the planner skipped (a package URL or path), or
+            None.
+        disabled_collisions: link pairs the planner skipped besides the SRDF's and adjacent
+            ones (a computed collision matrix), ``frozenset({a, b})`` each.
     """
 
     name: str
@@ -153,8 +157,11 @@ class RobotDescription:
     q_home: np.ndarray | None
     gripper: GripperDescription
     config: str | None = None
+    srdf: str | None = None
+    disabled_collisions: frozenset[frozenset[str]] = frozenset()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "disabled_collisions", frozenset(self.disabled_collisions))
         object.__setattr__(self, "T_world_base", _frozen(self.T_world_base))
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
         object.__setattr__(self, "q_home", _frozen_or_none(self.q_home))
@@ -385,6 +392,10 @@ def describe_world(world: World, goals: Iterable[str] | None = None) -> Plan:
         q_home=robot.q_home,
         gripper=describe_gripper(world.gripper, robot),
         config=scene.robot.name if scene.robot.urdf is None else None,
+        srdf=None if robot.srdf_path is None else portable_reference(robot.srdf_path, None),
+        disabled_collisions=(
+            world.robot_setup.computed_pairs if world.robot_setup is not None else frozenset()
+        ),
     )
     obstacles = []
     for o in scene.obstacles:

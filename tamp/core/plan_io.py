@@ -6,12 +6,12 @@ A plan is a :class:`~tamp.core.plan.Plan`; :func:`plan_json` writes it as the fi
 The other functions here write the tiers' objects as their entries of a plan file (key poses,
 trajectories, actions).
 
-The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/5"``) is defined once, as
+The format (:data:`~tamp.formats.PLAN_FORMAT`, ``"reorient-plan/6"``) is defined once, as
 typed models, in :mod:`tamp.formats` (``tamp schema plan`` prints its JSON Schema). Layout
 (poses row-major 4x4, metres, radians)::
 
     {
-      "format": "reorient-plan/5",
+      "format": "reorient-plan/6",
       "robot": {"name", "urdf", "tcp_frame", "base_pose", "joint_names", "home", "config",
                 "gripper": {"name", "in_urdf", "min_width", "max_width", "jaw_axis",
                             "finger_length", "pad_width", "flange_frame", "T_flange_tcp",
@@ -206,6 +206,8 @@ def _robot_json(r: RobotDescription) -> dict:
         "home": None if r.q_home is None else r.q_home.tolist(),
         "gripper": _gripper_json(r.gripper),
         "config": r.config,
+        "srdf": r.srdf,
+        "disabled_collisions": sorted(sorted(p) for p in r.disabled_collisions),
     }
 
 
@@ -219,6 +221,8 @@ def _robot(data: Mapping) -> RobotDescription:
         q_home=data.get("home"),
         gripper=_gripper(data["gripper"]),
         config=data.get("config"),
+        srdf=data.get("srdf"),
+        disabled_collisions=frozenset(frozenset(p) for p in data.get("disabled_collisions", [])),
     )
 
 

@@ -8,11 +8,20 @@ scene file. The table is the plane ``z = 0`` of the world frame::
 
     [robot]                      # optional; defaults shown
     name = "panda"               # a shipped configuration ("panda", "ur5") ...
-    # urdf = "my_robot.urdf"     # ... or any URDF with its TCP frame
-    # tcp_frame = "tool_tcp"
     gripper = "panda"            # gripper model used by the grasp planner
     base = { xyz = [0.0, 0.0, 0.0] }
     # home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+
+    # ... or your own arm (instead of name; docs/own_robot.md):
+    # urdf = "package://my_arm_description/urdf/arm.urdf"   # or a path
+    # srdf = "arm.srdf"          # optional: else a collision matrix is computed
+    # flange = "tool0"           # the frame the gripper mounts on ...
+    # gripper = "robotiq85"      # ... a catalogue gripper, or { urdf = "hand.urdf" }
+    # T_flange_tcp = { xyz = [0, 0, 0.15] }  # optional: else the gripper's own mount
+    # tcp_frame = "hand_tcp"     # instead of flange: a URDF that carries its hand
+    # arm_joints = ["j1", ...]   # optional: else the chain from the base to the flange
+    # home = [...]               # optional: else the SRDF's, else one found and reported
+    # limits.j1 = { velocity = 1.0, acceleration = 2.0 }   # overrides of the URDF's
 
     [planner]                    # optional; mid-level parameters
     mu = 0.3                     # friction coefficient
@@ -68,6 +77,7 @@ from __future__ import annotations
 
 import os
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal
@@ -76,12 +86,14 @@ import numpy as np
 from pydantic import ValidationError
 
 from lowlevel.errors import InputError
+from lowlevel.urdf_source import JointLimits
 from midlevel.placements import PlacementParams
 from midlevel.regrasp import RegraspSpot
 from tamp.core.goals import placement_goal_pose
 from tamp.formats import (
     PlacementGoalTable,
     PoseTable,
+    RobotSection,
     SceneFile,
     format_validation_error,
     is_mesh_file,
@@ -93,6 +105,7 @@ __all__ = [
     "PoseSpec",
     "PlacementGoal",
     "RobotSpec",
+    "GripperUrdfSpec",
     "ObstacleSpec",
     "ObjectSpec",
     "RegraspSpot",
@@ -125,15 +138,42 @@ class PoseSpec:
 
 
 @dataclass(frozen=True)
+class GripperUrdfSpec:
+    """A gripper given by its own URDF (a resolved path): the TCP link, finger joints, name
+    (``None``: derived from the URDF)."""
+
+    urdf: str
+    tcp_frame: str | None = None
+    finger_joints: tuple[str, ...] | None = None
+    name: str | None = None
+
+
+@dataclass(frozen=True)
 class RobotSpec:
-    """Which robot, where. ``urdf``/``tcp_frame`` override the shipped configuration."""
+    """Which robot, where: a shipped configuration (``name``), or an arm by its ``urdf``
+    (resolved path) with an optional ``srdf``, the ``flange`` frame its gripper mounts on at
+    ``T_flange_tcp`` (``None``: the gripper's mount) or, for a URDF carrying its hand,
+    ``tcp_frame``; ``arm_joints`` (``None``: the SRDF's group, else the chain to the flange),
+    ``home`` (``None``: the SRDF's state, else found), per-joint ``limits``."""
 
     name: str = "panda"
     urdf: str | None = None
     tcp_frame: str | None = None
-    gripper: str = "panda"
+    gripper: str | GripperUrdfSpec = "panda"
     T_world_base: np.ndarray = field(default_factory=lambda: np.eye(4))
     home: tuple[float, ...] | None = None
+    srdf: str | None = None
+    flange: str | None = None
+    T_flange_tcp: np.ndarray | None = None
+    arm_joints: tuple[str, ...] | None = None
+    limits: Mapping[str, JointLimits] = field(default_factory=dict)
+
+    @property
+    def gripper_name(self) -> str:
+        """The gripper's catalogue name, or its URDF's file stem."""
+        if isinstance(self.gripper, str):
+            return self.gripper
+        return self.gripper.name or Path(self.gripper.urdf).stem
 
 
 @dataclass(frozen=True)
@@ -273,22 +313,53 @@ def _placement_goal(
         raise InputError(f"{where}: {exc}") from None
 
 
+def _robot_spec(r: RobotSection, base: Path) -> RobotSpec:
+    """The :class:`RobotSpec` of ``[robot]`` (file references resolved against ``base``)."""
+    T_world_base = r.base.transform() if r.base is not None else np.eye(4)
+    home = tuple(r.home) if r.home is not None else None
+    if r.urdf is None:
+        name = r.name or "panda"
+        catalogue = r.gripper or ("panda" if name == "panda" else "robotiq85")
+        if not isinstance(catalogue, str):
+            raise InputError("[robot].gripper: a gripper URDF needs an arm given by urdf")
+        return RobotSpec(name=name, gripper=catalogue, T_world_base=T_world_base, home=home)
+    g = r.gripper
+    assert g is not None  # the schema requires a gripper with a urdf
+    gripper: str | GripperUrdfSpec = (
+        g
+        if isinstance(g, str)
+        else GripperUrdfSpec(
+            urdf=str(resolve_reference(g.urdf, base, field="robot.gripper.urdf")),
+            tcp_frame=g.tcp_frame,
+            finger_joints=None if g.finger_joints is None else tuple(g.finger_joints),
+            name=g.name,
+        )
+    )
+    urdf = resolve_reference(r.urdf, base, field="robot.urdf")
+    return RobotSpec(
+        name=urdf.stem,
+        urdf=str(urdf),
+        tcp_frame=r.tcp_frame,
+        gripper=gripper,
+        T_world_base=T_world_base,
+        home=home,
+        srdf=None if r.srdf is None else str(resolve_reference(r.srdf, base, field="robot.srdf")),
+        flange=r.flange,
+        T_flange_tcp=None if r.T_flange_tcp is None else r.T_flange_tcp.transform(),
+        arm_joints=None if r.arm_joints is None else tuple(r.arm_joints),
+        limits={
+            j: JointLimits(e.lower, e.upper, e.velocity, e.acceleration)
+            for j, e in r.limits.items()
+        },
+    )
+
+
 def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     """A :class:`Scene` from a validated :class:`~tamp.formats.SceneFile` (paths relative to
     ``path``'s folder)."""
     base = path.parent if path is not None else Path.cwd()
     label = str(path) if path is not None else "scene"
-    r = model.robot
-    robot = RobotSpec(
-        name=r.name,
-        urdf=str(resolve_reference(r.urdf, base, field="robot.urdf"))
-        if r.urdf is not None
-        else None,
-        tcp_frame=r.tcp_frame,
-        gripper=r.gripper or ("panda" if r.name == "panda" else "robotiq85"),
-        T_world_base=r.base.transform() if r.base is not None else np.eye(4),
-        home=tuple(r.home) if r.home is not None else None,
-    )
+    robot = _robot_spec(model.robot, base)
     p = model.planner
     planner = PlannerSpec(
         mu=p.mu,

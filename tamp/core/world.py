@@ -14,42 +14,21 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from lowlevel.collision import CollisionScene
-from lowlevel.errors import InputError
 from lowlevel.robot import Robot
-from lowlevel.robots import ROBOT_NAMES, load_robot
-from lowlevel.tool import Tool, ToolPart
 from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
 from midlevel.fixtures import load_fixture
 from midlevel.grasps import GraspParams
-from midlevel.gripper import JAW_AXIS, Gripper, get_gripper
+from midlevel.gripper import Gripper
 from midlevel.objects import ObjectModel, load_object
 from midlevel.placements import PlacementParams, object_radius
 from midlevel.regions import GraspRegion, catalogue_grasp_region
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from midlevel.stability import required_margin
 from tamp.core.goal_support import goal_support
+from tamp.core.robot_setup import RobotSetup, build_robot
 from tamp.core.scene import Scene
 
-__all__ = ["World", "build_world", "hand_tool"]
-
-
-def hand_tool(gripper: Gripper) -> Tool:
-    """A :class:`lowlevel.tool.Tool` holding every part of ``gripper``, mounted with the
-    gripper's ``T_mount_tcp``: the rigid parts, and the fingers as parts sliding by
-    ``finger_sign * width / 2`` along the gripper's jaw axis (:data:`midlevel.gripper.JAW_AXIS`
-    in the TCP frame), so that the robot's collision model poses them at the jaw width of
-    each configuration; widths are clipped to the gripper's stroke."""
-    T_mount_tcp = np.asarray(gripper.T_mount_tcp, dtype=np.float64)
-    parts = tuple(
-        ToolPart(p.name, p.vertices, p.faces, T_mount_tcp @ p.T_tcp_part_closed, p.finger_sign)
-        for p in gripper.parts
-    )
-    return Tool(
-        parts,
-        T_mount_tcp,
-        jaw_axis=T_mount_tcp[:3, :3] @ JAW_AXIS,
-        width_limits=(float(gripper.min_width), float(gripper.max_width)),
-    )
+__all__ = ["World", "build_world"]
 
 
 @dataclass
@@ -63,6 +42,7 @@ class World:
         collision: the static world: the table half-space ``"table"`` and the obstacles.
         objects: object name -> :class:`~midlevel.objects.ObjectModel`.
         obstacle_models: obstacle name -> its mesh model (for pictures and validation).
+        robot_setup: how the robot was configured (home, self-collision pairs; reported).
     """
 
     scene: Scene
@@ -76,6 +56,7 @@ class World:
     cache_hits: dict[str, bool] = field(default_factory=dict)
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     _solvers: dict[str, RegraspSolver] = field(default_factory=dict)
+    robot_setup: RobotSetup | None = None
 
     @property
     def placement_params(self) -> PlacementParams:
@@ -176,26 +157,7 @@ def build_world(
     scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
 ) -> World:
     """Load the robot, gripper, obstacles and objects named by ``scene``."""
-    spec = scene.robot
-    gripper = get_gripper(spec.gripper)
-    if spec.urdf is not None:
-        if not spec.tcp_frame:
-            raise InputError("[robot]: a custom urdf needs tcp_frame")
-        robot = Robot.from_urdf(spec.urdf, spec.tcp_frame, T_world_base=spec.T_world_base)
-    elif spec.name == "panda":
-        robot = load_robot("panda", T_world_base=spec.T_world_base)
-    elif spec.name in ROBOT_NAMES:
-        robot = load_robot(spec.name, T_world_base=spec.T_world_base, tool=hand_tool(gripper))
-    else:
-        raise InputError(f"[robot]: unknown robot {spec.name!r}; known: {', '.join(ROBOT_NAMES)}")
-    if spec.home is not None:
-        home = np.asarray(spec.home, dtype=np.float64)
-        if home.shape != (robot.n_arm,):
-            raise InputError(f"[robot].home needs {robot.n_arm} joint values, got {home.shape[0]}")
-        if not robot.within_limits(home):
-            raise InputError("[robot].home is outside the joint limits")
-        robot.q_home = home
-
+    setup = build_robot(scene.robot, cache_dir=cache_dir, use_cache=use_cache)
     collision = CollisionScene()
     collision.add_halfspace("table")
     obstacle_models: dict[str, ObjectModel] = {}
@@ -206,4 +168,14 @@ def build_world(
     objects = {name: load_object(o.mesh, scale=o.scale) for name, o in scene.objects.items()}
     for name, obj in objects.items():
         objects[name] = replace(obj, name=name)
-    return World(scene, robot, gripper, collision, objects, obstacle_models, cache_dir, use_cache)
+    return World(
+        scene,
+        setup.robot,
+        setup.gripper,
+        collision,
+        objects,
+        obstacle_models,
+        cache_dir,
+        use_cache,
+        robot_setup=setup,
+    )

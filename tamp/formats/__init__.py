@@ -79,6 +79,8 @@ from tamp.formats.references import (
 from tamp.formats.scene import (
     SCENE_FORMAT,
     GraspRegionEntry,
+    GripperUrdfEntry,
+    JointLimitEntry,
     ObjectEntry,
     ObstacleEntry,
     PlacementGoalTable,
@@ -102,6 +104,8 @@ __all__ = [
     "MESH_SUFFIXES",
     "RIGID_TOL",
     "PoseTable",
+    "GripperUrdfEntry",
+    "JointLimitEntry",
     "RobotSection",
     "PlannerSection",
     "ObstacleEntry",

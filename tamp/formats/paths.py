@@ -39,6 +39,8 @@ __all__ = [
     "FileAccess",
     "example_robot_data_share",
     "find_package",
+    "package_root",
+    "package_of",
     "resolve_package_url",
     "resolve_reference",
     "check_access",
@@ -190,6 +192,33 @@ def find_package(name: str) -> tuple[Path | None, str]:
         f"AMENT_PREFIX_PATH: {', '.join(f'{p}/share' for p in ament) if ament else 'not set'}"
     )
     return None, searched
+
+
+def package_root(name: str) -> Path:
+    """The folder of package ``name`` (:func:`find_package`), the resolver robot and gripper
+    URDFs' ``package://`` meshes go through.
+
+    Raises:
+        InputError: naming the package and what was searched.
+    """
+    folder, searched = find_package(name)
+    if folder is None:
+        if name == ERD_PACKAGE:
+            raise InputError(f"the {ERD_PACKAGE} package is not installed")
+        raise InputError(f"unknown package {name!r} (searched {searched})")
+    return folder
+
+
+def package_of(path: str | os.PathLike) -> tuple[str, Path] | None:
+    """``(name, folder)`` of the ROS package a file lies in: the nearest folder above it with
+    a ``package.xml`` whose package :func:`find_package` finds there (so that a package URL
+    written for it resolves back to it), else None."""
+    p = Path(path).resolve()
+    for folder in p.parents:
+        if (folder / "package.xml").is_file():
+            found, _ = find_package(folder.name)
+            return (folder.name, folder) if found == folder else None
+    return None
 
 
 def resolve_package_url(url: str, field: str = "package URL") -> Path:

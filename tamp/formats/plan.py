@@ -57,13 +57,14 @@ __all__ = [
 ]
 
 #: The plan file version this code writes and reads.
-PLAN_FORMAT = "reorient-plan/5"
+PLAN_FORMAT = "reorient-plan/6"
 #: Plan versions that existed; only :data:`PLAN_FORMAT` is read.
 PLAN_FORMATS_KNOWN = (
     "reorient-plan/1",
     "reorient-plan/2",
     "reorient-plan/3",
     "reorient-plan/4",
+    "reorient-plan/5",
     PLAN_FORMAT,
 )
 #: Key-pose kinds (the values of :class:`midlevel.keyposes.KeyPoseKind`).
@@ -175,6 +176,18 @@ class PlanRobot(StrictModel):
     home: list[Number] | None = None
     gripper: PlanGripper
     config: Name | None = Field(None, description="shipped configuration, or null for urdf")
+    srdf: str | None = Field(
+        None,
+        description="the SRDF whose disabled collision pairs the planner skipped (package URL "
+        "or path relative to the plan); null: none, or the description package's "
+        "srdf/<urdf stem>.srdf for a shipped configuration",
+    )
+    disabled_collisions: list[Annotated[list[Name], Field(min_length=2, max_length=2)]] = Field(
+        [],
+        description="link pairs (URDF links or gripper parts) the planner never checked "
+        "against each other besides the SRDF's and adjacent ones: a collision matrix computed "
+        "for a URDF without SRDF",
+    )
 
 
 class PlanObstacle(StrictModel):
@@ -309,7 +322,7 @@ class PlanPddl(StrictModel):
 class PlanHeader(StrictModel):
     """Everything of a plan file but its actions (read once per plan by the validator)."""
 
-    format: Literal["reorient-plan/5"]
+    format: Literal["reorient-plan/6"]
     robot: PlanRobot
     world: PlanWorld
     objects: dict[Name, PlanObject]

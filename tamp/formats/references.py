@@ -10,7 +10,7 @@ from pathlib import Path
 
 from tamp.formats.paths import ERD_PACKAGE as _ERD
 from tamp.formats.paths import PACKAGE_SCHEME as _PACKAGE
-from tamp.formats.paths import example_robot_data_share
+from tamp.formats.paths import example_robot_data_share, package_of
 from tamp.formats.paths import resolve_reference as _resolve
 
 __all__ = ["MESH_SUFFIXES", "is_mesh_file", "portable_reference", "resolve_reference"]
@@ -26,8 +26,9 @@ def is_mesh_file(ref: str) -> bool:
 
 def portable_reference(path: str | os.PathLike, base_dir: str | os.PathLike | None) -> str:
     """How a plan stores the file ``path``: a package URL when it lies in the
-    example-robot-data share folder, else a path relative to ``base_dir`` (the plan's folder),
-    or the absolute path when ``base_dir`` is None."""
+    example-robot-data share folder or in a ROS package found on ``ROS_PACKAGE_PATH`` /
+    ``AMENT_PREFIX_PATH`` (:func:`tamp.formats.paths.package_of`), else a path relative to
+    ``base_dir`` (the plan's folder), or the absolute path when ``base_dir`` is None."""
     p = Path(path)
     if str(path).startswith(_PACKAGE):
         return str(path)
@@ -35,6 +36,10 @@ def portable_reference(path: str | os.PathLike, base_dir: str | os.PathLike | No
     share = example_robot_data_share()
     if share is not None and p.is_relative_to(share):
         return f"{_PACKAGE}{_ERD}/{p.relative_to(share).as_posix()}"
+    package = package_of(p)
+    if package is not None:
+        name, folder = package
+        return f"{_PACKAGE}{name}/{p.relative_to(folder).as_posix()}"
     if base_dir is None:
         return str(p)
     return Path(os.path.relpath(p, Path(base_dir).resolve())).as_posix()

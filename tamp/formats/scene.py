@@ -31,6 +31,8 @@ __all__ = [
     "PoseTable",
     "PlacementGoalTable",
     "GoalTable",
+    "JointLimitEntry",
+    "GripperUrdfEntry",
     "RobotSection",
     "PlannerSection",
     "ObstacleEntry",
@@ -112,18 +114,114 @@ GoalTable = Annotated[
 ]
 
 
-class RobotSection(StrictModel):
-    """``[robot]``: a shipped configuration by ``name``, or any ``urdf`` with its ``tcp_frame``."""
+class JointLimitEntry(StrictModel):
+    """``[robot.limits.JOINT]``: a joint's limits overriding the URDF's (each optional)."""
 
-    name: Name = Field(default="panda", description="shipped configuration: 'panda' or 'ur5'")
-    urdf: Name | None = Field(default=None, description="URDF path relative to the scene file")
-    tcp_frame: Name | None = None
-    gripper: Name | None = Field(
+    lower: Number | None = Field(default=None, description="position, rad or m")
+    upper: Number | None = Field(default=None, description="position, rad or m")
+    velocity: Positive | None = Field(default=None, description="rad/s or m/s")
+    acceleration: Positive | None = Field(default=None, description="rad/s^2 or m/s^2")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.lower is not None and self.upper is not None and self.lower >= self.upper:
+            raise PydanticCustomError("limits", "lower must be below upper", {})
+        return self
+
+
+class GripperUrdfEntry(StrictModel):
+    """``gripper = { urdf = ... }``: a parallel-jaw gripper given by its own URDF (its root
+    link mounts on the arm's flange; prismatic finger joints, or one mimicking the other)."""
+
+    urdf: Name = Field(description="gripper URDF: path relative to the scene file, or package URL")
+    tcp_frame: Name | None = Field(
+        default=None, description="the gripper's TCP link; default: between the finger pads"
+    )
+    finger_joints: list[Name] | None = Field(
+        default=None, description="the prismatic finger joints; default: every prismatic joint"
+    )
+    name: Name | None = None
+
+
+class RobotSection(StrictModel):
+    """``[robot]``: a shipped configuration by ``name``, or any arm by ``urdf``.
+
+    With ``urdf``, the gripper is mounted on ``flange`` (at ``T_flange_tcp``, default the
+    gripper's own mount); a URDF that carries its hand gives ``tcp_frame`` instead."""
+
+    name: Name | None = Field(
+        default=None, description="shipped configuration: 'panda' (default) or 'ur5'"
+    )
+    urdf: Name | None = Field(
+        default=None, description="URDF: path relative to the scene file, or package URL"
+    )
+    srdf: Name | None = Field(
         default=None,
-        description="gripper model ('panda', 'robotiq85'); default: the robot's own hand",
+        description="SRDF (disabled collision pairs, planning group, home state); default: "
+        "a collision matrix computed from the URDF",
+    )
+    tcp_frame: Name | None = Field(
+        default=None, description="TCP frame of a URDF that carries its own hand"
+    )
+    flange: Name | None = Field(default=None, description="URDF frame the gripper mounts on")
+    T_flange_tcp: PoseTable | None = Field(
+        default=None, description="the TCP in the flange frame; default: the gripper's mount"
+    )
+    gripper: Name | GripperUrdfEntry | None = Field(
+        default=None,
+        description="gripper model ('panda', 'robotiq85') or { urdf = ... }; default: the "
+        "robot's own hand",
+    )
+    arm_joints: Annotated[list[Name], Field(min_length=1)] | None = Field(
+        default=None,
+        description="the planning joints; default: the SRDF's group, else the chain from the "
+        "base link to the flange",
     )
     base: PoseTable | None = None
-    home: list[Number] | None = Field(default=None, description="home joint angles, radians")
+    home: list[Number] | None = Field(
+        default=None,
+        description="home joint values (rad or m); default: the SRDF's home state, else a "
+        "collision-free configuration found and reported",
+    )
+    limits: dict[Name, JointLimitEntry] = Field(
+        default={}, description="per joint, limits overriding the URDF's"
+    )
+
+    @model_validator(mode="after")
+    def _one_robot(self):
+        if self.urdf is None:
+            for key in ("srdf", "tcp_frame", "flange", "T_flange_tcp", "arm_joints"):
+                if getattr(self, key) is not None:
+                    raise PydanticCustomError(
+                        "robot", "{key} needs urdf (a shipped robot has its own)", {"key": key}
+                    )
+            if self.limits:
+                raise PydanticCustomError("robot", "limits needs urdf", {})
+            return self
+        if self.name is not None:
+            raise PydanticCustomError(
+                "robot", "give name (a shipped robot) or urdf (your own), not both", {}
+            )
+        if self.tcp_frame is None and self.flange is None:
+            raise PydanticCustomError(
+                "robot",
+                "a urdf needs flange (the frame the gripper mounts on) or tcp_frame (the TCP "
+                "of a URDF that carries its hand)",
+                {},
+            )
+        if self.tcp_frame is not None and self.flange is not None:
+            raise PydanticCustomError(
+                "robot",
+                "give flange (a gripper mounted on it) or tcp_frame (a hand in the URDF), not both",
+                {},
+            )
+        if self.tcp_frame is not None and self.T_flange_tcp is not None:
+            raise PydanticCustomError("robot", "T_flange_tcp needs flange, not tcp_frame", {})
+        if self.gripper is None:
+            raise PydanticCustomError(
+                "robot", "a urdf needs gripper (a catalogue name or { urdf = ... })", {}
+            )
+        return self
 
 
 class PlannerSection(StrictModel):

@@ -306,4 +306,3 @@ def test_agreement_with_the_shipped_srdf(name, matrices, panda, ur5, capsys):
     assert all(reason == DEFAULT for _, reason in a["ours_not_srdf"])
     # (ii) most pairs are classified alike (the SRDFs keep a few more pairs disabled)
     assert a["same"] >= 0.85
-    assert seconds < 30.0

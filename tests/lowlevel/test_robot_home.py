@@ -12,7 +12,7 @@ from lowlevel.collision_matrix import compute_collision_matrix, sample_configura
 from lowlevel.errors import InputError
 from lowlevel.robot import Robot
 from lowlevel.robot_collision import RobotCollisionChecker
-from lowlevel.robot_home import check_home, find_home
+from lowlevel.robot_home import READY_DISTANCES, READY_HEIGHT, READY_SEEDS, check_home, find_home
 from lowlevel.robot_loading import example_robot_data_dir
 from lowlevel.robots import load_robot
 
@@ -76,17 +76,17 @@ def test_a_home_outside_the_limits_names_the_joint(ur5):
 
 def test_find_home_prefers_the_neutral_configuration(ur5):
     # no table and no height condition: zeros are free
-    choice = find_home(ur5, min_tcp_height=None)
+    choice = find_home(ur5, min_tcp_height=None, ready=False)
     np.testing.assert_array_equal(choice.q, ur5.clip(np.zeros(ur5.n_arm)))
     assert choice.how == "neutral" and choice.tried == 1
     # at zeros the UR5's flange hangs just below its base's height: not a home above the table
     assert ur5.fk(choice.q)[2, 3] < 0.0
-    assert find_home(ur5, samples=200).how == "sampled"
+    assert find_home(ur5, samples=200, ready=False).how == "sampled"
 
 
 def test_find_home_samples_when_the_neutral_one_fails(ur5):
     table = _table()
-    choice = find_home(ur5, table, seed=4, samples=500)
+    choice = find_home(ur5, table, seed=4, samples=500, ready=False)
     assert choice.how == "sampled" and choice.tried == 501 and choice.seed == 4
     checker = RobotCollisionChecker(ur5, table)
     assert checker.is_valid(choice.q, ur5.width_limits[1])
@@ -104,13 +104,37 @@ def test_find_home_samples_when_the_neutral_one_fails(ur5):
     assert best is not None
     np.testing.assert_array_equal(choice.q, best[1])
     # the same seed, the same home
-    np.testing.assert_array_equal(find_home(ur5, table, seed=4, samples=500).q, choice.q)
+    np.testing.assert_array_equal(
+        find_home(ur5, table, seed=4, samples=500, ready=False).q, choice.q
+    )
 
 
 def test_find_home_says_how_many_it_tried(ur5):
     cage = _table()
     cage.add_box("cage", [3.0, 3.0, 3.0])  # every moving link inside a box
     with pytest.raises(InputError, match=r"ur5_joint_limited_robot\.urdf.*41 configurations"):
+        find_home(ur5, cage, samples=40, ready=False)
+    tried = len(READY_DISTANCES) * READY_SEEDS + 41
+    with pytest.raises(InputError, match=rf"{tried} configurations tried \(5 ready poses"):
         find_home(ur5, cage, samples=40)
+
+
+def test_find_home_first_looks_for_a_ready_pose_elbow_up(ur5):
+    table = _table()
+    choice = find_home(ur5, table, seed=0)
+    assert choice.how.startswith("ready pose")
+    distance = float(choice.how.split("down ")[1].split(" m")[0])
+    assert distance in READY_DISTANCES
+    T = ur5.fk(choice.q)
+    # the TCP points straight down, READY_HEIGHT above the table, in front of the base
+    np.testing.assert_allclose(T[:3, 2], [0.0, 0.0, -1.0], atol=1e-3)
+    base = ur5.T_world_base
+    np.testing.assert_allclose(T[:3, 3], base[:3, 3] + [distance, 0, READY_HEIGHT], atol=1e-3)
+    assert RobotCollisionChecker(ur5, table).is_valid(choice.q, ur5.width_limits[1])
+    # elbow up: the elbow joint's frame stands above the shoulder's
+    frames = ur5.link_poses(choice.q)
+    assert frames["forearm_link"][2, 3] > frames["upper_arm_link"][2, 3]
+    # the same seed, the same home
+    np.testing.assert_array_equal(find_home(ur5, table, seed=0).q, choice.q)
     with pytest.raises(InputError, match="positive integer"):
         find_home(ur5, samples=0)

@@ -22,7 +22,7 @@ from midlevel.gripper import JAW_AXIS, PAD_COMPLIANCE, Gripper, get_gripper
 from midlevel.gripper_urdf import enclosing_package_resolver, load_gripper_urdf
 from midlevel.objects import load_object
 from midlevel.panda_hand import PANDA_MAX_WIDTH, panda_hand
-from tamp.core.world import hand_tool
+from tamp.core.robot_setup import hand_tool
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "examples" / "robots" / "grippers" / "parallel_gripper_85"

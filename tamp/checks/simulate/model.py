@@ -36,7 +36,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -191,6 +191,31 @@ def _urdf_text(path: Path) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+#: Mesh files MuJoCo reads itself; others (COLLADA ``.dae``) are read with trimesh and given
+#: to MuJoCo as vertices and faces.
+_MUJOCO_MESH_SUFFIXES = (".stl", ".obj", ".msh")
+
+
+def _inline_foreign_meshes(spec, urdf: Path) -> None:
+    """Give MuJoCo the vertices and faces of every mesh file it cannot read (``.dae``)."""
+    # heavy: trimesh, only for a robot with meshes MuJoCo does not read
+    import trimesh
+
+    for mesh in spec.meshes:
+        if not mesh.file or mesh.file.lower().endswith(_MUJOCO_MESH_SUFFIXES):
+            continue
+        try:
+            # a Trimesh with force="mesh" (typed as any geometry)
+            tm = cast(trimesh.Trimesh, trimesh.load(mesh.file, force="mesh"))
+        except Exception as exc:  # trimesh raises many types on broken files
+            raise InputError(
+                f"robot.urdf: cannot read mesh {mesh.file} of {urdf.name}: {exc}"
+            ) from None
+        mesh.file = ""
+        mesh.uservert = np.asarray(tm.vertices, dtype=np.float64).ravel().tolist()
+        mesh.userface = np.asarray(tm.faces, dtype=np.int32).ravel().tolist()
+
+
 def _add_parts(spec, body, decomposition, name: str, friction: float, group: tuple[int, int]):
     """Collision geoms of ``decomposition`` on ``body`` (the parts in the body frame)."""
     mujoco = import_mujoco()
@@ -283,6 +308,7 @@ def _robot_spec(mujoco, plan: PlanFile, base_dir, mu: float):
         spec = mujoco.MjSpec.from_string(_urdf_text(urdf))
     except ValueError as exc:
         raise InputError(f"robot.urdf: MuJoCo cannot read {urdf.name}: {exc}") from None
+    _inline_foreign_meshes(spec, urdf)
     spec.option.timestep = TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC

@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,8 +39,16 @@ from tamp.formats import (
     format_validation_error,
     resolve_reference,
 )
+from tamp.formats.paths import find_package
 
-__all__ = ["GripperPart", "ReplayGripper", "ReplayRobot", "load_plan_robot", "robot_block"]
+__all__ = [
+    "GripperPart",
+    "ReplayGripper",
+    "ReplayRobot",
+    "load_plan_robot",
+    "robot_block",
+    "urdf_package_dirs",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,6 +140,25 @@ class ReplayGripper:
         return T
 
 
+def urdf_package_dirs(urdf: Path) -> list[str]:
+    """The folders pinocchio resolves ``urdf``'s ``package://NAME/...`` meshes from
+    (``<folder>/NAME/...``): the example-robot-data share's parent, each package the URDF
+    names where the plan's package URLs find it (ROS_PACKAGE_PATH, AMENT_PREFIX_PATH), and
+    the folders above the URDF's own package."""
+    share = example_robot_data_share()
+    pkg = [str(p) for p in (share.parent if share else None, urdf.parent.parent) if p]
+    pkg.append(str(urdf.parent.parent.parent))
+    try:
+        text = urdf.read_text()
+    except OSError as exc:
+        raise PlanFormatError(f"robot.urdf {urdf}: {exc}") from None
+    for name in sorted(set(re.findall(r"package://([^/\"']+)/", text))):
+        folder, _ = find_package(name)
+        if folder is not None and folder.name == name:
+            pkg.append(str(folder.parent))
+    return pkg
+
+
 def robot_block(spec: PlanRobot | dict) -> PlanRobot:
     """The typed ``robot`` block (a dict is validated; errors name ``robot...``)."""
     if isinstance(spec, PlanRobot):
@@ -158,7 +186,8 @@ def _urdf_path(spec: PlanRobot, base_dir: str | Path | None) -> Path:
 def _spec_key(spec: PlanRobot, base_dir: str | Path | None) -> tuple:
     gripper = hashlib.sha1(spec.gripper.model_dump_json().encode()).hexdigest()
     urdf = str(_urdf_path(spec, base_dir))
-    return (urdf, spec.tcp_frame, tuple(spec.joint_names), gripper)
+    pairs = tuple(sorted(tuple(sorted(p)) for p in spec.disabled_collisions))
+    return (urdf, spec.tcp_frame, tuple(spec.joint_names), gripper, spec.srdf, pairs)
 
 
 class ReplayRobot:
@@ -198,17 +227,18 @@ class ReplayRobot:
         self._jaw_limits(model, jaw)
         self._q_neutral = np.array(pin.neutral(model), dtype=np.float64)
         self._hand_geometry(model, geom, geom_links, jaw, tool_names)
-        self.n_self_pairs = self._self_collision_pairs(model, geom, geom_links, urdf, tool_names)
+        self.n_self_pairs = self._self_collision_pairs(
+            model, geom, geom_links, self._srdf(spec, urdf, base_dir), spec, tool_names
+        )
         self.model = model
         self.geom_model = geom
 
     @staticmethod
     def _load_urdf(urdf: Path):
-        """``(model, collision geometry)`` of the URDF file ``urdf`` (pinocchio), its meshes
-        found in the example-robot-data share folder or beside the URDF's package."""
-        share = example_robot_data_share()
-        pkg = [str(p) for p in (share.parent if share else None, urdf.parent.parent) if p]
-        pkg.append(str(urdf.parent.parent.parent))
+        """``(model, collision geometry)`` of the URDF file ``urdf`` (pinocchio), its
+        ``package://`` meshes found where the plan's package URLs are (the example-robot-data
+        share folder, ROS_PACKAGE_PATH, AMENT_PREFIX_PATH) or beside the URDF's package."""
+        pkg = urdf_package_dirs(urdf)
         try:
             model = pin.buildModelFromUrdf(str(urdf))
             geom = pin.buildGeomFromUrdf(model, str(urdf), pin.COLLISION, package_dirs=pkg)
@@ -259,21 +289,27 @@ class ReplayRobot:
         return tool_names
 
     def _arm_joints(self, model, spec: PlanRobot, urdf: Path) -> list[int]:
-        """The arm's joint ids (``spec.joint_names``, 1-dof each), with their indices and
-        position and velocity limits."""
+        """The arm's joint ids (``spec.joint_names``, one degree of freedom each), with their
+        indices and position and velocity limits. A continuous (unbounded revolute) joint
+        holds ``(cos θ, sin θ)`` in pinocchio's configuration and has no position limit; the
+        plan states its angle θ."""
         arm_ids = []
         for n in spec.joint_names:
             if not model.existJointName(n):
                 raise PlanFormatError(f"robot.joint_names: joint {n!r} not in {urdf.name}")
             j = int(model.getJointId(n))
-            if model.joints[j].nq != 1:
+            if model.joints[j].nv != 1 or model.joints[j].nq not in (1, 2):
                 raise PlanFormatError(f"robot.joint_names: joint {n!r} is not a 1-dof joint")
             arm_ids.append(j)
         self.joint_names = tuple(spec.joint_names)
         self._arm_idx = np.array([model.joints[j].idx_q for j in arm_ids], dtype=np.int64)
+        self._arm_unbounded = np.array([model.joints[j].nq == 2 for j in arm_ids], dtype=bool)
         arm_v = np.array([model.joints[j].idx_v for j in arm_ids], dtype=np.int64)
-        self.q_lower = np.array(model.lowerPositionLimit[self._arm_idx], dtype=np.float64)
-        self.q_upper = np.array(model.upperPositionLimit[self._arm_idx], dtype=np.float64)
+        lower = np.array(model.lowerPositionLimit[self._arm_idx], dtype=np.float64)
+        upper = np.array(model.upperPositionLimit[self._arm_idx], dtype=np.float64)
+        lower[self._arm_unbounded] = -np.inf
+        upper[self._arm_unbounded] = np.inf
+        self.q_lower, self.q_upper = lower, upper
         self.velocity_limits = np.array(model.velocityLimit[arm_v], dtype=np.float64)
         return arm_ids
 
@@ -329,16 +365,37 @@ class ReplayRobot:
         )
         self.geom_static = np.array([int(go.parentJoint) == 0 for go in gos], dtype=bool)
 
+    @staticmethod
+    def _srdf(spec: PlanRobot, urdf: Path, base_dir: str | Path | None) -> Path | None:
+        """The SRDF the plan names, else the description package's ``srdf/<urdf stem>.srdf``
+        when it exists, else None."""
+        if spec.srdf is not None:
+            try:
+                path = resolve_reference(spec.srdf, base_dir)
+            except InputError as exc:
+                raise PlanFormatError(f"robot.srdf: {exc}") from None
+            if not path.is_file():
+                raise PlanFormatError(f"robot.srdf: file not found: {path}")
+            return path
+        conventional = urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"
+        return conventional if conventional.is_file() else None
+
     def _self_collision_pairs(
-        self, model, geom, geom_links: list[str], urdf: Path, tool_names: set[str]
+        self,
+        model,
+        geom,
+        geom_links: list[str],
+        srdf: Path | None,
+        spec: PlanRobot,
+        tool_names: set[str],
     ) -> int:
-        """Set the self-collision pairs of ``geom``: all, minus the SRDF's, rigidly connected
-        and parent/child links; their number."""
+        """Set the self-collision pairs of ``geom``: all, minus the SRDF's, the plan's
+        ``disabled_collisions``, rigidly connected and parent/child links; their number."""
         gos = geom.geometryObjects
         geom.addAllCollisionPairs()
-        srdf = urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"
-        if srdf.is_file():
+        if srdf is not None:
             pin.removeCollisionPairs(model, geom, str(srdf))
+        stated = {frozenset(p) for p in spec.disabled_collisions}
         parent_link = self._parent_links(
             model, set(geom_links), self.gripper.flange_frame, tool_names
         )
@@ -349,6 +406,8 @@ class ReplayRobot:
             if la == lb or int(a.parentJoint) == int(b.parentJoint):
                 continue
             if parent_link.get(la) == lb or parent_link.get(lb) == la:
+                continue
+            if frozenset((la, lb)) in stated:
                 continue
             keep.append((int(cp.first), int(cp.second)))
         geom.removeAllCollisionPairs()
@@ -431,7 +490,13 @@ class ReplayRobot:
     def full_configurations(self, Q: np.ndarray, widths: np.ndarray) -> np.ndarray:
         """``(s, nq)`` pinocchio configurations: arm ``Q`` ``(s, n)``, jaw ``widths`` ``(s,)``."""
         out = np.repeat(self._q_neutral[None], len(Q), axis=0)
-        out[:, self._arm_idx] = Q
+        Q = np.asarray(Q, dtype=np.float64)
+        bounded = ~self._arm_unbounded
+        out[:, self._arm_idx[bounded]] = Q[:, bounded]
+        if self._arm_unbounded.any():
+            theta = Q[:, self._arm_unbounded]
+            out[:, self._arm_idx[self._arm_unbounded]] = np.cos(theta)
+            out[:, self._arm_idx[self._arm_unbounded] + 1] = np.sin(theta)
         if len(self._jaw_idx):
             out[:, self._jaw_idx] = (self.clip_width(widths) / 2.0)[:, None]
         return out

@@ -88,15 +88,20 @@ def precompute_jobs(
     path = Path(scene_path)
     scene = load_scene(path)
     text = path.read_text()
-    robots = [scene.robot.name] if not robots else list(robots)
-    grippers = [scene.robot.gripper] if not grippers else list(grippers)
+    # (label, the value written into the scene: None keeps the scene's own robot section)
+    robot_choices = [(scene.robot.name, None)] if not robots else [(r, r) for r in robots]
+    gripper_choices = (
+        [(scene.robot.gripper_name, None)] if not grippers else [(g, g) for g in grippers]
+    )
     T = np.eye(4)  # the object's poses are never used: only the static world is
     jobs = []
     for mesh, scale in meshes:
         entry = object_entry(_NAME, mesh, T, T, scale=scale)
-        for robot in robots:
-            for gripper in grippers:
-                scene_toml = edit_scene(text, keep=[], robot=robot, gripper=gripper, extra=[entry])
+        for robot, robot_edit in robot_choices:
+            for gripper, gripper_edit in gripper_choices:
+                scene_toml = edit_scene(
+                    text, keep=[], robot=robot_edit, gripper=gripper_edit, extra=[entry]
+                )
                 jobs.append(
                     PrecomputeJob(
                         mesh,

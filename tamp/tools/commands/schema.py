@@ -21,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "schema",
         help="print the JSON Schema of scene files, plan files or geometry declarations",
         description="Print the JSON Schema (draft 2020-12) of scene files (TOML, "
-        "reorient-scene/1), plan files (JSON, reorient-plan/5) or the geometry declarations "
+        "reorient-scene/1), plan files (JSON, reorient-plan/6) or the geometry declarations "
         "of plain PDDL domains (geometry.toml, reorient-geometry/1).",
     )
     parser.add_argument("format", choices=SCHEMAS, help="which file format")

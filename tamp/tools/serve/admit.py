@@ -11,6 +11,7 @@ by a worker running out of time or memory.
 from __future__ import annotations
 
 import tomllib
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from lowlevel.errors import InputError
@@ -44,12 +45,23 @@ def _read_file(path: Path, field: str, client_name: str, limits: Limits, kind: s
         return f.read(limits.max_file_bytes + 1)
 
 
+#: The robot section's file keys besides the gripper's URDF.
+_ROBOT_FILES = ("urdf", "srdf")
+#: Scene keys naming a robot description file, and its kind in messages.
+_DESCRIPTIONS = {"robot.urdf": "URDF", "robot.srdf": "SRDF", "robot.gripper.urdf": "URDF"}
+
+
 def _scene_refs(data: dict) -> list[tuple[str, str]]:
     """``(key, reference)`` of every file a scene's TOML names."""
     refs: list[tuple[str, object]] = []
     robot = data.get("robot")
-    if isinstance(robot, dict) and robot.get("urdf") is not None:
-        refs.append(("robot.urdf", robot.get("urdf")))
+    if isinstance(robot, dict):
+        for key in _ROBOT_FILES:
+            if robot.get(key) is not None:
+                refs.append((f"robot.{key}", robot.get(key)))
+        gripper = robot.get("gripper")
+        if isinstance(gripper, dict) and gripper.get("urdf") is not None:
+            refs.append(("robot.gripper.urdf", gripper.get("urdf")))
     for i, o in enumerate(data.get("obstacles") or []):
         if isinstance(o, dict):
             refs.append((f"obstacles[{i}].mesh", o.get("mesh")))
@@ -101,7 +113,7 @@ def check_scene(
         )
     for key, ref in _scene_refs(data):
         field = f"{label}: {key}"
-        if key != "robot.urdf" and not is_mesh_file(ref):
+        if key not in _DESCRIPTIONS and not is_mesh_file(ref):
             fixtures = _FIXTURES if key.startswith("obstacles") else ()
             if ref not in CATALOGUE and ref not in fixtures:  # said without looking for a file
                 raise Refusal(
@@ -133,10 +145,39 @@ def check_scene(
             raise denied(exc) from None
         except InputError as exc:
             raise Refusal(str(exc), 422) from None
-        kind = "URDF" if key == "robot.urdf" else "mesh file"
+        kind = _DESCRIPTIONS.get(key, "mesh file")
         content = _read_file(path, field, ref, limits, kind)
         if kind == "mesh file":
             check_mesh_content(field, content, path.suffix, limits)
+        elif kind == "URDF":
+            _check_urdf_meshes(content, path, field, access, limits)
+
+
+def _check_urdf_meshes(
+    content: bytes, urdf: Path, field: str, access: FileAccess, limits: Limits
+) -> None:
+    """Every mesh file a URDF names must be published and within the size limit, like the
+    scene's own files (a URDF may not read the server's other files for its client)."""
+    try:
+        root = ET.fromstring(content)
+    except ET.ParseError:
+        return  # the robot loader names the syntax error
+    for mesh in root.iter("mesh"):
+        ref = mesh.get("filename", "")
+        where = f"{field}: mesh {ref!r}"
+        try:
+            if ref.startswith(PACKAGE_SCHEME):
+                path = resolve_package_url(ref, where)
+            else:
+                ref_path = Path(ref.removeprefix("file://"))
+                path = ref_path if ref_path.is_absolute() else urdf.parent / ref_path
+            path = check_access(path, where, access)
+        except AccessDenied as exc:
+            raise denied(exc) from None
+        except InputError as exc:
+            raise Refusal(str(exc), 422) from None
+        if path.is_file() and path.stat().st_size > limits.max_file_bytes:
+            raise too_large(where, limits.max_file_bytes)
 
 
 def _check_time_limit(request, limits: Limits) -> None:

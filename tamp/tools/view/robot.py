@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from tamp.checks.validate.robot import load_plan_robot
-from tamp.formats import example_robot_data_share, resolve_reference
+from tamp.checks.validate.robot import load_plan_robot, urdf_package_dirs
+from tamp.formats import resolve_reference
 from tamp.tools.view.geometry import cluster_vertices, coal_mesh
 from tamp.tools.view.model import SceneBuilder
 
@@ -35,11 +35,9 @@ class RobotGeometry:
         model = robot.model
         self.model = model
         urdf = resolve_reference(spec.urdf, base_dir) if spec.urdf else None
-        share = example_robot_data_share()
         self.visual = None
         if urdf is not None:
-            pkg = [str(p) for p in (share.parent if share else None, urdf.parent.parent) if p]
-            pkg.append(str(urdf.parent.parent.parent))
+            pkg = urdf_package_dirs(urdf)
             try:
                 self.visual = pin.buildGeomFromUrdf(model, str(urdf), pin.VISUAL, package_dirs=pkg)
             except (RuntimeError, ValueError):
@@ -146,8 +144,16 @@ def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict) -> None:
             kind="hand" if hand else "robot",
             layer="visual",
             mesh=m,
-            color=_HAND if hand else _ROBOT,
+            color=_visual_color(go, hand),
             opacity=1.0,
             track=track,
             T_track_body=T,
         )
+
+
+def _visual_color(go, hand: bool) -> tuple[float, float, float]:
+    """A visual mesh's colour: its URDF material's, else the robot's or the hand's grey."""
+    if go.overrideMaterial:
+        rgb = np.asarray(go.meshColor, dtype=np.float64)[:3]
+        return (float(rgb[0]), float(rgb[1]), float(rgb[2]))
+    return _HAND if hand else _ROBOT

@@ -461,7 +461,7 @@ def test_ur5_model_matches_the_planners_kinematics():
     from lowlevel.robots import load_robot
     from midlevel.gripper import get_gripper
     from tamp.core.plan_io import gripper_json
-    from tamp.core.world import hand_tool
+    from tamp.core.robot_setup import hand_tool
 
     planner_robot = load_robot("ur5", tool=hand_tool(get_gripper("robotiq85")))
     spec = {
@@ -559,7 +559,7 @@ def test_cli_tiny_or_bad_resolution_is_one_input_error(plan, tmp_path, capsys):
     "version, words",
     [
         ("reorient-plan/1", "plan format 'reorient-plan/1' is no longer read (this version reads "
-         "'reorient-plan/5')"),
+         "'reorient-plan/6')"),
         ("reorient-plan/9", "not a plan file of a known version: format 'reorient-plan/9'"),
     ],
 )  # fmt: skip

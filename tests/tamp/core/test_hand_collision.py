@@ -21,7 +21,7 @@ from lowlevel.robots import load_robot
 from lowlevel.trajectory import densify
 from midlevel.gripper import get_gripper
 from midlevel.objects import load_object
-from tamp.core.world import hand_tool
+from tamp.core.robot_setup import hand_tool
 from tamp.tools.cli import main
 
 # the slow tier: the module's UR5 plan, with motion, takes seconds

@@ -88,7 +88,7 @@ def test_a_scene_names_its_robot_by_a_ros_package_url(tmp_path, monkeypatch, no_
     shipped = Path(__file__).resolve().parents[3] / "examples" / "scenes" / "puzzle_flip.toml"
     text = shipped.read_text().replace(
         '[robot]\nname = "panda"',
-        '[robot]\nname = "panda"\nurdf = "package://my_arm/urdf/arm.urdf"\ntcp_frame = "tcp"',
+        '[robot]\nurdf = "package://my_arm/urdf/arm.urdf"\ntcp_frame = "tcp"',
     )
     assert "package://my_arm" in text
     scene_file = tmp_path / "scene.toml"

@@ -27,7 +27,7 @@ def test_reorient_writes_a_replayable_plan(tmp_path, capsys):
     assert robot["tcp_frame"] == "panda_hand_tcp"
     assert robot["urdf"] == "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
     assert resolve_reference(robot["urdf"], tmp_path).is_file()
-    assert data["format"] == "reorient-plan/5"
+    assert data["format"] == "reorient-plan/6"
     parse_plan(data)  # the written plan matches its published format
     assert main(["validate", str(out)]) == 0
     assert len(robot["joint_names"]) == len(keys[0]["q"]) == 7

@@ -274,6 +274,9 @@ def solve_ik_path(
     for k in range(n_steps):
         Tk = poses[:, k]
         q, pe, re = iterate(robot, prev, Tk[:, :3, :3], Tk[:, :3, 3], lo, hi, step_params)
+        # a joint wider than a turn takes the angle nearest the previous step's (the solver
+        # may return another turn of it: no motion, not a jump)
+        q = wrap_toward(robot, q, prev, lo, hi)
         conv = (pe < step_params.pos_tol) & (re < step_params.rot_tol)
         jump = np.max(np.abs(q - prev), axis=1) > max_joint_step
         ok &= conv & ~jump

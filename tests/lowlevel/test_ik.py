@@ -238,3 +238,29 @@ def test_small_batches_match_the_numpy_batch(panda, monkeypatch, n):
             # pinocchio's pose is in the base frame
             pe, re = pin_pose_error(robot, q, np.linalg.inv(robot.T_world_base) @ target)
             assert pe < 1e-4 and re < 1e-3
+
+
+def test_ik_path_keeps_a_full_turn_joint_on_its_turn():
+    # the UR10's joints span +-2 pi: the solver may hand back another turn of a joint, which
+    # is the same pose and no motion; the tracked path keeps the angle nearest the last step
+    from lowlevel.robot import Robot
+    from lowlevel.robot_loading import example_robot_data_dir
+
+    urdf = example_robot_data_dir() / "robots/ur_description/urdf/ur10_robot.urdf"
+    ur10 = Robot.from_urdf(urdf, "tool0")
+    assert np.all(ur10.q_upper - ur10.q_lower > 2 * np.pi)
+    rng = np.random.default_rng(3)
+    Q0 = rng.uniform(-np.pi, np.pi, (200, ur10.n_arm))
+    T0 = ur10.fk_batch(Q0)
+    T1 = T0.copy()
+    T1[:, 2, 3] += 0.05
+    Q, ok = solve_ik_path(ur10, T0, T1, 5, Q0, 0.25)
+    # random configurations include some near a singularity; without keeping the turn, 2 %
+    # of these paths passed, with it 86 %
+    assert ok.mean() > 0.7
+    steps = np.abs(np.diff(np.concatenate([Q0[:, None], Q], axis=1), axis=1)).max(axis=2)
+    assert np.all(steps[ok] <= 0.25)
+    # every waypoint of a successful path is on the line, to the IK tolerance
+    P = ur10.fk_batch(Q[ok].reshape(-1, ur10.n_arm))[:, :3, 3].reshape(-1, 5, 3)
+    z = T0[ok, 2, 3][:, None] + 0.05 * np.linspace(0, 1, 5)[None]
+    assert np.allclose(P[..., 2], z, atol=1e-3)

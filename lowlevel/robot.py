@@ -628,6 +628,12 @@ class Robot:
         return cached
 
     # --- allowed self-collisions ------------------------------------------------------------
+    @property
+    def chain_joint_ids(self) -> tuple[int, ...]:
+        """The pinocchio joint ids from the root to the TCP's joint, in order (arm joints and
+        the fixed-at-neutral or mimic joints between them)."""
+        return self._chain_ids
+
     def with_disabled_pairs(self, pairs: Iterable[Iterable[str]]) -> Robot:
         """A copy of this robot whose self-collision checks also skip ``pairs`` (each two link
         or tool part names with collision geometry, e.g. a computed

@@ -8,10 +8,13 @@ jaw at its open width unless told otherwise.
 
 :func:`find_home`'s rule: first a *ready pose*, the posture a tabletop arm waits in: the TCP
 pointing straight down (its ``z`` axis along the world's ``-z``, its ``x`` along the base's
-``x``) :data:`READY_HEIGHT` above the table, :data:`READY_DISTANCES` in front of the base (along
-its ``x`` axis, in that order), reached by IK from :data:`READY_SEEDS` seeded configurations:
-of the valid solutions, the one whose joint frames stand highest above the table on average
-(elbow up); else the neutral configuration (zeros) clipped into the joint limits when it is
+``x``), :data:`READY_HEIGHT` above the table and :data:`READY_DISTANCES` in front of the base
+(along its ``x`` axis, in that order), both fractions of the arm's length (:func:`arm_length`:
+a big arm waits farther out and higher), reached by IK from :data:`READY_SEEDS` seeded configurations:
+of the valid solutions with the elbow up (their joint frames within
+:data:`READY_ELBOW_SLACK` of the highest mean height above the table), the one nearest the
+middle of the joint limits (a joint wider than a turn: its angle's offset from 0), which leaves
+every joint room to move; else the neutral configuration (zeros) clipped into the joint limits when it is
 valid and puts the TCP above the table (world ``z > min_tcp_height``, 0 by default: the table
 top is the world's ``z = 0`` plane in this project's scenes); else, among ``samples``
 configurations drawn uniformly within the limits by ``numpy.random.default_rng(seed)``
@@ -41,10 +44,13 @@ __all__ = [
     "find_home",
 ]
 
-#: Metres in front of the base (along its x axis) of a ready pose's TCP, in the order tried.
-READY_DISTANCES = (0.4, 0.3, 0.5, 0.25, 0.6)
-#: Metres above the table (world z) of a ready pose's TCP.
-READY_HEIGHT = 0.3
+#: A ready pose's TCP in front of the base (along its x axis), in the order tried, as
+#: fractions of the arm's length (:func:`arm_length`).
+READY_DISTANCES = (0.3, 0.22, 0.38, 0.18, 0.45)
+#: A ready pose's TCP above the table (world z), as a fraction of the arm's length.
+READY_HEIGHT = 0.22
+#: Metres of mean joint-frame height within which ready-pose solutions count as elbow up.
+READY_ELBOW_SLACK = 0.05
 #: IK seeds per ready-pose distance (drawn like the samples, from the same seed).
 READY_SEEDS = 64
 
@@ -126,6 +132,30 @@ def _valid(
     return ok
 
 
+def arm_length(robot: Robot) -> float:
+    """Metres along the arm at its neutral configuration (clipped into the limits): the
+    lengths of the segments joining its joints' origins in chain order, then the TCP (offsets
+    across the arm count: an upper bound of its reach)."""
+    q = robot.clip(np.zeros(robot.n_arm))
+    frames = robot.joint_frames(q[None])[0]
+    slots = [robot.tree.slot(j) for j in robot.chain_joint_ids]
+    points = np.vstack([frames[slots, :, 3], robot.fk(q)[None, :3, 3]])
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def _offset_from_middle(robot: Robot, Q: np.ndarray) -> np.ndarray:
+    """``(n,)`` sum of squared offsets of ``Q`` ``(n, n_arm)`` from the middle of the joint
+    limits, each in units of its joint's range; a joint wider than a turn counts its angle's
+    offset from 0 (wrapped to ``[-pi, pi]``) in units of a turn."""
+    span = robot.q_upper - robot.q_lower
+    wide = span > 2 * np.pi + 1e-9
+    mid = np.where(wide, 0.0, (robot.q_lower + robot.q_upper) / 2.0)
+    d = Q - mid
+    d = np.where(wide, (d + np.pi) % (2 * np.pi) - np.pi, d)
+    scale = np.where(wide, 2 * np.pi, np.where(span > 0, span, 1.0))
+    return ((d / scale) ** 2).sum(axis=1)
+
+
 def _ready_pose(
     robot: Robot,
     checker: RobotCollisionChecker,
@@ -149,8 +179,11 @@ def _ready_pose(
     rng = np.random.default_rng(seed)
     seeds = sample_configurations(robot, READY_SEEDS, rng)
     tried = 0
-    for d in READY_DISTANCES:
-        target[:3, 3] = [T_base[0, 3] + d * x[0], T_base[1, 3] + d * x[1], READY_HEIGHT]
+    length = arm_length(robot)
+    for fraction in READY_DISTANCES:
+        d = fraction * length
+        height = READY_HEIGHT * length
+        target[:3, 3] = [T_base[0, 3] + d * x[0], T_base[1, 3] + d * x[1], height]
         targets = np.repeat(target[None], READY_SEEDS, axis=0)
         result = solve_ik(robot, targets, seeds, IKParams(n_restarts=1, seed=seed))
         Q = result.q[result.success]
@@ -160,11 +193,16 @@ def _ready_pose(
         Q = Q[_valid(robot, checker, Q, width, min_tcp_height)]
         if len(Q) == 0:
             continue
-        # the arm's joints highest above the table: elbow up, clear of the work surface
-        height = robot.joint_frames(Q, width)[:, 1:, 2, 3].mean(axis=1)
-        q = Q[int(np.argmax(height))]
+        # elbow up: the joint frames within READY_ELBOW_SLACK of the highest on average
+        mean_z = robot.joint_frames(Q, width)[:, 1:, 2, 3].mean(axis=1)
+        up = Q[mean_z >= mean_z.max() - READY_ELBOW_SLACK]
+        # of those, the one nearest the middle of the limits: room to move in every joint
+        q = up[int(np.argmin(_offset_from_middle(robot, up)))]
         return HomeChoice(
-            q.copy(), f"ready pose, TCP down {d:g} m in front of the base", tried, seed
+            q.copy(),
+            f"ready pose, TCP down {d:.3f} m in front of the base, {height:.3f} m up",
+            tried,
+            seed,
         )
     return None
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +41,7 @@ from midlevel.cache import cached_collision_matrix
 from midlevel.gripper import JAW_AXIS, Gripper, get_gripper
 from midlevel.gripper_urdf import load_gripper_urdf
 from tamp.core.scene import GripperUrdfSpec, RobotSpec
-from tamp.formats.paths import package_root
+from tamp.formats.paths import package_resolver
 
 __all__ = ["MIN_ARM_JOINTS", "TOOL_TCP_FRAME", "RobotSetup", "build_robot", "hand_tool"]
 
@@ -128,6 +128,7 @@ def build_robot(
     tcp_frame = spec.tcp_frame
     if tcp_frame is None:
         assert spec.flange is not None  # the scene schema requires flange or tcp_frame
+        _check_part_names(urdf_links(urdf), gripper, where)
         tool = hand_tool(gripper, spec.T_flange_tcp, spec.flange)
         tcp_frame = TOOL_TCP_FRAME
     states: dict[str, dict[str, float]] = {}
@@ -142,7 +143,7 @@ def build_robot(
         srdf_path=spec.srdf,
         T_world_base=spec.T_world_base,
         tool=tool,
-        resolve_package=package_root,
+        resolve_package=package_resolver(urdf),
         joint_limits=_limits(spec),
         name=urdf.stem,
     )
@@ -183,6 +184,15 @@ def srdf_groups(srdf_path: str | os.PathLike) -> dict[str, tuple[str, ...]]:
     return out
 
 
+def urdf_links(urdf: str | os.PathLike) -> set[str]:
+    """The link names of a URDF file."""
+    try:
+        root = ET.parse(urdf).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise InputError(f"cannot read URDF {urdf}: {exc}") from None
+    return {link.get("name", "") for link in root.iter("link")}
+
+
 def _group_joints(groups: dict[str, tuple[str, ...]]) -> tuple[str, ...] | None:
     """The arm joints of the SRDF's largest joint-list group, or None (the chain)."""
     if not groups:
@@ -212,14 +222,29 @@ def _gripper(spec: RobotSpec) -> Gripper:
     """The grasp planner's gripper: a catalogue model, or one from its own URDF."""
     g = spec.gripper
     if isinstance(g, GripperUrdfSpec):
-        return load_gripper_urdf(
+        gripper = load_gripper_urdf(
             g.urdf,
             tcp_frame=g.tcp_frame,
             finger_joints=g.finger_joints,
-            resolve_package=package_root,
+            resolve_package=package_resolver(g.urdf),
             name=g.name,
         )
+        # its parts are named after its links: prefixed with the gripper's name, they cannot
+        # be taken for the arm's links (both often have a "base_link")
+        parts = tuple(replace(p, name=f"{gripper.name}/{p.name}") for p in gripper.parts)
+        return replace(gripper, parts=parts)
     return get_gripper(g)
+
+
+def _check_part_names(robot_links: set[str], gripper: Gripper, where: str) -> None:
+    """A gripper part named like a link of the arm would be taken for it in the collision
+    checks and the plan: refused."""
+    clash = sorted(robot_links & {p.name for p in gripper.parts})
+    if clash:
+        raise InputError(
+            f"{where}: gripper {gripper.name!r} has parts named like links of the arm: "
+            f"{', '.join(clash)}"
+        )
 
 
 def _limits(spec: RobotSpec) -> dict[str, JointLimits] | None:

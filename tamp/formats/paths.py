@@ -26,7 +26,8 @@ from __future__ import annotations
 import contextlib
 import importlib.metadata
 import os
-from collections.abc import Iterator, Sequence
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +41,7 @@ __all__ = [
     "example_robot_data_share",
     "find_package",
     "package_root",
+    "package_resolver",
     "package_of",
     "resolve_package_url",
     "resolve_reference",
@@ -207,6 +209,31 @@ def package_root(name: str) -> Path:
             raise InputError(f"the {ERD_PACKAGE} package is not installed")
         raise InputError(f"unknown package {name!r} (searched {searched})")
     return folder
+
+
+def package_resolver(description: str | os.PathLike) -> Callable[[str], Path]:
+    """The ``package://`` resolver of a robot or gripper description file: the ROS package the
+    file itself lies in (the nearest folder above it with a ``package.xml``, by its ``<name>``
+    or its folder's name: a description names its own meshes so even when the package is on no
+    search path), else :func:`package_root`."""
+    path = Path(description).resolve()
+    own: tuple[set[str], Path] | None = None
+    for folder in path.parents:
+        manifest = folder / "package.xml"
+        if manifest.is_file():
+            try:
+                declared = (ET.parse(manifest).getroot().findtext("name") or "").strip()
+            except ET.ParseError:
+                declared = ""
+            own = ({folder.name, declared} - {""}, folder)
+            break
+
+    def resolve(name: str) -> Path:
+        if own is not None and name in own[0]:
+            return own[1]
+        return package_root(name)
+
+    return resolve
 
 
 def package_of(path: str | os.PathLike) -> tuple[str, Path] | None:

@@ -35,7 +35,7 @@ from lowlevel.errors import InputError
 if TYPE_CHECKING:
     import pinocchio as pin
 
-__all__ = ["SMALL_BATCH_MAX", "TreeKinematics", "jacobian_soa", "se3_to_matrix"]
+__all__ = ["SMALL_BATCH_MAX", "TreeKinematics", "frame_id", "jacobian_soa", "se3_to_matrix"]
 
 _EYE4 = np.eye(4)
 _EYE4.setflags(write=False)
@@ -303,3 +303,16 @@ def jacobian_soa(
         J[:3, pr] = axes[pr].transpose(1, 0, 2)
         J[3:, pr] = 0.0
     return J
+
+
+def frame_id(model: pin.Model, name: str) -> int:
+    """The id of frame ``name``; when a link and a joint share the name (the z1's
+    ``gripperStator``), the operational frame, else the link's."""
+    ids = [k for k, f in enumerate(model.frames) if f.name == name]
+    if len(ids) <= 1:
+        return int(model.getFrameId(name))
+    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
+    import pinocchio as pin
+
+    rank = {pin.FrameType.OP_FRAME: 0, pin.FrameType.BODY: 1}
+    return min(ids, key=lambda k: (rank.get(model.frames[k].type, 2), k))

@@ -46,7 +46,7 @@ import numpy as np
 
 from lowlevel import robot_sweep
 from lowlevel.errors import InputError
-from lowlevel.kinematics import TreeKinematics, jacobian_soa, se3_to_matrix
+from lowlevel.kinematics import TreeKinematics, frame_id, jacobian_soa, se3_to_matrix
 from lowlevel.robot_geometry import CollisionGeom
 from lowlevel.robot_joints import (
     as_slice,
@@ -56,12 +56,7 @@ from lowlevel.robot_joints import (
     jaw_leader_ids,
     jaw_width_limits,
 )
-from lowlevel.robot_loading import (
-    DEFAULT_ACCELERATION,
-    frame_id,
-    tcp_chain,
-    urdf_robot_arguments,
-)
+from lowlevel.robot_loading import DEFAULT_ACCELERATION, tcp_chain, urdf_robot_arguments
 from lowlevel.tool import Tool
 from lowlevel.urdf_source import JointLimits, MimicJoint, PackageResolver
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.kinematics import se3_to_matrix
+from lowlevel.kinematics import frame_id, se3_to_matrix
 from lowlevel.tool import Tool
 
 if TYPE_CHECKING:
@@ -172,7 +172,7 @@ def _link_parents(
             parents[f.name] = parent_link(fid)
     if tool is not None:
         flange_parent = None
-        fid = model.getFrameId(tool.flange_frame)
+        fid = frame_id(model, tool.flange_frame)
         f = model.frames[fid]
         flange_parent = f.name if f.name in has_geom else parent_link(fid)
         for part in tool.parts:

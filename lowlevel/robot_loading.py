@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lowlevel.errors import InputError
-from lowlevel.kinematics import se3_to_matrix
+from lowlevel.kinematics import frame_id, se3_to_matrix
 from lowlevel.robot_geometry import CollisionGeom, collision_geoms
 from lowlevel.tool import Tool
 from lowlevel.urdf_source import (
@@ -41,7 +41,6 @@ __all__ = [
     "acceleration_limits",
     "build_models",
     "example_robot_data_dir",
-    "frame_id",
     "parse_srdf",
     "tcp_chain",
     "urdf_robot_arguments",
@@ -172,7 +171,11 @@ def _mount_tool(
     import pinocchio as pin
 
     if not model.existFrame(tool.flange_frame):
-        raise InputError(f"tool flange frame {tool.flange_frame!r} not found in {urdf_path}")
+        links = sorted({f.name for f in model.frames if f.type == pin.FrameType.BODY})
+        raise InputError(
+            f"tool flange frame {tool.flange_frame!r} not found in {urdf_path} "
+            f"(links: {', '.join(links)})"
+        )
     fid = frame_id(model, tool.flange_frame)
     fr = model.frames[fid]
     tool_parent_joint = int(fr.parentJoint)
@@ -189,19 +192,6 @@ def _mount_tool(
             )
         )
     return tool_parent_joint, M_joint_flange
-
-
-def frame_id(model: pin.Model, name: str) -> int:
-    """The id of frame ``name``; when a link and a joint share the name (the z1's
-    ``gripperStator``), the operational frame, else the link's."""
-    ids = [k for k, f in enumerate(model.frames) if f.name == name]
-    if len(ids) <= 1:
-        return int(model.getFrameId(name))
-    # heavy: pinocchio (tamp --help imports this module, via tamp.tools.workers.warm)
-    import pinocchio as pin
-
-    rank = {pin.FrameType.OP_FRAME: 0, pin.FrameType.BODY: 1}
-    return min(ids, key=lambda k: (rank.get(model.frames[k].type, 2), k))
 
 
 def _tcp_frame_id(model: pin.Model, tcp_frame: str, urdf_path: Path) -> int:

@@ -27,3 +27,23 @@ def test_tool_example_solves_and_validates(monkeypatch, tmp_path, capsys):
     assert info.value.code == 0
     assert (tmp_path / "out" / "plan.json").is_file()
     assert "validation: valid" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_own_robots_plan_validate_and_simulate(tmp_path, capsys):
+    # three arms from example-robot-data with catalogue grippers (a reorientation and the
+    # packing task each) and the UR5 by its URDF with the example gripper by its URDF
+    module = runpy.run_path(str(EXAMPLES / "own_robots.py"))
+    names = [t.name for t in module["tasks"]()]
+    for arm in ("xarm7", "kinova", "ur10"):
+        assert f"{arm}/flip" in names and f"{arm}/packing" in names
+    assert module["main"]([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    from tamp.tools.cli import main
+
+    for name in names:
+        line = next(row for row in out.splitlines() if row.startswith(name + " "))
+        assert line.split()[1] == "yes" and line.split()[-1] == "yes", line
+        robot, kind = name.split("/")
+        plan = tmp_path / robot / kind / "plan.json"
+        assert main(["validate", str(plan)]) == 0, name

@@ -205,3 +205,37 @@ def _toml(data: dict) -> str:
         if isinstance(v, list) and v and isinstance(v[0], dict)
     ]
     return "\n".join(top) + "\n\n" + "\n\n".join(tables + arrays) + "\n"
+
+
+def test_template_keeps_the_template_scenes_own_arm(tmp_path):
+    # an arm given by its URDF in the template scene: "template" solves every draw with it
+    from tamp.core.scene import scene_from_dict
+    from tamp.tools.batch.spec import TEMPLATE
+
+    template = ROOT / "examples" / "robots" / "xarm7" / "packing.toml"
+    spec = parse_spec(
+        spec_data(template={"scene": str(template)}, robots=[TEMPLATE], grippers=[TEMPLATE])
+    )
+    tasks = expand_spec(spec)
+    assert len(tasks) == 3 and {t.robot for t in tasks} == {TEMPLATE}
+    for t in tasks:
+        scene = scene_from_dict(tomllib.loads(t.scene_toml), template)
+        assert scene.robot.urdf is not None and scene.robot.urdf.endswith("xarm7.urdf")
+        assert scene.robot.flange == "link7" and scene.robot.gripper == "panda"
+
+
+@pytest.mark.slow
+def test_a_batch_with_an_arm_by_its_urdf_solves(tmp_path, capsys):
+    import json
+
+    template = ROOT / "examples" / "robots" / "xarm7" / "packing.toml"
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        f'version = 1\nname = "xarm"\ndraws = 1\nrobots = ["template"]\ngrippers = ["template"]\n'
+        f'[template]\nscene = "{template}"\n[objects]\ntemplate = ["item_1"]\nper_task = 1\n'
+        "[start]\nlower = [0.34, -0.36]\nupper = [0.62, -0.08]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["batch", str(spec), "--out", str(out), "--local", "1", "--quiet"]) == 0
+    rows = [json.loads(line) for line in (out / "summary.jsonl").read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["status"] == "solved", rows

@@ -3,6 +3,7 @@ a folder on the server and as published paths, it gives the plan ``tamp solve`` 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import httpx
@@ -81,3 +82,46 @@ def test_a_bad_inline_declaration_is_the_cli_error(service):
         "message": "geometry.toml: actions.store.object: action store has no parameter ?q "
         "(its parameters: ?s, ?p)",
     }
+
+
+@pytest.mark.slow
+def test_an_arm_by_its_urdf_plans_on_the_service(service, tmp_path):
+    # the xArm7 of examples/robots (a package URL into example-robot-data, published), sent
+    # inline: the same plan as `tamp reorient` writes, valid
+    from tamp.tools.cli import main
+
+    scene = ROOT / "examples" / "robots" / "xarm7" / "flip.toml"
+    local = tmp_path / "plan.json"
+    assert main(["reorient", str(scene), "--object", "puzzle_l", "--json", str(local)]) == 0
+    with Client(service) as client:
+        answer = client.reorient(scene, "puzzle_l", inline=True)
+    assert answer.summary["valid"] is True
+    plan = answer.plan
+    urdf = "package://example-robot-data/robots/xarm_description/urdf/xarm7.urdf"
+    assert plan["robot"]["urdf"] == urdf and plan["robot"]["disabled_collisions"]
+    assert without_timings(plan) == without_timings(json.loads(local.read_text()))
+    assert validate_plan(plan).ok
+
+
+def test_a_urdf_naming_an_unpublished_mesh_is_refused(tmp_path):
+    # a URDF may not read the server's other files for its client: each mesh it names must be
+    # published like the scene's own files
+    from tamp.formats.paths import FileAccess
+    from tamp.tools.serve.admit import check_scene
+    from tamp.tools.serve.limits import Limits, Refusal
+
+    mesh = "<mesh filename='{}'/>"
+    link = "<link name='base'><collision><geometry>{}</geometry></collision></link>"
+    (tmp_path / "arm.urdf").write_text(
+        f"<robot name='arm'>{link.format(mesh.format('/etc/passwd.stl'))}</robot>"
+    )
+    (tmp_path / "own.stl").write_bytes(b"solid x\nendsolid x\n")
+    (tmp_path / "ok.urdf").write_text(
+        f"<robot name='arm'>{link.format(mesh.format('own.stl'))}</robot>"
+    )
+    scene = '[robot]\nurdf = "{}"\nflange = "base"\ngripper = "robotiq85"\n'
+    access = FileAccess.of([tmp_path])
+    with pytest.raises(Refusal) as info:
+        check_scene(scene.format("arm.urdf"), "scene.toml", tmp_path, access, Limits())
+    assert info.value.status == 403 and "robot.urdf: mesh '/etc/passwd.stl'" in str(info.value)
+    check_scene(scene.format("ok.urdf"), "scene.toml", tmp_path, access, Limits())

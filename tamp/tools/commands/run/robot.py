@@ -10,7 +10,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +24,8 @@ from lowlevel.robot_collision import RobotCollisionChecker
 from lowlevel.robot_home import check_home
 from lowlevel.robot_loading import parse_srdf
 from midlevel.cache import cached_collision_matrix
+from tamp.core.robot_setup import build_robot
 from tamp.core.scene import load_scene
-from tamp.core.world import build_world
 from tamp.formats.paths import PACKAGE_SCHEME, resolve_package_url
 
 __all__ = ["run", "RobotReport", "check_robot", "default_tcp_frame", "REACH_BAND"]
@@ -51,6 +51,7 @@ class RobotReport:
     home_problem: str | None
     unloaded_meshes: list[str] = field(default_factory=list)
     srdf: dict | None = None
+    home_source: str | None = None  # where a scene's home came from (scene, SRDF, found)
 
     def to_json(self) -> dict:
         m = self.matrix
@@ -65,6 +66,7 @@ class RobotReport:
             "reach_band": list(REACH_BAND),
             "home": self.home,
             "home_problem": self.home_problem,
+            "home_source": self.home_source,
             "collision_matrix": {
                 "samples": m.samples,
                 "seed": m.seed,
@@ -99,6 +101,8 @@ class RobotReport:
             )
         home = ", ".join(f"{v:.4f}" for v in self.home)
         lines.append(f"home: [{home}] " + (self.home_problem or "collision-free"))
+        if self.home_source is not None:
+            lines.append(f"  from: {self.home_source}")
         counts = m.counts()
         cached = " (from the cache)" if self.cache_hit else ""
         lines.append(
@@ -347,9 +351,10 @@ def run(args: argparse.Namespace) -> int:
     if suffix == ".toml":
         if args.tcp_frame:
             raise InputError("--tcp-frame applies to a URDF; a scene file names its TCP")
-        robot = build_world(load_scene(path), use_cache=False).robot
-        report = check_robot(robot, str(path), args.samples, args.seed, args.cache_dir,
+        setup = build_robot(load_scene(path).robot, cache_dir=args.cache_dir, use_cache=use_cache)
+        report = check_robot(setup.robot, str(path), args.samples, args.seed, args.cache_dir,
                              use_cache, srdf)  # fmt: skip
+        report = replace(report, home_source=setup.home_source)
     elif suffix == ".urdf":
         tcp = args.tcp_frame or default_tcp_frame(path)
         with tolerant_urdf(path) as (loadable, unloaded):

@@ -384,3 +384,25 @@ def test_url_key_counts_from_one_like_the_label(shipped, browser, tmp_path):
         assert f"numbered 1 to {n}" in page.inner_text("#notice")
         assert f"at key pose {shown}/{n} " in page.inner_text("#keyinfo")
         page.close()
+
+
+@pytest.mark.slow
+def test_an_arm_by_its_urdf_is_shown_with_its_visual_meshes_in_colour(tmp_path):
+    # the Kinova (continuous joints, COLLADA meshes, URDF materials) with the Franka hand
+    root = Path(__file__).resolve().parents[3]
+    plan_file = tmp_path / "plan.json"
+    scene_file = root / "examples" / "robots" / "kinova" / "flip.toml"
+    argv = ["reorient", str(scene_file), "--object", "puzzle_l", "--json", str(plan_file)]
+    assert main(argv + ["--no-motion"]) == 0
+    plan = _plan(plan_file)
+    scene = scene_from_plan_file(plan_file)
+    visual = [b for b in scene.bodies if b.layer == "visual" and b.kind == "robot"]
+    assert len(visual) >= len(plan.robot.joint_names)
+    # the URDF's materials colour the visual meshes (its grey 0.3 and its default white)
+    colours = {tuple(round(c, 2) for c in b.color) for b in visual}
+    assert (0.3, 0.3, 0.3) in colours
+    # the held object follows the TCP through every key pose of the plan
+    a = plan.actions[0]
+    for kp in scene.keyposes:
+        T = scene.pose(f"object/{a.object}", kp.sample)
+        assert np.allclose(T, np.array(a.keyposes[kp.index].object_pose), atol=2e-3)

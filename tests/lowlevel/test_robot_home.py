@@ -12,7 +12,14 @@ from lowlevel.collision_matrix import compute_collision_matrix, sample_configura
 from lowlevel.errors import InputError
 from lowlevel.robot import Robot
 from lowlevel.robot_collision import RobotCollisionChecker
-from lowlevel.robot_home import READY_DISTANCES, READY_HEIGHT, READY_SEEDS, check_home, find_home
+from lowlevel.robot_home import (
+    READY_DISTANCES,
+    READY_HEIGHT,
+    READY_SEEDS,
+    arm_length,
+    check_home,
+    find_home,
+)
 from lowlevel.robot_loading import example_robot_data_dir
 from lowlevel.robots import load_robot
 
@@ -124,12 +131,16 @@ def test_find_home_first_looks_for_a_ready_pose_elbow_up(ur5):
     choice = find_home(ur5, table, seed=0)
     assert choice.how.startswith("ready pose")
     distance = float(choice.how.split("down ")[1].split(" m")[0])
-    assert distance in READY_DISTANCES
+    height = float(choice.how.split("base, ")[1].split(" m")[0])
+    length = arm_length(ur5)
+    assert any(abs(distance - f * length) < 1e-3 for f in READY_DISTANCES)
+    assert abs(height - READY_HEIGHT * length) < 1e-3
     T = ur5.fk(choice.q)
-    # the TCP points straight down, READY_HEIGHT above the table, in front of the base
+    # the TCP points straight down, in front of the base, at those distances
     np.testing.assert_allclose(T[:3, 2], [0.0, 0.0, -1.0], atol=1e-3)
     base = ur5.T_world_base
-    np.testing.assert_allclose(T[:3, 3], base[:3, 3] + [distance, 0, READY_HEIGHT], atol=1e-3)
+    expected = [base[0, 3] + distance, base[1, 3], height]  # the base faces +x (identity)
+    np.testing.assert_allclose(T[:3, 3], expected, atol=2e-3)
     assert RobotCollisionChecker(ur5, table).is_valid(choice.q, ur5.width_limits[1])
     # elbow up: the elbow joint's frame stands above the shoulder's
     frames = ur5.link_poses(choice.q)
@@ -138,3 +149,18 @@ def test_find_home_first_looks_for_a_ready_pose_elbow_up(ur5):
     np.testing.assert_array_equal(find_home(ur5, table, seed=0).q, choice.q)
     with pytest.raises(InputError, match="positive integer"):
         find_home(ur5, samples=0)
+
+
+def test_arm_length_sums_the_segments_between_the_joints(ur5):
+    # independent: pinocchio's joint placements at the neutral configuration, then the TCP
+    import pinocchio as pin
+
+    model = pin.buildModelFromUrdf(str(ur5.urdf_path))
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    points = [data.oMi[j].translation for j in range(1, model.njoints)]
+    fid = model.getFrameId("tool0")
+    pin.updateFramePlacements(model, data)
+    points.append(data.oMf[fid].translation)
+    expected = sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:], strict=False))
+    assert arm_length(ur5) == pytest.approx(expected, abs=1e-9)

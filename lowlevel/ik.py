@@ -193,7 +193,9 @@ def solve_ik(
     R_t, p_t = T[:, :3, :3], T[:, :3, 3]
     rng = np.random.default_rng(params.seed)
     iterate_fn = iterate
-    if n <= SMALL_BATCH:
+    # pinocchio's model has no mimic joints (they are independent there): an arm whose chain
+    # holds one runs the numpy kinematics, which make the followers follow
+    if n <= SMALL_BATCH and not robot.chain_mimic_joint_names:
         kin = PinocchioTCP(robot)
 
         def iterate_fn(robot, Q, R_t, p_t, lo, hi, params):

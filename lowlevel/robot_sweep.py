@@ -37,6 +37,12 @@ def sweep_radii(robot: Robot, attached_radius: float = 0.0) -> np.ndarray:
     out = np.array([reach[tree.position(j)] for j in robot._arm_ids])
     prismatic = ~np.array([joints[tree.position(j)].revolute for j in robot._arm_ids])
     out[prismatic] = 1.0
+    # a mimic joint on the chain moves |multiplier| times as fast as its leader: what it moves
+    # counts for the leader too
+    for j, col, multiplier, _ in robot._arm_followers:
+        pos = tree.position(j)
+        if pos >= 0:
+            out[col] += abs(multiplier) * (reach[pos] if joints[pos].revolute else 1.0)
     out.setflags(write=False)
     if len(cache) > 256:
         cache.clear()
@@ -136,6 +142,10 @@ def axis_radii(robot: Robot, Q: np.ndarray, attached_radius: float = 0.0) -> np.
     """:meth:`lowlevel.robot.Robot.axis_radii`: ``(k, n_arm)`` per-configuration bounds of
     the distance from each arm joint's axis to anything it moves."""
     Q = robot.check_q(Q, batch=True)
+    if robot.chain_mimic_joint_names:
+        # the axis distances below leave out the motion a mimic joint adds: the
+        # configuration-free bound holds
+        return np.repeat(sweep_radii(robot, attached_radius)[None], len(Q), axis=0)
     centres, radii, beyond, _ = axis_geometry(robot)
     G, T_tcp = robot.geom_and_tcp_poses(Q, robot.width_limits[0])
     _, _, axes, origins = robot.fk_soa(np.ascontiguousarray(Q.T))

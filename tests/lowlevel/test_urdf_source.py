@@ -356,3 +356,42 @@ def test_missing_visual_mesh_is_reported_by_visual_meshes(tmp_path):
     with pytest.raises(InputError) as info:
         visual_meshes(prep)
     assert str(urdf) in str(info.value) and "'gone.stl'" in str(info.value)
+
+
+def test_ik_of_an_arm_with_a_mimic_joint_in_its_chain(tmp_path):
+    # one target (the small-batch path) and many (the batched path) both follow the follower
+    from lowlevel.ik import IKParams, solve_ik
+
+    robot = Robot.from_urdf(mimic_arm(tmp_path), "tcp")
+    rng = np.random.default_rng(0)
+    Q = rng.uniform(robot.q_lower, robot.q_upper, (60, 2))
+    T = robot.fk_batch(Q)
+    for n in (1, 60):
+        result = solve_ik(robot, T[:n], q_ref=np.zeros(2), params=IKParams(n_restarts=8))
+        assert result.success.all()
+        reached = robot.fk_batch(result.q)
+        np.testing.assert_allclose(reached[:, :3, 3], T[:n, :3, 3], atol=2e-4)
+
+
+def test_sweep_bounds_hold_for_a_mimic_joint_in_the_chain(tmp_path):
+    # j1 turns the arm; j2, 0.5 m out, mimics it three times as fast and swings a box 0.3 m
+    # further: the box's path along a joint-space piece must stay within the bound
+    box = '<collision><origin xyz="0.3 0 0"/><geometry><box size="0.02 0.02 0.02"/></geometry></collision>'
+    body = (
+        link("base") + link("l1") + link("l2", box) + link("tcp")
+        + joint("j1", "base", "l1", xyz="0 0 0")
+        + joint("j2", "l1", "l2", xyz="0.5 0 0",
+                extra=LIMIT + '<mimic joint="j1" multiplier="3" offset="0"/>')
+        + joint("j3", "l2", "tcp", xyz="0.3 0 0", axis="1 0 0")
+    )  # fmt: skip
+    robot = Robot.from_urdf(write_urdf(tmp_path, body), "tcp")
+    assert robot.chain_mimic_joint_names == ("j2",)
+    g = next(i for i, geom in enumerate(robot.collision_geoms) if geom.link == "l2")
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        a, b = rng.uniform(robot.q_lower, robot.q_upper, (2, 2)) / 3.0
+        bound = float(robot.sweep_bounds(np.stack([a, b]))[0])
+        Q = a + np.linspace(0.0, 1.0, 401)[:, None] * (b - a)
+        centre = robot.geom_poses(Q, 0.0)[:, g, :3, 3]
+        path = float(np.linalg.norm(np.diff(centre, axis=0), axis=1).sum())
+        assert path <= bound + 1e-9

@@ -188,3 +188,53 @@ def test_the_shipped_robots_build_as_they_always_have(tmp_path):
     assert setup.robot.disabled_pairs == panda.disabled_pairs
     np.testing.assert_array_equal(setup.robot.q_home, panda.q_home)
     assert (setup.home_source, setup.gripper.name) == ("shipped", "panda")
+
+
+def test_an_srdf_gives_the_arm_joints_of_its_group_and_its_home_state(tmp_path):
+    srdf = tmp_path / "arm.srdf"
+    joints = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+              "wrist_2_joint", "wrist_3_joint"]  # fmt: skip
+    home = [0.1, -1.5, 1.4, -1.5, -1.5, 0.2]
+    state = "".join(f'<joint name="{j}" value="{v}"/>' for j, v in zip(joints, home, strict=True))
+    srdf.write_text(
+        '<robot name="ur5"><group name="manipulator">'
+        + "".join(f'<joint name="{j}"/>' for j in joints)
+        + f'</group><group_state name="home" group="manipulator">{state}</group_state>'
+        '<disable_collisions link1="base_link" link2="shoulder_link" reason="Adjacent"/>'
+        "</robot>"
+    )
+    setup = _build(tmp_path, f'urdf = "{UR5}"\nsrdf = "arm.srdf"\nflange = "tool0"\n'
+                   'gripper = "robotiq85"')  # fmt: skip
+    assert setup.robot.arm_joint_names == tuple(joints)
+    np.testing.assert_allclose(setup.robot.q_home, home)
+    assert setup.home_source == "srdf state 'home'" and setup.collision_source == "srdf arm.srdf"
+    assert frozenset(("base_link", "shoulder_link")) in setup.robot.disabled_pairs
+
+
+@pytest.mark.slow
+def test_the_ur5_by_its_urdf_plans_like_the_named_one(tmp_path):
+    # the flip of examples/scenes/puzzle_flip_ur5.toml with the UR5 given by its URDF, SRDF
+    # and home instead of by name: the same key poses and the same trajectory
+    from tamp.tools.cli import main
+
+    named = ROOT / "examples" / "scenes" / "puzzle_flip_ur5.toml"
+    text = named.read_text().replace(
+        '[robot]\nname = "ur5"\n',
+        f'[robot]\nurdf = "{UR5}"\nsrdf = "{UR5_SRDF}"\nflange = "tool0"\nhome = {UR5_HOME}\n',
+    )
+    assert text != named.read_text()
+    by_urdf = tmp_path / "flip.toml"
+    by_urdf.write_text(text)
+    plans = {}
+    for key, scene in (("named", named), ("urdf", by_urdf)):
+        out = tmp_path / f"{key}.json"
+        argv = ["reorient", str(scene), "--object", "puzzle_l", "--json", str(out)]
+        assert main(argv + ["--no-cache"]) == 0
+        plans[key] = json.loads(out.read_text())
+    a, b = plans["named"]["actions"][0], plans["urdf"]["actions"][0]
+    assert a["path"] == b["path"]
+    qa = np.array([k["q"] for k in a["keyposes"]])
+    qb = np.array([k["q"] for k in b["keyposes"]])
+    np.testing.assert_allclose(qa, qb, atol=1e-9)
+    np.testing.assert_allclose(a["trajectory"]["q"], b["trajectory"]["q"], atol=1e-9)
+    assert plans["urdf"]["robot"]["config"] is None and plans["named"]["robot"]["config"] == "ur5"

@@ -63,7 +63,7 @@ from lowlevel.robot_collision_model import (
 )
 from lowlevel.robot_geometry import CollisionGeom
 
-__all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker"]
+__all__ = ["AttachedBody", "CollisionReport", "RobotCollisionChecker", "fcl_geometry"]
 
 #: Candidate pairs from the axis-aligned test above which the oriented-box test runs (below
 #: it, the test costs more than the fcl calls it saves).
@@ -124,7 +124,9 @@ class CollisionReport:
     pairs: tuple[tuple[str, str], ...]
 
 
-def _fcl_geometry(g: CollisionGeom) -> fcl.CollisionGeometry:
+def fcl_geometry(g: CollisionGeom) -> fcl.CollisionGeometry:
+    """The fcl geometry of one robot collision geometry (a mesh as its hull, a primitive as
+    itself, in the geometry's frame)."""
     if g.kind == "mesh":
         assert g.vertices is not None and g.faces is not None, "a mesh carries its hull"
         return mesh_geometry(g.vertices, g.faces)
@@ -198,7 +200,7 @@ class RobotCollisionChecker:
         self.scene = scene
         self.padding = float(padding)
         geoms = robot.collision_geoms
-        self._geoms = [_fcl_geometry(g) for g in geoms]  # keep references (fcl)
+        self._geoms = [fcl_geometry(g) for g in geoms]  # keep references (fcl)
         objs = [fcl.CollisionObject(geo, fcl.Transform()) for geo in self._geoms]
         self._tables: RobotTables = robot_tables(robot, objs, self.padding, self._self_collision)
         self._links = self._tables.links

@@ -18,7 +18,7 @@ import numpy as np
 from lowlevel.collision import CollisionScene, collide_poses, geometry_local_aabb, mesh_geometry
 from lowlevel.errors import MidLevelError
 from lowlevel.ik import solve_ik, solve_ik_path
-from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker, _fcl_geometry
+from lowlevel.robot_collision import AttachedBody, RobotCollisionChecker, fcl_geometry
 from lowlevel.transform import invert
 from midlevel.placements import Placement, associate_grasps_report
 from midlevel.regrasp_graph import NodeGrasps
@@ -377,7 +377,7 @@ class PoseChecker:
                     assert g.vertices is not None  # a mesh geometry has its hull vertices
                     boxes.append((g.vertices.min(axis=0), g.vertices.max(axis=0)))
                 else:
-                    boxes.append(geometry_local_aabb(_fcl_geometry(g)))
+                    boxes.append(geometry_local_aabb(fcl_geometry(g)))
             self._robot_boxes = (
                 np.array([b[0] for b in boxes], dtype=np.float64),
                 np.array([b[1] for b in boxes], dtype=np.float64),

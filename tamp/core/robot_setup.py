@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -32,8 +33,10 @@ import numpy as np
 from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError
 from lowlevel.robot import Robot
+from lowlevel.robot_collision import RobotCollisionChecker
 from lowlevel.robot_home import check_home, find_home
 from lowlevel.robot_loading import parse_srdf
+from lowlevel.robot_obstacles import add_robot_bodies
 from lowlevel.robots import ROBOT_NAMES, load_robot
 from lowlevel.tool import Tool, ToolPart
 from lowlevel.urdf_source import JointLimits
@@ -43,7 +46,14 @@ from midlevel.gripper_urdf import load_gripper_urdf
 from tamp.core.scene import GripperUrdfSpec, RobotSpec
 from tamp.formats.paths import package_resolver
 
-__all__ = ["MIN_ARM_JOINTS", "TOOL_TCP_FRAME", "RobotSetup", "build_robot", "hand_tool"]
+__all__ = [
+    "MIN_ARM_JOINTS",
+    "TOOL_TCP_FRAME",
+    "RobotSetup",
+    "build_robot",
+    "build_robots",
+    "hand_tool",
+]
 
 #: The fewest arm joints that reach a 6-D goal pose (position and orientation).
 MIN_ARM_JOINTS = 6
@@ -167,6 +177,49 @@ def build_robot(
     scene = _table_scene() if table else None
     home_source = _set_home(robot, spec, states, scene, where)
     return RobotSetup(robot, gripper, home_source, collision_source, computed)
+
+
+def build_robots(
+    specs: Sequence[RobotSpec],
+    *,
+    cache_dir: str | os.PathLike | None = None,
+    use_cache: bool = True,
+) -> dict[str, RobotSetup]:
+    """Every arm of a scene (:func:`build_robot` each), by arm name, in order; several arms
+    must not touch each other at their homes.
+
+    Raises:
+        InputError: an arm's own problem (naming it), or two arms whose homes collide (naming
+            the arms and the links).
+    """
+    setups: dict[str, RobotSetup] = {}
+    for spec in specs:
+        try:
+            setups[spec.arm] = build_robot(spec, cache_dir=cache_dir, use_cache=use_cache)
+        except InputError as exc:
+            if len(specs) == 1:
+                raise
+            raise InputError(f"arm {spec.arm!r}: {exc}") from None
+    _check_homes_apart(setups)
+    return setups
+
+
+def _check_homes_apart(setups: Mapping[str, RobotSetup]) -> None:
+    """Each arm at its home clear of every other arm at its home (jaws open)."""
+    names = list(setups)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            ra, rb = setups[a].robot, setups[b].robot
+            scene = CollisionScene()
+            add_robot_bodies(scene, rb, rb.q_home, float(rb.width_limits[1]), b, skip_static=False)
+            report = RobotCollisionChecker(ra, scene).check(ra.q_home, float(ra.width_limits[1]))
+            pairs = [p for p in report.pairs if any(s.startswith(f"{b}/") for s in p)]
+            if pairs:
+                touching = "; ".join(f"{a}/{x} with {y}" for x, y in pairs[:4])
+                raise InputError(
+                    f"[[robots]]: arms {a!r} and {b!r} collide at their homes: {touching} "
+                    "(move a base or give another home)"
+                )
 
 
 def srdf_groups(srdf_path: str | os.PathLike) -> dict[str, tuple[str, ...]]:

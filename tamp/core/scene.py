@@ -105,6 +105,7 @@ __all__ = [
     "PoseSpec",
     "PlacementGoal",
     "RobotSpec",
+    "DEFAULT_ARM",
     "GripperUrdfSpec",
     "ObstacleSpec",
     "ObjectSpec",
@@ -137,6 +138,10 @@ class PoseSpec:
     T: np.ndarray
 
 
+#: The name of a scene's single arm (a ``[robot]`` section).
+DEFAULT_ARM = "arm"
+
+
 @dataclass(frozen=True)
 class GripperUrdfSpec:
     """A gripper given by its own URDF (a resolved path): the TCP link, finger joints, name
@@ -154,7 +159,8 @@ class RobotSpec:
     (resolved path) with an optional ``srdf``, the ``flange`` frame its gripper mounts on at
     ``T_flange_tcp`` (``None``: the gripper's mount) or, for a URDF carrying its hand,
     ``tcp_frame``; ``arm_joints`` (``None``: the SRDF's group, else the chain to the flange),
-    ``home`` (``None``: the SRDF's state, else found), per-joint ``limits``."""
+    ``home`` (``None``: the SRDF's state, else found), per-joint ``limits``; ``arm`` names the
+    arm (:data:`DEFAULT_ARM` for a scene's single ``[robot]``)."""
 
     name: str = "panda"
     urdf: str | None = None
@@ -167,6 +173,7 @@ class RobotSpec:
     T_flange_tcp: np.ndarray | None = None
     arm_joints: tuple[str, ...] | None = None
     limits: Mapping[str, JointLimits] = field(default_factory=dict)
+    arm: str = DEFAULT_ARM
 
     @property
     def gripper_name(self) -> str:
@@ -246,7 +253,8 @@ class PlannerSpec:
 
 @dataclass(frozen=True)
 class Scene:
-    """A parsed scene file."""
+    """A parsed scene file: ``robot`` is its (first) arm, ``robots`` every arm (one for a
+    ``[robot]`` section, each ``[[robots]]`` entry otherwise), in file order."""
 
     path: Path | None
     robot: RobotSpec
@@ -254,6 +262,16 @@ class Scene:
     obstacles: tuple[ObstacleSpec, ...]
     regrasp: tuple[RegraspSpot, ...]
     objects: dict[str, ObjectSpec]
+    robots: tuple[RobotSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.robots:
+            object.__setattr__(self, "robots", (self.robot,))
+
+    @property
+    def arm_names(self) -> tuple[str, ...]:
+        """The arms' names, in file order."""
+        return tuple(r.arm for r in self.robots)
 
     def object(self, name: str) -> ObjectSpec:
         try:
@@ -313,8 +331,9 @@ def _placement_goal(
         raise InputError(f"{where}: {exc}") from None
 
 
-def _robot_spec(r: RobotSection, base: Path) -> RobotSpec:
-    """The :class:`RobotSpec` of ``[robot]`` (file references resolved against ``base``)."""
+def _robot_spec(r: RobotSection, base: Path, arm: str = DEFAULT_ARM) -> RobotSpec:
+    """The :class:`RobotSpec` of ``[robot]`` or of one ``[[robots]]`` entry named ``arm``
+    (file references resolved against ``base``)."""
     T_world_base = r.base.transform() if r.base is not None else np.eye(4)
     home = tuple(r.home) if r.home is not None else None
     if r.urdf is None:
@@ -322,7 +341,9 @@ def _robot_spec(r: RobotSection, base: Path) -> RobotSpec:
         catalogue = r.gripper or ("panda" if name == "panda" else "robotiq85")
         if not isinstance(catalogue, str):
             raise InputError("[robot].gripper: a gripper URDF needs an arm given by urdf")
-        return RobotSpec(name=name, gripper=catalogue, T_world_base=T_world_base, home=home)
+        return RobotSpec(
+            name=name, gripper=catalogue, T_world_base=T_world_base, home=home, arm=arm
+        )
     g = r.gripper
     assert g is not None  # the schema requires a gripper with a urdf
     gripper: str | GripperUrdfSpec = (
@@ -351,6 +372,7 @@ def _robot_spec(r: RobotSection, base: Path) -> RobotSpec:
             j: JointLimits(e.lower, e.upper, e.velocity, e.acceleration)
             for j, e in r.limits.items()
         },
+        arm=arm,
     )
 
 
@@ -359,7 +381,11 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
     ``path``'s folder)."""
     base = path.parent if path is not None else Path.cwd()
     label = str(path) if path is not None else "scene"
-    robot = _robot_spec(model.robot, base)
+    if model.robots:
+        arms = tuple(_robot_spec(a, base, a.arm) for a in model.robots)
+    else:
+        arms = (_robot_spec(model.robot or RobotSection(), base),)
+    robot = arms[0]
     p = model.planner
     planner = PlannerSpec(
         mu=p.mu,
@@ -421,6 +447,7 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
         obstacles=obstacles,
         regrasp=spots,
         objects=objects,
+        robots=arms,
     )
 
 

@@ -25,7 +25,7 @@ from midlevel.regions import GraspRegion, catalogue_grasp_region
 from midlevel.regrasp import RegraspParams, RegraspSolver
 from midlevel.stability import required_margin
 from tamp.core.goal_support import goal_support
-from tamp.core.robot_setup import RobotSetup, build_robot
+from tamp.core.robot_setup import RobotSetup, build_robots
 from tamp.core.scene import Scene
 
 __all__ = ["World", "build_world"]
@@ -43,6 +43,8 @@ class World:
         objects: object name -> :class:`~midlevel.objects.ObjectModel`.
         obstacle_models: obstacle name -> its mesh model (for pictures and validation).
         robot_setup: how the robot was configured (home, self-collision pairs; reported).
+        arms: every arm of the scene by name (``robot`` is the first one's), each with its
+            gripper and how it was configured.
     """
 
     scene: Scene
@@ -57,6 +59,7 @@ class World:
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     _solvers: dict[str, RegraspSolver] = field(default_factory=dict)
     robot_setup: RobotSetup | None = None
+    arms: dict[str, RobotSetup] = field(default_factory=dict)
 
     @property
     def placement_params(self) -> PlacementParams:
@@ -157,7 +160,8 @@ def build_world(
     scene: Scene, cache_dir: str | os.PathLike | None = None, use_cache: bool = True
 ) -> World:
     """Load the robot, gripper, obstacles and objects named by ``scene``."""
-    setup = build_robot(scene.robot, cache_dir=cache_dir, use_cache=use_cache)
+    arms = build_robots(scene.robots, cache_dir=cache_dir, use_cache=use_cache)
+    setup = arms[scene.robot.arm]
     collision = CollisionScene()
     collision.add_halfspace("table")
     obstacle_models: dict[str, ObjectModel] = {}
@@ -178,4 +182,5 @@ def build_world(
         cache_dir,
         use_cache,
         robot_setup=setup,
+        arms=arms,
     )

@@ -78,6 +78,7 @@ from tamp.formats.references import (
 )
 from tamp.formats.scene import (
     SCENE_FORMAT,
+    ArmEntry,
     GraspRegionEntry,
     GripperUrdfEntry,
     JointLimitEntry,
@@ -106,6 +107,7 @@ __all__ = [
     "PoseTable",
     "GripperUrdfEntry",
     "JointLimitEntry",
+    "ArmEntry",
     "RobotSection",
     "PlannerSection",
     "ObstacleEntry",

@@ -201,8 +201,9 @@ def _message(err: Mapping, style: str) -> tuple[list[object], str]:
     if kind in ("list_type", "tuple_type"):
         if style == "toml" and isinstance(got, Mapping) and loc and isinstance(loc[-1], str):
             name = loc[-1]
+            hint = f" (did you mean '{name[:-1]}'?)" if name == "robots" else ""
             return loc, (
-                f"expected an array of tables: write [[{name}]] for each entry, not [{name}]"
+                f"expected an array of tables: write [[{name}]] for each entry, not [{name}]{hint}"
             )
         return loc, f"expected an array, got {_show(got)}"
     if kind in ("too_short", "too_long"):

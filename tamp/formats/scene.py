@@ -34,6 +34,7 @@ __all__ = [
     "JointLimitEntry",
     "GripperUrdfEntry",
     "RobotSection",
+    "ArmEntry",
     "PlannerSection",
     "ObstacleEntry",
     "RegraspEntry",
@@ -224,6 +225,14 @@ class RobotSection(StrictModel):
         return self
 
 
+class ArmEntry(RobotSection):
+    """``[[robots]]``: one arm of a scene with several, named ``arm`` (the name actions and
+    plans give it), described as ``[robot]`` describes a single one (a shipped ``name``, or a
+    ``urdf`` with its ``flange`` and ``gripper``), with its own ``base`` and ``home``."""
+
+    arm: Name = Field(description="the arm's name, e.g. 'left' (actions and plans name it)")
+
+
 class PlannerSection(StrictModel):
     """``[planner]``: mid-level parameters."""
 
@@ -353,11 +362,28 @@ class SceneFile(StrictModel):
     format: Literal["reorient-scene/1"] | None = Field(
         default=None, description=f"file format version; absent means {SCENE_FORMAT!r}"
     )
-    robot: RobotSection = RobotSection()
+    robot: RobotSection | None = Field(default=None, description="the robot (one arm)")
+    robots: list[ArmEntry] = Field(
+        default=[], description="several arms, each named by its arm key (instead of robot)"
+    )
     planner: PlannerSection = PlannerSection()
     obstacles: list[ObstacleEntry] = []
     regrasp: list[RegraspEntry] = []
     objects: dict[Name, ObjectEntry] = {}
+
+    @model_validator(mode="after")
+    def _arms(self):
+        if self.robot is not None and self.robots:
+            raise PydanticCustomError(
+                "robots", "give [robot] (one arm) or [[robots]] (several), not both", {}
+            )
+        names = [a.arm for a in self.robots]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise PydanticCustomError(
+                "robots", "arm names must differ: {names} given twice", {"names": ", ".join(twice)}
+            )
+        return self
 
     @model_validator(mode="before")
     @classmethod

@@ -238,3 +238,55 @@ def test_the_ur5_by_its_urdf_plans_like_the_named_one(tmp_path):
     np.testing.assert_allclose(qa, qb, atol=1e-9)
     np.testing.assert_allclose(a["trajectory"]["q"], b["trajectory"]["q"], atol=1e-9)
     assert plans["urdf"]["robot"]["config"] is None and plans["named"]["robot"]["config"] == "ur5"
+
+
+def _two_pandas(distance: float) -> str:
+    return (
+        '[[robots]]\narm = "left"\nname = "panda"\nbase = { xyz = [0.0, 0.0, 0.0] }\n'
+        '[[robots]]\narm = "right"\nname = "panda"\n'
+        f"base = {{ xyz = [{distance}, 0.0, 0.0], rpy = [0.0, 0.0, 3.141592653589793] }}\n"
+    )
+
+
+def test_a_scene_with_two_arms_builds_each_with_its_base(tmp_path):
+    from tamp.core.robot_setup import build_robots
+
+    path = tmp_path / "two.toml"
+    path.write_text(_two_pandas(1.0) + _OBJECT)
+    scene = load_scene(path)
+    assert scene.arm_names == ("left", "right") and scene.robot.arm == "left"
+    arms = build_robots(scene.robots)
+    assert list(arms) == ["left", "right"]
+    T = arms["right"].robot.T_world_base
+    np.testing.assert_allclose(T[:3, 3], [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(T[:3, 0], [-1.0, 0.0, 0.0], atol=1e-12)
+    from tamp.core.world import build_world
+
+    world = build_world(scene, cache_dir=tmp_path / "cache")
+    assert set(world.arms) == {"left", "right"} and world.robot is world.arms["left"].robot
+
+
+def test_two_arms_whose_homes_collide_are_named(tmp_path):
+    from tamp.core.robot_setup import build_robots
+
+    path = tmp_path / "two.toml"
+    path.write_text(_two_pandas(0.35) + _OBJECT)
+    with pytest.raises(InputError) as info:
+        build_robots(load_scene(path).robots)
+    message = str(info.value)
+    assert "arms 'left' and 'right' collide at their homes" in message and "right/panda" in message
+
+
+def test_an_arms_own_problem_names_the_arm(tmp_path):
+    from tamp.core.robot_setup import build_robots
+
+    path = tmp_path / "two.toml"
+    path.write_text(
+        _two_pandas(1.0).replace(
+            'arm = "right"\nname = "panda"\n',
+            f'arm = "right"\nurdf = "{UR5}"\nflange = "tool9"\ngripper = "robotiq85"\n',
+        )
+        + _OBJECT  # fmt: skip
+    )
+    with pytest.raises(InputError, match=r"arm 'right': .*flange frame 'tool9'"):
+        build_robots(load_scene(path).robots)

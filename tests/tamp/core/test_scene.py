@@ -59,7 +59,7 @@ def test_scene_file_is_parsed_with_paths_relative_to_it(tmp_path):
         ("[objects.a]\nmesh = 'x'\n", "objects.a.start: missing required key"),
         ("[planner]\nmu = -1\n", "planner.mu: must be > 0"),
         ("[planner]\nrobust_grasp_weight = -1\n", "planner.robust_grasp_weight: must be >= 0"),
-        ("[robots]\n", r"robots: unknown key \(did you mean 'robot'\?\)"),
+        ("[robots]\n", r"robots: expected an array of tables: write \[\[robots\]\]"),
         ("[objects.a\n", "TOML syntax error"),
         (
             "[objects.a]\nstart = { matrix = [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]] }\n",
@@ -269,7 +269,10 @@ def test_any_misspelled_key_anywhere_is_rejected_with_its_path(path):
             scene_from_dict(bad, path)
         message = str(info.value)
         assert "\n" not in message
-        assert f"{misspelled}: unknown key" in message, message
+        if misspelled == "robots":  # a key of its own (several arms): its form is wrong
+            assert "robots: expected an array of tables" in message, message
+        else:
+            assert f"{misspelled}: unknown key" in message, message
         assert f"did you mean '{key}'" in message, message
 
 

@@ -97,3 +97,26 @@ def test_robot_sections_that_cannot_work_are_refused_naming_the_key(tmp_path, ro
         load_scene(_scene(tmp_path, robot))
     message = str(info.value)
     assert "robot" in message and words in message
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('[robot]\nname = "panda"\n[[robots]]\narm = "a"\nname = "panda"\n',
+         "give [robot] (one arm) or [[robots]] (several), not both"),
+        ('[[robots]]\narm = "a"\nname = "panda"\n[[robots]]\narm = "a"\nname = "ur5"\n',
+         "arm names must differ: a given twice"),
+        ('[[robots]]\nname = "panda"\n', "arm"),
+    ],
+)  # fmt: skip
+def test_several_arms_are_named_once_each(tmp_path, text, words):
+    path = tmp_path / "scene.toml"
+    path.write_text(text + _OBJECT)
+    with pytest.raises(InputError) as info:
+        load_scene(path)
+    assert words in str(info.value)
+
+
+def test_a_single_robot_is_the_arm_named_arm(tmp_path):
+    scene = load_scene(_scene(tmp_path, 'name = "ur5"'))
+    assert scene.arm_names == ("arm",) and scene.robots == (scene.robot,)

@@ -47,21 +47,34 @@ def _read_file(path: Path, field: str, client_name: str, limits: Limits, kind: s
 
 #: The robot section's file keys besides the gripper's URDF.
 _ROBOT_FILES = ("urdf", "srdf")
-#: Scene keys naming a robot description file, and its kind in messages.
-_DESCRIPTIONS = {"robot.urdf": "URDF", "robot.srdf": "SRDF", "robot.gripper.urdf": "URDF"}
+#: The robot description files of an arm's section (``robot.``, ``robots[i].``), and their
+#: kind in messages.
+_DESCRIPTIONS = {"urdf": "URDF", "srdf": "SRDF", "gripper.urdf": "URDF"}
+
+
+def _description_kind(key: str) -> str | None:
+    """``"URDF"`` / ``"SRDF"`` for a scene key naming a robot description file, else None."""
+    if not key.startswith(("robot.", "robots[")):
+        return None
+    return _DESCRIPTIONS.get(key.split(".", 1)[1])
 
 
 def _scene_refs(data: dict) -> list[tuple[str, str]]:
     """``(key, reference)`` of every file a scene's TOML names."""
     refs: list[tuple[str, object]] = []
-    robot = data.get("robot")
-    if isinstance(robot, dict):
+    arms = [("robot", data.get("robot"))]
+    robots = data.get("robots")
+    if isinstance(robots, list):
+        arms += [(f"robots[{i}]", r) for i, r in enumerate(robots)]
+    for where, robot in arms:
+        if not isinstance(robot, dict):
+            continue
         for key in _ROBOT_FILES:
             if robot.get(key) is not None:
-                refs.append((f"robot.{key}", robot.get(key)))
+                refs.append((f"{where}.{key}", robot.get(key)))
         gripper = robot.get("gripper")
         if isinstance(gripper, dict) and gripper.get("urdf") is not None:
-            refs.append(("robot.gripper.urdf", gripper.get("urdf")))
+            refs.append((f"{where}.gripper.urdf", gripper.get("urdf")))
     for i, o in enumerate(data.get("obstacles") or []):
         if isinstance(o, dict):
             refs.append((f"obstacles[{i}].mesh", o.get("mesh")))
@@ -113,7 +126,8 @@ def check_scene(
         )
     for key, ref in _scene_refs(data):
         field = f"{label}: {key}"
-        if key not in _DESCRIPTIONS and not is_mesh_file(ref):
+        kind = _description_kind(key)
+        if kind is None and not is_mesh_file(ref):
             fixtures = _FIXTURES if key.startswith("obstacles") else ()
             if ref not in CATALOGUE and ref not in fixtures:  # said without looking for a file
                 raise Refusal(
@@ -145,7 +159,7 @@ def check_scene(
             raise denied(exc) from None
         except InputError as exc:
             raise Refusal(str(exc), 422) from None
-        kind = _DESCRIPTIONS.get(key, "mesh file")
+        kind = kind or "mesh file"
         content = _read_file(path, field, ref, limits, kind)
         if kind == "mesh file":
             check_mesh_content(field, content, path.suffix, limits)

@@ -75,10 +75,10 @@ class WarmState:
             return None
         refs = [o.mesh for o in scene.obstacles] + [o.mesh for o in scene.objects.values()]
         refs = [r for r in refs if Path(r).is_absolute()]
-        robot = scene.robot
-        refs += [r for r in (robot.urdf, robot.srdf) if r is not None]
-        if not isinstance(robot.gripper, str):
-            refs.append(robot.gripper.urdf)
+        for robot in scene.robots:
+            refs += [r for r in (robot.urdf, robot.srdf) if r is not None]
+            if not isinstance(robot.gripper, str):
+                refs.append(robot.gripper.urdf)
         parts = [hashlib.sha256(data).hexdigest(), *sorted(file_stamp(r) for r in refs)]
         parts += [str(cache_dir), str(bool(use_cache)), os.environ.get("REORIENT_CACHE_DIR", "")]
         return hashlib.sha256("\n".join(parts).encode("utf-8")).hexdigest()

@@ -125,3 +125,17 @@ def test_a_urdf_naming_an_unpublished_mesh_is_refused(tmp_path):
         check_scene(scene.format("arm.urdf"), "scene.toml", tmp_path, access, Limits())
     assert info.value.status == 403 and "robot.urdf: mesh '/etc/passwd.stl'" in str(info.value)
     check_scene(scene.format("ok.urdf"), "scene.toml", tmp_path, access, Limits())
+
+
+def test_every_arm_of_a_scene_names_published_files_only(tmp_path):
+    from tamp.formats.paths import FileAccess
+    from tamp.tools.serve.admit import check_scene
+    from tamp.tools.serve.limits import Limits, Refusal
+
+    scene = (
+        '[[robots]]\narm = "left"\nname = "panda"\n'
+        '[[robots]]\narm = "right"\nurdf = "/etc/arm.urdf"\nflange = "f"\ngripper = "panda"\n'
+    )
+    with pytest.raises(Refusal) as info:
+        check_scene(scene, "scene.toml", tmp_path, FileAccess.of([tmp_path]), Limits())
+    assert info.value.status == 403 and "robots[1].urdf" in str(info.value)

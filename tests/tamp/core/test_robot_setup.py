@@ -290,3 +290,20 @@ def test_an_arms_own_problem_names_the_arm(tmp_path):
     )
     with pytest.raises(InputError, match=r"arm 'right': .*flange frame 'tool9'"):
         build_robots(load_scene(path).robots)
+
+
+def test_the_panda_urdf_without_srdf_or_home_gets_a_free_home(tmp_path):
+    # the shipped panda.urdf given as urdf (its hand in the URDF): no SRDF, no home
+    from lowlevel.collision import CollisionScene
+
+    setup = _build(
+        tmp_path,
+        f'urdf = "{ROBOTS}/panda_description/urdf/panda.urdf"\ntcp_frame = "panda_hand_tcp"\n'
+        'gripper = "panda"',
+    )
+    robot = setup.robot
+    assert setup.home_source.startswith("found: ready pose") and robot.n_arm == 7
+    table = CollisionScene()
+    table.add_halfspace("table")
+    assert RobotCollisionChecker(robot, table).is_valid(robot.q_home, robot.width_limits[1])
+    assert robot.fk(robot.q_home)[2, 3] > 0.1

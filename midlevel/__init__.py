@@ -30,6 +30,10 @@ __all__ = [
     "RegraspPlan",
     "RegraspSolver",
     "RegraspFailure",
+    "HandoverNode",
+    "handover_node",
+    "handover_nodes",
+    "sample_handover_poses",
 ]
 
 _WHERE = {
@@ -57,6 +61,10 @@ _WHERE = {
     "RegraspPlan": "regrasp_search",
     "RegraspSolver": "regrasp",
     "RegraspFailure": "regrasp_search",
+    "HandoverNode": "handover",
+    "handover_node": "handover",
+    "handover_nodes": "handover",
+    "sample_handover_poses": "handover",
 }
 
 

@@ -20,7 +20,9 @@ A pair ``(g, h)`` at pose ``T_world_object`` is valid when:
 2. *prefilter* (cheap, numpy): the two TCPs are at least ``min_tcp_distance`` apart (closer,
    the finger pads of the two hands would meet on the object); the survivors are ordered
    most opposed approach axes first (``z_a · z_b`` ascending), then the TCPs farthest apart,
-   then the grasp ids — a deterministic order;
+   then the grasp ids, and that order is then spread over the grasps (rounds of a greedy
+   matching: the first pairs use distinct grasps of both arms, so that the graph gets many
+   grasps to connect with) — a deterministic order;
 3. the two hands (gripper meshes at their grasp widths, posed from the grasps) are at least
    ``margin`` apart (fcl distance; bounding spheres skip the pairs surely apart);
 4. the two arms clear each other (every collision geometry, the base included): arm a at its
@@ -213,7 +215,7 @@ def handover_node(
     margin: float = HANDOVER_MARGIN,
     arms: tuple[str, str] = ("a", "b"),
     world: CollisionScene | None = None,
-    max_pairs: int = 32,
+    max_pairs: int = 64,
     max_tests: int = 1024,
     min_tcp_distance: float = 0.05,
     nodes: tuple[NodeGrasps, NodeGrasps] | None = None,
@@ -253,6 +255,10 @@ def handover_node(
     dot = np.einsum("ij,ij->i", za, zb) if len(ia) else np.zeros(0)
     order = np.lexsort((nb.grasp_ids[ib], na.grasp_ids[ia], -np.round(dist, 9), np.round(dot, 9)))
     ia, ib = ia[order], ib[order]
+    # spread the kept pairs over the grasps: a pair ranks by how many earlier candidates
+    # share one of its grasps (the larger count), the order above breaking ties
+    spread = _spread(ia, ib, max_tests)
+    ia, ib = ia[spread], ib[spread]
     tested = min(len(ia), max_tests)
     keep: list[int] = []
     end = 0
@@ -285,6 +291,31 @@ def handover_node(
         node_b=nb,
         removed=removed,
     )
+
+
+def _spread(ia: np.ndarray, ib: np.ndarray, limit: int) -> np.ndarray:
+    """A permutation of the candidate pairs ``(ia, ib)`` (each ``(k,)``, in order): rounds of
+    a greedy matching — a pair is taken in a round when neither of its grasps was taken in
+    that round yet — each round in the given order; past ``limit`` pairs the rest follow in
+    the given order."""
+    left = list(range(len(ia)))
+    out: list[int] = []
+    while left and len(out) < limit:
+        used_a: set[int] = set()
+        used_b: set[int] = set()
+        rest = []
+        for k in left:
+            a, b = int(ia[k]), int(ib[k])
+            if a in used_a or b in used_b:
+                rest.append(k)
+            else:
+                used_a.add(a)
+                used_b.add(b)
+                out.append(k)
+        left = rest
+    taken = set(out)
+    out += [k for k in range(len(ia)) if k not in taken]
+    return np.asarray(out, dtype=np.int64)
 
 
 class _PairChecks:
@@ -353,7 +384,7 @@ def handover_nodes(
     arms: tuple[str, str] = ("a", "b"),
     world: CollisionScene | None = None,
     poses: Sequence[np.ndarray] | np.ndarray | None = None,
-    max_pairs: int = 32,
+    max_pairs: int = 64,
 ) -> list[HandoverNode]:
     """The handover nodes ``h0, h1, ...`` (numbered by sampled pose) with at least one valid
     pair among ``n_poses`` poses of :func:`sample_handover_poses` (``seed``), or among the

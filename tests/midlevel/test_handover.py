@@ -128,6 +128,7 @@ def test_sampled_poses_lie_in_the_stated_box(arms):
         assert (obj.vertices @ T[:3, :3].T + T[:3, 3])[:, 2].min() > 0.0
 
 
+@pytest.mark.slow
 def test_every_pair_is_valid_independently(arms, nodes):
     _, gripper, grasps, s = arms
     left, right = s["left"].robot, s["right"].robot
@@ -158,6 +159,7 @@ def test_every_pair_is_valid_independently(arms, nodes):
             assert d >= HANDOVER_MARGIN - 2e-4
 
 
+@pytest.mark.slow
 def test_pairs_use_grasps_usable_by_each_arm_alone(nodes):
     for node in nodes:
         assert np.all(np.isin(node.pairs[:, 0], node.node_a.grasp_ids))

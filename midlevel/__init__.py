@@ -34,6 +34,10 @@ __all__ = [
     "handover_node",
     "handover_nodes",
     "sample_handover_poses",
+    "DualCosts",
+    "DualPlan",
+    "DualStep",
+    "plan_dual",
 ]
 
 _WHERE = {
@@ -65,6 +69,10 @@ _WHERE = {
     "handover_node": "handover",
     "handover_nodes": "handover",
     "sample_handover_poses": "handover",
+    "DualCosts": "dual_regrasp",
+    "DualPlan": "dual_regrasp",
+    "DualStep": "dual_regrasp",
+    "plan_dual": "dual_regrasp",
 }
 
 

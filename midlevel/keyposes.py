@@ -33,6 +33,7 @@ class KeyPoseKind(StrEnum):
     RELEASE = "release"
     HOLD = "hold"
     USE = "use"
+    HANDOVER = "handover"
 
 
 #: Kinds of key poses, in the order a pick-and-place visits them:
@@ -43,7 +44,10 @@ class KeyPoseKind(StrEnum):
 #: along the approach after letting go), ``hold`` (the object kept in the hand at a held goal,
 #: e.g. a tool at its working pose: the last key pose of such a plan, with no release and no
 #: return home), ``use`` (a held goal's use motion: the object moved straight by a given
-#: displacement, after which the plan returns to ``hold``).
+#: displacement, after which the plan returns to ``hold``), ``handover`` (dual-arm plans,
+#: :mod:`midlevel.dual_keyposes`: a hand closed on the object in the air at a handover pose —
+#: the giver's when it arrives there, the receiver's when it takes hold; appended last so that
+#: the indices of the others stay).
 KEYPOSE_KINDS = tuple(k.value for k in KeyPoseKind)
 
 
@@ -63,6 +67,9 @@ class KeyPose:
         holding: whether the hand holds the object.
         node: the regrasp-graph node (object pose) this key pose belongs to.
         grasp_id: the grasp in use (index into the object's grasp set), ``-1`` for ``home``.
+        arm: the arm this key pose moves (dual-arm plans, :mod:`midlevel.dual_keyposes`);
+            ``""`` for the one arm of a single-arm plan. In a plan of several arms the rule
+            above holds along each arm's own key poses.
     """
 
     kind: KeyPoseKind
@@ -73,6 +80,7 @@ class KeyPose:
     holding: bool
     node: str = ""
     grasp_id: int = -1
+    arm: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in KEYPOSE_KINDS:

@@ -1,7 +1,9 @@
-"""Key poses of a dual-arm regrasp plan (:mod:`midlevel.dual_regrasp`).
+"""Key poses of a dual-arm regrasp plan (:mod:`midlevel.dual_regrasp`; its graph:
+:mod:`midlevel.dual_graph`).
 
 :func:`expand_dual` turns the steps of a :class:`~midlevel.dual_regrasp.DualPlan` into
-:class:`~midlevel.keyposes.KeyPose` s, each naming its arm (:attr:`~midlevel.keyposes.KeyPose.arm`):
+:class:`~midlevel.keyposes.KeyPose` s, each naming its arm
+(:attr:`~midlevel.keyposes.KeyPose.arm`):
 
 * the plan starts with every arm at ``home`` (in name order) and ends with every arm at
   ``home`` (each arm's last key pose is ``home``);
@@ -37,7 +39,7 @@ from midlevel.keyposes import KeyPose, KeyPoseKind
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from midlevel.dual_regrasp import DualGraph, DualStep
+    from midlevel.dual_graph import DualGraph, DualStep
 
 __all__ = ["expand_dual"]
 

@@ -8,7 +8,7 @@ import pytest
 from midlevel.dual_regrasp import DualCosts, DualPlan, dual_handovers, plan_dual
 from midlevel.keyposes import KEYPOSE_KINDS, KeyPoseKind
 from midlevel.resting_poses import placement_at
-from tests.midlevel.test_handover import two_arms
+from tests.midlevel.test_handover import _arms_clear, two_arms
 
 pytestmark = pytest.mark.slow
 
@@ -84,6 +84,16 @@ def check_plan(setup, plan: DualPlan, T_start, T_goal):
         if k.kind == KeyPoseKind.HANDOVER and sum(holding.values()) == 2:
             assert k.node in plan.graph.handovers
     assert not any(holding.values())
+    # the arms clear each other at every key pose (the other arm where its last key pose left
+    # it): fcl on both robots' geometry poses
+    last = {}
+    for k in keys:
+        last[k.arm] = k
+        if len(last) == 2:
+            (x, a), (y, b) = sorted(last.items())
+            assert _arms_clear(
+                arms[x].robot, a.q, a.gripper_width, arms[y].robot, b.q, b.gripper_width
+            ), (x, a.kind, a.node, y, b.kind, b.node)
     # the breakdown adds up, and its motion is the joint motion of the key poses (each arm's
     # own, from home to home) plus the transfers' robustness costs
     c = plan.graph.costs

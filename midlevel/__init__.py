@@ -30,6 +30,14 @@ __all__ = [
     "RegraspPlan",
     "RegraspSolver",
     "RegraspFailure",
+    "HandoverNode",
+    "handover_node",
+    "handover_nodes",
+    "sample_handover_poses",
+    "DualCosts",
+    "DualPlan",
+    "DualStep",
+    "plan_dual",
 ]
 
 _WHERE = {
@@ -57,6 +65,14 @@ _WHERE = {
     "RegraspPlan": "regrasp_search",
     "RegraspSolver": "regrasp",
     "RegraspFailure": "regrasp_search",
+    "HandoverNode": "handover",
+    "handover_node": "handover",
+    "handover_nodes": "handover",
+    "sample_handover_poses": "handover",
+    "DualCosts": "dual_regrasp",
+    "DualPlan": "dual_regrasp",
+    "DualStep": "dual_regrasp",
+    "plan_dual": "dual_regrasp",
 }
 
 

@@ -69,13 +69,13 @@ PLAN_FORMATS_KNOWN = (
 )
 #: Key-pose kinds (the values of :class:`midlevel.keyposes.KeyPoseKind`).
 KEYPOSE_KIND_NAMES = (
-    "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use"
+    "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use", "handover"
 )  # fmt: skip
 #: Trajectory segment (motion primitive) kinds (the values of
 #: :class:`lowlevel.trajectory.SegmentKind`).
 SEGMENT_KIND_NAMES = ("cartesian", "free", "gripper")
 KeyPoseKindName = Literal[
-    "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use"
+    "home", "pregrasp", "grasp", "lift", "lower", "place", "release", "hold", "use", "handover"
 ]
 SegmentKindName = Literal["cartesian", "free", "gripper"]
 

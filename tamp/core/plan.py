@@ -32,6 +32,8 @@ if TYPE_CHECKING:
     from lowlevel.robot import Robot
     from midlevel.gripper import Gripper
     from midlevel.regrasp_search import RegraspPlan
+    from tamp.core.robot_setup import RobotSetup
+    from tamp.core.scene import RobotSpec
     from tamp.core.world import World
 
 __all__ = [
@@ -47,6 +49,7 @@ __all__ = [
     "Plan",
     "mesh_reference",
     "describe_gripper",
+    "describe_robot",
     "describe_world",
 ]
 
@@ -221,6 +224,9 @@ class PlanAction:
         keyposes: the key poses in execution order (the mid-level's Alg. 1).
         trajectory: the low level's trajectory through them, or None (key poses only).
         timings: seconds per stage of planning it.
+        grasp_arms: several arms: the arm of each transfer's grasp, else None.
+        arm_trajectories: several arms: one trajectory per arm on one time base (instead of
+            ``trajectory``), else None.
     """
 
     name: str
@@ -233,8 +239,16 @@ class PlanAction:
     keyposes: tuple[KeyPose, ...]
     trajectory: ActionTrajectory | None = None
     timings: Mapping[str, float] | None = None
+    grasp_arms: tuple[str, ...] | None = None
+    arm_trajectories: Mapping[str, ActionTrajectory] | None = None
 
     def __post_init__(self) -> None:
+        if self.grasp_arms is not None:
+            object.__setattr__(self, "grasp_arms", tuple(self.grasp_arms))
+        if self.arm_trajectories is not None:
+            object.__setattr__(
+                self, "arm_trajectories", MappingProxyType(dict(self.arm_trajectories))
+            )
         object.__setattr__(self, "regrasps", int(self.regrasps))
         object.__setattr__(self, "path", tuple(self.path))
         if self.grasp_ids is not None:
@@ -298,7 +312,8 @@ class Plan:
     included; ``pddl``: the ``(domain, problem)`` texts as solved; ``learned``; ``rounds``).
 
     Attributes:
-        robot: the robot and its gripper.
+        robot: the robot and its gripper (with several arms: the first).
+        arms: several arms: every arm by name, else None.
         table_z: the table's height, metres (None: no table).
         friction: the friction coefficient the plan assumes.
         obstacles: the fixed obstacles.
@@ -312,6 +327,7 @@ class Plan:
     friction: float
     objects: Mapping[str, ObjectDescription]
     actions: tuple[PlanAction, ...] = ()
+    arms: Mapping[str, RobotDescription] | None = None
     table_z: float | None = 0.0
     obstacles: tuple[ObstacleDescription, ...] = ()
     symbolic_plan: tuple[str, ...] | None = None
@@ -373,6 +389,25 @@ def describe_gripper(gripper: Gripper, robot: Robot) -> GripperDescription:
     )
 
 
+def describe_robot(
+    robot: Robot, gripper: Gripper, spec: RobotSpec, setup: RobotSetup | None
+) -> RobotDescription:
+    """The plan's description of one arm: its URDF (a package URL when it lies in a package),
+    TCP, base, joints, home, gripper as mounted, SRDF and computed collision pairs."""
+    return RobotDescription(
+        name=robot.name,
+        urdf=portable_reference(robot.urdf_path, None),
+        tcp_frame=robot.tcp_frame,
+        T_world_base=robot.T_world_base,
+        joint_names=tuple(robot.arm_joint_names),
+        q_home=robot.q_home,
+        gripper=describe_gripper(gripper, robot),
+        config=spec.name if spec.urdf is None else None,
+        srdf=None if robot.srdf_path is None else portable_reference(robot.srdf_path, None),
+        disabled_collisions=setup.computed_pairs if setup is not None else frozenset(),
+    )
+
+
 def describe_world(world: World, goals: Iterable[str] | None = None) -> Plan:
     """The plan of ``world`` with no actions yet: robot, gripper, table, obstacles and
     objects, each body with its geometry.
@@ -381,22 +416,15 @@ def describe_world(world: World, goals: Iterable[str] | None = None) -> Plan:
     with a goal); the others are written without one, so the validator expects them where
     they start (a plan that reorients one object of a scene leaves the others alone)."""
     wanted = None if goals is None else set(goals)
-    robot = world.robot
     scene = world.scene
-    description = RobotDescription(
-        name=robot.name,
-        urdf=portable_reference(robot.urdf_path, None),
-        tcp_frame=robot.tcp_frame,
-        T_world_base=robot.T_world_base,
-        joint_names=tuple(robot.arm_joint_names),
-        q_home=robot.q_home,
-        gripper=describe_gripper(world.gripper, robot),
-        config=scene.robot.name if scene.robot.urdf is None else None,
-        srdf=None if robot.srdf_path is None else portable_reference(robot.srdf_path, None),
-        disabled_collisions=(
-            world.robot_setup.computed_pairs if world.robot_setup is not None else frozenset()
-        ),
-    )
+    description = describe_robot(world.robot, world.gripper, scene.robot, world.robot_setup)
+    arms = None
+    if len(world.arms) > 1:
+        specs = {r.arm: r for r in scene.robots}
+        arms = {
+            name: describe_robot(setup.robot, setup.gripper, specs[name], setup)
+            for name, setup in world.arms.items()
+        }
     obstacles = []
     for o in scene.obstacles:
         model = world.obstacle_models[o.name]
@@ -428,4 +456,5 @@ def describe_world(world: World, goals: Iterable[str] | None = None) -> Plan:
         objects=objects,
         table_z=0.0,
         obstacles=tuple(obstacles),
+        arms=arms,
     )

@@ -274,6 +274,7 @@ def keypose_json(k: KeyPose) -> dict:
         "holding": k.holding,
         "node": k.node,
         "grasp": k.grasp_id,
+        **({"arm": k.arm} if k.arm else {}),
     }
 
 
@@ -288,6 +289,7 @@ def keypose_from_json(data: Mapping) -> KeyPose:
         holding=data["holding"],
         node=data.get("node", ""),
         grasp_id=data.get("grasp", -1),
+        arm=data.get("arm") or "",
     )
 
 
@@ -372,15 +374,21 @@ def _action_json(a: PlanAction) -> dict:
     }
     if a.grasp_ids is not None:
         out["grasp_ids"] = list(a.grasp_ids)
-    out["grasps"] = [
+    grasps: list[dict] = [
         {"grasp": T.tolist(), "width": float(w)}
         for T, w in zip(a.grasps_in_object, a.grasp_widths, strict=True)
     ]
+    if a.grasp_arms is not None:
+        for entry, arm in zip(grasps, a.grasp_arms, strict=True):
+            entry["arm"] = arm
+    out["grasps"] = grasps
     out["keyposes"] = [keypose_json(k) for k in a.keyposes]
     if a.timings is not None:
         out["timings"] = dict(a.timings)
     if a.trajectory is not None:
         out["trajectory"] = trajectory_json(a.trajectory)
+    if a.arm_trajectories is not None:
+        out["arm_trajectories"] = {arm: trajectory_json(t) for arm, t in a.arm_trajectories.items()}
     return out
 
 
@@ -407,6 +415,10 @@ def action_from_json(data: Mapping) -> PlanAction:
         keyposes=tuple(keypose_from_json(k) for k in data["keyposes"]),
         trajectory=None if trajectory is None else trajectory_from_json(trajectory),
         timings=data.get("timings"),
+        grasp_arms=tuple(g["arm"] for g in grasps) if grasps and "arm" in grasps[0] else None,
+        arm_trajectories=None
+        if data.get("arm_trajectories") is None
+        else {arm: trajectory_from_json(t) for arm, t in data["arm_trajectories"].items()},
     )
 
 
@@ -425,6 +437,11 @@ def plan_json(plan: Plan) -> dict:
     data: dict = {
         "format": PLAN_FORMAT,
         "robot": _robot_json(plan.robot),
+        **(
+            {"arms": {name: _robot_json(r) for name, r in plan.arms.items()}}
+            if plan.arms is not None
+            else {}
+        ),
         "world": {
             "table_z": plan.table_z,
             "friction": plan.friction,
@@ -459,8 +476,10 @@ def plan_from_json(data: Mapping, label: str = "plan") -> Plan:
     world = data["world"]
     pddl = data.get("pddl")
     learned = data.get("learned")
+    arms = data.get("arms")
     return Plan(
         robot=_robot(data["robot"]),
+        arms=None if arms is None else {name: _robot(r) for name, r in arms.items()},
         friction=world["friction"],
         objects={name: _object(o) for name, o in data["objects"].items()},
         actions=tuple(action_from_json(a) for a in data["actions"]),

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from lowlevel.collision import CollisionScene
+from lowlevel.errors import InputError
 from lowlevel.robot import Robot
+from lowlevel.robot_obstacles import add_robot_bodies
 from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
 from midlevel.fixtures import load_fixture
 from midlevel.grasps import GraspParams
@@ -94,46 +96,68 @@ class World:
         angle = self.placement_params.min_tip_angle
         return max(floor, float(required_margin(min(heights), angle)))
 
-    def solver(self, name: str) -> RegraspSolver:
-        """The regrasp solver of object ``name`` (grasps and placements planned or cached)."""
-        if name not in self._solvers:
-            obj = self.objects[name]
-            p = self.scene.planner
-            t0 = time.perf_counter()
-            grasps, hit_g = cached_plan_grasps(
-                obj, self.gripper, GraspParams(mu=p.mu, seed=p.seed), self.cache_dir, self.use_cache
-            )
-            t1 = time.perf_counter()
-            placements, hit_p = cached_plan_placements(
-                obj,
-                grasps,
-                self.gripper,
-                None,
-                self.placement_params,
-                self.cache_dir,
-                self.use_cache,
-            )
-            t2 = time.perf_counter()
-            self.cache_hits[name] = hit_g and hit_p
-            self.timings[name] = {"grasps_s": t1 - t0, "placements_s": t2 - t1}
-            spots = list(self.scene.regrasp)
-            spec = self.scene.object(name)
-            region = None
-            if spec.grasp_region is not None and spec.grasp_region_everywhere:
-                region = GraspRegion(*spec.grasp_region)
-            self._solvers[name] = RegraspSolver(
-                obj,
-                self.gripper,
-                self.robot,
-                grasps,
-                placements,
-                self.collision,
-                spots,
-                RegraspParams(omega=p.omega, robust_weight=p.robust_grasp_weight),
-                cache=ResultCache(self.cache_dir) if self.use_cache else None,
-                region=region,
-            )
-        return self._solvers[name]
+    def arm_scene(self, arm: str) -> CollisionScene:
+        """The static world as arm ``arm`` sees it: the table, the obstacles and every other
+        arm at its home (jaws open), its bodies named ``ARM/LINK``."""
+        scene = self.collision.copy()
+        for other, setup in self.arms.items():
+            if other != arm:
+                r = setup.robot
+                add_robot_bodies(scene, r, r.q_home, float(r.width_limits[1]), other)
+        return scene
+
+    def solver(self, name: str, arm: str | None = None) -> RegraspSolver:
+        """The regrasp solver of object ``name`` (grasps and placements planned or cached);
+        with ``arm`` (a scene of several arms), that arm's, with its gripper and robot, the
+        other arms at their homes in its world (:meth:`arm_scene`)."""
+        key = name if arm is None else f"{name}@{arm}"
+        if key not in self._solvers:
+            self._solvers[key] = self._make_solver(name, arm)
+        return self._solvers[key]
+
+    def _make_solver(self, name: str, arm: str | None) -> RegraspSolver:
+        if arm is not None and arm not in self.arms:
+            known = ", ".join(self.arms) or "none"
+            raise InputError(f"the scene has no arm {arm!r} (arms: {known})")
+        robot = self.robot if arm is None else self.arms[arm].robot
+        gripper = self.gripper if arm is None else self.arms[arm].gripper
+        collision = self.collision if arm is None else self.arm_scene(arm)
+        obj = self.objects[name]
+        p = self.scene.planner
+        t0 = time.perf_counter()
+        grasps, hit_g = cached_plan_grasps(
+            obj, gripper, GraspParams(mu=p.mu, seed=p.seed), self.cache_dir, self.use_cache
+        )
+        t1 = time.perf_counter()
+        placements, hit_p = cached_plan_placements(
+            obj,
+            grasps,
+            gripper,
+            None,
+            self.placement_params,
+            self.cache_dir,
+            self.use_cache,
+        )
+        t2 = time.perf_counter()
+        self.cache_hits[name] = hit_g and hit_p
+        self.timings[name] = {"grasps_s": t1 - t0, "placements_s": t2 - t1}
+        spots = list(self.scene.regrasp)
+        spec = self.scene.object(name)
+        region = None
+        if spec.grasp_region is not None and spec.grasp_region_everywhere:
+            region = GraspRegion(*spec.grasp_region)
+        return RegraspSolver(
+            obj,
+            gripper,
+            robot,
+            grasps,
+            placements,
+            collision,
+            spots,
+            RegraspParams(omega=p.omega, robust_weight=p.robust_grasp_weight),
+            cache=ResultCache(self.cache_dir) if self.use_cache else None,
+            region=region,
+        )
 
     def goal_region(self, name: str) -> GraspRegion | None:
         """The :class:`~midlevel.regions.GraspRegion` the grasp at object ``name``'s goal must

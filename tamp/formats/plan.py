@@ -228,6 +228,7 @@ class PlanObject(StrictModel):
 class PlanGrasp(StrictModel):
     grasp: Pose4 = Field(description="T_object_tcp")
     width: NonNegative = Field(description="jaw width, metres")
+    arm: Name | None = Field(None, description="several arms: the arm holding with this grasp")
 
 
 class PlanKeyPose(StrictModel):
@@ -239,6 +240,12 @@ class PlanKeyPose(StrictModel):
     holding: bool
     node: str = ""
     grasp: int = -1
+    arm: Name | None = Field(
+        None,
+        description="several arms: the arm this key pose moves (q, tcp_pose, gripper_width "
+        "and holding are that arm's; the other arms stay as their last key pose left them, "
+        "at home before their first)",
+    )
 
 
 class PlanSegment(StrictModel):
@@ -302,6 +309,39 @@ class PlanAction(StrictModel):
     grasps: list[PlanGrasp]
     keyposes: Annotated[list[PlanKeyPose], Field(min_length=2)]
     trajectory: PlanTrajectory | None = None
+    arm_trajectories: dict[Name, PlanTrajectory] | None = Field(
+        None,
+        description="several arms: one trajectory per arm on one time base (the same number "
+        "of waypoints and the same times; an arm that does not move repeats its "
+        "configuration), instead of trajectory",
+    )
+
+    @model_validator(mode="after")
+    def _one_time_base(self):
+        if self.arm_trajectories is None:
+            return self
+        if self.trajectory is not None:
+            raise PydanticCustomError(
+                "arm_trajectories",
+                "give trajectory (one arm) or arm_trajectories (several), not both",
+                {},
+            )
+        lengths = {name: len(t.q) for name, t in self.arm_trajectories.items()}
+        if len(set(lengths.values())) > 1:
+            raise PydanticCustomError(
+                "arm_trajectories",
+                "every arm's trajectory needs the same waypoints (one time base), got {n}",
+                {"n": lengths},
+            )
+        times = [t.times for t in self.arm_trajectories.values()]
+        if any(t != times[0] for t in times):
+            raise PydanticCustomError(
+                "arm_trajectories",
+                "every arm's trajectory needs the same times (one time base)",
+                {},
+            )
+        return self
+
     timings: dict[str, Number] | None = None
 
 
@@ -324,6 +364,11 @@ class PlanHeader(StrictModel):
 
     format: Literal["reorient-plan/6"]
     robot: PlanRobot
+    arms: dict[Name, PlanRobot] | None = Field(
+        None,
+        description="several arms: every arm by name (robot is the first one); key poses, "
+        "grasps and trajectories name theirs",
+    )
     world: PlanWorld
     objects: dict[Name, PlanObject]
     actions: list[Any]
@@ -346,6 +391,36 @@ class PlanFile(PlanHeader):
     keyposes: list[PlanKeyPose] | None = Field(
         None, description="one-action plans: the action's key poses"
     )
+
+    @model_validator(mode="after")
+    def _arms_named(self):
+        arms = self.arms or {}
+        if self.arms is not None and len(arms) < 2:
+            raise PydanticCustomError("arms", "arms: a plan of several arms names at least two", {})
+        for i, a in enumerate(self.actions):
+            named = [k.arm for k in a.keyposes] + [g.arm for g in a.grasps]
+            if a.arm_trajectories is not None:
+                named += list(a.arm_trajectories)
+            if not arms:
+                if any(n is not None for n in named) or a.arm_trajectories is not None:
+                    raise PydanticCustomError(
+                        "arms",
+                        "actions[{i}] names arms, but the plan has no arms block",
+                        {"i": i},
+                    )
+                continue
+            unknown = sorted({str(n) for n in named if n not in arms})
+            if unknown:
+                raise PydanticCustomError(
+                    "arms",
+                    "actions[{i}]: arm(s) {names} not in arms ({known})",
+                    {"i": i, "names": ", ".join(unknown), "known": ", ".join(arms)},
+                )
+            if a.trajectory is not None:
+                raise PydanticCustomError(
+                    "arms", "actions[{i}]: a plan of several arms gives arm_trajectories", {"i": i}
+                )
+        return self
 
 
 def check_plan_version(data: object, label: str = "plan") -> None:

@@ -87,6 +87,9 @@ CARTESIAN_PAIRS = frozenset(
         (KeyPoseKind.LOWER, KeyPoseKind.HOLD),
         (KeyPoseKind.HOLD, KeyPoseKind.USE),
         (KeyPoseKind.USE, KeyPoseKind.HOLD),
+        # a handover (plans of several arms): the receiver's approach, the giver's release
+        (KeyPoseKind.PREGRASP, KeyPoseKind.HANDOVER),
+        (KeyPoseKind.HANDOVER, KeyPoseKind.RELEASE),
     }
 )
 

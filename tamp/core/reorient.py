@@ -15,11 +15,14 @@ from dataclasses import dataclass, field
 
 from lowlevel.errors import LowLevelError, MidLevelError
 from lowlevel.trajectory import ActionTrajectory
+from midlevel.dual_regrasp import DualPlan
 from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from tamp.checks.validate import ValidationReport, validate_plan
+from tamp.core.arms_motion import ArmsTrajectory
 from tamp.core.motion import plan_action_motion
 from tamp.core.plan import Plan, PlanAction, describe_world
 from tamp.core.plan_io import plan_json
+from tamp.core.reorient_arms import plan_object_with_arms
 from tamp.core.scene import Scene, load_scene
 from tamp.core.task_checks import build_checked_world
 from tamp.core.world import World
@@ -35,8 +38,10 @@ class ReorientOutcome:
         object_name: the object moved.
         plan_json: the plan file's content (a JSON-ready dict, absolute file references),
             :func:`tamp.core.plan_io.plan_json` of ``plan``.
-        result: the mid-level :class:`~midlevel.regrasp_search.RegraspPlan` (key poses, path, graph).
-        trajectory: the :class:`~lowlevel.trajectory.ActionTrajectory`, or None without motion.
+        result: the mid-level :class:`~midlevel.regrasp_search.RegraspPlan` (key poses, path,
+            graph); with several arms, the :class:`~midlevel.dual_regrasp.DualPlan`.
+        trajectory: the :class:`~lowlevel.trajectory.ActionTrajectory` (several arms: the
+            :class:`~tamp.core.arms_motion.ArmsTrajectory`), or None without motion.
         validation: the validator's :class:`~tamp.checks.validate.ValidationReport` of ``plan``, or
             None without motion (key poses alone are not validated here).
         seconds: seconds of planning (regrasp and motion), validation excluded.
@@ -46,8 +51,8 @@ class ReorientOutcome:
 
     object_name: str
     plan_json: dict
-    result: RegraspPlan
-    trajectory: ActionTrajectory | None
+    result: RegraspPlan | DualPlan
+    trajectory: ActionTrajectory | ArmsTrajectory | None
     validation: ValidationReport | None
     seconds: float
     world: World | None = field(default=None, repr=False, compare=False)
@@ -55,11 +60,30 @@ class ReorientOutcome:
 
     @property
     def regrasps(self) -> int:
-        return int(self.result.regrasps)
+        """Regrasps on the way (with several arms: handovers and table regrasps)."""
+        r = self.result
+        if isinstance(r, DualPlan):
+            return r.handovers + r.table_regrasps
+        return int(r.regrasps)
+
+    @property
+    def path(self) -> tuple[str, ...]:
+        """The regrasp graph's path (with several arms: the steps, each naming its arm)."""
+        r = self.result
+        if isinstance(r, DualPlan):
+            return tuple(str(step) for step in r.steps)
+        return tuple(r.path.nodes)
 
     def summary_line(self) -> str:
-        """``<object>: N regrasp(s), K key poses, path a -> b (S s)``."""
+        """``<object>: N regrasp(s), K key poses, path a -> b (S s)`` (with several arms:
+        ``N handover(s), M table regrasp(s)`` and the steps)."""
         r = self.result
+        if isinstance(r, DualPlan):
+            return (
+                f"{self.object_name}: {r.handovers} handover(s), {r.table_regrasps} table "
+                f"regrasp(s), {len(r.keyposes)} key poses, arms {', '.join(r.arms_used)}; "
+                f"{'; '.join(self.path)} ({self.seconds:.2f} s)"
+            )
         return (
             f"{self.object_name}: {r.regrasps} regrasp(s), {len(r.keyposes)} key poses, "
             f"path {' -> '.join(r.path.nodes)} ({self.seconds:.2f} s)"
@@ -90,7 +114,7 @@ class ReorientOutcome:
             "object": self.object_name,
             "regrasps": self.regrasps,
             "keyposes": len(self.result.keyposes),
-            "path": list(self.result.path.nodes),
+            "path": list(self.path),
             "waypoints": None if self.trajectory is None else len(self.trajectory),
             "valid": None if self.validation is None else bool(self.validation.ok),
             "validation": None if self.validation is None else self.validation.summary(),
@@ -136,6 +160,14 @@ def reorient_object(
     if spec.T_world_goal is None:
         raise MidLevelError(f"object {object_name!r} has no goal pose in {shown}")
     world = build_checked_world(parsed, cache_dir=cache_dir, use_cache=use_cache)
+    if len(world.arms) > 1:
+        dual, arms_trajectory, plan = plan_object_with_arms(world, object_name, motion)
+        data = plan_json(plan)
+        seconds = time.perf_counter() - t0
+        report = validate_plan(data) if motion else None
+        return ReorientOutcome(
+            object_name, data, dual, arms_trajectory, report, seconds, world, plan=plan
+        )
     # the other objects stand at their starts: obstacles for the regrasp and motion planners
     others = {n: o.T_world_start for n, o in parsed.objects.items() if n != object_name}
     obstacles = world.object_scene(others) if others else None

@@ -242,13 +242,19 @@ class PlannerSpec:
     ``omega`` (m), ``seed``, the placements' ``min_margin`` (m, ``None``: scaled with
     each object, see :class:`~midlevel.placements.PlacementParams`) and the regrasp graph's
     preference for robust grasps ``robust_grasp_weight`` (rad, see
-    :class:`~midlevel.regrasp.RegraspParams`)."""
+    :class:`~midlevel.regrasp.RegraspParams`); for several arms, the graph's costs of a
+    handover and of a table regrasp (:class:`~midlevel.dual_graph.DualCosts`), whether handovers
+    are allowed and how many handover poses are sampled per pair of arms."""
 
     mu: float = 0.3
     omega: float = 0.05
     seed: int = 0
     min_margin: float | None = None
     robust_grasp_weight: float = 2.0
+    handover_cost: float = 20.0
+    table_regrasp_cost: float = 20.0
+    handovers: bool = True
+    handover_poses: int = 8
 
 
 @dataclass(frozen=True)
@@ -393,6 +399,10 @@ def scene_from_model(model: SceneFile, path: Path | None = None) -> Scene:
         seed=p.seed,
         min_margin=p.min_margin,
         robust_grasp_weight=p.robust_grasp_weight,
+        handover_cost=p.handover_cost,
+        table_regrasp_cost=p.table_regrasp_cost,
+        handovers=p.handovers,
+        handover_poses=p.handover_poses,
     )
     obstacles = tuple(
         ObstacleSpec(

@@ -250,6 +250,21 @@ class PlannerSection(StrictModel):
         description="metres the centre of mass must project inside a placement's support "
         "polygon; default a thousandth of the object's radius (midlevel.placements)",
     )
+    handover_cost: NonNegative = Field(
+        default=20.0,
+        description="several arms: the regrasp graph's cost of a handover between two arms "
+        "(a transfer costs 100, a radian of motion 1)",
+    )
+    table_regrasp_cost: NonNegative = Field(
+        default=20.0,
+        description="several arms: the cost of a regrasp on the table (put down, picked up)",
+    )
+    handovers: bool = Field(
+        default=True, description="several arms: whether the arms may hand the object over"
+    )
+    handover_poses: Annotated[int, Field(ge=1, le=64)] = Field(
+        default=8, description="several arms: handover poses sampled per pair of arms"
+    )
 
 
 class ObstacleEntry(StrictModel):

@@ -272,6 +272,11 @@ def build_model(
     Raises:
         InputError: a missing URDF or mesh, an unknown joint, TCP or flange frame.
     """
+    if plan.arms is not None:
+        raise InputError(
+            f"plan: the simulator runs plans of one arm so far; this one has {len(plan.arms)} "
+            f"({', '.join(plan.arms)})"
+        )
     mujoco = import_mujoco()
     mu = float(plan.world.friction if friction is None else friction)
     robot = plan.robot

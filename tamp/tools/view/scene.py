@@ -78,6 +78,11 @@ def scene_from_plan(
     """
     if not fps > 0:
         raise InputError(f"--fps must be > 0, got {fps}")
+    if plan.arms is not None:
+        raise InputError(
+            f"plan: the viewer shows plans of one arm so far; this one has {len(plan.arms)} "
+            f"({', '.join(plan.arms)})"
+        )
     base = None if base_dir is None else Path(base_dir)
     rg = RobotGeometry(plan.robot, base)
     b = SceneBuilder()

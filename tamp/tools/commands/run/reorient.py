@@ -7,6 +7,8 @@ import argparse
 import sys
 import time
 
+from lowlevel.errors import InputError
+from midlevel.regrasp_search import RegraspPlan
 from tamp.core.plan_io import write_plan
 from tamp.core.reorient import reorient_object
 from tamp.formats import parse_plan
@@ -41,6 +43,8 @@ def run(args: argparse.Namespace) -> int:
         # heavy: matplotlib (~0.2 s), only for --png; a plain tamp reorient draws nothing
         from midlevel.graph_plot import plot_regrasp_graph
 
+        if not isinstance(result, RegraspPlan):
+            raise InputError("--png draws the regrasp graph of one arm; this scene has several")
         assert result.graph is not None, "the regrasp solver's plans keep their graph"
         plot_regrasp_graph(result.graph, result.path, args.png, title=f"{args.object}")
         print(f"wrote {args.png}")

@@ -1,0 +1,107 @@
+"""One object of a scene of several arms reoriented: the dual-arm regrasp planner chooses the
+arms, the handovers and the table regrasps (:func:`midlevel.dual_regrasp.plan_dual`), the low
+level moves one arm at a time (:mod:`tamp.core.arms_motion`), and the plan file names each key
+pose's, grasp's and trajectory's arm (``arms``, ``arm_trajectories``).
+
+The scene holds the one object (other objects as obstacles are not planned with several arms
+yet). The graph's costs come from the scene's ``[planner]`` (``handover_cost``,
+``table_regrasp_cost``, ``handovers``, ``handover_poses``, ``seed``); every arm's world holds
+the other arms at their homes (:meth:`tamp.core.world.World.arm_scene`).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from lowlevel.errors import MidLevelError
+from midlevel.dual_graph import DualCosts
+from midlevel.dual_regrasp import DualPlan, plan_dual
+from midlevel.regrasp_search import RegraspFailure
+from tamp.core.arms_motion import ArmsTrajectory, arm_transfers, plan_arms_motion
+from tamp.core.motion import MotionSettings
+from tamp.core.plan import Plan, PlanAction, describe_world
+from tamp.core.scene import Scene
+from tamp.core.world import World
+
+__all__ = ["dual_costs", "plan_object_with_arms"]
+
+
+def dual_costs(scene: Scene) -> DualCosts:
+    """The dual-arm graph's weights of the scene's ``[planner]``."""
+    p = scene.planner
+    return DualCosts(handover=p.handover_cost, table_regrasp=p.table_regrasp_cost)
+
+
+def plan_object_with_arms(
+    world: World, object_name: str, motion: bool = True, seed: int = 0
+) -> tuple[DualPlan, ArmsTrajectory | None, Plan]:
+    """The dual-arm plan of ``object_name`` (from its start to its goal), its trajectories
+    with ``motion`` (motion-planner ``seed``), and the :class:`~tamp.core.plan.Plan` of one
+    action ``reorient <name>``.
+
+    Raises:
+        MidLevelError: no goal, a held goal, other objects in the scene, or no sequence found
+            (the message says where it failed).
+        LowLevelError: no motion for a segment (naming the arm).
+    """
+    scene = world.scene
+    spec = scene.object(object_name)
+    if spec.T_world_goal is None:
+        raise MidLevelError(f"object {object_name!r} has no goal pose")
+    if spec.hold or spec.use is not None:
+        raise MidLevelError(
+            f"{object_name}: a held goal is planned for one arm only (give [robot], not [[robots]])"
+        )
+    others = sorted(n for n in scene.objects if n != object_name)
+    if others:
+        raise MidLevelError(
+            f"{object_name}: a scene of several arms plans one object alone so far; remove "
+            f"{', '.join(others)} or give one arm ([robot])"
+        )
+    solvers = {arm: world.solver(object_name, arm) for arm in world.arms}
+    p = scene.planner
+    t0 = time.perf_counter()
+    result = plan_dual(
+        world.objects[object_name],
+        solvers,
+        spec.T_world_start,
+        spec.T_world_goal,
+        tuple(spec.backward),
+        dual_costs(scene),
+        handover_poses=p.handover_poses,
+        seed=p.seed,
+        allow_handover=p.handovers,
+    )
+    if isinstance(result, RegraspFailure):
+        raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
+    planning = time.perf_counter() - t0
+    trajectories = None
+    if motion:
+        obj = world.objects[object_name]
+        trajectories = plan_arms_motion(
+            {arm: setup.robot for arm, setup in world.arms.items()},
+            world.collision,
+            obj.vertices,
+            obj.faces,
+            result.keyposes,
+            MotionSettings(seed=seed),
+            label=object_name,
+        )
+    transfers = arm_transfers(result.keyposes)
+    action = PlanAction(
+        name=f"reorient {object_name}",
+        object_name=object_name,
+        regrasps=result.handovers + result.table_regrasps,
+        path=tuple(str(s) for s in result.steps),
+        grasp_ids=tuple(result.keyposes[t.keypose].grasp_id for t in transfers),
+        grasps_in_object=np.array([t.T_object_tcp for t in transfers]).reshape(-1, 4, 4),
+        grasp_widths=np.array([t.width for t in transfers], dtype=np.float64),
+        keyposes=result.keyposes,
+        timings={**result.timings, "planning_s": planning},
+        grasp_arms=tuple(t.arm for t in transfers),
+        arm_trajectories=None if trajectories is None else dict(trajectories.arms),
+    )
+    plan = describe_world(world, goals=[object_name]).with_actions([action])
+    return result, trajectories, plan

@@ -26,7 +26,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import InputError
+from lowlevel.robot_collision import RobotCollisionChecker
 from lowlevel.transform import is_rigid
 from midlevel.dual_graph import DualCosts, DualGraph, DualStep, build_dual_graph
 from midlevel.dual_keyposes import expand_dual
@@ -139,6 +141,7 @@ def plan_dual(
     seed: int = 0,
     allow_handover: bool = True,
     allow_table: bool = True,
+    obstacles: CollisionScene | None = None,
 ) -> DualPlan | RegraspFailure:
     """Plan the steps and key poses that take ``obj`` from ``T_world_start`` to
     ``T_world_goal`` ``(4, 4)`` with any of ``arms`` (name -> solver, same object), by
@@ -146,7 +149,9 @@ def plan_dual(
     ``handover_poses``: the number sampled per pair of arms with ``seed``, the poses
     ``(k, 4, 4)``, or the :class:`~midlevel.handover.HandoverNode` list), minimising the
     :class:`DualCosts` (module doc). ``backward`` ``(3,)`` is the retraction direction at the
-    goal. Returns a :class:`DualPlan` or a
+    goal. ``obstacles`` holds this query's extra bodies (objects already placed or still at
+    their starts): every node's grasps and every handover pair are restricted by them. Returns a
+    :class:`DualPlan` or a
     :class:`~midlevel.regrasp_search.RegraspFailure` (stage ``"start"`` / ``"goal"``: no arm
     has a grasp there; ``"graph"``: no sequence joins them)."""
     if not arms:
@@ -161,10 +166,11 @@ def plan_dual(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     nodes: dict[str, list[NodeGrasps]] = {}
+    extra = obstacles if obstacles is not None and len(obstacles) else None
     for x, solver in arms.items():
-        nodes[x] = [solver.start_node(T_s), solver.goal_node(T_g, b)]
+        nodes[x] = [solver.start_node(T_s, extra), solver.goal_node(T_g, b, extra)]
         if allow_table:
-            nodes[x] += list(solver.regrasp_nodes())
+            nodes[x] += list(solver.regrasp_nodes(extra))
     timings["nodes"] = time.perf_counter() - t0
     if not any(len(n[0]) for n in nodes.values()):
         return _failure(obj.name, "start", [n[0] for n in nodes.values()])
@@ -174,6 +180,9 @@ def plan_dual(
     handovers = (
         dual_handovers(arms, handover_poses, seed) if allow_handover and len(arms) > 1 else []
     )
+    if extra is not None:
+        handovers = [_without_blocked_pairs(h, arms, extra) for h in handovers]
+        handovers = [h for h in handovers if len(h)]
     timings["handover"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     graph = DualGraph(arms, nodes, handovers, costs)
@@ -192,6 +201,37 @@ def plan_dual(
     steps, breakdown = graph.steps(path)
     keys = expand_dual(graph, steps)
     return DualPlan(obj.name, steps, cost, breakdown, keys, timings, graph)
+
+
+def _without_blocked_pairs(
+    node: HandoverNode, arms: Mapping[str, RegraspSolver], obstacles: CollisionScene
+) -> HandoverNode:
+    """``node`` without the pairs whose arms touch a body of ``obstacles`` at their grasp or
+    pre-grasp configurations (jaws at the grasp's width / open), or whose object does."""
+    a, b = node.arms
+    ra, rb = arms[a].robot, arms[b].robot
+    if obstacles.colliding(
+        mesh_geometry(arms[a].obj.vertices, arms[a].obj.faces), node.T_world_object
+    ):
+        return replace(node, pairs=node.pairs[:0], q_pregrasp_a=node.q_pregrasp_a[:0],
+                       q_grasp_a=node.q_grasp_a[:0], q_pregrasp_b=node.q_pregrasp_b[:0],
+                       q_grasp_b=node.q_grasp_b[:0])  # fmt: skip
+    keep = np.ones(len(node), dtype=bool)
+    for robot, Qs in ((ra, (node.q_grasp_a, node.q_pregrasp_a)),
+                      (rb, (node.q_grasp_b, node.q_pregrasp_b))):  # fmt: skip
+        checker = RobotCollisionChecker(robot, obstacles)
+        open_width = float(robot.width_limits[1])
+        for Q in Qs:
+            keep &= checker.is_valid_batch(Q, open_width)
+    return replace(
+        node,
+        pairs=node.pairs[keep],
+        q_pregrasp_a=node.q_pregrasp_a[keep],
+        q_grasp_a=node.q_grasp_a[keep],
+        q_pregrasp_b=node.q_pregrasp_b[keep],
+        q_grasp_b=node.q_grasp_b[keep],
+        removed={**node.removed, "obstacles": int((~keep).sum())},
+    )
 
 
 def _failure(name: str, stage: str, nodes: Sequence[NodeGrasps]) -> RegraspFailure:

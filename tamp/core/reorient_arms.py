@@ -3,8 +3,7 @@ arms, the handovers and the table regrasps (:func:`midlevel.dual_regrasp.plan_du
 level moves one arm at a time (:mod:`tamp.core.arms_motion`), and the plan file names each key
 pose's, grasp's and trajectory's arm (``arms``, ``arm_trajectories``).
 
-The scene holds the one object (other objects as obstacles are not planned with several arms
-yet). The graph's costs come from the scene's ``[planner]`` (``handover_cost``,
+The scene's other objects stay at their starts, obstacles for both planners. The graph's costs come from the scene's ``[planner]`` (``handover_cost``,
 ``table_regrasp_cost``, ``handovers``, ``handover_poses``, ``seed``); every arm's world holds
 the other arms at their homes (:meth:`tamp.core.world.World.arm_scene`).
 """
@@ -42,8 +41,8 @@ def plan_object_with_arms(
     action ``reorient <name>``.
 
     Raises:
-        MidLevelError: no goal, a held goal, other objects in the scene, or no sequence found
-            (the message says where it failed).
+        MidLevelError: no goal, a held goal, or no sequence found (the message says where it
+            failed).
         LowLevelError: no motion for a segment (naming the arm).
     """
     scene = world.scene
@@ -54,12 +53,9 @@ def plan_object_with_arms(
         raise MidLevelError(
             f"{object_name}: a held goal is planned for one arm only (give [robot], not [[robots]])"
         )
-    others = sorted(n for n in scene.objects if n != object_name)
-    if others:
-        raise MidLevelError(
-            f"{object_name}: a scene of several arms plans one object alone so far; remove "
-            f"{', '.join(others)} or give one arm ([robot])"
-        )
+    # the other objects stand at their starts: obstacles for the regrasp and motion planners
+    others = {n: o.T_world_start for n, o in scene.objects.items() if n != object_name}
+    obstacles = world.object_scene(others) if others else None
     solvers = {arm: world.solver(object_name, arm) for arm in world.arms}
     p = scene.planner
     t0 = time.perf_counter()
@@ -73,6 +69,7 @@ def plan_object_with_arms(
         handover_poses=p.handover_poses,
         seed=p.seed,
         allow_handover=p.handovers,
+        obstacles=obstacles,
     )
     if isinstance(result, RegraspFailure):
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
@@ -80,9 +77,15 @@ def plan_object_with_arms(
     trajectories = None
     if motion:
         obj = world.objects[object_name]
+        static = world.collision
+        if obstacles is not None:
+            static = static.copy()
+            for name in obstacles.names:
+                body = obstacles.body(name)
+                static.add(name, body.geometry, body.T_world_body, body.mesh)
         trajectories = plan_arms_motion(
             {arm: setup.robot for arm, setup in world.arms.items()},
-            world.collision,
+            static,
             obj.vertices,
             obj.faces,
             result.keyposes,

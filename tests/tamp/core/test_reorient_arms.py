@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from lowlevel.collision import fcl_transform, mesh_geometry
-from lowlevel.errors import MidLevelError
 from tamp.core.reorient_arms import plan_object_with_arms
 from tamp.core.scene import load_scene
 from tamp.core.world import build_world
@@ -86,11 +85,15 @@ def test_without_handovers_the_arms_regrasp_on_the_table(tmp_path):
     assert result.handovers == 0 and result.table_regrasps >= 1 and trajectories is None
 
 
-def test_other_objects_are_refused_with_several_arms(tmp_path):
-    text = (
-        SCENE.read_text() + '\n[objects.t]\nmesh = "puzzle_t"\nstart = { xyz = [0.3, 0.3, 0.0] }\n'
-    )
+def test_another_object_is_an_obstacle_of_both_arms(tmp_path):
+    # without it the arms regrasp at spot 1 (0.475, 0.3); a block standing there moves the
+    # regrasp to spot 0
+    text = SCENE.read_text().replace("handover_cost = 1.0", "handovers = false")
+    text += '\n[objects.t]\nmesh = "puzzle_t"\nstart = { xyz = [0.475, 0.3, 0.0] }\n'
     path = tmp_path / "two.toml"
     path.write_text(text)
-    with pytest.raises(MidLevelError, match="several arms plans one object alone"):
-        plan_object_with_arms(build_world(load_scene(path)), "puzzle_l", motion=False)
+    world = build_world(load_scene(path))
+    result, _, _ = plan_object_with_arms(world, "puzzle_l", motion=False)
+    assert result.table_regrasps >= 1
+    used = {s.node for s in result.steps if s.kind == "table"}
+    assert used and all(n.endswith("@s0") for n in used), used

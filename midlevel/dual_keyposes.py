@@ -29,6 +29,8 @@ with an arm's hand between two of that arm's key poses exactly when both hold it
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -41,7 +43,7 @@ if TYPE_CHECKING:
 
     from midlevel.dual_graph import DualGraph, DualStep
 
-__all__ = ["expand_dual"]
+__all__ = ["ArmTransfer", "arm_transfers", "expand_dual"]
 
 
 class _Writer:
@@ -119,3 +121,27 @@ def expand_dual(graph: DualGraph, steps: Sequence[DualStep]) -> tuple[KeyPose, .
         if out.last[arm].kind != KeyPoseKind.HOME:
             out.home(arm, goal.T_world_object)
     return tuple(out.keys)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmTransfer:
+    """One transfer of a plan of several arms: the arm that holds the object, the key pose
+    where its hand closes on it, its grasp ``T_object_tcp`` ``(4, 4)`` and jaw width (m)."""
+
+    arm: str
+    keypose: int
+    T_object_tcp: np.ndarray
+    width: float
+
+
+def arm_transfers(keyposes: Sequence[KeyPose]) -> tuple[ArmTransfer, ...]:
+    """The transfers of ``keyposes`` in order: each time an arm's hand closes on the object
+    (a key pose that holds after one of the same arm that did not)."""
+    holding: dict[str, bool] = {}
+    out = []
+    for k, kp in enumerate(keyposes):
+        if kp.holding and not holding.get(kp.arm, False):
+            T = invert(kp.T_world_object) @ kp.T_world_tcp
+            out.append(ArmTransfer(kp.arm, k, T, float(kp.gripper_width)))
+        holding[kp.arm] = kp.holding
+    return tuple(out)

@@ -28,22 +28,11 @@ from lowlevel.collision import CollisionScene
 from lowlevel.robot import Robot
 from lowlevel.robot_obstacles import add_robot_bodies
 from lowlevel.trajectory import ActionTrajectory, MotionSegment, Trajectory
-from lowlevel.transform import invert
+from midlevel.dual_keyposes import ArmTransfer, arm_transfers
 from midlevel.keyposes import KeyPose, KeyPoseKind
 from tamp.core.motion import MotionSettings, plan_keypose_motion
 
-__all__ = ["ArmTransfer", "ArmsTrajectory", "arm_transfers", "plan_arms_motion"]
-
-
-@dataclass(frozen=True, eq=False)
-class ArmTransfer:
-    """One transfer of a plan of several arms: the arm that holds the object, the key pose
-    where its hand closes on it, its grasp ``T_object_tcp`` ``(4, 4)`` and jaw width (m)."""
-
-    arm: str
-    keypose: int
-    T_object_tcp: np.ndarray
-    width: float
+__all__ = ["ArmsTrajectory", "plan_arms_motion"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,19 +51,6 @@ class ArmsTrajectory:
 
     def __len__(self) -> int:
         return len(next(iter(self.arms.values())))
-
-
-def arm_transfers(keyposes: Sequence[KeyPose]) -> tuple[ArmTransfer, ...]:
-    """The transfers of ``keyposes`` in order: each time an arm's hand closes on the object
-    (a key pose that holds after one of the same arm that did not)."""
-    holding: dict[str, bool] = {}
-    out = []
-    for k, kp in enumerate(keyposes):
-        if kp.holding and not holding.get(kp.arm, False):
-            T = invert(kp.T_world_object) @ kp.T_world_tcp
-            out.append(ArmTransfer(kp.arm, k, T, float(kp.gripper_width)))
-        holding[kp.arm] = kp.holding
-    return tuple(out)
 
 
 def _blocks(keyposes: Sequence[KeyPose]) -> list[list[int]]:

@@ -25,6 +25,7 @@ import numpy as np
 
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import InputError, MidLevelError
+from midlevel.dual_regrasp import DualPlan, plan_dual
 from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from tamp.core.attachment import Feasible, GeometricState, Infeasible
 from tamp.core.pddl import GroundAction
@@ -56,7 +57,7 @@ class OracleCall:
 
     action: GroundAction
     placed: tuple[str, ...]
-    result: RegraspPlan | RegraspFailure
+    result: RegraspPlan | DualPlan | RegraspFailure
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
     waiting: tuple[str, ...] = ()
@@ -99,7 +100,7 @@ class MidLevelOracle:
         """Plan ``action`` (its moved object goes to its goal) in ``state``."""
         call = self.query(action, tuple(state.placed), tuple(state.waiting))
         result = call.result
-        if isinstance(result, RegraspPlan):
+        if isinstance(result, RegraspPlan | DualPlan):
             return Feasible(result)
         return Infeasible(result.reason, tuple(result.blockers), result.stage)
 
@@ -147,7 +148,8 @@ class MidLevelOracle:
             return self._cache[key]
 
         t0 = time.perf_counter()
-        solver = world.solver(name)  # grasps and placements (planned or cached) on first use
+        # grasps and placements (planned or cached) on first use
+        solver = world.solver(name, world.scene.robot.arm if len(world.arms) > 1 else None)
         base = dict(world.timings.get(name, {}))
         first = not any(c.action.obj == name for c in self._cache.values())
         # the other objects are obstacles: placed ones at their goals, the others where they
@@ -169,10 +171,12 @@ class MidLevelOracle:
         }
         present = {**everything, **fixed}
         obstacles = world.object_scene(present) if present else None
-        result: RegraspPlan | RegraspFailure | None
+        result: RegraspPlan | DualPlan | RegraspFailure | None
         result = self._overlap(name, "goal", spec.T_world_goal, obstacles, everything)
         if result is None:
             result = self._overlap(name, "start", spec.T_world_start, obstacles, everything)
+        if result is None and len(world.arms) > 1:
+            result = self._with_arms(name, spec, obstacles)
         if result is None:
             try:
                 result = solver.reorient(
@@ -192,7 +196,7 @@ class MidLevelOracle:
         if first:  # grasp and placement planning are paid once per object
             timings["grasps_s"] = float(base.get("grasps_s", 0.0))
             timings["placements_s"] = float(base.get("placements_s", 0.0))
-        if isinstance(result, RegraspPlan):
+        if isinstance(result, RegraspPlan | DualPlan):
             for k, v in result.timings.items():
                 timings[f"{k}_s"] = float(v)
         call = OracleCall(action, tuple(placed), result, seconds, timings, waiting)
@@ -201,6 +205,32 @@ class MidLevelOracle:
         if self.on_event is not None:
             self.on_event(_describe(call))
         return call
+
+    def _with_arms(self, name: str, spec, obstacles) -> DualPlan | RegraspFailure:
+        """The dual-arm plan of object ``name`` (a scene of several arms: the arms, handovers
+        and table regrasps chosen by the scene's costs)."""
+        # cycle: reorient_arms imports the motion tier, which imports this module's importers
+        from tamp.core.reorient_arms import dual_costs
+
+        world = self.world
+        if spec.hold or spec.use is not None:
+            raise MidLevelError(f"{name}: a held goal is planned for one arm only")
+        p = world.scene.planner
+        try:
+            return plan_dual(
+                world.objects[name],
+                {arm: world.solver(name, arm) for arm in world.arms},
+                spec.T_world_start,
+                spec.T_world_goal,
+                tuple(spec.backward),
+                dual_costs(world.scene),
+                handover_poses=p.handover_poses,
+                seed=p.seed,
+                allow_handover=p.handovers,
+                obstacles=obstacles,
+            )
+        except MidLevelError as exc:
+            raise MidLevelError(f"{name}: {exc}") from exc
 
     def _overlap(
         self,
@@ -252,6 +282,11 @@ def _describe(call: OracleCall) -> str:
     where = ", ".join(call.placed) if call.placed else "nothing"
     still = ", ".join(call.waiting) if call.waiting else "nothing"
     head = f"mid-level: {call.action} with {where} placed, {still} at the start ..."
+    if isinstance(r, DualPlan):
+        return (
+            f"{head} {r.handovers} handover(s), {r.table_regrasps} table regrasp(s), "
+            f"{len(r.keyposes)} key poses, arms {', '.join(r.arms_used)} ({call.seconds:.1f} s)"
+        )
     if isinstance(r, RegraspPlan):
         n = r.regrasps
         return (

@@ -24,12 +24,14 @@ from typing import TYPE_CHECKING, Literal, TypedDict, Unpack
 import numpy as np
 
 from lowlevel.trajectory import ActionTrajectory
+from midlevel.dual_keyposes import arm_transfers
 from midlevel.gripper import JAW_AXIS
 from midlevel.keyposes import KeyPose
 from tamp.formats import portable_reference
 
 if TYPE_CHECKING:
     from lowlevel.robot import Robot
+    from midlevel.dual_regrasp import DualPlan
     from midlevel.gripper import Gripper
     from midlevel.regrasp_search import RegraspPlan
     from tamp.core.robot_setup import RobotSetup
@@ -282,6 +284,32 @@ class PlanAction:
             keyposes=plan.keyposes,
             trajectory=trajectory,
             timings=plan.timings,
+        )
+
+    @classmethod
+    def from_dual_plan(
+        cls,
+        name: str,
+        object_name: str,
+        plan: DualPlan,
+        trajectories: Mapping[str, ActionTrajectory] | None = None,
+    ) -> PlanAction:
+        """The action of a mid-level :class:`~midlevel.dual_regrasp.DualPlan` (several arms):
+        its transfers' grasps each naming its arm, the steps as its path, and, when motion was
+        planned, one trajectory per arm on one time base."""
+        transfers = arm_transfers(plan.keyposes)
+        return cls(
+            name=name,
+            object_name=object_name,
+            regrasps=plan.handovers + plan.table_regrasps,
+            path=tuple(str(s) for s in plan.steps),
+            grasp_ids=tuple(plan.keyposes[t.keypose].grasp_id for t in transfers),
+            grasps_in_object=np.array([t.T_object_tcp for t in transfers]).reshape(-1, 4, 4),
+            grasp_widths=np.array([t.width for t in transfers], dtype=np.float64),
+            keyposes=plan.keyposes,
+            timings=dict(plan.timings),
+            grasp_arms=tuple(t.arm for t in transfers),
+            arm_trajectories=None if trajectories is None else dict(trajectories),
         )
 
 

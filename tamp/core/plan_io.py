@@ -66,7 +66,9 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from lowlevel.trajectory import ActionTrajectory, MotionSegment, Trajectory
+from midlevel.dual_regrasp import DualPlan
 from midlevel.keyposes import KeyPose
+from tamp.core.arms_motion import ArmsTrajectory
 from tamp.core.pddl import problem_pddl
 from tamp.core.plan import (
     GripperDescription,
@@ -506,6 +508,14 @@ def world_json(world: World, goals: Iterable[str] | None = None) -> dict:
     return data
 
 
+def _solved_action(a: SolvedAction) -> PlanAction:
+    if isinstance(a.plan, DualPlan):
+        arms = a.trajectory.arms if isinstance(a.trajectory, ArmsTrajectory) else None
+        return PlanAction.from_dual_plan(str(a.action), a.object_name, a.plan, arms)
+    assert not isinstance(a.trajectory, ArmsTrajectory), "one arm, one trajectory"
+    return PlanAction.from_regrasp_plan(str(a.action), a.object_name, a.plan, a.trajectory)
+
+
 def solved_plan(
     world: World, actions: Sequence[SolvedAction], att: AttachmentResult, timings: dict
 ) -> Plan:
@@ -514,10 +524,7 @@ def solved_plan(
     PDDL as solved, learned facts, rounds, timings) from the attachment loop's result ``att``."""
     pddl = None if att.problem is None else problem_pddl(att.problem)
     return describe_world(world).with_actions(
-        (
-            PlanAction.from_regrasp_plan(str(a.action), a.object_name, a.plan, a.trajectory)
-            for a in actions
-        ),
+        (_solved_action(a) for a in actions),
         symbolic_plan=tuple(str(g) for g in att.symbolic_plan),
         pddl=pddl,
         learned=tuple(PlanFact(f.text, f.pddl, f.round) for f in att.learned),

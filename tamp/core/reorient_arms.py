@@ -10,15 +10,11 @@ the other arms at their homes (:meth:`tamp.core.world.World.arm_scene`).
 
 from __future__ import annotations
 
-import time
-
-import numpy as np
-
 from lowlevel.errors import MidLevelError
 from midlevel.dual_graph import DualCosts
 from midlevel.dual_regrasp import DualPlan, plan_dual
 from midlevel.regrasp_search import RegraspFailure
-from tamp.core.arms_motion import ArmsTrajectory, arm_transfers, plan_arms_motion
+from tamp.core.arms_motion import ArmsTrajectory, plan_arms_motion
 from tamp.core.motion import MotionSettings
 from tamp.core.plan import Plan, PlanAction, describe_world
 from tamp.core.scene import Scene
@@ -58,7 +54,6 @@ def plan_object_with_arms(
     obstacles = world.object_scene(others) if others else None
     solvers = {arm: world.solver(object_name, arm) for arm in world.arms}
     p = scene.planner
-    t0 = time.perf_counter()
     result = plan_dual(
         world.objects[object_name],
         solvers,
@@ -73,7 +68,6 @@ def plan_object_with_arms(
     )
     if isinstance(result, RegraspFailure):
         raise MidLevelError(f"reorient ({result.stage}): {result.reason}")
-    planning = time.perf_counter() - t0
     trajectories = None
     if motion:
         obj = world.objects[object_name]
@@ -92,19 +86,11 @@ def plan_object_with_arms(
             MotionSettings(seed=seed),
             label=object_name,
         )
-    transfers = arm_transfers(result.keyposes)
-    action = PlanAction(
-        name=f"reorient {object_name}",
-        object_name=object_name,
-        regrasps=result.handovers + result.table_regrasps,
-        path=tuple(str(s) for s in result.steps),
-        grasp_ids=tuple(result.keyposes[t.keypose].grasp_id for t in transfers),
-        grasps_in_object=np.array([t.T_object_tcp for t in transfers]).reshape(-1, 4, 4),
-        grasp_widths=np.array([t.width for t in transfers], dtype=np.float64),
-        keyposes=result.keyposes,
-        timings={**result.timings, "planning_s": planning},
-        grasp_arms=tuple(t.arm for t in transfers),
-        arm_trajectories=None if trajectories is None else dict(trajectories.arms),
+    action = PlanAction.from_dual_plan(
+        f"reorient {object_name}",
+        object_name,
+        result,
+        None if trajectories is None else trajectories.arms,
     )
     plan = describe_world(world, goals=[object_name]).with_actions([action])
     return result, trajectories, plan

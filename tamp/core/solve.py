@@ -37,7 +37,9 @@ from lowlevel.collision import CollisionScene
 from lowlevel.errors import InputError, LowLevelError
 from lowlevel.trajectory import ActionTrajectory
 from midlevel.cache import ResultCache
+from midlevel.dual_regrasp import DualPlan
 from midlevel.regrasp_search import RegraspPlan
+from tamp.core.arms_motion import ArmsTrajectory, plan_arms_motion
 from tamp.core.attachment import AttachmentResult, LearnedFact, solve_problem_with_attachments
 from tamp.core.compile import check_scene, compile_task, load_declaration
 from tamp.core.learning import geometric_objects
@@ -102,22 +104,34 @@ class SolvedAction:
     Attributes:
         action: the ground action, e.g. ``(pack puzzle_t slot_2)``.
         object_name: the object it moves (:attr:`~tamp.core.pddl.GroundAction.obj`).
-        plan: the :class:`~midlevel.regrasp_search.RegraspPlan` (key poses, regrasps).
-        trajectory: the action's :class:`~lowlevel.trajectory.ActionTrajectory`, or None
-            when motion planning was skipped.
+        plan: the :class:`~midlevel.regrasp_search.RegraspPlan` (key poses, regrasps); with
+            several arms the :class:`~midlevel.dual_regrasp.DualPlan`.
+        trajectory: the action's :class:`~lowlevel.trajectory.ActionTrajectory` (several
+            arms: the :class:`~tamp.core.arms_motion.ArmsTrajectory`), or None when motion
+            planning was skipped.
         midlevel_s: seconds of the mid-level query that produced ``plan``.
         motion_s: seconds of motion planning for this action.
     """
 
     action: GroundAction
     object_name: str
-    plan: RegraspPlan
-    trajectory: ActionTrajectory | None
+    plan: RegraspPlan | DualPlan
+    trajectory: ActionTrajectory | ArmsTrajectory | None
     midlevel_s: float = 0.0
     motion_s: float = 0.0
 
     @property
+    def path_text(self) -> str:
+        """The regrasp path (``start -> p3@s1 -> goal``; several arms: the steps)."""
+        if isinstance(self.plan, DualPlan):
+            return "; ".join(str(step) for step in self.plan.steps)
+        return " -> ".join(self.plan.path.nodes)
+
+    @property
     def regrasps(self) -> int:
+        """Regrasps on the way (several arms: handovers and table regrasps)."""
+        if isinstance(self.plan, DualPlan):
+            return self.plan.handovers + self.plan.table_regrasps
         return int(self.plan.regrasps)
 
 
@@ -407,15 +421,37 @@ class _Motions:
         self,
         ground: GroundAction,
         name: str,
-        plan: RegraspPlan,
+        plan: RegraspPlan | DualPlan,
         others: CollisionScene,
         seed: int,
-    ) -> ActionTrajectory:
+    ) -> ActionTrajectory | ArmsTrajectory:
         assert self.plan_motion is not None, "motions are planned only with a motion tier"
         try:
+            if isinstance(plan, DualPlan):
+                return self._plan_arms(name, plan, others, seed)
             return self.plan_motion(self.world, name, plan, obstacles=others, seed=seed)
         except LowLevelError as exc:
             raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
+
+    def _plan_arms(
+        self, name: str, plan: DualPlan, others: CollisionScene, seed: int
+    ) -> ArmsTrajectory:
+        """The trajectories of every arm of a dual-arm plan, the other objects where they are."""
+        world = self.world
+        scene = world.collision.copy()
+        for body_name in others.names:
+            body = others.body(body_name)
+            scene.add(body_name, body.geometry, body.T_world_body, body.mesh)
+        obj = world.objects[name]
+        return plan_arms_motion(
+            {arm: setup.robot for arm, setup in world.arms.items()},
+            scene,
+            obj.vertices,
+            obj.faces,
+            plan.keyposes,
+            motion_tier.MotionSettings(seed=seed),
+            label=name,
+        )
 
     def plan_all(
         self, att: AttachmentResult, oracle: MidLevelOracle, per_object: dict[str, dict[str, float]]
@@ -425,7 +461,7 @@ class _Motions:
         for i, (ground, feasible) in enumerate(zip(att.plan, att.results, strict=True)):
             name = ground.obj
             plan = feasible.payload
-            assert isinstance(plan, RegraspPlan), "the mid-level oracle accepts with a plan"
+            assert isinstance(plan, RegraspPlan | DualPlan), "the oracle accepts with a plan"
             query = oracle.query(ground, tuple(a.obj for a in att.plan[:i]))
             trajectory = None
             t0 = time.perf_counter()
@@ -433,8 +469,13 @@ class _Motions:
                 trajectory = self._plan(
                     ground, name, plan, self._others(actions, i, name), self.seed
                 )
+                n_segments = (
+                    sum(len(t.segments) for t in trajectory.arms.values())
+                    if isinstance(trajectory, ArmsTrajectory)
+                    else len(trajectory.segments)
+                )
                 self.emit(
-                    f"motion: {ground} ... {len(trajectory.segments)} segments, "
+                    f"motion: {ground} ... {n_segments} segments, "
                     f"{len(trajectory)} waypoints ({time.perf_counter() - t0:.1f} s)"
                 )
             elapsed = time.perf_counter() - t0

@@ -84,7 +84,7 @@ def _solve_variant(task: str, k: int, args, tmp: Path, base_world) -> dict:
         if result.plan_path is None:
             row["detail"] = result.report.splitlines()[0] if result.report else ""
             return row
-        row["regrasps"] = sum(int(a.plan.path.regrasps) for a in result.actions)
+        row["regrasps"] = sum(a.regrasps for a in result.actions)
         row["valid"] = bool(result.validation is not None and result.validation.ok)
         plan, base = load_plan_file(result.plan_path)
         report = simulate_plan(plan, base_dir=base)

@@ -81,7 +81,7 @@ def text_summary(result: TaskResult) -> str:
     for a in result.actions:
         lines.append(
             f"  {a.action}: {a.regrasps} regrasp(s), {len(a.plan.keyposes)} key poses, "
-            f"path {' -> '.join(a.plan.path.nodes)}"
+            f"path {a.path_text}"
         )
     for f in result.learned:
         lines.append(f"  learned (round {f.round}): {f.pddl}")

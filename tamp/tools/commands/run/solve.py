@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from lowlevel.errors import InputError
+from midlevel.regrasp_search import RegraspPlan
 from tamp.checks.simulate import load_plan_file, simulate_plan
 from tamp.core import solve as pipeline
 from tamp.core.plan_io import write_plan
@@ -79,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
         world = result.world
         assert world is not None, "solve_task's results carry their world"
         for i, a in enumerate(result.actions):
+            if not isinstance(a.plan, RegraspPlan):
+                raise InputError("--png draws the plans of one arm; this scene has several")
             stem = f"{i + 1:02d}_{a.object_name}"
             strip = action_strip(
                 world, result.actions, i, out / f"{stem}_keyposes.png", title=str(a.action)

@@ -153,7 +153,34 @@ def plan_dual(
     their starts): every node's grasps and every handover pair are restricted by them. Returns a
     :class:`DualPlan` or a
     :class:`~midlevel.regrasp_search.RegraspFailure` (stage ``"start"`` / ``"goal"``: no arm
-    has a grasp there; ``"graph"``: no sequence joins them)."""
+    has a grasp there; ``"graph"``: no sequence joins them). A query the arms' diverse grasp
+    subsets cannot answer is asked again with every usable grasp, as
+    :meth:`midlevel.regrasp.RegraspSolver.reorient` does."""
+    args = (T_world_start, T_world_goal, backward, costs, handover_poses, seed)
+    result = _plan_dual(obj, arms, *args, allow_handover, allow_table, obstacles)
+    if isinstance(result, RegraspFailure) and any(
+        len(s.candidate_ids) < len(s.usable_ids) for s in arms.values()
+    ):
+        # as the single-arm solver does: a query the diverse grasp subsets cannot answer is
+        # asked again with every usable grasp of every arm
+        every = {x: s._with_every_grasp() for x, s in arms.items()}
+        return _plan_dual(obj, every, *args, allow_handover, allow_table, obstacles)
+    return result
+
+
+def _plan_dual(
+    obj: ObjectModel,
+    arms: Mapping[str, RegraspSolver],
+    T_world_start: np.ndarray,
+    T_world_goal: np.ndarray,
+    backward: Sequence[float] | np.ndarray,
+    costs: DualCosts | None,
+    handover_poses: int | np.ndarray | Sequence[HandoverNode],
+    seed: int,
+    allow_handover: bool,
+    allow_table: bool,
+    obstacles: CollisionScene | None,
+) -> DualPlan | RegraspFailure:
     if not arms:
         raise InputError(f"{obj.name}: dual regrasp planning needs at least one arm")
     for x, solver in arms.items():

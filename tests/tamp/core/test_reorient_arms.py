@@ -97,3 +97,17 @@ def test_another_object_is_an_obstacle_of_both_arms(tmp_path):
     assert result.table_regrasps >= 1
     used = {s.node for s in result.steps if s.kind == "table"}
     assert used and all(n.endswith("@s0") for n in used), used
+
+
+@pytest.mark.slow
+def test_the_handover_domain_needs_both_arms():
+    # domains/handover: only the left arm reaches the start, only the right arm the goal, and
+    # no table spot lies between: the plan hands the block over
+    world = build_world(load_scene(ROOT / "domains" / "handover" / "scene.toml"))
+    spec = world.scene.object("puzzle_l")
+    assert len(world.solver("puzzle_l", "right").start_node(spec.T_world_start)) == 0
+    assert len(world.solver("puzzle_l", "left").goal_node(spec.T_world_goal)) == 0
+    assert len(world.solver("puzzle_l", "left").start_node(spec.T_world_start)) > 0
+    assert len(world.solver("puzzle_l", "right").goal_node(spec.T_world_goal)) > 0
+    result, _, _ = plan_object_with_arms(world, "puzzle_l", motion=False)
+    assert result.handovers == 1 and result.arms_used == ("left", "right")

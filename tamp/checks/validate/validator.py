@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
+from tamp.checks.validate.arms import ArmActionChecks, load_arms
 from tamp.checks.validate.geometry import pose_error
 from tamp.checks.validate.plan import (
     check_replay_size,
@@ -89,19 +90,27 @@ def validate_plan(
     t0 = time.perf_counter()
     violations: list[Violation] = []
 
-    def report(n_states: int, motion: bool, coarse: list[int]) -> ValidationReport:
+    def report(
+        n_states: int, motion: bool, coarse: list[int], per_arm: dict[str, int] | None = None
+    ) -> ValidationReport:
         vs = sort_violations(violations)
         return ValidationReport(
-            not vs, vs, n_states, motion, tuple(coarse), time.perf_counter() - t0
+            not vs, vs, n_states, motion, tuple(coarse), time.perf_counter() - t0, False, per_arm
         )
 
+    checks: _ActionChecks | ArmActionChecks
     try:
         header, robot, scene = _open_plan(plan, robot, base_dir)
+        if header.arms is not None:  # a plan of several arms (tamp.checks.validate.arms)
+            robots = load_arms(header, robot, base_dir)
+            checks = ArmActionChecks(header, robots, resolution, pos_tol, rot_tol)
+            scene = checks.scene
+        else:
+            checks = _ActionChecks(Replayer(scene, resolution, pos_tol, rot_tol), robot, resolution)
     except PlanFormatError as exc:
         violations.append(Violation(-1, "plan", "plan", 0, "format", str(exc)))
         return report(0, False, [])
     actions = header.actions
-    checks = _ActionChecks(Replayer(scene, resolution, pos_tol, rot_tol), robot, resolution)
     violations += _start_overlaps(scene).out
     for a, raw in enumerate(actions):
         violations += checks.check(a, raw)
@@ -110,6 +119,8 @@ def validate_plan(
         if problem:
             violations.append(Violation(-1, "plan", "symbolic_plan", 0, "order", problem))
     violations += _goal_violations(scene, checks, len(actions), pos_tol, rot_tol)
+    if isinstance(checks, ArmActionChecks):
+        return report(checks.n_states, not checks.coarse, checks.coarse, dict(checks.moving))
     return report(checks.replayer.n_states, not checks.coarse, checks.coarse)
 
 
@@ -216,7 +227,11 @@ class _ActionChecks:
 
 
 def _goal_violations(
-    scene: ReplayScene, checks: _ActionChecks, n_actions: int, pos_tol: float, rot_tol: float
+    scene: ReplayScene,
+    checks: _ActionChecks | ArmActionChecks,
+    n_actions: int,
+    pos_tol: float,
+    rot_tol: float,
 ) -> list[Violation]:
     """Every object with a goal pose must end there, whatever the actions (none included)."""
     out: list[Violation] = []

@@ -12,7 +12,10 @@ Modules: :mod:`~tamp.checks.validate.report` (violations, report), :mod:`~tamp.c
 :mod:`~tamp.checks.validate.scene`, :mod:`~tamp.checks.validate.replay` (one action),
 :mod:`~tamp.checks.validate.grasp`, :mod:`~tamp.checks.validate.stability`, :mod:`~tamp.checks.validate.timing`
 (times, speeds, order), :mod:`~tamp.checks.validate.tolerances`, :mod:`~tamp.checks.validate.validator`
-(:func:`validate_plan`).
+(:func:`validate_plan`); plans of several arms (``arms``): :mod:`~tamp.checks.validate.arm_plan`
+(their actions read per arm) and :mod:`~tamp.checks.validate.arms` (their checks: every arm
+with the others where they stand, arm against arm, handovers; kinds ``arm-collision`` and
+``handover``; every violation names its arm, the report counts states per arm).
 
 What is replayed
 ----------------

@@ -560,8 +560,9 @@ class ArmActionChecks:
                 T_obj = T_tcp[cont[0]] @ T_to[cont[0]]
                 for b in cont[1:]:
                     e = pose_error(T_tcp[b] @ T_to[b], T_obj)
-                    if self._far(e):
-                        c.hit(seg, "handover", f"{obj} held apart by {cont[0]} and {b}", s, i, t, b)  # fmt: skip
+                    if self._far(e):  # named after the hand that moves (else the second)
+                        who = moving if moving in cont else b
+                        c.hit(seg, "handover", f"{obj} held apart by {cont[0]} and {b}", s, i, t, who)  # fmt: skip
             for arm in order:
                 if hold[arm] and not was[arm]:  # this hand closes on the object
                     T_to[arm] = invert(T_tcp[arm]) @ T_obj

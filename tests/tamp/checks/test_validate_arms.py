@@ -344,10 +344,8 @@ def test_a_timed_dual_plan_is_replayed_on_one_time_base(dual, timed):
     report = validate_plan(timed, resolution=0.02)
     trajs = timed["actions"][0]["arm_trajectories"]
     assert report.motion_checked and report.coarse_actions == ()
-    # no violation of the timing, limits, key poses or the handover: only the straight
-    # joint moves between far key poses may touch something
-    motion_kinds = {"collision", "self-collision", "arm-collision", "object-collision"}
-    assert report.kinds() <= motion_kinds, report.summary()
+    # the straight joint moves of this plan clear everything: nothing to report
+    assert report.ok, report.summary()
     # every interval is cut finely enough for its fastest joint, over both arms
     Q = {a: np.array(t["q"]) for a, t in trajs.items()}
     steps = np.max([np.max(np.abs(np.diff(q, axis=0)), axis=1) for q in Q.values()], axis=0)

@@ -74,6 +74,12 @@ def test_two_arms_hand_over_moving_one_at_a_time(world):
     assert plan.arms is not None and set(plan.arms) == {"left", "right"}
     assert action.grasp_arms == ("left", "right")
     assert set(action.arm_trajectories) == {"left", "right"}
+    # and the independent validator replays it: both arms, the handover, the object
+    from tamp.checks.validate import validate_plan
+    from tamp.core.plan_io import plan_json
+
+    report = validate_plan(plan_json(plan))
+    assert report.ok, report.summary()
 
 
 def test_without_handovers_the_arms_regrasp_on_the_table(tmp_path):

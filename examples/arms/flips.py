@@ -6,10 +6,11 @@ or does both, and its time per query against single-arm planning of the same fli
 Each flip puts the L block (puzzle_l) at a random stable placement and yaw at a random spot of
 the table between two Franka Pandas 0.95 m apart (examples/arms/flip_handover.toml's arms and
 regrasp spots), and asks for a random other placement elsewhere (seeded: numpy's generator
-seeded [seed, k]). The dual-arm planner runs with the scene's default costs (a handover and a
+seeded [seed, k]), turned over (the goal placement's up axis more than 90 degrees from the
+start's). The dual-arm planner runs with the scene's default costs (a handover and a
 table regrasp cost the same, 20); the single-arm planner is the left arm alone (the right arm
-absent), on the same flip. Per query: planning seconds with the nodes of the regrasp spots
-already computed (the first query of each planner pays them once and is reported apart).
+absent), on the same flip. Per query: planning seconds; the handover nodes are computed once
+(reported apart) and the first query of each planner also pays its regrasp spots' nodes.
 """
 
 from __future__ import annotations
@@ -34,7 +35,12 @@ def flips(world, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
     out = []
     for k in range(count):
         rng = np.random.default_rng([seed, k])
-        i, j = rng.choice(len(placements), size=2, replace=False)
+        # a start placement and a goal placement turned over (their support facets' normals
+        # more than 90 degrees apart, object frame): most such flips need a regrasp
+        i = int(rng.integers(len(placements)))
+        down = [np.asarray(p.facet_normal, dtype=np.float64) for p in placements]
+        over = [j for j in range(len(placements)) if float(down[i] @ down[j]) < 0.0]
+        j = int(rng.choice(over)) if over else (i + 1) % len(placements)
         xy_s = rng.uniform([0.35, -0.3], [0.6, 0.3])
         xy_g = rng.uniform([0.35, -0.3], [0.6, 0.3])
         T_s = placement_at(placements[i], tuple(xy_s), float(rng.uniform(-np.pi, np.pi)),
@@ -67,11 +73,15 @@ def main(argv: list[str] | None = None) -> int:
     one_arm = build_world(scene_from_dict(single, SCENE))
     solvers = {arm: world.solver("puzzle_l", arm) for arm in world.arms}
     alone = one_arm.solver("puzzle_l")
+    t0 = time.perf_counter()
+    handovers = world.handovers("puzzle_l")  # once: they depend on the arms, not the query
+    print(f"handover nodes: {len(handovers)} with {sum(len(h) for h in handovers)} pairs "
+          f"({time.perf_counter() - t0:.1f} s, once)")  # fmt: skip
     obj = solvers["left"].obj
     rows = []
     for k, (T_s, T_g) in enumerate(flips(world, args.count, args.seed)):
         t0 = time.perf_counter()
-        dual = plan_dual(obj, solvers, T_s, T_g, costs=DualCosts(), handover_poses=8, seed=0)
+        dual = plan_dual(obj, solvers, T_s, T_g, costs=DualCosts(), handover_poses=handovers)
         t_dual = time.perf_counter() - t0
         t0 = time.perf_counter()
         one = alone.reorient(T_s, T_g)

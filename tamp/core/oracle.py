@@ -224,7 +224,7 @@ class MidLevelOracle:
                 spec.T_world_goal,
                 tuple(spec.backward),
                 dual_costs(world.scene),
-                handover_poses=p.handover_poses,
+                handover_poses=world.handovers(name) if p.handovers else 0,
                 seed=p.seed,
                 allow_handover=p.handovers,
                 obstacles=obstacles,

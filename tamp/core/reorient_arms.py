@@ -61,7 +61,7 @@ def plan_object_with_arms(
         spec.T_world_goal,
         tuple(spec.backward),
         dual_costs(scene),
-        handover_poses=p.handover_poses,
+        handover_poses=world.handovers(object_name) if p.handovers else 0,
         seed=p.seed,
         allow_handover=p.handovers,
         obstacles=obstacles,

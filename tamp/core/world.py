@@ -18,9 +18,11 @@ from lowlevel.errors import InputError
 from lowlevel.robot import Robot
 from lowlevel.robot_obstacles import add_robot_bodies
 from midlevel.cache import ResultCache, cached_plan_grasps, cached_plan_placements
+from midlevel.dual_regrasp import dual_handovers
 from midlevel.fixtures import load_fixture
 from midlevel.grasps import GraspParams
 from midlevel.gripper import Gripper
+from midlevel.handover import HandoverNode
 from midlevel.objects import ObjectModel, load_object
 from midlevel.placements import PlacementParams, object_radius
 from midlevel.regions import GraspRegion, catalogue_grasp_region
@@ -60,6 +62,7 @@ class World:
     cache_hits: dict[str, bool] = field(default_factory=dict)
     timings: dict[str, dict[str, float]] = field(default_factory=dict)
     _solvers: dict[str, RegraspSolver] = field(default_factory=dict)
+    _handovers: dict[str, list[HandoverNode]] = field(default_factory=dict)
     robot_setup: RobotSetup | None = None
     arms: dict[str, RobotSetup] = field(default_factory=dict)
 
@@ -158,6 +161,17 @@ class World:
             cache=ResultCache(self.cache_dir) if self.use_cache else None,
             region=region,
         )
+
+    def handovers(self, name: str) -> list[HandoverNode]:
+        """The handover nodes of object ``name`` between every pair of arms (the scene's
+        ``handover_poses`` per pair, sampled with its ``seed``; computed once per object: they
+        depend on the arms and the static world, not on the query)."""
+        key = f"{name}@handovers"
+        if key not in self._handovers:
+            p = self.scene.planner
+            solvers = {arm: self.solver(name, arm) for arm in self.arms}
+            self._handovers[key] = dual_handovers(solvers, p.handover_poses, p.seed)
+        return self._handovers[key]
 
     def goal_region(self, name: str) -> GraspRegion | None:
         """The :class:`~midlevel.regions.GraspRegion` the grasp at object ``name``'s goal must

@@ -90,7 +90,8 @@ class ViewerKeyPose:
     """A key pose on the timeline: its exact sample, time (s), the action (0-based), its index
     in the action, kind, regrasp node, grasp index, the caption shown, the object the action
     moves and ``view``, the unit direction (world) the page looks at it and the hand from
-    (:func:`~tamp.tools.view.camera.key_view_direction`)."""
+    (:func:`~tamp.tools.view.camera.key_view_direction`); in a plan of several arms ``arm``
+    names the arm the key pose moves (its hand is framed), else it is empty."""
 
     sample: int
     time: float
@@ -102,6 +103,7 @@ class ViewerKeyPose:
     label: str
     object: str = ""
     view: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    arm: str = ""
 
 
 @dataclass(frozen=True, eq=False)

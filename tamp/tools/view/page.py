@@ -154,6 +154,7 @@ def scene_json(scene: ViewerScene, layers_on: tuple[str, ...] | None = None) -> 
                 "label": k.label,
                 "object": k.object,
                 "view": [round(float(v), 6) for v in k.view],
+                **({"arm": k.arm} if k.arm else {}),
             }
             for k in scene.keyposes
         ],

@@ -1,7 +1,9 @@
 """The robot in the viewer: its kinematics (the validator's model of the plan's robot), one pose
 track per joint frame (and per sliding finger of a gripper not in the URDF), and its bodies: the
 URDF's visual meshes (decimated for display by vertex clustering, :data:`VISUAL_CELL_M`) and
-its collision geometry (a second layer)."""
+its collision geometry (a second layer). In a plan of several arms each arm's tracks and
+bodies are named after the arm (``left/robot/panda_link3``); arms of the same robot share
+their meshes."""
 
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ class RobotGeometry:
 
     def __init__(self, spec, base_dir: Path | None) -> None:
         self.robot = robot = load_plan_robot(spec, base_dir)
+        #: what the geometry depends on (the robot but its base pose and home): the mesh key
+        self.key = spec.model_dump_json(exclude={"base_pose", "home"})
         self.T_world_base = np.array(spec.base_pose, dtype=np.float64)
         model = robot.model
         self.model = model
@@ -81,9 +85,10 @@ class RobotGeometry:
         return out, fingers, tcp
 
 
-def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict) -> None:
+def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict, prefix: str = "") -> None:
     """Visual and collision bodies of the robot (``track_of``: joint id or ``("finger",
-    gid)`` -> track index)."""
+    gid)`` -> track index), their names starting with ``prefix`` (``"left/"``: an arm of
+    several)."""
     robot = rg.robot
     gos = robot.geom_model.geometryObjects
     for gid, go in enumerate(gos):
@@ -92,7 +97,7 @@ def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict) -> None:
             continue
         link = robot.geom_links[gid]
         hand = bool(robot.geom_hand[gid])
-        m = b.mesh(("collision", gid), f"collision/{go.name}", *mesh)
+        m = b.mesh(("collision", rg.key, gid), f"collision/{go.name}", *mesh)
         if gid in rg.finger_ids:
             track, T = track_of[("finger", gid)], np.eye(4)
         elif int(go.parentJoint) == 0:
@@ -100,7 +105,7 @@ def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict) -> None:
         else:
             track, T = track_of[int(go.parentJoint)], go.placement.homogeneous
         b.body(
-            name=f"collision/{go.name}",
+            name=f"{prefix}collision/{go.name}",
             kind="hand" if hand else "robot",
             layer="collision",
             mesh=m,
@@ -112,7 +117,7 @@ def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict) -> None:
         tool_part = link not in {f.name for f in rg.model.frames}
         if rg.visual is None or tool_part:  # shown as visual too: its only geometry
             b.body(
-                name=f"robot/{go.name}",
+                name=f"{prefix}robot/{go.name}",
                 kind="hand" if hand else "robot",
                 layer="visual",
                 mesh=m,
@@ -140,7 +145,7 @@ def robot_bodies(b: SceneBuilder, rg: RobotGeometry, track_of: dict) -> None:
         else:
             track, T = track_of[int(go.parentJoint)], go.placement.homogeneous
         b.body(
-            name=f"robot/{go.name}",
+            name=f"{prefix}robot/{go.name}",
             kind="hand" if hand else "robot",
             layer="visual",
             mesh=m,

@@ -19,6 +19,9 @@ geometry. What a scene holds is defined in :mod:`tamp.tools.view.model`.
 from __future__ import annotations
 
 import os
+import re
+import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,13 +45,15 @@ from tamp.tools.view.model import (
 )
 from tamp.tools.view.overlays import plan_overlays
 from tamp.tools.view.robot import RobotGeometry, robot_bodies
-from tamp.tools.view.timeline import FPS, Timeline, plan_timeline
+from tamp.tools.view.timeline import FPS, ArmsTimeline, Timeline, arms_timeline, plan_timeline
 
 __all__ = ["scene_from_plan", "scene_from_plan_file", "scene_from_scene_file"]
 
 _OBSTACLE = (0.62, 0.46, 0.34)
 _TABLE = (0.86, 0.85, 0.80)
 _PATH = (0.10, 0.10, 0.10)
+#: A handover node of a plan of several arms: ``h0:left-right`` (handover 0, left to right).
+_HANDOVER = re.compile(r"(h\d+):(.+)-(.+)")
 
 
 def scene_from_plan(
@@ -78,12 +83,9 @@ def scene_from_plan(
     """
     if not fps > 0:
         raise InputError(f"--fps must be > 0, got {fps}")
-    if plan.arms is not None:
-        raise InputError(
-            f"plan: the viewer shows plans of one arm so far; this one has {len(plan.arms)} "
-            f"({', '.join(plan.arms)})"
-        )
     base = None if base_dir is None else Path(base_dir)
+    if plan.arms is not None:
+        return _scene_of_arms(plan, base, title, fps, overlays, cache_dir, use_cache, spots)
     rg = RobotGeometry(plan.robot, base)
     b = SceneBuilder()
     line = plan_timeline(plan, fps)
@@ -94,7 +96,7 @@ def scene_from_plan(
     for n in plan.objects:
         tracks.add(("object", n), f"object/{n}", obj_tracks[n])
     _world_bodies(b, plan, tracks.index)
-    allpts = _scene_points(plan, tcp, tracks.poses, rg)
+    allpts = _scene_points(plan, [tcp], [rg.T_world_base], tracks.poses)
     table_z = plan.world.table_z
     if table_z is not None:
         _table_body(b, allpts, table_z)
@@ -119,6 +121,136 @@ def scene_from_plan(
         camera=fit_camera(allpts),
         table_z=table_z,
     )
+
+
+def _scene_of_arms(
+    plan: PlanFile,
+    base: Path | None,
+    title: str,
+    fps: float,
+    overlays: bool,
+    cache_dir,
+    use_cache: bool,
+    spots: tuple[tuple[float, float], ...],
+) -> ViewerScene:
+    """The viewer scene of a plan of several arms (``plan.arms``; the arguments are
+    :func:`scene_from_plan`'s): every arm's bodies and tracks named after it (``left/robot/...``,
+    ``left/joint/...``, its TCP ``left/tcp``), each arm on its own trajectory on the plan's one
+    time base, the object following whichever hand holds it."""
+    assert plan.arms is not None
+    b = SceneBuilder()
+    line = arms_timeline(plan, fps)
+    tracks = _Tracks()
+    rgs = {arm: RobotGeometry(spec, base) for arm, spec in plan.arms.items()}
+    tcps: dict[str, np.ndarray] = {}
+    for arm, rg in rgs.items():
+        track_of: dict = {}
+        joints, fingers, tcps[arm] = rg.frames(line.Q[arm], line.W[arm])
+        for j, T in joints.items():
+            tracks.add((arm, j), f"{arm}/joint/{rg.model.names[j]}", T)
+            track_of[j] = tracks.index[(arm, j)]
+        for gid, T in fingers.items():
+            name = rg.robot.geom_model.geometryObjects[gid].name
+            tracks.add((arm, "finger", gid), f"{arm}/finger/{name}", T)
+            track_of[("finger", gid)] = tracks.index[(arm, "finger", gid)]
+        tracks.add((arm, "tcp"), f"{arm}/tcp", tcps[arm])
+        robot_bodies(b, rg, track_of, prefix=f"{arm}/")
+    obj_tracks, keyposes, actions = _arms_object_motion(plan, line, tcps, rgs)
+    for n in plan.objects:
+        tracks.add(("object", n), f"object/{n}", obj_tracks[n])
+    _world_bodies(b, plan, tracks.index)
+    allpts = _scene_points(
+        plan, list(tcps.values()), [rg.T_world_base for rg in rgs.values()], tracks.poses
+    )
+    table_z = plan.world.table_z
+    if table_z is not None:
+        _table_body(b, allpts, table_z)
+    lines: list[ViewerLines] = []
+    for arm, tcp in tcps.items():
+        lines += _path_lines(tcp, actions, f"{arm} ")
+    labels = _placement_labels(plan, keyposes, obj_tracks, actions)
+    _mark_spots(spots, table_z, lines, labels)
+    grippers = {spec.gripper.name for spec in plan.arms.values()}
+    if overlays and plan.actions and len(grippers) > 1:
+        warnings.warn(
+            "no grasp or placement layer: the arms have different grippers "
+            f"({', '.join(sorted(grippers))})",
+            stacklevel=3,
+        )
+    elif overlays and plan.actions:
+        _add_overlays(
+            b, plan, obj_tracks, keyposes, actions, base, cache_dir, use_cache, lines, labels
+        )
+    return ViewerScene(
+        title=title or "; ".join(a.name for a in plan.actions) or "scene",
+        meshes=tuple(b.meshes),
+        bodies=tuple(b.bodies),
+        times=line.times,
+        tracks=np.stack(tracks.poses),
+        track_names=tuple(tracks.names),
+        keyposes=tuple(keyposes),
+        actions=tuple(actions),
+        lines=tuple(lines),
+        labels=tuple(labels),
+        camera=fit_camera(allpts),
+        table_z=table_z,
+    )
+
+
+def _arms_object_motion(
+    plan, line: ArmsTimeline, tcps: dict[str, np.ndarray], rgs: dict[str, RobotGeometry]
+) -> tuple[dict[str, np.ndarray], list[ViewerKeyPose], list[tuple[str, int, int]]]:
+    """:func:`_object_motion` of a plan of several arms: a held object follows the hand that
+    holds it (at a handover, where both hold, the hand that held it first, until it lets go);
+    every key pose captioned with its arm (``left: approach ...``), seen across its arm's jaw."""
+    s_total = len(line.times)
+    names = list(plan.objects)
+    current = {n: np.array(o.start_pose, dtype=np.float64) for n, o in plan.objects.items()}
+    obj_tracks = {n: np.empty((s_total, 4, 4)) for n in names}
+    actions: list[tuple[str, int, int]] = []
+    for ai, a in enumerate(plan.actions):
+        s0, s1 = int(line.starts[ai]), int(line.starts[ai + 1])
+        T_tcp_object = [np.linalg.inv(np.array(g.grasp, dtype=np.float64)) for g in a.grasps]
+        holder: str | None = None
+        for s in range(s0, s1):
+            holders = [arm for arm in line.arms if 0 <= line.transfer[arm][s] < len(T_tcp_object)]
+            holder = holder if holder in holders else (holders[0] if holders else None)
+            if holder is not None:
+                k = int(line.transfer[holder][s])
+                current[a.object] = tcps[holder][s] @ T_tcp_object[k]
+            for n in names:
+                obj_tracks[n][s] = current[n]
+        actions.append((a.name, s0, s1 - 1))
+    if not plan.actions:
+        for n in names:
+            obj_tracks[n][:] = current[n]
+    keyposes = []
+    for s, ai, k in line.keys:
+        a = plan.actions[ai]
+        arm = a.keyposes[k].arm or line.arms[0]
+        jaw_axis = np.array(plan.arms[arm].gripper.jaw_axis, dtype=np.float64)
+        kp = _keypose(a, ai, k, s, float(line.times[s]), tcps[arm][s], jaw_axis, rgs[arm])
+        caption = _arm_caption(a, k, arm, plan)
+        keyposes.append(replace(kp, label=caption, arm=arm))
+    return obj_tracks, keyposes, actions
+
+
+def _arm_caption(a, k: int, arm: str, plan) -> str:
+    """The caption of key pose ``k`` of action ``a``, moving ``arm``: ``left: approach ...``; a
+    handover says who hands the object to whom."""
+    kp = a.keyposes[k]
+    text = keypose_caption(kp.kind, a.object, kp.node, kp.grasp, kp.gripper_width)
+    m = _HANDOVER.fullmatch(kp.node)
+    if m is not None:
+        giver, taker = m.group(2), m.group(3)
+        if kp.kind == "handover" and arm == giver:
+            text = f"hand {a.object} over to {taker} (handover {m.group(1)})"
+        elif kp.kind == "handover":
+            jaw = f"jaw {1000 * kp.gripper_width:.0f} mm"
+            text = f"take {a.object} from {giver} at grasp {kp.grasp} ({jaw})"
+        else:
+            text = text.replace(f"the {kp.node}", f"handover {m.group(1)}")
+    return f"{arm}: {text}"
 
 
 class _Tracks:
@@ -242,10 +374,13 @@ def _world_bodies(b: SceneBuilder, plan, track_of: dict) -> None:
         )
 
 
-def _scene_points(plan, tcp: np.ndarray, tracks: list[np.ndarray], rg: RobotGeometry) -> np.ndarray:
-    """What the camera and the table must cover ``(n, 3)``: the TCP, the robot's base and
-    tracks, the objects (start and goal) and the obstacles."""
-    pts = [tcp[:, :3, 3], rg.T_world_base[None, :3, 3]] + [T[:, :3, 3] for T in tracks]
+def _scene_points(
+    plan, tcps: list[np.ndarray], bases: list[np.ndarray], tracks: list[np.ndarray]
+) -> np.ndarray:
+    """What the camera and the table must cover ``(n, 3)``: every arm's TCP ``(s, 4, 4)``, base
+    ``(4, 4)`` and tracks, the objects (start and goal) and the obstacles."""
+    pts = [T[:, :3, 3] for T in tcps] + [B[None, :3, 3] for B in bases]
+    pts += [T[:, :3, 3] for T in tracks]
     for o in plan.objects.values():
         V, _ = o.geometry.arrays()
         for T in (o.start_pose, o.goal_pose):
@@ -275,17 +410,19 @@ def _table_body(b: SceneBuilder, allpts: np.ndarray, table_z: float) -> None:
     )
 
 
-def _path_lines(tcp: np.ndarray, actions: list[tuple[str, int, int]]) -> list[ViewerLines]:
-    """The planned TCP path of each action, shown while it runs."""
+def _path_lines(
+    tcp: np.ndarray, actions: list[tuple[str, int, int]], prefix: str = ""
+) -> list[ViewerLines]:
+    """The planned TCP path of each action, shown while it runs (named ``{prefix}tcp path N``;
+    an arm of several: only where it moves)."""
     lines: list[ViewerLines] = []
     for ai, (_, s0, s1) in enumerate(actions):
         P = tcp[s0 : s1 + 1, :3, 3]
-        if len(P) >= 2:
-            lines.append(
-                ViewerLines(
-                    f"tcp path {ai + 1}", "path", np.stack([P[:-1], P[1:]], axis=1), _PATH, (s0, s1)
-                )
-            )
+        seg = np.stack([P[:-1], P[1:]], axis=1)
+        if prefix:
+            seg = seg[np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1) > 1e-9]
+        if len(seg):
+            lines.append(ViewerLines(f"{prefix}tcp path {ai + 1}", "path", seg, _PATH, (s0, s1)))
     return lines
 
 

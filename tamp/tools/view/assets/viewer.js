@@ -231,12 +231,16 @@
   }
 
   function frameKey(i) {
-    // the object the key pose's action moves, and the hand (shown or not)
+    // the object the key pose's action moves, and the hand (shown or not; of several arms,
+    // the hand of the key pose's arm, whose bodies are named "ARM/...")
     const k = data.keyposes[i];
     const s = k.sample;
     const pts = [];
     for (const b of bodies) {
-      const hand = b.spec.kind === "hand" && (b.spec.layer === "visual" || !layerOn.visual);
+      const hand =
+        b.spec.kind === "hand" &&
+        (b.spec.layer === "visual" || !layerOn.visual) &&
+        (!k.arm || b.spec.name.startsWith(k.arm + "/"));
       if (hand || b.spec.name === "object/" + k.object) bodyCorners(b, s, 0, pts);
     }
     fitView(pts, MIN_HALF_KEY, KEY_MARGIN, k.view);

@@ -202,7 +202,8 @@ def _arms_object_motion(
 ) -> tuple[dict[str, np.ndarray], list[ViewerKeyPose], list[tuple[str, int, int]]]:
     """:func:`_object_motion` of a plan of several arms: a held object follows the hand that
     holds it (at a handover, where both hold, the hand that held it first, until it lets go);
-    every key pose captioned with its arm (``left: approach ...``), seen across its arm's jaw."""
+    every key pose captioned with its arm (``left: approach ...``), seen across its arm's jaw
+    and clear of the other arms."""
     s_total = len(line.times)
     names = list(plan.objects)
     current = {n: np.array(o.start_pose, dtype=np.float64) for n, o in plan.objects.items()}
@@ -230,12 +231,13 @@ def _arms_object_motion(
         arm = a.keyposes[k].arm or line.arms[0]
         jaw_axis = np.array(plan.arms[arm].gripper.jaw_axis, dtype=np.float64)
         kp = _keypose(a, ai, k, s, float(line.times[s]), tcps[arm][s], jaw_axis, rgs[arm])
-        caption = _arm_caption(a, k, arm, plan)
-        keyposes.append(replace(kp, label=caption, arm=arm))
+        others = np.array([rg.T_world_base[:2, 3] for o, rg in rgs.items() if o != arm])
+        view = key_view_direction(tcps[arm][s], jaw_axis, rgs[arm].T_world_base[:2, 3], others)
+        keyposes.append(replace(kp, label=_arm_caption(a, k, arm), arm=arm, view=view))
     return obj_tracks, keyposes, actions
 
 
-def _arm_caption(a, k: int, arm: str, plan) -> str:
+def _arm_caption(a, k: int, arm: str) -> str:
     """The caption of key pose ``k`` of action ``a``, moving ``arm``: ``left: approach ...``; a
     handover says who hands the object to whom."""
     kp = a.keyposes[k]

@@ -11,6 +11,13 @@ object — and sits at a fixed offset ``T_track_body`` from it. The held object 
 (``T_world_object = T_world_tcp @ inv(T_object_tcp)``, the grasp of the transfer); a released
 object stays where it was released.
 
+Several arms (a plan with ``arms``): every arm's bodies and tracks are named after it
+(``left/robot/panda_link3``, ``left/collision/...``, ``left/joint/panda_joint2``, its TCP
+``left/tcp``), each arm moves along its own trajectory on the plan's one time base
+(:func:`~tamp.tools.view.timeline.arms_timeline`), the object follows the hand that holds it (at
+a handover, where both hold, the one that held it first until it lets go), and every key pose
+is captioned with its arm (``left: approach puzzle_l ...``) and framed with that arm's hand.
+
 Geometry: the robot's visual meshes and collision geometry (:mod:`tamp.tools.view.robot`), the
 gripper parts of a gripper not in the URDF, and the objects and obstacles from the plan's own
 geometry. What a scene holds is defined in :mod:`tamp.tools.view.model`.

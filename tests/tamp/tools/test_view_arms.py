@@ -21,7 +21,7 @@ from tamp.formats import parse_plan
 from tamp.tools.cli import main
 from tamp.tools.view.model import OBJECT_COLORS
 from tamp.tools.view.page import page_html, scene_json
-from tamp.tools.view.scene import scene_from_plan, scene_from_plan_file
+from tamp.tools.view.scene import scene_from_plan, scene_from_plan_file, scene_from_scene_file
 
 ROOT = Path(__file__).resolve().parents[3]
 SCENE = ROOT / "examples" / "arms" / "flip_handover.toml"
@@ -225,6 +225,17 @@ def test_a_key_pose_at_no_waypoint_is_one_line(handover, tmp_path, capsys):
     assert main(["view", str(bad), "--html", str(tmp_path / "x.html")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "at no waypoint of the right arm's trajectory" in err[0], err
+
+
+def test_the_scene_file_of_two_arms_shows_both_at_home(handover):
+    scene = scene_from_scene_file(SCENE)
+    plan = _plan(handover)
+    assert plan.arms is not None and len(scene.times) == 1
+    for arm, spec in plan.arms.items():
+        assert any(b.name.startswith(f"{arm}/robot/") for b in scene.bodies)
+        T = _track(scene, f"{arm}/tcp")[0]
+        assert np.allclose(T, _tcp_fk(load_plan_robot(spec), spec, spec.home), atol=1e-6)
+    assert any(lab.text == "regrasp spot 1" for lab in scene.labels)
 
 
 @NEEDS_CHROMIUM

@@ -14,7 +14,8 @@ servo would lag the plans' velocity steps by centimetres and test the controller
 the plan. The jaw command follows the planned ``gripper_width`` interpolated in time between
 waypoints (the plan's jaw steps are timed like its arm motions), except between two holding
 waypoints, where it is the gripper's ``min_width`` so that the fingers squeeze with their
-force limit. The finger commands move at most at the
+force limit (unless the plan keeps the jaws fully open there, at ``max_width``: a hand open
+that wide grips nothing, whatever the plan's ``holding`` says). The finger commands move at most at the
 finger speed limit (the URDF's, else the plan's ``max_width_speed``, else
 :data:`~tamp.checks.simulate.model.FINGER_SPEED`), and never lead fingers that an object stops by
 more than the squeeze needs (:data:`SQUEEZE_FACTOR`): a command wound down to the closed
@@ -28,24 +29,29 @@ released object comes to rest (or has fallen) before it is measured. With a rele
 rests on (its contacts gathered over a few steps after the release key pose): the knife-edge
 test of a release.
 
-The state is sampled (TCP pose, every object's pose, its support from MuJoCo's contacts and
+A plan of several arms (``arms``, one trajectory per arm on one time base in each action's
+``arm_trajectories``) is executed the same way, every arm following its own trajectory with
+its own jaws at every step of the shared clock.
+
+The state is sampled (every arm's TCP pose, every object's pose, its support from MuJoCo's contacts and
 its speed) at every waypoint time, at the start of each action and at its end (after
 settling). The arm is not deflected by contacts, so a robot
 that drives into the table or an obstacle penetrates it: the deepest penetration of any robot
-geom (gripper included) into the table or an obstacle is recorded per action.
+geom (gripper included) into the table or an obstacle, or of one arm into another, is
+recorded per action.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from lowlevel.errors import InputError
-from tamp.checks.simulate.model import FINGER_FORCE_N, FINGER_KP, SimModel, import_mujoco
-from tamp.formats import PlanAction, PlanFile
+from tamp.checks.simulate.model import FINGER_FORCE_N, FINGER_KP, SimArm, SimModel, import_mujoco
+from tamp.formats import PlanAction, PlanFile, PlanTrajectory
 
 __all__ = [
     "PREROLL_S",
@@ -57,6 +63,7 @@ __all__ = [
     "Sample",
     "Support",
     "ActionRun",
+    "action_trajectories",
     "check_trajectories",
     "CORNER_DEG",
     "path_reference",
@@ -87,8 +94,9 @@ CORNER_DEG = 10.0
 
 @dataclass(frozen=True)
 class Sample:
-    """The simulated state at ``time`` (s since the simulation began): ``tcp`` ``(4, 4)`` and
-    ``objects`` (name -> ``(4, 4)``) world poses; ``support``: name -> :class:`Support` of
+    """The simulated state at ``time`` (s since the simulation began): ``tcp`` ``(4, 4)`` (the
+    first arm's), ``tcps`` (arm name -> ``(4, 4)``, every arm's) and ``objects`` (name ->
+    ``(4, 4)``) world poses; ``support``: name -> :class:`Support` of
     each object resting on something other than the robot (sampled at release key poses
     only; absent when it touches nothing else); ``speed``: name -> ``(m/s, rad/s)`` of each
     object's centre of mass and rotation."""
@@ -98,6 +106,7 @@ class Sample:
     objects: dict[str, np.ndarray]
     support: dict[str, Support] = field(default_factory=dict)
     speed: dict[str, tuple[float, float]] = field(default_factory=dict)
+    tcps: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -136,32 +145,60 @@ class ActionRun:
     robot_contact: str = ""
 
 
-def check_trajectories(plan: PlanFile, n_arm: int) -> None:
+def action_trajectories(plan: PlanFile, action: PlanAction) -> dict[str, PlanTrajectory]:
+    """Arm name -> trajectory of ``action``: its ``arm_trajectories`` in a plan of several
+    arms, else ``{robot name: trajectory}`` (empty without a trajectory)."""
+    if action.arm_trajectories is not None:
+        return dict(action.arm_trajectories)
+    if action.trajectory is None:
+        return {}
+    return {plan.robot.name: action.trajectory}
+
+
+def check_trajectories(plan: PlanFile, n_arm: int | Mapping[str, int]) -> None:
     """Raise :class:`InputError` unless every action has a timed trajectory the simulator can
-    follow (times finite, starting at 0 or later and not decreasing, ``n_arm`` joints)."""
+    follow (times finite, starting at 0 or later and not decreasing, ``n_arm`` joints); a
+    plan of several arms: one per arm (``n_arm``: arm name -> joints)."""
     if not plan.actions:
         raise InputError("actions: the plan has no actions")
+    counts = n_arm if isinstance(n_arm, Mapping) else {plan.robot.name: n_arm}
     for i, a in enumerate(plan.actions):
         where = f"actions[{i}] ({a.name})"
-        t = a.trajectory
-        if t is None:
+        if plan.arms is not None and a.arm_trajectories is None and a.trajectory is not None:
+            raise InputError(
+                f"{where}: a plan of several arms needs arm_trajectories (one per arm), "
+                "not one trajectory"
+            )
+        trajectories = action_trajectories(plan, a)
+        if not trajectories:
             raise InputError(
                 f"{where}: no trajectory (planned with --no-motion?); the simulator needs "
                 "timed trajectories"
             )
-        if t.times is None:
-            raise InputError(
-                f"{where}.trajectory.times: the plan has no times; the simulator needs a "
-                "time-parameterised trajectory"
-            )
-        times = np.asarray(t.times, dtype=np.float64)
-        if times[0] < 0 or np.any(np.diff(times) < 0):
-            raise InputError(f"{where}.trajectory.times: times must start at >= 0 and not decrease")
-        if len(t.q[0]) != n_arm:
-            raise InputError(
-                f"{where}.trajectory.q: {len(t.q[0])} joints per waypoint, the robot has "
-                f"{n_arm} (robot.joint_names)"
-            )
+        missing = [n for n in counts if n not in trajectories]
+        if missing:
+            raise InputError(f"{where}.arm_trajectories: no trajectory of arm {', '.join(missing)}")
+        for name, t in trajectories.items():
+            key = "trajectory" if a.arm_trajectories is None else f"arm_trajectories.{name}"
+            if name not in counts:
+                raise InputError(f"{where}.{key}: {name} is not an arm of the plan (arms)")
+            joints = "robot.joint_names" if plan.arms is None else f"arms.{name}.joint_names"
+            _check_trajectory(f"{where}.{key}", t, counts[name], joints)
+
+
+def _check_trajectory(where: str, t: PlanTrajectory, n_arm: int, joints: str) -> None:
+    if t.times is None:
+        raise InputError(
+            f"{where}.times: the plan has no times; the simulator needs a "
+            "time-parameterised trajectory"
+        )
+    times = np.asarray(t.times, dtype=np.float64)
+    if times[0] < 0 or np.any(np.diff(times) < 0):
+        raise InputError(f"{where}.times: times must start at >= 0 and not decrease")
+    if len(t.q[0]) != n_arm:
+        raise InputError(
+            f"{where}.q: {len(t.q[0])} joints per waypoint, the robot has {n_arm} ({joints})"
+        )
 
 
 def path_reference(
@@ -249,6 +286,7 @@ def _sample(sim: SimModel, data, support: bool = False) -> Sample:
         objects={n: _pose(data, b) for n, b in sim.object_bodies.items()},
         support=_supports(sim, data) if support else {},
         speed=_speeds(sim, data),
+        tcps={arm.name: _pose(data, arm.tcp_body) for arm in sim.arms},
     )
 
 
@@ -324,6 +362,39 @@ def _place_objects(sim: SimModel, data, plan: PlanFile) -> None:
         data.qpos[a + 3 : a + 7] = q
 
 
+class _Drive:
+    """The controller of one arm: sets its joints to the reference and moves its finger
+    command towards a target at the finger speed limit, never leading fingers that an
+    object stops by more than the squeeze needs."""
+
+    def __init__(self, arm: SimArm, data, dt: float, width: float) -> None:
+        self.arm, self.data = arm, data
+        self.finger_cmd = width / 2
+        self.lo, self.hi = arm.min_width / 2, arm.max_width / 2
+        self.step_cmd = arm.finger_speed * dt
+        self.squeeze = SQUEEZE_FACTOR * FINGER_FORCE_N / FINGER_KP
+
+    def apply(self, q_ref: np.ndarray, qd_ref: np.ndarray, finger_target: float) -> None:
+        arm, data = self.arm, self.data
+        # the command never runs ahead of fingers that an object stops: no deeper than what
+        # squeezes with the force limit, and an opening starts where the fingers are (a real
+        # gripper's motor is where its fingers are, not where it was told to go)
+        at = float(data.qpos[arm.finger_qpos].mean())
+        if finger_target > self.finger_cmd:
+            self.finger_cmd = max(self.finger_cmd, at)
+        self.finger_cmd = max(self.finger_cmd, at - self.squeeze)
+        self.finger_cmd += float(
+            np.clip(finger_target - self.finger_cmd, -self.step_cmd, self.step_cmd)
+        )
+        # the arm follows its reference exactly (a position controller of unlimited
+        # stiffness); the servos hold it there during the step
+        data.qpos[arm.arm_qpos] = q_ref
+        data.qvel[arm.arm_dof] = qd_ref
+        data.ctrl[arm.arm_pos_act] = q_ref
+        data.ctrl[arm.arm_vel_act] = qd_ref
+        data.ctrl[arm.finger_act] = self.finger_cmd
+
+
 def run_plan(
     sim: SimModel,
     plan: PlanFile,
@@ -334,7 +405,7 @@ def run_plan(
 
     Args:
         sim: the model of ``plan`` (:func:`tamp.checks.simulate.model.build_model`).
-        plan: the plan.
+        plan: the plan (one arm, or several: every arm follows its own trajectory).
         on_step: called after every step with ``(data, action index, action time s)``
             (recording; the action index is -1 during the pre-roll).
         release_tilt: rad/s; at every release key pose (jaws open, hand retreated) the
@@ -346,51 +417,42 @@ def run_plan(
         InputError: an action without a timed trajectory (:func:`check_trajectories`).
     """
     mujoco = import_mujoco()
-    check_trajectories(plan, len(sim.arm_qpos))
+    check_trajectories(plan, {arm.name: len(arm.arm_qpos) for arm in sim.arms})
     model = sim.model
     data = mujoco.MjData(model)
     dt = float(model.opt.timestep)
-    first = plan.actions[0].trajectory
-    assert first is not None
-    q0 = np.asarray(first.q[0], dtype=np.float64)
-    w0 = float(first.gripper_width[0])
-    data.qpos[sim.arm_qpos] = q0
-    data.qpos[sim.finger_qpos] = w0 / 2
+    first = action_trajectories(plan, plan.actions[0])
+    drives: list[_Drive] = []
+    q0s: list[np.ndarray] = []
+    for arm in sim.arms:
+        traj = first[arm.name]
+        q0 = np.asarray(traj.q[0], dtype=np.float64)
+        w0 = float(traj.gripper_width[0])
+        data.qpos[arm.arm_qpos] = q0
+        data.qpos[arm.finger_qpos] = w0 / 2
+        drives.append(_Drive(arm, data, dt, w0))
+        q0s.append(q0)
     _place_objects(sim, data, plan)
     mujoco.mj_forward(model, data)
-    finger_cmd = w0 / 2
-    lo, hi = sim.min_width / 2, sim.max_width / 2
-    step_cmd = sim.finger_speed * dt
-    squeeze = SQUEEZE_FACTOR * FINGER_FORCE_N / FINGER_KP
 
-    def step(q_ref: np.ndarray, qd_ref: np.ndarray, finger_target: float) -> None:
-        nonlocal finger_cmd
-        # the command never runs ahead of fingers that an object stops: no deeper than what
-        # squeezes with the force limit, and an opening starts where the fingers are (a real
-        # gripper's motor is where its fingers are, not where it was told to go)
-        at = float(data.qpos[sim.finger_qpos].mean())
-        if finger_target > finger_cmd:
-            finger_cmd = max(finger_cmd, at)
-        finger_cmd = max(finger_cmd, at - squeeze)
-        finger_cmd += float(np.clip(finger_target - finger_cmd, -step_cmd, step_cmd))
-        # the arm follows its reference exactly (a position controller of unlimited
-        # stiffness); the servos hold it there during the step
-        data.qpos[sim.arm_qpos] = q_ref
-        data.qvel[sim.arm_dof] = qd_ref
-        data.ctrl[sim.arm_pos_act] = q_ref
-        data.ctrl[sim.arm_vel_act] = qd_ref
-        data.ctrl[sim.finger_act] = finger_cmd
+    def step(refs: list[tuple[np.ndarray, np.ndarray, float]]) -> None:
+        for drive, (q_ref, qd_ref, finger_target) in zip(drives, refs, strict=True):
+            drive.apply(q_ref, qd_ref, finger_target)
         mujoco.mj_step(model, data)
 
-    zeros = np.zeros_like(q0)
+    still = [(q0, np.zeros_like(q0), d.finger_cmd) for q0, d in zip(q0s, drives, strict=True)]
     for k in range(int(round(PREROLL_S / dt))):
-        step(q0, zeros, w0 / 2)
+        step(still)
         if on_step is not None:
             on_step(data, -1, k * dt)
 
     runs: list[ActionRun] = []
     for index, action in enumerate(plan.actions):
-        runs.append(_run_action(sim, data, action, index, step, dt, lo, hi, on_step, release_tilt))
+        trajectories = action_trajectories(plan, action)
+        arms = [trajectories[arm.name] for arm in sim.arms]
+        runs.append(
+            _run_action(sim, data, action, arms, index, step, dt, drives, on_step, release_tilt)
+        )
     return runs
 
 
@@ -414,20 +476,70 @@ def _tilt(sim: SimModel, data, name: str, support: Support | None, rate: float) 
     data.qvel[dof + 3 : dof + 6] = R.T @ omega  # body frame
 
 
+class _ArmReference:
+    """One arm's references in an action: joints along :func:`path_reference`, the jaw
+    target (squeezing between two holding waypoints, else the planned width interpolated in
+    time) and the waypoints where it is at a release key pose."""
+
+    def __init__(
+        self, traj: PlanTrajectory, times: np.ndarray, lo: float, hi: float, kinds: Sequence[str]
+    ) -> None:
+        Q = np.asarray(traj.q, dtype=np.float64)
+        widths = np.asarray(traj.gripper_width, dtype=np.float64)
+        holding = np.asarray(traj.holding, dtype=bool)
+        self.times = times
+        self.halves = np.clip(widths / 2, lo, hi)
+        self.lo = lo
+        # squeeze between two holding waypoints (a jaw kept fully open grips nothing); else
+        # the planned width, interpolated in time
+        closed = holding & (widths / 2 < hi - 1e-9)
+        self.squeezing = np.r_[closed[:-1] & closed[1:], closed[-1]]
+        self.reference = path_reference(times, Q)
+        self.target = float(self.halves[0])
+        self.releases = {
+            i for i, kp in enumerate(traj.keypose) if kp >= 0 and kinds[kp] == "release"
+        }
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(q, qd, finger target)`` at ``t`` s from the action's start."""
+        times, n = self.times, len(self.times)
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        i = min(max(i, 0), n - 1)
+        q_ref, qd_ref = self.reference(t)
+        if self.squeezing[i]:
+            self.target = self.lo
+        elif i + 1 < n and times[i + 1] > times[i]:
+            u = min((t - times[i]) / (times[i + 1] - times[i]), 1.0)
+            self.target = float(self.halves[i] + u * (self.halves[i + 1] - self.halves[i]))
+        else:
+            self.target = float(self.halves[i])
+        return q_ref, qd_ref, self.target
+
+
 def _run_action(
-    sim, data, action: PlanAction, index, step, dt, lo, hi, on_step, release_tilt=0.0
+    sim: SimModel,
+    data,
+    action: PlanAction,
+    trajectories: list[PlanTrajectory],
+    index: int,
+    step,
+    dt: float,
+    drives: list[_Drive],
+    on_step,
+    release_tilt: float = 0.0,
 ) -> ActionRun:
-    traj = action.trajectory
-    assert traj is not None and traj.times is not None
-    times = np.asarray(traj.times, dtype=np.float64)
+    """Simulate ``action``, every arm of ``sim.arms`` following its trajectory of
+    ``trajectories`` (in the same order, one time base), then let it settle."""
+    first = trajectories[0]
+    assert first.times is not None
+    times = np.asarray(first.times, dtype=np.float64)
     times = times - times[0]
-    Q = np.asarray(traj.q, dtype=np.float64)
-    widths = np.asarray(traj.gripper_width, dtype=np.float64)
-    holding = np.asarray(traj.holding, dtype=bool)
-    halves = np.clip(widths / 2, lo, hi)
-    # squeeze between two holding waypoints; else the planned width, interpolated in time
-    squeezing = np.r_[holding[:-1] & holding[1:], holding[-1]]
-    reference = path_reference(times, Q)
+    kinds = [k.kind for k in action.keyposes]
+    refs = [
+        _ArmReference(traj, times, drive.lo, drive.hi, kinds)
+        for traj, drive in zip(trajectories, drives, strict=True)
+    ]
+    releases = set().union(*(r.releases for r in refs))
     start = _sample(sim, data)
     samples: list[Sample] = []
     worst: list = [0.0, ""]
@@ -435,12 +547,10 @@ def _run_action(
     duration = float(times[-1])
     n_steps = int(np.ceil(duration / dt)) + int(round(SETTLE_S / dt))
     next_wp = 0
-    kinds = [k.kind for k in action.keyposes]
-    releases = {i for i, kp in enumerate(traj.keypose) if kp >= 0 and kinds[kp] == "release"}
-    target = float(halves[0])
     body = sim.object_bodies[action.object]
     probe: list[np.ndarray] = []  # contacts gathered after a release, before the tilt
     probing = 0
+    geom_arm = sim.geom_arm if sim.geom_arm is not None else np.where(sim.robot_geom, 0, -1)
     for k in range(n_steps + 1):
         t = k * dt
         while next_wp < n and times[next_wp] <= t + 1e-12:
@@ -458,22 +568,15 @@ def _run_action(
                           release_tilt)  # fmt: skip
         if k == n_steps:
             break
-        i = int(np.searchsorted(times, t, side="right")) - 1
-        i = min(max(i, 0), n - 1)
-        q_ref, qd_ref = reference(t)
-        if squeezing[i]:
-            target = lo
-        elif i + 1 < n and times[i + 1] > times[i]:
-            u = min((t - times[i]) / (times[i + 1] - times[i]), 1.0)
-            target = float(halves[i] + u * (halves[i + 1] - halves[i]))
-        else:
-            target = float(halves[i])
-        step(q_ref, qd_ref, target)
+        step([r.at(t) for r in refs])
         ncon = data.ncon
         if ncon:
             g1, g2 = data.contact.geom1[:ncon], data.contact.geom2[:ncon]
-            hit = (sim.robot_geom[g1] & sim.world_geom[g2]) | (
-                sim.robot_geom[g2] & sim.world_geom[g1]
+            a1, a2 = geom_arm[g1], geom_arm[g2]
+            hit = (
+                (sim.robot_geom[g1] & sim.world_geom[g2])
+                | (sim.robot_geom[g2] & sim.world_geom[g1])
+                | ((a1 >= 0) & (a2 >= 0) & (a1 != a2))  # one arm into another
             )
             if hit.any():
                 dist = np.where(hit, data.contact.dist[:ncon], np.inf)
@@ -483,13 +586,15 @@ def _run_action(
                     worst[1] = _contact_names(sim, int(g1[c]), int(g2[c]))
         if on_step is not None:
             on_step(data, index, t + dt)
-    # settled? else on (the arm still) until the objects are at rest, or SETTLE_MAX_S
-    q_end, _ = reference(duration)
-    zeros = np.zeros_like(q_end)
+    # settled? else on (the arms still) until the objects are at rest, or SETTLE_MAX_S
+    ends = []
+    for r in refs:
+        q_end, _ = r.reference(duration)
+        ends.append((q_end, np.zeros_like(q_end), r.target))
     extra, t = 0, n_steps * dt
     while extra * dt < SETTLE_MAX_S and _moving(sim, data):
         for _ in range(25):
-            step(q_end, zeros, target)
+            step(ends)
             extra += 1
             if on_step is not None:
                 on_step(data, index, t + extra * dt)

@@ -27,6 +27,13 @@
   (decomposed the same way). Every geom has the friction coefficient μ of the plan (or the
   caller's override); robot links do not collide with each other (the planners check self
   collisions; MuJoCo would collide convex hulls of the link meshes).
+* **Several arms** (a plan with ``arms``): each arm is built as above from its own entry
+  (``arms.<name>``: URDF, base pose, joints, gripper, actuators) and attached to one model as
+  a subtree whose every name is prefixed ``<name>/`` (joints ``left/panda_joint1``, actuators
+  ``left/pos/panda_joint1``, the TCP body ``left/<tcp_frame>``). An arm's links do not collide
+  with each other, but they do with every other arm's (they are separate robots): each arm
+  has a contact bit of its own in its ``contype`` and every other arm's in its
+  ``conaffinity``.
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ import numpy as np
 
 from lowlevel.errors import InputError
 from tamp.checks.simulate.geometry import decompose, mass_properties
-from tamp.formats import PlanFile, resolve_reference
+from tamp.formats import PlanFile, PlanRobot, resolve_reference
 
 __all__ = [
     "TIMESTEP",
@@ -59,6 +66,7 @@ __all__ = [
     "FINGER_MASS",
     "SOLREF",
     "SOLIMP",
+    "SimArm",
     "SimModel",
     "import_mujoco",
     "build_model",
@@ -93,6 +101,8 @@ FINGER_SPEED = 0.1
 #: Mass of a finger built from the plan's description, kg.
 FINGER_MASS = 0.05
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 1  # robot: hits world and objects, not itself
+_ARM_BIT0 = 4  # several arms: arm k has bit _ARM_BIT0 << k (hits the other arms, not itself)
+_MAX_ARMS = 28  # contact bits left in MuJoCo's 32-bit masks
 _WORLD_CONTYPE, _WORLD_CONAFFINITY = 1, 2
 _OBJECT_CONTYPE, _OBJECT_CONAFFINITY = 3, 3
 _CONDIM = 4  # sliding and torsional friction
@@ -115,6 +125,25 @@ def import_mujoco() -> ModuleType:
 
 
 @dataclass(frozen=True)
+class SimArm:
+    """One arm of a compiled model: its name (the plan's ``arms`` key; a plan of one arm: its
+    robot's name) and the indices its controller needs (the fields of :class:`SimModel` of
+    the same names, for this arm)."""
+
+    name: str
+    arm_qpos: np.ndarray
+    arm_dof: np.ndarray
+    arm_pos_act: np.ndarray
+    arm_vel_act: np.ndarray
+    finger_qpos: np.ndarray
+    finger_act: np.ndarray
+    finger_speed: float
+    tcp_body: int
+    min_width: float
+    max_width: float
+
+
+@dataclass(frozen=True)
 class SimModel:
     """A compiled model and the indices the controller and the report need.
 
@@ -133,7 +162,11 @@ class SimModel:
         decomposition: body name -> method used (``convex``, ``boxes``, ``coacd``).
         min_width, max_width: the gripper's jaw range, metres.
         robot_geom, world_geom: ``(ngeom,)`` bool, which geoms belong to the robot (gripper
-            included), and to the table and the obstacles.
+            included; several arms: to any arm), and to the table and the obstacles.
+        arms: every arm (:class:`SimArm`), in the plan's order; one for a plan of one arm.
+            The fields above from ``arm_qpos`` to ``max_width`` are the first arm's.
+        geom_arm: ``(ngeom,)`` int, the index in ``arms`` of the arm owning each geom, -1 for
+            the geoms of no robot.
     """
 
     model: Any
@@ -154,6 +187,8 @@ class SimModel:
     max_width: float
     robot_geom: np.ndarray
     world_geom: np.ndarray
+    arms: tuple[SimArm, ...] = ()
+    geom_arm: np.ndarray | None = None
 
 
 def _quat(R: np.ndarray) -> list[float]:
@@ -164,12 +199,13 @@ def _quat(R: np.ndarray) -> list[float]:
     return q.tolist()
 
 
-def _urdf_text(path: Path) -> str:
-    """The URDF without visuals, its meshes resolved to files, fixed joints kept."""
+def _urdf_text(path: Path, label: str = "robot") -> str:
+    """The URDF without visuals, its meshes resolved to files, fixed joints kept (``label``:
+    the plan entry of the robot, for messages)."""
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as exc:
-        raise InputError(f"robot.urdf: cannot read {path}: {exc}") from None
+        raise InputError(f"{label}.urdf: cannot read {path}: {exc}") from None
     for link in root.iter("link"):
         for visual in list(link.findall("visual")):
             link.remove(visual)
@@ -180,7 +216,7 @@ def _urdf_text(path: Path) -> str:
         else:
             file = Path(name) if Path(name).is_absolute() else path.parent / name
         if not file.is_file():
-            raise InputError(f"robot.urdf: collision mesh {name} not found ({file})")
+            raise InputError(f"{label}.urdf: collision mesh {name} not found ({file})")
         mesh.set("filename", str(file))
     for old in root.findall("mujoco"):
         root.remove(old)
@@ -196,7 +232,7 @@ def _urdf_text(path: Path) -> str:
 _MUJOCO_MESH_SUFFIXES = (".stl", ".obj", ".msh")
 
 
-def _inline_foreign_meshes(spec, urdf: Path) -> None:
+def _inline_foreign_meshes(spec, urdf: Path, label: str = "robot") -> None:
     """Give MuJoCo the vertices and faces of every mesh file it cannot read (``.dae``)."""
     # heavy: trimesh, only for a robot with meshes MuJoCo does not read
     import trimesh
@@ -209,7 +245,7 @@ def _inline_foreign_meshes(spec, urdf: Path) -> None:
             tm = cast(trimesh.Trimesh, trimesh.load(mesh.file, force="mesh"))
         except Exception as exc:  # trimesh raises many types on broken files
             raise InputError(
-                f"robot.urdf: cannot read mesh {mesh.file} of {urdf.name}: {exc}"
+                f"{label}.urdf: cannot read mesh {mesh.file} of {urdf.name}: {exc}"
             ) from None
         mesh.file = ""
         mesh.uservert = np.asarray(tm.vertices, dtype=np.float64).ravel().tolist()
@@ -261,7 +297,8 @@ def build_model(
     friction: float | None = None,
     density: float = DENSITY,
 ) -> SimModel:
-    """Compile the MuJoCo model of ``plan`` (see the module docstring).
+    """Compile the MuJoCo model of ``plan`` (see the module docstring): its robot, or every
+    arm of a plan with ``arms``.
 
     Args:
         plan: a parsed plan file.
@@ -270,23 +307,37 @@ def build_model(
         density: object density, kg/m³.
 
     Raises:
-        InputError: a missing URDF or mesh, an unknown joint, TCP or flange frame.
+        InputError: a missing URDF or mesh, an unknown joint, TCP or flange frame (naming the
+            plan entry: ``robot`` or ``arms.<name>``).
     """
-    if plan.arms is not None:
-        raise InputError(
-            f"plan: the simulator runs plans of one arm so far; this one has {len(plan.arms)} "
-            f"({', '.join(plan.arms)})"
-        )
     mujoco = import_mujoco()
     mu = float(plan.world.friction if friction is None else friction)
-    robot = plan.robot
-    spec, urdf = _robot_spec(mujoco, plan, base_dir, mu)
-    _arm_actuators(mujoco, spec, robot, urdf)
-    if robot.gripper.in_urdf:
-        fingers, speed = _urdf_fingers(mujoco, spec, robot, urdf)
+    built: list[tuple[str, str, list[str], float]] = []  # name, prefix, fingers, speed
+    if plan.arms is None:
+        robot = plan.robot
+        spec, urdf = _robot_spec(mujoco, robot, base_dir, mu)
+        _set_options(mujoco, spec)
+        fingers, speed = _arm_and_gripper(mujoco, spec, robot, urdf, mu)
+        built.append((robot.name, "", fingers, speed))
     else:
-        fingers, speed = _mounted_gripper(mujoco, spec, robot, urdf, mu)
-    _finger_actuators(mujoco, spec, fingers)
+        if len(plan.arms) > _MAX_ARMS:
+            raise InputError(
+                f"arms: the simulator runs at most {_MAX_ARMS} arms, the plan has {len(plan.arms)}"
+            )
+        spec = mujoco.MjSpec()
+        _set_options(mujoco, spec)
+        bits = [_ARM_BIT0 << k for k in range(len(plan.arms))]
+        for k, (name, robot) in enumerate(plan.arms.items()):
+            label = f"arms.{name}"
+            group = (_ROBOT_CONTYPE | bits[k], _ROBOT_CONAFFINITY | (sum(bits) - bits[k]))
+            child, urdf = _robot_spec(mujoco, robot, base_dir, mu, label, group)
+            fingers, speed = _arm_and_gripper(mujoco, child, robot, urdf, mu, label, group)
+            frame = spec.worldbody.add_frame()
+            try:
+                spec.attach(child, prefix=f"{name}/", frame=frame)
+            except ValueError as exc:
+                raise InputError(f"{label}: MuJoCo cannot attach {urdf.name}: {exc}") from None
+            built.append((name, f"{name}/", fingers, speed))
     decomposition = _world_bodies(mujoco, spec, plan, mu)
     masses = _object_bodies(spec, plan, mu, density, decomposition)
     light = spec.worldbody.add_light()
@@ -296,24 +347,12 @@ def build_model(
         model = spec.compile()
     except ValueError as exc:
         raise InputError(f"plan: MuJoCo cannot compile the model: {exc}") from None
-    return _sim_model(mujoco, model, spec, plan, fingers, speed, masses, decomposition)
+    return _sim_model(mujoco, model, spec, plan, built, masses, decomposition)
 
 
-def _robot_spec(mujoco, plan: PlanFile, base_dir, mu: float):
-    """``(spec, urdf path)``: the MuJoCo spec of the plan's robot URDF with the simulation
-    options, placed at the robot's base pose, its links gravity-compensated and its geoms
-    given the contact parameters (friction ``mu``)."""
-    robot = plan.robot
-    if robot.urdf is None:
-        raise InputError("robot.urdf: the plan names no URDF; the simulator needs one")
-    urdf = resolve_reference(robot.urdf, base_dir)
-    if not urdf.is_file():
-        raise InputError(f"robot.urdf: {robot.urdf}: file not found ({urdf})")
-    try:
-        spec = mujoco.MjSpec.from_string(_urdf_text(urdf))
-    except ValueError as exc:
-        raise InputError(f"robot.urdf: MuJoCo cannot read {urdf.name}: {exc}") from None
-    _inline_foreign_meshes(spec, urdf)
+def _set_options(mujoco, spec) -> None:
+    """The simulation options (step, integrator, friction cone, no-slip) and the offscreen
+    buffer on the model's root ``spec``."""
     spec.option.timestep = TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
@@ -323,6 +362,50 @@ def _robot_spec(mujoco, plan: PlanFile, base_dir, mu: float):
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
 
+
+def _arm_and_gripper(
+    mujoco,
+    spec,
+    robot: PlanRobot,
+    urdf: Path,
+    mu: float,
+    label: str = "robot",
+    group: tuple[int, int] = (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY),
+) -> tuple[list[str], float]:
+    """The arm's servos, its gripper (in the URDF or mounted on the flange) and the finger
+    servos on the robot's ``spec``; ``(finger joints, jaw speed m/s)``."""
+    _arm_actuators(mujoco, spec, robot, urdf, label)
+    if robot.gripper.in_urdf:
+        fingers, speed = _urdf_fingers(mujoco, spec, robot, urdf, label)
+    else:
+        fingers, speed = _mounted_gripper(mujoco, spec, robot, urdf, mu, label, group)
+    _finger_actuators(mujoco, spec, fingers)
+    return fingers, speed
+
+
+def _robot_spec(
+    mujoco,
+    robot: PlanRobot,
+    base_dir,
+    mu: float,
+    label: str = "robot",
+    group: tuple[int, int] = (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY),
+):
+    """``(spec, urdf path)``: the MuJoCo spec of ``robot``'s URDF placed at its base pose, its
+    links gravity-compensated and its geoms given the contact parameters (friction ``mu``,
+    ``group``: contype and conaffinity); ``label`` names the robot's plan entry in
+    messages."""
+    if robot.urdf is None:
+        raise InputError(f"{label}.urdf: the plan names no URDF; the simulator needs one")
+    urdf = resolve_reference(robot.urdf, base_dir)
+    if not urdf.is_file():
+        raise InputError(f"{label}.urdf: {robot.urdf}: file not found ({urdf})")
+    try:
+        spec = mujoco.MjSpec.from_string(_urdf_text(urdf, label))
+    except ValueError as exc:
+        raise InputError(f"{label}.urdf: MuJoCo cannot read {urdf.name}: {exc}") from None
+    _inline_foreign_meshes(spec, urdf, label)
+
     base = np.asarray(robot.base_pose, dtype=np.float64)
     for body in list(spec.worldbody.bodies):
         _compose_top(body, base)
@@ -330,20 +413,20 @@ def _robot_spec(mujoco, plan: PlanFile, base_dir, mu: float):
     for b in robot_bodies:
         b.gravcomp = 1.0
     for g in spec.geoms:
-        g.contype, g.conaffinity = _ROBOT_CONTYPE, _ROBOT_CONAFFINITY
+        g.contype, g.conaffinity = group
         g.friction = [mu, _TORSION, 0.0001]
         g.condim = _CONDIM
         g.solref, g.solimp = list(SOLREF), list(SOLIMP)
     return spec, urdf
 
 
-def _arm_actuators(mujoco, spec, robot, urdf: Path) -> None:
+def _arm_actuators(mujoco, spec, robot: PlanRobot, urdf: Path, label: str = "robot") -> None:
     """A position and a velocity actuator on every arm joint (``robot.joint_names``)."""
     joints = {j.name: j for j in spec.joints}
     missing = [n for n in robot.joint_names if n not in joints]
     if missing:
         raise InputError(
-            f"robot.joint_names: {', '.join(missing)} not in {urdf.name} "
+            f"{label}.joint_names: {', '.join(missing)} not in {urdf.name} "
             f"(joints: {', '.join(joints)})"
         )
     for name in robot.joint_names:
@@ -362,32 +445,42 @@ def _arm_actuators(mujoco, spec, robot, urdf: Path) -> None:
         vel.set_to_velocity(kv=ARM_KV)
 
 
-def _urdf_fingers(mujoco, spec, robot, urdf: Path) -> tuple[list[str], float]:
+def _urdf_fingers(
+    mujoco, spec, robot: PlanRobot, urdf: Path, label: str = "robot"
+) -> tuple[list[str], float]:
     """``(finger joints, jaw speed m/s)`` of a gripper in the URDF: its prismatic joints
     besides the arm's, at the URDF's slowest finger velocity limit."""
     bodies = {b.name: b for b in spec.bodies}
     if robot.tcp_frame not in bodies:
-        raise InputError(f"robot.tcp_frame: {robot.tcp_frame!r} is not a link of {urdf.name}")
+        raise InputError(f"{label}.tcp_frame: {robot.tcp_frame!r} is not a link of {urdf.name}")
     fingers: list[str] = []
     others = [j for j in spec.joints if j.name not in robot.joint_names]
     for j in others:
         if j.type != mujoco.mjtJoint.mjJNT_SLIDE:
             raise InputError(
-                f"robot: joint {j.name} of {urdf.name} is neither an arm joint "
-                "(robot.joint_names) nor a prismatic finger joint"
+                f"{label}: joint {j.name} of {urdf.name} is neither an arm joint "
+                f"({label}.joint_names) nor a prismatic finger joint"
             )
         fingers.append(j.name)
     if not fingers:
         raise InputError(
-            f"robot.gripper.in_urdf: {urdf.name} has no prismatic finger joint besides "
-            "robot.joint_names"
+            f"{label}.gripper.in_urdf: {urdf.name} has no prismatic finger joint besides "
+            f"{label}.joint_names"
         )
     limits = _urdf_velocity_limits(urdf)
     speeds = [limits[f] for f in fingers if limits.get(f, 0.0) > 0]
     return fingers, (min(speeds) if speeds else FINGER_SPEED)
 
 
-def _mounted_gripper(mujoco, spec, robot, urdf: Path, mu: float) -> tuple[list[str], float]:
+def _mounted_gripper(
+    mujoco,
+    spec,
+    robot: PlanRobot,
+    urdf: Path,
+    mu: float,
+    label: str = "robot",
+    group: tuple[int, int] = (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY),
+) -> tuple[list[str], float]:
     """Mount a gripper not in the URDF on its flange: the TCP body and one body per part,
     each sliding finger on a joint along the jaw axis; ``(finger joints, jaw speed m/s)``."""
     grip = robot.gripper
@@ -397,7 +490,7 @@ def _mounted_gripper(mujoco, spec, robot, urdf: Path, mu: float) -> tuple[list[s
     flange = bodies.get(grip.flange_frame or "")
     if flange is None:
         raise InputError(
-            f"robot.gripper.flange_frame: {grip.flange_frame!r} is not a link of {urdf.name}"
+            f"{label}.gripper.flange_frame: {grip.flange_frame!r} is not a link of {urdf.name}"
         )
     tcp = flange.add_body()
     tcp.name = robot.tcp_frame
@@ -407,7 +500,7 @@ def _mounted_gripper(mujoco, spec, robot, urdf: Path, mu: float) -> tuple[list[s
     axis = axis / np.linalg.norm(axis)
     for part in grip.parts:
         v, f = part.geometry.arrays()
-        dec = decompose(v, f, f"robot.gripper.parts.{part.name}")
+        dec = decompose(v, f, f"{label}.gripper.parts.{part.name}")
         T = np.asarray(part.T_tcp_part_closed, dtype=np.float64)
         body = tcp.add_body()
         body.name = f"gripper/{part.name}"
@@ -425,11 +518,9 @@ def _mounted_gripper(mujoco, spec, robot, urdf: Path, mu: float) -> tuple[list[s
             body.mass = FINGER_MASS
             body.inertia = [1e-5, 1e-5, 1e-5]
             fingers.append(j.name)
-        _add_parts(
-            spec, body, dec, f"gripper/{part.name}", mu, (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY)
-        )
+        _add_parts(spec, body, dec, f"gripper/{part.name}", mu, group)
     if not fingers:
-        raise InputError("robot.gripper.parts: no part moves (finger_sign 0 everywhere)")
+        raise InputError(f"{label}.gripper.parts: no part moves (finger_sign 0 everywhere)")
     if grip.max_width_speed is not None:  # the plan states the jaws' speed
         speed = float(grip.max_width_speed) / 2
     return fingers, speed
@@ -519,13 +610,14 @@ def _object_bodies(
 
 
 def _sim_model(
-    mujoco, model, spec, plan: PlanFile, fingers: list[str], speed: float, masses, decomposition
-) -> SimModel:
-    """The :class:`SimModel` of the compiled ``model``: the indices of the arm's and the
-    fingers' joints and actuators, the TCP and object bodies, which geoms are the robot's and
-    which the world's."""
-    robot = plan.robot
-    grip = robot.gripper
+    mujoco, model, spec, plan: PlanFile, built: list[tuple[str, str, list[str], float]],
+    masses, decomposition,
+) -> SimModel:  # fmt: skip
+    """The :class:`SimModel` of the compiled ``model``: the indices of every arm's and its
+    fingers' joints and actuators (``built``: each arm's name, name prefix, finger joints and
+    jaw speed), the TCP and object bodies, which geoms are the robots' (and whose) and which
+    the world's."""
+    robots = [plan.robot] if plan.arms is None else list(plan.arms.values())
 
     def jid(name: str) -> int:
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -542,30 +634,54 @@ def _sim_model(
         [not (w or b.startswith("object/")) for w, b in zip(world_geom, geom_body, strict=True)],
         dtype=bool,
     )
-    arm_j = [jid(n) for n in robot.joint_names]
-    fin_j = [jid(n) for n in fingers]
+    geom_arm = np.where(robot_geom, 0, -1)
+    arms: list[SimArm] = []
+    for k, (robot, (name, prefix, fingers, speed)) in enumerate(zip(robots, built, strict=True)):
+        if prefix:
+            mine = np.array([b.startswith(prefix) for b in geom_body], dtype=bool)
+            geom_arm[robot_geom & mine] = k
+        arm_j = [jid(prefix + n) for n in robot.joint_names]
+        fin_j = [jid(prefix + n) for n in fingers]
+        arms.append(
+            SimArm(
+                name=name,
+                arm_qpos=np.array([model.jnt_qposadr[j] for j in arm_j], dtype=int),
+                arm_dof=np.array([model.jnt_dofadr[j] for j in arm_j], dtype=int),
+                arm_pos_act=np.array([aid(f"{prefix}pos/{n}") for n in robot.joint_names], dtype=int),
+                arm_vel_act=np.array([aid(f"{prefix}vel/{n}") for n in robot.joint_names], dtype=int),
+                finger_qpos=np.array([model.jnt_qposadr[j] for j in fin_j], dtype=int),
+                finger_act=np.array([aid(f"{prefix}finger/{n}") for n in fingers], dtype=int),
+                finger_speed=float(speed),
+                tcp_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + robot.tcp_frame),
+                min_width=float(robot.gripper.min_width),
+                max_width=float(robot.gripper.max_width),
+            )
+        )  # fmt: skip
     objects = {
         n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"object/{n}") for n in plan.objects
     }
+    first = arms[0]
     return SimModel(
         model=model,
         spec=spec,
-        arm_qpos=np.array([model.jnt_qposadr[j] for j in arm_j], dtype=int),
-        arm_dof=np.array([model.jnt_dofadr[j] for j in arm_j], dtype=int),
-        arm_pos_act=np.array([aid(f"pos/{n}") for n in robot.joint_names], dtype=int),
-        arm_vel_act=np.array([aid(f"vel/{n}") for n in robot.joint_names], dtype=int),
-        finger_qpos=np.array([model.jnt_qposadr[j] for j in fin_j], dtype=int),
-        finger_act=np.array([aid(f"finger/{n}") for n in fingers], dtype=int),
-        finger_speed=float(speed),
-        tcp_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot.tcp_frame),
+        arm_qpos=first.arm_qpos,
+        arm_dof=first.arm_dof,
+        arm_pos_act=first.arm_pos_act,
+        arm_vel_act=first.arm_vel_act,
+        finger_qpos=first.finger_qpos,
+        finger_act=first.finger_act,
+        finger_speed=first.finger_speed,
+        tcp_body=first.tcp_body,
         object_bodies=objects,
         object_qpos={n: int(model.jnt_qposadr[model.body_jntadr[b]]) for n, b in objects.items()},
         object_mass=masses,
         decomposition=decomposition,
-        min_width=float(grip.min_width),
-        max_width=float(grip.max_width),
+        min_width=first.min_width,
+        max_width=first.max_width,
         robot_geom=robot_geom,
         world_geom=world_geom,
+        arms=tuple(arms),
+        geom_arm=geom_arm,
     )
 
 

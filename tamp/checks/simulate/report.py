@@ -32,6 +32,18 @@ For each action (see :func:`evaluate`):
 * **drift**: every other object's pose change from the start to the end of the action (pushed,
   slid or tipped); at most :data:`DRIFT_MAX_MM` / :data:`DRIFT_MAX_DEG`.
 
+A plan of several arms is judged the same way, every transfer with the TCP of the arm that
+holds the object in it (its ``arm_trajectories`` entry), and besides:
+
+* **never dropped**: at every waypoint where some arm plans to hold the object, at least one of
+  those arms holds it (its grasp within :data:`HELD_MAX_MM` / :data:`HELD_MAX_DEG` of that
+  transfer's planned grasp): during a handover, both hands plan to hold it and one must.
+* a transfer that ends in a **handover** (the next transfer begins, in another hand, before
+  this one's release) has no rest on a support: its release error is the object's pose, in
+  the receiving hand, at the giver's release key pose against the planned one.
+
+The lines and the JSON name the arm of every transfer (``by left``).
+
 A pose error is a pair: the distance between the origins (mm) and the angle of the relative
 rotation (degrees).
 """
@@ -50,7 +62,7 @@ from tamp.checks.simulate.control import (
     ActionRun,
     Support,
 )
-from tamp.formats import PlanAction, PlanFile
+from tamp.formats import PlanAction, PlanFile, PlanTrajectory
 
 __all__ = [
     "HELD_MAX_MM",
@@ -122,7 +134,9 @@ class TransferResult:
 
     ``grasp``: pose in the hand at the lift key pose vs planned; ``held``: within
     :data:`HELD_MAX_MM` / :data:`HELD_MAX_DEG`; ``slip``: largest change in the hand until the
-    place key pose; ``release``: pose at the release key pose vs planned.
+    place key pose; ``release``: pose at the release key pose vs planned. Several arms:
+    ``arm`` holds the object in this transfer, and ``handed_to`` takes it from that hand (a
+    handover; ``None``: released on a support).
     """
 
     index: int
@@ -132,6 +146,8 @@ class TransferResult:
     release: PoseError | None
     rest: PoseError | None = None
     support: Support | None = None
+    arm: str | None = None
+    handed_to: str | None = None
 
     @property
     def release_margin_mm(self) -> float | None:
@@ -147,7 +163,9 @@ class TransferResult:
 @dataclass(frozen=True)
 class ActionResult:
     """The outcome of one action: its transfers, the final pose error of its object, the
-    largest drift of any other object (``drift_object`` names it) and the failure lines."""
+    largest drift of any other object (``drift_object`` names it) and the failure lines.
+    Several arms: ``arms`` names them, ``dropped_s`` is when (s from the action's start) the
+    object was first in none of the hands that planned to hold it (``None``: never)."""
 
     index: int
     name: str
@@ -160,10 +178,18 @@ class ActionResult:
     failures: tuple[str, ...] = ()
     robot_penetration_mm: float = 0.0
     robot_contact: str = ""
+    arms: tuple[str, ...] = ()
+    dropped_s: float | None = None
 
     @property
     def ok(self) -> bool:
         return not self.failures
+
+    @property
+    def dropped(self) -> bool:
+        """Several arms: whether the object was, at some waypoint, in none of the hands that
+        planned to hold it."""
+        return self.dropped_s is not None
 
     @property
     def slip(self) -> PoseError:
@@ -181,7 +207,7 @@ class ActionResult:
         return _worst([t.rest for t in self.transfers if t.rest is not None])
 
     def to_json(self) -> dict:
-        return {
+        out = {
             "index": self.index,
             "name": self.name,
             "object": self.object,
@@ -200,6 +226,7 @@ class ActionResult:
                     "rest_deg": None if t.rest is None else t.rest.deg,
                     "release_margin_mm": _finite(t.release_margin_mm),
                     "release_tip_deg": _finite(t.release_tip_deg),
+                    **({"arm": t.arm, "handed_to": t.handed_to} if self.arms else {}),
                 }
                 for t in self.transfers
             ],
@@ -213,6 +240,11 @@ class ActionResult:
             "robot_contact": self.robot_contact,
             "failures": list(self.failures),
         }
+        if self.arms:
+            out["arms"] = list(self.arms)
+            out["dropped"] = self.dropped
+            out["dropped_s"] = self.dropped_s
+        return out
 
 
 def _release_support(a: ActionResult) -> str:
@@ -253,9 +285,10 @@ class SimulationReport:
         for a in self.actions:
             held = all(t.held for t in a.transfers)
             drift = f"{a.drift} ({a.drift_object})" if a.drift_object else str(a.drift)
+            state = ("held" if held else "NOT HELD") if not a.arms else _hands(a)
             lines.append(
                 f"action {a.index + 1} {a.name}: {a.object} "
-                f"{'held' if held else 'NOT HELD'}, slip {a.slip}, release {a.release}"
+                f"{state}, slip {a.slip}, release {a.release}"
                 f"{_release_support(a)}, "
                 f"final {a.final}, drift of others {drift}, "
                 f"robot into world {a.robot_penetration_mm:.1f} mm"
@@ -280,6 +313,18 @@ class SimulationReport:
         }
 
 
+def _hands(a: ActionResult) -> str:
+    """``held by left, handed over to right, never dropped`` (several arms): who held the
+    object in each transfer, and whether it was dropped."""
+    parts = []
+    for t in a.transfers:
+        parts.append(f"{'held' if t.held else 'NOT HELD'} by {t.arm}")
+        if t.handed_to is not None:
+            parts.append(f"handed over to {t.handed_to}")
+    dropped = "never dropped" if a.dropped_s is None else f"DROPPED at {a.dropped_s:.2f} s"
+    return ", ".join([*parts, dropped])
+
+
 def _finite(x: float | None) -> float | None:
     """``x``, or ``None`` when it is missing or not finite (JSON has no infinity)."""
     return None if x is None or not np.isfinite(x) else float(x)
@@ -292,23 +337,49 @@ def _relative(T_tcp: np.ndarray, T_obj: np.ndarray) -> np.ndarray:
     return np.linalg.solve(T_obj, T_tcp)
 
 
+def _owners(plan: PlanFile, action: PlanAction) -> dict[int, tuple[str | None, PlanTrajectory]]:
+    """Transfer index -> ``(arm, trajectory)`` holding the object in it: the arm that names
+    it in its trajectory's ``transfer`` (``None`` in a plan of one arm)."""
+    if action.arm_trajectories is None or plan.arms is None:
+        traj = action.trajectory
+        assert traj is not None, "only an action with a trajectory is simulated"
+        return {int(c): (None, traj) for c in sorted(set(traj.transfer)) if c >= 0}
+    out: dict[int, tuple[str | None, PlanTrajectory]] = {}
+    for name, traj in action.arm_trajectories.items():
+        for c in sorted(set(traj.transfer)):
+            if c >= 0:
+                out.setdefault(int(c), (name, traj))
+    return dict(sorted(out.items()))
+
+
+def _tcp(sample, arm: str | None) -> np.ndarray:
+    """The TCP pose of ``arm`` in ``sample`` (the robot's in a plan of one arm)."""
+    return sample.tcp if arm is None else sample.tcps[arm]
+
+
 def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> ActionResult:
     """The :class:`ActionResult` of ``action`` from its simulated samples ``run``: each
     transfer, the object's final pose against its goal, the robot's penetration, and whether
-    the other objects come to rest where they were."""
-    traj = action.trajectory
-    assert traj is not None
+    the other objects come to rest where they were (several arms: and whether the object was
+    dropped)."""
     name = action.object
     where = f"action {run.index + 1} {action.name}: {name}"
-    transfer = np.asarray(traj.transfer, dtype=int)
+    owners = _owners(plan, action)
     failures: list[str] = []
     transfers: list[TransferResult] = []
-    ids = sorted({int(c) for c in transfer if c >= 0})
+    ids = list(owners)
+    planned: dict[int, np.ndarray] = {}
     for c in ids:
-        result = _evaluate_transfer(action, run, c, ids)
+        result, planned[c] = _evaluate_transfer(action, run, c, owners)
         regrasped = any(d > c for d in ids)
         failures += _transfer_failures(where, result, regrasped)
         transfers.append(result)
+    dropped_s = None
+    if plan.arms is not None and action.arm_trajectories is not None:
+        drop = _first_drop(action, run, planned)
+        if drop is not None:
+            dropped_s, line = drop
+            failures.append(f"{where}: {line}")
     goal = plan.objects[name].goal_pose
     goal_T = np.asarray(goal if goal is not None else action.keyposes[-1].object_pose)
     final = pose_error(run.end.objects[name], goal_T)
@@ -332,18 +403,55 @@ def _evaluate_action(plan: PlanFile, action: PlanAction, run: ActionRun) -> Acti
         failures=tuple(failures),
         robot_penetration_mm=run.robot_penetration_mm,
         robot_contact=run.robot_contact,
+        arms=tuple(plan.arms) if plan.arms is not None else (),
+        dropped_s=dropped_s,
     )
 
 
+def _first_drop(
+    action: PlanAction, run: ActionRun, planned: dict[int, np.ndarray]
+) -> tuple[float, str] | None:
+    """The first waypoint where some arms plan to hold the object and none of them holds it
+    (its grasp off that transfer's ``planned`` one beyond :data:`HELD_MAX_MM` /
+    :data:`HELD_MAX_DEG`): ``(seconds from the action's start, failure line)``, or ``None``."""
+    assert action.arm_trajectories is not None
+    name = action.object
+    for i, sample in enumerate(run.waypoints):
+        holders = [
+            (arm, int(traj.transfer[i]))
+            for arm, traj in action.arm_trajectories.items()
+            if traj.holding[i] and traj.transfer[i] >= 0 and int(traj.transfer[i]) in planned
+        ]
+        if not holders:
+            continue
+        errors = [
+            (arm, pose_error(_relative(_tcp(sample, arm), sample.objects[name]), planned[c]))
+            for arm, c in holders
+        ]
+        if all(e.exceeds(HELD_MAX_MM, HELD_MAX_DEG) for _, e in errors):
+            t = sample.time - run.start.time
+            off = ", ".join(f"{e} off {arm}'s planned grasp" for arm, e in errors)
+            return t, (
+                f"dropped at {t:.2f} s (waypoint {i}): in none of the hands that plan to hold "
+                f"it ({off}; limit {HELD_MAX_MM:g} mm / {HELD_MAX_DEG:g} deg)"
+            )
+    return None
+
+
 def _evaluate_transfer(
-    action: PlanAction, run: ActionRun, c: int, ids: list[int]
-) -> TransferResult:
-    """Transfer ``c`` of ``action`` (``ids``: every transfer of it): the grasp at the lift key
-    pose against the planned one, the slip in the hand after it, and at the release (the first
-    key pose after the transfer, preferring a ``release`` one) the pose against the planned one
-    and how far the object moves until it is grasped again or has settled."""
-    traj = action.trajectory
-    assert traj is not None, "only an action with a trajectory is simulated"
+    action: PlanAction,
+    run: ActionRun,
+    c: int,
+    owners: dict[int, tuple[str | None, PlanTrajectory]],
+) -> tuple[TransferResult, np.ndarray]:
+    """Transfer ``c`` of ``action`` (``owners``: every transfer of it, and its arm and
+    trajectory): the grasp at the lift key pose against the planned one, the slip in the hand
+    after it, and at the release (the first key pose of the arm after the transfer,
+    preferring a ``release`` one) the pose against the planned one and how far the object
+    moves until it is grasped again or has settled (not after a handover: another hand has
+    it). Returns the result and the planned grasp (the TCP in the object frame,
+    ``(4, 4)``)."""
+    arm, traj = owners[c]
     name = action.object
     kinds = [k.kind for k in action.keyposes]
     wp_kp = list(traj.keypose)
@@ -352,17 +460,19 @@ def _evaluate_transfer(
     first, last = int(wps[0]), int(wps[-1])
     kp_g = action.keyposes[wp_kp[first]] if wp_kp[first] >= 0 else None
     if kp_g is None:  # the transfer does not start at a key pose: use the state there
-        planned = _relative(run.waypoints[first].tcp, run.waypoints[first].objects[name])
+        planned = _relative(_tcp(run.waypoints[first], arm), run.waypoints[first].objects[name])
     else:
         planned = _relative(np.asarray(kp_g.tcp_pose), np.asarray(kp_g.object_pose))
     later = [i for i in wps[1:] if wp_kp[i] >= 0]
     lift = int(later[0]) if later else last
-    at_lift = _relative(run.waypoints[lift].tcp, run.waypoints[lift].objects[name])
+    at_lift = _relative(_tcp(run.waypoints[lift], arm), run.waypoints[lift].objects[name])
     grasp = pose_error(at_lift, planned)
     held = not grasp.exceeds(HELD_MAX_MM, HELD_MAX_DEG)
     slip = _worst(
         [
-            pose_error(_relative(run.waypoints[i].tcp, run.waypoints[i].objects[name]), at_lift)
+            pose_error(
+                _relative(_tcp(run.waypoints[i], arm), run.waypoints[i].objects[name]), at_lift
+            )
             for i in wps
             if i >= lift
         ]
@@ -372,19 +482,30 @@ def _evaluate_transfer(
     rel_wp = next((i for i in after if kinds[wp_kp[i]] == "release"), None)
     if rel_wp is None and after:
         rel_wp = after[0]
+    # where each later transfer takes the object (first waypoint, in its arm's trajectory)
+    regrasp = [
+        int(np.flatnonzero(np.asarray(t.transfer, dtype=int) == d)[0])
+        for d, (_, t) in owners.items()
+        if d > c
+    ]
+    handed_to = None
+    nxt = next((d for d in owners if d > c), None)
+    if nxt is not None and regrasp[0] <= last and owners[nxt][0] != arm:
+        handed_to = owners[nxt][0]  # another hand takes it before this one lets go
     release = rest = support = None
     if rel_wp is not None:
         planned_obj = np.asarray(action.keyposes[wp_kp[rel_wp]].object_pose)
         release = pose_error(run.waypoints[rel_wp].objects[name], planned_obj)
-        support = run.waypoints[rel_wp].support.get(name)
-        # until the next transfer takes it, else to the settled end of the action
-        regrasp = [int(np.flatnonzero(transfer == d)[0]) for d in ids if d > c]
-        until = regrasp[0] if regrasp else len(run.waypoints)
-        states = [run.waypoints[i].objects[name] for i in range(rel_wp, until)]
-        if not regrasp:
-            states.append(run.end.objects[name])
-        rest = _worst([pose_error(T, planned_obj) for T in states])
-    return TransferResult(c, grasp, held, slip, release, rest, support)
+        if handed_to is None:
+            support = run.waypoints[rel_wp].support.get(name)
+            # until the next transfer takes it, else to the settled end of the action
+            until = regrasp[0] if regrasp else len(run.waypoints)
+            states = [run.waypoints[i].objects[name] for i in range(rel_wp, until)]
+            if not regrasp:
+                states.append(run.end.objects[name])
+            rest = _worst([pose_error(T, planned_obj) for T in states])
+    result = TransferResult(c, grasp, held, slip, release, rest, support, arm, handed_to)
+    return result, planned
 
 
 def _transfer_failures(where: str, t: TransferResult, regrasped: bool) -> list[str]:
@@ -392,14 +513,15 @@ def _transfer_failures(where: str, t: TransferResult, regrasped: bool) -> list[s
     again after its release)."""
     failures: list[str] = []
     n = t.index + 1
+    by = "" if t.arm is None else f" (by {t.arm})"
     if not t.held:
         failures.append(
-            f"{where}: not held in transfer {n}: the object is {t.grasp} off the planned "
+            f"{where}: not held in transfer {n}{by}: the object is {t.grasp} off the planned "
             f"grasp at the lift key pose (limit {HELD_MAX_MM:g} mm / {HELD_MAX_DEG:g} deg)"
         )
     elif t.slip.exceeds(SLIP_MAX_MM, SLIP_MAX_DEG):
         failures.append(
-            f"{where}: slip in the hand {t.slip} in transfer {n} "
+            f"{where}: slip in the hand {t.slip} in transfer {n}{by} "
             f"(limit {SLIP_MAX_MM:g} mm / {SLIP_MAX_DEG:g} deg)"
         )
     if t.held and t.release is not None and t.release.exceeds(RELEASE_MAX_MM, RELEASE_MAX_DEG):

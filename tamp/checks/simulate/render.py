@@ -3,7 +3,8 @@
 The strip shows the moments that matter (:func:`key_frames`): per action its first grasp,
 its first lift, every placement on a regrasp spot, the release at the goal (or, for a tool
 kept in the hand, the first hold and every use at the goal), then one final frame once the
-last action has settled. Each panel
+last action has settled; in a plan of several arms, also every handover (the receiving hand
+closing). Each panel
 is :data:`PANEL_SIZE` pixels, seen by a camera aimed at the moved object and the hand (the
 bounding boxes of their geoms fill the picture but for a margin; the final panel frames
 every object; the camera turns away from the front when the arm hides the object), and
@@ -105,11 +106,14 @@ class KeyFrame:
         action: the action's index in the plan (0-based).
         keypose: the key pose's index in the action, -1 for the final frame.
         kind: ``grasp``, ``lift``, ``regrasp`` (placed on a regrasp spot), ``release``,
-            ``hold``, ``use`` or ``final``.
+            ``hold``, ``use``, ``handover`` (several arms: the receiving hand closes) or
+            ``final``.
         object: the object the action moves.
         time_s: when, seconds from the action's start (the trajectory's clock); the final
             frame is :data:`~tamp.checks.simulate.control.SETTLE_S` after the last action's end.
         caption: two lines: what happens, then the action and the time.
+        arm: several arms: the arm of the key pose (``None``: the robot's, or the final
+            frame).
     """
 
     action: int
@@ -118,6 +122,7 @@ class KeyFrame:
     object: str
     time_s: float
     caption: tuple[str, str]
+    arm: str | None = None
 
 
 @dataclass(frozen=True)
@@ -149,7 +154,10 @@ def _what(kind: str, obj: str, kp) -> str:
     jaw = f"jaw {1000.0 * kp.gripper_width:.0f} mm"
     grasp = f"grasp {kp.grasp}, " if kp.grasp >= 0 else ""
     where = _where(kp.node)
+    if kp.arm is not None and kind != "handover":  # several arms: say whose hand
+        obj = f"{obj} ({kp.arm})"
     return {
+        "handover": f"{kp.arm} takes {obj} over ({grasp}{jaw})",
         "grasp": f"grasp {obj} at {where} ({grasp}{jaw})",
         "lift": f"lift {obj} from {where}",
         "regrasp": f"place {obj} on {where} to regrasp it",
@@ -169,7 +177,12 @@ def _pick(action) -> list[tuple[int, str]]:
     candidates = at_goal or ([] if holds else releases)
     release = candidates[-1] if candidates else None
     seen: set[str] = set()
+    holder = None  # several arms: the arm that last held the object
     for i, k in enumerate(keys):
+        if k.kind == "handover" and k.holding and holder is not None and k.arm != holder:
+            picked.append((i, "handover"))  # the receiving hand closes
+        if k.holding:
+            holder = k.arm
         if k.kind in ("grasp", "lift", "hold") and k.kind in seen:
             continue
         if k.kind in ("grasp", "lift", "hold", "use"):
@@ -188,20 +201,26 @@ def key_frames(plan: PlanFile) -> tuple[KeyFrame, ...]:
     out: list[KeyFrame] = []
     last: tuple[int, str, float] | None = None
     for ai, a in enumerate(plan.actions):
-        tr = a.trajectory
+        several = a.arm_trajectories is not None
+        trajectories = a.arm_trajectories or ({} if a.trajectory is None else {"": a.trajectory})
+        tr = next(iter(trajectories.values()), None)
         if tr is None or tr.times is None:
             continue
         t0 = float(tr.times[0])
         when: dict[int, float] = {}
-        for row, k in enumerate(tr.keypose):
-            if k >= 0:
-                when.setdefault(k, float(tr.times[row]) - t0)
+        for arm, arm_tr in trajectories.items():
+            assert arm_tr.times is not None  # one time base (tamp.formats)
+            for row, k in enumerate(arm_tr.keypose):
+                # several arms: a key pose's time is when its own arm is at it
+                if k >= 0 and (not several or a.keyposes[k].arm == arm):
+                    when.setdefault(k, float(arm_tr.times[row]) - t0)
         duration = float(tr.times[-1]) - t0
+        frames = []
         for i, kind in _pick(a):
             if i not in when:
                 continue
             t = when[i]
-            out.append(
+            frames.append(
                 KeyFrame(
                     action=ai,
                     keypose=i,
@@ -212,8 +231,12 @@ def key_frames(plan: PlanFile) -> tuple[KeyFrame, ...]:
                         _what(kind, a.object, a.keyposes[i]),
                         f"action {ai + 1} {a.name}, t = {t:.1f} s of {duration:.1f} s",
                     ),
+                    arm=a.keyposes[i].arm if several else None,
                 )
             )
+        if several:  # key poses of several arms need not be in time order
+            frames.sort(key=lambda f: f.time_s)
+        out += frames
         last = (ai, a.object, duration)
     if last is not None:
         ai, obj, duration = last
@@ -391,8 +414,11 @@ class Recorder:
             self._geoms = _focus_geoms(sim)
         if frame.kind == "final":
             keep = self._geoms["objects"] | self._geoms["obstacles"]
+        elif frame.kind == "handover":  # both hands
+            keep = self._geoms[f"object/{frame.object}"] | self._geoms["hands"]
         else:
-            keep = self._geoms[f"object/{frame.object}"] | self._geoms["hand"]
+            hand = "hand" if frame.arm is None else f"hand/{frame.arm}"
+            keep = self._geoms[f"object/{frame.object}"] | self._geoms[hand]
         keep &= np.asarray(model.geom_type) != int(mujoco.mjtGeom.mjGEOM_PLANE)
         points = geom_corners(model, data, keep)
         shown = self._geoms["objects" if frame.kind == "final" else f"object/{frame.object}"]
@@ -450,16 +476,26 @@ class Recorder:
 def _focus_geoms(sim) -> dict[str, np.ndarray]:
     """``(ngeom,)`` bool masks: ``object/<name>`` per object, ``objects`` (all of them),
     ``obstacles`` and ``hand``: the body that carries the fingers and everything below it
-    (the TCP's parent without finger joints)."""
+    (the TCP's parent without finger joints), the first arm's; ``hand/<arm>`` every arm's
+    and ``hands`` all of them."""
     model = sim.model
     body_of = np.asarray(model.geom_bodyid)
     out = {f"object/{n}": _subtree(model, int(b))[body_of] for n, b in sim.object_bodies.items()}
-    finger_joints = [j for j in range(model.njnt) if model.jnt_qposadr[j] in set(sim.finger_qpos)]
-    if finger_joints:
-        hand = int(model.body_parentid[model.jnt_bodyid[finger_joints[0]]])
-    else:
-        hand = int(model.body_parentid[sim.tcp_body])
-    out["hand"] = _subtree(model, hand)[body_of]
+
+    def hand_of(finger_qpos, tcp_body: int) -> np.ndarray:
+        fingers = set(finger_qpos)
+        finger_joints = [j for j in range(model.njnt) if model.jnt_qposadr[j] in fingers]
+        if finger_joints:
+            hand = int(model.body_parentid[model.jnt_bodyid[finger_joints[0]]])
+        else:
+            hand = int(model.body_parentid[tcp_body])
+        return _subtree(model, hand)[body_of]
+
+    out["hand"] = hand_of(sim.finger_qpos, sim.tcp_body)
+    out["hands"] = out["hand"].copy()
+    for arm in sim.arms:
+        out[f"hand/{arm.name}"] = hand_of(arm.finger_qpos, arm.tcp_body)
+        out["hands"] |= out[f"hand/{arm.name}"]
     out["objects"] = np.zeros(model.ngeom, dtype=bool)
     for n in sim.object_bodies:
         out["objects"] |= out[f"object/{n}"]

@@ -8,6 +8,12 @@ reports per action whether the grasp held, how far the object slipped in the han
 was released and where it came to rest, and how far every other object drifted
 (:mod:`tamp.checks.simulate.report`, whose constants are the thresholds).
 
+A plan of several arms (``arms``) runs in one model holding every arm, each with its servos
+and its gripper, each following its own trajectory of ``arm_trajectories`` on the shared
+clock; the arms collide with each other. Its report judges every transfer with the arm that
+holds the object in it, tells handovers from table regrasps, and fails a drop: a waypoint
+where none of the hands that plan to hold the object holds it.
+
 Example::
 
     from tamp.checks.simulate import load_plan_file, simulate_plan

@@ -550,7 +550,7 @@ def _run_action(
     body = sim.object_bodies[action.object]
     probe: list[np.ndarray] = []  # contacts gathered after a release, before the tilt
     probing = 0
-    geom_arm = sim.geom_arm if sim.geom_arm is not None else np.where(sim.robot_geom, 0, -1)
+    geom_arm = sim.geom_arm
     for k in range(n_steps + 1):
         t = k * dt
         while next_wp < n and times[next_wp] <= t + 1e-12:

@@ -187,8 +187,8 @@ class SimModel:
     max_width: float
     robot_geom: np.ndarray
     world_geom: np.ndarray
-    arms: tuple[SimArm, ...] = ()
-    geom_arm: np.ndarray | None = None
+    arms: tuple[SimArm, ...]
+    geom_arm: np.ndarray
 
 
 def _quat(R: np.ndarray) -> list[float]:

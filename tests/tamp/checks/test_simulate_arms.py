@@ -264,7 +264,7 @@ def test_the_arms_collide_with_each_other_not_with_themselves(handover_plan):
     data = json.loads(handover_plan.read_text())
     sim = build_model(parse_plan(data), base_dir=handover_plan.parent)
     model = sim.model
-    assert [a.name for a in sim.arms] == ["left", "right"] and sim.geom_arm is not None
+    assert [a.name for a in sim.arms] == ["left", "right"]
     names = [model.body(int(b)).name for b in model.geom_bodyid]
     left = [g for g, n in enumerate(names) if n.startswith("left/")]
     right = [g for g, n in enumerate(names) if n.startswith("right/")]
@@ -284,7 +284,7 @@ def test_the_arms_collide_with_each_other_not_with_themselves(handover_plan):
     sim2 = build_model(parse_plan(overlap), base_dir=handover_plan.parent)
     state = mujoco.MjData(sim2.model)
     arms = parse_plan(overlap).arms
-    assert arms is not None and sim2.geom_arm is not None
+    assert arms is not None
     home = np.asarray(arms["left"].home)
     for arm in sim2.arms:
         state.qpos[arm.arm_qpos] = home

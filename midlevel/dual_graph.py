@@ -50,7 +50,7 @@ lexicographic, transfers first; here the weights decide, so plans of one arm may
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -171,9 +171,11 @@ class DualGraph:
         nodes: Mapping[str, Sequence[NodeGrasps]],
         handovers: Sequence[HandoverNode],
         costs: DualCosts,
+        goal_arms: Collection[str] | None = None,
     ) -> None:
         self.arms = dict(arms)
         self.costs = costs
+        self.goal_arms = None if goal_arms is None else frozenset(goal_arms)
         self.handovers = {h.name: h for h in handovers}
         self.entries: list[_Entry] = []
         for x, solver in self.arms.items():
@@ -249,7 +251,7 @@ class DualGraph:
             pick = _norm(home, e.q_pregrasp) + _norm(e.q_pregrasp, e.q_grasp)
             if e.kind == "start":
                 self._add(np.full(len(k), self.SOURCE), self.depart[i] + k, 0.0, pick, 0)
-            if e.kind == "goal":
+            if e.kind == "goal" and (self.goal_arms is None or e.arm in self.goal_arms):
                 self._add(self.arrive[i] + k, np.full(len(k), self.SINK), 0.0, pick, 0)
             if e.kind == "regrasp":
                 self._table_edges(i, e, pick)

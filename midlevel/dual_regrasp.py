@@ -142,6 +142,7 @@ def plan_dual(
     allow_handover: bool = True,
     allow_table: bool = True,
     obstacles: CollisionScene | None = None,
+    goal_arm: str | None = None,
 ) -> DualPlan | RegraspFailure:
     """Plan the steps and key poses that take ``obj`` from ``T_world_start`` to
     ``T_world_goal`` ``(4, 4)`` with any of ``arms`` (name -> solver, same object), by
@@ -150,21 +151,26 @@ def plan_dual(
     ``(k, 4, 4)``, or the :class:`~midlevel.handover.HandoverNode` list), minimising the
     :class:`DualCosts` (module doc). ``backward`` ``(3,)`` is the retraction direction at the
     goal. ``obstacles`` holds this query's extra bodies (objects already placed or still at
-    their starts): every node's grasps and every handover pair are restricted by them. Returns a
+    their starts): every node's grasps and every handover pair are restricted by them.
+    ``goal_arm`` names the arm that must put the object at its goal (None: any). Returns a
     :class:`DualPlan` or a
     :class:`~midlevel.regrasp_search.RegraspFailure` (stage ``"start"`` / ``"goal"``: no arm
     has a grasp there; ``"graph"``: no sequence joins them). A query the arms' diverse grasp
     subsets cannot answer is asked again with every usable grasp, as
     :meth:`midlevel.regrasp.RegraspSolver.reorient` does."""
     args = (T_world_start, T_world_goal, backward, costs, handover_poses, seed)
-    result = _plan_dual(obj, arms, *args, allow_handover, allow_table, obstacles)
+    if goal_arm is not None and goal_arm not in arms:
+        raise InputError(
+            f"{obj.name}: the goal arm {goal_arm!r} is not one of the arms ({', '.join(arms)})"
+        )
+    result = _plan_dual(obj, arms, *args, allow_handover, allow_table, obstacles, goal_arm)
     if isinstance(result, RegraspFailure) and any(
         len(s.candidate_ids) < len(s.usable_ids) for s in arms.values()
     ):
         # as the single-arm solver does: a query the diverse grasp subsets cannot answer is
         # asked again with every usable grasp of every arm
         every = {x: s._with_every_grasp() for x, s in arms.items()}
-        return _plan_dual(obj, every, *args, allow_handover, allow_table, obstacles)
+        return _plan_dual(obj, every, *args, allow_handover, allow_table, obstacles, goal_arm)
     return result
 
 
@@ -180,6 +186,7 @@ def _plan_dual(
     allow_handover: bool,
     allow_table: bool,
     obstacles: CollisionScene | None,
+    goal_arm: str | None,
 ) -> DualPlan | RegraspFailure:
     if not arms:
         raise InputError(f"{obj.name}: dual regrasp planning needs at least one arm")
@@ -212,7 +219,7 @@ def _plan_dual(
         handovers = [h for h in handovers if len(h)]
     timings["handover"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    graph = DualGraph(arms, nodes, handovers, costs)
+    graph = DualGraph(arms, nodes, handovers, costs, None if goal_arm is None else (goal_arm,))
     timings["graph"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     found = graph.search()
@@ -222,7 +229,13 @@ def _plan_dual(
             "graph",
             f"{obj.name}: grasps survive at the start and the goal, but no sequence of "
             f"transfers, table regrasps and {len(handovers)} handover poses by "
-            f"{', '.join(sorted(arms))} connects them",
+            f"{', '.join(sorted(arms))} connects them"
+            + ("" if goal_arm is None else f" with {goal_arm} placing it at the goal")
+            + (
+                ""
+                if handovers or not allow_handover or len(arms) < 2
+                else " (no handover pose lies in the arms' common workspace)"
+            ),
         )
     path, cost = found
     steps, breakdown = graph.steps(path)

@@ -54,9 +54,11 @@ if TYPE_CHECKING:  # pragma: no cover
     from unified_planning.model import Problem
 
 __all__ = [
+    "ARM_TYPE",
     "INTERFACE_PREDICATES",
     "Nogood",
     "add_nogoods",
+    "arm_objects",
     "check_learning_interface",
     "geometric_action_names",
     "geometric_actions",
@@ -167,6 +169,19 @@ def geometric_actions(problem: Problem) -> dict[str, int]:
             ):
                 found.setdefault(action.name, params.index(fl.arg(0).parameter()))
     return found
+
+
+#: The PDDL type of objects naming arms (a scene of several arms: ``[[robots]]`` entries' ``arm``
+#: names); a task that names one must find it in the scene.
+ARM_TYPE = "arm"
+
+
+def arm_objects(problem: Problem) -> tuple[str, ...]:
+    """The problem's objects of type :data:`ARM_TYPE`, sorted (empty without that type)."""
+    types = [t for t in problem.user_types if str(t) == ARM_TYPE]
+    if not types:
+        return ()
+    return tuple(sorted(o.name for o in problem.objects(types[0])))
 
 
 def geometric_action_names(problem: Problem) -> frozenset[str]:

@@ -208,7 +208,9 @@ class MidLevelOracle:
 
     def _with_arms(self, name: str, spec, obstacles) -> DualPlan | RegraspFailure:
         """The dual-arm plan of object ``name`` (a scene of several arms: the arms, handovers
-        and table regrasps chosen by the scene's costs)."""
+        and table regrasps chosen by the scene's costs). Learned knowledge is keyed on the
+        moved object (:mod:`tamp.core.learning`), so the task's actions do not choose the arm:
+        the mid-level does."""
         # cycle: reorient_arms imports the motion tier, which imports this module's importers
         from tamp.core.reorient_arms import dual_costs
 

@@ -42,7 +42,7 @@ from midlevel.regrasp_search import RegraspPlan
 from tamp.core.arms_motion import ArmsTrajectory, plan_arms_motion
 from tamp.core.attachment import AttachmentResult, LearnedFact, solve_problem_with_attachments
 from tamp.core.compile import check_scene, compile_task, load_declaration
-from tamp.core.learning import geometric_objects
+from tamp.core.learning import arm_objects, geometric_objects
 from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction, load_problem
 from tamp.core.plan import Plan
@@ -359,6 +359,13 @@ def _load(
         raise InputError(
             f"{files.scene}: no [objects.<name>] entry for the PDDL objects {', '.join(missing)} "
             f"of {files.problem.name} (scene objects: {', '.join(sorted(scene.objects)) or 'none'})"
+        )
+    arms = arm_objects(problem)
+    lacking = [a for a in arms if a not in scene.arm_names]
+    if lacking:
+        raise InputError(
+            f"{files.problem.name} names the arm(s) {', '.join(lacking)}, which {files.scene} "
+            f"lacks (its arms: {', '.join(scene.arm_names)}; [[robots]] entries' arm names)"
         )
     if memory is not None:
         world = memory.build_world(scene, cache_dir, use_cache)

@@ -117,3 +117,28 @@ def test_the_handover_domain_needs_both_arms():
     assert len(world.solver("puzzle_l", "right").goal_node(spec.T_world_goal)) > 0
     result, _, _ = plan_object_with_arms(world, "puzzle_l", motion=False)
     assert result.handovers == 1 and result.arms_used == ("left", "right")
+
+
+def test_an_arm_the_task_names_must_be_in_the_scene(tmp_path):
+    from lowlevel.errors import InputError
+    from tamp.core.solve import solve_task
+
+    folder = ROOT / "domains" / "handover"
+    domain = (
+        folder.joinpath("domain.pddl")
+        .read_text()
+        .replace("(:types part station)", "(:types part station arm)")
+    )
+    problem = (
+        folder.joinpath("problem.pddl")
+        .read_text()
+        .replace("right_station - station)", "right_station - station\n    middle - arm)")
+    )
+    (tmp_path / "domain.pddl").write_text(domain)
+    (tmp_path / "problem.pddl").write_text(problem)
+    (tmp_path / "scene.toml").write_text(folder.joinpath("scene.toml").read_text())
+    (tmp_path / "geometry.toml").write_text(folder.joinpath("geometry.toml").read_text())
+    with pytest.raises(
+        InputError, match=r"names the arm\(s\) middle, which .*lacks \(its arms: left, right"
+    ):
+        solve_task(tmp_path, motion=False)

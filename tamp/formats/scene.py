@@ -104,8 +104,13 @@ class PlacementGoalTable(StrictModel):
     )
 
 
+#: Keys only a goal by placement has (a pose has xyz, rpy or matrix).
+_PLACEMENT_KEYS = ("placement", "xy", "on")
+
+
 def _goal_form(value: Any) -> str:
-    return GOAL_TAGS[1] if isinstance(value, Mapping) and "placement" in value else GOAL_TAGS[0]
+    placement = isinstance(value, Mapping) and any(k in value for k in _PLACEMENT_KEYS)
+    return GOAL_TAGS[1] if placement else GOAL_TAGS[0]
 
 
 #: A goal: a pose table, or a placement table when it has a ``placement`` key.

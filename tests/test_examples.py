@@ -47,3 +47,47 @@ def test_own_robots_plan_validate_and_simulate(tmp_path, capsys):
         robot, kind = name.split("/")
         plan = tmp_path / robot / kind / "plan.json"
         assert main(["validate", str(plan)]) == 0, name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "example, uses",
+    [
+        ("examples/arms/flip_handover.toml", "handover"),
+        ("examples/arms/flip_table.toml", "table regrasp"),
+    ],
+)
+def test_two_arm_flips_plan_validate_and_simulate(tmp_path, capsys, example, uses):
+    from tamp.tools.cli import main
+
+    root = EXAMPLES.parent
+    plan = tmp_path / "plan.json"
+    argv = ["reorient", str(root / example), "--object", "puzzle_l", "--json", str(plan)]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "validation: valid" in out and f"1 {uses}(s)" in out, out
+    assert main(["simulate", str(plan)]) == 0
+    assert "never dropped" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "argv, expected",
+    [
+        (["solve", "domains/handover"], "handover at h"),
+        (["solve", "--domain", "domains/packing/domain.pddl", "--problem",
+          "domains/packing/problem.pddl", "--scene", "examples/arms/packing_two_arms.toml"],
+         "(pack item_1 slot_1)"),
+    ],
+)  # fmt: skip
+def test_two_arm_tasks_solve_validate_and_simulate(tmp_path, capsys, monkeypatch, argv, expected):
+    # the handover domain (only the left arm reaches the start, only the right the goal) and
+    # packing with two arms (either arm may pack any block)
+    from tamp.tools.cli import main
+
+    monkeypatch.chdir(EXAMPLES.parent)
+    assert main([*argv, "--out", str(tmp_path), "--quiet", "--simulate"]) == 0
+    out = capsys.readouterr().out
+    assert "validation: valid" in out and "moving in" in out, out
+    assert expected in out, out
+    assert "simulation: all" in out and "succeeded" in out, out

@@ -139,3 +139,17 @@ def test_every_arm_of_a_scene_names_published_files_only(tmp_path):
     with pytest.raises(Refusal) as info:
         check_scene(scene, "scene.toml", tmp_path, FileAccess.of([tmp_path]), Limits())
     assert info.value.status == 403 and "robots[1].urdf" in str(info.value)
+
+
+@pytest.mark.slow
+def test_two_arms_plan_on_the_service(service):
+    # a scene of two arms sent inline: the handover plan, valid
+    scene = ROOT / "examples" / "arms" / "flip_handover.toml"
+    with Client(service) as client:
+        answer = client.reorient(scene, "puzzle_l", inline=True)
+    assert answer.summary["valid"] is True
+    plan = answer.plan
+    assert set(plan["arms"]) == {"left", "right"}
+    assert set(plan["actions"][0]["arm_trajectories"]) == {"left", "right"}
+    assert any(k.get("kind") == "handover" for k in plan["actions"][0]["keyposes"])
+    assert validate_plan(plan).ok

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lowlevel.collision import fcl_transform, mesh_geometry
+from lowlevel.errors import MidLevelError
 from tamp.core.reorient_arms import plan_object_with_arms
 from tamp.core.scene import load_scene
 from tamp.core.world import build_world
@@ -142,3 +143,17 @@ def test_an_arm_the_task_names_must_be_in_the_scene(tmp_path):
         InputError, match=r"names the arm\(s\) middle, which .*lacks \(its arms: left, right"
     ):
         solve_task(tmp_path, motion=False)
+
+
+def test_arms_without_a_common_workspace_say_so(tmp_path):
+    # the handover domain's arms 2.4 m apart: no handover pose is in reach of both, no table
+    # spot between: the failure says why
+    text = (ROOT / "domains" / "handover" / "scene.toml").read_text()
+    text = text.replace("base = { xyz = [1.4, 0.0, 0.0]", "base = { xyz = [2.4, 0.0, 0.0]")
+    text = text.replace("xy = [1.05, 0.05]", "xy = [2.05, 0.05]")
+    path = tmp_path / "far.toml"
+    path.write_text(text)
+    world = build_world(load_scene(path))
+    assert world.handovers("puzzle_l") == []
+    with pytest.raises(MidLevelError, match="no handover pose lies in the arms' common workspace"):
+        plan_object_with_arms(world, "puzzle_l", motion=False)

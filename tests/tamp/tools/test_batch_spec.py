@@ -239,3 +239,17 @@ def test_a_batch_with_an_arm_by_its_urdf_solves(tmp_path, capsys):
     assert main(["batch", str(spec), "--out", str(out), "--local", "1", "--quiet"]) == 0
     rows = [json.loads(line) for line in (out / "summary.jsonl").read_text().splitlines()]
     assert len(rows) == 1 and rows[0]["status"] == "solved", rows
+
+
+def test_template_keeps_a_scene_of_two_arms(tmp_path):
+    from tamp.core.scene import scene_from_dict
+    from tamp.tools.batch.spec import TEMPLATE
+
+    template = ROOT / "examples" / "arms" / "packing_two_arms.toml"
+    spec = parse_spec(
+        spec_data(template={"scene": str(template)}, robots=[TEMPLATE], grippers=[TEMPLATE])
+    )
+    for t in expand_spec(spec):
+        scene = scene_from_dict(tomllib.loads(t.scene_toml), template)
+        assert scene.arm_names == ("left", "right")
+        assert len(scene.objects) == 1  # one block per task, its start drawn

@@ -178,6 +178,16 @@ class CollisionScene:
                 out.add(b.name, b.geometry, b.T_world_body, b.mesh)
         return out
 
+    def merged(self, other: CollisionScene | None) -> CollisionScene:
+        """This scene, or when ``other`` has bodies a copy of it with them added (a query's
+        extra bodies on a static world; a body of ``other`` replaces one of the same name)."""
+        if other is None or not len(other):
+            return self
+        out = self.copy()
+        for b in other._bodies.values():
+            out.add(b.name, b.geometry, b.T_world_body, b.mesh)
+        return out
+
     @property
     def names(self) -> list[str]:
         return sorted(self._bodies)

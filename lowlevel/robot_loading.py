@@ -42,6 +42,7 @@ __all__ = [
     "build_models",
     "example_robot_data_dir",
     "parse_srdf",
+    "srdf_groups",
     "tcp_chain",
     "urdf_robot_arguments",
 ]
@@ -55,19 +56,36 @@ DEFAULT_ACCELERATION = 1.2
 # --------------------------------------------------------------------------------------------
 # data files
 # --------------------------------------------------------------------------------------------
+def _srdf_root(srdf_path: str | Path) -> ET.Element:
+    """The root element of an SRDF file; InputError naming the file when it is missing or not
+    XML."""
+    path = Path(srdf_path)
+    if not path.is_file():
+        raise InputError(f"SRDF file not found: {path}")
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise InputError(f"SRDF file {path} is not valid XML: {exc}") from None
+
+
+def srdf_groups(srdf_path: str | Path) -> dict[str, tuple[str, ...]]:
+    """The SRDF's planning groups given as joint lists: group name -> joint names (groups
+    given as chains or links are left out: the chain to the flange is the default anyway)."""
+    out: dict[str, tuple[str, ...]] = {}
+    for group in _srdf_root(srdf_path).iter("group"):
+        joints = tuple(j.get("name", "") for j in group.findall("joint"))
+        if joints:
+            out[group.get("name", "")] = joints
+    return out
+
+
 def parse_srdf(srdf_path: str | Path) -> tuple[set[frozenset[str]], dict[str, dict[str, float]]]:
     """Disabled collision pairs and named joint states of an SRDF file.
 
     Returns ``(disabled, states)``: ``disabled`` is a set of ``frozenset({link_a, link_b})``;
     ``states`` maps a group_state name to ``{joint name: value}``.
     """
-    path = Path(srdf_path)
-    if not path.is_file():
-        raise InputError(f"SRDF file not found: {path}")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise InputError(f"SRDF file {path} is not valid XML: {exc}") from None
+    root = _srdf_root(srdf_path)
     disabled = {
         frozenset((e.get("link1", ""), e.get("link2", ""))) for e in root.iter("disable_collisions")
     }

@@ -157,15 +157,17 @@ def plan_arms_motion(
                     r["Q"].append(tr.waypoints[i])
                     r["W"].append(float(tr.gripper_width[i]))
                     r["H"].append(bool(tr.holding[i]))
-                    held = bool(tr.holding[i])
-                    r["X"].append(local_transfer[x] if x >= 0 or held and x == -1 else -1)
+                    holds = bool(tr.holding[i])
+                    r["X"].append(local_transfer[x] if x >= 0 or holds and x == -1 else -1)
                     r["K"].append(global_index[k] if k >= 0 else -1)
                 else:
                     kp = current[a]
                     r["Q"].append(kp.q)
                     r["W"].append(float(kp.gripper_width))
                     r["H"].append(bool(kp.holding))
-                    r["X"].append(-1 if not kp.holding else _held_transfer(transfers, a, kp))
+                    r["X"].append(
+                        _held_transfer(transfers, a, current_index[a]) if kp.holding else -1
+                    )
                     r["K"].append(-1)
         for seg in traj.segments:
             start = base + seg.start - first
@@ -208,19 +210,13 @@ def _block_grasps(
     inside = [
         t for t, tr in enumerate(transfers) if tr.arm == arm and tr.keypose in global_index[1:]
     ]
-    held = None
-    if local[0].holding:
-        before = [
-            t for t, tr in enumerate(transfers) if tr.arm == arm and tr.keypose <= global_index[0]
-        ]
-        held = before[-1] if before else None
-    order = inside + ([held] if held is not None else [])
+    held = _held_transfer(transfers, arm, global_index[0]) if local[0].holding else -1
+    order = inside + ([held] if held >= 0 else [])
     if not order:
         return np.eye(4)[None], {}
-    mapping = {i: t for i, t in enumerate(inside)}
-    if held is not None:
+    mapping = dict(enumerate(inside))
+    if held >= 0:
         mapping[-1] = held
-        mapping[len(inside)] = held
     return np.array([transfers[t].T_object_tcp for t in order]), mapping
 
 
@@ -233,7 +229,8 @@ def _same(a: KeyPose, b: KeyPose) -> bool:
     )
 
 
-def _held_transfer(transfers: Sequence[ArmTransfer], arm: str, kp: KeyPose) -> int:
-    """The transfer an arm that holds still holds (its last one)."""
-    mine = [t for t, tr in enumerate(transfers) if tr.arm == arm]
+def _held_transfer(transfers: Sequence[ArmTransfer], arm: str, keypose: int) -> int:
+    """The transfer an arm holds that stands still at its key pose ``keypose``: the last one it
+    began there or before, -1 for none."""
+    mine = [t for t, tr in enumerate(transfers) if tr.arm == arm and tr.keypose <= keypose]
     return mine[-1] if mine else -1

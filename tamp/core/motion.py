@@ -413,12 +413,7 @@ def plan_action_motion(
     :data:`midlevel.cache.ALGORITHM_VERSIONS`) and read back when the same motion is
     asked again (the planner is deterministic for its seed, so the answer is the same).
     """
-    scene = world.collision
-    if obstacles is not None and len(obstacles):
-        scene = scene.copy()
-        for name in obstacles.names:
-            body = obstacles.body(name)
-            scene.add(name, body.geometry, body.T_world_body, body.mesh)
+    scene = world.collision.merged(obstacles)
     settings = settings or MotionSettings(seed=seed)
     obj = world.objects[object_name]
     cache = key = None

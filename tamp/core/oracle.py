@@ -25,10 +25,11 @@ import numpy as np
 
 from lowlevel.collision import CollisionScene, mesh_geometry
 from lowlevel.errors import InputError, MidLevelError
-from midlevel.dual_regrasp import DualPlan, plan_dual
+from midlevel.dual_regrasp import DualPlan
 from midlevel.regrasp_search import RegraspFailure, RegraspPlan
 from tamp.core.attachment import Feasible, GeometricState, Infeasible
 from tamp.core.pddl import GroundAction
+from tamp.core.reorient_arms import plan_with_arms
 
 if TYPE_CHECKING:  # pragma: no cover
     import fcl
@@ -176,7 +177,11 @@ class MidLevelOracle:
         if result is None:
             result = self._overlap(name, "start", spec.T_world_start, obstacles, everything)
         if result is None and len(world.arms) > 1:
-            result = self._with_arms(name, spec, obstacles)
+            if spec.hold or spec.use is not None:
+                raise MidLevelError(f"{action}: a held goal is planned for one arm only")
+            # learned knowledge is keyed on the moved object (tamp.core.learning): the task's
+            # actions do not choose the arm, the dual-arm planner does
+            result = plan_with_arms(world, name, obstacles)
         if result is None:
             try:
                 result = solver.reorient(
@@ -205,34 +210,6 @@ class MidLevelOracle:
         if self.on_event is not None:
             self.on_event(_describe(call))
         return call
-
-    def _with_arms(self, name: str, spec, obstacles) -> DualPlan | RegraspFailure:
-        """The dual-arm plan of object ``name`` (a scene of several arms: the arms, handovers
-        and table regrasps chosen by the scene's costs). Learned knowledge is keyed on the
-        moved object (:mod:`tamp.core.learning`), so the task's actions do not choose the arm:
-        the mid-level does."""
-        # cycle: reorient_arms imports the motion tier, which imports this module's importers
-        from tamp.core.reorient_arms import dual_costs
-
-        world = self.world
-        if spec.hold or spec.use is not None:
-            raise MidLevelError(f"{name}: a held goal is planned for one arm only")
-        p = world.scene.planner
-        try:
-            return plan_dual(
-                world.objects[name],
-                {arm: world.solver(name, arm) for arm in world.arms},
-                spec.T_world_start,
-                spec.T_world_goal,
-                tuple(spec.backward),
-                dual_costs(world.scene),
-                handover_poses=world.handovers(name) if p.handovers else 0,
-                seed=p.seed,
-                allow_handover=p.handovers,
-                obstacles=obstacles,
-            )
-        except MidLevelError as exc:
-            raise MidLevelError(f"{name}: {exc}") from exc
 
     def _overlap(
         self,

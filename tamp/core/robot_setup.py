@@ -35,7 +35,7 @@ from lowlevel.errors import InputError
 from lowlevel.robot import Robot
 from lowlevel.robot_collision import RobotCollisionChecker
 from lowlevel.robot_home import check_home, find_home
-from lowlevel.robot_loading import parse_srdf
+from lowlevel.robot_loading import parse_srdf, srdf_groups
 from lowlevel.robot_obstacles import add_robot_bodies
 from lowlevel.robots import ROBOT_NAMES, load_robot
 from lowlevel.tool import Tool, ToolPart
@@ -220,21 +220,6 @@ def _check_homes_apart(setups: Mapping[str, RobotSetup]) -> None:
                     f"[[robots]]: arms {a!r} and {b!r} collide at their homes: {touching} "
                     "(move a base or give another home)"
                 )
-
-
-def srdf_groups(srdf_path: str | os.PathLike) -> dict[str, tuple[str, ...]]:
-    """The SRDF's planning groups given as joint lists: group name -> joint names (groups
-    given as chains or links are left out: the chain to the flange is the default anyway)."""
-    try:
-        root = ET.parse(srdf_path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise InputError(f"cannot read SRDF {srdf_path}: {exc}") from None
-    out: dict[str, tuple[str, ...]] = {}
-    for group in root.iter("group"):
-        joints = tuple(j.get("name", "") for j in group.findall("joint"))
-        if joints:
-            out[group.get("name", "")] = joints
-    return out
 
 
 def urdf_links(urdf: str | os.PathLike) -> set[str]:

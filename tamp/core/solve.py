@@ -39,7 +39,7 @@ from lowlevel.trajectory import ActionTrajectory
 from midlevel.cache import ResultCache
 from midlevel.dual_regrasp import DualPlan
 from midlevel.regrasp_search import RegraspPlan
-from tamp.core.arms_motion import ArmsTrajectory, plan_arms_motion
+from tamp.core.arms_motion import ArmsTrajectory
 from tamp.core.attachment import AttachmentResult, LearnedFact, solve_problem_with_attachments
 from tamp.core.compile import check_scene, compile_task, load_declaration
 from tamp.core.learning import arm_objects, geometric_objects
@@ -47,6 +47,7 @@ from tamp.core.oracle import MIDLEVEL_STAGES, MidLevelOracle
 from tamp.core.pddl import GroundAction, load_problem
 from tamp.core.plan import Plan
 from tamp.core.plan_io import learned_fact_json, plan_json, read_plan, solved_plan, write_plan
+from tamp.core.reorient_arms import arms_motion
 from tamp.core.scene import Scene, load_scene
 from tamp.core.task import TaskFiles, resolve_task
 from tamp.core.task_checks import build_checked_world
@@ -435,30 +436,10 @@ class _Motions:
         assert self.plan_motion is not None, "motions are planned only with a motion tier"
         try:
             if isinstance(plan, DualPlan):
-                return self._plan_arms(name, plan, others, seed)
+                return arms_motion(self.world, name, plan, others, seed)
             return self.plan_motion(self.world, name, plan, obstacles=others, seed=seed)
         except LowLevelError as exc:
             raise LowLevelError(f"motion planning for {ground} failed: {exc}") from exc
-
-    def _plan_arms(
-        self, name: str, plan: DualPlan, others: CollisionScene, seed: int
-    ) -> ArmsTrajectory:
-        """The trajectories of every arm of a dual-arm plan, the other objects where they are."""
-        world = self.world
-        scene = world.collision.copy()
-        for body_name in others.names:
-            body = others.body(body_name)
-            scene.add(body_name, body.geometry, body.T_world_body, body.mesh)
-        obj = world.objects[name]
-        return plan_arms_motion(
-            {arm: setup.robot for arm, setup in world.arms.items()},
-            scene,
-            obj.vertices,
-            obj.faces,
-            plan.keyposes,
-            motion_tier.MotionSettings(seed=seed),
-            label=name,
-        )
 
     def plan_all(
         self, att: AttachmentResult, oracle: MidLevelOracle, per_object: dict[str, dict[str, float]]

@@ -164,31 +164,62 @@ class SimModel:
         robot_geom, world_geom: ``(ngeom,)`` bool, which geoms belong to the robot (gripper
             included; several arms: to any arm), and to the table and the obstacles.
         arms: every arm (:class:`SimArm`), in the plan's order; one for a plan of one arm.
-            The fields above from ``arm_qpos`` to ``max_width`` are the first arm's.
+            ``arm_qpos`` ... ``max_width`` (properties) are the first arm's.
         geom_arm: ``(ngeom,)`` int, the index in ``arms`` of the arm owning each geom, -1 for
             the geoms of no robot.
     """
 
     model: Any
     spec: Any
-    arm_qpos: np.ndarray
-    arm_dof: np.ndarray
-    arm_pos_act: np.ndarray
-    arm_vel_act: np.ndarray
-    finger_qpos: np.ndarray
-    finger_act: np.ndarray
-    finger_speed: float
-    tcp_body: int
     object_bodies: dict[str, int]
     object_qpos: dict[str, int]
     object_mass: dict[str, float]
     decomposition: dict[str, str]
-    min_width: float
-    max_width: float
     robot_geom: np.ndarray
     world_geom: np.ndarray
     arms: tuple[SimArm, ...]
     geom_arm: np.ndarray
+
+    # the first arm's indices (a plan of one arm: its only one)
+    @property
+    def arm_qpos(self) -> np.ndarray:
+        return self.arms[0].arm_qpos
+
+    @property
+    def arm_dof(self) -> np.ndarray:
+        return self.arms[0].arm_dof
+
+    @property
+    def arm_pos_act(self) -> np.ndarray:
+        return self.arms[0].arm_pos_act
+
+    @property
+    def arm_vel_act(self) -> np.ndarray:
+        return self.arms[0].arm_vel_act
+
+    @property
+    def finger_qpos(self) -> np.ndarray:
+        return self.arms[0].finger_qpos
+
+    @property
+    def finger_act(self) -> np.ndarray:
+        return self.arms[0].finger_act
+
+    @property
+    def finger_speed(self) -> float:
+        return self.arms[0].finger_speed
+
+    @property
+    def tcp_body(self) -> int:
+        return self.arms[0].tcp_body
+
+    @property
+    def min_width(self) -> float:
+        return self.arms[0].min_width
+
+    @property
+    def max_width(self) -> float:
+        return self.arms[0].max_width
 
 
 def _quat(R: np.ndarray) -> list[float]:
@@ -660,24 +691,13 @@ def _sim_model(
     objects = {
         n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"object/{n}") for n in plan.objects
     }
-    first = arms[0]
     return SimModel(
         model=model,
         spec=spec,
-        arm_qpos=first.arm_qpos,
-        arm_dof=first.arm_dof,
-        arm_pos_act=first.arm_pos_act,
-        arm_vel_act=first.arm_vel_act,
-        finger_qpos=first.finger_qpos,
-        finger_act=first.finger_act,
-        finger_speed=first.finger_speed,
-        tcp_body=first.tcp_body,
         object_bodies=objects,
         object_qpos={n: int(model.jnt_qposadr[model.body_jntadr[b]]) for n, b in objects.items()},
         object_mass=masses,
         decomposition=decomposition,
-        min_width=first.min_width,
-        max_width=first.max_width,
         robot_geom=robot_geom,
         world_geom=world_geom,
         arms=tuple(arms),

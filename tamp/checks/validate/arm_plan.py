@@ -18,7 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from lowlevel.errors import InputError
-from tamp.checks.validate.plan import KeyPose, Waypoints, parse_grasps, transfer_runs
+from tamp.checks.validate.plan import (
+    KeyPose,
+    Waypoints,
+    check_gripper_segment,
+    check_jaw_constant,
+    parse_grasps,
+    transfer_runs,
+)
 from tamp.checks.validate.report import PlanFormatError
 from tamp.checks.validate.robot import ReplayRobot
 from tamp.checks.validate.tolerances import JAW_RESOLUTION, MAX_REPLAY_STATES, Q_MATCH_TOL
@@ -316,17 +323,7 @@ def _check_arm_segment(s, what: str, Q, W, P, kp_w, mine: set[int], nxt: dict[in
             raise PlanFormatError(
                 f"{what}: a gripper segment stays at one key pose of its arm, got {s.from_}->{s.to}"
             )
-        if not np.any(P[a : b + 1] == s.from_):
-            raise PlanFormatError(
-                f"{what}: gripper segment at key pose {s.from_}, but none of its waypoints "
-                f"{a}..{b} carries it"
-            )
-        moved = float(np.max(np.abs(Q[a : b + 1] - Q[a]))) if b > a else 0.0
-        if moved > Q_MATCH_TOL:
-            raise PlanFormatError(
-                f"{what}: the arm moves {moved:.3g} rad during a jaw motion (the arm must "
-                "stand still while the jaws open or close)"
-            )
+        check_gripper_segment(s, what, Q, P)
         return
     if s.from_ not in mine or nxt.get(s.from_) != s.to:
         raise PlanFormatError(
@@ -339,12 +336,7 @@ def _check_arm_segment(s, what: str, Q, W, P, kp_w, mine: set[int], nxt: dict[in
             f"{what}: joins key poses {s.from_}->{s.to}, but its waypoints {a} and {b} are "
             f"{max(dq_a, dq_b):.3g} rad from them"
         )
-    dw = float(np.max(np.abs(np.diff(W[a : b + 1])))) if b > a else 0.0
-    if dw > 1e-9:
-        raise PlanFormatError(
-            f"{what}: the jaw width changes by {1000 * dw:.2f} mm during a {s.kind} motion "
-            "(the jaws move in gripper segments of their own, with the arm still)"
-        )
+    check_jaw_constant(s, what, W)
 
 
 def dense_arm_states(

@@ -48,7 +48,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from lowlevel.errors import InputError
+from tamp.checks.validate.action_checks import ActionChecks
 from tamp.checks.validate.arm_plan import (
     ArmKeys,
     ArmState,
@@ -60,7 +60,7 @@ from tamp.checks.validate.arm_plan import (
 )
 from tamp.checks.validate.geometry import invert, pose_error
 from tamp.checks.validate.grasp import grasp_contact_problem
-from tamp.checks.validate.report import ArmCollector, Collector, PlanFormatError, Violation
+from tamp.checks.validate.report import ArmCollector, Collector, PlanFormatError
 from tamp.checks.validate.robot import ReplayRobot
 from tamp.checks.validate.scene import ReplayScene
 from tamp.checks.validate.stability import release_problem
@@ -72,7 +72,7 @@ from tamp.checks.validate.tolerances import (
     SUPPORT_TOL,
     WIDTH_CONSTANT_TOL,
 )
-from tamp.formats import PlanAction, PlanHeader, PlanRobot, parse_plan_action
+from tamp.formats import PlanAction, PlanHeader, PlanRobot
 
 __all__ = ["CONTACT_KINDS", "ArmActionChecks", "load_arms"]
 
@@ -168,7 +168,7 @@ class _ArmPairs:
         return out
 
 
-class ArmActionChecks:
+class ArmActionChecks(ActionChecks):
     """The checks of the actions of a plan of several arms, one after the other (the same
     interface as the single-arm checks of :mod:`tamp.checks.validate.validator`): the action
     names, the actions without trajectories (``coarse``), the objects an action moves, those
@@ -207,10 +207,7 @@ class ArmActionChecks:
             for arm in self.order
         }
         self.pairs = _ArmPairs(self.scenes)
-        self.coarse: list[int] = []
-        self.unknown: set[str] = set()
-        self.moved: set[str] = set()
-        self.names: list[str] = []
+        super().__init__()
         self.n_states = 0
         self.moving = dict.fromkeys(self.order, 0)
 
@@ -223,28 +220,6 @@ class ArmActionChecks:
             sc.set_rest(name, T_world)
 
     # --- one action ---------------------------------------------------------------------------
-    def check(self, a: int, raw: object) -> list[Violation]:
-        """The violations of action ``a`` (``raw``, as read from JSON)."""
-        name = str(raw.get("name", f"action {a}")) if isinstance(raw, dict) else f"action {a}"
-        self.names.append(name)
-        c = Collector(a, name)
-        obj = raw.get("object") if isinstance(raw, dict) else None
-        obj = obj if isinstance(obj, str) else None
-        try:
-            try:
-                action = parse_plan_action(raw, a)
-            except InputError as exc:
-                raise PlanFormatError(str(exc).removeprefix("plan: ")) from None
-            obj = action.object
-            self._replay(c, a, action, name)
-        except PlanFormatError as exc:
-            c.add("plan", 0, "format", str(exc))
-            self.unknown.add(obj if obj is not None else "")
-            if obj is None or obj not in self.scene.objects:
-                self.unknown.update(self.scene.objects)
-        c.flush()
-        return c.out
-
     def _replay(self, c: Collector, a: int, action: PlanAction, name: str) -> None:
         where = f"actions[{a}]."
         obj = action.object

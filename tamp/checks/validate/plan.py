@@ -12,7 +12,7 @@ import numpy as np
 from lowlevel.errors import InputError
 from tamp.checks.validate.report import PlanFormatError
 from tamp.checks.validate.tolerances import JAW_RESOLUTION, MAX_REPLAY_STATES, Q_MATCH_TOL
-from tamp.formats import PlanAction, PlanTrajectory
+from tamp.formats import PlanAction, PlanSegment, PlanTrajectory
 
 __all__ = [
     "KeyPose",
@@ -20,6 +20,8 @@ __all__ = [
     "parse_keyposes",
     "parse_grasps",
     "transfer_runs",
+    "check_gripper_segment",
+    "check_jaw_constant",
     "coarse_waypoints",
     "trajectory_waypoints",
     "check_replay_size",
@@ -224,17 +226,7 @@ def _check_segment(s, what: str, Q, W, P, n_keys: int, stands: dict[int, set[int
                 f"{what}: a gripper segment stays at one key pose (from == to < "
                 f"{n_keys}), got {s.from_}->{s.to}"
             )
-        if not np.any(P[a : b + 1] == s.from_):
-            raise PlanFormatError(
-                f"{what}: gripper segment at key pose {s.from_}, but none of its "
-                f"waypoints {a}..{b} carries it"
-            )
-        moved = float(np.max(np.abs(Q[a : b + 1] - Q[a]))) if b > a else 0.0
-        if moved > Q_MATCH_TOL:
-            raise PlanFormatError(
-                f"{what}: the arm moves {moved:.3g} rad during a jaw motion (the arm must "
-                "stand still while the jaws open or close)"
-            )
+        check_gripper_segment(s, what, Q, P)
         return
     if s.to != s.from_ + 1 or s.to >= n_keys:
         raise PlanFormatError(
@@ -250,6 +242,37 @@ def _check_segment(s, what: str, Q, W, P, n_keys: int, stands: dict[int, set[int
             f"{what}: joins key poses {s.from_}->{s.to}, but its waypoints {a} and {b} "
             f"stand for key poses {at(a)} and {at(b)}"
         )
+    check_jaw_constant(s, what, W)
+
+
+def check_gripper_segment(s: PlanSegment, what: str, Q: np.ndarray, P: np.ndarray) -> None:
+    """A gripper segment ``s`` (waypoints ``Q`` ``(K, n)``, key pose markers ``P`` ``(K,)``):
+    one of its waypoints carries its key pose, and the arm stands still.
+
+    Raises:
+        PlanFormatError: naming the segment (``what``) and the problem.
+    """
+    a, b = s.start, s.end
+    if not np.any(P[a : b + 1] == s.from_):
+        raise PlanFormatError(
+            f"{what}: gripper segment at key pose {s.from_}, but none of its "
+            f"waypoints {a}..{b} carries it"
+        )
+    moved = float(np.max(np.abs(Q[a : b + 1] - Q[a]))) if b > a else 0.0
+    if moved > Q_MATCH_TOL:
+        raise PlanFormatError(
+            f"{what}: the arm moves {moved:.3g} rad during a jaw motion (the arm must "
+            "stand still while the jaws open or close)"
+        )
+
+
+def check_jaw_constant(s: PlanSegment, what: str, W: np.ndarray) -> None:
+    """A motion segment ``s`` keeps the jaw width ``W`` ``(K,)`` (m) constant.
+
+    Raises:
+        PlanFormatError: naming the segment (``what``) and the change.
+    """
+    a, b = s.start, s.end
     dw = float(np.max(np.abs(np.diff(W[a : b + 1])))) if b > a else 0.0
     if dw > 1e-9:
         raise PlanFormatError(

@@ -171,16 +171,21 @@ def robot_block(spec: PlanRobot | dict) -> PlanRobot:
         ) from None
 
 
+def _plan_file(ref: str, base_dir: str | Path | None, field: str) -> Path:
+    """The existing file a plan reference ``ref`` (key ``field``) names."""
+    try:
+        path = resolve_reference(ref, base_dir)
+    except InputError as exc:
+        raise PlanFormatError(f"{field}: {exc}") from None
+    if not path.is_file():
+        raise PlanFormatError(f"{field}: file not found: {path}")
+    return path
+
+
 def _urdf_path(spec: PlanRobot, base_dir: str | Path | None) -> Path:
     if not spec.urdf:
         raise PlanFormatError("robot.urdf: the plan names no URDF")
-    try:
-        path = resolve_reference(spec.urdf, base_dir)
-    except InputError as exc:
-        raise PlanFormatError(f"robot.urdf: {exc}") from None
-    if not path.is_file():
-        raise PlanFormatError(f"robot.urdf: file not found: {path}")
-    return path
+    return _plan_file(spec.urdf, base_dir, "robot.urdf")
 
 
 def _spec_key(spec: PlanRobot, base_dir: str | Path | None) -> tuple:
@@ -370,13 +375,7 @@ class ReplayRobot:
         """The SRDF the plan names, else the description package's ``srdf/<urdf stem>.srdf``
         when it exists, else None."""
         if spec.srdf is not None:
-            try:
-                path = resolve_reference(spec.srdf, base_dir)
-            except InputError as exc:
-                raise PlanFormatError(f"robot.srdf: {exc}") from None
-            if not path.is_file():
-                raise PlanFormatError(f"robot.srdf: file not found: {path}")
-            return path
+            return _plan_file(spec.srdf, base_dir, "robot.srdf")
         conventional = urdf.parent.parent / "srdf" / f"{urdf.stem}.srdf"
         return conventional if conventional.is_file() else None
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from lowlevel.errors import InputError
+from tamp.checks.validate.action_checks import ActionChecks
 from tamp.checks.validate.arms import ArmActionChecks, load_arms
 from tamp.checks.validate.geometry import pose_error
 from tamp.checks.validate.plan import (
@@ -31,7 +32,7 @@ from tamp.checks.validate.robot import ReplayRobot
 from tamp.checks.validate.scene import ReplayScene
 from tamp.checks.validate.timing import check_speeds, check_times, order_problem
 from tamp.checks.validate.tolerances import Q_MATCH_TOL, RESTING_DEPTH
-from tamp.formats import PlanAction, check_plan_version, parse_plan_action, parse_plan_header
+from tamp.formats import PlanAction, check_plan_version, parse_plan_header
 
 __all__ = ["validate_plan"]
 
@@ -146,7 +147,7 @@ def _open_plan(plan, robot: ReplayRobot | None, base_dir):
     return header, robot, scene
 
 
-class _ActionChecks:
+class _ActionChecks(ActionChecks):
     """The checks of a plan's actions, one after the other, and what they leave: the action
     names, the actions without a trajectory (``coarse``), the objects an action moves, those
     whose pose is unknown after an unreadable action, and the configuration the last one
@@ -157,33 +158,8 @@ class _ActionChecks:
         self.scene = replayer.scene
         self.robot = robot
         self.resolution = resolution
-        self.coarse: list[int] = []
-        self.unknown: set[str] = set()  # objects whose pose is unknown after an unreadable action
-        self.moved: set[str] = set()  # objects an action moves (the others stay at their starts)
-        self.names: list[str] = []
+        super().__init__()
         self.q_prev = None
-
-    def check(self, a: int, raw) -> list[Violation]:
-        """The violations of action ``a`` (``raw``, as read from JSON)."""
-        name = str(raw.get("name", f"action {a}")) if isinstance(raw, dict) else f"action {a}"
-        self.names.append(name)
-        c = Collector(a, name)
-        obj = raw.get("object") if isinstance(raw, dict) else None
-        obj = obj if isinstance(obj, str) else None
-        try:
-            try:
-                action = parse_plan_action(raw, a)
-            except InputError as exc:
-                raise PlanFormatError(str(exc).removeprefix("plan: ")) from None
-            obj = action.object
-            self._replay(c, a, action, name)
-        except PlanFormatError as exc:
-            c.add("plan", 0, "format", str(exc))
-            self.unknown.add(obj if obj is not None else "")
-            if obj is None or obj not in self.scene.objects:
-                self.unknown.update(self.scene.objects)
-        c.flush()
-        return c.out
 
     def _replay(self, c: Collector, a: int, action: PlanAction, name: str) -> None:
         """Check the parsed action ``a``: its object, key poses, waypoints, times, speeds, and

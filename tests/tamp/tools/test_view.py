@@ -6,7 +6,6 @@ screenshot, the moved object's colour where its position projects."""
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import urllib.error
@@ -23,27 +22,17 @@ from tamp.tools.view.page import page_html, scene_json
 from tamp.tools.view.scene import scene_from_plan_file
 from tamp.tools.view.server import serve_page
 from tests.shipped import SHIPPED
+from tests.tamp.tools.browser import (
+    NEEDS_CHROMIUM,
+    VIEWPORT,
+    colour_pixels,
+    inside,
+    open_page,
+    to_canvas,
+    world_vertices,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
-CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser")) if p), None)
-#: The browser tests need a chromium executable (Debian's package: apt-get install chromium).
-NEEDS_CHROMIUM = pytest.mark.skipif(
-    CHROMIUM is None,
-    reason="no chromium executable found: install Debian's chromium (apt-get install chromium) "
-    "to run the browser tests",
-)
-BROWSER_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-VIEWPORT = {"width": 960, "height": 640}
 
 
 def test_import_is_lazy():
@@ -189,66 +178,6 @@ def test_server_serves_the_page_and_stops():
 # ---------------------------------------------------------------------------------------------
 # in a real browser
 # ---------------------------------------------------------------------------------------------
-def _to_canvas(view: dict, points: np.ndarray) -> np.ndarray:
-    """``(n, 2)`` canvas pixels of world ``points`` ``(n, 3)`` through the page's camera, as
-    ``window.viewer.projection()`` reports it (three.js column-major matrices, the canvas
-    size in CSS pixels); every point must lie in front of the camera."""
-    P = np.array(view["projection"], dtype=float).reshape(4, 4).T
-    V = np.array(view["view"], dtype=float).reshape(4, 4).T
-    clip = np.c_[points, np.ones(len(points))] @ (P @ V).T
-    assert np.all(clip[:, 3] > 0), "a point behind the camera"
-    ndc = clip[:, :2] / clip[:, 3:]
-    return np.c_[(ndc[:, 0] + 1) / 2 * view["width"], (1 - ndc[:, 1]) / 2 * view["height"]]
-
-
-def _world_vertices(scene, body: str, sample: int) -> np.ndarray:
-    b = next(x for x in scene.bodies if x.name == body)
-    T = scene.pose(body, sample)
-    V = scene.meshes[b.mesh].vertices
-    return V @ T[:3, :3].T + T[:3, 3]
-
-
-def _inside(xy: np.ndarray, view: dict) -> bool:
-    return bool(
-        np.all(xy >= 0) and np.all(xy[:, 0] <= view["width"]) and np.all(xy[:, 1] <= view["height"])
-    )
-
-
-def _colour_pixels(img: np.ndarray, color, centre, radius: float) -> int:
-    """How many pixels within ``radius`` px of ``centre`` have the chromaticity of ``color``
-    (shading changes brightness, not the proportions of red, green and blue)."""
-    h, w, _ = img.shape
-    yy, xx = np.mgrid[0:h, 0:w]
-    near = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius**2
-    rgb = img[..., :3].astype(float)
-    s = rgb.sum(axis=2)
-    chroma = rgb / np.maximum(s, 1.0)[..., None]
-    want = np.asarray(color) / np.sum(color)
-    match = (np.abs(chroma - want).max(axis=2) < 0.07) & (s > 90)
-    return int(np.sum(match & near))
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip(
-        "playwright.sync_api", reason="playwright is not installed (pip install -e '.[dev]')"
-    )
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=BROWSER_FLAGS)
-        yield b
-        b.close()
-
-
-def _open(browser, url: str):
-    page = browser.new_page(viewport=VIEWPORT)
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(url)
-    page.wait_for_function("window.viewer && window.viewer.ready", timeout=60_000)
-    assert not errors, errors
-    return page
-
-
 @pytest.mark.slow
 @NEEDS_CHROMIUM
 @pytest.mark.parametrize("name", ["packing", "puzzle_flip_ur5"])
@@ -261,7 +190,7 @@ def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
     html = tmp_path / "view.html"
     assert main(["view", str(plan_path), "--html", str(html)]) == 0
     scene = scene_from_plan_file(plan_path)
-    page = _open(browser, html.as_uri() + "?ui=0")
+    page = open_page(browser, html.as_uri() + "?ui=0")
     bodies = page.evaluate("window.viewer.bodies")
     assert bodies == scene.body_names()
     assert {f"object/{o}" for o in plan.objects} <= set(bodies)
@@ -283,14 +212,14 @@ def test_page_in_a_headless_browser(name, shipped, browser, tmp_path):
     view = page.evaluate("window.viewer.projection()")
     assert (view["width"], view["height"]) == (VIEWPORT["width"], VIEWPORT["height"])  # ui=0
     T = scene.pose(f"object/{first}", scene.keyposes[i].sample)
-    centre = _to_canvas(view, T[None, :3, 3])[0]
+    centre = to_canvas(view, T[None, :3, 3])[0]
     color = OBJECT_COLORS[list(plan.objects).index(first) % len(OBJECT_COLORS)]
-    assert _colour_pixels(img, color, centre, 40) >= 20, (centre, name)
+    assert colour_pixels(img, color, centre, 40) >= 20, (centre, name)
     page.close()
     # the same key pose from the URL (counted from 1), and the page served on localhost
     server = serve_page(html.read_text(), port=0)
     try:
-        page2 = _open(browser, f"{server.url}?ui=0&key={i + 1}")
+        page2 = open_page(browser, f"{server.url}?ui=0&key={i + 1}")
         assert abs(page2.evaluate("window.viewer.time()") - scene.keyposes[i].time) < 1e-3
         assert page2.evaluate("window.viewer.bodies") == bodies
         page2.close()
@@ -313,14 +242,14 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
     html = tmp_path / "view.html"
     assert main(["view", str(plan_path), "--html", str(html), "--no-overlays"]) == 0
     scene = scene_from_plan_file(plan_path, overlays=False)
-    page = _open(browser, html.as_uri())
+    page = open_page(browser, html.as_uri())
     view = page.evaluate("window.viewer.projection()")
     assert 0 < view["height"] < VIEWPORT["height"]  # the panels take their share
     shown = [b for b in scene.bodies if b.layer in scene.layers_on and b.window is None]
     assert any(b.kind == "table" for b in shown) and any(b.kind == "robot" for b in shown)
     for b in shown:
-        xy = _to_canvas(view, _world_vertices(scene, b.name, 0))
-        assert _inside(xy, view), (b.name, xy.min(axis=0), xy.max(axis=0), view)
+        xy = to_canvas(view, world_vertices(scene, b.name, 0))
+        assert inside(xy, view), (b.name, xy.min(axis=0), xy.max(axis=0), view)
     hands = [b.name for b in scene.bodies if b.kind == "hand" and b.layer == "visual"]
     assert hands
     objects = list(_plan(plan_path).objects)
@@ -332,12 +261,10 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
         page.evaluate(f"window.viewer.gotoKey({i})")
         page.wait_for_function(f"window.viewer.frames > {drawn}", timeout=30_000)
         view = page.evaluate("window.viewer.projection()")
-        obj = _to_canvas(view, _world_vertices(scene, f"object/{k.object}", k.sample))
-        assert _inside(obj, view), (i, k.label, obj.min(axis=0), obj.max(axis=0), view)
-        hand = np.concatenate(
-            [_to_canvas(view, _world_vertices(scene, h, k.sample)) for h in hands]
-        )
-        assert _inside(hand, view), (i, k.label, hand.min(axis=0), hand.max(axis=0))
+        obj = to_canvas(view, world_vertices(scene, f"object/{k.object}", k.sample))
+        assert inside(obj, view), (i, k.label, obj.min(axis=0), obj.max(axis=0), view)
+        hand = np.concatenate([to_canvas(view, world_vertices(scene, h, k.sample)) for h in hands])
+        assert inside(hand, view), (i, k.label, hand.min(axis=0), hand.max(axis=0))
         span = obj.max(axis=0) - obj.min(axis=0)
         if k.kind != "home":  # at home the hand is far from the object; elsewhere at it
             assert span.max() > 0.08 * min(view["width"], view["height"]), (i, k.label, span)
@@ -348,15 +275,15 @@ def test_viewer_frames_the_scene_then_the_object_and_hand_at_every_key_pose(
             scale = img.shape[1] / view["width"]
             lo, hi = obj.min(axis=0) * scale, obj.max(axis=0) * scale
             centre, radius = (lo + hi) / 2, float(np.max(hi - lo)) / 2
-            assert _colour_pixels(img, colours[k.object], centre, radius) >= 30, (i, k.label)
+            assert colour_pixels(img, colours[k.object], centre, radius) >= 30, (i, k.label)
     # a narrower, taller window: the last key pose is framed again
     drawn = page.evaluate("window.viewer.frames")
     page.set_viewport_size({"width": 520, "height": 820})
     page.wait_for_function(f"window.viewer.frames > {drawn}", timeout=30_000)
     view = page.evaluate("window.viewer.projection()")
     assert view["width"] == 520
-    obj = _to_canvas(view, _world_vertices(scene, f"object/{k.object}", k.sample))
-    assert _inside(obj, view), (obj.min(axis=0), obj.max(axis=0), view)
+    obj = to_canvas(view, world_vertices(scene, f"object/{k.object}", k.sample))
+    assert inside(obj, view), (obj.min(axis=0), obj.max(axis=0), view)
     page.close()
 
 
@@ -371,7 +298,7 @@ def test_url_key_counts_from_one_like_the_label(shipped, browser, tmp_path):
     scene = scene_from_plan_file(plan_path, overlays=False)
     n = len(scene.keyposes)
     for key in (1, 10, n):
-        page = _open(browser, f"{html.as_uri()}?key={key}")
+        page = open_page(browser, f"{html.as_uri()}?key={key}")
         info = page.inner_text("#keyinfo")
         assert f"at key pose {key}/{n} " in info, info
         assert scene.keyposes[key - 1].label in info
@@ -380,7 +307,7 @@ def test_url_key_counts_from_one_like_the_label(shipped, browser, tmp_path):
         assert page.inner_text("#notice") == ""
         page.close()
     for key, shown in ((0, 1), (n + 5, n), ("abc", 1)):
-        page = _open(browser, f"{html.as_uri()}?key={key}")
+        page = open_page(browser, f"{html.as_uri()}?key={key}")
         assert f"numbered 1 to {n}" in page.inner_text("#notice")
         assert f"at key pose {shown}/{n} " in page.inner_text("#keyinfo")
         page.close()

@@ -8,7 +8,6 @@ headless browser."""
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,32 +21,19 @@ from tamp.tools.cli import main
 from tamp.tools.view.model import OBJECT_COLORS
 from tamp.tools.view.page import page_html, scene_json
 from tamp.tools.view.scene import scene_from_plan, scene_from_plan_file, scene_from_scene_file
+from tests.tamp.tools.browser import (
+    NEEDS_CHROMIUM,
+    colour_pixels,
+    inside,
+    open_page,
+    to_canvas,
+    world_vertices,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 SCENE = ROOT / "examples" / "arms" / "flip_handover.toml"
 
 pytestmark = pytest.mark.slow
-
-CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser")) if p), None)
-#: The browser test needs a chromium executable (Debian's package: apt-get install chromium).
-NEEDS_CHROMIUM = pytest.mark.skipif(
-    CHROMIUM is None,
-    reason="no chromium executable found: install Debian's chromium (apt-get install chromium) "
-    "to run the browser test",
-)
-#: As tests/tamp/tools/test_view.py launches it (software WebGL, no network).
-BROWSER_FLAGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-VIEWPORT = {"width": 960, "height": 640}
 
 
 @pytest.fixture(scope="module")
@@ -247,7 +233,7 @@ def test_page_in_a_headless_browser(handover, scene, browser, tmp_path):
 
     html = tmp_path / "view.html"
     assert main(["view", str(handover), "--html", str(html), "--no-overlays"]) == 0
-    page = _open(browser, html.as_uri())
+    page = open_page(browser, html.as_uri())
     assert page.evaluate("window.viewer.bodies") == scene.body_names()
     color = OBJECT_COLORS[0]
     for i, k in enumerate(scene.keyposes):
@@ -256,18 +242,16 @@ def test_page_in_a_headless_browser(handover, scene, browser, tmp_path):
         page.wait_for_function(f"window.viewer.frames > {drawn}", timeout=30_000)
         assert abs(page.evaluate("window.viewer.time()") - k.time) < 1e-3
         view = page.evaluate("window.viewer.projection()")
-        obj = _to_canvas(view, _world_vertices(scene, "object/puzzle_l", k.sample))
-        assert _inside(obj, view), (i, k.label)
+        obj = to_canvas(view, world_vertices(scene, "object/puzzle_l", k.sample))
+        assert inside(obj, view), (i, k.label)
         hands = [
             b.name
             for b in scene.bodies
             if b.kind == "hand" and b.layer == "visual" and b.name.startswith(f"{k.arm}/")
         ]
         assert hands
-        hand = np.concatenate(
-            [_to_canvas(view, _world_vertices(scene, h, k.sample)) for h in hands]
-        )
-        assert _inside(hand, view), (i, k.label)
+        hand = np.concatenate([to_canvas(view, world_vertices(scene, h, k.sample)) for h in hands])
+        assert inside(hand, view), (i, k.label)
         if k.kind == "handover":
             shot = tmp_path / f"key{i}.png"
             page.locator("#view canvas").screenshot(path=str(shot))
@@ -276,65 +260,5 @@ def test_page_in_a_headless_browser(handover, scene, browser, tmp_path):
             scale = img.shape[1] / view["width"]
             lo, hi = obj.min(axis=0) * scale, obj.max(axis=0) * scale
             centre, radius = (lo + hi) / 2, float(np.max(hi - lo)) / 2
-            assert _colour_pixels(img, color, centre, radius) >= 30, (i, k.label)
+            assert colour_pixels(img, color, centre, radius) >= 30, (i, k.label)
     page.close()
-
-
-# ---------------------------------------------------------------------------------------------
-# in a real browser (the helpers of tests/tamp/tools/test_view.py)
-# ---------------------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = pytest.importorskip(
-        "playwright.sync_api", reason="playwright is not installed (pip install -e '.[dev]')"
-    )
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=BROWSER_FLAGS)
-        yield b
-        b.close()
-
-
-def _open(browser, url: str):
-    page = browser.new_page(viewport=VIEWPORT)
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(url)
-    page.wait_for_function("window.viewer && window.viewer.ready", timeout=60_000)
-    assert not errors, errors
-    return page
-
-
-def _to_canvas(view: dict, points: np.ndarray) -> np.ndarray:
-    """``(n, 2)`` canvas pixels of world ``points`` ``(n, 3)`` through the page's camera
-    (``window.viewer.projection()``: three.js column-major matrices, the canvas size)."""
-    P = np.array(view["projection"], dtype=float).reshape(4, 4).T
-    V = np.array(view["view"], dtype=float).reshape(4, 4).T
-    clip = np.c_[points, np.ones(len(points))] @ (P @ V).T
-    assert np.all(clip[:, 3] > 0), "a point behind the camera"
-    ndc = clip[:, :2] / clip[:, 3:]
-    return np.c_[(ndc[:, 0] + 1) / 2 * view["width"], (1 - ndc[:, 1]) / 2 * view["height"]]
-
-
-def _world_vertices(scene, body: str, sample: int) -> np.ndarray:
-    b = next(x for x in scene.bodies if x.name == body)
-    T = scene.pose(body, sample)
-    return scene.meshes[b.mesh].vertices @ T[:3, :3].T + T[:3, 3]
-
-
-def _inside(xy: np.ndarray, view: dict) -> bool:
-    return bool(
-        np.all(xy >= 0) and np.all(xy[:, 0] <= view["width"]) and np.all(xy[:, 1] <= view["height"])
-    )
-
-
-def _colour_pixels(img: np.ndarray, color, centre, radius: float) -> int:
-    """How many pixels within ``radius`` px of ``centre`` have the chromaticity of ``color``."""
-    h, w, _ = img.shape
-    yy, xx = np.mgrid[0:h, 0:w]
-    near = (xx - centre[0]) ** 2 + (yy - centre[1]) ** 2 <= radius**2
-    rgb = img[..., :3].astype(float)
-    s = rgb.sum(axis=2)
-    chroma = rgb / np.maximum(s, 1.0)[..., None]
-    want = np.asarray(color) / np.sum(color)
-    match = (np.abs(chroma - want).max(axis=2) < 0.07) & (s > 90)
-    return int(np.sum(match & near))
